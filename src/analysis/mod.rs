@@ -1,0 +1,207 @@
+//! Features of shear-rotation series, the same for every source (model, DEM, experiment):
+//! the steady value, per angle the minimum of η12 and η32 at 0⁺ (normalised by η12_SS), and
+//! for a sweep the sin θ and sin 2θ harmonics of η32(θ) at each strain.
+
+use serde::Serialize;
+
+use crate::angle::sin_cos_deg;
+use crate::series::Point;
+
+/// Features of one angle's series.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AngleFeatures {
+    pub theta_deg: f64,
+    pub points: usize,
+    /// min η12 / η12_SS over the points at or after the first usable strain.
+    pub eta12_min_ratio: Option<f64>,
+    /// Strain of that minimum (refined by a parabola through its neighbours when interior).
+    pub gamma_min: Option<f64>,
+    /// The minimum sits at the first or last point: the series is monotone there, so
+    /// `gamma_min` is the end of the data, not a dip.
+    pub min_at_boundary: bool,
+    /// Strain of the first usable point (0 for models: γ = 0⁺).
+    pub first_strain: Option<f64>,
+    /// η12 / η12_SS at the first usable point.
+    pub eta12_0_ratio: Option<f64>,
+    /// η32 / η12_SS at the first usable point.
+    pub eta32_0_ratio: Option<f64>,
+}
+
+/// Least-squares sine harmonics of η32(θ) at one strain: η32 ≈ a1 sin θ + a2 sin 2θ. Odd
+/// symmetry in θ leaves no cosine terms.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Harmonics {
+    pub strain: f64,
+    /// Amplitudes in units of η0.
+    pub sin1: f64,
+    pub sin2: f64,
+    /// The same divided by η12_SS (when known).
+    pub sin1_ratio: Option<f64>,
+    pub sin2_ratio: Option<f64>,
+    /// Angles that entered the fit.
+    pub angles: usize,
+    /// RMS of the residual, units of η0.
+    pub rms_residual: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    pub eta12_ss: Option<f64>,
+    pub angles: Vec<AngleFeatures>,
+    /// One entry per strain where at least two angles with distinct |θ| ∉ {0, 180} have data.
+    pub harmonics: Vec<Harmonics>,
+}
+
+/// Mean of a steady signal (e.g. the end of a preshear).
+pub fn steady_value(values: &[f64]) -> Option<f64> {
+    (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64)
+}
+
+/// Minimum of a sampled curve: (strain, value, interior). An interior minimum is refined by
+/// the vertex of the parabola through it and its two neighbours.
+pub fn minimum(strains: &[f64], values: &[f64]) -> Option<(f64, f64, bool)> {
+    let n = strains.len().min(values.len());
+    let (k, _) = values[..n]
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(b.1))?;
+    // A curve flat to rounding (θ = 0 in steady state) has no minimum worth a strain.
+    let top = values[..n].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let bottom = values[k];
+    if values[..n]
+        .iter()
+        .all(|v| (v - bottom).abs() <= 1e-12 * top)
+    {
+        return Some((strains[0], values[0], false));
+    }
+    if k == 0 || k + 1 == n {
+        return Some((strains[k], values[k], false));
+    }
+    let (x0, x1, x2) = (strains[k - 1], strains[k], strains[k + 1]);
+    let (y0, y1, y2) = (values[k - 1], values[k], values[k + 1]);
+    let num = (x1 - x0).powi(2) * (y1 - y2) - (x1 - x2).powi(2) * (y1 - y0);
+    let den = (x1 - x0) * (y1 - y2) - (x1 - x2) * (y1 - y0);
+    if den == 0.0 || !num.is_finite() || !den.is_finite() {
+        return Some((x1, y1, true));
+    }
+    let xv = x1 - 0.5 * num / den;
+    if !(xv > x0 && xv < x2) {
+        return Some((x1, y1, true));
+    }
+    // Lagrange form of the parabola at its vertex.
+    let yv = y0 * (xv - x1) * (xv - x2) / ((x0 - x1) * (x0 - x2))
+        + y1 * (xv - x0) * (xv - x2) / ((x1 - x0) * (x1 - x2))
+        + y2 * (xv - x0) * (xv - x1) / ((x2 - x0) * (x2 - x1));
+    Some((xv, yv.min(y1), true))
+}
+
+/// Features of one angle; `first_usable_strain` drops earlier points (0 keeps γ = 0⁺).
+pub fn angle_features(
+    theta_deg: f64,
+    points: &[Point],
+    eta12_ss: Option<f64>,
+    first_usable_strain: f64,
+) -> AngleFeatures {
+    let usable: Vec<&Point> = points
+        .iter()
+        .filter(|p| p.strain >= first_usable_strain)
+        .collect();
+    let strains: Vec<f64> = usable.iter().map(|p| p.strain).collect();
+    let eta12: Vec<f64> = usable.iter().map(|p| p.eta12).collect();
+    let ratio = |v: f64| eta12_ss.filter(|ss| *ss != 0.0).map(|ss| v / ss);
+    let min = minimum(&strains, &eta12);
+    let first = usable.first();
+    AngleFeatures {
+        theta_deg,
+        points: points.len(),
+        eta12_min_ratio: min.and_then(|(_, v, _)| ratio(v)),
+        gamma_min: min.map(|(g, _, _)| g),
+        min_at_boundary: min.is_some_and(|(_, _, interior)| !interior),
+        first_strain: first.map(|p| p.strain),
+        eta12_0_ratio: first.and_then(|p| ratio(p.eta12)),
+        eta32_0_ratio: first.and_then(|p| ratio(p.eta32)),
+    }
+}
+
+/// Fit η32(θ) ≈ a1 sin θ + a2 sin 2θ by least squares: (a1, a2, rms residual), or `None` if
+/// the angles do not determine both amplitudes (fewer than two distinct |θ| in (0, 180)).
+pub fn sine_harmonics(thetas_deg: &[f64], eta32: &[f64]) -> Option<(f64, f64, f64)> {
+    let rows: Vec<(f64, f64, f64)> = thetas_deg
+        .iter()
+        .zip(eta32)
+        .map(|(&t, &y)| {
+            let (s, c) = sin_cos_deg(t);
+            (s, 2.0 * s * c, y)
+        })
+        .collect();
+    let (mut s11, mut s12, mut s22, mut r1, mut r2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for &(u, v, y) in &rows {
+        s11 += u * u;
+        s12 += u * v;
+        s22 += v * v;
+        r1 += u * y;
+        r2 += v * y;
+    }
+    let det = s11 * s22 - s12 * s12;
+    if det.is_nan() || det <= 1e-10 * s11 * s22 {
+        return None;
+    }
+    let a1 = (r1 * s22 - r2 * s12) / det;
+    let a2 = (s11 * r2 - s12 * r1) / det;
+    let ss: f64 = rows
+        .iter()
+        .map(|&(u, v, y)| (y - a1 * u - a2 * v).powi(2))
+        .sum();
+    Some((a1, a2, (ss / rows.len() as f64).sqrt()))
+}
+
+/// Harmonics at every strain shared by the angles (strains equal to 1e-12 relative).
+pub fn harmonics(series: &[(f64, &[Point])], eta12_ss: Option<f64>) -> Vec<Harmonics> {
+    let mut samples: Vec<(f64, f64, f64)> = series
+        .iter()
+        .flat_map(|(theta, points)| points.iter().map(move |p| (p.strain, *theta, p.eta32)))
+        .collect();
+    samples.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut out = Vec::new();
+    let mut start = 0;
+    while start < samples.len() {
+        let s0 = samples[start].0;
+        let mut end = start + 1;
+        while end < samples.len() && (samples[end].0 - s0).abs() <= 1e-12 * s0.abs().max(1e-300) {
+            end += 1;
+        }
+        let group = &samples[start..end];
+        let thetas: Vec<f64> = group.iter().map(|g| g.1).collect();
+        let eta32: Vec<f64> = group.iter().map(|g| g.2).collect();
+        if let Some((a1, a2, rms)) = sine_harmonics(&thetas, &eta32) {
+            let ss = eta12_ss.filter(|v| *v != 0.0);
+            out.push(Harmonics {
+                strain: s0,
+                sin1: a1,
+                sin2: a2,
+                sin1_ratio: ss.map(|ss| a1 / ss),
+                sin2_ratio: ss.map(|ss| a2 / ss),
+                angles: group.len(),
+                rms_residual: rms,
+            });
+        }
+        start = end;
+    }
+    out
+}
+
+/// All features of a job's series.
+pub fn summarize(
+    series: &[(f64, &[Point])],
+    eta12_ss: Option<f64>,
+    first_usable_strain: f64,
+) -> Summary {
+    Summary {
+        eta12_ss,
+        angles: series
+            .iter()
+            .map(|(theta, points)| angle_features(*theta, points, eta12_ss, first_usable_strain))
+            .collect(),
+        harmonics: harmonics(series, eta12_ss),
+    }
+}

@@ -1,0 +1,138 @@
+//! Runs a validated job with the physics its kind selects, numbers its points, hands them to a
+//! [`Sink`] in batches as they are produced, and reports the analysis, timing and accuracy.
+//! The service and the CLI both call [`run`]; the engines never know who listens.
+
+use std::ops::ControlFlow;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::analysis::{self, Summary};
+use crate::job::{JobSpec, Kind, content_hash};
+use crate::model::{self, Jam, ModelError, solve::Accuracy};
+use crate::series::Point;
+
+/// Points are handed over in batches of at most this many.
+pub const BATCH: usize = 512;
+
+/// Where points go while a job runs (a store, a WebSocket broadcast, nothing).
+pub trait Sink {
+    /// Consecutive points of one angle. `Break` stops the job (cancellation).
+    fn points(&mut self, batch: &[Point]) -> ControlFlow<()>;
+    /// Fraction of the job done, in [0, 1].
+    fn progress(&mut self, _fraction: f64) {}
+}
+
+/// A sink that keeps nothing (the report has the points anyway).
+pub struct NullSink;
+
+impl Sink for NullSink {
+    fn points(&mut self, _batch: &[Point]) -> ControlFlow<()> {
+        ControlFlow::Continue(())
+    }
+}
+
+/// One angle of a finished (or stopped) job.
+#[derive(Debug, Clone, Serialize)]
+pub struct AngleSeries {
+    pub theta_deg: f64,
+    /// Where ξ reached ξ_J, if it did; the series stops before it.
+    pub jam: Option<Jam>,
+    #[serde(skip)]
+    pub points: Vec<Point>,
+}
+
+/// Wall and CPU time of the computation (not of writing the output).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Timing {
+    pub wall_s: f64,
+    pub cpu_s: f64,
+    pub points: usize,
+}
+
+/// Everything a job produced.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub kind: Kind,
+    pub spec_hash: String,
+    pub eta12_ss: Option<f64>,
+    pub angles: Vec<AngleSeries>,
+    pub summary: Summary,
+    pub accuracy: Accuracy,
+    pub timing: Timing,
+    /// The sink stopped the job before every angle was done.
+    pub stopped: bool,
+}
+
+impl Report {
+    /// Angles that jammed.
+    pub fn jammed(&self) -> impl Iterator<Item = (f64, Jam)> + '_ {
+        self.angles
+            .iter()
+            .filter_map(|a| a.jam.map(|j| (a.theta_deg, j)))
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EngineError {
+    #[error(transparent)]
+    Model(#[from] ModelError),
+}
+
+/// Run `spec` (validated by [`crate::job::parse`]) and stream its points into `sink`.
+pub fn run(spec: &JobSpec, sink: &mut dyn Sink) -> Result<Report, EngineError> {
+    let wall = Instant::now();
+    let cpu = cpu_time::ProcessTime::try_now().ok();
+    let total_angles = spec.protocol.theta_deg.0.len().max(1);
+    let mut angles: Vec<AngleSeries> = Vec::with_capacity(total_angles);
+    let mut seq = 0u64;
+    let mut sink_stopped = false;
+    let outcome = match spec.kind {
+        Kind::Gw => model::solve(spec, &mut |mut run| {
+            for p in &mut run.points {
+                p.seq = seq;
+                seq += 1;
+            }
+            for batch in run.points.chunks(BATCH) {
+                if sink.points(batch).is_break() {
+                    sink_stopped = true;
+                }
+            }
+            angles.push(AngleSeries {
+                theta_deg: run.theta_deg,
+                jam: run.jam,
+                points: run.points,
+            });
+            sink.progress(angles.len() as f64 / total_angles as f64);
+            if sink_stopped {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
+        })?,
+    };
+    let wall_s = wall.elapsed().as_secs_f64();
+    let cpu_s = cpu
+        .and_then(|c| c.try_elapsed().ok())
+        .map_or(0.0, |d| d.as_secs_f64());
+    let series: Vec<(f64, &[Point])> = angles
+        .iter()
+        .map(|a| (a.theta_deg, a.points.as_slice()))
+        .collect();
+    let summary = analysis::summarize(&series, outcome.eta12_ss, 0.0);
+    let points = angles.iter().map(|a| a.points.len()).sum();
+    Ok(Report {
+        kind: spec.kind,
+        spec_hash: content_hash(spec),
+        eta12_ss: outcome.eta12_ss,
+        summary,
+        accuracy: outcome.accuracy,
+        timing: Timing {
+            wall_s,
+            cpu_s,
+            points,
+        },
+        stopped: outcome.stopped || sink_stopped,
+        angles,
+    })
+}

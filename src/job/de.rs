@@ -1,0 +1,93 @@
+//! Hand-written serde for the two schema values that take more than one JSON shape, so that
+//! their errors say what is accepted instead of serde's "did not match any variant".
+
+use std::fmt;
+
+use serde::de::{self, MapAccess, SeqAccess, Visitor};
+use serde::ser::SerializeMap;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+use super::{Preshear, ThetaList};
+
+impl Serialize for Preshear {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Preshear::Steady => s.serialize_str("steady"),
+            Preshear::Strain(strain) => {
+                let mut map = s.serialize_map(Some(1))?;
+                map.serialize_entry("strain", strain)?;
+                map.end()
+            }
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Preshear {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct PreshearVisitor;
+        impl<'de> Visitor<'de> for PreshearVisitor {
+            type Value = Preshear;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str(r#""steady" or {"strain": <number>}"#)
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<Preshear, E> {
+                if v == "steady" {
+                    Ok(Preshear::Steady)
+                } else {
+                    Err(E::invalid_value(de::Unexpected::Str(v), &self))
+                }
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Preshear, A::Error> {
+                let mut strain = None;
+                while let Some(key) = map.next_key::<String>()? {
+                    if key != "strain" {
+                        return Err(de::Error::unknown_field(&key, &["strain"]));
+                    }
+                    if strain.is_some() {
+                        return Err(de::Error::duplicate_field("strain"));
+                    }
+                    strain = Some(map.next_value::<f64>()?);
+                }
+                strain
+                    .map(Preshear::Strain)
+                    .ok_or_else(|| de::Error::missing_field("strain"))
+            }
+        }
+        d.deserialize_any(PreshearVisitor)
+    }
+}
+
+impl Serialize for ThetaList {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.0.serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for ThetaList {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct ThetaVisitor;
+        impl<'de> Visitor<'de> for ThetaVisitor {
+            type Value = ThetaList;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("an angle in degrees or a list of angles")
+            }
+            fn visit_f64<E: de::Error>(self, v: f64) -> Result<ThetaList, E> {
+                Ok(ThetaList(vec![v]))
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<ThetaList, E> {
+                Ok(ThetaList(vec![v as f64]))
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<ThetaList, E> {
+                Ok(ThetaList(vec![v as f64]))
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<ThetaList, A::Error> {
+                let mut out = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(4096));
+                while let Some(v) = seq.next_element::<f64>()? {
+                    out.push(v);
+                }
+                Ok(ThetaList(out))
+            }
+        }
+        d.deserialize_any(ThetaVisitor)
+    }
+}

@@ -1,0 +1,273 @@
+//! The job schema: one serde type for everything shearlab is asked to compute.
+//!
+//! The CLI, the REST API and rheometer uploads all take a [`JobSpec`]. A spec is parsed with
+//! [`parse`], which rejects unknown fields, fills in every default and validates every rule,
+//! so that the engines only ever see a complete, physically admissible job. Errors name the
+//! field path (`protocol.theta_deg[3]`) and the rule that failed.
+//!
+//! Extension points: `kind` selects the physics; each kind has its own optional parameter block
+//! (`gw` now; `dem`, `instrument`/`sample` later). Blocks that belong to another kind are
+//! rejected, so adding a kind never changes the meaning of an existing job.
+
+mod de;
+mod hash;
+mod validate;
+
+use serde::{Deserialize, Serialize};
+
+pub use hash::content_hash;
+pub use validate::{FieldError, JobError};
+
+/// Which physics answers the job.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Kind {
+    /// The Gillissen–Wilson fabric model (`src/model/`).
+    Gw,
+}
+
+impl Kind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Kind::Gw => "gw",
+        }
+    }
+}
+
+/// A job as submitted, and (after [`parse`]) with every default filled in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobSpec {
+    pub kind: Kind,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label: Option<String>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub tags: Vec<String>,
+    /// Solid volume fraction.
+    pub phi: f64,
+    pub protocol: Protocol,
+    /// GW model parameters; only for `kind = "gw"`. Missing fields take the paper's values.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gw: Option<GwParams>,
+    #[serde(default)]
+    pub output: OutputSpec,
+    /// Accuracy asked for: relative tolerance of the adaptive integrator (GW). The exact GW
+    /// method is accurate to rounding whatever this says.
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
+}
+
+pub const DEFAULT_TOLERANCE: f64 = 1e-9;
+
+fn default_tolerance() -> f64 {
+    DEFAULT_TOLERANCE
+}
+
+/// The shear-rotation protocol: preshear along e1, then rotate the flow direction by θ about
+/// the gradient axis e2 and keep shearing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Protocol {
+    #[serde(default)]
+    pub preshear: Preshear,
+    /// Rotation angles in degrees, each applied to the same preshear state.
+    pub theta_deg: ThetaList,
+    /// Strain accumulated after the rotation.
+    pub strain: f64,
+    /// Shear rate in 1/s; models are rate independent, experiments need it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate: Option<f64>,
+}
+
+/// Where the rotation starts from.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Preshear {
+    /// The exact steady state of shear along e1.
+    #[default]
+    Steady,
+    /// Shear this strain along e1 from the isotropic (rest) state.
+    Strain(f64),
+}
+
+/// One angle or a list; always stored as a list.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ThetaList(pub Vec<f64>);
+
+/// GW model parameters (see `../shared/docs/gw-model.md`). The defaults are the values in the
+/// text of the shear-rotation paper; the caption of its Fig. 3 swaps `alpha0` and `chi0`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GwParams {
+    #[serde(default = "GwParams::default_alpha0")]
+    pub alpha0: f64,
+    #[serde(default = "GwParams::default_chi0")]
+    pub chi0: f64,
+    #[serde(default = "GwParams::default_beta")]
+    pub beta: f64,
+    #[serde(default = "GwParams::default_phi_rcp")]
+    pub phi_rcp: f64,
+    #[serde(default = "GwParams::default_phi_j")]
+    pub phi_j: f64,
+    /// How the fabric ODE is solved.
+    #[serde(default)]
+    pub method: GwMethod,
+}
+
+impl GwParams {
+    fn default_alpha0() -> f64 {
+        2.4
+    }
+    fn default_chi0() -> f64 {
+        2.3
+    }
+    fn default_beta() -> f64 {
+        7.0
+    }
+    fn default_phi_rcp() -> f64 {
+        0.65
+    }
+    fn default_phi_j() -> f64 {
+        0.58
+    }
+}
+
+impl Default for GwParams {
+    fn default() -> Self {
+        GwParams {
+            alpha0: Self::default_alpha0(),
+            chi0: Self::default_chi0(),
+            beta: Self::default_beta(),
+            phi_rcp: Self::default_phi_rcp(),
+            phi_j: Self::default_phi_j(),
+            method: GwMethod::default(),
+        }
+    }
+}
+
+/// Solution method of the GW fabric equation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GwMethod {
+    /// Matrix-exponential propagator of the linear constant-coefficient system: exact to
+    /// rounding, and the cheapest.
+    #[default]
+    Exact,
+    /// Explicit adaptive Dormand–Prince 5(4) integrator with relative tolerance `tolerance`.
+    Adaptive,
+}
+
+/// Which strains after the rotation are reported. Either a grid (`points`, `spacing`,
+/// `first_strain` for log spacing) over (0, strain] plus γ = 0⁺, or an explicit list.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSpec {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub points: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spacing: Option<Spacing>,
+    /// First strain of a log grid (default 1e-3, must be below `protocol.strain`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub first_strain: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub strains: Option<Vec<f64>>,
+}
+
+pub const DEFAULT_OUTPUT_POINTS: u64 = 200;
+pub const DEFAULT_LOG_FIRST_STRAIN: f64 = 1e-3;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Spacing {
+    #[default]
+    Linear,
+    Log,
+}
+
+impl OutputSpec {
+    /// The output strains (since the rotation), increasing; a grid starts with 0 (γ = 0⁺).
+    /// Only meaningful on a validated spec.
+    pub fn strains(&self, strain: f64) -> Vec<f64> {
+        if let Some(list) = &self.strains {
+            return list.clone();
+        }
+        let n = self.points.unwrap_or(DEFAULT_OUTPUT_POINTS) as usize;
+        let mut out = Vec::with_capacity(n + 1);
+        out.push(0.0);
+        match self.spacing.unwrap_or_default() {
+            Spacing::Linear => out.extend((1..=n).map(|k| strain * k as f64 / n as f64)),
+            Spacing::Log => {
+                let first = self.first_strain.unwrap_or(DEFAULT_LOG_FIRST_STRAIN);
+                let ratio = (strain / first).ln();
+                out.extend((0..n).map(|k| first * (ratio * k as f64 / (n - 1) as f64).exp()));
+                // Land exactly on the end strain whatever the rounding of exp.
+                if let Some(last) = out.last_mut() {
+                    *last = strain;
+                }
+            }
+        }
+        out
+    }
+}
+
+impl JobSpec {
+    /// GW parameters with defaults (a validated GW spec always has them).
+    pub fn gw_params(&self) -> GwParams {
+        self.gw.unwrap_or_default()
+    }
+
+    /// Output strains of this job.
+    pub fn output_strains(&self) -> Vec<f64> {
+        self.output.strains(self.protocol.strain)
+    }
+}
+
+/// Parse a job from JSON text: syntax and shape first (unknown fields are errors), then
+/// defaults, then every validation rule. The result is the canonical, complete spec.
+pub fn parse(text: &str) -> Result<JobSpec, JobError> {
+    let de = &mut serde_json::Deserializer::from_str(text);
+    let spec: JobSpec = serde_path_to_error::deserialize(de).map_err(JobError::from_serde)?;
+    spec.into_valid()
+}
+
+/// Same as [`parse`] for an already-decoded JSON value (REST bodies).
+pub fn from_value(value: serde_json::Value) -> Result<JobSpec, JobError> {
+    let spec: JobSpec = serde_path_to_error::deserialize(value).map_err(JobError::from_serde)?;
+    spec.into_valid()
+}
+
+impl JobSpec {
+    /// Fill in defaults and check every rule.
+    pub fn into_valid(mut self) -> Result<JobSpec, JobError> {
+        self.fill_defaults();
+        let errors = validate::validate(&self);
+        if errors.is_empty() {
+            Ok(self)
+        } else {
+            Err(JobError::Invalid(errors))
+        }
+    }
+
+    fn fill_defaults(&mut self) {
+        // -0 and 0 are the same angle; keep the canonical form (and hash) unique.
+        for t in &mut self.protocol.theta_deg.0 {
+            if *t == 0.0 {
+                *t = 0.0;
+            }
+        }
+        match self.kind {
+            Kind::Gw => {
+                if self.gw.is_none() {
+                    self.gw = Some(GwParams::default());
+                }
+            }
+        }
+        let out = &mut self.output;
+        if out.strains.is_none() {
+            out.points.get_or_insert(DEFAULT_OUTPUT_POINTS);
+            let spacing = *out.spacing.get_or_insert(Spacing::Linear);
+            if spacing == Spacing::Log {
+                out.first_strain.get_or_insert(DEFAULT_LOG_FIRST_STRAIN);
+            }
+        }
+    }
+}

@@ -1,0 +1,305 @@
+//! Validation rules of a job spec. Every rule reports the field path and what it requires.
+
+use std::fmt;
+
+use super::{JobSpec, Kind, Preshear, Spacing};
+
+/// Largest strain a job may ask for (before or after the rotation).
+pub const MAX_STRAIN: f64 = 1e6;
+/// Largest number of output strains per angle.
+pub const MAX_POINTS: u64 = 1_000_000;
+/// Largest number of angles in one sweep.
+pub const MAX_ANGLES: usize = 3601;
+/// Largest number of points (angles × strains) in one job.
+pub const MAX_TOTAL_POINTS: u64 = 2_000_000;
+/// Tolerances accepted: tighter than 1e-14 is below what f64 can deliver.
+pub const TOLERANCE_RANGE: (f64, f64) = (1e-14, 0.1);
+pub const MAX_LABEL_CHARS: usize = 500;
+pub const MAX_TAGS: usize = 32;
+pub const MAX_TAG_CHARS: usize = 64;
+
+/// One violated rule: where, and what is wrong.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FieldError {
+    /// Field path such as `protocol.theta_deg[3]`.
+    pub path: String,
+    /// The rule, phrased with the offending value, e.g. `400 is outside [-180, 180]`.
+    pub message: String,
+}
+
+impl fmt::Display for FieldError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.path, self.message)
+    }
+}
+
+/// Why a job was refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum JobError {
+    /// The JSON is malformed or does not have the schema's shape.
+    #[error("{0}")]
+    Syntax(FieldError),
+    /// The shape is right but values break rules (all of them are listed).
+    #[error("{}", join(.0))]
+    Invalid(Vec<FieldError>),
+}
+
+fn join(errors: &[FieldError]) -> String {
+    errors
+        .iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+impl JobError {
+    pub(super) fn from_serde(err: serde_path_to_error::Error<serde_json::Error>) -> JobError {
+        let path = err.path().to_string();
+        let inner = err.into_inner();
+        let path = if path == "." || path.is_empty() {
+            "(document)".to_string()
+        } else {
+            path
+        };
+        JobError::Syntax(FieldError {
+            path,
+            message: inner.to_string(),
+        })
+    }
+
+    /// Every violated rule.
+    pub fn errors(&self) -> Vec<FieldError> {
+        match self {
+            JobError::Syntax(e) => vec![e.clone()],
+            JobError::Invalid(list) => list.clone(),
+        }
+    }
+}
+
+struct Rules(Vec<FieldError>);
+
+impl Rules {
+    fn fail(&mut self, path: impl Into<String>, message: impl Into<String>) {
+        self.0.push(FieldError {
+            path: path.into(),
+            message: message.into(),
+        });
+    }
+
+    /// `value` must be a finite number in the interval; `lo_open`/`hi_open` choose strictness.
+    fn range(&mut self, path: &str, value: f64, lo: (f64, bool), hi: (f64, bool)) -> bool {
+        if !value.is_finite() {
+            self.fail(path, format!("{value} is not a finite number"));
+            return false;
+        }
+        let below = if lo.1 { value <= lo.0 } else { value < lo.0 };
+        let above = if hi.1 { value >= hi.0 } else { value > hi.0 };
+        if below || above {
+            let l = if lo.1 { "(" } else { "[" };
+            let h = if hi.1 { ")" } else { "]" };
+            self.fail(path, format!("{value} is outside {l}{}, {}{h}", lo.0, hi.0));
+            return false;
+        }
+        true
+    }
+}
+
+const OPEN: bool = true;
+const CLOSED: bool = false;
+
+pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
+    let mut r = Rules(Vec::new());
+    validate_meta(spec, &mut r);
+    let phi_ok = r.range("phi", spec.phi, (0.0, OPEN), (1.0, OPEN));
+    match spec.kind {
+        Kind::Gw => validate_gw(spec, phi_ok, &mut r),
+    }
+    validate_protocol(spec, &mut r);
+    validate_output(spec, &mut r);
+    let (lo, hi) = TOLERANCE_RANGE;
+    r.range("tolerance", spec.tolerance, (lo, CLOSED), (hi, CLOSED));
+    r.0
+}
+
+fn validate_meta(spec: &JobSpec, r: &mut Rules) {
+    if let Some(label) = &spec.label
+        && label.chars().count() > MAX_LABEL_CHARS
+    {
+        r.fail("label", format!("longer than {MAX_LABEL_CHARS} characters"));
+    }
+    if spec.tags.len() > MAX_TAGS {
+        r.fail("tags", format!("more than {MAX_TAGS} tags"));
+    }
+    for (i, tag) in spec.tags.iter().enumerate() {
+        let path = format!("tags[{i}]");
+        if tag.trim().is_empty() {
+            r.fail(&path, "is empty");
+        } else if tag.chars().count() > MAX_TAG_CHARS {
+            r.fail(&path, format!("longer than {MAX_TAG_CHARS} characters"));
+        } else if tag.chars().any(char::is_control) {
+            r.fail(&path, "contains a control character");
+        } else if let Some(j) = spec.tags[..i].iter().position(|t| t == tag) {
+            r.fail(&path, format!("{tag:?} repeats tags[{j}]"));
+        }
+    }
+}
+
+fn validate_gw(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
+    let gw = spec.gw_params();
+    r.range("gw.alpha0", gw.alpha0, (0.0, CLOSED), (1e6, CLOSED));
+    r.range("gw.chi0", gw.chi0, (0.0, CLOSED), (1e6, CLOSED));
+    r.range("gw.beta", gw.beta, (0.0, CLOSED), (1e4, CLOSED));
+    let rcp_ok = r.range("gw.phi_rcp", gw.phi_rcp, (0.0, OPEN), (1.0, OPEN));
+    let j_ok = r.range("gw.phi_j", gw.phi_j, (0.0, OPEN), (1.0, OPEN));
+    if phi_ok && j_ok && spec.phi >= gw.phi_j {
+        r.fail(
+            "phi",
+            format!(
+                "{} is not below phi_j = {}: the steady preshear is jammed",
+                spec.phi, gw.phi_j
+            ),
+        );
+    } else if phi_ok && rcp_ok && spec.phi >= gw.phi_rcp {
+        r.fail(
+            "phi",
+            format!(
+                "{} is not below phi_rcp = {}: the hydrodynamic viscosity diverges",
+                spec.phi, gw.phi_rcp
+            ),
+        );
+    }
+}
+
+fn validate_protocol(spec: &JobSpec, r: &mut Rules) {
+    let p = &spec.protocol;
+    if let Preshear::Strain(s) = p.preshear {
+        r.range(
+            "protocol.preshear.strain",
+            s,
+            (0.0, CLOSED),
+            (MAX_STRAIN, CLOSED),
+        );
+    }
+    let thetas = &p.theta_deg.0;
+    if thetas.is_empty() {
+        r.fail("protocol.theta_deg", "needs at least one angle");
+    } else if thetas.len() > MAX_ANGLES {
+        r.fail(
+            "protocol.theta_deg",
+            format!("{} angles is more than {MAX_ANGLES}", thetas.len()),
+        );
+    }
+    for (i, &t) in thetas.iter().enumerate().take(MAX_ANGLES) {
+        let path = format!("protocol.theta_deg[{i}]");
+        if r.range(&path, t, (-180.0, CLOSED), (180.0, CLOSED))
+            && let Some(j) = thetas[..i].iter().position(|&u| u == t)
+        {
+            r.fail(&path, format!("{t} repeats protocol.theta_deg[{j}]"));
+        }
+    }
+    r.range(
+        "protocol.strain",
+        p.strain,
+        (0.0, OPEN),
+        (MAX_STRAIN, CLOSED),
+    );
+    if let Some(rate) = p.rate {
+        r.range("protocol.rate", rate, (0.0, OPEN), (1e9, CLOSED));
+    }
+}
+
+fn validate_output(spec: &JobSpec, r: &mut Rules) {
+    let out = &spec.output;
+    let strain = spec.protocol.strain;
+    let angles = spec.protocol.theta_deg.0.len().max(1) as u64;
+    if let Some(list) = &out.strains {
+        for (field, present) in [
+            ("points", out.points.is_some()),
+            ("spacing", out.spacing.is_some()),
+            ("first_strain", out.first_strain.is_some()),
+        ] {
+            if present {
+                r.fail(
+                    format!("output.{field}"),
+                    "not allowed together with output.strains",
+                );
+            }
+        }
+        if list.is_empty() {
+            r.fail("output.strains", "needs at least one strain");
+        } else if list.len() as u64 > MAX_POINTS {
+            r.fail(
+                "output.strains",
+                format!("{} strains is more than {MAX_POINTS}", list.len()),
+            );
+        } else if list.len() as u64 * angles > MAX_TOTAL_POINTS {
+            r.fail(
+                "output.strains",
+                format!(
+                    "{angles} angles × {} strains is more than {MAX_TOTAL_POINTS} points",
+                    list.len()
+                ),
+            );
+        }
+        let mut prev: Option<f64> = None;
+        for (i, &s) in list.iter().enumerate().take(MAX_POINTS as usize) {
+            let path = format!("output.strains[{i}]");
+            if !r.range(&path, s, (0.0, CLOSED), (strain.max(0.0), CLOSED)) {
+                continue;
+            }
+            if let Some(p) = prev
+                && s <= p
+            {
+                r.fail(&path, format!("{s} is not above the previous strain {p}"));
+            }
+            prev = Some(s);
+        }
+        return;
+    }
+    let points = out.points.unwrap_or(super::DEFAULT_OUTPUT_POINTS);
+    let spacing = out.spacing.unwrap_or_default();
+    if points == 0 || points > MAX_POINTS {
+        r.fail(
+            "output.points",
+            format!("{points} is outside [1, {MAX_POINTS}]"),
+        );
+    } else if (points + 1) * angles > MAX_TOTAL_POINTS {
+        r.fail(
+            "output.points",
+            format!(
+                "{angles} angles × {} strains is more than {MAX_TOTAL_POINTS} points",
+                points + 1
+            ),
+        );
+    }
+    match spacing {
+        Spacing::Linear => {
+            if out.first_strain.is_some() {
+                r.fail("output.first_strain", "only allowed with spacing \"log\"");
+            }
+        }
+        Spacing::Log => {
+            if points < 2 {
+                r.fail(
+                    "output.points",
+                    format!("{points} is below 2, the minimum for spacing \"log\""),
+                );
+            }
+            if let Some(first) = out.first_strain
+                && r.range(
+                    "output.first_strain",
+                    first,
+                    (0.0, OPEN),
+                    (MAX_STRAIN, CLOSED),
+                )
+                && strain.is_finite()
+                && first >= strain
+            {
+                r.fail(
+                    "output.first_strain",
+                    format!("{first} is not below protocol.strain = {strain}"),
+                );
+            }
+        }
+    }
+}

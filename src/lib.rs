@@ -1,0 +1,15 @@
+//! shearlab: rheology of dense suspensions under shear rotation.
+//!
+//! Physics (pure, synchronous): [`job`] (the schema every source shares), [`model`] (the
+//! Gillissen–Wilson fabric model), [`analysis`] (features of any series), [`series`] (the
+//! point type). [`engine`] runs a job and streams its points; [`output`] writes them;
+//! [`bench`] measures speed against accuracy.
+
+pub mod analysis;
+pub mod angle;
+pub mod bench;
+pub mod engine;
+pub mod job;
+pub mod model;
+pub mod output;
+pub mod series;

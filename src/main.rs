@@ -1,0 +1,182 @@
+//! The `shearlab` command line: `run` a job locally, `bench` speed against accuracy.
+//! Exit status: 0 done, 1 I/O or engine failure, 2 invalid job, 3 some angle jammed.
+
+use std::fs;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+use shearlab::engine::{self, NullSink, Report};
+use shearlab::job::{self, JobSpec};
+use shearlab::model::JamPhase;
+use shearlab::{bench, output};
+
+#[derive(Parser)]
+#[command(
+    name = "shearlab",
+    version,
+    about = "Rheology of dense suspensions under shear rotation"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a job file locally and print its series.
+    Run {
+        /// Job specification (JSON).
+        job: PathBuf,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t = Format::Csv)]
+        format: Format,
+        /// Write to this file (atomically) instead of standard output.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Measure speed against accuracy.
+    Bench {
+        #[command(subcommand)]
+        what: BenchTarget,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchTarget {
+    /// GW model: exact propagator vs adaptive integrator on a 37-angle × 1000-strain sweep.
+    Gw {
+        /// Repetitions per row (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        repeat: usize,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Format {
+    Csv,
+    Json,
+}
+
+const EXIT_FAILURE: u8 = 1;
+const EXIT_INVALID: u8 = 2;
+const EXIT_JAMMED: u8 = 3;
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Run { job, format, out } => run(&job, format, out.as_deref()),
+        Command::Bench {
+            what: BenchTarget::Gw { repeat },
+        } => bench_gw(repeat),
+    }
+}
+
+fn run(path: &Path, format: Format, out: Option<&Path>) -> ExitCode {
+    let text = match fs::read(path) {
+        Ok(bytes) => match String::from_utf8(bytes) {
+            Ok(text) => text,
+            Err(e) => {
+                eprintln!("invalid job {}: not UTF-8 text ({e})", path.display());
+                return ExitCode::from(EXIT_INVALID);
+            }
+        },
+        Err(e) => {
+            eprintln!("error: cannot read {}: {e}", path.display());
+            return ExitCode::from(EXIT_FAILURE);
+        }
+    };
+    let spec = match job::parse(&text) {
+        Ok(spec) => spec,
+        Err(err) => {
+            eprintln!("invalid job {}:", path.display());
+            for e in err.errors() {
+                eprintln!("  {e}");
+            }
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
+    let report = match engine::run(&spec, &mut NullSink) {
+        Ok(report) => report,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_FAILURE);
+        }
+    };
+    if let Err(e) = write_report(&spec, &report, format, out)
+        && e.kind() != io::ErrorKind::BrokenPipe
+    {
+        eprintln!("error: cannot write output: {e}");
+        return ExitCode::from(EXIT_FAILURE);
+    }
+    let mut jammed = false;
+    for (theta, jam) in report.jammed() {
+        jammed = true;
+        let phase = match jam.phase {
+            JamPhase::Preshear => " during the preshear",
+            JamPhase::Rotation => "",
+        };
+        eprintln!(
+            "theta_deg={theta}: jammed{phase} at strain={} (xi reached xi_J); points before it are kept",
+            jam.strain
+        );
+    }
+    if jammed {
+        ExitCode::from(EXIT_JAMMED)
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
+fn write_report(
+    spec: &JobSpec,
+    report: &Report,
+    format: Format,
+    out: Option<&Path>,
+) -> io::Result<()> {
+    let write = |w: &mut dyn Write| match format {
+        Format::Csv => output::write_csv(report, w),
+        Format::Json => output::write_json(spec, report, w),
+    };
+    match out {
+        None => {
+            let stdout = io::stdout();
+            let mut w = BufWriter::new(stdout.lock());
+            write(&mut w)?;
+            w.flush()
+        }
+        Some(path) => {
+            // Write beside the target and rename: a failed run never leaves a partial file.
+            let tmp = path.with_extension("partial");
+            let result = (|| {
+                let mut w = BufWriter::new(fs::File::create(&tmp)?);
+                write(&mut w)?;
+                w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+                fs::rename(&tmp, path)
+            })();
+            if result.is_err() {
+                let _ = fs::remove_file(&tmp);
+            }
+            result
+        }
+    }
+}
+
+fn bench_gw(repeat: usize) -> ExitCode {
+    let tolerances = [1e-4, 1e-6, 1e-8, 1e-10, 1e-12];
+    match bench::gw(repeat, &tolerances) {
+        Ok(rows) => {
+            println!(
+                "GW shear-rotation sweep: phi = 0.55, 37 angles x 1000 strains (to 10), steady preshear, 1 thread"
+            );
+            print!("{}", bench::format_table(&rows));
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILURE)
+        }
+    }
+}

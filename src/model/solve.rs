@@ -1,0 +1,341 @@
+//! Runs a GW shear-rotation job: preshear along e1, then for each θ rotate the fabric into
+//! the frame of the new shear and evolve it, with the exact propagator or the adaptive
+//! integrator. Results stream out one angle at a time through a callback.
+
+use std::ops::ControlFlow;
+
+use nalgebra::{Matrix3, Vector6};
+
+use super::ModelError;
+use super::adaptive::{self, ConstantFlow, Stats};
+use super::exact::{JAM_STRAIN_RTOL, Propagator};
+use super::gw::GwModel;
+use super::tensor::{StrainRate, shear_frame_deg, sym_to_vec6, vec6_to_sym};
+use crate::job::{GwMethod, JobSpec, Preshear};
+use crate::series::Point;
+
+/// Where a jam happened.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JamPhase {
+    /// During the preshear from rest: every angle is affected.
+    Preshear,
+    /// After the rotation.
+    Rotation,
+}
+
+/// ξ reached ξ_J at `strain` (counted from the start of `phase`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Jam {
+    pub strain: f64,
+    pub phase: JamPhase,
+}
+
+/// The series of one angle: its points (all before the jam, if any).
+#[derive(Debug, Clone)]
+pub struct AngleRun {
+    pub theta_deg: f64,
+    pub points: Vec<Point>,
+    pub jam: Option<Jam>,
+}
+
+/// How accurate a GW result is.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Accuracy {
+    pub method: GwMethod,
+    /// The tolerance asked for (used by the adaptive method).
+    pub tolerance: f64,
+    /// Estimated max error of the fabric relative to φ: rounding consistency of the
+    /// propagator for the exact method, summed local error estimates for the adaptive one.
+    pub error_estimate: f64,
+    /// Relative precision of reported jamming strains.
+    pub jam_strain_rtol: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub adaptive_steps: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub adaptive_rejected: Option<u64>,
+}
+
+/// Everything but the series.
+#[derive(Debug, Clone)]
+pub struct GwOutcome {
+    /// η12 of the preshear state (steady, or after the preshear strain); `None` if the
+    /// preshear jammed.
+    pub eta12_ss: Option<f64>,
+    /// Fabric at the end of the preshear, in the lab frame (e1, e2, e3).
+    pub preshear_fabric: Matrix3<f64>,
+    pub accuracy: Accuracy,
+    /// The callback asked to stop before every angle was delivered.
+    pub stopped: bool,
+}
+
+/// Output strains processed together by the exact method.
+const BLOCK: usize = 1024;
+
+/// Run a GW job, handing each angle's series to `on_angle` as soon as it is done (in the
+/// order of `protocol.theta_deg`); `on_angle` returns `Break` to stop early.
+pub fn solve(
+    spec: &JobSpec,
+    on_angle: &mut dyn FnMut(AngleRun) -> ControlFlow<()>,
+) -> Result<GwOutcome, ModelError> {
+    let params = spec.gw_params();
+    let model = GwModel::new(spec.phi, params)?;
+    let shear = StrainRate::simple_shear();
+    let propagator = Propagator::new(&model, &shear)?;
+    let outputs = spec.output_strains();
+    let thetas = &spec.protocol.theta_deg.0;
+    let method = params.method;
+
+    // Preshear: lab frame = frame of the unrotated shear, so the same operator applies.
+    let steady = propagator
+        .fixed_point()
+        .ok_or(ModelError::SingularSteadyState)?;
+    let preshear = match spec.protocol.preshear {
+        Preshear::Steady => Ok(steady),
+        Preshear::Strain(strain) => {
+            let rest = sym_to_vec6(&model.isotropic_fabric());
+            match method {
+                GwMethod::Exact => match propagator.first_jam(&rest, strain, model.xi_jam) {
+                    Some(at) => Err(at),
+                    None => Ok(propagator.propagate(&rest, strain)),
+                },
+                GwMethod::Adaptive => {
+                    let flow = ConstantFlow(shear.clone());
+                    let run = adaptive::integrate(
+                        &model,
+                        &flow,
+                        vec6_to_sym(&rest),
+                        &[strain],
+                        spec.tolerance,
+                    )?;
+                    match (run.jam, run.fabrics.last()) {
+                        (Some(at), _) => Err(at),
+                        (None, Some(a)) => Ok(sym_to_vec6(a)),
+                        (None, None) => Err(strain),
+                    }
+                }
+            }
+        }
+    };
+    let preshear = match preshear {
+        Ok(a) => a,
+        Err(at) => return Ok(jammed_in_preshear(spec, &model, at, on_angle)),
+    };
+    let preshear_fabric = vec6_to_sym(&preshear);
+    let eta12_ss = model
+        .viscosities(&preshear_fabric, &shear)
+        .ok_or_else(|| ModelError::Inadmissible("the preshear state is jammed".into()))?
+        .eta12;
+
+    let starts: Vec<Vector6<f64>> = thetas
+        .iter()
+        .map(|&t| {
+            let q = shear_frame_deg(t);
+            sym_to_vec6(&(q * preshear_fabric * q.transpose()))
+        })
+        .collect();
+
+    let mut accuracy = Accuracy {
+        method,
+        tolerance: spec.tolerance,
+        error_estimate: 0.0,
+        jam_strain_rtol: JAM_STRAIN_RTOL,
+        adaptive_steps: None,
+        adaptive_rejected: None,
+    };
+    let mut stopped = false;
+    match method {
+        GwMethod::Exact => {
+            accuracy.error_estimate = exact_error_estimate(&propagator, &starts, &outputs, &model);
+            let runs = exact_series(&model, &shear, &propagator, thetas, &starts, &outputs)?;
+            for run in runs {
+                if on_angle(run).is_break() {
+                    stopped = true;
+                    break;
+                }
+            }
+        }
+        GwMethod::Adaptive => {
+            let flow = ConstantFlow(shear.clone());
+            let mut totals = Stats::default();
+            for (&theta_deg, a0) in thetas.iter().zip(&starts) {
+                let run =
+                    adaptive::integrate(&model, &flow, vec6_to_sym(a0), &outputs, spec.tolerance)?;
+                totals.accepted_steps += run.stats.accepted_steps;
+                totals.rejected_steps += run.stats.rejected_steps;
+                totals.error_estimate = totals.error_estimate.max(run.stats.error_estimate);
+                let mut angle = AngleRun {
+                    theta_deg,
+                    points: Vec::with_capacity(run.fabrics.len()),
+                    jam: run.jam.map(|strain| Jam {
+                        strain,
+                        phase: JamPhase::Rotation,
+                    }),
+                };
+                for (&strain, a) in outputs.iter().zip(&run.fabrics) {
+                    if !push_point(&model, &shear, &mut angle, strain, a)? {
+                        break;
+                    }
+                }
+                if on_angle(angle).is_break() {
+                    stopped = true;
+                    break;
+                }
+            }
+            accuracy.error_estimate = totals.error_estimate;
+            accuracy.adaptive_steps = Some(totals.accepted_steps);
+            accuracy.adaptive_rejected = Some(totals.rejected_steps);
+        }
+    }
+    Ok(GwOutcome {
+        eta12_ss: Some(eta12_ss),
+        preshear_fabric,
+        accuracy,
+        stopped,
+    })
+}
+
+/// Add the point of fabric `a` at `strain` to `angle`; if the fabric is jammed there (only
+/// possible when an output strain sits on the jam within rounding) mark the jam instead and
+/// return false.
+fn push_point(
+    model: &GwModel,
+    shear: &StrainRate,
+    angle: &mut AngleRun,
+    strain: f64,
+    a: &Matrix3<f64>,
+) -> Result<bool, ModelError> {
+    let Some(v) = model.viscosities(a, shear) else {
+        angle.jam = Some(Jam {
+            strain,
+            phase: JamPhase::Rotation,
+        });
+        return Ok(false);
+    };
+    let point = Point {
+        theta_deg: angle.theta_deg,
+        seq: 0,
+        strain,
+        eta12: v.eta12,
+        eta32: v.eta32,
+        eta12_h: v.eta12_h,
+        eta12_c: v.eta12_c,
+        eta32_h: v.eta32_h,
+        eta32_c: v.eta32_c,
+        xi: v.xi,
+        fabric: sym_to_vec6(a).into(),
+    };
+    if let Some(field) = point.non_finite_field() {
+        return Err(ModelError::NonFinite {
+            what: format!("{field} at theta_deg {}", angle.theta_deg),
+            strain,
+        });
+    }
+    angle.points.push(point);
+    Ok(true)
+}
+
+/// All angles with the exact propagator: one matrix exponential per output strain, applied to
+/// every angle not yet jammed there.
+fn exact_series(
+    model: &GwModel,
+    shear: &StrainRate,
+    propagator: &Propagator,
+    thetas: &[f64],
+    starts: &[Vector6<f64>],
+    outputs: &[f64],
+) -> Result<Vec<AngleRun>, ModelError> {
+    let end = outputs.last().copied().unwrap_or(0.0);
+    let mut runs: Vec<AngleRun> = thetas
+        .iter()
+        .zip(starts)
+        .map(|(&theta_deg, a0)| AngleRun {
+            theta_deg,
+            points: Vec::with_capacity(outputs.len()),
+            jam: propagator
+                .first_jam(a0, end, model.xi_jam)
+                .map(|strain| Jam {
+                    strain,
+                    phase: JamPhase::Rotation,
+                }),
+        })
+        .collect();
+    let mut open: Vec<bool> = vec![true; runs.len()];
+    for block in outputs.chunks(BLOCK) {
+        for &strain in block {
+            let map = propagator.map(strain);
+            for ((run, a0), open) in runs.iter_mut().zip(starts).zip(open.iter_mut()) {
+                if !*open {
+                    continue;
+                }
+                if run.jam.is_some_and(|jam| strain >= jam.strain) {
+                    *open = false;
+                    continue;
+                }
+                let a = vec6_to_sym(&Propagator::apply(&map, a0));
+                *open = push_point(model, shear, run, strain, &a)?;
+            }
+        }
+    }
+    Ok(runs)
+}
+
+/// Rounding consistency of the propagator over the job: |exp(Gγ/2)² ã − exp(Gγ) ã|∞ / φ at
+/// the last strain, worst angle.
+fn exact_error_estimate(
+    propagator: &Propagator,
+    starts: &[Vector6<f64>],
+    outputs: &[f64],
+    model: &GwModel,
+) -> f64 {
+    let end = outputs.last().copied().unwrap_or(0.0);
+    let half = propagator.map(0.5 * end);
+    let full = propagator.map(end);
+    let twice = half * half;
+    starts
+        .iter()
+        .map(|a0| {
+            let d = Propagator::apply(&twice, a0) - Propagator::apply(&full, a0);
+            d.amax() / model.phi
+        })
+        .fold(0.0, f64::max)
+        .max(f64::EPSILON)
+}
+
+fn jammed_in_preshear(
+    spec: &JobSpec,
+    model: &GwModel,
+    strain: f64,
+    on_angle: &mut dyn FnMut(AngleRun) -> ControlFlow<()>,
+) -> GwOutcome {
+    let jam = Jam {
+        strain,
+        phase: JamPhase::Preshear,
+    };
+    let mut stopped = false;
+    for &theta_deg in &spec.protocol.theta_deg.0 {
+        let run = AngleRun {
+            theta_deg,
+            points: Vec::new(),
+            jam: Some(jam),
+        };
+        if on_angle(run).is_break() {
+            stopped = true;
+            break;
+        }
+    }
+    let params = spec.gw_params();
+    GwOutcome {
+        eta12_ss: None,
+        preshear_fabric: model.isotropic_fabric(),
+        accuracy: Accuracy {
+            method: params.method,
+            tolerance: spec.tolerance,
+            error_estimate: 0.0,
+            jam_strain_rtol: JAM_STRAIN_RTOL,
+            adaptive_steps: None,
+            adaptive_rejected: None,
+        },
+        stopped,
+    }
+}

@@ -1,0 +1,77 @@
+//! The unit of every time series shearlab produces: one [`Point`] per (θ, strain), whichever
+//! physics made it (GW model, DEM, experiment), with its column names and units.
+
+use serde::{Deserialize, Serialize};
+
+/// One output point. Viscosities are in units of the solvent viscosity η0, in the frame of
+/// the current shear (flow e1', gradient e2, vorticity e3'); `strain` is counted from the
+/// rotation. The fabric is ⟨nn⟩ in the same frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    pub theta_deg: f64,
+    /// Position of the point in its job's series (assigned by the engine, increasing).
+    pub seq: u64,
+    pub strain: f64,
+    pub eta12: f64,
+    pub eta32: f64,
+    pub eta12_h: f64,
+    pub eta12_c: f64,
+    pub eta32_h: f64,
+    pub eta32_c: f64,
+    pub xi: f64,
+    /// Fabric components (11, 22, 33, 12, 13, 23).
+    pub fabric: [f64; 6],
+}
+
+/// The leading CSV columns, in this order, for every source.
+pub const CORE_COLUMNS: [&str; 9] = [
+    "theta_deg",
+    "strain",
+    "eta12",
+    "eta32",
+    "eta12_h",
+    "eta12_c",
+    "eta32_h",
+    "eta32_c",
+    "xi",
+];
+
+/// Fabric columns, after the core columns.
+pub const FABRIC_COLUMNS: [&str; 6] = ["a11", "a22", "a33", "a12", "a13", "a23"];
+
+/// Unit of a column, for exports that carry units.
+pub fn unit(column: &str) -> &'static str {
+    match column {
+        "theta_deg" => "deg",
+        c if c.starts_with("eta") => "eta0",
+        _ => "1",
+    }
+}
+
+impl Point {
+    /// Values in the order of [`CORE_COLUMNS`].
+    pub fn core_values(&self) -> [f64; 9] {
+        [
+            self.theta_deg,
+            self.strain,
+            self.eta12,
+            self.eta32,
+            self.eta12_h,
+            self.eta12_c,
+            self.eta32_h,
+            self.eta32_c,
+            self.xi,
+        ]
+    }
+
+    /// Name of the first non-finite value, if any.
+    pub fn non_finite_field(&self) -> Option<&'static str> {
+        let core = self.core_values();
+        CORE_COLUMNS
+            .iter()
+            .zip(core)
+            .chain(FABRIC_COLUMNS.iter().zip(self.fabric))
+            .find(|(_, v)| !v.is_finite())
+            .map(|(name, _)| *name)
+    }
+}
