@@ -43,6 +43,8 @@ pub struct Row {
 }
 
 fn timed(spec: &JobSpec, repeats: usize) -> Result<(Report, f64), EngineError> {
+    // One untimed run first: page faults and cold caches are not the method's cost.
+    engine::run(spec, &mut NullSink)?;
     let mut times = Vec::with_capacity(repeats);
     let mut last = None;
     for _ in 0..repeats.max(1) {
@@ -111,7 +113,7 @@ pub fn format_table(rows: &[Row]) -> String {
     );
     for r in rows {
         let (method, tol) = match r.method {
-            GwMethod::Exact => ("exact (expm)", "—".to_string()),
+            GwMethod::Exact => ("exact (modal, expm check)", "—".to_string()),
             GwMethod::Adaptive => ("adaptive DP5(4)", format!("{:.0e}", r.tolerance)),
         };
         let err = |e: f64| {

@@ -130,12 +130,23 @@ pub fn sine_harmonics(thetas_deg: &[f64], eta32: &[f64]) -> Option<(f64, f64, f6
         .iter()
         .zip(eta32)
         .map(|(&t, &y)| {
-            let (s, c) = sin_cos_deg(t);
-            (s, 2.0 * s * c, y)
+            let (s1, s2) = sines(t);
+            (s1, s2, y)
         })
         .collect();
+    fit_sines(&rows)
+}
+
+/// (sin θ, sin 2θ) for θ in degrees.
+fn sines(theta_deg: f64) -> (f64, f64) {
+    let (s, c) = sin_cos_deg(theta_deg);
+    (s, 2.0 * s * c)
+}
+
+/// Least squares of y on (sin θ, sin 2θ) rows.
+fn fit_sines(rows: &[(f64, f64, f64)]) -> Option<(f64, f64, f64)> {
     let (mut s11, mut s12, mut s22, mut r1, mut r2) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for &(u, v, y) in &rows {
+    for &(u, v, y) in rows {
         s11 += u * u;
         s12 += u * v;
         s22 += v * v;
@@ -155,37 +166,42 @@ pub fn sine_harmonics(thetas_deg: &[f64], eta32: &[f64]) -> Option<(f64, f64, f6
     Some((a1, a2, (ss / rows.len() as f64).sqrt()))
 }
 
-/// Harmonics at every strain shared by the angles (strains equal to 1e-12 relative).
+/// Harmonics at every strain shared by the angles (strains equal to 1e-12 relative). Each
+/// angle's points are in increasing strain, so the angles are merged with one cursor each.
 pub fn harmonics(series: &[(f64, &[Point])], eta12_ss: Option<f64>) -> Vec<Harmonics> {
-    let mut samples: Vec<(f64, f64, f64)> = series
-        .iter()
-        .flat_map(|(theta, points)| points.iter().map(move |p| (p.strain, *theta, p.eta32)))
-        .collect();
-    samples.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let sines: Vec<(f64, f64)> = series.iter().map(|(theta, _)| sines(*theta)).collect();
+    let mut cursor = vec![0usize; series.len()];
     let mut out = Vec::new();
-    let mut start = 0;
-    while start < samples.len() {
-        let s0 = samples[start].0;
-        let mut end = start + 1;
-        while end < samples.len() && (samples[end].0 - s0).abs() <= 1e-12 * s0.abs().max(1e-300) {
-            end += 1;
+    let mut rows: Vec<(f64, f64, f64)> = Vec::with_capacity(series.len());
+    let ss = eta12_ss.filter(|v| *v != 0.0);
+    loop {
+        let next = series
+            .iter()
+            .zip(&cursor)
+            .filter_map(|((_, points), &c)| points.get(c).map(|p| p.strain))
+            .min_by(f64::total_cmp);
+        let Some(strain) = next else { break };
+        let same = |s: f64| (s - strain).abs() <= 1e-12 * strain.abs();
+        rows.clear();
+        for (k, (_, points)) in series.iter().enumerate() {
+            if let Some(p) = points.get(cursor[k])
+                && same(p.strain)
+            {
+                rows.push((sines[k].0, sines[k].1, p.eta32));
+                cursor[k] += 1;
+            }
         }
-        let group = &samples[start..end];
-        let thetas: Vec<f64> = group.iter().map(|g| g.1).collect();
-        let eta32: Vec<f64> = group.iter().map(|g| g.2).collect();
-        if let Some((a1, a2, rms)) = sine_harmonics(&thetas, &eta32) {
-            let ss = eta12_ss.filter(|v| *v != 0.0);
+        if let Some((a1, a2, rms)) = fit_sines(&rows) {
             out.push(Harmonics {
-                strain: s0,
+                strain,
                 sin1: a1,
                 sin2: a2,
                 sin1_ratio: ss.map(|ss| a1 / ss),
                 sin2_ratio: ss.map(|ss| a2 / ss),
-                angles: group.len(),
+                angles: rows.len(),
                 rms_residual: rms,
             });
         }
-        start = end;
     }
     out
 }

@@ -1,6 +1,7 @@
 //! General explicit adaptive integrator of the fabric equation: Dormand–Prince 5(4) with
-//! error control, for velocity gradients that vary with strain. It steps exactly onto the
-//! requested output strains and watches ξ for jamming like the exact propagator does.
+//! error control, for velocity gradients that vary with strain. Step sizes follow the error
+//! control only; output strains in between are filled by the method's fourth-order dense
+//! output. It watches ξ for jamming like the exact propagator does.
 
 use nalgebra::Matrix3;
 
@@ -91,11 +92,42 @@ struct Stepper<'a> {
     evaluations: u64,
 }
 
+/// Coefficients of the fourth-order continuous extension of Dormand–Prince 5(4)
+/// (Hairer, Nørsett & Wanner, Solving ODEs I, the `dopri5` dense output).
+const D: [f64; 7] = [
+    -12715105075.0 / 11282082432.0,
+    0.0,
+    87487479700.0 / 32700410799.0,
+    -10690763975.0 / 1880347072.0,
+    701980252875.0 / 199316789632.0,
+    -1453857185.0 / 822651844.0,
+    69997945.0 / 29380423.0,
+];
+
 struct Step {
     fabric: Matrix3<f64>,
     /// f at the end of the step (first stage of the next one).
     rate_end: Matrix3<f64>,
     error: Matrix3<f64>,
+    stages: [Matrix3<f64>; 7],
+    h: f64,
+}
+
+impl Step {
+    /// The solution at fraction `t` ∈ [0, 1] of the step from `start` (fourth order).
+    fn dense(&self, start: &Matrix3<f64>, t: f64) -> Matrix3<f64> {
+        let h = self.h;
+        let r2 = self.fabric - start;
+        let r3 = self.stages[0] * h - r2;
+        let r4 = r2 - self.stages[6] * h - r3;
+        let r5 = self
+            .stages
+            .iter()
+            .zip(D)
+            .fold(Matrix3::zeros(), |acc, (k, d)| acc + k * (h * d));
+        let u = 1.0 - t;
+        start + (r2 + (r3 + (r4 + r5 * u) * t) * u) * t
+    }
 }
 
 impl Stepper<'_> {
@@ -108,27 +140,28 @@ impl Stepper<'_> {
     fn step(&mut self, strain: f64, a: &Matrix3<f64>, k1: &Matrix3<f64>, h: f64) -> Step {
         let mut k = [Matrix3::zeros(); 7];
         k[0] = *k1;
+        // The last stage is evaluated at the fifth-order solution (FSAL).
+        let mut y = *a;
         for s in 1..7 {
-            let mut y = *a;
+            y = *a;
             for (j, kj) in k.iter().enumerate().take(s) {
                 if A[s][j] != 0.0 {
                     y += kj * (h * A[s][j]);
                 }
             }
             k[s] = self.rhs(strain + C[s] * h, &y);
-            if s == 6 {
-                let error = k
-                    .iter()
-                    .zip(E)
-                    .fold(Matrix3::zeros(), |acc, (kj, e)| acc + kj * (h * e));
-                return Step {
-                    fabric: y,
-                    rate_end: k[6],
-                    error,
-                };
-            }
         }
-        unreachable!("the loop returns at the last stage")
+        let error = k
+            .iter()
+            .zip(E)
+            .fold(Matrix3::zeros(), |acc, (kj, e)| acc + kj * (h * e));
+        Step {
+            fabric: y,
+            rate_end: k[6],
+            error,
+            stages: k,
+            h,
+        }
     }
 
     fn xi(&self, strain: f64, a: &Matrix3<f64>) -> f64 {
@@ -171,9 +204,9 @@ pub fn integrate(
         next_out += 1;
     }
     while gamma < end {
-        let target = outputs[next_out];
-        let hs = h.min(target - gamma);
-        let landing = hs >= target - gamma;
+        // Steps follow the error control; outputs in between come from the dense output.
+        let hs = h.min(end - gamma);
+        let landing = hs >= end - gamma;
         if hs <= 1e-14 * gamma.max(1.0) && !landing {
             return Err(ModelError::StepCollapse { strain: gamma });
         }
@@ -207,13 +240,19 @@ pub fn integrate(
                 stats,
             });
         }
-        gamma = if landing { target } else { gamma + hs };
-        a = step.fabric;
-        k1 = step.rate_end;
-        while next_out < outputs.len() && outputs[next_out] <= gamma {
-            fabrics.push(a);
+        let gamma_new = if landing { end } else { gamma + hs };
+        while next_out < outputs.len() && outputs[next_out] <= gamma_new {
+            let t = ((outputs[next_out] - gamma) / hs).clamp(0.0, 1.0);
+            fabrics.push(if t == 1.0 {
+                step.fabric
+            } else {
+                step.dense(&a, t)
+            });
             next_out += 1;
         }
+        gamma = gamma_new;
+        a = step.fabric;
+        k1 = step.rate_end;
         // After a landing step keep the unclamped step size for the next one.
         h = if landing {
             h.max(hs * factor)

@@ -15,6 +15,7 @@ use nalgebra::{Matrix6, SMatrix, SVector, Vector6};
 
 use super::ModelError;
 use super::gw::GwModel;
+use super::spectral::Spectral;
 use super::tensor::{StrainRate, sym_basis};
 
 pub type Matrix7 = SMatrix<f64, 7, 7>;
@@ -39,6 +40,27 @@ pub struct Propagator {
     /// the remaining transient can still move ξ.
     xi_response_bound: Option<f64>,
     scan_step: f64,
+    /// Eigen-decomposition of M for fast evaluation, when safe (see [`Spectral`]).
+    spectral: Option<Spectral>,
+}
+
+/// A start state prepared for evaluation at many strains.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    a0: Vector6<f64>,
+    modal: Option<Vector6<nalgebra::Complex<f64>>>,
+}
+
+/// What a strain contributes to an evaluation, shared by every start state.
+#[derive(Debug, Clone)]
+pub enum StrainFactor {
+    /// e^{λ_k γ} of the modes.
+    Modal {
+        exponentials: Vector6<nalgebra::Complex<f64>>,
+        strain: f64,
+    },
+    /// exp(G γ).
+    Map(Matrix7),
 }
 
 fn augment(a: &Vector6<f64>) -> Vector7 {
@@ -77,7 +99,9 @@ impl Propagator {
             SCAN_STEP
         };
         let xi_response_bound = response_bound(&m, &reduce(&xi_weight), scan_step);
+        let spectral = fixed_point.and_then(|_| Spectral::new(&m));
         Ok(Propagator {
+            spectral,
             generator,
             fixed_point,
             xi_weight,
@@ -102,13 +126,54 @@ impl Propagator {
         reduce(&(map * augment(a0)))
     }
 
+    /// Prepare a start state for [`Propagator::evaluate`].
+    pub fn prepare(&self, a0: &Vector6<f64>) -> Prepared {
+        let modal = match (&self.spectral, self.fixed_point) {
+            (Some(sp), Some(fp)) => Some(sp.coefficients(&(a0 - fp))),
+            _ => None,
+        };
+        Prepared { a0: *a0, modal }
+    }
+
+    /// The factor of strain γ for [`Propagator::evaluate`]: modal exponentials when the
+    /// operator is safely diagonalisable, else the Padé exponential of G.
+    pub fn factor(&self, strain: f64) -> StrainFactor {
+        match &self.spectral {
+            Some(sp) => StrainFactor::Modal {
+                exponentials: sp.exponentials(strain),
+                strain,
+            },
+            None => StrainFactor::Map(self.map(strain)),
+        }
+    }
+
+    /// a(γ) = a* + exp(Mγ)(a0 − a*), from a prepared start and a strain factor.
+    pub fn evaluate(&self, factor: &StrainFactor, start: &Prepared) -> Vector6<f64> {
+        match factor {
+            StrainFactor::Map(map) => Self::apply(map, &start.a0),
+            StrainFactor::Modal {
+                exponentials,
+                strain,
+            } => match (&self.spectral, &start.modal, self.fixed_point) {
+                (Some(sp), Some(c), Some(fp)) => fp + sp.evaluate(c, exponentials),
+                // A start prepared by another propagator: evaluate it the safe way.
+                _ => self.propagate(&start.a0, *strain),
+            },
+        }
+    }
+
+    /// Condition number of the modal evaluation, if used.
+    pub fn modal_condition(&self) -> Option<f64> {
+        self.spectral.as_ref().map(|s| s.condition)
+    }
+
     /// The fixed point of the flow (its steady fabric), if unique.
     pub fn fixed_point(&self) -> Option<Vector6<f64>> {
         self.fixed_point
     }
 
-    fn xi_and_rate(&self, a0: &Vector7, strain: f64) -> (f64, f64) {
-        let a = self.map(strain) * a0;
+    fn xi_and_rate(&self, start: &Prepared, strain: f64) -> (f64, f64) {
+        let a = augment(&self.evaluate(&self.factor(strain), start));
         (self.xi_weight.dot(&a), self.xi_rate_weight.dot(&a))
     }
 
@@ -116,6 +181,7 @@ impl Propagator {
     /// [`JAM_STRAIN_RTOL`] relative; `None` if the fabric stays below it.
     pub fn first_jam(&self, a0: &Vector6<f64>, strain_end: f64, xi_jam: f64) -> Option<f64> {
         let start = augment(a0);
+        let prepared = self.prepare(a0);
         if self.xi_weight.dot(&start) >= xi_jam {
             return Some(0.0);
         }
@@ -139,12 +205,12 @@ impl Propagator {
             let xi_hi = self.xi_weight.dot(&a);
             let rate_hi = self.xi_rate_weight.dot(&a);
             if xi_hi >= xi_jam {
-                return Some(self.bisect_crossing(&start, lo, hi, xi_jam));
+                return Some(self.bisect_crossing(&prepared, lo, hi, xi_jam));
             }
             if rate > 0.0 && rate_hi < 0.0 {
-                let peak = self.bisect_peak(&start, lo, hi);
-                if self.xi_and_rate(&start, peak).0 >= xi_jam {
-                    return Some(self.bisect_crossing(&start, lo, peak, xi_jam));
+                let peak = self.bisect_peak(&prepared, lo, hi);
+                if self.xi_and_rate(&prepared, peak).0 >= xi_jam {
+                    return Some(self.bisect_crossing(&prepared, lo, peak, xi_jam));
                 }
             }
             // Once the remaining transient cannot lift ξ to ξ_J, stop scanning.
@@ -162,7 +228,7 @@ impl Propagator {
     }
 
     /// Strain of the maximum of ξ in [lo, hi], where dξ/dγ goes from positive to negative.
-    fn bisect_peak(&self, start: &Vector7, mut lo: f64, mut hi: f64) -> f64 {
+    fn bisect_peak(&self, start: &Prepared, mut lo: f64, mut hi: f64) -> f64 {
         for _ in 0..200 {
             if hi - lo <= JAM_STRAIN_RTOL * hi {
                 break;
@@ -179,7 +245,7 @@ impl Propagator {
 
     /// Strain where ξ first reaches ξ_J in (lo, hi], given ξ(lo) < ξ_J ≤ ξ(hi). Returns the
     /// upper end of the final bracket, a strain at which the state is jammed.
-    fn bisect_crossing(&self, start: &Vector7, mut lo: f64, mut hi: f64, xi_jam: f64) -> f64 {
+    fn bisect_crossing(&self, start: &Prepared, mut lo: f64, mut hi: f64, xi_jam: f64) -> f64 {
         for _ in 0..200 {
             if hi - lo <= JAM_STRAIN_RTOL * hi {
                 break;

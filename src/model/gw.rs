@@ -52,6 +52,19 @@ pub fn closure(a: &Matrix3<f64>, m: &Matrix3<f64>) -> Matrix3<f64> {
     (id * tr_m + m * 2.0) * (-tr_a / 35.0) + (id * a_m + a * tr_m + (a * m + m * a) * 2.0) / 7.0
 }
 
+/// One component (i, j) of [`closure`], without forming the whole tensor: the stress needs
+/// only the 12 and 32 components, and this is the inner loop of every series.
+pub fn closure_entry(a: &Matrix3<f64>, m: &Matrix3<f64>, i: usize, j: usize) -> f64 {
+    let tr_a = a.trace();
+    let tr_m = m.trace();
+    let delta = if i == j { 1.0 } else { 0.0 };
+    let am: f64 = (0..3)
+        .map(|k| a[(i, k)] * m[(k, j)] + m[(i, k)] * a[(k, j)])
+        .sum();
+    -(tr_a / 35.0) * (tr_m * delta + 2.0 * m[(i, j)])
+        + (a.dot(m) * delta + tr_m * a[(i, j)] + 2.0 * am) / 7.0
+}
+
 impl GwModel {
     /// A model at `phi`; refuses volume fractions where the steady state is jammed or the
     /// hydrodynamic viscosity diverges (the job validation says the same with field paths).
@@ -120,14 +133,12 @@ impl GwModel {
     pub fn viscosities(&self, a: &Matrix3<f64>, rate: &StrainRate) -> Option<Viscosities> {
         let xi = self.jamming_coordinate(a, rate);
         let chi = self.chi(xi)?;
-        let hydro = closure(a, &rate.strain_rate) * self.alpha;
-        let contact = closure(a, &rate.compressional) * chi;
-        // The solvent adds 2Ê; its 12 component is 1 and its 32 component 0.
-        let solvent = rate.strain_rate * 2.0;
-        let eta12_h = hydro[(0, 1)] + solvent[(0, 1)];
-        let eta32_h = hydro[(2, 1)] + solvent[(2, 1)];
-        let eta12_c = contact[(0, 1)];
-        let eta32_c = contact[(2, 1)];
+        let (e, ec) = (&rate.strain_rate, &rate.compressional);
+        // The solvent adds 2Ê (its 12 component is 1 in simple shear, its 32 component 0).
+        let eta12_h = self.alpha * closure_entry(a, e, 0, 1) + 2.0 * e[(0, 1)];
+        let eta32_h = self.alpha * closure_entry(a, e, 2, 1) + 2.0 * e[(2, 1)];
+        let eta12_c = chi * closure_entry(a, ec, 0, 1);
+        let eta32_c = chi * closure_entry(a, ec, 2, 1);
         Some(Viscosities {
             eta12: eta12_h + eta12_c,
             eta32: eta32_h + eta32_c,

@@ -8,6 +8,7 @@ pub mod adaptive;
 pub mod exact;
 pub mod gw;
 pub mod solve;
+pub mod spectral;
 pub mod tensor;
 
 pub use gw::{GwModel, Viscosities};

@@ -8,7 +8,7 @@ use nalgebra::{Matrix3, Vector6};
 
 use super::ModelError;
 use super::adaptive::{self, ConstantFlow, Stats};
-use super::exact::{JAM_STRAIN_RTOL, Propagator};
+use super::exact::{JAM_STRAIN_RTOL, Prepared, Propagator};
 use super::gw::GwModel;
 use super::tensor::{StrainRate, shear_frame_deg, sym_to_vec6, vec6_to_sym};
 use crate::job::{GwMethod, JobSpec, Preshear};
@@ -68,9 +68,6 @@ pub struct GwOutcome {
     /// The callback asked to stop before every angle was delivered.
     pub stopped: bool,
 }
-
-/// Output strains processed together by the exact method.
-const BLOCK: usize = 1024;
 
 /// Run a GW job, handing each angle's series to `on_angle` as soon as it is done (in the
 /// order of `protocol.theta_deg`); `on_angle` returns `Break` to stop early.
@@ -260,28 +257,27 @@ fn exact_series(
                 }),
         })
         .collect();
+    let prepared: Vec<Prepared> = starts.iter().map(|a0| propagator.prepare(a0)).collect();
     let mut open: Vec<bool> = vec![true; runs.len()];
-    for block in outputs.chunks(BLOCK) {
-        for &strain in block {
-            let map = propagator.map(strain);
-            for ((run, a0), open) in runs.iter_mut().zip(starts).zip(open.iter_mut()) {
-                if !*open {
-                    continue;
-                }
-                if run.jam.is_some_and(|jam| strain >= jam.strain) {
-                    *open = false;
-                    continue;
-                }
-                let a = vec6_to_sym(&Propagator::apply(&map, a0));
-                *open = push_point(model, shear, run, strain, &a)?;
+    for &strain in outputs {
+        let factor = propagator.factor(strain);
+        for ((run, start), open) in runs.iter_mut().zip(&prepared).zip(open.iter_mut()) {
+            if !*open {
+                continue;
             }
+            if run.jam.is_some_and(|jam| strain >= jam.strain) {
+                *open = false;
+                continue;
+            }
+            let a = vec6_to_sym(&propagator.evaluate(&factor, start));
+            *open = push_point(model, shear, run, strain, &a)?;
         }
     }
     Ok(runs)
 }
 
-/// Rounding consistency of the propagator over the job: |exp(Gγ/2)² ã − exp(Gγ) ã|∞ / φ at
-/// the last strain, worst angle.
+/// Rounding consistency of the evaluation over the job, worst angle, relative to φ, at the
+/// last strain: the evaluation used (modal or Padé) against exp(Gγ/2)² applied twice.
 fn exact_error_estimate(
     propagator: &Propagator,
     starts: &[Vector6<f64>],
@@ -290,13 +286,13 @@ fn exact_error_estimate(
 ) -> f64 {
     let end = outputs.last().copied().unwrap_or(0.0);
     let half = propagator.map(0.5 * end);
-    let full = propagator.map(end);
     let twice = half * half;
+    let factor = propagator.factor(end);
     starts
         .iter()
         .map(|a0| {
-            let d = Propagator::apply(&twice, a0) - Propagator::apply(&full, a0);
-            d.amax() / model.phi
+            let used = propagator.evaluate(&factor, &propagator.prepare(a0));
+            (Propagator::apply(&twice, a0) - used).amax() / model.phi
         })
         .fold(0.0, f64::max)
         .max(f64::EPSILON)
