@@ -59,8 +59,8 @@ pub enum StrainFactor {
         exponentials: Vector6<nalgebra::Complex<f64>>,
         strain: f64,
     },
-    /// exp(G γ).
-    Map(Matrix7),
+    /// exp(G γ) (boxed: it is the rare fallback and four times the modal size).
+    Map(Box<Matrix7>),
 }
 
 fn augment(a: &Vector6<f64>) -> Vector7 {
@@ -143,7 +143,7 @@ impl Propagator {
                 exponentials: sp.exponentials(strain),
                 strain,
             },
-            None => StrainFactor::Map(self.map(strain)),
+            None => StrainFactor::Map(Box::new(self.map(strain))),
         }
     }
 
