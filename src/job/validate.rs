@@ -148,7 +148,8 @@ fn validate_gw(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
     let gw = spec.gw_params();
     r.range("gw.alpha0", gw.alpha0, (0.0, CLOSED), (1e6, CLOSED));
     r.range("gw.chi0", gw.chi0, (0.0, CLOSED), (1e6, CLOSED));
-    r.range("gw.beta", gw.beta, (0.0, CLOSED), (1e4, CLOSED));
+    // At β = 0 the trace of the fabric is conserved and its steady state is not unique.
+    r.range("gw.beta", gw.beta, (0.0, OPEN), (1e4, CLOSED));
     let rcp_ok = r.range("gw.phi_rcp", gw.phi_rcp, (0.0, OPEN), (1.0, OPEN));
     let j_ok = r.range("gw.phi_j", gw.phi_j, (0.0, OPEN), (1.0, OPEN));
     if phi_ok && j_ok && spec.phi >= gw.phi_j {
