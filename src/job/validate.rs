@@ -76,6 +76,16 @@ impl JobError {
     }
 }
 
+/// A number as a person would write it: `400`, `0.45`, `1e-14`, `2e6`.
+fn num(x: f64) -> String {
+    let a = x.abs();
+    if a != 0.0 && a.is_finite() && !(1e-4..1e6).contains(&a) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
 struct Rules(Vec<FieldError>);
 
 impl Rules {
@@ -97,7 +107,15 @@ impl Rules {
         if below || above {
             let l = if lo.1 { "(" } else { "[" };
             let h = if hi.1 { ")" } else { "]" };
-            self.fail(path, format!("{value} is outside {l}{}, {}{h}", lo.0, hi.0));
+            self.fail(
+                path,
+                format!(
+                    "{} is outside {l}{}, {}{h}",
+                    num(value),
+                    num(lo.0),
+                    num(hi.0)
+                ),
+            );
             return false;
         }
         true
@@ -262,7 +280,7 @@ fn validate_output(spec: &JobSpec, r: &mut Rules) {
     if points == 0 || points > MAX_POINTS {
         r.fail(
             "output.points",
-            format!("{points} is outside [1, {MAX_POINTS}]"),
+            format!("{points} is outside [1, {}]", num(MAX_POINTS as f64)),
         );
     } else if (points + 1) * angles > MAX_TOTAL_POINTS {
         r.fail(
