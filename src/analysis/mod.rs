@@ -221,3 +221,101 @@ pub fn summarize(
         harmonics: harmonics(series, eta12_ss),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn point(theta_deg: f64, strain: f64, eta12: f64, eta32: f64) -> Point {
+        Point {
+            theta_deg,
+            seq: 0,
+            strain,
+            eta12,
+            eta32,
+            eta12_h: eta12,
+            eta12_c: 0.0,
+            eta32_h: eta32,
+            eta32_c: 0.0,
+            xi: 0.0,
+            fabric: [0.0; 6],
+        }
+    }
+
+    #[test]
+    fn the_minimum_of_a_sampled_parabola_is_its_vertex() {
+        let strains: Vec<f64> = (0..20).map(|k| 0.1 * k as f64).collect();
+        let values: Vec<f64> = strains.iter().map(|g| 2.0 + 3.0 * (g - 0.737).powi(2)).collect();
+        let (g, v, interior) = minimum(&strains, &values).unwrap();
+        assert!(interior);
+        assert!((g - 0.737).abs() < 1e-12 && (v - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_monotone_or_flat_curve_has_its_minimum_at_the_boundary() {
+        let strains = [0.0, 1.0, 2.0];
+        assert_eq!(minimum(&strains, &[3.0, 2.0, 1.0]), Some((2.0, 1.0, false)));
+        assert_eq!(minimum(&strains, &[1.0, 1.0, 1.0]), Some((0.0, 1.0, false)));
+        assert_eq!(minimum(&[], &[]), None);
+    }
+
+    #[test]
+    fn sine_harmonics_are_recovered_exactly_and_need_two_distinct_angles() {
+        let thetas = [-150.0, -90.0, -30.0, 0.0, 45.0, 120.0, 180.0];
+        let eta32: Vec<f64> = thetas
+            .iter()
+            .map(|t: &f64| {
+                let r = t.to_radians();
+                0.7 * r.sin() - 0.2 * (2.0 * r).sin()
+            })
+            .collect();
+        let (a1, a2, rms) = sine_harmonics(&thetas, &eta32).unwrap();
+        assert!((a1 - 0.7).abs() < 1e-14 && (a2 + 0.2).abs() < 1e-14 && rms < 1e-14);
+        // ±θ carry the same information; 0 and 180 none.
+        assert_eq!(sine_harmonics(&[30.0, -30.0, 0.0, 180.0], &[1.0, -1.0, 0.0, 0.0]), None);
+    }
+
+    #[test]
+    fn features_normalise_by_the_steady_value() {
+        let pts: Vec<Point> = [0.0, 0.1, 0.2, 0.3, 0.4]
+            .iter()
+            .zip([8.0, 6.0, 5.0, 6.0, 8.0])
+            .map(|(&g, v)| point(90.0, g, v, 0.5 * v))
+            .collect();
+        let f = angle_features(90.0, &pts, Some(10.0), 0.0);
+        assert_eq!(f.eta12_0_ratio, Some(0.8));
+        assert_eq!(f.eta32_0_ratio, Some(0.4));
+        assert!((f.gamma_min.unwrap() - 0.2).abs() < 1e-12);
+        assert!((f.eta12_min_ratio.unwrap() - 0.5).abs() < 1e-12);
+        // Dropping the points before the first usable strain.
+        let f = angle_features(90.0, &pts, Some(10.0), 0.15);
+        assert_eq!(f.first_strain, Some(0.2));
+        assert_eq!(steady_value(&[1.0, 2.0, 3.0]), Some(2.0));
+    }
+
+    #[test]
+    fn harmonics_group_points_by_strain_across_angles() {
+        let mut series = Vec::new();
+        for t in [30.0f64, 60.0, 90.0, 150.0] {
+            let r = t.to_radians();
+            let pts: Vec<Point> = (0..3)
+                .map(|k| {
+                    let g = k as f64;
+                    point(t, g, 1.0, (1.0 + g) * r.sin() + g * (2.0 * r).sin())
+                })
+                .collect();
+            series.push((t, pts));
+        }
+        // One angle stops early (as a jammed one does).
+        series[3].1.truncate(2);
+        let view: Vec<(f64, &[Point])> = series.iter().map(|(t, p)| (*t, p.as_slice())).collect();
+        let h = harmonics(&view, Some(2.0));
+        assert_eq!(h.len(), 3);
+        for (k, row) in h.iter().enumerate() {
+            let g = k as f64;
+            assert!((row.sin1 - (1.0 + g)).abs() < 1e-13 && (row.sin2 - g).abs() < 1e-13);
+            assert_eq!(row.sin1_ratio, Some(row.sin1 / 2.0));
+        }
+        assert_eq!((h[0].angles, h[2].angles), (4, 3));
+    }
+}
