@@ -12,14 +12,20 @@ fn run(spec: serde_json::Value) -> Report {
 
 #[test]
 fn a_coarse_minimum_refined_by_a_parabola_matches_a_fine_series() {
-    let spec = |points: u64| json!({"kind": "gw", "phi": 0.45,
-        "protocol": {"theta_deg": [90, 180], "strain": 2.0}, "output": {"points": points}});
+    let spec = |points: u64| {
+        json!({"kind": "gw", "phi": 0.45,
+        "protocol": {"theta_deg": [90, 180], "strain": 2.0}, "output": {"points": points}})
+    };
     let coarse = run(spec(40));
     let fine = run(spec(20000));
     for (c, f) in coarse.summary.angles.iter().zip(&fine.summary.angles) {
         assert!(!c.min_at_boundary);
         let (gc, gf) = (c.gamma_min.unwrap(), f.gamma_min.unwrap());
-        assert!((gc - gf).abs() < 2e-3, "theta {}: {gc} vs {gf}", c.theta_deg);
+        assert!(
+            (gc - gf).abs() < 2e-3,
+            "theta {}: {gc} vs {gf}",
+            c.theta_deg
+        );
         let (mc, mf) = (c.eta12_min_ratio.unwrap(), f.eta12_min_ratio.unwrap());
         assert!((mc - mf).abs() < 1e-5);
     }
@@ -40,7 +46,13 @@ fn harmonics_at_zero_plus_follow_the_closed_form_theta_dependence() {
     let h: Vec<f64> = r.angles.iter().map(|a| a.points[0].eta32_h).collect();
     let (a1, a2, rms) = shearlab::analysis::sine_harmonics(&angles, &h).unwrap();
     assert!(a1.abs() < 1e-13 && rms < 1e-13, "{a1} {rms}");
-    let at40 = r.angles.iter().find(|a| a.theta_deg == 40.0).unwrap().points[0].eta32_h;
+    let at40 = r
+        .angles
+        .iter()
+        .find(|a| a.theta_deg == 40.0)
+        .unwrap()
+        .points[0]
+        .eta32_h;
     assert!((a2 * (80.0f64).to_radians().sin() - at40).abs() < 1e-13);
     assert_eq!(r.summary.harmonics.len(), 2);
 }

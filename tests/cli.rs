@@ -20,7 +20,11 @@ fn write_job(dir: &Path, name: &str, text: &str) -> String {
 #[test]
 fn run_prints_csv_with_the_core_columns_first() {
     let out = shearlab(&["run", "examples/sweep-045.json"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8(out.stdout).unwrap();
     let mut lines = text.lines();
     let header = lines.next().unwrap();
@@ -49,7 +53,13 @@ fn run_json_carries_series_summary_accuracy_and_timing() {
     let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(doc["series"].as_array().unwrap().len(), 7);
     assert_eq!(doc["series"][3]["theta_deg"], 90.0);
-    assert_eq!(doc["series"][3]["columns"]["eta12"].as_array().unwrap().len(), 201);
+    assert_eq!(
+        doc["series"][3]["columns"]["eta12"]
+            .as_array()
+            .unwrap()
+            .len(),
+        201
+    );
     assert_eq!(doc["summary"]["angles"].as_array().unwrap().len(), 7);
     assert!(doc["summary"]["harmonics"].as_array().unwrap().len() == 201);
     assert_eq!(doc["accuracy"]["method"], "exact");
@@ -61,13 +71,25 @@ fn run_json_carries_series_summary_accuracy_and_timing() {
 #[test]
 fn jammed_angles_go_to_stderr_with_exit_3_and_the_rest_still_prints() {
     let dir = tempfile::tempdir().unwrap();
-    let job = write_job(dir.path(), "jam.json", r#"{"kind": "gw", "phi": 0.5795,
-        "protocol": {"theta_deg": [0, 90], "strain": 5}, "output": {"points": 100}}"#);
+    let job = write_job(
+        dir.path(),
+        "jam.json",
+        r#"{"kind": "gw", "phi": 0.5795,
+        "protocol": {"theta_deg": [0, 90], "strain": 5}, "output": {"points": 100}}"#,
+    );
     let out = shearlab(&["run", &job]);
     assert_eq!(out.status.code(), Some(3));
     let err = String::from_utf8(out.stderr).unwrap();
     assert!(err.contains("theta_deg=90: jammed"), "{err}");
-    let strain: f64 = err.split("strain=").nth(1).unwrap().split_whitespace().next().unwrap().parse().unwrap();
+    let strain: f64 = err
+        .split("strain=")
+        .nth(1)
+        .unwrap()
+        .split_whitespace()
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
     assert!(strain > 0.0 && strain < 5.0);
     let text = String::from_utf8(out.stdout).unwrap();
     let rows: Vec<&str> = text.lines().skip(1).collect();
@@ -83,39 +105,68 @@ fn jammed_angles_go_to_stderr_with_exit_3_and_the_rest_still_prints() {
 #[test]
 fn an_invalid_job_exits_2_naming_the_field() {
     let dir = tempfile::tempdir().unwrap();
-    let job = write_job(dir.path(), "bad.json", r#"{"kind": "gw", "phi": 0.45,
-        "protocol": {"theta_deg": [0, 10, 20, 400], "strain": 10}}"#);
+    let job = write_job(
+        dir.path(),
+        "bad.json",
+        r#"{"kind": "gw", "phi": 0.45,
+        "protocol": {"theta_deg": [0, 10, 20, 400], "strain": 10}}"#,
+    );
     let out = shearlab(&["run", &job]);
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8(out.stderr).unwrap();
-    assert!(err.contains("protocol.theta_deg[3]: 400 is outside [-180, 180]"), "{err}");
+    assert!(
+        err.contains("protocol.theta_deg[3]: 400 is outside [-180, 180]"),
+        "{err}"
+    );
     assert!(out.stdout.is_empty());
-    let job = write_job(dir.path(), "typo.json", r#"{"kind": "gw", "phi": 0.45, "phy": 1,
-        "protocol": {"theta_deg": 0, "strain": 10}}"#);
+    let job = write_job(
+        dir.path(),
+        "typo.json",
+        r#"{"kind": "gw", "phi": 0.45, "phy": 1,
+        "protocol": {"theta_deg": 0, "strain": 10}}"#,
+    );
     let out = shearlab(&["run", &job]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8(out.stderr).unwrap().contains("phy: unknown field `phy`"));
+    assert!(
+        String::from_utf8(out.stderr)
+            .unwrap()
+            .contains("phy: unknown field `phy`")
+    );
 }
 
 #[test]
 fn a_missing_file_is_an_io_error_not_a_panic() {
     let out = shearlab(&["run", "/nonexistent/job.json"]);
     assert_eq!(out.status.code(), Some(1));
-    assert!(String::from_utf8(out.stderr).unwrap().contains("cannot read /nonexistent/job.json"));
+    assert!(
+        String::from_utf8(out.stderr)
+            .unwrap()
+            .contains("cannot read /nonexistent/job.json")
+    );
 }
 
 #[test]
 fn out_writes_the_file_and_leaves_no_partial_file_on_failure() {
     let dir = tempfile::tempdir().unwrap();
     let target = dir.path().join("series.csv");
-    let out = shearlab(&["run", "examples/sweep-045.json", "--out", target.to_str().unwrap()]);
+    let out = shearlab(&[
+        "run",
+        "examples/sweep-045.json",
+        "--out",
+        target.to_str().unwrap(),
+    ]);
     assert!(out.status.success());
     assert!(out.stdout.is_empty());
     let text = std::fs::read_to_string(&target).unwrap();
     assert_eq!(text.lines().count(), 1 + 7 * 201);
     // A directory that does not exist: error, and nothing left behind.
     let bad = dir.path().join("missing").join("series.csv");
-    let out = shearlab(&["run", "examples/sweep-045.json", "--out", bad.to_str().unwrap()]);
+    let out = shearlab(&[
+        "run",
+        "examples/sweep-045.json",
+        "--out",
+        bad.to_str().unwrap(),
+    ]);
     assert_eq!(out.status.code(), Some(1));
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
 }

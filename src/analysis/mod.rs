@@ -245,7 +245,10 @@ mod tests {
     #[test]
     fn the_minimum_of_a_sampled_parabola_is_its_vertex() {
         let strains: Vec<f64> = (0..20).map(|k| 0.1 * k as f64).collect();
-        let values: Vec<f64> = strains.iter().map(|g| 2.0 + 3.0 * (g - 0.737).powi(2)).collect();
+        let values: Vec<f64> = strains
+            .iter()
+            .map(|g| 2.0 + 3.0 * (g - 0.737).powi(2))
+            .collect();
         let (g, v, interior) = minimum(&strains, &values).unwrap();
         assert!(interior);
         assert!((g - 0.737).abs() < 1e-12 && (v - 2.0).abs() < 1e-12);
@@ -272,7 +275,10 @@ mod tests {
         let (a1, a2, rms) = sine_harmonics(&thetas, &eta32).unwrap();
         assert!((a1 - 0.7).abs() < 1e-14 && (a2 + 0.2).abs() < 1e-14 && rms < 1e-14);
         // ±θ carry the same information; 0 and 180 none.
-        assert_eq!(sine_harmonics(&[30.0, -30.0, 0.0, 180.0], &[1.0, -1.0, 0.0, 0.0]), None);
+        assert_eq!(
+            sine_harmonics(&[30.0, -30.0, 0.0, 180.0], &[1.0, -1.0, 0.0, 0.0]),
+            None
+        );
     }
 
     #[test]
