@@ -8,6 +8,7 @@
 pub mod analysis;
 pub mod angle;
 pub mod bench;
+pub mod dem;
 pub mod engine;
 pub mod job;
 pub mod model;

@@ -180,6 +180,8 @@ pub fn solve(
                 }
             }
             accuracy.error_estimate = totals.error_estimate;
+            // A jam located by bisecting sub-steps is as accurate as the steps themselves.
+            accuracy.jam_strain_rtol = spec.tolerance.max(JAM_STRAIN_RTOL);
             accuracy.adaptive_steps = Some(totals.accepted_steps);
             accuracy.adaptive_rejected = Some(totals.rejected_steps);
         }
