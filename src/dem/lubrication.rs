@@ -5,6 +5,8 @@
 //! Units: resistances in units of 6πη0 times the appropriate power of the small radius a,
 //! so that forces come out in F0 = 6πη0a²γ̇ (§1).
 
+use nalgebra::{Matrix3, SMatrix, Vector3};
+
 /// Functions of the size ratio λ = a_j / a_i (J&O normalisation).
 pub mod ratio {
     pub fn g1a(l: f64) -> f64 {
@@ -114,6 +116,53 @@ impl PairCoefficients {
             ),
         }
     }
+}
+
+/// Which lubrication modes act (job field `dem.lubrication`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LubricationModel {
+    /// Squeeze only: X^A in the translation block, no rotational coupling.
+    Normal,
+    /// Squeeze, shear and pump modes (LF_DEM's "tangential", the paper's setup).
+    Full,
+}
+
+/// The 12×12 resistance of a lubricated pair acting on its non-affine velocities
+/// (u_i, ω_i, u_j, ω_j), dem-method.md §2.3: the hydrodynamic force and torque are minus this
+/// times the velocities. `n` is the unit vector from i to j.
+pub fn pair_resistance(
+    c: &PairCoefficients,
+    n: &Vector3<f64>,
+    gap: GapFactors,
+    model: LubricationModel,
+) -> SMatrix<f64, 12, 12> {
+    let p = n * n.transpose();
+    let q = Matrix3::identity() - p;
+    let cross = n.cross_matrix();
+    let (kappa, ell) = (gap.squeeze, gap.shear);
+    let mut r = SMatrix::<f64, 12, 12>::zeros();
+    for (a, alpha) in [(0usize, 0usize), (1, 1)] {
+        for (b, beta) in [(0usize, 0usize), (1, 1)] {
+            let ab = 2 * alpha + beta; // index into (ii, ij, ji, jj)
+            let ba = 2 * beta + alpha;
+            let (row, col) = (6 * a, 6 * b);
+            let translation = match model {
+                LubricationModel::Normal => p * (c.xa[ab] * kappa),
+                LubricationModel::Full => p * (c.xa[ab] * kappa) + q * (c.ya[ab] * ell),
+            };
+            r.fixed_view_mut::<3, 3>(row, col).copy_from(&translation);
+            if model == LubricationModel::Full {
+                // Force on α from ω_β carries the transposed index.
+                r.fixed_view_mut::<3, 3>(row, col + 3)
+                    .copy_from(&(cross * (c.yb[ba] * ell)));
+                r.fixed_view_mut::<3, 3>(row + 3, col)
+                    .copy_from(&(cross * (-c.yb[ab] * ell)));
+                r.fixed_view_mut::<3, 3>(row + 3, col + 3)
+                    .copy_from(&(q * (c.yc[ab] * ell)));
+            }
+        }
+    }
+    r
 }
 
 /// Regularised gap factors of a pair at reduced gap ξ (dem-method.md §2.2).
@@ -303,6 +352,56 @@ mod tests {
             let speed = 1.0 / (reduced_radius + c.xa[II] * gap.squeeze);
             assert!((speed - expected).abs() < 1e-6, "{speed}");
         }
+    }
+
+    #[test]
+    fn a_pair_block_is_symmetric_psd_with_seven_zero_modes() {
+        // §2.3 / §9.2: 3 translations, 3 rigid rotations of the pair, the spin about n.
+        let n = Vector3::new(0.3, -0.5, 0.81).normalize();
+        for (ai, aj) in [(1.0, 1.0), (1.0, 1.4), (1.4, 1.0)] {
+            let c = PairCoefficients::new(ai, aj);
+            for kappa in [1.01f64, 2.0, 1000.0] {
+                let gap = GapFactors {
+                    squeeze: kappa,
+                    shear: kappa.ln(),
+                };
+                let r = pair_resistance(&c, &n, gap, LubricationModel::Full);
+                assert!((r - r.transpose()).amax() < 1e-14);
+                let eig = nalgebra::SymmetricEigen::new(r).eigenvalues;
+                let top = eig.amax();
+                assert!(
+                    eig.min() > -1e-12 * top,
+                    "negative eigenvalue {}",
+                    eig.min()
+                );
+                let zeros = eig.iter().filter(|l| l.abs() < 1e-10 * top).count();
+                assert_eq!(zeros, 7, "({ai}, {aj}) kappa {kappa}: {eig}");
+                // Translating the pair as a whole produces no force or torque.
+                let v = Vector3::new(0.2, 1.0, -0.7);
+                let mut u = SMatrix::<f64, 12, 1>::zeros();
+                u.fixed_view_mut::<3, 1>(0, 0).copy_from(&v);
+                u.fixed_view_mut::<3, 1>(6, 0).copy_from(&v);
+                assert!((r * u).amax() < 1e-13 * top);
+            }
+        }
+    }
+
+    #[test]
+    fn the_normal_model_only_resists_the_squeeze() {
+        let n = Vector3::new(0.0, 0.0, 1.0);
+        let c = PairCoefficients::new(1.0, 1.4);
+        let r = pair_resistance(
+            &c,
+            &n,
+            GapFactors::new(0.01, 1e-3),
+            LubricationModel::Normal,
+        );
+        // Only the zz entries of the four translation blocks.
+        let nonzero: Vec<(usize, usize)> = (0..12)
+            .flat_map(|i| (0..12).map(move |j| (i, j)))
+            .filter(|&(i, j)| r[(i, j)] != 0.0)
+            .collect();
+        assert_eq!(nonzero, vec![(2, 2), (2, 8), (8, 2), (8, 8)]);
     }
 
     #[test]
