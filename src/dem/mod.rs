@@ -3,6 +3,8 @@
 //! LF_DEM). Pure and synchronous.
 //!
 //! Built piece by piece; so far: [`lubrication`], the pair resistance coefficients and the
-//! 12×12 pair blocks of the resistance matrix.
+//! 12×12 pair blocks of the resistance matrix; [`lees_edwards`], the periodic box with a
+//! two-component shift.
 
+pub mod lees_edwards;
 pub mod lubrication;
