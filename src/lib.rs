@@ -7,10 +7,14 @@
 
 pub mod analysis;
 pub mod angle;
+pub mod api;
 pub mod bench;
 pub mod dem;
 pub mod engine;
 pub mod job;
 pub mod model;
 pub mod output;
+pub mod queue;
 pub mod series;
+pub mod server;
+pub mod store;

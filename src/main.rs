@@ -1,16 +1,20 @@
-//! The `shearlab` command line: `run` a job locally, `bench` speed against accuracy.
-//! Exit status: 0 done, 1 I/O or engine failure, 2 invalid job, 3 some angle jammed.
+//! The `shearlab` command line: `run` a job locally, `serve` the HTTP service, `bench` speed
+//! against accuracy, `openapi` print the API description.
+//! Exit status of `run`: 0 done, 1 I/O or engine failure, 2 invalid job, 3 some angle jammed.
 
 use std::fs;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, BufWriter, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+use shearlab::api::Limits;
 use shearlab::engine::{self, NullSink, Report};
 use shearlab::job::{self, JobSpec};
 use shearlab::model::JamPhase;
+use shearlab::queue::QueueConfig;
+use shearlab::server::{self, ServerConfig};
 use shearlab::{bench, output};
 
 #[derive(Parser)]
@@ -37,6 +41,26 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Serve the HTTP API, queue and worker pool on a SQLite store.
+    Serve {
+        /// Address to listen on.
+        #[arg(long, env = "SHEARLAB_ADDR", default_value = "127.0.0.1:8080")]
+        addr: std::net::SocketAddr,
+        /// SQLite database URL (file and folder are created and migrated).
+        #[arg(long, env = "SHEARLAB_DB", default_value = "sqlite://data/shearlab.db")]
+        db: String,
+        /// General workers (a fast lane for cheap jobs comes on top); default: cores.
+        #[arg(long, env = "SHEARLAB_WORKERS")]
+        workers: Option<usize>,
+        /// Job lease in seconds: a job whose server died is re-queued after this.
+        #[arg(long, env = "SHEARLAB_LEASE_SECS", default_value_t = 15)]
+        lease_secs: u64,
+        /// Seconds a shutdown waits for running jobs before releasing them to the queue.
+        #[arg(long, env = "SHEARLAB_GRACE_SECS", default_value_t = 10)]
+        grace_secs: u64,
+    },
+    /// Print the OpenAPI description (YAML), as committed in api/openapi.yaml.
+    Openapi,
     /// Measure speed against accuracy.
     Bench {
         #[command(subcommand)]
@@ -71,6 +95,64 @@ fn main() -> ExitCode {
         Command::Bench {
             what: BenchTarget::Gw { repeat },
         } => bench_gw(repeat),
+        Command::Serve {
+            addr,
+            db,
+            workers,
+            lease_secs,
+            grace_secs,
+        } => {
+            let mut queue = QueueConfig::default();
+            if let Some(w) = workers {
+                queue.workers = w.max(1);
+            }
+            queue.lease = server::seconds(lease_secs.max(1));
+            queue.grace = server::seconds(grace_secs);
+            serve(ServerConfig {
+                addr,
+                db,
+                queue,
+                limits: Limits::default(),
+            })
+        }
+        Command::Openapi => {
+            print!("{}", shearlab::api::openapi::yaml());
+            ExitCode::SUCCESS
+        }
+    }
+}
+
+fn serve(config: ServerConfig) -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "info,tower_http=info".into()),
+        )
+        .with_writer(io::stderr)
+        .with_ansi(io::stderr().is_terminal())
+        .init();
+    let runtime = match tokio::runtime::Runtime::new() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: cannot start the runtime: {e}");
+            return ExitCode::from(EXIT_FAILURE);
+        }
+    };
+    let result = runtime.block_on(server::run(
+        config,
+        |addr| {
+            // Machine-readable: tests and scripts read the bound address from here.
+            println!("listening on http://{addr}");
+            let _ = io::stdout().flush();
+        },
+        server::signal(),
+    ));
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILURE)
+        }
     }
 }
 

@@ -91,3 +91,54 @@ impl<'de> Deserialize<'de> for ThetaList {
         d.deserialize_any(ThetaVisitor)
     }
 }
+
+impl utoipa::PartialSchema for Preshear {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{ObjectBuilder, OneOfBuilder, SchemaType, Type};
+        OneOfBuilder::new()
+            .item(
+                ObjectBuilder::new()
+                    .schema_type(SchemaType::Type(Type::String))
+                    .enum_values(Some(["steady"]))
+                    .description(Some("the exact steady state of shear along e1")),
+            )
+            .item(
+                ObjectBuilder::new()
+                    .property(
+                        "strain",
+                        ObjectBuilder::new()
+                            .schema_type(SchemaType::Type(Type::Number))
+                            .minimum(Some(0.0)),
+                    )
+                    .required("strain")
+                    .additional_properties(Some(
+                        utoipa::openapi::schema::AdditionalProperties::FreeForm(false),
+                    ))
+                    .description(Some("shear this strain along e1 from rest")),
+            )
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for Preshear {}
+
+impl utoipa::PartialSchema for ThetaList {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{
+            ArrayBuilder, ObjectBuilder, OneOfBuilder, SchemaType, Type,
+        };
+        let angle = || {
+            ObjectBuilder::new()
+                .schema_type(SchemaType::Type(Type::Number))
+                .minimum(Some(-180.0))
+                .maximum(Some(180.0))
+        };
+        OneOfBuilder::new()
+            .item(angle())
+            .item(ArrayBuilder::new().items(angle()).min_items(Some(1)))
+            .description(Some("rotation angle(s) in degrees"))
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for ThetaList {}

@@ -14,12 +14,13 @@ mod hash;
 mod validate;
 
 use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
 
 pub use hash::content_hash;
 pub use validate::{FieldError, JobError};
 
 /// Which physics answers the job.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Kind {
     /// The Gillissen–Wilson fabric model (`src/model/`).
@@ -35,7 +36,7 @@ impl Kind {
 }
 
 /// A job as submitted, and (after [`parse`]) with every default filled in.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct JobSpec {
     pub kind: Kind,
@@ -65,7 +66,7 @@ fn default_tolerance() -> f64 {
 
 /// The shear-rotation protocol: preshear along e1, then rotate the flow direction by θ about
 /// the gradient axis e2 and keep shearing.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Protocol {
     #[serde(default)]
@@ -95,7 +96,7 @@ pub struct ThetaList(pub Vec<f64>);
 
 /// GW model parameters (see `../shared/docs/gw-model.md`). The defaults are the values in the
 /// text of the shear-rotation paper; the caption of its Fig. 3 swaps `alpha0` and `chi0`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GwParams {
     #[serde(default = "GwParams::default_alpha0")]
@@ -145,7 +146,7 @@ impl Default for GwParams {
 }
 
 /// Solution method of the GW fabric equation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum GwMethod {
     /// Matrix-exponential propagator of the linear constant-coefficient system: exact to
@@ -158,7 +159,7 @@ pub enum GwMethod {
 
 /// Which strains after the rotation are reported. Either a grid (`points`, `spacing`,
 /// `first_strain` for log spacing) over (0, strain] plus γ = 0⁺, or an explicit list.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct OutputSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -175,7 +176,7 @@ pub struct OutputSpec {
 pub const DEFAULT_OUTPUT_POINTS: u64 = 200;
 pub const DEFAULT_LOG_FIRST_STRAIN: f64 = 1e-3;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Spacing {
     #[default]

@@ -36,7 +36,10 @@ impl fmt::Display for FieldError {
 /// Why a job was refused.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum JobError {
-    /// The JSON is malformed or does not have the schema's shape.
+    /// The text is not JSON (syntax error or truncated), with line and column.
+    #[error("{0}")]
+    Malformed(FieldError),
+    /// The JSON does not have the schema's shape (unknown field, wrong type, missing field).
     #[error("{0}")]
     Syntax(FieldError),
     /// The shape is right but values break rules (all of them are listed).
@@ -56,21 +59,30 @@ impl JobError {
     pub(super) fn from_serde(err: serde_path_to_error::Error<serde_json::Error>) -> JobError {
         let path = err.path().to_string();
         let inner = err.into_inner();
+        let malformed = matches!(
+            inner.classify(),
+            serde_json::error::Category::Syntax | serde_json::error::Category::Eof
+        );
         let path = if path == "." || path.is_empty() {
             "(document)".to_string()
         } else {
             path
         };
-        JobError::Syntax(FieldError {
+        let error = FieldError {
             path,
             message: inner.to_string(),
-        })
+        };
+        if malformed {
+            JobError::Malformed(error)
+        } else {
+            JobError::Syntax(error)
+        }
     }
 
     /// Every violated rule.
     pub fn errors(&self) -> Vec<FieldError> {
         match self {
-            JobError::Syntax(e) => vec![e.clone()],
+            JobError::Malformed(e) | JobError::Syntax(e) => vec![e.clone()],
             JobError::Invalid(list) => list.clone(),
         }
     }

@@ -1,0 +1,161 @@
+//! The API's one error type, mapped to `application/problem+json` (RFC 9457) in one place.
+
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use crate::job::JobError;
+use crate::store::StoreError;
+
+/// One offending field.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct ProblemField {
+    /// Field path, e.g. `protocol.theta_deg[3]`, or the query parameter's name.
+    pub field: String,
+    pub message: String,
+}
+
+/// Problem details.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct Problem {
+    #[serde(rename = "type")]
+    pub kind: String,
+    pub title: String,
+    pub status: u16,
+    pub detail: String,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub errors: Vec<ProblemField>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ApiError {
+    #[error("the request body is not valid JSON: {0}")]
+    Malformed(String),
+    #[error("invalid job: {0}")]
+    InvalidJob(JobError),
+    #[error("invalid parameter {field}: {message}")]
+    InvalidParameter { field: String, message: String },
+    #[error("no such job")]
+    NotFound,
+    #[error("{0}")]
+    Conflict(String),
+    #[error("the request body is larger than {0} bytes")]
+    TooLarge(usize),
+    #[error("internal error")]
+    Internal(String),
+}
+
+impl ApiError {
+    pub fn parameter(field: &str, message: impl Into<String>) -> ApiError {
+        ApiError::InvalidParameter {
+            field: field.to_string(),
+            message: message.into(),
+        }
+    }
+}
+
+impl From<StoreError> for ApiError {
+    fn from(e: StoreError) -> Self {
+        match e {
+            StoreError::NotFound => ApiError::NotFound,
+            StoreError::Conflict(m) => ApiError::Conflict(m),
+            other => ApiError::Internal(other.to_string()),
+        }
+    }
+}
+
+impl From<JobError> for ApiError {
+    fn from(e: JobError) -> Self {
+        match e {
+            JobError::Malformed(f) => ApiError::Malformed(f.to_string()),
+            other => ApiError::InvalidJob(other),
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let (status, slug, title, errors) = match &self {
+            ApiError::Malformed(_) => (
+                StatusCode::BAD_REQUEST,
+                "malformed-json",
+                "Malformed JSON",
+                vec![],
+            ),
+            ApiError::InvalidJob(e) => (
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid-job",
+                "Invalid job",
+                e.errors()
+                    .into_iter()
+                    .map(|f| ProblemField {
+                        field: f.path,
+                        message: f.message,
+                    })
+                    .collect(),
+            ),
+            ApiError::InvalidParameter { field, message } => (
+                StatusCode::BAD_REQUEST,
+                "invalid-parameter",
+                "Invalid parameter",
+                vec![ProblemField {
+                    field: field.clone(),
+                    message: message.clone(),
+                }],
+            ),
+            ApiError::NotFound => (StatusCode::NOT_FOUND, "not-found", "Not found", vec![]),
+            ApiError::Conflict(_) => (StatusCode::CONFLICT, "conflict", "Conflict", vec![]),
+            ApiError::TooLarge(_) => (
+                StatusCode::PAYLOAD_TOO_LARGE,
+                "too-large",
+                "Request body too large",
+                vec![],
+            ),
+            ApiError::Internal(detail) => {
+                tracing::error!(%detail, "internal error");
+                (
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    "internal",
+                    "Internal error",
+                    vec![],
+                )
+            }
+        };
+        let problem = Problem {
+            kind: format!("/problems/{slug}"),
+            title: title.to_string(),
+            status: status.as_u16(),
+            detail: self.to_string(),
+            errors,
+        };
+        let body = serde_json::to_vec(&problem).unwrap_or_default();
+        let mut response = (status, body).into_response();
+        response.headers_mut().insert(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("application/problem+json"),
+        );
+        response
+    }
+}
+
+/// Problem responses for rejections axum produces itself (bad query strings, bad paths,
+/// unknown routes), so that every error has the same shape.
+pub fn rejection(status: StatusCode, field: &str, message: String) -> Response {
+    let problem = Problem {
+        kind: "/problems/invalid-parameter".into(),
+        title: "Invalid request".into(),
+        status: status.as_u16(),
+        detail: message.clone(),
+        errors: vec![ProblemField {
+            field: field.to_string(),
+            message,
+        }],
+    };
+    let mut response = (status, serde_json::to_vec(&problem).unwrap_or_default()).into_response();
+    response.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/problem+json"),
+    );
+    response
+}

@@ -1,0 +1,533 @@
+//! `/api/v1/jobs`: submit, list, read, cancel, delete; series (streamed CSV or JSON) and
+//! summaries.
+
+use std::collections::HashMap;
+
+use axum::Json;
+use axum::body::{Body, Bytes};
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use futures_util::stream;
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use super::AppState;
+use super::error::{ApiError, Problem};
+use crate::job::{self, Kind, content_hash};
+use crate::output::{csv_columns, csv_header, csv_row};
+use crate::queue::PRIORITY_CHEAP;
+use crate::series::{Point, unit};
+use crate::store::{JobFilter, JobRecord, JobStatus, NewJob, RenderResponse, SeriesFilter, now_ms};
+
+/// Links of a job's resources.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct Links {
+    #[serde(rename = "self")]
+    pub this: String,
+    pub series: String,
+    pub summary: String,
+    pub stream: String,
+    pub cancel: String,
+}
+
+/// A job as the API shows it.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct JobView {
+    #[serde(flatten)]
+    pub job: JobRecord,
+    /// Estimated seconds to completion, from progress so far (running jobs).
+    pub eta_s: Option<f64>,
+    pub links: Links,
+}
+
+impl JobView {
+    pub fn new(job: JobRecord) -> JobView {
+        let base = format!("/api/v1/jobs/{}", job.id);
+        let eta_s = match (job.status, job.started_at) {
+            (JobStatus::Running, Some(started)) if job.progress > 0.0 && job.progress < 1.0 => {
+                let elapsed = (now_ms() - started).max(0) as f64 / 1e3;
+                Some(elapsed * (1.0 - job.progress) / job.progress)
+            }
+            _ => None,
+        };
+        JobView {
+            links: Links {
+                series: format!("{base}/series"),
+                summary: format!("{base}/summary"),
+                stream: format!("{base}/stream"),
+                cancel: format!("{base}/cancel"),
+                this: base,
+            },
+            eta_s,
+            job,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct JobList {
+    pub jobs: Vec<JobView>,
+    /// Pass as `cursor` for the next (older) page; absent on the last page.
+    pub next_cursor: Option<String>,
+}
+
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct SummaryView {
+    pub job_id: String,
+    /// Features of the series (analysis::Summary).
+    #[schema(value_type = Object)]
+    pub summary: serde_json::Value,
+    /// How accurate the result is.
+    #[schema(value_type = Object)]
+    pub accuracy: serde_json::Value,
+    /// How fast it was obtained.
+    #[schema(value_type = Object)]
+    pub timing: serde_json::Value,
+}
+
+pub type Params = Query<HashMap<String, String>>;
+
+fn param_f64(q: &HashMap<String, String>, name: &str) -> Result<Option<f64>, ApiError> {
+    q.get(name)
+        .map(|v| {
+            v.parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| ApiError::parameter(name, format!("{v:?} is not a finite number")))
+        })
+        .transpose()
+}
+
+fn param_int(
+    q: &HashMap<String, String>,
+    name: &str,
+    lo: i64,
+    hi: i64,
+) -> Result<Option<i64>, ApiError> {
+    q.get(name)
+        .map(|v| match v.parse::<i64>() {
+            Ok(n) if (lo..=hi).contains(&n) => Ok(n),
+            _ => Err(ApiError::parameter(
+                name,
+                format!("{v:?} is not an integer in [{lo}, {hi}]"),
+            )),
+        })
+        .transpose()
+}
+
+fn param_bool(q: &HashMap<String, String>, name: &str) -> Result<Option<bool>, ApiError> {
+    q.get(name)
+        .map(|v| match v.as_str() {
+            "true" | "1" => Ok(true),
+            "false" | "0" => Ok(false),
+            _ => Err(ApiError::parameter(
+                name,
+                format!("{v:?} is not true or false"),
+            )),
+        })
+        .transpose()
+}
+
+fn only(q: &HashMap<String, String>, allowed: &[&str]) -> Result<(), ApiError> {
+    match q.keys().find(|k| !allowed.contains(&k.as_str())) {
+        Some(k) => Err(ApiError::parameter(
+            k,
+            format!("unknown parameter; expected one of {}", allowed.join(", ")),
+        )),
+        None => Ok(()),
+    }
+}
+
+const MAX_IDEMPOTENCY_KEY: usize = 200;
+
+/// Submit a job.
+#[utoipa::path(post, path = "/api/v1/jobs", tag = "jobs",
+    params(
+        ("dedup" = Option<bool>, Query, description = "Return an existing job with the same content hash instead of creating one"),
+        ("Idempotency-Key" = Option<String>, Header, description = "A retry with the same key returns the first response and creates nothing"),
+    ),
+    request_body(content = crate::job::JobSpec, content_type = "application/json"),
+    responses(
+        (status = 201, description = "Created (stored before this answer)", body = JobView),
+        (status = 200, description = "An identical job exists (dedup=true)", body = JobView),
+        (status = 400, description = "Malformed JSON or parameter", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Idempotency key reused for another job", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "The job breaks a rule; `errors` names the fields", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn create_job(
+    State(state): State<AppState>,
+    Query(q): Params,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
+    only(&q, &["dedup"])?;
+    let body = body.map_err(|e| match e.status() {
+        StatusCode::PAYLOAD_TOO_LARGE => ApiError::TooLarge(state.limits.body_bytes),
+        _ => ApiError::Malformed(e.body_text()),
+    })?;
+    let text = std::str::from_utf8(&body)
+        .map_err(|e| ApiError::Malformed(format!("the body is not UTF-8: {e}")))?;
+    let spec = job::parse(text)?;
+    let dedup = param_bool(&q, "dedup")?.unwrap_or(false);
+    let key = match headers.get("idempotency-key") {
+        None => None,
+        Some(v) => {
+            let k = v
+                .to_str()
+                .ok()
+                .filter(|k| !k.is_empty() && k.len() <= MAX_IDEMPOTENCY_KEY)
+                .ok_or_else(|| {
+                    ApiError::parameter(
+                        "Idempotency-Key",
+                        format!("must be 1 to {MAX_IDEMPOTENCY_KEY} visible ASCII characters"),
+                    )
+                })?;
+            Some(k.to_string())
+        }
+    };
+    let hash = content_hash(&spec);
+    if dedup && let Some(existing) = state.store.find_reusable(&hash).await? {
+        return Ok((StatusCode::OK, Json(JobView::new(existing))).into_response());
+    }
+    let canonical = serde_json::to_value(&spec).map_err(|e| ApiError::Internal(e.to_string()))?;
+    let new = NewJob {
+        kind: spec.kind.as_str().to_string(),
+        spec_submitted: text.to_string(),
+        spec_canonical: canonical,
+        spec_hash: hash.clone(),
+        phi: spec.phi,
+        label: spec.label.clone(),
+        tags: spec.tags.clone(),
+        priority: match spec.kind {
+            Kind::Gw => PRIORITY_CHEAP,
+        },
+    };
+    let render =
+        |job: &JobRecord| serde_json::to_string(&JobView::new(job.clone())).unwrap_or_default();
+    let (job, stored, created) = state
+        .store
+        .insert_job(
+            &new,
+            key.as_deref().map(|k| (k, &render as RenderResponse<'_>)),
+        )
+        .await?;
+    if !created && job.spec_hash != hash {
+        return Err(ApiError::Conflict(
+            "this Idempotency-Key was used for a different job".into(),
+        ));
+    }
+    if created {
+        state.hub.publish_status(&job);
+        state.queue.notify();
+    }
+    let body = stored.unwrap_or_else(|| render(&job));
+    let mut response = (StatusCode::CREATED, body).into_response();
+    let headers = response.headers_mut();
+    headers.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/json"),
+    );
+    if let Ok(location) = HeaderValue::from_str(&format!("/api/v1/jobs/{}", job.id)) {
+        headers.insert(header::LOCATION, location);
+    }
+    Ok(response)
+}
+
+/// List jobs, newest first, with cursor pagination.
+#[utoipa::path(get, path = "/api/v1/jobs", tag = "jobs",
+    params(
+        ("kind" = Option<String>, Query, description = "gw"),
+        ("status" = Option<JobStatus>, Query),
+        ("phi" = Option<f64>, Query),
+        ("tag" = Option<String>, Query),
+        ("limit" = Option<i64>, Query, description = "1..=500, default 50"),
+        ("cursor" = Option<String>, Query, description = "next_cursor of the previous page"),
+    ),
+    responses(
+        (status = 200, body = JobList),
+        (status = 400, body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn list_jobs(
+    State(state): State<AppState>,
+    Query(q): Params,
+) -> Result<Json<JobList>, ApiError> {
+    only(&q, &["kind", "status", "phi", "tag", "limit", "cursor"])?;
+    let status = q
+        .get("status")
+        .map(|s| {
+            JobStatus::parse(s).ok_or_else(|| {
+                let all: Vec<&str> = JobStatus::ALL.iter().map(|s| s.as_str()).collect();
+                ApiError::parameter("status", format!("{s:?} is not one of {}", all.join(", ")))
+            })
+        })
+        .transpose()?;
+    let filter = JobFilter {
+        kind: q.get("kind").cloned(),
+        status,
+        phi: param_f64(&q, "phi")?,
+        tag: q.get("tag").cloned(),
+        before: param_int(&q, "cursor", 1, i64::MAX)?,
+        limit: param_int(&q, "limit", 1, 500)?.unwrap_or(50),
+    };
+    let (jobs, next) = state.store.list_jobs(&filter).await?;
+    Ok(Json(JobList {
+        jobs: jobs.into_iter().map(JobView::new).collect(),
+        next_cursor: next.map(|n| n.to_string()),
+    }))
+}
+
+/// One job: status, progress, ETA, timings, errors.
+#[utoipa::path(get, path = "/api/v1/jobs/{id}", tag = "jobs",
+    params(("id" = String, Path)),
+    responses((status = 200, body = JobView), (status = 404, body = Problem, content_type = "application/problem+json")))]
+pub async fn get_job(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<JobView>, ApiError> {
+    Ok(Json(JobView::new(state.store.job(&id).await?)))
+}
+
+/// Cancel: a queued job at once, a running one within one output batch.
+#[utoipa::path(post, path = "/api/v1/jobs/{id}/cancel", tag = "jobs",
+    params(("id" = String, Path)),
+    responses(
+        (status = 202, body = JobView),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Already finished", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn cancel_job(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<(StatusCode, Json<JobView>), ApiError> {
+    let job = state.store.request_cancel(&id).await?;
+    state.queue.cancel_local(&id);
+    state.hub.publish_status(&job);
+    Ok((StatusCode::ACCEPTED, Json(JobView::new(job))))
+}
+
+/// Delete a finished job and its series.
+#[utoipa::path(delete, path = "/api/v1/jobs/{id}", tag = "jobs",
+    params(("id" = String, Path)),
+    responses(
+        (status = 204, description = "Deleted"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Not finished", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn delete_job(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    state.store.delete_job(&id).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// The analysis summary, accuracy and timing of a finished job.
+#[utoipa::path(get, path = "/api/v1/jobs/{id}/summary", tag = "jobs",
+    params(("id" = String, Path)),
+    responses(
+        (status = 200, body = SummaryView),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "No summary yet", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn get_summary(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<SummaryView>, ApiError> {
+    let job = state.store.job(&id).await?;
+    match state.store.summary(&id).await? {
+        Some((summary, accuracy, timing)) => Ok(Json(SummaryView {
+            job_id: id,
+            summary,
+            accuracy,
+            timing,
+        })),
+        None => Err(ApiError::Conflict(format!(
+            "the job has no summary yet (status {})",
+            job.status.as_str()
+        ))),
+    }
+}
+
+/// Rows per database page while streaming a series.
+const PAGE: i64 = 2000;
+
+#[derive(Clone, Copy, PartialEq)]
+enum Format {
+    Csv,
+    Json,
+}
+
+struct SeriesStream {
+    state: AppState,
+    job: String,
+    filter: SeriesFilter,
+    format: Format,
+    after: i64,
+    /// Keep every `stride`-th point of each angle (and its last one).
+    stride: i64,
+    seen: HashMap<u64, (i64, i64)>,
+    stage: u8,
+    first_row: bool,
+}
+
+impl SeriesStream {
+    fn keep(&mut self, p: &Point) -> bool {
+        if self.stride <= 1 {
+            return true;
+        }
+        let entry = self.seen.entry(p.theta_deg.to_bits()).or_insert((0, 0));
+        let (index, total) = (entry.0, entry.1);
+        entry.0 += 1;
+        index % self.stride == 0 || index + 1 == total
+    }
+
+    async fn next_chunk(&mut self) -> Option<Result<Bytes, std::io::Error>> {
+        match self.stage {
+            0 => {
+                self.stage = 1;
+                let head = match self.format {
+                    Format::Csv => format!("{}\n", csv_header()),
+                    Format::Json => {
+                        let columns: Vec<serde_json::Value> = csv_columns()
+                            .map(|c| serde_json::json!({"name": c, "unit": unit(c)}))
+                            .collect();
+                        format!(
+                            "{{\"job_id\":{},\"columns\":{},\"rows\":[",
+                            serde_json::Value::String(self.job.clone()),
+                            serde_json::Value::from(columns)
+                        )
+                    }
+                };
+                Some(Ok(Bytes::from(head)))
+            }
+            1 => {
+                let page = match self
+                    .state
+                    .store
+                    .points_page(&self.job, self.after, &self.filter, PAGE)
+                    .await
+                {
+                    Ok(page) => page,
+                    Err(e) => return Some(Err(std::io::Error::other(e.to_string()))),
+                };
+                if page.is_empty() {
+                    self.stage = 2;
+                    return Some(Ok(Bytes::new()));
+                }
+                self.after = page.last().map_or(self.after, |p| p.seq as i64);
+                let mut out = String::with_capacity(page.len() * 200);
+                for p in &page {
+                    if !self.keep(p) {
+                        continue;
+                    }
+                    match self.format {
+                        Format::Csv => {
+                            csv_row(p, &mut out);
+                            out.push('\n');
+                        }
+                        Format::Json => {
+                            if !self.first_row {
+                                out.push(',');
+                            }
+                            out.push('[');
+                            csv_row(p, &mut out);
+                            out.push(']');
+                        }
+                    }
+                    self.first_row = false;
+                }
+                Some(Ok(Bytes::from(out)))
+            }
+            2 => {
+                self.stage = 3;
+                match self.format {
+                    Format::Csv => None,
+                    Format::Json => Some(Ok(Bytes::from_static(b"]}\n"))),
+                }
+            }
+            _ => None,
+        }
+    }
+}
+
+/// A job's points, streamed row by row (never built whole in memory): CSV with the columns
+/// of `shearlab run`, or JSON `{job_id, columns: [{name, unit}], rows: [[...]]}`.
+#[utoipa::path(get, path = "/api/v1/jobs/{id}/series", tag = "jobs",
+    params(
+        ("id" = String, Path),
+        ("theta_deg" = Option<f64>, Query),
+        ("from_strain" = Option<f64>, Query),
+        ("to_strain" = Option<f64>, Query),
+        ("max_points" = Option<i64>, Query, description = "Downsample for display: at most about this many points (each angle keeps its last); omit for full resolution"),
+        ("format" = Option<String>, Query, description = "csv (default) or json"),
+    ),
+    responses(
+        (status = 200, description = "The series", content_type = "text/csv"),
+        (status = 400, body = Problem, content_type = "application/problem+json"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn get_series(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Params,
+) -> Result<Response, ApiError> {
+    only(
+        &q,
+        &[
+            "theta_deg",
+            "from_strain",
+            "to_strain",
+            "max_points",
+            "format",
+        ],
+    )?;
+    let filter = SeriesFilter {
+        theta_deg: param_f64(&q, "theta_deg")?,
+        from_strain: param_f64(&q, "from_strain")?,
+        to_strain: param_f64(&q, "to_strain")?,
+    };
+    let format = match q.get("format").map(String::as_str) {
+        None | Some("csv") => Format::Csv,
+        Some("json") => Format::Json,
+        Some(other) => {
+            return Err(ApiError::parameter(
+                "format",
+                format!("{other:?} is not csv or json"),
+            ));
+        }
+    };
+    let max_points = param_int(&q, "max_points", 2, 10_000_000)?;
+    state.store.job(&id).await?;
+    let mut seen = HashMap::new();
+    let mut stride = 1;
+    if let Some(max) = max_points {
+        let counts = state.store.count_points(&id, &filter).await?;
+        let total: i64 = counts.iter().map(|c| c.1).sum();
+        stride = (total + max - 1) / max;
+        for (theta, n) in counts {
+            seen.insert(theta.to_bits(), (0, n));
+        }
+    }
+    let series = SeriesStream {
+        state,
+        job: id,
+        filter,
+        format,
+        after: -1,
+        stride,
+        seen,
+        stage: 0,
+        first_row: true,
+    };
+    let body = Body::from_stream(stream::unfold(series, |mut s| async move {
+        s.next_chunk().await.map(|chunk| (chunk, s))
+    }));
+    let content_type = match format {
+        Format::Csv => "text/csv; charset=utf-8",
+        Format::Json => "application/json",
+    };
+    Ok(([(header::CONTENT_TYPE, content_type)], body).into_response())
+}

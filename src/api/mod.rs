@@ -1,0 +1,120 @@
+//! The HTTP API (axum): the router is assembled here, in one place; one module per
+//! resource; errors map to problem+json in [`error`].
+
+pub mod error;
+pub mod jobs;
+mod metrics;
+pub mod openapi;
+pub mod stream;
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::Router;
+use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::http::StatusCode;
+use axum::middleware;
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use tower_http::timeout::TimeoutLayer;
+use tower_http::trace::TraceLayer;
+
+use crate::queue::{Hub, QueueHandle};
+use crate::store::Store;
+pub use metrics::Metrics;
+
+/// Request limits.
+#[derive(Debug, Clone)]
+pub struct Limits {
+    /// Largest accepted request body.
+    pub body_bytes: usize,
+    /// Longest time to produce a response's head (streams then run as long as they need).
+    pub timeout: Duration,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            body_bytes: 1 << 20,
+            timeout: Duration::from_secs(30),
+        }
+    }
+}
+
+/// What every handler can reach.
+#[derive(Clone)]
+pub struct AppState {
+    pub store: Store,
+    pub hub: Arc<Hub>,
+    pub queue: QueueHandle,
+    pub metrics: Arc<Metrics>,
+    pub limits: Limits,
+}
+
+/// The whole API.
+pub fn router(state: AppState) -> Router {
+    let timed = Router::new()
+        .route("/api/v1/jobs", post(jobs::create_job).get(jobs::list_jobs))
+        .route(
+            "/api/v1/jobs/{id}",
+            get(jobs::get_job).delete(jobs::delete_job),
+        )
+        .route("/api/v1/jobs/{id}/cancel", post(jobs::cancel_job))
+        .route("/api/v1/jobs/{id}/summary", get(jobs::get_summary))
+        .route("/api/v1/jobs/{id}/series", get(jobs::get_series))
+        .route("/api/v1/openapi.json", get(openapi::openapi_json))
+        .route("/healthz", get(healthz))
+        .route("/metrics", get(metrics::metrics))
+        .layer(TimeoutLayer::with_status_code(
+            StatusCode::REQUEST_TIMEOUT,
+            state.limits.timeout,
+        ));
+    // Streams are long-lived by design: no timeout.
+    let streams = Router::new()
+        .route("/api/v1/jobs/{id}/stream", get(stream::stream_job))
+        .route("/api/v1/events", get(stream::events));
+    timed
+        .merge(streams)
+        .fallback(not_found)
+        .layer(DefaultBodyLimit::max(state.limits.body_bytes))
+        .layer(middleware::from_fn_with_state(
+            state.clone(),
+            metrics::record,
+        ))
+        .layer(TraceLayer::new_for_http())
+        .with_state(state)
+}
+
+async fn not_found(req: Request) -> Response {
+    error::rejection(
+        StatusCode::NOT_FOUND,
+        "path",
+        format!("no route for {} {}", req.method(), req.uri().path()),
+    )
+}
+
+/// Liveness and database reachability.
+#[utoipa::path(get, path = "/healthz", tag = "service",
+    responses((status = 200, description = "ok"), (status = 503, description = "database unreachable")))]
+pub async fn healthz(State(state): State<AppState>) -> Response {
+    match sqlx::query("SELECT 1").execute(state.store.pool()).await {
+        Ok(_) => (StatusCode::OK, "ok\n").into_response(),
+        Err(e) => (StatusCode::SERVICE_UNAVAILABLE, format!("database: {e}\n")).into_response(),
+    }
+}
+
+/// Bind `addr` and serve until `shutdown` resolves. Returns the bound address through
+/// `bound` (port 0 picks a free port) before serving.
+pub async fn serve(
+    state: AppState,
+    addr: SocketAddr,
+    bound: impl FnOnce(SocketAddr),
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    let listener = tokio::net::TcpListener::bind(addr).await?;
+    bound(listener.local_addr()?);
+    axum::serve(listener, router(state))
+        .with_graceful_shutdown(shutdown)
+        .await
+}

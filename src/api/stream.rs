@@ -1,0 +1,173 @@
+//! Live streams: `GET /api/v1/jobs/{id}/stream` (WebSocket, a job's points as they are
+//! stored) and `GET /api/v1/events` (server-sent events, status changes of every job).
+//!
+//! WebSocket messages (server → client, JSON text frames):
+//! - `{"type": "points", "points": [Point, ...]}`: consecutive points in `seq` order; each
+//!   point has `seq`, `theta_deg`, `strain`, `eta12`, `eta32`, their parts, `xi`, `fabric`;
+//! - `{"type": "lagged", "resume_after_seq": N}`: the client fell behind the live feed; the
+//!   server continues from the store after N, so nothing is lost or repeated;
+//! - `{"type": "status", "job": Job}`: the job finished (succeeded, failed, cancelled); the
+//!   server then closes the socket.
+//!
+//! `?after_seq=N` replays the stored points after N first (reconnect and resume), then goes
+//! live. Every point is delivered once, in order.
+
+use std::convert::Infallible;
+use std::time::Duration;
+
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::{Path, Query, State};
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::{IntoResponse, Response};
+use futures_util::{Stream, StreamExt};
+use serde_json::json;
+use tokio::sync::broadcast::error::RecvError;
+use tokio_stream::wrappers::BroadcastStream;
+use tokio_stream::wrappers::errors::BroadcastStreamRecvError;
+
+use super::AppState;
+use super::error::ApiError;
+use super::jobs::{JobView, Params};
+use crate::queue::LiveEvent;
+use crate::series::Point;
+use crate::store::SeriesFilter;
+
+/// Points per replayed message.
+const REPLAY_BATCH: i64 = 1000;
+
+/// Stream a job's points over a WebSocket (message format in the module documentation).
+#[utoipa::path(get, path = "/api/v1/jobs/{id}/stream", tag = "streams",
+    params(("id" = String, Path), ("after_seq" = Option<i64>, Query, description = "Replay stored points after this sequence number first")),
+    responses(
+        (status = 101, description = "WebSocket: points, lagged and status messages"),
+        (status = 400, body = super::error::Problem, content_type = "application/problem+json"),
+        (status = 404, body = super::error::Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn stream_job(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Params,
+    ws: WebSocketUpgrade,
+) -> Result<Response, ApiError> {
+    if let Some(k) = q.keys().find(|k| k.as_str() != "after_seq") {
+        return Err(ApiError::parameter(
+            k,
+            "unknown parameter; expected after_seq",
+        ));
+    }
+    let after = match q.get("after_seq") {
+        None => -1,
+        Some(v) => v.parse::<i64>().ok().filter(|n| *n >= -1).ok_or_else(|| {
+            ApiError::parameter("after_seq", format!("{v:?} is not an integer ≥ -1"))
+        })?,
+    };
+    state.store.job(&id).await?;
+    Ok(ws.on_upgrade(move |socket| serve_socket(state, id, after, socket)))
+}
+
+async fn send(socket: &mut WebSocket, value: serde_json::Value) -> bool {
+    socket
+        .send(Message::Text(value.to_string().into()))
+        .await
+        .is_ok()
+}
+
+async fn send_points(socket: &mut WebSocket, points: &[Point]) -> bool {
+    send(socket, json!({"type": "points", "points": points})).await
+}
+
+/// Send the stored points after `*last`; false if the client went away.
+async fn replay(
+    state: &AppState,
+    id: &str,
+    last: &mut i64,
+    socket: &mut WebSocket,
+) -> Result<bool, ()> {
+    loop {
+        let page = state
+            .store
+            .points_page(id, *last, &SeriesFilter::default(), REPLAY_BATCH)
+            .await
+            .map_err(|_| ())?;
+        let Some(end) = page.last() else {
+            return Ok(true);
+        };
+        *last = end.seq as i64;
+        if !send_points(socket, &page).await {
+            return Ok(false);
+        }
+    }
+}
+
+async fn serve_socket(state: AppState, id: String, after: i64, mut socket: WebSocket) {
+    let mut last = after;
+    loop {
+        // Subscribe before replaying, so no point falls between the store and the feed.
+        let mut live = state.hub.subscribe(&id);
+        match replay(&state, &id, &mut last, &mut socket).await {
+            Ok(true) => {}
+            _ => return,
+        }
+        let Ok(job) = state.store.job(&id).await else {
+            return;
+        };
+        if job.status.is_terminal() {
+            if replay(&state, &id, &mut last, &mut socket).await == Ok(true) {
+                let _ = send(
+                    &mut socket,
+                    json!({"type": "status", "job": JobView::new(job)}),
+                )
+                .await;
+            }
+            let _ = socket.send(Message::Close(None)).await;
+            return;
+        }
+        loop {
+            tokio::select! {
+                msg = live.recv() => match msg {
+                    Ok(LiveEvent::Points(batch)) => {
+                        let fresh: Vec<Point> =
+                            batch.iter().filter(|p| p.seq as i64 > last).copied().collect();
+                        if let Some(end) = fresh.last() {
+                            last = end.seq as i64;
+                            if !send_points(&mut socket, &fresh).await {
+                                return;
+                            }
+                        }
+                    }
+                    // A status (final, or re-queued): re-check from the store.
+                    Ok(LiveEvent::Status(_)) | Err(RecvError::Closed) => break,
+                    Err(RecvError::Lagged(_)) => {
+                        if !send(&mut socket, json!({"type": "lagged", "resume_after_seq": last})).await {
+                            return;
+                        }
+                        break;
+                    }
+                },
+                incoming = socket.recv() => match incoming {
+                    None | Some(Err(_)) | Some(Ok(Message::Close(_))) => return,
+                    Some(Ok(_)) => {}
+                },
+            }
+        }
+    }
+}
+
+/// Status changes of all jobs, as server-sent events (`event: job`, data a JobEvent).
+#[utoipa::path(get, path = "/api/v1/events", tag = "streams",
+    responses((status = 200, description = "text/event-stream of JobEvent", body = crate::queue::JobEvent, content_type = "text/event-stream")))]
+pub async fn events(State(state): State<AppState>) -> impl IntoResponse {
+    let stream: std::pin::Pin<Box<dyn Stream<Item = Result<Event, Infallible>> + Send>> = Box::pin(
+        BroadcastStream::new(state.hub.subscribe_events()).map(|msg| {
+            Ok(match msg {
+                Ok(event) => Event::default()
+                    .event("job")
+                    .data(serde_json::to_string(&event).unwrap_or_default()),
+                Err(BroadcastStreamRecvError::Lagged(n)) => Event::default()
+                    .event("lagged")
+                    .data(json!({"missed": n}).to_string()),
+            })
+        }),
+    );
+    Sse::new(stream).keep_alive(KeepAlive::new().interval(Duration::from_secs(15)))
+}

@@ -1,0 +1,106 @@
+//! Live fan-out: points of running jobs and job status changes, from the workers to any
+//! number of WebSocket/SSE clients. Channels are bounded; a client that falls behind misses
+//! messages (it is told, and catches up from the store by sequence number), so no client can
+//! slow a worker.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+use serde::Serialize;
+use tokio::sync::broadcast;
+use utoipa::ToSchema;
+
+use crate::series::Point;
+use crate::store::{JobRecord, JobStatus};
+
+/// Batches buffered per job before slow subscribers lag.
+const JOB_CAPACITY: usize = 256;
+/// Status events buffered before slow subscribers lag.
+const EVENT_CAPACITY: usize = 1024;
+
+/// What a job's live channel carries.
+#[derive(Debug, Clone)]
+pub enum LiveEvent {
+    /// Newly stored points (already committed to the store).
+    Points(Arc<Vec<Point>>),
+    /// The job reached a terminal status (or was re-queued); the channel ends after it.
+    Status(Arc<JobRecord>),
+}
+
+/// A status change, as sent on `GET /api/v1/events`.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct JobEvent {
+    pub id: String,
+    pub kind: String,
+    pub status: JobStatus,
+    pub progress: f64,
+    pub points: i64,
+    pub phi: f64,
+}
+
+impl From<&JobRecord> for JobEvent {
+    fn from(j: &JobRecord) -> Self {
+        JobEvent {
+            id: j.id.clone(),
+            kind: j.kind.clone(),
+            status: j.status,
+            progress: j.progress,
+            points: j.points,
+            phi: j.phi,
+        }
+    }
+}
+
+#[derive(Debug)]
+pub struct Hub {
+    jobs: Mutex<HashMap<String, broadcast::Sender<LiveEvent>>>,
+    events: broadcast::Sender<JobEvent>,
+}
+
+impl Default for Hub {
+    fn default() -> Self {
+        Hub {
+            jobs: Mutex::new(HashMap::new()),
+            events: broadcast::channel(EVENT_CAPACITY).0,
+        }
+    }
+}
+
+impl Hub {
+    fn sender(&self, job_id: &str) -> broadcast::Sender<LiveEvent> {
+        let mut jobs = self.jobs.lock().unwrap_or_else(|p| p.into_inner());
+        jobs.entry(job_id.to_string())
+            .or_insert_with(|| broadcast::channel(JOB_CAPACITY).0)
+            .clone()
+    }
+
+    /// Subscribe to a job's live points (subscribe before replaying stored points, so that
+    /// nothing falls between the two).
+    pub fn subscribe(&self, job_id: &str) -> broadcast::Receiver<LiveEvent> {
+        self.sender(job_id).subscribe()
+    }
+
+    pub fn publish_points(&self, job_id: &str, batch: Arc<Vec<Point>>) {
+        let jobs = self.jobs.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(tx) = jobs.get(job_id) {
+            // No receiver is fine: nobody is watching.
+            let _ = tx.send(LiveEvent::Points(batch));
+        }
+    }
+
+    /// Announce a status change; a terminal (or re-queued) status also closes the job's
+    /// live channel.
+    pub fn publish_status(&self, job: &JobRecord) {
+        let _ = self.events.send(JobEvent::from(job));
+        if job.status.is_terminal() || job.status == JobStatus::Queued {
+            let mut jobs = self.jobs.lock().unwrap_or_else(|p| p.into_inner());
+            if let Some(tx) = jobs.remove(&job.id) {
+                let _ = tx.send(LiveEvent::Status(Arc::new(job.clone())));
+            }
+        }
+    }
+
+    pub fn subscribe_events(&self) -> broadcast::Receiver<JobEvent> {
+        self.events.subscribe()
+    }
+}

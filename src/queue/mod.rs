@@ -1,0 +1,182 @@
+//! The job queue and its worker pool.
+//!
+//! Jobs are claimed from the store with a lease that a heartbeat extends; a reaper re-queues
+//! jobs whose lease expired (their server died), at start and periodically, and the attempt
+//! is counted. The engine runs on tokio's blocking pool, never on the async runtime; its
+//! points reach the store (one transaction per batch) and the live hub through a bounded
+//! channel. Cheap jobs (GW) have a worker of their own, the fast lane, so they never wait
+//! behind long ones; general workers take any job, cheapest first.
+
+pub mod hub;
+mod worker;
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use tokio::sync::{Notify, watch};
+use tokio::task::JoinSet;
+
+use crate::store::Store;
+pub use hub::{Hub, JobEvent, LiveEvent};
+
+/// Priority of cheap jobs (GW): the fast lane takes only these.
+pub const PRIORITY_CHEAP: i64 = 0;
+/// Priority of expensive jobs (DEM).
+pub const PRIORITY_EXPENSIVE: i64 = 1;
+
+#[derive(Debug, Clone)]
+pub struct QueueConfig {
+    /// General workers (the fast lane comes on top).
+    pub workers: usize,
+    /// Lease length; the heartbeat renews it every third of it.
+    pub lease: Duration,
+    /// How long a shutdown waits for running jobs before releasing them to the queue.
+    pub grace: Duration,
+}
+
+impl Default for QueueConfig {
+    fn default() -> Self {
+        QueueConfig {
+            workers: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            lease: Duration::from_secs(15),
+            grace: Duration::from_secs(10),
+        }
+    }
+}
+
+/// Shared by the workers.
+pub(crate) struct Shared {
+    pub store: Store,
+    pub hub: Arc<Hub>,
+    pub config: QueueConfig,
+    /// Lease owner of this server process.
+    pub owner: String,
+    pub wake: Notify,
+    /// `true` once shutdown started: stop claiming.
+    pub stopping: watch::Receiver<bool>,
+    /// `true` once the grace period is over: release what still runs.
+    pub releasing: watch::Receiver<bool>,
+    /// Stop flags of the jobs running in this process, so a cancel takes effect at the next
+    /// batch instead of the next heartbeat.
+    running: Mutex<HashMap<String, Arc<AtomicBool>>>,
+}
+
+impl Shared {
+    pub(crate) fn running_insert(&self, id: &str, stop: Arc<AtomicBool>) {
+        let mut running = self.running.lock().unwrap_or_else(|p| p.into_inner());
+        running.insert(id.to_string(), stop);
+    }
+
+    pub(crate) fn running_remove(&self, id: &str) {
+        let mut running = self.running.lock().unwrap_or_else(|p| p.into_inner());
+        running.remove(id);
+    }
+}
+
+/// What request handlers need of the queue.
+#[derive(Clone)]
+pub struct QueueHandle {
+    shared: Arc<Shared>,
+}
+
+impl QueueHandle {
+    /// A job was queued: wake an idle worker now instead of at its next poll.
+    pub fn notify(&self) {
+        self.shared.wake.notify_waiters();
+    }
+
+    /// Stop a job running in this process at its next batch (the store already says
+    /// `cancel_requested`; other processes notice at their heartbeat).
+    pub fn cancel_local(&self, id: &str) {
+        let running = self
+            .shared
+            .running
+            .lock()
+            .unwrap_or_else(|p| p.into_inner());
+        if let Some(stop) = running.get(id) {
+            stop.store(true, Ordering::Relaxed);
+        }
+    }
+
+    pub fn workers(&self) -> usize {
+        self.shared.config.workers + 1
+    }
+}
+
+/// A running pool.
+pub struct Queue {
+    shared: Arc<Shared>,
+    tasks: JoinSet<()>,
+    stop: watch::Sender<bool>,
+    release: watch::Sender<bool>,
+}
+
+impl Queue {
+    /// Start the fast lane, `config.workers` general workers and the lease reaper.
+    pub fn start(store: Store, hub: Arc<Hub>, config: QueueConfig) -> Queue {
+        let (stop, stopping) = watch::channel(false);
+        let (release, releasing) = watch::channel(false);
+        let shared = Arc::new(Shared {
+            store,
+            hub,
+            owner: format!("{}-{}", hostname(), uuid::Uuid::new_v4()),
+            config,
+            wake: Notify::new(),
+            stopping,
+            releasing,
+            running: Mutex::new(HashMap::new()),
+        });
+        let mut tasks = JoinSet::new();
+        tasks.spawn(worker::reap(shared.clone()));
+        tasks.spawn(worker::work(
+            shared.clone(),
+            "fast-lane".into(),
+            PRIORITY_CHEAP,
+        ));
+        for k in 0..shared.config.workers.max(1) {
+            tasks.spawn(worker::work(
+                shared.clone(),
+                format!("worker-{k}"),
+                PRIORITY_EXPENSIVE,
+            ));
+        }
+        Queue {
+            shared,
+            tasks,
+            stop,
+            release,
+        }
+    }
+
+    pub fn handle(&self) -> QueueHandle {
+        QueueHandle {
+            shared: self.shared.clone(),
+        }
+    }
+
+    /// Stop claiming, let running jobs finish for the grace period, then release the rest
+    /// back to the queue (their stored points stay); returns when every worker is done.
+    pub async fn shutdown(mut self) {
+        let _ = self.stop.send(true);
+        self.shared.wake.notify_waiters();
+        let grace = self.shared.config.grace;
+        let drained = tokio::time::timeout(grace, async {
+            while self.tasks.join_next().await.is_some() {}
+        })
+        .await;
+        if drained.is_err() {
+            let _ = self.release.send(true);
+            while self.tasks.join_next().await.is_some() {}
+        }
+    }
+}
+
+fn hostname() -> String {
+    std::fs::read_to_string("/etc/hostname")
+        .map(|s| s.trim().to_string())
+        .ok()
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "localhost".into())
+}

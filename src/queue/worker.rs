@@ -1,0 +1,337 @@
+//! One worker: claim, run the engine off the runtime, store and broadcast its points, keep
+//! the lease alive, honour cancellation and shutdown, record the outcome.
+
+use std::ops::ControlFlow;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use tokio::sync::mpsc;
+use tracing::{Instrument, error, info, info_span, warn};
+
+use super::Shared;
+use crate::engine::{self, Report, Sink};
+use crate::job;
+use crate::series::Point;
+use crate::store::{Failure, JobStatus};
+
+/// How often an idle worker looks for work even without a wake-up.
+const POLL: Duration = Duration::from_millis(500);
+
+/// Resolves once the flag is (or already was) raised.
+async fn raised(flag: &mut tokio::sync::watch::Receiver<bool>) {
+    let _ = flag.wait_for(|raised| *raised).await.map(|_| ());
+}
+
+enum Message {
+    Points(Vec<Point>),
+    Progress(f64),
+}
+
+/// The engine's sink inside the blocking task: forwards batches over a bounded channel (so
+/// the engine waits for the store, not for clients) and stops when asked.
+struct ChannelSink {
+    tx: mpsc::Sender<Message>,
+    stop: Arc<AtomicBool>,
+}
+
+impl Sink for ChannelSink {
+    fn points(&mut self, batch: &[Point]) -> ControlFlow<()> {
+        if self.stop.load(Ordering::Relaxed) {
+            return ControlFlow::Break(());
+        }
+        match self.tx.blocking_send(Message::Points(batch.to_vec())) {
+            Ok(()) => ControlFlow::Continue(()),
+            Err(_) => ControlFlow::Break(()),
+        }
+    }
+
+    fn progress(&mut self, fraction: f64) {
+        let _ = self.tx.try_send(Message::Progress(fraction));
+    }
+}
+
+pub(super) async fn reap(shared: Arc<Shared>) {
+    let mut stopping = shared.stopping.clone();
+    let period = shared.config.lease / 2;
+    loop {
+        match shared.store.requeue_expired().await {
+            Ok(0) => {}
+            Ok(n) => {
+                info!(jobs = n, "re-queued jobs whose lease expired");
+                shared.wake.notify_waiters();
+            }
+            Err(e) => error!(error = %e, "lease reaper failed"),
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(period) => {}
+            _ = raised(&mut stopping) => return,
+        }
+    }
+}
+
+pub(super) async fn work(shared: Arc<Shared>, name: String, max_priority: i64) {
+    let mut stopping = shared.stopping.clone();
+    let lease_ms = shared.config.lease.as_millis() as i64;
+    loop {
+        if *stopping.borrow() {
+            return;
+        }
+        match shared
+            .store
+            .claim(&shared.owner, lease_ms, max_priority)
+            .await
+        {
+            Ok(Some(claim)) => {
+                let span =
+                    info_span!("job", id = %claim.job.id, kind = %claim.job.kind, worker = %name);
+                run(&shared, claim).instrument(span).await;
+            }
+            Ok(None) => {
+                tokio::select! {
+                    _ = shared.wake.notified() => {}
+                    _ = tokio::time::sleep(POLL) => {}
+                    _ = raised(&mut stopping) => return,
+                }
+            }
+            Err(e) => {
+                error!(error = %e, worker = %name, "claiming a job failed");
+                tokio::time::sleep(POLL).await;
+            }
+        }
+    }
+}
+
+enum Ending {
+    /// The run ended by itself (or by cancellation).
+    Finished,
+    /// Shutdown: give the job back to the queue.
+    Released,
+    /// The lease was lost (another server re-queued the job): touch nothing.
+    LeaseLost,
+    /// Storing points failed.
+    StoreFailed(String),
+}
+
+async fn run(shared: &Shared, claim: crate::store::Claim) {
+    let job = claim.job;
+    info!(attempt = job.attempts, "job started");
+    shared.hub.publish_status(&job);
+    let spec = match job::parse(&claim.spec) {
+        Ok(spec) => spec,
+        Err(e) => {
+            let failure = Failure {
+                reason: "invalid".into(),
+                message: e.to_string(),
+            };
+            finish(
+                shared,
+                &job.id,
+                JobStatus::Failed,
+                Some(&failure),
+                &[],
+                None,
+            )
+            .await;
+            return;
+        }
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    shared.running_insert(&job.id, stop.clone());
+    let (tx, mut rx) = mpsc::channel::<Message>(16);
+    let sink_stop = stop.clone();
+    let engine = tokio::task::spawn_blocking(move || {
+        let mut sink = ChannelSink {
+            tx,
+            stop: sink_stop,
+        };
+        engine::run(&spec, &mut sink)
+    });
+
+    let lease_ms = shared.config.lease.as_millis() as i64;
+    let mut heartbeat = tokio::time::interval(shared.config.lease / 3);
+    let mut releasing = shared.releasing.clone();
+    let mut progress = 0.0;
+    let mut ending = Ending::Finished;
+    loop {
+        tokio::select! {
+            msg = rx.recv() => match msg {
+                Some(Message::Points(batch)) => {
+                    if let Err(e) = shared.store.insert_points(&job.id, &batch).await {
+                        stop.store(true, Ordering::Relaxed);
+                        ending = Ending::StoreFailed(e.to_string());
+                    } else {
+                        shared.hub.publish_points(&job.id, Arc::new(batch));
+                    }
+                }
+                Some(Message::Progress(p)) => progress = p,
+                None => break,
+            },
+            _ = heartbeat.tick() => {
+                match shared.store.heartbeat(&job.id, &shared.owner, lease_ms, progress).await {
+                    Ok(Some(JobStatus::CancelRequested)) => stop.store(true, Ordering::Relaxed),
+                    Ok(Some(_)) => {}
+                    Ok(None) => {
+                        warn!("lease lost; stopping");
+                        stop.store(true, Ordering::Relaxed);
+                        ending = Ending::LeaseLost;
+                    }
+                    Err(e) => warn!(error = %e, "heartbeat failed"),
+                }
+            }
+            _ = raised(&mut releasing), if matches!(ending, Ending::Finished) => {
+                stop.store(true, Ordering::Relaxed);
+                ending = Ending::Released;
+            }
+        }
+    }
+    let result = engine.await;
+    shared.running_remove(&job.id);
+    match ending {
+        Ending::LeaseLost => {}
+        Ending::Released => {
+            info!("released to the queue at shutdown");
+            if let Err(e) = shared.store.release(&job.id, &shared.owner).await {
+                error!(error = %e, "releasing the job failed");
+            }
+            publish(shared, &job.id).await;
+        }
+        Ending::StoreFailed(message) => {
+            let failure = Failure {
+                reason: "internal".into(),
+                message: format!("storing points failed: {message}"),
+            };
+            finish(
+                shared,
+                &job.id,
+                JobStatus::Failed,
+                Some(&failure),
+                &[],
+                None,
+            )
+            .await;
+        }
+        Ending::Finished => match result {
+            Ok(Ok(report)) => record_report(shared, &job.id, &report).await,
+            Ok(Err(e)) => {
+                let failure = Failure {
+                    reason: "engine_error".into(),
+                    message: e.to_string(),
+                };
+                finish(
+                    shared,
+                    &job.id,
+                    JobStatus::Failed,
+                    Some(&failure),
+                    &[],
+                    None,
+                )
+                .await;
+            }
+            Err(e) => {
+                let failure = Failure {
+                    reason: "internal".into(),
+                    message: format!("the engine task failed: {e}"),
+                };
+                finish(
+                    shared,
+                    &job.id,
+                    JobStatus::Failed,
+                    Some(&failure),
+                    &[],
+                    None,
+                )
+                .await;
+            }
+        },
+    }
+}
+
+/// A finished run: cancelled if the sink stopped it, failed (`jammed`) if every angle jammed
+/// before producing anything beyond 0⁺, else succeeded with the jammed angles listed.
+async fn record_report(shared: &Shared, id: &str, report: &Report) {
+    let timing = Some((report.timing.wall_s, report.timing.cpu_s));
+    if report.stopped {
+        finish(shared, id, JobStatus::Cancelled, None, &[], timing).await;
+        return;
+    }
+    let jammed: Vec<serde_json::Value> = report
+        .jammed()
+        .map(|(theta, jam)| {
+            serde_json::json!({"theta_deg": theta, "strain": jam.strain, "phase": jam.phase})
+        })
+        .collect();
+    let to_json = |v: serde_json::Result<serde_json::Value>| v.unwrap_or(serde_json::Value::Null);
+    let saved = shared
+        .store
+        .save_summary(
+            id,
+            &to_json(serde_json::to_value(&report.summary)),
+            &to_json(serde_json::to_value(report.accuracy)),
+            &to_json(serde_json::to_value(report.timing)),
+        )
+        .await;
+    if let Err(e) = saved {
+        let failure = Failure {
+            reason: "internal".into(),
+            message: format!("storing the summary failed: {e}"),
+        };
+        finish(
+            shared,
+            id,
+            JobStatus::Failed,
+            Some(&failure),
+            &jammed,
+            timing,
+        )
+        .await;
+        return;
+    }
+    let all_jammed = !report.angles.is_empty() && report.angles.iter().all(|a| a.jam.is_some());
+    if all_jammed {
+        let failure = Failure {
+            reason: "jammed".into(),
+            message: format!(
+                "every angle jammed ({} angles); points before each jam are stored",
+                report.angles.len()
+            ),
+        };
+        finish(
+            shared,
+            id,
+            JobStatus::Failed,
+            Some(&failure),
+            &jammed,
+            timing,
+        )
+        .await;
+    } else {
+        finish(shared, id, JobStatus::Succeeded, None, &jammed, timing).await;
+    }
+}
+
+async fn finish(
+    shared: &Shared,
+    id: &str,
+    status: JobStatus,
+    failure: Option<&Failure>,
+    jammed: &[serde_json::Value],
+    timing: Option<(f64, f64)>,
+) {
+    match shared
+        .store
+        .finish(id, &shared.owner, status, failure, jammed, timing)
+        .await
+    {
+        Ok(true) => info!(status = status.as_str(), "job finished"),
+        Ok(false) => warn!("job finished after its lease was lost; result not recorded"),
+        Err(e) => error!(error = %e, "recording the job's end failed"),
+    }
+    publish(shared, id).await;
+}
+
+async fn publish(shared: &Shared, id: &str) {
+    if let Ok(job) = shared.store.job(id).await {
+        shared.hub.publish_status(&job);
+    }
+}

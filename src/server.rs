@@ -1,0 +1,86 @@
+//! `shearlab serve`: opens the store, starts the queue and the HTTP API, and shuts both
+//! down gracefully on SIGINT/SIGTERM (or when the given future resolves, in tests).
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+
+use tracing::info;
+
+use crate::api::{self, AppState, Limits, Metrics};
+use crate::queue::{Hub, Queue, QueueConfig};
+use crate::store::{Store, StoreError};
+
+/// Everything `serve` can be told (CLI flags or `SHEARLAB_*` environment variables).
+#[derive(Debug, Clone)]
+pub struct ServerConfig {
+    pub addr: SocketAddr,
+    /// `sqlite://path/file.db`; file and folder are created and migrated at start.
+    pub db: String,
+    pub queue: QueueConfig,
+    pub limits: Limits,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ServerError {
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error("cannot serve on {addr}: {source}")]
+    Bind {
+        addr: SocketAddr,
+        source: std::io::Error,
+    },
+}
+
+/// Run until `shutdown` resolves; `ready` gets the bound address (port 0 picks one).
+pub async fn run(
+    config: ServerConfig,
+    ready: impl FnOnce(SocketAddr),
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> Result<(), ServerError> {
+    let store = Store::open(&config.db).await?;
+    let hub = Arc::new(Hub::default());
+    let queue = Queue::start(store.clone(), hub.clone(), config.queue.clone());
+    let state = AppState {
+        store,
+        hub,
+        queue: queue.handle(),
+        metrics: Arc::new(Metrics::default()),
+        limits: config.limits.clone(),
+    };
+    info!(db = %config.db, workers = config.queue.workers, "starting");
+    let served = api::serve(state, config.addr, ready, shutdown).await;
+    info!("stopping: finishing or releasing running jobs");
+    queue.shutdown().await;
+    served.map_err(|source| ServerError::Bind {
+        addr: config.addr,
+        source,
+    })
+}
+
+/// Resolves on SIGINT or SIGTERM.
+pub async fn signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {}
+        _ = term => {}
+    }
+}
+
+/// Durations from whole seconds (CLI and environment).
+pub fn seconds(s: u64) -> Duration {
+    Duration::from_secs(s)
+}

@@ -1,0 +1,528 @@
+//! Jobs: creation (with idempotency keys and content hashes), listing with cursor
+//! pagination, claiming with leases, heartbeats, cancellation, completion, deletion.
+
+use serde::{Deserialize, Serialize};
+use sqlx::Row;
+use sqlx::sqlite::SqliteRow;
+use utoipa::ToSchema;
+
+use super::{Result, Store, StoreError, now_ms};
+
+/// Lifecycle: `queued → running → succeeded | failed | cancelled`; a running job asked to
+/// stop is `cancel_requested` until its worker stops it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum JobStatus {
+    Queued,
+    Running,
+    CancelRequested,
+    Succeeded,
+    Failed,
+    Cancelled,
+}
+
+impl JobStatus {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobStatus::Queued => "queued",
+            JobStatus::Running => "running",
+            JobStatus::CancelRequested => "cancel_requested",
+            JobStatus::Succeeded => "succeeded",
+            JobStatus::Failed => "failed",
+            JobStatus::Cancelled => "cancelled",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<JobStatus> {
+        Some(match s {
+            "queued" => JobStatus::Queued,
+            "running" => JobStatus::Running,
+            "cancel_requested" => JobStatus::CancelRequested,
+            "succeeded" => JobStatus::Succeeded,
+            "failed" => JobStatus::Failed,
+            "cancelled" => JobStatus::Cancelled,
+            _ => return None,
+        })
+    }
+
+    pub fn is_terminal(self) -> bool {
+        matches!(
+            self,
+            JobStatus::Succeeded | JobStatus::Failed | JobStatus::Cancelled
+        )
+    }
+
+    pub const ALL: [JobStatus; 6] = [
+        JobStatus::Queued,
+        JobStatus::Running,
+        JobStatus::CancelRequested,
+        JobStatus::Succeeded,
+        JobStatus::Failed,
+        JobStatus::Cancelled,
+    ];
+}
+
+/// Why a job failed, machine readable (`reason`) and for people (`message`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Failure {
+    /// `invalid`, `jammed`, `engine_error`, `internal`.
+    pub reason: String,
+    pub message: String,
+}
+
+/// A job as stored.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct JobRecord {
+    pub id: String,
+    pub kind: String,
+    pub status: JobStatus,
+    /// Fraction done, 0..1.
+    pub progress: f64,
+    pub phi: f64,
+    pub label: Option<String>,
+    pub tags: Vec<String>,
+    /// The validated spec with every default filled in.
+    #[schema(value_type = Object)]
+    pub spec: serde_json::Value,
+    pub spec_hash: String,
+    pub priority: i64,
+    pub attempts: i64,
+    /// Unix milliseconds.
+    pub created_at: i64,
+    pub started_at: Option<i64>,
+    pub finished_at: Option<i64>,
+    /// Wall and CPU seconds of the computation (last attempt).
+    pub wall_s: Option<f64>,
+    pub cpu_s: Option<f64>,
+    /// Points stored.
+    pub points: i64,
+    pub error: Option<Failure>,
+    /// Angles whose fabric jammed: `[{theta_deg, strain, phase}]`.
+    #[schema(value_type = Vec<Object>)]
+    pub jammed: Vec<serde_json::Value>,
+}
+
+/// What is needed to create a job.
+#[derive(Debug, Clone)]
+pub struct NewJob {
+    pub kind: String,
+    pub spec_submitted: String,
+    pub spec_canonical: serde_json::Value,
+    pub spec_hash: String,
+    pub phi: f64,
+    pub label: Option<String>,
+    pub tags: Vec<String>,
+    pub priority: i64,
+}
+
+/// Filters of `GET /api/v1/jobs`.
+#[derive(Debug, Clone, Default)]
+pub struct JobFilter {
+    pub kind: Option<String>,
+    pub status: Option<JobStatus>,
+    pub phi: Option<f64>,
+    pub tag: Option<String>,
+    /// Only jobs created before this cursor (a job's `num`).
+    pub before: Option<i64>,
+    pub limit: i64,
+}
+
+fn record(row: &SqliteRow) -> Result<(i64, JobRecord)> {
+    let status: String = row.try_get("status")?;
+    let status = JobStatus::parse(&status)
+        .ok_or_else(|| StoreError::Corrupt(format!("unknown job status {status:?}")))?;
+    let json = |col: &str| -> Result<serde_json::Value> {
+        let text: String = row.try_get(col)?;
+        serde_json::from_str(&text).map_err(|e| StoreError::Corrupt(format!("{col}: {e}")))
+    };
+    let tags: Vec<String> = serde_json::from_value(json("tags")?)
+        .map_err(|e| StoreError::Corrupt(format!("tags: {e}")))?;
+    let jammed: Option<String> = row.try_get("jammed")?;
+    let jammed = match jammed {
+        Some(text) => {
+            serde_json::from_str(&text).map_err(|e| StoreError::Corrupt(format!("jammed: {e}")))?
+        }
+        None => Vec::new(),
+    };
+    let reason: Option<String> = row.try_get("error_reason")?;
+    let message: Option<String> = row.try_get("error_message")?;
+    Ok((
+        row.try_get("num")?,
+        JobRecord {
+            id: row.try_get("id")?,
+            kind: row.try_get("kind")?,
+            status,
+            progress: row.try_get("progress")?,
+            phi: row.try_get("phi")?,
+            label: row.try_get("label")?,
+            tags,
+            spec: json("spec_canonical")?,
+            spec_hash: row.try_get("spec_hash")?,
+            priority: row.try_get("priority")?,
+            attempts: row.try_get("attempts")?,
+            created_at: row.try_get("created_at")?,
+            started_at: row.try_get("started_at")?,
+            finished_at: row.try_get("finished_at")?,
+            wall_s: row.try_get("wall_s")?,
+            cpu_s: row.try_get("cpu_s")?,
+            points: row.try_get("points")?,
+            error: reason.map(|reason| Failure {
+                reason,
+                message: message.unwrap_or_default(),
+            }),
+            jammed,
+        },
+    ))
+}
+
+/// Renders the response body stored with an idempotency key, inside the creating
+/// transaction (so a retry always finds it).
+pub type RenderResponse<'a> = &'a (dyn Fn(&JobRecord) -> String + Sync);
+
+/// A claimed job: its record, the canonical spec text and the attempt number.
+#[derive(Debug, Clone)]
+pub struct Claim {
+    pub job: JobRecord,
+    pub spec: String,
+}
+
+impl Store {
+    /// Store a new queued job; with `idempotency` = (key, response body), a second call with
+    /// the same key creates nothing and returns the first job and its stored response.
+    pub async fn insert_job(
+        &self,
+        job: &NewJob,
+        idempotency: Option<(&str, RenderResponse<'_>)>,
+    ) -> Result<(JobRecord, Option<String>, bool)> {
+        if let Some((key, _)) = idempotency
+            && let Some(found) = self.by_idempotency_key(key).await?
+        {
+            return Ok((found.0, Some(found.1), false));
+        }
+        let id = uuid::Uuid::new_v4().to_string();
+        let mut tx = self.pool.begin().await?;
+        let inserted = sqlx::query(
+            "INSERT INTO jobs (id, kind, spec, spec_canonical, spec_hash, phi, label, tags, priority, \
+             status, created_at, idempotency_key) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?, ?)",
+        )
+        .bind(&id)
+        .bind(&job.kind)
+        .bind(&job.spec_submitted)
+        .bind(job.spec_canonical.to_string())
+        .bind(&job.spec_hash)
+        .bind(job.phi)
+        .bind(&job.label)
+        .bind(serde_json::to_string(&job.tags).unwrap_or_else(|_| "[]".into()))
+        .bind(job.priority)
+        .bind(now_ms())
+        .bind(idempotency.map(|(k, _)| k))
+        .execute(&mut *tx)
+        .await;
+        match inserted {
+            Ok(_) => {}
+            // Two requests with one key raced: the other one won; answer as it did.
+            Err(sqlx::Error::Database(e)) if e.is_unique_violation() => {
+                drop(tx);
+                if let Some((key, _)) = idempotency
+                    && let Some(found) = self.by_idempotency_key(key).await?
+                {
+                    return Ok((found.0, Some(found.1), false));
+                }
+                return Err(StoreError::Conflict("duplicate job".into()));
+            }
+            Err(e) => return Err(e.into()),
+        }
+        let row = sqlx::query(SELECT_BY_ID)
+            .bind(&id)
+            .fetch_one(&mut *tx)
+            .await?;
+        let (_, record) = record(&row)?;
+        let response = idempotency.map(|(_, render)| render(&record));
+        if let Some(body) = &response {
+            sqlx::query("UPDATE jobs SET idempotency_response = ? WHERE id = ?")
+                .bind(body)
+                .bind(&id)
+                .execute(&mut *tx)
+                .await?;
+        }
+        tx.commit().await?;
+        Ok((record, response, true))
+    }
+
+    async fn by_idempotency_key(&self, key: &str) -> Result<Option<(JobRecord, String)>> {
+        let row = sqlx::query(SELECT_BY_KEY)
+            .bind(key)
+            .fetch_optional(&self.pool)
+            .await?;
+        match row {
+            None => Ok(None),
+            Some(row) => {
+                let body: Option<String> = row.try_get("idempotency_response")?;
+                let (_, job) = record(&row)?;
+                Ok(Some((job, body.unwrap_or_default())))
+            }
+        }
+    }
+
+    /// The most recent job with this content hash that did not fail or get cancelled.
+    pub async fn find_reusable(&self, spec_hash: &str) -> Result<Option<JobRecord>> {
+        let row = sqlx::query(SELECT_REUSABLE)
+            .bind(spec_hash)
+            .fetch_optional(&self.pool)
+            .await?;
+        row.map(|r| record(&r).map(|(_, j)| j)).transpose()
+    }
+
+    pub async fn job(&self, id: &str) -> Result<JobRecord> {
+        let row = sqlx::query(SELECT_BY_ID)
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?
+            .ok_or(StoreError::NotFound)?;
+        Ok(record(&row)?.1)
+    }
+
+    /// Newest first; returns the page and the cursor of the next page.
+    pub async fn list_jobs(&self, f: &JobFilter) -> Result<(Vec<JobRecord>, Option<i64>)> {
+        let rows = sqlx::query(SELECT_LIST)
+            .bind(&f.kind)
+            .bind(f.status.map(JobStatus::as_str))
+            .bind(f.phi)
+            .bind(
+                f.tag
+                    .as_ref()
+                    .map(|t| serde_json::Value::String(t.clone()).to_string()),
+            )
+            .bind(f.before)
+            .bind(f.limit + 1)
+            .fetch_all(&self.pool)
+            .await?;
+        let mut page = Vec::with_capacity(rows.len());
+        for row in &rows {
+            page.push(record(row)?);
+        }
+        let next = if page.len() as i64 > f.limit {
+            page.truncate(f.limit as usize);
+            page.last().map(|(num, _)| *num)
+        } else {
+            None
+        };
+        Ok((page.into_iter().map(|(_, j)| j).collect(), next))
+    }
+
+    /// Claim the oldest queued job of priority ≤ `max_priority` (cheapest first) for
+    /// `owner`, with a lease of `lease_ms`.
+    pub async fn claim(
+        &self,
+        owner: &str,
+        lease_ms: i64,
+        max_priority: i64,
+    ) -> Result<Option<Claim>> {
+        let now = now_ms();
+        let row = sqlx::query(CLAIM)
+            .bind(owner)
+            .bind(now + lease_ms)
+            .bind(now)
+            .bind(max_priority)
+            .fetch_optional(&self.pool)
+            .await?;
+        match row {
+            None => Ok(None),
+            Some(row) => {
+                let spec: String = row.try_get("spec_canonical")?;
+                Ok(Some(Claim {
+                    job: record(&row)?.1,
+                    spec,
+                }))
+            }
+        }
+    }
+
+    /// Extend the lease and record progress. Returns the job's status, or `None` if the lease
+    /// is no longer this owner's (it expired and the job was re-queued).
+    pub async fn heartbeat(
+        &self,
+        id: &str,
+        owner: &str,
+        lease_ms: i64,
+        progress: f64,
+    ) -> Result<Option<JobStatus>> {
+        let row = sqlx::query(
+            "UPDATE jobs SET lease_expires_at = ?, progress = MAX(progress, ?) \
+             WHERE id = ? AND lease_owner = ? AND status IN ('running', 'cancel_requested') \
+             RETURNING status",
+        )
+        .bind(now_ms() + lease_ms)
+        .bind(progress)
+        .bind(id)
+        .bind(owner)
+        .fetch_optional(&self.pool)
+        .await?;
+        row.map(|r| {
+            let s: String = r.try_get("status")?;
+            JobStatus::parse(&s).ok_or_else(|| StoreError::Corrupt(s))
+        })
+        .transpose()
+    }
+
+    /// Re-queue running jobs whose lease expired (their worker died). Returns how many.
+    pub async fn requeue_expired(&self) -> Result<u64> {
+        let done = sqlx::query(
+            "UPDATE jobs SET status = CASE status WHEN 'cancel_requested' THEN 'cancelled' ELSE 'queued' END, \
+             finished_at = CASE status WHEN 'cancel_requested' THEN ? ELSE NULL END, \
+             lease_owner = NULL, lease_expires_at = NULL \
+             WHERE status IN ('running', 'cancel_requested') AND lease_expires_at < ?",
+        )
+        .bind(now_ms())
+        .bind(now_ms())
+        .execute(&self.pool)
+        .await?;
+        Ok(done.rows_affected())
+    }
+
+    /// Give a running job back to the queue (graceful shutdown); its stored points stay.
+    pub async fn release(&self, id: &str, owner: &str) -> Result<()> {
+        sqlx::query(
+            "UPDATE jobs SET status = CASE status WHEN 'cancel_requested' THEN 'cancelled' ELSE 'queued' END, \
+             lease_owner = NULL, lease_expires_at = NULL WHERE id = ? AND lease_owner = ?",
+        )
+        .bind(id)
+        .bind(owner)
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+
+    /// Record the end of a job run by `owner`.
+    pub async fn finish(
+        &self,
+        id: &str,
+        owner: &str,
+        status: JobStatus,
+        failure: Option<&Failure>,
+        jammed: &[serde_json::Value],
+        timing: Option<(f64, f64)>,
+    ) -> Result<bool> {
+        let done = sqlx::query(
+            "UPDATE jobs SET status = ?, progress = CASE WHEN ? = 'succeeded' THEN 1.0 ELSE progress END, \
+             finished_at = ?, lease_owner = NULL, lease_expires_at = NULL, \
+             error_reason = ?, error_message = ?, jammed = ?, wall_s = ?, cpu_s = ? \
+             WHERE id = ? AND lease_owner = ?",
+        )
+        .bind(status.as_str())
+        .bind(status.as_str())
+        .bind(now_ms())
+        .bind(failure.map(|f| f.reason.as_str()))
+        .bind(failure.map(|f| f.message.as_str()))
+        .bind((!jammed.is_empty()).then(|| serde_json::Value::from(jammed.to_vec()).to_string()))
+        .bind(timing.map(|t| t.0))
+        .bind(timing.map(|t| t.1))
+        .bind(id)
+        .bind(owner)
+        .execute(&self.pool)
+        .await?;
+        Ok(done.rows_affected() == 1)
+    }
+
+    /// Cancel: a queued job at once, a running one by request (its worker stops it).
+    pub async fn request_cancel(&self, id: &str) -> Result<JobRecord> {
+        let job = self.job(id).await?;
+        match job.status {
+            JobStatus::Queued => {
+                sqlx::query(
+                    "UPDATE jobs SET status = 'cancelled', finished_at = ? WHERE id = ? AND status = 'queued'",
+                )
+                .bind(now_ms())
+                .bind(id)
+                .execute(&self.pool)
+                .await?;
+            }
+            JobStatus::Running => {
+                sqlx::query(
+                    "UPDATE jobs SET status = 'cancel_requested' WHERE id = ? AND status = 'running'",
+                )
+                .bind(id)
+                .execute(&self.pool)
+                .await?;
+            }
+            JobStatus::CancelRequested => {}
+            s => {
+                return Err(StoreError::Conflict(format!(
+                    "the job is already {}",
+                    s.as_str()
+                )));
+            }
+        }
+        self.job(id).await
+    }
+
+    /// Delete a finished job with its series and summary.
+    pub async fn delete_job(&self, id: &str) -> Result<()> {
+        let job = self.job(id).await?;
+        if !job.status.is_terminal() {
+            return Err(StoreError::Conflict(format!(
+                "the job is {}; cancel it first",
+                job.status.as_str()
+            )));
+        }
+        sqlx::query("DELETE FROM jobs WHERE id = ?")
+            .bind(id)
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+
+    /// Jobs per status, for metrics.
+    pub async fn status_counts(&self) -> Result<Vec<(JobStatus, i64)>> {
+        let rows = sqlx::query("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status")
+            .fetch_all(&self.pool)
+            .await?;
+        let mut out = Vec::new();
+        for row in rows {
+            let s: String = row.try_get("status")?;
+            if let Some(status) = JobStatus::parse(&s) {
+                out.push((status, row.try_get("n")?));
+            }
+        }
+        Ok(out)
+    }
+
+    /// Points stored over all jobs.
+    pub async fn total_points(&self) -> Result<i64> {
+        let row = sqlx::query("SELECT COALESCE(SUM(points), 0) AS n FROM jobs")
+            .fetch_one(&self.pool)
+            .await?;
+        Ok(row.try_get("n")?)
+    }
+}
+
+macro_rules! select {
+    ($tail:literal) => {
+        concat!(
+            "SELECT num, id, kind, status, progress, phi, label, tags, spec_canonical, spec_hash, ",
+            "priority, attempts, created_at, started_at, finished_at, wall_s, cpu_s, points, ",
+            "error_reason, error_message, jammed, idempotency_response FROM jobs ",
+            $tail
+        )
+    };
+}
+
+const SELECT_BY_ID: &str = select!("WHERE id = ?");
+const SELECT_BY_KEY: &str = select!("WHERE idempotency_key = ?");
+const SELECT_REUSABLE: &str = select!(
+    "WHERE spec_hash = ? AND status NOT IN ('failed', 'cancelled') ORDER BY num DESC LIMIT 1"
+);
+const SELECT_LIST: &str = select!(
+    "WHERE (?1 IS NULL OR kind = ?1) AND (?2 IS NULL OR status = ?2) AND (?3 IS NULL OR phi = ?3) \
+     AND (?4 IS NULL OR EXISTS (SELECT 1 FROM json_each(jobs.tags) WHERE json_quote(value) = ?4)) \
+     AND (?5 IS NULL OR num < ?5) ORDER BY num DESC LIMIT ?6"
+);
+const CLAIM: &str = concat!(
+    "UPDATE jobs SET status = 'running', lease_owner = ?1, lease_expires_at = ?2, ",
+    "attempts = attempts + 1, started_at = COALESCE(started_at, ?3) ",
+    "WHERE id = (SELECT id FROM jobs WHERE status = 'queued' AND priority <= ?4 ",
+    "ORDER BY priority, num LIMIT 1) AND status = 'queued' ",
+    "RETURNING num, id, kind, status, progress, phi, label, tags, spec_canonical, spec_hash, ",
+    "priority, attempts, created_at, started_at, finished_at, wall_s, cpu_s, points, ",
+    "error_reason, error_message, jammed"
+);

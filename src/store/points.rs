@@ -1,0 +1,174 @@
+//! Series storage: one row per point, keyed by (job, seq). Inserting the same sequence
+//! number twice is a no-op, so a job re-run after a crash (deterministic engines produce the
+//! same points) neither loses nor duplicates points.
+
+use sqlx::Row;
+use sqlx::sqlite::SqliteRow;
+
+use super::{Result, Store, StoreError};
+use crate::series::Point;
+
+/// Which points of a job to read.
+#[derive(Debug, Clone, Default)]
+pub struct SeriesFilter {
+    pub theta_deg: Option<f64>,
+    pub from_strain: Option<f64>,
+    pub to_strain: Option<f64>,
+}
+
+fn point(row: &SqliteRow) -> Result<Point> {
+    let seq: i64 = row.try_get("seq")?;
+    let f = |c: &str| -> Result<f64> { Ok(row.try_get::<f64, _>(c)?) };
+    Ok(Point {
+        theta_deg: f("theta_deg")?,
+        seq: u64::try_from(seq).map_err(|_| StoreError::Corrupt(format!("negative seq {seq}")))?,
+        strain: f("strain")?,
+        eta12: f("eta12")?,
+        eta32: f("eta32")?,
+        eta12_h: f("eta12_h")?,
+        eta12_c: f("eta12_c")?,
+        eta32_h: f("eta32_h")?,
+        eta32_c: f("eta32_c")?,
+        xi: f("xi")?,
+        fabric: [
+            f("a11")?,
+            f("a22")?,
+            f("a33")?,
+            f("a12")?,
+            f("a13")?,
+            f("a23")?,
+        ],
+    })
+}
+
+const SELECT: &str = "SELECT seq, theta_deg, strain, eta12, eta32, eta12_h, eta12_c, eta32_h, eta32_c, xi, \
+    a11, a22, a33, a12, a13, a23 FROM points \
+    WHERE job_id = ?1 AND seq > ?2 AND (?3 IS NULL OR theta_deg = ?3) \
+    AND (?4 IS NULL OR strain >= ?4) AND (?5 IS NULL OR strain <= ?5) ORDER BY seq LIMIT ?6";
+
+impl Store {
+    /// Store a batch in one transaction; returns how many points were new.
+    pub async fn insert_points(&self, job_id: &str, batch: &[Point]) -> Result<u64> {
+        let mut tx = self.pool.begin().await?;
+        let mut new = 0;
+        for p in batch {
+            let done = sqlx::query(
+                "INSERT OR IGNORE INTO points (job_id, seq, theta_deg, strain, eta12, eta32, eta12_h, \
+                 eta12_c, eta32_h, eta32_c, xi, a11, a22, a33, a12, a13, a23) \
+                 VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            )
+            .bind(job_id)
+            .bind(p.seq as i64)
+            .bind(p.theta_deg)
+            .bind(p.strain)
+            .bind(p.eta12)
+            .bind(p.eta32)
+            .bind(p.eta12_h)
+            .bind(p.eta12_c)
+            .bind(p.eta32_h)
+            .bind(p.eta32_c)
+            .bind(p.xi)
+            .bind(p.fabric[0])
+            .bind(p.fabric[1])
+            .bind(p.fabric[2])
+            .bind(p.fabric[3])
+            .bind(p.fabric[4])
+            .bind(p.fabric[5])
+            .execute(&mut *tx)
+            .await?;
+            new += done.rows_affected();
+        }
+        sqlx::query("UPDATE jobs SET points = points + ? WHERE id = ?")
+            .bind(new as i64)
+            .bind(job_id)
+            .execute(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        Ok(new)
+    }
+
+    /// Up to `limit` points with seq > `after_seq` matching `filter`, in seq order.
+    pub async fn points_page(
+        &self,
+        job_id: &str,
+        after_seq: i64,
+        filter: &SeriesFilter,
+        limit: i64,
+    ) -> Result<Vec<Point>> {
+        let rows = sqlx::query(SELECT)
+            .bind(job_id)
+            .bind(after_seq)
+            .bind(filter.theta_deg)
+            .bind(filter.from_strain)
+            .bind(filter.to_strain)
+            .bind(limit)
+            .fetch_all(&self.pool)
+            .await?;
+        rows.iter().map(point).collect()
+    }
+
+    /// How many points match, per angle: [(theta_deg, count)].
+    pub async fn count_points(
+        &self,
+        job_id: &str,
+        filter: &SeriesFilter,
+    ) -> Result<Vec<(f64, i64)>> {
+        let rows = sqlx::query(
+            "SELECT theta_deg, COUNT(*) AS n FROM points WHERE job_id = ?1 \
+             AND (?2 IS NULL OR theta_deg = ?2) AND (?3 IS NULL OR strain >= ?3) \
+             AND (?4 IS NULL OR strain <= ?4) GROUP BY theta_deg",
+        )
+        .bind(job_id)
+        .bind(filter.theta_deg)
+        .bind(filter.from_strain)
+        .bind(filter.to_strain)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| Ok((r.try_get("theta_deg")?, r.try_get("n")?)))
+            .collect()
+    }
+
+    /// Store the analysis of a finished job (replacing an earlier attempt's).
+    pub async fn save_summary(
+        &self,
+        job_id: &str,
+        summary: &serde_json::Value,
+        accuracy: &serde_json::Value,
+        timing: &serde_json::Value,
+    ) -> Result<()> {
+        sqlx::query(
+            "INSERT INTO summaries (job_id, summary, accuracy, timing) VALUES (?, ?, ?, ?) \
+             ON CONFLICT (job_id) DO UPDATE SET summary = excluded.summary, \
+             accuracy = excluded.accuracy, timing = excluded.timing",
+        )
+        .bind(job_id)
+        .bind(summary.to_string())
+        .bind(accuracy.to_string())
+        .bind(timing.to_string())
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+
+    /// (summary, accuracy, timing) of a job, if it has one.
+    pub async fn summary(
+        &self,
+        job_id: &str,
+    ) -> Result<Option<(serde_json::Value, serde_json::Value, serde_json::Value)>> {
+        let row = sqlx::query("SELECT summary, accuracy, timing FROM summaries WHERE job_id = ?")
+            .bind(job_id)
+            .fetch_optional(&self.pool)
+            .await?;
+        let Some(row) = row else { return Ok(None) };
+        let parse = |c: &str| -> Result<serde_json::Value> {
+            let t: String = row.try_get(c)?;
+            serde_json::from_str(&t).map_err(|e| StoreError::Corrupt(format!("{c}: {e}")))
+        };
+        Ok(Some((
+            parse("summary")?,
+            parse("accuracy")?,
+            parse("timing")?,
+        )))
+    }
+}
