@@ -226,7 +226,16 @@ impl JobSpec {
 /// defaults, then every validation rule. The result is the canonical, complete spec.
 pub fn parse(text: &str) -> Result<JobSpec, JobError> {
     let de = &mut serde_json::Deserializer::from_str(text);
-    let spec: JobSpec = serde_path_to_error::deserialize(de).map_err(JobError::from_serde)?;
+    let spec: JobSpec = serde_path_to_error::deserialize(de).map_err(|e| {
+        match JobError::from_serde(e) {
+            // serde_json reports some shape errors (a number where a struct's field should
+            // be) as syntax errors; valid JSON of the wrong shape is a schema error.
+            JobError::Malformed(f) if serde_json::from_str::<serde_json::Value>(text).is_ok() => {
+                JobError::Syntax(f)
+            }
+            other => other,
+        }
+    })?;
     spec.into_valid()
 }
 

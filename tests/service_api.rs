@@ -1,0 +1,435 @@
+//! The REST API through a real server on port 0 with a temporary database.
+
+mod common;
+
+use serde_json::{Value, json};
+
+use common::{Server, cli_csv, sweep};
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_submitted_sweep_stores_exactly_what_the_cli_prints() {
+    let s = Server::start(1).await;
+    let spec = sweep(9, 120);
+    let job = s.submit(&spec).await;
+    let id = job["id"].as_str().unwrap();
+    assert_eq!(job["status"], "queued");
+    assert_eq!(job["links"]["series"], format!("/api/v1/jobs/{id}/series"));
+    let done = s.wait(id).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(done["points"], 9 * 121);
+    assert_eq!(done["progress"], 1.0);
+    assert!(done["wall_s"].as_f64().unwrap() > 0.0);
+    // Byte for byte the CSV of `shearlab run`.
+    assert_eq!(s.series_csv(id).await, cli_csv(&spec));
+    // Summary: the analysis, accuracy and timing.
+    let summary: Value = s
+        .http
+        .get(s.url(&format!("/api/v1/jobs/{id}/summary")))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(summary["summary"]["angles"].as_array().unwrap().len(), 9);
+    assert_eq!(summary["accuracy"]["method"], "exact");
+    assert!(summary["timing"]["wall_s"].as_f64().is_some());
+    // Filters and downsampling.
+    let one: String = s
+        .http
+        .get(s.url(&format!(
+            "/api/v1/jobs/{id}/series?theta_deg=-180&from_strain=1&to_strain=2"
+        )))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    let rows: Vec<&str> = one.lines().skip(1).collect();
+    assert!(!rows.is_empty());
+    for r in &rows {
+        let v: Vec<f64> = r.split(',').map(|x| x.parse().unwrap()).collect();
+        assert_eq!(v[0], -180.0);
+        assert!((1.0..=2.0).contains(&v[1]));
+    }
+    let small: Value = s
+        .http
+        .get(s.url(&format!(
+            "/api/v1/jobs/{id}/series?max_points=90&format=json"
+        )))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let n = small["rows"].as_array().unwrap().len();
+    assert!(n <= 90 + 9 && n >= 45, "{n}");
+    assert_eq!(small["columns"][2]["name"], "eta12");
+    assert_eq!(small["columns"][2]["unit"], "eta0");
+    s.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn idempotency_keys_and_dedup_create_nothing_twice() {
+    let s = Server::start(1).await;
+    let spec = sweep(3, 10);
+    let post = |key: &'static str, spec: Value| {
+        s.http
+            .post(s.url("/api/v1/jobs"))
+            .header("Idempotency-Key", key)
+            .json(&spec)
+            .send()
+    };
+    let a = post("k-1", spec.clone()).await.unwrap();
+    assert_eq!(a.status(), 201);
+    let a: Value = a.json().await.unwrap();
+    let b = post("k-1", spec.clone()).await.unwrap();
+    assert_eq!(b.status(), 201);
+    let b: Value = b.json().await.unwrap();
+    assert_eq!(a, b, "a retry returns the same response");
+    let mut other = spec.clone();
+    other["phi"] = json!(0.3);
+    let c = post("k-1", other).await.unwrap();
+    assert_eq!(c.status(), 409);
+    let list: Value = s
+        .http
+        .get(s.url("/api/v1/jobs"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(list["jobs"].as_array().unwrap().len(), 1);
+    // Same content, relabelled: dedup reuses it.
+    let mut relabelled = spec.clone();
+    relabelled["label"] = json!("another name");
+    let d = s
+        .http
+        .post(s.url("/api/v1/jobs?dedup=true"))
+        .json(&relabelled)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(d.status(), 200);
+    let d: Value = d.json().await.unwrap();
+    assert_eq!(d["id"], a["id"]);
+    // Without dedup a new job is made.
+    let e = s.submit(&relabelled).await;
+    assert_ne!(e["id"], a["id"]);
+    s.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cancel_queued_and_running_jobs_and_delete_finished_ones() {
+    let s = Server::start(1).await;
+    // Two big jobs occupy the fast lane and the worker; the third waits in the queue.
+    let big = sweep(300, 6000);
+    let first = s.submit(&big).await;
+    let second = s.submit(&big).await;
+    let third = s.submit(&big).await;
+    let id3 = third["id"].as_str().unwrap();
+    let r = s
+        .http
+        .post(s.url(&format!("/api/v1/jobs/{id3}/cancel")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let j: Value = r.json().await.unwrap();
+    assert_eq!(j["status"], "cancelled");
+    assert_eq!(s.job(id3).await["points"], 0);
+    // Cancel a running one: it stops within one batch, keeping what it stored.
+    let id1 = first["id"].as_str().unwrap();
+    loop {
+        let j = s.job(id1).await;
+        if j["points"].as_i64().unwrap() > 0 {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    let r = s
+        .http
+        .delete(s.url(&format!("/api/v1/jobs/{id1}")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 409, "a running job cannot be deleted");
+    let r = s
+        .http
+        .post(s.url(&format!("/api/v1/jobs/{id1}/cancel")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let done = s.wait(id1).await;
+    assert_eq!(done["status"], "cancelled");
+    let stored = done["points"].as_i64().unwrap();
+    assert!(stored > 0 && stored < 300 * 6001, "{stored}");
+    let csv = s.series_csv(id1).await;
+    assert_eq!(csv.lines().count() as i64 - 1, stored);
+    // A finished job can be deleted, with its series.
+    let r = s
+        .http
+        .post(s.url(&format!("/api/v1/jobs/{id1}/cancel")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 409, "cancelling a finished job is a conflict");
+    let r = s
+        .http
+        .delete(s.url(&format!("/api/v1/jobs/{id1}")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 204);
+    let r = s
+        .http
+        .get(s.url(&format!("/api/v1/jobs/{id1}/series")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 404);
+    let id2 = second["id"].as_str().unwrap();
+    s.http
+        .post(s.url(&format!("/api/v1/jobs/{id2}/cancel")))
+        .send()
+        .await
+        .unwrap();
+    s.wait(id2).await;
+    s.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn listing_pages_by_cursor_and_filters() {
+    let s = Server::start(1).await;
+    let mut ids = Vec::new();
+    for k in 0..7 {
+        let mut spec = sweep(2, 5);
+        spec["phi"] = json!(if k % 2 == 0 { 0.4 } else { 0.5 });
+        spec["tags"] = json!([format!("batch-{}", k % 3)]);
+        ids.push(s.submit(&spec).await["id"].as_str().unwrap().to_string());
+    }
+    let mut seen = Vec::new();
+    let mut url = s.url("/api/v1/jobs?limit=3");
+    loop {
+        let page: Value = s.http.get(&url).send().await.unwrap().json().await.unwrap();
+        let jobs = page["jobs"].as_array().unwrap();
+        assert!(jobs.len() <= 3);
+        seen.extend(jobs.iter().map(|j| j["id"].as_str().unwrap().to_string()));
+        match page["next_cursor"].as_str() {
+            Some(c) => url = s.url(&format!("/api/v1/jobs?limit=3&cursor={c}")),
+            None => break,
+        }
+    }
+    ids.reverse();
+    assert_eq!(seen, ids, "newest first, every job once");
+    let phi: Value = s
+        .http
+        .get(s.url("/api/v1/jobs?phi=0.4"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(phi["jobs"].as_array().unwrap().len(), 4);
+    let tag: Value = s
+        .http
+        .get(s.url("/api/v1/jobs?tag=batch-1&kind=gw"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(tag["jobs"].as_array().unwrap().len(), 2);
+    s.stop().await;
+}
+
+async fn problem(r: reqwest::Response, status: u16, field: Option<&str>) -> Value {
+    assert_eq!(r.status().as_u16(), status);
+    assert_eq!(r.headers()["content-type"], "application/problem+json");
+    let body: Value = r.json().await.unwrap();
+    assert_eq!(body["status"], status);
+    if let Some(field) = field {
+        let fields: Vec<&str> = body["errors"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["field"].as_str().unwrap())
+            .collect();
+        assert!(fields.contains(&field), "{body}");
+    }
+    body
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_invalid_request_gets_a_4xx_naming_the_field() {
+    let s = Server::start(1).await;
+    let post = |body: String| {
+        s.http
+            .post(s.url("/api/v1/jobs"))
+            .header("content-type", "application/json")
+            .body(body)
+            .send()
+    };
+    problem(post("{\"kind\": ".into()).await.unwrap(), 400, None).await;
+    problem(post("[1, 2]".into()).await.unwrap(), 422, Some("[0]")).await;
+    let mut bad = sweep(2, 5);
+    bad["protocol"]["theta_deg"] = json!([0, 400]);
+    let b = problem(
+        post(bad.to_string()).await.unwrap(),
+        422,
+        Some("protocol.theta_deg[1]"),
+    )
+    .await;
+    assert!(
+        b["errors"][0]["message"]
+            .as_str()
+            .unwrap()
+            .contains("400 is outside [-180, 180]")
+    );
+    let mut bad = sweep(2, 5);
+    bad["output"]["points"] = json!(1_500_000);
+    problem(
+        post(bad.to_string()).await.unwrap(),
+        422,
+        Some("output.points"),
+    )
+    .await;
+    let mut bad = sweep(2, 5);
+    bad["surprise"] = json!(true);
+    problem(post(bad.to_string()).await.unwrap(), 422, Some("surprise")).await;
+    problem(post("x".repeat(70 * 1024)).await.unwrap(), 413, None).await;
+    let r = s
+        .http
+        .post(s.url("/api/v1/jobs?dedup=maybe"))
+        .json(&sweep(1, 1))
+        .send()
+        .await
+        .unwrap();
+    problem(r, 400, Some("dedup")).await;
+    let r = s
+        .http
+        .post(s.url("/api/v1/jobs"))
+        .header("Idempotency-Key", "k".repeat(300))
+        .json(&sweep(1, 1))
+        .send()
+        .await
+        .unwrap();
+    problem(r, 400, Some("Idempotency-Key")).await;
+    for (query, field) in [
+        ("status=done", "status"),
+        ("limit=0", "limit"),
+        ("limit=x", "limit"),
+        ("cursor=-3", "cursor"),
+        ("phi=abc", "phi"),
+        ("colour=red", "colour"),
+    ] {
+        let r = s
+            .http
+            .get(s.url(&format!("/api/v1/jobs?{query}")))
+            .send()
+            .await
+            .unwrap();
+        problem(r, 400, Some(field)).await;
+    }
+    let r = s
+        .http
+        .get(s.url("/api/v1/jobs/no-such-job"))
+        .send()
+        .await
+        .unwrap();
+    problem(r, 404, None).await;
+    for path in ["/series", "/summary", "/cancel"] {
+        let r = if path == "/cancel" {
+            s.http
+                .post(s.url(&format!("/api/v1/jobs/nope{path}")))
+                .send()
+                .await
+                .unwrap()
+        } else {
+            s.http
+                .get(s.url(&format!("/api/v1/jobs/nope{path}")))
+                .send()
+                .await
+                .unwrap()
+        };
+        problem(r, 404, None).await;
+    }
+    let job = s.submit(&sweep(1, 3)).await;
+    let id = job["id"].as_str().unwrap();
+    s.wait(id).await;
+    let r = s
+        .http
+        .get(s.url(&format!("/api/v1/jobs/{id}/series?format=xml")))
+        .send()
+        .await
+        .unwrap();
+    problem(r, 400, Some("format")).await;
+    let r = s
+        .http
+        .get(s.url(&format!("/api/v1/jobs/{id}/series?max_points=1")))
+        .send()
+        .await
+        .unwrap();
+    problem(r, 400, Some("max_points")).await;
+    let r = s.http.get(s.url("/no/such/route")).send().await.unwrap();
+    problem(r, 404, Some("path")).await;
+    s.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn openapi_health_and_metrics() {
+    let s = Server::start(1).await;
+    let served: Value = s
+        .http
+        .get(s.url("/api/v1/openapi.json"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let committed = std::fs::read_to_string("api/openapi.yaml").unwrap();
+    assert_eq!(
+        committed,
+        shearlab::api::openapi::yaml(),
+        "api/openapi.yaml is stale: run `shearlab openapi > api/openapi.yaml`"
+    );
+    let generated: Value = serde_json::from_str(&shearlab::api::openapi::json()).unwrap();
+    assert_eq!(served, generated);
+    for path in [
+        "/api/v1/jobs",
+        "/api/v1/jobs/{id}/series",
+        "/api/v1/jobs/{id}/stream",
+        "/api/v1/events",
+        "/metrics",
+    ] {
+        assert!(served["paths"][path].is_object(), "{path} missing");
+    }
+    let h = s.http.get(s.url("/healthz")).send().await.unwrap();
+    assert_eq!(h.status(), 200);
+    let id = s.submit(&sweep(2, 10)).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    s.wait(&id).await;
+    let m = s
+        .http
+        .get(s.url("/metrics"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(m.contains("shearlab_jobs{status=\"succeeded\"} 1"), "{m}");
+    assert!(m.contains("shearlab_queue_depth 0"));
+    assert!(m.contains("shearlab_points_stored 22"));
+    assert!(m.contains("shearlab_http_request_duration_seconds_count{method=\"POST\",route=\"/api/v1/jobs\",status=\"201\"} 1"), "{m}");
+    s.stop().await;
+}
