@@ -41,7 +41,9 @@ pub async fn run(
     let store = Store::open(&config.db).await?;
     let hub = Arc::new(Hub::default());
     let queue = Queue::start(store.clone(), hub.clone(), config.queue.clone());
+    let (close_streams, closing) = tokio::sync::watch::channel(false);
     let state = AppState {
+        closing,
         store,
         hub,
         queue: queue.handle(),
@@ -49,7 +51,7 @@ pub async fn run(
         limits: config.limits.clone(),
     };
     info!(db = %config.db, workers = config.queue.workers, "starting");
-    let served = api::serve(state, config.addr, ready, shutdown).await;
+    let served = api::serve(state, config.addr, ready, shutdown, close_streams).await;
     info!("stopping: finishing or releasing running jobs");
     queue.shutdown().await;
     served.map_err(|source| ServerError::Bind {

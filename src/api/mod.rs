@@ -50,6 +50,9 @@ pub struct AppState {
     pub queue: QueueHandle,
     pub metrics: Arc<Metrics>,
     pub limits: Limits,
+    /// Raised when the server starts shutting down: long-lived streams end, so that the
+    /// graceful shutdown does not wait for clients that never leave.
+    pub closing: tokio::sync::watch::Receiver<bool>,
 }
 
 /// The whole API.
@@ -105,16 +108,21 @@ pub async fn healthz(State(state): State<AppState>) -> Response {
 }
 
 /// Bind `addr` and serve until `shutdown` resolves. Returns the bound address through
-/// `bound` (port 0 picks a free port) before serving.
+/// `bound` (port 0 picks a free port) before serving. `close_streams` is raised when the
+/// shutdown starts (it must be the sender of `state.closing`).
 pub async fn serve(
     state: AppState,
     addr: SocketAddr,
     bound: impl FnOnce(SocketAddr),
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+    close_streams: tokio::sync::watch::Sender<bool>,
 ) -> std::io::Result<()> {
     let listener = tokio::net::TcpListener::bind(addr).await?;
     bound(listener.local_addr()?);
     axum::serve(listener, router(state))
-        .with_graceful_shutdown(shutdown)
+        .with_graceful_shutdown(async move {
+            shutdown.await;
+            let _ = close_streams.send(true);
+        })
         .await
 }

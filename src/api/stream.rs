@@ -101,6 +101,7 @@ async fn replay(
 
 async fn serve_socket(state: AppState, id: String, after: i64, mut socket: WebSocket) {
     let mut last = after;
+    let mut closing = state.closing.clone();
     loop {
         // Subscribe before replaying, so no point falls between the store and the feed.
         let mut live = state.hub.subscribe(&id);
@@ -148,6 +149,11 @@ async fn serve_socket(state: AppState, id: String, after: i64, mut socket: WebSo
                     None | Some(Err(_)) | Some(Ok(Message::Close(_))) => return,
                     Some(Ok(_)) => {}
                 },
+                _ = crate::queue::raised(&mut closing) => {
+                    // Server shutting down: the client resumes with after_seq elsewhere.
+                    let _ = socket.send(Message::Close(None)).await;
+                    return;
+                }
             }
         }
     }
@@ -169,5 +175,8 @@ pub async fn events(State(state): State<AppState>) -> impl IntoResponse {
             })
         }),
     );
-    Sse::new(stream).keep_alive(KeepAlive::new().interval(Duration::from_secs(15)))
+    let mut closing = state.closing.clone();
+    let until_closing = async move { crate::queue::raised(&mut closing).await };
+    Sse::new(stream.take_until(until_closing))
+        .keep_alive(KeepAlive::new().interval(Duration::from_secs(15)))
 }

@@ -173,6 +173,12 @@ impl Queue {
     }
 }
 
+/// Resolves once the flag is (or already was) raised. (The guard `wait_for` returns is not
+/// `Send`; dropping it here keeps callers' futures `Send`.)
+pub async fn raised(flag: &mut watch::Receiver<bool>) {
+    let _ = flag.wait_for(|raised| *raised).await.map(|_| ());
+}
+
 fn hostname() -> String {
     std::fs::read_to_string("/etc/hostname")
         .map(|s| s.trim().to_string())

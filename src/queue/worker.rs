@@ -9,7 +9,7 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 use tracing::{Instrument, error, info, info_span, warn};
 
-use super::Shared;
+use super::{Shared, raised};
 use crate::engine::{self, Report, Sink};
 use crate::job;
 use crate::series::Point;
@@ -17,11 +17,6 @@ use crate::store::{Failure, JobStatus};
 
 /// How often an idle worker looks for work even without a wake-up.
 const POLL: Duration = Duration::from_millis(500);
-
-/// Resolves once the flag is (or already was) raised.
-async fn raised(flag: &mut tokio::sync::watch::Receiver<bool>) {
-    let _ = flag.wait_for(|raised| *raised).await.map(|_| ());
-}
 
 enum Message {
     Points(Vec<Point>),

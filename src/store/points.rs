@@ -41,42 +41,59 @@ fn point(row: &SqliteRow) -> Result<Point> {
     })
 }
 
+/// Rows per INSERT statement (17 parameters each, far below SQLite's limit).
+pub const ROWS_PER_INSERT: usize = 64;
+
+/// `INSERT OR IGNORE … VALUES (…), (…)` for `rows` rows; the full-size one is built once.
+fn insert_sql(rows: usize) -> String {
+    static FULL: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    let build = |rows: usize| {
+        let row = format!("({})", vec!["?"; 17].join(", "));
+        format!(
+            "INSERT OR IGNORE INTO points (job_id, seq, theta_deg, strain, eta12, eta32, eta12_h, \
+             eta12_c, eta32_h, eta32_c, xi, a11, a22, a33, a12, a13, a23) VALUES {}",
+            vec![row; rows].join(", ")
+        )
+    };
+    if rows == ROWS_PER_INSERT {
+        FULL.get_or_init(|| build(ROWS_PER_INSERT)).clone()
+    } else {
+        build(rows)
+    }
+}
+
 const SELECT: &str = "SELECT seq, theta_deg, strain, eta12, eta32, eta12_h, eta12_c, eta32_h, eta32_c, xi, \
     a11, a22, a33, a12, a13, a23 FROM points \
     WHERE job_id = ?1 AND seq > ?2 AND (?3 IS NULL OR theta_deg = ?3) \
     AND (?4 IS NULL OR strain >= ?4) AND (?5 IS NULL OR strain <= ?5) ORDER BY seq LIMIT ?6";
 
 impl Store {
-    /// Store a batch in one transaction; returns how many points were new.
+    /// Store a batch in one transaction; returns how many points were new. Rows go in
+    /// multi-row statements of [`ROWS_PER_INSERT`] (one prepared statement reused).
     pub async fn insert_points(&self, job_id: &str, batch: &[Point]) -> Result<u64> {
         let mut tx = self.pool.begin().await?;
         let mut new = 0;
-        for p in batch {
-            let done = sqlx::query(
-                "INSERT OR IGNORE INTO points (job_id, seq, theta_deg, strain, eta12, eta32, eta12_h, \
-                 eta12_c, eta32_h, eta32_c, xi, a11, a22, a33, a12, a13, a23) \
-                 VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-            )
-            .bind(job_id)
-            .bind(p.seq as i64)
-            .bind(p.theta_deg)
-            .bind(p.strain)
-            .bind(p.eta12)
-            .bind(p.eta32)
-            .bind(p.eta12_h)
-            .bind(p.eta12_c)
-            .bind(p.eta32_h)
-            .bind(p.eta32_c)
-            .bind(p.xi)
-            .bind(p.fabric[0])
-            .bind(p.fabric[1])
-            .bind(p.fabric[2])
-            .bind(p.fabric[3])
-            .bind(p.fabric[4])
-            .bind(p.fabric[5])
-            .execute(&mut *tx)
-            .await?;
-            new += done.rows_affected();
+        for chunk in batch.chunks(ROWS_PER_INSERT) {
+            let sql = insert_sql(chunk.len());
+            let mut q = sqlx::query(sqlx::AssertSqlSafe(sql));
+            for p in chunk {
+                q = q
+                    .bind(job_id)
+                    .bind(p.seq as i64)
+                    .bind(p.theta_deg)
+                    .bind(p.strain)
+                    .bind(p.eta12)
+                    .bind(p.eta32)
+                    .bind(p.eta12_h)
+                    .bind(p.eta12_c)
+                    .bind(p.eta32_h)
+                    .bind(p.eta32_c)
+                    .bind(p.xi);
+                for a in p.fabric {
+                    q = q.bind(a);
+                }
+            }
+            new += q.execute(&mut *tx).await?.rows_affected();
         }
         sqlx::query("UPDATE jobs SET points = points + ? WHERE id = ?")
             .bind(new as i64)

@@ -1,0 +1,15 @@
+# docker compose -f docker/compose.yaml up --build
+services:
+  shearlab:
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile
+    ports:
+      - "127.0.0.1:8080:8080"
+    volumes:
+      - shearlab-data:/var/lib/shearlab/data
+    environment:
+      SHEARLAB_WORKERS: "2"
+    stop_grace_period: 30s
+volumes:
+  shearlab-data:
