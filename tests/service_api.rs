@@ -65,7 +65,7 @@ async fn a_submitted_sweep_stores_exactly_what_the_cli_prints() {
         .await
         .unwrap();
     let n = small["rows"].as_array().unwrap().len();
-    assert!(n <= 90 + 9 && n >= 45, "{n}");
+    assert!((45..=99).contains(&n), "{n}");
     assert_eq!(small["columns"][2]["name"], "eta12");
     assert_eq!(small["columns"][2]["unit"], "eta0");
     s.stop().await;
