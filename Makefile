@@ -3,13 +3,18 @@
 
 CARGO ?= cargo
 
-.PHONY: run test bench fmt lint build
+.PHONY: run example test bench fmt lint build openapi
 
 build:
 	$(CARGO) build --release --locked
 
-# Runs the example job (the service issue turns this into `shearlab serve`).
+# Serves the API with the embedded defaults: http://127.0.0.1:8080, SQLite file
+# data/shearlab.db (created and migrated), one worker per core plus a fast lane.
 run: build
+	$(CARGO) run --release --locked -- serve
+
+# The example job through the CLI, no server.
+example: build
 	$(CARGO) run --release --locked -- run examples/sweep-045.json
 
 # Everything: formatting, lints, unit, property and black-box tests.
@@ -22,6 +27,11 @@ lint:
 
 bench: build
 	$(CARGO) run --release --locked -- bench gw
+	$(CARGO) bench --locked --bench serve
+
+# Rewrite api/openapi.yaml from the code (a test checks they agree).
+openapi: build
+	$(CARGO) run --release --locked -- openapi > api/openapi.yaml
 
 fmt:
 	$(CARGO) fmt --all

@@ -28,7 +28,7 @@ use tokio_stream::wrappers::errors::BroadcastStreamRecvError;
 use super::AppState;
 use super::error::ApiError;
 use super::jobs::{JobView, Params};
-use crate::queue::LiveEvent;
+use crate::queue::{LiveEvent, points_message};
 use crate::series::Point;
 use crate::store::SeriesFilter;
 
@@ -73,7 +73,11 @@ async fn send(socket: &mut WebSocket, value: serde_json::Value) -> bool {
 }
 
 async fn send_points(socket: &mut WebSocket, points: &[Point]) -> bool {
-    send(socket, json!({"type": "points", "points": points})).await
+    send_text(socket, points_message(points)).await
+}
+
+async fn send_text(socket: &mut WebSocket, text: impl Into<String>) -> bool {
+    socket.send(Message::Text(text.into().into())).await.is_ok()
 }
 
 /// Send the stored points after `*last`; false if the client went away.
@@ -127,12 +131,22 @@ async fn serve_socket(state: AppState, id: String, after: i64, mut socket: WebSo
             tokio::select! {
                 msg = live.recv() => match msg {
                     Ok(LiveEvent::Points(batch)) => {
-                        let fresh: Vec<Point> =
-                            batch.iter().filter(|p| p.seq as i64 > last).copied().collect();
-                        if let Some(end) = fresh.last() {
+                        let points = &batch.points;
+                        let Some(end) = points.last() else { continue };
+                        if points[0].seq as i64 > last {
+                            // The usual case: the whole batch is new; share its message.
                             last = end.seq as i64;
-                            if !send_points(&mut socket, &fresh).await {
+                            if !send_text(&mut socket, &*batch.message()).await {
                                 return;
+                            }
+                        } else {
+                            let fresh: Vec<Point> =
+                                points.iter().filter(|p| p.seq as i64 > last).copied().collect();
+                            if let Some(end) = fresh.last() {
+                                last = end.seq as i64;
+                                if !send_points(&mut socket, &fresh).await {
+                                    return;
+                                }
                             }
                         }
                     }

@@ -18,11 +18,40 @@ const JOB_CAPACITY: usize = 256;
 /// Status events buffered before slow subscribers lag.
 const EVENT_CAPACITY: usize = 1024;
 
+/// A batch of newly stored points, with its WebSocket message serialised once for all
+/// subscribers (the first one to need it renders it).
+#[derive(Debug)]
+pub struct LiveBatch {
+    pub points: Vec<Point>,
+    message: std::sync::OnceLock<Arc<str>>,
+}
+
+impl LiveBatch {
+    pub fn new(points: Vec<Point>) -> LiveBatch {
+        LiveBatch {
+            points,
+            message: std::sync::OnceLock::new(),
+        }
+    }
+
+    /// `{"type": "points", "points": [...]}` for the whole batch.
+    pub fn message(&self) -> Arc<str> {
+        self.message
+            .get_or_init(|| points_message(&self.points).into())
+            .clone()
+    }
+}
+
+/// The WebSocket message carrying `points`.
+pub fn points_message(points: &[Point]) -> String {
+    serde_json::json!({"type": "points", "points": points}).to_string()
+}
+
 /// What a job's live channel carries.
 #[derive(Debug, Clone)]
 pub enum LiveEvent {
     /// Newly stored points (already committed to the store).
-    Points(Arc<Vec<Point>>),
+    Points(Arc<LiveBatch>),
     /// The job reached a terminal status (or was re-queued); the channel ends after it.
     Status(Arc<JobRecord>),
 }
@@ -80,7 +109,7 @@ impl Hub {
         self.sender(job_id).subscribe()
     }
 
-    pub fn publish_points(&self, job_id: &str, batch: Arc<Vec<Point>>) {
+    pub fn publish_points(&self, job_id: &str, batch: Arc<LiveBatch>) {
         let jobs = self.jobs.lock().unwrap_or_else(|p| p.into_inner());
         if let Some(tx) = jobs.get(job_id) {
             // No receiver is fine: nobody is watching.

@@ -19,7 +19,7 @@ use tokio::sync::{Notify, watch};
 use tokio::task::JoinSet;
 
 use crate::store::Store;
-pub use hub::{Hub, JobEvent, LiveEvent};
+pub use hub::{Hub, JobEvent, LiveBatch, LiveEvent, points_message};
 
 /// Priority of cheap jobs (GW): the fast lane takes only these.
 pub const PRIORITY_CHEAP: i64 = 0;

@@ -156,7 +156,7 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
                         stop.store(true, Ordering::Relaxed);
                         ending = Ending::StoreFailed(e.to_string());
                     } else {
-                        shared.hub.publish_points(&job.id, Arc::new(batch));
+                        shared.hub.publish_points(&job.id, Arc::new(super::LiveBatch::new(batch)));
                     }
                 }
                 Some(Message::Progress(p)) => progress = p,
