@@ -246,3 +246,48 @@ async fn sigterm_releases_running_work_and_a_restart_finishes_it() {
     restarted.child.kill().unwrap();
     restarted.child.wait().unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_falls_behind_is_told_and_still_gets_every_point_once() {
+    let s = Server::start(1).await;
+    let total = 150 * 2001;
+    let job = s.submit(&sweep(150, 2000)).await;
+    let id = job["id"].as_str().unwrap().to_string();
+    let url = format!(
+        "{}/api/v1/jobs/{id}/stream",
+        s.base.replacen("http", "ws", 1)
+    );
+    let (mut ws, _) = connect_async(url).await.unwrap();
+    // Read nothing while the job streams: the socket fills and the live feed overflows.
+    tokio::time::sleep(Duration::from_secs(4)).await;
+    let (mut seqs, mut lagged, mut status) = (Vec::new(), 0, None);
+    while let Some(Ok(msg)) = ws.next().await {
+        let Message::Text(text) = msg else { continue };
+        let v: Value = serde_json::from_str(&text).unwrap();
+        match v["type"].as_str().unwrap() {
+            "points" => seqs.extend(
+                v["points"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|p| p["seq"].as_i64().unwrap()),
+            ),
+            "lagged" => {
+                lagged += 1;
+                assert_eq!(
+                    v["resume_after_seq"].as_i64(),
+                    seqs.last().copied().or(Some(-1))
+                );
+            }
+            "status" => {
+                status = Some(v["job"]["status"].as_str().unwrap().to_string());
+                break;
+            }
+            _ => unreachable!(),
+        }
+    }
+    assert_eq!(status.as_deref(), Some("succeeded"));
+    assert!(lagged >= 1, "the slow client was told it fell behind");
+    assert_eq!(seqs, (0..total).collect::<Vec<i64>>());
+    s.stop().await;
+}
