@@ -4,7 +4,9 @@
 //!
 //! Built piece by piece; so far: [`lubrication`], the pair resistance coefficients and the
 //! 12×12 pair blocks of the resistance matrix; [`lees_edwards`], the periodic box with a
-//! two-component shift.
+//! two-component shift; [`cells`], neighbour search; [`rng`], the seeded generator.
 
+pub mod cells;
 pub mod lees_edwards;
 pub mod lubrication;
+pub mod rng;
