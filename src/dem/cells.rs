@@ -177,7 +177,11 @@ mod tests {
                 0 => Vector3::zeros(),
                 1 => Vector3::new(b.lengths.x - 1e-9, 0.0, 0.0),
                 2 => Vector3::new(0.0, 0.0, b.lengths.z - 1e-9),
-                _ => Vector3::new(rng.uniform() * b.lengths.x, 0.0, rng.uniform() * b.lengths.z),
+                _ => Vector3::new(
+                    rng.uniform() * b.lengths.x,
+                    0.0,
+                    rng.uniform() * b.lengths.z,
+                ),
             };
             let fast = sorted(neighbours(&b, &positions, 3.5));
             let slow = sorted(brute_force(&b, &positions, 3.5));

@@ -48,7 +48,11 @@ mod tests {
         let mut a = Rng::new(42);
         let mut b = Rng::new(42);
         let xs: Vec<f64> = (0..100_000).map(|_| a.uniform()).collect();
-        assert!(xs.iter().zip((0..).map(|_| b.uniform())).all(|(x, y)| *x == y));
+        assert!(
+            xs.iter()
+                .zip((0..).map(|_| b.uniform()))
+                .all(|(x, y)| *x == y)
+        );
         assert!(xs.iter().all(|x| (0.0..1.0).contains(x)));
         let mean = xs.iter().sum::<f64>() / xs.len() as f64;
         let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / xs.len() as f64;
