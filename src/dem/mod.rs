@@ -5,10 +5,12 @@
 //! Built piece by piece; so far: [`lubrication`], the pair resistance coefficients and the
 //! 12×12 pair blocks of the resistance matrix; [`lees_edwards`], the periodic box with a
 //! two-component shift; [`cells`], neighbour search; [`rng`], the seeded generator;
-//! [`packing`], seeded bidisperse packings with overlap removal.
+//! [`packing`], seeded bidisperse packings with overlap removal; [`resistance`], the
+//! resistance matrix, strain forces and a block-Jacobi PCG solver.
 
 pub mod cells;
 pub mod lees_edwards;
 pub mod lubrication;
 pub mod packing;
+pub mod resistance;
 pub mod rng;

@@ -1,0 +1,404 @@
+//! The resistance matrix R_FU of the overdamped system (dem-method.md §2): Stokes drag on
+//! the diagonal, a 12×12 lubrication block per lubricated pair, a dashpot block per contact;
+//! stored as 6×6 blocks (one diagonal block per particle, one off-diagonal block per pair),
+//! with the strain right-hand side R_FE:E∞ and a block-Jacobi preconditioned conjugate
+//! gradient solver (R is symmetric positive definite).
+
+use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
+
+use super::lubrication::{
+    GapFactors, II, IJ, JI, JJ, LubricationModel, PairCoefficients, pair_resistance,
+};
+
+/// How a pair in contact resists relative motion (§3, dashpots).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ContactDamping {
+    /// Lubrication frozen at contact: c_n = 1/δ, c_t = ln(1/δ) (Mari et al. 2014; default).
+    FrozenLubrication,
+    /// c_n = 4 kn τ_n (LF_DEM's default τ_n = 1e-3), c_t = ln(1/δ).
+    RelaxationTime { tau_n: f64, kn: f64 },
+}
+
+/// Parameters of the hydrodynamics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hydrodynamics {
+    pub model: LubricationModel,
+    /// Regularisation δ of the gap factors.
+    pub regularisation: f64,
+    /// Lubrication range ξ_max (reduced gap).
+    pub max_gap: f64,
+    pub damping: ContactDamping,
+}
+
+impl Default for Hydrodynamics {
+    fn default() -> Self {
+        Hydrodynamics {
+            model: LubricationModel::Full,
+            regularisation: 1e-3,
+            max_gap: 0.5,
+            damping: ContactDamping::FrozenLubrication,
+        }
+    }
+}
+
+/// A pair as the matrix sees it: particles, unit normal from i to j, reduced gap.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairGeometry {
+    pub i: usize,
+    pub j: usize,
+    pub normal: Vector3<f64>,
+    pub reduced_gap: f64,
+}
+
+impl Hydrodynamics {
+    /// Gap factors of a pair, or `None` if it is out of lubrication range. Contacts (ξ ≤ 0)
+    /// use the dashpot factors.
+    pub fn factors(&self, reduced_gap: f64) -> Option<GapFactors> {
+        if reduced_gap <= 0.0 {
+            let shear = (1.0 / self.regularisation).ln().max(0.0);
+            let squeeze = match self.damping {
+                ContactDamping::FrozenLubrication => 1.0 / self.regularisation,
+                ContactDamping::RelaxationTime { tau_n, kn } => 4.0 * kn * tau_n,
+            };
+            Some(GapFactors { squeeze, shear })
+        } else if reduced_gap < self.max_gap {
+            Some(GapFactors::new(reduced_gap, self.regularisation))
+        } else {
+            None
+        }
+    }
+}
+
+/// R_FU in 6×6 blocks, ordered (U_x, U_y, U_z, Ω_x, Ω_y, Ω_z) per particle.
+#[derive(Debug, Clone)]
+pub struct ResistanceMatrix {
+    pub diagonal: Vec<Matrix6<f64>>,
+    /// (i, j, block of rows i and columns j); the (j, i) block is its transpose.
+    pub off_diagonal: Vec<(usize, usize, Matrix6<f64>)>,
+}
+
+fn block(r: &SMatrix<f64, 12, 12>, row: usize, col: usize) -> Matrix6<f64> {
+    r.fixed_view::<6, 6>(row, col).into_owned()
+}
+
+/// Assemble R_FU for particles of `radii` and the given pairs (out-of-range pairs are
+/// skipped).
+pub fn assemble(radii: &[f64], pairs: &[PairGeometry], h: &Hydrodynamics) -> ResistanceMatrix {
+    let mut diagonal: Vec<Matrix6<f64>> = radii
+        .iter()
+        .map(|&a| {
+            // One-body Stokes drag: a for translation, (4/3) a³ for rotation (units 6πη0).
+            let mut d = Matrix6::zeros();
+            for k in 0..3 {
+                d[(k, k)] = a;
+                d[(k + 3, k + 3)] = 4.0 / 3.0 * a * a * a;
+            }
+            d
+        })
+        .collect();
+    let mut off_diagonal = Vec::with_capacity(pairs.len());
+    for p in pairs {
+        let Some(gap) = h.factors(p.reduced_gap) else {
+            continue;
+        };
+        let c = PairCoefficients::new(radii[p.i], radii[p.j]);
+        let r = pair_resistance(&c, &p.normal, gap, h.model);
+        diagonal[p.i] += block(&r, 0, 0);
+        diagonal[p.j] += block(&r, 6, 6);
+        off_diagonal.push((p.i, p.j, block(&r, 0, 6)));
+    }
+    ResistanceMatrix {
+        diagonal,
+        off_diagonal,
+    }
+}
+
+/// Generalised vectors: one 6-vector (force, torque) or (velocity, angular velocity) per
+/// particle.
+pub type Generalised = Vec<Vector6<f64>>;
+
+impl ResistanceMatrix {
+    pub fn len(&self) -> usize {
+        self.diagonal.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.diagonal.is_empty()
+    }
+
+    /// y = R x.
+    pub fn apply(&self, x: &[Vector6<f64>], y: &mut [Vector6<f64>]) {
+        for (k, (yk, d)) in y.iter_mut().zip(&self.diagonal).enumerate() {
+            *yk = d * x[k];
+        }
+        for (i, j, b) in &self.off_diagonal {
+            y[*i] += b * x[*j];
+            y[*j] += b.transpose() * x[*i];
+        }
+    }
+
+    /// Solve R u = f by conjugate gradients preconditioned with the inverse diagonal
+    /// blocks, from the initial guess `u` (warm start), to ‖f − R u‖ ≤ rtol ‖f‖. Returns the
+    /// iterations used, or an error if a diagonal block is not positive definite or the
+    /// iteration does not converge in `max_iterations`.
+    pub fn solve_pcg(
+        &self,
+        f: &[Vector6<f64>],
+        u: &mut [Vector6<f64>],
+        rtol: f64,
+        max_iterations: usize,
+    ) -> Result<usize, SolveError> {
+        let n = self.len();
+        let mut preconditioner = Vec::with_capacity(n);
+        for (k, d) in self.diagonal.iter().enumerate() {
+            let inverse = d
+                .cholesky()
+                .map(|c| c.inverse())
+                .ok_or(SolveError::NotPositiveDefinite { particle: k })?;
+            preconditioner.push(inverse);
+        }
+        let dot = |a: &[Vector6<f64>], b: &[Vector6<f64>]| -> f64 {
+            a.iter().zip(b).map(|(x, y)| x.dot(y)).sum()
+        };
+        let norm_f = dot(f, f).sqrt();
+        if norm_f == 0.0 {
+            u.iter_mut().for_each(|x| *x = Vector6::zeros());
+            return Ok(0);
+        }
+        let mut ru = vec![Vector6::zeros(); n];
+        self.apply(u, &mut ru);
+        let mut r: Generalised = f.iter().zip(&ru).map(|(a, b)| a - b).collect();
+        let mut z: Generalised = r.iter().zip(&preconditioner).map(|(x, m)| m * x).collect();
+        let mut p = z.clone();
+        let mut rz = dot(&r, &z);
+        let mut ap = vec![Vector6::zeros(); n];
+        for iteration in 0..=max_iterations {
+            let res = dot(&r, &r).sqrt();
+            if !res.is_finite() {
+                return Err(SolveError::NonFinite);
+            }
+            if res <= rtol * norm_f {
+                return Ok(iteration);
+            }
+            self.apply(&p, &mut ap);
+            let pap = dot(&p, &ap);
+            if pap <= 0.0 {
+                return Err(SolveError::NotPositiveDefinite {
+                    particle: usize::MAX,
+                });
+            }
+            let alpha = rz / pap;
+            for k in 0..n {
+                u[k] += p[k] * alpha;
+                r[k] -= ap[k] * alpha;
+                z[k] = preconditioner[k] * r[k];
+            }
+            let rz_new = dot(&r, &z);
+            let beta = rz_new / rz;
+            rz = rz_new;
+            for k in 0..n {
+                p[k] = z[k] + p[k] * beta;
+            }
+        }
+        Err(SolveError::NoConvergence {
+            iterations: max_iterations,
+        })
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SolveError {
+    #[error("the resistance matrix is not positive definite (particle {particle})")]
+    NotPositiveDefinite { particle: usize },
+    #[error("the solution became non-finite")]
+    NonFinite,
+    #[error("conjugate gradients did not converge in {iterations} iterations")]
+    NoConvergence { iterations: usize },
+}
+
+/// Lubrication forces and torques due to the imposed strain rate E∞ (§2.4), R_FE:E∞.
+pub fn strain_forces(
+    radii: &[f64],
+    pairs: &[PairGeometry],
+    h: &Hydrodynamics,
+    e_inf: &Matrix3<f64>,
+) -> Generalised {
+    let mut out = vec![Vector6::zeros(); radii.len()];
+    for p in pairs {
+        // Only lubricated pairs carry strain terms; contacts use dashpots (§2.1).
+        if p.reduced_gap <= 0.0 {
+            continue;
+        }
+        let Some(gap) = h.factors(p.reduced_gap) else {
+            continue;
+        };
+        let c = PairCoefficients::new(radii[p.i], radii[p.j]);
+        let n = p.normal;
+        let en = e_inf * n;
+        let e = n.dot(&en);
+        let (kappa, ell) = (gap.squeeze, gap.shear);
+        let squeeze_i = (c.xg[II] + c.xg[JI]) * kappa * e;
+        let squeeze_j = (c.xg[IJ] + c.xg[JJ]) * kappa * e;
+        let mut fi = n * squeeze_i;
+        let mut fj = n * squeeze_j;
+        let mut ti = Vector3::zeros();
+        let mut tj = Vector3::zeros();
+        if h.model == LubricationModel::Full {
+            let tangential = en - n * e;
+            fi += tangential * (2.0 * (c.yg[II] + c.yg[JI]) * ell);
+            fj += tangential * (2.0 * (c.yg[IJ] + c.yg[JJ]) * ell);
+            let twist = n.cross(&en);
+            ti = twist * (2.0 * (c.yh[II] + c.yh[JI]) * ell);
+            tj = twist * (2.0 * (c.yh[IJ] + c.yh[JJ]) * ell);
+        }
+        out[p.i] += Vector6::new(fi.x, fi.y, fi.z, ti.x, ti.y, ti.z);
+        out[p.j] += Vector6::new(fj.x, fj.y, fj.z, tj.x, tj.y, tj.z);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::cells::neighbours;
+    use crate::dem::packing::generate;
+
+    fn two_spheres(
+        ai: f64,
+        aj: f64,
+        gap: f64,
+        normal: Vector3<f64>,
+    ) -> (Vec<f64>, Vec<PairGeometry>) {
+        (
+            vec![ai, aj],
+            vec![PairGeometry {
+                i: 0,
+                j: 1,
+                normal: normal.normalize(),
+                reduced_gap: gap,
+            }],
+        )
+    }
+
+    fn solve(m: &ResistanceMatrix, f: &[Vector6<f64>]) -> Generalised {
+        let mut u = vec![Vector6::zeros(); f.len()];
+        m.solve_pcg(f, &mut u, 1e-14, 1000).unwrap();
+        u
+    }
+
+    #[test]
+    fn two_sphere_squeeze_through_the_assembled_matrix() {
+        // §9.3: unit forces +n on i and −n on j, ξ = 0.01, δ = 1e−3, no flow.
+        let n = Vector3::new(0.2, 0.9, -0.4).normalize();
+        for ((ai, aj), expected) in [((1.0, 1.0), 0.043053), ((1.0, 1.4), 0.037933)] {
+            let (radii, pairs) = two_spheres(ai, aj, 0.01, n);
+            let m = assemble(&radii, &pairs, &Hydrodynamics::default());
+            let f = vec![
+                Vector6::new(n.x, n.y, n.z, 0.0, 0.0, 0.0),
+                Vector6::new(-n.x, -n.y, -n.z, 0.0, 0.0, 0.0),
+            ];
+            let u = solve(&m, &f);
+            let ui = u[0].fixed_rows::<3>(0).into_owned();
+            let uj = u[1].fixed_rows::<3>(0).into_owned();
+            let approach = n.dot(&(ui - uj));
+            assert!(
+                (approach - expected).abs() < 1e-6,
+                "({ai}, {aj}): {approach}"
+            );
+        }
+    }
+
+    #[test]
+    fn two_spheres_on_the_extensional_axis_separate_as_the_document_says() {
+        // §9.4: n = (f + g)/√2 in simple shear (f = x, g = y), ξ = 0.01, full model.
+        let n = Vector3::new(1.0, 1.0, 0.0).normalize();
+        let mut e_inf = Matrix3::zeros();
+        e_inf[(0, 1)] = 0.5;
+        e_inf[(1, 0)] = 0.5;
+        for ((ai, aj), expected) in [((1.0, 1.0), 0.026526), ((1.0, 1.4), 0.032553)] {
+            for sign in [1.0, -1.0] {
+                // sign −1: the compressional axis (f − g)/√2, where the sign flips.
+                let n = Vector3::new(n.x, sign * n.y, 0.0);
+                let (radii, pairs) = two_spheres(ai, aj, 0.01, n);
+                let h = Hydrodynamics::default();
+                let m = assemble(&radii, &pairs, &h);
+                let u = solve(&m, &strain_forces(&radii, &pairs, &h, &e_inf));
+                let r = (2.0 + 0.01) * 0.5 * (ai + aj);
+                let affine = n.dot(&(e_inf * n)) * r;
+                let ui = u[0].fixed_rows::<3>(0).into_owned();
+                let uj = u[1].fixed_rows::<3>(0).into_owned();
+                let rate = affine + n.dot(&(uj - ui));
+                assert!(
+                    (rate - sign * expected).abs() < 1e-6,
+                    "({ai}, {aj}) sign {sign}: {rate}"
+                );
+                // The non-affine angular velocities vanish.
+                for v in &u {
+                    assert!(v.fixed_rows::<3>(3).norm() < 1e-12);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn no_pairs_means_no_non_affine_motion() {
+        // §9.8, dilute limit.
+        let radii = vec![1.0, 1.4, 1.0];
+        let h = Hydrodynamics::default();
+        let m = assemble(&radii, &[], &h);
+        let f = strain_forces(&radii, &[], &h, &Matrix3::identity());
+        let u = solve(&m, &f);
+        assert!(u.iter().all(|v| v.norm() == 0.0));
+    }
+
+    #[test]
+    fn a_dense_configuration_is_spd_and_conserves_momentum() {
+        // §9.2 and §9.7 on a real packing: R symmetric (by construction of the blocks), CG
+        // converges (SPD), and the drag-weighted non-affine velocity sums to zero.
+        let p = generate(300, 1.4, 0.5, 5).unwrap();
+        let pairs: Vec<PairGeometry> = neighbours(&p.cell, &p.positions, 3.5)
+            .into_iter()
+            .map(|nb| {
+                let mean = 0.5 * (p.radii[nb.i] + p.radii[nb.j]);
+                let r = nb.separation.norm();
+                PairGeometry {
+                    i: nb.i,
+                    j: nb.j,
+                    normal: nb.separation / r,
+                    reduced_gap: r / mean - 2.0,
+                }
+            })
+            .collect();
+        let h = Hydrodynamics::default();
+        let m = assemble(&p.radii, &pairs, &h);
+        assert!(
+            m.off_diagonal.len() > 300,
+            "a dense packing has many lubricated pairs"
+        );
+        let mut e_inf = Matrix3::zeros();
+        e_inf[(0, 1)] = 0.5;
+        e_inf[(1, 0)] = 0.5;
+        let f = strain_forces(&p.radii, &pairs, &h, &e_inf);
+        let mut u = vec![Vector6::zeros(); p.radii.len()];
+        let iterations = m.solve_pcg(&f, &mut u, 1e-12, 5000).unwrap();
+        assert!(iterations > 0);
+        let momentum: Vector3<f64> = u
+            .iter()
+            .zip(&p.radii)
+            .map(|(v, a)| v.fixed_rows::<3>(0).into_owned() * *a)
+            .sum();
+        let scale: f64 = u.iter().map(|v| v.norm()).sum::<f64>();
+        assert!(momentum.norm() < 1e-9 * scale, "{momentum}");
+        // Residual check of the solution against an independent product.
+        let mut ru = vec![Vector6::zeros(); u.len()];
+        m.apply(&u, &mut ru);
+        let res: f64 = ru
+            .iter()
+            .zip(&f)
+            .map(|(a, b)| (a - b).norm_squared())
+            .sum::<f64>()
+            .sqrt();
+        let norm: f64 = f.iter().map(|x| x.norm_squared()).sum::<f64>().sqrt();
+        assert!(res <= 1e-11 * norm);
+    }
+}
