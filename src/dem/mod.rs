@@ -6,9 +6,11 @@
 //! 12×12 pair blocks of the resistance matrix; [`lees_edwards`], the periodic box with a
 //! two-component shift; [`cells`], neighbour search; [`rng`], the seeded generator;
 //! [`packing`], seeded bidisperse packings with overlap removal; [`resistance`], the
-//! resistance matrix, strain forces and a block-Jacobi PCG solver.
+//! resistance matrix, strain forces and a block-Jacobi PCG solver; [`contact`], springs
+//! with Coulomb friction.
 
 pub mod cells;
+pub mod contact;
 pub mod lees_edwards;
 pub mod lubrication;
 pub mod packing;
