@@ -7,12 +7,15 @@
 //! two-component shift; [`cells`], neighbour search; [`rng`], the seeded generator;
 //! [`packing`], seeded bidisperse packings with overlap removal; [`resistance`], the
 //! resistance matrix, strain forces and a block-Jacobi PCG solver; [`contact`], springs
-//! with Coulomb friction.
+//! with Coulomb friction; [`stress`], lubrication stresslets; [`lfdem`], the reference code's
+//! configuration files. Checked against LF_DEM at strain 0 (η12, pair count, speeds).
 
 pub mod cells;
 pub mod contact;
 pub mod lees_edwards;
+pub mod lfdem;
 pub mod lubrication;
 pub mod packing;
 pub mod resistance;
 pub mod rng;
+pub mod stress;
