@@ -8,7 +8,8 @@
 //! [`packing`], seeded bidisperse packings with overlap removal; [`resistance`], the
 //! resistance matrix, strain forces and a block-Jacobi PCG solver; [`contact`], springs
 //! with Coulomb friction; [`stress`], lubrication stresslets; [`lfdem`], the reference code's
-//! configuration files. Checked against LF_DEM at strain 0 (η12, pair count, speeds).
+//! configuration files; [`simulation`], predictor–corrector time stepping (hydrodynamics
+//! only so far). Checked against LF_DEM: η12 at strains 0, 0.01, 0.02 to every printed digit.
 
 pub mod cells;
 pub mod contact;
@@ -18,4 +19,5 @@ pub mod lubrication;
 pub mod packing;
 pub mod resistance;
 pub mod rng;
+pub mod simulation;
 pub mod stress;
