@@ -52,6 +52,8 @@ pub struct Observation {
     pub stress: Matrix3<f64>,
     /// η12 = f·Σ·g / γ̇ in the current shear frame.
     pub eta12: f64,
+    /// η32 = w·Σ·g / γ̇ with w = f × g, the current vorticity direction.
+    pub eta32: f64,
     pub lubricated_pairs: usize,
     pub max_speed: f64,
     pub max_spin: f64,
@@ -98,6 +100,14 @@ impl Simulation {
         };
         sim.search_pairs();
         sim
+    }
+
+    /// Turn the shear: flow along cos θ x̂ − sin θ ẑ (θ in degrees from the preshear
+    /// direction x̂). Positions, pairs and the accumulated shift are kept; from now on the
+    /// shift, the imposed flow and the image velocity follow the new direction.
+    pub fn set_flow_angle(&mut self, theta_deg: f64) {
+        let (s, c) = crate::angle::sin_cos_deg(theta_deg);
+        self.flow = Vector3::new(c, 0.0, -s);
     }
 
     fn cutoff(&self, i: usize, j: usize) -> f64 {
@@ -203,6 +213,7 @@ impl Simulation {
             strain: self.strain,
             stress: sigma,
             eta12: self.flow.dot(&(sigma * g)),
+            eta32: self.flow.cross(&g).dot(&(sigma * g)),
             lubricated_pairs: pairs.len(),
             max_speed: u
                 .iter()
@@ -319,5 +330,106 @@ mod tests {
         );
         // One zero-length output step per output plus ten steps of disp_max per 0.01.
         assert_eq!(sim.steps, 23);
+    }
+}
+
+#[cfg(test)]
+mod covariance {
+    use super::*;
+    use crate::dem::packing::generate;
+    use crate::model::tensor::shear_frame_deg;
+
+    fn simulation(
+        radii: &[f64],
+        positions: Vec<Vector3<f64>>,
+        cell: &LeesEdwardsBox,
+    ) -> Simulation {
+        Simulation::new(
+            radii.to_vec(),
+            positions,
+            cell.clone(),
+            Hydrodynamics::default(),
+            Numerics::default(),
+        )
+    }
+
+    #[test]
+    fn shearing_a_rotated_configuration_along_minus_p2_is_the_rotated_run() {
+        // §9.10: run A along p1 from C; run B along R p1 = −p2 from R(C), R = +90° about g.
+        // The two-component shift, its wrapping and the oblique images all take part.
+        let p = generate(220, 1.4, 0.25, 21).unwrap();
+        let r = shear_frame_deg(90.0).transpose(); // maps x̂ to −ẑ, ẑ to x̂
+        let rotated: Vec<Vector3<f64>> = p
+            .positions
+            .iter()
+            .map(|x| p.cell.wrap_position(&(r * x)).0)
+            .collect();
+        let mut a = simulation(&p.radii, p.positions.clone(), &p.cell);
+        let mut b = simulation(&p.radii, rotated, &p.cell);
+        b.set_flow_angle(90.0);
+        // Over 0.2 strain (more than 200 steps); no contacts form at φ = 0.25 this early.
+        assert!((b.flow - r * a.flow).norm() < 1e-15);
+        for k in 1..=20 {
+            let strain = 0.01 * k as f64;
+            let oa = a.advance_to(strain).unwrap();
+            let ob = b.advance_to(strain).unwrap();
+            let expected = r * oa.stress * r.transpose();
+            let scale = oa.stress.amax();
+            assert!(
+                (ob.stress - expected).amax() < 1e-9 * scale,
+                "strain {strain}"
+            );
+            assert!((ob.eta12 - oa.eta12).abs() < 1e-9 * oa.eta12);
+        }
+        assert_eq!(a.steps, b.steps);
+        // The shift of B has moved along −z only, by the strain times the box height.
+        assert!(b.cell.shift.x.abs() < 1e-12);
+    }
+
+    #[test]
+    fn mirrored_configuration_with_minus_theta_flips_eta32() {
+        // §9.10 mirror test: mirror C through the flow–gradient plane, rotate by −θ.
+        let p = generate(220, 1.4, 0.3, 8).unwrap();
+        let side = p.cell.lengths.z;
+        let mirrored: Vec<Vector3<f64>> = p
+            .positions
+            .iter()
+            .map(|x| p.cell.wrap_position(&Vector3::new(x.x, x.y, side - x.z)).0)
+            .collect();
+        let mut a = simulation(&p.radii, p.positions.clone(), &p.cell);
+        let mut b = simulation(&p.radii, mirrored, &p.cell);
+        a.advance_to(0.05).unwrap();
+        b.advance_to(0.05).unwrap();
+        a.set_flow_angle(60.0);
+        b.set_flow_angle(-60.0);
+        for k in 1..=5 {
+            let strain = 0.05 + 0.01 * k as f64;
+            let oa = a.advance_to(strain).unwrap();
+            let ob = b.advance_to(strain).unwrap();
+            assert!(
+                (oa.eta12 - ob.eta12).abs() < 1e-9 * oa.eta12,
+                "eta12 at {strain}"
+            );
+            assert!(
+                (oa.eta32 + ob.eta32).abs() < 1e-9 * oa.eta12,
+                "eta32 at {strain}"
+            );
+            assert!(
+                oa.eta32.abs() > 1e-6,
+                "a rotation by 60° makes an orthogonal stress"
+            );
+        }
+    }
+
+    #[test]
+    fn a_zero_rotation_changes_nothing() {
+        let p = generate(220, 1.4, 0.3, 4).unwrap();
+        let mut a = simulation(&p.radii, p.positions.clone(), &p.cell);
+        let mut b = simulation(&p.radii, p.positions.clone(), &p.cell);
+        a.advance_to(0.03).unwrap();
+        b.advance_to(0.03).unwrap();
+        b.set_flow_angle(0.0);
+        let (oa, ob) = (a.advance_to(0.06).unwrap(), b.advance_to(0.06).unwrap());
+        assert_eq!(oa, ob);
     }
 }
