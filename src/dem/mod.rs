@@ -8,8 +8,12 @@
 //! [`packing`], seeded bidisperse packings with overlap removal; [`resistance`], the
 //! resistance matrix, strain forces and a block-Jacobi PCG solver; [`contact`], springs
 //! with Coulomb friction; [`stress`], lubrication stresslets; [`lfdem`], the reference code's
-//! configuration files; [`simulation`], predictor–corrector time stepping (hydrodynamics
-//! only so far). Checked against LF_DEM: η12 at strains 0, 0.01, 0.02 to every printed digit.
+//! configuration files; [`simulation`], predictor–corrector time stepping with lubrication,
+//! drag, contact springs, Coulomb friction and dashpots, and shear rotation. Checked against
+//! LF_DEM: η12 at strains 0, 0.01, 0.02 to every printed digit.
+//!
+//! Not yet: the hydrodynamic/contact stress split, the `dem` job kind, replicas,
+//! checkpoints, streaming through the engine, the sparse-Cholesky comparison, benchmarks.
 
 pub mod cells;
 pub mod contact;

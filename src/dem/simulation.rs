@@ -1,17 +1,21 @@
 //! Time stepping of the overdamped suspension (dem-method.md §4): predictor–corrector with
 //! the adaptive step dt = disp_max / max(V_na, V_sl, γ̇), Lees–Edwards shift advanced in
 //! the predictor, pairs deleted beyond their cutoff at every update and searched for after
-//! the corrector, and LF_DEM's output procedure (land exactly on the output strain, then one
-//! zero-length step whose solve gives the stress).
+//! the corrector, contacts created at ξ ≤ 0 and destroyed at ξ > 0 with their tangential
+//! stretch advanced with the velocities and geometry of the start of each (sub)step, and
+//! LF_DEM's output procedure (land exactly on the output strain, then one zero-length step
+//! whose solve gives the stress).
 //!
-//! Scope so far: hydrodynamics and one-body drag. Pairs that come into contact stop the run
-//! with [`SimulationError::ContactsNotSupported`] (contact springs and dashpots exist in
-//! [`super::contact`] and [`super::resistance`] but are not wired into the step yet).
+//! Scope so far: the total stress (solvent, lubrication stresslets, contact forces). Its
+//! split into hydrodynamic and contact parts (separate solves per force group, §6) is not
+//! computed yet.
 
-use nalgebra::{Matrix3, Vector3, Vector6};
+use nalgebra::{Matrix3, SMatrix, Vector3, Vector6};
 
 use super::cells::neighbours;
+use super::contact::{ContactLaw, ContactState, StretchIncrement};
 use super::lees_edwards::LeesEdwardsBox;
+use super::lubrication::{PairCoefficients, pair_resistance};
 use super::resistance::{Hydrodynamics, PairGeometry, SolveError, assemble, strain_forces};
 use super::stress::{RotationalStresslet, lubrication_stresslets, solvent};
 
@@ -34,12 +38,27 @@ impl Default for Numerics {
     }
 }
 
+/// Contact law of the paper-like setup (kn = 1e4, kt = kn/2, μ = 0.5; dem-method.md §9).
+pub const PAPER_CONTACTS: ContactLaw = ContactLaw {
+    kn: 1e4,
+    kt: 5e3,
+    mu: 0.5,
+};
+
+/// Reduced gap below which an overlap is unphysical and the run stops (§8.1).
+pub const MIN_REDUCED_GAP: f64 = -1.0;
+
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimulationError {
     #[error(
-        "particles {i} and {j} came into contact at strain {strain}; contacts are not wired into the time step yet"
+        "particles {i} and {j} overlap by reduced gap {gap} at strain {strain}: the contact stiffness is too low for this stress (overlap blow-up)"
     )]
-    ContactsNotSupported { i: usize, j: usize, strain: f64 },
+    Overlap {
+        i: usize,
+        j: usize,
+        gap: f64,
+        strain: f64,
+    },
     #[error("the linear solve failed at strain {strain}: {source}")]
     Solve { strain: f64, source: SolveError },
 }
@@ -55,9 +74,32 @@ pub struct Observation {
     /// η32 = w·Σ·g / γ̇ with w = f × g, the current vorticity direction.
     pub eta32: f64,
     pub lubricated_pairs: usize,
+    pub contacts: usize,
     pub max_speed: f64,
     pub max_spin: f64,
+    /// Smallest reduced gap (negative: the largest overlap).
     pub min_gap: f64,
+    /// Σ_i a_i u_i, the drag-weighted non-affine velocity (zero by momentum balance).
+    pub drag_momentum: Vector3<f64>,
+}
+
+/// A neighbour pair and, while the two touch, its contact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Pair {
+    i: usize,
+    j: usize,
+    contact: Option<ContactState>,
+    /// Stretch saved at the start of the step (both sub-steps increment from it).
+    saved: Option<Vector3<f64>>,
+}
+
+/// Geometry of a pair at some configuration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Geometry {
+    separation: Vector3<f64>,
+    image: i32,
+    normal: Vector3<f64>,
+    gap: f64,
 }
 
 /// A running simulation (rate γ̇ = 1: time = strain).
@@ -71,13 +113,24 @@ pub struct Simulation {
     pub flow: Vector3<f64>,
     pub strain: f64,
     pub steps: u64,
-    pairs: Vec<(usize, usize)>,
+    pairs: Vec<Pair>,
     hydro: Hydrodynamics,
+    contact_law: ContactLaw,
     numerics: Numerics,
+    /// Largest sliding speed stored by the contacts at their last increment.
+    max_sliding: f64,
 }
 
-/// Velocities from one solve: non-affine (u, ω) per particle.
+/// Non-affine (u, ω) per particle.
 type Velocities = Vec<Vector6<f64>>;
+
+/// What advances contact stretches in a pair update: total velocities, total spins, and the
+/// pair geometry they act with (that of the start of the sub-step).
+type Motion<'a> = (&'a [Vector3<f64>], &'a [Vector3<f64>], &'a [Geometry]);
+
+fn part(v: &Vector6<f64>, k: usize) -> Vector3<f64> {
+    v.fixed_rows::<3>(k).into_owned()
+}
 
 impl Simulation {
     pub fn new(
@@ -85,8 +138,9 @@ impl Simulation {
         positions: Vec<Vector3<f64>>,
         cell: LeesEdwardsBox,
         hydro: Hydrodynamics,
+        contact_law: ContactLaw,
         numerics: Numerics,
-    ) -> Simulation {
+    ) -> Result<Simulation, SimulationError> {
         let mut sim = Simulation {
             radii,
             positions,
@@ -96,88 +150,223 @@ impl Simulation {
             steps: 0,
             pairs: Vec::new(),
             hydro,
+            contact_law,
             numerics,
+            max_sliding: 0.0,
         };
+        // The first pair update, with dt = 0: creates contacts without stretching them.
         sim.search_pairs();
-        sim
+        let positions = sim.positions.clone();
+        sim.update_pairs(&positions, None, 0.0)?;
+        Ok(sim)
     }
 
     /// Turn the shear: flow along cos θ x̂ − sin θ ẑ (θ in degrees from the preshear
-    /// direction x̂). Positions, pairs and the accumulated shift are kept; from now on the
-    /// shift, the imposed flow and the image velocity follow the new direction.
+    /// direction x̂). Positions, contacts, stretches and the accumulated shift are kept; from
+    /// now on the shift, the imposed flow and the image velocity follow the new direction.
     pub fn set_flow_angle(&mut self, theta_deg: f64) {
         let (s, c) = crate::angle::sin_cos_deg(theta_deg);
         self.flow = Vector3::new(c, 0.0, -s);
     }
 
+    fn mean_radius(&self, i: usize, j: usize) -> f64 {
+        0.5 * (self.radii[i] + self.radii[j])
+    }
+
     fn cutoff(&self, i: usize, j: usize) -> f64 {
-        (2.0 + self.hydro.max_gap) * 0.5 * (self.radii[i] + self.radii[j])
+        (2.0 + self.hydro.max_gap) * self.mean_radius(i, j)
     }
 
-    fn search_range(&self) -> f64 {
-        let a_max = self.radii.iter().copied().fold(0.0, f64::max);
-        (2.0 + self.hydro.max_gap) * a_max
-    }
-
-    /// All pairs within their lubrication cutoff (after the corrector, and at start).
+    /// Add the pairs that came within their cutoff (after the corrector, and at start).
     fn search_pairs(&mut self) {
-        let range = self.search_range();
-        self.pairs = neighbours(&self.cell, &self.positions, range)
-            .into_iter()
-            .filter(|nb| nb.separation.norm() < self.cutoff(nb.i, nb.j))
-            .map(|nb| (nb.i, nb.j))
-            .collect();
-    }
-
-    /// Geometry of the current pairs at `positions`, dropping those beyond their cutoff.
-    fn geometry(
-        &mut self,
-        positions: &[Vector3<f64>],
-    ) -> Result<Vec<PairGeometry>, SimulationError> {
-        let cell = &self.cell;
-        let radii = &self.radii;
-        let max_gap = self.hydro.max_gap;
-        let mut out = Vec::with_capacity(self.pairs.len());
-        let mut keep = Vec::with_capacity(self.pairs.len());
-        for &(i, j) in &self.pairs {
-            let (r, _) = cell.minimum_image(&(positions[j] - positions[i]));
-            let mean = 0.5 * (radii[i] + radii[j]);
-            let d = r.norm();
-            let gap = d / mean - 2.0;
-            if gap >= max_gap {
-                continue;
-            }
-            if gap <= 0.0 {
-                return Err(SimulationError::ContactsNotSupported {
-                    i,
-                    j,
-                    strain: self.strain,
+        let a_max = self.radii.iter().copied().fold(0.0, f64::max);
+        let range = (2.0 + self.hydro.max_gap) * a_max;
+        let mut known: std::collections::HashSet<(usize, usize)> =
+            self.pairs.iter().map(|p| (p.i, p.j)).collect();
+        for nb in neighbours(&self.cell, &self.positions, range) {
+            if nb.separation.norm() < self.cutoff(nb.i, nb.j) && known.insert((nb.i, nb.j)) {
+                self.pairs.push(Pair {
+                    i: nb.i,
+                    j: nb.j,
+                    contact: None,
+                    saved: None,
                 });
             }
-            keep.push((i, j));
-            out.push(PairGeometry {
-                i,
-                j,
-                normal: r / d,
-                reduced_gap: gap,
-            });
         }
-        self.pairs = keep;
-        Ok(out)
     }
 
+    fn geometry_of(&self, positions: &[Vector3<f64>], i: usize, j: usize) -> Geometry {
+        let (r, k) = self.cell.minimum_image(&(positions[j] - positions[i]));
+        let d = r.norm();
+        Geometry {
+            separation: r,
+            image: k,
+            normal: r / d,
+            gap: d / self.mean_radius(i, j) - 2.0,
+        }
+    }
+
+    /// The velocity gradient's symmetric part and the fluid's rotation rate Ω∞ = −(γ̇/2) w.
     fn strain_rate(&self) -> Matrix3<f64> {
         let g = Vector3::new(0.0, 1.0, 0.0);
         (self.flow * g.transpose() + g * self.flow.transpose()) * 0.5
     }
 
+    fn fluid_rotation(&self) -> Vector3<f64> {
+        -self.flow.cross(&Vector3::new(0.0, 1.0, 0.0)) * 0.5
+    }
+
+    /// Affine velocity U∞(x) = γ̇ (g·x) f, origin on the bottom plane.
+    fn affine(&self, x: &Vector3<f64>) -> Vector3<f64> {
+        self.flow * x.y
+    }
+
+    /// Velocity of the contact point of j relative to i, from total velocities (§3).
+    fn relative_velocity(
+        &self,
+        p: &Pair,
+        g: &Geometry,
+        velocity: &[Vector3<f64>],
+        spin: &[Vector3<f64>],
+    ) -> Vector3<f64> {
+        let jump = self.cell.velocity_jump(&self.flow, 1.0) * g.image as f64;
+        velocity[p.j] + jump
+            - velocity[p.i]
+            - (spin[p.i] * self.radii[p.i] + spin[p.j] * self.radii[p.j]).cross(&g.normal)
+    }
+
+    /// Pair update at `positions`: advance each contact's stretch from its saved value with
+    /// `motion` (total velocities and spins, and the geometry they act with) over `dt`, then
+    /// take the new geometry: drop pairs beyond their cutoff, create and destroy contacts,
+    /// project stretches and apply Coulomb.
+    fn update_pairs(
+        &mut self,
+        positions: &[Vector3<f64>],
+        motion: Option<Motion<'_>>,
+        dt: f64,
+    ) -> Result<(), SimulationError> {
+        let mut kept = Vec::with_capacity(self.pairs.len());
+        let mut max_sliding: f64 = 0.0;
+        let pairs = std::mem::take(&mut self.pairs);
+        for (k, mut p) in pairs.into_iter().enumerate() {
+            let new = self.geometry_of(positions, p.i, p.j);
+            if new.gap >= self.hydro.max_gap {
+                continue;
+            }
+            if new.gap < MIN_REDUCED_GAP || !new.gap.is_finite() {
+                return Err(SimulationError::Overlap {
+                    i: p.i,
+                    j: p.j,
+                    gap: new.gap,
+                    strain: self.strain,
+                });
+            }
+            if new.gap > 0.0 {
+                // A contact that breaks starts again from zero if it forms again.
+                p.contact = None;
+                p.saved = None;
+            } else {
+                let mut state = p.contact.unwrap_or_default();
+                state.stretch = p.saved.unwrap_or(Vector3::zeros());
+                let (relative, old_normal) = match motion {
+                    Some((velocity, spin, geometry)) => (
+                        self.relative_velocity(&p, &geometry[k], velocity, spin),
+                        geometry[k].normal,
+                    ),
+                    None => (Vector3::zeros(), new.normal),
+                };
+                let vt = relative - old_normal * relative.dot(&old_normal);
+                if p.contact.is_some() {
+                    max_sliding = max_sliding.max(vt.norm());
+                }
+                let mean = self.mean_radius(p.i, p.j);
+                let load = self.contact_law.kn * mean * mean * (-new.gap);
+                let step = StretchIncrement {
+                    relative_velocity: relative,
+                    old_normal,
+                    new_normal: new.normal,
+                    dt: if p.contact.is_some() || p.saved.is_some() {
+                        dt
+                    } else {
+                        0.0
+                    },
+                };
+                self.contact_law.update(&mut state, &step, mean, load);
+                p.contact = Some(state);
+            }
+            kept.push(p);
+        }
+        self.pairs = kept;
+        self.max_sliding = max_sliding;
+        Ok(())
+    }
+
+    fn geometries(&self, positions: &[Vector3<f64>]) -> Vec<Geometry> {
+        self.pairs
+            .iter()
+            .map(|p| self.geometry_of(positions, p.i, p.j))
+            .collect()
+    }
+
+    /// Solve for the non-affine velocities at `positions` (with their pair geometry), from
+    /// the warm start `warm`.
     fn solve(
         &self,
-        pairs: &[PairGeometry],
+        geometry: &[Geometry],
         warm: Option<&Velocities>,
-    ) -> Result<Velocities, SimulationError> {
-        let m = assemble(&self.radii, pairs, &self.hydro);
-        let f = strain_forces(&self.radii, pairs, &self.hydro, &self.strain_rate());
+    ) -> Result<(Velocities, Vec<PairGeometry>), SimulationError> {
+        let pair_geometry: Vec<PairGeometry> = self
+            .pairs
+            .iter()
+            .zip(geometry)
+            .map(|(p, g)| PairGeometry {
+                i: p.i,
+                j: p.j,
+                normal: g.normal,
+                reduced_gap: g.gap,
+            })
+            .collect();
+        let m = assemble(&self.radii, &pair_geometry, &self.hydro);
+        let mut f = strain_forces(
+            &self.radii,
+            &pair_geometry,
+            &self.hydro,
+            &self.strain_rate(),
+        );
+        let omega = self.fluid_rotation();
+        for ((p, g), pg) in self.pairs.iter().zip(geometry).zip(&pair_geometry) {
+            let Some(state) = &p.contact else { continue };
+            let (ai, aj) = (self.radii[p.i], self.radii[p.j]);
+            let spring = self.contact_law.forces(state, ai, aj, g.gap, &g.normal);
+            f[p.i] += Vector6::new(
+                spring.force.x,
+                spring.force.y,
+                spring.force.z,
+                spring.torque_i.x,
+                spring.torque_i.y,
+                spring.torque_i.z,
+            );
+            f[p.j] += Vector6::new(
+                -spring.force.x,
+                -spring.force.y,
+                -spring.force.z,
+                spring.torque_j.x,
+                spring.torque_j.y,
+                spring.torque_j.z,
+            );
+            // The dashpot acts on the total relative motion: its affine part goes to the
+            // right-hand side (translations are in the block's null space, so i's affine
+            // velocity can be taken as zero).
+            let block = self.dashpot_block(pg);
+            let affine_j = self.flow * g.separation.y;
+            let v = SMatrix::<f64, 12, 1>::from_column_slice(&[
+                0.0, 0.0, 0.0, omega.x, omega.y, omega.z, affine_j.x, affine_j.y, affine_j.z,
+                omega.x, omega.y, omega.z,
+            ]);
+            let rhs = -(block * v);
+            f[p.i] += rhs.fixed_rows::<6>(0).into_owned();
+            f[p.j] += rhs.fixed_rows::<6>(6).into_owned();
+        }
         let mut u = warm
             .cloned()
             .unwrap_or_else(|| vec![Vector6::zeros(); self.radii.len()]);
@@ -186,96 +375,140 @@ impl Simulation {
                 strain: self.strain,
                 source,
             })?;
-        Ok(u)
+        Ok((u, pair_geometry))
     }
 
-    /// Affine velocity U∞(x) = γ̇ (g·x) f, origin on the bottom plane.
-    fn affine(&self, x: &Vector3<f64>) -> Vector3<f64> {
-        self.flow * x.y
+    fn dashpot_block(&self, pg: &PairGeometry) -> SMatrix<f64, 12, 12> {
+        let c = PairCoefficients::new(self.radii[pg.i], self.radii[pg.j]);
+        let factors =
+            self.hydro
+                .factors(pg.reduced_gap)
+                .unwrap_or(super::lubrication::GapFactors {
+                    squeeze: 0.0,
+                    shear: 0.0,
+                });
+        pair_resistance(&c, &pg.normal, factors, self.hydro.model)
     }
 
-    fn observe(&self, pairs: &[PairGeometry], u: &Velocities) -> Observation {
+    fn observe(
+        &self,
+        positions: &[Vector3<f64>],
+        geometry: &[Geometry],
+        pair_geometry: &[PairGeometry],
+        u: &Velocities,
+    ) -> Observation {
         let e = self.strain_rate();
         let l = &self.cell.lengths;
         let volume = l.x * l.y * l.z;
-        let sigma = (solvent(&e)
-            + lubrication_stresslets(
-                &self.radii,
-                pairs,
-                &self.hydro,
-                u,
-                &e,
-                self.numerics.stresslet,
-            ) / volume)
-            * (6.0 * std::f64::consts::PI);
+        let mut pair_stress = lubrication_stresslets(
+            &self.radii,
+            pair_geometry,
+            &self.hydro,
+            u,
+            &e,
+            self.numerics.stresslet,
+        );
+        // Contacts: sym(r ⊗ F_c,i), spring plus dashpot with total velocities.
+        let omega = self.fluid_rotation();
+        let mut contacts = 0;
+        for ((p, g), pg) in self.pairs.iter().zip(geometry).zip(pair_geometry) {
+            let Some(state) = &p.contact else { continue };
+            contacts += 1;
+            let spring =
+                self.contact_law
+                    .forces(state, self.radii[p.i], self.radii[p.j], g.gap, &g.normal);
+            let ui = part(&u[p.i], 0) + self.affine(&positions[p.i]);
+            let uj = part(&u[p.j], 0) + self.affine(&(positions[p.i] + g.separation));
+            let (wi, wj) = (part(&u[p.i], 3) + omega, part(&u[p.j], 3) + omega);
+            let v = SMatrix::<f64, 12, 1>::from_column_slice(&[
+                ui.x, ui.y, ui.z, wi.x, wi.y, wi.z, uj.x, uj.y, uj.z, wj.x, wj.y, wj.z,
+            ]);
+            let dashpot = -(self.dashpot_block(pg) * v);
+            let force = spring.force + dashpot.fixed_rows::<3>(0).into_owned();
+            let r = g.separation;
+            pair_stress += (r * force.transpose() + force * r.transpose()) * 0.5;
+        }
+        let sigma = (solvent(&e) + pair_stress / volume) * (6.0 * std::f64::consts::PI);
         let g = Vector3::new(0.0, 1.0, 0.0);
         Observation {
             strain: self.strain,
             stress: sigma,
             eta12: self.flow.dot(&(sigma * g)),
             eta32: self.flow.cross(&g).dot(&(sigma * g)),
-            lubricated_pairs: pairs.len(),
-            max_speed: u
+            lubricated_pairs: pair_geometry.iter().filter(|p| p.reduced_gap > 0.0).count(),
+            contacts,
+            max_speed: u.iter().map(|v| part(v, 0).norm()).fold(0.0, f64::max),
+            max_spin: u.iter().map(|v| part(v, 3).norm()).fold(0.0, f64::max),
+            min_gap: geometry.iter().map(|g| g.gap).fold(f64::INFINITY, f64::min),
+            drag_momentum: u
                 .iter()
-                .map(|v| v.fixed_rows::<3>(0).norm())
-                .fold(0.0, f64::max),
-            max_spin: u
-                .iter()
-                .map(|v| v.fixed_rows::<3>(3).norm())
-                .fold(0.0, f64::max),
-            min_gap: pairs
-                .iter()
-                .map(|p| p.reduced_gap)
-                .fold(f64::INFINITY, f64::min),
+                .zip(&self.radii)
+                .map(|(v, a)| part(v, 0) * *a)
+                .sum(),
         }
     }
 
     /// One predictor–corrector step of at most `dt_cap`; returns the dt taken and the
     /// predictor's observation (its solve is at the configuration at the step's start).
     fn step(&mut self, dt_cap: f64) -> Result<(f64, Observation), SimulationError> {
-        let pairs = self.geometry(&self.positions.clone())?;
-        let u_minus = self.solve(&pairs, None)?;
-        let observation = self.observe(&pairs, &u_minus);
-        let v_na = observation.max_speed;
-        let dt = (self.numerics.disp_max / v_na.max(1.0)).min(dt_cap.max(0.0));
-        // Predictor: shift first (only here), then move with the total velocities.
-        let total_minus: Vec<Vector3<f64>> = self
-            .positions
+        let start = self.positions.clone();
+        let geometry = self.geometries(&start);
+        let (u_minus, pair_geometry) = self.solve(&geometry, None)?;
+        let observation = self.observe(&start, &geometry, &pair_geometry, &u_minus);
+        let speed = observation.max_speed.max(self.max_sliding).max(1.0);
+        let dt = (self.numerics.disp_max / speed).min(dt_cap.max(0.0));
+        let omega = self.fluid_rotation();
+        let velocity_minus: Vec<Vector3<f64>> = start
             .iter()
             .zip(&u_minus)
-            .map(|(x, u)| u.fixed_rows::<3>(0).into_owned() + self.affine(x))
+            .map(|(x, u)| part(u, 0) + self.affine(x))
             .collect();
+        let spin_minus: Vec<Vector3<f64>> = u_minus.iter().map(|u| part(u, 3) + omega).collect();
+        for p in &mut self.pairs {
+            p.saved = p.contact.map(|c| c.stretch);
+        }
+        // Predictor: shift first (only here), then move with the total velocities.
         self.cell.advance(&self.flow, 1.0, dt);
-        let raw: Vec<Vector3<f64>> = self
-            .positions
+        let raw: Vec<Vector3<f64>> = start
             .iter()
-            .zip(&total_minus)
+            .zip(&velocity_minus)
             .map(|(x, v)| x + v * dt)
             .collect();
         let predicted: Vec<Vector3<f64>> =
             raw.iter().map(|x| self.cell.wrap_position(x).0).collect();
+        self.update_pairs(
+            &predicted,
+            Some((&velocity_minus, &spin_minus, &geometry)),
+            dt,
+        )?;
         // Corrector at the predicted configuration; the affine part is evaluated at the
         // unwrapped predicted position, continuous across the gradient boundary.
-        let pairs = self.geometry(&predicted)?;
-        let saved = std::mem::replace(&mut self.positions, predicted);
-        let u_plus = self.solve(&pairs, Some(&u_minus));
-        self.positions = saved;
-        let u_plus = u_plus?;
-        let next: Vec<Vector3<f64>> = self
-            .positions
-            .iter()
-            .enumerate()
-            .map(|(k, x)| {
-                let total_plus = u_plus[k].fixed_rows::<3>(0).into_owned() + self.affine(&raw[k]);
-                self.cell
-                    .wrap_position(&(x + (total_minus[k] + total_plus) * (0.5 * dt)))
-                    .0
-            })
+        let predicted_geometry = self.geometries(&predicted);
+        let (u_plus, _) = self.solve(&predicted_geometry, Some(&u_minus))?;
+        let velocity: Vec<Vector3<f64>> = (0..start.len())
+            .map(|k| 0.5 * (velocity_minus[k] + part(&u_plus[k], 0) + self.affine(&raw[k])))
             .collect();
+        let spin: Vec<Vector3<f64>> = (0..start.len())
+            .map(|k| 0.5 * (spin_minus[k] + part(&u_plus[k], 3) + omega))
+            .collect();
+        let next: Vec<Vector3<f64>> = start
+            .iter()
+            .zip(&velocity)
+            .map(|(x, v)| self.cell.wrap_position(&(x + v * dt)).0)
+            .collect();
+        // Contacts that formed in the predictor start from a saved stretch of zero.
+        for p in &mut self.pairs {
+            if p.saved.is_none() && p.contact.is_some() {
+                p.saved = Some(Vector3::zeros());
+            }
+        }
+        self.update_pairs(&next, Some((&velocity, &spin, &predicted_geometry)), dt)?;
+        for p in &mut self.pairs {
+            p.saved = None;
+        }
         self.positions = next;
         self.strain += dt;
         self.steps += 1;
-        self.geometry(&self.positions.clone())?;
         self.search_pairs();
         Ok((dt, observation))
     }
@@ -288,6 +521,20 @@ impl Simulation {
         // The zero-length step: its predictor solve gives the output stress.
         let (_, observation) = self.step(strain_out - self.strain)?;
         Ok(observation)
+    }
+
+    /// Every contact within Coulomb's limit (for tests and monitoring).
+    pub fn contacts_within_coulomb(&self) -> bool {
+        self.pairs.iter().all(|p| match p.contact {
+            None => true,
+            Some(c) => {
+                let g = self.geometry_of(&self.positions, p.i, p.j);
+                let mean = self.mean_radius(p.i, p.j);
+                let load = self.contact_law.kn * mean * mean * (-g.gap).max(0.0);
+                self.contact_law.kt * mean * c.stretch.norm()
+                    <= self.contact_law.mu * load * (1.0 + 1e-9) + 1e-12
+            }
+        })
     }
 }
 
@@ -311,8 +558,10 @@ mod tests {
             c.positions,
             c.cell,
             Hydrodynamics::default(),
+            PAPER_CONTACTS,
             numerics,
-        );
+        )
+        .unwrap();
         let o0 = sim.advance_to(0.0).unwrap();
         assert!((o0.eta12 - 5.2027).abs() < 5e-5, "strain 0: {}", o0.eta12);
         let o1 = sim.advance_to(0.01).unwrap();
@@ -349,8 +598,10 @@ mod covariance {
             positions,
             cell.clone(),
             Hydrodynamics::default(),
+            PAPER_CONTACTS,
             Numerics::default(),
         )
+        .unwrap()
     }
 
     #[test]
@@ -431,5 +682,52 @@ mod covariance {
         b.set_flow_angle(0.0);
         let (oa, ob) = (a.advance_to(0.06).unwrap(), b.advance_to(0.06).unwrap());
         assert_eq!(oa, ob);
+    }
+}
+
+#[cfg(test)]
+mod contacts {
+    use super::*;
+    use crate::dem::packing::generate;
+
+    #[test]
+    fn a_dense_run_with_contacts_balances_momentum_and_respects_coulomb() {
+        // φ = 0.55: contacts form within a few hundredths of strain (§10). Every solve must
+        // balance momentum (Σ a_i u_i = 0, §9.7), every contact stay within Coulomb's limit,
+        // overlaps stay small with kn = 1e4, and nothing becomes non-finite.
+        let p = generate(200, 1.4, 0.55, 2).unwrap();
+        let mut sim = Simulation::new(
+            p.radii,
+            p.positions,
+            p.cell,
+            Hydrodynamics::default(),
+            PAPER_CONTACTS,
+            Numerics::default(),
+        )
+        .unwrap();
+        let mut saw_contacts = false;
+        for k in 1..=8 {
+            let o = sim.advance_to(0.01 * k as f64).unwrap();
+            saw_contacts |= o.contacts > 0;
+            let scale: f64 = o.max_speed * 200.0;
+            assert!(
+                o.drag_momentum.norm() < 1e-9 * scale.max(1.0),
+                "momentum {}",
+                o.drag_momentum
+            );
+            assert!(sim.contacts_within_coulomb());
+            assert!(o.min_gap > -0.05, "overlap {}", o.min_gap);
+            assert!(o.stress.iter().all(|x| x.is_finite()));
+            assert!(
+                o.eta12 > 1.0,
+                "a dense suspension is more viscous than its solvent"
+            );
+            assert!(
+                sim.positions
+                    .iter()
+                    .all(|x| (0..3).all(|d| x[d] >= 0.0 && x[d] < sim.cell.lengths[d]))
+            );
+        }
+        assert!(saw_contacts, "contacts formed");
     }
 }
