@@ -134,3 +134,68 @@ pub fn format_table(rows: &[Row]) -> String {
     }
     s
 }
+
+/// One row of `shearlab bench dem`.
+#[derive(Debug, Clone)]
+pub struct DemRow {
+    pub n: usize,
+    pub steps: u64,
+    pub ms_per_step: f64,
+    pub eta12: f64,
+    pub contacts: usize,
+}
+
+/// Time the DEM step on fresh packings: shear to `warmup` strain, then time `window` more.
+pub fn dem(ns: &[usize], phi: f64, warmup: f64, window: f64) -> Result<Vec<DemRow>, String> {
+    use crate::dem::packing::generate;
+    use crate::dem::resistance::Hydrodynamics;
+    use crate::dem::simulation::{Numerics, PAPER_CONTACTS, Simulation};
+    let mut rows = Vec::new();
+    for &n in ns {
+        let p = generate(n, 1.4, phi, 1).map_err(|e| e.to_string())?;
+        let mut sim = Simulation::new(
+            p.radii,
+            p.positions,
+            p.cell,
+            Hydrodynamics::default(),
+            PAPER_CONTACTS,
+            Numerics::default(),
+        )
+        .map_err(|e| e.to_string())?;
+        sim.advance_to(warmup).map_err(|e| e.to_string())?;
+        let (s0, t) = (sim.steps, Instant::now());
+        let o = sim.advance_to(warmup + window).map_err(|e| e.to_string())?;
+        let steps = sim.steps - s0;
+        rows.push(DemRow {
+            n,
+            steps,
+            ms_per_step: t.elapsed().as_secs_f64() * 1e3 / steps.max(1) as f64,
+            eta12: o.eta12,
+            contacts: o.contacts,
+        });
+    }
+    Ok(rows)
+}
+
+/// The DEM table, with the cost exponent between consecutive sizes.
+pub fn format_dem_table(rows: &[DemRow]) -> String {
+    let mut s = String::from(
+        "| N | steps timed | ms per step | cost exponent vs previous N | η12 at end | contacts |\n|---|---|---|---|---|---|\n",
+    );
+    for (k, r) in rows.iter().enumerate() {
+        let exponent = if k == 0 {
+            "—".to_string()
+        } else {
+            let prev = &rows[k - 1];
+            format!(
+                "{:.2}",
+                (r.ms_per_step / prev.ms_per_step).ln() / (r.n as f64 / prev.n as f64).ln()
+            )
+        };
+        s.push_str(&format!(
+            "| {} | {} | {:.1} | {exponent} | {:.2} | {} |\n",
+            r.n, r.steps, r.ms_per_step, r.eta12, r.contacts
+        ));
+    }
+    s
+}

@@ -76,6 +76,20 @@ enum BenchTarget {
         #[arg(long, default_value_t = 5)]
         repeat: usize,
     },
+    /// DEM: milliseconds per predictor–corrector step on fresh packings (one thread).
+    Dem {
+        /// Particle numbers, comma separated.
+        #[arg(long, value_delimiter = ',', default_value = "500,1000,2000")]
+        n: Vec<usize>,
+        #[arg(long, default_value_t = 0.55)]
+        phi: f64,
+        /// Strain sheared before timing starts.
+        #[arg(long, default_value_t = 0.02)]
+        warmup: f64,
+        /// Strain timed.
+        #[arg(long, default_value_t = 0.03)]
+        window: f64,
+    },
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -95,6 +109,27 @@ fn main() -> ExitCode {
         Command::Bench {
             what: BenchTarget::Gw { repeat },
         } => bench_gw(repeat),
+        Command::Bench {
+            what:
+                BenchTarget::Dem {
+                    n,
+                    phi,
+                    warmup,
+                    window,
+                },
+        } => match bench::dem(&n, phi, warmup, window) {
+            Ok(rows) => {
+                println!(
+                    "DEM step cost: phi = {phi}, mu = 0.5, kn = 1e4, kt = 5e3, disp_max = 1e-3, fresh packings sheared {warmup}, then {window} strain timed; PCG with block-Jacobi; 1 thread"
+                );
+                print!("{}", bench::format_dem_table(&rows));
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(EXIT_FAILURE)
+            }
+        },
         Command::Serve {
             addr,
             db,
