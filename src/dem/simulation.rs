@@ -73,6 +73,11 @@ pub struct Observation {
     pub eta12: f64,
     /// η32 = w·Σ·g / γ̇ with w = f × g, the current vorticity direction.
     pub eta32: f64,
+    /// Hydrodynamic parts (solvent included) and contact parts (springs and dashpots).
+    pub eta12_h: f64,
+    pub eta12_c: f64,
+    pub eta32_h: f64,
+    pub eta32_c: f64,
     pub lubricated_pairs: usize,
     pub contacts: usize,
     pub max_speed: f64,
@@ -327,46 +332,10 @@ impl Simulation {
             })
             .collect();
         let m = assemble(&self.radii, &pair_geometry, &self.hydro);
-        let mut f = strain_forces(
-            &self.radii,
-            &pair_geometry,
-            &self.hydro,
-            &self.strain_rate(),
-        );
-        let omega = self.fluid_rotation();
-        for ((p, g), pg) in self.pairs.iter().zip(geometry).zip(&pair_geometry) {
-            let Some(state) = &p.contact else { continue };
-            let (ai, aj) = (self.radii[p.i], self.radii[p.j]);
-            let spring = self.contact_law.forces(state, ai, aj, g.gap, &g.normal);
-            f[p.i] += Vector6::new(
-                spring.force.x,
-                spring.force.y,
-                spring.force.z,
-                spring.torque_i.x,
-                spring.torque_i.y,
-                spring.torque_i.z,
-            );
-            f[p.j] += Vector6::new(
-                -spring.force.x,
-                -spring.force.y,
-                -spring.force.z,
-                spring.torque_j.x,
-                spring.torque_j.y,
-                spring.torque_j.z,
-            );
-            // The dashpot acts on the total relative motion: its affine part goes to the
-            // right-hand side (translations are in the block's null space, so i's affine
-            // velocity can be taken as zero).
-            let block = self.dashpot_block(pg);
-            let affine_j = self.flow * g.separation.y;
-            let v = SMatrix::<f64, 12, 1>::from_column_slice(&[
-                0.0, 0.0, 0.0, omega.x, omega.y, omega.z, affine_j.x, affine_j.y, affine_j.z,
-                omega.x, omega.y, omega.z,
-            ]);
-            let rhs = -(block * v);
-            f[p.i] += rhs.fixed_rows::<6>(0).into_owned();
-            f[p.j] += rhs.fixed_rows::<6>(6).into_owned();
-        }
+        let (hydro, springs, dashpots) = self.right_hand_sides(geometry, &pair_geometry);
+        let f: Velocities = (0..self.radii.len())
+            .map(|k| hydro[k] + springs[k] + dashpots[k])
+            .collect();
         let mut u = warm
             .cloned()
             .unwrap_or_else(|| vec![Vector6::zeros(); self.radii.len()]);
@@ -376,6 +345,54 @@ impl Simulation {
                 source,
             })?;
         Ok((u, pair_geometry))
+    }
+
+    /// The three force groups of the right-hand side (§6): strain forces R_FE:E∞, contact
+    /// springs F_C, and the dashpots' affine part −R_dash·𝒰∞.
+    fn right_hand_sides(
+        &self,
+        geometry: &[Geometry],
+        pair_geometry: &[PairGeometry],
+    ) -> (Velocities, Velocities, Velocities) {
+        let n = self.radii.len();
+        let hydro = strain_forces(&self.radii, pair_geometry, &self.hydro, &self.strain_rate());
+        let mut springs = vec![Vector6::zeros(); n];
+        let mut dashpots = vec![Vector6::zeros(); n];
+        let omega = self.fluid_rotation();
+        for ((p, g), pg) in self.pairs.iter().zip(geometry).zip(pair_geometry) {
+            let Some(state) = &p.contact else { continue };
+            let (ai, aj) = (self.radii[p.i], self.radii[p.j]);
+            let spring = self.contact_law.forces(state, ai, aj, g.gap, &g.normal);
+            let (f, ti, tj) = (spring.force, spring.torque_i, spring.torque_j);
+            springs[p.i] += Vector6::new(f.x, f.y, f.z, ti.x, ti.y, ti.z);
+            springs[p.j] += Vector6::new(-f.x, -f.y, -f.z, tj.x, tj.y, tj.z);
+            // The dashpot acts on the total relative motion: its affine part goes to the
+            // right-hand side (translations are in the block's null space, so i's affine
+            // velocity can be taken as zero).
+            let affine_j = self.flow * g.separation.y;
+            let v = SMatrix::<f64, 12, 1>::from_column_slice(&[
+                0.0, 0.0, 0.0, omega.x, omega.y, omega.z, affine_j.x, affine_j.y, affine_j.z,
+                omega.x, omega.y, omega.z,
+            ]);
+            let rhs = -(self.dashpot_block(pg) * v);
+            dashpots[p.i] += rhs.fixed_rows::<6>(0).into_owned();
+            dashpots[p.j] += rhs.fixed_rows::<6>(6).into_owned();
+        }
+        (hydro, springs, dashpots)
+    }
+
+    fn solve_group(
+        &self,
+        m: &super::resistance::ResistanceMatrix,
+        f: &[Vector6<f64>],
+    ) -> Result<Velocities, SimulationError> {
+        let mut u = vec![Vector6::zeros(); f.len()];
+        m.solve_pcg(f, &mut u, self.numerics.solver_rtol, 100_000)
+            .map_err(|source| SimulationError::Solve {
+                strain: self.strain,
+                source,
+            })?;
+        Ok(u)
     }
 
     fn dashpot_block(&self, pg: &PairGeometry) -> SMatrix<f64, 12, 12> {
@@ -390,24 +407,43 @@ impl Simulation {
         pair_resistance(&c, &pg.normal, factors, self.hydro.model)
     }
 
+    /// The stress at `positions`, total and split (§6): each force group is solved on its
+    /// own with the same matrix; the hydrodynamic part is the solvent, S^ME and S^GU of the
+    /// strain-driven velocities; the contact part (the paper's: springs and dashpots) is
+    /// S^GU of the contact- and dashpot-driven velocities plus sym(r ⊗ F_c).
     fn observe(
         &self,
         positions: &[Vector3<f64>],
         geometry: &[Geometry],
         pair_geometry: &[PairGeometry],
         u: &Velocities,
-    ) -> Observation {
+    ) -> Result<Observation, SimulationError> {
         let e = self.strain_rate();
         let l = &self.cell.lengths;
         let volume = l.x * l.y * l.z;
-        let mut pair_stress = lubrication_stresslets(
-            &self.radii,
-            pair_geometry,
-            &self.hydro,
-            u,
-            &e,
-            self.numerics.stresslet,
-        );
+        let m = assemble(&self.radii, pair_geometry, &self.hydro);
+        let (f_hydro, f_springs, f_dashpots) = self.right_hand_sides(geometry, pair_geometry);
+        let u_hydro = self.solve_group(&m, &f_hydro)?;
+        let u_contact: Velocities = {
+            let f: Velocities = f_springs
+                .iter()
+                .zip(&f_dashpots)
+                .map(|(a, b)| a + b)
+                .collect();
+            self.solve_group(&m, &f)?
+        };
+        let stresslets = |v: &Velocities, e: &Matrix3<f64>| {
+            lubrication_stresslets(
+                &self.radii,
+                pair_geometry,
+                &self.hydro,
+                v,
+                e,
+                self.numerics.stresslet,
+            )
+        };
+        let hydro_stress = solvent(&e) * volume + stresslets(&u_hydro, &e);
+        let mut pair_stress = stresslets(&u_contact, &Matrix3::zeros());
         // Contacts: sym(r ⊗ F_c,i), spring plus dashpot with total velocities.
         let omega = self.fluid_rotation();
         let mut contacts = 0;
@@ -428,13 +464,21 @@ impl Simulation {
             let r = g.separation;
             pair_stress += (r * force.transpose() + force * r.transpose()) * 0.5;
         }
-        let sigma = (solvent(&e) + pair_stress / volume) * (6.0 * std::f64::consts::PI);
+        let to_units = 6.0 * std::f64::consts::PI / volume;
+        let sigma_h = hydro_stress * to_units;
+        let sigma_c = pair_stress * to_units;
+        let sigma = sigma_h + sigma_c;
         let g = Vector3::new(0.0, 1.0, 0.0);
-        Observation {
+        let w = self.flow.cross(&g);
+        Ok(Observation {
             strain: self.strain,
             stress: sigma,
             eta12: self.flow.dot(&(sigma * g)),
-            eta32: self.flow.cross(&g).dot(&(sigma * g)),
+            eta32: w.dot(&(sigma * g)),
+            eta12_h: self.flow.dot(&(sigma_h * g)),
+            eta12_c: self.flow.dot(&(sigma_c * g)),
+            eta32_h: w.dot(&(sigma_h * g)),
+            eta32_c: w.dot(&(sigma_c * g)),
             lubricated_pairs: pair_geometry.iter().filter(|p| p.reduced_gap > 0.0).count(),
             contacts,
             max_speed: u.iter().map(|v| part(v, 0).norm()).fold(0.0, f64::max),
@@ -445,17 +489,29 @@ impl Simulation {
                 .zip(&self.radii)
                 .map(|(v, a)| part(v, 0) * *a)
                 .sum(),
-        }
+        })
     }
 
-    /// One predictor–corrector step of at most `dt_cap`; returns the dt taken and the
-    /// predictor's observation (its solve is at the configuration at the step's start).
-    fn step(&mut self, dt_cap: f64) -> Result<(f64, Observation), SimulationError> {
+    /// One predictor–corrector step of at most `dt_cap`; returns the dt taken and, if
+    /// asked, the observation at the configuration at the step's start.
+    fn step(
+        &mut self,
+        dt_cap: f64,
+        observe: bool,
+    ) -> Result<(f64, Option<Observation>), SimulationError> {
         let start = self.positions.clone();
         let geometry = self.geometries(&start);
         let (u_minus, pair_geometry) = self.solve(&geometry, None)?;
-        let observation = self.observe(&start, &geometry, &pair_geometry, &u_minus);
-        let speed = observation.max_speed.max(self.max_sliding).max(1.0);
+        let observation = if observe {
+            Some(self.observe(&start, &geometry, &pair_geometry, &u_minus)?)
+        } else {
+            None
+        };
+        let v_na = u_minus
+            .iter()
+            .map(|v| part(v, 0).norm())
+            .fold(0.0, f64::max);
+        let speed = v_na.max(self.max_sliding).max(1.0);
         let dt = (self.numerics.disp_max / speed).min(dt_cap.max(0.0));
         let omega = self.fluid_rotation();
         let velocity_minus: Vec<Vector3<f64>> = start
@@ -516,11 +572,11 @@ impl Simulation {
     /// Run to `strain_out` (LF_DEM's output rule) and return the stress there.
     pub fn advance_to(&mut self, strain_out: f64) -> Result<Observation, SimulationError> {
         while self.strain <= strain_out - 1e-8 {
-            self.step(strain_out - self.strain)?;
+            self.step(strain_out - self.strain, false)?;
         }
         // The zero-length step: its predictor solve gives the output stress.
-        let (_, observation) = self.step(strain_out - self.strain)?;
-        Ok(observation)
+        let (_, observation) = self.step(strain_out - self.strain, true)?;
+        Ok(observation.expect("an observing step returns its observation"))
     }
 
     /// Every contact within Coulomb's limit (for tests and monitoring).
