@@ -246,7 +246,7 @@ paths:
           format: double
       - name: max_points
         in: query
-        description: 'Downsample for display: at most about this many points (each angle keeps its last); omit for full resolution'
+        description: 'Downsample for display: each angle gets an equal share (at least its first and last point); omit for full resolution'
         required: false
         schema:
           type: integer

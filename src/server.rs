@@ -51,6 +51,12 @@ pub async fn run(
         limits: config.limits.clone(),
     };
     info!(db = %config.db, workers = config.queue.workers, "starting");
+    // At the signal: stop claiming at once (the grace period then starts from the drain).
+    let handle = queue.handle();
+    let shutdown = async move {
+        shutdown.await;
+        handle.stop_claiming();
+    };
     let served = api::serve(state, config.addr, ready, shutdown, close_streams).await;
     info!("stopping: finishing or releasing running jobs");
     queue.shutdown().await;

@@ -93,6 +93,22 @@ async fn idempotency_keys_and_dedup_create_nothing_twice() {
     other["phi"] = json!(0.3);
     let c = post("k-1", other).await.unwrap();
     assert_eq!(c.status(), 409);
+    // The key covers the whole job, label and tags included.
+    let mut relabelled_retry = spec.clone();
+    relabelled_retry["label"] = json!("not the same job");
+    let c = post("k-1", relabelled_retry).await.unwrap();
+    assert_eq!(c.status(), 409);
+    // With dedup asked, a known key still answers with the stored first response.
+    let r = s
+        .http
+        .post(s.url("/api/v1/jobs?dedup=true"))
+        .header("Idempotency-Key", "k-1")
+        .json(&spec)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    assert_eq!(r.json::<Value>().await.unwrap(), a);
     let list: Value = s
         .http
         .get(s.url("/api/v1/jobs"))
@@ -379,6 +395,28 @@ async fn every_invalid_request_gets_a_4xx_naming_the_field() {
     problem(r, 400, Some("max_points")).await;
     let r = s.http.get(s.url("/no/such/route")).send().await.unwrap();
     problem(r, 404, Some("path")).await;
+    // The stream needs a WebSocket; a plain GET is told so, an unknown id is a 404.
+    let r = s
+        .http
+        .get(s.url(&format!("/api/v1/jobs/{id}/stream")))
+        .send()
+        .await
+        .unwrap();
+    problem(r, 400, Some("Upgrade")).await;
+    let r = s
+        .http
+        .get(s.url("/api/v1/jobs/nope/stream"))
+        .send()
+        .await
+        .unwrap();
+    problem(r, 404, None).await;
+    let r = s
+        .http
+        .get(s.url(&format!("/api/v1/jobs/{id}/stream?after_seq=-5")))
+        .send()
+        .await
+        .unwrap();
+    problem(r, 400, Some("after_seq")).await;
     s.stop().await;
 }
 

@@ -9,7 +9,7 @@ use axum::extract::rejection::BytesRejection;
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use futures_util::stream;
+use futures_util::{StreamExt, stream};
 use serde::Serialize;
 use utoipa::ToSchema;
 
@@ -189,14 +189,20 @@ pub async fn create_job(
         }
     };
     let hash = content_hash(&spec);
+    let canonical = serde_json::to_value(&spec).map_err(|e| ApiError::Internal(e.to_string()))?;
+    // A retry with a known key answers as the first request did, before anything else.
+    if let Some(k) = &key
+        && let Some((job, body)) = state.store.by_idempotency_key(k).await?
+    {
+        return replay_idempotent(job, body, &canonical);
+    }
     if dedup && let Some(existing) = state.store.find_reusable(&hash).await? {
         return Ok((StatusCode::OK, Json(JobView::new(existing))).into_response());
     }
-    let canonical = serde_json::to_value(&spec).map_err(|e| ApiError::Internal(e.to_string()))?;
     let new = NewJob {
         kind: spec.kind.as_str().to_string(),
         spec_submitted: text.to_string(),
-        spec_canonical: canonical,
+        spec_canonical: canonical.clone(),
         spec_hash: hash.clone(),
         phi: spec.phi,
         label: spec.label.clone(),
@@ -214,26 +220,47 @@ pub async fn create_job(
             key.as_deref().map(|k| (k, &render as RenderResponse<'_>)),
         )
         .await?;
-    if !created && job.spec_hash != hash {
+    if !created {
+        return replay_idempotent(job, stored.unwrap_or_default(), &canonical);
+    }
+    state.hub.publish_status(&job);
+    state.queue.notify();
+    let body = stored.unwrap_or_else(|| render(&job));
+    Ok(created_response(&job.id, body))
+}
+
+/// The stored first response of an idempotency key, if the retry asks for the same job
+/// (the whole canonical spec, label and tags included), else 409.
+fn replay_idempotent(
+    job: JobRecord,
+    body: String,
+    canonical: &serde_json::Value,
+) -> Result<Response, ApiError> {
+    if &job.spec != canonical {
         return Err(ApiError::Conflict(
             "this Idempotency-Key was used for a different job".into(),
         ));
     }
-    if created {
-        state.hub.publish_status(&job);
-        state.queue.notify();
-    }
-    let body = stored.unwrap_or_else(|| render(&job));
+    let body = if body.is_empty() {
+        serde_json::to_string(&JobView::new(job.clone())).unwrap_or_default()
+    } else {
+        body
+    };
+    Ok(created_response(&job.id, body))
+}
+
+/// `201 Created` with the job's JSON and its Location.
+fn created_response(id: &str, body: String) -> Response {
     let mut response = (StatusCode::CREATED, body).into_response();
     let headers = response.headers_mut();
     headers.insert(
         header::CONTENT_TYPE,
         HeaderValue::from_static("application/json"),
     );
-    if let Ok(location) = HeaderValue::from_str(&format!("/api/v1/jobs/{}", job.id)) {
+    if let Ok(location) = HeaderValue::from_str(&format!("/api/v1/jobs/{id}")) {
         headers.insert(header::LOCATION, location);
     }
-    Ok(response)
+    response
 }
 
 /// List jobs, newest first, with cursor pagination.
@@ -366,22 +393,20 @@ struct SeriesStream {
     filter: SeriesFilter,
     format: Format,
     after: i64,
-    /// Keep every `stride`-th point of each angle (and its last one).
-    stride: i64,
-    seen: HashMap<u64, (i64, i64)>,
+    /// Per angle (by bit pattern): points seen, points in all, stride (empty: keep all).
+    seen: HashMap<u64, (i64, i64, i64)>,
     stage: u8,
     first_row: bool,
 }
 
 impl SeriesStream {
     fn keep(&mut self, p: &Point) -> bool {
-        if self.stride <= 1 {
+        let Some(entry) = self.seen.get_mut(&p.theta_deg.to_bits()) else {
             return true;
-        }
-        let entry = self.seen.entry(p.theta_deg.to_bits()).or_insert((0, 0));
-        let (index, total) = (entry.0, entry.1);
+        };
+        let (index, total, stride) = *entry;
         entry.0 += 1;
-        index % self.stride == 0 || index + 1 == total
+        index % stride == 0 || index + 1 == total
     }
 
     async fn next_chunk(&mut self) -> Option<Result<Bytes, std::io::Error>> {
@@ -461,7 +486,7 @@ impl SeriesStream {
         ("theta_deg" = Option<f64>, Query),
         ("from_strain" = Option<f64>, Query),
         ("to_strain" = Option<f64>, Query),
-        ("max_points" = Option<i64>, Query, description = "Downsample for display: at most about this many points (each angle keeps its last); omit for full resolution"),
+        ("max_points" = Option<i64>, Query, description = "Downsample for display: each angle gets an equal share (at least its first and last point); omit for full resolution"),
         ("format" = Option<String>, Query, description = "csv (default) or json"),
     ),
     responses(
@@ -501,14 +526,15 @@ pub async fn get_series(
     };
     let max_points = param_int(&q, "max_points", 2, 10_000_000)?;
     state.store.job(&id).await?;
+    // Downsampling: each angle gets an equal share of max_points (at least 2: its first
+    // and last point) and keeps every k-th point of its own.
     let mut seen = HashMap::new();
-    let mut stride = 1;
     if let Some(max) = max_points {
         let counts = state.store.count_points(&id, &filter).await?;
-        let total: i64 = counts.iter().map(|c| c.1).sum();
-        stride = (total + max - 1) / max;
+        let share = (max / counts.len().max(1) as i64).max(2);
         for (theta, n) in counts {
-            seen.insert(theta.to_bits(), (0, n));
+            let stride = ((n + share - 1) / share).max(1);
+            seen.insert(theta.to_bits(), (0, n, stride));
         }
     }
     let series = SeriesStream {
@@ -517,14 +543,19 @@ pub async fn get_series(
         filter,
         format,
         after: -1,
-        stride,
         seen,
         stage: 0,
         first_row: true,
     };
-    let body = Body::from_stream(stream::unfold(series, |mut s| async move {
-        s.next_chunk().await.map(|chunk| (chunk, s))
-    }));
+    // A shutdown ends downloads too (the client sees a truncated body and can retry).
+    let mut closing = series.state.closing.clone();
+    let until_closing = async move { crate::queue::raised(&mut closing).await };
+    let body = Body::from_stream(
+        stream::unfold(series, |mut s| async move {
+            s.next_chunk().await.map(|chunk| (chunk, s))
+        })
+        .take_until(until_closing),
+    );
     let content_type = match format {
         Format::Csv => "text/csv; charset=utf-8",
         Format::Json => "application/json",

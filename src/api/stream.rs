@@ -15,6 +15,7 @@
 use std::convert::Infallible;
 use std::time::Duration;
 
+use axum::extract::ws::rejection::WebSocketUpgradeRejection;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, Query, State};
 use axum::response::sse::{Event, KeepAlive, Sse};
@@ -47,7 +48,7 @@ pub async fn stream_job(
     State(state): State<AppState>,
     Path(id): Path<String>,
     Query(q): Params,
-    ws: WebSocketUpgrade,
+    ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Result<Response, ApiError> {
     if let Some(k) = q.keys().find(|k| k.as_str() != "after_seq") {
         return Err(ApiError::parameter(
@@ -62,6 +63,9 @@ pub async fn stream_job(
         })?,
     };
     state.store.job(&id).await?;
+    let ws = ws.map_err(|e| {
+        ApiError::parameter("Upgrade", format!("{e}: connect with a WebSocket client"))
+    })?;
     Ok(ws.on_upgrade(move |socket| serve_socket(state, id, after, socket)))
 }
 
@@ -103,21 +107,30 @@ async fn replay(
     }
 }
 
-async fn serve_socket(state: AppState, id: String, after: i64, mut socket: WebSocket) {
+async fn serve_socket(state: AppState, id: String, after: i64, socket: WebSocket) {
+    stream_points(&state, &id, after, socket).await;
+    state.hub.prune(&id);
+}
+
+/// How often a live stream re-reads the store: points and status changes made by another
+/// server process (or not announced here) still arrive.
+const RECHECK: Duration = Duration::from_secs(2);
+
+async fn stream_points(state: &AppState, id: &str, after: i64, mut socket: WebSocket) {
     let mut last = after;
     let mut closing = state.closing.clone();
     loop {
         // Subscribe before replaying, so no point falls between the store and the feed.
-        let mut live = state.hub.subscribe(&id);
-        match replay(&state, &id, &mut last, &mut socket).await {
+        let mut live = state.hub.subscribe(id);
+        match replay(state, id, &mut last, &mut socket).await {
             Ok(true) => {}
             _ => return,
         }
-        let Ok(job) = state.store.job(&id).await else {
+        let Ok(job) = state.store.job(id).await else {
             return;
         };
         if job.status.is_terminal() {
-            if replay(&state, &id, &mut last, &mut socket).await == Ok(true) {
+            if replay(state, id, &mut last, &mut socket).await == Ok(true) {
                 let _ = send(
                     &mut socket,
                     json!({"type": "status", "job": JobView::new(job)}),
@@ -127,13 +140,21 @@ async fn serve_socket(state: AppState, id: String, after: i64, mut socket: WebSo
             let _ = socket.send(Message::Close(None)).await;
             return;
         }
+        let mut recheck = tokio::time::interval_at(tokio::time::Instant::now() + RECHECK, RECHECK);
         loop {
+            // Biased: the live feed first (so a client that fell behind is told so), the
+            // periodic re-check of the store last.
             tokio::select! {
+                biased;
                 msg = live.recv() => match msg {
                     Ok(LiveEvent::Points(batch)) => {
                         let points = &batch.points;
                         let Some(end) = points.last() else { continue };
-                        if points[0].seq as i64 > last {
+                        if points[0].seq as i64 > last + 1 {
+                            // A gap (sequence numbers are contiguous): fill it from the store.
+                            break;
+                        }
+                        if points[0].seq as i64 == last + 1 {
                             // The usual case: the whole batch is new; share its message.
                             last = end.seq as i64;
                             if !send_text(&mut socket, &*batch.message()).await {
@@ -168,6 +189,7 @@ async fn serve_socket(state: AppState, id: String, after: i64, mut socket: WebSo
                     let _ = socket.send(Message::Close(None)).await;
                     return;
                 }
+                _ = recheck.tick() => break,
             }
         }
     }

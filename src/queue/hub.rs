@@ -129,6 +129,16 @@ impl Hub {
         }
     }
 
+    /// Drop a job's channel once nobody listens (a stream ended), so that streams of
+    /// finished jobs leave nothing behind. A running job's next batch recreates nothing:
+    /// points are only published to channels that exist.
+    pub fn prune(&self, job_id: &str) {
+        let mut jobs = self.jobs.lock().unwrap_or_else(|p| p.into_inner());
+        if jobs.get(job_id).is_some_and(|tx| tx.receiver_count() == 0) {
+            jobs.remove(job_id);
+        }
+    }
+
     pub fn subscribe_events(&self) -> broadcast::Receiver<JobEvent> {
         self.events.subscribe()
     }

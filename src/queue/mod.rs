@@ -58,6 +58,8 @@ pub(crate) struct Shared {
     pub stopping: watch::Receiver<bool>,
     /// `true` once the grace period is over: release what still runs.
     pub releasing: watch::Receiver<bool>,
+    /// Raised to stop claiming (shutdown).
+    stop: watch::Sender<bool>,
     /// Stop flags of the jobs running in this process, so a cancel takes effect at the next
     /// batch instead of the next heartbeat.
     running: Mutex<HashMap<String, Arc<AtomicBool>>>,
@@ -69,9 +71,12 @@ impl Shared {
         running.insert(id.to_string(), stop);
     }
 
-    pub(crate) fn running_remove(&self, id: &str) {
+    /// Forget a run's stop flag, unless a newer run of the same job replaced it.
+    pub(crate) fn running_remove(&self, id: &str, stop: &Arc<AtomicBool>) {
         let mut running = self.running.lock().unwrap_or_else(|p| p.into_inner());
-        running.remove(id);
+        if running.get(id).is_some_and(|s| Arc::ptr_eq(s, stop)) {
+            running.remove(id);
+        }
     }
 }
 
@@ -103,13 +108,18 @@ impl QueueHandle {
     pub fn workers(&self) -> usize {
         self.shared.config.workers + 1
     }
+
+    /// Stop claiming new jobs (the start of a shutdown; running jobs go on).
+    pub fn stop_claiming(&self) {
+        let _ = self.shared.stop.send(true);
+        self.shared.wake.notify_waiters();
+    }
 }
 
 /// A running pool.
 pub struct Queue {
     shared: Arc<Shared>,
     tasks: JoinSet<()>,
-    stop: watch::Sender<bool>,
     release: watch::Sender<bool>,
 }
 
@@ -127,6 +137,7 @@ impl Queue {
             stopping,
             releasing,
             running: Mutex::new(HashMap::new()),
+            stop,
         });
         let mut tasks = JoinSet::new();
         tasks.spawn(worker::reap(shared.clone()));
@@ -145,7 +156,6 @@ impl Queue {
         Queue {
             shared,
             tasks,
-            stop,
             release,
         }
     }
@@ -159,7 +169,7 @@ impl Queue {
     /// Stop claiming, let running jobs finish for the grace period, then release the rest
     /// back to the queue (their stored points stay); returns when every worker is done.
     pub async fn shutdown(mut self) {
-        let _ = self.stop.send(true);
+        let _ = self.shared.stop.send(true);
         self.shared.wake.notify_waiters();
         let grace = self.shared.config.grace;
         let drained = tokio::time::timeout(grace, async {

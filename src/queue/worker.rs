@@ -15,6 +15,9 @@ use crate::job;
 use crate::series::Point;
 use crate::store::{Failure, JobStatus};
 
+/// A job whose points could not be stored is re-queued up to this many attempts, then fails.
+const MAX_ATTEMPTS_AFTER_STORE_FAILURE: i64 = 3;
+
 /// How often an idle worker looks for work even without a wake-up.
 const POLL: Duration = Duration::from_millis(500);
 
@@ -51,9 +54,12 @@ pub(super) async fn reap(shared: Arc<Shared>) {
     let period = shared.config.lease / 2;
     loop {
         match shared.store.requeue_expired().await {
-            Ok(0) => {}
-            Ok(n) => {
-                info!(jobs = n, "re-queued jobs whose lease expired");
+            Ok(ids) if ids.is_empty() => {}
+            Ok(ids) => {
+                info!(jobs = ids.len(), "re-queued jobs whose lease expired");
+                for id in &ids {
+                    publish(&shared, id).await;
+                }
                 shared.wake.notify_waiters();
             }
             Err(e) => error!(error = %e, "lease reaper failed"),
@@ -152,11 +158,21 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
         tokio::select! {
             msg = rx.recv() => match msg {
                 Some(Message::Points(batch)) => {
-                    if let Err(e) = shared.store.insert_points(&job.id, &batch).await {
-                        stop.store(true, Ordering::Relaxed);
-                        ending = Ending::StoreFailed(e.to_string());
-                    } else {
-                        shared.hub.publish_points(&job.id, Arc::new(super::LiveBatch::new(batch)));
+                    // After a failure nothing more is stored: the series must have no hole.
+                    if !matches!(ending, Ending::Finished | Ending::Released) {
+                        continue;
+                    }
+                    match shared.store.insert_points(&job.id, &shared.owner, &batch).await {
+                        Ok(_) => shared.hub.publish_points(&job.id, Arc::new(super::LiveBatch::new(batch))),
+                        Err(crate::store::StoreError::Conflict(_)) => {
+                            warn!("lease lost; stopping");
+                            stop.store(true, Ordering::Relaxed);
+                            ending = Ending::LeaseLost;
+                        }
+                        Err(e) => {
+                            stop.store(true, Ordering::Relaxed);
+                            ending = Ending::StoreFailed(e.to_string());
+                        }
                     }
                 }
                 Some(Message::Progress(p)) => progress = p,
@@ -181,7 +197,7 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
         }
     }
     let result = engine.await;
-    shared.running_remove(&job.id);
+    shared.running_remove(&job.id, &stop);
     match ending {
         Ending::LeaseLost => {}
         Ending::Released => {
@@ -190,6 +206,16 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
                 error!(error = %e, "releasing the job failed");
             }
             publish(shared, &job.id).await;
+        }
+        Ending::StoreFailed(message) if job.attempts < MAX_ATTEMPTS_AFTER_STORE_FAILURE => {
+            // Transient (a long lock, a full disk freed later): run the job again; stored
+            // points are keyed by sequence number, so the re-run fills the series exactly.
+            warn!(error = %message, "storing points failed; the job goes back to the queue");
+            if let Err(e) = shared.store.release(&job.id, &shared.owner).await {
+                error!(error = %e, "releasing the job failed");
+            }
+            publish(shared, &job.id).await;
+            shared.wake.notify_waiters();
         }
         Ending::StoreFailed(message) => {
             let failure = Failure {

@@ -200,7 +200,7 @@ impl Store {
             return Ok((found.0, Some(found.1), false));
         }
         let id = uuid::Uuid::new_v4().to_string();
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let inserted = sqlx::query(
             "INSERT INTO jobs (id, kind, spec, spec_canonical, spec_hash, phi, label, tags, priority, \
              status, created_at, idempotency_key) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?, ?)",
@@ -249,7 +249,8 @@ impl Store {
         Ok((record, response, true))
     }
 
-    async fn by_idempotency_key(&self, key: &str) -> Result<Option<(JobRecord, String)>> {
+    /// The job created with this idempotency key and the response stored with it.
+    pub async fn by_idempotency_key(&self, key: &str) -> Result<Option<(JobRecord, String)>> {
         let row = sqlx::query(SELECT_BY_KEY)
             .bind(key)
             .fetch_optional(&self.pool)
@@ -365,27 +366,29 @@ impl Store {
         .transpose()
     }
 
-    /// Re-queue running jobs whose lease expired (their worker died). Returns how many.
-    pub async fn requeue_expired(&self) -> Result<u64> {
-        let done = sqlx::query(
+    /// Re-queue running jobs whose lease expired (their worker died); a job whose cancel
+    /// was pending is cancelled instead. Returns the ids changed.
+    pub async fn requeue_expired(&self) -> Result<Vec<String>> {
+        let rows = sqlx::query(
             "UPDATE jobs SET status = CASE status WHEN 'cancel_requested' THEN 'cancelled' ELSE 'queued' END, \
-             finished_at = CASE status WHEN 'cancel_requested' THEN ? ELSE NULL END, \
+             finished_at = CASE status WHEN 'cancel_requested' THEN ?1 ELSE NULL END, \
              lease_owner = NULL, lease_expires_at = NULL \
-             WHERE status IN ('running', 'cancel_requested') AND lease_expires_at < ?",
+             WHERE status IN ('running', 'cancel_requested') AND lease_expires_at < ?1 RETURNING id",
         )
         .bind(now_ms())
-        .bind(now_ms())
-        .execute(&self.pool)
+        .fetch_all(&self.pool)
         .await?;
-        Ok(done.rows_affected())
+        rows.iter().map(|r| Ok(r.try_get("id")?)).collect()
     }
 
     /// Give a running job back to the queue (graceful shutdown); its stored points stay.
     pub async fn release(&self, id: &str, owner: &str) -> Result<()> {
         sqlx::query(
             "UPDATE jobs SET status = CASE status WHEN 'cancel_requested' THEN 'cancelled' ELSE 'queued' END, \
-             lease_owner = NULL, lease_expires_at = NULL WHERE id = ? AND lease_owner = ?",
+             finished_at = CASE status WHEN 'cancel_requested' THEN ?1 ELSE NULL END, \
+             lease_owner = NULL, lease_expires_at = NULL WHERE id = ?2 AND lease_owner = ?3",
         )
+        .bind(now_ms())
         .bind(id)
         .bind(owner)
         .execute(&self.pool)
@@ -424,36 +427,26 @@ impl Store {
         Ok(done.rows_affected() == 1)
     }
 
-    /// Cancel: a queued job at once, a running one by request (its worker stops it).
+    /// Cancel: a queued job at once, a running one by request (its worker stops it). One
+    /// statement, so a worker claiming the job at the same moment cannot lose the cancel.
     pub async fn request_cancel(&self, id: &str) -> Result<JobRecord> {
+        let changed = sqlx::query(
+            "UPDATE jobs SET status = CASE status WHEN 'queued' THEN 'cancelled' ELSE 'cancel_requested' END, \
+             finished_at = CASE status WHEN 'queued' THEN ?1 ELSE finished_at END \
+             WHERE id = ?2 AND status IN ('queued', 'running', 'cancel_requested')",
+        )
+        .bind(now_ms())
+        .bind(id)
+        .execute(&self.pool)
+        .await?;
         let job = self.job(id).await?;
-        match job.status {
-            JobStatus::Queued => {
-                sqlx::query(
-                    "UPDATE jobs SET status = 'cancelled', finished_at = ? WHERE id = ? AND status = 'queued'",
-                )
-                .bind(now_ms())
-                .bind(id)
-                .execute(&self.pool)
-                .await?;
-            }
-            JobStatus::Running => {
-                sqlx::query(
-                    "UPDATE jobs SET status = 'cancel_requested' WHERE id = ? AND status = 'running'",
-                )
-                .bind(id)
-                .execute(&self.pool)
-                .await?;
-            }
-            JobStatus::CancelRequested => {}
-            s => {
-                return Err(StoreError::Conflict(format!(
-                    "the job is already {}",
-                    s.as_str()
-                )));
-            }
+        if changed.rows_affected() == 0 {
+            return Err(StoreError::Conflict(format!(
+                "the job is already {}",
+                job.status.as_str()
+            )));
         }
-        self.job(id).await
+        Ok(job)
     }
 
     /// Delete a finished job with its series and summary.

@@ -68,10 +68,21 @@ const SELECT: &str = "SELECT seq, theta_deg, strain, eta12, eta32, eta12_h, eta1
     AND (?4 IS NULL OR strain >= ?4) AND (?5 IS NULL OR strain <= ?5) ORDER BY seq LIMIT ?6";
 
 impl Store {
-    /// Store a batch in one transaction; returns how many points were new. Rows go in
-    /// multi-row statements of [`ROWS_PER_INSERT`] (one prepared statement reused).
-    pub async fn insert_points(&self, job_id: &str, batch: &[Point]) -> Result<u64> {
-        let mut tx = self.pool.begin().await?;
+    /// Store a batch in one transaction, if `owner` still holds the job's lease (a worker
+    /// whose job was re-queued writes nothing); returns how many points were new. Rows go
+    /// in multi-row statements of [`ROWS_PER_INSERT`].
+    pub async fn insert_points(&self, job_id: &str, owner: &str, batch: &[Point]) -> Result<u64> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let holds = sqlx::query("SELECT 1 FROM jobs WHERE id = ? AND lease_owner = ?")
+            .bind(job_id)
+            .bind(owner)
+            .fetch_optional(&mut *tx)
+            .await?;
+        if holds.is_none() {
+            return Err(StoreError::Conflict(
+                "the job's lease is held by another worker".into(),
+            ));
+        }
         let mut new = 0;
         for chunk in batch.chunks(ROWS_PER_INSERT) {
             let sql = insert_sql(chunk.len());
