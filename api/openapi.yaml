@@ -368,6 +368,69 @@ paths:
             text/plain: {}
 components:
   schemas:
+    ContactDampingSpec:
+      oneOf:
+      - type: string
+        enum:
+        - frozen_lubrication
+      - type: object
+        required:
+        - relaxation_time
+        properties:
+          relaxation_time:
+            type: number
+            format: double
+      description: |-
+        How contacting pairs are damped: `"frozen_lubrication"` (Mari et al. 2014, default) or
+        `{"relaxation_time": τ_n}` (LF_DEM's dashpot, c_n = 4 kn τ_n).
+    DemParams:
+      type: object
+      description: |-
+        Particle-simulation parameters (see `../shared/docs/dem-method.md`; defaults are the
+        paper-like values of its summary table).
+      properties:
+        contact_damping:
+          $ref: '#/components/schemas/ContactDampingSpec'
+        kn:
+          type: number
+          format: double
+          description: Normal and tangential contact stiffness, units F0/a.
+        kt:
+          type: number
+          format: double
+        lubrication:
+          $ref: '#/components/schemas/LubricationSpec'
+        max_displacement:
+          type: number
+          format: double
+          description: Largest displacement per time step, units of the small radius.
+        mu:
+          type: number
+          format: double
+          description: Friction coefficient μ.
+        n:
+          type: integer
+          description: Number of particles.
+          minimum: 0
+        output_every_strain:
+          type: number
+          format: double
+          description: Strain between output points (before and after the rotation).
+        replicas:
+          type: integer
+          format: int32
+          description: Independent packings (seeds seed, seed+1, …); only 1 so far.
+          minimum: 0
+        seed:
+          type: integer
+          format: int64
+          description: Seed of the packing.
+          minimum: 0
+        size_ratio:
+          type: number
+          format: double
+          description: Radius ratio of the two species (equal volume fractions).
+      additionalProperties: false
     Failure:
       type: object
       description: Why a job failed, machine readable (`reason`) and for people (`message`).
@@ -547,6 +610,11 @@ components:
       - phi
       - protocol
       properties:
+        dem:
+          oneOf:
+          - $ref: '#/components/schemas/DemParams'
+            description: Particle-simulation parameters; only for `kind = "dem"`.
+          - type: 'null'
         gw:
           oneOf:
           - $ref: '#/components/schemas/GwParams'
@@ -560,6 +628,7 @@ components:
           - 'null'
         output:
           $ref: '#/components/schemas/OutputSpec'
+          description: Output strains (GW); a DEM job outputs every `dem.output_every_strain` instead.
         phi:
           type: number
           format: double
@@ -610,6 +679,7 @@ components:
       description: Which physics answers the job.
       enum:
       - gw
+      - dem
     Links:
       type: object
       description: Links of a job's resources.
@@ -630,6 +700,12 @@ components:
           type: string
         summary:
           type: string
+    LubricationSpec:
+      type: string
+      description: Which lubrication modes act.
+      enum:
+      - full
+      - normal
     OutputSpec:
       type: object
       description: |-

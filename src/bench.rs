@@ -85,7 +85,7 @@ pub fn gw(repeats: usize, tolerances: &[f64]) -> Result<Vec<Row>, EngineError> {
         points: exact.timing.points,
         eta12_rel_err: 0.0,
         eta32_err: 0.0,
-        reported_error: exact.accuracy.error_estimate,
+        reported_error: exact.accuracy.gw().map_or(f64::NAN, |a| a.error_estimate),
         steps: None,
     }];
     for &tol in tolerances {
@@ -98,8 +98,8 @@ pub fn gw(repeats: usize, tolerances: &[f64]) -> Result<Vec<Row>, EngineError> {
             points: report.timing.points,
             eta12_rel_err: e12,
             eta32_err: e32,
-            reported_error: report.accuracy.error_estimate,
-            steps: report.accuracy.adaptive_steps,
+            reported_error: report.accuracy.gw().map_or(f64::NAN, |a| a.error_estimate),
+            steps: report.accuracy.gw().and_then(|a| a.adaptive_steps),
         });
     }
     Ok(rows)

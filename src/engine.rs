@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use crate::analysis::{self, Summary};
 use crate::job::{JobSpec, Kind, content_hash};
-use crate::model::{self, Jam, ModelError, solve::Accuracy};
+use crate::model::{self, Jam, ModelError};
 use crate::series::Point;
 
 /// Points are handed over in batches of at most this many.
@@ -77,6 +77,28 @@ impl Report {
 pub enum EngineError {
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// A simulation stopped: a singular state (overlap blow-up, failed solve) with where it
+    /// happened, or bad parameters.
+    #[error("simulation: {0}")]
+    Dem(String),
+}
+
+/// How accurate a result is, as its physics can say.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum Accuracy {
+    Gw(crate::model::solve::Accuracy),
+    Dem(crate::dem::job::DemAccuracy),
+}
+
+impl Accuracy {
+    /// The GW part, for GW jobs.
+    pub fn gw(&self) -> Option<&crate::model::solve::Accuracy> {
+        match self {
+            Accuracy::Gw(a) => Some(a),
+            Accuracy::Dem(_) => None,
+        }
+    }
 }
 
 /// Run `spec` (validated by [`crate::job::parse`]) and stream its points into `sink`.
@@ -87,29 +109,76 @@ pub fn run(spec: &JobSpec, sink: &mut dyn Sink) -> Result<Report, EngineError> {
     let mut angles: Vec<AngleSeries> = Vec::with_capacity(total_angles);
     let mut seq = 0u64;
     let mut sink_stopped = false;
-    let outcome = match spec.kind {
-        Kind::Gw => model::solve(spec, &mut |mut run| {
-            for p in &mut run.points {
-                p.seq = seq;
-                seq += 1;
-            }
-            for batch in run.points.chunks(BATCH) {
-                if sink.points(batch).is_break() {
-                    sink_stopped = true;
+    let (eta12_ss, accuracy, stopped) = match spec.kind {
+        Kind::Gw => {
+            let outcome = model::solve(spec, &mut |mut run| {
+                for p in &mut run.points {
+                    p.seq = seq;
+                    seq += 1;
                 }
-            }
-            angles.push(AngleSeries {
-                theta_deg: run.theta_deg,
-                jam: run.jam,
-                points: run.points,
-            });
-            sink.progress(angles.len() as f64 / total_angles as f64);
-            if sink_stopped {
-                ControlFlow::Break(())
-            } else {
-                ControlFlow::Continue(())
-            }
-        })?,
+                for batch in run.points.chunks(BATCH) {
+                    if sink.points(batch).is_break() {
+                        sink_stopped = true;
+                    }
+                }
+                angles.push(AngleSeries {
+                    theta_deg: run.theta_deg,
+                    jam: run.jam,
+                    points: run.points,
+                });
+                sink.progress(angles.len() as f64 / total_angles as f64);
+                if sink_stopped {
+                    ControlFlow::Break(())
+                } else {
+                    ControlFlow::Continue(())
+                }
+            })?;
+            (
+                outcome.eta12_ss,
+                Accuracy::Gw(outcome.accuracy),
+                outcome.stopped,
+            )
+        }
+        Kind::Dem => {
+            angles = spec
+                .protocol
+                .theta_deg
+                .0
+                .iter()
+                .map(|&theta_deg| AngleSeries {
+                    theta_deg,
+                    jam: None,
+                    points: Vec::new(),
+                })
+                .collect();
+            // The sink is needed by both callbacks; they never run at the same time.
+            let sink = std::cell::RefCell::new(sink);
+            let outcome = crate::dem::job::solve(
+                spec,
+                &mut |angle, mut p| {
+                    p.seq = seq;
+                    seq += 1;
+                    angles[angle].points.push(p);
+                    if sink
+                        .borrow_mut()
+                        .points(std::slice::from_ref(&p))
+                        .is_break()
+                    {
+                        sink_stopped = true;
+                        ControlFlow::Break(())
+                    } else {
+                        ControlFlow::Continue(())
+                    }
+                },
+                &mut |fraction| sink.borrow_mut().progress(fraction),
+            )
+            .map_err(|e| EngineError::Dem(e.to_string()))?;
+            (
+                outcome.eta12_ss,
+                Accuracy::Dem(outcome.accuracy),
+                outcome.stopped,
+            )
+        }
     };
     let wall_s = wall.elapsed().as_secs_f64();
     let cpu_s = cpu
@@ -119,20 +188,20 @@ pub fn run(spec: &JobSpec, sink: &mut dyn Sink) -> Result<Report, EngineError> {
         .iter()
         .map(|a| (a.theta_deg, a.points.as_slice()))
         .collect();
-    let summary = analysis::summarize(&series, outcome.eta12_ss, 0.0);
+    let summary = analysis::summarize(&series, eta12_ss, 0.0);
     let points = angles.iter().map(|a| a.points.len()).sum();
     Ok(Report {
         kind: spec.kind,
         spec_hash: content_hash(spec),
-        eta12_ss: outcome.eta12_ss,
+        eta12_ss,
         summary,
-        accuracy: outcome.accuracy,
+        accuracy,
         timing: Timing {
             wall_s,
             cpu_s,
             points,
         },
-        stopped: outcome.stopped || sink_stopped,
+        stopped: stopped || sink_stopped,
         angles,
     })
 }

@@ -102,7 +102,7 @@ struct JsonReport<'a> {
     columns: Vec<ColumnInfo>,
     series: Vec<JsonAngle<'a>>,
     summary: &'a crate::analysis::Summary,
-    accuracy: &'a crate::model::solve::Accuracy,
+    accuracy: &'a crate::engine::Accuracy,
     timing: &'a crate::engine::Timing,
 }
 

@@ -17,7 +17,7 @@ use super::AppState;
 use super::error::{ApiError, Problem};
 use crate::job::{self, Kind, content_hash};
 use crate::output::{csv_columns, csv_header, csv_row};
-use crate::queue::PRIORITY_CHEAP;
+use crate::queue::{PRIORITY_CHEAP, PRIORITY_EXPENSIVE};
 use crate::series::{Point, unit};
 use crate::store::{JobFilter, JobRecord, JobStatus, NewJob, RenderResponse, SeriesFilter, now_ms};
 
@@ -209,6 +209,7 @@ pub async fn create_job(
         tags: spec.tags.clone(),
         priority: match spec.kind {
             Kind::Gw => PRIORITY_CHEAP,
+            Kind::Dem => PRIORITY_EXPENSIVE,
         },
     };
     let render =

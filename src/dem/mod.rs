@@ -17,6 +17,7 @@
 
 pub mod cells;
 pub mod contact;
+pub mod job;
 pub mod lees_edwards;
 pub mod lfdem;
 pub mod lubrication;

@@ -579,6 +579,24 @@ impl Simulation {
         Ok(observation.expect("an observing step returns its observation"))
     }
 
+    /// The fabric ⟨nn⟩ (lab frame) over pairs with reduced gap below `epsilon`, contacts
+    /// included, normalised by their number (trace 1), and that number.
+    pub fn fabric(&self, epsilon: f64) -> (Matrix3<f64>, usize) {
+        let mut sum = Matrix3::zeros();
+        let mut count = 0;
+        for p in &self.pairs {
+            let g = self.geometry_of(&self.positions, p.i, p.j);
+            if g.gap < epsilon {
+                sum += g.normal * g.normal.transpose();
+                count += 1;
+            }
+        }
+        if count > 0 {
+            sum /= count as f64;
+        }
+        (sum, count)
+    }
+
     /// Every contact within Coulomb's limit (for tests and monitoring).
     pub fn contacts_within_coulomb(&self) -> bool {
         self.pairs.iter().all(|p| match p.contact {

@@ -25,12 +25,15 @@ pub use validate::{FieldError, JobError};
 pub enum Kind {
     /// The Gillissen–Wilson fabric model (`src/model/`).
     Gw,
+    /// Particle simulation (`src/dem/`).
+    Dem,
 }
 
 impl Kind {
     pub fn as_str(self) -> &'static str {
         match self {
             Kind::Gw => "gw",
+            Kind::Dem => "dem",
         }
     }
 }
@@ -50,7 +53,11 @@ pub struct JobSpec {
     /// GW model parameters; only for `kind = "gw"`. Missing fields take the paper's values.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gw: Option<GwParams>,
-    #[serde(default)]
+    /// Particle-simulation parameters; only for `kind = "dem"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dem: Option<DemParams>,
+    /// Output strains (GW); a DEM job outputs every `dem.output_every_strain` instead.
+    #[serde(default, skip_serializing_if = "OutputSpec::is_empty")]
     pub output: OutputSpec,
     /// Accuracy asked for: relative tolerance of the adaptive integrator (GW). The exact GW
     /// method is accurate to rounding whatever this says.
@@ -145,6 +152,112 @@ impl Default for GwParams {
     }
 }
 
+/// Particle-simulation parameters (see `../shared/docs/dem-method.md`; defaults are the
+/// paper-like values of its summary table).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct DemParams {
+    /// Number of particles.
+    #[serde(default = "DemParams::default_n")]
+    pub n: usize,
+    /// Radius ratio of the two species (equal volume fractions).
+    #[serde(default = "DemParams::default_size_ratio")]
+    pub size_ratio: f64,
+    /// Friction coefficient μ.
+    #[serde(default = "DemParams::default_mu")]
+    pub mu: f64,
+    /// Seed of the packing.
+    #[serde(default = "DemParams::default_seed")]
+    pub seed: u64,
+    /// Independent packings (seeds seed, seed+1, …); only 1 so far.
+    #[serde(default = "DemParams::default_replicas")]
+    pub replicas: u32,
+    #[serde(default)]
+    pub lubrication: LubricationSpec,
+    /// Normal and tangential contact stiffness, units F0/a.
+    #[serde(default = "DemParams::default_kn")]
+    pub kn: f64,
+    #[serde(default = "DemParams::default_kt")]
+    pub kt: f64,
+    /// Largest displacement per time step, units of the small radius.
+    #[serde(default = "DemParams::default_max_displacement")]
+    pub max_displacement: f64,
+    /// Strain between output points (before and after the rotation).
+    #[serde(default = "DemParams::default_output_every_strain")]
+    pub output_every_strain: f64,
+    #[serde(default)]
+    pub contact_damping: ContactDampingSpec,
+}
+
+impl DemParams {
+    fn default_n() -> usize {
+        2000
+    }
+    fn default_size_ratio() -> f64 {
+        1.4
+    }
+    fn default_mu() -> f64 {
+        0.5
+    }
+    fn default_seed() -> u64 {
+        1
+    }
+    fn default_replicas() -> u32 {
+        1
+    }
+    fn default_kn() -> f64 {
+        1e4
+    }
+    fn default_kt() -> f64 {
+        5e3
+    }
+    fn default_max_displacement() -> f64 {
+        1e-3
+    }
+    fn default_output_every_strain() -> f64 {
+        0.01
+    }
+}
+
+impl Default for DemParams {
+    fn default() -> Self {
+        DemParams {
+            n: Self::default_n(),
+            size_ratio: Self::default_size_ratio(),
+            mu: Self::default_mu(),
+            seed: Self::default_seed(),
+            replicas: Self::default_replicas(),
+            lubrication: LubricationSpec::default(),
+            kn: Self::default_kn(),
+            kt: Self::default_kt(),
+            max_displacement: Self::default_max_displacement(),
+            output_every_strain: Self::default_output_every_strain(),
+            contact_damping: ContactDampingSpec::default(),
+        }
+    }
+}
+
+/// Which lubrication modes act.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum LubricationSpec {
+    /// Squeeze, shear and pump modes.
+    #[default]
+    Full,
+    /// Squeeze only.
+    Normal,
+}
+
+/// How contacting pairs are damped: `"frozen_lubrication"` (Mari et al. 2014, default) or
+/// `{"relaxation_time": τ_n}` (LF_DEM's dashpot, c_n = 4 kn τ_n).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ContactDampingSpec {
+    #[default]
+    FrozenLubrication,
+    RelaxationTime(f64),
+}
+
 /// Solution method of the GW fabric equation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "lowercase")]
@@ -185,6 +298,14 @@ pub enum Spacing {
 }
 
 impl OutputSpec {
+    /// Nothing asked (a DEM job's output block).
+    pub fn is_empty(&self) -> bool {
+        self.points.is_none()
+            && self.spacing.is_none()
+            && self.first_strain.is_none()
+            && self.strains.is_none()
+    }
+
     /// The output strains (since the rotation), increasing; a grid starts with 0 (γ = 0⁺).
     /// Only meaningful on a validated spec.
     pub fn strains(&self, strain: f64) -> Vec<f64> {
@@ -214,6 +335,11 @@ impl JobSpec {
     /// GW parameters with defaults (a validated GW spec always has them).
     pub fn gw_params(&self) -> GwParams {
         self.gw.unwrap_or_default()
+    }
+
+    /// DEM parameters with defaults (a validated DEM spec always has them).
+    pub fn dem_params(&self) -> DemParams {
+        self.dem.unwrap_or_default()
     }
 
     /// Output strains of this job.
@@ -269,6 +395,13 @@ impl JobSpec {
                 if self.gw.is_none() {
                     self.gw = Some(GwParams::default());
                 }
+            }
+            Kind::Dem => {
+                if self.dem.is_none() {
+                    self.dem = Some(DemParams::default());
+                }
+                // DEM outputs every dem.output_every_strain; validation rejects an output block.
+                return;
             }
         }
         let out = &mut self.output;

@@ -142,10 +142,27 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
     validate_meta(spec, &mut r);
     let phi_ok = r.range("phi", spec.phi, (0.0, OPEN), (1.0, OPEN));
     match spec.kind {
-        Kind::Gw => validate_gw(spec, phi_ok, &mut r),
+        Kind::Gw => {
+            if spec.dem.is_some() {
+                r.fail("dem", "only for kind \"dem\"");
+            }
+            validate_gw(spec, phi_ok, &mut r);
+            validate_output(spec, &mut r);
+        }
+        Kind::Dem => {
+            if spec.gw.is_some() {
+                r.fail("gw", "only for kind \"gw\"");
+            }
+            if !spec.output.is_empty() {
+                r.fail(
+                    "output",
+                    "not used by kind \"dem\": it outputs every dem.output_every_strain",
+                );
+            }
+            validate_dem(spec, phi_ok, &mut r);
+        }
     }
     validate_protocol(spec, &mut r);
-    validate_output(spec, &mut r);
     let (lo, hi) = TOLERANCE_RANGE;
     r.range("tolerance", spec.tolerance, (lo, CLOSED), (hi, CLOSED));
     r.0
@@ -196,6 +213,91 @@ fn validate_gw(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
             format!(
                 "{} is not below phi_rcp = {}: the hydrodynamic viscosity diverges",
                 spec.phi, gw.phi_rcp
+            ),
+        );
+    }
+}
+
+/// Smallest DEM system: the box must hold the Lees–Edwards minimum image of every pair.
+pub const MIN_DEM_PARTICLES: usize = 50;
+pub const MAX_DEM_PARTICLES: usize = 100_000;
+
+fn validate_dem(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
+    let d = spec.dem_params();
+    if !(MIN_DEM_PARTICLES..=MAX_DEM_PARTICLES).contains(&d.n) {
+        r.fail(
+            "dem.n",
+            format!(
+                "{} is outside [{MIN_DEM_PARTICLES}, {MAX_DEM_PARTICLES}]",
+                d.n
+            ),
+        );
+    }
+    if phi_ok && spec.phi > 0.64 {
+        r.fail(
+            "phi",
+            format!(
+                "{} is above 0.64: a random packing cannot be relaxed there",
+                spec.phi
+            ),
+        );
+    }
+    r.range("dem.size_ratio", d.size_ratio, (1.0, CLOSED), (2.0, CLOSED));
+    r.range("dem.mu", d.mu, (0.0, CLOSED), (10.0, CLOSED));
+    if d.replicas != 1 {
+        r.fail(
+            "dem.replicas",
+            format!("{} replicas: only 1 is supported so far", d.replicas),
+        );
+    }
+    r.range("dem.kn", d.kn, (0.0, OPEN), (1e8, CLOSED));
+    r.range("dem.kt", d.kt, (0.0, CLOSED), (1e8, CLOSED));
+    r.range(
+        "dem.max_displacement",
+        d.max_displacement,
+        (0.0, OPEN),
+        (0.1, CLOSED),
+    );
+    r.range(
+        "dem.output_every_strain",
+        d.output_every_strain,
+        (1e-4, CLOSED),
+        (1.0, CLOSED),
+    );
+    if let crate::job::ContactDampingSpec::RelaxationTime(tau) = d.contact_damping {
+        r.range(
+            "dem.contact_damping.relaxation_time",
+            tau,
+            (0.0, OPEN),
+            (1.0, CLOSED),
+        );
+    }
+    match spec.protocol.preshear {
+        Preshear::Steady => r.fail(
+            "protocol.preshear",
+            "a simulation needs {\"strain\": ...}: it shears from a packing at rest",
+        ),
+        Preshear::Strain(s) => {
+            if s.is_finite() && s < d.output_every_strain {
+                r.fail(
+                    "protocol.preshear.strain",
+                    format!(
+                        "{s} is below dem.output_every_strain = {}",
+                        d.output_every_strain
+                    ),
+                );
+            }
+        }
+    }
+    // Points per angle: one per output interval after the rotation, plus 0⁺.
+    let per_angle = spec.protocol.strain / d.output_every_strain;
+    let angles = spec.protocol.theta_deg.0.len() as f64;
+    if per_angle.is_finite() && (per_angle + 1.0) * angles > MAX_TOTAL_POINTS as f64 {
+        r.fail(
+            "dem.output_every_strain",
+            format!(
+                "{} points is more than {MAX_TOTAL_POINTS}",
+                ((per_angle + 1.0) * angles) as u64
             ),
         );
     }

@@ -1,0 +1,210 @@
+//! A `"kind": "dem"` job: generate the packing, preshear once, then branch every angle from
+//! the saved preshear state (never re-running the preshear), emitting each output point as
+//! soon as it is computed.
+
+use std::ops::ControlFlow;
+
+use serde::Serialize;
+
+use super::contact::ContactLaw;
+use super::lubrication::LubricationModel;
+use super::packing::{PackingError, generate};
+use super::resistance::{ContactDamping, Hydrodynamics};
+use super::simulation::{Numerics, Observation, Simulation, SimulationError};
+use crate::job::{ContactDampingSpec, JobSpec, LubricationSpec, Preshear};
+use crate::model::tensor::{shear_frame_deg, sym_to_vec6};
+use crate::series::Point;
+
+/// Pairs closer than this reduced gap enter the fabric (the paper's ε_c = 0.05).
+pub const FABRIC_GAP: f64 = 0.05;
+
+/// How the simulation was done and how far to trust it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DemAccuracy {
+    pub method: &'static str,
+    pub particles: usize,
+    pub replicas: u32,
+    /// Time steps over the whole job (preshear plus every angle).
+    pub steps: u64,
+    pub max_displacement: f64,
+    pub kn: f64,
+    pub kt: f64,
+    /// Largest overlap seen at an output (−min reduced gap, 0 if none).
+    pub max_overlap: f64,
+    /// Standard deviation of η12 over the averaged end of the preshear (fluctuations of a
+    /// finite system; a single replica has no error bar per point yet).
+    pub eta12_ss_spread: Option<f64>,
+    /// Preshear outputs averaged into η12_SS.
+    pub eta12_ss_samples: usize,
+}
+
+#[derive(Debug, Clone)]
+pub struct DemOutcome {
+    pub eta12_ss: Option<f64>,
+    pub accuracy: DemAccuracy,
+    pub stopped: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DemError {
+    #[error("packing: {0}")]
+    Packing(#[from] PackingError),
+    #[error(transparent)]
+    Simulation(#[from] SimulationError),
+    #[error("non-finite {what} at strain {strain} after the rotation by {theta_deg}°")]
+    NonFinite {
+        what: &'static str,
+        theta_deg: f64,
+        strain: f64,
+    },
+}
+
+/// The point of observation `o`, at `strain` after the rotation (the nominal output strain:
+/// the simulation lands on it exactly, up to rounding of the accumulated time).
+fn point(
+    sim: &Simulation,
+    o: &Observation,
+    theta_deg: f64,
+    strain: f64,
+) -> Result<Point, DemError> {
+    let (fabric, _) = sim.fabric(FABRIC_GAP);
+    let q = shear_frame_deg(theta_deg);
+    let a = q * fabric * q.transpose();
+    // ξ as in the GW model: the fabric along the compressional axis (e1 − e2)/√2.
+    let xi = 0.5 * (a[(0, 0)] + a[(1, 1)] - 2.0 * a[(0, 1)]);
+    let p = Point {
+        theta_deg,
+        seq: 0,
+        strain,
+        eta12: o.eta12,
+        eta32: o.eta32,
+        eta12_h: o.eta12_h,
+        eta12_c: o.eta12_c,
+        eta32_h: o.eta32_h,
+        eta32_c: o.eta32_c,
+        xi,
+        fabric: sym_to_vec6(&a).into(),
+    };
+    match p.non_finite_field() {
+        Some(what) => Err(DemError::NonFinite {
+            what,
+            theta_deg,
+            strain: p.strain,
+        }),
+        None => Ok(p),
+    }
+}
+
+/// Run a validated DEM spec. `emit(angle_index, point)` receives every point as it is
+/// computed (return `Break` to stop); `progress` gets the fraction of strain done.
+pub fn solve(
+    spec: &JobSpec,
+    emit: &mut dyn FnMut(usize, Point) -> ControlFlow<()>,
+    progress: &mut dyn FnMut(f64),
+) -> Result<DemOutcome, DemError> {
+    let d = spec.dem_params();
+    let preshear = match spec.protocol.preshear {
+        Preshear::Strain(s) => s,
+        // Validation requires a preshear strain; treat "steady" as none.
+        Preshear::Steady => 0.0,
+    };
+    let packing = generate(d.n, d.size_ratio, spec.phi, d.seed)?;
+    let hydro = Hydrodynamics {
+        model: match d.lubrication {
+            LubricationSpec::Full => LubricationModel::Full,
+            LubricationSpec::Normal => LubricationModel::Normal,
+        },
+        damping: match d.contact_damping {
+            ContactDampingSpec::FrozenLubrication => ContactDamping::FrozenLubrication,
+            ContactDampingSpec::RelaxationTime(tau_n) => {
+                ContactDamping::RelaxationTime { tau_n, kn: d.kn }
+            }
+        },
+        ..Hydrodynamics::default()
+    };
+    let law = ContactLaw {
+        kn: d.kn,
+        kt: d.kt,
+        mu: d.mu,
+    };
+    let numerics = Numerics {
+        disp_max: d.max_displacement,
+        ..Numerics::default()
+    };
+    let mut sim = Simulation::new(
+        packing.radii,
+        packing.positions,
+        packing.cell,
+        hydro,
+        law,
+        numerics,
+    )?;
+    let every = d.output_every_strain;
+    let thetas = &spec.protocol.theta_deg.0;
+    let total = preshear + spec.protocol.strain * thetas.len() as f64;
+    let mut max_overlap: f64 = 0.0;
+    let mut track = |o: &Observation| max_overlap = max_overlap.max(-o.min_gap);
+
+    // Preshear, sampled every output interval for η12_SS.
+    let mut preshear_eta = Vec::new();
+    let intervals = (preshear / every).round().max(1.0) as usize;
+    for k in 1..=intervals {
+        let target = if k == intervals {
+            preshear
+        } else {
+            every * k as f64
+        };
+        let o = sim.advance_to(target)?;
+        track(&o);
+        preshear_eta.push(o.eta12);
+        progress(target / total);
+    }
+    // η12_SS: mean over the last quarter of the preshear outputs.
+    let tail = &preshear_eta[preshear_eta.len() - preshear_eta.len().div_ceil(4)..];
+    let mean = tail.iter().sum::<f64>() / tail.len() as f64;
+    let spread = (tail.len() > 1).then(|| {
+        (tail.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (tail.len() - 1) as f64).sqrt()
+    });
+    let mut steps = sim.steps;
+    let mut stopped = false;
+    'angles: for (a, &theta) in thetas.iter().enumerate() {
+        let mut branch = sim.clone();
+        branch.steps = 0;
+        branch.set_flow_angle(theta);
+        let start = branch.strain;
+        let outputs = (spec.protocol.strain / every).round().max(1.0) as usize;
+        for k in 0..=outputs {
+            let since = if k == outputs {
+                spec.protocol.strain
+            } else {
+                every * k as f64
+            };
+            let o = branch.advance_to(start + since)?;
+            track(&o);
+            let p = point(&branch, &o, theta, since)?;
+            progress((preshear + spec.protocol.strain * a as f64 + p.strain) / total);
+            if emit(a, p).is_break() {
+                stopped = true;
+                steps += branch.steps;
+                break 'angles;
+            }
+        }
+        steps += branch.steps;
+    }
+    Ok(DemOutcome {
+        eta12_ss: Some(mean),
+        accuracy: DemAccuracy {
+            method: "dem",
+            particles: d.n,
+            replicas: d.replicas,
+            steps,
+            max_displacement: d.max_displacement,
+            kn: d.kn,
+            kt: d.kt,
+            max_overlap,
+            eta12_ss_spread: spread,
+            eta12_ss_samples: tail.len(),
+        },
+        stopped,
+    })
+}

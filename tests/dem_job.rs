@@ -1,0 +1,165 @@
+//! `"kind": "dem"` jobs: schema rules, the engine (preshear once, every angle branched from
+//! it, θ = 0 continuing the preshear unchanged), the CLI and the service.
+
+mod common;
+
+use serde_json::{Value, json};
+
+use shearlab::engine::{self, NullSink};
+use shearlab::job;
+
+fn small(extra: Value) -> Value {
+    let mut spec = json!({"kind": "dem", "phi": 0.4,
+        "protocol": {"preshear": {"strain": 0.04}, "theta_deg": [0, 90], "strain": 0.02},
+        "dem": {"n": 60, "seed": 5}});
+    if let Value::Object(m) = extra {
+        for (k, v) in m {
+            spec[k] = v;
+        }
+    }
+    spec
+}
+
+fn refused(spec: Value, path: &str, rule: &str) {
+    let err = job::from_value(spec).expect_err("refused");
+    assert!(
+        err.errors()
+            .iter()
+            .any(|e| e.path == path && e.message.contains(rule)),
+        "wanted {path}: …{rule}…, got {err}"
+    );
+}
+
+#[test]
+fn dem_schema_rules() {
+    let ok = job::from_value(small(json!({}))).unwrap();
+    let d = ok.dem_params();
+    assert_eq!(
+        (d.mu, d.kn, d.kt, d.max_displacement, d.output_every_strain),
+        (0.5, 1e4, 5e3, 1e-3, 0.01)
+    );
+    let mut s = small(json!({}));
+    s["dem"]["n"] = json!(10);
+    refused(s, "dem.n", "10 is outside [50, 100000]");
+    let mut s = small(json!({}));
+    s["dem"]["replicas"] = json!(4);
+    refused(s, "dem.replicas", "only 1 is supported so far");
+    let mut s = small(json!({}));
+    s["protocol"]["preshear"] = json!("steady");
+    refused(s, "protocol.preshear", "needs {\"strain\": ...}");
+    refused(
+        small(json!({"output": {"points": 10}})),
+        "output",
+        "not used by kind \"dem\"",
+    );
+    refused(
+        small(json!({"gw": {"beta": 7}})),
+        "gw",
+        "only for kind \"gw\"",
+    );
+    let mut s = small(json!({}));
+    s["dem"]["kn"] = json!("auto");
+    refused(s, "dem.kn", "invalid type");
+    let mut s = small(json!({}));
+    s["dem"]["output_every_strain"] = json!(0.0);
+    refused(s, "dem.output_every_strain", "0 is outside [0.0001, 1]");
+    refused(small(json!({"phi": 0.66})), "phi", "above 0.64");
+    let mut s = small(json!({}));
+    s["dem"]["contact_damping"] = json!({"relaxation_time": -1});
+    refused(s, "dem.contact_damping.relaxation_time", "outside (0, 1]");
+    let gw = json!({"kind": "gw", "phi": 0.4, "protocol": {"theta_deg": 0, "strain": 1}, "dem": {"n": 100}});
+    refused(gw, "dem", "only for kind \"dem\"");
+}
+
+#[test]
+fn angles_branch_from_one_preshear_and_theta_zero_continues_it() {
+    let a = job::from_value(small(json!({}))).unwrap();
+    let ra = engine::run(&a, &mut NullSink).unwrap();
+    assert_eq!(ra.angles.len(), 2);
+    for angle in &ra.angles {
+        let strains: Vec<f64> = angle.points.iter().map(|p| p.strain).collect();
+        assert_eq!(strains, vec![0.0, 0.01, 0.02]);
+        assert!(
+            angle
+                .points
+                .iter()
+                .all(|p| p.non_finite_field().is_none() && p.eta12 > 1.0)
+        );
+        for p in &angle.points {
+            assert!((p.eta12_h + p.eta12_c - p.eta12).abs() < 1e-8 * p.eta12);
+            let trace = p.fabric[0] + p.fabric[1] + p.fabric[2];
+            assert!((trace - 1.0).abs() < 1e-12 || trace == 0.0);
+        }
+    }
+    // Both branches start from the same state: at 0⁺ the hydrodynamic stress of the
+    // rotated flow differs, but the fabric is the same tensor seen in two frames.
+    let (p0, p90) = (&ra.angles[0].points[0], &ra.angles[1].points[0]);
+    assert!(
+        (p0.fabric[1] - p90.fabric[1]).abs() < 1e-12,
+        "a22 is frame independent here"
+    );
+    assert!(
+        (p0.fabric[0] - p90.fabric[2]).abs() < 1e-12,
+        "a11 at 0° is a33 at 90°"
+    );
+    // θ = 0 changes nothing: a longer preshear reaches the same state.
+    let b = job::from_value(small(
+        json!({"protocol": {"preshear": {"strain": 0.06}, "theta_deg": [0], "strain": 0.01}}),
+    ))
+    .unwrap();
+    let rb = engine::run(&b, &mut NullSink).unwrap();
+    let (end_a, start_b) = (ra.angles[0].points.last().unwrap(), &rb.angles[0].points[0]);
+    assert!(
+        (end_a.eta12 - start_b.eta12).abs() < 1e-9 * start_b.eta12,
+        "{} vs {}",
+        end_a.eta12,
+        start_b.eta12
+    );
+    let acc = serde_json::to_value(ra.accuracy).unwrap();
+    assert_eq!(acc["method"], "dem");
+    assert!(acc["steps"].as_u64().unwrap() > 0);
+    assert!(ra.eta12_ss.unwrap() > 1.0);
+}
+
+#[test]
+fn the_cli_runs_a_dem_job() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_shearlab"))
+        .args(["run", "examples/dem-small.json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.starts_with("theta_deg,strain,eta12,eta32"));
+    assert_eq!(text.lines().count(), 1 + 3 * 6);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_service_runs_and_streams_a_dem_job() {
+    let s = common::Server::start(1).await;
+    let job = s.submit(&small(json!({}))).await;
+    let id = job["id"].as_str().unwrap();
+    assert_eq!(
+        job["priority"], 1,
+        "simulations are expensive: not in the fast lane"
+    );
+    let done = s.wait(id).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(done["points"], 2 * 3);
+    let csv = s.series_csv(id).await;
+    assert_eq!(csv.lines().count(), 1 + 6);
+    let summary: Value = s
+        .http
+        .get(s.url(&format!("/api/v1/jobs/{id}/summary")))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(summary["accuracy"]["method"], "dem");
+    s.stop().await;
+}
