@@ -121,19 +121,7 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
     let spec = match job::parse(&claim.spec) {
         Ok(spec) => spec,
         Err(e) => {
-            let failure = Failure {
-                reason: "invalid".into(),
-                message: e.to_string(),
-            };
-            finish(
-                shared,
-                &job.id,
-                JobStatus::Failed,
-                Some(&failure),
-                &[],
-                None,
-            )
-            .await;
+            fail(shared, &job.id, "invalid", e.to_string()).await;
             return;
         }
     };
@@ -218,49 +206,25 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
             shared.wake.notify_waiters();
         }
         Ending::StoreFailed(message) => {
-            let failure = Failure {
-                reason: "internal".into(),
-                message: format!("storing points failed: {message}"),
-            };
-            finish(
+            fail(
                 shared,
                 &job.id,
-                JobStatus::Failed,
-                Some(&failure),
-                &[],
-                None,
+                "internal",
+                format!("storing points failed: {message}"),
             )
             .await;
         }
         Ending::Finished => match result {
             Ok(Ok(report)) => record_report(shared, &job.id, &report).await,
             Ok(Err(e)) => {
-                let failure = Failure {
-                    reason: "engine_error".into(),
-                    message: e.to_string(),
-                };
-                finish(
-                    shared,
-                    &job.id,
-                    JobStatus::Failed,
-                    Some(&failure),
-                    &[],
-                    None,
-                )
-                .await;
+                fail(shared, &job.id, "engine_error", e.to_string()).await;
             }
             Err(e) => {
-                let failure = Failure {
-                    reason: "internal".into(),
-                    message: format!("the engine task failed: {e}"),
-                };
-                finish(
+                fail(
                     shared,
                     &job.id,
-                    JobStatus::Failed,
-                    Some(&failure),
-                    &[],
-                    None,
+                    "internal",
+                    format!("the engine task failed: {e}"),
                 )
                 .await;
             }
@@ -329,6 +293,15 @@ async fn record_report(shared: &Shared, id: &str, report: &Report) {
     } else {
         finish(shared, id, JobStatus::Succeeded, None, &jammed, timing).await;
     }
+}
+
+/// Record a failure without series-level details (no jammed angles, no timing).
+async fn fail(shared: &Shared, id: &str, reason: &str, message: String) {
+    let failure = Failure {
+        reason: reason.into(),
+        message,
+    };
+    finish(shared, id, JobStatus::Failed, Some(&failure), &[], None).await;
 }
 
 async fn finish(
