@@ -215,7 +215,16 @@ fn run(path: &Path, format: Format, out: Option<&Path>) -> ExitCode {
             return ExitCode::from(EXIT_INVALID);
         }
     };
-    let report = match engine::run(&spec, &mut NullSink) {
+    // Simulations take a while: show progress on stderr when it is a terminal.
+    let mut progress =
+        ProgressBar::new(spec.kind == shearlab::job::Kind::Dem && io::stderr().is_terminal());
+    let result = if progress.enabled {
+        engine::run(&spec, &mut progress)
+    } else {
+        engine::run(&spec, &mut NullSink)
+    };
+    progress.finish();
+    let report = match result {
         Ok(report) => report,
         Err(e) => {
             eprintln!("error: {e}");
@@ -244,6 +253,58 @@ fn run(path: &Path, format: Format, out: Option<&Path>) -> ExitCode {
         ExitCode::from(EXIT_JAMMED)
     } else {
         ExitCode::SUCCESS
+    }
+}
+
+/// A progress bar on stderr: fraction done, elapsed time and ETA.
+struct ProgressBar {
+    enabled: bool,
+    start: std::time::Instant,
+    shown: f64,
+}
+
+impl ProgressBar {
+    fn new(enabled: bool) -> ProgressBar {
+        ProgressBar {
+            enabled,
+            start: std::time::Instant::now(),
+            shown: -1.0,
+        }
+    }
+
+    fn finish(&self) {
+        if self.enabled && self.shown >= 0.0 {
+            eprintln!();
+        }
+    }
+}
+
+impl engine::Sink for ProgressBar {
+    fn points(&mut self, _batch: &[shearlab::series::Point]) -> std::ops::ControlFlow<()> {
+        std::ops::ControlFlow::Continue(())
+    }
+
+    fn progress(&mut self, fraction: f64) {
+        if fraction - self.shown < 0.002 {
+            return;
+        }
+        self.shown = fraction;
+        let elapsed = self.start.elapsed().as_secs_f64();
+        let eta = if fraction > 0.0 {
+            elapsed * (1.0 - fraction) / fraction
+        } else {
+            f64::NAN
+        };
+        let width = 40;
+        let filled = ((fraction * width as f64) as usize).min(width);
+        eprint!(
+            "\r[{}{}] {:5.1}%  {:.0} s elapsed, ETA {:.0} s ",
+            "#".repeat(filled),
+            " ".repeat(width - filled),
+            100.0 * fraction,
+            elapsed,
+            eta
+        );
     }
 }
 
