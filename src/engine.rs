@@ -19,8 +19,11 @@ pub const BATCH: usize = 512;
 pub trait Sink {
     /// Consecutive points of one angle. `Break` stops the job (cancellation).
     fn points(&mut self, batch: &[Point]) -> ControlFlow<()>;
-    /// Fraction of the job done, in [0, 1].
-    fn progress(&mut self, _fraction: f64) {}
+    /// Fraction of the job done, in [0, 1]. `Break` stops the job here too (long engines
+    /// report progress between output points).
+    fn progress(&mut self, _fraction: f64) -> ControlFlow<()> {
+        ControlFlow::Continue(())
+    }
 }
 
 /// A sink that keeps nothing (the report has the points anyway).
@@ -126,7 +129,12 @@ pub fn run(spec: &JobSpec, sink: &mut dyn Sink) -> Result<Report, EngineError> {
                     jam: run.jam,
                     points: run.points,
                 });
-                sink.progress(angles.len() as f64 / total_angles as f64);
+                if sink
+                    .progress(angles.len() as f64 / total_angles as f64)
+                    .is_break()
+                {
+                    sink_stopped = true;
+                }
                 if sink_stopped {
                     ControlFlow::Break(())
                 } else {
@@ -170,6 +178,7 @@ pub fn run(spec: &JobSpec, sink: &mut dyn Sink) -> Result<Report, EngineError> {
                         ControlFlow::Continue(())
                     }
                 },
+                // A Break here makes the run report itself stopped.
                 &mut |fraction| sink.borrow_mut().progress(fraction),
             )
             .map_err(|e| EngineError::Dem(e.to_string()))?;

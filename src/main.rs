@@ -284,9 +284,9 @@ impl engine::Sink for ProgressBar {
         std::ops::ControlFlow::Continue(())
     }
 
-    fn progress(&mut self, fraction: f64) {
+    fn progress(&mut self, fraction: f64) -> std::ops::ControlFlow<()> {
         if fraction - self.shown < 0.002 {
-            return;
+            return std::ops::ControlFlow::Continue(());
         }
         self.shown = fraction;
         let elapsed = self.start.elapsed().as_secs_f64();
@@ -305,6 +305,7 @@ impl engine::Sink for ProgressBar {
             elapsed,
             eta
         );
+        std::ops::ControlFlow::Continue(())
     }
 }
 

@@ -163,3 +163,36 @@ async fn the_service_runs_and_streams_a_dem_job() {
     assert_eq!(summary["accuracy"]["method"], "dem");
     s.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cheap_job_is_not_starved_behind_a_simulation() {
+    // One general worker busy with a long simulation: the fast lane still runs GW at once.
+    let s = common::Server::start(1).await;
+    let long =
+        small(json!({"protocol": {"preshear": {"strain": 2.0}, "theta_deg": [0], "strain": 1.0}}));
+    let dem = s.submit(&long).await;
+    let dem_id = dem["id"].as_str().unwrap();
+    loop {
+        if s.job(dem_id).await["status"] == "running" {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    let gw = s.submit(&common::sweep(5, 50)).await;
+    let done = s.wait(gw["id"].as_str().unwrap()).await;
+    assert_eq!(done["status"], "succeeded");
+    assert_eq!(
+        s.job(dem_id).await["status"],
+        "running",
+        "the simulation is still going"
+    );
+    let r = s
+        .http
+        .post(s.url(&format!("/api/v1/jobs/{dem_id}/cancel")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    assert_eq!(s.wait(dem_id).await["status"], "cancelled");
+    s.stop().await;
+}

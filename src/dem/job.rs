@@ -96,11 +96,12 @@ fn point(
 }
 
 /// Run a validated DEM spec. `emit(angle_index, point)` receives every point as it is
-/// computed (return `Break` to stop); `progress` gets the fraction of strain done.
+/// computed; `progress` gets the fraction of strain done at every output interval (also
+/// during the preshear). Either returning `Break` stops the run within one interval.
 pub fn solve(
     spec: &JobSpec,
     emit: &mut dyn FnMut(usize, Point) -> ControlFlow<()>,
-    progress: &mut dyn FnMut(f64),
+    progress: &mut dyn FnMut(f64) -> ControlFlow<()>,
 ) -> Result<DemOutcome, DemError> {
     let d = spec.dem_params();
     let preshear = match spec.protocol.preshear {
@@ -157,7 +158,13 @@ pub fn solve(
         let o = sim.advance_to(target)?;
         track(&o);
         preshear_eta.push(o.eta12);
-        progress(target / total);
+        if progress(target / total).is_break() {
+            return Ok(DemOutcome {
+                eta12_ss: None,
+                accuracy: accuracy(&d, sim.steps, max_overlap, None, 0),
+                stopped: true,
+            });
+        }
     }
     // η12_SS: mean over the last quarter of the preshear outputs.
     let tail = &preshear_eta[preshear_eta.len() - preshear_eta.len().div_ceil(4)..];
@@ -182,8 +189,8 @@ pub fn solve(
             let o = branch.advance_to(start + since)?;
             track(&o);
             let p = point(&branch, &o, theta, since)?;
-            progress((preshear + spec.protocol.strain * a as f64 + p.strain) / total);
-            if emit(a, p).is_break() {
+            let fraction = (preshear + spec.protocol.strain * a as f64 + p.strain) / total;
+            if emit(a, p).is_break() || progress(fraction).is_break() {
                 stopped = true;
                 steps += branch.steps;
                 break 'angles;
@@ -193,18 +200,28 @@ pub fn solve(
     }
     Ok(DemOutcome {
         eta12_ss: Some(mean),
-        accuracy: DemAccuracy {
-            method: "dem",
-            particles: d.n,
-            replicas: d.replicas,
-            steps,
-            max_displacement: d.max_displacement,
-            kn: d.kn,
-            kt: d.kt,
-            max_overlap,
-            eta12_ss_spread: spread,
-            eta12_ss_samples: tail.len(),
-        },
+        accuracy: accuracy(&d, steps, max_overlap, spread, tail.len()),
         stopped,
     })
+}
+
+fn accuracy(
+    d: &crate::job::DemParams,
+    steps: u64,
+    max_overlap: f64,
+    spread: Option<f64>,
+    samples: usize,
+) -> DemAccuracy {
+    DemAccuracy {
+        method: "dem",
+        particles: d.n,
+        replicas: d.replicas,
+        steps,
+        max_displacement: d.max_displacement,
+        kn: d.kn,
+        kt: d.kt,
+        max_overlap,
+        eta12_ss_spread: spread,
+        eta12_ss_samples: samples,
+    }
 }

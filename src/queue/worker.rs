@@ -44,8 +44,12 @@ impl Sink for ChannelSink {
         }
     }
 
-    fn progress(&mut self, fraction: f64) {
+    fn progress(&mut self, fraction: f64) -> ControlFlow<()> {
+        if self.stop.load(Ordering::Relaxed) {
+            return ControlFlow::Break(());
+        }
         let _ = self.tx.try_send(Message::Progress(fraction));
+        ControlFlow::Continue(())
     }
 }
 
