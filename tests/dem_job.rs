@@ -115,6 +115,25 @@ fn angles_branch_from_one_preshear_and_theta_zero_continues_it() {
         end_a.eta12,
         start_b.eta12
     );
+    // Angles run in parallel but are independent and numbered as a sequential run would:
+    // the 90° branch alone gives the same points, and sequence numbers go angle by angle.
+    let c = job::from_value(small(
+        json!({"protocol": {"preshear": {"strain": 0.04}, "theta_deg": [90], "strain": 0.02}}),
+    ))
+    .unwrap();
+    let rc = engine::run(&c, &mut NullSink).unwrap();
+    for (p, q) in ra.angles[1].points.iter().zip(&rc.angles[0].points) {
+        assert_eq!(
+            (p.strain, p.eta12, p.eta32, p.fabric),
+            (q.strain, q.eta12, q.eta32, q.fabric)
+        );
+    }
+    let seqs: Vec<u64> = ra
+        .angles
+        .iter()
+        .flat_map(|a| a.points.iter().map(|p| p.seq))
+        .collect();
+    assert_eq!(seqs, (0..6).collect::<Vec<u64>>());
     let acc = serde_json::to_value(ra.accuracy).unwrap();
     assert_eq!(acc["method"], "dem");
     assert!(acc["steps"].as_u64().unwrap() > 0);

@@ -1,8 +1,10 @@
 //! A `"kind": "dem"` job: generate the packing, preshear once, then branch every angle from
-//! the saved preshear state (never re-running the preshear), emitting each output point as
-//! soon as it is computed.
+//! the saved preshear state (never re-running the preshear), angles in parallel on the
+//! available cores, emitting each output point as soon as it is computed.
 
 use std::ops::ControlFlow;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::mpsc;
 
 use serde::Serialize;
 
@@ -172,32 +174,106 @@ pub fn solve(
     let spread = (tail.len() > 1).then(|| {
         (tail.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (tail.len() - 1) as f64).sqrt()
     });
-    let mut steps = sim.steps;
+    // Every angle branches from the preshear state; branches run in parallel, one per core,
+    // and hand their points to this thread, which emits them in arrival order.
+    let workers = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(thetas.len())
+        .max(1);
+    let next = AtomicUsize::new(0);
+    let stop = AtomicBool::new(false);
+    let (tx, rx) = mpsc::channel::<Result<(usize, Point, Observation), DemError>>();
+    let outputs = (spec.protocol.strain / every).round().max(1.0) as usize;
+    let pre = &sim;
+    let branch_steps = AtomicU64::new(0);
     let mut stopped = false;
-    'angles: for (a, &theta) in thetas.iter().enumerate() {
-        let mut branch = sim.clone();
-        branch.steps = 0;
-        branch.set_flow_angle(theta);
-        let start = branch.strain;
-        let outputs = (spec.protocol.strain / every).round().max(1.0) as usize;
-        for k in 0..=outputs {
-            let since = if k == outputs {
-                spec.protocol.strain
-            } else {
-                every * k as f64
+    let mut failure = None;
+    let mut done_strain = vec![0.0; thetas.len()];
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            let tx = tx.clone();
+            let (next, stop, branch_steps) = (&next, &stop, &branch_steps);
+            scope.spawn(move || {
+                loop {
+                    let a = next.fetch_add(1, Ordering::Relaxed);
+                    if a >= thetas.len() || stop.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    let theta = thetas[a];
+                    let mut branch = pre.clone();
+                    branch.steps = 0;
+                    branch.set_flow_angle(theta);
+                    let start = branch.strain;
+                    for k in 0..=outputs {
+                        if stop.load(Ordering::Relaxed) {
+                            break;
+                        }
+                        let since = if k == outputs {
+                            spec.protocol.strain
+                        } else {
+                            every * k as f64
+                        };
+                        let result = branch
+                            .advance_to(start + since)
+                            .map_err(DemError::from)
+                            .and_then(|o| point(&branch, &o, theta, since).map(|p| (a, p, o)));
+                        let failed = result.is_err();
+                        if tx.send(result).is_err() || failed {
+                            break;
+                        }
+                    }
+                    branch_steps.fetch_add(branch.steps, Ordering::Relaxed);
+                }
+            });
+        }
+        drop(tx);
+        // Points are emitted angle after angle, in the order a sequential run would give
+        // (so sequence numbers are reproducible: a re-run after a crash stores the same
+        // series); later angles wait in `pending` while earlier ones finish.
+        let mut pending: Vec<std::collections::VecDeque<Point>> =
+            vec![Default::default(); thetas.len()];
+        let mut received = vec![0usize; thetas.len()];
+        let mut current = 0;
+        for message in rx {
+            let (a, p, o) = match message {
+                Ok(m) => m,
+                Err(e) => {
+                    failure.get_or_insert(e);
+                    stop.store(true, Ordering::Relaxed);
+                    continue;
+                }
             };
-            let o = branch.advance_to(start + since)?;
             track(&o);
-            let p = point(&branch, &o, theta, since)?;
-            let fraction = (preshear + spec.protocol.strain * a as f64 + p.strain) / total;
-            if emit(a, p).is_break() || progress(fraction).is_break() {
+            done_strain[a] = p.strain;
+            received[a] += 1;
+            pending[a].push_back(p);
+            if stopped {
+                continue;
+            }
+            let fraction = (preshear + done_strain.iter().sum::<f64>()) / total;
+            if progress(fraction).is_break() {
                 stopped = true;
-                steps += branch.steps;
-                break 'angles;
+            }
+            while current < thetas.len() && !stopped {
+                match pending[current].pop_front() {
+                    Some(p) => {
+                        if emit(current, p).is_break() {
+                            stopped = true;
+                        }
+                    }
+                    None if received[current] == outputs + 1 => current += 1,
+                    None => break,
+                }
+            }
+            if stopped {
+                stop.store(true, Ordering::Relaxed);
             }
         }
-        steps += branch.steps;
+    });
+    if let Some(e) = failure {
+        return Err(e);
     }
+    let steps = sim.steps + branch_steps.load(Ordering::Relaxed);
     Ok(DemOutcome {
         eta12_ss: Some(mean),
         accuracy: accuracy(&d, steps, max_overlap, spread, tail.len()),
