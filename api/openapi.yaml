@@ -368,6 +368,11 @@ paths:
             text/plain: {}
 components:
   schemas:
+    Compat:
+      type: string
+      description: Compatibility modes of the simulation.
+      enum:
+      - lfdem
     ContactDampingSpec:
       oneOf:
       - type: string
@@ -389,8 +394,22 @@ components:
         Particle-simulation parameters (see `../shared/docs/dem-method.md`; defaults are the
         paper-like values of its summary table).
       properties:
+        compat:
+          oneOf:
+          - $ref: '#/components/schemas/Compat'
+            description: |-
+              `"lfdem"`: the reference code's numerical choices (Y^M in the rotational stresslet,
+              contact relaxation time 1e-3 unless `contact_damping` says otherwise).
+          - type: 'null'
         contact_damping:
           $ref: '#/components/schemas/ContactDampingSpec'
+        initial:
+          type:
+          - string
+          - 'null'
+          description: |-
+            Start from this LF_DEM configuration file (relative path, no `..`) instead of a
+            generated packing; `n` and `size_ratio` are then taken from the file.
         kn:
           type: number
           format: double

@@ -215,3 +215,39 @@ async fn a_cheap_job_is_not_starved_behind_a_simulation() {
     assert_eq!(s.wait(dem_id).await["status"], "cancelled");
     s.stop().await;
 }
+
+#[test]
+fn a_job_from_the_lf_dem_file_in_compat_mode_reproduces_the_reference() {
+    // dem-method.md §6: from this file LF_DEM gives η12 = 5.22886 after 0.02 strain; with a
+    // preshear of 0.02 sampled every 0.01, η12_SS (the last quarter of the preshear outputs)
+    // is that value, and the θ = 0 branch starts from it.
+    let spec = job::from_value(json!({"kind": "dem", "phi": 0.45,
+        "protocol": {"preshear": {"strain": 0.02}, "theta_deg": [0], "strain": 0.01},
+        "dem": {"initial": "tests/data/lfdem/D3N200VF0.45Bidi1.4_0.5Cubic_1.dat", "compat": "lfdem"}}))
+    .unwrap();
+    let r = engine::run(&spec, &mut NullSink).unwrap();
+    let ss = r.eta12_ss.unwrap();
+    assert!((ss - 5.22886).abs() < 5e-6, "{ss}");
+    assert!((r.angles[0].points[0].eta12 - 5.22886).abs() < 5e-6);
+    assert_eq!(serde_json::to_value(r.accuracy).unwrap()["particles"], 200);
+    // Bad initial files are named.
+    let mut bad = json!({"kind": "dem", "phi": 0.45,
+        "protocol": {"preshear": {"strain": 0.02}, "theta_deg": [0], "strain": 0.01},
+        "dem": {"initial": "no/such/file.dat"}});
+    let spec = job::from_value(bad.clone()).unwrap();
+    let e = engine::run(&spec, &mut NullSink).unwrap_err().to_string();
+    assert!(
+        e.contains("dem.initial: cannot read no/such/file.dat"),
+        "{e}"
+    );
+    bad["dem"]["initial"] = json!("../shared/file.dat");
+    refused(bad.clone(), "dem.initial", "relative path without `..`");
+    bad["dem"]["initial"] = json!("tests/data/lfdem/D3N200VF0.45Bidi1.4_0.5Cubic_1.dat");
+    bad["phi"] = json!(0.5);
+    let spec = job::from_value(bad).unwrap();
+    let e = engine::run(&spec, &mut NullSink).unwrap_err().to_string();
+    assert!(
+        e.contains("phi: 0.5 differs from the volume fraction 0.45"),
+        "{e}"
+    );
+}

@@ -13,7 +13,8 @@ use super::lubrication::LubricationModel;
 use super::packing::{PackingError, generate};
 use super::resistance::{ContactDamping, Hydrodynamics};
 use super::simulation::{Numerics, Observation, Simulation, SimulationError};
-use crate::job::{ContactDampingSpec, JobSpec, LubricationSpec, Preshear};
+use super::stress::RotationalStresslet;
+use crate::job::{Compat, ContactDampingSpec, JobSpec, LubricationSpec, Preshear};
 use crate::model::tensor::{shear_frame_deg, sym_to_vec6};
 use crate::series::Point;
 
@@ -51,6 +52,9 @@ pub struct DemOutcome {
 pub enum DemError {
     #[error("packing: {0}")]
     Packing(#[from] PackingError),
+    /// The initial configuration file could not be used.
+    #[error("{0}")]
+    Initial(String),
     #[error(transparent)]
     Simulation(#[from] SimulationError),
     #[error("non-finite {what} at strain {strain} after the rotation by {theta_deg}°")]
@@ -111,13 +115,37 @@ pub fn solve(
         // Validation requires a preshear strain; treat "steady" as none.
         Preshear::Steady => 0.0,
     };
-    let packing = generate(d.n, d.size_ratio, spec.phi, d.seed)?;
+    let (radii, positions, cell) = match &d.initial {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| DemError::Initial(format!("dem.initial: cannot read {path}: {e}")))?;
+            let c = super::lfdem::parse(&text)
+                .map_err(|e| DemError::Initial(format!("dem.initial: {path}: {e}")))?;
+            if (c.phi - spec.phi).abs() > 1e-3 {
+                return Err(DemError::Initial(format!(
+                    "phi: {} differs from the volume fraction {} of dem.initial {path}",
+                    spec.phi, c.phi
+                )));
+            }
+            (c.radii, c.positions, c.cell)
+        }
+        None => {
+            let p = generate(d.n, d.size_ratio, spec.phi, d.seed)?;
+            (p.radii, p.positions, p.cell)
+        }
+    };
+    let lfdem = d.compat == Some(Compat::Lfdem);
     let hydro = Hydrodynamics {
         model: match d.lubrication {
             LubricationSpec::Full => LubricationModel::Full,
             LubricationSpec::Normal => LubricationModel::Normal,
         },
         damping: match d.contact_damping {
+            // LF_DEM's default dashpot: contact relaxation time 1e-3.
+            ContactDampingSpec::FrozenLubrication if lfdem => ContactDamping::RelaxationTime {
+                tau_n: 1e-3,
+                kn: d.kn,
+            },
             ContactDampingSpec::FrozenLubrication => ContactDamping::FrozenLubrication,
             ContactDampingSpec::RelaxationTime(tau_n) => {
                 ContactDamping::RelaxationTime { tau_n, kn: d.kn }
@@ -132,16 +160,15 @@ pub fn solve(
     };
     let numerics = Numerics {
         disp_max: d.max_displacement,
+        stresslet: if lfdem {
+            RotationalStresslet::LfDem
+        } else {
+            RotationalStresslet::JeffreyOnishi
+        },
         ..Numerics::default()
     };
-    let mut sim = Simulation::new(
-        packing.radii,
-        packing.positions,
-        packing.cell,
-        hydro,
-        law,
-        numerics,
-    )?;
+    let particles = radii.len();
+    let mut sim = Simulation::new(radii, positions, cell, hydro, law, numerics)?;
     let every = d.output_every_strain;
     let thetas = &spec.protocol.theta_deg.0;
     let total = preshear + spec.protocol.strain * thetas.len() as f64;
@@ -163,7 +190,7 @@ pub fn solve(
         if progress(target / total).is_break() {
             return Ok(DemOutcome {
                 eta12_ss: None,
-                accuracy: accuracy(&d, sim.steps, max_overlap, None, 0),
+                accuracy: accuracy(&d, particles, sim.steps, max_overlap, None, 0),
                 stopped: true,
             });
         }
@@ -276,13 +303,14 @@ pub fn solve(
     let steps = sim.steps + branch_steps.load(Ordering::Relaxed);
     Ok(DemOutcome {
         eta12_ss: Some(mean),
-        accuracy: accuracy(&d, steps, max_overlap, spread, tail.len()),
+        accuracy: accuracy(&d, particles, steps, max_overlap, spread, tail.len()),
         stopped,
     })
 }
 
 fn accuracy(
     d: &crate::job::DemParams,
+    particles: usize,
     steps: u64,
     max_overlap: f64,
     spread: Option<f64>,
@@ -290,7 +318,7 @@ fn accuracy(
 ) -> DemAccuracy {
     DemAccuracy {
         method: "dem",
-        particles: d.n,
+        particles,
         replicas: d.replicas,
         steps,
         max_displacement: d.max_displacement,

@@ -154,7 +154,7 @@ impl Default for GwParams {
 
 /// Particle-simulation parameters (see `../shared/docs/dem-method.md`; defaults are the
 /// paper-like values of its summary table).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DemParams {
     /// Number of particles.
@@ -187,6 +187,21 @@ pub struct DemParams {
     pub output_every_strain: f64,
     #[serde(default)]
     pub contact_damping: ContactDampingSpec,
+    /// Start from this LF_DEM configuration file (relative path, no `..`) instead of a
+    /// generated packing; `n` and `size_ratio` are then taken from the file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial: Option<String>,
+    /// `"lfdem"`: the reference code's numerical choices (Y^M in the rotational stresslet,
+    /// contact relaxation time 1e-3 unless `contact_damping` says otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub compat: Option<Compat>,
+}
+
+/// Compatibility modes of the simulation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum Compat {
+    Lfdem,
 }
 
 impl DemParams {
@@ -233,6 +248,8 @@ impl Default for DemParams {
             max_displacement: Self::default_max_displacement(),
             output_every_strain: Self::default_output_every_strain(),
             contact_damping: ContactDampingSpec::default(),
+            initial: None,
+            compat: None,
         }
     }
 }
@@ -339,7 +356,7 @@ impl JobSpec {
 
     /// DEM parameters with defaults (a validated DEM spec always has them).
     pub fn dem_params(&self) -> DemParams {
-        self.dem.unwrap_or_default()
+        self.dem.clone().unwrap_or_default()
     }
 
     /// Output strains of this job.

@@ -264,6 +264,19 @@ fn validate_dem(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
         (1e-4, CLOSED),
         (1.0, CLOSED),
     );
+    if let Some(path) = &d.initial {
+        let p = std::path::Path::new(path);
+        if path.is_empty()
+            || p.is_absolute()
+            || p.components()
+                .any(|c| matches!(c, std::path::Component::ParentDir))
+        {
+            r.fail(
+                "dem.initial",
+                format!("{path:?} must be a relative path without `..`"),
+            );
+        }
+    }
     if let crate::job::ContactDampingSpec::RelaxationTime(tau) = d.contact_damping {
         r.range(
             "dem.contact_damping.relaxation_time",
