@@ -171,11 +171,8 @@ async fn the_service_runs_and_streams_a_dem_job() {
     let csv = s.series_csv(id).await;
     assert_eq!(csv.lines().count(), 1 + 6);
     let summary: Value = s
-        .http
-        .get(s.url(&format!("/api/v1/jobs/{id}/summary")))
-        .send()
+        .get(&format!("/api/v1/jobs/{id}/summary"))
         .await
-        .unwrap()
         .json()
         .await
         .unwrap();
@@ -205,12 +202,7 @@ async fn a_cheap_job_is_not_starved_behind_a_simulation() {
         "running",
         "the simulation is still going"
     );
-    let r = s
-        .http
-        .post(s.url(&format!("/api/v1/jobs/{dem_id}/cancel")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.post(&format!("/api/v1/jobs/{dem_id}/cancel")).await;
     assert_eq!(r.status(), 202);
     assert_eq!(s.wait(dem_id).await["status"], "cancelled");
     s.stop().await;

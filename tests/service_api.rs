@@ -23,11 +23,8 @@ async fn a_submitted_sweep_stores_exactly_what_the_cli_prints() {
     assert_eq!(s.series_csv(id).await, cli_csv(&spec));
     // Summary: the analysis, accuracy and timing.
     let summary: Value = s
-        .http
-        .get(s.url(&format!("/api/v1/jobs/{id}/summary")))
-        .send()
+        .get(&format!("/api/v1/jobs/{id}/summary"))
         .await
-        .unwrap()
         .json()
         .await
         .unwrap();
@@ -36,13 +33,10 @@ async fn a_submitted_sweep_stores_exactly_what_the_cli_prints() {
     assert!(summary["timing"]["wall_s"].as_f64().is_some());
     // Filters and downsampling.
     let one: String = s
-        .http
-        .get(s.url(&format!(
+        .get(&format!(
             "/api/v1/jobs/{id}/series?theta_deg=-180&from_strain=1&to_strain=2"
-        )))
-        .send()
+        ))
         .await
-        .unwrap()
         .text()
         .await
         .unwrap();
@@ -54,13 +48,10 @@ async fn a_submitted_sweep_stores_exactly_what_the_cli_prints() {
         assert!((1.0..=2.0).contains(&v[1]));
     }
     let small: Value = s
-        .http
-        .get(s.url(&format!(
+        .get(&format!(
             "/api/v1/jobs/{id}/series?max_points=90&format=json"
-        )))
-        .send()
+        ))
         .await
-        .unwrap()
         .json()
         .await
         .unwrap();
@@ -109,15 +100,7 @@ async fn idempotency_keys_and_dedup_create_nothing_twice() {
         .unwrap();
     assert_eq!(r.status(), 201);
     assert_eq!(r.json::<Value>().await.unwrap(), a);
-    let list: Value = s
-        .http
-        .get(s.url("/api/v1/jobs"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let list: Value = s.get("/api/v1/jobs").await.json().await.unwrap();
     assert_eq!(list["jobs"].as_array().unwrap().len(), 1);
     // Same content, relabelled: dedup reuses it.
     let mut relabelled = spec.clone();
@@ -147,12 +130,7 @@ async fn cancel_queued_and_running_jobs_and_delete_finished_ones() {
     let second = s.submit(&big).await;
     let third = s.submit(&big).await;
     let id3 = third["id"].as_str().unwrap();
-    let r = s
-        .http
-        .post(s.url(&format!("/api/v1/jobs/{id3}/cancel")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.post(&format!("/api/v1/jobs/{id3}/cancel")).await;
     assert_eq!(r.status(), 202);
     let j: Value = r.json().await.unwrap();
     assert_eq!(j["status"], "cancelled");
@@ -166,19 +144,9 @@ async fn cancel_queued_and_running_jobs_and_delete_finished_ones() {
         }
         tokio::time::sleep(std::time::Duration::from_millis(20)).await;
     }
-    let r = s
-        .http
-        .delete(s.url(&format!("/api/v1/jobs/{id1}")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.delete(&format!("/api/v1/jobs/{id1}")).await;
     assert_eq!(r.status(), 409, "a running job cannot be deleted");
-    let r = s
-        .http
-        .post(s.url(&format!("/api/v1/jobs/{id1}/cancel")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.post(&format!("/api/v1/jobs/{id1}/cancel")).await;
     assert_eq!(r.status(), 202);
     let done = s.wait(id1).await;
     assert_eq!(done["status"], "cancelled");
@@ -187,33 +155,14 @@ async fn cancel_queued_and_running_jobs_and_delete_finished_ones() {
     let csv = s.series_csv(id1).await;
     assert_eq!(csv.lines().count() as i64 - 1, stored);
     // A finished job can be deleted, with its series.
-    let r = s
-        .http
-        .post(s.url(&format!("/api/v1/jobs/{id1}/cancel")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.post(&format!("/api/v1/jobs/{id1}/cancel")).await;
     assert_eq!(r.status(), 409, "cancelling a finished job is a conflict");
-    let r = s
-        .http
-        .delete(s.url(&format!("/api/v1/jobs/{id1}")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.delete(&format!("/api/v1/jobs/{id1}")).await;
     assert_eq!(r.status(), 204);
-    let r = s
-        .http
-        .get(s.url(&format!("/api/v1/jobs/{id1}/series")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.get(&format!("/api/v1/jobs/{id1}/series")).await;
     assert_eq!(r.status(), 404);
     let id2 = second["id"].as_str().unwrap();
-    s.http
-        .post(s.url(&format!("/api/v1/jobs/{id2}/cancel")))
-        .send()
-        .await
-        .unwrap();
+    s.post(&format!("/api/v1/jobs/{id2}/cancel")).await;
     s.wait(id2).await;
     s.stop().await;
 }
@@ -242,22 +191,11 @@ async fn listing_pages_by_cursor_and_filters() {
     }
     ids.reverse();
     assert_eq!(seen, ids, "newest first, every job once");
-    let phi: Value = s
-        .http
-        .get(s.url("/api/v1/jobs?phi=0.4"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let phi: Value = s.get("/api/v1/jobs?phi=0.4").await.json().await.unwrap();
     assert_eq!(phi["jobs"].as_array().unwrap().len(), 4);
     let tag: Value = s
-        .http
-        .get(s.url("/api/v1/jobs?tag=batch-1&kind=gw"))
-        .send()
+        .get("/api/v1/jobs?tag=batch-1&kind=gw")
         .await
-        .unwrap()
         .json()
         .await
         .unwrap();
@@ -345,77 +283,38 @@ async fn every_invalid_request_gets_a_4xx_naming_the_field() {
         ("phi=abc", "phi"),
         ("colour=red", "colour"),
     ] {
-        let r = s
-            .http
-            .get(s.url(&format!("/api/v1/jobs?{query}")))
-            .send()
-            .await
-            .unwrap();
+        let r = s.get(&format!("/api/v1/jobs?{query}")).await;
         problem(r, 400, Some(field)).await;
     }
-    let r = s
-        .http
-        .get(s.url("/api/v1/jobs/no-such-job"))
-        .send()
-        .await
-        .unwrap();
+    let r = s.get("/api/v1/jobs/no-such-job").await;
     problem(r, 404, None).await;
     for path in ["/series", "/summary", "/cancel"] {
         let r = if path == "/cancel" {
-            s.http
-                .post(s.url(&format!("/api/v1/jobs/nope{path}")))
-                .send()
-                .await
-                .unwrap()
+            s.post(&format!("/api/v1/jobs/nope{path}")).await
         } else {
-            s.http
-                .get(s.url(&format!("/api/v1/jobs/nope{path}")))
-                .send()
-                .await
-                .unwrap()
+            s.get(&format!("/api/v1/jobs/nope{path}")).await
         };
         problem(r, 404, None).await;
     }
     let job = s.submit(&sweep(1, 3)).await;
     let id = job["id"].as_str().unwrap();
     s.wait(id).await;
-    let r = s
-        .http
-        .get(s.url(&format!("/api/v1/jobs/{id}/series?format=xml")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.get(&format!("/api/v1/jobs/{id}/series?format=xml")).await;
     problem(r, 400, Some("format")).await;
     let r = s
-        .http
-        .get(s.url(&format!("/api/v1/jobs/{id}/series?max_points=1")))
-        .send()
-        .await
-        .unwrap();
+        .get(&format!("/api/v1/jobs/{id}/series?max_points=1"))
+        .await;
     problem(r, 400, Some("max_points")).await;
-    let r = s.http.get(s.url("/no/such/route")).send().await.unwrap();
+    let r = s.get("/no/such/route").await;
     problem(r, 404, Some("path")).await;
     // The stream needs a WebSocket; a plain GET is told so, an unknown id is a 404.
-    let r = s
-        .http
-        .get(s.url(&format!("/api/v1/jobs/{id}/stream")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.get(&format!("/api/v1/jobs/{id}/stream")).await;
     problem(r, 400, Some("Upgrade")).await;
-    let r = s
-        .http
-        .get(s.url("/api/v1/jobs/nope/stream"))
-        .send()
-        .await
-        .unwrap();
+    let r = s.get("/api/v1/jobs/nope/stream").await;
     problem(r, 404, None).await;
     let r = s
-        .http
-        .get(s.url(&format!("/api/v1/jobs/{id}/stream?after_seq=-5")))
-        .send()
-        .await
-        .unwrap();
+        .get(&format!("/api/v1/jobs/{id}/stream?after_seq=-5"))
+        .await;
     problem(r, 400, Some("after_seq")).await;
     s.stop().await;
 }
@@ -423,15 +322,7 @@ async fn every_invalid_request_gets_a_4xx_naming_the_field() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn openapi_health_and_metrics() {
     let s = Server::start(1).await;
-    let served: Value = s
-        .http
-        .get(s.url("/api/v1/openapi.json"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let served: Value = s.get("/api/v1/openapi.json").await.json().await.unwrap();
     let committed = std::fs::read_to_string("api/openapi.yaml").unwrap();
     assert_eq!(
         committed,
@@ -449,22 +340,14 @@ async fn openapi_health_and_metrics() {
     ] {
         assert!(served["paths"][path].is_object(), "{path} missing");
     }
-    let h = s.http.get(s.url("/healthz")).send().await.unwrap();
+    let h = s.get("/healthz").await;
     assert_eq!(h.status(), 200);
     let id = s.submit(&sweep(2, 10)).await["id"]
         .as_str()
         .unwrap()
         .to_string();
     s.wait(&id).await;
-    let m = s
-        .http
-        .get(s.url("/metrics"))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let m = s.get("/metrics").await.text().await.unwrap();
     assert!(m.contains("shearlab_jobs{status=\"succeeded\"} 1"), "{m}");
     assert!(m.contains("shearlab_queue_depth 0"));
     assert!(m.contains("shearlab_points_stored 22"));

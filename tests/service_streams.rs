@@ -176,14 +176,7 @@ async fn a_killed_server_loses_and_duplicates_nothing_after_restart() {
     for (id, spec) in ids.iter().zip(&specs) {
         let job = wait_for(&http, &restarted.base, id).await;
         assert_eq!(job["status"], "succeeded", "{job}");
-        let csv = http
-            .get(format!("{}/api/v1/jobs/{id}/series", restarted.base))
-            .send()
-            .await
-            .unwrap()
-            .text()
-            .await
-            .unwrap();
+        let csv = common::text(&http, format!("{}/api/v1/jobs/{id}/series", restarted.base)).await;
         assert_eq!(count_csv(&csv), 60 * 2001);
         assert_eq!(job["points"], 60 * 2001);
         assert_eq!(csv, cli_csv(spec), "every point back, none twice");
@@ -233,14 +226,7 @@ async fn sigterm_releases_running_work_and_a_restart_finishes_it() {
     let restarted = spawn_serve(&db, 15);
     let job = wait_for(&http, &restarted.base, &id).await;
     assert_eq!(job["status"], "succeeded");
-    let csv = http
-        .get(format!("{}/api/v1/jobs/{id}/series", restarted.base))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let csv = common::text(&http, format!("{}/api/v1/jobs/{id}/series", restarted.base)).await;
     assert_eq!(csv, cli_csv(&spec));
     let mut restarted = restarted;
     restarted.child.kill().unwrap();

@@ -194,19 +194,13 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
         Ending::LeaseLost => {}
         Ending::Released => {
             info!("released to the queue at shutdown");
-            if let Err(e) = shared.store.release(&job.id, &shared.owner).await {
-                error!(error = %e, "releasing the job failed");
-            }
-            publish(shared, &job.id).await;
+            release(shared, &job.id).await;
         }
         Ending::StoreFailed(message) if job.attempts < MAX_ATTEMPTS_AFTER_STORE_FAILURE => {
             // Transient (a long lock, a full disk freed later): run the job again; stored
             // points are keyed by sequence number, so the re-run fills the series exactly.
             warn!(error = %message, "storing points failed; the job goes back to the queue");
-            if let Err(e) = shared.store.release(&job.id, &shared.owner).await {
-                error!(error = %e, "releasing the job failed");
-            }
-            publish(shared, &job.id).await;
+            release(shared, &job.id).await;
             shared.wake.notify_waiters();
         }
         Ending::StoreFailed(message) => {
@@ -297,6 +291,14 @@ async fn record_report(shared: &Shared, id: &str, report: &Report) {
     } else {
         finish(shared, id, JobStatus::Succeeded, None, &jammed, timing).await;
     }
+}
+
+/// Give a job back to the queue (its stored points stay) and announce it.
+async fn release(shared: &Shared, id: &str) {
+    if let Err(e) = shared.store.release(id, &shared.owner).await {
+        error!(error = %e, "releasing the job failed");
+    }
+    publish(shared, id).await;
 }
 
 /// Record a failure without series-level details (no jammed angles, no timing).

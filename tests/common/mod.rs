@@ -80,6 +80,19 @@ impl Server {
         format!("{}{path}", self.base)
     }
 
+    /// POST with no body.
+    pub async fn post(&self, path: &str) -> reqwest::Response {
+        self.http.post(self.url(path)).send().await.unwrap()
+    }
+
+    pub async fn get(&self, path: &str) -> reqwest::Response {
+        self.http.get(self.url(path)).send().await.unwrap()
+    }
+
+    pub async fn delete(&self, path: &str) -> reqwest::Response {
+        self.http.delete(self.url(path)).send().await.unwrap()
+    }
+
     pub async fn submit(&self, spec: &Value) -> Value {
         let r = self
             .http
@@ -118,6 +131,11 @@ impl Server {
         assert_eq!(r.status(), 200);
         r.text().await.unwrap()
     }
+}
+
+/// GET a URL's body as text.
+pub async fn text(http: &reqwest::Client, url: String) -> String {
+    http.get(url).send().await.unwrap().text().await.unwrap()
 }
 
 pub async fn wait_for(http: &reqwest::Client, base: &str, id: &str) -> Value {
