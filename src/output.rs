@@ -8,7 +8,7 @@ use serde::ser::SerializeMap;
 
 use crate::engine::Report;
 use crate::job::JobSpec;
-use crate::series::{CORE_COLUMNS, FABRIC_COLUMNS, Point, unit};
+use crate::series::{Point, unit};
 
 /// Shortest representation that reads back to the same f64 ("3.54211", "1e-20").
 pub fn fmt_f64(buf: &mut ryu::Buffer, x: f64) -> &str {
@@ -21,7 +21,7 @@ pub fn fmt_f64(buf: &mut ryu::Buffer, x: f64) -> &str {
 
 /// All column names of the CSV, in order.
 pub fn csv_columns() -> impl Iterator<Item = &'static str> {
-    CORE_COLUMNS.iter().chain(FABRIC_COLUMNS.iter()).copied()
+    crate::series::columns()
 }
 
 /// Header row of the CSV.
@@ -29,15 +29,33 @@ pub fn csv_header() -> String {
     csv_columns().collect::<Vec<_>>().join(",")
 }
 
-/// One CSV row (no newline).
+/// One CSV row (no newline); a value the source does not have is an empty field.
 pub fn csv_row(p: &Point, out: &mut String) {
     let mut buf = ryu::Buffer::new();
-    for (i, v) in p.core_values().iter().chain(p.fabric.iter()).enumerate() {
+    for (i, v) in p.values().into_iter().enumerate() {
         if i > 0 {
             out.push(',');
         }
-        out.push_str(fmt_f64(&mut buf, *v));
+        if let Some(v) = v {
+            out.push_str(fmt_f64(&mut buf, v));
+        }
     }
+}
+
+/// One row as a JSON array; a missing value is `null`.
+pub fn json_row(p: &Point, out: &mut String) {
+    let mut buf = ryu::Buffer::new();
+    out.push('[');
+    for (i, v) in p.values().into_iter().enumerate() {
+        if i > 0 {
+            out.push(',');
+        }
+        match v {
+            Some(v) if v.is_finite() => out.push_str(buf.format_finite(v)),
+            _ => out.push_str("null"),
+        }
+    }
+    out.push(']');
 }
 
 /// The whole series as CSV: header, then every angle's points in order.
@@ -62,17 +80,7 @@ impl Serialize for Columns<'_> {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         let mut map = s.serialize_map(None)?;
         for (k, name) in csv_columns().enumerate().skip(1) {
-            let column: Vec<f64> = self
-                .0
-                .iter()
-                .map(|p| {
-                    if k < 9 {
-                        p.core_values()[k]
-                    } else {
-                        p.fabric[k - 9]
-                    }
-                })
-                .collect();
+            let column: Vec<Option<f64>> = self.0.iter().map(|p| p.values()[k]).collect();
             map.serialize_entry(name, &column)?;
         }
         map.end()

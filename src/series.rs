@@ -19,6 +19,10 @@ pub struct Point {
     pub eta32_h: f64,
     pub eta32_c: f64,
     pub xi: f64,
+    /// Standard errors of η12 and η32 where the source has them (DEM replicas, experiments);
+    /// `None` for the deterministic model.
+    pub eta12_err: Option<f64>,
+    pub eta32_err: Option<f64>,
     /// Fabric components (11, 22, 33, 12, 13, 23).
     pub fabric: [f64; 6],
 }
@@ -36,7 +40,10 @@ pub const CORE_COLUMNS: [&str; 9] = [
     "xi",
 ];
 
-/// Fabric columns, after the core columns.
+/// Uncertainty columns, after the core columns (empty where a source has none).
+pub const ERROR_COLUMNS: [&str; 2] = ["eta12_err", "eta32_err"];
+
+/// Fabric columns, after the uncertainty columns.
 pub const FABRIC_COLUMNS: [&str; 6] = ["a11", "a22", "a33", "a12", "a13", "a23"];
 
 /// Unit of a column, for exports that carry units.
@@ -64,14 +71,36 @@ impl Point {
         ]
     }
 
+    /// Every exported value in the order of [`columns`]; `None` where the source has none.
+    pub fn values(&self) -> [Option<f64>; 17] {
+        let mut out = [None; 17];
+        for (o, v) in out.iter_mut().zip(
+            self.core_values()
+                .into_iter()
+                .chain([f64::NAN; 2])
+                .chain(self.fabric),
+        ) {
+            *o = Some(v);
+        }
+        out[9] = self.eta12_err;
+        out[10] = self.eta32_err;
+        out
+    }
+
     /// Name of the first non-finite value, if any.
     pub fn non_finite_field(&self) -> Option<&'static str> {
-        let core = self.core_values();
-        CORE_COLUMNS
-            .iter()
-            .zip(core)
-            .chain(FABRIC_COLUMNS.iter().zip(self.fabric))
-            .find(|(_, v)| !v.is_finite())
-            .map(|(name, _)| *name)
+        columns()
+            .zip(self.values())
+            .find(|(_, v)| v.is_some_and(|v| !v.is_finite()))
+            .map(|(name, _)| name)
     }
+}
+
+/// All exported column names, in order: core, uncertainties, fabric.
+pub fn columns() -> impl Iterator<Item = &'static str> {
+    CORE_COLUMNS
+        .iter()
+        .chain(ERROR_COLUMNS.iter())
+        .chain(FABRIC_COLUMNS.iter())
+        .copied()
 }

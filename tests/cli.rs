@@ -30,8 +30,21 @@ fn run_prints_csv_with_the_core_columns_first() {
     let header = lines.next().unwrap();
     assert!(header.starts_with("theta_deg,strain,eta12,eta32,eta12_h,eta12_c,eta32_h,eta32_c,xi"));
     let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .map(|l| {
+            l.split(',')
+                .map(|v| {
+                    if v.is_empty() {
+                        f64::NAN
+                    } else {
+                        v.parse().unwrap()
+                    }
+                })
+                .collect()
+        })
         .collect();
+    // The model is deterministic: its uncertainty columns are empty.
+    assert!(header.contains(",xi,eta12_err,eta32_err,a11,"));
+    assert!(rows.iter().all(|r| r[9].is_nan() && r[10].is_nan()));
     // 7 angles × (200 strains + 0⁺).
     assert_eq!(rows.len(), 7 * 201);
     let columns = header.split(',').count();

@@ -43,7 +43,7 @@ async fn a_submitted_sweep_stores_exactly_what_the_cli_prints() {
     let rows: Vec<&str> = one.lines().skip(1).collect();
     assert!(!rows.is_empty());
     for r in &rows {
-        let v: Vec<f64> = r.split(',').map(|x| x.parse().unwrap()).collect();
+        let v: Vec<f64> = r.split(',').take(9).map(|x| x.parse().unwrap()).collect();
         assert_eq!(v[0], -180.0);
         assert!((1.0..=2.0).contains(&v[1]));
     }

@@ -238,6 +238,8 @@ mod tests {
             eta32_h: eta32,
             eta32_c: 0.0,
             xi: 0.0,
+            eta12_err: None,
+            eta32_err: None,
             fabric: [0.0; 6],
         }
     }

@@ -16,7 +16,7 @@ use utoipa::ToSchema;
 use super::AppState;
 use super::error::{ApiError, Problem};
 use crate::job::{self, Kind, content_hash};
-use crate::output::{csv_columns, csv_header, csv_row};
+use crate::output::{csv_columns, csv_header, csv_row, json_row};
 use crate::queue::{PRIORITY_CHEAP, PRIORITY_EXPENSIVE};
 use crate::series::{Point, unit};
 use crate::store::{JobFilter, JobRecord, JobStatus, NewJob, RenderResponse, SeriesFilter, now_ms};
@@ -458,9 +458,7 @@ impl SeriesStream {
                             if !self.first_row {
                                 out.push(',');
                             }
-                            out.push('[');
-                            csv_row(p, &mut out);
-                            out.push(']');
+                            json_row(p, &mut out);
                         }
                     }
                     self.first_row = false;

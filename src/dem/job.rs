@@ -89,6 +89,8 @@ fn point(
         eta32_h: o.eta32_h,
         eta32_c: o.eta32_c,
         xi,
+        eta12_err: None,
+        eta32_err: None,
         fabric: sym_to_vec6(&a).into(),
     };
     match p.non_finite_field() {

@@ -222,6 +222,8 @@ fn push_point(
         eta32_h: v.eta32_h,
         eta32_c: v.eta32_c,
         xi: v.xi,
+        eta12_err: None,
+        eta32_err: None,
         fabric: sym_to_vec6(a).into(),
     };
     if let Some(field) = point.non_finite_field() {

@@ -30,6 +30,8 @@ fn point(row: &SqliteRow) -> Result<Point> {
         eta32_h: f("eta32_h")?,
         eta32_c: f("eta32_c")?,
         xi: f("xi")?,
+        eta12_err: row.try_get("eta12_err")?,
+        eta32_err: row.try_get("eta32_err")?,
         fabric: [
             f("a11")?,
             f("a22")?,
@@ -41,17 +43,17 @@ fn point(row: &SqliteRow) -> Result<Point> {
     })
 }
 
-/// Rows per INSERT statement (17 parameters each, far below SQLite's limit).
+/// Rows per INSERT statement (19 parameters each, far below SQLite's limit).
 pub const ROWS_PER_INSERT: usize = 64;
 
 /// `INSERT OR IGNORE … VALUES (…), (…)` for `rows` rows; the full-size one is built once.
 fn insert_sql(rows: usize) -> String {
     static FULL: std::sync::OnceLock<String> = std::sync::OnceLock::new();
     let build = |rows: usize| {
-        let row = format!("({})", vec!["?"; 17].join(", "));
+        let row = format!("({})", vec!["?"; 19].join(", "));
         format!(
             "INSERT OR IGNORE INTO points (job_id, seq, theta_deg, strain, eta12, eta32, eta12_h, \
-             eta12_c, eta32_h, eta32_c, xi, a11, a22, a33, a12, a13, a23) VALUES {}",
+             eta12_c, eta32_h, eta32_c, xi, eta12_err, eta32_err, a11, a22, a33, a12, a13, a23) VALUES {}",
             vec![row; rows].join(", ")
         )
     };
@@ -63,7 +65,7 @@ fn insert_sql(rows: usize) -> String {
 }
 
 const SELECT: &str = "SELECT seq, theta_deg, strain, eta12, eta32, eta12_h, eta12_c, eta32_h, eta32_c, xi, \
-    a11, a22, a33, a12, a13, a23 FROM points \
+    eta12_err, eta32_err, a11, a22, a33, a12, a13, a23 FROM points \
     WHERE job_id = ?1 AND seq > ?2 AND (?3 IS NULL OR theta_deg = ?3) \
     AND (?4 IS NULL OR strain >= ?4) AND (?5 IS NULL OR strain <= ?5) ORDER BY seq LIMIT ?6";
 
@@ -99,7 +101,9 @@ impl Store {
                     .bind(p.eta12_c)
                     .bind(p.eta32_h)
                     .bind(p.eta32_c)
-                    .bind(p.xi);
+                    .bind(p.xi)
+                    .bind(p.eta12_err)
+                    .bind(p.eta32_err);
                 for a in p.fabric {
                     q = q.bind(a);
                 }
