@@ -2,6 +2,7 @@
 //! [`Sink`] in batches as they are produced, and reports the analysis, timing and accuracy.
 //! The service and the CLI both call [`run`]; the engines never know who listens.
 
+use std::collections::HashMap;
 use std::ops::ControlFlow;
 use std::time::Instant;
 
@@ -23,6 +24,39 @@ pub trait Sink {
     /// report progress between output points).
     fn progress(&mut self, _fraction: f64) -> ControlFlow<()> {
         ControlFlow::Continue(())
+    }
+    /// The latest checkpoint of one track of a long run (replaces that track's previous
+    /// one); keep it to resume after a crash with [`run_resuming`].
+    fn checkpoint(&mut self, _track: &str, _strain: f64, _data: Vec<u8>) {}
+}
+
+/// Numbers a simulation's points and hands them to the sink as they come.
+struct DemObserver<'a> {
+    sink: &'a mut dyn Sink,
+    angles: &'a mut Vec<AngleSeries>,
+    seq: &'a mut u64,
+    stopped: &'a mut bool,
+}
+
+impl crate::dem::job::Observer for DemObserver<'_> {
+    fn point(&mut self, angle: usize, mut p: Point) -> ControlFlow<()> {
+        p.seq = *self.seq;
+        *self.seq += 1;
+        self.angles[angle].points.push(p);
+        let flow = self.sink.points(std::slice::from_ref(&p));
+        if flow.is_break() {
+            *self.stopped = true;
+        }
+        flow
+    }
+
+    fn progress(&mut self, fraction: f64) -> ControlFlow<()> {
+        // A Break here makes the run report itself stopped.
+        self.sink.progress(fraction)
+    }
+
+    fn checkpoint(&mut self, track: &str, strain: f64, data: Vec<u8>) {
+        self.sink.checkpoint(track, strain, data);
     }
 }
 
@@ -106,6 +140,17 @@ impl Accuracy {
 
 /// Run `spec` (validated by [`crate::job::parse`]) and stream its points into `sink`.
 pub fn run(spec: &JobSpec, sink: &mut dyn Sink) -> Result<Report, EngineError> {
+    run_resuming(spec, sink, &HashMap::new())
+}
+
+/// [`run`], restoring a simulation's tracks from the checkpoints `resume` (track → bytes,
+/// as an earlier run of the same spec gave them to [`Sink::checkpoint`]). The points are
+/// the same as those of an uninterrupted run, sequence numbers included.
+pub fn run_resuming(
+    spec: &JobSpec,
+    sink: &mut dyn Sink,
+    resume: &HashMap<String, Vec<u8>>,
+) -> Result<Report, EngineError> {
     let wall = Instant::now();
     let cpu = cpu_time::ProcessTime::try_now().ok();
     let total_angles = spec.protocol.theta_deg.0.len().max(1);
@@ -159,29 +204,14 @@ pub fn run(spec: &JobSpec, sink: &mut dyn Sink) -> Result<Report, EngineError> {
                     points: Vec::new(),
                 })
                 .collect();
-            // The sink is needed by both callbacks; they never run at the same time.
-            let sink = std::cell::RefCell::new(sink);
-            let outcome = crate::dem::job::solve(
-                spec,
-                &mut |angle, mut p| {
-                    p.seq = seq;
-                    seq += 1;
-                    angles[angle].points.push(p);
-                    if sink
-                        .borrow_mut()
-                        .points(std::slice::from_ref(&p))
-                        .is_break()
-                    {
-                        sink_stopped = true;
-                        ControlFlow::Break(())
-                    } else {
-                        ControlFlow::Continue(())
-                    }
-                },
-                // A Break here makes the run report itself stopped.
-                &mut |fraction| sink.borrow_mut().progress(fraction),
-            )
-            .map_err(|e| EngineError::Dem(e.to_string()))?;
+            let mut observer = DemObserver {
+                sink,
+                angles: &mut angles,
+                seq: &mut seq,
+                stopped: &mut sink_stopped,
+            };
+            let outcome = crate::dem::job::solve(spec, &mut observer, resume)
+                .map_err(|e| EngineError::Dem(e.to_string()))?;
             (
                 outcome.eta12_ss,
                 Accuracy::Dem(outcome.accuracy),

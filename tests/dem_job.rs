@@ -36,14 +36,30 @@ fn dem_schema_rules() {
     let d = ok.dem_params();
     assert_eq!(
         (d.mu, d.kn, d.kt, d.max_displacement, d.output_every_strain),
-        (0.5, 1e4, 5e3, 1e-3, 0.01)
+        (
+            0.5,
+            job::Stiffness::Value(1e4),
+            job::Stiffness::Value(5e3),
+            1e-3,
+            0.01
+        )
     );
     let mut s = small(json!({}));
     s["dem"]["n"] = json!(10);
     refused(s, "dem.n", "10 is outside [50, 100000]");
     let mut s = small(json!({}));
-    s["dem"]["replicas"] = json!(4);
-    refused(s, "dem.replicas", "only 1 is supported so far");
+    s["dem"]["replicas"] = json!(100);
+    refused(s, "dem.replicas", "100 is outside [1, 64]");
+    let mut s = small(json!({"tolerance": 1e-5}));
+    s["dem"]["replicas"] = json!(2);
+    refused(s, "tolerance", "1e-5 is outside [0.001, 1]");
+    let mut s = small(json!({"tolerance": 0.1}));
+    s["dem"]["max_replicas"] = json!(1);
+    refused(s, "dem.max_replicas", "needs at least 2 replicas");
+    let mut s = small(json!({}));
+    s["dem"]["replicas"] = json!(2);
+    s["dem"]["initial"] = json!("a.dat");
+    refused(s, "dem.replicas", "need generated packings");
     let mut s = small(json!({}));
     s["protocol"]["preshear"] = json!("steady");
     refused(s, "protocol.preshear", "needs {\"strain\": ...}");
@@ -58,8 +74,14 @@ fn dem_schema_rules() {
         "only for kind \"gw\"",
     );
     let mut s = small(json!({}));
+    s["dem"]["kn"] = json!("soft");
+    refused(s, "dem.kn", "expected a stiffness (number) or \"auto\"");
+    let mut s = small(json!({}));
     s["dem"]["kn"] = json!("auto");
-    refused(s, "dem.kn", "invalid type");
+    assert_eq!(
+        job::from_value(s).unwrap().dem_params().kn,
+        job::Stiffness::Auto
+    );
     let mut s = small(json!({}));
     s["dem"]["output_every_strain"] = json!(0.0);
     refused(s, "dem.output_every_strain", "0 is outside [0.0001, 1]");

@@ -1,44 +1,86 @@
-//! A `"kind": "dem"` job: generate the packing, preshear once, then branch every angle from
-//! the saved preshear state (never re-running the preshear), angles in parallel on the
-//! available cores, emitting each output point as soon as it is computed.
+//! A `"kind": "dem"` job: an ensemble of replicas (independent packings, seeds seed, seed+1,
+//! …), each presheared once; every angle branches from its replica's saved preshear state
+//! (never re-running the preshear). Preshears, then branches, run in parallel on the
+//! available cores. Every output point is the mean over replicas with its standard error.
+//!
+//! Streaming: with a fixed number of replicas, a point is emitted as soon as every replica
+//! has reached it, in angle-major order (the order a sequential run gives, so sequence
+//! numbers are reproducible). With a `tolerance`, a pilot of max(replicas, 2) replicas runs
+//! first without emitting; its worst standard error fixes how many replicas the tolerance
+//! needs (SE ∝ 1/√R, capped by `dem.max_replicas`); the added replicas then run and points
+//! are emitted as they complete (all at once if the pilot already meets the tolerance).
+//!
+//! Checkpoints: each track (a replica's preshear, or one angle of one replica) saves its
+//! state every `checkpoint_every_strain` and when it ends; a run given those checkpoints
+//! restores each track from its latest one and produces the same points bit for bit (the
+//! simulation is deterministic and a checkpoint holds its whole dynamic state and the
+//! samples so far).
 
+use std::collections::HashMap;
 use std::ops::ControlFlow;
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::contact::ContactLaw;
+use super::lees_edwards::LeesEdwardsBox;
 use super::lubrication::LubricationModel;
 use super::packing::{PackingError, generate};
 use super::resistance::{ContactDamping, Hydrodynamics};
-use super::simulation::{Numerics, Observation, Simulation, SimulationError};
+use super::simulation::{Numerics, Observation, Simulation, SimulationError, SimulationState};
 use super::stress::RotationalStresslet;
-use crate::job::{Compat, ContactDampingSpec, JobSpec, LubricationSpec, Preshear};
+use crate::analysis::statistics::{block_standard_error, mean_and_standard_error};
+use crate::job::{
+    Compat, ContactDampingSpec, DemParams, JobSpec, LubricationSpec, Preshear, Stiffness,
+};
 use crate::model::tensor::{shear_frame_deg, sym_to_vec6};
 use crate::series::Point;
 
 /// Pairs closer than this reduced gap enter the fabric (the paper's ε_c = 0.05).
 pub const FABRIC_GAP: f64 = 0.05;
 
+/// Starting stiffnesses of `"auto"` (dem-method.md §3).
+const AUTO_KN: f64 = 1e4;
+const AUTO_KT: f64 = 5e3;
+
+/// Version of the checkpoint encoding; a checkpoint of another version is not used.
+const CHECKPOINT_FORMAT: u32 = 1;
+
 /// How the simulation was done and how far to trust it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct DemAccuracy {
     pub method: &'static str,
     pub particles: usize,
+    /// Replicas asked for and replicas run (more when a tolerance needed them).
+    pub replicas_asked: u32,
     pub replicas: u32,
-    /// Time steps over the whole job (preshear plus every angle).
+    /// The standard error of η12/η12_SS asked for, and whether every point reached it.
+    pub tolerance: Option<f64>,
+    pub tolerance_met: Option<bool>,
+    /// Largest standard error of η12/η12_SS over the output points (needs ≥ 2 replicas).
+    pub max_relative_error: Option<f64>,
+    /// Time steps over the whole job (every replica's preshear and angles).
     pub steps: u64,
     pub max_displacement: f64,
+    /// Stiffnesses at the start, whether they were tuned ("auto"), and the largest value a
+    /// branch ended with.
     pub kn: f64,
     pub kt: f64,
+    pub kn_auto: bool,
+    pub kt_auto: bool,
+    pub kn_final: f64,
+    pub kt_final: f64,
     /// Largest overlap seen at an output (−min reduced gap, 0 if none).
     pub max_overlap: f64,
-    /// Standard deviation of η12 over the averaged end of the preshear (fluctuations of a
-    /// finite system; a single replica has no error bar per point yet).
-    pub eta12_ss_spread: Option<f64>,
-    /// Preshear outputs averaged into η12_SS.
+    /// Preshear outputs averaged into η12_SS per replica (the last quarter).
     pub eta12_ss_samples: usize,
+    /// Standard error of η12_SS by block averaging of the preshear tails (combined over
+    /// replicas), and from the spread of the replicas' own values (≥ 2 replicas).
+    pub eta12_ss_err_blocks: Option<f64>,
+    pub eta12_ss_err_replicas: Option<f64>,
+    /// Tracks (preshears, branches) restored from a checkpoint rather than recomputed.
+    pub resumed_tracks: usize,
 }
 
 #[derive(Debug, Clone)]
@@ -55,8 +97,11 @@ pub enum DemError {
     /// The initial configuration file could not be used.
     #[error("{0}")]
     Initial(String),
-    #[error(transparent)]
-    Simulation(#[from] SimulationError),
+    #[error("replica {replica}: {source}")]
+    Simulation {
+        replica: u32,
+        source: SimulationError,
+    },
     #[error("non-finite {what} at strain {strain} after the rotation by {theta_deg}°")]
     NonFinite {
         what: &'static str,
@@ -65,51 +110,365 @@ pub enum DemError {
     },
 }
 
-/// The point of observation `o`, at `strain` after the rotation (the nominal output strain:
-/// the simulation lands on it exactly, up to rounding of the accumulated time).
-fn point(
-    sim: &Simulation,
-    o: &Observation,
-    theta_deg: f64,
-    strain: f64,
-) -> Result<Point, DemError> {
-    let (fabric, _) = sim.fabric(FABRIC_GAP);
-    let q = shear_frame_deg(theta_deg);
-    let a = q * fabric * q.transpose();
-    // ξ as in the GW model: the fabric along the compressional axis (e1 − e2)/√2.
-    let xi = 0.5 * (a[(0, 0)] + a[(1, 1)] - 2.0 * a[(0, 1)]);
-    let p = Point {
-        theta_deg,
-        seq: 0,
-        strain,
-        eta12: o.eta12,
-        eta32: o.eta32,
-        eta12_h: o.eta12_h,
-        eta12_c: o.eta12_c,
-        eta32_h: o.eta32_h,
-        eta32_c: o.eta32_c,
-        xi,
-        eta12_err: None,
-        eta32_err: None,
-        fabric: sym_to_vec6(&a).into(),
-    };
-    match p.non_finite_field() {
-        Some(what) => Err(DemError::NonFinite {
-            what,
-            theta_deg,
-            strain: p.strain,
-        }),
-        None => Ok(p),
+/// Who listens to a run: points (angle index, point) in emission order, progress, and
+/// checkpoints to keep. `Break` from either of the first two stops the run within one
+/// output interval.
+pub trait Observer {
+    fn point(&mut self, angle: usize, p: Point) -> ControlFlow<()>;
+    fn progress(&mut self, fraction: f64) -> ControlFlow<()>;
+    /// A track's latest checkpoint (replaces its previous one).
+    fn checkpoint(&mut self, _track: &str, _strain: f64, _data: Vec<u8>) {}
+}
+
+/// What one replica gives at one output: η12, η32, their hydrodynamic and contact parts, ξ
+/// and the fabric (shear frame).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+struct Sample([f64; 13]);
+
+impl Sample {
+    fn of(sim: &Simulation, o: &Observation, theta_deg: f64) -> Sample {
+        let (fabric, _) = sim.fabric(FABRIC_GAP);
+        let q = shear_frame_deg(theta_deg);
+        let a = q * fabric * q.transpose();
+        // ξ as in the GW model: the fabric along the compressional axis (e1 − e2)/√2.
+        let xi = 0.5 * (a[(0, 0)] + a[(1, 1)] - 2.0 * a[(0, 1)]);
+        let f = sym_to_vec6(&a);
+        Sample([
+            o.eta12, o.eta32, o.eta12_h, o.eta12_c, o.eta32_h, o.eta32_c, xi, f[0], f[1], f[2],
+            f[3], f[4], f[5],
+        ])
     }
 }
 
-/// Run a validated DEM spec. `emit(angle_index, point)` receives every point as it is
-/// computed; `progress` gets the fraction of strain done at every output interval (also
-/// during the preshear). Either returning `Break` stops the run within one interval.
+/// A track's checkpoint: its simulation state and every sample so far.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct TrackCheckpoint {
+    format: u32,
+    spec_hash: String,
+    track: String,
+    samples: Vec<Sample>,
+    max_overlap: f64,
+    state: SimulationState,
+}
+
+fn preshear_track(replica: u32) -> String {
+    format!("replica{replica}/preshear")
+}
+
+fn branch_track(replica: u32, angle: usize) -> String {
+    format!("replica{replica}/angle{angle}")
+}
+
+/// Everything the tracks share, fixed by the spec.
+struct Setup<'a> {
+    spec: &'a JobSpec,
+    d: DemParams,
+    spec_hash: String,
+    hydro: Hydrodynamics,
+    law: ContactLaw,
+    numerics: Numerics,
+    initial: Option<(Vec<f64>, Vec<nalgebra::Vector3<f64>>, LeesEdwardsBox)>,
+    preshear: f64,
+    every: f64,
+    /// Outputs of the preshear (k = 1..=intervals) and of a branch (k = 0..=outputs).
+    intervals: usize,
+    outputs: usize,
+    /// Outputs between two checkpoints of a track.
+    checkpoint_outputs: usize,
+    resume: &'a HashMap<String, Vec<u8>>,
+}
+
+impl Setup<'_> {
+    fn simulation(&self, replica: u32) -> Result<Simulation, DemError> {
+        let (radii, positions, cell) = match &self.initial {
+            Some(c) => c.clone(),
+            None => {
+                let p = generate(
+                    self.d.n,
+                    self.d.size_ratio,
+                    self.spec.phi,
+                    self.d.seed.wrapping_add(u64::from(replica)),
+                )?;
+                (p.radii, p.positions, p.cell)
+            }
+        };
+        let mut sim = Simulation::new(radii, positions, cell, self.hydro, self.law, self.numerics)
+            .map_err(|source| DemError::Simulation { replica, source })?;
+        sim.tune_stiffness(self.d.kn == Stiffness::Auto, self.d.kt == Stiffness::Auto);
+        Ok(sim)
+    }
+
+    /// The checkpoint of `track`, if one was given and it belongs to this job.
+    fn restored(&self, track: &str) -> Option<TrackCheckpoint> {
+        let bytes = self.resume.get(track)?;
+        let c: TrackCheckpoint = postcard::from_bytes(bytes).ok()?;
+        (c.format == CHECKPOINT_FORMAT && c.spec_hash == self.spec_hash && c.track == track)
+            .then_some(c)
+    }
+
+    fn encode(
+        &self,
+        track: &str,
+        samples: &[Sample],
+        max_overlap: f64,
+        sim: &Simulation,
+    ) -> Option<Msg> {
+        let c = TrackCheckpoint {
+            format: CHECKPOINT_FORMAT,
+            spec_hash: self.spec_hash.clone(),
+            track: track.to_string(),
+            samples: samples.to_vec(),
+            max_overlap,
+            state: sim.state(),
+        };
+        // A state that cannot be encoded is simply not checkpointed (the run goes on).
+        let data = postcard::to_allocvec(&c).ok()?;
+        Some(Msg::Checkpoint {
+            track: track.to_string(),
+            strain: sim.strain,
+            data,
+        })
+    }
+
+    fn checkpoint_due(&self, outputs_done: usize, last: bool) -> bool {
+        last || outputs_done.is_multiple_of(self.checkpoint_outputs)
+    }
+
+    /// Strain of a branch's output k after the rotation.
+    fn branch_strain(&self, k: usize) -> f64 {
+        if k == self.outputs {
+            self.spec.protocol.strain
+        } else {
+            self.every * k as f64
+        }
+    }
+
+    /// Strain of the preshear's output k (1-based).
+    fn preshear_strain(&self, k: usize) -> f64 {
+        if k == self.intervals {
+            self.preshear
+        } else {
+            self.every * k as f64
+        }
+    }
+}
+
+/// Messages from the track threads to the collecting thread.
+enum Msg {
+    /// Preshear output `k` (1-based) of a replica.
+    Preshear {
+        replica: u32,
+        k: usize,
+        eta12: f64,
+    },
+    PreshearDone {
+        replica: u32,
+        sim: Box<Simulation>,
+        resumed: bool,
+    },
+    /// Branch output `k` (0-based) of (angle, replica).
+    Branch {
+        angle: usize,
+        replica: u32,
+        k: usize,
+        sample: Sample,
+    },
+    BranchDone {
+        steps: u64,
+        stiffness: (f64, f64),
+        resumed: bool,
+    },
+    Overlap(f64),
+    Checkpoint {
+        track: String,
+        strain: f64,
+        data: Vec<u8>,
+    },
+    Failed(DemError),
+}
+
+/// What the collecting thread knows.
+struct Ensemble {
+    /// Preshear η12 samples per replica, and their end states.
+    preshear_eta: Vec<Vec<f64>>,
+    preshear_sims: Vec<Option<Box<Simulation>>>,
+    /// Samples per angle, per replica.
+    branches: Vec<Vec<Vec<Sample>>>,
+    /// Next point to emit: (angle, output).
+    cursor: (usize, usize),
+    steps: u64,
+    max_overlap: f64,
+    kn_final: f64,
+    kt_final: f64,
+    resumed_tracks: usize,
+    max_relative_error: Option<f64>,
+    stopped: bool,
+    failure: Option<DemError>,
+    /// Emit points as they complete (not in a tolerance's pilot).
+    live: bool,
+}
+
+impl Ensemble {
+    fn new(angles: usize) -> Ensemble {
+        Ensemble {
+            preshear_eta: Vec::new(),
+            preshear_sims: Vec::new(),
+            branches: vec![Vec::new(); angles],
+            cursor: (0, 0),
+            steps: 0,
+            max_overlap: 0.0,
+            kn_final: 0.0,
+            kt_final: 0.0,
+            resumed_tracks: 0,
+            max_relative_error: None,
+            stopped: false,
+            failure: None,
+            live: false,
+        }
+    }
+
+    fn grow(&mut self, replicas: usize) {
+        self.preshear_eta.resize(replicas, Vec::new());
+        self.preshear_sims.resize_with(replicas, || None);
+        for b in &mut self.branches {
+            b.resize(replicas, Vec::new());
+        }
+    }
+
+    /// η12_SS of each replica (mean of the last quarter of its preshear) and the block
+    /// standard error of that mean.
+    fn steady(&self, replicas: usize) -> Vec<(f64, Option<f64>, usize)> {
+        self.preshear_eta[..replicas]
+            .iter()
+            .map(|eta| {
+                let tail = &eta[eta.len() - eta.len().div_ceil(4)..];
+                let (mean, _) = mean_and_standard_error(tail);
+                (mean, block_standard_error(tail), tail.len())
+            })
+            .collect()
+    }
+
+    fn eta12_ss(&self, replicas: usize) -> f64 {
+        let means: Vec<f64> = self.steady(replicas).iter().map(|s| s.0).collect();
+        mean_and_standard_error(&means).0
+    }
+
+    /// The point (angle, k) over the first `replicas` replicas.
+    fn point(
+        &self,
+        setup: &Setup,
+        angle: usize,
+        k: usize,
+        replicas: usize,
+    ) -> Result<Point, DemError> {
+        let samples = &self.branches[angle][..replicas];
+        let mut mean = [0.0; 13];
+        let mut err = [None; 2];
+        for (c, m) in mean.iter_mut().enumerate() {
+            let values: Vec<f64> = samples.iter().map(|s| s[k].0[c]).collect();
+            let (mu, se) = mean_and_standard_error(&values);
+            *m = mu;
+            if c < 2 {
+                err[c] = se;
+            }
+        }
+        let theta_deg = setup.spec.protocol.theta_deg.0[angle];
+        let p = Point {
+            theta_deg,
+            seq: 0,
+            strain: setup.branch_strain(k),
+            eta12: mean[0],
+            eta32: mean[1],
+            eta12_h: mean[2],
+            eta12_c: mean[3],
+            eta32_h: mean[4],
+            eta32_c: mean[5],
+            xi: mean[6],
+            eta12_err: err[0],
+            eta32_err: err[1],
+            fabric: [mean[7], mean[8], mean[9], mean[10], mean[11], mean[12]],
+        };
+        match p.non_finite_field() {
+            Some(what) => Err(DemError::NonFinite {
+                what,
+                theta_deg,
+                strain: p.strain,
+            }),
+            None => Ok(p),
+        }
+    }
+
+    /// Largest standard error of η12/η12_SS over every point, with `replicas` replicas.
+    fn worst_relative_error(&self, setup: &Setup, replicas: usize) -> Option<f64> {
+        let ss = self.eta12_ss(replicas).abs();
+        let mut worst: Option<f64> = None;
+        for angle in 0..self.branches.len() {
+            for k in 0..=setup.outputs {
+                let p = self.point(setup, angle, k, replicas).ok()?;
+                let e = p.eta12_err? / ss;
+                worst = Some(worst.map_or(e, |w: f64| w.max(e)));
+            }
+        }
+        worst
+    }
+
+    /// Emit every point all `replicas` have reached, in angle-major order.
+    fn emit_ready(
+        &mut self,
+        setup: &Setup,
+        replicas: usize,
+        observer: &mut dyn Observer,
+    ) -> Result<(), DemError> {
+        let ss = self.eta12_ss(replicas).abs();
+        while !self.stopped {
+            let (angle, k) = self.cursor;
+            if angle >= self.branches.len() {
+                break;
+            }
+            if self.branches[angle][..replicas]
+                .iter()
+                .any(|s| s.len() <= k)
+            {
+                break;
+            }
+            let p = self.point(setup, angle, k, replicas)?;
+            if let Some(e) = p.eta12_err {
+                let rel = e / ss;
+                self.max_relative_error = Some(self.max_relative_error.map_or(rel, |w| w.max(rel)));
+            }
+            if observer.point(angle, p).is_break() {
+                self.stopped = true;
+            }
+            self.cursor = if k == setup.outputs {
+                (angle + 1, 0)
+            } else {
+                (angle, k + 1)
+            };
+        }
+        Ok(())
+    }
+}
+
+/// Progress bookkeeping: strain done over strain to do.
+struct Progress {
+    preshear: Vec<f64>,
+    branch: HashMap<(usize, u32), f64>,
+    total: f64,
+}
+
+impl Progress {
+    fn fraction(&self) -> f64 {
+        let done: f64 = self.preshear.iter().sum::<f64>() + self.branch.values().sum::<f64>();
+        (done / self.total).clamp(0.0, 1.0)
+    }
+}
+
+/// Run a validated DEM spec, restoring tracks from `resume` (track → checkpoint bytes, as
+/// given to [`Observer::checkpoint`] by an earlier run of the same spec).
 pub fn solve(
     spec: &JobSpec,
-    emit: &mut dyn FnMut(usize, Point) -> ControlFlow<()>,
-    progress: &mut dyn FnMut(f64) -> ControlFlow<()>,
+    observer: &mut dyn Observer,
+    resume: &HashMap<String, Vec<u8>>,
 ) -> Result<DemOutcome, DemError> {
     let d = spec.dem_params();
     let preshear = match spec.protocol.preshear {
@@ -117,7 +476,7 @@ pub fn solve(
         // Validation requires a preshear strain; treat "steady" as none.
         Preshear::Steady => 0.0,
     };
-    let (radii, positions, cell) = match &d.initial {
+    let initial = match &d.initial {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .map_err(|e| DemError::Initial(format!("dem.initial: cannot read {path}: {e}")))?;
@@ -129,14 +488,13 @@ pub fn solve(
                     spec.phi, c.phi
                 )));
             }
-            (c.radii, c.positions, c.cell)
+            Some((c.radii, c.positions, c.cell))
         }
-        None => {
-            let p = generate(d.n, d.size_ratio, spec.phi, d.seed)?;
-            (p.radii, p.positions, p.cell)
-        }
+        None => None,
     };
     let lfdem = d.compat == Some(Compat::Lfdem);
+    let kn = d.kn.initial(AUTO_KN);
+    let kt = d.kt.initial(AUTO_KT);
     let hydro = Hydrodynamics {
         model: match d.lubrication {
             LubricationSpec::Full => LubricationModel::Full,
@@ -144,21 +502,15 @@ pub fn solve(
         },
         damping: match d.contact_damping {
             // LF_DEM's default dashpot: contact relaxation time 1e-3.
-            ContactDampingSpec::FrozenLubrication if lfdem => ContactDamping::RelaxationTime {
-                tau_n: 1e-3,
-                kn: d.kn,
-            },
+            ContactDampingSpec::FrozenLubrication if lfdem => {
+                ContactDamping::RelaxationTime { tau_n: 1e-3, kn }
+            }
             ContactDampingSpec::FrozenLubrication => ContactDamping::FrozenLubrication,
             ContactDampingSpec::RelaxationTime(tau_n) => {
-                ContactDamping::RelaxationTime { tau_n, kn: d.kn }
+                ContactDamping::RelaxationTime { tau_n, kn }
             }
         },
         ..Hydrodynamics::default()
-    };
-    let law = ContactLaw {
-        kn: d.kn,
-        kt: d.kt,
-        mu: d.mu,
     };
     let numerics = Numerics {
         disp_max: d.max_displacement,
@@ -169,165 +521,403 @@ pub fn solve(
         },
         ..Numerics::default()
     };
-    let particles = radii.len();
-    let mut sim = Simulation::new(radii, positions, cell, hydro, law, numerics)?;
     let every = d.output_every_strain;
-    let thetas = &spec.protocol.theta_deg.0;
-    let total = preshear + spec.protocol.strain * thetas.len() as f64;
-    let mut max_overlap: f64 = 0.0;
-    let mut track = |o: &Observation| max_overlap = max_overlap.max(-o.min_gap);
-
-    // Preshear, sampled every output interval for η12_SS.
-    let mut preshear_eta = Vec::new();
-    let intervals = (preshear / every).round().max(1.0) as usize;
-    for k in 1..=intervals {
-        let target = if k == intervals {
-            preshear
+    let setup = Setup {
+        spec,
+        spec_hash: crate::job::content_hash(spec),
+        hydro,
+        law: ContactLaw { kn, kt, mu: d.mu },
+        numerics,
+        initial,
+        preshear,
+        every,
+        intervals: (preshear / every).round().max(1.0) as usize,
+        outputs: (spec.protocol.strain / every).round().max(1.0) as usize,
+        checkpoint_outputs: ((d.checkpoint_every_strain / every).round() as usize).max(1),
+        resume,
+        d,
+    };
+    let angles = spec.protocol.theta_deg.0.len();
+    let asked = setup.d.replicas;
+    let pilot = if spec.tolerance.is_some() {
+        asked.max(2).min(setup.d.max_replicas.max(2))
+    } else {
+        asked
+    };
+    let per_replica = preshear + spec.protocol.strain * angles as f64;
+    let mut ensemble = Ensemble::new(angles);
+    let mut progress = Progress {
+        preshear: Vec::new(),
+        branch: HashMap::new(),
+        total: per_replica * f64::from(pilot),
+    };
+    // With a tolerance the pilot emits nothing: its error decides how many replicas follow.
+    let live = spec.tolerance.is_none();
+    round(
+        &setup,
+        0..pilot,
+        live,
+        &mut ensemble,
+        &mut progress,
+        observer,
+    )?;
+    let mut replicas = pilot;
+    if let Some(tol) = spec.tolerance
+        && !ensemble.stopped
+    {
+        let worst = ensemble.worst_relative_error(&setup, pilot as usize);
+        if let Some(worst) = worst.filter(|w| *w > tol) {
+            let needed = (f64::from(pilot) * (worst / tol).powi(2)).ceil();
+            replicas = (needed.min(f64::from(setup.d.max_replicas)) as u32).max(pilot);
+        }
+        if replicas > pilot {
+            progress.total = per_replica * f64::from(replicas);
+            round(
+                &setup,
+                pilot..replicas,
+                true,
+                &mut ensemble,
+                &mut progress,
+                observer,
+            )?;
         } else {
-            every * k as f64
-        };
-        let o = sim.advance_to(target)?;
-        track(&o);
-        preshear_eta.push(o.eta12);
-        if progress(target / total).is_break() {
-            return Ok(DemOutcome {
-                eta12_ss: None,
-                accuracy: accuracy(&d, particles, sim.steps, max_overlap, None, 0),
-                stopped: true,
-            });
+            ensemble.emit_ready(&setup, pilot as usize, observer)?;
         }
     }
-    // η12_SS: mean over the last quarter of the preshear outputs.
-    let tail = &preshear_eta[preshear_eta.len() - preshear_eta.len().div_ceil(4)..];
-    let mean = tail.iter().sum::<f64>() / tail.len() as f64;
-    let spread = (tail.len() > 1).then(|| {
-        (tail.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (tail.len() - 1) as f64).sqrt()
-    });
-    // Every angle branches from the preshear state; branches run in parallel, one per core,
-    // and hand their points to this thread, which emits them in arrival order.
-    let workers = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(thetas.len())
-        .max(1);
-    let next = AtomicUsize::new(0);
-    let stop = AtomicBool::new(false);
-    let (tx, rx) = mpsc::channel::<Result<(usize, Point, Observation), DemError>>();
-    let outputs = (spec.protocol.strain / every).round().max(1.0) as usize;
-    let pre = &sim;
-    let branch_steps = AtomicU64::new(0);
-    let mut stopped = false;
-    let mut failure = None;
-    let mut done_strain = vec![0.0; thetas.len()];
-    std::thread::scope(|scope| {
-        for _ in 0..workers {
-            let tx = tx.clone();
-            let (next, stop, branch_steps) = (&next, &stop, &branch_steps);
-            scope.spawn(move || {
-                loop {
-                    let a = next.fetch_add(1, Ordering::Relaxed);
-                    if a >= thetas.len() || stop.load(Ordering::Relaxed) {
-                        return;
-                    }
-                    let theta = thetas[a];
-                    let mut branch = pre.clone();
-                    branch.steps = 0;
-                    branch.set_flow_angle(theta);
-                    let start = branch.strain;
-                    for k in 0..=outputs {
-                        if stop.load(Ordering::Relaxed) {
-                            break;
-                        }
-                        let since = if k == outputs {
-                            spec.protocol.strain
-                        } else {
-                            every * k as f64
-                        };
-                        let result = branch
-                            .advance_to(start + since)
-                            .map_err(DemError::from)
-                            .and_then(|o| point(&branch, &o, theta, since).map(|p| (a, p, o)));
-                        let failed = result.is_err();
-                        if tx.send(result).is_err() || failed {
-                            break;
-                        }
-                    }
-                    branch_steps.fetch_add(branch.steps, Ordering::Relaxed);
-                }
-            });
-        }
-        drop(tx);
-        // Points are emitted angle after angle, in the order a sequential run would give
-        // (so sequence numbers are reproducible: a re-run after a crash stores the same
-        // series); later angles wait in `pending` while earlier ones finish.
-        let mut pending: Vec<std::collections::VecDeque<Point>> =
-            vec![Default::default(); thetas.len()];
-        let mut received = vec![0usize; thetas.len()];
-        let mut current = 0;
-        for message in rx {
-            let (a, p, o) = match message {
-                Ok(m) => m,
-                Err(e) => {
-                    failure.get_or_insert(e);
-                    stop.store(true, Ordering::Relaxed);
-                    continue;
-                }
-            };
-            track(&o);
-            done_strain[a] = p.strain;
-            received[a] += 1;
-            pending[a].push_back(p);
-            if stopped {
-                continue;
-            }
-            let fraction = (preshear + done_strain.iter().sum::<f64>()) / total;
-            if progress(fraction).is_break() {
-                stopped = true;
-            }
-            while current < thetas.len() && !stopped {
-                match pending[current].pop_front() {
-                    Some(p) => {
-                        if emit(current, p).is_break() {
-                            stopped = true;
-                        }
-                    }
-                    None if received[current] == outputs + 1 => current += 1,
-                    None => break,
-                }
-            }
-            if stopped {
-                stop.store(true, Ordering::Relaxed);
-            }
-        }
-    });
-    if let Some(e) = failure {
-        return Err(e);
-    }
-    let steps = sim.steps + branch_steps.load(Ordering::Relaxed);
+    let presheared = ensemble.preshear_eta.len() >= replicas as usize
+        && ensemble.preshear_eta[..replicas as usize]
+            .iter()
+            .all(|e| e.len() == setup.intervals);
+    let steady = if presheared {
+        ensemble.steady(replicas as usize)
+    } else {
+        Vec::new()
+    };
+    let means: Vec<f64> = steady.iter().map(|s| s.0).collect();
+    let (eta12_ss, err_replicas) = mean_and_standard_error(&means);
+    let err_blocks = steady
+        .iter()
+        .map(|s| s.1.map(|e| e * e))
+        .sum::<Option<f64>>()
+        .map(|v| v.sqrt() / steady.len() as f64);
+    let stopped = ensemble.stopped;
+    let tolerance_met = spec
+        .tolerance
+        .map(|tol| !stopped && ensemble.max_relative_error.is_some_and(|e| e <= tol));
     Ok(DemOutcome {
-        eta12_ss: Some(mean),
-        accuracy: accuracy(&d, particles, steps, max_overlap, spread, tail.len()),
+        eta12_ss: presheared.then_some(eta12_ss),
+        accuracy: DemAccuracy {
+            method: "dem",
+            particles: setup
+                .initial
+                .as_ref()
+                .map_or(setup.d.n, |(radii, _, _)| radii.len()),
+            replicas_asked: asked,
+            replicas,
+            tolerance: spec.tolerance,
+            tolerance_met,
+            max_relative_error: ensemble.max_relative_error,
+            steps: ensemble.steps,
+            max_displacement: setup.d.max_displacement,
+            kn,
+            kt,
+            kn_auto: setup.d.kn == Stiffness::Auto,
+            kt_auto: setup.d.kt == Stiffness::Auto,
+            kn_final: if ensemble.kn_final > 0.0 {
+                ensemble.kn_final
+            } else {
+                kn
+            },
+            kt_final: if ensemble.kt_final > 0.0 {
+                ensemble.kt_final
+            } else {
+                kt
+            },
+            max_overlap: ensemble.max_overlap,
+            eta12_ss_samples: steady.first().map_or(0, |s| s.2),
+            eta12_ss_err_blocks: err_blocks,
+            eta12_ss_err_replicas: err_replicas,
+            resumed_tracks: ensemble.resumed_tracks,
+        },
         stopped,
     })
 }
 
-fn accuracy(
-    d: &crate::job::DemParams,
-    particles: usize,
-    steps: u64,
-    max_overlap: f64,
-    spread: Option<f64>,
-    samples: usize,
-) -> DemAccuracy {
-    DemAccuracy {
-        method: "dem",
-        particles,
-        replicas: d.replicas,
-        steps,
-        max_displacement: d.max_displacement,
-        kn: d.kn,
-        kt: d.kt,
-        max_overlap,
-        eta12_ss_spread: spread,
-        eta12_ss_samples: samples,
+/// Run replicas `range`: their preshears in parallel, then every (angle, replica) branch in
+/// parallel, angle-major; emit points as they complete when `live`.
+fn round(
+    setup: &Setup,
+    range: std::ops::Range<u32>,
+    live: bool,
+    ensemble: &mut Ensemble,
+    progress: &mut Progress,
+    observer: &mut dyn Observer,
+) -> Result<(), DemError> {
+    let replicas = range.end as usize;
+    ensemble.grow(replicas);
+    ensemble.live = live;
+    progress.preshear.resize(replicas, 0.0);
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+
+    // Preshears.
+    let todo: Vec<u32> = range.clone().collect();
+    run_parallel(
+        setup,
+        cores,
+        &todo,
+        ensemble,
+        progress,
+        observer,
+        |r, tx, stop| preshear_track_run(setup, r, tx, stop),
+    )?;
+    if ensemble.stopped {
+        return Ok(());
     }
+    // Branches, angle-major so that the first angles complete first.
+    let todo: Vec<(usize, u32)> = (0..ensemble.branches.len())
+        .flat_map(|a| range.clone().map(move |r| (a, r)))
+        .collect();
+    let sims: Vec<Option<Box<Simulation>>> = std::mem::take(&mut ensemble.preshear_sims);
+    let result = run_parallel(
+        setup,
+        cores,
+        &todo,
+        ensemble,
+        progress,
+        observer,
+        |(a, r): (usize, u32), tx, stop| {
+            let pre = sims[r as usize]
+                .as_deref()
+                .expect("every replica of the round was presheared");
+            branch_track_run(setup, pre, a, r, tx, stop)
+        },
+    );
+    ensemble.preshear_sims = sims;
+    result?;
+    if live {
+        ensemble.emit_ready(setup, replicas, observer)?;
+    }
+    Ok(())
+}
+
+/// Run `task` for every item on up to `cores` threads, handling their messages on this
+/// thread (progress, checkpoints, samples, emission) until all are done.
+fn run_parallel<T: Copy + Send + Sync>(
+    setup: &Setup,
+    cores: usize,
+    items: &[T],
+    ensemble: &mut Ensemble,
+    progress: &mut Progress,
+    observer: &mut dyn Observer,
+    task: impl Fn(T, &mpsc::Sender<Msg>, &AtomicBool) + Sync,
+) -> Result<(), DemError> {
+    let next = AtomicUsize::new(0);
+    let stop = AtomicBool::new(false);
+    let (tx, rx) = mpsc::channel::<Msg>();
+    let replicas = ensemble.preshear_eta.len();
+    std::thread::scope(|scope| {
+        for _ in 0..cores.min(items.len()).max(1) {
+            let tx = tx.clone();
+            let (next, stop, task) = (&next, &stop, &task);
+            scope.spawn(move || {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= items.len() || stop.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    task(items[i], &tx, stop);
+                }
+            });
+        }
+        drop(tx);
+        for msg in rx {
+            match msg {
+                Msg::Preshear { replica, k, eta12 } => {
+                    let r = replica as usize;
+                    ensemble.preshear_eta[r].push(eta12);
+                    progress.preshear[r] = setup.preshear_strain(k);
+                }
+                Msg::PreshearDone {
+                    replica,
+                    sim,
+                    resumed,
+                } => {
+                    ensemble.steps += sim.steps;
+                    ensemble.resumed_tracks += usize::from(resumed);
+                    ensemble.preshear_sims[replica as usize] = Some(sim);
+                }
+                Msg::Branch {
+                    angle,
+                    replica,
+                    k,
+                    sample,
+                } => {
+                    ensemble.branches[angle][replica as usize].push(sample);
+                    progress
+                        .branch
+                        .insert((angle, replica), setup.branch_strain(k));
+                    if ensemble.live
+                        && ensemble.failure.is_none()
+                        && let Err(e) = ensemble.emit_ready(setup, replicas, observer)
+                    {
+                        ensemble.failure = Some(e);
+                    }
+                }
+                Msg::BranchDone {
+                    steps,
+                    stiffness,
+                    resumed,
+                } => {
+                    ensemble.steps += steps;
+                    ensemble.kn_final = ensemble.kn_final.max(stiffness.0);
+                    ensemble.kt_final = ensemble.kt_final.max(stiffness.1);
+                    ensemble.resumed_tracks += usize::from(resumed);
+                }
+                Msg::Overlap(o) => ensemble.max_overlap = ensemble.max_overlap.max(o),
+                Msg::Checkpoint {
+                    track,
+                    strain,
+                    data,
+                } => observer.checkpoint(&track, strain, data),
+                Msg::Failed(e) => {
+                    ensemble.failure.get_or_insert(e);
+                }
+            }
+            if !ensemble.stopped && observer.progress(progress.fraction()).is_break() {
+                ensemble.stopped = true;
+            }
+            if ensemble.stopped || ensemble.failure.is_some() {
+                stop.store(true, Ordering::Relaxed);
+            }
+        }
+    });
+    match ensemble.failure.take() {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+/// One replica's preshear (restored from its checkpoint where there is one).
+fn preshear_track_run(setup: &Setup, replica: u32, tx: &mpsc::Sender<Msg>, stop: &AtomicBool) {
+    let fail = |e: DemError| {
+        let _ = tx.send(Msg::Failed(e));
+    };
+    let mut sim = match setup.simulation(replica) {
+        Ok(sim) => sim,
+        Err(e) => return fail(e),
+    };
+    let track = preshear_track(replica);
+    let mut samples: Vec<Sample> = Vec::new();
+    let mut max_overlap: f64 = 0.0;
+    let mut resumed = false;
+    if let Some(c) = setup.restored(&track)
+        && sim.restore(&c.state).is_ok()
+    {
+        samples = c.samples;
+        max_overlap = c.max_overlap;
+        resumed = true;
+        for (k, s) in samples.iter().enumerate() {
+            let _ = tx.send(Msg::Preshear {
+                replica,
+                k: k + 1,
+                eta12: s.0[0],
+            });
+        }
+        let _ = tx.send(Msg::Overlap(max_overlap));
+    }
+    for k in samples.len() + 1..=setup.intervals {
+        if stop.load(Ordering::Relaxed) {
+            return;
+        }
+        let o = match sim.advance_to(setup.preshear_strain(k)) {
+            Ok(o) => o,
+            Err(source) => return fail(DemError::Simulation { replica, source }),
+        };
+        max_overlap = max_overlap.max(-o.min_gap);
+        samples.push(Sample::of(&sim, &o, 0.0));
+        let _ = tx.send(Msg::Overlap(-o.min_gap));
+        let _ = tx.send(Msg::Preshear {
+            replica,
+            k,
+            eta12: o.eta12,
+        });
+        if setup.checkpoint_due(k, k == setup.intervals)
+            && let Some(m) = setup.encode(&track, &samples, max_overlap, &sim)
+        {
+            let _ = tx.send(m);
+        }
+    }
+    let _ = tx.send(Msg::PreshearDone {
+        replica,
+        sim: Box::new(sim),
+        resumed,
+    });
+}
+
+/// One angle of one replica, branched from that replica's preshear state.
+fn branch_track_run(
+    setup: &Setup,
+    pre: &Simulation,
+    angle: usize,
+    replica: u32,
+    tx: &mpsc::Sender<Msg>,
+    stop: &AtomicBool,
+) {
+    let theta = setup.spec.protocol.theta_deg.0[angle];
+    let track = branch_track(replica, angle);
+    let mut branch = pre.clone();
+    let start = branch.strain;
+    branch.steps = 0;
+    branch.set_flow_angle(theta);
+    let mut samples: Vec<Sample> = Vec::new();
+    let mut max_overlap: f64 = 0.0;
+    let mut resumed = false;
+    if let Some(c) = setup.restored(&track)
+        && branch.restore(&c.state).is_ok()
+    {
+        samples = c.samples;
+        max_overlap = c.max_overlap;
+        resumed = true;
+        let _ = tx.send(Msg::Overlap(max_overlap));
+        for (k, sample) in samples.iter().enumerate() {
+            let _ = tx.send(Msg::Branch {
+                angle,
+                replica,
+                k,
+                sample: *sample,
+            });
+        }
+    }
+    for k in samples.len()..=setup.outputs {
+        if stop.load(Ordering::Relaxed) {
+            return;
+        }
+        let o = match branch.advance_to(start + setup.branch_strain(k)) {
+            Ok(o) => o,
+            Err(source) => {
+                let _ = tx.send(Msg::Failed(DemError::Simulation { replica, source }));
+                return;
+            }
+        };
+        max_overlap = max_overlap.max(-o.min_gap);
+        let sample = Sample::of(&branch, &o, theta);
+        samples.push(sample);
+        let _ = tx.send(Msg::Overlap(-o.min_gap));
+        let _ = tx.send(Msg::Branch {
+            angle,
+            replica,
+            k,
+            sample,
+        });
+        if setup.checkpoint_due(k + 1, k == setup.outputs)
+            && let Some(m) = setup.encode(&track, &samples, max_overlap, &branch)
+        {
+            let _ = tx.send(m);
+        }
+    }
+    let _ = tx.send(Msg::BranchDone {
+        steps: branch.steps,
+        stiffness: branch.stiffness(),
+        resumed,
+    });
 }

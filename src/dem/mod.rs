@@ -25,4 +25,5 @@ pub mod packing;
 pub mod resistance;
 pub mod rng;
 pub mod simulation;
+pub mod stiffness;
 pub mod stress;

@@ -11,7 +11,7 @@ use super::lubrication::{
 };
 
 /// How a pair in contact resists relative motion (§3, dashpots).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum ContactDamping {
     /// Lubrication frozen at contact: c_n = 1/δ, c_t = ln(1/δ) (Mari et al. 2014; default).
     FrozenLubrication,

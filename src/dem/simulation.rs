@@ -11,12 +11,16 @@
 //! computed yet.
 
 use nalgebra::{Matrix3, SMatrix, Vector3, Vector6};
+use serde::{Deserialize, Serialize};
 
 use super::cells::neighbours;
 use super::contact::{ContactLaw, ContactState, StretchIncrement};
 use super::lees_edwards::LeesEdwardsBox;
 use super::lubrication::{PairCoefficients, pair_resistance};
-use super::resistance::{Hydrodynamics, PairGeometry, SolveError, assemble, strain_forces};
+use super::resistance::{
+    ContactDamping, Hydrodynamics, PairGeometry, SolveError, assemble, strain_forces,
+};
+use super::stiffness::StiffnessTuning;
 use super::stress::{RotationalStresslet, lubrication_stresslets, solvent};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -124,6 +128,32 @@ pub struct Simulation {
     numerics: Numerics,
     /// Largest sliding speed stored by the contacts at their last increment.
     max_sliding: f64,
+    /// `kn`/`kt` = "auto": tuned at every output.
+    tuning: Option<StiffnessTuning>,
+    /// Strain of the last output (the tuning's Δγ).
+    last_output: f64,
+}
+
+/// A pair in a checkpoint: (i, j, tangential stretch and sliding flag while in contact).
+pub type PairState = (usize, usize, Option<([f64; 3], bool)>);
+
+/// The dynamic state of a simulation: what a checkpoint holds so that a restored run goes
+/// on bit for bit (radii, hydrodynamics and numerics come from the job spec again).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimulationState {
+    pub particles: usize,
+    pub positions: Vec<[f64; 3]>,
+    pub shift: [f64; 3],
+    pub flow: [f64; 3],
+    pub strain: f64,
+    pub steps: u64,
+    pub pairs: Vec<PairState>,
+    pub max_sliding: f64,
+    pub kn: f64,
+    pub kt: f64,
+    pub damping: ContactDamping,
+    pub tuning: Option<StiffnessTuning>,
+    pub last_output: f64,
 }
 
 /// Non-affine (u, ω) per particle.
@@ -158,6 +188,8 @@ impl Simulation {
             contact_law,
             numerics,
             max_sliding: 0.0,
+            tuning: None,
+            last_output: 0.0,
         };
         // The first pair update, with dt = 0: creates contacts without stretching them.
         sim.search_pairs();
@@ -172,6 +204,110 @@ impl Simulation {
     pub fn set_flow_angle(&mut self, theta_deg: f64) {
         let (s, c) = crate::angle::sin_cos_deg(theta_deg);
         self.flow = Vector3::new(c, 0.0, -s);
+    }
+
+    /// Tune kn and/or kt at every output from now on (`"auto"`, see [`StiffnessTuning`]).
+    pub fn tune_stiffness(&mut self, kn: bool, kt: bool) {
+        self.tuning = (kn || kt).then(|| StiffnessTuning::new(kn, kt));
+    }
+
+    /// Current (kn, kt).
+    pub fn stiffness(&self) -> (f64, f64) {
+        (self.contact_law.kn, self.contact_law.kt)
+    }
+
+    /// The state to checkpoint.
+    pub fn state(&self) -> SimulationState {
+        let v = |x: &Vector3<f64>| [x.x, x.y, x.z];
+        SimulationState {
+            particles: self.radii.len(),
+            positions: self.positions.iter().map(v).collect(),
+            shift: v(&self.cell.shift),
+            flow: v(&self.flow),
+            strain: self.strain,
+            steps: self.steps,
+            pairs: self
+                .pairs
+                .iter()
+                .map(|p| (p.i, p.j, p.contact.map(|c| (v(&c.stretch), c.sliding))))
+                .collect(),
+            max_sliding: self.max_sliding,
+            kn: self.contact_law.kn,
+            kt: self.contact_law.kt,
+            damping: self.hydro.damping,
+            tuning: self.tuning,
+            last_output: self.last_output,
+        }
+    }
+
+    /// Continue from a checkpointed state (of a simulation with the same particles).
+    pub fn restore(&mut self, state: &SimulationState) -> Result<(), String> {
+        let n = self.radii.len();
+        if state.particles != n || state.positions.len() != n {
+            return Err(format!(
+                "checkpoint of {} particles for a simulation of {n}",
+                state.particles
+            ));
+        }
+        if let Some((i, j, _)) = state.pairs.iter().find(|(i, j, _)| *i >= n || *j >= n) {
+            return Err(format!("checkpoint pair ({i}, {j}) out of range"));
+        }
+        let v = |x: &[f64; 3]| Vector3::new(x[0], x[1], x[2]);
+        self.positions = state.positions.iter().map(v).collect();
+        self.cell.shift = v(&state.shift);
+        self.flow = v(&state.flow);
+        self.strain = state.strain;
+        self.steps = state.steps;
+        self.pairs = state
+            .pairs
+            .iter()
+            .map(|&(i, j, contact)| Pair {
+                i,
+                j,
+                contact: contact.map(|(d, sliding)| ContactState {
+                    stretch: v(&d),
+                    sliding,
+                }),
+                saved: None,
+            })
+            .collect();
+        self.max_sliding = state.max_sliding;
+        self.contact_law.kn = state.kn;
+        self.contact_law.kt = state.kt;
+        self.hydro.damping = state.damping;
+        self.tuning = state.tuning;
+        self.last_output = state.last_output;
+        Ok(())
+    }
+
+    /// The tuning's step at an output (no-op without `"auto"`).
+    fn tune_at_output(&mut self, o: &Observation) {
+        let dgamma = self.strain - self.last_output;
+        self.last_output = self.strain;
+        let Some(tuning) = &mut self.tuning else {
+            return;
+        };
+        let max_stretch = self
+            .pairs
+            .iter()
+            .filter_map(|p| {
+                p.contact
+                    .map(|c| c.stretch.norm() / (0.5 * (self.radii[p.i] + self.radii[p.j])))
+            })
+            .fold(0.0, f64::max);
+        let (kn, kt) = tuning.update(
+            self.strain,
+            dgamma,
+            -o.min_gap,
+            max_stretch,
+            (self.contact_law.kn, self.contact_law.kt),
+        );
+        self.contact_law.kn = kn;
+        self.contact_law.kt = kt;
+        // LF_DEM's dashpot is c_n = 4 kn τ_n: it follows kn.
+        if let ContactDamping::RelaxationTime { tau_n, .. } = self.hydro.damping {
+            self.hydro.damping = ContactDamping::RelaxationTime { tau_n, kn };
+        }
     }
 
     fn mean_radius(&self, i: usize, j: usize) -> f64 {
@@ -576,7 +712,9 @@ impl Simulation {
         }
         // The zero-length step: its predictor solve gives the output stress.
         let (_, observation) = self.step(strain_out - self.strain, true)?;
-        Ok(observation.expect("an observing step returns its observation"))
+        let o = observation.expect("an observing step returns its observation");
+        self.tune_at_output(&o);
+        Ok(o)
     }
 
     /// The fabric ⟨nn⟩ (lab frame) over pairs with reduced gap below `epsilon`, contacts

@@ -1,4 +1,4 @@
-//! Hand-written serde for the two schema values that take more than one JSON shape, so that
+//! Hand-written serde for the schema values that take more than one JSON shape, so that
 //! their errors say what is accepted instead of serde's "did not match any variant".
 
 use std::fmt;
@@ -7,7 +7,7 @@ use serde::de::{self, MapAccess, SeqAccess, Visitor};
 use serde::ser::SerializeMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-use super::{Preshear, ThetaList};
+use super::{Preshear, Stiffness, ThetaList};
 
 impl Serialize for Preshear {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
@@ -142,3 +142,63 @@ impl utoipa::PartialSchema for ThetaList {
 }
 
 impl utoipa::ToSchema for ThetaList {}
+
+impl Serialize for Stiffness {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Stiffness::Value(v) => s.serialize_f64(*v),
+            Stiffness::Auto => s.serialize_str("auto"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Stiffness {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct StiffnessVisitor;
+        impl<'de> Visitor<'de> for StiffnessVisitor {
+            type Value = Stiffness;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str(r#"a stiffness (number) or "auto""#)
+            }
+            fn visit_f64<E: de::Error>(self, v: f64) -> Result<Stiffness, E> {
+                Ok(Stiffness::Value(v))
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<Stiffness, E> {
+                Ok(Stiffness::Value(v as f64))
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<Stiffness, E> {
+                Ok(Stiffness::Value(v as f64))
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<Stiffness, E> {
+                if v == "auto" {
+                    Ok(Stiffness::Auto)
+                } else {
+                    Err(E::invalid_value(de::Unexpected::Str(v), &self))
+                }
+            }
+        }
+        d.deserialize_any(StiffnessVisitor)
+    }
+}
+
+impl utoipa::PartialSchema for Stiffness {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{ObjectBuilder, OneOfBuilder, SchemaType, Type};
+        OneOfBuilder::new()
+            .item(
+                ObjectBuilder::new()
+                    .schema_type(SchemaType::Type(Type::Number))
+                    .exclusive_minimum(Some(0.0))
+                    .description(Some("fixed stiffness, units F0/a")),
+            )
+            .item(
+                ObjectBuilder::new()
+                    .schema_type(SchemaType::Type(Type::String))
+                    .enum_values(Some(["auto"]))
+                    .description(Some("tuned during the run towards a 5 % overlap")),
+            )
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for Stiffness {}

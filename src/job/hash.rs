@@ -11,6 +11,10 @@ pub fn content_hash(spec: &JobSpec) -> String {
     let mut physics = spec.clone();
     physics.label = None;
     physics.tags.clear();
+    // How often a simulation saves its state does not change its results.
+    if let Some(d) = &mut physics.dem {
+        d.checkpoint_every_strain = super::DemParams::default_checkpoint_every_strain();
+    }
     // serde_json's default map is a BTreeMap: keys come out sorted.
     let value = serde_json::to_value(&physics).expect("a JobSpec always serialises");
     let canonical = serde_json::to_string(&value).expect("a JSON value always serialises");

@@ -59,17 +59,17 @@ pub struct JobSpec {
     /// Output strains (GW); a DEM job outputs every `dem.output_every_strain` instead.
     #[serde(default, skip_serializing_if = "OutputSpec::is_empty")]
     pub output: OutputSpec,
-    /// Accuracy asked for: relative tolerance of the adaptive integrator (GW). The exact GW
-    /// method is accurate to rounding whatever this says.
-    #[serde(default = "default_tolerance")]
-    pub tolerance: f64,
+    /// Accuracy asked for. GW: relative tolerance of the adaptive integrator (default 1e-9;
+    /// the exact method is accurate to rounding whatever this says). DEM: the standard error
+    /// of η12/η12_SS wanted at every output point; replicas are added (new seeds, same
+    /// protocol) until it is reached or `dem.max_replicas` is hit. Without it a DEM job runs
+    /// `dem.replicas` and reports the error achieved.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tolerance: Option<f64>,
 }
 
+/// Default GW tolerance.
 pub const DEFAULT_TOLERANCE: f64 = 1e-9;
-
-fn default_tolerance() -> f64 {
-    DEFAULT_TOLERANCE
-}
 
 /// The shear-rotation protocol: preshear along e1, then rotate the flow direction by θ about
 /// the gradient axis e2 and keep shearing.
@@ -169,16 +169,21 @@ pub struct DemParams {
     /// Seed of the packing.
     #[serde(default = "DemParams::default_seed")]
     pub seed: u64,
-    /// Independent packings (seeds seed, seed+1, …); only 1 so far.
+    /// Independent packings (seeds seed, seed+1, …), each with its own preshear; every
+    /// output point is their mean, with the standard error over replicas.
     #[serde(default = "DemParams::default_replicas")]
     pub replicas: u32,
+    /// Cap on the replicas a `tolerance` may add.
+    #[serde(default = "DemParams::default_max_replicas")]
+    pub max_replicas: u32,
     #[serde(default)]
     pub lubrication: LubricationSpec,
-    /// Normal and tangential contact stiffness, units F0/a.
+    /// Normal and tangential contact stiffness, units F0/a, or `"auto"`: LF_DEM's tuning
+    /// towards a 5 % overlap / tangential stretch (dem-method.md §3), starting from 1e4 / 5e3.
     #[serde(default = "DemParams::default_kn")]
-    pub kn: f64,
+    pub kn: Stiffness,
     #[serde(default = "DemParams::default_kt")]
-    pub kt: f64,
+    pub kt: Stiffness,
     /// Largest displacement per time step, units of the small radius.
     #[serde(default = "DemParams::default_max_displacement")]
     pub max_displacement: f64,
@@ -187,6 +192,11 @@ pub struct DemParams {
     pub output_every_strain: f64,
     #[serde(default)]
     pub contact_damping: ContactDampingSpec,
+    /// Strain between checkpoints of each running branch (one is also taken at the end of
+    /// the preshear); an interrupted job resumes from its last one. Does not change results,
+    /// so it is not part of the content hash.
+    #[serde(default = "DemParams::default_checkpoint_every_strain")]
+    pub checkpoint_every_strain: f64,
     /// Start from this LF_DEM configuration file (relative path, no `..`) instead of a
     /// generated packing; `n` and `size_ratio` are then taken from the file.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -195,6 +205,23 @@ pub struct DemParams {
     /// contact relaxation time 1e-3 unless `contact_damping` says otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub compat: Option<Compat>,
+}
+
+/// A contact stiffness: a number (units F0/a) or `"auto"` (tuned during the run).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Stiffness {
+    Value(f64),
+    Auto,
+}
+
+impl Stiffness {
+    /// The fixed value, or the starting value `auto` of the tuning.
+    pub fn initial(self, auto: f64) -> f64 {
+        match self {
+            Stiffness::Value(v) => v,
+            Stiffness::Auto => auto,
+        }
+    }
 }
 
 /// Compatibility modes of the simulation.
@@ -220,11 +247,17 @@ impl DemParams {
     fn default_replicas() -> u32 {
         1
     }
-    fn default_kn() -> f64 {
-        1e4
+    fn default_max_replicas() -> u32 {
+        16
     }
-    fn default_kt() -> f64 {
-        5e3
+    fn default_kn() -> Stiffness {
+        Stiffness::Value(1e4)
+    }
+    fn default_kt() -> Stiffness {
+        Stiffness::Value(5e3)
+    }
+    pub(crate) fn default_checkpoint_every_strain() -> f64 {
+        1.0
     }
     fn default_max_displacement() -> f64 {
         1e-3
@@ -242,12 +275,14 @@ impl Default for DemParams {
             mu: Self::default_mu(),
             seed: Self::default_seed(),
             replicas: Self::default_replicas(),
+            max_replicas: Self::default_max_replicas(),
             lubrication: LubricationSpec::default(),
             kn: Self::default_kn(),
             kt: Self::default_kt(),
             max_displacement: Self::default_max_displacement(),
             output_every_strain: Self::default_output_every_strain(),
             contact_damping: ContactDampingSpec::default(),
+            checkpoint_every_strain: Self::default_checkpoint_every_strain(),
             initial: None,
             compat: None,
         }
@@ -354,6 +389,11 @@ impl JobSpec {
         self.gw.unwrap_or_default()
     }
 
+    /// Tolerance of the GW adaptive integrator.
+    pub fn gw_tolerance(&self) -> f64 {
+        self.tolerance.unwrap_or(DEFAULT_TOLERANCE)
+    }
+
     /// DEM parameters with defaults (a validated DEM spec always has them).
     pub fn dem_params(&self) -> DemParams {
         self.dem.clone().unwrap_or_default()
@@ -412,6 +452,7 @@ impl JobSpec {
                 if self.gw.is_none() {
                     self.gw = Some(GwParams::default());
                 }
+                self.tolerance.get_or_insert(DEFAULT_TOLERANCE);
             }
             Kind::Dem => {
                 if self.dem.is_none() {

@@ -2,7 +2,7 @@
 
 use std::fmt;
 
-use super::{JobSpec, Kind, Preshear, Spacing};
+use super::{JobSpec, Kind, Preshear, Spacing, Stiffness};
 
 /// Largest strain a job may ask for (before or after the rotation).
 pub const MAX_STRAIN: f64 = 1e6;
@@ -163,8 +163,10 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
         }
     }
     validate_protocol(spec, &mut r);
-    let (lo, hi) = TOLERANCE_RANGE;
-    r.range("tolerance", spec.tolerance, (lo, CLOSED), (hi, CLOSED));
+    if spec.kind == Kind::Gw {
+        let (lo, hi) = TOLERANCE_RANGE;
+        r.range("tolerance", spec.gw_tolerance(), (lo, CLOSED), (hi, CLOSED));
+    }
     r.0
 }
 
@@ -218,6 +220,12 @@ fn validate_gw(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
     }
 }
 
+/// Most replicas of one DEM job (explicit or added for a tolerance).
+pub const MAX_REPLICAS: u32 = 64;
+
+/// A DEM tolerance is a standard error of η12/η12_SS: from 0.1 % to 100 %.
+pub const DEM_TOLERANCE_RANGE: (f64, f64) = (1e-3, 1.0);
+
 /// Smallest DEM system: the box must hold the Lees–Edwards minimum image of every pair.
 pub const MIN_DEM_PARTICLES: usize = 50;
 pub const MAX_DEM_PARTICLES: usize = 100_000;
@@ -244,14 +252,49 @@ fn validate_dem(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
     }
     r.range("dem.size_ratio", d.size_ratio, (1.0, CLOSED), (2.0, CLOSED));
     r.range("dem.mu", d.mu, (0.0, CLOSED), (10.0, CLOSED));
-    if d.replicas != 1 {
+    if !(1..=MAX_REPLICAS).contains(&d.replicas) {
         r.fail(
             "dem.replicas",
-            format!("{} replicas: only 1 is supported so far", d.replicas),
+            format!("{} is outside [1, {MAX_REPLICAS}]", d.replicas),
         );
     }
-    r.range("dem.kn", d.kn, (0.0, OPEN), (1e8, CLOSED));
-    r.range("dem.kt", d.kt, (0.0, CLOSED), (1e8, CLOSED));
+    if !(1..=MAX_REPLICAS).contains(&d.max_replicas) {
+        r.fail(
+            "dem.max_replicas",
+            format!("{} is outside [1, {MAX_REPLICAS}]", d.max_replicas),
+        );
+    }
+    if d.initial.is_some() && (d.replicas > 1 || spec.tolerance.is_some()) {
+        r.fail(
+            "dem.replicas",
+            "replicas need generated packings (new seeds); dem.initial gives one configuration",
+        );
+    }
+    if let Some(tol) = spec.tolerance {
+        let (lo, hi) = DEM_TOLERANCE_RANGE;
+        r.range("tolerance", tol, (lo, CLOSED), (hi, CLOSED));
+        if d.max_replicas < 2 {
+            r.fail(
+                "dem.max_replicas",
+                format!(
+                    "{}: a tolerance needs at least 2 replicas to measure an error",
+                    d.max_replicas
+                ),
+            );
+        }
+    }
+    if let Stiffness::Value(kn) = d.kn {
+        r.range("dem.kn", kn, (0.0, OPEN), (1e8, CLOSED));
+    }
+    if let Stiffness::Value(kt) = d.kt {
+        r.range("dem.kt", kt, (0.0, CLOSED), (1e8, CLOSED));
+    }
+    r.range(
+        "dem.checkpoint_every_strain",
+        d.checkpoint_every_strain,
+        (1e-2, CLOSED),
+        (1e3, CLOSED),
+    );
     r.range(
         "dem.max_displacement",
         d.max_displacement,

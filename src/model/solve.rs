@@ -103,7 +103,7 @@ pub fn solve(
                         &flow,
                         vec6_to_sym(&rest),
                         &[strain],
-                        spec.tolerance,
+                        spec.gw_tolerance(),
                     )?;
                     match (run.jam, run.fabrics.last()) {
                         (Some(at), _) => Err(at),
@@ -134,7 +134,7 @@ pub fn solve(
 
     let mut accuracy = Accuracy {
         method,
-        tolerance: spec.tolerance,
+        tolerance: spec.gw_tolerance(),
         error_estimate: 0.0,
         jam_strain_rtol: JAM_STRAIN_RTOL,
         adaptive_steps: None,
@@ -156,8 +156,13 @@ pub fn solve(
             let flow = ConstantFlow(shear.clone());
             let mut totals = Stats::default();
             for (&theta_deg, a0) in thetas.iter().zip(&starts) {
-                let run =
-                    adaptive::integrate(&model, &flow, vec6_to_sym(a0), &outputs, spec.tolerance)?;
+                let run = adaptive::integrate(
+                    &model,
+                    &flow,
+                    vec6_to_sym(a0),
+                    &outputs,
+                    spec.gw_tolerance(),
+                )?;
                 totals.accepted_steps += run.stats.accepted_steps;
                 totals.rejected_steps += run.stats.rejected_steps;
                 totals.error_estimate = totals.error_estimate.max(run.stats.error_estimate);
@@ -181,7 +186,7 @@ pub fn solve(
             }
             accuracy.error_estimate = totals.error_estimate;
             // A jam located by bisecting sub-steps is as accurate as the steps themselves.
-            accuracy.jam_strain_rtol = spec.tolerance.max(JAM_STRAIN_RTOL);
+            accuracy.jam_strain_rtol = spec.gw_tolerance().max(JAM_STRAIN_RTOL);
             accuracy.adaptive_steps = Some(totals.accepted_steps);
             accuracy.adaptive_rejected = Some(totals.rejected_steps);
         }
@@ -330,7 +335,7 @@ fn jammed_in_preshear(
         preshear_fabric: model.isotropic_fabric(),
         accuracy: Accuracy {
             method: params.method,
-            tolerance: spec.tolerance,
+            tolerance: spec.gw_tolerance(),
             error_estimate: 0.0,
             jam_strain_rtol: JAM_STRAIN_RTOL,
             adaptive_steps: None,
