@@ -72,7 +72,7 @@ fn minimal_job_takes_every_default() {
     assert_eq!(gw.method, GwMethod::Exact);
     assert_eq!(spec.output.points, Some(200));
     assert_eq!(spec.output.spacing, Some(Spacing::Linear));
-    assert_eq!(spec.tolerance, 1e-9);
+    assert_eq!(spec.tolerance, Some(1e-9));
     let strains = spec.output_strains();
     assert_eq!(strains.len(), 201);
     assert_eq!(strains[100], 1.0);
