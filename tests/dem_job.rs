@@ -265,3 +265,70 @@ fn a_job_from_the_lf_dem_file_in_compat_mode_reproduces_the_reference() {
         "{e}"
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_simulation_killed_mid_run_resumes_from_its_checkpoints_with_the_same_series() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = format!("sqlite://{}/lab.db", dir.path().display());
+    let http = reqwest::Client::new();
+    let spec = json!({"kind": "dem", "phi": 0.45,
+        "protocol": {"preshear": {"strain": 0.2}, "theta_deg": [0, 90], "strain": 0.2},
+        "dem": {"n": 80, "seed": 3, "replicas": 2, "checkpoint_every_strain": 0.05}});
+    let server = common::spawn_serve(&db, 1);
+    let r = http
+        .post(format!("{}/api/v1/jobs", server.base))
+        .json(&spec)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    // Kill it once the branches are under way (points stored, more to come).
+    let mut server = server;
+    loop {
+        let j: Value = http
+            .get(format!("{}/api/v1/jobs/{id}", server.base))
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        assert!(
+            ["queued", "running"].contains(&j["status"].as_str().unwrap()),
+            "finished before the kill: {j}"
+        );
+        if j["points"].as_i64().unwrap() >= 5 {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    server.child.kill().unwrap();
+    server.child.wait().unwrap();
+    let mut restarted = common::spawn_serve(&db, 1);
+    let job = common::wait_for(&http, &restarted.base, &id).await;
+    assert_eq!(job["status"], "succeeded", "{job}");
+    assert!(job["attempts"].as_i64().unwrap() >= 2, "{job}");
+    let summary: Value = http
+        .get(format!("{}/api/v1/jobs/{id}/summary", restarted.base))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let resumed = summary["accuracy"]["resumed_tracks"].as_u64().unwrap();
+    assert!(
+        resumed >= 2,
+        "both preshears come from checkpoints: {summary}"
+    );
+    let csv = common::text(&http, format!("{}/api/v1/jobs/{id}/series", restarted.base)).await;
+    // The same series, byte for byte, as one uninterrupted run with the same seeds.
+    assert_eq!(csv, common::cli_csv(&spec));
+    assert_eq!(csv.lines().count(), 1 + 2 * 21);
+    restarted.child.kill().unwrap();
+    restarted.child.wait().unwrap();
+}

@@ -24,6 +24,11 @@ const POLL: Duration = Duration::from_millis(500);
 enum Message {
     Points(Vec<Point>),
     Progress(f64),
+    Checkpoint {
+        track: String,
+        strain: f64,
+        data: Vec<u8>,
+    },
 }
 
 /// The engine's sink inside the blocking task: forwards batches over a bounded channel (so
@@ -50,6 +55,15 @@ impl Sink for ChannelSink {
         }
         let _ = self.tx.try_send(Message::Progress(fraction));
         ControlFlow::Continue(())
+    }
+
+    fn checkpoint(&mut self, track: &str, strain: f64, data: Vec<u8>) {
+        // Waits for the store like points do: a checkpoint is not dropped under load.
+        let _ = self.tx.blocking_send(Message::Checkpoint {
+            track: track.to_string(),
+            strain,
+            data,
+        });
     }
 }
 
@@ -129,6 +143,17 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
             return;
         }
     };
+    // A job that ran before (crash, shutdown, lost lease) resumes from its checkpoints.
+    let resume = match shared.store.checkpoints(&job.id).await {
+        Ok(c) => c,
+        Err(e) => {
+            warn!(error = %e, "reading checkpoints failed; starting from the beginning");
+            Default::default()
+        }
+    };
+    if !resume.is_empty() {
+        info!(tracks = resume.len(), "resuming from checkpoints");
+    }
     let stop = Arc::new(AtomicBool::new(false));
     shared.running_insert(&job.id, stop.clone());
     let (tx, mut rx) = mpsc::channel::<Message>(16);
@@ -138,7 +163,7 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
             tx,
             stop: sink_stop,
         };
-        engine::run(&spec, &mut sink)
+        engine::run_resuming(&spec, &mut sink, &resume)
     });
 
     let lease_ms = shared.config.lease.as_millis() as i64;
@@ -168,6 +193,21 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
                     }
                 }
                 Some(Message::Progress(p)) => progress = p,
+                Some(Message::Checkpoint { track, strain, data }) => {
+                    if !matches!(ending, Ending::Finished | Ending::Released) {
+                        continue;
+                    }
+                    match shared.store.save_checkpoint(&job.id, &shared.owner, &track, strain, &data).await {
+                        Ok(()) => {}
+                        Err(crate::store::StoreError::Conflict(_)) => {
+                            warn!("lease lost; stopping");
+                            stop.store(true, Ordering::Relaxed);
+                            ending = Ending::LeaseLost;
+                        }
+                        // A missing checkpoint costs recomputation after a crash, not data.
+                        Err(e) => warn!(error = %e, track, "saving a checkpoint failed"),
+                    }
+                }
                 None => break,
             },
             _ = heartbeat.tick() => {

@@ -406,6 +406,7 @@ impl Store {
         jammed: &[serde_json::Value],
         timing: Option<(f64, f64)>,
     ) -> Result<bool> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let done = sqlx::query(
             "UPDATE jobs SET status = ?, progress = CASE WHEN ? = 'succeeded' THEN 1.0 ELSE progress END, \
              finished_at = ?, lease_owner = NULL, lease_expires_at = NULL, \
@@ -422,9 +423,18 @@ impl Store {
         .bind(timing.map(|t| t.1))
         .bind(id)
         .bind(owner)
-        .execute(&self.pool)
+        .execute(&mut *tx)
         .await?;
-        Ok(done.rows_affected() == 1)
+        let finished = done.rows_affected() == 1;
+        if finished {
+            // A finished job is never resumed: its checkpoints go with its lease.
+            sqlx::query("DELETE FROM checkpoints WHERE job_id = ?")
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
+        }
+        tx.commit().await?;
+        Ok(finished)
     }
 
     /// Cancel: a queued job at once, a running one by request (its worker stops it). One

@@ -6,6 +6,7 @@
 //! transaction each, so the fsync cost is per batch, not per point. The database belongs on
 //! a local disk (WAL needs shared memory, which network file systems do not provide).
 
+mod checkpoints;
 mod jobs;
 mod points;
 
