@@ -394,6 +394,13 @@ components:
         Particle-simulation parameters (see `../shared/docs/dem-method.md`; defaults are the
         paper-like values of its summary table).
       properties:
+        checkpoint_every_strain:
+          type: number
+          format: double
+          description: |-
+            Strain between checkpoints of each running branch (one is also taken at the end of
+            the preshear); an interrupted job resumes from its last one. Does not change results,
+            so it is not part of the content hash.
         compat:
           oneOf:
           - $ref: '#/components/schemas/Compat'
@@ -411,18 +418,23 @@ components:
             Start from this LF_DEM configuration file (relative path, no `..`) instead of a
             generated packing; `n` and `size_ratio` are then taken from the file.
         kn:
-          type: number
-          format: double
-          description: Normal and tangential contact stiffness, units F0/a.
+          $ref: '#/components/schemas/Stiffness'
+          description: |-
+            Normal and tangential contact stiffness, units F0/a, or `"auto"`: LF_DEM's tuning
+            towards a 5 % overlap / tangential stretch (dem-method.md §3), starting from 1e4 / 5e3.
         kt:
-          type: number
-          format: double
+          $ref: '#/components/schemas/Stiffness'
         lubrication:
           $ref: '#/components/schemas/LubricationSpec'
         max_displacement:
           type: number
           format: double
           description: Largest displacement per time step, units of the small radius.
+        max_replicas:
+          type: integer
+          format: int32
+          description: Cap on the replicas a `tolerance` may add.
+          minimum: 0
         mu:
           type: number
           format: double
@@ -438,7 +450,9 @@ components:
         replicas:
           type: integer
           format: int32
-          description: Independent packings (seeds seed, seed+1, …); only 1 so far.
+          description: |-
+            Independent packings (seeds seed, seed+1, …), each with its own preshear; every
+            output point is their mean, with the standard error over replicas.
           minimum: 0
         seed:
           type: integer
@@ -659,11 +673,16 @@ components:
           items:
             type: string
         tolerance:
-          type: number
+          type:
+          - number
+          - 'null'
           format: double
           description: |-
-            Accuracy asked for: relative tolerance of the adaptive integrator (GW). The exact GW
-            method is accurate to rounding whatever this says.
+            Accuracy asked for. GW: relative tolerance of the adaptive integrator (default 1e-9;
+            the exact method is accurate to rounding whatever this says). DEM: the standard error
+            of η12/η12_SS wanted at every output point; replicas are added (new seeds, same
+            protocol) until it is reached or `dem.max_replicas` is hit. Without it a DEM job runs
+            `dem.replicas` and reports the error achieved.
       additionalProperties: false
     JobStatus:
       type: string
@@ -835,6 +854,15 @@ components:
       enum:
       - linear
       - log
+    Stiffness:
+      oneOf:
+      - type: number
+        description: fixed stiffness, units F0/a
+        exclusiveMinimum: 0
+      - type: string
+        description: tuned during the run towards a 5 % overlap
+        enum:
+        - auto
     SummaryView:
       type: object
       required:

@@ -93,6 +93,8 @@ pub struct Report {
     pub kind: Kind,
     pub spec_hash: String,
     pub eta12_ss: Option<f64>,
+    /// Hydrodynamic and contact parts of η12_SS, where the source splits it (DEM).
+    pub eta12_ss_parts: Option<(f64, f64)>,
     pub angles: Vec<AngleSeries>,
     pub summary: Summary,
     pub accuracy: Accuracy,
@@ -157,6 +159,7 @@ pub fn run_resuming(
     let mut angles: Vec<AngleSeries> = Vec::with_capacity(total_angles);
     let mut seq = 0u64;
     let mut sink_stopped = false;
+    let mut eta12_ss_parts = None;
     let (eta12_ss, accuracy, stopped) = match spec.kind {
         Kind::Gw => {
             let outcome = model::solve(spec, &mut |mut run| {
@@ -212,6 +215,7 @@ pub fn run_resuming(
             };
             let outcome = crate::dem::job::solve(spec, &mut observer, resume)
                 .map_err(|e| EngineError::Dem(e.to_string()))?;
+            eta12_ss_parts = outcome.eta12_ss_parts;
             (
                 outcome.eta12_ss,
                 Accuracy::Dem(outcome.accuracy),
@@ -233,6 +237,7 @@ pub fn run_resuming(
         kind: spec.kind,
         spec_hash: content_hash(spec),
         eta12_ss,
+        eta12_ss_parts,
         summary,
         accuracy,
         timing: Timing {

@@ -59,6 +59,12 @@ fn replicas_are_seeds_and_points_their_mean_with_its_standard_error() {
         assert!(x.eta12_err.is_none(), "one replica has no error bar");
     }
     let ss = pair.eta12_ss.unwrap();
+    // The steady split: hydrodynamic + contact = total.
+    let (h, c) = pair.eta12_ss_parts.unwrap();
+    assert!(
+        (h + c - ss).abs() < 1e-9 * ss && h > 1.0,
+        "{h} + {c} vs {ss}"
+    );
     assert!((ss - 0.5 * (a.eta12_ss.unwrap() + b.eta12_ss.unwrap())).abs() < 1e-12 * ss);
     let acc = accuracy(&pair);
     assert_eq!(acc["replicas"], 2);

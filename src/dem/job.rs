@@ -86,6 +86,8 @@ pub struct DemAccuracy {
 #[derive(Debug, Clone)]
 pub struct DemOutcome {
     pub eta12_ss: Option<f64>,
+    /// Hydrodynamic and contact parts of η12_SS.
+    pub eta12_ss_parts: Option<(f64, f64)>,
     pub accuracy: DemAccuracy,
     pub stopped: bool,
 }
@@ -259,7 +261,7 @@ enum Msg {
     Preshear {
         replica: u32,
         k: usize,
-        eta12: f64,
+        sample: Sample,
     },
     PreshearDone {
         replica: u32,
@@ -290,7 +292,7 @@ enum Msg {
 /// What the collecting thread knows.
 struct Ensemble {
     /// Preshear η12 samples per replica, and their end states.
-    preshear_eta: Vec<Vec<f64>>,
+    preshear_eta: Vec<Vec<Sample>>,
     preshear_sims: Vec<Option<Box<Simulation>>>,
     /// Samples per angle, per replica.
     branches: Vec<Vec<Vec<Sample>>>,
@@ -340,12 +342,27 @@ impl Ensemble {
     fn steady(&self, replicas: usize) -> Vec<(f64, Option<f64>, usize)> {
         self.preshear_eta[..replicas]
             .iter()
-            .map(|eta| {
-                let tail = &eta[eta.len() - eta.len().div_ceil(4)..];
-                let (mean, _) = mean_and_standard_error(tail);
-                (mean, block_standard_error(tail), tail.len())
+            .map(|samples| {
+                let tail = &samples[samples.len() - samples.len().div_ceil(4)..];
+                let eta: Vec<f64> = tail.iter().map(|s| s.0[0]).collect();
+                let (mean, _) = mean_and_standard_error(&eta);
+                (mean, block_standard_error(&eta), tail.len())
             })
             .collect()
+    }
+
+    /// Hydrodynamic and contact parts of η12_SS (same tails, mean over replicas).
+    fn steady_parts(&self, replicas: usize) -> (f64, f64) {
+        let mut parts = (0.0, 0.0);
+        for samples in &self.preshear_eta[..replicas] {
+            let tail = &samples[samples.len() - samples.len().div_ceil(4)..];
+            let n = (tail.len() * replicas) as f64;
+            for s in tail {
+                parts.0 += s.0[2] / n;
+                parts.1 += s.0[3] / n;
+            }
+        }
+        parts
     }
 
     fn eta12_ss(&self, replicas: usize) -> f64 {
@@ -606,6 +623,7 @@ pub fn solve(
         .map(|tol| !stopped && ensemble.max_relative_error.is_some_and(|e| e <= tol));
     Ok(DemOutcome {
         eta12_ss: presheared.then_some(eta12_ss),
+        eta12_ss_parts: presheared.then(|| ensemble.steady_parts(replicas as usize)),
         accuracy: DemAccuracy {
             method: "dem",
             particles: setup
@@ -732,9 +750,9 @@ fn run_parallel<T: Copy + Send + Sync>(
         drop(tx);
         for msg in rx {
             match msg {
-                Msg::Preshear { replica, k, eta12 } => {
+                Msg::Preshear { replica, k, sample } => {
                     let r = replica as usize;
-                    ensemble.preshear_eta[r].push(eta12);
+                    ensemble.preshear_eta[r].push(sample);
                     progress.preshear[r] = setup.preshear_strain(k);
                 }
                 Msg::PreshearDone {
@@ -820,7 +838,7 @@ fn preshear_track_run(setup: &Setup, replica: u32, tx: &mpsc::Sender<Msg>, stop:
             let _ = tx.send(Msg::Preshear {
                 replica,
                 k: k + 1,
-                eta12: s.0[0],
+                sample: *s,
             });
         }
         let _ = tx.send(Msg::Overlap(max_overlap));
@@ -834,13 +852,10 @@ fn preshear_track_run(setup: &Setup, replica: u32, tx: &mpsc::Sender<Msg>, stop:
             Err(source) => return fail(DemError::Simulation { replica, source }),
         };
         max_overlap = max_overlap.max(-o.min_gap);
-        samples.push(Sample::of(&sim, &o, 0.0));
+        let sample = Sample::of(&sim, &o, 0.0);
+        samples.push(sample);
         let _ = tx.send(Msg::Overlap(-o.min_gap));
-        let _ = tx.send(Msg::Preshear {
-            replica,
-            k,
-            eta12: o.eta12,
-        });
+        let _ = tx.send(Msg::Preshear { replica, k, sample });
         if setup.checkpoint_due(k, k == setup.intervals)
             && let Some(m) = setup.encode(&track, &samples, max_overlap, &sim)
         {
