@@ -28,7 +28,9 @@ use super::lees_edwards::LeesEdwardsBox;
 use super::lubrication::LubricationModel;
 use super::packing::{PackingError, generate};
 use super::resistance::{ContactDamping, Hydrodynamics};
-use super::simulation::{Numerics, Observation, Simulation, SimulationError, SimulationState};
+use super::simulation::{
+    DashpotRhs, Numerics, Observation, Simulation, SimulationError, SimulationState,
+};
 use super::stress::RotationalStresslet;
 use crate::analysis::statistics::{block_standard_error, mean_and_standard_error};
 use crate::job::{
@@ -535,6 +537,11 @@ pub fn solve(
             RotationalStresslet::LfDem
         } else {
             RotationalStresslet::JeffreyOnishi
+        },
+        dashpot_rhs: if lfdem {
+            DashpotRhs::LfDem
+        } else {
+            DashpotRhs::BlockProduct
         },
         ..Numerics::default()
     };

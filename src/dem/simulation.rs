@@ -30,6 +30,18 @@ pub struct Numerics {
     /// Relative residual of the conjugate-gradient solves.
     pub solver_rtol: f64,
     pub stresslet: RotationalStresslet,
+    pub dashpot_rhs: DashpotRhs,
+}
+
+/// How the affine part of the contact dashpots enters the right-hand side (dem-method.md §3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DashpotRhs {
+    /// The full 12×12 block product with the affine velocities (exact; the default).
+    #[default]
+    BlockProduct,
+    /// LF_DEM's form: F = −(block·affine) on i, −F on j, torques a_i n × F and a_j n × F
+    /// (the same for equal spheres; compatibility mode).
+    LfDem,
 }
 
 impl Default for Numerics {
@@ -38,6 +50,7 @@ impl Default for Numerics {
             disp_max: 1e-3,
             solver_rtol: 1e-12,
             stresslet: RotationalStresslet::JeffreyOnishi,
+            dashpot_rhs: DashpotRhs::BlockProduct,
         }
     }
 }
@@ -449,15 +462,8 @@ impl Simulation {
             .collect()
     }
 
-    /// Solve for the non-affine velocities at `positions` (with their pair geometry), from
-    /// the warm start `warm`.
-    fn solve(
-        &self,
-        geometry: &[Geometry],
-        warm: Option<&Velocities>,
-    ) -> Result<(Velocities, Vec<PairGeometry>), SimulationError> {
-        let pair_geometry: Vec<PairGeometry> = self
-            .pairs
+    fn pair_geometry(&self, geometry: &[Geometry]) -> Vec<PairGeometry> {
+        self.pairs
             .iter()
             .zip(geometry)
             .map(|(p, g)| PairGeometry {
@@ -466,7 +472,17 @@ impl Simulation {
                 normal: g.normal,
                 reduced_gap: g.gap,
             })
-            .collect();
+            .collect()
+    }
+
+    /// Solve for the non-affine velocities at `positions` (with their pair geometry), from
+    /// the warm start `warm`.
+    fn solve(
+        &self,
+        geometry: &[Geometry],
+        warm: Option<&Velocities>,
+    ) -> Result<(Velocities, Vec<PairGeometry>), SimulationError> {
+        let pair_geometry = self.pair_geometry(geometry);
         let m = assemble(&self.radii, &pair_geometry, &self.hydro);
         let (hydro, springs, dashpots) = self.right_hand_sides(geometry, &pair_geometry);
         let f: Velocities = (0..self.radii.len())
@@ -511,8 +527,18 @@ impl Simulation {
                 omega.x, omega.y, omega.z,
             ]);
             let rhs = -(self.dashpot_block(pg) * v);
-            dashpots[p.i] += rhs.fixed_rows::<6>(0).into_owned();
-            dashpots[p.j] += rhs.fixed_rows::<6>(6).into_owned();
+            match self.numerics.dashpot_rhs {
+                DashpotRhs::BlockProduct => {
+                    dashpots[p.i] += rhs.fixed_rows::<6>(0).into_owned();
+                    dashpots[p.j] += rhs.fixed_rows::<6>(6).into_owned();
+                }
+                DashpotRhs::LfDem => {
+                    let f: Vector3<f64> = rhs.fixed_rows::<3>(0).into_owned();
+                    let (ti, tj) = (g.normal.cross(&f) * ai, g.normal.cross(&f) * aj);
+                    dashpots[p.i] += Vector6::new(f.x, f.y, f.z, ti.x, ti.y, ti.z);
+                    dashpots[p.j] += Vector6::new(-f.x, -f.y, -f.z, tj.x, tj.y, tj.z);
+                }
+            }
         }
         (hydro, springs, dashpots)
     }
@@ -754,6 +780,61 @@ impl Simulation {
 mod tests {
     use super::*;
     use crate::dem::lfdem;
+
+    #[test]
+    fn lfdem_dashpot_rhs_is_the_block_product_for_equal_spheres_only() {
+        for (a2, equal) in [(1.0, true), (1.4, false)] {
+            let radii = vec![1.0, a2];
+            let cell = LeesEdwardsBox::new(Vector3::new(20.0, 20.0, 20.0));
+            let dir = Vector3::new(0.6, 0.7, 0.3).normalize();
+            let x0 = Vector3::new(10.0, 10.0, 10.0);
+            let positions = vec![x0, x0 + dir * (1.0 + a2) * 0.995];
+            let hydro = Hydrodynamics {
+                damping: ContactDamping::RelaxationTime {
+                    tau_n: 1e-3,
+                    kn: 1e4,
+                },
+                ..Hydrodynamics::default()
+            };
+            let rhs = |form| {
+                let numerics = Numerics {
+                    dashpot_rhs: form,
+                    ..Numerics::default()
+                };
+                let sim = Simulation::new(
+                    radii.clone(),
+                    positions.clone(),
+                    cell.clone(),
+                    hydro,
+                    PAPER_CONTACTS,
+                    numerics,
+                )
+                .unwrap();
+                assert_eq!(sim.pairs.len(), 1);
+                assert!(sim.pairs[0].contact.is_some());
+                let g = sim.geometries(&sim.positions);
+                let pg = sim.pair_geometry(&g);
+                sim.right_hand_sides(&g, &pg).2
+            };
+            let (exact, lfdem) = (rhs(DashpotRhs::BlockProduct), rhs(DashpotRhs::LfDem));
+            for f in [&exact, &lfdem] {
+                // Momentum: the dashpot forces on the two spheres cancel.
+                let total = part(&f[0], 0) + part(&f[1], 0);
+                assert!(total.norm() < 1e-12 * part(&f[0], 0).norm());
+                assert!(
+                    part(&f[0], 0).norm() > 1e-3,
+                    "the affine flow loads the dashpot"
+                );
+            }
+            let diff: f64 = (0..2).map(|k| (exact[k] - lfdem[k]).norm()).sum();
+            let scale = exact[0].norm();
+            if equal {
+                assert!(diff < 1e-12 * scale, "equal spheres: {diff}");
+            } else {
+                assert!(diff > 1e-6 * scale, "unequal spheres differ: {diff}");
+            }
+        }
+    }
 
     #[test]
     fn the_reference_run_matches_lf_dem_over_the_first_strain_steps() {
