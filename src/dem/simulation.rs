@@ -1023,4 +1023,44 @@ mod contacts {
         }
         assert!(saw_contacts, "contacts formed");
     }
+
+    #[test]
+    fn a_dense_run_at_phi_057_survives_one_strain_unit() {
+        // §9: near jamming (φ = 0.57, kn = 1e4) stresses and overlaps grow, contact networks
+        // percolate; the run must go one strain unit without blow-up, every particle in the box,
+        // momentum balanced, overlaps below 10 % of the mean radius. Small N keeps it a test.
+        let p = generate(60, 1.4, 0.57, 2).unwrap();
+        let mut sim = Simulation::new(
+            p.radii,
+            p.positions,
+            p.cell,
+            Hydrodynamics::default(),
+            PAPER_CONTACTS,
+            Numerics::default(),
+        )
+        .unwrap();
+        let mut most_contacts = 0;
+        for k in 1..=20 {
+            let o = sim.advance_to(0.05 * k as f64).unwrap();
+            most_contacts = most_contacts.max(o.contacts);
+            assert!(
+                o.min_gap > -0.1,
+                "overlap {} at strain {}",
+                o.min_gap,
+                o.strain
+            );
+            assert!(o.stress.iter().all(|x| x.is_finite()));
+            assert!(o.drag_momentum.norm() < 1e-8 * (o.max_speed * 60.0).max(1.0));
+            assert!(
+                sim.positions
+                    .iter()
+                    .all(|x| (0..3).all(|d| x[d] >= 0.0 && x[d] < sim.cell.lengths[d]))
+            );
+        }
+        assert!((sim.strain - 1.0).abs() < 1e-8);
+        assert!(
+            most_contacts > 60,
+            "a percolating contact network: {most_contacts}"
+        );
+    }
 }
