@@ -10,7 +10,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand, ValueEnum};
 
 use shearlab::api::Limits;
-use shearlab::engine::{self, NullSink, Report};
+use shearlab::engine::{self, Report};
 use shearlab::job::{self, JobSpec};
 use shearlab::model::JamPhase;
 use shearlab::queue::QueueConfig;
@@ -40,6 +40,13 @@ enum Command {
         /// Write to this file (atomically) instead of standard output.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Keep a simulation's checkpoints in this folder and resume from those found there
+        /// (an interrupted run started again with the same job continues where it was).
+        #[arg(long)]
+        checkpoint_dir: Option<PathBuf>,
+        /// Report progress on stderr as lines even when it is not a terminal.
+        #[arg(long)]
+        progress: bool,
     },
     /// Serve the HTTP API, queue and worker pool on a SQLite store.
     Serve {
@@ -105,7 +112,13 @@ const EXIT_JAMMED: u8 = 3;
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { job, format, out } => run(&job, format, out.as_deref()),
+        Command::Run {
+            job,
+            format,
+            out,
+            checkpoint_dir,
+            progress,
+        } => run(&job, format, out.as_deref(), checkpoint_dir, progress),
         Command::Bench {
             what: BenchTarget::Gw { repeat },
         } => bench_gw(repeat),
@@ -191,7 +204,13 @@ fn serve(config: ServerConfig) -> ExitCode {
     }
 }
 
-fn run(path: &Path, format: Format, out: Option<&Path>) -> ExitCode {
+fn run(
+    path: &Path,
+    format: Format,
+    out: Option<&Path>,
+    checkpoint_dir: Option<PathBuf>,
+    progress_lines: bool,
+) -> ExitCode {
     let text = match fs::read(path) {
         Ok(bytes) => match String::from_utf8(bytes) {
             Ok(text) => text,
@@ -216,13 +235,26 @@ fn run(path: &Path, format: Format, out: Option<&Path>) -> ExitCode {
         }
     };
     // Simulations take a while: show progress on stderr when it is a terminal.
-    let mut progress =
-        ProgressBar::new(spec.kind == shearlab::job::Kind::Dem && io::stderr().is_terminal());
-    let result = if progress.enabled {
-        engine::run(&spec, &mut progress)
+    let dem = spec.kind == shearlab::job::Kind::Dem;
+    let style = if dem && io::stderr().is_terminal() {
+        Some(ProgressStyle::Bar)
+    } else if dem && progress_lines {
+        Some(ProgressStyle::Lines)
     } else {
-        engine::run(&spec, &mut NullSink)
+        None
     };
+    let resume = match &checkpoint_dir {
+        Some(dir) => match checkpoints::load(dir) {
+            Ok(found) => found,
+            Err(e) => {
+                eprintln!("error: checkpoints in {}: {e}", dir.display());
+                return ExitCode::from(EXIT_FAILURE);
+            }
+        },
+        None => Default::default(),
+    };
+    let mut progress = ProgressBar::new(style, checkpoint_dir);
+    let result = engine::run_resuming(&spec, &mut progress, &resume);
     progress.finish();
     let report = match result {
         Ok(report) => report,
@@ -256,24 +288,35 @@ fn run(path: &Path, format: Format, out: Option<&Path>) -> ExitCode {
     }
 }
 
-/// A progress bar on stderr: fraction done, elapsed time and ETA.
+#[derive(Clone, Copy, PartialEq)]
+enum ProgressStyle {
+    /// One line redrawn in place (a terminal).
+    Bar,
+    /// A line per percent (logs).
+    Lines,
+}
+
+/// The CLI's sink: a progress bar on stderr (fraction done, elapsed time and ETA) and, if
+/// asked, checkpoints kept in a folder.
 struct ProgressBar {
-    enabled: bool,
+    style: Option<ProgressStyle>,
     start: std::time::Instant,
     shown: f64,
+    checkpoint_dir: Option<PathBuf>,
 }
 
 impl ProgressBar {
-    fn new(enabled: bool) -> ProgressBar {
+    fn new(style: Option<ProgressStyle>, checkpoint_dir: Option<PathBuf>) -> ProgressBar {
         ProgressBar {
-            enabled,
+            style,
             start: std::time::Instant::now(),
             shown: -1.0,
+            checkpoint_dir,
         }
     }
 
     fn finish(&self) {
-        if self.enabled && self.shown >= 0.0 {
+        if self.style == Some(ProgressStyle::Bar) && self.shown >= 0.0 {
             eprintln!();
         }
     }
@@ -284,8 +327,27 @@ impl engine::Sink for ProgressBar {
         std::ops::ControlFlow::Continue(())
     }
 
+    fn checkpoint(&mut self, track: &str, _strain: f64, data: Vec<u8>) {
+        if let Some(dir) = &self.checkpoint_dir
+            && let Err(e) = checkpoints::save(dir, track, &data)
+        {
+            eprintln!(
+                "warning: checkpoint {track} not saved in {}: {e}",
+                dir.display()
+            );
+        }
+    }
+
     fn progress(&mut self, fraction: f64) -> std::ops::ControlFlow<()> {
-        if fraction - self.shown < 0.002 {
+        let Some(style) = self.style else {
+            return std::ops::ControlFlow::Continue(());
+        };
+        let step = if style == ProgressStyle::Bar {
+            0.002
+        } else {
+            0.01
+        };
+        if fraction - self.shown < step {
             return std::ops::ControlFlow::Continue(());
         }
         self.shown = fraction;
@@ -297,6 +359,13 @@ impl engine::Sink for ProgressBar {
         };
         let width = 40;
         let filled = ((fraction * width as f64) as usize).min(width);
+        if style == ProgressStyle::Lines {
+            eprintln!(
+                "progress {:5.1}%  {elapsed:.0} s elapsed, ETA {eta:.0} s",
+                100.0 * fraction
+            );
+            return std::ops::ControlFlow::Continue(());
+        }
         eprint!(
             "\r[{}{}] {:5.1}%  {:.0} s elapsed, ETA {:.0} s ",
             "#".repeat(filled),
@@ -357,5 +426,48 @@ fn bench_gw(repeat: usize) -> ExitCode {
             eprintln!("error: {e}");
             ExitCode::from(EXIT_FAILURE)
         }
+    }
+}
+
+/// Checkpoints of `shearlab run --checkpoint-dir`: one file per track, written beside and
+/// renamed so that a crash mid-write leaves the previous checkpoint.
+mod checkpoints {
+    use std::collections::HashMap;
+    use std::io;
+    use std::path::Path;
+
+    const SUFFIX: &str = ".ckpt";
+
+    /// Track names contain `/`; file names use `--` instead (never in a track name).
+    fn file_name(track: &str) -> String {
+        format!("{}{SUFFIX}", track.replace('/', "--"))
+    }
+
+    pub fn save(dir: &Path, track: &str, data: &[u8]) -> io::Result<()> {
+        std::fs::create_dir_all(dir)?;
+        let target = dir.join(file_name(track));
+        let tmp = dir.join(format!(".{}.tmp", file_name(track)));
+        std::fs::write(&tmp, data)?;
+        std::fs::rename(tmp, target)
+    }
+
+    /// Every checkpoint in `dir` (none if it does not exist yet).
+    pub fn load(dir: &Path) -> io::Result<HashMap<String, Vec<u8>>> {
+        let mut found = HashMap::new();
+        let entries = match std::fs::read_dir(dir) {
+            Ok(e) => e,
+            Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(found),
+            Err(e) => return Err(e),
+        };
+        for entry in entries {
+            let entry = entry?;
+            let name = entry.file_name().to_string_lossy().into_owned();
+            if let Some(stem) = name.strip_suffix(SUFFIX)
+                && !name.starts_with('.')
+            {
+                found.insert(stem.replace("--", "/"), std::fs::read(entry.path())?);
+            }
+        }
+        Ok(found)
     }
 }

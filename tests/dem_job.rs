@@ -199,6 +199,13 @@ async fn the_service_runs_and_streams_a_dem_job() {
         .await
         .unwrap();
     assert_eq!(summary["accuracy"]["method"], "dem");
+    let parts = &summary["summary"]["eta12_ss_parts"];
+    let ss = summary["summary"]["eta12_ss"].as_f64().unwrap();
+    let (h, c) = (
+        parts["hydrodynamic"].as_f64().unwrap(),
+        parts["contact"].as_f64().unwrap(),
+    );
+    assert!((h + c - ss).abs() < 1e-9 * ss, "{summary}");
     s.stop().await;
 }
 
@@ -331,4 +338,58 @@ async fn a_simulation_killed_mid_run_resumes_from_its_checkpoints_with_the_same_
     assert_eq!(csv.lines().count(), 1 + 2 * 21);
     restarted.child.kill().unwrap();
     restarted.child.wait().unwrap();
+}
+
+#[test]
+fn the_cli_resumes_a_killed_simulation_from_its_checkpoint_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let job = dir.path().join("job.json");
+    let ckpt = dir.path().join("ckpt");
+    let spec = json!({"kind": "dem", "phi": 0.45,
+        "protocol": {"preshear": {"strain": 0.2}, "theta_deg": [0, 90], "strain": 0.2},
+        "dem": {"n": 80, "seed": 4, "checkpoint_every_strain": 0.05}});
+    std::fs::write(&job, spec.to_string()).unwrap();
+    let bin = env!("CARGO_BIN_EXE_shearlab");
+    let mut child = std::process::Command::new(bin)
+        .arg("run")
+        .arg(&job)
+        .arg("--checkpoint-dir")
+        .arg(&ckpt)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill it once a branch has checkpointed (the preshear's end is saved before).
+    let branch = ckpt.join("replica0--angle0.ckpt");
+    while !branch.exists() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "finished before the kill"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(ckpt.join("replica0--preshear.ckpt").exists());
+    let resumed = std::process::Command::new(bin)
+        .arg("run")
+        .arg(&job)
+        .arg("--checkpoint-dir")
+        .arg(&ckpt)
+        .output()
+        .unwrap();
+    assert!(resumed.status.success());
+    assert_eq!(
+        String::from_utf8(resumed.stdout).unwrap(),
+        common::cli_csv(&spec),
+        "the same series as an uninterrupted run"
+    );
+    // Every track has ended now: a third run restores all three and recomputes nothing.
+    let again = std::process::Command::new(bin)
+        .args(["run", "--format", "json", "--checkpoint-dir"])
+        .arg(&ckpt)
+        .arg(&job)
+        .output()
+        .unwrap();
+    let doc: Value = serde_json::from_slice(&again.stdout).unwrap();
+    assert_eq!(doc["accuracy"]["resumed_tracks"], 3, "{}", doc["accuracy"]);
 }

@@ -285,11 +285,18 @@ async fn record_report(shared: &Shared, id: &str, report: &Report) {
         })
         .collect();
     let to_json = |v: serde_json::Result<serde_json::Value>| v.unwrap_or(serde_json::Value::Null);
+    let mut summary = to_json(serde_json::to_value(&report.summary));
+    if let (Some((h, c)), Some(map)) = (report.eta12_ss_parts, summary.as_object_mut()) {
+        map.insert(
+            "eta12_ss_parts".into(),
+            serde_json::json!({"hydrodynamic": h, "contact": c}),
+        );
+    }
     let saved = shared
         .store
         .save_summary(
             id,
-            &to_json(serde_json::to_value(&report.summary)),
+            &summary,
             &to_json(serde_json::to_value(report.accuracy)),
             &to_json(serde_json::to_value(report.timing)),
         )
