@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Fuzz the HTTP API with schemathesis against its own OpenAPI document: a real server on
+# loopback with a temporary database, a bounded number of examples per operation. Fails on
+# any 5xx and on any response that does not conform to the spec (status code, content type,
+# headers, body schema), and when invalid data is accepted.
+# Needs the release binary (make build) and schemathesis (pip, pinned in .ci/requirements.txt).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+bin=target/release/shearlab
+tmp=$(mktemp -d)
+trap 'kill "$server" 2>/dev/null || true; rm -rf "$tmp"' EXIT
+
+"$bin" serve --addr 127.0.0.1:0 --db "sqlite://$tmp/fuzz.db" --workers 1 >"$tmp/out" 2>"$tmp/err" &
+server=$!
+for _ in $(seq 100); do
+    grep -q "listening on" "$tmp/out" 2>/dev/null && break
+    sleep 0.1
+done
+base=$(sed -n 's/^listening on //p' "$tmp/out")
+[ -n "$base" ] || { echo "the server did not start"; cat "$tmp/err"; exit 1; }
+
+# Give the {id} routes a real job (a small finished sweep) besides random ids, so that the
+# series, summary, stream and cancel handlers are reached, not only their 404s.
+job=$(curl -sf -X POST -H 'Content-Type: application/json' \
+    -d '{"kind": "gw", "phi": 0.45, "protocol": {"theta_deg": [0, 90, 180], "strain": 2}, "output": {"points": 20}}' \
+    "$base/api/v1/jobs" | python3 -c 'import json, sys; print(json.load(sys.stdin)["id"])')
+cat >"$tmp/schemathesis.toml" <<TOML
+[parameters]
+"path.id" = "$job"
+TOML
+
+schemathesis --config-file "$tmp/schemathesis.toml" run "$base/api/v1/openapi.json" \
+    --checks not_a_server_error,status_code_conformance,content_type_conformance,response_headers_conformance,response_schema_conformance,negative_data_rejection,use_after_free,ensure_resource_availability \
+    --phases examples,coverage,fuzzing \
+    --max-examples "${FUZZ_EXAMPLES:-50}" \
+    --workers 1 \
+    --seed 1
