@@ -212,6 +212,28 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+  /api/v1/jobs/{id}/provenance:
+    get:
+      tags:
+      - jobs
+      operationId: get_provenance
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ProvenanceView'
+        '404':
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
   /api/v1/jobs/{id}/series:
     get:
       tags:
@@ -849,6 +871,128 @@ components:
           $ref: '#/components/schemas/ThetaList'
           description: Rotation angles in degrees, each applied to the same preshear state.
       additionalProperties: false
+    ProvenanceView:
+      type: object
+      required:
+      - job_id
+      - kind
+      - spec_hash
+      - spec
+      - engine
+      - runs
+      - created_at
+      - served_by
+      properties:
+        accuracy:
+          type:
+          - object
+          - 'null'
+          description: How accurate the result is, as the engine reported it (once finished).
+        cpu_s:
+          type:
+          - number
+          - 'null'
+          format: double
+        created_at:
+          type: integer
+          format: int64
+          description: Unix milliseconds.
+        engine:
+          type: object
+          description: Engine constants not in the spec (solver tolerances, regularisations, …).
+        finished_at:
+          type:
+          - integer
+          - 'null'
+          format: int64
+        job_id:
+          type: string
+        kind:
+          type: string
+        runs:
+          type: array
+          items:
+            $ref: '#/components/schemas/RunRecord'
+          description: Every attempt, in order (a job re-run after a crash has several).
+        served_by:
+          $ref: '#/components/schemas/Software'
+          description: The server answering this request.
+        spec:
+          type: object
+          description: The validated spec, every default filled in.
+        spec_hash:
+          type: string
+        wall_s:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: Wall and CPU seconds of the last attempt's computation.
+    RunRecord:
+      type: object
+      description: One attempt at a job.
+      required:
+      - attempt
+      - owner
+      - host
+      - version
+      - git_commit
+      - started_at
+      properties:
+        attempt:
+          type: integer
+          format: int64
+        cpu_s:
+          type:
+          - number
+          - 'null'
+          format: double
+        ended_at:
+          type:
+          - integer
+          - 'null'
+          format: int64
+        git_commit:
+          type: string
+        host:
+          type: string
+        outcome:
+          type:
+          - string
+          - 'null'
+          description: |-
+            succeeded | failed | cancelled | released | lease_lost | store_failed; none while running
+            (or if the server died).
+        owner:
+          type: string
+        started_at:
+          type: integer
+          format: int64
+          description: Unix milliseconds.
+        version:
+          type: string
+        wall_s:
+          type:
+          - number
+          - 'null'
+          format: double
+    Software:
+      type: object
+      description: The software that computed a result.
+      required:
+      - name
+      - version
+      - git_commit
+      properties:
+        git_commit:
+          type: string
+          description: |-
+            Commit the binary was built from (`-dirty`: with uncommitted changes; `unknown`
+            outside a git checkout unless `SHEARLAB_GIT_COMMIT` was set at build).
+        name:
+          type: string
+        version:
+          type: string
     Spacing:
       type: string
       enum:

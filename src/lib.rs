@@ -14,6 +14,7 @@ pub mod engine;
 pub mod job;
 pub mod model;
 pub mod output;
+pub mod provenance;
 pub mod queue;
 pub mod series;
 pub mod server;

@@ -296,14 +296,7 @@ async fn a_simulation_killed_mid_run_resumes_from_its_checkpoints_with_the_same_
     // Kill it once the branches are under way (points stored, more to come).
     let mut server = server;
     loop {
-        let j: Value = http
-            .get(format!("{}/api/v1/jobs/{id}", server.base))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let j = common::get_json(&http, format!("{}/api/v1/jobs/{id}", server.base)).await;
         assert!(
             ["queued", "running"].contains(&j["status"].as_str().unwrap()),
             "finished before the kill: {j}"
@@ -319,14 +312,21 @@ async fn a_simulation_killed_mid_run_resumes_from_its_checkpoints_with_the_same_
     let job = common::wait_for(&http, &restarted.base, &id).await;
     assert_eq!(job["status"], "succeeded", "{job}");
     assert!(job["attempts"].as_i64().unwrap() >= 2, "{job}");
-    let summary: Value = http
-        .get(format!("{}/api/v1/jobs/{id}/summary", restarted.base))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let summary = common::get_json(
+        &http,
+        format!("{}/api/v1/jobs/{id}/summary", restarted.base),
+    )
+    .await;
+    // Provenance: the killed attempt has no end, the second one succeeded.
+    let p = common::get_json(
+        &http,
+        format!("{}/api/v1/jobs/{id}/provenance", restarted.base),
+    )
+    .await;
+    let runs = p["runs"].as_array().unwrap();
+    assert!(runs.len() >= 2, "{p}");
+    assert!(runs[0]["outcome"].is_null() && runs[0]["ended_at"].is_null());
+    assert_eq!(runs.last().unwrap()["outcome"], "succeeded");
     let resumed = summary["accuracy"]["resumed_tracks"].as_u64().unwrap();
     assert!(
         resumed >= 2,

@@ -354,3 +354,38 @@ async fn openapi_health_and_metrics() {
     assert!(m.contains("shearlab_http_request_duration_seconds_count{method=\"POST\",route=\"/api/v1/jobs\",status=\"201\"} 1"), "{m}");
     s.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn provenance_names_the_build_host_attempts_and_engine_constants() {
+    let s = Server::start(1).await;
+    let job = s.submit(&sweep(3, 20)).await;
+    let id = job["id"].as_str().unwrap();
+    let done = s.wait(id).await;
+    let r = s.get(&format!("/api/v1/jobs/{id}/provenance")).await;
+    assert_eq!(r.status(), 200);
+    let p: Value = r.json().await.unwrap();
+    assert_eq!(p["spec_hash"], done["spec_hash"]);
+    // Defaults filled in, and the engine's own constants beside them.
+    assert_eq!(p["spec"]["gw"]["alpha0"], 2.4);
+    assert_eq!(p["engine"]["engine"], "gw");
+    assert_eq!(p["engine"]["tolerance"], 1e-9);
+    let runs = p["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 1);
+    let run = &runs[0];
+    assert_eq!(run["attempt"], 1);
+    assert_eq!(run["outcome"], "succeeded");
+    assert_eq!(run["version"], env!("CARGO_PKG_VERSION"));
+    assert_eq!(run["git_commit"], p["served_by"]["git_commit"]);
+    assert!(!run["git_commit"].as_str().unwrap().is_empty());
+    assert!(!run["host"].as_str().unwrap().is_empty());
+    assert!(run["ended_at"].as_i64().unwrap() >= run["started_at"].as_i64().unwrap());
+    assert!(run["wall_s"].as_f64().unwrap() >= 0.0);
+    assert_eq!(p["accuracy"]["method"], "exact");
+    let missing = s.get("/api/v1/jobs/no-such-job/provenance").await;
+    assert_eq!(missing.status(), 404);
+    assert_eq!(
+        missing.headers()["content-type"],
+        "application/problem+json"
+    );
+    s.stop().await;
+}

@@ -5,6 +5,7 @@ pub mod error;
 pub mod jobs;
 mod metrics;
 pub mod openapi;
+mod provenance;
 pub mod stream;
 
 use std::net::SocketAddr;
@@ -66,6 +67,10 @@ pub fn router(state: AppState) -> Router {
         .route("/api/v1/jobs/{id}/cancel", post(jobs::cancel_job))
         .route("/api/v1/jobs/{id}/summary", get(jobs::get_summary))
         .route("/api/v1/jobs/{id}/series", get(jobs::get_series))
+        .route(
+            "/api/v1/jobs/{id}/provenance",
+            get(provenance::get_provenance),
+        )
         .route("/api/v1/openapi.json", get(openapi::openapi_json))
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics::metrics))

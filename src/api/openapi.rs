@@ -15,6 +15,7 @@ use utoipa::OpenApi;
         super::jobs::delete_job,
         super::jobs::get_summary,
         super::jobs::get_series,
+        super::provenance::get_provenance,
         super::stream::stream_job,
         super::stream::events,
         super::healthz,

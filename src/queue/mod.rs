@@ -131,7 +131,7 @@ impl Queue {
         let shared = Arc::new(Shared {
             store,
             hub,
-            owner: format!("{}-{}", hostname(), uuid::Uuid::new_v4()),
+            owner: format!("{}-{}", crate::provenance::host(), uuid::Uuid::new_v4()),
             config,
             wake: Notify::new(),
             stopping,
@@ -187,12 +187,4 @@ impl Queue {
 /// `Send`; dropping it here keeps callers' futures `Send`.)
 pub async fn raised(flag: &mut watch::Receiver<bool>) {
     let _ = flag.wait_for(|raised| *raised).await.map(|_| ());
-}
-
-fn hostname() -> String {
-    std::fs::read_to_string("/etc/hostname")
-        .map(|s| s.trim().to_string())
-        .ok()
-        .filter(|s| !s.is_empty())
-        .unwrap_or_else(|| "localhost".into())
 }

@@ -135,6 +135,13 @@ enum Ending {
 async fn run(shared: &Shared, claim: crate::store::Claim) {
     let job = claim.job;
     info!(attempt = job.attempts, "job started");
+    if let Err(e) = shared
+        .store
+        .start_run(&job.id, job.attempts, &shared.owner)
+        .await
+    {
+        warn!(error = %e, "recording the run's provenance failed");
+    }
     shared.hub.publish_status(&job);
     let spec = match job::parse(&claim.spec) {
         Ok(spec) => spec,
@@ -230,6 +237,16 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
     }
     let result = engine.await;
     shared.running_remove(&job.id, &stop);
+    let timing = match &result {
+        Ok(Ok(report)) => Some((report.timing.wall_s, report.timing.cpu_s)),
+        _ => None,
+    };
+    let early_outcome = match &ending {
+        Ending::Finished => None,
+        Ending::Released => Some("released"),
+        Ending::LeaseLost => Some("lease_lost"),
+        Ending::StoreFailed(_) => Some("store_failed"),
+    };
     match ending {
         Ending::LeaseLost => {}
         Ending::Released => {
@@ -267,6 +284,20 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
                 .await;
             }
         },
+    }
+    let outcome = match early_outcome {
+        Some(o) => o.to_string(),
+        None => match shared.store.job(&job.id).await {
+            Ok(j) => j.status.as_str().to_string(),
+            Err(_) => "unknown".into(),
+        },
+    };
+    if let Err(e) = shared
+        .store
+        .end_run(&job.id, job.attempts, &outcome, timing)
+        .await
+    {
+        warn!(error = %e, "recording the run's end failed");
     }
 }
 

@@ -9,6 +9,7 @@
 mod checkpoints;
 mod jobs;
 mod points;
+mod runs;
 
 use std::path::Path;
 use std::str::FromStr;
@@ -19,6 +20,7 @@ use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, S
 
 pub use jobs::{Claim, Failure, JobFilter, JobRecord, JobStatus, NewJob, RenderResponse};
 pub use points::SeriesFilter;
+pub use runs::RunRecord;
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {

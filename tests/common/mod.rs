@@ -134,6 +134,10 @@ impl Server {
 }
 
 /// GET a URL's body as text.
+pub async fn get_json(http: &reqwest::Client, url: String) -> Value {
+    http.get(url).send().await.unwrap().json().await.unwrap()
+}
+
 pub async fn text(http: &reqwest::Client, url: String) -> String {
     http.get(url).send().await.unwrap().text().await.unwrap()
 }
