@@ -66,6 +66,15 @@ enum Command {
         #[arg(long, env = "SHEARLAB_GRACE_SECS", default_value_t = 10)]
         grace_secs: u64,
     },
+    /// Copy a database to a new file, consistently, while a server may be using it.
+    Backup {
+        /// SQLite database URL of the live store.
+        #[arg(long, env = "SHEARLAB_DB", default_value = "sqlite://data/shearlab.db")]
+        db: String,
+        /// The backup file to write (must not exist; put it on shared storage).
+        #[arg(long)]
+        to: PathBuf,
+    },
     /// Print the OpenAPI description (YAML), as committed in api/openapi.yaml.
     Openapi,
     /// Measure speed against accuracy.
@@ -163,9 +172,40 @@ fn main() -> ExitCode {
                 limits: Limits::default(),
             })
         }
+        Command::Backup { db, to } => backup(&db, &to),
         Command::Openapi => {
             print!("{}", shearlab::api::openapi::yaml());
             ExitCode::SUCCESS
+        }
+    }
+}
+
+fn backup(db: &str, to: &Path) -> ExitCode {
+    let runtime = match tokio::runtime::Runtime::new() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: cannot start the runtime: {e}");
+            return ExitCode::from(EXIT_FAILURE);
+        }
+    };
+    let result = runtime.block_on(async {
+        let store = shearlab::store::Store::open_existing(db).await?;
+        store.backup_to(to).await
+    });
+    match result {
+        Ok(r) => {
+            println!(
+                "backup {}: {} jobs, {} points, {} bytes, integrity ok",
+                to.display(),
+                r.jobs,
+                r.points,
+                r.bytes
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: backup of {db} to {}: {e}", to.display());
+            ExitCode::from(EXIT_FAILURE)
         }
     }
 }

@@ -6,6 +6,7 @@
 //! transaction each, so the fsync cost is per batch, not per point. The database belongs on
 //! a local disk (WAL needs shared memory, which network file systems do not provide).
 
+mod backup;
 mod checkpoints;
 mod jobs;
 mod points;
@@ -18,6 +19,7 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use sqlx::SqlitePool;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 
+pub use backup::BackupReport;
 pub use jobs::{Claim, Failure, JobFilter, JobRecord, JobStatus, NewJob, RenderResponse};
 pub use points::SeriesFilter;
 pub use runs::RunRecord;
@@ -60,8 +62,17 @@ impl Store {
     /// Open (creating file and folder if needed) and migrate the database at `url`
     /// (`sqlite://path/to/file.db`, or `sqlite::memory:`).
     pub async fn open(url: &str) -> Result<Store> {
+        Self::connect(url, true).await
+    }
+
+    /// Open a database that must exist already (backups, checks), migrating it if needed.
+    pub async fn open_existing(url: &str) -> Result<Store> {
+        Self::connect(url, false).await
+    }
+
+    async fn connect(url: &str, create: bool) -> Result<Store> {
         let options = SqliteConnectOptions::from_str(url)?
-            .create_if_missing(true)
+            .create_if_missing(create)
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Full)
             .busy_timeout(Duration::from_secs(10))
