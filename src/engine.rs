@@ -84,6 +84,10 @@ pub enum EngineError {
     /// happened, or bad parameters.
     #[error("simulation: {0}")]
     Dem(String),
+    /// An experiment has no engine: its data are uploaded (`POST /api/v1/jobs/{id}/data`,
+    /// or `shearlab convert` locally).
+    #[error("kind \"experiment\" has no engine: upload its data files instead")]
+    NoEngine,
 }
 
 /// How accurate a result is, as its physics can say.
@@ -147,6 +151,7 @@ pub fn run(spec: &JobSpec, sink: &mut dyn Sink) -> Result<Report, EngineError> {
                 outcome.stopped,
             )
         }
+        Kind::Experiment => return Err(EngineError::NoEngine),
         Kind::Dem => {
             angles = spec
                 .protocol

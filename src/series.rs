@@ -25,6 +25,11 @@ pub struct Point {
     pub eta32_err: Option<f64>,
     /// Fabric components (11, 22, 33, 12, 13, 23).
     pub fabric: [f64; 6],
+    /// Only the totals exist: a rheometer measures η12 and η32 (and their errors), not the
+    /// hydrodynamic/contact parts, ξ or the fabric. Those fields are NaN in memory, empty in
+    /// CSV, `null` in JSON and NULL in the store. `false` for models and simulations.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub only_totals: bool,
 }
 
 /// The leading CSV columns, in this order, for every source.
@@ -84,6 +89,11 @@ impl Point {
         }
         out[9] = self.eta12_err;
         out[10] = self.eta32_err;
+        if self.only_totals {
+            // eta12_h, eta12_c, eta32_h, eta32_c, xi and the fabric: not measured.
+            out[4..9].fill(None);
+            out[11..].fill(None);
+        }
         out
     }
 

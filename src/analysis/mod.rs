@@ -2,6 +2,8 @@
 //! the steady value, per angle the minimum of η12 and η32 at 0⁺ (normalised by η12_SS), and
 //! for a sweep the sin θ and sin 2θ harmonics of η32(θ) at each strain.
 
+pub mod noisy;
+
 use serde::Serialize;
 
 use crate::angle::sin_cos_deg;
@@ -241,6 +243,7 @@ mod tests {
             eta12_err: None,
             eta32_err: None,
             fabric: [0.0; 6],
+            only_totals: false,
         }
     }
 

@@ -14,6 +14,11 @@ pub struct ProblemField {
     /// Field path, e.g. `protocol.theta_deg[3]`, or the query parameter's name.
     pub field: String,
     pub message: String,
+    /// Line and column (field number) in an uploaded file, 1-based, when the error has a place.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub line: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub column: Option<usize>,
 }
 
 /// Problem details.
@@ -44,6 +49,9 @@ pub enum ApiError {
     TooLarge(usize),
     #[error("internal error")]
     Internal(String),
+    /// An uploaded file that cannot be used (its class, line and column inside).
+    #[error("rejected file: {0}")]
+    Data(crate::experiment::DataError),
 }
 
 impl ApiError {
@@ -92,6 +100,8 @@ impl IntoResponse for ApiError {
                     .map(|f| ProblemField {
                         field: f.path,
                         message: f.message,
+                        line: None,
+                        column: None,
                     })
                     .collect(),
             ),
@@ -102,6 +112,8 @@ impl IntoResponse for ApiError {
                 vec![ProblemField {
                     field: field.clone(),
                     message: message.clone(),
+                    line: None,
+                    column: None,
                 }],
             ),
             ApiError::NotFound => (StatusCode::NOT_FOUND, "not-found", "Not found", vec![]),
@@ -111,6 +123,32 @@ impl IntoResponse for ApiError {
                 "too-large",
                 "Request body too large",
                 vec![],
+            ),
+            ApiError::Data(e) => (
+                if e.kind == crate::experiment::DataErrorKind::TooLarge {
+                    StatusCode::PAYLOAD_TOO_LARGE
+                } else {
+                    StatusCode::UNPROCESSABLE_ENTITY
+                },
+                match e.kind {
+                    crate::experiment::DataErrorKind::Encoding => "data-encoding",
+                    crate::experiment::DataErrorKind::Empty => "data-empty",
+                    crate::experiment::DataErrorKind::Syntax => "data-syntax",
+                    crate::experiment::DataErrorKind::Column => "data-column",
+                    crate::experiment::DataErrorKind::Unit => "data-unit",
+                    crate::experiment::DataErrorKind::Value => "data-value",
+                    crate::experiment::DataErrorKind::Order => "data-order",
+                    crate::experiment::DataErrorKind::Ambiguous => "data-ambiguous",
+                    crate::experiment::DataErrorKind::Protocol => "data-protocol",
+                    crate::experiment::DataErrorKind::TooLarge => "too-large",
+                },
+                "Rejected file",
+                vec![ProblemField {
+                    field: e.field.clone().unwrap_or_else(|| "file".into()),
+                    message: e.to_string(),
+                    line: e.line,
+                    column: e.column,
+                }],
             ),
             ApiError::Internal(detail) => {
                 tracing::error!(%detail, "internal error");
@@ -150,6 +188,8 @@ pub fn rejection(status: StatusCode, field: &str, message: String) -> Response {
         errors: vec![ProblemField {
             field: field.to_string(),
             message,
+            line: None,
+            column: None,
         }],
     };
     let mut response = (status, serde_json::to_vec(&problem).unwrap_or_default()).into_response();

@@ -209,7 +209,12 @@ pub async fn create_job(
         tags: spec.tags.clone(),
         priority: match spec.kind {
             Kind::Gw => PRIORITY_CHEAP,
-            Kind::Dem => PRIORITY_EXPENSIVE,
+            Kind::Dem | Kind::Experiment => PRIORITY_EXPENSIVE,
+        },
+        // An experiment waits for its data; no worker ever claims it.
+        status: match spec.kind {
+            Kind::Experiment => JobStatus::AwaitingData,
+            Kind::Gw | Kind::Dem => JobStatus::Queued,
         },
     };
     let render =

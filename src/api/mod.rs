@@ -2,6 +2,7 @@
 //! resource; errors map to problem+json in [`error`].
 
 pub mod error;
+pub mod experiments;
 pub mod jobs;
 mod metrics;
 pub mod openapi;
@@ -29,6 +30,8 @@ pub use metrics::Metrics;
 pub struct Limits {
     /// Largest accepted request body.
     pub body_bytes: usize,
+    /// Largest accepted experiment data file (`POST /api/v1/jobs/{id}/data`).
+    pub upload_bytes: usize,
     /// Longest time to produce a response's head (streams then run as long as they need).
     pub timeout: Duration,
 }
@@ -37,6 +40,7 @@ impl Default for Limits {
     fn default() -> Self {
         Limits {
             body_bytes: 1 << 20,
+            upload_bytes: 32 << 20,
             timeout: Duration::from_secs(30),
         }
     }
@@ -66,6 +70,23 @@ pub fn router(state: AppState) -> Router {
         .route("/api/v1/jobs/{id}/cancel", post(jobs::cancel_job))
         .route("/api/v1/jobs/{id}/summary", get(jobs::get_summary))
         .route("/api/v1/jobs/{id}/series", get(jobs::get_series))
+        // Experiments (src/api/experiments.rs); uploads have their own size limit.
+        .route(
+            "/api/v1/jobs/{id}/data",
+            post(experiments::upload_data)
+                .get(experiments::list_data)
+                .layer(DefaultBodyLimit::max(state.limits.upload_bytes)),
+        )
+        .route("/api/v1/jobs/{id}/data/{upload_id}", get(experiments::get_upload))
+        .route(
+            "/api/v1/jobs/{id}/data/{upload_id}/file",
+            get(experiments::get_upload_file),
+        )
+        .route(
+            "/api/v1/jobs/{id}/data/{upload_id}/series",
+            get(experiments::get_upload_series),
+        )
+        .route("/api/v1/jobs/{id}/trajectory", get(experiments::get_trajectory))
         .route("/api/v1/openapi.json", get(openapi::openapi_json))
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics::metrics))

@@ -92,6 +92,7 @@ fn point(
         eta12_err: None,
         eta32_err: None,
         fabric: sym_to_vec6(&a).into(),
+        only_totals: false,
     };
     match p.non_finite_field() {
         Some(what) => Err(DemError::NonFinite {

@@ -10,12 +10,14 @@
 //! rejected, so adding a kind never changes the meaning of an existing job.
 
 mod de;
+mod experiment;
 mod hash;
 mod validate;
 
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+pub use experiment::{Instrument, Sample};
 pub use hash::content_hash;
 pub use validate::{FieldError, JobError};
 
@@ -27,6 +29,8 @@ pub enum Kind {
     Gw,
     /// Particle simulation (`src/dem/`).
     Dem,
+    /// Data uploaded from the cross rheometer (`src/experiment/`): no engine runs.
+    Experiment,
 }
 
 impl Kind {
@@ -34,6 +38,7 @@ impl Kind {
         match self {
             Kind::Gw => "gw",
             Kind::Dem => "dem",
+            Kind::Experiment => "experiment",
         }
     }
 }
@@ -63,6 +68,22 @@ pub struct JobSpec {
     /// method is accurate to rounding whatever this says.
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
+
+    // --- kind "experiment" (src/job/experiment.rs) ---
+    /// The cross rheometer; only for `kind = "experiment"` (required there).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instrument: Option<Instrument>,
+    /// The suspension; only for `kind = "experiment"` (required there).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sample: Option<Sample>,
+    /// Who ran the experiment.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub operator: Option<String>,
+    /// When it was run (free form, e.g. ISO 8601).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub date: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub notes: Option<String>,
 }
 
 pub const DEFAULT_TOLERANCE: f64 = 1e-9;
@@ -420,6 +441,8 @@ impl JobSpec {
                 // DEM outputs every dem.output_every_strain; validation rejects an output block.
                 return;
             }
+            // An experiment's strains are its data's; its blocks' defaults are serde's.
+            Kind::Experiment => return,
         }
         let out = &mut self.output;
         if out.strains.is_none() {

@@ -141,7 +141,11 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
     let mut r = Rules(Vec::new());
     validate_meta(spec, &mut r);
     let phi_ok = r.range("phi", spec.phi, (0.0, OPEN), (1.0, OPEN));
+    if spec.kind != Kind::Experiment {
+        r.0.extend(super::experiment::foreign_blocks(spec));
+    }
     match spec.kind {
+        Kind::Experiment => r.0.extend(super::experiment::validate(spec)),
         Kind::Gw => {
             if spec.dem.is_some() {
                 r.fail("dem", "only for kind \"dem\"");

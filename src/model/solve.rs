@@ -225,6 +225,7 @@ fn push_point(
         eta12_err: None,
         eta32_err: None,
         fabric: sym_to_vec6(a).into(),
+        only_totals: false,
     };
     if let Some(field) = point.non_finite_field() {
         return Err(ModelError::NonFinite {

@@ -9,7 +9,9 @@ use utoipa::ToSchema;
 use super::{Result, Store, StoreError, now_ms};
 
 /// Lifecycle: `queued → running → succeeded | failed | cancelled`; a running job asked to
-/// stop is `cancel_requested` until its worker stops it.
+/// stop is `cancel_requested` until its worker stops it. An experiment has no engine: it is
+/// created `awaiting_data` and becomes `succeeded` once every angle's file is uploaded and
+/// analysed (or `cancelled` if abandoned); it is never queued.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum JobStatus {
@@ -19,6 +21,7 @@ pub enum JobStatus {
     Succeeded,
     Failed,
     Cancelled,
+    AwaitingData,
 }
 
 impl JobStatus {
@@ -30,6 +33,7 @@ impl JobStatus {
             JobStatus::Succeeded => "succeeded",
             JobStatus::Failed => "failed",
             JobStatus::Cancelled => "cancelled",
+            JobStatus::AwaitingData => "awaiting_data",
         }
     }
 
@@ -41,6 +45,7 @@ impl JobStatus {
             "succeeded" => JobStatus::Succeeded,
             "failed" => JobStatus::Failed,
             "cancelled" => JobStatus::Cancelled,
+            "awaiting_data" => JobStatus::AwaitingData,
             _ => return None,
         })
     }
@@ -52,13 +57,14 @@ impl JobStatus {
         )
     }
 
-    pub const ALL: [JobStatus; 6] = [
+    pub const ALL: [JobStatus; 7] = [
         JobStatus::Queued,
         JobStatus::Running,
         JobStatus::CancelRequested,
         JobStatus::Succeeded,
         JobStatus::Failed,
         JobStatus::Cancelled,
+        JobStatus::AwaitingData,
     ];
 }
 
@@ -113,6 +119,8 @@ pub struct NewJob {
     pub label: Option<String>,
     pub tags: Vec<String>,
     pub priority: i64,
+    /// `Queued` (models, simulations) or `AwaitingData` (experiments).
+    pub status: JobStatus,
 }
 
 /// Filters of `GET /api/v1/jobs`.
@@ -203,7 +211,7 @@ impl Store {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let inserted = sqlx::query(
             "INSERT INTO jobs (id, kind, spec, spec_canonical, spec_hash, phi, label, tags, priority, \
-             status, created_at, idempotency_key) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?, ?)",
+             status, created_at, idempotency_key) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&id)
         .bind(&job.kind)
@@ -214,6 +222,7 @@ impl Store {
         .bind(&job.label)
         .bind(serde_json::to_string(&job.tags).unwrap_or_else(|_| "[]".into()))
         .bind(job.priority)
+        .bind(job.status.as_str())
         .bind(now_ms())
         .bind(idempotency.map(|(k, _)| k))
         .execute(&mut *tx)
@@ -427,13 +436,15 @@ impl Store {
         Ok(done.rows_affected() == 1)
     }
 
-    /// Cancel: a queued job at once, a running one by request (its worker stops it). One
-    /// statement, so a worker claiming the job at the same moment cannot lose the cancel.
+    /// Cancel: a queued job (or an experiment awaiting data) at once, a running one by
+    /// request (its worker stops it). One statement, so a worker claiming the job at the same
+    /// moment cannot lose the cancel.
     pub async fn request_cancel(&self, id: &str) -> Result<JobRecord> {
         let changed = sqlx::query(
-            "UPDATE jobs SET status = CASE status WHEN 'queued' THEN 'cancelled' ELSE 'cancel_requested' END, \
-             finished_at = CASE status WHEN 'queued' THEN ?1 ELSE finished_at END \
-             WHERE id = ?2 AND status IN ('queued', 'running', 'cancel_requested')",
+            "UPDATE jobs SET status = CASE WHEN status IN ('queued', 'awaiting_data') THEN 'cancelled' \
+             ELSE 'cancel_requested' END, \
+             finished_at = CASE WHEN status IN ('queued', 'awaiting_data') THEN ?1 ELSE finished_at END \
+             WHERE id = ?2 AND status IN ('queued', 'running', 'cancel_requested', 'awaiting_data')",
         )
         .bind(now_ms())
         .bind(id)
@@ -449,10 +460,11 @@ impl Store {
         Ok(job)
     }
 
-    /// Delete a finished job with its series and summary.
+    /// Delete a finished job (or an experiment awaiting data: no worker touches it) with its
+    /// series, summary and uploads.
     pub async fn delete_job(&self, id: &str) -> Result<()> {
         let job = self.job(id).await?;
-        if !job.status.is_terminal() {
+        if !job.status.is_terminal() && job.status != JobStatus::AwaitingData {
             return Err(StoreError::Conflict(format!(
                 "the job is {}; cancel it first",
                 job.status.as_str()

@@ -8,6 +8,7 @@
 
 mod jobs;
 mod points;
+mod uploads;
 
 use std::path::Path;
 use std::str::FromStr;
@@ -18,6 +19,7 @@ use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, S
 
 pub use jobs::{Claim, Failure, JobFilter, JobRecord, JobStatus, NewJob, RenderResponse};
 pub use points::SeriesFilter;
+pub use uploads::{Analyse, NewUpload, StoredAngle, UploadAngle, UploadRecord};
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {

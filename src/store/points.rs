@@ -16,30 +16,35 @@ pub struct SeriesFilter {
     pub to_strain: Option<f64>,
 }
 
-fn point(row: &SqliteRow) -> Result<Point> {
+pub(super) fn point(row: &SqliteRow) -> Result<Point> {
     let seq: i64 = row.try_get("seq")?;
     let f = |c: &str| -> Result<f64> { Ok(row.try_get::<f64, _>(c)?) };
+    // NULL parts: a measured point (experiment) has only the totals.
+    let part = |c: &str| -> Result<Option<f64>> { Ok(row.try_get::<Option<f64>, _>(c)?) };
+    let only_totals = part("eta12_h")?.is_none();
+    let g = |c: &str| -> Result<f64> { Ok(part(c)?.unwrap_or(f64::NAN)) };
     Ok(Point {
         theta_deg: f("theta_deg")?,
         seq: u64::try_from(seq).map_err(|_| StoreError::Corrupt(format!("negative seq {seq}")))?,
         strain: f("strain")?,
         eta12: f("eta12")?,
         eta32: f("eta32")?,
-        eta12_h: f("eta12_h")?,
-        eta12_c: f("eta12_c")?,
-        eta32_h: f("eta32_h")?,
-        eta32_c: f("eta32_c")?,
-        xi: f("xi")?,
+        eta12_h: g("eta12_h")?,
+        eta12_c: g("eta12_c")?,
+        eta32_h: g("eta32_h")?,
+        eta32_c: g("eta32_c")?,
+        xi: g("xi")?,
         eta12_err: row.try_get("eta12_err")?,
         eta32_err: row.try_get("eta32_err")?,
         fabric: [
-            f("a11")?,
-            f("a22")?,
-            f("a33")?,
-            f("a12")?,
-            f("a13")?,
-            f("a23")?,
+            g("a11")?,
+            g("a22")?,
+            g("a33")?,
+            g("a12")?,
+            g("a13")?,
+            g("a23")?,
         ],
+        only_totals,
     })
 }
 
@@ -63,6 +68,34 @@ fn insert_sql(rows: usize) -> String {
         build(rows)
     }
 }
+
+type Query<'q> = sqlx::query::Query<'q, sqlx::Sqlite, sqlx::sqlite::SqliteArguments>;
+
+/// Bind one point's 19 values in the order of [`insert_sql`]; a measured point's missing
+/// parts are NULL.
+pub(super) fn bind_point<'q>(q: Query<'q>, job_id: &str, p: &Point) -> Query<'q> {
+    let part = |v: f64| (!p.only_totals).then_some(v);
+    let mut q = q
+        .bind(job_id)
+        .bind(p.seq as i64)
+        .bind(p.theta_deg)
+        .bind(p.strain)
+        .bind(p.eta12)
+        .bind(p.eta32)
+        .bind(part(p.eta12_h))
+        .bind(part(p.eta12_c))
+        .bind(part(p.eta32_h))
+        .bind(part(p.eta32_c))
+        .bind(part(p.xi))
+        .bind(p.eta12_err)
+        .bind(p.eta32_err);
+    for a in p.fabric {
+        q = q.bind(part(a));
+    }
+    q
+}
+
+pub(super) const COLUMNS: &str = "seq, theta_deg, strain, eta12, eta32, eta12_h, eta12_c, eta32_h, eta32_c, xi, eta12_err, eta32_err, a11, a22, a33, a12, a13, a23";
 
 const SELECT: &str = "SELECT seq, theta_deg, strain, eta12, eta32, eta12_h, eta12_c, eta32_h, eta32_c, xi, \
     eta12_err, eta32_err, a11, a22, a33, a12, a13, a23 FROM points \
@@ -90,23 +123,7 @@ impl Store {
             let sql = insert_sql(chunk.len());
             let mut q = sqlx::query(sqlx::AssertSqlSafe(sql));
             for p in chunk {
-                q = q
-                    .bind(job_id)
-                    .bind(p.seq as i64)
-                    .bind(p.theta_deg)
-                    .bind(p.strain)
-                    .bind(p.eta12)
-                    .bind(p.eta32)
-                    .bind(p.eta12_h)
-                    .bind(p.eta12_c)
-                    .bind(p.eta32_h)
-                    .bind(p.eta32_c)
-                    .bind(p.xi)
-                    .bind(p.eta12_err)
-                    .bind(p.eta32_err);
-                for a in p.fabric {
-                    q = q.bind(a);
-                }
+                q = bind_point(q, job_id, p);
             }
             new += q.execute(&mut *tx).await?.rows_affected();
         }

@@ -1,0 +1,594 @@
+//! Experiments: data uploads (`/api/v1/jobs/{id}/data`), their provenance, raw channels and
+//! files, and the stage trajectory that realises a protocol (`/api/v1/jobs/{id}/trajectory`).
+//!
+//! Lifecycle of an experiment job: created `awaiting_data` (never queued: no engine runs);
+//! each accepted file stores its angles' points, raw channels and provenance and re-analyses
+//! the job in one transaction (the summary is there from the first file on); once every
+//! angle of the protocol has data the job is `succeeded`. An angle is uploaded once (409
+//! after); cancel abandons an experiment, delete removes it with its files.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use axum::Json;
+use axum::body::Bytes;
+use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::Serialize;
+use sha2::{Digest, Sha256};
+use utoipa::ToSchema;
+
+use super::AppState;
+use super::error::{ApiError, Problem};
+use super::jobs::{JobView, Params};
+use crate::experiment::convert::{self, AngleMeta, Options, Setup};
+use crate::experiment::table::Decimal;
+use crate::experiment::{summary, trajectory};
+use crate::job::{self, JobSpec, Kind, Preshear};
+use crate::output::fmt_f64;
+use crate::queue::LiveBatch;
+use crate::store::{NewUpload, StoredAngle, UploadAngle, UploadRecord};
+
+/// The upload parameters (query string or multipart text fields).
+const UPLOAD_PARAMS: [&str; 5] = [
+    "theta_deg",
+    "rotation_at_s",
+    "eta12_ss_pa_s",
+    "decimal",
+    "file_name",
+];
+
+/// An accepted upload.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct UploadView {
+    pub upload: UploadRecord,
+    /// The job after the upload (progress, status).
+    pub job: JobView,
+}
+
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct UploadList {
+    pub uploads: Vec<UploadRecord>,
+}
+
+fn number(params: &HashMap<String, String>, name: &str) -> Result<Option<f64>, ApiError> {
+    params
+        .get(name)
+        .map(|v| {
+            v.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| ApiError::parameter(name, format!("{v:?} is not a finite number")))
+        })
+        .transpose()
+}
+
+/// The validated spec of an experiment job.
+async fn experiment(state: &AppState, id: &str) -> Result<JobSpec, ApiError> {
+    let record = state.store.job(id).await?;
+    let spec = job::from_value(record.spec.clone())
+        .map_err(|e| ApiError::Internal(format!("stored spec: {e}")))?;
+    if spec.kind != Kind::Experiment {
+        return Err(ApiError::Conflict(format!(
+            "the job is of kind {:?}: this resource exists for experiments only",
+            spec.kind.as_str()
+        )));
+    }
+    Ok(spec)
+}
+
+/// Upload one rheometer file (one angle, or several with a `theta_deg` column or per-block
+/// metadata): multipart (`file` field, the parameters as text fields) or the raw file as the
+/// body. All or nothing: a rejected file leaves no trace.
+#[utoipa::path(post, path = "/api/v1/jobs/{id}/data", tag = "experiments",
+    params(
+        ("id" = String, Path),
+        ("theta_deg" = Option<f64>, Query, description = "Angle of a one-angle file (else a theta_deg column, block metadata, or the job's only angle)"),
+        ("rotation_at_s" = Option<f64>, Query, description = "Time of the rotation on the file's clock, s (default 0); earlier rows are the preshear"),
+        ("eta12_ss_pa_s" = Option<f64>, Query, description = "Steady preshear viscosity, Pa·s, when the file has no preshear rows"),
+        ("decimal" = Option<String>, Query, description = "auto (default: detected, ambiguity is an error), point or comma"),
+        ("file_name" = Option<String>, Query, description = "Name recorded for a raw-body upload"),
+    ),
+    request_body(content = String, description = "CSV with a units row, tab-separated instrument export (UTF-8 or UTF-16 with BOM), or the JSON export form", content_type = "text/csv"),
+    responses(
+        (status = 201, description = "Stored and analysed", body = UploadView),
+        (status = 400, description = "Bad parameter", body = Problem, content_type = "application/problem+json"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Not an experiment, no longer awaiting data, or an angle already uploaded", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "File over the size or row limit", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Rejected file: `errors` names the line, column and what is wrong", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn upload_data(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Params,
+    request: Request,
+) -> Result<Response, ApiError> {
+    if let Some(k) = q.keys().find(|k| !UPLOAD_PARAMS.contains(&k.as_str())) {
+        return Err(ApiError::parameter(
+            k,
+            format!("unknown parameter; expected one of {}", UPLOAD_PARAMS.join(", ")),
+        ));
+    }
+    let limit = state.limits.upload_bytes;
+    let too_large = |status: StatusCode| status == StatusCode::PAYLOAD_TOO_LARGE;
+    let is_multipart = request
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.starts_with("multipart/form-data"));
+    let mut params = q.clone();
+    let (bytes, mut file_name) = if is_multipart {
+        let mut form = Multipart::from_request(request, &state)
+            .await
+            .map_err(|e| ApiError::parameter("Content-Type", e.body_text()))?;
+        let mut file: Option<(Bytes, Option<String>)> = None;
+        loop {
+            let field = form.next_field().await.map_err(|e| {
+                if too_large(e.status()) {
+                    ApiError::TooLarge(limit)
+                } else {
+                    ApiError::parameter("body", e.body_text())
+                }
+            })?;
+            let Some(field) = field else { break };
+            let name = field.name().unwrap_or_default().to_string();
+            let fname = field.file_name().map(str::to_string);
+            let data = field.bytes().await.map_err(|e| {
+                if too_large(e.status()) {
+                    ApiError::TooLarge(limit)
+                } else {
+                    ApiError::parameter(&name, e.body_text())
+                }
+            })?;
+            if name == "file" {
+                if file.is_some() {
+                    return Err(ApiError::parameter(
+                        "file",
+                        "one file per upload: several `file` fields",
+                    ));
+                }
+                file = Some((data, fname));
+            } else if UPLOAD_PARAMS.contains(&name.as_str()) {
+                if params.contains_key(&name) {
+                    return Err(ApiError::parameter(
+                        &name,
+                        "given both in the query string and in the form",
+                    ));
+                }
+                let text = String::from_utf8(data.to_vec())
+                    .map_err(|_| ApiError::parameter(&name, "not UTF-8 text"))?;
+                params.insert(name, text);
+            } else {
+                return Err(ApiError::parameter(
+                    &name,
+                    format!(
+                        "unknown form field; expected file, {}",
+                        UPLOAD_PARAMS.join(", ")
+                    ),
+                ));
+            }
+        }
+        file.ok_or_else(|| ApiError::parameter("file", "the form has no `file` field"))?
+    } else {
+        let body = Bytes::from_request(request, &state).await.map_err(|e| {
+            if too_large(e.status()) {
+                ApiError::TooLarge(limit)
+            } else {
+                ApiError::parameter("body", e.body_text())
+            }
+        })?;
+        (body, None)
+    };
+    if let Some(n) = params.get("file_name") {
+        file_name = Some(n.clone());
+    }
+    if file_name.as_ref().is_some_and(|n| n.chars().count() > 255) {
+        return Err(ApiError::parameter("file_name", "longer than 255 characters"));
+    }
+    let decimal = match params.get("decimal") {
+        None => None,
+        Some(d) => Decimal::parse(d).ok_or_else(|| {
+            ApiError::parameter("decimal", format!("{d:?} is not auto, point or comma"))
+        })?,
+    };
+    let opts = Options {
+        theta_deg: number(&params, "theta_deg")?,
+        rotation_at_s: number(&params, "rotation_at_s")?,
+        eta12_ss_pa_s: number(&params, "eta12_ss_pa_s")?,
+        decimal,
+    };
+    let spec = experiment(&state, &id).await?;
+    let (instrument, eta0) = match (spec.instrument(), spec.eta0_pa_s()) {
+        (Some(i), Some(e)) => (*i, e),
+        _ => return Err(ApiError::Internal("experiment without instrument or sample".into())),
+    };
+    let setup = Setup {
+        rate: spec.protocol.rate.unwrap_or(f64::NAN),
+        plate_area_m2: instrument.plate_area_m2,
+        gap_m: instrument.gap_m,
+        eta0_pa_s: eta0,
+        thetas: spec.protocol.theta_deg.0.clone(),
+    };
+    let sha256 = hex::encode(Sha256::digest(&bytes));
+    let body = bytes.clone();
+    // Parsing a large file is CPU work: off the async runtime.
+    let converted = tokio::task::spawn_blocking(move || convert::convert(&body, &setup, &opts))
+        .await
+        .map_err(|e| ApiError::Internal(format!("conversion task: {e}")))?
+        .map_err(ApiError::Data)?;
+    let mut provenance = converted.provenance;
+    provenance["file_name"] = serde_json::json!(file_name);
+    provenance["sha256"] = serde_json::json!(sha256);
+    provenance["bytes"] = serde_json::json!(bytes.len());
+    provenance["shearlab_version"] = serde_json::json!(env!("CARGO_PKG_VERSION"));
+    let new = NewUpload {
+        file_name,
+        sha256,
+        content: &bytes,
+        provenance,
+        angles: converted
+            .angles
+            .into_iter()
+            .map(|a| UploadAngle {
+                theta_deg: a.theta_deg,
+                points: a.points,
+                raw: a.raw,
+            })
+            .collect(),
+    };
+    let first_usable = instrument.first_usable_strain;
+    let analyse = move |angles: &[StoredAngle]| analyse(angles, eta0, first_usable);
+    let (upload, job, points) = state
+        .store
+        .insert_upload(&id, spec.protocol.theta_deg.0.len(), new, &analyse)
+        .await?;
+    for batch in points.chunks(crate::engine::BATCH) {
+        state
+            .hub
+            .publish_points(&id, Arc::new(LiveBatch::new(batch.to_vec())));
+    }
+    state.hub.publish_status(&job);
+    let view = UploadView {
+        upload,
+        job: JobView::new(job),
+    };
+    Ok((StatusCode::CREATED, Json(view)).into_response())
+}
+
+/// The experiment's analysis as the store saves it: summary, accuracy (standard errors and
+/// their sources), timing.
+fn analyse(angles: &[StoredAngle], eta0: f64, first_usable: f64) -> [serde_json::Value; 3] {
+    let start = std::time::Instant::now();
+    let metas: Vec<Option<AngleMeta>> = angles
+        .iter()
+        .map(|a| serde_json::from_value(a.meta.clone()).ok())
+        .collect();
+    let inputs: Vec<(&[crate::series::Point], &AngleMeta)> = angles
+        .iter()
+        .zip(&metas)
+        .filter_map(|(a, m)| m.as_ref().map(|m| (a.points.as_slice(), m)))
+        .collect();
+    let (summary, accuracy) = summary::summarize(&inputs, eta0, first_usable);
+    let points: usize = angles.iter().map(|a| a.points.len()).sum();
+    let to = |v: serde_json::Result<serde_json::Value>| v.unwrap_or(serde_json::Value::Null);
+    [
+        to(serde_json::to_value(&summary)),
+        to(serde_json::to_value(&accuracy)),
+        serde_json::json!({"wall_s": start.elapsed().as_secs_f64(), "cpu_s": null, "points": points}),
+    ]
+}
+
+/// The uploads of an experiment, with their provenance.
+#[utoipa::path(get, path = "/api/v1/jobs/{id}/data", tag = "experiments",
+    params(("id" = String, Path)),
+    responses(
+        (status = 200, body = UploadList),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Not an experiment", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn list_data(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<UploadList>, ApiError> {
+    experiment(&state, &id).await?;
+    Ok(Json(UploadList {
+        uploads: state.store.uploads(&id).await?,
+    }))
+}
+
+/// One upload's provenance.
+#[utoipa::path(get, path = "/api/v1/jobs/{id}/data/{upload_id}", tag = "experiments",
+    params(("id" = String, Path), ("upload_id" = String, Path)),
+    responses(
+        (status = 200, body = UploadRecord),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn get_upload(
+    State(state): State<AppState>,
+    Path((id, upload_id)): Path<(String, String)>,
+) -> Result<Json<UploadRecord>, ApiError> {
+    Ok(Json(state.store.upload(&id, &upload_id).await?))
+}
+
+/// The file as it was received (its SHA-256 is the upload's `sha256`).
+#[utoipa::path(get, path = "/api/v1/jobs/{id}/data/{upload_id}/file", tag = "experiments",
+    params(("id" = String, Path), ("upload_id" = String, Path)),
+    responses(
+        (status = 200, description = "The bytes", content_type = "application/octet-stream"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn get_upload_file(
+    State(state): State<AppState>,
+    Path((id, upload_id)): Path<(String, String)>,
+) -> Result<Response, ApiError> {
+    let record = state.store.upload(&id, &upload_id).await?;
+    let bytes = state.store.upload_content(&id, &upload_id).await?;
+    let name = record
+        .file_name
+        .unwrap_or_else(|| format!("{upload_id}.dat"))
+        .replace(['"', '\\', '\r', '\n'], "_");
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"{name}\""),
+            ),
+        ],
+        bytes,
+    )
+        .into_response())
+}
+
+/// Points per page when reading an upload's series.
+const PAGE: i64 = 5000;
+
+/// One upload's derived series in Pa·s and in η0, beside its raw channels (file units), as
+/// CSV with a units row, or JSON `{columns: [{name, unit}], rows}`.
+#[utoipa::path(get, path = "/api/v1/jobs/{id}/data/{upload_id}/series", tag = "experiments",
+    params(("id" = String, Path), ("upload_id" = String, Path),
+        ("format" = Option<String>, Query, description = "csv (default) or json")),
+    responses(
+        (status = 200, description = "The series", content_type = "text/csv"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn get_upload_series(
+    State(state): State<AppState>,
+    Path((id, upload_id)): Path<(String, String)>,
+    Query(q): Params,
+) -> Result<Response, ApiError> {
+    if let Some(k) = q.keys().find(|k| k.as_str() != "format") {
+        return Err(ApiError::parameter(k, "unknown parameter; expected format"));
+    }
+    let json = match q.get("format").map(String::as_str) {
+        None | Some("csv") => false,
+        Some("json") => true,
+        Some(other) => {
+            return Err(ApiError::parameter(
+                "format",
+                format!("{other:?} is not csv or json"),
+            ));
+        }
+    };
+    let record = state.store.upload(&id, &upload_id).await?;
+    let eta0 = record.provenance["constants"]["eta0_pa_s"]
+        .as_f64()
+        .ok_or_else(|| ApiError::Internal("upload without eta0".into()))?;
+    let raw_columns: Vec<(String, String)> = record.provenance["columns"]
+        .as_array()
+        .map(|cols| {
+            cols.iter()
+                .map(|c| {
+                    (
+                        c["name"].as_str().unwrap_or_default().to_string(),
+                        c["unit"].as_str().unwrap_or_default().to_string(),
+                    )
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let mut columns: Vec<(String, String)> = [
+        ("line", "1"),
+        ("theta_deg", "deg"),
+        ("strain", "1"),
+        ("eta12_pa_s", "Pa s"),
+        ("eta32_pa_s", "Pa s"),
+        ("eta12", "eta0"),
+        ("eta32", "eta0"),
+        ("eta12_err", "eta0"),
+        ("eta32_err", "eta0"),
+    ]
+    .iter()
+    .map(|(n, u)| (n.to_string(), u.to_string()))
+    .collect();
+    columns.extend(raw_columns.iter().map(|(n, u)| (format!("raw:{n}"), u.clone())));
+    let mut rows: Vec<Vec<Option<f64>>> = Vec::new();
+    let mut after = record.seq_first - 1;
+    loop {
+        let page = state
+            .store
+            .points_with_raw(&id, after, record.seq_last, PAGE)
+            .await?;
+        let Some(last) = page.last() else { break };
+        after = last.0.seq as i64;
+        for (p, raw) in &page {
+            let raw: serde_json::Value = raw
+                .as_deref()
+                .and_then(|r| serde_json::from_str(r).ok())
+                .unwrap_or_default();
+            let mut row = vec![
+                raw["line"].as_f64(),
+                Some(p.theta_deg),
+                Some(p.strain),
+                Some(p.eta12 * eta0),
+                Some(p.eta32 * eta0),
+                Some(p.eta12),
+                Some(p.eta32),
+                p.eta12_err,
+                p.eta32_err,
+            ];
+            row.extend(raw_columns.iter().map(|(n, _)| raw[n].as_f64()));
+            rows.push(row);
+        }
+    }
+    if json {
+        let cols: Vec<serde_json::Value> = columns
+            .iter()
+            .map(|(n, u)| serde_json::json!({"name": n, "unit": u}))
+            .collect();
+        return Ok(Json(serde_json::json!({
+            "job_id": id, "upload_id": upload_id, "columns": cols, "rows": rows,
+        }))
+        .into_response());
+    }
+    Ok(csv_response(&columns, &rows))
+}
+
+/// CSV with a header row and a units row; a missing value is an empty field.
+pub fn csv_response(columns: &[(String, String)], rows: &[Vec<Option<f64>>]) -> Response {
+    let mut out = String::new();
+    let names: Vec<&str> = columns.iter().map(|c| c.0.as_str()).collect();
+    let units: Vec<&str> = columns.iter().map(|c| c.1.as_str()).collect();
+    out.push_str(&names.join(","));
+    out.push('\n');
+    out.push_str(&units.join(","));
+    out.push('\n');
+    let mut buf = ryu::Buffer::new();
+    for row in rows {
+        for (i, v) in row.iter().enumerate() {
+            if i > 0 {
+                out.push(',');
+            }
+            if let Some(v) = v {
+                out.push_str(fmt_f64(&mut buf, *v));
+            }
+        }
+        out.push('\n');
+    }
+    ([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], out).into_response()
+}
+
+/// The stage programme of every angle of an experiment (or the one asked).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct TrajectoryView {
+    pub job_id: String,
+    pub gap_m: f64,
+    pub stroke_m: f64,
+    pub rate_per_s: f64,
+    /// Units of the sampled columns.
+    #[schema(value_type = Object)]
+    pub units: serde_json::Value,
+    #[schema(value_type = Vec<Object>)]
+    pub angles: Vec<trajectory::AnglePath>,
+}
+
+/// Stage displacements (x along the preshear direction e1, z along e3) versus time that
+/// realise the protocol, with start positions that centre each path in the stroke.
+#[utoipa::path(get, path = "/api/v1/jobs/{id}/trajectory", tag = "experiments",
+    params(("id" = String, Path),
+        ("theta_deg" = Option<f64>, Query, description = "One angle of the protocol (default: all)"),
+        ("dt_s" = Option<f64>, Query, description = "Sampling interval, s (default: 0.01 strain)"),
+        ("format" = Option<String>, Query, description = "json (default) or csv")),
+    responses(
+        (status = 200, body = TrajectoryView),
+        (status = 400, body = Problem, content_type = "application/problem+json"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Not an experiment", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn get_trajectory(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Params,
+) -> Result<Response, ApiError> {
+    if let Some(k) = q
+        .keys()
+        .find(|k| !["theta_deg", "dt_s", "format"].contains(&k.as_str()))
+    {
+        return Err(ApiError::parameter(
+            k,
+            "unknown parameter; expected theta_deg, dt_s, format",
+        ));
+    }
+    let csv = match q.get("format").map(String::as_str) {
+        None | Some("json") => false,
+        Some("csv") => true,
+        Some(other) => {
+            return Err(ApiError::parameter(
+                "format",
+                format!("{other:?} is not json or csv"),
+            ));
+        }
+    };
+    let spec = experiment(&state, &id).await?;
+    let (Some(instrument), Some(rate), Preshear::Strain(preshear)) = (
+        spec.instrument(),
+        spec.protocol.rate,
+        spec.protocol.preshear,
+    ) else {
+        return Err(ApiError::Internal("experiment without instrument or rate".into()));
+    };
+    let end_s = (preshear + spec.protocol.strain) / rate;
+    let dt = number(&q, "dt_s")?.unwrap_or(0.01 / rate);
+    if !(dt > 0.0 && end_s / dt <= 1e6) {
+        return Err(ApiError::parameter(
+            "dt_s",
+            format!("{dt} must be > 0 and give at most 1e6 samples over {end_s} s"),
+        ));
+    }
+    let thetas: Vec<f64> = match number(&q, "theta_deg")? {
+        None => spec.protocol.theta_deg.0.clone(),
+        Some(t) if spec.protocol.theta_deg.0.contains(&t) => vec![t],
+        Some(t) => {
+            return Err(ApiError::parameter(
+                "theta_deg",
+                format!("{t} is not an angle of the protocol"),
+            ));
+        }
+    };
+    let angles: Vec<trajectory::AnglePath> = thetas
+        .iter()
+        .map(|&t| {
+            trajectory::path(
+                instrument.gap_m,
+                instrument.stroke_m,
+                rate,
+                preshear,
+                spec.protocol.strain,
+                t,
+                dt,
+            )
+        })
+        .collect();
+    if csv {
+        let columns: Vec<(String, String)> = [
+            ("theta_deg", "deg"),
+            ("t_s", "s"),
+            ("x_m", "m"),
+            ("z_m", "m"),
+        ]
+        .iter()
+        .map(|(n, u)| (n.to_string(), u.to_string()))
+        .collect();
+        let rows: Vec<Vec<Option<f64>>> = angles
+            .iter()
+            .flat_map(|a| {
+                (0..a.t_s.len()).map(move |k| {
+                    vec![Some(a.theta_deg), Some(a.t_s[k]), Some(a.x_m[k]), Some(a.z_m[k])]
+                })
+            })
+            .collect();
+        return Ok(csv_response(&columns, &rows));
+    }
+    Ok(Json(TrajectoryView {
+        job_id: id,
+        gap_m: instrument.gap_m,
+        stroke_m: instrument.stroke_m,
+        rate_per_s: rate,
+        units: serde_json::json!({"t_s": "s", "x_m": "m", "z_m": "m", "velocity": "m/s"}),
+        angles,
+    })
+    .into_response())
+}

@@ -1,0 +1,124 @@
+//! Cross-rheometer data (`../shared/docs/cross-rheometer.md`): from an uploaded file to the
+//! same [`Point`](crate::series::Point) series the models produce, with provenance.
+//!
+//! - [`decode`]: bytes to text (UTF-8, or UTF-8/UTF-16 with a byte-order mark; anything else
+//!   is refused, never guessed);
+//! - [`table`]: the three input formats (CSV with a units row, tab-separated instrument
+//!   exports in blocks, this service's JSON export form) to one table of numbers, with the
+//!   decimal separator detected and ambiguity refused;
+//! - [`convert`]: units, strain, forces to viscosities, η12_SS, noise;
+//! - [`summary`]: the features of the uploaded angles, with standard errors;
+//! - [`trajectory`]: the stage displacements that realise a protocol, and the stroke check.
+//!
+//! Pure and synchronous, like the rest of the physics. Every error names the line and the
+//! column (field number, 1-based) it comes from.
+
+pub mod convert;
+pub mod decode;
+pub mod summary;
+pub mod table;
+pub mod trajectory;
+
+use std::fmt;
+
+/// What is wrong with an uploaded file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DataErrorKind {
+    /// Not UTF-8, or UTF-16 without a byte-order mark, or binary.
+    Encoding,
+    /// Nothing but white space.
+    Empty,
+    /// Broken structure: JSON syntax, rows of the wrong length, no header.
+    Syntax,
+    /// A required column missing, or two columns for one channel.
+    Column,
+    /// A unit that is not known for its channel.
+    Unit,
+    /// A value that is not a finite number, or missing.
+    Value,
+    /// Time that does not increase.
+    Order,
+    /// Something that could be read two ways (decimal separator, η12_SS source, θ).
+    Ambiguous,
+    /// Valid data that does not fit the job (an angle it does not have, no preshear and no
+    /// η12_SS, too few rows).
+    Protocol,
+    /// Over the size limits.
+    TooLarge,
+}
+
+impl DataErrorKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DataErrorKind::Encoding => "encoding",
+            DataErrorKind::Empty => "empty",
+            DataErrorKind::Syntax => "syntax",
+            DataErrorKind::Column => "column",
+            DataErrorKind::Unit => "unit",
+            DataErrorKind::Value => "value",
+            DataErrorKind::Order => "order",
+            DataErrorKind::Ambiguous => "ambiguous",
+            DataErrorKind::Protocol => "protocol",
+            DataErrorKind::TooLarge => "too_large",
+        }
+    }
+}
+
+/// An error with its place in the file (1-based line and column) when it has one.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DataError {
+    pub kind: DataErrorKind,
+    pub line: Option<usize>,
+    pub column: Option<usize>,
+    /// What the column holds (`time`, `F_parallel`, ...) or the parameter, when known.
+    pub field: Option<String>,
+    pub message: String,
+}
+
+impl DataError {
+    pub fn new(kind: DataErrorKind, message: impl Into<String>) -> DataError {
+        DataError {
+            kind,
+            line: None,
+            column: None,
+            field: None,
+            message: message.into(),
+        }
+    }
+
+    pub fn at(mut self, line: usize, column: Option<usize>) -> DataError {
+        self.line = Some(line);
+        self.column = column;
+        self
+    }
+
+    pub fn field(mut self, field: impl Into<String>) -> DataError {
+        self.field = Some(field.into());
+        self
+    }
+}
+
+impl fmt::Display for DataError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match (self.line, self.column) {
+            (Some(l), Some(c)) => write!(f, "line {l}, column {c}: ")?,
+            (Some(l), None) => write!(f, "line {l}: ")?,
+            _ => {}
+        }
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for DataError {}
+
+/// 1-based (line, column in characters) of a byte offset in `text`.
+pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let mut end = offset.min(text.len());
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    let before = &text[..end];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, col)
+}

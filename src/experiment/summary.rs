@@ -1,0 +1,110 @@
+//! The analysis of an experiment: the same [`Summary`] as for models and simulations, with
+//! its features taken from local fits (the data are noisy, see
+//! [`analysis::noisy`](crate::analysis::noisy)), each angle normalised by its own η12_SS (every
+//! angle is a separate run with its own preshear), and their standard errors beside them.
+
+use serde::Serialize;
+
+use super::convert::AngleMeta;
+use crate::analysis::{self, AngleFeatures, Summary, noisy};
+use crate::series::Point;
+
+/// Standard errors of one angle's features, and what they were computed from.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AngleUncertainty {
+    pub theta_deg: f64,
+    /// This angle's η12_SS / η0, and where it came from.
+    pub eta12_ss: f64,
+    pub eta12_ss_source: String,
+    /// Noise of one sample, η0.
+    pub noise_eta12: Option<f64>,
+    pub noise_eta32: Option<f64>,
+    pub eta12_min_ratio_err: Option<f64>,
+    pub gamma_min_err: Option<f64>,
+    pub eta12_0_ratio_err: Option<f64>,
+    pub eta32_0_ratio_err: Option<f64>,
+    pub min_fit: Option<noisy::Fit>,
+}
+
+/// What an experiment's `accuracy` says.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExperimentAccuracy {
+    pub source: &'static str,
+    pub first_usable_strain: f64,
+    pub angles: Vec<AngleUncertainty>,
+}
+
+/// Ratio v/ss with its error from err(v) and err(ss).
+fn ratio(v: f64, v_err: f64, ss: f64, ss_err: f64) -> (f64, f64) {
+    let r = v / ss;
+    (r, ((v_err / ss).powi(2) + (r * ss_err / ss).powi(2)).sqrt())
+}
+
+/// Features of every angle with data; `angles`: (points in strain order, meta). η0 converts
+/// the preshear's error from Pa·s.
+pub fn summarize(
+    angles: &[(&[Point], &AngleMeta)],
+    eta0_pa_s: f64,
+    first_usable_strain: f64,
+) -> (Summary, ExperimentAccuracy) {
+    let mut features = Vec::new();
+    let mut uncertainties = Vec::new();
+    for (points, meta) in angles {
+        let usable: Vec<&Point> = points
+            .iter()
+            .filter(|p| p.strain >= first_usable_strain)
+            .collect();
+        let xs: Vec<f64> = usable.iter().map(|p| p.strain).collect();
+        let y12: Vec<f64> = usable.iter().map(|p| p.eta12).collect();
+        let y32: Vec<f64> = usable.iter().map(|p| p.eta32).collect();
+        let ss = meta.eta12_ss;
+        let ss_err = meta.eta12_ss_err_pa_s.map_or(0.0, |e| e / eta0_pa_s);
+        let s12 = meta.noise_eta12.unwrap_or(0.0);
+        let s32 = meta.noise_eta32.unwrap_or(0.0);
+        let min = noisy::minimum(&xs, &y12, s12);
+        let first = xs.first().copied();
+        let at0_12 = first.and_then(|x0| noisy::value_at(&xs, &y12, s12, x0));
+        let at0_32 = first.and_then(|x0| noisy::value_at(&xs, &y32, s32, x0));
+        let min_r = min.map(|f| ratio(f.value, f.value_err, ss, ss_err));
+        let r12 = at0_12.map(|f| ratio(f.value, f.value_err, ss, ss_err));
+        let r32 = at0_32.map(|f| ratio(f.value, f.value_err, ss, ss_err));
+        features.push(AngleFeatures {
+            theta_deg: meta.theta_deg,
+            points: points.len(),
+            eta12_min_ratio: min_r.map(|r| r.0),
+            gamma_min: min.map(|f| f.at),
+            min_at_boundary: min.is_some_and(|f| !f.interior),
+            first_strain: first,
+            eta12_0_ratio: r12.map(|r| r.0),
+            eta32_0_ratio: r32.map(|r| r.0),
+        });
+        uncertainties.push(AngleUncertainty {
+            theta_deg: meta.theta_deg,
+            eta12_ss: ss,
+            eta12_ss_source: meta.eta12_ss_source.clone(),
+            noise_eta12: meta.noise_eta12,
+            noise_eta32: meta.noise_eta32,
+            eta12_min_ratio_err: min_r.map(|r| r.1),
+            gamma_min_err: min.and_then(|f| f.at_err),
+            eta12_0_ratio_err: r12.map(|r| r.1),
+            eta32_0_ratio_err: r32.map(|r| r.1),
+            min_fit: min,
+        });
+    }
+    // The sweep's harmonics need one η12_SS: the mean of the angles' own.
+    let mean_ss = analysis::steady_value(&angles.iter().map(|(_, m)| m.eta12_ss).collect::<Vec<_>>());
+    let series: Vec<(f64, &[Point])> = angles.iter().map(|(p, m)| (m.theta_deg, *p)).collect();
+    let summary = Summary {
+        eta12_ss: mean_ss,
+        angles: features,
+        harmonics: analysis::harmonics(&series, mean_ss),
+    };
+    (
+        summary,
+        ExperimentAccuracy {
+            source: "experiment",
+            first_usable_strain,
+            angles: uncertainties,
+        },
+    )
+}

@@ -1,0 +1,251 @@
+//! The `experiment` kind's blocks: the cross rheometer (`instrument`), the suspension
+//! (`sample`) and the run's bookkeeping (`operator`, `date`, `notes`), with their rules —
+//! among them the stroke check: the top plate's path must fit each stage's travel.
+//!
+//! Kept apart from the model/simulation blocks so that the kinds evolve independently.
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use super::validate::FieldError;
+use super::{JobSpec, Kind, Preshear};
+use crate::experiment::trajectory;
+
+/// The cross rheometer: two plates on perpendicular linear stages (x along the preshear
+/// direction e1, z along its vorticity e3), a biaxial force sensor under the lower plate.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Instrument {
+    /// Area S of the upper plate, m².
+    pub plate_area_m2: f64,
+    /// Gap between the plates, m.
+    #[serde(default = "Instrument::default_gap_m")]
+    pub gap_m: f64,
+    /// Travel of each stage, m.
+    #[serde(default = "Instrument::default_stroke_m")]
+    pub stroke_m: f64,
+    /// Lowest usable strain after the rotation (below it the stages are still settling on
+    /// the new direction): the strain where η at 0⁺ is read. The paper's ≈ 1e-2.
+    #[serde(default = "Instrument::default_first_usable_strain")]
+    pub first_usable_strain: f64,
+}
+
+impl Instrument {
+    fn default_gap_m() -> f64 {
+        1e-3
+    }
+    fn default_stroke_m() -> f64 {
+        0.025
+    }
+    fn default_first_usable_strain() -> f64 {
+        1e-2
+    }
+}
+
+/// The suspension.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Sample {
+    /// Viscosity of the suspending fluid η0, Pa·s: viscosities are reported relative to it.
+    pub eta0_pa_s: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub particle_diameter_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fluid: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temperature_c: Option<f64>,
+}
+
+pub const MAX_TEXT_CHARS: usize = 500;
+pub const MAX_NOTES_CHARS: usize = 10_000;
+
+impl JobSpec {
+    /// The instrument of a validated experiment.
+    pub fn instrument(&self) -> Option<&Instrument> {
+        self.instrument.as_ref()
+    }
+
+    /// η0 of a validated experiment's sample.
+    pub fn eta0_pa_s(&self) -> Option<f64> {
+        self.sample.as_ref().map(|s| s.eta0_pa_s)
+    }
+}
+
+/// Blocks of the experiment kind given to another kind.
+pub(super) fn foreign_blocks(spec: &JobSpec) -> Vec<FieldError> {
+    let present = [
+        ("instrument", spec.instrument.is_some()),
+        ("sample", spec.sample.is_some()),
+        ("operator", spec.operator.is_some()),
+        ("date", spec.date.is_some()),
+        ("notes", spec.notes.is_some()),
+    ];
+    present
+        .iter()
+        .filter(|(_, p)| *p)
+        .map(|(name, _)| FieldError {
+            path: (*name).into(),
+            message: "only for kind \"experiment\"".into(),
+        })
+        .collect()
+}
+
+fn fail(errors: &mut Vec<FieldError>, path: &str, message: String) {
+    errors.push(FieldError {
+        path: path.into(),
+        message,
+    });
+}
+
+/// `value` must be finite and in (lo, hi].
+fn positive(errors: &mut Vec<FieldError>, path: &str, value: f64, hi: f64) -> bool {
+    if !(value.is_finite() && value > 0.0 && value <= hi) {
+        fail(errors, path, format!("{value} is outside (0, {hi}]"));
+        return false;
+    }
+    true
+}
+
+fn text(errors: &mut Vec<FieldError>, path: &str, value: Option<&str>, max: usize) {
+    if let Some(v) = value
+        && v.chars().count() > max
+    {
+        fail(errors, path, format!("longer than {max} characters"));
+    }
+}
+
+/// Rules of the experiment kind (the shared protocol rules run as for every kind).
+pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
+    let mut e = Vec::new();
+    debug_assert_eq!(spec.kind, Kind::Experiment);
+    for (field, present) in [("gw", spec.gw.is_some()), ("dem", spec.dem.is_some())] {
+        if present {
+            fail(&mut e, field, format!("only for kind \"{field}\""));
+        }
+    }
+    if !spec.output.is_empty() {
+        fail(
+            &mut e,
+            "output",
+            "not used by kind \"experiment\": its strains are those of the uploaded data".into(),
+        );
+    }
+    if spec.protocol.rate.is_none() {
+        fail(
+            &mut e,
+            "protocol.rate",
+            "required for kind \"experiment\": forces become viscosities through it".into(),
+        );
+    }
+    let preshear = match spec.protocol.preshear {
+        Preshear::Steady => {
+            fail(
+                &mut e,
+                "protocol.preshear",
+                "an experiment needs {\"strain\": ...}: the stages shear a finite strain".into(),
+            );
+            None
+        }
+        Preshear::Strain(s) => Some(s),
+    };
+    match &spec.instrument {
+        None => fail(
+            &mut e,
+            "instrument",
+            "required for kind \"experiment\" (plate_area_m2 at least)".into(),
+        ),
+        Some(i) => {
+            positive(&mut e, "instrument.plate_area_m2", i.plate_area_m2, 1.0);
+            let gap_ok = positive(&mut e, "instrument.gap_m", i.gap_m, 0.1);
+            let stroke_ok = positive(&mut e, "instrument.stroke_m", i.stroke_m, 10.0);
+            positive(
+                &mut e,
+                "instrument.first_usable_strain",
+                i.first_usable_strain,
+                1.0,
+            );
+            if gap_ok
+                && stroke_ok
+                && let Some(pre) = preshear.filter(|s| s.is_finite() && *s >= 0.0)
+                && spec.protocol.strain.is_finite()
+                && spec.protocol.strain > 0.0
+            {
+                stroke(spec, i, pre, &mut e);
+            }
+        }
+    }
+    match &spec.sample {
+        None => fail(
+            &mut e,
+            "sample",
+            "required for kind \"experiment\" (eta0_pa_s at least)".into(),
+        ),
+        Some(s) => {
+            positive(&mut e, "sample.eta0_pa_s", s.eta0_pa_s, 1e9);
+            if let Some(d) = s.particle_diameter_m {
+                positive(&mut e, "sample.particle_diameter_m", d, 0.1);
+            }
+            if let Some(t) = s.temperature_c
+                && !(t.is_finite() && (-273.15..=1000.0).contains(&t))
+            {
+                fail(
+                    &mut e,
+                    "sample.temperature_c",
+                    format!("{t} is outside [-273.15, 1000]"),
+                );
+            }
+            text(
+                &mut e,
+                "sample.fluid",
+                s.fluid.as_deref(),
+                MAX_TEXT_CHARS,
+            );
+        }
+    }
+    text(&mut e, "operator", spec.operator.as_deref(), MAX_TEXT_CHARS);
+    text(&mut e, "date", spec.date.as_deref(), 64);
+    text(&mut e, "notes", spec.notes.as_deref(), MAX_NOTES_CHARS);
+    e
+}
+
+/// The stroke check: per stage axis, the span of the top plate's path (preshear along e1,
+/// then along the rotated direction) over every angle must fit the stroke. The worst angle
+/// of each axis is reported with the excess.
+fn stroke(spec: &JobSpec, i: &Instrument, preshear: f64, e: &mut Vec<FieldError>) {
+    let mut worst: [Option<(f64, f64)>; 2] = [None, None];
+    for &theta in &spec.protocol.theta_deg.0 {
+        let span = trajectory::span(i.gap_m, preshear, spec.protocol.strain, theta);
+        for axis in 0..2 {
+            if span[axis] > i.stroke_m * (1.0 + 1e-12)
+                && worst[axis].is_none_or(|(_, s)| span[axis] > s)
+            {
+                worst[axis] = Some((theta, span[axis]));
+            }
+        }
+    }
+    for (axis, name) in ["x", "z"].iter().enumerate() {
+        let Some((theta, span)) = worst[axis] else {
+            continue;
+        };
+        let pre_mm = preshear * i.gap_m * 1e3;
+        // The preshear alone is along x: blame it when it alone is too long.
+        let field = if axis == 0 && preshear * i.gap_m > i.stroke_m {
+            "protocol.preshear.strain"
+        } else {
+            "protocol.strain"
+        };
+        fail(
+            e,
+            field,
+            format!(
+                "theta_deg = {theta}: the top plate travels over {:.3} mm along stage {name} \
+                 (preshear {pre_mm:.3} mm along x, then {:.3} mm along the rotated direction), \
+                 {:.3} mm beyond instrument.stroke_m = {} m",
+                span * 1e3,
+                spec.protocol.strain * i.gap_m * 1e3,
+                (span - i.stroke_m) * 1e3,
+                i.stroke_m
+            ),
+        );
+    }
+}
