@@ -3,15 +3,16 @@
 //! standard error (from the noise level σ of one sample and the fit's design).
 //!
 //! - the minimum: a moving average (±[`COARSE_HALF_WIDTH`] in strain) locates it roughly;
-//!   if it is not within that distance of an end of the data, a parabola is fitted over
+//!   if it is not within half that distance of an end of the data, a parabola is fitted over
 //!   ±H around it (H = half the strain of the minimum above the first usable strain,
-//!   within [2 · coarse, [`MAX_HALF_WIDTH`]]) and recentred on its vertex until it settles;
-//!   its vertex gives the value and the strain, with delta-method errors;
+//!   within [coarse, [`MAX_HALF_WIDTH`]]) and recentred on its vertex until it settles (at
+//!   most H away from the rough location, so noise cannot walk it off); its vertex gives the
+//!   value and the strain, with delta-method errors;
 //! - the value at a strain γ1 (η at 0⁺): a parabola over [γ1, γ1 + [`START_WIDTH`]],
 //!   evaluated at γ1.
 
 /// Half-width in strain of the moving average that locates a minimum.
-pub const COARSE_HALF_WIDTH: f64 = 0.03;
+pub const COARSE_HALF_WIDTH: f64 = 0.1;
 /// Largest half-width of the parabola around a minimum.
 pub const MAX_HALF_WIDTH: f64 = 0.5;
 /// Strain range of the fit that gives the value at the first usable strain.
@@ -147,12 +148,14 @@ pub fn minimum(xs: &[f64], ys: &[f64], sigma: f64) -> Option<Fit> {
         window: [xs[k] - h, xs[k] + h],
         interior: false,
     };
-    if xs[k] - first < h || last - xs[k] < h {
+    if xs[k] - first < 0.5 * h || last - xs[k] < 0.5 * h {
         return Some(boundary);
     }
-    let half = (0.5 * (xs[k] - first)).clamp(2.0 * h, MAX_HALF_WIDTH);
-    let mut centre = xs[k];
-    for _ in 0..20 {
+    let half = (0.5 * (xs[k] - first)).clamp(h, MAX_HALF_WIDTH);
+    let rough = xs[k];
+    let mut centre = rough;
+    const ITERATIONS: usize = 30;
+    for iteration in 0..ITERATIONS {
         let r = range(xs, centre - half, centre + half);
         if r.len() < 5 {
             return Some(boundary);
@@ -162,14 +165,20 @@ pub fn minimum(xs: &[f64], ys: &[f64], sigma: f64) -> Option<Fit> {
             return Some(boundary);
         }
         let u = -c[1] / (2.0 * c[2]);
-        let settled = u.abs() <= 1e-9 * half;
-        if !settled && u.abs() < half && centre + u > first && centre + u < last {
-            centre += u;
+        if u.abs() >= half {
+            // The vertex is outside the window: move half a window towards it.
+            centre += 0.5 * half * u.signum();
+            if centre <= first || centre >= last {
+                return Some(boundary);
+            }
             continue;
         }
-        if !settled {
-            // The vertex leaves the window: no dip there worth a parabola.
-            return Some(boundary);
+        // Settled, or (noise moving samples in and out of the window) as good as it gets:
+        // the vertex is inside the window, which is what the fit needs.
+        if u.abs() > 1e-3 * half && iteration + 1 < ITERATIONS && (centre + u - rough).abs() <= half
+        {
+            centre += u;
+            continue;
         }
         let value = c[0] - c[1] * c[1] / (4.0 * c[2]);
         let gv = [1.0, -c[1] / (2.0 * c[2]), c[1] * c[1] / (4.0 * c[2] * c[2])];

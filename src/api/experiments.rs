@@ -462,8 +462,13 @@ pub fn csv_response(columns: &[(String, String)], rows: &[Vec<Option<f64>>]) -> 
             if i > 0 {
                 out.push(',');
             }
-            if let Some(v) = v {
-                out.push_str(fmt_f64(&mut buf, *v));
+            match v {
+                // Whole numbers (line numbers, angles) without a trailing ".0".
+                Some(v) if v.fract() == 0.0 && v.abs() < 1e15 => {
+                    out.push_str(&format!("{}", *v as i64));
+                }
+                Some(v) => out.push_str(fmt_f64(&mut buf, *v)),
+                None => {}
             }
         }
         out.push('\n');

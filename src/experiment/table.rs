@@ -261,7 +261,7 @@ fn delimited(
             DataErrorKind::Empty,
             "no data rows after the units row",
         )
-        .at(blocks[0].line + 1, None));
+        .at(blocks[0].line + 2, None));
     }
     let delimiter = delimiter.unwrap_or(',');
     let decimal = detect_decimal(&data, decimal, delimiter)?;
