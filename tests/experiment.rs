@@ -396,6 +396,28 @@ async fn a_synthetic_experiment_from_a_gw_run_with_noise_gives_back_its_features
     let sigma = 0.003 * ss;
     let s = Server::start(1).await;
     let id = create(&s, &experiment(&thetas, 10.0, 2.0)).await;
+    // A client watching the experiment's stream gets every uploaded point, then the status.
+    let url = format!("{}/api/v1/jobs/{id}/stream", s.base.replacen("http", "ws", 1));
+    let (mut ws, _) = tokio_tungstenite::connect_async(url).await.unwrap();
+    let watcher = tokio::spawn(async move {
+        use futures_util::StreamExt;
+        let mut seqs = Vec::new();
+        while let Some(Ok(msg)) = ws.next().await {
+            let tokio_tungstenite::tungstenite::Message::Text(text) = msg else { continue };
+            let v: Value = serde_json::from_str(&text).unwrap();
+            match v["type"].as_str().unwrap() {
+                "points" => {
+                    for p in v["points"].as_array().unwrap() {
+                        assert!(p["eta12_h"].is_null() && p["eta12_err"].is_number(), "{p}");
+                        seqs.push(p["seq"].as_i64().unwrap());
+                    }
+                }
+                "status" => return (seqs, v["job"]["status"].as_str().unwrap().to_string()),
+                _ => {}
+            }
+        }
+        (seqs, String::new())
+    });
     let mut rng = Noise(0x5eed_1234_abcd_0042);
     for a in &truth.angles {
         // Each angle is its own run: 25 s of preshear at the steady state, then the rotation.
@@ -415,6 +437,9 @@ async fn a_synthetic_experiment_from_a_gw_run_with_noise_gives_back_its_features
     }
     let done = s.job(&id).await;
     assert_eq!(done["status"], "succeeded");
+    let (seqs, status) = watcher.await.unwrap();
+    assert_eq!(status, "succeeded");
+    assert_eq!(seqs, (0..4 * 501).collect::<Vec<i64>>());
     let summary = json_of(&s, &format!("/api/v1/jobs/{id}/summary")).await;
     let got = summary["summary"]["angles"].as_array().unwrap();
     let errs = summary["accuracy"]["angles"].as_array().unwrap();
@@ -454,5 +479,43 @@ async fn a_synthetic_experiment_from_a_gw_run_with_noise_gives_back_its_features
         assert!(!g["min_at_boundary"].as_bool().unwrap());
         assert!((gmin - m.gamma_min.unwrap()).abs() <= tol, "θ = {}: γ_min {gmin}, model {}, tolerance {tol}", m.theta_deg, m.gamma_min.unwrap());
     }
+
+    // The same protocol through the GW engine of the service, compared on one strain axis:
+    // each normalised by its own η12_SS, the residual is the noise (σ / η12_SS = 0.3 %).
+    let gw = s
+        .submit(&json!({"kind": "gw", "phi": 0.45, "protocol": {"theta_deg": thetas, "strain": 2.0},
+            "output": {"points": 200}}))
+        .await;
+    let gw_id = gw["id"].as_str().unwrap();
+    assert_eq!(s.wait(gw_id).await["status"], "succeeded");
+    let c = json_of(&s, "/api/v1/compare?phi=0.45&theta_deg=180").await;
+    assert_eq!(c["reference"], "experiment");
+    assert_eq!(c["sources"][0]["job_id"], id.as_str());
+    assert_eq!(c["sources"][1]["job_id"], gw_id);
+    assert_eq!(c["columns"][5]["name"], "gw_minus_experiment_eta12");
+    assert_eq!(c["columns"][5]["unit"], "eta12_ss");
+    assert_eq!(c["rows"].as_array().unwrap().len(), 501);
+    let rms = c["rms_residuals"][0]["rms"].as_f64().unwrap();
+    // Linear interpolation of the GW grid (Δγ = 0.01) adds far less than the noise.
+    assert!((rms / 0.003 - 1.0).abs() < 0.15, "rms residual {rms}");
+    // Features side by side.
+    let f = &c["sources"];
+    assert_eq!(f[0]["features"]["theta_deg"], 180.0);
+    assert!(f[1]["features"]["eta12_min_ratio"].as_f64().unwrap() > 0.5);
+    let csv = s
+        .get("/api/v1/compare?phi=0.45&theta_deg=180&format=csv&max_points=11")
+        .await
+        .text()
+        .await
+        .unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "strain,experiment_eta12,experiment_eta32,gw_eta12,gw_eta32,gw_minus_experiment_eta12,gw_minus_experiment_eta32"
+    );
+    assert_eq!(lines.next().unwrap(), "1,eta12_ss,eta12_ss,eta12_ss,eta12_ss,eta12_ss,eta12_ss");
+    assert_eq!(lines.count(), 11);
+    assert_eq!(s.get("/api/v1/compare?phi=0.3&theta_deg=180").await.status(), 404);
+    assert_eq!(s.get("/api/v1/compare?theta_deg=180").await.status(), 400);
     s.stop().await;
 }

@@ -2,6 +2,7 @@
 //! the steady value, per angle the minimum of η12 and η32 at 0⁺ (normalised by η12_SS), and
 //! for a sweep the sin θ and sin 2θ harmonics of η32(θ) at each strain.
 
+pub mod compare;
 pub mod noisy;
 
 use serde::Serialize;

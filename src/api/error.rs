@@ -43,6 +43,9 @@ pub enum ApiError {
     InvalidParameter { field: String, message: String },
     #[error("no such job")]
     NotFound,
+    /// Nothing matches a query (e.g. no source to compare).
+    #[error("{0}")]
+    NothingFound(String),
     #[error("{0}")]
     Conflict(String),
     #[error("the request body is larger than {0} bytes")]
@@ -116,7 +119,9 @@ impl IntoResponse for ApiError {
                     column: None,
                 }],
             ),
-            ApiError::NotFound => (StatusCode::NOT_FOUND, "not-found", "Not found", vec![]),
+            ApiError::NotFound | ApiError::NothingFound(_) => {
+                (StatusCode::NOT_FOUND, "not-found", "Not found", vec![])
+            }
             ApiError::Conflict(_) => (StatusCode::CONFLICT, "conflict", "Conflict", vec![]),
             ApiError::TooLarge(_) => (
                 StatusCode::PAYLOAD_TOO_LARGE,

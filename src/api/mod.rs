@@ -1,6 +1,7 @@
 //! The HTTP API (axum): the router is assembled here, in one place; one module per
 //! resource; errors map to problem+json in [`error`].
 
+pub mod compare;
 pub mod error;
 pub mod experiments;
 pub mod jobs;
@@ -87,6 +88,7 @@ pub fn router(state: AppState) -> Router {
             get(experiments::get_upload_series),
         )
         .route("/api/v1/jobs/{id}/trajectory", get(experiments::get_trajectory))
+        .route("/api/v1/compare", get(compare::compare))
         .route("/api/v1/openapi.json", get(openapi::openapi_json))
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics::metrics))

@@ -6,7 +6,7 @@ use utoipa::OpenApi;
 
 #[derive(OpenApi)]
 #[openapi(
-    info(title = "shearlab", description = "Rheology of dense suspensions under shear rotation: jobs, series, live streams."),
+    info(title = "shearlab", description = "Rheology of dense suspensions under shear rotation: jobs, series, live streams, experiment uploads and comparisons."),
     paths(
         super::jobs::create_job,
         super::jobs::list_jobs,
@@ -15,6 +15,13 @@ use utoipa::OpenApi;
         super::jobs::delete_job,
         super::jobs::get_summary,
         super::jobs::get_series,
+        super::experiments::upload_data,
+        super::experiments::list_data,
+        super::experiments::get_upload,
+        super::experiments::get_upload_file,
+        super::experiments::get_upload_series,
+        super::experiments::get_trajectory,
+        super::compare::compare,
         super::stream::stream_job,
         super::stream::events,
         super::healthz,
@@ -22,8 +29,10 @@ use utoipa::OpenApi;
         openapi_json,
     ),
     components(schemas(crate::job::JobSpec, super::jobs::JobView, super::jobs::JobList,
-        super::jobs::SummaryView, super::error::Problem, crate::queue::JobEvent)),
-    tags((name = "jobs"), (name = "streams"), (name = "service")),
+        super::jobs::SummaryView, super::error::Problem, crate::queue::JobEvent,
+        super::experiments::UploadView, super::experiments::UploadList, crate::store::UploadRecord,
+        super::experiments::TrajectoryView, super::compare::CompareView, super::compare::CompareSource)),
+    tags((name = "jobs"), (name = "experiments"), (name = "streams"), (name = "service")),
 )]
 pub struct ApiDoc;
 

@@ -1,0 +1,272 @@
+//! `GET /api/v1/compare`: the experiment, DEM and GW series of the same φ and θ on one strain
+//! axis, each normalised by its own η12_SS, with residuals against the experiment (or the
+//! first source present) and each source's features side by side.
+//!
+//! Sources: the newest job of each kind with that φ, the angle in its protocol and points at
+//! it (an experiment may still await other angles), unless `experiment=`, `dem=`, `gw=` name
+//! the jobs. An experiment's η12_SS is that angle's own preshear value.
+
+use axum::Json;
+use axum::extract::{Query, State};
+use axum::response::{IntoResponse, Response};
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use super::AppState;
+use super::error::{ApiError, Problem};
+use super::experiments::csv_response;
+use super::jobs::Params;
+use crate::analysis::compare::{self, Source};
+use crate::series::Point;
+use crate::store::{JobFilter, JobRecord, SeriesFilter};
+
+const KINDS: [&str; 3] = ["experiment", "dem", "gw"];
+const PARAMS: [&str; 7] = ["phi", "theta_deg", "experiment", "dem", "gw", "format", "max_points"];
+/// Most points read per source.
+const MAX_SOURCE_POINTS: i64 = 1_000_000;
+
+/// One source of a comparison.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct CompareSource {
+    pub kind: String,
+    pub job_id: String,
+    pub label: Option<String>,
+    /// The η12_SS this source is normalised by, η0.
+    pub eta12_ss: f64,
+    pub points: usize,
+    /// Its features at this angle (analysis summary), and for an experiment their errors.
+    #[schema(value_type = Object)]
+    pub features: serde_json::Value,
+    #[schema(value_type = Object)]
+    pub uncertainty: serde_json::Value,
+}
+
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct CompareView {
+    pub phi: f64,
+    pub theta_deg: f64,
+    /// The source the others are compared with (the axis is its strains).
+    pub reference: String,
+    pub sources: Vec<CompareSource>,
+    /// `[{name, unit}]`; viscosities in units of each source's own η12_SS.
+    #[schema(value_type = Vec<Object>)]
+    pub columns: Vec<serde_json::Value>,
+    #[schema(value_type = Vec<Vec<f64>>)]
+    pub rows: Vec<Vec<Option<f64>>>,
+    /// `[{column, rms, rows}]` of each residual column.
+    #[schema(value_type = Vec<Object>)]
+    pub rms_residuals: Vec<serde_json::Value>,
+}
+
+fn f64_param(q: &std::collections::HashMap<String, String>, name: &str) -> Result<Option<f64>, ApiError> {
+    q.get(name)
+        .map(|v| {
+            v.parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| ApiError::parameter(name, format!("{v:?} is not a finite number")))
+        })
+        .transpose()
+}
+
+fn has_angle(job: &JobRecord, theta: f64) -> bool {
+    let t = &job.spec["protocol"]["theta_deg"];
+    match t.as_array() {
+        Some(list) => list.iter().any(|v| v.as_f64() == Some(theta)),
+        None => t.as_f64() == Some(theta),
+    }
+}
+
+/// The source of one kind, if any.
+async fn find(
+    state: &AppState,
+    kind: &str,
+    id: Option<&String>,
+    phi: f64,
+    theta: f64,
+) -> Result<Option<JobRecord>, ApiError> {
+    let at = SeriesFilter {
+        theta_deg: Some(theta),
+        ..SeriesFilter::default()
+    };
+    if let Some(id) = id {
+        let job = state.store.job(id).await.map_err(|_| {
+            ApiError::parameter(kind, format!("no job {id}"))
+        })?;
+        if job.kind != kind || job.phi != phi || !has_angle(&job, theta) {
+            return Err(ApiError::parameter(
+                kind,
+                format!("job {id} is not a {kind} job at phi = {phi} with theta_deg = {theta}"),
+            ));
+        }
+        return Ok(Some(job));
+    }
+    let mut before = None;
+    for _ in 0..20 {
+        let (page, next) = state
+            .store
+            .list_jobs(&JobFilter {
+                kind: Some(kind.into()),
+                phi: Some(phi),
+                before,
+                limit: 50,
+                ..JobFilter::default()
+            })
+            .await?;
+        for job in page {
+            if has_angle(&job, theta)
+                && !state.store.count_points(&job.id, &at).await?.is_empty()
+                && state.store.summary(&job.id).await?.is_some()
+            {
+                return Ok(Some(job));
+            }
+        }
+        match next {
+            Some(n) => before = Some(n),
+            None => break,
+        }
+    }
+    Ok(None)
+}
+
+async fn points_at(state: &AppState, id: &str, theta: f64) -> Result<Vec<Point>, ApiError> {
+    let filter = SeriesFilter {
+        theta_deg: Some(theta),
+        ..SeriesFilter::default()
+    };
+    let mut out: Vec<Point> = Vec::new();
+    let mut after = -1;
+    loop {
+        let page = state.store.points_page(id, after, &filter, 10_000).await?;
+        let Some(last) = page.last() else { break };
+        after = last.seq as i64;
+        out.extend(page);
+        if out.len() as i64 >= MAX_SOURCE_POINTS {
+            break;
+        }
+    }
+    // Models and experiments store an angle in strain order already; make sure.
+    out.sort_by(|a, b| a.strain.total_cmp(&b.strain));
+    Ok(out)
+}
+
+/// Compare the sources of one protocol (φ, θ) on one strain axis.
+#[utoipa::path(get, path = "/api/v1/compare", tag = "experiments",
+    params(
+        ("phi" = f64, Query),
+        ("theta_deg" = f64, Query),
+        ("experiment" = Option<String>, Query, description = "Experiment job id (default: the newest with data at phi, theta)"),
+        ("dem" = Option<String>, Query, description = "DEM job id"),
+        ("gw" = Option<String>, Query, description = "GW job id"),
+        ("max_points" = Option<i64>, Query, description = "At most this many rows (for display)"),
+        ("format" = Option<String>, Query, description = "json (default) or csv (header and units rows)"),
+    ),
+    responses(
+        (status = 200, body = CompareView),
+        (status = 400, body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No source at this phi and theta", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn compare(State(state): State<AppState>, Query(q): Params) -> Result<Response, ApiError> {
+    if let Some(k) = q.keys().find(|k| !PARAMS.contains(&k.as_str())) {
+        return Err(ApiError::parameter(
+            k,
+            format!("unknown parameter; expected one of {}", PARAMS.join(", ")),
+        ));
+    }
+    let phi = f64_param(&q, "phi")?.ok_or_else(|| ApiError::parameter("phi", "required"))?;
+    let theta =
+        f64_param(&q, "theta_deg")?.ok_or_else(|| ApiError::parameter("theta_deg", "required"))?;
+    let csv = match q.get("format").map(String::as_str) {
+        None | Some("json") => false,
+        Some("csv") => true,
+        Some(other) => {
+            return Err(ApiError::parameter("format", format!("{other:?} is not json or csv")));
+        }
+    };
+    let max_points = match q.get("max_points") {
+        None => None,
+        Some(v) => Some(
+            v.parse::<usize>()
+                .ok()
+                .filter(|n| *n >= 2)
+                .ok_or_else(|| ApiError::parameter("max_points", format!("{v:?} is not an integer ≥ 2")))?,
+        ),
+    };
+    let mut found: Vec<(JobRecord, Vec<Point>, f64, serde_json::Value, serde_json::Value)> =
+        Vec::new();
+    for kind in KINDS {
+        let Some(job) = find(&state, kind, q.get(kind), phi, theta).await? else {
+            continue;
+        };
+        let Some((summary, accuracy, _)) = state.store.summary(&job.id).await? else {
+            continue;
+        };
+        let features = summary["angles"]
+            .as_array()
+            .and_then(|a| a.iter().find(|f| f["theta_deg"].as_f64() == Some(theta)))
+            .cloned()
+            .unwrap_or_default();
+        let uncertainty = accuracy["angles"]
+            .as_array()
+            .and_then(|a| a.iter().find(|f| f["theta_deg"].as_f64() == Some(theta)))
+            .cloned()
+            .unwrap_or_default();
+        // An experiment's angle has its own preshear; models and simulations one for all.
+        let ss = if kind == "experiment" {
+            uncertainty["eta12_ss"].as_f64()
+        } else {
+            summary["eta12_ss"].as_f64()
+        };
+        let Some(ss) = ss.filter(|s| *s > 0.0) else {
+            continue;
+        };
+        let points = points_at(&state, &job.id, theta).await?;
+        found.push((job, points, ss, features, uncertainty));
+    }
+    if found.is_empty() {
+        return Err(ApiError::NothingFound(format!(
+            "no experiment, DEM or GW job with data at phi = {phi}, theta_deg = {theta}"
+        )));
+    }
+    let sources: Vec<Source<'_>> = found
+        .iter()
+        .map(|(job, points, ss, _, _)| Source {
+            name: job.kind.as_str(),
+            eta12_ss: *ss,
+            points,
+        })
+        .collect();
+    let table = compare::compare(&sources, max_points);
+    if csv {
+        return Ok(csv_response(&table.columns, &table.rows));
+    }
+    let view = CompareView {
+        phi,
+        theta_deg: theta,
+        reference: found[0].0.kind.clone(),
+        columns: table
+            .columns
+            .iter()
+            .map(|(n, u)| serde_json::json!({"name": n, "unit": u}))
+            .collect(),
+        rows: table.rows,
+        rms_residuals: table
+            .rms
+            .iter()
+            .map(|(c, r, n)| serde_json::json!({"column": c, "rms": r, "rows": n}))
+            .collect(),
+        sources: found
+            .into_iter()
+            .map(|(job, points, ss, features, uncertainty)| CompareSource {
+                kind: job.kind,
+                job_id: job.id,
+                label: job.label,
+                eta12_ss: ss,
+                points: points.len(),
+                features,
+                uncertainty,
+            })
+            .collect(),
+    };
+    Ok(Json(view).into_response())
+}
