@@ -1,11 +1,78 @@
 openapi: 3.1.0
 info:
   title: shearlab
-  description: 'Rheology of dense suspensions under shear rotation: jobs, series, live streams.'
+  description: 'Rheology of dense suspensions under shear rotation: jobs, series, live streams, experiment uploads and comparisons.'
   license:
     name: ''
   version: 0.1.0
 paths:
+  /api/v1/compare:
+    get:
+      tags:
+      - experiments
+      summary: Compare the sources of one protocol (φ, θ) on one strain axis.
+      operationId: compare
+      parameters:
+      - name: phi
+        in: query
+        required: true
+        schema:
+          type: number
+          format: double
+      - name: theta_deg
+        in: query
+        required: true
+        schema:
+          type: number
+          format: double
+      - name: experiment
+        in: query
+        description: 'Experiment job id (default: the newest with data at phi, theta)'
+        required: false
+        schema:
+          type: string
+      - name: dem
+        in: query
+        description: DEM job id
+        required: false
+        schema:
+          type: string
+      - name: gw
+        in: query
+        description: GW job id
+        required: false
+        schema:
+          type: string
+      - name: max_points
+        in: query
+        description: At most this many rows (for display)
+        required: false
+        schema:
+          type: integer
+          format: int64
+      - name: format
+        in: query
+        description: json (default) or csv (header and units rows)
+        required: false
+        schema:
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/CompareView'
+        '400':
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: No source at this phi and theta
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
   /api/v1/events:
     get:
       tags:
@@ -212,6 +279,215 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+  /api/v1/jobs/{id}/data:
+    get:
+      tags:
+      - experiments
+      summary: The uploads of an experiment, with their provenance.
+      operationId: list_data
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/UploadList'
+        '404':
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: Not an experiment
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+    post:
+      tags:
+      - experiments
+      summary: |-
+        Upload one rheometer file (one angle, or several with a `theta_deg` column or per-block
+        metadata): multipart (`file` field, the parameters as text fields) or the raw file as the
+        body. All or nothing: a rejected file leaves no trace.
+      operationId: upload_data
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+      - name: theta_deg
+        in: query
+        description: Angle of a one-angle file (else a theta_deg column, block metadata, or the job's only angle)
+        required: false
+        schema:
+          type: number
+          format: double
+      - name: rotation_at_s
+        in: query
+        description: Time of the rotation on the file's clock, s (default 0); earlier rows are the preshear
+        required: false
+        schema:
+          type: number
+          format: double
+      - name: eta12_ss_pa_s
+        in: query
+        description: Steady preshear viscosity, Pa·s, when the file has no preshear rows
+        required: false
+        schema:
+          type: number
+          format: double
+      - name: decimal
+        in: query
+        description: 'auto (default: detected, ambiguity is an error), point or comma'
+        required: false
+        schema:
+          type: string
+      - name: file_name
+        in: query
+        description: Name recorded for a raw-body upload
+        required: false
+        schema:
+          type: string
+      requestBody:
+        description: CSV with a units row, tab-separated instrument export (UTF-8 or UTF-16 with BOM), or the JSON export form
+        content:
+          text/csv:
+            schema:
+              type: string
+        required: true
+      responses:
+        '201':
+          description: Stored and analysed
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/UploadView'
+        '400':
+          description: Bad parameter
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: Not an experiment, no longer awaiting data, or an angle already uploaded
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: File over the size or row limit
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: 'Rejected file: `errors` names the line, column and what is wrong'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+  /api/v1/jobs/{id}/data/{upload_id}:
+    get:
+      tags:
+      - experiments
+      summary: One upload's provenance.
+      operationId: get_upload
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+      - name: upload_id
+        in: path
+        required: true
+        schema:
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/UploadRecord'
+        '404':
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+  /api/v1/jobs/{id}/data/{upload_id}/file:
+    get:
+      tags:
+      - experiments
+      summary: The file as it was received (its SHA-256 is the upload's `sha256`).
+      operationId: get_upload_file
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+      - name: upload_id
+        in: path
+        required: true
+        schema:
+          type: string
+      responses:
+        '200':
+          description: The bytes
+          content:
+            application/octet-stream: {}
+        '404':
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+  /api/v1/jobs/{id}/data/{upload_id}/series:
+    get:
+      tags:
+      - experiments
+      summary: |-
+        One upload's derived series in Pa·s and in η0, beside its raw channels (file units), as
+        CSV with a units row, or JSON `{columns: [{name, unit}], rows}`.
+      operationId: get_upload_series
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+      - name: upload_id
+        in: path
+        required: true
+        schema:
+          type: string
+      - name: format
+        in: query
+        description: csv (default) or json
+        required: false
+        schema:
+          type: string
+      responses:
+        '200':
+          description: The series
+          content:
+            text/csv: {}
+        '404':
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
   /api/v1/jobs/{id}/series:
     get:
       tags:
@@ -333,6 +609,62 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+  /api/v1/jobs/{id}/trajectory:
+    get:
+      tags:
+      - experiments
+      summary: |-
+        Stage displacements (x along the preshear direction e1, z along e3) versus time that
+        realise the protocol, with start positions that centre each path in the stroke.
+      operationId: get_trajectory
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+      - name: theta_deg
+        in: query
+        description: 'One angle of the protocol (default: all)'
+        required: false
+        schema:
+          type: number
+          format: double
+      - name: dt_s
+        in: query
+        description: 'Sampling interval, s (default: 0.01 strain)'
+        required: false
+        schema:
+          type: number
+          format: double
+      - name: format
+        in: query
+        description: json (default) or csv
+        required: false
+        schema:
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/TrajectoryView'
+        '400':
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: Not an experiment
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
   /api/v1/openapi.json:
     get:
       tags:
@@ -368,6 +700,78 @@ paths:
             text/plain: {}
 components:
   schemas:
+    CompareSource:
+      type: object
+      description: One source of a comparison.
+      required:
+      - kind
+      - job_id
+      - eta12_ss
+      - points
+      - features
+      - uncertainty
+      properties:
+        eta12_ss:
+          type: number
+          format: double
+          description: The η12_SS this source is normalised by, η0.
+        features:
+          type: object
+          description: Its features at this angle (analysis summary), and for an experiment their errors.
+        job_id:
+          type: string
+        kind:
+          type: string
+        label:
+          type:
+          - string
+          - 'null'
+        points:
+          type: integer
+          minimum: 0
+        uncertainty:
+          type: object
+    CompareView:
+      type: object
+      required:
+      - phi
+      - theta_deg
+      - reference
+      - sources
+      - columns
+      - rows
+      - rms_residuals
+      properties:
+        columns:
+          type: array
+          items:
+            type: object
+          description: '`[{name, unit}]`; viscosities in units of each source''s own η12_SS.'
+        phi:
+          type: number
+          format: double
+        reference:
+          type: string
+          description: The source the others are compared with (the axis is its strains).
+        rms_residuals:
+          type: array
+          items:
+            type: object
+          description: '`[{column, rms, rows}]` of each residual column.'
+        rows:
+          type: array
+          items:
+            type: array
+            items:
+              type: number
+              format: double
+        sources:
+          type: array
+          items:
+            $ref: '#/components/schemas/CompareSource'
+        theta_deg:
+          type: number
+          format: double
     Compat:
       type: string
       description: Compatibility modes of the simulation.
@@ -492,6 +896,33 @@ components:
         phi_rcp:
           type: number
           format: double
+      additionalProperties: false
+    Instrument:
+      type: object
+      description: |-
+        The cross rheometer: two plates on perpendicular linear stages (x along the preshear
+        direction e1, z along its vorticity e3), a biaxial force sensor under the lower plate.
+      required:
+      - plate_area_m2
+      properties:
+        first_usable_strain:
+          type: number
+          format: double
+          description: |-
+            Lowest usable strain after the rotation (below it the stages are still settling on
+            the new direction): the strain where η at 0⁺ is read. The paper's ≈ 1e-2.
+        gap_m:
+          type: number
+          format: double
+          description: Gap between the plates, m.
+        plate_area_m2:
+          type: number
+          format: double
+          description: Area S of the upper plate, m².
+        stroke_m:
+          type: number
+          format: double
+          description: Travel of each stage, m.
       additionalProperties: false
     JobEvent:
       type: object
@@ -629,6 +1060,11 @@ components:
       - phi
       - protocol
       properties:
+        date:
+          type:
+          - string
+          - 'null'
+          description: When it was run (free form, e.g. ISO 8601).
         dem:
           oneOf:
           - $ref: '#/components/schemas/DemParams'
@@ -639,12 +1075,26 @@ components:
           - $ref: '#/components/schemas/GwParams'
             description: GW model parameters; only for `kind = "gw"`. Missing fields take the paper's values.
           - type: 'null'
+        instrument:
+          oneOf:
+          - $ref: '#/components/schemas/Instrument'
+            description: The cross rheometer; only for `kind = "experiment"` (required there).
+          - type: 'null'
         kind:
           $ref: '#/components/schemas/Kind'
         label:
           type:
           - string
           - 'null'
+        notes:
+          type:
+          - string
+          - 'null'
+        operator:
+          type:
+          - string
+          - 'null'
+          description: Who ran the experiment.
         output:
           $ref: '#/components/schemas/OutputSpec'
           description: Output strains (GW); a DEM job outputs every `dem.output_every_strain` instead.
@@ -654,6 +1104,11 @@ components:
           description: Solid volume fraction.
         protocol:
           $ref: '#/components/schemas/Protocol'
+        sample:
+          oneOf:
+          - $ref: '#/components/schemas/Sample'
+            description: The suspension; only for `kind = "experiment"` (required there).
+          - type: 'null'
         tags:
           type: array
           items:
@@ -669,7 +1124,9 @@ components:
       type: string
       description: |-
         Lifecycle: `queued → running → succeeded | failed | cancelled`; a running job asked to
-        stop is `cancel_requested` until its worker stops it.
+        stop is `cancel_requested` until its worker stops it. An experiment has no engine: it is
+        created `awaiting_data` and becomes `succeeded` once every angle's file is uploaded and
+        analysed (or `cancelled` if abandoned); it is never queued.
       enum:
       - queued
       - running
@@ -677,6 +1134,7 @@ components:
       - succeeded
       - failed
       - cancelled
+      - awaiting_data
     JobView:
       allOf:
       - $ref: '#/components/schemas/JobRecord'
@@ -699,6 +1157,7 @@ components:
       enum:
       - gw
       - dem
+      - experiment
     Links:
       type: object
       description: Links of a job's resources.
@@ -800,9 +1259,20 @@ components:
       - field
       - message
       properties:
+        column:
+          type:
+          - integer
+          - 'null'
+          minimum: 0
         field:
           type: string
           description: Field path, e.g. `protocol.theta_deg[3]`, or the query parameter's name.
+        line:
+          type:
+          - integer
+          - 'null'
+          description: Line and column (field number) in an uploaded file, 1-based, when the error has a place.
+          minimum: 0
         message:
           type: string
     Protocol:
@@ -829,6 +1299,31 @@ components:
         theta_deg:
           $ref: '#/components/schemas/ThetaList'
           description: Rotation angles in degrees, each applied to the same preshear state.
+      additionalProperties: false
+    Sample:
+      type: object
+      description: The suspension.
+      required:
+      - eta0_pa_s
+      properties:
+        eta0_pa_s:
+          type: number
+          format: double
+          description: 'Viscosity of the suspending fluid η0, Pa·s: viscosities are reported relative to it.'
+        fluid:
+          type:
+          - string
+          - 'null'
+        particle_diameter_m:
+          type:
+          - number
+          - 'null'
+          format: double
+        temperature_c:
+          type:
+          - number
+          - 'null'
+          format: double
       additionalProperties: false
     Spacing:
       type: string
@@ -866,7 +1361,107 @@ components:
           minimum: -180
         minItems: 1
       description: rotation angle(s) in degrees
+    TrajectoryView:
+      type: object
+      description: The stage programme of every angle of an experiment (or the one asked).
+      required:
+      - job_id
+      - gap_m
+      - stroke_m
+      - rate_per_s
+      - units
+      - angles
+      properties:
+        angles:
+          type: array
+          items:
+            type: object
+        gap_m:
+          type: number
+          format: double
+        job_id:
+          type: string
+        rate_per_s:
+          type: number
+          format: double
+        stroke_m:
+          type: number
+          format: double
+        units:
+          type: object
+          description: Units of the sampled columns.
+    UploadList:
+      type: object
+      required:
+      - uploads
+      properties:
+        uploads:
+          type: array
+          items:
+            $ref: '#/components/schemas/UploadRecord'
+    UploadRecord:
+      type: object
+      description: An upload as stored (without its bytes).
+      required:
+      - id
+      - job_id
+      - created_at
+      - sha256
+      - bytes
+      - thetas
+      - seq_first
+      - seq_last
+      - provenance
+      properties:
+        bytes:
+          type: integer
+          format: int64
+        created_at:
+          type: integer
+          format: int64
+          description: Unix milliseconds.
+        file_name:
+          type:
+          - string
+          - 'null'
+        id:
+          type: string
+        job_id:
+          type: string
+        provenance:
+          type: object
+          description: |-
+            Format, encoding, decimal separator, columns and units, every conversion constant,
+            and what was derived per angle (η12_SS, noise).
+        seq_first:
+          type: integer
+          format: int64
+          description: Its points are seq_first..=seq_last of the job's series.
+        seq_last:
+          type: integer
+          format: int64
+        sha256:
+          type: string
+          description: SHA-256 (hex) of the bytes as received.
+        thetas:
+          type: array
+          items:
+            type: number
+            format: double
+    UploadView:
+      type: object
+      description: An accepted upload.
+      required:
+      - upload
+      - job
+      properties:
+        job:
+          $ref: '#/components/schemas/JobView'
+          description: The job after the upload (progress, status).
+        upload:
+          $ref: '#/components/schemas/UploadRecord'
 tags:
 - name: jobs
+- name: experiments
 - name: streams
 - name: service
