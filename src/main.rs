@@ -59,6 +59,28 @@ enum Command {
         #[arg(long, env = "SHEARLAB_GRACE_SECS", default_value_t = 10)]
         grace_secs: u64,
     },
+    /// Convert a cross-rheometer file for an experiment job, as an upload would (no server):
+    /// the series as CSV (the columns of `run`) or JSON with provenance and summary.
+    Convert {
+        /// The data file (CSV, tab-separated instrument export, or JSON export form).
+        file: PathBuf,
+        /// The experiment's job specification (JSON).
+        #[arg(long)]
+        job: PathBuf,
+        #[arg(long)]
+        theta_deg: Option<f64>,
+        /// Time of the rotation on the file's clock, s (earlier rows are the preshear).
+        #[arg(long)]
+        rotation_at_s: Option<f64>,
+        /// Steady preshear viscosity, Pa·s, when the file has no preshear rows.
+        #[arg(long)]
+        eta12_ss_pa_s: Option<f64>,
+        /// Decimal separator: detected unless given.
+        #[arg(long, value_parser = ["point", "comma"])]
+        decimal: Option<String>,
+        #[arg(long, value_enum, default_value_t = Format::Csv)]
+        format: Format,
+    },
     /// Print the OpenAPI description (YAML), as committed in api/openapi.yaml.
     Openapi,
     /// Measure speed against accuracy.
@@ -153,6 +175,26 @@ fn main() -> ExitCode {
         Command::Openapi => {
             print!("{}", shearlab::api::openapi::yaml());
             ExitCode::SUCCESS
+        }
+        Command::Convert {
+            file,
+            job,
+            theta_deg,
+            rotation_at_s,
+            eta12_ss_pa_s,
+            decimal,
+            format,
+        } => {
+            let opts = shearlab::experiment::convert::Options {
+                theta_deg,
+                rotation_at_s,
+                eta12_ss_pa_s,
+                decimal: decimal
+                    .as_deref()
+                    .and_then(shearlab::experiment::table::Decimal::parse)
+                    .flatten(),
+            };
+            convert(&file, &job, &opts, format)
         }
     }
 }
@@ -253,6 +295,111 @@ fn run(path: &Path, format: Format, out: Option<&Path>) -> ExitCode {
         ExitCode::from(EXIT_JAMMED)
     } else {
         ExitCode::SUCCESS
+    }
+}
+
+/// `shearlab convert`: exit 0 done, 1 I/O error, 2 invalid job or rejected file.
+fn convert(
+    file: &Path,
+    job_path: &Path,
+    opts: &shearlab::experiment::convert::Options,
+    format: Format,
+) -> ExitCode {
+    use shearlab::experiment::{convert, summary};
+    let read = |p: &Path| fs::read(p).map_err(|e| format!("cannot read {}: {e}", p.display()));
+    let (bytes, job_text) = match (read(file), read(job_path)) {
+        (Ok(b), Ok(j)) => (b, j),
+        (Err(e), _) | (_, Err(e)) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_FAILURE);
+        }
+    };
+    let spec = match job::parse(&String::from_utf8_lossy(&job_text)) {
+        Ok(spec) if spec.kind == shearlab::job::Kind::Experiment => spec,
+        Ok(_) => {
+            eprintln!(
+                "invalid job {}: kind is not \"experiment\"",
+                job_path.display()
+            );
+            return ExitCode::from(EXIT_INVALID);
+        }
+        Err(err) => {
+            eprintln!("invalid job {}:", job_path.display());
+            for e in err.errors() {
+                eprintln!("  {e}");
+            }
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
+    let (Some(instrument), Some(eta0)) = (spec.instrument().copied(), spec.eta0_pa_s()) else {
+        return ExitCode::from(EXIT_INVALID);
+    };
+    let setup = convert::Setup {
+        rate: spec.protocol.rate.unwrap_or(f64::NAN),
+        plate_area_m2: instrument.plate_area_m2,
+        gap_m: instrument.gap_m,
+        eta0_pa_s: eta0,
+        thetas: spec.protocol.theta_deg.0.clone(),
+    };
+    let converted = match convert::convert(&bytes, &setup, opts) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("rejected file {}: {e}", file.display());
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
+    let mut seq = 0;
+    let mut angles = converted.angles;
+    for a in &mut angles {
+        for p in &mut a.points {
+            p.seq = seq;
+            seq += 1;
+        }
+    }
+    let out = io::stdout();
+    let mut w = BufWriter::new(out.lock());
+    let result = match format {
+        Format::Csv => (|| {
+            writeln!(w, "{}", output::csv_header())?;
+            let mut line = String::new();
+            for p in angles.iter().flat_map(|a| &a.points) {
+                line.clear();
+                output::csv_row(p, &mut line);
+                writeln!(w, "{line}")?;
+            }
+            w.flush()
+        })(),
+        Format::Json => {
+            let inputs: Vec<_> = angles
+                .iter()
+                .map(|a| (a.points.as_slice(), &a.meta))
+                .collect();
+            let (summary, accuracy) =
+                summary::summarize(&inputs, eta0, instrument.first_usable_strain);
+            let mut rows = Vec::new();
+            for p in angles.iter().flat_map(|a| &a.points) {
+                let mut row = String::new();
+                output::json_row(p, &mut row);
+                rows.push(serde_json::from_str::<serde_json::Value>(&row).unwrap_or_default());
+            }
+            let columns: Vec<serde_json::Value> = output::csv_columns()
+                .map(|c| serde_json::json!({"name": c, "unit": shearlab::series::unit(c)}))
+                .collect();
+            let doc = serde_json::json!({"provenance": converted.provenance, "summary": summary,
+                "accuracy": accuracy, "columns": columns, "rows": rows});
+            serde_json::to_writer_pretty(&mut w, &doc)
+                .map_err(io::Error::other)
+                .and_then(|()| writeln!(w))
+                .and_then(|()| w.flush())
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.kind() == io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: cannot write output: {e}");
+            ExitCode::from(EXIT_FAILURE)
+        }
     }
 }
 

@@ -98,7 +98,10 @@ async fn the_stroke_check_names_the_field_and_the_excess() {
     assert_eq!(errors[0]["field"], "protocol.strain");
     let m = errors[0]["message"].as_str().unwrap();
     assert!(m.contains("theta_deg = 0") && m.contains("stage x"), "{m}");
-    assert!(m.contains("30.000 mm") && m.contains("5.000 mm beyond"), "{m}");
+    assert!(
+        m.contains("30.000 mm") && m.contains("5.000 mm beyond"),
+        "{m}"
+    );
     // At 90° the z stage takes 20 mm and x only 10: it fits.
     s.submit(&experiment(&[90.0, 180.0], 10.0, 20.0)).await;
     // A preshear longer than the stroke by itself is the preshear's fault.
@@ -114,12 +117,24 @@ async fn the_stroke_check_names_the_field_and_the_excess() {
     // rate is required, and the blocks belong to experiments only.
     let mut spec = experiment(&[90.0], 10.0, 5.0);
     spec["protocol"].as_object_mut().unwrap().remove("rate");
-    let r = s.http.post(s.url("/api/v1/jobs")).json(&spec).send().await.unwrap();
+    let r = s
+        .http
+        .post(s.url("/api/v1/jobs"))
+        .json(&spec)
+        .send()
+        .await
+        .unwrap();
     let p: Value = r.json().await.unwrap();
     assert_eq!(p["errors"][0]["field"], "protocol.rate", "{p}");
     let gw = json!({"kind": "gw", "phi": 0.45, "protocol": {"theta_deg": 90, "strain": 1},
         "instrument": {"plate_area_m2": 1e-3}});
-    let r = s.http.post(s.url("/api/v1/jobs")).json(&gw).send().await.unwrap();
+    let r = s
+        .http
+        .post(s.url("/api/v1/jobs"))
+        .json(&gw)
+        .send()
+        .await
+        .unwrap();
     let p: Value = r.json().await.unwrap();
     assert_eq!(p["errors"][0]["field"], "instrument", "{p}");
     s.stop().await;
@@ -139,23 +154,35 @@ async fn the_trajectory_realises_the_protocol_within_the_stroke() {
         for k in 1..ts.len() {
             // Speed rate · gap, along e1 before the rotation and e1' = (cos θ, −sin θ) after.
             let (dx, dz, dt) = (xs[k] - xs[k - 1], zs[k] - zs[k - 1], ts[k] - ts[k - 1]);
-            let (ux, uz) = if ts[k] <= 25.0 { (1.0, 0.0) } else { (theta.cos(), -theta.sin()) };
+            let (ux, uz) = if ts[k] <= 25.0 {
+                (1.0, 0.0)
+            } else {
+                (theta.cos(), -theta.sin())
+            };
             assert!((dx - 0.4e-3 * dt * ux).abs() < 1e-12 && (dz - 0.4e-3 * dt * uz).abs() < 1e-12);
         }
         // From the given start, the stages stay within [0, 25 mm].
-        let (x0, z0) = (a["start_x_m"].as_f64().unwrap(), a["start_z_m"].as_f64().unwrap());
+        let (x0, z0) = (
+            a["start_x_m"].as_f64().unwrap(),
+            a["start_z_m"].as_f64().unwrap(),
+        );
         for k in 0..ts.len() {
             assert!((-1e-12..=0.025 + 1e-12).contains(&(x0 + xs[k])));
             assert!((-1e-12..=0.025 + 1e-12).contains(&(z0 + zs[k])));
         }
     }
     let csv = s
-        .get(&format!("/api/v1/jobs/{id}/trajectory?theta_deg=90&format=csv"))
+        .get(&format!(
+            "/api/v1/jobs/{id}/trajectory?theta_deg=90&format=csv"
+        ))
         .await
         .text()
         .await
         .unwrap();
-    assert!(csv.starts_with("theta_deg,t_s,x_m,z_m\ndeg,s,m,m\n"), "{csv}");
+    assert!(
+        csv.starts_with("theta_deg,t_s,x_m,z_m\ndeg,s,m,m\n"),
+        "{csv}"
+    );
     s.stop().await;
 }
 
@@ -170,7 +197,13 @@ async fn each_format_is_converted_to_the_same_viscosities() {
         })
         .collect();
     // 1. CSV, θ as a parameter, preshear in the file.
-    let (st, up) = upload(&s, &id, "?theta_deg=90&file_name=run90.csv", csv_file(3.5, 10.0, &post).into_bytes()).await;
+    let (st, up) = upload(
+        &s,
+        &id,
+        "?theta_deg=90&file_name=run90.csv",
+        csv_file(3.5, 10.0, &post).into_bytes(),
+    )
+    .await;
     assert_eq!(st, 201, "{up}");
     let prov = &up["upload"]["provenance"];
     assert_eq!(prov["format"], "csv");
@@ -194,7 +227,13 @@ async fn each_format_is_converted_to_the_same_viscosities() {
         }
         text.push_str("\r\n");
     }
-    let (st, up) = upload(&s, &id, &format!("?eta12_ss_pa_s={}", 3.5 * ETA0), utf16le(&text)).await;
+    let (st, up) = upload(
+        &s,
+        &id,
+        &format!("?eta12_ss_pa_s={}", 3.5 * ETA0),
+        utf16le(&text),
+    )
+    .await;
     assert_eq!(st, 201, "{up}");
     let prov = &up["upload"]["provenance"];
     assert_eq!(prov["format"], "instrument-text");
@@ -210,16 +249,28 @@ async fn each_format_is_converted_to_the_same_viscosities() {
     for (k, row) in rows.iter().enumerate() {
         let (g, e12, e32) = post[k % 50];
         assert!((row[1].as_f64().unwrap() - g).abs() < 1e-12, "{row}");
-        assert!((row[2].as_f64().unwrap() - e12).abs() < 1e-12 * e12.abs().max(1.0), "{row}");
+        assert!(
+            (row[2].as_f64().unwrap() - e12).abs() < 1e-12 * e12.abs().max(1.0),
+            "{row}"
+        );
         assert!((row[3].as_f64().unwrap() - e32).abs() < 1e-12, "{row}");
         // The hydrodynamic/contact parts, ξ and the fabric are not measured: null.
-        assert!(row[4].is_null() && row[8].is_null() && row[11].is_null(), "{row}");
+        assert!(
+            row[4].is_null() && row[8].is_null() && row[11].is_null(),
+            "{row}"
+        );
     }
     let csv = s.series_csv(&id).await;
     let first: Vec<&str> = csv.lines().nth(1).unwrap().split(',').collect();
     assert_eq!(&first[..2], ["90.0", "0.0"]);
-    assert!(first[4..9].iter().chain(&first[11..]).all(|f| f.is_empty()), "{first:?}");
-    assert!(!first[9].is_empty(), "the noise estimate is each point's error: {first:?}");
+    assert!(
+        first[4..9].iter().chain(&first[11..]).all(|f| f.is_empty()),
+        "{first:?}"
+    );
+    assert!(
+        !first[9].is_empty(),
+        "the noise estimate is each point's error: {first:?}"
+    );
 
     // 3. The JSON export form, on a new job.
     let id2 = create(&s, &experiment(&[90.0], 10.0, 5.0)).await;
@@ -229,12 +280,21 @@ async fn each_format_is_converted_to_the_same_viscosities() {
         .collect();
     let doc = json!({"columns": [{"name": "time", "unit": "s"}, {"name": "F_parallel", "unit": "N"},
         {"name": "F_perp", "unit": "N"}, {"name": "theta_deg", "unit": "deg"}], "rows": rows});
-    let (st, up) = upload(&s, &id2, &format!("?eta12_ss_pa_s={}", 3.5 * ETA0), serde_json::to_vec_pretty(&doc).unwrap()).await;
+    let (st, up) = upload(
+        &s,
+        &id2,
+        &format!("?eta12_ss_pa_s={}", 3.5 * ETA0),
+        serde_json::to_vec_pretty(&doc).unwrap(),
+    )
+    .await;
     assert_eq!(st, 201, "{up}");
     assert_eq!(up["upload"]["provenance"]["format"], "json");
     let series2: Value = json_of(&s, &format!("/api/v1/jobs/{id2}/series?format=json")).await;
     for (row, &(_, e12, _)) in series2["rows"].as_array().unwrap().iter().zip(&post) {
-        assert!((row[2].as_f64().unwrap() - e12).abs() < 1e-12 * e12, "{row}");
+        assert!(
+            (row[2].as_f64().unwrap() - e12).abs() < 1e-12 * e12,
+            "{row}"
+        );
     }
 
     // Provenance: the stored file is the one sent, its sha256 the one recorded.
@@ -250,7 +310,10 @@ async fn each_format_is_converted_to_the_same_viscosities() {
         .unwrap();
     assert_eq!(bytes.to_vec(), utf16le(&text));
     use sha2::Digest;
-    assert_eq!(uploads[1]["sha256"], hex::encode(sha2::Sha256::digest(&bytes)));
+    assert_eq!(
+        uploads[1]["sha256"],
+        hex::encode(sha2::Sha256::digest(&bytes))
+    );
     // Raw channels (file units) beside the derived series in Pa·s and η0.
     let raw = s
         .get(&format!("/api/v1/jobs/{id}/data/{uid}/series"))
@@ -263,7 +326,10 @@ async fn each_format_is_converted_to_the_same_viscosities() {
         lines.next().unwrap(),
         "line,theta_deg,strain,eta12_pa_s,eta32_pa_s,eta12,eta32,eta12_err,eta32_err,raw:Time,raw:F_parallel,raw:F_perp"
     );
-    assert_eq!(lines.next().unwrap(), "1,deg,1,Pa s,Pa s,eta0,eta0,eta0,eta0,s,µN,µN");
+    assert_eq!(
+        lines.next().unwrap(),
+        "1,deg,1,Pa s,Pa s,eta0,eta0,eta0,eta0,s,µN,µN"
+    );
     let row: Vec<&str> = lines.next().unwrap().split(',').collect();
     assert_eq!(row[0], "6", "the file's line of the first data row");
     let e12_pa_s: f64 = row[3].parse().unwrap();
@@ -273,10 +339,27 @@ async fn each_format_is_converted_to_the_same_viscosities() {
     let summary = json_of(&s, &format!("/api/v1/jobs/{id}/summary")).await;
     assert_eq!(summary["summary"]["angles"].as_array().unwrap().len(), 3);
     assert_eq!(summary["accuracy"]["source"], "experiment");
-    let (st, _) = upload(&s, &id2, "?theta_deg=90&eta12_ss_pa_s=100", csv_file(3.5, 0.0, &post).into_bytes()).await;
+    let (st, _) = upload(
+        &s,
+        &id2,
+        "?theta_deg=90&eta12_ss_pa_s=100",
+        csv_file(3.5, 0.0, &post).into_bytes(),
+    )
+    .await;
     assert_eq!(st, 409);
     s.stop().await;
 }
+
+/// (what, file, query, status, problem type, line, column).
+type Case<'a> = (
+    &'a str,
+    Vec<u8>,
+    &'a str,
+    u16,
+    &'a str,
+    Option<u64>,
+    Option<u64>,
+);
 
 /// Every rejection class: its status, the line and column it names, and no trace left.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -288,7 +371,7 @@ async fn every_rejected_file_names_its_line_and_column_and_leaves_no_trace() {
     let mut latin1 = b"time,F_parallel,F_perp\ns,N,\xB5N\n0,1,0\n".to_vec();
     latin1.extend(b"1,2,0\n2,3,0\n");
     let no_bom: Vec<u8> = utf16le(good)[2..].to_vec();
-    let cases: Vec<(&str, Vec<u8>, &str, u16, &str, Option<u64>, Option<u64>)> = vec![
+    let cases: Vec<Case> = vec![
         ("latin-1", latin1, q, 422, "/problems/data-encoding", Some(2), Some(5)),
         ("utf-16 without BOM", no_bom, q, 422, "/problems/data-encoding", Some(1), Some(2)),
         ("empty", b"  \n\n".to_vec(), q, 422, "/problems/data-empty", None, None),
@@ -320,7 +403,13 @@ async fn every_rejected_file_names_its_line_and_column_and_leaves_no_trace() {
             assert_eq!(e["column"].as_u64(), column, "{what}: {p}");
         }
         if let Some(l) = line {
-            assert!(e["message"].as_str().unwrap().contains(&format!("line {l}")), "{what}: {p}");
+            assert!(
+                e["message"]
+                    .as_str()
+                    .unwrap()
+                    .contains(&format!("line {l}")),
+                "{what}: {p}"
+            );
         }
     }
     // Over the size limit (32 MiB): 413, before anything is read into the store.
@@ -330,14 +419,26 @@ async fn every_rejected_file_names_its_line_and_column_and_leaves_no_trace() {
     assert_eq!(st, 413, "{p}");
     // No trace: no points, no uploads, no summary, still awaiting data.
     let job = s.job(&id).await;
-    assert_eq!((job["points"].as_i64(), job["status"].as_str()), (Some(0), Some("awaiting_data")));
-    assert_eq!(json_of(&s, &format!("/api/v1/jobs/{id}/data")).await["uploads"], json!([]));
-    assert_eq!(s.get(&format!("/api/v1/jobs/{id}/summary")).await.status(), 409);
+    assert_eq!(
+        (job["points"].as_i64(), job["status"].as_str()),
+        (Some(0), Some("awaiting_data"))
+    );
+    assert_eq!(
+        json_of(&s, &format!("/api/v1/jobs/{id}/data")).await["uploads"],
+        json!([])
+    );
+    assert_eq!(
+        s.get(&format!("/api/v1/jobs/{id}/summary")).await.status(),
+        409
+    );
     // The good file still goes in, by multipart this time.
     let form = reqwest::multipart::Form::new()
         .text("theta_deg", "90")
         .text("eta12_ss_pa_s", "100")
-        .part("file", reqwest::multipart::Part::bytes(good.as_bytes().to_vec()).file_name("good.csv"));
+        .part(
+            "file",
+            reqwest::multipart::Part::bytes(good.as_bytes().to_vec()).file_name("good.csv"),
+        );
     let r = s
         .http
         .post(s.url(&format!("/api/v1/jobs/{id}/data")))
@@ -397,13 +498,18 @@ async fn a_synthetic_experiment_from_a_gw_run_with_noise_gives_back_its_features
     let s = Server::start(1).await;
     let id = create(&s, &experiment(&thetas, 10.0, 2.0)).await;
     // A client watching the experiment's stream gets every uploaded point, then the status.
-    let url = format!("{}/api/v1/jobs/{id}/stream", s.base.replacen("http", "ws", 1));
+    let url = format!(
+        "{}/api/v1/jobs/{id}/stream",
+        s.base.replacen("http", "ws", 1)
+    );
     let (mut ws, _) = tokio_tungstenite::connect_async(url).await.unwrap();
     let watcher = tokio::spawn(async move {
         use futures_util::StreamExt;
         let mut seqs = Vec::new();
         while let Some(Ok(msg)) = ws.next().await {
-            let tokio_tungstenite::tungstenite::Message::Text(text) = msg else { continue };
+            let tokio_tungstenite::tungstenite::Message::Text(text) = msg else {
+                continue;
+            };
             let v: Value = serde_json::from_str(&text).unwrap();
             match v["type"].as_str().unwrap() {
                 "points" => {
@@ -425,14 +531,30 @@ async fn a_synthetic_experiment_from_a_gw_run_with_noise_gives_back_its_features
         for k in (1..=2500).rev() {
             let f = force(ss + sigma * rng.normal());
             let f32 = force(sigma * rng.normal());
-            csv.push_str(&format!("{},{},{}\n", -dt * k as f64 * 1e3, f * 1e3, f32 * 1e3));
+            csv.push_str(&format!(
+                "{},{},{}\n",
+                -dt * k as f64 * 1e3,
+                f * 1e3,
+                f32 * 1e3
+            ));
         }
         for p in &a.points {
             let f12 = force(p.eta12 + sigma * rng.normal());
             let f32 = force(p.eta32 + sigma * rng.normal());
-            csv.push_str(&format!("{},{},{}\n", p.strain / RATE * 1e3, f12 * 1e3, f32 * 1e3));
+            csv.push_str(&format!(
+                "{},{},{}\n",
+                p.strain / RATE * 1e3,
+                f12 * 1e3,
+                f32 * 1e3
+            ));
         }
-        let (st, up) = upload(&s, &id, &format!("?theta_deg={}", a.theta_deg), csv.into_bytes()).await;
+        let (st, up) = upload(
+            &s,
+            &id,
+            &format!("?theta_deg={}", a.theta_deg),
+            csv.into_bytes(),
+        )
+        .await;
         assert_eq!(st, 201, "{up}");
     }
     let done = s.job(&id).await;
@@ -449,17 +571,32 @@ async fn a_synthetic_experiment_from_a_gw_run_with_noise_gives_back_its_features
         assert_eq!(g["theta_deg"].as_f64(), Some(m.theta_deg));
         // The service's noise estimate is the injected noise (500 samples: ±4 % at 1σ).
         let noise = e["noise_eta12"].as_f64().unwrap();
-        assert!((noise / sigma - 1.0).abs() < 0.2, "θ = {}: noise {noise} vs {sigma}", m.theta_deg);
+        assert!(
+            (noise / sigma - 1.0).abs() < 0.2,
+            "θ = {}: noise {noise} vs {sigma}",
+            m.theta_deg
+        );
         // η12_SS from the preshear: 625 samples in its last quarter.
         let ss_got = e["eta12_ss"].as_f64().unwrap();
-        assert!((ss_got - ss).abs() < 4.0 * sigma / 625f64.sqrt(), "{ss_got} vs {ss}");
+        assert!(
+            (ss_got - ss).abs() < 4.0 * sigma / 625f64.sqrt(),
+            "{ss_got} vs {ss}"
+        );
         // Each feature within 4 standard errors, those errors propagated from the noise
         // level (rescaled to the injected σ), and each better than one sample's noise.
         let scale = sigma / noise;
         let check = |name: &str, got: f64, want: f64, err: f64| {
             let tol = 4.0 * err * scale;
-            assert!(err < sigma_rel, "θ = {}: {name} error {err} is not below one sample's {sigma_rel}", m.theta_deg);
-            assert!((got - want).abs() <= tol, "θ = {}: {name} = {got}, model {want}, tolerance {tol}", m.theta_deg);
+            assert!(
+                err < sigma_rel,
+                "θ = {}: {name} error {err} is not below one sample's {sigma_rel}",
+                m.theta_deg
+            );
+            assert!(
+                (got - want).abs() <= tol,
+                "θ = {}: {name} = {got}, model {want}, tolerance {tol}",
+                m.theta_deg
+            );
         };
         check(
             "eta12_min_ratio",
@@ -477,14 +614,21 @@ async fn a_synthetic_experiment_from_a_gw_run_with_noise_gives_back_its_features
         let gerr = e["gamma_min_err"].as_f64().unwrap();
         let tol = 4.0 * gerr * scale;
         assert!(!g["min_at_boundary"].as_bool().unwrap());
-        assert!((gmin - m.gamma_min.unwrap()).abs() <= tol, "θ = {}: γ_min {gmin}, model {}, tolerance {tol}", m.theta_deg, m.gamma_min.unwrap());
+        assert!(
+            (gmin - m.gamma_min.unwrap()).abs() <= tol,
+            "θ = {}: γ_min {gmin}, model {}, tolerance {tol}",
+            m.theta_deg,
+            m.gamma_min.unwrap()
+        );
     }
 
     // The same protocol through the GW engine of the service, compared on one strain axis:
     // each normalised by its own η12_SS, the residual is the noise (σ / η12_SS = 0.3 %).
     let gw = s
-        .submit(&json!({"kind": "gw", "phi": 0.45, "protocol": {"theta_deg": thetas, "strain": 2.0},
-            "output": {"points": 200}}))
+        .submit(
+            &json!({"kind": "gw", "phi": 0.45, "protocol": {"theta_deg": thetas, "strain": 2.0},
+            "output": {"points": 200}}),
+        )
         .await;
     let gw_id = gw["id"].as_str().unwrap();
     assert_eq!(s.wait(gw_id).await["status"], "succeeded");
@@ -513,9 +657,74 @@ async fn a_synthetic_experiment_from_a_gw_run_with_noise_gives_back_its_features
         lines.next().unwrap(),
         "strain,experiment_eta12,experiment_eta32,gw_eta12,gw_eta32,gw_minus_experiment_eta12,gw_minus_experiment_eta32"
     );
-    assert_eq!(lines.next().unwrap(), "1,eta12_ss,eta12_ss,eta12_ss,eta12_ss,eta12_ss,eta12_ss");
+    assert_eq!(
+        lines.next().unwrap(),
+        "1,eta12_ss,eta12_ss,eta12_ss,eta12_ss,eta12_ss,eta12_ss"
+    );
     assert_eq!(lines.count(), 11);
-    assert_eq!(s.get("/api/v1/compare?phi=0.3&theta_deg=180").await.status(), 404);
+    assert_eq!(
+        s.get("/api/v1/compare?phi=0.3&theta_deg=180")
+            .await
+            .status(),
+        404
+    );
     assert_eq!(s.get("/api/v1/compare?theta_deg=180").await.status(), 400);
     s.stop().await;
+}
+
+#[test]
+fn the_cli_converts_a_file_as_an_upload_would_and_rejects_a_bad_one_with_its_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let job = dir.path().join("job.json");
+    std::fs::write(&job, experiment(&[90.0], 10.0, 5.0).to_string()).unwrap();
+    let post: Vec<(f64, f64, f64)> = (0..20).map(|k| (0.05 * k as f64, 3.0, 0.2)).collect();
+    let data = dir.path().join("run.txt");
+    let text = csv_file(3.5, 10.0, &post)
+        .replace(',', ";")
+        .replace('.', ",");
+    std::fs::write(&data, utf16le(&text)).unwrap();
+    let run = |file: &std::path::Path| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_shearlab"))
+            .args([
+                "convert",
+                file.to_str().unwrap(),
+                "--job",
+                job.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap()
+    };
+    let out = run(&data);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = String::from_utf8(out.stdout).unwrap();
+    let mut lines = csv.lines();
+    assert!(
+        lines
+            .next()
+            .unwrap()
+            .starts_with("theta_deg,strain,eta12,eta32,eta12_h")
+    );
+    let row: Vec<f64> = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .take(4)
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert_eq!(row[..2], [90.0, 0.0]);
+    assert!(
+        (row[2] - 3.0).abs() < 1e-12 && (row[3] - 0.2).abs() < 1e-12,
+        "{row:?}"
+    );
+    assert_eq!(csv.lines().count(), 21);
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(&bad, "time,F_parallel,F_perp\ns,N,N\n0,1,0\n1,oops,0\n").unwrap();
+    let out = run(&bad);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(err.contains("line 4, column 2"), "{err}");
 }

@@ -91,7 +91,10 @@ pub fn compare(sources: &[Source<'_>], max_rows: Option<usize>) -> Comparison {
         }
         let r = values[0];
         for (j, v) in values[1..].iter().enumerate() {
-            for (c, pick) in [|v: (f64, f64)| v.0, |v: (f64, f64)| v.1].iter().enumerate() {
+            for (c, pick) in [|v: (f64, f64)| v.0, |v: (f64, f64)| v.1]
+                .iter()
+                .enumerate()
+            {
                 let d = match (v, r) {
                     (Some(v), Some(r)) => Some(pick(*v) - pick(r)),
                     _ => None,
@@ -110,7 +113,13 @@ pub fn compare(sources: &[Source<'_>], max_rows: Option<usize>) -> Comparison {
         .iter()
         .enumerate()
         .filter(|(_, (_, n))| *n > 0)
-        .map(|(j, (ss, n))| (columns[first_residual + j].0.clone(), (ss / *n as f64).sqrt(), *n))
+        .map(|(j, (ss, n))| {
+            (
+                columns[first_residual + j].0.clone(),
+                (ss / *n as f64).sqrt(),
+                *n,
+            )
+        })
         .collect();
     Comparison { columns, rows, rms }
 }
@@ -150,8 +159,16 @@ mod tests {
         let b = pts(&coarse, |g| 2.0 * (1.0 + g));
         let c = compare(
             &[
-                Source { name: "experiment", eta12_ss: 1.0, points: &a },
-                Source { name: "gw", eta12_ss: 2.0, points: &b },
+                Source {
+                    name: "experiment",
+                    eta12_ss: 1.0,
+                    points: &a,
+                },
+                Source {
+                    name: "gw",
+                    eta12_ss: 2.0,
+                    points: &b,
+                },
             ],
             None,
         );
@@ -167,6 +184,18 @@ mod tests {
         }
         assert_eq!(c.rms[0].0, "gw_minus_experiment_eta12");
         assert!(c.rms[0].1 < 1e-12);
-        assert_eq!(compare(&[Source { name: "gw", eta12_ss: 1.0, points: &a }], Some(11)).rows.len(), 11);
+        assert_eq!(
+            compare(
+                &[Source {
+                    name: "gw",
+                    eta12_ss: 1.0,
+                    points: &a
+                }],
+                Some(11)
+            )
+            .rows
+            .len(),
+            11
+        );
     }
 }

@@ -21,7 +21,15 @@ use crate::series::Point;
 use crate::store::{JobFilter, JobRecord, SeriesFilter};
 
 const KINDS: [&str; 3] = ["experiment", "dem", "gw"];
-const PARAMS: [&str; 7] = ["phi", "theta_deg", "experiment", "dem", "gw", "format", "max_points"];
+const PARAMS: [&str; 7] = [
+    "phi",
+    "theta_deg",
+    "experiment",
+    "dem",
+    "gw",
+    "format",
+    "max_points",
+];
 /// Most points read per source.
 const MAX_SOURCE_POINTS: i64 = 1_000_000;
 
@@ -58,7 +66,10 @@ pub struct CompareView {
     pub rms_residuals: Vec<serde_json::Value>,
 }
 
-fn f64_param(q: &std::collections::HashMap<String, String>, name: &str) -> Result<Option<f64>, ApiError> {
+fn f64_param(
+    q: &std::collections::HashMap<String, String>,
+    name: &str,
+) -> Result<Option<f64>, ApiError> {
     q.get(name)
         .map(|v| {
             v.parse::<f64>()
@@ -90,9 +101,11 @@ async fn find(
         ..SeriesFilter::default()
     };
     if let Some(id) = id {
-        let job = state.store.job(id).await.map_err(|_| {
-            ApiError::parameter(kind, format!("no job {id}"))
-        })?;
+        let job = state
+            .store
+            .job(id)
+            .await
+            .map_err(|_| ApiError::parameter(kind, format!("no job {id}")))?;
         if job.kind != kind || job.phi != phi || !has_angle(&job, theta) {
             return Err(ApiError::parameter(
                 kind,
@@ -166,7 +179,10 @@ async fn points_at(state: &AppState, id: &str, theta: f64) -> Result<Vec<Point>,
         (status = 400, body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No source at this phi and theta", body = Problem, content_type = "application/problem+json"),
     ))]
-pub async fn compare(State(state): State<AppState>, Query(q): Params) -> Result<Response, ApiError> {
+pub async fn compare(
+    State(state): State<AppState>,
+    Query(q): Params,
+) -> Result<Response, ApiError> {
     if let Some(k) = q.keys().find(|k| !PARAMS.contains(&k.as_str())) {
         return Err(ApiError::parameter(
             k,
@@ -180,20 +196,25 @@ pub async fn compare(State(state): State<AppState>, Query(q): Params) -> Result<
         None | Some("json") => false,
         Some("csv") => true,
         Some(other) => {
-            return Err(ApiError::parameter("format", format!("{other:?} is not json or csv")));
+            return Err(ApiError::parameter(
+                "format",
+                format!("{other:?} is not json or csv"),
+            ));
         }
     };
     let max_points = match q.get("max_points") {
         None => None,
-        Some(v) => Some(
-            v.parse::<usize>()
-                .ok()
-                .filter(|n| *n >= 2)
-                .ok_or_else(|| ApiError::parameter("max_points", format!("{v:?} is not an integer ≥ 2")))?,
-        ),
+        Some(v) => Some(v.parse::<usize>().ok().filter(|n| *n >= 2).ok_or_else(|| {
+            ApiError::parameter("max_points", format!("{v:?} is not an integer ≥ 2"))
+        })?),
     };
-    let mut found: Vec<(JobRecord, Vec<Point>, f64, serde_json::Value, serde_json::Value)> =
-        Vec::new();
+    let mut found: Vec<(
+        JobRecord,
+        Vec<Point>,
+        f64,
+        serde_json::Value,
+        serde_json::Value,
+    )> = Vec::new();
     for kind in KINDS {
         let Some(job) = find(&state, kind, q.get(kind), phi, theta).await? else {
             continue;

@@ -109,7 +109,10 @@ pub async fn upload_data(
     if let Some(k) = q.keys().find(|k| !UPLOAD_PARAMS.contains(&k.as_str())) {
         return Err(ApiError::parameter(
             k,
-            format!("unknown parameter; expected one of {}", UPLOAD_PARAMS.join(", ")),
+            format!(
+                "unknown parameter; expected one of {}",
+                UPLOAD_PARAMS.join(", ")
+            ),
         ));
     }
     let limit = state.limits.upload_bytes;
@@ -186,7 +189,10 @@ pub async fn upload_data(
         file_name = Some(n.clone());
     }
     if file_name.as_ref().is_some_and(|n| n.chars().count() > 255) {
-        return Err(ApiError::parameter("file_name", "longer than 255 characters"));
+        return Err(ApiError::parameter(
+            "file_name",
+            "longer than 255 characters",
+        ));
     }
     let decimal = match params.get("decimal") {
         None => None,
@@ -203,7 +209,11 @@ pub async fn upload_data(
     let spec = experiment(&state, &id).await?;
     let (instrument, eta0) = match (spec.instrument(), spec.eta0_pa_s()) {
         (Some(i), Some(e)) => (*i, e),
-        _ => return Err(ApiError::Internal("experiment without instrument or sample".into())),
+        _ => {
+            return Err(ApiError::Internal(
+                "experiment without instrument or sample".into(),
+            ));
+        }
     };
     let setup = Setup {
         rate: spec.protocol.rate.unwrap_or(f64::NAN),
@@ -404,7 +414,11 @@ pub async fn get_upload_series(
     .iter()
     .map(|(n, u)| (n.to_string(), u.to_string()))
     .collect();
-    columns.extend(raw_columns.iter().map(|(n, u)| (format!("raw:{n}"), u.clone())));
+    columns.extend(
+        raw_columns
+            .iter()
+            .map(|(n, u)| (format!("raw:{n}"), u.clone())),
+    );
     let mut rows: Vec<Vec<Option<f64>>> = Vec::new();
     let mut after = record.seq_first - 1;
     loop {
@@ -533,7 +547,9 @@ pub async fn get_trajectory(
         spec.protocol.rate,
         spec.protocol.preshear,
     ) else {
-        return Err(ApiError::Internal("experiment without instrument or rate".into()));
+        return Err(ApiError::Internal(
+            "experiment without instrument or rate".into(),
+        ));
     };
     let end_s = (preshear + spec.protocol.strain) / rate;
     let dt = number(&q, "dt_s")?.unwrap_or(0.01 / rate);
@@ -581,7 +597,12 @@ pub async fn get_trajectory(
             .iter()
             .flat_map(|a| {
                 (0..a.t_s.len()).map(move |k| {
-                    vec![Some(a.theta_deg), Some(a.t_s[k]), Some(a.x_m[k]), Some(a.z_m[k])]
+                    vec![
+                        Some(a.theta_deg),
+                        Some(a.t_s[k]),
+                        Some(a.x_m[k]),
+                        Some(a.z_m[k]),
+                    ]
                 })
             })
             .collect();

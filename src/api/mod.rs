@@ -78,7 +78,10 @@ pub fn router(state: AppState) -> Router {
                 .get(experiments::list_data)
                 .layer(DefaultBodyLimit::max(state.limits.upload_bytes)),
         )
-        .route("/api/v1/jobs/{id}/data/{upload_id}", get(experiments::get_upload))
+        .route(
+            "/api/v1/jobs/{id}/data/{upload_id}",
+            get(experiments::get_upload),
+        )
         .route(
             "/api/v1/jobs/{id}/data/{upload_id}/file",
             get(experiments::get_upload_file),
@@ -87,7 +90,10 @@ pub fn router(state: AppState) -> Router {
             "/api/v1/jobs/{id}/data/{upload_id}/series",
             get(experiments::get_upload_series),
         )
-        .route("/api/v1/jobs/{id}/trajectory", get(experiments::get_trajectory))
+        .route(
+            "/api/v1/jobs/{id}/trajectory",
+            get(experiments::get_trajectory),
+        )
         .route("/api/v1/compare", get(compare::compare))
         .route("/api/v1/openapi.json", get(openapi::openapi_json))
         .route("/healthz", get(healthz))

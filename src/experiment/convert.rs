@@ -237,7 +237,12 @@ pub fn convert_table(
         })?;
         fields.push((ch, i, factor));
     }
-    let find = |ch: Channel| fields.iter().find(|(c, _, _)| *c == ch).map(|&(_, i, f)| (i, f));
+    let find = |ch: Channel| {
+        fields
+            .iter()
+            .find(|(c, _, _)| *c == ch)
+            .map(|&(_, i, f)| (i, f))
+    };
     let mut missing = Vec::new();
     for ch in [Channel::Time, Channel::FParallel, Channel::FPerp] {
         if find(ch).is_none() {
@@ -394,8 +399,7 @@ pub fn convert_table(
                     DataErrorKind::Order,
                     format!(
                         "time {} is not after the previous row's {}",
-                        w[1].values[ti],
-                        w[0].values[ti]
+                        w[1].values[ti], w[0].values[ti]
                     ),
                 )
                 .at(w[1].line, Some(ti + 1))
@@ -466,7 +470,12 @@ pub fn convert_table(
             let n = tail.len() as f64;
             let mean = tail.iter().sum::<f64>() / n;
             let var = tail.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
-            (mean, "preshear", Some((var / n).sqrt()), Some([from, t_rot]))
+            (
+                mean,
+                "preshear",
+                Some((var / n).sqrt()),
+                Some([from, t_rot]),
+            )
         };
         if !(ss_pa_s.is_finite() && ss_pa_s > 0.0) {
             return Err(DataError::new(
@@ -608,10 +617,7 @@ pub fn convert_table(
         },
         "angles": angles.iter().map(|a| &a.meta).collect::<Vec<_>>(),
     });
-    Ok(Converted {
-        angles,
-        provenance,
-    })
+    Ok(Converted { angles, provenance })
 }
 
 /// Standard deviation of one sample's noise from second differences (needs 5 samples).

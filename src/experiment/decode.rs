@@ -110,7 +110,10 @@ mod tests {
         assert_eq!(decode(&le).unwrap(), (text.to_string(), Encoding::Utf16Le));
         assert_eq!(decode(&be).unwrap(), (text.to_string(), Encoding::Utf16Be));
         let e = decode(&le[2..]).unwrap_err();
-        assert_eq!((e.kind, e.line, e.column), (DataErrorKind::Encoding, Some(1), Some(2)));
+        assert_eq!(
+            (e.kind, e.line, e.column),
+            (DataErrorKind::Encoding, Some(1), Some(2))
+        );
     }
 
     #[test]

@@ -92,7 +92,8 @@ pub fn summarize(
         });
     }
     // The sweep's harmonics need one η12_SS: the mean of the angles' own.
-    let mean_ss = analysis::steady_value(&angles.iter().map(|(_, m)| m.eta12_ss).collect::<Vec<_>>());
+    let mean_ss =
+        analysis::steady_value(&angles.iter().map(|(_, m)| m.eta12_ss).collect::<Vec<_>>());
     let series: Vec<(f64, &[Point])> = angles.iter().map(|(p, m)| (m.theta_deg, *p)).collect();
     let summary = Summary {
         eta12_ss: mean_ss,

@@ -257,11 +257,10 @@ fn delimited(
         .at(1, None));
     }
     if data.is_empty() {
-        return Err(DataError::new(
-            DataErrorKind::Empty,
-            "no data rows after the units row",
-        )
-        .at(blocks[0].line + 2, None));
+        return Err(
+            DataError::new(DataErrorKind::Empty, "no data rows after the units row")
+                .at(blocks[0].line + 2, None),
+        );
     }
     let delimiter = delimiter.unwrap_or(',');
     let decimal = detect_decimal(&data, decimal, delimiter)?;
@@ -479,9 +478,12 @@ fn json(text: &str, max_rows: usize) -> Result<Table, DataError> {
                 } else {
                     format!("{v} is not a number")
                 };
-                return Err(DataError::new(DataErrorKind::Value, format!("rows[{k}][{i}]: {what}"))
-                    .at(line, Some(i + 1))
-                    .field(columns[i].name.clone()));
+                return Err(DataError::new(
+                    DataErrorKind::Value,
+                    format!("rows[{k}][{i}]: {what}"),
+                )
+                .at(line, Some(i + 1))
+                .field(columns[i].name.clone()));
             };
             values.push(x);
         }
@@ -578,17 +580,32 @@ mod tests {
         assert_eq!(t.decimal, Some(Decimal::Comma));
         assert_eq!(t.rows[0].values, vec![0.5, 1.25]);
         let e = parse("time;F\ns;N\n1,250;1,500\n", None, &is_time, 100).unwrap_err();
-        assert_eq!((e.kind, e.line, e.column), (DataErrorKind::Ambiguous, Some(3), Some(1)));
-        let t = parse("time;F\ns;N\n1,250;1,500\n", Some(Decimal::Comma), &is_time, 100).unwrap();
+        assert_eq!(
+            (e.kind, e.line, e.column),
+            (DataErrorKind::Ambiguous, Some(3), Some(1))
+        );
+        let t = parse(
+            "time;F\ns;N\n1,250;1,500\n",
+            Some(Decimal::Comma),
+            &is_time,
+            100,
+        )
+        .unwrap();
         assert_eq!(t.rows[0].values, vec![1.25, 1.5]);
         let e = parse("time;F\ns;N\n0,5;1.5\n", None, &is_time, 100).unwrap_err();
-        assert_eq!((e.kind, e.line, e.column), (DataErrorKind::Ambiguous, Some(3), Some(1)));
+        assert_eq!(
+            (e.kind, e.line, e.column),
+            (DataErrorKind::Ambiguous, Some(3), Some(1))
+        );
     }
 
     #[test]
     fn json_rows_know_their_lines() {
         let text = "{\"columns\": [{\"name\": \"time\", \"unit\": \"s\"}],\n \"rows\": [\n [0.0],\n [null]\n]}";
         let e = parse(text, None, &is_time, 100).unwrap_err();
-        assert_eq!((e.kind, e.line, e.column), (DataErrorKind::Value, Some(4), Some(1)));
+        assert_eq!(
+            (e.kind, e.line, e.column),
+            (DataErrorKind::Value, Some(4), Some(1))
+        );
     }
 }

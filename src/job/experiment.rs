@@ -194,12 +194,7 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
                     format!("{t} is outside [-273.15, 1000]"),
                 );
             }
-            text(
-                &mut e,
-                "sample.fluid",
-                s.fluid.as_deref(),
-                MAX_TEXT_CHARS,
-            );
+            text(&mut e, "sample.fluid", s.fluid.as_deref(), MAX_TEXT_CHARS);
         }
     }
     text(&mut e, "operator", spec.operator.as_deref(), MAX_TEXT_CHARS);

@@ -123,10 +123,11 @@ impl Store {
         }
         // Metadata of the angles already stored, from their uploads.
         let mut metas: Vec<serde_json::Value> = Vec::new();
-        let rows = sqlx::query("SELECT provenance FROM uploads WHERE job_id = ? ORDER BY seq_first")
-            .bind(job_id)
-            .fetch_all(&mut *tx)
-            .await?;
+        let rows =
+            sqlx::query("SELECT provenance FROM uploads WHERE job_id = ? ORDER BY seq_first")
+                .bind(job_id)
+                .fetch_all(&mut *tx)
+                .await?;
         for r in rows {
             let text: String = r.try_get("provenance")?;
             let p: serde_json::Value = serde_json::from_str(&text)
@@ -136,18 +137,22 @@ impl Store {
             }
         }
         for a in &new.angles {
-            if metas.iter().any(|m| m["theta_deg"].as_f64() == Some(a.theta_deg)) {
+            if metas
+                .iter()
+                .any(|m| m["theta_deg"].as_f64() == Some(a.theta_deg))
+            {
                 return Err(StoreError::Conflict(format!(
                     "theta_deg = {} already has data; delete the job to start over",
                     a.theta_deg
                 )));
             }
         }
-        let next: i64 = sqlx::query("SELECT COALESCE(MAX(seq) + 1, 0) AS n FROM points WHERE job_id = ?")
-            .bind(job_id)
-            .fetch_one(&mut *tx)
-            .await?
-            .try_get("n")?;
+        let next: i64 =
+            sqlx::query("SELECT COALESCE(MAX(seq) + 1, 0) AS n FROM points WHERE job_id = ?")
+                .bind(job_id)
+                .fetch_one(&mut *tx)
+                .await?
+                .try_get("n")?;
         let mut seq = next;
         let mut stored = Vec::new();
         for a in &new.angles {
@@ -159,9 +164,14 @@ impl Store {
         }
         let raws: Vec<&String> = new.angles.iter().flat_map(|a| a.raw.iter()).collect();
         if raws.len() != stored.len() {
-            return Err(StoreError::Corrupt("raw channels and points differ in number".into()));
+            return Err(StoreError::Corrupt(
+                "raw channels and points differ in number".into(),
+            ));
         }
-        for (chunk, raw) in stored.chunks(ROWS_PER_INSERT).zip(raws.chunks(ROWS_PER_INSERT)) {
+        for (chunk, raw) in stored
+            .chunks(ROWS_PER_INSERT)
+            .zip(raws.chunks(ROWS_PER_INSERT))
+        {
             let row = format!("({})", vec!["?"; 20].join(", "));
             let sql = format!(
                 "INSERT INTO points ({COLUMNS_INSERT}, raw) VALUES {}",
