@@ -450,6 +450,12 @@ async fn every_rejected_file_names_its_line_and_column_and_leaves_no_trace() {
     let up: Value = r.json().await.unwrap();
     assert_eq!(up["upload"]["file_name"], "good.csv");
     assert_eq!(s.job(&id).await["points"], 4);
+    // An experiment awaiting data can be deleted, with its files.
+    assert_eq!(s.delete(&format!("/api/v1/jobs/{id}")).await.status(), 204);
+    assert_eq!(
+        s.get(&format!("/api/v1/jobs/{id}/data")).await.status(),
+        404
+    );
     s.stop().await;
 }
 
@@ -727,4 +733,83 @@ fn the_cli_converts_a_file_as_an_upload_would_and_rejects_a_bad_one_with_its_lin
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8(out.stderr).unwrap();
     assert!(err.contains("line 4, column 2"), "{err}");
+}
+
+/// A database made by the previous release (migration 0001 only) keeps every job, point and
+/// summary through migration 0002, and its foreign keys still cascade.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn migration_0002_keeps_the_data_of_an_older_database() {
+    use sqlx::Row;
+    let dir = tempfile::tempdir().unwrap();
+    let old = dir.path().join("migrations");
+    std::fs::create_dir(&old).unwrap();
+    let first = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/migrations/0001_jobs_series_summaries.sql"
+    );
+    std::fs::copy(first, old.join("0001_jobs_series_summaries.sql")).unwrap();
+    let url = format!("sqlite://{}/lab.db?mode=rwc", dir.path().display());
+    let pool = sqlx::SqlitePool::connect(&url).await.unwrap();
+    sqlx::migrate::Migrator::new(old.as_path())
+        .await
+        .unwrap()
+        .run(&pool)
+        .await
+        .unwrap();
+    sqlx::query(
+        "INSERT INTO jobs (id, kind, spec, spec_canonical, spec_hash, phi, priority, status, created_at, points) \
+         VALUES ('j1', 'gw', '{}', '{\"kind\":\"gw\"}', 'h', 0.45, 0, 'succeeded', 1, 2)",
+    )
+    .execute(&pool)
+    .await
+    .unwrap();
+    for seq in 0..2 {
+        sqlx::query(
+            "INSERT INTO points VALUES ('j1', ?, 90, ?, 3.5, 0.1, 2, 1.5, -0.1, 0.2, 0.26, 0.1, 0.2, 0.15, -0.05, 0, 0, NULL, NULL, NULL)",
+        )
+        .bind(seq)
+        .bind(0.5 * seq as f64)
+        .execute(&pool)
+        .await
+        .unwrap();
+    }
+    sqlx::query("INSERT INTO summaries VALUES ('j1', '{\"eta12_ss\":3.5}', '{}', '{}')")
+        .execute(&pool)
+        .await
+        .unwrap();
+    pool.close().await;
+
+    let store = shearlab::store::Store::open(&url).await.unwrap();
+    let job = store.job("j1").await.unwrap();
+    assert_eq!((job.kind.as_str(), job.points, job.phi), ("gw", 2, 0.45));
+    let points = store
+        .points_page("j1", -1, &shearlab::store::SeriesFilter::default(), 10)
+        .await
+        .unwrap();
+    assert_eq!(points.len(), 2);
+    assert!(!points[1].only_totals);
+    assert_eq!(
+        (points[1].strain, points[1].eta12_h, points[1].fabric[3]),
+        (0.5, 2.0, -0.05)
+    );
+    assert_eq!(
+        store.summary("j1").await.unwrap().unwrap().0["eta12_ss"],
+        3.5
+    );
+    let fk: i64 = sqlx::query("SELECT COUNT(*) AS n FROM pragma_foreign_key_check")
+        .fetch_one(store.pool())
+        .await
+        .unwrap()
+        .try_get("n")
+        .unwrap();
+    assert_eq!(fk, 0);
+    store.delete_job("j1").await.unwrap();
+    let left: i64 =
+        sqlx::query("SELECT (SELECT COUNT(*) FROM points) + (SELECT COUNT(*) FROM summaries) AS n")
+            .fetch_one(store.pool())
+            .await
+            .unwrap()
+            .try_get("n")
+            .unwrap();
+    assert_eq!(left, 0, "the cascade still works after the rebuild");
 }

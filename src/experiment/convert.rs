@@ -669,6 +669,31 @@ mod tests {
     }
 
     #[test]
+    fn with_stage_displacements_the_strain_is_the_motion_along_the_rotated_flow() {
+        // θ = 90: e1' = −e3, so the strain grows as z decreases; x does not count.
+        let csv =
+            "t,F_par,F_perp,x,z\ns,N,N,mm,µm\n0.1,1,0,10,0\n0.6,1,0,10.3,-210\n1.1,1,0,10.1,-400\n";
+        let opts = Options {
+            theta_deg: Some(90.0),
+            eta12_ss_pa_s: Some(2.0),
+            ..Options::default()
+        };
+        let c = convert(csv.as_bytes(), &setup(), &opts).unwrap();
+        let strains: Vec<f64> = c.angles[0].points.iter().map(|p| p.strain).collect();
+        // The first row: 0.1 s after the rotation at the nominal rate.
+        let want = [0.04, 0.04 + 0.21, 0.04 + 0.4];
+        for (g, w) in strains.iter().zip(want) {
+            assert!((g - w).abs() < 1e-12, "{strains:?}");
+        }
+        assert_eq!(c.provenance["strain_from"], "displacement");
+        let e = convert(b"t,F_par,F_perp,x\ns,N,N,mm\n0,1,0,1\n", &setup(), &opts).unwrap_err();
+        assert_eq!(
+            (e.kind, e.field.as_deref()),
+            (DataErrorKind::Column, Some("z"))
+        );
+    }
+
+    #[test]
     fn the_noise_estimate_ignores_a_smooth_signal() {
         let y: Vec<f64> = (0..1000).map(|k| (k as f64 * 1e-3).sin()).collect();
         assert!(noise(&y).unwrap() < 1e-6);
