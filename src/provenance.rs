@@ -65,5 +65,10 @@ pub fn engine_parameters(spec: &JobSpec) -> Value {
                 }),
             })
         }
+        // Uploads carry their own provenance (file, sha256, conversion constants).
+        Kind::Experiment => json!({
+            "engine": "experiment",
+            "conversion": "gamma = rate t (or displacement / gap), eta = F / (S rate), relative to eta0",
+        }),
     }
 }

@@ -406,6 +406,7 @@ impl Ensemble {
             eta12_err: err[0],
             eta32_err: err[1],
             fabric: [mean[7], mean[8], mean[9], mean[10], mean[11], mean[12]],
+            only_totals: false,
         };
         match p.non_finite_field() {
             Some(what) => Err(DemError::NonFinite {

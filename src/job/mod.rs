@@ -10,12 +10,14 @@
 //! rejected, so adding a kind never changes the meaning of an existing job.
 
 mod de;
+mod experiment;
 mod hash;
 mod validate;
 
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+pub use experiment::{Instrument, Sample};
 pub use hash::content_hash;
 pub use validate::{FieldError, JobError};
 
@@ -27,6 +29,8 @@ pub enum Kind {
     Gw,
     /// Particle simulation (`src/dem/`).
     Dem,
+    /// Data uploaded from the cross rheometer (`src/experiment/`): no engine runs.
+    Experiment,
 }
 
 impl Kind {
@@ -34,6 +38,7 @@ impl Kind {
         match self {
             Kind::Gw => "gw",
             Kind::Dem => "dem",
+            Kind::Experiment => "experiment",
         }
     }
 }
@@ -66,6 +71,22 @@ pub struct JobSpec {
     /// `dem.replicas` and reports the error achieved.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tolerance: Option<f64>,
+
+    // --- kind "experiment" (src/job/experiment.rs) ---
+    /// The cross rheometer; only for `kind = "experiment"` (required there).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instrument: Option<Instrument>,
+    /// The suspension; only for `kind = "experiment"` (required there).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sample: Option<Sample>,
+    /// Who ran the experiment.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub operator: Option<String>,
+    /// When it was run (free form, e.g. ISO 8601).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub date: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub notes: Option<String>,
 }
 
 /// Default GW tolerance.
@@ -461,6 +482,8 @@ impl JobSpec {
                 // DEM outputs every dem.output_every_strain; validation rejects an output block.
                 return;
             }
+            // An experiment's strains are its data's; its blocks' defaults are serde's.
+            Kind::Experiment => return,
         }
         let out = &mut self.output;
         if out.strains.is_none() {

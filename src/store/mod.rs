@@ -11,6 +11,7 @@ mod checkpoints;
 mod jobs;
 mod points;
 mod runs;
+mod uploads;
 
 use std::path::Path;
 use std::str::FromStr;
@@ -23,6 +24,7 @@ pub use backup::BackupReport;
 pub use jobs::{Claim, Failure, JobFilter, JobRecord, JobStatus, NewJob, RenderResponse};
 pub use points::SeriesFilter;
 pub use runs::RunRecord;
+pub use uploads::{Analyse, NewUpload, StoredAngle, UploadAngle, UploadRecord};
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
