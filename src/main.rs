@@ -340,6 +340,7 @@ fn convert(
         gap_m: instrument.gap_m,
         eta0_pa_s: eta0,
         thetas: spec.protocol.theta_deg.0.clone(),
+        strain: spec.protocol.strain,
     };
     let converted = match convert::convert(&bytes, &setup, opts) {
         Ok(c) => c,

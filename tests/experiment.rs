@@ -391,6 +391,7 @@ async fn every_rejected_file_names_its_line_and_column_and_leaves_no_trace() {
         ("preshear and eta12_ss", good.as_bytes().to_vec(), "?theta_deg=90&eta12_ss_pa_s=100&rotation_at_s=0.5", 422, "/problems/data-ambiguous", None, None),
         ("JSON syntax", b"{\"columns\": [\n{\"name\": \"time\"\n".to_vec(), q, 422, "/problems/data-syntax", Some(3), None),
         ("JSON null", b"{\"columns\": [{\"name\": \"time\", \"unit\": \"s\"}, {\"name\": \"F_parallel\", \"unit\": \"N\"}, {\"name\": \"F_perp\", \"unit\": \"N\"}],\n\"rows\": [[0, 1, 0],\n[1, null, 0]]}".to_vec(), q, 422, "/problems/data-value", Some(3), Some(2)),
+        ("preshear taken for the series", b"time,F_parallel,F_perp\ns,N,N\n0,1,0\n10,1,0\n20,1,0\n30,1,0\n".to_vec(), q, 422, "/problems/data-protocol", Some(5), Some(1)),
         ("unknown parameter", good.as_bytes().to_vec(), "?theta=90", 400, "/problems/invalid-parameter", None, None),
     ];
     for (what, body, query, status, kind, line, column) in cases {

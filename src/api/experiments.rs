@@ -221,6 +221,7 @@ pub async fn upload_data(
         gap_m: instrument.gap_m,
         eta0_pa_s: eta0,
         thetas: spec.protocol.theta_deg.0.clone(),
+        strain: spec.protocol.strain,
     };
     let sha256 = hex::encode(Sha256::digest(&bytes));
     let body = bytes.clone();

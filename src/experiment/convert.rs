@@ -37,6 +37,9 @@ pub struct Setup {
     pub eta0_pa_s: f64,
     /// The protocol's angles, degrees.
     pub thetas: Vec<f64>,
+    /// The protocol's strain after the rotation: data reaching far beyond it mean the
+    /// rotation time is wrong (a file that starts with the preshear at t = 0).
+    pub strain: f64,
 }
 
 /// What the uploader says about the file.
@@ -515,6 +518,19 @@ pub fn convert_table(
                 .field("x"));
             }
             last_strain = strain;
+            if strain > 1.05 * setup.strain + 0.01 {
+                return Err(DataError::new(
+                    DataErrorKind::Protocol,
+                    format!(
+                        "theta_deg = {theta}: strain {strain} after the rotation at t = {t_rot} s, \
+                         beyond the protocol's {}: does the file start with the preshear? Pass \
+                         rotation_at_s",
+                        setup.strain
+                    ),
+                )
+                .at(r.line, Some(ti + 1))
+                .field("rotation_at_s"));
+            }
             let eta12_pa_s = r.values[pi] * pf * to_pa_s;
             let eta32_pa_s = r.values[qi] * qf * to_pa_s;
             points.push(Point {
@@ -643,6 +659,7 @@ mod tests {
             gap_m: 1e-3,
             eta0_pa_s: 2.0,
             thetas: vec![0.0, 90.0],
+            strain: 5.0,
         }
     }
 
