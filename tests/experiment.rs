@@ -814,3 +814,94 @@ async fn migration_0002_keeps_the_data_of_an_older_database() {
             .unwrap();
     assert_eq!(left, 0, "the cascade still works after the rebuild");
 }
+
+/// A change to a spec.
+type Edit = Box<dyn Fn(&mut Value)>;
+
+/// One case per rule of the experiment kind: the field each violation names.
+#[test]
+fn every_experiment_rule_names_its_field() {
+    let base = experiment(&[90.0], 10.0, 5.0);
+    let valid = shearlab::job::parse(&base.to_string()).unwrap();
+    // Defaults filled in, bookkeeping kept.
+    let i = valid.instrument.unwrap();
+    assert_eq!(
+        (i.gap_m, i.stroke_m, i.first_usable_strain),
+        (1e-3, 0.025, 1e-2)
+    );
+    assert_eq!(valid.operator.as_deref(), Some("test"));
+    let edits: Vec<(&str, Edit)> = vec![
+        (
+            "instrument",
+            Box::new(|v| drop(v.as_object_mut().unwrap().remove("instrument"))),
+        ),
+        (
+            "sample",
+            Box::new(|v| drop(v.as_object_mut().unwrap().remove("sample"))),
+        ),
+        (
+            "protocol.preshear",
+            Box::new(|v| v["protocol"]["preshear"] = json!("steady")),
+        ),
+        ("output", Box::new(|v| v["output"] = json!({"points": 10}))),
+        ("gw", Box::new(|v| v["gw"] = json!({}))),
+        ("dem", Box::new(|v| v["dem"] = json!({}))),
+        (
+            "instrument.plate_area_m2",
+            Box::new(|v| v["instrument"]["plate_area_m2"] = json!(0.0)),
+        ),
+        (
+            "instrument.gap_m",
+            Box::new(|v| v["instrument"]["gap_m"] = json!(-1e-3)),
+        ),
+        (
+            "instrument.stroke_m",
+            Box::new(|v| v["instrument"]["stroke_m"] = json!(0.0)),
+        ),
+        (
+            "instrument.first_usable_strain",
+            Box::new(|v| v["instrument"]["first_usable_strain"] = json!(2.0)),
+        ),
+        (
+            "sample.eta0_pa_s",
+            Box::new(|v| v["sample"]["eta0_pa_s"] = json!(-1.0)),
+        ),
+        (
+            "sample.particle_diameter_m",
+            Box::new(|v| v["sample"]["particle_diameter_m"] = json!(0.0)),
+        ),
+        (
+            "sample.temperature_c",
+            Box::new(|v| v["sample"]["temperature_c"] = json!(-300.0)),
+        ),
+        (
+            "sample.fluid",
+            Box::new(|v| v["sample"]["fluid"] = json!("x".repeat(501))),
+        ),
+        (
+            "operator",
+            Box::new(|v| v["operator"] = json!("x".repeat(501))),
+        ),
+        ("date", Box::new(|v| v["date"] = json!("x".repeat(65)))),
+        (
+            "notes",
+            Box::new(|v| v["notes"] = json!("x".repeat(10_001))),
+        ),
+        (
+            "protocol.rate",
+            Box::new(|v| v["protocol"]["rate"] = json!(0.0)),
+        ),
+    ];
+    for (field, edit) in edits {
+        let mut spec = base.clone();
+        edit(&mut spec);
+        let err = shearlab::job::parse(&spec.to_string()).unwrap_err();
+        let errors = err.errors();
+        assert!(errors.iter().any(|e| e.path == field), "{field}: {err}");
+    }
+    // Unknown fields inside the blocks are errors too.
+    let mut spec = base.clone();
+    spec["instrument"]["plate_area"] = json!(1e-3);
+    let err = shearlab::job::parse(&spec.to_string()).unwrap_err();
+    assert!(err.to_string().contains("plate_area"), "{err}");
+}
