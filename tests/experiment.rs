@@ -391,6 +391,7 @@ async fn every_rejected_file_names_its_line_and_column_and_leaves_no_trace() {
         ("preshear and eta12_ss", good.as_bytes().to_vec(), "?theta_deg=90&eta12_ss_pa_s=100&rotation_at_s=0.5", 422, "/problems/data-ambiguous", None, None),
         ("JSON syntax", b"{\"columns\": [\n{\"name\": \"time\"\n".to_vec(), q, 422, "/problems/data-syntax", Some(3), None),
         ("JSON null", b"{\"columns\": [{\"name\": \"time\", \"unit\": \"s\"}, {\"name\": \"F_parallel\", \"unit\": \"N\"}, {\"name\": \"F_perp\", \"unit\": \"N\"}],\n\"rows\": [[0, 1, 0],\n[1, null, 0]]}".to_vec(), q, 422, "/problems/data-value", Some(3), Some(2)),
+        ("preshear taken for the series", b"time,F_parallel,F_perp\ns,N,N\n0,1,0\n10,1,0\n20,1,0\n30,1,0\n".to_vec(), q, 422, "/problems/data-protocol", Some(5), Some(1)),
         ("unknown parameter", good.as_bytes().to_vec(), "?theta=90", 400, "/problems/invalid-parameter", None, None),
     ];
     for (what, body, query, status, kind, line, column) in cases {
@@ -812,4 +813,95 @@ async fn migration_0002_keeps_the_data_of_an_older_database() {
             .try_get("n")
             .unwrap();
     assert_eq!(left, 0, "the cascade still works after the rebuild");
+}
+
+/// A change to a spec.
+type Edit = Box<dyn Fn(&mut Value)>;
+
+/// One case per rule of the experiment kind: the field each violation names.
+#[test]
+fn every_experiment_rule_names_its_field() {
+    let base = experiment(&[90.0], 10.0, 5.0);
+    let valid = shearlab::job::parse(&base.to_string()).unwrap();
+    // Defaults filled in, bookkeeping kept.
+    let i = valid.instrument.unwrap();
+    assert_eq!(
+        (i.gap_m, i.stroke_m, i.first_usable_strain),
+        (1e-3, 0.025, 1e-2)
+    );
+    assert_eq!(valid.operator.as_deref(), Some("test"));
+    let edits: Vec<(&str, Edit)> = vec![
+        (
+            "instrument",
+            Box::new(|v| drop(v.as_object_mut().unwrap().remove("instrument"))),
+        ),
+        (
+            "sample",
+            Box::new(|v| drop(v.as_object_mut().unwrap().remove("sample"))),
+        ),
+        (
+            "protocol.preshear",
+            Box::new(|v| v["protocol"]["preshear"] = json!("steady")),
+        ),
+        ("output", Box::new(|v| v["output"] = json!({"points": 10}))),
+        ("gw", Box::new(|v| v["gw"] = json!({}))),
+        ("dem", Box::new(|v| v["dem"] = json!({}))),
+        (
+            "instrument.plate_area_m2",
+            Box::new(|v| v["instrument"]["plate_area_m2"] = json!(0.0)),
+        ),
+        (
+            "instrument.gap_m",
+            Box::new(|v| v["instrument"]["gap_m"] = json!(-1e-3)),
+        ),
+        (
+            "instrument.stroke_m",
+            Box::new(|v| v["instrument"]["stroke_m"] = json!(0.0)),
+        ),
+        (
+            "instrument.first_usable_strain",
+            Box::new(|v| v["instrument"]["first_usable_strain"] = json!(2.0)),
+        ),
+        (
+            "sample.eta0_pa_s",
+            Box::new(|v| v["sample"]["eta0_pa_s"] = json!(-1.0)),
+        ),
+        (
+            "sample.particle_diameter_m",
+            Box::new(|v| v["sample"]["particle_diameter_m"] = json!(0.0)),
+        ),
+        (
+            "sample.temperature_c",
+            Box::new(|v| v["sample"]["temperature_c"] = json!(-300.0)),
+        ),
+        (
+            "sample.fluid",
+            Box::new(|v| v["sample"]["fluid"] = json!("x".repeat(501))),
+        ),
+        (
+            "operator",
+            Box::new(|v| v["operator"] = json!("x".repeat(501))),
+        ),
+        ("date", Box::new(|v| v["date"] = json!("x".repeat(65)))),
+        (
+            "notes",
+            Box::new(|v| v["notes"] = json!("x".repeat(10_001))),
+        ),
+        (
+            "protocol.rate",
+            Box::new(|v| v["protocol"]["rate"] = json!(0.0)),
+        ),
+    ];
+    for (field, edit) in edits {
+        let mut spec = base.clone();
+        edit(&mut spec);
+        let err = shearlab::job::parse(&spec.to_string()).unwrap_err();
+        let errors = err.errors();
+        assert!(errors.iter().any(|e| e.path == field), "{field}: {err}");
+    }
+    // Unknown fields inside the blocks are errors too.
+    let mut spec = base.clone();
+    spec["instrument"]["plate_area"] = json!(1e-3);
+    let err = shearlab::job::parse(&spec.to_string()).unwrap_err();
+    assert!(err.to_string().contains("plate_area"), "{err}");
 }
