@@ -16,6 +16,7 @@
 //! checkpoints, streaming through the engine, the sparse-Cholesky comparison, benchmarks.
 
 pub mod cells;
+pub mod cholesky;
 pub mod contact;
 pub mod job;
 pub mod lees_edwards;
@@ -25,4 +26,5 @@ pub mod packing;
 pub mod resistance;
 pub mod rng;
 pub mod simulation;
+pub mod solver;
 pub mod stress;

@@ -2,9 +2,17 @@
 //! the diagonal, a 12×12 lubrication block per lubricated pair, a dashpot block per contact;
 //! stored as 6×6 blocks (one diagonal block per particle, one off-diagonal block per pair),
 //! with the strain right-hand side R_FE:E∞ and a block-Jacobi preconditioned conjugate
-//! gradient solver (R is symmetric positive definite).
+//! gradient solver (R is symmetric positive definite); the sparse Cholesky alternative is
+//! in [`super::cholesky`].
+//!
+//! Threads: assembly and the matrix–vector product use rayon, with results that do not
+//! depend on the number of threads or their scheduling: pair blocks are computed in
+//! parallel but summed into the diagonal in pair order, each row of R x is gathered from its
+//! blocks in pair order, and dot products add fixed chunks in a fixed order. A run is
+//! therefore bitwise reproducible whatever the thread pool.
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
+use rayon::prelude::*;
 
 use super::lubrication::{
     GapFactors, II, IJ, JI, JJ, LubricationModel, PairCoefficients, pair_resistance,
@@ -69,12 +77,31 @@ impl Hydrodynamics {
     }
 }
 
+/// How the resistance system R 𝒰 = F is solved (see README, "Linear solver").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LinearSolver {
+    /// Block-Jacobi preconditioned conjugate gradient to ‖F − R𝒰‖ ≤ `rel_tol` ‖F‖,
+    /// warm-started from the previous solution.
+    Pcg { rel_tol: f64 },
+    /// Sparse Cholesky (faer), symbolic analysis reused while the pair pattern holds.
+    Cholesky,
+}
+
+/// Particles per chunk in parallel loops: fixed, so that results never depend on the
+/// number of threads.
+pub const CHUNK: usize = 64;
+
 /// R_FU in 6×6 blocks, ordered (U_x, U_y, U_z, Ω_x, Ω_y, Ω_z) per particle.
 #[derive(Debug, Clone)]
 pub struct ResistanceMatrix {
     pub diagonal: Vec<Matrix6<f64>>,
     /// (i, j, block of rows i and columns j); the (j, i) block is its transpose.
     pub off_diagonal: Vec<(usize, usize, Matrix6<f64>)>,
+    /// Row structure for the gathered product: the blocks of row k are
+    /// `rows[row_ptr[k]..row_ptr[k + 1]]`, each (block index, column particle, transposed),
+    /// in pair order.
+    row_ptr: Vec<usize>,
+    rows: Vec<(usize, usize, bool)>,
 }
 
 fn block(r: &SMatrix<f64, 12, 12>, row: usize, col: usize) -> Matrix6<f64> {
@@ -96,21 +123,66 @@ pub fn assemble(radii: &[f64], pairs: &[PairGeometry], h: &Hydrodynamics) -> Res
             d
         })
         .collect();
+    // The pair blocks in parallel (order kept by collect), then summed in pair order.
+    let blocks: Vec<Option<SMatrix<f64, 12, 12>>> = pairs
+        .par_iter()
+        .with_min_len(CHUNK)
+        .map(|p| {
+            let gap = h.factors(p.reduced_gap)?;
+            let c = PairCoefficients::new(radii[p.i], radii[p.j]);
+            Some(pair_resistance(&c, &p.normal, gap, h.model))
+        })
+        .collect();
     let mut off_diagonal = Vec::with_capacity(pairs.len());
-    for p in pairs {
-        let Some(gap) = h.factors(p.reduced_gap) else {
-            continue;
-        };
-        let c = PairCoefficients::new(radii[p.i], radii[p.j]);
-        let r = pair_resistance(&c, &p.normal, gap, h.model);
-        diagonal[p.i] += block(&r, 0, 0);
-        diagonal[p.j] += block(&r, 6, 6);
-        off_diagonal.push((p.i, p.j, block(&r, 0, 6)));
+    for (p, r) in pairs.iter().zip(&blocks) {
+        let Some(r) = r else { continue };
+        diagonal[p.i] += block(r, 0, 0);
+        diagonal[p.j] += block(r, 6, 6);
+        off_diagonal.push((p.i, p.j, block(r, 0, 6)));
     }
-    ResistanceMatrix {
-        diagonal,
-        off_diagonal,
+    ResistanceMatrix::from_blocks(diagonal, off_diagonal)
+}
+
+impl ResistanceMatrix {
+    /// The matrix of these blocks (each off-diagonal (i, j, R_ij) also stands for R_ji).
+    pub fn from_blocks(
+        diagonal: Vec<Matrix6<f64>>,
+        off_diagonal: Vec<(usize, usize, Matrix6<f64>)>,
+    ) -> ResistanceMatrix {
+        let n = diagonal.len();
+        let mut row_ptr = vec![0usize; n + 1];
+        for (i, j, _) in &off_diagonal {
+            row_ptr[i + 1] += 1;
+            row_ptr[j + 1] += 1;
+        }
+        for k in 0..n {
+            row_ptr[k + 1] += row_ptr[k];
+        }
+        let mut fill = row_ptr.clone();
+        let mut rows = vec![(0, 0, false); row_ptr[n]];
+        for (k, (i, j, _)) in off_diagonal.iter().enumerate() {
+            rows[fill[*i]] = (k, *j, false);
+            fill[*i] += 1;
+            rows[fill[*j]] = (k, *i, true);
+            fill[*j] += 1;
+        }
+        ResistanceMatrix {
+            diagonal,
+            off_diagonal,
+            row_ptr,
+            rows,
+        }
     }
+}
+
+/// Σ a·b over generalised vectors, in fixed chunks added in order (deterministic).
+pub fn dot(a: &[Vector6<f64>], b: &[Vector6<f64>]) -> f64 {
+    let partial: Vec<f64> = a
+        .par_chunks(CHUNK)
+        .zip(b.par_chunks(CHUNK))
+        .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p.dot(q)).sum::<f64>())
+        .collect();
+    partial.iter().sum()
 }
 
 /// Generalised vectors: one 6-vector (force, torque) or (velocity, angular velocity) per
@@ -126,15 +198,23 @@ impl ResistanceMatrix {
         self.diagonal.is_empty()
     }
 
-    /// y = R x.
+    /// y = R x, each row gathered from its blocks in pair order.
     pub fn apply(&self, x: &[Vector6<f64>], y: &mut [Vector6<f64>]) {
-        for (k, (yk, d)) in y.iter_mut().zip(&self.diagonal).enumerate() {
-            *yk = d * x[k];
-        }
-        for (i, j, b) in &self.off_diagonal {
-            y[*i] += b * x[*j];
-            y[*j] += b.transpose() * x[*i];
-        }
+        y.par_chunks_mut(CHUNK).enumerate().for_each(|(chunk, ys)| {
+            for (offset, yk) in ys.iter_mut().enumerate() {
+                let k = chunk * CHUNK + offset;
+                let mut sum = self.diagonal[k] * x[k];
+                for &(b, col, transposed) in &self.rows[self.row_ptr[k]..self.row_ptr[k + 1]] {
+                    let block = &self.off_diagonal[b].2;
+                    if transposed {
+                        sum += block.tr_mul(&x[col]);
+                    } else {
+                        sum += block * x[col];
+                    }
+                }
+                *yk = sum;
+            }
+        });
     }
 
     /// Solve R u = f by conjugate gradients preconditioned with the inverse diagonal
@@ -148,18 +228,20 @@ impl ResistanceMatrix {
         rtol: f64,
         max_iterations: usize,
     ) -> Result<usize, SolveError> {
+        let preconditioner = super::solver::block_jacobi(self)?;
+        self.solve_pcg_with(&preconditioner, f, u, rtol, max_iterations)
+    }
+
+    /// [`Self::solve_pcg`] with the block preconditioner M⁻¹ given.
+    pub fn solve_pcg_with(
+        &self,
+        preconditioner: &[Matrix6<f64>],
+        f: &[Vector6<f64>],
+        u: &mut [Vector6<f64>],
+        rtol: f64,
+        max_iterations: usize,
+    ) -> Result<usize, SolveError> {
         let n = self.len();
-        let mut preconditioner = Vec::with_capacity(n);
-        for (k, d) in self.diagonal.iter().enumerate() {
-            let inverse = d
-                .cholesky()
-                .map(|c| c.inverse())
-                .ok_or(SolveError::NotPositiveDefinite { particle: k })?;
-            preconditioner.push(inverse);
-        }
-        let dot = |a: &[Vector6<f64>], b: &[Vector6<f64>]| -> f64 {
-            a.iter().zip(b).map(|(x, y)| x.dot(y)).sum()
-        };
         let norm_f = dot(f, f).sqrt();
         if norm_f == 0.0 {
             u.iter_mut().for_each(|x| *x = Vector6::zeros());
@@ -168,10 +250,10 @@ impl ResistanceMatrix {
         let mut ru = vec![Vector6::zeros(); n];
         self.apply(u, &mut ru);
         let mut r: Generalised = f.iter().zip(&ru).map(|(a, b)| a - b).collect();
-        let mut z: Generalised = r.iter().zip(&preconditioner).map(|(x, m)| m * x).collect();
+        let mut z: Generalised = r.iter().zip(preconditioner).map(|(x, m)| m * x).collect();
         let mut p = z.clone();
         let mut rz = dot(&r, &z);
-        let mut ap = vec![Vector6::zeros(); n];
+        let mut ap = ru;
         for iteration in 0..=max_iterations {
             let res = dot(&r, &r).sqrt();
             if !res.is_finite() {
@@ -214,6 +296,8 @@ pub enum SolveError {
     NonFinite,
     #[error("conjugate gradients did not converge in {iterations} iterations")]
     NoConvergence { iterations: usize },
+    #[error("the Cholesky factorisation failed: {reason}")]
+    Factorisation { reason: String },
 }
 
 /// Lubrication forces and torques due to the imposed strain rate E∞ (§2.4), R_FE:E∞.

@@ -16,15 +16,19 @@ use super::cells::neighbours;
 use super::contact::{ContactLaw, ContactState, StretchIncrement};
 use super::lees_edwards::LeesEdwardsBox;
 use super::lubrication::{PairCoefficients, pair_resistance};
-use super::resistance::{Hydrodynamics, PairGeometry, SolveError, assemble, strain_forces};
+use super::resistance::{
+    Hydrodynamics, LinearSolver, PairGeometry, ResistanceMatrix, SolveError, assemble,
+    strain_forces,
+};
+use super::solver::{Solver, SolverCounters};
 use super::stress::{RotationalStresslet, lubrication_stresslets, solvent};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Numerics {
     /// Largest displacement per step, in units of the small radius.
     pub disp_max: f64,
-    /// Relative residual of the conjugate-gradient solves.
-    pub solver_rtol: f64,
+    /// How the resistance system is solved (README, "Linear solver").
+    pub solver: LinearSolver,
     pub stresslet: RotationalStresslet,
 }
 
@@ -32,10 +36,28 @@ impl Default for Numerics {
     fn default() -> Self {
         Numerics {
             disp_max: 1e-3,
-            solver_rtol: 1e-12,
+            solver: LinearSolver::Pcg { rel_tol: 1e-12 },
             stresslet: RotationalStresslet::JeffreyOnishi,
         }
     }
+}
+
+/// Wall time spent per phase of the time steps since the last reset, and the solver's
+/// counters (read by `shearlab bench dem`). The predictor and corrector solves are split
+/// into assembly (matrix and right-hand sides), factorisation (Cholesky factor or
+/// block-Jacobi inverses) and solve; `stress` is the whole stress evaluation of output
+/// steps, its own assembly and solves included.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepTimings {
+    pub steps: u64,
+    pub total: std::time::Duration,
+    pub neighbours: std::time::Duration,
+    pub assembly: std::time::Duration,
+    pub factorisation: std::time::Duration,
+    pub solve: std::time::Duration,
+    pub contacts: std::time::Duration,
+    pub stress: std::time::Duration,
+    pub solver: SolverCounters,
 }
 
 /// Contact law of the paper-like setup (kn = 1e4, kt = kn/2, μ = 0.5; dem-method.md §9).
@@ -124,6 +146,11 @@ pub struct Simulation {
     numerics: Numerics,
     /// Largest sliding speed stored by the contacts at their last increment.
     max_sliding: f64,
+    solver: Solver,
+    /// The last corrector velocities, the conjugate gradient's initial guess for the next
+    /// predictor solve (part of the state: a resumed run needs it to repeat the same bits).
+    warm: Option<Velocities>,
+    pub timings: StepTimings,
 }
 
 /// Non-affine (u, ω) per particle.
@@ -158,12 +185,26 @@ impl Simulation {
             contact_law,
             numerics,
             max_sliding: 0.0,
+            solver: Solver::new(numerics.solver),
+            warm: None,
+            timings: StepTimings::default(),
         };
         // The first pair update, with dt = 0: creates contacts without stretching them.
         sim.search_pairs();
         let positions = sim.positions.clone();
         sim.update_pairs(&positions, None, 0.0)?;
         Ok(sim)
+    }
+
+    /// Start the timings (and solver counters) of [`StepTimings`] afresh.
+    pub fn reset_timings(&mut self) {
+        self.timings = StepTimings::default();
+        self.solver.counters = SolverCounters::default();
+    }
+
+    /// Nonzeros of the last Cholesky factor (0 with the conjugate gradient).
+    pub fn factor_nonzeros(&self) -> usize {
+        self.solver.factor_nonzeros()
     }
 
     /// Turn the shear: flow along cos θ x̂ − sin θ ẑ (θ in degrees from the preshear
@@ -314,12 +355,14 @@ impl Simulation {
     }
 
     /// Solve for the non-affine velocities at `positions` (with their pair geometry), from
-    /// the warm start `warm`.
+    /// the warm start `warm`; also returns the matrix, prepared in the solver for more
+    /// right-hand sides.
     fn solve(
-        &self,
+        &mut self,
         geometry: &[Geometry],
         warm: Option<&Velocities>,
-    ) -> Result<(Velocities, Vec<PairGeometry>), SimulationError> {
+    ) -> Result<(Velocities, Vec<PairGeometry>, ResistanceMatrix), SimulationError> {
+        let t = std::time::Instant::now();
         let pair_geometry: Vec<PairGeometry> = self
             .pairs
             .iter()
@@ -339,12 +382,25 @@ impl Simulation {
         let mut u = warm
             .cloned()
             .unwrap_or_else(|| vec![Vector6::zeros(); self.radii.len()]);
-        m.solve_pcg(&f, &mut u, self.numerics.solver_rtol, 100_000)
-            .map_err(|source| SimulationError::Solve {
-                strain: self.strain,
-                source,
-            })?;
-        Ok((u, pair_geometry))
+        let t = self.lap(t, |s| &mut s.assembly);
+        let strain = self.strain;
+        let failed = |source| SimulationError::Solve { strain, source };
+        self.solver.prepare(&m).map_err(failed)?;
+        let t = self.lap(t, |s| &mut s.factorisation);
+        self.solver.solve(&m, &f, &mut u).map_err(failed)?;
+        self.lap(t, |s| &mut s.solve);
+        Ok((u, pair_geometry, m))
+    }
+
+    /// Add the time since `t` to one phase of [`StepTimings`]; returns now.
+    fn lap(
+        &mut self,
+        t: std::time::Instant,
+        phase: impl FnOnce(&mut StepTimings) -> &mut std::time::Duration,
+    ) -> std::time::Instant {
+        let now = std::time::Instant::now();
+        *phase(&mut self.timings) += now - t;
+        now
     }
 
     /// The three force groups of the right-hand side (§6): strain forces R_FE:E∞, contact
@@ -381,13 +437,15 @@ impl Simulation {
         (hydro, springs, dashpots)
     }
 
+    /// Solve one more right-hand side with the matrix last prepared in the solver.
     fn solve_group(
-        &self,
-        m: &super::resistance::ResistanceMatrix,
+        &mut self,
+        m: &ResistanceMatrix,
         f: &[Vector6<f64>],
     ) -> Result<Velocities, SimulationError> {
         let mut u = vec![Vector6::zeros(); f.len()];
-        m.solve_pcg(f, &mut u, self.numerics.solver_rtol, 100_000)
+        self.solver
+            .solve(m, f, &mut u)
             .map_err(|source| SimulationError::Solve {
                 strain: self.strain,
                 source,
@@ -412,25 +470,25 @@ impl Simulation {
     /// strain-driven velocities; the contact part (the paper's: springs and dashpots) is
     /// S^GU of the contact- and dashpot-driven velocities plus sym(r ⊗ F_c).
     fn observe(
-        &self,
+        &mut self,
         positions: &[Vector3<f64>],
         geometry: &[Geometry],
         pair_geometry: &[PairGeometry],
+        m: &ResistanceMatrix,
         u: &Velocities,
     ) -> Result<Observation, SimulationError> {
         let e = self.strain_rate();
         let l = &self.cell.lengths;
         let volume = l.x * l.y * l.z;
-        let m = assemble(&self.radii, pair_geometry, &self.hydro);
         let (f_hydro, f_springs, f_dashpots) = self.right_hand_sides(geometry, pair_geometry);
-        let u_hydro = self.solve_group(&m, &f_hydro)?;
+        let u_hydro = self.solve_group(m, &f_hydro)?;
         let u_contact: Velocities = {
             let f: Velocities = f_springs
                 .iter()
                 .zip(&f_dashpots)
                 .map(|(a, b)| a + b)
                 .collect();
-            self.solve_group(&m, &f)?
+            self.solve_group(m, &f)?
         };
         let stresslets = |v: &Velocities, e: &Matrix3<f64>| {
             lubrication_stresslets(
@@ -499,14 +557,24 @@ impl Simulation {
         dt_cap: f64,
         observe: bool,
     ) -> Result<(f64, Option<Observation>), SimulationError> {
+        let t_step = std::time::Instant::now();
         let start = self.positions.clone();
         let geometry = self.geometries(&start);
-        let (u_minus, pair_geometry) = self.solve(&geometry, None)?;
+        self.lap(t_step, |s| &mut s.neighbours);
+        let warm = match self.numerics.solver {
+            LinearSolver::Pcg { .. } => self.warm.take(),
+            LinearSolver::Cholesky => None,
+        };
+        let (u_minus, pair_geometry, m) = self.solve(&geometry, warm.as_ref())?;
         let observation = if observe {
-            Some(self.observe(&start, &geometry, &pair_geometry, &u_minus)?)
+            let t = std::time::Instant::now();
+            let o = self.observe(&start, &geometry, &pair_geometry, &m, &u_minus)?;
+            self.lap(t, |s| &mut s.stress);
+            Some(o)
         } else {
             None
         };
+        drop(m);
         let v_na = u_minus
             .iter()
             .map(|v| part(v, 0).norm())
@@ -532,6 +600,7 @@ impl Simulation {
             .collect();
         let predicted: Vec<Vector3<f64>> =
             raw.iter().map(|x| self.cell.wrap_position(x).0).collect();
+        let t = std::time::Instant::now();
         self.update_pairs(
             &predicted,
             Some((&velocity_minus, &spin_minus, &geometry)),
@@ -539,8 +608,10 @@ impl Simulation {
         )?;
         // Corrector at the predicted configuration; the affine part is evaluated at the
         // unwrapped predicted position, continuous across the gradient boundary.
+        let t = self.lap(t, |s| &mut s.contacts);
         let predicted_geometry = self.geometries(&predicted);
-        let (u_plus, _) = self.solve(&predicted_geometry, Some(&u_minus))?;
+        self.lap(t, |s| &mut s.neighbours);
+        let (u_plus, _, _) = self.solve(&predicted_geometry, Some(&u_minus))?;
         let velocity: Vec<Vector3<f64>> = (0..start.len())
             .map(|k| 0.5 * (velocity_minus[k] + part(&u_plus[k], 0) + self.affine(&raw[k])))
             .collect();
@@ -558,14 +629,21 @@ impl Simulation {
                 p.saved = Some(Vector3::zeros());
             }
         }
+        let t = std::time::Instant::now();
         self.update_pairs(&next, Some((&velocity, &spin, &predicted_geometry)), dt)?;
         for p in &mut self.pairs {
             p.saved = None;
         }
+        let t = self.lap(t, |s| &mut s.contacts);
         self.positions = next;
         self.strain += dt;
         self.steps += 1;
         self.search_pairs();
+        self.lap(t, |s| &mut s.neighbours);
+        self.warm = Some(u_plus);
+        self.timings.steps += 1;
+        self.timings.total += t_step.elapsed();
+        self.timings.solver = self.solver.counters;
         Ok((dt, observation))
     }
 

@@ -1,0 +1,96 @@
+//! The linear solve of a time step: prepares R once (block-Jacobi inverses or the sparse
+//! Cholesky factor) and solves it for as many right-hand sides as the step needs, counting
+//! what it did (for `shearlab bench dem`).
+
+use nalgebra::{Matrix6, Vector6};
+use rayon::prelude::*;
+
+use super::cholesky::SparseCholesky;
+use super::resistance::{CHUNK, LinearSolver, ResistanceMatrix, SolveError};
+
+/// Iteration cap of the conjugate gradient (far above what a converging solve needs: a few
+/// hundred iterations at N = 2000 in a dense sheared state).
+pub const MAX_ITERATIONS: usize = 100_000;
+
+/// Counters of the solver, for reports.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SolverCounters {
+    pub solves: u64,
+    pub iterations: u64,
+    /// Cholesky: symbolic analyses done, and factorisations that reused one.
+    pub analyses: u64,
+    pub reuses: u64,
+}
+
+#[derive(Debug, Clone)]
+pub struct Solver {
+    pub kind: LinearSolver,
+    cholesky: SparseCholesky,
+    preconditioner: Vec<Matrix6<f64>>,
+    pub counters: SolverCounters,
+}
+
+impl Solver {
+    pub fn new(kind: LinearSolver) -> Solver {
+        Solver {
+            kind,
+            cholesky: SparseCholesky::default(),
+            preconditioner: Vec::new(),
+            counters: SolverCounters::default(),
+        }
+    }
+
+    /// Factorise R (Cholesky) or invert its diagonal blocks (PCG's preconditioner).
+    pub fn prepare(&mut self, m: &ResistanceMatrix) -> Result<(), SolveError> {
+        match self.kind {
+            LinearSolver::Cholesky => {
+                let (a, r) = (self.cholesky.analysed, self.cholesky.reused);
+                self.cholesky.factorise(m)?;
+                self.counters.analyses += self.cholesky.analysed - a;
+                self.counters.reuses += self.cholesky.reused - r;
+            }
+            LinearSolver::Pcg { .. } => {
+                self.preconditioner = block_jacobi(m)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Solve R u = f with the prepared R; `u` holds the initial guess of the conjugate
+    /// gradient (ignored by Cholesky).
+    pub fn solve(
+        &mut self,
+        m: &ResistanceMatrix,
+        f: &[Vector6<f64>],
+        u: &mut [Vector6<f64>],
+    ) -> Result<(), SolveError> {
+        self.counters.solves += 1;
+        match self.kind {
+            LinearSolver::Cholesky => self.cholesky.solve(f, u),
+            LinearSolver::Pcg { rel_tol } => {
+                let it = m.solve_pcg_with(&self.preconditioner, f, u, rel_tol, MAX_ITERATIONS)?;
+                self.counters.iterations += it as u64;
+                Ok(())
+            }
+        }
+    }
+
+    /// Nonzeros of the last Cholesky factor (0 for PCG).
+    pub fn factor_nonzeros(&self) -> usize {
+        self.cholesky.factor_nonzeros()
+    }
+}
+
+/// Inverses of the diagonal blocks (each SPD: drag plus PSD pair contributions).
+pub fn block_jacobi(m: &ResistanceMatrix) -> Result<Vec<Matrix6<f64>>, SolveError> {
+    m.diagonal
+        .par_iter()
+        .with_min_len(CHUNK)
+        .enumerate()
+        .map(|(k, d)| {
+            d.cholesky()
+                .map(|c| c.inverse())
+                .ok_or(SolveError::NotPositiveDefinite { particle: k })
+        })
+        .collect()
+}
