@@ -135,67 +135,322 @@ pub fn format_table(rows: &[Row]) -> String {
     s
 }
 
+/// What `shearlab bench dem` measures (see README, "DEM benchmark").
+#[derive(Debug, Clone)]
+pub struct DemBench {
+    pub ns: Vec<usize>,
+    pub phi: f64,
+    /// Strain sheared (from the seeded packing, untimed) to reach a realistic contact
+    /// network, with `preshear_disp_max` as the step size.
+    pub preshear: f64,
+    pub preshear_disp_max: f64,
+    /// Strain run at the measured numerics before timing (time step and warm start settle).
+    pub settle: f64,
+    /// Strain timed: its steps plus the output step at its end, as in a run.
+    pub window: f64,
+    pub repeat: usize,
+    pub solvers: Vec<crate::dem::resistance::LinearSolver>,
+    pub threads: Vec<usize>,
+    pub seed: u64,
+}
+
+/// Milliseconds per step in each phase of [`crate::dem::simulation::StepTimings`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Phases {
+    pub neighbours: f64,
+    pub assembly: f64,
+    pub factorisation: f64,
+    pub solve: f64,
+    pub contacts: f64,
+    pub stress: f64,
+    /// The rest of the step (moving particles, velocities, bookkeeping).
+    pub other: f64,
+}
+
 /// One row of `shearlab bench dem`.
 #[derive(Debug, Clone)]
 pub struct DemRow {
     pub n: usize,
+    pub solver: crate::dem::resistance::LinearSolver,
+    pub threads: usize,
+    /// Steps in the timed window (the output step included).
     pub steps: u64,
+    pub steps_per_strain: f64,
+    /// Median, smallest and largest wall time per step over the repeats.
     pub ms_per_step: f64,
+    pub ms_min: f64,
+    pub ms_max: f64,
+    /// Process CPU time per step of the median run (all threads).
+    pub cpu_ms_per_step: f64,
+    pub phases: Phases,
+    pub iterations_per_solve: f64,
+    pub analyses: u64,
+    pub reuses: u64,
+    pub factor_nonzeros: usize,
     pub eta12: f64,
     pub contacts: usize,
+    /// |η12 − η12(Cholesky)| / η12(Cholesky) at the end of the window, same start.
+    pub eta12_deviation: Option<f64>,
+    pub load: String,
 }
 
-/// Time the DEM step on fresh packings: shear to `warmup` strain, then time `window` more.
-pub fn dem(ns: &[usize], phi: f64, warmup: f64, window: f64) -> Result<Vec<DemRow>, String> {
+/// The prepared sheared state of one N.
+#[derive(Debug, Clone)]
+pub struct ShearedState {
+    pub n: usize,
+    pub sim: crate::dem::simulation::Simulation,
+    pub prepare_s: f64,
+    pub eta12: f64,
+    pub contacts: usize,
+    pub pairs: usize,
+}
+
+/// The 1-, 5- and 15-minute load averages of the machine (Linux), for the record.
+pub fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "?".into())
+}
+
+/// Shear a seeded packing to the bench's preshear strain (untimed).
+pub fn sheared_state(b: &DemBench, n: usize) -> Result<ShearedState, String> {
     use crate::dem::packing::generate;
-    use crate::dem::resistance::Hydrodynamics;
+    use crate::dem::resistance::{Hydrodynamics, LinearSolver};
     use crate::dem::simulation::{Numerics, PAPER_CONTACTS, Simulation};
-    let mut rows = Vec::new();
-    for &n in ns {
-        let p = generate(n, 1.4, phi, 1).map_err(|e| e.to_string())?;
-        let mut sim = Simulation::new(
-            p.radii,
-            p.positions,
-            p.cell,
-            Hydrodynamics::default(),
-            PAPER_CONTACTS,
-            Numerics::default(),
-        )
-        .map_err(|e| e.to_string())?;
-        sim.advance_to(warmup).map_err(|e| e.to_string())?;
-        let (s0, t) = (sim.steps, Instant::now());
-        let o = sim.advance_to(warmup + window).map_err(|e| e.to_string())?;
-        let steps = sim.steps - s0;
-        rows.push(DemRow {
-            n,
-            steps,
-            ms_per_step: t.elapsed().as_secs_f64() * 1e3 / steps.max(1) as f64,
-            eta12: o.eta12,
-            contacts: o.contacts,
-        });
+    let t = Instant::now();
+    let p = generate(n, 1.4, b.phi, b.seed).map_err(|e| e.to_string())?;
+    let mut sim = Simulation::new(
+        p.radii,
+        p.positions,
+        p.cell,
+        Hydrodynamics::default(),
+        PAPER_CONTACTS,
+        Numerics {
+            disp_max: b.preshear_disp_max,
+            solver: LinearSolver::Pcg { rel_tol: None },
+            ..Numerics::default()
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    let o = sim.advance_to(b.preshear).map_err(|e| e.to_string())?;
+    Ok(ShearedState {
+        n,
+        pairs: o.lubricated_pairs + o.contacts,
+        sim,
+        prepare_s: t.elapsed().as_secs_f64(),
+        eta12: o.eta12,
+        contacts: o.contacts,
+    })
+}
+
+/// Time every solver × thread count on one sheared state, `repeat` times each from the
+/// same start (so every repeat does the same work; the median is reported).
+pub fn dem_rows(
+    b: &DemBench,
+    state: &ShearedState,
+    on_row: &mut dyn FnMut(&DemRow),
+) -> Result<Vec<DemRow>, String> {
+    use crate::dem::resistance::LinearSolver;
+    use crate::dem::simulation::Numerics;
+    let mut rows: Vec<DemRow> = Vec::new();
+    for &solver in &b.solvers {
+        for &threads in &b.threads {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map_err(|e| e.to_string())?;
+            let mut runs = Vec::new();
+            for _ in 0..b.repeat.max(1) {
+                let mut sim = state.sim.clone();
+                sim.set_numerics(Numerics {
+                    disp_max: 1e-3,
+                    solver,
+                    ..sim.numerics()
+                });
+                let start = sim.strain;
+                let run = pool.install(|| -> Result<_, String> {
+                    sim.advance_to(start + b.settle)
+                        .map_err(|e| e.to_string())?;
+                    sim.reset_timings();
+                    let cpu = cpu_time::ProcessTime::now();
+                    let t = Instant::now();
+                    let o = sim
+                        .advance_to(start + b.settle + b.window)
+                        .map_err(|e| e.to_string())?;
+                    Ok((t.elapsed(), cpu.elapsed(), o))
+                })?;
+                runs.push((run, sim.timings, sim.factor_nonzeros()));
+            }
+            runs.sort_by(|a, b| a.0.0.cmp(&b.0.0));
+            let per_step =
+                |d: std::time::Duration, steps: u64| d.as_secs_f64() * 1e3 / steps.max(1) as f64;
+            let ((wall, cpu, o), tm, nnz) = &runs[runs.len() / 2];
+            let steps = tm.steps;
+            let known =
+                tm.neighbours + tm.assembly + tm.factorisation + tm.solve + tm.contacts + tm.stress;
+            let phases = Phases {
+                neighbours: per_step(tm.neighbours, steps),
+                assembly: per_step(tm.assembly, steps),
+                factorisation: per_step(tm.factorisation, steps),
+                solve: per_step(tm.solve, steps),
+                contacts: per_step(tm.contacts, steps),
+                stress: per_step(tm.stress, steps),
+                other: per_step(tm.total.saturating_sub(known), steps),
+            };
+            let reference = rows
+                .iter()
+                .find(|r| r.solver == LinearSolver::Cholesky && r.threads == threads)
+                .map(|r| r.eta12);
+            rows.push(DemRow {
+                n: state.n,
+                solver,
+                threads,
+                steps,
+                steps_per_strain: steps as f64 / b.window,
+                ms_per_step: per_step(*wall, steps),
+                ms_min: per_step(runs[0].0.0, steps),
+                ms_max: per_step(runs[runs.len() - 1].0.0, steps),
+                cpu_ms_per_step: per_step(*cpu, steps),
+                phases,
+                iterations_per_solve: tm.solver.iterations as f64 / tm.solver.solves.max(1) as f64,
+                analyses: tm.solver.analyses,
+                reuses: tm.solver.reuses,
+                factor_nonzeros: *nnz,
+                eta12: o.eta12,
+                contacts: o.contacts,
+                eta12_deviation: reference.map(|e| (o.eta12 - e).abs() / e.abs()),
+                load: load_average(),
+            });
+            on_row(rows.last().expect("pushed above"));
+        }
     }
     Ok(rows)
 }
 
-/// The DEM table, with the cost exponent between consecutive sizes.
-pub fn format_dem_table(rows: &[DemRow]) -> String {
-    let mut s = String::from(
-        "| N | steps timed | ms per step | cost exponent vs previous N | η12 at end | contacts |\n|---|---|---|---|---|---|\n",
-    );
-    for (k, r) in rows.iter().enumerate() {
-        let exponent = if k == 0 {
-            "—".to_string()
+/// η12 at the end of the window from the sheared state with PCG at 1e-12 (Cholesky to
+/// 2e-13) and `disp_max`, on one thread.
+fn eta12_at_step(b: &DemBench, state: &ShearedState, disp_max: f64) -> Result<f64, String> {
+    use crate::dem::resistance::LinearSolver;
+    use crate::dem::simulation::Numerics;
+    let mut sim = state.sim.clone();
+    sim.set_numerics(Numerics {
+        disp_max,
+        solver: LinearSolver::Pcg {
+            rel_tol: Some(1e-12),
+        },
+        ..sim.numerics()
+    });
+    let end = sim.strain + b.settle + b.window;
+    sim.advance_to(end - b.window).map_err(|e| e.to_string())?;
+    Ok(sim.advance_to(end).map_err(|e| e.to_string())?.eta12)
+}
+
+/// The time-step error the solver's error is compared with: |η12(disp_max 5e-4) −
+/// η12(1e-3)| / η12 at the end of the same window from the same state.
+pub fn time_step_error(b: &DemBench, state: &ShearedState) -> Result<f64, String> {
+    let coarse = eta12_at_step(b, state, 1e-3)?;
+    let fine = eta12_at_step(b, state, 5e-4)?;
+    Ok((coarse - fine).abs() / fine.abs())
+}
+
+fn solver_name(s: &crate::dem::resistance::LinearSolver) -> String {
+    match s {
+        crate::dem::resistance::LinearSolver::Cholesky => "Cholesky".into(),
+        crate::dem::resistance::LinearSolver::Pcg { rel_tol: Some(t) } => format!("PCG {t:.0e}"),
+        crate::dem::resistance::LinearSolver::Pcg { rel_tol: None } => "PCG (step rule)".into(),
+    }
+}
+
+/// The state line printed before each N's rows.
+pub fn format_state(s: &ShearedState) -> String {
+    format!(
+        "N = {}: sheared state at strain {:.3} prepared in {:.1} s: eta12 = {:.2}, {} pairs, {} contacts ({:.2} per particle); load {}\n",
+        s.n,
+        s.sim.strain,
+        s.prepare_s,
+        s.eta12,
+        s.pairs,
+        s.contacts,
+        2.0 * s.contacts as f64 / s.n as f64,
+        load_average()
+    )
+}
+
+/// Header of the DEM table.
+pub fn dem_table_header() -> String {
+    "| N | solver | threads | steps/strain | ms/step median (min–max) | CPU ms/step | s per strain | neighbours | assembly | factorisation | solve | contacts | stress | other | iter./solve | analyses/reuses | factor nnz | η12 end | Δη12 vs Cholesky | load |\n\
+     |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        .to_string()
+}
+
+/// One row of the DEM table (phases in ms per step).
+pub fn format_dem_row(r: &DemRow) -> String {
+    let p = &r.phases;
+    format!(
+        "| {} | {} | {} | {:.0} | {:.1} ({:.1}–{:.1}) | {:.1} | {:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.3} | {} | {} |\n",
+        r.n,
+        solver_name(&r.solver),
+        r.threads,
+        r.steps_per_strain,
+        r.ms_per_step,
+        r.ms_min,
+        r.ms_max,
+        r.cpu_ms_per_step,
+        r.ms_per_step * r.steps_per_strain / 1e3,
+        p.neighbours,
+        p.assembly,
+        p.factorisation,
+        p.solve,
+        p.contacts,
+        p.stress,
+        p.other,
+        if r.iterations_per_solve > 0.0 {
+            format!("{:.1}", r.iterations_per_solve)
         } else {
-            let prev = &rows[k - 1];
-            format!(
-                "{:.2}",
-                (r.ms_per_step / prev.ms_per_step).ln() / (r.n as f64 / prev.n as f64).ln()
-            )
-        };
-        s.push_str(&format!(
-            "| {} | {} | {:.1} | {exponent} | {:.2} | {} |\n",
-            r.n, r.steps, r.ms_per_step, r.eta12, r.contacts
-        ));
+            "—".into()
+        },
+        if r.analyses + r.reuses > 0 {
+            format!("{}/{}", r.analyses, r.reuses)
+        } else {
+            "—".into()
+        },
+        if r.factor_nonzeros > 0 {
+            r.factor_nonzeros.to_string()
+        } else {
+            "—".into()
+        },
+        r.eta12,
+        r.eta12_deviation
+            .map_or("(reference)".to_string(), |d| format!("{d:.1e}")),
+        r.load,
+    )
+}
+
+/// Least-squares exponent b of ms per step ≈ c N^b, per solver and thread count.
+pub fn format_exponents(rows: &[DemRow]) -> String {
+    let mut s = String::from("| solver | threads | cost exponent (fit over N) |\n|---|---|---|\n");
+    let mut keys: Vec<(String, usize)> = Vec::new();
+    for r in rows {
+        let k = (solver_name(&r.solver), r.threads);
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
+    for (name, threads) in keys {
+        let pts: Vec<(f64, f64)> = rows
+            .iter()
+            .filter(|r| solver_name(&r.solver) == name && r.threads == threads)
+            .map(|r| ((r.n as f64).ln(), r.ms_per_step.ln()))
+            .collect();
+        if pts.len() < 2 {
+            continue;
+        }
+        let m = pts.len() as f64;
+        let (sx, sy) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+        let (mx, my) = (sx / m, sy / m);
+        let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+        let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+        s.push_str(&format!("| {name} | {threads} | {:.2} |\n", sxy / sxx));
     }
     s
 }

@@ -10,6 +10,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand, ValueEnum};
 
 use shearlab::api::Limits;
+use shearlab::dem::resistance::LinearSolver;
 use shearlab::engine::{self, NullSink, Report};
 use shearlab::job::{self, JobSpec};
 use shearlab::model::JamPhase;
@@ -76,19 +77,41 @@ enum BenchTarget {
         #[arg(long, default_value_t = 5)]
         repeat: usize,
     },
-    /// DEM: milliseconds per predictor–corrector step on fresh packings (one thread).
+    /// DEM: cost per step, its split and its growth with N, for each linear solver and
+    /// thread count, measured on sheared states (README, "DEM benchmark").
     Dem {
         /// Particle numbers, comma separated.
         #[arg(long, value_delimiter = ',', default_value = "500,1000,2000")]
         n: Vec<usize>,
         #[arg(long, default_value_t = 0.55)]
         phi: f64,
-        /// Strain sheared before timing starts.
-        #[arg(long, default_value_t = 0.02)]
-        warmup: f64,
-        /// Strain timed.
-        #[arg(long, default_value_t = 0.03)]
+        /// Strain sheared from the packing before anything is timed.
+        #[arg(long, default_value_t = 1.0)]
+        preshear: f64,
+        /// Step size (max_displacement) of that preshear.
+        #[arg(long, default_value_t = 5e-3)]
+        preshear_disp_max: f64,
+        /// Strain run at max_displacement 1e-3 before timing.
+        #[arg(long, default_value_t = 0.002)]
+        settle: f64,
+        /// Strain timed (its steps and the output step at its end).
+        #[arg(long, default_value_t = 0.01)]
         window: f64,
+        /// Repetitions of each measurement from the same state (median reported).
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+        /// Solvers: `cholesky`, `pcg:RTOL`, comma separated.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "cholesky,pcg:1e-6,pcg:1e-9,pcg:1e-12"
+        )]
+        solvers: Vec<String>,
+        /// Thread counts; `all` is every core.
+        #[arg(long, value_delimiter = ',', default_value = "1,all")]
+        threads: Vec<String>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
     },
 }
 
@@ -114,22 +137,37 @@ fn main() -> ExitCode {
                 BenchTarget::Dem {
                     n,
                     phi,
-                    warmup,
+                    preshear,
+                    preshear_disp_max,
+                    settle,
                     window,
+                    repeat,
+                    solvers,
+                    threads,
+                    seed,
                 },
-        } => match bench::dem(&n, phi, warmup, window) {
-            Ok(rows) => {
-                println!(
-                    "DEM step cost: phi = {phi}, mu = 0.5, kn = 1e4, kt = 5e3, disp_max = 1e-3, fresh packings sheared {warmup}, then {window} strain timed; PCG with block-Jacobi; 1 thread"
-                );
-                print!("{}", bench::format_dem_table(&rows));
-                ExitCode::SUCCESS
+        } => {
+            let config =
+                parse_dem_bench(&solvers, &threads).map(|(solvers, threads)| bench::DemBench {
+                    ns: n,
+                    phi,
+                    preshear,
+                    preshear_disp_max,
+                    settle,
+                    window,
+                    repeat,
+                    solvers,
+                    threads,
+                    seed,
+                });
+            match config.and_then(|c| bench_dem(&c)) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(EXIT_FAILURE)
+                }
             }
-            Err(e) => {
-                eprintln!("error: {e}");
-                ExitCode::from(EXIT_FAILURE)
-            }
-        },
+        }
         Command::Serve {
             addr,
             db,
@@ -341,6 +379,68 @@ fn write_report(
             result
         }
     }
+}
+
+/// The solver and thread lists of `bench dem`.
+fn parse_dem_bench(
+    solvers: &[String],
+    threads: &[String],
+) -> Result<(Vec<LinearSolver>, Vec<usize>), String> {
+    let solvers = solvers
+        .iter()
+        .map(|s| match s.split_once(':') {
+            None if s == "cholesky" => Ok(LinearSolver::Cholesky),
+            Some(("pcg", tol)) => match tol.parse::<f64>() {
+                Ok(t) if t > 0.0 && t < 1.0 => Ok(LinearSolver::Pcg { rel_tol: Some(t) }),
+                _ => Err(format!(
+                    "--solvers: {s}: the tolerance must be a number in (0, 1)"
+                )),
+            },
+            _ => Err(format!("--solvers: {s}: expected cholesky or pcg:RTOL")),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut counts = Vec::new();
+    for t in threads {
+        let count = match t.as_str() {
+            "all" => cores,
+            other => match other.parse::<usize>() {
+                Ok(k) if k > 0 => k,
+                _ => return Err(format!("--threads: {t}: expected a positive count or all")),
+            },
+        };
+        if !counts.contains(&count) {
+            counts.push(count);
+        }
+    }
+    Ok((solvers, counts))
+}
+
+fn bench_dem(c: &bench::DemBench) -> Result<(), String> {
+    println!(
+        "DEM step cost: phi = {}, mu = 0.5, kn = 1e4, kt = 5e3, max_displacement = 1e-3, seed {}; each N sheared {} strain at max_displacement {:e} first (untimed), then per solver and thread count: {} strain settled, {} strain timed (its steps plus the output step at its end), median of {} from the same state; phases in ms per step",
+        c.phi, c.seed, c.preshear, c.preshear_disp_max, c.settle, c.window, c.repeat
+    );
+    let mut all = Vec::new();
+    for &n in &c.ns {
+        let state = bench::sheared_state(c, n)?;
+        print!(
+            "\n{}\n{}",
+            bench::format_state(&state),
+            bench::dem_table_header()
+        );
+        let rows = bench::dem_rows(c, &state, &mut |r| {
+            print!("{}", bench::format_dem_row(r));
+            io::stdout().flush().ok();
+        })?;
+        println!(
+            "time-step error over the window (|eta12(max_displacement 5e-4) - eta12(1e-3)| / eta12, PCG 1e-12, 1 thread): {:.1e}",
+            bench::time_step_error(c, &state)?
+        );
+        all.extend(rows);
+    }
+    print!("\n{}", bench::format_exponents(&all));
+    Ok(())
 }
 
 fn bench_gw(repeat: usize) -> ExitCode {

@@ -80,11 +80,22 @@ impl Hydrodynamics {
 /// How the resistance system R 𝒰 = F is solved (see README, "Linear solver").
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum LinearSolver {
-    /// Block-Jacobi preconditioned conjugate gradient to ‖F − R𝒰‖ ≤ `rel_tol` ‖F‖,
-    /// warm-started from the previous solution.
-    Pcg { rel_tol: f64 },
+    /// Block-Jacobi preconditioned conjugate gradient to ‖F − R𝒰‖ ≤ rel_tol ‖F‖,
+    /// warm-started from the previous solution. `None`: the tolerance follows the time
+    /// step, [`step_tolerance`].
+    Pcg { rel_tol: Option<f64> },
     /// Sparse Cholesky (faer), symbolic analysis reused while the pair pattern holds.
     Cholesky,
+}
+
+/// The conjugate gradient's relative residual tied to the accuracy of the time step:
+/// (disp_max)², clamped to [1e-12, 1e-4]. The predictor–corrector's error is second order
+/// in the step (∝ disp_max²), while a relative residual ε changes the velocities by a few ε
+/// (measured against Cholesky: 2–5 ε) and the trajectory by O(ε): with ε = disp_max² the
+/// solver's error stays a fixed small fraction of the step error as disp_max is refined.
+/// At the default disp_max = 1e-3 this is 1e-6 (README, "Linear solver", for the figures).
+pub fn step_tolerance(disp_max: f64) -> f64 {
+    (disp_max * disp_max).clamp(1e-12, 1e-4)
 }
 
 /// Particles per chunk in parallel loops: fixed, so that results never depend on the

@@ -36,7 +36,7 @@ impl Default for Numerics {
     fn default() -> Self {
         Numerics {
             disp_max: 1e-3,
-            solver: LinearSolver::Pcg { rel_tol: 1e-12 },
+            solver: LinearSolver::Pcg { rel_tol: None },
             stresslet: RotationalStresslet::JeffreyOnishi,
         }
     }
@@ -185,7 +185,7 @@ impl Simulation {
             contact_law,
             numerics,
             max_sliding: 0.0,
-            solver: Solver::new(numerics.solver),
+            solver: Solver::new(numerics.solver, numerics.disp_max),
             warm: None,
             timings: StepTimings::default(),
         };
@@ -194,6 +194,19 @@ impl Simulation {
         let positions = sim.positions.clone();
         sim.update_pairs(&positions, None, 0.0)?;
         Ok(sim)
+    }
+
+    /// Change the numerical parameters of the steps to come (the bench switches solvers
+    /// and step sizes on one sheared state). The solver starts afresh: no warm start and no
+    /// cached analysis.
+    pub fn set_numerics(&mut self, numerics: Numerics) {
+        self.numerics = numerics;
+        self.solver = Solver::new(numerics.solver, numerics.disp_max);
+        self.warm = None;
+    }
+
+    pub fn numerics(&self) -> Numerics {
+        self.numerics
     }
 
     /// Start the timings (and solver counters) of [`StepTimings`] afresh.

@@ -6,7 +6,7 @@ use nalgebra::{Matrix6, Vector6};
 use rayon::prelude::*;
 
 use super::cholesky::SparseCholesky;
-use super::resistance::{CHUNK, LinearSolver, ResistanceMatrix, SolveError};
+use super::resistance::{CHUNK, LinearSolver, ResistanceMatrix, SolveError, step_tolerance};
 
 /// Iteration cap of the conjugate gradient (far above what a converging solve needs: a few
 /// hundred iterations at N = 2000 in a dense sheared state).
@@ -31,7 +31,14 @@ pub struct Solver {
 }
 
 impl Solver {
-    pub fn new(kind: LinearSolver) -> Solver {
+    /// The solver for steps of `disp_max` (which sets the default PCG tolerance).
+    pub fn new(kind: LinearSolver, disp_max: f64) -> Solver {
+        let kind = match kind {
+            LinearSolver::Pcg { rel_tol: None } => LinearSolver::Pcg {
+                rel_tol: Some(step_tolerance(disp_max)),
+            },
+            other => other,
+        };
         Solver {
             kind,
             cholesky: SparseCholesky::default(),
@@ -68,6 +75,7 @@ impl Solver {
         match self.kind {
             LinearSolver::Cholesky => self.cholesky.solve(f, u),
             LinearSolver::Pcg { rel_tol } => {
+                let rel_tol = rel_tol.expect("resolved in Solver::new");
                 let it = m.solve_pcg_with(&self.preconditioner, f, u, rel_tol, MAX_ITERATIONS)?;
                 self.counters.iterations += it as u64;
                 Ok(())
