@@ -182,6 +182,7 @@ pub struct DemRow {
     pub ms_max: f64,
     /// Process CPU time per step of the median run (all threads).
     pub cpu_ms_per_step: f64,
+    /// CPU milliseconds per step in each phase (median run).
     pub phases: Phases,
     pub iterations_per_solve: f64,
     pub analyses: u64,
@@ -189,7 +190,8 @@ pub struct DemRow {
     pub factor_nonzeros: usize,
     pub eta12: f64,
     pub contacts: usize,
-    /// |η12 − η12(Cholesky)| / η12(Cholesky) at the end of the window, same start.
+    /// |η12 − η12(Cholesky)| / η12(Cholesky) at the end of the window, same start (runs
+    /// are bitwise independent of the thread count, so one reference serves all).
     pub eta12_deviation: Option<f64>,
     pub load: String,
 }
@@ -255,6 +257,11 @@ pub fn dem_rows(
     let mut rows: Vec<DemRow> = Vec::new();
     for &solver in &b.solvers {
         for &threads in &b.threads {
+            // faer's factorisation runs sequentially (deterministic): more threads would
+            // only share the assembly, so Cholesky is timed on one thread.
+            if solver == LinearSolver::Cholesky && threads > 1 {
+                continue;
+            }
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
@@ -299,7 +306,7 @@ pub fn dem_rows(
             };
             let reference = rows
                 .iter()
-                .find(|r| r.solver == LinearSolver::Cholesky && r.threads == threads)
+                .find(|r| r.solver == LinearSolver::Cholesky)
                 .map(|r| r.eta12);
             rows.push(DemRow {
                 n: state.n,
@@ -327,8 +334,8 @@ pub fn dem_rows(
     Ok(rows)
 }
 
-/// η12 at the end of the window from the sheared state with PCG at 1e-12 (Cholesky to
-/// 2e-13) and `disp_max`, on one thread.
+/// η12 at the end of the window from the sheared state with PCG at 1e-10 (Cholesky to
+/// ~1e-12) and `disp_max`, on one thread.
 fn eta12_at_step(b: &DemBench, state: &ShearedState, disp_max: f64) -> Result<f64, String> {
     use crate::dem::resistance::LinearSolver;
     use crate::dem::simulation::Numerics;
@@ -336,7 +343,7 @@ fn eta12_at_step(b: &DemBench, state: &ShearedState, disp_max: f64) -> Result<f6
     sim.set_numerics(Numerics {
         disp_max,
         solver: LinearSolver::Pcg {
-            rel_tol: Some(1e-12),
+            rel_tol: Some(1e-10),
         },
         ..sim.numerics()
     });
@@ -378,8 +385,8 @@ pub fn format_state(s: &ShearedState) -> String {
 
 /// Header of the DEM table.
 pub fn dem_table_header() -> String {
-    "| N | solver | threads | steps/strain | ms/step median (min–max) | CPU ms/step | s per strain | neighbours | assembly | factorisation | solve | contacts | stress | other | iter./solve | analyses/reuses | factor nnz | η12 end | Δη12 vs Cholesky | load |\n\
-     |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+    "| N | solver | threads | steps/strain | wall ms/step median (min–max) | CPU ms/step | wall s per strain | CPU s per strain | neighbours | assembly | factorisation | solve | contacts | stress | other | iter./solve | analyses/reuses | factor nnz | η12 end | Δη12 vs Cholesky | load |\n\
+     |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
         .to_string()
 }
 
@@ -387,7 +394,7 @@ pub fn dem_table_header() -> String {
 pub fn format_dem_row(r: &DemRow) -> String {
     let p = &r.phases;
     format!(
-        "| {} | {} | {} | {:.0} | {:.1} ({:.1}–{:.1}) | {:.1} | {:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.3} | {} | {} |\n",
+        "| {} | {} | {} | {:.0} | {:.1} ({:.1}–{:.1}) | {:.1} | {:.0} | {:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.3} | {} | {} |\n",
         r.n,
         solver_name(&r.solver),
         r.threads,
@@ -397,6 +404,7 @@ pub fn format_dem_row(r: &DemRow) -> String {
         r.ms_max,
         r.cpu_ms_per_step,
         r.ms_per_step * r.steps_per_strain / 1e3,
+        r.cpu_ms_per_step * r.steps_per_strain / 1e3,
         p.neighbours,
         p.assembly,
         p.factorisation,
@@ -426,9 +434,12 @@ pub fn format_dem_row(r: &DemRow) -> String {
     )
 }
 
-/// Least-squares exponent b of ms per step ≈ c N^b, per solver and thread count.
+/// Least-squares exponents b of ms per step ≈ c N^b (wall and CPU), per solver and
+/// thread count.
 pub fn format_exponents(rows: &[DemRow]) -> String {
-    let mut s = String::from("| solver | threads | cost exponent (fit over N) |\n|---|---|---|\n");
+    let mut s = String::from(
+        "| solver | threads | cost exponent, wall (fit over N) | cost exponent, CPU |\n|---|---|---|---|\n",
+    );
     let mut keys: Vec<(String, usize)> = Vec::new();
     for r in rows {
         let k = (solver_name(&r.solver), r.threads);
@@ -437,20 +448,30 @@ pub fn format_exponents(rows: &[DemRow]) -> String {
         }
     }
     for (name, threads) in keys {
-        let pts: Vec<(f64, f64)> = rows
+        let selected: Vec<&DemRow> = rows
             .iter()
             .filter(|r| solver_name(&r.solver) == name && r.threads == threads)
-            .map(|r| ((r.n as f64).ln(), r.ms_per_step.ln()))
             .collect();
-        if pts.len() < 2 {
+        if selected.len() < 2 {
             continue;
         }
-        let m = pts.len() as f64;
-        let (sx, sy) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
-        let (mx, my) = (sx / m, sy / m);
-        let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-        let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
-        s.push_str(&format!("| {name} | {threads} | {:.2} |\n", sxy / sxx));
+        let fit = |y: &dyn Fn(&DemRow) -> f64| {
+            let pts: Vec<(f64, f64)> = selected
+                .iter()
+                .map(|r| ((r.n as f64).ln(), y(r).ln()))
+                .collect();
+            let m = pts.len() as f64;
+            let (sx, sy) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+            let (mx, my) = (sx / m, sy / m);
+            let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+            let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+            sxy / sxx
+        };
+        s.push_str(&format!(
+            "| {name} | {threads} | {:.2} | {:.2} |\n",
+            fit(&|r| r.ms_per_step),
+            fit(&|r| r.cpu_ms_per_step)
+        ));
     }
     s
 }

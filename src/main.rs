@@ -104,7 +104,7 @@ enum BenchTarget {
         #[arg(
             long,
             value_delimiter = ',',
-            default_value = "cholesky,pcg:1e-6,pcg:1e-9,pcg:1e-12"
+            default_value = "cholesky,pcg:1e-6,pcg:1e-10"
         )]
         solvers: Vec<String>,
         /// Thread counts; `all` is every core.
@@ -418,7 +418,7 @@ fn parse_dem_bench(
 
 fn bench_dem(c: &bench::DemBench) -> Result<(), String> {
     println!(
-        "DEM step cost: phi = {}, mu = 0.5, kn = 1e4, kt = 5e3, max_displacement = 1e-3, seed {}; each N sheared {} strain at max_displacement {:e} first (untimed), then per solver and thread count: {} strain settled, {} strain timed (its steps plus the output step at its end), median of {} from the same state; phases in ms per step",
+        "DEM step cost: phi = {}, mu = 0.5, kn = 1e4, kt = 5e3, max_displacement = 1e-3, seed {}; each N sheared {} strain at max_displacement {:e} first (untimed), then per solver and thread count: {} strain settled, {} strain timed (its steps plus the output step at its end), median of {} from the same state (Cholesky on 1 thread only: its factorisation is sequential); wall and process CPU time, phases in CPU ms per step",
         c.phi, c.seed, c.preshear, c.preshear_disp_max, c.settle, c.window, c.repeat
     );
     let mut all = Vec::new();
@@ -434,7 +434,7 @@ fn bench_dem(c: &bench::DemBench) -> Result<(), String> {
             io::stdout().flush().ok();
         })?;
         println!(
-            "time-step error over the window (|eta12(max_displacement 5e-4) - eta12(1e-3)| / eta12, PCG 1e-12, 1 thread): {:.1e}",
+            "time-step error over the window (|eta12(max_displacement 5e-4) - eta12(1e-3)| / eta12, PCG 1e-10, 1 thread): {:.1e}",
             bench::time_step_error(c, &state)?
         );
         all.extend(rows);

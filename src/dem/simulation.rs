@@ -42,8 +42,9 @@ impl Default for Numerics {
     }
 }
 
-/// Wall time spent per phase of the time steps since the last reset, and the solver's
-/// counters (read by `shearlab bench dem`). The predictor and corrector solves are split
+/// Processor time (of the whole process: every thread's work, unaffected by waiting for
+/// a core on a loaded machine) spent per phase of the time steps since the last reset, and
+/// the solver's counters (read by `shearlab bench dem`). The predictor and corrector solves are split
 /// into assembly (matrix and right-hand sides), factorisation (Cholesky factor or
 /// block-Jacobi inverses) and solve; `stress` is the whole stress evaluation of output
 /// steps, its own assembly and solves included.
@@ -375,7 +376,7 @@ impl Simulation {
         geometry: &[Geometry],
         warm: Option<&Velocities>,
     ) -> Result<(Velocities, Vec<PairGeometry>, ResistanceMatrix), SimulationError> {
-        let t = std::time::Instant::now();
+        let t = cpu_time::ProcessTime::now();
         let pair_geometry: Vec<PairGeometry> = self
             .pairs
             .iter()
@@ -408,11 +409,11 @@ impl Simulation {
     /// Add the time since `t` to one phase of [`StepTimings`]; returns now.
     fn lap(
         &mut self,
-        t: std::time::Instant,
+        t: cpu_time::ProcessTime,
         phase: impl FnOnce(&mut StepTimings) -> &mut std::time::Duration,
-    ) -> std::time::Instant {
-        let now = std::time::Instant::now();
-        *phase(&mut self.timings) += now - t;
+    ) -> cpu_time::ProcessTime {
+        let now = cpu_time::ProcessTime::now();
+        *phase(&mut self.timings) += now.duration_since(t);
         now
     }
 
@@ -570,7 +571,7 @@ impl Simulation {
         dt_cap: f64,
         observe: bool,
     ) -> Result<(f64, Option<Observation>), SimulationError> {
-        let t_step = std::time::Instant::now();
+        let t_step = cpu_time::ProcessTime::now();
         let start = self.positions.clone();
         let geometry = self.geometries(&start);
         self.lap(t_step, |s| &mut s.neighbours);
@@ -580,7 +581,7 @@ impl Simulation {
         };
         let (u_minus, pair_geometry, m) = self.solve(&geometry, warm.as_ref())?;
         let observation = if observe {
-            let t = std::time::Instant::now();
+            let t = cpu_time::ProcessTime::now();
             let o = self.observe(&start, &geometry, &pair_geometry, &m, &u_minus)?;
             self.lap(t, |s| &mut s.stress);
             Some(o)
@@ -613,7 +614,7 @@ impl Simulation {
             .collect();
         let predicted: Vec<Vector3<f64>> =
             raw.iter().map(|x| self.cell.wrap_position(x).0).collect();
-        let t = std::time::Instant::now();
+        let t = cpu_time::ProcessTime::now();
         self.update_pairs(
             &predicted,
             Some((&velocity_minus, &spin_minus, &geometry)),
@@ -642,7 +643,7 @@ impl Simulation {
                 p.saved = Some(Vector3::zeros());
             }
         }
-        let t = std::time::Instant::now();
+        let t = cpu_time::ProcessTime::now();
         self.update_pairs(&next, Some((&velocity, &spin, &predicted_geometry)), dt)?;
         for p in &mut self.pairs {
             p.saved = None;
@@ -764,7 +765,14 @@ mod covariance {
             cell.clone(),
             Hydrodynamics::default(),
             PAPER_CONTACTS,
-            Numerics::default(),
+            // Two runs with different summation orders agree only to the solver's
+            // accuracy: solve far below the 1e-9 asked of the geometry.
+            Numerics {
+                solver: LinearSolver::Pcg {
+                    rel_tol: Some(1e-13),
+                },
+                ..Numerics::default()
+            },
         )
         .unwrap()
     }
@@ -859,7 +867,8 @@ mod contacts {
     fn a_dense_run_with_contacts_balances_momentum_and_respects_coulomb() {
         // φ = 0.55: contacts form within a few hundredths of strain (§10). Every solve must
         // balance momentum (Σ a_i u_i = 0, §9.7), every contact stay within Coulomb's limit,
-        // overlaps stay small with kn = 1e4, and nothing becomes non-finite.
+        // overlaps stay small with kn = 1e4, and nothing becomes non-finite. Momentum
+        // balance holds to the solver's residual: the direct solver makes it round-off.
         let p = generate(200, 1.4, 0.55, 2).unwrap();
         let mut sim = Simulation::new(
             p.radii,
@@ -867,7 +876,10 @@ mod contacts {
             p.cell,
             Hydrodynamics::default(),
             PAPER_CONTACTS,
-            Numerics::default(),
+            Numerics {
+                solver: LinearSolver::Cholesky,
+                ..Numerics::default()
+            },
         )
         .unwrap();
         let mut saw_contacts = false;
@@ -894,5 +906,66 @@ mod contacts {
             );
         }
         assert!(saw_contacts, "contacts formed");
+    }
+}
+
+#[cfg(test)]
+mod threads {
+    use super::*;
+    use crate::dem::packing::generate;
+
+    /// Positions, stress and velocities-derived outputs of a short dense run, as bits.
+    fn run_bits(threads: usize, solver: LinearSolver) -> Vec<u64> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let p = generate(300, 1.4, 0.55, 6).unwrap();
+            let mut sim = Simulation::new(
+                p.radii,
+                p.positions,
+                p.cell,
+                Hydrodynamics::default(),
+                PAPER_CONTACTS,
+                Numerics {
+                    solver,
+                    ..Numerics::default()
+                },
+            )
+            .unwrap();
+            let mut bits = Vec::new();
+            for k in 1..=3 {
+                let o = sim.advance_to(0.01 * k as f64).unwrap();
+                bits.extend(o.stress.iter().map(|x| x.to_bits()));
+                bits.extend([
+                    o.eta12_c.to_bits(),
+                    o.max_speed.to_bits(),
+                    o.contacts as u64,
+                ]);
+            }
+            bits.extend(
+                sim.positions
+                    .iter()
+                    .flat_map(|x| x.iter().map(|c| c.to_bits())),
+            );
+            bits.push(sim.steps);
+            bits
+        })
+    }
+
+    #[test]
+    fn one_and_two_threads_give_the_same_bits() {
+        // Chunks of 64 particles and pairs: several chunks per loop, so two threads do
+        // split the work; the results must not depend on it (checkpoint/resume relies on
+        // runs being reproducible to the bit).
+        for solver in [LinearSolver::Pcg { rel_tol: None }, LinearSolver::Cholesky] {
+            let one = run_bits(1, solver);
+            let two = run_bits(2, solver);
+            assert_eq!(one.len(), two.len());
+            assert!(one == two, "{solver:?}: 1 and 2 threads differ");
+            let again = run_bits(2, solver);
+            assert!(two == again, "{solver:?}: two runs on 2 threads differ");
+        }
     }
 }
