@@ -288,7 +288,7 @@ pub fn dem_rows(
                 })?;
                 runs.push((run, sim.timings, sim.factor_nonzeros()));
             }
-            runs.sort_by(|a, b| a.0.0.cmp(&b.0.0));
+            runs.sort_by_key(|a| a.0.0);
             let per_step =
                 |d: std::time::Duration, steps: u64| d.as_secs_f64() * 1e3 / steps.max(1) as f64;
             let ((wall, cpu, o), tm, nnz) = &runs[runs.len() / 2];

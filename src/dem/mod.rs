@@ -6,14 +6,14 @@
 //! 12×12 pair blocks of the resistance matrix; [`lees_edwards`], the periodic box with a
 //! two-component shift; [`cells`], neighbour search; [`rng`], the seeded generator;
 //! [`packing`], seeded bidisperse packings with overlap removal; [`resistance`], the
-//! resistance matrix, strain forces and a block-Jacobi PCG solver; [`contact`], springs
+//! resistance matrix, strain forces and a block-Jacobi PCG solver; [`cholesky`], the sparse
+//! Cholesky alternative (faer); [`solver`], the choice between them per step; [`contact`], springs
 //! with Coulomb friction; [`stress`], lubrication stresslets; [`lfdem`], the reference code's
 //! configuration files; [`simulation`], predictor–corrector time stepping with lubrication,
 //! drag, contact springs, Coulomb friction and dashpots, and shear rotation. Checked against
 //! LF_DEM: η12 at strains 0, 0.01, 0.02 to every printed digit.
 //!
-//! Not yet: the hydrodynamic/contact stress split, the `dem` job kind, replicas,
-//! checkpoints, streaming through the engine, the sparse-Cholesky comparison, benchmarks.
+//! Not yet: replicas, checkpoints.
 
 pub mod cells;
 pub mod cholesky;
