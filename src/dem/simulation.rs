@@ -210,6 +210,18 @@ impl Simulation {
         self.numerics
     }
 
+    /// The conjugate gradient's initial guess for the next predictor solve (the last
+    /// corrector velocities). A checkpoint must save it, or both the resumed and the
+    /// uninterrupted run must drop it at the checkpoint ([`Self::set_warm_start`] with
+    /// `None`), for the two to agree to the bit; Cholesky ignores it.
+    pub fn warm_start(&self) -> Option<&[Vector6<f64>]> {
+        self.warm.as_deref()
+    }
+
+    pub fn set_warm_start(&mut self, warm: Option<Vec<Vector6<f64>>>) {
+        self.warm = warm;
+    }
+
     /// Start the timings (and solver counters) of [`StepTimings`] afresh.
     pub fn reset_timings(&mut self) {
         self.timings = StepTimings::default();
