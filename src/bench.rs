@@ -1,5 +1,7 @@
-//! Speed-versus-error benchmarks (`shearlab bench gw`): the exact GW propagator against the
+//! Speed-versus-error benchmarks. `shearlab bench gw`: the exact GW propagator against the
 //! adaptive integrator at several tolerances, on the same 37-angle × 1000-strain sweep.
+//! `shearlab bench dem`: the DEM step cost per linear solver and thread count on sheared
+//! states, split per phase, with the deviation from the direct solve and the time-step error.
 
 use std::time::Instant;
 
