@@ -50,8 +50,18 @@ pub fn engine_parameters(spec: &JobSpec) -> Value {
                 "engine": "dem",
                 "lubrication_regularisation": hydro.regularisation,
                 "lubrication_max_gap": hydro.max_gap,
-                "solver": "block-Jacobi preconditioned conjugate gradient",
-                "solver_rtol": numerics.solver_rtol,
+                "solver": match numerics.solver {
+                    crate::dem::resistance::LinearSolver::Pcg { .. } =>
+                        "block-Jacobi preconditioned conjugate gradient, warm-started",
+                    crate::dem::resistance::LinearSolver::Cholesky =>
+                        "sparse Cholesky (faer, AMD ordering)",
+                },
+                "solver_rtol": match numerics.solver {
+                    crate::dem::resistance::LinearSolver::Pcg { rel_tol } => Some(
+                        rel_tol.unwrap_or(crate::dem::resistance::step_tolerance(d.max_displacement)),
+                    ),
+                    crate::dem::resistance::LinearSolver::Cholesky => None,
+                },
                 "rotational_stresslet": if lfdem { "lfdem (Y^M)" } else { "jeffrey-onishi (Y^H)" },
                 "dashpot_rhs": if lfdem { "lfdem" } else { "block product" },
                 "contact_relaxation_time": if lfdem { Some(1e-3) } else { None },

@@ -18,8 +18,10 @@ use super::contact::{ContactLaw, ContactState, StretchIncrement};
 use super::lees_edwards::LeesEdwardsBox;
 use super::lubrication::{PairCoefficients, pair_resistance};
 use super::resistance::{
-    ContactDamping, Hydrodynamics, PairGeometry, SolveError, assemble, strain_forces,
+    ContactDamping, Hydrodynamics, LinearSolver, PairGeometry, ResistanceMatrix, SolveError,
+    assemble, strain_forces,
 };
+use super::solver::{Solver, SolverCounters};
 use super::stiffness::StiffnessTuning;
 use super::stress::{RotationalStresslet, lubrication_stresslets, solvent};
 
@@ -27,8 +29,8 @@ use super::stress::{RotationalStresslet, lubrication_stresslets, solvent};
 pub struct Numerics {
     /// Largest displacement per step, in units of the small radius.
     pub disp_max: f64,
-    /// Relative residual of the conjugate-gradient solves.
-    pub solver_rtol: f64,
+    /// How the resistance system is solved (README, "Linear solver").
+    pub solver: LinearSolver,
     pub stresslet: RotationalStresslet,
     pub dashpot_rhs: DashpotRhs,
 }
@@ -48,11 +50,30 @@ impl Default for Numerics {
     fn default() -> Self {
         Numerics {
             disp_max: 1e-3,
-            solver_rtol: 1e-12,
+            solver: LinearSolver::Pcg { rel_tol: None },
             stresslet: RotationalStresslet::JeffreyOnishi,
             dashpot_rhs: DashpotRhs::BlockProduct,
         }
     }
+}
+
+/// Processor time (of the whole process: every thread's work, unaffected by waiting for
+/// a core on a loaded machine) spent per phase of the time steps since the last reset, and
+/// the solver's counters (read by `shearlab bench dem`). The predictor and corrector solves are split
+/// into assembly (matrix and right-hand sides), factorisation (Cholesky factor or
+/// block-Jacobi inverses) and solve; `stress` is the whole stress evaluation of output
+/// steps, its own assembly and solves included.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepTimings {
+    pub steps: u64,
+    pub total: std::time::Duration,
+    pub neighbours: std::time::Duration,
+    pub assembly: std::time::Duration,
+    pub factorisation: std::time::Duration,
+    pub solve: std::time::Duration,
+    pub contacts: std::time::Duration,
+    pub stress: std::time::Duration,
+    pub solver: SolverCounters,
 }
 
 /// Contact law of the paper-like setup (kn = 1e4, kt = kn/2, μ = 0.5; dem-method.md §9).
@@ -145,6 +166,11 @@ pub struct Simulation {
     tuning: Option<StiffnessTuning>,
     /// Strain of the last output (the tuning's Δγ).
     last_output: f64,
+    solver: Solver,
+    /// The last corrector velocities, the conjugate gradient's initial guess for the next
+    /// predictor solve (part of the state: a resumed run needs it to repeat the same bits).
+    warm: Option<Velocities>,
+    pub timings: StepTimings,
 }
 
 /// A pair in a checkpoint: (i, j, tangential stretch and sliding flag while in contact).
@@ -167,6 +193,8 @@ pub struct SimulationState {
     pub damping: ContactDamping,
     pub tuning: Option<StiffnessTuning>,
     pub last_output: f64,
+    /// The conjugate gradient's warm start (last corrector velocities, 6 per particle).
+    pub warm: Option<Vec<[f64; 6]>>,
 }
 
 /// Non-affine (u, ω) per particle.
@@ -203,12 +231,51 @@ impl Simulation {
             max_sliding: 0.0,
             tuning: None,
             last_output: 0.0,
+            solver: Solver::new(numerics.solver, numerics.disp_max),
+            warm: None,
+            timings: StepTimings::default(),
         };
         // The first pair update, with dt = 0: creates contacts without stretching them.
         sim.search_pairs();
         let positions = sim.positions.clone();
         sim.update_pairs(&positions, None, 0.0)?;
         Ok(sim)
+    }
+
+    /// Change the numerical parameters of the steps to come (the bench switches solvers
+    /// and step sizes on one sheared state). The solver starts afresh: no warm start and no
+    /// cached analysis.
+    pub fn set_numerics(&mut self, numerics: Numerics) {
+        self.numerics = numerics;
+        self.solver = Solver::new(numerics.solver, numerics.disp_max);
+        self.warm = None;
+    }
+
+    pub fn numerics(&self) -> Numerics {
+        self.numerics
+    }
+
+    /// The conjugate gradient's initial guess for the next predictor solve (the last
+    /// corrector velocities). A checkpoint must save it, or both the resumed and the
+    /// uninterrupted run must drop it at the checkpoint ([`Self::set_warm_start`] with
+    /// `None`), for the two to agree to the bit; Cholesky ignores it.
+    pub fn warm_start(&self) -> Option<&[Vector6<f64>]> {
+        self.warm.as_deref()
+    }
+
+    pub fn set_warm_start(&mut self, warm: Option<Vec<Vector6<f64>>>) {
+        self.warm = warm;
+    }
+
+    /// Start the timings (and solver counters) of [`StepTimings`] afresh.
+    pub fn reset_timings(&mut self) {
+        self.timings = StepTimings::default();
+        self.solver.counters = SolverCounters::default();
+    }
+
+    /// Nonzeros of the last Cholesky factor (0 with the conjugate gradient).
+    pub fn factor_nonzeros(&self) -> usize {
+        self.solver.factor_nonzeros()
     }
 
     /// Turn the shear: flow along cos θ x̂ − sin θ ẑ (θ in degrees from the preshear
@@ -250,6 +317,11 @@ impl Simulation {
             damping: self.hydro.damping,
             tuning: self.tuning,
             last_output: self.last_output,
+            warm: self.warm.as_ref().map(|w| {
+                w.iter()
+                    .map(|v| [v[0], v[1], v[2], v[3], v[4], v[5]])
+                    .collect()
+            }),
         }
     }
 
@@ -261,6 +333,9 @@ impl Simulation {
                 "checkpoint of {} particles for a simulation of {n}",
                 state.particles
             ));
+        }
+        if let Some(w) = state.warm.as_ref().filter(|w| w.len() != n) {
+            return Err(format!("checkpoint warm start of {} particles", w.len()));
         }
         if let Some((i, j, _)) = state.pairs.iter().find(|(i, j, _)| *i >= n || *j >= n) {
             return Err(format!("checkpoint pair ({i}, {j}) out of range"));
@@ -290,6 +365,10 @@ impl Simulation {
         self.hydro.damping = state.damping;
         self.tuning = state.tuning;
         self.last_output = state.last_output;
+        self.warm = state
+            .warm
+            .as_ref()
+            .map(|w| w.iter().map(|v| Vector6::from_column_slice(v)).collect());
         Ok(())
     }
 
@@ -476,12 +555,14 @@ impl Simulation {
     }
 
     /// Solve for the non-affine velocities at `positions` (with their pair geometry), from
-    /// the warm start `warm`.
+    /// the warm start `warm`; also returns the matrix, prepared in the solver for more
+    /// right-hand sides.
     fn solve(
-        &self,
+        &mut self,
         geometry: &[Geometry],
         warm: Option<&Velocities>,
-    ) -> Result<(Velocities, Vec<PairGeometry>), SimulationError> {
+    ) -> Result<(Velocities, Vec<PairGeometry>, ResistanceMatrix), SimulationError> {
+        let t = cpu_time::ProcessTime::now();
         let pair_geometry = self.pair_geometry(geometry);
         let m = assemble(&self.radii, &pair_geometry, &self.hydro);
         let (hydro, springs, dashpots) = self.right_hand_sides(geometry, &pair_geometry);
@@ -491,12 +572,25 @@ impl Simulation {
         let mut u = warm
             .cloned()
             .unwrap_or_else(|| vec![Vector6::zeros(); self.radii.len()]);
-        m.solve_pcg(&f, &mut u, self.numerics.solver_rtol, 100_000)
-            .map_err(|source| SimulationError::Solve {
-                strain: self.strain,
-                source,
-            })?;
-        Ok((u, pair_geometry))
+        let t = self.lap(t, |s| &mut s.assembly);
+        let strain = self.strain;
+        let failed = |source| SimulationError::Solve { strain, source };
+        self.solver.prepare(&m).map_err(failed)?;
+        let t = self.lap(t, |s| &mut s.factorisation);
+        self.solver.solve(&m, &f, &mut u).map_err(failed)?;
+        self.lap(t, |s| &mut s.solve);
+        Ok((u, pair_geometry, m))
+    }
+
+    /// Add the time since `t` to one phase of [`StepTimings`]; returns now.
+    fn lap(
+        &mut self,
+        t: cpu_time::ProcessTime,
+        phase: impl FnOnce(&mut StepTimings) -> &mut std::time::Duration,
+    ) -> cpu_time::ProcessTime {
+        let now = cpu_time::ProcessTime::now();
+        *phase(&mut self.timings) += now.duration_since(t);
+        now
     }
 
     /// The three force groups of the right-hand side (§6): strain forces R_FE:E∞, contact
@@ -543,13 +637,15 @@ impl Simulation {
         (hydro, springs, dashpots)
     }
 
+    /// Solve one more right-hand side with the matrix last prepared in the solver.
     fn solve_group(
-        &self,
-        m: &super::resistance::ResistanceMatrix,
+        &mut self,
+        m: &ResistanceMatrix,
         f: &[Vector6<f64>],
     ) -> Result<Velocities, SimulationError> {
         let mut u = vec![Vector6::zeros(); f.len()];
-        m.solve_pcg(f, &mut u, self.numerics.solver_rtol, 100_000)
+        self.solver
+            .solve(m, f, &mut u)
             .map_err(|source| SimulationError::Solve {
                 strain: self.strain,
                 source,
@@ -574,25 +670,25 @@ impl Simulation {
     /// strain-driven velocities; the contact part (the paper's: springs and dashpots) is
     /// S^GU of the contact- and dashpot-driven velocities plus sym(r ⊗ F_c).
     fn observe(
-        &self,
+        &mut self,
         positions: &[Vector3<f64>],
         geometry: &[Geometry],
         pair_geometry: &[PairGeometry],
+        m: &ResistanceMatrix,
         u: &Velocities,
     ) -> Result<Observation, SimulationError> {
         let e = self.strain_rate();
         let l = &self.cell.lengths;
         let volume = l.x * l.y * l.z;
-        let m = assemble(&self.radii, pair_geometry, &self.hydro);
         let (f_hydro, f_springs, f_dashpots) = self.right_hand_sides(geometry, pair_geometry);
-        let u_hydro = self.solve_group(&m, &f_hydro)?;
+        let u_hydro = self.solve_group(m, &f_hydro)?;
         let u_contact: Velocities = {
             let f: Velocities = f_springs
                 .iter()
                 .zip(&f_dashpots)
                 .map(|(a, b)| a + b)
                 .collect();
-            self.solve_group(&m, &f)?
+            self.solve_group(m, &f)?
         };
         let stresslets = |v: &Velocities, e: &Matrix3<f64>| {
             lubrication_stresslets(
@@ -661,14 +757,24 @@ impl Simulation {
         dt_cap: f64,
         observe: bool,
     ) -> Result<(f64, Option<Observation>), SimulationError> {
+        let t_step = cpu_time::ProcessTime::now();
         let start = self.positions.clone();
         let geometry = self.geometries(&start);
-        let (u_minus, pair_geometry) = self.solve(&geometry, None)?;
+        self.lap(t_step, |s| &mut s.neighbours);
+        let warm = match self.numerics.solver {
+            LinearSolver::Pcg { .. } => self.warm.take(),
+            LinearSolver::Cholesky => None,
+        };
+        let (u_minus, pair_geometry, m) = self.solve(&geometry, warm.as_ref())?;
         let observation = if observe {
-            Some(self.observe(&start, &geometry, &pair_geometry, &u_minus)?)
+            let t = cpu_time::ProcessTime::now();
+            let o = self.observe(&start, &geometry, &pair_geometry, &m, &u_minus)?;
+            self.lap(t, |s| &mut s.stress);
+            Some(o)
         } else {
             None
         };
+        drop(m);
         let v_na = u_minus
             .iter()
             .map(|v| part(v, 0).norm())
@@ -694,6 +800,7 @@ impl Simulation {
             .collect();
         let predicted: Vec<Vector3<f64>> =
             raw.iter().map(|x| self.cell.wrap_position(x).0).collect();
+        let t = cpu_time::ProcessTime::now();
         self.update_pairs(
             &predicted,
             Some((&velocity_minus, &spin_minus, &geometry)),
@@ -701,8 +808,10 @@ impl Simulation {
         )?;
         // Corrector at the predicted configuration; the affine part is evaluated at the
         // unwrapped predicted position, continuous across the gradient boundary.
+        let t = self.lap(t, |s| &mut s.contacts);
         let predicted_geometry = self.geometries(&predicted);
-        let (u_plus, _) = self.solve(&predicted_geometry, Some(&u_minus))?;
+        self.lap(t, |s| &mut s.neighbours);
+        let (u_plus, _, _) = self.solve(&predicted_geometry, Some(&u_minus))?;
         let velocity: Vec<Vector3<f64>> = (0..start.len())
             .map(|k| 0.5 * (velocity_minus[k] + part(&u_plus[k], 0) + self.affine(&raw[k])))
             .collect();
@@ -720,14 +829,21 @@ impl Simulation {
                 p.saved = Some(Vector3::zeros());
             }
         }
+        let t = cpu_time::ProcessTime::now();
         self.update_pairs(&next, Some((&velocity, &spin, &predicted_geometry)), dt)?;
         for p in &mut self.pairs {
             p.saved = None;
         }
+        let t = self.lap(t, |s| &mut s.contacts);
         self.positions = next;
         self.strain += dt;
         self.steps += 1;
         self.search_pairs();
+        self.lap(t, |s| &mut s.neighbours);
+        self.warm = Some(u_plus);
+        self.timings.steps += 1;
+        self.timings.total += t_step.elapsed();
+        self.timings.solver = self.solver.counters;
         Ok((dt, observation))
     }
 
@@ -892,7 +1008,14 @@ mod covariance {
             cell.clone(),
             Hydrodynamics::default(),
             PAPER_CONTACTS,
-            Numerics::default(),
+            // Two runs with different summation orders agree only to the solver's
+            // accuracy: solve far below the 1e-9 asked of the geometry.
+            Numerics {
+                solver: LinearSolver::Pcg {
+                    rel_tol: Some(1e-13),
+                },
+                ..Numerics::default()
+            },
         )
         .unwrap()
     }
@@ -987,7 +1110,8 @@ mod contacts {
     fn a_dense_run_with_contacts_balances_momentum_and_respects_coulomb() {
         // φ = 0.55: contacts form within a few hundredths of strain (§10). Every solve must
         // balance momentum (Σ a_i u_i = 0, §9.7), every contact stay within Coulomb's limit,
-        // overlaps stay small with kn = 1e4, and nothing becomes non-finite.
+        // overlaps stay small with kn = 1e4, and nothing becomes non-finite. Momentum
+        // balance holds to the solver's residual: the direct solver makes it round-off.
         let p = generate(200, 1.4, 0.55, 2).unwrap();
         let mut sim = Simulation::new(
             p.radii,
@@ -995,7 +1119,10 @@ mod contacts {
             p.cell,
             Hydrodynamics::default(),
             PAPER_CONTACTS,
-            Numerics::default(),
+            Numerics {
+                solver: LinearSolver::Cholesky,
+                ..Numerics::default()
+            },
         )
         .unwrap();
         let mut saw_contacts = false;
@@ -1036,7 +1163,11 @@ mod contacts {
             p.cell,
             Hydrodynamics::default(),
             PAPER_CONTACTS,
-            Numerics::default(),
+            // Momentum balance is checked to round-off: solve exactly.
+            Numerics {
+                solver: LinearSolver::Cholesky,
+                ..Numerics::default()
+            },
         )
         .unwrap();
         let mut most_contacts = 0;
@@ -1062,5 +1193,66 @@ mod contacts {
             most_contacts > 60,
             "a percolating contact network: {most_contacts}"
         );
+    }
+}
+
+#[cfg(test)]
+mod threads {
+    use super::*;
+    use crate::dem::packing::generate;
+
+    /// Positions, stress and velocities-derived outputs of a short dense run, as bits.
+    fn run_bits(threads: usize, solver: LinearSolver) -> Vec<u64> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let p = generate(300, 1.4, 0.55, 6).unwrap();
+            let mut sim = Simulation::new(
+                p.radii,
+                p.positions,
+                p.cell,
+                Hydrodynamics::default(),
+                PAPER_CONTACTS,
+                Numerics {
+                    solver,
+                    ..Numerics::default()
+                },
+            )
+            .unwrap();
+            let mut bits = Vec::new();
+            for k in 1..=3 {
+                let o = sim.advance_to(0.01 * k as f64).unwrap();
+                bits.extend(o.stress.iter().map(|x| x.to_bits()));
+                bits.extend([
+                    o.eta12_c.to_bits(),
+                    o.max_speed.to_bits(),
+                    o.contacts as u64,
+                ]);
+            }
+            bits.extend(
+                sim.positions
+                    .iter()
+                    .flat_map(|x| x.iter().map(|c| c.to_bits())),
+            );
+            bits.push(sim.steps);
+            bits
+        })
+    }
+
+    #[test]
+    fn one_and_two_threads_give_the_same_bits() {
+        // Chunks of 64 particles and pairs: several chunks per loop, so two threads do
+        // split the work; the results must not depend on it (checkpoint/resume relies on
+        // runs being reproducible to the bit).
+        for solver in [LinearSolver::Pcg { rel_tol: None }, LinearSolver::Cholesky] {
+            let one = run_bits(1, solver);
+            let two = run_bits(2, solver);
+            assert_eq!(one.len(), two.len());
+            assert!(one == two, "{solver:?}: 1 and 2 threads differ");
+            let again = run_bits(2, solver);
+            assert!(two == again, "{solver:?}: two runs on 2 threads differ");
+        }
     }
 }
