@@ -11,6 +11,7 @@ pub mod api;
 pub mod bench;
 pub mod dem;
 pub mod engine;
+pub mod figures;
 pub mod job;
 pub mod model;
 pub mod output;

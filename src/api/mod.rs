@@ -2,10 +2,12 @@
 //! resource; errors map to problem+json in [`error`].
 
 pub mod error;
+pub mod figures;
 pub mod jobs;
 mod metrics;
 pub mod openapi;
 pub mod stream;
+mod web;
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -66,6 +68,8 @@ pub fn router(state: AppState) -> Router {
         .route("/api/v1/jobs/{id}/cancel", post(jobs::cancel_job))
         .route("/api/v1/jobs/{id}/summary", get(jobs::get_summary))
         .route("/api/v1/jobs/{id}/series", get(jobs::get_series))
+        .route("/api/v1/jobs/{id}/polar", get(figures::get_polar))
+        .route("/api/v1/jobs/{id}/figures/{name}", get(figures::get_figure))
         .route("/api/v1/openapi.json", get(openapi::openapi_json))
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics::metrics))
@@ -89,7 +93,15 @@ pub fn router(state: AppState) -> Router {
         .with_state(state)
 }
 
+/// The dashboard's files for GETs outside the API, else a problem+json 404.
 async fn not_found(req: Request) -> Response {
+    let api = req.uri().path().starts_with("/api/");
+    if req.method() == axum::http::Method::GET
+        && !api
+        && let Some(file) = web::asset(&req)
+    {
+        return file;
+    }
     error::rejection(
         StatusCode::NOT_FOUND,
         "path",

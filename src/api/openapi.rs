@@ -15,6 +15,8 @@ use utoipa::OpenApi;
         super::jobs::delete_job,
         super::jobs::get_summary,
         super::jobs::get_series,
+        super::figures::get_polar,
+        super::figures::get_figure,
         super::stream::stream_job,
         super::stream::events,
         super::healthz,
@@ -22,8 +24,9 @@ use utoipa::OpenApi;
         openapi_json,
     ),
     components(schemas(crate::job::JobSpec, super::jobs::JobView, super::jobs::JobList,
-        super::jobs::SummaryView, super::error::Problem, crate::queue::JobEvent)),
-    tags((name = "jobs"), (name = "streams"), (name = "service")),
+        super::jobs::SummaryView, super::error::Problem, crate::queue::JobEvent,
+        crate::figures::PolarGrid)),
+    tags((name = "jobs"), (name = "streams"), (name = "figures"), (name = "service")),
 )]
 pub struct ApiDoc;
 

@@ -1,0 +1,243 @@
+//! Figures of a job: `GET /api/v1/jobs/{id}/polar` (the polar sector grid as JSON, which the
+//! dashboard draws) and `GET /api/v1/jobs/{id}/figures/{name}.svg` (server-side SVG for curl
+//! users and exports). Both read the stored series; the drawing is in [`crate::figures`].
+
+use std::collections::HashMap;
+
+use axum::Json;
+use axum::extract::{Path, Query, State};
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+
+use super::AppState;
+use super::error::{ApiError, rejection};
+use super::jobs::Params;
+use crate::figures::{self, Curve, Features, Half, PolarGrid, Quantity, polar_grid, svg};
+use crate::store::SeriesFilter;
+
+/// Points read per database page.
+const PAGE: i64 = 5000;
+/// Default and largest number of rings of a polar map.
+const RINGS: usize = 40;
+const MAX_RINGS: usize = 400;
+
+/// The figures `figures/{name}.svg` knows.
+pub const FIGURES: [&str; 6] = [
+    "polar-eta12",
+    "polar-eta32",
+    "eta12",
+    "eta32",
+    "features",
+    "harmonics",
+];
+
+/// A job's series as one curve per angle (in the order the angles first appear).
+async fn curves(state: &AppState, id: &str) -> Result<Vec<Curve>, ApiError> {
+    let mut out: Vec<Curve> = Vec::new();
+    let mut index: HashMap<u64, usize> = HashMap::new();
+    let mut after = -1;
+    loop {
+        let page = state
+            .store
+            .points_page(id, after, &SeriesFilter::default(), PAGE)
+            .await?;
+        let Some(last) = page.last() else { break };
+        after = last.seq as i64;
+        for p in &page {
+            let k = *index.entry(p.theta_deg.to_bits()).or_insert_with(|| {
+                out.push(Curve::new(p.theta_deg));
+                out.len() - 1
+            });
+            out[k].push(p.strain, p.eta12, p.eta32);
+        }
+    }
+    Ok(out)
+}
+
+/// The stored summary's features (409 until the job has a summary).
+async fn features_of(state: &AppState, id: &str) -> Result<Features, ApiError> {
+    match state.store.summary(id).await? {
+        Some((summary, _, _)) => Ok(Features::from_summary(&summary)),
+        None => {
+            let job = state.store.job(id).await?;
+            Err(ApiError::Conflict(format!(
+                "the job has no summary (η12_SS) yet (status {}): this figure needs it",
+                job.status.as_str()
+            )))
+        }
+    }
+}
+
+fn eta12_ss(f: &Features) -> Result<f64, ApiError> {
+    f.eta12_ss
+        .filter(|v| v.is_finite() && *v != 0.0)
+        .ok_or_else(|| ApiError::Conflict("the summary has no η12_SS to normalise by".into()))
+}
+
+fn only(q: &HashMap<String, String>, allowed: &[&str]) -> Result<(), ApiError> {
+    match q.keys().find(|k| !allowed.contains(&k.as_str())) {
+        Some(k) => Err(ApiError::parameter(
+            k,
+            format!("unknown parameter; expected one of {}", allowed.join(", ")),
+        )),
+        None => Ok(()),
+    }
+}
+
+fn rings(q: &HashMap<String, String>) -> Result<usize, ApiError> {
+    match q.get("rings") {
+        None => Ok(RINGS),
+        Some(v) => v
+            .parse::<usize>()
+            .ok()
+            .filter(|n| (1..=MAX_RINGS).contains(n))
+            .ok_or_else(|| {
+                ApiError::parameter(
+                    "rings",
+                    format!("{v:?} is not an integer in [1, {MAX_RINGS}]"),
+                )
+            }),
+    }
+}
+
+fn quantity(q: &HashMap<String, String>) -> Result<Quantity, ApiError> {
+    let v = q.get("quantity").map_or("eta12", String::as_str);
+    Quantity::parse(v)
+        .ok_or_else(|| ApiError::parameter("quantity", format!("{v:?} is not eta12 or eta32")))
+}
+
+fn half(q: &HashMap<String, String>) -> Result<Half, ApiError> {
+    let v = q.get("half").map_or("full", String::as_str);
+    Half::parse(v)
+        .ok_or_else(|| ApiError::parameter("half", format!("{v:?} is not full, upper or lower")))
+}
+
+/// The polar sector grid of η12 or η32 over (γ, θ), normalised by η12_SS, with angles the
+/// job did not compute filled by the symmetries η12(−θ) = η12(θ), η32(−θ) = −η32(θ).
+#[utoipa::path(get, path = "/api/v1/jobs/{id}/polar", tag = "figures",
+    params(
+        ("id" = String, Path),
+        ("quantity" = Option<String>, Query, description = "eta12 (default) or eta32"),
+        ("half" = Option<String>, Query, description = "full (default), upper (θ in [0, 180]) or lower (θ in [-180, 0])"),
+        ("rings" = Option<i64>, Query, description = "Equal strain rings, 1..=400, default 40"),
+    ),
+    responses(
+        (status = 200, body = PolarGrid),
+        (status = 400, body = super::error::Problem, content_type = "application/problem+json"),
+        (status = 404, body = super::error::Problem, content_type = "application/problem+json"),
+        (status = 409, description = "No summary (η12_SS) yet", body = super::error::Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn get_polar(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Params,
+) -> Result<Json<PolarGrid>, ApiError> {
+    only(&q, &["quantity", "half", "rings"])?;
+    let (quantity, half, rings) = (quantity(&q)?, half(&q)?, rings(&q)?);
+    state.store.job(&id).await?;
+    let ss = eta12_ss(&features_of(&state, &id).await?)?;
+    let curves = curves(&state, &id).await?;
+    Ok(Json(polar_grid(&curves, quantity, half, ss, rings)))
+}
+
+/// A figure as SVG: `polar-eta12`, `polar-eta32` (sector maps, `rings`), `eta12`, `eta32`
+/// (against strain, one line per θ; full resolution unless `max_points`), `features`
+/// (η12_min/η12_SS and η32(0⁺)/η12_SS against θ) and `harmonics` (of η32 against strain).
+#[utoipa::path(get, path = "/api/v1/jobs/{id}/figures/{name}", tag = "figures",
+    params(
+        ("id" = String, Path),
+        ("name" = String, Path, description = "polar-eta12.svg, polar-eta32.svg, eta12.svg, eta32.svg, features.svg or harmonics.svg"),
+        ("max_points" = Option<i64>, Query, description = "Downsample line figures (each angle an equal share); omit for full resolution"),
+        ("rings" = Option<i64>, Query, description = "Strain rings of polar maps, 1..=400, default 40"),
+    ),
+    responses(
+        (status = 200, description = "The figure", content_type = "image/svg+xml"),
+        (status = 400, body = super::error::Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such job or figure", body = super::error::Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The figure needs the summary, which the job has not got yet", body = super::error::Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn get_figure(
+    State(state): State<AppState>,
+    Path((id, name)): Path<(String, String)>,
+    Query(q): Params,
+) -> Result<Response, ApiError> {
+    let Some(figure) = name.strip_suffix(".svg").filter(|n| FIGURES.contains(n)) else {
+        return Ok(rejection(
+            StatusCode::NOT_FOUND,
+            "name",
+            format!(
+                "no figure {name:?}; figures are {}",
+                FIGURES.map(|f| format!("{f}.svg")).join(", ")
+            ),
+        ));
+    };
+    only(&q, &["max_points", "rings"])?;
+    let max_points = match q.get("max_points") {
+        None => None,
+        Some(v) => Some(v.parse::<usize>().ok().filter(|n| *n >= 2).ok_or_else(|| {
+            ApiError::parameter("max_points", format!("{v:?} is not an integer ≥ 2"))
+        })?),
+    };
+    let rings = rings(&q)?;
+    let job = state.store.job(&id).await?;
+    let name_of = job.label.clone().unwrap_or_else(|| {
+        format!(
+            "{} job {}",
+            job.kind,
+            job.id.chars().take(8).collect::<String>()
+        )
+    });
+    let title = |what: &str| format!("{what} — {name_of}, φ = {}", job.phi);
+    let drawn = match figure {
+        "eta12" | "eta32" => {
+            let q = if figure == "eta12" {
+                Quantity::Eta12
+            } else {
+                Quantity::Eta32
+            };
+            let all = curves(&state, &id).await?;
+            let shown = figures::downsample(&all, max_points);
+            let what = if figure == "eta12" {
+                "η12 against strain"
+            } else {
+                "η32 against strain"
+            };
+            svg::eta_vs_strain(&shown, q, &title(what))
+        }
+        "polar-eta12" | "polar-eta32" => {
+            let q = if figure == "polar-eta12" {
+                Quantity::Eta12
+            } else {
+                Quantity::Eta32
+            };
+            let ss = eta12_ss(&features_of(&state, &id).await?)?;
+            let grid = polar_grid(&curves(&state, &id).await?, q, Half::Full, ss, rings);
+            let what = if figure == "polar-eta12" {
+                "η12(γ, θ) / η12_SS"
+            } else {
+                "η32(γ, θ) / η12_SS"
+            };
+            svg::polar(&grid, &title(what))
+        }
+        "features" => svg::features(
+            &features_of(&state, &id).await?,
+            &title("per-angle features"),
+        ),
+        _ => svg::harmonics(
+            &features_of(&state, &id).await?,
+            &title("sine harmonics of η32(θ)"),
+        ),
+    };
+    let body = drawn.map_err(|e| ApiError::Internal(e.to_string()))?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "image/svg+xml".to_string()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("inline; filename=\"{}-{name}\"", job.id),
+            ),
+        ],
+        body,
+    )
+        .into_response())
+}

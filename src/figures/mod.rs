@@ -1,0 +1,136 @@
+//! Figures of a job for people (pure, synchronous, no I/O): the polar sector grid of
+//! η12(γ, θ) and η32(γ, θ) that both the dashboard (as JSON) and the SVG figures draw, and the
+//! SVG charts themselves ([`svg`], drawn with plotters' SVG backend only: text is written as
+//! SVG text for the viewer's fonts, so nothing depends on fonts installed on the server).
+
+pub mod polar;
+pub mod svg;
+
+pub use polar::{Half, PolarGrid, Quantity, Sector, polar_grid};
+
+/// One angle's series, in strain order (what every figure draws).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Curve {
+    pub theta_deg: f64,
+    pub strain: Vec<f64>,
+    pub eta12: Vec<f64>,
+    pub eta32: Vec<f64>,
+}
+
+impl Curve {
+    pub fn new(theta_deg: f64) -> Curve {
+        Curve {
+            theta_deg,
+            ..Curve::default()
+        }
+    }
+
+    pub fn push(&mut self, strain: f64, eta12: f64, eta32: f64) {
+        self.strain.push(strain);
+        self.eta12.push(eta12);
+        self.eta32.push(eta32);
+    }
+
+    pub fn len(&self) -> usize {
+        self.strain.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.strain.is_empty()
+    }
+
+    /// Every `stride`-th point plus the last one (display downsampling, as the series
+    /// endpoint's `max_points` does).
+    pub fn every(&self, stride: usize) -> Curve {
+        let stride = stride.max(1);
+        let n = self.len();
+        let keep = |k: &usize| k % stride == 0 || k + 1 == n;
+        let pick = |v: &[f64]| -> Vec<f64> {
+            v.iter()
+                .enumerate()
+                .filter(|(k, _)| keep(k))
+                .map(|(_, x)| *x)
+                .collect()
+        };
+        Curve {
+            theta_deg: self.theta_deg,
+            strain: pick(&self.strain),
+            eta12: pick(&self.eta12),
+            eta32: pick(&self.eta32),
+        }
+    }
+
+    /// Linear interpolation of `values` at strain `s`; `None` outside the sampled range.
+    pub fn at(&self, values: &[f64], s: f64) -> Option<f64> {
+        let (first, last) = (*self.strain.first()?, *self.strain.last()?);
+        if s < first || s > last {
+            return None;
+        }
+        let k = self.strain.partition_point(|x| *x < s);
+        if k == 0 || self.strain[k] == s {
+            return Some(values[k]);
+        }
+        let (x0, x1) = (self.strain[k - 1], self.strain[k]);
+        let (y0, y1) = (values[k - 1], values[k]);
+        if x1 == x0 {
+            return Some(y1);
+        }
+        Some(y0 + (y1 - y0) * (s - x0) / (x1 - x0))
+    }
+}
+
+/// Downsample curves so that together they keep about `max_points` (each angle an equal
+/// share, at least its first and last point).
+pub fn downsample(curves: &[Curve], max_points: Option<usize>) -> Vec<Curve> {
+    match max_points {
+        None => curves.to_vec(),
+        Some(max) => {
+            let share = (max / curves.len().max(1)).max(2);
+            curves
+                .iter()
+                .map(|c| c.every(c.len().div_ceil(share)))
+                .collect()
+        }
+    }
+}
+
+/// Per-angle features and sine harmonics as the figures need them (read from a stored
+/// analysis summary, `analysis::Summary` as JSON).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Features {
+    pub eta12_ss: Option<f64>,
+    /// (θ in degrees, η12_min/η12_SS, η32(0⁺)/η12_SS)
+    pub angles: Vec<(f64, Option<f64>, Option<f64>)>,
+    /// (strain, a1/η12_SS, a2/η12_SS)
+    pub harmonics: Vec<(f64, f64, f64)>,
+}
+
+impl Features {
+    pub fn from_summary(summary: &serde_json::Value) -> Features {
+        let f = |v: &serde_json::Value, k: &str| v.get(k).and_then(serde_json::Value::as_f64);
+        let list = |k: &str| {
+            summary
+                .get(k)
+                .and_then(serde_json::Value::as_array)
+                .cloned()
+                .unwrap_or_default()
+        };
+        Features {
+            eta12_ss: f(summary, "eta12_ss"),
+            angles: list("angles")
+                .iter()
+                .filter_map(|a| {
+                    Some((
+                        f(a, "theta_deg")?,
+                        f(a, "eta12_min_ratio"),
+                        f(a, "eta32_0_ratio"),
+                    ))
+                })
+                .collect(),
+            harmonics: list("harmonics")
+                .iter()
+                .filter_map(|h| Some((f(h, "strain")?, f(h, "sin1_ratio")?, f(h, "sin2_ratio")?)))
+                .collect(),
+        }
+    }
+}

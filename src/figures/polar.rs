@@ -1,0 +1,379 @@
+//! The polar sector grid of a sweep: angle = θ (0 to the right, counter-clockwise positive,
+//! θ ∈ (−180°, 180°]), radius = strain since the rotation, colour = η12 or η32 divided by
+//! η12_SS.
+//!
+//! Angles the job did not compute are filled by the symmetries of the protocol under the
+//! mirror e3 → −e3: η12(−θ) = η12(θ) and η32(−θ) = −η32(θ). A computed angle is always shown
+//! as computed (never overwritten by its mirror). Each angle owns the sector from halfway to
+//! its neighbour on one side to halfway to its neighbour on the other, so uneven sweeps fill
+//! the disc too. Radially the strain range [0, γ_max] is cut into `rings` equal rings, each
+//! coloured by the angle's value linearly interpolated at the ring's middle strain; a ring past
+//! an angle's last point (a jammed angle) has no sector.
+//!
+//! `Half::Upper` keeps θ ∈ [0°, 180°] and `Half::Lower` θ ∈ [−180°, 0°]: the compare view puts
+//! one source in each half, as Fig. 2(d–g) of the shear-rotation paper does.
+
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use super::Curve;
+
+/// Which viscosity a map shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum Quantity {
+    Eta12,
+    Eta32,
+}
+
+impl Quantity {
+    pub fn parse(s: &str) -> Option<Quantity> {
+        match s {
+            "eta12" => Some(Quantity::Eta12),
+            "eta32" => Some(Quantity::Eta32),
+            _ => None,
+        }
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Quantity::Eta12 => "eta12",
+            Quantity::Eta32 => "eta32",
+        }
+    }
+
+    /// Sign under θ → −θ.
+    pub fn parity(self) -> f64 {
+        match self {
+            Quantity::Eta12 => 1.0,
+            Quantity::Eta32 => -1.0,
+        }
+    }
+
+    pub fn values(self, c: &Curve) -> &[f64] {
+        match self {
+            Quantity::Eta12 => &c.eta12,
+            Quantity::Eta32 => &c.eta32,
+        }
+    }
+
+    /// Axis text, with the unit.
+    pub fn label(self) -> &'static str {
+        match self {
+            Quantity::Eta12 => "η12 / η0",
+            Quantity::Eta32 => "η32 / η0",
+        }
+    }
+}
+
+/// Which part of the disc.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum Half {
+    Full,
+    Upper,
+    Lower,
+}
+
+impl Half {
+    pub fn parse(s: &str) -> Option<Half> {
+        match s {
+            "full" => Some(Half::Full),
+            "upper" => Some(Half::Upper),
+            "lower" => Some(Half::Lower),
+            _ => None,
+        }
+    }
+}
+
+/// One coloured cell of the map.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
+pub struct Sector {
+    /// Angular extent in degrees (from < to; may pass ±180 in a full disc).
+    pub theta_from_deg: f64,
+    pub theta_to_deg: f64,
+    /// The angle this sector shows.
+    pub theta_deg: f64,
+    /// Radial extent in strain units.
+    pub strain_from: f64,
+    pub strain_to: f64,
+    /// Value divided by η12_SS.
+    pub value: f64,
+    /// Filled by symmetry from the computed angle −θ.
+    pub mirrored: bool,
+}
+
+/// A whole map.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct PolarGrid {
+    pub quantity: Quantity,
+    pub half: Half,
+    /// The normalisation (units of η0).
+    pub eta12_ss: f64,
+    pub rings: usize,
+    /// Outer radius of the map: the largest strain of any angle.
+    pub strain_max: f64,
+    /// Smallest and largest sector value.
+    pub value_min: f64,
+    pub value_max: f64,
+    pub sectors: Vec<Sector>,
+}
+
+/// θ = −180° and 180° are the same rotation: keep 180 (or −180 in the lower half).
+fn canonical(theta: f64, half: Half) -> f64 {
+    match half {
+        Half::Lower if theta >= 180.0 => -180.0,
+        Half::Lower => theta,
+        _ if theta <= -180.0 => 180.0,
+        _ => theta,
+    }
+}
+
+/// The sector grid of `curves` (see the module documentation).
+pub fn polar_grid(
+    curves: &[Curve],
+    quantity: Quantity,
+    half: Half,
+    eta12_ss: f64,
+    rings: usize,
+) -> PolarGrid {
+    let rings = rings.max(1);
+    // (angle, curve index, mirrored), computed angles first so they win over mirrors.
+    let mut placed: Vec<(f64, usize, bool)> = Vec::new();
+    let has = |placed: &[(f64, usize, bool)], t: f64| placed.iter().any(|p| p.0 == t);
+    for (i, c) in curves.iter().enumerate() {
+        if c.is_empty() {
+            continue;
+        }
+        let t = canonical(c.theta_deg, half);
+        if !has(&placed, t) {
+            placed.push((t, i, false));
+        }
+    }
+    let computed = placed.len();
+    for k in 0..computed {
+        let (t, i, _) = placed[k];
+        let m = canonical(if t == 0.0 { 0.0 } else { -t }, half);
+        if !has(&placed, m) {
+            placed.push((m, i, true));
+        }
+    }
+    let (lo, hi) = match half {
+        Half::Full => (f64::NEG_INFINITY, f64::INFINITY),
+        Half::Upper => (0.0, 180.0),
+        Half::Lower => (-180.0, 0.0),
+    };
+    placed.retain(|p| p.0 >= lo && p.0 <= hi);
+    placed.sort_by(|a, b| a.0.total_cmp(&b.0));
+
+    let n = placed.len();
+    let bounds: Vec<(f64, f64)> = (0..n)
+        .map(|k| {
+            let t = placed[k].0;
+            if half == Half::Full {
+                if n == 1 {
+                    return (t - 180.0, t + 180.0);
+                }
+                let prev = if k == 0 {
+                    placed[n - 1].0 - 360.0
+                } else {
+                    placed[k - 1].0
+                };
+                let next = if k + 1 == n {
+                    placed[0].0 + 360.0
+                } else {
+                    placed[k + 1].0
+                };
+                ((prev + t) / 2.0, (t + next) / 2.0)
+            } else {
+                let from = if k == 0 {
+                    lo
+                } else {
+                    (placed[k - 1].0 + t) / 2.0
+                };
+                let to = if k + 1 == n {
+                    hi
+                } else {
+                    (t + placed[k + 1].0) / 2.0
+                };
+                (from, to)
+            }
+        })
+        .collect();
+
+    let strain_max = placed
+        .iter()
+        .filter_map(|p| curves[p.1].strain.last().copied())
+        .fold(0.0f64, f64::max);
+    let mut sectors = Vec::with_capacity(n * rings);
+    if strain_max > 0.0 && eta12_ss.is_finite() && eta12_ss != 0.0 {
+        let width = strain_max / rings as f64;
+        for (&(t, i, mirrored), &(from, to)) in placed.iter().zip(&bounds) {
+            let curve = &curves[i];
+            let sign = if mirrored { quantity.parity() } else { 1.0 };
+            for r in 0..rings {
+                let mid = (r as f64 + 0.5) * width;
+                let Some(v) = curve.at(quantity.values(curve), mid) else {
+                    continue;
+                };
+                sectors.push(Sector {
+                    theta_from_deg: from,
+                    theta_to_deg: to,
+                    theta_deg: t,
+                    strain_from: r as f64 * width,
+                    strain_to: if r + 1 == rings {
+                        strain_max
+                    } else {
+                        (r + 1) as f64 * width
+                    },
+                    value: sign * v / eta12_ss,
+                    mirrored,
+                });
+            }
+        }
+    }
+    let value_min = sectors
+        .iter()
+        .map(|s| s.value)
+        .fold(f64::INFINITY, f64::min);
+    let value_max = sectors
+        .iter()
+        .map(|s| s.value)
+        .fold(f64::NEG_INFINITY, f64::max);
+    PolarGrid {
+        quantity,
+        half,
+        eta12_ss,
+        rings,
+        strain_max,
+        value_min: if sectors.is_empty() { 0.0 } else { value_min },
+        value_max: if sectors.is_empty() { 0.0 } else { value_max },
+        sectors,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// η12 = 2 + cos θ·γ-ish and η32 = sin θ·(1 + γ): even and odd in θ like the physics.
+    fn curve(theta: f64, strains: &[f64]) -> Curve {
+        let mut c = Curve::new(theta);
+        let t = theta.to_radians();
+        for &s in strains {
+            c.push(s, 2.0 + t.cos() * s, t.sin() * (1.0 + s));
+        }
+        c
+    }
+
+    fn strains() -> Vec<f64> {
+        (0..=10).map(|k| k as f64 * 0.1).collect()
+    }
+
+    #[test]
+    fn half_sweep_fills_the_disc_by_symmetry() {
+        let s = strains();
+        let curves: Vec<Curve> = [0.0, 45.0, 90.0, 135.0, 180.0]
+            .iter()
+            .map(|&t| curve(t, &s))
+            .collect();
+        let g = polar_grid(&curves, Quantity::Eta32, Half::Full, 2.0, 5);
+        // 0 and 180 are their own mirrors; 45, 90, 135 gain −45, −90, −135: 8 angles.
+        assert_eq!(g.sectors.len(), 8 * 5);
+        // The sectors tile the circle: widths add to 360° per ring.
+        let total: f64 = g
+            .sectors
+            .iter()
+            .filter(|s| s.strain_from == 0.0)
+            .map(|s| s.theta_to_deg - s.theta_from_deg)
+            .sum();
+        assert!((total - 360.0).abs() < 1e-12);
+        // A mirrored sector equals the analytic odd extension, −η32(θ) at −θ.
+        for s in &g.sectors {
+            let mid = 0.5 * (s.strain_from + s.strain_to);
+            let expect = s.theta_deg.to_radians().sin() * (1.0 + mid) / 2.0;
+            assert!((s.value - expect).abs() < 1e-12, "{s:?}");
+        }
+        assert!(g.sectors.iter().filter(|s| s.mirrored).count() == 3 * 5);
+    }
+
+    #[test]
+    fn eta12_mirror_is_even_and_computed_angles_win() {
+        let s = strains();
+        let mut minus = curve(-90.0, &s);
+        // A computed −90° that differs from the mirror of +90° must be shown as computed.
+        for v in &mut minus.eta12 {
+            *v += 1.0;
+        }
+        let curves = vec![curve(90.0, &s), minus];
+        let g = polar_grid(&curves, Quantity::Eta12, Half::Full, 1.0, 2);
+        assert_eq!(g.sectors.len(), 2 * 2);
+        assert!(g.sectors.iter().all(|x| !x.mirrored));
+        let at = |t: f64| g.sectors.iter().find(|x| x.theta_deg == t).unwrap().value;
+        assert!((at(-90.0) - at(90.0) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn halves_keep_their_side_and_minus_180_is_180() {
+        let s = strains();
+        let curves: Vec<Curve> = [-180.0, -60.0, 0.0, 60.0]
+            .iter()
+            .map(|&t| curve(t, &s))
+            .collect();
+        let up = polar_grid(&curves, Quantity::Eta12, Half::Upper, 1.0, 3);
+        let angles: Vec<f64> = up.sectors.iter().step_by(3).map(|x| x.theta_deg).collect();
+        assert_eq!(angles, vec![0.0, 60.0, 180.0]);
+        assert_eq!(up.sectors[0].theta_from_deg, 0.0);
+        assert_eq!(up.sectors.last().unwrap().theta_to_deg, 180.0);
+        let down = polar_grid(&curves, Quantity::Eta12, Half::Lower, 1.0, 3);
+        let angles: Vec<f64> = down
+            .sectors
+            .iter()
+            .step_by(3)
+            .map(|x| x.theta_deg)
+            .collect();
+        assert_eq!(angles, vec![-180.0, -60.0, 0.0]);
+        let full = polar_grid(&curves, Quantity::Eta12, Half::Full, 1.0, 3);
+        // −180 ≡ 180, 60 and −60 both computed: 4 angles.
+        assert_eq!(full.sectors.len(), 4 * 3);
+    }
+
+    #[test]
+    fn rings_interpolate_and_stop_at_a_jam() {
+        let mut short = curve(90.0, &[0.0, 0.1, 0.2, 0.3]);
+        short.theta_deg = 90.0;
+        let long = curve(0.0, &strains());
+        let g = polar_grid(&[long, short], Quantity::Eta12, Half::Full, 1.0, 10);
+        assert_eq!(g.strain_max, 1.0);
+        // 0° has all 10 rings; ±90° stop after strain 0.3 (rings centred at 0.05, 0.15, 0.25).
+        let count = |t: f64| g.sectors.iter().filter(|x| x.theta_deg == t).count();
+        assert_eq!((count(0.0), count(90.0), count(-90.0)), (10, 3, 3));
+        // η12 at 0° is 2 + γ: the ring value is the line at the ring's middle strain.
+        let first = g.sectors.iter().find(|x| x.theta_deg == 0.0).unwrap();
+        assert!((first.value - 2.05).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_single_angle_is_a_full_ring_and_no_normalisation_means_no_sectors() {
+        let g = polar_grid(
+            &[curve(0.0, &strains())],
+            Quantity::Eta12,
+            Half::Full,
+            2.0,
+            4,
+        );
+        assert_eq!(g.sectors.len(), 4);
+        assert_eq!(
+            g.sectors[0].theta_to_deg - g.sectors[0].theta_from_deg,
+            360.0
+        );
+        let g = polar_grid(
+            &[curve(0.0, &strains())],
+            Quantity::Eta12,
+            Half::Full,
+            0.0,
+            4,
+        );
+        assert!(g.sectors.is_empty());
+    }
+}

@@ -1,0 +1,445 @@
+//! SVG charts of a job, drawn with plotters' SVG backend (no bitmap backend, no font files:
+//! labels are SVG `<text>` for the viewer's sans-serif font; plotters only estimates their
+//! size for the layout). Every axis names its quantity and unit.
+//!
+//! Colours are colour-blind safe: one curve per θ from the Okabe–Ito palette (up to 8 angles)
+//! or viridis (more); η12 maps in viridis; η32 maps in ColorBrewer's diverging PuOr centred
+//! on 0 (purple negative, orange positive). The dashboard uses the same stops.
+
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+use super::polar::{PolarGrid, Quantity};
+use super::{Curve, Features};
+
+#[derive(Debug, thiserror::Error)]
+#[error("cannot draw the figure: {0}")]
+pub struct FigureError(String);
+
+fn err<E: std::fmt::Debug>(e: E) -> FigureError {
+    FigureError(format!("{e:?}"))
+}
+
+/// Viridis, by its five quartile stops.
+pub const VIRIDIS: [(u8, u8, u8); 5] = [
+    (0x44, 0x01, 0x54),
+    (0x3b, 0x52, 0x8b),
+    (0x21, 0x91, 0x8c),
+    (0x5e, 0xc9, 0x62),
+    (0xfd, 0xe7, 0x25),
+];
+
+/// ColorBrewer PuOr from −1 (purple) through white to +1 (orange-brown).
+pub const PUOR: [(u8, u8, u8); 5] = [
+    (0x2d, 0x00, 0x4b),
+    (0x80, 0x73, 0xac),
+    (0xf7, 0xf7, 0xf7),
+    (0xe0, 0x82, 0x14),
+    (0x7f, 0x3b, 0x08),
+];
+
+/// Okabe–Ito qualitative palette (black left out: it is the axes' colour).
+pub const OKABE_ITO: [(u8, u8, u8); 7] = [
+    (0xe6, 0x9f, 0x00),
+    (0x56, 0xb4, 0xe9),
+    (0x00, 0x9e, 0x73),
+    (0xd5, 0x5e, 0x00),
+    (0x00, 0x72, 0xb2),
+    (0xcc, 0x79, 0xa7),
+    (0xf0, 0xe4, 0x42),
+];
+
+/// Piecewise-linear colour through equally spaced stops, `t` in [0, 1].
+pub fn ramp(stops: &[(u8, u8, u8)], t: f64) -> RGBColor {
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.5
+    };
+    let x = t * (stops.len() - 1) as f64;
+    let k = (x.floor() as usize).min(stops.len() - 2);
+    let f = x - k as f64;
+    let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * f).round() as u8;
+    let (a, b) = (stops[k], stops[k + 1]);
+    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+/// Colour of the k-th of n angles.
+pub fn angle_colour(k: usize, n: usize) -> RGBColor {
+    if n <= OKABE_ITO.len() {
+        let (r, g, b) = OKABE_ITO[k % OKABE_ITO.len()];
+        RGBColor(r, g, b)
+    } else {
+        // Stop short of viridis' pale yellow end, which vanishes on white.
+        ramp(&VIRIDIS, 0.9 * k as f64 / (n - 1) as f64)
+    }
+}
+
+/// A short number for labels.
+pub fn short(v: f64) -> String {
+    if v == 0.0 {
+        return "0".into();
+    }
+    let a = v.abs();
+    if !(1e-3..1e4).contains(&a) {
+        return format!("{v:.2e}");
+    }
+    let s = format!("{v:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    s.to_string()
+}
+
+fn font(size: u32) -> TextStyle<'static> {
+    ("sans-serif", size).into_font().color(&BLACK)
+}
+
+fn centred(size: u32) -> TextStyle<'static> {
+    font(size).pos(Pos::new(HPos::Center, VPos::Center))
+}
+
+/// Range of values with a margin (a flat curve still gets a visible axis).
+fn span(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let pad = if hi > lo {
+        0.05 * (hi - lo)
+    } else {
+        0.05 * lo.abs().max(1.0)
+    };
+    (lo - pad, hi + pad)
+}
+
+/// η12 or η32 against strain, one line per θ.
+pub fn eta_vs_strain(
+    curves: &[Curve],
+    quantity: Quantity,
+    title: &str,
+) -> Result<String, FigureError> {
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (900, 560)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let x_max = curves
+            .iter()
+            .filter_map(|c| c.strain.last().copied())
+            .fold(0.0f64, f64::max)
+            .max(f64::MIN_POSITIVE);
+        let (y0, y1) = span(
+            curves
+                .iter()
+                .flat_map(|c| quantity.values(c).iter().copied()),
+        );
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, font(18))
+            .margin(14)
+            .x_label_area_size(48)
+            .y_label_area_size(72)
+            .build_cartesian_2d(0.0..x_max, y0..y1)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("strain γ since the rotation (1)")
+            .y_desc(quantity.label())
+            .axis_desc_style(font(15))
+            .label_style(font(12))
+            .x_label_formatter(&|v| short(*v))
+            .y_label_formatter(&|v| short(*v))
+            .draw()
+            .map_err(err)?;
+        let n = curves.len();
+        for (k, c) in curves.iter().enumerate() {
+            let colour = angle_colour(k, n);
+            let line = LineSeries::new(
+                c.strain
+                    .iter()
+                    .copied()
+                    .zip(quantity.values(c).iter().copied()),
+                colour.stroke_width(2),
+            );
+            let drawn = chart.draw_series(line).map_err(err)?;
+            if n <= 12 {
+                drawn
+                    .label(format!("θ = {}°", short(c.theta_deg)))
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                    });
+            }
+        }
+        if n <= 12 && n > 0 {
+            chart
+                .configure_series_labels()
+                .label_font(font(12))
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .position(SeriesLabelPosition::UpperRight)
+                .draw()
+                .map_err(err)?;
+        } else if n > 12 {
+            let first = curves.first().map_or(0.0, |c| c.theta_deg);
+            let last = curves.last().map_or(0.0, |c| c.theta_deg);
+            root.draw(&Text::new(
+                format!(
+                    "{n} angles, colour from θ = {}° (purple) to {}° (yellow-green)",
+                    short(first),
+                    short(last)
+                ),
+                (100, 40),
+                font(12),
+            ))
+            .map_err(err)?;
+        }
+        root.present().map_err(err)?;
+    }
+    Ok(out)
+}
+
+/// Screen point of polar (θ in degrees, radius in pixels): 0° to the right, counter-clockwise.
+fn polar_xy(centre: (f64, f64), theta_deg: f64, r: f64) -> (i32, i32) {
+    let t = theta_deg.to_radians();
+    (
+        (centre.0 + r * t.cos()).round() as i32,
+        (centre.1 - r * t.sin()).round() as i32,
+    )
+}
+
+/// Colour of a map value: viridis over [min, max] (η12), PuOr symmetric about 0 (η32).
+pub fn map_colour(grid: &PolarGrid, v: f64) -> RGBColor {
+    match grid.quantity {
+        Quantity::Eta12 => {
+            let w = grid.value_max - grid.value_min;
+            ramp(
+                &VIRIDIS,
+                if w > 0.0 {
+                    (v - grid.value_min) / w
+                } else {
+                    0.5
+                },
+            )
+        }
+        Quantity::Eta32 => {
+            let m = grid.value_max.abs().max(grid.value_min.abs());
+            ramp(&PUOR, if m > 0.0 { 0.5 + 0.5 * v / m } else { 0.5 })
+        }
+    }
+}
+
+/// The polar sector map: one `<polygon>` per sector, nothing else drawn as a polygon.
+pub fn polar(grid: &PolarGrid, title: &str) -> Result<String, FigureError> {
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (760, 620)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let centre = (320.0, 330.0);
+        let radius = 230.0;
+        root.draw(&Text::new(title.to_string(), (380, 24), centred(17)))
+            .map_err(err)?;
+        let scale = if grid.strain_max > 0.0 {
+            radius / grid.strain_max
+        } else {
+            0.0
+        };
+        for s in &grid.sectors {
+            let (r1, r2) = (s.strain_from * scale, s.strain_to * scale);
+            let steps = (((s.theta_to_deg - s.theta_from_deg) / 2.0).ceil() as usize).max(2);
+            let at = |k: usize| {
+                s.theta_from_deg + (s.theta_to_deg - s.theta_from_deg) * k as f64 / steps as f64
+            };
+            let mut pts: Vec<(i32, i32)> =
+                (0..=steps).map(|k| polar_xy(centre, at(k), r2)).collect();
+            if r1 > 0.0 {
+                pts.extend((0..=steps).rev().map(|k| polar_xy(centre, at(k), r1)));
+            } else {
+                pts.push(polar_xy(centre, 0.0, 0.0));
+            }
+            root.draw(&Polygon::new(pts, map_colour(grid, s.value).filled()))
+                .map_err(err)?;
+        }
+        // Angle labels around the disc and strain rings.
+        for k in -3..=4 {
+            let t = 45.0 * k as f64;
+            let label = if k == 4 {
+                "±180°".to_string()
+            } else {
+                format!("{}°", k * 45)
+            };
+            root.draw(&Text::new(
+                label,
+                polar_xy(centre, t, radius + 24.0),
+                centred(13),
+            ))
+            .map_err(err)?;
+        }
+        for k in 1..=4 {
+            let r = radius * k as f64 / 4.0;
+            root.draw(&Circle::new(
+                (centre.0 as i32, centre.1 as i32),
+                r.round() as i32,
+                RGBColor(120, 120, 120).stroke_width(1),
+            ))
+            .map_err(err)?;
+            let (x, y) = polar_xy(centre, -90.0, r);
+            root.draw(&Text::new(
+                short(grid.strain_max * k as f64 / 4.0),
+                (x + 4, y - 8),
+                font(11),
+            ))
+            .map_err(err)?;
+        }
+        root.draw(&Text::new(
+            "radius: strain γ since the rotation (1); angle: θ",
+            (40, 600),
+            font(12),
+        ))
+        .map_err(err)?;
+        // Colour bar.
+        let (bx, by, bh) = (640, 110, 400);
+        let bars = 100;
+        let (lo, hi) = match grid.quantity {
+            Quantity::Eta12 => (grid.value_min, grid.value_max),
+            Quantity::Eta32 => {
+                let m = grid.value_max.abs().max(grid.value_min.abs());
+                (-m, m)
+            }
+        };
+        for k in 0..bars {
+            let v = lo + (hi - lo) * (k as f64 + 0.5) / bars as f64;
+            let y_top = by + bh - (k + 1) * bh / bars;
+            let y_bottom = by + bh - k * bh / bars;
+            root.draw(&Rectangle::new(
+                [(bx, y_top), (bx + 22, y_bottom)],
+                map_colour(grid, v).filled(),
+            ))
+            .map_err(err)?;
+        }
+        for k in 0..=4 {
+            let v = lo + (hi - lo) * k as f64 / 4.0;
+            let y = by + bh - k * bh / 4;
+            root.draw(&Text::new(
+                short(v),
+                (bx + 28, y),
+                font(12).pos(Pos::new(HPos::Left, VPos::Center)),
+            ))
+            .map_err(err)?;
+        }
+        let what = match grid.quantity {
+            Quantity::Eta12 => "η12 / η12_SS",
+            Quantity::Eta32 => "η32 / η12_SS",
+        };
+        root.draw(&Text::new(what, (bx + 11, by - 22), centred(14)))
+            .map_err(err)?;
+        root.present().map_err(err)?;
+    }
+    Ok(out)
+}
+
+/// Per-θ features: η12_min/η12_SS and η32(0⁺)/η12_SS against θ (Fig. 2(b, c)).
+pub fn features(f: &Features, title: &str) -> Result<String, FigureError> {
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (1000, 460)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let (head, body) = root.split_vertically(36);
+        head.draw(&Text::new(title.to_string(), (500, 18), centred(17)))
+            .map_err(err)?;
+        let panels = body.split_evenly((1, 2));
+        type Pick = fn(&(f64, Option<f64>, Option<f64>)) -> Option<f64>;
+        let picks: [(Pick, &str); 2] = [
+            (|a| a.1, "η12_min / η12_SS (1)"),
+            (|a| a.2, "η32(0⁺) / η12_SS (1)"),
+        ];
+        for (panel, (pick, label)) in panels.iter().zip(picks) {
+            let pts: Vec<(f64, f64)> = f
+                .angles
+                .iter()
+                .filter_map(|a| pick(a).map(|v| (a.0, v)))
+                .collect();
+            let (x0, x1) = span(pts.iter().map(|p| p.0));
+            let (y0, y1) = span(pts.iter().map(|p| p.1));
+            let mut chart = ChartBuilder::on(panel)
+                .margin(14)
+                .x_label_area_size(48)
+                .y_label_area_size(72)
+                .build_cartesian_2d(x0..x1, y0..y1)
+                .map_err(err)?;
+            chart
+                .configure_mesh()
+                .x_desc("rotation angle θ (deg)")
+                .y_desc(label)
+                .axis_desc_style(font(15))
+                .label_style(font(12))
+                .x_label_formatter(&|v| short(*v))
+                .y_label_formatter(&|v| short(*v))
+                .draw()
+                .map_err(err)?;
+            let colour = RGBColor(0x00, 0x72, 0xb2);
+            chart
+                .draw_series(LineSeries::new(pts.iter().copied(), colour.stroke_width(2)))
+                .map_err(err)?;
+            chart
+                .draw_series(pts.iter().map(|&p| Circle::new(p, 4, colour.filled())))
+                .map_err(err)?;
+        }
+        root.present().map_err(err)?;
+    }
+    Ok(out)
+}
+
+/// Sine harmonics of η32(θ) against strain: a1 (sin θ) and a2 (sin 2θ), divided by η12_SS.
+pub fn harmonics(f: &Features, title: &str) -> Result<String, FigureError> {
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (900, 520)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let (x0, x1) = span(f.harmonics.iter().map(|h| h.0));
+        let (y0, y1) = span(f.harmonics.iter().flat_map(|h| [h.1, h.2]));
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, font(18))
+            .margin(14)
+            .x_label_area_size(48)
+            .y_label_area_size(72)
+            .build_cartesian_2d(x0.max(0.0)..x1, y0..y1)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("strain γ since the rotation (1)")
+            .y_desc("amplitude / η12_SS (1)")
+            .axis_desc_style(font(15))
+            .label_style(font(12))
+            .x_label_formatter(&|v| short(*v))
+            .y_label_formatter(&|v| short(*v))
+            .draw()
+            .map_err(err)?;
+        type Pick = fn(&(f64, f64, f64)) -> f64;
+        let series: [(Pick, &str, usize); 2] =
+            [(|h| h.1, "a1 (sin θ)", 4), (|h| h.2, "a2 (sin 2θ)", 3)];
+        for (pick, name, c) in series {
+            let (r, g, b) = OKABE_ITO[c];
+            let colour = RGBColor(r, g, b);
+            chart
+                .draw_series(LineSeries::new(
+                    f.harmonics.iter().map(|h| (h.0, pick(h))),
+                    colour.stroke_width(2),
+                ))
+                .map_err(err)?
+                .label(name)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .label_font(font(12))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)?;
+        root.present().map_err(err)?;
+    }
+    Ok(out)
+}
