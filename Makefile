@@ -3,9 +3,21 @@
 
 CARGO ?= cargo
 
-.PHONY: run example test bench fmt lint build openapi
+.PHONY: run example test bench fmt lint build openapi web browser-test
 
-build:
+NPM ?= npm
+WEB_SOURCES := $(wildcard web/src/*) web/index.html web/vite.config.js web/package.json
+
+# The dashboard (web/, npm) is built into web/dist, which the binary embeds at compile time
+# (src/api/web.rs); touching that file makes cargo embed the new build.
+web/node_modules/.package-lock.json: web/package-lock.json
+	cd web && $(NPM) ci
+web/dist/index.html: web/node_modules/.package-lock.json $(WEB_SOURCES)
+	cd web && $(NPM) run build
+	touch src/api/web.rs
+web: web/dist/index.html
+
+build: web
 	$(CARGO) build --release --locked
 
 # Serves the API with the embedded defaults: http://127.0.0.1:8080, SQLite file
@@ -17,9 +29,16 @@ run: build
 example: build
 	$(CARGO) run --release --locked -- run examples/sweep-045.json
 
-# Everything: formatting, lints, unit, property and black-box tests.
-test: lint
+# Everything: formatting, lints, unit, property and black-box tests, then the dashboard in a
+# real Chromium (Playwright) against the release binary.
+test: web lint
 	$(CARGO) test --release --locked
+	$(MAKE) browser-test
+
+# Playwright (playwright-core) drives /usr/bin/chromium against `shearlab serve` on a
+# temporary database; screenshots go to target/screenshots/.
+browser-test: build
+	cd web && SHEARLAB_BIN=$(CURDIR)/target/release/shearlab $(NPM) test
 
 lint:
 	$(CARGO) fmt --all -- --check

@@ -120,6 +120,7 @@ fn half(q: &HashMap<String, String>) -> Result<Half, ApiError> {
         ("quantity" = Option<String>, Query, description = "eta12 (default) or eta32"),
         ("half" = Option<String>, Query, description = "full (default), upper (θ in [0, 180]) or lower (θ in [-180, 0])"),
         ("rings" = Option<i64>, Query, description = "Equal strain rings, 1..=400, default 40"),
+        ("strain_max" = Option<f64>, Query, description = "Outer radius in strain (at most the data's; to put two sources on one strain axis)"),
     ),
     responses(
         (status = 200, body = PolarGrid),
@@ -132,12 +133,23 @@ pub async fn get_polar(
     Path(id): Path<String>,
     Query(q): Params,
 ) -> Result<Json<PolarGrid>, ApiError> {
-    only(&q, &["quantity", "half", "rings"])?;
+    only(&q, &["quantity", "half", "rings", "strain_max"])?;
     let (quantity, half, rings) = (quantity(&q)?, half(&q)?, rings(&q)?);
+    let limit = match q.get("strain_max") {
+        None => None,
+        Some(v) => Some(
+            v.parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite() && *x > 0.0)
+                .ok_or_else(|| {
+                    ApiError::parameter("strain_max", format!("{v:?} is not a positive number"))
+                })?,
+        ),
+    };
     state.store.job(&id).await?;
     let ss = eta12_ss(&features_of(&state, &id).await?)?;
     let curves = curves(&state, &id).await?;
-    Ok(Json(polar_grid(&curves, quantity, half, ss, rings)))
+    Ok(Json(polar_grid(&curves, quantity, half, ss, rings, limit)))
 }
 
 /// A figure as SVG: `polar-eta12`, `polar-eta32` (sector maps, `rings`), `eta12`, `eta32`
@@ -211,7 +223,7 @@ pub async fn get_figure(
                 Quantity::Eta32
             };
             let ss = eta12_ss(&features_of(&state, &id).await?)?;
-            let grid = polar_grid(&curves(&state, &id).await?, q, Half::Full, ss, rings);
+            let grid = polar_grid(&curves(&state, &id).await?, q, Half::Full, ss, rings, None);
             let what = if figure == "polar-eta12" {
                 "η12(γ, θ) / η12_SS"
             } else {

@@ -8,7 +8,8 @@
 //! its neighbour on one side to halfway to its neighbour on the other, so uneven sweeps fill
 //! the disc too. Radially the strain range [0, γ_max] is cut into `rings` equal rings, each
 //! coloured by the angle's value linearly interpolated at the ring's middle strain; a ring past
-//! an angle's last point (a jammed angle) has no sector.
+//! an angle's last point (a jammed angle) has no sector. `strain_limit` shortens the radius
+//! (never beyond the data), so that two sources can share one strain axis.
 //!
 //! `Half::Upper` keeps θ ∈ [0°, 180°] and `Half::Lower` θ ∈ [−180°, 0°]: the compare view puts
 //! one source in each half, as Fig. 2(d–g) of the shear-rotation paper does.
@@ -136,6 +137,7 @@ pub fn polar_grid(
     half: Half,
     eta12_ss: f64,
     rings: usize,
+    strain_limit: Option<f64>,
 ) -> PolarGrid {
     let rings = rings.max(1);
     // (angle, curve index, mirrored), computed angles first so they win over mirrors.
@@ -205,6 +207,10 @@ pub fn polar_grid(
         .iter()
         .filter_map(|p| curves[p.1].strain.last().copied())
         .fold(0.0f64, f64::max);
+    let strain_max = match strain_limit {
+        Some(l) if l > 0.0 => l.min(strain_max),
+        _ => strain_max,
+    };
     let mut sectors = Vec::with_capacity(n * rings);
     if strain_max > 0.0 && eta12_ss.is_finite() && eta12_ss != 0.0 {
         let width = strain_max / rings as f64;
@@ -277,7 +283,7 @@ mod tests {
             .iter()
             .map(|&t| curve(t, &s))
             .collect();
-        let g = polar_grid(&curves, Quantity::Eta32, Half::Full, 2.0, 5);
+        let g = polar_grid(&curves, Quantity::Eta32, Half::Full, 2.0, 5, None);
         // 0 and 180 are their own mirrors; 45, 90, 135 gain −45, −90, −135: 8 angles.
         assert_eq!(g.sectors.len(), 8 * 5);
         // The sectors tile the circle: widths add to 360° per ring.
@@ -306,7 +312,7 @@ mod tests {
             *v += 1.0;
         }
         let curves = vec![curve(90.0, &s), minus];
-        let g = polar_grid(&curves, Quantity::Eta12, Half::Full, 1.0, 2);
+        let g = polar_grid(&curves, Quantity::Eta12, Half::Full, 1.0, 2, None);
         assert_eq!(g.sectors.len(), 2 * 2);
         assert!(g.sectors.iter().all(|x| !x.mirrored));
         let at = |t: f64| g.sectors.iter().find(|x| x.theta_deg == t).unwrap().value;
@@ -320,12 +326,12 @@ mod tests {
             .iter()
             .map(|&t| curve(t, &s))
             .collect();
-        let up = polar_grid(&curves, Quantity::Eta12, Half::Upper, 1.0, 3);
+        let up = polar_grid(&curves, Quantity::Eta12, Half::Upper, 1.0, 3, None);
         let angles: Vec<f64> = up.sectors.iter().step_by(3).map(|x| x.theta_deg).collect();
         assert_eq!(angles, vec![0.0, 60.0, 180.0]);
         assert_eq!(up.sectors[0].theta_from_deg, 0.0);
         assert_eq!(up.sectors.last().unwrap().theta_to_deg, 180.0);
-        let down = polar_grid(&curves, Quantity::Eta12, Half::Lower, 1.0, 3);
+        let down = polar_grid(&curves, Quantity::Eta12, Half::Lower, 1.0, 3, None);
         let angles: Vec<f64> = down
             .sectors
             .iter()
@@ -333,7 +339,7 @@ mod tests {
             .map(|x| x.theta_deg)
             .collect();
         assert_eq!(angles, vec![-180.0, -60.0, 0.0]);
-        let full = polar_grid(&curves, Quantity::Eta12, Half::Full, 1.0, 3);
+        let full = polar_grid(&curves, Quantity::Eta12, Half::Full, 1.0, 3, None);
         // −180 ≡ 180, 60 and −60 both computed: 4 angles.
         assert_eq!(full.sectors.len(), 4 * 3);
     }
@@ -343,7 +349,7 @@ mod tests {
         let mut short = curve(90.0, &[0.0, 0.1, 0.2, 0.3]);
         short.theta_deg = 90.0;
         let long = curve(0.0, &strains());
-        let g = polar_grid(&[long, short], Quantity::Eta12, Half::Full, 1.0, 10);
+        let g = polar_grid(&[long, short], Quantity::Eta12, Half::Full, 1.0, 10, None);
         assert_eq!(g.strain_max, 1.0);
         // 0° has all 10 rings; ±90° stop after strain 0.3 (rings centred at 0.05, 0.15, 0.25).
         let count = |t: f64| g.sectors.iter().filter(|x| x.theta_deg == t).count();
@@ -351,6 +357,17 @@ mod tests {
         // η12 at 0° is 2 + γ: the ring value is the line at the ring's middle strain.
         let first = g.sectors.iter().find(|x| x.theta_deg == 0.0).unwrap();
         assert!((first.value - 2.05).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_strain_limit_shortens_the_radius_only() {
+        let curves = [curve(0.0, &strains())];
+        let g = polar_grid(&curves, Quantity::Eta12, Half::Full, 1.0, 4, Some(0.4));
+        assert_eq!((g.strain_max, g.sectors.len()), (0.4, 4));
+        // η12 at 0° is 2 + γ: the last ring is centred at γ = 0.35.
+        assert!((g.sectors[3].value - 2.35).abs() < 1e-12);
+        let g = polar_grid(&curves, Quantity::Eta12, Half::Full, 1.0, 4, Some(50.0));
+        assert_eq!(g.strain_max, 1.0);
     }
 
     #[test]

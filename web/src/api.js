@@ -1,0 +1,106 @@
+// Talking to the shearlab API v1 (same origin): JSON requests, problem+json errors, the
+// server-sent events of job status changes, and small formatting helpers shared by views.
+
+export class Problem extends Error {
+  constructor(status, body) {
+    super(body?.detail || body?.title || `HTTP ${status}`);
+    this.status = status;
+    this.body = body || {};
+    this.errors = Array.isArray(body?.errors) ? body.errors : [];
+  }
+}
+
+async function decode(res) {
+  const type = res.headers.get('content-type') || '';
+  if (type.includes('json')) return res.json();
+  return res.text();
+}
+
+export async function request(path, options = {}) {
+  const res = await fetch(path, options);
+  const body = await decode(res).catch(() => null);
+  if (!res.ok) throw new Problem(res.status, typeof body === 'object' ? body : { detail: body });
+  return body;
+}
+
+export const getJSON = (path) => request(path);
+
+export const postJSON = (path, value, headers = {}) =>
+  request(path, {
+    method: 'POST',
+    headers: { 'content-type': 'application/json', ...headers },
+    body: JSON.stringify(value),
+  });
+
+export const jobPath = (id) => `/api/v1/jobs/${encodeURIComponent(id)}`;
+
+export const TERMINAL = new Set(['succeeded', 'failed', 'cancelled']);
+
+/// One EventSource for the whole page: `job` events ({id, kind, status, progress, points, phi}).
+let events = null;
+const listeners = new Set();
+export function onJobEvent(fn) {
+  listeners.add(fn);
+  if (!events) {
+    events = new EventSource('/api/v1/events');
+    events.addEventListener('job', (e) => {
+      let data;
+      try {
+        data = JSON.parse(e.data);
+      } catch {
+        return;
+      }
+      for (const l of listeners) l(data);
+    });
+    const conn = document.getElementById('conn');
+    events.onopen = () => conn && (conn.textContent = 'live');
+    events.onerror = () => conn && (conn.textContent = 'reconnecting…');
+  }
+  return () => listeners.delete(fn);
+}
+
+export function fmt(v, digits = 4) {
+  if (v === null || v === undefined || Number.isNaN(v)) return '—';
+  if (typeof v !== 'number') return String(v);
+  if (v === 0) return '0';
+  const a = Math.abs(v);
+  if (a >= 1e4 || a < 1e-3) return v.toExponential(2);
+  return Number(v.toPrecision(digits)).toString();
+}
+
+export function thetaText(spec) {
+  const t = spec?.protocol?.theta_deg;
+  if (!Array.isArray(t)) return t === undefined ? '—' : `${t}°`;
+  if (t.length === 1) return `${t[0]}°`;
+  const lo = Math.min(...t);
+  const hi = Math.max(...t);
+  return `sweep ${lo}…${hi}° (${t.length})`;
+}
+
+export function duration(s) {
+  if (s === null || s === undefined || !Number.isFinite(s)) return '—';
+  if (s < 1) return '<1 s';
+  if (s < 90) return `${Math.round(s)} s`;
+  if (s < 5400) return `${Math.round(s / 60)} min`;
+  return `${(s / 3600).toFixed(1)} h`;
+}
+
+export function el(tag, attrs = {}, ...children) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) {
+    if (v === null || v === undefined || v === false) continue;
+    if (k === 'class') e.className = v;
+    else if (k === 'text') e.textContent = v;
+    else if (k.startsWith('on')) e.addEventListener(k.slice(2), v);
+    else e.setAttribute(k, v === true ? '' : v);
+  }
+  for (const c of children.flat()) {
+    if (c === null || c === undefined || c === false) continue;
+    e.append(c instanceof Node ? c : document.createTextNode(String(c)));
+  }
+  return e;
+}
+
+export function jobName(job) {
+  return job.label || `${job.kind} ${job.id.slice(0, 8)}`;
+}

@@ -1,0 +1,135 @@
+// Jobs list: newest first from GET /api/v1/jobs (cursor pages), kept live by the events
+// stream (status, progress, points; unseen jobs are fetched and added). Filter by kind,
+// status and text (label, tags, id); sort by any column.
+import { getJSON, onJobEvent, el, fmt, thetaText, duration, jobPath, TERMINAL, jobName } from './api.js';
+
+const COLUMNS = [
+  ['kind', 'Kind', (j) => j.kind],
+  ['phi', 'φ', (j) => j.phi],
+  ['theta', 'θ', (j) => (j.spec?.protocol?.theta_deg || []).length],
+  ['status', 'Status', (j) => j.status],
+  ['progress', 'Progress', (j) => j.progress],
+  ['created', 'Created', (j) => j.created_at],
+  ['label', 'Label / tags', (j) => (j.label || '') + (j.tags || []).join(' ')],
+];
+
+function eta(job) {
+  if (job.status !== 'running' || !job.started_at || !(job.progress > 0) || job.progress >= 1) return null;
+  const elapsed = (Date.now() - job.started_at) / 1000;
+  return (elapsed * (1 - job.progress)) / job.progress;
+}
+
+export function jobsView(root) {
+  const jobs = new Map();
+  let cursor = null;
+  let sort = { key: 'created', dir: -1 };
+  const filter = { kind: '', status: '', text: '' };
+
+  const kindSel = el('select', { id: 'f-kind', onchange: (e) => { filter.kind = e.target.value; render(); } },
+    el('option', { value: '' }, 'all kinds'), el('option', { value: 'gw' }, 'gw'),
+    el('option', { value: 'dem' }, 'dem'), el('option', { value: 'experiment' }, 'experiment'));
+  const statusSel = el('select', { id: 'f-status', onchange: (e) => { filter.status = e.target.value; render(); } },
+    el('option', { value: '' }, 'any status'),
+    ...['queued', 'running', 'cancel_requested', 'succeeded', 'failed', 'cancelled'].map((s) => el('option', { value: s }, s)));
+  const text = el('input', { id: 'f-text', type: 'search', placeholder: 'label, tag or id', oninput: (e) => { filter.text = e.target.value.toLowerCase(); render(); } });
+  const tbody = el('tbody');
+  const head = el('tr');
+  const more = el('button', { type: 'button', class: 'secondary', onclick: () => load(cursor) }, 'Load older jobs');
+  const count = el('p', { class: 'muted', role: 'status' });
+
+  root.append(
+    el('section', { class: 'card' },
+      el('div', { class: 'row spread' },
+        el('h1', {}, 'Jobs'),
+        el('a', { class: 'button', href: '#/new' }, 'New job')),
+      el('div', { class: 'filters' },
+        el('label', {}, 'Kind ', kindSel), el('label', {}, 'Status ', statusSel), el('label', {}, 'Search ', text)),
+      el('div', { class: 'table-wrap' }, el('table', { class: 'jobs', id: 'jobs-table' }, el('thead', {}, head), tbody)),
+      count, more));
+
+  function header() {
+    head.replaceChildren(...COLUMNS.map(([key, title]) => {
+      const active = sort.key === key;
+      return el('th', { scope: 'col', 'aria-sort': active ? (sort.dir > 0 ? 'ascending' : 'descending') : 'none' },
+        el('button', { type: 'button', class: 'sort', onclick: () => { sort = { key, dir: active ? -sort.dir : 1 }; render(); } },
+          title, active ? (sort.dir > 0 ? ' ▲' : ' ▼') : ''));
+    }), el('th', { scope: 'col' }, 'ETA'));
+  }
+
+  function row(job) {
+    const pct = Math.round((job.progress || 0) * 100);
+    const e = job.status === 'running' ? (job.eta_s ?? eta(job)) : null;
+    const tags = (job.tags || []).map((t) => el('span', { class: 'tag' }, t));
+    return el('tr', { 'data-job': job.id, 'data-status': job.status },
+      el('td', {}, el('a', { href: `#/jobs/${job.id}` }, job.kind)),
+      el('td', { class: 'num' }, fmt(job.phi)),
+      el('td', {}, thetaText(job.spec)),
+      el('td', {}, el('span', { class: `status s-${job.status}` }, job.status)),
+      el('td', {}, el('progress', { max: 100, value: pct, 'aria-label': `progress ${pct}%` }), ` ${pct}%`),
+      el('td', {}, new Date(job.created_at).toLocaleString()),
+      el('td', {}, el('a', { href: `#/jobs/${job.id}` }, jobName(job)), ' ', tags),
+      el('td', {}, e === null ? '—' : duration(e)));
+  }
+
+  function render() {
+    header();
+    const col = COLUMNS.find((c) => c[0] === sort.key);
+    const list = [...jobs.values()].filter((j) =>
+      (!filter.kind || j.kind === filter.kind) &&
+      (!filter.status || j.status === filter.status) &&
+      (!filter.text || `${j.label || ''} ${(j.tags || []).join(' ')} ${j.id}`.toLowerCase().includes(filter.text)));
+    list.sort((a, b) => {
+      const x = col[2](a);
+      const y = col[2](b);
+      return (x < y ? -1 : x > y ? 1 : 0) * sort.dir;
+    });
+    tbody.replaceChildren(...list.map(row));
+    count.textContent = `${list.length} of ${jobs.size} loaded jobs shown`;
+    more.hidden = !cursor;
+  }
+
+  async function load(after) {
+    const q = new URLSearchParams({ limit: '50' });
+    if (after) q.set('cursor', after);
+    try {
+      const page = await getJSON(`/api/v1/jobs?${q}`);
+      for (const j of page.jobs) jobs.set(j.id, j);
+      cursor = page.next_cursor || null;
+      render();
+    } catch (e) {
+      count.textContent = `Cannot list jobs: ${e.message}`;
+    }
+  }
+
+  const pending = new Set();
+  const off = onJobEvent(async (ev) => {
+    const known = jobs.get(ev.id);
+    if (known && !(known.status !== 'running' && ev.status === 'running')) {
+      Object.assign(known, { status: ev.status, progress: ev.progress, points: ev.points });
+      render();
+      return;
+    }
+    // A new job, or one that just started (its started_at is needed for the ETA).
+    if (pending.has(ev.id)) return;
+    pending.add(ev.id);
+    try {
+      jobs.set(ev.id, await getJSON(jobPath(ev.id)));
+      render();
+    } catch {
+      /* deleted meanwhile */
+    } finally {
+      pending.delete(ev.id);
+    }
+  });
+  // Running jobs' ETAs tick between events.
+  const tick = setInterval(() => {
+    if ([...jobs.values()].some((j) => j.status === 'running')) render();
+  }, 2000);
+  load(null);
+  return () => {
+    off();
+    clearInterval(tick);
+  };
+}
+
+export { TERMINAL };

@@ -1,0 +1,50 @@
+// The dashboard's entry: a hash router over the views (#/ jobs, #/new, #/jobs/ID, #/compare,
+// #/upload). Hash routes keep the server side to one page (`/`); every view cleans up its
+// sockets and charts when left.
+import 'uplot/dist/uPlot.min.css';
+import './style.css';
+import { jobsView } from './jobs.js';
+import { newJobView } from './form.js';
+import { jobView } from './job.js';
+import { compareView } from './compare.js';
+import { uploadView } from './upload.js';
+
+const main = document.getElementById('main');
+let cleanup = null;
+
+function route() {
+  const hash = location.hash.replace(/^#/, '') || '/';
+  if (cleanup) {
+    try {
+      cleanup();
+    } catch (e) {
+      console.error(e);
+    }
+    cleanup = null;
+  }
+  main.replaceChildren();
+  let nav = 'jobs';
+  let m;
+  if ((m = hash.match(/^\/jobs\/([^/?]+)/))) {
+    cleanup = jobView(main, decodeURIComponent(m[1]));
+  } else if (hash.startsWith('/new')) {
+    nav = 'new';
+    cleanup = newJobView(main);
+  } else if (hash.startsWith('/compare')) {
+    nav = 'compare';
+    cleanup = compareView(main);
+  } else if (hash.startsWith('/upload')) {
+    nav = 'upload';
+    const id = new URLSearchParams(hash.split('?')[1] || '').get('job');
+    cleanup = uploadView(main, id);
+  } else {
+    cleanup = jobsView(main);
+  }
+  for (const a of document.querySelectorAll('[data-nav]')) {
+    if (a.dataset.nav === nav) a.setAttribute('aria-current', 'page');
+    else a.removeAttribute('aria-current');
+  }
+}
+
+window.addEventListener('hashchange', route);
+route();

@@ -1,0 +1,251 @@
+// The dashboard in a real Chromium against a real `shearlab serve`: form errors next to their
+// field, a GW sweep submitted through the form streaming into the charts, polar maps with the
+// sector count the symmetries imply, downloads equal to the API's, a reload in the middle of a
+// running simulation resuming without gaps or duplicates, the compare view, the jobs list
+// following the events stream, and a narrow window. Screenshots: target/screenshots/.
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import { copyFileSync, mkdirSync, readFileSync } from 'node:fs';
+import path from 'node:path';
+import { startServer, startBrowser, api, waitFor, parseCsv, artifacts, repo } from './harness.mjs';
+
+let server;
+let browser;
+let page;
+let gwJob;
+let demJob;
+
+async function shot(name) {
+  const file = path.join(artifacts, `${name}.png`);
+  await page.screenshot({ path: file, fullPage: true });
+  if (process.env.SHEARLAB_DOC_SCREENSHOTS) {
+    const docs = path.join(repo, 'docs', 'screenshots');
+    mkdirSync(docs, { recursive: true });
+    copyFileSync(file, path.join(docs, `${name}.png`));
+  }
+}
+
+before(async () => {
+  server = await startServer();
+  browser = await startBrowser();
+  page = browser.context.pages()[0] || (await browser.context.newPage());
+  page.on('pageerror', (e) => console.error('page error:', e.message));
+});
+
+after(async () => {
+  await browser?.stop();
+  await server?.stop();
+});
+
+const ANGLES = [0, 30, 60, 90, 120, 150, 180];
+const POINTS = 400;
+const RINGS = 40;
+
+test('the dashboard is served by the binary itself', async () => {
+  const index = await api(server.base, '/');
+  assert.equal(index.status, 200);
+  assert.match(index.headers.get('content-type'), /text\/html/);
+  const script = index.text.match(/src="(\/assets\/[^"]+\.js)"/);
+  assert.ok(script, 'index.html loads a bundled script');
+  const js = await api(server.base, script[1]);
+  assert.equal(js.status, 200);
+  assert.match(js.headers.get('content-type'), /javascript/);
+  // API paths stay problem+json, not the page.
+  const missing = await api(server.base, '/api/v1/nothing');
+  assert.equal(missing.status, 404);
+  assert.match(missing.headers.get('content-type'), /problem\+json/);
+});
+
+test('an invalid value is shown next to its field, from the form and from the server', async () => {
+  await page.goto(`${server.base}/#/new`);
+  await page.fill('#field-gw-beta', 'abc');
+  let posted = false;
+  const onRequest = (r) => { if (r.method() === 'POST') posted = true; };
+  page.on('request', onRequest);
+  await page.click('#submit-job');
+  await page.waitForSelector('#field-gw-beta-error:not(:empty)');
+  assert.match(await page.textContent('#field-gw-beta-error'), /not a number/);
+  assert.equal(posted, false, 'an unreadable number is caught before sending');
+  page.off('request', onRequest);
+
+  await page.fill('#field-gw-beta', '');
+  await page.fill('#field-phi', '0.7');
+  // Keyboard: Enter in a field submits the form.
+  const answer = page.waitForResponse((r) => r.url().endsWith('/api/v1/jobs') && r.request().method() === 'POST');
+  await page.focus('#field-phi');
+  await page.keyboard.press('Enter');
+  const res = await answer;
+  assert.equal(res.status(), 422);
+  const problem = await res.json();
+  const phiError = problem.errors.find((e) => e.field === 'phi');
+  assert.ok(phiError, 'the server names the field phi');
+  await page.waitForSelector('#field-phi-error:not(:empty)');
+  const shown = await page.textContent('#field-phi-error');
+  assert.ok(shown.includes(phiError.message), `shown: ${shown}`);
+  assert.equal(await page.getAttribute('#field-phi', 'aria-invalid'), 'true');
+  assert.equal(await page.evaluate(() => document.activeElement?.id), 'field-phi', 'focus moves to the field');
+  await shot('new-job-form');
+});
+
+test('a GW sweep submitted through the form streams into the charts; maps and summary follow', async () => {
+  await page.goto(`${server.base}/#/new`);
+  await page.fill('#field-label', 'browser test sweep');
+  await page.fill('#field-phi', '0.45');
+  await page.fill('#field-protocol-theta_deg', '0:180:30');
+  await page.fill('#field-protocol-strain', '5');
+  await page.fill('#field-output-points', String(POINTS));
+  await page.selectOption('#field-output-spacing', 'log');
+  const frames = [];
+  page.on('websocket', (ws) => ws.on('framereceived', (f) => frames.push(JSON.parse(f.payload))));
+  const created = page.waitForResponse((r) => r.url().endsWith('/api/v1/jobs') && r.request().method() === 'POST');
+  await page.click('#submit-job');
+  const res = await created;
+  assert.equal(res.status(), 201);
+  gwJob = (await res.json()).id;
+  await page.waitForURL(`**/#/jobs/${gwJob}`);
+  await page.waitForSelector('#chart-eta12[data-complete="true"]', { timeout: 60000 });
+
+  const expected = ANGLES.length * (POINTS + 1);
+  const job = (await api(server.base, `/api/v1/jobs/${gwJob}`)).body;
+  assert.equal(job.status, 'succeeded');
+  assert.equal(job.points, expected);
+  // Every point came over the WebSocket once, in sequence order, then the final status.
+  const seqs = frames.filter((f) => f.type === 'points').flatMap((f) => f.points.map((p) => p.seq));
+  assert.deepEqual(seqs, [...Array(expected).keys()]);
+  assert.equal(frames.at(-1).type, 'status');
+  assert.equal(await page.getAttribute('#chart-eta12', 'data-points'), String(expected));
+  assert.equal(await page.getAttribute('#chart-eta12', 'data-duplicates'), '0');
+  // uPlot drew one line per angle on each chart, with the units on the axes.
+  for (const id of ['#chart-eta12', '#chart-eta32']) {
+    const legend = await page.$$eval(`${id} .u-legend .u-series`, (s) => s.length);
+    assert.equal(legend, ANGLES.length + 1);
+  }
+  assert.deepEqual(await page.evaluate(() => window.shearlabView.axes()), [
+    ['strain γ since the rotation (1)', 'η12 / η0'],
+    ['strain γ since the rotation (1)', 'η32 / η0'],
+  ]);
+
+  // Polar maps: 0 and 180 are their own mirrors, 30…150 gain −30…−150 by symmetry, so
+  // 12 angles × 40 rings, each an arc mark.
+  const sectors = 12 * RINGS;
+  for (const id of ['#polar-eta12', '#polar-eta32']) {
+    await page.waitForSelector(`${id}[data-sectors]`, { timeout: 30000 });
+    assert.equal(await page.getAttribute(id, 'data-sectors'), String(sectors));
+    const arcs = await page.$$eval(`${id} .mark-arc path`, (p) => p.length);
+    assert.equal(arcs, sectors);
+  }
+  // Summary table: one row per angle, the API's numbers.
+  const summary = (await api(server.base, `/api/v1/jobs/${gwJob}/summary`)).body.summary;
+  const rows = await page.$$eval('#summary-table tbody tr', (r) => r.map((x) => [...x.cells].map((c) => c.textContent)));
+  assert.equal(rows.length, ANGLES.length);
+  const at90 = summary.angles.find((a) => a.theta_deg === 90);
+  const row90 = rows.find((r) => r[0] === '90');
+  assert.ok(Math.abs(Number(row90[1]) - at90.eta12_min_ratio) < 1e-3 * at90.eta12_min_ratio);
+  await page.waitForSelector('#harmonics .mark-line');
+  await shot('job-view');
+});
+
+test('downloads are the API resources at full resolution', async () => {
+  assert.ok(gwJob);
+  const get = async (text) => {
+    const [download] = await Promise.all([page.waitForEvent('download'), page.click(`#downloads a:text-is("${text}")`)]);
+    return readFileSync(await download.path(), 'utf8');
+  };
+  const csv = await get('Series, CSV');
+  const direct = await api(server.base, `/api/v1/jobs/${gwJob}/series`);
+  assert.equal(csv, direct.text);
+  assert.ok(csv.startsWith('theta_deg,strain,eta12,eta32,eta12_h,eta12_c,eta32_h,eta32_c,xi'));
+  assert.equal(parseCsv(csv).length, ANGLES.length * (POINTS + 1));
+  const json = JSON.parse(await get('Series, JSON (columns with units)'));
+  assert.equal(json.rows.length, ANGLES.length * (POINTS + 1));
+  assert.equal(json.columns.find((c) => c.name === 'eta12').unit, 'eta0');
+  const svg = await get('Figure polar-eta12.svg');
+  assert.ok(svg.includes('<svg'));
+  assert.equal((svg.match(/<polygon/g) || []).length, 12 * RINGS);
+  const lines = await get('Figure eta32.svg');
+  assert.equal((lines.match(/<polyline/g) || []).length >= ANGLES.length, true);
+});
+
+test('a reload while a simulation runs resumes the curves without gaps or duplicates', async () => {
+  const spec = {
+    kind: 'dem', label: 'browser test DEM', phi: 0.45,
+    protocol: { preshear: { strain: 0.05 }, theta_deg: [0, 90, 180], strain: 0.3 },
+    dem: { n: 100, seed: 3, output_every_strain: 0.01 },
+  };
+  const created = await api(server.base, '/api/v1/jobs', { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(spec) });
+  assert.equal(created.status, 201);
+  demJob = created.body.id;
+  await page.goto(`${server.base}/#/jobs/${demJob}`);
+  // Some points, but not all: the job is still running.
+  const before = await waitFor(async () => {
+    const n = Number(await page.getAttribute('#chart-eta12', 'data-points'));
+    return n >= 8 ? n : 0;
+  }, { timeout: 90000, what: 'first DEM points' });
+  assert.equal(await page.getAttribute('#chart-eta12', 'data-complete'), null, 'still running at the reload');
+  const sockets = [];
+  page.on('websocket', (ws) => sockets.push(ws.url()));
+  await page.reload();
+  await page.waitForSelector('#chart-eta12[data-complete="true"]', { timeout: 120000 });
+  // The reloaded page resumed from its cached points, by sequence number.
+  const resumed = Number(new URL(sockets[0]).searchParams.get('after_seq'));
+  assert.ok(resumed >= 0, `after_seq = ${resumed}`);
+  assert.ok(resumed <= before + 20);
+  assert.equal(await page.getAttribute('#chart-eta12', 'data-from-cache'), String(resumed + 1));
+  assert.equal(await page.getAttribute('#chart-eta12', 'data-duplicates'), '0');
+  assert.equal(await page.getAttribute('#chart-eta12', 'data-gaps'), '0');
+  const held = await page.evaluate(() => window.shearlabView.points());
+  const series = parseCsv((await api(server.base, `/api/v1/jobs/${demJob}/series`)).text);
+  assert.equal(held.length, series.length);
+  held.forEach((p, k) => {
+    assert.equal(p[0], k, 'sequence numbers 0..N-1, each once');
+    const s = series[k];
+    assert.deepEqual([p[1], p[2], p[3], p[4]], [s.theta_deg, s.strain, s.eta12, s.eta32]);
+  });
+  const job = (await api(server.base, `/api/v1/jobs/${demJob}`)).body;
+  assert.equal(job.points, held.length);
+});
+
+test('compare view: one source per half of the map, features against θ', async () => {
+  assert.ok(gwJob && demJob);
+  await page.goto(`${server.base}/#/compare`);
+  await page.waitForSelector('#compare-map[data-sectors]', { timeout: 30000 });
+  // Upper half of one source and lower half of the other, both at φ = 0.45: GW has 7 angles
+  // in [0, 180] and (mirrored) in [−180, 0]; DEM has 0, 90, 180 and 0, −90, −180.
+  assert.equal(await page.getAttribute('#compare-map', 'data-sectors'), String((7 + 3) * RINGS));
+  const kinds = await page.$$eval('#cmp-a, #cmp-b', (s) => s.map((x) => x.selectedOptions[0].textContent.split(':')[0]));
+  assert.deepEqual(kinds.sort(), ['dem', 'gw']);
+  await page.waitForSelector('#features-min .mark-symbol path');
+  await page.waitForSelector('#features-eta32 .mark-symbol path');
+  const text = await page.textContent('#features-min');
+  assert.ok(text.includes('rotation angle θ (deg)') && text.includes('η12_min / η12_SS (1)'));
+  await page.selectOption('#cmp-q', 'eta32');
+  await waitFor(async () => (await page.textContent('#compare-map')).includes('η32 / η12_SS'), { what: 'the η32 map' });
+  await shot('compare');
+});
+
+test('the jobs list follows the events stream; upload page; narrow window', async () => {
+  await page.goto(`${server.base}/#/`);
+  await page.waitForSelector(`tr[data-job="${gwJob}"]`);
+  const spec = { kind: 'gw', label: 'arrives live', phi: 0.5, protocol: { theta_deg: [45], strain: 2 } };
+  const created = await api(server.base, '/api/v1/jobs', { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(spec) });
+  const id = created.body.id;
+  await page.waitForSelector(`tr[data-job="${id}"][data-status="succeeded"]`, { timeout: 30000 });
+  assert.ok((await page.textContent(`tr[data-job="${id}"]`)).includes('arrives live'));
+  await shot('jobs-list');
+
+  // Upload page: the server's answer is shown (until experiments exist, a GW job has no
+  // data resource, and the page shows that problem as the server wrote it).
+  await page.goto(`${server.base}/#/upload?job=${gwJob}`);
+  await page.setInputFiles('#upload-files', { name: 'theta-90.csv', mimeType: 'text/csv', buffer: Buffer.from('t,F_parallel,F_perp\ns,mN,mN\n0,1,0\n') });
+  await page.click('#upload-submit');
+  await page.waitForSelector('#upload-results .problem, #upload-results .ok');
+  await shot('upload');
+
+  await page.setViewportSize({ width: 420, height: 800 });
+  await page.goto(`${server.base}/#/jobs/${gwJob}`);
+  await page.waitForSelector('#polar-eta12[data-sectors]', { timeout: 30000 });
+  const overflow = await page.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
+  assert.ok(overflow <= 1, `page scrolls sideways by ${overflow}px at 420 px`);
+  await shot('job-view-narrow');
+  await page.setViewportSize({ width: 1280, height: 800 });
+});
