@@ -212,6 +212,125 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+  /api/v1/jobs/{id}/figures/{name}:
+    get:
+      tags:
+      - figures
+      summary: |-
+        A figure as SVG: `polar-eta12`, `polar-eta32` (sector maps, `rings`), `eta12`, `eta32`
+        (against strain, one line per θ; full resolution unless `max_points`), `features`
+        (η12_min/η12_SS and η32(0⁺)/η12_SS against θ) and `harmonics` (of η32 against strain).
+      operationId: get_figure
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+      - name: name
+        in: path
+        description: polar-eta12.svg, polar-eta32.svg, eta12.svg, eta32.svg, features.svg or harmonics.svg
+        required: true
+        schema:
+          type: string
+      - name: max_points
+        in: query
+        description: Downsample line figures (each angle an equal share); omit for full resolution
+        required: false
+        schema:
+          type: integer
+          format: int64
+      - name: rings
+        in: query
+        description: Strain rings of polar maps, 1..=400, default 40
+        required: false
+        schema:
+          type: integer
+          format: int64
+      responses:
+        '200':
+          description: The figure
+          content:
+            image/svg+xml: {}
+        '400':
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: No such job or figure
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: The figure needs the summary, which the job has not got yet
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+  /api/v1/jobs/{id}/polar:
+    get:
+      tags:
+      - figures
+      summary: |-
+        The polar sector grid of η12 or η32 over (γ, θ), normalised by η12_SS, with angles the
+        job did not compute filled by the symmetries η12(−θ) = η12(θ), η32(−θ) = −η32(θ).
+      operationId: get_polar
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+      - name: quantity
+        in: query
+        description: eta12 (default) or eta32
+        required: false
+        schema:
+          type: string
+      - name: half
+        in: query
+        description: full (default), upper (θ in [0, 180]) or lower (θ in [-180, 0])
+        required: false
+        schema:
+          type: string
+      - name: rings
+        in: query
+        description: Equal strain rings, 1..=400, default 40
+        required: false
+        schema:
+          type: integer
+          format: int64
+      - name: strain_max
+        in: query
+        description: Outer radius in strain (at most the data's; to put two sources on one strain axis)
+        required: false
+        schema:
+          type: number
+          format: double
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/PolarGrid'
+        '400':
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: No summary (η12_SS) yet
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
   /api/v1/jobs/{id}/series:
     get:
       tags:
@@ -493,6 +612,13 @@ components:
           type: number
           format: double
       additionalProperties: false
+    Half:
+      type: string
+      description: Which part of the disc.
+      enum:
+      - full
+      - upper
+      - lower
     JobEvent:
       type: object
       description: A status change, as sent on `GET /api/v1/events`.
@@ -755,6 +881,45 @@ components:
             type: number
             format: double
       additionalProperties: false
+    PolarGrid:
+      type: object
+      description: A whole map.
+      required:
+      - quantity
+      - half
+      - eta12_ss
+      - rings
+      - strain_max
+      - value_min
+      - value_max
+      - sectors
+      properties:
+        eta12_ss:
+          type: number
+          format: double
+          description: The normalisation (units of η0).
+        half:
+          $ref: '#/components/schemas/Half'
+        quantity:
+          $ref: '#/components/schemas/Quantity'
+        rings:
+          type: integer
+          minimum: 0
+        sectors:
+          type: array
+          items:
+            $ref: '#/components/schemas/Sector'
+        strain_max:
+          type: number
+          format: double
+          description: 'Outer radius of the map: the largest strain of any angle.'
+        value_max:
+          type: number
+          format: double
+        value_min:
+          type: number
+          format: double
+          description: Smallest and largest sector value.
     Preshear:
       oneOf:
       - type: string
@@ -830,6 +995,49 @@ components:
           $ref: '#/components/schemas/ThetaList'
           description: Rotation angles in degrees, each applied to the same preshear state.
       additionalProperties: false
+    Quantity:
+      type: string
+      description: Which viscosity a map shows.
+      enum:
+      - eta12
+      - eta32
+    Sector:
+      type: object
+      description: One coloured cell of the map.
+      required:
+      - theta_from_deg
+      - theta_to_deg
+      - theta_deg
+      - strain_from
+      - strain_to
+      - value
+      - mirrored
+      properties:
+        mirrored:
+          type: boolean
+          description: Filled by symmetry from the computed angle −θ.
+        strain_from:
+          type: number
+          format: double
+          description: Radial extent in strain units.
+        strain_to:
+          type: number
+          format: double
+        theta_deg:
+          type: number
+          format: double
+          description: The angle this sector shows.
+        theta_from_deg:
+          type: number
+          format: double
+          description: Angular extent in degrees (from < to; may pass ±180 in a full disc).
+        theta_to_deg:
+          type: number
+          format: double
+        value:
+          type: number
+          format: double
+          description: Value divided by η12_SS.
     Spacing:
       type: string
       enum:
@@ -869,4 +1077,5 @@ components:
 tags:
 - name: jobs
 - name: streams
+- name: figures
 - name: service

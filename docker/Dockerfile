@@ -1,7 +1,16 @@
 # shearlab serve in a container. Build from the repository root:
 #   docker build -f docker/Dockerfile -t shearlab .
-# Multi-stage: a Rust build stage, then a slim runtime with a non-root user and a volume for
-# the SQLite database (keep it on a local volume: WAL does not work on network file systems).
+# Multi-stage: the dashboard (npm), a Rust build stage that embeds it, then a slim runtime
+# with a non-root user and a volume for the SQLite database (keep it on a local volume: WAL
+# does not work on network file systems).
+
+FROM node:20-bookworm-slim AS web
+WORKDIR /src/web
+COPY web/package.json web/package-lock.json ./
+RUN npm ci
+COPY web/index.html web/vite.config.js ./
+COPY web/src ./src
+RUN npm run build
 
 FROM rust:1-bookworm AS build
 WORKDIR /src
@@ -9,6 +18,7 @@ COPY Cargo.toml Cargo.lock ./
 COPY src ./src
 COPY migrations ./migrations
 COPY examples ./examples
+COPY --from=web /src/web/dist ./web/dist
 RUN cargo build --release --locked && strip target/release/shearlab
 
 FROM debian:bookworm-slim

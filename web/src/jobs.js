@@ -9,6 +9,7 @@ const COLUMNS = [
   ['theta', 'θ', (j) => (j.spec?.protocol?.theta_deg || []).length],
   ['status', 'Status', (j) => j.status],
   ['progress', 'Progress', (j) => j.progress],
+  ['points', 'Points', (j) => j.points],
   ['created', 'Created', (j) => j.created_at],
   ['label', 'Label / tags', (j) => (j.label || '') + (j.tags || []).join(' ')],
 ];
@@ -51,7 +52,7 @@ export function jobsView(root) {
     head.replaceChildren(...COLUMNS.map(([key, title]) => {
       const active = sort.key === key;
       return el('th', { scope: 'col', 'aria-sort': active ? (sort.dir > 0 ? 'ascending' : 'descending') : 'none' },
-        el('button', { type: 'button', class: 'sort', onclick: () => { sort = { key, dir: active ? -sort.dir : 1 }; render(); } },
+        el('button', { type: 'button', class: 'sort', 'data-key': key, onclick: () => { sort = { key, dir: active ? -sort.dir : 1 }; render(); } },
           title, active ? (sort.dir > 0 ? ' ▲' : ' ▼') : ''));
     }), el('th', { scope: 'col' }, 'ETA'));
   }
@@ -66,12 +67,18 @@ export function jobsView(root) {
       el('td', {}, thetaText(job.spec)),
       el('td', {}, el('span', { class: `status s-${job.status}` }, job.status)),
       el('td', {}, el('progress', { max: 100, value: pct, 'aria-label': `progress ${pct}%` }), ` ${pct}%`),
+      el('td', { class: 'num' }, job.points ?? 0),
       el('td', {}, new Date(job.created_at).toLocaleString()),
       el('td', {}, el('a', { href: `#/jobs/${job.id}` }, jobName(job)), ' ', tags),
       el('td', {}, e === null ? '—' : duration(e)));
   }
 
   function render() {
+    // Re-rendering replaces rows and headers: keep the keyboard focus where it was.
+    const active = document.activeElement;
+    const focusRow = active?.closest?.('tr[data-job]')?.dataset.job;
+    const focusLink = active?.closest?.('td') ? [...active.closest('tr').querySelectorAll('a')].indexOf(active) : -1;
+    const focusSort = active?.dataset?.key;
     header();
     const col = COLUMNS.find((c) => c[0] === sort.key);
     const list = [...jobs.values()].filter((j) =>
@@ -85,6 +92,8 @@ export function jobsView(root) {
     });
     tbody.replaceChildren(...list.map(row));
     count.textContent = `${list.length} of ${jobs.size} loaded jobs shown`;
+    if (focusSort) head.querySelector(`[data-key="${focusSort}"]`)?.focus();
+    else if (focusRow && focusLink >= 0) tbody.querySelector(`tr[data-job="${focusRow}"]`)?.querySelectorAll('a')[focusLink]?.focus();
     more.hidden = !cursor;
   }
 

@@ -15,9 +15,9 @@ let page;
 let gwJob;
 let demJob;
 
-async function shot(name) {
+async function shot(name, on = page) {
   const file = path.join(artifacts, `${name}.png`);
-  await page.screenshot({ path: file, fullPage: true });
+  await on.screenshot({ path: file, fullPage: true });
   if (process.env.SHEARLAB_DOC_SCREENSHOTS) {
     const docs = path.join(repo, 'docs', 'screenshots');
     mkdirSync(docs, { recursive: true });
@@ -182,6 +182,12 @@ test('a reload while a simulation runs resumes the curves without gaps or duplic
     return n >= 8 ? n : 0;
   }, { timeout: 90000, what: 'first DEM points' });
   assert.equal(await page.getAttribute('#chart-eta12', 'data-complete'), null, 'still running at the reload');
+  // Meanwhile, in another tab, the jobs list shows it running (from the events stream).
+  const list = await browser.context.newPage();
+  await list.goto(`${server.base}/#/`);
+  await list.waitForSelector(`tr[data-job="${demJob}"][data-status="running"]`);
+  await shot('jobs-list', list);
+  await list.close();
   const sockets = [];
   page.on('websocket', (ws) => sockets.push(ws.url()));
   await page.reload();
@@ -231,7 +237,12 @@ test('the jobs list follows the events stream; upload page; narrow window', asyn
   const id = created.body.id;
   await page.waitForSelector(`tr[data-job="${id}"][data-status="succeeded"]`, { timeout: 30000 });
   assert.ok((await page.textContent(`tr[data-job="${id}"]`)).includes('arrives live'));
-  await shot('jobs-list');
+  // Keyboard: sorting by φ from the keyboard keeps the focus on the sort button.
+  await page.focus('button.sort[data-key="phi"]');
+  await page.keyboard.press('Enter');
+  assert.equal(await page.evaluate(() => document.activeElement?.dataset.key), 'phi');
+  const phis = await page.$$eval('#jobs-table tbody tr td:nth-child(2)', (c) => c.map((x) => Number(x.textContent)));
+  assert.deepEqual(phis, [...phis].sort((a, b) => a - b));
 
   // Upload page: the server's answer is shown (until experiments exist, a GW job has no
   // data resource, and the page shows that problem as the server wrote it).
