@@ -31,9 +31,11 @@ example: build
 
 # Everything: formatting, lints, unit, property and black-box tests, then the dashboard in a
 # real Chromium (Playwright) against the release binary.
+# (The browser tests reuse the binary `cargo test` just built: `cargo build` would compile
+# the crate once more, without the dev-dependencies' features.)
 test: web lint
 	$(CARGO) test --release --locked
-	$(MAKE) browser-test
+	cd web && SHEARLAB_BIN=$(CURDIR)/target/release/shearlab $(NPM) test
 
 # Playwright (playwright-core) drives /usr/bin/chromium against `shearlab serve` on a
 # temporary database; screenshots go to target/screenshots/.

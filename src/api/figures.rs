@@ -11,7 +11,7 @@ use axum::response::{IntoResponse, Response};
 
 use super::AppState;
 use super::error::{ApiError, rejection};
-use super::jobs::Params;
+use super::jobs::{Params, only};
 use crate::figures::{self, Curve, Features, Half, PolarGrid, Quantity, polar_grid, svg};
 use crate::store::SeriesFilter;
 
@@ -72,16 +72,6 @@ fn eta12_ss(f: &Features) -> Result<f64, ApiError> {
     f.eta12_ss
         .filter(|v| v.is_finite() && *v != 0.0)
         .ok_or_else(|| ApiError::Conflict("the summary has no η12_SS to normalise by".into()))
-}
-
-fn only(q: &HashMap<String, String>, allowed: &[&str]) -> Result<(), ApiError> {
-    match q.keys().find(|k| !allowed.contains(&k.as_str())) {
-        Some(k) => Err(ApiError::parameter(
-            k,
-            format!("unknown parameter; expected one of {}", allowed.join(", ")),
-        )),
-        None => Ok(()),
-    }
 }
 
 fn rings(q: &HashMap<String, String>) -> Result<usize, ApiError> {

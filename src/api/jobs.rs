@@ -130,7 +130,8 @@ fn param_bool(q: &HashMap<String, String>, name: &str) -> Result<Option<bool>, A
         .transpose()
 }
 
-fn only(q: &HashMap<String, String>, allowed: &[&str]) -> Result<(), ApiError> {
+/// Unknown query parameters are errors naming them.
+pub(super) fn only(q: &HashMap<String, String>, allowed: &[&str]) -> Result<(), ApiError> {
     match q.keys().find(|k| !allowed.contains(&k.as_str())) {
         Some(k) => Err(ApiError::parameter(
             k,

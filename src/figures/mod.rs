@@ -44,7 +44,7 @@ impl Curve {
     pub fn every(&self, stride: usize) -> Curve {
         let stride = stride.max(1);
         let n = self.len();
-        let keep = |k: &usize| k % stride == 0 || k + 1 == n;
+        let keep = |k: &usize| k.is_multiple_of(stride) || k + 1 == n;
         let pick = |v: &[f64]| -> Vec<f64> {
             v.iter()
                 .enumerate()

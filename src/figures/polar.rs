@@ -378,6 +378,7 @@ mod tests {
             Half::Full,
             2.0,
             4,
+            None,
         );
         assert_eq!(g.sectors.len(), 4);
         assert_eq!(
@@ -390,6 +391,7 @@ mod tests {
             Half::Full,
             0.0,
             4,
+            None,
         );
         assert!(g.sectors.is_empty());
     }

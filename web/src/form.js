@@ -168,8 +168,23 @@ export function newJobView(root) {
 
   function showKind() {
     for (const n of form.querySelectorAll('[data-kinds]')) n.hidden = !n.dataset.kinds.split(' ').includes(kind);
+    kindSel.closest('.field').hidden = false;
+    submitButton.hidden = kind === 'experiment';
+    if (kind === 'experiment') {
+      // No form for this kind yet: start the JSON editor from a minimal experiment job.
+      json.value = JSON.stringify({ kind: 'experiment', phi: 0.45, protocol: { theta_deg: [90], strain: 10, rate: 1 } }, null, 2);
+      jsonBox.open = true;
+      json.focus();
+    }
   }
   showKind();
+  // Kinds this server knows beyond the form's (e.g. experiments once they land), from its
+  // OpenAPI document.
+  fetch('/api/v1/openapi.json').then((r) => r.json()).then((doc) => {
+    for (const k of doc?.components?.schemas?.Kind?.enum || []) {
+      if (![...kindSel.options].some((o) => o.value === k)) kindSel.append(el('option', { value: k }, `${k} (JSON editor)`));
+    }
+  }).catch(() => {});
 
   function collect() {
     const spec = { kind };

@@ -59,6 +59,12 @@ export function jobView(root, id) {
   const polarNote = el('p', { class: 'muted' },
     'Radius: strain γ since the rotation; angle: θ (0° to the right, counter-clockwise). Angles not computed are filled by the symmetries η12(−θ) = η12(θ) and η32(−θ) = −η32(θ); computed angles are always shown as computed.');
   const downloads = el('ul', { class: 'downloads', id: 'downloads' });
+  const ringsSel = el('select', { id: 'polar-rings' }, ...[10, 20, 40, 80, 160].map((n) => el('option', { value: n, selected: n === 40 }, String(n))));
+  const outer = el('input', { id: 'polar-strain', type: 'text', inputmode: 'decimal', size: 8, placeholder: 'all' });
+  const polarControls = el('form', { class: 'filters', onsubmit: (e) => { e.preventDefault(); renderPolar(); } },
+    el('label', {}, 'Rings ', ringsSel),
+    el('label', {}, 'Outer radius γ [1] ', outer),
+    el('button', { type: 'submit', class: 'secondary' }, 'Redraw maps'));
 
   root.append(
     el('section', { class: 'card' }, title, statusLine, bar, actions, meta),
@@ -66,7 +72,7 @@ export function jobView(root, id) {
       el('div', { class: 'grid2' }, c12, c32)),
     el('section', { class: 'card' }, el('h2', {}, 'Summary'), summary),
     el('section', { class: 'card' }, el('h2', {}, 'Sine harmonics of η32(θ)'), harmonics),
-    el('section', { class: 'card' }, el('h2', {}, 'Polar maps'), polarNote, el('div', { class: 'grid2' }, polar12, polar32)),
+    el('section', { class: 'card' }, el('h2', {}, 'Polar maps'), polarNote, polarControls, el('div', { class: 'grid2' }, polar12, polar32)),
     el('section', { class: 'card' }, el('h2', {}, 'Downloads (full resolution)'), downloads));
 
   const chart12 = new StrainChart(c12, 'η12 / η0', 'η12');
@@ -172,9 +178,16 @@ export function jobView(root, id) {
     } else {
       harmonics.replaceChildren(el('p', { class: 'muted' }, 'Needs at least two angles strictly between 0° and 180° (in |θ|).'));
     }
+    await renderPolar();
+  }
+
+  async function renderPolar() {
+    const q0 = new URLSearchParams({ rings: ringsSel.value });
+    const limit = Number(outer.value);
+    if (outer.value.trim() && Number.isFinite(limit) && limit > 0) q0.set('strain_max', String(limit));
     for (const [q, target] of [['eta12', polar12], ['eta32', polar32]]) {
       try {
-        const grid = await getJSON(`${base}/polar?quantity=${q}`);
+        const grid = await getJSON(`${base}/polar?quantity=${q}&${q0}`);
         if (closed) return;
         await polarMap(target, {
           quantity: q,

@@ -134,6 +134,13 @@ test('a GW sweep submitted through the form streams into the charts; maps and su
     const arcs = await page.$$eval(`${id} .mark-arc path`, (p) => p.length);
     assert.equal(arcs, sectors);
   }
+  // Zoom on the transient: 10 rings out to γ = 1, from the keyboard.
+  await page.selectOption('#polar-rings', '10');
+  await page.fill('#polar-strain', '1');
+  await page.press('#polar-strain', 'Enter');
+  await waitFor(async () => (await page.getAttribute('#polar-eta32', 'data-sectors')) === String(12 * 10), { what: 'zoomed maps' });
+  assert.equal(await page.$$eval('#polar-eta12 .mark-arc path', (p) => p.length), 12 * 10);
+  assert.ok((await page.textContent('#polar-eta12')).includes('γ 1'));
   // Summary table: one row per angle, the API's numbers.
   const summary = (await api(server.base, `/api/v1/jobs/${gwJob}/summary`)).body.summary;
   const rows = await page.$$eval('#summary-table tbody tr', (r) => r.map((x) => [...x.cells].map((c) => c.textContent)));
