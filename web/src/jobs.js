@@ -102,7 +102,8 @@ export function jobsView(root) {
     if (after) q.set('cursor', after);
     try {
       const page = await getJSON(`/api/v1/jobs?${q}`);
-      for (const j of page.jobs) jobs.set(j.id, j);
+      // A job an event already refreshed is newer than this page of the list.
+      for (const j of page.jobs) if (!jobs.has(j.id)) jobs.set(j.id, j);
       cursor = page.next_cursor || null;
       render();
     } catch (e) {
@@ -110,25 +111,37 @@ export function jobsView(root) {
     }
   }
 
+  // Jobs being fetched, and those whose events arrived meanwhile (fetched again, so that a
+  // change during the request is never lost).
   const pending = new Set();
-  const off = onJobEvent(async (ev) => {
-    const known = jobs.get(ev.id);
-    if (known && !(known.status !== 'running' && ev.status === 'running')) {
-      Object.assign(known, { status: ev.status, progress: ev.progress, points: ev.points });
-      render();
+  const dirty = new Set();
+  async function refresh(id) {
+    if (pending.has(id)) {
+      dirty.add(id);
       return;
     }
-    // A new job, or one that just started (its started_at is needed for the ETA).
-    if (pending.has(ev.id)) return;
-    pending.add(ev.id);
+    pending.add(id);
     try {
-      jobs.set(ev.id, await getJSON(jobPath(ev.id)));
+      do {
+        dirty.delete(id);
+        jobs.set(id, await getJSON(jobPath(id)));
+      } while (dirty.has(id));
       render();
     } catch {
       /* deleted meanwhile */
     } finally {
-      pending.delete(ev.id);
+      pending.delete(id);
     }
+  }
+  const off = onJobEvent((ev) => {
+    const known = jobs.get(ev.id);
+    // A new job, or one that just started (its started_at is needed for the ETA).
+    if (!known || pending.has(ev.id) || (known.status !== 'running' && ev.status === 'running')) {
+      refresh(ev.id);
+      return;
+    }
+    Object.assign(known, { status: ev.status, progress: ev.progress, points: ev.points });
+    render();
   });
   // Running jobs' ETAs tick between events.
   const tick = setInterval(() => {

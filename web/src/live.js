@@ -88,6 +88,7 @@ export class LiveSeries {
       this.onState('live');
     };
     ws.onmessage = (e) => {
+      if (ws !== this.ws) return; // a socket being replaced
       let msg;
       try {
         msg = JSON.parse(e.data);

@@ -176,7 +176,7 @@ test('downloads are the API resources at full resolution', async () => {
 test('a reload while a simulation runs resumes the curves without gaps or duplicates', async () => {
   const spec = {
     kind: 'dem', label: 'browser test DEM', phi: 0.45,
-    protocol: { preshear: { strain: 0.05 }, theta_deg: [0, 90, 180], strain: 0.3 },
+    protocol: { preshear: { strain: 0.05 }, theta_deg: [0, 90, 180], strain: 0.4 },
     dem: { n: 100, seed: 3, output_every_strain: 0.01 },
   };
   const created = await api(server.base, '/api/v1/jobs', { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(spec) });
@@ -198,7 +198,24 @@ test('a reload while a simulation runs resumes the curves without gaps or duplic
   const sockets = [];
   page.on('websocket', (ws) => sockets.push(ws.url()));
   await page.reload();
+  // Then a dropped connection (not a reload) while points still arrive: the page reconnects
+  // from the last point it holds.
+  const dropAt = await waitFor(async () => {
+    const n = Number(await page.getAttribute('#chart-eta12', 'data-points'));
+    return n >= before + 4 ? n : 0;
+  }, { timeout: 90000, what: 'points after the reload' });
+  assert.equal(await page.getAttribute('#chart-eta12', 'data-complete'), null, 'still running at the drop');
+  const lastBeforeDrop = await page.evaluate(() => {
+    const { live } = window.shearlabView;
+    live.ws.close();
+    return live.last;
+  });
+  assert.ok(lastBeforeDrop >= dropAt - 1);
   await page.waitForSelector('#chart-eta12[data-complete="true"]', { timeout: 120000 });
+  assert.equal(sockets.length, 2, sockets.join(' '));
+  const reconnectedAfter = Number(new URL(sockets[1]).searchParams.get('after_seq'));
+  assert.ok(reconnectedAfter >= lastBeforeDrop, `${reconnectedAfter} < ${lastBeforeDrop}`);
+  assert.equal(await page.getAttribute('#chart-eta12', 'data-resumed-from'), String(reconnectedAfter));
   // The reloaded page resumed from its cached points, by sequence number.
   const resumed = Number(new URL(sockets[0]).searchParams.get('after_seq'));
   assert.ok(resumed >= 0, `after_seq = ${resumed}`);
