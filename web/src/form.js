@@ -150,7 +150,7 @@ export function newJobView(root) {
     form.append(el('div', { class: 'field', 'data-kinds': kinds.join(' '), 'data-path': path },
       el('label', { for: id }, label, unit ? el('span', { class: 'unit' }, ` [${unit}]`) : null),
       control,
-      el('small', { class: 'hint', id: `${id}-hint` }, def ? `default: ${def}` : 'optional'),
+      el('small', { class: 'hint', id: `${id}-hint` }, def === '(required)' ? 'required' : def ? `default: ${def}` : 'optional'),
       err));
   }
   const submitButton = el('button', { type: 'submit', id: 'submit-job' }, 'Submit job');

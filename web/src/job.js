@@ -40,7 +40,6 @@ export function jobView(root, id) {
   let job = null;
   let live = null;
   let points = [];
-  let drawn = false;
   let redraw = null;
   let closed = false;
 
@@ -256,7 +255,6 @@ export function jobView(root, id) {
       axes: () => [chart12, chart32].map((c) => c.plot?.axes.map((a) => a.label)),
     };
     await live.start();
-    drawn = true;
   })();
 
   return () => {
@@ -266,6 +264,5 @@ export function jobView(root, id) {
     clearTimeout(redraw);
     chart12.destroy();
     chart32.destroy();
-    void drawn;
   };
 }
