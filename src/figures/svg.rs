@@ -6,6 +6,7 @@
 //! or viridis (more); η12 maps in viridis; η32 maps in ColorBrewer's diverging PuOr centred
 //! on 0 (purple negative, orange positive). The dashboard uses the same stops.
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
@@ -115,6 +116,40 @@ fn span(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A chart on `area` over the given ranges, its axes described with quantity and unit.
+fn axes<'a, 'b>(
+    area: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    caption: Option<&str>,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+    x_desc: &str,
+    y_desc: &str,
+) -> Result<Chart<'a, 'b>, FigureError> {
+    let mut builder = ChartBuilder::on(area);
+    if let Some(c) = caption {
+        builder.caption(c, font(18));
+    }
+    let mut chart = builder
+        .margin(14)
+        .x_label_area_size(48)
+        .y_label_area_size(72)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .axis_desc_style(font(15))
+        .label_style(font(12))
+        .x_label_formatter(&|v| short(*v))
+        .y_label_formatter(&|v| short(*v))
+        .draw()
+        .map_err(err)?;
+    Ok(chart)
+}
+
 /// η12 or η32 against strain, one line per θ.
 pub fn eta_vs_strain(
     curves: &[Curve],
@@ -135,23 +170,14 @@ pub fn eta_vs_strain(
                 .iter()
                 .flat_map(|c| quantity.values(c).iter().copied()),
         );
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, font(18))
-            .margin(14)
-            .x_label_area_size(48)
-            .y_label_area_size(72)
-            .build_cartesian_2d(0.0..x_max, y0..y1)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("strain γ since the rotation (1)")
-            .y_desc(quantity.label())
-            .axis_desc_style(font(15))
-            .label_style(font(12))
-            .x_label_formatter(&|v| short(*v))
-            .y_label_formatter(&|v| short(*v))
-            .draw()
-            .map_err(err)?;
+        let mut chart = axes(
+            &root,
+            Some(title),
+            (0.0, x_max),
+            (y0, y1),
+            "strain γ since the rotation (1)",
+            quantity.label(),
+        )?;
         let n = curves.len();
         for (k, c) in curves.iter().enumerate() {
             let colour = angle_colour(k, n);
@@ -361,22 +387,14 @@ pub fn features(f: &Features, title: &str) -> Result<String, FigureError> {
                 .collect();
             let (x0, x1) = span(pts.iter().map(|p| p.0));
             let (y0, y1) = span(pts.iter().map(|p| p.1));
-            let mut chart = ChartBuilder::on(panel)
-                .margin(14)
-                .x_label_area_size(48)
-                .y_label_area_size(72)
-                .build_cartesian_2d(x0..x1, y0..y1)
-                .map_err(err)?;
-            chart
-                .configure_mesh()
-                .x_desc("rotation angle θ (deg)")
-                .y_desc(label)
-                .axis_desc_style(font(15))
-                .label_style(font(12))
-                .x_label_formatter(&|v| short(*v))
-                .y_label_formatter(&|v| short(*v))
-                .draw()
-                .map_err(err)?;
+            let mut chart = axes(
+                panel,
+                None,
+                (x0, x1),
+                (y0, y1),
+                "rotation angle θ (deg)",
+                label,
+            )?;
             let colour = RGBColor(0x00, 0x72, 0xb2);
             chart
                 .draw_series(LineSeries::new(pts.iter().copied(), colour.stroke_width(2)))
@@ -398,23 +416,14 @@ pub fn harmonics(f: &Features, title: &str) -> Result<String, FigureError> {
         root.fill(&WHITE).map_err(err)?;
         let (x0, x1) = span(f.harmonics.iter().map(|h| h.0));
         let (y0, y1) = span(f.harmonics.iter().flat_map(|h| [h.1, h.2]));
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, font(18))
-            .margin(14)
-            .x_label_area_size(48)
-            .y_label_area_size(72)
-            .build_cartesian_2d(x0.max(0.0)..x1, y0..y1)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("strain γ since the rotation (1)")
-            .y_desc("amplitude / η12_SS (1)")
-            .axis_desc_style(font(15))
-            .label_style(font(12))
-            .x_label_formatter(&|v| short(*v))
-            .y_label_formatter(&|v| short(*v))
-            .draw()
-            .map_err(err)?;
+        let mut chart = axes(
+            &root,
+            Some(title),
+            (x0.max(0.0), x1),
+            (y0, y1),
+            "strain γ since the rotation (1)",
+            "amplitude / η12_SS (1)",
+        )?;
         type Pick = fn(&(f64, f64, f64)) -> f64;
         let series: [(Pick, &str, usize); 2] =
             [(|h| h.1, "a1 (sin θ)", 4), (|h| h.2, "a2 (sin 2θ)", 3)];
