@@ -209,6 +209,16 @@ export function jobView(root, id) {
     draw();
   }
 
+  // Progress and ETA while running (the events stream carries status changes).
+  const poll = setInterval(async () => {
+    if (!job || TERMINAL.has(job.status)) return;
+    try {
+      job = await getJSON(base);
+      renderJob();
+    } catch {
+      /* the next tick tries again */
+    }
+  }, 3000);
   const offEvents = onJobEvent((ev) => {
     if (ev.id !== id || !job) return;
     Object.assign(job, { status: ev.status, progress: ev.progress, points: ev.points });
@@ -259,6 +269,7 @@ export function jobView(root, id) {
 
   return () => {
     closed = true;
+    clearInterval(poll);
     offEvents();
     live?.close();
     clearTimeout(redraw);

@@ -143,10 +143,12 @@ export function jobsView(root) {
     Object.assign(known, { status: ev.status, progress: ev.progress, points: ev.points });
     render();
   });
-  // Running jobs' ETAs tick between events.
+  // The events stream tells status changes; progress, points and ETA of running jobs are
+  // read from the jobs themselves every few seconds.
   const tick = setInterval(() => {
-    if ([...jobs.values()].some((j) => j.status === 'running')) render();
-  }, 2000);
+    const running = [...jobs.values()].filter((j) => j.status === 'running' || j.status === 'cancel_requested');
+    for (const j of running.slice(0, 20)) refresh(j.id);
+  }, 3000);
   load(null);
   return () => {
     off();
