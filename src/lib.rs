@@ -12,6 +12,7 @@ pub mod bench;
 pub mod dem;
 pub mod engine;
 pub mod experiment;
+pub mod figures;
 pub mod job;
 pub mod model;
 pub mod output;

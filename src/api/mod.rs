@@ -4,11 +4,13 @@
 pub mod compare;
 pub mod error;
 pub mod experiments;
+pub mod figures;
 pub mod jobs;
 mod metrics;
 pub mod openapi;
 mod provenance;
 pub mod stream;
+mod web;
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -100,6 +102,8 @@ pub fn router(state: AppState) -> Router {
             get(experiments::get_trajectory),
         )
         .route("/api/v1/compare", get(compare::compare))
+        .route("/api/v1/jobs/{id}/polar", get(figures::get_polar))
+        .route("/api/v1/jobs/{id}/figures/{name}", get(figures::get_figure))
         .route("/api/v1/openapi.json", get(openapi::openapi_json))
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics::metrics))
@@ -123,7 +127,15 @@ pub fn router(state: AppState) -> Router {
         .with_state(state)
 }
 
+/// The dashboard's files for GETs outside the API, else a problem+json 404.
 async fn not_found(req: Request) -> Response {
+    let api = req.uri().path().starts_with("/api/");
+    if req.method() == axum::http::Method::GET
+        && !api
+        && let Some(file) = web::asset(&req)
+    {
+        return file;
+    }
     error::rejection(
         StatusCode::NOT_FOUND,
         "path",

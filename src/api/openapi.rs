@@ -23,6 +23,8 @@ use utoipa::OpenApi;
         super::experiments::get_upload_series,
         super::experiments::get_trajectory,
         super::compare::compare,
+        super::figures::get_polar,
+        super::figures::get_figure,
         super::stream::stream_job,
         super::stream::events,
         super::healthz,
@@ -32,8 +34,9 @@ use utoipa::OpenApi;
     components(schemas(crate::job::JobSpec, super::jobs::JobView, super::jobs::JobList,
         super::jobs::SummaryView, super::error::Problem, crate::queue::JobEvent,
         super::experiments::UploadView, super::experiments::UploadList, crate::store::UploadRecord,
-        super::experiments::TrajectoryView, super::compare::CompareView, super::compare::CompareSource)),
-    tags((name = "jobs"), (name = "experiments"), (name = "streams"), (name = "service")),
+        super::experiments::TrajectoryView, super::compare::CompareView, super::compare::CompareSource,
+        crate::figures::PolarGrid)),
+    tags((name = "jobs"), (name = "experiments"), (name = "streams"), (name = "figures"), (name = "service")),
 )]
 pub struct ApiDoc;
 
