@@ -483,6 +483,12 @@ paths:
           description: The series
           content:
             text/csv: {}
+        '400':
+          description: Bad parameter
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '404':
           content:
             application/problem+json:

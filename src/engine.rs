@@ -13,6 +13,9 @@ use crate::job::{JobSpec, Kind, content_hash};
 use crate::model::{self, Jam, ModelError};
 use crate::series::Point;
 
+/// Strain after the rotation from which a simulation's features are taken.
+pub const DEM_FIRST_USABLE_STRAIN: f64 = 0.02;
+
 /// Points are handed over in batches of at most this many.
 pub const BATCH: usize = 512;
 
@@ -236,7 +239,14 @@ pub fn run_resuming(
         .iter()
         .map(|a| (a.theta_deg, a.points.as_slice()))
         .collect();
-    let summary = analysis::summarize(&series, eta12_ss, 0.0);
+    // A simulation's contact springs carry their preshear load for ≈ 0.01–0.02 strain after
+    // the turn (dem-method.md §10): its features (the value "at 0⁺" and the minimum) are taken
+    // from the first usable strain on; the 0⁺ point stays in the series.
+    let first_usable = match spec.kind {
+        Kind::Dem => DEM_FIRST_USABLE_STRAIN,
+        _ => 0.0,
+    };
+    let summary = analysis::summarize(&series, eta12_ss, first_usable);
     let points = angles.iter().map(|a| a.points.len()).sum();
     Ok(Report {
         kind: spec.kind,

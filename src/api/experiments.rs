@@ -364,6 +364,7 @@ const PAGE: i64 = 5000;
         ("format" = Option<String>, Query, description = "csv (default) or json")),
     responses(
         (status = 200, description = "The series", content_type = "text/csv"),
+        (status = 400, description = "Bad parameter", body = Problem, content_type = "application/problem+json"),
         (status = 404, body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn get_upload_series(

@@ -176,7 +176,7 @@ test('downloads are the API resources at full resolution', async () => {
 test('a reload while a simulation runs resumes the curves without gaps or duplicates', async () => {
   const spec = {
     kind: 'dem', label: 'browser test DEM', phi: 0.45,
-    protocol: { preshear: { strain: 0.05 }, theta_deg: [0, 90, 180], strain: 0.4 },
+    protocol: { preshear: { strain: 0.05 }, theta_deg: [0, 90, 180], strain: 0.6 },
     dem: { n: 100, seed: 3, output_every_strain: 0.01 },
   };
   const created = await api(server.base, '/api/v1/jobs', { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(spec) });
@@ -222,8 +222,7 @@ test('a reload while a simulation runs resumes the curves without gaps or duplic
   assert.equal(await page.getAttribute('#chart-eta12', 'data-resumed-from'), String(reconnectedAfter));
   // The reloaded page resumed from its cached points, by sequence number.
   const resumed = Number(new URL(sockets[0]).searchParams.get('after_seq'));
-  assert.ok(resumed >= 0, `after_seq = ${resumed}`);
-  assert.ok(resumed <= before + 20);
+  assert.ok(resumed >= before - 1, `after_seq = ${resumed}: the cache held what was shown`);
   assert.equal(await page.getAttribute('#chart-eta12', 'data-from-cache'), String(resumed + 1));
   assert.equal(await page.getAttribute('#chart-eta12', 'data-duplicates'), '0');
   assert.equal(await page.getAttribute('#chart-eta12', 'data-gaps'), '0');
@@ -237,6 +236,7 @@ test('a reload while a simulation runs resumes the curves without gaps or duplic
   });
   const job = (await api(server.base, `/api/v1/jobs/${demJob}`)).body;
   assert.equal(job.points, held.length);
+  assert.ok(resumed < job.points - 1, `the reload resumed mid-run (after_seq ${resumed} of ${job.points})`);
 });
 
 test('compare view: one source per half of the map, features against θ', async () => {
@@ -287,4 +287,44 @@ test('the jobs list follows the events stream; upload page; narrow window', asyn
   assert.ok(overflow <= 1, `page scrolls sideways by ${overflow}px at 420 px`);
   await shot('job-view-narrow');
   await page.setViewportSize({ width: 1280, height: 800 });
+});
+
+test('upload page: a rejected file shows its line and column, a good one is stored', async () => {
+  const spec = {
+    kind: 'experiment', label: 'upload through the page', phi: 0.45,
+    protocol: { preshear: { strain: 2 }, theta_deg: [90], strain: 2, rate: 1 },
+    instrument: { plate_area_m2: 1e-3 }, sample: { eta0_pa_s: 1 },
+  };
+  const created = await api(server.base, '/api/v1/jobs', { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(spec) });
+  assert.equal(created.status, 201);
+  const id = created.body.id;
+  // Preshear rows before t = 0 (the rotation), then a relaxation: F in N, S = 1e-3 m², rate 1/s.
+  const rows = ['time,F_parallel,F_perp', 's,N,N'];
+  for (let k = -200; k <= 200; k++) {
+    const t = k / 100;
+    const f = t < 0 ? 1 : 1 - 0.2 * Math.exp(-t / 0.3);
+    rows.push(`${t.toFixed(2)},${f.toFixed(6)},${t < 0 ? '0.000000' : '0.100000'}`);
+  }
+  const bad = [...rows];
+  bad[1] = 's,N,furlongs';
+  await page.goto(`${server.base}/#/upload?job=${id}`);
+  await page.setInputFiles('#upload-files', { name: 'bad.csv', mimeType: 'text/csv', buffer: Buffer.from(bad.join('\n') + '\n') });
+  await page.click('#upload-submit');
+  await page.waitForSelector('#upload-results .problem');
+  const problem = await page.textContent('#upload-results .problem');
+  assert.match(problem, /furlongs/);
+  const cells = await page.$$eval('#upload-results table.upload-errors td', (c) => c.map((x) => x.textContent));
+  assert.ok(cells.includes('2') && cells.includes('3'), `line 2, column 3 in the error table: ${cells}`);
+  // Nothing was stored by the rejected file.
+  assert.equal((await api(server.base, `/api/v1/jobs/${id}`)).body.points, 0);
+  await page.setInputFiles('#upload-files', { name: 'theta-90.csv', mimeType: 'text/csv', buffer: Buffer.from(rows.join('\n') + '\n') });
+  await page.click('#upload-submit');
+  await page.waitForSelector('#upload-results .ok');
+  assert.match(await page.textContent('#upload-results .ok'), /Stored \(201\)/);
+  const job = await waitFor(async () => {
+    const j = (await api(server.base, `/api/v1/jobs/${id}`)).body;
+    return j.status === 'succeeded' ? j : null;
+  }, { what: 'the experiment to succeed' });
+  assert.equal(job.points, 201);
+  await shot('upload');
 });
