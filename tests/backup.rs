@@ -5,7 +5,6 @@ mod common;
 use std::process::Command;
 use std::time::Duration;
 
-use serde_json::Value;
 use shearlab::store::Store;
 use sqlx::Row;
 
@@ -41,16 +40,7 @@ async fn a_backup_taken_while_serving_is_consistent_and_never_overwrites() {
     let http = reqwest::Client::new();
     let mut server = common::spawn_serve(&db, 15);
     let spec = common::sweep(60, 3000);
-    let r = http
-        .post(format!("{}/api/v1/jobs", server.base))
-        .json(&spec)
-        .send()
-        .await
-        .unwrap();
-    let id = r.json::<Value>().await.unwrap()["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = common::submit_to(&http, &server.base, &spec).await;
     loop {
         let j = common::get_json(&http, format!("{}/api/v1/jobs/{id}", server.base)).await;
         if j["points"].as_i64().unwrap() > 0 {

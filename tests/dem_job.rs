@@ -287,17 +287,7 @@ async fn a_simulation_killed_mid_run_resumes_from_its_checkpoints_with_the_same_
         "protocol": {"preshear": {"strain": 0.2}, "theta_deg": [0, 90], "strain": 0.2},
         "dem": {"n": 80, "seed": 3, "replicas": 2, "checkpoint_every_strain": 0.05}});
     let server = common::spawn_serve(&db, 1);
-    let r = http
-        .post(format!("{}/api/v1/jobs", server.base))
-        .json(&spec)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 201);
-    let id = r.json::<Value>().await.unwrap()["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = common::submit_to(&http, &server.base, &spec).await;
     // Kill it once the branches are under way (points stored, more to come).
     let mut server = server;
     loop {

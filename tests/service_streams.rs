@@ -205,16 +205,7 @@ async fn sigterm_releases_running_work_and_a_restart_finishes_it() {
     let http = reqwest::Client::new();
     let mut server = spawn_serve(&db, 15);
     let spec = sweep(100, 2000);
-    let r = http
-        .post(format!("{}/api/v1/jobs", server.base))
-        .json(&spec)
-        .send()
-        .await
-        .unwrap();
-    let id = r.json::<Value>().await.unwrap()["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = common::submit_to(&http, &server.base, &spec).await;
     tokio::time::sleep(Duration::from_millis(300)).await;
     let pid = server.child.id().to_string();
     std::process::Command::new("kill")

@@ -1106,14 +1106,11 @@ mod contacts {
     use super::*;
     use crate::dem::packing::generate;
 
-    #[test]
-    fn a_dense_run_with_contacts_balances_momentum_and_respects_coulomb() {
-        // φ = 0.55: contacts form within a few hundredths of strain (§10). Every solve must
-        // balance momentum (Σ a_i u_i = 0, §9.7), every contact stay within Coulomb's limit,
-        // overlaps stay small with kn = 1e4, and nothing becomes non-finite. Momentum
-        // balance holds to the solver's residual: the direct solver makes it round-off.
-        let p = generate(200, 1.4, 0.55, 2).unwrap();
-        let mut sim = Simulation::new(
+    /// A seeded packing with the paper's contacts, solved exactly (momentum balance is
+    /// checked to round-off).
+    fn exact_dense(n: usize, phi: f64) -> Simulation {
+        let p = generate(n, 1.4, phi, 2).unwrap();
+        Simulation::new(
             p.radii,
             p.positions,
             p.cell,
@@ -1124,7 +1121,16 @@ mod contacts {
                 ..Numerics::default()
             },
         )
-        .unwrap();
+        .unwrap()
+    }
+
+    #[test]
+    fn a_dense_run_with_contacts_balances_momentum_and_respects_coulomb() {
+        // φ = 0.55: contacts form within a few hundredths of strain (§10). Every solve must
+        // balance momentum (Σ a_i u_i = 0, §9.7), every contact stay within Coulomb's limit,
+        // overlaps stay small with kn = 1e4, and nothing becomes non-finite. Momentum
+        // balance holds to the solver's residual: the direct solver makes it round-off.
+        let mut sim = exact_dense(200, 0.55);
         let mut saw_contacts = false;
         for k in 1..=8 {
             let o = sim.advance_to(0.01 * k as f64).unwrap();
@@ -1156,20 +1162,7 @@ mod contacts {
         // §9: near jamming (φ = 0.57, kn = 1e4) stresses and overlaps grow, contact networks
         // percolate; the run must go one strain unit without blow-up, every particle in the box,
         // momentum balanced, overlaps below 10 % of the mean radius. Small N keeps it a test.
-        let p = generate(60, 1.4, 0.57, 2).unwrap();
-        let mut sim = Simulation::new(
-            p.radii,
-            p.positions,
-            p.cell,
-            Hydrodynamics::default(),
-            PAPER_CONTACTS,
-            // Momentum balance is checked to round-off: solve exactly.
-            Numerics {
-                solver: LinearSolver::Cholesky,
-                ..Numerics::default()
-            },
-        )
-        .unwrap();
+        let mut sim = exact_dense(60, 0.57);
         let mut most_contacts = 0;
         for k in 1..=20 {
             let o = sim.advance_to(0.05 * k as f64).unwrap();

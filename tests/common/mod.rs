@@ -134,6 +134,21 @@ impl Server {
 }
 
 /// GET a URL's body as text.
+/// Submit `spec` to the server at `base` (201 expected); the new job's id.
+pub async fn submit_to(http: &reqwest::Client, base: &str, spec: &Value) -> String {
+    let r = http
+        .post(format!("{base}/api/v1/jobs"))
+        .json(spec)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string()
+}
+
 pub async fn get_json(http: &reqwest::Client, url: String) -> Value {
     http.get(url).send().await.unwrap().json().await.unwrap()
 }
