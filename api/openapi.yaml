@@ -1,7 +1,7 @@
 openapi: 3.1.0
 info:
   title: shearlab
-  description: 'Rheology of dense suspensions under shear rotation: jobs, series, live streams, experiment uploads and comparisons.'
+  description: 'Rheology of dense suspensions under shear rotation: jobs, series, live streams, experiment uploads and comparisons. A shared server (`serve --auth token`) needs a lab''s bearer token on every route but /healthz and this document; a single-user server (`--auth none`, loopback only) needs none.'
   license:
     name: ''
   version: 0.1.0
@@ -67,17 +67,47 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '404':
           description: No source at this phi and theta
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
   /api/v1/events:
     get:
       tags:
       - streams
-      summary: 'Status changes of all jobs, as server-sent events (`event: job`, data a JobEvent).'
+      summary: 'Status changes of the lab''s jobs, as server-sent events (`event: job`, data a JobEvent).'
       operationId: events
       responses:
         '200':
@@ -86,6 +116,36 @@ paths:
             text/event-stream:
               schema:
                 $ref: '#/components/schemas/JobEvent'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
   /api/v1/jobs:
     get:
       tags:
@@ -139,6 +199,36 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
     post:
       tags:
       - jobs
@@ -147,7 +237,7 @@ paths:
       parameters:
       - name: dedup
         in: query
-        description: Return an existing job with the same content hash instead of creating one
+        description: 'Default true: a model or simulation job identical to one of the lab''s (same content hash, not failed or cancelled) is not run again, the existing job is returned (200). false: always create. Experiments are never deduplicated (a repeat is a new measurement).'
         required: false
         schema:
           type: boolean
@@ -167,7 +257,7 @@ paths:
         required: true
       responses:
         '200':
-          description: An identical job exists (dedup=true)
+          description: An identical job of the lab exists (dedup)
           content:
             application/json:
               schema:
@@ -180,6 +270,22 @@ paths:
                 $ref: '#/components/schemas/JobView'
         '400':
           description: Malformed JSON or parameter
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
           content:
             application/problem+json:
               schema:
@@ -202,6 +308,19 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
   /api/v1/jobs/{id}:
     get:
       tags:
@@ -220,11 +339,41 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/JobView'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '404':
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
     delete:
       tags:
       - jobs
@@ -239,6 +388,22 @@ paths:
       responses:
         '204':
           description: Deleted
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '404':
           content:
             application/problem+json:
@@ -250,6 +415,19 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
   /api/v1/jobs/{id}/cancel:
     post:
       tags:
@@ -268,6 +446,22 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/JobView'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '404':
           content:
             application/problem+json:
@@ -279,6 +473,19 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
   /api/v1/jobs/{id}/data:
     get:
       tags:
@@ -297,6 +504,22 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/UploadList'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '404':
           content:
             application/problem+json:
@@ -308,6 +531,20 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
     post:
       tags:
       - experiments
@@ -375,6 +612,22 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '404':
           content:
             application/problem+json:
@@ -398,6 +651,19 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
   /api/v1/jobs/{id}/data/{upload_id}:
     get:
       tags:
@@ -421,11 +687,41 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/UploadRecord'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '404':
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
   /api/v1/jobs/{id}/data/{upload_id}/file:
     get:
       tags:
@@ -448,11 +744,41 @@ paths:
           description: The bytes
           content:
             application/octet-stream: {}
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '404':
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
   /api/v1/jobs/{id}/data/{upload_id}/series:
     get:
       tags:
@@ -489,11 +815,41 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '404':
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
   /api/v1/jobs/{id}/figures/{name}:
     get:
       tags:
@@ -539,6 +895,22 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '404':
           description: No such job or figure
           content:
@@ -551,6 +923,20 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
   /api/v1/jobs/{id}/polar:
     get:
       tags:
@@ -602,6 +988,22 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '404':
           content:
             application/problem+json:
@@ -613,6 +1015,20 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
   /api/v1/jobs/{id}/provenance:
     get:
       tags:
@@ -630,11 +1046,41 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ProvenanceView'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '404':
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
   /api/v1/jobs/{id}/series:
     get:
       tags:
@@ -690,11 +1136,41 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '404':
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
   /api/v1/jobs/{id}/stream:
     get:
       tags:
@@ -722,11 +1198,41 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '404':
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
   /api/v1/jobs/{id}/summary:
     get:
       tags:
@@ -745,6 +1251,22 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/SummaryView'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '404':
           content:
             application/problem+json:
@@ -756,6 +1278,20 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
   /api/v1/jobs/{id}/trajectory:
     get:
       tags:
@@ -801,6 +1337,22 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '404':
           content:
             application/problem+json:
@@ -812,6 +1364,20 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
   /api/v1/openapi.json:
     get:
       tags:
@@ -823,6 +1389,193 @@ paths:
           description: OpenAPI 3.1 document
           content:
             application/json: {}
+  /api/v1/tokens:
+    get:
+      tags:
+      - access
+      summary: The tokens of the caller's lab, newest first (never their secrets).
+      operationId: list_tokens
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/TokenList'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
+    post:
+      tags:
+      - access
+      summary: Create a token for the caller's lab (admin scope).
+      operationId: create_token
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/TokenRequest'
+        required: true
+      responses:
+        '201':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/CreatedToken'
+        '400':
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: A scope above the caller's
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+  /api/v1/tokens/{token_id}:
+    delete:
+      tags:
+      - access
+      summary: 'Revoke one of the lab''s tokens: it stops working at once.'
+      operationId: revoke_token
+      parameters:
+      - name: token_id
+        in: path
+        required: true
+        schema:
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/TokenRecord'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+  /api/v1/whoami:
+    get:
+      tags:
+      - access
+      summary: 'Who is asking: lab, scope, the token and its limits.'
+      operationId: whoami
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/WhoAmI'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
   /healthz:
     get:
       tags:
@@ -845,6 +1598,36 @@ paths:
           description: Prometheus text format
           content:
             text/plain: {}
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
 components:
   schemas:
     CompareSource:
@@ -939,6 +1722,17 @@ components:
       description: |-
         How contacting pairs are damped: `"frozen_lubrication"` (Mari et al. 2014, default) or
         `{"relaxation_time": τ_n}` (LF_DEM's dashpot, c_n = 4 kn τ_n).
+    CreatedToken:
+      allOf:
+      - $ref: '#/components/schemas/TokenRecord'
+      - type: object
+        required:
+        - token
+        properties:
+          token:
+            type: string
+            description: '`Authorization: Bearer <token>`.'
+      description: 'A created token: its text is shown here once and never again.'
     DemParams:
       type: object
       description: |-
@@ -1149,6 +1943,7 @@ components:
       - created_at
       - points
       - jammed
+      - lab
       properties:
         attempts:
           type: integer
@@ -1180,6 +1975,9 @@ components:
           description: 'Angles whose fabric jammed: `[{theta_deg, strain, phase}]`.'
         kind:
           type: string
+        lab:
+          type: string
+          description: The lab that owns the job.
         label:
           type:
           - string
@@ -1210,6 +2008,11 @@ components:
           format: int64
         status:
           $ref: '#/components/schemas/JobStatus'
+        submitted_by:
+          type:
+          - string
+          - 'null'
+          description: 'Id of the token that submitted it (none: submitted without authentication).'
         tags:
           type: array
           items:
@@ -1648,6 +2451,13 @@ components:
           - 'null'
           format: double
       additionalProperties: false
+    Scope:
+      type: string
+      description: What a token may do. Each scope includes the ones before it.
+      enum:
+      - read
+      - write
+      - admin
     Sector:
       type: object
       description: One coloured cell of the map.
@@ -1747,6 +2557,110 @@ components:
           minimum: -180
         minItems: 1
       description: rotation angle(s) in degrees
+    TokenLimits:
+      type: object
+      description: Per-token limits (stored with the token).
+      required:
+      - rate_per_minute
+      - max_active_jobs
+      - upload_bytes_per_day
+      properties:
+        max_active_jobs:
+          type: integer
+          format: int64
+          description: Jobs submitted by the token that may be queued or running at once.
+        rate_per_minute:
+          type: integer
+          format: int64
+          description: Requests per minute (a bucket of this size refilled continuously).
+        upload_bytes_per_day:
+          type: integer
+          format: int64
+          description: Bytes of experiment files the token may upload in any 24 hours.
+    TokenList:
+      type: object
+      required:
+      - tokens
+      properties:
+        tokens:
+          type: array
+          items:
+            $ref: '#/components/schemas/TokenRecord'
+    TokenRecord:
+      type: object
+      description: A token as stored (never its secret).
+      required:
+      - id
+      - lab
+      - scope
+      - created_at
+      - limits
+      properties:
+        created_at:
+          type: integer
+          format: int64
+          description: Unix milliseconds.
+        expires_at:
+          type:
+          - integer
+          - 'null'
+          format: int64
+        id:
+          type: string
+          description: The public part (`shl_<id>_…`).
+        lab:
+          type: string
+        label:
+          type:
+          - string
+          - 'null'
+        limits:
+          $ref: '#/components/schemas/TokenLimits'
+        revoked_at:
+          type:
+          - integer
+          - 'null'
+          format: int64
+        scope:
+          $ref: '#/components/schemas/Scope'
+    TokenRequest:
+      type: object
+      description: A token to create in the caller's lab.
+      required:
+      - scope
+      properties:
+        expires_days:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: Days until it expires (fractions allowed); never if absent.
+        label:
+          type:
+          - string
+          - 'null'
+        max_active_jobs:
+          type:
+          - integer
+          - 'null'
+          format: int64
+        rate_per_minute:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          description: |-
+            Limits; the defaults if absent (600 requests per minute, 100 active jobs, 1 GiB of
+            uploads per 24 h).
+        scope:
+          $ref: '#/components/schemas/Scope'
+          description: At most the caller's own scope.
+        upload_bytes_per_day:
+          type:
+          - integer
+          - 'null'
+          format: int64
+      additionalProperties: false
     TrajectoryView:
       type: object
       description: The stage programme of every angle of an experiment (or the one asked).
@@ -1846,9 +2760,39 @@ components:
           description: The job after the upload (progress, status).
         upload:
           $ref: '#/components/schemas/UploadRecord'
+    WhoAmI:
+      type: object
+      description: The caller of a request.
+      required:
+      - auth
+      - lab
+      - scope
+      properties:
+        auth:
+          type: string
+          description: '`none` (single user, loopback only) or `token`.'
+        lab:
+          type: string
+        scope:
+          $ref: '#/components/schemas/Scope'
+        token:
+          oneOf:
+          - $ref: '#/components/schemas/TokenRecord'
+            description: The token used (none in the single-user mode).
+          - type: 'null'
+  securitySchemes:
+    bearer:
+      type: http
+      scheme: bearer
+    cookie:
+      type: apiKey
+      in: cookie
+      name: shearlab_token
+      description: The dashboard's token; accepted for GET and HEAD only
 tags:
 - name: jobs
 - name: experiments
 - name: streams
 - name: figures
+- name: access
 - name: service

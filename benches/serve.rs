@@ -44,6 +44,7 @@ async fn main() {
             grace: Duration::from_secs(5),
         },
         limits: Limits::default(),
+        auth: shearlab::api::auth::AuthMode::None,
     };
     let server = tokio::spawn(server::run(
         config,

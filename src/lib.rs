@@ -5,9 +5,12 @@
 //! point type). [`engine`] runs a job and streams its points; [`output`] writes them;
 //! [`bench`] measures speed against accuracy.
 
+pub mod admin;
 pub mod analysis;
 pub mod angle;
 pub mod api;
+pub mod archive;
+pub mod auth;
 pub mod bench;
 pub mod dem;
 pub mod engine;

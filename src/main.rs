@@ -10,6 +10,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand, ValueEnum};
 
 use shearlab::api::Limits;
+use shearlab::api::auth::AuthMode;
 use shearlab::dem::resistance::LinearSolver;
 use shearlab::engine::{self, Report};
 use shearlab::job::{self, JobSpec};
@@ -66,6 +67,41 @@ enum Command {
         /// Seconds a shutdown waits for running jobs before releasing them to the queue.
         #[arg(long, env = "SHEARLAB_GRACE_SECS", default_value_t = 10)]
         grace_secs: u64,
+        /// `none`: single user, no tokens, loopback addresses only; `token`: every API
+        /// request needs a lab's bearer token (`shearlab admin create-token`).
+        #[arg(long, env = "SHEARLAB_AUTH", value_enum, default_value_t = AuthMode::None)]
+        auth: AuthMode,
+    },
+    /// Labs and tokens of a store (run on the server's machine; works while it serves).
+    Admin {
+        /// SQLite database URL of the store.
+        #[arg(long, env = "SHEARLAB_DB", default_value = "sqlite://data/shearlab.db")]
+        db: String,
+        #[command(subcommand)]
+        what: AdminCommand,
+    },
+    /// Write one lab's jobs to a folder: per job its record and spec (JSON), its series (CSV
+    /// with a units row), summary, provenance and uploaded files, and a manifest with every
+    /// file's SHA-256. The same data give the same bytes.
+    Export {
+        #[arg(long, env = "SHEARLAB_DB", default_value = "sqlite://data/shearlab.db")]
+        db: String,
+        #[arg(long)]
+        lab: String,
+        /// The folder to write (must not exist, or be empty).
+        #[arg(long)]
+        to: PathBuf,
+    },
+    /// Restore an exported folder into a store (the lab is created if needed; jobs already
+    /// there identically are skipped, any difference is refused; all or nothing).
+    Import {
+        #[arg(long, env = "SHEARLAB_DB", default_value = "sqlite://data/shearlab.db")]
+        db: String,
+        /// The exported folder.
+        from: PathBuf,
+        /// Import into this lab instead of the exported one.
+        #[arg(long)]
+        lab: Option<String>,
     },
     /// Copy a database to a new file, consistently, while a server may be using it.
     Backup {
@@ -105,6 +141,43 @@ enum Command {
         #[command(subcommand)]
         what: BenchTarget,
     },
+}
+
+#[derive(Subcommand)]
+enum AdminCommand {
+    /// Create a lab.
+    CreateLab { name: String },
+    /// List the labs with their numbers of jobs and tokens.
+    ListLabs,
+    /// Create a token and print it (once: only its hash is stored).
+    CreateToken {
+        #[arg(long)]
+        lab: String,
+        #[arg(long, value_parser = ["read", "write", "admin"])]
+        scope: String,
+        /// Days until it expires (fractions allowed); never if absent.
+        #[arg(long)]
+        expires: Option<f64>,
+        /// Who or what it is for.
+        #[arg(long)]
+        label: Option<String>,
+        /// Requests per minute.
+        #[arg(long, default_value_t = shearlab::auth::TokenLimits::default().rate_per_minute)]
+        rate_per_minute: i64,
+        /// Jobs submitted by it that may be queued or running at once.
+        #[arg(long, default_value_t = shearlab::auth::TokenLimits::default().max_active_jobs)]
+        max_active_jobs: i64,
+        /// Bytes of experiment files per 24 hours.
+        #[arg(long, default_value_t = shearlab::auth::TokenLimits::default().upload_bytes_per_day)]
+        upload_bytes_per_day: i64,
+    },
+    /// List tokens (of one lab, or all), never their secrets.
+    ListTokens {
+        #[arg(long)]
+        lab: Option<String>,
+    },
+    /// Revoke a token by its id (the 16 hex digits after `shl_`): it stops working at once.
+    RevokeToken { id: String },
 }
 
 #[derive(Subcommand)]
@@ -218,6 +291,7 @@ fn main() -> ExitCode {
             workers,
             lease_secs,
             grace_secs,
+            auth,
         } => {
             let mut queue = QueueConfig::default();
             if let Some(w) = workers {
@@ -230,9 +304,15 @@ fn main() -> ExitCode {
                 db,
                 queue,
                 limits: Limits::default(),
+                auth,
             })
         }
         Command::Backup { db, to } => backup(&db, &to),
+        Command::Admin { db, what } => admin(&db, what),
+        Command::Export { db, lab, to } => in_runtime(shearlab::archive::export(&db, &lab, &to)),
+        Command::Import { db, from, lab } => {
+            in_runtime(shearlab::archive::import(&db, &from, lab.as_deref()))
+        }
         Command::Openapi => {
             print!("{}", shearlab::api::openapi::yaml());
             ExitCode::SUCCESS
@@ -257,6 +337,61 @@ fn main() -> ExitCode {
             };
             convert(&file, &job, &opts, format)
         }
+    }
+}
+
+/// Run a store command to completion: its report on stdout, or its error on stderr.
+fn in_runtime<E: std::fmt::Display>(
+    task: impl std::future::Future<Output = Result<String, E>>,
+) -> ExitCode {
+    let runtime = match tokio::runtime::Runtime::new() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: cannot start the runtime: {e}");
+            return ExitCode::from(EXIT_FAILURE);
+        }
+    };
+    match runtime.block_on(task) {
+        Ok(report) => {
+            print!("{report}");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILURE)
+        }
+    }
+}
+
+fn admin(db: &str, what: AdminCommand) -> ExitCode {
+    use shearlab::admin;
+    match what {
+        AdminCommand::CreateLab { name } => in_runtime(admin::create_lab(db, &name)),
+        AdminCommand::ListLabs => in_runtime(admin::list_labs(db)),
+        AdminCommand::CreateToken {
+            lab,
+            scope,
+            expires,
+            label,
+            rate_per_minute,
+            max_active_jobs,
+            upload_bytes_per_day,
+        } => in_runtime(admin::create_token(
+            db,
+            admin::TokenOptions {
+                lab,
+                scope,
+                expires_days: expires,
+                label,
+                limits: shearlab::auth::TokenLimits {
+                    rate_per_minute,
+                    max_active_jobs,
+                    upload_bytes_per_day,
+                },
+            },
+        )),
+        AdminCommand::ListTokens { lab } => in_runtime(admin::list_tokens(db, lab.as_deref())),
+        AdminCommand::RevokeToken { id } => in_runtime(admin::revoke_token(db, &id)),
     }
 }
 

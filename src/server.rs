@@ -7,6 +7,7 @@ use std::time::Duration;
 
 use tracing::info;
 
+use crate::api::auth::AuthMode;
 use crate::api::{self, AppState, Limits, Metrics};
 use crate::queue::{Hub, Queue, QueueConfig};
 use crate::store::{Store, StoreError};
@@ -19,12 +20,20 @@ pub struct ServerConfig {
     pub db: String,
     pub queue: QueueConfig,
     pub limits: Limits,
+    /// Tokens, or the single-user mode (loopback only).
+    pub auth: AuthMode,
 }
 
 #[derive(Debug, thiserror::Error)]
 pub enum ServerError {
     #[error(transparent)]
     Store(#[from] StoreError),
+    #[error(
+        "refusing to serve on {0} without authentication: anyone who can reach the address could \
+         read and delete the lab's data. Bind a loopback address (127.0.0.1, ::1), or pass \
+         `--auth token` and give people tokens (`shearlab admin create-token`)"
+    )]
+    OpenOnNetwork(SocketAddr),
     #[error("cannot serve on {addr}: {source}")]
     Bind {
         addr: SocketAddr,
@@ -38,6 +47,9 @@ pub async fn run(
     ready: impl FnOnce(SocketAddr),
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServerError> {
+    if config.auth == AuthMode::None && !config.addr.ip().is_loopback() {
+        return Err(ServerError::OpenOnNetwork(config.addr));
+    }
     let store = Store::open(&config.db).await?;
     let hub = Arc::new(Hub::default());
     let queue = Queue::start(store.clone(), hub.clone(), config.queue.clone());
@@ -49,8 +61,10 @@ pub async fn run(
         queue: queue.handle(),
         metrics: Arc::new(Metrics::default()),
         limits: config.limits.clone(),
+        auth: config.auth,
+        limiter: Arc::new(crate::auth::RateLimiter::default()),
     };
-    info!(db = %config.db, workers = config.queue.workers, "starting");
+    info!(db = %config.db, workers = config.queue.workers, auth = ?config.auth, "starting");
     // At the signal: stop claiming at once (the grace period then starts from the drain).
     let handle = queue.handle();
     let shutdown = async move {

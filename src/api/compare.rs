@@ -91,6 +91,7 @@ fn has_angle(job: &JobRecord, theta: f64) -> bool {
 /// The source of one kind, if any.
 async fn find(
     state: &AppState,
+    lab: &str,
     kind: &str,
     id: Option<&String>,
     phi: f64,
@@ -101,11 +102,14 @@ async fn find(
         ..SeriesFilter::default()
     };
     if let Some(id) = id {
+        // Another lab's job answers exactly as a job that does not exist.
         let job = state
             .store
             .job(id)
             .await
-            .map_err(|_| ApiError::parameter(kind, format!("no job {id}")))?;
+            .ok()
+            .filter(|j| j.lab == lab)
+            .ok_or_else(|| ApiError::parameter(kind, format!("no job {id}")))?;
         if job.kind != kind || job.phi != phi || !has_angle(&job, theta) {
             return Err(ApiError::parameter(
                 kind,
@@ -123,6 +127,7 @@ async fn find(
                 phi: Some(phi),
                 before,
                 limit: 50,
+                lab: Some(lab.to_string()),
                 ..JobFilter::default()
             })
             .await?;
@@ -181,6 +186,7 @@ async fn points_at(state: &AppState, id: &str, theta: f64) -> Result<Vec<Point>,
     ))]
 pub async fn compare(
     State(state): State<AppState>,
+    caller: super::auth::Caller,
     Query(q): Params,
 ) -> Result<Response, ApiError> {
     if let Some(k) = q.keys().find(|k| !PARAMS.contains(&k.as_str())) {
@@ -216,7 +222,7 @@ pub async fn compare(
         serde_json::Value,
     )> = Vec::new();
     for kind in KINDS {
-        let Some(job) = find(&state, kind, q.get(kind), phi, theta).await? else {
+        let Some(job) = find(&state, &caller.lab, kind, q.get(kind), phi, theta).await? else {
             continue;
         };
         let Some((summary, accuracy, _)) = state.store.summary(&job.id).await? else {

@@ -52,6 +52,15 @@ pub enum ApiError {
     TooLarge(usize),
     #[error("internal error")]
     Internal(String),
+    /// No token, or one that is unknown, expired or revoked.
+    #[error("{0}")]
+    Unauthorized(String),
+    /// A valid token whose scope does not allow the request.
+    #[error("{0}")]
+    Forbidden(String),
+    /// A per-token limit is reached; try again after `retry_after_s`.
+    #[error("{message}")]
+    TooManyRequests { message: String, retry_after_s: u64 },
     /// An uploaded file that cannot be used (its class, line and column inside).
     #[error("rejected file: {0}")]
     Data(crate::experiment::DataError),
@@ -71,6 +80,16 @@ impl From<StoreError> for ApiError {
         match e {
             StoreError::NotFound => ApiError::NotFound,
             StoreError::Conflict(m) => ApiError::Conflict(m),
+            StoreError::Missing(m) => ApiError::NothingFound(m),
+            StoreError::Invalid(m) => ApiError::InvalidParameter {
+                field: "body".into(),
+                message: m,
+            },
+            // Jobs queued or running free up as they finish; a minute is a fair poll.
+            StoreError::LimitReached(message) => ApiError::TooManyRequests {
+                message,
+                retry_after_s: 60,
+            },
             other => ApiError::Internal(other.to_string()),
         }
     }
@@ -123,6 +142,19 @@ impl IntoResponse for ApiError {
                 (StatusCode::NOT_FOUND, "not-found", "Not found", vec![])
             }
             ApiError::Conflict(_) => (StatusCode::CONFLICT, "conflict", "Conflict", vec![]),
+            ApiError::Unauthorized(_) => (
+                StatusCode::UNAUTHORIZED,
+                "unauthorized",
+                "Authentication required",
+                vec![],
+            ),
+            ApiError::Forbidden(_) => (StatusCode::FORBIDDEN, "forbidden", "Forbidden", vec![]),
+            ApiError::TooManyRequests { .. } => (
+                StatusCode::TOO_MANY_REQUESTS,
+                "too-many-requests",
+                "Limit reached",
+                vec![],
+            ),
             ApiError::TooLarge(_) => (
                 StatusCode::PAYLOAD_TOO_LARGE,
                 "too-large",
@@ -174,10 +206,20 @@ impl IntoResponse for ApiError {
         };
         let body = serde_json::to_vec(&problem).unwrap_or_default();
         let mut response = (status, body).into_response();
-        response.headers_mut().insert(
+        let headers = response.headers_mut();
+        headers.insert(
             header::CONTENT_TYPE,
             HeaderValue::from_static("application/problem+json"),
         );
+        match &self {
+            ApiError::Unauthorized(_) => {
+                headers.insert(header::WWW_AUTHENTICATE, super::auth::challenge());
+            }
+            ApiError::TooManyRequests { retry_after_s, .. } => {
+                headers.insert(header::RETRY_AFTER, HeaderValue::from(*retry_after_s));
+            }
+            _ => {}
+        }
         response
     }
 }

@@ -65,6 +65,47 @@ fn number(params: &HashMap<String, String>, name: &str) -> Result<Option<f64>, A
         .transpose()
 }
 
+/// Refuse a file that would take the token over its upload bytes in the last 24 hours, with
+/// the time until enough of the window's uploads age out.
+async fn upload_allowance(
+    state: &AppState,
+    token: &crate::store::TokenRecord,
+    size: i64,
+) -> Result<(), ApiError> {
+    const DAY_MS: i64 = 86_400_000;
+    let limit = token.limits.upload_bytes_per_day;
+    let now = crate::store::now_ms();
+    let window = state.store.uploads_since(&token.id, now - DAY_MS).await?;
+    let used: i64 = window.iter().map(|(_, b)| b).sum();
+    if used + size <= limit {
+        return Ok(());
+    }
+    let message = format!(
+        "this file ({size} bytes) would take the token over its {limit} bytes per 24 h ({used} used)"
+    );
+    if size > limit {
+        // No wait helps; still 429, with a day, since the limit is the token's, not the file's.
+        return Err(ApiError::TooManyRequests {
+            message,
+            retry_after_s: 86_400,
+        });
+    }
+    // The oldest uploads leave the window first: wait until enough bytes have left it.
+    let mut freed = 0;
+    let mut until = now + DAY_MS;
+    for (at, bytes) in &window {
+        freed += bytes;
+        if used - freed + size <= limit {
+            until = at + DAY_MS;
+            break;
+        }
+    }
+    Err(ApiError::TooManyRequests {
+        message,
+        retry_after_s: ((until - now).max(1000) as u64).div_ceil(1000),
+    })
+}
+
 /// The validated spec of an experiment job.
 async fn experiment(state: &AppState, id: &str) -> Result<JobSpec, ApiError> {
     let record = state.store.job(id).await?;
@@ -102,6 +143,7 @@ async fn experiment(state: &AppState, id: &str) -> Result<JobSpec, ApiError> {
     ))]
 pub async fn upload_data(
     State(state): State<AppState>,
+    caller: super::auth::Caller,
     Path(id): Path<String>,
     Query(q): Params,
     request: Request,
@@ -223,6 +265,9 @@ pub async fn upload_data(
         thetas: spec.protocol.theta_deg.0.clone(),
         strain: spec.protocol.strain,
     };
+    if let Some(token) = &caller.token {
+        upload_allowance(&state, token, bytes.len() as i64).await?;
+    }
     let sha256 = hex::encode(Sha256::digest(&bytes));
     let body = bytes.clone();
     // Parsing a large file is CPU work: off the async runtime.
@@ -236,6 +281,7 @@ pub async fn upload_data(
     provenance["bytes"] = serde_json::json!(bytes.len());
     provenance["shearlab_version"] = serde_json::json!(env!("CARGO_PKG_VERSION"));
     let new = NewUpload {
+        token_id: caller.token_id().map(str::to_string),
         file_name,
         sha256,
         content: &bytes,

@@ -14,6 +14,7 @@ use serde::Serialize;
 use utoipa::ToSchema;
 
 use super::AppState;
+use super::auth::Caller;
 use super::error::{ApiError, Problem};
 use crate::job::{self, Kind, content_hash};
 use crate::output::{csv_columns, csv_header, csv_row, json_row};
@@ -146,13 +147,13 @@ const MAX_IDEMPOTENCY_KEY: usize = 200;
 /// Submit a job.
 #[utoipa::path(post, path = "/api/v1/jobs", tag = "jobs",
     params(
-        ("dedup" = Option<bool>, Query, description = "Return an existing job with the same content hash instead of creating one"),
+        ("dedup" = Option<bool>, Query, description = "Default true: a model or simulation job identical to one of the lab's (same content hash, not failed or cancelled) is not run again, the existing job is returned (200). false: always create. Experiments are never deduplicated (a repeat is a new measurement)."),
         ("Idempotency-Key" = Option<String>, Header, description = "A retry with the same key returns the first response and creates nothing"),
     ),
     request_body(content = crate::job::JobSpec, content_type = "application/json"),
     responses(
         (status = 201, description = "Created (stored before this answer)", body = JobView),
-        (status = 200, description = "An identical job exists (dedup=true)", body = JobView),
+        (status = 200, description = "An identical job of the lab exists (dedup)", body = JobView),
         (status = 400, description = "Malformed JSON or parameter", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "Idempotency key reused for another job", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
@@ -160,6 +161,7 @@ const MAX_IDEMPOTENCY_KEY: usize = 200;
     ))]
 pub async fn create_job(
     State(state): State<AppState>,
+    caller: Caller,
     Query(q): Params,
     headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
@@ -172,7 +174,9 @@ pub async fn create_job(
     let text = std::str::from_utf8(&body)
         .map_err(|e| ApiError::Malformed(format!("the body is not UTF-8: {e}")))?;
     let spec = job::parse(text)?;
-    let dedup = param_bool(&q, "dedup")?.unwrap_or(false);
+    // Deduplication is on by default for computations; an experiment is a measurement, and a
+    // second one with the same protocol is new data.
+    let dedup = param_bool(&q, "dedup")?.unwrap_or(true) && spec.kind != Kind::Experiment;
     let key = match headers.get("idempotency-key") {
         None => None,
         Some(v) => {
@@ -193,11 +197,11 @@ pub async fn create_job(
     let canonical = serde_json::to_value(&spec).map_err(|e| ApiError::Internal(e.to_string()))?;
     // A retry with a known key answers as the first request did, before anything else.
     if let Some(k) = &key
-        && let Some((job, body)) = state.store.by_idempotency_key(k).await?
+        && let Some((job, body)) = state.store.by_idempotency_key(&caller.lab, k).await?
     {
         return replay_idempotent(job, body, &canonical);
     }
-    if dedup && let Some(existing) = state.store.find_reusable(&hash).await? {
+    if dedup && let Some(existing) = state.store.find_reusable(&caller.lab, &hash).await? {
         return Ok((StatusCode::OK, Json(JobView::new(existing))).into_response());
     }
     let new = NewJob {
@@ -217,6 +221,11 @@ pub async fn create_job(
             Kind::Experiment => JobStatus::AwaitingData,
             Kind::Gw | Kind::Dem => JobStatus::Queued,
         },
+        lab: caller.lab.clone(),
+        token: caller
+            .token
+            .as_ref()
+            .map(|t| (t.id.clone(), t.limits.max_active_jobs)),
     };
     let render =
         |job: &JobRecord| serde_json::to_string(&JobView::new(job.clone())).unwrap_or_default();
@@ -286,6 +295,7 @@ fn created_response(id: &str, body: String) -> Response {
     ))]
 pub async fn list_jobs(
     State(state): State<AppState>,
+    caller: Caller,
     Query(q): Params,
 ) -> Result<Json<JobList>, ApiError> {
     only(&q, &["kind", "status", "phi", "tag", "limit", "cursor"])?;
@@ -305,6 +315,7 @@ pub async fn list_jobs(
         tag: q.get("tag").cloned(),
         before: param_int(&q, "cursor", 1, i64::MAX)?,
         limit: param_int(&q, "limit", 1, 500)?.unwrap_or(50),
+        lab: Some(caller.lab),
     };
     let (jobs, next) = state.store.list_jobs(&filter).await?;
     Ok(Json(JobList {

@@ -64,9 +64,11 @@ pub(super) async fn record(State(state): State<AppState>, req: Request, next: Ne
 /// Prometheus text exposition.
 #[utoipa::path(get, path = "/metrics", tag = "service",
     responses((status = 200, description = "Prometheus text format", content_type = "text/plain")))]
-pub async fn metrics(State(state): State<AppState>) -> Response {
+pub async fn metrics(State(state): State<AppState>, caller: super::auth::Caller) -> Response {
     let mut out = String::new();
-    let counts = state.store.status_counts().await.unwrap_or_default();
+    // Job and point gauges count the caller's lab only; request counters are the service's.
+    let lab = Some(caller.lab.as_str());
+    let counts = state.store.status_counts(lab).await.unwrap_or_default();
     let _ = writeln!(
         out,
         "# HELP shearlab_jobs Jobs by status.\n# TYPE shearlab_jobs gauge"
@@ -83,10 +85,10 @@ pub async fn metrics(State(state): State<AppState>) -> Response {
         out,
         "# HELP shearlab_queue_depth Jobs waiting for a worker.\n# TYPE shearlab_queue_depth gauge\nshearlab_queue_depth {queued}"
     );
-    let points = state.store.total_points().await.unwrap_or(0);
+    let points = state.store.total_points(lab).await.unwrap_or(0);
     let _ = writeln!(
         out,
-        "# HELP shearlab_points_stored Points stored over all jobs.\n# TYPE shearlab_points_stored gauge\nshearlab_points_stored {points}"
+        "# HELP shearlab_points_stored Points stored over the lab's jobs.\n# TYPE shearlab_points_stored gauge\nshearlab_points_stored {points}"
     );
     let _ = writeln!(
         out,

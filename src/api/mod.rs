@@ -1,6 +1,7 @@
 //! The HTTP API (axum): the router is assembled here, in one place; one module per
 //! resource; errors map to problem+json in [`error`].
 
+pub mod auth;
 pub mod compare;
 pub mod error;
 pub mod experiments;
@@ -10,6 +11,7 @@ mod metrics;
 pub mod openapi;
 mod provenance;
 pub mod stream;
+mod tokens;
 mod web;
 
 use std::net::SocketAddr;
@@ -21,7 +23,7 @@ use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::http::StatusCode;
 use axum::middleware;
 use axum::response::{IntoResponse, Response};
-use axum::routing::{get, post};
+use axum::routing::{delete, get, post};
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 
@@ -58,6 +60,10 @@ pub struct AppState {
     pub queue: QueueHandle,
     pub metrics: Arc<Metrics>,
     pub limits: Limits,
+    /// Tokens or the single-user mode (`api::auth`).
+    pub auth: auth::AuthMode,
+    /// Request-rate buckets of the tokens.
+    pub limiter: Arc<crate::auth::RateLimiter>,
     /// Raised when the server starts shutting down: long-lived streams end, so that the
     /// graceful shutdown does not wait for clients that never leave.
     pub closing: tokio::sync::watch::Receiver<bool>,
@@ -104,8 +110,12 @@ pub fn router(state: AppState) -> Router {
         .route("/api/v1/compare", get(compare::compare))
         .route("/api/v1/jobs/{id}/polar", get(figures::get_polar))
         .route("/api/v1/jobs/{id}/figures/{name}", get(figures::get_figure))
-        .route("/api/v1/openapi.json", get(openapi::openapi_json))
-        .route("/healthz", get(healthz))
+        .route("/api/v1/whoami", get(tokens::whoami))
+        .route(
+            "/api/v1/tokens",
+            get(tokens::list_tokens).post(tokens::create_token),
+        )
+        .route("/api/v1/tokens/{token_id}", delete(tokens::revoke_token))
         .route("/metrics", get(metrics::metrics))
         .layer(TimeoutLayer::with_status_code(
             StatusCode::REQUEST_TIMEOUT,
@@ -115,8 +125,14 @@ pub fn router(state: AppState) -> Router {
     let streams = Router::new()
         .route("/api/v1/jobs/{id}/stream", get(stream::stream_job))
         .route("/api/v1/events", get(stream::events));
+    // Every route above needs a caller (api::auth); these do not.
+    let public = Router::new()
+        .route("/api/v1/openapi.json", get(openapi::openapi_json))
+        .route("/healthz", get(healthz));
     timed
         .merge(streams)
+        .route_layer(middleware::from_fn_with_state(state.clone(), auth::access))
+        .merge(public)
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(state.limits.body_bytes))
         .layer(middleware::from_fn_with_state(

@@ -2,11 +2,16 @@
 //! `api/openapi.yaml` must equal [`yaml`]; a test enforces it (`shearlab openapi` rewrites it).
 
 use axum::Json;
-use utoipa::OpenApi;
+use utoipa::openapi::security::{
+    ApiKey, ApiKeyValue, Http, HttpAuthScheme, SecurityRequirement, SecurityScheme,
+};
+use utoipa::openapi::{ContentBuilder, HeaderBuilder, Ref, ResponseBuilder, Type};
+use utoipa::{Modify, OpenApi};
 
 #[derive(OpenApi)]
 #[openapi(
-    info(title = "shearlab", description = "Rheology of dense suspensions under shear rotation: jobs, series, live streams, experiment uploads and comparisons."),
+    info(title = "shearlab", description = "Rheology of dense suspensions under shear rotation: jobs, series, live streams, experiment uploads and comparisons. A shared server (`serve --auth token`) needs a lab's bearer token on every route but /healthz and this document; a single-user server (`--auth none`, loopback only) needs none."),
+    modifiers(&Access),
     paths(
         super::jobs::create_job,
         super::jobs::list_jobs,
@@ -27,6 +32,10 @@ use utoipa::OpenApi;
         super::figures::get_figure,
         super::stream::stream_job,
         super::stream::events,
+        super::tokens::whoami,
+        super::tokens::list_tokens,
+        super::tokens::create_token,
+        super::tokens::revoke_token,
         super::healthz,
         super::metrics::metrics,
         openapi_json,
@@ -35,10 +44,106 @@ use utoipa::OpenApi;
         super::jobs::SummaryView, super::error::Problem, crate::queue::JobEvent,
         super::experiments::UploadView, super::experiments::UploadList, crate::store::UploadRecord,
         super::experiments::TrajectoryView, super::compare::CompareView, super::compare::CompareSource,
-        crate::figures::PolarGrid)),
-    tags((name = "jobs"), (name = "experiments"), (name = "streams"), (name = "figures"), (name = "service")),
+        crate::figures::PolarGrid, super::tokens::WhoAmI, super::tokens::TokenList,
+        super::tokens::TokenRequest, super::tokens::CreatedToken, crate::store::TokenRecord)),
+    tags((name = "jobs"), (name = "experiments"), (name = "streams"), (name = "figures"), (name = "access"), (name = "service")),
 )]
 pub struct ApiDoc;
+
+/// Routes that need no caller (`api::router`'s public part).
+const PUBLIC: [&str; 2] = ["/healthz", "/api/v1/openapi.json"];
+
+/// The access rules of `api::auth`, in the document: the bearer scheme (and the dashboard's
+/// cookie, for reads), and the 401 / 403 / 429 every protected operation can answer.
+struct Access;
+
+impl Modify for Access {
+    fn modify(&self, doc: &mut utoipa::openapi::OpenApi) {
+        if let Some(components) = doc.components.as_mut() {
+            components.add_security_scheme(
+                "bearer",
+                SecurityScheme::Http(Http::new(HttpAuthScheme::Bearer)),
+            );
+            components.add_security_scheme(
+                "cookie",
+                SecurityScheme::ApiKey(ApiKey::Cookie(ApiKeyValue::with_description(
+                    super::auth::TOKEN_COOKIE,
+                    "The dashboard's token; accepted for GET and HEAD only",
+                ))),
+            );
+        }
+        let problem = || {
+            ContentBuilder::new()
+                .schema(Some(Ref::from_schema_name("Problem")))
+                .build()
+        };
+        let answer = |description: &str| {
+            ResponseBuilder::new()
+                .description(description)
+                .content("application/problem+json", problem())
+        };
+        for (path, item) in doc.paths.paths.iter_mut() {
+            if PUBLIC.contains(&path.as_str()) {
+                continue;
+            }
+            for (is_read, op) in [
+                (true, item.get.as_mut()),
+                (false, item.post.as_mut()),
+                (false, item.put.as_mut()),
+                (false, item.delete.as_mut()),
+                (false, item.patch.as_mut()),
+            ] {
+                let Some(op) = op else { continue };
+                let mut security = vec![SecurityRequirement::new("bearer", Vec::<String>::new())];
+                if is_read {
+                    security.push(SecurityRequirement::new("cookie", Vec::<String>::new()));
+                }
+                op.security = Some(security);
+                let responses = &mut op.responses.responses;
+                responses.entry("401".into()).or_insert_with(|| {
+                    answer("No token, or an unknown, expired or revoked one")
+                        .header(
+                            "WWW-Authenticate",
+                            HeaderBuilder::new()
+                                .schema(Some(utoipa::openapi::schema::Object::with_type(
+                                    Type::String,
+                                )))
+                                .build(),
+                        )
+                        .build()
+                        .into()
+                });
+                responses.entry("403".into()).or_insert_with(|| {
+                    answer("The token's scope does not allow this")
+                        .build()
+                        .into()
+                });
+                responses.entry("429".into()).or_insert_with(|| {
+                    answer(
+                        "A limit of the token is reached (request rate, active jobs, upload bytes)",
+                    )
+                    .header(
+                        "Retry-After",
+                        HeaderBuilder::new()
+                            .schema(Some(utoipa::openapi::schema::Object::with_type(
+                                Type::Integer,
+                            )))
+                            .description(Some("Seconds to wait"))
+                            .build(),
+                    )
+                    .build()
+                    .into()
+                });
+                // Another lab's job answers exactly like a missing one.
+                if path.contains("{id}") {
+                    responses.entry("404".into()).or_insert_with(|| {
+                        answer("No such job in the caller's lab").build().into()
+                    });
+                }
+            }
+        }
+    }
+}
 
 /// The document as JSON text.
 pub fn json() -> String {

@@ -195,20 +195,31 @@ async fn stream_points(state: &AppState, id: &str, after: i64, mut socket: WebSo
     }
 }
 
-/// Status changes of all jobs, as server-sent events (`event: job`, data a JobEvent).
+/// Status changes of the lab's jobs, as server-sent events (`event: job`, data a JobEvent).
 #[utoipa::path(get, path = "/api/v1/events", tag = "streams",
     responses((status = 200, description = "text/event-stream of JobEvent", body = crate::queue::JobEvent, content_type = "text/event-stream")))]
-pub async fn events(State(state): State<AppState>) -> impl IntoResponse {
+pub async fn events(
+    State(state): State<AppState>,
+    caller: super::auth::Caller,
+) -> impl IntoResponse {
+    let lab = caller.lab;
     let stream: std::pin::Pin<Box<dyn Stream<Item = Result<Event, Infallible>> + Send>> = Box::pin(
-        BroadcastStream::new(state.hub.subscribe_events()).map(|msg| {
-            Ok(match msg {
-                Ok(event) => Event::default()
-                    .event("job")
-                    .data(serde_json::to_string(&event).unwrap_or_default()),
-                Err(BroadcastStreamRecvError::Lagged(n)) => Event::default()
-                    .event("lagged")
-                    .data(json!({"missed": n}).to_string()),
-            })
+        BroadcastStream::new(state.hub.subscribe_events()).filter_map(move |msg| {
+            let event = match msg {
+                // Other labs' jobs are not even announced.
+                Ok(event) if event.lab != lab => None,
+                Ok(event) => Some(
+                    Event::default()
+                        .event("job")
+                        .data(serde_json::to_string(&event).unwrap_or_default()),
+                ),
+                Err(BroadcastStreamRecvError::Lagged(n)) => Some(
+                    Event::default()
+                        .event("lagged")
+                        .data(json!({"missed": n}).to_string()),
+                ),
+            };
+            std::future::ready(event.map(Ok))
         }),
     );
     let mut closing = state.closing.clone();

@@ -65,6 +65,9 @@ pub struct JobEvent {
     pub progress: f64,
     pub points: i64,
     pub phi: f64,
+    /// The owning lab: events go to that lab's listeners only.
+    #[serde(skip)]
+    pub lab: String,
 }
 
 impl From<&JobRecord> for JobEvent {
@@ -76,6 +79,7 @@ impl From<&JobRecord> for JobEvent {
             progress: j.progress,
             points: j.points,
             phi: j.phi,
+            lab: j.lab.clone(),
         }
     }
 }

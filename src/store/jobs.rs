@@ -106,6 +106,10 @@ pub struct JobRecord {
     /// Angles whose fabric jammed: `[{theta_deg, strain, phase}]`.
     #[schema(value_type = Vec<Object>)]
     pub jammed: Vec<serde_json::Value>,
+    /// The lab that owns the job.
+    pub lab: String,
+    /// Id of the token that submitted it (none: submitted without authentication).
+    pub submitted_by: Option<String>,
 }
 
 /// What is needed to create a job.
@@ -121,6 +125,12 @@ pub struct NewJob {
     pub priority: i64,
     /// `Queued` (models, simulations) or `AwaitingData` (experiments).
     pub status: JobStatus,
+    /// The lab that owns it (must exist).
+    pub lab: String,
+    /// The token that submitted it (none in the no-authentication mode), and how many of
+    /// its jobs may be queued or running at once: checked in the inserting transaction, so
+    /// that concurrent submissions cannot overshoot.
+    pub token: Option<(String, i64)>,
 }
 
 /// Filters of `GET /api/v1/jobs`.
@@ -130,6 +140,8 @@ pub struct JobFilter {
     pub status: Option<JobStatus>,
     pub phi: Option<f64>,
     pub tag: Option<String>,
+    /// Only this lab's jobs (none: every lab's, for the service itself).
+    pub lab: Option<String>,
     /// Only jobs created before this cursor (a job's `num`).
     pub before: Option<i64>,
     pub limit: i64,
@@ -179,8 +191,16 @@ fn record(row: &SqliteRow) -> Result<(i64, JobRecord)> {
                 message: message.unwrap_or_default(),
             }),
             jammed,
+            lab: row.try_get("lab")?,
+            submitted_by: row.try_get("token_id")?,
         },
     ))
+}
+
+/// Idempotency keys are the client's, per lab: two labs using the same key get their own
+/// jobs. Lab names hold no `/`, so the stored form is unambiguous.
+fn lab_key(lab: &str, key: &str) -> String {
+    format!("{lab}/{key}")
 }
 
 /// Renders the response body stored with an idempotency key, inside the creating
@@ -203,15 +223,31 @@ impl Store {
         idempotency: Option<(&str, RenderResponse<'_>)>,
     ) -> Result<(JobRecord, Option<String>, bool)> {
         if let Some((key, _)) = idempotency
-            && let Some(found) = self.by_idempotency_key(key).await?
+            && let Some(found) = self.by_idempotency_key(&job.lab, key).await?
         {
             return Ok((found.0, Some(found.1), false));
         }
         let id = uuid::Uuid::new_v4().to_string();
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        if let Some((token, max_active)) = &job.token {
+            let row = sqlx::query(
+                "SELECT COUNT(*) AS n FROM jobs WHERE token_id = ? \
+                 AND status IN ('queued', 'running', 'cancel_requested')",
+            )
+            .bind(token)
+            .fetch_one(&mut *tx)
+            .await?;
+            let active: i64 = row.try_get("n")?;
+            if active >= *max_active {
+                return Err(StoreError::LimitReached(format!(
+                    "this token has {active} jobs queued or running, its limit is {max_active}"
+                )));
+            }
+        }
         let inserted = sqlx::query(
             "INSERT INTO jobs (id, kind, spec, spec_canonical, spec_hash, phi, label, tags, priority, \
-             status, created_at, idempotency_key) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+             status, created_at, idempotency_key, lab, token_id) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&id)
         .bind(&job.kind)
@@ -224,7 +260,9 @@ impl Store {
         .bind(job.priority)
         .bind(job.status.as_str())
         .bind(now_ms())
-        .bind(idempotency.map(|(k, _)| k))
+        .bind(idempotency.map(|(k, _)| lab_key(&job.lab, k)))
+        .bind(&job.lab)
+        .bind(job.token.as_ref().map(|(t, _)| t))
         .execute(&mut *tx)
         .await;
         match inserted {
@@ -233,7 +271,7 @@ impl Store {
             Err(sqlx::Error::Database(e)) if e.is_unique_violation() => {
                 drop(tx);
                 if let Some((key, _)) = idempotency
-                    && let Some(found) = self.by_idempotency_key(key).await?
+                    && let Some(found) = self.by_idempotency_key(&job.lab, key).await?
                 {
                     return Ok((found.0, Some(found.1), false));
                 }
@@ -258,10 +296,14 @@ impl Store {
         Ok((record, response, true))
     }
 
-    /// The job created with this idempotency key and the response stored with it.
-    pub async fn by_idempotency_key(&self, key: &str) -> Result<Option<(JobRecord, String)>> {
+    /// The job `lab` created with this idempotency key and the response stored with it.
+    pub async fn by_idempotency_key(
+        &self,
+        lab: &str,
+        key: &str,
+    ) -> Result<Option<(JobRecord, String)>> {
         let row = sqlx::query(SELECT_BY_KEY)
-            .bind(key)
+            .bind(lab_key(lab, key))
             .fetch_optional(&self.pool)
             .await?;
         match row {
@@ -274,10 +316,11 @@ impl Store {
         }
     }
 
-    /// The most recent job with this content hash that did not fail or get cancelled.
-    pub async fn find_reusable(&self, spec_hash: &str) -> Result<Option<JobRecord>> {
+    /// The lab's most recent job with this content hash that did not fail or get cancelled.
+    pub async fn find_reusable(&self, lab: &str, spec_hash: &str) -> Result<Option<JobRecord>> {
         let row = sqlx::query(SELECT_REUSABLE)
             .bind(spec_hash)
+            .bind(lab)
             .fetch_optional(&self.pool)
             .await?;
         row.map(|r| record(&r).map(|(_, j)| j)).transpose()
@@ -305,6 +348,7 @@ impl Store {
             )
             .bind(f.before)
             .bind(f.limit + 1)
+            .bind(&f.lab)
             .fetch_all(&self.pool)
             .await?;
         let mut page = Vec::with_capacity(rows.len());
@@ -487,11 +531,14 @@ impl Store {
         Ok(())
     }
 
-    /// Jobs per status, for metrics.
-    pub async fn status_counts(&self) -> Result<Vec<(JobStatus, i64)>> {
-        let rows = sqlx::query("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status")
-            .fetch_all(&self.pool)
-            .await?;
+    /// Jobs per status (of one lab, or of all), for metrics.
+    pub async fn status_counts(&self, lab: Option<&str>) -> Result<Vec<(JobStatus, i64)>> {
+        let rows = sqlx::query(
+            "SELECT status, COUNT(*) AS n FROM jobs WHERE (?1 IS NULL OR lab = ?1) GROUP BY status",
+        )
+        .bind(lab)
+        .fetch_all(&self.pool)
+        .await?;
         let mut out = Vec::new();
         for row in rows {
             let s: String = row.try_get("status")?;
@@ -502,11 +549,14 @@ impl Store {
         Ok(out)
     }
 
-    /// Points stored over all jobs.
-    pub async fn total_points(&self) -> Result<i64> {
-        let row = sqlx::query("SELECT COALESCE(SUM(points), 0) AS n FROM jobs")
-            .fetch_one(&self.pool)
-            .await?;
+    /// Points stored over all jobs (of one lab, or of all).
+    pub async fn total_points(&self, lab: Option<&str>) -> Result<i64> {
+        let row = sqlx::query(
+            "SELECT COALESCE(SUM(points), 0) AS n FROM jobs WHERE (?1 IS NULL OR lab = ?1)",
+        )
+        .bind(lab)
+        .fetch_one(&self.pool)
+        .await?;
         Ok(row.try_get("n")?)
     }
 }
@@ -516,7 +566,7 @@ macro_rules! select {
         concat!(
             "SELECT num, id, kind, status, progress, phi, label, tags, spec_canonical, spec_hash, ",
             "priority, attempts, created_at, started_at, finished_at, wall_s, cpu_s, points, ",
-            "error_reason, error_message, jammed, idempotency_response FROM jobs ",
+            "error_reason, error_message, jammed, idempotency_response, lab, token_id FROM jobs ",
             $tail
         )
     };
@@ -525,12 +575,12 @@ macro_rules! select {
 const SELECT_BY_ID: &str = select!("WHERE id = ?");
 const SELECT_BY_KEY: &str = select!("WHERE idempotency_key = ?");
 const SELECT_REUSABLE: &str = select!(
-    "WHERE spec_hash = ? AND status NOT IN ('failed', 'cancelled') ORDER BY num DESC LIMIT 1"
+    "WHERE spec_hash = ? AND lab = ? AND status NOT IN ('failed', 'cancelled') ORDER BY num DESC LIMIT 1"
 );
 const SELECT_LIST: &str = select!(
     "WHERE (?1 IS NULL OR kind = ?1) AND (?2 IS NULL OR status = ?2) AND (?3 IS NULL OR phi = ?3) \
      AND (?4 IS NULL OR EXISTS (SELECT 1 FROM json_each(jobs.tags) WHERE json_quote(value) = ?4)) \
-     AND (?5 IS NULL OR num < ?5) ORDER BY num DESC LIMIT ?6"
+     AND (?5 IS NULL OR num < ?5) AND (?7 IS NULL OR lab = ?7) ORDER BY num DESC LIMIT ?6"
 );
 const CLAIM: &str = concat!(
     "UPDATE jobs SET status = 'running', lease_owner = ?1, lease_expires_at = ?2, ",
@@ -539,5 +589,5 @@ const CLAIM: &str = concat!(
     "ORDER BY priority, num LIMIT 1) AND status = 'queued' ",
     "RETURNING num, id, kind, status, progress, phi, label, tags, spec_canonical, spec_hash, ",
     "priority, attempts, created_at, started_at, finished_at, wall_s, cpu_s, points, ",
-    "error_reason, error_message, jammed"
+    "error_reason, error_message, jammed, lab, token_id"
 );

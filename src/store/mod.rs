@@ -6,9 +6,11 @@
 //! transaction each, so the fsync cost is per batch, not per point. The database belongs on
 //! a local disk (WAL needs shared memory, which network file systems do not provide).
 
+pub mod archive;
 mod backup;
 mod checkpoints;
 mod jobs;
+mod labs;
 mod points;
 mod runs;
 mod uploads;
@@ -22,6 +24,7 @@ use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, S
 
 pub use backup::BackupReport;
 pub use jobs::{Claim, Failure, JobFilter, JobRecord, JobStatus, NewJob, RenderResponse};
+pub use labs::{LabRecord, NewToken, Rejected, TokenRecord};
 pub use points::SeriesFilter;
 pub use runs::RunRecord;
 pub use uploads::{Analyse, NewUpload, StoredAngle, UploadAngle, UploadRecord};
@@ -41,6 +44,15 @@ pub enum StoreError {
     NotFound,
     #[error("{0}")]
     Conflict(String),
+    /// A named thing (lab, token) that does not exist.
+    #[error("{0}")]
+    Missing(String),
+    /// A value the store refuses (a lab name, a limit).
+    #[error("{0}")]
+    Invalid(String),
+    /// A per-token limit would be exceeded.
+    #[error("{0}")]
+    LimitReached(String),
     #[error("stored data is corrupt: {0}")]
     Corrupt(String),
 }

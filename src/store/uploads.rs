@@ -31,6 +31,8 @@ pub struct NewUpload<'a> {
     /// [`UploadAngle`]s.
     pub provenance: serde_json::Value,
     pub angles: Vec<UploadAngle>,
+    /// The token that uploads it (none in the single-user mode): counted in its daily bytes.
+    pub token_id: Option<String>,
 }
 
 /// An upload as stored (without its bytes).
@@ -188,7 +190,7 @@ impl Store {
         let thetas: Vec<f64> = new.angles.iter().map(|a| a.theta_deg).collect();
         sqlx::query(
             "INSERT INTO uploads (id, job_id, created_at, file_name, sha256, bytes, content, thetas, \
-             seq_first, seq_last, provenance) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+             seq_first, seq_last, provenance, token_id) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&id)
         .bind(job_id)
@@ -201,6 +203,7 @@ impl Store {
         .bind(next)
         .bind(seq - 1)
         .bind(new.provenance.to_string())
+        .bind(&new.token_id)
         .execute(&mut *tx)
         .await?;
         if let Some(list) = new.provenance["angles"].as_array() {

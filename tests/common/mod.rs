@@ -12,6 +12,7 @@ use serde_json::{Value, json};
 use tokio::sync::oneshot;
 
 use shearlab::api::Limits;
+use shearlab::api::auth::AuthMode;
 use shearlab::queue::QueueConfig;
 use shearlab::server::{self, ServerConfig};
 
@@ -26,6 +27,11 @@ pub struct Server {
 
 impl Server {
     pub async fn start(workers: usize) -> Server {
+        Server::start_with(workers, AuthMode::None).await
+    }
+
+    /// A server in the given authentication mode.
+    pub async fn start_with(workers: usize, auth: AuthMode) -> Server {
         let dir = tempfile::tempdir().unwrap();
         let db = format!("sqlite://{}/lab/shearlab.db", dir.path().display());
         let (stop, stopped) = oneshot::channel::<()>();
@@ -42,6 +48,7 @@ impl Server {
                 body_bytes: 64 * 1024,
                 ..Limits::default()
             },
+            auth,
         };
         let task = tokio::spawn(async move {
             server::run(
@@ -76,6 +83,11 @@ impl Server {
         }
     }
 
+    /// The URL of its database (for tests that open the store beside the server).
+    pub fn db(&self) -> String {
+        format!("sqlite://{}/lab/shearlab.db", self.dir.path().display())
+    }
+
     pub fn url(&self, path: &str) -> String {
         format!("{}{path}", self.base)
     }
@@ -96,7 +108,7 @@ impl Server {
     pub async fn submit(&self, spec: &Value) -> Value {
         let r = self
             .http
-            .post(self.url("/api/v1/jobs"))
+            .post(self.url("/api/v1/jobs?dedup=false"))
             .json(spec)
             .send()
             .await
@@ -137,7 +149,7 @@ impl Server {
 /// Submit `spec` to the server at `base` (201 expected); the new job's id.
 pub async fn submit_to(http: &reqwest::Client, base: &str, spec: &Value) -> String {
     let r = http
-        .post(format!("{base}/api/v1/jobs"))
+        .post(format!("{base}/api/v1/jobs?dedup=false"))
         .json(spec)
         .send()
         .await

@@ -1,0 +1,184 @@
+//! Who is asking, and may they: one middleware in front of every API route resolves the
+//! caller (bearer token, or the single-user mode), checks the scope the method and route
+//! need, takes one request from the token's rate bucket, and answers 404 for a job of another
+//! lab before any handler runs — so a new route under `/api/v1/jobs/{id}` is covered by
+//! construction. Handlers get the [`Caller`] as an extractor.
+//!
+//! Scopes: reads (GET, HEAD, including WebSocket and SSE streams) need `read`; everything
+//! else needs `write`; `/api/v1/tokens` and `/metrics` need `admin`.
+//!
+//! The dashboard cannot put a header on a WebSocket or an EventSource, so a token may also
+//! come in the `shearlab_token` cookie — for reads only: a cookie is sent by the browser on
+//! its own, and accepting it for writes would let another site's page submit or delete
+//! (cross-site request forgery). Writes need the `Authorization` header.
+
+use axum::extract::{FromRequestParts, RawPathParams, Request, State};
+use axum::http::request::Parts;
+use axum::http::{HeaderValue, Method, header};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+
+use super::AppState;
+use super::error::ApiError;
+use crate::auth::{LOCAL_LAB, Scope};
+use crate::store::{Rejected, TokenRecord};
+
+/// How the server authenticates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum AuthMode {
+    /// Single user, no tokens: every request acts as the admin of the lab `local`. Allowed
+    /// on loopback addresses only (the server refuses to start otherwise).
+    None,
+    /// Every API request carries a token of some lab.
+    Token,
+}
+
+/// The caller of a request, as resolved by [`access`].
+#[derive(Debug, Clone)]
+pub struct Caller {
+    pub lab: String,
+    pub scope: Scope,
+    /// None in the single-user mode (no limits then).
+    pub token: Option<TokenRecord>,
+}
+
+impl Caller {
+    pub fn local() -> Caller {
+        Caller {
+            lab: LOCAL_LAB.to_string(),
+            scope: Scope::Admin,
+            token: None,
+        }
+    }
+
+    pub fn token_id(&self) -> Option<&str> {
+        self.token.as_ref().map(|t| t.id.as_str())
+    }
+}
+
+impl<S: Send + Sync> FromRequestParts<S> for Caller {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, _: &S) -> Result<Caller, ApiError> {
+        parts
+            .extensions
+            .get::<Caller>()
+            .cloned()
+            .ok_or_else(|| ApiError::Internal("route without the access middleware".into()))
+    }
+}
+
+/// The cookie the dashboard keeps its token in.
+pub const TOKEN_COOKIE: &str = "shearlab_token";
+
+fn presented_token(parts: &Parts) -> Option<String> {
+    if let Some(value) = parts.headers.get(header::AUTHORIZATION) {
+        let text = value.to_str().ok()?.trim();
+        let (scheme, token) = text.split_once(' ')?;
+        return scheme
+            .eq_ignore_ascii_case("bearer")
+            .then(|| token.trim().to_string());
+    }
+    if parts.method != Method::GET && parts.method != Method::HEAD {
+        return None;
+    }
+    parts
+        .headers
+        .get_all(header::COOKIE)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(';'))
+        .find_map(|pair| {
+            let (name, value) = pair.trim().split_once('=')?;
+            (name == TOKEN_COOKIE).then(|| value.to_string())
+        })
+}
+
+fn needed_scope(method: &Method, path: &str) -> Scope {
+    if path.starts_with("/api/v1/tokens") || path == "/metrics" {
+        Scope::Admin
+    } else if method == Method::GET || method == Method::HEAD {
+        Scope::Read
+    } else {
+        Scope::Write
+    }
+}
+
+/// The access middleware (see the module documentation).
+pub async fn access(State(state): State<AppState>, request: Request, next: Next) -> Response {
+    let (mut parts, body) = request.into_parts();
+    let caller = match resolve(&state, &parts).await {
+        Ok(c) => c,
+        Err(e) => return e.into_response(),
+    };
+    let needed = needed_scope(&parts.method, parts.uri.path());
+    if caller.scope < needed {
+        return ApiError::Forbidden(format!(
+            "this token's scope is {}; {} {} needs {}",
+            caller.scope.as_str(),
+            parts.method,
+            parts.uri.path(),
+            needed.as_str()
+        ))
+        .into_response();
+    }
+    if let Some(token) = &caller.token
+        && let Err(wait) = state.limiter.check(&token.id, token.limits.rate_per_minute)
+    {
+        return ApiError::TooManyRequests {
+            message: format!(
+                "this token's limit of {} requests per minute is reached",
+                token.limits.rate_per_minute
+            ),
+            retry_after_s: wait.as_secs_f64().ceil().max(1.0) as u64,
+        }
+        .into_response();
+    }
+    // A job id in the path must be one of the caller's lab: another lab's job is "not
+    // found", exactly like a job that does not exist.
+    let id = RawPathParams::from_request_parts(&mut parts, &state)
+        .await
+        .ok()
+        .and_then(|params| {
+            params
+                .iter()
+                .find(|(name, _)| *name == "id")
+                .map(|(_, v)| v.to_string())
+        });
+    if let Some(id) = id {
+        match state.store.job_lab(&id).await {
+            Ok(Some(lab)) if lab == caller.lab => {}
+            Ok(_) => return ApiError::NotFound.into_response(),
+            Err(e) => return ApiError::from(e).into_response(),
+        }
+    }
+    parts.extensions.insert(caller);
+    next.run(Request::from_parts(parts, body)).await
+}
+
+async fn resolve(state: &AppState, parts: &Parts) -> Result<Caller, ApiError> {
+    if state.auth == AuthMode::None {
+        return Ok(Caller::local());
+    }
+    let Some(token) = presented_token(parts) else {
+        return Err(ApiError::Unauthorized(
+            "this server needs a token: send `Authorization: Bearer shl_…` (ask your lab's admin for one)"
+                .into(),
+        ));
+    };
+    match state.store.authenticate(&token).await? {
+        Ok(record) => Ok(Caller {
+            lab: record.lab.clone(),
+            scope: record.scope,
+            token: Some(record),
+        }),
+        Err(Rejected::Unknown) => Err(ApiError::Unauthorized("the token is not valid".into())),
+        Err(Rejected::Expired) => Err(ApiError::Unauthorized("the token has expired".into())),
+        Err(Rejected::Revoked) => Err(ApiError::Unauthorized("the token was revoked".into())),
+    }
+}
+
+/// The `WWW-Authenticate` challenge of a 401.
+pub fn challenge() -> HeaderValue {
+    HeaderValue::from_static("Bearer realm=\"shearlab\"")
+}

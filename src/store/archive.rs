@@ -1,0 +1,297 @@
+//! The rows behind `shearlab export` / `import`: a lab's jobs with their points, summaries,
+//! runs and uploads, read as column values exactly as stored, and written back all or
+//! nothing. The file format is `crate::archive`'s business; this module only moves rows.
+
+use std::collections::BTreeMap;
+
+use sqlx::sqlite::{SqliteArguments, SqliteRow, SqliteTypeInfo};
+use sqlx::{Arguments, Row, TypeInfo, ValueRef};
+
+use super::{Result, Store, StoreError};
+
+/// One stored value, with its SQLite storage class.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Value {
+    Null,
+    Integer(i64),
+    Real(f64),
+    Text(String),
+    Blob(Vec<u8>),
+}
+
+/// A row as column name → value (sorted by name, so its rendering is stable).
+pub type Rows = Vec<BTreeMap<String, Value>>;
+
+/// Everything of one job.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct JobRows {
+    pub job: BTreeMap<String, Value>,
+    pub points: Rows,
+    pub summaries: Rows,
+    pub runs: Rows,
+    pub uploads: Rows,
+}
+
+/// The columns of `jobs` an export carries: everything but the lease (only finished jobs
+/// and experiments awaiting data are exported: nobody holds them) and the idempotency key
+/// (a client's retry handle, meaningless in another store).
+pub const JOB_COLUMNS: [&str; 24] = [
+    "id",
+    "kind",
+    "spec",
+    "spec_canonical",
+    "spec_hash",
+    "phi",
+    "label",
+    "tags",
+    "priority",
+    "status",
+    "progress",
+    "attempts",
+    "created_at",
+    "started_at",
+    "finished_at",
+    "wall_s",
+    "cpu_s",
+    "points",
+    "error_reason",
+    "error_message",
+    "jammed",
+    "lab",
+    "token_id",
+    "idempotency_response",
+];
+
+pub const POINT_COLUMNS: [&str; 20] = [
+    "seq",
+    "theta_deg",
+    "strain",
+    "eta12",
+    "eta32",
+    "eta12_h",
+    "eta12_c",
+    "eta32_h",
+    "eta32_c",
+    "xi",
+    "a11",
+    "a22",
+    "a33",
+    "a12",
+    "a13",
+    "a23",
+    "eta12_err",
+    "eta32_err",
+    "raw",
+    "job_id",
+];
+
+const SUMMARY_COLUMNS: [&str; 4] = ["job_id", "summary", "accuracy", "timing"];
+const RUN_COLUMNS: [&str; 11] = [
+    "job_id",
+    "attempt",
+    "owner",
+    "host",
+    "version",
+    "git_commit",
+    "started_at",
+    "ended_at",
+    "outcome",
+    "wall_s",
+    "cpu_s",
+];
+const UPLOAD_COLUMNS: [&str; 12] = [
+    "id",
+    "job_id",
+    "created_at",
+    "file_name",
+    "sha256",
+    "bytes",
+    "content",
+    "thetas",
+    "seq_first",
+    "seq_last",
+    "provenance",
+    "token_id",
+];
+
+fn value(row: &SqliteRow, i: usize) -> Result<Value> {
+    let raw = row.try_get_raw(i)?;
+    if raw.is_null() {
+        return Ok(Value::Null);
+    }
+    let info: SqliteTypeInfo = raw.type_info().into_owned();
+    Ok(match info.name() {
+        "INTEGER" => Value::Integer(row.try_get(i)?),
+        "REAL" => Value::Real(row.try_get(i)?),
+        "TEXT" => Value::Text(row.try_get(i)?),
+        "BLOB" => Value::Blob(row.try_get(i)?),
+        other => return Err(StoreError::Corrupt(format!("storage class {other}"))),
+    })
+}
+
+fn to_map(row: &SqliteRow, columns: &[&str]) -> Result<BTreeMap<String, Value>> {
+    columns
+        .iter()
+        .enumerate()
+        .map(|(i, c)| Ok((c.to_string(), value(row, i)?)))
+        .collect()
+}
+
+impl Store {
+    /// The ids of the lab's jobs in creation order, with their status.
+    pub async fn lab_jobs(&self, lab: &str) -> Result<Vec<(String, String)>> {
+        let rows = sqlx::query("SELECT id, status FROM jobs WHERE lab = ? ORDER BY num")
+            .bind(lab)
+            .fetch_all(&self.pool)
+            .await?;
+        rows.iter()
+            .map(|r| Ok((r.try_get("id")?, r.try_get("status")?)))
+            .collect()
+    }
+
+    /// Every row of one job, in one read transaction (a consistent picture while serving).
+    pub async fn job_rows(&self, id: &str) -> Result<JobRows> {
+        let mut tx = self.pool.begin().await?;
+        let select = |table: &str, columns: &[&str], key: &str, order: &str| {
+            format!(
+                "SELECT {} FROM {table} WHERE {key} = ? ORDER BY {order}",
+                columns.join(", ")
+            )
+        };
+        let job = sqlx::query(sqlx::AssertSqlSafe(select(
+            "jobs",
+            &JOB_COLUMNS,
+            "id",
+            "id",
+        )))
+        .bind(id)
+        .fetch_optional(&mut *tx)
+        .await?
+        .ok_or(StoreError::NotFound)?;
+        let mut out = JobRows {
+            job: to_map(&job, &JOB_COLUMNS)?,
+            ..JobRows::default()
+        };
+        for (table, columns, order, into) in [
+            ("points", &POINT_COLUMNS[..], "seq", &mut out.points),
+            (
+                "summaries",
+                &SUMMARY_COLUMNS[..],
+                "job_id",
+                &mut out.summaries,
+            ),
+            ("runs", &RUN_COLUMNS[..], "attempt", &mut out.runs),
+            (
+                "uploads",
+                &UPLOAD_COLUMNS[..],
+                "seq_first",
+                &mut out.uploads,
+            ),
+        ] {
+            let rows = sqlx::query(sqlx::AssertSqlSafe(select(table, columns, "job_id", order)))
+                .bind(id)
+                .fetch_all(&mut *tx)
+                .await?;
+            for row in &rows {
+                into.push(to_map(row, columns)?);
+            }
+        }
+        tx.commit().await?;
+        Ok(out)
+    }
+
+    /// Insert jobs with all their rows, all or nothing. A job whose id exists already must be
+    /// identical (`job_rows` equal), else nothing is written; identical jobs are skipped.
+    /// Returns (inserted, skipped). A missing lab is created. The creation order (`num`) is
+    /// given anew, in the order of `jobs`.
+    pub async fn insert_job_rows(&self, jobs: &[JobRows]) -> Result<(usize, usize)> {
+        let mut skipped = Vec::new();
+        for (i, j) in jobs.iter().enumerate() {
+            let Some(Value::Text(id)) = j.job.get("id") else {
+                return Err(StoreError::Invalid("a job without an id".into()));
+            };
+            match self.job_rows(id).await {
+                Ok(existing) => {
+                    if existing != *j {
+                        return Err(StoreError::Conflict(format!(
+                            "job {id} exists in this store with other content; nothing imported"
+                        )));
+                    }
+                    skipped.push(i);
+                }
+                Err(StoreError::NotFound) => {}
+                Err(e) => return Err(e),
+            }
+        }
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        for (i, j) in jobs.iter().enumerate() {
+            if skipped.contains(&i) {
+                continue;
+            }
+            // The lab comes into being with its first job, inside the same transaction.
+            let Some(Value::Text(lab)) = j.job.get("lab") else {
+                return Err(StoreError::Invalid("a job without a lab".into()));
+            };
+            crate::auth::check_lab_name(lab).map_err(StoreError::Invalid)?;
+            sqlx::query("INSERT OR IGNORE INTO labs (name, created_at) VALUES (?, ?)")
+                .bind(lab)
+                .bind(super::now_ms())
+                .execute(&mut *tx)
+                .await?;
+            insert(&mut tx, "jobs", &JOB_COLUMNS, &j.job).await?;
+            for (table, columns, rows) in [
+                ("points", &POINT_COLUMNS[..], &j.points),
+                ("summaries", &SUMMARY_COLUMNS[..], &j.summaries),
+                ("runs", &RUN_COLUMNS[..], &j.runs),
+                ("uploads", &UPLOAD_COLUMNS[..], &j.uploads),
+            ] {
+                for row in rows {
+                    insert(&mut tx, table, columns, row).await?;
+                }
+            }
+        }
+        tx.commit().await?;
+        Ok((jobs.len() - skipped.len(), skipped.len()))
+    }
+}
+
+/// Insert one row; its column names must be among `allowed` (they come from files).
+async fn insert(
+    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+    table: &str,
+    allowed: &[&str],
+    row: &BTreeMap<String, Value>,
+) -> Result<()> {
+    let columns: Vec<&str> = row.keys().map(String::as_str).collect();
+    if let Some(bad) = columns.iter().find(|c| !allowed.contains(c)) {
+        return Err(StoreError::Invalid(format!(
+            "{table} has no column {bad:?}"
+        )));
+    }
+    let sql = format!(
+        "INSERT INTO {table} ({}) VALUES ({})",
+        columns.join(", "),
+        vec!["?"; columns.len()].join(", ")
+    );
+    let mut args = SqliteArguments::default();
+    for v in row.values() {
+        let added = match v {
+            Value::Null => args.add(None::<i64>),
+            Value::Integer(x) => args.add(*x),
+            Value::Real(x) => args.add(*x),
+            Value::Text(x) => args.add(x.clone()),
+            Value::Blob(x) => args.add(x.clone()),
+        };
+        added.map_err(|e| StoreError::Invalid(format!("{table}: {e}")))?;
+    }
+    sqlx::query_with(sqlx::AssertSqlSafe(sql), args)
+        .execute(&mut **tx)
+        .await
+        .map_err(|e| match e {
+            sqlx::Error::Database(d) if d.is_unique_violation() => {
+                StoreError::Conflict(format!("{table}: a row exists already ({d})"))
+            }
+            other => other.into(),
+        })?;
+    Ok(())
+}
