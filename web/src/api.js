@@ -16,10 +16,48 @@ async function decode(res) {
   return res.text();
 }
 
+// A shared server (`serve --auth token`) wants a lab's token. It is kept in localStorage and
+// mirrored into the `shearlab_token` cookie (SameSite=Strict), because EventSource, WebSocket
+// and download links cannot carry a header; the server takes the cookie for reads only, so
+// every write below also sends the Authorization header.
+const TOKEN_KEY = 'shearlab_token';
+
+export function storedToken() {
+  try {
+    return localStorage.getItem(TOKEN_KEY) || '';
+  } catch {
+    return '';
+  }
+}
+
+export function setToken(token) {
+  try {
+    if (token) localStorage.setItem(TOKEN_KEY, token);
+    else localStorage.removeItem(TOKEN_KEY);
+  } catch {
+    /* private mode: the cookie still works for this session */
+  }
+  document.cookie = token
+    ? `${TOKEN_KEY}=${encodeURIComponent(token)}; path=/; SameSite=Strict`
+    : `${TOKEN_KEY}=; path=/; max-age=0; SameSite=Strict`;
+}
+
+// A page opened later finds the token in localStorage: put it back into the cookie.
+if (storedToken()) setToken(storedToken());
+
+export function authHeaders(headers = {}) {
+  const token = storedToken();
+  return token ? { ...headers, authorization: `Bearer ${token}` } : headers;
+}
+
 export async function request(path, options = {}) {
-  const res = await fetch(path, options);
+  const res = await fetch(path, { ...options, headers: authHeaders(options.headers || {}) });
   const body = await decode(res).catch(() => null);
-  if (!res.ok) throw new Problem(res.status, typeof body === 'object' ? body : { detail: body });
+  if (!res.ok) {
+    const problem = new Problem(res.status, typeof body === 'object' ? body : { detail: body });
+    if (res.status === 401) window.dispatchEvent(new CustomEvent('shearlab:unauthorized', { detail: problem }));
+    throw problem;
+  }
   return body;
 }
 

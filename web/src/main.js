@@ -8,6 +8,7 @@ import { newJobView } from './form.js';
 import { jobView } from './job.js';
 import { compareView } from './compare.js';
 import { uploadView } from './upload.js';
+import { startAccount } from './account.js';
 
 const main = document.getElementById('main');
 let cleanup = null;
@@ -47,4 +48,5 @@ function route() {
 }
 
 window.addEventListener('hashchange', route);
+startAccount();
 route();

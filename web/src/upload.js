@@ -2,12 +2,13 @@
 // POST /api/v1/jobs/{id}/data (multipart, field `file`, with its name), with upload progress,
 // and the server's answer is shown per file: the stored result, or its problem details with
 // every error's field (line and column) and message.
-import { getJSON, el, jobName, jobPath } from './api.js';
+import { getJSON, el, jobName, jobPath, authHeaders } from './api.js';
 
 function send(url, file, onProgress) {
   return new Promise((resolve) => {
     const xhr = new XMLHttpRequest();
     xhr.open('POST', url);
+    for (const [k, v] of Object.entries(authHeaders())) xhr.setRequestHeader(k, v);
     xhr.upload.onprogress = (e) => e.lengthComputable && onProgress(e.loaded / e.total);
     xhr.onload = () => {
       let body = xhr.responseText;

@@ -1,7 +1,7 @@
 // Test harness: the real `shearlab serve` (release binary, $SHEARLAB_BIN) on a temporary
 // database and a free port, and Debian's Chromium driven by playwright-core with a fresh
 // profile and no background networking (the test machine has no internet).
-import { spawn } from 'node:child_process';
+import { spawn, execFileSync } from 'node:child_process';
 import { mkdtempSync, mkdirSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import path from 'node:path';
@@ -12,10 +12,19 @@ const here = path.dirname(fileURLToPath(import.meta.url));
 export const repo = path.resolve(here, '..', '..');
 export const artifacts = path.join(repo, 'target', 'screenshots');
 
-export async function startServer() {
+/// `auth: 'token'` serves a shared store: a lab `alpha` and a write token for it are made
+/// with the admin CLI first (returned as `token`).
+export async function startServer({ auth = 'none' } = {}) {
   const bin = process.env.SHEARLAB_BIN || path.join(repo, 'target', 'release', 'shearlab');
   const dir = mkdtempSync(path.join(tmpdir(), 'shearlab-web-'));
-  const child = spawn(bin, ['serve', '--addr', '127.0.0.1:0', '--db', `sqlite://${dir}/lab.db`, '--workers', '1', '--grace-secs', '1'], {
+  const db = `sqlite://${dir}/lab.db`;
+  let token = null;
+  if (auth === 'token') {
+    execFileSync(bin, ['admin', '--db', db, 'create-lab', 'alpha']);
+    const out = execFileSync(bin, ['admin', '--db', db, 'create-token', '--lab', 'alpha', '--scope', 'write']).toString();
+    token = out.trim().split('\n').pop();
+  }
+  const child = spawn(bin, ['serve', '--addr', '127.0.0.1:0', '--db', db, '--workers', '1', '--grace-secs', '1', '--auth', auth], {
     cwd: dir,
     stdio: ['ignore', 'pipe', 'pipe'],
     env: { ...process.env, RUST_LOG: 'warn' },
@@ -37,6 +46,7 @@ export async function startServer() {
   });
   return {
     base,
+    token,
     log: () => log,
     async stop() {
       child.kill('SIGTERM');
