@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # Fuzz the HTTP API with schemathesis against its own OpenAPI document: a real server on
-# loopback with a temporary database, a bounded number of examples per operation. Fails on
+# loopback with a temporary database in token mode (a lab and an admin token made with the
+# admin CLI first; schemathesis sends it, and checks that requests without it are refused),
+# a bounded number of examples per operation. Fails on
 # any 5xx and on any response that does not conform to the spec (status code, content type,
 # headers, body schema), and when invalid data is accepted.
+# FUZZ_REPORT_DIR=dir keeps a HAR file of every request and response.
 # Needs the release binary (make build) and schemathesis (pip, pinned in .ci/requirements.txt).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -11,7 +14,13 @@ bin=target/release/shearlab
 tmp=$(mktemp -d)
 trap 'kill "$server" 2>/dev/null || true; rm -rf "$tmp"' EXIT
 
-"$bin" serve --addr 127.0.0.1:0 --db "sqlite://$tmp/fuzz.db" --workers 1 >"$tmp/out" 2>"$tmp/err" &
+db="sqlite://$tmp/fuzz.db"
+"$bin" admin --db "$db" create-lab fuzz >/dev/null
+# Limits high enough that the fuzzer is not throttled (429 is in the spec, but would hide the
+# handlers behind it).
+token=$("$bin" admin --db "$db" create-token --lab fuzz --scope admin --label schemathesis \
+    --rate-per-minute 1000000 --max-active-jobs 100000 | tail -n 1)
+"$bin" serve --addr 127.0.0.1:0 --db "$db" --workers 1 --auth token >"$tmp/out" 2>"$tmp/err" &
 server=$!
 for _ in $(seq 100); do
     grep -q "listening on" "$tmp/out" 2>/dev/null && break
@@ -20,9 +29,13 @@ done
 base=$(sed -n 's/^listening on //p' "$tmp/out")
 [ -n "$base" ] || { echo "the server did not start"; cat "$tmp/err"; exit 1; }
 
+# /api/v1/events is left out: it is an endless server-sent event stream, so each generated
+# request waits for the client's timeout (it took 95 % of the run); tests/service_streams.rs
+# and tests/shared_lab.rs exercise it, and the WebSocket stream stays in (it answers 400 to
+# a plain HTTP client at once).
 # Give the {id} routes a real job (a small finished sweep) besides random ids, so that the
 # series, summary, stream and cancel handlers are reached, not only their 404s.
-job=$(curl -sf -X POST -H 'Content-Type: application/json' \
+job=$(curl -sf -X POST -H 'Content-Type: application/json' -H "Authorization: Bearer $token" \
     -d '{"kind": "gw", "phi": 0.45, "protocol": {"theta_deg": [0, 90, 180], "strain": 2}, "output": {"points": 20}}' \
     "$base/api/v1/jobs" | python3 -c 'import json, sys; print(json.load(sys.stdin)["id"])')
 cat >"$tmp/schemathesis.toml" <<TOML
@@ -31,8 +44,10 @@ cat >"$tmp/schemathesis.toml" <<TOML
 TOML
 
 schemathesis --config-file "$tmp/schemathesis.toml" run "$base/api/v1/openapi.json" \
-    --checks not_a_server_error,status_code_conformance,content_type_conformance,response_headers_conformance,response_schema_conformance,negative_data_rejection,use_after_free,ensure_resource_availability \
+    --header "Authorization: Bearer $token" \
+    --checks ignored_auth,not_a_server_error,status_code_conformance,content_type_conformance,response_headers_conformance,response_schema_conformance,negative_data_rejection,use_after_free,ensure_resource_availability \
     --phases examples,coverage,fuzzing \
     --max-examples "${FUZZ_EXAMPLES:-50}" \
-    --workers 1 \
-    --seed 1
+    --workers 1 ${FUZZ_REPORT_DIR:+--report har --report-dir "$FUZZ_REPORT_DIR"} \
+    --seed 1 \
+    --exclude-path /api/v1/events
