@@ -27,7 +27,11 @@ COPY --from=build /src/target/release/shearlab /usr/local/bin/shearlab
 USER shearlab
 WORKDIR /var/lib/shearlab
 VOLUME ["/var/lib/shearlab/data"]
+# A container listens beyond loopback, so it serves shared-lab style: tokens required. Make a
+# lab and a token inside it: docker exec CONTAINER shearlab admin create-lab NAME, then
+# shearlab admin create-token --lab NAME --scope admin.
 ENV SHEARLAB_ADDR=0.0.0.0:8080 \
+    SHEARLAB_AUTH=token \
     SHEARLAB_DB=sqlite:///var/lib/shearlab/data/shearlab.db \
     RUST_LOG=info
 EXPOSE 8080

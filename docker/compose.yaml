@@ -1,4 +1,7 @@
 # docker compose -f docker/compose.yaml up --build
+# Tokens are required (SHEARLAB_AUTH=token in the image); make a lab and a token:
+#   docker compose -f docker/compose.yaml exec shearlab shearlab admin create-lab mylab
+#   docker compose -f docker/compose.yaml exec shearlab shearlab admin create-token --lab mylab --scope admin
 services:
   shearlab:
     build:
