@@ -2326,6 +2326,8 @@ components:
       - runs
       - created_at
       - served_by
+      - lab
+      - uploads
       properties:
         accuracy:
           type:
@@ -2353,6 +2355,11 @@ components:
           type: string
         kind:
           type: string
+        lab:
+          type: string
+          description: |-
+            The lab owning the job and the id of the token that submitted it (none: submitted
+            without authentication).
         runs:
           type: array
           items:
@@ -2366,6 +2373,17 @@ components:
           description: The validated spec, every default filled in.
         spec_hash:
           type: string
+        submitted_by:
+          type:
+          - string
+          - 'null'
+        uploads:
+          type: array
+          items:
+            $ref: '#/components/schemas/UploadRecord'
+          description: |-
+            Experiments: every uploaded file with its SHA-256, size and conversion provenance
+            (formats, units, every constant); empty for models and simulations.
         wall_s:
           type:
           - number

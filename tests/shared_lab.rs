@@ -629,6 +629,30 @@ async fn limits_answer_429_with_retry_after() {
     .await;
     let data: Value = serde_json::from_str(&data).unwrap();
     assert_eq!(data["uploads"].as_array().unwrap().len(), 1);
+    // Provenance names the lab, the submitting token and the stored file's hash.
+    let (_, _, p) = send(
+        &s,
+        M::GET,
+        &format!("/api/v1/jobs/{exp}/provenance"),
+        Some(&uploader),
+        None,
+    )
+    .await;
+    let p: Value = serde_json::from_str(&p).unwrap();
+    let (token_id, _) = shearlab::auth::parse_token(&uploader).unwrap();
+    assert_eq!(
+        (p["lab"].as_str(), p["submitted_by"].as_str()),
+        (Some("alpha"), Some(token_id))
+    );
+    use sha2::Digest;
+    assert_eq!(
+        p["uploads"][0]["sha256"].as_str().unwrap(),
+        hex::encode(sha2::Sha256::digest(&file))
+    );
+    assert_eq!(
+        p["uploads"][0]["provenance"]["sha256"],
+        p["uploads"][0]["sha256"]
+    );
     s.stop().await;
 }
 

@@ -1,6 +1,7 @@
 //! `GET /api/v1/jobs/{id}/provenance`: everything needed to say where a result comes from —
 //! the canonical spec and its hash, the engine constants beyond the spec, every attempt with
-//! its server, host, build, times and cost, and the accuracy the engine reported.
+//! its server, host, build, times and cost, the accuracy the engine reported, who submitted it
+//! (lab, token id) and, for experiments, every uploaded file's hash and conversion constants.
 
 use axum::Json;
 use axum::extract::{Path, State};
@@ -10,7 +11,7 @@ use utoipa::ToSchema;
 use super::AppState;
 use super::error::{ApiError, Problem};
 use crate::provenance::{SOFTWARE, Software, engine_parameters};
-use crate::store::RunRecord;
+use crate::store::{RunRecord, UploadRecord};
 
 #[derive(Debug, Serialize, ToSchema)]
 pub struct ProvenanceView {
@@ -36,6 +37,13 @@ pub struct ProvenanceView {
     pub accuracy: Option<serde_json::Value>,
     /// The server answering this request.
     pub served_by: Software,
+    /// The lab owning the job and the id of the token that submitted it (none: submitted
+    /// without authentication).
+    pub lab: String,
+    pub submitted_by: Option<String>,
+    /// Experiments: every uploaded file with its SHA-256, size and conversion provenance
+    /// (formats, units, every constant); empty for models and simulations.
+    pub uploads: Vec<UploadRecord>,
 }
 
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/provenance", tag = "jobs",
@@ -51,6 +59,7 @@ pub async fn get_provenance(
     let job = state.store.job(&id).await?;
     let runs = state.store.runs(&id).await?;
     let accuracy = state.store.summary(&id).await?.map(|(_, a, _)| a);
+    let uploads = state.store.uploads(&id).await?;
     // The stored spec was validated when the job was created; a spec this build cannot read
     // (written by another version) still has its own record, only not the engine constants.
     let engine = crate::job::from_value(job.spec.clone())
@@ -69,5 +78,8 @@ pub async fn get_provenance(
         cpu_s: job.cpu_s,
         accuracy,
         served_by: SOFTWARE,
+        lab: job.lab,
+        submitted_by: job.submitted_by,
+        uploads,
     }))
 }
