@@ -35,5 +35,8 @@ CREATE INDEX jobs_lab ON jobs (lab, num);
 CREATE INDEX jobs_lab_hash ON jobs (lab, spec_hash);
 CREATE INDEX jobs_token_active ON jobs (token_id, status);
 
+-- Idempotency keys are per lab now, stored as `lab/key`: the keys of before are the local lab's.
+UPDATE jobs SET idempotency_key = 'local/' || idempotency_key WHERE idempotency_key IS NOT NULL;
+
 ALTER TABLE uploads ADD COLUMN token_id TEXT;               -- who uploaded it (NULL: local mode)
 CREATE INDEX uploads_by_token ON uploads (token_id, created_at);

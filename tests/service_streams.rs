@@ -126,6 +126,47 @@ async fn status_events_reach_dashboards() {
     s.stop().await;
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn running_jobs_announce_their_progress_on_the_events_stream() {
+    let s = Server::start(1).await;
+    let response = s.http.get(s.url("/api/v1/events")).send().await.unwrap();
+    let mut body = response.bytes_stream();
+    // A simulation long enough for several heartbeats (a third of the 3 s test lease each).
+    let job = s
+        .submit(&serde_json::json!({"kind": "dem", "phi": 0.4,
+            "protocol": {"preshear": {"strain": 0.02}, "theta_deg": [0], "strain": 50.0},
+            "dem": {"n": 60, "seed": 5}}))
+        .await;
+    let id = job["id"].as_str().unwrap().to_string();
+    let mut text = String::new();
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
+    let mut progress = Vec::new();
+    while progress.len() < 2 {
+        let chunk = tokio::time::timeout_at(deadline, body.next())
+            .await
+            .expect("progress events arrive")
+            .unwrap()
+            .unwrap();
+        text.push_str(&String::from_utf8_lossy(&chunk));
+        progress = text
+            .lines()
+            .filter_map(|l| l.strip_prefix("data: "))
+            .filter_map(|d| serde_json::from_str::<Value>(d).ok())
+            .filter(|e| e["id"] == id.as_str() && e["status"] == "running")
+            .filter_map(|e| e["progress"].as_f64())
+            .filter(|p| *p > 0.0)
+            .collect();
+    }
+    // Increasing, below 1, and each the stored progress at most (heartbeats store it first).
+    assert!(progress.windows(2).all(|w| w[1] > w[0]), "{progress:?}");
+    assert!(progress.iter().all(|p| *p < 1.0));
+    let stored = s.job(&id).await["progress"].as_f64().unwrap();
+    assert!(stored >= progress[1], "{stored} < {}", progress[1]);
+    s.post(&format!("/api/v1/jobs/{id}/cancel")).await;
+    s.wait(&id).await;
+    s.stop().await;
+}
+
 fn count_csv(csv: &str) -> usize {
     csv.lines().count() - 1
 }

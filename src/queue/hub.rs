@@ -133,6 +133,11 @@ impl Hub {
         }
     }
 
+    /// Announce a running job's progress (no channel closes).
+    pub fn publish_progress(&self, event: JobEvent) {
+        let _ = self.events.send(event);
+    }
+
     /// Drop a job's channel once nobody listens (a stream ended), so that streams of
     /// finished jobs leave nothing behind. A running job's next batch recreates nothing:
     /// points are only published to channels that exist.

@@ -177,6 +177,8 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
     let mut heartbeat = tokio::time::interval(shared.config.lease / 3);
     let mut releasing = shared.releasing.clone();
     let mut progress = 0.0;
+    let mut announced = -1.0;
+    let mut stored = job.points;
     let mut ending = Ending::Finished;
     loop {
         tokio::select! {
@@ -187,7 +189,10 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
                         continue;
                     }
                     match shared.store.insert_points(&job.id, &shared.owner, &batch).await {
-                        Ok(_) => shared.hub.publish_points(&job.id, Arc::new(super::LiveBatch::new(batch))),
+                        Ok(new) => {
+                            stored += new as i64;
+                            shared.hub.publish_points(&job.id, Arc::new(super::LiveBatch::new(batch)));
+                        }
                         Err(crate::store::StoreError::Conflict(_)) => {
                             warn!("lease lost; stopping");
                             stop.store(true, Ordering::Relaxed);
@@ -220,6 +225,16 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
             _ = heartbeat.tick() => {
                 match shared.store.heartbeat(&job.id, &shared.owner, lease_ms, progress).await {
                     Ok(Some(JobStatus::CancelRequested)) => stop.store(true, Ordering::Relaxed),
+                    // Listeners of the events stream (the dashboard's jobs list) see progress
+                    // move, once per heartbeat, when it moved.
+                    Ok(Some(status)) if progress > announced => {
+                        announced = progress;
+                        let mut event = super::JobEvent::from(&job);
+                        event.status = status;
+                        event.progress = progress;
+                        event.points = stored;
+                        shared.hub.publish_progress(event);
+                    }
                     Ok(Some(_)) => {}
                     Ok(None) => {
                         warn!("lease lost; stopping");
