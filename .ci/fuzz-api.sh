@@ -46,7 +46,7 @@ TOML
 schemathesis --config-file "$tmp/schemathesis.toml" run "$base/api/v1/openapi.json" \
     --header "Authorization: Bearer $token" \
     --checks ignored_auth,not_a_server_error,status_code_conformance,content_type_conformance,response_headers_conformance,response_schema_conformance,negative_data_rejection,use_after_free,ensure_resource_availability \
-    --phases examples,coverage,fuzzing \
+    --phases examples,coverage,fuzzing,stateful \
     --max-examples "${FUZZ_EXAMPLES:-50}" \
     --workers 1 ${FUZZ_REPORT_DIR:+--report har --report-dir "$FUZZ_REPORT_DIR"} \
     --seed 1 \
