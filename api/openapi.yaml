@@ -2668,8 +2668,9 @@ components:
           - 'null'
           format: int64
           description: |-
-            Limits; the defaults if absent (600 requests per minute, 100 active jobs, 1 GiB of
-            uploads per 24 h).
+            Limits, at most the creating token's; the creating token's if absent (in the
+            single-user mode: 600 requests per minute, 100 active jobs, 1 GiB of uploads per 24 h).
+            The new token expires no later than the creating one.
         scope:
           $ref: '#/components/schemas/Scope'
           description: At most the caller's own scope.

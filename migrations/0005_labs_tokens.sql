@@ -39,4 +39,12 @@ CREATE INDEX jobs_token_active ON jobs (token_id, status);
 UPDATE jobs SET idempotency_key = 'local/' || idempotency_key WHERE idempotency_key IS NOT NULL;
 
 ALTER TABLE uploads ADD COLUMN token_id TEXT;               -- who uploaded it (NULL: local mode)
-CREATE INDEX uploads_by_token ON uploads (token_id, created_at);
+
+-- Bytes uploaded per token, for its daily allowance: a ledger of its own, so that deleting
+-- a job (and its uploads) does not give the allowance back.
+CREATE TABLE upload_usage (
+    token_id TEXT NOT NULL,
+    at       INTEGER NOT NULL,                              -- Unix ms
+    bytes    INTEGER NOT NULL
+);
+CREATE INDEX upload_usage_by_token ON upload_usage (token_id, at);

@@ -324,7 +324,52 @@ pub async fn export(db: &str, lab: &str, to: &Path) -> Result<String, ArchiveErr
             )));
         }
     }
-    let mut files: BTreeMap<String, Vec<u8>> = BTreeMap::new();
+    // Written beside the target and renamed at the end: no half export under the name.
+    // Each job's files go to disk as they are made (uploads can be large); the manifest
+    // keeps their sizes and hashes.
+    let partial = to.with_file_name(format!(
+        ".{}.partial-{}",
+        to.file_name().and_then(|n| n.to_str()).unwrap_or("export"),
+        std::process::id()
+    ));
+    let written = write_export(&store, lab, to, &partial).await;
+    if written.is_err() {
+        let _ = fs::remove_dir_all(&partial);
+    }
+    let (jobs, skipped, points, files) = written?;
+    Ok(format!(
+        "exported lab {lab}: {} jobs, {points} points, {files} files to {}{}\n",
+        jobs.len(),
+        to.display(),
+        if skipped.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "; {} queued or running jobs skipped (listed in the manifest)",
+                skipped.len()
+            )
+        }
+    ))
+}
+
+type Written = (Vec<String>, Vec<serde_json::Value>, usize, usize);
+
+async fn write_export(
+    store: &Store,
+    lab: &str,
+    to: &Path,
+    partial: &Path,
+) -> Result<Written, ArchiveError> {
+    let put = |path: &str, bytes: &[u8]| -> Result<serde_json::Value, ArchiveError> {
+        let file = partial.join(path);
+        if let Some(dir) = file.parent() {
+            fs::create_dir_all(dir).map_err(io(dir))?;
+        }
+        fs::write(&file, bytes).map_err(io(&file))?;
+        Ok(serde_json::json!({"path": path, "bytes": bytes.len(), "sha256": sha256_hex(bytes)}))
+    };
+    fs::create_dir_all(partial).map_err(io(partial))?;
+    let mut listing = Vec::new();
     let mut jobs = Vec::new();
     let mut skipped = Vec::new();
     let mut points = 0;
@@ -338,17 +383,20 @@ pub async fn export(db: &str, lab: &str, to: &Path) -> Result<String, ArchiveErr
                 "reason": "queued or running: export it once it has finished"}));
             continue;
         }
-        let rows = store.job_rows(&id).await?;
+        let rows = match store.job_rows(&id).await {
+            Ok(rows) => rows,
+            // Deleted while the export ran: it is not part of the lab any more.
+            Err(StoreError::NotFound) => continue,
+            Err(e) => return Err(e.into()),
+        };
         points += rows.points.len();
-        files.extend(job_files(&rows).map_err(ArchiveError::Usage)?);
+        for (path, bytes) in job_files(&rows).map_err(ArchiveError::Usage)? {
+            listing.push(put(&path, &bytes)?);
+        }
         jobs.push(id);
     }
-    let listing: Vec<serde_json::Value> = files
-        .iter()
-        .map(|(path, bytes)| {
-            serde_json::json!({"path": path, "bytes": bytes.len(), "sha256": sha256_hex(bytes)})
-        })
-        .collect();
+    listing.sort_by(|a, b| a["path"].as_str().cmp(&b["path"].as_str()));
+    let files = listing.len() + 1;
     let manifest = serde_json::json!({
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -358,45 +406,12 @@ pub async fn export(db: &str, lab: &str, to: &Path) -> Result<String, ArchiveErr
         "skipped": skipped,
         "files": listing,
     });
-    files.insert("manifest.json".into(), pretty(&manifest));
-    // Written beside the target and renamed at the end: no half export under the name.
-    let partial = to.with_file_name(format!(
-        ".{}.partial-{}",
-        to.file_name().and_then(|n| n.to_str()).unwrap_or("export"),
-        std::process::id()
-    ));
-    let written = (|| -> Result<(), ArchiveError> {
-        for (path, bytes) in &files {
-            let file = partial.join(path);
-            if let Some(dir) = file.parent() {
-                fs::create_dir_all(dir).map_err(io(dir))?;
-            }
-            fs::write(&file, bytes).map_err(io(&file))?;
-        }
-        fs::create_dir_all(&partial).map_err(io(&partial))?;
-        if to.exists() {
-            fs::remove_dir(to).map_err(io(to))?;
-        }
-        fs::rename(&partial, to).map_err(io(to))
-    })();
-    if let Err(e) = written {
-        let _ = fs::remove_dir_all(&partial);
-        return Err(e);
+    put("manifest.json", &pretty(&manifest))?;
+    if to.exists() {
+        fs::remove_dir(to).map_err(io(to))?;
     }
-    Ok(format!(
-        "exported lab {lab}: {} jobs, {points} points, {} files to {}{}\n",
-        jobs.len(),
-        files.len(),
-        to.display(),
-        if skipped.is_empty() {
-            String::new()
-        } else {
-            format!(
-                "; {} queued or running jobs skipped (listed in the manifest)",
-                skipped.len()
-            )
-        }
-    ))
+    fs::rename(partial, to).map_err(io(to))?;
+    Ok((jobs, skipped, points, files))
 }
 
 fn read(path: &Path) -> Result<Vec<u8>, ArchiveError> {
@@ -417,7 +432,15 @@ fn walk(dir: &Path, base: &Path, out: &mut Vec<String>) -> Result<(), ArchiveErr
     for entry in fs::read_dir(dir).map_err(io(dir))? {
         let entry = entry.map_err(io(dir))?;
         let path = entry.path();
-        if path.is_dir() {
+        let kind = entry.file_type().map_err(io(&path))?;
+        if kind.is_symlink() {
+            return Err(format_error(
+                &path,
+                None,
+                "a symbolic link: an export holds plain files only",
+            ));
+        }
+        if kind.is_dir() {
             walk(&path, base, out)?;
         } else {
             let rel = path.strip_prefix(base).unwrap_or(&path);
@@ -501,8 +524,10 @@ pub async fn import(db: &str, from: &Path, lab: Option<&str>) -> Result<String, 
     for id in ids {
         let id = id
             .as_str()
-            .filter(|s| !s.contains('/') && !s.is_empty() && *s != "..")
-            .ok_or_else(|| format_error(&manifest_path, None, format!("bad job id {id}")))?;
+            .filter(|s| uuid::Uuid::parse_str(s).is_ok())
+            .ok_or_else(|| {
+                format_error(&manifest_path, None, format!("job id {id} is not a UUID"))
+            })?;
         jobs.push(read_job(from, id, &target_lab)?);
     }
     let store = Store::open(db).await?;
@@ -513,6 +538,27 @@ pub async fn import(db: &str, from: &Path, lab: Option<&str>) -> Result<String, 
     ))
 }
 
+/// A text column holding JSON must parse and have the expected shape (NULL is allowed).
+fn json_column(
+    path: &Path,
+    row: &BTreeMap<String, Value>,
+    column: &str,
+    shape: impl Fn(&serde_json::Value) -> bool,
+) -> Result<(), ArchiveError> {
+    match row.get(column) {
+        None | Some(Value::Null) => Ok(()),
+        Some(Value::Text(t)) => match serde_json::from_str::<serde_json::Value>(t) {
+            Ok(v) if shape(&v) => Ok(()),
+            _ => Err(format_error(
+                path,
+                None,
+                format!("{column} is not the JSON it should be"),
+            )),
+        },
+        Some(_) => Err(format_error(path, None, format!("{column} is not text"))),
+    }
+}
+
 fn read_job(from: &Path, id: &str, lab: &str) -> Result<JobRows, ArchiveError> {
     let dir = from.join("jobs").join(id);
     let job_path = dir.join("job.json");
@@ -520,6 +566,26 @@ fn read_job(from: &Path, id: &str, lab: &str) -> Result<JobRows, ArchiveError> {
     if job.get("id") != Some(&Value::Text(id.to_string())) {
         return Err(format_error(&job_path, None, format!("its id is not {id}")));
     }
+    // What the store reads back later must be readable: a finished status (nothing holds a
+    // lease on an imported job), and the JSON columns well formed.
+    match job.get("status") {
+        Some(Value::Text(s))
+            if ["succeeded", "failed", "cancelled", "awaiting_data"].contains(&s.as_str()) => {}
+        other => {
+            return Err(format_error(
+                &job_path,
+                None,
+                format!(
+                    "status {other:?}: only finished jobs and experiments awaiting data are imported"
+                ),
+            ));
+        }
+    }
+    json_column(&job_path, &job, "tags", |v| {
+        v.as_array()
+            .is_some_and(|a| a.iter().all(|t| t.is_string()))
+    })?;
+    json_column(&job_path, &job, "jammed", |v| v.is_array())?;
     for (column, file) in [("spec_canonical", "spec.json"), ("spec", "submitted.json")] {
         let path = dir.join(file);
         let text = read_text(&path)?;
@@ -573,6 +639,11 @@ fn read_job(from: &Path, id: &str, lab: &str) -> Result<JobRows, ArchiveError> {
         names.sort();
         for path in names {
             let mut row = json_row(&read_json(&path)?).map_err(|m| format_error(&path, None, m))?;
+            json_column(&path, &row, "thetas", |v| {
+                v.as_array()
+                    .is_some_and(|a| a.iter().all(|t| t.is_f64() || t.is_i64()))
+            })?;
+            json_column(&path, &row, "provenance", |v| v.is_object())?;
             let data = path.with_extension("data");
             row.insert("content".into(), Value::Blob(read(&data)?));
             row.insert("job_id".into(), Value::Text(id.to_string()));

@@ -482,6 +482,27 @@ async fn scopes_expiry_and_revocation() {
     assert!(bad.contains("scopes"), "{bad}");
     // A write token cannot mint tokens; beta's admin cannot revoke alpha's token.
     let token_id = created["id"].as_str().unwrap();
+    // Tokens made through the API stay within the maker's limits.
+    let (status, _, body) = send(
+        &s,
+        M::POST,
+        "/api/v1/tokens",
+        admin,
+        Some(&json!({"scope": "read", "rate_per_minute": 1_000_000})),
+    )
+    .await;
+    assert_eq!(status, 400, "{body}");
+    assert!(body.contains("rate_per_minute"), "{body}");
+    // The student's open events stream ends when the token is revoked.
+    let events = s
+        .http
+        .get(s.url("/api/v1/events"))
+        .bearer_auth(&student)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(events.status(), 200);
+    let mut events = events.bytes_stream();
     assert_eq!(
         send(
             &s,
@@ -511,6 +532,26 @@ async fn scopes_expiry_and_revocation() {
     let (status, _, body) = send(&s, M::GET, "/api/v1/jobs", Some(&student), None).await;
     assert_eq!(status, 401);
     assert!(body.contains("revoked"), "{body}");
+    let ended = tokio::time::timeout(Duration::from_secs(10), async {
+        while let Some(chunk) = events.next().await {
+            if chunk.is_err() {
+                break;
+            }
+        }
+    })
+    .await;
+    assert!(ended.is_ok(), "the revoked token's stream still runs");
+
+    // Another site's page is refused (no CORS is offered); the dashboard's own origin is not.
+    let origin = |o: &str| {
+        s.http
+            .get(s.url("/api/v1/jobs"))
+            .bearer_auth(&lab.alpha_read)
+            .header("origin", o.to_string())
+            .send()
+    };
+    assert_eq!(origin("http://evil.example").await.unwrap().status(), 403);
+    assert_eq!(origin(&s.base).await.unwrap().status(), 200);
 
     // Expiry: valid until its time, then 401.
     let (_, short) = lab
@@ -629,7 +670,19 @@ async fn limits_answer_429_with_retry_after() {
     .await;
     let data: Value = serde_json::from_str(&data).unwrap();
     assert_eq!(data["uploads"].as_array().unwrap().len(), 1);
-    // Provenance names the lab, the submitting token and the stored file's hash.
+    // A file name with control characters is refused (it would go out in a header).
+    let r = s
+        .http
+        .post(s.url(&format!(
+            "/api/v1/jobs/{exp}/data?theta_deg=180&file_name=a%01b"
+        )))
+        .bearer_auth(&lab.alpha_write)
+        .body(file.clone())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 400);
+    assert!(r.text().await.unwrap().contains("file_name"));
     let (_, _, p) = send(
         &s,
         M::GET,
@@ -866,6 +919,32 @@ async fn export_import_round_trip_and_backup_restore() {
     );
     let three = Store::open(&db3).await.unwrap();
     assert!(three.lab_jobs("local").await.unwrap().is_empty());
+    // A job that claims to be running is refused (nothing would ever resume it), even with
+    // the manifest's hash updated to match.
+    let d = tmp.path().join("d");
+    copy_dir(&a, &d);
+    let job_file = format!("jobs/{gw}/job.json");
+    let text = std::fs::read_to_string(d.join(&job_file))
+        .unwrap()
+        .replace("\"succeeded\"", "\"running\"");
+    std::fs::write(d.join(&job_file), &text).unwrap();
+    let mut m: Value =
+        serde_json::from_slice(&std::fs::read(d.join("manifest.json")).unwrap()).unwrap();
+    for f in m["files"].as_array_mut().unwrap() {
+        if f["path"] == job_file.as_str() {
+            use sha2::Digest;
+            f["sha256"] = json!(hex::encode(sha2::Sha256::digest(text.as_bytes())));
+        }
+    }
+    std::fs::write(d.join("manifest.json"), serde_json::to_vec(&m).unwrap()).unwrap();
+    let out = bin()
+        .args(["import", "--db", &db3, d.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("job.json") && err.contains("running"), "{err}");
+    assert!(three.lab_jobs("local").await.unwrap().is_empty());
     // Into a non-empty folder: refused.
     let out = bin()
         .args([
@@ -902,4 +981,36 @@ fn copy_dir(from: &Path, to: &Path) {
         std::fs::create_dir_all(p.parent().unwrap()).unwrap();
         std::fs::write(p, bytes).unwrap();
     }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_single_user_mode_answers_loopback_names_only() {
+    let s = Server::start(1).await;
+    let with_host = |host: &str| {
+        s.http
+            .get(s.url("/api/v1/jobs"))
+            .header("host", host.to_string())
+            .send()
+    };
+    // A page on a rebinding domain names itself in Host.
+    let r = with_host("rebind.example:8080").await.unwrap();
+    assert_eq!(r.status(), 403);
+    assert!(r.text().await.unwrap().contains("loopback"));
+    for ok in ["localhost:8080", "127.0.0.1", "[::1]:9000", "app.localhost"] {
+        assert_eq!(with_host(ok).await.unwrap().status(), 200, "{ok}");
+    }
+    // A cross-site form post (no CORS preflight for text/plain) is refused by its Origin.
+    let r = s
+        .http
+        .post(s.url("/api/v1/jobs"))
+        .header("origin", "http://evil.example")
+        .header("content-type", "text/plain")
+        .body(sweep(1, 2).to_string())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 403);
+    let list: Value = s.get("/api/v1/jobs").await.json().await.unwrap();
+    assert_eq!(list["jobs"].as_array().unwrap().len(), 0);
+    s.stop().await;
 }

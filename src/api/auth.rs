@@ -104,9 +104,67 @@ fn needed_scope(method: &Method, path: &str) -> Scope {
     }
 }
 
+/// The authority (`host[:port]`) a request was sent to.
+fn host(parts: &Parts) -> Option<&str> {
+    parts
+        .headers
+        .get(header::HOST)
+        .and_then(|v| v.to_str().ok())
+        .or_else(|| parts.uri.authority().map(|a| a.as_str()))
+}
+
+/// The host name of an authority, without port or IPv6 brackets.
+fn host_name(authority: &str) -> &str {
+    if let Some(rest) = authority.strip_prefix('[') {
+        return rest.split(']').next().unwrap_or(rest);
+    }
+    authority.split(':').next().unwrap_or(authority)
+}
+
+/// Requests a browser makes on behalf of another site are refused: no CORS is offered, so a
+/// page of another origin has no business here (cross-site request forgery, and a WebSocket
+/// opened by a page on another port of the same host). Browsers send `Origin` on such
+/// requests; curl and scripts send none and are not affected.
+fn cross_origin(parts: &Parts) -> Option<String> {
+    let origin = parts.headers.get(header::ORIGIN)?.to_str().ok()?;
+    if origin == "null" {
+        return Some(origin.to_string());
+    }
+    let authority = origin.split_once("://").map_or(origin, |(_, a)| a);
+    (Some(authority) != host(parts)).then(|| origin.to_string())
+}
+
+/// In the single-user mode, only loopback host names: a page on a domain that re-resolves
+/// to 127.0.0.1 (DNS rebinding) sends its own name as `Host` and is refused.
+fn loopback_host(parts: &Parts) -> bool {
+    match host(parts).map(host_name) {
+        Some(name) => {
+            name == "localhost"
+                || name.ends_with(".localhost")
+                || name
+                    .parse::<std::net::IpAddr>()
+                    .is_ok_and(|ip| ip.is_loopback())
+        }
+        None => true,
+    }
+}
+
 /// The access middleware (see the module documentation).
 pub async fn access(State(state): State<AppState>, request: Request, next: Next) -> Response {
     let (mut parts, body) = request.into_parts();
+    if let Some(origin) = cross_origin(&parts) {
+        return ApiError::Forbidden(format!(
+            "a request from the page {origin} to this server is refused (another origin)"
+        ))
+        .into_response();
+    }
+    if state.auth == AuthMode::None && !loopback_host(&parts) {
+        return ApiError::Forbidden(
+            "this single-user server answers requests addressed to localhost or a loopback address only"
+                .into(),
+        )
+        .into_response();
+    }
     let caller = match resolve(&state, &parts).await {
         Ok(c) => c,
         Err(e) => return e.into_response(),
@@ -136,15 +194,15 @@ pub async fn access(State(state): State<AppState>, request: Request, next: Next)
     }
     // A job id in the path must be one of the caller's lab: another lab's job is "not
     // found", exactly like a job that does not exist.
-    let id = RawPathParams::from_request_parts(&mut parts, &state)
-        .await
-        .ok()
-        .and_then(|params| {
-            params
-                .iter()
-                .find(|(name, _)| *name == "id")
-                .map(|(_, v)| v.to_string())
-        });
+    // Fails closed: path parameters that cannot be read (not UTF-8) are refused here.
+    let params = match RawPathParams::from_request_parts(&mut parts, &state).await {
+        Ok(p) => p,
+        Err(e) => return ApiError::parameter("path", e.body_text()).into_response(),
+    };
+    let id = params
+        .iter()
+        .find(|(name, _)| *name == "id")
+        .map(|(_, v)| v.to_string());
     if let Some(id) = id {
         match state.store.job_lab(&id).await {
             Ok(Some(lab)) if lab == caller.lab => {}

@@ -66,7 +66,8 @@ fn number(params: &HashMap<String, String>, name: &str) -> Result<Option<f64>, A
 }
 
 /// Refuse a file that would take the token over its upload bytes in the last 24 hours, with
-/// the time until enough of the window's uploads age out.
+/// the time until enough of the window's uploads age out — before the file is parsed. (The
+/// storing transaction checks again, atomically, for uploads running in parallel.)
 async fn upload_allowance(
     state: &AppState,
     token: &crate::store::TokenRecord,
@@ -236,6 +237,16 @@ pub async fn upload_data(
             "longer than 255 characters",
         ));
     }
+    // The name goes back out in a Content-Disposition header: no control characters.
+    if file_name
+        .as_ref()
+        .is_some_and(|n| n.chars().any(char::is_control))
+    {
+        return Err(ApiError::parameter(
+            "file_name",
+            "contains control characters",
+        ));
+    }
     let decimal = match params.get("decimal") {
         None => None,
         Some(d) => Decimal::parse(d).ok_or_else(|| {
@@ -282,6 +293,7 @@ pub async fn upload_data(
     provenance["shearlab_version"] = serde_json::json!(env!("CARGO_PKG_VERSION"));
     let new = NewUpload {
         token_id: caller.token_id().map(str::to_string),
+        daily_bytes: caller.token.as_ref().map(|t| t.limits.upload_bytes_per_day),
         file_name,
         sha256,
         content: &bytes,

@@ -46,6 +46,7 @@ const REPLAY_BATCH: i64 = 1000;
     ))]
 pub async fn stream_job(
     State(state): State<AppState>,
+    caller: super::auth::Caller,
     Path(id): Path<String>,
     Query(q): Params,
     ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
@@ -66,7 +67,8 @@ pub async fn stream_job(
     let ws = ws.map_err(|e| {
         ApiError::parameter("Upgrade", format!("{e}: connect with a WebSocket client"))
     })?;
-    Ok(ws.on_upgrade(move |socket| serve_socket(state, id, after, socket)))
+    let token = caller.token_id().map(str::to_string);
+    Ok(ws.on_upgrade(move |socket| serve_socket(state, id, after, token, socket)))
 }
 
 async fn send(socket: &mut WebSocket, value: serde_json::Value) -> bool {
@@ -107,19 +109,50 @@ async fn replay(
     }
 }
 
-async fn serve_socket(state: AppState, id: String, after: i64, socket: WebSocket) {
-    stream_points(&state, &id, after, socket).await;
+async fn serve_socket(
+    state: AppState,
+    id: String,
+    after: i64,
+    token: Option<String>,
+    socket: WebSocket,
+) {
+    stream_points(&state, &id, after, token.as_deref(), socket).await;
     state.hub.prune(&id);
+}
+
+/// Whether the token a stream was opened with still holds (a revoked or expired token ends
+/// its open streams too, within one re-check). A store error keeps the stream: it is not
+/// the client's fault.
+async fn still_valid(state: &AppState, token: Option<&str>) -> bool {
+    match token {
+        None => true,
+        Some(id) => state.store.token_valid(id).await.unwrap_or(true),
+    }
 }
 
 /// How often a live stream re-reads the store: points and status changes made by another
 /// server process (or not announced here) still arrive.
 const RECHECK: Duration = Duration::from_secs(2);
 
-async fn stream_points(state: &AppState, id: &str, after: i64, mut socket: WebSocket) {
+async fn stream_points(
+    state: &AppState,
+    id: &str,
+    after: i64,
+    token: Option<&str>,
+    mut socket: WebSocket,
+) {
     let mut last = after;
     let mut closing = state.closing.clone();
     loop {
+        if !still_valid(state, token).await {
+            let _ = send(
+                &mut socket,
+                json!({"type": "unauthorized", "detail": "the token was revoked or has expired"}),
+            )
+            .await;
+            let _ = socket.send(Message::Close(None)).await;
+            return;
+        }
         // Subscribe before replaying, so no point falls between the store and the feed.
         let mut live = state.hub.subscribe(id);
         match replay(state, id, &mut last, &mut socket).await {
@@ -202,6 +235,7 @@ pub async fn events(
     State(state): State<AppState>,
     caller: super::auth::Caller,
 ) -> impl IntoResponse {
+    let token = caller.token_id().map(str::to_string);
     let lab = caller.lab;
     let stream: std::pin::Pin<Box<dyn Stream<Item = Result<Event, Infallible>> + Send>> = Box::pin(
         BroadcastStream::new(state.hub.subscribe_events()).filter_map(move |msg| {
@@ -223,7 +257,21 @@ pub async fn events(
         }),
     );
     let mut closing = state.closing.clone();
-    let until_closing = async move { crate::queue::raised(&mut closing).await };
+    let checker = state.clone();
+    let until_closing = async move {
+        let revoked = async {
+            loop {
+                tokio::time::sleep(RECHECK).await;
+                if !still_valid(&checker, token.as_deref()).await {
+                    break;
+                }
+            }
+        };
+        tokio::select! {
+            _ = crate::queue::raised(&mut closing) => {}
+            _ = revoked => {}
+        }
+    };
     Sse::new(stream.take_until(until_closing))
         .keep_alive(KeepAlive::new().interval(Duration::from_secs(15)))
 }

@@ -67,8 +67,9 @@ pub struct TokenRequest {
     pub label: Option<String>,
     /// Days until it expires (fractions allowed); never if absent.
     pub expires_days: Option<f64>,
-    /// Limits; the defaults if absent (600 requests per minute, 100 active jobs, 1 GiB of
-    /// uploads per 24 h).
+    /// Limits, at most the creating token's; the creating token's if absent (in the
+    /// single-user mode: 600 requests per minute, 100 active jobs, 1 GiB of uploads per 24 h).
+    /// The new token expires no later than the creating one.
     pub rate_per_minute: Option<i64>,
     pub max_active_jobs: Option<i64>,
     pub upload_bytes_per_day: Option<i64>,
@@ -118,18 +119,44 @@ pub async fn create_token(
         .map(|d| crate::auth::expiry(d, now_ms()))
         .transpose()
         .map_err(|m| ApiError::parameter("expires_days", m))?;
-    let defaults = TokenLimits::default();
+    // A token made through the API never outlives or outranks the one that made it: the
+    // parent's expiry and limits cap the child's (the admin CLI, run on the server, is not
+    // capped).
+    let parent = caller.token.as_ref();
+    let expires_at = match (expires_at, parent.and_then(|p| p.expires_at)) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    };
+    let defaults = parent.map_or(TokenLimits::default(), |p| p.limits);
+    let limit = |field: &str, asked: Option<i64>, cap: i64| match asked {
+        Some(v) if v > cap => Err(ApiError::parameter(
+            field,
+            format!("{v} is above the creating token's own limit of {cap}"),
+        )),
+        Some(v) => Ok(v),
+        None => Ok(cap),
+    };
     let new = NewToken {
         lab: caller.lab.clone(),
         scope: request.scope,
         label: request.label,
         expires_at,
         limits: TokenLimits {
-            rate_per_minute: request.rate_per_minute.unwrap_or(defaults.rate_per_minute),
-            max_active_jobs: request.max_active_jobs.unwrap_or(defaults.max_active_jobs),
-            upload_bytes_per_day: request
-                .upload_bytes_per_day
-                .unwrap_or(defaults.upload_bytes_per_day),
+            rate_per_minute: limit(
+                "rate_per_minute",
+                request.rate_per_minute,
+                defaults.rate_per_minute,
+            )?,
+            max_active_jobs: limit(
+                "max_active_jobs",
+                request.max_active_jobs,
+                defaults.max_active_jobs,
+            )?,
+            upload_bytes_per_day: limit(
+                "upload_bytes_per_day",
+                request.upload_bytes_per_day,
+                defaults.upload_bytes_per_day,
+            )?,
         },
     };
     let (record, token) = state.store.create_token(&new).await?;

@@ -229,6 +229,17 @@ impl Store {
         }
         let id = uuid::Uuid::new_v4().to_string();
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        // Again inside the transaction: a retry racing its first request replays it rather
+        // than count against the token's limit.
+        if let Some((key, _)) = idempotency
+            && let Some(row) = sqlx::query(SELECT_BY_KEY)
+                .bind(lab_key(&job.lab, key))
+                .fetch_optional(&mut *tx)
+                .await?
+        {
+            let body: Option<String> = row.try_get("idempotency_response")?;
+            return Ok((record(&row)?.1, Some(body.unwrap_or_default()), false));
+        }
         if let Some((token, max_active)) = &job.token {
             let row = sqlx::query(
                 "SELECT COUNT(*) AS n FROM jobs WHERE token_id = ? \
@@ -316,7 +327,8 @@ impl Store {
         }
     }
 
-    /// The lab's most recent job with this content hash that did not fail or get cancelled.
+    /// The lab's most recent job with this content hash that did not fail and is not (being)
+    /// cancelled.
     pub async fn find_reusable(&self, lab: &str, spec_hash: &str) -> Result<Option<JobRecord>> {
         let row = sqlx::query(SELECT_REUSABLE)
             .bind(spec_hash)
@@ -575,7 +587,7 @@ macro_rules! select {
 const SELECT_BY_ID: &str = select!("WHERE id = ?");
 const SELECT_BY_KEY: &str = select!("WHERE idempotency_key = ?");
 const SELECT_REUSABLE: &str = select!(
-    "WHERE spec_hash = ? AND lab = ? AND status NOT IN ('failed', 'cancelled') ORDER BY num DESC LIMIT 1"
+    "WHERE spec_hash = ? AND lab = ? AND status NOT IN ('failed', 'cancelled', 'cancel_requested') ORDER BY num DESC LIMIT 1"
 );
 const SELECT_LIST: &str = select!(
     "WHERE (?1 IS NULL OR kind = ?1) AND (?2 IS NULL OR status = ?2) AND (?3 IS NULL OR phi = ?3) \

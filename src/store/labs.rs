@@ -240,6 +240,19 @@ impl Store {
         Ok(Ok(record))
     }
 
+    /// Whether a token (by id) is neither revoked nor expired now (open streams re-check).
+    pub async fn token_valid(&self, id: &str) -> Result<bool> {
+        Ok(sqlx::query(
+            "SELECT 1 FROM tokens WHERE id = ? AND revoked_at IS NULL \
+             AND (expires_at IS NULL OR expires_at > ?)",
+        )
+        .bind(id)
+        .bind(now_ms())
+        .fetch_optional(&self.pool)
+        .await?
+        .is_some())
+    }
+
     /// The lab owning a job, if the job exists.
     pub async fn job_lab(&self, id: &str) -> Result<Option<String>> {
         Ok(sqlx::query("SELECT lab FROM jobs WHERE id = ?")
@@ -254,8 +267,8 @@ impl Store {
     /// over-limit upload: the uploads in that window, oldest first, as (created_at, bytes).
     pub async fn uploads_since(&self, token_id: &str, since: i64) -> Result<Vec<(i64, i64)>> {
         let rows = sqlx::query(
-            "SELECT created_at, bytes FROM uploads WHERE token_id = ? AND created_at > ? \
-             ORDER BY created_at",
+            "SELECT at AS created_at, bytes FROM upload_usage WHERE token_id = ? AND at > ? \
+             ORDER BY at",
         )
         .bind(token_id)
         .bind(since)

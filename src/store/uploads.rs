@@ -31,8 +31,11 @@ pub struct NewUpload<'a> {
     /// [`UploadAngle`]s.
     pub provenance: serde_json::Value,
     pub angles: Vec<UploadAngle>,
-    /// The token that uploads it (none in the single-user mode): counted in its daily bytes.
+    /// The token that uploads it (none in the single-user mode) and its allowance in bytes
+    /// per 24 h: checked and charged in the storing transaction, so that parallel uploads
+    /// cannot overshoot it.
     pub token_id: Option<String>,
+    pub daily_bytes: Option<i64>,
 }
 
 /// An upload as stored (without its bytes).
@@ -107,6 +110,29 @@ impl Store {
         analyse: Analyse<'_>,
     ) -> Result<(UploadRecord, JobRecord, Vec<Point>)> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        if let (Some(token), Some(limit)) = (&new.token_id, new.daily_bytes) {
+            let since = now_ms() - 86_400_000;
+            let row = sqlx::query(
+                "SELECT COALESCE(SUM(bytes), 0) AS used FROM upload_usage WHERE token_id = ? AND at > ?",
+            )
+            .bind(token)
+            .bind(since)
+            .fetch_one(&mut *tx)
+            .await?;
+            let used: i64 = row.try_get("used")?;
+            let size = new.content.len() as i64;
+            if used + size > limit {
+                return Err(StoreError::LimitReached(format!(
+                    "this file ({size} bytes) would take the token over its {limit} bytes per 24 h ({used} used)"
+                )));
+            }
+            sqlx::query("INSERT INTO upload_usage (token_id, at, bytes) VALUES (?, ?, ?)")
+                .bind(token)
+                .bind(now_ms())
+                .bind(size)
+                .execute(&mut *tx)
+                .await?;
+        }
         let row = sqlx::query("SELECT kind, status FROM jobs WHERE id = ?")
             .bind(job_id)
             .fetch_optional(&mut *tx)
