@@ -70,7 +70,7 @@ impl Clone for SparseCholesky {
 }
 
 fn pattern_of(m: &ResistanceMatrix) -> impl Iterator<Item = (usize, usize)> + '_ {
-    m.off_diagonal.iter().map(|(i, j, _)| (*i, *j))
+    m.pairs().iter().map(|p| (p.i, p.j))
 }
 
 fn analyse(m: &ResistanceMatrix) -> Result<Analysis, SolveError> {
@@ -167,7 +167,7 @@ impl SparseCholesky {
     pub fn factorise(&mut self, m: &ResistanceMatrix) -> Result<(), SolveError> {
         self.factored = false;
         let same = self.analysis.as_ref().is_some_and(|a| {
-            a.pattern.len() == m.off_diagonal.len() && a.pattern.iter().copied().eq(pattern_of(m))
+            a.pattern.len() == m.pairs().len() && a.pattern.iter().copied().eq(pattern_of(m))
         });
         if same {
             self.reused += 1;
@@ -178,6 +178,8 @@ impl SparseCholesky {
         }
         let a = self.analysis.as_ref().expect("analysed above");
         let n = m.len();
+        // The pairs' blocks dense (the matrix stores them compact).
+        let dense: Vec<nalgebra::Matrix6<f64>> = m.pairs().iter().map(|p| p.matrix()).collect();
         // Values column by column, in the order of `row_idx`.
         self.matrix_values.clear();
         self.matrix_values.reserve(a.row_idx.len());
@@ -193,7 +195,7 @@ impl SparseCholesky {
                                 .extend((0..=col).map(|row| d[(row, col)]));
                         }
                         Source::Pair { k, transposed } => {
-                            let block = &m.off_diagonal[k].2;
+                            let block = &dense[k];
                             if transposed {
                                 self.matrix_values
                                     .extend((0..6).map(|row| block[(col, row)]));
@@ -331,7 +333,7 @@ mod tests {
     #[test]
     fn cholesky_and_conjugate_gradient_give_the_same_velocities() {
         let (m, f) = dense_system(400, 3);
-        assert!(m.off_diagonal.len() > 1000, "{}", m.off_diagonal.len());
+        assert!(m.pairs().len() > 1000, "{}", m.pairs().len());
         let mut chol = SparseCholesky::default();
         chol.factorise(&m).unwrap();
         let mut u_chol = vec![Vector6::zeros(); f.len()];
@@ -376,7 +378,7 @@ mod tests {
         assert_eq!(u, v);
         assert!(residual(&m2, &u, &f) < 1e-14);
         // A pair fewer: analysed again, still exact.
-        let mut blocks = m.off_diagonal.clone();
+        let mut blocks = m.pairs().to_vec();
         blocks.pop();
         let m3 = ResistanceMatrix::from_blocks(m.diagonal.clone(), blocks);
         chol.factorise(&m3).unwrap();

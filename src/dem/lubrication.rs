@@ -5,7 +5,7 @@
 //! Units: resistances in units of 6πη0 times the appropriate power of the small radius a,
 //! so that forces come out in F0 = 6πη0a²γ̇ (§1).
 
-use nalgebra::{Matrix3, SMatrix, Vector3};
+use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3};
 
 /// Functions of the size ratio λ = a_j / a_i (J&O normalisation).
 pub mod ratio {
@@ -163,6 +163,229 @@ pub fn pair_resistance(
         }
     }
     r
+}
+
+/// One 6×6 block of a pair's resistance, in the form every lubrication and dashpot block
+/// takes (dem-method.md §2.3), with P = n nᵀ, Q = 1 − P and [n]× the cross product matrix:
+///
+/// ```text
+/// [ a P + b Q   c [n]× ]
+/// [ d [n]×      e Q    ]
+/// ```
+///
+/// Five numbers and the pair's normal instead of 36 entries: the matrix–vector product of
+/// the conjugate gradient applies the blocks from this form ([`Self::apply`]), which reads
+/// a quarter of the memory of a dense block per pair (the product's cost is memory bound).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BlockCoefficients {
+    /// a: the squeeze (normal translation).
+    pub squeeze: f64,
+    /// b: tangential translation (shear).
+    pub shear: f64,
+    /// c: force from spin.
+    pub force_spin: f64,
+    /// d: torque from velocity.
+    pub torque_velocity: f64,
+    /// e: spin (rotation about axes normal to n).
+    pub spin: f64,
+}
+
+impl BlockCoefficients {
+    /// The transposed block: the same form with (c, d) → (−d, −c), since [n]×ᵀ = −[n]×.
+    pub fn transposed(&self) -> BlockCoefficients {
+        BlockCoefficients {
+            force_spin: -self.torque_velocity,
+            torque_velocity: -self.force_spin,
+            ..*self
+        }
+    }
+
+    /// The block times x = (u, ω), for the unit normal `n`.
+    #[inline(always)]
+    pub fn apply(&self, n: &[f64; 3], x: &[f64; 6]) -> [f64; 6] {
+        let (u, w) = ([x[0], x[1], x[2]], [x[3], x[4], x[5]]);
+        let nu = n[0] * u[0] + n[1] * u[1] + n[2] * u[2];
+        let nw = n[0] * w[0] + n[1] * w[1] + n[2] * w[2];
+        let cross = |v: [f64; 3]| {
+            [
+                n[1] * v[2] - n[2] * v[1],
+                n[2] * v[0] - n[0] * v[2],
+                n[0] * v[1] - n[1] * v[0],
+            ]
+        };
+        let (nxu, nxw) = (cross(u), cross(w));
+        let s = (self.squeeze - self.shear) * nu;
+        let (b, c, d, e) = (self.shear, self.force_spin, self.torque_velocity, self.spin);
+        let es = e * nw;
+        [
+            b * u[0] + s * n[0] + c * nxw[0],
+            b * u[1] + s * n[1] + c * nxw[1],
+            b * u[2] + s * n[2] + c * nxw[2],
+            d * nxu[0] + e * w[0] - es * n[0],
+            d * nxu[1] + e * w[1] - es * n[1],
+            d * nxu[2] + e * w[2] - es * n[2],
+        ]
+    }
+
+    /// Add the block to the dense 6×6 block `m` (the diagonal blocks of R are sums of the
+    /// pairs' ii and jj blocks with different normals, stored dense).
+    #[inline]
+    pub fn add_to(&self, n: &[f64; 3], m: &mut Matrix6<f64>) {
+        let (a_b, b, c, d, e) = (
+            self.squeeze - self.shear,
+            self.shear,
+            self.force_spin,
+            self.torque_velocity,
+            self.spin,
+        );
+        for r in 0..3 {
+            for k in 0..3 {
+                let nn = n[r] * n[k];
+                let delta = if r == k { 1.0 } else { 0.0 };
+                m[(r, k)] += b * delta + a_b * nn;
+                m[(r + 3, k + 3)] += e * (delta - nn);
+            }
+        }
+        // [n]× = [[0, −n_z, n_y], [n_z, 0, −n_x], [−n_y, n_x, 0]].
+        for (r, k, v) in [
+            (0, 1, -n[2]),
+            (0, 2, n[1]),
+            (1, 0, n[2]),
+            (1, 2, -n[0]),
+            (2, 0, -n[1]),
+            (2, 1, n[0]),
+        ] {
+            m[(r, k + 3)] += c * v;
+            m[(r + 3, k)] += d * v;
+        }
+    }
+
+    /// The dense 6×6 block (for the Cholesky factorisation and for tests).
+    pub fn matrix(&self, n: &Vector3<f64>) -> Matrix6<f64> {
+        let p = n * n.transpose();
+        let q = Matrix3::identity() - p;
+        let cross = n.cross_matrix();
+        let mut m = Matrix6::zeros();
+        m.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&(Matrix3::identity() * self.shear + p * (self.squeeze - self.shear)));
+        m.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&(cross * self.force_spin));
+        m.fixed_view_mut::<3, 3>(3, 0)
+            .copy_from(&(cross * self.torque_velocity));
+        m.fixed_view_mut::<3, 3>(3, 3).copy_from(&(q * self.spin));
+        m
+    }
+}
+
+/// The resistance of a pair in compact form: its blocks ii, ij and jj (ji = ijᵀ) with the
+/// unit normal n from i to j. The same matrix as [`pair_resistance`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CompactPair {
+    pub normal: [f64; 3],
+    pub ii: BlockCoefficients,
+    pub ij: BlockCoefficients,
+    pub jj: BlockCoefficients,
+}
+
+impl CompactPair {
+    /// The pair's resistance times (u_i, ω_i, u_j, ω_j): the rows of i and of j.
+    pub fn apply(&self, xi: &[f64; 6], xj: &[f64; 6]) -> ([f64; 6], [f64; 6]) {
+        let n = &self.normal;
+        let add = |a: [f64; 6], b: [f64; 6]| std::array::from_fn(|k| a[k] + b[k]);
+        (
+            add(self.ii.apply(n, xi), self.ij.apply(n, xj)),
+            add(self.ij.transposed().apply(n, xi), self.jj.apply(n, xj)),
+        )
+    }
+}
+
+/// [`pair_resistance`] in compact form: block (α, β) has a = X^A_αβ κ, b = Y^A_αβ ℓ,
+/// c = Y^B_βα ℓ, d = −Y^B_αβ ℓ, e = Y^C_αβ ℓ (only a with the normal model).
+pub fn compact_pair_resistance(
+    c: &PairCoefficients,
+    n: &Vector3<f64>,
+    gap: GapFactors,
+    model: LubricationModel,
+) -> CompactPair {
+    let (kappa, ell) = (gap.squeeze, gap.shear);
+    let block = |ab: usize, ba: usize| match model {
+        LubricationModel::Normal => BlockCoefficients {
+            squeeze: c.xa[ab] * kappa,
+            ..BlockCoefficients::default()
+        },
+        LubricationModel::Full => BlockCoefficients {
+            squeeze: c.xa[ab] * kappa,
+            shear: c.ya[ab] * ell,
+            force_spin: c.yb[ba] * ell,
+            torque_velocity: -c.yb[ab] * ell,
+            spin: c.yc[ab] * ell,
+        },
+    };
+    CompactPair {
+        normal: [n.x, n.y, n.z],
+        ii: block(II, II),
+        ij: block(IJ, JI),
+        jj: block(JJ, JJ),
+    }
+}
+
+/// [`PairCoefficients`] looked up by radius class: a packing with few distinct radii (the
+/// bidisperse packings have two) needs only their combinations, computed once instead of
+/// once per pair and solve. Radii outside the table are computed on demand, with the same
+/// result.
+#[derive(Debug, Clone)]
+pub struct CoefficientTable {
+    classes: usize,
+    /// Class of each particle (`u8::MAX`: not in the table).
+    class: Vec<u8>,
+    table: Vec<PairCoefficients>,
+}
+
+impl CoefficientTable {
+    /// Most distinct radii tabulated.
+    pub const MAX_CLASSES: usize = 8;
+
+    pub fn new(radii: &[f64]) -> CoefficientTable {
+        let mut distinct: Vec<f64> = Vec::new();
+        let class = radii
+            .iter()
+            .map(
+                |&a| match distinct.iter().position(|&d| d.to_bits() == a.to_bits()) {
+                    Some(k) => k as u8,
+                    None if distinct.len() < Self::MAX_CLASSES => {
+                        distinct.push(a);
+                        (distinct.len() - 1) as u8
+                    }
+                    None => u8::MAX,
+                },
+            )
+            .collect();
+        let table = distinct
+            .iter()
+            .flat_map(|&ai| {
+                distinct
+                    .iter()
+                    .map(move |&aj| PairCoefficients::new(ai, aj))
+            })
+            .collect();
+        CoefficientTable {
+            classes: distinct.len(),
+            class,
+            table,
+        }
+    }
+
+    /// The coefficients of particles i and j (ordered i → j) of `radii`, the radii the
+    /// table was built from.
+    #[inline]
+    pub fn get(&self, radii: &[f64], i: usize, j: usize) -> PairCoefficients {
+        let (ci, cj) = (self.class[i], self.class[j]);
+        if ci == u8::MAX || cj == u8::MAX {
+            PairCoefficients::new(radii[i], radii[j])
+        } else {
+            self.table[ci as usize * self.classes + cj as usize]
+        }
+    }
 }
 
 /// Regularised gap factors of a pair at reduced gap ξ (dem-method.md §2.2).
@@ -382,6 +605,67 @@ mod tests {
                 u.fixed_view_mut::<3, 1>(0, 0).copy_from(&v);
                 u.fixed_view_mut::<3, 1>(6, 0).copy_from(&v);
                 assert!((r * u).amax() < 1e-13 * top);
+            }
+        }
+    }
+
+    #[test]
+    fn the_compact_blocks_are_the_dense_pair_resistance() {
+        // The compact form (five numbers per block) against the 12×12 matrix built entry by
+        // entry: the same matrix, and the same products, for both models and every pairing.
+        let n = Vector3::new(0.3, -0.5, 0.81).normalize();
+        let x = [
+            [0.3, -1.2, 0.7, 0.25, -0.4, 1.1],
+            [-0.8, 0.5, 0.9, -0.6, 0.15, 0.35],
+        ];
+        for model in [LubricationModel::Full, LubricationModel::Normal] {
+            for (ai, aj) in [(1.0, 1.0), (1.0, 1.4), (1.4, 1.0)] {
+                let c = PairCoefficients::new(ai, aj);
+                let gap = GapFactors::new(0.02, DEFAULT_REGULARISATION);
+                let dense = pair_resistance(&c, &n, gap, model);
+                let compact = compact_pair_resistance(&c, &n, gap, model);
+                let scale = dense.amax();
+                let blocks = [
+                    (0, 0, compact.ii),
+                    (0, 6, compact.ij),
+                    (6, 0, compact.ij.transposed()),
+                    (6, 6, compact.jj),
+                ];
+                for (row, col, b) in blocks {
+                    let d = dense.fixed_view::<6, 6>(row, col).into_owned();
+                    assert!(
+                        (b.matrix(&n) - d).amax() < 1e-14 * scale,
+                        "{model:?} {row} {col}"
+                    );
+                    let mut added = Matrix6::identity();
+                    b.add_to(&compact.normal, &mut added);
+                    assert!((added - Matrix6::identity() - d).amax() < 1e-14 * scale);
+                }
+                let v = SMatrix::<f64, 12, 1>::from_fn(|k, _| x[k / 6][k % 6]);
+                let product = dense * v;
+                let (yi, yj) = compact.apply(&x[0], &x[1]);
+                for k in 0..6 {
+                    assert!((yi[k] - product[k]).abs() < 1e-13 * scale);
+                    assert!((yj[k] - product[k + 6]).abs() < 1e-13 * scale);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_coefficient_table_gives_the_coefficients_of_every_pair() {
+        // Two classes (bidisperse) and more distinct radii than the table holds: every
+        // lookup equals a fresh computation, to the bit.
+        let radii: Vec<f64> = (0..40).map(|k| 1.0 + 0.05 * (k % 12) as f64).collect();
+        for radii in [vec![1.0, 1.4, 1.4, 1.0, 1.0], radii] {
+            let table = CoefficientTable::new(&radii);
+            for i in 0..radii.len() {
+                for j in 0..radii.len() {
+                    assert_eq!(
+                        table.get(&radii, i, j),
+                        PairCoefficients::new(radii[i], radii[j])
+                    );
+                }
             }
         }
     }

@@ -3,7 +3,8 @@
 //! LF_DEM). Pure and synchronous.
 //!
 //! Built piece by piece; so far: [`lubrication`], the pair resistance coefficients and the
-//! 12×12 pair blocks of the resistance matrix; [`lees_edwards`], the periodic box with a
+//! 12×12 pair blocks of the resistance matrix (dense, and in the compact form the solver
+//! uses); [`lees_edwards`], the periodic box with a
 //! two-component shift; [`cells`], neighbour search; [`rng`], the seeded generator;
 //! [`packing`], seeded bidisperse packings with overlap removal; [`resistance`], the
 //! resistance matrix, strain forces and a block-Jacobi PCG solver; [`cholesky`], the sparse

@@ -1,21 +1,29 @@
 //! The resistance matrix R_FU of the overdamped system (dem-method.md §2): Stokes drag on
 //! the diagonal, a 12×12 lubrication block per lubricated pair, a dashpot block per contact;
-//! stored as 6×6 blocks (one diagonal block per particle, one off-diagonal block per pair),
-//! with the strain right-hand side R_FE:E∞ and a block-Jacobi preconditioned conjugate
-//! gradient solver (R is symmetric positive definite); the sparse Cholesky alternative is
-//! in [`super::cholesky`].
+//! stored as 6×6 blocks: one dense diagonal block per particle, and per pair its
+//! off-diagonal block in the compact form of [`BlockCoefficients`] (normal and five
+//! numbers), with the strain right-hand side R_FE:E∞ and a block-Jacobi preconditioned
+//! conjugate gradient solver (R is symmetric positive definite); the sparse Cholesky
+//! alternative is in [`super::cholesky`].
+//!
+//! Why compact: the conjugate gradient's cost is the matrix product, and the product is
+//! bound by memory traffic. Dense 6×6 pair blocks (288 bytes, read twice per product)
+//! leave the 2 MB cache per core from N ≈ 1000, and the cost per pair grew with N; the
+//! compact blocks, copied into one contiguous array per row in product order (72 bytes per
+//! entry), keep the cost per pair flat (README, "DEM benchmark").
 //!
 //! Threads: assembly and the matrix–vector product use rayon, with results that do not
 //! depend on the number of threads or their scheduling: pair blocks are computed in
-//! parallel but summed into the diagonal in pair order, each row of R x is gathered from its
-//! blocks in pair order, and dot products add fixed chunks in a fixed order. A run is
-//! therefore bitwise reproducible whatever the thread pool.
+//! parallel, each diagonal block and each row of R x is gathered from its blocks in pair
+//! order, and dot products add fixed chunks in a fixed order. A run is therefore bitwise
+//! reproducible whatever the thread pool.
 
-use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 use rayon::prelude::*;
 
 use super::lubrication::{
-    GapFactors, II, IJ, JI, JJ, LubricationModel, PairCoefficients, pair_resistance,
+    BlockCoefficients, CoefficientTable, CompactPair, GapFactors, II, IJ, JI, JJ, LubricationModel,
+    compact_pair_resistance,
 };
 
 /// How a pair in contact resists relative motion (§3, dashpots).
@@ -99,90 +107,179 @@ pub fn step_tolerance(disp_max: f64) -> f64 {
 }
 
 /// Particles per chunk in parallel loops: fixed, so that results never depend on the
-/// number of threads.
+/// number of threads (partial sums are taken per chunk and added in chunk order).
 pub const CHUNK: usize = 64;
 
-/// R_FU in 6×6 blocks, ordered (U_x, U_y, U_z, Ω_x, Ω_y, Ω_z) per particle.
+/// Chunks per rayon task in the matrix product and assembly: a task must outweigh rayon's
+/// scheduling (a few µs), so small systems run on the calling thread. Results do not
+/// depend on it.
+pub const CHUNKS_PER_TASK: usize = 4;
+
+/// Chunks per task in the cheap vector updates of the conjugate gradient (≈ 50 flops per
+/// particle): only large systems split them.
+pub const CHUNKS_PER_LIGHT_TASK: usize = 16;
+
+/// A pair's off-diagonal block R_ij (rows of i, columns of j; R_ji = R_ijᵀ) in compact form.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairBlock {
+    pub i: usize,
+    pub j: usize,
+    pub normal: [f64; 3],
+    pub block: BlockCoefficients,
+}
+
+impl PairBlock {
+    /// The dense 6×6 block R_ij.
+    pub fn matrix(&self) -> Matrix6<f64> {
+        self.block.matrix(&Vector3::from(self.normal))
+    }
+}
+
+/// One off-diagonal block of a row of R as the product reads it: the column particle and
+/// the block as it acts on that particle's velocities (R_ij in the row of i, R_ijᵀ in the
+/// row of j), stored contiguously row after row.
+#[derive(Debug, Clone, Copy)]
+struct RowBlock {
+    col: usize,
+    normal: [f64; 3],
+    block: BlockCoefficients,
+}
+
+/// R_FU in 6×6 blocks, ordered (U_x, U_y, U_z, Ω_x, Ω_y, Ω_z) per particle: dense diagonal
+/// blocks, compact off-diagonal blocks (one per pair, in pair order).
 #[derive(Debug, Clone)]
 pub struct ResistanceMatrix {
     pub diagonal: Vec<Matrix6<f64>>,
-    /// (i, j, block of rows i and columns j); the (j, i) block is its transpose.
-    pub off_diagonal: Vec<(usize, usize, Matrix6<f64>)>,
-    /// Row structure for the gathered product: the blocks of row k are
-    /// `rows[row_ptr[k]..row_ptr[k + 1]]`, each (block index, column particle, transposed),
-    /// in pair order.
+    pairs: Vec<PairBlock>,
+    /// Row structure of the gathered product: the off-diagonal blocks of row k are
+    /// `rows[row_ptr[k]..row_ptr[k + 1]]`, in pair order.
     row_ptr: Vec<usize>,
-    rows: Vec<(usize, usize, bool)>,
+    rows: Vec<RowBlock>,
 }
 
-fn block(r: &SMatrix<f64, 12, 12>, row: usize, col: usize) -> Matrix6<f64> {
-    r.fixed_view::<6, 6>(row, col).into_owned()
+/// One-body Stokes drag: a for translation, (4/3) a³ for rotation (units 6πη0).
+fn drag(a: f64) -> Matrix6<f64> {
+    let mut d = Matrix6::zeros();
+    for k in 0..3 {
+        d[(k, k)] = a;
+        d[(k + 3, k + 3)] = 4.0 / 3.0 * a * a * a;
+    }
+    d
 }
 
 /// Assemble R_FU for particles of `radii` and the given pairs (out-of-range pairs are
 /// skipped).
 pub fn assemble(radii: &[f64], pairs: &[PairGeometry], h: &Hydrodynamics) -> ResistanceMatrix {
-    let mut diagonal: Vec<Matrix6<f64>> = radii
+    let table = CoefficientTable::new(radii);
+    // The pair blocks in parallel (order kept by collect).
+    let blocks: Vec<Option<CompactPair>> = pairs
+        .par_iter()
+        .with_min_len(CHUNK * CHUNKS_PER_TASK)
+        .map(|p| {
+            let gap = h.factors(p.reduced_gap)?;
+            let c = table.get(radii, p.i, p.j);
+            Some(compact_pair_resistance(&c, &p.normal, gap, h.model))
+        })
+        .collect();
+    let (kept, compact): (Vec<PairBlock>, Vec<CompactPair>) = pairs
         .iter()
-        .map(|&a| {
-            // One-body Stokes drag: a for translation, (4/3) a³ for rotation (units 6πη0).
-            let mut d = Matrix6::zeros();
-            for k in 0..3 {
-                d[(k, k)] = a;
-                d[(k + 3, k + 3)] = 4.0 / 3.0 * a * a * a;
+        .zip(blocks)
+        .filter_map(|(p, b)| {
+            let b = b?;
+            Some((
+                PairBlock {
+                    i: p.i,
+                    j: p.j,
+                    normal: b.normal,
+                    block: b.ij,
+                },
+                b,
+            ))
+        })
+        .unzip();
+    let (row_ptr, source) = row_structure(radii.len(), &kept);
+    // Each diagonal block: the drag plus the pairs' ii (or jj) blocks, in pair order.
+    let diagonal: Vec<Matrix6<f64>> = (0..radii.len())
+        .into_par_iter()
+        .with_min_len(CHUNK * CHUNKS_PER_TASK)
+        .map(|k| {
+            let mut d = drag(radii[k]);
+            for &s in &source[row_ptr[k]..row_ptr[k + 1]] {
+                let c = &compact[s as usize / 2];
+                let b = if s % 2 == 0 { &c.ii } else { &c.jj };
+                b.add_to(&c.normal, &mut d);
             }
             d
         })
         .collect();
-    // The pair blocks in parallel (order kept by collect), then summed in pair order.
-    let blocks: Vec<Option<SMatrix<f64, 12, 12>>> = pairs
-        .par_iter()
-        .with_min_len(CHUNK)
-        .map(|p| {
-            let gap = h.factors(p.reduced_gap)?;
-            let c = PairCoefficients::new(radii[p.i], radii[p.j]);
-            Some(pair_resistance(&c, &p.normal, gap, h.model))
-        })
-        .collect();
-    let mut off_diagonal = Vec::with_capacity(pairs.len());
-    for (p, r) in pairs.iter().zip(&blocks) {
-        let Some(r) = r else { continue };
-        diagonal[p.i] += block(r, 0, 0);
-        diagonal[p.j] += block(r, 6, 6);
-        off_diagonal.push((p.i, p.j, block(r, 0, 6)));
+    ResistanceMatrix::with_rows(diagonal, kept, row_ptr, &source)
+}
+
+/// Row pointers and, per row entry, its source: 2 × pair index, + 1 in the row of j.
+fn row_structure(n: usize, pairs: &[PairBlock]) -> (Vec<usize>, Vec<u32>) {
+    let mut row_ptr = vec![0usize; n + 1];
+    for p in pairs {
+        row_ptr[p.i + 1] += 1;
+        row_ptr[p.j + 1] += 1;
     }
-    ResistanceMatrix::from_blocks(diagonal, off_diagonal)
+    for k in 0..n {
+        row_ptr[k + 1] += row_ptr[k];
+    }
+    let mut fill = row_ptr.clone();
+    let mut source = vec![0u32; row_ptr[n]];
+    for (k, p) in pairs.iter().enumerate() {
+        source[fill[p.i]] = 2 * k as u32;
+        fill[p.i] += 1;
+        source[fill[p.j]] = 2 * k as u32 + 1;
+        fill[p.j] += 1;
+    }
+    (row_ptr, source)
 }
 
 impl ResistanceMatrix {
-    /// The matrix of these blocks (each off-diagonal (i, j, R_ij) also stands for R_ji).
-    pub fn from_blocks(
+    /// The matrix of these blocks (each off-diagonal block R_ij also stands for R_ji).
+    pub fn from_blocks(diagonal: Vec<Matrix6<f64>>, pairs: Vec<PairBlock>) -> ResistanceMatrix {
+        let (row_ptr, source) = row_structure(diagonal.len(), &pairs);
+        ResistanceMatrix::with_rows(diagonal, pairs, row_ptr, &source)
+    }
+
+    fn with_rows(
         diagonal: Vec<Matrix6<f64>>,
-        off_diagonal: Vec<(usize, usize, Matrix6<f64>)>,
+        pairs: Vec<PairBlock>,
+        row_ptr: Vec<usize>,
+        source: &[u32],
     ) -> ResistanceMatrix {
-        let n = diagonal.len();
-        let mut row_ptr = vec![0usize; n + 1];
-        for (i, j, _) in &off_diagonal {
-            row_ptr[i + 1] += 1;
-            row_ptr[j + 1] += 1;
-        }
-        for k in 0..n {
-            row_ptr[k + 1] += row_ptr[k];
-        }
-        let mut fill = row_ptr.clone();
-        let mut rows = vec![(0, 0, false); row_ptr[n]];
-        for (k, (i, j, _)) in off_diagonal.iter().enumerate() {
-            rows[fill[*i]] = (k, *j, false);
-            fill[*i] += 1;
-            rows[fill[*j]] = (k, *i, true);
-            fill[*j] += 1;
-        }
+        let rows = source
+            .par_iter()
+            .with_min_len(CHUNK * CHUNKS_PER_TASK)
+            .map(|&s| {
+                let p = &pairs[s as usize / 2];
+                if s % 2 == 0 {
+                    RowBlock {
+                        col: p.j,
+                        normal: p.normal,
+                        block: p.block,
+                    }
+                } else {
+                    RowBlock {
+                        col: p.i,
+                        normal: p.normal,
+                        block: p.block.transposed(),
+                    }
+                }
+            })
+            .collect();
         ResistanceMatrix {
             diagonal,
-            off_diagonal,
+            pairs,
             row_ptr,
             rows,
         }
+    }
+
+    /// The off-diagonal blocks, one per pair (i, j) with R_ij, in pair order.
+    pub fn pairs(&self) -> &[PairBlock] {
+        &self.pairs
     }
 }
 
@@ -191,6 +288,7 @@ pub fn dot(a: &[Vector6<f64>], b: &[Vector6<f64>]) -> f64 {
     let partial: Vec<f64> = a
         .par_chunks(CHUNK)
         .zip(b.par_chunks(CHUNK))
+        .with_min_len(CHUNKS_PER_LIGHT_TASK)
         .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p.dot(q)).sum::<f64>())
         .collect();
     partial.iter().sum()
@@ -209,23 +307,48 @@ impl ResistanceMatrix {
         self.diagonal.is_empty()
     }
 
+    /// Row k of R x: the diagonal block, then the off-diagonal blocks in pair order.
+    #[inline]
+    fn row_product(&self, k: usize, x: &[Vector6<f64>]) -> Vector6<f64> {
+        let mut sum: [f64; 6] = (self.diagonal[k] * x[k]).into();
+        for b in &self.rows[self.row_ptr[k]..self.row_ptr[k + 1]] {
+            let v = b.block.apply(&b.normal, &x[b.col].into());
+            for (s, v) in sum.iter_mut().zip(v) {
+                *s += v;
+            }
+        }
+        sum.into()
+    }
+
     /// y = R x, each row gathered from its blocks in pair order.
     pub fn apply(&self, x: &[Vector6<f64>], y: &mut [Vector6<f64>]) {
-        y.par_chunks_mut(CHUNK).enumerate().for_each(|(chunk, ys)| {
-            for (offset, yk) in ys.iter_mut().enumerate() {
-                let k = chunk * CHUNK + offset;
-                let mut sum = self.diagonal[k] * x[k];
-                for &(b, col, transposed) in &self.rows[self.row_ptr[k]..self.row_ptr[k + 1]] {
-                    let block = &self.off_diagonal[b].2;
-                    if transposed {
-                        sum += block.tr_mul(&x[col]);
-                    } else {
-                        sum += block * x[col];
-                    }
+        y.par_chunks_mut(CHUNK)
+            .with_min_len(CHUNKS_PER_TASK)
+            .enumerate()
+            .for_each(|(chunk, ys)| {
+                for (offset, yk) in ys.iter_mut().enumerate() {
+                    *yk = self.row_product(chunk * CHUNK + offset, x);
                 }
-                *yk = sum;
-            }
-        });
+            });
+    }
+
+    /// y = R x and x·y (partial sums per chunk, added in order).
+    fn apply_dot(&self, x: &[Vector6<f64>], y: &mut [Vector6<f64>]) -> f64 {
+        let partial: Vec<f64> = y
+            .par_chunks_mut(CHUNK)
+            .with_min_len(CHUNKS_PER_TASK)
+            .enumerate()
+            .map(|(chunk, ys)| {
+                let mut s = 0.0;
+                for (offset, yk) in ys.iter_mut().enumerate() {
+                    let k = chunk * CHUNK + offset;
+                    *yk = self.row_product(k, x);
+                    s += x[k].dot(yk);
+                }
+                s
+            })
+            .collect();
+        partial.iter().sum()
     }
 
     /// Solve R u = f by conjugate gradients preconditioned with the inverse diagonal
@@ -243,7 +366,9 @@ impl ResistanceMatrix {
         self.solve_pcg_with(&preconditioner, f, u, rtol, max_iterations)
     }
 
-    /// [`Self::solve_pcg`] with the block preconditioner M⁻¹ given.
+    /// [`Self::solve_pcg`] with the block preconditioner M⁻¹ given. Each iteration makes
+    /// three passes over the particles: the product with p·Rp, the updates of u, r and z
+    /// with r·z and r·r, and the new direction p.
     pub fn solve_pcg_with(
         &self,
         preconditioner: &[Matrix6<f64>],
@@ -258,40 +383,60 @@ impl ResistanceMatrix {
             u.iter_mut().for_each(|x| *x = Vector6::zeros());
             return Ok(0);
         }
-        let mut ru = vec![Vector6::zeros(); n];
-        self.apply(u, &mut ru);
-        let mut r: Generalised = f.iter().zip(&ru).map(|(a, b)| a - b).collect();
+        let mut ap = vec![Vector6::zeros(); n];
+        self.apply(u, &mut ap);
+        let mut r: Generalised = f.iter().zip(&ap).map(|(a, b)| a - b).collect();
         let mut z: Generalised = r.iter().zip(preconditioner).map(|(x, m)| m * x).collect();
         let mut p = z.clone();
         let mut rz = dot(&r, &z);
-        let mut ap = ru;
+        let mut rr = dot(&r, &r);
         for iteration in 0..=max_iterations {
-            let res = dot(&r, &r).sqrt();
+            let res = rr.sqrt();
             if !res.is_finite() {
                 return Err(SolveError::NonFinite);
             }
             if res <= rtol * norm_f {
                 return Ok(iteration);
             }
-            self.apply(&p, &mut ap);
-            let pap = dot(&p, &ap);
+            let pap = self.apply_dot(&p, &mut ap);
             if pap <= 0.0 {
                 return Err(SolveError::NotPositiveDefinite {
                     particle: usize::MAX,
                 });
             }
             let alpha = rz / pap;
-            for k in 0..n {
-                u[k] += p[k] * alpha;
-                r[k] -= ap[k] * alpha;
-                z[k] = preconditioner[k] * r[k];
-            }
-            let rz_new = dot(&r, &z);
+            let partial: Vec<(f64, f64)> = u
+                .par_chunks_mut(CHUNK)
+                .zip(r.par_chunks_mut(CHUNK))
+                .zip(z.par_chunks_mut(CHUNK))
+                .zip(p.par_chunks(CHUNK))
+                .zip(ap.par_chunks(CHUNK))
+                .zip(preconditioner.par_chunks(CHUNK))
+                .with_min_len(CHUNKS_PER_LIGHT_TASK)
+                .map(|(((((u, r), z), p), ap), m)| {
+                    let (mut rz, mut rr) = (0.0, 0.0);
+                    for k in 0..u.len() {
+                        u[k] += p[k] * alpha;
+                        r[k] -= ap[k] * alpha;
+                        z[k] = m[k] * r[k];
+                        rz += r[k].dot(&z[k]);
+                        rr += r[k].dot(&r[k]);
+                    }
+                    (rz, rr)
+                })
+                .collect();
+            let rz_new: f64 = partial.iter().map(|x| x.0).sum();
+            rr = partial.iter().map(|x| x.1).sum();
             let beta = rz_new / rz;
             rz = rz_new;
-            for k in 0..n {
-                p[k] = z[k] + p[k] * beta;
-            }
+            p.par_chunks_mut(CHUNK)
+                .zip(z.par_chunks(CHUNK))
+                .with_min_len(CHUNKS_PER_LIGHT_TASK)
+                .for_each(|(p, z)| {
+                    for (p, z) in p.iter_mut().zip(z) {
+                        *p = z + *p * beta;
+                    }
+                });
         }
         Err(SolveError::NoConvergence {
             iterations: max_iterations,
@@ -312,42 +457,54 @@ pub enum SolveError {
 }
 
 /// Lubrication forces and torques due to the imposed strain rate E∞ (§2.4), R_FE:E∞.
+/// The pairs' terms are computed in parallel and summed in pair order.
 pub fn strain_forces(
     radii: &[f64],
     pairs: &[PairGeometry],
     h: &Hydrodynamics,
     e_inf: &Matrix3<f64>,
 ) -> Generalised {
+    let table = CoefficientTable::new(radii);
+    let terms: Vec<Option<[Vector6<f64>; 2]>> = pairs
+        .par_iter()
+        .with_min_len(CHUNK * CHUNKS_PER_TASK)
+        .map(|p| {
+            // Only lubricated pairs carry strain terms; contacts use dashpots (§2.1).
+            if p.reduced_gap <= 0.0 {
+                return None;
+            }
+            let gap = h.factors(p.reduced_gap)?;
+            let c = table.get(radii, p.i, p.j);
+            let n = p.normal;
+            let en = e_inf * n;
+            let e = n.dot(&en);
+            let (kappa, ell) = (gap.squeeze, gap.shear);
+            let squeeze_i = (c.xg[II] + c.xg[JI]) * kappa * e;
+            let squeeze_j = (c.xg[IJ] + c.xg[JJ]) * kappa * e;
+            let mut fi = n * squeeze_i;
+            let mut fj = n * squeeze_j;
+            let mut ti = Vector3::zeros();
+            let mut tj = Vector3::zeros();
+            if h.model == LubricationModel::Full {
+                let tangential = en - n * e;
+                fi += tangential * (2.0 * (c.yg[II] + c.yg[JI]) * ell);
+                fj += tangential * (2.0 * (c.yg[IJ] + c.yg[JJ]) * ell);
+                let twist = n.cross(&en);
+                ti = twist * (2.0 * (c.yh[II] + c.yh[JI]) * ell);
+                tj = twist * (2.0 * (c.yh[IJ] + c.yh[JJ]) * ell);
+            }
+            Some([
+                Vector6::new(fi.x, fi.y, fi.z, ti.x, ti.y, ti.z),
+                Vector6::new(fj.x, fj.y, fj.z, tj.x, tj.y, tj.z),
+            ])
+        })
+        .collect();
     let mut out = vec![Vector6::zeros(); radii.len()];
-    for p in pairs {
-        // Only lubricated pairs carry strain terms; contacts use dashpots (§2.1).
-        if p.reduced_gap <= 0.0 {
-            continue;
+    for (p, t) in pairs.iter().zip(terms) {
+        if let Some([ti, tj]) = t {
+            out[p.i] += ti;
+            out[p.j] += tj;
         }
-        let Some(gap) = h.factors(p.reduced_gap) else {
-            continue;
-        };
-        let c = PairCoefficients::new(radii[p.i], radii[p.j]);
-        let n = p.normal;
-        let en = e_inf * n;
-        let e = n.dot(&en);
-        let (kappa, ell) = (gap.squeeze, gap.shear);
-        let squeeze_i = (c.xg[II] + c.xg[JI]) * kappa * e;
-        let squeeze_j = (c.xg[IJ] + c.xg[JJ]) * kappa * e;
-        let mut fi = n * squeeze_i;
-        let mut fj = n * squeeze_j;
-        let mut ti = Vector3::zeros();
-        let mut tj = Vector3::zeros();
-        if h.model == LubricationModel::Full {
-            let tangential = en - n * e;
-            fi += tangential * (2.0 * (c.yg[II] + c.yg[JI]) * ell);
-            fj += tangential * (2.0 * (c.yg[IJ] + c.yg[JJ]) * ell);
-            let twist = n.cross(&en);
-            ti = twist * (2.0 * (c.yh[II] + c.yh[JI]) * ell);
-            tj = twist * (2.0 * (c.yh[IJ] + c.yh[JJ]) * ell);
-        }
-        out[p.i] += Vector6::new(fi.x, fi.y, fi.z, ti.x, ti.y, ti.z);
-        out[p.j] += Vector6::new(fj.x, fj.y, fj.z, tj.x, tj.y, tj.z);
     }
     out
 }
@@ -467,7 +624,7 @@ mod tests {
         let h = Hydrodynamics::default();
         let m = assemble(&p.radii, &pairs, &h);
         assert!(
-            m.off_diagonal.len() > 300,
+            m.pairs().len() > 300,
             "a dense packing has many lubricated pairs"
         );
         let mut e_inf = Matrix3::zeros();

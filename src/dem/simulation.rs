@@ -10,13 +10,13 @@
 //! split into hydrodynamic and contact parts (separate solves per force group, §6) is not
 //! computed yet.
 
-use nalgebra::{Matrix3, SMatrix, Vector3, Vector6};
+use nalgebra::{Matrix3, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
 use super::cells::neighbours;
 use super::contact::{ContactLaw, ContactState, StretchIncrement};
 use super::lees_edwards::LeesEdwardsBox;
-use super::lubrication::{PairCoefficients, pair_resistance};
+use super::lubrication::{CoefficientTable, CompactPair, GapFactors, compact_pair_resistance};
 use super::resistance::{
     ContactDamping, Hydrodynamics, LinearSolver, PairGeometry, ResistanceMatrix, SolveError,
     assemble, strain_forces,
@@ -167,6 +167,8 @@ pub struct Simulation {
     /// Strain of the last output (the tuning's Δγ).
     last_output: f64,
     solver: Solver,
+    /// Resistance coefficients by radius class (the radii never change).
+    coefficients: CoefficientTable,
     /// The last corrector velocities, the conjugate gradient's initial guess for the next
     /// predictor solve (part of the state: a resumed run needs it to repeat the same bits).
     warm: Option<Velocities>,
@@ -217,6 +219,7 @@ impl Simulation {
         contact_law: ContactLaw,
         numerics: Numerics,
     ) -> Result<Simulation, SimulationError> {
+        let coefficients = CoefficientTable::new(&radii);
         let mut sim = Simulation {
             radii,
             positions,
@@ -232,6 +235,7 @@ impl Simulation {
             tuning: None,
             last_output: 0.0,
             solver: Solver::new(numerics.solver, numerics.disp_max),
+            coefficients,
             warm: None,
             timings: StepTimings::default(),
         };
@@ -616,18 +620,20 @@ impl Simulation {
             // right-hand side (translations are in the block's null space, so i's affine
             // velocity can be taken as zero).
             let affine_j = self.flow * g.separation.y;
-            let v = SMatrix::<f64, 12, 1>::from_column_slice(&[
-                0.0, 0.0, 0.0, omega.x, omega.y, omega.z, affine_j.x, affine_j.y, affine_j.z,
-                omega.x, omega.y, omega.z,
-            ]);
-            let rhs = -(self.dashpot_block(pg) * v);
+            let (yi, yj) = self.dashpot_block(pg).apply(
+                &[0.0, 0.0, 0.0, omega.x, omega.y, omega.z],
+                &[
+                    affine_j.x, affine_j.y, affine_j.z, omega.x, omega.y, omega.z,
+                ],
+            );
+            let (rhs_i, rhs_j) = (-Vector6::from(yi), -Vector6::from(yj));
             match self.numerics.dashpot_rhs {
                 DashpotRhs::BlockProduct => {
-                    dashpots[p.i] += rhs.fixed_rows::<6>(0).into_owned();
-                    dashpots[p.j] += rhs.fixed_rows::<6>(6).into_owned();
+                    dashpots[p.i] += rhs_i;
+                    dashpots[p.j] += rhs_j;
                 }
                 DashpotRhs::LfDem => {
-                    let f: Vector3<f64> = rhs.fixed_rows::<3>(0).into_owned();
+                    let f: Vector3<f64> = rhs_i.fixed_rows::<3>(0).into_owned();
                     let (ti, tj) = (g.normal.cross(&f) * ai, g.normal.cross(&f) * aj);
                     dashpots[p.i] += Vector6::new(f.x, f.y, f.z, ti.x, ti.y, ti.z);
                     dashpots[p.j] += Vector6::new(-f.x, -f.y, -f.z, tj.x, tj.y, tj.z);
@@ -653,16 +659,13 @@ impl Simulation {
         Ok(u)
     }
 
-    fn dashpot_block(&self, pg: &PairGeometry) -> SMatrix<f64, 12, 12> {
-        let c = PairCoefficients::new(self.radii[pg.i], self.radii[pg.j]);
-        let factors =
-            self.hydro
-                .factors(pg.reduced_gap)
-                .unwrap_or(super::lubrication::GapFactors {
-                    squeeze: 0.0,
-                    shear: 0.0,
-                });
-        pair_resistance(&c, &pg.normal, factors, self.hydro.model)
+    fn dashpot_block(&self, pg: &PairGeometry) -> CompactPair {
+        let c = self.coefficients.get(&self.radii, pg.i, pg.j);
+        let factors = self.hydro.factors(pg.reduced_gap).unwrap_or(GapFactors {
+            squeeze: 0.0,
+            shear: 0.0,
+        });
+        compact_pair_resistance(&c, &pg.normal, factors, self.hydro.model)
     }
 
     /// The stress at `positions`, total and split (§6): each force group is solved on its
@@ -714,11 +717,11 @@ impl Simulation {
             let ui = part(&u[p.i], 0) + self.affine(&positions[p.i]);
             let uj = part(&u[p.j], 0) + self.affine(&(positions[p.i] + g.separation));
             let (wi, wj) = (part(&u[p.i], 3) + omega, part(&u[p.j], 3) + omega);
-            let v = SMatrix::<f64, 12, 1>::from_column_slice(&[
-                ui.x, ui.y, ui.z, wi.x, wi.y, wi.z, uj.x, uj.y, uj.z, wj.x, wj.y, wj.z,
-            ]);
-            let dashpot = -(self.dashpot_block(pg) * v);
-            let force = spring.force + dashpot.fixed_rows::<3>(0).into_owned();
+            let (yi, _) = self.dashpot_block(pg).apply(
+                &[ui.x, ui.y, ui.z, wi.x, wi.y, wi.z],
+                &[uj.x, uj.y, uj.z, wj.x, wj.y, wj.z],
+            );
+            let force = spring.force - Vector3::new(yi[0], yi[1], yi[2]);
             let r = g.separation;
             pair_stress += (r * force.transpose() + force * r.transpose()) * 0.5;
         }
