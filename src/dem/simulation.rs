@@ -11,6 +11,7 @@
 //! computed yet.
 
 use nalgebra::{Matrix3, Vector3, Vector6};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::cells::neighbours;
@@ -18,8 +19,8 @@ use super::contact::{ContactLaw, ContactState, StretchIncrement};
 use super::lees_edwards::LeesEdwardsBox;
 use super::lubrication::{CoefficientTable, CompactPair, GapFactors, compact_pair_resistance};
 use super::resistance::{
-    ContactDamping, Hydrodynamics, LinearSolver, PairGeometry, ResistanceMatrix, SolveError,
-    assemble, strain_forces,
+    CHUNK, CHUNKS_PER_TASK, ContactDamping, Hydrodynamics, LinearSolver, PairGeometry,
+    ResistanceMatrix, SolveError, assemble, strain_forces,
 };
 use super::solver::{Solver, SolverCounters};
 use super::stiffness::StiffnessTuning;
@@ -418,10 +419,33 @@ impl Simulation {
     fn search_pairs(&mut self) {
         let a_max = self.radii.iter().copied().fold(0.0, f64::max);
         let range = (2.0 + self.hydro.max_gap) * a_max;
-        let mut known: std::collections::HashSet<(usize, usize)> =
-            self.pairs.iter().map(|p| (p.i, p.j)).collect();
+        // The known partners j > i of each i (a handful each: a linear scan beats hashing).
+        let n = self.radii.len();
+        let mut start = vec![0usize; n + 1];
+        for p in &self.pairs {
+            start[p.i.min(p.j) + 1] += 1;
+        }
+        for k in 0..n {
+            start[k + 1] += start[k];
+        }
+        let mut fill = start.clone();
+        let mut partners = vec![0usize; self.pairs.len()];
+        for p in &self.pairs {
+            let lo = p.i.min(p.j);
+            partners[fill[lo]] = p.i.max(p.j);
+            fill[lo] += 1;
+        }
+        let known_before = self.pairs.len();
         for nb in neighbours(&self.cell, &self.positions, range) {
-            if nb.separation.norm() < self.cutoff(nb.i, nb.j) && known.insert((nb.i, nb.j)) {
+            if nb.separation.norm() >= self.cutoff(nb.i, nb.j) {
+                continue;
+            }
+            let (lo, hi) = (nb.i.min(nb.j), nb.i.max(nb.j));
+            let known = partners[start[lo]..start[lo + 1]].contains(&hi)
+                || self.pairs[known_before..]
+                    .iter()
+                    .any(|p| (p.i, p.j) == (nb.i, nb.j));
+            if !known {
                 self.pairs.push(Pair {
                     i: nb.i,
                     j: nb.j,
@@ -540,7 +564,8 @@ impl Simulation {
 
     fn geometries(&self, positions: &[Vector3<f64>]) -> Vec<Geometry> {
         self.pairs
-            .iter()
+            .par_iter()
+            .with_min_len(CHUNK * CHUNKS_PER_TASK)
             .map(|p| self.geometry_of(positions, p.i, p.j))
             .collect()
     }

@@ -6,7 +6,9 @@ use nalgebra::{Matrix6, Vector6};
 use rayon::prelude::*;
 
 use super::cholesky::SparseCholesky;
-use super::resistance::{CHUNK, LinearSolver, ResistanceMatrix, SolveError, step_tolerance};
+use super::resistance::{
+    CHUNK, CHUNKS_PER_TASK, LinearSolver, ResistanceMatrix, SolveError, step_tolerance,
+};
 
 /// Iteration cap of the conjugate gradient (far above what a converging solve needs: a few
 /// hundred iterations at N = 2000 in a dense sheared state).
@@ -93,12 +95,91 @@ impl Solver {
 pub fn block_jacobi(m: &ResistanceMatrix) -> Result<Vec<Matrix6<f64>>, SolveError> {
     m.diagonal
         .par_iter()
-        .with_min_len(CHUNK)
+        .with_min_len(CHUNK * CHUNKS_PER_TASK)
         .enumerate()
-        .map(|(k, d)| {
-            d.cholesky()
-                .map(|c| c.inverse())
-                .ok_or(SolveError::NotPositiveDefinite { particle: k })
-        })
+        .map(|(k, d)| spd_inverse(d).ok_or(SolveError::NotPositiveDefinite { particle: k }))
         .collect()
+}
+
+/// The inverse of a symmetric positive definite 6×6 matrix (its lower triangle is read)
+/// from its Cholesky factor L: A⁻¹ = L⁻ᵀ L⁻¹; `None` if A is not positive definite.
+/// Unrolled on arrays: nalgebra's generic factor-and-solve took 3× longer, a tenth of a
+/// step's time.
+pub fn spd_inverse(a: &Matrix6<f64>) -> Option<Matrix6<f64>> {
+    let mut l = [[0.0f64; 6]; 6];
+    for j in 0..6 {
+        let mut d = a[(j, j)];
+        for k in 0..j {
+            d -= l[j][k] * l[j][k];
+        }
+        // Not positive (or NaN): not positive definite.
+        if !(d > 0.0) {
+            return None;
+        }
+        let ljj = d.sqrt();
+        l[j][j] = ljj;
+        for i in j + 1..6 {
+            let mut s = a[(i, j)];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            l[i][j] = s / ljj;
+        }
+    }
+    // W = L⁻¹, lower triangular.
+    let mut w = [[0.0f64; 6]; 6];
+    for j in 0..6 {
+        w[j][j] = 1.0 / l[j][j];
+        for i in j + 1..6 {
+            let mut s = 0.0;
+            for k in j..i {
+                s -= l[i][k] * w[k][j];
+            }
+            w[i][j] = s / l[i][i];
+        }
+    }
+    // A⁻¹ = Wᵀ W: entry (i, j) = Σ_{k ≥ max(i, j)} w_ki w_kj.
+    let mut inv = Matrix6::zeros();
+    for i in 0..6 {
+        for j in 0..=i {
+            let mut s = 0.0;
+            for row in w.iter().skip(i) {
+                s += row[i] * row[j];
+            }
+            inv[(i, j)] = s;
+            inv[(j, i)] = s;
+        }
+    }
+    Some(inv)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_block_inverse_inverts_spd_blocks_and_rejects_the_others() {
+        // Badly conditioned SPD blocks like a lubricated particle's (drag 1 next to pair
+        // terms of 1e3): A A⁻¹ = 1 to the conditioning, and the inverse is symmetric.
+        for seed in 0..50u32 {
+            let b =
+                Matrix6::from_fn(|i, j| ((seed * 36 + (6 * i + j) as u32) as f64 * 0.618).sin());
+            let scale = 10f64.powi((seed % 4) as i32);
+            let a = b * b.transpose() * scale + Matrix6::identity();
+            let inv = spd_inverse(&a).expect("SPD");
+            let cond = a.norm() * inv.norm();
+            assert!(
+                (a * inv - Matrix6::identity()).amax() < 1e-15 * cond,
+                "seed {seed}"
+            );
+            assert_eq!(inv, inv.transpose());
+        }
+        let mut indefinite = Matrix6::identity();
+        indefinite[(4, 4)] = -1e-9;
+        assert_eq!(spd_inverse(&indefinite), None);
+        let mut singular = Matrix6::identity();
+        singular[(2, 2)] = 0.0;
+        assert_eq!(spd_inverse(&singular), None);
+        assert_eq!(spd_inverse(&(Matrix6::identity() * f64::NAN)), None);
+    }
 }
