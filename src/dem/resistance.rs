@@ -67,6 +67,11 @@ pub struct PairGeometry {
 }
 
 impl Hydrodynamics {
+    /// Whether a pair at this reduced gap enters the matrix ([`Self::factors`] is `Some`).
+    pub fn in_range(&self, reduced_gap: f64) -> bool {
+        reduced_gap <= 0.0 || reduced_gap < self.max_gap
+    }
+
     /// Gap factors of a pair, or `None` if it is out of lubrication range. Contacts (ξ ≤ 0)
     /// use the dashpot factors.
     pub fn factors(&self, reduced_gap: f64) -> Option<GapFactors> {
@@ -146,8 +151,10 @@ struct RowBlock {
 }
 
 /// R_FU in 6×6 blocks, ordered (U_x, U_y, U_z, Ω_x, Ω_y, Ω_z) per particle: dense diagonal
-/// blocks, compact off-diagonal blocks (one per pair, in pair order).
-#[derive(Debug, Clone)]
+/// blocks, compact off-diagonal blocks (one per pair, in pair order). Reassembling into
+/// an existing matrix ([`Self::assemble_into`]) reuses its memory: allocating and faulting
+/// in a megabyte of fresh pages per solve cost as much as the assembly's arithmetic.
+#[derive(Debug, Clone, Default)]
 pub struct ResistanceMatrix {
     pub diagonal: Vec<Matrix6<f64>>,
     pairs: Vec<PairBlock>,
@@ -155,6 +162,18 @@ pub struct ResistanceMatrix {
     /// `rows[row_ptr[k]..row_ptr[k + 1]]`, in pair order.
     row_ptr: Vec<usize>,
     rows: Vec<RowBlock>,
+    scratch: Scratch,
+}
+
+/// Working memory of the assembly, kept between assemblies.
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    /// Indices of the pairs in lubrication range, and their compact resistances.
+    kept: Vec<usize>,
+    compact: Vec<CompactPair>,
+    /// Per row entry, its source: 2 × pair index, + 1 in the row of j.
+    source: Vec<u32>,
+    fill: Vec<usize>,
 }
 
 /// One-body Stokes drag: a for translation, (4/3) a³ for rotation (units 6πη0).
@@ -170,54 +189,21 @@ fn drag(a: f64) -> Matrix6<f64> {
 /// Assemble R_FU for particles of `radii` and the given pairs (out-of-range pairs are
 /// skipped).
 pub fn assemble(radii: &[f64], pairs: &[PairGeometry], h: &Hydrodynamics) -> ResistanceMatrix {
-    let table = CoefficientTable::new(radii);
-    // The pair blocks in parallel (order kept by collect).
-    let blocks: Vec<Option<CompactPair>> = pairs
-        .par_iter()
-        .with_min_len(CHUNK * CHUNKS_PER_TASK)
-        .map(|p| {
-            let gap = h.factors(p.reduced_gap)?;
-            let c = table.get(radii, p.i, p.j);
-            Some(compact_pair_resistance(&c, &p.normal, gap, h.model))
-        })
-        .collect();
-    let (kept, compact): (Vec<PairBlock>, Vec<CompactPair>) = pairs
-        .iter()
-        .zip(blocks)
-        .filter_map(|(p, b)| {
-            let b = b?;
-            Some((
-                PairBlock {
-                    i: p.i,
-                    j: p.j,
-                    normal: b.normal,
-                    block: b.ij,
-                },
-                b,
-            ))
-        })
-        .unzip();
-    let (row_ptr, source) = row_structure(radii.len(), &kept);
-    // Each diagonal block: the drag plus the pairs' ii (or jj) blocks, in pair order.
-    let diagonal: Vec<Matrix6<f64>> = (0..radii.len())
-        .into_par_iter()
-        .with_min_len(CHUNK * CHUNKS_PER_TASK)
-        .map(|k| {
-            let mut d = drag(radii[k]);
-            for &s in &source[row_ptr[k]..row_ptr[k + 1]] {
-                let c = &compact[s as usize / 2];
-                let b = if s % 2 == 0 { &c.ii } else { &c.jj };
-                b.add_to(&c.normal, &mut d);
-            }
-            d
-        })
-        .collect();
-    ResistanceMatrix::with_rows(diagonal, kept, row_ptr, &source)
+    let mut m = ResistanceMatrix::default();
+    m.assemble_into(radii, pairs, h);
+    m
 }
 
-/// Row pointers and, per row entry, its source: 2 × pair index, + 1 in the row of j.
-fn row_structure(n: usize, pairs: &[PairBlock]) -> (Vec<usize>, Vec<u32>) {
-    let mut row_ptr = vec![0usize; n + 1];
+/// Row pointers of the pairs' blocks and the source of each row entry (see [`Scratch`]).
+fn row_structure(
+    n: usize,
+    pairs: &[PairBlock],
+    row_ptr: &mut Vec<usize>,
+    source: &mut Vec<u32>,
+    fill: &mut Vec<usize>,
+) {
+    row_ptr.clear();
+    row_ptr.resize(n + 1, 0);
     for p in pairs {
         row_ptr[p.i + 1] += 1;
         row_ptr[p.j + 1] += 1;
@@ -225,62 +211,132 @@ fn row_structure(n: usize, pairs: &[PairBlock]) -> (Vec<usize>, Vec<u32>) {
     for k in 0..n {
         row_ptr[k + 1] += row_ptr[k];
     }
-    let mut fill = row_ptr.clone();
-    let mut source = vec![0u32; row_ptr[n]];
+    fill.clear();
+    fill.extend_from_slice(row_ptr);
+    source.clear();
+    source.resize(row_ptr[n], 0);
     for (k, p) in pairs.iter().enumerate() {
         source[fill[p.i]] = 2 * k as u32;
         fill[p.i] += 1;
         source[fill[p.j]] = 2 * k as u32 + 1;
         fill[p.j] += 1;
     }
-    (row_ptr, source)
 }
 
 impl ResistanceMatrix {
-    /// The matrix of these blocks (each off-diagonal block R_ij also stands for R_ji).
-    pub fn from_blocks(diagonal: Vec<Matrix6<f64>>, pairs: Vec<PairBlock>) -> ResistanceMatrix {
-        let (row_ptr, source) = row_structure(diagonal.len(), &pairs);
-        ResistanceMatrix::with_rows(diagonal, pairs, row_ptr, &source)
-    }
-
-    fn with_rows(
-        diagonal: Vec<Matrix6<f64>>,
-        pairs: Vec<PairBlock>,
-        row_ptr: Vec<usize>,
-        source: &[u32],
-    ) -> ResistanceMatrix {
-        let rows = source
-            .par_iter()
-            .with_min_len(CHUNK * CHUNKS_PER_TASK)
-            .map(|&s| {
-                let p = &pairs[s as usize / 2];
-                if s % 2 == 0 {
-                    RowBlock {
-                        col: p.j,
-                        normal: p.normal,
-                        block: p.block,
-                    }
-                } else {
-                    RowBlock {
-                        col: p.i,
-                        normal: p.normal,
-                        block: p.block.transposed(),
-                    }
-                }
-            })
-            .collect();
-        ResistanceMatrix {
+    /// Assemble R_FU for particles of `radii` and the given pairs (out-of-range pairs are
+    /// skipped) into this matrix, reusing its memory.
+    pub fn assemble_into(&mut self, radii: &[f64], pairs: &[PairGeometry], h: &Hydrodynamics) {
+        let n = radii.len();
+        let table = CoefficientTable::new(radii);
+        let ResistanceMatrix {
             diagonal,
-            pairs,
+            pairs: blocks,
             row_ptr,
             rows,
-        }
+            scratch,
+        } = self;
+        let Scratch {
+            kept,
+            compact,
+            source,
+            fill,
+        } = scratch;
+        kept.clear();
+        kept.extend((0..pairs.len()).filter(|&k| h.in_range(pairs[k].reduced_gap)));
+        // The pair blocks in parallel (order kept).
+        kept.par_iter()
+            .with_min_len(CHUNK * CHUNKS_PER_TASK)
+            .map(|&k| {
+                let p = &pairs[k];
+                let gap = h.factors(p.reduced_gap).expect("in range");
+                let c = table.get(radii, p.i, p.j);
+                compact_pair_resistance(&c, &p.normal, gap, h.model)
+            })
+            .collect_into_vec(compact);
+        blocks.clear();
+        blocks.extend(kept.iter().zip(compact.iter()).map(|(&k, c)| PairBlock {
+            i: pairs[k].i,
+            j: pairs[k].j,
+            normal: c.normal,
+            block: c.ij,
+        }));
+        row_structure(n, blocks, row_ptr, source, fill);
+        // Each diagonal block: the drag plus the pairs' ii (or jj) blocks, in pair order.
+        let (row_ptr, source, compact) = (&*row_ptr, &*source, &*compact);
+        (0..n)
+            .into_par_iter()
+            .with_min_len(CHUNK * CHUNKS_PER_TASK)
+            .map(|k| {
+                let mut d = drag(radii[k]);
+                for &s in &source[row_ptr[k]..row_ptr[k + 1]] {
+                    let c = &compact[s as usize / 2];
+                    let b = if s % 2 == 0 { &c.ii } else { &c.jj };
+                    b.add_to(&c.normal, &mut d);
+                }
+                d
+            })
+            .collect_into_vec(diagonal);
+        fill_rows(blocks, source, rows);
+    }
+
+    /// The matrix of these blocks (each off-diagonal block R_ij also stands for R_ji).
+    pub fn from_blocks(diagonal: Vec<Matrix6<f64>>, pairs: Vec<PairBlock>) -> ResistanceMatrix {
+        let mut m = ResistanceMatrix {
+            diagonal,
+            pairs,
+            ..ResistanceMatrix::default()
+        };
+        let s = &mut m.scratch;
+        row_structure(
+            m.diagonal.len(),
+            &m.pairs,
+            &mut m.row_ptr,
+            &mut s.source,
+            &mut s.fill,
+        );
+        fill_rows(&m.pairs, &s.source, &mut m.rows);
+        m
     }
 
     /// The off-diagonal blocks, one per pair (i, j) with R_ij, in pair order.
     pub fn pairs(&self) -> &[PairBlock] {
         &self.pairs
     }
+}
+
+/// The rows' entries from their sources (R_ij in the row of i, R_ijᵀ in the row of j).
+fn fill_rows(pairs: &[PairBlock], source: &[u32], rows: &mut Vec<RowBlock>) {
+    source
+        .par_iter()
+        .with_min_len(CHUNK * CHUNKS_PER_TASK)
+        .map(|&s| {
+            let p = &pairs[s as usize / 2];
+            if s % 2 == 0 {
+                RowBlock {
+                    col: p.j,
+                    normal: p.normal,
+                    block: p.block,
+                }
+            } else {
+                RowBlock {
+                    col: p.i,
+                    normal: p.normal,
+                    block: p.block.transposed(),
+                }
+            }
+        })
+        .collect_into_vec(rows);
+}
+
+/// The vectors of the conjugate gradient (residual, preconditioned residual, direction,
+/// and R times the direction), kept by the solver so that a solve allocates nothing.
+#[derive(Debug, Clone, Default)]
+pub struct CgWorkspace {
+    r: Generalised,
+    z: Generalised,
+    p: Generalised,
+    ap: Generalised,
 }
 
 /// Σ a·b over generalised vectors, in fixed chunks added in order (deterministic).
@@ -307,29 +363,57 @@ impl ResistanceMatrix {
         self.diagonal.is_empty()
     }
 
-    /// Row k of R x: the diagonal block, then the off-diagonal blocks in pair order.
-    #[inline]
-    fn row_product(&self, k: usize, x: &[Vector6<f64>]) -> Vector6<f64> {
-        let mut sum: [f64; 6] = (self.diagonal[k] * x[k]).into();
-        for b in &self.rows[self.row_ptr[k]..self.row_ptr[k + 1]] {
-            let v = b.block.apply(&b.normal, &x[b.col].into());
-            for (s, v) in sum.iter_mut().zip(v) {
-                *s += v;
+    /// Rows `first..first + ys.len()` of R x into `ys`, each row the diagonal block and
+    /// then the off-diagonal blocks in pair order; returns Σ x_k·y_k over these rows.
+    #[inline(always)]
+    fn rows_product_generic(
+        &self,
+        first: usize,
+        x: &[Vector6<f64>],
+        ys: &mut [Vector6<f64>],
+    ) -> f64 {
+        let mut dot = 0.0;
+        for (offset, yk) in ys.iter_mut().enumerate() {
+            let k = first + offset;
+            let mut sum: [f64; 6] = (self.diagonal[k] * x[k]).into();
+            for b in &self.rows[self.row_ptr[k]..self.row_ptr[k + 1]] {
+                let v = b.block.apply(&b.normal, &x[b.col].into());
+                for (s, v) in sum.iter_mut().zip(v) {
+                    *s += v;
+                }
             }
+            *yk = sum.into();
+            dot += x[k].dot(yk);
         }
-        sum.into()
+        dot
+    }
+
+    /// The same code compiled for AVX2 (more registers, three-operand instructions: the
+    /// product is compute bound once its data sit in cache). No FMA: the same operations
+    /// in the same order, so the same bits as the baseline build.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn rows_product_avx2(
+        &self,
+        first: usize,
+        x: &[Vector6<f64>],
+        ys: &mut [Vector6<f64>],
+    ) -> f64 {
+        self.rows_product_generic(first, x, ys)
+    }
+
+    fn rows_product(&self, first: usize, x: &[Vector6<f64>], ys: &mut [Vector6<f64>]) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.rows_product_avx2(first, x, ys) };
+        }
+        self.rows_product_generic(first, x, ys)
     }
 
     /// y = R x, each row gathered from its blocks in pair order.
     pub fn apply(&self, x: &[Vector6<f64>], y: &mut [Vector6<f64>]) {
-        y.par_chunks_mut(CHUNK)
-            .with_min_len(CHUNKS_PER_TASK)
-            .enumerate()
-            .for_each(|(chunk, ys)| {
-                for (offset, yk) in ys.iter_mut().enumerate() {
-                    *yk = self.row_product(chunk * CHUNK + offset, x);
-                }
-            });
+        self.apply_dot(x, y);
     }
 
     /// y = R x and x·y (partial sums per chunk, added in order).
@@ -338,15 +422,7 @@ impl ResistanceMatrix {
             .par_chunks_mut(CHUNK)
             .with_min_len(CHUNKS_PER_TASK)
             .enumerate()
-            .map(|(chunk, ys)| {
-                let mut s = 0.0;
-                for (offset, yk) in ys.iter_mut().enumerate() {
-                    let k = chunk * CHUNK + offset;
-                    *yk = self.row_product(k, x);
-                    s += x[k].dot(yk);
-                }
-                s
-            })
+            .map(|(chunk, ys)| self.rows_product(chunk * CHUNK, x, ys))
             .collect();
         partial.iter().sum()
     }
@@ -366,9 +442,7 @@ impl ResistanceMatrix {
         self.solve_pcg_with(&preconditioner, f, u, rtol, max_iterations)
     }
 
-    /// [`Self::solve_pcg`] with the block preconditioner M⁻¹ given. Each iteration makes
-    /// three passes over the particles: the product with p·Rp, the updates of u, r and z
-    /// with r·z and r·r, and the new direction p.
+    /// [`Self::solve_pcg`] with the block preconditioner M⁻¹ given.
     pub fn solve_pcg_with(
         &self,
         preconditioner: &[Matrix6<f64>],
@@ -377,19 +451,40 @@ impl ResistanceMatrix {
         rtol: f64,
         max_iterations: usize,
     ) -> Result<usize, SolveError> {
+        let mut work = CgWorkspace::default();
+        self.solve_pcg_in(preconditioner, f, u, rtol, max_iterations, &mut work)
+    }
+
+    /// [`Self::solve_pcg_with`] in the vectors of `work` (reused from solve to solve).
+    /// Each iteration makes three passes over the particles: the product with p·Rp, the
+    /// updates of u, r and z with r·z and r·r, and the new direction p.
+    pub fn solve_pcg_in(
+        &self,
+        preconditioner: &[Matrix6<f64>],
+        f: &[Vector6<f64>],
+        u: &mut [Vector6<f64>],
+        rtol: f64,
+        max_iterations: usize,
+        work: &mut CgWorkspace,
+    ) -> Result<usize, SolveError> {
         let n = self.len();
         let norm_f = dot(f, f).sqrt();
         if norm_f == 0.0 {
             u.iter_mut().for_each(|x| *x = Vector6::zeros());
             return Ok(0);
         }
-        let mut ap = vec![Vector6::zeros(); n];
-        self.apply(u, &mut ap);
-        let mut r: Generalised = f.iter().zip(&ap).map(|(a, b)| a - b).collect();
-        let mut z: Generalised = r.iter().zip(preconditioner).map(|(x, m)| m * x).collect();
-        let mut p = z.clone();
-        let mut rz = dot(&r, &z);
-        let mut rr = dot(&r, &r);
+        let CgWorkspace { r, z, p, ap } = work;
+        ap.clear();
+        ap.resize(n, Vector6::zeros());
+        self.apply(u, ap);
+        r.clear();
+        r.extend(f.iter().zip(ap.iter()).map(|(a, b)| a - b));
+        z.clear();
+        z.extend(r.iter().zip(preconditioner).map(|(x, m)| m * x));
+        p.clear();
+        p.extend_from_slice(z);
+        let mut rz = dot(r, z);
+        let mut rr = dot(r, r);
         for iteration in 0..=max_iterations {
             let res = rr.sqrt();
             if !res.is_finite() {
@@ -398,7 +493,7 @@ impl ResistanceMatrix {
             if res <= rtol * norm_f {
                 return Ok(iteration);
             }
-            let pap = self.apply_dot(&p, &mut ap);
+            let pap = self.apply_dot(p, ap);
             if pap <= 0.0 {
                 return Err(SolveError::NotPositiveDefinite {
                     particle: usize::MAX,

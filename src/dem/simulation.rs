@@ -20,7 +20,7 @@ use super::lees_edwards::LeesEdwardsBox;
 use super::lubrication::{CoefficientTable, CompactPair, GapFactors, compact_pair_resistance};
 use super::resistance::{
     CHUNK, CHUNKS_PER_TASK, ContactDamping, Hydrodynamics, LinearSolver, PairGeometry,
-    ResistanceMatrix, SolveError, assemble, strain_forces,
+    ResistanceMatrix, SolveError, strain_forces,
 };
 use super::solver::{Solver, SolverCounters};
 use super::stiffness::StiffnessTuning;
@@ -170,6 +170,9 @@ pub struct Simulation {
     solver: Solver,
     /// Resistance coefficients by radius class (the radii never change).
     coefficients: CoefficientTable,
+    /// The matrix of the last solve, reassembled in place by the next one (its memory is
+    /// reused; its content is not state).
+    spare_matrix: ResistanceMatrix,
     /// The last corrector velocities, the conjugate gradient's initial guess for the next
     /// predictor solve (part of the state: a resumed run needs it to repeat the same bits).
     warm: Option<Velocities>,
@@ -237,6 +240,7 @@ impl Simulation {
             last_output: 0.0,
             solver: Solver::new(numerics.solver, numerics.disp_max),
             coefficients,
+            spare_matrix: ResistanceMatrix::default(),
             warm: None,
             timings: StepTimings::default(),
         };
@@ -593,7 +597,8 @@ impl Simulation {
     ) -> Result<(Velocities, Vec<PairGeometry>, ResistanceMatrix), SimulationError> {
         let t = cpu_time::ProcessTime::now();
         let pair_geometry = self.pair_geometry(geometry);
-        let m = assemble(&self.radii, &pair_geometry, &self.hydro);
+        let mut m = std::mem::take(&mut self.spare_matrix);
+        m.assemble_into(&self.radii, &pair_geometry, &self.hydro);
         let (hydro, springs, dashpots) = self.right_hand_sides(geometry, &pair_geometry);
         let f: Velocities = (0..self.radii.len())
             .map(|k| hydro[k] + springs[k] + dashpots[k])
@@ -802,7 +807,7 @@ impl Simulation {
         } else {
             None
         };
-        drop(m);
+        self.spare_matrix = m;
         let v_na = u_minus
             .iter()
             .map(|v| part(v, 0).norm())
@@ -839,7 +844,8 @@ impl Simulation {
         let t = self.lap(t, |s| &mut s.contacts);
         let predicted_geometry = self.geometries(&predicted);
         self.lap(t, |s| &mut s.neighbours);
-        let (u_plus, _, _) = self.solve(&predicted_geometry, Some(&u_minus))?;
+        let (u_plus, _, m) = self.solve(&predicted_geometry, Some(&u_minus))?;
+        self.spare_matrix = m;
         let velocity: Vec<Vector3<f64>> = (0..start.len())
             .map(|k| 0.5 * (velocity_minus[k] + part(&u_plus[k], 0) + self.affine(&raw[k])))
             .collect();

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 
 use super::cholesky::SparseCholesky;
 use super::resistance::{
-    CHUNK, CHUNKS_PER_TASK, LinearSolver, ResistanceMatrix, SolveError, step_tolerance,
+    CHUNK, CHUNKS_PER_TASK, CgWorkspace, LinearSolver, ResistanceMatrix, SolveError, step_tolerance,
 };
 
 /// Iteration cap of the conjugate gradient (far above what a converging solve needs: a few
@@ -29,6 +29,7 @@ pub struct Solver {
     pub kind: LinearSolver,
     cholesky: SparseCholesky,
     preconditioner: Vec<Matrix6<f64>>,
+    work: CgWorkspace,
     pub counters: SolverCounters,
 }
 
@@ -45,6 +46,7 @@ impl Solver {
             kind,
             cholesky: SparseCholesky::default(),
             preconditioner: Vec::new(),
+            work: CgWorkspace::default(),
             counters: SolverCounters::default(),
         }
     }
@@ -59,7 +61,7 @@ impl Solver {
                 self.counters.reuses += self.cholesky.reused - r;
             }
             LinearSolver::Pcg { .. } => {
-                self.preconditioner = block_jacobi(m)?;
+                block_jacobi_into(m, &mut self.preconditioner)?;
             }
         }
         Ok(())
@@ -78,7 +80,14 @@ impl Solver {
             LinearSolver::Cholesky => self.cholesky.solve(f, u),
             LinearSolver::Pcg { rel_tol } => {
                 let rel_tol = rel_tol.expect("resolved in Solver::new");
-                let it = m.solve_pcg_with(&self.preconditioner, f, u, rel_tol, MAX_ITERATIONS)?;
+                let it = m.solve_pcg_in(
+                    &self.preconditioner,
+                    f,
+                    u,
+                    rel_tol,
+                    MAX_ITERATIONS,
+                    &mut self.work,
+                )?;
                 self.counters.iterations += it as u64;
                 Ok(())
             }
@@ -93,12 +102,26 @@ impl Solver {
 
 /// Inverses of the diagonal blocks (each SPD: drag plus PSD pair contributions).
 pub fn block_jacobi(m: &ResistanceMatrix) -> Result<Vec<Matrix6<f64>>, SolveError> {
+    let mut out = Vec::new();
+    block_jacobi_into(m, &mut out)?;
+    Ok(out)
+}
+
+/// [`block_jacobi`] into `out`, reusing its memory. A block that is not positive definite
+/// (NaN in its place) is reported by the first such particle.
+pub fn block_jacobi_into(
+    m: &ResistanceMatrix,
+    out: &mut Vec<Matrix6<f64>>,
+) -> Result<(), SolveError> {
     m.diagonal
         .par_iter()
         .with_min_len(CHUNK * CHUNKS_PER_TASK)
-        .enumerate()
-        .map(|(k, d)| spd_inverse(d).ok_or(SolveError::NotPositiveDefinite { particle: k }))
-        .collect()
+        .map(|d| spd_inverse(d).unwrap_or(Matrix6::from_element(f64::NAN)))
+        .collect_into_vec(out);
+    match out.iter().position(|b| b[(0, 0)].is_nan()) {
+        Some(particle) => Err(SolveError::NotPositiveDefinite { particle }),
+        None => Ok(()),
+    }
 }
 
 /// The inverse of a symmetric positive definite 6×6 matrix (its lower triangle is read)
