@@ -16,7 +16,9 @@
 //! depend on the number of threads or their scheduling: pair blocks are computed in
 //! parallel, each diagonal block and each row of R x is gathered from its blocks in pair
 //! order, and dot products add fixed chunks in a fixed order. A run is therefore bitwise
-//! reproducible whatever the thread pool.
+//! reproducible whatever the thread pool. The conjugate gradient's passes give each thread
+//! the same range of rows every time ([`map_chunks`]), and every loop runs on the calling
+//! thread below a size where a task outweighs rayon's overhead ([`ROWS_PER_TASK`]).
 
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 use rayon::prelude::*;
@@ -115,14 +117,19 @@ pub fn step_tolerance(disp_max: f64) -> f64 {
 /// number of threads (partial sums are taken per chunk and added in chunk order).
 pub const CHUNK: usize = 64;
 
-/// Chunks per rayon task in the matrix product and assembly: a task must outweigh rayon's
-/// scheduling (a few µs), so small systems run on the calling thread. Results do not
-/// depend on it.
-pub const CHUNKS_PER_TASK: usize = 4;
-
-/// Chunks per task in the cheap vector updates of the conjugate gradient (≈ 50 flops per
-/// particle): only large systems split them.
-pub const CHUNKS_PER_LIGHT_TASK: usize = 16;
+/// Smallest rayon task of each kind of loop, in particles (rows) or pairs. A task must
+/// outweigh rayon's fork–join, which costs 5–10 µs on the 2-core VM of the benchmark (and up
+/// to a scheduler time slice when another process holds the other core), so each is sized
+/// for ≳ 50 µs of work: the matrix product (~60 ns a row) and the conjugate gradient's
+/// update (~25 ns a row) split from 2 × 1024 particles, the pair loops (≳ 50 ns a pair)
+/// from 2 × 1024 pairs, and the cheap loops (a few ns per item) only in much larger
+/// systems. Below these sizes the loops run on the calling thread. Results never depend on
+/// them: the chunks and the order of every sum are fixed. Unit tests use one chunk per
+/// task, so that their small systems do split across threads and the thread-independence
+/// tests test something.
+pub const ROWS_PER_TASK: usize = if cfg!(test) { CHUNK } else { 512 };
+pub const PAIRS_PER_TASK: usize = if cfg!(test) { CHUNK } else { 1024 };
+pub const LIGHT_PER_TASK: usize = if cfg!(test) { CHUNK } else { 8192 };
 
 /// A pair's off-diagonal block R_ij (rows of i, columns of j; R_ji = R_ijᵀ) in compact form.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -246,7 +253,7 @@ impl ResistanceMatrix {
         kept.extend((0..pairs.len()).filter(|&k| h.in_range(pairs[k].reduced_gap)));
         // The pair blocks in parallel (order kept).
         kept.par_iter()
-            .with_min_len(CHUNK * CHUNKS_PER_TASK)
+            .with_min_len(PAIRS_PER_TASK)
             .map(|&k| {
                 let p = &pairs[k];
                 let gap = h.factors(p.reduced_gap).expect("in range");
@@ -266,7 +273,7 @@ impl ResistanceMatrix {
         let (row_ptr, source, compact) = (&*row_ptr, &*source, &*compact);
         (0..n)
             .into_par_iter()
-            .with_min_len(CHUNK * CHUNKS_PER_TASK)
+            .with_min_len(ROWS_PER_TASK)
             .map(|k| {
                 let mut d = drag(radii[k]);
                 for &s in &source[row_ptr[k]..row_ptr[k + 1]] {
@@ -309,7 +316,7 @@ impl ResistanceMatrix {
 fn fill_rows(pairs: &[PairBlock], source: &[u32], rows: &mut Vec<RowBlock>) {
     source
         .par_iter()
-        .with_min_len(CHUNK * CHUNKS_PER_TASK)
+        .with_min_len(LIGHT_PER_TASK)
         .map(|&s| {
             let p = &pairs[s as usize / 2];
             if s % 2 == 0 {
@@ -329,6 +336,80 @@ fn fill_rows(pairs: &[PairBlock], source: &[u32], rows: &mut Vec<RowBlock>) {
         .collect_into_vec(rows);
 }
 
+/// How many tasks a loop over `rows` rows splits into: one per thread, each of at least
+/// `min_rows` rows (1: run on the calling thread).
+fn task_count(rows: usize, min_rows: usize) -> usize {
+    rayon::current_num_threads()
+        .min(rows / min_rows.max(1))
+        .min(rows.div_ceil(CHUNK))
+        .max(1)
+}
+
+/// The first chunk of each of `tasks` contiguous ranges of `chunks` chunks, and the end.
+fn task_bounds(chunks: usize, tasks: usize) -> Vec<usize> {
+    (0..=tasks).map(|t| t * chunks / tasks).collect()
+}
+
+/// `v` cut at the chunk bounds (in rows: bound × CHUNK, capped at the length).
+fn split_at_bounds<'a, T>(mut v: &'a mut [T], bounds: &[usize]) -> Vec<&'a mut [T]> {
+    let mut out = Vec::with_capacity(bounds.len());
+    for w in bounds.windows(2) {
+        let rows = ((w[1] - w[0]) * CHUNK).min(v.len());
+        let (piece, rest) = v.split_at_mut(rows);
+        out.push(piece);
+        v = rest;
+    }
+    out
+}
+
+/// Run `f` on each work item, item t on thread t of the pool, every time the same
+/// (`rayon::broadcast`); results in item order. A single item runs on the calling thread.
+///
+/// Why not work stealing: the conjugate gradient passes over the same rows forty times a
+/// solve, and with a fixed range per thread each core keeps the matrix rows and vectors of
+/// its range in its own cache; stolen ranges move between the caches (measured: two
+/// threads slower than one at N = 2000 with stealing).
+fn on_threads<W: Send, T: Send>(work: Vec<W>, f: impl Fn(W) -> T + Sync) -> Vec<T> {
+    if work.len() <= 1 {
+        return work.into_iter().map(f).collect();
+    }
+    let slots: Vec<std::sync::Mutex<Option<W>>> = work
+        .into_iter()
+        .map(|w| std::sync::Mutex::new(Some(w)))
+        .collect();
+    let results: Vec<Option<T>> = rayon::broadcast(|ctx| {
+        let w = slots.get(ctx.index())?.lock().ok()?.take()?;
+        Some(f(w))
+    });
+    results.into_iter().flatten().collect()
+}
+
+/// `f(chunk index, chunk)` over the chunks of `y`, results in chunk order, split into one
+/// fixed range of chunks per thread when there are at least `min_rows` rows per thread.
+/// The chunks and their results are the same whatever the thread count.
+pub fn map_chunks<T: Send>(
+    y: &mut [Vector6<f64>],
+    min_rows: usize,
+    f: impl Fn(usize, &mut [Vector6<f64>]) -> T + Sync,
+) -> Vec<T> {
+    let chunks = y.len().div_ceil(CHUNK);
+    let bounds = task_bounds(chunks, task_count(y.len(), min_rows));
+    let work: Vec<(usize, &mut [Vector6<f64>])> = bounds
+        .iter()
+        .copied()
+        .zip(split_at_bounds(y, &bounds))
+        .collect();
+    on_threads(work, |(first, ys)| {
+        ys.chunks_mut(CHUNK)
+            .enumerate()
+            .map(|(c, ys)| f(first + c, ys))
+            .collect::<Vec<T>>()
+    })
+    .into_iter()
+    .flatten()
+    .collect()
+}
+
 /// The vectors of the conjugate gradient (residual, preconditioned residual, direction,
 /// and R times the direction), kept by the solver so that a solve allocates nothing.
 #[derive(Debug, Clone, Default)]
@@ -344,7 +425,7 @@ pub fn dot(a: &[Vector6<f64>], b: &[Vector6<f64>]) -> f64 {
     let partial: Vec<f64> = a
         .par_chunks(CHUNK)
         .zip(b.par_chunks(CHUNK))
-        .with_min_len(CHUNKS_PER_LIGHT_TASK)
+        .with_min_len(LIGHT_PER_TASK / CHUNK)
         .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p.dot(q)).sum::<f64>())
         .collect();
     partial.iter().sum()
@@ -418,12 +499,9 @@ impl ResistanceMatrix {
 
     /// y = R x and x·y (partial sums per chunk, added in order).
     fn apply_dot(&self, x: &[Vector6<f64>], y: &mut [Vector6<f64>]) -> f64 {
-        let partial: Vec<f64> = y
-            .par_chunks_mut(CHUNK)
-            .with_min_len(CHUNKS_PER_TASK)
-            .enumerate()
-            .map(|(chunk, ys)| self.rows_product(chunk * CHUNK, x, ys))
-            .collect();
+        let partial = map_chunks(y, ROWS_PER_TASK, |chunk, ys| {
+            self.rows_product(chunk * CHUNK, x, ys)
+        });
         partial.iter().sum()
     }
 
@@ -500,33 +578,47 @@ impl ResistanceMatrix {
                 });
             }
             let alpha = rz / pap;
-            let partial: Vec<(f64, f64)> = u
-                .par_chunks_mut(CHUNK)
-                .zip(r.par_chunks_mut(CHUNK))
-                .zip(z.par_chunks_mut(CHUNK))
-                .zip(p.par_chunks(CHUNK))
-                .zip(ap.par_chunks(CHUNK))
-                .zip(preconditioner.par_chunks(CHUNK))
-                .with_min_len(CHUNKS_PER_LIGHT_TASK)
-                .map(|(((((u, r), z), p), ap), m)| {
+            let bounds = task_bounds(n.div_ceil(CHUNK), task_count(n, ROWS_PER_TASK));
+            let work: Vec<_> = bounds
+                .iter()
+                .copied()
+                .zip(split_at_bounds(u, &bounds))
+                .zip(split_at_bounds(r, &bounds))
+                .zip(split_at_bounds(z, &bounds))
+                .collect();
+            let (p_now, ap) = (&*p, &*ap);
+            let partial: Vec<(f64, f64)> = on_threads(work, |(((first, u), r), z)| {
+                let mut out = Vec::with_capacity(u.len().div_ceil(CHUNK));
+                for (c, ((u, r), z)) in u
+                    .chunks_mut(CHUNK)
+                    .zip(r.chunks_mut(CHUNK))
+                    .zip(z.chunks_mut(CHUNK))
+                    .enumerate()
+                {
+                    let base = (first + c) * CHUNK;
                     let (mut rz, mut rr) = (0.0, 0.0);
                     for k in 0..u.len() {
-                        u[k] += p[k] * alpha;
-                        r[k] -= ap[k] * alpha;
-                        z[k] = m[k] * r[k];
+                        let g = base + k;
+                        u[k] += p_now[g] * alpha;
+                        r[k] -= ap[g] * alpha;
+                        z[k] = preconditioner[g] * r[k];
                         rz += r[k].dot(&z[k]);
                         rr += r[k].dot(&r[k]);
                     }
-                    (rz, rr)
-                })
-                .collect();
+                    out.push((rz, rr));
+                }
+                out
+            })
+            .into_iter()
+            .flatten()
+            .collect();
             let rz_new: f64 = partial.iter().map(|x| x.0).sum();
             rr = partial.iter().map(|x| x.1).sum();
             let beta = rz_new / rz;
             rz = rz_new;
             p.par_chunks_mut(CHUNK)
                 .zip(z.par_chunks(CHUNK))
-                .with_min_len(CHUNKS_PER_LIGHT_TASK)
+                .with_min_len(LIGHT_PER_TASK / CHUNK)
                 .for_each(|(p, z)| {
                     for (p, z) in p.iter_mut().zip(z) {
                         *p = z + *p * beta;
@@ -562,7 +654,7 @@ pub fn strain_forces(
     let table = CoefficientTable::new(radii);
     let terms: Vec<Option<[Vector6<f64>; 2]>> = pairs
         .par_iter()
-        .with_min_len(CHUNK * CHUNKS_PER_TASK)
+        .with_min_len(PAIRS_PER_TASK)
         .map(|p| {
             // Only lubricated pairs carry strain terms; contacts use dashpots (§2.1).
             if p.reduced_gap <= 0.0 {
@@ -631,6 +723,34 @@ mod tests {
         let mut u = vec![Vector6::zeros(); f.len()];
         m.solve_pcg(f, &mut u, 1e-14, 1000).unwrap();
         u
+    }
+
+    #[test]
+    fn chunks_are_the_same_on_any_number_of_threads() {
+        // The fixed per-thread ranges cover every chunk once, in order, whatever the pool
+        // (including more threads than a system has chunks for), and write only their rows.
+        let expected: Vec<(usize, usize)> = (0..5)
+            .map(|c| (c, if c < 4 { CHUNK } else { 17 }))
+            .collect();
+        for threads in 1..=3 {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut y = vec![Vector6::zeros(); 4 * CHUNK + 17];
+            let got = pool.install(|| {
+                map_chunks(&mut y, CHUNK, |c, ys| {
+                    ys.iter_mut().for_each(|v| *v = Vector6::repeat(c as f64));
+                    (c, ys.len())
+                })
+            });
+            assert_eq!(got, expected, "{threads} threads");
+            assert!(
+                y.iter()
+                    .enumerate()
+                    .all(|(k, v)| v[0] == (k / CHUNK) as f64)
+            );
+        }
     }
 
     #[test]

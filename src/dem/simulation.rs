@@ -19,8 +19,8 @@ use super::contact::{ContactLaw, ContactState, StretchIncrement};
 use super::lees_edwards::LeesEdwardsBox;
 use super::lubrication::{CoefficientTable, CompactPair, GapFactors, compact_pair_resistance};
 use super::resistance::{
-    CHUNK, CHUNKS_PER_TASK, ContactDamping, Hydrodynamics, LinearSolver, PairGeometry,
-    ResistanceMatrix, SolveError, strain_forces,
+    ContactDamping, Hydrodynamics, LinearSolver, PAIRS_PER_TASK, PairGeometry, ResistanceMatrix,
+    SolveError, strain_forces,
 };
 use super::solver::{Solver, SolverCounters};
 use super::stiffness::StiffnessTuning;
@@ -569,7 +569,7 @@ impl Simulation {
     fn geometries(&self, positions: &[Vector3<f64>]) -> Vec<Geometry> {
         self.pairs
             .par_iter()
-            .with_min_len(CHUNK * CHUNKS_PER_TASK)
+            .with_min_len(PAIRS_PER_TASK)
             .map(|p| self.geometry_of(positions, p.i, p.j))
             .collect()
     }

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 
 use super::cholesky::SparseCholesky;
 use super::resistance::{
-    CHUNK, CHUNKS_PER_TASK, CgWorkspace, LinearSolver, ResistanceMatrix, SolveError, step_tolerance,
+    CgWorkspace, LinearSolver, ROWS_PER_TASK, ResistanceMatrix, SolveError, step_tolerance,
 };
 
 /// Iteration cap of the conjugate gradient (far above what a converging solve needs: a few
@@ -115,7 +115,7 @@ pub fn block_jacobi_into(
 ) -> Result<(), SolveError> {
     m.diagonal
         .par_iter()
-        .with_min_len(CHUNK * CHUNKS_PER_TASK)
+        .with_min_len(ROWS_PER_TASK)
         .map(|d| spd_inverse(d).unwrap_or(Matrix6::from_element(f64::NAN)))
         .collect_into_vec(out);
     match out.iter().position(|b| b[(0, 0)].is_nan()) {
