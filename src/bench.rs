@@ -430,8 +430,12 @@ pub fn format_dem_row(r: &DemRow) -> String {
             "—".into()
         },
         r.eta12,
-        r.eta12_deviation
-            .map_or("(reference)".to_string(), |d| format!("{d:.1e}")),
+        match (r.eta12_deviation, r.solver) {
+            (Some(d), _) => format!("{d:.1e}"),
+            (None, crate::dem::resistance::LinearSolver::Cholesky) => "(reference)".into(),
+            // No Cholesky row in this run (`--solvers` without it): nothing to compare.
+            (None, _) => "—".into(),
+        },
         r.load,
     )
 }

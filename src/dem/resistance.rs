@@ -117,18 +117,20 @@ pub fn step_tolerance(disp_max: f64) -> f64 {
 /// number of threads (partial sums are taken per chunk and added in chunk order).
 pub const CHUNK: usize = 64;
 
-/// Smallest rayon task of each kind of loop, in particles (rows) or pairs. A task must
-/// outweigh rayon's fork–join, which costs 5–10 µs on the 2-core VM of the benchmark (and up
-/// to a scheduler time slice when another process holds the other core), so each is sized
-/// for ≳ 50 µs of work: the matrix product (~60 ns a row) and the conjugate gradient's
-/// update (~25 ns a row) split from 2 × 1024 particles, the pair loops (≳ 50 ns a pair)
-/// from 2 × 1024 pairs, and the cheap loops (a few ns per item) only in much larger
-/// systems. Below these sizes the loops run on the calling thread. Results never depend on
-/// them: the chunks and the order of every sum are fixed. Unit tests use one chunk per
-/// task, so that their small systems do split across threads and the thread-independence
-/// tests test something.
-pub const ROWS_PER_TASK: usize = if cfg!(test) { CHUNK } else { 512 };
-pub const PAIRS_PER_TASK: usize = if cfg!(test) { CHUNK } else { 1024 };
+/// Smallest rayon task of each kind of loop, in particles (rows) or pairs; below twice
+/// these sizes a loop runs on the calling thread. Measured on the 2-core VM of the
+/// benchmark (README, "DEM benchmark"): rayon's fork–join costs 5–10 µs there, and
+/// splitting the conjugate gradient's passes in two made a step slower, not faster, at every
+/// N up to 2000 (N = 2000: 26.1 against 21.5 wall ms per step, the per-row work of both
+/// cores slowing as the vectors move between their caches each pass), with work stealing
+/// and with fixed per-thread ranges alike; so the solver and the assembly run serially up to
+/// N ≈ 4000 and split only beyond, where each task has ≳ 100 µs of work. Parallelism pays
+/// one level up: a job's angles and replicas run one per core. Results never depend on
+/// these sizes: the chunks and the order of every sum are fixed. Unit tests use one chunk
+/// per task, so that their small systems do split across threads and the
+/// thread-independence tests test something.
+pub const ROWS_PER_TASK: usize = if cfg!(test) { CHUNK } else { 2048 };
+pub const PAIRS_PER_TASK: usize = if cfg!(test) { CHUNK } else { 8192 };
 pub const LIGHT_PER_TASK: usize = if cfg!(test) { CHUNK } else { 8192 };
 
 /// A pair's off-diagonal block R_ij (rows of i, columns of j; R_ji = R_ijᵀ) in compact form.
@@ -367,8 +369,11 @@ fn split_at_bounds<'a, T>(mut v: &'a mut [T], bounds: &[usize]) -> Vec<&'a mut [
 ///
 /// Why not work stealing: the conjugate gradient passes over the same rows forty times a
 /// solve, and with a fixed range per thread each core keeps the matrix rows and vectors of
-/// its range in its own cache; stolen ranges move between the caches (measured: two
-/// threads slower than one at N = 2000 with stealing).
+/// its range in its own cache, where stolen ranges move between the caches. Measured at
+/// N = 2000 with 2 threads (harness, forced split): 22.7–24.0 wall ms per step with fixed
+/// ranges against 25.2–25.5 with stealing, and a product alone 79 µs against 120 µs on one
+/// thread when the host gave the VM two cores; but one thread (21.5) still won a whole
+/// step, hence [`ROWS_PER_TASK`].
 fn on_threads<W: Send, T: Send>(work: Vec<W>, f: impl Fn(W) -> T + Sync) -> Vec<T> {
     if work.len() <= 1 {
         return work.into_iter().map(f).collect();

@@ -131,21 +131,18 @@ pub fn block_jacobi_into(
 pub fn spd_inverse(a: &Matrix6<f64>) -> Option<Matrix6<f64>> {
     let mut l = [[0.0f64; 6]; 6];
     for j in 0..6 {
-        let mut d = a[(j, j)];
-        for k in 0..j {
-            d -= l[j][k] * l[j][k];
-        }
+        let d = l[j][..j].iter().fold(a[(j, j)], |d, x| d - x * x);
         // Not positive (or NaN): not positive definite.
-        if !(d > 0.0) {
+        if d.is_nan() || d <= 0.0 {
             return None;
         }
         let ljj = d.sqrt();
         l[j][j] = ljj;
         for i in j + 1..6 {
-            let mut s = a[(i, j)];
-            for k in 0..j {
-                s -= l[i][k] * l[j][k];
-            }
+            let s = l[i][..j]
+                .iter()
+                .zip(&l[j][..j])
+                .fold(a[(i, j)], |s, (x, y)| s - x * y);
             l[i][j] = s / ljj;
         }
     }
