@@ -176,7 +176,9 @@ test('downloads are the API resources at full resolution', async () => {
 test('a reload while a simulation runs resumes the curves without gaps or duplicates', async () => {
   const spec = {
     kind: 'dem', label: 'browser test DEM', phi: 0.45,
-    protocol: { preshear: { strain: 0.05 }, theta_deg: [0, 90, 180], strain: 0.6 },
+    // Long enough to be still running after a reload and a drop with the faster DEM
+    // engine (compact pair blocks: 0.6 strain finished before the drop).
+    protocol: { preshear: { strain: 0.05 }, theta_deg: [0, 90, 180], strain: 2 },
     dem: { n: 100, seed: 3, output_every_strain: 0.01 },
   };
   const created = await api(server.base, '/api/v1/jobs', { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(spec) });
