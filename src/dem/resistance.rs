@@ -1,21 +1,31 @@
 //! The resistance matrix R_FU of the overdamped system (dem-method.md §2): Stokes drag on
 //! the diagonal, a 12×12 lubrication block per lubricated pair, a dashpot block per contact;
-//! stored as 6×6 blocks (one diagonal block per particle, one off-diagonal block per pair),
-//! with the strain right-hand side R_FE:E∞ and a block-Jacobi preconditioned conjugate
-//! gradient solver (R is symmetric positive definite); the sparse Cholesky alternative is
-//! in [`super::cholesky`].
+//! stored as 6×6 blocks: one dense diagonal block per particle, and per pair its
+//! off-diagonal block in the compact form of [`BlockCoefficients`] (normal and five
+//! numbers), with the strain right-hand side R_FE:E∞ and a block-Jacobi preconditioned
+//! conjugate gradient solver (R is symmetric positive definite); the sparse Cholesky
+//! alternative is in [`super::cholesky`].
+//!
+//! Why compact: the conjugate gradient's cost is the matrix product, and the product is
+//! bound by memory traffic. Dense 6×6 pair blocks (288 bytes, read twice per product)
+//! leave the 2 MB cache per core from N ≈ 1000, and the cost per pair grew with N; the
+//! compact blocks, copied into one contiguous array per row in product order (72 bytes per
+//! entry), keep the cost per pair flat (README, "DEM benchmark").
 //!
 //! Threads: assembly and the matrix–vector product use rayon, with results that do not
 //! depend on the number of threads or their scheduling: pair blocks are computed in
-//! parallel but summed into the diagonal in pair order, each row of R x is gathered from its
-//! blocks in pair order, and dot products add fixed chunks in a fixed order. A run is
-//! therefore bitwise reproducible whatever the thread pool.
+//! parallel, each diagonal block and each row of R x is gathered from its blocks in pair
+//! order, and dot products add fixed chunks in a fixed order. A run is therefore bitwise
+//! reproducible whatever the thread pool. The conjugate gradient's passes give each thread
+//! the same range of rows every time ([`map_chunks`]), and every loop runs on the calling
+//! thread below a size where a task outweighs rayon's overhead ([`ROWS_PER_TASK`]).
 
-use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 use rayon::prelude::*;
 
 use super::lubrication::{
-    GapFactors, II, IJ, JI, JJ, LubricationModel, PairCoefficients, pair_resistance,
+    BlockCoefficients, CoefficientTable, CompactPair, GapFactors, II, IJ, JI, JJ, LubricationModel,
+    compact_pair_resistance,
 };
 
 /// How a pair in contact resists relative motion (§3, dashpots).
@@ -59,6 +69,11 @@ pub struct PairGeometry {
 }
 
 impl Hydrodynamics {
+    /// Whether a pair at this reduced gap enters the matrix ([`Self::factors`] is `Some`).
+    pub fn in_range(&self, reduced_gap: f64) -> bool {
+        reduced_gap <= 0.0 || reduced_gap < self.max_gap
+    }
+
     /// Gap factors of a pair, or `None` if it is out of lubrication range. Contacts (ξ ≤ 0)
     /// use the dashpot factors.
     pub fn factors(&self, reduced_gap: f64) -> Option<GapFactors> {
@@ -99,91 +114,315 @@ pub fn step_tolerance(disp_max: f64) -> f64 {
 }
 
 /// Particles per chunk in parallel loops: fixed, so that results never depend on the
-/// number of threads.
+/// number of threads (partial sums are taken per chunk and added in chunk order).
 pub const CHUNK: usize = 64;
 
-/// R_FU in 6×6 blocks, ordered (U_x, U_y, U_z, Ω_x, Ω_y, Ω_z) per particle.
-#[derive(Debug, Clone)]
-pub struct ResistanceMatrix {
-    pub diagonal: Vec<Matrix6<f64>>,
-    /// (i, j, block of rows i and columns j); the (j, i) block is its transpose.
-    pub off_diagonal: Vec<(usize, usize, Matrix6<f64>)>,
-    /// Row structure for the gathered product: the blocks of row k are
-    /// `rows[row_ptr[k]..row_ptr[k + 1]]`, each (block index, column particle, transposed),
-    /// in pair order.
-    row_ptr: Vec<usize>,
-    rows: Vec<(usize, usize, bool)>,
+/// Smallest rayon task of each kind of loop, in particles (rows) or pairs; below twice
+/// these sizes a loop runs on the calling thread. Measured on the 2-core VM of the
+/// benchmark (README, "DEM benchmark"): rayon's fork–join costs 5–10 µs there, and
+/// splitting the conjugate gradient's passes in two made a step slower, not faster, at every
+/// N up to 2000 (N = 2000: 26.1 against 21.5 wall ms per step, the per-row work of both
+/// cores slowing as the vectors move between their caches each pass), with work stealing
+/// and with fixed per-thread ranges alike; so the solver and the assembly run serially up to
+/// N ≈ 4000 and split only beyond, where each task has ≳ 100 µs of work. Parallelism pays
+/// one level up: a job's angles and replicas run one per core. Results never depend on
+/// these sizes: the chunks and the order of every sum are fixed. Unit tests use one chunk
+/// per task, so that their small systems do split across threads and the
+/// thread-independence tests test something.
+pub const ROWS_PER_TASK: usize = if cfg!(test) { CHUNK } else { 2048 };
+pub const PAIRS_PER_TASK: usize = if cfg!(test) { CHUNK } else { 8192 };
+pub const LIGHT_PER_TASK: usize = if cfg!(test) { CHUNK } else { 8192 };
+
+/// A pair's off-diagonal block R_ij (rows of i, columns of j; R_ji = R_ijᵀ) in compact form.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairBlock {
+    pub i: usize,
+    pub j: usize,
+    pub normal: [f64; 3],
+    pub block: BlockCoefficients,
 }
 
-fn block(r: &SMatrix<f64, 12, 12>, row: usize, col: usize) -> Matrix6<f64> {
-    r.fixed_view::<6, 6>(row, col).into_owned()
+impl PairBlock {
+    /// The dense 6×6 block R_ij.
+    pub fn matrix(&self) -> Matrix6<f64> {
+        self.block.matrix(&Vector3::from(self.normal))
+    }
+}
+
+/// One off-diagonal block of a row of R as the product reads it: the column particle and
+/// the block as it acts on that particle's velocities (R_ij in the row of i, R_ijᵀ in the
+/// row of j), stored contiguously row after row.
+#[derive(Debug, Clone, Copy)]
+struct RowBlock {
+    col: usize,
+    normal: [f64; 3],
+    block: BlockCoefficients,
+}
+
+/// R_FU in 6×6 blocks, ordered (U_x, U_y, U_z, Ω_x, Ω_y, Ω_z) per particle: dense diagonal
+/// blocks, compact off-diagonal blocks (one per pair, in pair order). Reassembling into
+/// an existing matrix ([`Self::assemble_into`]) reuses its memory: allocating and faulting
+/// in a megabyte of fresh pages per solve cost as much as the assembly's arithmetic.
+#[derive(Debug, Clone, Default)]
+pub struct ResistanceMatrix {
+    pub diagonal: Vec<Matrix6<f64>>,
+    pairs: Vec<PairBlock>,
+    /// Row structure of the gathered product: the off-diagonal blocks of row k are
+    /// `rows[row_ptr[k]..row_ptr[k + 1]]`, in pair order.
+    row_ptr: Vec<usize>,
+    rows: Vec<RowBlock>,
+    scratch: Scratch,
+}
+
+/// Working memory of the assembly, kept between assemblies.
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    /// Indices of the pairs in lubrication range, and their compact resistances.
+    kept: Vec<usize>,
+    compact: Vec<CompactPair>,
+    /// Per row entry, its source: 2 × pair index, + 1 in the row of j.
+    source: Vec<u32>,
+    fill: Vec<usize>,
+}
+
+/// One-body Stokes drag: a for translation, (4/3) a³ for rotation (units 6πη0).
+fn drag(a: f64) -> Matrix6<f64> {
+    let mut d = Matrix6::zeros();
+    for k in 0..3 {
+        d[(k, k)] = a;
+        d[(k + 3, k + 3)] = 4.0 / 3.0 * a * a * a;
+    }
+    d
 }
 
 /// Assemble R_FU for particles of `radii` and the given pairs (out-of-range pairs are
 /// skipped).
 pub fn assemble(radii: &[f64], pairs: &[PairGeometry], h: &Hydrodynamics) -> ResistanceMatrix {
-    let mut diagonal: Vec<Matrix6<f64>> = radii
-        .iter()
-        .map(|&a| {
-            // One-body Stokes drag: a for translation, (4/3) a³ for rotation (units 6πη0).
-            let mut d = Matrix6::zeros();
-            for k in 0..3 {
-                d[(k, k)] = a;
-                d[(k + 3, k + 3)] = 4.0 / 3.0 * a * a * a;
-            }
-            d
-        })
-        .collect();
-    // The pair blocks in parallel (order kept by collect), then summed in pair order.
-    let blocks: Vec<Option<SMatrix<f64, 12, 12>>> = pairs
-        .par_iter()
-        .with_min_len(CHUNK)
-        .map(|p| {
-            let gap = h.factors(p.reduced_gap)?;
-            let c = PairCoefficients::new(radii[p.i], radii[p.j]);
-            Some(pair_resistance(&c, &p.normal, gap, h.model))
-        })
-        .collect();
-    let mut off_diagonal = Vec::with_capacity(pairs.len());
-    for (p, r) in pairs.iter().zip(&blocks) {
-        let Some(r) = r else { continue };
-        diagonal[p.i] += block(r, 0, 0);
-        diagonal[p.j] += block(r, 6, 6);
-        off_diagonal.push((p.i, p.j, block(r, 0, 6)));
+    let mut m = ResistanceMatrix::default();
+    m.assemble_into(radii, pairs, h);
+    m
+}
+
+/// Row pointers of the pairs' blocks and the source of each row entry (see [`Scratch`]).
+fn row_structure(
+    n: usize,
+    pairs: &[PairBlock],
+    row_ptr: &mut Vec<usize>,
+    source: &mut Vec<u32>,
+    fill: &mut Vec<usize>,
+) {
+    row_ptr.clear();
+    row_ptr.resize(n + 1, 0);
+    for p in pairs {
+        row_ptr[p.i + 1] += 1;
+        row_ptr[p.j + 1] += 1;
     }
-    ResistanceMatrix::from_blocks(diagonal, off_diagonal)
+    for k in 0..n {
+        row_ptr[k + 1] += row_ptr[k];
+    }
+    fill.clear();
+    fill.extend_from_slice(row_ptr);
+    source.clear();
+    source.resize(row_ptr[n], 0);
+    for (k, p) in pairs.iter().enumerate() {
+        source[fill[p.i]] = 2 * k as u32;
+        fill[p.i] += 1;
+        source[fill[p.j]] = 2 * k as u32 + 1;
+        fill[p.j] += 1;
+    }
 }
 
 impl ResistanceMatrix {
-    /// The matrix of these blocks (each off-diagonal (i, j, R_ij) also stands for R_ji).
-    pub fn from_blocks(
-        diagonal: Vec<Matrix6<f64>>,
-        off_diagonal: Vec<(usize, usize, Matrix6<f64>)>,
-    ) -> ResistanceMatrix {
-        let n = diagonal.len();
-        let mut row_ptr = vec![0usize; n + 1];
-        for (i, j, _) in &off_diagonal {
-            row_ptr[i + 1] += 1;
-            row_ptr[j + 1] += 1;
-        }
-        for k in 0..n {
-            row_ptr[k + 1] += row_ptr[k];
-        }
-        let mut fill = row_ptr.clone();
-        let mut rows = vec![(0, 0, false); row_ptr[n]];
-        for (k, (i, j, _)) in off_diagonal.iter().enumerate() {
-            rows[fill[*i]] = (k, *j, false);
-            fill[*i] += 1;
-            rows[fill[*j]] = (k, *i, true);
-            fill[*j] += 1;
-        }
-        ResistanceMatrix {
+    /// Assemble R_FU for particles of `radii` and the given pairs (out-of-range pairs are
+    /// skipped) into this matrix, reusing its memory.
+    pub fn assemble_into(&mut self, radii: &[f64], pairs: &[PairGeometry], h: &Hydrodynamics) {
+        let n = radii.len();
+        let table = CoefficientTable::new(radii);
+        let ResistanceMatrix {
             diagonal,
-            off_diagonal,
+            pairs: blocks,
             row_ptr,
             rows,
-        }
+            scratch,
+        } = self;
+        let Scratch {
+            kept,
+            compact,
+            source,
+            fill,
+        } = scratch;
+        kept.clear();
+        kept.extend((0..pairs.len()).filter(|&k| h.in_range(pairs[k].reduced_gap)));
+        // The pair blocks in parallel (order kept).
+        kept.par_iter()
+            .with_min_len(PAIRS_PER_TASK)
+            .map(|&k| {
+                let p = &pairs[k];
+                let gap = h.factors(p.reduced_gap).expect("in range");
+                let c = table.get(radii, p.i, p.j);
+                compact_pair_resistance(&c, &p.normal, gap, h.model)
+            })
+            .collect_into_vec(compact);
+        blocks.clear();
+        blocks.extend(kept.iter().zip(compact.iter()).map(|(&k, c)| PairBlock {
+            i: pairs[k].i,
+            j: pairs[k].j,
+            normal: c.normal,
+            block: c.ij,
+        }));
+        row_structure(n, blocks, row_ptr, source, fill);
+        // Each diagonal block: the drag plus the pairs' ii (or jj) blocks, in pair order.
+        let (row_ptr, source, compact) = (&*row_ptr, &*source, &*compact);
+        (0..n)
+            .into_par_iter()
+            .with_min_len(ROWS_PER_TASK)
+            .map(|k| {
+                let mut d = drag(radii[k]);
+                for &s in &source[row_ptr[k]..row_ptr[k + 1]] {
+                    let c = &compact[s as usize / 2];
+                    let b = if s % 2 == 0 { &c.ii } else { &c.jj };
+                    b.add_to(&c.normal, &mut d);
+                }
+                d
+            })
+            .collect_into_vec(diagonal);
+        fill_rows(blocks, source, rows);
     }
+
+    /// The matrix of these blocks (each off-diagonal block R_ij also stands for R_ji).
+    pub fn from_blocks(diagonal: Vec<Matrix6<f64>>, pairs: Vec<PairBlock>) -> ResistanceMatrix {
+        let mut m = ResistanceMatrix {
+            diagonal,
+            pairs,
+            ..ResistanceMatrix::default()
+        };
+        let s = &mut m.scratch;
+        row_structure(
+            m.diagonal.len(),
+            &m.pairs,
+            &mut m.row_ptr,
+            &mut s.source,
+            &mut s.fill,
+        );
+        fill_rows(&m.pairs, &s.source, &mut m.rows);
+        m
+    }
+
+    /// The off-diagonal blocks, one per pair (i, j) with R_ij, in pair order.
+    pub fn pairs(&self) -> &[PairBlock] {
+        &self.pairs
+    }
+}
+
+/// The rows' entries from their sources (R_ij in the row of i, R_ijᵀ in the row of j).
+fn fill_rows(pairs: &[PairBlock], source: &[u32], rows: &mut Vec<RowBlock>) {
+    source
+        .par_iter()
+        .with_min_len(LIGHT_PER_TASK)
+        .map(|&s| {
+            let p = &pairs[s as usize / 2];
+            if s % 2 == 0 {
+                RowBlock {
+                    col: p.j,
+                    normal: p.normal,
+                    block: p.block,
+                }
+            } else {
+                RowBlock {
+                    col: p.i,
+                    normal: p.normal,
+                    block: p.block.transposed(),
+                }
+            }
+        })
+        .collect_into_vec(rows);
+}
+
+/// How many tasks a loop over `rows` rows splits into: one per thread, each of at least
+/// `min_rows` rows (1: run on the calling thread).
+fn task_count(rows: usize, min_rows: usize) -> usize {
+    rayon::current_num_threads()
+        .min(rows / min_rows.max(1))
+        .min(rows.div_ceil(CHUNK))
+        .max(1)
+}
+
+/// The first chunk of each of `tasks` contiguous ranges of `chunks` chunks, and the end.
+fn task_bounds(chunks: usize, tasks: usize) -> Vec<usize> {
+    (0..=tasks).map(|t| t * chunks / tasks).collect()
+}
+
+/// `v` cut at the chunk bounds (in rows: bound × CHUNK, capped at the length).
+fn split_at_bounds<'a, T>(mut v: &'a mut [T], bounds: &[usize]) -> Vec<&'a mut [T]> {
+    let mut out = Vec::with_capacity(bounds.len());
+    for w in bounds.windows(2) {
+        let rows = ((w[1] - w[0]) * CHUNK).min(v.len());
+        let (piece, rest) = v.split_at_mut(rows);
+        out.push(piece);
+        v = rest;
+    }
+    out
+}
+
+/// Run `f` on each work item, item t on thread t of the pool, every time the same
+/// (`rayon::broadcast`); results in item order. A single item runs on the calling thread.
+///
+/// Why not work stealing: the conjugate gradient passes over the same rows forty times a
+/// solve, and with a fixed range per thread each core keeps the matrix rows and vectors of
+/// its range in its own cache, where stolen ranges move between the caches. Measured at
+/// N = 2000 with 2 threads (harness, forced split): 22.7–24.0 wall ms per step with fixed
+/// ranges against 25.2–25.5 with stealing, and a product alone 79 µs against 120 µs on one
+/// thread when the host gave the VM two cores; but one thread (21.5) still won a whole
+/// step, hence [`ROWS_PER_TASK`].
+fn on_threads<W: Send, T: Send>(work: Vec<W>, f: impl Fn(W) -> T + Sync) -> Vec<T> {
+    if work.len() <= 1 {
+        return work.into_iter().map(f).collect();
+    }
+    let slots: Vec<std::sync::Mutex<Option<W>>> = work
+        .into_iter()
+        .map(|w| std::sync::Mutex::new(Some(w)))
+        .collect();
+    let results: Vec<Option<T>> = rayon::broadcast(|ctx| {
+        let w = slots.get(ctx.index())?.lock().ok()?.take()?;
+        Some(f(w))
+    });
+    results.into_iter().flatten().collect()
+}
+
+/// `f(chunk index, chunk)` over the chunks of `y`, results in chunk order, split into one
+/// fixed range of chunks per thread when there are at least `min_rows` rows per thread.
+/// The chunks and their results are the same whatever the thread count.
+pub fn map_chunks<T: Send>(
+    y: &mut [Vector6<f64>],
+    min_rows: usize,
+    f: impl Fn(usize, &mut [Vector6<f64>]) -> T + Sync,
+) -> Vec<T> {
+    let chunks = y.len().div_ceil(CHUNK);
+    let bounds = task_bounds(chunks, task_count(y.len(), min_rows));
+    let work: Vec<(usize, &mut [Vector6<f64>])> = bounds
+        .iter()
+        .copied()
+        .zip(split_at_bounds(y, &bounds))
+        .collect();
+    on_threads(work, |(first, ys)| {
+        ys.chunks_mut(CHUNK)
+            .enumerate()
+            .map(|(c, ys)| f(first + c, ys))
+            .collect::<Vec<T>>()
+    })
+    .into_iter()
+    .flatten()
+    .collect()
+}
+
+/// The vectors of the conjugate gradient (residual, preconditioned residual, direction,
+/// and R times the direction), kept by the solver so that a solve allocates nothing.
+#[derive(Debug, Clone, Default)]
+pub struct CgWorkspace {
+    r: Generalised,
+    z: Generalised,
+    p: Generalised,
+    ap: Generalised,
 }
 
 /// Σ a·b over generalised vectors, in fixed chunks added in order (deterministic).
@@ -191,6 +430,7 @@ pub fn dot(a: &[Vector6<f64>], b: &[Vector6<f64>]) -> f64 {
     let partial: Vec<f64> = a
         .par_chunks(CHUNK)
         .zip(b.par_chunks(CHUNK))
+        .with_min_len(LIGHT_PER_TASK / CHUNK)
         .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p.dot(q)).sum::<f64>())
         .collect();
     partial.iter().sum()
@@ -209,23 +449,65 @@ impl ResistanceMatrix {
         self.diagonal.is_empty()
     }
 
+    /// Rows `first..first + ys.len()` of R x into `ys`, each row the diagonal block and
+    /// then the off-diagonal blocks in pair order; returns Σ x_k·y_k over these rows.
+    #[inline(always)]
+    fn rows_product_generic(
+        &self,
+        first: usize,
+        x: &[Vector6<f64>],
+        ys: &mut [Vector6<f64>],
+    ) -> f64 {
+        let mut dot = 0.0;
+        for (offset, yk) in ys.iter_mut().enumerate() {
+            let k = first + offset;
+            let mut sum: [f64; 6] = (self.diagonal[k] * x[k]).into();
+            for b in &self.rows[self.row_ptr[k]..self.row_ptr[k + 1]] {
+                let v = b.block.apply(&b.normal, &x[b.col].into());
+                for (s, v) in sum.iter_mut().zip(v) {
+                    *s += v;
+                }
+            }
+            *yk = sum.into();
+            dot += x[k].dot(yk);
+        }
+        dot
+    }
+
+    /// The same code compiled for AVX2 (more registers, three-operand instructions: the
+    /// product is compute bound once its data sit in cache). No FMA: the same operations
+    /// in the same order, so the same bits as the baseline build.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn rows_product_avx2(
+        &self,
+        first: usize,
+        x: &[Vector6<f64>],
+        ys: &mut [Vector6<f64>],
+    ) -> f64 {
+        self.rows_product_generic(first, x, ys)
+    }
+
+    fn rows_product(&self, first: usize, x: &[Vector6<f64>], ys: &mut [Vector6<f64>]) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.rows_product_avx2(first, x, ys) };
+        }
+        self.rows_product_generic(first, x, ys)
+    }
+
     /// y = R x, each row gathered from its blocks in pair order.
     pub fn apply(&self, x: &[Vector6<f64>], y: &mut [Vector6<f64>]) {
-        y.par_chunks_mut(CHUNK).enumerate().for_each(|(chunk, ys)| {
-            for (offset, yk) in ys.iter_mut().enumerate() {
-                let k = chunk * CHUNK + offset;
-                let mut sum = self.diagonal[k] * x[k];
-                for &(b, col, transposed) in &self.rows[self.row_ptr[k]..self.row_ptr[k + 1]] {
-                    let block = &self.off_diagonal[b].2;
-                    if transposed {
-                        sum += block.tr_mul(&x[col]);
-                    } else {
-                        sum += block * x[col];
-                    }
-                }
-                *yk = sum;
-            }
+        self.apply_dot(x, y);
+    }
+
+    /// y = R x and x·y (partial sums per chunk, added in order).
+    fn apply_dot(&self, x: &[Vector6<f64>], y: &mut [Vector6<f64>]) -> f64 {
+        let partial = map_chunks(y, ROWS_PER_TASK, |chunk, ys| {
+            self.rows_product(chunk * CHUNK, x, ys)
         });
+        partial.iter().sum()
     }
 
     /// Solve R u = f by conjugate gradients preconditioned with the inverse diagonal
@@ -252,46 +534,101 @@ impl ResistanceMatrix {
         rtol: f64,
         max_iterations: usize,
     ) -> Result<usize, SolveError> {
+        let mut work = CgWorkspace::default();
+        self.solve_pcg_in(preconditioner, f, u, rtol, max_iterations, &mut work)
+    }
+
+    /// [`Self::solve_pcg_with`] in the vectors of `work` (reused from solve to solve).
+    /// Each iteration makes three passes over the particles: the product with p·Rp, the
+    /// updates of u, r and z with r·z and r·r, and the new direction p.
+    pub fn solve_pcg_in(
+        &self,
+        preconditioner: &[Matrix6<f64>],
+        f: &[Vector6<f64>],
+        u: &mut [Vector6<f64>],
+        rtol: f64,
+        max_iterations: usize,
+        work: &mut CgWorkspace,
+    ) -> Result<usize, SolveError> {
         let n = self.len();
         let norm_f = dot(f, f).sqrt();
         if norm_f == 0.0 {
             u.iter_mut().for_each(|x| *x = Vector6::zeros());
             return Ok(0);
         }
-        let mut ru = vec![Vector6::zeros(); n];
-        self.apply(u, &mut ru);
-        let mut r: Generalised = f.iter().zip(&ru).map(|(a, b)| a - b).collect();
-        let mut z: Generalised = r.iter().zip(preconditioner).map(|(x, m)| m * x).collect();
-        let mut p = z.clone();
-        let mut rz = dot(&r, &z);
-        let mut ap = ru;
+        let CgWorkspace { r, z, p, ap } = work;
+        ap.clear();
+        ap.resize(n, Vector6::zeros());
+        self.apply(u, ap);
+        r.clear();
+        r.extend(f.iter().zip(ap.iter()).map(|(a, b)| a - b));
+        z.clear();
+        z.extend(r.iter().zip(preconditioner).map(|(x, m)| m * x));
+        p.clear();
+        p.extend_from_slice(z);
+        let mut rz = dot(r, z);
+        let mut rr = dot(r, r);
         for iteration in 0..=max_iterations {
-            let res = dot(&r, &r).sqrt();
+            let res = rr.sqrt();
             if !res.is_finite() {
                 return Err(SolveError::NonFinite);
             }
             if res <= rtol * norm_f {
                 return Ok(iteration);
             }
-            self.apply(&p, &mut ap);
-            let pap = dot(&p, &ap);
+            let pap = self.apply_dot(p, ap);
             if pap <= 0.0 {
                 return Err(SolveError::NotPositiveDefinite {
                     particle: usize::MAX,
                 });
             }
             let alpha = rz / pap;
-            for k in 0..n {
-                u[k] += p[k] * alpha;
-                r[k] -= ap[k] * alpha;
-                z[k] = preconditioner[k] * r[k];
-            }
-            let rz_new = dot(&r, &z);
+            let bounds = task_bounds(n.div_ceil(CHUNK), task_count(n, ROWS_PER_TASK));
+            let work: Vec<_> = bounds
+                .iter()
+                .copied()
+                .zip(split_at_bounds(u, &bounds))
+                .zip(split_at_bounds(r, &bounds))
+                .zip(split_at_bounds(z, &bounds))
+                .collect();
+            let (p_now, ap) = (&*p, &*ap);
+            let partial: Vec<(f64, f64)> = on_threads(work, |(((first, u), r), z)| {
+                let mut out = Vec::with_capacity(u.len().div_ceil(CHUNK));
+                for (c, ((u, r), z)) in u
+                    .chunks_mut(CHUNK)
+                    .zip(r.chunks_mut(CHUNK))
+                    .zip(z.chunks_mut(CHUNK))
+                    .enumerate()
+                {
+                    let base = (first + c) * CHUNK;
+                    let (mut rz, mut rr) = (0.0, 0.0);
+                    for k in 0..u.len() {
+                        let g = base + k;
+                        u[k] += p_now[g] * alpha;
+                        r[k] -= ap[g] * alpha;
+                        z[k] = preconditioner[g] * r[k];
+                        rz += r[k].dot(&z[k]);
+                        rr += r[k].dot(&r[k]);
+                    }
+                    out.push((rz, rr));
+                }
+                out
+            })
+            .into_iter()
+            .flatten()
+            .collect();
+            let rz_new: f64 = partial.iter().map(|x| x.0).sum();
+            rr = partial.iter().map(|x| x.1).sum();
             let beta = rz_new / rz;
             rz = rz_new;
-            for k in 0..n {
-                p[k] = z[k] + p[k] * beta;
-            }
+            p.par_chunks_mut(CHUNK)
+                .zip(z.par_chunks(CHUNK))
+                .with_min_len(LIGHT_PER_TASK / CHUNK)
+                .for_each(|(p, z)| {
+                    for (p, z) in p.iter_mut().zip(z) {
+                        *p = z + *p * beta;
+                    }
+                });
         }
         Err(SolveError::NoConvergence {
             iterations: max_iterations,
@@ -312,42 +649,54 @@ pub enum SolveError {
 }
 
 /// Lubrication forces and torques due to the imposed strain rate E∞ (§2.4), R_FE:E∞.
+/// The pairs' terms are computed in parallel and summed in pair order.
 pub fn strain_forces(
     radii: &[f64],
     pairs: &[PairGeometry],
     h: &Hydrodynamics,
     e_inf: &Matrix3<f64>,
 ) -> Generalised {
+    let table = CoefficientTable::new(radii);
+    let terms: Vec<Option<[Vector6<f64>; 2]>> = pairs
+        .par_iter()
+        .with_min_len(PAIRS_PER_TASK)
+        .map(|p| {
+            // Only lubricated pairs carry strain terms; contacts use dashpots (§2.1).
+            if p.reduced_gap <= 0.0 {
+                return None;
+            }
+            let gap = h.factors(p.reduced_gap)?;
+            let c = table.get(radii, p.i, p.j);
+            let n = p.normal;
+            let en = e_inf * n;
+            let e = n.dot(&en);
+            let (kappa, ell) = (gap.squeeze, gap.shear);
+            let squeeze_i = (c.xg[II] + c.xg[JI]) * kappa * e;
+            let squeeze_j = (c.xg[IJ] + c.xg[JJ]) * kappa * e;
+            let mut fi = n * squeeze_i;
+            let mut fj = n * squeeze_j;
+            let mut ti = Vector3::zeros();
+            let mut tj = Vector3::zeros();
+            if h.model == LubricationModel::Full {
+                let tangential = en - n * e;
+                fi += tangential * (2.0 * (c.yg[II] + c.yg[JI]) * ell);
+                fj += tangential * (2.0 * (c.yg[IJ] + c.yg[JJ]) * ell);
+                let twist = n.cross(&en);
+                ti = twist * (2.0 * (c.yh[II] + c.yh[JI]) * ell);
+                tj = twist * (2.0 * (c.yh[IJ] + c.yh[JJ]) * ell);
+            }
+            Some([
+                Vector6::new(fi.x, fi.y, fi.z, ti.x, ti.y, ti.z),
+                Vector6::new(fj.x, fj.y, fj.z, tj.x, tj.y, tj.z),
+            ])
+        })
+        .collect();
     let mut out = vec![Vector6::zeros(); radii.len()];
-    for p in pairs {
-        // Only lubricated pairs carry strain terms; contacts use dashpots (§2.1).
-        if p.reduced_gap <= 0.0 {
-            continue;
+    for (p, t) in pairs.iter().zip(terms) {
+        if let Some([ti, tj]) = t {
+            out[p.i] += ti;
+            out[p.j] += tj;
         }
-        let Some(gap) = h.factors(p.reduced_gap) else {
-            continue;
-        };
-        let c = PairCoefficients::new(radii[p.i], radii[p.j]);
-        let n = p.normal;
-        let en = e_inf * n;
-        let e = n.dot(&en);
-        let (kappa, ell) = (gap.squeeze, gap.shear);
-        let squeeze_i = (c.xg[II] + c.xg[JI]) * kappa * e;
-        let squeeze_j = (c.xg[IJ] + c.xg[JJ]) * kappa * e;
-        let mut fi = n * squeeze_i;
-        let mut fj = n * squeeze_j;
-        let mut ti = Vector3::zeros();
-        let mut tj = Vector3::zeros();
-        if h.model == LubricationModel::Full {
-            let tangential = en - n * e;
-            fi += tangential * (2.0 * (c.yg[II] + c.yg[JI]) * ell);
-            fj += tangential * (2.0 * (c.yg[IJ] + c.yg[JJ]) * ell);
-            let twist = n.cross(&en);
-            ti = twist * (2.0 * (c.yh[II] + c.yh[JI]) * ell);
-            tj = twist * (2.0 * (c.yh[IJ] + c.yh[JJ]) * ell);
-        }
-        out[p.i] += Vector6::new(fi.x, fi.y, fi.z, ti.x, ti.y, ti.z);
-        out[p.j] += Vector6::new(fj.x, fj.y, fj.z, tj.x, tj.y, tj.z);
     }
     out
 }
@@ -379,6 +728,34 @@ mod tests {
         let mut u = vec![Vector6::zeros(); f.len()];
         m.solve_pcg(f, &mut u, 1e-14, 1000).unwrap();
         u
+    }
+
+    #[test]
+    fn chunks_are_the_same_on_any_number_of_threads() {
+        // The fixed per-thread ranges cover every chunk once, in order, whatever the pool
+        // (including more threads than a system has chunks for), and write only their rows.
+        let expected: Vec<(usize, usize)> = (0..5)
+            .map(|c| (c, if c < 4 { CHUNK } else { 17 }))
+            .collect();
+        for threads in 1..=3 {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut y = vec![Vector6::zeros(); 4 * CHUNK + 17];
+            let got = pool.install(|| {
+                map_chunks(&mut y, CHUNK, |c, ys| {
+                    ys.iter_mut().for_each(|v| *v = Vector6::repeat(c as f64));
+                    (c, ys.len())
+                })
+            });
+            assert_eq!(got, expected, "{threads} threads");
+            assert!(
+                y.iter()
+                    .enumerate()
+                    .all(|(k, v)| v[0] == (k / CHUNK) as f64)
+            );
+        }
     }
 
     #[test]
@@ -467,7 +844,7 @@ mod tests {
         let h = Hydrodynamics::default();
         let m = assemble(&p.radii, &pairs, &h);
         assert!(
-            m.off_diagonal.len() > 300,
+            m.pairs().len() > 300,
             "a dense packing has many lubricated pairs"
         );
         let mut e_inf = Matrix3::zeros();

@@ -10,16 +10,17 @@
 //! split into hydrodynamic and contact parts (separate solves per force group, §6) is not
 //! computed yet.
 
-use nalgebra::{Matrix3, SMatrix, Vector3, Vector6};
+use nalgebra::{Matrix3, Vector3, Vector6};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::cells::neighbours;
 use super::contact::{ContactLaw, ContactState, StretchIncrement};
 use super::lees_edwards::LeesEdwardsBox;
-use super::lubrication::{PairCoefficients, pair_resistance};
+use super::lubrication::{CoefficientTable, CompactPair, GapFactors, compact_pair_resistance};
 use super::resistance::{
-    ContactDamping, Hydrodynamics, LinearSolver, PairGeometry, ResistanceMatrix, SolveError,
-    assemble, strain_forces,
+    ContactDamping, Hydrodynamics, LinearSolver, PAIRS_PER_TASK, PairGeometry, ResistanceMatrix,
+    SolveError, strain_forces,
 };
 use super::solver::{Solver, SolverCounters};
 use super::stiffness::StiffnessTuning;
@@ -167,6 +168,11 @@ pub struct Simulation {
     /// Strain of the last output (the tuning's Δγ).
     last_output: f64,
     solver: Solver,
+    /// Resistance coefficients by radius class (the radii never change).
+    coefficients: CoefficientTable,
+    /// The matrix of the last solve, reassembled in place by the next one (its memory is
+    /// reused; its content is not state).
+    spare_matrix: ResistanceMatrix,
     /// The last corrector velocities, the conjugate gradient's initial guess for the next
     /// predictor solve (part of the state: a resumed run needs it to repeat the same bits).
     warm: Option<Velocities>,
@@ -217,6 +223,7 @@ impl Simulation {
         contact_law: ContactLaw,
         numerics: Numerics,
     ) -> Result<Simulation, SimulationError> {
+        let coefficients = CoefficientTable::new(&radii);
         let mut sim = Simulation {
             radii,
             positions,
@@ -232,6 +239,8 @@ impl Simulation {
             tuning: None,
             last_output: 0.0,
             solver: Solver::new(numerics.solver, numerics.disp_max),
+            coefficients,
+            spare_matrix: ResistanceMatrix::default(),
             warm: None,
             timings: StepTimings::default(),
         };
@@ -414,10 +423,33 @@ impl Simulation {
     fn search_pairs(&mut self) {
         let a_max = self.radii.iter().copied().fold(0.0, f64::max);
         let range = (2.0 + self.hydro.max_gap) * a_max;
-        let mut known: std::collections::HashSet<(usize, usize)> =
-            self.pairs.iter().map(|p| (p.i, p.j)).collect();
+        // The known partners j > i of each i (a handful each: a linear scan beats hashing).
+        let n = self.radii.len();
+        let mut start = vec![0usize; n + 1];
+        for p in &self.pairs {
+            start[p.i.min(p.j) + 1] += 1;
+        }
+        for k in 0..n {
+            start[k + 1] += start[k];
+        }
+        let mut fill = start.clone();
+        let mut partners = vec![0usize; self.pairs.len()];
+        for p in &self.pairs {
+            let lo = p.i.min(p.j);
+            partners[fill[lo]] = p.i.max(p.j);
+            fill[lo] += 1;
+        }
+        let known_before = self.pairs.len();
         for nb in neighbours(&self.cell, &self.positions, range) {
-            if nb.separation.norm() < self.cutoff(nb.i, nb.j) && known.insert((nb.i, nb.j)) {
+            if nb.separation.norm() >= self.cutoff(nb.i, nb.j) {
+                continue;
+            }
+            let (lo, hi) = (nb.i.min(nb.j), nb.i.max(nb.j));
+            let known = partners[start[lo]..start[lo + 1]].contains(&hi)
+                || self.pairs[known_before..]
+                    .iter()
+                    .any(|p| (p.i, p.j) == (nb.i, nb.j));
+            if !known {
                 self.pairs.push(Pair {
                     i: nb.i,
                     j: nb.j,
@@ -536,7 +568,8 @@ impl Simulation {
 
     fn geometries(&self, positions: &[Vector3<f64>]) -> Vec<Geometry> {
         self.pairs
-            .iter()
+            .par_iter()
+            .with_min_len(PAIRS_PER_TASK)
             .map(|p| self.geometry_of(positions, p.i, p.j))
             .collect()
     }
@@ -564,7 +597,8 @@ impl Simulation {
     ) -> Result<(Velocities, Vec<PairGeometry>, ResistanceMatrix), SimulationError> {
         let t = cpu_time::ProcessTime::now();
         let pair_geometry = self.pair_geometry(geometry);
-        let m = assemble(&self.radii, &pair_geometry, &self.hydro);
+        let mut m = std::mem::take(&mut self.spare_matrix);
+        m.assemble_into(&self.radii, &pair_geometry, &self.hydro);
         let (hydro, springs, dashpots) = self.right_hand_sides(geometry, &pair_geometry);
         let f: Velocities = (0..self.radii.len())
             .map(|k| hydro[k] + springs[k] + dashpots[k])
@@ -616,18 +650,20 @@ impl Simulation {
             // right-hand side (translations are in the block's null space, so i's affine
             // velocity can be taken as zero).
             let affine_j = self.flow * g.separation.y;
-            let v = SMatrix::<f64, 12, 1>::from_column_slice(&[
-                0.0, 0.0, 0.0, omega.x, omega.y, omega.z, affine_j.x, affine_j.y, affine_j.z,
-                omega.x, omega.y, omega.z,
-            ]);
-            let rhs = -(self.dashpot_block(pg) * v);
+            let (yi, yj) = self.dashpot_block(pg).apply(
+                &[0.0, 0.0, 0.0, omega.x, omega.y, omega.z],
+                &[
+                    affine_j.x, affine_j.y, affine_j.z, omega.x, omega.y, omega.z,
+                ],
+            );
+            let (rhs_i, rhs_j) = (-Vector6::from(yi), -Vector6::from(yj));
             match self.numerics.dashpot_rhs {
                 DashpotRhs::BlockProduct => {
-                    dashpots[p.i] += rhs.fixed_rows::<6>(0).into_owned();
-                    dashpots[p.j] += rhs.fixed_rows::<6>(6).into_owned();
+                    dashpots[p.i] += rhs_i;
+                    dashpots[p.j] += rhs_j;
                 }
                 DashpotRhs::LfDem => {
-                    let f: Vector3<f64> = rhs.fixed_rows::<3>(0).into_owned();
+                    let f: Vector3<f64> = rhs_i.fixed_rows::<3>(0).into_owned();
                     let (ti, tj) = (g.normal.cross(&f) * ai, g.normal.cross(&f) * aj);
                     dashpots[p.i] += Vector6::new(f.x, f.y, f.z, ti.x, ti.y, ti.z);
                     dashpots[p.j] += Vector6::new(-f.x, -f.y, -f.z, tj.x, tj.y, tj.z);
@@ -653,16 +689,13 @@ impl Simulation {
         Ok(u)
     }
 
-    fn dashpot_block(&self, pg: &PairGeometry) -> SMatrix<f64, 12, 12> {
-        let c = PairCoefficients::new(self.radii[pg.i], self.radii[pg.j]);
-        let factors =
-            self.hydro
-                .factors(pg.reduced_gap)
-                .unwrap_or(super::lubrication::GapFactors {
-                    squeeze: 0.0,
-                    shear: 0.0,
-                });
-        pair_resistance(&c, &pg.normal, factors, self.hydro.model)
+    fn dashpot_block(&self, pg: &PairGeometry) -> CompactPair {
+        let c = self.coefficients.get(&self.radii, pg.i, pg.j);
+        let factors = self.hydro.factors(pg.reduced_gap).unwrap_or(GapFactors {
+            squeeze: 0.0,
+            shear: 0.0,
+        });
+        compact_pair_resistance(&c, &pg.normal, factors, self.hydro.model)
     }
 
     /// The stress at `positions`, total and split (§6): each force group is solved on its
@@ -714,11 +747,11 @@ impl Simulation {
             let ui = part(&u[p.i], 0) + self.affine(&positions[p.i]);
             let uj = part(&u[p.j], 0) + self.affine(&(positions[p.i] + g.separation));
             let (wi, wj) = (part(&u[p.i], 3) + omega, part(&u[p.j], 3) + omega);
-            let v = SMatrix::<f64, 12, 1>::from_column_slice(&[
-                ui.x, ui.y, ui.z, wi.x, wi.y, wi.z, uj.x, uj.y, uj.z, wj.x, wj.y, wj.z,
-            ]);
-            let dashpot = -(self.dashpot_block(pg) * v);
-            let force = spring.force + dashpot.fixed_rows::<3>(0).into_owned();
+            let (yi, _) = self.dashpot_block(pg).apply(
+                &[ui.x, ui.y, ui.z, wi.x, wi.y, wi.z],
+                &[uj.x, uj.y, uj.z, wj.x, wj.y, wj.z],
+            );
+            let force = spring.force - Vector3::new(yi[0], yi[1], yi[2]);
             let r = g.separation;
             pair_stress += (r * force.transpose() + force * r.transpose()) * 0.5;
         }
@@ -774,7 +807,7 @@ impl Simulation {
         } else {
             None
         };
-        drop(m);
+        self.spare_matrix = m;
         let v_na = u_minus
             .iter()
             .map(|v| part(v, 0).norm())
@@ -811,7 +844,8 @@ impl Simulation {
         let t = self.lap(t, |s| &mut s.contacts);
         let predicted_geometry = self.geometries(&predicted);
         self.lap(t, |s| &mut s.neighbours);
-        let (u_plus, _, _) = self.solve(&predicted_geometry, Some(&u_minus))?;
+        let (u_plus, _, m) = self.solve(&predicted_geometry, Some(&u_minus))?;
+        self.spare_matrix = m;
         let velocity: Vec<Vector3<f64>> = (0..start.len())
             .map(|k| 0.5 * (velocity_minus[k] + part(&u_plus[k], 0) + self.affine(&raw[k])))
             .collect();
