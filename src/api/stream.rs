@@ -1,5 +1,5 @@
 //! Live streams: `GET /api/v1/jobs/{id}/stream` (WebSocket, a job's points as they are
-//! stored) and `GET /api/v1/events` (server-sent events, status changes of every job).
+//! stored) and `GET /api/v1/events` (server-sent events, status changes of the caller's lab's jobs).
 //!
 //! WebSocket messages (server → client, JSON text frames):
 //! - `{"type": "points", "points": [Point, ...]}`: consecutive points in `seq` order; each
@@ -238,9 +238,9 @@ pub async fn events(
     let token = caller.token_id().map(str::to_string);
     let lab = caller.lab;
     let stream: std::pin::Pin<Box<dyn Stream<Item = Result<Event, Infallible>> + Send>> = Box::pin(
-        BroadcastStream::new(state.hub.subscribe_events()).filter_map(move |msg| {
+        BroadcastStream::new(state.hub.subscribe_events(&lab)).filter_map(move |msg| {
             let event = match msg {
-                // Other labs' jobs are not even announced.
+                // The channel is the lab's own; the check stays as a second wall.
                 Ok(event) if event.lab != lab => None,
                 Ok(event) => Some(
                     Event::default()

@@ -84,19 +84,12 @@ impl From<&JobRecord> for JobEvent {
     }
 }
 
-#[derive(Debug)]
+/// One events channel per lab: a lab's listeners hear only its jobs, and a busy lab cannot
+/// make another lab's listeners lag.
+#[derive(Debug, Default)]
 pub struct Hub {
     jobs: Mutex<HashMap<String, broadcast::Sender<LiveEvent>>>,
-    events: broadcast::Sender<JobEvent>,
-}
-
-impl Default for Hub {
-    fn default() -> Self {
-        Hub {
-            jobs: Mutex::new(HashMap::new()),
-            events: broadcast::channel(EVENT_CAPACITY).0,
-        }
-    }
+    events: Mutex<HashMap<String, broadcast::Sender<JobEvent>>>,
 }
 
 impl Hub {
@@ -124,7 +117,7 @@ impl Hub {
     /// Announce a status change; a terminal (or re-queued) status also closes the job's
     /// live channel.
     pub fn publish_status(&self, job: &JobRecord) {
-        let _ = self.events.send(JobEvent::from(job));
+        self.publish_progress(JobEvent::from(job));
         if job.status.is_terminal() || job.status == JobStatus::Queued {
             let mut jobs = self.jobs.lock().unwrap_or_else(|p| p.into_inner());
             if let Some(tx) = jobs.remove(&job.id) {
@@ -135,7 +128,11 @@ impl Hub {
 
     /// Announce a running job's progress (no channel closes).
     pub fn publish_progress(&self, event: JobEvent) {
-        let _ = self.events.send(event);
+        let events = self.events.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(tx) = events.get(&event.lab) {
+            // No receiver is fine: nobody of that lab is listening.
+            let _ = tx.send(event);
+        }
     }
 
     /// Drop a job's channel once nobody listens (a stream ended), so that streams of
@@ -148,7 +145,14 @@ impl Hub {
         }
     }
 
-    pub fn subscribe_events(&self) -> broadcast::Receiver<JobEvent> {
-        self.events.subscribe()
+    /// Subscribe to the status changes of one lab's jobs.
+    pub fn subscribe_events(&self, lab: &str) -> broadcast::Receiver<JobEvent> {
+        let mut events = self.events.lock().unwrap_or_else(|p| p.into_inner());
+        // Channels of labs whose listeners all left are dropped on the way.
+        events.retain(|_, tx| tx.receiver_count() > 0);
+        events
+            .entry(lab.to_string())
+            .or_insert_with(|| broadcast::channel(EVENT_CAPACITY).0)
+            .subscribe()
     }
 }
