@@ -423,8 +423,15 @@ fn read_text(path: &Path) -> Result<String, ArchiveError> {
 }
 
 fn read_json(path: &Path) -> Result<serde_json::Value, ArchiveError> {
-    serde_json::from_str(&read_text(path)?)
-        .map_err(|e| format_error(path, Some(e.line()), e.to_string()))
+    Ok(read_json_text(path)?.1)
+}
+
+/// A JSON file's text, kept verbatim (the store keeps it as text), and its parsed value.
+fn read_json_text(path: &Path) -> Result<(String, serde_json::Value), ArchiveError> {
+    let text = read_text(path)?;
+    let value = serde_json::from_str(&text)
+        .map_err(|e| format_error(path, Some(e.line()), e.to_string()))?;
+    Ok((text, value))
 }
 
 /// Every file under `dir`, as relative paths with `/`.
@@ -587,10 +594,7 @@ fn read_job(from: &Path, id: &str, lab: &str) -> Result<JobRows, ArchiveError> {
     })?;
     json_column(&job_path, &job, "jammed", |v| v.is_array())?;
     for (column, file) in [("spec_canonical", "spec.json"), ("spec", "submitted.json")] {
-        let path = dir.join(file);
-        let text = read_text(&path)?;
-        serde_json::from_str::<serde_json::Value>(&text)
-            .map_err(|e| format_error(&path, Some(e.line()), e.to_string()))?;
+        let (text, _) = read_json_text(&dir.join(file))?;
         job.insert(column.into(), Value::Text(text));
     }
     job.insert("lab".into(), Value::Text(lab.to_string()));
@@ -600,9 +604,7 @@ fn read_job(from: &Path, id: &str, lab: &str) -> Result<JobRows, ArchiveError> {
     for part in ["summary", "accuracy", "timing"] {
         let path = dir.join(format!("{part}.json"));
         if path.exists() {
-            let text = read_text(&path)?;
-            serde_json::from_str::<serde_json::Value>(&text)
-                .map_err(|e| format_error(&path, Some(e.line()), e.to_string()))?;
+            let (text, _) = read_json_text(&path)?;
             summary.insert(part.to_string(), Value::Text(text));
         }
     }

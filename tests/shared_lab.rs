@@ -81,6 +81,14 @@ async fn send(
     (status, headers, r.text().await.unwrap())
 }
 
+async fn get(
+    s: &Server,
+    path: &str,
+    token: Option<&str>,
+) -> (u16, reqwest::header::HeaderMap, String) {
+    send(s, reqwest::Method::GET, path, token, None).await
+}
+
 async fn submit(s: &Server, token: &str, spec: &Value, query: &str) -> (u16, Value) {
     let (status, _, body) = send(
         s,
@@ -232,58 +240,23 @@ async fn another_labs_ids_answer_like_ids_that_do_not_exist_on_every_route() {
     }
     assert!(checked >= 15, "only {checked} operations with a job id");
     // Nothing of alpha shows in beta's list, compare or metrics.
-    let (_, _, list) = send(
-        &s,
-        reqwest::Method::GET,
-        "/api/v1/jobs",
-        Some(&lab.beta_write),
-        None,
-    )
-    .await;
+    let (_, _, list) = get(&s, "/api/v1/jobs", Some(&lab.beta_write)).await;
     let list: Value = serde_json::from_str(&list).unwrap();
     assert_eq!(list["jobs"].as_array().unwrap().len(), 0, "{list}");
     let compare = |id: &str| format!("/api/v1/compare?phi=0.5&theta_deg=-180&gw={id}");
-    let foreign = send(
-        &s,
-        reqwest::Method::GET,
-        &compare(&gw),
-        Some(&lab.beta_write),
-        None,
-    )
-    .await;
-    let absent = send(
-        &s,
-        reqwest::Method::GET,
-        &compare(&missing),
-        Some(&lab.beta_write),
-        None,
-    )
-    .await;
+    let foreign = get(&s, &compare(&gw), Some(&lab.beta_write)).await;
+    let absent = get(&s, &compare(&missing), Some(&lab.beta_write)).await;
     assert_eq!(foreign.0, 400);
     assert_eq!(
         foreign.2.replace(&gw, "ID"),
         absent.2.replace(&missing, "ID")
     );
-    let (_, _, metrics) = send(
-        &s,
-        reqwest::Method::GET,
-        "/metrics",
-        Some(&lab.beta_admin),
-        None,
-    )
-    .await;
+    let (_, _, metrics) = get(&s, "/metrics", Some(&lab.beta_admin)).await;
     assert!(
         metrics.contains("shearlab_jobs{status=\"succeeded\"} 0"),
         "{metrics}"
     );
-    let (_, _, metrics) = send(
-        &s,
-        reqwest::Method::GET,
-        "/metrics",
-        Some(&lab.alpha_admin),
-        None,
-    )
-    .await;
+    let (_, _, metrics) = get(&s, "/metrics", Some(&lab.alpha_admin)).await;
     assert!(
         metrics.contains("shearlab_jobs{status=\"succeeded\"} 1"),
         "{metrics}"
@@ -372,11 +345,8 @@ async fn scopes_expiry_and_revocation() {
         );
     }
     // The public part needs nothing.
-    assert_eq!(send(&s, M::GET, "/healthz", None, None).await.0, 200);
-    assert_eq!(
-        send(&s, M::GET, "/api/v1/openapi.json", None, None).await.0,
-        200
-    );
+    assert_eq!(get(&s, "/healthz", None).await.0, 200);
+    assert_eq!(get(&s, "/api/v1/openapi.json", None).await.0, 200);
 
     let (_, job) = submit(&s, &lab.alpha_write, &sweep(2, 5), "").await;
     let id = job["id"].as_str().unwrap().to_string();
@@ -385,11 +355,9 @@ async fn scopes_expiry_and_revocation() {
     let exp = exp["id"].as_str().unwrap().to_string();
     // Read: list, read, stream (SSE) — not submit, cancel, upload, delete or tokens.
     let read = Some(lab.alpha_read.as_str());
-    assert_eq!(send(&s, M::GET, "/api/v1/jobs", read, None).await.0, 200);
+    assert_eq!(get(&s, "/api/v1/jobs", read).await.0, 200);
     assert_eq!(
-        send(&s, M::GET, &format!("/api/v1/jobs/{id}/series"), read, None)
-            .await
-            .0,
+        get(&s, &format!("/api/v1/jobs/{id}/series"), read).await.0,
         200
     );
     for (m, path) in [
@@ -404,17 +372,12 @@ async fn scopes_expiry_and_revocation() {
         assert!(body.contains("scope is read"), "{body}");
     }
     // The job is still there, the experiment still waits: nothing was done.
-    assert_eq!(
-        send(&s, M::GET, &format!("/api/v1/jobs/{id}"), read, None)
-            .await
-            .0,
-        200
-    );
-    let (_, _, e) = send(&s, M::GET, &format!("/api/v1/jobs/{exp}"), read, None).await;
+    assert_eq!(get(&s, &format!("/api/v1/jobs/{id}"), read).await.0, 200);
+    let (_, _, e) = get(&s, &format!("/api/v1/jobs/{exp}"), read).await;
     assert!(e.contains("awaiting_data"));
     // Write may delete but not manage tokens.
     let write = Some(lab.alpha_write.as_str());
-    assert_eq!(send(&s, M::GET, "/api/v1/tokens", write, None).await.0, 403);
+    assert_eq!(get(&s, "/api/v1/tokens", write).await.0, 403);
     // The dashboard's cookie: reads only (a cross-site form cannot write with it).
     let cookie = |m: M, path: &str| {
         s.http
@@ -442,7 +405,7 @@ async fn scopes_expiry_and_revocation() {
 
     // Admin: whoami, create a token (not above its own scope), revoke it.
     let admin = Some(lab.alpha_admin.as_str());
-    let (_, _, me) = send(&s, M::GET, "/api/v1/whoami", admin, None).await;
+    let (_, _, me) = get(&s, "/api/v1/whoami", admin).await;
     let me: Value = serde_json::from_str(&me).unwrap();
     assert_eq!(
         (me["lab"].as_str(), me["scope"].as_str()),
@@ -459,14 +422,9 @@ async fn scopes_expiry_and_revocation() {
     assert_eq!(status, 201, "{created}");
     let created: Value = serde_json::from_str(&created).unwrap();
     let student = created["token"].as_str().unwrap().to_string();
-    assert_eq!(
-        send(&s, M::GET, "/api/v1/jobs", Some(&student), None)
-            .await
-            .0,
-        200
-    );
+    assert_eq!(get(&s, "/api/v1/jobs", Some(&student)).await.0, 200);
     // The listing never shows a secret.
-    let (_, _, listing) = send(&s, M::GET, "/api/v1/tokens", admin, None).await;
+    let (_, _, listing) = get(&s, "/api/v1/tokens", admin).await;
     assert!(!listing.contains(&student[21..]), "a secret leaked");
     assert!(listing.contains(created["id"].as_str().unwrap()));
     // A field it does not know is named.
@@ -522,14 +480,9 @@ async fn scopes_expiry_and_revocation() {
             .0,
         404
     );
-    assert_eq!(
-        send(&s, M::GET, "/api/v1/jobs", Some(&student), None)
-            .await
-            .0,
-        200
-    );
+    assert_eq!(get(&s, "/api/v1/jobs", Some(&student)).await.0, 200);
     assert_eq!(send(&s, M::DELETE, &path, admin, None).await.0, 200);
-    let (status, _, body) = send(&s, M::GET, "/api/v1/jobs", Some(&student), None).await;
+    let (status, _, body) = get(&s, "/api/v1/jobs", Some(&student)).await;
     assert_eq!(status, 401);
     assert!(body.contains("revoked"), "{body}");
     let ended = tokio::time::timeout(Duration::from_secs(10), async {
@@ -565,12 +518,9 @@ async fn scopes_expiry_and_revocation() {
         })
         .await
         .unwrap();
-    assert_eq!(
-        send(&s, M::GET, "/api/v1/jobs", Some(&short), None).await.0,
-        200
-    );
+    assert_eq!(get(&s, "/api/v1/jobs", Some(&short)).await.0, 200);
     tokio::time::sleep(Duration::from_millis(1700)).await;
-    let (status, _, body) = send(&s, M::GET, "/api/v1/jobs", Some(&short), None).await;
+    let (status, _, body) = get(&s, "/api/v1/jobs", Some(&short)).await;
     assert_eq!(status, 401);
     assert!(body.contains("expired"), "{body}");
     s.stop().await;
@@ -590,22 +540,14 @@ async fn limits_answer_429_with_retry_after() {
     })
     .await;
     for _ in 0..6 {
-        assert_eq!(
-            send(&s, M::GET, "/api/v1/jobs", Some(&slow), None).await.0,
-            200
-        );
+        assert_eq!(get(&s, "/api/v1/jobs", Some(&slow)).await.0, 200);
     }
-    let (status, headers, body) = send(&s, M::GET, "/api/v1/jobs", Some(&slow), None).await;
+    let (status, headers, body) = get(&s, "/api/v1/jobs", Some(&slow)).await;
     assert_eq!(status, 429, "{body}");
     let retry: u64 = headers["retry-after"].to_str().unwrap().parse().unwrap();
     assert!((9..=10).contains(&retry), "Retry-After {retry}");
     // Other tokens are not slowed.
-    assert_eq!(
-        send(&s, M::GET, "/api/v1/jobs", Some(&lab.alpha_read), None)
-            .await
-            .0,
-        200
-    );
+    assert_eq!(get(&s, "/api/v1/jobs", Some(&lab.alpha_read)).await.0, 200);
 
     // Active jobs: one at a time; a long simulation holds the slot.
     let one = limited(TokenLimits {
@@ -660,14 +602,7 @@ async fn limits_answer_429_with_retry_after() {
     let retry = body["retry_after"].as_u64().unwrap();
     assert!((86_000..=86_400).contains(&retry), "{retry}");
     // Nothing of the refused file was stored.
-    let (_, _, data) = send(
-        &s,
-        M::GET,
-        &format!("/api/v1/jobs/{exp}/data"),
-        Some(&uploader),
-        None,
-    )
-    .await;
+    let (_, _, data) = get(&s, &format!("/api/v1/jobs/{exp}/data"), Some(&uploader)).await;
     let data: Value = serde_json::from_str(&data).unwrap();
     assert_eq!(data["uploads"].as_array().unwrap().len(), 1);
     // A file name with control characters is refused (it would go out in a header).
@@ -683,12 +618,10 @@ async fn limits_answer_429_with_retry_after() {
         .unwrap();
     assert_eq!(r.status(), 400);
     assert!(r.text().await.unwrap().contains("file_name"));
-    let (_, _, p) = send(
+    let (_, _, p) = get(
         &s,
-        M::GET,
         &format!("/api/v1/jobs/{exp}/provenance"),
         Some(&uploader),
-        None,
     )
     .await;
     let p: Value = serde_json::from_str(&p).unwrap();

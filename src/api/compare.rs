@@ -66,20 +66,6 @@ pub struct CompareView {
     pub rms_residuals: Vec<serde_json::Value>,
 }
 
-fn f64_param(
-    q: &std::collections::HashMap<String, String>,
-    name: &str,
-) -> Result<Option<f64>, ApiError> {
-    q.get(name)
-        .map(|v| {
-            v.parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite())
-                .ok_or_else(|| ApiError::parameter(name, format!("{v:?} is not a finite number")))
-        })
-        .transpose()
-}
-
 fn has_angle(job: &JobRecord, theta: f64) -> bool {
     let t = &job.spec["protocol"]["theta_deg"];
     match t.as_array() {
@@ -189,15 +175,11 @@ pub async fn compare(
     caller: super::auth::Caller,
     Query(q): Params,
 ) -> Result<Response, ApiError> {
-    if let Some(k) = q.keys().find(|k| !PARAMS.contains(&k.as_str())) {
-        return Err(ApiError::parameter(
-            k,
-            format!("unknown parameter; expected one of {}", PARAMS.join(", ")),
-        ));
-    }
-    let phi = f64_param(&q, "phi")?.ok_or_else(|| ApiError::parameter("phi", "required"))?;
-    let theta =
-        f64_param(&q, "theta_deg")?.ok_or_else(|| ApiError::parameter("theta_deg", "required"))?;
+    super::jobs::only(&q, &PARAMS)?;
+    let phi =
+        super::jobs::param_f64(&q, "phi")?.ok_or_else(|| ApiError::parameter("phi", "required"))?;
+    let theta = super::jobs::param_f64(&q, "theta_deg")?
+        .ok_or_else(|| ApiError::parameter("theta_deg", "required"))?;
     let csv = match q.get("format").map(String::as_str) {
         None | Some("json") => false,
         Some("csv") => true,

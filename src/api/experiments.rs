@@ -149,15 +149,7 @@ pub async fn upload_data(
     Query(q): Params,
     request: Request,
 ) -> Result<Response, ApiError> {
-    if let Some(k) = q.keys().find(|k| !UPLOAD_PARAMS.contains(&k.as_str())) {
-        return Err(ApiError::parameter(
-            k,
-            format!(
-                "unknown parameter; expected one of {}",
-                UPLOAD_PARAMS.join(", ")
-            ),
-        ));
-    }
+    super::jobs::only(&q, &UPLOAD_PARAMS)?;
     let limit = state.limits.upload_bytes;
     let too_large = |status: StatusCode| status == StatusCode::PAYLOAD_TOO_LARGE;
     let is_multipart = request

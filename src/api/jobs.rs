@@ -90,7 +90,7 @@ pub struct SummaryView {
 
 pub type Params = Query<HashMap<String, String>>;
 
-fn param_f64(q: &HashMap<String, String>, name: &str) -> Result<Option<f64>, ApiError> {
+pub(super) fn param_f64(q: &HashMap<String, String>, name: &str) -> Result<Option<f64>, ApiError> {
     q.get(name)
         .map(|v| {
             v.parse::<f64>()

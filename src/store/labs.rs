@@ -102,14 +102,6 @@ impl Store {
         }
     }
 
-    /// Create the lab unless it exists.
-    pub async fn ensure_lab(&self, name: &str) -> Result<()> {
-        match self.create_lab(name).await {
-            Err(StoreError::Conflict(_)) => Ok(()),
-            other => other,
-        }
-    }
-
     pub async fn labs(&self) -> Result<Vec<LabRecord>> {
         let rows = sqlx::query(
             "SELECT name, created_at, \
