@@ -120,8 +120,9 @@ enum Command {
         /// The experiment's job specification (JSON).
         #[arg(long)]
         job: PathBuf,
-        #[arg(long)]
-        theta_deg: Option<f64>,
+        /// The file's angle, or one per block (`90,180`).
+        #[arg(long, value_delimiter = ',')]
+        theta_deg: Vec<f64>,
         /// Time of the rotation on the file's clock, s (earlier rows are the preshear).
         #[arg(long)]
         rotation_at_s: Option<f64>,
@@ -131,6 +132,12 @@ enum Command {
         /// Decimal separator: detected unless given.
         #[arg(long, value_parser = ["point", "comma"])]
         decimal: Option<String>,
+        /// Explicit column mapping, e.g. `F_parallel:Force parallel,F_perp:Kraft 2 [mN]`.
+        #[arg(long)]
+        columns: Option<String>,
+        /// Axes of Fx/Fz columns: flow or stage.
+        #[arg(long, value_parser = ["flow", "stage"])]
+        force_axes: Option<String>,
         #[arg(long, value_enum, default_value_t = Format::Csv)]
         format: Format,
     },
@@ -324,8 +331,19 @@ fn main() -> ExitCode {
             rotation_at_s,
             eta12_ss_pa_s,
             decimal,
+            columns,
+            force_axes,
             format,
         } => {
+            let columns = match shearlab::experiment::columns::ColumnMap::parse(
+                columns.as_deref().unwrap_or_default(),
+            ) {
+                Ok(c) => c,
+                Err(e) => {
+                    eprintln!("error: --columns: {e}");
+                    return ExitCode::from(EXIT_INVALID);
+                }
+            };
             let opts = shearlab::experiment::convert::Options {
                 theta_deg,
                 rotation_at_s,
@@ -334,6 +352,10 @@ fn main() -> ExitCode {
                     .as_deref()
                     .and_then(shearlab::experiment::table::Decimal::parse)
                     .flatten(),
+                columns,
+                force_axes: force_axes
+                    .as_deref()
+                    .and_then(shearlab::experiment::columns::ForceAxes::parse),
             };
             convert(&file, &job, &opts, format)
         }
@@ -587,10 +609,17 @@ fn convert(
         thetas: spec.protocol.theta_deg.0.clone(),
         strain: spec.protocol.strain,
     };
-    let converted = match convert::convert(&bytes, &setup, opts) {
+    let profile = spec.instrument_profile.as_ref();
+    let converted = match shearlab::experiment::ingest::ingest(&setup, profile, &bytes, opts) {
         Ok(c) => c,
-        Err(e) => {
-            eprintln!("rejected file {}: {e}", file.display());
+        Err(r) => {
+            eprintln!("rejected file {}:", file.display());
+            for e in &r.errors {
+                eprintln!("  {e}");
+            }
+            if r.omitted > 0 {
+                eprintln!("  and {} more", r.omitted);
+            }
             return ExitCode::from(EXIT_INVALID);
         }
     };

@@ -99,6 +99,23 @@ pub fn minimum(strains: &[f64], values: &[f64]) -> Option<(f64, f64, bool)> {
     Some((xv, yv.min(y1), true))
 }
 
+/// The strain from which points count as at or after `first_usable`: `first_usable` less a
+/// thousandth of the median sampling step, because sampled strains carry rounding (the sample
+/// meant at 0.01 may be 0.00999…) and an exact comparison would skip it.
+pub fn usable_threshold(points: &[Point], first_usable: f64) -> f64 {
+    let mut steps: Vec<f64> = points
+        .windows(2)
+        .map(|w| w[1].strain - w[0].strain)
+        .filter(|d| *d > 0.0)
+        .collect();
+    if steps.is_empty() {
+        return first_usable;
+    }
+    let mid = steps.len() / 2;
+    let (_, median, _) = steps.select_nth_unstable_by(mid, f64::total_cmp);
+    first_usable - 1e-3 * *median
+}
+
 /// Features of one angle; `first_usable_strain` drops earlier points (0 keeps γ = 0⁺).
 pub fn angle_features(
     theta_deg: f64,
@@ -106,10 +123,8 @@ pub fn angle_features(
     eta12_ss: Option<f64>,
     first_usable_strain: f64,
 ) -> AngleFeatures {
-    let usable: Vec<&Point> = points
-        .iter()
-        .filter(|p| p.strain >= first_usable_strain)
-        .collect();
+    let from = usable_threshold(points, first_usable_strain);
+    let usable: Vec<&Point> = points.iter().filter(|p| p.strain >= from).collect();
     let strains: Vec<f64> = usable.iter().map(|p| p.strain).collect();
     let eta12: Vec<f64> = usable.iter().map(|p| p.eta12).collect();
     let ratio = |v: f64| eta12_ss.filter(|ss| *ss != 0.0).map(|ss| v / ss);

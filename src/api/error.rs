@@ -63,7 +63,7 @@ pub enum ApiError {
     TooManyRequests { message: String, retry_after_s: u64 },
     /// An uploaded file that cannot be used (its class, line and column inside).
     #[error("rejected file: {0}")]
-    Data(crate::experiment::DataError),
+    Data(crate::experiment::Rejected),
 }
 
 impl ApiError {
@@ -161,13 +161,13 @@ impl IntoResponse for ApiError {
                 "Request body too large",
                 vec![],
             ),
-            ApiError::Data(e) => (
-                if e.kind == crate::experiment::DataErrorKind::TooLarge {
+            ApiError::Data(r) => (
+                if r.kind() == crate::experiment::DataErrorKind::TooLarge {
                     StatusCode::PAYLOAD_TOO_LARGE
                 } else {
                     StatusCode::UNPROCESSABLE_ENTITY
                 },
-                match e.kind {
+                match r.kind() {
                     crate::experiment::DataErrorKind::Encoding => "data-encoding",
                     crate::experiment::DataErrorKind::Empty => "data-empty",
                     crate::experiment::DataErrorKind::Syntax => "data-syntax",
@@ -180,12 +180,15 @@ impl IntoResponse for ApiError {
                     crate::experiment::DataErrorKind::TooLarge => "too-large",
                 },
                 "Rejected file",
-                vec![ProblemField {
-                    field: e.field.clone().unwrap_or_else(|| "file".into()),
-                    message: e.to_string(),
-                    line: e.line,
-                    column: e.column,
-                }],
+                r.errors
+                    .iter()
+                    .map(|e| ProblemField {
+                        field: e.field.clone().unwrap_or_else(|| "file".into()),
+                        message: e.to_string(),
+                        line: e.line,
+                        column: e.column,
+                    })
+                    .collect(),
             ),
             ApiError::Internal(detail) => {
                 tracing::error!(%detail, "internal error");

@@ -22,7 +22,9 @@ use utoipa::ToSchema;
 use super::AppState;
 use super::error::{ApiError, Problem};
 use super::jobs::{JobView, Params};
-use crate::experiment::convert::{self, AngleMeta, Options, Setup};
+use crate::experiment::columns::{ColumnMap, ForceAxes, InstrumentProfile};
+use crate::experiment::convert::{AngleMeta, Options, Setup};
+use crate::experiment::ingest::{self, Preview};
 use crate::experiment::table::Decimal;
 use crate::experiment::{summary, trajectory};
 use crate::job::{self, JobSpec, Kind, Preshear};
@@ -31,11 +33,13 @@ use crate::queue::LiveBatch;
 use crate::store::{NewUpload, StoredAngle, UploadAngle, UploadRecord};
 
 /// The upload parameters (query string or multipart text fields).
-const UPLOAD_PARAMS: [&str; 5] = [
+const UPLOAD_PARAMS: [&str; 7] = [
     "theta_deg",
     "rotation_at_s",
     "eta12_ss_pa_s",
     "decimal",
+    "columns",
+    "force_axes",
     "file_name",
 ];
 
@@ -107,6 +111,16 @@ async fn upload_allowance(
     })
 }
 
+/// An experiment job's conversion set-up: what the job says about the run, its instrument
+/// profile, and what the analysis needs.
+struct Experiment {
+    setup: Setup,
+    profile: Option<InstrumentProfile>,
+    eta0_pa_s: f64,
+    first_usable_strain: f64,
+    angles: usize,
+}
+
 /// The validated spec of an experiment job.
 async fn experiment(state: &AppState, id: &str) -> Result<JobSpec, ApiError> {
     let record = state.store.job(id).await?;
@@ -121,99 +135,189 @@ async fn experiment(state: &AppState, id: &str) -> Result<JobSpec, ApiError> {
     Ok(spec)
 }
 
-/// Upload one rheometer file (one angle, or several with a `theta_deg` column or per-block
-/// metadata): multipart (`file` field, the parameters as text fields) or the raw file as the
-/// body. All or nothing: a rejected file leaves no trace.
-#[utoipa::path(post, path = "/api/v1/jobs/{id}/data", tag = "experiments",
-    params(
-        ("id" = String, Path),
-        ("theta_deg" = Option<f64>, Query, description = "Angle of a one-angle file (else a theta_deg column, block metadata, or the job's only angle)"),
-        ("rotation_at_s" = Option<f64>, Query, description = "Time of the rotation on the file's clock, s (default 0); earlier rows are the preshear"),
-        ("eta12_ss_pa_s" = Option<f64>, Query, description = "Steady preshear viscosity, Pa·s, when the file has no preshear rows"),
-        ("decimal" = Option<String>, Query, description = "auto (default: detected, ambiguity is an error), point or comma"),
-        ("file_name" = Option<String>, Query, description = "Name recorded for a raw-body upload"),
-    ),
-    request_body(content = String, description = "CSV with a units row, tab-separated instrument export (UTF-8 or UTF-16 with BOM), or the JSON export form", content_type = "text/csv"),
-    responses(
-        (status = 201, description = "Stored and analysed", body = UploadView),
-        (status = 400, description = "Bad parameter", body = Problem, content_type = "application/problem+json"),
-        (status = 404, body = Problem, content_type = "application/problem+json"),
-        (status = 409, description = "Not an experiment, no longer awaiting data, or an angle already uploaded", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "File over the size or row limit", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Rejected file: `errors` names the line, column and what is wrong", body = Problem, content_type = "application/problem+json"),
-    ))]
-pub async fn upload_data(
-    State(state): State<AppState>,
-    caller: super::auth::Caller,
-    Path(id): Path<String>,
-    Query(q): Params,
+async fn experiment_setup(state: &AppState, id: &str) -> Result<Experiment, ApiError> {
+    let spec = experiment(state, id).await?;
+    let (instrument, eta0) = match (spec.instrument(), spec.eta0_pa_s()) {
+        (Some(i), Some(e)) => (*i, e),
+        _ => {
+            return Err(ApiError::Internal(
+                "experiment without instrument or sample".into(),
+            ));
+        }
+    };
+    Ok(Experiment {
+        setup: Setup {
+            rate: spec.protocol.rate.unwrap_or(f64::NAN),
+            plate_area_m2: instrument.plate_area_m2,
+            gap_m: instrument.gap_m,
+            eta0_pa_s: eta0,
+            thetas: spec.protocol.theta_deg.0.clone(),
+            strain: spec.protocol.strain,
+        },
+        profile: spec.instrument_profile.clone(),
+        eta0_pa_s: eta0,
+        first_usable_strain: instrument.first_usable_strain,
+        angles: spec.protocol.theta_deg.0.len(),
+    })
+}
+
+/// A file and its parameters, as the request gave them.
+struct UploadRequest {
+    bytes: Bytes,
+    file_name: Option<String>,
+    opts: Options,
+}
+
+fn too_large(status: StatusCode) -> bool {
+    status == StatusCode::PAYLOAD_TOO_LARGE
+}
+
+/// The file and the text fields of a multipart form.
+async fn multipart_fields(
+    state: &AppState,
     request: Request,
-) -> Result<Response, ApiError> {
-    super::jobs::only(&q, &UPLOAD_PARAMS)?;
+    params: &mut HashMap<String, String>,
+) -> Result<(Bytes, Option<String>), ApiError> {
     let limit = state.limits.upload_bytes;
-    let too_large = |status: StatusCode| status == StatusCode::PAYLOAD_TOO_LARGE;
+    let mut form = Multipart::from_request(request, state)
+        .await
+        .map_err(|e| ApiError::parameter("Content-Type", e.body_text()))?;
+    let mut file: Option<(Bytes, Option<String>)> = None;
+    loop {
+        let field = form.next_field().await.map_err(|e| {
+            if too_large(e.status()) {
+                ApiError::TooLarge(limit)
+            } else {
+                ApiError::parameter("body", e.body_text())
+            }
+        })?;
+        let Some(field) = field else { break };
+        let name = field.name().unwrap_or_default().to_string();
+        let fname = field.file_name().map(str::to_string);
+        let data = field.bytes().await.map_err(|e| {
+            if too_large(e.status()) {
+                ApiError::TooLarge(limit)
+            } else {
+                ApiError::parameter(&name, e.body_text())
+            }
+        })?;
+        if name == "file" {
+            if file.is_some() {
+                return Err(ApiError::parameter(
+                    "file",
+                    "one file per upload: several `file` fields",
+                ));
+            }
+            file = Some((data, fname));
+        } else if UPLOAD_PARAMS.contains(&name.as_str()) {
+            if params.contains_key(&name) {
+                return Err(ApiError::parameter(
+                    &name,
+                    "given both in the query string and in the form",
+                ));
+            }
+            let text = String::from_utf8(data.to_vec())
+                .map_err(|_| ApiError::parameter(&name, "not UTF-8 text"))?;
+            // An empty form field is a field left blank: not given.
+            if !text.trim().is_empty() {
+                params.insert(name, text);
+            }
+        } else {
+            return Err(ApiError::parameter(
+                &name,
+                format!(
+                    "unknown form field; expected file, {}",
+                    UPLOAD_PARAMS.join(", ")
+                ),
+            ));
+        }
+    }
+    file.ok_or_else(|| ApiError::parameter("file", "the form has no `file` field"))
+}
+
+fn check_file_name(name: Option<&str>) -> Result<(), ApiError> {
+    if name.is_some_and(|n| n.chars().count() > 255) {
+        return Err(ApiError::parameter(
+            "file_name",
+            "longer than 255 characters",
+        ));
+    }
+    // The name goes back out in a Content-Disposition header: no control characters.
+    if name.is_some_and(|n| n.chars().any(char::is_control)) {
+        return Err(ApiError::parameter(
+            "file_name",
+            "contains control characters",
+        ));
+    }
+    Ok(())
+}
+
+/// The conversion options of the upload parameters.
+fn options(params: &HashMap<String, String>) -> Result<Options, ApiError> {
+    let decimal = match params.get("decimal") {
+        None => None,
+        Some(d) => Decimal::parse(d.trim()).ok_or_else(|| {
+            ApiError::parameter("decimal", format!("{d:?} is not auto, point or comma"))
+        })?,
+    };
+    let theta_deg = match params.get("theta_deg") {
+        None => Vec::new(),
+        Some(v) => v
+            .split(',')
+            .map(|t| {
+                t.trim()
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|x| x.is_finite())
+                    .ok_or_else(|| {
+                        ApiError::parameter(
+                            "theta_deg",
+                            format!("{t:?} is not a finite number (theta_deg=90, or 90,180 one per block)"),
+                        )
+                    })
+            })
+            .collect::<Result<_, _>>()?,
+    };
+    let columns = match params.get("columns") {
+        None => ColumnMap::default(),
+        Some(c) => ColumnMap::parse(c).map_err(|m| ApiError::parameter("columns", m))?,
+    };
+    let force_axes = match params.get("force_axes") {
+        None => None,
+        Some(a) => Some(ForceAxes::parse(a).ok_or_else(|| {
+            ApiError::parameter("force_axes", format!("{a:?} is not flow or stage"))
+        })?),
+    };
+    Ok(Options {
+        theta_deg,
+        rotation_at_s: number(params, "rotation_at_s")?,
+        eta12_ss_pa_s: number(params, "eta12_ss_pa_s")?,
+        decimal,
+        columns,
+        force_axes,
+    })
+}
+
+/// The request of an upload or a preview: multipart (`file` field, the parameters as text
+/// fields) or the raw file as the body, with the parameters in the query string.
+async fn upload_request(
+    state: &AppState,
+    q: HashMap<String, String>,
+    request: Request,
+) -> Result<UploadRequest, ApiError> {
+    super::jobs::only(&q, &UPLOAD_PARAMS)?;
     let is_multipart = request
         .headers()
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
         .is_some_and(|v| v.starts_with("multipart/form-data"));
-    let mut params = q.clone();
+    let mut params = q;
     let (bytes, mut file_name) = if is_multipart {
-        let mut form = Multipart::from_request(request, &state)
-            .await
-            .map_err(|e| ApiError::parameter("Content-Type", e.body_text()))?;
-        let mut file: Option<(Bytes, Option<String>)> = None;
-        loop {
-            let field = form.next_field().await.map_err(|e| {
-                if too_large(e.status()) {
-                    ApiError::TooLarge(limit)
-                } else {
-                    ApiError::parameter("body", e.body_text())
-                }
-            })?;
-            let Some(field) = field else { break };
-            let name = field.name().unwrap_or_default().to_string();
-            let fname = field.file_name().map(str::to_string);
-            let data = field.bytes().await.map_err(|e| {
-                if too_large(e.status()) {
-                    ApiError::TooLarge(limit)
-                } else {
-                    ApiError::parameter(&name, e.body_text())
-                }
-            })?;
-            if name == "file" {
-                if file.is_some() {
-                    return Err(ApiError::parameter(
-                        "file",
-                        "one file per upload: several `file` fields",
-                    ));
-                }
-                file = Some((data, fname));
-            } else if UPLOAD_PARAMS.contains(&name.as_str()) {
-                if params.contains_key(&name) {
-                    return Err(ApiError::parameter(
-                        &name,
-                        "given both in the query string and in the form",
-                    ));
-                }
-                let text = String::from_utf8(data.to_vec())
-                    .map_err(|_| ApiError::parameter(&name, "not UTF-8 text"))?;
-                params.insert(name, text);
-            } else {
-                return Err(ApiError::parameter(
-                    &name,
-                    format!(
-                        "unknown form field; expected file, {}",
-                        UPLOAD_PARAMS.join(", ")
-                    ),
-                ));
-            }
-        }
-        file.ok_or_else(|| ApiError::parameter("file", "the form has no `file` field"))?
+        multipart_fields(state, request, &mut params).await?
     } else {
-        let body = Bytes::from_request(request, &state).await.map_err(|e| {
+        let body = Bytes::from_request(request, state).await.map_err(|e| {
             if too_large(e.status()) {
-                ApiError::TooLarge(limit)
+                ApiError::TooLarge(state.limits.upload_bytes)
             } else {
                 ApiError::parameter("body", e.body_text())
             }
@@ -223,72 +327,74 @@ pub async fn upload_data(
     if let Some(n) = params.get("file_name") {
         file_name = Some(n.clone());
     }
-    if file_name.as_ref().is_some_and(|n| n.chars().count() > 255) {
-        return Err(ApiError::parameter(
-            "file_name",
-            "longer than 255 characters",
-        ));
-    }
-    // The name goes back out in a Content-Disposition header: no control characters.
-    if file_name
-        .as_ref()
-        .is_some_and(|n| n.chars().any(char::is_control))
-    {
-        return Err(ApiError::parameter(
-            "file_name",
-            "contains control characters",
-        ));
-    }
-    let decimal = match params.get("decimal") {
-        None => None,
-        Some(d) => Decimal::parse(d).ok_or_else(|| {
-            ApiError::parameter("decimal", format!("{d:?} is not auto, point or comma"))
-        })?,
-    };
-    let opts = Options {
-        theta_deg: number(&params, "theta_deg")?,
-        rotation_at_s: number(&params, "rotation_at_s")?,
-        eta12_ss_pa_s: number(&params, "eta12_ss_pa_s")?,
-        decimal,
-    };
-    let spec = experiment(&state, &id).await?;
-    let (instrument, eta0) = match (spec.instrument(), spec.eta0_pa_s()) {
-        (Some(i), Some(e)) => (*i, e),
-        _ => {
-            return Err(ApiError::Internal(
-                "experiment without instrument or sample".into(),
-            ));
-        }
-    };
-    let setup = Setup {
-        rate: spec.protocol.rate.unwrap_or(f64::NAN),
-        plate_area_m2: instrument.plate_area_m2,
-        gap_m: instrument.gap_m,
-        eta0_pa_s: eta0,
-        thetas: spec.protocol.theta_deg.0.clone(),
-        strain: spec.protocol.strain,
-    };
+    check_file_name(file_name.as_deref())?;
+    Ok(UploadRequest {
+        bytes,
+        file_name,
+        opts: options(&params)?,
+    })
+}
+
+/// Upload one rheometer file (one angle, or several with a `theta_deg` column, per-block
+/// metadata or a list of angles): multipart (`file` field, the parameters as text fields) or
+/// the raw file as the body. All or nothing: a rejected file leaves no trace.
+#[utoipa::path(post, path = "/api/v1/jobs/{id}/data", tag = "experiments",
+    params(
+        ("id" = String, Path),
+        ("theta_deg" = Option<String>, Query, description = "Angle of the file, or one per block (`90,180`); else a theta_deg column, block metadata, or the job's only angle"),
+        ("rotation_at_s" = Option<f64>, Query, description = "Time of the rotation on the file's clock, s (default 0; with a preshear block and a rotation block, on the rotation block's clock); earlier rows are the preshear"),
+        ("eta12_ss_pa_s" = Option<f64>, Query, description = "Steady preshear viscosity, Pa·s, when the file has no preshear rows"),
+        ("decimal" = Option<String>, Query, description = "auto (default: detected, ambiguity is an error), point or comma"),
+        ("columns" = Option<String>, Query, description = "Explicit mapping, wins over the job's instrument_profile and the aliases: `F_parallel:Force parallel,F_perp:Kraft 2 [mN]` (channels time, F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; an optional [unit] for files without one)"),
+        ("force_axes" = Option<String>, Query, description = "For Fx/Fz columns: flow (the sensor turns with the flow) or stage (x along the preshear direction, z along its vorticity)"),
+        ("file_name" = Option<String>, Query, description = "Name recorded for a raw-body upload"),
+    ),
+    request_body(content = String, description = "CSV with a units row or units in the header cells, a tab-separated instrument export (label column, intervals, `[step]` sections; UTF-8 or UTF-16 with BOM), or the JSON export form", content_type = "text/csv"),
+    responses(
+        (status = 201, description = "Stored and analysed", body = UploadView),
+        (status = 400, description = "Bad parameter", body = Problem, content_type = "application/problem+json"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Not an experiment, no longer awaiting data, or an angle already uploaded", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "File over the size or row limit", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Rejected file: `errors` lists every problem found (up to 50), each with its line, column and field", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn upload_data(
+    State(state): State<AppState>,
+    caller: super::auth::Caller,
+    Path(id): Path<String>,
+    Query(q): Params,
+    request: Request,
+) -> Result<Response, ApiError> {
+    let req = upload_request(&state, q, request).await?;
+    let exp = experiment_setup(&state, &id).await?;
     if let Some(token) = &caller.token {
-        upload_allowance(&state, token, bytes.len() as i64).await?;
+        upload_allowance(&state, token, req.bytes.len() as i64).await?;
     }
-    let sha256 = hex::encode(Sha256::digest(&bytes));
-    let body = bytes.clone();
-    // Parsing a large file is CPU work: off the async runtime.
-    let converted = tokio::task::spawn_blocking(move || convert::convert(&body, &setup, &opts))
-        .await
-        .map_err(|e| ApiError::Internal(format!("conversion task: {e}")))?
-        .map_err(ApiError::Data)?;
+    let sha256 = hex::encode(Sha256::digest(&req.bytes));
+    let converted = {
+        let (body, setup, profile, opts) = (
+            req.bytes.clone(),
+            exp.setup.clone(),
+            exp.profile.clone(),
+            req.opts.clone(),
+        );
+        // Parsing a large file is CPU work: off the async runtime.
+        tokio::task::spawn_blocking(move || ingest::ingest(&setup, profile.as_ref(), &body, &opts))
+            .await
+            .map_err(|e| ApiError::Internal(format!("conversion task: {e}")))?
+            .map_err(ApiError::Data)?
+    };
     let mut provenance = converted.provenance;
-    provenance["file_name"] = serde_json::json!(file_name);
+    provenance["file_name"] = serde_json::json!(req.file_name);
     provenance["sha256"] = serde_json::json!(sha256);
-    provenance["bytes"] = serde_json::json!(bytes.len());
+    provenance["bytes"] = serde_json::json!(req.bytes.len());
     provenance["shearlab_version"] = serde_json::json!(env!("CARGO_PKG_VERSION"));
     let new = NewUpload {
         token_id: caller.token_id().map(str::to_string),
         daily_bytes: caller.token.as_ref().map(|t| t.limits.upload_bytes_per_day),
-        file_name,
+        file_name: req.file_name,
         sha256,
-        content: &bytes,
+        content: &req.bytes,
         provenance,
         angles: converted
             .angles
@@ -300,11 +406,11 @@ pub async fn upload_data(
             })
             .collect(),
     };
-    let first_usable = instrument.first_usable_strain;
+    let (eta0, first_usable) = (exp.eta0_pa_s, exp.first_usable_strain);
     let analyse = move |angles: &[StoredAngle]| analyse(angles, eta0, first_usable);
     let (upload, job, points) = state
         .store
-        .insert_upload(&id, spec.protocol.theta_deg.0.len(), new, &analyse)
+        .insert_upload(&id, exp.angles, new, &analyse)
         .await?;
     for batch in points.chunks(crate::engine::BATCH) {
         state
@@ -317,6 +423,46 @@ pub async fn upload_data(
         job: JobView::new(job),
     };
     Ok((StatusCode::CREATED, Json(view)).into_response())
+}
+
+/// Read a file as an upload would, and store nothing: how it was read (encoding, format,
+/// decimal separator, blocks, each column with its unit and the channel it was taken for),
+/// its first rows as written and as numbers, what the conversion derives per angle, every
+/// choice made, and every problem (the same the upload would answer with). The same body
+/// and parameters as the upload; 200 whether or not the file would be accepted.
+#[utoipa::path(post, path = "/api/v1/jobs/{id}/data/preview", tag = "experiments",
+    params(
+        ("id" = String, Path),
+        ("theta_deg" = Option<String>, Query, description = "As for the upload"),
+        ("rotation_at_s" = Option<f64>, Query, description = "As for the upload"),
+        ("eta12_ss_pa_s" = Option<f64>, Query, description = "As for the upload"),
+        ("decimal" = Option<String>, Query, description = "As for the upload"),
+        ("columns" = Option<String>, Query, description = "As for the upload"),
+        ("force_axes" = Option<String>, Query, description = "As for the upload"),
+        ("file_name" = Option<String>, Query, description = "As for the upload"),
+    ),
+    request_body(content = String, description = "The file, as for the upload", content_type = "text/csv"),
+    responses(
+        (status = 200, description = "How the file reads, and its problems if any", body = Preview),
+        (status = 400, description = "Bad parameter", body = Problem, content_type = "application/problem+json"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Not an experiment", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "File over the size limit", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn preview_data(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Params,
+    request: Request,
+) -> Result<Json<Preview>, ApiError> {
+    let req = upload_request(&state, q, request).await?;
+    let exp = experiment_setup(&state, &id).await?;
+    let preview = tokio::task::spawn_blocking(move || {
+        ingest::preview(&exp.setup, exp.profile.as_ref(), &req.bytes, &req.opts)
+    })
+    .await
+    .map_err(|e| ApiError::Internal(format!("preview task: {e}")))?;
+    Ok(Json(preview))
 }
 
 /// The experiment's analysis as the store saves it: summary, accuracy (standard errors and

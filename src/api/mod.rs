@@ -92,6 +92,10 @@ pub fn router(state: AppState) -> Router {
                 .layer(DefaultBodyLimit::max(state.limits.upload_bytes)),
         )
         .route(
+            "/api/v1/jobs/{id}/data/preview",
+            post(experiments::preview_data).layer(DefaultBodyLimit::max(state.limits.upload_bytes)),
+        )
+        .route(
             "/api/v1/jobs/{id}/data/{upload_id}",
             get(experiments::get_upload),
         )

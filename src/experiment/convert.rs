@@ -1,17 +1,22 @@
-//! From a rheometer file to points: channels and units, θ of each row, strain, viscosities,
-//! η12_SS, the noise level, and the provenance of every constant used.
+//! From a table of numbers to points, in named steps: [`assign_channels`] (which column is
+//! which channel, its unit's factor), [`row_angles`] (θ of every row), [`segments`] (each
+//! angle's preshear and post-rotation rows, and the rotation time), then per angle η12_SS,
+//! the points and the noise, and the provenance of every constant and every choice made.
 //!
-//! - Channels (names case-insensitive, `_`, `-` and spaces ignored): `time`/`t`;
-//!   `F_parallel`/`F_par`/`F∥` (force along the current flow direction e1');
-//!   `F_perp`/`F_perpendicular`/`F⊥` (along the current vorticity e3'); optional stage
-//!   displacements `x`/`stage_x` and `z`/`stage_z` (both or neither); optional
-//!   `theta_deg`/`theta`/`θ`. Other columns are kept as raw channels, unconverted.
+//! - Channels: see [`columns`](super::columns) (mapping, profile, aliases). Required: time,
+//!   and the forces as F_parallel/F_perp (along the current flow direction e1' and vorticity
+//!   e3') or as Fx/Fz with the sensor's axes stated. Optional: stage displacements x and z
+//!   (both or neither), theta_deg. Other columns are kept as raw channels, unconverted.
 //! - Units: time s, ms, min; force N, mN, µN (also `uN`, `μN`); length m, mm, µm; angle
 //!   deg, rad. Anything else is an error naming the cell.
-//! - The rotation happens at `rotation_at_s` on the file's clock (default 0): rows before it
-//!   are the preshear, rows from it on the series. Strain after the rotation is
-//!   rate · (t − t_rot), or, with displacements, the nominal strain of the first row plus the
-//!   displacement along e1' since it over the gap.
+//! - One interval per angle: the rotation happens at `rotation_at_s` on the file's clock
+//!   (default 0): rows before it are the preshear, rows from it on the series. Two intervals
+//!   for one angle: the first is the preshear, the second the rotation, whose time is
+//!   `rotation_at_s` on the second interval's clock if given, else 0 when that clock
+//!   restarts and the end of the preshear when it continues (the provenance's `choices` say
+//!   which). Rows are compared with the rotation time to a thousandth of the sampling step.
+//! - Strain after the rotation is rate · (t − t_rot), or, with displacements, the nominal
+//!   strain of the first row plus the displacement along e1' since it over the gap.
 //! - η = F / (S · rate) in Pa·s; the points hold η / η0.
 //! - η12_SS: the mean η12 over the last quarter (in time) of the preshear rows when the file
 //!   has them, else the value the caller gives; both at once is ambiguous and refused.
@@ -22,9 +27,10 @@
 use serde::Serialize;
 use serde_json::json;
 
-use super::decode::{self, Encoding};
-use super::table::{self, Decimal, Format, Table};
-use super::{DataError, DataErrorKind};
+use super::columns::{Channel, ChannelSource, ColumnMap, ForceAxes, Mapping};
+use super::decode::Encoding;
+use super::table::{Decimal, Row, Table, UnitSource};
+use super::{DataError, DataErrorKind, Problems, Rejected};
 use crate::angle::sin_cos_deg;
 use crate::series::Point;
 
@@ -45,99 +51,18 @@ pub struct Setup {
 /// What the uploader says about the file.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Options {
-    pub theta_deg: Option<f64>,
+    /// One angle for the file, or one per block in file order; empty: not given.
+    pub theta_deg: Vec<f64>,
     pub rotation_at_s: Option<f64>,
     pub eta12_ss_pa_s: Option<f64>,
     pub decimal: Option<Decimal>,
+    /// The upload's explicit mapping (wins over the job's profile and the aliases).
+    pub columns: ColumnMap,
+    pub force_axes: Option<ForceAxes>,
 }
 
 /// Largest number of data rows in one file.
 pub const MAX_ROWS: usize = 2_000_000;
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Channel {
-    Time,
-    FParallel,
-    FPerp,
-    X,
-    Z,
-    Theta,
-}
-
-impl Channel {
-    pub fn of(name: &str) -> Option<Channel> {
-        let key: String = name
-            .chars()
-            .filter(|c| !matches!(c, '_' | '-' | ' '))
-            .flat_map(char::to_lowercase)
-            .collect();
-        Some(match key.as_str() {
-            "time" | "t" => Channel::Time,
-            "fparallel" | "fpar" | "f∥" => Channel::FParallel,
-            "fperp" | "fperpendicular" | "f⊥" => Channel::FPerp,
-            "x" | "stagex" | "xstage" => Channel::X,
-            "z" | "stagez" | "zstage" => Channel::Z,
-            "thetadeg" | "theta" | "θ" => Channel::Theta,
-            _ => return None,
-        })
-    }
-
-    fn label(self) -> &'static str {
-        match self {
-            Channel::Time => "time",
-            Channel::FParallel => "F_parallel",
-            Channel::FPerp => "F_perp",
-            Channel::X => "x",
-            Channel::Z => "z",
-            Channel::Theta => "theta_deg",
-        }
-    }
-
-    /// Factor to SI (s, N, m, degrees) of a unit, if it is one of this channel's.
-    fn factor(self, unit: &str) -> Option<f64> {
-        let u = unit.trim();
-        let micro = |rest: &str| {
-            ["µ", "μ", "u"]
-                .iter()
-                .any(|p| u.strip_prefix(p) == Some(rest))
-        };
-        match self {
-            Channel::Time => match u {
-                "s" => Some(1.0),
-                "ms" => Some(1e-3),
-                "min" => Some(60.0),
-                _ => None,
-            },
-            Channel::FParallel | Channel::FPerp => match u {
-                "N" => Some(1.0),
-                "mN" => Some(1e-3),
-                _ if micro("N") => Some(1e-6),
-                _ => None,
-            },
-            Channel::X | Channel::Z => match u {
-                "m" => Some(1.0),
-                "mm" => Some(1e-3),
-                _ if micro("m") => Some(1e-6),
-                _ => None,
-            },
-            Channel::Theta => match u {
-                "deg" | "°" | "degree" | "degrees" => Some(1.0),
-                "rad" => Some(180.0 / std::f64::consts::PI),
-                _ => None,
-            },
-        }
-    }
-
-    fn units(self) -> &'static str {
-        match self {
-            Channel::Time => "s, ms, min",
-            Channel::FParallel | Channel::FPerp => "N, mN, µN",
-            Channel::X | Channel::Z => "m, mm, µm",
-            Channel::Theta => "deg, rad",
-        }
-    }
-}
 
 /// One angle of an upload.
 #[derive(Debug, Clone, PartialEq)]
@@ -173,466 +98,1052 @@ pub struct AngleMeta {
     /// Noise of one sample, in η0 (second differences).
     pub noise_eta12: Option<f64>,
     pub noise_eta32: Option<f64>,
+    /// Time of the rotation on the clock of the rows after it, s.
+    #[serde(default)]
+    pub rotation_at_s: f64,
+    /// The file's blocks (1-based) this angle's rows come from.
+    #[serde(default)]
+    pub blocks: Vec<usize>,
 }
 
 /// A converted upload.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Converted {
     pub angles: Vec<AngleData>,
-    /// Format, encoding, separators, columns with units and factors, every constant.
+    /// Format, encoding, separators, columns with units and factors, every constant, and
+    /// every choice made (`choices`).
     pub provenance: serde_json::Value,
+}
+
+/// A channel's column and its factor to SI.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Assigned {
+    pub channel: Channel,
+    /// Index into the table's columns.
+    pub column: usize,
+    pub factor: f64,
+    pub source: ChannelSource,
+}
+
+/// Which column holds each channel.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Channels {
+    pub list: Vec<Assigned>,
+    pub force_axes: Option<ForceAxes>,
+}
+
+impl Channels {
+    pub fn get(&self, ch: Channel) -> Option<Assigned> {
+        self.list.iter().copied().find(|a| a.channel == ch)
+    }
+
+    pub fn of_column(&self, column: usize) -> Option<Assigned> {
+        self.list.iter().copied().find(|a| a.column == column)
+    }
+
+    /// (F∥, F⊥) in N of a row, in the flow frame of angle `theta` (0 for the preshear).
+    fn forces(&self, r: &Row, theta: f64) -> (f64, f64) {
+        let v = |a: Assigned| r.values[a.column] * a.factor;
+        match (self.get(Channel::FParallel), self.get(Channel::FPerp)) {
+            (Some(p), Some(q)) => (v(p), v(q)),
+            _ => {
+                let (Some(x), Some(z)) = (self.get(Channel::Fx), self.get(Channel::Fz)) else {
+                    return (f64::NAN, f64::NAN);
+                };
+                let (fx, fz) = (v(x), v(z));
+                match self.force_axes {
+                    Some(ForceAxes::Stage) => {
+                        // e1' = (cos θ, −sin θ), e3' = (sin θ, cos θ) in the stages' (x, z).
+                        let (s, c) = sin_cos_deg(theta);
+                        (fx * c - fz * s, fx * s + fz * c)
+                    }
+                    _ => (fx, fz),
+                }
+            }
+        }
+    }
+
+    fn time(&self, r: &Row) -> f64 {
+        self.get(Channel::Time)
+            .map_or(f64::NAN, |a| r.values[a.column] * a.factor)
+    }
 }
 
 fn column_error(m: String) -> DataError {
     DataError::new(DataErrorKind::Column, m)
 }
 
-/// Decode, read and convert a file.
-pub fn convert(bytes: &[u8], setup: &Setup, opts: &Options) -> Result<Converted, DataError> {
-    let (text, encoding) = decode::decode(bytes)?;
-    let is_time = |c: &str| Channel::of(c) == Some(Channel::Time);
-    let table = table::parse(&text, opts.decimal, &is_time, MAX_ROWS)?;
-    convert_table(&table, encoding, setup, opts)
-}
-
-fn header_line(table: &Table) -> usize {
-    table.blocks.first().map_or(1, |b| b.line)
-}
-
-pub fn convert_table(
-    table: &Table,
-    encoding: Encoding,
-    setup: &Setup,
-    opts: &Options,
-) -> Result<Converted, DataError> {
-    let hl = header_line(table);
-    // Channels: which field holds what, and its factor to SI.
-    let mut fields: Vec<(Channel, usize, f64)> = Vec::new();
-    for (i, col) in table.columns.iter().enumerate() {
+/// Step 1: the channel of every column and its unit's factor. Every problem is pushed; the
+/// assignment is returned even when incomplete (the preview shows it).
+pub fn assign_channels(table: &Table, mapping: &Mapping, problems: &mut Problems) -> Channels {
+    let hl = table.header_line();
+    let skip = usize::from(table.label_column);
+    let mut list: Vec<Assigned> = Vec::new();
+    let mut mapped_units: Vec<(usize, Option<String>)> = Vec::new();
+    // The mapping's entries first: each must name a column of the file.
+    for (ch, m) in &mapping.columns.0 {
+        let k = super::columns::key(&m.column);
+        match table
+            .columns
+            .iter()
+            .enumerate()
+            .skip(skip)
+            .find(|(_, c)| super::columns::key(&c.name) == k)
+        {
+            Some((i, _)) => {
+                list.push(Assigned {
+                    channel: *ch,
+                    column: i,
+                    factor: 1.0,
+                    source: mapping.source(*ch),
+                });
+                mapped_units.push((i, m.unit.clone()));
+            }
+            None => problems.push(
+                column_error(format!(
+                    "the mapping takes {} from a column {:?}, but the header has {}",
+                    ch.label(),
+                    m.column,
+                    names(table)
+                ))
+                .at(hl, None)
+                .field(ch.label()),
+            ),
+        }
+    }
+    // Then the aliases of the other columns.
+    for (i, col) in table.columns.iter().enumerate().skip(skip) {
+        if list.iter().any(|a| a.column == i) {
+            continue;
+        }
         let Some(ch) = Channel::of(&col.name) else {
             continue;
         };
-        if let Some((_, j, _)) = fields.iter().find(|(c, _, _)| *c == ch) {
-            return Err(column_error(format!(
-                "two columns for {}: {:?} (column {}) and {:?} (column {})",
-                ch.label(),
-                table.columns[*j].name,
-                j + 1,
-                col.name,
-                i + 1
-            ))
-            .at(hl, Some(i + 1))
-            .field(ch.label()));
+        if mapping.columns.0.contains_key(&ch) {
+            continue; // The mapping takes this channel from another column.
         }
-        let factor = ch.factor(&col.unit).ok_or_else(|| {
-            DataError::new(
-                DataErrorKind::Unit,
-                format!(
-                    "unknown unit {:?} for {} (column {:?}); expected one of {}",
-                    col.unit,
+        if let Some(other) = list.iter().find(|a| a.channel == ch) {
+            problems.push(
+                column_error(format!(
+                    "two columns for {}: {:?} (column {}) and {:?} (column {}); map the one to \
+                     use (columns={}:NAME)",
                     ch.label(),
+                    table.columns[other.column].name,
+                    table.columns[other.column].field,
                     col.name,
-                    ch.units()
-                ),
-            )
-            .at(hl + usize::from(table.format != Format::Json), Some(i + 1))
-            .field(ch.label())
-        })?;
-        fields.push((ch, i, factor));
+                    col.field,
+                    ch.label()
+                ))
+                .at(hl, Some(col.field))
+                .field(ch.label()),
+            );
+            continue;
+        }
+        list.push(Assigned {
+            channel: ch,
+            column: i,
+            factor: 1.0,
+            source: ChannelSource::Alias,
+        });
     }
-    let find = |ch: Channel| {
-        fields
+    list.sort_by_key(|a| a.channel);
+    // Units.
+    for a in &mut list {
+        let col = &table.columns[a.column];
+        let given = mapped_units
             .iter()
-            .find(|(c, _, _)| *c == ch)
-            .map(|&(_, i, f)| (i, f))
+            .find(|(i, _)| *i == a.column)
+            .and_then(|(_, u)| u.clone());
+        let unit = match (&given, col.unit.is_empty()) {
+            (Some(g), true) => g.clone(),
+            (Some(g), false) if *g != col.unit => {
+                problems.push(
+                    DataError::new(
+                        DataErrorKind::Unit,
+                        format!(
+                            "the mapping says {} is in {g:?}, the file says {:?}",
+                            a.channel.label(),
+                            col.unit
+                        ),
+                    )
+                    .at(table.units_line(a.column), Some(col.field))
+                    .field(a.channel.label()),
+                );
+                continue;
+            }
+            _ => col.unit.clone(),
+        };
+        if unit.is_empty() && a.channel != Channel::Index {
+            problems.push(
+                DataError::new(
+                    DataErrorKind::Unit,
+                    format!(
+                        "no unit for {} (column {:?}): give a units row, write it in the header \
+                         ({} [{}]) or in the mapping ({}:{} [unit])",
+                        a.channel.label(),
+                        col.name,
+                        col.name,
+                        a.channel.units().split(',').next().unwrap_or("s"),
+                        a.channel.label(),
+                        col.name
+                    ),
+                )
+                .at(table.header_line(), Some(col.field))
+                .field(a.channel.label()),
+            );
+            continue;
+        }
+        match a.channel.factor(&unit) {
+            Some(f) => a.factor = f,
+            None => problems.push(
+                DataError::new(
+                    DataErrorKind::Unit,
+                    format!(
+                        "unknown unit {:?} for {} (column {:?}); expected one of {}",
+                        unit,
+                        a.channel.label(),
+                        col.name,
+                        a.channel.units()
+                    ),
+                )
+                .at(
+                    if col.unit_from == UnitSource::None {
+                        hl
+                    } else {
+                        table.units_line(a.column)
+                    },
+                    Some(col.field),
+                )
+                .field(a.channel.label()),
+            ),
+        }
+    }
+    let channels = Channels {
+        list,
+        force_axes: mapping.force_axes,
     };
+    required_channels(table, &channels, problems);
+    channels
+}
+
+fn names(table: &Table) -> String {
+    table
+        .columns
+        .iter()
+        .skip(usize::from(table.label_column))
+        .map(|c| format!("{:?}", c.name))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The channels that must be there, and those that go in pairs.
+fn required_channels(table: &Table, ch: &Channels, problems: &mut Problems) {
+    let hl = table.header_line();
+    let has = |c: Channel| ch.get(c).is_some();
     let mut missing = Vec::new();
-    for ch in [Channel::Time, Channel::FParallel, Channel::FPerp] {
-        if find(ch).is_none() {
-            missing.push(ch.label());
+    if !has(Channel::Time) {
+        missing.push("time");
+    }
+    let axes = has(Channel::Fx) || has(Channel::Fz);
+    let flow = has(Channel::FParallel) || has(Channel::FPerp);
+    if axes && flow {
+        problems.push(
+            column_error(
+                "forces both as F_parallel/F_perp and as Fx/Fz: map the ones to use".into(),
+            )
+            .at(hl, None)
+            .field("F_parallel"),
+        );
+    } else if axes {
+        for (c, name) in [(Channel::Fx, "Fx"), (Channel::Fz, "Fz")] {
+            if !has(c) {
+                missing.push(name);
+            }
+        }
+        if ch.force_axes.is_none() {
+            problems.push(
+                column_error(
+                    "forces as Fx/Fz: say how the sensor's axes sit (force_axes=flow: they turn \
+                     with the flow, Fx = F∥; force_axes=stage: x along the preshear direction, \
+                     z along its vorticity), or map F_parallel and F_perp"
+                        .into(),
+                )
+                .at(hl, None)
+                .field("force_axes"),
+            );
+        }
+    } else {
+        for (c, name) in [
+            (Channel::FParallel, "F_parallel"),
+            (Channel::FPerp, "F_perp"),
+        ] {
+            if !has(c) {
+                missing.push(name);
+            }
         }
     }
     if !missing.is_empty() {
-        let have: Vec<&str> = table.columns.iter().map(|c| c.name.as_str()).collect();
-        return Err(column_error(format!(
-            "missing column(s) {}; the header has {}",
-            missing.join(", "),
-            have.join(", ")
-        ))
-        .at(hl, None)
-        .field(missing[0]));
+        problems.push(
+            column_error(format!(
+                "missing column(s) {}; the header has {}: map them (columns={}:NAME,...)",
+                missing.join(", "),
+                names(table),
+                missing[0]
+            ))
+            .at(hl, None)
+            .field(missing[0]),
+        );
     }
-    let (ti, tf) = find(Channel::Time).unwrap_or((0, 1.0));
-    let (pi, pf) = find(Channel::FParallel).unwrap_or((0, 1.0));
-    let (qi, qf) = find(Channel::FPerp).unwrap_or((0, 1.0));
-    let disp = match (find(Channel::X), find(Channel::Z)) {
-        (Some(x), Some(z)) => Some((x, z)),
-        (None, None) => None,
-        (one, _) => {
-            let (have, lack) = if one.is_some() {
+    match (has(Channel::X), has(Channel::Z)) {
+        (true, false) | (false, true) => {
+            let (have, lack) = if has(Channel::X) {
                 ("x", "z")
             } else {
                 ("z", "x")
             };
-            return Err(column_error(format!(
-                "a {have} displacement column without {lack}: give both stages or neither"
-            ))
-            .at(hl, None)
-            .field(lack));
+            problems.push(
+                column_error(format!(
+                    "a {have} displacement column without {lack}: give both stages or neither"
+                ))
+                .at(hl, None)
+                .field(lack),
+            );
         }
-    };
-    let theta_col = find(Channel::Theta);
+        _ => {}
+    }
+}
 
-    // θ of every row.
-    let block_theta: Vec<Option<(f64, usize)>> = table
-        .blocks
+/// Cells of used columns that are not numbers.
+fn bad_cells(table: &Table, ch: &Channels, problems: &mut Problems) {
+    for b in &table.bad_cells {
+        if let Some(a) = ch.of_column(b.column)
+            && a.channel != Channel::Index
+        {
+            problems.push(
+                DataError::new(DataErrorKind::Value, b.message.clone())
+                    .at(table.rows[b.row].line, Some(table.columns[b.column].field))
+                    .field(a.channel.label()),
+            );
+        }
+    }
+}
+
+/// A block's θ from its metadata (`theta_deg: 90`, `Angle: 1,5708 rad`).
+fn block_theta(meta: &[(String, String)]) -> Option<Result<f64, String>> {
+    let (_, v) = meta
         .iter()
-        .map(|b| {
-            b.meta
-                .iter()
-                .find(|(k, _)| Channel::of(k) == Some(Channel::Theta))
-                .map(|(_, v)| (v, b.line))
-        })
-        .map(|m| match m {
-            None => Ok(None),
-            Some((v, line)) => v
-                .trim()
-                .trim_end_matches('°')
-                .trim()
-                .replace(',', ".")
-                .parse::<f64>()
-                .ok()
-                .filter(|t| t.is_finite())
-                .map(|t| Some((t, line)))
-                .ok_or_else(|| {
-                    DataError::new(
-                        DataErrorKind::Value,
-                        format!("the block's theta_deg {v:?} is not a number"),
-                    )
-                    .field("theta_deg")
-                }),
-        })
-        .collect::<Result<_, _>>()?;
-    let sources = [
-        theta_col.is_some(),
-        block_theta.iter().any(Option::is_some),
-        opts.theta_deg.is_some(),
-    ];
+        .find(|(k, _)| Channel::of(k) == Some(Channel::Theta))?;
+    let t = v.trim().replace(',', ".");
+    let (num, factor) = if let Some(n) = t.strip_suffix("rad") {
+        (n, 180.0 / std::f64::consts::PI)
+    } else {
+        let n = t.trim_end_matches("deg").trim_end_matches('°');
+        (n, 1.0)
+    };
+    Some(
+        num.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .map(|x| x * factor)
+            .ok_or_else(|| format!("the block's angle {v:?} is not a number")),
+    )
+}
+
+/// Step 2: θ of every row, snapped to the protocol's angles.
+pub fn row_angles(
+    table: &Table,
+    ch: &Channels,
+    setup: &Setup,
+    opts: &Options,
+    choices: &mut Vec<String>,
+) -> Result<Vec<f64>, Rejected> {
+    let mut problems = Problems::default();
+    let theta_col = ch.get(Channel::Theta);
+    let mut per_block: Vec<Option<f64>> = Vec::with_capacity(table.blocks.len());
+    for b in &table.blocks {
+        match block_theta(&b.meta) {
+            None => per_block.push(None),
+            Some(Ok(t)) => per_block.push(Some(t)),
+            Some(Err(m)) => {
+                problems.push(
+                    DataError::new(DataErrorKind::Value, m)
+                        .at(b.line, None)
+                        .field("theta_deg"),
+                );
+                per_block.push(None);
+            }
+        }
+    }
+    let from_meta = per_block.iter().any(Option::is_some);
+    let sources = [theta_col.is_some(), from_meta, !opts.theta_deg.is_empty()];
     if sources.iter().filter(|s| **s).count() > 1 {
-        return Err(DataError::new(
-            DataErrorKind::Ambiguous,
-            "the angle is given more than once (theta_deg column, block metadata, theta_deg \
-             parameter): give it one way",
-        )
-        .field("theta_deg"));
+        problems.push(
+            DataError::new(
+                DataErrorKind::Ambiguous,
+                "the angle is given more than once (theta_deg column, block metadata, theta_deg \
+                 parameter): give it one way",
+            )
+            .field("theta_deg"),
+        );
+        return Err(problems.rejected().unwrap_or_else(|| unreachable()));
+    }
+    let blocks = table.blocks.len();
+    if opts.theta_deg.len() > 1 && opts.theta_deg.len() != blocks {
+        problems.push(
+            DataError::new(
+                DataErrorKind::Protocol,
+                format!(
+                    "{} angles given for a file of {blocks} block(s): give one angle, or one per \
+                     block",
+                    opts.theta_deg.len()
+                ),
+            )
+            .field("theta_deg"),
+        );
+        return Err(problems.rejected().unwrap_or_else(|| unreachable()));
+    }
+    if from_meta && let Some(k) = per_block.iter().position(Option::is_none) {
+        problems.push(
+            DataError::new(
+                DataErrorKind::Protocol,
+                "this block has no theta_deg while others have",
+            )
+            .at(table.blocks[k].line, None)
+            .field("theta_deg"),
+        );
+    }
+    let file_theta = match opts.theta_deg[..] {
+        [t] => Some(t),
+        _ => None,
+    };
+    if theta_col.is_none() && !from_meta && opts.theta_deg.is_empty() {
+        if let [only] = setup.thetas[..] {
+            choices.push(format!("theta_deg = {only}: the job's only angle"));
+        } else {
+            problems.push(
+                DataError::new(
+                    DataErrorKind::Protocol,
+                    format!(
+                        "which angle? The job has {} angles: pass theta_deg, or add a theta_deg \
+                         column",
+                        setup.thetas.len()
+                    ),
+                )
+                .field("theta_deg"),
+            );
+            return Err(problems.rejected().unwrap_or_else(|| unreachable()));
+        }
     }
     let snap = |t: f64| setup.thetas.iter().copied().find(|u| (u - t).abs() <= 1e-6);
-    let mut row_theta: Vec<f64> = Vec::with_capacity(table.rows.len());
+    let mut out = Vec::with_capacity(table.rows.len());
+    let mut reported = Vec::new();
     for row in &table.rows {
-        let (t, col) = if let Some((i, f)) = theta_col {
-            (row.values[i] * f, Some(i + 1))
-        } else if sources[1] {
-            match block_theta[row.block] {
-                Some((t, _)) => (t, None),
-                None => {
-                    return Err(DataError::new(
-                        DataErrorKind::Protocol,
-                        "this block has no theta_deg while others have",
-                    )
-                    .at(table.blocks[row.block].line, None)
-                    .field("theta_deg"));
-                }
-            }
-        } else if let Some(t) = opts.theta_deg {
+        let (t, col) = if let Some(a) = theta_col {
+            (
+                row.values[a.column] * a.factor,
+                Some(table.columns[a.column].field),
+            )
+        } else if from_meta {
+            (per_block[row.block].unwrap_or(f64::NAN), None)
+        } else if opts.theta_deg.len() > 1 {
+            (opts.theta_deg[row.block], None)
+        } else if let Some(t) = file_theta {
             (t, None)
-        } else if let [only] = setup.thetas[..] {
-            (only, None)
         } else {
-            return Err(DataError::new(
-                DataErrorKind::Protocol,
-                format!(
-                    "which angle? The job has {} angles: pass theta_deg, or add a theta_deg \
-                     column",
-                    setup.thetas.len()
-                ),
-            )
-            .field("theta_deg"));
+            (setup.thetas[0], None)
         };
-        let Some(t) = snap(t) else {
-            return Err(DataError::new(
-                DataErrorKind::Protocol,
-                format!(
-                    "theta_deg = {t} is not an angle of the job's protocol ({:?})",
-                    setup.thetas
-                ),
-            )
-            .at(row.line, col)
-            .field("theta_deg"));
-        };
-        row_theta.push(t);
+        match snap(t) {
+            Some(t) => out.push(t),
+            None => {
+                out.push(f64::NAN);
+                if t.is_nan() || reported.contains(&t.to_bits()) {
+                    continue;
+                }
+                reported.push(t.to_bits());
+                problems.push(
+                    DataError::new(
+                        DataErrorKind::Protocol,
+                        format!(
+                            "theta_deg = {t} is not an angle of the job's protocol ({:?})",
+                            setup.thetas
+                        ),
+                    )
+                    .at(row.line, col)
+                    .field("theta_deg"),
+                );
+            }
+        }
     }
+    problems.result(out)
+}
 
-    // Group rows by angle; each angle's rows must be contiguous.
+fn unreachable() -> Rejected {
+    DataError::new(DataErrorKind::Syntax, "no problem recorded").into()
+}
+
+/// One angle's rows, split at the rotation.
+#[derive(Debug)]
+pub struct Segment<'a> {
+    pub theta: f64,
+    pub pre: &'a [Row],
+    pub post: &'a [Row],
+    pub t_rot: f64,
+    /// Blocks (1-based).
+    pub blocks: Vec<usize>,
+    /// End of the preshear on its own clock (the window of η12_SS ends there).
+    pub pre_end: f64,
+}
+
+/// Median time step of rows (for comparisons to a fraction of the sampling step).
+fn median_step(ch: &Channels, rows: &[Row]) -> f64 {
+    let mut d: Vec<f64> = rows
+        .windows(2)
+        .map(|w| ch.time(&w[1]) - ch.time(&w[0]))
+        .filter(|d| *d > 0.0)
+        .collect();
+    if d.is_empty() {
+        return 0.0;
+    }
+    d.sort_by(f64::total_cmp);
+    d[d.len() / 2]
+}
+
+/// Step 3: group the rows by angle (each angle's rows contiguous), check that time increases
+/// within each block, and split each angle into preshear and post-rotation rows.
+pub fn segments<'a>(
+    table: &'a Table,
+    ch: &Channels,
+    thetas: &[f64],
+    opts: &Options,
+    choices: &mut Vec<String>,
+) -> Result<Vec<Segment<'a>>, Rejected> {
+    let mut problems = Problems::default();
+    let time_field = ch.get(Channel::Time).map(|a| table.columns[a.column].field);
+    // Time increases within each block.
+    for w in table.rows.windows(2) {
+        if w[0].block == w[1].block && !(ch.time(&w[1]) > ch.time(&w[0])) {
+            problems.push(
+                DataError::new(
+                    DataErrorKind::Order,
+                    format!(
+                        "time {} is not after the previous row's {}",
+                        fmt_num(ch.time(&w[1])),
+                        fmt_num(ch.time(&w[0]))
+                    ),
+                )
+                .at(w[1].line, time_field)
+                .field("time"),
+            );
+        }
+    }
+    // Contiguous runs of one angle.
     let mut groups: Vec<(f64, usize, usize)> = Vec::new();
-    for (k, &t) in row_theta.iter().enumerate() {
+    for (k, &t) in thetas.iter().enumerate() {
         match groups.last_mut() {
             Some(g) if g.0 == t => g.2 = k + 1,
             _ => {
                 if groups.iter().any(|g| g.0 == t) {
-                    return Err(DataError::new(
-                        DataErrorKind::Order,
-                        format!("theta_deg = {t} appears again after other angles"),
-                    )
-                    .at(table.rows[k].line, theta_col.map(|(i, _)| i + 1))
-                    .field("theta_deg"));
+                    problems.push(
+                        DataError::new(
+                            DataErrorKind::Order,
+                            format!("theta_deg = {t} appears again after other angles"),
+                        )
+                        .at(
+                            table.rows[k].line,
+                            ch.get(Channel::Theta)
+                                .map(|a| table.columns[a.column].field),
+                        )
+                        .field("theta_deg"),
+                    );
                 }
                 groups.push((t, k, k + 1));
             }
         }
     }
-
-    let t_rot = opts.rotation_at_s.unwrap_or(0.0);
-    let to_pa_s = 1.0 / (setup.plate_area_m2 * setup.rate);
-    let mut angles = Vec::new();
+    if let Some(r) = problems.rejected() {
+        return Err(r);
+    }
+    let mut out = Vec::new();
     for &(theta, a, b) in &groups {
         let rows = &table.rows[a..b];
-        for w in rows.windows(2) {
-            if w[1].values[ti] * tf <= w[0].values[ti] * tf {
-                return Err(DataError::new(
-                    DataErrorKind::Order,
+        let mut blocks: Vec<usize> = rows.iter().map(|r| r.block).collect();
+        blocks.dedup();
+        match blocks[..] {
+            [_] => {
+                let t_rot = opts.rotation_at_s.unwrap_or(0.0);
+                let tol = 1e-3 * median_step(ch, rows);
+                let split = rows.partition_point(|r| ch.time(r) < t_rot - tol);
+                if opts.rotation_at_s.is_none() && split > 0 {
+                    choices.push(format!(
+                        "theta_deg = {theta}: rotation at t = 0 s (rotation_at_s not given): \
+                         the {split} rows before it are the preshear"
+                    ));
+                }
+                let pre_end = t_rot;
+                out.push(Segment {
+                    theta,
+                    pre: &rows[..split],
+                    post: &rows[split..],
+                    t_rot,
+                    blocks: vec![blocks[0] + 1],
+                    pre_end,
+                });
+            }
+            [p, q] => {
+                let split = rows.partition_point(|r| r.block == p);
+                let (pre, post) = rows.split_at(split);
+                let (pre_last, post_first) = (ch.time(&pre[pre.len() - 1]), ch.time(&post[0]));
+                let lines = |r: &[Row]| format!("lines {}–{}", r[0].line, r[r.len() - 1].line);
+                choices.push(format!(
+                    "theta_deg = {theta}: block {} ({}) is the preshear and block {} ({}) the \
+                     rotation: the first and second of this angle's two blocks",
+                    p + 1,
+                    lines(pre),
+                    q + 1,
+                    lines(post)
+                ));
+                let t_rot = match opts.rotation_at_s {
+                    Some(t) => {
+                        choices.push(format!(
+                            "theta_deg = {theta}: rotation at t = {t} s on block {}'s clock \
+                             (rotation_at_s)",
+                            q + 1
+                        ));
+                        t
+                    }
+                    None if post_first <= pre_last => {
+                        choices.push(format!(
+                            "theta_deg = {theta}: rotation at t = 0 s on block {}'s clock (it \
+                             restarts: its first time {} is not after the preshear's last {})",
+                            q + 1,
+                            fmt_num(post_first),
+                            fmt_num(pre_last)
+                        ));
+                        0.0
+                    }
+                    None => {
+                        choices.push(format!(
+                            "theta_deg = {theta}: rotation at t = {} s, the preshear's last \
+                             time (the clock runs on from block {} into block {})",
+                            fmt_num(pre_last),
+                            p + 1,
+                            q + 1
+                        ));
+                        pre_last
+                    }
+                };
+                let tol = 1e-3 * median_step(ch, post);
+                if let Some(r) = post.iter().find(|r| ch.time(r) < t_rot - tol) {
+                    problems.push(
+                        DataError::new(
+                            DataErrorKind::Protocol,
+                            format!(
+                                "theta_deg = {theta}: a row of the rotation block before the \
+                                 rotation at t = {t_rot} s"
+                            ),
+                        )
+                        .at(r.line, time_field)
+                        .field("rotation_at_s"),
+                    );
+                    continue;
+                }
+                out.push(Segment {
+                    theta,
+                    pre,
+                    post,
+                    t_rot,
+                    blocks: vec![p + 1, q + 1],
+                    pre_end: pre_last,
+                });
+            }
+            _ => problems.push(
+                DataError::new(
+                    DataErrorKind::Protocol,
                     format!(
-                        "time {} is not after the previous row's {}",
-                        w[1].values[ti], w[0].values[ti]
+                        "theta_deg = {theta} has {} blocks (lines {}–{}): at most two (the \
+                         preshear, then the rotation); give each block its angle (a theta_deg \
+                         line in its metadata, or theta_deg=a,b,... one per block)",
+                        blocks.len(),
+                        rows[0].line,
+                        rows[rows.len() - 1].line
                     ),
                 )
-                .at(w[1].line, Some(ti + 1))
-                .field("time"));
-            }
+                .at(table.blocks[blocks[0]].line, None)
+                .field("theta_deg"),
+            ),
         }
-        let split = rows.partition_point(|r| r.values[ti] * tf < t_rot);
-        let (pre, post) = rows.split_at(split);
-        if post.len() < 3 {
+    }
+    problems.result(out)
+}
+
+/// Shortest text of a number for messages.
+fn fmt_num(v: f64) -> String {
+    format!("{v}")
+}
+
+/// η12_SS of one angle: (Pa·s, source, standard error, window).
+type Steady = (f64, &'static str, Option<f64>, Option<[f64; 2]>);
+
+/// Step 4: η12_SS from the last quarter of the preshear, or the value given.
+fn steady_state(
+    seg: &Segment<'_>,
+    ch: &Channels,
+    opts: &Options,
+    to_pa_s: f64,
+) -> Result<Steady, DataError> {
+    let theta = seg.theta;
+    let (pre, t_rot) = (seg.pre, seg.t_rot);
+    let time_field = ch.get(Channel::Time).map(|a| a.column + 1);
+    if pre.is_empty() {
+        return match opts.eta12_ss_pa_s {
+            Some(v) => Ok((v, "given", None, None)),
+            None => Err(DataError::new(
+                DataErrorKind::Protocol,
+                format!(
+                    "theta_deg = {theta}: the file has no preshear rows (time before \
+                     rotation_at_s = {t_rot} s), so η12_SS must be given: pass eta12_ss_pa_s, \
+                     or rotation_at_s if the file starts with the preshear"
+                ),
+            )
+            .field("eta12_ss_pa_s")),
+        };
+    }
+    if opts.eta12_ss_pa_s.is_some() {
+        return Err(DataError::new(
+            DataErrorKind::Ambiguous,
+            format!(
+                "theta_deg = {theta}: the file has {} preshear rows, whose end gives η12_SS; \
+                 leave eta12_ss_pa_s out",
+                pre.len()
+            ),
+        )
+        .field("eta12_ss_pa_s"));
+    }
+    let t0 = ch.time(&pre[0]);
+    let from = t0 + 0.75 * (seg.pre_end - t0);
+    let tail: Vec<f64> = pre
+        .iter()
+        .filter(|r| ch.time(r) >= from)
+        .map(|r| ch.forces(r, 0.0).0 * to_pa_s)
+        .collect();
+    if tail.len() < 3 {
+        return Err(DataError::new(
+            DataErrorKind::Protocol,
+            format!(
+                "theta_deg = {theta}: only {} preshear rows in its last quarter; at least 3 are \
+                 needed for η12_SS",
+                tail.len()
+            ),
+        )
+        .at(pre[pre.len() - 1].line, time_field)
+        .field("time"));
+    }
+    let n = tail.len() as f64;
+    let mean = tail.iter().sum::<f64>() / n;
+    let var = tail.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    Ok((
+        mean,
+        "preshear",
+        Some((var / n).sqrt()),
+        Some([from, seg.pre_end]),
+    ))
+}
+
+/// Step 5: the points of one angle, with their raw channels.
+fn points(
+    table: &Table,
+    seg: &Segment<'_>,
+    ch: &Channels,
+    setup: &Setup,
+    to_pa_s: f64,
+) -> Result<(Vec<Point>, Vec<String>), DataError> {
+    let theta = seg.theta;
+    let (post, t_rot) = (seg.post, seg.t_rot);
+    let time_field = ch.get(Channel::Time).map(|a| table.columns[a.column].field);
+    let disp = ch.get(Channel::X).zip(ch.get(Channel::Z));
+    let (s, c) = sin_cos_deg(theta);
+    let first = &post[0];
+    let g0 = setup.rate * (ch.time(first) - t_rot);
+    let mut points = Vec::with_capacity(post.len());
+    let mut raw = Vec::with_capacity(post.len());
+    let mut last_strain = f64::NEG_INFINITY;
+    for r in post {
+        let strain = match disp {
+            None => setup.rate * (ch.time(r) - t_rot),
+            Some((x, z)) => {
+                let dx = (r.values[x.column] - first.values[x.column]) * x.factor;
+                let dz = (r.values[z.column] - first.values[z.column]) * z.factor;
+                g0 + (dx * c - dz * s) / setup.gap_m
+            }
+        };
+        if strain < last_strain {
+            return Err(DataError::new(
+                DataErrorKind::Order,
+                format!(
+                    "strain from the stage displacements goes back ({strain} after \
+                     {last_strain}): the stages moved against the rotated flow direction"
+                ),
+            )
+            .at(r.line, disp.map(|(x, _)| table.columns[x.column].field))
+            .field("x"));
+        }
+        last_strain = strain;
+        if strain > 1.05 * setup.strain + 0.01 {
             return Err(DataError::new(
                 DataErrorKind::Protocol,
                 format!(
-                    "theta_deg = {theta}: {} rows at or after the rotation (t = {t_rot} s); at \
-                     least 3 are needed",
-                    post.len()
+                    "theta_deg = {theta}: strain {strain} after the rotation at t = {t_rot} s, \
+                     beyond the protocol's {}: does the file start with the preshear? Pass \
+                     rotation_at_s",
+                    setup.strain
                 ),
             )
-            .at(rows[rows.len() - 1].line, Some(ti + 1))
-            .field("time"));
+            .at(r.line, time_field)
+            .field("rotation_at_s"));
         }
-        // η12_SS.
-        let (ss_pa_s, source, ss_err, window) = if pre.is_empty() {
-            match opts.eta12_ss_pa_s {
-                Some(v) => (v, "given", None, None),
-                None => {
-                    return Err(DataError::new(
-                        DataErrorKind::Protocol,
-                        format!(
-                            "theta_deg = {theta}: the file has no preshear rows (time before \
-                             rotation_at_s = {t_rot} s), so η12_SS must be given: pass \
-                             eta12_ss_pa_s, or rotation_at_s if the file starts with the preshear"
-                        ),
-                    )
-                    .field("eta12_ss_pa_s"));
-                }
-            }
-        } else {
-            if opts.eta12_ss_pa_s.is_some() {
-                return Err(DataError::new(
-                    DataErrorKind::Ambiguous,
-                    format!(
-                        "theta_deg = {theta}: the file has {} preshear rows, whose end gives \
-                         η12_SS; leave eta12_ss_pa_s out",
-                        pre.len()
-                    ),
-                )
-                .field("eta12_ss_pa_s"));
-            }
-            let t0 = pre[0].values[ti] * tf;
-            let from = t0 + 0.75 * (t_rot - t0);
-            let tail: Vec<f64> = pre
-                .iter()
-                .filter(|r| r.values[ti] * tf >= from)
-                .map(|r| r.values[pi] * pf * to_pa_s)
-                .collect();
-            if tail.len() < 3 {
-                return Err(DataError::new(
-                    DataErrorKind::Protocol,
-                    format!(
-                        "theta_deg = {theta}: only {} preshear rows in its last quarter; at least \
-                         3 are needed for η12_SS",
-                        tail.len()
-                    ),
-                )
-                .at(pre[pre.len() - 1].line, None)
-                .field("time"));
-            }
-            let n = tail.len() as f64;
-            let mean = tail.iter().sum::<f64>() / n;
-            let var = tail.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
-            (
-                mean,
-                "preshear",
-                Some((var / n).sqrt()),
-                Some([from, t_rot]),
-            )
-        };
-        if !(ss_pa_s.is_finite() && ss_pa_s > 0.0) {
-            return Err(DataError::new(
-                DataErrorKind::Value,
-                format!(
-                    "theta_deg = {theta}: η12_SS = {ss_pa_s} Pa·s is not positive: check the sign \
-                     convention of F_parallel (the force the suspension exerts along the flow)"
-                ),
-            )
-            .field("F_parallel"));
-        }
-        // Strain after the rotation.
-        let (s, c) = sin_cos_deg(theta);
-        let first = &post[0];
-        let g0 = setup.rate * (first.values[ti] * tf - t_rot);
-        let mut points = Vec::with_capacity(post.len());
-        let mut raw = Vec::with_capacity(post.len());
-        let mut last_strain = f64::NEG_INFINITY;
-        for r in post {
-            let strain = match disp {
-                None => setup.rate * (r.values[ti] * tf - t_rot),
-                Some(((xi, xf), (zi, zf))) => {
-                    let dx = (r.values[xi] - first.values[xi]) * xf;
-                    let dz = (r.values[zi] - first.values[zi]) * zf;
-                    g0 + (dx * c - dz * s) / setup.gap_m
-                }
-            };
-            if strain < last_strain {
-                return Err(DataError::new(
-                    DataErrorKind::Order,
-                    format!(
-                        "strain from the stage displacements goes back ({strain} after \
-                         {last_strain}): the stages moved against the rotated flow direction"
-                    ),
-                )
-                .at(r.line, disp.map(|((xi, _), _)| xi + 1))
-                .field("x"));
-            }
-            last_strain = strain;
-            if strain > 1.05 * setup.strain + 0.01 {
-                return Err(DataError::new(
-                    DataErrorKind::Protocol,
-                    format!(
-                        "theta_deg = {theta}: strain {strain} after the rotation at t = {t_rot} s, \
-                         beyond the protocol's {}: does the file start with the preshear? Pass \
-                         rotation_at_s",
-                        setup.strain
-                    ),
-                )
-                .at(r.line, Some(ti + 1))
-                .field("rotation_at_s"));
-            }
-            let eta12_pa_s = r.values[pi] * pf * to_pa_s;
-            let eta32_pa_s = r.values[qi] * qf * to_pa_s;
-            points.push(Point {
-                theta_deg: theta,
-                seq: 0,
-                strain,
-                eta12: eta12_pa_s / setup.eta0_pa_s,
-                eta32: eta32_pa_s / setup.eta0_pa_s,
-                eta12_h: f64::NAN,
-                eta12_c: f64::NAN,
-                eta32_h: f64::NAN,
-                eta32_c: f64::NAN,
-                xi: f64::NAN,
-                eta12_err: None,
-                eta32_err: None,
-                fabric: [f64::NAN; 6],
-                only_totals: true,
-            });
-            let mut channels = serde_json::Map::new();
-            channels.insert("line".into(), json!(r.line));
-            for (col, v) in table.columns.iter().zip(&r.values) {
-                let mut key = col.name.clone();
-                while channels.contains_key(&key) {
-                    key.push('\'');
-                }
-                channels.insert(key, json!(v));
-            }
-            raw.push(serde_json::Value::Object(channels).to_string());
-        }
-        let e12: Vec<f64> = points.iter().map(|p| p.eta12).collect();
-        let e32: Vec<f64> = points.iter().map(|p| p.eta32).collect();
-        let (n12, n32) = (noise(&e12), noise(&e32));
-        for p in &mut points {
-            p.eta12_err = n12;
-            p.eta32_err = n32;
-        }
-        let meta = AngleMeta {
+        let (f12, f32) = ch.forces(r, theta);
+        points.push(Point {
             theta_deg: theta,
-            eta12_ss_pa_s: ss_pa_s,
-            eta12_ss: ss_pa_s / setup.eta0_pa_s,
-            eta12_ss_source: source.into(),
-            eta12_ss_err_pa_s: ss_err,
-            preshear_rows: pre.len(),
-            preshear_strain: pre
-                .first()
-                .map(|r| setup.rate * (t_rot - r.values[ti] * tf)),
-            eta12_ss_window_s: window,
-            rows: rows.len(),
-            lines: [rows[0].line, rows[rows.len() - 1].line],
-            strain_range: [
-                points.first().map_or(0.0, |p| p.strain),
-                points.last().map_or(0.0, |p| p.strain),
-            ],
-            noise_eta12: n12,
-            noise_eta32: n32,
-        };
-        angles.push(AngleData {
-            theta_deg: theta,
-            points,
-            raw,
-            meta,
+            seq: 0,
+            strain,
+            eta12: f12 * to_pa_s / setup.eta0_pa_s,
+            eta32: f32 * to_pa_s / setup.eta0_pa_s,
+            eta12_h: f64::NAN,
+            eta12_c: f64::NAN,
+            eta32_h: f64::NAN,
+            eta32_c: f64::NAN,
+            xi: f64::NAN,
+            eta12_err: None,
+            eta32_err: None,
+            fabric: [f64::NAN; 6],
+            only_totals: true,
         });
+        raw.push(raw_channels(table, r));
     }
-    let columns: Vec<serde_json::Value> = table
+    Ok((points, raw))
+}
+
+/// A row's cells in the file's units, with its line (the label column left out).
+fn raw_channels(table: &Table, r: &Row) -> String {
+    let mut channels = serde_json::Map::new();
+    channels.insert("line".into(), json!(r.line));
+    let skip = usize::from(table.label_column);
+    for (col, v) in table.columns.iter().zip(&r.values).skip(skip) {
+        let mut key = col.name.clone();
+        while channels.contains_key(&key) {
+            key.push('\'');
+        }
+        channels.insert(key, json!(v));
+    }
+    serde_json::Value::Object(channels).to_string()
+}
+
+/// One angle, converted.
+fn angle(
+    table: &Table,
+    seg: &Segment<'_>,
+    ch: &Channels,
+    setup: &Setup,
+    opts: &Options,
+) -> Result<AngleData, DataError> {
+    let theta = seg.theta;
+    let to_pa_s = 1.0 / (setup.plate_area_m2 * setup.rate);
+    let time_field = ch.get(Channel::Time).map(|a| table.columns[a.column].field);
+    let all = seg.pre.len() + seg.post.len();
+    if seg.post.len() < 3 {
+        let last = seg.post.last().or(seg.pre.last()).map_or(1, |r| r.line);
+        return Err(DataError::new(
+            DataErrorKind::Protocol,
+            format!(
+                "theta_deg = {theta}: {} rows at or after the rotation (t = {} s); at least 3 \
+                 are needed",
+                seg.post.len(),
+                seg.t_rot
+            ),
+        )
+        .at(last, time_field)
+        .field("time"));
+    }
+    let (ss_pa_s, source, ss_err, window) = steady_state(seg, ch, opts, to_pa_s)?;
+    if !(ss_pa_s.is_finite() && ss_pa_s > 0.0) {
+        return Err(DataError::new(
+            DataErrorKind::Value,
+            format!(
+                "theta_deg = {theta}: η12_SS = {ss_pa_s} Pa·s is not positive: check the sign \
+                 convention of F_parallel (the force the suspension exerts along the flow)"
+            ),
+        )
+        .field("F_parallel"));
+    }
+    let (mut points, raw) = points(table, seg, ch, setup, to_pa_s)?;
+    let e12: Vec<f64> = points.iter().map(|p| p.eta12).collect();
+    let e32: Vec<f64> = points.iter().map(|p| p.eta32).collect();
+    let (n12, n32) = (noise(&e12), noise(&e32));
+    for p in &mut points {
+        p.eta12_err = n12;
+        p.eta32_err = n32;
+    }
+    let first_row = seg.pre.first().unwrap_or(&seg.post[0]);
+    let meta = AngleMeta {
+        theta_deg: theta,
+        eta12_ss_pa_s: ss_pa_s,
+        eta12_ss: ss_pa_s / setup.eta0_pa_s,
+        eta12_ss_source: source.into(),
+        eta12_ss_err_pa_s: ss_err,
+        preshear_rows: seg.pre.len(),
+        preshear_strain: seg
+            .pre
+            .first()
+            .map(|r| setup.rate * (seg.pre_end - ch.time(r))),
+        eta12_ss_window_s: window,
+        rows: all,
+        lines: [first_row.line, seg.post[seg.post.len() - 1].line],
+        strain_range: [
+            points.first().map_or(0.0, |p| p.strain),
+            points.last().map_or(0.0, |p| p.strain),
+        ],
+        noise_eta12: n12,
+        noise_eta32: n32,
+        rotation_at_s: seg.t_rot,
+        blocks: seg.blocks.clone(),
+    };
+    Ok(AngleData {
+        theta_deg: theta,
+        points,
+        raw,
+        meta,
+    })
+}
+
+/// The columns as read and as used, for the provenance and the preview.
+pub fn describe_columns(table: &Table, ch: &Channels) -> Vec<serde_json::Value> {
+    table
         .columns
         .iter()
-        .map(|c| {
-            let ch = Channel::of(&c.name);
+        .enumerate()
+        .map(|(i, c)| {
+            let a = ch.of_column(i);
+            let label = table.label_column && i == 0;
             json!({
-                "name": c.name, "unit": c.unit, "field": c.field,
-                "channel": ch.map(Channel::label),
-                "to_si": ch.and_then(|ch| ch.factor(&c.unit)),
+                "name": c.name, "unit": c.unit, "unit_from": c.unit_from, "field": c.field,
+                "role": if label { "label" } else if a.is_some() { "channel" } else { "raw" },
+                "channel": a.map(|a| a.channel.label()),
+                "channel_from": a.map(|a| a.source),
+                "to_si": a.map(|a| a.factor),
+                "cells_not_numbers": table.bad_counts.get(i).copied().unwrap_or(0),
             })
         })
+        .collect()
+}
+
+/// Step 6: the provenance of a conversion.
+fn provenance(
+    table: &Table,
+    encoding: Encoding,
+    ch: &Channels,
+    mapping: &Mapping,
+    setup: &Setup,
+    opts: &Options,
+    angles: &[AngleData],
+    choices: &[String],
+) -> serde_json::Value {
+    let disp = ch.get(Channel::X).is_some();
+    let to_pa_s = 1.0 / (setup.plate_area_m2 * setup.rate);
+    let mapped: serde_json::Map<String, serde_json::Value> = mapping
+        .columns
+        .0
+        .iter()
+        .map(|(c, m)| (c.label().to_string(), json!(m.column)))
         .collect();
-    let provenance = json!({
+    json!({
         "format": table.format,
         "encoding": encoding,
         "delimiter": table.delimiter.map(String::from),
         "decimal": table.decimal,
-        "columns": columns,
+        "label_column": table.label_column.then(|| table.columns[0].name.clone()),
+        "columns": describe_columns(table, ch),
+        "mapping": mapped,
+        "force_axes": ch.force_axes,
+        "force_axes_from": mapping.force_axes_from,
         "blocks": table.blocks,
         "rows": table.rows.len(),
-        "strain_from": if disp.is_some() { "displacement" } else { "time" },
+        "strain_from": if disp { "displacement" } else { "time" },
+        "choices": choices,
         "constants": {
             "rate_per_s": setup.rate,
             "plate_area_m2": setup.plate_area_m2,
             "gap_m": setup.gap_m,
             "eta0_pa_s": setup.eta0_pa_s,
-            "rotation_at_s": t_rot,
+            "rotation_at_s": opts.rotation_at_s.unwrap_or(0.0),
             "eta12_ss_pa_s_given": opts.eta12_ss_pa_s,
             "eta_pa_s_per_newton": to_pa_s,
             "eta12_formula": "F_parallel / (plate_area_m2 * rate_per_s)",
             "eta32_formula": "F_perp / (plate_area_m2 * rate_per_s)",
-            "strain_formula": if disp.is_some() {
+            "force_formula": match (ch.get(Channel::Fx).is_some(), ch.force_axes) {
+                (true, Some(ForceAxes::Stage)) => "F_parallel = Fx cos θ - Fz sin θ, F_perp = Fx sin θ + Fz cos θ (preshear: θ = 0)",
+                (true, _) => "F_parallel = Fx, F_perp = Fz (sensor turns with the flow)",
+                (false, _) => "as recorded",
+            },
+            "strain_formula": if disp {
                 "rate_per_s * (t_first - rotation_at_s) + ((x - x_first) cos θ - (z - z_first) sin θ) / gap_m"
             } else {
                 "rate_per_s * (t - rotation_at_s)"
             },
         },
         "angles": angles.iter().map(|a| &a.meta).collect::<Vec<_>>(),
-    });
+    })
+}
+
+/// Convert a table read from a file: every step above, every problem collected.
+pub fn convert_table(
+    table: &Table,
+    encoding: Encoding,
+    setup: &Setup,
+    mapping: &Mapping,
+    opts: &Options,
+) -> Result<Converted, Rejected> {
+    let mut problems = Problems::default();
+    let ch = assign_channels(table, mapping, &mut problems);
+    bad_cells(table, &ch, &mut problems);
+    if let Some(r) = problems.rejected() {
+        return Err(r);
+    }
+    let mut choices: Vec<String> = ch
+        .list
+        .iter()
+        .map(|a| {
+            let c = &table.columns[a.column];
+            let why = match a.source {
+                ChannelSource::Upload => "the upload's mapping",
+                ChannelSource::Profile => "the job's instrument profile",
+                ChannelSource::Alias => "its name",
+            };
+            format!(
+                "{} is column {} {:?} [{}] ({why})",
+                a.channel.label(),
+                c.field,
+                c.name,
+                c.unit
+            )
+        })
+        .collect();
+    let thetas = row_angles(table, &ch, setup, opts, &mut choices)?;
+    let segs = segments(table, &ch, &thetas, opts, &mut choices)?;
+    let mut problems = Problems::default();
+    let mut angles = Vec::with_capacity(segs.len());
+    for seg in &segs {
+        match angle(table, seg, &ch, setup, opts) {
+            Ok(a) => angles.push(a),
+            Err(e) => problems.push(e),
+        }
+    }
+    if let Some(r) = problems.rejected() {
+        return Err(r);
+    }
+    let provenance = provenance(
+        table, encoding, &ch, mapping, setup, opts, &angles, &choices,
+    );
     Ok(Converted { angles, provenance })
 }
 
@@ -651,6 +1162,10 @@ pub fn noise(y: &[f64]) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn convert(bytes: &[u8], setup: &Setup, opts: &Options) -> Result<Converted, Rejected> {
+        super::super::ingest::ingest(setup, None, bytes, opts)
+    }
 
     fn setup() -> Setup {
         Setup {
@@ -672,7 +1187,7 @@ mod tests {
         }
         csv.push_str("0,0.8,400\n500,0.8,400\n1000,0.4,400\n");
         let opts = Options {
-            theta_deg: Some(90.0),
+            theta_deg: vec![90.0],
             ..Options::default()
         };
         let c = convert(csv.as_bytes(), &setup(), &opts).unwrap();
@@ -691,7 +1206,7 @@ mod tests {
         let csv =
             "t,F_par,F_perp,x,z\ns,N,N,mm,µm\n0.1,1,0,10,0\n0.6,1,0,10.3,-210\n1.1,1,0,10.1,-400\n";
         let opts = Options {
-            theta_deg: Some(90.0),
+            theta_deg: vec![90.0],
             eta12_ss_pa_s: Some(2.0),
             ..Options::default()
         };
@@ -703,7 +1218,10 @@ mod tests {
             assert!((g - w).abs() < 1e-12, "{strains:?}");
         }
         assert_eq!(c.provenance["strain_from"], "displacement");
-        let e = convert(b"t,F_par,F_perp,x\ns,N,N,mm\n0,1,0,1\n", &setup(), &opts).unwrap_err();
+        let e = convert(b"t,F_par,F_perp,x\ns,N,N,mm\n0,1,0,1\n", &setup(), &opts)
+            .unwrap_err()
+            .errors
+            .remove(0);
         assert_eq!(
             (e.kind, e.field.as_deref()),
             (DataErrorKind::Column, Some("z"))

@@ -7,7 +7,7 @@ use serde::Serialize;
 
 use super::{DataError, DataErrorKind};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum Encoding {
     Utf8,

@@ -1,20 +1,28 @@
-//! Cross-rheometer data (`../shared/docs/cross-rheometer.md`): from an uploaded file to the
-//! same [`Point`](crate::series::Point) series the models produce, with provenance.
+//! Cross-rheometer data (docs/experiments-files.md): from an uploaded file to the same
+//! [`Point`](crate::series::Point) series the models produce, with provenance.
 //!
+//! - [`ingest`]: the one entry point of an upload (API and `shearlab convert`): decode, read,
+//!   convert, or preview what was read;
 //! - [`decode`]: bytes to text (UTF-8, or UTF-8/UTF-16 with a byte-order mark; anything else
 //!   is refused, never guessed);
-//! - [`table`]: the three input formats (CSV with a units row, tab-separated instrument
-//!   exports in blocks, this service's JSON export form) to one table of numbers, with the
-//!   decimal separator detected and ambiguity refused;
-//! - [`convert`]: units, strain, forces to viscosities, η12_SS, noise;
+//! - [`table`]: the input layouts (CSV, instrument text exports with label columns, units in
+//!   a row or in the header cells, intervals and `[step]` sections, this service's JSON
+//!   export form) to one table of numbers, with the decimal separator detected and ambiguity
+//!   refused;
+//! - [`columns`]: which column is which channel (explicit mapping, instrument profile,
+//!   aliases), and the units each channel takes;
+//! - [`convert`]: θ, intervals, strain, forces to viscosities, η12_SS, noise;
 //! - [`summary`]: the features of the uploaded angles, with standard errors;
 //! - [`trajectory`]: the stage displacements that realise a protocol, and the stroke check.
 //!
 //! Pure and synchronous, like the rest of the physics. Every error names the line and the
-//! column (field number, 1-based) it comes from.
+//! column (field number, 1-based) it comes from; a file's problems are collected (up to
+//! [`MAX_PROBLEMS`]) into one [`Rejected`], not stopped at the first.
 
+pub mod columns;
 pub mod convert;
 pub mod decode;
+pub mod ingest;
 pub mod summary;
 pub mod table;
 pub mod trajectory;
@@ -110,6 +118,107 @@ impl fmt::Display for DataError {
 }
 
 impl std::error::Error for DataError {}
+
+/// Most problems reported for one file; the rest are counted.
+pub const MAX_PROBLEMS: usize = 50;
+
+/// Why a file was refused: its problems in file order (those without a line first), at most
+/// [`MAX_PROBLEMS`], and how many more there were.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Rejected {
+    pub errors: Vec<DataError>,
+    pub omitted: usize,
+}
+
+impl Rejected {
+    /// The class of the rejection: its first problem's.
+    pub fn kind(&self) -> DataErrorKind {
+        self.errors
+            .first()
+            .map_or(DataErrorKind::Syntax, |e| e.kind)
+    }
+}
+
+impl From<DataError> for Rejected {
+    fn from(e: DataError) -> Rejected {
+        Rejected {
+            errors: vec![e],
+            omitted: 0,
+        }
+    }
+}
+
+impl fmt::Display for Rejected {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let n = self.errors.len() + self.omitted;
+        if n > 1 {
+            write!(f, "{n} problems: ")?;
+        }
+        for (k, e) in self.errors.iter().enumerate() {
+            if k > 0 {
+                f.write_str("; ")?;
+            }
+            write!(f, "{e}")?;
+        }
+        if self.omitted > 0 {
+            write!(f, "; and {} more", self.omitted)?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for Rejected {}
+
+/// Problems found while reading a file, kept up to [`MAX_PROBLEMS`].
+#[derive(Debug, Default)]
+pub struct Problems {
+    errors: Vec<DataError>,
+    omitted: usize,
+}
+
+impl Problems {
+    pub fn push(&mut self, e: DataError) {
+        if self.errors.len() < MAX_PROBLEMS {
+            self.errors.push(e);
+        } else {
+            self.omitted += 1;
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.errors.is_empty()
+    }
+
+    pub fn len(&self) -> usize {
+        self.errors.len() + self.omitted
+    }
+
+    /// Full: later problems would only be counted.
+    pub fn full(&self) -> bool {
+        self.errors.len() >= MAX_PROBLEMS
+    }
+
+    /// `Ok(value)` when nothing was found, else the problems sorted by line.
+    pub fn result<T>(mut self, value: T) -> Result<T, Rejected> {
+        match self.rejected() {
+            None => Ok(value),
+            Some(r) => Err(r),
+        }
+    }
+
+    /// The problems so far (taken: the collector is empty after), sorted by line.
+    pub fn rejected(&mut self) -> Option<Rejected> {
+        if self.errors.is_empty() {
+            return None;
+        }
+        let mut errors = std::mem::take(&mut self.errors);
+        errors.sort_by_key(|e| (e.line.unwrap_or(0), e.column.unwrap_or(0)));
+        Some(Rejected {
+            errors,
+            omitted: std::mem::take(&mut self.omitted),
+        })
+    }
+}
 
 /// 1-based (line, column in characters) of a byte offset in `text`.
 pub fn line_col(text: &str, offset: usize) -> (usize, usize) {

@@ -50,10 +50,8 @@ pub fn summarize(
     let mut features = Vec::new();
     let mut uncertainties = Vec::new();
     for (points, meta) in angles {
-        let usable: Vec<&Point> = points
-            .iter()
-            .filter(|p| p.strain >= first_usable_strain)
-            .collect();
+        let from = analysis::usable_threshold(points, first_usable_strain);
+        let usable: Vec<&Point> = points.iter().filter(|p| p.strain >= from).collect();
         let xs: Vec<f64> = usable.iter().map(|p| p.strain).collect();
         let y12: Vec<f64> = usable.iter().map(|p| p.eta12).collect();
         let y32: Vec<f64> = usable.iter().map(|p| p.eta32).collect();
@@ -108,4 +106,58 @@ pub fn summarize(
             angles: uncertainties,
         },
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn point(strain: f64) -> Point {
+        Point {
+            theta_deg: 90.0,
+            seq: 0,
+            strain,
+            eta12: 1.0 + strain * strain,
+            eta32: 0.0,
+            eta12_h: f64::NAN,
+            eta12_c: f64::NAN,
+            eta32_h: f64::NAN,
+            eta32_c: f64::NAN,
+            xi: f64::NAN,
+            eta12_err: None,
+            eta32_err: None,
+            fabric: [f64::NAN; 6],
+            only_totals: true,
+        }
+    }
+
+    #[test]
+    fn the_sample_at_the_first_usable_strain_counts_despite_rounding() {
+        // Samples every 0.01 computed as differences: the one meant at 0.01 is 0.00999….
+        let strains: Vec<f64> = (0..40).map(|k| 0.01 * f64::from(k + 2) - 0.02).collect();
+        assert!(strains[1] < 0.01, "{}", strains[1]);
+        let points: Vec<Point> = strains.iter().map(|&g| point(g)).collect();
+        let meta = AngleMeta {
+            theta_deg: 90.0,
+            eta12_ss_pa_s: 1.0,
+            eta12_ss: 1.0,
+            eta12_ss_source: "given".into(),
+            eta12_ss_err_pa_s: None,
+            preshear_rows: 0,
+            preshear_strain: None,
+            eta12_ss_window_s: None,
+            rows: points.len(),
+            lines: [1, 40],
+            strain_range: [0.0, 0.39],
+            noise_eta12: None,
+            noise_eta32: None,
+            rotation_at_s: 0.0,
+            blocks: vec![1],
+        };
+        let (summary, _) = summarize(&[(&points, &meta)], 1.0, 0.01);
+        assert_eq!(summary.angles[0].first_strain, Some(strains[1]));
+        // A strain half a step below is still not usable.
+        let (summary, _) = summarize(&[(&points, &meta)], 1.0, 0.015);
+        assert_eq!(summary.angles[0].first_strain, Some(strains[2]));
+    }
 }

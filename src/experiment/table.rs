@@ -1,24 +1,32 @@
-//! The three input formats, read into one [`Table`] of numbers with the column names and
-//! units as the file gives them:
+//! The input layouts, read into one [`Table`] of numbers with the column names and units as
+//! the file gives them (docs/experiments-files.md has examples of each):
 //!
-//! 1. CSV: a header row, a units row, data rows; delimiter `,` or `;` (a `;` file may use a
-//!    decimal comma). Lines before the header are kept as metadata.
-//! 2. Instrument text exports: tab-separated blocks, each with optional `key<TAB>value` (or
-//!    `key: value`) metadata lines, a header row, a units row and data rows; blocks are
-//!    separated by blank lines and must have the same columns. A block's metadata may give
-//!    its angle (`theta_deg`).
+//! 1. Delimited text (`,`, `;` or tab; a `;` or tab file may use a decimal comma): a header
+//!    row, then a units row or units in the header cells (`Time [s]`, `F_parallel (mN)`),
+//!    then data rows. Lines before a header are the block's metadata (`key<TAB>value` or
+//!    `key: value`). Instrument exports put a label or nothing in the first field of every
+//!    row (`Interval data:<TAB>Point No.<TAB>Time...`, `<TAB>1<TAB>0,0000...`): that field
+//!    is a label column, kept out of the data.
+//! 2. Several blocks (intervals) per file: a block ends at a blank line, at a line whose
+//!    label field is filled, at a `[step]`-like section line (TA TRIOS text exports: the
+//!    line after it names the step) or at a new header row. Blocks must have the same
+//!    columns; a block's metadata may give its angle (`theta_deg`).
 //! 3. This service's JSON export form: `{"columns": [{"name", "unit"}], "rows": [[...]]}`
 //!    (other top-level keys are kept as metadata).
 //!
-//! The header row is the first row naming a time column. The decimal separator is detected
-//! from the data: `.` or `,` (never both, never `1,234`-like numbers only: those could be
-//! thousands); when the file cannot tell, the caller must say (`decimal`).
+//! The header row is the first row naming a time column (by alias or by the caller's
+//! mapping). A cell that is not a number is kept as a problem of its column ([`BadCell`]):
+//! whether that refuses the file depends on whether the column is used. The decimal
+//! separator is detected from the number-shaped cells: `.` or `,` (never both, never
+//! `1,234`-like numbers only: those could be thousands); when the file cannot tell, the
+//! caller must say (`decimal`). Every problem found is reported, with its line and field.
 
 use serde::{Deserialize, Serialize};
 
-use super::{DataError, DataErrorKind, line_col};
+use super::columns::{Channel, split_unit};
+use super::{DataError, DataErrorKind, Problems, Rejected, line_col};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum Format {
     Csv,
@@ -26,7 +34,7 @@ pub enum Format {
     Json,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Decimal {
     Point,
@@ -44,29 +52,58 @@ impl Decimal {
     }
 }
 
+/// Where a column's unit was written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum UnitSource {
+    UnitsRow,
+    HeaderCell,
+    Json,
+    /// Nowhere (a mapping may give it).
+    None,
+}
+
 /// A column as the file names it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Column {
     pub name: String,
     pub unit: String,
-    /// Field number, 1-based.
+    /// Field number on the line, 1-based.
     pub field: usize,
+    pub unit_from: UnitSource,
 }
 
-/// Metadata of a block (lines before its header).
+/// A block (interval, step) of the file: its metadata (lines before its header) and rows.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Block {
     /// Line of its header row.
     pub line: usize,
     pub meta: Vec<(String, String)>,
+    /// Its rows are `rows[first_row..first_row + rows]` of the table.
+    pub first_row: usize,
+    pub rows: usize,
 }
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Row {
     pub line: usize,
     pub block: usize,
+    /// One per column; NaN where the cell is not a number (see [`Table::bad_cells`]) and in
+    /// the label column.
     pub values: Vec<f64>,
 }
+
+/// A cell that is not a finite number.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BadCell {
+    /// Index into [`Table::rows`] and [`Table::columns`].
+    pub row: usize,
+    pub column: usize,
+    pub message: String,
+}
+
+/// Bad cells kept per column (the rest are counted).
+const BAD_CELLS_PER_COLUMN: usize = super::MAX_PROBLEMS;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Table {
@@ -75,27 +112,50 @@ pub struct Table {
     /// The decimal separator used (`None`: the numbers have no fractional part).
     pub decimal: Option<Decimal>,
     pub columns: Vec<Column>,
+    /// The first field is a label column (its header cell is `columns[0].name`).
+    pub label_column: bool,
     pub blocks: Vec<Block>,
     pub rows: Vec<Row>,
+    /// Cells that are not numbers, at most [`BAD_CELLS_PER_COLUMN`] per column.
+    pub bad_cells: Vec<BadCell>,
+    /// Bad cells per column, all of them.
+    pub bad_counts: Vec<usize>,
 }
 
-/// Is this header cell a time column? (Identifies the header row.)
-pub type IsTime<'a> = &'a dyn Fn(&str) -> bool;
+impl Table {
+    /// The line of the first header row.
+    pub fn header_line(&self) -> usize {
+        self.blocks.first().map_or(1, |b| b.line)
+    }
+
+    /// The line of the units (the units row, else the header).
+    pub fn units_line(&self, column: usize) -> usize {
+        let h = self.header_line();
+        match self.columns.get(column).map(|c| c.unit_from) {
+            Some(UnitSource::UnitsRow) => h + 1,
+            _ => h,
+        }
+    }
+}
+
+/// What each header cell is: the caller's mapping and the aliases (identifies the header row
+/// and keeps channel columns out of the label column).
+pub type ChannelOf<'a> = &'a dyn Fn(&str) -> Option<Channel>;
 
 /// Read `text` (already decoded). `decimal`: the caller's word, `None` to detect.
 pub fn parse(
     text: &str,
     decimal: Option<Decimal>,
-    is_time: IsTime<'_>,
+    channel_of: ChannelOf<'_>,
     max_rows: usize,
-) -> Result<Table, DataError> {
+) -> Result<Table, Rejected> {
     if text.trim().is_empty() {
-        return Err(DataError::new(DataErrorKind::Empty, "the file is empty"));
+        return Err(DataError::new(DataErrorKind::Empty, "the file is empty").into());
     }
     if text.trim_start().starts_with('{') {
         return json(text, max_rows);
     }
-    delimited(text, decimal, is_time, max_rows)
+    Reader::new(channel_of, max_rows).read(text, decimal)
 }
 
 fn strip_cell(s: &str) -> &str {
@@ -117,182 +177,424 @@ fn strip_unit(s: &str) -> String {
     inner.trim().to_string()
 }
 
+/// Could this cell be a number with either decimal separator (`-1,5e3`, `0.25`, `12`)?
+fn number_shaped(c: &str) -> bool {
+    let s = c.trim_start_matches(['+', '-']);
+    let (mantissa, exp) = match s.find(['e', 'E']) {
+        Some(i) => (&s[..i], Some(&s[i + 1..])),
+        None => (s, None),
+    };
+    let mut seps = 0;
+    let mut digits = 0;
+    for b in mantissa.bytes() {
+        match b {
+            b'0'..=b'9' => digits += 1,
+            b'.' | b',' => seps += 1,
+            _ => return false,
+        }
+    }
+    let exp_ok = exp.is_none_or(|e| {
+        let e = e.trim_start_matches(['+', '-']);
+        !e.is_empty() && e.bytes().all(|b| b.is_ascii_digit())
+    });
+    digits > 0 && seps <= 1 && exp_ok
+}
+
+/// A `[step]`-like section line: one cell in brackets.
+fn section(l: &str) -> Option<&str> {
+    let t = l.trim();
+    (!t.contains('\t'))
+        .then(|| t.strip_prefix('[').and_then(|t| t.strip_suffix(']')))
+        .flatten()
+}
+
+/// The header being read: its cells, the units row if any.
+struct Header {
+    line: usize,
+    cells: Vec<String>,
+}
+
 enum State {
     Seeking,
-    Units(Vec<String>, usize),
+    /// After a header row: the next line is its units row or its first data row.
+    AfterHeader(Header),
     Data,
 }
 
-fn delimited(
-    text: &str,
-    decimal: Option<Decimal>,
-    is_time: IsTime<'_>,
+/// A data row kept as text until the decimal separator is known.
+struct Pending<'t> {
+    line: usize,
+    block: usize,
+    cells: Vec<&'t str>,
+}
+
+struct Reader<'c, 't> {
+    channel_of: ChannelOf<'c>,
     max_rows: usize,
-) -> Result<Table, DataError> {
-    let syntax = |m: String| DataError::new(DataErrorKind::Syntax, m);
-    let mut delimiter: Option<char> = None;
-    let mut columns: Vec<Column> = Vec::new();
-    let mut blocks: Vec<Block> = Vec::new();
-    let mut meta: Vec<(String, String)> = Vec::new();
-    // Data cells kept as text until the decimal separator is known: (line, block, cells).
-    let mut data: Vec<(usize, usize, Vec<&str>)> = Vec::new();
-    let mut state = State::Seeking;
-    let mut header_cells: Vec<String> = Vec::new();
-    for (k, raw) in text.split('\n').enumerate() {
-        let line = k + 1;
-        let l = raw.strip_suffix('\r').unwrap_or(raw);
-        if l.trim().is_empty() {
-            match state {
-                State::Units(_, at) => {
-                    return Err(syntax(format!(
-                        "the header row at line {at} has no units row after it"
-                    ))
-                    .at(line, None));
-                }
-                State::Data => state = State::Seeking,
-                State::Seeking => {}
-            }
-            continue;
+    delimiter: Option<char>,
+    columns: Vec<Column>,
+    label_column: Option<bool>,
+    blocks: Vec<Block>,
+    meta: Vec<(String, String)>,
+    /// The line after a section line names its step.
+    step_name_next: bool,
+    data: Vec<Pending<'t>>,
+    problems: Problems,
+}
+
+impl<'c, 't> Reader<'c, 't> {
+    fn new(channel_of: ChannelOf<'c>, max_rows: usize) -> Self {
+        Reader {
+            channel_of,
+            max_rows,
+            delimiter: None,
+            columns: Vec::new(),
+            label_column: None,
+            blocks: Vec::new(),
+            meta: Vec::new(),
+            step_name_next: false,
+            data: Vec::new(),
+            problems: Problems::default(),
         }
-        match state {
-            State::Seeking => {
-                let candidates: &[char] = match delimiter {
-                    Some(d) => &[d][..],
-                    None => &['\t', ';', ','][..],
-                };
-                let header = candidates.iter().find_map(|&d| {
-                    let cells: Vec<String> =
-                        l.split(d).map(|c| strip_cell(c).to_string()).collect();
-                    (cells.len() > 1 && cells.iter().any(|c| is_time(c))).then_some((d, cells))
-                });
-                match header {
-                    Some((d, cells)) => {
-                        delimiter = Some(d);
-                        header_cells = cells.clone();
-                        state = State::Units(cells, line);
-                    }
-                    None => {
-                        let (key, value) = match l.split_once('\t').or_else(|| l.split_once(':')) {
-                            Some((k, v)) => (k, v),
-                            None => (l, ""),
-                        };
-                        meta.push((strip_cell(key).to_string(), strip_cell(value).to_string()));
-                    }
-                }
-            }
-            State::Units(names, at) => {
-                let d = delimiter.unwrap_or(',');
-                let units: Vec<String> = l.split(d).map(strip_unit).collect();
-                if units.len() != names.len() {
-                    return Err(syntax(format!(
-                        "the units row has {} fields, the header row (line {at}) {}",
-                        units.len(),
-                        names.len()
-                    ))
-                    .at(line, None));
-                }
-                let cols: Vec<Column> = names
-                    .iter()
-                    .zip(units)
-                    .enumerate()
-                    .map(|(i, (name, unit))| Column {
-                        name: name.clone(),
-                        unit,
-                        field: i + 1,
-                    })
-                    .collect();
-                if blocks.is_empty() {
-                    columns = cols;
-                } else if cols
-                    .iter()
-                    .map(|c| (&c.name, &c.unit))
-                    .ne(columns.iter().map(|c| (&c.name, &c.unit)))
-                {
-                    return Err(DataError::new(
-                        DataErrorKind::Column,
+    }
+
+    fn read(mut self, text: &'t str, decimal: Option<Decimal>) -> Result<Table, Rejected> {
+        let mut state = State::Seeking;
+        for (k, raw) in text.split('\n').enumerate() {
+            let line = k + 1;
+            let l = raw.strip_suffix('\r').unwrap_or(raw);
+            state = self.line(state, line, l)?;
+        }
+        if let State::AfterHeader(h) = state {
+            self.problems.push(
+                DataError::new(DataErrorKind::Empty, "a header row with no rows after it")
+                    .at(h.line, None),
+            );
+        }
+        self.finish(decimal)
+    }
+
+    fn split(&self, l: &'t str) -> Vec<&'t str> {
+        l.split(self.delimiter.unwrap_or(',')).collect()
+    }
+
+    /// A header row: some cell names the time channel.
+    fn header(&self, l: &str) -> Option<(char, Vec<String>)> {
+        let candidates: &[char] = match self.delimiter {
+            Some(d) => &[d][..],
+            None => &['\t', ';', ','][..],
+        };
+        candidates.iter().find_map(|&d| {
+            let cells: Vec<String> = l.split(d).map(|c| strip_cell(c).to_string()).collect();
+            let named_time = cells
+                .iter()
+                .any(|c| (self.channel_of)(split_unit(c).0) == Some(Channel::Time));
+            (cells.len() > 1 && named_time).then_some((d, cells))
+        })
+    }
+
+    fn line(&mut self, state: State, line: usize, l: &'t str) -> Result<State, Rejected> {
+        if l.trim().is_empty() {
+            if let State::AfterHeader(h) = state {
+                self.problems.push(
+                    DataError::new(
+                        DataErrorKind::Syntax,
                         format!(
-                            "this block's columns ({}) differ from the first block's ({})",
-                            describe(&cols),
-                            describe(&columns)
+                            "the header row at line {} has no units or data row after it",
+                            h.line
                         ),
                     )
-                    .at(at, None));
-                }
-                blocks.push(Block {
-                    line: at,
-                    meta: std::mem::take(&mut meta),
-                });
-                state = State::Data;
+                    .at(line, None),
+                );
             }
+            return Ok(State::Seeking);
+        }
+        match state {
+            State::Seeking => Ok(self.seeking(line, l)),
+            State::AfterHeader(h) => self.after_header(h, line, l),
             State::Data => {
-                let d = delimiter.unwrap_or(',');
-                let cells: Vec<&str> = l.split(d).collect();
-                if cells.len() != header_cells.len() {
-                    return Err(syntax(format!(
-                        "{} fields where the header has {}",
-                        cells.len(),
-                        header_cells.len()
-                    ))
-                    .at(line, Some(cells.len().min(header_cells.len()) + 1)));
+                let cells = self.split(l);
+                let lead = cells.first().map_or("", |c| strip_cell(c));
+                let ends_block = section(l).is_some()
+                    || self.header(l).is_some()
+                    || (self.label_column == Some(true) && !lead.is_empty())
+                    || (cells.len() != self.columns.len()
+                        && !lead.is_empty()
+                        && !number_shaped(lead));
+                if ends_block {
+                    return Ok(self.seeking(line, l));
                 }
-                if data.len() >= max_rows {
-                    return Err(DataError::new(
-                        DataErrorKind::TooLarge,
-                        format!("more than {max_rows} data rows"),
-                    )
-                    .at(line, None));
-                }
-                data.push((line, blocks.len() - 1, cells));
+                self.data_row(line, cells)?;
+                Ok(State::Data)
             }
         }
     }
-    if let State::Units(_, at) = state {
-        return Err(syntax("the header row has no units row after it".into()).at(at, None));
+
+    fn seeking(&mut self, line: usize, l: &'t str) -> State {
+        if let Some(name) = section(l) {
+            self.meta.push(("section".into(), name.trim().to_string()));
+            self.step_name_next = true;
+            return State::Seeking;
+        }
+        if let Some((d, cells)) = self.header(l) {
+            self.delimiter = Some(d);
+            self.step_name_next = false;
+            return State::AfterHeader(Header { line, cells });
+        }
+        if !self.blocks.is_empty() {
+            let cells = self.split(l);
+            let numbers = cells
+                .iter()
+                .filter(|c| number_shaped(strip_cell(c)))
+                .count();
+            if cells.len() == self.columns.len() && numbers + 1 >= cells.len() && numbers > 1 {
+                self.problems.push(
+                    DataError::new(
+                        DataErrorKind::Syntax,
+                        "a data row outside any block: no header row above it since the \
+                         previous block ended (a blank line or a label ends a block)",
+                    )
+                    .at(line, None),
+                );
+                return State::Seeking;
+            }
+        }
+        let trimmed = l.trim();
+        if self.step_name_next && !trimmed.contains('\t') {
+            self.meta
+                .push(("step".into(), strip_cell(trimmed).to_string()));
+            self.step_name_next = false;
+            return State::Seeking;
+        }
+        let (key, value) = match l.split_once('\t').or_else(|| l.split_once(':')) {
+            Some((k, v)) => (k, v),
+            None => (l, ""),
+        };
+        let key = strip_cell(key);
+        let key = key.strip_suffix(':').unwrap_or(key).trim();
+        let value = value
+            .split('\t')
+            .map(strip_cell)
+            .filter(|v| !v.is_empty())
+            .collect::<Vec<_>>()
+            .join(" ");
+        self.meta.push((key.to_string(), value));
+        State::Seeking
     }
-    if blocks.is_empty() {
-        return Err(syntax(
-            "no header row: no line names a time column (time, t) with other columns beside it"
-                .into(),
-        )
-        .at(1, None));
+
+    /// The line after a header: its units row, or (units in the header cells) a data row.
+    fn after_header(&mut self, h: Header, line: usize, l: &'t str) -> Result<State, Rejected> {
+        let cells = self.split(l);
+        let lead_label = h
+            .cells
+            .first()
+            .is_some_and(|c| c.is_empty() || c.ends_with(':'));
+        let is_units_row = cells.len() == h.cells.len()
+            && cells.iter().enumerate().any(|(i, c)| {
+                let c = strip_cell(c);
+                !(i == 0 && lead_label) && !c.is_empty() && !number_shaped(c)
+            });
+        let mut columns = Vec::with_capacity(h.cells.len());
+        for (i, cell) in h.cells.iter().enumerate() {
+            let (name, in_header) = split_unit(cell);
+            let from_row = is_units_row.then(|| strip_unit(cells[i]));
+            let (unit, unit_from) = match (from_row.filter(|u| !u.is_empty()), in_header) {
+                (Some(r), Some(hu)) if r != hu => {
+                    self.problems.push(
+                        DataError::new(
+                            DataErrorKind::Unit,
+                            format!(
+                                "the header cell {cell:?} says {hu:?}, the units row {r:?}: \
+                                 which is it?"
+                            ),
+                        )
+                        .at(line, Some(i + 1))
+                        .field(name),
+                    );
+                    (r, UnitSource::UnitsRow)
+                }
+                (Some(r), _) => (r, UnitSource::UnitsRow),
+                (None, Some(hu)) => (hu.to_string(), UnitSource::HeaderCell),
+                (None, None) => (String::new(), UnitSource::None),
+            };
+            columns.push(Column {
+                name: name.to_string(),
+                unit,
+                field: i + 1,
+                unit_from,
+            });
+        }
+        if self.blocks.is_empty() {
+            self.columns = columns;
+        } else if columns
+            .iter()
+            .map(|c| (&c.name, &c.unit))
+            .ne(self.columns.iter().map(|c| (&c.name, &c.unit)))
+        {
+            return Err(DataError::new(
+                DataErrorKind::Column,
+                format!(
+                    "this block's columns ({}) differ from the first block's ({}, line {})",
+                    describe(&columns),
+                    describe(&self.columns),
+                    self.blocks[0].line
+                ),
+            )
+            .at(h.line, None)
+            .into());
+        }
+        self.blocks.push(Block {
+            line: h.line,
+            meta: std::mem::take(&mut self.meta),
+            first_row: self.data.len(),
+            rows: 0,
+        });
+        if is_units_row {
+            return Ok(State::Data);
+        }
+        // No units row: this line is the first data row.
+        match self.line(State::Data, line, l)? {
+            State::Data => Ok(State::Data),
+            other => Ok(other),
+        }
     }
-    if data.is_empty() {
-        return Err(
-            DataError::new(DataErrorKind::Empty, "no data rows after the units row")
-                .at(blocks[0].line + 2, None),
-        );
+
+    fn data_row(&mut self, line: usize, cells: Vec<&'t str>) -> Result<(), Rejected> {
+        if self.label_column.is_none() {
+            // Decided on the first data row: a first field that is no channel, whose header
+            // cell is a label (empty or `...:`) or whose data are empty.
+            let head = self.columns.first().map_or("", |c| c.name.as_str());
+            let is_channel = (self.channel_of)(head).is_some_and(|c| c != Channel::Index);
+            let lead = cells.first().map_or("", |c| strip_cell(c));
+            self.label_column =
+                Some(!is_channel && (head.is_empty() || head.ends_with(':') || lead.is_empty()));
+        }
+        if cells.len() != self.columns.len() {
+            self.problems.push(
+                DataError::new(
+                    DataErrorKind::Syntax,
+                    format!(
+                        "{} fields where the header (line {}) has {}",
+                        cells.len(),
+                        self.blocks.last().map_or(0, |b| b.line),
+                        self.columns.len()
+                    ),
+                )
+                .at(line, Some(cells.len().min(self.columns.len()) + 1)),
+            );
+            return Ok(());
+        }
+        if self.data.len() >= self.max_rows {
+            return Err(DataError::new(
+                DataErrorKind::TooLarge,
+                format!("more than {} data rows", self.max_rows),
+            )
+            .at(line, None)
+            .into());
+        }
+        let block = self.blocks.len() - 1;
+        self.blocks[block].rows += 1;
+        self.data.push(Pending { line, block, cells });
+        Ok(())
     }
-    let delimiter = delimiter.unwrap_or(',');
-    let decimal = detect_decimal(&data, decimal, delimiter)?;
+
+    fn finish(mut self, decimal: Option<Decimal>) -> Result<Table, Rejected> {
+        if self.blocks.is_empty() {
+            self.problems.push(
+                DataError::new(
+                    DataErrorKind::Syntax,
+                    "no header row: no line names a time column (time, t) with other columns \
+                     beside it; if the file calls it otherwise, map it (columns=time:NAME)",
+                )
+                .at(1, None),
+            );
+            return Err(self
+                .problems
+                .rejected()
+                .unwrap_or_else(|| unreachable_empty()));
+        }
+        if self.data.is_empty() && self.problems.is_empty() {
+            let b = &self.blocks[0];
+            return Err(
+                DataError::new(DataErrorKind::Empty, "no data rows after the header")
+                    .at(b.line + 2, None)
+                    .into(),
+            );
+        }
+        let label = self.label_column.unwrap_or(false);
+        let delimiter = self.delimiter.unwrap_or(',');
+        let decimal = match detect_decimal(&self.data, decimal, usize::from(label)) {
+            Ok(d) => d,
+            Err(e) => {
+                self.problems.push(e);
+                None
+            }
+        };
+        let (rows, bad_cells, bad_counts) = numbers(&self.data, &self.columns, decimal, label);
+        let table = Table {
+            format: if delimiter == '\t' {
+                Format::InstrumentText
+            } else {
+                Format::Csv
+            },
+            delimiter: Some(delimiter),
+            decimal,
+            columns: self.columns,
+            label_column: label,
+            blocks: self.blocks,
+            rows,
+            bad_cells,
+            bad_counts,
+        };
+        self.problems.result(table)
+    }
+}
+
+fn unreachable_empty() -> Rejected {
+    DataError::new(DataErrorKind::Syntax, "no header row").into()
+}
+
+type Numbers = (Vec<Row>, Vec<BadCell>, Vec<usize>);
+
+/// The data cells as numbers; the label column is skipped.
+fn numbers(
+    data: &[Pending<'_>],
+    columns: &[Column],
+    decimal: Option<Decimal>,
+    label: bool,
+) -> Numbers {
     let mut rows = Vec::with_capacity(data.len());
-    for (line, block, cells) in &data {
-        let mut values = Vec::with_capacity(cells.len());
-        for (i, c) in cells.iter().enumerate() {
-            let v = number(c, decimal).map_err(|m| {
-                DataError::new(DataErrorKind::Value, m)
-                    .at(*line, Some(i + 1))
-                    .field(columns[i].name.clone())
-            })?;
-            values.push(v);
+    let mut bad = Vec::new();
+    let mut counts = vec![0; columns.len()];
+    for (k, p) in data.iter().enumerate() {
+        let mut values = Vec::with_capacity(p.cells.len());
+        for (i, c) in p.cells.iter().enumerate() {
+            if label && i == 0 {
+                values.push(f64::NAN);
+                continue;
+            }
+            match number(c, decimal) {
+                Ok(v) => values.push(v),
+                Err(message) => {
+                    values.push(f64::NAN);
+                    counts[i] += 1;
+                    if counts[i] <= BAD_CELLS_PER_COLUMN {
+                        bad.push(BadCell {
+                            row: k,
+                            column: i,
+                            message,
+                        });
+                    }
+                }
+            }
         }
         rows.push(Row {
-            line: *line,
-            block: *block,
+            line: p.line,
+            block: p.block,
             values,
         });
     }
-    Ok(Table {
-        format: if delimiter == '\t' {
-            Format::InstrumentText
-        } else {
-            Format::Csv
-        },
-        delimiter: Some(delimiter),
-        decimal,
-        columns,
-        blocks,
-        rows,
-    })
+    (rows, bad, counts)
 }
 
 fn describe(cols: &[Column]) -> String {
@@ -316,39 +618,43 @@ fn thousands_like(s: &str) -> bool {
     }
 }
 
-type Cells<'a> = [(usize, usize, Vec<&'a str>)];
-
-/// The decimal separator of the data cells: the caller's if given (and then every cell must
-/// agree), else the one the cells show; both, or only thousands-like commas, is ambiguous.
+/// The decimal separator of the number-shaped data cells: the caller's if given (and then
+/// every cell must agree), else the one the cells show; both, or only thousands-like commas,
+/// is ambiguous. `skip`: leading fields not looked at (the label column).
 fn detect_decimal(
-    data: &Cells<'_>,
+    data: &[Pending<'_>],
     asked: Option<Decimal>,
-    delimiter: char,
+    skip: usize,
 ) -> Result<Option<Decimal>, DataError> {
     let ambiguous = |m: String| DataError::new(DataErrorKind::Ambiguous, m);
     let mut comma: Option<(usize, usize)> = None;
     let mut point: Option<(usize, usize)> = None;
     let mut comma_clear = false;
-    for (line, _, cells) in data {
-        for (i, raw) in cells.iter().enumerate() {
+    for p in data {
+        for (i, raw) in p.cells.iter().enumerate().skip(skip) {
             let c = strip_cell(raw);
             let (has_c, has_p) = (c.contains(','), c.contains('.'));
-            if has_c && has_p {
+            let digits_only = c
+                .bytes()
+                .all(|b| b.is_ascii_digit() || b"+-.,eE".contains(&b));
+            if has_c && has_p && digits_only {
                 return Err(ambiguous(format!(
                     "{c:?} has both ',' and '.': thousands separators are not accepted"
                 ))
-                .at(*line, Some(i + 1)));
+                .at(p.line, Some(i + 1)));
+            }
+            if !number_shaped(c) {
+                continue;
             }
             if has_c {
-                comma.get_or_insert((*line, i + 1));
+                comma.get_or_insert((p.line, i + 1));
                 comma_clear |= !thousands_like(c);
             }
             if has_p {
-                point.get_or_insert((*line, i + 1));
+                point.get_or_insert((p.line, i + 1));
             }
         }
     }
-    debug_assert!(delimiter != ',' || comma.is_none());
     match asked {
         Some(Decimal::Point) => {
             if let Some((l, c)) = comma {
@@ -420,7 +726,7 @@ struct JsonDoc {
     meta: serde_json::Map<String, serde_json::Value>,
 }
 
-fn json(text: &str, max_rows: usize) -> Result<Table, DataError> {
+fn json(text: &str, max_rows: usize) -> Result<Table, Rejected> {
     let de = &mut serde_json::Deserializer::from_str(text);
     let doc: JsonDoc = serde_path_to_error::deserialize(de).map_err(|e| {
         let path = e.path().to_string();
@@ -435,7 +741,8 @@ fn json(text: &str, max_rows: usize) -> Result<Table, DataError> {
         return Err(DataError::new(
             DataErrorKind::TooLarge,
             format!("{} rows is more than {max_rows}", doc.rows.len()),
-        ));
+        )
+        .into());
     }
     let lines = row_lines(text);
     let columns: Vec<Column> = doc
@@ -446,25 +753,34 @@ fn json(text: &str, max_rows: usize) -> Result<Table, DataError> {
             name: c.name,
             unit: c.unit,
             field: i + 1,
+            unit_from: UnitSource::Json,
         })
         .collect();
     if doc.rows.is_empty() {
         let (l, _) = line_col(text, text.find("\"rows\"").unwrap_or(0));
-        return Err(DataError::new(DataErrorKind::Empty, "no rows").at(l, None));
+        return Err(DataError::new(DataErrorKind::Empty, "no rows")
+            .at(l, None)
+            .into());
     }
+    let mut problems = Problems::default();
     let mut rows = Vec::with_capacity(doc.rows.len());
+    let mut bad_cells = Vec::new();
+    let mut bad_counts = vec![0; columns.len()];
     for (k, row) in doc.rows.iter().enumerate() {
         let line = lines.get(k).copied().unwrap_or(1);
         if row.len() != columns.len() {
-            return Err(DataError::new(
-                DataErrorKind::Syntax,
-                format!(
-                    "rows[{k}] has {} values for {} columns",
-                    row.len(),
-                    columns.len()
-                ),
-            )
-            .at(line, Some(row.len().min(columns.len()) + 1)));
+            problems.push(
+                DataError::new(
+                    DataErrorKind::Syntax,
+                    format!(
+                        "rows[{k}] has {} values for {} columns",
+                        row.len(),
+                        columns.len()
+                    ),
+                )
+                .at(line, Some(row.len().min(columns.len()) + 1)),
+            );
+            continue;
         }
         let mut values = Vec::with_capacity(row.len());
         for (i, v) in row.iter().enumerate() {
@@ -472,20 +788,22 @@ fn json(text: &str, max_rows: usize) -> Result<Table, DataError> {
                 serde_json::Value::Number(n) => n.as_f64().filter(|x| x.is_finite()),
                 _ => None,
             };
-            let Some(x) = x else {
+            values.push(x.unwrap_or(f64::NAN));
+            if x.is_none() {
                 let what = if v.is_null() {
                     "null (missing value)".to_string()
                 } else {
                     format!("{v} is not a number")
                 };
-                return Err(DataError::new(
-                    DataErrorKind::Value,
-                    format!("rows[{k}][{i}]: {what}"),
-                )
-                .at(line, Some(i + 1))
-                .field(columns[i].name.clone()));
-            };
-            values.push(x);
+                bad_counts[i] += 1;
+                if bad_counts[i] <= BAD_CELLS_PER_COLUMN {
+                    bad_cells.push(BadCell {
+                        row: rows.len(),
+                        column: i,
+                        message: format!("rows[{k}][{i}]: {what}"),
+                    });
+                }
+            }
         }
         rows.push(Row {
             line,
@@ -504,13 +822,22 @@ fn json(text: &str, max_rows: usize) -> Result<Table, DataError> {
             (k, v)
         })
         .collect();
-    Ok(Table {
+    let n = rows.len();
+    problems.result(Table {
         format: Format::Json,
         delimiter: None,
         decimal: None,
         columns,
-        blocks: vec![Block { line: 1, meta }],
+        label_column: false,
+        blocks: vec![Block {
+            line: 1,
+            meta,
+            first_row: 0,
+            rows: n,
+        }],
         rows,
+        bad_cells,
+        bad_counts,
     })
 }
 
@@ -570,29 +897,31 @@ fn row_lines(text: &str) -> Vec<usize> {
 mod tests {
     use super::*;
 
-    fn is_time(s: &str) -> bool {
-        s.eq_ignore_ascii_case("time")
+    fn channel_of(s: &str) -> Option<Channel> {
+        Channel::of(s)
+    }
+
+    fn read(text: &str, decimal: Option<Decimal>) -> Result<Table, Rejected> {
+        parse(text, decimal, &channel_of, 100)
+    }
+
+    fn first(r: Result<Table, Rejected>) -> DataError {
+        r.unwrap_err().errors.remove(0)
     }
 
     #[test]
     fn decimal_commas_are_detected_and_ambiguity_refused() {
-        let t = parse("time;F\ns;N\n0,5;1,25\n1,0;2\n", None, &is_time, 100).unwrap();
+        let t = read("time;F\ns;N\n0,5;1,25\n1,0;2\n", None).unwrap();
         assert_eq!(t.decimal, Some(Decimal::Comma));
         assert_eq!(t.rows[0].values, vec![0.5, 1.25]);
-        let e = parse("time;F\ns;N\n1,250;1,500\n", None, &is_time, 100).unwrap_err();
+        let e = first(read("time;F\ns;N\n1,250;1,500\n", None));
         assert_eq!(
             (e.kind, e.line, e.column),
             (DataErrorKind::Ambiguous, Some(3), Some(1))
         );
-        let t = parse(
-            "time;F\ns;N\n1,250;1,500\n",
-            Some(Decimal::Comma),
-            &is_time,
-            100,
-        )
-        .unwrap();
+        let t = read("time;F\ns;N\n1,250;1,500\n", Some(Decimal::Comma)).unwrap();
         assert_eq!(t.rows[0].values, vec![1.25, 1.5]);
-        let e = parse("time;F\ns;N\n0,5;1.5\n", None, &is_time, 100).unwrap_err();
+        let e = first(read("time;F\ns;N\n0,5;1.5\n", None));
         assert_eq!(
             (e.kind, e.line, e.column),
             (DataErrorKind::Ambiguous, Some(3), Some(1))
@@ -602,10 +931,66 @@ mod tests {
     #[test]
     fn json_rows_know_their_lines() {
         let text = "{\"columns\": [{\"name\": \"time\", \"unit\": \"s\"}],\n \"rows\": [\n [0.0],\n [null]\n]}";
-        let e = parse(text, None, &is_time, 100).unwrap_err();
+        let t = read(text, None).unwrap();
+        assert_eq!(t.rows[1].line, 4);
+        assert_eq!(t.bad_cells.len(), 1);
+        assert_eq!((t.bad_cells[0].row, t.bad_cells[0].column), (1, 0));
+    }
+
+    #[test]
+    fn an_instrument_export_with_a_label_column_and_intervals_is_read_as_two_blocks() {
+        let text = "Project:\tshear rotation\nInterval and data points:\t1\t3\n\
+            Interval data:\tPoint No.\tTime\tForce parallel\tStatus\n\
+            \t\t[s]\t[mN]\t\n\
+            \t1\t0,0\t7,8\tDy_auto\n\t2\t0,5\t7,9\tDy_auto\n\
+            Interval and data points:\t2\t2\n\
+            Interval data:\tPoint No.\tTime\tForce parallel\tStatus\n\
+            \t\t[s]\t[mN]\t\n\
+            \t1\t0,0\t1,5\t\n\t2\t0,5\t1,25\t\n";
+        let t = read(text, None).unwrap();
+        assert!(t.label_column);
+        assert_eq!(t.decimal, Some(Decimal::Comma));
+        assert_eq!(t.blocks.len(), 2);
         assert_eq!(
-            (e.kind, e.line, e.column),
-            (DataErrorKind::Value, Some(4), Some(1))
+            (t.blocks[1].line, t.blocks[1].first_row, t.blocks[1].rows),
+            (8, 2, 2)
         );
+        assert_eq!(
+            t.blocks[1].meta,
+            vec![("Interval and data points".into(), "2 2".into())]
+        );
+        assert_eq!(t.columns[2].unit, "s");
+        assert_eq!(t.rows[3].values[1..4], [2.0, 0.5, 1.25]);
+        assert_eq!(t.rows[3].line, 11);
+        // The text column has bad cells, left for the conversion to judge (it is unused).
+        assert_eq!(t.bad_counts[4], 4);
+    }
+
+    #[test]
+    fn units_in_the_header_cells_and_trios_steps() {
+        let t = read("Time [s],F_parallel (mN),F_perp (mN)\n0,1,2\n1,1,2\n", None).unwrap();
+        assert_eq!(t.columns[1].name, "F_parallel");
+        assert_eq!(
+            (t.columns[1].unit.as_str(), t.columns[1].unit_from),
+            ("mN", UnitSource::HeaderCell)
+        );
+        assert_eq!(t.rows.len(), 2);
+        let trios = "Filename\trun.tri\n[step]\nPeak hold - 1\nTime\tFx\ns\tN\n1\t2\n2\t3\n\n\
+            [step]\nPeak hold - 2\nTime\tFx\ns\tN\n1\t4\n";
+        let t = read(trios, None).unwrap();
+        assert_eq!(t.blocks.len(), 2);
+        assert!(
+            t.blocks[1]
+                .meta
+                .contains(&("step".into(), "Peak hold - 2".into()))
+        );
+        assert!(!t.label_column);
+    }
+
+    #[test]
+    fn every_bad_row_is_reported() {
+        let r = read("time,F\ns,N\n0,1\n1\n2,2\n3,3,3\n", None).unwrap_err();
+        let lines: Vec<_> = r.errors.iter().map(|e| e.line).collect();
+        assert_eq!(lines, vec![Some(4), Some(6)]);
     }
 }

@@ -75,6 +75,7 @@ impl JobSpec {
 pub(super) fn foreign_blocks(spec: &JobSpec) -> Vec<FieldError> {
     let present = [
         ("instrument", spec.instrument.is_some()),
+        ("instrument_profile", spec.instrument_profile.is_some()),
         ("sample", spec.sample.is_some()),
         ("operator", spec.operator.is_some()),
         ("date", spec.date.is_some()),
@@ -195,6 +196,11 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
                 );
             }
             text(&mut e, "sample.fluid", s.fluid.as_deref(), MAX_TEXT_CHARS);
+        }
+    }
+    if let Some(p) = &spec.instrument_profile {
+        for (path, message) in p.problems() {
+            fail(&mut e, &path, message);
         }
     }
     text(&mut e, "operator", spec.operator.as_deref(), MAX_TEXT_CHARS);

@@ -76,6 +76,11 @@ pub struct JobSpec {
     /// The cross rheometer; only for `kind = "experiment"` (required there).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub instrument: Option<Instrument>,
+    /// How the instrument's software writes its exports (column names, units, the force
+    /// sensor's axes): every upload of the job goes through it; an upload's own `columns`
+    /// win over it. Only for `kind = "experiment"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instrument_profile: Option<crate::experiment::columns::InstrumentProfile>,
     /// The suspension; only for `kind = "experiment"` (required there).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sample: Option<Sample>,

@@ -1,0 +1,417 @@
+//! Which column of a file is which channel, and in what unit.
+//!
+//! Three sources, strongest first: the upload's explicit mapping (`columns=F_parallel:Force
+//! parallel,...`), the job's instrument profile (the same mapping, stored with the job so
+//! that every file of that instrument goes through unchanged), then the built-in aliases
+//! (names compared case-insensitively, with `_`, `-`, `.` and spaces ignored). A mapping
+//! always wins: a column it names is that channel whatever its name says, and a column it
+//! does not name but whose alias is a mapped channel is left unused. The provenance records
+//! for each column where its channel came from.
+//!
+//! Forces given as `Fx`/`Fz` are on the sensor's axes, which only the instrument's owner
+//! knows: they are accepted only with `force_axes` stated (`flow`: the sensor turns with the
+//! flow, Fx = F∥ and Fz = F⊥; `stage`: fixed to the stages, x along the preshear direction e1
+//! and z along its vorticity e3, projected onto the rotated flow frame with θ).
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+/// A channel the conversion uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Channel {
+    Time,
+    FParallel,
+    FPerp,
+    /// Force along the sensor's x axis (see [`ForceAxes`]).
+    Fx,
+    /// Force along the sensor's z axis.
+    Fz,
+    X,
+    Z,
+    Theta,
+    /// A point number: recognised so that it is not mistaken for data, never converted.
+    Index,
+}
+
+/// How the sensor's Fx/Fz axes sit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum ForceAxes {
+    /// Turned with the flow direction: Fx is F∥, Fz is F⊥.
+    Flow,
+    /// Fixed to the stages: x along the preshear direction e1, z along e3.
+    Stage,
+}
+
+impl ForceAxes {
+    pub fn parse(s: &str) -> Option<ForceAxes> {
+        match s.trim() {
+            "flow" => Some(ForceAxes::Flow),
+            "stage" => Some(ForceAxes::Stage),
+            _ => None,
+        }
+    }
+}
+
+/// Every channel, in the order of the provenance.
+pub const CHANNELS: [Channel; 9] = [
+    Channel::Time,
+    Channel::FParallel,
+    Channel::FPerp,
+    Channel::Fx,
+    Channel::Fz,
+    Channel::X,
+    Channel::Z,
+    Channel::Theta,
+    Channel::Index,
+];
+
+/// A name reduced for comparison: lower case, without `_`, `-`, `.` and spaces.
+pub fn key(name: &str) -> String {
+    name.chars()
+        .filter(|c| !matches!(c, '_' | '-' | ' ' | '.' | '\u{a0}'))
+        .flat_map(char::to_lowercase)
+        .collect()
+}
+
+impl Channel {
+    /// The built-in aliases.
+    pub fn of(name: &str) -> Option<Channel> {
+        Some(match key(name).as_str() {
+            "time" | "t" | "zeit" => Channel::Time,
+            "fparallel" | "fpar" | "f∥" | "forceparallel" | "parallelforce" | "fpara" => {
+                Channel::FParallel
+            }
+            "fperp" | "fperpendicular" | "f⊥" | "forceperpendicular" | "perpendicularforce"
+            | "forceperp" => Channel::FPerp,
+            "fx" | "forcex" | "xforce" => Channel::Fx,
+            "fz" | "forcez" | "zforce" => Channel::Fz,
+            "x" | "stagex" | "xstage" | "positionx" | "displacementx" => Channel::X,
+            "z" | "stagez" | "zstage" | "positionz" | "displacementz" => Channel::Z,
+            "thetadeg" | "theta" | "θ" | "angle" | "rotationangle" => Channel::Theta,
+            "pointno" | "point" | "pointnumber" | "nr" | "index" | "#" => Channel::Index,
+            _ => return None,
+        })
+    }
+
+    /// The name a mapping uses for it.
+    pub fn from_label(label: &str) -> Option<Channel> {
+        CHANNELS
+            .iter()
+            .copied()
+            .find(|c| c.label().eq_ignore_ascii_case(label.trim()))
+    }
+
+    pub fn label(self) -> &'static str {
+        match self {
+            Channel::Time => "time",
+            Channel::FParallel => "F_parallel",
+            Channel::FPerp => "F_perp",
+            Channel::Fx => "Fx",
+            Channel::Fz => "Fz",
+            Channel::X => "x",
+            Channel::Z => "z",
+            Channel::Theta => "theta_deg",
+            Channel::Index => "index",
+        }
+    }
+
+    /// Factor to SI (s, N, m, degrees) of a unit, if it is one of this channel's.
+    pub fn factor(self, unit: &str) -> Option<f64> {
+        let u = unit.trim();
+        let micro = |rest: &str| {
+            ["µ", "μ", "u"]
+                .iter()
+                .any(|p| u.strip_prefix(p) == Some(rest))
+        };
+        match self {
+            Channel::Time => match u {
+                "s" | "sec" => Some(1.0),
+                "ms" => Some(1e-3),
+                "min" => Some(60.0),
+                _ => None,
+            },
+            Channel::FParallel | Channel::FPerp | Channel::Fx | Channel::Fz => match u {
+                "N" => Some(1.0),
+                "mN" => Some(1e-3),
+                _ if micro("N") => Some(1e-6),
+                _ => None,
+            },
+            Channel::X | Channel::Z => match u {
+                "m" => Some(1.0),
+                "mm" => Some(1e-3),
+                _ if micro("m") => Some(1e-6),
+                _ => None,
+            },
+            Channel::Theta => match u {
+                "deg" | "°" | "degree" | "degrees" => Some(1.0),
+                "rad" => Some(180.0 / std::f64::consts::PI),
+                _ => None,
+            },
+            Channel::Index => Some(1.0),
+        }
+    }
+
+    pub fn units(self) -> &'static str {
+        match self {
+            Channel::Time => "s, ms, min",
+            Channel::FParallel | Channel::FPerp | Channel::Fx | Channel::Fz => "N, mN, µN",
+            Channel::X | Channel::Z => "m, mm, µm",
+            Channel::Theta => "deg, rad",
+            Channel::Index => "any",
+        }
+    }
+}
+
+/// One entry of a mapping: the file's column name, and optionally its unit (for files that
+/// give none).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Mapped {
+    pub column: String,
+    pub unit: Option<String>,
+}
+
+/// An explicit mapping, channel → the file's column.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ColumnMap(pub BTreeMap<Channel, Mapped>);
+
+/// `Force parallel [mN]` → (`Force parallel`, `mN`); also `(mN)`.
+pub fn split_unit(cell: &str) -> (&str, Option<&str>) {
+    let c = cell.trim();
+    for (open, close) in [('[', ']'), ('(', ')')] {
+        if let Some(body) = c.strip_suffix(close)
+            && let Some(at) = body.rfind(open)
+        {
+            let name = body[..at].trim();
+            if !name.is_empty() {
+                return (name, Some(body[at + 1..].trim()));
+            }
+        }
+    }
+    (c, None)
+}
+
+impl ColumnMap {
+    /// `channel:column name[ [unit]],...`, e.g. `F_parallel:Force parallel,F_perp:Kraft 2 [mN]`.
+    pub fn parse(text: &str) -> Result<ColumnMap, String> {
+        let mut map = BTreeMap::new();
+        for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+            let (ch, col) = part
+                .split_once(':')
+                .ok_or_else(|| format!("{part:?}: write channel:column, e.g. F_parallel:Fx1"))?;
+            let entry = (ch.trim(), col.trim());
+            let (ch, m) = Self::entry(entry.0, entry.1)?;
+            if map.insert(ch, m).is_some() {
+                return Err(format!("{} is mapped twice", ch.label()));
+            }
+        }
+        Ok(ColumnMap(map))
+    }
+
+    /// From a profile's JSON map.
+    pub fn from_pairs<'a>(
+        pairs: impl IntoIterator<Item = (&'a String, &'a String)>,
+    ) -> Result<ColumnMap, String> {
+        let mut map = BTreeMap::new();
+        for (ch, col) in pairs {
+            let (ch, m) = Self::entry(ch, col)?;
+            map.insert(ch, m);
+        }
+        Ok(ColumnMap(map))
+    }
+
+    fn entry(ch: &str, col: &str) -> Result<(Channel, Mapped), String> {
+        let channel = Channel::from_label(ch).ok_or_else(|| {
+            format!(
+                "{ch:?} is not a channel; expected one of {}",
+                CHANNELS.map(Channel::label).join(", ")
+            )
+        })?;
+        let (name, unit) = split_unit(col);
+        if name.is_empty() {
+            return Err(format!("{ch}: no column name"));
+        }
+        if name.chars().count() > 200 {
+            return Err(format!("{ch}: column name longer than 200 characters"));
+        }
+        if let Some(u) = unit
+            && channel.factor(u).is_none()
+        {
+            return Err(format!(
+                "{ch}: unknown unit {u:?}; expected one of {}",
+                channel.units()
+            ));
+        }
+        Ok((
+            channel,
+            Mapped {
+                column: name.to_string(),
+                unit: unit.map(str::to_string),
+            },
+        ))
+    }
+
+    /// This mapping, with `stronger`'s entries replacing its own channel by channel.
+    pub fn overridden_by(&self, stronger: &ColumnMap) -> ColumnMap {
+        let mut out = self.0.clone();
+        for (ch, m) in &stronger.0 {
+            out.insert(*ch, m.clone());
+        }
+        ColumnMap(out)
+    }
+
+    /// The channel a column name is mapped to.
+    pub fn channel_of(&self, name: &str) -> Option<(Channel, &Mapped)> {
+        let k = key(name);
+        self.0
+            .iter()
+            .find(|(_, m)| key(&m.column) == k)
+            .map(|(c, m)| (*c, m))
+    }
+}
+
+/// The mapping an upload goes through: the job's profile overridden by the upload's own
+/// `columns`, and the sensor's axes.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Mapping {
+    pub columns: ColumnMap,
+    /// Channels whose entry is the upload's (the others are the profile's).
+    pub from_upload: Vec<Channel>,
+    pub force_axes: Option<ForceAxes>,
+    pub force_axes_from: Option<ChannelSource>,
+}
+
+impl Mapping {
+    /// The upload's mapping over the profile's (a profile is validated with its job).
+    pub fn new(
+        profile: Option<&InstrumentProfile>,
+        upload: &ColumnMap,
+        force_axes: Option<ForceAxes>,
+    ) -> Result<Mapping, String> {
+        let base = match profile {
+            Some(p) => p.mapping()?,
+            None => ColumnMap::default(),
+        };
+        let (force_axes, force_axes_from) = match (force_axes, profile.and_then(|p| p.force_axes)) {
+            (Some(a), _) => (Some(a), Some(ChannelSource::Upload)),
+            (None, Some(a)) => (Some(a), Some(ChannelSource::Profile)),
+            (None, None) => (None, None),
+        };
+        Ok(Mapping {
+            columns: base.overridden_by(upload),
+            from_upload: upload.0.keys().copied().collect(),
+            force_axes,
+            force_axes_from,
+        })
+    }
+
+    /// The channel of a header name: its mapping entry, else its alias unless the mapping
+    /// takes that channel from another column.
+    pub fn channel_of(&self, name: &str) -> Option<Channel> {
+        if let Some((ch, _)) = self.columns.channel_of(name) {
+            return Some(ch);
+        }
+        Channel::of(name).filter(|ch| !self.columns.0.contains_key(ch))
+    }
+
+    pub fn source(&self, ch: Channel) -> ChannelSource {
+        if self.from_upload.contains(&ch) {
+            ChannelSource::Upload
+        } else {
+            ChannelSource::Profile
+        }
+    }
+}
+
+/// Where a column's channel came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ChannelSource {
+    /// The upload's `columns` parameter.
+    Upload,
+    /// The job's `instrument_profile.columns`.
+    Profile,
+    /// A built-in alias of the column's name.
+    Alias,
+}
+
+/// The instrument profile of an experiment job: how its software names and orients things.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct InstrumentProfile {
+    /// Instrument and software, for the record (e.g. "cross rheometer, RheoCompass 1.30").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Channel → the column's name in this instrument's exports, optionally with its unit:
+    /// `{"F_parallel": "Force parallel", "F_perp": "Kraft 2 [mN]"}`. Channels: time,
+    /// F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub columns: BTreeMap<String, String>,
+    /// The sensor's axes, needed for Fx/Fz columns.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub force_axes: Option<ForceAxes>,
+}
+
+impl InstrumentProfile {
+    /// Its mapping (validated with the job, so an error here is a rule of the job).
+    pub fn mapping(&self) -> Result<ColumnMap, String> {
+        ColumnMap::from_pairs(&self.columns)
+    }
+
+    /// Problems of the profile, as (field path, message).
+    pub fn problems(&self) -> Vec<(String, String)> {
+        let mut out = Vec::new();
+        for (ch, col) in &self.columns {
+            if let Err(m) = ColumnMap::entry(ch, col) {
+                out.push((format!("instrument_profile.columns.{ch}"), m));
+            }
+        }
+        if let Some(n) = &self.name
+            && n.chars().count() > 500
+        {
+            out.push((
+                "instrument_profile.name".into(),
+                "longer than 500 characters".into(),
+            ));
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_mapping_reads_its_units_and_refuses_what_it_cannot_use() {
+        let m =
+            ColumnMap::parse("F_parallel:Force parallel, F_perp:Kraft (2) [mN],time:Zeit").unwrap();
+        assert_eq!(m.0[&Channel::FPerp].column, "Kraft (2)");
+        assert_eq!(m.0[&Channel::FPerp].unit.as_deref(), Some("mN"));
+        assert_eq!(
+            m.channel_of("force_parallel").map(|c| c.0),
+            Some(Channel::FParallel)
+        );
+        assert!(
+            ColumnMap::parse("F:x")
+                .unwrap_err()
+                .contains("not a channel")
+        );
+        assert!(
+            ColumnMap::parse("F_perp:a [kgf]")
+                .unwrap_err()
+                .contains("kgf")
+        );
+        assert!(
+            ColumnMap::parse("time:a,time:b")
+                .unwrap_err()
+                .contains("twice")
+        );
+        assert_eq!(split_unit("Time [s]"), ("Time", Some("s")));
+        assert_eq!(split_unit("F_parallel (mN)"), ("F_parallel", Some("mN")));
+        assert_eq!(split_unit("(mN)"), ("(mN)", None));
+    }
+}
