@@ -905,3 +905,376 @@ fn every_experiment_rule_names_its_field() {
     let err = shearlab::job::parse(&spec.to_string()).unwrap_err();
     assert!(err.to_string().contains("plate_area"), "{err}");
 }
+
+/// One run as text cells in ms and mN (the digits of `csv_file`): preshear rows at η12_SS for
+/// `pre_s` seconds before the rotation at t = 0, then `post`.
+fn run_cells(
+    ss: f64,
+    pre_s: f64,
+    post: &[(f64, f64, f64)],
+) -> (Vec<[String; 3]>, Vec<[String; 3]>) {
+    let pre = (0..100)
+        .map(|k| {
+            let t = -pre_s + pre_s * k as f64 / 100.0;
+            [
+                format!("{}", t * 1e3),
+                format!("{}", force(ss) * 1e3),
+                "0".into(),
+            ]
+        })
+        .collect();
+    let post = post
+        .iter()
+        .map(|&(g, e12, e32)| {
+            [
+                format!("{}", g / RATE * 1e3),
+                format!("{}", force(e12) * 1e3),
+                format!("{}", force(e32) * 1e3),
+            ]
+        })
+        .collect();
+    (pre, post)
+}
+
+/// The same preshear on its own clock (starting at 0): an interval of its own.
+fn restarted(pre: &[[String; 3]], pre_s: f64) -> Vec<[String; 3]> {
+    pre.iter()
+        .map(|r| {
+            let t: f64 = r[0].parse().unwrap();
+            [format!("{}", t + pre_s * 1e3), r[1].clone(), r[2].clone()]
+        })
+        .collect()
+}
+
+fn comma(s: &str) -> String {
+    s.replace('.', ",")
+}
+
+fn post_data() -> Vec<(f64, f64, f64)> {
+    (0..50)
+        .map(|k| {
+            let g = 0.02 * k as f64;
+            (g, 3.0 - g + g * g, 0.1 * (1.0 - g))
+        })
+        .collect()
+}
+
+async fn stored_rows(s: &Server, id: &str) -> Vec<Value> {
+    let series = json_of(s, &format!("/api/v1/jobs/{id}/series?format=json")).await;
+    series["rows"].as_array().unwrap().clone()
+}
+
+/// Upload `body` to a new one-angle job (`spec` if given) and return its stored series and
+/// the upload's provenance.
+async fn stored_series(
+    s: &Server,
+    spec: Option<Value>,
+    query: &str,
+    body: Vec<u8>,
+) -> (Vec<Value>, Value) {
+    let id = create(s, &spec.unwrap_or_else(|| experiment(&[90.0], 10.0, 5.0))).await;
+    let (st, up) = upload(s, &id, query, body).await;
+    assert_eq!(st, 201, "{query}: {up}");
+    (
+        stored_rows(s, &id).await,
+        up["upload"]["provenance"].clone(),
+    )
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn instrument_layouts_store_the_same_series_as_the_plain_csv() {
+    let s = Server::start(1).await;
+    let post = post_data();
+    let (pre, rot) = run_cells(3.5, 10.0, &post);
+    let (reference, ref_prov) =
+        stored_series(&s, None, "", csv_file(3.5, 10.0, &post).into_bytes()).await;
+    assert_eq!(reference.len(), 50);
+    let ss = ref_prov["angles"][0]["eta12_ss_pa_s"].as_f64().unwrap();
+
+    // 1. RheoCompass style: UTF-16 LE with BOM, tabs, decimal commas, a label column, a
+    //    point number, units in brackets on their own row, the preshear and the rotation as
+    //    two intervals (each interval's clock starts at 0), channel names by alias.
+    let mut t = String::from("Project:\tshear rotation\r\nTest:\trotation 90 deg\r\n");
+    for (k, rows) in [restarted(&pre, 10.0), rot.clone()].iter().enumerate() {
+        t.push_str(&format!(
+            "Interval and data points:\t{}\t{}\r\n",
+            k + 1,
+            rows.len()
+        ));
+        t.push_str("Interval data:\tPoint No.\tTime\tForce parallel\tForce perpendicular\r\n");
+        t.push_str("\t\t[ms]\t[mN]\t[mN]\r\n");
+        for (n, r) in rows.iter().enumerate() {
+            t.push_str(&format!(
+                "\t{}\t{}\t{}\t{}\r\n",
+                n + 1,
+                comma(&r[0]),
+                comma(&r[1]),
+                comma(&r[2])
+            ));
+        }
+    }
+    let (rows, prov) = stored_series(&s, None, "", utf16le(&t)).await;
+    assert_eq!(rows, reference, "RheoCompass-style export");
+    assert_eq!(
+        (
+            prov["encoding"].as_str(),
+            prov["decimal"].as_str(),
+            prov["label_column"].as_str()
+        ),
+        (Some("utf16-le"), Some("comma"), Some("Interval data:"))
+    );
+    assert_eq!(prov["angles"][0]["eta12_ss_pa_s"].as_f64(), Some(ss));
+    assert_eq!(prov["angles"][0]["blocks"], json!([1, 2]));
+    let choices = prov["choices"].to_string();
+    assert!(
+        choices.contains("block 1 (lines 6–105) is the preshear")
+            && choices.contains("rotation at t = 0 s on block 2's clock")
+            && choices.contains("F_parallel is column 4 \\\"Force parallel\\\" [mN] (its name)"),
+        "{choices}"
+    );
+    // 2. A label column and units in the header cells (`Time [ms]`, `F_parallel (mN)`).
+    let mut t = String::from("Data:\tTime [ms]\tF_parallel (mN)\tF_perp (mN)\n");
+    for r in pre.iter().chain(&rot) {
+        t.push_str(&format!("\t{}\t{}\t{}\n", r[0], r[1], r[2]));
+    }
+    let (rows, prov) = stored_series(&s, None, "", t.into_bytes()).await;
+    assert_eq!(rows, reference, "units in the header cells");
+    assert_eq!(prov["columns"][1]["unit_from"], "header_cell");
+
+    // 3. Names nobody could guess, `;` and decimal commas: refused, then taken with a
+    //    mapping given with the upload, and with the same mapping as the job's profile.
+    let mut t = String::from("Zeit;Kraft 1;Kraft 2\nms;mN;mN\n");
+    for r in pre.iter().chain(&rot) {
+        t.push_str(&format!(
+            "{};{};{}\n",
+            comma(&r[0]),
+            comma(&r[1]),
+            comma(&r[2])
+        ));
+    }
+    let id = create(&s, &experiment(&[90.0], 10.0, 5.0)).await;
+    let (st, p) = upload(&s, &id, "", t.clone().into_bytes()).await;
+    assert_eq!(
+        (st, p["type"].as_str()),
+        (422, Some("/problems/data-column")),
+        "{p}"
+    );
+    let m = p["errors"][0]["message"].as_str().unwrap();
+    assert!(
+        m.contains("missing column(s) F_parallel, F_perp") && m.contains("map them"),
+        "{m}"
+    );
+    let q = "?columns=time:Zeit,F_parallel:Kraft%201,F_perp:Kraft%202";
+    let (st, up) = upload(&s, &id, q, t.clone().into_bytes()).await;
+    assert_eq!(st, 201, "{up}");
+    assert_eq!(stored_rows(&s, &id).await, reference, "upload mapping");
+    assert_eq!(
+        up["upload"]["provenance"]["columns"][1]["channel_from"],
+        "upload"
+    );
+    let mut spec = experiment(&[90.0], 10.0, 5.0);
+    spec["instrument_profile"] = json!({"name": "bench rig", "columns":
+        {"time": "Zeit", "F_parallel": "Kraft 1", "F_perp": "Kraft 2"}});
+    let (rows, prov) = stored_series(&s, Some(spec.clone()), "", t.into_bytes()).await;
+    assert_eq!(rows, reference, "the job's instrument profile");
+    assert_eq!(prov["columns"][2]["channel_from"], "profile");
+    // A profile that names no channel is a rule of the job.
+    spec["instrument_profile"]["columns"]["force"] = json!("Kraft 3");
+    let r = s
+        .http
+        .post(s.url("/api/v1/jobs"))
+        .json(&spec)
+        .send()
+        .await
+        .unwrap();
+    let p: Value = r.json().await.unwrap();
+    assert_eq!(
+        p["errors"][0]["field"], "instrument_profile.columns.force",
+        "{p}"
+    );
+
+    // 4. A TA TRIOS-style text export: `[step]` sections, each step named on the next line,
+    //    forces as Fx/Fz of a sensor that turns with the flow (force_axes=flow).
+    let mut t = String::from("Filename\trun-90.tri\nInstrument serial number\t4010-1234\n\n");
+    for (name, rows) in [
+        ("Peak hold - 1", restarted(&pre, 10.0)),
+        ("Peak hold - 2", rot.clone()),
+    ] {
+        t.push_str(&format!("[step]\n{name}\nTime\tFx\tFz\nms\tmN\tmN\n"));
+        for r in &rows {
+            t.push_str(&format!("{}\t{}\t{}\n", r[0], r[1], r[2]));
+        }
+        t.push('\n');
+    }
+    let id = create(&s, &experiment(&[90.0], 10.0, 5.0)).await;
+    let (st, p) = upload(&s, &id, "", t.clone().into_bytes()).await;
+    assert_eq!(st, 422, "Fx/Fz without the sensor's axes: {p}");
+    assert_eq!(p["errors"][0]["field"], "force_axes", "{p}");
+    let (st, up) = upload(&s, &id, "?force_axes=flow", t.into_bytes()).await;
+    assert_eq!(st, 201, "{up}");
+    assert_eq!(stored_rows(&s, &id).await, reference, "TRIOS-style export");
+    let blocks = &up["upload"]["provenance"]["blocks"];
+    assert!(
+        blocks[1]["meta"].to_string().contains("Peak hold - 2"),
+        "{blocks}"
+    );
+
+    // 5. Fx/Fz fixed to the stages (force_axes=stage): at θ = 90° the flow runs along −z,
+    //    so F∥ = −Fz and F⊥ = Fx after the rotation, and F∥ = Fx during the preshear.
+    let mut t = String::from("time,Fx,Fz\nms,mN,mN\n");
+    for r in &pre {
+        t.push_str(&format!("{},{},0\n", r[0], r[1]));
+    }
+    for r in &rot {
+        let neg = if r[1].starts_with('-') {
+            r[1][1..].to_string()
+        } else {
+            format!("-{}", r[1])
+        };
+        t.push_str(&format!("{},{},{}\n", r[0], r[2], neg));
+    }
+    let (rows, prov) = stored_series(&s, None, "?force_axes=stage", t.into_bytes()).await;
+    assert_eq!(rows, reference, "stage axes");
+    assert_eq!(prov["force_axes"], "stage");
+
+    // 6. Two angles in one file, one block each, the angles given in block order.
+    let two = || experiment(&[90.0, 180.0], 10.0, 5.0);
+    let ref_id = create(&s, &two()).await;
+    for theta in [90, 180] {
+        let (st, up) = upload(
+            &s,
+            &ref_id,
+            &format!("?theta_deg={theta}"),
+            csv_file(3.5, 10.0, &post).into_bytes(),
+        )
+        .await;
+        assert_eq!(st, 201, "{up}");
+    }
+    let mut t = String::new();
+    for _ in [90, 180] {
+        t.push_str("Time\tF_parallel\tF_perp\n[ms]\t[mN]\t[mN]\n");
+        for r in pre.iter().chain(&rot) {
+            t.push_str(&format!("{}\t{}\t{}\n", r[0], r[1], r[2]));
+        }
+        t.push('\n');
+    }
+    let (rows, _) =
+        stored_series(&s, Some(two()), "?theta_deg=90,180", t.clone().into_bytes()).await;
+    assert_eq!(
+        rows,
+        stored_rows(&s, &ref_id).await,
+        "two angles, one block each"
+    );
+    // Without the angles, two blocks of one angle would be read as preshear + rotation: the
+    // job has two angles, so it asks which.
+    let id = create(&s, &two()).await;
+    let (st, p) = upload(&s, &id, "?theta_deg=90,180,0", t.into_bytes()).await;
+    assert_eq!(
+        (st, p["errors"][0]["field"].as_str()),
+        (422, Some("theta_deg")),
+        "{p}"
+    );
+    s.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_file_with_three_problems_reports_all_three_and_the_preview_shows_them() {
+    let s = Server::start(1).await;
+    let id = create(&s, &experiment(&[90.0], 10.0, 5.0)).await;
+    // An unknown unit (line 2, field 3), a value that is no number (line 4, field 2), and a
+    // row with a field missing (line 6).
+    let bad = "time,F_parallel,F_perp\ns,N,kgf\n0,1,0\n1,abc,0\n2,3,0\n3,4\n4,5,0\n";
+    let (st, p) = upload(&s, &id, "?eta12_ss_pa_s=100", bad.as_bytes().to_vec()).await;
+    assert_eq!(st, 422, "{p}");
+    let errors = p["errors"].as_array().unwrap();
+    let places: Vec<(Option<u64>, Option<u64>, &str)> = errors
+        .iter()
+        .map(|e| {
+            (
+                e["line"].as_u64(),
+                e["column"].as_u64(),
+                e["field"].as_str().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        places,
+        vec![
+            (Some(2), Some(3), "F_perp"),
+            (Some(4), Some(2), "F_parallel"),
+            (Some(6), Some(3), "file"),
+        ],
+        "{p}"
+    );
+    assert!(
+        p["detail"]
+            .as_str()
+            .unwrap()
+            .starts_with("rejected file: 3 problems"),
+        "{p}"
+    );
+    assert_eq!(s.job(&id).await["points"], 0);
+
+    // The preview reads the same file and stores nothing: how it was read, its first rows,
+    // the same three problems.
+    let r = s
+        .http
+        .post(s.url(&format!("/api/v1/jobs/{id}/data/preview?eta12_ss_pa_s=100")))
+        .body(bad)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    let v: Value = r.json().await.unwrap();
+    assert_eq!(v["accepted"], false);
+    assert_eq!(v["problems"].as_array().unwrap().len(), 3, "{v}");
+    assert_eq!(v["delimiter"], ",");
+    assert_eq!(v["columns"][2]["unit"], "kgf");
+    assert_eq!(v["first_rows"][1]["cells"], json!(["1", "abc", "0"]));
+    assert_eq!(v["first_rows"][1]["values"], json!([1.0, null, 0.0]));
+    // A file that needs a mapping and a rotation time, fixed step by step in the preview.
+    let mut t = String::from("Zeit;Kraft 1;Kraft 2\ns;N;N\n");
+    for k in 0..60 {
+        t.push_str(&format!("{},{};2;0\n", k / 2, (k % 2) * 5));
+    }
+    let preview = |q: &'static str| {
+        let (s, t, id) = (&s, t.clone(), id.clone());
+        async move {
+            let r = s
+                .http
+                .post(s.url(&format!("/api/v1/jobs/{id}/data/preview{q}")))
+                .body(t)
+                .send()
+                .await
+                .unwrap();
+            r.json::<Value>().await.unwrap()
+        }
+    };
+    let v = preview("").await;
+    assert_eq!(v["accepted"], false);
+    assert_eq!(v["columns"][0]["channel"], "time", "Zeit is an alias: {v}");
+    assert_eq!(v["columns"][1]["role"], "raw");
+    assert_eq!(v["problems"][0]["field"], "F_parallel", "{v}");
+    let v = preview("?columns=time:Zeit,F_parallel:Kraft%201,F_perp:Kraft%202").await;
+    assert_eq!(v["decimal"], "comma");
+    assert_eq!(v["columns"][1]["channel"], "F_parallel");
+    let fields: Vec<&str> = v["problems"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["field"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        fields,
+        ["eta12_ss_pa_s", "rotation_at_s"],
+        "both symptoms of a missing rotation time: {v}"
+    );
+    let v =
+        preview("?columns=time:Zeit,F_parallel:Kraft%201,F_perp:Kraft%202&rotation_at_s=25").await;
+    assert_eq!(v["accepted"], true, "{v}");
+    assert_eq!(v["angles"][0]["preshear_rows"], 50);
+    let ss = v["angles"][0]["eta12_ss_pa_s"].as_f64().unwrap();
+    assert!((ss - 2.0 / (AREA * RATE)).abs() < 1e-12 * ss, "{v}");
+    assert_eq!(s.job(&id).await["points"], 0, "a preview stores nothing");
+    s.stop().await;
+}

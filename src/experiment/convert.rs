@@ -946,37 +946,49 @@ fn angle(
     ch: &Channels,
     setup: &Setup,
     opts: &Options,
-) -> Result<AngleData, DataError> {
+) -> Result<AngleData, Vec<DataError>> {
     let theta = seg.theta;
     let to_pa_s = 1.0 / (setup.plate_area_m2 * setup.rate);
     let time_field = ch.get(Channel::Time).map(|a| table.columns[a.column].field);
     let all = seg.pre.len() + seg.post.len();
     if seg.post.len() < 3 {
         let last = seg.post.last().or(seg.pre.last()).map_or(1, |r| r.line);
-        return Err(DataError::new(
-            DataErrorKind::Protocol,
-            format!(
-                "theta_deg = {theta}: {} rows at or after the rotation (t = {} s); at least 3 \
-                 are needed",
-                seg.post.len(),
-                seg.t_rot
-            ),
-        )
-        .at(last, time_field)
-        .field("time"));
+        return Err(vec![
+            DataError::new(
+                DataErrorKind::Protocol,
+                format!(
+                    "theta_deg = {theta}: {} rows at or after the rotation (t = {} s); at least \
+                     3 are needed",
+                    seg.post.len(),
+                    seg.t_rot
+                ),
+            )
+            .at(last, time_field)
+            .field("time"),
+        ]);
     }
-    let (ss_pa_s, source, ss_err, window) = steady_state(seg, ch, opts, to_pa_s)?;
-    if !(ss_pa_s.is_finite() && ss_pa_s > 0.0) {
-        return Err(DataError::new(
-            DataErrorKind::Value,
-            format!(
-                "theta_deg = {theta}: η12_SS = {ss_pa_s} Pa·s is not positive: check the sign \
-                 convention of F_parallel (the force the suspension exerts along the flow)"
-            ),
-        )
-        .field("F_parallel"));
-    }
-    let (mut points, raw) = points(table, seg, ch, setup, to_pa_s)?;
+    // Both checks run, so that a file starting with its preshear hears of both
+    // symptoms at once (no preshear rows, strain beyond the protocol).
+    let steady = steady_state(seg, ch, opts, to_pa_s).and_then(|ss| {
+        if ss.0.is_finite() && ss.0 > 0.0 {
+            Ok(ss)
+        } else {
+            Err(DataError::new(
+                DataErrorKind::Value,
+                format!(
+                    "theta_deg = {theta}: η12_SS = {} Pa·s is not positive: check the sign \
+                     convention of F_parallel (the force the suspension exerts along the flow)",
+                    ss.0
+                ),
+            )
+            .field("F_parallel"))
+        }
+    });
+    let series = points(table, seg, ch, setup, to_pa_s);
+    let ((ss_pa_s, source, ss_err, window), (mut points, raw)) = match (steady, series) {
+        (Ok(a), Ok(b)) => (a, b),
+        (a, b) => return Err(a.err().into_iter().chain(b.err()).collect()),
+    };
     let e12: Vec<f64> = points.iter().map(|p| p.eta12).collect();
     let e32: Vec<f64> = points.iter().map(|p| p.eta32).collect();
     let (n12, n32) = (noise(&e12), noise(&e32));
@@ -1104,6 +1116,9 @@ pub fn convert_table(
     opts: &Options,
 ) -> Result<Converted, Rejected> {
     let mut problems = Problems::default();
+    for e in &table.problems {
+        problems.push(e.clone());
+    }
     let ch = assign_channels(table, mapping, &mut problems);
     bad_cells(table, &ch, &mut problems);
     if let Some(r) = problems.rejected() {
@@ -1135,7 +1150,7 @@ pub fn convert_table(
     for seg in &segs {
         match angle(table, seg, &ch, setup, opts) {
             Ok(a) => angles.push(a),
-            Err(e) => problems.push(e),
+            Err(list) => list.into_iter().for_each(|e| problems.push(e)),
         }
     }
     if let Some(r) = problems.rejected() {

@@ -120,6 +120,10 @@ pub struct Table {
     pub bad_cells: Vec<BadCell>,
     /// Bad cells per column, all of them.
     pub bad_counts: Vec<usize>,
+    /// Problems of the layout that still let the rest be read (rows of the wrong length, a
+    /// data row outside a block, the decimal separator): the conversion reports them with
+    /// its own.
+    pub problems: Vec<DataError>,
 }
 
 impl Table {
@@ -531,7 +535,11 @@ impl<'c, 't> Reader<'c, 't> {
             }
         };
         let (rows, bad_cells, bad_counts) = numbers(&self.data, &self.columns, decimal, label);
-        let table = Table {
+        if self.problems.full() || rows.is_empty() {
+            return Err(self.problems.rejected().unwrap_or_else(unreachable_empty));
+        }
+        let problems = self.problems.rejected().map_or(Vec::new(), |r| r.errors);
+        Ok(Table {
             format: if delimiter == '\t' {
                 Format::InstrumentText
             } else {
@@ -545,13 +553,13 @@ impl<'c, 't> Reader<'c, 't> {
             rows,
             bad_cells,
             bad_counts,
-        };
-        self.problems.result(table)
+            problems,
+        })
     }
 }
 
 fn unreachable_empty() -> Rejected {
-    DataError::new(DataErrorKind::Syntax, "no header row").into()
+    DataError::new(DataErrorKind::Empty, "no data rows").into()
 }
 
 type Numbers = (Vec<Row>, Vec<BadCell>, Vec<usize>);
@@ -823,7 +831,11 @@ fn json(text: &str, max_rows: usize) -> Result<Table, Rejected> {
         })
         .collect();
     let n = rows.len();
-    problems.result(Table {
+    if problems.full() || rows.is_empty() {
+        return Err(problems.rejected().unwrap_or_else(unreachable_empty));
+    }
+    let problems = problems.rejected().map_or(Vec::new(), |r| r.errors);
+    Ok(Table {
         format: Format::Json,
         delimiter: None,
         decimal: None,
@@ -838,6 +850,7 @@ fn json(text: &str, max_rows: usize) -> Result<Table, Rejected> {
         rows,
         bad_cells,
         bad_counts,
+        problems,
     })
 }
 
@@ -989,8 +1002,8 @@ mod tests {
 
     #[test]
     fn every_bad_row_is_reported() {
-        let r = read("time,F\ns,N\n0,1\n1\n2,2\n3,3,3\n", None).unwrap_err();
-        let lines: Vec<_> = r.errors.iter().map(|e| e.line).collect();
+        let t = read("time,F\ns,N\n0,1\n1\n2,2\n3,3,3\n", None).unwrap();
+        let lines: Vec<_> = t.problems.iter().map(|e| e.line).collect();
         assert_eq!(lines, vec![Some(4), Some(6)]);
     }
 }
