@@ -3,7 +3,7 @@
 
 CARGO ?= cargo
 
-.PHONY: run example test bench fmt lint build openapi web browser-test
+.PHONY: run example test test-deps fuzz-api bench fmt lint build openapi web browser-test
 
 NPM ?= npm
 WEB_SOURCES := $(wildcard web/src/*) web/index.html web/vite.config.js web/package.json
@@ -29,17 +29,27 @@ run: build
 example: build
 	$(CARGO) run --release --locked -- run examples/sweep-045.json
 
-# Everything: formatting, lints, unit, property and black-box tests, then the dashboard in a
-# real Chromium (Playwright) against the release binary.
+# Everything: formatting, lints, unit, property and black-box tests, the dashboard in a
+# real Chromium (Playwright) against the release binary, then the API fuzzing. `test-deps`
+# first brings what the tests need when it is missing (Chromium, Node, schemathesis; see
+# .ci/test-deps.sh), or stops at once with the command to run.
 # (The browser tests reuse the binary `cargo test` just built: `cargo build` would compile
 # the crate once more, without the dev-dependencies' features.)
-test: web lint
+test: test-deps web lint
 	$(CARGO) test --release --locked
 	cd web && SHEARLAB_BIN=$(CURDIR)/target/release/shearlab $(NPM) test
+	$(MAKE) --no-print-directory fuzz-api
+
+test-deps:
+	bash .ci/test-deps.sh
+
+# schemathesis against the server's own OpenAPI document (needs the release binary).
+fuzz-api:
+	PATH=$(CURDIR)/target/ci-venv/bin:$$PATH bash .ci/fuzz-api.sh
 
 # Playwright (playwright-core) drives /usr/bin/chromium against `shearlab serve` on a
 # temporary database; screenshots go to target/screenshots/.
-browser-test: build
+browser-test: test-deps build
 	cd web && SHEARLAB_BIN=$(CURDIR)/target/release/shearlab $(NPM) test
 
 lint:
