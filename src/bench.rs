@@ -107,7 +107,7 @@ pub fn gw(repeats: usize, tolerances: &[f64]) -> Result<Vec<Row>, EngineError> {
     Ok(rows)
 }
 
-/// The table as Markdown, as printed by `shearlab bench gw` and copied into README.md.
+/// The table as Markdown, as printed by `shearlab bench gw` and copied into docs/benchmarks.md.
 pub fn format_table(rows: &[Row]) -> String {
     let mut s = String::from(
         "| method | tolerance | wall time (median) | steps | max rel. error η12 | max error η32 / η12_SS | reported error |\n\
@@ -137,7 +137,7 @@ pub fn format_table(rows: &[Row]) -> String {
     s
 }
 
-/// What `shearlab bench dem` measures (see README, "DEM benchmark").
+/// What `shearlab bench dem` measures (see docs/benchmarks.md, "DEM step cost").
 #[derive(Debug, Clone)]
 pub struct DemBench {
     pub ns: Vec<usize>,

@@ -189,7 +189,7 @@ enum BenchTarget {
         repeat: usize,
     },
     /// DEM: cost per step, its split and its growth with N, for each linear solver and
-    /// thread count, measured on sheared states (README, "DEM benchmark").
+    /// thread count, measured on sheared states (docs/benchmarks.md, "DEM step cost").
     Dem {
         /// Particle numbers, comma separated.
         #[arg(long, value_delimiter = ',', default_value = "500,1000,2000")]

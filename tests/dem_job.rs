@@ -266,7 +266,7 @@ fn a_job_from_the_lf_dem_file_in_compat_mode_reproduces_the_reference() {
         e.contains("dem.initial: cannot read no/such/file.dat"),
         "{e}"
     );
-    bad["dem"]["initial"] = json!("../shared/file.dat");
+    bad["dem"]["initial"] = json!("../outside/file.dat");
     refused(bad.clone(), "dem.initial", "relative path without `..`");
     bad["dem"]["initial"] = json!("tests/data/lfdem/D3N200VF0.45Bidi1.4_0.5Cubic_1.dat");
     bad["phi"] = json!(0.5);

@@ -1,8 +1,8 @@
 //! Particle simulation (DEM) of lubricated frictional spheres under shear rotation, after
-//! `../shared/docs/dem-method.md` (the method of Mari, Seto, Morris & Denn 2014, as coded in
-//! LF_DEM). Pure and synchronous.
+//! `docs/dem-method.md` (the method of Mari, Seto, Morris & Denn 2014, as coded in LF_DEM);
+//! how a job runs is `docs/dem-engine.md`. Pure and synchronous.
 //!
-//! Built piece by piece; so far: [`lubrication`], the pair resistance coefficients and the
+//! Modules: [`lubrication`], the pair resistance coefficients and the
 //! 12×12 pair blocks of the resistance matrix (dense, and in the compact form the solver
 //! uses); [`lees_edwards`], the periodic box with a
 //! two-component shift; [`cells`], neighbour search; [`rng`], the seeded generator;
@@ -11,10 +11,10 @@
 //! Cholesky alternative (faer); [`solver`], the choice between them per step; [`contact`], springs
 //! with Coulomb friction; [`stress`], lubrication stresslets; [`lfdem`], the reference code's
 //! configuration files; [`simulation`], predictor–corrector time stepping with lubrication,
-//! drag, contact springs, Coulomb friction and dashpots, and shear rotation. Checked against
+//! drag, contact springs, Coulomb friction and dashpots, and shear rotation; [`stiffness`],
+//! the `"auto"` stiffness tuning; [`job`], a `"kind": "dem"` job: replicas with error bars, a
+//! tolerance that adds replicas, checkpoints and bit-for-bit resumption. Checked against
 //! LF_DEM: η12 at strains 0, 0.01, 0.02 to every printed digit.
-//!
-//! Not yet: replicas, checkpoints.
 
 pub mod cells;
 pub mod cholesky;

@@ -10,7 +10,7 @@
 //! bound by memory traffic. Dense 6×6 pair blocks (288 bytes, read twice per product)
 //! leave the 2 MB cache per core from N ≈ 1000, and the cost per pair grew with N; the
 //! compact blocks, copied into one contiguous array per row in product order (72 bytes per
-//! entry), keep the cost per pair flat (README, "DEM benchmark").
+//! entry), keep the cost per pair flat (docs/benchmarks.md, "DEM step cost").
 //!
 //! Threads: assembly and the matrix–vector product use rayon, with results that do not
 //! depend on the number of threads or their scheduling: pair blocks are computed in
@@ -92,7 +92,7 @@ impl Hydrodynamics {
     }
 }
 
-/// How the resistance system R 𝒰 = F is solved (see README, "Linear solver").
+/// How the resistance system R 𝒰 = F is solved (see docs/dem-engine.md, "Linear solver").
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum LinearSolver {
     /// Block-Jacobi preconditioned conjugate gradient to ‖F − R𝒰‖ ≤ rel_tol ‖F‖,
@@ -108,7 +108,7 @@ pub enum LinearSolver {
 /// in the step (∝ disp_max²), while a relative residual ε changes the velocities by a few ε
 /// (measured against Cholesky: 2–5 ε) and the trajectory by O(ε): with ε = disp_max² the
 /// solver's error stays a fixed small fraction of the step error as disp_max is refined.
-/// At the default disp_max = 1e-3 this is 1e-6 (README, "Linear solver", for the figures).
+/// At the default disp_max = 1e-3 this is 1e-6 (docs/dem-engine.md, "Linear solver", for the figures).
 pub fn step_tolerance(disp_max: f64) -> f64 {
     (disp_max * disp_max).clamp(1e-12, 1e-4)
 }
@@ -119,7 +119,7 @@ pub const CHUNK: usize = 64;
 
 /// Smallest rayon task of each kind of loop, in particles (rows) or pairs; below twice
 /// these sizes a loop runs on the calling thread. Measured on the 2-core VM of the
-/// benchmark (README, "DEM benchmark"): rayon's fork–join costs 5–10 µs there, and
+/// benchmark (docs/benchmarks.md, "DEM step cost"): rayon's fork–join costs 5–10 µs there, and
 /// splitting the conjugate gradient's passes in two made a step slower, not faster, at every
 /// N up to 2000 (N = 2000: 26.1 against 21.5 wall ms per step, the per-row work of both
 /// cores slowing as the vectors move between their caches each pass), with work stealing

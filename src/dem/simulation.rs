@@ -6,9 +6,8 @@
 //! LF_DEM's output procedure (land exactly on the output strain, then one zero-length step
 //! whose solve gives the stress).
 //!
-//! Scope so far: the total stress (solvent, lubrication stresslets, contact forces). Its
-//! split into hydrodynamic and contact parts (separate solves per force group, §6) is not
-//! computed yet.
+//! Output stress: solvent, lubrication stresslets and contact forces, split into hydrodynamic
+//! and contact parts by separate solves per force group (docs/dem-method.md §6).
 
 use nalgebra::{Matrix3, Vector3, Vector6};
 use rayon::prelude::*;
@@ -30,7 +29,7 @@ use super::stress::{RotationalStresslet, lubrication_stresslets, solvent};
 pub struct Numerics {
     /// Largest displacement per step, in units of the small radius.
     pub disp_max: f64,
-    /// How the resistance system is solved (README, "Linear solver").
+    /// How the resistance system is solved (docs/dem-engine.md, "Linear solver").
     pub solver: LinearSolver,
     pub stresslet: RotationalStresslet,
     pub dashpot_rhs: DashpotRhs,

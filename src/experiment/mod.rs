@@ -1,4 +1,4 @@
-//! Cross-rheometer data (`../shared/docs/cross-rheometer.md`): from an uploaded file to the
+//! Cross-rheometer data (`docs/cross-rheometer.md`): from an uploaded file to the
 //! same [`Point`](crate::series::Point) series the models produce, with provenance.
 //!
 //! - [`decode`]: bytes to text (UTF-8, or UTF-8/UTF-16 with a byte-order mark; anything else

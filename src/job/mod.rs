@@ -5,9 +5,10 @@
 //! so that the engines only ever see a complete, physically admissible job. Errors name the
 //! field path (`protocol.theta_deg[3]`) and the rule that failed.
 //!
-//! Extension points: `kind` selects the physics; each kind has its own optional parameter block
-//! (`gw` now; `dem`, `instrument`/`sample` later). Blocks that belong to another kind are
-//! rejected, so adding a kind never changes the meaning of an existing job.
+//! Extension points: `kind` selects the physics; each kind has its own optional parameter blocks
+//! (`gw`; `dem`; `instrument`, `sample` and the bookkeeping fields of an experiment). Blocks
+//! that belong to another kind are rejected, so adding a kind never changes the meaning of an
+//! existing job. The fields, defaults and rules are listed in `docs/job-schema.md`.
 
 mod de;
 mod experiment;
@@ -122,7 +123,7 @@ pub enum Preshear {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ThetaList(pub Vec<f64>);
 
-/// GW model parameters (see `../shared/docs/gw-model.md`). The defaults are the values in the
+/// GW model parameters (see `docs/gw-model.md`). The defaults are the values in the
 /// text of the shear-rotation paper; the caption of its Fig. 3 swaps `alpha0` and `chi0`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -173,8 +174,8 @@ impl Default for GwParams {
     }
 }
 
-/// Particle-simulation parameters (see `../shared/docs/dem-method.md`; defaults are the
-/// paper-like values of its summary table).
+/// Particle-simulation parameters (see `docs/dem-method.md`; defaults are the paper-like
+/// values of its parameter table).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DemParams {
@@ -200,7 +201,7 @@ pub struct DemParams {
     #[serde(default)]
     pub lubrication: LubricationSpec,
     /// Normal and tangential contact stiffness, units F0/a, or `"auto"`: LF_DEM's tuning
-    /// towards a 5 % overlap / tangential stretch (dem-method.md §3), starting from 1e4 / 5e3.
+    /// towards a 5 % overlap / tangential stretch (docs/dem-method.md §3), starting from 1e4 / 5e3.
     #[serde(default = "DemParams::default_kn")]
     pub kn: Stiffness,
     #[serde(default = "DemParams::default_kt")]
