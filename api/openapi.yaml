@@ -1736,8 +1736,8 @@ components:
     DemParams:
       type: object
       description: |-
-        Particle-simulation parameters (see `../shared/docs/dem-method.md`; defaults are the
-        paper-like values of its summary table).
+        Particle-simulation parameters (see `docs/dem-method.md`; defaults are the paper-like
+        values of its parameter table).
       properties:
         checkpoint_every_strain:
           type: number
@@ -1766,7 +1766,7 @@ components:
           $ref: '#/components/schemas/Stiffness'
           description: |-
             Normal and tangential contact stiffness, units F0/a, or `"auto"`: LF_DEM's tuning
-            towards a 5 % overlap / tangential stretch (dem-method.md §3), starting from 1e4 / 5e3.
+            towards a 5 % overlap / tangential stretch (docs/dem-method.md §3), starting from 1e4 / 5e3.
         kt:
           $ref: '#/components/schemas/Stiffness'
         lubrication:
@@ -1830,7 +1830,7 @@ components:
     GwParams:
       type: object
       description: |-
-        GW model parameters (see `../shared/docs/gw-model.md`). The defaults are the values in the
+        GW model parameters (see `docs/gw-model.md`). The defaults are the values in the
         text of the shear-rotation paper; the caption of its Fig. 3 swaps `alpha0` and `chi0`.
       properties:
         alpha0:
