@@ -3,7 +3,7 @@
 
 CARGO ?= cargo
 
-.PHONY: run example test test-deps fuzz-api bench fmt lint build openapi web browser-test
+.PHONY: run example test test-deps fuzz-api bench bench-scipy fmt lint build openapi web browser-test
 
 NPM ?= npm
 WEB_SOURCES := $(wildcard web/src/*) web/index.html web/vite.config.js web/package.json
@@ -66,3 +66,10 @@ openapi: build
 
 fmt:
 	$(CARGO) fmt --all
+
+# Whole processes side by side: `shearlab run` against a scipy RK45 script doing the same GW
+# sweep (benches/gw_vs_scipy.py); numpy and scipy go into target/bench-venv.
+bench-scipy: build
+	[ -x target/bench-venv/bin/python ] || python3 -m venv target/bench-venv
+	target/bench-venv/bin/python -m pip install --quiet --disable-pip-version-check -r benches/requirements.txt
+	target/bench-venv/bin/python benches/gw_vs_scipy.py target/release/shearlab target/bench-venv/bin/python benches/gw-sweep-37x1000.json --repeat 10

@@ -14,7 +14,7 @@
 //! ```
 //!
 //! Decisions: numbers are written in the shortest form that reads back to the same f64 (the
-//! CSV with `ryu`, JSON with serde_json's round-trip parser), texts stored as JSON are written
+//! CSV with `output::ShortestF64`, JSON with serde_json's round-trip parser), texts stored as JSON are written
 //! verbatim, and the manifest holds no export time — so the same data always give the same
 //! bytes, and export → import → export reproduces every file. Jobs that are queued or running
 //! are not exported (their state lives in a worker); the manifest lists them as skipped.
@@ -145,7 +145,7 @@ fn series_csv(points: &Rows) -> Result<Vec<u8>, String> {
             .join(","),
     );
     out.push('\n');
-    let mut floats = ryu::Buffer::new();
+    let mut floats = crate::output::ShortestF64::new();
     for p in points {
         for (i, c) in columns.iter().enumerate() {
             if i > 0 {
@@ -154,7 +154,7 @@ fn series_csv(points: &Rows) -> Result<Vec<u8>, String> {
             match p.get(*c) {
                 None | Some(Value::Null) => {}
                 Some(Value::Integer(x)) => out.push_str(&x.to_string()),
-                Some(Value::Real(x)) if x.is_finite() => out.push_str(floats.format_finite(*x)),
+                Some(Value::Real(x)) if x.is_finite() => out.push_str(floats.format(*x)),
                 Some(Value::Real(x)) => return Err(format!("{c} holds the non-finite value {x}")),
                 Some(Value::Text(t)) => out.push_str(&csv_quote(t)),
                 Some(Value::Blob(_)) => return Err(format!("{c} is binary")),

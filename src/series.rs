@@ -61,46 +61,41 @@ pub fn unit(column: &str) -> &'static str {
 }
 
 impl Point {
-    /// Values in the order of [`CORE_COLUMNS`].
-    pub fn core_values(&self) -> [f64; 9] {
-        [
-            self.theta_deg,
-            self.strain,
-            self.eta12,
-            self.eta32,
-            self.eta12_h,
-            self.eta12_c,
-            self.eta32_h,
-            self.eta32_c,
-            self.xi,
-        ]
-    }
-
     /// Every exported value in the order of [`columns`]; `None` where the source has none.
     pub fn values(&self) -> [Option<f64>; 17] {
-        let mut out = [None; 17];
-        for (o, v) in out.iter_mut().zip(
-            self.core_values()
-                .into_iter()
-                .chain([f64::NAN; 2])
-                .chain(self.fabric),
-        ) {
-            *o = Some(v);
-        }
-        out[9] = self.eta12_err;
-        out[10] = self.eta32_err;
-        if self.only_totals {
-            // eta12_h, eta12_c, eta32_h, eta32_c, xi and the fabric: not measured.
-            out[4..9].fill(None);
-            out[11..].fill(None);
-        }
-        out
+        // Written out rather than chained: this runs once per number of every CSV and JSON row.
+        let measured = |x: f64| (!self.only_totals).then_some(x);
+        let f = &self.fabric;
+        [
+            Some(self.theta_deg),
+            Some(self.strain),
+            Some(self.eta12),
+            Some(self.eta32),
+            // eta12_h, eta12_c, eta32_h, eta32_c, xi and the fabric: not measured by a rheometer.
+            measured(self.eta12_h),
+            measured(self.eta12_c),
+            measured(self.eta32_h),
+            measured(self.eta32_c),
+            measured(self.xi),
+            self.eta12_err,
+            self.eta32_err,
+            measured(f[0]),
+            measured(f[1]),
+            measured(f[2]),
+            measured(f[3]),
+            measured(f[4]),
+            measured(f[5]),
+        ]
     }
 
     /// Name of the first non-finite value, if any.
     pub fn non_finite_field(&self) -> Option<&'static str> {
+        let values = self.values();
+        if values.iter().all(|v| v.is_none_or(f64::is_finite)) {
+            return None;
+        }
         columns()
-            .zip(self.values())
+            .zip(values)
             .find(|(_, v)| v.is_some_and(|v| !v.is_finite()))
             .map(|(name, _)| name)
     }

@@ -522,7 +522,7 @@ pub fn csv_response(columns: &[(String, String)], rows: &[Vec<Option<f64>>]) -> 
     out.push('\n');
     out.push_str(&units.join(","));
     out.push('\n');
-    let mut buf = ryu::Buffer::new();
+    let mut buf = crate::output::ShortestF64::new();
     for row in rows {
         for (i, v) in row.iter().enumerate() {
             if i > 0 {
