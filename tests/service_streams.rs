@@ -246,8 +246,29 @@ async fn sigterm_releases_running_work_and_a_restart_finishes_it() {
     let http = reqwest::Client::new();
     let mut server = spawn_serve(&db, 15);
     let spec = sweep(100, 2000);
+    let total = 100 * 2001;
     let id = common::submit_to(&http, &server.base, &spec).await;
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    // The premise: the signal comes while the job runs, with part of its points stored.
+    let mut running = None;
+    for _ in 0..2000 {
+        let job: Value = http
+            .get(format!("{}/api/v1/jobs/{id}", server.base))
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        let points = job["points"].as_i64().unwrap();
+        if job["status"] == "running" && points > 0 {
+            running = Some(points);
+            break;
+        }
+        assert_ne!(job["status"], "succeeded", "the job ended before it could be interrupted");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let stored_before = running.expect("the job never ran with points stored");
+    assert!(stored_before < total, "{stored_before} points: nothing left to interrupt");
     let pid = server.child.id().to_string();
     std::process::Command::new("kill")
         .args(["-TERM", &pid])
@@ -258,6 +279,10 @@ async fn sigterm_releases_running_work_and_a_restart_finishes_it() {
     let restarted = spawn_serve(&db, 15);
     let job = wait_for(&http, &restarted.base, &id).await;
     assert_eq!(job["status"], "succeeded");
+    assert!(
+        job["attempts"].as_i64().unwrap() >= 2,
+        "the released job ran again after the restart: {job}"
+    );
     let csv = common::text(&http, format!("{}/api/v1/jobs/{id}/series", restarted.base)).await;
     assert_eq!(csv, cli_csv(&spec));
     let mut restarted = restarted;

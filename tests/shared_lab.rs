@@ -506,21 +506,28 @@ async fn scopes_expiry_and_revocation() {
     assert_eq!(origin("http://evil.example").await.unwrap().status(), 403);
     assert_eq!(origin(&s.base).await.unwrap().status(), 200);
 
-    // Expiry: valid until its time, then 401.
-    let (_, short) = lab
-        .store
-        .create_token(&NewToken {
-            lab: "alpha".into(),
-            scope: Scope::Read,
-            label: None,
-            expires_at: Some(now_ms() + 1500),
-            limits: TokenLimits::default(),
-        })
-        .await
-        .unwrap();
-    assert_eq!(get(&s, "/api/v1/jobs", Some(&short)).await.0, 200);
-    tokio::time::sleep(Duration::from_millis(1700)).await;
-    let (status, _, body) = get(&s, "/api/v1/jobs", Some(&short)).await;
+    // Expiry, on both sides of the time without waiting for it: a token whose time is still
+    // ahead passes, one whose time has come (the store compares `expires_at <= now`) is 401.
+    let expiring = |expires_at: i64| {
+        let store = &lab.store;
+        async move {
+            store
+                .create_token(&NewToken {
+                    lab: "alpha".into(),
+                    scope: Scope::Read,
+                    label: None,
+                    expires_at: Some(expires_at),
+                    limits: TokenLimits::default(),
+                })
+                .await
+                .unwrap()
+                .1
+        }
+    };
+    let ahead = expiring(now_ms() + 60_000).await;
+    assert_eq!(get(&s, "/api/v1/jobs", Some(&ahead)).await.0, 200);
+    let come = expiring(now_ms()).await;
+    let (status, _, body) = get(&s, "/api/v1/jobs", Some(&come)).await;
     assert_eq!(status, 401);
     assert!(body.contains("expired"), "{body}");
     s.stop().await;

@@ -40,6 +40,37 @@ after(async () => {
 const ANGLES = [0, 30, 60, 90, 120, 150, 180];
 const POINTS = 400;
 const RINGS = 40;
+const DEM_SPEC = {
+  kind: 'dem', label: 'browser test DEM', phi: 0.45,
+  // Long enough to be still running after a reload and a drop with the faster DEM
+  // engine (compact pair blocks: 0.6 strain finished before the drop).
+  protocol: { preshear: { strain: 0.05 }, theta_deg: [0, 90, 180], strain: 2 },
+  dem: { n: 100, seed: 3, output_every_strain: 0.01 },
+};
+
+// Each test can run alone (`npm test -- --test-name-pattern=…`): a test that needs the GW sweep
+// or the DEM job an earlier test makes through the page submits the same job by the API when
+// that test did not run, and waits for it.
+async function submitAndWait(spec) {
+  const created = await api(server.base, '/api/v1/jobs', { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(spec) });
+  assert.equal(created.status, 201, created.text);
+  const id = created.body.id;
+  await waitFor(async () => (await api(server.base, `/api/v1/jobs/${id}`)).body.status === 'succeeded', { timeout: 180000, what: `job ${id}` });
+  return id;
+}
+
+async function theGwSweep() {
+  gwJob ??= await submitAndWait({
+    kind: 'gw', label: 'browser test sweep', phi: 0.45,
+    protocol: { theta_deg: ANGLES, strain: 5 }, output: { points: POINTS, spacing: 'log' },
+  });
+  return gwJob;
+}
+
+async function theDemJob() {
+  demJob ??= await submitAndWait(DEM_SPEC);
+  return demJob;
+}
 
 test('the dashboard is served by the binary itself', async () => {
   const index = await api(server.base, '/');
@@ -153,7 +184,9 @@ test('a GW sweep submitted through the form streams into the charts; maps and su
 });
 
 test('downloads are the API resources at full resolution', async () => {
-  assert.ok(gwJob);
+  await theGwSweep();
+  await page.goto(`${server.base}/#/jobs/${gwJob}`);
+  await page.waitForSelector('#chart-eta12[data-complete="true"]', { timeout: 60000 });
   const get = async (text) => {
     const [download] = await Promise.all([page.waitForEvent('download'), page.click(`#downloads a:text-is("${text}")`)]);
     return readFileSync(await download.path(), 'utf8');
@@ -174,14 +207,7 @@ test('downloads are the API resources at full resolution', async () => {
 });
 
 test('a reload while a simulation runs resumes the curves without gaps or duplicates', async () => {
-  const spec = {
-    kind: 'dem', label: 'browser test DEM', phi: 0.45,
-    // Long enough to be still running after a reload and a drop with the faster DEM
-    // engine (compact pair blocks: 0.6 strain finished before the drop).
-    protocol: { preshear: { strain: 0.05 }, theta_deg: [0, 90, 180], strain: 2 },
-    dem: { n: 100, seed: 3, output_every_strain: 0.01 },
-  };
-  const created = await api(server.base, '/api/v1/jobs', { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(spec) });
+  const created = await api(server.base, '/api/v1/jobs', { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(DEM_SPEC) });
   assert.equal(created.status, 201);
   demJob = created.body.id;
   await page.goto(`${server.base}/#/jobs/${demJob}`);
@@ -242,7 +268,8 @@ test('a reload while a simulation runs resumes the curves without gaps or duplic
 });
 
 test('compare view: one source per half of the map, features against θ', async () => {
-  assert.ok(gwJob && demJob);
+  await theGwSweep();
+  await theDemJob();
   await page.goto(`${server.base}/#/compare`);
   await page.waitForSelector('#compare-map[data-sectors]', { timeout: 30000 });
   // Upper half of one source and lower half of the other, both at φ = 0.45: GW has 7 angles
@@ -260,6 +287,7 @@ test('compare view: one source per half of the map, features against θ', async 
 });
 
 test('the jobs list follows the events stream; upload page; narrow window', async () => {
+  await theGwSweep();
   await page.goto(`${server.base}/#/`);
   await page.waitForSelector(`tr[data-job="${gwJob}"]`);
   const spec = { kind: 'gw', label: 'arrives live', phi: 0.5, protocol: { theta_deg: [45], strain: 2 } };
