@@ -86,7 +86,11 @@ pub fn csv_row_with(numbers: &mut ShortestF64, p: &Point, out: &mut String) {
 
 /// One row as a JSON array; a missing value is `null`.
 pub fn json_row(p: &Point, out: &mut String) {
-    let mut numbers = ShortestF64::new();
+    json_row_with(&mut ShortestF64::new(), p, out)
+}
+
+/// [`json_row`] with the caller's number buffer (for writers of many rows).
+pub fn json_row_with(numbers: &mut ShortestF64, p: &Point, out: &mut String) {
     out.push('[');
     for (i, v) in p.values().into_iter().enumerate() {
         if i > 0 {

@@ -17,7 +17,7 @@ use super::AppState;
 use super::auth::Caller;
 use super::error::{ApiError, Problem};
 use crate::job::{self, Kind, content_hash};
-use crate::output::{csv_columns, csv_header, csv_row, json_row};
+use crate::output::{ShortestF64, csv_columns, csv_header, csv_row_with, json_row_with};
 use crate::queue::{PRIORITY_CHEAP, PRIORITY_EXPENSIVE};
 use crate::series::{Point, unit};
 use crate::store::{JobFilter, JobRecord, JobStatus, NewJob, RenderResponse, SeriesFilter, now_ms};
@@ -462,20 +462,21 @@ impl SeriesStream {
                 }
                 self.after = page.last().map_or(self.after, |p| p.seq as i64);
                 let mut out = String::with_capacity(page.len() * 200);
+                let mut numbers = ShortestF64::new();
                 for p in &page {
                     if !self.keep(p) {
                         continue;
                     }
                     match self.format {
                         Format::Csv => {
-                            csv_row(p, &mut out);
+                            csv_row_with(&mut numbers, p, &mut out);
                             out.push('\n');
                         }
                         Format::Json => {
                             if !self.first_row {
                                 out.push(',');
                             }
-                            json_row(p, &mut out);
+                            json_row_with(&mut numbers, p, &mut out);
                         }
                     }
                     self.first_row = false;
