@@ -226,7 +226,11 @@ mod tests {
     fn same_as_ryu(x: f64) {
         let mut ours = ShortestF64::new();
         let mut ryu = ryu::Buffer::new();
-        let expected = if x.is_finite() { ryu.format_finite(x) } else { "nan" };
+        let expected = if x.is_finite() {
+            ryu.format_finite(x)
+        } else {
+            "nan"
+        };
         let got = ours.format(x);
         assert_eq!(got, expected, "bits {:#018x}", x.to_bits());
         if x.is_finite() {

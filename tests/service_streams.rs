@@ -264,11 +264,17 @@ async fn sigterm_releases_running_work_and_a_restart_finishes_it() {
             running = Some(points);
             break;
         }
-        assert_ne!(job["status"], "succeeded", "the job ended before it could be interrupted");
+        assert_ne!(
+            job["status"], "succeeded",
+            "the job ended before it could be interrupted"
+        );
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
     let stored_before = running.expect("the job never ran with points stored");
-    assert!(stored_before < total, "{stored_before} points: nothing left to interrupt");
+    assert!(
+        stored_before < total,
+        "{stored_before} points: nothing left to interrupt"
+    );
     let pid = server.child.id().to_string();
     std::process::Command::new("kill")
         .args(["-TERM", &pid])
