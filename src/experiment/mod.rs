@@ -1,4 +1,5 @@
-//! Cross-rheometer data (docs/experiments-files.md): from an uploaded file to the same
+//! Cross-rheometer data (`docs/cross-rheometer.md`; the accepted files and the column
+//! mapping: `docs/experiments-files.md`): from an uploaded file to the same
 //! [`Point`](crate::series::Point) series the models produce, with provenance.
 //!
 //! - [`ingest`]: the one entry point of an upload (API and `shearlab convert`): decode, read,
