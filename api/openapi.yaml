@@ -549,9 +549,9 @@ paths:
       tags:
       - experiments
       summary: |-
-        Upload one rheometer file (one angle, or several with a `theta_deg` column or per-block
-        metadata): multipart (`file` field, the parameters as text fields) or the raw file as the
-        body. All or nothing: a rejected file leaves no trace.
+        Upload one rheometer file (one angle, or several with a `theta_deg` column, per-block
+        metadata or a list of angles): multipart (`file` field, the parameters as text fields) or
+        the raw file as the body. All or nothing: a rejected file leaves no trace.
       operationId: upload_data
       parameters:
       - name: id
@@ -561,14 +561,13 @@ paths:
           type: string
       - name: theta_deg
         in: query
-        description: Angle of a one-angle file (else a theta_deg column, block metadata, or the job's only angle)
+        description: Angle of the file, or one per block (`90,180`); else a theta_deg column, block metadata, or the job's only angle
         required: false
         schema:
-          type: number
-          format: double
+          type: string
       - name: rotation_at_s
         in: query
-        description: Time of the rotation on the file's clock, s (default 0); earlier rows are the preshear
+        description: Time of the rotation on the file's clock, s (default 0; with a preshear block and a rotation block, on the rotation block's clock); earlier rows are the preshear
         required: false
         schema:
           type: number
@@ -586,6 +585,18 @@ paths:
         required: false
         schema:
           type: string
+      - name: columns
+        in: query
+        description: 'Explicit mapping, wins over the job''s instrument_profile and the aliases: `F_parallel:Force parallel,F_perp:Kraft 2 [mN]` (channels time, F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; an optional [unit] for files without one)'
+        required: false
+        schema:
+          type: string
+      - name: force_axes
+        in: query
+        description: 'For Fx/Fz columns: flow (the sensor turns with the flow) or stage (x along the preshear direction, z along its vorticity)'
+        required: false
+        schema:
+          type: string
       - name: file_name
         in: query
         description: Name recorded for a raw-body upload
@@ -593,7 +604,7 @@ paths:
         schema:
           type: string
       requestBody:
-        description: CSV with a units row, tab-separated instrument export (UTF-8 or UTF-16 with BOM), or the JSON export form
+        description: CSV with a units row or units in the header cells, a tab-separated instrument export (label column, intervals, `[step]` sections; UTF-8 or UTF-16 with BOM), or the JSON export form
         content:
           text/csv:
             schema:
@@ -646,7 +657,134 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '422':
-          description: 'Rejected file: `errors` names the line, column and what is wrong'
+          description: 'Rejected file: `errors` lists every problem found (up to 50), each with its line, column and field'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+  /api/v1/jobs/{id}/data/preview:
+    post:
+      tags:
+      - experiments
+      summary: |-
+        Read a file as an upload would, and store nothing: how it was read (encoding, format,
+        decimal separator, blocks, each column with its unit and the channel it was taken for),
+        its first rows as written and as numbers, what the conversion derives per angle, every
+        choice made, and every problem (the same the upload would answer with). The same body
+        and parameters as the upload; 200 whether or not the file would be accepted.
+      operationId: preview_data
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+      - name: theta_deg
+        in: query
+        description: As for the upload
+        required: false
+        schema:
+          type: string
+      - name: rotation_at_s
+        in: query
+        description: As for the upload
+        required: false
+        schema:
+          type: number
+          format: double
+      - name: eta12_ss_pa_s
+        in: query
+        description: As for the upload
+        required: false
+        schema:
+          type: number
+          format: double
+      - name: decimal
+        in: query
+        description: As for the upload
+        required: false
+        schema:
+          type: string
+      - name: columns
+        in: query
+        description: As for the upload
+        required: false
+        schema:
+          type: string
+      - name: force_axes
+        in: query
+        description: As for the upload
+        required: false
+        schema:
+          type: string
+      - name: file_name
+        in: query
+        description: As for the upload
+        required: false
+        schema:
+          type: string
+      requestBody:
+        description: The file, as for the upload
+        content:
+          text/csv:
+            schema:
+              type: string
+        required: true
+      responses:
+        '200':
+          description: How the file reads, and its problems if any
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Preview'
+        '400':
+          description: Bad parameter
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: Not an experiment
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: File over the size limit
           content:
             application/problem+json:
               schema:
@@ -1733,6 +1871,11 @@ components:
             type: string
             description: '`Authorization: Bearer <token>`.'
       description: 'A created token: its text is shown here once and never again.'
+    Decimal:
+      type: string
+      enum:
+      - point
+      - comma
     DemParams:
       type: object
       description: |-
@@ -1809,6 +1952,13 @@ components:
           format: double
           description: Radius ratio of the two species (equal volume fractions).
       additionalProperties: false
+    Encoding:
+      type: string
+      enum:
+      - utf8
+      - utf8-bom
+      - utf16-le
+      - utf16-be
     Failure:
       type: object
       description: Why a job failed, machine readable (`reason`) and for people (`message`).
@@ -1821,6 +1971,18 @@ components:
         reason:
           type: string
           description: '`invalid`, `jammed`, `engine_error`, `internal`.'
+    ForceAxes:
+      type: string
+      description: How the sensor's Fx/Fz axes sit.
+      enum:
+      - flow
+      - stage
+    Format:
+      type: string
+      enum:
+      - csv
+      - instrument-text
+      - json
     GwMethod:
       type: string
       description: Solution method of the GW fabric equation.
@@ -1885,6 +2047,31 @@ components:
           type: number
           format: double
           description: Travel of each stage, m.
+      additionalProperties: false
+    InstrumentProfile:
+      type: object
+      description: 'The instrument profile of an experiment job: how its software names and orients things.'
+      properties:
+        columns:
+          type: object
+          description: |-
+            Channel → the column's name in this instrument's exports, optionally with its unit:
+            `{"F_parallel": "Force parallel", "F_perp": "Kraft 2 [mN]"}`. Channels: time,
+            F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index.
+          additionalProperties:
+            type: string
+          propertyNames:
+            type: string
+        force_axes:
+          oneOf:
+          - $ref: '#/components/schemas/ForceAxes'
+            description: The sensor's axes, needed for Fx/Fz columns.
+          - type: 'null'
+        name:
+          type:
+          - string
+          - 'null'
+          description: Instrument and software, for the record (e.g. "cross rheometer, RheoCompass 1.30").
       additionalProperties: false
     JobEvent:
       type: object
@@ -2050,6 +2237,14 @@ components:
           oneOf:
           - $ref: '#/components/schemas/Instrument'
             description: The cross rheometer; only for `kind = "experiment"` (required there).
+          - type: 'null'
+        instrument_profile:
+          oneOf:
+          - $ref: '#/components/schemas/InstrumentProfile'
+            description: |-
+              How the instrument's software writes its exports (column names, units, the force
+              sensor's axes): every upload of the job goes through it; an upload's own `columns`
+              win over it. Only for `kind = "experiment"`.
           - type: 'null'
         kind:
           $ref: '#/components/schemas/Kind'
@@ -2244,6 +2439,138 @@ components:
             type: number
             minimum: 0
         additionalProperties: false
+    Preview:
+      type: object
+      description: How a file was read, and what the conversion makes of it.
+      required:
+      - accepted
+      - columns
+      - blocks
+      - rows
+      - first_rows
+      - angles
+      - choices
+      - problems
+      - more_problems
+      properties:
+        accepted:
+          type: boolean
+          description: The upload would be accepted as it is.
+        angles:
+          type: array
+          items:
+            type: object
+          description: What the conversion derived per angle (when accepted).
+        blocks:
+          type: array
+          items:
+            type: object
+        choices:
+          type: array
+          items:
+            type: string
+          description: |-
+            Every choice made (which column is which channel, which block is the preshear, the
+            rotation time).
+        columns:
+          type: array
+          items:
+            type: object
+          description: |-
+            Each column: name, unit (and where it was written), field, role (channel, raw,
+            label), channel and where that came from, factor to SI, cells that are not numbers.
+        decimal:
+          oneOf:
+          - $ref: '#/components/schemas/Decimal'
+          - type: 'null'
+        delimiter:
+          type:
+          - string
+          - 'null'
+        encoding:
+          oneOf:
+          - $ref: '#/components/schemas/Encoding'
+          - type: 'null'
+        first_rows:
+          type: array
+          items:
+            $ref: '#/components/schemas/PreviewRow'
+          description: The first rows of each block (at most 5 each, 20 in all).
+        format:
+          oneOf:
+          - $ref: '#/components/schemas/Format'
+          - type: 'null'
+        label_column:
+          type:
+          - string
+          - 'null'
+          description: The header cell of the label column, when the rows have one.
+        more_problems:
+          type: integer
+          description: Problems beyond those listed.
+          minimum: 0
+        problems:
+          type: array
+          items:
+            $ref: '#/components/schemas/PreviewProblem'
+        rows:
+          type: integer
+          minimum: 0
+    PreviewProblem:
+      type: object
+      description: One problem as the preview shows it.
+      required:
+      - kind
+      - message
+      properties:
+        column:
+          type:
+          - integer
+          - 'null'
+          minimum: 0
+        field:
+          type:
+          - string
+          - 'null'
+        kind:
+          type: string
+          description: '`syntax`, `column`, `unit`, `value`, `order`, `ambiguous`, `protocol`, ...'
+        line:
+          type:
+          - integer
+          - 'null'
+          minimum: 0
+        message:
+          type: string
+    PreviewRow:
+      type: object
+      description: A first row as the file has it and as it was read.
+      required:
+      - line
+      - block
+      - cells
+      - values
+      properties:
+        block:
+          type: integer
+          description: 1-based.
+          minimum: 0
+        cells:
+          type: array
+          items:
+            type: string
+          description: The fields as written.
+        line:
+          type: integer
+          minimum: 0
+        values:
+          type: array
+          items:
+            type:
+            - number
+            - 'null'
+            format: double
+          description: 'The numbers read from them (null: not a number, or the label column).'
     Problem:
       type: object
       description: Problem details.
