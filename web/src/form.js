@@ -1,19 +1,36 @@
-// New-job form for GW and DEM jobs: every field of the job schema (src/job/) with its unit
-// and default. Empty fields are left out, so the server fills in its defaults (the canonical
-// spec of the created job shows them all). The server validates; its problem details are
-// shown next to the field they name (`protocol.theta_deg[3]` → the θ field). A JSON editor
-// submits any spec as is (for kinds without a form yet, e.g. experiments).
-import { postJSON, el, Problem } from './api.js';
+// New-job form for GW, DEM and experiment jobs: every field of the job schema (src/job/) with
+// its unit and default. Empty fields are left out, so the server fills in its defaults (the
+// canonical spec of the created job shows them all). The server validates; its problem
+// details are shown next to the field they name (`protocol.theta_deg[3]` → the θ field). For
+// an experiment the stroke check (the top plate's path must fit each stage) is shown as the
+// fields change, before submitting. A JSON editor submits any spec as typed, so that the
+// server's syntax errors point at the line and column the user wrote.
+import { postJSON, request, el, Problem } from './api.js';
 
 // [path, label, unit, default (text), kinds, input type, options]
+const ALL = ['gw', 'dem', 'experiment'];
 const FIELDS = [
-  ['label', 'Label', '', '', ['gw', 'dem'], 'text'],
-  ['tags', 'Tags (comma separated)', '', '', ['gw', 'dem'], 'list-text'],
-  ['phi', 'Volume fraction φ', '1', '(required)', ['gw', 'dem'], 'number', { required: true, value: '0.45' }],
-  ['protocol.preshear', 'Preshear', '', 'steady', ['gw', 'dem'], 'preshear'],
-  ['protocol.theta_deg', 'Rotation angles θ (list or a:b:step)', 'deg', '(required)', ['gw', 'dem'], 'angles', { required: true, value: '0:180:30' }],
-  ['protocol.strain', 'Strain after the rotation', '1', '(required)', ['gw', 'dem'], 'number', { required: true, value: '10' }],
-  ['protocol.rate', 'Shear rate', '1/s', 'none (models are rate independent)', ['gw', 'dem'], 'number'],
+  ['label', 'Label', '', '', ALL, 'text'],
+  ['tags', 'Tags (comma separated)', '', '', ALL, 'list-text'],
+  ['phi', 'Volume fraction φ', '1', '(required)', ALL, 'number', { required: true, value: '0.45' }],
+  ['protocol.preshear', 'Preshear', '', 'steady', ALL, 'preshear'],
+  ['protocol.theta_deg', 'Rotation angles θ (list or a:b:step)', 'deg', '(required)', ALL, 'angles', { required: true, value: '0:180:30' }],
+  ['protocol.strain', 'Strain after the rotation', '1', '(required)', ALL, 'number', { required: true, value: '10' }],
+  ['protocol.rate', 'Shear rate', '1/s', 'none (models are rate independent); required for experiments', ALL, 'number'],
+  ['instrument.plate_area_m2', 'Plate area S', 'm²', '(required)', ['experiment'], 'number'],
+  ['instrument.gap_m', 'Gap', 'm', '0.001', ['experiment'], 'number'],
+  ['instrument.stroke_m', 'Stroke of each stage', 'm', '0.025', ['experiment'], 'number'],
+  ['instrument.first_usable_strain', 'First usable strain', '1', '0.01', ['experiment'], 'number'],
+  ['instrument_profile.name', 'Instrument and software', '', 'none', ['experiment'], 'text'],
+  ['instrument_profile.columns', 'Column names of its exports (channel:column, …)', '', 'the built-in names', ['experiment'], 'mapping'],
+  ['instrument_profile.force_axes', 'Axes of Fx/Fz columns', '', 'none (F_parallel/F_perp columns)', ['experiment'], 'select', { options: ['', 'flow', 'stage'] }],
+  ['sample.eta0_pa_s', 'Suspending fluid viscosity η0', 'Pa·s', '(required)', ['experiment'], 'number'],
+  ['sample.particle_diameter_m', 'Particle diameter', 'm', 'none', ['experiment'], 'number'],
+  ['sample.fluid', 'Fluid', '', 'none', ['experiment'], 'text'],
+  ['sample.temperature_c', 'Temperature', '°C', 'none', ['experiment'], 'number'],
+  ['operator', 'Operator', '', 'none', ['experiment'], 'text'],
+  ['date', 'Date', '', 'none', ['experiment'], 'text'],
+  ['notes', 'Notes', '', 'none', ['experiment'], 'text'],
   ['gw.alpha0', 'α0', '1', '2.4', ['gw'], 'number'],
   ['gw.chi0', 'χ0', '1', '2.3', ['gw'], 'number'],
   ['gw.beta', 'β', '1', '7', ['gw'], 'number'],
@@ -77,6 +94,39 @@ function parseList(text, integer) {
   return { value: out };
 }
 
+/// "F_parallel:Force parallel, F_perp:Kraft 2 [mN]" → {F_parallel: "Force parallel", …}.
+export function parseMapping(text) {
+  const out = {};
+  for (const part of text.split(',').map((p) => p.trim()).filter(Boolean)) {
+    const at = part.indexOf(':');
+    if (at <= 0) return { error: `${JSON.stringify(part)}: write channel:column` };
+    out[part.slice(0, at).trim()] = part.slice(at + 1).trim();
+  }
+  return { value: out };
+}
+
+/// The stroke check of src/job/experiment.rs, for the page: per stage axis, the span of the
+/// top plate's path (preshear along x, then along (cos θ, −sin θ)) over every angle.
+export function strokeCheck(spec) {
+  const gap = spec.instrument?.gap_m ?? 1e-3;
+  const stroke = spec.instrument?.stroke_m ?? 0.025;
+  const pre = spec.protocol?.preshear?.strain;
+  const strain = spec.protocol?.strain;
+  const thetas = spec.protocol?.theta_deg || [];
+  if (!(pre >= 0) || !(strain > 0) || !(gap > 0) || !(stroke > 0) || !thetas.length) return null;
+  const worst = [null, null];
+  for (const t of thetas) {
+    const r = (t * Math.PI) / 180;
+    const corners = [[0, 0], [pre * gap, 0], [pre * gap + strain * gap * Math.cos(r), -strain * gap * Math.sin(r)]];
+    for (const axis of [0, 1]) {
+      const v = corners.map((c) => c[axis]);
+      const span = Math.max(...v) - Math.min(...v);
+      if (!worst[axis] || span > worst[axis].span) worst[axis] = { theta: t, span };
+    }
+  }
+  return ['x', 'z'].map((name, axis) => ({ axis: name, ...worst[axis], stroke, fits: worst[axis].span <= stroke * (1 + 1e-12) }));
+}
+
 function setPath(obj, path, value) {
   const keys = path.split('.');
   let o = obj;
@@ -92,17 +142,18 @@ export function newJobView(root) {
   const form = el('form', { id: 'job-form', novalidate: true, onsubmit: submit });
   const kindSel = el('select', { id: 'field-kind', name: 'kind', onchange: (e) => { kind = e.target.value; showKind(); } },
     el('option', { value: 'gw' }, 'gw — Gillissen–Wilson fabric model'),
-    el('option', { value: 'dem' }, 'dem — particle simulation'));
-  form.append(el('div', { class: 'field', 'data-kinds': 'gw dem' },
+    el('option', { value: 'dem' }, 'dem — particle simulation'),
+    el('option', { value: 'experiment' }, 'experiment — cross-rheometer measurement'));
+  form.append(el('div', { class: 'field', 'data-kinds': ALL.join(' ') },
     el('label', { for: 'field-kind' }, 'Kind'), kindSel,
-    el('small', { class: 'hint' }, 'required; experiments are created through the JSON editor below')));
+    el('small', { class: 'hint' }, 'required; an experiment awaits its data files (Upload data) once created')));
 
   let group = null;
   for (const [path, label, unit, def, kinds, type, opts = {}] of FIELDS) {
-    const block = path.includes('.') ? path.split('.')[0] : 'job';
+    const block = path.includes('.') ? path.split('.')[0] : (path === 'operator' ? 'operator' : ['date', 'notes'].includes(path) ? group : 'job');
     if (block !== group) {
       group = block;
-      const titles = { job: 'Job', protocol: 'Protocol', gw: 'GW model parameters', output: 'Output strains', dem: 'Particle simulation' };
+      const titles = { job: 'Job', protocol: 'Protocol', gw: 'GW model parameters', output: 'Output strains', dem: 'Particle simulation', instrument: 'Instrument (cross rheometer)', instrument_profile: 'Instrument exports', sample: 'Sample', operator: 'Run' };
       if (titles[block] && !(block === 'job' && path !== 'label')) form.append(el('h2', { 'data-kinds': kinds.join(' ') }, titles[block]));
     }
     if (path === 'tolerance') form.append(el('h2', { 'data-kinds': 'gw' }, 'Accuracy'));
@@ -153,6 +204,8 @@ export function newJobView(root) {
       el('small', { class: 'hint', id: `${id}-hint` }, def === '(required)' ? 'required' : def ? `default: ${def}` : 'optional'),
       err));
   }
+  const stroke = el('div', { id: 'stroke-check', class: 'card', 'data-kinds': 'experiment', 'aria-live': 'polite' });
+  form.append(stroke);
   const submitButton = el('button', { type: 'submit', id: 'submit-job' }, 'Submit job');
   form.append(general, el('div', { class: 'row' }, submitButton,
     el('button', { type: 'button', class: 'secondary', onclick: () => { json.value = JSON.stringify(collect().spec, null, 2); jsonBox.open = true; } }, 'Show as JSON')));
@@ -169,14 +222,45 @@ export function newJobView(root) {
   function showKind() {
     for (const n of form.querySelectorAll('[data-kinds]')) n.hidden = !n.dataset.kinds.split(' ').includes(kind);
     kindSel.closest('.field').hidden = false;
-    submitButton.hidden = kind === 'experiment';
     if (kind === 'experiment') {
-      // No form for this kind yet: start the JSON editor from a minimal experiment job.
-      json.value = JSON.stringify({ kind: 'experiment', phi: 0.45, protocol: { theta_deg: [90], strain: 10, rate: 1 } }, null, 2);
-      jsonBox.open = true;
-      json.focus();
+      // An experiment shears a finite preshear on the stages (the paper's 10 strain units).
+      const pre = document.getElementById('field-protocol-preshear');
+      const preStrain = document.getElementById('field-protocol-preshear-strain');
+      if (pre.value === 'steady') {
+        pre.value = 'strain';
+        preStrain.disabled = false;
+        if (!preStrain.value) preStrain.value = '10';
+      }
+      const rate = document.getElementById('field-protocol-rate');
+      if (!rate.value) rate.value = '0.4';
+      // A valid experiment job for the JSON editor: the paper's instrument and sample.
+      json.value = JSON.stringify({
+        kind: 'experiment', label: 'cross rheometer', phi: 0.45,
+        protocol: { preshear: { strain: 10 }, theta_deg: [90, 180], strain: 5, rate: 0.4 },
+        instrument: { plate_area_m2: 1.2e-3, gap_m: 1e-3, stroke_m: 0.025 },
+        sample: { eta0_pa_s: 38.4, particle_diameter_m: 40e-6, fluid: 'PEG-PPG', temperature_c: 25 },
+      }, null, 2);
     }
+    updateStroke();
   }
+
+  function updateStroke() {
+    if (kind !== 'experiment') return;
+    const { spec } = collect();
+    const check = strokeCheck(spec);
+    if (!check) {
+      stroke.replaceChildren(el('strong', {}, 'Stroke check: '), 'give the preshear strain, the angles and the strain to see whether the path fits the stages.');
+      stroke.dataset.fits = '';
+      return;
+    }
+    const fits = check.every((c) => c.fits);
+    stroke.dataset.fits = String(fits);
+    stroke.replaceChildren(el('strong', {}, fits ? 'Stroke check: the path fits both stages' : 'Stroke check: the path does not fit'),
+      el('ul', {}, ...check.map((c) => el('li', { class: c.fits ? 'ok' : 'field-error' },
+        `stage ${c.axis}: ${(c.span * 1e3).toFixed(3)} mm of ${(c.stroke * 1e3).toFixed(3)} mm at θ = ${c.theta}°${c.fits ? '' : `, ${((c.span - c.stroke) * 1e3).toFixed(3)} mm beyond`}`))));
+  }
+  form.addEventListener('input', updateStroke);
+  form.addEventListener('change', updateStroke);
   showKind();
   // Kinds this server knows beyond the form's (e.g. experiments once they land), from its
   // OpenAPI document.
@@ -200,10 +284,11 @@ export function newJobView(root) {
         else if (type === 'angles') r = parseAngles(text);
         else if (type === 'list-number') r = parseList(text, false);
         else if (type === 'list-text') r = { value: text.split(',').map((s) => s.trim()).filter(Boolean) };
+        else if (type === 'mapping') r = parseMapping(text);
         else r = { value: text };
       }
       if (r.error) local.push({ field: path, message: r.error });
-      else if (r.value !== undefined) setPath(spec, path, r.value);
+      else if (r.value !== undefined && r.value !== '') setPath(spec, path, r.value);
     }
     return { spec, local };
   }
@@ -248,15 +333,8 @@ export function newJobView(root) {
 
   async function submitJson() {
     jsonProblem.hidden = true;
-    let spec;
-    try {
-      spec = JSON.parse(json.value);
-    } catch (err) {
-      jsonProblem.hidden = false;
-      jsonProblem.textContent = `Not JSON: ${err.message}`;
-      return;
-    }
-    await send(spec, (p) => {
+    // Sent as typed (not re-serialised): the server's errors name the line and column here.
+    await send(json.value, (p) => {
       jsonProblem.hidden = false;
       jsonProblem.replaceChildren(el('strong', {}, p.message), el('ul', {}, ...p.errors.map((x) => el('li', {}, `${x.field}: ${x.message}`))));
     });
@@ -265,7 +343,9 @@ export function newJobView(root) {
   async function send(spec, onProblem) {
     submitButton.disabled = true;
     try {
-      const job = await postJSON('/api/v1/jobs', spec);
+      const job = typeof spec === 'string'
+        ? await request('/api/v1/jobs', { method: 'POST', headers: { 'content-type': 'application/json' }, body: spec })
+        : await postJSON('/api/v1/jobs', spec);
       location.hash = `#/jobs/${job.id}`;
     } catch (err) {
       if (err instanceof Problem) onProblem(err);

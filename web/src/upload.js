@@ -1,15 +1,21 @@
-// Upload page for experiment files: each chosen file is sent on its own to
-// POST /api/v1/jobs/{id}/data (multipart, field `file`, with its name), with upload progress,
-// and the server's answer is shown per file: the stored result, or its problem details with
-// every error's field (line and column) and message.
+// Upload page for experiment files, in two steps. 1. Preview: the chosen file is sent with the
+// parameters to POST /api/v1/jobs/{id}/data/preview, which stores nothing and says how the
+// file was read (encoding, format, delimiter, decimal separator, label column, blocks), each
+// column with its unit and the channel it was taken for, the first rows as written and as
+// numbers, every choice made and every problem with its line, column and field. The user
+// fixes what is wrong on the page — a column's channel (which becomes the `columns` mapping),
+// θ, the rotation time, η12_SS, the decimal separator, the force axes — and the preview
+// follows. 2. Store: the same file and parameters to POST /api/v1/jobs/{id}/data.
 import { getJSON, el, jobName, jobPath, authHeaders } from './api.js';
 
-function send(url, file, onProgress) {
+const CHANNELS = ['', 'time', 'F_parallel', 'F_perp', 'Fx', 'Fz', 'x', 'z', 'theta_deg', 'index'];
+
+function send(url, file, params, onProgress) {
   return new Promise((resolve) => {
     const xhr = new XMLHttpRequest();
     xhr.open('POST', url);
     for (const [k, v] of Object.entries(authHeaders())) xhr.setRequestHeader(k, v);
-    xhr.upload.onprogress = (e) => e.lengthComputable && onProgress(e.loaded / e.total);
+    if (onProgress) xhr.upload.onprogress = (e) => e.lengthComputable && onProgress(e.loaded / e.total);
     xhr.onload = () => {
       let body = xhr.responseText;
       try {
@@ -21,9 +27,16 @@ function send(url, file, onProgress) {
     };
     xhr.onerror = () => resolve({ status: 0, body: { detail: 'the connection failed' } });
     const form = new FormData();
+    for (const [k, v] of Object.entries(params)) if (v !== '') form.append(k, v);
     form.append('file', file, file.name);
     xhr.send(form);
   });
+}
+
+function table(id, head, rows) {
+  return el('div', { class: 'table-wrap' }, el('table', { id },
+    el('thead', {}, el('tr', {}, ...head.map((h) => el('th', { scope: 'col' }, h)))),
+    el('tbody', {}, ...rows.map((r) => el('tr', {}, ...r.map((c) => (c instanceof Node ? el('td', {}, c) : el('td', {}, c ?? '—'))))))));
 }
 
 function problemView(status, body) {
@@ -38,52 +51,155 @@ function problemView(status, body) {
 }
 
 export function uploadView(root, preselect) {
+  const field = (id, label, control, hint) => el('div', { class: 'field' }, el('label', { for: id }, label), control, hint ? el('small', { class: 'hint' }, hint) : null);
+  const input = (id, placeholder) => el('input', { id, type: 'text', autocomplete: 'off', inputmode: 'decimal', placeholder });
   const jobSel = el('select', { id: 'upload-job' }, el('option', { value: '' }, '— choose an experiment job —'));
   const jobId = el('input', { id: 'upload-job-id', type: 'text', placeholder: 'or paste a job id', autocomplete: 'off', value: preselect || null });
-  const files = el('input', { id: 'upload-files', type: 'file', multiple: true, accept: '.csv,.txt,.tsv,.json,text/*,application/json' });
+  const jobInfo = el('p', { id: 'upload-job-info', class: 'muted' });
+  const files = el('input', { id: 'upload-files', type: 'file', accept: '.csv,.txt,.tsv,.dat,.json,text/*,application/json' });
+  const theta = input('upload-theta', 'from the file, or the job’s only angle');
+  const rotation = input('upload-rotation', '0');
+  const eta12ss = input('upload-eta12ss', 'from the file’s preshear');
+  const decimal = el('select', { id: 'upload-decimal' }, ...['auto', 'point', 'comma'].map((d) => el('option', { value: d }, d)));
+  const columns = el('input', { id: 'upload-columns', type: 'text', autocomplete: 'off', placeholder: 'e.g. F_parallel:Force parallel,F_perp:Kraft 2' });
+  const axes = el('select', { id: 'upload-force-axes' }, el('option', { value: '' }, '— (F_parallel/F_perp columns)'), el('option', { value: 'flow' }, 'flow: Fx = F∥, Fz = F⊥'), el('option', { value: 'stage' }, 'stage: x along e1, z along e3'));
+  const preview = el('div', { id: 'upload-preview', 'aria-live': 'polite' });
   const results = el('div', { id: 'upload-results', 'aria-live': 'polite' });
-  const button = el('button', { type: 'submit', id: 'upload-submit' }, 'Upload');
+  const previewButton = el('button', { type: 'button', id: 'upload-preview-button', class: 'secondary', onclick: () => { shown = ''; runPreview(); } }, 'Preview');
+  const button = el('button', { type: 'submit', id: 'upload-submit', disabled: true }, 'Store');
   const form = el('form', { id: 'upload-form', onsubmit: submit },
-    el('div', { class: 'field' }, el('label', { for: 'upload-job' }, 'Experiment job'), jobSel),
-    el('div', { class: 'field' }, el('label', { for: 'upload-job-id' }, 'Job id'), jobId),
-    el('div', { class: 'field' }, el('label', { for: 'upload-files' }, 'Files (one per θ, or one with a θ column)'), files,
-      el('small', { class: 'hint' }, 'CSV with a header and a units row (time s/ms/min, F_parallel and F_perp in N/mN/µN, optional displacements m/mm/µm), instrument text exports (tab separated, UTF-8 or UTF-16, decimal point or comma), or this service\'s JSON export.')),
-    button);
+    field('upload-job', 'Experiment job', jobSel), field('upload-job-id', 'Job id', jobId), jobInfo,
+    field('upload-files', 'File (one run: one angle, or several with a θ column, θ lines or θ per block)', files,
+      'CSV, tab-separated instrument exports (label column, intervals, [step] sections, units in a row or in the header, UTF-8 or UTF-16, decimal point or comma), or this service’s JSON export. docs/experiments-files.md lists them.'),
+    el('h2', {}, 'How to read it'),
+    field('upload-theta', 'θ [deg] (one, or one per block: 90,180)', theta),
+    field('upload-rotation', 'Rotation time on the file’s clock [s]', rotation, 'rows before it are the preshear'),
+    field('upload-eta12ss', 'η12_SS [Pa·s] (only for a file without preshear rows)', eta12ss),
+    field('upload-decimal', 'Decimal separator', decimal),
+    field('upload-columns', 'Column mapping (channel:column, …; wins over the names)', columns, 'set it here or with the channel menus of the columns below'),
+    field('upload-force-axes', 'Axes of Fx/Fz columns', axes),
+    el('div', { class: 'row' }, previewButton, button));
 
   root.append(el('section', { class: 'card' }, el('h1', {}, 'Upload experiment data'),
-    el('p', { class: 'muted' }, 'Create the experiment job first (New job → JSON editor, kind "experiment"), then upload its files here. A rejected file leaves nothing stored; the errors name the line and column.'),
-    form, results));
+    el('p', { class: 'muted' }, 'Create the experiment job first (New job → kind experiment). Choose a file: its preview shows how it is read; fix what is wrong, then store it. Nothing is stored before “Store”, and a rejected file leaves nothing.'),
+    form, preview, results));
 
-  jobSel.addEventListener('change', () => { if (jobSel.value) jobId.value = jobSel.value; });
+  let job = null;
+  async function loadJob() {
+    const id = jobId.value.trim();
+    job = null;
+    jobInfo.textContent = '';
+    if (!id) return;
+    try {
+      job = await getJSON(jobPath(id));
+      const p = job.spec?.protocol || {};
+      jobInfo.textContent = `${jobName(job)}: ${job.kind}, ${job.status}; θ = ${(p.theta_deg || []).join(', ')}°, rate ${p.rate ?? '—'} 1/s, preshear ${p.preshear?.strain ?? '—'}, strain ${p.strain}`;
+    } catch (e) {
+      jobInfo.textContent = `job ${id}: ${e.message}`;
+    }
+  }
+  jobSel.addEventListener('change', () => { if (jobSel.value) { jobId.value = jobSel.value; loadJob().then(runPreview); } });
+  jobId.addEventListener('change', () => loadJob().then(runPreview));
   getJSON('/api/v1/jobs?kind=experiment&limit=100').then((page) => {
     for (const j of page.jobs) jobSel.append(el('option', { value: j.id }, `${jobName(j)} (φ = ${j.phi}, ${j.status})`));
   }).catch(() => {});
+  if (preselect) loadJob();
+  files.addEventListener('change', () => runPreview());
+  for (const c of [theta, rotation, eta12ss, columns]) c.addEventListener('change', () => runPreview());
+  for (const c of [decimal, axes]) c.addEventListener('change', () => runPreview());
+
+  function params() {
+    return {
+      theta_deg: theta.value.trim(), rotation_at_s: rotation.value.trim(), eta12_ss_pa_s: eta12ss.value.trim(),
+      decimal: decimal.value === 'auto' ? '' : decimal.value, columns: columns.value.trim(), force_axes: axes.value,
+    };
+  }
+
+  // A column's channel menu rewrites the mapping: every column given a channel, by its name.
+  function setChannel(name, channel) {
+    const entries = columns.value.split(',').map((p) => p.trim()).filter(Boolean)
+      .map((p) => [p.slice(0, p.indexOf(':')).trim(), p.slice(p.indexOf(':') + 1).trim()])
+      .filter(([ch, col]) => col !== name && ch !== channel);
+    if (channel) entries.push([channel, name]);
+    columns.value = entries.map(([ch, col]) => `${ch}:${col}`).join(',');
+    runPreview();
+  }
+
+  let seq = 0;
+  let shown = '';
+  async function runPreview() {
+    const id = jobId.value.trim();
+    const file = files.files[0];
+    // A change event that changes nothing (a field losing the focus) keeps the preview.
+    const key = JSON.stringify([id, file?.name, file?.size, file?.lastModified, params()]);
+    if (key === shown) return;
+    shown = key;
+    results.replaceChildren();
+    button.disabled = true;
+    if (!id || !file) {
+      preview.replaceChildren();
+      return;
+    }
+    const mine = ++seq;
+    preview.replaceChildren(el('p', { class: 'muted' }, `Reading ${file.name}…`));
+    const { status, body } = await send(`${jobPath(id)}/data/preview`, file, params());
+    if (mine !== seq) return;
+    if (status !== 200) {
+      preview.replaceChildren(problemView(status, body));
+      return;
+    }
+    button.disabled = !body.accepted;
+    preview.replaceChildren(previewView(file, body));
+  }
+
+  function previewView(file, v) {
+    const read = [
+      ['encoding', v.encoding], ['format', v.format], ['delimiter', v.delimiter === '\t' ? 'tab' : v.delimiter],
+      ['decimal separator', v.decimal || 'none needed'], ['label column', v.label_column ?? 'none'],
+      ['blocks', v.blocks.map((b, k) => `${k + 1}: line ${b.line}, ${b.rows} rows${b.meta.length ? ` (${b.meta.map(([a, b2]) => (b2 ? `${a}: ${b2}` : a)).join('; ')})` : ''}`).join(' · ') || '—'],
+      ['data rows', String(v.rows)],
+    ];
+    const cols = v.columns.map((c) => {
+      const menu = el('select', { 'aria-label': `channel of column ${c.name}`, 'data-column': c.name, disabled: c.role === 'label' },
+        ...CHANNELS.map((ch) => el('option', { value: ch, selected: (c.channel || '') === ch }, ch || (c.role === 'label' ? 'label' : '— raw'))));
+      menu.addEventListener('change', () => setChannel(c.name, menu.value));
+      return [String(c.field), c.name, c.unit || '—', c.unit_from.replace('_', ' '), menu, c.channel_from || '—', c.cells_not_numbers ? String(c.cells_not_numbers) : ''];
+    });
+    const width = Math.max(0, ...v.first_rows.map((r) => r.cells.length));
+    const first = v.first_rows.map((r) => [String(r.line), String(r.block),
+      ...Array.from({ length: width }, (_, i) => `${r.cells[i] ?? ''}${r.values[i] != null && String(r.values[i]) !== r.cells[i] ? ` → ${r.values[i]}` : ''}`)]);
+    return el('section', { class: 'card', 'data-accepted': String(v.accepted) },
+      el('h2', {}, `Preview of ${file.name}: `, v.accepted ? el('span', { class: 'ok' }, 'it reads; nothing stored yet') : el('span', { class: 'field-error' }, `${v.problems.length + v.more_problems} problem(s)`)),
+      el('dl', { id: 'preview-reading', class: 'reading' }, ...read.flatMap(([k, x]) => [el('dt', {}, k), el('dd', {}, x ?? '—')])),
+      el('h3', {}, 'Columns'), table('preview-columns', ['field', 'name', 'unit', 'unit from', 'channel', 'channel from', 'not numbers'], cols),
+      el('h3', {}, 'First rows (as written → as read)'), table('preview-rows', ['line', 'block', ...Array.from({ length: width }, (_, i) => String(i + 1))], first),
+      v.problems.length ? el('div', { class: 'problem', role: 'alert', id: 'preview-problems' }, el('strong', {}, 'Problems'),
+        table('preview-problem-table', ['line', 'column', 'field', 'message'], v.problems.map((p) => [p.line == null ? '—' : String(p.line), p.column == null ? '—' : String(p.column), p.field || 'file', p.message])),
+        v.more_problems ? el('p', {}, `and ${v.more_problems} more`) : null) : null,
+      v.choices.length ? el('div', { id: 'preview-choices' }, el('h3', {}, 'Choices made'), el('ul', {}, ...v.choices.map((c) => el('li', {}, c)))) : null,
+      v.angles.length ? el('div', { id: 'preview-angles' }, el('h3', {}, 'Per angle'),
+        table('preview-angle-table', ['θ [deg]', 'rows', 'preshear rows', 'η12_SS [Pa·s]', 'from', 'strain range'], v.angles.map((a) => [String(a.theta_deg), String(a.rows), String(a.preshear_rows), a.eta12_ss_pa_s.toPrecision(6), a.eta12_ss_source, `${a.strain_range[0].toPrecision(3)} … ${a.strain_range[1].toPrecision(3)}`]))) : null);
+  }
 
   async function submit(e) {
     e.preventDefault();
     results.replaceChildren();
     const id = jobId.value.trim();
-    if (!id) {
-      results.append(el('p', { class: 'problem', role: 'alert' }, 'Choose a job or paste its id.'));
-      return;
-    }
-    if (!files.files.length) {
-      results.append(el('p', { class: 'problem', role: 'alert' }, 'Choose at least one file.'));
+    const file = files.files[0];
+    if (!id || !file) {
+      results.append(el('p', { class: 'problem', role: 'alert' }, 'Choose a job and a file.'));
       return;
     }
     button.disabled = true;
-    for (const file of files.files) {
-      const bar = el('progress', { max: 100, value: 0, 'aria-label': `upload of ${file.name}` });
-      const out = el('div');
-      results.append(el('section', { class: 'upload', 'data-file': file.name }, el('h3', {}, file.name, ` (${file.size} bytes) `), bar, out));
-      const { status, body } = await send(`${jobPath(id)}/data`, file, (f) => { bar.value = Math.round(100 * f); });
-      bar.value = 100;
-      out.replaceChildren(status >= 200 && status < 300
-        ? el('div', { class: 'ok' }, el('strong', {}, `Stored (${status}). `), el('a', { href: `#/jobs/${id}` }, 'Open the job'),
-          el('pre', {}, typeof body === 'string' ? body : JSON.stringify(body, null, 2)))
-        : problemView(status, body));
-    }
-    button.disabled = false;
+    const bar = el('progress', { max: 100, value: 0, 'aria-label': `upload of ${file.name}` });
+    const out = el('div');
+    results.append(el('section', { class: 'upload', 'data-file': file.name }, el('h3', {}, file.name, ` (${file.size} bytes) `), bar, out));
+    const { status, body } = await send(`${jobPath(id)}/data`, file, params(), (f) => { bar.value = Math.round(100 * f); });
+    bar.value = 100;
+    out.replaceChildren(status >= 200 && status < 300
+      ? el('div', { class: 'ok' }, el('strong', {}, `Stored (${status}): θ = ${body.upload.thetas.join(', ')}°, job ${body.job.status}. `), el('a', { href: `#/jobs/${id}`, id: 'upload-open-job' }, 'Open the job'))
+      : problemView(status, body));
+    if (status >= 300) button.disabled = false;
   }
 
   return () => {};

@@ -302,13 +302,13 @@ test('the jobs list follows the events stream; upload page; narrow window', asyn
   const phis = await page.$$eval('#jobs-table tbody tr td:nth-child(2)', (c) => c.map((x) => Number(x.textContent)));
   assert.deepEqual(phis, [...phis].sort((a, b) => a - b));
 
-  // Upload page: the server's answer is shown (until experiments exist, a GW job has no
-  // data resource, and the page shows that problem as the server wrote it).
+  // Upload page: a GW job has no data resource, and the page shows that problem as the
+  // server wrote it; nothing can be stored.
   await page.goto(`${server.base}/#/upload?job=${gwJob}`);
   await page.setInputFiles('#upload-files', { name: 'theta-90.csv', mimeType: 'text/csv', buffer: Buffer.from('t,F_parallel,F_perp\ns,mN,mN\n0,1,0\n') });
-  await page.click('#upload-submit');
-  await page.waitForSelector('#upload-results .problem, #upload-results .ok');
-  await shot('upload');
+  await page.waitForSelector('#upload-preview .problem');
+  assert.match(await page.textContent('#upload-preview .problem'), /experiments only/);
+  assert.equal(await page.isDisabled('#upload-submit'), true);
 
   await page.setViewportSize({ width: 420, height: 800 });
   await page.goto(`${server.base}/#/jobs/${gwJob}`);
@@ -337,17 +337,19 @@ test('upload page: a rejected file shows its line and column, a good one is stor
   }
   const bad = [...rows];
   bad[1] = 's,N,furlongs';
+  bad[5] = '-1.97,abc,0';
   await page.goto(`${server.base}/#/upload?job=${id}`);
   await page.setInputFiles('#upload-files', { name: 'bad.csv', mimeType: 'text/csv', buffer: Buffer.from(bad.join('\n') + '\n') });
-  await page.click('#upload-submit');
-  await page.waitForSelector('#upload-results .problem');
-  const problem = await page.textContent('#upload-results .problem');
+  await page.waitForSelector('#preview-problems');
+  const problem = await page.textContent('#preview-problems');
   assert.match(problem, /furlongs/);
-  const cells = await page.$$eval('#upload-results table.upload-errors td', (c) => c.map((x) => x.textContent));
-  assert.ok(cells.includes('2') && cells.includes('3'), `line 2, column 3 in the error table: ${cells}`);
-  // Nothing was stored by the rejected file.
+  // Both problems, each with its line and column.
+  const cells = await page.$$eval('#preview-problem-table tbody tr', (r) => r.map((x) => [...x.cells].slice(0, 3).map((c) => c.textContent)));
+  assert.deepEqual(cells, [['2', '3', 'F_perp'], ['6', '2', 'F_parallel']]);
+  assert.equal(await page.isDisabled('#upload-submit'), true, 'a file with problems cannot be stored');
   assert.equal((await api(server.base, `/api/v1/jobs/${id}`)).body.points, 0);
   await page.setInputFiles('#upload-files', { name: 'theta-90.csv', mimeType: 'text/csv', buffer: Buffer.from(rows.join('\n') + '\n') });
+  await page.waitForSelector('#upload-preview [data-accepted="true"]');
   await page.click('#upload-submit');
   await page.waitForSelector('#upload-results .ok');
   assert.match(await page.textContent('#upload-results .ok'), /Stored \(201\)/);
@@ -356,5 +358,73 @@ test('upload page: a rejected file shows its line and column, a good one is stor
     return j.status === 'succeeded' ? j : null;
   }, { what: 'the experiment to succeed' });
   assert.equal(job.points, 201);
+});
+
+test('an experiment made with the form; a file needing a mapping and a rotation time fixed on the upload page; its curves', async () => {
+  await page.goto(`${server.base}/#/new`);
+  await page.selectOption('#field-kind', 'experiment');
+  await page.fill('#field-label', 'cross rheometer, through the page');
+  await page.fill('#field-protocol-theta_deg', '90');
+  await page.fill('#field-instrument-plate_area_m2', '1e-3');
+  await page.fill('#field-sample-eta0_pa_s', '1');
+  // The stroke check follows the fields: 30 strain units at 90° take 30 mm of stage z.
+  await page.fill('#field-protocol-strain', '30');
+  await waitFor(async () => (await page.getAttribute('#stroke-check', 'data-fits')) === 'false', { what: 'the stroke check to fail' });
+  assert.match(await page.textContent('#stroke-check'), /stage z: 30\.000 mm of 25\.000 mm at θ = 90°, 5\.000 mm beyond/);
+  await page.fill('#field-protocol-strain', '2');
+  await waitFor(async () => (await page.getAttribute('#stroke-check', 'data-fits')) === 'true', { what: 'the stroke check to pass' });
+  await shot('new-experiment-form');
+  const created = page.waitForResponse((r) => r.url().endsWith('/api/v1/jobs') && r.request().method() === 'POST');
+  await page.click('#submit-job');
+  const res = await created;
+  assert.equal(res.status(), 201, JSON.stringify(await res.json()));
+  const id = (await res.json()).id;
+  await page.waitForURL(`**/#/jobs/${id}`);
+  const spec = (await api(server.base, `/api/v1/jobs/${id}`)).body.spec;
+  assert.deepEqual([spec.protocol.preshear, spec.protocol.rate, spec.instrument.plate_area_m2], [{ strain: 10 }, 0.4, 1e-3]);
+
+  // A German export: `;`, decimal commas, names no alias knows, and the preshear at the start
+  // of the file (t = 0 … 25 s at 0.4/s), the rotation at t = 25 s.
+  const rows = ['Zeit;Kraft 1;Kraft 2', 's;mN;mN'];
+  for (let k = 0; k <= 600; k++) {
+    const t = k * 0.05;
+    const g = 0.4 * Math.max(0, t - 25);
+    // η/η0 = F / (S rate η0) = F [mN] / 0.4.
+    const e12 = t < 25 ? 10 : 10 * (1 - 0.3 * Math.exp(-g / 0.2));
+    const e32 = t < 25 ? 0 : 0.5 * Math.exp(-g / 0.3);
+    rows.push([t.toFixed(2), (0.4 * e12).toFixed(6), (0.4 * e32).toFixed(6)].join(';').replace(/\./g, ','));
+  }
+  await page.goto(`${server.base}/#/upload?job=${id}`);
+  await page.setInputFiles('#upload-files', { name: 'messung-90.csv', mimeType: 'text/csv', buffer: Buffer.from(rows.join('\r\n') + '\r\n') });
+  await page.waitForSelector('#preview-problems');
+  assert.match(await page.textContent('#preview-problems'), /missing column\(s\) F_parallel, F_perp/);
+  assert.match(await page.textContent('#preview-reading'), /comma/);
+  // Fix the mapping with the columns' channel menus.
+  await page.selectOption('select[data-column="Kraft 1"]', 'F_parallel');
+  await waitFor(async () => (await page.inputValue('#upload-columns')).includes('F_parallel:Kraft 1'), { what: 'the mapping' });
+  await page.waitForSelector('select[data-column="Kraft 1"] option[value="F_parallel"][selected]', { state: 'attached' });
+  await page.selectOption('select[data-column="Kraft 2"]', 'F_perp');
+  await page.waitForSelector('select[data-column="Kraft 2"] option[value="F_perp"][selected]', { state: 'attached' });
+  // Now it reads, but the whole file is taken for the series: the page asks for the rotation.
+  await waitFor(async () => /rotation_at_s/.test(await page.textContent('#upload-preview')), { what: 'the rotation-time problem' });
+  await page.fill('#upload-rotation', '25');
+  await page.dispatchEvent('#upload-rotation', 'change');
+  await page.waitForSelector('#upload-preview [data-accepted="true"]');
+  const angles = await page.textContent('#preview-angle-table');
+  assert.match(angles, /preshear/);
+  assert.match(await page.textContent('#preview-choices'), /F_parallel is column 2 "Kraft 1" \[mN\] \(the upload's mapping\)/);
   await shot('upload');
+  await page.click('#upload-submit');
+  await page.waitForSelector('#upload-results .ok, #upload-results .problem');
+  assert.ok(await page.$('#upload-results .ok'), await page.textContent('#upload-results'));
+  await page.click('#upload-open-job');
+  await page.waitForSelector('#chart-eta12[data-complete="true"]', { timeout: 30000 });
+  assert.equal(await page.getAttribute('#chart-eta12', 'data-points'), '101');
+  const job = (await api(server.base, `/api/v1/jobs/${id}`)).body;
+  assert.equal(job.status, 'succeeded');
+  // The stored series is the file's, converted: η12/η0 = F/0.4 at each strain.
+  const series = parseCsv((await api(server.base, `/api/v1/jobs/${id}/series`)).text);
+  assert.equal(series.length, 101);
+  for (const p of series) assert.ok(Math.abs(p.eta12 - 10 * (1 - 0.3 * Math.exp(-p.strain / 0.2))) < 1e-4, JSON.stringify(p));
+  await shot('experiment-view');
 });
