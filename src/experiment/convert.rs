@@ -486,7 +486,7 @@ pub fn row_angles(
             )
             .field("theta_deg"),
         );
-        return Err(problems.rejected().unwrap_or_else(|| unreachable()));
+        return Err(problems.rejected().unwrap_or_else(unreachable));
     }
     let blocks = table.blocks.len();
     if opts.theta_deg.len() > 1 && opts.theta_deg.len() != blocks {
@@ -501,7 +501,7 @@ pub fn row_angles(
             )
             .field("theta_deg"),
         );
-        return Err(problems.rejected().unwrap_or_else(|| unreachable()));
+        return Err(problems.rejected().unwrap_or_else(unreachable));
     }
     if from_meta && let Some(k) = per_block.iter().position(Option::is_none) {
         problems.push(
@@ -532,7 +532,7 @@ pub fn row_angles(
                 )
                 .field("theta_deg"),
             );
-            return Err(problems.rejected().unwrap_or_else(|| unreachable()));
+            return Err(problems.rejected().unwrap_or_else(unreachable));
         }
     }
     let snap = |t: f64| setup.thetas.iter().copied().find(|u| (u - t).abs() <= 1e-6);
@@ -622,7 +622,8 @@ pub fn segments<'a>(
     let time_field = ch.get(Channel::Time).map(|a| table.columns[a.column].field);
     // Time increases within each block.
     for w in table.rows.windows(2) {
-        if w[0].block == w[1].block && !(ch.time(&w[1]) > ch.time(&w[0])) {
+        let increases = ch.time(&w[1]) > ch.time(&w[0]);
+        if w[0].block == w[1].block && !increases {
             problems.push(
                 DataError::new(
                     DataErrorKind::Order,
@@ -1050,6 +1051,7 @@ pub fn describe_columns(table: &Table, ch: &Channels) -> Vec<serde_json::Value> 
 }
 
 /// Step 6: the provenance of a conversion.
+#[allow(clippy::too_many_arguments)] // the inputs of one record, each used once
 fn provenance(
     table: &Table,
     encoding: Encoding,

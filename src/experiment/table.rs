@@ -396,7 +396,8 @@ impl<'c, 't> Reader<'c, 't> {
         let is_units_row = cells.len() == h.cells.len()
             && cells.iter().enumerate().any(|(i, c)| {
                 let c = strip_cell(c);
-                !(i == 0 && lead_label) && !c.is_empty() && !number_shaped(c)
+                let label = i == 0 && lead_label;
+                !(label || c.is_empty() || number_shaped(c))
             });
         let mut columns = Vec::with_capacity(h.cells.len());
         for (i, cell) in h.cells.iter().enumerate() {
@@ -512,10 +513,7 @@ impl<'c, 't> Reader<'c, 't> {
                 )
                 .at(1, None),
             );
-            return Err(self
-                .problems
-                .rejected()
-                .unwrap_or_else(|| unreachable_empty()));
+            return Err(self.problems.rejected().unwrap_or_else(unreachable_empty));
         }
         if self.data.is_empty() && self.problems.is_empty() {
             let b = &self.blocks[0];
