@@ -525,14 +525,18 @@ impl<'c, 't> Reader<'c, 't> {
         }
         let label = self.label_column.unwrap_or(false);
         let delimiter = self.delimiter.unwrap_or(',');
-        let decimal = match detect_decimal(&self.data, decimal, usize::from(label)) {
-            Ok(d) => d,
+        let (decimal, undecided) = match detect_decimal(&self.data, decimal, usize::from(label)) {
+            Ok(d) => (d, false),
             Err(e) => {
                 self.problems.push(e);
-                None
+                (None, true)
             }
         };
-        let (rows, bad_cells, bad_counts) = numbers(&self.data, &self.columns, decimal, label);
+        let (rows, mut bad_cells, bad_counts) = numbers(&self.data, &self.columns, decimal, label);
+        if undecided {
+            // The separator is the problem: the cells it leaves unread are not more problems.
+            bad_cells.clear();
+        }
         if self.problems.full() || rows.is_empty() {
             return Err(self.problems.rejected().unwrap_or_else(unreachable_empty));
         }
@@ -916,8 +920,12 @@ mod tests {
         parse(text, decimal, &channel_of, 100)
     }
 
+    /// The first problem, fatal or carried by the table for the conversion to report.
     fn first(r: Result<Table, Rejected>) -> DataError {
-        r.unwrap_err().errors.remove(0)
+        match r {
+            Err(mut r) => r.errors.remove(0),
+            Ok(mut t) => t.problems.remove(0),
+        }
     }
 
     #[test]
