@@ -29,7 +29,8 @@ use super::lubrication::LubricationModel;
 use super::packing::{PackingError, generate};
 use super::resistance::{ContactDamping, Hydrodynamics};
 use super::simulation::{
-    DashpotRhs, Numerics, Observation, Simulation, SimulationError, SimulationState,
+    CrossingVelocity, DashpotRhs, Numerics, Observation, Simulation, SimulationError,
+    SimulationState,
 };
 use super::stress::RotationalStresslet;
 use crate::analysis::statistics::{block_standard_error, mean_and_standard_error};
@@ -543,6 +544,11 @@ pub fn solve(
             DashpotRhs::LfDem
         } else {
             DashpotRhs::BlockProduct
+        },
+        crossing: if lfdem {
+            CrossingVelocity::LfDem
+        } else {
+            CrossingVelocity::Consistent
         },
         ..Numerics::default()
     };

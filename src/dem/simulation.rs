@@ -34,6 +34,21 @@ pub struct Numerics {
     pub solver: LinearSolver,
     pub stresslet: RotationalStresslet,
     pub dashpot_rhs: DashpotRhs,
+    pub crossing: CrossingVelocity,
+}
+
+/// Which velocity a particle that crossed the gradient boundary during a sub-step brings to
+/// the contact-stretch increments that follow (dem-method.md §3, §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CrossingVelocity {
+    /// The velocity in the frame of the positions whose image indices the increment uses
+    /// (the start of the sub-step): the relative velocity is exact (the default).
+    #[default]
+    Consistent,
+    /// LF_DEM's: the velocity already shifted by ∓Δu for the crossing, with the image index
+    /// of the start of the sub-step, so that a contact across the boundary gains a spurious
+    /// Δu·dt of tangential stretch (compatibility mode).
+    LfDem,
 }
 
 /// How the affine part of the contact dashpots enters the right-hand side (dem-method.md §3).
@@ -54,6 +69,7 @@ impl Default for Numerics {
             solver: LinearSolver::Pcg { rel_tol: None },
             stresslet: RotationalStresslet::JeffreyOnishi,
             dashpot_rhs: DashpotRhs::BlockProduct,
+            crossing: CrossingVelocity::Consistent,
         }
     }
 }
@@ -831,12 +847,27 @@ impl Simulation {
             .zip(&velocity_minus)
             .map(|(x, v)| x + v * dt)
             .collect();
-        let predicted: Vec<Vector3<f64>> =
-            raw.iter().map(|x| self.cell.wrap_position(x).0).collect();
+        let (predicted, predicted_crossing): (Vec<Vector3<f64>>, Vec<i32>) =
+            raw.iter().map(|x| self.cell.wrap_position(x)).unzip();
+        let jump = self.cell.velocity_jump(&self.flow, 1.0);
+        // The velocity of a particle in the frame of its wrapped position (it loses Δu when
+        // it leaves through the top), the frame of the image indices at that position.
+        let in_frame = |v: &[Vector3<f64>], crossing: &[i32]| -> Vec<Vector3<f64>> {
+            v.iter()
+                .zip(crossing)
+                .map(|(v, &c)| v + jump * f64::from(c))
+                .collect()
+        };
+        let lfdem_frames = self.numerics.crossing == CrossingVelocity::LfDem;
+        let predictor_velocity = if lfdem_frames {
+            in_frame(&velocity_minus, &predicted_crossing)
+        } else {
+            velocity_minus.clone()
+        };
         let t = cpu_time::ProcessTime::now();
         self.update_pairs(
             &predicted,
-            Some((&velocity_minus, &spin_minus, &geometry)),
+            Some((&predictor_velocity, &spin_minus, &geometry)),
             dt,
         )?;
         // Corrector at the predicted configuration; the affine part is evaluated at the
@@ -852,11 +883,19 @@ impl Simulation {
         let spin: Vec<Vector3<f64>> = (0..start.len())
             .map(|k| 0.5 * (spin_minus[k] + part(&u_plus[k], 3) + omega))
             .collect();
-        let next: Vec<Vector3<f64>> = start
+        let (next, next_crossing): (Vec<Vector3<f64>>, Vec<i32>) = start
             .iter()
             .zip(&velocity)
-            .map(|(x, v)| self.cell.wrap_position(&(x + v * dt)).0)
-            .collect();
+            .map(|(x, v)| self.cell.wrap_position(&(x + v * dt)))
+            .unzip();
+        // The corrector's stretch increment goes with the image indices of the predicted
+        // configuration: velocities in the frame of the predicted positions (LF_DEM: of the
+        // final positions).
+        let corrector_velocity = if lfdem_frames {
+            in_frame(&velocity, &next_crossing)
+        } else {
+            in_frame(&velocity, &predicted_crossing)
+        };
         // Contacts that formed in the predictor start from a saved stretch of zero.
         for p in &mut self.pairs {
             if p.saved.is_none() && p.contact.is_some() {
@@ -864,7 +903,11 @@ impl Simulation {
             }
         }
         let t = cpu_time::ProcessTime::now();
-        self.update_pairs(&next, Some((&velocity, &spin, &predicted_geometry)), dt)?;
+        self.update_pairs(
+            &next,
+            Some((&corrector_velocity, &spin, &predicted_geometry)),
+            dt,
+        )?;
         for p in &mut self.pairs {
             p.saved = None;
         }
