@@ -28,11 +28,11 @@ use super::lees_edwards::LeesEdwardsBox;
 use super::lubrication::LubricationModel;
 use super::packing::{PackingError, generate};
 use super::resistance::{ContactDamping, Hydrodynamics};
+use super::lfdem::RestartContact;
 use super::simulation::{
-    CrossingVelocity, DashpotRhs, Numerics, Observation, Simulation, SimulationError,
+    Numerics, RestartError, Observation, Simulation, SimulationError,
     SimulationState,
 };
-use super::stress::RotationalStresslet;
 use crate::analysis::statistics::{block_standard_error, mean_and_standard_error};
 use crate::job::{
     Compat, ContactDampingSpec, DemParams, JobSpec, LubricationSpec, Preshear, Stiffness,
@@ -48,7 +48,7 @@ const AUTO_KN: f64 = 1e4;
 const AUTO_KT: f64 = 5e3;
 
 /// Version of the checkpoint encoding; a checkpoint of another version is not used.
-const CHECKPOINT_FORMAT: u32 = 1;
+const CHECKPOINT_FORMAT: u32 = 2;
 
 /// How the simulation was done and how far to trust it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -164,6 +164,46 @@ fn branch_track(replica: u32, angle: usize) -> String {
     format!("replica{replica}/angle{angle}")
 }
 
+/// A state to start from (`dem.initial`).
+struct Initial {
+    radii: Vec<f64>,
+    positions: Vec<nalgebra::Vector3<f64>>,
+    cell: LeesEdwardsBox,
+    /// Contact springs of a restart state (none for a configuration file).
+    contacts: Vec<RestartContact>,
+    phi: f64,
+}
+
+/// Read `dem.initial`: an LF_DEM configuration (text, its first line starts with `#`) or
+/// an LF_DEM binary restart state (positions, box, Lees–Edwards offset, contact springs).
+fn read_initial(path: &str) -> Result<Initial, DemError> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| DemError::Initial(format!("dem.initial: cannot read {path}: {e}")))?;
+    let failed = |e: &dyn std::fmt::Display| DemError::Initial(format!("dem.initial: {path}: {e}"));
+    if bytes.first() == Some(&b'#') {
+        let text = std::str::from_utf8(&bytes).map_err(|e| failed(&e))?;
+        let c = super::lfdem::parse(text).map_err(|e| failed(&e))?;
+        Ok(Initial {
+            radii: c.radii,
+            positions: c.positions,
+            cell: c.cell,
+            contacts: Vec::new(),
+            phi: c.phi,
+        })
+    } else {
+        let state = super::lfdem::parse_binary(&bytes).map_err(|e| failed(&e))?;
+        let r = state.restart();
+        let c = r.configuration;
+        Ok(Initial {
+            radii: c.radii,
+            positions: c.positions,
+            cell: c.cell,
+            contacts: r.contacts,
+            phi: c.phi,
+        })
+    }
+}
+
 /// Everything the tracks share, fixed by the spec.
 struct Setup<'a> {
     spec: &'a JobSpec,
@@ -172,7 +212,7 @@ struct Setup<'a> {
     hydro: Hydrodynamics,
     law: ContactLaw,
     numerics: Numerics,
-    initial: Option<(Vec<f64>, Vec<nalgebra::Vector3<f64>>, LeesEdwardsBox)>,
+    initial: Option<Initial>,
     preshear: f64,
     every: f64,
     /// Outputs of the preshear (k = 1..=intervals) and of a branch (k = 0..=outputs).
@@ -185,8 +225,20 @@ struct Setup<'a> {
 
 impl Setup<'_> {
     fn simulation(&self, replica: u32) -> Result<Simulation, DemError> {
-        let (radii, positions, cell) = match &self.initial {
-            Some(c) => c.clone(),
+        let mut sim = match &self.initial {
+            Some(c) => Simulation::with_contacts(
+                c.radii.clone(),
+                c.positions.clone(),
+                c.cell.clone(),
+                &c.contacts,
+                self.hydro,
+                self.law,
+                self.numerics,
+            )
+            .map_err(|e| match e {
+                RestartError::Simulation(source) => DemError::Simulation { replica, source },
+                e => DemError::Initial(format!("dem.initial: {e}")),
+            })?,
             None => {
                 let p = generate(
                     self.d.n,
@@ -194,11 +246,10 @@ impl Setup<'_> {
                     self.spec.phi,
                     self.d.seed.wrapping_add(u64::from(replica)),
                 )?;
-                (p.radii, p.positions, p.cell)
+                Simulation::new(p.radii, p.positions, p.cell, self.hydro, self.law, self.numerics)
+                    .map_err(|source| DemError::Simulation { replica, source })?
             }
         };
-        let mut sim = Simulation::new(radii, positions, cell, self.hydro, self.law, self.numerics)
-            .map_err(|source| DemError::Simulation { replica, source })?;
         sim.tune_stiffness(self.d.kn == Stiffness::Auto, self.d.kt == Stiffness::Auto);
         Ok(sim)
     }
@@ -493,23 +544,21 @@ pub fn solve(
 ) -> Result<DemOutcome, DemError> {
     let d = spec.dem_params();
     let preshear = match spec.protocol.preshear {
+        // 0: no preshear of our own (validation allows it only with dem.initial).
         Preshear::Strain(s) => s,
         // Validation requires a preshear strain; treat "steady" as none.
         Preshear::Steady => 0.0,
     };
     let initial = match &d.initial {
         Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| DemError::Initial(format!("dem.initial: cannot read {path}: {e}")))?;
-            let c = super::lfdem::parse(&text)
-                .map_err(|e| DemError::Initial(format!("dem.initial: {path}: {e}")))?;
-            if (c.phi - spec.phi).abs() > 1e-3 {
+            let initial = read_initial(path)?;
+            if (initial.phi - spec.phi).abs() > 1e-3 {
                 return Err(DemError::Initial(format!(
                     "phi: {} differs from the volume fraction {} of dem.initial {path}",
-                    spec.phi, c.phi
+                    spec.phi, initial.phi
                 )));
             }
-            Some((c.radii, c.positions, c.cell))
+            Some(initial)
         }
         None => None,
     };
@@ -533,24 +582,13 @@ pub fn solve(
         },
         ..Hydrodynamics::default()
     };
-    let numerics = Numerics {
-        disp_max: d.max_displacement,
-        stresslet: if lfdem {
-            RotationalStresslet::LfDem
-        } else {
-            RotationalStresslet::JeffreyOnishi
-        },
-        dashpot_rhs: if lfdem {
-            DashpotRhs::LfDem
-        } else {
-            DashpotRhs::BlockProduct
-        },
-        crossing: if lfdem {
-            CrossingVelocity::LfDem
-        } else {
-            CrossingVelocity::Consistent
-        },
-        ..Numerics::default()
+    let numerics = if lfdem {
+        Numerics::lfdem(d.max_displacement)
+    } else {
+        Numerics {
+            disp_max: d.max_displacement,
+            ..Numerics::default()
+        }
     };
     let every = d.output_every_strain;
     let setup = Setup {
@@ -562,6 +600,7 @@ pub fn solve(
         initial,
         preshear,
         every,
+        // No preshear: one sample of the initial state along e1 (η12_SS).
         intervals: (preshear / every).round().max(1.0) as usize,
         outputs: (spec.protocol.strain / every).round().max(1.0) as usize,
         checkpoint_outputs: ((d.checkpoint_every_strain / every).round() as usize).max(1),
@@ -643,7 +682,7 @@ pub fn solve(
             particles: setup
                 .initial
                 .as_ref()
-                .map_or(setup.d.n, |(radii, _, _)| radii.len()),
+                .map_or(setup.d.n, |c| c.radii.len()),
             replicas_asked: asked,
             replicas,
             tolerance: spec.tolerance,
@@ -861,12 +900,16 @@ fn preshear_track_run(setup: &Setup, replica: u32, tx: &mpsc::Sender<Msg>, stop:
         if stop.load(Ordering::Relaxed) {
             return;
         }
-        let o = match sim.advance_to(setup.preshear_strain(k)) {
+        // No preshear (the initial state is the steady one): its stress along e1 is
+        // evaluated on a copy, so that every branch starts from the state as given.
+        let mut probe = (setup.preshear == 0.0).then(|| sim.clone());
+        let target = probe.as_mut().unwrap_or(&mut sim);
+        let o = match target.advance_to(setup.preshear_strain(k)) {
             Ok(o) => o,
             Err(source) => return fail(DemError::Simulation { replica, source }),
         };
         max_overlap = max_overlap.max(-o.min_gap);
-        let sample = Sample::of(&sim, &o, 0.0);
+        let sample = Sample::of(probe.as_ref().unwrap_or(&sim), &o, 0.0);
         samples.push(sample);
         let _ = tx.send(Msg::Overlap(-o.min_gap));
         let _ = tx.send(Msg::Preshear { replica, k, sample });

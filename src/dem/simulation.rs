@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 use super::cells::neighbours;
 use super::contact::{ContactLaw, ContactState, StretchIncrement};
 use super::lees_edwards::LeesEdwardsBox;
+use super::lfdem::RestartContact;
 use super::lubrication::{CoefficientTable, CompactPair, GapFactors, compact_pair_resistance};
 use super::resistance::{
     ContactDamping, Hydrodynamics, LinearSolver, PAIRS_PER_TASK, PairGeometry, ResistanceMatrix,
@@ -49,6 +50,22 @@ pub enum CrossingVelocity {
     /// of the start of the sub-step, so that a contact across the boundary gains a spurious
     /// Δu·dt of tangential stretch (compatibility mode).
     LfDem,
+}
+
+impl Numerics {
+    /// LF_DEM's numerical choices (`compat: "lfdem"`, docs/dem-lfdem.md): Y^M in the
+    /// rotational stresslet, its dashpot right-hand side and its velocities of particles
+    /// crossing the gradient boundary; the solver stays ours (PCG, agreeing with LF_DEM's
+    /// Cholesky to ~1e-7 in η).
+    pub fn lfdem(disp_max: f64) -> Numerics {
+        Numerics {
+            disp_max,
+            stresslet: RotationalStresslet::LfDem,
+            dashpot_rhs: DashpotRhs::LfDem,
+            crossing: CrossingVelocity::LfDem,
+            ..Numerics::default()
+        }
+    }
 }
 
 /// How the affine part of the contact dashpots enters the right-hand side (dem-method.md §3).
@@ -103,6 +120,20 @@ pub const PAPER_CONTACTS: ContactLaw = ContactLaw {
 /// Reduced gap below which an overlap is unphysical and the run stops (§8.1).
 pub const MIN_REDUCED_GAP: f64 = -1.0;
 
+/// A restart state that does not fit the configuration.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RestartError {
+    #[error("contact {index} ({i}, {j}): {message}")]
+    Contact {
+        index: usize,
+        i: usize,
+        j: usize,
+        message: String,
+    },
+    #[error(transparent)]
+    Simulation(#[from] SimulationError),
+}
+
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimulationError {
     #[error(
@@ -133,6 +164,9 @@ pub struct Observation {
     pub eta12_c: f64,
     pub eta32_h: f64,
     pub eta32_c: f64,
+    /// The part of `eta12_c` from the lubrication stresslets of the dashpot-driven
+    /// velocities (LF_DEM's "Viscosity(dashpot)"; its "Viscosity(contact)" is the rest).
+    pub eta12_dashpot: f64,
     pub lubricated_pairs: usize,
     pub contacts: usize,
     pub max_speed: f64,
@@ -151,6 +185,10 @@ struct Pair {
     contact: Option<ContactState>,
     /// Stretch saved at the start of the step (both sub-steps increment from it).
     saved: Option<Vector3<f64>>,
+    /// Tangential sliding speed |v_t| at the last stretch increment of this pair, kept
+    /// while the pair lives, across contact episodes: a contact that has just (re)formed
+    /// enters the step-size rule with it (§4, "Adaptive dt").
+    sliding_speed: f64,
 }
 
 /// Geometry of a pair at some configuration.
@@ -195,8 +233,24 @@ pub struct Simulation {
     pub timings: StepTimings,
 }
 
-/// A pair in a checkpoint: (i, j, tangential stretch and sliding flag while in contact).
-pub type PairState = (usize, usize, Option<([f64; 3], bool)>);
+/// A pair in a checkpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PairState {
+    pub i: usize,
+    pub j: usize,
+    /// While the two touch: the contact's tangential stretch (j relative to i).
+    pub contact: Option<ContactSnapshot>,
+    /// The sliding speed stored at the pair's last stretch increment.
+    pub sliding_speed: f64,
+}
+
+/// A contact in a checkpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ContactSnapshot {
+    pub stretch: [f64; 3],
+    /// The last update truncated the spring (Coulomb).
+    pub sliding: bool,
+}
 
 /// The dynamic state of a simulation: what a checkpoint holds so that a restored run goes
 /// on bit for bit (radii, hydrodynamics and numerics come from the job spec again).
@@ -267,6 +321,66 @@ impl Simulation {
         Ok(sim)
     }
 
+    /// A simulation continuing from a saved state with contact springs (an LF_DEM restart
+    /// file): `contacts` give the tangential stretch of touching pairs (j relative to i);
+    /// touching pairs not listed start from zero, as in LF_DEM. The first pair update
+    /// (dt = 0) then projects each stretch on its contact plane and applies Coulomb.
+    /// A listed pair that is not touching at these positions keeps no stretch (LF_DEM's
+    /// behaviour too); one whose particles are beyond their interaction range is an error.
+    pub fn with_contacts(
+        radii: Vec<f64>,
+        positions: Vec<Vector3<f64>>,
+        cell: LeesEdwardsBox,
+        contacts: &[RestartContact],
+        hydro: Hydrodynamics,
+        contact_law: ContactLaw,
+        numerics: Numerics,
+    ) -> Result<Simulation, RestartError> {
+        let mut sim = Simulation::new(radii, positions, cell, hydro, contact_law, numerics)?;
+        if contacts.is_empty() {
+            return Ok(sim);
+        }
+        let n = sim.radii.len();
+        let mut index = std::collections::HashMap::with_capacity(sim.pairs.len());
+        for (k, p) in sim.pairs.iter().enumerate() {
+            index.insert((p.i.min(p.j), p.i.max(p.j)), k);
+        }
+        for (c, r) in contacts.iter().enumerate() {
+            if r.i >= n || r.j >= n || r.i == r.j {
+                return Err(RestartError::Contact {
+                    index: c,
+                    i: r.i,
+                    j: r.j,
+                    message: format!("not two of the {n} particles"),
+                });
+            }
+            let Some(&k) = index.get(&(r.i.min(r.j), r.i.max(r.j))) else {
+                return Err(RestartError::Contact {
+                    index: c,
+                    i: r.i,
+                    j: r.j,
+                    message: "the particles are beyond their interaction range".to_string(),
+                });
+            };
+            let p = &mut sim.pairs[k];
+            if p.contact.is_some() {
+                // The stretch is j's displacement relative to i: our pair may be the other way.
+                let d = if (p.i, p.j) == (r.i, r.j) {
+                    r.stretch
+                } else {
+                    -r.stretch
+                };
+                p.saved = Some(d);
+            }
+        }
+        let positions = sim.positions.clone();
+        sim.update_pairs(&positions, None, 0.0)?;
+        for p in &mut sim.pairs {
+            p.saved = None;
+        }
+        Ok(sim)
+    }
+
     /// Change the numerical parameters of the steps to come (the bench switches solvers
     /// and step sizes on one sheared state). The solver starts afresh: no warm start and no
     /// cached analysis.
@@ -334,7 +448,15 @@ impl Simulation {
             pairs: self
                 .pairs
                 .iter()
-                .map(|p| (p.i, p.j, p.contact.map(|c| (v(&c.stretch), c.sliding))))
+                .map(|p| PairState {
+                    i: p.i,
+                    j: p.j,
+                    contact: p.contact.map(|c| ContactSnapshot {
+                        stretch: v(&c.stretch),
+                        sliding: c.sliding,
+                    }),
+                    sliding_speed: p.sliding_speed,
+                })
                 .collect(),
             max_sliding: self.max_sliding,
             kn: self.contact_law.kn,
@@ -362,8 +484,8 @@ impl Simulation {
         if let Some(w) = state.warm.as_ref().filter(|w| w.len() != n) {
             return Err(format!("checkpoint warm start of {} particles", w.len()));
         }
-        if let Some((i, j, _)) = state.pairs.iter().find(|(i, j, _)| *i >= n || *j >= n) {
-            return Err(format!("checkpoint pair ({i}, {j}) out of range"));
+        if let Some(p) = state.pairs.iter().find(|p| p.i >= n || p.j >= n) {
+            return Err(format!("checkpoint pair ({}, {}) out of range", p.i, p.j));
         }
         let v = |x: &[f64; 3]| Vector3::new(x[0], x[1], x[2]);
         self.positions = state.positions.iter().map(v).collect();
@@ -374,14 +496,15 @@ impl Simulation {
         self.pairs = state
             .pairs
             .iter()
-            .map(|&(i, j, contact)| Pair {
-                i,
-                j,
-                contact: contact.map(|(d, sliding)| ContactState {
-                    stretch: v(&d),
-                    sliding,
+            .map(|p| Pair {
+                i: p.i,
+                j: p.j,
+                contact: p.contact.map(|c| ContactState {
+                    stretch: v(&c.stretch),
+                    sliding: c.sliding,
                 }),
                 saved: None,
+                sliding_speed: p.sliding_speed,
             })
             .collect();
         self.max_sliding = state.max_sliding;
@@ -471,6 +594,7 @@ impl Simulation {
                     j: nb.j,
                     contact: None,
                     saved: None,
+                    sliding_speed: 0.0,
                 });
             }
         }
@@ -542,6 +666,20 @@ impl Simulation {
                     strain: self.strain,
                 });
             }
+            let touching = p.contact.is_some();
+            let (relative, old_normal) = match motion {
+                Some((velocity, spin, geometry)) if touching || new.gap <= 0.0 => (
+                    self.relative_velocity(&p, &geometry[k], velocity, spin),
+                    geometry[k].normal,
+                ),
+                _ => (Vector3::zeros(), new.normal),
+            };
+            if touching {
+                // Its stretch is incremented: the sliding speed is recomputed (also when
+                // the contact breaks in this update, as LF_DEM does).
+                let vt = relative - old_normal * relative.dot(&old_normal);
+                p.sliding_speed = vt.norm();
+            }
             if new.gap > 0.0 {
                 // A contact that breaks starts again from zero if it forms again.
                 p.contact = None;
@@ -549,24 +687,16 @@ impl Simulation {
             } else {
                 let mut state = p.contact.unwrap_or_default();
                 state.stretch = p.saved.unwrap_or(Vector3::zeros());
-                let (relative, old_normal) = match motion {
-                    Some((velocity, spin, geometry)) => (
-                        self.relative_velocity(&p, &geometry[k], velocity, spin),
-                        geometry[k].normal,
-                    ),
-                    None => (Vector3::zeros(), new.normal),
-                };
-                let vt = relative - old_normal * relative.dot(&old_normal);
-                if p.contact.is_some() {
-                    max_sliding = max_sliding.max(vt.norm());
-                }
+                // Contacts active after the update: a new one brings the speed stored from
+                // the pair's previous contact episode (zero if it never touched).
+                max_sliding = max_sliding.max(p.sliding_speed);
                 let mean = self.mean_radius(p.i, p.j);
                 let load = self.contact_law.kn * mean * mean * (-new.gap);
                 let step = StretchIncrement {
                     relative_velocity: relative,
                     old_normal,
                     new_normal: new.normal,
-                    dt: if p.contact.is_some() || p.saved.is_some() {
+                    dt: if touching || p.saved.is_some() {
                         dt
                     } else {
                         0.0
@@ -739,6 +869,7 @@ impl Simulation {
                 .collect();
             self.solve_group(m, &f)?
         };
+        let u_dashpot = self.solve_group(m, &f_dashpots)?;
         let stresslets = |v: &Velocities, e: &Matrix3<f64>| {
             lubrication_stresslets(
                 &self.radii,
@@ -750,6 +881,7 @@ impl Simulation {
             )
         };
         let hydro_stress = solvent(&e) * volume + stresslets(&u_hydro, &e);
+        let dashpot_stress = stresslets(&u_dashpot, &Matrix3::zeros());
         let mut pair_stress = stresslets(&u_contact, &Matrix3::zeros());
         // Contacts: sym(r ⊗ F_c,i), spring plus dashpot with total velocities.
         let omega = self.fluid_rotation();
@@ -786,6 +918,7 @@ impl Simulation {
             eta12_c: self.flow.dot(&(sigma_c * g)),
             eta32_h: w.dot(&(sigma_h * g)),
             eta32_c: w.dot(&(sigma_c * g)),
+            eta12_dashpot: self.flow.dot(&(dashpot_stress * g)) * to_units,
             lubricated_pairs: pair_geometry.iter().filter(|p| p.reduced_gap > 0.0).count(),
             contacts,
             max_speed: u.iter().map(|v| part(v, 0).norm()).fold(0.0, f64::max),
@@ -1069,6 +1202,74 @@ mod tests {
 }
 
 #[cfg(test)]
+mod sliding_speed {
+    use super::*;
+
+    /// Two equal spheres overlapping by reduced gap −0.01, no flow needed.
+    fn touching_pair() -> Simulation {
+        let cell = LeesEdwardsBox::new(Vector3::new(20.0, 20.0, 20.0));
+        let x0 = Vector3::new(10.0, 10.0, 10.0);
+        let positions = vec![x0, x0 + Vector3::new(1.99, 0.0, 0.0)];
+        let sim = Simulation::new(
+            vec![1.0, 1.0],
+            positions,
+            cell,
+            Hydrodynamics::default(),
+            PAPER_CONTACTS,
+            Numerics::default(),
+        )
+        .unwrap();
+        assert!(sim.pairs[0].contact.is_some());
+        sim
+    }
+
+    #[test]
+    fn a_contact_that_reforms_brings_the_sliding_speed_of_its_previous_episode() {
+        // §4: V_sl is the largest stored sliding speed over the contacts active after the
+        // update; a contact that has just formed was not incremented and contributes the
+        // speed stored from the pair's previous contact episode.
+        let mut sim = touching_pair();
+        let positions = sim.positions.clone();
+        sim.pairs[0].contact = None;
+        sim.pairs[0].sliding_speed = 3.0;
+        sim.update_pairs(&positions, None, 0.0).unwrap();
+        assert!(sim.pairs[0].contact.is_some(), "formed again");
+        assert_eq!(sim.max_sliding, 3.0);
+        // It then sets the step: dt = disp_max / V_sl (here V_sl dominates V_na and γ̇).
+        let (dt, _) = sim.step(1.0, false).unwrap();
+        assert!((dt - 1e-3 / 3.0).abs() < 1e-15, "{dt}");
+        // After that increment the speed is the contact's own, from the shear flow.
+        assert!(sim.max_sliding < 1.0, "{}", sim.max_sliding);
+        // A pair that leaves its interaction range forgets it: a new pair starts from zero.
+        let mut sim = touching_pair();
+        sim.pairs[0].sliding_speed = 3.0;
+        let apart = vec![sim.positions[0], sim.positions[0] + Vector3::new(3.5, 0.0, 0.0)];
+        sim.update_pairs(&apart, None, 0.0).unwrap();
+        assert!(sim.pairs.is_empty());
+        sim.positions = vec![apart[0], apart[0] + Vector3::new(1.99, 0.0, 0.0)];
+        sim.search_pairs();
+        let positions = sim.positions.clone();
+        sim.update_pairs(&positions, None, 0.0).unwrap();
+        assert_eq!(sim.max_sliding, 0.0);
+    }
+
+    #[test]
+    fn a_contact_that_breaks_stores_its_last_sliding_speed() {
+        let mut sim = touching_pair();
+        let g = sim.geometries(&sim.positions);
+        // j slides tangentially at speed 2 relative to i while the pair separates.
+        let velocity = vec![Vector3::zeros(), Vector3::new(0.0, 2.0, 0.0)];
+        let spin = vec![Vector3::zeros(); 2];
+        let apart = vec![sim.positions[0], sim.positions[0] + Vector3::new(2.01, 0.0, 0.0)];
+        sim.update_pairs(&apart, Some((&velocity, &spin, &g)), 1e-3)
+            .unwrap();
+        assert!(sim.pairs[0].contact.is_none(), "broke");
+        assert_eq!(sim.max_sliding, 0.0, "not an active contact");
+        assert!((sim.pairs[0].sliding_speed - 2.0).abs() < 1e-12);
+    }
+}
+
+#[cfg(test)]
 mod covariance {
     use super::*;
     use crate::dem::packing::generate;
@@ -1128,6 +1329,57 @@ mod covariance {
         assert_eq!(a.steps, b.steps);
         // The shift of B has moved along −z only, by the strain times the box height.
         assert!(b.cell.shift.x.abs() < 1e-12);
+    }
+
+    /// Every particle moved by `dy` along the gradient, across the boundary through the
+    /// Lees–Edwards image (a translation of the sheared lattice of images).
+    fn translated(p: &[Vector3<f64>], cell: &LeesEdwardsBox, dy: f64) -> Vec<Vector3<f64>> {
+        p.iter()
+            .map(|x| cell.wrap_position(&(x + Vector3::new(0.0, dy, 0.0))).0)
+            .collect()
+    }
+
+    #[test]
+    fn a_run_translated_along_the_gradient_is_the_same_run() {
+        // Galilean invariance of simple shear in a Lees–Edwards box: moving every particle
+        // along g changes only the affine velocities, by a constant. Contacts across the
+        // boundary and particles crossing it during a step take part (φ = 0.55, contacts
+        // from strain ≈ 0.05), so the image index and the frame of the crossing particle's
+        // velocity must agree in every stretch increment. LF_DEM's frames (compat mode)
+        // break the invariance: the test sees it.
+        let p = generate(200, 1.4, 0.55, 2).unwrap();
+        let run = |crossing, dy: f64| {
+            let positions = translated(&p.positions, &p.cell, dy);
+            let mut sim = Simulation::new(
+                p.radii.clone(),
+                positions,
+                p.cell.clone(),
+                Hydrodynamics::default(),
+                PAPER_CONTACTS,
+                Numerics {
+                    solver: LinearSolver::Pcg {
+                        rel_tol: Some(1e-13),
+                    },
+                    crossing,
+                    ..Numerics::default()
+                },
+            )
+            .unwrap();
+            (1..=12)
+                .map(|k| sim.advance_to(0.01 * k as f64).unwrap().eta12)
+                .collect::<Vec<f64>>()
+        };
+        let worst = |crossing| {
+            let (a, b) = (run(crossing, 0.0), run(crossing, 0.37 * p.cell.lengths.y));
+            a.iter()
+                .zip(&b)
+                .map(|(x, y)| ((x - y) / x).abs())
+                .fold(0.0, f64::max)
+        };
+        let consistent = worst(CrossingVelocity::Consistent);
+        assert!(consistent < 1e-8, "consistent frames: {consistent}");
+        let lfdem = worst(CrossingVelocity::LfDem);
+        assert!(lfdem > 1e-6, "LF_DEM's frames: {lfdem}");
     }
 
     #[test]

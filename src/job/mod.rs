@@ -114,7 +114,8 @@ pub enum Preshear {
     /// The exact steady state of shear along e1.
     #[default]
     Steady,
-    /// Shear this strain along e1 from the isotropic (rest) state.
+    /// Shear this strain along e1 from the isotropic (rest) state. For a DEM job from
+    /// `dem.initial`, 0 means no preshear: the given state is already steady.
     Strain(f64),
 }
 
@@ -218,8 +219,12 @@ pub struct DemParams {
     /// so it is not part of the content hash.
     #[serde(default = "DemParams::default_checkpoint_every_strain")]
     pub checkpoint_every_strain: f64,
-    /// Start from this LF_DEM configuration file (relative path, no `..`) instead of a
-    /// generated packing; `n` and `size_ratio` are then taken from the file.
+    /// Start from this LF_DEM file (relative path, no `..`) instead of a generated packing:
+    /// a configuration (text, first line `# np1 np2 vf lx ly lz …`) or a binary restart
+    /// state (`LF_DEM -n conf.bin`: positions, radii, box, Lees–Edwards offset and contact
+    /// springs, docs/dem-lfdem.md); `n` and `size_ratio` are then taken from the file. With
+    /// `protocol.preshear: {"strain": 0}` the state is taken as steady: no preshear of our
+    /// own, η12_SS is its stress along e1, and every angle rotates from it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial: Option<String>,
     /// `"lfdem"`: the reference code's numerical choices (Y^M in the rotational stresslet,

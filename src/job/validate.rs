@@ -337,6 +337,15 @@ fn validate_dem(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
             "protocol.preshear",
             "a simulation needs {\"strain\": ...}: it shears from a packing at rest",
         ),
+        Preshear::Strain(s) if s == 0.0 => {
+            if d.initial.is_none() {
+                r.fail(
+                    "protocol.preshear.strain",
+                    "0 (no preshear) needs dem.initial: the state to rotate from; \
+                     a generated packing is at rest",
+                );
+            }
+        }
         Preshear::Strain(s) => {
             if s.is_finite() && s < d.output_every_strain {
                 r.fail(
