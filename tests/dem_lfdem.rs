@@ -29,14 +29,15 @@ fn table(text: &str, sep: Option<char>) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// `ours` equals LF_DEM's printed `theirs` to its 6 significant digits (one unit of the last).
-fn printed(theirs: f64, ours: f64) -> bool {
+/// `ours` equals LF_DEM's printed `theirs` to its 6 significant digits (one unit of the
+/// last), or within 1e-6 of `scale` (parts much smaller than the total).
+fn printed(theirs: f64, ours: f64, scale: f64) -> bool {
     let unit = if theirs == 0.0 {
         1e-6
     } else {
         10f64.powf(theirs.abs().log10().floor() - 5.0)
     };
-    (ours - theirs).abs() <= unit
+    (ours - theirs).abs() <= unit.max(1e-6 * scale)
 }
 
 #[test]
@@ -60,8 +61,15 @@ fn compat_mode_follows_lf_dem_through_contacts_over_the_n500_run() {
         kt: 5e3,
         mu: 0.5,
     };
-    let mut sim =
-        Simulation::new(c.radii, c.positions, c.cell, hydro, law, Numerics::lfdem(1e-3)).unwrap();
+    let mut sim = Simulation::new(
+        c.radii,
+        c.positions,
+        c.cell,
+        hydro,
+        law,
+        Numerics::lfdem(1e-3),
+    )
+    .unwrap();
     let mut steps = 0;
     let mut worst: f64 = 0.0;
     eprintln!("strain  LF_DEM η  shearlab η  rel. diff");
@@ -71,7 +79,12 @@ fn compat_mode_follows_lf_dem_through_contacts_over_the_n500_run() {
         let rel = (o.eta12 - r[3]) / r[3];
         eprintln!("{strain:.2}  {:.6}  {:.6}  {rel:+.2e}", r[3], o.eta12);
         worst = worst.max(rel.abs());
-        assert!(rel.abs() <= 1e-5, "strain {strain}: η {} against {}", o.eta12, r[3]);
+        assert!(
+            rel.abs() <= 1e-5,
+            "strain {strain}: η {} against {}",
+            o.eta12,
+            r[3]
+        );
         let s = o.stress;
         let columns = [
             ("contact", r[4], o.eta12_c - o.eta12_dashpot),
@@ -83,16 +96,33 @@ fn compat_mode_follows_lf_dem_through_contacts_over_the_n500_run() {
             ("max velocity", r[20], o.max_speed),
         ];
         for (name, theirs, ours) in columns {
-            assert!(printed(theirs, ours), "strain {strain}: {name} {ours} against {theirs}");
+            // Gaps to 1e-7 of a radius; parts of η to 1e-6 of η.
+            let scale = if name == "min gap" { 0.1 } else { r[3] };
+            assert!(
+                printed(theirs, ours, scale),
+                "strain {strain}: {name} {ours} against {theirs}"
+            );
         }
-        assert_eq!(2.0 * o.contacts as f64 / 500.0, r[17], "contacts at {strain}");
-        assert_eq!((o.lubricated_pairs + o.contacts) as f64, r[19], "pairs at {strain}");
+        assert_eq!(
+            2.0 * o.contacts as f64 / 500.0,
+            r[17],
+            "contacts at {strain}"
+        );
+        assert_eq!(
+            (o.lubricated_pairs + o.contacts) as f64,
+            r[19],
+            "pairs at {strain}"
+        );
         // LF_DEM's dt column is the mean step of the interval, its zero-length output step
         // left out (the strain-0 row shows the initial placeholder).
         let taken = sim.steps - steps;
         steps = sim.steps;
         if k > 0 {
-            assert_eq!(taken - 1, (0.01 / r[22]).round() as u64, "steps at {strain}");
+            assert_eq!(
+                taken - 1,
+                (0.01 / r[22]).round() as u64,
+                "steps at {strain}"
+            );
         }
     }
     eprintln!("worst {worst:.2e}");
@@ -125,7 +155,11 @@ fn the_binary_reader_gives_the_state_of_the_text_files() {
     assert_eq!(contacts.len(), 213);
     assert_eq!(state.contacts.len(), 213);
     for (k, (c, text)) in state.contacts.iter().zip(&contacts).enumerate() {
-        assert_eq!((c.p0 as f64, c.p1 as f64), (text[0], text[1]), "contact {k}");
+        assert_eq!(
+            (c.p0 as f64, c.p1 as f64),
+            (text[0], text[1]),
+            "contact {k}"
+        );
         let stored = [c.disp_tan, c.disp_rolling].concat();
         for d in 0..6 {
             assert_eq!(digits15(stored[d]), text[2 + d], "contact {k} column {d}");
@@ -134,7 +168,13 @@ fn the_binary_reader_gives_the_state_of_the_text_files() {
     // In our axes (x flow, y gradient, z vorticity = −y of LF_DEM): (x, z, −y), wrapped.
     let r = state.restart();
     let l = 13.9626;
-    for (k, (ours, p)) in r.configuration.positions.iter().zip(&state.particles).enumerate() {
+    for (k, (ours, p)) in r
+        .configuration
+        .positions
+        .iter()
+        .zip(&state.particles)
+        .enumerate()
+    {
         let back_y = (l - ours.z) % l;
         assert!(ours.x == p[0] && ours.y == p[2], "particle {k}");
         assert!((back_y - p[1]).abs() < 1e-12 || (back_y - p[1]).abs() > l - 1e-12);
@@ -156,10 +196,19 @@ fn bad_binary_states_are_refused_with_the_byte_and_the_field() {
         let e = lfdem::parse_binary(bytes).unwrap_err().to_string();
         assert!(e.contains(want), "wanted …{want}…, got {e}");
     };
-    refused(&good[..2], "byte 0: format switch or np: the file ends after 2 bytes");
-    refused(&good[..100], "byte 8: np: 200 particles need 6464 bytes, the file has 100");
+    refused(
+        &good[..2],
+        "byte 0: format switch or np: the file ends after 2 bytes",
+    );
+    refused(
+        &good[..100],
+        "byte 8: np: 200 particles need 6464 bytes, the file has 100",
+    );
     // Truncated in the contacts, or one contact record short.
-    refused(&good[..good.len() - 10], "byte 6460: ncontacts: 213 contacts need 11928 bytes");
+    refused(
+        &good[..good.len() - 10],
+        "byte 6460: ncontacts: 213 contacts need 11928 bytes",
+    );
     let mut more = good.clone();
     more.extend([0u8; 56]);
     refused(&more, "the file has 11984");
@@ -176,15 +225,24 @@ fn bad_binary_states_are_refused_with_the_byte_and_the_field() {
     // An unknown format, the wall format, a particle index out of range, rolling springs.
     let mut format = good.clone();
     format[4..8].copy_from_slice(&3i32.to_le_bytes());
-    refused(&format, "byte 4: format: format 3 (fixed-velocity wall particles)");
+    refused(
+        &format,
+        "byte 4: format: format 3 (fixed-velocity wall particles)",
+    );
     format[4..8].copy_from_slice(&7i32.to_le_bytes());
     refused(&format, "byte 4: format: unknown format 7");
     let mut index = good.clone();
     index[6464..6468].copy_from_slice(&500u32.to_le_bytes());
-    refused(&index, "byte 6464: contact 0: particles (500, 107) are not two of the 200");
+    refused(
+        &index,
+        "byte 6464: contact 0: particles (500, 107) are not two of the 200",
+    );
     let mut rolling = good.clone();
     rolling[6464 + 32..6464 + 40].copy_from_slice(&1e-3f64.to_le_bytes());
-    refused(&rolling, "byte 6496: contact 0 disp_rolling: [0.001, 0.0, 0.0] is not zero");
+    refused(
+        &rolling,
+        "byte 6496: contact 0 disp_rolling: [0.001, 0.0, 0.0] is not zero",
+    );
     // Text where a binary state is expected does not panic either.
     refused(N500.as_bytes(), "byte");
     // Through a job, the error names dem.initial and the file.
@@ -200,7 +258,10 @@ fn bad_binary_states_are_refused_with_the_byte_and_the_field() {
         "dem": {"initial": rel.to_str().unwrap(), "compat": "lfdem"}}))
     .unwrap();
     let e = engine::run(&spec, &mut NullSink).unwrap_err().to_string();
-    assert!(e.contains("dem.initial: ") && e.contains("short.bin: byte 6460: ncontacts"), "{e}");
+    assert!(
+        e.contains("dem.initial: ") && e.contains("short.bin: byte 6460: ncontacts"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -239,8 +300,20 @@ fn a_rotation_from_an_lf_dem_state_follows_lf_dem() {
             d12.abs().max(d32.abs())
         );
         worst = worst.max(d12.abs()).max(d32.abs());
-        assert!(d12.abs() <= 1e-5, "η12 at {}: {} against {}", p.strain, p.eta12, row[1]);
-        assert!(d32.abs() <= 1e-5, "η32 at {}: {} against {}", p.strain, p.eta32, -row[4]);
+        assert!(
+            d12.abs() <= 1e-5,
+            "η12 at {}: {} against {}",
+            p.strain,
+            p.eta12,
+            row[1]
+        );
+        assert!(
+            d32.abs() <= 1e-5,
+            "η32 at {}: {} against {}",
+            p.strain,
+            p.eta32,
+            -row[4]
+        );
     }
     eprintln!("worst {worst:.2e}");
     // Right after the turn the springs still carry the preshear load: η32(0⁺) is large.
@@ -254,8 +327,10 @@ fn no_preshear_needs_a_given_state() {
         "dem": {"n": 60}}))
     .unwrap_err();
     assert!(
-        err.errors().iter().any(|e| e.path == "protocol.preshear.strain"
-            && e.message.contains("0 (no preshear) needs dem.initial")),
+        err.errors()
+            .iter()
+            .any(|e| e.path == "protocol.preshear.strain"
+                && e.message.contains("0 (no preshear) needs dem.initial")),
         "{err}"
     );
     // Below one output interval but not zero is still refused.
@@ -263,31 +338,8 @@ fn no_preshear_needs_a_given_state() {
         "protocol": {"preshear": {"strain": 0.005}, "theta_deg": [90], "strain": 0.1},
         "dem": {"initial": STATE}}))
     .unwrap_err();
-    assert!(err.to_string().contains("protocol.preshear.strain"), "{err}");
-}
-
-#[test]
-fn diag_rotation() {
-    let state = lfdem::parse_binary(&std::fs::read(STATE).unwrap()).unwrap();
-    let r = state.restart();
-    let c = r.configuration;
-    let hydro = Hydrodynamics {
-        damping: ContactDamping::RelaxationTime { tau_n: 1e-3, kn: 1e4 },
-        ..Hydrodynamics::default()
-    };
-    let law = ContactLaw { kn: 1e4, kt: 5e3, mu: 0.5 };
-    let mut sim = Simulation::with_contacts(c.radii, c.positions, c.cell, &r.contacts, hydro, law, Numerics::lfdem(1e-3)).unwrap();
-    let rows = table(
-        include_str!("data/lfdem/lfdem_rotation_phi0.45_N200_theta090_0.4strain.csv"),
-        Some(','),
+    assert!(
+        err.to_string().contains("protocol.preshear.strain"),
+        "{err}"
     );
-    sim.set_flow_angle(90.0);
-    let mut steps = 0;
-    for (k, row) in rows.iter().enumerate().take(8) {
-        let o = sim.advance_to(0.01 * k as f64).unwrap();
-        let n = sim.steps - steps;
-        steps = sim.steps;
-        eprintln!("{:.2} eta12 {:.6}/{:.6} c {:.6}/{:.6} h {:.6}/{:.6} gap {:.6}/{:.6} Z {:.3}/{:.3} steps {}/{:.1} shift {:?}",
-            row[0], row[1], o.eta12, row[2], o.eta12_c, row[3], o.eta12_h, row[32], o.min_gap, row[33], 2.0*o.contacts as f64/200.0, n, 0.01/row[35]+1.0, sim.cell.shift);
-    }
 }

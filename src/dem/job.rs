@@ -25,13 +25,12 @@ use serde::{Deserialize, Serialize};
 
 use super::contact::ContactLaw;
 use super::lees_edwards::LeesEdwardsBox;
+use super::lfdem::RestartContact;
 use super::lubrication::LubricationModel;
 use super::packing::{PackingError, generate};
 use super::resistance::{ContactDamping, Hydrodynamics};
-use super::lfdem::RestartContact;
 use super::simulation::{
-    Numerics, RestartError, Observation, Simulation, SimulationError,
-    SimulationState,
+    Numerics, Observation, RestartError, Simulation, SimulationError, SimulationState,
 };
 use crate::analysis::statistics::{block_standard_error, mean_and_standard_error};
 use crate::job::{
@@ -246,8 +245,15 @@ impl Setup<'_> {
                     self.spec.phi,
                     self.d.seed.wrapping_add(u64::from(replica)),
                 )?;
-                Simulation::new(p.radii, p.positions, p.cell, self.hydro, self.law, self.numerics)
-                    .map_err(|source| DemError::Simulation { replica, source })?
+                Simulation::new(
+                    p.radii,
+                    p.positions,
+                    p.cell,
+                    self.hydro,
+                    self.law,
+                    self.numerics,
+                )
+                .map_err(|source| DemError::Simulation { replica, source })?
             }
         };
         sim.tune_stiffness(self.d.kn == Stiffness::Auto, self.d.kt == Stiffness::Auto);
@@ -679,10 +685,7 @@ pub fn solve(
         eta12_ss_parts: presheared.then(|| ensemble.steady_parts(replicas as usize)),
         accuracy: DemAccuracy {
             method: "dem",
-            particles: setup
-                .initial
-                .as_ref()
-                .map_or(setup.d.n, |c| c.radii.len()),
+            particles: setup.initial.as_ref().map_or(setup.d.n, |c| c.radii.len()),
             replicas_asked: asked,
             replicas,
             tolerance: spec.tolerance,

@@ -15,7 +15,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::cells::neighbours;
-use super::contact::{ContactLaw, ContactState, StretchIncrement};
+use super::contact::{ContactForce, ContactLaw, ContactState, StretchIncrement};
 use super::lees_edwards::LeesEdwardsBox;
 use super::lfdem::RestartContact;
 use super::lubrication::{CoefficientTable, CompactPair, GapFactors, compact_pair_resistance};
@@ -36,6 +36,19 @@ pub struct Numerics {
     pub stresslet: RotationalStresslet,
     pub dashpot_rhs: DashpotRhs,
     pub crossing: CrossingVelocity,
+    pub pair_list: PairList,
+}
+
+/// How pairs leave the pair list (dem-method.md §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PairList {
+    /// Removed in place; the others keep their state (the default).
+    #[default]
+    Stable,
+    /// LF_DEM's: the last pair moves into the gap, is re-initialised (a contact restarts
+    /// from zero stretch and no spring force) and skipped for the rest of the update; new
+    /// pairs are appended in (i, j) order, i < j (compatibility mode).
+    LfDem,
 }
 
 /// Which velocity a particle that crossed the gradient boundary during a sub-step brings to
@@ -54,15 +67,16 @@ pub enum CrossingVelocity {
 
 impl Numerics {
     /// LF_DEM's numerical choices (`compat: "lfdem"`, docs/dem-lfdem.md): Y^M in the
-    /// rotational stresslet, its dashpot right-hand side and its velocities of particles
-    /// crossing the gradient boundary; the solver stays ours (PCG, agreeing with LF_DEM's
-    /// Cholesky to ~1e-7 in η).
+    /// rotational stresslet, its dashpot right-hand side, its velocities of particles
+    /// crossing the gradient boundary and its pair list; the solver stays ours (PCG,
+    /// agreeing with LF_DEM's Cholesky to ~1e-7 in η).
     pub fn lfdem(disp_max: f64) -> Numerics {
         Numerics {
             disp_max,
             stresslet: RotationalStresslet::LfDem,
             dashpot_rhs: DashpotRhs::LfDem,
             crossing: CrossingVelocity::LfDem,
+            pair_list: PairList::LfDem,
             ..Numerics::default()
         }
     }
@@ -87,6 +101,7 @@ impl Default for Numerics {
             stresslet: RotationalStresslet::JeffreyOnishi,
             dashpot_rhs: DashpotRhs::BlockProduct,
             crossing: CrossingVelocity::Consistent,
+            pair_list: PairList::Stable,
         }
     }
 }
@@ -189,6 +204,8 @@ struct Pair {
     /// while the pair lives, across contact episodes: a contact that has just (re)formed
     /// enters the step-size rule with it (§4, "Adaptive dt").
     sliding_speed: f64,
+    /// LF_DEM's re-initialised contact (compat mode): no spring force until its next update.
+    unloaded: bool,
 }
 
 /// Geometry of a pair at some configuration.
@@ -242,6 +259,8 @@ pub struct PairState {
     pub contact: Option<ContactSnapshot>,
     /// The sliding speed stored at the pair's last stretch increment.
     pub sliding_speed: f64,
+    /// A contact without spring force until its next update (compat mode's LF_DEM list).
+    pub unloaded: bool,
 }
 
 /// A contact in a checkpoint.
@@ -456,6 +475,7 @@ impl Simulation {
                         sliding: c.sliding,
                     }),
                     sliding_speed: p.sliding_speed,
+                    unloaded: p.unloaded,
                 })
                 .collect(),
             max_sliding: self.max_sliding,
@@ -505,6 +525,7 @@ impl Simulation {
                 }),
                 saved: None,
                 sliding_speed: p.sliding_speed,
+                unloaded: p.unloaded,
             })
             .collect();
         self.max_sliding = state.max_sliding;
@@ -595,8 +616,17 @@ impl Simulation {
                     contact: None,
                     saved: None,
                     sliding_speed: 0.0,
+                    unloaded: false,
                 });
             }
+        }
+        if self.numerics.pair_list == PairList::LfDem {
+            // LF_DEM appends new pairs as (i, j), i < j, in increasing order.
+            let new = &mut self.pairs[known_before..];
+            for p in new.iter_mut() {
+                (p.i, p.j) = (p.i.min(p.j), p.i.max(p.j));
+            }
+            new.sort_unstable_by_key(|p| (p.i, p.j));
         }
     }
 
@@ -650,66 +680,113 @@ impl Simulation {
         motion: Option<Motion<'_>>,
         dt: f64,
     ) -> Result<(), SimulationError> {
-        let mut kept = Vec::with_capacity(self.pairs.len());
         let mut max_sliding: f64 = 0.0;
-        let pairs = std::mem::take(&mut self.pairs);
-        for (k, mut p) in pairs.into_iter().enumerate() {
-            let new = self.geometry_of(positions, p.i, p.j);
-            if new.gap >= self.hydro.max_gap {
-                continue;
+        let mut list = std::mem::take(&mut self.pairs);
+        if self.numerics.pair_list == PairList::LfDem {
+            // LF_DEM's list: a deleted pair's slot takes the last pair, re-initialised at
+            // these positions and skipped for the rest of the update.
+            let mut k = 0;
+            while k < list.len() {
+                let m = motion.map(|(v, w, g)| (v, w, &g[k]));
+                if let Some(p) = self.update_pair(list[k], positions, m, dt, &mut max_sliding)? {
+                    list[k] = p;
+                } else {
+                    let last = list.pop().expect("slot k is in the list");
+                    if k == list.len() {
+                        break;
+                    }
+                    list[k] = self.reinitialised(last, positions);
+                }
+                k += 1;
             }
-            if new.gap < MIN_REDUCED_GAP || !new.gap.is_finite() {
-                return Err(SimulationError::Overlap {
-                    i: p.i,
-                    j: p.j,
-                    gap: new.gap,
-                    strain: self.strain,
-                });
+            self.pairs = list;
+        } else {
+            let mut kept = Vec::with_capacity(list.len());
+            for (k, p) in list.into_iter().enumerate() {
+                let m = motion.map(|(v, w, g)| (v, w, &g[k]));
+                if let Some(p) = self.update_pair(p, positions, m, dt, &mut max_sliding)? {
+                    kept.push(p);
+                }
             }
-            let touching = p.contact.is_some();
-            let (relative, old_normal) = match motion {
-                Some((velocity, spin, geometry)) if touching || new.gap <= 0.0 => (
-                    self.relative_velocity(&p, &geometry[k], velocity, spin),
-                    geometry[k].normal,
-                ),
-                _ => (Vector3::zeros(), new.normal),
-            };
-            if touching {
-                // Its stretch is incremented: the sliding speed is recomputed (also when
-                // the contact breaks in this update, as LF_DEM does).
-                let vt = relative - old_normal * relative.dot(&old_normal);
-                p.sliding_speed = vt.norm();
-            }
-            if new.gap > 0.0 {
-                // A contact that breaks starts again from zero if it forms again.
-                p.contact = None;
-                p.saved = None;
-            } else {
-                let mut state = p.contact.unwrap_or_default();
-                state.stretch = p.saved.unwrap_or(Vector3::zeros());
-                // Contacts active after the update: a new one brings the speed stored from
-                // the pair's previous contact episode (zero if it never touched).
-                max_sliding = max_sliding.max(p.sliding_speed);
-                let mean = self.mean_radius(p.i, p.j);
-                let load = self.contact_law.kn * mean * mean * (-new.gap);
-                let step = StretchIncrement {
-                    relative_velocity: relative,
-                    old_normal,
-                    new_normal: new.normal,
-                    dt: if touching || p.saved.is_some() {
-                        dt
-                    } else {
-                        0.0
-                    },
-                };
-                self.contact_law.update(&mut state, &step, mean, load);
-                p.contact = Some(state);
-            }
-            kept.push(p);
+            self.pairs = kept;
         }
-        self.pairs = kept;
         self.max_sliding = max_sliding;
         Ok(())
+    }
+
+    /// LF_DEM's re-initialisation of a pair moved in its list: a touching pair becomes a
+    /// new contact (zero stretch) whose spring carries no force until its next update, and
+    /// the stored sliding speed is lost.
+    fn reinitialised(&self, mut p: Pair, positions: &[Vector3<f64>]) -> Pair {
+        let g = self.geometry_of(positions, p.i, p.j);
+        p.contact = (g.gap <= 0.0).then(ContactState::default);
+        p.saved = None;
+        p.sliding_speed = 0.0;
+        p.unloaded = p.contact.is_some();
+        p
+    }
+
+    /// One pair of [`Self::update_pairs`]; `None` when it left its interaction range.
+    fn update_pair(
+        &self,
+        mut p: Pair,
+        positions: &[Vector3<f64>],
+        motion: Option<(&[Vector3<f64>], &[Vector3<f64>], &Geometry)>,
+        dt: f64,
+        max_sliding: &mut f64,
+    ) -> Result<Option<Pair>, SimulationError> {
+        let new = self.geometry_of(positions, p.i, p.j);
+        if new.gap >= self.hydro.max_gap {
+            return Ok(None);
+        }
+        if new.gap < MIN_REDUCED_GAP || !new.gap.is_finite() {
+            return Err(SimulationError::Overlap {
+                i: p.i,
+                j: p.j,
+                gap: new.gap,
+                strain: self.strain,
+            });
+        }
+        p.unloaded = false;
+        let touching = p.contact.is_some();
+        let (relative, old_normal) = match motion {
+            Some((velocity, spin, old)) if touching || new.gap <= 0.0 => {
+                (self.relative_velocity(&p, old, velocity, spin), old.normal)
+            }
+            _ => (Vector3::zeros(), new.normal),
+        };
+        if touching {
+            // Its stretch is incremented: the sliding speed is recomputed (also when
+            // the contact breaks in this update, as LF_DEM does).
+            let vt = relative - old_normal * relative.dot(&old_normal);
+            p.sliding_speed = vt.norm();
+        }
+        if new.gap > 0.0 {
+            // A contact that breaks starts again from zero if it forms again.
+            p.contact = None;
+            p.saved = None;
+        } else {
+            let mut state = p.contact.unwrap_or_default();
+            state.stretch = p.saved.unwrap_or(Vector3::zeros());
+            // Contacts active after the update: a new one brings the speed stored from
+            // the pair's previous contact episode (zero if it never touched).
+            *max_sliding = max_sliding.max(p.sliding_speed);
+            let mean = self.mean_radius(p.i, p.j);
+            let load = self.contact_law.kn * mean * mean * (-new.gap);
+            let step = StretchIncrement {
+                relative_velocity: relative,
+                old_normal,
+                new_normal: new.normal,
+                dt: if touching || p.saved.is_some() {
+                    dt
+                } else {
+                    0.0
+                },
+            };
+            self.contact_law.update(&mut state, &step, mean, load);
+            p.contact = Some(state);
+        }
+        Ok(Some(p))
     }
 
     fn geometries(&self, positions: &[Vector3<f64>]) -> Vec<Geometry> {
@@ -788,7 +865,7 @@ impl Simulation {
         for ((p, g), pg) in self.pairs.iter().zip(geometry).zip(pair_geometry) {
             let Some(state) = &p.contact else { continue };
             let (ai, aj) = (self.radii[p.i], self.radii[p.j]);
-            let spring = self.contact_law.forces(state, ai, aj, g.gap, &g.normal);
+            let spring = self.spring(p, state, g);
             let (f, ti, tj) = (spring.force, spring.torque_i, spring.torque_j);
             springs[p.i] += Vector6::new(f.x, f.y, f.z, ti.x, ti.y, ti.z);
             springs[p.j] += Vector6::new(-f.x, -f.y, -f.z, tj.x, tj.y, tj.z);
@@ -817,6 +894,21 @@ impl Simulation {
             }
         }
         (hydro, springs, dashpots)
+    }
+
+    /// The spring force and torques of a contact (none for an unloaded one).
+    fn spring(&self, p: &Pair, state: &ContactState, g: &Geometry) -> ContactForce {
+        if p.unloaded {
+            let z = Vector3::zeros();
+            return ContactForce {
+                force: z,
+                normal: z,
+                torque_i: z,
+                torque_j: z,
+            };
+        }
+        self.contact_law
+            .forces(state, self.radii[p.i], self.radii[p.j], g.gap, &g.normal)
     }
 
     /// Solve one more right-hand side with the matrix last prepared in the solver.
@@ -889,9 +981,7 @@ impl Simulation {
         for ((p, g), pg) in self.pairs.iter().zip(geometry).zip(pair_geometry) {
             let Some(state) = &p.contact else { continue };
             contacts += 1;
-            let spring =
-                self.contact_law
-                    .forces(state, self.radii[p.i], self.radii[p.j], g.gap, &g.normal);
+            let spring = self.spring(p, state, g);
             let ui = part(&u[p.i], 0) + self.affine(&positions[p.i]);
             let uj = part(&u[p.j], 0) + self.affine(&(positions[p.i] + g.separation));
             let (wi, wj) = (part(&u[p.i], 3) + omega, part(&u[p.j], 3) + omega);
@@ -1243,7 +1333,10 @@ mod sliding_speed {
         // A pair that leaves its interaction range forgets it: a new pair starts from zero.
         let mut sim = touching_pair();
         sim.pairs[0].sliding_speed = 3.0;
-        let apart = vec![sim.positions[0], sim.positions[0] + Vector3::new(3.5, 0.0, 0.0)];
+        let apart = vec![
+            sim.positions[0],
+            sim.positions[0] + Vector3::new(3.5, 0.0, 0.0),
+        ];
         sim.update_pairs(&apart, None, 0.0).unwrap();
         assert!(sim.pairs.is_empty());
         sim.positions = vec![apart[0], apart[0] + Vector3::new(1.99, 0.0, 0.0)];
@@ -1260,7 +1353,10 @@ mod sliding_speed {
         // j slides tangentially at speed 2 relative to i while the pair separates.
         let velocity = vec![Vector3::zeros(), Vector3::new(0.0, 2.0, 0.0)];
         let spin = vec![Vector3::zeros(); 2];
-        let apart = vec![sim.positions[0], sim.positions[0] + Vector3::new(2.01, 0.0, 0.0)];
+        let apart = vec![
+            sim.positions[0],
+            sim.positions[0] + Vector3::new(2.01, 0.0, 0.0),
+        ];
         sim.update_pairs(&apart, Some((&velocity, &spin, &g)), 1e-3)
             .unwrap();
         assert!(sim.pairs[0].contact.is_none(), "broke");
