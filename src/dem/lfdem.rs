@@ -1,8 +1,10 @@
-//! Interoperability with LF_DEM: its initial-configuration text format (two `#` header lines
-//! `# np1 np2 vf lx ly lz vf1 vf2 disp` and their values, then one `x y z radius` line per
-//! particle). LF_DEM's axes are x flow, y vorticity, z gradient; ours are x flow, y gradient,
-//! z vorticity, so (x, y, z)_ours = (x, z, −y)_LF_DEM, wrapped into the box (a proper
-//! rotation: handedness is kept).
+//! Interoperability with LF_DEM (docs/dem-lfdem.md): its initial-configuration text format
+//! (two `#` header lines `# np1 np2 vf lx ly lz vf1 vf2 disp` and their values, then one
+//! `x y z radius` line per particle) and its binary restart states (positions, box,
+//! Lees–Edwards offset, contact springs; [`parse_binary`]). LF_DEM's axes are x flow,
+//! y vorticity, z gradient; ours are x flow, y gradient, z vorticity, so
+//! (x, y, z)_ours = (x, z, −y)_LF_DEM, wrapped into the box (a proper rotation: handedness is
+//! kept).
 
 use nalgebra::Vector3;
 

@@ -10,11 +10,11 @@
 //! resistance matrix, strain forces and a block-Jacobi PCG solver; [`cholesky`], the sparse
 //! Cholesky alternative (faer); [`solver`], the choice between them per step; [`contact`], springs
 //! with Coulomb friction; [`stress`], lubrication stresslets; [`lfdem`], the reference code's
-//! configuration files; [`simulation`], predictor–corrector time stepping with lubrication,
+//! configuration files and binary restart states; [`simulation`], predictor–corrector time stepping with lubrication,
 //! drag, contact springs, Coulomb friction and dashpots, and shear rotation. Checked against
-//! LF_DEM: η12 at strains 0, 0.01, 0.02 to every printed digit.
-//!
-//! Not yet: replicas, checkpoints.
+//! LF_DEM in compat mode (docs/dem-lfdem.md): every column of its output through contacts
+//! (N = 500, 0.2 strain) and a θ = 90° rotation restarted from its binary state.
+//! [`job`] runs a job: replicas, angles branched from each replica's preshear, checkpoints.
 
 pub mod cells;
 pub mod cholesky;
