@@ -244,7 +244,8 @@ async fn sigterm_releases_running_work_and_a_restart_finishes_it() {
     let dir = tempfile::tempdir().unwrap();
     let db = format!("sqlite://{}/lab.db", dir.path().display());
     let http = reqwest::Client::new();
-    let mut server = spawn_serve(&db, 15);
+    // No grace period: the running job is handed back at once instead of finishing.
+    let mut server = common::spawn_serve_env(&db, 15, &[("SHEARLAB_GRACE_SECS", "0")]);
     let spec = sweep(100, 2000);
     let total = 100 * 2001;
     let id = common::submit_to(&http, &server.base, &spec).await;

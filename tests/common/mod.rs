@@ -218,6 +218,11 @@ pub struct ServeProcess {
 }
 
 pub fn spawn_serve(db: &str, lease_secs: u64) -> ServeProcess {
+    spawn_serve_env(db, lease_secs, &[])
+}
+
+/// [`spawn_serve`] with extra environment (`SHEARLAB_…` settings).
+pub fn spawn_serve_env(db: &str, lease_secs: u64, env: &[(&str, &str)]) -> ServeProcess {
     let mut child = Command::new(env!("CARGO_BIN_EXE_shearlab"))
         .args([
             "serve",
@@ -230,6 +235,7 @@ pub fn spawn_serve(db: &str, lease_secs: u64) -> ServeProcess {
         ])
         .env("SHEARLAB_LEASE_SECS", lease_secs.to_string())
         .env("RUST_LOG", "warn")
+        .envs(env.iter().copied())
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
