@@ -1819,8 +1819,15 @@ components:
         message:
           type: string
         reason:
-          type: string
-          description: '`invalid`, `jammed`, `engine_error`, `internal`.'
+          $ref: '#/components/schemas/FailureReason'
+    FailureReason:
+      type: string
+      description: Machine-readable class of a failure (the same names on the wire and in the database).
+      enum:
+      - invalid
+      - jammed
+      - engine_error
+      - internal
     GwMethod:
       type: string
       description: Solution method of the GW fabric equation.

@@ -6,11 +6,11 @@
 use std::time::Instant;
 
 use crate::engine::{self, EngineError, NullSink, Report};
-use crate::job::{self, GwMethod, JobSpec};
+use crate::job::{self, GwMethod, Job};
 
 /// The benchmark sweep: φ = 0.55, θ = −180°, −170°, …, 180° (37 angles), steady preshear,
 /// 1000 linearly spaced strains up to 10 (plus γ = 0⁺), paper parameters.
-pub fn gw_sweep_spec(method: GwMethod, tolerance: f64) -> JobSpec {
+pub fn gw_sweep_spec(method: GwMethod, tolerance: f64) -> Job {
     let thetas: Vec<String> = (-18..=18).map(|k| (10 * k).to_string()).collect();
     let method = match method {
         GwMethod::Exact => "exact",
@@ -44,7 +44,7 @@ pub struct Row {
     pub steps: Option<u64>,
 }
 
-fn timed(spec: &JobSpec, repeats: usize) -> Result<(Report, f64), EngineError> {
+fn timed(spec: &Job, repeats: usize) -> Result<(Report, f64), EngineError> {
     // One untimed run first: page faults and cold caches are not the method's cost.
     engine::run(spec, &mut NullSink)?;
     let mut times = Vec::with_capacity(repeats);

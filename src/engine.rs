@@ -9,7 +9,8 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::analysis::{self, Summary};
-use crate::job::{JobSpec, Kind, content_hash};
+use crate::dem::job::DemError;
+use crate::job::{Job, Kind, Plan};
 use crate::model::{self, Jam, ModelError};
 use crate::series::Point;
 
@@ -122,7 +123,7 @@ pub enum EngineError {
     /// A simulation stopped: a singular state (overlap blow-up, failed solve) with where it
     /// happened, or bad parameters.
     #[error("simulation: {0}")]
-    Dem(String),
+    Dem(#[from] DemError),
     /// An experiment has no engine: its data are uploaded (`POST /api/v1/jobs/{id}/data`,
     /// or `shearlab convert` locally).
     #[error("kind \"experiment\" has no engine: upload its data files instead")]
@@ -147,29 +148,29 @@ impl Accuracy {
     }
 }
 
-/// Run `spec` (validated by [`crate::job::parse`]) and stream its points into `sink`.
-pub fn run(spec: &JobSpec, sink: &mut dyn Sink) -> Result<Report, EngineError> {
-    run_resuming(spec, sink, &HashMap::new())
+/// Run `job` (validated by [`crate::job::parse`]) and stream its points into `sink`.
+pub fn run(job: &Job, sink: &mut dyn Sink) -> Result<Report, EngineError> {
+    run_resuming(job, sink, &HashMap::new())
 }
 
 /// [`run`], restoring a simulation's tracks from the checkpoints `resume` (track → bytes,
 /// as an earlier run of the same spec gave them to [`Sink::checkpoint`]). The points are
 /// the same as those of an uninterrupted run, sequence numbers included.
 pub fn run_resuming(
-    spec: &JobSpec,
+    job: &Job,
     sink: &mut dyn Sink,
     resume: &HashMap<String, Vec<u8>>,
 ) -> Result<Report, EngineError> {
     let wall = Instant::now();
     let cpu = cpu_time::ProcessTime::try_now().ok();
-    let total_angles = spec.protocol.theta_deg.0.len().max(1);
+    let total_angles = job.protocol.theta_deg.0.len().max(1);
     let mut angles: Vec<AngleSeries> = Vec::with_capacity(total_angles);
     let mut seq = 0u64;
     let mut sink_stopped = false;
     let mut eta12_ss_parts = None;
-    let (eta12_ss, accuracy, stopped) = match spec.kind {
-        Kind::Gw => {
-            let outcome = model::solve(spec, &mut |mut run| {
+    let (eta12_ss, accuracy, stopped) = match job.plan() {
+        Plan::Gw(plan) => {
+            let outcome = model::solve(plan, &mut |mut run| {
                 for p in &mut run.points {
                     p.seq = seq;
                     seq += 1;
@@ -202,12 +203,10 @@ pub fn run_resuming(
                 outcome.stopped,
             )
         }
-        Kind::Experiment => return Err(EngineError::NoEngine),
-        Kind::Dem => {
-            angles = spec
-                .protocol
+        Plan::Experiment(_) => return Err(EngineError::NoEngine),
+        Plan::Dem(plan) => {
+            angles = plan
                 .theta_deg
-                .0
                 .iter()
                 .map(|&theta_deg| AngleSeries {
                     theta_deg,
@@ -221,8 +220,7 @@ pub fn run_resuming(
                 seq: &mut seq,
                 stopped: &mut sink_stopped,
             };
-            let outcome = crate::dem::job::solve(spec, &mut observer, resume)
-                .map_err(|e| EngineError::Dem(e.to_string()))?;
+            let outcome = crate::dem::job::solve(plan, job.hash(), &mut observer, resume)?;
             eta12_ss_parts = outcome.eta12_ss_parts;
             (
                 outcome.eta12_ss,
@@ -242,15 +240,15 @@ pub fn run_resuming(
     // A simulation's contact springs carry their preshear load for ≈ 0.01–0.02 strain after
     // the turn (dem-method.md §10): its features (the value "at 0⁺" and the minimum) are taken
     // from the first usable strain on; the 0⁺ point stays in the series.
-    let first_usable = match spec.kind {
+    let first_usable = match job.kind {
         Kind::Dem => DEM_FIRST_USABLE_STRAIN,
         _ => 0.0,
     };
     let summary = analysis::summarize(&series, eta12_ss, first_usable);
     let points = angles.iter().map(|a| a.points.len()).sum();
     Ok(Report {
-        kind: spec.kind,
-        spec_hash: content_hash(spec),
+        kind: job.kind,
+        spec_hash: job.hash().to_string(),
         eta12_ss,
         eta12_ss_parts,
         summary,

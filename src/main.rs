@@ -559,8 +559,8 @@ fn convert(
             return ExitCode::from(EXIT_FAILURE);
         }
     };
-    let spec = match job::parse(&String::from_utf8_lossy(&job_text)) {
-        Ok(spec) if spec.kind == shearlab::job::Kind::Experiment => spec,
+    let plan = match job::parse(&String::from_utf8_lossy(&job_text)).map(job::Job::into_plan) {
+        Ok(job::Plan::Experiment(plan)) => plan,
         Ok(_) => {
             eprintln!(
                 "invalid job {}: kind is not \"experiment\"",
@@ -576,18 +576,7 @@ fn convert(
             return ExitCode::from(EXIT_INVALID);
         }
     };
-    let (Some(instrument), Some(eta0)) = (spec.instrument().copied(), spec.eta0_pa_s()) else {
-        return ExitCode::from(EXIT_INVALID);
-    };
-    let setup = convert::Setup {
-        rate: spec.protocol.rate.unwrap_or(f64::NAN),
-        plate_area_m2: instrument.plate_area_m2,
-        gap_m: instrument.gap_m,
-        eta0_pa_s: eta0,
-        thetas: spec.protocol.theta_deg.0.clone(),
-        strain: spec.protocol.strain,
-    };
-    let converted = match convert::convert(&bytes, &setup, opts) {
+    let converted = match convert::convert(&bytes, &plan.conversion(), opts) {
         Ok(c) => c,
         Err(e) => {
             eprintln!("rejected file {}: {e}", file.display());
@@ -620,8 +609,11 @@ fn convert(
                 .iter()
                 .map(|a| (a.points.as_slice(), &a.meta))
                 .collect();
-            let (summary, accuracy) =
-                summary::summarize(&inputs, eta0, instrument.first_usable_strain);
+            let (summary, accuracy) = summary::summarize(
+                &inputs,
+                plan.eta0_pa_s(),
+                plan.instrument.first_usable_strain,
+            );
             let mut rows = Vec::new();
             for p in angles.iter().flat_map(|a| &a.points) {
                 let mut row = String::new();

@@ -4,7 +4,7 @@
 use serde::Serialize;
 use serde_json::{Value, json};
 
-use crate::job::{JobSpec, Kind, Stiffness};
+use crate::job::{Job, Plan};
 
 /// The software that computed a result.
 #[derive(Debug, Clone, Copy, Serialize, utoipa::ToSchema)]
@@ -32,43 +32,50 @@ pub fn host() -> String {
         .unwrap_or_else(|| "localhost".into())
 }
 
-/// The engine constants a job of this spec runs with that its spec does not state.
-pub fn engine_parameters(spec: &JobSpec) -> Value {
-    match spec.kind {
-        Kind::Gw => json!({
+/// The engine constants a job runs with that its spec does not state, read from its plan.
+pub fn engine_parameters(job: &Job) -> Value {
+    match job.plan() {
+        Plan::Gw(p) => json!({
             "engine": "gw",
-            "method": spec.gw.as_ref().map(|g| g.method),
-            "tolerance": spec.gw_tolerance(),
+            "method": p.params.method,
+            "tolerance": p.tolerance,
             "jam_strain_rtol": crate::model::exact::JAM_STRAIN_RTOL,
         }),
-        Kind::Dem => {
-            let d = spec.dem_params();
-            let hydro = crate::dem::resistance::Hydrodynamics::default();
-            let numerics = crate::dem::simulation::Numerics::default();
-            let lfdem = d.compat.is_some();
+        Plan::Dem(p) => {
+            use crate::dem::resistance::{ContactDamping, LinearSolver, step_tolerance};
+            use crate::dem::simulation::DashpotRhs;
+            use crate::dem::stress::RotationalStresslet;
+            let (hydro, numerics) = (&p.hydrodynamics, &p.numerics);
             json!({
                 "engine": "dem",
                 "lubrication_regularisation": hydro.regularisation,
                 "lubrication_max_gap": hydro.max_gap,
                 "solver": match numerics.solver {
-                    crate::dem::resistance::LinearSolver::Pcg { .. } =>
+                    LinearSolver::Pcg { .. } =>
                         "block-Jacobi preconditioned conjugate gradient, warm-started",
-                    crate::dem::resistance::LinearSolver::Cholesky =>
-                        "sparse Cholesky (faer, AMD ordering)",
+                    LinearSolver::Cholesky => "sparse Cholesky (faer, AMD ordering)",
                 },
                 "solver_rtol": match numerics.solver {
-                    crate::dem::resistance::LinearSolver::Pcg { rel_tol } => Some(
-                        rel_tol.unwrap_or(crate::dem::resistance::step_tolerance(d.max_displacement)),
-                    ),
-                    crate::dem::resistance::LinearSolver::Cholesky => None,
+                    LinearSolver::Pcg { rel_tol } =>
+                        Some(rel_tol.unwrap_or(step_tolerance(numerics.disp_max))),
+                    LinearSolver::Cholesky => None,
                 },
-                "rotational_stresslet": if lfdem { "lfdem (Y^M)" } else { "jeffrey-onishi (Y^H)" },
-                "dashpot_rhs": if lfdem { "lfdem" } else { "block product" },
-                "contact_relaxation_time": if lfdem { Some(1e-3) } else { None },
+                "rotational_stresslet": match numerics.stresslet {
+                    RotationalStresslet::LfDem => "lfdem (Y^M)",
+                    RotationalStresslet::JeffreyOnishi => "jeffrey-onishi (Y^H)",
+                },
+                "dashpot_rhs": match numerics.dashpot_rhs {
+                    DashpotRhs::LfDem => "lfdem",
+                    DashpotRhs::BlockProduct => "block product",
+                },
+                "contact_relaxation_time": match hydro.damping {
+                    ContactDamping::RelaxationTime { tau_n, .. } => Some(tau_n),
+                    ContactDamping::FrozenLubrication => None,
+                },
                 "min_reduced_gap": crate::dem::simulation::MIN_REDUCED_GAP,
                 "fabric_gap": crate::dem::job::FABRIC_GAP,
                 "eta12_ss": "mean of the last quarter of the preshear outputs",
-                "stiffness_tuning": (d.kn == Stiffness::Auto || d.kt == Stiffness::Auto).then(|| {
+                "stiffness_tuning": p.tuning.any().then(|| {
                     use crate::dem::stiffness::*;
                     json!({"target": TARGET, "memory": MEMORY, "relaxation": RELAXATION,
                            "start_strain": START_STRAIN, "range": RANGE})
@@ -76,9 +83,46 @@ pub fn engine_parameters(spec: &JobSpec) -> Value {
             })
         }
         // Uploads carry their own provenance (file, sha256, conversion constants).
-        Kind::Experiment => json!({
+        Plan::Experiment(_) => json!({
             "engine": "experiment",
             "conversion": "gamma = rate t (or displacement / gap), eta = F / (S rate), relative to eta0",
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dem(extra: Value) -> Value {
+        let mut s = json!({"kind": "dem", "phi": 0.4,
+            "protocol": {"preshear": {"strain": 0.04}, "theta_deg": [0], "strain": 0.02},
+            "dem": {"n": 60}});
+        for (k, v) in extra.as_object().unwrap() {
+            s["dem"][k] = v.clone();
+        }
+        engine_parameters(&crate::job::from_value(s).unwrap())
+    }
+
+    /// The provenance states the dashpot the simulation runs with: the spec's relaxation
+    /// time whenever one is given (LF_DEM mode or not), LF_DEM's 1e-3 in that mode otherwise.
+    #[test]
+    fn provenance_names_the_contact_damping_the_spec_resolves_to() {
+        assert_eq!(dem(json!({}))["contact_relaxation_time"], Value::Null);
+        assert_eq!(
+            dem(json!({"compat": "lfdem"}))["contact_relaxation_time"],
+            1e-3
+        );
+        let tau = json!({"contact_damping": {"relaxation_time": 0.02}});
+        assert_eq!(dem(tau.clone())["contact_relaxation_time"], 0.02);
+        let mut both = tau;
+        both["compat"] = json!("lfdem");
+        let p = dem(both);
+        assert_eq!(p["contact_relaxation_time"], 0.02);
+        assert_eq!(p["rotational_stresslet"], "lfdem (Y^M)");
+        assert_eq!(p["stiffness_tuning"], Value::Null);
+        assert!(dem(json!({"kt": "auto"}))["stiffness_tuning"].is_object());
+        // PCG's tolerance follows the step: (max_displacement)².
+        assert_eq!(dem(json!({"max_displacement": 1e-3}))["solver_rtol"], 1e-6);
     }
 }

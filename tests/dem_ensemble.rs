@@ -12,7 +12,7 @@ use shearlab::engine::{self, NullSink, Report, Sink};
 use shearlab::job;
 use shearlab::series::Point;
 
-fn spec(dem: Value, extra: Value) -> job::JobSpec {
+fn spec(dem: Value, extra: Value) -> job::Job {
     let mut s = json!({"kind": "dem", "phi": 0.4,
         "protocol": {"preshear": {"strain": 0.04}, "theta_deg": [0, 90], "strain": 0.02},
         "dem": {"n": 60, "seed": 5}});
@@ -25,7 +25,7 @@ fn spec(dem: Value, extra: Value) -> job::JobSpec {
     job::from_value(s).unwrap()
 }
 
-fn run(s: &job::JobSpec) -> Report {
+fn run(s: &job::Job) -> Report {
     engine::run(s, &mut NullSink).unwrap()
 }
 

@@ -33,7 +33,7 @@ fn refused(spec: Value, path: &str, rule: &str) {
 #[test]
 fn dem_schema_rules() {
     let ok = job::from_value(small(json!({}))).unwrap();
-    let d = ok.dem_params();
+    let d = ok.dem.clone().unwrap();
     assert_eq!(
         (d.mu, d.kn, d.kt, d.max_displacement, d.output_every_strain),
         (
@@ -79,7 +79,7 @@ fn dem_schema_rules() {
     let mut s = small(json!({}));
     s["dem"]["kn"] = json!("auto");
     assert_eq!(
-        job::from_value(s).unwrap().dem_params().kn,
+        job::from_value(s).unwrap().dem.clone().unwrap().kn,
         job::Stiffness::Auto
     );
     let mut s = small(json!({}));

@@ -49,7 +49,7 @@ fn the_issue_example_parses_and_fills_defaults() {
     .unwrap();
     assert_eq!(spec.protocol.theta_deg.0, vec![0.0, 10.0, 20.0, 30.0]);
     assert_eq!(spec.output.first_strain, Some(1e-3));
-    let strains = spec.output_strains();
+    let strains = spec.plan().gw().unwrap().output_strains.clone();
     assert_eq!(strains.len(), 501);
     assert_eq!(strains[0], 0.0);
     assert!((strains[1] - 1e-3).abs() < 1e-18);
@@ -73,7 +73,7 @@ fn minimal_job_takes_every_default() {
     assert_eq!(spec.output.points, Some(200));
     assert_eq!(spec.output.spacing, Some(Spacing::Linear));
     assert_eq!(spec.tolerance, Some(1e-9));
-    let strains = spec.output_strains();
+    let strains = spec.plan().gw().unwrap().output_strains.clone();
     assert_eq!(strains.len(), 201);
     assert_eq!(strains[100], 1.0);
 }
@@ -85,7 +85,10 @@ fn preshear_strain_form_and_explicit_strains() {
         "output": {"strains": [0, 0.5, 2.0]}}))
     .unwrap();
     assert_eq!(spec.protocol.preshear, Preshear::Strain(10.0));
-    assert_eq!(spec.output_strains(), vec![0.0, 0.5, 2.0]);
+    assert_eq!(
+        spec.plan().gw().unwrap().output_strains.clone(),
+        vec![0.0, 0.5, 2.0]
+    );
     assert_eq!(spec.output.points, None);
 }
 

@@ -22,13 +22,13 @@ use utoipa::ToSchema;
 use super::AppState;
 use super::error::{ApiError, Problem};
 use super::jobs::{JobView, Params};
-use crate::experiment::convert::{self, AngleMeta, Options, Setup};
+use crate::experiment::convert::{self, AngleMeta, Options};
 use crate::experiment::table::Decimal;
 use crate::experiment::{summary, trajectory};
-use crate::job::{self, JobSpec, Kind, Preshear};
+use crate::job::{self, ExperimentPlan, Plan};
 use crate::output::fmt_f64;
 use crate::queue::LiveBatch;
-use crate::store::{NewUpload, StoredAngle, UploadAngle, UploadRecord};
+use crate::store::{Analysis, NewUpload, StoredAngle, UploadAngle, UploadRecord};
 
 /// The upload parameters (query string or multipart text fields).
 const UPLOAD_PARAMS: [&str; 5] = [
@@ -107,18 +107,18 @@ async fn upload_allowance(
     })
 }
 
-/// The validated spec of an experiment job.
-async fn experiment(state: &AppState, id: &str) -> Result<JobSpec, ApiError> {
+/// The plan of an experiment job.
+async fn experiment(state: &AppState, id: &str) -> Result<ExperimentPlan, ApiError> {
     let record = state.store.job(id).await?;
-    let spec = job::from_value(record.spec.clone())
+    let job = job::from_value(record.spec.clone())
         .map_err(|e| ApiError::Internal(format!("stored spec: {e}")))?;
-    if spec.kind != Kind::Experiment {
-        return Err(ApiError::Conflict(format!(
+    match job.plan() {
+        Plan::Experiment(plan) => Ok(plan.clone()),
+        other => Err(ApiError::Conflict(format!(
             "the job is of kind {:?}: this resource exists for experiments only",
-            spec.kind.as_str()
-        )));
+            other.kind().as_str()
+        ))),
     }
-    Ok(spec)
 }
 
 /// Upload one rheometer file (one angle, or several with a `theta_deg` column or per-block
@@ -251,23 +251,8 @@ pub async fn upload_data(
         eta12_ss_pa_s: number(&params, "eta12_ss_pa_s")?,
         decimal,
     };
-    let spec = experiment(&state, &id).await?;
-    let (instrument, eta0) = match (spec.instrument(), spec.eta0_pa_s()) {
-        (Some(i), Some(e)) => (*i, e),
-        _ => {
-            return Err(ApiError::Internal(
-                "experiment without instrument or sample".into(),
-            ));
-        }
-    };
-    let setup = Setup {
-        rate: spec.protocol.rate.unwrap_or(f64::NAN),
-        plate_area_m2: instrument.plate_area_m2,
-        gap_m: instrument.gap_m,
-        eta0_pa_s: eta0,
-        thetas: spec.protocol.theta_deg.0.clone(),
-        strain: spec.protocol.strain,
-    };
+    let plan = experiment(&state, &id).await?;
+    let setup = plan.conversion();
     if let Some(token) = &caller.token {
         upload_allowance(&state, token, bytes.len() as i64).await?;
     }
@@ -300,11 +285,11 @@ pub async fn upload_data(
             })
             .collect(),
     };
-    let first_usable = instrument.first_usable_strain;
+    let (eta0, first_usable) = (plan.eta0_pa_s(), plan.instrument.first_usable_strain);
     let analyse = move |angles: &[StoredAngle]| analyse(angles, eta0, first_usable);
     let (upload, job, points) = state
         .store
-        .insert_upload(&id, spec.protocol.theta_deg.0.len(), new, &analyse)
+        .insert_upload(&id, plan.theta_deg.len(), new, &analyse)
         .await?;
     for batch in points.chunks(crate::engine::BATCH) {
         state
@@ -321,7 +306,7 @@ pub async fn upload_data(
 
 /// The experiment's analysis as the store saves it: summary, accuracy (standard errors and
 /// their sources), timing.
-fn analyse(angles: &[StoredAngle], eta0: f64, first_usable: f64) -> [serde_json::Value; 3] {
+fn analyse(angles: &[StoredAngle], eta0: f64, first_usable: f64) -> Analysis {
     let start = std::time::Instant::now();
     let metas: Vec<Option<AngleMeta>> = angles
         .iter()
@@ -335,11 +320,11 @@ fn analyse(angles: &[StoredAngle], eta0: f64, first_usable: f64) -> [serde_json:
     let (summary, accuracy) = summary::summarize(&inputs, eta0, first_usable);
     let points: usize = angles.iter().map(|a| a.points.len()).sum();
     let to = |v: serde_json::Result<serde_json::Value>| v.unwrap_or(serde_json::Value::Null);
-    [
-        to(serde_json::to_value(&summary)),
-        to(serde_json::to_value(&accuracy)),
-        serde_json::json!({"wall_s": start.elapsed().as_secs_f64(), "cpu_s": null, "points": points}),
-    ]
+    Analysis {
+        summary: to(serde_json::to_value(&summary)),
+        accuracy: to(serde_json::to_value(&accuracy)),
+        timing: serde_json::json!({"wall_s": start.elapsed().as_secs_f64(), "cpu_s": null, "points": points}),
+    }
 }
 
 /// The uploads of an experiment, with their provenance.
@@ -593,17 +578,9 @@ pub async fn get_trajectory(
             ));
         }
     };
-    let spec = experiment(&state, &id).await?;
-    let (Some(instrument), Some(rate), Preshear::Strain(preshear)) = (
-        spec.instrument(),
-        spec.protocol.rate,
-        spec.protocol.preshear,
-    ) else {
-        return Err(ApiError::Internal(
-            "experiment without instrument or rate".into(),
-        ));
-    };
-    let end_s = (preshear + spec.protocol.strain) / rate;
+    let plan = experiment(&state, &id).await?;
+    let (instrument, rate) = (plan.instrument, plan.rate_per_s);
+    let end_s = plan.duration_s();
     let dt = number(&q, "dt_s")?.unwrap_or(0.01 / rate);
     if !(dt > 0.0 && end_s / dt <= 1e6) {
         return Err(ApiError::parameter(
@@ -612,8 +589,8 @@ pub async fn get_trajectory(
         ));
     }
     let thetas: Vec<f64> = match number(&q, "theta_deg")? {
-        None => spec.protocol.theta_deg.0.clone(),
-        Some(t) if spec.protocol.theta_deg.0.contains(&t) => vec![t],
+        None => plan.theta_deg.clone(),
+        Some(t) if plan.theta_deg.contains(&t) => vec![t],
         Some(t) => {
             return Err(ApiError::parameter(
                 "theta_deg",
@@ -628,8 +605,8 @@ pub async fn get_trajectory(
                 instrument.gap_m,
                 instrument.stroke_m,
                 rate,
-                preshear,
-                spec.protocol.strain,
+                plan.preshear_strain,
+                plan.strain,
                 t,
                 dt,
             )

@@ -16,7 +16,7 @@ use utoipa::ToSchema;
 use super::AppState;
 use super::auth::Caller;
 use super::error::{ApiError, Problem};
-use crate::job::{self, Kind, content_hash};
+use crate::job::{self, Kind};
 use crate::output::{csv_columns, csv_header, csv_row, json_row};
 use crate::queue::{PRIORITY_CHEAP, PRIORITY_EXPENSIVE};
 use crate::series::{Point, unit};
@@ -193,8 +193,9 @@ pub async fn create_job(
             Some(k.to_string())
         }
     };
-    let hash = content_hash(&spec);
-    let canonical = serde_json::to_value(&spec).map_err(|e| ApiError::Internal(e.to_string()))?;
+    let hash = spec.hash().to_string();
+    let canonical =
+        serde_json::to_value(spec.spec()).map_err(|e| ApiError::Internal(e.to_string()))?;
     // A retry with a known key answers as the first request did, before anything else.
     if let Some(k) = &key
         && let Some((job, body)) = state.store.by_idempotency_key(&caller.lab, k).await?

@@ -63,7 +63,7 @@ pub async fn get_provenance(
     // The stored spec was validated when the job was created; a spec this build cannot read
     // (written by another version) still has its own record, only not the engine constants.
     let engine = crate::job::from_value(job.spec.clone())
-        .map(|spec| engine_parameters(&spec))
+        .map(|job| engine_parameters(&job))
         .unwrap_or(serde_json::Value::Null);
     Ok(Json(ProvenanceView {
         job_id: job.id,

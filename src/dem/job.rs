@@ -23,28 +23,16 @@ use std::sync::mpsc;
 
 use serde::{Deserialize, Serialize};
 
-use super::contact::ContactLaw;
 use super::lees_edwards::LeesEdwardsBox;
-use super::lubrication::LubricationModel;
 use super::packing::{PackingError, generate};
-use super::resistance::{ContactDamping, Hydrodynamics};
-use super::simulation::{
-    DashpotRhs, Numerics, Observation, Simulation, SimulationError, SimulationState,
-};
-use super::stress::RotationalStresslet;
+use super::simulation::{Observation, Simulation, SimulationError, SimulationState};
 use crate::analysis::statistics::{block_standard_error, mean_and_standard_error};
-use crate::job::{
-    Compat, ContactDampingSpec, DemParams, JobSpec, LubricationSpec, Preshear, Stiffness,
-};
+use crate::job::plan::{DemPlan, Packing, Track};
 use crate::model::tensor::{shear_frame_deg, sym_to_vec6};
 use crate::series::Point;
 
 /// Pairs closer than this reduced gap enter the fabric (the paper's ε_c = 0.05).
 pub const FABRIC_GAP: f64 = 0.05;
-
-/// Starting stiffnesses of `"auto"` (dem-method.md §3).
-const AUTO_KN: f64 = 1e4;
-const AUTO_KT: f64 = 5e3;
 
 /// Version of the checkpoint encoding; a checkpoint of another version is not used.
 const CHECKPOINT_FORMAT: u32 = 1;
@@ -155,30 +143,14 @@ struct TrackCheckpoint {
     state: SimulationState,
 }
 
-fn preshear_track(replica: u32) -> String {
-    format!("replica{replica}/preshear")
-}
-
-fn branch_track(replica: u32, angle: usize) -> String {
-    format!("replica{replica}/angle{angle}")
-}
-
-/// Everything the tracks share, fixed by the spec.
+/// Everything the tracks share, fixed by the plan.
 struct Setup<'a> {
-    spec: &'a JobSpec,
-    d: DemParams,
-    spec_hash: String,
-    hydro: Hydrodynamics,
-    law: ContactLaw,
-    numerics: Numerics,
+    plan: &'a DemPlan,
+    spec_hash: &'a str,
     initial: Option<(Vec<f64>, Vec<nalgebra::Vector3<f64>>, LeesEdwardsBox)>,
-    preshear: f64,
-    every: f64,
     /// Outputs of the preshear (k = 1..=intervals) and of a branch (k = 0..=outputs).
     intervals: usize,
     outputs: usize,
-    /// Outputs between two checkpoints of a track.
-    checkpoint_outputs: usize,
     resume: &'a HashMap<String, Vec<u8>>,
 }
 
@@ -187,18 +159,36 @@ impl Setup<'_> {
         let (radii, positions, cell) = match &self.initial {
             Some(c) => c.clone(),
             None => {
+                let (n, size_ratio, seed) = match self.plan.packing {
+                    Packing::Generated {
+                        n,
+                        size_ratio,
+                        seed,
+                    } => (n, size_ratio, seed),
+                    Packing::File(ref path) => {
+                        return Err(DemError::Initial(format!("dem.initial: {path} not loaded")));
+                    }
+                };
                 let p = generate(
-                    self.d.n,
-                    self.d.size_ratio,
-                    self.spec.phi,
-                    self.d.seed.wrapping_add(u64::from(replica)),
+                    n,
+                    size_ratio,
+                    self.plan.phi,
+                    seed.wrapping_add(u64::from(replica)),
                 )?;
                 (p.radii, p.positions, p.cell)
             }
         };
-        let mut sim = Simulation::new(radii, positions, cell, self.hydro, self.law, self.numerics)
-            .map_err(|source| DemError::Simulation { replica, source })?;
-        sim.tune_stiffness(self.d.kn == Stiffness::Auto, self.d.kt == Stiffness::Auto);
+        let plan = self.plan;
+        let mut sim = Simulation::new(
+            radii,
+            positions,
+            cell,
+            plan.hydrodynamics,
+            plan.contact,
+            plan.numerics,
+        )
+        .map_err(|source| DemError::Simulation { replica, source })?;
+        sim.tune_stiffness(plan.tuning.kn, plan.tuning.kt);
         Ok(sim)
     }
 
@@ -219,7 +209,7 @@ impl Setup<'_> {
     ) -> Option<Msg> {
         let c = TrackCheckpoint {
             format: CHECKPOINT_FORMAT,
-            spec_hash: self.spec_hash.clone(),
+            spec_hash: self.spec_hash.to_string(),
             track: track.to_string(),
             samples: samples.to_vec(),
             max_overlap,
@@ -235,25 +225,17 @@ impl Setup<'_> {
     }
 
     fn checkpoint_due(&self, outputs_done: usize, last: bool) -> bool {
-        last || outputs_done.is_multiple_of(self.checkpoint_outputs)
+        last || outputs_done.is_multiple_of(self.plan.checkpoint_outputs)
     }
 
     /// Strain of a branch's output k after the rotation.
     fn branch_strain(&self, k: usize) -> f64 {
-        if k == self.outputs {
-            self.spec.protocol.strain
-        } else {
-            self.every * k as f64
-        }
+        self.plan.branch_outputs[k]
     }
 
     /// Strain of the preshear's output k (1-based).
     fn preshear_strain(&self, k: usize) -> f64 {
-        if k == self.intervals {
-            self.preshear
-        } else {
-            self.every * k as f64
-        }
+        self.plan.preshear_outputs[k - 1]
     }
 }
 
@@ -391,7 +373,7 @@ impl Ensemble {
                 err[c] = se;
             }
         }
-        let theta_deg = setup.spec.protocol.theta_deg.0[angle];
+        let theta_deg = setup.plan.theta_deg[angle];
         let p = Point {
             theta_deg,
             seq: 0,
@@ -483,93 +465,45 @@ impl Progress {
     }
 }
 
-/// Run a validated DEM spec, restoring tracks from `resume` (track → checkpoint bytes, as
-/// given to [`Observer::checkpoint`] by an earlier run of the same spec).
+/// Run a DEM plan, restoring tracks from `resume` (track → checkpoint bytes, as given to
+/// [`Observer::checkpoint`] by an earlier run of the same job, whose content hash is
+/// `spec_hash`).
 pub fn solve(
-    spec: &JobSpec,
+    plan: &DemPlan,
+    spec_hash: &str,
     observer: &mut dyn Observer,
     resume: &HashMap<String, Vec<u8>>,
 ) -> Result<DemOutcome, DemError> {
-    let d = spec.dem_params();
-    let preshear = match spec.protocol.preshear {
-        Preshear::Strain(s) => s,
-        // Validation requires a preshear strain; treat "steady" as none.
-        Preshear::Steady => 0.0,
-    };
-    let initial = match &d.initial {
-        Some(path) => {
+    let preshear = plan.preshear_strain;
+    let initial = match &plan.packing {
+        Packing::File(path) => {
             let text = std::fs::read_to_string(path)
                 .map_err(|e| DemError::Initial(format!("dem.initial: cannot read {path}: {e}")))?;
             let c = super::lfdem::parse(&text)
                 .map_err(|e| DemError::Initial(format!("dem.initial: {path}: {e}")))?;
-            if (c.phi - spec.phi).abs() > 1e-3 {
+            if (c.phi - plan.phi).abs() > 1e-3 {
                 return Err(DemError::Initial(format!(
                     "phi: {} differs from the volume fraction {} of dem.initial {path}",
-                    spec.phi, c.phi
+                    plan.phi, c.phi
                 )));
             }
             Some((c.radii, c.positions, c.cell))
         }
-        None => None,
+        Packing::Generated { .. } => None,
     };
-    let lfdem = d.compat == Some(Compat::Lfdem);
-    let kn = d.kn.initial(AUTO_KN);
-    let kt = d.kt.initial(AUTO_KT);
-    let hydro = Hydrodynamics {
-        model: match d.lubrication {
-            LubricationSpec::Full => LubricationModel::Full,
-            LubricationSpec::Normal => LubricationModel::Normal,
-        },
-        damping: match d.contact_damping {
-            // LF_DEM's default dashpot: contact relaxation time 1e-3.
-            ContactDampingSpec::FrozenLubrication if lfdem => {
-                ContactDamping::RelaxationTime { tau_n: 1e-3, kn }
-            }
-            ContactDampingSpec::FrozenLubrication => ContactDamping::FrozenLubrication,
-            ContactDampingSpec::RelaxationTime(tau_n) => {
-                ContactDamping::RelaxationTime { tau_n, kn }
-            }
-        },
-        ..Hydrodynamics::default()
-    };
-    let numerics = Numerics {
-        disp_max: d.max_displacement,
-        stresslet: if lfdem {
-            RotationalStresslet::LfDem
-        } else {
-            RotationalStresslet::JeffreyOnishi
-        },
-        dashpot_rhs: if lfdem {
-            DashpotRhs::LfDem
-        } else {
-            DashpotRhs::BlockProduct
-        },
-        ..Numerics::default()
-    };
-    let every = d.output_every_strain;
+    let (kn, kt) = (plan.contact.kn, plan.contact.kt);
     let setup = Setup {
-        spec,
-        spec_hash: crate::job::content_hash(spec),
-        hydro,
-        law: ContactLaw { kn, kt, mu: d.mu },
-        numerics,
+        plan,
+        spec_hash,
         initial,
-        preshear,
-        every,
-        intervals: (preshear / every).round().max(1.0) as usize,
-        outputs: (spec.protocol.strain / every).round().max(1.0) as usize,
-        checkpoint_outputs: ((d.checkpoint_every_strain / every).round() as usize).max(1),
+        intervals: plan.preshear_outputs.len(),
+        outputs: plan.branch_outputs.len() - 1,
         resume,
-        d,
     };
-    let angles = spec.protocol.theta_deg.0.len();
-    let asked = setup.d.replicas;
-    let pilot = if spec.tolerance.is_some() {
-        asked.max(2).min(setup.d.max_replicas.max(2))
-    } else {
-        asked
-    };
-    let per_replica = preshear + spec.protocol.strain * angles as f64;
+    let angles = plan.theta_deg.len();
+    let asked = plan.replicas.asked;
+    let pilot = plan.replicas.pilot();
+    let per_replica = preshear + plan.strain * angles as f64;
     let mut ensemble = Ensemble::new(angles);
     let mut progress = Progress {
         preshear: Vec::new(),
@@ -577,7 +511,7 @@ pub fn solve(
         total: per_replica * f64::from(pilot),
     };
     // With a tolerance the pilot emits nothing: its error decides how many replicas follow.
-    let live = spec.tolerance.is_none();
+    let live = plan.replicas.tolerance.is_none();
     round(
         &setup,
         0..pilot,
@@ -587,13 +521,13 @@ pub fn solve(
         observer,
     )?;
     let mut replicas = pilot;
-    if let Some(tol) = spec.tolerance
+    if let Some(tol) = plan.replicas.tolerance
         && !ensemble.stopped
     {
         let worst = ensemble.worst_relative_error(&setup, pilot as usize);
         if let Some(worst) = worst.filter(|w| *w > tol) {
             let needed = (f64::from(pilot) * (worst / tol).powi(2)).ceil();
-            replicas = (needed.min(f64::from(setup.d.max_replicas)) as u32).max(pilot);
+            replicas = (needed.min(f64::from(plan.replicas.max)) as u32).max(pilot);
         }
         if replicas > pilot {
             progress.total = per_replica * f64::from(replicas);
@@ -626,7 +560,8 @@ pub fn solve(
         .sum::<Option<f64>>()
         .map(|v| v.sqrt() / steady.len() as f64);
     let stopped = ensemble.stopped;
-    let tolerance_met = spec
+    let tolerance_met = plan
+        .replicas
         .tolerance
         .map(|tol| !stopped && ensemble.max_relative_error.is_some_and(|e| e <= tol));
     Ok(DemOutcome {
@@ -634,21 +569,22 @@ pub fn solve(
         eta12_ss_parts: presheared.then(|| ensemble.steady_parts(replicas as usize)),
         accuracy: DemAccuracy {
             method: "dem",
-            particles: setup
-                .initial
-                .as_ref()
-                .map_or(setup.d.n, |(radii, _, _)| radii.len()),
+            particles: match (&setup.initial, &plan.packing) {
+                (Some((radii, _, _)), _) => radii.len(),
+                (None, Packing::Generated { n, .. }) => *n,
+                (None, Packing::File(_)) => 0,
+            },
             replicas_asked: asked,
             replicas,
-            tolerance: spec.tolerance,
+            tolerance: plan.replicas.tolerance,
             tolerance_met,
             max_relative_error: ensemble.max_relative_error,
             steps: ensemble.steps,
-            max_displacement: setup.d.max_displacement,
+            max_displacement: plan.numerics.disp_max,
             kn,
             kt,
-            kn_auto: setup.d.kn == Stiffness::Auto,
-            kt_auto: setup.d.kt == Stiffness::Auto,
+            kn_auto: plan.tuning.kn,
+            kt_auto: plan.tuning.kt,
             kn_final: if ensemble.kn_final > 0.0 {
                 ensemble.kn_final
             } else {
@@ -832,7 +768,7 @@ fn preshear_track_run(setup: &Setup, replica: u32, tx: &mpsc::Sender<Msg>, stop:
         Ok(sim) => sim,
         Err(e) => return fail(e),
     };
-    let track = preshear_track(replica);
+    let track = Track::Preshear { replica }.name();
     let mut samples: Vec<Sample> = Vec::new();
     let mut max_overlap: f64 = 0.0;
     let mut resumed = false;
@@ -886,8 +822,8 @@ fn branch_track_run(
     tx: &mpsc::Sender<Msg>,
     stop: &AtomicBool,
 ) {
-    let theta = setup.spec.protocol.theta_deg.0[angle];
-    let track = branch_track(replica, angle);
+    let theta = setup.plan.theta_deg[angle];
+    let track = Track::Branch { replica, angle }.name();
     let mut branch = pre.clone();
     let start = branch.strain;
     branch.steps = 0;

@@ -59,18 +59,6 @@ pub struct Sample {
 pub const MAX_TEXT_CHARS: usize = 500;
 pub const MAX_NOTES_CHARS: usize = 10_000;
 
-impl JobSpec {
-    /// The instrument of a validated experiment.
-    pub fn instrument(&self) -> Option<&Instrument> {
-        self.instrument.as_ref()
-    }
-
-    /// η0 of a validated experiment's sample.
-    pub fn eta0_pa_s(&self) -> Option<f64> {
-        self.sample.as_ref().map(|s| s.eta0_pa_s)
-    }
-}
-
 /// Blocks of the experiment kind given to another kind.
 pub(super) fn foreign_blocks(spec: &JobSpec) -> Vec<FieldError> {
     let present = [

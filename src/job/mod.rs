@@ -2,8 +2,9 @@
 //!
 //! The CLI, the REST API and rheometer uploads all take a [`JobSpec`]. A spec is parsed with
 //! [`parse`], which rejects unknown fields, fills in every default and validates every rule,
-//! so that the engines only ever see a complete, physically admissible job. Errors name the
-//! field path (`protocol.theta_deg[3]`) and the rule that failed.
+//! and returns a [`Job`]: the canonical spec with its typed [`Plan`] (see [`plan`]), so that
+//! the engines only ever see a complete, physically admissible job, resolved once. Errors
+//! name the field path (`protocol.theta_deg[3]`) and the rule that failed.
 //!
 //! Extension points: `kind` selects the physics; each kind has its own optional parameter block
 //! (`gw` now; `dem`, `instrument`/`sample` later). Blocks that belong to another kind are
@@ -12,6 +13,7 @@
 mod de;
 mod experiment;
 mod hash;
+pub mod plan;
 mod validate;
 
 use serde::{Deserialize, Serialize};
@@ -19,6 +21,7 @@ use utoipa::ToSchema;
 
 pub use experiment::{Instrument, Sample};
 pub use hash::content_hash;
+pub use plan::{DemPlan, ExperimentPlan, GwPlan, Job, Plan, Track};
 pub use validate::{FieldError, JobError};
 
 /// Which physics answers the job.
@@ -404,31 +407,10 @@ impl OutputSpec {
     }
 }
 
-impl JobSpec {
-    /// GW parameters with defaults (a validated GW spec always has them).
-    pub fn gw_params(&self) -> GwParams {
-        self.gw.unwrap_or_default()
-    }
-
-    /// Tolerance of the GW adaptive integrator.
-    pub fn gw_tolerance(&self) -> f64 {
-        self.tolerance.unwrap_or(DEFAULT_TOLERANCE)
-    }
-
-    /// DEM parameters with defaults (a validated DEM spec always has them).
-    pub fn dem_params(&self) -> DemParams {
-        self.dem.clone().unwrap_or_default()
-    }
-
-    /// Output strains of this job.
-    pub fn output_strains(&self) -> Vec<f64> {
-        self.output.strains(self.protocol.strain)
-    }
-}
-
 /// Parse a job from JSON text: syntax and shape first (unknown fields are errors), then
-/// defaults, then every validation rule. The result is the canonical, complete spec.
-pub fn parse(text: &str) -> Result<JobSpec, JobError> {
+/// defaults, then every validation rule. The result is the canonical, complete spec with
+/// its plan.
+pub fn parse(text: &str) -> Result<Job, JobError> {
     let de = &mut serde_json::Deserializer::from_str(text);
     let spec: JobSpec = serde_path_to_error::deserialize(de).map_err(|e| {
         match JobError::from_serde(e) {
@@ -444,21 +426,26 @@ pub fn parse(text: &str) -> Result<JobSpec, JobError> {
 }
 
 /// Same as [`parse`] for an already-decoded JSON value (REST bodies).
-pub fn from_value(value: serde_json::Value) -> Result<JobSpec, JobError> {
+pub fn from_value(value: serde_json::Value) -> Result<Job, JobError> {
     let spec: JobSpec = serde_path_to_error::deserialize(value).map_err(JobError::from_serde)?;
     spec.into_valid()
 }
 
 impl JobSpec {
-    /// Fill in defaults and check every rule.
-    pub fn into_valid(mut self) -> Result<JobSpec, JobError> {
+    /// Fill in defaults, check every rule and resolve the plan.
+    pub fn into_valid(mut self) -> Result<Job, JobError> {
         self.fill_defaults();
         let errors = validate::validate(&self);
-        if errors.is_empty() {
-            Ok(self)
-        } else {
-            Err(JobError::Invalid(errors))
+        if !errors.is_empty() {
+            return Err(JobError::Invalid(errors));
         }
+        Job::new(self).ok_or_else(|| {
+            // The rules require every block a plan reads; reaching this is a gap in them.
+            JobError::Invalid(vec![FieldError {
+                path: "(document)".into(),
+                message: "valid by every rule but incomplete for its kind".into(),
+            }])
+        })
     }
 
     fn fill_defaults(&mut self) {

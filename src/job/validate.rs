@@ -169,7 +169,12 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
     validate_protocol(spec, &mut r);
     if spec.kind == Kind::Gw {
         let (lo, hi) = TOLERANCE_RANGE;
-        r.range("tolerance", spec.gw_tolerance(), (lo, CLOSED), (hi, CLOSED));
+        r.range(
+            "tolerance",
+            spec.tolerance.unwrap_or(super::DEFAULT_TOLERANCE),
+            (lo, CLOSED),
+            (hi, CLOSED),
+        );
     }
     r.0
 }
@@ -198,7 +203,7 @@ fn validate_meta(spec: &JobSpec, r: &mut Rules) {
 }
 
 fn validate_gw(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
-    let gw = spec.gw_params();
+    let gw = spec.gw.unwrap_or_default();
     r.range("gw.alpha0", gw.alpha0, (0.0, CLOSED), (1e6, CLOSED));
     r.range("gw.chi0", gw.chi0, (0.0, CLOSED), (1e6, CLOSED));
     // At β = 0 the trace of the fabric is conserved and its steady state is not unique.
@@ -235,7 +240,7 @@ pub const MIN_DEM_PARTICLES: usize = 50;
 pub const MAX_DEM_PARTICLES: usize = 100_000;
 
 fn validate_dem(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
-    let d = spec.dem_params();
+    let d = spec.dem.clone().unwrap_or_default();
     if !(MIN_DEM_PARTICLES..=MAX_DEM_PARTICLES).contains(&d.n) {
         r.fail(
             "dem.n",

@@ -11,7 +11,7 @@ use super::adaptive::{self, ConstantFlow, Stats};
 use super::exact::{JAM_STRAIN_RTOL, Prepared, Propagator};
 use super::gw::GwModel;
 use super::tensor::{StrainRate, shear_frame_deg, sym_to_vec6, vec6_to_sym};
-use crate::job::{GwMethod, JobSpec, Preshear};
+use crate::job::{GwMethod, GwPlan, Preshear};
 use crate::series::Point;
 
 /// Where a jam happened.
@@ -72,22 +72,22 @@ pub struct GwOutcome {
 /// Run a GW job, handing each angle's series to `on_angle` as soon as it is done (in the
 /// order of `protocol.theta_deg`); `on_angle` returns `Break` to stop early.
 pub fn solve(
-    spec: &JobSpec,
+    plan: &GwPlan,
     on_angle: &mut dyn FnMut(AngleRun) -> ControlFlow<()>,
 ) -> Result<GwOutcome, ModelError> {
-    let params = spec.gw_params();
-    let model = GwModel::new(spec.phi, params)?;
+    let params = plan.params;
+    let model = GwModel::new(plan.phi, params)?;
     let shear = StrainRate::simple_shear();
     let propagator = Propagator::new(&model, &shear)?;
-    let outputs = spec.output_strains();
-    let thetas = &spec.protocol.theta_deg.0;
+    let outputs = plan.output_strains.as_slice();
+    let thetas = &plan.theta_deg;
     let method = params.method;
 
     // Preshear: lab frame = frame of the unrotated shear, so the same operator applies.
     let steady = propagator
         .fixed_point()
         .ok_or(ModelError::SingularSteadyState)?;
-    let preshear = match spec.protocol.preshear {
+    let preshear = match plan.preshear {
         Preshear::Steady => Ok(steady),
         Preshear::Strain(strain) => {
             let rest = sym_to_vec6(&model.isotropic_fabric());
@@ -103,7 +103,7 @@ pub fn solve(
                         &flow,
                         vec6_to_sym(&rest),
                         &[strain],
-                        spec.gw_tolerance(),
+                        plan.tolerance,
                     )?;
                     match (run.jam, run.fabrics.last()) {
                         (Some(at), _) => Err(at),
@@ -116,7 +116,7 @@ pub fn solve(
     };
     let preshear = match preshear {
         Ok(a) => a,
-        Err(at) => return Ok(jammed_in_preshear(spec, &model, at, on_angle)),
+        Err(at) => return Ok(jammed_in_preshear(plan, &model, at, on_angle)),
     };
     let preshear_fabric = vec6_to_sym(&preshear);
     let eta12_ss = model
@@ -134,7 +134,7 @@ pub fn solve(
 
     let mut accuracy = Accuracy {
         method,
-        tolerance: spec.gw_tolerance(),
+        tolerance: plan.tolerance,
         error_estimate: 0.0,
         jam_strain_rtol: JAM_STRAIN_RTOL,
         adaptive_steps: None,
@@ -143,8 +143,8 @@ pub fn solve(
     let mut stopped = false;
     match method {
         GwMethod::Exact => {
-            accuracy.error_estimate = exact_error_estimate(&propagator, &starts, &outputs, &model);
-            let runs = exact_series(&model, &shear, &propagator, thetas, &starts, &outputs)?;
+            accuracy.error_estimate = exact_error_estimate(&propagator, &starts, outputs, &model);
+            let runs = exact_series(&model, &shear, &propagator, thetas, &starts, outputs)?;
             for run in runs {
                 if on_angle(run).is_break() {
                     stopped = true;
@@ -156,13 +156,8 @@ pub fn solve(
             let flow = ConstantFlow(shear.clone());
             let mut totals = Stats::default();
             for (&theta_deg, a0) in thetas.iter().zip(&starts) {
-                let run = adaptive::integrate(
-                    &model,
-                    &flow,
-                    vec6_to_sym(a0),
-                    &outputs,
-                    spec.gw_tolerance(),
-                )?;
+                let run =
+                    adaptive::integrate(&model, &flow, vec6_to_sym(a0), outputs, plan.tolerance)?;
                 totals.accepted_steps += run.stats.accepted_steps;
                 totals.rejected_steps += run.stats.rejected_steps;
                 totals.error_estimate = totals.error_estimate.max(run.stats.error_estimate);
@@ -186,7 +181,7 @@ pub fn solve(
             }
             accuracy.error_estimate = totals.error_estimate;
             // A jam located by bisecting sub-steps is as accurate as the steps themselves.
-            accuracy.jam_strain_rtol = spec.gw_tolerance().max(JAM_STRAIN_RTOL);
+            accuracy.jam_strain_rtol = plan.tolerance.max(JAM_STRAIN_RTOL);
             accuracy.adaptive_steps = Some(totals.accepted_steps);
             accuracy.adaptive_rejected = Some(totals.rejected_steps);
         }
@@ -309,7 +304,7 @@ fn exact_error_estimate(
 }
 
 fn jammed_in_preshear(
-    spec: &JobSpec,
+    plan: &GwPlan,
     model: &GwModel,
     strain: f64,
     on_angle: &mut dyn FnMut(AngleRun) -> ControlFlow<()>,
@@ -319,7 +314,7 @@ fn jammed_in_preshear(
         phase: JamPhase::Preshear,
     };
     let mut stopped = false;
-    for &theta_deg in &spec.protocol.theta_deg.0 {
+    for &theta_deg in &plan.theta_deg {
         let run = AngleRun {
             theta_deg,
             points: Vec::new(),
@@ -330,13 +325,13 @@ fn jammed_in_preshear(
             break;
         }
     }
-    let params = spec.gw_params();
+    let params = plan.params;
     GwOutcome {
         eta12_ss: None,
         preshear_fabric: model.isotropic_fabric(),
         accuracy: Accuracy {
             method: params.method,
-            tolerance: spec.gw_tolerance(),
+            tolerance: plan.tolerance,
             error_estimate: 0.0,
             jam_strain_rtol: JAM_STRAIN_RTOL,
             adaptive_steps: None,

@@ -13,7 +13,7 @@ use super::{Shared, raised};
 use crate::engine::{self, Report, Sink};
 use crate::job;
 use crate::series::Point;
-use crate::store::{Failure, JobStatus};
+use crate::store::{Failure, FailureReason, JobStatus, RunOutcome};
 
 /// A job whose points could not be stored is re-queued up to this many attempts, then fails.
 const MAX_ATTEMPTS_AFTER_STORE_FAILURE: i64 = 3;
@@ -143,10 +143,15 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
         warn!(error = %e, "recording the run's provenance failed");
     }
     shared.hub.publish_status(&job);
-    let spec = match job::parse(&claim.spec) {
-        Ok(spec) => spec,
+    let planned = match job::parse(&claim.spec) {
+        Ok(planned) => planned,
         Err(e) => {
-            fail(shared, &job.id, "invalid", e.to_string()).await;
+            fail(
+                shared,
+                &job.id,
+                Failure::new(FailureReason::Invalid, e.to_string()),
+            )
+            .await;
             return;
         }
     };
@@ -170,7 +175,7 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
             tx,
             stop: sink_stop,
         };
-        engine::run_resuming(&spec, &mut sink, &resume)
+        engine::run_resuming(&planned, &mut sink, &resume)
     });
 
     let lease_ms = shared.config.lease.as_millis() as i64;
@@ -258,9 +263,9 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
     };
     let early_outcome = match &ending {
         Ending::Finished => None,
-        Ending::Released => Some("released"),
-        Ending::LeaseLost => Some("lease_lost"),
-        Ending::StoreFailed(_) => Some("store_failed"),
+        Ending::Released => Some(RunOutcome::Released),
+        Ending::LeaseLost => Some(RunOutcome::LeaseLost),
+        Ending::StoreFailed(_) => Some(RunOutcome::StoreFailed),
     };
     match ending {
         Ending::LeaseLost => {}
@@ -276,40 +281,38 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
             shared.wake.notify_waiters();
         }
         Ending::StoreFailed(message) => {
+            let message = format!("storing points failed: {message}");
             fail(
                 shared,
                 &job.id,
-                "internal",
-                format!("storing points failed: {message}"),
+                Failure::new(FailureReason::Internal, message),
             )
             .await;
         }
         Ending::Finished => match result {
             Ok(Ok(report)) => record_report(shared, &job.id, &report).await,
-            Ok(Err(e)) => {
-                fail(shared, &job.id, "engine_error", e.to_string()).await;
-            }
+            Ok(Err(e)) => fail(shared, &job.id, engine_failure(&e)).await,
             Err(e) => {
+                let message = format!("the engine task failed: {e}");
                 fail(
                     shared,
                     &job.id,
-                    "internal",
-                    format!("the engine task failed: {e}"),
+                    Failure::new(FailureReason::Internal, message),
                 )
                 .await;
             }
         },
     }
     let outcome = match early_outcome {
-        Some(o) => o.to_string(),
+        Some(o) => o,
         None => match shared.store.job(&job.id).await {
-            Ok(j) => j.status.as_str().to_string(),
-            Err(_) => "unknown".into(),
+            Ok(j) => RunOutcome::Ended(j.status),
+            Err(_) => RunOutcome::Unknown,
         },
     };
     if let Err(e) = shared
         .store
-        .end_run(&job.id, job.attempts, &outcome, timing)
+        .end_run(&job.id, job.attempts, outcome, timing)
         .await
     {
         warn!(error = %e, "recording the run's end failed");
@@ -348,10 +351,10 @@ async fn record_report(shared: &Shared, id: &str, report: &Report) {
         )
         .await;
     if let Err(e) = saved {
-        let failure = Failure {
-            reason: "internal".into(),
-            message: format!("storing the summary failed: {e}"),
-        };
+        let failure = Failure::new(
+            FailureReason::Internal,
+            format!("storing the summary failed: {e}"),
+        );
         finish(
             shared,
             id,
@@ -365,13 +368,13 @@ async fn record_report(shared: &Shared, id: &str, report: &Report) {
     }
     let all_jammed = !report.angles.is_empty() && report.angles.iter().all(|a| a.jam.is_some());
     if all_jammed {
-        let failure = Failure {
-            reason: "jammed".into(),
-            message: format!(
+        let failure = Failure::new(
+            FailureReason::Jammed,
+            format!(
                 "every angle jammed ({} angles); points before each jam are stored",
                 report.angles.len()
             ),
-        };
+        );
         finish(
             shared,
             id,
@@ -395,14 +398,20 @@ async fn release(shared: &Shared, id: &str) {
 }
 
 /// Record a failure without series-level details (no jammed angles, no timing).
-async fn fail(shared: &Shared, id: &str, reason: &str, message: String) {
-    let failure = Failure {
-        reason: reason.into(),
-        message,
-    };
+async fn fail(shared: &Shared, id: &str, failure: Failure) {
     finish(shared, id, JobStatus::Failed, Some(&failure), &[], None).await;
 }
 
+/// How an engine error is recorded: its class, and its message (which says where).
+fn engine_failure(e: &engine::EngineError) -> Failure {
+    let reason = match e {
+        // Never queued (an experiment awaits its data); if it were, the engine refuses it.
+        engine::EngineError::NoEngine
+        | engine::EngineError::Model(_)
+        | engine::EngineError::Dem(_) => FailureReason::EngineError,
+    };
+    Failure::new(reason, e.to_string())
+}
 async fn finish(
     shared: &Shared,
     id: &str,

@@ -37,6 +37,7 @@ impl JobStatus {
         }
     }
 
+    /// The status of its wire and database name.
     pub fn parse(s: &str) -> Option<JobStatus> {
         Some(match s {
             "queued" => JobStatus::Queued,
@@ -68,12 +69,73 @@ impl JobStatus {
     ];
 }
 
+impl std::str::FromStr for JobStatus {
+    type Err = StoreError;
+
+    fn from_str(s: &str) -> Result<JobStatus> {
+        JobStatus::parse(s).ok_or_else(|| StoreError::Corrupt(format!("unknown job status {s:?}")))
+    }
+}
+
+impl std::fmt::Display for JobStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Machine-readable class of a failure (the same names on the wire and in the database).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum FailureReason {
+    /// The stored spec no longer validates (written by another version).
+    Invalid,
+    /// Every angle jammed before producing anything beyond 0⁺.
+    Jammed,
+    /// The engine stopped with an error (a singular state, an unreadable initial file).
+    EngineError,
+    /// The service failed around the computation (storage, a crashed task).
+    Internal,
+}
+
+impl FailureReason {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FailureReason::Invalid => "invalid",
+            FailureReason::Jammed => "jammed",
+            FailureReason::EngineError => "engine_error",
+            FailureReason::Internal => "internal",
+        }
+    }
+}
+
+impl std::str::FromStr for FailureReason {
+    type Err = StoreError;
+
+    fn from_str(s: &str) -> Result<FailureReason> {
+        Ok(match s {
+            "invalid" => FailureReason::Invalid,
+            "jammed" => FailureReason::Jammed,
+            "engine_error" => FailureReason::EngineError,
+            "internal" => FailureReason::Internal,
+            _ => return Err(StoreError::Corrupt(format!("unknown failure reason {s:?}"))),
+        })
+    }
+}
+
 /// Why a job failed, machine readable (`reason`) and for people (`message`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Failure {
-    /// `invalid`, `jammed`, `engine_error`, `internal`.
-    pub reason: String,
+    pub reason: FailureReason,
     pub message: String,
+}
+
+impl Failure {
+    pub fn new(reason: FailureReason, message: impl Into<String>) -> Failure {
+        Failure {
+            reason,
+            message: message.into(),
+        }
+    }
 }
 
 /// A job as stored.
@@ -148,9 +210,7 @@ pub struct JobFilter {
 }
 
 fn record(row: &SqliteRow) -> Result<(i64, JobRecord)> {
-    let status: String = row.try_get("status")?;
-    let status = JobStatus::parse(&status)
-        .ok_or_else(|| StoreError::Corrupt(format!("unknown job status {status:?}")))?;
+    let status: JobStatus = row.try_get::<String, _>("status")?.parse()?;
     let json = |col: &str| -> Result<serde_json::Value> {
         let text: String = row.try_get(col)?;
         serde_json::from_str(&text).map_err(|e| StoreError::Corrupt(format!("{col}: {e}")))
@@ -164,7 +224,10 @@ fn record(row: &SqliteRow) -> Result<(i64, JobRecord)> {
         }
         None => Vec::new(),
     };
-    let reason: Option<String> = row.try_get("error_reason")?;
+    let reason: Option<FailureReason> = row
+        .try_get::<Option<String>, _>("error_reason")?
+        .map(|r| r.parse())
+        .transpose()?;
     let message: Option<String> = row.try_get("error_message")?;
     Ok((
         row.try_get("num")?,

@@ -23,11 +23,13 @@ use sqlx::SqlitePool;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 
 pub use backup::BackupReport;
-pub use jobs::{Claim, Failure, JobFilter, JobRecord, JobStatus, NewJob, RenderResponse};
+pub use jobs::{
+    Claim, Failure, FailureReason, JobFilter, JobRecord, JobStatus, NewJob, RenderResponse,
+};
 pub use labs::{LabRecord, NewToken, Rejected, TokenRecord};
 pub use points::SeriesFilter;
-pub use runs::RunRecord;
-pub use uploads::{Analyse, NewUpload, StoredAngle, UploadAngle, UploadRecord};
+pub use runs::{RunOutcome, RunRecord};
+pub use uploads::{Analyse, Analysis, NewUpload, StoredAngle, UploadAngle, UploadRecord};
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {

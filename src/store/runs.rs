@@ -4,7 +4,8 @@
 use serde::Serialize;
 use sqlx::Row;
 
-use super::{Result, Store, now_ms};
+use super::jobs::JobStatus;
+use super::{Result, Store, StoreError, now_ms};
 
 /// One attempt at a job.
 #[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
@@ -19,9 +20,57 @@ pub struct RunRecord {
     pub ended_at: Option<i64>,
     /// succeeded | failed | cancelled | released | lease_lost | store_failed; none while running
     /// (or if the server died).
-    pub outcome: Option<String>,
+    #[schema(value_type = Option<String>)]
+    pub outcome: Option<RunOutcome>,
     pub wall_s: Option<f64>,
     pub cpu_s: Option<f64>,
+}
+
+/// How an attempt ended (its name on the wire and in the database).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunOutcome {
+    /// The run ended by itself or by cancellation: the job's status afterwards.
+    Ended(JobStatus),
+    /// Shutdown gave the job back to the queue.
+    Released,
+    /// Another server re-queued the job (this one's lease expired).
+    LeaseLost,
+    /// Storing points failed (the job was re-queued or failed).
+    StoreFailed,
+    /// The job's status could not be read afterwards.
+    Unknown,
+}
+
+impl RunOutcome {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RunOutcome::Ended(status) => status.as_str(),
+            RunOutcome::Released => "released",
+            RunOutcome::LeaseLost => "lease_lost",
+            RunOutcome::StoreFailed => "store_failed",
+            RunOutcome::Unknown => "unknown",
+        }
+    }
+}
+
+impl std::str::FromStr for RunOutcome {
+    type Err = StoreError;
+
+    fn from_str(s: &str) -> Result<RunOutcome> {
+        Ok(match s {
+            "released" => RunOutcome::Released,
+            "lease_lost" => RunOutcome::LeaseLost,
+            "store_failed" => RunOutcome::StoreFailed,
+            "unknown" => RunOutcome::Unknown,
+            status => RunOutcome::Ended(status.parse()?),
+        })
+    }
+}
+
+impl Serialize for RunOutcome {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.serialize_str(self.as_str())
+    }
 }
 
 impl Store {
@@ -49,7 +98,7 @@ impl Store {
         &self,
         job_id: &str,
         attempt: i64,
-        outcome: &str,
+        outcome: RunOutcome,
         timing: Option<(f64, f64)>,
     ) -> Result<()> {
         sqlx::query(
@@ -57,7 +106,7 @@ impl Store {
              WHERE job_id = ? AND attempt = ?",
         )
         .bind(now_ms())
-        .bind(outcome)
+        .bind(outcome.as_str())
         .bind(timing.map(|t| t.0))
         .bind(timing.map(|t| t.1))
         .bind(job_id)
@@ -86,7 +135,10 @@ impl Store {
                     git_commit: r.try_get("git_commit")?,
                     started_at: r.try_get("started_at")?,
                     ended_at: r.try_get("ended_at")?,
-                    outcome: r.try_get("outcome")?,
+                    outcome: r
+                        .try_get::<Option<String>, _>("outcome")?
+                        .map(|o| o.parse())
+                        .transpose()?,
                     wall_s: r.try_get("wall_s")?,
                     cpu_s: r.try_get("cpu_s")?,
                 })

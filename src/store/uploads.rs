@@ -67,9 +67,19 @@ pub struct StoredAngle {
     pub meta: serde_json::Value,
 }
 
+/// A job's analysis as the summaries table keeps it (JSON documents).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Analysis {
+    pub summary: serde_json::Value,
+    /// Standard errors and their sources.
+    pub accuracy: serde_json::Value,
+    /// `{wall_s, cpu_s, points}`.
+    pub timing: serde_json::Value,
+}
+
 /// The analysis run inside the upload's transaction: every angle with data (this upload's
-/// included) → (summary, accuracy, timing) as JSON.
-pub type Analyse<'a> = &'a (dyn Fn(&[StoredAngle]) -> [serde_json::Value; 3] + Sync);
+/// included) → its [`Analysis`].
+pub type Analyse<'a> = &'a (dyn Fn(&[StoredAngle]) -> Analysis + Sync);
 
 fn upload(row: &SqliteRow) -> Result<UploadRecord> {
     let json = |c: &str| -> Result<serde_json::Value> {
@@ -262,7 +272,11 @@ impl Store {
                 }
             }
         }
-        let [summary, accuracy, timing] = analyse(&angles);
+        let Analysis {
+            summary,
+            accuracy,
+            timing,
+        } = analyse(&angles);
         sqlx::query(
             "INSERT INTO summaries (job_id, summary, accuracy, timing) VALUES (?, ?, ?, ?) \
              ON CONFLICT (job_id) DO UPDATE SET summary = excluded.summary, \

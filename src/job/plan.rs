@@ -1,0 +1,572 @@
+//! Typed plans: what a validated job asks of its engine, resolved once.
+//!
+//! [`crate::job::parse`] (and [`crate::job::from_value`]) return a [`Job`]: the canonical
+//! spec (every default filled in; what is stored, hashed and shown) together with its
+//! content hash and its [`Plan`], one variant per kind. A plan holds the physics and numerics
+//! the engine runs with, already resolved from the spec's optional blocks and defaults, so
+//! that the engine, the CLI, the API and the provenance all read the same values and none
+//! re-derives them:
+//!
+//! | variant | holds | read by |
+//! |---|---|---|
+//! | [`Plan::Gw`]([`GwPlan`]) | φ, model parameters (α0, χ0, β, φ_rcp, φ_J, method), tolerance, preshear, angles, output strains | `model::solve`, provenance |
+//! | [`Plan::Dem`]([`DemPlan`]) | φ, the packing ([`Packing`]), preshear and branch output strains, [`Hydrodynamics`] (lubrication modes, contact damping), [`ContactLaw`] (starting kn, kt, μ), [`StiffnessTuning`], [`Numerics`] (step size, linear solver, stresslet and dashpot forms), [`Replicas`], checkpoint spacing | `dem::job::solve`, provenance |
+//! | [`Plan::Experiment`]([`ExperimentPlan`]) | the conversion set-up: rate, preshear strain, strain, angles, [`Instrument`] geometry (plate area, gap, stroke, first usable strain), [`Sample`] (η0) | uploads (API), `shearlab convert`, the trajectory |
+//!
+//! The predicates that turn a DEM spec into its configuration (LF_DEM compatibility mode,
+//! contact damping, "auto" stiffnesses) live here only, in [`DemPlan::resolve`].
+//!
+//! A DEM job is made of *tracks* ([`Track`]): one replica's preshear, or one (angle,
+//! replica) branch started from that replica's preshear state. A track is the unit an
+//! executor runs and checkpoints; its [`Track::name`] is the checkpoint key.
+//!
+//! Adding a kind (a fit, say) means a variant here with its plan struct, its resolution in
+//! [`Plan::resolve`], and an arm in the engine; the spec's JSON and hash stay as they are.
+
+use std::fmt;
+use std::ops::Deref;
+use std::str::FromStr;
+
+use super::experiment::{Instrument, Sample};
+use super::{
+    Compat, ContactDampingSpec, GwParams, JobSpec, Kind, LubricationSpec, Preshear, Stiffness,
+};
+use crate::dem::contact::ContactLaw;
+use crate::dem::lubrication::LubricationModel;
+use crate::dem::resistance::{ContactDamping, Hydrodynamics};
+use crate::dem::simulation::{DashpotRhs, Numerics};
+use crate::dem::stress::RotationalStresslet;
+
+/// A validated job: the canonical spec, its content hash and its plan.
+///
+/// It reads as its spec (`job.phi`, `job.protocol`, through `Deref`), since the spec is what
+/// a person wrote; what to compute is in [`Job::plan`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Job {
+    spec: JobSpec,
+    hash: String,
+    plan: Plan,
+}
+
+impl Job {
+    /// Resolve the plan of a spec that has its defaults filled in and passed validation;
+    /// `None` if it did not (a missing block the rules should have refused).
+    pub(super) fn new(spec: JobSpec) -> Option<Job> {
+        let plan = Plan::resolve(&spec)?;
+        let hash = super::content_hash(&spec);
+        Some(Job { spec, hash, plan })
+    }
+
+    /// The canonical spec (stored, shown, serialised).
+    pub fn spec(&self) -> &JobSpec {
+        &self.spec
+    }
+
+    pub fn into_spec(self) -> JobSpec {
+        self.spec
+    }
+
+    /// SHA-256 of the canonical physics ([`super::content_hash`]).
+    pub fn hash(&self) -> &str {
+        &self.hash
+    }
+
+    pub fn plan(&self) -> &Plan {
+        &self.plan
+    }
+
+    pub fn into_plan(self) -> Plan {
+        self.plan
+    }
+}
+
+impl Deref for Job {
+    type Target = JobSpec;
+
+    fn deref(&self) -> &JobSpec {
+        &self.spec
+    }
+}
+
+/// What a job asks, per kind.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Plan {
+    Gw(GwPlan),
+    Dem(DemPlan),
+    Experiment(ExperimentPlan),
+}
+
+impl Plan {
+    pub fn kind(&self) -> Kind {
+        match self {
+            Plan::Gw(_) => Kind::Gw,
+            Plan::Dem(_) => Kind::Dem,
+            Plan::Experiment(_) => Kind::Experiment,
+        }
+    }
+
+    pub fn gw(&self) -> Option<&GwPlan> {
+        match self {
+            Plan::Gw(p) => Some(p),
+            _ => None,
+        }
+    }
+
+    pub fn dem(&self) -> Option<&DemPlan> {
+        match self {
+            Plan::Dem(p) => Some(p),
+            _ => None,
+        }
+    }
+
+    pub fn experiment(&self) -> Option<&ExperimentPlan> {
+        match self {
+            Plan::Experiment(p) => Some(p),
+            _ => None,
+        }
+    }
+
+    fn resolve(spec: &JobSpec) -> Option<Plan> {
+        Some(match spec.kind {
+            Kind::Gw => Plan::Gw(GwPlan::resolve(spec)?),
+            Kind::Dem => Plan::Dem(DemPlan::resolve(spec)?),
+            Kind::Experiment => Plan::Experiment(ExperimentPlan::resolve(spec)?),
+        })
+    }
+}
+
+/// A GW model job.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GwPlan {
+    pub phi: f64,
+    /// Model parameters and solution method.
+    pub params: GwParams,
+    /// Relative tolerance of the adaptive integrator (the exact method ignores it).
+    pub tolerance: f64,
+    pub preshear: Preshear,
+    pub theta_deg: Vec<f64>,
+    /// Strain after the rotation.
+    pub strain: f64,
+    /// Output strains after the rotation, increasing (a grid starts with 0 = γ 0⁺).
+    pub output_strains: Vec<f64>,
+}
+
+impl GwPlan {
+    fn resolve(spec: &JobSpec) -> Option<GwPlan> {
+        Some(GwPlan {
+            phi: spec.phi,
+            params: spec.gw?,
+            tolerance: spec.tolerance?,
+            preshear: spec.protocol.preshear,
+            theta_deg: spec.protocol.theta_deg.0.clone(),
+            strain: spec.protocol.strain,
+            output_strains: spec.output.strains(spec.protocol.strain),
+        })
+    }
+}
+
+/// Where a simulation's particles come from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Packing {
+    /// Generated bidisperse packings, replica r with seed `seed + r`.
+    Generated {
+        n: usize,
+        size_ratio: f64,
+        seed: u64,
+    },
+    /// An LF_DEM configuration file (one replica; `n` and the radii are the file's).
+    File(String),
+}
+
+/// Which contact stiffnesses are tuned during the run (`"auto"`), from the starting values
+/// of the plan's [`ContactLaw`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StiffnessTuning {
+    pub kn: bool,
+    pub kt: bool,
+}
+
+impl StiffnessTuning {
+    pub fn any(self) -> bool {
+        self.kn || self.kt
+    }
+}
+
+/// How many replicas run: `asked`, or with a `tolerance` (standard error of η12/η12_SS)
+/// as many as it needs, at most `max`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Replicas {
+    pub asked: u32,
+    pub max: u32,
+    pub tolerance: Option<f64>,
+}
+
+impl Replicas {
+    /// Replicas of the first round: a tolerance's pilot needs two to measure an error.
+    pub fn pilot(self) -> u32 {
+        match self.tolerance {
+            Some(_) => self.asked.max(2).min(self.max.max(2)),
+            None => self.asked,
+        }
+    }
+}
+
+/// Starting stiffnesses of `"auto"` (LF_DEM's tuning starts there).
+pub const AUTO_KN: f64 = 1e4;
+pub const AUTO_KT: f64 = 5e3;
+
+/// LF_DEM's default contact relaxation time (its compatibility mode's dashpot).
+pub const LFDEM_CONTACT_RELAXATION_TIME: f64 = 1e-3;
+
+/// A particle-simulation job.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemPlan {
+    pub phi: f64,
+    pub packing: Packing,
+    pub preshear_strain: f64,
+    pub theta_deg: Vec<f64>,
+    /// Strain after the rotation.
+    pub strain: f64,
+    /// Strain between outputs (before and after the rotation).
+    pub output_every_strain: f64,
+    /// Output strains of the preshear (outputs 1..=len; the last is `preshear_strain`).
+    pub preshear_outputs: Vec<f64>,
+    /// Output strains of a branch after the rotation (0⁺ first; the last is `strain`).
+    pub branch_outputs: Vec<f64>,
+    /// Outputs between two checkpoints of a track.
+    pub checkpoint_outputs: usize,
+    pub hydrodynamics: Hydrodynamics,
+    /// The contact law at the start (kn, kt tuned from there where `tuning` says so).
+    pub contact: ContactLaw,
+    pub tuning: StiffnessTuning,
+    pub numerics: Numerics,
+    pub replicas: Replicas,
+    /// `compat: "lfdem"`: the reference code's numerical choices.
+    pub lfdem: bool,
+}
+
+impl DemPlan {
+    /// The DEM configuration of a spec: every predicate on `compat`, `contact_damping` and
+    /// the stiffnesses is here.
+    fn resolve(spec: &JobSpec) -> Option<DemPlan> {
+        let d = spec.dem.as_ref()?;
+        let Preshear::Strain(preshear) = spec.protocol.preshear else {
+            return None;
+        };
+        let lfdem = d.compat == Some(Compat::Lfdem);
+        let kn = d.kn.initial(AUTO_KN);
+        let kt = d.kt.initial(AUTO_KT);
+        let damping = match d.contact_damping {
+            ContactDampingSpec::FrozenLubrication if lfdem => ContactDamping::RelaxationTime {
+                tau_n: LFDEM_CONTACT_RELAXATION_TIME,
+                kn,
+            },
+            ContactDampingSpec::FrozenLubrication => ContactDamping::FrozenLubrication,
+            ContactDampingSpec::RelaxationTime(tau_n) => {
+                ContactDamping::RelaxationTime { tau_n, kn }
+            }
+        };
+        let hydrodynamics = Hydrodynamics {
+            model: match d.lubrication {
+                LubricationSpec::Full => LubricationModel::Full,
+                LubricationSpec::Normal => LubricationModel::Normal,
+            },
+            damping,
+            ..Hydrodynamics::default()
+        };
+        let numerics = Numerics {
+            disp_max: d.max_displacement,
+            stresslet: if lfdem {
+                RotationalStresslet::LfDem
+            } else {
+                RotationalStresslet::JeffreyOnishi
+            },
+            dashpot_rhs: if lfdem {
+                DashpotRhs::LfDem
+            } else {
+                DashpotRhs::BlockProduct
+            },
+            ..Numerics::default()
+        };
+        let every = d.output_every_strain;
+        let strain = spec.protocol.strain;
+        let intervals = (preshear / every).round().max(1.0) as usize;
+        let outputs = (strain / every).round().max(1.0) as usize;
+        // The last output lands exactly on the end strain.
+        let preshear_outputs = (1..=intervals)
+            .map(|k| {
+                if k == intervals {
+                    preshear
+                } else {
+                    every * k as f64
+                }
+            })
+            .collect();
+        let branch_outputs = (0..=outputs)
+            .map(|k| {
+                if k == outputs {
+                    strain
+                } else {
+                    every * k as f64
+                }
+            })
+            .collect();
+        Some(DemPlan {
+            phi: spec.phi,
+            packing: match &d.initial {
+                Some(path) => Packing::File(path.clone()),
+                None => Packing::Generated {
+                    n: d.n,
+                    size_ratio: d.size_ratio,
+                    seed: d.seed,
+                },
+            },
+            preshear_strain: preshear,
+            theta_deg: spec.protocol.theta_deg.0.clone(),
+            strain,
+            output_every_strain: every,
+            preshear_outputs,
+            branch_outputs,
+            checkpoint_outputs: ((d.checkpoint_every_strain / every).round() as usize).max(1),
+            hydrodynamics,
+            contact: ContactLaw { kn, kt, mu: d.mu },
+            tuning: StiffnessTuning {
+                kn: d.kn == Stiffness::Auto,
+                kt: d.kt == Stiffness::Auto,
+            },
+            numerics,
+            replicas: Replicas {
+                asked: d.replicas,
+                max: d.max_replicas,
+                tolerance: spec.tolerance,
+            },
+            lfdem,
+        })
+    }
+
+    /// Every track of replicas `0..replicas`: the preshears, then the branches angle-major.
+    pub fn tracks(&self, replicas: u32) -> impl Iterator<Item = Track> + '_ {
+        let preshears = (0..replicas).map(|replica| Track::Preshear { replica });
+        let branches = (0..self.theta_deg.len()).flat_map(move |angle| {
+            (0..replicas).map(move |replica| Track::Branch { replica, angle })
+        });
+        preshears.chain(branches)
+    }
+}
+
+/// One unit of a simulation an executor runs: a replica's preshear from its packing, or one
+/// angle's branch from that replica's preshear state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Track {
+    Preshear {
+        replica: u32,
+    },
+    /// `angle` indexes `theta_deg`.
+    Branch {
+        replica: u32,
+        angle: usize,
+    },
+}
+
+impl Track {
+    pub fn replica(self) -> u32 {
+        match self {
+            Track::Preshear { replica } | Track::Branch { replica, .. } => replica,
+        }
+    }
+
+    /// The checkpoint key: `replica{r}/preshear` or `replica{r}/angle{a}`.
+    pub fn name(self) -> String {
+        self.to_string()
+    }
+}
+
+impl fmt::Display for Track {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Track::Preshear { replica } => write!(f, "replica{replica}/preshear"),
+            Track::Branch { replica, angle } => write!(f, "replica{replica}/angle{angle}"),
+        }
+    }
+}
+
+impl FromStr for Track {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Track, String> {
+        let bad = || format!("{s:?} is not replicaR/preshear or replicaR/angleA");
+        let (replica, rest) = s
+            .strip_prefix("replica")
+            .and_then(|r| r.split_once('/'))
+            .ok_or_else(bad)?;
+        let replica: u32 = replica.parse().map_err(|_| bad())?;
+        if rest == "preshear" {
+            return Ok(Track::Preshear { replica });
+        }
+        let angle = rest
+            .strip_prefix("angle")
+            .and_then(|a| a.parse().ok())
+            .ok_or_else(bad)?;
+        Ok(Track::Branch { replica, angle })
+    }
+}
+
+/// An experiment: how the uploaded forces become viscosities, and the stage programme.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExperimentPlan {
+    pub phi: f64,
+    /// Shear rate, 1/s.
+    pub rate_per_s: f64,
+    pub preshear_strain: f64,
+    pub theta_deg: Vec<f64>,
+    /// Strain after the rotation.
+    pub strain: f64,
+    pub instrument: Instrument,
+    pub sample: Sample,
+}
+
+impl ExperimentPlan {
+    fn resolve(spec: &JobSpec) -> Option<ExperimentPlan> {
+        let Preshear::Strain(preshear) = spec.protocol.preshear else {
+            return None;
+        };
+        Some(ExperimentPlan {
+            phi: spec.phi,
+            rate_per_s: spec.protocol.rate?,
+            preshear_strain: preshear,
+            theta_deg: spec.protocol.theta_deg.0.clone(),
+            strain: spec.protocol.strain,
+            instrument: spec.instrument?,
+            sample: spec.sample.clone()?,
+        })
+    }
+
+    /// η0 of the suspending fluid, Pa·s.
+    pub fn eta0_pa_s(&self) -> f64 {
+        self.sample.eta0_pa_s
+    }
+
+    /// The force-to-viscosity conversion of an uploaded file.
+    pub fn conversion(&self) -> crate::experiment::convert::Setup {
+        crate::experiment::convert::Setup {
+            rate: self.rate_per_s,
+            plate_area_m2: self.instrument.plate_area_m2,
+            gap_m: self.instrument.gap_m,
+            eta0_pa_s: self.sample.eta0_pa_s,
+            thetas: self.theta_deg.clone(),
+            strain: self.strain,
+        }
+    }
+
+    /// Duration of the protocol (preshear and rotation), s.
+    pub fn duration_s(&self) -> f64 {
+        (self.preshear_strain + self.strain) / self.rate_per_s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn track_names_read_back() {
+        for t in [
+            Track::Preshear { replica: 0 },
+            Track::Preshear { replica: 12 },
+            Track::Branch {
+                replica: 3,
+                angle: 7,
+            },
+        ] {
+            assert_eq!(t.name().parse::<Track>(), Ok(t));
+        }
+        assert_eq!(Track::Preshear { replica: 2 }.name(), "replica2/preshear");
+        assert_eq!(
+            Track::Branch {
+                replica: 1,
+                angle: 0
+            }
+            .name(),
+            "replica1/angle0"
+        );
+        for bad in [
+            "replica/preshear",
+            "replica1",
+            "replica1/angle",
+            "x1/preshear",
+        ] {
+            assert!(bad.parse::<Track>().is_err(), "{bad}");
+        }
+    }
+
+    fn dem(extra: serde_json::Value) -> DemPlan {
+        let mut s = serde_json::json!({"kind": "dem", "phi": 0.4,
+            "protocol": {"preshear": {"strain": 0.04}, "theta_deg": [0, 90], "strain": 0.02},
+            "dem": {"n": 60}});
+        for (k, v) in extra.as_object().unwrap() {
+            s["dem"][k] = v.clone();
+        }
+        super::super::from_value(s)
+            .unwrap()
+            .plan()
+            .dem()
+            .unwrap()
+            .clone()
+    }
+
+    #[test]
+    fn dem_plan_resolves_damping_and_compat_once() {
+        let p = dem(serde_json::json!({}));
+        assert_eq!(p.hydrodynamics.damping, ContactDamping::FrozenLubrication);
+        assert_eq!(p.numerics.stresslet, RotationalStresslet::JeffreyOnishi);
+        // LF_DEM mode: its dashpot unless a relaxation time is given, which then wins.
+        let p = dem(serde_json::json!({"compat": "lfdem", "kn": 2e4}));
+        assert_eq!(
+            p.hydrodynamics.damping,
+            ContactDamping::RelaxationTime {
+                tau_n: 1e-3,
+                kn: 2e4
+            }
+        );
+        assert_eq!(p.numerics.dashpot_rhs, DashpotRhs::LfDem);
+        let p = dem(
+            serde_json::json!({"compat": "lfdem", "contact_damping": {"relaxation_time": 0.02}}),
+        );
+        assert_eq!(
+            p.hydrodynamics.damping,
+            ContactDamping::RelaxationTime {
+                tau_n: 0.02,
+                kn: 1e4
+            }
+        );
+        let p = dem(serde_json::json!({"kn": "auto", "kt": 300}));
+        assert_eq!((p.contact.kn, p.contact.kt), (AUTO_KN, 300.0));
+        assert_eq!(
+            p.tuning,
+            StiffnessTuning {
+                kn: true,
+                kt: false
+            }
+        );
+    }
+
+    #[test]
+    fn dem_output_strains_end_on_the_protocol() {
+        let p = dem(serde_json::json!({}));
+        // k · 0.01, the last exactly the preshear strain (3 · 0.01 is not 0.03 in f64).
+        assert_eq!(p.preshear_outputs, vec![0.01, 0.02, 3.0 * 0.01, 0.04]);
+        assert_eq!(p.branch_outputs, vec![0.0, 0.01, 0.02]);
+        let names: Vec<String> = p.tracks(2).map(Track::name).collect();
+        assert_eq!(
+            names,
+            [
+                "replica0/preshear",
+                "replica1/preshear",
+                "replica0/angle0",
+                "replica1/angle0",
+                "replica0/angle1",
+                "replica1/angle1"
+            ]
+        );
+    }
+}
