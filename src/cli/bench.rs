@@ -1,0 +1,88 @@
+//! `shearlab bench`: speed against accuracy of the GW model and of the DEM step.
+
+use std::io::{self, Write};
+use std::process::ExitCode;
+
+use shearlab::bench;
+use shearlab::dem::resistance::LinearSolver;
+
+use super::EXIT_FAILURE;
+
+/// The solver and thread lists of `bench dem`.
+pub fn parse_dem_bench(
+    solvers: &[String],
+    threads: &[String],
+) -> Result<(Vec<LinearSolver>, Vec<usize>), String> {
+    let solvers = solvers
+        .iter()
+        .map(|s| match s.split_once(':') {
+            None if s == "cholesky" => Ok(LinearSolver::Cholesky),
+            Some(("pcg", tol)) => match tol.parse::<f64>() {
+                Ok(t) if t > 0.0 && t < 1.0 => Ok(LinearSolver::Pcg { rel_tol: Some(t) }),
+                _ => Err(format!(
+                    "--solvers: {s}: the tolerance must be a number in (0, 1)"
+                )),
+            },
+            _ => Err(format!("--solvers: {s}: expected cholesky or pcg:RTOL")),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut counts = Vec::new();
+    for t in threads {
+        let count = match t.as_str() {
+            "all" => cores,
+            other => match other.parse::<usize>() {
+                Ok(k) if k > 0 => k,
+                _ => return Err(format!("--threads: {t}: expected a positive count or all")),
+            },
+        };
+        if !counts.contains(&count) {
+            counts.push(count);
+        }
+    }
+    Ok((solvers, counts))
+}
+
+pub fn bench_dem(c: &bench::DemBench) -> Result<(), String> {
+    println!(
+        "DEM step cost: phi = {}, mu = 0.5, kn = 1e4, kt = 5e3, max_displacement = 1e-3, seed {}; each N sheared {} strain at max_displacement {:e} first (untimed), then per solver and thread count: {} strain settled, {} strain timed (its steps plus the output step at its end), median of {} from the same state (Cholesky on 1 thread only: its factorisation is sequential); wall and process CPU time, phases in CPU ms per step",
+        c.phi, c.seed, c.preshear, c.preshear_disp_max, c.settle, c.window, c.repeat
+    );
+    let mut all = Vec::new();
+    for &n in &c.ns {
+        let state = bench::sheared_state(c, n)?;
+        print!(
+            "\n{}\n{}",
+            bench::format_state(&state),
+            bench::dem_table_header()
+        );
+        let rows = bench::dem_rows(c, &state, &mut |r| {
+            print!("{}", bench::format_dem_row(r));
+            io::stdout().flush().ok();
+        })?;
+        println!(
+            "time-step error over the window (|eta12(max_displacement 5e-4) - eta12(1e-3)| / eta12, PCG 1e-10, 1 thread): {:.1e}",
+            bench::time_step_error(c, &state)?
+        );
+        all.extend(rows);
+    }
+    print!("\n{}", bench::format_exponents(&all));
+    Ok(())
+}
+
+pub fn bench_gw(repeat: usize) -> ExitCode {
+    let tolerances = [1e-4, 1e-6, 1e-8, 1e-10, 1e-12];
+    match bench::gw(repeat, &tolerances) {
+        Ok(rows) => {
+            println!(
+                "GW shear-rotation sweep: phi = 0.55, 37 angles x 1000 strains (to 10), steady preshear, 1 thread"
+            );
+            print!("{}", bench::format_table(&rows));
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILURE)
+        }
+    }
+}

@@ -1,0 +1,110 @@
+//! `shearlab convert`: a cross-rheometer file converted for an experiment job as an upload
+//! would be, without a server.
+
+use std::fs;
+use std::io::{self, BufWriter, Write};
+use std::path::Path;
+use std::process::ExitCode;
+
+use shearlab::job;
+use shearlab::output;
+
+use super::{EXIT_FAILURE, EXIT_INVALID, Format};
+
+/// `shearlab convert`: exit 0 done, 1 I/O error, 2 invalid job or rejected file.
+pub fn convert(
+    file: &Path,
+    job_path: &Path,
+    opts: &shearlab::experiment::convert::Options,
+    format: Format,
+) -> ExitCode {
+    use shearlab::experiment::{convert, summary};
+    let read = |p: &Path| fs::read(p).map_err(|e| format!("cannot read {}: {e}", p.display()));
+    let (bytes, job_text) = match (read(file), read(job_path)) {
+        (Ok(b), Ok(j)) => (b, j),
+        (Err(e), _) | (_, Err(e)) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_FAILURE);
+        }
+    };
+    let plan = match job::parse(&String::from_utf8_lossy(&job_text)).map(job::Job::into_plan) {
+        Ok(job::Plan::Experiment(plan)) => plan,
+        Ok(_) => {
+            eprintln!(
+                "invalid job {}: kind is not \"experiment\"",
+                job_path.display()
+            );
+            return ExitCode::from(EXIT_INVALID);
+        }
+        Err(err) => {
+            eprintln!("invalid job {}:", job_path.display());
+            for e in err.errors() {
+                eprintln!("  {e}");
+            }
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
+    let converted = match convert::convert(&bytes, &plan.conversion(), opts) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("rejected file {}: {e}", file.display());
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
+    let mut seq = 0;
+    let mut angles = converted.angles;
+    for a in &mut angles {
+        for p in &mut a.points {
+            p.seq = seq;
+            seq += 1;
+        }
+    }
+    let out = io::stdout();
+    let mut w = BufWriter::new(out.lock());
+    let result = match format {
+        Format::Csv => (|| {
+            writeln!(w, "{}", output::csv_header())?;
+            let mut line = String::new();
+            for p in angles.iter().flat_map(|a| &a.points) {
+                line.clear();
+                output::csv_row(p, &mut line);
+                writeln!(w, "{line}")?;
+            }
+            w.flush()
+        })(),
+        Format::Json => {
+            let inputs: Vec<_> = angles
+                .iter()
+                .map(|a| (a.points.as_slice(), &a.meta))
+                .collect();
+            let (summary, accuracy) = summary::summarize(
+                &inputs,
+                plan.eta0_pa_s(),
+                plan.instrument.first_usable_strain,
+            );
+            let mut rows = Vec::new();
+            for p in angles.iter().flat_map(|a| &a.points) {
+                let mut row = String::new();
+                output::json_row(p, &mut row);
+                rows.push(serde_json::from_str::<serde_json::Value>(&row).unwrap_or_default());
+            }
+            let columns: Vec<serde_json::Value> = output::csv_columns()
+                .map(|c| serde_json::json!({"name": c, "unit": shearlab::series::unit(c)}))
+                .collect();
+            let doc = serde_json::json!({"provenance": converted.provenance, "summary": summary,
+                "accuracy": accuracy, "columns": columns, "rows": rows});
+            serde_json::to_writer_pretty(&mut w, &doc)
+                .map_err(io::Error::other)
+                .and_then(|()| writeln!(w))
+                .and_then(|()| w.flush())
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.kind() == io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: cannot write output: {e}");
+            ExitCode::from(EXIT_FAILURE)
+        }
+    }
+}

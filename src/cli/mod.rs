@@ -1,0 +1,372 @@
+//! The `shearlab` command line, one module per group of subcommands: [`run`] (a job file,
+//! locally), [`convert`] (a rheometer file, locally), [`serve`] (the HTTP service),
+//! [`store`] (admin, export, import, backup of a store), [`bench`] (speed against accuracy);
+//! `openapi` prints the API description.
+//! Exit status of `run`: 0 done, 1 I/O or engine failure, 2 invalid job, 3 some angle jammed.
+
+mod bench;
+mod convert;
+mod run;
+mod serve;
+mod store;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+use shearlab::api::Limits;
+use shearlab::api::auth::AuthMode;
+use shearlab::queue::QueueConfig;
+use shearlab::server::{self, ServerConfig};
+
+#[derive(Parser)]
+#[command(
+    name = "shearlab",
+    version,
+    about = "Rheology of dense suspensions under shear rotation"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a job file locally and print its series.
+    Run {
+        /// Job specification (JSON).
+        job: PathBuf,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t = Format::Csv)]
+        format: Format,
+        /// Write to this file (atomically) instead of standard output.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Keep a simulation's checkpoints in this folder and resume from those found there
+        /// (an interrupted run started again with the same job continues where it was).
+        #[arg(long)]
+        checkpoint_dir: Option<PathBuf>,
+        /// Report progress on stderr as lines even when it is not a terminal.
+        #[arg(long)]
+        progress: bool,
+    },
+    /// Serve the HTTP API, queue and worker pool on a SQLite store.
+    Serve {
+        /// Address to listen on.
+        #[arg(long, env = "SHEARLAB_ADDR", default_value = "127.0.0.1:8080")]
+        addr: std::net::SocketAddr,
+        /// SQLite database URL (file and folder are created and migrated).
+        #[arg(long, env = "SHEARLAB_DB", default_value = "sqlite://data/shearlab.db")]
+        db: String,
+        /// General workers (a fast lane for cheap jobs comes on top); default: cores.
+        #[arg(long, env = "SHEARLAB_WORKERS")]
+        workers: Option<usize>,
+        /// Job lease in seconds: a job whose server died is re-queued after this.
+        #[arg(long, env = "SHEARLAB_LEASE_SECS", default_value_t = 15)]
+        lease_secs: u64,
+        /// Seconds a shutdown waits for running jobs before releasing them to the queue.
+        #[arg(long, env = "SHEARLAB_GRACE_SECS", default_value_t = 10)]
+        grace_secs: u64,
+        /// `none`: single user, no tokens, loopback addresses only; `token`: every API
+        /// request needs a lab's bearer token (`shearlab admin create-token`).
+        #[arg(long, env = "SHEARLAB_AUTH", value_enum, default_value_t = AuthMode::None)]
+        auth: AuthMode,
+    },
+    /// Labs and tokens of a store (run on the server's machine; works while it serves).
+    Admin {
+        /// SQLite database URL of the store.
+        #[arg(long, env = "SHEARLAB_DB", default_value = "sqlite://data/shearlab.db")]
+        db: String,
+        #[command(subcommand)]
+        what: AdminCommand,
+    },
+    /// Write one lab's jobs to a folder: per job its record and spec (JSON), its series (CSV
+    /// with a units row), summary, provenance and uploaded files, and a manifest with every
+    /// file's SHA-256. The same data give the same bytes.
+    Export {
+        #[arg(long, env = "SHEARLAB_DB", default_value = "sqlite://data/shearlab.db")]
+        db: String,
+        #[arg(long)]
+        lab: String,
+        /// The folder to write (must not exist, or be empty).
+        #[arg(long)]
+        to: PathBuf,
+    },
+    /// Restore an exported folder into a store (the lab is created if needed; jobs already
+    /// there identically are skipped, any difference is refused; all or nothing).
+    Import {
+        #[arg(long, env = "SHEARLAB_DB", default_value = "sqlite://data/shearlab.db")]
+        db: String,
+        /// The exported folder.
+        from: PathBuf,
+        /// Import into this lab instead of the exported one.
+        #[arg(long)]
+        lab: Option<String>,
+    },
+    /// Copy a database to a new file, consistently, while a server may be using it.
+    Backup {
+        /// SQLite database URL of the live store.
+        #[arg(long, env = "SHEARLAB_DB", default_value = "sqlite://data/shearlab.db")]
+        db: String,
+        /// The backup file to write (must not exist; put it on shared storage).
+        #[arg(long)]
+        to: PathBuf,
+    },
+    /// Convert a cross-rheometer file for an experiment job, as an upload would (no server):
+    /// the series as CSV (the columns of `run`) or JSON with provenance and summary.
+    Convert {
+        /// The data file (CSV, tab-separated instrument export, or JSON export form).
+        file: PathBuf,
+        /// The experiment's job specification (JSON).
+        #[arg(long)]
+        job: PathBuf,
+        #[arg(long)]
+        theta_deg: Option<f64>,
+        /// Time of the rotation on the file's clock, s (earlier rows are the preshear).
+        #[arg(long)]
+        rotation_at_s: Option<f64>,
+        /// Steady preshear viscosity, Pa·s, when the file has no preshear rows.
+        #[arg(long)]
+        eta12_ss_pa_s: Option<f64>,
+        /// Decimal separator: detected unless given.
+        #[arg(long, value_parser = ["point", "comma"])]
+        decimal: Option<String>,
+        #[arg(long, value_enum, default_value_t = Format::Csv)]
+        format: Format,
+    },
+    /// Print the OpenAPI description (YAML), as committed in api/openapi.yaml.
+    Openapi,
+    /// Measure speed against accuracy.
+    Bench {
+        #[command(subcommand)]
+        what: BenchTarget,
+    },
+}
+
+#[derive(Subcommand)]
+enum AdminCommand {
+    /// Create a lab.
+    CreateLab { name: String },
+    /// List the labs with their numbers of jobs and tokens.
+    ListLabs,
+    /// Create a token and print it (once: only its hash is stored).
+    CreateToken {
+        #[arg(long)]
+        lab: String,
+        #[arg(long, value_parser = ["read", "write", "admin"])]
+        scope: String,
+        /// Days until it expires (fractions allowed); never if absent.
+        #[arg(long)]
+        expires: Option<f64>,
+        /// Who or what it is for.
+        #[arg(long)]
+        label: Option<String>,
+        /// Requests per minute.
+        #[arg(long, default_value_t = shearlab::auth::TokenLimits::default().rate_per_minute)]
+        rate_per_minute: i64,
+        /// Jobs submitted by it that may be queued or running at once.
+        #[arg(long, default_value_t = shearlab::auth::TokenLimits::default().max_active_jobs)]
+        max_active_jobs: i64,
+        /// Bytes of experiment files per 24 hours.
+        #[arg(long, default_value_t = shearlab::auth::TokenLimits::default().upload_bytes_per_day)]
+        upload_bytes_per_day: i64,
+    },
+    /// List tokens (of one lab, or all), never their secrets.
+    ListTokens {
+        #[arg(long)]
+        lab: Option<String>,
+    },
+    /// Revoke a token by its id (the 16 hex digits after `shl_`): it stops working at once.
+    RevokeToken { id: String },
+}
+
+#[derive(Subcommand)]
+enum BenchTarget {
+    /// GW model: exact propagator vs adaptive integrator on a 37-angle × 1000-strain sweep.
+    Gw {
+        /// Repetitions per row (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        repeat: usize,
+    },
+    /// DEM: cost per step, its split and its growth with N, for each linear solver and
+    /// thread count, measured on sheared states (README, "DEM benchmark").
+    Dem {
+        /// Particle numbers, comma separated.
+        #[arg(long, value_delimiter = ',', default_value = "500,1000,2000")]
+        n: Vec<usize>,
+        #[arg(long, default_value_t = 0.55)]
+        phi: f64,
+        /// Strain sheared from the packing before anything is timed.
+        #[arg(long, default_value_t = 1.0)]
+        preshear: f64,
+        /// Step size (max_displacement) of that preshear.
+        #[arg(long, default_value_t = 5e-3)]
+        preshear_disp_max: f64,
+        /// Strain run at max_displacement 1e-3 before timing.
+        #[arg(long, default_value_t = 0.002)]
+        settle: f64,
+        /// Strain timed (its steps and the output step at its end).
+        #[arg(long, default_value_t = 0.01)]
+        window: f64,
+        /// Repetitions of each measurement from the same state (median reported).
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+        /// Solvers: `cholesky`, `pcg:RTOL`, comma separated.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "cholesky,pcg:1e-6,pcg:1e-10"
+        )]
+        solvers: Vec<String>,
+        /// Thread counts; `all` is every core.
+        #[arg(long, value_delimiter = ',', default_value = "1,all")]
+        threads: Vec<String>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Format {
+    Csv,
+    Json,
+}
+
+const EXIT_FAILURE: u8 = 1;
+const EXIT_INVALID: u8 = 2;
+const EXIT_JAMMED: u8 = 3;
+
+/// Parse the command line and run it.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Run {
+            job,
+            format,
+            out,
+            checkpoint_dir,
+            progress,
+        } => run::run(&job, format, out.as_deref(), checkpoint_dir, progress),
+        Command::Bench {
+            what: BenchTarget::Gw { repeat },
+        } => bench::bench_gw(repeat),
+        Command::Bench {
+            what:
+                BenchTarget::Dem {
+                    n,
+                    phi,
+                    preshear,
+                    preshear_disp_max,
+                    settle,
+                    window,
+                    repeat,
+                    solvers,
+                    threads,
+                    seed,
+                },
+        } => {
+            let config = bench::parse_dem_bench(&solvers, &threads).map(|(solvers, threads)| {
+                shearlab::bench::DemBench {
+                    ns: n,
+                    phi,
+                    preshear,
+                    preshear_disp_max,
+                    settle,
+                    window,
+                    repeat,
+                    solvers,
+                    threads,
+                    seed,
+                }
+            });
+            match config.and_then(|c| bench::bench_dem(&c)) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(EXIT_FAILURE)
+                }
+            }
+        }
+        Command::Serve {
+            addr,
+            db,
+            workers,
+            lease_secs,
+            grace_secs,
+            auth,
+        } => {
+            let mut queue = QueueConfig::default();
+            if let Some(w) = workers {
+                queue.workers = w.max(1);
+            }
+            queue.lease = server::seconds(lease_secs.max(1));
+            queue.grace = server::seconds(grace_secs);
+            serve::serve(ServerConfig {
+                addr,
+                db,
+                queue,
+                limits: Limits::default(),
+                auth,
+            })
+        }
+        Command::Backup { db, to } => store::backup(&db, &to),
+        Command::Admin { db, what } => store::admin(&db, what),
+        Command::Export { db, lab, to } => in_runtime(shearlab::archive::export(&db, &lab, &to)),
+        Command::Import { db, from, lab } => {
+            in_runtime(shearlab::archive::import(&db, &from, lab.as_deref()))
+        }
+        Command::Openapi => {
+            print!("{}", shearlab::api::openapi::yaml());
+            ExitCode::SUCCESS
+        }
+        Command::Convert {
+            file,
+            job,
+            theta_deg,
+            rotation_at_s,
+            eta12_ss_pa_s,
+            decimal,
+            format,
+        } => {
+            let opts = shearlab::experiment::convert::Options {
+                theta_deg,
+                rotation_at_s,
+                eta12_ss_pa_s,
+                decimal: decimal
+                    .as_deref()
+                    .and_then(shearlab::experiment::table::Decimal::parse)
+                    .flatten(),
+            };
+            convert::convert(&file, &job, &opts, format)
+        }
+    }
+}
+
+/// Run a store command to completion: its report on stdout, or its error on stderr.
+pub(crate) fn in_runtime<E: std::fmt::Display>(
+    task: impl std::future::Future<Output = Result<String, E>>,
+) -> ExitCode {
+    let runtime = match runtime() {
+        Ok(rt) => rt,
+        Err(code) => return code,
+    };
+    match runtime.block_on(task) {
+        Ok(report) => {
+            print!("{report}");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILURE)
+        }
+    }
+}
+
+/// A runtime for a store or server command, or the error that it could not start.
+fn runtime() -> Result<tokio::runtime::Runtime, ExitCode> {
+    tokio::runtime::Runtime::new().map_err(|e| {
+        eprintln!("error: cannot start the runtime: {e}");
+        ExitCode::from(EXIT_FAILURE)
+    })
+}

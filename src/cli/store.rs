@@ -1,0 +1,66 @@
+//! `shearlab admin` (labs and tokens) and `shearlab backup`: commands on a store, run on the
+//! server's machine (they work while it serves).
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use super::{AdminCommand, EXIT_FAILURE, in_runtime};
+
+pub fn admin(db: &str, what: AdminCommand) -> ExitCode {
+    use shearlab::admin;
+    match what {
+        AdminCommand::CreateLab { name } => in_runtime(admin::create_lab(db, &name)),
+        AdminCommand::ListLabs => in_runtime(admin::list_labs(db)),
+        AdminCommand::CreateToken {
+            lab,
+            scope,
+            expires,
+            label,
+            rate_per_minute,
+            max_active_jobs,
+            upload_bytes_per_day,
+        } => in_runtime(admin::create_token(
+            db,
+            admin::TokenOptions {
+                lab,
+                scope,
+                expires_days: expires,
+                label,
+                limits: shearlab::auth::TokenLimits {
+                    rate_per_minute,
+                    max_active_jobs,
+                    upload_bytes_per_day,
+                },
+            },
+        )),
+        AdminCommand::ListTokens { lab } => in_runtime(admin::list_tokens(db, lab.as_deref())),
+        AdminCommand::RevokeToken { id } => in_runtime(admin::revoke_token(db, &id)),
+    }
+}
+
+pub fn backup(db: &str, to: &Path) -> ExitCode {
+    let runtime = match super::runtime() {
+        Ok(rt) => rt,
+        Err(code) => return code,
+    };
+    let result = runtime.block_on(async {
+        let store = shearlab::store::Store::open_existing(db).await?;
+        store.backup_to(to).await
+    });
+    match result {
+        Ok(r) => {
+            println!(
+                "backup {}: {} jobs, {} points, {} bytes, integrity ok",
+                to.display(),
+                r.jobs,
+                r.points,
+                r.bytes
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: backup of {db} to {}: {e}", to.display());
+            ExitCode::from(EXIT_FAILURE)
+        }
+    }
+}
