@@ -33,7 +33,7 @@ fn refused(spec: Value, path: &str, rule: &str) {
 #[test]
 fn dem_schema_rules() {
     let ok = job::from_value(small(json!({}))).unwrap();
-    let d = ok.dem_params();
+    let d = ok.dem.clone().unwrap();
     assert_eq!(
         (d.mu, d.kn, d.kt, d.max_displacement, d.output_every_strain),
         (
@@ -79,7 +79,7 @@ fn dem_schema_rules() {
     let mut s = small(json!({}));
     s["dem"]["kn"] = json!("auto");
     assert_eq!(
-        job::from_value(s).unwrap().dem_params().kn,
+        job::from_value(s).unwrap().dem.clone().unwrap().kn,
         job::Stiffness::Auto
     );
     let mut s = small(json!({}));
@@ -266,7 +266,7 @@ fn a_job_from_the_lf_dem_file_in_compat_mode_reproduces_the_reference() {
         e.contains("dem.initial: cannot read no/such/file.dat"),
         "{e}"
     );
-    bad["dem"]["initial"] = json!("../shared/file.dat");
+    bad["dem"]["initial"] = json!("../outside/file.dat");
     refused(bad.clone(), "dem.initial", "relative path without `..`");
     bad["dem"]["initial"] = json!("tests/data/lfdem/D3N200VF0.45Bidi1.4_0.5Cubic_1.dat");
     bad["phi"] = json!(0.5);

@@ -2,16 +2,19 @@
 //!
 //! The CLI, the REST API and rheometer uploads all take a [`JobSpec`]. A spec is parsed with
 //! [`parse`], which rejects unknown fields, fills in every default and validates every rule,
-//! so that the engines only ever see a complete, physically admissible job. Errors name the
-//! field path (`protocol.theta_deg[3]`) and the rule that failed.
+//! and returns a [`Job`]: the canonical spec with its typed [`Plan`] (see [`plan`]), so that
+//! the engines only ever see a complete, physically admissible job, resolved once. Errors
+//! name the field path (`protocol.theta_deg[3]`) and the rule that failed.
 //!
-//! Extension points: `kind` selects the physics; each kind has its own optional parameter block
-//! (`gw` now; `dem`, `instrument`/`sample` later). Blocks that belong to another kind are
-//! rejected, so adding a kind never changes the meaning of an existing job.
+//! Extension points: `kind` selects the physics; each kind has its own optional parameter blocks
+//! (`gw`; `dem`; `instrument`, `sample` and the bookkeeping fields of an experiment). Blocks
+//! that belong to another kind are rejected, so adding a kind never changes the meaning of an
+//! existing job. The fields, defaults and rules are listed in `docs/job-schema.md`.
 
 mod de;
 mod experiment;
 mod hash;
+pub mod plan;
 mod validate;
 
 use serde::{Deserialize, Serialize};
@@ -19,6 +22,7 @@ use utoipa::ToSchema;
 
 pub use experiment::{Instrument, Sample};
 pub use hash::content_hash;
+pub use plan::{DemPlan, ExperimentPlan, GwPlan, Job, Plan, Track};
 pub use validate::{FieldError, JobError};
 
 /// Which physics answers the job.
@@ -123,7 +127,7 @@ pub enum Preshear {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ThetaList(pub Vec<f64>);
 
-/// GW model parameters (see `../shared/docs/gw-model.md`). The defaults are the values in the
+/// GW model parameters (see `docs/gw-model.md`). The defaults are the values in the
 /// text of the shear-rotation paper; the caption of its Fig. 3 swaps `alpha0` and `chi0`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -174,8 +178,8 @@ impl Default for GwParams {
     }
 }
 
-/// Particle-simulation parameters (see `../shared/docs/dem-method.md`; defaults are the
-/// paper-like values of its summary table).
+/// Particle-simulation parameters (see `docs/dem-method.md`; defaults are the paper-like
+/// values of its parameter table).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DemParams {
@@ -201,7 +205,7 @@ pub struct DemParams {
     #[serde(default)]
     pub lubrication: LubricationSpec,
     /// Normal and tangential contact stiffness, units F0/a, or `"auto"`: LF_DEM's tuning
-    /// towards a 5 % overlap / tangential stretch (dem-method.md §3), starting from 1e4 / 5e3.
+    /// towards a 5 % overlap / tangential stretch (docs/dem-method.md §3), starting from 1e4 / 5e3.
     #[serde(default = "DemParams::default_kn")]
     pub kn: Stiffness,
     #[serde(default = "DemParams::default_kt")]
@@ -409,31 +413,10 @@ impl OutputSpec {
     }
 }
 
-impl JobSpec {
-    /// GW parameters with defaults (a validated GW spec always has them).
-    pub fn gw_params(&self) -> GwParams {
-        self.gw.unwrap_or_default()
-    }
-
-    /// Tolerance of the GW adaptive integrator.
-    pub fn gw_tolerance(&self) -> f64 {
-        self.tolerance.unwrap_or(DEFAULT_TOLERANCE)
-    }
-
-    /// DEM parameters with defaults (a validated DEM spec always has them).
-    pub fn dem_params(&self) -> DemParams {
-        self.dem.clone().unwrap_or_default()
-    }
-
-    /// Output strains of this job.
-    pub fn output_strains(&self) -> Vec<f64> {
-        self.output.strains(self.protocol.strain)
-    }
-}
-
 /// Parse a job from JSON text: syntax and shape first (unknown fields are errors), then
-/// defaults, then every validation rule. The result is the canonical, complete spec.
-pub fn parse(text: &str) -> Result<JobSpec, JobError> {
+/// defaults, then every validation rule. The result is the canonical, complete spec with
+/// its plan.
+pub fn parse(text: &str) -> Result<Job, JobError> {
     let de = &mut serde_json::Deserializer::from_str(text);
     let spec: JobSpec = serde_path_to_error::deserialize(de).map_err(|e| {
         match JobError::from_serde(e) {
@@ -449,21 +432,26 @@ pub fn parse(text: &str) -> Result<JobSpec, JobError> {
 }
 
 /// Same as [`parse`] for an already-decoded JSON value (REST bodies).
-pub fn from_value(value: serde_json::Value) -> Result<JobSpec, JobError> {
+pub fn from_value(value: serde_json::Value) -> Result<Job, JobError> {
     let spec: JobSpec = serde_path_to_error::deserialize(value).map_err(JobError::from_serde)?;
     spec.into_valid()
 }
 
 impl JobSpec {
-    /// Fill in defaults and check every rule.
-    pub fn into_valid(mut self) -> Result<JobSpec, JobError> {
+    /// Fill in defaults, check every rule and resolve the plan.
+    pub fn into_valid(mut self) -> Result<Job, JobError> {
         self.fill_defaults();
         let errors = validate::validate(&self);
-        if errors.is_empty() {
-            Ok(self)
-        } else {
-            Err(JobError::Invalid(errors))
+        if !errors.is_empty() {
+            return Err(JobError::Invalid(errors));
         }
+        Job::new(self).ok_or_else(|| {
+            // The rules require every block a plan reads; reaching this is a gap in them.
+            JobError::Invalid(vec![FieldError {
+                path: "(document)".into(),
+                message: "valid by every rule but incomplete for its kind".into(),
+            }])
+        })
     }
 
     fn fill_defaults(&mut self) {
