@@ -1903,8 +1903,12 @@ components:
           - string
           - 'null'
           description: |-
-            Start from this LF_DEM configuration file (relative path, no `..`) instead of a
-            generated packing; `n` and `size_ratio` are then taken from the file.
+            Start from this LF_DEM file (relative path, no `..`) instead of a generated packing:
+            a configuration (text, first line `# np1 np2 vf lx ly lz …`) or a binary restart
+            state (`LF_DEM -n conf.bin`: positions, radii, box, Lees–Edwards offset and contact
+            springs, docs/dem-lfdem.md); `n` and `size_ratio` are then taken from the file. With
+            `protocol.preshear: {"strain": 0}` the state is taken as steady: no preshear of our
+            own, η12_SS is its stress along e1, and every angle rotates from it.
         kn:
           $ref: '#/components/schemas/Stiffness'
           description: |-
@@ -1969,8 +1973,15 @@ components:
         message:
           type: string
         reason:
-          type: string
-          description: '`invalid`, `jammed`, `engine_error`, `internal`.'
+          $ref: '#/components/schemas/FailureReason'
+    FailureReason:
+      type: string
+      description: Machine-readable class of a failure (the same names on the wire and in the database).
+      enum:
+      - invalid
+      - jammed
+      - engine_error
+      - internal
     ForceAxes:
       type: string
       description: How the sensor's Fx/Fz axes sit.

@@ -27,10 +27,10 @@ use crate::experiment::convert::{AngleMeta, Options, Setup};
 use crate::experiment::ingest::{self, Preview};
 use crate::experiment::table::Decimal;
 use crate::experiment::{summary, trajectory};
-use crate::job::{self, JobSpec, Kind, Preshear};
+use crate::job::{self, ExperimentPlan, Plan};
 use crate::output::fmt_f64;
 use crate::queue::LiveBatch;
-use crate::store::{NewUpload, StoredAngle, UploadAngle, UploadRecord};
+use crate::store::{Analysis, NewUpload, StoredAngle, UploadAngle, UploadRecord};
 
 /// The upload parameters (query string or multipart text fields).
 const UPLOAD_PARAMS: [&str; 7] = [
@@ -121,43 +121,37 @@ struct Experiment {
     angles: usize,
 }
 
-/// The validated spec of an experiment job.
-async fn experiment(state: &AppState, id: &str) -> Result<JobSpec, ApiError> {
+/// The plan of an experiment job.
+async fn experiment(state: &AppState, id: &str) -> Result<ExperimentPlan, ApiError> {
     let record = state.store.job(id).await?;
-    let spec = job::from_value(record.spec.clone())
+    let job = job::from_value(record.spec.clone())
         .map_err(|e| ApiError::Internal(format!("stored spec: {e}")))?;
-    if spec.kind != Kind::Experiment {
-        return Err(ApiError::Conflict(format!(
+    match job.plan() {
+        Plan::Experiment(plan) => Ok(plan.clone()),
+        other => Err(ApiError::Conflict(format!(
             "the job is of kind {:?}: this resource exists for experiments only",
-            spec.kind.as_str()
-        )));
+            other.kind().as_str()
+        ))),
     }
-    Ok(spec)
 }
 
 async fn experiment_setup(state: &AppState, id: &str) -> Result<Experiment, ApiError> {
-    let spec = experiment(state, id).await?;
-    let (instrument, eta0) = match (spec.instrument(), spec.eta0_pa_s()) {
-        (Some(i), Some(e)) => (*i, e),
-        _ => {
-            return Err(ApiError::Internal(
-                "experiment without instrument or sample".into(),
-            ));
-        }
+    let plan = experiment(state, id).await?;
+    // The profile is part of the job's spec (not of the plan's physics): read it there.
+    let record = state.store.job(id).await?;
+    let profile = match record.spec.get("instrument_profile") {
+        None | Some(serde_json::Value::Null) => None,
+        Some(v) => Some(
+            serde_json::from_value::<InstrumentProfile>(v.clone())
+                .map_err(|e| ApiError::Internal(format!("stored instrument_profile: {e}")))?,
+        ),
     };
     Ok(Experiment {
-        setup: Setup {
-            rate: spec.protocol.rate.unwrap_or(f64::NAN),
-            plate_area_m2: instrument.plate_area_m2,
-            gap_m: instrument.gap_m,
-            eta0_pa_s: eta0,
-            thetas: spec.protocol.theta_deg.0.clone(),
-            strain: spec.protocol.strain,
-        },
-        profile: spec.instrument_profile.clone(),
-        eta0_pa_s: eta0,
-        first_usable_strain: instrument.first_usable_strain,
-        angles: spec.protocol.theta_deg.0.len(),
+        setup: plan.conversion(),
+        profile,
+        eta0_pa_s: plan.eta0_pa_s(),
+        first_usable_strain: plan.instrument.first_usable_strain,
+        angles: plan.theta_deg.len(),
     })
 }
 
@@ -467,7 +461,7 @@ pub async fn preview_data(
 
 /// The experiment's analysis as the store saves it: summary, accuracy (standard errors and
 /// their sources), timing.
-fn analyse(angles: &[StoredAngle], eta0: f64, first_usable: f64) -> [serde_json::Value; 3] {
+fn analyse(angles: &[StoredAngle], eta0: f64, first_usable: f64) -> Analysis {
     let start = std::time::Instant::now();
     let metas: Vec<Option<AngleMeta>> = angles
         .iter()
@@ -481,11 +475,11 @@ fn analyse(angles: &[StoredAngle], eta0: f64, first_usable: f64) -> [serde_json:
     let (summary, accuracy) = summary::summarize(&inputs, eta0, first_usable);
     let points: usize = angles.iter().map(|a| a.points.len()).sum();
     let to = |v: serde_json::Result<serde_json::Value>| v.unwrap_or(serde_json::Value::Null);
-    [
-        to(serde_json::to_value(&summary)),
-        to(serde_json::to_value(&accuracy)),
-        serde_json::json!({"wall_s": start.elapsed().as_secs_f64(), "cpu_s": null, "points": points}),
-    ]
+    Analysis {
+        summary: to(serde_json::to_value(&summary)),
+        accuracy: to(serde_json::to_value(&accuracy)),
+        timing: serde_json::json!({"wall_s": start.elapsed().as_secs_f64(), "cpu_s": null, "points": points}),
+    }
 }
 
 /// The uploads of an experiment, with their provenance.
@@ -739,17 +733,9 @@ pub async fn get_trajectory(
             ));
         }
     };
-    let spec = experiment(&state, &id).await?;
-    let (Some(instrument), Some(rate), Preshear::Strain(preshear)) = (
-        spec.instrument(),
-        spec.protocol.rate,
-        spec.protocol.preshear,
-    ) else {
-        return Err(ApiError::Internal(
-            "experiment without instrument or rate".into(),
-        ));
-    };
-    let end_s = (preshear + spec.protocol.strain) / rate;
+    let plan = experiment(&state, &id).await?;
+    let (instrument, rate) = (plan.instrument, plan.rate_per_s);
+    let end_s = plan.duration_s();
     let dt = number(&q, "dt_s")?.unwrap_or(0.01 / rate);
     if !(dt > 0.0 && end_s / dt <= 1e6) {
         return Err(ApiError::parameter(
@@ -758,8 +744,8 @@ pub async fn get_trajectory(
         ));
     }
     let thetas: Vec<f64> = match number(&q, "theta_deg")? {
-        None => spec.protocol.theta_deg.0.clone(),
-        Some(t) if spec.protocol.theta_deg.0.contains(&t) => vec![t],
+        None => plan.theta_deg.clone(),
+        Some(t) if plan.theta_deg.contains(&t) => vec![t],
         Some(t) => {
             return Err(ApiError::parameter(
                 "theta_deg",
@@ -774,8 +760,8 @@ pub async fn get_trajectory(
                 instrument.gap_m,
                 instrument.stroke_m,
                 rate,
-                preshear,
-                spec.protocol.strain,
+                plan.preshear_strain,
+                plan.strain,
                 t,
                 dt,
             )
