@@ -297,6 +297,8 @@ type Velocities = Vec<Vector6<f64>>;
 /// What advances contact stretches in a pair update: total velocities, total spins, and the
 /// pair geometry they act with (that of the start of the sub-step).
 type Motion<'a> = (&'a [Vector3<f64>], &'a [Vector3<f64>], &'a [Geometry]);
+/// One pair's share of a [`Motion`]: the velocities and spins, and that pair's geometry.
+type PairMotion<'a> = (&'a [Vector3<f64>], &'a [Vector3<f64>], &'a Geometry);
 
 fn part(v: &Vector6<f64>, k: usize) -> Vector3<f64> {
     v.fixed_rows::<3>(k).into_owned()
@@ -730,7 +732,7 @@ impl Simulation {
         &self,
         mut p: Pair,
         positions: &[Vector3<f64>],
-        motion: Option<(&[Vector3<f64>], &[Vector3<f64>], &Geometry)>,
+        motion: Option<PairMotion<'_>>,
         dt: f64,
         max_sliding: &mut f64,
     ) -> Result<Option<Pair>, SimulationError> {

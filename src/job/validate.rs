@@ -342,7 +342,7 @@ fn validate_dem(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
             "protocol.preshear",
             "a simulation needs {\"strain\": ...}: it shears from a packing at rest",
         ),
-        Preshear::Strain(s) if s == 0.0 => {
+        Preshear::Strain(0.0) => {
             if d.initial.is_none() {
                 r.fail(
                     "protocol.preshear.strain",
