@@ -163,77 +163,115 @@ pub fn run_resuming(
 ) -> Result<Report, EngineError> {
     let wall = Instant::now();
     let cpu = cpu_time::ProcessTime::try_now().ok();
-    let total_angles = job.protocol.theta_deg.0.len().max(1);
+    let ran = match job.plan() {
+        Plan::Gw(plan) => run_model(plan, job.protocol.theta_deg.0.len().max(1), sink)?,
+        Plan::Experiment(_) => return Err(EngineError::NoEngine),
+        Plan::Dem(plan) => run_simulation(plan, job.hash(), sink, resume)?,
+    };
+    let timing = Timing {
+        wall_s: wall.elapsed().as_secs_f64(),
+        cpu_s: cpu
+            .and_then(|c| c.try_elapsed().ok())
+            .map_or(0.0, |d| d.as_secs_f64()),
+        points: ran.angles.iter().map(|a| a.points.len()).sum(),
+    };
+    Ok(report_of(job, ran, timing))
+}
+
+/// What an engine produced: the series of each angle and the run's own results.
+struct Ran {
+    angles: Vec<AngleSeries>,
+    eta12_ss: Option<f64>,
+    eta12_ss_parts: Option<(f64, f64)>,
+    accuracy: Accuracy,
+    /// Stopped early, by the engine or by the sink.
+    stopped: bool,
+}
+
+/// The GW model, angle by angle, each angle's points numbered and handed over as it ends.
+fn run_model(
+    plan: &crate::job::GwPlan,
+    total_angles: usize,
+    sink: &mut dyn Sink,
+) -> Result<Ran, EngineError> {
     let mut angles: Vec<AngleSeries> = Vec::with_capacity(total_angles);
     let mut seq = 0u64;
     let mut sink_stopped = false;
-    let mut eta12_ss_parts = None;
-    let (eta12_ss, accuracy, stopped) = match job.plan() {
-        Plan::Gw(plan) => {
-            let outcome = model::solve(plan, &mut |mut run| {
-                for p in &mut run.points {
-                    p.seq = seq;
-                    seq += 1;
-                }
-                for batch in run.points.chunks(BATCH) {
-                    if sink.points(batch).is_break() {
-                        sink_stopped = true;
-                    }
-                }
-                angles.push(AngleSeries {
-                    theta_deg: run.theta_deg,
-                    jam: run.jam,
-                    points: run.points,
-                });
-                if sink
-                    .progress(angles.len() as f64 / total_angles as f64)
-                    .is_break()
-                {
-                    sink_stopped = true;
-                }
-                if sink_stopped {
-                    ControlFlow::Break(())
-                } else {
-                    ControlFlow::Continue(())
-                }
-            })?;
-            (
-                outcome.eta12_ss,
-                Accuracy::Gw(outcome.accuracy),
-                outcome.stopped,
-            )
+    let outcome = model::solve(plan, &mut |mut run| {
+        for p in &mut run.points {
+            p.seq = seq;
+            seq += 1;
         }
-        Plan::Experiment(_) => return Err(EngineError::NoEngine),
-        Plan::Dem(plan) => {
-            angles = plan
-                .theta_deg
-                .iter()
-                .map(|&theta_deg| AngleSeries {
-                    theta_deg,
-                    jam: None,
-                    points: Vec::new(),
-                })
-                .collect();
-            let mut observer = DemObserver {
-                sink,
-                angles: &mut angles,
-                seq: &mut seq,
-                stopped: &mut sink_stopped,
-            };
-            let outcome = crate::dem::job::solve(plan, job.hash(), &mut observer, resume)?;
-            eta12_ss_parts = outcome.eta12_ss_parts;
-            (
-                outcome.eta12_ss,
-                Accuracy::Dem(outcome.accuracy),
-                outcome.stopped,
-            )
+        for batch in run.points.chunks(BATCH) {
+            if sink.points(batch).is_break() {
+                sink_stopped = true;
+            }
         }
+        angles.push(AngleSeries {
+            theta_deg: run.theta_deg,
+            jam: run.jam,
+            points: run.points,
+        });
+        if sink
+            .progress(angles.len() as f64 / total_angles as f64)
+            .is_break()
+        {
+            sink_stopped = true;
+        }
+        if sink_stopped {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    })?;
+    Ok(Ran {
+        angles,
+        eta12_ss: outcome.eta12_ss,
+        eta12_ss_parts: None,
+        accuracy: Accuracy::Gw(outcome.accuracy),
+        stopped: outcome.stopped || sink_stopped,
+    })
+}
+
+/// A particle simulation, its points numbered and handed over as they come, resumed from
+/// the checkpoints `resume`.
+fn run_simulation(
+    plan: &crate::job::DemPlan,
+    hash: &str,
+    sink: &mut dyn Sink,
+    resume: &HashMap<String, Vec<u8>>,
+) -> Result<Ran, EngineError> {
+    let mut angles: Vec<AngleSeries> = plan
+        .theta_deg
+        .iter()
+        .map(|&theta_deg| AngleSeries {
+            theta_deg,
+            jam: None,
+            points: Vec::new(),
+        })
+        .collect();
+    let mut seq = 0u64;
+    let mut sink_stopped = false;
+    let mut observer = DemObserver {
+        sink,
+        angles: &mut angles,
+        seq: &mut seq,
+        stopped: &mut sink_stopped,
     };
-    let wall_s = wall.elapsed().as_secs_f64();
-    let cpu_s = cpu
-        .and_then(|c| c.try_elapsed().ok())
-        .map_or(0.0, |d| d.as_secs_f64());
-    let series: Vec<(f64, &[Point])> = angles
+    let outcome = crate::dem::job::solve(plan, hash, &mut observer, resume)?;
+    Ok(Ran {
+        angles,
+        eta12_ss: outcome.eta12_ss,
+        eta12_ss_parts: outcome.eta12_ss_parts,
+        accuracy: Accuracy::Dem(outcome.accuracy),
+        stopped: outcome.stopped || sink_stopped,
+    })
+}
+
+/// The report of a run: its series, their analysis, accuracy and timing.
+fn report_of(job: &Job, ran: Ran, timing: Timing) -> Report {
+    let series: Vec<(f64, &[Point])> = ran
+        .angles
         .iter()
         .map(|a| (a.theta_deg, a.points.as_slice()))
         .collect();
@@ -244,21 +282,16 @@ pub fn run_resuming(
         Kind::Dem => DEM_FIRST_USABLE_STRAIN,
         _ => 0.0,
     };
-    let summary = analysis::summarize(&series, eta12_ss, first_usable);
-    let points = angles.iter().map(|a| a.points.len()).sum();
-    Ok(Report {
+    let summary = analysis::summarize(&series, ran.eta12_ss, first_usable);
+    Report {
         kind: job.kind,
         spec_hash: job.hash().to_string(),
-        eta12_ss,
-        eta12_ss_parts,
+        eta12_ss: ran.eta12_ss,
+        eta12_ss_parts: ran.eta12_ss_parts,
         summary,
-        accuracy,
-        timing: Timing {
-            wall_s,
-            cpu_s,
-            points,
-        },
-        stopped: stopped || sink_stopped,
-        angles,
-    })
+        accuracy: ran.accuracy,
+        timing,
+        stopped: ran.stopped,
+        angles: ran.angles,
+    }
 }

@@ -7,29 +7,73 @@
 //! the jobs. An experiment's η12_SS is that angle's own preshear value.
 
 use axum::Json;
-use axum::extract::{Query, State};
+use axum::extract::State;
 use axum::response::{IntoResponse, Response};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use super::AppState;
 use super::error::{ApiError, Problem};
 use super::experiments::csv_response;
-use super::jobs::Params;
+use super::query::{Choice, Finite, Int, OneOf, Query};
 use crate::analysis::compare::{self, Source};
 use crate::series::Point;
 use crate::store::{JobFilter, JobRecord, SeriesFilter};
 
 const KINDS: [&str; 3] = ["experiment", "dem", "gw"];
-const PARAMS: [&str; 7] = [
-    "phi",
-    "theta_deg",
-    "experiment",
-    "dem",
-    "gw",
-    "format",
-    "max_points",
-];
+/// The query of `GET /api/v1/compare`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CompareParams {
+    phi: Finite,
+    theta_deg: Finite,
+    /// The experiment, DEM and GW job to compare (default: the newest of each kind).
+    experiment: Option<String>,
+    dem: Option<String>,
+    gw: Option<String>,
+    format: Option<OneOf<Table>>,
+    max_points: Option<Int<2, { i64::MAX }>>,
+}
+
+impl CompareParams {
+    /// The job named for a kind of source, if any.
+    fn named(&self, kind: &str) -> Option<&String> {
+        match kind {
+            "experiment" => self.experiment.as_ref(),
+            "dem" => self.dem.as_ref(),
+            _ => self.gw.as_ref(),
+        }
+    }
+}
+
+/// How the comparison is answered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Table {
+    Json,
+    Csv,
+}
+
+impl Choice for Table {
+    const NAMES: &'static [&'static str] = &["json", "csv"];
+    fn choose(word: &str) -> Option<Self> {
+        match word {
+            "json" => Some(Table::Json),
+            "csv" => Some(Table::Csv),
+            _ => None,
+        }
+    }
+}
+
+/// A source found for the comparison: its job, its points at the angle, the η12_SS it is
+/// normalised by, and its features and their errors at the angle.
+struct Found {
+    job: JobRecord,
+    points: Vec<Point>,
+    eta12_ss: f64,
+    features: serde_json::Value,
+    uncertainty: serde_json::Value,
+}
+
 /// Most points read per source.
 const MAX_SOURCE_POINTS: i64 = 1_000_000;
 
@@ -173,64 +217,16 @@ async fn points_at(state: &AppState, id: &str, theta: f64) -> Result<Vec<Point>,
 pub async fn compare(
     State(state): State<AppState>,
     caller: super::auth::Caller,
-    Query(q): Params,
+    Query(q): Query<CompareParams>,
 ) -> Result<Response, ApiError> {
-    super::jobs::only(&q, &PARAMS)?;
-    let phi =
-        super::jobs::param_f64(&q, "phi")?.ok_or_else(|| ApiError::parameter("phi", "required"))?;
-    let theta = super::jobs::param_f64(&q, "theta_deg")?
-        .ok_or_else(|| ApiError::parameter("theta_deg", "required"))?;
-    let csv = match q.get("format").map(String::as_str) {
-        None | Some("json") => false,
-        Some("csv") => true,
-        Some(other) => {
-            return Err(ApiError::parameter(
-                "format",
-                format!("{other:?} is not json or csv"),
-            ));
-        }
-    };
-    let max_points = match q.get("max_points") {
-        None => None,
-        Some(v) => Some(v.parse::<usize>().ok().filter(|n| *n >= 2).ok_or_else(|| {
-            ApiError::parameter("max_points", format!("{v:?} is not an integer ≥ 2"))
-        })?),
-    };
-    let mut found: Vec<(
-        JobRecord,
-        Vec<Point>,
-        f64,
-        serde_json::Value,
-        serde_json::Value,
-    )> = Vec::new();
+    let (Finite(phi), Finite(theta)) = (q.phi, q.theta_deg);
+    let mut found = Vec::new();
     for kind in KINDS {
-        let Some(job) = find(&state, &caller.lab, kind, q.get(kind), phi, theta).await? else {
-            continue;
-        };
-        let Some((summary, accuracy, _)) = state.store.summary(&job.id).await? else {
-            continue;
-        };
-        let features = summary["angles"]
-            .as_array()
-            .and_then(|a| a.iter().find(|f| f["theta_deg"].as_f64() == Some(theta)))
-            .cloned()
-            .unwrap_or_default();
-        let uncertainty = accuracy["angles"]
-            .as_array()
-            .and_then(|a| a.iter().find(|f| f["theta_deg"].as_f64() == Some(theta)))
-            .cloned()
-            .unwrap_or_default();
-        // An experiment's angle has its own preshear; models and simulations one for all.
-        let ss = if kind == "experiment" {
-            uncertainty["eta12_ss"].as_f64()
-        } else {
-            summary["eta12_ss"].as_f64()
-        };
-        let Some(ss) = ss.filter(|s| *s > 0.0) else {
-            continue;
-        };
-        let points = points_at(&state, &job.id, theta).await?;
-        found.push((job, points, ss, features, uncertainty));
+        if let Some(job) = find(&state, &caller.lab, kind, q.named(kind), phi, theta).await?
+            && let Some(source) = source_at(&state, job, theta).await?
+        {
+            found.push(source);
+        }
     }
     if found.is_empty() {
         return Err(ApiError::NothingFound(format!(
@@ -239,20 +235,61 @@ pub async fn compare(
     }
     let sources: Vec<Source<'_>> = found
         .iter()
-        .map(|(job, points, ss, _, _)| Source {
-            name: job.kind.as_str(),
-            eta12_ss: *ss,
-            points,
+        .map(|f| Source {
+            name: f.job.kind.as_str(),
+            eta12_ss: f.eta12_ss,
+            points: &f.points,
         })
         .collect();
-    let table = compare::compare(&sources, max_points);
-    if csv {
+    let table = compare::compare(&sources, q.max_points.map(Int::count));
+    if q.format == Some(OneOf(Table::Csv)) {
         return Ok(csv_response(&table.columns, &table.rows));
     }
-    let view = CompareView {
+    Ok(Json(view_of(phi, theta, table, found)).into_response())
+}
+
+/// A job as a source at θ: its summary's features there and its η12_SS (none without them).
+async fn source_at(
+    state: &AppState,
+    job: JobRecord,
+    theta: f64,
+) -> Result<Option<Found>, ApiError> {
+    let Some((summary, accuracy, _)) = state.store.summary(&job.id).await? else {
+        return Ok(None);
+    };
+    let at_angle = |v: &serde_json::Value| {
+        v["angles"]
+            .as_array()
+            .and_then(|a| a.iter().find(|f| f["theta_deg"].as_f64() == Some(theta)))
+            .cloned()
+            .unwrap_or_default()
+    };
+    let (features, uncertainty) = (at_angle(&summary), at_angle(&accuracy));
+    // An experiment's angle has its own preshear; models and simulations one for all.
+    let ss = if job.kind == "experiment" {
+        uncertainty["eta12_ss"].as_f64()
+    } else {
+        summary["eta12_ss"].as_f64()
+    };
+    let Some(eta12_ss) = ss.filter(|s| *s > 0.0) else {
+        return Ok(None);
+    };
+    let points = points_at(state, &job.id, theta).await?;
+    Ok(Some(Found {
+        job,
+        points,
+        eta12_ss,
+        features,
+        uncertainty,
+    }))
+}
+
+/// The JSON answer: the table, its residuals and the sources side by side.
+fn view_of(phi: f64, theta: f64, table: compare::Comparison, found: Vec<Found>) -> CompareView {
+    CompareView {
         phi,
         theta_deg: theta,
-        reference: found[0].0.kind.clone(),
+        reference: found[0].job.kind.clone(),
         columns: table
             .columns
             .iter()
@@ -266,16 +303,15 @@ pub async fn compare(
             .collect(),
         sources: found
             .into_iter()
-            .map(|(job, points, ss, features, uncertainty)| CompareSource {
-                kind: job.kind,
-                job_id: job.id,
-                label: job.label,
-                eta12_ss: ss,
-                points: points.len(),
-                features,
-                uncertainty,
+            .map(|f| CompareSource {
+                kind: f.job.kind,
+                job_id: f.job.id,
+                label: f.job.label,
+                eta12_ss: f.eta12_ss,
+                points: f.points.len(),
+                features: f.features,
+                uncertainty: f.uncertainty,
             })
             .collect(),
-    };
-    Ok(Json(view).into_response())
+    }
 }

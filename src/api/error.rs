@@ -5,6 +5,7 @@ use axum::response::{IntoResponse, Response};
 use serde::Serialize;
 use utoipa::ToSchema;
 
+use crate::experiment::DataErrorKind;
 use crate::job::JobError;
 use crate::store::StoreError;
 
@@ -106,103 +107,17 @@ impl From<JobError> for ApiError {
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        let (status, slug, title, errors) = match &self {
-            ApiError::Malformed(_) => (
-                StatusCode::BAD_REQUEST,
-                "malformed-json",
-                "Malformed JSON",
-                vec![],
-            ),
-            ApiError::InvalidJob(e) => (
-                StatusCode::UNPROCESSABLE_ENTITY,
-                "invalid-job",
-                "Invalid job",
-                e.errors()
-                    .into_iter()
-                    .map(|f| ProblemField {
-                        field: f.path,
-                        message: f.message,
-                        line: None,
-                        column: None,
-                    })
-                    .collect(),
-            ),
-            ApiError::InvalidParameter { field, message } => (
-                StatusCode::BAD_REQUEST,
-                "invalid-parameter",
-                "Invalid parameter",
-                vec![ProblemField {
-                    field: field.clone(),
-                    message: message.clone(),
-                    line: None,
-                    column: None,
-                }],
-            ),
-            ApiError::NotFound | ApiError::NothingFound(_) => {
-                (StatusCode::NOT_FOUND, "not-found", "Not found", vec![])
-            }
-            ApiError::Conflict(_) => (StatusCode::CONFLICT, "conflict", "Conflict", vec![]),
-            ApiError::Unauthorized(_) => (
-                StatusCode::UNAUTHORIZED,
-                "unauthorized",
-                "Authentication required",
-                vec![],
-            ),
-            ApiError::Forbidden(_) => (StatusCode::FORBIDDEN, "forbidden", "Forbidden", vec![]),
-            ApiError::TooManyRequests { .. } => (
-                StatusCode::TOO_MANY_REQUESTS,
-                "too-many-requests",
-                "Limit reached",
-                vec![],
-            ),
-            ApiError::TooLarge(_) => (
-                StatusCode::PAYLOAD_TOO_LARGE,
-                "too-large",
-                "Request body too large",
-                vec![],
-            ),
-            ApiError::Data(e) => (
-                if e.kind == crate::experiment::DataErrorKind::TooLarge {
-                    StatusCode::PAYLOAD_TOO_LARGE
-                } else {
-                    StatusCode::UNPROCESSABLE_ENTITY
-                },
-                match e.kind {
-                    crate::experiment::DataErrorKind::Encoding => "data-encoding",
-                    crate::experiment::DataErrorKind::Empty => "data-empty",
-                    crate::experiment::DataErrorKind::Syntax => "data-syntax",
-                    crate::experiment::DataErrorKind::Column => "data-column",
-                    crate::experiment::DataErrorKind::Unit => "data-unit",
-                    crate::experiment::DataErrorKind::Value => "data-value",
-                    crate::experiment::DataErrorKind::Order => "data-order",
-                    crate::experiment::DataErrorKind::Ambiguous => "data-ambiguous",
-                    crate::experiment::DataErrorKind::Protocol => "data-protocol",
-                    crate::experiment::DataErrorKind::TooLarge => "too-large",
-                },
-                "Rejected file",
-                vec![ProblemField {
-                    field: e.field.clone().unwrap_or_else(|| "file".into()),
-                    message: e.to_string(),
-                    line: e.line,
-                    column: e.column,
-                }],
-            ),
-            ApiError::Internal(detail) => {
-                tracing::error!(%detail, "internal error");
-                (
-                    StatusCode::INTERNAL_SERVER_ERROR,
-                    "internal",
-                    "Internal error",
-                    vec![],
-                )
-            }
-        };
+        if let ApiError::Internal(detail) = &self {
+            tracing::error!(%detail, "internal error");
+        }
+        let status = self.status();
+        let (slug, title) = self.problem_type();
         let problem = Problem {
             kind: format!("/problems/{slug}"),
             title: title.to_string(),
             status: status.as_u16(),
             detail: self.to_string(),
-            errors,
+            errors: self.fields(),
         };
         let body = serde_json::to_vec(&problem).unwrap_or_default();
         let mut response = (status, body).into_response();
@@ -221,6 +136,87 @@ impl IntoResponse for ApiError {
             _ => {}
         }
         response
+    }
+}
+
+impl ApiError {
+    /// The HTTP status it is answered with.
+    fn status(&self) -> StatusCode {
+        match self {
+            ApiError::Malformed(_) | ApiError::InvalidParameter { .. } => StatusCode::BAD_REQUEST,
+            ApiError::InvalidJob(_) => StatusCode::UNPROCESSABLE_ENTITY,
+            ApiError::NotFound | ApiError::NothingFound(_) => StatusCode::NOT_FOUND,
+            ApiError::Conflict(_) => StatusCode::CONFLICT,
+            ApiError::Unauthorized(_) => StatusCode::UNAUTHORIZED,
+            ApiError::Forbidden(_) => StatusCode::FORBIDDEN,
+            ApiError::TooManyRequests { .. } => StatusCode::TOO_MANY_REQUESTS,
+            ApiError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
+            ApiError::Data(e) if e.kind == DataErrorKind::TooLarge => StatusCode::PAYLOAD_TOO_LARGE,
+            ApiError::Data(_) => StatusCode::UNPROCESSABLE_ENTITY,
+            ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        }
+    }
+
+    /// The problem type's slug (`/problems/{slug}`) and title.
+    fn problem_type(&self) -> (&'static str, &'static str) {
+        match self {
+            ApiError::Malformed(_) => ("malformed-json", "Malformed JSON"),
+            ApiError::InvalidJob(_) => ("invalid-job", "Invalid job"),
+            ApiError::InvalidParameter { .. } => ("invalid-parameter", "Invalid parameter"),
+            ApiError::NotFound | ApiError::NothingFound(_) => ("not-found", "Not found"),
+            ApiError::Conflict(_) => ("conflict", "Conflict"),
+            ApiError::Unauthorized(_) => ("unauthorized", "Authentication required"),
+            ApiError::Forbidden(_) => ("forbidden", "Forbidden"),
+            ApiError::TooManyRequests { .. } => ("too-many-requests", "Limit reached"),
+            ApiError::TooLarge(_) => ("too-large", "Request body too large"),
+            ApiError::Data(e) => (data_slug(e.kind), "Rejected file"),
+            ApiError::Internal(_) => ("internal", "Internal error"),
+        }
+    }
+
+    /// The offending fields it names (a job's rules, a parameter, a file's place).
+    fn fields(&self) -> Vec<ProblemField> {
+        match self {
+            ApiError::InvalidJob(e) => e
+                .errors()
+                .into_iter()
+                .map(|f| ProblemField {
+                    field: f.path,
+                    message: f.message,
+                    line: None,
+                    column: None,
+                })
+                .collect(),
+            ApiError::InvalidParameter { field, message } => vec![ProblemField {
+                field: field.clone(),
+                message: message.clone(),
+                line: None,
+                column: None,
+            }],
+            ApiError::Data(e) => vec![ProblemField {
+                field: e.field.clone().unwrap_or_else(|| "file".into()),
+                message: e.to_string(),
+                line: e.line,
+                column: e.column,
+            }],
+            _ => vec![],
+        }
+    }
+}
+
+/// The problem type of a rejected file's class.
+fn data_slug(kind: DataErrorKind) -> &'static str {
+    match kind {
+        DataErrorKind::Encoding => "data-encoding",
+        DataErrorKind::Empty => "data-empty",
+        DataErrorKind::Syntax => "data-syntax",
+        DataErrorKind::Column => "data-column",
+        DataErrorKind::Unit => "data-unit",
+        DataErrorKind::Value => "data-value",
+        DataErrorKind::Order => "data-order",
+        DataErrorKind::Ambiguous => "data-ambiguous",
+        DataErrorKind::Protocol => "data-protocol",
+        DataErrorKind::TooLarge => "too-large",
     }
 }
 

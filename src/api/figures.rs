@@ -5,13 +5,14 @@
 use std::collections::HashMap;
 
 use axum::Json;
-use axum::extract::{Path, Query, State};
+use axum::extract::{Path, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use serde::Deserialize;
 
 use super::AppState;
 use super::error::{ApiError, rejection};
-use super::jobs::{Params, only};
+use super::query::{Choice, Int, OneOf, Positive, Query};
 use crate::figures::{self, Curve, Features, Half, PolarGrid, Quantity, polar_grid, svg};
 use crate::store::SeriesFilter;
 
@@ -74,32 +75,44 @@ fn eta12_ss(f: &Features) -> Result<f64, ApiError> {
         .ok_or_else(|| ApiError::Conflict("the summary has no η12_SS to normalise by".into()))
 }
 
-fn rings(q: &HashMap<String, String>) -> Result<usize, ApiError> {
-    match q.get("rings") {
-        None => Ok(RINGS),
-        Some(v) => v
-            .parse::<usize>()
-            .ok()
-            .filter(|n| (1..=MAX_RINGS).contains(n))
-            .ok_or_else(|| {
-                ApiError::parameter(
-                    "rings",
-                    format!("{v:?} is not an integer in [1, {MAX_RINGS}]"),
-                )
-            }),
+/// Strain rings of a polar map.
+type Rings = Int<1, { MAX_RINGS as i64 }>;
+
+fn rings(rings: Option<Rings>) -> usize {
+    rings.map_or(RINGS, Int::count)
+}
+
+impl Choice for Quantity {
+    const NAMES: &'static [&'static str] = &["eta12", "eta32"];
+    fn choose(word: &str) -> Option<Self> {
+        Quantity::parse(word)
     }
 }
 
-fn quantity(q: &HashMap<String, String>) -> Result<Quantity, ApiError> {
-    let v = q.get("quantity").map_or("eta12", String::as_str);
-    Quantity::parse(v)
-        .ok_or_else(|| ApiError::parameter("quantity", format!("{v:?} is not eta12 or eta32")))
+impl Choice for Half {
+    const NAMES: &'static [&'static str] = &["full", "upper", "lower"];
+    fn choose(word: &str) -> Option<Self> {
+        Half::parse(word)
+    }
 }
 
-fn half(q: &HashMap<String, String>) -> Result<Half, ApiError> {
-    let v = q.get("half").map_or("full", String::as_str);
-    Half::parse(v)
-        .ok_or_else(|| ApiError::parameter("half", format!("{v:?} is not full, upper or lower")))
+/// The query of `GET /api/v1/jobs/{id}/polar`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolarParams {
+    quantity: Option<OneOf<Quantity>>,
+    half: Option<OneOf<Half>>,
+    rings: Option<Rings>,
+    /// Outer radius in strain.
+    strain_max: Option<Positive>,
+}
+
+/// The query of `GET /api/v1/jobs/{id}/figures/{name}`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FigureParams {
+    max_points: Option<Int<2, { i64::MAX }>>,
+    rings: Option<Rings>,
 }
 
 /// The polar sector grid of η12 or η32 over (γ, θ), normalised by η12_SS, with angles the
@@ -121,21 +134,11 @@ fn half(q: &HashMap<String, String>) -> Result<Half, ApiError> {
 pub async fn get_polar(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    Query(q): Params,
+    Query(q): Query<PolarParams>,
 ) -> Result<Json<PolarGrid>, ApiError> {
-    only(&q, &["quantity", "half", "rings", "strain_max"])?;
-    let (quantity, half, rings) = (quantity(&q)?, half(&q)?, rings(&q)?);
-    let limit = match q.get("strain_max") {
-        None => None,
-        Some(v) => Some(
-            v.parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite() && *x > 0.0)
-                .ok_or_else(|| {
-                    ApiError::parameter("strain_max", format!("{v:?} is not a positive number"))
-                })?,
-        ),
-    };
+    let quantity = q.quantity.map_or(Quantity::Eta12, |OneOf(v)| v);
+    let half = q.half.map_or(Half::Full, |OneOf(v)| v);
+    let (rings, limit) = (rings(q.rings), q.strain_max.map(|Positive(x)| x));
     state.store.job(&id).await?;
     let ss = eta12_ss(&features_of(&state, &id).await?)?;
     let curves = curves(&state, &id).await?;
@@ -161,7 +164,8 @@ pub async fn get_polar(
 pub async fn get_figure(
     State(state): State<AppState>,
     Path((id, name)): Path<(String, String)>,
-    Query(q): Params,
+    // Read after the figure's name: an unknown figure is a 404 whatever the query says.
+    query: Result<Query<FigureParams>, ApiError>,
 ) -> Result<Response, ApiError> {
     let Some(figure) = name.strip_suffix(".svg").filter(|n| FIGURES.contains(n)) else {
         return Ok(rejection(
@@ -173,14 +177,9 @@ pub async fn get_figure(
             ),
         ));
     };
-    only(&q, &["max_points", "rings"])?;
-    let max_points = match q.get("max_points") {
-        None => None,
-        Some(v) => Some(v.parse::<usize>().ok().filter(|n| *n >= 2).ok_or_else(|| {
-            ApiError::parameter("max_points", format!("{v:?} is not an integer ≥ 2"))
-        })?),
-    };
-    let rings = rings(&q)?;
+    let Query(q) = query?;
+    let max_points = q.max_points.map(Int::count);
+    let rings = rings(q.rings);
     let job = state.store.job(&id).await?;
     let name_of = job.label.clone().unwrap_or_else(|| {
         format!(

@@ -10,12 +10,14 @@ use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use futures_util::{StreamExt, stream};
+use serde::Deserialize;
 use serde::Serialize;
 use utoipa::ToSchema;
 
 use super::AppState;
 use super::auth::Caller;
 use super::error::{ApiError, Problem};
+use super::query::{self, Choice, Finite, Flag, Int, OneOf};
 use crate::job::{self, Kind};
 use crate::output::{ShortestF64, csv_columns, csv_header, csv_row_with, json_row_with};
 use crate::queue::{PRIORITY_CHEAP, PRIORITY_EXPENSIVE};
@@ -88,50 +90,11 @@ pub struct SummaryView {
     pub timing: serde_json::Value,
 }
 
+/// The untyped query of `api/experiments.rs` (until it reads a struct through
+/// [`query::Query`], as the other routes do).
 pub type Params = Query<HashMap<String, String>>;
 
-pub(super) fn param_f64(q: &HashMap<String, String>, name: &str) -> Result<Option<f64>, ApiError> {
-    q.get(name)
-        .map(|v| {
-            v.parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite())
-                .ok_or_else(|| ApiError::parameter(name, format!("{v:?} is not a finite number")))
-        })
-        .transpose()
-}
-
-fn param_int(
-    q: &HashMap<String, String>,
-    name: &str,
-    lo: i64,
-    hi: i64,
-) -> Result<Option<i64>, ApiError> {
-    q.get(name)
-        .map(|v| match v.parse::<i64>() {
-            Ok(n) if (lo..=hi).contains(&n) => Ok(n),
-            _ => Err(ApiError::parameter(
-                name,
-                format!("{v:?} is not an integer in [{lo}, {hi}]"),
-            )),
-        })
-        .transpose()
-}
-
-fn param_bool(q: &HashMap<String, String>, name: &str) -> Result<Option<bool>, ApiError> {
-    q.get(name)
-        .map(|v| match v.as_str() {
-            "true" | "1" => Ok(true),
-            "false" | "0" => Ok(false),
-            _ => Err(ApiError::parameter(
-                name,
-                format!("{v:?} is not true or false"),
-            )),
-        })
-        .transpose()
-}
-
-/// Unknown query parameters are errors naming them.
+/// Unknown parameters of an untyped query are errors naming them (`api/experiments.rs`).
 pub(super) fn only(q: &HashMap<String, String>, allowed: &[&str]) -> Result<(), ApiError> {
     match q.keys().find(|k| !allowed.contains(&k.as_str())) {
         Some(k) => Err(ApiError::parameter(
@@ -139,6 +102,65 @@ pub(super) fn only(q: &HashMap<String, String>, allowed: &[&str]) -> Result<(), 
             format!("unknown parameter; expected one of {}", allowed.join(", ")),
         )),
         None => Ok(()),
+    }
+}
+
+/// The query of `POST /api/v1/jobs`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CreateParams {
+    /// Default true: return an identical job of the lab instead of running it again.
+    dedup: Option<Flag>,
+}
+
+/// The query of `GET /api/v1/jobs`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ListParams {
+    kind: Option<String>,
+    status: Option<OneOf<JobStatus>>,
+    phi: Option<Finite>,
+    tag: Option<String>,
+    limit: Option<Int<1, 500>>,
+    /// `next_cursor` of the previous page.
+    cursor: Option<Int<1, { i64::MAX }>>,
+}
+
+impl Choice for JobStatus {
+    const NAMES: &'static [&'static str] = &[
+        "queued",
+        "running",
+        "cancel_requested",
+        "succeeded",
+        "failed",
+        "cancelled",
+        "awaiting_data",
+    ];
+    fn choose(word: &str) -> Option<Self> {
+        JobStatus::parse(word)
+    }
+}
+
+/// The query of `GET /api/v1/jobs/{id}/series`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SeriesParams {
+    theta_deg: Option<Finite>,
+    from_strain: Option<Finite>,
+    to_strain: Option<Finite>,
+    /// Downsample for display.
+    max_points: Option<Int<2, 10_000_000>>,
+    format: Option<OneOf<Format>>,
+}
+
+impl Choice for Format {
+    const NAMES: &'static [&'static str] = &["csv", "json"];
+    fn choose(word: &str) -> Option<Self> {
+        match word {
+            "csv" => Some(Format::Csv),
+            "json" => Some(Format::Json),
+            _ => None,
+        }
     }
 }
 
@@ -162,11 +184,10 @@ const MAX_IDEMPOTENCY_KEY: usize = 200;
 pub async fn create_job(
     State(state): State<AppState>,
     caller: Caller,
-    Query(q): Params,
+    query::Query(q): query::Query<CreateParams>,
     headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
-    only(&q, &["dedup"])?;
     let body = body.map_err(|e| match e.status() {
         StatusCode::PAYLOAD_TOO_LARGE => ApiError::TooLarge(state.limits.body_bytes),
         _ => ApiError::Malformed(e.body_text()),
@@ -176,7 +197,7 @@ pub async fn create_job(
     let spec = job::parse(text)?;
     // Deduplication is on by default for computations; an experiment is a measurement, and a
     // second one with the same protocol is new data.
-    let dedup = param_bool(&q, "dedup")?.unwrap_or(true) && spec.kind != Kind::Experiment;
+    let dedup = q.dedup.is_none_or(|Flag(d)| d) && spec.kind != Kind::Experiment;
     let key = match headers.get("idempotency-key") {
         None => None,
         Some(v) => {
@@ -297,25 +318,15 @@ fn created_response(id: &str, body: String) -> Response {
 pub async fn list_jobs(
     State(state): State<AppState>,
     caller: Caller,
-    Query(q): Params,
+    query::Query(q): query::Query<ListParams>,
 ) -> Result<Json<JobList>, ApiError> {
-    only(&q, &["kind", "status", "phi", "tag", "limit", "cursor"])?;
-    let status = q
-        .get("status")
-        .map(|s| {
-            JobStatus::parse(s).ok_or_else(|| {
-                let all: Vec<&str> = JobStatus::ALL.iter().map(|s| s.as_str()).collect();
-                ApiError::parameter("status", format!("{s:?} is not one of {}", all.join(", ")))
-            })
-        })
-        .transpose()?;
     let filter = JobFilter {
-        kind: q.get("kind").cloned(),
-        status,
-        phi: param_f64(&q, "phi")?,
-        tag: q.get("tag").cloned(),
-        before: param_int(&q, "cursor", 1, i64::MAX)?,
-        limit: param_int(&q, "limit", 1, 500)?.unwrap_or(50),
+        kind: q.kind,
+        status: q.status.map(|OneOf(s)| s),
+        phi: q.phi.map(|Finite(x)| x),
+        tag: q.tag,
+        before: q.cursor.map(|Int(n)| n),
+        limit: q.limit.map_or(50, |Int(n)| n),
         lab: Some(caller.lab),
     };
     let (jobs, next) = state.store.list_jobs(&filter).await?;
@@ -400,7 +411,7 @@ pub async fn get_summary(
 /// Rows per database page while streaming a series.
 const PAGE: i64 = 2000;
 
-#[derive(Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 enum Format {
     Csv,
     Json,
@@ -515,34 +526,15 @@ impl SeriesStream {
 pub async fn get_series(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    Query(q): Params,
+    query::Query(q): query::Query<SeriesParams>,
 ) -> Result<Response, ApiError> {
-    only(
-        &q,
-        &[
-            "theta_deg",
-            "from_strain",
-            "to_strain",
-            "max_points",
-            "format",
-        ],
-    )?;
     let filter = SeriesFilter {
-        theta_deg: param_f64(&q, "theta_deg")?,
-        from_strain: param_f64(&q, "from_strain")?,
-        to_strain: param_f64(&q, "to_strain")?,
+        theta_deg: q.theta_deg.map(|Finite(x)| x),
+        from_strain: q.from_strain.map(|Finite(x)| x),
+        to_strain: q.to_strain.map(|Finite(x)| x),
     };
-    let format = match q.get("format").map(String::as_str) {
-        None | Some("csv") => Format::Csv,
-        Some("json") => Format::Json,
-        Some(other) => {
-            return Err(ApiError::parameter(
-                "format",
-                format!("{other:?} is not csv or json"),
-            ));
-        }
-    };
-    let max_points = param_int(&q, "max_points", 2, 10_000_000)?;
+    let format = q.format.map_or(Format::Csv, |OneOf(f)| f);
+    let max_points = q.max_points.map(|Int(n)| n);
     state.store.job(&id).await?;
     // Downsampling: each angle gets an equal share of max_points (at least 2: its first
     // and last point) and keeps every k-th point of its own.
@@ -579,4 +571,18 @@ pub async fn get_series(
         Format::Json => "application/json",
     };
     Ok(([(header::CONTENT_TYPE, content_type)], body).into_response())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_status_parameter_knows_every_status() {
+        let names: Vec<&str> = JobStatus::ALL.iter().map(|s| s.as_str()).collect();
+        assert_eq!(names, <JobStatus as Choice>::NAMES);
+        for s in JobStatus::ALL {
+            assert_eq!(JobStatus::choose(s.as_str()), Some(s));
+        }
+    }
 }

@@ -1,5 +1,6 @@
-//! The HTTP API (axum): the router is assembled here, in one place; one module per
-//! resource; errors map to problem+json in [`error`].
+//! The HTTP API (axum): the router is assembled here from the one list of routes
+//! ([`routes`]), which the OpenAPI document is built from too; one module per resource;
+//! query strings are read by [`query::Query`]; errors map to problem+json in [`error`].
 
 pub mod auth;
 pub mod compare;
@@ -10,6 +11,8 @@ pub mod jobs;
 mod metrics;
 pub mod openapi;
 mod provenance;
+pub mod query;
+pub mod routes;
 pub mod stream;
 mod tokens;
 mod web;
@@ -23,7 +26,6 @@ use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::http::StatusCode;
 use axum::middleware;
 use axum::response::{IntoResponse, Response};
-use axum::routing::{delete, get, post};
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 
@@ -69,66 +71,31 @@ pub struct AppState {
     pub closing: tokio::sync::watch::Receiver<bool>,
 }
 
-/// The whole API.
+/// The whole API, from the list of routes ([`routes::all`]).
 pub fn router(state: AppState) -> Router {
-    let timed = Router::new()
-        .route("/api/v1/jobs", post(jobs::create_job).get(jobs::list_jobs))
-        .route(
-            "/api/v1/jobs/{id}",
-            get(jobs::get_job).delete(jobs::delete_job),
-        )
-        .route("/api/v1/jobs/{id}/cancel", post(jobs::cancel_job))
-        .route("/api/v1/jobs/{id}/summary", get(jobs::get_summary))
-        .route("/api/v1/jobs/{id}/series", get(jobs::get_series))
-        .route(
-            "/api/v1/jobs/{id}/provenance",
-            get(provenance::get_provenance),
-        )
-        // Experiments (src/api/experiments.rs); uploads have their own size limit.
-        .route(
-            "/api/v1/jobs/{id}/data",
-            post(experiments::upload_data)
-                .get(experiments::list_data)
-                .layer(DefaultBodyLimit::max(state.limits.upload_bytes)),
-        )
-        .route(
-            "/api/v1/jobs/{id}/data/{upload_id}",
-            get(experiments::get_upload),
-        )
-        .route(
-            "/api/v1/jobs/{id}/data/{upload_id}/file",
-            get(experiments::get_upload_file),
-        )
-        .route(
-            "/api/v1/jobs/{id}/data/{upload_id}/series",
-            get(experiments::get_upload_series),
-        )
-        .route(
-            "/api/v1/jobs/{id}/trajectory",
-            get(experiments::get_trajectory),
-        )
-        .route("/api/v1/compare", get(compare::compare))
-        .route("/api/v1/jobs/{id}/polar", get(figures::get_polar))
-        .route("/api/v1/jobs/{id}/figures/{name}", get(figures::get_figure))
-        .route("/api/v1/whoami", get(tokens::whoami))
-        .route(
-            "/api/v1/tokens",
-            get(tokens::list_tokens).post(tokens::create_token),
-        )
-        .route("/api/v1/tokens/{token_id}", delete(tokens::revoke_token))
-        .route("/metrics", get(metrics::metrics))
-        .layer(TimeoutLayer::with_status_code(
-            StatusCode::REQUEST_TIMEOUT,
-            state.limits.timeout,
-        ));
+    let (mut timed, mut streams, mut public) = (Router::new(), Router::new(), Router::new());
+    for route in routes::all() {
+        let path = (route.path)();
+        let served = (route.handler)(routes::filter(&(route.methods)()));
+        match route.scope {
+            routes::Scope::Caller => timed = timed.route(&path, served),
+            // Experiment uploads have their own size limit.
+            routes::Scope::Upload => {
+                timed = timed.route(
+                    &path,
+                    served.layer(DefaultBodyLimit::max(state.limits.upload_bytes)),
+                )
+            }
+            routes::Scope::Stream => streams = streams.route(&path, served),
+            routes::Scope::Public => public = public.route(&path, served),
+        }
+    }
     // Streams are long-lived by design: no timeout.
-    let streams = Router::new()
-        .route("/api/v1/jobs/{id}/stream", get(stream::stream_job))
-        .route("/api/v1/events", get(stream::events));
-    // Every route above needs a caller (api::auth); these do not.
-    let public = Router::new()
-        .route("/api/v1/openapi.json", get(openapi::openapi_json))
-        .route("/healthz", get(healthz));
+    let timed = timed.layer(TimeoutLayer::with_status_code(
+        StatusCode::REQUEST_TIMEOUT,
+        state.limits.timeout,
+    ));
+    // Every route but the public ones needs a caller (api::auth).
     timed
         .merge(streams)
         .route_layer(middleware::from_fn_with_state(state.clone(), auth::access))

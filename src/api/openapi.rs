@@ -1,4 +1,5 @@
-//! The OpenAPI description, generated from the handlers and types (utoipa). The committed
+//! The OpenAPI description, generated from the handlers (the list in [`super::routes`]) and
+//! types (utoipa). The committed
 //! `api/openapi.yaml` must equal [`yaml`]; a test enforces it (`shearlab openapi` rewrites it).
 
 use axum::Json;
@@ -11,35 +12,6 @@ use utoipa::{Modify, OpenApi};
 #[derive(OpenApi)]
 #[openapi(
     info(title = "shearlab", description = "Rheology of dense suspensions under shear rotation: jobs, series, live streams, experiment uploads and comparisons. A shared server (`serve --auth token`) needs a lab's bearer token on every route but /healthz and this document; a single-user server (`--auth none`, loopback only) needs none."),
-    modifiers(&Access),
-    paths(
-        super::jobs::create_job,
-        super::jobs::list_jobs,
-        super::jobs::get_job,
-        super::jobs::cancel_job,
-        super::jobs::delete_job,
-        super::jobs::get_summary,
-        super::jobs::get_series,
-        super::provenance::get_provenance,
-        super::experiments::upload_data,
-        super::experiments::list_data,
-        super::experiments::get_upload,
-        super::experiments::get_upload_file,
-        super::experiments::get_upload_series,
-        super::experiments::get_trajectory,
-        super::compare::compare,
-        super::figures::get_polar,
-        super::figures::get_figure,
-        super::stream::stream_job,
-        super::stream::events,
-        super::tokens::whoami,
-        super::tokens::list_tokens,
-        super::tokens::create_token,
-        super::tokens::revoke_token,
-        super::healthz,
-        super::metrics::metrics,
-        openapi_json,
-    ),
     components(schemas(crate::job::JobSpec, super::jobs::JobView, super::jobs::JobList,
         super::jobs::SummaryView, super::error::Problem, crate::queue::JobEvent,
         super::experiments::UploadView, super::experiments::UploadList, crate::store::UploadRecord,
@@ -50,8 +22,23 @@ use utoipa::{Modify, OpenApi};
 )]
 pub struct ApiDoc;
 
-/// Routes that need no caller (`api::router`'s public part).
-const PUBLIC: [&str; 2] = ["/healthz", "/api/v1/openapi.json"];
+/// The whole document: [`ApiDoc`]'s head and schemas, every route of [`super::routes::all`]
+/// (its operation and the schemas it refers to), then the access rules ([`Access`]).
+pub fn document() -> utoipa::openapi::OpenApi {
+    let mut doc = ApiDoc::openapi();
+    let mut schemas = Vec::new();
+    for route in super::routes::all() {
+        doc.paths
+            .add_path_operation((route.path)(), (route.methods)(), (route.operation)());
+        (route.schemas)(&mut schemas);
+    }
+    doc.components
+        .get_or_insert_with(utoipa::openapi::Components::new)
+        .schemas
+        .extend(schemas);
+    Access.modify(&mut doc);
+    doc
+}
 
 /// The access rules of `api::auth`, in the document: the bearer scheme (and the dashboard's
 /// cookie, for reads), and the 401 / 403 / 429 every protected operation can answer.
@@ -82,8 +69,9 @@ impl Modify for Access {
                 .description(description)
                 .content("application/problem+json", problem())
         };
+        let public = super::routes::public();
         for (path, item) in doc.paths.paths.iter_mut() {
-            if PUBLIC.contains(&path.as_str()) {
+            if public.contains(path) {
                 continue;
             }
             for (is_read, op) in [
@@ -147,17 +135,17 @@ impl Modify for Access {
 
 /// The document as JSON text.
 pub fn json() -> String {
-    ApiDoc::openapi().to_pretty_json().unwrap_or_default()
+    document().to_pretty_json().unwrap_or_default()
 }
 
 /// The document as YAML text (the committed `api/openapi.yaml`).
 pub fn yaml() -> String {
-    ApiDoc::openapi().to_yaml().unwrap_or_default()
+    document().to_yaml().unwrap_or_default()
 }
 
 /// This document.
 #[utoipa::path(get, path = "/api/v1/openapi.json", tag = "service",
     responses((status = 200, description = "OpenAPI 3.1 document", content_type = "application/json")))]
 pub async fn openapi_json() -> Json<utoipa::openapi::OpenApi> {
-    Json(ApiDoc::openapi())
+    Json(document())
 }

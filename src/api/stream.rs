@@ -17,7 +17,7 @@ use std::time::Duration;
 
 use axum::extract::ws::rejection::WebSocketUpgradeRejection;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
-use axum::extract::{Path, Query, State};
+use axum::extract::{Path, State};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use futures_util::{Stream, StreamExt};
@@ -28,13 +28,22 @@ use tokio_stream::wrappers::errors::BroadcastStreamRecvError;
 
 use super::AppState;
 use super::error::ApiError;
-use super::jobs::{JobView, Params};
+use super::jobs::JobView;
+use super::query::{Int, Query};
 use crate::queue::{LiveEvent, points_message};
 use crate::series::Point;
 use crate::store::SeriesFilter;
 
 /// Points per replayed message.
 const REPLAY_BATCH: i64 = 1000;
+
+/// The query of `GET /api/v1/jobs/{id}/stream`.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StreamParams {
+    /// Replay stored points after this sequence number first (-1: all).
+    after_seq: Option<Int<-1, { i64::MAX }>>,
+}
 
 /// Stream a job's points over a WebSocket (message format in the module documentation).
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/stream", tag = "streams",
@@ -48,21 +57,10 @@ pub async fn stream_job(
     State(state): State<AppState>,
     caller: super::auth::Caller,
     Path(id): Path<String>,
-    Query(q): Params,
+    Query(q): Query<StreamParams>,
     ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Result<Response, ApiError> {
-    if let Some(k) = q.keys().find(|k| k.as_str() != "after_seq") {
-        return Err(ApiError::parameter(
-            k,
-            "unknown parameter; expected after_seq",
-        ));
-    }
-    let after = match q.get("after_seq") {
-        None => -1,
-        Some(v) => v.parse::<i64>().ok().filter(|n| *n >= -1).ok_or_else(|| {
-            ApiError::parameter("after_seq", format!("{v:?} is not an integer ≥ -1"))
-        })?,
-    };
+    let after = q.after_seq.map_or(-1, |Int(n)| n);
     state.store.job(&id).await?;
     let ws = ws.map_err(|e| {
         ApiError::parameter("Upgrade", format!("{e}: connect with a WebSocket client"))

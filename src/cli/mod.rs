@@ -248,23 +248,61 @@ pub fn main() -> ExitCode {
             checkpoint_dir,
             progress,
         } => run::run(&job, format, out.as_deref(), checkpoint_dir, progress),
-        Command::Bench {
-            what: BenchTarget::Gw { repeat },
-        } => bench::bench_gw(repeat),
-        Command::Bench {
-            what:
-                BenchTarget::Dem {
-                    n,
-                    phi,
-                    preshear,
-                    preshear_disp_max,
-                    settle,
-                    window,
-                    repeat,
-                    solvers,
-                    threads,
-                    seed,
-                },
+        Command::Bench { what } => bench(what),
+        Command::Serve {
+            addr,
+            db,
+            workers,
+            lease_secs,
+            grace_secs,
+            auth,
+        } => serve::serve(ServerConfig {
+            addr,
+            db,
+            queue: queue_config(workers, lease_secs, grace_secs),
+            limits: Limits::default(),
+            auth,
+        }),
+        Command::Backup { db, to } => store::backup(&db, &to),
+        Command::Admin { db, what } => store::admin(&db, what),
+        Command::Export { db, lab, to } => in_runtime(shearlab::archive::export(&db, &lab, &to)),
+        Command::Import { db, from, lab } => {
+            in_runtime(shearlab::archive::import(&db, &from, lab.as_deref()))
+        }
+        Command::Openapi => {
+            print!("{}", shearlab::api::openapi::yaml());
+            ExitCode::SUCCESS
+        }
+        Command::Convert {
+            file,
+            job,
+            theta_deg,
+            rotation_at_s,
+            eta12_ss_pa_s,
+            decimal,
+            format,
+        } => {
+            let opts = conversion_options(theta_deg, rotation_at_s, eta12_ss_pa_s, decimal);
+            convert::convert(&file, &job, &opts, format)
+        }
+    }
+}
+
+/// `shearlab bench gw|dem`.
+fn bench(what: BenchTarget) -> ExitCode {
+    match what {
+        BenchTarget::Gw { repeat } => bench::bench_gw(repeat),
+        BenchTarget::Dem {
+            n,
+            phi,
+            preshear,
+            preshear_disp_max,
+            settle,
+            window,
+            repeat,
+            solvers,
+            threads,
+            seed,
         } => {
             let config = bench::parse_dem_bench(&solvers, &threads).map(|(solvers, threads)| {
                 shearlab::bench::DemBench {
@@ -288,58 +326,35 @@ pub fn main() -> ExitCode {
                 }
             }
         }
-        Command::Serve {
-            addr,
-            db,
-            workers,
-            lease_secs,
-            grace_secs,
-            auth,
-        } => {
-            let mut queue = QueueConfig::default();
-            if let Some(w) = workers {
-                queue.workers = w.max(1);
-            }
-            queue.lease = server::seconds(lease_secs.max(1));
-            queue.grace = server::seconds(grace_secs);
-            serve::serve(ServerConfig {
-                addr,
-                db,
-                queue,
-                limits: Limits::default(),
-                auth,
-            })
-        }
-        Command::Backup { db, to } => store::backup(&db, &to),
-        Command::Admin { db, what } => store::admin(&db, what),
-        Command::Export { db, lab, to } => in_runtime(shearlab::archive::export(&db, &lab, &to)),
-        Command::Import { db, from, lab } => {
-            in_runtime(shearlab::archive::import(&db, &from, lab.as_deref()))
-        }
-        Command::Openapi => {
-            print!("{}", shearlab::api::openapi::yaml());
-            ExitCode::SUCCESS
-        }
-        Command::Convert {
-            file,
-            job,
-            theta_deg,
-            rotation_at_s,
-            eta12_ss_pa_s,
-            decimal,
-            format,
-        } => {
-            let opts = shearlab::experiment::convert::Options {
-                theta_deg,
-                rotation_at_s,
-                eta12_ss_pa_s,
-                decimal: decimal
-                    .as_deref()
-                    .and_then(shearlab::experiment::table::Decimal::parse)
-                    .flatten(),
-            };
-            convert::convert(&file, &job, &opts, format)
-        }
+    }
+}
+
+/// The queue's settings from `serve`'s options (at least one worker, a lease of a second).
+fn queue_config(workers: Option<usize>, lease_secs: u64, grace_secs: u64) -> QueueConfig {
+    let mut queue = QueueConfig::default();
+    if let Some(w) = workers {
+        queue.workers = w.max(1);
+    }
+    queue.lease = server::seconds(lease_secs.max(1));
+    queue.grace = server::seconds(grace_secs);
+    queue
+}
+
+/// How `convert` reads a file, from its options.
+fn conversion_options(
+    theta_deg: Option<f64>,
+    rotation_at_s: Option<f64>,
+    eta12_ss_pa_s: Option<f64>,
+    decimal: Option<String>,
+) -> shearlab::experiment::convert::Options {
+    shearlab::experiment::convert::Options {
+        theta_deg,
+        rotation_at_s,
+        eta12_ss_pa_s,
+        decimal: decimal
+            .as_deref()
+            .and_then(shearlab::experiment::table::Decimal::parse)
+            .flatten(),
     }
 }
 

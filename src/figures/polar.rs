@@ -140,102 +140,24 @@ pub fn polar_grid(
     strain_limit: Option<f64>,
 ) -> PolarGrid {
     let rings = rings.max(1);
-    // (angle, curve index, mirrored), computed angles first so they win over mirrors.
-    let mut placed: Vec<(f64, usize, bool)> = Vec::new();
-    let has = |placed: &[(f64, usize, bool)], t: f64| placed.iter().any(|p| p.0 == t);
-    for (i, c) in curves.iter().enumerate() {
-        if c.is_empty() {
-            continue;
-        }
-        let t = canonical(c.theta_deg, half);
-        if !has(&placed, t) {
-            placed.push((t, i, false));
-        }
-    }
-    let computed = placed.len();
-    for k in 0..computed {
-        let (t, i, _) = placed[k];
-        let m = canonical(if t == 0.0 { 0.0 } else { -t }, half);
-        if !has(&placed, m) {
-            placed.push((m, i, true));
-        }
-    }
-    let (lo, hi) = match half {
-        Half::Full => (f64::NEG_INFINITY, f64::INFINITY),
-        Half::Upper => (0.0, 180.0),
-        Half::Lower => (-180.0, 0.0),
-    };
-    placed.retain(|p| p.0 >= lo && p.0 <= hi);
-    placed.sort_by(|a, b| a.0.total_cmp(&b.0));
-
-    let n = placed.len();
-    let bounds: Vec<(f64, f64)> = (0..n)
-        .map(|k| {
-            let t = placed[k].0;
-            if half == Half::Full {
-                if n == 1 {
-                    return (t - 180.0, t + 180.0);
-                }
-                let prev = if k == 0 {
-                    placed[n - 1].0 - 360.0
-                } else {
-                    placed[k - 1].0
-                };
-                let next = if k + 1 == n {
-                    placed[0].0 + 360.0
-                } else {
-                    placed[k + 1].0
-                };
-                ((prev + t) / 2.0, (t + next) / 2.0)
-            } else {
-                let from = if k == 0 {
-                    lo
-                } else {
-                    (placed[k - 1].0 + t) / 2.0
-                };
-                let to = if k + 1 == n {
-                    hi
-                } else {
-                    (t + placed[k + 1].0) / 2.0
-                };
-                (from, to)
-            }
-        })
-        .collect();
-
+    let placed = place_angles(curves, half);
+    let bounds = sector_bounds(&placed, half);
     let strain_max = placed
         .iter()
-        .filter_map(|p| curves[p.1].strain.last().copied())
+        .filter_map(|p| curves[p.curve].strain.last().copied())
         .fold(0.0f64, f64::max);
     let strain_max = match strain_limit {
         Some(l) if l > 0.0 => l.min(strain_max),
         _ => strain_max,
     };
-    let mut sectors = Vec::with_capacity(n * rings);
+    let mut sectors = Vec::with_capacity(placed.len() * rings);
     if strain_max > 0.0 && eta12_ss.is_finite() && eta12_ss != 0.0 {
-        let width = strain_max / rings as f64;
-        for (&(t, i, mirrored), &(from, to)) in placed.iter().zip(&bounds) {
-            let curve = &curves[i];
-            let sign = if mirrored { quantity.parity() } else { 1.0 };
-            for r in 0..rings {
-                let mid = (r as f64 + 0.5) * width;
-                let Some(v) = curve.at(quantity.values(curve), mid) else {
-                    continue;
-                };
-                sectors.push(Sector {
-                    theta_from_deg: from,
-                    theta_to_deg: to,
-                    theta_deg: t,
-                    strain_from: r as f64 * width,
-                    strain_to: if r + 1 == rings {
-                        strain_max
-                    } else {
-                        (r + 1) as f64 * width
-                    },
-                    value: sign * v / eta12_ss,
-                    mirrored,
-                });
-            }
+        for (angle, &bound) in placed.iter().zip(&bounds) {
+            let ring = Rings {
+                count: rings,
+                strain_max,
+            };
+            sectors.extend(ring_sectors(curves, angle, bound, ring, quantity, eta12_ss));
         }
     }
     let value_min = sectors
@@ -256,6 +178,138 @@ pub fn polar_grid(
         value_max: if sectors.is_empty() { 0.0 } else { value_max },
         sectors,
     }
+}
+
+/// An angle of the map and the curve that fills it.
+#[derive(Debug, Clone, Copy)]
+struct Placed {
+    theta_deg: f64,
+    curve: usize,
+    /// Filled from the computed angle −θ by symmetry.
+    mirrored: bool,
+}
+
+/// The angles of the map in increasing order: the computed ones, then the mirrors −θ of
+/// those not computed themselves, within the half shown.
+fn place_angles(curves: &[Curve], half: Half) -> Vec<Placed> {
+    // Computed angles first so they win over mirrors.
+    let mut placed: Vec<Placed> = Vec::new();
+    let has = |placed: &[Placed], t: f64| placed.iter().any(|p| p.theta_deg == t);
+    for (i, c) in curves.iter().enumerate() {
+        if c.is_empty() {
+            continue;
+        }
+        let t = canonical(c.theta_deg, half);
+        if !has(&placed, t) {
+            placed.push(Placed {
+                theta_deg: t,
+                curve: i,
+                mirrored: false,
+            });
+        }
+    }
+    let computed = placed.len();
+    for k in 0..computed {
+        let Placed {
+            theta_deg: t,
+            curve: i,
+            ..
+        } = placed[k];
+        let m = canonical(if t == 0.0 { 0.0 } else { -t }, half);
+        if !has(&placed, m) {
+            placed.push(Placed {
+                theta_deg: m,
+                curve: i,
+                mirrored: true,
+            });
+        }
+    }
+    let (lo, hi) = half_range(half);
+    placed.retain(|p| p.theta_deg >= lo && p.theta_deg <= hi);
+    placed.sort_by(|a, b| a.theta_deg.total_cmp(&b.theta_deg));
+    placed
+}
+
+/// The angles a half of the disc spans.
+fn half_range(half: Half) -> (f64, f64) {
+    match half {
+        Half::Full => (f64::NEG_INFINITY, f64::INFINITY),
+        Half::Upper => (0.0, 180.0),
+        Half::Lower => (-180.0, 0.0),
+    }
+}
+
+/// Each angle's sector spans half way to its neighbours (around the disc when it is full,
+/// out to the edges of a half).
+fn sector_bounds(placed: &[Placed], half: Half) -> Vec<(f64, f64)> {
+    let n = placed.len();
+    let (lo, hi) = half_range(half);
+    let at = |k: usize| placed[k].theta_deg;
+    (0..n)
+        .map(|k| {
+            let t = at(k);
+            if half == Half::Full {
+                if n == 1 {
+                    return (t - 180.0, t + 180.0);
+                }
+                let prev = if k == 0 { at(n - 1) - 360.0 } else { at(k - 1) };
+                let next = if k + 1 == n { at(0) + 360.0 } else { at(k + 1) };
+                ((prev + t) / 2.0, (t + next) / 2.0)
+            } else {
+                let from = if k == 0 { lo } else { (at(k - 1) + t) / 2.0 };
+                let to = if k + 1 == n {
+                    hi
+                } else {
+                    (t + at(k + 1)) / 2.0
+                };
+                (from, to)
+            }
+        })
+        .collect()
+}
+
+/// Equal strain rings out to `strain_max`.
+#[derive(Debug, Clone, Copy)]
+struct Rings {
+    count: usize,
+    strain_max: f64,
+}
+
+/// The sectors of one angle, ring by ring (none where its curve has no value).
+fn ring_sectors(
+    curves: &[Curve],
+    angle: &Placed,
+    (from, to): (f64, f64),
+    rings: Rings,
+    quantity: Quantity,
+    eta12_ss: f64,
+) -> Vec<Sector> {
+    let curve = &curves[angle.curve];
+    let sign = if angle.mirrored {
+        quantity.parity()
+    } else {
+        1.0
+    };
+    let width = rings.strain_max / rings.count as f64;
+    (0..rings.count)
+        .filter_map(|r| {
+            let mid = (r as f64 + 0.5) * width;
+            let v = curve.at(quantity.values(curve), mid)?;
+            Some(Sector {
+                theta_from_deg: from,
+                theta_to_deg: to,
+                theta_deg: angle.theta_deg,
+                strain_from: r as f64 * width,
+                strain_to: if r + 1 == rings.count {
+                    rings.strain_max
+                } else {
+                    (r + 1) as f64 * width
+                },
+                value: sign * v / eta12_ss,
+                mirrored: angle.mirrored,
+            })
+        })
+        .collect()
 }
 
 #[cfg(test)]

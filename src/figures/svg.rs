@@ -261,107 +261,136 @@ pub fn polar(grid: &PolarGrid, title: &str) -> Result<String, FigureError> {
     {
         let root = SVGBackend::with_string(&mut out, (760, 620)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
-        let centre = (320.0, 330.0);
-        let radius = 230.0;
+        let disc = Disc {
+            centre: (320.0, 330.0),
+            radius: 230.0,
+        };
         root.draw(&Text::new(title.to_string(), (380, 24), centred(17)))
             .map_err(err)?;
-        let scale = if grid.strain_max > 0.0 {
-            radius / grid.strain_max
-        } else {
-            0.0
-        };
-        for s in &grid.sectors {
-            let (r1, r2) = (s.strain_from * scale, s.strain_to * scale);
-            let steps = (((s.theta_to_deg - s.theta_from_deg) / 2.0).ceil() as usize).max(2);
-            let at = |k: usize| {
-                s.theta_from_deg + (s.theta_to_deg - s.theta_from_deg) * k as f64 / steps as f64
-            };
-            let mut pts: Vec<(i32, i32)> =
-                (0..=steps).map(|k| polar_xy(centre, at(k), r2)).collect();
-            if r1 > 0.0 {
-                pts.extend((0..=steps).rev().map(|k| polar_xy(centre, at(k), r1)));
-            } else {
-                pts.push(polar_xy(centre, 0.0, 0.0));
-            }
-            root.draw(&Polygon::new(pts, map_colour(grid, s.value).filled()))
-                .map_err(err)?;
-        }
-        // Angle labels around the disc and strain rings.
-        for k in -3..=4 {
-            let t = 45.0 * k as f64;
-            let label = if k == 4 {
-                "±180°".to_string()
-            } else {
-                format!("{}°", k * 45)
-            };
-            root.draw(&Text::new(
-                label,
-                polar_xy(centre, t, radius + 24.0),
-                centred(13),
-            ))
-            .map_err(err)?;
-        }
-        for k in 1..=4 {
-            let r = radius * k as f64 / 4.0;
-            root.draw(&Circle::new(
-                (centre.0 as i32, centre.1 as i32),
-                r.round() as i32,
-                RGBColor(120, 120, 120).stroke_width(1),
-            ))
-            .map_err(err)?;
-            let (x, y) = polar_xy(centre, -90.0, r);
-            root.draw(&Text::new(
-                short(grid.strain_max * k as f64 / 4.0),
-                (x + 4, y - 8),
-                font(11),
-            ))
-            .map_err(err)?;
-        }
-        root.draw(&Text::new(
-            "radius: strain γ since the rotation (1); angle: θ",
-            (40, 600),
-            font(12),
-        ))
-        .map_err(err)?;
-        // Colour bar.
-        let (bx, by, bh) = (640, 110, 400);
-        let bars = 100;
-        let (lo, hi) = match grid.quantity {
-            Quantity::Eta12 => (grid.value_min, grid.value_max),
-            Quantity::Eta32 => {
-                let m = grid.value_max.abs().max(grid.value_min.abs());
-                (-m, m)
-            }
-        };
-        for k in 0..bars {
-            let v = lo + (hi - lo) * (k as f64 + 0.5) / bars as f64;
-            let y_top = by + bh - (k + 1) * bh / bars;
-            let y_bottom = by + bh - k * bh / bars;
-            root.draw(&Rectangle::new(
-                [(bx, y_top), (bx + 22, y_bottom)],
-                map_colour(grid, v).filled(),
-            ))
-            .map_err(err)?;
-        }
-        for k in 0..=4 {
-            let v = lo + (hi - lo) * k as f64 / 4.0;
-            let y = by + bh - k * bh / 4;
-            root.draw(&Text::new(
-                short(v),
-                (bx + 28, y),
-                font(12).pos(Pos::new(HPos::Left, VPos::Center)),
-            ))
-            .map_err(err)?;
-        }
-        let what = match grid.quantity {
-            Quantity::Eta12 => "η12 / η12_SS",
-            Quantity::Eta32 => "η32 / η12_SS",
-        };
-        root.draw(&Text::new(what, (bx + 11, by - 22), centred(14)))
-            .map_err(err)?;
+        draw_sectors(&root, grid, disc)?;
+        draw_disc_axes(&root, grid, disc)?;
+        draw_colour_bar(&root, grid)?;
         root.present().map_err(err)?;
     }
     Ok(out)
+}
+
+/// Where the polar map's disc is drawn.
+#[derive(Debug, Clone, Copy)]
+struct Disc {
+    centre: (f64, f64),
+    radius: f64,
+}
+
+/// The SVG drawing area of a figure.
+type Area<'b> = DrawingArea<SVGBackend<'b>, plotters::coord::Shift>;
+
+/// Each sector of the grid as a filled ring segment.
+fn draw_sectors(root: &Area<'_>, grid: &PolarGrid, disc: Disc) -> Result<(), FigureError> {
+    let Disc { centre, radius } = disc;
+    let scale = if grid.strain_max > 0.0 {
+        radius / grid.strain_max
+    } else {
+        0.0
+    };
+    for s in &grid.sectors {
+        let (r1, r2) = (s.strain_from * scale, s.strain_to * scale);
+        let steps = (((s.theta_to_deg - s.theta_from_deg) / 2.0).ceil() as usize).max(2);
+        let at = |k: usize| {
+            s.theta_from_deg + (s.theta_to_deg - s.theta_from_deg) * k as f64 / steps as f64
+        };
+        let mut pts: Vec<(i32, i32)> = (0..=steps).map(|k| polar_xy(centre, at(k), r2)).collect();
+        if r1 > 0.0 {
+            pts.extend((0..=steps).rev().map(|k| polar_xy(centre, at(k), r1)));
+        } else {
+            pts.push(polar_xy(centre, 0.0, 0.0));
+        }
+        root.draw(&Polygon::new(pts, map_colour(grid, s.value).filled()))
+            .map_err(err)?;
+    }
+    Ok(())
+}
+
+/// Angle labels around the disc, strain rings and their labels.
+fn draw_disc_axes(root: &Area<'_>, grid: &PolarGrid, disc: Disc) -> Result<(), FigureError> {
+    let Disc { centre, radius } = disc;
+    for k in -3..=4 {
+        let t = 45.0 * k as f64;
+        let label = if k == 4 {
+            "±180°".to_string()
+        } else {
+            format!("{}°", k * 45)
+        };
+        root.draw(&Text::new(
+            label,
+            polar_xy(centre, t, radius + 24.0),
+            centred(13),
+        ))
+        .map_err(err)?;
+    }
+    for k in 1..=4 {
+        let r = radius * k as f64 / 4.0;
+        root.draw(&Circle::new(
+            (centre.0 as i32, centre.1 as i32),
+            r.round() as i32,
+            RGBColor(120, 120, 120).stroke_width(1),
+        ))
+        .map_err(err)?;
+        let (x, y) = polar_xy(centre, -90.0, r);
+        root.draw(&Text::new(
+            short(grid.strain_max * k as f64 / 4.0),
+            (x + 4, y - 8),
+            font(11),
+        ))
+        .map_err(err)?;
+    }
+    root.draw(&Text::new(
+        "radius: strain γ since the rotation (1); angle: θ",
+        (40, 600),
+        font(12),
+    ))
+    .map_err(err)?;
+    Ok(())
+}
+
+/// The colour bar beside the disc, with its scale and the quantity's name.
+fn draw_colour_bar(root: &Area<'_>, grid: &PolarGrid) -> Result<(), FigureError> {
+    let (bx, by, bh) = (640, 110, 400);
+    let bars = 100;
+    let (lo, hi) = match grid.quantity {
+        Quantity::Eta12 => (grid.value_min, grid.value_max),
+        Quantity::Eta32 => {
+            let m = grid.value_max.abs().max(grid.value_min.abs());
+            (-m, m)
+        }
+    };
+    for k in 0..bars {
+        let v = lo + (hi - lo) * (k as f64 + 0.5) / bars as f64;
+        let y_top = by + bh - (k + 1) * bh / bars;
+        let y_bottom = by + bh - k * bh / bars;
+        root.draw(&Rectangle::new(
+            [(bx, y_top), (bx + 22, y_bottom)],
+            map_colour(grid, v).filled(),
+        ))
+        .map_err(err)?;
+    }
+    for k in 0..=4 {
+        let v = lo + (hi - lo) * k as f64 / 4.0;
+        let y = by + bh - k * bh / 4;
+        root.draw(&Text::new(
+            short(v),
+            (bx + 28, y),
+            font(12).pos(Pos::new(HPos::Left, VPos::Center)),
+        ))
+        .map_err(err)?;
+    }
+    let what = match grid.quantity {
+        Quantity::Eta12 => "η12 / η12_SS",
+        Quantity::Eta32 => "η32 / η12_SS",
+    };
+    root.draw(&Text::new(what, (bx + 11, by - 22), centred(14)))
+        .map_err(err)?;
+    Ok(())
 }
 
 /// Per-θ features: η12_min/η12_SS and η32(0⁺)/η12_SS against θ (Fig. 2(b, c)).

@@ -2,7 +2,7 @@
 
 use std::fmt;
 
-use super::{JobSpec, Kind, Preshear, Spacing, Stiffness};
+use super::{DemParams, JobSpec, Kind, Preshear, Spacing, Stiffness};
 
 /// Largest strain a job may ask for (before or after the rotation).
 pub const MAX_STRAIN: f64 = 1e6;
@@ -239,8 +239,17 @@ pub const DEM_TOLERANCE_RANGE: (f64, f64) = (1e-3, 1.0);
 pub const MIN_DEM_PARTICLES: usize = 50;
 pub const MAX_DEM_PARTICLES: usize = 100_000;
 
+/// The rules of a simulation job (its errors listed in this order).
 fn validate_dem(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
     let d = spec.dem.clone().unwrap_or_default();
+    dem_packing(spec, &d, phi_ok, r);
+    dem_replicas(spec, &d, r);
+    dem_contacts_and_steps(&d, r);
+    dem_protocol(spec, &d, r);
+}
+
+/// The packing: number of particles, volume fraction, size ratio, friction.
+fn dem_packing(spec: &JobSpec, d: &DemParams, phi_ok: bool, r: &mut Rules) {
     if !(MIN_DEM_PARTICLES..=MAX_DEM_PARTICLES).contains(&d.n) {
         r.fail(
             "dem.n",
@@ -261,6 +270,10 @@ fn validate_dem(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
     }
     r.range("dem.size_ratio", d.size_ratio, (1.0, CLOSED), (2.0, CLOSED));
     r.range("dem.mu", d.mu, (0.0, CLOSED), (10.0, CLOSED));
+}
+
+/// Replicas and the tolerance they measure the error against.
+fn dem_replicas(spec: &JobSpec, d: &DemParams, r: &mut Rules) {
     if !(1..=MAX_REPLICAS).contains(&d.replicas) {
         r.fail(
             "dem.replicas",
@@ -292,6 +305,10 @@ fn validate_dem(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
             );
         }
     }
+}
+
+/// The contact law (stiffnesses, damping), the numerics, the initial configuration.
+fn dem_contacts_and_steps(d: &DemParams, r: &mut Rules) {
     if let Stiffness::Value(kn) = d.kn {
         r.range("dem.kn", kn, (0.0, OPEN), (1e8, CLOSED));
     }
@@ -337,6 +354,10 @@ fn validate_dem(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
             (1.0, CLOSED),
         );
     }
+}
+
+/// The protocol as a simulation sees it: a preshear from rest, a bounded number of points.
+fn dem_protocol(spec: &JobSpec, d: &DemParams, r: &mut Rules) {
     match spec.protocol.preshear {
         Preshear::Steady => r.fail(
             "protocol.preshear",

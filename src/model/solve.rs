@@ -75,46 +75,10 @@ pub fn solve(
     plan: &GwPlan,
     on_angle: &mut dyn FnMut(AngleRun) -> ControlFlow<()>,
 ) -> Result<GwOutcome, ModelError> {
-    let params = plan.params;
-    let model = GwModel::new(plan.phi, params)?;
+    let model = GwModel::new(plan.phi, plan.params)?;
     let shear = StrainRate::simple_shear();
     let propagator = Propagator::new(&model, &shear)?;
-    let outputs = plan.output_strains.as_slice();
-    let thetas = &plan.theta_deg;
-    let method = params.method;
-
-    // Preshear: lab frame = frame of the unrotated shear, so the same operator applies.
-    let steady = propagator
-        .fixed_point()
-        .ok_or(ModelError::SingularSteadyState)?;
-    let preshear = match plan.preshear {
-        Preshear::Steady => Ok(steady),
-        Preshear::Strain(strain) => {
-            let rest = sym_to_vec6(&model.isotropic_fabric());
-            match method {
-                GwMethod::Exact => match propagator.first_jam(&rest, strain, model.xi_jam) {
-                    Some(at) => Err(at),
-                    None => Ok(propagator.propagate(&rest, strain)),
-                },
-                GwMethod::Adaptive => {
-                    let flow = ConstantFlow(shear.clone());
-                    let run = adaptive::integrate(
-                        &model,
-                        &flow,
-                        vec6_to_sym(&rest),
-                        &[strain],
-                        plan.tolerance,
-                    )?;
-                    match (run.jam, run.fabrics.last()) {
-                        (Some(at), _) => Err(at),
-                        (None, Some(a)) => Ok(sym_to_vec6(a)),
-                        (None, None) => Err(strain),
-                    }
-                }
-            }
-        }
-    };
-    let preshear = match preshear {
+    let preshear = match preshear_fabric(plan, &model, &shear, &propagator)? {
         Ok(a) => a,
         Err(at) => return Ok(jammed_in_preshear(plan, &model, at, on_angle)),
     };
@@ -123,75 +87,130 @@ pub fn solve(
         .viscosities(&preshear_fabric, &shear)
         .ok_or_else(|| ModelError::Inadmissible("the preshear state is jammed".into()))?
         .eta12;
-
-    let starts: Vec<Vector6<f64>> = thetas
-        .iter()
-        .map(|&t| {
-            let q = shear_frame_deg(t);
-            sym_to_vec6(&(q * preshear_fabric * q.transpose()))
-        })
-        .collect();
-
+    let starts = rotated_starts(&plan.theta_deg, &preshear_fabric);
     let mut accuracy = Accuracy {
-        method,
+        method: plan.params.method,
         tolerance: plan.tolerance,
         error_estimate: 0.0,
         jam_strain_rtol: JAM_STRAIN_RTOL,
         adaptive_steps: None,
         adaptive_rejected: None,
     };
-    let mut stopped = false;
-    match method {
+    let stopped = match plan.params.method {
         GwMethod::Exact => {
+            let outputs = plan.output_strains.as_slice();
             accuracy.error_estimate = exact_error_estimate(&propagator, &starts, outputs, &model);
-            let runs = exact_series(&model, &shear, &propagator, thetas, &starts, outputs)?;
-            for run in runs {
-                if on_angle(run).is_break() {
-                    stopped = true;
-                    break;
-                }
-            }
+            let runs = exact_series(
+                &model,
+                &shear,
+                &propagator,
+                &plan.theta_deg,
+                &starts,
+                outputs,
+            )?;
+            runs.into_iter().any(|run| on_angle(run).is_break())
         }
         GwMethod::Adaptive => {
-            let flow = ConstantFlow(shear.clone());
-            let mut totals = Stats::default();
-            for (&theta_deg, a0) in thetas.iter().zip(&starts) {
-                let run =
-                    adaptive::integrate(&model, &flow, vec6_to_sym(a0), outputs, plan.tolerance)?;
-                totals.accepted_steps += run.stats.accepted_steps;
-                totals.rejected_steps += run.stats.rejected_steps;
-                totals.error_estimate = totals.error_estimate.max(run.stats.error_estimate);
-                let mut angle = AngleRun {
-                    theta_deg,
-                    points: Vec::with_capacity(run.fabrics.len()),
-                    jam: run.jam.map(|strain| Jam {
-                        strain,
-                        phase: JamPhase::Rotation,
-                    }),
-                };
-                for (&strain, a) in outputs.iter().zip(&run.fabrics) {
-                    if !push_point(&model, &shear, &mut angle, strain, a)? {
-                        break;
-                    }
-                }
-                if on_angle(angle).is_break() {
-                    stopped = true;
-                    break;
-                }
-            }
-            accuracy.error_estimate = totals.error_estimate;
-            // A jam located by bisecting sub-steps is as accurate as the steps themselves.
-            accuracy.jam_strain_rtol = plan.tolerance.max(JAM_STRAIN_RTOL);
-            accuracy.adaptive_steps = Some(totals.accepted_steps);
-            accuracy.adaptive_rejected = Some(totals.rejected_steps);
+            adaptive_angles(plan, &model, &shear, &starts, &mut accuracy, on_angle)?
         }
-    }
+    };
     Ok(GwOutcome {
         eta12_ss: Some(eta12_ss),
         preshear_fabric,
         accuracy,
         stopped,
     })
+}
+
+/// The fabric after the preshear from rest along e1 (the steady state for a steady
+/// preshear), or the strain at which the preshear jammed.
+fn preshear_fabric(
+    plan: &GwPlan,
+    model: &GwModel,
+    shear: &StrainRate,
+    propagator: &Propagator,
+) -> Result<Result<Vector6<f64>, f64>, ModelError> {
+    // Preshear: lab frame = frame of the unrotated shear, so the same operator applies.
+    let steady = propagator
+        .fixed_point()
+        .ok_or(ModelError::SingularSteadyState)?;
+    let strain = match plan.preshear {
+        Preshear::Steady => return Ok(Ok(steady)),
+        Preshear::Strain(strain) => strain,
+    };
+    let rest = sym_to_vec6(&model.isotropic_fabric());
+    Ok(match plan.params.method {
+        GwMethod::Exact => match propagator.first_jam(&rest, strain, model.xi_jam) {
+            Some(at) => Err(at),
+            None => Ok(propagator.propagate(&rest, strain)),
+        },
+        GwMethod::Adaptive => {
+            let flow = ConstantFlow(shear.clone());
+            let run =
+                adaptive::integrate(model, &flow, vec6_to_sym(&rest), &[strain], plan.tolerance)?;
+            match (run.jam, run.fabrics.last()) {
+                (Some(at), _) => Err(at),
+                (None, Some(a)) => Ok(sym_to_vec6(a)),
+                (None, None) => Err(strain),
+            }
+        }
+    })
+}
+
+/// The preshear fabric seen from the frame of each rotated shear: the start of each angle.
+fn rotated_starts(thetas: &[f64], preshear_fabric: &Matrix3<f64>) -> Vec<Vector6<f64>> {
+    thetas
+        .iter()
+        .map(|&t| {
+            let q = shear_frame_deg(t);
+            sym_to_vec6(&(q * preshear_fabric * q.transpose()))
+        })
+        .collect()
+}
+
+/// Every angle with the adaptive integrator, handed over one by one; the step statistics go
+/// into `accuracy`. True if `on_angle` asked to stop.
+fn adaptive_angles(
+    plan: &GwPlan,
+    model: &GwModel,
+    shear: &StrainRate,
+    starts: &[Vector6<f64>],
+    accuracy: &mut Accuracy,
+    on_angle: &mut dyn FnMut(AngleRun) -> ControlFlow<()>,
+) -> Result<bool, ModelError> {
+    let outputs = plan.output_strains.as_slice();
+    let flow = ConstantFlow(shear.clone());
+    let mut totals = Stats::default();
+    let mut stopped = false;
+    for (&theta_deg, a0) in plan.theta_deg.iter().zip(starts) {
+        let run = adaptive::integrate(model, &flow, vec6_to_sym(a0), outputs, plan.tolerance)?;
+        totals.accepted_steps += run.stats.accepted_steps;
+        totals.rejected_steps += run.stats.rejected_steps;
+        totals.error_estimate = totals.error_estimate.max(run.stats.error_estimate);
+        let mut angle = AngleRun {
+            theta_deg,
+            points: Vec::with_capacity(run.fabrics.len()),
+            jam: run.jam.map(|strain| Jam {
+                strain,
+                phase: JamPhase::Rotation,
+            }),
+        };
+        for (&strain, a) in outputs.iter().zip(&run.fabrics) {
+            if !push_point(model, shear, &mut angle, strain, a)? {
+                break;
+            }
+        }
+        if on_angle(angle).is_break() {
+            stopped = true;
+            break;
+        }
+    }
+    accuracy.error_estimate = totals.error_estimate;
+    // A jam located by bisecting sub-steps is as accurate as the steps themselves.
+    accuracy.jam_strain_rtol = plan.tolerance.max(JAM_STRAIN_RTOL);
+    accuracy.adaptive_steps = Some(totals.accepted_steps);
+    accuracy.adaptive_rejected = Some(totals.rejected_steps);
+    Ok(stopped)
 }
 
 /// Add the point of fabric `a` at `strain` to `angle`; if the fabric is jammed there (only

@@ -1,6 +1,7 @@
 //! One worker: claim, run the engine off the runtime, store and broadcast its points, keep
 //! the lease alive, honour cancellation and shutdown, record the outcome.
 
+use std::collections::HashMap;
 use std::ops::ControlFlow;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -13,7 +14,7 @@ use super::{Shared, raised};
 use crate::engine::{self, Report, Sink};
 use crate::job;
 use crate::series::Point;
-use crate::store::{Failure, FailureReason, JobStatus, RunOutcome};
+use crate::store::{Failure, FailureReason, JobRecord, JobStatus, RunOutcome};
 
 /// A job whose points could not be stored is re-queued up to this many attempts, then fails.
 const MAX_ATTEMPTS_AFTER_STORE_FAILURE: i64 = 3;
@@ -134,15 +135,7 @@ enum Ending {
 
 async fn run(shared: &Shared, claim: crate::store::Claim) {
     let job = claim.job;
-    info!(attempt = job.attempts, "job started");
-    if let Err(e) = shared
-        .store
-        .start_run(&job.id, job.attempts, &shared.owner)
-        .await
-    {
-        warn!(error = %e, "recording the run's provenance failed");
-    }
-    shared.hub.publish_status(&job);
+    open_run(shared, &job).await;
     let planned = match job::parse(&claim.spec) {
         Ok(planned) => planned,
         Err(e) => {
@@ -155,20 +148,10 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
             return;
         }
     };
-    // A job that ran before (crash, shutdown, lost lease) resumes from its checkpoints.
-    let resume = match shared.store.checkpoints(&job.id).await {
-        Ok(c) => c,
-        Err(e) => {
-            warn!(error = %e, "reading checkpoints failed; starting from the beginning");
-            Default::default()
-        }
-    };
-    if !resume.is_empty() {
-        info!(tracks = resume.len(), "resuming from checkpoints");
-    }
+    let resume = checkpoints_to_resume(shared, &job.id).await;
     let stop = Arc::new(AtomicBool::new(false));
     shared.running_insert(&job.id, stop.clone());
-    let (tx, mut rx) = mpsc::channel::<Message>(16);
+    let (tx, rx) = mpsc::channel::<Message>(16);
     let sink_stop = stop.clone();
     let engine = tokio::task::spawn_blocking(move || {
         let mut sink = ChannelSink {
@@ -177,84 +160,7 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
         };
         engine::run_resuming(&planned, &mut sink, &resume)
     });
-
-    let lease_ms = shared.config.lease.as_millis() as i64;
-    let mut heartbeat = tokio::time::interval(shared.config.lease / 3);
-    let mut releasing = shared.releasing.clone();
-    let mut progress = 0.0;
-    let mut announced = -1.0;
-    let mut stored = job.points;
-    let mut ending = Ending::Finished;
-    loop {
-        tokio::select! {
-            msg = rx.recv() => match msg {
-                Some(Message::Points(batch)) => {
-                    // After a failure nothing more is stored: the series must have no hole.
-                    if !matches!(ending, Ending::Finished | Ending::Released) {
-                        continue;
-                    }
-                    match shared.store.insert_points(&job.id, &shared.owner, &batch).await {
-                        Ok(new) => {
-                            stored += new as i64;
-                            shared.hub.publish_points(&job.id, Arc::new(super::LiveBatch::new(batch)));
-                        }
-                        Err(crate::store::StoreError::Conflict(_)) => {
-                            warn!("lease lost; stopping");
-                            stop.store(true, Ordering::Relaxed);
-                            ending = Ending::LeaseLost;
-                        }
-                        Err(e) => {
-                            stop.store(true, Ordering::Relaxed);
-                            ending = Ending::StoreFailed(e.to_string());
-                        }
-                    }
-                }
-                Some(Message::Progress(p)) => progress = p,
-                Some(Message::Checkpoint { track, strain, data }) => {
-                    if !matches!(ending, Ending::Finished | Ending::Released) {
-                        continue;
-                    }
-                    match shared.store.save_checkpoint(&job.id, &shared.owner, &track, strain, &data).await {
-                        Ok(()) => {}
-                        Err(crate::store::StoreError::Conflict(_)) => {
-                            warn!("lease lost; stopping");
-                            stop.store(true, Ordering::Relaxed);
-                            ending = Ending::LeaseLost;
-                        }
-                        // A missing checkpoint costs recomputation after a crash, not data.
-                        Err(e) => warn!(error = %e, track, "saving a checkpoint failed"),
-                    }
-                }
-                None => break,
-            },
-            _ = heartbeat.tick() => {
-                match shared.store.heartbeat(&job.id, &shared.owner, lease_ms, progress).await {
-                    Ok(Some(JobStatus::CancelRequested)) => stop.store(true, Ordering::Relaxed),
-                    // Listeners of the events stream (the dashboard's jobs list) see progress
-                    // move, once per heartbeat, when it moved.
-                    Ok(Some(status)) if progress > announced => {
-                        announced = progress;
-                        let mut event = super::JobEvent::from(&job);
-                        event.status = status;
-                        event.progress = progress;
-                        event.points = stored;
-                        shared.hub.publish_progress(event);
-                    }
-                    Ok(Some(_)) => {}
-                    Ok(None) => {
-                        warn!("lease lost; stopping");
-                        stop.store(true, Ordering::Relaxed);
-                        ending = Ending::LeaseLost;
-                    }
-                    Err(e) => warn!(error = %e, "heartbeat failed"),
-                }
-            }
-            _ = raised(&mut releasing), if matches!(ending, Ending::Finished) => {
-                stop.store(true, Ordering::Relaxed);
-                ending = Ending::Released;
-            }
-        }
-    }
+    let ending = Watch::new(shared, &job, &stop).follow(rx).await;
     let result = engine.await;
     shared.running_remove(&job.id, &stop);
     let timing = match &result {
@@ -267,6 +173,179 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
         Ending::LeaseLost => Some(RunOutcome::LeaseLost),
         Ending::StoreFailed(_) => Some(RunOutcome::StoreFailed),
     };
+    settle(shared, &job, ending, result).await;
+    close_run(shared, &job, early_outcome, timing).await;
+}
+
+/// Record that a run started (its provenance) and tell the listeners.
+async fn open_run(shared: &Shared, job: &JobRecord) {
+    info!(attempt = job.attempts, "job started");
+    if let Err(e) = shared
+        .store
+        .start_run(&job.id, job.attempts, &shared.owner)
+        .await
+    {
+        warn!(error = %e, "recording the run's provenance failed");
+    }
+    shared.hub.publish_status(job);
+}
+
+/// The checkpoints a job that ran before (crash, shutdown, lost lease) resumes from.
+async fn checkpoints_to_resume(shared: &Shared, id: &str) -> HashMap<String, Vec<u8>> {
+    let resume = match shared.store.checkpoints(id).await {
+        Ok(c) => c,
+        Err(e) => {
+            warn!(error = %e, "reading checkpoints failed; starting from the beginning");
+            Default::default()
+        }
+    };
+    if !resume.is_empty() {
+        info!(tracks = resume.len(), "resuming from checkpoints");
+    }
+    resume
+}
+
+/// A running job seen from the runtime: stores what the engine sends, keeps the lease,
+/// and decides how the run ends.
+struct Watch<'a> {
+    shared: &'a Shared,
+    job: &'a JobRecord,
+    stop: &'a AtomicBool,
+    progress: f64,
+    /// The progress last announced on the events stream.
+    announced: f64,
+    /// Points stored so far.
+    stored: i64,
+    ending: Ending,
+}
+
+impl<'a> Watch<'a> {
+    fn new(shared: &'a Shared, job: &'a JobRecord, stop: &'a AtomicBool) -> Self {
+        Watch {
+            shared,
+            job,
+            stop,
+            progress: 0.0,
+            announced: -1.0,
+            stored: job.points,
+            ending: Ending::Finished,
+        }
+    }
+
+    /// Follow the engine until its channel closes, beating the lease meanwhile.
+    async fn follow(mut self, mut rx: mpsc::Receiver<Message>) -> Ending {
+        let mut heartbeat = tokio::time::interval(self.shared.config.lease / 3);
+        let mut releasing = self.shared.releasing.clone();
+        loop {
+            tokio::select! {
+                msg = rx.recv() => match msg {
+                    Some(Message::Points(batch)) => self.store_points(batch).await,
+                    Some(Message::Progress(p)) => self.progress = p,
+                    Some(Message::Checkpoint { track, strain, data }) => {
+                        self.save_checkpoint(&track, strain, &data).await
+                    }
+                    None => break,
+                },
+                _ = heartbeat.tick() => self.beat().await,
+                _ = raised(&mut releasing), if matches!(self.ending, Ending::Finished) => {
+                    self.stop_with(Ending::Released);
+                }
+            }
+        }
+        self.ending
+    }
+
+    /// Stop the engine; the run ends this way.
+    fn stop_with(&mut self, ending: Ending) {
+        self.stop.store(true, Ordering::Relaxed);
+        self.ending = ending;
+    }
+
+    /// Whether what the engine sends is still stored (after a failure nothing more is: the
+    /// series must have no hole).
+    fn storing(&self) -> bool {
+        matches!(self.ending, Ending::Finished | Ending::Released)
+    }
+
+    /// Store a batch of points and broadcast it.
+    async fn store_points(&mut self, batch: Vec<Point>) {
+        if !self.storing() {
+            return;
+        }
+        let (shared, id) = (self.shared, &self.job.id);
+        match shared.store.insert_points(id, &shared.owner, &batch).await {
+            Ok(new) => {
+                self.stored += new as i64;
+                shared
+                    .hub
+                    .publish_points(id, Arc::new(super::LiveBatch::new(batch)));
+            }
+            Err(crate::store::StoreError::Conflict(_)) => {
+                warn!("lease lost; stopping");
+                self.stop_with(Ending::LeaseLost);
+            }
+            Err(e) => self.stop_with(Ending::StoreFailed(e.to_string())),
+        }
+    }
+
+    /// Save a track's checkpoint.
+    async fn save_checkpoint(&mut self, track: &str, strain: f64, data: &[u8]) {
+        if !self.storing() {
+            return;
+        }
+        let (shared, id) = (self.shared, &self.job.id);
+        match shared
+            .store
+            .save_checkpoint(id, &shared.owner, track, strain, data)
+            .await
+        {
+            Ok(()) => {}
+            Err(crate::store::StoreError::Conflict(_)) => {
+                warn!("lease lost; stopping");
+                self.stop_with(Ending::LeaseLost);
+            }
+            // A missing checkpoint costs recomputation after a crash, not data.
+            Err(e) => warn!(error = %e, track, "saving a checkpoint failed"),
+        }
+    }
+
+    /// Renew the lease, see a cancellation, announce progress.
+    async fn beat(&mut self) {
+        let (shared, job) = (self.shared, self.job);
+        let lease_ms = shared.config.lease.as_millis() as i64;
+        match shared
+            .store
+            .heartbeat(&job.id, &shared.owner, lease_ms, self.progress)
+            .await
+        {
+            Ok(Some(JobStatus::CancelRequested)) => self.stop.store(true, Ordering::Relaxed),
+            // Listeners of the events stream (the dashboard's jobs list) see progress
+            // move, once per heartbeat, when it moved.
+            Ok(Some(status)) if self.progress > self.announced => {
+                self.announced = self.progress;
+                let mut event = super::JobEvent::from(job);
+                event.status = status;
+                event.progress = self.progress;
+                event.points = self.stored;
+                shared.hub.publish_progress(event);
+            }
+            Ok(Some(_)) => {}
+            Ok(None) => {
+                warn!("lease lost; stopping");
+                self.stop_with(Ending::LeaseLost);
+            }
+            Err(e) => warn!(error = %e, "heartbeat failed"),
+        }
+    }
+}
+
+/// Give the job back, fail it, or record its report, as the run ended.
+async fn settle(
+    shared: &Shared,
+    job: &JobRecord,
+    ending: Ending,
+    result: Result<Result<Report, engine::EngineError>, tokio::task::JoinError>,
+) {
     match ending {
         Ending::LeaseLost => {}
         Ending::Released => {
@@ -303,6 +382,15 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
             }
         },
     }
+}
+
+/// Record how the run ended (the job's status when it ended by itself) and its timing.
+async fn close_run(
+    shared: &Shared,
+    job: &JobRecord,
+    early_outcome: Option<RunOutcome>,
+    timing: Option<(f64, f64)>,
+) {
     let outcome = match early_outcome {
         Some(o) => o,
         None => match shared.store.job(&job.id).await {
@@ -319,8 +407,6 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
     }
 }
 
-/// A finished run: cancelled if the sink stopped it, failed (`jammed`) if every angle jammed
-/// before producing anything beyond 0⁺, else succeeded with the jammed angles listed.
 async fn record_report(shared: &Shared, id: &str, report: &Report) {
     let timing = Some((report.timing.wall_s, report.timing.cpu_s));
     if report.stopped {
