@@ -28,8 +28,13 @@ pub fn document() -> utoipa::openapi::OpenApi {
     let mut doc = ApiDoc::openapi();
     let mut schemas = Vec::new();
     for route in super::routes::all() {
+        let mut operation = (route.operation)();
+        let tags = (route.tags)();
+        if !tags.is_empty() {
+            operation.tags = Some(tags.into_iter().map(String::from).collect());
+        }
         doc.paths
-            .add_path_operation((route.path)(), (route.methods)(), (route.operation)());
+            .add_path_operation((route.path)(), (route.methods)(), operation);
         (route.schemas)(&mut schemas);
     }
     doc.components

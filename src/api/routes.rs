@@ -34,6 +34,8 @@ pub struct Route {
     pub operation: fn() -> Operation,
     /// The schemas its operation refers to.
     pub schemas: fn(&mut Vec<(String, RefOr<Schema>)>),
+    /// Its tags (the `tag = ` of its `#[utoipa::path]`).
+    pub tags: fn() -> Vec<&'static str>,
     /// The handler, served at the given methods.
     pub handler: fn(MethodFilter) -> MethodRouter<AppState>,
 }
@@ -53,6 +55,7 @@ macro_rules! route {
             methods: <$doc as utoipa::Path>::methods,
             operation: <$doc as utoipa::Path>::operation,
             schemas: <$doc as utoipa::__dev::SchemaReferences>::schemas,
+            tags: <$doc as utoipa::__dev::Tags>::tags,
             handler: |methods| axum::routing::on(methods, $handler),
         }
     };
