@@ -226,7 +226,11 @@ mod tests {
     fn same_as_ryu(x: f64) {
         let mut ours = ShortestF64::new();
         let mut ryu = ryu::Buffer::new();
-        let expected = if x.is_finite() { ryu.format_finite(x) } else { "nan" };
+        let expected = if x.is_finite() {
+            ryu.format_finite(x)
+        } else {
+            "nan"
+        };
         let got = ours.format(x);
         assert_eq!(got, expected, "bits {:#018x}", x.to_bits());
         if x.is_finite() {
@@ -258,7 +262,7 @@ mod tests {
             f64::MAX,
             f64::MIN_POSITIVE,
             5e-324,
-            2.2250738585072009e-308,
+            f64::from_bits(0x000f_ffff_ffff_ffff), // the largest subnormal
             f64::NAN,
             f64::INFINITY,
             f64::NEG_INFINITY,

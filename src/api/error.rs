@@ -64,7 +64,7 @@ pub enum ApiError {
     TooManyRequests { message: String, retry_after_s: u64 },
     /// An uploaded file that cannot be used (its class, line and column inside).
     #[error("rejected file: {0}")]
-    Data(crate::experiment::DataError),
+    Data(crate::experiment::Rejected),
 }
 
 impl ApiError {
@@ -151,7 +151,9 @@ impl ApiError {
             ApiError::Forbidden(_) => StatusCode::FORBIDDEN,
             ApiError::TooManyRequests { .. } => StatusCode::TOO_MANY_REQUESTS,
             ApiError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
-            ApiError::Data(e) if e.kind == DataErrorKind::TooLarge => StatusCode::PAYLOAD_TOO_LARGE,
+            ApiError::Data(r) if r.kind() == DataErrorKind::TooLarge => {
+                StatusCode::PAYLOAD_TOO_LARGE
+            }
             ApiError::Data(_) => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
@@ -169,7 +171,7 @@ impl ApiError {
             ApiError::Forbidden(_) => ("forbidden", "Forbidden"),
             ApiError::TooManyRequests { .. } => ("too-many-requests", "Limit reached"),
             ApiError::TooLarge(_) => ("too-large", "Request body too large"),
-            ApiError::Data(e) => (data_slug(e.kind), "Rejected file"),
+            ApiError::Data(r) => (data_slug(r.kind()), "Rejected file"),
             ApiError::Internal(_) => ("internal", "Internal error"),
         }
     }
@@ -193,12 +195,16 @@ impl ApiError {
                 line: None,
                 column: None,
             }],
-            ApiError::Data(e) => vec![ProblemField {
-                field: e.field.clone().unwrap_or_else(|| "file".into()),
-                message: e.to_string(),
-                line: e.line,
-                column: e.column,
-            }],
+            ApiError::Data(r) => r
+                .errors
+                .iter()
+                .map(|e| ProblemField {
+                    field: e.field.clone().unwrap_or_else(|| "file".into()),
+                    message: e.to_string(),
+                    line: e.line,
+                    column: e.column,
+                })
+                .collect(),
             _ => vec![],
         }
     }

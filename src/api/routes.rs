@@ -73,6 +73,7 @@ pub fn all() -> Vec<Route> {
         route!(Caller, jobs::get_series),
         route!(Caller, provenance::get_provenance),
         route!(Upload, experiments::upload_data),
+        route!(Upload, experiments::preview_data),
         route!(Caller, experiments::list_data),
         route!(Caller, experiments::get_upload),
         route!(Caller, experiments::get_upload_file),

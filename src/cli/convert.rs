@@ -18,7 +18,7 @@ pub fn convert(
     opts: &shearlab::experiment::convert::Options,
     format: Format,
 ) -> ExitCode {
-    use shearlab::experiment::{convert, summary};
+    use shearlab::experiment::summary;
     let read = |p: &Path| fs::read(p).map_err(|e| format!("cannot read {}: {e}", p.display()));
     let (bytes, job_text) = match (read(file), read(job_path)) {
         (Ok(b), Ok(j)) => (b, j),
@@ -27,7 +27,12 @@ pub fn convert(
             return ExitCode::from(EXIT_FAILURE);
         }
     };
-    let plan = match job::parse(&String::from_utf8_lossy(&job_text)).map(job::Job::into_plan) {
+    let parsed = job::parse(&String::from_utf8_lossy(&job_text));
+    let profile = parsed
+        .as_ref()
+        .ok()
+        .and_then(|j| j.spec().instrument_profile.clone());
+    let plan = match parsed.map(job::Job::into_plan) {
         Ok(job::Plan::Experiment(plan)) => plan,
         Ok(_) => {
             eprintln!(
@@ -44,13 +49,21 @@ pub fn convert(
             return ExitCode::from(EXIT_INVALID);
         }
     };
-    let converted = match convert::convert(&bytes, &plan.conversion(), opts) {
-        Ok(c) => c,
-        Err(e) => {
-            eprintln!("rejected file {}: {e}", file.display());
-            return ExitCode::from(EXIT_INVALID);
-        }
-    };
+    let setup = plan.conversion();
+    let converted =
+        match shearlab::experiment::ingest::ingest(&setup, profile.as_ref(), &bytes, opts) {
+            Ok(c) => c,
+            Err(r) => {
+                eprintln!("rejected file {}:", file.display());
+                for e in &r.errors {
+                    eprintln!("  {e}");
+                }
+                if r.omitted > 0 {
+                    eprintln!("  and {} more", r.omitted);
+                }
+                return ExitCode::from(EXIT_INVALID);
+            }
+        };
     let mut seq = 0;
     let mut angles = converted.angles;
     for a in &mut angles {

@@ -121,8 +121,9 @@ enum Command {
         /// The experiment's job specification (JSON).
         #[arg(long)]
         job: PathBuf,
-        #[arg(long)]
-        theta_deg: Option<f64>,
+        /// The file's angle, or one per block (`90,180`).
+        #[arg(long, value_delimiter = ',')]
+        theta_deg: Vec<f64>,
         /// Time of the rotation on the file's clock, s (earlier rows are the preshear).
         #[arg(long)]
         rotation_at_s: Option<f64>,
@@ -132,6 +133,12 @@ enum Command {
         /// Decimal separator: detected unless given.
         #[arg(long, value_parser = ["point", "comma"])]
         decimal: Option<String>,
+        /// Explicit column mapping, e.g. `F_parallel:Force parallel,F_perp:Kraft 2 [mN]`.
+        #[arg(long)]
+        columns: Option<String>,
+        /// Axes of Fx/Fz columns: flow or stage.
+        #[arg(long, value_parser = ["flow", "stage"])]
+        force_axes: Option<String>,
         #[arg(long, value_enum, default_value_t = Format::Csv)]
         format: Format,
     },
@@ -190,7 +197,7 @@ enum BenchTarget {
         repeat: usize,
     },
     /// DEM: cost per step, its split and its growth with N, for each linear solver and
-    /// thread count, measured on sheared states (README, "DEM benchmark").
+    /// thread count, measured on sheared states (docs/benchmarks.md, "DEM step cost").
     Dem {
         /// Particle numbers, comma separated.
         #[arg(long, value_delimiter = ',', default_value = "500,1000,2000")]
@@ -280,9 +287,24 @@ pub fn main() -> ExitCode {
             rotation_at_s,
             eta12_ss_pa_s,
             decimal,
+            columns,
+            force_axes,
             format,
         } => {
-            let opts = conversion_options(theta_deg, rotation_at_s, eta12_ss_pa_s, decimal);
+            let opts = match conversion_options(
+                theta_deg,
+                rotation_at_s,
+                eta12_ss_pa_s,
+                decimal,
+                columns,
+                force_axes,
+            ) {
+                Ok(opts) => opts,
+                Err(e) => {
+                    eprintln!("error: --columns: {e}");
+                    return ExitCode::from(EXIT_INVALID);
+                }
+            };
             convert::convert(&file, &job, &opts, format)
         }
     }
@@ -340,14 +362,19 @@ fn queue_config(workers: Option<usize>, lease_secs: u64, grace_secs: u64) -> Que
     queue
 }
 
-/// How `convert` reads a file, from its options.
+/// How `convert` reads a file, from its options (an unreadable `--columns` is the error).
 fn conversion_options(
-    theta_deg: Option<f64>,
+    theta_deg: Vec<f64>,
     rotation_at_s: Option<f64>,
     eta12_ss_pa_s: Option<f64>,
     decimal: Option<String>,
-) -> shearlab::experiment::convert::Options {
-    shearlab::experiment::convert::Options {
+    columns: Option<String>,
+    force_axes: Option<String>,
+) -> Result<shearlab::experiment::convert::Options, String> {
+    let columns =
+        shearlab::experiment::columns::ColumnMap::parse(columns.as_deref().unwrap_or_default())
+            .map_err(|e| e.to_string())?;
+    Ok(shearlab::experiment::convert::Options {
         theta_deg,
         rotation_at_s,
         eta12_ss_pa_s,
@@ -355,7 +382,11 @@ fn conversion_options(
             .as_deref()
             .and_then(shearlab::experiment::table::Decimal::parse)
             .flatten(),
-    }
+        columns,
+        force_axes: force_axes
+            .as_deref()
+            .and_then(shearlab::experiment::columns::ForceAxes::parse),
+    })
 }
 
 /// Run a store command to completion: its report on stdout, or its error on stderr.

@@ -24,8 +24,9 @@ use std::sync::mpsc;
 use serde::{Deserialize, Serialize};
 
 use super::lees_edwards::LeesEdwardsBox;
+use super::lfdem::RestartContact;
 use super::packing::{PackingError, generate};
-use super::simulation::{Observation, Simulation, SimulationError, SimulationState};
+use super::simulation::{Observation, RestartError, Simulation, SimulationError, SimulationState};
 use crate::analysis::statistics::{block_standard_error, mean_and_standard_error};
 use crate::job::plan::{DemPlan, Packing, Track};
 use crate::model::tensor::{shear_frame_deg, sym_to_vec6};
@@ -35,7 +36,7 @@ use crate::series::Point;
 pub const FABRIC_GAP: f64 = 0.05;
 
 /// Version of the checkpoint encoding; a checkpoint of another version is not used.
-const CHECKPOINT_FORMAT: u32 = 1;
+const CHECKPOINT_FORMAT: u32 = 2;
 
 /// How the simulation was done and how far to trust it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -143,11 +144,52 @@ struct TrackCheckpoint {
     state: SimulationState,
 }
 
+/// A state to start from (`dem.initial`).
+struct Initial {
+    radii: Vec<f64>,
+    positions: Vec<nalgebra::Vector3<f64>>,
+    cell: LeesEdwardsBox,
+    /// Contact springs of a restart state (none for a configuration file).
+    contacts: Vec<RestartContact>,
+    phi: f64,
+}
+
+/// Read `dem.initial`: an LF_DEM configuration (text, its first line starts with `#`) or
+/// an LF_DEM binary restart state (positions, box, Lees–Edwards offset, contact springs;
+/// docs/dem-lfdem.md).
+fn read_initial(path: &str) -> Result<Initial, DemError> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| DemError::Initial(format!("dem.initial: cannot read {path}: {e}")))?;
+    let failed = |e: &dyn std::fmt::Display| DemError::Initial(format!("dem.initial: {path}: {e}"));
+    if bytes.first() == Some(&b'#') {
+        let text = std::str::from_utf8(&bytes).map_err(|e| failed(&e))?;
+        let c = super::lfdem::parse(text).map_err(|e| failed(&e))?;
+        Ok(Initial {
+            radii: c.radii,
+            positions: c.positions,
+            cell: c.cell,
+            contacts: Vec::new(),
+            phi: c.phi,
+        })
+    } else {
+        let state = super::lfdem::parse_binary(&bytes).map_err(|e| failed(&e))?;
+        let r = state.restart();
+        let c = r.configuration;
+        Ok(Initial {
+            radii: c.radii,
+            positions: c.positions,
+            cell: c.cell,
+            contacts: r.contacts,
+            phi: c.phi,
+        })
+    }
+}
+
 /// Everything the tracks share, fixed by the plan.
 struct Setup<'a> {
     plan: &'a DemPlan,
     spec_hash: &'a str,
-    initial: Option<(Vec<f64>, Vec<nalgebra::Vector3<f64>>, LeesEdwardsBox)>,
+    initial: Option<Initial>,
     /// Outputs of the preshear (k = 1..=intervals) and of a branch (k = 0..=outputs).
     intervals: usize,
     outputs: usize,
@@ -156,10 +198,23 @@ struct Setup<'a> {
 
 impl Setup<'_> {
     fn simulation(&self, replica: u32) -> Result<Simulation, DemError> {
-        let (radii, positions, cell) = match &self.initial {
-            Some(c) => c.clone(),
+        let plan = self.plan;
+        let mut sim = match &self.initial {
+            Some(c) => Simulation::with_contacts(
+                c.radii.clone(),
+                c.positions.clone(),
+                c.cell.clone(),
+                &c.contacts,
+                plan.hydrodynamics,
+                plan.contact,
+                plan.numerics,
+            )
+            .map_err(|e| match e {
+                RestartError::Simulation(source) => DemError::Simulation { replica, source },
+                e => DemError::Initial(format!("dem.initial: {e}")),
+            })?,
             None => {
-                let (n, size_ratio, seed) = match self.plan.packing {
+                let (n, size_ratio, seed) = match plan.packing {
                     Packing::Generated {
                         n,
                         size_ratio,
@@ -172,22 +227,20 @@ impl Setup<'_> {
                 let p = generate(
                     n,
                     size_ratio,
-                    self.plan.phi,
+                    plan.phi,
                     seed.wrapping_add(u64::from(replica)),
                 )?;
-                (p.radii, p.positions, p.cell)
+                Simulation::new(
+                    p.radii,
+                    p.positions,
+                    p.cell,
+                    plan.hydrodynamics,
+                    plan.contact,
+                    plan.numerics,
+                )
+                .map_err(|source| DemError::Simulation { replica, source })?
             }
         };
-        let plan = self.plan;
-        let mut sim = Simulation::new(
-            radii,
-            positions,
-            cell,
-            plan.hydrodynamics,
-            plan.contact,
-            plan.numerics,
-        )
-        .map_err(|source| DemError::Simulation { replica, source })?;
         sim.tune_stiffness(plan.tuning.kn, plan.tuning.kt);
         Ok(sim)
     }
@@ -477,17 +530,14 @@ pub fn solve(
     let preshear = plan.preshear_strain;
     let initial = match &plan.packing {
         Packing::File(path) => {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| DemError::Initial(format!("dem.initial: cannot read {path}: {e}")))?;
-            let c = super::lfdem::parse(&text)
-                .map_err(|e| DemError::Initial(format!("dem.initial: {path}: {e}")))?;
-            if (c.phi - plan.phi).abs() > 1e-3 {
+            let initial = read_initial(path)?;
+            if (initial.phi - plan.phi).abs() > 1e-3 {
                 return Err(DemError::Initial(format!(
                     "phi: {} differs from the volume fraction {} of dem.initial {path}",
-                    plan.phi, c.phi
+                    plan.phi, initial.phi
                 )));
             }
-            Some((c.radii, c.positions, c.cell))
+            Some(initial)
         }
         Packing::Generated { .. } => None,
     };
@@ -570,7 +620,7 @@ pub fn solve(
         accuracy: DemAccuracy {
             method: "dem",
             particles: match (&setup.initial, &plan.packing) {
-                (Some((radii, _, _)), _) => radii.len(),
+                (Some(c), _) => c.radii.len(),
                 (None, Packing::Generated { n, .. }) => *n,
                 (None, Packing::File(_)) => 0,
             },
@@ -791,12 +841,16 @@ fn preshear_track_run(setup: &Setup, replica: u32, tx: &mpsc::Sender<Msg>, stop:
         if stop.load(Ordering::Relaxed) {
             return;
         }
-        let o = match sim.advance_to(setup.preshear_strain(k)) {
+        // No preshear (the initial state is the steady one): its stress along e1 is
+        // evaluated on a copy, so that every branch starts from the state as given.
+        let mut probe = (setup.plan.preshear_strain == 0.0).then(|| sim.clone());
+        let target = probe.as_mut().unwrap_or(&mut sim);
+        let o = match target.advance_to(setup.preshear_strain(k)) {
             Ok(o) => o,
             Err(source) => return fail(DemError::Simulation { replica, source }),
         };
         max_overlap = max_overlap.max(-o.min_gap);
-        let sample = Sample::of(&sim, &o, 0.0);
+        let sample = Sample::of(probe.as_ref().unwrap_or(&sim), &o, 0.0);
         samples.push(sample);
         let _ = tx.send(Msg::Overlap(-o.min_gap));
         let _ = tx.send(Msg::Preshear { replica, k, sample });

@@ -6,17 +6,17 @@
 //! LF_DEM's output procedure (land exactly on the output strain, then one zero-length step
 //! whose solve gives the stress).
 //!
-//! Scope so far: the total stress (solvent, lubrication stresslets, contact forces). Its
-//! split into hydrodynamic and contact parts (separate solves per force group, §6) is not
-//! computed yet.
+//! Output stress: solvent, lubrication stresslets and contact forces, split into hydrodynamic
+//! and contact parts by separate solves per force group (docs/dem-method.md §6).
 
 use nalgebra::{Matrix3, Vector3, Vector6};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::cells::neighbours;
-use super::contact::{ContactLaw, ContactState, StretchIncrement};
+use super::contact::{ContactForce, ContactLaw, ContactState, StretchIncrement};
 use super::lees_edwards::LeesEdwardsBox;
+use super::lfdem::RestartContact;
 use super::lubrication::{CoefficientTable, CompactPair, GapFactors, compact_pair_resistance};
 use super::resistance::{
     ContactDamping, Hydrodynamics, LinearSolver, PAIRS_PER_TASK, PairGeometry, ResistanceMatrix,
@@ -30,10 +30,55 @@ use super::stress::{RotationalStresslet, lubrication_stresslets, solvent};
 pub struct Numerics {
     /// Largest displacement per step, in units of the small radius.
     pub disp_max: f64,
-    /// How the resistance system is solved (README, "Linear solver").
+    /// How the resistance system is solved (docs/dem-engine.md, "Linear solver").
     pub solver: LinearSolver,
     pub stresslet: RotationalStresslet,
     pub dashpot_rhs: DashpotRhs,
+    pub crossing: CrossingVelocity,
+    pub pair_list: PairList,
+}
+
+/// How pairs leave the pair list (dem-method.md §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PairList {
+    /// Removed in place; the others keep their state (the default).
+    #[default]
+    Stable,
+    /// LF_DEM's: the last pair moves into the gap, is re-initialised (a contact restarts
+    /// from zero stretch and no spring force) and skipped for the rest of the update; new
+    /// pairs are appended in (i, j) order, i < j (compatibility mode).
+    LfDem,
+}
+
+/// Which velocity a particle that crossed the gradient boundary during a sub-step brings to
+/// the contact-stretch increments that follow (dem-method.md §3, §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CrossingVelocity {
+    /// The velocity in the frame of the positions whose image indices the increment uses
+    /// (the start of the sub-step): the relative velocity is exact (the default).
+    #[default]
+    Consistent,
+    /// LF_DEM's: the velocity already shifted by ∓Δu for the crossing, with the image index
+    /// of the start of the sub-step, so that a contact across the boundary gains a spurious
+    /// Δu·dt of tangential stretch (compatibility mode).
+    LfDem,
+}
+
+impl Numerics {
+    /// LF_DEM's numerical choices (`compat: "lfdem"`, docs/dem-lfdem.md): Y^M in the
+    /// rotational stresslet, its dashpot right-hand side, its velocities of particles
+    /// crossing the gradient boundary and its pair list; the solver stays ours (PCG,
+    /// agreeing with LF_DEM's Cholesky to ~1e-7 in η).
+    pub fn lfdem(disp_max: f64) -> Numerics {
+        Numerics {
+            disp_max,
+            stresslet: RotationalStresslet::LfDem,
+            dashpot_rhs: DashpotRhs::LfDem,
+            crossing: CrossingVelocity::LfDem,
+            pair_list: PairList::LfDem,
+            ..Numerics::default()
+        }
+    }
 }
 
 /// How the affine part of the contact dashpots enters the right-hand side (dem-method.md §3).
@@ -54,6 +99,8 @@ impl Default for Numerics {
             solver: LinearSolver::Pcg { rel_tol: None },
             stresslet: RotationalStresslet::JeffreyOnishi,
             dashpot_rhs: DashpotRhs::BlockProduct,
+            crossing: CrossingVelocity::Consistent,
+            pair_list: PairList::Stable,
         }
     }
 }
@@ -87,6 +134,20 @@ pub const PAPER_CONTACTS: ContactLaw = ContactLaw {
 /// Reduced gap below which an overlap is unphysical and the run stops (§8.1).
 pub const MIN_REDUCED_GAP: f64 = -1.0;
 
+/// A restart state that does not fit the configuration.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RestartError {
+    #[error("contact {index} ({i}, {j}): {message}")]
+    Contact {
+        index: usize,
+        i: usize,
+        j: usize,
+        message: String,
+    },
+    #[error(transparent)]
+    Simulation(#[from] SimulationError),
+}
+
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimulationError {
     #[error(
@@ -117,6 +178,9 @@ pub struct Observation {
     pub eta12_c: f64,
     pub eta32_h: f64,
     pub eta32_c: f64,
+    /// The part of `eta12_c` from the lubrication stresslets of the dashpot-driven
+    /// velocities (LF_DEM's "Viscosity(dashpot)"; its "Viscosity(contact)" is the rest).
+    pub eta12_dashpot: f64,
     pub lubricated_pairs: usize,
     pub contacts: usize,
     pub max_speed: f64,
@@ -135,6 +199,12 @@ struct Pair {
     contact: Option<ContactState>,
     /// Stretch saved at the start of the step (both sub-steps increment from it).
     saved: Option<Vector3<f64>>,
+    /// Tangential sliding speed |v_t| at the last stretch increment of this pair, kept
+    /// while the pair lives, across contact episodes: a contact that has just (re)formed
+    /// enters the step-size rule with it (§4, "Adaptive dt").
+    sliding_speed: f64,
+    /// LF_DEM's re-initialised contact (compat mode): no spring force until its next update.
+    unloaded: bool,
 }
 
 /// Geometry of a pair at some configuration.
@@ -179,8 +249,26 @@ pub struct Simulation {
     pub timings: StepTimings,
 }
 
-/// A pair in a checkpoint: (i, j, tangential stretch and sliding flag while in contact).
-pub type PairState = (usize, usize, Option<([f64; 3], bool)>);
+/// A pair in a checkpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PairState {
+    pub i: usize,
+    pub j: usize,
+    /// While the two touch: the contact's tangential stretch (j relative to i).
+    pub contact: Option<ContactSnapshot>,
+    /// The sliding speed stored at the pair's last stretch increment.
+    pub sliding_speed: f64,
+    /// A contact without spring force until its next update (compat mode's LF_DEM list).
+    pub unloaded: bool,
+}
+
+/// A contact in a checkpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ContactSnapshot {
+    pub stretch: [f64; 3],
+    /// The last update truncated the spring (Coulomb).
+    pub sliding: bool,
+}
 
 /// The dynamic state of a simulation: what a checkpoint holds so that a restored run goes
 /// on bit for bit (radii, hydrodynamics and numerics come from the job spec again).
@@ -209,6 +297,8 @@ type Velocities = Vec<Vector6<f64>>;
 /// What advances contact stretches in a pair update: total velocities, total spins, and the
 /// pair geometry they act with (that of the start of the sub-step).
 type Motion<'a> = (&'a [Vector3<f64>], &'a [Vector3<f64>], &'a [Geometry]);
+/// One pair's share of a [`Motion`]: the velocities and spins, and that pair's geometry.
+type PairMotion<'a> = (&'a [Vector3<f64>], &'a [Vector3<f64>], &'a Geometry);
 
 fn part(v: &Vector6<f64>, k: usize) -> Vector3<f64> {
     v.fixed_rows::<3>(k).into_owned()
@@ -248,6 +338,66 @@ impl Simulation {
         sim.search_pairs();
         let positions = sim.positions.clone();
         sim.update_pairs(&positions, None, 0.0)?;
+        Ok(sim)
+    }
+
+    /// A simulation continuing from a saved state with contact springs (an LF_DEM restart
+    /// file): `contacts` give the tangential stretch of touching pairs (j relative to i);
+    /// touching pairs not listed start from zero, as in LF_DEM. The first pair update
+    /// (dt = 0) then projects each stretch on its contact plane and applies Coulomb.
+    /// A listed pair that is not touching at these positions keeps no stretch (LF_DEM's
+    /// behaviour too); one whose particles are beyond their interaction range is an error.
+    pub fn with_contacts(
+        radii: Vec<f64>,
+        positions: Vec<Vector3<f64>>,
+        cell: LeesEdwardsBox,
+        contacts: &[RestartContact],
+        hydro: Hydrodynamics,
+        contact_law: ContactLaw,
+        numerics: Numerics,
+    ) -> Result<Simulation, RestartError> {
+        let mut sim = Simulation::new(radii, positions, cell, hydro, contact_law, numerics)?;
+        if contacts.is_empty() {
+            return Ok(sim);
+        }
+        let n = sim.radii.len();
+        let mut index = std::collections::HashMap::with_capacity(sim.pairs.len());
+        for (k, p) in sim.pairs.iter().enumerate() {
+            index.insert((p.i.min(p.j), p.i.max(p.j)), k);
+        }
+        for (c, r) in contacts.iter().enumerate() {
+            if r.i >= n || r.j >= n || r.i == r.j {
+                return Err(RestartError::Contact {
+                    index: c,
+                    i: r.i,
+                    j: r.j,
+                    message: format!("not two of the {n} particles"),
+                });
+            }
+            let Some(&k) = index.get(&(r.i.min(r.j), r.i.max(r.j))) else {
+                return Err(RestartError::Contact {
+                    index: c,
+                    i: r.i,
+                    j: r.j,
+                    message: "the particles are beyond their interaction range".to_string(),
+                });
+            };
+            let p = &mut sim.pairs[k];
+            if p.contact.is_some() {
+                // The stretch is j's displacement relative to i: our pair may be the other way.
+                let d = if (p.i, p.j) == (r.i, r.j) {
+                    r.stretch
+                } else {
+                    -r.stretch
+                };
+                p.saved = Some(d);
+            }
+        }
+        let positions = sim.positions.clone();
+        sim.update_pairs(&positions, None, 0.0)?;
+        for p in &mut sim.pairs {
+            p.saved = None;
+        }
         Ok(sim)
     }
 
@@ -318,7 +468,16 @@ impl Simulation {
             pairs: self
                 .pairs
                 .iter()
-                .map(|p| (p.i, p.j, p.contact.map(|c| (v(&c.stretch), c.sliding))))
+                .map(|p| PairState {
+                    i: p.i,
+                    j: p.j,
+                    contact: p.contact.map(|c| ContactSnapshot {
+                        stretch: v(&c.stretch),
+                        sliding: c.sliding,
+                    }),
+                    sliding_speed: p.sliding_speed,
+                    unloaded: p.unloaded,
+                })
                 .collect(),
             max_sliding: self.max_sliding,
             kn: self.contact_law.kn,
@@ -346,8 +505,8 @@ impl Simulation {
         if let Some(w) = state.warm.as_ref().filter(|w| w.len() != n) {
             return Err(format!("checkpoint warm start of {} particles", w.len()));
         }
-        if let Some((i, j, _)) = state.pairs.iter().find(|(i, j, _)| *i >= n || *j >= n) {
-            return Err(format!("checkpoint pair ({i}, {j}) out of range"));
+        if let Some(p) = state.pairs.iter().find(|p| p.i >= n || p.j >= n) {
+            return Err(format!("checkpoint pair ({}, {}) out of range", p.i, p.j));
         }
         let v = |x: &[f64; 3]| Vector3::new(x[0], x[1], x[2]);
         self.positions = state.positions.iter().map(v).collect();
@@ -358,14 +517,16 @@ impl Simulation {
         self.pairs = state
             .pairs
             .iter()
-            .map(|&(i, j, contact)| Pair {
-                i,
-                j,
-                contact: contact.map(|(d, sliding)| ContactState {
-                    stretch: v(&d),
-                    sliding,
+            .map(|p| Pair {
+                i: p.i,
+                j: p.j,
+                contact: p.contact.map(|c| ContactState {
+                    stretch: v(&c.stretch),
+                    sliding: c.sliding,
                 }),
                 saved: None,
+                sliding_speed: p.sliding_speed,
+                unloaded: p.unloaded,
             })
             .collect();
         self.max_sliding = state.max_sliding;
@@ -455,8 +616,18 @@ impl Simulation {
                     j: nb.j,
                     contact: None,
                     saved: None,
+                    sliding_speed: 0.0,
+                    unloaded: false,
                 });
             }
+        }
+        if self.numerics.pair_list == PairList::LfDem {
+            // LF_DEM appends new pairs as (i, j), i < j, in increasing order.
+            let new = &mut self.pairs[known_before..];
+            for p in new.iter_mut() {
+                (p.i, p.j) = (p.i.min(p.j), p.i.max(p.j));
+            }
+            new.sort_unstable_by_key(|p| (p.i, p.j));
         }
     }
 
@@ -510,60 +681,113 @@ impl Simulation {
         motion: Option<Motion<'_>>,
         dt: f64,
     ) -> Result<(), SimulationError> {
-        let mut kept = Vec::with_capacity(self.pairs.len());
         let mut max_sliding: f64 = 0.0;
-        let pairs = std::mem::take(&mut self.pairs);
-        for (k, mut p) in pairs.into_iter().enumerate() {
-            let new = self.geometry_of(positions, p.i, p.j);
-            if new.gap >= self.hydro.max_gap {
-                continue;
-            }
-            if new.gap < MIN_REDUCED_GAP || !new.gap.is_finite() {
-                return Err(SimulationError::Overlap {
-                    i: p.i,
-                    j: p.j,
-                    gap: new.gap,
-                    strain: self.strain,
-                });
-            }
-            if new.gap > 0.0 {
-                // A contact that breaks starts again from zero if it forms again.
-                p.contact = None;
-                p.saved = None;
-            } else {
-                let mut state = p.contact.unwrap_or_default();
-                state.stretch = p.saved.unwrap_or(Vector3::zeros());
-                let (relative, old_normal) = match motion {
-                    Some((velocity, spin, geometry)) => (
-                        self.relative_velocity(&p, &geometry[k], velocity, spin),
-                        geometry[k].normal,
-                    ),
-                    None => (Vector3::zeros(), new.normal),
-                };
-                let vt = relative - old_normal * relative.dot(&old_normal);
-                if p.contact.is_some() {
-                    max_sliding = max_sliding.max(vt.norm());
+        let mut list = std::mem::take(&mut self.pairs);
+        if self.numerics.pair_list == PairList::LfDem {
+            // LF_DEM's list: a deleted pair's slot takes the last pair, re-initialised at
+            // these positions and skipped for the rest of the update.
+            let mut k = 0;
+            while k < list.len() {
+                let m = motion.map(|(v, w, g)| (v, w, &g[k]));
+                if let Some(p) = self.update_pair(list[k], positions, m, dt, &mut max_sliding)? {
+                    list[k] = p;
+                } else {
+                    let last = list.pop().expect("slot k is in the list");
+                    if k == list.len() {
+                        break;
+                    }
+                    list[k] = self.reinitialised(last, positions);
                 }
-                let mean = self.mean_radius(p.i, p.j);
-                let load = self.contact_law.kn * mean * mean * (-new.gap);
-                let step = StretchIncrement {
-                    relative_velocity: relative,
-                    old_normal,
-                    new_normal: new.normal,
-                    dt: if p.contact.is_some() || p.saved.is_some() {
-                        dt
-                    } else {
-                        0.0
-                    },
-                };
-                self.contact_law.update(&mut state, &step, mean, load);
-                p.contact = Some(state);
+                k += 1;
             }
-            kept.push(p);
+            self.pairs = list;
+        } else {
+            let mut kept = Vec::with_capacity(list.len());
+            for (k, p) in list.into_iter().enumerate() {
+                let m = motion.map(|(v, w, g)| (v, w, &g[k]));
+                if let Some(p) = self.update_pair(p, positions, m, dt, &mut max_sliding)? {
+                    kept.push(p);
+                }
+            }
+            self.pairs = kept;
         }
-        self.pairs = kept;
         self.max_sliding = max_sliding;
         Ok(())
+    }
+
+    /// LF_DEM's re-initialisation of a pair moved in its list: a touching pair becomes a
+    /// new contact (zero stretch) whose spring carries no force until its next update, and
+    /// the stored sliding speed is lost.
+    fn reinitialised(&self, mut p: Pair, positions: &[Vector3<f64>]) -> Pair {
+        let g = self.geometry_of(positions, p.i, p.j);
+        p.contact = (g.gap <= 0.0).then(ContactState::default);
+        p.saved = None;
+        p.sliding_speed = 0.0;
+        p.unloaded = p.contact.is_some();
+        p
+    }
+
+    /// One pair of [`Self::update_pairs`]; `None` when it left its interaction range.
+    fn update_pair(
+        &self,
+        mut p: Pair,
+        positions: &[Vector3<f64>],
+        motion: Option<PairMotion<'_>>,
+        dt: f64,
+        max_sliding: &mut f64,
+    ) -> Result<Option<Pair>, SimulationError> {
+        let new = self.geometry_of(positions, p.i, p.j);
+        if new.gap >= self.hydro.max_gap {
+            return Ok(None);
+        }
+        if new.gap < MIN_REDUCED_GAP || !new.gap.is_finite() {
+            return Err(SimulationError::Overlap {
+                i: p.i,
+                j: p.j,
+                gap: new.gap,
+                strain: self.strain,
+            });
+        }
+        p.unloaded = false;
+        let touching = p.contact.is_some();
+        let (relative, old_normal) = match motion {
+            Some((velocity, spin, old)) if touching || new.gap <= 0.0 => {
+                (self.relative_velocity(&p, old, velocity, spin), old.normal)
+            }
+            _ => (Vector3::zeros(), new.normal),
+        };
+        if touching {
+            // Its stretch is incremented: the sliding speed is recomputed (also when
+            // the contact breaks in this update, as LF_DEM does).
+            let vt = relative - old_normal * relative.dot(&old_normal);
+            p.sliding_speed = vt.norm();
+        }
+        if new.gap > 0.0 {
+            // A contact that breaks starts again from zero if it forms again.
+            p.contact = None;
+            p.saved = None;
+        } else {
+            let mut state = p.contact.unwrap_or_default();
+            state.stretch = p.saved.unwrap_or(Vector3::zeros());
+            // Contacts active after the update: a new one brings the speed stored from
+            // the pair's previous contact episode (zero if it never touched).
+            *max_sliding = max_sliding.max(p.sliding_speed);
+            let mean = self.mean_radius(p.i, p.j);
+            let load = self.contact_law.kn * mean * mean * (-new.gap);
+            let step = StretchIncrement {
+                relative_velocity: relative,
+                old_normal,
+                new_normal: new.normal,
+                dt: if touching || p.saved.is_some() {
+                    dt
+                } else {
+                    0.0
+                },
+            };
+            self.contact_law.update(&mut state, &step, mean, load);
+            p.contact = Some(state);
+        }
+        Ok(Some(p))
     }
 
     fn geometries(&self, positions: &[Vector3<f64>]) -> Vec<Geometry> {
@@ -642,7 +866,7 @@ impl Simulation {
         for ((p, g), pg) in self.pairs.iter().zip(geometry).zip(pair_geometry) {
             let Some(state) = &p.contact else { continue };
             let (ai, aj) = (self.radii[p.i], self.radii[p.j]);
-            let spring = self.contact_law.forces(state, ai, aj, g.gap, &g.normal);
+            let spring = self.spring(p, state, g);
             let (f, ti, tj) = (spring.force, spring.torque_i, spring.torque_j);
             springs[p.i] += Vector6::new(f.x, f.y, f.z, ti.x, ti.y, ti.z);
             springs[p.j] += Vector6::new(-f.x, -f.y, -f.z, tj.x, tj.y, tj.z);
@@ -671,6 +895,21 @@ impl Simulation {
             }
         }
         (hydro, springs, dashpots)
+    }
+
+    /// The spring force and torques of a contact (none for an unloaded one).
+    fn spring(&self, p: &Pair, state: &ContactState, g: &Geometry) -> ContactForce {
+        if p.unloaded {
+            let z = Vector3::zeros();
+            return ContactForce {
+                force: z,
+                normal: z,
+                torque_i: z,
+                torque_j: z,
+            };
+        }
+        self.contact_law
+            .forces(state, self.radii[p.i], self.radii[p.j], g.gap, &g.normal)
     }
 
     /// Solve one more right-hand side with the matrix last prepared in the solver.
@@ -723,6 +962,7 @@ impl Simulation {
                 .collect();
             self.solve_group(m, &f)?
         };
+        let u_dashpot = self.solve_group(m, &f_dashpots)?;
         let stresslets = |v: &Velocities, e: &Matrix3<f64>| {
             lubrication_stresslets(
                 &self.radii,
@@ -734,6 +974,7 @@ impl Simulation {
             )
         };
         let hydro_stress = solvent(&e) * volume + stresslets(&u_hydro, &e);
+        let dashpot_stress = stresslets(&u_dashpot, &Matrix3::zeros());
         let mut pair_stress = stresslets(&u_contact, &Matrix3::zeros());
         // Contacts: sym(r ⊗ F_c,i), spring plus dashpot with total velocities.
         let omega = self.fluid_rotation();
@@ -741,9 +982,7 @@ impl Simulation {
         for ((p, g), pg) in self.pairs.iter().zip(geometry).zip(pair_geometry) {
             let Some(state) = &p.contact else { continue };
             contacts += 1;
-            let spring =
-                self.contact_law
-                    .forces(state, self.radii[p.i], self.radii[p.j], g.gap, &g.normal);
+            let spring = self.spring(p, state, g);
             let ui = part(&u[p.i], 0) + self.affine(&positions[p.i]);
             let uj = part(&u[p.j], 0) + self.affine(&(positions[p.i] + g.separation));
             let (wi, wj) = (part(&u[p.i], 3) + omega, part(&u[p.j], 3) + omega);
@@ -770,6 +1009,7 @@ impl Simulation {
             eta12_c: self.flow.dot(&(sigma_c * g)),
             eta32_h: w.dot(&(sigma_h * g)),
             eta32_c: w.dot(&(sigma_c * g)),
+            eta12_dashpot: self.flow.dot(&(dashpot_stress * g)) * to_units,
             lubricated_pairs: pair_geometry.iter().filter(|p| p.reduced_gap > 0.0).count(),
             contacts,
             max_speed: u.iter().map(|v| part(v, 0).norm()).fold(0.0, f64::max),
@@ -831,12 +1071,27 @@ impl Simulation {
             .zip(&velocity_minus)
             .map(|(x, v)| x + v * dt)
             .collect();
-        let predicted: Vec<Vector3<f64>> =
-            raw.iter().map(|x| self.cell.wrap_position(x).0).collect();
+        let (predicted, predicted_crossing): (Vec<Vector3<f64>>, Vec<i32>) =
+            raw.iter().map(|x| self.cell.wrap_position(x)).unzip();
+        let jump = self.cell.velocity_jump(&self.flow, 1.0);
+        // The velocity of a particle in the frame of its wrapped position (it loses Δu when
+        // it leaves through the top), the frame of the image indices at that position.
+        let in_frame = |v: &[Vector3<f64>], crossing: &[i32]| -> Vec<Vector3<f64>> {
+            v.iter()
+                .zip(crossing)
+                .map(|(v, &c)| v + jump * f64::from(c))
+                .collect()
+        };
+        let lfdem_frames = self.numerics.crossing == CrossingVelocity::LfDem;
+        let predictor_velocity = if lfdem_frames {
+            in_frame(&velocity_minus, &predicted_crossing)
+        } else {
+            velocity_minus.clone()
+        };
         let t = cpu_time::ProcessTime::now();
         self.update_pairs(
             &predicted,
-            Some((&velocity_minus, &spin_minus, &geometry)),
+            Some((&predictor_velocity, &spin_minus, &geometry)),
             dt,
         )?;
         // Corrector at the predicted configuration; the affine part is evaluated at the
@@ -852,11 +1107,19 @@ impl Simulation {
         let spin: Vec<Vector3<f64>> = (0..start.len())
             .map(|k| 0.5 * (spin_minus[k] + part(&u_plus[k], 3) + omega))
             .collect();
-        let next: Vec<Vector3<f64>> = start
+        let (next, next_crossing): (Vec<Vector3<f64>>, Vec<i32>) = start
             .iter()
             .zip(&velocity)
-            .map(|(x, v)| self.cell.wrap_position(&(x + v * dt)).0)
-            .collect();
+            .map(|(x, v)| self.cell.wrap_position(&(x + v * dt)))
+            .unzip();
+        // The corrector's stretch increment goes with the image indices of the predicted
+        // configuration: velocities in the frame of the predicted positions (LF_DEM: of the
+        // final positions).
+        let corrector_velocity = if lfdem_frames {
+            in_frame(&velocity, &next_crossing)
+        } else {
+            in_frame(&velocity, &predicted_crossing)
+        };
         // Contacts that formed in the predictor start from a saved stretch of zero.
         for p in &mut self.pairs {
             if p.saved.is_none() && p.contact.is_some() {
@@ -864,7 +1127,11 @@ impl Simulation {
             }
         }
         let t = cpu_time::ProcessTime::now();
-        self.update_pairs(&next, Some((&velocity, &spin, &predicted_geometry)), dt)?;
+        self.update_pairs(
+            &next,
+            Some((&corrector_velocity, &spin, &predicted_geometry)),
+            dt,
+        )?;
         for p in &mut self.pairs {
             p.saved = None;
         }
@@ -1026,6 +1293,80 @@ mod tests {
 }
 
 #[cfg(test)]
+mod sliding_speed {
+    use super::*;
+
+    /// Two equal spheres overlapping by reduced gap −0.01, no flow needed.
+    fn touching_pair() -> Simulation {
+        let cell = LeesEdwardsBox::new(Vector3::new(20.0, 20.0, 20.0));
+        let x0 = Vector3::new(10.0, 10.0, 10.0);
+        let positions = vec![x0, x0 + Vector3::new(1.99, 0.0, 0.0)];
+        let sim = Simulation::new(
+            vec![1.0, 1.0],
+            positions,
+            cell,
+            Hydrodynamics::default(),
+            PAPER_CONTACTS,
+            Numerics::default(),
+        )
+        .unwrap();
+        assert!(sim.pairs[0].contact.is_some());
+        sim
+    }
+
+    #[test]
+    fn a_contact_that_reforms_brings_the_sliding_speed_of_its_previous_episode() {
+        // §4: V_sl is the largest stored sliding speed over the contacts active after the
+        // update; a contact that has just formed was not incremented and contributes the
+        // speed stored from the pair's previous contact episode.
+        let mut sim = touching_pair();
+        let positions = sim.positions.clone();
+        sim.pairs[0].contact = None;
+        sim.pairs[0].sliding_speed = 3.0;
+        sim.update_pairs(&positions, None, 0.0).unwrap();
+        assert!(sim.pairs[0].contact.is_some(), "formed again");
+        assert_eq!(sim.max_sliding, 3.0);
+        // It then sets the step: dt = disp_max / V_sl (here V_sl dominates V_na and γ̇).
+        let (dt, _) = sim.step(1.0, false).unwrap();
+        assert!((dt - 1e-3 / 3.0).abs() < 1e-15, "{dt}");
+        // After that increment the speed is the contact's own, from the shear flow.
+        assert!(sim.max_sliding < 1.0, "{}", sim.max_sliding);
+        // A pair that leaves its interaction range forgets it: a new pair starts from zero.
+        let mut sim = touching_pair();
+        sim.pairs[0].sliding_speed = 3.0;
+        let apart = vec![
+            sim.positions[0],
+            sim.positions[0] + Vector3::new(3.5, 0.0, 0.0),
+        ];
+        sim.update_pairs(&apart, None, 0.0).unwrap();
+        assert!(sim.pairs.is_empty());
+        sim.positions = vec![apart[0], apart[0] + Vector3::new(1.99, 0.0, 0.0)];
+        sim.search_pairs();
+        let positions = sim.positions.clone();
+        sim.update_pairs(&positions, None, 0.0).unwrap();
+        assert_eq!(sim.max_sliding, 0.0);
+    }
+
+    #[test]
+    fn a_contact_that_breaks_stores_its_last_sliding_speed() {
+        let mut sim = touching_pair();
+        let g = sim.geometries(&sim.positions);
+        // j slides tangentially at speed 2 relative to i while the pair separates.
+        let velocity = vec![Vector3::zeros(), Vector3::new(0.0, 2.0, 0.0)];
+        let spin = vec![Vector3::zeros(); 2];
+        let apart = vec![
+            sim.positions[0],
+            sim.positions[0] + Vector3::new(2.01, 0.0, 0.0),
+        ];
+        sim.update_pairs(&apart, Some((&velocity, &spin, &g)), 1e-3)
+            .unwrap();
+        assert!(sim.pairs[0].contact.is_none(), "broke");
+        assert_eq!(sim.max_sliding, 0.0, "not an active contact");
+        assert!((sim.pairs[0].sliding_speed - 2.0).abs() < 1e-12);
+    }
+}
+
+#[cfg(test)]
 mod covariance {
     use super::*;
     use crate::dem::packing::generate;
@@ -1085,6 +1426,57 @@ mod covariance {
         assert_eq!(a.steps, b.steps);
         // The shift of B has moved along −z only, by the strain times the box height.
         assert!(b.cell.shift.x.abs() < 1e-12);
+    }
+
+    /// Every particle moved by `dy` along the gradient, across the boundary through the
+    /// Lees–Edwards image (a translation of the sheared lattice of images).
+    fn translated(p: &[Vector3<f64>], cell: &LeesEdwardsBox, dy: f64) -> Vec<Vector3<f64>> {
+        p.iter()
+            .map(|x| cell.wrap_position(&(x + Vector3::new(0.0, dy, 0.0))).0)
+            .collect()
+    }
+
+    #[test]
+    fn a_run_translated_along_the_gradient_is_the_same_run() {
+        // Galilean invariance of simple shear in a Lees–Edwards box: moving every particle
+        // along g changes only the affine velocities, by a constant. Contacts across the
+        // boundary and particles crossing it during a step take part (φ = 0.55, contacts
+        // from strain ≈ 0.05), so the image index and the frame of the crossing particle's
+        // velocity must agree in every stretch increment. LF_DEM's frames (compat mode)
+        // break the invariance: the test sees it.
+        let p = generate(200, 1.4, 0.55, 2).unwrap();
+        let run = |crossing, dy: f64| {
+            let positions = translated(&p.positions, &p.cell, dy);
+            let mut sim = Simulation::new(
+                p.radii.clone(),
+                positions,
+                p.cell.clone(),
+                Hydrodynamics::default(),
+                PAPER_CONTACTS,
+                Numerics {
+                    solver: LinearSolver::Pcg {
+                        rel_tol: Some(1e-13),
+                    },
+                    crossing,
+                    ..Numerics::default()
+                },
+            )
+            .unwrap();
+            (1..=12)
+                .map(|k| sim.advance_to(0.01 * k as f64).unwrap().eta12)
+                .collect::<Vec<f64>>()
+        };
+        let worst = |crossing| {
+            let (a, b) = (run(crossing, 0.0), run(crossing, 0.37 * p.cell.lengths.y));
+            a.iter()
+                .zip(&b)
+                .map(|(x, y)| ((x - y) / x).abs())
+                .fold(0.0, f64::max)
+        };
+        let consistent = worst(CrossingVelocity::Consistent);
+        assert!(consistent < 1e-8, "consistent frames: {consistent}");
+        let lfdem = worst(CrossingVelocity::LfDem);
+        assert!(lfdem > 1e-6, "LF_DEM's frames: {lfdem}");
     }
 
     #[test]

@@ -6,9 +6,10 @@
 //! the engines only ever see a complete, physically admissible job, resolved once. Errors
 //! name the field path (`protocol.theta_deg[3]`) and the rule that failed.
 //!
-//! Extension points: `kind` selects the physics; each kind has its own optional parameter block
-//! (`gw` now; `dem`, `instrument`/`sample` later). Blocks that belong to another kind are
-//! rejected, so adding a kind never changes the meaning of an existing job.
+//! Extension points: `kind` selects the physics; each kind has its own optional parameter blocks
+//! (`gw`; `dem`; `instrument`, `sample` and the bookkeeping fields of an experiment). Blocks
+//! that belong to another kind are rejected, so adding a kind never changes the meaning of an
+//! existing job. The fields, defaults and rules are listed in `docs/job-schema.md`.
 
 mod de;
 mod experiment;
@@ -79,6 +80,11 @@ pub struct JobSpec {
     /// The cross rheometer; only for `kind = "experiment"` (required there).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub instrument: Option<Instrument>,
+    /// How the instrument's software writes its exports (column names, units, the force
+    /// sensor's axes): every upload of the job goes through it; an upload's own `columns`
+    /// win over it. Only for `kind = "experiment"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instrument_profile: Option<crate::experiment::columns::InstrumentProfile>,
     /// The suspension; only for `kind = "experiment"` (required there).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sample: Option<Sample>,
@@ -117,7 +123,8 @@ pub enum Preshear {
     /// The exact steady state of shear along e1.
     #[default]
     Steady,
-    /// Shear this strain along e1 from the isotropic (rest) state.
+    /// Shear this strain along e1 from the isotropic (rest) state. For a DEM job from
+    /// `dem.initial`, 0 means no preshear: the given state is already steady.
     Strain(f64),
 }
 
@@ -125,7 +132,7 @@ pub enum Preshear {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ThetaList(pub Vec<f64>);
 
-/// GW model parameters (see `../shared/docs/gw-model.md`). The defaults are the values in the
+/// GW model parameters (see `docs/gw-model.md`). The defaults are the values in the
 /// text of the shear-rotation paper; the caption of its Fig. 3 swaps `alpha0` and `chi0`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -176,8 +183,8 @@ impl Default for GwParams {
     }
 }
 
-/// Particle-simulation parameters (see `../shared/docs/dem-method.md`; defaults are the
-/// paper-like values of its summary table).
+/// Particle-simulation parameters (see `docs/dem-method.md`; defaults are the paper-like
+/// values of its parameter table).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DemParams {
@@ -203,7 +210,7 @@ pub struct DemParams {
     #[serde(default)]
     pub lubrication: LubricationSpec,
     /// Normal and tangential contact stiffness, units F0/a, or `"auto"`: LF_DEM's tuning
-    /// towards a 5 % overlap / tangential stretch (dem-method.md §3), starting from 1e4 / 5e3.
+    /// towards a 5 % overlap / tangential stretch (docs/dem-method.md §3), starting from 1e4 / 5e3.
     #[serde(default = "DemParams::default_kn")]
     pub kn: Stiffness,
     #[serde(default = "DemParams::default_kt")]
@@ -221,8 +228,12 @@ pub struct DemParams {
     /// so it is not part of the content hash.
     #[serde(default = "DemParams::default_checkpoint_every_strain")]
     pub checkpoint_every_strain: f64,
-    /// Start from this LF_DEM configuration file (relative path, no `..`) instead of a
-    /// generated packing; `n` and `size_ratio` are then taken from the file.
+    /// Start from this LF_DEM file (relative path, no `..`) instead of a generated packing:
+    /// a configuration (text, first line `# np1 np2 vf lx ly lz …`) or a binary restart
+    /// state (`LF_DEM -n conf.bin`: positions, radii, box, Lees–Edwards offset and contact
+    /// springs, docs/dem-lfdem.md); `n` and `size_ratio` are then taken from the file. With
+    /// `protocol.preshear: {"strain": 0}` the state is taken as steady: no preshear of our
+    /// own, η12_SS is its stress along e1, and every angle rotates from it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial: Option<String>,
     /// `"lfdem"`: the reference code's numerical choices (Y^M in the rotational stresslet,

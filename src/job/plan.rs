@@ -34,8 +34,7 @@ use super::{
 use crate::dem::contact::ContactLaw;
 use crate::dem::lubrication::LubricationModel;
 use crate::dem::resistance::{ContactDamping, Hydrodynamics};
-use crate::dem::simulation::{DashpotRhs, Numerics};
-use crate::dem::stress::RotationalStresslet;
+use crate::dem::simulation::Numerics;
 
 /// A validated job: the canonical spec, its content hash and its plan.
 ///
@@ -274,19 +273,15 @@ impl DemPlan {
             damping,
             ..Hydrodynamics::default()
         };
-        let numerics = Numerics {
-            disp_max: d.max_displacement,
-            stresslet: if lfdem {
-                RotationalStresslet::LfDem
-            } else {
-                RotationalStresslet::JeffreyOnishi
-            },
-            dashpot_rhs: if lfdem {
-                DashpotRhs::LfDem
-            } else {
-                DashpotRhs::BlockProduct
-            },
-            ..Numerics::default()
+        // Compat: LF_DEM's stresslet, dashpot right-hand side, crossing velocities and pair
+        // list (docs/dem-lfdem.md).
+        let numerics = if lfdem {
+            Numerics::lfdem(d.max_displacement)
+        } else {
+            Numerics {
+                disp_max: d.max_displacement,
+                ..Numerics::default()
+            }
         };
         let every = d.output_every_strain;
         let strain = spec.protocol.strain;
@@ -467,6 +462,8 @@ impl ExperimentPlan {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dem::simulation::{CrossingVelocity, DashpotRhs, PairList};
+    use crate::dem::stress::RotationalStresslet;
 
     #[test]
     fn track_names_read_back() {
@@ -529,6 +526,8 @@ mod tests {
             }
         );
         assert_eq!(p.numerics.dashpot_rhs, DashpotRhs::LfDem);
+        assert_eq!(p.numerics.crossing, CrossingVelocity::LfDem);
+        assert_eq!(p.numerics.pair_list, PairList::LfDem);
         let p = dem(
             serde_json::json!({"compat": "lfdem", "contact_damping": {"relaxation_time": 0.02}}),
         );
