@@ -63,6 +63,7 @@ pub async fn run(
         limits: config.limits.clone(),
         auth: config.auth,
         limiter: Arc::new(crate::auth::RateLimiter::default()),
+        streams: Arc::default(),
     };
     info!(db = %config.db, workers = config.queue.workers, auth = ?config.auth, "starting");
     // At the signal: stop claiming at once (the grace period then starts from the drain).

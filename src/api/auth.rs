@@ -12,7 +12,9 @@
 //! its own, and accepting it for writes would let another site's page submit or delete
 //! (cross-site request forgery). Writes need the `Authorization` header.
 
-use axum::extract::{FromRequestParts, RawPathParams, Request, State};
+use std::net::SocketAddr;
+
+use axum::extract::{ConnectInfo, FromRequestParts, RawPathParams, Request, State};
 use axum::http::request::Parts;
 use axum::http::{HeaderValue, Method, header};
 use axum::middleware::Next;
@@ -167,6 +169,7 @@ pub async fn access(State(state): State<AppState>, request: Request, next: Next)
     }
     let caller = match resolve(&state, &parts).await {
         Ok(c) => c,
+        Err(e @ ApiError::Unauthorized(_)) => return refused_token(&state, &parts, e),
         Err(e) => return e.into_response(),
     };
     let needed = needed_scope(&parts.method, parts.uri.path());
@@ -181,16 +184,9 @@ pub async fn access(State(state): State<AppState>, request: Request, next: Next)
         .into_response();
     }
     if let Some(token) = &caller.token
-        && let Err(wait) = state.limiter.check(&token.id, token.limits.rate_per_minute)
+        && let Err(e) = take_request(&state, token)
     {
-        return ApiError::TooManyRequests {
-            message: format!(
-                "this token's limit of {} requests per minute is reached",
-                token.limits.rate_per_minute
-            ),
-            retry_after_s: wait.as_secs_f64().ceil().max(1.0) as u64,
-        }
-        .into_response();
+        return e.into_response();
     }
     // A job id in the path must be one of the caller's lab: another lab's job is "not
     // found", exactly like a job that does not exist.
@@ -212,6 +208,70 @@ pub async fn access(State(state): State<AppState>, request: Request, next: Next)
     }
     parts.extensions.insert(caller);
     next.run(Request::from_parts(parts, body)).await
+}
+
+/// One request from the token's own bucket and, for a token made through the API, from its
+/// root's: a family of tokens shares its root's budget (three children of a 5-per-minute
+/// token serve 5 requests a minute between them, not 15).
+fn take_request(state: &AppState, token: &TokenRecord) -> Result<(), ApiError> {
+    let over = |wait: std::time::Duration, message: String| ApiError::TooManyRequests {
+        message,
+        retry_after_s: wait.as_secs_f64().ceil().max(1.0) as u64,
+    };
+    state
+        .limiter
+        .check(&token.id, token.limits.rate_per_minute)
+        .map_err(|wait| {
+            over(
+                wait,
+                format!(
+                    "this token's limit of {} requests per minute is reached",
+                    token.limits.rate_per_minute
+                ),
+            )
+        })?;
+    if token.root_id != token.id {
+        // The root's bucket is keyed by its id, so the root's own requests count too.
+        state
+            .limiter
+            .check(&token.root_id, token.root_limits.rate_per_minute)
+            .map_err(|wait| {
+                over(
+                    wait,
+                    format!(
+                        "the limit of {} requests per minute of token {}, which this token \
+                         was made from, is reached (its family shares it)",
+                        token.root_limits.rate_per_minute, token.root_id
+                    ),
+                )
+            })?;
+    }
+    Ok(())
+}
+
+/// A request without a valid token: 401, or 429 once its client address has made more
+/// such requests than `Limits::bad_token_rate_per_minute` (guessing at tokens, or a script
+/// with a revoked one in a loop, costs the store a lookup each). Good tokens from the same
+/// address are not slowed: only refusals take from this bucket.
+fn refused_token(state: &AppState, parts: &Parts, refusal: ApiError) -> Response {
+    let client = parts
+        .extensions
+        .get::<ConnectInfo<SocketAddr>>()
+        .map_or_else(|| "unknown".to_string(), |c| c.0.ip().to_string());
+    let per_minute = state.limits.bad_token_rate_per_minute;
+    match state
+        .limiter
+        .check(&format!("refused {client}"), per_minute)
+    {
+        Ok(()) => refusal.into_response(),
+        Err(wait) => ApiError::TooManyRequests {
+            message: format!(
+                "{client} sent more than {per_minute} requests a minute without a valid token"
+            ),
+            retry_after_s: wait.as_secs_f64().ceil().max(1.0) as u64,
+        }
+        .into_response(),
+    }
 }
 
 async fn resolve(state: &AppState, parts: &Parts) -> Result<Caller, ApiError> {

@@ -529,19 +529,41 @@ pub async fn get_upload_file(
     let bytes = state.store.upload_content(&id, &upload_id).await?;
     let name = record
         .file_name
-        .unwrap_or_else(|| format!("{upload_id}.dat"))
-        .replace(['"', '\\', '\r', '\n'], "_");
+        .unwrap_or_else(|| format!("{upload_id}.dat"));
     Ok((
         [
             (header::CONTENT_TYPE, "application/octet-stream".to_string()),
-            (
-                header::CONTENT_DISPOSITION,
-                format!("attachment; filename=\"{name}\""),
-            ),
+            (header::CONTENT_DISPOSITION, content_disposition(&name)),
         ],
         bytes,
     )
         .into_response())
+}
+
+/// `attachment` with the file's name as RFC 6266 has it: an ASCII `filename` for old
+/// clients (other characters become `_`) and the exact name, UTF-8 percent-encoded, in
+/// `filename*` (RFC 8187), so that any name makes a valid header.
+pub fn content_disposition(name: &str) -> String {
+    let ascii: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii() && !c.is_ascii_control() && c != '"' && c != '\\' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let mut encoded = String::with_capacity(name.len() * 3);
+    for b in name.bytes() {
+        // RFC 8187 attr-char: letters, digits and !#$&+-.^_`|~ go as they are.
+        if b.is_ascii_alphanumeric() || b"!#$&+-.^_`|~".contains(&b) {
+            encoded.push(b as char);
+        } else {
+            encoded.push_str(&format!("%{b:02X}"));
+        }
+    }
+    format!("attachment; filename=\"{ascii}\"; filename*=UTF-8''{encoded}")
 }
 
 /// Points per page when reading an upload's series.

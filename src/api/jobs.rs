@@ -22,7 +22,9 @@ use crate::job::{self, Kind};
 use crate::output::{ShortestF64, csv_columns, csv_header, csv_row_with, json_row_with};
 use crate::queue::{PRIORITY_CHEAP, PRIORITY_EXPENSIVE};
 use crate::series::{Point, unit};
-use crate::store::{JobFilter, JobRecord, JobStatus, NewJob, RenderResponse, SeriesFilter, now_ms};
+use crate::store::{
+    ActiveBudget, JobFilter, JobRecord, JobStatus, NewJob, RenderResponse, SeriesFilter, now_ms,
+};
 
 /// Links of a job's resources.
 #[derive(Debug, Clone, Serialize, ToSchema)]
@@ -244,10 +246,12 @@ pub async fn create_job(
             Kind::Gw | Kind::Dem => JobStatus::Queued,
         },
         lab: caller.lab.clone(),
-        token: caller
-            .token
-            .as_ref()
-            .map(|t| (t.id.clone(), t.limits.max_active_jobs)),
+        token: caller.token.as_ref().map(|t| ActiveBudget {
+            token_id: t.id.clone(),
+            max_active: t.limits.max_active_jobs,
+            root_id: t.root_id.clone(),
+            root_max_active: t.root_limits.max_active_jobs,
+        }),
     };
     let render =
         |job: &JobRecord| serde_json::to_string(&JobView::new(job.clone())).unwrap_or_default();

@@ -13,6 +13,7 @@ pub mod openapi;
 mod provenance;
 pub mod query;
 pub mod routes;
+pub mod slots;
 pub mod stream;
 mod tokens;
 mod web;
@@ -42,6 +43,13 @@ pub struct Limits {
     pub upload_bytes: usize,
     /// Longest time to produce a response's head (streams then run as long as they need).
     pub timeout: Duration,
+    /// Streams (WebSocket, events) one token may hold open at once.
+    pub streams_per_token: usize,
+    /// Streams the tokens of one lab may hold open at once.
+    pub streams_per_lab: usize,
+    /// Requests with a bad token (unknown, revoked, expired) one client address may make per
+    /// minute before it gets 429 instead of 401 (guessing tokens, a misconfigured script).
+    pub bad_token_rate_per_minute: i64,
 }
 
 impl Default for Limits {
@@ -50,6 +58,9 @@ impl Default for Limits {
             body_bytes: 1 << 20,
             upload_bytes: 32 << 20,
             timeout: Duration::from_secs(30),
+            streams_per_token: 16,
+            streams_per_lab: 64,
+            bad_token_rate_per_minute: 30,
         }
     }
 }
@@ -64,8 +75,10 @@ pub struct AppState {
     pub limits: Limits,
     /// Tokens or the single-user mode (`api::auth`).
     pub auth: auth::AuthMode,
-    /// Request-rate buckets of the tokens.
+    /// Request-rate buckets of the tokens (and of client addresses presenting bad tokens).
     pub limiter: Arc<crate::auth::RateLimiter>,
+    /// Open streams per token and per lab.
+    pub streams: Arc<slots::StreamSlots>,
     /// Raised when the server starts shutting down: long-lived streams end, so that the
     /// graceful shutdown does not wait for clients that never leave.
     pub closing: tokio::sync::watch::Receiver<bool>,
@@ -148,7 +161,9 @@ pub async fn serve(
 ) -> std::io::Result<()> {
     let listener = tokio::net::TcpListener::bind(addr).await?;
     bound(listener.local_addr()?);
-    axum::serve(listener, router(state))
+    // The client's address reaches the handlers (the bad-token rate limit keys on it).
+    let app = router(state).into_make_service_with_connect_info::<SocketAddr>();
+    axum::serve(listener, app)
         .with_graceful_shutdown(async move {
             shutdown.await;
             let _ = close_streams.send(true);

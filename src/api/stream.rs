@@ -30,6 +30,7 @@ use super::AppState;
 use super::error::ApiError;
 use super::jobs::JobView;
 use super::query::{Int, Query};
+use super::slots::StreamSlot;
 use crate::queue::{LiveEvent, points_message};
 use crate::series::Point;
 use crate::store::SeriesFilter;
@@ -52,6 +53,7 @@ pub struct StreamParams {
         (status = 101, description = "WebSocket: points, lagged and status messages"),
         (status = 400, body = super::error::Problem, content_type = "application/problem+json"),
         (status = 404, body = super::error::Problem, content_type = "application/problem+json"),
+        (status = 429, description = "Too many streams open for the token or the lab", body = super::error::Problem, content_type = "application/problem+json"),
     ))]
 pub async fn stream_job(
     State(state): State<AppState>,
@@ -65,8 +67,22 @@ pub async fn stream_job(
     let ws = ws.map_err(|e| {
         ApiError::parameter("Upgrade", format!("{e}: connect with a WebSocket client"))
     })?;
+    let slot = take_slot(&state, &caller)?;
     let token = caller.token_id().map(str::to_string);
-    Ok(ws.on_upgrade(move |socket| serve_socket(state, id, after, token, socket)))
+    Ok(ws.on_upgrade(move |socket| async move {
+        serve_socket(state, id, after, token, socket).await;
+        drop(slot);
+    }))
+}
+
+/// A stream slot of the caller (its token's and its lab's caps, `api::slots`).
+fn take_slot(state: &AppState, caller: &super::auth::Caller) -> Result<StreamSlot, ApiError> {
+    state.streams.take(
+        &caller.lab,
+        caller.token_id().unwrap_or(&caller.lab),
+        state.limits.streams_per_token,
+        state.limits.streams_per_lab,
+    )
 }
 
 async fn send(socket: &mut WebSocket, value: serde_json::Value) -> bool {
@@ -228,11 +244,16 @@ async fn stream_points(
 
 /// Status changes of the lab's jobs, as server-sent events (`event: job`, data a JobEvent).
 #[utoipa::path(get, path = "/api/v1/events", tag = "streams",
-    responses((status = 200, description = "text/event-stream of JobEvent", body = crate::queue::JobEvent, content_type = "text/event-stream")))]
+    responses(
+        (status = 200, description = "text/event-stream of JobEvent", body = crate::queue::JobEvent, content_type = "text/event-stream"),
+        (status = 429, description = "Too many streams open for the token or the lab", body = super::error::Problem, content_type = "application/problem+json"),
+    ))]
 pub async fn events(
     State(state): State<AppState>,
     caller: super::auth::Caller,
-) -> impl IntoResponse {
+) -> Result<Response, ApiError> {
+    // Held by the stream below: freed when the stream ends or the client leaves.
+    let slot = take_slot(&state, &caller)?;
     let token = caller.token_id().map(str::to_string);
     let lab = caller.lab;
     let stream: std::pin::Pin<Box<dyn Stream<Item = Result<Event, Infallible>> + Send>> = Box::pin(
@@ -251,6 +272,7 @@ pub async fn events(
                         .data(json!({"missed": n}).to_string()),
                 ),
             };
+            let _held = &slot;
             std::future::ready(event.map(Ok))
         }),
     );
@@ -270,6 +292,7 @@ pub async fn events(
             _ = revoked => {}
         }
     };
-    Sse::new(stream.take_until(until_closing))
+    Ok(Sse::new(stream.take_until(until_closing))
         .keep_alive(KeepAlive::new().interval(Duration::from_secs(15)))
+        .into_response())
 }

@@ -98,14 +98,18 @@ pub async fn create_token(
     body: Bytes,
 ) -> Result<Response, ApiError> {
     let request: TokenRequest = {
-        let de = &mut serde_json::Deserializer::from_slice(&body);
-        serde_path_to_error::deserialize(de).map_err(|e| {
+        let mut de = serde_json::Deserializer::from_slice(&body);
+        let request = serde_path_to_error::deserialize(&mut de).map_err(|e| {
             let field = e.path().to_string();
             ApiError::parameter(
                 if field == "." { "body" } else { &field },
                 e.inner().to_string(),
             )
-        })?
+        })?;
+        // The whole body, not a prefix: `{…}x` is refused.
+        de.end()
+            .map_err(|e| ApiError::parameter("body", format!("after the JSON: {e}")))?;
+        request
     };
     if request.scope > caller.scope {
         return Err(ApiError::Forbidden(format!(
@@ -159,11 +163,15 @@ pub async fn create_token(
             )?,
         },
     };
-    let (record, token) = state.store.create_token(&new).await?;
+    let (record, token) = match parent {
+        Some(p) => state.store.create_child_token(&new, p).await?,
+        None => state.store.create_token(&new).await?,
+    };
     Ok((StatusCode::CREATED, Json(CreatedToken { token, record })).into_response())
 }
 
-/// Revoke one of the lab's tokens: it stops working at once.
+/// Revoke one of the lab's tokens: it, and every token made from it (its children and
+/// theirs), stop working at once.
 #[utoipa::path(delete, path = "/api/v1/tokens/{token_id}", tag = "access",
     params(("token_id" = String, Path)),
     responses(
@@ -175,10 +183,12 @@ pub async fn revoke_token(
     caller: Caller,
     Path(token_id): Path<String>,
 ) -> Result<Json<TokenRecord>, ApiError> {
-    let record = state
+    let (record, family) = state
         .store
-        .revoke_token(&token_id, Some(&caller.lab))
+        .revoke_family(&token_id, Some(&caller.lab))
         .await?;
-    state.limiter.forget(&record.id);
+    for id in family {
+        state.limiter.forget(&id);
+    }
     Ok(Json(record))
 }

@@ -422,8 +422,8 @@ impl OutputSpec {
 /// defaults, then every validation rule. The result is the canonical, complete spec with
 /// its plan.
 pub fn parse(text: &str) -> Result<Job, JobError> {
-    let de = &mut serde_json::Deserializer::from_str(text);
-    let spec: JobSpec = serde_path_to_error::deserialize(de).map_err(|e| {
+    let mut de = serde_json::Deserializer::from_str(text);
+    let spec: JobSpec = serde_path_to_error::deserialize(&mut de).map_err(|e| {
         match JobError::from_serde(e) {
             // serde_json reports some shape errors (a number where a struct's field should
             // be) as syntax errors; valid JSON of the wrong shape is a schema error.
@@ -432,6 +432,14 @@ pub fn parse(text: &str) -> Result<Job, JobError> {
             }
             other => other,
         }
+    })?;
+    // Nothing but white space may follow the spec: `{…}x` is not a job (its stored text
+    // would break every later reader of it, `shearlab import` among them).
+    de.end().map_err(|e| {
+        JobError::Malformed(FieldError {
+            path: "(document)".into(),
+            message: format!("unexpected characters after the job's JSON: {e}"),
+        })
     })?;
     spec.into_valid()
 }

@@ -192,7 +192,17 @@ pub struct NewJob {
     /// The token that submitted it (none in the no-authentication mode), and how many of
     /// its jobs may be queued or running at once: checked in the inserting transaction, so
     /// that concurrent submissions cannot overshoot.
-    pub token: Option<(String, i64)>,
+    pub token: Option<ActiveBudget>,
+}
+
+/// The active-job limits a submission is checked against: its token's own, and its token
+/// family's (every token descending from the same root counts against the root's limit).
+#[derive(Debug, Clone)]
+pub struct ActiveBudget {
+    pub token_id: String,
+    pub max_active: i64,
+    pub root_id: String,
+    pub root_max_active: i64,
 }
 
 /// Filters of `GET /api/v1/jobs`.
@@ -303,18 +313,28 @@ impl Store {
             let body: Option<String> = row.try_get("idempotency_response")?;
             return Ok((record(&row)?.1, Some(body.unwrap_or_default()), false));
         }
-        if let Some((token, max_active)) = &job.token {
+        if let Some(budget) = &job.token {
             let row = sqlx::query(
-                "SELECT COUNT(*) AS n FROM jobs WHERE token_id = ? \
-                 AND status IN ('queued', 'running', 'cancel_requested')",
+                "SELECT COUNT(*) FILTER (WHERE token_id = ?1) AS own, COUNT(*) AS family \
+                 FROM jobs WHERE status IN ('queued', 'running', 'cancel_requested') \
+                 AND token_id IN (SELECT id FROM tokens WHERE COALESCE(root_id, id) = ?2)",
             )
-            .bind(token)
+            .bind(&budget.token_id)
+            .bind(&budget.root_id)
             .fetch_one(&mut *tx)
             .await?;
-            let active: i64 = row.try_get("n")?;
-            if active >= *max_active {
+            let (own, family): (i64, i64) = (row.try_get("own")?, row.try_get("family")?);
+            if own >= budget.max_active {
                 return Err(StoreError::LimitReached(format!(
-                    "this token has {active} jobs queued or running, its limit is {max_active}"
+                    "this token has {own} jobs queued or running, its limit is {}",
+                    budget.max_active
+                )));
+            }
+            if budget.root_id != budget.token_id && family >= budget.root_max_active {
+                return Err(StoreError::LimitReached(format!(
+                    "the tokens made from token {} have {family} jobs queued or running, \
+                     its limit is {}",
+                    budget.root_id, budget.root_max_active
                 )));
             }
         }
@@ -336,7 +356,7 @@ impl Store {
         .bind(now_ms())
         .bind(idempotency.map(|(k, _)| lab_key(&job.lab, k)))
         .bind(&job.lab)
-        .bind(job.token.as_ref().map(|(t, _)| t))
+        .bind(job.token.as_ref().map(|b| &b.token_id))
         .execute(&mut *tx)
         .await;
         match inserted {

@@ -32,6 +32,15 @@ pub struct TokenRecord {
     pub expires_at: Option<i64>,
     pub revoked_at: Option<i64>,
     pub limits: TokenLimits,
+    /// The token that made this one through the API (none: made by `shearlab admin`).
+    pub parent_id: Option<String>,
+    /// The first ancestor, made by `shearlab admin` (itself for such a token): its limits
+    /// are the budget of the whole family.
+    pub root_id: String,
+    /// The root's limits (counted against as well as this token's own).
+    #[serde(skip)]
+    #[schema(ignore)]
+    pub root_limits: TokenLimits,
 }
 
 /// What a new token gets.
@@ -55,21 +64,33 @@ fn token_record(row: &SqliteRow) -> Result<TokenRecord> {
         created_at: row.try_get("created_at")?,
         expires_at: row.try_get("expires_at")?,
         revoked_at: row.try_get("revoked_at")?,
-        limits: TokenLimits {
-            rate_per_minute: row.try_get("rate_per_minute")?,
-            max_active_jobs: row.try_get("max_active_jobs")?,
-            upload_bytes_per_day: row.try_get("upload_bytes_per_day")?,
-        },
+        limits: limits(row, "")?,
+        parent_id: row.try_get("parent_id")?,
+        root_id: row.try_get("root")?,
+        root_limits: limits(row, "root_")?,
     })
 }
 
-/// A statement with the token columns spliced in at compile time (static SQL).
+fn limits(row: &SqliteRow, prefix: &str) -> Result<TokenLimits> {
+    Ok(TokenLimits {
+        rate_per_minute: row.try_get(format!("{prefix}rate_per_minute").as_str())?,
+        max_active_jobs: row.try_get(format!("{prefix}max_active_jobs").as_str())?,
+        upload_bytes_per_day: row.try_get(format!("{prefix}upload_bytes_per_day").as_str())?,
+    })
+}
+
+/// A statement with the token columns spliced in at compile time (static SQL); the root's
+/// limits come from a subquery on the same row.
 macro_rules! with_columns {
     ($head:literal, $tail:literal) => {
         concat!(
             $head,
             "id, lab, scope, label, created_at, expires_at, revoked_at, ",
-            "rate_per_minute, max_active_jobs, upload_bytes_per_day",
+            "rate_per_minute, max_active_jobs, upload_bytes_per_day, parent_id, ",
+            "COALESCE(root_id, id) AS root, ",
+            "COALESCE((SELECT r.rate_per_minute FROM tokens r WHERE r.id = tokens.root_id), rate_per_minute) AS root_rate_per_minute, ",
+            "COALESCE((SELECT r.max_active_jobs FROM tokens r WHERE r.id = tokens.root_id), max_active_jobs) AS root_max_active_jobs, ",
+            "COALESCE((SELECT r.upload_bytes_per_day FROM tokens r WHERE r.id = tokens.root_id), upload_bytes_per_day) AS root_upload_bytes_per_day",
             $tail
         )
     };
@@ -133,6 +154,25 @@ impl Store {
 
     /// Create a token; returns its record and its full text (shown once, never stored).
     pub async fn create_token(&self, new: &NewToken) -> Result<(TokenRecord, String)> {
+        self.insert_token(new, None).await
+    }
+
+    /// Create a token made by `parent` (through the API): it records its lineage, ends
+    /// when any ancestor is revoked or expires, and counts against its root's budget.
+    /// Refused if the parent stopped being valid meanwhile.
+    pub async fn create_child_token(
+        &self,
+        new: &NewToken,
+        parent: &TokenRecord,
+    ) -> Result<(TokenRecord, String)> {
+        self.insert_token(new, Some(parent)).await
+    }
+
+    async fn insert_token(
+        &self,
+        new: &NewToken,
+        parent: Option<&TokenRecord>,
+    ) -> Result<(TokenRecord, String)> {
         if !self.lab_exists(&new.lab).await? {
             return Err(StoreError::Missing(format!("no lab named {:?}", new.lab)));
         }
@@ -150,24 +190,39 @@ impl Store {
         }
         let secret = auth::generate_token()
             .map_err(|e| StoreError::Invalid(format!("no random source: {e}")))?;
-        let row = sqlx::query(with_columns!(
+        // A child is inserted only while its parent is still valid, in the same statement
+        // (a revocation racing the creation cannot leave a live child behind).
+        let now = now_ms();
+        let inserted = sqlx::query(
             "INSERT INTO tokens (id, lab, scope, secret_sha256, label, created_at, expires_at, \
-             rate_per_minute, max_active_jobs, upload_bytes_per_day) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING ",
-            ""
-        ))
+             rate_per_minute, max_active_jobs, upload_bytes_per_day, parent_id, root_id) \
+             SELECT ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12 \
+             WHERE ?11 IS NULL OR EXISTS (SELECT 1 FROM tokens WHERE id = ?11 \
+             AND revoked_at IS NULL AND (expires_at IS NULL OR expires_at > ?6))",
+        )
         .bind(&secret.id)
         .bind(&new.lab)
         .bind(new.scope.as_str())
         .bind(&secret.secret_sha256)
         .bind(&new.label)
-        .bind(now_ms())
+        .bind(now)
         .bind(new.expires_at)
         .bind(limits.rate_per_minute)
         .bind(limits.max_active_jobs)
         .bind(limits.upload_bytes_per_day)
-        .fetch_one(&self.pool)
+        .bind(parent.map(|p| &p.id))
+        .bind(parent.map(|p| &p.root_id))
+        .execute(&self.pool)
         .await?;
+        if inserted.rows_affected() == 0 {
+            return Err(StoreError::Missing(
+                "the creating token was revoked or expired meanwhile".into(),
+            ));
+        }
+        let row = sqlx::query(with_columns!("SELECT ", " FROM tokens WHERE id = ?"))
+            .bind(&secret.id)
+            .fetch_one(&self.pool)
+            .await?;
         Ok((token_record(&row)?, secret.token))
     }
 
@@ -183,21 +238,75 @@ impl Store {
         rows.iter().map(token_record).collect()
     }
 
-    /// Revoke a token (of `lab`, if given: another lab's token is "not found"). Revoking
-    /// twice keeps the first time.
+    /// Revoke a token (of `lab`, if given: another lab's token is "not found") and every
+    /// token descending from it, in one statement. Revoking twice keeps the first time.
+    /// Returns the token's record and the ids of every token revoked (for the rate buckets).
     pub async fn revoke_token(&self, id: &str, lab: Option<&str>) -> Result<TokenRecord> {
-        let row = sqlx::query(with_columns!(
-            "UPDATE tokens SET revoked_at = COALESCE(revoked_at, ?1) \
-             WHERE id = ?2 AND (?3 IS NULL OR lab = ?3) RETURNING ",
-            ""
-        ))
+        Ok(self.revoke_family(id, lab).await?.0)
+    }
+
+    /// [`Store::revoke_token`], also returning the ids of the descendants revoked with it.
+    pub async fn revoke_family(
+        &self,
+        id: &str,
+        lab: Option<&str>,
+    ) -> Result<(TokenRecord, Vec<String>)> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        sqlx::query("SELECT 1 FROM tokens WHERE id = ?1 AND (?2 IS NULL OR lab = ?2)")
+            .bind(id)
+            .bind(lab)
+            .fetch_optional(&mut *tx)
+            .await?
+            .ok_or_else(|| StoreError::Missing(format!("no token {id:?}")))?;
+        let family = sqlx::query(
+            "WITH RECURSIVE family(id) AS (SELECT ?2 UNION SELECT t.id FROM tokens t \
+             JOIN family f ON t.parent_id = f.id) \
+             UPDATE tokens SET revoked_at = COALESCE(revoked_at, ?1) \
+             WHERE id IN (SELECT id FROM family) RETURNING id",
+        )
         .bind(now_ms())
         .bind(id)
-        .bind(lab)
-        .fetch_optional(&self.pool)
-        .await?
-        .ok_or_else(|| StoreError::Missing(format!("no token {id:?}")))?;
-        token_record(&row)
+        .fetch_all(&mut *tx)
+        .await?;
+        let row_after = sqlx::query(with_columns!("SELECT ", " FROM tokens WHERE id = ?"))
+            .bind(id)
+            .fetch_one(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        let ids = family
+            .iter()
+            .map(|r| r.try_get("id"))
+            .collect::<std::result::Result<Vec<String>, _>>()?;
+        Ok((token_record(&row_after)?, ids))
+    }
+
+    /// Why a token's ancestors (if any) make it invalid now: a revoked or expired ancestor
+    /// ends its descendants, whatever their own records say.
+    async fn ancestry(&self, record: &TokenRecord) -> Result<Option<Rejected>> {
+        if record.parent_id.is_none() {
+            return Ok(None);
+        }
+        let row = sqlx::query(
+            "WITH RECURSIVE chain(id, parent_id, revoked_at, expires_at) AS ( \
+             SELECT id, parent_id, revoked_at, expires_at FROM tokens WHERE id = ?1 \
+             UNION SELECT t.id, t.parent_id, t.revoked_at, t.expires_at FROM tokens t \
+             JOIN chain c ON t.id = c.parent_id) \
+             SELECT COALESCE(MAX(revoked_at IS NOT NULL), 0) AS revoked, \
+             COALESCE(MAX(expires_at IS NOT NULL AND expires_at <= ?2), 0) AS expired FROM chain",
+        )
+        .bind(&record.id)
+        .bind(now_ms())
+        .fetch_one(&self.pool)
+        .await?;
+        let revoked: i64 = row.try_get("revoked")?;
+        let expired: i64 = row.try_get("expired")?;
+        Ok(if revoked != 0 {
+            Some(Rejected::Revoked)
+        } else if expired != 0 {
+            Some(Rejected::Expired)
+        } else {
+            None
+        })
     }
 
     /// The token a request presents, if it is valid now.
@@ -229,20 +338,25 @@ impl Store {
         if record.expires_at.is_some_and(|t| t <= now_ms()) {
             return Ok(Err(Rejected::Expired));
         }
+        if let Some(rejected) = self.ancestry(&record).await? {
+            return Ok(Err(rejected));
+        }
         Ok(Ok(record))
     }
 
-    /// Whether a token (by id) is neither revoked nor expired now (open streams re-check).
+    /// Whether a token (by id) and its ancestors are neither revoked nor expired now (open
+    /// streams re-check).
     pub async fn token_valid(&self, id: &str) -> Result<bool> {
-        Ok(sqlx::query(
-            "SELECT 1 FROM tokens WHERE id = ? AND revoked_at IS NULL \
-             AND (expires_at IS NULL OR expires_at > ?)",
-        )
-        .bind(id)
-        .bind(now_ms())
-        .fetch_optional(&self.pool)
-        .await?
-        .is_some())
+        let row = sqlx::query(with_columns!("SELECT ", " FROM tokens WHERE id = ?"))
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?;
+        let Some(row) = row else { return Ok(false) };
+        let record = token_record(&row)?;
+        if record.revoked_at.is_some() || record.expires_at.is_some_and(|t| t <= now_ms()) {
+            return Ok(false);
+        }
+        Ok(self.ancestry(&record).await?.is_none())
     }
 
     /// The lab owning a job, if the job exists.

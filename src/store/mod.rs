@@ -24,7 +24,8 @@ use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, S
 
 pub use backup::BackupReport;
 pub use jobs::{
-    Claim, Failure, FailureReason, JobFilter, JobRecord, JobStatus, NewJob, RenderResponse,
+    ActiveBudget, Claim, Failure, FailureReason, JobFilter, JobRecord, JobStatus, NewJob,
+    RenderResponse,
 };
 pub use labs::{LabRecord, NewToken, Rejected, TokenRecord};
 pub use points::SeriesFilter;

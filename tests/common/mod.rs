@@ -32,6 +32,19 @@ impl Server {
 
     /// A server in the given authentication mode.
     pub async fn start_with(workers: usize, auth: AuthMode) -> Server {
+        Server::start_limited(workers, auth, Server::limits()).await
+    }
+
+    /// The request limits of test servers (a small body limit).
+    pub fn limits() -> Limits {
+        Limits {
+            body_bytes: 64 * 1024,
+            ..Limits::default()
+        }
+    }
+
+    /// A server with the given limits.
+    pub async fn start_limited(workers: usize, auth: AuthMode, limits: Limits) -> Server {
         let dir = tempfile::tempdir().unwrap();
         let db = format!("sqlite://{}/lab/shearlab.db", dir.path().display());
         let (stop, stopped) = oneshot::channel::<()>();
@@ -44,10 +57,7 @@ impl Server {
                 lease: Duration::from_secs(3),
                 grace: Duration::from_secs(5),
             },
-            limits: Limits {
-                body_bytes: 64 * 1024,
-                ..Limits::default()
-            },
+            limits,
             auth,
         };
         let task = tokio::spawn(async move {
