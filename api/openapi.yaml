@@ -133,12 +133,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
-          headers:
-            Retry-After:
-              schema:
-                type: integer
-              description: Seconds to wait
+          description: Too many streams open for the token or the lab
           content:
             application/problem+json:
               schema:
@@ -315,6 +310,12 @@ paths:
               schema:
                 type: integer
               description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '507':
+          description: The lab's storage quota would be passed; `errors` names it
           content:
             application/problem+json:
               schema:
@@ -1358,12 +1359,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
-          headers:
-            Retry-After:
-              schema:
-                type: integer
-              description: Seconds to wait
+          description: Too many streams open for the token or the lab
           content:
             application/problem+json:
               schema:
@@ -1624,7 +1620,9 @@ paths:
     delete:
       tags:
       - access
-      summary: 'Revoke one of the lab''s tokens: it stops working at once.'
+      summary: |-
+        Revoke one of the lab's tokens: it, and every token made from it (its children and
+        theirs), stop working at once.
       operationId: revoke_token
       parameters:
       - name: token_id
@@ -2951,6 +2949,7 @@ components:
       - scope
       - created_at
       - limits
+      - root_id
       properties:
         created_at:
           type: integer
@@ -2972,11 +2971,21 @@ components:
           - 'null'
         limits:
           $ref: '#/components/schemas/TokenLimits'
+        parent_id:
+          type:
+          - string
+          - 'null'
+          description: 'The token that made this one through the API (none: made by `shearlab admin`).'
         revoked_at:
           type:
           - integer
           - 'null'
           format: int64
+        root_id:
+          type: string
+          description: |-
+            The first ancestor, made by `shearlab admin` (itself for such a token): its limits
+            are the budget of the whole family.
         scope:
           $ref: '#/components/schemas/Scope'
     TokenRequest:

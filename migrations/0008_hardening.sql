@@ -15,3 +15,4 @@ ALTER TABLE labs ADD COLUMN max_upload_bytes INTEGER;
 
 -- Fair scheduling counts each lab's running jobs at every claim.
 CREATE INDEX jobs_lab_status ON jobs (lab, status);
+CREATE INDEX jobs_lab_started ON jobs (lab, started_at);

@@ -100,3 +100,19 @@ pub async fn revoke_token(db: &str, id: &str) -> Result<String, StoreError> {
     let t = store.revoke_token(id, None).await?;
     Ok(format!("token {} of lab {} revoked\n", t.id, t.lab))
 }
+
+/// Set a lab's storage quotas (`None`: the server's default).
+pub async fn set_quota(
+    db: &str,
+    lab: &str,
+    quota: crate::store::LabQuota,
+) -> Result<String, StoreError> {
+    let store = Store::open_existing(db).await?;
+    store.set_lab_quota(lab, quota).await?;
+    let show = |v: Option<i64>| v.map_or_else(|| "server default".to_string(), |v| v.to_string());
+    Ok(format!(
+        "lab {lab}: max_points {}, max_upload_bytes {}\n",
+        show(quota.max_points),
+        show(quota.max_upload_bytes)
+    ))
+}

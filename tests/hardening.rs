@@ -526,3 +526,273 @@ async fn requests_with_bad_tokens_are_rate_limited_per_client() {
     );
     s.stop().await;
 }
+
+#[tokio::test]
+async fn a_simulation_above_the_cost_limit_is_refused_with_its_estimate() {
+    let limits = shearlab::api::Limits {
+        max_job_particle_strain: 1e6,
+        max_job_memory_bytes: 1e9,
+        ..Server::limits()
+    };
+    let s = Server::start_limited(1, AuthMode::None, limits).await;
+    // The case: 100000 particles, 8 replicas (memory first refused: 12.2 GiB).
+    let big = json!({"kind": "dem", "phi": 0.4,
+        "protocol": {"preshear": {"strain": 1.0}, "theta_deg": [0, 90], "strain": 1.0},
+        "dem": {"n": 100000, "replicas": 8}});
+    let r = s
+        .http
+        .post(s.url("/api/v1/jobs"))
+        .json(&big)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 422);
+    let p: Value = r.json().await.unwrap();
+    // 100000 × 8 × (1 + 2 × 1) = 2.4e6 particle·strain, above 1e6.
+    let m = p["errors"][0]["message"].as_str().unwrap();
+    assert_eq!(p["errors"][0]["field"], "dem");
+    assert!(m.contains("2.400e6 particle·strain"), "{m}");
+    assert!(m.contains("1.000e6"), "{m}");
+    // Within the work limit but not the memory one: 30000 × 8 × 16 KiB = 3.66 GiB.
+    let wide = json!({"kind": "dem", "phi": 0.4,
+        "protocol": {"preshear": {"strain": 0.01}, "theta_deg": [0], "strain": 0.01},
+        "dem": {"n": 30000, "replicas": 8}});
+    let r = s
+        .http
+        .post(s.url("/api/v1/jobs"))
+        .json(&wide)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 422);
+    let p: Value = r.json().await.unwrap();
+    let m = p["errors"][0]["message"].as_str().unwrap();
+    assert!(m.contains("3.66 GiB"), "{m}");
+    // Nothing was stored; a small one is accepted.
+    let list: Value = s.get("/api/v1/jobs").await.json().await.unwrap();
+    assert!(list["jobs"].as_array().unwrap().is_empty());
+    s.submit(&json!({"kind": "dem", "phi": 0.4,
+        "protocol": {"preshear": {"strain": 0.02}, "theta_deg": [0], "strain": 0.01},
+        "dem": {"n": 60, "seed": 5}}))
+        .await;
+    s.stop().await;
+}
+
+#[tokio::test]
+async fn a_labs_points_quota_refuses_a_job_with_507_naming_it() {
+    let limits = shearlab::api::Limits {
+        lab_max_points: 100,
+        ..Server::limits()
+    };
+    let s = Server::start_limited(1, AuthMode::Token, limits).await;
+    let store = Store::open(&s.db()).await.unwrap();
+    store.create_lab("alpha").await.unwrap();
+    store.create_lab("beta").await.unwrap();
+    let a = root_token(&store, "alpha", Scope::Write, TokenLimits::default()).await;
+    let b = root_token(&store, "beta", Scope::Write, TokenLimits::default()).await;
+    // 2 angles × (0⁺ + 29) = 60 points: fits; a second such job would make 120 > 100.
+    let (st, job) = call(
+        &s,
+        reqwest::Method::POST,
+        "/api/v1/jobs?dedup=false",
+        &a,
+        Some(&common::sweep(2, 29)),
+    )
+    .await;
+    assert_eq!(st, 201, "{job}");
+    let id = job["id"].as_str().unwrap();
+    for _ in 0..200 {
+        let (_, j) = call(
+            &s,
+            reqwest::Method::GET,
+            &format!("/api/v1/jobs/{id}"),
+            &a,
+            None,
+        )
+        .await;
+        if j["status"] == "succeeded" {
+            assert_eq!(j["points"], 60);
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let (st, p) = call(
+        &s,
+        reqwest::Method::POST,
+        "/api/v1/jobs?dedup=false",
+        &a,
+        Some(&common::sweep(2, 29)),
+    )
+    .await;
+    assert_eq!(st, 507, "{p}");
+    assert_eq!(p["errors"][0]["field"], "max_points");
+    assert!(
+        p["detail"].as_str().unwrap().contains("stores 60 points"),
+        "{p}"
+    );
+    // The other lab has its own quota; a lab setting overrides the server's default.
+    let (st, _) = call(
+        &s,
+        reqwest::Method::POST,
+        "/api/v1/jobs?dedup=false",
+        &b,
+        Some(&common::sweep(2, 29)),
+    )
+    .await;
+    assert_eq!(st, 201);
+    store
+        .set_lab_quota(
+            "alpha",
+            shearlab::store::LabQuota {
+                max_points: Some(1000),
+                max_upload_bytes: None,
+            },
+        )
+        .await
+        .unwrap();
+    let (st, _) = call(
+        &s,
+        reqwest::Method::POST,
+        "/api/v1/jobs?dedup=false",
+        &a,
+        Some(&common::sweep(2, 29)),
+    )
+    .await;
+    assert_eq!(st, 201);
+    s.stop().await;
+}
+
+#[tokio::test]
+async fn the_queue_takes_labs_in_turn_not_first_come_first_served() {
+    let s = Server::start_with(1, AuthMode::Token).await;
+    let store = Store::open(&s.db()).await.unwrap();
+    store.create_lab("alpha").await.unwrap();
+    store.create_lab("beta").await.unwrap();
+    let a = root_token(&store, "alpha", Scope::Write, TokenLimits::default()).await;
+    let b = root_token(&store, "beta", Scope::Write, TokenLimits::default()).await;
+    // One general worker; simulations never take the fast lane. Alpha queues three, then
+    // beta one: beta's runs second, not fourth.
+    let sim = json!({"kind": "dem", "phi": 0.4,
+        "protocol": {"preshear": {"strain": 0.1}, "theta_deg": [0, 90], "strain": 0.05},
+        "dem": {"n": 60, "seed": 5}});
+    let mut ids = Vec::new();
+    for (token, k) in [(&a, 1), (&a, 2), (&a, 3), (&b, 4)] {
+        let mut spec = sim.clone();
+        spec["dem"]["seed"] = json!(k);
+        let (st, job) = call(
+            &s,
+            reqwest::Method::POST,
+            "/api/v1/jobs",
+            token,
+            Some(&spec),
+        )
+        .await;
+        assert_eq!(st, 201, "{job}");
+        ids.push((token.clone(), job["id"].as_str().unwrap().to_string()));
+    }
+    let mut started = Vec::new();
+    for (token, id) in &ids {
+        let mut done = None;
+        for _ in 0..1200 {
+            let (_, j) = call(
+                &s,
+                reqwest::Method::GET,
+                &format!("/api/v1/jobs/{id}"),
+                token,
+                None,
+            )
+            .await;
+            if j["status"] == "succeeded" {
+                done = Some(j);
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        let j = done.expect("job finishes");
+        started.push(j["started_at"].as_i64().unwrap());
+    }
+    // Alpha's first had started before beta's arrived; beta's went before alpha's second.
+    assert!(started[3] < started[1], "started at {started:?}");
+    assert!(started[1] < started[2], "started at {started:?}");
+    s.stop().await;
+}
+
+#[tokio::test]
+async fn metrics_and_cursors_tell_nothing_of_other_labs() {
+    let s = Server::start_with(1, AuthMode::Token).await;
+    let store = Store::open(&s.db()).await.unwrap();
+    store.create_lab("alpha").await.unwrap();
+    store.create_lab("beta").await.unwrap();
+    let a = root_token(&store, "alpha", Scope::Admin, TokenLimits::default()).await;
+    let b = root_token(&store, "beta", Scope::Admin, TokenLimits::default()).await;
+    // Beta is busy: 7 submissions and 20 reads; alpha makes 3 jobs.
+    for _ in 0..7 {
+        call(
+            &s,
+            reqwest::Method::POST,
+            "/api/v1/jobs?dedup=false",
+            &b,
+            Some(&common::sweep(1, 2)),
+        )
+        .await;
+    }
+    for _ in 0..20 {
+        call(&s, reqwest::Method::GET, "/api/v1/whoami", &b, None).await;
+    }
+    let mut mine = Vec::new();
+    for _ in 0..3 {
+        let (_, j) = call(
+            &s,
+            reqwest::Method::POST,
+            "/api/v1/jobs?dedup=false",
+            &a,
+            Some(&common::sweep(1, 2)),
+        )
+        .await;
+        mine.push(j["id"].as_str().unwrap().to_string());
+    }
+    let m = s
+        .http
+        .get(s.url("/metrics"))
+        .bearer_auth(&a)
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        m.contains("shearlab_http_request_duration_seconds_count{method=\"POST\",route=\"/api/v1/jobs\",status=\"201\"} 3"),
+        "{m}"
+    );
+    assert!(!m.contains("/api/v1/whoami"), "{m}");
+    // Pages of one job: the cursor is the last job's id, not a number counting every lab's.
+    let (_, page) = call(&s, reqwest::Method::GET, "/api/v1/jobs?limit=1", &a, None).await;
+    let cursor = page["next_cursor"].as_str().unwrap().to_string();
+    assert_eq!(cursor, mine[2]);
+    let (_, page2) = call(
+        &s,
+        reqwest::Method::GET,
+        &format!("/api/v1/jobs?limit=1&cursor={cursor}"),
+        &a,
+        None,
+    )
+    .await;
+    assert_eq!(page2["jobs"][0]["id"], mine[1].as_str());
+    // Another lab's id (or anything else) is not a cursor here.
+    let (_, theirs) = call(&s, reqwest::Method::GET, "/api/v1/jobs?limit=1", &b, None).await;
+    let their_cursor = theirs["next_cursor"].as_str().unwrap();
+    for bad in [their_cursor, "12", "x"] {
+        let (st, p) = call(
+            &s,
+            reqwest::Method::GET,
+            &format!("/api/v1/jobs?cursor={bad}"),
+            &a,
+            None,
+        )
+        .await;
+        assert_eq!(st, 400, "{p}");
+        assert_eq!(p["errors"][0]["field"], "cursor");
+    }
+    s.stop().await;
+}

@@ -206,8 +206,12 @@ pub async fn access(State(state): State<AppState>, request: Request, next: Next)
             Err(e) => return ApiError::from(e).into_response(),
         }
     }
+    let lab = super::ServedLab(caller.lab.clone());
     parts.extensions.insert(caller);
-    next.run(Request::from_parts(parts, body)).await
+    let mut response = next.run(Request::from_parts(parts, body)).await;
+    // For the request counters of /metrics, which are per lab.
+    response.extensions_mut().insert(lab);
+    response
 }
 
 /// One request from the token's own bucket and, for a token made through the API, from its

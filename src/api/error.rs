@@ -65,6 +65,10 @@ pub enum ApiError {
     /// An uploaded file that cannot be used (its class, line and column inside).
     #[error("rejected file: {0}")]
     Data(crate::experiment::Rejected),
+    /// The lab's storage quota would be exceeded (`quota` names it: `max_points`,
+    /// `max_upload_bytes`).
+    #[error("{message}")]
+    InsufficientStorage { quota: String, message: String },
 }
 
 impl ApiError {
@@ -156,6 +160,7 @@ impl ApiError {
             }
             ApiError::Data(_) => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+            ApiError::InsufficientStorage { .. } => StatusCode::INSUFFICIENT_STORAGE,
         }
     }
 
@@ -173,6 +178,7 @@ impl ApiError {
             ApiError::TooLarge(_) => ("too-large", "Request body too large"),
             ApiError::Data(r) => (data_slug(r.kind()), "Rejected file"),
             ApiError::Internal(_) => ("internal", "Internal error"),
+            ApiError::InsufficientStorage { .. } => ("storage-quota", "Storage quota reached"),
         }
     }
 
@@ -189,7 +195,11 @@ impl ApiError {
                     column: None,
                 })
                 .collect(),
-            ApiError::InvalidParameter { field, message } => vec![ProblemField {
+            ApiError::InsufficientStorage {
+                quota: field,
+                message,
+            }
+            | ApiError::InvalidParameter { field, message } => vec![ProblemField {
                 field: field.clone(),
                 message: message.clone(),
                 line: None,

@@ -124,8 +124,8 @@ pub struct ListParams {
     phi: Option<Finite>,
     tag: Option<String>,
     limit: Option<Int<1, 500>>,
-    /// `next_cursor` of the previous page.
-    cursor: Option<Int<1, { i64::MAX }>>,
+    /// `next_cursor` of the previous page (opaque: the last job of that page).
+    cursor: Option<String>,
 }
 
 impl Choice for JobStatus {
@@ -182,6 +182,7 @@ const MAX_IDEMPOTENCY_KEY: usize = 200;
         (status = 409, description = "Idempotency key reused for another job", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "The job breaks a rule; `errors` names the fields", body = Problem, content_type = "application/problem+json"),
+        (status = 507, description = "The lab's storage quota would be passed; `errors` names it", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn create_job(
     State(state): State<AppState>,
@@ -197,6 +198,9 @@ pub async fn create_job(
     let text = std::str::from_utf8(&body)
         .map_err(|e| ApiError::Malformed(format!("the body is not UTF-8: {e}")))?;
     let spec = job::parse(text)?;
+    let cost = job::cost::estimate(spec.plan(), None);
+    check_cost(&state.limits, &cost)?;
+    check_points_quota(&state, &caller.lab, cost.points).await?;
     // Deduplication is on by default for computations; an experiment is a measurement, and a
     // second one with the same protocol is new data.
     let dedup = q.dedup.is_none_or(|Flag(d)| d) && spec.kind != Kind::Experiment;
@@ -271,6 +275,62 @@ pub async fn create_job(
     Ok(created_response(&job.id, body))
 }
 
+/// A simulation above the server's work or memory limit is refused at submission, with
+/// the estimate (`job::cost`): it would hold a worker (and memory) for longer than anyone
+/// meant.
+fn check_cost(limits: &super::Limits, cost: &job::cost::Cost) -> Result<(), ApiError> {
+    let refuse = |message: String| {
+        ApiError::InvalidJob(job::JobError::Invalid(vec![job::FieldError {
+            path: "dem".into(),
+            message,
+        }]))
+    };
+    if cost.particle_strain > limits.max_job_particle_strain {
+        return Err(refuse(format!(
+            "the simulation is estimated at {:.3e} particle·strain (particles × replicas × \
+             total strain over the preshear and every angle), above this server's limit of \
+             {:.3e} (serve --max-job-particle-strain): fewer particles, replicas, angles or \
+             strain",
+            cost.particle_strain, limits.max_job_particle_strain
+        )));
+    }
+    if cost.memory_bytes > limits.max_job_memory_bytes {
+        return Err(refuse(format!(
+            "the simulation is estimated to need {:.2} GiB of memory ({:.0} bytes per \
+             particle and replica), above this server's limit of {:.2} GiB \
+             (serve --max-job-memory-bytes): fewer particles or replicas",
+            cost.memory_bytes / (1u64 << 30) as f64,
+            job::cost::BYTES_PER_PARTICLE,
+            limits.max_job_memory_bytes / (1u64 << 30) as f64
+        )));
+    }
+    Ok(())
+}
+
+/// A job whose points would take the lab past its storage quota is refused (507).
+async fn check_points_quota(state: &AppState, lab: &str, points: f64) -> Result<(), ApiError> {
+    if points <= 0.0 {
+        return Ok(());
+    }
+    let quota = state
+        .store
+        .lab_quota(lab)
+        .await?
+        .max_points
+        .unwrap_or(state.limits.lab_max_points);
+    let stored = state.store.total_points(Some(lab)).await?;
+    if stored as f64 + points > quota as f64 {
+        return Err(ApiError::InsufficientStorage {
+            quota: "max_points".into(),
+            message: format!(
+                "the lab {lab} stores {stored} points; this job's {points} more would pass its \
+                 quota of {quota} (max_points): delete finished jobs or ask for a larger quota"
+            ),
+        });
+    }
+    Ok(())
+}
+
 /// The stored first response of an idempotency key, if the retry asks for the same job
 /// (the whole canonical spec, label and tags included), else 409.
 fn replay_idempotent(
@@ -324,19 +384,34 @@ pub async fn list_jobs(
     caller: Caller,
     query::Query(q): query::Query<ListParams>,
 ) -> Result<Json<JobList>, ApiError> {
+    // The cursor names the last job of the previous page, one of the caller's lab: it
+    // tells nothing of other labs (a global sequence number would count their jobs).
+    let before = match &q.cursor {
+        None => None,
+        Some(c) => Some(
+            state
+                .store
+                .job_position(&caller.lab, c)
+                .await?
+                .ok_or_else(|| {
+                    ApiError::parameter("cursor", "not a cursor of this listing (use next_cursor)")
+                })?,
+        ),
+    };
     let filter = JobFilter {
         kind: q.kind,
         status: q.status.map(|OneOf(s)| s),
         phi: q.phi.map(|Finite(x)| x),
         tag: q.tag,
-        before: q.cursor.map(|Int(n)| n),
+        before,
         limit: q.limit.map_or(50, |Int(n)| n),
         lab: Some(caller.lab),
     };
     let (jobs, next) = state.store.list_jobs(&filter).await?;
+    let next_cursor = next.and(jobs.last()).map(|j| j.id.clone());
     Ok(Json(JobList {
         jobs: jobs.into_iter().map(JobView::new).collect(),
-        next_cursor: next.map(|n| n.to_string()),
+        next_cursor,
     }))
 }
 

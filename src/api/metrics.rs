@@ -22,17 +22,28 @@ struct Histogram {
     sum: f64,
 }
 
-/// Request latencies by (method, route, status).
+/// Request latencies by (lab, method, route, status): each lab's admin sees its own lab's
+/// requests only (counts of another lab's requests would tell its activity). Requests
+/// without a valid caller (refused, public routes) belong to no lab and are shown to none.
 #[derive(Default)]
 pub struct Metrics {
-    requests: Mutex<BTreeMap<(String, String, u16), Histogram>>,
+    requests: Mutex<BTreeMap<(String, String, String, u16), Histogram>>,
 }
 
+/// The lab a response was made for (set by the access middleware, read by [`record`]).
+#[derive(Debug, Clone)]
+pub struct ServedLab(pub String);
+
 impl Metrics {
-    fn observe(&self, method: &str, route: &str, status: u16, seconds: f64) {
+    fn observe(&self, lab: &str, method: &str, route: &str, status: u16, seconds: f64) {
         let mut map = self.requests.lock().unwrap_or_else(|p| p.into_inner());
         let h = map
-            .entry((method.to_string(), route.to_string(), status))
+            .entry((
+                lab.to_string(),
+                method.to_string(),
+                route.to_string(),
+                status,
+            ))
             .or_default();
         for (k, bound) in BUCKETS.iter().enumerate() {
             if seconds <= *bound {
@@ -52,7 +63,11 @@ pub(super) async fn record(State(state): State<AppState>, req: Request, next: Ne
     let method = req.method().to_string();
     let start = Instant::now();
     let response = next.run(req).await;
+    let Some(ServedLab(lab)) = response.extensions().get::<ServedLab>().cloned() else {
+        return response;
+    };
     state.metrics.observe(
+        &lab,
         &method,
         &route,
         response.status().as_u16(),
@@ -66,7 +81,7 @@ pub(super) async fn record(State(state): State<AppState>, req: Request, next: Ne
     responses((status = 200, description = "Prometheus text format", content_type = "text/plain")))]
 pub async fn metrics(State(state): State<AppState>, caller: super::auth::Caller) -> Response {
     let mut out = String::new();
-    // Job and point gauges count the caller's lab only; request counters are the service's.
+    // Job and point gauges and request counters are the caller's lab's only.
     let lab = Some(caller.lab.as_str());
     let counts = state.store.status_counts(lab).await.unwrap_or_default();
     let _ = writeln!(
@@ -104,7 +119,7 @@ pub async fn metrics(State(state): State<AppState>, caller: super::auth::Caller)
         .requests
         .lock()
         .unwrap_or_else(|p| p.into_inner());
-    for ((method, route, status), h) in map.iter() {
+    for ((_, method, route, status), h) in map.iter().filter(|((l, ..), _)| *l == caller.lab) {
         let labels = format!("method=\"{method}\",route=\"{route}\",status=\"{status}\"");
         for (k, bound) in BUCKETS.iter().enumerate() {
             let _ = writeln!(

@@ -32,7 +32,7 @@ use tower_http::trace::TraceLayer;
 
 use crate::queue::{Hub, QueueHandle};
 use crate::store::Store;
-pub use metrics::Metrics;
+pub use metrics::{Metrics, ServedLab};
 
 /// Request limits.
 #[derive(Debug, Clone)]
@@ -50,6 +50,16 @@ pub struct Limits {
     /// Requests with a bad token (unknown, revoked, expired) one client address may make per
     /// minute before it gets 429 instead of 401 (guessing tokens, a misconfigured script).
     pub bad_token_rate_per_minute: i64,
+    /// Largest simulation accepted, in particle·strain units (particles × replicas × total
+    /// strain, `job::cost`); refused with a 422 stating the estimate.
+    pub max_job_particle_strain: f64,
+    /// Largest estimated simulation memory accepted, bytes (`job::cost`).
+    pub max_job_memory_bytes: f64,
+    /// Points a lab may store (its `max_points` setting overrides it): a job whose
+    /// estimated points would pass it is refused with 507 naming the quota.
+    pub lab_max_points: i64,
+    /// Bytes of upload files a lab may store (its `max_upload_bytes` setting overrides it).
+    pub lab_max_upload_bytes: i64,
 }
 
 impl Default for Limits {
@@ -61,6 +71,10 @@ impl Default for Limits {
             streams_per_token: 16,
             streams_per_lab: 64,
             bad_token_rate_per_minute: 30,
+            max_job_particle_strain: 5e7,
+            max_job_memory_bytes: 4.0 * (1u64 << 30) as f64,
+            lab_max_points: 50_000_000,
+            lab_max_upload_bytes: 10 << 30,
         }
     }
 }

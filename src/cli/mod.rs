@@ -72,6 +72,8 @@ enum Command {
         /// request needs a lab's bearer token (`shearlab admin create-token`).
         #[arg(long, env = "SHEARLAB_AUTH", value_enum, default_value_t = AuthMode::None)]
         auth: AuthMode,
+        #[command(flatten)]
+        limits: ServeLimits,
     },
     /// Labs and tokens of a store (run on the server's machine; works while it serves).
     Admin {
@@ -184,8 +186,19 @@ enum AdminCommand {
         #[arg(long)]
         lab: Option<String>,
     },
-    /// Revoke a token by its id (the 16 hex digits after `shl_`): it stops working at once.
+    /// Revoke a token by its id (the 16 hex digits after `shl_`): it, and every token made
+    /// from it through the API, stop working at once.
     RevokeToken { id: String },
+    /// Set a lab's storage quotas (absent: the server's `--lab-max-*` defaults).
+    SetQuota {
+        lab: String,
+        /// Points the lab may store.
+        #[arg(long)]
+        max_points: Option<i64>,
+        /// Bytes of upload files the lab may store.
+        #[arg(long)]
+        max_upload_bytes: Option<i64>,
+    },
 }
 
 #[derive(Subcommand)]
@@ -263,11 +276,12 @@ pub fn main() -> ExitCode {
             lease_secs,
             grace_secs,
             auth,
+            limits,
         } => serve::serve(ServerConfig {
             addr,
             db,
             queue: queue_config(workers, lease_secs, grace_secs),
-            limits: Limits::default(),
+            limits: limits.into_limits(),
             auth,
         }),
         Command::Backup { db, to } => store::backup(&db, &to),
@@ -352,6 +366,47 @@ fn bench(what: BenchTarget) -> ExitCode {
 }
 
 /// The queue's settings from `serve`'s options (at least one worker, a lease of a second).
+/// Limits of `serve` against hostile or careless use (docs/operations.md#limits).
+#[derive(clap::Args)]
+struct ServeLimits {
+    /// Streams (WebSocket, events) one token may hold open at once.
+    #[arg(long, env = "SHEARLAB_MAX_STREAMS_PER_TOKEN", default_value_t = Limits::default().streams_per_token)]
+    max_streams_per_token: usize,
+    /// Streams the tokens of one lab may hold open at once.
+    #[arg(long, env = "SHEARLAB_MAX_STREAMS_PER_LAB", default_value_t = Limits::default().streams_per_lab)]
+    max_streams_per_lab: usize,
+    /// Requests without a valid token one client address may make per minute (then 429).
+    #[arg(long, env = "SHEARLAB_BAD_TOKEN_RATE_PER_MINUTE", default_value_t = Limits::default().bad_token_rate_per_minute)]
+    bad_token_rate_per_minute: i64,
+    /// Largest simulation accepted: particles × replicas × total strain.
+    #[arg(long, env = "SHEARLAB_MAX_JOB_PARTICLE_STRAIN", default_value_t = Limits::default().max_job_particle_strain)]
+    max_job_particle_strain: f64,
+    /// Largest estimated simulation memory accepted, bytes.
+    #[arg(long, env = "SHEARLAB_MAX_JOB_MEMORY_BYTES", default_value_t = Limits::default().max_job_memory_bytes)]
+    max_job_memory_bytes: f64,
+    /// Points a lab may store, unless its own setting says otherwise.
+    #[arg(long, env = "SHEARLAB_LAB_MAX_POINTS", default_value_t = Limits::default().lab_max_points)]
+    lab_max_points: i64,
+    /// Bytes of upload files a lab may store, unless its own setting says otherwise.
+    #[arg(long, env = "SHEARLAB_LAB_MAX_UPLOAD_BYTES", default_value_t = Limits::default().lab_max_upload_bytes)]
+    lab_max_upload_bytes: i64,
+}
+
+impl ServeLimits {
+    fn into_limits(self) -> Limits {
+        Limits {
+            streams_per_token: self.max_streams_per_token.max(1),
+            streams_per_lab: self.max_streams_per_lab.max(1),
+            bad_token_rate_per_minute: self.bad_token_rate_per_minute.max(1),
+            max_job_particle_strain: self.max_job_particle_strain,
+            max_job_memory_bytes: self.max_job_memory_bytes,
+            lab_max_points: self.lab_max_points,
+            lab_max_upload_bytes: self.lab_max_upload_bytes,
+            ..Limits::default()
+        }
+    }
+}
+
 fn queue_config(workers: Option<usize>, lease_secs: u64, grace_secs: u64) -> QueueConfig {
     let mut queue = QueueConfig::default();
     if let Some(w) = workers {

@@ -35,6 +35,18 @@ pub fn admin(db: &str, what: AdminCommand) -> ExitCode {
         )),
         AdminCommand::ListTokens { lab } => in_runtime(admin::list_tokens(db, lab.as_deref())),
         AdminCommand::RevokeToken { id } => in_runtime(admin::revoke_token(db, &id)),
+        AdminCommand::SetQuota {
+            lab,
+            max_points,
+            max_upload_bytes,
+        } => in_runtime(admin::set_quota(
+            db,
+            &lab,
+            shearlab::store::LabQuota {
+                max_points,
+                max_upload_bytes,
+            },
+        )),
     }
 }
 

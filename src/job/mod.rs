@@ -11,6 +11,7 @@
 //! that belong to another kind are rejected, so adding a kind never changes the meaning of an
 //! existing job. The fields, defaults and rules are listed in `docs/job-schema.md`.
 
+pub mod cost;
 mod de;
 mod experiment;
 mod hash;

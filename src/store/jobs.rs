@@ -430,6 +430,18 @@ impl Store {
         Ok(record(&row)?.1)
     }
 
+    /// The position in the listing order of one of `lab`'s jobs (for the cursor of the
+    /// next page), if it is the lab's.
+    pub async fn job_position(&self, lab: &str, id: &str) -> Result<Option<i64>> {
+        Ok(sqlx::query("SELECT num FROM jobs WHERE id = ? AND lab = ?")
+            .bind(id)
+            .bind(lab)
+            .fetch_optional(&self.pool)
+            .await?
+            .map(|r| r.try_get("num"))
+            .transpose()?)
+    }
+
     /// Newest first; returns the page and the cursor of the next page.
     pub async fn list_jobs(&self, f: &JobFilter) -> Result<(Vec<JobRecord>, Option<i64>)> {
         let rows = sqlx::query(SELECT_LIST)
@@ -459,8 +471,9 @@ impl Store {
         Ok((page.into_iter().map(|(_, j)| j).collect(), next))
     }
 
-    /// Claim the oldest queued job of priority ≤ `max_priority` (cheapest first) for
-    /// `owner`, with a lease of `lease_ms`.
+    /// Claim a queued job of priority ≤ `max_priority` for `owner`, with a lease of
+    /// `lease_ms`: cheapest first; among those round-robin by lab (the lab with the fewest
+    /// jobs running, then the one whose last job started longest ago), then the oldest.
     pub async fn claim(
         &self,
         owner: &str,
@@ -680,8 +693,14 @@ const SELECT_LIST: &str = select!(
 const CLAIM: &str = concat!(
     "UPDATE jobs SET status = 'running', lease_owner = ?1, lease_expires_at = ?2, ",
     "attempts = attempts + 1, started_at = COALESCE(started_at, ?3) ",
-    "WHERE id = (SELECT id FROM jobs WHERE status = 'queued' AND priority <= ?4 ",
-    "ORDER BY priority, num LIMIT 1) AND status = 'queued' ",
+    // Cheapest first, then round-robin between labs: the lab with the fewest jobs running
+    // now, then the lab whose last job started longest ago (never: first), then the oldest
+    // job — so one lab's long queue cannot hold back another lab's job.
+    "WHERE id = (SELECT q.id FROM jobs q WHERE q.status = 'queued' AND q.priority <= ?4 ",
+    "ORDER BY q.priority, (SELECT COUNT(*) FROM jobs r WHERE r.lab = q.lab ",
+    "AND r.status IN ('running', 'cancel_requested')), ",
+    "(SELECT COALESCE(MAX(r.started_at), 0) FROM jobs r WHERE r.lab = q.lab), ",
+    "q.num LIMIT 1) AND status = 'queued' ",
     "RETURNING num, id, kind, status, progress, phi, label, tags, spec_canonical, spec_hash, ",
     "priority, attempts, created_at, started_at, finished_at, wall_s, cpu_s, points, ",
     "error_reason, error_message, jammed, lab, token_id"

@@ -43,6 +43,13 @@ pub struct TokenRecord {
     pub root_limits: TokenLimits,
 }
 
+/// A lab's storage quotas (none: the server's defaults).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LabQuota {
+    pub max_points: Option<i64>,
+    pub max_upload_bytes: Option<i64>,
+}
+
 /// What a new token gets.
 #[derive(Debug, Clone)]
 pub struct NewToken {
@@ -142,6 +149,44 @@ impl Store {
                 })
             })
             .collect()
+    }
+
+    /// A lab's storage quotas (the defaults for a lab that does not exist).
+    pub async fn lab_quota(&self, name: &str) -> Result<LabQuota> {
+        let row = sqlx::query("SELECT max_points, max_upload_bytes FROM labs WHERE name = ?")
+            .bind(name)
+            .fetch_optional(&self.pool)
+            .await?;
+        Ok(match row {
+            None => LabQuota::default(),
+            Some(r) => LabQuota {
+                max_points: r.try_get("max_points")?,
+                max_upload_bytes: r.try_get("max_upload_bytes")?,
+            },
+        })
+    }
+
+    /// Set (or, with `None`, clear back to the server's defaults) a lab's quotas.
+    pub async fn set_lab_quota(&self, name: &str, quota: LabQuota) -> Result<()> {
+        for (field, v) in [
+            ("max_points", quota.max_points),
+            ("max_upload_bytes", quota.max_upload_bytes),
+        ] {
+            if v.is_some_and(|v| v < 0) {
+                return Err(StoreError::Invalid(format!("{field} must be at least 0")));
+            }
+        }
+        let done =
+            sqlx::query("UPDATE labs SET max_points = ?, max_upload_bytes = ? WHERE name = ?")
+                .bind(quota.max_points)
+                .bind(quota.max_upload_bytes)
+                .bind(name)
+                .execute(&self.pool)
+                .await?;
+        if done.rows_affected() == 0 {
+            return Err(StoreError::Missing(format!("no lab named {name:?}")));
+        }
+        Ok(())
     }
 
     pub async fn lab_exists(&self, name: &str) -> Result<bool> {

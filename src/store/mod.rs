@@ -27,7 +27,7 @@ pub use jobs::{
     ActiveBudget, Claim, Failure, FailureReason, JobFilter, JobRecord, JobStatus, NewJob,
     RenderResponse,
 };
-pub use labs::{LabRecord, NewToken, Rejected, TokenRecord};
+pub use labs::{LabQuota, LabRecord, NewToken, Rejected, TokenRecord};
 pub use points::SeriesFilter;
 pub use runs::{RunOutcome, RunRecord};
 pub use uploads::{Analyse, Analysis, NewUpload, StoredAngle, UploadAngle, UploadRecord};
