@@ -388,3 +388,191 @@ fn the_cli_resumes_a_killed_simulation_from_its_checkpoint_folder() {
     let doc: Value = serde_json::from_slice(&again.stdout).unwrap();
     assert_eq!(doc["accuracy"]["resumed_tracks"], 3, "{}", doc["accuracy"]);
 }
+
+/// Everything one track gives, kept.
+#[derive(Default)]
+struct KeptTrack {
+    samples: Vec<(usize, shearlab::dem::job::Sample)>,
+    checkpoints: Vec<Vec<u8>>,
+}
+
+impl shearlab::dem::job::TrackSink for KeptTrack {
+    fn sample(&mut self, index: usize, sample: shearlab::dem::job::Sample) {
+        self.samples.push((index, sample));
+    }
+    fn overlap(&mut self, overlap: f64) {
+        assert!(overlap.is_finite());
+    }
+    fn checkpoint(&mut self, _strain: f64, data: Vec<u8>) {
+        self.checkpoints.push(data);
+    }
+}
+
+/// Checkpoints of a whole run, by track.
+#[derive(Default)]
+struct KeptCheckpoints(std::collections::HashMap<String, Vec<u8>>);
+
+impl engine::Sink for KeptCheckpoints {
+    fn points(&mut self, _batch: &[shearlab::series::Point]) -> std::ops::ControlFlow<()> {
+        std::ops::ControlFlow::Continue(())
+    }
+    fn checkpoint(&mut self, track: &str, _strain: f64, data: Vec<u8>) {
+        self.0.insert(track.to_string(), data);
+    }
+}
+
+#[test]
+fn a_track_run_on_its_own_gives_what_it_gives_in_the_whole_job() {
+    use shearlab::dem::job::{DemError, Start, TrackContext, run_track};
+    use shearlab::job::plan::{Plan, Track};
+    use std::sync::atomic::AtomicBool;
+
+    // Checkpoints every other output, so that a track keeps more than its last one.
+    let job = job::from_value(small(
+        json!({"dem": {"n": 60, "seed": 5, "checkpoint_every_strain": 0.02}}),
+    ))
+    .unwrap();
+    let mut whole = KeptCheckpoints::default();
+    let report = engine::run(&job, &mut whole).unwrap();
+    let Plan::Dem(plan) = job.plan() else {
+        panic!("a DEM plan")
+    };
+    let context = TrackContext::new(plan, job.hash()).unwrap();
+    let go = AtomicBool::new(false);
+
+    // The preshear alone ends with the checkpoint the whole job kept for it.
+    let preshear = Track::Preshear { replica: 0 };
+    let mut pre = KeptTrack::default();
+    let end = run_track(&context, preshear, Start::Packing, None, &mut pre, &go)
+        .unwrap()
+        .expect("not stopped");
+    assert_eq!(
+        pre.samples.iter().map(|s| s.0).collect::<Vec<_>>(),
+        (0..plan.preshear_outputs.len()).collect::<Vec<_>>()
+    );
+    assert_eq!(pre.checkpoints.last(), whole.0.get(&preshear.name()));
+    assert!(!end.resumed);
+
+    // A branch from the preshear's end state, and one from its checkpoint alone (as an
+    // executor elsewhere would run it), both give the job's points bit for bit (one
+    // replica: a point is its sample) and the job's last checkpoint.
+    let from_checkpoint = context
+        .presheared(0, pre.checkpoints.last().unwrap())
+        .unwrap();
+    for (angle, series) in report.angles.iter().enumerate() {
+        let branch = Track::Branch { replica: 0, angle };
+        for start in [&end.state, &from_checkpoint] {
+            let mut kept = KeptTrack::default();
+            run_track(
+                &context,
+                branch,
+                Start::Presheared(start),
+                None,
+                &mut kept,
+                &go,
+            )
+            .unwrap()
+            .expect("not stopped");
+            let got: Vec<_> = kept
+                .samples
+                .iter()
+                .map(|(_, s)| (s.eta12, s.eta32, s.xi, s.fabric))
+                .collect();
+            let want: Vec<_> = series
+                .points
+                .iter()
+                .map(|p| (p.eta12, p.eta32, p.xi, p.fabric))
+                .collect();
+            assert_eq!(got, want, "{branch}");
+            assert_eq!(kept.checkpoints.last(), whole.0.get(&branch.name()));
+        }
+    }
+
+    // Resumed from its own last checkpoint, a branch gives its samples again and has nothing
+    // left to run; a checkpoint of another track is not used.
+    let branch = Track::Branch {
+        replica: 0,
+        angle: 1,
+    };
+    let own = whole.0.get(&branch.name()).unwrap();
+    let mut kept = KeptTrack::default();
+    let resumed = run_track(
+        &context,
+        branch,
+        Start::Presheared(&end.state),
+        Some(own),
+        &mut kept,
+        &go,
+    )
+    .unwrap()
+    .unwrap();
+    assert!(resumed.resumed);
+    assert_eq!(kept.samples.len(), plan.branch_outputs.len());
+    assert!(kept.checkpoints.is_empty());
+    let other = whole.0.get("replica0/angle0").unwrap();
+    let mut kept = KeptTrack::default();
+    let fresh = run_track(
+        &context,
+        branch,
+        Start::Presheared(&end.state),
+        Some(other),
+        &mut kept,
+        &go,
+    )
+    .unwrap()
+    .unwrap();
+    assert!(!fresh.resumed);
+
+    // A stop flag set before the first output stops the track with nothing given.
+    let stop = AtomicBool::new(true);
+    let mut kept = KeptTrack::default();
+    assert!(
+        run_track(&context, preshear, Start::Packing, None, &mut kept, &stop)
+            .unwrap()
+            .is_none()
+    );
+    assert!(kept.samples.is_empty());
+
+    // A start of the wrong kind, an angle the job lacks, an unfinished or foreign preshear
+    // checkpoint: each a clear error naming the track.
+    let wrong = |r: Result<_, DemError>, track: Track, why: &str| match r {
+        Err(DemError::Track { track: t, reason }) => {
+            assert_eq!(t, track);
+            assert!(reason.contains(why), "{reason}");
+        }
+        other => panic!("wanted a track error, got {:?}", other.map(|_| ())),
+    };
+    let mut sink = KeptTrack::default();
+    wrong(
+        run_track(&context, branch, Start::Packing, None, &mut sink, &go).map(|_| ()),
+        branch,
+        "presheared state",
+    );
+    let nowhere = Track::Branch {
+        replica: 0,
+        angle: 7,
+    };
+    wrong(
+        run_track(
+            &context,
+            nowhere,
+            Start::Presheared(&end.state),
+            None,
+            &mut sink,
+            &go,
+        )
+        .map(|_| ()),
+        nowhere,
+        "2 angles",
+    );
+    wrong(
+        context.presheared(0, &pre.checkpoints[0]).map(|_| ()),
+        preshear,
+        "not finished",
+    );
+    wrong(
+        context.presheared(0, own).map(|_| ()),
+        preshear,
+        "not one of this job",
+    );
+}

@@ -1,0 +1,232 @@
+//! What the collecting thread of a DEM job knows: every replica's samples, the preshears'
+//! end states, and the statistics over replicas (the output points with their standard
+//! errors, η12_SS and its errors). Emits points in angle-major order as every replica
+//! reaches them.
+
+use super::track::Sample;
+use super::{DemError, Observer};
+use crate::analysis::statistics::{block_standard_error, mean_and_standard_error};
+use crate::dem::simulation::Simulation;
+use crate::job::plan::DemPlan;
+use crate::series::Point;
+
+/// η12_SS of one replica: the mean of the last quarter of its preshear outputs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct SteadyState {
+    pub mean: f64,
+    /// Block-averaging standard error of that mean (none for too short a tail).
+    pub block_error: Option<f64>,
+    /// Outputs averaged.
+    pub samples: usize,
+}
+
+/// Hydrodynamic and contact parts of a viscosity.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ViscosityParts {
+    pub hydrodynamic: f64,
+    pub contact: f64,
+}
+
+/// The next point to emit.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Cursor {
+    angle: usize,
+    output: usize,
+}
+
+pub(super) struct Ensemble {
+    /// Preshear samples per replica, and the preshears' end states.
+    pub preshear_samples: Vec<Vec<Sample>>,
+    pub preshear_states: Vec<Option<Box<Simulation>>>,
+    /// Samples per angle, per replica.
+    pub branches: Vec<Vec<Vec<Sample>>>,
+    cursor: Cursor,
+    pub steps: u64,
+    pub max_overlap: f64,
+    pub kn_final: f64,
+    pub kt_final: f64,
+    pub resumed_tracks: usize,
+    pub max_relative_error: Option<f64>,
+    pub stopped: bool,
+    pub failure: Option<DemError>,
+    /// Emit points as they complete (not in a tolerance's pilot).
+    pub live: bool,
+}
+
+/// The last quarter of a preshear's samples, from which η12_SS is taken.
+fn steady_tail(samples: &[Sample]) -> &[Sample] {
+    &samples[samples.len() - samples.len().div_ceil(4)..]
+}
+
+impl Ensemble {
+    pub fn new(angles: usize) -> Ensemble {
+        Ensemble {
+            preshear_samples: Vec::new(),
+            preshear_states: Vec::new(),
+            branches: vec![Vec::new(); angles],
+            cursor: Cursor::default(),
+            steps: 0,
+            max_overlap: 0.0,
+            kn_final: 0.0,
+            kt_final: 0.0,
+            resumed_tracks: 0,
+            max_relative_error: None,
+            stopped: false,
+            failure: None,
+            live: false,
+        }
+    }
+
+    pub fn grow(&mut self, replicas: usize) {
+        self.preshear_samples.resize(replicas, Vec::new());
+        self.preshear_states.resize_with(replicas, || None);
+        for b in &mut self.branches {
+            b.resize(replicas, Vec::new());
+        }
+    }
+
+    /// Whether the first `replicas` replicas finished their preshears.
+    pub fn presheared(&self, plan: &DemPlan, replicas: usize) -> bool {
+        self.preshear_samples.len() >= replicas
+            && self.preshear_samples[..replicas]
+                .iter()
+                .all(|e| e.len() == plan.preshear_outputs.len())
+    }
+
+    /// η12_SS of each of the first `replicas` replicas.
+    pub fn steady(&self, replicas: usize) -> Vec<SteadyState> {
+        self.preshear_samples[..replicas]
+            .iter()
+            .map(|samples| {
+                let tail = steady_tail(samples);
+                let eta: Vec<f64> = tail.iter().map(|s| s.eta12).collect();
+                let (mean, _) = mean_and_standard_error(&eta);
+                SteadyState {
+                    mean,
+                    block_error: block_standard_error(&eta),
+                    samples: tail.len(),
+                }
+            })
+            .collect()
+    }
+
+    /// Hydrodynamic and contact parts of η12_SS (same tails, mean over replicas).
+    pub fn steady_parts(&self, replicas: usize) -> ViscosityParts {
+        let mut parts = ViscosityParts {
+            hydrodynamic: 0.0,
+            contact: 0.0,
+        };
+        for samples in &self.preshear_samples[..replicas] {
+            let tail = steady_tail(samples);
+            let n = (tail.len() * replicas) as f64;
+            for s in tail {
+                parts.hydrodynamic += s.eta12_h / n;
+                parts.contact += s.eta12_c / n;
+            }
+        }
+        parts
+    }
+
+    fn eta12_ss(&self, replicas: usize) -> f64 {
+        let means: Vec<f64> = self.steady(replicas).iter().map(|s| s.mean).collect();
+        mean_and_standard_error(&means).0
+    }
+
+    /// The point (angle, output k) over the first `replicas` replicas.
+    fn point(
+        &self,
+        plan: &DemPlan,
+        angle: usize,
+        k: usize,
+        replicas: usize,
+    ) -> Result<Point, DemError> {
+        let samples = &self.branches[angle][..replicas];
+        let over_replicas = |field: &dyn Fn(&Sample) -> f64| {
+            let values: Vec<f64> = samples.iter().map(|s| field(&s[k])).collect();
+            mean_and_standard_error(&values)
+        };
+        let (eta12, eta12_err) = over_replicas(&|s| s.eta12);
+        let (eta32, eta32_err) = over_replicas(&|s| s.eta32);
+        let theta_deg = plan.theta_deg[angle];
+        let p = Point {
+            theta_deg,
+            seq: 0,
+            strain: plan.branch_outputs[k],
+            eta12,
+            eta32,
+            eta12_h: over_replicas(&|s| s.eta12_h).0,
+            eta12_c: over_replicas(&|s| s.eta12_c).0,
+            eta32_h: over_replicas(&|s| s.eta32_h).0,
+            eta32_c: over_replicas(&|s| s.eta32_c).0,
+            xi: over_replicas(&|s| s.xi).0,
+            eta12_err,
+            eta32_err,
+            fabric: std::array::from_fn(|c| over_replicas(&|s| s.fabric[c]).0),
+            only_totals: false,
+        };
+        match p.non_finite_field() {
+            Some(what) => Err(DemError::NonFinite {
+                what,
+                theta_deg,
+                strain: p.strain,
+            }),
+            None => Ok(p),
+        }
+    }
+
+    /// Largest standard error of η12/η12_SS over every point, with `replicas` replicas.
+    pub fn worst_relative_error(&self, plan: &DemPlan, replicas: usize) -> Option<f64> {
+        let ss = self.eta12_ss(replicas).abs();
+        let mut worst: Option<f64> = None;
+        for angle in 0..self.branches.len() {
+            for k in 0..plan.branch_outputs.len() {
+                let p = self.point(plan, angle, k, replicas).ok()?;
+                let e = p.eta12_err? / ss;
+                worst = Some(worst.map_or(e, |w: f64| w.max(e)));
+            }
+        }
+        worst
+    }
+
+    /// Emit every point all `replicas` have reached, in angle-major order.
+    pub fn emit_ready(
+        &mut self,
+        plan: &DemPlan,
+        replicas: usize,
+        observer: &mut dyn Observer,
+    ) -> Result<(), DemError> {
+        let ss = self.eta12_ss(replicas).abs();
+        while !self.stopped {
+            let Cursor { angle, output: k } = self.cursor;
+            if angle >= self.branches.len() {
+                break;
+            }
+            if self.branches[angle][..replicas]
+                .iter()
+                .any(|s| s.len() <= k)
+            {
+                break;
+            }
+            let p = self.point(plan, angle, k, replicas)?;
+            if let Some(e) = p.eta12_err {
+                let rel = e / ss;
+                self.max_relative_error = Some(self.max_relative_error.map_or(rel, |w| w.max(rel)));
+            }
+            if observer.point(angle, p).is_break() {
+                self.stopped = true;
+            }
+            self.cursor = if k + 1 == plan.branch_outputs.len() {
+                Cursor {
+                    angle: angle + 1,
+                    output: 0,
+                }
+            } else {
+                Cursor {
+                    angle,
+                    output: k + 1,
+                }
+            };
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,527 @@
+//! A `"kind": "dem"` job: an ensemble of replicas (independent packings, seeds seed, seed+1,
+//! …), each presheared once; every angle branches from its replica's saved preshear state
+//! (never re-running the preshear). Preshears, then branches, run in parallel on the
+//! available cores. Every output point is the mean over replicas with its standard error.
+//!
+//! Streaming: with a fixed number of replicas, a point is emitted as soon as every replica
+//! has reached it, in angle-major order (the order a sequential run gives, so sequence
+//! numbers are reproducible). With a `tolerance`, a pilot of max(replicas, 2) replicas runs
+//! first without emitting; its worst standard error fixes how many replicas the tolerance
+//! needs (SE ∝ 1/√R, capped by `dem.max_replicas`); the added replicas then run and points
+//! are emitted as they complete (all at once if the pilot already meets the tolerance).
+//!
+//! Checkpoints: each track (a replica's preshear, or one angle of one replica) saves its
+//! state every `checkpoint_every_strain` and when it ends; a run given those checkpoints
+//! restores each track from its latest one and produces the same points bit for bit (the
+//! simulation is deterministic and a checkpoint holds its whole dynamic state and the
+//! samples so far).
+//!
+//! # Layout
+//! [`track`]: one track run on its own ([`run_track`]), its samples and checkpoints;
+//! [`ensemble`]: the statistics over replicas and the order points are emitted in; this
+//! module: the rounds of replicas, the thread pool that runs their tracks, and the outcome.
+
+mod ensemble;
+mod track;
+
+use std::collections::HashMap;
+use std::ops::ControlFlow;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc;
+
+use serde::Serialize;
+
+use super::packing::PackingError;
+use super::simulation::SimulationError;
+use crate::analysis::statistics::mean_and_standard_error;
+use crate::job::plan::{DemPlan, Track};
+use crate::series::Point;
+pub use ensemble::ViscosityParts;
+use ensemble::{Ensemble, SteadyState};
+pub use track::{Sample, Start, TrackContext, TrackEnd, TrackSink, run_track};
+
+/// Pairs closer than this reduced gap enter the fabric (the paper's ε_c = 0.05).
+pub const FABRIC_GAP: f64 = 0.05;
+
+/// How the simulation was done and how far to trust it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DemAccuracy {
+    pub method: &'static str,
+    pub particles: usize,
+    /// Replicas asked for and replicas run (more when a tolerance needed them).
+    pub replicas_asked: u32,
+    pub replicas: u32,
+    /// The standard error of η12/η12_SS asked for, and whether every point reached it.
+    pub tolerance: Option<f64>,
+    pub tolerance_met: Option<bool>,
+    /// Largest standard error of η12/η12_SS over the output points (needs ≥ 2 replicas).
+    pub max_relative_error: Option<f64>,
+    /// Time steps over the whole job (every replica's preshear and angles).
+    pub steps: u64,
+    pub max_displacement: f64,
+    /// Stiffnesses at the start, whether they were tuned ("auto"), and the largest value a
+    /// branch ended with.
+    pub kn: f64,
+    pub kt: f64,
+    pub kn_auto: bool,
+    pub kt_auto: bool,
+    pub kn_final: f64,
+    pub kt_final: f64,
+    /// Largest overlap seen at an output (−min reduced gap, 0 if none).
+    pub max_overlap: f64,
+    /// Preshear outputs averaged into η12_SS per replica (the last quarter).
+    pub eta12_ss_samples: usize,
+    /// Standard error of η12_SS by block averaging of the preshear tails (combined over
+    /// replicas), and from the spread of the replicas' own values (≥ 2 replicas).
+    pub eta12_ss_err_blocks: Option<f64>,
+    pub eta12_ss_err_replicas: Option<f64>,
+    /// Tracks (preshears, branches) restored from a checkpoint rather than recomputed.
+    pub resumed_tracks: usize,
+}
+
+#[derive(Debug, Clone)]
+pub struct DemOutcome {
+    pub eta12_ss: Option<f64>,
+    /// Hydrodynamic and contact parts of η12_SS.
+    pub eta12_ss_parts: Option<(f64, f64)>,
+    pub accuracy: DemAccuracy,
+    pub stopped: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DemError {
+    #[error("packing: {0}")]
+    Packing(#[from] PackingError),
+    /// The initial configuration file could not be used.
+    #[error("{0}")]
+    Initial(String),
+    /// A track cannot start as asked (a checkpoint of another job, a start state of the
+    /// wrong kind, an angle the job does not have).
+    #[error("track {track}: {reason}")]
+    Track { track: Track, reason: String },
+    #[error("replica {replica}: {source}")]
+    Simulation {
+        replica: u32,
+        source: SimulationError,
+    },
+    #[error("non-finite {what} at strain {strain} after the rotation by {theta_deg}°")]
+    NonFinite {
+        what: &'static str,
+        theta_deg: f64,
+        strain: f64,
+    },
+}
+
+/// Who listens to a run: points (angle index, point) in emission order, progress, and
+/// checkpoints to keep. `Break` from either of the first two stops the run within one
+/// output interval.
+pub trait Observer {
+    fn point(&mut self, angle: usize, p: Point) -> ControlFlow<()>;
+    fn progress(&mut self, fraction: f64) -> ControlFlow<()>;
+    /// A track's latest checkpoint (replaces its previous one).
+    fn checkpoint(&mut self, _track: &str, _strain: f64, _data: Vec<u8>) {}
+}
+
+/// A whole job's tracks: their shared set-up and the checkpoints to resume them from.
+struct Tracks<'a> {
+    context: TrackContext<'a>,
+    resume: &'a HashMap<String, Vec<u8>>,
+}
+
+impl Tracks<'_> {
+    fn plan(&self) -> &DemPlan {
+        self.context.plan()
+    }
+
+    /// Run `track` from `start`, resuming from its checkpoint if one was given, sending
+    /// what it gives to the collecting thread.
+    fn run(&self, track: Track, start: Start, tx: &mpsc::Sender<Msg>, stop: &AtomicBool) {
+        let mut sink = ChannelSink { track, tx };
+        let checkpoint = self.resume.get(&track.name()).map(Vec::as_slice);
+        let msg = match run_track(&self.context, track, start, checkpoint, &mut sink, stop) {
+            Ok(Some(end)) => Msg::Done {
+                track,
+                end: Box::new(end),
+            },
+            Ok(None) => return,
+            Err(e) => Msg::Failed(e),
+        };
+        let _ = tx.send(msg);
+    }
+}
+
+/// Messages from the track threads to the collecting thread.
+enum Msg {
+    /// Output `index` of a track.
+    Sample {
+        track: Track,
+        index: usize,
+        sample: Sample,
+    },
+    Done {
+        track: Track,
+        end: Box<TrackEnd>,
+    },
+    Overlap(f64),
+    Checkpoint {
+        track: Track,
+        strain: f64,
+        data: Vec<u8>,
+    },
+    Failed(DemError),
+}
+
+/// A track's sink on a worker thread: everything goes to the collecting thread.
+struct ChannelSink<'a> {
+    track: Track,
+    tx: &'a mpsc::Sender<Msg>,
+}
+
+impl TrackSink for ChannelSink<'_> {
+    fn sample(&mut self, index: usize, sample: Sample) {
+        let _ = self.tx.send(Msg::Sample {
+            track: self.track,
+            index,
+            sample,
+        });
+    }
+
+    fn overlap(&mut self, overlap: f64) {
+        let _ = self.tx.send(Msg::Overlap(overlap));
+    }
+
+    fn checkpoint(&mut self, strain: f64, data: Vec<u8>) {
+        let _ = self.tx.send(Msg::Checkpoint {
+            track: self.track,
+            strain,
+            data,
+        });
+    }
+}
+
+/// Progress bookkeeping: strain done over strain to do.
+struct Progress {
+    preshear: Vec<f64>,
+    branch: HashMap<(usize, u32), f64>,
+    total: f64,
+}
+
+impl Progress {
+    fn fraction(&self) -> f64 {
+        let done: f64 = self.preshear.iter().sum::<f64>() + self.branch.values().sum::<f64>();
+        (done / self.total).clamp(0.0, 1.0)
+    }
+}
+
+/// Run a DEM plan, restoring tracks from `resume` (track → checkpoint bytes, as given to
+/// [`Observer::checkpoint`] by an earlier run of the same job, whose content hash is
+/// `spec_hash`).
+pub fn solve(
+    plan: &DemPlan,
+    spec_hash: &str,
+    observer: &mut dyn Observer,
+    resume: &HashMap<String, Vec<u8>>,
+) -> Result<DemOutcome, DemError> {
+    let tracks = Tracks {
+        context: TrackContext::new(plan, spec_hash)?,
+        resume,
+    };
+    let mut ensemble = Ensemble::new(plan.theta_deg.len());
+    let replicas = run_replicas(&tracks, &mut ensemble, observer)?;
+    Ok(outcome(&tracks.context, &ensemble, replicas))
+}
+
+/// Strain one replica goes through: its preshear and every branch.
+fn strain_per_replica(plan: &DemPlan) -> f64 {
+    plan.preshear_strain + plan.strain * plan.theta_deg.len() as f64
+}
+
+/// Run the replicas the plan needs: the asked ones, or with a tolerance a silent pilot,
+/// then as many more as its worst error says (emitting every point once they are in).
+/// Returns how many replicas the points are over.
+fn run_replicas(
+    tracks: &Tracks,
+    ensemble: &mut Ensemble,
+    observer: &mut dyn Observer,
+) -> Result<u32, DemError> {
+    let plan = tracks.plan();
+    let pilot = plan.replicas.pilot();
+    let mut progress = Progress {
+        preshear: Vec::new(),
+        branch: HashMap::new(),
+        total: strain_per_replica(plan) * f64::from(pilot),
+    };
+    // With a tolerance the pilot emits nothing: its error decides how many replicas follow.
+    let live = plan.replicas.tolerance.is_none();
+    round(tracks, 0..pilot, live, ensemble, &mut progress, observer)?;
+    let Some(tol) = plan.replicas.tolerance else {
+        return Ok(pilot);
+    };
+    if ensemble.stopped {
+        return Ok(pilot);
+    }
+    let replicas = replicas_for_tolerance(plan, ensemble, tol);
+    if replicas > pilot {
+        progress.total = strain_per_replica(plan) * f64::from(replicas);
+        round(
+            tracks,
+            pilot..replicas,
+            true,
+            ensemble,
+            &mut progress,
+            observer,
+        )?;
+    } else {
+        ensemble.emit_ready(plan, pilot as usize, observer)?;
+    }
+    Ok(replicas)
+}
+
+/// Replicas the tolerance needs after the pilot (SE ∝ 1/√R), capped by `max_replicas`.
+fn replicas_for_tolerance(plan: &DemPlan, ensemble: &Ensemble, tol: f64) -> u32 {
+    let pilot = plan.replicas.pilot();
+    let worst = ensemble.worst_relative_error(plan, pilot as usize);
+    match worst.filter(|w| *w > tol) {
+        Some(worst) => {
+            let needed = (f64::from(pilot) * (worst / tol).powi(2)).ceil();
+            (needed.min(f64::from(plan.replicas.max)) as u32).max(pilot)
+        }
+        None => pilot,
+    }
+}
+
+/// η12_SS over the replicas, its errors, and how the run went.
+fn outcome(context: &TrackContext, ensemble: &Ensemble, replicas: u32) -> DemOutcome {
+    let plan = context.plan();
+    let presheared = ensemble.presheared(plan, replicas as usize);
+    let steady = if presheared {
+        ensemble.steady(replicas as usize)
+    } else {
+        Vec::new()
+    };
+    let means: Vec<f64> = steady.iter().map(|s| s.mean).collect();
+    let (eta12_ss, err_replicas) = mean_and_standard_error(&means);
+    let stopped = ensemble.stopped;
+    let tolerance_met = plan
+        .replicas
+        .tolerance
+        .map(|tol| !stopped && ensemble.max_relative_error.is_some_and(|e| e <= tol));
+    let (kn, kt) = (plan.contact.kn, plan.contact.kt);
+    DemOutcome {
+        eta12_ss: presheared.then_some(eta12_ss),
+        eta12_ss_parts: presheared.then(|| {
+            let p = ensemble.steady_parts(replicas as usize);
+            (p.hydrodynamic, p.contact)
+        }),
+        accuracy: DemAccuracy {
+            method: "dem",
+            particles: context.particles(),
+            replicas_asked: plan.replicas.asked,
+            replicas,
+            tolerance: plan.replicas.tolerance,
+            tolerance_met,
+            max_relative_error: ensemble.max_relative_error,
+            steps: ensemble.steps,
+            max_displacement: plan.numerics.disp_max,
+            kn,
+            kt,
+            kn_auto: plan.tuning.kn,
+            kt_auto: plan.tuning.kt,
+            kn_final: if ensemble.kn_final > 0.0 {
+                ensemble.kn_final
+            } else {
+                kn
+            },
+            kt_final: if ensemble.kt_final > 0.0 {
+                ensemble.kt_final
+            } else {
+                kt
+            },
+            max_overlap: ensemble.max_overlap,
+            eta12_ss_samples: steady.first().map_or(0, |s| s.samples),
+            eta12_ss_err_blocks: combined_block_error(&steady),
+            eta12_ss_err_replicas: err_replicas,
+            resumed_tracks: ensemble.resumed_tracks,
+        },
+        stopped,
+    }
+}
+
+/// Standard error of the mean η12_SS from the replicas' block errors.
+fn combined_block_error(steady: &[SteadyState]) -> Option<f64> {
+    steady
+        .iter()
+        .map(|s| s.block_error.map(|e| e * e))
+        .sum::<Option<f64>>()
+        .map(|v| v.sqrt() / steady.len() as f64)
+}
+
+/// Run replicas `range`: their preshears in parallel, then every (angle, replica) branch in
+/// parallel, angle-major; emit points as they complete when `live`.
+fn round(
+    tracks: &Tracks,
+    range: std::ops::Range<u32>,
+    live: bool,
+    ensemble: &mut Ensemble,
+    progress: &mut Progress,
+    observer: &mut dyn Observer,
+) -> Result<(), DemError> {
+    let replicas = range.end as usize;
+    ensemble.grow(replicas);
+    ensemble.live = live;
+    progress.preshear.resize(replicas, 0.0);
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+
+    let preshears: Vec<Track> = range
+        .clone()
+        .map(|replica| Track::Preshear { replica })
+        .collect();
+    run_parallel(
+        tracks,
+        cores,
+        &preshears,
+        ensemble,
+        progress,
+        observer,
+        |track, tx, stop| tracks.run(track, Start::Packing, tx, stop),
+    )?;
+    if ensemble.stopped {
+        return Ok(());
+    }
+    // Branches, angle-major so that the first angles complete first.
+    let branches: Vec<Track> = (0..ensemble.branches.len())
+        .flat_map(|angle| {
+            range
+                .clone()
+                .map(move |replica| Track::Branch { replica, angle })
+        })
+        .collect();
+    let states = std::mem::take(&mut ensemble.preshear_states);
+    let result = run_parallel(
+        tracks,
+        cores,
+        &branches,
+        ensemble,
+        progress,
+        observer,
+        |track, tx, stop| {
+            let pre = states[track.replica() as usize]
+                .as_deref()
+                .expect("every replica of the round was presheared");
+            tracks.run(track, Start::Presheared(pre), tx, stop)
+        },
+    );
+    ensemble.preshear_states = states;
+    result?;
+    if live {
+        ensemble.emit_ready(tracks.plan(), replicas, observer)?;
+    }
+    Ok(())
+}
+
+/// Run `task` for every track on up to `cores` threads, handling their messages on this
+/// thread (progress, checkpoints, samples, emission) until all are done.
+fn run_parallel(
+    tracks: &Tracks,
+    cores: usize,
+    items: &[Track],
+    ensemble: &mut Ensemble,
+    progress: &mut Progress,
+    observer: &mut dyn Observer,
+    task: impl Fn(Track, &mpsc::Sender<Msg>, &AtomicBool) + Sync,
+) -> Result<(), DemError> {
+    let next = AtomicUsize::new(0);
+    let stop = AtomicBool::new(false);
+    let (tx, rx) = mpsc::channel::<Msg>();
+    std::thread::scope(|scope| {
+        for _ in 0..cores.min(items.len()).max(1) {
+            let tx = tx.clone();
+            let (next, stop, task) = (&next, &stop, &task);
+            scope.spawn(move || {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= items.len() || stop.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    task(items[i], &tx, stop);
+                }
+            });
+        }
+        drop(tx);
+        for msg in rx {
+            collect(tracks, msg, ensemble, progress, observer);
+            if !ensemble.stopped && observer.progress(progress.fraction()).is_break() {
+                ensemble.stopped = true;
+            }
+            if ensemble.stopped || ensemble.failure.is_some() {
+                stop.store(true, Ordering::Relaxed);
+            }
+        }
+    });
+    match ensemble.failure.take() {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+/// Take one message of a track thread into the ensemble (emitting points that are ready).
+fn collect(
+    tracks: &Tracks,
+    msg: Msg,
+    ensemble: &mut Ensemble,
+    progress: &mut Progress,
+    observer: &mut dyn Observer,
+) {
+    let plan = tracks.plan();
+    match msg {
+        Msg::Sample {
+            track: Track::Preshear { replica },
+            index,
+            sample,
+        } => {
+            let r = replica as usize;
+            ensemble.preshear_samples[r].push(sample);
+            progress.preshear[r] = plan.preshear_outputs[index];
+        }
+        Msg::Sample {
+            track: Track::Branch { replica, angle },
+            index,
+            sample,
+        } => {
+            ensemble.branches[angle][replica as usize].push(sample);
+            progress
+                .branch
+                .insert((angle, replica), plan.branch_outputs[index]);
+            let replicas = ensemble.preshear_samples.len();
+            if ensemble.live
+                && ensemble.failure.is_none()
+                && let Err(e) = ensemble.emit_ready(plan, replicas, observer)
+            {
+                ensemble.failure = Some(e);
+            }
+        }
+        Msg::Done { track, end } => {
+            ensemble.steps += end.state.steps;
+            ensemble.resumed_tracks += usize::from(end.resumed);
+            match track {
+                Track::Preshear { replica } => {
+                    ensemble.preshear_states[replica as usize] = Some(Box::new(end.state));
+                }
+                Track::Branch { .. } => {
+                    let (kn, kt) = end.state.stiffness();
+                    ensemble.kn_final = ensemble.kn_final.max(kn);
+                    ensemble.kt_final = ensemble.kt_final.max(kt);
+                }
+            }
+        }
+        Msg::Overlap(o) => ensemble.max_overlap = ensemble.max_overlap.max(o),
+        Msg::Checkpoint {
+            track,
+            strain,
+            data,
+        } => observer.checkpoint(&track.name(), strain, data),
+        Msg::Failed(e) => {
+            ensemble.failure.get_or_insert(e);
+        }
+    }
+}

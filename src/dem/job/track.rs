@@ -1,0 +1,419 @@
+//! One track of a DEM job, run on its own: a replica's preshear from its packing, or one
+//! angle's branch from that replica's preshear state ([`Track`]).
+//!
+//! [`run_track`] is the one loop every track goes through, whoever runs it (the job's
+//! thread pool in [`super::solve`], or an executor running a single track elsewhere): it
+//! takes the job's shared set-up ([`TrackContext`], built once from the plan), the track,
+//! where it starts ([`Start`]), the track's own latest checkpoint if there is one, a
+//! [`TrackSink`] and a stop flag. It hands every output sample and every checkpoint to the
+//! sink and returns the end state ([`TrackEnd`]), from which a preshear's branches start.
+//!
+//! A checkpoint holds the track's whole dynamic state and its samples so far, so a track
+//! restored from one produces the same samples, bit for bit, as one that never stopped.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use serde::{Deserialize, Serialize};
+
+use super::{DemError, FABRIC_GAP};
+use crate::dem::lees_edwards::LeesEdwardsBox;
+use crate::dem::lfdem::RestartContact;
+use crate::dem::packing::generate;
+use crate::dem::simulation::{
+    Observation, RestartError, Simulation, SimulationError, SimulationState,
+};
+use crate::job::plan::{DemPlan, Packing, Track};
+use crate::model::tensor::{shear_frame_deg, sym_to_vec6};
+
+/// Version of the checkpoint encoding; a checkpoint of another version is not used.
+const CHECKPOINT_FORMAT: u32 = 2;
+
+/// What one replica gives at one output: the viscosities, their hydrodynamic and contact
+/// parts, ξ and the fabric, in the shear frame of the track's flow.
+///
+/// The field order is the checkpoint encoding's (13 f64 in a row); do not reorder.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Sample {
+    pub eta12: f64,
+    pub eta32: f64,
+    pub eta12_h: f64,
+    pub eta12_c: f64,
+    pub eta32_h: f64,
+    pub eta32_c: f64,
+    /// The fabric along the compressional axis (e1 − e2)/√2, as in the GW model.
+    pub xi: f64,
+    /// Fabric components (11, 22, 33, 12, 13, 23).
+    pub fabric: [f64; 6],
+}
+
+impl Sample {
+    fn of(sim: &Simulation, o: &Observation, theta_deg: f64) -> Sample {
+        let (fabric, _) = sim.fabric(FABRIC_GAP);
+        let q = shear_frame_deg(theta_deg);
+        let a = q * fabric * q.transpose();
+        let xi = 0.5 * (a[(0, 0)] + a[(1, 1)] - 2.0 * a[(0, 1)]);
+        let f = sym_to_vec6(&a);
+        Sample {
+            eta12: o.eta12,
+            eta32: o.eta32,
+            eta12_h: o.eta12_h,
+            eta12_c: o.eta12_c,
+            eta32_h: o.eta32_h,
+            eta32_c: o.eta32_c,
+            xi,
+            fabric: [f[0], f[1], f[2], f[3], f[4], f[5]],
+        }
+    }
+}
+
+/// A track's checkpoint: its simulation state and every sample so far.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct TrackCheckpoint {
+    format: u32,
+    spec_hash: String,
+    track: String,
+    samples: Vec<Sample>,
+    max_overlap: f64,
+    state: SimulationState,
+}
+
+/// A state to start from (`dem.initial`).
+struct Initial {
+    radii: Vec<f64>,
+    positions: Vec<nalgebra::Vector3<f64>>,
+    cell: LeesEdwardsBox,
+    /// Contact springs of a restart state (none for a configuration file).
+    contacts: Vec<RestartContact>,
+    phi: f64,
+}
+
+/// Read `dem.initial`: an LF_DEM configuration (text, its first line starts with `#`) or
+/// an LF_DEM binary restart state (positions, box, Lees–Edwards offset, contact springs;
+/// docs/dem-lfdem.md).
+fn read_initial(path: &str) -> Result<Initial, DemError> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| DemError::Initial(format!("dem.initial: cannot read {path}: {e}")))?;
+    let failed = |e: &dyn std::fmt::Display| DemError::Initial(format!("dem.initial: {path}: {e}"));
+    if bytes.first() == Some(&b'#') {
+        let text = std::str::from_utf8(&bytes).map_err(|e| failed(&e))?;
+        let c = crate::dem::lfdem::parse(text).map_err(|e| failed(&e))?;
+        Ok(Initial {
+            radii: c.radii,
+            positions: c.positions,
+            cell: c.cell,
+            contacts: Vec::new(),
+            phi: c.phi,
+        })
+    } else {
+        let state = crate::dem::lfdem::parse_binary(&bytes).map_err(|e| failed(&e))?;
+        let r = state.restart();
+        let c = r.configuration;
+        Ok(Initial {
+            radii: c.radii,
+            positions: c.positions,
+            cell: c.cell,
+            contacts: r.contacts,
+            phi: c.phi,
+        })
+    }
+}
+
+/// What every track of one job shares: the plan, the job's content hash (a checkpoint of
+/// another job is never used) and the initial state file, read once.
+pub struct TrackContext<'a> {
+    plan: &'a DemPlan,
+    spec_hash: &'a str,
+    initial: Option<Initial>,
+}
+
+impl<'a> TrackContext<'a> {
+    /// Read the plan's initial state file, if it has one, and check its volume fraction.
+    pub fn new(plan: &'a DemPlan, spec_hash: &'a str) -> Result<TrackContext<'a>, DemError> {
+        let initial = match &plan.packing {
+            Packing::File(path) => {
+                let initial = read_initial(path)?;
+                if (initial.phi - plan.phi).abs() > 1e-3 {
+                    return Err(DemError::Initial(format!(
+                        "phi: {} differs from the volume fraction {} of dem.initial {path}",
+                        plan.phi, initial.phi
+                    )));
+                }
+                Some(initial)
+            }
+            Packing::Generated { .. } => None,
+        };
+        Ok(TrackContext {
+            plan,
+            spec_hash,
+            initial,
+        })
+    }
+
+    pub fn plan(&self) -> &'a DemPlan {
+        self.plan
+    }
+
+    /// Particles per replica.
+    pub fn particles(&self) -> usize {
+        match (&self.initial, &self.plan.packing) {
+            (Some(c), _) => c.radii.len(),
+            (None, Packing::Generated { n, .. }) => *n,
+            (None, Packing::File(_)) => 0,
+        }
+    }
+
+    /// Outputs of `track`: the preshear's (at strains 1..=intervals) or a branch's (at
+    /// strains 0..=outputs after the rotation).
+    pub fn outputs(&self, track: Track) -> usize {
+        match track {
+            Track::Preshear { .. } => self.plan.preshear_outputs.len(),
+            Track::Branch { .. } => self.plan.branch_outputs.len(),
+        }
+    }
+
+    /// Strain of `track`'s output `index`: total strain for a preshear, strain after the
+    /// rotation for a branch.
+    pub fn output_strain(&self, track: Track, index: usize) -> f64 {
+        match track {
+            Track::Preshear { .. } => self.plan.preshear_outputs[index],
+            Track::Branch { .. } => self.plan.branch_outputs[index],
+        }
+    }
+
+    /// A replica's starting state: its packing (generated from seed + replica, or the
+    /// initial file), stiffness tuning switched on as the plan says.
+    fn packing(&self, replica: u32) -> Result<Simulation, DemError> {
+        let plan = self.plan;
+        let simulation_failed = |source| DemError::Simulation { replica, source };
+        let mut sim = match &self.initial {
+            Some(c) => Simulation::with_contacts(
+                c.radii.clone(),
+                c.positions.clone(),
+                c.cell.clone(),
+                &c.contacts,
+                plan.hydrodynamics,
+                plan.contact,
+                plan.numerics,
+            )
+            .map_err(|e| match e {
+                RestartError::Simulation(source) => simulation_failed(source),
+                e => DemError::Initial(format!("dem.initial: {e}")),
+            })?,
+            None => {
+                let (n, size_ratio, seed) = match plan.packing {
+                    Packing::Generated {
+                        n,
+                        size_ratio,
+                        seed,
+                    } => (n, size_ratio, seed),
+                    Packing::File(ref path) => {
+                        return Err(DemError::Initial(format!("dem.initial: {path} not loaded")));
+                    }
+                };
+                let p = generate(
+                    n,
+                    size_ratio,
+                    plan.phi,
+                    seed.wrapping_add(u64::from(replica)),
+                )?;
+                Simulation::new(
+                    p.radii,
+                    p.positions,
+                    p.cell,
+                    plan.hydrodynamics,
+                    plan.contact,
+                    plan.numerics,
+                )
+                .map_err(simulation_failed)?
+            }
+        };
+        sim.tune_stiffness(plan.tuning.kn, plan.tuning.kt);
+        Ok(sim)
+    }
+
+    /// The end state of a replica's preshear, from that preshear's last checkpoint (what a
+    /// branch run on its own starts from).
+    pub fn presheared(&self, replica: u32, checkpoint: &[u8]) -> Result<Simulation, DemError> {
+        let track = Track::Preshear { replica };
+        let refused = |reason: String| DemError::Track { track, reason };
+        let c = self
+            .restored(track, checkpoint)
+            .ok_or_else(|| refused("the checkpoint is not one of this job and track".into()))?;
+        if c.samples.len() != self.outputs(track) {
+            return Err(refused(format!(
+                "the preshear is not finished ({} of {} outputs)",
+                c.samples.len(),
+                self.outputs(track)
+            )));
+        }
+        let mut sim = self.packing(replica)?;
+        sim.restore(&c.state).map_err(refused)?;
+        Ok(sim)
+    }
+
+    /// The checkpoint `bytes` of `track`, if it decodes and belongs to this job and track.
+    fn restored(&self, track: Track, bytes: &[u8]) -> Option<TrackCheckpoint> {
+        let c: TrackCheckpoint = postcard::from_bytes(bytes).ok()?;
+        (c.format == CHECKPOINT_FORMAT && c.spec_hash == self.spec_hash && c.track == track.name())
+            .then_some(c)
+    }
+
+    fn encode(
+        &self,
+        track: Track,
+        samples: &[Sample],
+        max_overlap: f64,
+        sim: &Simulation,
+    ) -> Option<Vec<u8>> {
+        let c = TrackCheckpoint {
+            format: CHECKPOINT_FORMAT,
+            spec_hash: self.spec_hash.to_string(),
+            track: track.name(),
+            samples: samples.to_vec(),
+            max_overlap,
+            state: sim.state(),
+        };
+        // A state that cannot be encoded is simply not checkpointed (the run goes on).
+        postcard::to_allocvec(&c).ok()
+    }
+
+    /// Checkpoint after `outputs_done` outputs (every `checkpoint_outputs`, and at the end).
+    fn checkpoint_due(&self, outputs_done: usize, last: bool) -> bool {
+        last || outputs_done.is_multiple_of(self.plan.checkpoint_outputs)
+    }
+}
+
+/// Where a track starts (before its own checkpoint, if it has one, is restored).
+pub enum Start<'s> {
+    /// A preshear: from its replica's packing.
+    Packing,
+    /// A branch: from its replica's presheared state (the preshear's [`TrackEnd::state`],
+    /// or [`TrackContext::presheared`] from that preshear's checkpoint).
+    Presheared(&'s Simulation),
+}
+
+/// Who listens to one track.
+pub trait TrackSink {
+    /// The track's output `index` (0-based; see [`TrackContext::output_strain`]), in order.
+    /// A restored track first gives again every sample its checkpoint holds.
+    fn sample(&mut self, index: usize, sample: Sample);
+    /// Overlap (−min reduced gap) at an output, or the largest one of a restored checkpoint.
+    fn overlap(&mut self, overlap: f64);
+    /// The track's latest checkpoint (replaces its previous one), at strain `strain` of
+    /// the simulation.
+    fn checkpoint(&mut self, strain: f64, data: Vec<u8>);
+}
+
+/// How a track ended.
+#[derive(Debug, Clone)]
+pub struct TrackEnd {
+    /// The simulation at the track's last output: a preshear's branches start here. Its
+    /// `steps` are the track's own time steps (a branch counts from its rotation).
+    pub state: Simulation,
+    /// The track went on from its checkpoint rather than from its start.
+    pub resumed: bool,
+    /// Largest overlap over the track's outputs.
+    pub max_overlap: f64,
+}
+
+/// Run one track to its end, or until `stop` is set (then `Ok(None)`; its checkpoints so
+/// far have gone to the sink). `checkpoint` is the track's own latest one, if any: it is
+/// used when it belongs to this job and track and restores onto the start state, and
+/// ignored otherwise (the track then runs from its start).
+pub fn run_track(
+    context: &TrackContext,
+    track: Track,
+    start: Start,
+    checkpoint: Option<&[u8]>,
+    sink: &mut dyn TrackSink,
+    stop: &AtomicBool,
+) -> Result<Option<TrackEnd>, DemError> {
+    let replica = track.replica();
+    let (mut sim, theta_deg, origin) = start_state(context, track, start)?;
+    let mut samples: Vec<Sample> = Vec::new();
+    let mut max_overlap: f64 = 0.0;
+    let mut resumed = false;
+    if let Some(c) = checkpoint.and_then(|bytes| context.restored(track, bytes))
+        && sim.restore(&c.state).is_ok()
+    {
+        samples = c.samples;
+        max_overlap = c.max_overlap;
+        resumed = true;
+        sink.overlap(max_overlap);
+        for (index, sample) in samples.iter().enumerate() {
+            sink.sample(index, *sample);
+        }
+    }
+    // No preshear (the initial state is the steady one): its stress along e1 is evaluated
+    // on a copy, so that every branch starts from the state as given.
+    let probe_only = matches!(track, Track::Preshear { .. }) && context.plan.preshear_strain == 0.0;
+    let outputs = context.outputs(track);
+    for index in samples.len()..outputs {
+        if stop.load(Ordering::Relaxed) {
+            return Ok(None);
+        }
+        let target = origin + context.output_strain(track, index);
+        let (o, sample) = if probe_only {
+            let mut probe = sim.clone();
+            let o = advance(&mut probe, target, replica)?;
+            (o, Sample::of(&probe, &o, theta_deg))
+        } else {
+            let o = advance(&mut sim, target, replica)?;
+            (o, Sample::of(&sim, &o, theta_deg))
+        };
+        max_overlap = max_overlap.max(-o.min_gap);
+        samples.push(sample);
+        sink.overlap(-o.min_gap);
+        sink.sample(index, sample);
+        if context.checkpoint_due(index + 1, index + 1 == outputs)
+            && let Some(data) = context.encode(track, &samples, max_overlap, &sim)
+        {
+            sink.checkpoint(sim.strain, data);
+        }
+    }
+    Ok(Some(TrackEnd {
+        state: sim,
+        resumed,
+        max_overlap,
+    }))
+}
+
+/// The simulation a track starts with, the flow angle its samples are taken in, and the
+/// strain its output strains count from (0 for a preshear, the rotation's for a branch).
+fn start_state(
+    context: &TrackContext,
+    track: Track,
+    start: Start,
+) -> Result<(Simulation, f64, f64), DemError> {
+    match (track, start) {
+        (Track::Preshear { replica }, Start::Packing) => Ok((context.packing(replica)?, 0.0, 0.0)),
+        (Track::Branch { angle, .. }, Start::Presheared(pre)) => {
+            let theta_deg = *context
+                .plan
+                .theta_deg
+                .get(angle)
+                .ok_or_else(|| DemError::Track {
+                    track,
+                    reason: format!("the job has {} angles", context.plan.theta_deg.len()),
+                })?;
+            let mut branch = pre.clone();
+            let origin = branch.strain;
+            branch.steps = 0;
+            branch.set_flow_angle(theta_deg);
+            Ok((branch, theta_deg, origin))
+        }
+        (Track::Preshear { .. }, Start::Presheared(_)) => Err(DemError::Track {
+            track,
+            reason: "a preshear starts from its packing, not from a presheared state".into(),
+        }),
+        (Track::Branch { .. }, Start::Packing) => Err(DemError::Track {
+            track,
+            reason: "a branch starts from its replica's presheared state".into(),
+        }),
+    }
+}
+
+fn advance(sim: &mut Simulation, strain: f64, replica: u32) -> Result<Observation, DemError> {
+    sim.advance_to(strain)
+        .map_err(|source: SimulationError| DemError::Simulation { replica, source })
+}
