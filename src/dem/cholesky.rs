@@ -20,7 +20,8 @@ use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
 use nalgebra::Vector6;
 
-use super::resistance::{ResistanceMatrix, SolveError};
+use super::linalg::SolveError;
+use super::resistance::ResistanceMatrix;
 
 /// Where a 6×6 block of the permuted upper triangle comes from.
 #[derive(Debug, Clone, Copy)]
@@ -282,10 +283,9 @@ impl SparseCholesky {
 mod tests {
     use super::*;
     use crate::dem::cells::neighbours;
+    use crate::dem::linalg::{Generalised, dot};
     use crate::dem::packing::generate;
-    use crate::dem::resistance::{
-        Generalised, Hydrodynamics, PairGeometry, assemble, dot, strain_forces,
-    };
+    use crate::dem::resistance::{Hydrodynamics, PairGeometry, assemble, strain_forces};
     use nalgebra::Matrix3;
 
     fn dense_system(n: usize, seed: u64) -> (ResistanceMatrix, Generalised) {

@@ -7,8 +7,10 @@
 //! uses); [`lees_edwards`], the periodic box with a
 //! two-component shift; [`cells`], neighbour search; [`rng`], the seeded generator;
 //! [`packing`], seeded bidisperse packings with overlap removal; [`resistance`], the
-//! resistance matrix, strain forces and a block-Jacobi PCG solver; [`cholesky`], the sparse
-//! Cholesky alternative (faer); [`solver`], the choice between them per step; [`contact`], springs
+//! resistance matrix and strain forces; [`linalg`], the block linear algebra (the
+//! block-Jacobi preconditioned conjugate gradient on an operator, the compact row
+//! product, deterministic parallel loops); [`cholesky`], the sparse Cholesky alternative
+//! (faer); [`solver`], the choice between them per step; [`contact`], springs
 //! with Coulomb friction; [`stress`], lubrication stresslets; [`lfdem`], the reference code's
 //! configuration files and binary restart states; [`simulation`], predictor–corrector time
 //! stepping with lubrication, drag, contact springs, Coulomb friction and dashpots, and shear
@@ -24,6 +26,7 @@ pub mod contact;
 pub mod job;
 pub mod lees_edwards;
 pub mod lfdem;
+pub mod linalg;
 pub mod lubrication;
 pub mod packing;
 pub mod resistance;

@@ -2,9 +2,9 @@
 //! the diagonal, a 12×12 lubrication block per lubricated pair, a dashpot block per contact;
 //! stored as 6×6 blocks: one dense diagonal block per particle, and per pair its
 //! off-diagonal block in the compact form of [`BlockCoefficients`] (normal and five
-//! numbers), with the strain right-hand side R_FE:E∞ and a block-Jacobi preconditioned
-//! conjugate gradient solver (R is symmetric positive definite); the sparse Cholesky
-//! alternative is in [`super::cholesky`].
+//! numbers), with the strain right-hand side R_FE:E∞. R is symmetric positive definite:
+//! it is an [`Operator`] for the conjugate gradient of [`super::linalg`]; the sparse
+//! Cholesky alternative is in [`super::cholesky`].
 //!
 //! Why compact: the conjugate gradient's cost is the matrix product, and the product is
 //! bound by memory traffic. Dense 6×6 pair blocks (288 bytes, read twice per product)
@@ -17,12 +17,18 @@
 //! parallel, each diagonal block and each row of R x is gathered from its blocks in pair
 //! order, and dot products add fixed chunks in a fixed order. A run is therefore bitwise
 //! reproducible whatever the thread pool. The conjugate gradient's passes give each thread
-//! the same range of rows every time ([`map_chunks`]), and every loop runs on the calling
-//! thread below a size where a task outweighs rayon's overhead ([`ROWS_PER_TASK`]).
+//! the same range of rows every time ([`linalg::map_chunks`]), and every loop runs on the
+//! calling thread below a size where a task outweighs rayon's overhead
+//! ([`linalg::ROWS_PER_TASK`]).
 
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 use rayon::prelude::*;
 
+use super::linalg::Generalised;
+use super::linalg::SolveError;
+use super::linalg::{
+    self, BlockRows, CgWorkspace, LIGHT_PER_TASK, Operator, PAIRS_PER_TASK, ROWS_PER_TASK, RowBlock,
+};
 use super::lubrication::{
     BlockCoefficients, CoefficientTable, CompactPair, GapFactors, II, IJ, JI, JJ, LubricationModel,
     compact_pair_resistance,
@@ -113,26 +119,6 @@ pub fn step_tolerance(disp_max: f64) -> f64 {
     (disp_max * disp_max).clamp(1e-12, 1e-4)
 }
 
-/// Particles per chunk in parallel loops: fixed, so that results never depend on the
-/// number of threads (partial sums are taken per chunk and added in chunk order).
-pub const CHUNK: usize = 64;
-
-/// Smallest rayon task of each kind of loop, in particles (rows) or pairs; below twice
-/// these sizes a loop runs on the calling thread. Measured on the 2-core VM of the
-/// benchmark (docs/benchmarks.md, "DEM step cost"): rayon's fork–join costs 5–10 µs there, and
-/// splitting the conjugate gradient's passes in two made a step slower, not faster, at every
-/// N up to 2000 (N = 2000: 26.1 against 21.5 wall ms per step, the per-row work of both
-/// cores slowing as the vectors move between their caches each pass), with work stealing
-/// and with fixed per-thread ranges alike; so the solver and the assembly run serially up to
-/// N ≈ 4000 and split only beyond, where each task has ≳ 100 µs of work. Parallelism pays
-/// one level up: a job's angles and replicas run one per core. Results never depend on
-/// these sizes: the chunks and the order of every sum are fixed. Unit tests use one chunk
-/// per task, so that their small systems do split across threads and the
-/// thread-independence tests test something.
-pub const ROWS_PER_TASK: usize = if cfg!(test) { CHUNK } else { 2048 };
-pub const PAIRS_PER_TASK: usize = if cfg!(test) { CHUNK } else { 8192 };
-pub const LIGHT_PER_TASK: usize = if cfg!(test) { CHUNK } else { 8192 };
-
 /// A pair's off-diagonal block R_ij (rows of i, columns of j; R_ji = R_ijᵀ) in compact form.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PairBlock {
@@ -149,16 +135,6 @@ impl PairBlock {
     }
 }
 
-/// One off-diagonal block of a row of R as the product reads it: the column particle and
-/// the block as it acts on that particle's velocities (R_ij in the row of i, R_ijᵀ in the
-/// row of j), stored contiguously row after row.
-#[derive(Debug, Clone, Copy)]
-struct RowBlock {
-    col: usize,
-    normal: [f64; 3],
-    block: BlockCoefficients,
-}
-
 /// R_FU in 6×6 blocks, ordered (U_x, U_y, U_z, Ω_x, Ω_y, Ω_z) per particle: dense diagonal
 /// blocks, compact off-diagonal blocks (one per pair, in pair order). Reassembling into
 /// an existing matrix ([`Self::assemble_into`]) reuses its memory: allocating and faulting
@@ -167,10 +143,8 @@ struct RowBlock {
 pub struct ResistanceMatrix {
     pub diagonal: Vec<Matrix6<f64>>,
     pairs: Vec<PairBlock>,
-    /// Row structure of the gathered product: the off-diagonal blocks of row k are
-    /// `rows[row_ptr[k]..row_ptr[k + 1]]`, in pair order.
-    row_ptr: Vec<usize>,
-    rows: Vec<RowBlock>,
+    /// The off-diagonal blocks in the order the product reads them: per row, in pair order.
+    rows: BlockRows,
     scratch: Scratch,
 }
 
@@ -241,8 +215,10 @@ impl ResistanceMatrix {
         let ResistanceMatrix {
             diagonal,
             pairs: blocks,
-            row_ptr,
-            rows,
+            rows: BlockRows {
+                row_ptr,
+                entries: rows,
+            },
             scratch,
         } = self;
         let Scratch {
@@ -300,11 +276,11 @@ impl ResistanceMatrix {
         row_structure(
             m.diagonal.len(),
             &m.pairs,
-            &mut m.row_ptr,
+            &mut m.rows.row_ptr,
             &mut s.source,
             &mut s.fill,
         );
-        fill_rows(&m.pairs, &s.source, &mut m.rows);
+        fill_rows(&m.pairs, &s.source, &mut m.rows.entries);
         m
     }
 
@@ -338,108 +314,6 @@ fn fill_rows(pairs: &[PairBlock], source: &[u32], rows: &mut Vec<RowBlock>) {
         .collect_into_vec(rows);
 }
 
-/// How many tasks a loop over `rows` rows splits into: one per thread, each of at least
-/// `min_rows` rows (1: run on the calling thread).
-fn task_count(rows: usize, min_rows: usize) -> usize {
-    rayon::current_num_threads()
-        .min(rows / min_rows.max(1))
-        .min(rows.div_ceil(CHUNK))
-        .max(1)
-}
-
-/// The first chunk of each of `tasks` contiguous ranges of `chunks` chunks, and the end.
-fn task_bounds(chunks: usize, tasks: usize) -> Vec<usize> {
-    (0..=tasks).map(|t| t * chunks / tasks).collect()
-}
-
-/// `v` cut at the chunk bounds (in rows: bound × CHUNK, capped at the length).
-fn split_at_bounds<'a, T>(mut v: &'a mut [T], bounds: &[usize]) -> Vec<&'a mut [T]> {
-    let mut out = Vec::with_capacity(bounds.len());
-    for w in bounds.windows(2) {
-        let rows = ((w[1] - w[0]) * CHUNK).min(v.len());
-        let (piece, rest) = v.split_at_mut(rows);
-        out.push(piece);
-        v = rest;
-    }
-    out
-}
-
-/// Run `f` on each work item, item t on thread t of the pool, every time the same
-/// (`rayon::broadcast`); results in item order. A single item runs on the calling thread.
-///
-/// Why not work stealing: the conjugate gradient passes over the same rows forty times a
-/// solve, and with a fixed range per thread each core keeps the matrix rows and vectors of
-/// its range in its own cache, where stolen ranges move between the caches. Measured at
-/// N = 2000 with 2 threads (harness, forced split): 22.7–24.0 wall ms per step with fixed
-/// ranges against 25.2–25.5 with stealing, and a product alone 79 µs against 120 µs on one
-/// thread when the host gave the VM two cores; but one thread (21.5) still won a whole
-/// step, hence [`ROWS_PER_TASK`].
-fn on_threads<W: Send, T: Send>(work: Vec<W>, f: impl Fn(W) -> T + Sync) -> Vec<T> {
-    if work.len() <= 1 {
-        return work.into_iter().map(f).collect();
-    }
-    let slots: Vec<std::sync::Mutex<Option<W>>> = work
-        .into_iter()
-        .map(|w| std::sync::Mutex::new(Some(w)))
-        .collect();
-    let results: Vec<Option<T>> = rayon::broadcast(|ctx| {
-        let w = slots.get(ctx.index())?.lock().ok()?.take()?;
-        Some(f(w))
-    });
-    results.into_iter().flatten().collect()
-}
-
-/// `f(chunk index, chunk)` over the chunks of `y`, results in chunk order, split into one
-/// fixed range of chunks per thread when there are at least `min_rows` rows per thread.
-/// The chunks and their results are the same whatever the thread count.
-pub fn map_chunks<T: Send>(
-    y: &mut [Vector6<f64>],
-    min_rows: usize,
-    f: impl Fn(usize, &mut [Vector6<f64>]) -> T + Sync,
-) -> Vec<T> {
-    let chunks = y.len().div_ceil(CHUNK);
-    let bounds = task_bounds(chunks, task_count(y.len(), min_rows));
-    let work: Vec<(usize, &mut [Vector6<f64>])> = bounds
-        .iter()
-        .copied()
-        .zip(split_at_bounds(y, &bounds))
-        .collect();
-    on_threads(work, |(first, ys)| {
-        ys.chunks_mut(CHUNK)
-            .enumerate()
-            .map(|(c, ys)| f(first + c, ys))
-            .collect::<Vec<T>>()
-    })
-    .into_iter()
-    .flatten()
-    .collect()
-}
-
-/// The vectors of the conjugate gradient (residual, preconditioned residual, direction,
-/// and R times the direction), kept by the solver so that a solve allocates nothing.
-#[derive(Debug, Clone, Default)]
-pub struct CgWorkspace {
-    r: Generalised,
-    z: Generalised,
-    p: Generalised,
-    ap: Generalised,
-}
-
-/// Σ a·b over generalised vectors, in fixed chunks added in order (deterministic).
-pub fn dot(a: &[Vector6<f64>], b: &[Vector6<f64>]) -> f64 {
-    let partial: Vec<f64> = a
-        .par_chunks(CHUNK)
-        .zip(b.par_chunks(CHUNK))
-        .with_min_len(LIGHT_PER_TASK / CHUNK)
-        .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p.dot(q)).sum::<f64>())
-        .collect();
-    partial.iter().sum()
-}
-
-/// Generalised vectors: one 6-vector (force, torque) or (velocity, angular velocity) per
-/// particle.
-pub type Generalised = Vec<Vector6<f64>>;
-
 impl ResistanceMatrix {
     pub fn len(&self) -> usize {
         self.diagonal.len()
@@ -449,71 +323,16 @@ impl ResistanceMatrix {
         self.diagonal.is_empty()
     }
 
-    /// Rows `first..first + ys.len()` of R x into `ys`, each row the diagonal block and
-    /// then the off-diagonal blocks in pair order; returns Σ x_k·y_k over these rows.
-    #[inline(always)]
-    fn rows_product_generic(
-        &self,
-        first: usize,
-        x: &[Vector6<f64>],
-        ys: &mut [Vector6<f64>],
-    ) -> f64 {
-        let mut dot = 0.0;
-        for (offset, yk) in ys.iter_mut().enumerate() {
-            let k = first + offset;
-            let mut sum: [f64; 6] = (self.diagonal[k] * x[k]).into();
-            for b in &self.rows[self.row_ptr[k]..self.row_ptr[k + 1]] {
-                let v = b.block.apply(&b.normal, &x[b.col].into());
-                for (s, v) in sum.iter_mut().zip(v) {
-                    *s += v;
-                }
-            }
-            *yk = sum.into();
-            dot += x[k].dot(yk);
-        }
-        dot
-    }
-
-    /// The same code compiled for AVX2 (more registers, three-operand instructions: the
-    /// product is compute bound once its data sit in cache). No FMA: the same operations
-    /// in the same order, so the same bits as the baseline build.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn rows_product_avx2(
-        &self,
-        first: usize,
-        x: &[Vector6<f64>],
-        ys: &mut [Vector6<f64>],
-    ) -> f64 {
-        self.rows_product_generic(first, x, ys)
-    }
-
-    fn rows_product(&self, first: usize, x: &[Vector6<f64>], ys: &mut [Vector6<f64>]) -> f64 {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2, checked just above.
-            return unsafe { self.rows_product_avx2(first, x, ys) };
-        }
-        self.rows_product_generic(first, x, ys)
-    }
-
     /// y = R x, each row gathered from its blocks in pair order.
     pub fn apply(&self, x: &[Vector6<f64>], y: &mut [Vector6<f64>]) {
-        self.apply_dot(x, y);
-    }
-
-    /// y = R x and x·y (partial sums per chunk, added in order).
-    fn apply_dot(&self, x: &[Vector6<f64>], y: &mut [Vector6<f64>]) -> f64 {
-        let partial = map_chunks(y, ROWS_PER_TASK, |chunk, ys| {
-            self.rows_product(chunk * CHUNK, x, ys)
-        });
-        partial.iter().sum()
+        linalg::apply(self, x, y);
     }
 
     /// Solve R u = f by conjugate gradients preconditioned with the inverse diagonal
     /// blocks, from the initial guess `u` (warm start), to ‖f − R u‖ ≤ rtol ‖f‖. Returns the
     /// iterations used, or an error if a diagonal block is not positive definite or the
-    /// iteration does not converge in `max_iterations`.
+    /// iteration does not converge in `max_iterations` ([`linalg::pcg`]; the time step
+    /// goes through [`super::solver::Solver`], which keeps the preconditioner and vectors).
     pub fn solve_pcg(
         &self,
         f: &[Vector6<f64>],
@@ -521,131 +340,20 @@ impl ResistanceMatrix {
         rtol: f64,
         max_iterations: usize,
     ) -> Result<usize, SolveError> {
-        let preconditioner = super::solver::block_jacobi(self)?;
-        self.solve_pcg_with(&preconditioner, f, u, rtol, max_iterations)
-    }
-
-    /// [`Self::solve_pcg`] with the block preconditioner M⁻¹ given.
-    pub fn solve_pcg_with(
-        &self,
-        preconditioner: &[Matrix6<f64>],
-        f: &[Vector6<f64>],
-        u: &mut [Vector6<f64>],
-        rtol: f64,
-        max_iterations: usize,
-    ) -> Result<usize, SolveError> {
+        let preconditioner = linalg::block_jacobi(&self.diagonal)?;
         let mut work = CgWorkspace::default();
-        self.solve_pcg_in(preconditioner, f, u, rtol, max_iterations, &mut work)
-    }
-
-    /// [`Self::solve_pcg_with`] in the vectors of `work` (reused from solve to solve).
-    /// Each iteration makes three passes over the particles: the product with p·Rp, the
-    /// updates of u, r and z with r·z and r·r, and the new direction p.
-    pub fn solve_pcg_in(
-        &self,
-        preconditioner: &[Matrix6<f64>],
-        f: &[Vector6<f64>],
-        u: &mut [Vector6<f64>],
-        rtol: f64,
-        max_iterations: usize,
-        work: &mut CgWorkspace,
-    ) -> Result<usize, SolveError> {
-        let n = self.len();
-        let norm_f = dot(f, f).sqrt();
-        if norm_f == 0.0 {
-            u.iter_mut().for_each(|x| *x = Vector6::zeros());
-            return Ok(0);
-        }
-        let CgWorkspace { r, z, p, ap } = work;
-        ap.clear();
-        ap.resize(n, Vector6::zeros());
-        self.apply(u, ap);
-        r.clear();
-        r.extend(f.iter().zip(ap.iter()).map(|(a, b)| a - b));
-        z.clear();
-        z.extend(r.iter().zip(preconditioner).map(|(x, m)| m * x));
-        p.clear();
-        p.extend_from_slice(z);
-        let mut rz = dot(r, z);
-        let mut rr = dot(r, r);
-        for iteration in 0..=max_iterations {
-            let res = rr.sqrt();
-            if !res.is_finite() {
-                return Err(SolveError::NonFinite);
-            }
-            if res <= rtol * norm_f {
-                return Ok(iteration);
-            }
-            let pap = self.apply_dot(p, ap);
-            if pap <= 0.0 {
-                return Err(SolveError::NotPositiveDefinite {
-                    particle: usize::MAX,
-                });
-            }
-            let alpha = rz / pap;
-            let bounds = task_bounds(n.div_ceil(CHUNK), task_count(n, ROWS_PER_TASK));
-            let work: Vec<_> = bounds
-                .iter()
-                .copied()
-                .zip(split_at_bounds(u, &bounds))
-                .zip(split_at_bounds(r, &bounds))
-                .zip(split_at_bounds(z, &bounds))
-                .collect();
-            let (p_now, ap) = (&*p, &*ap);
-            let partial: Vec<(f64, f64)> = on_threads(work, |(((first, u), r), z)| {
-                let mut out = Vec::with_capacity(u.len().div_ceil(CHUNK));
-                for (c, ((u, r), z)) in u
-                    .chunks_mut(CHUNK)
-                    .zip(r.chunks_mut(CHUNK))
-                    .zip(z.chunks_mut(CHUNK))
-                    .enumerate()
-                {
-                    let base = (first + c) * CHUNK;
-                    let (mut rz, mut rr) = (0.0, 0.0);
-                    for k in 0..u.len() {
-                        let g = base + k;
-                        u[k] += p_now[g] * alpha;
-                        r[k] -= ap[g] * alpha;
-                        z[k] = preconditioner[g] * r[k];
-                        rz += r[k].dot(&z[k]);
-                        rr += r[k].dot(&r[k]);
-                    }
-                    out.push((rz, rr));
-                }
-                out
-            })
-            .into_iter()
-            .flatten()
-            .collect();
-            let rz_new: f64 = partial.iter().map(|x| x.0).sum();
-            rr = partial.iter().map(|x| x.1).sum();
-            let beta = rz_new / rz;
-            rz = rz_new;
-            p.par_chunks_mut(CHUNK)
-                .zip(z.par_chunks(CHUNK))
-                .with_min_len(LIGHT_PER_TASK / CHUNK)
-                .for_each(|(p, z)| {
-                    for (p, z) in p.iter_mut().zip(z) {
-                        *p = z + *p * beta;
-                    }
-                });
-        }
-        Err(SolveError::NoConvergence {
-            iterations: max_iterations,
-        })
+        linalg::pcg(self, &preconditioner, f, u, rtol, max_iterations, &mut work)
     }
 }
 
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum SolveError {
-    #[error("the resistance matrix is not positive definite (particle {particle})")]
-    NotPositiveDefinite { particle: usize },
-    #[error("the solution became non-finite")]
-    NonFinite,
-    #[error("conjugate gradients did not converge in {iterations} iterations")]
-    NoConvergence { iterations: usize },
-    #[error("the Cholesky factorisation failed: {reason}")]
-    Factorisation { reason: String },
+impl Operator for ResistanceMatrix {
+    fn rows(&self) -> usize {
+        self.diagonal.len()
+    }
+
+    fn rows_product(&self, first: usize, x: &[Vector6<f64>], ys: &mut [Vector6<f64>]) -> f64 {
+        self.rows.product(&self.diagonal, first, x, ys)
+    }
 }
 
 /// Lubrication forces and torques due to the imposed strain rate E∞ (§2.4), R_FE:E∞.
@@ -728,34 +436,6 @@ mod tests {
         let mut u = vec![Vector6::zeros(); f.len()];
         m.solve_pcg(f, &mut u, 1e-14, 1000).unwrap();
         u
-    }
-
-    #[test]
-    fn chunks_are_the_same_on_any_number_of_threads() {
-        // The fixed per-thread ranges cover every chunk once, in order, whatever the pool
-        // (including more threads than a system has chunks for), and write only their rows.
-        let expected: Vec<(usize, usize)> = (0..5)
-            .map(|c| (c, if c < 4 { CHUNK } else { 17 }))
-            .collect();
-        for threads in 1..=3 {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            let mut y = vec![Vector6::zeros(); 4 * CHUNK + 17];
-            let got = pool.install(|| {
-                map_chunks(&mut y, CHUNK, |c, ys| {
-                    ys.iter_mut().for_each(|v| *v = Vector6::repeat(c as f64));
-                    (c, ys.len())
-                })
-            });
-            assert_eq!(got, expected, "{threads} threads");
-            assert!(
-                y.iter()
-                    .enumerate()
-                    .all(|(k, v)| v[0] == (k / CHUNK) as f64)
-            );
-        }
     }
 
     #[test]

@@ -17,10 +17,10 @@ use super::cells::neighbours;
 use super::contact::{ContactForce, ContactLaw, ContactState, StretchIncrement};
 use super::lees_edwards::LeesEdwardsBox;
 use super::lfdem::RestartContact;
+use super::linalg::{PAIRS_PER_TASK, SolveError};
 use super::lubrication::{CoefficientTable, CompactPair, GapFactors, compact_pair_resistance};
 use super::resistance::{
-    ContactDamping, Hydrodynamics, LinearSolver, PAIRS_PER_TASK, PairGeometry, ResistanceMatrix,
-    SolveError, strain_forces,
+    ContactDamping, Hydrodynamics, LinearSolver, PairGeometry, ResistanceMatrix, strain_forces,
 };
 use super::solver::{Solver, SolverCounters};
 use super::stiffness::StiffnessTuning;
