@@ -81,3 +81,95 @@ impl BlockRows {
         self.product_generic(diagonal, first, x, ys)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic generator of test numbers (splitmix64) in [-1, 1).
+    struct Numbers(u64);
+
+    impl Numbers {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+            (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        }
+    }
+
+    /// Random diagonal blocks, rows of 0 to 7 blocks on random columns, and a vector x.
+    fn random_system(n: usize, seed: u64) -> (Vec<Matrix6<f64>>, BlockRows, Vec<Vector6<f64>>) {
+        let mut g = Numbers(seed);
+        let diagonal: Vec<Matrix6<f64>> =
+            (0..n).map(|_| Matrix6::from_fn(|_, _| g.next())).collect();
+        let mut rows = BlockRows::default();
+        rows.row_ptr.push(0);
+        for _ in 0..n {
+            let count = ((g.next() + 1.0) * 4.0) as usize;
+            for _ in 0..count {
+                let col = (((g.next() + 1.0) * 0.5 * n as f64) as usize).min(n - 1);
+                let v = nalgebra::Vector3::new(g.next(), g.next(), g.next() + 2.0).normalize();
+                let normal = [v.x, v.y, v.z];
+                let block = BlockCoefficients {
+                    squeeze: 1e3 * g.next(),
+                    shear: g.next(),
+                    force_spin: g.next(),
+                    torque_velocity: g.next(),
+                    spin: g.next(),
+                };
+                rows.entries.push(RowBlock { col, normal, block });
+            }
+            rows.row_ptr.push(rows.entries.len());
+        }
+        let x = (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
+        (diagonal, rows, x)
+    }
+
+    #[test]
+    fn the_avx2_row_product_gives_the_generic_bits() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if !std::arch::is_x86_feature_detected!("avx2") {
+                eprintln!("skipped: this CPU has no AVX2, only the generic product runs here");
+                return;
+            }
+            // Sizes around the chunk of 64 rows and odd ones, whole and partial row ranges.
+            for (seed, n) in [1usize, 2, 7, 63, 64, 65, 129, 300].into_iter().enumerate() {
+                let (diagonal, rows, x) = random_system(n, seed as u64 + 11);
+                for (first, len) in [(0, n), (n / 3, n - n / 3), (n / 2, (n + 1) / 2 - n % 2)] {
+                    let mut generic = vec![Vector6::zeros(); len];
+                    let mut avx2 = vec![Vector6::repeat(f64::NAN); len];
+                    let d1 = rows.product_generic(&diagonal, first, &x, &mut generic);
+                    // SAFETY: the CPU has AVX2, checked above.
+                    let d2 = unsafe { rows.product_avx2(&diagonal, first, &x, &mut avx2) };
+                    assert_eq!(
+                        d1.to_bits(),
+                        d2.to_bits(),
+                        "n = {n}, rows {first}+{len}: x·y"
+                    );
+                    let bits = |v: &[Vector6<f64>]| -> Vec<u64> {
+                        v.iter()
+                            .flat_map(|y| y.iter().map(|c| c.to_bits()))
+                            .collect()
+                    };
+                    assert_eq!(bits(&generic), bits(&avx2), "n = {n}, rows {first}+{len}");
+                    // The product is the matrix's: row k = D_k x_k + Σ its blocks (a second
+                    // method: the dense blocks), to rounding.
+                    for (offset, y) in generic.iter().enumerate() {
+                        let k = first + offset;
+                        let mut want = diagonal[k] * x[k];
+                        for b in &rows.entries[rows.row_ptr[k]..rows.row_ptr[k + 1]] {
+                            want += b.block.matrix(&nalgebra::Vector3::from(b.normal)) * x[b.col];
+                        }
+                        assert!((y - want).amax() <= 1e-12 * (1.0 + want.amax()), "row {k}");
+                    }
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        eprintln!("skipped: not x86_64, there is no AVX2 product");
+    }
+}
