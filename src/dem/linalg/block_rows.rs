@@ -139,7 +139,7 @@ mod tests {
             // Sizes around the chunk of 64 rows and odd ones, whole and partial row ranges.
             for (seed, n) in [1usize, 2, 7, 63, 64, 65, 129, 300].into_iter().enumerate() {
                 let (diagonal, rows, x) = random_system(n, seed as u64 + 11);
-                for (first, len) in [(0, n), (n / 3, n - n / 3), (n / 2, (n + 1) / 2 - n % 2)] {
+                for (first, len) in [(0, n), (n / 3, n - n / 3), (n / 4, n / 2)] {
                     let mut generic = vec![Vector6::zeros(); len];
                     let mut avx2 = vec![Vector6::repeat(f64::NAN); len];
                     let d1 = rows.product_generic(&diagonal, first, &x, &mut generic);
