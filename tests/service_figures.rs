@@ -183,3 +183,129 @@ async fn figure_errors_are_problems_naming_the_parameter() {
     s.wait(dem).await;
     s.stop().await;
 }
+
+/// The contents of the SVG's `<text>` elements, trimmed.
+fn texts(svg: &str) -> Vec<String> {
+    svg.split("<text")
+        .skip(1)
+        .filter_map(|t| Some(t.split_once('>')?.1.split("</text>").next()?.trim().to_string()))
+        .collect()
+}
+
+/// The `<polygon>`s of an SVG map as lists of screen points.
+fn polygons(svg: &str) -> Vec<Vec<(f64, f64)>> {
+    svg.split("<polygon")
+        .skip(1)
+        .filter_map(|p| {
+            let pts = p.split("points=\"").nth(1)?.split('"').next()?;
+            Some(
+                pts.split_whitespace()
+                    .filter_map(|xy| {
+                        let (x, y) = xy.split_once(',')?;
+                        Some((x.parse().ok()?, y.parse().ok()?))
+                    })
+                    .collect(),
+            )
+        })
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_one_angle_job_leaves_the_other_sectors_empty_in_json_and_svg() {
+    let s = Server::start(1).await;
+    let id = finished(
+        &s,
+        &json!({"kind": "gw", "phi": 0.5, "label": "one angle",
+            "protocol": {"theta_deg": [90], "strain": 3.0}, "output": {"points": 60}}),
+    )
+    .await;
+    let (status, _, g) = json_of(&s, &format!("/api/v1/jobs/{id}/polar?rings=6")).await;
+    assert_eq!(status, 200, "{g}");
+    // 90° as computed, −90° by η12(−θ) = η12(θ); each ±15°, nothing anywhere else.
+    let sectors = g["sectors"].as_array().unwrap();
+    assert_eq!(sectors.len(), 2 * 6);
+    for x in sectors {
+        let t = x["theta_deg"].as_f64().unwrap();
+        assert_eq!(x["mirrored"], t < 0.0);
+        let (from, to) = (x["theta_from_deg"].as_f64().unwrap(), x["theta_to_deg"].as_f64().unwrap());
+        assert_eq!((from, to), (t - 15.0, t + 15.0));
+    }
+    let empty: Vec<(f64, f64)> = g["empty"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| (e["theta_from_deg"].as_f64().unwrap(), e["theta_to_deg"].as_f64().unwrap()))
+        .collect();
+    assert_eq!(empty, vec![(-75.0, 75.0), (105.0, 255.0)]);
+    // The upper half of the compare view: 90° only, the rest of [0°, 180°] empty.
+    let (_, _, up) = json_of(&s, &format!("/api/v1/jobs/{id}/polar?half=upper&rings=6")).await;
+    assert_eq!(up["sectors"].as_array().unwrap().len(), 6);
+    assert_eq!(up["empty"].as_array().unwrap().len(), 2);
+    // The SVG map: every sector's corners lie within 15° of ±90° (0° to the right,
+    // counter-clockwise, screen y down), measured from the disc's centre; the rest is hatched.
+    let map = svg(&s, &format!("/api/v1/jobs/{id}/figures/polar-eta12.svg?rings=6")).await;
+    let shapes = polygons(&map);
+    assert_eq!(shapes.len(), 2 * 6);
+    let centre = (320.0, 330.0);
+    for shape in &shapes {
+        for &(x, y) in shape {
+            let (dx, dy) = (x - centre.0, centre.1 - y);
+            if dx.hypot(dy) < 2.0 {
+                continue; // the apex
+            }
+            let angle = dy.atan2(dx).to_degrees().abs();
+            assert!((74.0..=106.0).contains(&angle), "a corner at {angle}°");
+        }
+    }
+    assert!(map.contains("hatched: not measured"));
+    assert!(map.contains("by symmetry η12(−θ) = η12(θ)"));
+    s.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn svg_polar_maps_stop_at_the_transient_unless_strain_max_says_otherwise() {
+    let s = Server::start(1).await;
+    // Close to φ_J: 20°, 90° and 180° jam during the rotation, each at its own strain below 5,
+    // so the number of rings with data depends on the outer radius.
+    let id = finished(
+        &s,
+        &json!({"kind": "gw", "phi": 0.5795, "label": "jams",
+            "protocol": {"theta_deg": [0, 20, 90, 180], "strain": 5.0},
+            "output": {"points": 200}}),
+    )
+    .await;
+    let count = |strain_max: Option<f64>| {
+        let s = &s;
+        let id = id.clone();
+        async move {
+            let q = strain_max.map_or(String::new(), |x| format!("&strain_max={x}"));
+            let (status, _, g) = json_of(s, &format!("/api/v1/jobs/{id}/polar?rings=20{q}")).await;
+            assert_eq!(status, 200, "{g}");
+            (g["sectors"].as_array().unwrap().len(), g["strain_max"].as_f64().unwrap())
+        }
+    };
+    let (at_2, r2) = count(Some(2.0)).await;
+    let (at_1, r1) = count(Some(1.0)).await;
+    let (whole, r5) = count(None).await;
+    assert_eq!((r1, r2, r5), (1.0, 2.0, 5.0));
+    assert!(at_1 != at_2 && at_2 != whole, "{at_1} {at_2} {whole}");
+    let base = format!("/api/v1/jobs/{id}/figures/polar-eta12.svg?rings=20");
+    // Default: out to γ = 2, as the JSON grid with strain_max=2 (the outer ring label is 2).
+    let default = svg(&s, &base).await;
+    assert_eq!(default.matches("<polygon").count(), at_2);
+    let one = svg(&s, &format!("{base}&strain_max=1")).await;
+    assert_eq!(one.matches("<polygon").count(), at_1);
+    let all = svg(&s, &format!("{base}&strain_max=5")).await;
+    assert_eq!(all.matches("<polygon").count(), whole);
+    // Ring labels: quarters of the outer radius.
+    let has = |svg: &str, label: &str| texts(svg).iter().any(|t| t == label);
+    assert!(has(&default, "1.5") && has(&default, "2") && !has(&default, "3.75"));
+    assert!(has(&all, "3.75") && has(&all, "5"));
+    // Line figures stop at strain_max: every curve's points have strain ≤ 1, so the 0° curve
+    // (200 outputs over 5 strain units) keeps 41 points.
+    let lines = svg(&s, &format!("/api/v1/jobs/{id}/figures/eta12.svg?strain_max=1")).await;
+    assert_eq!(curves(&lines).first().copied(), Some(41));
+    let (status, _, body) = json_of(&s, &format!("{base}&strain_max=0")).await;
+    assert_eq!((status, body["errors"][0]["field"].as_str()), (400, Some("strain_max")));
+    s.stop().await;
+}

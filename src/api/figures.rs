@@ -21,6 +21,9 @@ const PAGE: i64 = 5000;
 /// Default and largest number of rings of a polar map.
 const RINGS: usize = 40;
 const MAX_RINGS: usize = 400;
+/// Default outer radius of the SVG polar maps, in strain: the transient after a rotation is
+/// over by γ ≈ 2 (the paper's maps stop there), and beyond it the rings only repeat η_SS.
+pub const TRANSIENT_STRAIN: f64 = 2.0;
 
 /// The figures `figures/{name}.svg` knows.
 pub const FIGURES: [&str; 6] = [
@@ -113,6 +116,8 @@ pub struct PolarParams {
 pub struct FigureParams {
     max_points: Option<Int<2, { i64::MAX }>>,
     rings: Option<Rings>,
+    /// Outer radius of polar maps (default [`TRANSIENT_STRAIN`]), last strain of line figures.
+    strain_max: Option<Positive>,
 }
 
 /// The polar sector grid of η12 or η32 over (γ, θ), normalised by η12_SS, with angles the
@@ -145,7 +150,8 @@ pub async fn get_polar(
     Ok(Json(polar_grid(&curves, quantity, half, ss, rings, limit)))
 }
 
-/// A figure as SVG: `polar-eta12`, `polar-eta32` (sector maps, `rings`), `eta12`, `eta32`
+/// A figure as SVG: `polar-eta12`, `polar-eta32` (sector maps, `rings`, out to `strain_max`,
+/// default γ = 2; angles without data hatched, angles following by symmetry outlined), `eta12`, `eta32`
 /// (against strain, one line per θ; full resolution unless `max_points`), `features`
 /// (η12_min/η12_SS and η32(0⁺)/η12_SS against θ) and `harmonics` (of η32 against strain).
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/figures/{name}", tag = "figures",
@@ -154,6 +160,7 @@ pub async fn get_polar(
         ("name" = String, Path, description = "polar-eta12.svg, polar-eta32.svg, eta12.svg, eta32.svg, features.svg or harmonics.svg"),
         ("max_points" = Option<i64>, Query, description = "Downsample line figures (each angle an equal share); omit for full resolution"),
         ("rings" = Option<i64>, Query, description = "Strain rings of polar maps, 1..=400, default 40"),
+        ("strain_max" = Option<f64>, Query, description = "Polar maps: outer radius in strain (default 2, where the transient is over; at most the data's). Line figures eta12, eta32: the last strain drawn (default all)"),
     ),
     responses(
         (status = 200, description = "The figure", content_type = "image/svg+xml"),
@@ -180,6 +187,7 @@ pub async fn get_figure(
     let Query(q) = query?;
     let max_points = q.max_points.map(Int::count);
     let rings = rings(q.rings);
+    let strain_max = q.strain_max.map(|Positive(x)| x);
     let job = state.store.job(&id).await?;
     let name_of = job.label.clone().unwrap_or_else(|| {
         format!(
@@ -196,7 +204,12 @@ pub async fn get_figure(
             } else {
                 Quantity::Eta32
             };
-            let all = curves(&state, &id).await?;
+            let mut all = curves(&state, &id).await?;
+            if let Some(limit) = strain_max {
+                for c in &mut all {
+                    *c = c.until(limit);
+                }
+            }
             let shown = figures::downsample(&all, max_points);
             let what = if figure == "eta12" {
                 "η12 against strain"
@@ -212,7 +225,15 @@ pub async fn get_figure(
                 Quantity::Eta32
             };
             let ss = eta12_ss(&features_of(&state, &id).await?)?;
-            let grid = polar_grid(&curves(&state, &id).await?, q, Half::Full, ss, rings, None);
+            let limit = strain_max.unwrap_or(TRANSIENT_STRAIN);
+            let grid = polar_grid(
+                &curves(&state, &id).await?,
+                q,
+                Half::Full,
+                ss,
+                rings,
+                Some(limit),
+            );
             let what = if figure == "polar-eta12" {
                 "η12(γ, θ) / η12_SS"
             } else {

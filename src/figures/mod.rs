@@ -6,7 +6,7 @@
 pub mod polar;
 pub mod svg;
 
-pub use polar::{Half, PolarGrid, Quantity, Sector, polar_grid};
+pub use polar::{EmptySector, Half, PolarGrid, Quantity, Sector, polar_grid};
 
 /// One angle's series, in strain order (what every figure draws).
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -57,6 +57,17 @@ impl Curve {
             strain: pick(&self.strain),
             eta12: pick(&self.eta12),
             eta32: pick(&self.eta32),
+        }
+    }
+
+    /// The points at strains up to `limit`.
+    pub fn until(&self, limit: f64) -> Curve {
+        let n = self.strain.partition_point(|s| *s <= limit);
+        Curve {
+            theta_deg: self.theta_deg,
+            strain: self.strain[..n].to_vec(),
+            eta12: self.eta12[..n].to_vec(),
+            eta32: self.eta32[..n].to_vec(),
         }
     }
 

@@ -2,11 +2,14 @@
 //! θ ∈ (−180°, 180°]), radius = strain since the rotation, colour = η12 or η32 divided by
 //! η12_SS.
 //!
-//! Angles the job did not compute are filled by the symmetries of the protocol under the
-//! mirror e3 → −e3: η12(−θ) = η12(θ) and η32(−θ) = −η32(θ). A computed angle is always shown
-//! as computed (never overwritten by its mirror). Each angle owns the sector from halfway to
-//! its neighbour on one side to halfway to its neighbour on the other, so uneven sweeps fill
-//! the disc too. Radially the strain range [0, γ_max] is cut into `rings` equal rings, each
+//! The map never invents data. An angle the job did not compute is shown only when it follows
+//! from a computed one by the symmetries of the protocol under the mirror e3 → −e3:
+//! η12(−θ) = η12(θ) and η32(−θ) = −η32(θ) (such sectors are marked `mirrored`); a computed
+//! angle is always shown as computed (never overwritten by its mirror). Each angle owns the
+//! sector from halfway to its neighbour on either side, but never more than
+//! [`MAX_HALF_WIDTH_DEG`] either way: a 30° sweep tiles the disc, while the other angles of a
+//! one-angle experiment or of a 0/90/180° simulation stay empty, listed in `empty` so that a
+//! drawing can hatch them. Radially the strain range [0, γ_max] is cut into `rings` equal rings, each
 //! coloured by the angle's value linearly interpolated at the ring's middle strain; a ring past
 //! an angle's last point (a jammed angle) has no sector. `strain_limit` shortens the radius
 //! (never beyond the data), so that two sources can share one strain axis.
@@ -18,6 +21,11 @@ use serde::Serialize;
 use utoipa::ToSchema;
 
 use super::Curve;
+
+/// Widest an angle's sector reaches on either side of it, degrees: the half step of a 30° sweep
+/// (the usual protocol), so that a coarser sampling shows its gaps instead of painting them
+/// with the nearest angle.
+pub const MAX_HALF_WIDTH_DEG: f64 = 15.0;
 
 /// Which viscosity a map shows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
@@ -104,6 +112,14 @@ pub struct Sector {
     pub mirrored: bool,
 }
 
+/// An angular range of the map that no computed angle (nor its mirror) covers: drawn empty.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
+pub struct EmptySector {
+    /// Angular extent in degrees (from < to; may pass ±180 in a full disc).
+    pub theta_from_deg: f64,
+    pub theta_to_deg: f64,
+}
+
 /// A whole map.
 #[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 pub struct PolarGrid {
@@ -118,6 +134,9 @@ pub struct PolarGrid {
     pub value_min: f64,
     pub value_max: f64,
     pub sectors: Vec<Sector>,
+    /// The angular ranges without data (neither computed nor following by symmetry), over the
+    /// whole radius. Radially, rings past an angle's last point (a jam) have no sector either.
+    pub empty: Vec<EmptySector>,
 }
 
 /// θ = −180° and 180° are the same rotation: keep 180 (or −180 in the lower half).
@@ -142,6 +161,7 @@ pub fn polar_grid(
     let rings = rings.max(1);
     let placed = place_angles(curves, half);
     let bounds = sector_bounds(&placed, half);
+    let empty = gaps(&bounds, half);
     let strain_max = placed
         .iter()
         .filter_map(|p| curves[p.curve].strain.last().copied())
@@ -177,6 +197,7 @@ pub fn polar_grid(
         value_min: if sectors.is_empty() { 0.0 } else { value_min },
         value_max: if sectors.is_empty() { 0.0 } else { value_max },
         sectors,
+        empty,
     }
 }
 
@@ -240,21 +261,22 @@ fn half_range(half: Half) -> (f64, f64) {
 }
 
 /// Each angle's sector spans half way to its neighbours (around the disc when it is full,
-/// out to the edges of a half).
+/// out to the edges of a half), at most [`MAX_HALF_WIDTH_DEG`] either side.
 fn sector_bounds(placed: &[Placed], half: Half) -> Vec<(f64, f64)> {
     let n = placed.len();
     let (lo, hi) = half_range(half);
     let at = |k: usize| placed[k].theta_deg;
+    let w = MAX_HALF_WIDTH_DEG;
     (0..n)
         .map(|k| {
             let t = at(k);
             if half == Half::Full {
                 if n == 1 {
-                    return (t - 180.0, t + 180.0);
+                    return (t - w, t + w);
                 }
                 let prev = if k == 0 { at(n - 1) - 360.0 } else { at(k - 1) };
                 let next = if k + 1 == n { at(0) + 360.0 } else { at(k + 1) };
-                ((prev + t) / 2.0, (t + next) / 2.0)
+                (((prev + t) / 2.0).max(t - w), ((t + next) / 2.0).min(t + w))
             } else {
                 let from = if k == 0 { lo } else { (at(k - 1) + t) / 2.0 };
                 let to = if k + 1 == n {
@@ -262,10 +284,46 @@ fn sector_bounds(placed: &[Placed], half: Half) -> Vec<(f64, f64)> {
                 } else {
                     (t + at(k + 1)) / 2.0
                 };
-                (from, to)
+                (from.max(t - w), to.min(t + w))
             }
         })
         .collect()
+}
+
+/// The angular ranges the sectors `bounds` (in increasing θ) leave uncovered.
+fn gaps(bounds: &[(f64, f64)], half: Half) -> Vec<EmptySector> {
+    // Below this a gap is rounding, not a missing angle.
+    const TINY: f64 = 1e-9;
+    let mut out = Vec::new();
+    let mut push = |from: f64, to: f64| {
+        if to - from > TINY {
+            out.push(EmptySector {
+                theta_from_deg: from,
+                theta_to_deg: to,
+            });
+        }
+    };
+    match half {
+        Half::Full => match bounds {
+            [] => push(-180.0, 180.0),
+            _ => {
+                for (k, b) in bounds.iter().enumerate() {
+                    let next = bounds.get(k + 1).map_or(bounds[0].0 + 360.0, |n| n.0);
+                    push(b.1, next);
+                }
+            }
+        },
+        _ => {
+            let (lo, hi) = half_range(half);
+            let mut edge = lo;
+            for b in bounds {
+                push(edge, b.0);
+                edge = b.1;
+            }
+            push(edge, hi);
+        }
+    }
+    out
 }
 
 /// Equal strain rings out to `strain_max`.
@@ -333,13 +391,14 @@ mod tests {
     #[test]
     fn half_sweep_fills_the_disc_by_symmetry() {
         let s = strains();
-        let curves: Vec<Curve> = [0.0, 45.0, 90.0, 135.0, 180.0]
+        let curves: Vec<Curve> = [0.0, 30.0, 60.0, 90.0, 120.0, 150.0, 180.0]
             .iter()
             .map(|&t| curve(t, &s))
             .collect();
         let g = polar_grid(&curves, Quantity::Eta32, Half::Full, 2.0, 5, None);
-        // 0 and 180 are their own mirrors; 45, 90, 135 gain −45, −90, −135: 8 angles.
-        assert_eq!(g.sectors.len(), 8 * 5);
+        // 0 and 180 are their own mirrors; 30…150 gain −30…−150: 12 angles.
+        assert_eq!(g.sectors.len(), 12 * 5);
+        assert!(g.empty.is_empty(), "{:?}", g.empty);
         // The sectors tile the circle: widths add to 360° per ring.
         let total: f64 = g
             .sectors
@@ -354,7 +413,77 @@ mod tests {
             let expect = s.theta_deg.to_radians().sin() * (1.0 + mid) / 2.0;
             assert!((s.value - expect).abs() < 1e-12, "{s:?}");
         }
-        assert!(g.sectors.iter().filter(|s| s.mirrored).count() == 3 * 5);
+        assert!(g.sectors.iter().filter(|s| s.mirrored).count() == 5 * 5);
+    }
+
+    /// Total angular width of the sectors of the first ring and of the empty ranges.
+    fn widths(g: &PolarGrid) -> (f64, f64) {
+        let filled = g
+            .sectors
+            .iter()
+            .filter(|s| s.strain_from == 0.0)
+            .map(|s| s.theta_to_deg - s.theta_from_deg)
+            .sum();
+        let empty = g
+            .empty
+            .iter()
+            .map(|e| e.theta_to_deg - e.theta_from_deg)
+            .sum();
+        (filled, empty)
+    }
+
+    #[test]
+    fn a_one_angle_experiment_leaves_every_other_sector_empty() {
+        let s = strains();
+        let g = polar_grid(&[curve(90.0, &s)], Quantity::Eta32, Half::Full, 1.0, 4, None);
+        // 90° as measured and −90° by η32(−θ) = −η32(θ), each ±15°; nothing else.
+        let mut angles: Vec<(f64, f64, f64, bool)> = g
+            .sectors
+            .iter()
+            .filter(|x| x.strain_from == 0.0)
+            .map(|x| (x.theta_deg, x.theta_from_deg, x.theta_to_deg, x.mirrored))
+            .collect();
+        angles.sort_by(|a, b| a.0.total_cmp(&b.0));
+        assert_eq!(
+            angles,
+            vec![(-90.0, -105.0, -75.0, true), (90.0, 75.0, 105.0, false)]
+        );
+        let gaps: Vec<(f64, f64)> = g
+            .empty
+            .iter()
+            .map(|e| (e.theta_from_deg, e.theta_to_deg))
+            .collect();
+        assert_eq!(gaps, vec![(-75.0, 75.0), (105.0, 255.0)]);
+        // Sectors and empty ranges partition the circle.
+        let (filled, empty) = widths(&g);
+        assert!((filled + empty - 360.0).abs() < 1e-12 && (filled - 60.0).abs() < 1e-12);
+        // The upper half: only 90° itself, the rest of [0, 180] empty.
+        let up = polar_grid(&[curve(90.0, &s)], Quantity::Eta12, Half::Upper, 1.0, 4, None);
+        assert_eq!(up.sectors.len(), 4);
+        let gaps: Vec<(f64, f64)> = up
+            .empty
+            .iter()
+            .map(|e| (e.theta_from_deg, e.theta_to_deg))
+            .collect();
+        assert_eq!(gaps, vec![(0.0, 75.0), (105.0, 180.0)]);
+    }
+
+    #[test]
+    fn a_coarse_sweep_shows_its_gaps_and_a_fine_one_tiles() {
+        let s = strains();
+        // 0, 90, 180 (a typical simulation): each angle and −90° own ±15°, the rest is empty.
+        let coarse: Vec<Curve> = [0.0, 90.0, 180.0].iter().map(|&t| curve(t, &s)).collect();
+        let g = polar_grid(&coarse, Quantity::Eta12, Half::Full, 1.0, 3, None);
+        let (filled, empty) = widths(&g);
+        assert_eq!(g.sectors.len(), 4 * 3);
+        assert!((filled - 4.0 * 30.0).abs() < 1e-12, "{filled}");
+        assert!((empty - 4.0 * 60.0).abs() < 1e-12, "{empty}");
+        assert!(g.sectors.iter().all(|x| x.theta_to_deg - x.theta_from_deg <= 30.0));
+        // Steps of 20°: halfway to the neighbours is within the limit, the disc is tiled.
+        let fine: Vec<Curve> = (0..=9).map(|k| curve(20.0 * k as f64, &s)).collect();
+        let g = polar_grid(&fine, Quantity::Eta12, Half::Full, 1.0, 3, None);
+        assert!(g.empty.is_empty(), "{:?}", g.empty);
+        assert!((widths(&g).0 - 360.0).abs() < 1e-12);
     }
 
     #[test]
@@ -425,7 +554,7 @@ mod tests {
     }
 
     #[test]
-    fn a_single_angle_is_a_full_ring_and_no_normalisation_means_no_sectors() {
+    fn a_single_angle_is_its_own_sector_and_no_normalisation_means_no_sectors() {
         let g = polar_grid(
             &[curve(0.0, &strains())],
             Quantity::Eta12,
@@ -437,7 +566,7 @@ mod tests {
         assert_eq!(g.sectors.len(), 4);
         assert_eq!(
             g.sectors[0].theta_to_deg - g.sectors[0].theta_from_deg,
-            360.0
+            2.0 * MAX_HALF_WIDTH_DEG
         );
         let g = polar_grid(
             &[curve(0.0, &strains())],

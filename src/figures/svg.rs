@@ -2,9 +2,11 @@
 //! labels are SVG `<text>` for the viewer's sans-serif font; plotters only estimates their
 //! size for the layout). Every axis names its quantity and unit.
 //!
-//! Colours are colour-blind safe: one curve per θ from the Okabe–Ito palette (up to 8 angles)
-//! or viridis (more); η12 maps in viridis; η32 maps in ColorBrewer's diverging PuOr centred
-//! on 0 (purple negative, orange positive). The dashboard uses the same stops.
+//! Colours are colour-blind safe and the same for every job: a curve's colour is a function of
+//! its θ alone (viridis from |θ| = 0°, dark purple, to 180°, yellow-green; [`theta_colour`]);
+//! η12 maps in viridis; η32 maps in ColorBrewer's diverging PuOr centred on 0 (purple
+//! negative, orange positive). The dashboard uses the same stops. Polar maps hatch the angles
+//! without data and outline in white the sectors that follow by symmetry.
 
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
@@ -65,15 +67,11 @@ pub fn ramp(stops: &[(u8, u8, u8)], t: f64) -> RGBColor {
     RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
 }
 
-/// Colour of the k-th of n angles.
-pub fn angle_colour(k: usize, n: usize) -> RGBColor {
-    if n <= OKABE_ITO.len() {
-        let (r, g, b) = OKABE_ITO[k % OKABE_ITO.len()];
-        RGBColor(r, g, b)
-    } else {
-        // Stop short of viridis' pale yellow end, which vanishes on white.
-        ramp(&VIRIDIS, 0.9 * k as f64 / (n - 1) as f64)
-    }
+/// Colour of the angle θ (degrees), the same in every job: viridis over |θ| ∈ [0°, 180°]
+/// (η12 is even in θ), stopping short of viridis' pale yellow end, which vanishes on white.
+pub fn theta_colour(theta_deg: f64) -> RGBColor {
+    let t = theta_deg.abs().min(180.0) / 180.0;
+    ramp(&VIRIDIS, 0.9 * t)
 }
 
 /// A short number for labels.
@@ -179,8 +177,8 @@ pub fn eta_vs_strain(
             quantity.label(),
         )?;
         let n = curves.len();
-        for (k, c) in curves.iter().enumerate() {
-            let colour = angle_colour(k, n);
+        for c in curves {
+            let colour = theta_colour(c.theta_deg);
             let line = LineSeries::new(
                 c.strain
                     .iter()
@@ -211,7 +209,7 @@ pub fn eta_vs_strain(
             let last = curves.last().map_or(0.0, |c| c.theta_deg);
             root.draw(&Text::new(
                 format!(
-                    "{n} angles, colour from θ = {}° (purple) to {}° (yellow-green)",
+                    "{n} angles, θ = {}° … {}°; colour by |θ|: 0° purple, 90° teal, 180° yellow-green",
                     short(first),
                     short(last)
                 ),
@@ -259,7 +257,7 @@ pub fn map_colour(grid: &PolarGrid, v: f64) -> RGBColor {
 pub fn polar(grid: &PolarGrid, title: &str) -> Result<String, FigureError> {
     let mut out = String::new();
     {
-        let root = SVGBackend::with_string(&mut out, (760, 620)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut out, (760, 670)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         let disc = Disc {
             centre: (320.0, 330.0),
@@ -267,9 +265,12 @@ pub fn polar(grid: &PolarGrid, title: &str) -> Result<String, FigureError> {
         };
         root.draw(&Text::new(title.to_string(), (380, 24), centred(17)))
             .map_err(err)?;
+        draw_hatched_disc(&root, disc)?;
         draw_sectors(&root, grid, disc)?;
+        draw_mirrored_outlines(&root, grid, disc)?;
         draw_disc_axes(&root, grid, disc)?;
         draw_colour_bar(&root, grid)?;
+        draw_map_legend(&root, grid)?;
         root.present().map_err(err)?;
     }
     Ok(out)
@@ -306,6 +307,101 @@ fn draw_sectors(root: &Area<'_>, grid: &PolarGrid, disc: Disc) -> Result<(), Fig
             pts.push(polar_xy(centre, 0.0, 0.0));
         }
         root.draw(&Polygon::new(pts, map_colour(grid, s.value).filled()))
+            .map_err(err)?;
+    }
+    Ok(())
+}
+
+/// Grey of the "no data" hatching.
+const HATCH: RGBColor = RGBColor(150, 150, 150);
+
+/// The whole disc light grey with diagonal hatching, under the sectors: whatever no sector
+/// covers (angles without data, rings past a jam) shows as hatched, never as a colour.
+fn draw_hatched_disc(root: &Area<'_>, disc: Disc) -> Result<(), FigureError> {
+    let Disc { centre, radius } = disc;
+    root.draw(&Circle::new(
+        (centre.0 as i32, centre.1 as i32),
+        radius.round() as i32,
+        RGBColor(238, 238, 238).filled(),
+    ))
+    .map_err(err)?;
+    // Chords along (1, 1)/√2 every 9 px across the disc (two-point paths, no polygons).
+    let (u, n) = ((0.5f64.sqrt(), -(0.5f64.sqrt())), (0.5f64.sqrt(), 0.5f64.sqrt()));
+    let steps = (radius / 9.0).floor() as i32;
+    for k in -steps..=steps {
+        let d = 9.0 * k as f64;
+        let h = (radius * radius - d * d).max(0.0).sqrt();
+        let p = |s: f64| {
+            (
+                (centre.0 + d * n.0 + s * u.0).round() as i32,
+                (centre.1 + d * n.1 + s * u.1).round() as i32,
+            )
+        };
+        root.draw(&PathElement::new(vec![p(-h), p(h)], HATCH.stroke_width(1)))
+            .map_err(err)?;
+    }
+    Ok(())
+}
+
+/// A white outline around each angle filled by symmetry (its whole radius).
+fn draw_mirrored_outlines(
+    root: &Area<'_>,
+    grid: &PolarGrid,
+    disc: Disc,
+) -> Result<(), FigureError> {
+    let Disc { centre, radius } = disc;
+    let scale = if grid.strain_max > 0.0 {
+        radius / grid.strain_max
+    } else {
+        0.0
+    };
+    let mut done: Vec<f64> = Vec::new();
+    for s in grid.sectors.iter().filter(|s| s.mirrored) {
+        if done.contains(&s.theta_deg) {
+            continue;
+        }
+        done.push(s.theta_deg);
+        let outer = grid
+            .sectors
+            .iter()
+            .filter(|x| x.theta_deg == s.theta_deg)
+            .map(|x| x.strain_to)
+            .fold(0.0f64, f64::max)
+            * scale;
+        let steps = (((s.theta_to_deg - s.theta_from_deg) / 2.0).ceil() as usize).max(2);
+        let at = |k: usize| {
+            s.theta_from_deg + (s.theta_to_deg - s.theta_from_deg) * k as f64 / steps as f64
+        };
+        let mut pts = vec![polar_xy(centre, 0.0, 0.0)];
+        pts.extend((0..=steps).map(|k| polar_xy(centre, at(k), outer)));
+        pts.push(polar_xy(centre, 0.0, 0.0));
+        root.draw(&PathElement::new(pts, WHITE.stroke_width(2)))
+            .map_err(err)?;
+    }
+    Ok(())
+}
+
+/// What the hatching and the outlines mean, under the colour bar.
+fn draw_map_legend(root: &Area<'_>, grid: &PolarGrid) -> Result<(), FigureError> {
+    let (x, y) = (40, 622);
+    root.draw(&Rectangle::new(
+        [(x, y), (x + 16, y + 12)],
+        RGBColor(238, 238, 238).filled(),
+    ))
+    .map_err(err)?;
+    root.draw(&PathElement::new(
+        vec![(x, y + 12), (x + 12, y)],
+        HATCH.stroke_width(1),
+    ))
+    .map_err(err)?;
+    root.draw(&Text::new("hatched: not measured", (x + 22, y), font(12)))
+        .map_err(err)?;
+    if grid.sectors.iter().any(|s| s.mirrored) {
+        let rule = match grid.quantity {
+            Quantity::Eta12 => "white outline: by symmetry η12(−θ) = η12(θ)",
+            Quantity::Eta32 => "white outline: by symmetry η32(−θ) = −η32(θ)",
+        };
+        root.draw(&Text::new(rule, (x + 22, y + 20), font(12)))
             .map_err(err)?;
     }
     Ok(())

@@ -142,3 +142,23 @@ export function el(tag, attrs = {}, ...children) {
 export function jobName(job) {
   return job.label || `${job.kind} ${job.id.slice(0, 8)}`;
 }
+
+/// A preshear in words: "steady" is the exact steady state, {strain: γp} a shear from rest.
+export function preshearText(p) {
+  if (p === undefined || p === null || p === 'steady') return 'steady state of shear along e1 (exact)';
+  if (typeof p === 'object' && Number.isFinite(p.strain)) return `γ = ${fmt(p.strain)} of shear from rest`;
+  if (typeof p === 'string') return p;
+  return Object.entries(p).map(([k, v]) => `${k.replace(/_/g, ' ')} ${typeof v === 'object' ? JSON.stringify(v) : v}`).join(', ');
+}
+
+/// A job's status in words and the class to colour it: a succeeded job in which some angles
+/// jammed is "succeeded, k of n angles jammed" (a warning colour, not the green of a full
+/// success).
+export function statusOf(job) {
+  const jammed = (job.jammed || []).length;
+  const t = job.spec?.protocol?.theta_deg;
+  const n = Array.isArray(t) ? t.length : 1;
+  if (job.status === 'succeeded' && jammed) return { text: `succeeded, ${jammed} of ${n} angle${n === 1 ? '' : 's'} jammed`, cls: 's-partial' };
+  const words = { cancel_requested: 'cancelling', awaiting_data: 'awaiting data' };
+  return { text: words[job.status] || job.status, cls: `s-${job.status}` };
+}

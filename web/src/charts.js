@@ -1,8 +1,9 @@
-// Charts: uPlot for η against strain (fast to redraw while points stream in), Vega-Lite for
-// polar sector maps (arc marks) and feature plots. Colours are colour-blind safe and match
-// the server's SVG figures (src/figures/svg.rs): Okabe–Ito per θ (≤ 7 angles) or viridis,
-// viridis for η12 maps, ColorBrewer PuOr centred on 0 for η32 maps.
-import uPlot from 'uplot';
+// Charts: uPlot for η against strain (curves.js: fast to redraw while points stream in),
+// Vega-Lite for polar sector maps (arc marks) and feature plots. Colours are colour-blind safe
+// and match the server's SVG figures (src/figures/svg.rs): a θ has the same colour in every
+// job (viridis over |θ|, thetaColour), viridis for η12 maps, ColorBrewer PuOr centred on 0
+// for η32 maps. Polar maps never invent data: angles without data are hatched, angles that
+// follow by symmetry are outlined, and the legend says which.
 import embed from 'vega-embed';
 
 export const OKABE_ITO = ['#e69f00', '#56b4e9', '#009e73', '#d55e00', '#0072b2', '#cc79a7', '#f0e442'];
@@ -22,78 +23,30 @@ export function ramp(stops, t) {
   return `rgb(${a.map((v, i) => Math.round(v + (b[i] - v) * f)).join(',')})`;
 }
 
-export function angleColour(k, n) {
+/// The colour of an angle, the same in every job and in the SVG figures: viridis over
+/// |θ| ∈ [0°, 180°] (η12 is even in θ), short of viridis' pale end.
+export function thetaColour(theta) {
+  return ramp(VIRIDIS, (0.9 * Math.min(Math.abs(theta), 180)) / 180);
+}
+
+/// Distinct colours for series that are not angles (sources, jobs): Okabe–Ito, then viridis.
+export function seriesColour(k, n) {
   if (n <= OKABE_ITO.length) return OKABE_ITO[k % OKABE_ITO.length];
   return ramp(VIRIDIS, (0.9 * k) / (n - 1));
 }
 
-/// Lines of one quantity against strain, one per θ, redrawn cheaply as points arrive.
-export class StrainChart {
-  constructor(target, yLabel, title) {
-    this.target = target;
-    this.yLabel = yLabel;
-    this.title = title;
-    this.plot = null;
-    this.thetas = [];
-    this.observer = new ResizeObserver(() => this.resize());
-    this.observer.observe(target);
-  }
-
-  size() {
-    const w = Math.max(280, this.target.clientWidth || 600);
-    return { width: w, height: Math.round(Math.min(360, Math.max(220, w * 0.5))) };
-  }
-
-  resize() {
-    this.plot?.setSize(this.size());
-  }
-
-  /// curves: [{theta, strain: [], value: []}] sorted by θ.
-  set(curves) {
-    const thetas = curves.map((c) => c.theta);
-    // One x axis for all angles: the union of their strains (usually the same grid).
-    const xs = [...new Set(curves.flatMap((c) => c.strain))].sort((a, b) => a - b);
-    const index = new Map(xs.map((x, k) => [x, k]));
-    const ys = curves.map((c) => {
-      const y = new Array(xs.length).fill(null);
-      c.strain.forEach((s, k) => { y[index.get(s)] = c.value[k]; });
-      return y;
-    });
-    const data = [xs, ...ys];
-    if (!this.plot || thetas.join() !== this.thetas.join()) {
-      this.plot?.destroy();
-      this.thetas = thetas;
-      this.plot = new uPlot({
-        ...this.size(),
-        title: this.title,
-        scales: { x: { time: false } },
-        legend: { live: true },
-        cursor: { drag: { x: true, y: true } },
-        axes: [
-          { label: 'strain γ since the rotation (1)', labelSize: 24, size: 44 },
-          { label: this.yLabel, labelSize: 24, size: 64 },
-        ],
-        series: [
-          { label: 'γ', value: (u, v) => (v === null || v === undefined ? '—' : v.toPrecision(4)) },
-          ...curves.map((c, k) => ({
-            label: `θ = ${c.theta}°`,
-            stroke: angleColour(k, curves.length),
-            width: 1.6,
-            spanGaps: true,
-            points: { show: false },
-            value: (u, v) => (v === null || v === undefined ? '—' : v.toPrecision(5)),
-          })),
-        ],
-      }, data, this.target);
-    } else {
-      this.plot.setData(data);
-    }
-  }
-
-  destroy() {
-    this.observer.disconnect();
-    this.plot?.destroy();
-  }
+/// A page-wide SVG pattern for "no data" (polar maps refer to it as url(#shearlab-hatch)).
+function ensureHatch() {
+  if (document.getElementById('shearlab-hatch')) return;
+  const ns = 'http://www.w3.org/2000/svg';
+  const svg = document.createElementNS(ns, 'svg');
+  svg.setAttribute('width', '0');
+  svg.setAttribute('height', '0');
+  svg.setAttribute('aria-hidden', 'true');
+  svg.style.position = 'absolute';
+  svg.innerHTML = '<defs><pattern id="shearlab-hatch" width="7" height="7" patternUnits="userSpaceOnUse" patternTransform="rotate(45)">'
+    + '<rect width="7" height="7" fill="#eeeeee"/><line x1="0" y1="0" x2="0" y2="7" stroke="#969696" stroke-width="1.6"/></pattern></defs>';
+  document.body.append(svg);
 }
 
 const rad = (deg) => (deg * Math.PI) / 180;
@@ -110,8 +63,16 @@ export function mapScale(quantity, lo, hi) {
 
 /// A polar sector map (Vega-Lite arc marks), θ = 0 to the right, counter-clockwise positive:
 /// Vega measures angles clockwise from 12 o'clock, so a sector [θ1, θ2] is [90° − θ2, 90° − θ1].
-/// `layers`: [{sectors, strain_max, source}]; all share one radial scale and one colour scale.
+/// `layers`: [{sectors, empty, strain_max, source}] (the server's grids); all share one radial
+/// scale and one colour scale. Under the sectors the whole disc is hatched, so whatever has no
+/// data (angles not measured, rings past a jam) shows as hatched; angles filled by the
+/// symmetry η12(−θ) = η12(θ), η32(−θ) = −η32(θ) are outlined in white. The size follows the
+/// container (a phone gets a smaller disc with the colour bar below it).
 export async function polarMap(target, { quantity, layers, size = 380, title }) {
+  ensureHatch();
+  const room = target.clientWidth || size + 120;
+  const narrow = room < size + 130;
+  size = Math.max(200, Math.min(size, narrow ? room - 24 : size));
   const R = size / 2 - 34;
   const strainMax = Math.max(...layers.map((l) => l.strain_max), 1e-300);
   const scale = R / strainMax;
@@ -127,6 +88,19 @@ export async function polarMap(target, { quantity, layers, size = 380, title }) 
     source: l.source || '',
     mirrored: s.mirrored ? 'by symmetry' : 'computed',
   })));
+  // One outline per angle filled by symmetry, over its whole radius.
+  const outlines = [];
+  for (const l of layers) {
+    const seen = new Map();
+    for (const s of l.sectors) {
+      if (!s.mirrored) continue;
+      const o = seen.get(s.theta_deg);
+      if (o) o.r1 = Math.max(o.r1, s.strain_to * scale);
+      else seen.set(s.theta_deg, { a0: rad(90 - s.theta_to_deg), a1: rad(90 - s.theta_from_deg), r0: 0, r1: s.strain_to * scale });
+    }
+    outlines.push(...seen.values());
+  }
+  const empty = layers.flatMap((l) => (l.empty || []).map((e) => ({ from: e.theta_from_deg, to: e.theta_to_deg })));
   const all = values.map((v) => v.value);
   const lo = all.length ? Math.min(...all) : 0;
   const hi = all.length ? Math.max(...all) : 1;
@@ -135,35 +109,49 @@ export async function polarMap(target, { quantity, layers, size = 380, title }) 
   }));
   const rings = [1, 2, 3, 4].map((k) => ({ a: Math.PI, r: (R * k) / 4, text: `γ ${Number((strainMax * k / 4).toPrecision(3))}` }));
   const what = quantity === 'eta32' ? 'η32 / η12_SS (1)' : 'η12 / η12_SS (1)';
+  const rule = quantity === 'eta32' ? 'η32(−θ) = −η32(θ)' : 'η12(−θ) = η12(θ)';
+  const key = [
+    { k: 0, text: 'hatched: not measured', fill: 'url(#shearlab-hatch)', stroke: '#969696' },
+    ...(outlines.length ? [{ k: 1, text: `white outline: by symmetry ${rule}`, fill: '#8c8c8c', stroke: '#ffffff' }] : []),
+  ];
+  const arc = (name, data, mark, extra = {}) => ({
+    name,
+    data: { values: data },
+    mark: { type: 'arc', ...mark },
+    encoding: {
+      theta: { field: 'a0', type: 'quantitative', scale: null },
+      theta2: { field: 'a1' },
+      radius: { field: 'r0', type: 'quantitative', scale: null },
+      radius2: { field: 'r1' },
+      ...extra,
+    },
+  });
   const spec = {
     $schema: 'https://vega.github.io/schema/vega-lite/v6.json',
     title: title ? { text: title, fontSize: 13 } : undefined,
     width: size,
     height: size,
     layer: [
-      {
-        data: { values },
-        mark: { type: 'arc', stroke: null },
-        encoding: {
-          theta: { field: 'a0', type: 'quantitative', scale: null },
-          theta2: { field: 'a1' },
-          radius: { field: 'r0', type: 'quantitative', scale: null },
-          radius2: { field: 'r1' },
-          color: {
-            field: 'value', type: 'quantitative', title: what,
-            scale: mapScale(quantity, lo, hi),
-            legend: { orient: 'right', gradientLength: size * 0.6, format: '.3~f' },
-          },
-          tooltip: [
-            { field: 'source', title: 'source' },
-            { field: 'theta', title: 'θ (deg)' },
-            { field: 'strain_from', title: 'γ from', format: '.4~g' },
-            { field: 'strain_to', title: 'γ to', format: '.4~g' },
-            { field: 'value', title: what, format: '.5~f' },
-            { field: 'mirrored', title: 'value' },
-          ],
+      // The whole disc, hatched: what no sector covers has no data.
+      arc('nodata', [{ a0: 0, a1: 2 * Math.PI, r0: 0, r1: R }], { fill: 'url(#shearlab-hatch)', stroke: '#969696', strokeWidth: 0.5, tooltip: null }),
+      arc('sectors', values, { stroke: null }, {
+        color: {
+          field: 'value', type: 'quantitative', title: what,
+          scale: mapScale(quantity, lo, hi),
+          legend: narrow
+            ? { orient: 'bottom', direction: 'horizontal', gradientLength: size * 0.7, format: '.3~f', titleLimit: size }
+            : { orient: 'right', gradientLength: size * 0.6, format: '.3~f' },
         },
-      },
+        tooltip: [
+          { field: 'source', title: 'source' },
+          { field: 'theta', title: 'θ (deg)' },
+          { field: 'strain_from', title: 'γ from', format: '.4~g' },
+          { field: 'strain_to', title: 'γ to', format: '.4~g' },
+          { field: 'value', title: what, format: '.5~f' },
+          { field: 'mirrored', title: 'value' },
+        ],
+      }),
+      arc('mirrored', outlines, { fill: null, stroke: '#ffffff', strokeWidth: 1.5, strokeDash: [4, 2], tooltip: null }),
       {
         data: { values: labels },
         mark: { type: 'text', fontSize: 11, color: '#222' },
@@ -186,29 +174,63 @@ export async function polarMap(target, { quantity, layers, size = 380, title }) 
     config: { view: { stroke: null }, font: 'system-ui, sans-serif' },
   };
   const result = await embed(target, spec, { renderer: 'svg', actions: { export: true, source: false, compiled: false, editor: false } });
+  // The key of hatching and outlines, as HTML under the map (Vega's legends are for scales).
+  target.append(el('ul', { class: 'map-key' }, ...key.map((x) => el('li', {},
+    el('span', { class: 'swatch', style: `background: ${x.k === 0 ? 'repeating-linear-gradient(45deg,#eee 0 3px,#969696 3px 4.5px)' : '#8c8c8c'}; outline: 1.5px dashed ${x.stroke}; outline-offset: -3px` }),
+    ' ', x.text))));
   target.dataset.sectors = String(values.length);
+  target.dataset.empty = JSON.stringify(empty);
+  target.dataset.mirrored = String(outlines.length);
   return result;
 }
 
-/// Points and lines of features against θ, coloured by φ, dashed by source kind.
+function el(tag, attrs, ...children) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) e.setAttribute(k, v);
+  e.append(...children);
+  return e;
+}
+
+/// Features against θ: one colour per job (distinct), marker by source kind, error bars where
+/// the feature has one, the θ axis over the measured angles only. Rows:
+/// [{job, source, kind, phi, theta, [field]: value, [field + '_err']: error}].
 export async function featurePlot(target, rows, field, yTitle) {
+  const data = rows.filter((r) => Number.isFinite(r[field]));
+  const thetas = data.map((r) => r.theta);
+  const t0 = Math.min(...thetas);
+  const t1 = Math.max(...thetas);
+  const pad = Math.max(5, (t1 - t0) * 0.04);
+  const jobs = [...new Set(data.map((r) => r.source))];
+  const colour = { field: 'source', type: 'nominal', title: 'job', scale: { domain: jobs, range: jobs.map((_, k) => seriesColour(k, jobs.length)) }, legend: { orient: 'bottom', columns: 1, labelLimit: 320 } };
+  const bars = data.filter((r) => Number.isFinite(r[`${field}_err`])).map((r) => ({ ...r, lo: r[field] - r[`${field}_err`], hi: r[field] + r[`${field}_err`] }));
+  const x = { field: 'theta', type: 'quantitative', title: 'rotation angle θ (deg)', scale: { domain: [t0 - pad, t1 + pad], nice: false } };
   const spec = {
     $schema: 'https://vega.github.io/schema/vega-lite/v6.json',
     width: 'container',
     height: 240,
-    data: { values: rows.filter((r) => Number.isFinite(r[field])) },
-    mark: { type: 'line', point: true },
-    encoding: {
-      x: { field: 'theta', type: 'quantitative', title: 'rotation angle θ (deg)', scale: { domain: [-180, 180] }, axis: { values: [-180, -90, 0, 90, 180] } },
-      y: { field, type: 'quantitative', title: yTitle, scale: { zero: false } },
-      color: { field: 'phi', type: 'ordinal', title: 'φ', scale: { range: OKABE_ITO } },
-      strokeDash: { field: 'kind', type: 'nominal', title: 'source' },
-      shape: { field: 'kind', type: 'nominal', title: 'source' },
-      detail: { field: 'job', type: 'nominal' },
-      tooltip: [{ field: 'source', title: 'job' }, { field: 'phi' }, { field: 'theta', title: 'θ (deg)' }, { field, title: yTitle, format: '.4f' }],
-    },
+    layer: [
+      {
+        data: { values: data },
+        mark: { type: 'line', point: true },
+        encoding: {
+          x,
+          y: { field, type: 'quantitative', title: yTitle, scale: { zero: false } },
+          color: colour,
+          shape: { field: 'kind', type: 'nominal', title: 'source' },
+          detail: { field: 'job', type: 'nominal' },
+          tooltip: [{ field: 'source', title: 'job' }, { field: 'phi', title: 'φ' }, { field: 'theta', title: 'θ (deg)' }, { field, title: yTitle, format: '.4f' }, { field: `${field}_err`, title: '± (1 s.e.)', format: '.2g' }],
+        },
+      },
+      ...(bars.length ? [{
+        data: { values: bars },
+        mark: { type: 'rule', strokeWidth: 1.5 },
+        encoding: { x, y: { field: 'lo', type: 'quantitative' }, y2: { field: 'hi' }, color: { ...colour, legend: null } },
+      }] : []),
+    ],
     config: { font: 'system-ui, sans-serif' },
   };
+  target.dataset.errorBars = String(bars.length);
+  target.dataset.thetaDomain = JSON.stringify([t0 - pad, t1 + pad]);
   return embed(target, spec, { renderer: 'svg', actions: { export: true, source: false, compiled: false, editor: false } });
 }
 

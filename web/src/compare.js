@@ -1,17 +1,53 @@
-// Compare view, like Fig. 2 of the shear-rotation paper: for one φ, source A in the upper
-// half of a polar map (θ ∈ [0°, 180°]) against source B in the lower half (θ ∈ [−180°, 0°]),
-// on one strain radius and one colour scale, each normalised by its own η12_SS; and
-// η12_min/η12_SS and η32(0⁺)/η12_SS against θ for every finished job (several φ, every
-// source kind). Sources are any finished jobs with a summary — GW and DEM now, experiments
-// (kind "experiment") as soon as they exist, with nothing to change here.
+// Compare view, in the paper's terms:
+// 1. for one φ and θ, η12/η12_SS and η32/η12_SS against γ of the experiment (a line with its
+//    noise band), the DEM simulation (points with error bars) and the GW model (a line), each
+//    normalised by its own η12_SS, from `GET /api/v1/compare` (which picks the sources and
+//    the residuals on the reference's strains) and each source's own points (`/series`, with
+//    their errors); the residuals against the reference below; CSV of what is drawn and the
+//    API's comparison table;
+// 2. like Fig. 2(d–g), source A in the upper half of a polar map (θ ∈ [0°, 180°]) against
+//    source B in the lower half, on one strain radius and one colour scale; angles without
+//    data are hatched;
+// 3. η12_min/η12_SS and η32(0⁺)/η12_SS against θ for every finished job, with error bars, one
+//    colour per job, the θ axis over the measured angles.
+// `#/compare?job=ID` (the job page's Compare button) preselects that job, its φ and an angle.
 import { getJSON, el, fmt, jobPath, jobName } from './api.js';
 import { polarMap, featurePlot } from './charts.js';
+import { CurveChart } from './curves.js';
+import { featureRows } from './features.js';
+import { pointsOfSeries, curvesOf, TRANSIENT_STRAIN } from './job.js';
 
 const MAX_JOBS = 60;
+const KINDS = ['experiment', 'dem', 'gw'];
+/// One colour per source kind (Okabe–Ito black, vermillion, blue): distinct on screen and in print.
+const KIND_COLOUR = { experiment: '#000000', dem: '#d55e00', gw: '#0072b2' };
+const KIND_STYLE = {
+  experiment: { errStyle: 'band' },
+  dem: { points: true, errStyle: 'bars' },
+  gw: {},
+};
 
-export function compareView(root) {
+const anglesOf = (job) => {
+  const t = job.spec?.protocol?.theta_deg;
+  return Array.isArray(t) ? t : t === undefined ? [] : [t];
+};
+
+export function compareView(root, params = new URLSearchParams()) {
   let closed = false;
+  const wanted = params.get('job');
   const phiSel = el('select', { id: 'cmp-phi' });
+  const thetaSel = el('select', { id: 'cmp-theta' });
+  const srcSel = Object.fromEntries(KINDS.map((k) => [k, el('select', { id: `cmp-${k}` })]));
+  const logX = el('input', { type: 'checkbox', id: 'cmp-logx' });
+  const fullY = el('input', { type: 'checkbox', id: 'cmp-fully' });
+  const curveInfo = el('p', { class: 'muted', id: 'cmp-curve-info', 'aria-live': 'polite' });
+  const csvLinks = el('p', { class: 'row', id: 'cmp-csv' });
+  const charts = {
+    eta12: new CurveChart(el('div', { class: 'chart', id: 'cmp-eta12' }), { title: 'η12', yLabel: 'η12 / η12_SS (1)' }),
+    eta32: new CurveChart(el('div', { class: 'chart', id: 'cmp-eta32' }), { title: 'η32', yLabel: 'η32 / η12_SS (1)' }),
+    res12: new CurveChart(el('div', { class: 'chart residual', id: 'cmp-res12' }), { title: 'η12 residual', yLabel: 'Δη12 / η12_SS (1)' }),
+    res32: new CurveChart(el('div', { class: 'chart residual', id: 'cmp-res32' }), { title: 'η32 residual', yLabel: 'Δη32 / η12_SS (1)' }),
+  };
   const aSel = el('select', { id: 'cmp-a' });
   const bSel = el('select', { id: 'cmp-b' });
   const qSel = el('select', { id: 'cmp-q' }, el('option', { value: 'eta12' }, 'η12 / η12_SS'), el('option', { value: 'eta32' }, 'η32 / η12_SS'));
@@ -19,37 +55,165 @@ export function compareView(root) {
   const mapNote = el('p', { class: 'muted', id: 'compare-note' });
   const f12 = el('div', { id: 'features-min', class: 'wide-chart' });
   const f32 = el('div', { id: 'features-eta32', class: 'wide-chart' });
-  const info = el('p', { class: 'muted', role: 'status' }, 'Loading finished jobs…');
+  const info = el('p', { class: 'muted', role: 'status', id: 'cmp-info' }, 'Loading finished jobs…');
 
   root.append(
     el('section', { class: 'card' }, el('h1', {}, 'Compare sources'), info,
       el('div', { class: 'filters' },
         el('label', {}, 'φ ', phiSel),
+        el('label', {}, 'θ (deg) ', thetaSel),
+        ...KINDS.map((k) => el('label', {}, `${k === 'dem' ? 'DEM' : k === 'gw' ? 'GW' : 'Experiment'} `, srcSel[k])),
+        el('label', {}, logX, ' log γ axis'),
+        el('label', {}, fullY, ' full y range')),
+      el('p', { class: 'muted' }, 'Each source divided by its own η12_SS. Experiment: line with ± its noise level (band); DEM: points with ± one standard error (bars); GW model: line. Residuals: each source minus the reference (the experiment when there is one), on the reference’s strains.'),
+      curveInfo,
+      el('div', { class: 'grid2' }, charts.eta12.target, charts.eta32.target),
+      el('div', { class: 'grid2' }, charts.res12.target, charts.res32.target),
+      csvLinks),
+    el('section', { class: 'card' }, el('h2', {}, 'Polar map: one source per half'),
+      el('div', { class: 'filters' },
         el('label', {}, 'Upper half (A) ', aSel),
         el('label', {}, 'Lower half (B) ', bSel),
         el('label', {}, 'Map ', qSel)),
       mapNote, map),
     el('section', { class: 'card' }, el('h2', {}, 'Features against θ, several φ'),
-      el('p', { class: 'muted' }, 'One line per job, colour by φ, line style and marker by source.'),
+      el('p', { class: 'muted' }, 'One colour per job, marker by source; bars: ± one standard error where known.'),
       f12, f32));
 
   let jobs = [];
   const summaries = new Map();
+  let drawn = null;
+
+  const atPhi = () => jobs.filter((j) => j.phi === Number(phiSel.value));
+
+  function fillAngles() {
+    const same = atPhi();
+    const count = new Map();
+    for (const j of same) for (const t of anglesOf(j)) count.set(t, (count.get(t) || new Set()).add(j.kind));
+    const thetas = [...count.keys()].sort((a, b) => a - b);
+    const pre = jobs.find((j) => j.id === wanted);
+    const prev = thetaSel.value === '' ? NaN : Number(thetaSel.value);
+    thetaSel.replaceChildren(...thetas.map((t) => el('option', { value: String(t) }, `${t}° (${[...count.get(t)].join(', ')})`)));
+    // Default: the angle most kinds share, among the preselected job's angles if any.
+    const candidates = pre && pre.phi === Number(phiSel.value) ? anglesOf(pre) : thetas;
+    const best = thetas.includes(prev) ? prev
+      : candidates.reduce((b, t) => ((count.get(t)?.size || 0) > (count.get(b)?.size || 0) ? t : b), candidates[0]);
+    if (best !== undefined) thetaSel.value = String(best);
+  }
 
   function fillSources() {
-    const phi = Number(phiSel.value);
-    const same = jobs.filter((j) => j.phi === phi);
+    const theta = Number(thetaSel.value);
+    for (const k of KINDS) {
+      const list = atPhi().filter((j) => j.kind === k && anglesOf(j).includes(theta));
+      const prev = srcSel[k].value;
+      srcSel[k].replaceChildren(...(list.length ? list.map((j) => el('option', { value: j.id }, jobName(j))) : [el('option', { value: '' }, 'none at this φ and θ')]));
+      const pick = list.find((j) => j.id === wanted) || list.find((j) => j.id === prev) || list[0];
+      if (pick) srcSel[k].value = pick.id;
+      srcSel[k].disabled = !list.length;
+    }
+  }
+
+  function fillMapSources() {
+    const same = atPhi();
     const opt = (j) => el('option', { value: j.id }, `${j.kind}: ${jobName(j)}`);
     const prevA = aSel.value;
     const prevB = bSel.value;
     aSel.replaceChildren(...same.map(opt));
     bSel.replaceChildren(...same.map(opt));
-    // Default: an experiment on top if there is one, and another kind (or job) below.
-    const a = same.find((j) => j.id === prevA) || same.find((j) => j.kind === 'experiment') || same[0];
+    // Default: the preselected job or an experiment on top, another kind (or job) below.
+    const a = same.find((j) => j.id === prevA) || same.find((j) => j.id === wanted) || same.find((j) => j.kind === 'experiment') || same[0];
     const b = same.find((j) => j.id === prevB && j.id !== a?.id) ||
       same.find((j) => a && j.kind !== a.kind) || same.find((j) => j !== a) || a;
     if (a) aSel.value = a.id;
     if (b) bSel.value = b.id;
+  }
+
+  async function drawCurves() {
+    const phi = Number(phiSel.value);
+    const theta = Number(thetaSel.value);
+    if (!Number.isFinite(theta)) {
+      curveInfo.textContent = 'No finished job at this φ.';
+      return;
+    }
+    const q = new URLSearchParams({ phi: String(phi), theta_deg: String(theta) });
+    for (const k of KINDS) if (srcSel[k].value) q.set(k, srcSel[k].value);
+    let view;
+    try {
+      view = await getJSON(`/api/v1/compare?${q}&max_points=2000`);
+    } catch (e) {
+      curveInfo.textContent = `Nothing to compare: ${e.message}`;
+      for (const c of Object.values(charts)) c.set([], {});
+      return;
+    }
+    const sources = await Promise.all(view.sources.map(async (s) => {
+      const body = await getJSON(`${jobPath(s.job_id)}/series?theta_deg=${theta}&format=json&max_points=4000`);
+      const c = curvesOf(pointsOfSeries(body))[0] || { strain: [], eta12: [], eta32: [], err12: [], err32: [] };
+      const job = jobs.find((j) => j.id === s.job_id);
+      const jam = (job?.jammed || []).find((j) => j.theta_deg === theta);
+      const n = (v) => (v === null || v === undefined ? null : v / s.eta12_ss);
+      return { ...s, name: s.label || `${s.kind} ${s.job_id.slice(0, 8)}`, strain: c.strain, eta12: c.eta12.map(n), eta32: c.eta32.map(n), err12: c.err12.map(n), err32: c.err32.map(n), jam: jam?.strain };
+    }));
+    if (closed) return;
+    // The strain axis of the reference (the experiment when there is one): the model's long
+    // tail after the transient is not what is compared.
+    const ref = sources[0];
+    const opts = { logX: logX.checked, fullRange: fullY.checked, xMax: ref?.strain.length ? ref.strain.at(-1) : undefined };
+    const line = (s, q2) => ({
+      label: `${s.kind}: ${s.name}`,
+      x: s.strain,
+      y: s[q2],
+      err: s[q2 === 'eta12' ? 'err12' : 'err32'],
+      colour: KIND_COLOUR[s.kind] || '#666',
+      jamStrain: s.jam,
+      ...KIND_STYLE[s.kind],
+    });
+    charts.eta12.set(sources.map((s) => line(s, 'eta12')), opts);
+    charts.eta32.set(sources.map((s) => line(s, 'eta32')), opts);
+    // Residuals: columns "<kind>_minus_<reference>_eta12|eta32" on the reference's strains.
+    const cols = view.columns.map((c) => c.name);
+    const strain = view.rows.map((r) => r[0]);
+    const residual = (suffix) => cols.map((name, i) => [name, i]).filter(([name]) => name.includes('_minus_') && name.endsWith(suffix))
+      .map(([name, i]) => {
+        const kind = name.split('_minus_')[0];
+        return { label: `${kind} − ${view.reference}`, x: strain, y: view.rows.map((r) => r[i]), colour: KIND_COLOUR[kind] || '#666' };
+      });
+    const zero = { label: `${view.reference} (reference)`, x: strain.length ? [strain[0], strain.at(-1)] : [], y: strain.length ? [0, 0] : [], colour: KIND_COLOUR[view.reference] || '#666' };
+    charts.res12.set([zero, ...residual('_eta12')], opts);
+    charts.res32.set([zero, ...residual('_eta32')], opts);
+    const rms = (view.rms_residuals || []).map((r) => `${r.column.replace('_minus_', ' − ').replace(/_eta(12|32)$/, ' η$1')}: ${fmt(r.rms, 3)}`).join('; ');
+    curveInfo.textContent = `φ = ${view.phi}, θ = ${view.theta_deg}°: ${sources.map((s) => `${s.kind} “${s.name}” (η12_SS = ${fmt(s.eta12_ss)} η0, ${s.points} points)`).join(', ')}.${rms ? ` RMS residuals (in η12_SS): ${rms}.` : ''}`;
+    curveInfo.dataset.sources = sources.map((s) => s.kind).join(',');
+    drawn = { view, sources, theta };
+    const api = `/api/v1/compare?${q}&format=csv`;
+    csvLinks.replaceChildren(
+      el('a', { class: 'button secondary', id: 'cmp-csv-drawn', href: '#', onclick: (e) => { e.preventDefault(); downloadDrawn(); } }, 'CSV of the drawn curves'),
+      el('a', { class: 'button secondary', id: 'cmp-csv-api', href: api, download: `compare-phi${phi}-theta${theta}.csv` }, 'CSV of the comparison table (API)'));
+  }
+
+  /// The drawn curves as one CSV: every source's own points with their errors, then the
+  /// residuals, in units of each source's η12_SS.
+  function drawnCsv() {
+    if (!drawn) return '';
+    const lines = ['series,job_id,strain,eta12,eta12_err,eta32,eta32_err', ',,1,eta12_ss,eta12_ss,eta12_ss,eta12_ss'];
+    const v = (x) => (x === null || x === undefined || !Number.isFinite(x) ? '' : String(x));
+    for (const s of drawn.sources) {
+      s.strain.forEach((g, k) => lines.push([s.kind, s.job_id, v(g), v(s.eta12[k]), v(s.err12[k]), v(s.eta32[k]), v(s.err32[k])].join(',')));
+    }
+    const cols = drawn.view.columns.map((c) => c.name);
+    for (const [name, i] of cols.map((n, i) => [n, i]).filter(([n]) => n.includes('_minus_') && n.endsWith('_eta12'))) {
+      const j = cols.indexOf(name.replace(/_eta12$/, '_eta32'));
+      drawn.view.rows.forEach((r) => lines.push([name.replace(/_eta12$/, ''), '', v(r[0]), v(r[i]), '', v(r[j]), ''].join(',')));
+    }
+    return `${lines.join('\n')}\n`;
+  }
+
+  function downloadDrawn() {
+    const blob = new Blob([drawnCsv()], { type: 'text/csv' });
+    const a = el('a', { href: URL.createObjectURL(blob), download: `compare-phi${phiSel.value}-theta${drawn?.theta}.csv` });
+    document.body.append(a);
+    a.click();
+    a.remove();
+    setTimeout(() => URL.revokeObjectURL(a.href), 1000);
   }
 
   async function drawMap() {
@@ -60,8 +224,8 @@ export function compareView(root) {
       return;
     }
     const q = qSel.value;
-    // One strain axis: the strain range both sources cover.
-    const common = Math.min(a.spec?.protocol?.strain ?? Infinity, b.spec?.protocol?.strain ?? Infinity);
+    // One strain axis: the range both sources cover, at most the transient (γ = 2).
+    const common = Math.min(a.spec?.protocol?.strain ?? Infinity, b.spec?.protocol?.strain ?? Infinity, TRANSIENT_STRAIN);
     const limit = Number.isFinite(common) ? `&strain_max=${common}` : '';
     try {
       const [ga, gb] = await Promise.all([
@@ -69,7 +233,7 @@ export function compareView(root) {
         getJSON(`${jobPath(b.id)}/polar?quantity=${q}&half=lower${limit}`),
       ]);
       if (closed) return;
-      mapNote.textContent = `Upper half: ${a.kind} “${jobName(a)}” (η12_SS = ${fmt(ga.eta12_ss)} η0). Lower half: ${b.kind} “${jobName(b)}” (η12_SS = ${fmt(gb.eta12_ss)} η0). φ = ${a.phi}. Radius: strain γ since the rotation; angle θ; missing angles filled by symmetry (η32 changes sign under θ → −θ).`;
+      mapNote.textContent = `Upper half: ${a.kind} “${jobName(a)}” (η12_SS = ${fmt(ga.eta12_ss)} η0). Lower half: ${b.kind} “${jobName(b)}” (η12_SS = ${fmt(gb.eta12_ss)} η0). φ = ${a.phi}. Radius: strain γ since the rotation; angle θ. Only measured angles and those following by symmetry (outlined) are coloured; hatched: not measured.`;
       await polarMap(map, {
         quantity: q,
         size: 440,
@@ -85,8 +249,13 @@ export function compareView(root) {
     const rows = [];
     for (const j of jobs) {
       const s = summaries.get(j.id);
-      for (const a of s?.angles || []) {
-        rows.push({ job: j.id, source: jobName(j), kind: j.kind, phi: j.phi, theta: a.theta_deg, min: a.eta12_min_ratio, eta32: a.eta32_0_ratio });
+      if (!s) continue;
+      for (const r of featureRows(j.kind, s, new Map(), j.jammed || [])) {
+        rows.push({
+          job: j.id, source: `${jobName(j)} (φ = ${j.phi})`, kind: j.kind, phi: j.phi, theta: r.theta,
+          min: r.cells.eta12_min_ratio.value, min_err: r.cells.eta12_min_ratio.err,
+          eta32: r.cells.eta32_0_ratio.value, eta32_err: r.cells.eta32_0_ratio.err,
+        });
       }
     }
     if (!rows.length) {
@@ -97,7 +266,10 @@ export function compareView(root) {
     await featurePlot(f32, rows, 'eta32', 'η32(0⁺) / η12_SS (1)');
   }
 
-  phiSel.addEventListener('change', () => { fillSources(); drawMap(); });
+  phiSel.addEventListener('change', () => { fillAngles(); fillSources(); fillMapSources(); drawCurves(); drawMap(); });
+  thetaSel.addEventListener('change', () => { fillSources(); drawCurves(); });
+  for (const k of KINDS) srcSel[k].addEventListener('change', drawCurves);
+  for (const c of [logX, fullY]) c.addEventListener('change', drawCurves);
   aSel.addEventListener('change', drawMap);
   bSel.addEventListener('change', drawMap);
   qSel.addEventListener('change', drawMap);
@@ -106,9 +278,16 @@ export function compareView(root) {
     try {
       const page = await getJSON(`/api/v1/jobs?status=succeeded&limit=${MAX_JOBS}`);
       jobs = page.jobs;
+      if (wanted && !jobs.some((j) => j.id === wanted)) {
+        try {
+          jobs.unshift(await getJSON(jobPath(wanted)));
+        } catch {
+          /* an unknown job preselects nothing */
+        }
+      }
       await Promise.all(jobs.map(async (j) => {
         try {
-          summaries.set(j.id, (await getJSON(`${jobPath(j.id)}/summary`)).summary);
+          summaries.set(j.id, await getJSON(`${jobPath(j.id)}/summary`));
         } catch {
           /* no summary: left out of the feature plots */
         }
@@ -119,12 +298,21 @@ export function compareView(root) {
     }
     if (closed) return;
     const phis = [...new Set(jobs.map((j) => j.phi))].sort((a, b) => a - b);
-    info.textContent = `${jobs.length} finished jobs at ${phis.length} volume fractions.`;
+    info.textContent = jobs.length ? `${jobs.length} finished jobs at ${phis.length} volume fraction${phis.length === 1 ? '' : 's'}.` : 'No finished jobs yet: run or upload one, then compare.';
     phiSel.replaceChildren(...phis.map((p) => el('option', { value: String(p) }, String(p))));
+    const pre = jobs.find((j) => j.id === wanted);
+    if (pre) phiSel.value = String(pre.phi);
+    fillAngles();
     fillSources();
+    fillMapSources();
+    await drawCurves();
     await drawMap();
     await drawFeatures();
+    info.dataset.ready = 'true';
   })();
 
-  return () => { closed = true; };
+  return () => {
+    closed = true;
+    for (const c of Object.values(charts)) c.destroy();
+  };
 }

@@ -1,26 +1,40 @@
-// Job view: status and progress, live η12 and η32 against strain per θ (WebSocket, resumed
-// by sequence number after a reconnect or reload), the summary table, the sine harmonics of
-// η32, polar maps of η12 and η32 normalised by η12_SS, and downloads (CSV, JSON, SVG).
+// Job view: status in words (what a DEM job is doing during its preshear, which angles
+// jammed), live η12 and η32 against strain per θ (WebSocket, resumed by sequence number after
+// a reconnect or reload) in the paper's terms — η/η12_SS by default or η/η0, linear or log γ,
+// a y range that ignores a jamming spike — with error bars where the points have errors and
+// other jobs overlaid; the summary table with ± on every feature (in words when unresolved);
+// the features and the sine harmonics of η32 against θ and strain; polar maps out to γ = 2 by
+// default (angles without data hatched); downloads (CSV, JSON, SVG).
 //
 // A job still queued or running, or a finished one of at most LIVE_MAX points, is drawn from
 // the WebSocket (replay, then live). A larger finished job is drawn from the series endpoint
 // downsampled to DISPLAY_POINTS (the downloads are always full resolution).
-import { getJSON, request, el, fmt, jobPath, TERMINAL, thetaText, duration, jobName, onJobEvent } from './api.js';
+import { getJSON, request, el, fmt, jobPath, TERMINAL, thetaText, duration, jobName, onJobEvent, preshearText, statusOf } from './api.js';
 import { LiveSeries, forgetCache } from './live.js';
-import { StrainChart, polarMap, linePlot } from './charts.js';
+import { polarMap, linePlot, featurePlot, thetaColour } from './charts.js';
+import { CurveChart } from './curves.js';
+import { FEATURES, featureRows, cellText } from './features.js';
 
 const DISPLAY_POINTS = 8000;
 const LIVE_MAX = 200000;
 /// Largest number of points a curve draws (every k-th beyond it).
 const DRAW_PER_CURVE = 4000;
+/// Default outer radius of the polar maps: the transient after a rotation is over by γ ≈ 2.
+export const TRANSIENT_STRAIN = 2;
+/// Line styles of overlaid jobs (this job is solid).
+const DASHES = [[7, 4], [2, 3], [10, 3, 2, 3]];
 
-function curvesOf(points, col) {
+/// Points [seq, θ, strain, η12, η32, err12, err32] → per θ {theta, strain, eta12, eta32, err12, err32}.
+export function curvesOf(points) {
   const by = new Map();
   for (const p of points) {
     let c = by.get(p[1]);
-    if (!c) by.set(p[1], (c = { theta: p[1], strain: [], value: [] }));
+    if (!c) by.set(p[1], (c = { theta: p[1], strain: [], eta12: [], eta32: [], err12: [], err32: [] }));
     c.strain.push(p[2]);
-    c.value.push(p[col]);
+    c.eta12.push(p[3]);
+    c.eta32.push(p[4]);
+    c.err12.push(p[5] ?? null);
+    c.err32.push(p[6] ?? null);
   }
   const list = [...by.values()].sort((a, b) => a.theta - b.theta);
   for (const c of list) {
@@ -28,11 +42,45 @@ function curvesOf(points, col) {
     if (n > DRAW_PER_CURVE) {
       const k = Math.ceil(n / DRAW_PER_CURVE);
       const keep = (_, i) => i % k === 0 || i === n - 1;
-      c.strain = c.strain.filter(keep);
-      c.value = c.value.filter(keep);
+      for (const f of ['strain', 'eta12', 'eta32', 'err12', 'err32']) c[f] = c[f].filter(keep);
     }
   }
   return list;
+}
+
+/// A series JSON body (`/series?format=json`) as points [seq, θ, strain, η12, η32, e12, e32].
+export function pointsOfSeries(body) {
+  const cols = body.columns.map((c) => c.name);
+  const at = ['theta_deg', 'strain', 'eta12', 'eta32', 'eta12_err', 'eta32_err'].map((n) => cols.indexOf(n));
+  return body.rows.map((r, k) => [k, ...at.map((i) => (i < 0 ? null : r[i]))]);
+}
+
+/// The η12_SS of each angle: an experiment's angles have their own preshear.
+function normaliser(body) {
+  const ss = body?.summary?.eta12_ss;
+  const per = new Map((body?.accuracy?.angles || []).filter((a) => Number.isFinite(a.eta12_ss)).map((a) => [a.theta_deg, a.eta12_ss]));
+  if (!Number.isFinite(ss) && !per.size) return null;
+  return (theta) => per.get(theta) ?? ss;
+}
+
+/// What a running job is doing, in words.
+function phaseText(job) {
+  const p = job.spec?.protocol || {};
+  if (job.status === 'queued') return 'Queued: waiting for a free worker.';
+  if (job.status === 'awaiting_data') return 'Awaiting data: upload the measured files of its angles.';
+  if (job.status === 'cancel_requested') return 'Cancelling: it stops after the current batch of outputs (its points stay).';
+  if (job.status !== 'running') return '';
+  if (job.kind === 'dem') {
+    const pre = Number.isFinite(p.preshear?.strain) ? p.preshear.strain : 0;
+    const angles = Array.isArray(p.theta_deg) ? p.theta_deg.length : 1;
+    const share = pre / (pre + (p.strain || 0) * angles || 1);
+    if (pre > 0 && ((job.points || 0) === 0 || (job.progress || 0) < share)) {
+      const done = Math.min(1, (job.progress || 0) / (share || 1));
+      return `Preshearing: the particles are sheared from rest to build the steady state before the rotation (about γ = ${fmt(done * pre, 2)} of ${fmt(pre)}); the curves start when it is done.`;
+    }
+    return 'Simulating the angles after the rotation; points arrive in batches.';
+  }
+  return 'Computing.';
 }
 
 export function jobView(root, id) {
@@ -42,45 +90,121 @@ export function jobView(root, id) {
   let points = [];
   let redraw = null;
   let closed = false;
+  let summaryBody = null;
+  const overlays = [];
 
   const title = el('h1', {}, 'Job');
+  const loading = el('section', { class: 'card' }, title, el('p', { class: 'muted', role: 'status' }, 'Loading the job…'));
+  root.append(loading);
+
   const meta = el('dl', { class: 'meta' });
   const bar = el('progress', { max: 100, value: 0, id: 'job-progress', 'aria-label': 'progress' });
   const statusLine = el('p', { role: 'status', id: 'job-status' });
-  const actions = el('div', { class: 'row' });
+  const phase = el('p', { class: 'muted', id: 'job-phase', 'aria-live': 'polite' });
+  const actions = el('div', { class: 'row', id: 'job-actions' });
   const streamInfo = el('p', { class: 'muted', id: 'stream-info', 'aria-live': 'polite' });
   const c12 = el('div', { class: 'chart', id: 'chart-eta12', role: 'img', 'aria-label': 'η12 against strain, one line per θ' });
   const c32 = el('div', { class: 'chart', id: 'chart-eta32', role: 'img', 'aria-label': 'η32 against strain, one line per θ' });
+  const norm = el('select', { id: 'curve-norm', 'aria-label': 'normalisation' },
+    el('option', { value: 'ss', selected: true }, 'η / η12_SS'), el('option', { value: 'eta0' }, 'η / η0'));
+  const logX = el('input', { type: 'checkbox', id: 'curve-logx' });
+  const fullY = el('input', { type: 'checkbox', id: 'curve-fully' });
+  const overlaySel = el('select', { id: 'overlay-job', 'aria-label': 'overlay another job' }, el('option', { value: '' }, 'overlay another job…'));
+  const overlayList = el('ul', { class: 'overlays', id: 'overlay-list' });
+  const curveNote = el('p', { class: 'muted', id: 'curve-note' });
   const summary = el('div', { id: 'summary' }, el('p', { class: 'muted' }, 'The summary appears when the job has finished.'));
+  const featuresMin = el('div', { id: 'job-features-min', class: 'wide-chart' });
+  const features32 = el('div', { id: 'job-features-eta32', class: 'wide-chart' });
+  const harmonicsNote = el('p', { id: 'harmonics-note' });
   const harmonics = el('div', { id: 'harmonics', class: 'wide-chart' });
   const polar12 = el('div', { id: 'polar-eta12', class: 'polar' });
   const polar32 = el('div', { id: 'polar-eta32', class: 'polar' });
   const polarNote = el('p', { class: 'muted' },
-    'Radius: strain γ since the rotation; angle: θ (0° to the right, counter-clockwise). Angles not computed are filled by the symmetries η12(−θ) = η12(θ) and η32(−θ) = −η32(θ); computed angles are always shown as computed.');
+    'Radius: strain γ since the rotation; angle: θ (0° to the right, counter-clockwise). Only measured angles are coloured, and their mirrors −θ where the symmetries η12(−θ) = η12(θ), η32(−θ) = −η32(θ) give them (outlined); everything else is hatched: not measured.');
   const downloads = el('ul', { class: 'downloads', id: 'downloads' });
   const ringsSel = el('select', { id: 'polar-rings' }, ...[10, 20, 40, 80, 160].map((n) => el('option', { value: n, selected: n === 40 }, String(n))));
-  const outer = el('input', { id: 'polar-strain', type: 'text', inputmode: 'decimal', size: 8, placeholder: 'all' });
+  const outer = el('input', { id: 'polar-strain', type: 'text', inputmode: 'decimal', size: 6, value: String(TRANSIENT_STRAIN) });
   const polarControls = el('form', { class: 'filters', onsubmit: (e) => { e.preventDefault(); renderPolar(); } },
     el('label', {}, 'Rings ', ringsSel),
     el('label', {}, 'Outer radius γ [1] ', outer),
     el('button', { type: 'submit', class: 'secondary' }, 'Redraw maps'));
 
-  root.append(
-    el('section', { class: 'card' }, title, statusLine, bar, actions, meta),
-    el('section', { class: 'card' }, el('h2', {}, 'η12 and η32 against strain'), streamInfo,
-      el('div', { class: 'grid2' }, c12, c32)),
-    el('section', { class: 'card' }, el('h2', {}, 'Summary'), summary),
-    el('section', { class: 'card' }, el('h2', {}, 'Sine harmonics of η32(θ)'), harmonics),
-    el('section', { class: 'card' }, el('h2', {}, 'Polar maps'), polarNote, polarControls, el('div', { class: 'grid2' }, polar12, polar32)),
-    el('section', { class: 'card' }, el('h2', {}, 'Downloads (full resolution)'), downloads));
+  const chart12 = new CurveChart(c12, { title: 'η12', yLabel: 'η12 / η0' });
+  const chart32 = new CurveChart(c32, { title: 'η32', yLabel: 'η32 / η0' });
 
-  const chart12 = new StrainChart(c12, 'η12 / η0', 'η12');
-  const chart32 = new StrainChart(c32, 'η32 / η0', 'η32');
+  function layout() {
+    loading.remove();
+    root.append(
+      el('section', { class: 'card' }, title, statusLine, bar, phase, actions, meta),
+      el('section', { class: 'card' }, el('h2', {}, 'η12 and η32 against strain'),
+        el('div', { class: 'filters' },
+          el('label', {}, 'y ', norm),
+          el('label', {}, logX, ' log γ axis'),
+          el('label', {}, fullY, ' full y range'),
+          overlaySel),
+        overlayList, curveNote, streamInfo,
+        el('div', { class: 'grid2' }, c12, c32)),
+      el('section', { class: 'card' }, el('h2', {}, 'Summary'), summary),
+      el('section', { class: 'card' }, el('h2', {}, 'Features against θ'), featuresMin, features32),
+      el('section', { class: 'card' }, el('h2', {}, 'Sine harmonics of η32(θ)'), harmonicsNote, harmonics),
+      el('section', { class: 'card' }, el('h2', {}, 'Polar maps'), polarNote, polarControls, el('div', { class: 'grid2' }, polar12, polar32)),
+      el('section', { class: 'card' }, el('h2', {}, 'Downloads (full resolution)'), downloads));
+  }
+
+  function notFound(e) {
+    loading.remove();
+    root.append(el('section', { class: 'card', id: 'job-not-found' },
+      el('h1', {}, 'Job not found'),
+      el('p', {}, e.status === 404 ? `There is no job with id “${id}” in this lab (it may have been deleted).` : `The job cannot be read: ${e.message}`),
+      el('p', {}, el('a', { href: '#/' }, 'Back to the jobs list'))));
+  }
+
+  /// The series of this job and its overlays for one quantity, in the chosen terms.
+  function seriesFor(q) {
+    const wantSS = norm.value === 'ss';
+    const jams = new Map((job?.jammed || []).map((j) => [j.theta_deg, j.strain]));
+    const out = [];
+    const add = (curves, by, { prefix = '', dash, jam = new Map() }) => {
+      for (const c of curves) {
+        const ss = wantSS && by ? by(c.theta) : 1;
+        const y = q === 'eta12' ? c.eta12 : c.eta32;
+        const e = q === 'eta12' ? c.err12 : c.err32;
+        const j = jam.get(c.theta);
+        out.push({
+          label: `${prefix}θ = ${c.theta}°${Number.isFinite(j) ? ` (jammed at γ = ${fmt(j, 3)})` : ''}`,
+          x: c.strain,
+          y: y.map((v) => (v === null ? null : v / ss)),
+          err: e.map((v) => (v === null || v === undefined ? null : v / Math.abs(ss))),
+          colour: thetaColour(c.theta),
+          dash,
+          points: job.kind === 'dem' && !prefix,
+          errStyle: job.kind === 'experiment' ? 'band' : 'bars',
+          jamStrain: j,
+        });
+      }
+    };
+    const ss = normaliser(summaryBody);
+    add(curvesOf(points), ss, { jam: jams });
+    overlays.forEach((o, k) => add(o.curves, o.ss, { prefix: `${o.name}: `, dash: DASHES[k % DASHES.length], jam: o.jams }));
+    return out;
+  }
 
   function draw() {
     redraw = null;
-    chart12.set(curvesOf(points, 3));
-    chart32.set(curvesOf(points, 4));
+    if (!job) return;
+    const ssKnown = !!normaliser(summaryBody);
+    const useSS = norm.value === 'ss' && ssKnown;
+    const unit = useSS ? 'η12_SS (1)' : 'η0';
+    const opts = { logX: logX.checked, fullRange: fullY.checked };
+    chart12.set(seriesFor('eta12').map((s) => (useSS ? s : s)), { ...opts, yLabel: `η12 / ${unit}` });
+    chart32.set(seriesFor('eta32'), { ...opts, yLabel: `η32 / ${unit}` });
+    curveNote.textContent = [
+      norm.value === 'ss' && !ssKnown ? 'Shown in η/η0 until the job has its summary (η12_SS).' : '',
+      job.kind === 'experiment' && useSS ? 'Each angle is divided by its own η12_SS (each angle has its own preshear).' : '',
+      job.kind === 'dem' ? 'DEM: points with error bars of ± one standard error over the replicas (where there are several).' : '',
+      job.kind === 'experiment' ? 'Bands: ± the noise level of each angle.' : '',
+      logX.checked ? 'Log γ axis: the point at γ = 0 is left out.' : '',
+    ].filter(Boolean).join(' ');
     c12.dataset.points = String(points.length);
     if (live) {
       Object.assign(c12.dataset, {
@@ -90,7 +214,10 @@ export function jobView(root, id) {
         resumedFrom: String(live.resumedFrom),
         fromCache: String(live.fromCache),
       });
-      streamInfo.textContent = `${points.length} points received (last seq ${live.last}${live.fromCache ? `, ${live.fromCache} from this browser's cache` : ''}); ${live.state || ''}`;
+      const state = { live: 'live', complete: 'complete', connecting: 'connecting…' }[live.state] || live.state || '';
+      streamInfo.textContent = points.length
+        ? `${points.length} points received${live.fromCache ? ` (${live.fromCache} from this browser's cache)` : ''}; ${state}.`
+        : `No points yet${job.status === 'running' ? ' (the first arrive after the preshear and the first output)' : ''}; ${state}.`;
     }
   }
 
@@ -103,31 +230,45 @@ export function jobView(root, id) {
     title.textContent = jobName(job);
     const pct = Math.round((job.progress || 0) * 100);
     bar.value = pct;
-    statusLine.replaceChildren(el('span', { class: `status s-${job.status}` }, job.status), ` ${pct}%`,
+    const st = statusOf(job);
+    statusLine.replaceChildren(el('span', { class: `status ${st.cls}` }, st.text), ` ${pct}%`,
       job.eta_s ? ` — about ${duration(job.eta_s)} left` : '',
       job.error ? ` — ${job.error.reason}: ${job.error.message}` : '');
     statusLine.dataset.status = job.status;
-    const jammed = (job.jammed || []).map((j) => `θ = ${j.theta_deg}° at γ = ${fmt(j.strain)} (${j.phase})`).join('; ');
+    phase.textContent = phaseText(job);
+    const jammed = (job.jammed || []).map((j) => `θ = ${j.theta_deg}° at γ = ${fmt(j.strain)} (${j.phase === 'preshear' ? 'in the preshear' : 'after the rotation'})`).join('; ');
     const rows = [
       ['id', job.id], ['kind', job.kind], ['φ', fmt(job.phi)], ['θ', thetaText(job.spec)],
       ['strain after the rotation', fmt(job.spec?.protocol?.strain)],
-      ['preshear', JSON.stringify(job.spec?.protocol?.preshear)],
+      ['preshear', preshearText(job.spec?.protocol?.preshear)],
       ['points stored', job.points], ['attempts', job.attempts],
       ['created', new Date(job.created_at).toLocaleString()],
       ['wall time', job.wall_s ? `${fmt(job.wall_s)} s` : '—'],
       ['tags', (job.tags || []).join(', ') || '—'],
     ];
+    if (job.spec?.dem?.replicas > 1) rows.push(['replicas', job.spec.dem.replicas]);
     if (jammed) rows.push(['jammed', jammed]);
     meta.replaceChildren(...rows.flatMap(([k, v]) => [el('dt', {}, k), el('dd', {}, String(v))]));
-    actions.replaceChildren(...[
-      !TERMINAL.has(job.status) ? el('button', { type: 'button', class: 'secondary', onclick: cancel }, 'Cancel job') : null,
-      job.kind === 'experiment' ? el('a', { class: 'button secondary', href: `#/upload?job=${job.id}` }, 'Upload data') : null,
-      el('a', { class: 'button secondary', href: '#/compare' }, 'Compare')].filter(Boolean));
+    if (!actions.querySelector('.confirm')) {
+      actions.replaceChildren(...[
+        !TERMINAL.has(job.status) && job.status !== 'cancel_requested' ? el('button', { type: 'button', class: 'secondary', id: 'cancel-job', onclick: askCancel }, 'Cancel job') : null,
+        job.kind === 'experiment' ? el('a', { class: 'button secondary', href: `#/upload?job=${job.id}` }, 'Upload data') : null,
+        el('a', { class: 'button secondary', id: 'compare-job', href: `#/compare?job=${encodeURIComponent(job.id)}` }, 'Compare')].filter(Boolean));
+    }
+  }
+
+  function askCancel() {
+    const yes = el('button', { type: 'button', id: 'cancel-confirm', onclick: cancel }, 'Yes, cancel it');
+    const no = el('button', { type: 'button', class: 'secondary', id: 'cancel-keep', onclick: () => { actions.replaceChildren(); renderJob(); } }, 'Keep it running');
+    actions.replaceChildren(el('div', { class: 'confirm row', role: 'alertdialog', 'aria-label': 'confirm cancel' },
+      el('span', {}, 'Cancel this job? It stops within one batch of outputs; the points so far are kept.'), yes, no));
+    yes.focus();
   }
 
   async function cancel() {
     try {
       job = await request(`${base}/cancel`, { method: 'POST' });
+      actions.replaceChildren();
       renderJob();
     } catch (e) {
       statusLine.append(` — cannot cancel: ${e.message}`);
@@ -144,38 +285,89 @@ export function jobView(root, id) {
         link(`${base}/figures/${f}.svg`, `Figure ${f}.svg`, `${id}-${f}.svg`)));
   }
 
+  function summaryTable(body) {
+    const curveMap = new Map(curvesOf(points).map((c) => [c.theta, c]));
+    const rows = featureRows(job.kind, body, curveMap, job.jammed || []);
+    const fromPoints = rows.some((r) => Object.values(r.cells).some((c) => c.errFrom === 'points'));
+    const sm = body.summary || {};
+    const acc = body.accuracy || {};
+    const ssErr = [acc.eta12_ss_err, acc.eta12_ss_err_replicas, acc.eta12_ss_err_blocks].find(Number.isFinite);
+    const notes = [
+      job.kind === 'gw' ? 'GW model: deterministic, its features have no statistical error.' : '',
+      fromPoints ? 'Errors marked * are the point errors (± one standard error) at the feature’s strain divided by η12_SS; the summary gives none.' : '',
+      'A feature is “not resolved” when its error is larger than its distance from the value symmetry gives without an effect (1 for η12_min/η12_SS, 0 for η32(0⁺)/η12_SS), or when the summary says so.',
+    ].filter(Boolean);
+    const wrap = el('div', { class: 'table-wrap', tabindex: '0', role: 'region', 'aria-label': 'summary table' },
+      el('table', { id: 'summary-table' },
+        el('thead', {}, el('tr', {}, el('th', { scope: 'col' }, 'θ (deg)'), ...FEATURES.map((f) => el('th', { scope: 'col' }, f.title)), el('th', { scope: 'col' }, 'points'))),
+        el('tbody', {}, ...rows.map((r) => el('tr', { 'data-theta': r.theta, class: r.jam ? 'jammed' : null },
+          el('td', { class: 'num' }, fmt(r.theta), r.jam ? el('span', { class: 'jam-tag' }, ` jammed at γ = ${fmt(r.jam.strain, 3)}`) : ''),
+          ...FEATURES.map((f) => {
+            const c = r.cells[f.key];
+            return el('td', { class: `num${c.unresolved ? ' unresolved' : ''}`, 'data-feature': f.key, title: c.unresolved || '' },
+              cellText(c, job.kind), c.errFrom === 'points' && Number.isFinite(c.err) && c.value !== null && !/^no minimum/.test(cellText(c, job.kind)) ? '*' : '');
+          }),
+          el('td', { class: 'num' }, r.points))))));
+    const hint = el('p', { class: 'scroll-hint', hidden: true }, 'The table is wider than the screen: scroll it sideways →');
+    requestAnimationFrame(() => { hint.hidden = wrap.scrollWidth <= wrap.clientWidth + 1; });
+    summary.replaceChildren(
+      el('p', {}, 'η12_SS = ', el('strong', { id: 'eta12-ss' }, fmt(sm.eta12_ss, 6)), Number.isFinite(ssErr) ? ` ± ${fmt(ssErr, 2)}` : '', ' η0 (the preshear state)'),
+      hint, wrap, ...notes.map((n) => el('p', { class: 'muted' }, n)));
+    return rows;
+  }
+
+  async function renderFeatures(rows) {
+    const frows = [];
+    const add = (name, kind, list) => {
+      for (const r of list) {
+        frows.push({
+          job: name, source: name, kind, phi: job.phi, theta: r.theta,
+          min: r.cells.eta12_min_ratio.value, min_err: r.cells.eta12_min_ratio.err,
+          eta32: r.cells.eta32_0_ratio.value, eta32_err: r.cells.eta32_0_ratio.err,
+        });
+      }
+    };
+    add(jobName(job), job.kind, rows);
+    for (const o of overlays) if (o.rows) add(o.name, o.kind, o.rows);
+    if (!frows.length) {
+      featuresMin.replaceChildren(el('p', { class: 'muted' }, 'No features: the summary has no angles.'));
+      return;
+    }
+    await featurePlot(featuresMin, frows, 'min', 'η12_min / η12_SS (1)');
+    await featurePlot(features32, frows, 'eta32', 'η32(0⁺) / η12_SS (1)');
+  }
+
   async function renderFinished() {
     let s;
     try {
       s = await getJSON(`${base}/summary`);
     } catch (e) {
-      summary.replaceChildren(el('p', { class: 'muted' }, `No summary: ${e.message}`));
+      summary.replaceChildren(el('p', { class: 'muted' }, e.status === 409 ? 'No summary: the job finished without one (no angle has enough points).' : `No summary: ${e.message}`));
       return;
     }
     if (closed) return;
-    const sm = s.summary || {};
-    const ss = sm.eta12_ss;
-    summary.replaceChildren(
-      el('p', {}, 'η12_SS = ', el('strong', { id: 'eta12-ss' }, fmt(ss, 6)), ' η0 (the preshear state)'),
-      el('div', { class: 'table-wrap' }, el('table', { id: 'summary-table' },
-        el('thead', {}, el('tr', {}, ...['θ (deg)', 'η12_min / η12_SS', 'γ_min', 'η32(0⁺) / η12_SS', 'η12(0⁺) / η12_SS', 'points']
-          .map((h) => el('th', { scope: 'col' }, h)))),
-        el('tbody', {}, ...(sm.angles || []).map((a) => el('tr', {},
-          el('td', { class: 'num' }, fmt(a.theta_deg)),
-          el('td', { class: 'num' }, fmt(a.eta12_min_ratio)),
-          el('td', { class: 'num' }, a.min_at_boundary ? '— (monotone)' : fmt(a.gamma_min)),
-          el('td', { class: 'num' }, fmt(a.eta32_0_ratio)),
-          el('td', { class: 'num' }, fmt(a.eta12_0_ratio)),
-          el('td', { class: 'num' }, a.points)))))));
-    const h = sm.harmonics || [];
+    summaryBody = s;
+    draw();
+    const rows = summaryTable(s);
+    await renderFeatures(rows);
+    const h = s.summary?.harmonics || [];
     if (h.length) {
-      const rows = h.flatMap((x) => [
+      // Two harmonics (sin θ, sin 2θ) need two angles strictly between 0° and 180° in |θ|
+      // (sin θ = 0 at the others); a check of the form needs a third.
+      const inner = new Set((s.summary?.angles || []).map((a) => Math.abs(a.theta_deg)).filter((t) => t > 0 && t < 180)).size;
+      const warn = inner < 3;
+      harmonicsNote.className = warn ? 'warning' : 'muted';
+      harmonicsNote.textContent = warn
+        ? `Warning: fitted from ${inner} angle${inner === 1 ? '' : 's'} strictly between 0° and 180° in |θ| — as many as the two amplitudes, so the fit is exact and cannot show whether η32(θ) has the form a1 sin θ + a2 sin 2θ. Measure at least three such angles.`
+        : `Least-squares fit of a1 sin θ + a2 sin 2θ at each strain, from ${inner} angles strictly between 0° and 180° in |θ| (and 0°, 180°, where both vanish).`;
+      const rowsH = h.flatMap((x) => [
         { strain: x.strain, value: x.sin1_ratio ?? x.sin1, series: 'a1 (sin θ)' },
         { strain: x.strain, value: x.sin2_ratio ?? x.sin2, series: 'a2 (sin 2θ)' },
       ]);
-      await linePlot(harmonics, rows, 'amplitude / η12_SS (1)');
+      await linePlot(harmonics, rowsH, 'amplitude / η12_SS (1)');
     } else {
-      harmonics.replaceChildren(el('p', { class: 'muted' }, 'Needs at least two angles strictly between 0° and 180° (in |θ|).'));
+      harmonicsNote.className = 'muted';
+      harmonics.replaceChildren(el('p', { class: 'muted' }, 'Not fitted: the sine harmonics need at least two angles strictly between 0° and 180° (in |θ|), and three to test the form.'));
     }
     await renderPolar();
   }
@@ -201,13 +393,55 @@ export function jobView(root, id) {
 
   async function loadFinished() {
     const q = new URLSearchParams({ format: 'json', max_points: String(DISPLAY_POINTS) });
-    const body = await getJSON(`${base}/series?${q}`);
-    const cols = body.columns.map((c) => c.name);
-    const [t, s, e12, e32] = ['theta_deg', 'strain', 'eta12', 'eta32'].map((n) => cols.indexOf(n));
-    points = body.rows.map((r, k) => [k, r[t], r[s], r[e12], r[e32]]);
+    points = pointsOfSeries(await getJSON(`${base}/series?${q}`));
     streamInfo.textContent = `Finished job: ${points.length} of ${job.points} points drawn (downsampled for display; the downloads are full resolution).`;
     draw();
   }
+
+  async function fillOverlayChoices() {
+    try {
+      const page = await getJSON('/api/v1/jobs?status=succeeded&limit=100');
+      const others = page.jobs.filter((j) => j.id !== id);
+      overlaySel.replaceChildren(el('option', { value: '' }, others.length ? 'overlay another job…' : 'no other finished job to overlay'),
+        ...others.map((j) => el('option', { value: j.id }, `${j.kind} φ = ${j.phi}: ${jobName(j)}`)));
+    } catch {
+      /* no list: no overlays */
+    }
+  }
+
+  async function addOverlay(otherId) {
+    if (!otherId || overlays.some((o) => o.id === otherId) || overlays.length >= DASHES.length) return;
+    try {
+      const [other, body, sum] = await Promise.all([
+        getJSON(jobPath(otherId)),
+        getJSON(`${jobPath(otherId)}/series?format=json&max_points=4000`),
+        getJSON(`${jobPath(otherId)}/summary`).catch(() => null),
+      ]);
+      const pts = pointsOfSeries(body);
+      const curves = curvesOf(pts);
+      overlays.push({
+        id: otherId, name: jobName(other), kind: other.kind, curves, ss: normaliser(sum),
+        jams: new Map((other.jammed || []).map((j) => [j.theta_deg, j.strain])),
+        rows: sum ? featureRows(other.kind, sum, new Map(curves.map((c) => [c.theta, c])), other.jammed || []) : null,
+      });
+    } catch (e) {
+      curveNote.textContent = `Cannot overlay ${otherId}: ${e.message}`;
+      return;
+    }
+    renderOverlays();
+  }
+
+  function renderOverlays() {
+    overlayList.replaceChildren(...overlays.map((o, k) => el('li', {},
+      el('span', { class: 'dash-sample', 'data-dash': k }), ` ${o.kind} “${o.name}” (${['dashed', 'dotted', 'dash-dot'][k % 3]}) `,
+      el('button', { type: 'button', class: 'secondary small', onclick: () => { overlays.splice(k, 1); renderOverlays(); } }, 'remove'))));
+    overlaySel.value = '';
+    draw();
+    if (summaryBody) renderFeatures(featureRows(job.kind, summaryBody, new Map(curvesOf(points).map((c) => [c.theta, c])), job.jammed || []));
+  }
+
+  for (const c of [norm, logX, fullY]) c.addEventListener('change', draw);
+  overlaySel.addEventListener('change', () => addOverlay(overlaySel.value));
 
   // Progress and ETA while running (the events stream carries status changes).
   const poll = setInterval(async () => {
@@ -215,6 +449,7 @@ export function jobView(root, id) {
     try {
       job = await getJSON(base);
       renderJob();
+      draw();
     } catch {
       /* the next tick tries again */
     }
@@ -229,12 +464,20 @@ export function jobView(root, id) {
     try {
       job = await getJSON(base);
     } catch (e) {
-      title.textContent = 'Job not found';
-      statusLine.textContent = e.message;
+      if (!closed) notFound(e);
       return;
     }
+    if (closed) return;
+    layout();
     renderJob();
     renderDownloads();
+    fillOverlayChoices();
+    // For tests and the curious: what the view holds.
+    window.shearlabView = {
+      job: id, live: null, points: () => points,
+      axes: () => [chart12, chart32].map((c) => c.plot?.axes.map((a) => a.label)),
+      charts: () => [chart12.info(), chart32.info()],
+    };
     if (TERMINAL.has(job.status) && job.points > LIVE_MAX) {
       forgetCache(id);
       await loadFinished();
@@ -259,11 +502,8 @@ export function jobView(root, id) {
         await renderFinished();
       },
     });
-    // For tests and the curious: what the view holds.
-    window.shearlabView = {
-      job: id, live, points: () => live.points,
-      axes: () => [chart12, chart32].map((c) => c.plot?.axes.map((a) => a.label)),
-    };
+    window.shearlabView.live = live;
+    window.shearlabView.points = () => live.points;
     await live.start();
   })();
 

@@ -1,7 +1,7 @@
 // Jobs list: newest first from GET /api/v1/jobs (cursor pages), kept live by the events
 // stream (status, progress, points; unseen jobs are fetched and added). Filter by kind,
 // status and text (label, tags, id); sort by any column.
-import { getJSON, onJobEvent, el, fmt, thetaText, duration, jobPath, TERMINAL, jobName } from './api.js';
+import { getJSON, onJobEvent, el, fmt, thetaText, duration, jobPath, TERMINAL, jobName, statusOf } from './api.js';
 
 const COLUMNS = [
   ['kind', 'Kind', (j) => j.kind],
@@ -65,7 +65,7 @@ export function jobsView(root) {
       el('td', {}, el('a', { href: `#/jobs/${job.id}` }, job.kind)),
       el('td', { class: 'num' }, fmt(job.phi)),
       el('td', {}, thetaText(job.spec)),
-      el('td', {}, el('span', { class: `status s-${job.status}` }, job.status)),
+      el('td', {}, (({ text, cls }) => el('span', { class: `status ${cls}` }, text))(statusOf(job))),
       el('td', {}, el('progress', { max: 100, value: pct, 'aria-label': `progress ${pct}%` }), ` ${pct}%`),
       el('td', { class: 'num' }, job.points ?? 0),
       el('td', {}, new Date(job.created_at).toLocaleString()),

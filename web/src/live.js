@@ -8,10 +8,14 @@
 // - a point whose seq is not the next one is counted (duplicates are dropped, a gap forces a
 //   reconnect from the last contiguous seq), and the counts are shown, so a broken stream is
 //   visible rather than silently drawn.
-// Points are kept compactly: per point [seq, θ, strain, η12, η32].
+// Points are kept compactly: per point [seq, θ, strain, η12, η32, η12_err, η32_err] (the errors
+// null where the source has none; cached as NaN, records of WIDTH numbers per point).
 
 const DB = 'shearlab-live';
 const STORE = 'chunks';
+/// Numbers per cached point (records written before the errors were kept have 5 and no `width`).
+const WIDTH = 7;
+const orNull = (v) => (v === undefined || v === null || Number.isNaN(v) ? null : v);
 
 function openDb() {
   return new Promise((resolve) => {
@@ -66,7 +70,10 @@ export class LiveSeries {
     for (const c of chunks) {
       if (c.first !== this.last + 1) break; // keep the contiguous prefix only
       const d = c.data;
-      for (let k = 0; k < d.length; k += 5) this.points.push([d[k], d[k + 1], d[k + 2], d[k + 3], d[k + 4]]);
+      const w = c.width || 5;
+      for (let k = 0; k < d.length; k += w) {
+        this.points.push([d[k], d[k + 1], d[k + 2], d[k + 3], d[k + 4], w > 5 ? orNull(d[k + 5]) : null, w > 6 ? orNull(d[k + 6]) : null]);
+      }
       this.last = c.last;
     }
     this.fromCache = this.points.length;
@@ -126,7 +133,7 @@ export class LiveSeries {
         break;
       }
       this.last = p.seq;
-      fresh.push([p.seq, p.theta_deg, p.strain, p.eta12, p.eta32]);
+      fresh.push([p.seq, p.theta_deg, p.strain, p.eta12, p.eta32, orNull(p.eta12_err), orNull(p.eta32_err)]);
     }
     if (!fresh.length) return;
     for (const p of fresh) this.points.push(p);
@@ -136,11 +143,11 @@ export class LiveSeries {
 
   save(fresh) {
     if (!this.db) return;
-    const data = new Float64Array(fresh.length * 5);
-    fresh.forEach((p, k) => data.set(p, 5 * k));
+    const data = new Float64Array(fresh.length * WIDTH);
+    fresh.forEach((p, k) => data.set(p.map((v) => (v === null ? NaN : v)), WIDTH * k));
     try {
       this.db.transaction(STORE, 'readwrite').objectStore(STORE)
-        .put({ job: this.job, first: fresh[0][0], last: fresh.at(-1)[0], data });
+        .put({ job: this.job, first: fresh[0][0], last: fresh.at(-1)[0], width: WIDTH, data });
     } catch {
       /* a full or closed database only costs the resume-from-cache */
     }

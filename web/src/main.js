@@ -33,7 +33,7 @@ function route() {
     cleanup = newJobView(main);
   } else if (hash.startsWith('/compare')) {
     nav = 'compare';
-    cleanup = compareView(main);
+    cleanup = compareView(main, new URLSearchParams(hash.split('?')[1] || ''));
   } else if (hash.startsWith('/upload')) {
     nav = 'upload';
     const id = new URLSearchParams(hash.split('?')[1] || '').get('job');

@@ -2,7 +2,8 @@
 // field, a GW sweep submitted through the form streaming into the charts, polar maps with the
 // sector count the symmetries imply, downloads equal to the API's, a reload in the middle of a
 // running simulation resuming without gaps or duplicates, the compare view, the jobs list
-// following the events stream, and a narrow window. Screenshots: target/screenshots/.
+// following the events stream. The paper's terms, uncertainty, honest polar maps and the phone
+// layout are in paper.test.mjs. Screenshots: target/screenshots/.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { copyFileSync, mkdirSync, readFileSync } from 'node:fs';
@@ -151,26 +152,49 @@ test('a GW sweep submitted through the form streams into the charts; maps and su
     const legend = await page.$$eval(`${id} .u-legend .u-series`, (s) => s.length);
     assert.equal(legend, ANGLES.length + 1);
   }
+  // In the paper's terms by default: η / η12_SS, once the summary gives η12_SS.
+  await page.waitForSelector('#summary-table');
+  await waitFor(async () => (await page.evaluate(() => window.shearlabView.axes()))[0][1] === 'η12 / η12_SS (1)', { what: 'η12_SS axes' });
   assert.deepEqual(await page.evaluate(() => window.shearlabView.axes()), [
-    ['strain γ since the rotation (1)', 'η12 / η0'],
-    ['strain γ since the rotation (1)', 'η32 / η0'],
+    ['strain γ since the rotation (1)', 'η12 / η12_SS (1)'],
+    ['strain γ since the rotation (1)', 'η32 / η12_SS (1)'],
   ]);
+  const ss = (await api(server.base, `/api/v1/jobs/${gwJob}/summary`)).body.summary.eta12_ss;
+  // θ = 0 stays in the steady state: η12/η12_SS = 1 there, so the range holds 1 and not η12_SS.
+  const [r12] = (await page.evaluate(() => window.shearlabView.charts())).map((c) => c.yRange);
+  assert.ok(r12[0] < 1 && r12[1] > 1 && r12[1] < 1.5, `η12/η12_SS range ${r12}`);
+  // The η/η0 toggle: the same curves times η12_SS.
+  await page.selectOption('#curve-norm', 'eta0');
+  await waitFor(async () => (await page.evaluate(() => window.shearlabView.axes()))[0][1] === 'η12 / η0', { what: 'η0 axes' });
+  const [r0] = (await page.evaluate(() => window.shearlabView.charts())).map((c) => c.yRange);
+  assert.ok(Math.abs(r0[1] / r12[1] - ss) < 1e-6 * ss, `η0 range ${r0} = η12_SS ${ss} × ${r12}`);
+  // The log-γ axis: a logarithmic strain scale, named so on the axis.
+  await page.check('#curve-logx');
+  await waitFor(async () => (await page.evaluate(() => window.shearlabView.charts()))[0].xDistr === 3, { what: 'log axis' });
+  assert.deepEqual((await page.evaluate(() => window.shearlabView.axes()))[1], ['strain γ since the rotation (1), log scale', 'η32 / η0']);
+  assert.equal(await page.getAttribute('#chart-eta12', 'data-x-distr'), 'log');
+  await page.uncheck('#curve-logx');
+  await page.selectOption('#curve-norm', 'ss');
 
   // Polar maps: 0 and 180 are their own mirrors, 30…150 gain −30…−150 by symmetry, so
-  // 12 angles × 40 rings, each an arc mark.
+  // 12 angles × 40 rings, each an arc mark; a 30° sweep tiles the disc (nothing empty), and
+  // the five mirrored angles are outlined. Out to γ = 2 by default (the transient).
   const sectors = 12 * RINGS;
   for (const id of ['#polar-eta12', '#polar-eta32']) {
     await page.waitForSelector(`${id}[data-sectors]`, { timeout: 30000 });
     assert.equal(await page.getAttribute(id, 'data-sectors'), String(sectors));
-    const arcs = await page.$$eval(`${id} .mark-arc path`, (p) => p.length);
+    const arcs = await page.$$eval(`${id} .sectors_marks path`, (p) => p.length);
     assert.equal(arcs, sectors);
+    assert.equal(await page.getAttribute(id, 'data-empty'), '[]');
+    assert.equal(await page.$$eval(`${id} .mirrored_marks path`, (p) => p.length), 5);
+    assert.ok((await page.textContent(id)).includes('γ 2'));
   }
   // Zoom on the transient: 10 rings out to γ = 1, from the keyboard.
   await page.selectOption('#polar-rings', '10');
   await page.fill('#polar-strain', '1');
   await page.press('#polar-strain', 'Enter');
   await waitFor(async () => (await page.getAttribute('#polar-eta32', 'data-sectors')) === String(12 * 10), { what: 'zoomed maps' });
-  assert.equal(await page.$$eval('#polar-eta12 .mark-arc path', (p) => p.length), 12 * 10);
+  assert.equal(await page.$$eval('#polar-eta12 .sectors_marks path', (p) => p.length), 12 * 10);
   assert.ok((await page.textContent('#polar-eta12')).includes('γ 1'));
   // Summary table: one row per angle, the API's numbers.
   const summary = (await api(server.base, `/api/v1/jobs/${gwJob}/summary`)).body.summary;
@@ -271,16 +295,27 @@ test('compare view: one source per half of the map, features against θ', async 
   await theGwSweep();
   await theDemJob();
   await page.goto(`${server.base}/#/compare`);
-  await page.waitForSelector('#compare-map[data-sectors]', { timeout: 30000 });
+  await page.waitForSelector('#cmp-info[data-ready]', { timeout: 60000 });
+  await page.selectOption('#cmp-phi', '0.45');
+  await page.selectOption('#cmp-a', gwJob);
+  await page.selectOption('#cmp-b', demJob);
   // Upper half of one source and lower half of the other, both at φ = 0.45: GW has 7 angles
   // in [0, 180] and (mirrored) in [−180, 0]; DEM has 0, 90, 180 and 0, −90, −180.
-  assert.equal(await page.getAttribute('#compare-map', 'data-sectors'), String((7 + 3) * RINGS));
-  const kinds = await page.$$eval('#cmp-a, #cmp-b', (s) => s.map((x) => x.selectedOptions[0].textContent.split(':')[0]));
-  assert.deepEqual(kinds.sort(), ['dem', 'gw']);
+  await waitFor(async () => (await page.getAttribute('#compare-map', 'data-sectors')) === String((7 + 3) * RINGS), { what: 'the GW/DEM map' });
+  // The DEM half has its gaps (0, −90, −180 own ±15° each): 180° − 3 × 30°... in pieces.
+  const empty = JSON.parse(await page.getAttribute('#compare-map', 'data-empty'));
+  const width = empty.reduce((w, e) => w + e.to - e.from, 0);
+  assert.ok(Math.abs(width - (180 - 15 - 30 - 15)) < 1e-9, JSON.stringify(empty));
   await page.waitForSelector('#features-min .mark-symbol path');
   await page.waitForSelector('#features-eta32 .mark-symbol path');
   const text = await page.textContent('#features-min');
   assert.ok(text.includes('rotation angle θ (deg)') && text.includes('η12_min / η12_SS (1)'));
+  // The θ axis spans the measured angles (all in 0…180° here), not −180…180.
+  const [t0, t1] = JSON.parse(await page.getAttribute('#features-min', 'data-theta-domain'));
+  assert.ok(t0 >= -10 && t0 < 0 && t1 > 180 && t1 <= 190, `${t0}…${t1}`);
+  // One colour per job: every job's line has its own stroke.
+  const strokes = await page.$$eval('#features-min .mark-line path', (p) => p.map((x) => x.getAttribute('stroke')));
+  assert.equal(new Set(strokes).size, strokes.length, strokes.join(' '));
   await page.selectOption('#cmp-q', 'eta32');
   await waitFor(async () => (await page.textContent('#compare-map')).includes('η32 / η12_SS'), { what: 'the η32 map' });
   await shot('compare');
@@ -310,13 +345,6 @@ test('the jobs list follows the events stream; upload page; narrow window', asyn
   assert.match(await page.textContent('#upload-preview .problem'), /experiments only/);
   assert.equal(await page.isDisabled('#upload-submit'), true);
 
-  await page.setViewportSize({ width: 420, height: 800 });
-  await page.goto(`${server.base}/#/jobs/${gwJob}`);
-  await page.waitForSelector('#polar-eta12[data-sectors]', { timeout: 30000 });
-  const overflow = await page.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
-  assert.ok(overflow <= 1, `page scrolls sideways by ${overflow}px at 420 px`);
-  await shot('job-view-narrow');
-  await page.setViewportSize({ width: 1280, height: 800 });
 });
 
 test('upload page: a rejected file shows its line and column, a good one is stored', async () => {

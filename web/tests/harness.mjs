@@ -2,7 +2,7 @@
 // database and a free port, and Debian's Chromium driven by playwright-core with a fresh
 // profile and no background networking (the test machine has no internet).
 import { spawn, execFileSync } from 'node:child_process';
-import { mkdtempSync, mkdirSync, rmSync } from 'node:fs';
+import { mkdtempSync, mkdirSync, rmSync, existsSync, readFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
@@ -58,6 +58,7 @@ export async function startServer({ auth = 'none' } = {}) {
 
 export async function startBrowser() {
   const profile = mkdtempSync(path.join(tmpdir(), 'shearlab-chromium-'));
+  const dist = process.env.SHEARLAB_WEB_DIST;
   mkdirSync(artifacts, { recursive: true });
   const context = await chromium.launchPersistentContext(profile, {
     executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
@@ -67,8 +68,21 @@ export async function startBrowser() {
     args: [
       '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
       '--disable-background-networking', '--disable-component-update', '--disable-sync',
+      // Pages served by route() count as another address space: let them reach the server.
+      ...(dist ? ['--disable-features=LocalNetworkAccessChecks'] : []),
     ],
   });
+  // SHEARLAB_WEB_DIST=web/dist serves the dashboard's files from that directory instead of
+  // the binary's embedded copy: for iterating on web/ without rebuilding the binary.
+  if (dist) {
+    const types = { '.js': 'text/javascript', '.css': 'text/css', '.html': 'text/html' };
+    await context.route((url) => !url.pathname.startsWith('/api/') && url.hostname === '127.0.0.1', async (route) => {
+      const url = new URL(route.request().url());
+      const file = path.join(path.resolve(dist), url.pathname === '/' ? 'index.html' : url.pathname);
+      if (!existsSync(file)) return route.continue();
+      await route.fulfill({ body: readFileSync(file), contentType: types[path.extname(file)] || 'application/octet-stream' });
+    });
+  }
   return {
     context,
     async stop() {

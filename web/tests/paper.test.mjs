@@ -1,0 +1,344 @@
+// The dashboard in the paper's terms, in a real Chromium against a real `shearlab serve`:
+// Compare draws the experiment, DEM and GW curves of one θ with their uncertainty and the
+// residuals; a one-angle experiment's polar map leaves the other sectors empty; a DEM job with
+// replicas shows error bars and ± in its summary; a jammed GW angle is shown as jammed (and
+// its spike clipped); an unknown job is a not-found page; cancel asks first; every view fits
+// a 390 px phone. Screenshots: target/screenshots/ (SHEARLAB_DOC_SCREENSHOTS=1: docs/ too).
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import { copyFileSync, mkdirSync, readFileSync } from 'node:fs';
+import path from 'node:path';
+import { startServer, startBrowser, api, waitFor, parseCsv, artifacts, repo } from './harness.mjs';
+
+let server;
+let browser;
+let page;
+
+async function shot(name, on = page) {
+  const file = path.join(artifacts, `${name}.png`);
+  await on.screenshot({ path: file, fullPage: true });
+  if (process.env.SHEARLAB_DOC_SCREENSHOTS) {
+    const docs = path.join(repo, 'docs', 'screenshots');
+    mkdirSync(docs, { recursive: true });
+    copyFileSync(file, path.join(docs, `${name}.png`));
+  }
+}
+
+before(async () => {
+  server = await startServer();
+  browser = await startBrowser();
+  page = browser.context.pages()[0] || (await browser.context.newPage());
+  page.on('pageerror', (e) => console.error('page error:', e.message));
+});
+
+after(async () => {
+  await browser?.stop();
+  await server?.stop();
+});
+
+const post = (spec) => api(server.base, '/api/v1/jobs', { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(spec) });
+
+async function finished(spec) {
+  const created = await post(spec);
+  assert.equal(created.status, 201, created.text);
+  const id = created.body.id;
+  await waitFor(async () => (await api(server.base, `/api/v1/jobs/${id}`)).body.status === 'succeeded', { timeout: 180000, what: `job ${id}` });
+  return id;
+}
+
+const once = (make) => {
+  let p = null;
+  return () => (p ??= make());
+};
+
+const gwSweep = once(() => finished({
+  kind: 'gw', label: 'GW sweep', phi: 0.45,
+  protocol: { theta_deg: [0, 30, 60, 90, 120, 150, 180], strain: 5 }, output: { points: 200, spacing: 'log' },
+}));
+
+const demReplicas = once(() => finished({
+  kind: 'dem', label: 'DEM, 2 replicas', phi: 0.45,
+  protocol: { preshear: { strain: 0.05 }, theta_deg: [0, 90, 180], strain: 0.3 },
+  dem: { n: 100, seed: 3, replicas: 2, output_every_strain: 0.02 },
+}));
+
+const jammedGw = once(() => finished({
+  kind: 'gw', label: 'close to jamming', phi: 0.5795,
+  protocol: { theta_deg: [0, 20, 90, 180], strain: 5 }, output: { points: 200 },
+}));
+
+/// A cross-rheometer experiment at θ = 90° only: preshear rows before t = 0 (the rotation),
+/// then a relaxation with a little deterministic noise (σ ≈ 0.3 % of the steady value), so that
+/// the server finds a noise level. F in N, S = 1e-3 m², rate 1/s, η0 = 1 Pa·s: η/η0 = F/1e-3.
+const experiment = once(async () => {
+  const created = await post({
+    kind: 'experiment', label: 'cross rheometer, 90°', phi: 0.45,
+    protocol: { preshear: { strain: 2 }, theta_deg: [90], strain: 2, rate: 1 },
+    instrument: { plate_area_m2: 1e-3 }, sample: { eta0_pa_s: 1 },
+  });
+  assert.equal(created.status, 201, created.text);
+  const id = created.body.id;
+  const noise = (k) => 0.003 * Math.sqrt(3) * 2 * ((Math.abs(Math.sin(k * 12.9898) * 43758.5453) % 1) - 0.5);
+  const rows = ['time,F_parallel,F_perp', 's,N,N'];
+  for (let k = -200; k <= 200; k++) {
+    const t = k / 100;
+    const f12 = t < 0 ? 1 : 1 - 0.22 * Math.exp(-t / 0.3);
+    const f32 = t < 0 ? 0 : 0.05 * Math.exp(-t / 0.5);
+    rows.push(`${t.toFixed(2)},${(f12 + noise(k)).toFixed(6)},${(f32 + noise(k + 1000)).toFixed(6)}`);
+  }
+  const form = new FormData();
+  form.append('file', new Blob([`${rows.join('\n')}\n`], { type: 'text/csv' }), 'theta-90.csv');
+  const up = await api(server.base, `/api/v1/jobs/${id}/data`, { method: 'POST', body: form });
+  assert.equal(up.status, 201, up.text);
+  await waitFor(async () => (await api(server.base, `/api/v1/jobs/${id}`)).body.status === 'succeeded', { what: 'the experiment' });
+  return id;
+});
+
+const legend = (sel) => page.$$eval(`${sel} .u-legend .u-series`, (s) => s.map((x) => x.querySelector('.u-label')?.textContent ?? ''));
+const info = () => page.evaluate(() => window.shearlabView.charts());
+
+test('compare draws the experiment, DEM and GW curves of one θ with error bands, error bars and residuals', async () => {
+  const [gw, dem, exp] = [await gwSweep(), await demReplicas(), await experiment()];
+  await page.goto(`${server.base}/#/jobs/${dem}`);
+  await page.waitForSelector('#compare-job');
+  // The job page's Compare button preselects the job.
+  await page.click('#compare-job');
+  await page.waitForURL(`**/#/compare?job=${dem}`);
+  await page.waitForSelector('#cmp-info[data-ready]', { timeout: 60000 });
+  assert.equal(await page.inputValue('#cmp-dem'), dem);
+  assert.equal(await page.inputValue('#cmp-phi'), '0.45');
+  // 90° is the angle all three sources share.
+  assert.equal(await page.inputValue('#cmp-theta'), '90');
+  assert.equal(await page.inputValue('#cmp-experiment'), exp);
+  assert.equal(await page.inputValue('#cmp-gw'), gw);
+  await waitFor(async () => (await page.getAttribute('#cmp-curve-info', 'data-sources')) === 'experiment,dem,gw', { what: 'three sources' });
+  for (const id of ['#cmp-eta12', '#cmp-eta32']) {
+    const labels = await legend(id);
+    assert.equal(labels.length, 4, labels.join(' | '));
+    assert.ok(labels[1].startsWith('experiment') && labels[2].startsWith('dem') && labels[3].startsWith('gw'), labels.join(' | '));
+    // Errors drawn: the experiment's noise band and the DEM's bars (every point of both).
+    assert.ok(Number(await page.getAttribute(id, 'data-error-bars')) > 100);
+  }
+  // Distinct colours per source.
+  const strokes = await page.evaluate(() => [...document.querySelectorAll('#cmp-eta12 .u-legend .u-series .u-marker')].slice(1).map((m) => getComputedStyle(m).borderColor));
+  assert.equal(new Set(strokes).size, 3, strokes.join(' '));
+  // Residuals: the reference (the experiment) as the zero line, DEM and GW against it.
+  for (const id of ['#cmp-res12', '#cmp-res32']) {
+    const labels = await legend(id);
+    assert.deepEqual(labels.slice(1), ['experiment (reference)', 'dem − experiment', 'gw − experiment']);
+  }
+  // The drawn curves' CSV: each source's own points divided by its own η12_SS (checked
+  // against the series and the comparison's η12_SS), with the DEM's errors; then the residuals
+  // exactly as the API's comparison table has them.
+  const [download] = await Promise.all([page.waitForEvent('download'), page.click('#cmp-csv-drawn')]);
+  const csv = readFileSync(await download.path(), 'utf8').trim().split('\n');
+  assert.equal(csv[0], 'series,job_id,strain,eta12,eta12_err,eta32,eta32_err');
+  const view = (await api(server.base, `/api/v1/compare?phi=0.45&theta_deg=90&experiment=${exp}&dem=${dem}&gw=${gw}&max_points=2000`)).body;
+  const rows = csv.slice(2).map((l) => l.split(','));
+  for (const s of view.sources) {
+    const mine = rows.filter((r) => r[0] === s.kind);
+    const series = parseCsv((await api(server.base, `/api/v1/jobs/${s.job_id}/series?theta_deg=90`)).text);
+    assert.equal(mine.length, series.length, s.kind);
+    mine.forEach((r, k) => {
+      assert.ok(Math.abs(Number(r[3]) * s.eta12_ss - series[k].eta12) <= 1e-9 * Math.abs(series[k].eta12) + 1e-12, `${s.kind} ${r}`);
+    });
+    if (s.kind !== 'gw') assert.ok(mine.every((r) => Number(r[4]) > 0), `${s.kind} has errors`);
+  }
+  const res = rows.filter((r) => r[0] === 'dem_minus_experiment');
+  const col = view.columns.findIndex((c) => c.name === 'dem_minus_experiment_eta12');
+  assert.equal(res.length, view.rows.length);
+  res.forEach((r, k) => assert.equal(r[3], view.rows[k][col] === null ? '' : String(view.rows[k][col])));
+  assert.match(await page.getAttribute('#cmp-csv-api', 'href'), /format=csv/);
+  // The log-γ axis here too.
+  await page.check('#cmp-logx');
+  await waitFor(async () => (await page.getAttribute('#cmp-eta12', 'data-x-distr')) === 'log', { what: 'log γ' });
+  await page.uncheck('#cmp-logx');
+  await page.waitForSelector('#compare-map[data-sectors]');
+  await shot('compare');
+});
+
+test('a polar map of a one-angle experiment leaves the other sectors empty, and says so', async () => {
+  const exp = await experiment();
+  await page.goto(`${server.base}/#/jobs/${exp}`);
+  for (const id of ['#polar-eta12', '#polar-eta32']) {
+    await page.waitForSelector(`${id}[data-sectors]`, { timeout: 30000 });
+    // 90° measured and −90° by symmetry, 40 rings each out to γ = 2; nothing else coloured.
+    assert.equal(await page.getAttribute(id, 'data-sectors'), String(2 * 40));
+    assert.equal(await page.$$eval(`${id} .sectors_marks path`, (p) => p.length), 2 * 40);
+    const empty = JSON.parse(await page.getAttribute(id, 'data-empty'));
+    assert.deepEqual(empty, [{ from: -75, to: 75 }, { from: 105, to: 255 }]);
+    // The hatched disc underneath, the outline of the mirrored angle, and the key.
+    assert.equal(await page.$$eval(`${id} .nodata_marks path`, (p) => p.map((x) => x.getAttribute('fill'))[0]), 'url(#shearlab-hatch)');
+    assert.equal(await page.$$eval(`${id} .mirrored_marks path`, (p) => p.length), 1);
+    const key = await page.textContent(`${id} .map-key`);
+    assert.match(key, /hatched: not measured/);
+    assert.match(key, id.includes('32') ? /by symmetry η32\(−θ\) = −η32\(θ\)/ : /by symmetry η12\(−θ\) = η12\(θ\)/);
+  }
+  // One angle cannot give sine harmonics: said in words.
+  assert.match(await page.textContent('#harmonics'), /Not fitted/);
+  // The summary: every feature with its ± (from the noise), or in words.
+  const cells = await page.$$eval('#summary-table tbody td[data-feature]', (c) => c.map((x) => x.textContent));
+  assert.ok(cells.length === 4 && cells.every((c) => /±|not resolved|no minimum/.test(c)), cells.join(' | '));
+  // The bands of the noise level on the curves.
+  assert.ok(Number(await page.getAttribute('#chart-eta12', 'data-error-bars')) > 100);
+  await shot('experiment-view');
+});
+
+test('a DEM job with replicas shows error bars on its curves and ± in its summary', async () => {
+  const dem = await demReplicas();
+  await page.goto(`${server.base}/#/jobs/${dem}`);
+  await page.waitForSelector('#summary-table', { timeout: 60000 });
+  const series = parseCsv((await api(server.base, `/api/v1/jobs/${dem}/series`)).text);
+  // Every point of the three angles has its error bar on each chart.
+  for (const id of ['#chart-eta12', '#chart-eta32']) {
+    await waitFor(async () => Number(await page.getAttribute(id, 'data-error-bars')) === series.length, { what: `${id} error bars` });
+  }
+  const cells = await page.$$eval('#summary-table tbody tr', (r) => r.map((x) => [...x.querySelectorAll('td[data-feature]')].map((c) => [c.dataset.feature, c.textContent])));
+  assert.equal(cells.length, 3);
+  for (const row of cells) {
+    for (const [feature, text] of row) {
+      if (feature === 'gamma_min' || feature === 'eta12_min_ratio') {
+        // A minimum is either there with its ± or said not to be (the strain of a minimum
+        // has no error from the point errors alone unless the summary gives one).
+        assert.match(text, feature === 'gamma_min' ? /±|no minimum|no error given|^\d/ : /±|no minimum/, `${feature}: ${text}`);
+      } else {
+        assert.match(text, /±/, `${feature}: ${text}`);
+      }
+    }
+  }
+  // Each ± is the point error at the feature's strain over η12_SS (the summary has none yet,
+  // or its own): η32(0⁺) at 90° against the first point's eta32_err.
+  const body = (await api(server.base, `/api/v1/jobs/${dem}/summary`)).body;
+  const at90 = cells[1].find(([f]) => f === 'eta32_0_ratio')[1];
+  const shown = Number(at90.match(/±\s*([0-9.eE+-]+)/)[1]);
+  const first = series.find((p) => p.theta_deg === 90);
+  const csv = (await api(server.base, `/api/v1/jobs/${dem}/series?theta_deg=90`)).text.split('\n');
+  const errCol = csv[0].split(',').indexOf('eta32_err');
+  const err = Number(csv[1].split(',')[errCol]);
+  const own = body.summary.angles[1].eta32_0_ratio_err;
+  const expected = Number.isFinite(own) ? own : err / body.summary.eta12_ss;
+  assert.ok(first && Math.abs(shown - expected) <= 0.05 * expected, `${shown} vs ${expected}`);
+  // The DEM points are drawn as points (no line), errors as bars.
+  assert.match(await page.textContent('#curve-note'), /error bars/);
+  await page.waitForSelector('#job-features-min .mark-symbol path');
+  await shot('job-view-dem');
+});
+
+test('a jammed GW angle is shown as jammed, its spike clipped, and the harmonics warn', async () => {
+  const id = await jammedGw();
+  await page.goto(`${server.base}/#/jobs/${id}`);
+  await page.waitForSelector('#summary-table', { timeout: 60000 });
+  const status = await page.$eval('#job-status .status', (s) => [s.className, s.textContent]);
+  assert.ok(!status[0].includes('s-succeeded') && status[0].includes('s-partial'), status[0]);
+  assert.equal(status[1], 'succeeded, 3 of 4 angles jammed');
+  const labels = await legend('#chart-eta12');
+  assert.ok(labels.some((l) => /θ = 20° \(jammed at γ = 0\.7/.test(l)), labels.join(' | '));
+  assert.ok(!labels.some((l) => /θ = 0° \(jammed/.test(l)));
+  assert.equal(await page.$$eval('#summary-table tr.jammed', (r) => r.length), 3);
+  // The spike towards each jam is left out of the y range (η12/η12_SS reaches 190 at 20°).
+  const [c12] = await info();
+  assert.ok(c12.clipped.length === 3 && c12.yRange[1] < 5, JSON.stringify(c12));
+  assert.match(await page.textContent('#chart-eta12 .chart-note'), /clipped/);
+  await page.check('#curve-fully');
+  await waitFor(async () => (await info())[0].clipped.length === 0, { what: 'the full range' });
+  assert.ok((await info())[0].yRange[1] > 100);
+  await page.uncheck('#curve-fully');
+  // Two angles strictly between 0° and 180°: the harmonics fit is exact, and says so.
+  assert.match(await page.textContent('#harmonics-note'), /Warning: fitted from 2 angles/);
+  await shot('job-view-jammed');
+  // The jobs list says it too.
+  await page.goto(`${server.base}/#/`);
+  await page.waitForSelector(`tr[data-job="${id}"] .s-partial`);
+});
+
+test('overlaying another job draws its curves too, dashed, in the same θ colours', async () => {
+  const [gw, jam] = [await gwSweep(), await jammedGw()];
+  await page.goto(`${server.base}/#/jobs/${gw}`);
+  await page.waitForSelector('#summary-table', { timeout: 60000 });
+  await page.waitForSelector(`#overlay-job option[value="${jam}"]`, { state: 'attached' });
+  await page.selectOption('#overlay-job', jam);
+  await waitFor(async () => (await legend('#chart-eta12')).length === 1 + 7 + 4, { what: 'the overlay' });
+  const labels = await legend('#chart-eta12');
+  assert.ok(labels.some((l) => l.startsWith('close to jamming: θ = 90°')), labels.join(' | '));
+  // θ = 90° has one colour in both jobs.
+  const colours = await page.evaluate(() => Object.fromEntries([...document.querySelectorAll('#chart-eta12 .u-legend .u-series')].map((s) => [s.querySelector('.u-label').textContent, getComputedStyle(s.querySelector('.u-marker')).borderColor])));
+  const own = Object.entries(colours).find(([k]) => k.startsWith('θ = 90°'))[1];
+  const other = Object.entries(colours).find(([k]) => k.startsWith('close to jamming: θ = 90°'))[1];
+  assert.equal(own, other);
+});
+
+test('an unknown job id is a not-found page, not the job layout', async () => {
+  await page.goto(`${server.base}/#/jobs/00000000-0000-0000-0000-000000000000`);
+  await page.waitForSelector('#job-not-found');
+  assert.match(await page.textContent('#job-not-found'), /no job with id/i);
+  assert.equal(await page.$('#chart-eta12'), null);
+  assert.equal(await page.$('#downloads'), null);
+});
+
+test('every view fits a 390 px phone: no sideways scrolling, maps and colour bars on screen', async () => {
+  const [gw, dem, exp, jam] = [await gwSweep(), await demReplicas(), await experiment(), await jammedGw()];
+  await page.setViewportSize({ width: 390, height: 844 });
+  const views = [
+    ['#/', '#jobs-table tbody tr'],
+    ['#/new', '#submit-job'],
+    [`#/jobs/${gw}`, '#polar-eta32[data-sectors]'],
+    [`#/jobs/${dem}`, '#polar-eta32[data-sectors]'],
+    [`#/jobs/${exp}`, '#polar-eta32[data-sectors]'],
+    [`#/jobs/${jam}`, '#polar-eta32[data-sectors]'],
+    [`#/compare?job=${exp}`, '#features-eta32 .mark-symbol'],
+    [`#/upload?job=${exp}`, '#upload-files'],
+    ['#/jobs/nope', '#job-not-found'],
+  ];
+  try {
+    for (const [hash, ready] of views) {
+      await page.goto(`${server.base}/${hash}`);
+      await page.waitForSelector(ready, { timeout: 60000, state: 'attached' });
+      await page.waitForTimeout(300);
+      const m = await page.evaluate(() => {
+        const d = document.documentElement;
+        const inner = [...document.querySelectorAll('.polar, .chart, .wide-chart, .card')]
+          .filter((e) => e.scrollWidth > e.clientWidth + 1)
+          .map((e) => `${e.id || e.className}: ${e.scrollWidth} > ${e.clientWidth}`);
+        // A table wider than the screen scrolls in its box, and says so.
+        const silent = [...document.querySelectorAll('.table-wrap')]
+          .filter((w) => w.scrollWidth > w.clientWidth + 1)
+          .filter((w) => !w.parentElement.querySelector('.scroll-hint:not([hidden])') && !w.closest('#jobs-table') && w.querySelector('#summary-table'))
+          .map((w) => w.querySelector('table')?.id);
+        return { scroll: d.scrollWidth, client: d.clientWidth, inner, silent };
+      });
+      assert.ok(m.scroll <= m.client, `${hash}: the page is ${m.scroll} px wide in a ${m.client} px window`);
+      assert.deepEqual(m.inner, [], `${hash}: boxes wider than their content area`);
+      assert.deepEqual(m.silent, [], `${hash}: a table scrolls without a hint`);
+      if (hash === `#/jobs/${gw}`) await shot('job-view-narrow');
+      if (hash.startsWith('#/compare')) await shot('compare-narrow');
+    }
+  } finally {
+    await page.setViewportSize({ width: 1280, height: 800 });
+  }
+});
+
+test('a DEM job says what it does during its preshear, and cancel asks first', async () => {
+  const created = await post({
+    kind: 'dem', label: 'long preshear', phi: 0.45,
+    protocol: { preshear: { strain: 20 }, theta_deg: [0], strain: 1 },
+    dem: { n: 100, seed: 5, output_every_strain: 0.05 },
+  });
+  assert.equal(created.status, 201, created.text);
+  const id = created.body.id;
+  await page.goto(`${server.base}/#/jobs/${id}`);
+  await waitFor(async () => /Preshearing/.test(await page.textContent('#job-phase')), { timeout: 60000, what: 'the preshear phase' });
+  await waitFor(async () => /No points yet/.test(await page.textContent('#stream-info')), { what: 'the empty state of the stream' });
+  const text = await page.textContent('main');
+  assert.ok(!/last seq|-1\b|"steady"|\{"strain"/.test(text), 'no raw sequence numbers or JSON in the page');
+  assert.match(text, /γ = 20 of shear from rest/);
+  await page.click('#cancel-job');
+  await page.waitForSelector('#cancel-confirm');
+  assert.notEqual((await api(server.base, `/api/v1/jobs/${id}`)).body.status, 'cancel_requested', 'nothing is cancelled before the confirmation');
+  await page.click('#cancel-keep');
+  await page.waitForSelector('#cancel-job');
+  assert.equal((await api(server.base, `/api/v1/jobs/${id}`)).body.status, 'running');
+  await page.click('#cancel-job');
+  await page.click('#cancel-confirm');
+  await waitFor(async () => ['cancel_requested', 'cancelled'].includes((await api(server.base, `/api/v1/jobs/${id}`)).body.status), { what: 'the cancel' });
+  await waitFor(async () => (await api(server.base, `/api/v1/jobs/${id}`)).body.status === 'cancelled', { timeout: 120000, what: 'the job to stop' });
+});
