@@ -993,7 +993,8 @@ paths:
       tags:
       - figures
       summary: |-
-        A figure as SVG: `polar-eta12`, `polar-eta32` (sector maps, `rings`), `eta12`, `eta32`
+        A figure as SVG: `polar-eta12`, `polar-eta32` (sector maps, `rings`, out to `strain_max`,
+        default γ = 2; angles without data hatched, angles following by symmetry outlined), `eta12`, `eta32`
         (against strain, one line per θ; full resolution unless `max_points`), `features`
         (η12_min/η12_SS and η32(0⁺)/η12_SS against θ) and `harmonics` (of η32 against strain).
       operationId: get_figure
@@ -1023,6 +1024,13 @@ paths:
         schema:
           type: integer
           format: int64
+      - name: strain_max
+        in: query
+        description: 'Polar maps: outer radius in strain (default 2, where the transient is over; at most the data''s). Line figures eta12, eta32: the last strain drawn (default all)'
+        required: false
+        schema:
+          type: number
+          format: double
       responses:
         '200':
           description: The figure
@@ -1956,6 +1964,20 @@ components:
           format: double
           description: Radius ratio of the two species (equal volume fractions).
       additionalProperties: false
+    EmptySector:
+      type: object
+      description: 'An angular range of the map that no computed angle (nor its mirror) covers: drawn empty.'
+      required:
+      - theta_from_deg
+      - theta_to_deg
+      properties:
+        theta_from_deg:
+          type: number
+          format: double
+          description: Angular extent in degrees (from < to; may pass ±180 in a full disc).
+        theta_to_deg:
+          type: number
+          format: double
     Encoding:
       type: string
       enum:
@@ -2408,7 +2430,15 @@ components:
       - value_min
       - value_max
       - sectors
+      - empty
       properties:
+        empty:
+          type: array
+          items:
+            $ref: '#/components/schemas/EmptySector'
+          description: |-
+            The angular ranges without data (neither computed nor following by symmetry), over the
+            whole radius. Radially, rings past an angle's last point (a jam) have no sector either.
         eta12_ss:
           type: number
           format: double

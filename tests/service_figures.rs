@@ -188,7 +188,16 @@ async fn figure_errors_are_problems_naming_the_parameter() {
 fn texts(svg: &str) -> Vec<String> {
     svg.split("<text")
         .skip(1)
-        .filter_map(|t| Some(t.split_once('>')?.1.split("</text>").next()?.trim().to_string()))
+        .filter_map(|t| {
+            Some(
+                t.split_once('>')?
+                    .1
+                    .split("</text>")
+                    .next()?
+                    .trim()
+                    .to_string(),
+            )
+        })
         .collect()
 }
 
@@ -227,14 +236,22 @@ async fn a_one_angle_job_leaves_the_other_sectors_empty_in_json_and_svg() {
     for x in sectors {
         let t = x["theta_deg"].as_f64().unwrap();
         assert_eq!(x["mirrored"], t < 0.0);
-        let (from, to) = (x["theta_from_deg"].as_f64().unwrap(), x["theta_to_deg"].as_f64().unwrap());
+        let (from, to) = (
+            x["theta_from_deg"].as_f64().unwrap(),
+            x["theta_to_deg"].as_f64().unwrap(),
+        );
         assert_eq!((from, to), (t - 15.0, t + 15.0));
     }
     let empty: Vec<(f64, f64)> = g["empty"]
         .as_array()
         .unwrap()
         .iter()
-        .map(|e| (e["theta_from_deg"].as_f64().unwrap(), e["theta_to_deg"].as_f64().unwrap()))
+        .map(|e| {
+            (
+                e["theta_from_deg"].as_f64().unwrap(),
+                e["theta_to_deg"].as_f64().unwrap(),
+            )
+        })
         .collect();
     assert_eq!(empty, vec![(-75.0, 75.0), (105.0, 255.0)]);
     // The upper half of the compare view: 90° only, the rest of [0°, 180°] empty.
@@ -243,7 +260,11 @@ async fn a_one_angle_job_leaves_the_other_sectors_empty_in_json_and_svg() {
     assert_eq!(up["empty"].as_array().unwrap().len(), 2);
     // The SVG map: every sector's corners lie within 15° of ±90° (0° to the right,
     // counter-clockwise, screen y down), measured from the disc's centre; the rest is hatched.
-    let map = svg(&s, &format!("/api/v1/jobs/{id}/figures/polar-eta12.svg?rings=6")).await;
+    let map = svg(
+        &s,
+        &format!("/api/v1/jobs/{id}/figures/polar-eta12.svg?rings=6"),
+    )
+    .await;
     let shapes = polygons(&map);
     assert_eq!(shapes.len(), 2 * 6);
     let centre = (320.0, 330.0);
@@ -281,7 +302,10 @@ async fn svg_polar_maps_stop_at_the_transient_unless_strain_max_says_otherwise()
             let q = strain_max.map_or(String::new(), |x| format!("&strain_max={x}"));
             let (status, _, g) = json_of(s, &format!("/api/v1/jobs/{id}/polar?rings=20{q}")).await;
             assert_eq!(status, 200, "{g}");
-            (g["sectors"].as_array().unwrap().len(), g["strain_max"].as_f64().unwrap())
+            (
+                g["sectors"].as_array().unwrap().len(),
+                g["strain_max"].as_f64().unwrap(),
+            )
         }
     };
     let (at_2, r2) = count(Some(2.0)).await;
@@ -303,9 +327,16 @@ async fn svg_polar_maps_stop_at_the_transient_unless_strain_max_says_otherwise()
     assert!(has(&all, "3.75") && has(&all, "5"));
     // Line figures stop at strain_max: every curve's points have strain ≤ 1, so the 0° curve
     // (200 outputs over 5 strain units) keeps 41 points.
-    let lines = svg(&s, &format!("/api/v1/jobs/{id}/figures/eta12.svg?strain_max=1")).await;
+    let lines = svg(
+        &s,
+        &format!("/api/v1/jobs/{id}/figures/eta12.svg?strain_max=1"),
+    )
+    .await;
     assert_eq!(curves(&lines).first().copied(), Some(41));
     let (status, _, body) = json_of(&s, &format!("{base}&strain_max=0")).await;
-    assert_eq!((status, body["errors"][0]["field"].as_str()), (400, Some("strain_max")));
+    assert_eq!(
+        (status, body["errors"][0]["field"].as_str()),
+        (400, Some("strain_max"))
+    );
     s.stop().await;
 }

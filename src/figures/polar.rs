@@ -435,7 +435,14 @@ mod tests {
     #[test]
     fn a_one_angle_experiment_leaves_every_other_sector_empty() {
         let s = strains();
-        let g = polar_grid(&[curve(90.0, &s)], Quantity::Eta32, Half::Full, 1.0, 4, None);
+        let g = polar_grid(
+            &[curve(90.0, &s)],
+            Quantity::Eta32,
+            Half::Full,
+            1.0,
+            4,
+            None,
+        );
         // 90° as measured and −90° by η32(−θ) = −η32(θ), each ±15°; nothing else.
         let mut angles: Vec<(f64, f64, f64, bool)> = g
             .sectors
@@ -458,7 +465,14 @@ mod tests {
         let (filled, empty) = widths(&g);
         assert!((filled + empty - 360.0).abs() < 1e-12 && (filled - 60.0).abs() < 1e-12);
         // The upper half: only 90° itself, the rest of [0, 180] empty.
-        let up = polar_grid(&[curve(90.0, &s)], Quantity::Eta12, Half::Upper, 1.0, 4, None);
+        let up = polar_grid(
+            &[curve(90.0, &s)],
+            Quantity::Eta12,
+            Half::Upper,
+            1.0,
+            4,
+            None,
+        );
         assert_eq!(up.sectors.len(), 4);
         let gaps: Vec<(f64, f64)> = up
             .empty
@@ -478,7 +492,11 @@ mod tests {
         assert_eq!(g.sectors.len(), 4 * 3);
         assert!((filled - 4.0 * 30.0).abs() < 1e-12, "{filled}");
         assert!((empty - 4.0 * 60.0).abs() < 1e-12, "{empty}");
-        assert!(g.sectors.iter().all(|x| x.theta_to_deg - x.theta_from_deg <= 30.0));
+        assert!(
+            g.sectors
+                .iter()
+                .all(|x| x.theta_to_deg - x.theta_from_deg <= 30.0)
+        );
         // Steps of 20°: halfway to the neighbours is within the limit, the disc is tiled.
         let fine: Vec<Curve> = (0..=9).map(|k| curve(20.0 * k as f64, &s)).collect();
         let g = polar_grid(&fine, Quantity::Eta12, Half::Full, 1.0, 3, None);

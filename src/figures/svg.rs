@@ -326,7 +326,10 @@ fn draw_hatched_disc(root: &Area<'_>, disc: Disc) -> Result<(), FigureError> {
     ))
     .map_err(err)?;
     // Chords along (1, 1)/√2 every 9 px across the disc (two-point paths, no polygons).
-    let (u, n) = ((0.5f64.sqrt(), -(0.5f64.sqrt())), (0.5f64.sqrt(), 0.5f64.sqrt()));
+    let (u, n) = (
+        (0.5f64.sqrt(), -(0.5f64.sqrt())),
+        (0.5f64.sqrt(), 0.5f64.sqrt()),
+    );
     let steps = (radius / 9.0).floor() as i32;
     for k in -steps..=steps {
         let d = 9.0 * k as f64;
