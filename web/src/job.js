@@ -308,11 +308,9 @@ export function jobView(root, id) {
               cellText(c, job.kind), c.errFrom === 'points' && Number.isFinite(c.err) && c.value !== null && !/^no minimum/.test(cellText(c, job.kind)) ? '*' : '');
           }),
           el('td', { class: 'num' }, r.points))))));
-    const hint = el('p', { class: 'scroll-hint', hidden: true }, 'The table is wider than the screen: scroll it sideways →');
-    requestAnimationFrame(() => { hint.hidden = wrap.scrollWidth <= wrap.clientWidth + 1; });
     summary.replaceChildren(
       el('p', {}, 'η12_SS = ', el('strong', { id: 'eta12-ss' }, fmt(sm.eta12_ss, 6)), Number.isFinite(ssErr) ? ` ± ${fmt(ssErr, 2)}` : '', ' η0 (the preshear state)'),
-      hint, wrap, ...notes.map((n) => el('p', { class: 'muted' }, n)));
+      wrap, ...notes.map((n) => el('p', { class: 'muted' }, n)));
     return rows;
   }
 

@@ -47,6 +47,20 @@ function route() {
   }
 }
 
+// A table wider than its box scrolls sideways inside it; mark such boxes so that the page
+// says so (style.css shows the hint), whichever view made them.
+function markWideTables() {
+  for (const w of main.querySelectorAll('.table-wrap')) {
+    w.classList.toggle('overflowing', w.scrollWidth > w.clientWidth + 1);
+  }
+}
+let marking = 0;
+new MutationObserver(() => {
+  cancelAnimationFrame(marking);
+  marking = requestAnimationFrame(markWideTables);
+}).observe(main, { childList: true, subtree: true });
+window.addEventListener('resize', markWideTables);
+
 window.addEventListener('hashchange', route);
 startAccount();
 route();

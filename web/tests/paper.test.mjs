@@ -293,7 +293,7 @@ test('every view fits a 390 px phone: no sideways scrolling, maps and colour bar
     for (const [hash, ready] of views) {
       await page.goto(`${server.base}/${hash}`);
       await page.waitForSelector(ready, { timeout: 60000, state: 'attached' });
-      await page.waitForTimeout(300);
+      await page.waitForTimeout(400);
       const m = await page.evaluate(() => {
         const d = document.documentElement;
         const inner = [...document.querySelectorAll('.polar, .chart, .wide-chart, .card')]
@@ -302,8 +302,8 @@ test('every view fits a 390 px phone: no sideways scrolling, maps and colour bar
         // A table wider than the screen scrolls in its box, and says so.
         const silent = [...document.querySelectorAll('.table-wrap')]
           .filter((w) => w.scrollWidth > w.clientWidth + 1)
-          .filter((w) => !w.parentElement.querySelector('.scroll-hint:not([hidden])') && !w.closest('#jobs-table') && w.querySelector('#summary-table'))
-          .map((w) => w.querySelector('table')?.id);
+          .filter((w) => !w.classList.contains('overflowing') || getComputedStyle(w, '::before').content.indexOf('scroll sideways') < 0)
+          .map((w) => w.querySelector('table')?.id || w.querySelector('table')?.className);
         return { scroll: d.scrollWidth, client: d.clientWidth, inner, silent };
       });
       assert.ok(m.scroll <= m.client, `${hash}: the page is ${m.scroll} px wide in a ${m.client} px window`);
