@@ -145,7 +145,20 @@ export function compareView(root, params = new URLSearchParams()) {
       for (const c of Object.values(charts)) c.set([], {});
       return;
     }
-    const sources = await Promise.all(view.sources.map(async (s) => {
+    let sources;
+    try {
+      sources = await sourcesAt(view, theta);
+    } catch (e) {
+      curveInfo.textContent = `Cannot read the sources' series: ${e.message}`;
+      return;
+    }
+    if (closed) return;
+    drawSources(view, sources, theta, q);
+  }
+
+  /// Each source's own points at θ, divided by its own η12_SS.
+  function sourcesAt(view, theta) {
+    return Promise.all(view.sources.map(async (s) => {
       const body = await getJSON(`${jobPath(s.job_id)}/series?theta_deg=${theta}&format=json&max_points=4000`);
       const c = curvesOf(pointsOfSeries(body))[0] || { strain: [], eta12: [], eta32: [], err12: [], err32: [] };
       const job = jobs.find((j) => j.id === s.job_id);
@@ -153,7 +166,10 @@ export function compareView(root, params = new URLSearchParams()) {
       const n = (v) => (v === null || v === undefined ? null : v / s.eta12_ss);
       return { ...s, name: s.label || `${s.kind} ${s.job_id.slice(0, 8)}`, strain: c.strain, eta12: c.eta12.map(n), eta32: c.eta32.map(n), err12: c.err12.map(n), err32: c.err32.map(n), jam: jam?.strain };
     }));
-    if (closed) return;
+  }
+
+  function drawSources(view, sources, theta, q) {
+    const phi = view.phi;
     // The strain axis of the reference (the experiment when there is one): the model's long
     // tail after the transient is not what is compared.
     const ref = sources[0];

@@ -159,14 +159,15 @@ export function jobView(root, id) {
       el('p', {}, el('a', { href: '#/' }, 'Back to the jobs list'))));
   }
 
-  /// The series of this job and its overlays for one quantity, in the chosen terms.
-  function seriesFor(q) {
-    const wantSS = norm.value === 'ss';
+  /// The series of this job and its overlays for one quantity, in η/η12_SS or η/η0 (an
+  /// overlay without η12_SS is left out of an η12_SS chart rather than drawn in other units).
+  function seriesFor(q, useSS) {
     const jams = new Map((job?.jammed || []).map((j) => [j.theta_deg, j.strain]));
     const out = [];
     const add = (curves, by, { prefix = '', dash, jam = new Map() }) => {
+      if (useSS && !by) return;
       for (const c of curves) {
-        const ss = wantSS && by ? by(c.theta) : 1;
+        const ss = useSS ? by(c.theta) : 1;
         const y = q === 'eta12' ? c.eta12 : c.eta32;
         const e = q === 'eta12' ? c.err12 : c.err32;
         const j = jam.get(c.theta);
@@ -196,8 +197,8 @@ export function jobView(root, id) {
     const useSS = norm.value === 'ss' && ssKnown;
     const unit = useSS ? 'η12_SS (1)' : 'η0';
     const opts = { logX: logX.checked, fullRange: fullY.checked };
-    chart12.set(seriesFor('eta12').map((s) => (useSS ? s : s)), { ...opts, yLabel: `η12 / ${unit}` });
-    chart32.set(seriesFor('eta32'), { ...opts, yLabel: `η32 / ${unit}` });
+    chart12.set(seriesFor('eta12', useSS), { ...opts, yLabel: `η12 / ${unit}` });
+    chart32.set(seriesFor('eta32', useSS), { ...opts, yLabel: `η32 / ${unit}` });
     curveNote.textContent = [
       norm.value === 'ss' && !ssKnown ? 'Shown in η/η0 until the job has its summary (η12_SS).' : '',
       job.kind === 'experiment' && useSS ? 'Each angle is divided by its own η12_SS (each angle has its own preshear).' : '',
