@@ -181,7 +181,7 @@ test('a polar map of a one-angle experiment leaves the other sectors empty, and 
   assert.ok(cells.length === 4 && cells.every((c) => /±|not resolved|no minimum/.test(c)), cells.join(' | '));
   // The bands of the noise level on the curves.
   assert.ok(Number(await page.getAttribute('#chart-eta12', 'data-error-bars')) > 100);
-  await shot('experiment-view');
+  await shot('experiment-polar');
 });
 
 test('a DEM job with replicas shows error bars on its curves and ± in its summary', async () => {
