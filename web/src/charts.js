@@ -196,6 +196,10 @@ function el(tag, attrs, ...children) {
 /// [{job, source, kind, phi, theta, [field]: value, [field + '_err']: error}].
 export async function featurePlot(target, rows, field, yTitle) {
   const data = rows.filter((r) => Number.isFinite(r[field]));
+  if (!data.length) {
+    target.replaceChildren(el('p', { class: 'muted' }, `${yTitle}: no resolved value at any angle (see the summary table).`));
+    return null;
+  }
   const thetas = data.map((r) => r.theta);
   const t0 = Math.min(...thetas);
   const t1 = Math.max(...thetas);

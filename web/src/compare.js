@@ -14,7 +14,7 @@
 import { getJSON, el, fmt, jobPath, jobName } from './api.js';
 import { polarMap, featurePlot } from './charts.js';
 import { CurveChart } from './curves.js';
-import { featureRows } from './features.js';
+import { featureRows, shown } from './features.js';
 import { pointsOfSeries, curvesOf, TRANSIENT_STRAIN } from './job.js';
 
 const MAX_JOBS = 60;
@@ -269,8 +269,8 @@ export function compareView(root, params = new URLSearchParams()) {
       for (const r of featureRows(j.kind, s, new Map(), j.jammed || [])) {
         rows.push({
           job: j.id, source: `${jobName(j)} (φ = ${j.phi})`, kind: j.kind, phi: j.phi, theta: r.theta,
-          min: r.cells.eta12_min_ratio.value, min_err: r.cells.eta12_min_ratio.err,
-          eta32: r.cells.eta32_0_ratio.value, eta32_err: r.cells.eta32_0_ratio.err,
+          min: shown(r.cells.eta12_min_ratio), min_err: r.cells.eta12_min_ratio.err,
+          eta32: shown(r.cells.eta32_0_ratio), eta32_err: r.cells.eta32_0_ratio.err,
         });
       }
     }

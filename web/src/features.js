@@ -116,3 +116,7 @@ export function cellText(cell, kind) {
   if (num(cell.err)) return pm;
   return kind === 'gw' ? v : `${v} (no error given)`;
 }
+
+/// The value to plot: none for a feature that is not resolved or has no minimum (said in
+/// words in the table, not drawn as a number).
+export const shown = (cell) => (cell && !cell.unresolved ? cell.value : null);

@@ -13,7 +13,7 @@ import { getJSON, request, el, fmt, jobPath, TERMINAL, thetaText, duration, jobN
 import { LiveSeries, forgetCache } from './live.js';
 import { polarMap, linePlot, featurePlot, thetaColour } from './charts.js';
 import { CurveChart } from './curves.js';
-import { FEATURES, featureRows, cellText } from './features.js';
+import { FEATURES, featureRows, cellText, shown } from './features.js';
 
 const DISPLAY_POINTS = 8000;
 const LIVE_MAX = 200000;
@@ -321,8 +321,8 @@ export function jobView(root, id) {
       for (const r of list) {
         frows.push({
           job: name, source: name, kind, phi: job.phi, theta: r.theta,
-          min: r.cells.eta12_min_ratio.value, min_err: r.cells.eta12_min_ratio.err,
-          eta32: r.cells.eta32_0_ratio.value, eta32_err: r.cells.eta32_0_ratio.err,
+          min: shown(r.cells.eta12_min_ratio), min_err: r.cells.eta12_min_ratio.err,
+          eta32: shown(r.cells.eta32_0_ratio), eta32_err: r.cells.eta32_0_ratio.err,
         });
       }
     };

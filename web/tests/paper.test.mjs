@@ -220,7 +220,7 @@ test('a DEM job with replicas shows error bars on its curves and ± in its summa
   assert.ok(first && Math.abs(shown - expected) <= 0.05 * expected, `${shown} vs ${expected}`);
   // The DEM points are drawn as points (no line), errors as bars.
   assert.match(await page.textContent('#curve-note'), /error bars/);
-  await page.waitForSelector('#job-features-min .mark-symbol path');
+  await page.waitForSelector('#job-features-eta32 .mark-symbol path');
   await shot('job-view-dem');
 });
 
