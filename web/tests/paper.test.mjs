@@ -154,7 +154,7 @@ test('compare draws the experiment, DEM and GW curves of one θ with error bands
   await waitFor(async () => (await page.getAttribute('#cmp-eta12', 'data-x-distr')) === 'log', { what: 'log γ' });
   await page.uncheck('#cmp-logx');
   await page.waitForSelector('#compare-map[data-sectors]');
-  await shot('compare');
+  await shot('compare-curves');
 });
 
 test('a polar map of a one-angle experiment leaves the other sectors empty, and says so', async () => {
