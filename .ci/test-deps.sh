@@ -3,6 +3,7 @@
 #   - rustfmt and clippy (rustup components of the machine's toolchain);
 #   - Node.js and npm (the dashboard build and its browser tests);
 #   - Debian's Chromium (/usr/bin/chromium, driven by playwright-core in web/tests/);
+#   - a running single-node Slurm (munge, slurm-wlm; .ci/slurm-up.sh) for tests/slurm.rs;
 #   - schemathesis (PyPI, pinned in .ci/requirements.txt) in a virtual environment under
 #     target/ci-venv, for the API fuzzing (.ci/fuzz-api.sh).
 # Debian packages are installed with apt-get when this runs as root or with password-less sudo;
@@ -65,3 +66,7 @@ if ! "$venv/bin/python" -c 'import schemathesis' >/dev/null 2>&1 \
     "$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r .ci/requirements.txt
     cp .ci/requirements.txt "$venv/requirements.txt"
 fi
+
+# A single-node Slurm cluster for the Slurm executor's tests (tests/slurm.rs): installed and
+# started when it is not up (SHEARLAB_SLURM_TESTS=0 skips it and those tests).
+bash .ci/slurm-up.sh
