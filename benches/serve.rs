@@ -42,6 +42,7 @@ async fn main() {
             workers: 1,
             lease: Duration::from_secs(15),
             grace: Duration::from_secs(5),
+            executor: Default::default(),
         },
         limits: Limits::default(),
         auth: shearlab::api::auth::AuthMode::None,

@@ -11,7 +11,8 @@
 //!
 //! Service (calls into the physics, never the reverse): [`store`] (SQLite), [`queue`]
 //! (workers, leases, live fan-out), [`api`] (the HTTP API), [`server`] (`shearlab serve`);
-//! [`auth`], [`admin`] and [`archive`] for shared stores, tokens and export/import.
+//! [`auth`], [`admin`] and [`archive`] for shared stores, tokens and export/import;
+//! [`cluster`] for simulations run as Slurm tasks (`shearlab track`, the shared folder).
 //!
 //! The method and the house plan are described in `docs/` (`docs/ARCHITECTURE.md`).
 
@@ -22,6 +23,7 @@ pub mod api;
 pub mod archive;
 pub mod auth;
 pub mod bench;
+pub mod cluster;
 pub mod dem;
 pub mod engine;
 pub mod experiment;

@@ -20,7 +20,6 @@ use super::error::{ApiError, Problem};
 use super::query::{self, Choice, Finite, Flag, Int, OneOf};
 use crate::job::{self, Kind};
 use crate::output::{ShortestF64, csv_columns, csv_header, csv_row_with, json_row_with};
-use crate::queue::{PRIORITY_CHEAP, PRIORITY_EXPENSIVE};
 use crate::series::{Point, unit};
 use crate::store::{JobFilter, JobRecord, JobStatus, NewJob, RenderResponse, SeriesFilter, now_ms};
 
@@ -234,10 +233,8 @@ pub async fn create_job(
         phi: spec.phi,
         label: spec.label.clone(),
         tags: spec.tags.clone(),
-        priority: match spec.kind {
-            Kind::Gw => PRIORITY_CHEAP,
-            Kind::Dem | Kind::Experiment => PRIORITY_EXPENSIVE,
-        },
+        // The executor's policy: models in the fast lane, simulations local or on the cluster.
+        priority: state.queue.priority(&spec),
         // An experiment waits for its data; no worker ever claims it.
         status: match spec.kind {
             Kind::Experiment => JobStatus::AwaitingData,
@@ -378,6 +375,7 @@ pub async fn delete_job(
     Path(id): Path<String>,
 ) -> Result<StatusCode, ApiError> {
     state.store.delete_job(&id).await?;
+    state.queue.remove_files(&id);
     Ok(StatusCode::NO_CONTENT)
 }
 

@@ -11,7 +11,7 @@ use utoipa::ToSchema;
 use super::AppState;
 use super::error::{ApiError, Problem};
 use crate::provenance::{SOFTWARE, Software, engine_parameters};
-use crate::store::{RunRecord, UploadRecord};
+use crate::store::{RunRecord, SlurmTask, UploadRecord};
 
 #[derive(Debug, Serialize, ToSchema)]
 pub struct ProvenanceView {
@@ -44,6 +44,10 @@ pub struct ProvenanceView {
     /// Experiments: every uploaded file with its SHA-256, size and conversion provenance
     /// (formats, units, every constant); empty for models and simulations.
     pub uploads: Vec<UploadRecord>,
+    /// Simulations run by the Slurm executor: every array task submitted, per track and
+    /// attempt, with its Slurm array job id and index, node, state and times (a lost task's
+    /// resubmission is a new attempt); empty for jobs run by the local workers.
+    pub slurm: Vec<SlurmTask>,
 }
 
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/provenance", tag = "jobs",
@@ -60,6 +64,7 @@ pub async fn get_provenance(
     let runs = state.store.runs(&id).await?;
     let accuracy = state.store.summary(&id).await?.map(|(_, a, _)| a);
     let uploads = state.store.uploads(&id).await?;
+    let slurm = state.store.slurm_tasks(&id).await?;
     // The stored spec was validated when the job was created; a spec this build cannot read
     // (written by another version) still has its own record, only not the engine constants.
     let engine = crate::job::from_value(job.spec.clone())
@@ -81,5 +86,6 @@ pub async fn get_provenance(
         lab: job.lab,
         submitted_by: job.submitted_by,
         uploads,
+        slurm,
     }))
 }

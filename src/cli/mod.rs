@@ -1,6 +1,7 @@
 //! The `shearlab` command line, one module per group of subcommands: [`run`] (a job file,
 //! locally), [`convert`] (a rheometer file, locally), [`serve`] (the HTTP service),
-//! [`store`] (admin, export, import, backup of a store), [`bench`] (speed against accuracy);
+//! [`store`] (admin, export, import, backup of a store), [`bench`] (speed against accuracy),
+//! [`track`] (one track of a simulation, as a Slurm task runs it);
 //! `openapi` prints the API description.
 //! Exit status of `run`: 0 done, 1 I/O or engine failure, 2 invalid job, 3 some angle jammed.
 
@@ -9,6 +10,7 @@ mod convert;
 mod run;
 mod serve;
 mod store;
+mod track;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -18,6 +20,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use shearlab::api::Limits;
 use shearlab::api::auth::AuthMode;
 use shearlab::queue::QueueConfig;
+use shearlab::queue::executor::{Executor, SlurmConfig};
 use shearlab::server::{self, ServerConfig};
 
 #[derive(Parser)]
@@ -72,6 +75,20 @@ enum Command {
         /// request needs a lab's bearer token (`shearlab admin create-token`).
         #[arg(long, env = "SHEARLAB_AUTH", value_enum, default_value_t = AuthMode::None)]
         auth: AuthMode,
+        #[command(flatten)]
+        cluster: ClusterArgs,
+    },
+    /// Run one track of a simulation job from its folder in the Slurm executor's shared
+    /// directory (what each Slurm array task runs; docs/slurm.md).
+    Track {
+        /// The job's folder, `DIR/jobs/<id>` (its spec.json, its tracks).
+        dir: PathBuf,
+        /// `preshear`, or `angle<a>` (a branch: index into the job's theta_deg).
+        #[arg(long)]
+        track: String,
+        /// The replica (default: the array task's index, $SLURM_ARRAY_TASK_ID).
+        #[arg(long, env = "SLURM_ARRAY_TASK_ID")]
+        replica: u32,
     },
     /// Labs and tokens of a store (run on the server's machine; works while it serves).
     Admin {
@@ -149,6 +166,126 @@ enum Command {
         #[command(subcommand)]
         what: BenchTarget,
     },
+}
+
+/// Where `serve` runs simulations (docs/slurm.md).
+#[derive(clap::Args)]
+struct ClusterArgs {
+    /// `local`: this server's worker pool; `slurm`: simulations as Slurm job arrays through
+    /// the shared folder `--slurm-dir` (models and experiments always run here).
+    #[arg(long, env = "SHEARLAB_EXECUTOR", value_enum, default_value_t = ExecutorKind::Local)]
+    executor: ExecutorKind,
+    /// The folder the server and the compute nodes share (the cluster file system); the
+    /// database stays on the server's local disk.
+    #[arg(long, env = "SHEARLAB_SLURM_DIR")]
+    slurm_dir: Option<PathBuf>,
+    /// Slurm partition of the tasks.
+    #[arg(long, env = "SHEARLAB_SLURM_PARTITION")]
+    slurm_partition: Option<String>,
+    /// Slurm account charged.
+    #[arg(long, env = "SHEARLAB_SLURM_ACCOUNT")]
+    slurm_account: Option<String>,
+    /// Time limit of each task, [D-]HH:MM:SS (a task stopped by it resumes from its checkpoint).
+    #[arg(long, env = "SHEARLAB_SLURM_TIME")]
+    slurm_time: Option<String>,
+    /// CPUs per task.
+    #[arg(long, env = "SHEARLAB_SLURM_CPUS_PER_TASK", default_value_t = 1)]
+    slurm_cpus_per_task: u32,
+    /// Attempts per track: a lost task (node failure, time limit, preemption) is resubmitted
+    /// from its checkpoint until this many were lost, then the job fails.
+    #[arg(long, env = "SHEARLAB_SLURM_MAX_ATTEMPTS", default_value_t = 3)]
+    slurm_max_attempts: u32,
+    /// One more sbatch argument, verbatim (repeatable; in the variable, one per line).
+    #[arg(long, env = "SHEARLAB_SLURM_SBATCH_ARG", value_delimiter = '\n')]
+    slurm_sbatch_arg: Vec<String>,
+    /// A file of shell lines run before each task's command (module loads, environment).
+    #[arg(long, env = "SHEARLAB_SLURM_PROLOGUE")]
+    slurm_prologue: Option<PathBuf>,
+    /// The shearlab binary as the compute nodes see it (default: this one's path).
+    #[arg(long, env = "SHEARLAB_SLURM_BINARY")]
+    slurm_binary: Option<PathBuf>,
+    /// Simulations estimated below this many particle-steps (particles × replicas × strain
+    /// of all tracks ÷ max_displacement) stay local; 0 sends every simulation to Slurm.
+    #[arg(long, env = "SHEARLAB_SLURM_LOCAL_BELOW", default_value_t = shearlab::queue::executor::DEFAULT_LOCAL_BELOW)]
+    slurm_local_below: f64,
+    /// Milliseconds between two looks at squeue and the shared folder.
+    #[arg(long, env = "SHEARLAB_SLURM_POLL_MS", default_value_t = 1000)]
+    slurm_poll_ms: u64,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ExecutorKind {
+    Local,
+    Slurm,
+}
+
+impl ClusterArgs {
+    /// The executor, or what is wrong with the flags (naming the flag).
+    fn executor(self) -> Result<Executor, String> {
+        let ExecutorKind::Slurm = self.executor else {
+            return Ok(Executor::Local);
+        };
+        let dir = self
+            .slurm_dir
+            .ok_or("--executor slurm needs --slurm-dir (SHEARLAB_SLURM_DIR): the folder the server and the nodes share")?;
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| format!("--slurm-dir {}: cannot create it: {e}", dir.display()))?;
+        // Absolute: the tasks run in other working directories.
+        let dir = std::fs::canonicalize(&dir)
+            .map_err(|e| format!("--slurm-dir {}: {e}", dir.display()))?;
+        if let Some(t) = &self.slurm_time
+            && !valid_slurm_time(t)
+        {
+            return Err(format!(
+                "--slurm-time {t:?}: expected [D-]HH:MM:SS, MM:SS or minutes"
+            ));
+        }
+        if self.slurm_max_attempts == 0 {
+            return Err("--slurm-max-attempts: at least 1".into());
+        }
+        if self.slurm_cpus_per_task == 0 {
+            return Err("--slurm-cpus-per-task: at least 1".into());
+        }
+        if !(self.slurm_local_below.is_finite() && self.slurm_local_below >= 0.0) {
+            return Err(format!(
+                "--slurm-local-below {}: a number of particle-steps ≥ 0",
+                self.slurm_local_below
+            ));
+        }
+        let mut c = SlurmConfig::new(dir);
+        c.partition = self.slurm_partition;
+        c.account = self.slurm_account;
+        c.time = self.slurm_time;
+        c.cpus_per_task = self.slurm_cpus_per_task;
+        c.max_attempts = self.slurm_max_attempts;
+        c.sbatch_args = self
+            .slurm_sbatch_arg
+            .into_iter()
+            .filter(|a| !a.trim().is_empty())
+            .collect();
+        if let Some(p) = self.slurm_prologue {
+            c.prologue = Some(
+                std::fs::read_to_string(&p)
+                    .map_err(|e| format!("--slurm-prologue {}: {e}", p.display()))?,
+            );
+        }
+        if let Some(b) = self.slurm_binary {
+            c.binary = b;
+        }
+        c.local_below = self.slurm_local_below;
+        c.poll = std::time::Duration::from_millis(self.slurm_poll_ms.max(50));
+        Ok(Executor::Slurm(c))
+    }
+}
+
+/// `[D-]HH:MM:SS`, `MM:SS`, `HH:MM:SS` or whole minutes, as sbatch's `--time` takes them.
+fn valid_slurm_time(t: &str) -> bool {
+    let (days, rest) = match t.split_once('-') {
+        Some((d, r)) => (Some(d), r),
+        None => (None, t),
+    };
+    let digits = |s: &str| !s.is_empty() && s.len() <= 4 && s.chars().all(|c| c.is_ascii_digit());
+    days.is_none_or(digits) && !rest.is_empty() && rest.split(':').count() <= 3 && rest.split(':').all(digits)
 }
 
 #[derive(Subcommand)]
@@ -263,13 +400,29 @@ pub fn main() -> ExitCode {
             lease_secs,
             grace_secs,
             auth,
-        } => serve::serve(ServerConfig {
-            addr,
-            db,
-            queue: queue_config(workers, lease_secs, grace_secs),
-            limits: Limits::default(),
-            auth,
-        }),
+            cluster,
+        } => {
+            let mut queue = queue_config(workers, lease_secs, grace_secs);
+            queue.executor = match cluster.executor() {
+                Ok(e) => e,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_INVALID);
+                }
+            };
+            serve::serve(ServerConfig {
+                addr,
+                db,
+                queue,
+                limits: Limits::default(),
+                auth,
+            })
+        }
+        Command::Track {
+            dir,
+            track,
+            replica,
+        } => track::track(&dir, &track, replica),
         Command::Backup { db, to } => store::backup(&db, &to),
         Command::Admin { db, what } => store::admin(&db, what),
         Command::Export { db, lab, to } => in_runtime(shearlab::archive::export(&db, &lab, &to)),

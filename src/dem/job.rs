@@ -415,42 +415,11 @@ impl Ensemble {
         k: usize,
         replicas: usize,
     ) -> Result<Point, DemError> {
-        let samples = &self.branches[angle][..replicas];
-        let mut mean = [0.0; 13];
-        let mut err = [None; 2];
-        for (c, m) in mean.iter_mut().enumerate() {
-            let values: Vec<f64> = samples.iter().map(|s| s[k].0[c]).collect();
-            let (mu, se) = mean_and_standard_error(&values);
-            *m = mu;
-            if c < 2 {
-                err[c] = se;
-            }
-        }
-        let theta_deg = setup.plan.theta_deg[angle];
-        let p = Point {
-            theta_deg,
-            seq: 0,
-            strain: setup.branch_strain(k),
-            eta12: mean[0],
-            eta32: mean[1],
-            eta12_h: mean[2],
-            eta12_c: mean[3],
-            eta32_h: mean[4],
-            eta32_c: mean[5],
-            xi: mean[6],
-            eta12_err: err[0],
-            eta32_err: err[1],
-            fabric: [mean[7], mean[8], mean[9], mean[10], mean[11], mean[12]],
-            only_totals: false,
-        };
-        match p.non_finite_field() {
-            Some(what) => Err(DemError::NonFinite {
-                what,
-                theta_deg,
-                strain: p.strain,
-            }),
-            None => Ok(p),
-        }
+        let samples: Vec<[f64; 13]> = self.branches[angle][..replicas]
+            .iter()
+            .map(|s| s[k].0)
+            .collect();
+        ensemble_point(setup.plan, angle, k, &samples)
     }
 
     /// Largest standard error of η12/η12_SS over every point, with `replicas` replicas.
@@ -933,4 +902,197 @@ fn branch_track_run(
         stiffness: branch.stiffness(),
         resumed,
     });
+}
+
+/// The point (angle, output k) of an ensemble: the mean over replicas of their samples at
+/// that output (`samples[r]` is replica r's), with the standard errors of η12 and η32. The
+/// one place a point is made from samples, whoever ran the tracks (this module's threads, or
+/// a cluster's tasks: `cluster`), so both give the same bits.
+pub fn ensemble_point(
+    plan: &DemPlan,
+    angle: usize,
+    k: usize,
+    samples: &[[f64; 13]],
+) -> Result<Point, DemError> {
+    let mut mean = [0.0; 13];
+    let mut err = [None; 2];
+    for (c, m) in mean.iter_mut().enumerate() {
+        let values: Vec<f64> = samples.iter().map(|s| s[c]).collect();
+        let (mu, se) = mean_and_standard_error(&values);
+        *m = mu;
+        if c < 2 {
+            err[c] = se;
+        }
+    }
+    let theta_deg = plan.theta_deg[angle];
+    let p = Point {
+        theta_deg,
+        seq: 0,
+        strain: plan.branch_outputs[k],
+        eta12: mean[0],
+        eta32: mean[1],
+        eta12_h: mean[2],
+        eta12_c: mean[3],
+        eta32_h: mean[4],
+        eta32_c: mean[5],
+        xi: mean[6],
+        eta12_err: err[0],
+        eta32_err: err[1],
+        fabric: [mean[7], mean[8], mean[9], mean[10], mean[11], mean[12]],
+        only_totals: false,
+    };
+    match p.non_finite_field() {
+        Some(what) => Err(DemError::NonFinite {
+            what,
+            theta_deg,
+            strain: p.strain,
+        }),
+        None => Ok(p),
+    }
+}
+
+/// Who listens to one track run alone ([`run_track`]): its samples as they come (output
+/// `k`: 0-based over the track's outputs, the preshear's first being its output 1) and its
+/// checkpoints. `Break` from `sample` stops the track.
+pub trait TrackObserver {
+    fn sample(&mut self, k: usize, sample: &[f64; 13]) -> ControlFlow<()>;
+    fn checkpoint(&mut self, strain: f64, data: Vec<u8>);
+}
+
+/// How a track run alone ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackEnd {
+    /// Time steps of this track (of every attempt: a restored state carries its count).
+    pub steps: u64,
+    /// Samples the track has (restored and computed).
+    pub samples: usize,
+    /// Restored from its own checkpoint.
+    pub resumed: bool,
+    /// The observer stopped it before its last output.
+    pub stopped: bool,
+}
+
+/// Run one track of a DEM plan alone, as a cluster task does: a replica's preshear from its
+/// packing, or one (angle, replica) branch from `preshear`, that replica's preshear's final
+/// checkpoint. `resume` is the track's own latest checkpoint, if any. The samples and
+/// checkpoints are those the track gives inside [`solve`] (the same code runs it), so
+/// checkpoints from here make [`solve`] reproduce the ensemble bit for bit.
+pub fn run_track(
+    plan: &DemPlan,
+    spec_hash: &str,
+    track: Track,
+    resume: Option<Vec<u8>>,
+    preshear: Option<Vec<u8>>,
+    observer: &mut dyn TrackObserver,
+) -> Result<TrackEnd, DemError> {
+    let initial = match &plan.packing {
+        Packing::File(path) => Some(read_initial(path)?),
+        Packing::Generated { .. } => None,
+    };
+    let mut given = HashMap::new();
+    if let Some(bytes) = resume {
+        given.insert(track.name(), bytes);
+    }
+    let replica = track.replica();
+    let pre_name = Track::Preshear { replica }.name();
+    if let Some(bytes) = preshear {
+        given.insert(pre_name.clone(), bytes);
+    }
+    let setup = Setup {
+        plan,
+        spec_hash,
+        initial,
+        intervals: plan.preshear_outputs.len(),
+        outputs: plan.branch_outputs.len() - 1,
+        resume: &given,
+    };
+    let pre_sim = match track {
+        Track::Preshear { .. } => None,
+        Track::Branch { angle, .. } => {
+            if angle >= plan.theta_deg.len() {
+                return Err(DemError::Initial(format!(
+                    "track {track}: the job has {} angles",
+                    plan.theta_deg.len()
+                )));
+            }
+            let c = setup.restored(&pre_name).ok_or_else(|| {
+                DemError::Initial(format!(
+                    "track {track}: no usable checkpoint of {pre_name} to branch from"
+                ))
+            })?;
+            if c.samples.len() != setup.intervals {
+                return Err(DemError::Initial(format!(
+                    "track {track}: {pre_name} has {} of its {} outputs",
+                    c.samples.len(),
+                    setup.intervals
+                )));
+            }
+            let mut sim = setup.simulation(replica)?;
+            sim.restore(&c.state).map_err(|e| {
+                DemError::Initial(format!("track {track}: {pre_name} does not restore: {e}"))
+            })?;
+            Some(sim)
+        }
+    };
+    let stop = AtomicBool::new(false);
+    let (tx, rx) = mpsc::channel::<Msg>();
+    let mut end = TrackEnd {
+        steps: 0,
+        samples: 0,
+        resumed: false,
+        stopped: false,
+    };
+    let mut failure = None;
+    std::thread::scope(|scope| {
+        let (setup, stop, pre_sim) = (&setup, &stop, &pre_sim);
+        scope.spawn(move || match (track, pre_sim) {
+            (Track::Branch { angle, replica }, Some(pre)) => {
+                branch_track_run(setup, pre, angle, replica, &tx, stop)
+            }
+            _ => preshear_track_run(setup, replica, &tx, stop),
+        });
+        for msg in rx {
+            let flow = match msg {
+                Msg::Preshear { k, sample, .. } => {
+                    end.samples = k;
+                    observer.sample(k - 1, &sample.0)
+                }
+                Msg::Branch { k, sample, .. } => {
+                    end.samples = k + 1;
+                    observer.sample(k, &sample.0)
+                }
+                Msg::PreshearDone { sim, resumed, .. } => {
+                    end.steps = sim.steps;
+                    end.resumed = resumed;
+                    ControlFlow::Continue(())
+                }
+                Msg::BranchDone { steps, resumed, .. } => {
+                    end.steps = steps;
+                    end.resumed = resumed;
+                    ControlFlow::Continue(())
+                }
+                Msg::Checkpoint { strain, data, .. } => {
+                    observer.checkpoint(strain, data);
+                    ControlFlow::Continue(())
+                }
+                Msg::Overlap(_) => ControlFlow::Continue(()),
+                Msg::Failed(e) => {
+                    failure.get_or_insert(e);
+                    ControlFlow::Break(())
+                }
+            };
+            if flow.is_break() {
+                stop.store(true, Ordering::Relaxed);
+            }
+        }
+    });
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    let last = match track {
+        Track::Preshear { .. } => setup.intervals,
+        Track::Branch { .. } => setup.outputs + 1,
+    };
+    end.stopped = end.samples < last;
+    Ok(end)
 }

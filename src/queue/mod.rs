@@ -5,8 +5,11 @@
 //! is counted. The engine runs on tokio's blocking pool, never on the async runtime; its
 //! points reach the store (one transaction per batch) and the live hub through a bounded
 //! channel. Cheap jobs (GW) have a worker of their own, the fast lane, so they never wait
-//! behind long ones; general workers take any job, cheapest first.
+//! behind long ones; general workers take any job, cheapest first. With the Slurm executor
+//! ([`executor`]) simulations large enough go to a lane of their own, driven by
+//! `executor::slurm`, which holds their lease the same way while Slurm runs them.
 
+pub mod executor;
 pub mod hub;
 mod worker;
 
@@ -34,6 +37,8 @@ pub struct QueueConfig {
     pub lease: Duration,
     /// How long a shutdown waits for running jobs before releasing them to the queue.
     pub grace: Duration,
+    /// Where simulations run (this pool, or a Slurm cluster).
+    pub executor: executor::Executor,
 }
 
 impl Default for QueueConfig {
@@ -42,6 +47,7 @@ impl Default for QueueConfig {
             workers: std::thread::available_parallelism().map_or(1, |n| n.get()),
             lease: Duration::from_secs(15),
             grace: Duration::from_secs(10),
+            executor: executor::Executor::Local,
         }
     }
 }
@@ -105,6 +111,23 @@ impl QueueHandle {
         }
     }
 
+    /// The lane (priority) a new job is stored with: which executor will take it.
+    pub fn priority(&self, job: &crate::job::Job) -> i64 {
+        self.shared.config.executor.priority(job)
+    }
+
+    /// A deleted job's files outside the store (its folder in the Slurm executor's `DIR`).
+    pub fn remove_files(&self, id: &str) {
+        if let Some(c) = self.shared.config.executor.slurm() {
+            let dir = crate::cluster::layout::job_dir(&c.dir, id);
+            match std::fs::remove_dir_all(&dir) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => tracing::warn!(error = %e, dir = %dir.display(), "removing a deleted job's files failed"),
+            }
+        }
+    }
+
     pub fn workers(&self) -> usize {
         self.shared.config.workers + 1
     }
@@ -140,6 +163,13 @@ impl Queue {
             stop,
         });
         let mut tasks = JoinSet::new();
+        tasks.spawn(reroute(shared.clone()));
+        if let Some(slurm) = shared.config.executor.slurm() {
+            tasks.spawn(executor::slurm::dispatch(
+                shared.clone(),
+                Arc::new(slurm.clone()),
+            ));
+        }
         tasks.spawn(worker::reap(shared.clone()));
         tasks.spawn(worker::work(
             shared.clone(),
@@ -180,6 +210,46 @@ impl Queue {
             let _ = self.release.send(true);
             while self.tasks.join_next().await.is_some() {}
         }
+    }
+}
+
+/// Put queued simulations in the lane this server's executor gives them (a restart may have
+/// changed the executor or its threshold). A job that already has Slurm tasks stays in the
+/// cluster lane: its results are in the shared folder.
+async fn reroute(shared: Arc<Shared>) {
+    let queued = match shared.store.queued_specs("dem").await {
+        Ok(q) => q,
+        Err(e) => {
+            tracing::error!(error = %e, "reading the queued simulations failed");
+            return;
+        }
+    };
+    let mut moved = 0;
+    for (id, spec, priority) in queued {
+        let Ok(job) = crate::job::parse(&spec) else {
+            continue;
+        };
+        let lane = shared.config.executor.priority(&job);
+        if lane == priority {
+            continue;
+        }
+        if priority == executor::PRIORITY_CLUSTER
+            && shared
+                .store
+                .slurm_tasks(&id)
+                .await
+                .is_ok_and(|t| !t.is_empty())
+        {
+            tracing::warn!(job = %id, "a job with Slurm tasks waits for a server with --executor slurm");
+            continue;
+        }
+        if shared.store.set_queued_priority(&id, lane).await.is_ok() {
+            moved += 1;
+        }
+    }
+    if moved > 0 {
+        tracing::info!(jobs = moved, "re-routed queued simulations to this server's executor");
+        shared.wake.notify_waiters();
     }
 }
 

@@ -178,7 +178,7 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
 }
 
 /// Record that a run started (its provenance) and tell the listeners.
-async fn open_run(shared: &Shared, job: &JobRecord) {
+pub(crate) async fn open_run(shared: &Shared, job: &JobRecord) {
     info!(attempt = job.attempts, "job started");
     if let Err(e) = shared
         .store
@@ -385,7 +385,7 @@ async fn settle(
 }
 
 /// Record how the run ended (the job's status when it ended by itself) and its timing.
-async fn close_run(
+pub(crate) async fn close_run(
     shared: &Shared,
     job: &JobRecord,
     early_outcome: Option<RunOutcome>,
@@ -407,7 +407,7 @@ async fn close_run(
     }
 }
 
-async fn record_report(shared: &Shared, id: &str, report: &Report) {
+pub(crate) async fn record_report(shared: &Shared, id: &str, report: &Report) {
     let timing = Some((report.timing.wall_s, report.timing.cpu_s));
     if report.stopped {
         finish(shared, id, JobStatus::Cancelled, None, &[], timing).await;
@@ -476,7 +476,7 @@ async fn record_report(shared: &Shared, id: &str, report: &Report) {
 }
 
 /// Give a job back to the queue (its stored points stay) and announce it.
-async fn release(shared: &Shared, id: &str) {
+pub(crate) async fn release(shared: &Shared, id: &str) {
     if let Err(e) = shared.store.release(id, &shared.owner).await {
         error!(error = %e, "releasing the job failed");
     }
@@ -484,7 +484,7 @@ async fn release(shared: &Shared, id: &str) {
 }
 
 /// Record a failure without series-level details (no jammed angles, no timing).
-async fn fail(shared: &Shared, id: &str, failure: Failure) {
+pub(crate) async fn fail(shared: &Shared, id: &str, failure: Failure) {
     finish(shared, id, JobStatus::Failed, Some(&failure), &[], None).await;
 }
 
@@ -498,7 +498,7 @@ fn engine_failure(e: &engine::EngineError) -> Failure {
     };
     Failure::new(reason, e.to_string())
 }
-async fn finish(
+pub(crate) async fn finish(
     shared: &Shared,
     id: &str,
     status: JobStatus,
@@ -518,7 +518,7 @@ async fn finish(
     publish(shared, id).await;
 }
 
-async fn publish(shared: &Shared, id: &str) {
+pub(crate) async fn publish(shared: &Shared, id: &str) {
     if let Ok(job) = shared.store.job(id).await {
         shared.hub.publish_status(&job);
     }

@@ -447,12 +447,25 @@ impl Store {
         lease_ms: i64,
         max_priority: i64,
     ) -> Result<Option<Claim>> {
+        self.claim_between(owner, lease_ms, 0, max_priority).await
+    }
+
+    /// [`Store::claim`] of a job with `min_priority ≤ priority ≤ max_priority` (a lane of
+    /// its own: the cluster executor's jobs).
+    pub async fn claim_between(
+        &self,
+        owner: &str,
+        lease_ms: i64,
+        min_priority: i64,
+        max_priority: i64,
+    ) -> Result<Option<Claim>> {
         let now = now_ms();
         let row = sqlx::query(CLAIM)
             .bind(owner)
             .bind(now + lease_ms)
             .bind(now)
             .bind(max_priority)
+            .bind(min_priority)
             .fetch_optional(&self.pool)
             .await?;
         match row {
@@ -660,7 +673,7 @@ const SELECT_LIST: &str = select!(
 const CLAIM: &str = concat!(
     "UPDATE jobs SET status = 'running', lease_owner = ?1, lease_expires_at = ?2, ",
     "attempts = attempts + 1, started_at = COALESCE(started_at, ?3) ",
-    "WHERE id = (SELECT id FROM jobs WHERE status = 'queued' AND priority <= ?4 ",
+    "WHERE id = (SELECT id FROM jobs WHERE status = 'queued' AND priority <= ?4 AND priority >= ?5 ",
     "ORDER BY priority, num LIMIT 1) AND status = 'queued' ",
     "RETURNING num, id, kind, status, progress, phi, label, tags, spec_canonical, spec_hash, ",
     "priority, attempts, created_at, started_at, finished_at, wall_s, cpu_s, points, ",

@@ -13,6 +13,7 @@ mod jobs;
 mod labs;
 mod points;
 mod runs;
+mod slurm;
 mod uploads;
 
 use std::path::Path;
@@ -29,6 +30,7 @@ pub use jobs::{
 pub use labs::{LabRecord, NewToken, Rejected, TokenRecord};
 pub use points::SeriesFilter;
 pub use runs::{RunOutcome, RunRecord};
+pub use slurm::SlurmTask;
 pub use uploads::{Analyse, Analysis, NewUpload, StoredAngle, UploadAngle, UploadRecord};
 
 #[derive(Debug, thiserror::Error)]

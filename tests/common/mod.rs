@@ -43,6 +43,7 @@ impl Server {
                 workers,
                 lease: Duration::from_secs(3),
                 grace: Duration::from_secs(5),
+                executor: Default::default(),
             },
             limits: Limits {
                 body_bytes: 64 * 1024,
