@@ -2666,6 +2666,7 @@ components:
       - served_by
       - lab
       - uploads
+      - slurm
       properties:
         accuracy:
           type:
@@ -2706,6 +2707,14 @@ components:
         served_by:
           $ref: '#/components/schemas/Software'
           description: The server answering this request.
+        slurm:
+          type: array
+          items:
+            $ref: '#/components/schemas/SlurmTask'
+          description: |-
+            Simulations run by the Slurm executor: every array task submitted, per track and
+            attempt, with its Slurm array job id and index, node, state and times (a lost task's
+            resubmission is a new attempt); empty for jobs run by the local workers.
         spec:
           type: object
           description: The validated spec, every default filled in.
@@ -2851,6 +2860,59 @@ components:
           type: number
           format: double
           description: Value divided by η12_SS.
+    SlurmTask:
+      type: object
+      description: One array task of a cluster job (one attempt at one track).
+      required:
+      - track
+      - attempt
+      - submission
+      - array_task_id
+      - state
+      - submitted_at
+      properties:
+        array_job_id:
+          type:
+          - string
+          - 'null'
+          description: Slurm's array job id (none while being submitted), and the task's index in it.
+        array_task_id:
+          type: integer
+          format: int64
+        attempt:
+          type: integer
+          format: int64
+        ended_at:
+          type:
+          - integer
+          - 'null'
+          format: int64
+        node:
+          type:
+          - string
+          - 'null'
+        reason:
+          type:
+          - string
+          - 'null'
+          description: Slurm's pending reason, or why the task ended.
+        started_at:
+          type:
+          - integer
+          - 'null'
+          format: int64
+        state:
+          type: string
+          description: submitting | pending | running | completed | failed | lost | cancelled | superseded
+        submission:
+          type: string
+          description: The sbatch call it came from (its `--comment`).
+        submitted_at:
+          type: integer
+          format: int64
+          description: Unix milliseconds.
+        track:
+          type: string
     Software:
       type: object
       description: The software that computed a result.

@@ -285,7 +285,10 @@ fn valid_slurm_time(t: &str) -> bool {
         None => (None, t),
     };
     let digits = |s: &str| !s.is_empty() && s.len() <= 4 && s.chars().all(|c| c.is_ascii_digit());
-    days.is_none_or(digits) && !rest.is_empty() && rest.split(':').count() <= 3 && rest.split(':').all(digits)
+    days.is_none_or(digits)
+        && !rest.is_empty()
+        && rest.split(':').count() <= 3
+        && rest.split(':').all(digits)
 }
 
 #[derive(Subcommand)]

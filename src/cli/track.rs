@@ -32,7 +32,11 @@ pub fn track(dir: &Path, kind: &str, replica: u32) -> ExitCode {
                 done.steps,
                 done.wall_s,
                 done.cpu_s,
-                if done.resumed { ", resumed from its checkpoint" } else { "" }
+                if done.resumed {
+                    ", resumed from its checkpoint"
+                } else {
+                    ""
+                }
             );
             ExitCode::SUCCESS
         }

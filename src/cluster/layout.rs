@@ -147,9 +147,12 @@ pub struct TrackFailure {
 
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> io::Result<Option<T>> {
     match fs::read(path) {
-        Ok(b) => serde_json::from_slice(&b)
-            .map(Some)
-            .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, format!("{}: {e}", path.display()))),
+        Ok(b) => serde_json::from_slice(&b).map(Some).map_err(|e| {
+            io::Error::new(
+                io::ErrorKind::InvalidData,
+                format!("{}: {e}", path.display()),
+            )
+        }),
         Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(None),
         Err(e) => Err(e),
     }
@@ -159,7 +162,9 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> io::Result<Option<T>>
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
     let dir = path.parent().unwrap_or(Path::new("."));
     fs::create_dir_all(dir)?;
-    let name = path.file_name().map_or("file".into(), |n| n.to_string_lossy());
+    let name = path
+        .file_name()
+        .map_or("file".into(), |n| n.to_string_lossy());
     let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
     {
         let mut f = File::create(&tmp)?;
@@ -216,12 +221,19 @@ mod tests {
     #[test]
     fn samples_read_back_bit_for_bit_up_to_the_committed_count() {
         let root = std::env::temp_dir().join(format!("shearlab-layout-{}", uuid::Uuid::new_v4()));
-        let files = TrackFiles::new(&root, Track::Branch { replica: 1, angle: 0 });
+        let files = TrackFiles::new(
+            &root,
+            Track::Branch {
+                replica: 1,
+                angle: 0,
+            },
+        );
         assert_eq!(files.committed_count().unwrap(), 0);
         assert!(files.read_samples(0).unwrap().is_empty());
         let mut w = SampleWriter::open(files.clone()).unwrap();
         let a: [f64; 13] = std::array::from_fn(|i| (i as f64 + 0.1).sqrt() * -1e-300);
-        let b: [f64; 13] = std::array::from_fn(|i| f64::from_bits(0x3ff0_0000_0000_0001 + i as u64));
+        let b: [f64; 13] =
+            std::array::from_fn(|i| f64::from_bits(0x3ff0_0000_0000_0001 + i as u64));
         w.write(0, &a).unwrap();
         w.write(1, &b).unwrap();
         // A resumed task writes output 0 again: nothing moves.
@@ -233,7 +245,10 @@ mod tests {
         for (x, y) in read[0].iter().chain(&read[1]).zip(a.iter().chain(&b)) {
             assert_eq!(x.to_bits(), y.to_bits());
         }
-        assert_eq!(files.read_samples(1).unwrap()[0].map(f64::to_bits), b.map(f64::to_bits));
+        assert_eq!(
+            files.read_samples(1).unwrap()[0].map(f64::to_bits),
+            b.map(f64::to_bits)
+        );
         assert!(files.read_samples(2).unwrap().is_empty());
         // Bytes beyond the committed count (a task killed mid-write) are not read.
         std::fs::OpenOptions::new()

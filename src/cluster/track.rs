@@ -83,7 +83,9 @@ pub fn run(job_dir: &Path, track: Track) -> Result<TrackDone, TrackError> {
         Track::Preshear { .. } => None,
         Track::Branch { replica, .. } => {
             let pre = TrackFiles::new(job_dir, Track::Preshear { replica });
-            let done = pre.read_done().map_err(|e| io_err("reading", &pre.done(), e))?;
+            let done = pre
+                .read_done()
+                .map_err(|e| io_err("reading", &pre.done(), e))?;
             if done.is_none() {
                 return Err(TrackError::Invalid(format!(
                     "track {track}: its preshear has not finished ({} missing)",
@@ -115,12 +117,15 @@ pub fn run(job_dir: &Path, track: Track) -> Result<TrackDone, TrackError> {
                 host,
             };
             let bytes = serde_json::to_vec_pretty(&failure).unwrap_or_default();
-            write_atomic(&files.error(), &bytes).map_err(|e| io_err("writing", &files.error(), e))?;
+            write_atomic(&files.error(), &bytes)
+                .map_err(|e| io_err("writing", &files.error(), e))?;
             return Err(TrackError::Simulation(e.to_string()));
         }
     };
     if end.stopped {
-        return Err(TrackError::Io(format!("track {track} stopped before its end")));
+        return Err(TrackError::Io(format!(
+            "track {track} stopped before its end"
+        )));
     }
     let env = |k: &str| std::env::var(k).ok();
     let done = TrackDone {

@@ -123,7 +123,9 @@ impl QueueHandle {
             match std::fs::remove_dir_all(&dir) {
                 Ok(()) => {}
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-                Err(e) => tracing::warn!(error = %e, dir = %dir.display(), "removing a deleted job's files failed"),
+                Err(e) => {
+                    tracing::warn!(error = %e, dir = %dir.display(), "removing a deleted job's files failed")
+                }
             }
         }
     }
@@ -248,7 +250,10 @@ async fn reroute(shared: Arc<Shared>) {
         }
     }
     if moved > 0 {
-        tracing::info!(jobs = moved, "re-routed queued simulations to this server's executor");
+        tracing::info!(
+            jobs = moved,
+            "re-routed queued simulations to this server's executor"
+        );
         shared.wake.notify_waiters();
     }
 }

@@ -148,7 +148,10 @@ mod tests {
         // 100 particles × 2 replicas × (0.5 + 3 × 0.5) strain / 1e-3.
         let steps = particle_steps(j.plan().dem().unwrap());
         assert!((steps - 100.0 * 2.0 * 2.0 / 1e-3).abs() < 1e-6, "{steps}");
-        assert_eq!(Executor::Local.priority(&j), super::super::PRIORITY_EXPENSIVE);
+        assert_eq!(
+            Executor::Local.priority(&j),
+            super::super::PRIORITY_EXPENSIVE
+        );
         let mut c = SlurmConfig::new("/tmp".into());
         c.local_below = steps;
         assert_eq!(Executor::Slurm(c.clone()).priority(&j), PRIORITY_CLUSTER);
@@ -170,6 +173,9 @@ mod tests {
         let gw = crate::job::from_value(serde_json::json!({"kind": "gw", "phi": 0.5,
             "protocol": {"theta_deg": [90], "strain": 1}}))
         .unwrap();
-        assert_eq!(Executor::Slurm(c).priority(&gw), super::super::PRIORITY_CHEAP);
+        assert_eq!(
+            Executor::Slurm(c).priority(&gw),
+            super::super::PRIORITY_CHEAP
+        );
     }
 }

@@ -46,8 +46,7 @@ use crate::job::plan::{DemPlan, Track};
 use crate::job::{self, Job};
 use crate::series::Point;
 use crate::store::{
-    Claim, Failure, FailureReason, JobRecord, JobStatus, RunOutcome, SlurmTask, StoreError,
-    now_ms,
+    Claim, Failure, FailureReason, JobRecord, JobStatus, RunOutcome, SlurmTask, StoreError, now_ms,
 };
 
 /// How often the dispatcher looks for cluster jobs without a wake-up.
@@ -216,7 +215,11 @@ impl Drive<'_> {
         if self.tasks.is_empty() {
             self.submit_all().await?;
         } else {
-            info!(tasks = self.tasks.len(), points = self.cursor, "reattaching to Slurm tasks");
+            info!(
+                tasks = self.tasks.len(),
+                points = self.cursor,
+                "reattaching to Slurm tasks"
+            );
             self.adopt_submitting().await?;
         }
         let mut stopping = self.shared.stopping.clone();
@@ -225,8 +228,15 @@ impl Drive<'_> {
                 Some(JobStatus::CancelRequested) => {
                     self.cancel_all().await;
                     self.ingest().await?;
-                    finish(self.shared, &self.job.id, JobStatus::Cancelled, None, &[], None)
-                        .await;
+                    finish(
+                        self.shared,
+                        &self.job.id,
+                        JobStatus::Cancelled,
+                        None,
+                        &[],
+                        None,
+                    )
+                    .await;
                     return Ok(Ending::Settled);
                 }
                 Some(_) => {}
@@ -259,7 +269,10 @@ impl Drive<'_> {
         let spec = self.dir.join("spec.json");
         for sub in ["slurm", "logs", "tracks"] {
             std::fs::create_dir_all(self.dir.join(sub)).map_err(|e| {
-                internal(format!("cannot create {}: {e}", self.dir.join(sub).display()))
+                internal(format!(
+                    "cannot create {}: {e}",
+                    self.dir.join(sub).display()
+                ))
             })?;
         }
         if !spec.exists() {
@@ -312,11 +325,18 @@ impl Drive<'_> {
     /// The first submission: the preshear array, then one branch array per angle.
     async fn submit_all(&mut self) -> Result<(), Failure> {
         let replicas: Vec<u32> = (0..self.replicas()).collect();
-        let pre = self.submit("1-preshear", "preshear", &replicas, None).await?;
+        let pre = self
+            .submit("1-preshear", "preshear", &replicas, None)
+            .await?;
         for a in 0..self.plan.theta_deg.len() {
             let key = format!("{}-angle{a}", a + 2);
-            self.submit(&key, &format!("angle{a}"), &replicas, Some(format!("aftercorr:{pre}")))
-                .await?;
+            self.submit(
+                &key,
+                &format!("angle{a}"),
+                &replicas,
+                Some(format!("aftercorr:{pre}")),
+            )
+            .await?;
         }
         info!(array = %pre, angles = self.plan.theta_deg.len(), "submitted to Slurm");
         Ok(())
@@ -364,7 +384,8 @@ impl Drive<'_> {
             .await
             .map_err(|e| internal(format!("recording the Slurm submission {key}: {e}")))?;
         self.tasks.extend(rows);
-        self.sbatch(key, kind, replicas, dependency.as_deref()).await
+        self.sbatch(key, kind, replicas, dependency.as_deref())
+            .await
     }
 
     /// One sbatch call; its tasks' rows exist (state `submitting`).
@@ -386,7 +407,10 @@ impl Drive<'_> {
             format!("--cpus-per-task={}", self.config.cpus_per_task),
             format!(
                 "--output={}",
-                self.dir.join("logs").join(format!("{key}_%A_%a.out")).display()
+                self.dir
+                    .join("logs")
+                    .join(format!("{key}_%A_%a.out"))
+                    .display()
             ),
             format!("--chdir={}", self.dir.display()),
         ];
@@ -695,9 +719,10 @@ impl Drive<'_> {
     }
 
     fn all_completed(&self) -> bool {
-        self.tracks()
-            .iter()
-            .all(|t| self.latest(&t.name()).is_some_and(|l| l.state == "completed"))
+        self.tracks().iter().all(|t| {
+            self.latest(&t.name())
+                .is_some_and(|l| l.state == "completed")
+        })
     }
 
     /// Store and publish every point all replicas have reached, in sequence order.
@@ -725,8 +750,9 @@ impl Drive<'_> {
             if at_k.len() < self.replicas() as usize {
                 break;
             }
-            let mut p = ensemble_point(&self.plan, angle, k, &at_k)
-                .map_err(|e| Failure::new(FailureReason::EngineError, format!("simulation: {e}")))?;
+            let mut p = ensemble_point(&self.plan, angle, k, &at_k).map_err(|e| {
+                Failure::new(FailureReason::EngineError, format!("simulation: {e}"))
+            })?;
             p.seq = self.cursor;
             batch.push(p);
             self.cursor += 1;
@@ -758,9 +784,7 @@ impl Drive<'_> {
             let n = TrackFiles::new(&self.dir, t).committed_count().unwrap_or(0) as f64;
             done += match t {
                 Track::Preshear { .. } => self.plan.preshear_strain * (n / pre_n).min(1.0),
-                Track::Branch { .. } => {
-                    self.plan.strain * (n / self.outputs() as f64).min(1.0)
-                }
+                Track::Branch { .. } => self.plan.strain * (n / self.outputs() as f64).min(1.0),
             };
         }
         let total = f64::from(self.replicas())
@@ -848,11 +872,10 @@ impl Drive<'_> {
         let mut resumed = 0;
         for t in self.tracks() {
             let files = TrackFiles::new(&self.dir, t);
-            let bytes = files
-                .read_checkpoint()
-                .ok()
-                .flatten()
-                .ok_or_else(|| internal(format!("track {t} finished without its checkpoint")))?;
+            let bytes =
+                files.read_checkpoint().ok().flatten().ok_or_else(|| {
+                    internal(format!("track {t} finished without its checkpoint"))
+                })?;
             resume.insert(t.name(), bytes);
             if let Ok(Some(done)) = files.read_done() {
                 cpu += done.cpu_s;
@@ -866,8 +889,8 @@ impl Drive<'_> {
         })
         .await
         .map_err(|e| internal(format!("the report task failed: {e}")))?;
-        let (mut report, points) = assembled
-            .map_err(|e| Failure::new(FailureReason::EngineError, e.to_string()))?;
+        let (mut report, points) =
+            assembled.map_err(|e| Failure::new(FailureReason::EngineError, e.to_string()))?;
         let stored = self
             .shared
             .store
@@ -912,7 +935,11 @@ fn first_difference(stored: &[Point], assembled: &[Point]) -> Option<u64> {
             p.xi.to_bits(),
         ];
         v.extend(p.fabric.iter().map(|f| f.to_bits()));
-        v.extend([p.eta12_err, p.eta32_err].iter().map(|e| e.map_or(1, f64::to_bits)));
+        v.extend(
+            [p.eta12_err, p.eta32_err]
+                .iter()
+                .map(|e| e.map_or(1, f64::to_bits)),
+        );
         v
     };
     if stored.len() != assembled.len() {
