@@ -5,10 +5,12 @@ local executor and with `--executor slurm` on the single-node cluster of .ci/slu
 Usage: python3 benches/slurm_overhead.py target/release/shearlab [--repeat 3] [--poll-ms 1000]
 
 Prints, per executor: submission to first stored point, submission to succeeded; and for
-Slurm, per task: queue wait (sbatch to RUNNING, as the server's polls saw it), the track's own
-run time (done.json), the rest of its time in Slurm (start of the process, the exit, the
-detection by the next poll), and the ingestion latency (a branch's last sample committed to
-the job's last point stored). Standard library only.
+Slurm, per task: the track's own run time (done.json) and the overhead beyond it — for a
+preshear, sbatch to the server seeing it end, less its run (scheduling, process start and
+exit, detection by a poll); for a branch, its preshear's end (as seen) to its own, less its
+run (dependency release, scheduling, start, detection) — and the ingestion latency (the last
+branch sample committed to the job seen succeeded: the last poll, storing, the final report
+from the checkpoints). Standard library only.
 """
 
 import argparse
@@ -77,7 +79,7 @@ def main():
                        "SHEARLAB_SLURM_LOCAL_BELOW": "0", "SHEARLAB_SLURM_POLL_MS": str(args.poll_ms)}
             p, base = serve(args.binary, tmp, env)
             try:
-                firsts, totals, waits, runs, rests, ingest = [], [], [], [], [], []
+                firsts, totals, branch, runs, rests, ingest = [], [], [], [], [], []
                 for _ in range(args.repeat):
                     jid, first, total, end_wall = one_run(base)
                     firsts.append(first)
@@ -86,24 +88,27 @@ def main():
                         continue
                     prov = call(base, f"/api/v1/jobs/{jid}/provenance")
                     last_commit = 0.0
+                    pre_end = {t["track"].split("/")[0]: t["ended_at"] for t in prov["slurm"]
+                               if "angle" not in t["track"]}
                     for t in prov["slurm"]:
                         d = f"{tmp}/shared/jobs/{jid}/tracks/{t['track']}"
                         done = json.load(open(f"{d}/done.json"))
                         runs.append(done["wall_s"])
-                        if t["started_at"] and t["ended_at"]:
-                            rests.append((t["ended_at"] - t["started_at"]) / 1e3 - done["wall_s"])
-                        if t["started_at"] and "angle" not in t["track"]:
-                            waits.append((t["started_at"] - t["submitted_at"]) / 1e3)
                         if "angle" in t["track"]:
+                            # From its preshear's end (as seen) to its own end, less its run.
+                            since = pre_end[t["track"].split("/")[0]]
+                            branch.append((t["ended_at"] - since) / 1e3 - done["wall_s"])
                             last_commit = max(last_commit, os.path.getmtime(f"{d}/committed"))
+                        else:
+                            rests.append((t["ended_at"] - t["submitted_at"]) / 1e3 - done["wall_s"])
                     ingest.append(end_wall - last_commit)
                 med = statistics.median
                 print(f"{executor:5}: first point {med(firsts):6.2f} s, total {med(totals):6.2f} s "
                       f"(median of {args.repeat})")
                 if executor == "slurm":
-                    print(f"       per task: queue wait {med(waits):.2f} s (preshears: sbatch to RUNNING), "
-                          f"track run {med(runs):.2f} s, rest in Slurm {med(rests):.2f} s "
-                          f"(start, exit, seen by a poll every {args.poll_ms} ms)")
+                    print(f"       per task: track run {med(runs):.2f} s; overhead beyond it: preshear "
+                          f"{med(rests):.2f} s (sbatch to its end seen), branch {med(branch):.2f} s "
+                          f"(its preshear's end seen to its own; poll {args.poll_ms} ms)")
                     print(f"       ingestion: last sample committed to job succeeded {med(ingest):.2f} s")
             finally:
                 p.kill()
