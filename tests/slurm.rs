@@ -436,3 +436,62 @@ async fn a_server_killed_while_tasks_run_reattaches_without_loss_or_double_submi
     server.child.kill().unwrap();
     let _ = server.child.wait();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_preshear_task_is_resubmitted_and_its_waiting_branches_follow_it() {
+    if !slurm_up() {
+        return;
+    }
+    let _serial = SERIAL.lock().await;
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("shared");
+    let db = format!("sqlite://{}/lab/s.db", tmp.path().display());
+    let mut server = serve(&db, &dir, 3);
+    let http = reqwest::Client::new();
+    let spec = json!({"kind": "dem", "phi": 0.4,
+        "protocol": {"preshear": {"strain": 1.5}, "theta_deg": [0, 90], "strain": 0.2},
+        "dem": {"n": 60, "replicas": 2, "output_every_strain": 0.05,
+                "checkpoint_every_strain": 0.2}});
+    let id = submit_to(&http, &server.base, &spec).await;
+    until(180, "replica0/preshear past its first checkpoint", || {
+        committed(&dir, &id, "replica0/preshear") >= 6
+    })
+    .await;
+    assert!(
+        committed(&dir, &id, "replica0/preshear") < 30,
+        "the preshear ended first"
+    );
+    let tasks = provenance_tasks(&http, &server.base, &id).await;
+    let pre = tasks
+        .iter()
+        .find(|t| t["track"] == "replica0/preshear")
+        .unwrap();
+    let slurm_id = format!("{}_0", pre["array_job_id"].as_str().unwrap());
+    assert!(
+        Command::new("scancel")
+            .args(["--signal=KILL", &slurm_id])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let done = wait_for(&http, &server.base, &id).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(series_csv(&http, &server.base, &id).await, cli_csv(&spec));
+    let tasks = provenance_tasks(&http, &server.base, &id).await;
+    let states = |track: &str| -> Vec<String> {
+        tasks
+            .iter()
+            .filter(|t| t["track"] == track)
+            .map(|t| t["state"].as_str().unwrap().to_string())
+            .collect()
+    };
+    assert_eq!(states("replica0/preshear"), ["lost", "completed"]);
+    // Replica 0's branches waited on the lost preshear: cancelled and submitted again after
+    // its new attempt; replica 1's ran once.
+    assert_eq!(states("replica0/angle0"), ["superseded", "completed"]);
+    assert_eq!(states("replica0/angle1"), ["superseded", "completed"]);
+    assert_eq!(states("replica1/preshear"), ["completed"]);
+    assert_eq!(states("replica1/angle1"), ["completed"]);
+    server.child.kill().unwrap();
+    let _ = server.child.wait();
+}

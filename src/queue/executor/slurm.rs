@@ -129,6 +129,7 @@ async fn drive(shared: &Shared, config: &SlurmConfig, claim: Claim) {
         cursor: job.points.max(0) as u64,
         progress: 0.0,
         announced: -1.0,
+        timing: None,
     };
     let ending = match d.run(&claim.spec).await {
         Ok(ending) => ending,
@@ -143,7 +144,7 @@ async fn drive(shared: &Shared, config: &SlurmConfig, claim: Claim) {
         Ending::Released => Some(RunOutcome::Released),
         Ending::LeaseLost => Some(RunOutcome::LeaseLost),
     };
-    close_run(shared, &job, outcome, None).await;
+    close_run(shared, &job, outcome, d.timing).await;
 }
 
 struct Drive<'a> {
@@ -161,6 +162,8 @@ struct Drive<'a> {
     cursor: u64,
     progress: f64,
     announced: f64,
+    /// Wall and CPU seconds of the tasks, once settled (the run's provenance).
+    timing: Option<(f64, f64)>,
 }
 
 fn internal(message: impl Into<String>) -> Failure {
@@ -910,6 +913,7 @@ impl Drive<'_> {
             _ => 0.0,
         };
         report.timing.cpu_s = cpu;
+        self.timing = Some((report.timing.wall_s, report.timing.cpu_s));
         if let Accuracy::Dem(a) = &mut report.accuracy {
             a.resumed_tracks = resumed;
         }
