@@ -26,10 +26,35 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::dem::job::Sample;
 use crate::job::plan::Track;
 
 /// Bytes of one sample record (13 f64).
 pub const RECORD: usize = 13 * 8;
+
+/// A sample's 13 numbers in record order: η12, η32, η12_h, η12_c, η32_h, η32_c, ξ, the
+/// fabric (11, 22, 33, 12, 13, 23).
+pub fn sample_values(s: &Sample) -> [f64; 13] {
+    let f = s.fabric;
+    [
+        s.eta12, s.eta32, s.eta12_h, s.eta12_c, s.eta32_h, s.eta32_c, s.xi, f[0], f[1], f[2], f[3],
+        f[4], f[5],
+    ]
+}
+
+/// The sample of a record's 13 numbers ([`sample_values`] read back).
+pub fn sample_of(v: &[f64; 13]) -> Sample {
+    Sample {
+        eta12: v[0],
+        eta32: v[1],
+        eta12_h: v[2],
+        eta12_c: v[3],
+        eta32_h: v[4],
+        eta32_c: v[5],
+        xi: v[6],
+        fabric: [v[7], v[8], v[9], v[10], v[11], v[12]],
+    }
+}
 
 /// The folder of one job inside the shared `DIR`.
 pub fn job_dir(root: &Path, job_id: &str) -> PathBuf {
@@ -80,7 +105,7 @@ impl TrackFiles {
     }
 
     /// Samples `from..` up to the committed count.
-    pub fn read_samples(&self, from: usize) -> io::Result<Vec<[f64; 13]>> {
+    pub fn read_samples(&self, from: usize) -> io::Result<Vec<Sample>> {
         let committed = self.committed_count()?;
         if committed <= from {
             return Ok(Vec::new());
@@ -98,7 +123,7 @@ impl TrackFiles {
                     b.copy_from_slice(&r[c * 8..c * 8 + 8]);
                     *v = f64::from_le_bytes(b);
                 }
-                s
+                sample_of(&s)
             })
             .collect())
     }
@@ -198,9 +223,9 @@ impl SampleWriter {
     }
 
     /// Write output `k`'s sample (the same bytes again for an output already committed).
-    pub fn write(&mut self, k: usize, sample: &[f64; 13]) -> io::Result<()> {
+    pub fn write(&mut self, k: usize, sample: &Sample) -> io::Result<()> {
         let mut bytes = [0u8; RECORD];
-        for (c, v) in sample.iter().enumerate() {
+        for (c, v) in sample_values(sample).iter().enumerate() {
             bytes[c * 8..c * 8 + 8].copy_from_slice(&v.to_le_bytes());
         }
         self.file.seek(SeekFrom::Start((k * RECORD) as u64))?;
@@ -234,15 +259,16 @@ mod tests {
         let a: [f64; 13] = std::array::from_fn(|i| (i as f64 + 0.1).sqrt() * -1e-300);
         let b: [f64; 13] =
             std::array::from_fn(|i| f64::from_bits(0x3ff0_0000_0000_0001 + i as u64));
-        w.write(0, &a).unwrap();
-        w.write(1, &b).unwrap();
+        w.write(0, &sample_of(&a)).unwrap();
+        w.write(1, &sample_of(&b)).unwrap();
         // A resumed task writes output 0 again: nothing moves.
         let mut w = SampleWriter::open(files.clone()).unwrap();
-        w.write(0, &a).unwrap();
+        w.write(0, &sample_of(&a)).unwrap();
         assert_eq!(files.committed_count().unwrap(), 2);
         let read = files.read_samples(0).unwrap();
         assert_eq!(read.len(), 2);
-        for (x, y) in read[0].iter().chain(&read[1]).zip(a.iter().chain(&b)) {
+        let (r0, r1) = (sample_values(&read[0]), sample_values(&read[1]));
+        for (x, y) in r0.iter().chain(&r1).zip(a.iter().chain(&b)) {
             assert_eq!(x.to_bits(), y.to_bits());
         }
         assert_eq!(

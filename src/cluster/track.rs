@@ -5,12 +5,13 @@
 //! and `done.json` (or `error.json` for a simulation error) says how it ended.
 
 use std::io;
-use std::ops::ControlFlow;
 use std::path::Path;
 use std::time::Instant;
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use super::layout::{SampleWriter, TrackDone, TrackFailure, TrackFiles, write_atomic};
-use crate::dem::job::{TrackObserver, run_track};
+use crate::dem::job::{Sample, Start, TrackContext, TrackSink, run_track};
 use crate::job::plan::Track;
 
 #[derive(Debug, thiserror::Error)]
@@ -30,29 +31,34 @@ fn io_err(what: &str, path: &Path, e: io::Error) -> TrackError {
     TrackError::Io(format!("{what} {}: {e}", path.display()))
 }
 
-struct FolderObserver {
+struct FolderSink<'a> {
     writer: SampleWriter,
     files: TrackFiles,
     failed: Option<TrackError>,
+    samples: usize,
+    /// Raised on a write failure: the track stops at its next output.
+    stop: &'a AtomicBool,
 }
 
-impl TrackObserver for FolderObserver {
-    fn sample(&mut self, k: usize, sample: &[f64; 13]) -> ControlFlow<()> {
-        match self.writer.write(k, sample) {
-            Ok(()) => ControlFlow::Continue(()),
-            Err(e) => {
-                self.failed = Some(io_err("writing a sample to", &self.files.samples(), e));
-                ControlFlow::Break(())
-            }
+impl TrackSink for FolderSink<'_> {
+    fn sample(&mut self, index: usize, sample: Sample) {
+        self.samples = index + 1;
+        if let Err(e) = self.writer.write(index, &sample) {
+            self.failed
+                .get_or_insert(io_err("writing a sample to", &self.files.samples(), e));
+            self.stop.store(true, Ordering::Relaxed);
         }
     }
 
+    fn overlap(&mut self, _overlap: f64) {}
+
     fn checkpoint(&mut self, _strain: f64, data: Vec<u8>) {
         if let Err(e) = write_atomic(&self.files.checkpoint(), &data) {
-            // A lost checkpoint costs recomputation after a failure, not data; but a track
-            // whose last checkpoint is missing cannot be branched from: fail then.
+            // A branch cannot start without its preshear's last checkpoint, and a resubmitted
+            // task would start over: stop rather than go on without it.
             self.failed
                 .get_or_insert(io_err("writing", &self.files.checkpoint(), e));
+            self.stop.store(true, Ordering::Relaxed);
         }
     }
 }
@@ -92,24 +98,60 @@ pub fn run(job_dir: &Path, track: Track) -> Result<TrackDone, TrackError> {
                     pre.done().display()
                 )));
             }
-            pre.read_checkpoint()
-                .map_err(|e| io_err("reading", &pre.checkpoint(), e))?
+            let bytes = pre
+                .read_checkpoint()
+                .map_err(|e| io_err("reading", &pre.checkpoint(), e))?;
+            Some(bytes.ok_or_else(|| {
+                TrackError::Invalid(format!(
+                    "track {track}: its preshear has no checkpoint ({} missing)",
+                    pre.checkpoint().display()
+                ))
+            })?)
         }
     };
+    let context =
+        TrackContext::new(plan, job.hash()).map_err(|e| TrackError::Simulation(e.to_string()))?;
     let writer =
         SampleWriter::open(files.clone()).map_err(|e| io_err("opening", &files.samples(), e))?;
-    let mut observer = FolderObserver {
+    let stop = AtomicBool::new(false);
+    let mut sink = FolderSink {
         writer,
         files: files.clone(),
         failed: None,
+        samples: 0,
+        stop: &stop,
     };
     let host = crate::provenance::host();
-    let ended = run_track(plan, job.hash(), track, resume, preshear, &mut observer);
-    if let Some(e) = observer.failed {
+    let ended = match &preshear {
+        None => run_track(
+            &context,
+            track,
+            Start::Packing,
+            resume.as_deref(),
+            &mut sink,
+            &stop,
+        ),
+        Some(bytes) => context.presheared(track.replica(), bytes).and_then(|pre| {
+            run_track(
+                &context,
+                track,
+                Start::Presheared(&pre),
+                resume.as_deref(),
+                &mut sink,
+                &stop,
+            )
+        }),
+    };
+    if let Some(e) = sink.failed {
         return Err(e);
     }
     let end = match ended {
-        Ok(end) => end,
+        Ok(Some(end)) => end,
+        Ok(None) => {
+            return Err(TrackError::Io(format!(
+                "track {track} stopped before its end"
+            )));
+        }
         Err(e) => {
             let failure = TrackFailure {
                 track: track.name(),
@@ -122,16 +164,11 @@ pub fn run(job_dir: &Path, track: Track) -> Result<TrackDone, TrackError> {
             return Err(TrackError::Simulation(e.to_string()));
         }
     };
-    if end.stopped {
-        return Err(TrackError::Io(format!(
-            "track {track} stopped before its end"
-        )));
-    }
     let env = |k: &str| std::env::var(k).ok();
     let done = TrackDone {
         track: track.name(),
-        samples: end.samples,
-        steps: end.steps,
+        samples: sink.samples,
+        steps: end.state.steps,
         resumed: end.resumed,
         wall_s: wall.elapsed().as_secs_f64(),
         cpu_s: cpu

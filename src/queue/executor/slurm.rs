@@ -40,7 +40,7 @@ use super::super::worker::{close_run, fail, finish, open_run, publish, record_re
 use super::super::{LiveBatch, Shared, raised};
 use super::{PRIORITY_CLUSTER, SlurmConfig};
 use crate::cluster::layout::{TrackFiles, job_dir, write_atomic};
-use crate::dem::job::ensemble_point;
+use crate::dem::job::{Sample, ensemble_point};
 use crate::engine::{self, Accuracy, Sink};
 use crate::job::plan::{DemPlan, Track};
 use crate::job::{self, Job};
@@ -157,7 +157,7 @@ struct Drive<'a> {
     /// Every task row of the job (this process's view of `slurm_tasks`).
     tasks: Vec<SlurmTask>,
     /// Samples read so far per branch track (angle, replica).
-    samples: HashMap<(usize, u32), Vec<[f64; 13]>>,
+    samples: HashMap<(usize, u32), Vec<Sample>>,
     /// Next sequence number to ingest (= points stored).
     cursor: u64,
     progress: f64,
