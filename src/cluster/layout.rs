@@ -272,7 +272,7 @@ mod tests {
             assert_eq!(x.to_bits(), y.to_bits());
         }
         assert_eq!(
-            files.read_samples(1).unwrap()[0].map(f64::to_bits),
+            sample_values(&files.read_samples(1).unwrap()[0]).map(f64::to_bits),
             b.map(f64::to_bits)
         );
         assert!(files.read_samples(2).unwrap().is_empty());
