@@ -140,38 +140,11 @@ impl Ensemble {
         k: usize,
         replicas: usize,
     ) -> Result<Point, DemError> {
-        let samples = &self.branches[angle][..replicas];
-        let over_replicas = |field: &dyn Fn(&Sample) -> f64| {
-            let values: Vec<f64> = samples.iter().map(|s| field(&s[k])).collect();
-            mean_and_standard_error(&values)
-        };
-        let (eta12, eta12_err) = over_replicas(&|s| s.eta12);
-        let (eta32, eta32_err) = over_replicas(&|s| s.eta32);
-        let theta_deg = plan.theta_deg[angle];
-        let p = Point {
-            theta_deg,
-            seq: 0,
-            strain: plan.branch_outputs[k],
-            eta12,
-            eta32,
-            eta12_h: over_replicas(&|s| s.eta12_h).0,
-            eta12_c: over_replicas(&|s| s.eta12_c).0,
-            eta32_h: over_replicas(&|s| s.eta32_h).0,
-            eta32_c: over_replicas(&|s| s.eta32_c).0,
-            xi: over_replicas(&|s| s.xi).0,
-            eta12_err,
-            eta32_err,
-            fabric: std::array::from_fn(|c| over_replicas(&|s| s.fabric[c]).0),
-            only_totals: false,
-        };
-        match p.non_finite_field() {
-            Some(what) => Err(DemError::NonFinite {
-                what,
-                theta_deg,
-                strain: p.strain,
-            }),
-            None => Ok(p),
-        }
+        let samples: Vec<Sample> = self.branches[angle][..replicas]
+            .iter()
+            .map(|s| s[k])
+            .collect();
+        ensemble_point(plan, angle, k, &samples)
     }
 
     /// Largest standard error of η12/η12_SS over every point, with `replicas` replicas.
@@ -228,5 +201,48 @@ impl Ensemble {
             };
         }
         Ok(())
+    }
+}
+
+/// The point (angle, output k) of an ensemble: the mean over replicas of their samples at
+/// that output (`samples[r]` is replica r's) with the standard errors of η12 and η32. The one
+/// place a point is made from samples, whoever ran the tracks (this module's threads, or a
+/// cluster's tasks: `queue::executor::slurm`), so both give the same bits.
+pub fn ensemble_point(
+    plan: &DemPlan,
+    angle: usize,
+    k: usize,
+    samples: &[Sample],
+) -> Result<Point, DemError> {
+    let over_replicas = |field: &dyn Fn(&Sample) -> f64| {
+        let values: Vec<f64> = samples.iter().map(field).collect();
+        mean_and_standard_error(&values)
+    };
+    let (eta12, eta12_err) = over_replicas(&|s| s.eta12);
+    let (eta32, eta32_err) = over_replicas(&|s| s.eta32);
+    let theta_deg = plan.theta_deg[angle];
+    let p = Point {
+        theta_deg,
+        seq: 0,
+        strain: plan.branch_outputs[k],
+        eta12,
+        eta32,
+        eta12_h: over_replicas(&|s| s.eta12_h).0,
+        eta12_c: over_replicas(&|s| s.eta12_c).0,
+        eta32_h: over_replicas(&|s| s.eta32_h).0,
+        eta32_c: over_replicas(&|s| s.eta32_c).0,
+        xi: over_replicas(&|s| s.xi).0,
+        eta12_err,
+        eta32_err,
+        fabric: std::array::from_fn(|c| over_replicas(&|s| s.fabric[c]).0),
+        only_totals: false,
+    };
+    match p.non_finite_field() {
+        Some(what) => Err(DemError::NonFinite {
+            what,
+            theta_deg,
+            strain: p.strain,
+        }),
+        None => Ok(p),
     }
 }

@@ -36,8 +36,8 @@ use super::simulation::SimulationError;
 use crate::analysis::statistics::mean_and_standard_error;
 use crate::job::plan::{DemPlan, Track};
 use crate::series::Point;
-pub use ensemble::ViscosityParts;
 use ensemble::{Ensemble, SteadyState};
+pub use ensemble::{ViscosityParts, ensemble_point};
 pub use track::{Sample, Start, TrackContext, TrackEnd, TrackSink, run_track};
 
 /// Pairs closer than this reduced gap enter the fabric (the paper's ε_c = 0.05).
