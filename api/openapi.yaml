@@ -994,7 +994,8 @@ paths:
       tags:
       - figures
       summary: |-
-        A figure as SVG: `polar-eta12`, `polar-eta32` (sector maps, `rings`), `eta12`, `eta32`
+        A figure as SVG: `polar-eta12`, `polar-eta32` (sector maps, `rings`, out to `strain_max`,
+        default γ = 2; angles without data hatched, angles following by symmetry outlined), `eta12`, `eta32`
         (against strain, one line per θ; full resolution unless `max_points`), `features`
         (η12_min/η12_SS and η32(0⁺)/η12_SS against θ) and `harmonics` (of η32 against strain).
       operationId: get_figure
@@ -1024,6 +1025,13 @@ paths:
         schema:
           type: integer
           format: int64
+      - name: strain_max
+        in: query
+        description: 'Polar maps: outer radius in strain (default 2, where the transient is over; at most the data''s). Line figures eta12, eta32: the last strain drawn (default all)'
+        required: false
+        schema:
+          type: number
+          format: double
       responses:
         '200':
           description: The figure
@@ -1954,6 +1962,20 @@ components:
           format: double
           description: Radius ratio of the two species (equal volume fractions).
       additionalProperties: false
+    EmptySector:
+      type: object
+      description: 'An angular range of the map that no computed angle (nor its mirror) covers: drawn empty.'
+      required:
+      - theta_from_deg
+      - theta_to_deg
+      properties:
+        theta_from_deg:
+          type: number
+          format: double
+          description: Angular extent in degrees (from < to; may pass ±180 in a full disc).
+        theta_to_deg:
+          type: number
+          format: double
     Encoding:
       type: string
       enum:
@@ -2406,7 +2428,15 @@ components:
       - value_min
       - value_max
       - sectors
+      - empty
       properties:
+        empty:
+          type: array
+          items:
+            $ref: '#/components/schemas/EmptySector'
+          description: |-
+            The angular ranges without data (neither computed nor following by symmetry), over the
+            whole radius. Radially, rings past an angle's last point (a jam) have no sector either.
         eta12_ss:
           type: number
           format: double
@@ -2664,6 +2694,7 @@ components:
       - served_by
       - lab
       - uploads
+      - slurm
       properties:
         accuracy:
           type:
@@ -2704,6 +2735,14 @@ components:
         served_by:
           $ref: '#/components/schemas/Software'
           description: The server answering this request.
+        slurm:
+          type: array
+          items:
+            $ref: '#/components/schemas/SlurmTask'
+          description: |-
+            Simulations run by the Slurm executor: every array task submitted, per track and
+            attempt, with its Slurm array job id and index, node, state and times (a lost task's
+            resubmission is a new attempt); empty for jobs run by the local workers.
         spec:
           type: object
           description: The validated spec, every default filled in.
@@ -2849,6 +2888,59 @@ components:
           type: number
           format: double
           description: Value divided by η12_SS.
+    SlurmTask:
+      type: object
+      description: One array task of a cluster job (one attempt at one track).
+      required:
+      - track
+      - attempt
+      - submission
+      - array_task_id
+      - state
+      - submitted_at
+      properties:
+        array_job_id:
+          type:
+          - string
+          - 'null'
+          description: Slurm's array job id (none while being submitted), and the task's index in it.
+        array_task_id:
+          type: integer
+          format: int64
+        attempt:
+          type: integer
+          format: int64
+        ended_at:
+          type:
+          - integer
+          - 'null'
+          format: int64
+        node:
+          type:
+          - string
+          - 'null'
+        reason:
+          type:
+          - string
+          - 'null'
+          description: Slurm's pending reason, or why the task ended.
+        started_at:
+          type:
+          - integer
+          - 'null'
+          format: int64
+        state:
+          type: string
+          description: submitting | pending | running | completed | failed | lost | cancelled | superseded
+        submission:
+          type: string
+          description: The sbatch call it came from (its `--comment`).
+        submitted_at:
+          type: integer
+          format: int64
+          description: Unix milliseconds.
+        track:
+          type: string
     Software:
       type: object
       description: The software that computed a result.

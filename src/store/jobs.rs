@@ -480,12 +480,25 @@ impl Store {
         lease_ms: i64,
         max_priority: i64,
     ) -> Result<Option<Claim>> {
+        self.claim_between(owner, lease_ms, 0, max_priority).await
+    }
+
+    /// [`Store::claim`] of a job with `min_priority ≤ priority ≤ max_priority` (a lane of
+    /// its own: the cluster executor's jobs).
+    pub async fn claim_between(
+        &self,
+        owner: &str,
+        lease_ms: i64,
+        min_priority: i64,
+        max_priority: i64,
+    ) -> Result<Option<Claim>> {
         let now = now_ms();
         let row = sqlx::query(CLAIM)
             .bind(owner)
             .bind(now + lease_ms)
             .bind(now)
             .bind(max_priority)
+            .bind(min_priority)
             .fetch_optional(&self.pool)
             .await?;
         match row {
@@ -697,6 +710,7 @@ const CLAIM: &str = concat!(
     // now, then the lab whose last job started longest ago (never: first), then the oldest
     // job — so one lab's long queue cannot hold back another lab's job.
     "WHERE id = (SELECT q.id FROM jobs q WHERE q.status = 'queued' AND q.priority <= ?4 ",
+    "AND q.priority >= ?5 ",
     "ORDER BY q.priority, (SELECT COUNT(*) FROM jobs r WHERE r.lab = q.lab ",
     "AND r.status IN ('running', 'cancel_requested')), ",
     "(SELECT COALESCE(MAX(r.started_at), 0) FROM jobs r WHERE r.lab = q.lab), ",

@@ -56,6 +56,7 @@ impl Server {
                 workers,
                 lease: Duration::from_secs(3),
                 grace: Duration::from_secs(5),
+                executor: Default::default(),
             },
             limits,
             auth,

@@ -33,7 +33,7 @@ function route() {
     cleanup = newJobView(main);
   } else if (hash.startsWith('/compare')) {
     nav = 'compare';
-    cleanup = compareView(main);
+    cleanup = compareView(main, new URLSearchParams(hash.split('?')[1] || ''));
   } else if (hash.startsWith('/upload')) {
     nav = 'upload';
     const id = new URLSearchParams(hash.split('?')[1] || '').get('job');
@@ -46,6 +46,20 @@ function route() {
     else a.removeAttribute('aria-current');
   }
 }
+
+// A table wider than its box scrolls sideways inside it; mark such boxes so that the page
+// says so (style.css shows the hint), whichever view made them.
+function markWideTables() {
+  for (const w of main.querySelectorAll('.table-wrap')) {
+    w.classList.toggle('overflowing', w.scrollWidth > w.clientWidth + 1);
+  }
+}
+let marking = 0;
+new MutationObserver(() => {
+  cancelAnimationFrame(marking);
+  marking = requestAnimationFrame(markWideTables);
+}).observe(main, { childList: true, subtree: true });
+window.addEventListener('resize', markWideTables);
 
 window.addEventListener('hashchange', route);
 startAccount();
