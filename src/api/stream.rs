@@ -75,14 +75,24 @@ pub async fn stream_job(
     }))
 }
 
-/// A stream slot of the caller (its token's and its lab's caps, `api::slots`).
-fn take_slot(state: &AppState, caller: &super::auth::Caller) -> Result<StreamSlot, ApiError> {
-    state.streams.take(
-        &caller.lab,
-        caller.token_id().unwrap_or(&caller.lab),
-        state.limits.streams_per_token,
-        state.limits.streams_per_lab,
-    )
+/// A stream slot of the caller (its token's and its lab's caps, `api::slots`). The
+/// single-user mode (loopback only, no tokens, one lab) has no one to starve: no cap.
+fn take_slot(
+    state: &AppState,
+    caller: &super::auth::Caller,
+) -> Result<Option<StreamSlot>, ApiError> {
+    let Some(token) = caller.token_id() else {
+        return Ok(None);
+    };
+    state
+        .streams
+        .take(
+            &caller.lab,
+            token,
+            state.limits.streams_per_token,
+            state.limits.streams_per_lab,
+        )
+        .map(Some)
 }
 
 async fn send(socket: &mut WebSocket, value: serde_json::Value) -> bool {
