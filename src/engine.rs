@@ -186,6 +186,8 @@ struct Ran {
     accuracy: Accuracy,
     /// Stopped early, by the engine or by the sink.
     stopped: bool,
+    /// A simulation's replicas, for its features' errors.
+    replicas: Option<analysis::simulated::Ensemble>,
 }
 
 /// The GW model, angle by angle, each angle's points numbered and handed over as it ends.
@@ -230,6 +232,7 @@ fn run_model(
         eta12_ss_parts: None,
         accuracy: Accuracy::Gw(outcome.accuracy),
         stopped: outcome.stopped || sink_stopped,
+        replicas: None,
     })
 }
 
@@ -265,6 +268,7 @@ fn run_simulation(
         eta12_ss_parts: outcome.eta12_ss_parts,
         accuracy: Accuracy::Dem(outcome.accuracy),
         stopped: outcome.stopped || sink_stopped,
+        replicas: Some(outcome.ensemble),
     })
 }
 
@@ -282,7 +286,14 @@ fn report_of(job: &Job, ran: Ran, timing: Timing) -> Report {
         Kind::Dem => DEM_FIRST_USABLE_STRAIN,
         _ => 0.0,
     };
-    let summary = analysis::summarize(&series, ran.eta12_ss, first_usable);
+    // A simulation's features are those of noisy data, with errors from its replicas or
+    // from block averaging of its one trajectory (analysis::simulated).
+    let summary = match &ran.replicas {
+        Some(replicas) => {
+            analysis::simulated::summarize(&series, ran.eta12_ss, first_usable, replicas)
+        }
+        None => analysis::summarize(&series, ran.eta12_ss, first_usable),
+    };
     Report {
         kind: job.kind,
         spec_hash: job.hash().to_string(),

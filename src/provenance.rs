@@ -43,7 +43,7 @@ pub fn engine_parameters(job: &Job) -> Value {
         }),
         Plan::Dem(p) => {
             use crate::dem::resistance::{ContactDamping, LinearSolver, step_tolerance};
-            use crate::dem::simulation::DashpotRhs;
+            use crate::dem::simulation::{CrossingVelocity, DashpotRhs, PairList};
             use crate::dem::stress::RotationalStresslet;
             let (hydro, numerics) = (&p.hydrodynamics, &p.numerics);
             json!({
@@ -68,6 +68,20 @@ pub fn engine_parameters(job: &Job) -> Value {
                     DashpotRhs::LfDem => "lfdem",
                     DashpotRhs::BlockProduct => "block product",
                 },
+                "crossing_velocity": match numerics.crossing {
+                    CrossingVelocity::LfDem =>
+                        "lfdem (shifted by the crossing, with the image index of the sub-step's start)",
+                    CrossingVelocity::Consistent =>
+                        "consistent (the frame of the sub-step's start)",
+                },
+                "pair_list": match numerics.pair_list {
+                    PairList::LfDem =>
+                        "lfdem (a deleted pair's slot takes the last pair, re-initialised and skipped for that update; new pairs appended in (i, j) order)",
+                    PairList::Stable => "stable (pairs removed in place)",
+                },
+                "step_sliding_speed":
+                    "a contact that has just (re)formed brings the sliding speed stored from its pair's previous contact episode (zero for a new pair)",
+                "feature_errors": "replicas (spread / sqrt(R)) when R >= 2, else block averaging of the preshear tail (Wolff's block length, AR(1) correlation); unresolved below 2 standard errors",
                 "contact_relaxation_time": match hydro.damping {
                     ContactDamping::RelaxationTime { tau_n, .. } => Some(tau_n),
                     ContactDamping::FrozenLubrication => None,
@@ -120,6 +134,26 @@ mod tests {
         let p = dem(both);
         assert_eq!(p["contact_relaxation_time"], 0.02);
         assert_eq!(p["rotational_stresslet"], "lfdem (Y^M)");
+        // Both compat choices of the pair list and the step's sliding speed are named.
+        assert!(p["pair_list"].as_str().unwrap().starts_with("lfdem"));
+        assert!(
+            p["crossing_velocity"]
+                .as_str()
+                .unwrap()
+                .starts_with("lfdem")
+        );
+        assert!(
+            dem(json!({}))["pair_list"]
+                .as_str()
+                .unwrap()
+                .starts_with("stable")
+        );
+        assert!(
+            p["step_sliding_speed"]
+                .as_str()
+                .unwrap()
+                .contains("previous contact")
+        );
         assert_eq!(p["stiffness_tuning"], Value::Null);
         assert!(dem(json!({"kt": "auto"}))["stiffness_tuning"].is_object());
         // PCG's tolerance follows the step: (max_displacement)².

@@ -4,6 +4,7 @@
 
 pub mod compare;
 pub mod noisy;
+pub mod simulated;
 pub mod statistics;
 
 use serde::Serialize;
@@ -29,6 +30,113 @@ pub struct AngleFeatures {
     pub eta12_0_ratio: Option<f64>,
     /// η32 / η12_SS at the first usable point.
     pub eta32_0_ratio: Option<f64>,
+    /// Standard errors of the features above, where the source has them (simulations:
+    /// [`simulated`]; experiments: [`noisy`]); absent for the model.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub eta12_min_ratio_err: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gamma_min_err: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub eta12_0_ratio_err: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub eta32_0_ratio_err: Option<f64>,
+    /// Features whose effect is not larger than their error, each with the reason in words
+    /// (absent when every feature is resolved or there are no errors).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub unresolved: Vec<Unresolved>,
+}
+
+/// A feature that its error does not resolve.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Unresolved {
+    /// The field of [`AngleFeatures`] it concerns.
+    pub feature: &'static str,
+    pub reason: String,
+}
+
+/// Flag the features of `f` whose effect is smaller than `sigmas` standard errors: the depth
+/// 1 − η12_min/η12_SS of the minimum (and with it γ_min; a minimum at an end of the data is
+/// no dip at all), the change 1 − η12(first)/η12_SS, and η32(first)/η12_SS against 0.
+pub fn flag_unresolved(f: &mut AngleFeatures, sigmas: f64) {
+    let mut flags: Vec<Unresolved> = Vec::new();
+    let flag = |flags: &mut Vec<Unresolved>, feature: &'static str, reason: String| {
+        if !flags.iter().any(|u| u.feature == feature) {
+            flags.push(Unresolved { feature, reason });
+        }
+    };
+    if let Some(r) = f.eta12_min_ratio {
+        if f.min_at_boundary {
+            flag(
+                &mut flags,
+                "eta12_min_ratio",
+                "no interior minimum: η12 is lowest at an end of the data".into(),
+            );
+        } else if let Some(e) = f.eta12_min_ratio_err
+            && 1.0 - r < sigmas * e
+        {
+            flag(
+                &mut flags,
+                "eta12_min_ratio",
+                format!(
+                    "the minimum is shallower (1 − η12_min/η12_SS = {:.3}) than {sigmas} \
+                     standard errors ({:.3})",
+                    1.0 - r,
+                    sigmas * e
+                ),
+            );
+        }
+    }
+    if flags.iter().any(|u| u.feature == "eta12_min_ratio") {
+        flag(
+            &mut flags,
+            "gamma_min",
+            "the strain of a minimum that is not resolved".into(),
+        );
+    } else if let (Some(g), Some(e), Some(g0)) = (f.gamma_min, f.gamma_min_err, f.first_strain)
+        && g - g0 < sigmas * e
+    {
+        flag(
+            &mut flags,
+            "gamma_min",
+            format!(
+                "the minimum's strain ({g:.3}) is within {sigmas} standard errors ({:.3}) of \
+                 the first usable strain",
+                sigmas * e
+            ),
+        );
+    }
+    if let (Some(r), Some(e)) = (f.eta12_0_ratio, f.eta12_0_ratio_err)
+        && (1.0 - r).abs() < sigmas * e
+    {
+        flag(
+            &mut flags,
+            "eta12_0_ratio",
+            format!(
+                "η12 at the first usable strain differs from η12_SS by less ({:.3}) than \
+                 {sigmas} standard errors ({:.3})",
+                (1.0 - r).abs(),
+                sigmas * e
+            ),
+        );
+    }
+    if let (Some(r), Some(e)) = (f.eta32_0_ratio, f.eta32_0_ratio_err)
+        && r.abs() < sigmas * e
+    {
+        flag(
+            &mut flags,
+            "eta32_0_ratio",
+            format!(
+                "η32 at the first usable strain is consistent with 0 ({r:.3} against {sigmas} \
+                 standard errors, {:.3})",
+                sigmas * e
+            ),
+        );
+    }
+    for u in flags {
+        if !f.unresolved.iter().any(|v| v.feature == u.feature) {
+            f.unresolved.push(u);
+        }
+    }
 }
 
 /// Least-squares sine harmonics of η32(θ) at one strain: η32 ≈ a1 sin θ + a2 sin 2θ. Odd
@@ -54,6 +162,9 @@ pub struct Summary {
     pub angles: Vec<AngleFeatures>,
     /// One entry per strain where at least two angles with distinct |θ| ∉ {0, 180} have data.
     pub harmonics: Vec<Harmonics>,
+    /// How a simulation's feature errors were obtained (absent for other sources).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub feature_errors: Option<simulated::FeatureErrors>,
 }
 
 /// Mean of a steady signal (e.g. the end of a preshear).
@@ -139,6 +250,11 @@ pub fn angle_features(
         first_strain: first.map(|p| p.strain),
         eta12_0_ratio: first.and_then(|p| ratio(p.eta12)),
         eta32_0_ratio: first.and_then(|p| ratio(p.eta32)),
+        eta12_min_ratio_err: None,
+        gamma_min_err: None,
+        eta12_0_ratio_err: None,
+        eta32_0_ratio_err: None,
+        unresolved: Vec::new(),
     }
 }
 
@@ -238,6 +354,7 @@ pub fn summarize(
             .map(|(theta, points)| angle_features(*theta, points, eta12_ss, first_usable_strain))
             .collect(),
         harmonics: harmonics(series, eta12_ss),
+        feature_errors: None,
     }
 }
 

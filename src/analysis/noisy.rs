@@ -18,6 +18,18 @@ pub const MAX_HALF_WIDTH: f64 = 0.5;
 /// Strain range of the fit that gives the value at the first usable strain.
 pub const START_WIDTH: f64 = 0.05;
 
+/// How a fitted feature was read off the samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Estimator {
+    /// A least-squares parabola over the window, at a strain (or its vertex).
+    Parabola,
+    /// The mean of the samples in the window (a minimum at an end of the data).
+    Average,
+    /// One sample (too few for a fit).
+    Sample,
+}
+
 /// A fitted feature.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Fit {
@@ -31,6 +43,7 @@ pub struct Fit {
     pub window: [f64; 2],
     /// A minimum inside the data (not at one of its ends).
     pub interior: bool,
+    pub estimator: Estimator,
 }
 
 /// Least squares y ≈ c0 + c1 u + c2 u², u = x − x0: coefficients and (XᵀX)⁻¹.
@@ -103,6 +116,7 @@ pub fn value_at(xs: &[f64], ys: &[f64], sigma: f64, x0: f64) -> Option<Fit> {
             points: 1,
             window: [xs[k], xs[k]],
             interior: false,
+            estimator: Estimator::Sample,
         });
     }
     let (c, inv) = quadratic(&xs[r.clone()], &ys[r.clone()], x0)?;
@@ -114,6 +128,7 @@ pub fn value_at(xs: &[f64], ys: &[f64], sigma: f64, x0: f64) -> Option<Fit> {
         points: r.len(),
         window: [xs[r.start], xs[r.end - 1]],
         interior: false,
+        estimator: Estimator::Parabola,
     })
 }
 
@@ -147,6 +162,7 @@ pub fn minimum(xs: &[f64], ys: &[f64], sigma: f64) -> Option<Fit> {
         points: m,
         window: [xs[k] - h, xs[k] + h],
         interior: false,
+        estimator: Estimator::Average,
     };
     if xs[k] - first < 0.5 * h || last - xs[k] < 0.5 * h {
         return Some(boundary);
@@ -191,9 +207,79 @@ pub fn minimum(xs: &[f64], ys: &[f64], sigma: f64) -> Option<Fit> {
             points: r.len(),
             window: [xs[r.start], xs[r.end - 1]],
             interior: true,
+            estimator: Estimator::Parabola,
         });
     }
     Some(boundary)
+}
+
+/// A fitted feature as weights on the samples it was read from: to first order in the noise,
+/// value = Σ_k value[k] y[start + k], and likewise the strain of a vertex. Exact for a value
+/// read off a parabola at a fixed strain and for an average; for a vertex, the gradient of
+/// the delta method (the value at the vertex moves to first order as the parabola's value
+/// at that fixed strain, which is why the errors above are what they are).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Linear {
+    pub start: usize,
+    pub value: Vec<f64>,
+    /// Weights of the strain of an interior minimum.
+    pub at: Option<Vec<f64>>,
+}
+
+impl Linear {
+    /// Σ w_k y_k over the fit's samples of a series `ys` on the same strains.
+    pub fn apply(&self, weights: &[f64], ys: &[f64]) -> f64 {
+        weights
+            .iter()
+            .zip(&ys[self.start..])
+            .map(|(w, y)| w * y)
+            .sum()
+    }
+}
+
+/// The weights of `fit`, a fit of `ys` at strains `xs` by [`minimum`] or [`value_at`].
+pub fn linearization(xs: &[f64], ys: &[f64], fit: &Fit) -> Option<Linear> {
+    match fit.estimator {
+        Estimator::Sample => {
+            let k = xs.iter().position(|&x| x == fit.at)?;
+            Some(Linear {
+                start: k,
+                value: vec![1.0],
+                at: None,
+            })
+        }
+        Estimator::Average => {
+            let r = range(xs, fit.window[0], fit.window[1]);
+            let m = r.len();
+            (m > 0).then(|| Linear {
+                start: r.start,
+                value: vec![1.0 / m as f64; m],
+                at: None,
+            })
+        }
+        Estimator::Parabola => {
+            let r = range(xs, fit.window[0], fit.window[1]);
+            let (c, inv) = quadratic(&xs[r.clone()], &ys[r.clone()], fit.at)?;
+            // Centred at the point read: the value is c0; at a vertex (c1 = 0 there) its
+            // strain moves by −δc1/(2 c2).
+            let row = |i: usize| -> Vec<f64> {
+                xs[r.clone()]
+                    .iter()
+                    .map(|&x| {
+                        let u = x - fit.at;
+                        inv[i][0] + inv[i][1] * u + inv[i][2] * u * u
+                    })
+                    .collect()
+            };
+            let at = (fit.interior && c[2] > 0.0)
+                .then(|| row(1).into_iter().map(|w| -w / (2.0 * c[2])).collect());
+            Some(Linear {
+                start: r.start,
+                value: row(0),
+                at,
+            })
+        }
+    }
 }
 
 #[cfg(test)]
@@ -215,5 +301,36 @@ mod tests {
         let down: Vec<f64> = xs.iter().map(|x| -x).collect();
         let m = minimum(&xs, &down, 0.01).unwrap();
         assert!(!m.interior && m.at > 1.9);
+    }
+
+    /// The weights reproduce the fit, and their norm is the error the fit states (for
+    /// independent noise of one σ): the same numbers by two routes.
+    #[test]
+    fn the_linearization_reproduces_the_fit_and_its_errors() {
+        let xs: Vec<f64> = (0..120).map(|k| 0.01 * k as f64).collect();
+        // A dip with a wiggle, so that the vertex is not exactly the generating minimum.
+        let ys: Vec<f64> = xs
+            .iter()
+            .map(|x| 2.0 + (x - 0.55).powi(2) + 0.01 * (17.0 * x).sin())
+            .collect();
+        let sigma = 0.1;
+        let min = minimum(&xs, &ys, sigma).unwrap();
+        assert!(min.interior && min.estimator == Estimator::Parabola);
+        let lin = linearization(&xs, &ys, &min).unwrap();
+        assert!((lin.apply(&lin.value, &ys) - min.value).abs() < 1e-9);
+        let norm = |w: &[f64]| sigma * w.iter().map(|w| w * w).sum::<f64>().sqrt();
+        assert!((norm(&lin.value) / min.value_err - 1.0).abs() < 1e-6);
+        let at = lin.at.as_ref().unwrap();
+        assert!((norm(at) / min.at_err.unwrap() - 1.0).abs() < 1e-6);
+        let v = value_at(&xs, &ys, sigma, 0.02).unwrap();
+        let lin = linearization(&xs, &ys, &v).unwrap();
+        assert!((lin.apply(&lin.value, &ys) - v.value).abs() < 1e-12);
+        assert!((norm(&lin.value) / v.value_err - 1.0).abs() < 1e-9);
+        // A monotone curve: an average of the window at its end.
+        let down: Vec<f64> = xs.iter().map(|x| -x).collect();
+        let m = minimum(&xs, &down, sigma).unwrap();
+        let lin = linearization(&xs, &down, &m).unwrap();
+        assert_eq!(m.estimator, Estimator::Average);
+        assert!((lin.apply(&lin.value, &down) - m.value).abs() < 1e-12);
     }
 }

@@ -81,6 +81,9 @@ pub struct DemOutcome {
     pub eta12_ss_parts: Option<(f64, f64)>,
     pub accuracy: DemAccuracy,
     pub stopped: bool,
+    /// Every replica's own trajectories, for the features' errors (empty without a
+    /// finished preshear).
+    pub ensemble: crate::analysis::simulated::Ensemble,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -388,6 +391,34 @@ impl Ensemble {
             .collect()
     }
 
+    /// Each replica's η12_SS, preshear tail (η12, η32) and branch series (η12, η32 per angle),
+    /// as the features' errors need them.
+    fn replica_series(
+        &self,
+        replicas: usize,
+        output_every_strain: f64,
+    ) -> crate::analysis::simulated::Ensemble {
+        use crate::analysis::simulated::{Ensemble as Replicas, ReplicaSeries};
+        let steady = self.steady(replicas);
+        let column = |samples: &[Sample], c: usize| samples.iter().map(|s| s.0[c]).collect();
+        Replicas {
+            replicas: (0..replicas)
+                .map(|r| {
+                    let pre = &self.preshear_eta[r];
+                    let tail = &pre[pre.len() - pre.len().div_ceil(4)..];
+                    ReplicaSeries {
+                        eta12_ss: steady[r].0,
+                        tail_eta12: column(tail, 0),
+                        tail_eta32: column(tail, 1),
+                        eta12: self.branches.iter().map(|b| column(&b[r], 0)).collect(),
+                        eta32: self.branches.iter().map(|b| column(&b[r], 1)).collect(),
+                    }
+                })
+                .collect(),
+            output_every_strain,
+        }
+    }
+
     /// Hydrodynamic and contact parts of η12_SS (same tails, mean over replicas).
     fn steady_parts(&self, replicas: usize) -> (f64, f64) {
         let mut parts = (0.0, 0.0);
@@ -652,6 +683,11 @@ pub fn solve(
             resumed_tracks: ensemble.resumed_tracks,
         },
         stopped,
+        ensemble: if presheared {
+            ensemble.replica_series(replicas as usize, plan.output_every_strain)
+        } else {
+            crate::analysis::simulated::Ensemble::default()
+        },
     })
 }
 

@@ -75,7 +75,15 @@ pub fn summarize(
             first_strain: first,
             eta12_0_ratio: r12.map(|r| r.0),
             eta32_0_ratio: r32.map(|r| r.0),
+            eta12_min_ratio_err: min_r.map(|r| r.1),
+            gamma_min_err: min.and_then(|f| f.at_err),
+            eta12_0_ratio_err: r12.map(|r| r.1),
+            eta32_0_ratio_err: r32.map(|r| r.1),
+            unresolved: Vec::new(),
         });
+        if let Some(f) = features.last_mut() {
+            analysis::flag_unresolved(f, analysis::simulated::RESOLUTION);
+        }
         uncertainties.push(AngleUncertainty {
             theta_deg: meta.theta_deg,
             eta12_ss: ss,
@@ -97,6 +105,7 @@ pub fn summarize(
         eta12_ss: mean_ss,
         angles: features,
         harmonics: analysis::harmonics(&series, mean_ss),
+        feature_errors: None,
     };
     (
         summary,
