@@ -144,6 +144,17 @@ export function jobView(root, id) {
         link(`${base}/figures/${f}.svg`, `Figure ${f}.svg`, `${id}-${f}.svg`)));
   }
 
+  // A feature's cell: its value, ± its standard error where the source has one (simulations,
+  // experiments), and "unresolved" with the reason as a tooltip when its error does not
+  // resolve it (docs/analysis.md).
+  function feature(a, name) {
+    const err = a[`${name}_err`];
+    const why = (a.unresolved || []).find((u) => u.feature === name);
+    const text = fmt(a[name]) + (err === undefined || err === null ? '' : ` ± ${fmt(err, 2)}`);
+    return el('td', why ? { class: 'num unresolved', title: why.reason } : { class: 'num' },
+      why ? `${text} (unresolved)` : text);
+  }
+
   async function renderFinished() {
     let s;
     try {
@@ -162,10 +173,10 @@ export function jobView(root, id) {
           .map((h) => el('th', { scope: 'col' }, h)))),
         el('tbody', {}, ...(sm.angles || []).map((a) => el('tr', {},
           el('td', { class: 'num' }, fmt(a.theta_deg)),
-          el('td', { class: 'num' }, fmt(a.eta12_min_ratio)),
-          el('td', { class: 'num' }, a.min_at_boundary ? '— (monotone)' : fmt(a.gamma_min)),
-          el('td', { class: 'num' }, fmt(a.eta32_0_ratio)),
-          el('td', { class: 'num' }, fmt(a.eta12_0_ratio)),
+          feature(a, 'eta12_min_ratio'),
+          a.min_at_boundary ? el('td', { class: 'num' }, '— (monotone)') : feature(a, 'gamma_min'),
+          feature(a, 'eta32_0_ratio'),
+          feature(a, 'eta12_0_ratio'),
           el('td', { class: 'num' }, a.points)))))));
     const h = sm.harmonics || [];
     if (h.length) {
