@@ -7,6 +7,8 @@ pub mod noisy;
 pub mod simulated;
 pub mod statistics;
 
+use std::collections::BTreeMap;
+
 use serde::Serialize;
 
 use crate::angle::sin_cos_deg;
@@ -40,30 +42,21 @@ pub struct AngleFeatures {
     pub eta12_0_ratio_err: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub eta32_0_ratio_err: Option<f64>,
-    /// Features whose effect is not larger than their error, each with the reason in words
-    /// (absent when every feature is resolved or there are no errors).
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub unresolved: Vec<Unresolved>,
-}
-
-/// A feature that its error does not resolve.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Unresolved {
-    /// The field of [`AngleFeatures`] it concerns.
-    pub feature: &'static str,
-    pub reason: String,
+    /// Features whose effect is not larger than their error: the field's name → the reason
+    /// in words (absent when every feature is resolved or there are no errors).
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub unresolved: BTreeMap<&'static str, String>,
 }
 
 /// Flag the features of `f` whose effect is smaller than `sigmas` standard errors: the depth
 /// 1 − η12_min/η12_SS of the minimum (and with it γ_min; a minimum at an end of the data is
 /// no dip at all), the change 1 − η12(first)/η12_SS, and η32(first)/η12_SS against 0.
 pub fn flag_unresolved(f: &mut AngleFeatures, sigmas: f64) {
-    let mut flags: Vec<Unresolved> = Vec::new();
-    let flag = |flags: &mut Vec<Unresolved>, feature: &'static str, reason: String| {
-        if !flags.iter().any(|u| u.feature == feature) {
-            flags.push(Unresolved { feature, reason });
-        }
-    };
+    let mut flags: BTreeMap<&'static str, String> = BTreeMap::new();
+    let flag =
+        |flags: &mut BTreeMap<&'static str, String>, feature: &'static str, reason: String| {
+            flags.entry(feature).or_insert(reason);
+        };
     if let Some(r) = f.eta12_min_ratio {
         if f.min_at_boundary {
             flag(
@@ -86,7 +79,7 @@ pub fn flag_unresolved(f: &mut AngleFeatures, sigmas: f64) {
             );
         }
     }
-    if flags.iter().any(|u| u.feature == "eta12_min_ratio") {
+    if flags.contains_key("eta12_min_ratio") {
         flag(
             &mut flags,
             "gamma_min",
@@ -132,10 +125,8 @@ pub fn flag_unresolved(f: &mut AngleFeatures, sigmas: f64) {
             ),
         );
     }
-    for u in flags {
-        if !f.unresolved.iter().any(|v| v.feature == u.feature) {
-            f.unresolved.push(u);
-        }
+    for (feature, reason) in flags {
+        f.unresolved.entry(feature).or_insert(reason);
     }
 }
 
@@ -254,7 +245,7 @@ pub fn angle_features(
         gamma_min_err: None,
         eta12_0_ratio_err: None,
         eta32_0_ratio_err: None,
-        unresolved: Vec::new(),
+        unresolved: BTreeMap::new(),
     }
 }
 

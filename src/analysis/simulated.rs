@@ -29,7 +29,7 @@ use serde::Serialize;
 
 use super::noisy::{self, Fit, Linear};
 use super::statistics::{Blocking, blocking, mean_and_standard_error};
-use super::{AngleFeatures, Summary, Unresolved};
+use super::{AngleFeatures, Summary};
 use crate::series::Point;
 
 /// An effect smaller than this many standard errors is not resolved (≈ 95 % two-sided for a
@@ -366,16 +366,13 @@ pub fn summarize(
                 "eta12_0_ratio",
                 "eta32_0_ratio",
             ] {
-                if !features.unresolved.iter().any(|u| u.feature == feature) {
-                    features.unresolved.push(Unresolved {
-                        feature,
-                        reason: format!(
-                            "its error is a lower bound: the preshear tail ({n} outputs) is too \
-                             short for the blocking analysis of one replica to converge; run a \
-                             longer preshear or several replicas"
-                        ),
-                    });
-                }
+                features.unresolved.entry(feature).or_insert_with(|| {
+                    format!(
+                        "its error is a lower bound: the preshear tail ({n} outputs) is too \
+                         short for the blocking analysis of one replica to converge; run a \
+                         longer preshear or several replicas"
+                    )
+                });
             }
         }
     }
@@ -439,15 +436,14 @@ fn angle_features(
     ) && 1.0 - r - d0 < RESOLUTION * e
     {
         for feature in ["eta12_min_ratio", "gamma_min"] {
-            features.unresolved.push(Unresolved {
-                feature,
-                reason: format!(
+            features.unresolved.entry(feature).or_insert_with(|| {
+                format!(
                     "the minimum (1 − η12_min/η12_SS = {:.3}) is not deeper than the {d0:.3} \
                      that this trajectory's noise alone gives a flat curve by {RESOLUTION} \
                      standard errors ({:.3})",
                     1.0 - r,
                     RESOLUTION * e
-                ),
+                )
             });
         }
     }
@@ -458,9 +454,8 @@ fn angle_features(
     ) && 1.0 - r < (RESOLUTION + bias) * e
     {
         for feature in ["eta12_min_ratio", "gamma_min"] {
-            features.unresolved.push(Unresolved {
-                feature,
-                reason: format!(
+            features.unresolved.entry(feature).or_insert_with(|| {
+                format!(
                     "the minimum (1 − η12_min/η12_SS = {:.3}) was located and read on the same \
                      {} replicas, and is not deeper than {} standard errors ({:.3}): the \
                      search's own bias ({bias}) plus {RESOLUTION}",
@@ -468,7 +463,7 @@ fn angle_features(
                     data.replicas(),
                     RESOLUTION + bias,
                     (RESOLUTION + bias) * e
-                ),
+                )
             });
         }
     }
@@ -652,7 +647,7 @@ mod tests {
                 let f = summary_of((0..replicas).map(|_| flat(&mut rng, tail)).collect());
                 let (r, e) = (f.eta12_min_ratio.unwrap(), f.eta12_min_ratio_err.unwrap());
                 within += usize::from((1.0 - r).abs() <= 3.0 * e);
-                flagged += usize::from(f.unresolved.iter().any(|u| u.feature == "eta12_min_ratio"));
+                flagged += usize::from(f.unresolved.contains_key("eta12_min_ratio"));
             }
             if replicas > 1 {
                 assert!(within as f64 >= 0.95 * jobs as f64, "{within} of {jobs}");
@@ -669,17 +664,14 @@ mod tests {
         let mut rng = Rng::new(3);
         // Flat η12 and zero η32: nothing to resolve.
         let f = summary_of((0..12).map(|_| flat(&mut rng, 32)).collect());
-        let flagged: Vec<&str> = f.unresolved.iter().map(|u| u.feature).collect();
+        let flagged: Vec<&str> = f.unresolved.keys().copied().collect();
         assert!(flagged.contains(&"eta32_0_ratio"), "{f:?}");
         assert!(flagged.contains(&"eta12_min_ratio"), "{f:?}");
         assert!(flagged.contains(&"gamma_min"), "{f:?}");
-        assert!(f.unresolved.iter().all(|u| !u.reason.is_empty()));
+        assert!(f.unresolved.values().all(|reason| !reason.is_empty()));
         // The dip with sixteen replicas is resolved.
         let f = summary_of((0..16).map(|_| replica(&mut rng, 32)).collect());
-        assert!(
-            !f.unresolved.iter().any(|u| u.feature == "eta12_min_ratio"),
-            "{f:?}"
-        );
+        assert!(!f.unresolved.contains_key("eta12_min_ratio"), "{f:?}");
         // One replica with a short tail: blocking cannot converge, errors are lower bounds.
         let f = summary_of(vec![replica(&mut rng, 24)]);
         assert_eq!(f.unresolved.len(), 4, "{f:?}");

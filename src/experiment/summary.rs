@@ -79,7 +79,7 @@ pub fn summarize(
             gamma_min_err: min.and_then(|f| f.at_err),
             eta12_0_ratio_err: r12.map(|r| r.1),
             eta32_0_ratio_err: r32.map(|r| r.1),
-            unresolved: Vec::new(),
+            unresolved: Default::default(),
         });
         if let Some(f) = features.last_mut() {
             analysis::flag_unresolved(f, analysis::simulated::RESOLUTION);
