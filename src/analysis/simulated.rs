@@ -675,10 +675,6 @@ mod tests {
         // One replica with a short tail: blocking cannot converge, errors are lower bounds.
         let f = summary_of(vec![replica(&mut rng, 24)]);
         assert_eq!(f.unresolved.len(), 4, "{f:?}");
-        assert!(
-            f.unresolved
-                .iter()
-                .any(|u| u.reason.contains("lower bound"))
-        );
+        assert!(f.unresolved.values().any(|r| r.contains("lower bound")));
     }
 }
