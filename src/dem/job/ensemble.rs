@@ -110,6 +110,34 @@ impl Ensemble {
             .collect()
     }
 
+    /// Each replica's η12_SS, preshear tail (η12, η32) and branch series (η12, η32 per angle),
+    /// as the features' errors need them.
+    pub fn replica_series(
+        &self,
+        replicas: usize,
+        output_every_strain: f64,
+    ) -> crate::analysis::simulated::Ensemble {
+        use crate::analysis::simulated::{Ensemble as Replicas, ReplicaSeries};
+        let steady = self.steady(replicas);
+        let eta12 = |samples: &[Sample]| samples.iter().map(|s| s.eta12).collect();
+        let eta32 = |samples: &[Sample]| samples.iter().map(|s| s.eta32).collect();
+        Replicas {
+            replicas: (0..replicas)
+                .map(|r| {
+                    let tail = steady_tail(&self.preshear_samples[r]);
+                    ReplicaSeries {
+                        eta12_ss: steady[r].mean,
+                        tail_eta12: eta12(tail),
+                        tail_eta32: eta32(tail),
+                        eta12: self.branches.iter().map(|b| eta12(&b[r])).collect(),
+                        eta32: self.branches.iter().map(|b| eta32(&b[r])).collect(),
+                    }
+                })
+                .collect(),
+            output_every_strain,
+        }
+    }
+
     /// Hydrodynamic and contact parts of η12_SS (same tails, mean over replicas).
     pub fn steady_parts(&self, replicas: usize) -> ViscosityParts {
         let mut parts = ViscosityParts {
