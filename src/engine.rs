@@ -128,14 +128,22 @@ pub enum EngineError {
     /// or `shearlab convert` locally).
     #[error("kind \"experiment\" has no engine: upload its data files instead")]
     NoEngine,
+    /// A fit ended without a result (its best parameters jam, the model refused them).
+    #[error("fit: {0}")]
+    Fit(#[from] crate::fit::FitError),
 }
 
 /// How accurate a result is, as its physics can say.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum Accuracy {
     Gw(crate::model::solve::Accuracy),
     Dem(crate::dem::job::DemAccuracy),
+    /// A fit's whole result: parameters, errors, correlations, χ²/dof, residuals,
+    /// iterations, identifiability (`{"fit": {...}}`).
+    Fit {
+        fit: Box<crate::fit::FitResult>,
+    },
 }
 
 impl Accuracy {
@@ -143,7 +151,15 @@ impl Accuracy {
     pub fn gw(&self) -> Option<&crate::model::solve::Accuracy> {
         match self {
             Accuracy::Gw(a) => Some(a),
-            Accuracy::Dem(_) => None,
+            Accuracy::Dem(_) | Accuracy::Fit { .. } => None,
+        }
+    }
+
+    /// The result of a fit.
+    pub fn fit(&self) -> Option<&crate::fit::FitResult> {
+        match self {
+            Accuracy::Fit { fit } => Some(fit),
+            _ => None,
         }
     }
 }
@@ -167,6 +183,7 @@ pub fn run_resuming(
         Plan::Gw(plan) => run_model(plan, job.protocol.theta_deg.0.len().max(1), sink)?,
         Plan::Experiment(_) => return Err(EngineError::NoEngine),
         Plan::Dem(plan) => run_simulation(plan, job.hash(), sink, resume)?,
+        Plan::Fit(plan) => run_fit(plan, sink)?,
     };
     let timing = Timing {
         wall_s: wall.elapsed().as_secs_f64(),
@@ -264,6 +281,49 @@ fn run_simulation(
         eta12_ss: outcome.eta12_ss,
         eta12_ss_parts: outcome.eta12_ss_parts,
         accuracy: Accuracy::Dem(outcome.accuracy),
+        stopped: outcome.stopped || sink_stopped,
+    })
+}
+
+/// A fit: progress per iteration, then the model at the best parameters handed over as a GW
+/// job's series would be.
+fn run_fit(plan: &crate::job::FitPlan, sink: &mut dyn Sink) -> Result<Ran, EngineError> {
+    let mut sink_stopped = false;
+    let outcome = crate::fit::fit(plan, &mut |p| {
+        // The fraction of the iteration cap: an upper bound on what is left.
+        let flow = sink.progress((p.iteration as f64 / p.max_iterations as f64).min(0.99));
+        if flow.is_break() {
+            sink_stopped = true;
+        }
+        flow
+    })?;
+    let mut angles = Vec::with_capacity(outcome.series.len());
+    let mut seq = 0u64;
+    for mut run in outcome.series {
+        for p in &mut run.points {
+            p.seq = seq;
+            seq += 1;
+        }
+        if !sink_stopped {
+            for batch in run.points.chunks(BATCH) {
+                if sink.points(batch).is_break() {
+                    sink_stopped = true;
+                }
+            }
+        }
+        angles.push(AngleSeries {
+            theta_deg: run.theta_deg,
+            jam: run.jam,
+            points: run.points,
+        });
+    }
+    Ok(Ran {
+        angles,
+        eta12_ss: outcome.eta12_ss,
+        eta12_ss_parts: None,
+        accuracy: Accuracy::Fit {
+            fit: Box::new(outcome.result),
+        },
         stopped: outcome.stopped || sink_stopped,
     })
 }

@@ -26,6 +26,7 @@ pub mod dem;
 pub mod engine;
 pub mod experiment;
 pub mod figures;
+pub mod fit;
 pub mod job;
 pub mod model;
 pub mod output;

@@ -82,6 +82,18 @@ pub fn engine_parameters(job: &Job) -> Value {
                 }),
             })
         }
+        Plan::Fit(p) => json!({
+            "engine": "fit",
+            "model": "gw (exact propagator)",
+            "minimiser": "Levenberg–Marquardt (src/fit/lm.rs), Nielsen's damping",
+            "bounds": "p = a + (b - a)(1 + sin u)/2",
+            "jacobian": "forward differences",
+            "fd_step": crate::fit::residuals::FD_STEP,
+            "jam_penalty": crate::fit::residuals::JAM_PENALTY,
+            "correlation_flag": crate::fit::report::CORRELATION_FLAG,
+            "rcond": crate::fit::report::RCOND,
+            "max_iterations": p.max_iterations,
+        }),
         // Uploads carry their own provenance (file, sha256, conversion constants).
         Plan::Experiment(_) => json!({
             "engine": "experiment",

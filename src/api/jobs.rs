@@ -235,13 +235,13 @@ pub async fn create_job(
         label: spec.label.clone(),
         tags: spec.tags.clone(),
         priority: match spec.kind {
-            Kind::Gw => PRIORITY_CHEAP,
+            Kind::Gw | Kind::Fit => PRIORITY_CHEAP,
             Kind::Dem | Kind::Experiment => PRIORITY_EXPENSIVE,
         },
         // An experiment waits for its data; no worker ever claims it.
         status: match spec.kind {
             Kind::Experiment => JobStatus::AwaitingData,
-            Kind::Gw | Kind::Dem => JobStatus::Queued,
+            Kind::Gw | Kind::Dem | Kind::Fit => JobStatus::Queued,
         },
         lab: caller.lab.clone(),
         token: caller

@@ -13,6 +13,7 @@
 
 mod de;
 mod experiment;
+pub mod fit;
 mod hash;
 pub mod plan;
 mod validate;
@@ -21,8 +22,9 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 pub use experiment::{Instrument, Sample};
+pub use fit::{FitData, FitSpec};
 pub use hash::content_hash;
-pub use plan::{DemPlan, ExperimentPlan, GwPlan, Job, Plan, Track};
+pub use plan::{DemPlan, ExperimentPlan, FitPlan, GwPlan, Job, Plan, Track};
 pub use validate::{FieldError, JobError};
 
 /// Which physics answers the job.
@@ -35,6 +37,8 @@ pub enum Kind {
     Dem,
     /// Data uploaded from the cross rheometer (`src/experiment/`): no engine runs.
     Experiment,
+    /// GW parameters fitted to an experiment or a simulation (`src/fit/`).
+    Fit,
 }
 
 impl Kind {
@@ -43,6 +47,7 @@ impl Kind {
             Kind::Gw => "gw",
             Kind::Dem => "dem",
             Kind::Experiment => "experiment",
+            Kind::Fit => "fit",
         }
     }
 }
@@ -62,6 +67,10 @@ pub struct JobSpec {
     /// GW model parameters; only for `kind = "gw"`. Missing fields take the paper's values.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gw: Option<GwParams>,
+    /// What a fit frees, fits to, and the target's data; only for `kind = "fit"` (required
+    /// there). A fit's `gw` block holds the values of the parameters it keeps fixed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fit: Option<FitSpec>,
     /// Particle-simulation parameters; only for `kind = "dem"`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dem: Option<DemParams>,
@@ -482,6 +491,11 @@ impl JobSpec {
             }
             // An experiment's strains are its data's; its blocks' defaults are serde's.
             Kind::Experiment => return,
+            // A fit's strains are its target's.
+            Kind::Fit => {
+                fit::fill_defaults(self);
+                return;
+            }
         }
         let out = &mut self.output;
         if out.strains.is_none() {

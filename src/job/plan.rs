@@ -12,6 +12,7 @@
 //! | [`Plan::Gw`]([`GwPlan`]) | φ, model parameters (α0, χ0, β, φ_rcp, φ_J, method), tolerance, preshear, angles, output strains | `model::solve`, provenance |
 //! | [`Plan::Dem`]([`DemPlan`]) | φ, the packing ([`Packing`]), preshear and branch output strains, [`Hydrodynamics`] (lubrication modes, contact damping), [`ContactLaw`] (starting kn, kt, μ), [`StiffnessTuning`], [`Numerics`] (step size, linear solver, stresslet and dashpot forms), [`Replicas`], checkpoint spacing | `dem::job::solve`, provenance |
 //! | [`Plan::Experiment`]([`ExperimentPlan`]) | the conversion set-up: rate, preshear strain, strain, angles, [`Instrument`] geometry (plate area, gap, stroke, first usable strain), [`Sample`] (η0) | uploads (API), `shearlab convert`, the trajectory |
+//! | [`Plan::Fit`]([`FitPlan`]) | φ, the fixed GW parameters, the freed ones with start and bounds, the quantities and normalisation, the target's data, the iteration cap | `fit::fit`, provenance |
 //!
 //! The predicates that turn a DEM spec into its configuration (LF_DEM compatibility mode,
 //! contact damping, "auto" stiffnesses) live here only, in [`DemPlan::resolve`].
@@ -93,6 +94,7 @@ pub enum Plan {
     Gw(GwPlan),
     Dem(DemPlan),
     Experiment(ExperimentPlan),
+    Fit(FitPlan),
 }
 
 impl Plan {
@@ -101,6 +103,7 @@ impl Plan {
             Plan::Gw(_) => Kind::Gw,
             Plan::Dem(_) => Kind::Dem,
             Plan::Experiment(_) => Kind::Experiment,
+            Plan::Fit(_) => Kind::Fit,
         }
     }
 
@@ -118,6 +121,13 @@ impl Plan {
         }
     }
 
+    pub fn fit(&self) -> Option<&FitPlan> {
+        match self {
+            Plan::Fit(p) => Some(p),
+            _ => None,
+        }
+    }
+
     pub fn experiment(&self) -> Option<&ExperimentPlan> {
         match self {
             Plan::Experiment(p) => Some(p),
@@ -130,6 +140,7 @@ impl Plan {
             Kind::Gw => Plan::Gw(GwPlan::resolve(spec)?),
             Kind::Dem => Plan::Dem(DemPlan::resolve(spec)?),
             Kind::Experiment => Plan::Experiment(ExperimentPlan::resolve(spec)?),
+            Kind::Fit => Plan::Fit(FitPlan::resolve(spec)?),
         })
     }
 }
@@ -160,6 +171,68 @@ impl GwPlan {
             theta_deg: spec.protocol.theta_deg.0.clone(),
             strain: spec.protocol.strain,
             output_strains: spec.output.strains(spec.protocol.strain),
+        })
+    }
+}
+
+/// A freed parameter of a fit, resolved: start and bounds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Freed {
+    /// One of [`super::fit::PARAMETERS`].
+    pub name: &'static str,
+    pub start: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+/// A fit of the GW model to a target's data.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitPlan {
+    pub phi: f64,
+    /// The GW parameters: the fixed ones at their values, the freed ones at their start.
+    pub params: GwParams,
+    /// The freed parameters in the order of [`super::fit::PARAMETERS`].
+    pub freed: Vec<Freed>,
+    pub preshear: Preshear,
+    /// η12 and/or η32, in that order.
+    pub quantities: Vec<super::fit::FitQuantity>,
+    pub normalised: bool,
+    /// The data fitted (only the selected angles and strains).
+    pub data: super::fit::FitData,
+    pub max_iterations: u32,
+    /// The target's id (or file).
+    pub target: String,
+}
+
+impl FitPlan {
+    fn resolve(spec: &JobSpec) -> Option<FitPlan> {
+        let fit = spec.fit.as_ref()?;
+        let mut params = spec.gw?;
+        let mut freed = Vec::new();
+        for name in super::fit::PARAMETERS {
+            if let Some(p) = fit.parameters.get(name) {
+                let start = p.start?;
+                super::fit::set(&mut params, name, start);
+                freed.push(Freed {
+                    name,
+                    start,
+                    min: p.min?,
+                    max: p.max?,
+                });
+            }
+        }
+        let mut quantities = fit.fit_to.quantities.clone();
+        quantities.sort_by_key(|q| *q as u8);
+        Some(FitPlan {
+            phi: spec.phi,
+            params,
+            freed,
+            preshear: spec.protocol.preshear,
+            quantities,
+            normalised: fit.fit_to.normalised,
+            data: fit.data.clone()?,
+            max_iterations: fit.max_iterations?,
+            target: fit.target.clone(),
         })
     }
 }

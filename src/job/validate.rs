@@ -144,14 +144,21 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
     if spec.kind != Kind::Experiment {
         r.0.extend(super::experiment::foreign_blocks(spec));
     }
+    if spec.kind != Kind::Fit && spec.fit.is_some() {
+        r.fail("fit", "only for kind \"fit\"");
+    }
     match spec.kind {
         Kind::Experiment => r.0.extend(super::experiment::validate(spec)),
         Kind::Gw => {
             if spec.dem.is_some() {
                 r.fail("dem", "only for kind \"dem\"");
             }
-            validate_gw(spec, phi_ok, &mut r);
+            validate_gw(spec, phi_ok, true, &mut r);
             validate_output(spec, &mut r);
+        }
+        Kind::Fit => {
+            validate_gw(spec, phi_ok, false, &mut r);
+            r.0.extend(super::fit::validate(spec));
         }
         Kind::Dem => {
             if spec.gw.is_some() {
@@ -202,7 +209,8 @@ fn validate_meta(spec: &JobSpec, r: &mut Rules) {
     }
 }
 
-fn validate_gw(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
+/// `check_phi`: φ against the block's φ_J and φ_rcp (a fit checks them against its bounds).
+fn validate_gw(spec: &JobSpec, phi_ok: bool, check_phi: bool, r: &mut Rules) {
     let gw = spec.gw.unwrap_or_default();
     r.range("gw.alpha0", gw.alpha0, (0.0, CLOSED), (1e6, CLOSED));
     r.range("gw.chi0", gw.chi0, (0.0, CLOSED), (1e6, CLOSED));
@@ -210,6 +218,9 @@ fn validate_gw(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
     r.range("gw.beta", gw.beta, (0.0, OPEN), (1e4, CLOSED));
     let rcp_ok = r.range("gw.phi_rcp", gw.phi_rcp, (0.0, OPEN), (1.0, OPEN));
     let j_ok = r.range("gw.phi_j", gw.phi_j, (0.0, OPEN), (1.0, OPEN));
+    if !check_phi {
+        return;
+    }
     if phi_ok && j_ok && spec.phi >= gw.phi_j {
         r.fail(
             "phi",

@@ -432,7 +432,7 @@ async fn record_report(shared: &Shared, id: &str, report: &Report) {
         .save_summary(
             id,
             &summary,
-            &to_json(serde_json::to_value(report.accuracy)),
+            &to_json(serde_json::to_value(&report.accuracy)),
             &to_json(serde_json::to_value(report.timing)),
         )
         .await;
@@ -494,7 +494,8 @@ fn engine_failure(e: &engine::EngineError) -> Failure {
         // Never queued (an experiment awaits its data); if it were, the engine refuses it.
         engine::EngineError::NoEngine
         | engine::EngineError::Model(_)
-        | engine::EngineError::Dem(_) => FailureReason::EngineError,
+        | engine::EngineError::Dem(_)
+        | engine::EngineError::Fit(_) => FailureReason::EngineError,
     };
     Failure::new(reason, e.to_string())
 }

@@ -1,0 +1,379 @@
+//! What a fit reports: the parameters with standard errors, their correlations, χ²/dof, the
+//! residuals per (θ, γ), the iterations, and whether the data determine the parameters.
+//!
+//! - Covariance C = s² (J_pᵀ J_p)⁺ with J_p = ∂r/∂p at the optimum (forward differences in
+//!   the parameters themselves, not in the transformed coordinates) and s² = χ²/dof, the
+//!   residual variance: for a correctly weighted fit s² ≈ 1 and C is the usual inverse
+//!   Fisher matrix; for an unweighted fit (or a model that misses the data) the errors grow
+//!   with the misfit. Standard errors √C_kk, correlations C_kl/√(C_kk C_ll).
+//! - Identifiability: a standard error larger than the parameter's range, or a correlation
+//!   above [`CORRELATION_FLAG`] in magnitude, is flagged. The words come from the SVD of the
+//!   Jacobian in relative parameters (J_p · diag(p)): its largest right singular vector is
+//!   the combination the data fix best, its smallest the one they fix worst; each is written
+//!   as a product of powers (δ ln p). A direction with singular value at or below
+//!   [`RCOND`] of the largest is not seen at all: the parameters in it get no error.
+
+use std::collections::BTreeMap;
+
+use nalgebra::DMatrix;
+use serde::Serialize;
+
+use super::lm::{self, Termination};
+use super::residuals::{Evaluation, Evaluator, Weighting};
+use crate::job::FitPlan;
+use crate::job::fit::{FitQuantity, PARAMETERS, get};
+
+/// |correlation| above this is flagged.
+pub const CORRELATION_FLAG: f64 = 0.99;
+/// Singular values of J at or below this fraction of the largest are directions the data
+/// do not see.
+pub const RCOND: f64 = 1e-10;
+
+/// One accepted iteration of the minimiser (0: the start).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct IterationLog {
+    pub iteration: u32,
+    /// χ² = Σ r² at this iterate.
+    pub chi2: f64,
+    /// Damping after the step (none at the start).
+    pub lambda: Option<f64>,
+    pub parameters: BTreeMap<String, f64>,
+}
+
+/// One fitted parameter.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ParameterResult {
+    pub name: String,
+    pub value: f64,
+    /// None: the data do not see this parameter (a singular direction).
+    pub stderr: Option<f64>,
+    pub start: f64,
+    pub min: f64,
+    pub max: f64,
+    /// On a bound: the error is that of a constrained optimum.
+    pub at_bound: bool,
+}
+
+/// A problem of identifiability.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Flag {
+    pub parameters: Vec<String>,
+    pub message: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Identifiability {
+    /// Every parameter determined, no correlation above the threshold.
+    pub identified: bool,
+    pub flags: Vec<Flag>,
+    /// Singular values of the relative Jacobian, largest first, divided by the largest.
+    pub singular_values: Vec<f64>,
+    /// The combination the data fix best (largest singular vector), as a product of powers.
+    pub best_fixed: String,
+    /// The combination the data fix worst (smallest singular vector).
+    pub worst_fixed: String,
+    /// In words.
+    pub summary: String,
+}
+
+/// The residuals of one angle, (data − model)/σ, at the target's strains.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AngleResiduals {
+    pub theta_deg: f64,
+    /// Σ r² of this angle (both quantities).
+    pub chi2: f64,
+    pub strain: Vec<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub eta12: Option<Vec<f64>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub eta32: Option<Vec<f64>>,
+}
+
+/// Everything a fit reports (stored as the job's `accuracy.fit`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FitResult {
+    /// `converged`, `max_iterations`, `no_descent` or `stopped`.
+    pub status: &'static str,
+    pub termination: Termination,
+    pub target: String,
+    pub parameters: Vec<ParameterResult>,
+    /// The parameters held fixed, at their values.
+    pub fixed: BTreeMap<String, f64>,
+    /// Correlations in the order of `parameters` (null where a parameter has no error).
+    pub correlation: Vec<Vec<Option<f64>>>,
+    pub chi2: f64,
+    /// Data values fitted minus parameters freed.
+    pub dof: usize,
+    pub chi2_dof: f64,
+    /// Data values fitted (points × quantities).
+    pub values: usize,
+    pub quantities: Vec<FitQuantity>,
+    pub normalised: bool,
+    pub weighting: Weighting,
+    /// Parameter sets evaluated (each one exact GW solution per angle).
+    pub evaluations: u64,
+    /// GW solutions (evaluations × angles).
+    pub solves: u64,
+    pub iterations: Vec<IterationLog>,
+    pub identifiability: Identifiability,
+    pub residuals: Vec<AngleResiduals>,
+}
+
+fn status(t: Termination) -> &'static str {
+    match t {
+        Termination::Gradient | Termination::Cost | Termination::Step => "converged",
+        Termination::MaxIterations => "max_iterations",
+        Termination::NoDescent => "no_descent",
+        Termination::Stopped => "stopped",
+    }
+}
+
+/// The report at the best parameters `best` (with their evaluation `at_best`).
+pub fn build(
+    plan: &FitPlan,
+    eval: &mut Evaluator,
+    best: &[f64],
+    at_best: &Evaluation,
+    out: &lm::Outcome,
+    iterations: Vec<IterationLog>,
+) -> FitResult {
+    let n = best.len();
+    let m = at_best.r.len();
+    let chi2 = at_best.r.norm_squared();
+    let dof = m.saturating_sub(n).max(1);
+    let chi2_dof = chi2 / dof as f64;
+    let j = eval.jacobian_p(best, at_best);
+    let (c, _, _) = lm::covariance(&j, RCOND);
+    // Relative Jacobian: columns times the parameter's scale (its value, or its range when
+    // the value is 0).
+    let scales: Vec<f64> = plan
+        .freed
+        .iter()
+        .zip(best)
+        .map(|(f, &v)| {
+            if v.abs() > 1e-3 * (f.max - f.min) {
+                v.abs()
+            } else {
+                f.max - f.min
+            }
+        })
+        .collect();
+    let mut jr = j.clone();
+    for (k, s) in scales.iter().enumerate() {
+        jr.column_mut(k).scale_mut(*s);
+    }
+    let (_, sv, v_t) = lm::covariance(&jr, RCOND);
+    let smax = sv.max().max(f64::MIN_POSITIVE);
+    let unseen: Vec<usize> = (0..n).filter(|&k| sv[k] <= RCOND * smax).collect();
+    // A parameter with weight in an unseen direction has no error.
+    let undetermined = |k: usize| unseen.iter().any(|&d| v_t[(d, k)].abs() > 1e-6);
+    let s2 = chi2_dof;
+    let stderr: Vec<Option<f64>> = (0..n)
+        .map(|k| (!undetermined(k)).then(|| (c[(k, k)] * s2).sqrt()))
+        .collect();
+    let correlation = correlations(&c, &stderr);
+    let transform = super::bounds::Transform::new(&plan.freed);
+    let parameters: Vec<ParameterResult> = plan
+        .freed
+        .iter()
+        .zip(best)
+        .enumerate()
+        .map(|(k, (f, &v))| ParameterResult {
+            name: f.name.to_string(),
+            value: v,
+            stderr: stderr[k],
+            start: f.start,
+            min: f.min,
+            max: f.max,
+            at_bound: transform.at_bound(k, v),
+        })
+        .collect();
+    let identifiability = identifiability(&parameters, &correlation, &sv, &v_t, &unseen);
+    let fixed = PARAMETERS
+        .iter()
+        .filter(|name| !plan.freed.iter().any(|f| f.name == **name))
+        .map(|name| (name.to_string(), get(&plan.params, name)))
+        .collect();
+    FitResult {
+        status: status(out.termination),
+        termination: out.termination,
+        target: plan.target.clone(),
+        parameters,
+        fixed,
+        correlation,
+        chi2,
+        dof,
+        chi2_dof,
+        values: m,
+        quantities: plan.quantities.clone(),
+        normalised: plan.normalised,
+        weighting: eval.weighting.clone(),
+        evaluations: eval.evaluations,
+        solves: eval.solves,
+        iterations,
+        identifiability,
+        residuals: residuals(plan, at_best),
+    }
+}
+
+fn correlations(c: &DMatrix<f64>, stderr: &[Option<f64>]) -> Vec<Vec<Option<f64>>> {
+    let n = stderr.len();
+    (0..n)
+        .map(|k| {
+            (0..n)
+                .map(|l| match (stderr[k], stderr[l]) {
+                    (Some(_), Some(_)) if k == l => Some(1.0),
+                    (Some(_), Some(_)) => {
+                        let d = (c[(k, k)] * c[(l, l)]).sqrt();
+                        (d > 0.0).then(|| (c[(k, l)] / d).clamp(-1.0, 1.0))
+                    }
+                    _ => None,
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// `alpha0^1 · chi0^-0.98` from a direction in δ ln p.
+fn monomial(names: &[String], v: &[f64]) -> String {
+    let big = v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    if big == 0.0 {
+        return String::new();
+    }
+    // The sign that makes the largest component positive.
+    let sign = v
+        .iter()
+        .find(|x| x.abs() == big)
+        .map_or(1.0, |x| x.signum());
+    let terms: Vec<String> = names
+        .iter()
+        .zip(v)
+        .filter(|(_, x)| x.abs() >= 0.05 * big)
+        .map(|(name, x)| {
+            let e = sign * x / big;
+            if (e - 1.0).abs() < 0.005 {
+                name.clone()
+            } else {
+                format!("{name}^{e:.2}")
+            }
+        })
+        .collect();
+    terms.join(" · ")
+}
+
+fn identifiability(
+    parameters: &[ParameterResult],
+    correlation: &[Vec<Option<f64>>],
+    sv: &nalgebra::DVector<f64>,
+    v_t: &DMatrix<f64>,
+    unseen: &[usize],
+) -> Identifiability {
+    let n = parameters.len();
+    let names: Vec<String> = parameters.iter().map(|p| p.name.clone()).collect();
+    let mut flags = Vec::new();
+    for p in parameters {
+        match p.stderr {
+            None => flags.push(Flag {
+                parameters: vec![p.name.clone()],
+                message: format!(
+                    "{}: the data do not see it (a direction of the Jacobian with singular \
+                     value below {RCOND} of the largest): no standard error",
+                    p.name
+                ),
+            }),
+            Some(e) if e > p.max - p.min => flags.push(Flag {
+                parameters: vec![p.name.clone()],
+                message: format!(
+                    "{}: standard error {:.3} is larger than its range [{}, {}]: the data do \
+                     not determine it",
+                    p.name, e, p.min, p.max
+                ),
+            }),
+            _ => {}
+        }
+    }
+    for k in 0..n {
+        for l in k + 1..n {
+            if let Some(c) = correlation[k][l]
+                && c.abs() > CORRELATION_FLAG
+            {
+                flags.push(Flag {
+                    parameters: vec![names[k].clone(), names[l].clone()],
+                    message: format!(
+                        "{} and {} are correlated ({c:.4}): the data fix a combination of \
+                         them, not each",
+                        names[k], names[l]
+                    ),
+                });
+            }
+        }
+    }
+    let smax = sv.max().max(f64::MIN_POSITIVE);
+    let row = |k: usize| -> Vec<f64> { (0..n).map(|c| v_t[(k, c)]).collect() };
+    let best_fixed = if n > 0 { monomial(&names, &row(0)) } else { String::new() };
+    let worst_fixed = if n > 0 {
+        monomial(&names, &row(n - 1))
+    } else {
+        String::new()
+    };
+    let ratio = if n > 0 { sv[n - 1] / smax } else { 1.0 };
+    let identified = flags.is_empty();
+    let summary = if n == 1 {
+        if identified {
+            format!("{} is determined by the data", names[0])
+        } else {
+            format!("{} is not determined by the data", names[0])
+        }
+    } else if identified {
+        format!(
+            "every parameter is determined; the data fix {best_fixed} best and {worst_fixed} \
+             worst ({ratio:.2e} of the best, in relative terms)"
+        )
+    } else {
+        let unseen_words = if unseen.is_empty() {
+            String::new()
+        } else {
+            " (not at all)".to_string()
+        };
+        format!(
+            "not every parameter is determined: the data fix {best_fixed} (the best-determined \
+             combination), while {worst_fixed} is fixed {ratio:.2e} as well{unseen_words}; \
+             hold one of the flagged parameters fixed, or add data that separate them"
+        )
+    };
+    Identifiability {
+        identified,
+        flags,
+        singular_values: sv.iter().map(|s| s / smax).collect(),
+        best_fixed,
+        worst_fixed,
+        summary,
+    }
+}
+
+fn residuals(plan: &FitPlan, at_best: &Evaluation) -> Vec<AngleResiduals> {
+    let mut at = 0;
+    let mut out = Vec::new();
+    for a in &plan.data.angles {
+        let n = a.strain.len();
+        let mut res = AngleResiduals {
+            theta_deg: a.theta_deg,
+            chi2: 0.0,
+            strain: a.strain.clone(),
+            eta12: None,
+            eta32: None,
+        };
+        for q in &plan.quantities {
+            // Stored as data − model: positive where the data lie above the fit.
+            let r: Vec<f64> = at_best.r.as_slice()[at..at + n].iter().map(|x| -x).collect();
+            res.chi2 += r.iter().map(|x| x * x).sum::<f64>();
+            match q {
+                FitQuantity::Eta12 => res.eta12 = Some(r),
+                FitQuantity::Eta32 => res.eta32 = Some(r),
+            }
+            at += n;
+        }
+        out.push(res);
+    }
+    out
+}

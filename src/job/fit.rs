@@ -1,0 +1,523 @@
+//! The `fit` kind's block: which GW parameters to free (start and bounds), what to fit to,
+//! and the target's data, with every rule that can be checked without the store.
+//!
+//! A fit names its target by job id (`fit.target`). The service (`api::fit`), or
+//! `shearlab fit` from a file, reads the target and writes what the fit needs into the spec
+//! before it is parsed: `phi` and `protocol` (the target's φ, the angles fitted and the largest
+//! strain fitted) and `fit.data` (the target's points with their errors and each angle's
+//! η12_SS). The fit is then a pure function of its spec: reproducible, hashed with the data it
+//! was fitted to, and runnable anywhere (`docs/fit.md`). The rules that need the store (the
+//! target exists, is in the caller's lab, has data) are checked there, and name `fit.target`.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use super::validate::FieldError;
+use super::{GwParams, JobSpec};
+
+/// The GW parameters a fit may free, in the order results list them.
+pub const PARAMETERS: [&str; 5] = ["alpha0", "chi0", "beta", "phi_j", "phi_rcp"];
+
+/// Most points a fit's data may hold (every one is a residual of every evaluation).
+pub const MAX_FIT_POINTS: usize = 200_000;
+
+/// Largest number of Levenberg–Marquardt iterations a fit may ask for.
+pub const MAX_ITERATIONS: u32 = 1000;
+pub const DEFAULT_ITERATIONS: u32 = 100;
+
+/// The `fit` block.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FitSpec {
+    /// Id of the job fitted to: an experiment with data or a finished DEM job (the CLI: the
+    /// file's name).
+    pub target: String,
+    /// The model fitted; only `"gw"`.
+    #[serde(default)]
+    pub model: FitModel,
+    /// The parameters freed, by name (`alpha0`, `chi0`, `beta`, `phi_j`, `phi_rcp`); the others
+    /// keep the values of the `gw` block (or its defaults).
+    #[schema(value_type = Object)]
+    pub parameters: BTreeMap<String, FreeParameter>,
+    #[serde(default)]
+    pub fit_to: FitTo,
+    /// Most Levenberg–Marquardt iterations (each one Jacobian and at least one trial step).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_iterations: Option<u32>,
+    /// The target's data, written by the service from `target` (never sent by a client).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub data: Option<FitData>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum FitModel {
+    #[default]
+    Gw,
+}
+
+/// A freed parameter: where the search starts and the interval it stays in.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FreeParameter {
+    /// Default: the `gw` block's value (or its default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<f64>,
+    /// Defaults: α0, χ0 in [0, 100]; β in [0.1, 100]; φ_J, φ_rcp in [φ + 0.001, 0.7] / [φ + 0.001, 0.75].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max: Option<f64>,
+}
+
+/// Which data are fitted.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FitTo {
+    /// `eta12`, `eta32` or both (default both).
+    #[serde(default = "FitTo::default_quantities")]
+    pub quantities: Vec<FitQuantity>,
+    /// Each quantity divided by η12_SS (the data by each angle's own, the model by its own);
+    /// default true. False: in units of η0, as stored.
+    #[serde(default = "FitTo::default_normalised")]
+    pub normalised: bool,
+    /// Fit strains in [strain_min, strain_max] after the rotation. Default strain_min: the
+    /// target's first usable strain (an experiment's instrument, 0.02 for a simulation);
+    /// strain_max: all.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub strain_min: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub strain_max: Option<f64>,
+    /// Angles fitted (each must be one of the target's); default all of them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub theta_deg: Option<Vec<f64>>,
+}
+
+impl FitTo {
+    fn default_quantities() -> Vec<FitQuantity> {
+        vec![FitQuantity::Eta12, FitQuantity::Eta32]
+    }
+    fn default_normalised() -> bool {
+        true
+    }
+}
+
+impl Default for FitTo {
+    fn default() -> Self {
+        FitTo {
+            quantities: Self::default_quantities(),
+            normalised: true,
+            strain_min: None,
+            strain_max: None,
+            theta_deg: None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum FitQuantity {
+    Eta12,
+    Eta32,
+}
+
+impl FitQuantity {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FitQuantity::Eta12 => "eta12",
+            FitQuantity::Eta32 => "eta32",
+        }
+    }
+}
+
+/// The target's data as fitted (η in units of η0).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FitData {
+    /// `"experiment"`, `"dem"` or `"file"`.
+    pub source: String,
+    pub angles: Vec<FitAngle>,
+}
+
+/// One angle of the target: its points in strain order, each column a list.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FitAngle {
+    pub theta_deg: f64,
+    /// η12 of this angle's preshear state (an experiment's angles each have their own).
+    pub eta12_ss: f64,
+    pub strain: Vec<f64>,
+    pub eta12: Vec<f64>,
+    pub eta32: Vec<f64>,
+    /// Standard errors (noise of one sample, replica errors); absent where the target has none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eta12_err: Option<Vec<f64>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eta32_err: Option<Vec<f64>>,
+}
+
+/// Default bounds of a freed parameter at volume fraction φ.
+pub fn default_bounds(name: &str, phi: f64) -> (f64, f64) {
+    match name {
+        "alpha0" | "chi0" => (0.0, 100.0),
+        "beta" => (0.1, 100.0),
+        "phi_j" => (phi + 1e-3, 0.7),
+        _ => (phi + 1e-3, 0.75),
+    }
+}
+
+/// The value of a named parameter in a GW block.
+pub fn get(params: &GwParams, name: &str) -> f64 {
+    match name {
+        "alpha0" => params.alpha0,
+        "chi0" => params.chi0,
+        "beta" => params.beta,
+        "phi_j" => params.phi_j,
+        _ => params.phi_rcp,
+    }
+}
+
+/// Set a named parameter of a GW block (names outside [`PARAMETERS`] are ignored).
+pub fn set(params: &mut GwParams, name: &str, value: f64) {
+    match name {
+        "alpha0" => params.alpha0 = value,
+        "chi0" => params.chi0 = value,
+        "beta" => params.beta = value,
+        "phi_j" => params.phi_j = value,
+        "phi_rcp" => params.phi_rcp = value,
+        _ => {}
+    }
+}
+
+/// Fill in starts and bounds (after the gw block's defaults).
+pub(super) fn fill_defaults(spec: &mut JobSpec) {
+    let gw = *spec.gw.get_or_insert_with(GwParams::default);
+    let phi = spec.phi;
+    let Some(fit) = spec.fit.as_mut() else { return };
+    for (name, p) in fit.parameters.iter_mut() {
+        if !PARAMETERS.contains(&name.as_str()) {
+            continue;
+        }
+        let (lo, hi) = default_bounds(name, phi);
+        p.min.get_or_insert(lo);
+        p.max.get_or_insert(hi);
+        p.start.get_or_insert(get(&gw, name));
+    }
+    fit.max_iterations.get_or_insert(DEFAULT_ITERATIONS);
+}
+
+fn fail(errors: &mut Vec<FieldError>, path: impl Into<String>, message: impl Into<String>) {
+    errors.push(FieldError {
+        path: path.into(),
+        message: message.into(),
+    });
+}
+
+/// The model's domain of each parameter: (lo, lo open, hi, hi open), φ the target's.
+fn domain(name: &str, phi: f64) -> (f64, bool, f64, bool, &'static str) {
+    match name {
+        "alpha0" | "chi0" => (0.0, false, 1e6, false, ""),
+        // At β = 0 the fabric's trace is conserved and the steady state is not unique.
+        "beta" => (0.0, true, 1e4, false, ": at beta = 0 the steady state is not unique"),
+        "phi_j" => (
+            phi,
+            true,
+            1.0,
+            true,
+            ": at or below the target's phi the steady preshear is jammed",
+        ),
+        _ => (
+            phi,
+            true,
+            1.0,
+            true,
+            ": at or below the target's phi the hydrodynamic viscosity diverges",
+        ),
+    }
+}
+
+fn in_domain(name: &str, phi: f64, v: f64) -> Result<(), String> {
+    let (lo, lo_open, hi, hi_open, why) = domain(name, phi);
+    let below = if lo_open { v <= lo } else { v < lo };
+    let above = if hi_open { v >= hi } else { v > hi };
+    if !v.is_finite() {
+        return Err(format!("{v} is not a finite number"));
+    }
+    if below || above {
+        let l = if lo_open { "(" } else { "[" };
+        let h = if hi_open { ")" } else { "]" };
+        return Err(format!("{v} is outside the model's domain {l}{lo}, {hi}{h}{why}"));
+    }
+    Ok(())
+}
+
+/// The rules of a fit (its `gw` block's ranges are checked by the GW rules).
+pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
+    let mut e = Vec::new();
+    let Some(fit) = &spec.fit else {
+        fail(&mut e, "fit", "required for kind \"fit\"");
+        return e;
+    };
+    if spec.dem.is_some() {
+        fail(&mut e, "dem", "only for kind \"dem\"");
+    }
+    if !spec.output.is_empty() {
+        fail(
+            &mut e,
+            "output",
+            "not used by kind \"fit\": the model is evaluated at the target's strains",
+        );
+    }
+    if spec.tolerance.is_some() {
+        fail(
+            &mut e,
+            "tolerance",
+            "not used by kind \"fit\": every evaluation is the exact GW solution",
+        );
+    }
+    if fit.target.trim().is_empty() {
+        fail(&mut e, "fit.target", "is empty: give the id of the job fitted to");
+    }
+    let gw = spec.gw.unwrap_or_default();
+    if gw.method != super::GwMethod::Exact {
+        fail(
+            &mut e,
+            "gw.method",
+            "a fit evaluates the exact propagator (the adaptive method is for checks)",
+        );
+    }
+    validate_parameters(spec, fit, &gw, &mut e);
+    validate_fit_to(fit, &mut e);
+    if let Some(n) = fit.max_iterations
+        && !(1..=MAX_ITERATIONS).contains(&n)
+    {
+        fail(
+            &mut e,
+            "fit.max_iterations",
+            format!("{n} is outside [1, {MAX_ITERATIONS}]"),
+        );
+    }
+    match &fit.data {
+        None => fail(
+            &mut e,
+            "fit.data",
+            "missing: the target's data are written in from fit.target by the service \
+             (or by `shearlab fit` from a file)",
+        ),
+        Some(data) => validate_data(spec, fit, data, &mut e),
+    }
+    e
+}
+
+fn validate_parameters(spec: &JobSpec, fit: &FitSpec, gw: &GwParams, e: &mut Vec<FieldError>) {
+    let phi = spec.phi;
+    if fit.parameters.is_empty() {
+        fail(
+            e,
+            "fit.parameters",
+            format!(
+                "is empty: free at least one of {}",
+                PARAMETERS.join(", ")
+            ),
+        );
+    }
+    for (name, p) in &fit.parameters {
+        let path = format!("fit.parameters.{name}");
+        if !PARAMETERS.contains(&name.as_str()) {
+            fail(
+                e,
+                &path,
+                format!(
+                    "unknown parameter {name:?}; the GW parameters are {}",
+                    PARAMETERS.join(", ")
+                ),
+            );
+            continue;
+        }
+        let (lo, hi) = default_bounds(name, phi);
+        let (min, max) = (p.min.unwrap_or(lo), p.max.unwrap_or(hi));
+        let mut ok = true;
+        for (field, v) in [("min", min), ("max", max)] {
+            if let Err(m) = in_domain(name, phi, v) {
+                fail(e, format!("{path}.{field}"), m);
+                ok = false;
+            }
+        }
+        if ok && min >= max {
+            fail(
+                e,
+                format!("{path}.max"),
+                format!("{max} is not above min = {min}"),
+            );
+            ok = false;
+        }
+        let start = p.start.unwrap_or(get(gw, name));
+        if !start.is_finite() {
+            fail(e, format!("{path}.start"), format!("{start} is not a finite number"));
+        } else if ok && !(min..=max).contains(&start) {
+            fail(
+                e,
+                format!("{path}.start"),
+                format!("{start} is outside the bounds [{min}, {max}]"),
+            );
+        }
+    }
+    // Fixed parameters must be in the domain at the target's φ too.
+    for name in ["phi_j", "phi_rcp"] {
+        if fit.parameters.contains_key(name) || !phi.is_finite() {
+            continue;
+        }
+        let v = get(gw, name);
+        if v.is_finite() && v <= phi {
+            let why = if name == "phi_j" {
+                "the steady preshear is jammed"
+            } else {
+                "the hydrodynamic viscosity diverges"
+            };
+            fail(
+                e,
+                format!("gw.{name}"),
+                format!(
+                    "{v} (held fixed) is not above the target's phi = {phi}: {why}; free it \
+                     or set it above phi"
+                ),
+            );
+        }
+    }
+}
+
+fn validate_fit_to(fit: &FitSpec, e: &mut Vec<FieldError>) {
+    let to = &fit.fit_to;
+    if to.quantities.is_empty() {
+        fail(e, "fit.fit_to.quantities", "is empty: fit eta12, eta32 or both");
+    }
+    for (i, q) in to.quantities.iter().enumerate() {
+        if to.quantities[..i].contains(q) {
+            fail(
+                e,
+                format!("fit.fit_to.quantities[{i}]"),
+                format!("{} repeats", q.as_str()),
+            );
+        }
+    }
+    for (field, v) in [("strain_min", to.strain_min), ("strain_max", to.strain_max)] {
+        if let Some(v) = v
+            && !(v.is_finite() && v >= 0.0 && v <= super::validate::MAX_STRAIN)
+        {
+            fail(
+                e,
+                format!("fit.fit_to.{field}"),
+                format!("{v} is outside [0, 1e6]"),
+            );
+        }
+    }
+    if let (Some(lo), Some(hi)) = (to.strain_min, to.strain_max)
+        && lo >= hi
+    {
+        fail(
+            e,
+            "fit.fit_to.strain_max",
+            format!("{hi} is not above strain_min = {lo}"),
+        );
+    }
+    if let Some(list) = &to.theta_deg
+        && list.is_empty()
+    {
+        fail(e, "fit.fit_to.theta_deg", "is empty: omit it to fit every angle");
+    }
+}
+
+fn validate_data(spec: &JobSpec, fit: &FitSpec, data: &FitData, e: &mut Vec<FieldError>) {
+    if data.angles.is_empty() {
+        fail(e, "fit.data.angles", "the target has no data to fit");
+        return;
+    }
+    let mut total = 0usize;
+    let mut params = 0usize;
+    for (i, a) in data.angles.iter().enumerate() {
+        let path = format!("fit.data.angles[{i}]");
+        let n = a.strain.len();
+        total += n;
+        if !spec.protocol.theta_deg.0.contains(&a.theta_deg) {
+            fail(
+                e,
+                format!("{path}.theta_deg"),
+                format!("{} is not in protocol.theta_deg", a.theta_deg),
+            );
+        }
+        if !(a.eta12_ss.is_finite() && a.eta12_ss > 0.0) {
+            fail(
+                e,
+                format!("{path}.eta12_ss"),
+                format!("{} is not a positive number", a.eta12_ss),
+            );
+        }
+        let columns: [(&str, Option<&Vec<f64>>); 4] = [
+            ("eta12", Some(&a.eta12)),
+            ("eta32", Some(&a.eta32)),
+            ("eta12_err", a.eta12_err.as_ref()),
+            ("eta32_err", a.eta32_err.as_ref()),
+        ];
+        for (name, col) in columns {
+            let Some(col) = col else { continue };
+            if col.len() != n {
+                fail(
+                    e,
+                    format!("{path}.{name}"),
+                    format!("{} values for {n} strains", col.len()),
+                );
+            } else if let Some(k) = col.iter().position(|v| !v.is_finite()) {
+                fail(e, format!("{path}.{name}[{k}]"), "is not a finite number");
+            } else if name.ends_with("_err")
+                && let Some(k) = col.iter().position(|v| *v <= 0.0)
+            {
+                fail(
+                    e,
+                    format!("{path}.{name}[{k}]"),
+                    format!("{} is not a positive standard error", col[k]),
+                );
+            }
+        }
+        let mut prev = f64::NEG_INFINITY;
+        for (k, &s) in a.strain.iter().enumerate() {
+            if !(s.is_finite() && s >= 0.0 && s <= spec.protocol.strain) {
+                fail(
+                    e,
+                    format!("{path}.strain[{k}]"),
+                    format!("{s} is outside [0, protocol.strain = {}]", spec.protocol.strain),
+                );
+                break;
+            }
+            if s <= prev {
+                fail(
+                    e,
+                    format!("{path}.strain[{k}]"),
+                    format!("{s} is not above the previous strain {prev}"),
+                );
+                break;
+            }
+            prev = s;
+        }
+        params = fit.parameters.len();
+    }
+    if total > MAX_FIT_POINTS {
+        fail(
+            e,
+            "fit.data",
+            format!("{total} points is more than {MAX_FIT_POINTS}"),
+        );
+    }
+    let residuals = total * fit.fit_to.quantities.len().max(1);
+    if residuals <= params {
+        fail(
+            e,
+            "fit.data",
+            format!(
+                "{residuals} data values for {params} free parameters: a fit needs more data \
+                 than parameters"
+            ),
+        );
+    }
+}
