@@ -23,7 +23,8 @@ const RINGS: usize = 40;
 const MAX_RINGS: usize = 400;
 
 /// The figures `figures/{name}.svg` knows.
-pub const FIGURES: [&str; 6] = [
+pub const FIGURES: [&str; 7] = [
+    "polar-residual",
     "polar-eta12",
     "polar-eta32",
     "eta12",
@@ -151,7 +152,7 @@ pub async fn get_polar(
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/figures/{name}", tag = "figures",
     params(
         ("id" = String, Path),
-        ("name" = String, Path, description = "polar-eta12.svg, polar-eta32.svg, eta12.svg, eta32.svg, features.svg or harmonics.svg"),
+        ("name" = String, Path, description = "polar-eta12.svg, polar-eta32.svg, eta12.svg, eta32.svg, features.svg, harmonics.svg, or polar-residual.svg (a fit's residuals)"),
         ("max_points" = Option<i64>, Query, description = "Downsample line figures (each angle an equal share); omit for full resolution"),
         ("rings" = Option<i64>, Query, description = "Strain rings of polar maps, 1..=400, default 40"),
     ),
@@ -219,6 +220,12 @@ pub async fn get_figure(
                 "η32(γ, θ) / η12_SS"
             };
             svg::polar(&grid, &title(what))
+        }
+        "polar-residual" => {
+            let (curves, what, upper) = super::fit::residual_curves(&state, &id).await?;
+            let half = if upper { Half::Upper } else { Half::Full };
+            let grid = polar_grid(&curves, Quantity::Eta12, half, 1.0, rings, None);
+            svg::polar(&grid, &title(&what))
         }
         "features" => svg::features(
             &features_of(&state, &id).await?,

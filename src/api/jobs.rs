@@ -194,7 +194,9 @@ pub async fn create_job(
     })?;
     let text = std::str::from_utf8(&body)
         .map_err(|e| ApiError::Malformed(format!("the body is not UTF-8: {e}")))?;
-    let spec = job::parse(text)?;
+    // A fit's target is read from the store and written into its spec first.
+    let resolved = super::fit::resolve(&state, &caller, text).await?;
+    let spec = job::parse(resolved.as_deref().unwrap_or(text))?;
     // Deduplication is on by default for computations; an experiment is a measurement, and a
     // second one with the same protocol is new data.
     let dedup = q.dedup.is_none_or(|Flag(d)| d) && spec.kind != Kind::Experiment;

@@ -7,6 +7,7 @@ pub mod compare;
 pub mod error;
 pub mod experiments;
 pub mod figures;
+pub mod fit;
 pub mod jobs;
 mod metrics;
 pub mod openapi;

@@ -13,6 +13,7 @@ pub mod bounds;
 pub mod lm;
 pub mod report;
 pub mod residuals;
+pub mod target;
 
 use std::ops::ControlFlow;
 

@@ -1,0 +1,192 @@
+//! A fit job's target, read from the store when the fit is submitted: the rules that need
+//! the store (the target exists in the caller's lab, is an experiment or a DEM job, has
+//! data), then the target's points written into the spec ([`crate::fit::target::complete`]),
+//! so that the fit runs from its spec alone. Also the polar residual map of a finished fit.
+
+use std::collections::HashMap;
+
+use serde_json::Value;
+
+use super::AppState;
+use super::auth::Caller;
+use super::error::ApiError;
+use crate::engine::DEM_FIRST_USABLE_STRAIN;
+use crate::fit::target::{Target, TargetAngle, complete, target_of};
+use crate::job::{FieldError, JobError};
+use crate::series::Point;
+use crate::store::{JobStatus, SeriesFilter, StoreError};
+
+/// Points read per database page.
+const PAGE: i64 = 5000;
+
+fn invalid(path: &str, message: String) -> ApiError {
+    ApiError::InvalidJob(JobError::Invalid(vec![FieldError {
+        path: path.into(),
+        message,
+    }]))
+}
+
+/// The submitted text with the target written in, when it is a fit; `None` for other kinds
+/// (and for text that is not JSON: parsing reports that).
+pub async fn resolve(
+    state: &AppState,
+    caller: &Caller,
+    text: &str,
+) -> Result<Option<String>, ApiError> {
+    let Ok(mut value) = serde_json::from_str::<Value>(text) else {
+        return Ok(None);
+    };
+    let Some(id) = target_of(&value).map(str::to_string) else {
+        return Ok(None);
+    };
+    // Another lab's job is "not found", exactly like one that does not exist.
+    let job = match state.store.job(&id).await {
+        Ok(job) if job.lab == caller.lab => job,
+        Ok(_) | Err(StoreError::NotFound) => {
+            return Err(invalid(
+                "fit.target",
+                format!("no job {id:?} in lab {:?}", caller.lab),
+            ));
+        }
+        Err(e) => return Err(e.into()),
+    };
+    let name = format!("job {id}");
+    let first_usable = match job.kind.as_str() {
+        "experiment" => None,
+        "dem" => Some(DEM_FIRST_USABLE_STRAIN),
+        kind => {
+            return Err(invalid(
+                "fit.target",
+                format!("{name} is a {kind} job: a fit's target is an experiment or a DEM job"),
+            ));
+        }
+    };
+    let summary = state.store.summary(&id).await?;
+    let usable = match job.kind.as_str() {
+        "dem" => job.status == JobStatus::Succeeded,
+        _ => job.points > 0,
+    };
+    let Some((summary, accuracy, _)) = summary.filter(|_| usable) else {
+        return Err(invalid(
+            "fit.target",
+            format!(
+                "{name} has no data to fit yet (status {}, {} points): {}",
+                job.status.as_str(),
+                job.points,
+                if job.kind == "experiment" {
+                    "upload its data first"
+                } else {
+                    "wait until it has succeeded"
+                }
+            ),
+        ));
+    };
+    let points = all_points(state, &id).await?;
+    // η12_SS: each angle's own for an experiment, the preshear's for a simulation.
+    let mut per_angle: HashMap<u64, f64> = HashMap::new();
+    if let Some(list) = accuracy["angles"].as_array() {
+        for a in list {
+            if let (Some(t), Some(ss)) = (a["theta_deg"].as_f64(), a["eta12_ss"].as_f64()) {
+                per_angle.insert(t.to_bits(), ss);
+            }
+        }
+    }
+    let common = summary["eta12_ss"].as_f64();
+    let mut angles: Vec<(f64, Vec<Point>)> = Vec::new();
+    for p in points {
+        match angles.iter_mut().find(|(t, _)| *t == p.theta_deg) {
+            Some((_, list)) => list.push(p),
+            None => angles.push((p.theta_deg, vec![p])),
+        }
+    }
+    for (_, list) in &mut angles {
+        list.sort_by(|a, b| a.strain.total_cmp(&b.strain));
+    }
+    let target = Target {
+        source: if job.kind == "dem" { "dem" } else { "experiment" },
+        name,
+        phi: job.phi,
+        first_usable_strain: first_usable
+            .or_else(|| accuracy["first_usable_strain"].as_f64())
+            .unwrap_or(0.0),
+        angles: angles
+            .iter()
+            .map(|(t, pts)| TargetAngle {
+                theta_deg: *t,
+                eta12_ss: per_angle.get(&t.to_bits()).copied().or(common),
+                points: pts,
+            })
+            .collect(),
+    };
+    complete(&mut value, &target)
+        .map_err(|errors| ApiError::InvalidJob(JobError::Invalid(errors)))?;
+    serde_json::to_string(&value)
+        .map(Some)
+        .map_err(|e| ApiError::Internal(e.to_string()))
+}
+
+async fn all_points(state: &AppState, id: &str) -> Result<Vec<Point>, ApiError> {
+    let mut out = Vec::new();
+    let mut after = -1;
+    loop {
+        let page = state
+            .store
+            .points_page(id, after, &SeriesFilter::default(), PAGE)
+            .await?;
+        let Some(last) = page.last() else { break };
+        after = last.seq as i64;
+        out.extend(page);
+    }
+    Ok(out)
+}
+
+/// The residuals of a finished fit as curves for a polar map: (data − model)/σ of η12 in
+/// the η12 slot when η12 was fitted, else of η32; with the words for the title and whether
+/// every angle is ≥ 0 (the map's upper half then).
+pub async fn residual_curves(
+    state: &AppState,
+    id: &str,
+) -> Result<(Vec<crate::figures::Curve>, String, bool), ApiError> {
+    let job = state.store.job(id).await?;
+    let not_fit = || {
+        ApiError::Conflict(format!(
+            "polar-residual.svg is the residual map of a fit; job {id} is a {} job",
+            job.kind
+        ))
+    };
+    if job.kind != "fit" {
+        return Err(not_fit());
+    }
+    let Some((_, accuracy, _)) = state.store.summary(id).await? else {
+        return Err(ApiError::Conflict(format!(
+            "the fit has no result yet (status {})",
+            job.status.as_str()
+        )));
+    };
+    let residuals = accuracy["fit"]["residuals"]
+        .as_array()
+        .ok_or_else(not_fit)?;
+    let quantity = if residuals.iter().any(|a| a["eta12"].is_array()) {
+        "eta12"
+    } else {
+        "eta32"
+    };
+    let mut curves = Vec::new();
+    for a in residuals {
+        let theta = a["theta_deg"].as_f64().unwrap_or(f64::NAN);
+        let mut c = crate::figures::Curve::new(theta);
+        let strain = a["strain"].as_array().cloned().unwrap_or_default();
+        let r = a[quantity].as_array().cloned().unwrap_or_default();
+        for (s, r) in strain.iter().zip(&r) {
+            if let (Some(s), Some(r)) = (s.as_f64(), r.as_f64()) {
+                c.push(s, r, 0.0);
+            }
+        }
+        curves.push(c);
+    }
+    let upper = curves.iter().all(|c| c.theta_deg >= 0.0);
+    let what = format!(
+        "fit residual ({quantity}: data − model) / σ over (γ, θ)"
+    );
+    Ok((curves, what, upper))
+}

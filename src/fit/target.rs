@@ -1,0 +1,201 @@
+//! A fit's target turned into its spec: the points of the target (from the store, an
+//! exported series or an upload file) selected by `fit.fit_to`, written into the submitted
+//! JSON as `fit.data`, with `phi` and `protocol` set from the target. Pure: the service and
+//! `shearlab fit` read the target their own way and both call [`complete`].
+
+use serde_json::{Value, json};
+
+use crate::job::FieldError;
+use crate::job::fit::{FitAngle, FitData};
+use crate::series::Point;
+
+/// One angle of a target as read: its η12_SS and points in strain order.
+pub struct TargetAngle<'a> {
+    pub theta_deg: f64,
+    pub eta12_ss: Option<f64>,
+    pub points: &'a [Point],
+}
+
+/// A target as read.
+pub struct Target<'a> {
+    /// `"experiment"`, `"dem"` or `"file"`.
+    pub source: &'a str,
+    /// Its name in messages (`job 3f2…`, `series.csv`).
+    pub name: String,
+    pub phi: f64,
+    pub angles: Vec<TargetAngle<'a>>,
+    /// Strain after the rotation before which the target's data are not used by default
+    /// (an experiment's instrument, a simulation's contact memory).
+    pub first_usable_strain: f64,
+}
+
+fn err(path: &str, message: impl Into<String>) -> FieldError {
+    FieldError {
+        path: path.into(),
+        message: message.into(),
+    }
+}
+
+fn number(v: &Value) -> Option<f64> {
+    v.as_f64()
+}
+
+/// Write the target into a submitted fit spec (`value`, kind "fit"): `fit.data`, `phi`,
+/// `protocol` and `fit.fit_to.strain_min`. Every problem names its field.
+pub fn complete(value: &mut Value, target: &Target) -> Result<(), Vec<FieldError>> {
+    let mut errors = Vec::new();
+    let fit = &value["fit"];
+    if !fit["data"].is_null() {
+        errors.push(err(
+            "fit.data",
+            "is written from fit.target; do not send it (give the target's id)",
+        ));
+    }
+    let to = &fit["fit_to"];
+    let strain_min = match &to["strain_min"] {
+        Value::Null => target.first_usable_strain,
+        v => number(v).unwrap_or(f64::NAN),
+    };
+    let strain_max = match &to["strain_max"] {
+        Value::Null => f64::INFINITY,
+        v => number(v).unwrap_or(f64::NAN),
+    };
+    let angles_there: Vec<f64> = target.angles.iter().map(|a| a.theta_deg).collect();
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|t| t.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let chosen: Vec<f64> = match to["theta_deg"].as_array() {
+        None => angles_there.clone(),
+        Some(list_given) => {
+            let mut out = Vec::new();
+            for (i, t) in list_given.iter().enumerate() {
+                match number(t) {
+                    Some(t) if angles_there.contains(&t) => out.push(t),
+                    Some(t) => errors.push(err(
+                        &format!("fit.fit_to.theta_deg[{i}]"),
+                        format!(
+                            "{t} is not an angle of {} ({})",
+                            target.name,
+                            list(&angles_there)
+                        ),
+                    )),
+                    None => {}
+                }
+            }
+            out
+        }
+    };
+    if !(target.phi.is_finite() && target.phi > 0.0) {
+        errors.push(err(
+            "phi",
+            format!("{} has no volume fraction to fit at", target.name),
+        ));
+    }
+    match &value["phi"] {
+        Value::Null => {}
+        v if number(v) == Some(target.phi) => {}
+        v => errors.push(err(
+            "phi",
+            format!(
+                "{v} differs from the target's phi = {}: a fit takes φ from its target (omit it)",
+                target.phi
+            ),
+        )),
+    }
+    if let Some(p) = value["protocol"].as_object()
+        && p.keys().any(|k| k != "preshear")
+    {
+        errors.push(err(
+            "protocol",
+            "is set from the target for kind \"fit\": only protocol.preshear may be given",
+        ));
+    }
+    let mut angles = Vec::new();
+    for a in target.angles.iter().filter(|a| chosen.contains(&a.theta_deg)) {
+        let used: Vec<&Point> = a
+            .points
+            .iter()
+            .filter(|p| p.strain >= strain_min && p.strain <= strain_max)
+            .collect();
+        if used.is_empty() {
+            continue;
+        }
+        let Some(ss) = a.eta12_ss.filter(|s| s.is_finite() && *s > 0.0) else {
+            errors.push(err(
+                "fit.target",
+                format!(
+                    "{}: θ = {}° has no η12_SS to normalise by",
+                    target.name, a.theta_deg
+                ),
+            ));
+            continue;
+        };
+        let col = |f: fn(&Point) -> f64| used.iter().map(|p| f(p)).collect::<Vec<f64>>();
+        let errs = |f: fn(&Point) -> Option<f64>| -> Option<Vec<f64>> {
+            used.iter()
+                .map(|p| f(p).filter(|e| e.is_finite() && *e > 0.0))
+                .collect()
+        };
+        angles.push(FitAngle {
+            theta_deg: a.theta_deg,
+            eta12_ss: ss,
+            strain: col(|p| p.strain),
+            eta12: col(|p| p.eta12),
+            eta32: col(|p| p.eta32),
+            eta12_err: errs(|p| p.eta12_err),
+            eta32_err: errs(|p| p.eta32_err),
+        });
+    }
+    if angles.is_empty() && errors.is_empty() {
+        errors.push(err(
+            "fit.target",
+            format!(
+                "{} has no points to fit with strain in [{strain_min}, {strain_max}] at the \
+                 angles chosen",
+                target.name
+            ),
+        ));
+    }
+    if !errors.is_empty() {
+        return Err(errors);
+    }
+    let strain = angles
+        .iter()
+        .filter_map(|a| a.strain.last().copied())
+        .fold(0.0f64, f64::max);
+    let preshear = match value["protocol"]["preshear"].clone() {
+        Value::Null => json!("steady"),
+        v => v,
+    };
+    let data = FitData {
+        source: target.source.to_string(),
+        angles,
+    };
+    value["phi"] = json!(target.phi);
+    value["protocol"] = json!({
+        "preshear": preshear,
+        "theta_deg": data.angles.iter().map(|a| a.theta_deg).collect::<Vec<_>>(),
+        // Strain 0 (only the 0⁺ point fitted) is no protocol: a GW job needs a strain.
+        "strain": if strain > 0.0 { strain } else { 1e-9 },
+    });
+    let fit = &mut value["fit"];
+    if fit["fit_to"].is_null() {
+        fit["fit_to"] = json!({});
+    }
+    if fit["fit_to"].is_object() {
+        fit["fit_to"]["strain_min"] = json!(strain_min);
+    }
+    fit["data"] = serde_json::to_value(&data).unwrap_or(Value::Null);
+    Ok(())
+}
+
+/// The id a submitted fit names as its target, if the JSON is a fit.
+pub fn target_of(value: &Value) -> Option<&str> {
+    if value["kind"].as_str() != Some("fit") {
+        return None;
+    }
+    value["fit"]["target"].as_str()
+}
