@@ -140,7 +140,9 @@ async fn find(
             .ok()
             .filter(|j| j.lab == lab)
             .ok_or_else(|| ApiError::parameter(kind, format!("no job {id}")))?;
-        if job.kind != kind || job.phi != phi || !has_angle(&job, theta) {
+        // A fit's series is a GW series (the model at the fitted parameters).
+        let of_kind = job.kind == kind || (kind == "gw" && job.kind == "fit");
+        if !of_kind || job.phi != phi || !has_angle(&job, theta) {
             return Err(ApiError::parameter(
                 kind,
                 format!("job {id} is not a {kind} job at phi = {phi} with theta_deg = {theta}"),
@@ -205,7 +207,7 @@ async fn points_at(state: &AppState, id: &str, theta: f64) -> Result<Vec<Point>,
         ("theta_deg" = f64, Query),
         ("experiment" = Option<String>, Query, description = "Experiment job id (default: the newest with data at phi, theta)"),
         ("dem" = Option<String>, Query, description = "DEM job id"),
-        ("gw" = Option<String>, Query, description = "GW job id"),
+        ("gw" = Option<String>, Query, description = "GW job id (or a fit job's: the model at its fitted parameters)"),
         ("max_points" = Option<i64>, Query, description = "At most this many rows (for display)"),
         ("format" = Option<String>, Query, description = "json (default) or csv (header and units rows)"),
     ),

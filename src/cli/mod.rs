@@ -6,6 +6,7 @@
 
 mod bench;
 mod convert;
+mod fit;
 mod run;
 mod serve;
 mod store;
@@ -50,6 +51,27 @@ enum Command {
         /// Report progress on stderr as lines even when it is not a terminal.
         #[arg(long)]
         progress: bool,
+    },
+    /// Fit the GW model to a file locally (docs/fit.md): FIT.json is a job of kind "fit"
+    /// whose `fit.target` is the file (relative to FIT.json), an exported series CSV or, with
+    /// --experiment, a rheometer file. Prints the result (JSON) or the fitted series (CSV).
+    Fit {
+        /// Fit specification (JSON, kind "fit").
+        fit: PathBuf,
+        /// The file fitted to, instead of `fit.target`.
+        #[arg(long)]
+        target: Option<PathBuf>,
+        /// The target is a rheometer file, converted for this experiment job (JSON).
+        #[arg(long)]
+        experiment: Option<PathBuf>,
+        /// The rheometer file's angle, or one per block (with --experiment).
+        #[arg(long, value_delimiter = ',')]
+        theta_deg: Vec<f64>,
+        /// η12_SS / η0 of a series file (the summary's eta12_ss).
+        #[arg(long)]
+        eta12_ss: Option<f64>,
+        #[arg(long, value_enum, default_value_t = Format::Json)]
+        format: Format,
     },
     /// Serve the HTTP API, queue and worker pool on a SQLite store.
     Serve {
@@ -256,6 +278,21 @@ pub fn main() -> ExitCode {
             progress,
         } => run::run(&job, format, out.as_deref(), checkpoint_dir, progress),
         Command::Bench { what } => bench(what),
+        Command::Fit {
+            fit,
+            target,
+            experiment,
+            theta_deg,
+            eta12_ss,
+            format,
+        } => fit::fit(fit::FitArgs {
+            fit,
+            target,
+            experiment,
+            theta_deg,
+            eta12_ss,
+            format,
+        }),
         Command::Serve {
             addr,
             db,
