@@ -39,7 +39,7 @@ paths:
           type: string
       - name: gw
         in: query
-        description: GW job id
+        description: 'GW job id (or a fit job''s: the model at its fitted parameters)'
         required: false
         schema:
           type: string
@@ -1005,7 +1005,7 @@ paths:
           type: string
       - name: name
         in: path
-        description: polar-eta12.svg, polar-eta32.svg, eta12.svg, eta32.svg, features.svg or harmonics.svg
+        description: polar-eta12.svg, polar-eta32.svg, eta12.svg, eta32.svg, features.svg, harmonics.svg, or polar-residual.svg (a fit's residuals)
         required: true
         schema:
           type: string
@@ -1982,6 +1982,150 @@ components:
       - jammed
       - engine_error
       - internal
+    FitAngle:
+      type: object
+      description: 'One angle of the target: its points in strain order, each column a list.'
+      required:
+      - theta_deg
+      - eta12_ss
+      - strain
+      - eta12
+      - eta32
+      properties:
+        eta12:
+          type: array
+          items:
+            type: number
+            format: double
+        eta12_err:
+          type:
+          - array
+          - 'null'
+          items:
+            type: number
+            format: double
+          description: Standard errors (noise of one sample, replica errors); absent where the target has none.
+        eta12_ss:
+          type: number
+          format: double
+          description: η12 of this angle's preshear state (an experiment's angles each have their own).
+        eta32:
+          type: array
+          items:
+            type: number
+            format: double
+        eta32_err:
+          type:
+          - array
+          - 'null'
+          items:
+            type: number
+            format: double
+        strain:
+          type: array
+          items:
+            type: number
+            format: double
+        theta_deg:
+          type: number
+          format: double
+      additionalProperties: false
+    FitData:
+      type: object
+      description: The target's data as fitted (η in units of η0).
+      required:
+      - source
+      - angles
+      properties:
+        angles:
+          type: array
+          items:
+            $ref: '#/components/schemas/FitAngle'
+        source:
+          type: string
+          description: '`"experiment"`, `"dem"` or `"file"`.'
+      additionalProperties: false
+    FitModel:
+      type: string
+      enum:
+      - gw
+    FitQuantity:
+      type: string
+      enum:
+      - eta12
+      - eta32
+    FitSpec:
+      type: object
+      description: The `fit` block.
+      required:
+      - target
+      - parameters
+      properties:
+        data:
+          oneOf:
+          - $ref: '#/components/schemas/FitData'
+            description: The target's data, written by the service from `target` (never sent by a client).
+          - type: 'null'
+        fit_to:
+          $ref: '#/components/schemas/FitTo'
+        max_iterations:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          description: Most Levenberg–Marquardt iterations (each one Jacobian and at least one trial step).
+          minimum: 0
+        model:
+          $ref: '#/components/schemas/FitModel'
+          description: The model fitted; only `"gw"`.
+        parameters:
+          type: object
+          description: |-
+            The parameters freed, by name (`alpha0`, `chi0`, `beta`, `phi_j`, `phi_rcp`); the others
+            keep the values of the `gw` block (or its defaults).
+        target:
+          type: string
+          description: |-
+            Id of the job fitted to: an experiment with data or a finished DEM job (the CLI: the
+            file's name).
+      additionalProperties: false
+    FitTo:
+      type: object
+      description: Which data are fitted.
+      properties:
+        normalised:
+          type: boolean
+          description: |-
+            Each quantity divided by η12_SS (the data by each angle's own, the model by its own);
+            default true. False: in units of η0, as stored.
+        quantities:
+          type: array
+          items:
+            $ref: '#/components/schemas/FitQuantity'
+          description: '`eta12`, `eta32` or both (default both).'
+        strain_max:
+          type:
+          - number
+          - 'null'
+          format: double
+        strain_min:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: |-
+            Fit strains in [strain_min, strain_max] after the rotation. Default strain_min: the
+            target's first usable strain (an experiment's instrument, 0.02 for a simulation);
+            strain_max: all.
+        theta_deg:
+          type:
+          - array
+          - 'null'
+          items:
+            type: number
+            format: double
+          description: Angles fitted (each must be one of the target's); default all of them.
+      additionalProperties: false
     ForceAxes:
       type: string
       description: How the sensor's Fx/Fz axes sit.
@@ -2239,6 +2383,13 @@ components:
           - $ref: '#/components/schemas/DemParams'
             description: Particle-simulation parameters; only for `kind = "dem"`.
           - type: 'null'
+        fit:
+          oneOf:
+          - $ref: '#/components/schemas/FitSpec'
+            description: |-
+              What a fit frees, fits to, and the target's data; only for `kind = "fit"` (required
+              there). A fit's `gw` block holds the values of the parameters it keeps fixed.
+          - type: 'null'
         gw:
           oneOf:
           - $ref: '#/components/schemas/GwParams'
@@ -2340,6 +2491,7 @@ components:
       - gw
       - dem
       - experiment
+      - fit
     Links:
       type: object
       description: Links of a job's resources.

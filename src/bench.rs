@@ -481,3 +481,116 @@ pub fn format_exponents(rows: &[DemRow]) -> String {
     }
     s
 }
+
+/// One row of the fit table printed beside the GW table.
+#[derive(Debug, Clone)]
+pub struct FitRow {
+    pub freed: String,
+    /// Data values fitted.
+    pub values: usize,
+    /// Median wall time of the whole fit (minimisation, errors, series), seconds.
+    pub wall_s: f64,
+    pub iterations: usize,
+    pub evaluations: u64,
+    pub solves: u64,
+    pub chi2_dof: f64,
+}
+
+/// xorshift64* and Box–Muller: the benchmark's seeded noise.
+fn normals(seed: u64) -> impl FnMut() -> f64 {
+    let mut s = seed;
+    let mut uniform = move || {
+        s ^= s >> 12;
+        s ^= s << 25;
+        s ^= s >> 27;
+        ((s.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    };
+    move || {
+        let (u, v) = (uniform(), uniform());
+        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+    }
+}
+
+/// The benchmark fits: a synthetic target (φ = 0.5, paper parameters, θ = 60°…180° by 30°,
+/// 200 strains to 2 each, noise 0.3 % of η12_SS, seed 1), fitted from β = 4, χ0 = 4,
+/// α0 = 3 with 1, 2 and 3 parameters freed.
+pub fn fits(repeats: usize) -> Result<Vec<FitRow>, EngineError> {
+    let strains: Vec<f64> = (1..=200).map(|k| 0.01 * k as f64).collect();
+    let thetas = [60.0, 90.0, 120.0, 150.0, 180.0];
+    let spec = serde_json::json!({"kind": "gw", "phi": 0.5,
+        "protocol": {"theta_deg": thetas, "strain": 2.0}, "output": {"strains": strains}});
+    let truth = engine::run(
+        &job::from_value(spec).expect("the benchmark target is valid"),
+        &mut NullSink,
+    )?;
+    let ss = truth.eta12_ss.unwrap_or(1.0);
+    let sigma = 0.003 * ss;
+    let mut noise = normals(1);
+    let angles: Vec<serde_json::Value> = truth
+        .angles
+        .iter()
+        .map(|a| {
+            let n = a.points.len();
+            serde_json::json!({"theta_deg": a.theta_deg, "eta12_ss": ss,
+                "strain": a.points.iter().map(|p| p.strain).collect::<Vec<_>>(),
+                "eta12": a.points.iter().map(|p| p.eta12 + sigma * noise()).collect::<Vec<_>>(),
+                "eta32": a.points.iter().map(|p| p.eta32 + sigma * noise()).collect::<Vec<_>>(),
+                "eta12_err": vec![sigma; n], "eta32_err": vec![sigma; n]})
+        })
+        .collect();
+    let data = serde_json::json!({"source": "experiment", "angles": angles});
+    let sets = [
+        serde_json::json!({"beta": {"start": 4, "min": 0.5, "max": 40}}),
+        serde_json::json!({"beta": {"start": 4, "min": 0.5, "max": 40},
+                           "chi0": {"start": 4, "min": 0.1, "max": 20}}),
+        serde_json::json!({"beta": {"start": 4, "min": 0.5, "max": 40},
+                           "chi0": {"start": 4, "min": 0.1, "max": 20},
+                           "alpha0": {"start": 3, "min": 0.1, "max": 20}}),
+    ];
+    let mut rows = Vec::new();
+    for parameters in sets {
+        let freed = parameters
+            .as_object()
+            .map(|m| m.keys().cloned().collect::<Vec<_>>().join(", "))
+            .unwrap_or_default();
+        let spec = serde_json::json!({"kind": "fit", "phi": 0.5,
+            "protocol": {"theta_deg": thetas, "strain": 2.0},
+            "fit": {"target": "benchmark", "parameters": parameters, "data": data}});
+        let job = job::from_value(spec).expect("the benchmark fit is valid");
+        let (report, wall_s) = timed(&job, repeats)?;
+        let Some(fit) = report.accuracy.fit() else {
+            continue;
+        };
+        rows.push(FitRow {
+            freed,
+            values: fit.values,
+            wall_s,
+            iterations: fit.iterations.len().saturating_sub(1),
+            evaluations: fit.evaluations,
+            solves: fit.solves,
+            chi2_dof: fit.chi2_dof,
+        });
+    }
+    Ok(rows)
+}
+
+/// The fit table as Markdown (printed by `shearlab bench gw` after the GW table).
+pub fn format_fit_table(rows: &[FitRow]) -> String {
+    let mut s = String::from(
+        "| parameters freed | values fitted | wall time per fit (median) | iterations | evaluations | GW solves | χ²/dof |\n\
+         |---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "| {} | {} | {:.1} ms | {} | {} | {} | {:.3} |\n",
+            r.freed,
+            r.values,
+            r.wall_s * 1e3,
+            r.iterations,
+            r.evaluations,
+            r.solves,
+            r.chi2_dof
+        ));
+    }
+    s
+}

@@ -34,7 +34,7 @@ fn points(r: &Report) -> Vec<Point> {
 }
 
 fn accuracy(r: &Report) -> Value {
-    serde_json::to_value(r.accuracy).unwrap()
+    serde_json::to_value(&r.accuracy).unwrap()
 }
 
 #[test]

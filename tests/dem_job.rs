@@ -156,7 +156,7 @@ fn angles_branch_from_one_preshear_and_theta_zero_continues_it() {
         .flat_map(|a| a.points.iter().map(|p| p.seq))
         .collect();
     assert_eq!(seqs, (0..6).collect::<Vec<u64>>());
-    let acc = serde_json::to_value(ra.accuracy).unwrap();
+    let acc = serde_json::to_value(&ra.accuracy).unwrap();
     assert_eq!(acc["method"], "dem");
     assert!(acc["steps"].as_u64().unwrap() > 0);
     assert!(ra.eta12_ss.unwrap() > 1.0);
@@ -255,7 +255,7 @@ fn a_job_from_the_lf_dem_file_in_compat_mode_reproduces_the_reference() {
     let ss = r.eta12_ss.unwrap();
     assert!((ss - 5.22886).abs() < 5e-6, "{ss}");
     assert!((r.angles[0].points[0].eta12 - 5.22886).abs() < 5e-6);
-    assert_eq!(serde_json::to_value(r.accuracy).unwrap()["particles"], 200);
+    assert_eq!(serde_json::to_value(&r.accuracy).unwrap()["particles"], 200);
     // Bad initial files are named.
     let mut bad = json!({"kind": "dem", "phi": 0.45,
         "protocol": {"preshear": {"strain": 0.02}, "theta_deg": [0], "strain": 0.01},

@@ -62,8 +62,16 @@ async fn synthetic(s: &Server, phi: f64, gw: Value, thetas: &[f64], rel: f64, se
     for a in &truth.angles {
         let mut csv = String::from("time,F_parallel,F_perp\nms,mN,mN\n");
         for k in (1..=400).rev() {
-            let (f12, f32) = (force(ss + sigma * rng.normal()), force(sigma * rng.normal()));
-            csv.push_str(&format!("{},{},{}\n", -dt * k as f64 * 1e3, f12 * 1e3, f32 * 1e3));
+            let (f12, f32) = (
+                force(ss + sigma * rng.normal()),
+                force(sigma * rng.normal()),
+            );
+            csv.push_str(&format!(
+                "{},{},{}\n",
+                -dt * k as f64 * 1e3,
+                f12 * 1e3,
+                f32 * 1e3
+            ));
         }
         for p in &a.points {
             let f12 = force(p.eta12 + sigma * rng.normal());
@@ -91,7 +99,9 @@ async fn synthetic(s: &Server, phi: f64, gw: Value, thetas: &[f64], rel: f64, se
 async fn fit_job(s: &Server, target: &str, fit: Value) -> Value {
     let mut f = fit;
     f["target"] = json!(target);
-    let job = s.submit(&json!({"kind": "fit", "label": "fit", "fit": f})).await;
+    let job = s
+        .submit(&json!({"kind": "fit", "label": "fit", "fit": f}))
+        .await;
     s.wait(job["id"].as_str().unwrap()).await
 }
 
@@ -139,7 +149,10 @@ async fn a_fit_recovers_the_parameters_and_its_errors_double_with_the_noise() {
         for (name, want) in [("beta", 7.0), ("chi0", 2.3)] {
             let p = param(&fit, name);
             let (v, e) = (p["value"].as_f64().unwrap(), p["stderr"].as_f64().unwrap());
-            assert!((v - want).abs() < 3.0 * e, "{name}: {v} ± {e} (truth {want})");
+            assert!(
+                (v - want).abs() < 3.0 * e,
+                "{name}: {v} ± {e} (truth {want})"
+            );
         }
         // ≈ 2500 values: χ²/dof = 1 ± 0.03 at 1σ; the noise level is the service's estimate.
         let chi2_dof = fit["chi2_dof"].as_f64().unwrap();
@@ -176,8 +189,8 @@ async fn a_fit_recovers_the_parameters_and_its_errors_double_with_the_noise() {
         let c: Value = r.json().await.unwrap();
         assert_eq!(c["sources"].as_array().map(Vec::len), Some(2), "{c}");
     }
-    for k in 0..2 {
-        let ratio = errors[1][k] / errors[0][k];
+    for (k, (a, b)) in errors[0].iter().zip(&errors[1]).enumerate() {
+        let ratio = b / a;
         assert!((ratio / 2.0 - 1.0).abs() < 0.3, "{k}: {ratio}");
     }
     s.stop().await;
@@ -215,11 +228,19 @@ async fn a_parameter_fixed_at_a_wrong_value_shows_in_chi2_and_the_residual_map()
         (sum / n as f64).sqrt()
     };
     let (early, late) = (rms(0.0, 0.5), rms(1.5, 2.1));
-    assert!(early > 1.5 * late && early > 5.0, "early {early}, late {late}");
+    assert!(
+        early > 1.5 * late && early > 5.0,
+        "early {early}, late {late}"
+    );
     // The worst point of the map is right after the rotation.
     let mut worst = (0.0, f64::NAN);
     for a in bad["residuals"].as_array().unwrap() {
-        for (g, r) in a["strain"].as_array().unwrap().iter().zip(a["eta32"].as_array().unwrap()) {
+        for (g, r) in a["strain"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(a["eta32"].as_array().unwrap())
+        {
             let r = r.as_f64().unwrap().abs();
             if r > worst.0 {
                 worst = (r, g.as_f64().unwrap());
@@ -228,14 +249,22 @@ async fn a_parameter_fixed_at_a_wrong_value_shows_in_chi2_and_the_residual_map()
     }
     assert!(worst.1 < 0.5, "{worst:?}");
     // The map is served; with β free the same data fit to χ²/dof ≈ 1.
-    let r = s.get(&format!("/api/v1/jobs/{id}/figures/polar-residual.svg")).await;
+    let r = s
+        .get(&format!("/api/v1/jobs/{id}/figures/polar-residual.svg"))
+        .await;
     assert_eq!(r.status(), 200);
     let good = fit_job(&s, &target, free_beta_chi0()).await;
     let good = result(&s, good["id"].as_str().unwrap()).await;
-    assert!(good["chi2_dof"].as_f64().unwrap() < 1.2, "{}", good["chi2_dof"]);
+    assert!(
+        good["chi2_dof"].as_f64().unwrap() < 1.2,
+        "{}",
+        good["chi2_dof"]
+    );
     assert!(chi2_dof > 5.0 * good["chi2_dof"].as_f64().unwrap());
     // The map of a job that is not a fit is a 409 saying so.
-    let r = s.get(&format!("/api/v1/jobs/{target}/figures/polar-residual.svg")).await;
+    let r = s
+        .get(&format!("/api/v1/jobs/{target}/figures/polar-residual.svg"))
+        .await;
     assert_eq!(r.status(), 409);
     s.stop().await;
 }
@@ -280,7 +309,9 @@ async fn bounds_hold_and_a_start_that_jams_is_steered_out() {
 }
 
 async fn series_json(s: &Server, id: &str) -> Value {
-    let r = s.get(&format!("/api/v1/jobs/{id}/series?format=json")).await;
+    let r = s
+        .get(&format!("/api/v1/jobs/{id}/series?format=json"))
+        .await;
     r.json::<Value>().await.unwrap()
 }
 
@@ -402,9 +433,7 @@ async fn every_bad_field_of_a_fit_is_named() {
             })
             .unwrap_or_default()
     };
-    let fit = |target: &str, parameters: Value| {
-        json!({"kind": "fit", "fit": {"target": target, "parameters": parameters}})
-    };
+    let fit = |target: &str, parameters: Value| json!({"kind": "fit", "fit": {"target": target, "parameters": parameters}});
     let beta = json!({"beta": {"start": 7, "min": 1, "max": 20}});
     // Unknown target.
     let (st, p) = post(&tokens[0], fit("nope", beta.clone())).await;
@@ -438,7 +467,8 @@ async fn the_parameter_rules_name_each_field() {
     let s = Server::start(1).await;
     let target = synthetic(&s, 0.5, json!({}), &[90.0], 0.003, 1).await;
     let refused = |parameters: Value, gw: Value| {
-        let spec = json!({"kind": "fit", "gw": gw, "fit": {"target": target, "parameters": parameters}});
+        let spec =
+            json!({"kind": "fit", "gw": gw, "fit": {"target": target, "parameters": parameters}});
         let req = s.http.post(s.url("/api/v1/jobs")).json(&spec);
         async move {
             let r = req.send().await.unwrap();
@@ -448,23 +478,60 @@ async fn the_parameter_rules_name_each_field() {
                 .as_array()
                 .unwrap()
                 .iter()
-                .map(|e| format!("{}: {}", e["field"].as_str().unwrap(), e["message"].as_str().unwrap()))
+                .map(|e| {
+                    format!(
+                        "{}: {}",
+                        e["field"].as_str().unwrap(),
+                        e["message"].as_str().unwrap()
+                    )
+                })
                 .collect::<Vec<_>>()
         }
     };
     let e = refused(json!({}), json!({})).await;
     assert!(e[0].starts_with("fit.parameters: is empty"), "{e:?}");
-    let e = refused(json!({"gamma": {"start": 1, "min": 0, "max": 2}}), json!({})).await;
-    assert!(e[0].starts_with("fit.parameters.gamma: unknown parameter"), "{e:?}");
-    let e = refused(json!({"beta": {"start": 7, "min": 0, "max": 20}}), json!({})).await;
-    assert!(e[0].starts_with("fit.parameters.beta.min: 0 is outside the model's domain"), "{e:?}");
-    let e = refused(json!({"beta": {"start": 30, "min": 1, "max": 20}}), json!({})).await;
-    assert!(e[0].starts_with("fit.parameters.beta.start: 30 is outside the bounds"), "{e:?}");
+    let e = refused(
+        json!({"gamma": {"start": 1, "min": 0, "max": 2}}),
+        json!({}),
+    )
+    .await;
+    assert!(
+        e[0].starts_with("fit.parameters.gamma: unknown parameter"),
+        "{e:?}"
+    );
+    let e = refused(
+        json!({"beta": {"start": 7, "min": 0, "max": 20}}),
+        json!({}),
+    )
+    .await;
+    assert!(
+        e[0].starts_with("fit.parameters.beta.min: 0 is outside the model's domain"),
+        "{e:?}"
+    );
+    let e = refused(
+        json!({"beta": {"start": 30, "min": 1, "max": 20}}),
+        json!({}),
+    )
+    .await;
+    assert!(
+        e[0].starts_with("fit.parameters.beta.start: 30 is outside the bounds"),
+        "{e:?}"
+    );
     // φ of the target (0.5) at or above φ_J: in the bounds of a freed φ_J, or a fixed one.
-    let e = refused(json!({"phi_j": {"start": 0.55, "min": 0.5, "max": 0.6}}), json!({})).await;
-    assert!(e[0].starts_with("fit.parameters.phi_j.min: 0.5 is outside the model's domain"), "{e:?}");
+    let e = refused(
+        json!({"phi_j": {"start": 0.55, "min": 0.5, "max": 0.6}}),
+        json!({}),
+    )
+    .await;
+    assert!(
+        e[0].starts_with("fit.parameters.phi_j.min: 0.5 is outside the model's domain"),
+        "{e:?}"
+    );
     let e = refused(json!({"beta": {}}), json!({"phi_j": 0.48})).await;
-    assert!(e[0].starts_with("gw.phi_j: 0.48 (held fixed) is not above the target's phi"), "{e:?}");
+    assert!(
+        e[0].starts_with("gw.phi_j: 0.48 (held fixed) is not above the target's phi"),
+        "{e:?}"
+    );
     // Several at once, each named.
     let e = refused(
         json!({"beta": {"start": 30, "min": 1, "max": 20}, "x": {}, "chi0": {"min": -1}}),
@@ -484,7 +551,9 @@ fn the_cli_fits_a_series_file_and_an_upload_file() {
     let spec = json!({"kind": "gw", "phi": 0.5, "gw": {"beta": 9.0},
         "protocol": {"theta_deg": [90, 180], "strain": 2}, "output": {"strains": strains}});
     std::fs::write(dir.path().join("series.csv"), common::cli_csv(&spec)).unwrap();
-    let ss = gw_run(0.5, &json!({"beta": 9.0}), &[90.0], &strains).eta12_ss.unwrap();
+    let ss = gw_run(0.5, &json!({"beta": 9.0}), &[90.0], &strains)
+        .eta12_ss
+        .unwrap();
     let fit = json!({"kind": "fit", "phi": 0.5,
         "fit": {"target": "series.csv", "parameters": {"beta": {"start": 5, "min": 1, "max": 30}}}});
     let path = dir.path().join("fit.json");
@@ -502,7 +571,11 @@ fn the_cli_fits_a_series_file_and_an_upload_file() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--eta12-ss"));
     let out = run(&["--eta12-ss", &ss.to_string()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let doc: Value = serde_json::from_slice(&out.stdout).unwrap();
     let fit = &doc["fit"];
     assert_eq!(fit["weighting"]["kind"], "unweighted");
@@ -523,12 +596,28 @@ fn the_cli_fits_a_series_file_and_an_upload_file() {
     let sigma = 0.003 * ss;
     let mut csv = String::from("time,F_parallel,F_perp\nms,mN,mN\n");
     for k in (1..=400).rev() {
-        let (f12, f32) = (force(ss + sigma * rng.normal()), force(sigma * rng.normal()));
-        csv.push_str(&format!("{},{},{}\n", -10.0 * k as f64, f12 * 1e3, f32 * 1e3));
+        let (f12, f32) = (
+            force(ss + sigma * rng.normal()),
+            force(sigma * rng.normal()),
+        );
+        csv.push_str(&format!(
+            "{},{},{}\n",
+            -10.0 * k as f64,
+            f12 * 1e3,
+            f32 * 1e3
+        ));
     }
     for p in &truth.angles[0].points {
-        let (f12, f32) = (force(p.eta12 + sigma * rng.normal()), force(p.eta32 + sigma * rng.normal()));
-        csv.push_str(&format!("{},{},{}\n", p.strain / RATE * 1e3, f12 * 1e3, f32 * 1e3));
+        let (f12, f32) = (
+            force(p.eta12 + sigma * rng.normal()),
+            force(p.eta32 + sigma * rng.normal()),
+        );
+        csv.push_str(&format!(
+            "{},{},{}\n",
+            p.strain / RATE * 1e3,
+            f12 * 1e3,
+            f32 * 1e3
+        ));
     }
     std::fs::write(dir.path().join("run180.csv"), csv).unwrap();
     let exp_path = dir.path().join("exp.json");
@@ -541,7 +630,11 @@ fn the_cli_fits_a_series_file_and_an_upload_file() {
         "--theta-deg",
         "180",
     ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let doc: Value = serde_json::from_slice(&out.stdout).unwrap();
     let fit = &doc["fit"];
     assert_eq!(fit["weighting"]["kind"], "errors");
@@ -560,5 +653,9 @@ fn the_cli_fits_a_series_file_and_an_upload_file() {
         "csv",
     ]);
     let text = String::from_utf8(out.stdout).unwrap();
-    assert!(text.starts_with("theta_deg,strain,eta12,eta32,eta12_h"), "{}", &text[..80]);
+    assert!(
+        text.starts_with("theta_deg,strain,eta12,eta32,eta12_h"),
+        "{}",
+        &text[..80]
+    );
 }

@@ -103,7 +103,11 @@ pub async fn resolve(
         list.sort_by(|a, b| a.strain.total_cmp(&b.strain));
     }
     let target = Target {
-        source: if job.kind == "dem" { "dem" } else { "experiment" },
+        source: if job.kind == "dem" {
+            "dem"
+        } else {
+            "experiment"
+        },
         name,
         phi: job.phi,
         first_usable_strain: first_usable
@@ -185,8 +189,6 @@ pub async fn residual_curves(
         curves.push(c);
     }
     let upper = curves.iter().all(|c| c.theta_deg >= 0.0);
-    let what = format!(
-        "fit residual ({quantity}: data − model) / σ over (γ, θ)"
-    );
+    let what = format!("fit residual ({quantity}: data − model) / σ over (γ, θ)");
     Ok((curves, what, upper))
 }

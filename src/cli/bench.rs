@@ -78,7 +78,20 @@ pub fn bench_gw(repeat: usize) -> ExitCode {
                 "GW shear-rotation sweep: phi = 0.55, 37 angles x 1000 strains (to 10), steady preshear, 1 thread"
             );
             print!("{}", bench::format_table(&rows));
-            ExitCode::SUCCESS
+            match bench::fits(repeat) {
+                Ok(fits) => {
+                    println!(
+                        "\nGW fits (Levenberg–Marquardt, exact solves): synthetic target at phi = 0.5, 5 angles x 200 strains (to 2), noise 0.3 % of eta12_SS, both quantities normalised, {} threads",
+                        rayon::current_num_threads()
+                    );
+                    print!("{}", bench::format_fit_table(&fits));
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(EXIT_FAILURE)
+                }
+            }
         }
         Err(e) => {
             eprintln!("error: {e}");

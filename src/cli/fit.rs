@@ -58,11 +58,7 @@ pub fn fit(args: FitArgs) -> ExitCode {
     // The target file: --target, or fit.target relative to FIT.json's folder.
     let file = match (&args.target, value["fit"]["target"].as_str()) {
         (Some(p), _) => p.clone(),
-        (None, Some(name)) => args
-            .fit
-            .parent()
-            .unwrap_or(Path::new("."))
-            .join(name),
+        (None, Some(name)) => args.fit.parent().unwrap_or(Path::new(".")).join(name),
         (None, None) => {
             return invalid(
                 &format!("job {}", args.fit.display()),
@@ -92,9 +88,11 @@ pub fn fit(args: FitArgs) -> ExitCode {
         },
         None if args.eta12_ss.is_none() => Err((
             "arguments".to_string(),
-            vec!["--eta12-ss: a series file does not carry η12_SS / η0: give it (the \
+            vec![
+                "--eta12-ss: a series file does not carry η12_SS / η0: give it (the \
                   summary's eta12_ss), or fit an upload file with --experiment"
-                .to_string()],
+                    .to_string(),
+            ],
         )),
         None => from_series(&bytes, value["phi"].as_f64(), args.eta12_ss)
             .map_err(|m| (format!("file {name}"), vec![m])),
@@ -168,11 +166,18 @@ type Read = Result<(f64, f64, Angles, &'static str), (String, Vec<String>)>;
 /// A rheometer file converted for the experiment job `exp` (as an upload would be).
 fn from_upload(exp_text: &[u8], exp: &Path, bytes: &[u8], theta_deg: &[f64]) -> Read {
     let what = format!("job {}", exp.display());
-    let parsed = job::parse(&String::from_utf8_lossy(exp_text))
-        .map_err(|e| (what.clone(), e.errors().iter().map(ToString::to_string).collect()))?;
+    let parsed = job::parse(&String::from_utf8_lossy(exp_text)).map_err(|e| {
+        (
+            what.clone(),
+            e.errors().iter().map(ToString::to_string).collect(),
+        )
+    })?;
     let profile = parsed.spec().instrument_profile.clone();
     let Some(plan) = parsed.plan().experiment().cloned() else {
-        return Err((what, vec!["kind: --experiment takes an experiment job".into()]));
+        return Err((
+            what,
+            vec!["kind: --experiment takes an experiment job".into()],
+        ));
     };
     let opts = shearlab::experiment::convert::Options {
         theta_deg: theta_deg.to_vec(),
@@ -211,8 +216,17 @@ fn from_series(
     let (_, header) = lines.next().ok_or("the file is empty")?;
     let names: Vec<&str> = header.split(',').map(str::trim).collect();
     let col = |n: &str| names.iter().position(|c| *c == n);
-    let need = |n: &str| col(n).ok_or(format!("line 1: no column {n:?} (the columns of `shearlab run`)"));
-    let (t, g, e12, e32) = (need("theta_deg")?, need("strain")?, need("eta12")?, need("eta32")?);
+    let need = |n: &str| {
+        col(n).ok_or(format!(
+            "line 1: no column {n:?} (the columns of `shearlab run`)"
+        ))
+    };
+    let (t, g, e12, e32) = (
+        need("theta_deg")?,
+        need("strain")?,
+        need("eta12")?,
+        need("eta32")?,
+    );
     let (r12, r32) = (col("eta12_err"), col("eta32_err"));
     let mut angles: Angles = Vec::new();
     for (i, line) in lines {
@@ -224,7 +238,11 @@ fn from_series(
             cells
                 .get(k)
                 .and_then(|c| c.parse::<f64>().ok())
-                .ok_or(format!("line {}: column {:?} is not a number", i + 1, names[k]))
+                .ok_or(format!(
+                    "line {}: column {:?} is not a number",
+                    i + 1,
+                    names[k]
+                ))
         };
         // A units row (`deg,1,eta0,…`) after the header.
         if i == 1 && cells.get(t).is_some_and(|c| c.parse::<f64>().is_err()) {

@@ -120,7 +120,13 @@ pub fn minimize(
         u: u.clone(),
     };
     if on_iteration(&log(0, chi2, lambda, trials, &u)).is_break() {
-        return Outcome { u, r, chi2, termination: Termination::Stopped, iterations: 0 };
+        return Outcome {
+            u,
+            r,
+            chi2,
+            termination: Termination::Stopped,
+            iterations: 0,
+        };
     }
     let termination = 'outer: loop {
         if iteration >= settings.max_iterations {
@@ -158,7 +164,11 @@ pub fn minimize(
             // Predicted decrease of ½χ² by the linear model: −δᵀg − ½δᵀAδ.
             let predicted = -(step.dot(&g)) - 0.5 * step.dot(&(&a * &step));
             let actual = 0.5 * (chi2 - chi2_trial);
-            let rho = if predicted > 0.0 { actual / predicted } else { -1.0 };
+            let rho = if predicted > 0.0 {
+                actual / predicted
+            } else {
+                -1.0
+            };
             if chi2_trial.is_finite() && actual > 0.0 && rho > 0.0 {
                 let small_step = step.norm() <= settings.xtol * (settings.xtol + u.norm());
                 let small_gain = actual <= settings.ftol * 0.5 * chi2;
@@ -212,10 +222,7 @@ pub fn covariance(j: &DMatrix<f64>, rcond: f64) -> (DMatrix<f64>, DVector<f64>, 
     let n = j.ncols();
     let svd = j.clone().svd(false, true);
     let mut s = svd.singular_values.clone();
-    let mut v_t = svd
-        .v_t
-        .clone()
-        .unwrap_or_else(|| DMatrix::identity(n, n));
+    let mut v_t = svd.v_t.clone().unwrap_or_else(|| DMatrix::identity(n, n));
     // Largest first (nalgebra does not promise an order).
     let mut order: Vec<usize> = (0..s.len()).collect();
     order.sort_by(|&a, &b| s[b].total_cmp(&s[a]));
@@ -242,19 +249,21 @@ mod tests {
     /// NIST StRD "Misra1a" (lower difficulty): y = b1 (1 − exp(−b2 x)), certified values.
     struct Misra1a;
     const X: [f64; 14] = [
-        77.6, 114.9, 141.1, 190.8, 239.9, 289.0, 332.8, 378.4, 434.8, 477.3, 536.8, 593.1,
-        689.1, 760.0,
+        77.6, 114.9, 141.1, 190.8, 239.9, 289.0, 332.8, 378.4, 434.8, 477.3, 536.8, 593.1, 689.1,
+        760.0,
     ];
     const Y: [f64; 14] = [
-        10.07, 14.73, 17.94, 23.93, 29.61, 35.18, 40.02, 44.82, 50.76, 55.05, 61.01, 66.40,
-        75.47, 81.78,
+        10.07, 14.73, 17.94, 23.93, 29.61, 35.18, 40.02, 44.82, 50.76, 55.05, 61.01, 66.40, 75.47,
+        81.78,
     ];
 
     impl Problem for Misra1a {
         fn residuals(&mut self, u: &DVector<f64>) -> DVector<f64> {
             DVector::from_iterator(
                 14,
-                X.iter().zip(Y).map(|(x, y)| u[0] * (1.0 - (-u[1] * x).exp()) - y),
+                X.iter()
+                    .zip(Y)
+                    .map(|(x, y)| u[0] * (1.0 - (-u[1] * x).exp()) - y),
             )
         }
         fn jacobian(&mut self, u: &DVector<f64>, _r: &DVector<f64>) -> DMatrix<f64> {
@@ -276,9 +285,21 @@ mod tests {
             );
             assert!(out.termination.converged(), "{:?}", out.termination);
             // Certified: b1 = 2.3894212918E+02, b2 = 5.5015643181E-04, RSS 1.2455138894E-01.
-            assert!((out.u[0] / 2.3894212918e2 - 1.0).abs() < 1e-7, "{}", out.u[0]);
-            assert!((out.u[1] / 5.5015643181e-4 - 1.0).abs() < 1e-7, "{}", out.u[1]);
-            assert!((out.chi2 / 1.2455138894e-1 - 1.0).abs() < 1e-8, "{}", out.chi2);
+            assert!(
+                (out.u[0] / 2.3894212918e2 - 1.0).abs() < 1e-7,
+                "{}",
+                out.u[0]
+            );
+            assert!(
+                (out.u[1] / 5.5015643181e-4 - 1.0).abs() < 1e-7,
+                "{}",
+                out.u[1]
+            );
+            assert!(
+                (out.chi2 / 1.2455138894e-1 - 1.0).abs() < 1e-8,
+                "{}",
+                out.chi2
+            );
             // Certified standard deviations 2.7070075241E+00 and 7.2668688436E-06, from
             // (JᵀJ)⁻¹ scaled by RSS / (n − p).
             let j = Misra1a.jacobian(&out.u, &out.r);
@@ -293,10 +314,17 @@ mod tests {
     struct Line(Vec<(f64, f64)>);
     impl Problem for Line {
         fn residuals(&mut self, u: &DVector<f64>) -> DVector<f64> {
-            DVector::from_iterator(self.0.len(), self.0.iter().map(|(x, y)| u[0] + u[1] * x - y))
+            DVector::from_iterator(
+                self.0.len(),
+                self.0.iter().map(|(x, y)| u[0] + u[1] * x - y),
+            )
         }
         fn jacobian(&mut self, _u: &DVector<f64>, _r: &DVector<f64>) -> DMatrix<f64> {
-            DMatrix::from_fn(self.0.len(), 2, |i, k| if k == 0 { 1.0 } else { self.0[i].0 })
+            DMatrix::from_fn(
+                self.0.len(),
+                2,
+                |i, k| if k == 0 { 1.0 } else { self.0[i].0 },
+            )
         }
     }
 

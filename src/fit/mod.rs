@@ -132,8 +132,7 @@ mod tests {
             self.0 ^= self.0 >> 12;
             self.0 ^= self.0 << 25;
             self.0 ^= self.0 >> 27;
-            ((self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 + 0.5)
-                / (1u64 << 53) as f64
+            ((self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
         }
         fn normal(&mut self) -> f64 {
             let (u, v) = (self.uniform(), self.uniform());
@@ -160,8 +159,16 @@ mod tests {
                     theta_deg: a.theta_deg,
                     eta12_ss: ss,
                     strain: a.points.iter().map(|p| p.strain).collect(),
-                    eta12: a.points.iter().map(|p| p.eta12 + sigma * rng.normal()).collect(),
-                    eta32: a.points.iter().map(|p| p.eta32 + sigma * rng.normal()).collect(),
+                    eta12: a
+                        .points
+                        .iter()
+                        .map(|p| p.eta12 + sigma * rng.normal())
+                        .collect(),
+                    eta32: a
+                        .points
+                        .iter()
+                        .map(|p| p.eta32 + sigma * rng.normal())
+                        .collect(),
                     eta12_err: Some(vec![sigma; a.points.len()]),
                     eta32_err: Some(vec![sigma; a.points.len()]),
                 })
@@ -169,7 +176,12 @@ mod tests {
         }
     }
 
-    fn plan(phi: f64, data: FitData, parameters: serde_json::Value, gw: serde_json::Value) -> FitPlan {
+    fn plan(
+        phi: f64,
+        data: FitData,
+        parameters: serde_json::Value,
+        gw: serde_json::Value,
+    ) -> FitPlan {
         let thetas: Vec<f64> = data.angles.iter().map(|a| a.theta_deg).collect();
         let spec = json!({"kind": "fit", "phi": phi, "gw": gw,
             "protocol": {"theta_deg": thetas, "strain": 2.0},
@@ -179,7 +191,9 @@ mod tests {
     }
 
     fn run(plan: &FitPlan) -> FitResult {
-        fit(plan, &mut |_| ControlFlow::Continue(())).unwrap().result
+        fit(plan, &mut |_| ControlFlow::Continue(()))
+            .unwrap()
+            .result
     }
 
     const THETAS: [f64; 5] = [60.0, 90.0, 120.0, 150.0, 180.0];
@@ -198,7 +212,11 @@ mod tests {
         for (name, truth) in [("beta", 7.0), ("chi0", 2.3)] {
             let q = r.parameters.iter().find(|q| q.name == name).unwrap();
             let e = q.stderr.unwrap();
-            assert!((q.value - truth).abs() < 3.0 * e, "{name} {} ± {e}", q.value);
+            assert!(
+                (q.value - truth).abs() < 3.0 * e,
+                "{name} {} ± {e}",
+                q.value
+            );
             assert!(e < 0.1 * truth, "{name} error {e}");
         }
         // 1000 values: χ²/dof is 1 ± 0.045 at 1σ.
@@ -220,7 +238,10 @@ mod tests {
                 json!({}),
             );
             let r = run(&p);
-            r.parameters.iter().map(|q| q.stderr.unwrap()).collect::<Vec<_>>()
+            r.parameters
+                .iter()
+                .map(|q| q.stderr.unwrap())
+                .collect::<Vec<_>>()
         };
         let (one, two) = (errors(0.002), errors(0.004));
         for (a, b) in one.iter().zip(&two) {
@@ -245,7 +266,9 @@ mod tests {
         let flagged = &r.identifiability.flags;
         assert!(
             flagged.iter().any(|f| f.parameters.len() == 2)
-                || r.parameters.iter().any(|q| q.stderr.is_none_or(|e| e > q.max - q.min)),
+                || r.parameters
+                    .iter()
+                    .any(|q| q.stderr.is_none_or(|e| e > q.max - q.min)),
             "{flagged:?}"
         );
         // The best-fixed direction: ∝ (1, −k) in (ln α0, ln φ_rcp) at the fitted values.
@@ -253,7 +276,11 @@ mod tests {
         let x = 0.45 / phi_rcp;
         let k = 2.0 * x / (1.0 - x);
         let want = format!("alpha0^-{:.2} · phi_rcp", 1.0 / k);
-        assert_eq!(r.identifiability.best_fixed, want, "{:?}", r.identifiability);
+        assert_eq!(
+            r.identifiability.best_fixed, want,
+            "{:?}",
+            r.identifiability
+        );
         // And the fitted α(φ) is the true one, whatever the split.
         let alpha = r.parameters[0].value / (1.0 - x).powi(2);
         let truth = 2.4 / (1.0f64 - 0.45 / 0.65).powi(2);

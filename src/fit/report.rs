@@ -310,7 +310,11 @@ fn identifiability(
     }
     let smax = sv.max().max(f64::MIN_POSITIVE);
     let row = |k: usize| -> Vec<f64> { (0..n).map(|c| v_t[(k, c)]).collect() };
-    let best_fixed = if n > 0 { monomial(&names, &row(0)) } else { String::new() };
+    let best_fixed = if n > 0 {
+        monomial(&names, &row(0))
+    } else {
+        String::new()
+    };
     let worst_fixed = if n > 0 {
         monomial(&names, &row(n - 1))
     } else {
@@ -365,7 +369,10 @@ fn residuals(plan: &FitPlan, at_best: &Evaluation) -> Vec<AngleResiduals> {
         };
         for q in &plan.quantities {
             // Stored as data − model: positive where the data lie above the fit.
-            let r: Vec<f64> = at_best.r.as_slice()[at..at + n].iter().map(|x| -x).collect();
+            let r: Vec<f64> = at_best.r.as_slice()[at..at + n]
+                .iter()
+                .map(|x| -x)
+                .collect();
             res.chi2 += r.iter().map(|x| x * x).sum::<f64>();
             match q {
                 FitQuantity::Eta12 => res.eta12 = Some(r),

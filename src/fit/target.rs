@@ -114,7 +114,11 @@ pub fn complete(value: &mut Value, target: &Target) -> Result<(), Vec<FieldError
         ));
     }
     let mut angles = Vec::new();
-    for a in target.angles.iter().filter(|a| chosen.contains(&a.theta_deg)) {
+    for a in target
+        .angles
+        .iter()
+        .filter(|a| chosen.contains(&a.theta_deg))
+    {
         let used: Vec<&Point> = a
             .points
             .iter()

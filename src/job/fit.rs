@@ -220,7 +220,13 @@ fn domain(name: &str, phi: f64) -> (f64, bool, f64, bool, &'static str) {
     match name {
         "alpha0" | "chi0" => (0.0, false, 1e6, false, ""),
         // At β = 0 the fabric's trace is conserved and the steady state is not unique.
-        "beta" => (0.0, true, 1e4, false, ": at beta = 0 the steady state is not unique"),
+        "beta" => (
+            0.0,
+            true,
+            1e4,
+            false,
+            ": at beta = 0 the steady state is not unique",
+        ),
         "phi_j" => (
             phi,
             true,
@@ -248,7 +254,9 @@ fn in_domain(name: &str, phi: f64, v: f64) -> Result<(), String> {
     if below || above {
         let l = if lo_open { "(" } else { "[" };
         let h = if hi_open { ")" } else { "]" };
-        return Err(format!("{v} is outside the model's domain {l}{lo}, {hi}{h}{why}"));
+        return Err(format!(
+            "{v} is outside the model's domain {l}{lo}, {hi}{h}{why}"
+        ));
     }
     Ok(())
 }
@@ -278,7 +286,11 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
         );
     }
     if fit.target.trim().is_empty() {
-        fail(&mut e, "fit.target", "is empty: give the id of the job fitted to");
+        fail(
+            &mut e,
+            "fit.target",
+            "is empty: give the id of the job fitted to",
+        );
     }
     let gw = spec.gw.unwrap_or_default();
     if gw.method != super::GwMethod::Exact {
@@ -317,10 +329,7 @@ fn validate_parameters(spec: &JobSpec, fit: &FitSpec, gw: &GwParams, e: &mut Vec
         fail(
             e,
             "fit.parameters",
-            format!(
-                "is empty: free at least one of {}",
-                PARAMETERS.join(", ")
-            ),
+            format!("is empty: free at least one of {}", PARAMETERS.join(", ")),
         );
     }
     for (name, p) in &fit.parameters {
@@ -355,7 +364,11 @@ fn validate_parameters(spec: &JobSpec, fit: &FitSpec, gw: &GwParams, e: &mut Vec
         }
         let start = p.start.unwrap_or(get(gw, name));
         if !start.is_finite() {
-            fail(e, format!("{path}.start"), format!("{start} is not a finite number"));
+            fail(
+                e,
+                format!("{path}.start"),
+                format!("{start} is not a finite number"),
+            );
         } else if ok && !(min..=max).contains(&start) {
             fail(
                 e,
@@ -391,7 +404,11 @@ fn validate_parameters(spec: &JobSpec, fit: &FitSpec, gw: &GwParams, e: &mut Vec
 fn validate_fit_to(fit: &FitSpec, e: &mut Vec<FieldError>) {
     let to = &fit.fit_to;
     if to.quantities.is_empty() {
-        fail(e, "fit.fit_to.quantities", "is empty: fit eta12, eta32 or both");
+        fail(
+            e,
+            "fit.fit_to.quantities",
+            "is empty: fit eta12, eta32 or both",
+        );
     }
     for (i, q) in to.quantities.iter().enumerate() {
         if to.quantities[..i].contains(q) {
@@ -404,7 +421,7 @@ fn validate_fit_to(fit: &FitSpec, e: &mut Vec<FieldError>) {
     }
     for (field, v) in [("strain_min", to.strain_min), ("strain_max", to.strain_max)] {
         if let Some(v) = v
-            && !(v.is_finite() && v >= 0.0 && v <= super::validate::MAX_STRAIN)
+            && !(v.is_finite() && (0.0..=super::validate::MAX_STRAIN).contains(&v))
         {
             fail(
                 e,
@@ -425,7 +442,11 @@ fn validate_fit_to(fit: &FitSpec, e: &mut Vec<FieldError>) {
     if let Some(list) = &to.theta_deg
         && list.is_empty()
     {
-        fail(e, "fit.fit_to.theta_deg", "is empty: omit it to fit every angle");
+        fail(
+            e,
+            "fit.fit_to.theta_deg",
+            "is empty: omit it to fit every angle",
+        );
     }
 }
 
@@ -482,11 +503,14 @@ fn validate_data(spec: &JobSpec, fit: &FitSpec, data: &FitData, e: &mut Vec<Fiel
         }
         let mut prev = f64::NEG_INFINITY;
         for (k, &s) in a.strain.iter().enumerate() {
-            if !(s.is_finite() && s >= 0.0 && s <= spec.protocol.strain) {
+            if !(s.is_finite() && (0.0..=spec.protocol.strain).contains(&s)) {
                 fail(
                     e,
                     format!("{path}.strain[{k}]"),
-                    format!("{s} is outside [0, protocol.strain = {}]", spec.protocol.strain),
+                    format!(
+                        "{s} is outside [0, protocol.strain = {}]",
+                        spec.protocol.strain
+                    ),
                 );
                 break;
             }
