@@ -245,7 +245,7 @@ pub async fn get_figure(
         "polar-residual" => {
             let (curves, what, upper) = super::fit::residual_curves(&state, &id).await?;
             let half = if upper { Half::Upper } else { Half::Full };
-            let grid = polar_grid(&curves, Quantity::Eta12, half, 1.0, rings, None);
+            let grid = polar_grid(&curves, Quantity::Eta12, half, 1.0, rings, strain_max);
             svg::polar(&grid, &title(&what))
         }
         "features" => svg::features(
