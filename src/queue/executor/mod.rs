@@ -99,7 +99,7 @@ impl Executor {
     /// simulation this executor sends to the cluster, [`super::PRIORITY_EXPENSIVE`] else.
     pub fn priority(&self, job: &Job) -> i64 {
         match job.plan() {
-            Plan::Gw(_) => super::PRIORITY_CHEAP,
+            Plan::Gw(_) | Plan::Fit(_) => super::PRIORITY_CHEAP,
             Plan::Experiment(_) => super::PRIORITY_EXPENSIVE,
             Plan::Dem(plan) => match self {
                 Executor::Slurm(c) if Self::cluster_can_run(plan) => {
