@@ -196,7 +196,9 @@ pub async fn create_job(
     })?;
     let text = std::str::from_utf8(&body)
         .map_err(|e| ApiError::Malformed(format!("the body is not UTF-8: {e}")))?;
-    let spec = job::parse(text)?;
+    // A fit's target is read from the store and written into its spec first.
+    let resolved = super::fit::resolve(&state, &caller, text).await?;
+    let spec = job::parse(resolved.as_deref().unwrap_or(text))?;
     let cost = job::cost::estimate(spec.plan(), None);
     check_cost(&state.limits, &cost)?;
     check_points_quota(&state, &caller.lab, cost.points).await?;
@@ -244,7 +246,7 @@ pub async fn create_job(
         // An experiment waits for its data; no worker ever claims it.
         status: match spec.kind {
             Kind::Experiment => JobStatus::AwaitingData,
-            Kind::Gw | Kind::Dem => JobStatus::Queued,
+            Kind::Gw | Kind::Dem | Kind::Fit => JobStatus::Queued,
         },
         lab: caller.lab.clone(),
         token: caller.token.as_ref().map(|t| ActiveBudget {

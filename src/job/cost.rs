@@ -54,6 +54,12 @@ pub fn estimate(plan: &Plan, file_particles: Option<usize>) -> Cost {
                 points: d.preshear_outputs.len() as f64 + angles * d.branch_outputs.len() as f64,
             }
         }
+        // A fit stores its fitted series on the target's own strains and angles.
+        Plan::Fit(f) => Cost {
+            particle_strain: 0.0,
+            memory_bytes: 0.0,
+            points: f.data.angles.iter().map(|a| a.strain.len()).sum::<usize>() as f64,
+        },
         Plan::Experiment(_) => Cost {
             particle_strain: 0.0,
             memory_bytes: 0.0,
