@@ -283,7 +283,7 @@ impl SparseCholesky {
 mod tests {
     use super::*;
     use crate::dem::cells::neighbours;
-    use crate::dem::linalg::{Generalised, dot};
+    use crate::dem::linalg::{Generalised, TaskSizes, dot};
     use crate::dem::packing::generate;
     use crate::dem::resistance::{Hydrodynamics, PairGeometry, assemble, strain_forces};
     use nalgebra::Matrix3;
@@ -310,7 +310,7 @@ mod tests {
         let mut e_inf = Matrix3::zeros();
         e_inf[(0, 1)] = 0.5;
         e_inf[(1, 0)] = 0.5;
-        let mut f = strain_forces(&p.radii, &pairs, &h, &e_inf);
+        let mut f = strain_forces(&p.radii, &pairs, &h, &e_inf, TaskSizes::PRODUCTION);
         // Plus forces and torques on every particle, as contact springs give.
         for (k, v) in f.iter_mut().enumerate() {
             let x = k as f64;
@@ -320,7 +320,7 @@ mod tests {
     }
 
     fn norm(v: &[Vector6<f64>]) -> f64 {
-        dot(v, v).sqrt()
+        dot(v, v, TaskSizes::PRODUCTION.light).sqrt()
     }
 
     fn residual(m: &ResistanceMatrix, u: &[Vector6<f64>], f: &[Vector6<f64>]) -> f64 {

@@ -19,16 +19,14 @@
 //! reproducible whatever the thread pool. The conjugate gradient's passes give each thread
 //! the same range of rows every time ([`linalg::map_chunks`]), and every loop runs on the
 //! calling thread below a size where a task outweighs rayon's overhead
-//! ([`linalg::ROWS_PER_TASK`]).
+//! ([`linalg::TaskSizes`]).
 
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 use rayon::prelude::*;
 
 use super::linalg::Generalised;
 use super::linalg::SolveError;
-use super::linalg::{
-    self, BlockRows, CgWorkspace, LIGHT_PER_TASK, Operator, PAIRS_PER_TASK, ROWS_PER_TASK, RowBlock,
-};
+use super::linalg::{self, BlockRows, CgWorkspace, Operator, RowBlock, TaskSizes};
 use super::lubrication::{
     BlockCoefficients, CoefficientTable, CompactPair, GapFactors, II, IJ, JI, JJ, LubricationModel,
     compact_pair_resistance,
@@ -173,7 +171,7 @@ fn drag(a: f64) -> Matrix6<f64> {
 /// skipped).
 pub fn assemble(radii: &[f64], pairs: &[PairGeometry], h: &Hydrodynamics) -> ResistanceMatrix {
     let mut m = ResistanceMatrix::default();
-    m.assemble_into(radii, pairs, h);
+    m.assemble_into(radii, pairs, h, TaskSizes::PRODUCTION);
     m
 }
 
@@ -208,8 +206,14 @@ fn row_structure(
 
 impl ResistanceMatrix {
     /// Assemble R_FU for particles of `radii` and the given pairs (out-of-range pairs are
-    /// skipped) into this matrix, reusing its memory.
-    pub fn assemble_into(&mut self, radii: &[f64], pairs: &[PairGeometry], h: &Hydrodynamics) {
+    /// skipped) into this matrix, reusing its memory; the loops split into `tasks`.
+    pub fn assemble_into(
+        &mut self,
+        radii: &[f64],
+        pairs: &[PairGeometry],
+        h: &Hydrodynamics,
+        tasks: TaskSizes,
+    ) {
         let n = radii.len();
         let table = CoefficientTable::new(radii);
         let ResistanceMatrix {
@@ -231,7 +235,7 @@ impl ResistanceMatrix {
         kept.extend((0..pairs.len()).filter(|&k| h.in_range(pairs[k].reduced_gap)));
         // The pair blocks in parallel (order kept).
         kept.par_iter()
-            .with_min_len(PAIRS_PER_TASK)
+            .with_min_len(tasks.pairs)
             .map(|&k| {
                 let p = &pairs[k];
                 let gap = h.factors(p.reduced_gap).expect("in range");
@@ -251,7 +255,7 @@ impl ResistanceMatrix {
         let (row_ptr, source, compact) = (&*row_ptr, &*source, &*compact);
         (0..n)
             .into_par_iter()
-            .with_min_len(ROWS_PER_TASK)
+            .with_min_len(tasks.rows)
             .map(|k| {
                 let mut d = drag(radii[k]);
                 for &s in &source[row_ptr[k]..row_ptr[k + 1]] {
@@ -262,7 +266,7 @@ impl ResistanceMatrix {
                 d
             })
             .collect_into_vec(diagonal);
-        fill_rows(blocks, source, rows);
+        fill_rows(blocks, source, rows, tasks.light);
     }
 
     /// The matrix of these blocks (each off-diagonal block R_ij also stands for R_ji).
@@ -280,7 +284,12 @@ impl ResistanceMatrix {
             &mut s.source,
             &mut s.fill,
         );
-        fill_rows(&m.pairs, &s.source, &mut m.rows.entries);
+        fill_rows(
+            &m.pairs,
+            &s.source,
+            &mut m.rows.entries,
+            TaskSizes::PRODUCTION.light,
+        );
         m
     }
 
@@ -290,11 +299,12 @@ impl ResistanceMatrix {
     }
 }
 
-/// The rows' entries from their sources (R_ij in the row of i, R_ijᵀ in the row of j).
-fn fill_rows(pairs: &[PairBlock], source: &[u32], rows: &mut Vec<RowBlock>) {
+/// The rows' entries from their sources (R_ij in the row of i, R_ijᵀ in the row of j), in
+/// tasks of at least `min_entries`.
+fn fill_rows(pairs: &[PairBlock], source: &[u32], rows: &mut Vec<RowBlock>, min_entries: usize) {
     source
         .par_iter()
-        .with_min_len(LIGHT_PER_TASK)
+        .with_min_len(min_entries)
         .map(|&s| {
             let p = &pairs[s as usize / 2];
             if s % 2 == 0 {
@@ -363,11 +373,12 @@ pub fn strain_forces(
     pairs: &[PairGeometry],
     h: &Hydrodynamics,
     e_inf: &Matrix3<f64>,
+    tasks: TaskSizes,
 ) -> Generalised {
     let table = CoefficientTable::new(radii);
     let terms: Vec<Option<[Vector6<f64>; 2]>> = pairs
         .par_iter()
-        .with_min_len(PAIRS_PER_TASK)
+        .with_min_len(tasks.pairs)
         .map(|p| {
             // Only lubricated pairs carry strain terms; contacts use dashpots (§2.1).
             if p.reduced_gap <= 0.0 {
@@ -474,7 +485,10 @@ mod tests {
                 let (radii, pairs) = two_spheres(ai, aj, 0.01, n);
                 let h = Hydrodynamics::default();
                 let m = assemble(&radii, &pairs, &h);
-                let u = solve(&m, &strain_forces(&radii, &pairs, &h, &e_inf));
+                let u = solve(
+                    &m,
+                    &strain_forces(&radii, &pairs, &h, &e_inf, TaskSizes::PRODUCTION),
+                );
                 let r = (2.0 + 0.01) * 0.5 * (ai + aj);
                 let affine = n.dot(&(e_inf * n)) * r;
                 let ui = u[0].fixed_rows::<3>(0).into_owned();
@@ -498,7 +512,7 @@ mod tests {
         let radii = vec![1.0, 1.4, 1.0];
         let h = Hydrodynamics::default();
         let m = assemble(&radii, &[], &h);
-        let f = strain_forces(&radii, &[], &h, &Matrix3::identity());
+        let f = strain_forces(&radii, &[], &h, &Matrix3::identity(), TaskSizes::PRODUCTION);
         let u = solve(&m, &f);
         assert!(u.iter().all(|v| v.norm() == 0.0));
     }
@@ -530,7 +544,7 @@ mod tests {
         let mut e_inf = Matrix3::zeros();
         e_inf[(0, 1)] = 0.5;
         e_inf[(1, 0)] = 0.5;
-        let f = strain_forces(&p.radii, &pairs, &h, &e_inf);
+        let f = strain_forces(&p.radii, &pairs, &h, &e_inf, TaskSizes::PRODUCTION);
         let mut u = vec![Vector6::zeros(); p.radii.len()];
         let iterations = m.solve_pcg(&f, &mut u, 1e-12, 5000).unwrap();
         assert!(iterations > 0);

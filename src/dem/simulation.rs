@@ -17,7 +17,7 @@ use super::cells::neighbours;
 use super::contact::{ContactForce, ContactLaw, ContactState, StretchIncrement};
 use super::lees_edwards::LeesEdwardsBox;
 use super::lfdem::RestartContact;
-use super::linalg::{PAIRS_PER_TASK, SolveError};
+use super::linalg::{SolveError, TaskSizes};
 use super::lubrication::{CoefficientTable, CompactPair, GapFactors, compact_pair_resistance};
 use super::resistance::{
     ContactDamping, Hydrodynamics, LinearSolver, PairGeometry, ResistanceMatrix, strain_forces,
@@ -238,6 +238,9 @@ pub struct Simulation {
     /// Strain of the last output (the tuning's Δγ).
     last_output: f64,
     solver: Solver,
+    /// How the parallel loops split into rayon tasks (production's sizes unless a test
+    /// sets others with [`Self::set_task_sizes`]; results do not depend on them).
+    tasks: TaskSizes,
     /// Resistance coefficients by radius class (the radii never change).
     coefficients: CoefficientTable,
     /// The matrix of the last solve, reassembled in place by the next one (its memory is
@@ -329,6 +332,7 @@ impl Simulation {
             tuning: None,
             last_output: 0.0,
             solver: Solver::new(numerics.solver, numerics.disp_max),
+            tasks: TaskSizes::PRODUCTION,
             coefficients,
             spare_matrix: ResistanceMatrix::default(),
             warm: None,
@@ -407,7 +411,18 @@ impl Simulation {
     pub fn set_numerics(&mut self, numerics: Numerics) {
         self.numerics = numerics;
         self.solver = Solver::new(numerics.solver, numerics.disp_max);
+        self.solver.set_task_sizes(self.tasks);
         self.warm = None;
+    }
+
+    /// Split the parallel loops of the steps to come (assembly, pair loops, solver) into
+    /// tasks of these sizes instead of production's ([`TaskSizes::PRODUCTION`]). The
+    /// results are the same bits whatever the sizes; this is for exercising the parallel
+    /// split on systems too small to reach production's sizes
+    /// ([`TaskSizes::ONE_CHUNK`]), not for tuning.
+    pub fn set_task_sizes(&mut self, tasks: TaskSizes) {
+        self.tasks = tasks;
+        self.solver.set_task_sizes(tasks);
     }
 
     pub fn numerics(&self) -> Numerics {
@@ -793,7 +808,7 @@ impl Simulation {
     fn geometries(&self, positions: &[Vector3<f64>]) -> Vec<Geometry> {
         self.pairs
             .par_iter()
-            .with_min_len(PAIRS_PER_TASK)
+            .with_min_len(self.tasks.pairs)
             .map(|p| self.geometry_of(positions, p.i, p.j))
             .collect()
     }
@@ -822,7 +837,7 @@ impl Simulation {
         let t = cpu_time::ProcessTime::now();
         let pair_geometry = self.pair_geometry(geometry);
         let mut m = std::mem::take(&mut self.spare_matrix);
-        m.assemble_into(&self.radii, &pair_geometry, &self.hydro);
+        m.assemble_into(&self.radii, &pair_geometry, &self.hydro, self.tasks);
         let (hydro, springs, dashpots) = self.right_hand_sides(geometry, &pair_geometry);
         let f: Velocities = (0..self.radii.len())
             .map(|k| hydro[k] + springs[k] + dashpots[k])
@@ -859,7 +874,13 @@ impl Simulation {
         pair_geometry: &[PairGeometry],
     ) -> (Velocities, Velocities, Velocities) {
         let n = self.radii.len();
-        let hydro = strain_forces(&self.radii, pair_geometry, &self.hydro, &self.strain_rate());
+        let hydro = strain_forces(
+            &self.radii,
+            pair_geometry,
+            &self.hydro,
+            &self.strain_rate(),
+            self.tasks,
+        );
         let mut springs = vec![Vector6::zeros(); n];
         let mut dashpots = vec![Vector6::zeros(); n];
         let omega = self.fluid_rotation();
@@ -1640,6 +1661,7 @@ mod threads {
                 },
             )
             .unwrap();
+            sim.set_task_sizes(TaskSizes::ONE_CHUNK);
             let mut bits = Vec::new();
             for k in 1..=3 {
                 let o = sim.advance_to(0.01 * k as f64).unwrap();
@@ -1662,8 +1684,8 @@ mod threads {
 
     #[test]
     fn one_and_two_threads_give_the_same_bits() {
-        // Chunks of 64 particles and pairs: several chunks per loop, so two threads do
-        // split the work; the results must not depend on it (checkpoint/resume relies on
+        // Tasks of one chunk (64 particles or pairs): several tasks per loop, so two threads
+        // do split the work; the results must not depend on it (checkpoint/resume relies on
         // runs being reproducible to the bit).
         for solver in [LinearSolver::Pcg { rel_tol: None }, LinearSolver::Cholesky] {
             let one = run_bits(1, solver);

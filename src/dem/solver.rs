@@ -5,7 +5,7 @@
 use nalgebra::{Matrix6, Vector6};
 
 use super::cholesky::SparseCholesky;
-use super::linalg::{self, CgWorkspace, SolveError};
+use super::linalg::{self, CgWorkspace, SolveError, TaskSizes};
 use super::resistance::{LinearSolver, ResistanceMatrix, step_tolerance};
 
 /// Iteration cap of the conjugate gradient (far above what a converging solve needs: a few
@@ -49,6 +49,12 @@ impl Solver {
         }
     }
 
+    /// Split the preconditioner and the conjugate gradient's passes into tasks of these
+    /// sizes (production's by default; results do not depend on them).
+    pub fn set_task_sizes(&mut self, tasks: TaskSizes) {
+        self.work.tasks = tasks;
+    }
+
     /// Factorise R (Cholesky) or invert its diagonal blocks (PCG's preconditioner).
     pub fn prepare(&mut self, m: &ResistanceMatrix) -> Result<(), SolveError> {
         match self.kind {
@@ -59,7 +65,11 @@ impl Solver {
                 self.counters.reuses += self.cholesky.reused - r;
             }
             LinearSolver::Pcg { .. } => {
-                linalg::block_jacobi_into(&m.diagonal, &mut self.preconditioner)?;
+                linalg::block_jacobi_into(
+                    &m.diagonal,
+                    &mut self.preconditioner,
+                    self.work.tasks.rows,
+                )?;
             }
         }
         Ok(())

@@ -85,6 +85,7 @@ mod tests {
     use super::*;
     use crate::dem::cells::neighbours;
     use crate::dem::lfdem;
+    use crate::dem::linalg::TaskSizes;
     use crate::dem::resistance::{assemble, strain_forces};
 
     fn pairs_of(c: &lfdem::Configuration, h: &Hydrodynamics) -> Vec<PairGeometry> {
@@ -123,7 +124,7 @@ mod tests {
         e_inf[(0, 1)] = 0.5;
         e_inf[(1, 0)] = 0.5;
         let m = assemble(&c.radii, &pairs, &h);
-        let f = strain_forces(&c.radii, &pairs, &h, &e_inf);
+        let f = strain_forces(&c.radii, &pairs, &h, &e_inf, TaskSizes::PRODUCTION);
         let mut v = vec![Vector6::zeros(); c.radii.len()];
         m.solve_pcg(&f, &mut v, 1e-13, 10_000).unwrap();
         let speed = v
@@ -179,7 +180,7 @@ mod tests {
             &zero,
             RotationalStresslet::JeffreyOnishi,
         );
-        let f = strain_forces(&c.radii, &pairs, &h, &e_inf);
+        let f = strain_forces(&c.radii, &pairs, &h, &e_inf, TaskSizes::PRODUCTION);
         let power: f64 = f.iter().zip(&v).map(|(a, b)| a.dot(b)).sum();
         let lhs = s_gu.dot(&e_inf);
         assert!(

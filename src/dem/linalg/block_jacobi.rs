@@ -5,24 +5,26 @@ use nalgebra::Matrix6;
 use rayon::prelude::*;
 
 use super::SolveError;
-use super::parallel::ROWS_PER_TASK;
+use super::parallel::TaskSizes;
 
 /// Inverses of the diagonal blocks (each SPD: drag plus PSD pair contributions).
 pub fn block_jacobi(diagonal: &[Matrix6<f64>]) -> Result<Vec<Matrix6<f64>>, SolveError> {
     let mut out = Vec::new();
-    block_jacobi_into(diagonal, &mut out)?;
+    block_jacobi_into(diagonal, &mut out, TaskSizes::PRODUCTION.rows)?;
     Ok(out)
 }
 
-/// [`block_jacobi`] into `out`, reusing its memory. A block that is not positive definite
-/// (NaN in its place) is reported by the first such particle.
+/// [`block_jacobi`] into `out`, reusing its memory, in tasks of at least `min_rows` rows. A
+/// block that is not positive definite (NaN in its place) is reported by the first such
+/// particle.
 pub fn block_jacobi_into(
     diagonal: &[Matrix6<f64>],
     out: &mut Vec<Matrix6<f64>>,
+    min_rows: usize,
 ) -> Result<(), SolveError> {
     diagonal
         .par_iter()
-        .with_min_len(ROWS_PER_TASK)
+        .with_min_len(min_rows)
         .map(|d| spd_inverse(d).unwrap_or(Matrix6::from_element(f64::NAN)))
         .collect_into_vec(out);
     match out.iter().position(|b| b[(0, 0)].is_nan()) {

@@ -5,32 +5,39 @@ use nalgebra::{Matrix6, Vector6};
 use rayon::prelude::*;
 
 use super::parallel::{
-    CHUNK, LIGHT_PER_TASK, ROWS_PER_TASK, dot, map_chunks, on_threads, split_at_bounds,
-    task_bounds, task_count,
+    CHUNK, TaskSizes, dot, map_chunks, on_threads, split_at_bounds, task_bounds, task_count,
 };
 use super::{Generalised, Operator, SolveError};
 
 /// y = A x, each row from [`Operator::rows_product`].
 pub fn apply(a: &impl Operator, x: &[Vector6<f64>], y: &mut [Vector6<f64>]) {
-    apply_dot(a, x, y);
+    apply_dot(a, x, y, TaskSizes::PRODUCTION.rows);
 }
 
-/// y = A x and x·y (partial sums per chunk, added in order).
-pub fn apply_dot(a: &impl Operator, x: &[Vector6<f64>], y: &mut [Vector6<f64>]) -> f64 {
-    let partial = map_chunks(y, ROWS_PER_TASK, |chunk, ys| {
+/// y = A x and x·y (partial sums per chunk, added in order), in tasks of at least
+/// `min_rows` rows.
+pub fn apply_dot(
+    a: &impl Operator,
+    x: &[Vector6<f64>],
+    y: &mut [Vector6<f64>],
+    min_rows: usize,
+) -> f64 {
+    let partial = map_chunks(y, min_rows, |chunk, ys| {
         a.rows_product(chunk * CHUNK, x, ys)
     });
     partial.iter().sum()
 }
 
 /// The vectors of the conjugate gradient (residual, preconditioned residual, direction,
-/// and A times the direction), kept by the solver so that a solve allocates nothing.
+/// and A times the direction), kept by the solver so that a solve allocates nothing, and
+/// the sizes of the tasks its passes split into (the default: production's).
 #[derive(Debug, Clone, Default)]
 pub struct CgWorkspace {
     r: Generalised,
     z: Generalised,
     p: Generalised,
     ap: Generalised,
+    pub tasks: TaskSizes,
 }
 
 /// Solve A u = f by conjugate gradients preconditioned with the block-diagonal M⁻¹
@@ -51,23 +58,24 @@ pub fn pcg(
     work: &mut CgWorkspace,
 ) -> Result<usize, SolveError> {
     let n = a.rows();
-    let norm_f = dot(f, f).sqrt();
+    let tasks = work.tasks;
+    let norm_f = dot(f, f, tasks.light).sqrt();
     if norm_f == 0.0 {
         u.iter_mut().for_each(|x| *x = Vector6::zeros());
         return Ok(0);
     }
-    let CgWorkspace { r, z, p, ap } = work;
+    let CgWorkspace { r, z, p, ap, .. } = work;
     ap.clear();
     ap.resize(n, Vector6::zeros());
-    apply(a, u, ap);
+    apply_dot(a, u, ap, tasks.rows);
     r.clear();
     r.extend(f.iter().zip(ap.iter()).map(|(a, b)| a - b));
     z.clear();
     z.extend(r.iter().zip(preconditioner).map(|(x, m)| m * x));
     p.clear();
     p.extend_from_slice(z);
-    let mut rz = dot(r, z);
-    let mut rr = dot(r, r);
+    let mut rz = dot(r, z, tasks.light);
+    let mut rr = dot(r, r, tasks.light);
     for iteration in 0..=max_iterations {
         let res = rr.sqrt();
         if !res.is_finite() {
@@ -76,7 +84,7 @@ pub fn pcg(
         if res <= rtol * norm_f {
             return Ok(iteration);
         }
-        let pap = apply_dot(a, p, ap);
+        let pap = apply_dot(a, p, ap, tasks.rows);
         if pap <= 0.0 {
             return Err(SolveError::NotPositiveDefinite {
                 particle: usize::MAX,
@@ -84,28 +92,35 @@ pub fn pcg(
         }
         let alpha = rz / pap;
         let rz_new;
-        (rz_new, rr) = update(preconditioner, alpha, p, ap, u, r, z);
+        (rz_new, rr) = update(
+            preconditioner,
+            alpha,
+            p,
+            ap,
+            [&mut u[..], &mut r[..], &mut z[..]],
+            tasks.rows,
+        );
         let beta = rz_new / rz;
         rz = rz_new;
-        new_direction(p, z, beta);
+        new_direction(p, z, beta, tasks.light);
     }
     Err(SolveError::NoConvergence {
         iterations: max_iterations,
     })
 }
 
-/// u += α p, r −= α Ap, z = M⁻¹ r; returns (r·z, r·r), each summed per chunk in order.
+/// u += α p, r −= α Ap, z = M⁻¹ r; returns (r·z, r·r), each summed per chunk in order;
+/// in tasks of at least `min_rows` rows.
 fn update(
     preconditioner: &[Matrix6<f64>],
     alpha: f64,
     p: &[Vector6<f64>],
     ap: &[Vector6<f64>],
-    u: &mut [Vector6<f64>],
-    r: &mut [Vector6<f64>],
-    z: &mut [Vector6<f64>],
+    [u, r, z]: [&mut [Vector6<f64>]; 3],
+    min_rows: usize,
 ) -> (f64, f64) {
     let n = u.len();
-    let bounds = task_bounds(n.div_ceil(CHUNK), task_count(n, ROWS_PER_TASK));
+    let bounds = task_bounds(n.div_ceil(CHUNK), task_count(n, min_rows));
     let work: Vec<_> = bounds
         .iter()
         .copied()
@@ -143,11 +158,11 @@ fn update(
     (rz, rr)
 }
 
-/// p = z + β p.
-fn new_direction(p: &mut [Vector6<f64>], z: &[Vector6<f64>], beta: f64) {
+/// p = z + β p, in tasks of at least `min_rows` rows.
+fn new_direction(p: &mut [Vector6<f64>], z: &[Vector6<f64>], beta: f64, min_rows: usize) {
     p.par_chunks_mut(CHUNK)
         .zip(z.par_chunks(CHUNK))
-        .with_min_len(LIGHT_PER_TASK / CHUNK)
+        .with_min_len((min_rows / CHUNK).max(1))
         .for_each(|(p, z)| {
             for (p, z) in p.iter_mut().zip(z) {
                 *p = z + *p * beta;

@@ -22,7 +22,7 @@ use nalgebra::Vector6;
 pub use block_jacobi::{block_jacobi, block_jacobi_into, spd_inverse};
 pub use block_rows::{BlockRows, RowBlock};
 pub use cg::{CgWorkspace, apply, apply_dot, pcg};
-pub use parallel::{CHUNK, LIGHT_PER_TASK, PAIRS_PER_TASK, ROWS_PER_TASK, dot, map_chunks};
+pub use parallel::{CHUNK, TaskSizes, dot, map_chunks};
 
 /// Generalised vectors: one 6-vector (force, torque) or (velocity, angular velocity) per
 /// particle.

@@ -9,21 +9,53 @@ use rayon::prelude::*;
 /// number of threads (partial sums are taken per chunk and added in chunk order).
 pub const CHUNK: usize = 64;
 
-/// Smallest rayon task of each kind of loop, in particles (rows) or pairs; below twice
-/// these sizes a loop runs on the calling thread. Measured on the 2-core VM of the
-/// benchmark (docs/benchmarks.md, "DEM step cost"): rayon's fork–join costs 5–10 µs there, and
+/// The smallest rayon task of each kind of loop, in particles (rows) or pairs; below twice
+/// these sizes a loop runs on the calling thread. The production sizes
+/// ([`TaskSizes::PRODUCTION`], the default) were measured on the 2-core VM of the benchmark
+/// (docs/benchmarks.md, "DEM step cost"): rayon's fork–join costs 5–10 µs there, and
 /// splitting the conjugate gradient's passes in two made a step slower, not faster, at every
 /// N up to 2000 (N = 2000: 26.1 against 21.5 wall ms per step, the per-row work of both
 /// cores slowing as the vectors move between their caches each pass), with work stealing
 /// and with fixed per-thread ranges alike; so the solver and the assembly run serially up to
 /// N ≈ 4000 and split only beyond, where each task has ≳ 100 µs of work. Parallelism pays
-/// one level up: a job's angles and replicas run one per core. Results never depend on
-/// these sizes: the chunks and the order of every sum are fixed. Unit tests use one chunk
-/// per task, so that their small systems do split across threads and the
-/// thread-independence tests test something.
-pub const ROWS_PER_TASK: usize = if cfg!(test) { CHUNK } else { 2048 };
-pub const PAIRS_PER_TASK: usize = if cfg!(test) { CHUNK } else { 8192 };
-pub const LIGHT_PER_TASK: usize = if cfg!(test) { CHUNK } else { 8192 };
+/// one level up: a job's angles and replicas run one per core.
+///
+/// Results never depend on these sizes: the chunks and the order of every sum are fixed.
+/// That is what [`TaskSizes::ONE_CHUNK`] is for: a simulation set to it
+/// (`Simulation::set_task_sizes`) splits even a small system across threads, so that a
+/// test can check that the split changes no bit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TaskSizes {
+    /// Rows (particles) per task of the solver's passes, the preconditioner and the
+    /// assembly of the diagonal blocks.
+    pub rows: usize,
+    /// Pairs per task of the pair loops (pair blocks, strain forces, pair geometry).
+    pub pairs: usize,
+    /// Rows per task of the light loops (dot products, the new direction, the rows' entries).
+    pub light: usize,
+}
+
+impl TaskSizes {
+    /// The sizes of production runs (measured, see the type's documentation).
+    pub const PRODUCTION: TaskSizes = TaskSizes {
+        rows: 2048,
+        pairs: 8192,
+        light: 8192,
+    };
+    /// One chunk per task: every loop of more than one chunk splits across the threads
+    /// (for tests that exercise the parallel split; slower on small systems).
+    pub const ONE_CHUNK: TaskSizes = TaskSizes {
+        rows: CHUNK,
+        pairs: CHUNK,
+        light: CHUNK,
+    };
+}
+
+impl Default for TaskSizes {
+    fn default() -> Self {
+        TaskSizes::PRODUCTION
+    }
+}
 
 /// How many tasks a loop over `rows` rows splits into: one per thread, each of at least
 /// `min_rows` rows (1: run on the calling thread).
@@ -60,7 +92,7 @@ pub(super) fn split_at_bounds<'a, T>(mut v: &'a mut [T], bounds: &[usize]) -> Ve
 /// N = 2000 with 2 threads (harness, forced split): 22.7–24.0 wall ms per step with fixed
 /// ranges against 25.2–25.5 with stealing, and a product alone 79 µs against 120 µs on one
 /// thread when the host gave the VM two cores; but one thread (21.5) still won a whole
-/// step, hence [`ROWS_PER_TASK`].
+/// step, hence [`TaskSizes::PRODUCTION`].
 pub(super) fn on_threads<W: Send, T: Send>(work: Vec<W>, f: impl Fn(W) -> T + Sync) -> Vec<T> {
     if work.len() <= 1 {
         return work.into_iter().map(f).collect();
@@ -102,12 +134,13 @@ pub fn map_chunks<T: Send>(
     .collect()
 }
 
-/// Σ a·b over generalised vectors, in fixed chunks added in order (deterministic).
-pub fn dot(a: &[Vector6<f64>], b: &[Vector6<f64>]) -> f64 {
+/// Σ a·b over generalised vectors, in fixed chunks added in order (deterministic), in tasks
+/// of at least `min_rows` rows.
+pub fn dot(a: &[Vector6<f64>], b: &[Vector6<f64>], min_rows: usize) -> f64 {
     let partial: Vec<f64> = a
         .par_chunks(CHUNK)
         .zip(b.par_chunks(CHUNK))
-        .with_min_len(LIGHT_PER_TASK / CHUNK)
+        .with_min_len((min_rows / CHUNK).max(1))
         .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p.dot(q)).sum::<f64>())
         .collect();
     partial.iter().sum()
