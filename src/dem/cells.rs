@@ -20,52 +20,191 @@ pub struct Neighbour {
 /// All pairs with |r| < `range`. Boxes with fewer than 4 cells of size ≥ `range` along a
 /// side fall back to the brute-force search.
 pub fn neighbours(b: &LeesEdwardsBox, positions: &[Vector3<f64>], range: f64) -> Vec<Neighbour> {
-    let l = &b.lengths;
-    let n = [
-        (l.x / range).floor() as usize,
-        (l.y / range).floor() as usize,
-        (l.z / range).floor() as usize,
-    ];
-    if n.iter().any(|&c| c < 4) {
+    let Some(grid) = Grid::new(b, range) else {
         return brute_force(b, positions, range);
-    }
-    let size = Vector3::new(l.x / n[0] as f64, l.y / n[1] as f64, l.z / n[2] as f64);
-    let index = |c: [usize; 3]| (c[1] * n[2] + c[2]) * n[0] + c[0];
-    let cell_of = |x: &Vector3<f64>| {
-        [
-            ((x.x / size.x) as usize).min(n[0] - 1),
-            ((x.y / size.y) as usize).min(n[1] - 1),
-            ((x.z / size.z) as usize).min(n[2] - 1),
-        ]
     };
-    // Counting sort of particles by cell.
-    let cells = n[0] * n[1] * n[2];
-    let mut start = vec![0usize; cells + 1];
-    let home: Vec<usize> = positions.iter().map(|x| index(cell_of(x))).collect();
-    for &c in &home {
-        start[c + 1] += 1;
-    }
-    for c in 0..cells {
-        start[c + 1] += start[c];
-    }
-    let mut fill = start.clone();
-    let mut members = vec![0usize; positions.len()];
-    for (p, &c) in home.iter().enumerate() {
-        members[fill[c]] = p;
-        fill[c] += 1;
-    }
-    let wrap = |v: i64, m: usize| v.rem_euclid(m as i64) as usize;
+    let search = Search {
+        b,
+        positions,
+        range,
+        members: Members::sort(&grid, positions),
+        grid,
+    };
+    let n = search.grid.n;
     let mut out = Vec::new();
-    let visit = |a: usize, other: usize, out: &mut Vec<Neighbour>| {
-        for &p in &members[start[a]..start[a + 1]] {
-            for &q in &members[start[other]..start[other + 1]] {
+    for cy in 0..n[1] {
+        for cz in 0..n[2] {
+            for cx in 0..n[0] {
+                let a = search.grid.index([cx, cy, cz]);
+                // Each unordered pair of bulk cells once, by index order.
+                for other in search.grid.bulk_neighbours(cx, cy, cz) {
+                    if other >= a {
+                        search.visit(a, other, &mut out);
+                    }
+                }
+                // Only the top layer looks across the gradient boundary, so each boundary
+                // pair is visited once.
+                if cy == n[1] - 1 {
+                    for other in search.grid.across_boundary(b, cx, cz) {
+                        search.visit(a, other, &mut out);
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The cells: `n` along each axis, each of `size` (≥ the search range).
+struct Grid {
+    n: [usize; 3],
+    size: Vector3<f64>,
+}
+
+impl Grid {
+    /// The grid of cells of at least `range` in `b`; `None` if a side has fewer than 4.
+    fn new(b: &LeesEdwardsBox, range: f64) -> Option<Grid> {
+        let l = &b.lengths;
+        let n = [
+            (l.x / range).floor() as usize,
+            (l.y / range).floor() as usize,
+            (l.z / range).floor() as usize,
+        ];
+        if n.iter().any(|&c| c < 4) {
+            return None;
+        }
+        let size = Vector3::new(l.x / n[0] as f64, l.y / n[1] as f64, l.z / n[2] as f64);
+        Some(Grid { n, size })
+    }
+
+    fn cells(&self) -> usize {
+        self.n[0] * self.n[1] * self.n[2]
+    }
+
+    /// The index of cell (cx, cy, cz): x fastest, then z, then y (the layers of the
+    /// gradient direction are contiguous).
+    fn index(&self, c: [usize; 3]) -> usize {
+        (c[1] * self.n[2] + c[2]) * self.n[0] + c[0]
+    }
+
+    /// The cell of a position inside the box.
+    fn cell_of(&self, x: &Vector3<f64>) -> [usize; 3] {
+        [
+            ((x.x / self.size.x) as usize).min(self.n[0] - 1),
+            ((x.y / self.size.y) as usize).min(self.n[1] - 1),
+            ((x.z / self.size.z) as usize).min(self.n[2] - 1),
+        ]
+    }
+
+    /// `v` modulo `m`, into 0..m (periodic in x and z).
+    fn wrap(v: i64, m: usize) -> usize {
+        v.rem_euclid(m as i64) as usize
+    }
+
+    /// The cells next to (cx, cy, cz) in the bulk (itself included), sorted, each once:
+    /// periodic in x and z, not across the gradient boundary (see [`Self::across_boundary`]).
+    fn bulk_neighbours(&self, cx: usize, cy: usize, cz: usize) -> Vec<usize> {
+        let n = self.n;
+        let mut others: Vec<usize> = Vec::with_capacity(27);
+        for dy in -1i64..=1 {
+            let y = cy as i64 + dy;
+            if y < 0 || y >= n[1] as i64 {
+                continue;
+            }
+            for dz in -1i64..=1 {
+                for dx in -1i64..=1 {
+                    others.push(self.index([
+                        Self::wrap(cx as i64 + dx, n[0]),
+                        y as usize,
+                        Self::wrap(cz as i64 + dz, n[2]),
+                    ]));
+                }
+            }
+        }
+        others.sort_unstable();
+        others.dedup();
+        others
+    }
+
+    /// The bottom-layer cells that the top-layer cell (cx, cz) meets across the gradient
+    /// boundary, sorted, each once. The image of the bottom layer above the top one is
+    /// displaced by +s: the cells it brings next to (cx, cz) are centred on (cx, cz) − s. A
+    /// 5 × 5 patch covers the 4 × 4 the shifted cell can overlap.
+    fn across_boundary(&self, b: &LeesEdwardsBox, cx: usize, cz: usize) -> Vec<usize> {
+        let (n, size) = (self.n, self.size);
+        let ox = ((cx as f64 + 0.5) * size.x - b.shift.x) / size.x;
+        let oz = ((cz as f64 + 0.5) * size.z - b.shift.z) / size.z;
+        let (bx, bz) = (ox.floor() as i64, oz.floor() as i64);
+        let mut patch: Vec<usize> = Vec::with_capacity(25);
+        for dz in -2i64..=2 {
+            for dx in -2i64..=2 {
+                patch.push(self.index([Self::wrap(bx + dx, n[0]), 0, Self::wrap(bz + dz, n[2])]));
+            }
+        }
+        patch.sort_unstable();
+        patch.dedup();
+        patch
+    }
+}
+
+/// The particles of each cell: those of cell c are `list[start[c]..start[c + 1]]`, in
+/// particle order (a counting sort).
+struct Members {
+    start: Vec<usize>,
+    list: Vec<usize>,
+}
+
+impl Members {
+    fn sort(grid: &Grid, positions: &[Vector3<f64>]) -> Members {
+        let cells = grid.cells();
+        let mut start = vec![0usize; cells + 1];
+        let home: Vec<usize> = positions
+            .iter()
+            .map(|x| grid.index(grid.cell_of(x)))
+            .collect();
+        for &c in &home {
+            start[c + 1] += 1;
+        }
+        for c in 0..cells {
+            start[c + 1] += start[c];
+        }
+        let mut fill = start.clone();
+        let mut list = vec![0usize; positions.len()];
+        for (p, &c) in home.iter().enumerate() {
+            list[fill[c]] = p;
+            fill[c] += 1;
+        }
+        Members { start, list }
+    }
+
+    fn of(&self, cell: usize) -> &[usize] {
+        &self.list[self.start[cell]..self.start[cell + 1]]
+    }
+}
+
+/// One search: the box, the particles sorted into cells, and the range.
+struct Search<'a> {
+    b: &'a LeesEdwardsBox,
+    positions: &'a [Vector3<f64>],
+    range: f64,
+    grid: Grid,
+    members: Members,
+}
+
+impl Search<'_> {
+    /// The pairs closer than the range between the particles of cells `a` and `other`.
+    fn visit(&self, a: usize, other: usize, out: &mut Vec<Neighbour>) {
+        for &p in self.members.of(a) {
+            for &q in self.members.of(other) {
                 // Each unordered pair once: within a cell p < q, across cells by cell order.
                 if a == other && q <= p {
                     continue;
                 }
                 let (i, j) = if p < q { (p, q) } else { (q, p) };
-                let (r, k) = b.minimum_image(&(positions[j] - positions[i]));
-                if r.norm() < range {
+                let (r, k) = self
+                    .b
+                    .minimum_image(&(self.positions[j] - self.positions[i]));
+                if r.norm() < self.range {
                     out.push(Neighbour {
                         i,
                         j,
@@ -75,57 +214,7 @@ pub fn neighbours(b: &LeesEdwardsBox, positions: &[Vector3<f64>], range: f64) ->
                 }
             }
         }
-    };
-    for cy in 0..n[1] {
-        for cz in 0..n[2] {
-            for cx in 0..n[0] {
-                let a = index([cx, cy, cz]);
-                let mut others: Vec<usize> = Vec::with_capacity(27);
-                for dy in -1i64..=1 {
-                    let y = cy as i64 + dy;
-                    if y < 0 || y >= n[1] as i64 {
-                        continue; // across the gradient boundary: handled below
-                    }
-                    for dz in -1i64..=1 {
-                        for dx in -1i64..=1 {
-                            others.push(index([
-                                wrap(cx as i64 + dx, n[0]),
-                                y as usize,
-                                wrap(cz as i64 + dz, n[2]),
-                            ]));
-                        }
-                    }
-                }
-                // Each unordered pair of bulk cells once, by index order.
-                others.sort_unstable();
-                others.dedup();
-                for &other in others.iter().filter(|&&o| o >= a) {
-                    visit(a, other, &mut out);
-                }
-                if cy == n[1] - 1 {
-                    // The image of the bottom layer above the top one is displaced by +s: the
-                    // cells it brings next to (cx, cz) are centred on (cx, cz) − s. A 5 × 5
-                    // patch covers the 4 × 4 the shifted cell can overlap. Only the top layer
-                    // looks across, so each boundary pair is visited once.
-                    let ox = ((cx as f64 + 0.5) * size.x - b.shift.x) / size.x;
-                    let oz = ((cz as f64 + 0.5) * size.z - b.shift.z) / size.z;
-                    let (bx, bz) = (ox.floor() as i64, oz.floor() as i64);
-                    let mut patch: Vec<usize> = Vec::with_capacity(25);
-                    for dz in -2i64..=2 {
-                        for dx in -2i64..=2 {
-                            patch.push(index([wrap(bx + dx, n[0]), 0, wrap(bz + dz, n[2])]));
-                        }
-                    }
-                    patch.sort_unstable();
-                    patch.dedup();
-                    for other in patch {
-                        visit(a, other, &mut out);
-                    }
-                }
-            }
-        }
     }
-    out
 }
 
 /// Every pair, for small boxes and as the reference in tests.

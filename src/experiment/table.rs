@@ -736,17 +736,11 @@ struct JsonDoc {
     meta: serde_json::Map<String, serde_json::Value>,
 }
 
+/// The JSON export form (`{"columns": [{name, unit}], "rows": [[...]], ...meta}`): the
+/// document parsed, its size checked, its rows read into numbers, its other keys kept as
+/// the block's metadata.
 fn json(text: &str, max_rows: usize) -> Result<Table, Rejected> {
-    let de = &mut serde_json::Deserializer::from_str(text);
-    let doc: JsonDoc = serde_path_to_error::deserialize(de).map_err(|e| {
-        let path = e.path().to_string();
-        let inner = e.into_inner();
-        DataError::new(
-            DataErrorKind::Syntax,
-            format!("JSON export form: {path}: {inner}"),
-        )
-        .at(inner.line().max(1), Some(inner.column().max(1)))
-    })?;
+    let doc = parse_json_doc(text)?;
     if doc.rows.len() > max_rows {
         return Err(DataError::new(
             DataErrorKind::TooLarge,
@@ -755,8 +749,36 @@ fn json(text: &str, max_rows: usize) -> Result<Table, Rejected> {
         .into());
     }
     let lines = row_lines(text);
-    let columns: Vec<Column> = doc
-        .columns
+    let columns = json_columns(doc.columns);
+    if doc.rows.is_empty() {
+        let (l, _) = line_col(text, text.find("\"rows\"").unwrap_or(0));
+        return Err(DataError::new(DataErrorKind::Empty, "no rows")
+            .at(l, None)
+            .into());
+    }
+    let cells = JsonCells::read(&doc.rows, columns.len(), &lines);
+    let meta = json_meta(doc.meta);
+    cells.into_table(columns, meta)
+}
+
+/// The document, or where (JSON path, line and column) it does not have the export's form.
+fn parse_json_doc(text: &str) -> Result<JsonDoc, Rejected> {
+    let de = &mut serde_json::Deserializer::from_str(text);
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        DataError::new(
+            DataErrorKind::Syntax,
+            format!("JSON export form: {path}: {inner}"),
+        )
+        .at(inner.line().max(1), Some(inner.column().max(1)))
+        .into()
+    })
+}
+
+/// The columns in their order (fields counted from 1), units as the export states them.
+fn json_columns(columns: Vec<JsonColumn>) -> Vec<Column> {
+    columns
         .into_iter()
         .enumerate()
         .map(|(i, c)| Column {
@@ -765,33 +787,59 @@ fn json(text: &str, max_rows: usize) -> Result<Table, Rejected> {
             field: i + 1,
             unit_from: UnitSource::Json,
         })
-        .collect();
-    if doc.rows.is_empty() {
-        let (l, _) = line_col(text, text.find("\"rows\"").unwrap_or(0));
-        return Err(DataError::new(DataErrorKind::Empty, "no rows")
-            .at(l, None)
-            .into());
-    }
-    let mut problems = Problems::default();
-    let mut rows = Vec::with_capacity(doc.rows.len());
-    let mut bad_cells = Vec::new();
-    let mut bad_counts = vec![0; columns.len()];
-    for (k, row) in doc.rows.iter().enumerate() {
-        let line = lines.get(k).copied().unwrap_or(1);
-        if row.len() != columns.len() {
-            problems.push(
-                DataError::new(
-                    DataErrorKind::Syntax,
-                    format!(
-                        "rows[{k}] has {} values for {} columns",
-                        row.len(),
-                        columns.len()
-                    ),
-                )
-                .at(line, Some(row.len().min(columns.len()) + 1)),
-            );
-            continue;
+        .collect()
+}
+
+/// The other top-level keys, as text (strings without their quotes).
+fn json_meta(meta: serde_json::Map<String, serde_json::Value>) -> Vec<(String, String)> {
+    meta.into_iter()
+        .map(|(k, v)| {
+            let v = match v {
+                serde_json::Value::String(s) => s,
+                other => other.to_string(),
+            };
+            (k, v)
+        })
+        .collect()
+}
+
+/// The rows of a JSON export read into numbers: rows of the wrong length are problems,
+/// cells that are not finite numbers are bad cells (NaN in their place).
+struct JsonCells {
+    problems: Problems,
+    rows: Vec<Row>,
+    bad_cells: Vec<BadCell>,
+    bad_counts: Vec<usize>,
+}
+
+impl JsonCells {
+    /// `rows` of `width` columns; `lines` gives the line each row starts on.
+    fn read(rows: &[Vec<serde_json::Value>], width: usize, lines: &[usize]) -> JsonCells {
+        let mut cells = JsonCells {
+            problems: Problems::default(),
+            rows: Vec::with_capacity(rows.len()),
+            bad_cells: Vec::new(),
+            bad_counts: vec![0; width],
+        };
+        for (k, row) in rows.iter().enumerate() {
+            let line = lines.get(k).copied().unwrap_or(1);
+            if row.len() != width {
+                cells.problems.push(
+                    DataError::new(
+                        DataErrorKind::Syntax,
+                        format!("rows[{k}] has {} values for {width} columns", row.len()),
+                    )
+                    .at(line, Some(row.len().min(width) + 1)),
+                );
+                continue;
+            }
+            cells.row(k, line, row);
         }
+        cells
+    }
+
+    /// Row `k` of the document (of the right length), on `line`.
+    fn row(&mut self, k: usize, line: usize, row: &[serde_json::Value]) {
         let mut values = Vec::with_capacity(row.len());
         for (i, v) in row.iter().enumerate() {
             let x = match v {
@@ -805,55 +853,57 @@ fn json(text: &str, max_rows: usize) -> Result<Table, Rejected> {
                 } else {
                     format!("{v} is not a number")
                 };
-                bad_counts[i] += 1;
-                if bad_counts[i] <= BAD_CELLS_PER_COLUMN {
-                    bad_cells.push(BadCell {
-                        row: rows.len(),
+                self.bad_counts[i] += 1;
+                if self.bad_counts[i] <= BAD_CELLS_PER_COLUMN {
+                    self.bad_cells.push(BadCell {
+                        row: self.rows.len(),
                         column: i,
                         message: format!("rows[{k}][{i}]: {what}"),
                     });
                 }
             }
         }
-        rows.push(Row {
+        self.rows.push(Row {
             line,
             block: 0,
             values,
         });
     }
-    let meta = doc
-        .meta
-        .into_iter()
-        .map(|(k, v)| {
-            let v = match v {
-                serde_json::Value::String(s) => s,
-                other => other.to_string(),
-            };
-            (k, v)
+
+    /// The table of one block, or the problems if there are too many or no row is left.
+    fn into_table(
+        self,
+        columns: Vec<Column>,
+        meta: Vec<(String, String)>,
+    ) -> Result<Table, Rejected> {
+        let JsonCells {
+            mut problems,
+            rows,
+            bad_cells,
+            bad_counts,
+        } = self;
+        if problems.full() || rows.is_empty() {
+            return Err(problems.rejected().unwrap_or_else(unreachable_empty));
+        }
+        let problems = problems.rejected().map_or(Vec::new(), |r| r.errors);
+        Ok(Table {
+            format: Format::Json,
+            delimiter: None,
+            decimal: None,
+            columns,
+            label_column: false,
+            blocks: vec![Block {
+                line: 1,
+                meta,
+                first_row: 0,
+                rows: rows.len(),
+            }],
+            rows,
+            bad_cells,
+            bad_counts,
+            problems,
         })
-        .collect();
-    let n = rows.len();
-    if problems.full() || rows.is_empty() {
-        return Err(problems.rejected().unwrap_or_else(unreachable_empty));
     }
-    let problems = problems.rejected().map_or(Vec::new(), |r| r.errors);
-    Ok(Table {
-        format: Format::Json,
-        delimiter: None,
-        decimal: None,
-        columns,
-        label_column: false,
-        blocks: vec![Block {
-            line: 1,
-            meta,
-            first_row: 0,
-            rows: n,
-        }],
-        rows,
-        bad_cells,
-        bad_counts,
-        problems,
-    })
 }
 
 /// Line on which each element of the top-level `"rows"` array starts (a light scan: JSON
