@@ -20,7 +20,6 @@ use super::error::{ApiError, Problem};
 use super::query::{self, Choice, Finite, Flag, Int, OneOf};
 use crate::job::{self, Kind};
 use crate::output::{ShortestF64, csv_columns, csv_header, csv_row_with, json_row_with};
-use crate::queue::{PRIORITY_CHEAP, PRIORITY_EXPENSIVE};
 use crate::series::{Point, unit};
 use crate::store::{JobFilter, JobRecord, JobStatus, NewJob, RenderResponse, SeriesFilter, now_ms};
 
@@ -194,7 +193,9 @@ pub async fn create_job(
     })?;
     let text = std::str::from_utf8(&body)
         .map_err(|e| ApiError::Malformed(format!("the body is not UTF-8: {e}")))?;
-    let spec = job::parse(text)?;
+    // A fit's target is read from the store and written into its spec first.
+    let resolved = super::fit::resolve(&state, &caller, text).await?;
+    let spec = job::parse(resolved.as_deref().unwrap_or(text))?;
     // Deduplication is on by default for computations; an experiment is a measurement, and a
     // second one with the same protocol is new data.
     let dedup = q.dedup.is_none_or(|Flag(d)| d) && spec.kind != Kind::Experiment;
@@ -234,14 +235,12 @@ pub async fn create_job(
         phi: spec.phi,
         label: spec.label.clone(),
         tags: spec.tags.clone(),
-        priority: match spec.kind {
-            Kind::Gw => PRIORITY_CHEAP,
-            Kind::Dem | Kind::Experiment => PRIORITY_EXPENSIVE,
-        },
+        // The executor's policy: models in the fast lane, simulations local or on the cluster.
+        priority: state.queue.priority(&spec),
         // An experiment waits for its data; no worker ever claims it.
         status: match spec.kind {
             Kind::Experiment => JobStatus::AwaitingData,
-            Kind::Gw | Kind::Dem => JobStatus::Queued,
+            Kind::Gw | Kind::Dem | Kind::Fit => JobStatus::Queued,
         },
         lab: caller.lab.clone(),
         token: caller
@@ -378,6 +377,7 @@ pub async fn delete_job(
     Path(id): Path<String>,
 ) -> Result<StatusCode, ApiError> {
     state.store.delete_job(&id).await?;
+    state.queue.remove_files(&id);
     Ok(StatusCode::NO_CONTENT)
 }
 

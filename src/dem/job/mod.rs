@@ -36,8 +36,8 @@ use super::simulation::SimulationError;
 use crate::analysis::statistics::mean_and_standard_error;
 use crate::job::plan::{DemPlan, Track};
 use crate::series::Point;
-pub use ensemble::ViscosityParts;
 use ensemble::{Ensemble, SteadyState};
+pub use ensemble::{ViscosityParts, ensemble_point};
 pub use track::{Sample, Start, TrackContext, TrackEnd, TrackSink, run_track};
 
 /// Pairs closer than this reduced gap enter the fabric (the paper's ε_c = 0.05).
@@ -86,6 +86,9 @@ pub struct DemOutcome {
     pub eta12_ss_parts: Option<(f64, f64)>,
     pub accuracy: DemAccuracy,
     pub stopped: bool,
+    /// Every replica's own trajectories, for the features' errors (empty without a
+    /// finished preshear).
+    pub ensemble: crate::analysis::simulated::Ensemble,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -344,6 +347,11 @@ fn outcome(context: &TrackContext, ensemble: &Ensemble, replicas: u32) -> DemOut
             resumed_tracks: ensemble.resumed_tracks,
         },
         stopped,
+        ensemble: if presheared {
+            ensemble.replica_series(replicas as usize, plan.output_every_strain)
+        } else {
+            crate::analysis::simulated::Ensemble::default()
+        },
     }
 }
 
