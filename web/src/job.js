@@ -14,6 +14,7 @@ import { LiveSeries, forgetCache } from './live.js';
 import { polarMap, linePlot, featurePlot, thetaColour } from './charts.js';
 import { CurveChart } from './curves.js';
 import { FEATURES, featureRows, cellText, shown } from './features.js';
+import { fitAction, renderFitResults } from './fit.js';
 
 const DISPLAY_POINTS = 8000;
 const LIVE_MAX = 200000;
@@ -102,6 +103,9 @@ export function jobView(root, id) {
   const statusLine = el('p', { role: 'status', id: 'job-status' });
   const phase = el('p', { class: 'muted', id: 'job-phase', 'aria-live': 'polite' });
   const actions = el('div', { class: 'row', id: 'job-actions' });
+  const fitHost = el('div', { id: 'fit-host' });
+  const fitSection = el('section', { class: 'card', id: 'fit-results' }, el('h2', {}, 'GW fit'), el('p', { class: 'muted' }, 'The fit’s results appear when it has finished.'));
+  let fitCleanup = null;
   const streamInfo = el('p', { class: 'muted', id: 'stream-info', 'aria-live': 'polite' });
   const c12 = el('div', { class: 'chart', id: 'chart-eta12', role: 'img', 'aria-label': 'η12 against strain, one line per θ' });
   const c32 = el('div', { class: 'chart', id: 'chart-eta32', role: 'img', 'aria-label': 'η32 against strain, one line per θ' });
@@ -135,7 +139,8 @@ export function jobView(root, id) {
   function layout() {
     loading.remove();
     root.append(
-      el('section', { class: 'card' }, title, statusLine, bar, phase, actions, meta),
+      el('section', { class: 'card' }, title, statusLine, bar, phase, actions, fitHost, meta),
+      job.kind === 'fit' ? fitSection : '',
       el('section', { class: 'card' }, el('h2', {}, 'η12 and η32 against strain'),
         el('div', { class: 'filters' },
           el('label', {}, 'y ', norm),
@@ -254,6 +259,7 @@ export function jobView(root, id) {
       actions.replaceChildren(...[
         !TERMINAL.has(job.status) && job.status !== 'cancel_requested' ? el('button', { type: 'button', class: 'secondary', id: 'cancel-job', onclick: askCancel }, 'Cancel job') : null,
         job.kind === 'experiment' ? el('a', { class: 'button secondary', href: `#/upload?job=${job.id}` }, 'Upload data') : null,
+        (job.kind === 'experiment' || job.kind === 'dem') && job.status === 'succeeded' ? fitAction(job, fitHost) : null,
         el('a', { class: 'button secondary', id: 'compare-job', href: `#/compare?job=${encodeURIComponent(job.id)}` }, 'Compare')].filter(Boolean));
     }
   }
@@ -347,6 +353,11 @@ export function jobView(root, id) {
     if (closed) return;
     summaryBody = s;
     draw();
+    if (job.kind === 'fit' && job.status === 'succeeded' && !fitCleanup) {
+      fitCleanup = () => {};
+      renderFitResults(fitSection, job).then((c) => { fitCleanup = c; if (closed) c(); })
+        .catch((e) => fitSection.replaceChildren(el('h2', {}, 'GW fit'), el('p', { class: 'muted' }, `No fit results: ${e.message}`)));
+    }
     const rows = summaryTable(s);
     await renderFeatures(rows);
     const h = s.summary?.harmonics || [];
@@ -514,5 +525,6 @@ export function jobView(root, id) {
     clearTimeout(redraw);
     chart12.destroy();
     chart32.destroy();
+    fitCleanup?.();
   };
 }

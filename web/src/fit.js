@@ -1,0 +1,148 @@
+// Fitting the GW model from the dashboard (docs/fit.md): the "Fit GW" form on an experiment's
+// or a DEM job's page (which parameters to free, their start and bounds, prefilled with the
+// model's defaults and bounds), and a fit job's results: the fitted curves over the target's
+// data, the parameters with ± their standard errors, χ²/dof, the identifiability flags in
+// words, and the polar map of the residuals.
+import { getJSON, postJSON, el, fmt, jobPath, jobName, thetaText } from './api.js';
+import { CurveChart } from './curves.js';
+import { thetaColour } from './charts.js';
+import { curvesOf, pointsOfSeries } from './job.js';
+
+/// The GW parameters the form offers, with the model's defaults (docs/gw-model.md) and the
+/// fit's default bounds (docs/fit.md); φ_J's lower bound is the target's φ + 0.001.
+const PARAMETERS = [
+  { name: 'beta', label: 'β', start: 7, min: 0.1, max: 100 },
+  { name: 'alpha0', label: 'α0', start: 2.4, min: 0, max: 100 },
+  { name: 'chi0', label: 'χ0', start: 2.3, min: 0, max: 100 },
+  { name: 'phi_j', label: 'φ_J', start: 0.58, min: null, max: 0.7 },
+];
+const LABELS = Object.fromEntries([...PARAMETERS.map((p) => [p.name, p.label]), ['phi_rcp', 'φ_rcp']]);
+
+/// The "Fit GW" button and its form, for an experiment or a DEM job with data. `host` is
+/// where the form opens.
+export function fitAction(job, host) {
+  return el('button', { type: 'button', class: 'secondary', id: 'fit-gw', onclick: () => openForm(job, host) }, 'Fit GW');
+}
+
+function openForm(job, host) {
+  if (host.querySelector('#fit-form')) return;
+  const phi = Number(job.phi);
+  const error = el('div', { id: 'fit-error', role: 'alert', class: 'warning', hidden: true });
+  const rows = PARAMETERS.map((p) => {
+    const min = p.min ?? (Number.isFinite(phi) ? Number((phi + 0.001).toFixed(4)) : 0.5);
+    const num = (field, v) => el('input', { type: 'text', inputmode: 'decimal', size: 5, id: `fit-${p.name}-${field}`, name: `${p.name}.${field}`, value: String(v), 'aria-label': `${p.label} ${field}` });
+    return {
+      p,
+      free: el('input', { type: 'checkbox', id: `fit-free-${p.name}`, checked: p.name === 'beta' }),
+      start: num('start', p.start), min: num('min', min), max: num('max', p.max),
+    };
+  });
+  const submit = el('button', { type: 'submit', id: 'fit-submit' }, 'Start the fit');
+  const cancel = el('button', { type: 'button', class: 'secondary', onclick: () => form.remove() }, 'Close');
+  const form = el('form', { id: 'fit-form', class: 'card fit-form', onsubmit: (e) => { e.preventDefault(); send(); } },
+    el('h2', {}, 'Fit the GW model to this job'),
+    el('p', { class: 'muted' }, 'Free the parameters to fit; the others keep the model’s defaults. Normalised fit of η12 and η32 at all of the job’s angles, from its first usable strain (docs/fit.md).'),
+    el('div', { class: 'table-wrap', tabindex: '0', role: 'region', 'aria-label': 'fit parameters' },
+      el('table', { id: 'fit-parameters' },
+        el('thead', {}, el('tr', {}, ...['free', 'parameter', 'start', 'min', 'max'].map((h) => el('th', { scope: 'col' }, h)))),
+        el('tbody', {}, ...rows.map((r) => el('tr', { 'data-parameter': r.p.name },
+          el('td', {}, r.free), el('td', {}, el('label', { for: `fit-free-${r.p.name}` }, r.p.label)),
+          el('td', {}, r.start), el('td', {}, r.min), el('td', {}, r.max)))))),
+    error, el('div', { class: 'row' }, submit, cancel));
+  host.append(form);
+
+  async function send() {
+    error.hidden = true;
+    for (const i of form.querySelectorAll('[aria-invalid]')) i.removeAttribute('aria-invalid');
+    const parameters = {};
+    for (const r of rows.filter((x) => x.free.checked)) {
+      const v = {};
+      for (const f of ['start', 'min', 'max']) {
+        const t = r[f].value.trim();
+        if (t === '') continue;
+        const n = Number(t);
+        v[f] = Number.isFinite(n) ? n : t; // the API names a value that is not a number
+      }
+      parameters[r.p.name] = v;
+    }
+    submit.disabled = true;
+    try {
+      const created = await postJSON('/api/v1/jobs', {
+        kind: 'fit', label: `GW fit of ${jobName(job)}`, fit: { target: job.id, model: 'gw', parameters },
+      });
+      location.hash = `#/jobs/${encodeURIComponent(created.id)}`;
+    } catch (e) {
+      const errs = e.errors?.length ? e.errors : [{ field: e.body?.field, message: e.message }];
+      error.replaceChildren(el('strong', {}, 'The fit was not accepted: '),
+        el('ul', {}, ...errs.map((x) => el('li', {}, x.field ? el('code', {}, x.field) : '', x.field ? ': ' : '', x.message || x.detail || e.message))));
+      error.hidden = false;
+      for (const x of errs) {
+        const m = /^fit\.parameters\.([a-z0-9_]+)\.(start|min|max)$/.exec(x.field || '');
+        if (m) form.querySelector(`#fit-${m[1]}-${m[2]}`)?.setAttribute('aria-invalid', 'true');
+      }
+    } finally {
+      submit.disabled = false;
+    }
+  }
+}
+
+/// A fit job's results, drawn into `section` once the job has succeeded.
+export async function renderFitResults(section, job) {
+  const base = jobPath(job.id);
+  const target = job.spec?.fit?.target;
+  const [sum, fitSeries, targetSeries] = await Promise.all([
+    getJSON(`${base}/summary`),
+    getJSON(`${base}/series?format=json&max_points=4000`),
+    target ? getJSON(`${jobPath(target)}/series?format=json&max_points=4000`).catch(() => null) : null,
+  ]);
+  const f = sum?.accuracy?.fit || {};
+  const ident = f.identifiability || {};
+  const pm = (v, e) => (Number.isFinite(e) ? `${fmt(v)} ± ${fmt(e, 2)}` : `${fmt(v)} (no standard error)`);
+  const paramRows = (f.parameters || []).map((p) => el('tr', { 'data-parameter': p.name },
+    el('th', { scope: 'row' }, LABELS[p.name] || p.name),
+    el('td', { class: 'num', 'data-cell': 'value' }, pm(p.value, p.stderr)),
+    el('td', { class: 'num' }, fmt(p.start)),
+    el('td', { class: 'num' }, `${fmt(p.min)} … ${fmt(p.max)}`),
+    el('td', {}, p.at_bound ? 'at a bound' : '—')));
+  const fixed = Object.entries(f.fixed || {}).map(([k, v]) => `${LABELS[k] || k} = ${fmt(v)}`).join(', ');
+  const flags = ident.flags || [];
+  const chart12 = el('div', { class: 'chart', id: 'fit-chart-eta12', role: 'img', 'aria-label': 'η12 data and fit against strain' });
+  const chart32 = el('div', { class: 'chart', id: 'fit-chart-eta32', role: 'img', 'aria-label': 'η32 data and fit against strain' });
+  const img = el('img', { id: 'fit-residual-map', src: `${base}/figures/polar-residual.svg`, alt: 'polar map of the residuals (data − model)/σ over strain and θ', class: 'fit-residual' });
+  section.replaceChildren(
+    el('h2', {}, 'GW fit'),
+    el('p', {}, 'Target: ', target ? el('a', { href: `#/jobs/${encodeURIComponent(target)}`, id: 'fit-target' }, target) : '—',
+      ` — θ ${thetaText(job.spec)}; status `, el('strong', {}, f.status || '—'), f.termination ? ` (${f.termination})` : ''),
+    el('div', { class: 'table-wrap', tabindex: '0', role: 'region', 'aria-label': 'fitted parameters' },
+      el('table', { id: 'fit-result-table' },
+        el('thead', {}, el('tr', {}, ...['parameter', 'value ± standard error', 'start', 'range', 'bound'].map((h) => el('th', { scope: 'col' }, h)))),
+        el('tbody', {}, ...paramRows))),
+    el('p', {}, 'χ²/dof = ', el('strong', { id: 'fit-chi2-dof' }, fmt(f.chi2_dof)),
+      ` (χ² = ${fmt(f.chi2)}, ${f.dof ?? '—'} degrees of freedom, ${f.values ?? '—'} values; ${f.weighting === 'unweighted' ? 'unweighted: σ = 1 in the fitted unit' : `weighting: ${f.weighting ?? '—'}`})`),
+    fixed ? el('p', { class: 'muted' }, `Fixed: ${fixed}.`) : '',
+    el('div', { id: 'fit-identifiability' },
+      el('h3', {}, 'Identifiability'),
+      el('p', {}, ident.identified ? 'Every freed parameter is determined by the data, and no two are strongly correlated.' : 'Not every freed parameter is determined by the data:'),
+      flags.length ? el('ul', {}, ...flags.map((x) => el('li', {}, `${(x.parameters || []).map((n) => LABELS[n] || n).join(', ')}: ${x.message}`))) : '',
+      ident.summary ? el('p', { class: 'muted' }, ident.summary) : ''),
+    el('h3', {}, 'Data and fit against strain'),
+    el('p', { class: 'muted' }, 'Points: the target’s data; lines: the GW model at the fitted parameters (both in η/η0).'),
+    el('div', { class: 'grid2' }, chart12, chart32),
+    el('h3', {}, 'Residuals (data − model)/σ over (γ, θ)'),
+    img);
+
+  const data = targetSeries ? curvesOf(pointsOfSeries(targetSeries)) : [];
+  const model = curvesOf(pointsOfSeries(fitSeries));
+  const charts = [];
+  for (const [q, box] of [['eta12', chart12], ['eta32', chart32]]) {
+    const c = new CurveChart(box, { title: q === 'eta12' ? 'η12' : 'η32', yLabel: `${q === 'eta12' ? 'η12' : 'η32'} / η0` });
+    const err = q === 'eta12' ? 'err12' : 'err32';
+    c.set([
+      ...data.map((d) => ({ label: `data θ = ${d.theta}°`, x: d.strain, y: d[q], err: d[err], colour: thetaColour(d.theta), points: true, errStyle: 'bars' })),
+      ...model.map((m) => ({ label: `fit θ = ${m.theta}°`, x: m.strain, y: m[q], err: m[err], colour: thetaColour(m.theta) })),
+    ], { yLabel: `${q === 'eta12' ? 'η12' : 'η32'} / η0` });
+    charts.push(c);
+  }
+  section.dataset.ready = 'true';
+  return () => charts.forEach((c) => c.destroy());
+}

@@ -1,0 +1,116 @@
+// Fitting the GW model from the dashboard, in a real Chromium against a real `shearlab serve`:
+// an experiment's page offers "Fit GW"; freeing β submits a fit job and opens it; the fit's page
+// shows β ± its standard error, χ²/dof, the residual map, and fits a 390 px phone.
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import path from 'node:path';
+import { startServer, startBrowser, api, waitFor, artifacts } from './harness.mjs';
+
+let server;
+let browser;
+let page;
+
+before(async () => {
+  server = await startServer();
+  browser = await startBrowser();
+  page = browser.context.pages()[0] || (await browser.context.newPage());
+  page.on('pageerror', (e) => console.error('page error:', e.message));
+});
+
+after(async () => {
+  await browser?.stop();
+  await server?.stop();
+});
+
+/// A cross-rheometer experiment at θ = 90° (as in paper.test.mjs): preshear rows before t = 0,
+/// then a relaxation with a little deterministic noise, so that the server finds a noise level.
+async function experiment() {
+  const created = await api(server.base, '/api/v1/jobs', {
+    method: 'POST', headers: { 'content-type': 'application/json' },
+    body: JSON.stringify({
+      kind: 'experiment', label: 'cross rheometer, 90°', phi: 0.45,
+      protocol: { preshear: { strain: 2 }, theta_deg: [90], strain: 2, rate: 1 },
+      instrument: { plate_area_m2: 1e-3 }, sample: { eta0_pa_s: 1 },
+    }),
+  });
+  assert.equal(created.status, 201, created.text);
+  const id = created.body.id;
+  const noise = (k) => 0.003 * Math.sqrt(3) * 2 * ((Math.abs(Math.sin(k * 12.9898) * 43758.5453) % 1) - 0.5);
+  const rows = ['time,F_parallel,F_perp', 's,N,N'];
+  for (let k = -200; k <= 200; k++) {
+    const t = k / 100;
+    const f12 = t < 0 ? 1 : 1 - 0.22 * Math.exp(-t / 0.3);
+    const f32 = t < 0 ? 0 : 0.05 * Math.exp(-t / 0.5);
+    rows.push(`${t.toFixed(2)},${(f12 + noise(k)).toFixed(6)},${(f32 + noise(k + 1000)).toFixed(6)}`);
+  }
+  const form = new FormData();
+  form.append('file', new Blob([`${rows.join('\n')}\n`], { type: 'text/csv' }), 'theta-90.csv');
+  const up = await api(server.base, `/api/v1/jobs/${id}/data`, { method: 'POST', body: form });
+  assert.equal(up.status, 201, up.text);
+  await waitFor(async () => (await api(server.base, `/api/v1/jobs/${id}`)).body.status === 'succeeded', { what: 'the experiment' });
+  return id;
+}
+
+test('Fit GW from an experiment: β ± its error, χ²/dof and the residual map, at 390 px too', async () => {
+  const exp = await experiment();
+  await page.goto(`${server.base}/#/jobs/${exp}`);
+  await page.click('#fit-gw');
+  await page.waitForSelector('#fit-form');
+  // A bad bound is refused by the API, and the page names the field.
+  await page.fill('#fit-beta-min', '-1');
+  await page.click('#fit-submit');
+  await page.waitForSelector('#fit-error:not([hidden])');
+  assert.match(await page.textContent('#fit-error'), /fit\.parameters\.beta\.min/);
+  await page.fill('#fit-beta-min', '0.1');
+  assert.ok(await page.isChecked('#fit-free-beta'));
+  await page.click('#fit-submit');
+  await page.waitForFunction((e) => /^#\/jobs\//.test(location.hash) && !location.hash.includes(e), exp);
+  const fit = decodeURIComponent(await page.evaluate(() => location.hash.split('/')[2]));
+  const job = (await api(server.base, `/api/v1/jobs/${fit}`)).body;
+  assert.equal(job.kind, 'fit');
+  assert.equal(job.spec.fit.target, exp);
+  assert.deepEqual(Object.keys(job.spec.fit.parameters), ['beta']);
+  await waitFor(async () => (await api(server.base, `/api/v1/jobs/${fit}`)).body.status === 'succeeded', { timeout: 180000, what: 'the fit' });
+  await page.waitForSelector('#fit-results[data-ready="true"]', { timeout: 60000 });
+  const cell = await page.textContent('#fit-result-table tr[data-parameter="beta"] [data-cell="value"]');
+  const m = /^(\S+) ± (\S+)$/.exec(cell.trim());
+  assert.ok(m, `β cell: ${cell}`);
+  assert.ok(Number.isFinite(Number(m[1])) && Number(m[1]) > 0, cell);
+  // The table's value is the summary's.
+  const f = (await api(server.base, `/api/v1/jobs/${fit}/summary`)).body.accuracy.fit;
+  const beta = f.parameters.find((p) => p.name === 'beta');
+  assert.ok(Math.abs(Number(m[1]) - beta.value) <= 1e-3 * Math.abs(beta.value) + 1e-9, `${m[1]} vs ${beta.value}`);
+  const chi = Number(await page.textContent('#fit-chi2-dof'));
+  assert.ok(Number.isFinite(chi) && chi >= 0, `χ²/dof ${chi}`);
+  await page.waitForFunction(() => document.querySelector('#fit-residual-map')?.complete && document.querySelector('#fit-residual-map').naturalWidth > 0, null, { timeout: 30000 });
+  await page.screenshot({ path: path.join(artifacts, 'fit-job.png'), fullPage: true });
+
+  await page.setViewportSize({ width: 390, height: 844 });
+  try {
+    // The experiment first: the page is on the fit already (the same URL would not re-render).
+    for (const hash of [`#/jobs/${exp}`, `#/jobs/${fit}`]) {
+      await page.goto(`${server.base}/${hash}`);
+      if (hash.endsWith(fit)) await page.waitForSelector('#fit-results[data-ready="true"]', { timeout: 60000 });
+      else {
+        await page.click('#fit-gw');
+        await page.waitForSelector('#fit-form');
+      }
+      // The job view's own polar maps are drawn for the window's width once they have data.
+      await page.waitForSelector('#polar-eta32[data-sectors]', { timeout: 60000, state: 'attached' });
+      await page.waitForTimeout(400);
+      const w = await page.evaluate(() => {
+        const d = document.documentElement;
+        const inner = [...document.querySelectorAll('.polar, .chart, .wide-chart, .card')]
+          .filter((e) => e.scrollWidth > e.clientWidth + 1).map((e) => `${e.id || e.className}: ${e.scrollWidth} > ${e.clientWidth}`);
+        const img = document.querySelector('#fit-residual-map');
+        return { scroll: d.scrollWidth, client: d.clientWidth, inner, img: img ? img.getBoundingClientRect().right : 0 };
+      });
+      assert.ok(w.scroll <= w.client, `${hash}: the page is ${w.scroll} px wide in a ${w.client} px window`);
+      assert.deepEqual(w.inner, [], `${hash}: boxes wider than their content area`);
+      assert.ok(w.img <= w.client, `${hash}: the residual map ends at ${w.img} px`);
+    }
+    await page.screenshot({ path: path.join(artifacts, 'fit-form-narrow.png'), fullPage: true });
+  } finally {
+    await page.setViewportSize({ width: 1280, height: 800 });
+  }
+});
