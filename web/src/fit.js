@@ -6,7 +6,7 @@
 import { getJSON, postJSON, el, fmt, jobPath, jobName, thetaText } from './api.js';
 import { CurveChart } from './curves.js';
 import { thetaColour } from './charts.js';
-import { curvesOf, pointsOfSeries } from './job.js';
+import { curvesOf, pointsOfSeries, normaliser } from './job.js';
 
 /// The GW parameters the form offers, with the model's defaults (docs/gw-model.md) and the
 /// fit's default bounds (docs/fit.md); φ_J's lower bound is the target's φ + 0.001.
@@ -90,10 +90,11 @@ function openForm(job, host) {
 export async function renderFitResults(section, job) {
   const base = jobPath(job.id);
   const target = job.spec?.fit?.target;
-  const [sum, fitSeries, targetSeries] = await Promise.all([
+  const [sum, fitSeries, targetSeries, targetSum] = await Promise.all([
     getJSON(`${base}/summary`),
     getJSON(`${base}/series?format=json&max_points=4000`),
     target ? getJSON(`${jobPath(target)}/series?format=json&max_points=4000`).catch(() => null) : null,
+    target ? getJSON(`${jobPath(target)}/summary`).catch(() => null) : null,
   ]);
   const f = sum?.accuracy?.fit || {};
   const ident = f.identifiability || {};
@@ -118,7 +119,8 @@ export async function renderFitResults(section, job) {
         el('thead', {}, el('tr', {}, ...['parameter', 'value ± standard error', 'start', 'range', 'bound'].map((h) => el('th', { scope: 'col' }, h)))),
         el('tbody', {}, ...paramRows))),
     el('p', {}, 'χ²/dof = ', el('strong', { id: 'fit-chi2-dof' }, fmt(f.chi2_dof)),
-      ` (χ² = ${fmt(f.chi2)}, ${f.dof ?? '—'} degrees of freedom, ${f.values ?? '—'} values; ${f.weighting === 'unweighted' ? 'unweighted: σ = 1 in the fitted unit' : `weighting: ${f.weighting ?? '—'}`})`),
+      ` (χ² = ${fmt(f.chi2)}, ${f.dof ?? '—'} degrees of freedom, ${f.values ?? '—'} values fitted)`),
+    f.weighting ? el('p', { class: 'muted', id: 'fit-weighting' }, `Weighting: ${f.weighting.detail || f.weighting.kind || f.weighting}`) : '',
     fixed ? el('p', { class: 'muted' }, `Fixed: ${fixed}.`) : '',
     el('div', { id: 'fit-identifiability' },
       el('h3', {}, 'Identifiability'),
@@ -126,21 +128,37 @@ export async function renderFitResults(section, job) {
       flags.length ? el('ul', {}, ...flags.map((x) => el('li', {}, `${(x.parameters || []).map((n) => LABELS[n] || n).join(', ')}: ${x.message}`))) : '',
       ident.summary ? el('p', { class: 'muted' }, ident.summary) : ''),
     el('h3', {}, 'Data and fit against strain'),
-    el('p', { class: 'muted' }, 'Points: the target’s data; lines: the GW model at the fitted parameters (both in η/η0).'),
+    el('p', { class: 'muted', id: 'fit-curve-note' }),
     el('div', { class: 'grid2' }, chart12, chart32),
     el('h3', {}, 'Residuals (data − model)/σ over (γ, θ)'),
     img);
 
   const data = targetSeries ? curvesOf(pointsOfSeries(targetSeries)) : [];
   const model = curvesOf(pointsOfSeries(fitSeries));
+  // As fitted: a normalised fit compares each angle's data over its own η12_SS with the model
+  // over the model's η12_SS (docs/fit.md), so the curves are drawn that way too.
+  const dataSS = normaliser(targetSum);
+  const modelSS = normaliser(sum);
+  const normalised = job.spec?.fit?.fit_to?.normalised !== false && dataSS && modelSS;
+  const unit = normalised ? 'η12_SS' : 'η0';
+  section.querySelector('#fit-curve-note').textContent = `Points: the target’s data; lines: the GW model at the fitted parameters; both in η/${unit}${normalised ? ' (the data of each angle over its own η12_SS, the model over its own, as fitted)' : ''}.`;
+  const scale = (c, by) => {
+    if (!normalised) return c;
+    const ss = by(c.theta);
+    const div = (a) => a.map((v) => (v === null ? null : v / ss));
+    const divAbs = (a) => a.map((v) => (v === null || v === undefined ? null : v / Math.abs(ss)));
+    return { ...c, eta12: div(c.eta12), eta32: div(c.eta32), err12: divAbs(c.err12), err32: divAbs(c.err32) };
+  };
+  const dataN = data.map((c) => scale(c, dataSS));
+  const modelN = model.map((c) => scale(c, modelSS));
   const charts = [];
   for (const [q, box] of [['eta12', chart12], ['eta32', chart32]]) {
-    const c = new CurveChart(box, { title: q === 'eta12' ? 'η12' : 'η32', yLabel: `${q === 'eta12' ? 'η12' : 'η32'} / η0` });
+    const c = new CurveChart(box, { title: q === 'eta12' ? 'η12' : 'η32', yLabel: `${q === 'eta12' ? 'η12' : 'η32'} / ${unit}` });
     const err = q === 'eta12' ? 'err12' : 'err32';
     c.set([
-      ...data.map((d) => ({ label: `data θ = ${d.theta}°`, x: d.strain, y: d[q], err: d[err], colour: thetaColour(d.theta), points: true, errStyle: 'bars' })),
-      ...model.map((m) => ({ label: `fit θ = ${m.theta}°`, x: m.strain, y: m[q], err: m[err], colour: thetaColour(m.theta) })),
-    ], { yLabel: `${q === 'eta12' ? 'η12' : 'η32'} / η0` });
+      ...dataN.map((d) => ({ label: `data θ = ${d.theta}°`, x: d.strain, y: d[q], err: d[err], colour: thetaColour(d.theta), points: true, errStyle: 'bars' })),
+      ...modelN.map((m) => ({ label: `fit θ = ${m.theta}°`, x: m.strain, y: m[q], err: m[err], colour: thetaColour(m.theta) })),
+    ], { yLabel: `${q === 'eta12' ? 'η12' : 'η32'} / ${unit}` });
     charts.push(c);
   }
   section.dataset.ready = 'true';

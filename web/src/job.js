@@ -57,7 +57,7 @@ export function pointsOfSeries(body) {
 }
 
 /// The η12_SS of each angle: an experiment's angles have their own preshear.
-function normaliser(body) {
+export function normaliser(body) {
   const ss = body?.summary?.eta12_ss;
   const per = new Map((body?.accuracy?.angles || []).filter((a) => Number.isFinite(a.eta12_ss)).map((a) => [a.theta_deg, a.eta12_ss]));
   if (!Number.isFinite(ss) && !per.size) return null;
