@@ -199,8 +199,9 @@ test('a DEM job with replicas shows error bars on its curves and ± in its summa
     for (const [feature, text] of row) {
       if (feature === 'gamma_min' || feature === 'eta12_min_ratio') {
         // A minimum is either there with its ± or said not to be (the strain of a minimum
-        // has no error from the point errors alone unless the summary gives one).
-        assert.match(text, feature === 'gamma_min' ? /±|no minimum|no error given|^\d/ : /±|no minimum/, `${feature}: ${text}`);
+        // has no error from the point errors alone unless the summary gives one), or it is
+        // said in words not to be resolved (the summary's `unresolved` reason).
+        assert.match(text, feature === 'gamma_min' ? /±|no minimum|no error given|^not resolved|^\d/ : /±|no minimum/, `${feature}: ${text}`);
       } else {
         assert.match(text, /±/, `${feature}: ${text}`);
       }
