@@ -20,7 +20,11 @@ db="sqlite://$tmp/fuzz.db"
 # handlers behind it).
 token=$("$bin" admin --db "$db" create-token --lab fuzz --scope admin --label schemathesis \
     --rate-per-minute 1000000 --max-active-jobs 100000 | tail -n 1)
-"$bin" serve --addr 127.0.0.1:0 --db "$db" --workers 1 --auth token >"$tmp/out" 2>"$tmp/err" &
+# The fuzzer is one client sending thousands of requests without a valid token on purpose:
+# the per-client limit on such requests (429 after 30 a minute by default) is lifted here so
+# that every one of them reaches the 401/403 check it is meant to test.
+"$bin" serve --addr 127.0.0.1:0 --db "$db" --workers 1 --auth token \
+  --bad-token-rate-per-minute 1000000000 >"$tmp/out" 2>"$tmp/err" &
 server=$!
 for _ in $(seq 100); do
     grep -q "listening on" "$tmp/out" 2>/dev/null && break
