@@ -24,6 +24,8 @@ async fn job(store: &Store) -> String {
         status: JobStatus::Queued,
         lab: "local".into(),
         token: None,
+        estimated_points: 0,
+        max_points: None,
     };
     store.insert_job(&new, None).await.unwrap().0.id
 }

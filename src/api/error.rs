@@ -32,6 +32,23 @@ pub struct Problem {
     pub detail: String,
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub errors: Vec<ProblemField>,
+    /// A storage quota's figures (507): which quota, what the lab holds, what the request
+    /// asked for, the limit.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub quota: Option<QuotaFigures>,
+}
+
+/// The figures of a storage quota a request would pass.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct QuotaFigures {
+    /// `max_points` or `max_upload_bytes`.
+    pub quota: String,
+    /// What the lab holds (points: stored, and still to come from its queued and running
+    /// jobs; upload bytes: stored files).
+    pub used: i64,
+    /// What the request adds.
+    pub asked: i64,
+    pub limit: i64,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -68,7 +85,13 @@ pub enum ApiError {
     /// The lab's storage quota would be exceeded (`quota` names it: `max_points`,
     /// `max_upload_bytes`).
     #[error("{message}")]
-    InsufficientStorage { quota: String, message: String },
+    InsufficientStorage {
+        quota: String,
+        message: String,
+        used: i64,
+        asked: i64,
+        limit: i64,
+    },
 }
 
 impl ApiError {
@@ -94,6 +117,13 @@ impl From<StoreError> for ApiError {
             StoreError::LimitReached(message) => ApiError::TooManyRequests {
                 message,
                 retry_after_s: 60,
+            },
+            StoreError::QuotaReached(q) => ApiError::InsufficientStorage {
+                quota: q.quota.to_string(),
+                message: q.message,
+                used: q.used,
+                asked: q.asked,
+                limit: q.limit,
             },
             other => ApiError::Internal(other.to_string()),
         }
@@ -122,6 +152,21 @@ impl IntoResponse for ApiError {
             status: status.as_u16(),
             detail: self.to_string(),
             errors: self.fields(),
+            quota: match &self {
+                ApiError::InsufficientStorage {
+                    quota,
+                    used,
+                    asked,
+                    limit,
+                    ..
+                } => Some(QuotaFigures {
+                    quota: quota.clone(),
+                    used: *used,
+                    asked: *asked,
+                    limit: *limit,
+                }),
+                _ => None,
+            },
         };
         let body = serde_json::to_vec(&problem).unwrap_or_default();
         let mut response = (status, body).into_response();
@@ -198,6 +243,7 @@ impl ApiError {
             ApiError::InsufficientStorage {
                 quota: field,
                 message,
+                ..
             }
             | ApiError::InvalidParameter { field, message } => vec![ProblemField {
                 field: field.clone(),
@@ -250,6 +296,7 @@ pub fn rejection(status: StatusCode, field: &str, message: String) -> Response {
             line: None,
             column: None,
         }],
+        quota: None,
     };
     let mut response = (status, serde_json::to_vec(&problem).unwrap_or_default()).into_response();
     response.headers_mut().insert(

@@ -23,14 +23,14 @@ use super::AppState;
 use super::error::{ApiError, Problem};
 use super::jobs::{JobView, Params};
 use crate::experiment::columns::{ColumnMap, ForceAxes, InstrumentProfile};
-use crate::experiment::convert::{AngleMeta, Options, Setup};
+use crate::experiment::convert::{AngleMeta, Converted, Options, Setup};
 use crate::experiment::ingest::{self, Preview};
 use crate::experiment::table::Decimal;
 use crate::experiment::{summary, trajectory};
 use crate::job::{self, ExperimentPlan, Plan};
 use crate::output::fmt_f64;
 use crate::queue::LiveBatch;
-use crate::store::{Analysis, NewUpload, StoredAngle, UploadAngle, UploadRecord};
+use crate::store::{Analysis, JobRecord, NewUpload, StoredAngle, UploadAngle, UploadRecord};
 
 /// The upload parameters (query string or multipart text fields).
 const UPLOAD_PARAMS: [&str; 7] = [
@@ -361,32 +361,81 @@ pub async fn upload_data(
 ) -> Result<Response, ApiError> {
     let req = upload_request(&state, q, request).await?;
     let exp = experiment_setup(&state, &id).await?;
-    if let Some(token) = &caller.token {
-        upload_allowance(&state, token, req.bytes.len() as i64).await?;
-    }
-    let sha256 = hex::encode(Sha256::digest(&req.bytes));
-    let converted = {
-        let (body, setup, profile, opts) = (
-            req.bytes.clone(),
-            exp.setup.clone(),
-            exp.profile.clone(),
-            req.opts.clone(),
-        );
-        // Parsing a large file is CPU work: off the async runtime.
-        tokio::task::spawn_blocking(move || ingest::ingest(&setup, profile.as_ref(), &body, &opts))
-            .await
-            .map_err(|e| ApiError::Internal(format!("conversion task: {e}")))?
-            .map_err(ApiError::Data)?
+    let lab_quota = upload_quotas(&state, &caller, req.bytes.len() as i64).await?;
+    let converted = convert(&exp, &req).await?;
+    let new = new_upload(&caller, &req, converted, lab_quota);
+    let (eta0, first_usable) = (exp.eta0_pa_s, exp.first_usable_strain);
+    let analyse = move |angles: &[StoredAngle]| analyse(angles, eta0, first_usable);
+    let (upload, job, points) = state
+        .store
+        .insert_upload(&id, exp.angles, new, &analyse)
+        .await?;
+    publish(&state, &id, points, &job);
+    let view = UploadView {
+        upload,
+        job: JobView::new(job),
     };
+    Ok((StatusCode::CREATED, Json(view)).into_response())
+}
+
+/// Refuse a file the token's daily allowance or the lab's upload-bytes quota cannot take,
+/// before it is parsed (the storing transaction checks both again, atomically). Returns the
+/// lab's quota.
+async fn upload_quotas(
+    state: &AppState,
+    caller: &super::auth::Caller,
+    size: i64,
+) -> Result<i64, ApiError> {
+    if let Some(token) = &caller.token {
+        upload_allowance(state, token, size).await?;
+    }
+    let limit = state
+        .store
+        .lab_quota(&caller.lab)
+        .await?
+        .max_upload_bytes
+        .unwrap_or(state.limits.lab_max_upload_bytes);
+    let used = state.store.lab_upload_bytes(&caller.lab).await?;
+    if used.saturating_add(size) > limit {
+        let q = crate::store::upload_quota(&caller.lab, used, size, limit);
+        return Err(crate::store::StoreError::QuotaReached(q).into());
+    }
+    Ok(limit)
+}
+
+/// Decode, read and convert the file, off the async runtime (CPU work).
+async fn convert(exp: &Experiment, req: &UploadRequest) -> Result<Converted, ApiError> {
+    let (body, setup, profile, opts) = (
+        req.bytes.clone(),
+        exp.setup.clone(),
+        exp.profile.clone(),
+        req.opts.clone(),
+    );
+    tokio::task::spawn_blocking(move || ingest::ingest(&setup, profile.as_ref(), &body, &opts))
+        .await
+        .map_err(|e| ApiError::Internal(format!("conversion task: {e}")))?
+        .map_err(ApiError::Data)
+}
+
+/// The converted file as the store takes it: the provenance completed with the file's
+/// name, hash, size and the server's version; the caller's allowance and quota.
+fn new_upload<'a>(
+    caller: &super::auth::Caller,
+    req: &'a UploadRequest,
+    converted: Converted,
+    lab_max_upload_bytes: i64,
+) -> NewUpload<'a> {
+    let sha256 = hex::encode(Sha256::digest(&req.bytes));
     let mut provenance = converted.provenance;
     provenance["file_name"] = serde_json::json!(req.file_name);
     provenance["sha256"] = serde_json::json!(sha256);
     provenance["bytes"] = serde_json::json!(req.bytes.len());
     provenance["shearlab_version"] = serde_json::json!(env!("CARGO_PKG_VERSION"));
-    let new = NewUpload {
+    NewUpload {
         token_id: caller.token_id().map(str::to_string),
         daily_bytes: caller.token.as_ref().map(|t| t.limits.upload_bytes_per_day),
-        file_name: req.file_name,
+        lab_max_upload_bytes: Some(lab_max_upload_bytes),
+        file_name: req.file_name.clone(),
         sha256,
         content: &req.bytes,
         provenance,
@@ -399,24 +448,21 @@ pub async fn upload_data(
                 raw: a.raw,
             })
             .collect(),
-    };
-    let (eta0, first_usable) = (exp.eta0_pa_s, exp.first_usable_strain);
-    let analyse = move |angles: &[StoredAngle]| analyse(angles, eta0, first_usable);
-    let (upload, job, points) = state
-        .store
-        .insert_upload(&id, exp.angles, new, &analyse)
-        .await?;
-    for batch in points.chunks(crate::engine::BATCH) {
-        state
-            .hub
-            .publish_points(&id, Arc::new(LiveBatch::new(batch.to_vec())));
     }
-    state.hub.publish_status(&job);
-    let view = UploadView {
-        upload,
-        job: JobView::new(job),
-    };
-    Ok((StatusCode::CREATED, Json(view)).into_response())
+}
+
+/// The new points to the job's live listeners (if any: a copy for nobody is not made),
+/// then its new status.
+fn publish(state: &AppState, id: &str, points: Vec<crate::series::Point>, job: &JobRecord) {
+    if state.hub.watching(id) {
+        for batch in points.chunks(crate::engine::BATCH) {
+            state
+                .hub
+                .publish_points(id, Arc::new(LiveBatch::new(batch.to_vec())));
+        }
+    }
+    drop(points);
+    state.hub.publish_status(job);
 }
 
 /// Read a file as an upload would, and store nothing: how it was read (encoding, format,

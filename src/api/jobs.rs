@@ -201,7 +201,7 @@ pub async fn create_job(
     let spec = job::parse(resolved.as_deref().unwrap_or(text))?;
     let cost = job::cost::estimate(spec.plan(), None);
     check_cost(&state.limits, &cost)?;
-    check_points_quota(&state, &caller.lab, cost.points).await?;
+    let max_points = check_points_quota(&state, &caller.lab, cost.points).await?;
     // Deduplication is on by default for computations; an experiment is a measurement, and a
     // second one with the same protocol is new data.
     let dedup = q.dedup.is_none_or(|Flag(d)| d) && spec.kind != Kind::Experiment;
@@ -255,6 +255,9 @@ pub async fn create_job(
             root_id: t.root_id.clone(),
             root_max_active: t.root_limits.max_active_jobs,
         }),
+        // Checked again in the inserting transaction: parallel submissions cannot pass it.
+        estimated_points: cost.points.ceil().min(i64::MAX as f64) as i64,
+        max_points: Some(max_points),
     };
     let render =
         |job: &JobRecord| serde_json::to_string(&JobView::new(job.clone())).unwrap_or_default();
@@ -306,28 +309,37 @@ fn check_cost(limits: &super::Limits, cost: &job::cost::Cost) -> Result<(), ApiE
     Ok(())
 }
 
-/// A job whose points would take the lab past its storage quota is refused (507).
-async fn check_points_quota(state: &AppState, lab: &str, points: f64) -> Result<(), ApiError> {
-    if points <= 0.0 {
-        return Ok(());
-    }
+/// A job whose points would take the lab past its storage quota is refused (507): the
+/// points its jobs stored, plus those its queued and running jobs are estimated to store
+/// still, plus this job's estimate. Returns the quota (the store checks it again, atomically,
+/// when it inserts the job).
+async fn check_points_quota(state: &AppState, lab: &str, points: f64) -> Result<i64, ApiError> {
     let quota = state
         .store
         .lab_quota(lab)
         .await?
         .max_points
         .unwrap_or(state.limits.lab_max_points);
-    let stored = state.store.total_points(Some(lab)).await?;
-    if stored as f64 + points > quota as f64 {
+    if points <= 0.0 {
+        return Ok(quota);
+    }
+    let used = state.store.lab_points_committed(lab).await?;
+    if used as f64 + points > quota as f64 {
+        let asked = points.ceil().min(i64::MAX as f64) as i64;
         return Err(ApiError::InsufficientStorage {
             quota: "max_points".into(),
             message: format!(
-                "the lab {lab} stores {stored} points; this job's {points} more would pass its \
-                 quota of {quota} (max_points): delete finished jobs or ask for a larger quota"
+                "the lab {lab} holds {used} points (stored, and still to come from its queued \
+                 and running jobs); this job's estimated {asked} more would pass its quota of \
+                 {quota} (max_points): wait for queued jobs, delete finished ones or ask for a \
+                 larger quota"
             ),
+            used,
+            asked,
+            limit: quota,
         });
     }
-    Ok(())
+    Ok(quota)
 }
 
 /// The stored first response of an idempotency key, if the retry asks for the same job

@@ -70,10 +70,70 @@ pub struct AngleData {
     pub theta_deg: f64,
     /// Points (seq not yet assigned), only totals, in η0.
     pub points: Vec<Point>,
-    /// Raw channels of each point as JSON text: the file's values in the file's units, and
-    /// its line.
-    pub raw: Vec<String>,
+    /// Raw channels of each point: the file's values in the file's units, and its line.
+    pub raw: RawColumns,
     pub meta: AngleMeta,
+}
+
+/// The raw channels of consecutive points: their lines and, per column of the file (the
+/// label column left out), one value per point (NaN: the cell was not a number, `null` in
+/// the raw JSON). Kept as columns, not as a JSON text per point: 8 bytes a value.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RawColumns {
+    pub lines: Vec<u64>,
+    /// (key in the raw JSON, one value per point). A name the file repeats gets a `'`
+    /// per earlier use.
+    pub columns: Vec<(String, Vec<f64>)>,
+}
+
+impl RawColumns {
+    /// The raw channels of point `i` as JSON text: `{"line": …, "<column>": value, …}`.
+    pub fn json(&self, i: usize) -> String {
+        let mut m = serde_json::Map::new();
+        m.insert("line".into(), json!(self.lines[i]));
+        for (name, values) in &self.columns {
+            m.insert(name.clone(), json!(values[i]));
+        }
+        serde_json::Value::Object(m).to_string()
+    }
+
+    pub fn len(&self) -> usize {
+        self.lines.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.lines.is_empty()
+    }
+
+    /// Empty columns named as `table`'s raw channels (the label column left out), room for
+    /// `n` points.
+    fn for_table(table: &Table, n: usize) -> RawColumns {
+        let skip = usize::from(table.label_column);
+        let mut names: Vec<String> = Vec::new();
+        for col in table.columns.iter().skip(skip) {
+            let mut key = col.name.clone();
+            while key == "line" || names.contains(&key) {
+                key.push('\'');
+            }
+            names.push(key);
+        }
+        RawColumns {
+            lines: Vec::with_capacity(n),
+            columns: names
+                .into_iter()
+                .map(|k| (k, Vec::with_capacity(n)))
+                .collect(),
+        }
+    }
+
+    /// Append a row's cells.
+    fn push(&mut self, table: &Table, r: &Row) {
+        self.lines.push(r.line as u64);
+        let skip = usize::from(table.label_column);
+        for ((_, values), v) in self.columns.iter_mut().zip(r.values.iter().skip(skip)) {
+            values.push(*v);
+        }
+    }
 }
 
 /// What was derived for one angle, kept with the upload.
@@ -858,7 +918,7 @@ fn points(
     ch: &Channels,
     setup: &Setup,
     to_pa_s: f64,
-) -> Result<(Vec<Point>, Vec<String>), DataError> {
+) -> Result<(Vec<Point>, RawColumns), DataError> {
     let theta = seg.theta;
     let (post, t_rot) = (seg.post, seg.t_rot);
     let time_field = ch.get(Channel::Time).map(|a| table.columns[a.column].field);
@@ -867,7 +927,7 @@ fn points(
     let first = &post[0];
     let g0 = setup.rate * (ch.time(first) - t_rot);
     let mut points = Vec::with_capacity(post.len());
-    let mut raw = Vec::with_capacity(post.len());
+    let mut raw = RawColumns::for_table(table, post.len());
     let mut last_strain = f64::NEG_INFINITY;
     for r in post {
         let strain = match disp {
@@ -920,24 +980,9 @@ fn points(
             fabric: [f64::NAN; 6],
             only_totals: true,
         });
-        raw.push(raw_channels(table, r));
+        raw.push(table, r);
     }
     Ok((points, raw))
-}
-
-/// A row's cells in the file's units, with its line (the label column left out).
-fn raw_channels(table: &Table, r: &Row) -> String {
-    let mut channels = serde_json::Map::new();
-    channels.insert("line".into(), json!(r.line));
-    let skip = usize::from(table.label_column);
-    for (col, v) in table.columns.iter().zip(&r.values).skip(skip) {
-        let mut key = col.name.clone();
-        while channels.contains_key(&key) {
-            key.push('\'');
-        }
-        channels.insert(key, json!(v));
-    }
-    serde_json::Value::Object(channels).to_string()
 }
 
 /// One angle, converted.

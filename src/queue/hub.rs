@@ -106,6 +106,12 @@ impl Hub {
         self.sender(job_id).subscribe()
     }
 
+    /// Whether anyone listens to a job's live points now.
+    pub fn watching(&self, job_id: &str) -> bool {
+        let jobs = self.jobs.lock().unwrap_or_else(|p| p.into_inner());
+        jobs.get(job_id).is_some_and(|tx| tx.receiver_count() > 0)
+    }
+
     pub fn publish_points(&self, job_id: &str, batch: Arc<LiveBatch>) {
         let jobs = self.jobs.lock().unwrap_or_else(|p| p.into_inner());
         if let Some(tx) = jobs.get(job_id) {

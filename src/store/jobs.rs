@@ -193,6 +193,12 @@ pub struct NewJob {
     /// its jobs may be queued or running at once: checked in the inserting transaction, so
     /// that concurrent submissions cannot overshoot.
     pub token: Option<ActiveBudget>,
+    /// Points it is estimated to store; while queued or running, the part not stored yet
+    /// counts against its lab's `max_points` quota.
+    pub estimated_points: i64,
+    /// The lab's `max_points` quota to check in the inserting transaction (none: not
+    /// checked), so that concurrent submissions cannot overshoot it.
+    pub max_points: Option<i64>,
 }
 
 /// The active-job limits a submission is checked against: its token's own, and its token
@@ -295,6 +301,24 @@ impl Store {
         job: &NewJob,
         idempotency: Option<(&str, RenderResponse<'_>)>,
     ) -> Result<(JobRecord, Option<String>, bool)> {
+        super::retry_busy(|| self.insert_job_once(job, idempotency)).await
+    }
+
+    /// Points a lab holds: stored, and still to come from its queued and running jobs
+    /// (their estimate less what they stored so far).
+    pub async fn lab_points_committed(&self, lab: &str) -> Result<i64> {
+        let row = sqlx::query(LAB_POINTS_COMMITTED)
+            .bind(lab)
+            .fetch_one(&self.pool)
+            .await?;
+        Ok(row.try_get("used")?)
+    }
+
+    async fn insert_job_once(
+        &self,
+        job: &NewJob,
+        idempotency: Option<(&str, RenderResponse<'_>)>,
+    ) -> Result<(JobRecord, Option<String>, bool)> {
         if let Some((key, _)) = idempotency
             && let Some(found) = self.by_idempotency_key(&job.lab, key).await?
         {
@@ -338,10 +362,33 @@ impl Store {
                 )));
             }
         }
+        if let Some(limit) = job.max_points {
+            let used: i64 = sqlx::query(LAB_POINTS_COMMITTED)
+                .bind(&job.lab)
+                .fetch_one(&mut *tx)
+                .await?
+                .try_get("used")?;
+            let asked = job.estimated_points;
+            if asked > 0 && used.saturating_add(asked) > limit {
+                return Err(StoreError::QuotaReached(super::QuotaExceeded {
+                    quota: "max_points",
+                    used,
+                    asked,
+                    limit,
+                    message: format!(
+                        "the lab {} holds {used} points (stored, and still to come from its \
+                         queued and running jobs); this job's estimated {asked} more would pass \
+                         its quota of {limit} (max_points): wait for queued jobs, delete \
+                         finished ones or ask for a larger quota",
+                        job.lab
+                    ),
+                }));
+            }
+        }
         let inserted = sqlx::query(
             "INSERT INTO jobs (id, kind, spec, spec_canonical, spec_hash, phi, label, tags, priority, \
-             status, created_at, idempotency_key, lab, token_id) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+             status, created_at, idempotency_key, lab, token_id, estimated_points) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&id)
         .bind(&job.kind)
@@ -357,6 +404,7 @@ impl Store {
         .bind(idempotency.map(|(k, _)| lab_key(&job.lab, k)))
         .bind(&job.lab)
         .bind(job.token.as_ref().map(|b| &b.token_id))
+        .bind(job.estimated_points)
         .execute(&mut *tx)
         .await;
         match inserted {
@@ -681,6 +729,12 @@ impl Store {
         Ok(row.try_get("n")?)
     }
 }
+
+/// Points a lab holds: every job's stored points, plus what its queued and running jobs
+/// are estimated to store still.
+const LAB_POINTS_COMMITTED: &str = "SELECT COALESCE(SUM(points), 0) + COALESCE(SUM(CASE WHEN \
+    status IN ('queued', 'running', 'cancel_requested') THEN MAX(estimated_points - points, 0) \
+    ELSE 0 END), 0) AS used FROM jobs WHERE lab = ?";
 
 macro_rules! select {
     ($tail:literal) => {

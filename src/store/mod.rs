@@ -8,6 +8,7 @@
 
 pub mod archive;
 mod backup;
+pub mod blocks;
 mod checkpoints;
 mod jobs;
 mod labs;
@@ -32,7 +33,9 @@ pub use labs::{LabQuota, LabRecord, NewToken, Rejected, TokenRecord};
 pub use points::SeriesFilter;
 pub use runs::{RunOutcome, RunRecord};
 pub use slurm::SlurmTask;
-pub use uploads::{Analyse, Analysis, NewUpload, StoredAngle, UploadAngle, UploadRecord};
+pub use uploads::{
+    Analyse, Analysis, NewUpload, StoredAngle, UploadAngle, UploadRecord, upload_quota,
+};
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
@@ -60,9 +63,69 @@ pub enum StoreError {
     LimitReached(String),
     #[error("stored data is corrupt: {0}")]
     Corrupt(String),
+    /// A lab's storage quota would be exceeded.
+    #[error("{}", .0.message)]
+    QuotaReached(QuotaExceeded),
+}
+
+/// Which storage quota of a lab a request would pass, and by how much.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct QuotaExceeded {
+    /// `max_points` or `max_upload_bytes`.
+    pub quota: &'static str,
+    /// What the lab holds already (for `max_points`: stored and still to come from queued
+    /// and running jobs).
+    pub used: i64,
+    /// What the request adds.
+    pub asked: i64,
+    pub limit: i64,
+    pub message: String,
 }
 
 pub type Result<T> = std::result::Result<T, StoreError>;
+
+impl StoreError {
+    /// The database was busy (another connection held its write lock longer than
+    /// `busy_timeout`, or a read snapshot went stale): transient, worth another try, never
+    /// the caller's fault.
+    pub fn is_busy(&self) -> bool {
+        match self {
+            StoreError::Database(sqlx::Error::Database(e)) => {
+                // SQLITE_BUSY (5) and SQLITE_LOCKED (6), with their extended codes.
+                let code = e.code().and_then(|c| c.parse::<i32>().ok());
+                code.is_some_and(|c| matches!(c & 0xff, 5 | 6))
+                    || e.message().contains("database is locked")
+            }
+            StoreError::Database(sqlx::Error::PoolTimedOut) => true,
+            _ => false,
+        }
+    }
+}
+
+/// How long a write is retried while the database is busy, in all.
+pub const BUSY_RETRY_FOR: Duration = Duration::from_secs(120);
+
+/// Run a write, and again after a growing pause (10 ms doubling to 1 s) while the database
+/// is busy, for up to [`BUSY_RETRY_FOR`]: store contention delays a request or a job, it
+/// does not fail it. Any other error is returned at once.
+pub async fn retry_busy<T, F, Fut>(mut op: F) -> Result<T>
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = Result<T>>,
+{
+    let start = std::time::Instant::now();
+    let mut pause = Duration::from_millis(10);
+    loop {
+        match op().await {
+            Err(e) if e.is_busy() && start.elapsed() < BUSY_RETRY_FOR => {
+                tracing::debug!(error = %e, ?pause, "database busy; trying again");
+                tokio::time::sleep(pause).await;
+                pause = (pause * 2).min(Duration::from_secs(1));
+            }
+            other => return other,
+        }
+    }
+}
 
 /// Handle to the database (cheap to clone).
 #[derive(Clone, Debug)]

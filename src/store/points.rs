@@ -1,6 +1,10 @@
 //! Series storage: one row per point, keyed by (job, seq). Inserting the same sequence
 //! number twice is a no-op, so a job re-run after a crash (deterministic engines produce the
 //! same points) neither loses nor duplicates points.
+//!
+//! Uploads store their points in compact blocks instead (`point_blocks`, [`super::blocks`]);
+//! every reader here reads both tables and merges them by sequence number, so a job's
+//! series is the same whichever layout holds it.
 
 use sqlx::Row;
 use sqlx::sqlite::SqliteRow;
@@ -95,6 +99,13 @@ pub(super) fn bind_point<'q>(q: Query<'q>, job_id: &str, p: &Point) -> Query<'q>
     q
 }
 
+/// Whether a point passes a filter (as the SQL of [`SELECT`] has it).
+fn matches(p: &Point, f: &SeriesFilter) -> bool {
+    f.theta_deg.is_none_or(|t| p.theta_deg == t)
+        && f.from_strain.is_none_or(|s| p.strain >= s)
+        && f.to_strain.is_none_or(|s| p.strain <= s)
+}
+
 pub(super) const COLUMNS: &str = "seq, theta_deg, strain, eta12, eta32, eta12_h, eta12_c, eta32_h, eta32_c, xi, eta12_err, eta32_err, a11, a22, a33, a12, a13, a23";
 
 const SELECT: &str = "SELECT seq, theta_deg, strain, eta12, eta32, eta12_h, eta12_c, eta32_h, eta32_c, xi, \
@@ -107,6 +118,10 @@ impl Store {
     /// whose job was re-queued writes nothing); returns how many points were new. Rows go
     /// in multi-row statements of [`ROWS_PER_INSERT`].
     pub async fn insert_points(&self, job_id: &str, owner: &str, batch: &[Point]) -> Result<u64> {
+        super::retry_busy(|| self.insert_points_once(job_id, owner, batch)).await
+    }
+
+    async fn insert_points_once(&self, job_id: &str, owner: &str, batch: &[Point]) -> Result<u64> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let holds = sqlx::query("SELECT 1 FROM jobs WHERE id = ? AND lease_owner = ?")
             .bind(job_id)
@@ -153,7 +168,91 @@ impl Store {
             .bind(limit)
             .fetch_all(&self.pool)
             .await?;
-        rows.iter().map(point).collect()
+        let mut out = rows.iter().map(point).collect::<Result<Vec<_>>>()?;
+        let mut blocks = Vec::new();
+        self.block_points(job_id, after_seq, i64::MAX, filter, limit, &mut |p, _| {
+            blocks.push(*p)
+        })
+        .await?;
+        if !blocks.is_empty() {
+            out.extend(blocks);
+            out.sort_by_key(|p| p.seq);
+            out.truncate(usize::try_from(limit).unwrap_or(usize::MAX));
+        }
+        Ok(out)
+    }
+
+    /// Points of the job's blocks with `after < seq <= last` matching `filter`, in seq
+    /// order, at most `limit`, each handed to `each` with its block's raw channels and its
+    /// index there. Reads a few blocks at a time.
+    pub(super) async fn block_points(
+        &self,
+        job_id: &str,
+        after: i64,
+        last: i64,
+        filter: &SeriesFilter,
+        limit: i64,
+        each: &mut (dyn FnMut(&Point, (&super::blocks::RawColumns, usize)) + Send),
+    ) -> Result<()> {
+        const BLOCKS_PER_READ: i64 = 4;
+        let mut taken = 0;
+        let mut cursor = i64::MIN;
+        while taken < limit {
+            let rows = sqlx::query(
+                "SELECT seq_first, data FROM point_blocks WHERE job_id = ?1 AND seq_last > ?2 \
+                 AND seq_first <= ?3 AND seq_first > ?4 AND (?5 IS NULL OR theta_deg = ?5) \
+                 AND (?6 IS NULL OR strain_max >= ?6) AND (?7 IS NULL OR strain_min <= ?7) \
+                 ORDER BY seq_first LIMIT ?8",
+            )
+            .bind(job_id)
+            .bind(after)
+            .bind(last)
+            .bind(cursor)
+            .bind(filter.theta_deg)
+            .bind(filter.from_strain)
+            .bind(filter.to_strain)
+            .bind(BLOCKS_PER_READ)
+            .fetch_all(&self.pool)
+            .await?;
+            if rows.is_empty() {
+                break;
+            }
+            for r in &rows {
+                let first: i64 = r.try_get("seq_first")?;
+                cursor = first;
+                let data: &[u8] = r.try_get("data")?;
+                let first = u64::try_from(first)
+                    .map_err(|_| StoreError::Corrupt(format!("negative seq {first}")))?;
+                let block = super::blocks::decode(data, first)?;
+                for (i, p) in block.points.iter().enumerate() {
+                    let seq = p.seq as i64;
+                    if seq <= after || seq > last || !matches(p, filter) {
+                        continue;
+                    }
+                    if taken >= limit {
+                        return Ok(());
+                    }
+                    each(p, (&block.raw, i));
+                    taken += 1;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The next free sequence number of a job (0 for none), over both layouts.
+    pub(super) async fn next_seq<'e, E>(executor: E, job_id: &str) -> Result<i64>
+    where
+        E: sqlx::Executor<'e, Database = sqlx::Sqlite>,
+    {
+        Ok(sqlx::query(
+            "SELECT MAX(COALESCE((SELECT MAX(seq) + 1 FROM points WHERE job_id = ?1), 0), \
+             COALESCE((SELECT MAX(seq_last) + 1 FROM point_blocks WHERE job_id = ?1), 0)) AS n",
+        )
+        .bind(job_id)
+        .fetch_one(executor)
+        .await?
+        .try_get("n")?)
     }
 
     /// How many points match, per angle: [(theta_deg, count)].
@@ -173,9 +272,45 @@ impl Store {
         .bind(filter.to_strain)
         .fetch_all(&self.pool)
         .await?;
-        rows.iter()
+        let mut counts = rows
+            .iter()
             .map(|r| Ok((r.try_get("theta_deg")?, r.try_get("n")?)))
-            .collect()
+            .collect::<Result<Vec<(f64, i64)>>>()?;
+        let mut add = |theta: f64, n: i64| match counts.iter_mut().find(|c| c.0 == theta) {
+            Some(c) => c.1 += n,
+            None => counts.push((theta, n)),
+        };
+        // Blocks wholly inside the strain range count by their size; the others are read.
+        let blocks = sqlx::query(
+            "SELECT theta_deg, seq_first, seq_last, strain_min, strain_max, n FROM point_blocks \
+             WHERE job_id = ?1 AND (?2 IS NULL OR theta_deg = ?2) \
+             AND (?3 IS NULL OR strain_max >= ?3) AND (?4 IS NULL OR strain_min <= ?4)",
+        )
+        .bind(job_id)
+        .bind(filter.theta_deg)
+        .bind(filter.from_strain)
+        .bind(filter.to_strain)
+        .fetch_all(&self.pool)
+        .await?;
+        for b in &blocks {
+            let (theta, lo, hi): (f64, f64, f64) = (
+                b.try_get("theta_deg")?,
+                b.try_get("strain_min")?,
+                b.try_get("strain_max")?,
+            );
+            let inside = filter.from_strain.is_none_or(|f| lo >= f)
+                && filter.to_strain.is_none_or(|t| hi <= t);
+            if inside {
+                add(theta, b.try_get("n")?);
+                continue;
+            }
+            let (first, last): (i64, i64) = (b.try_get("seq_first")?, b.try_get("seq_last")?);
+            let mut n = 0;
+            self.block_points(job_id, first - 1, last, filter, i64::MAX, &mut |_, _| n += 1)
+                .await?;
+            add(theta, n);
+        }
+        Ok(counts)
     }
 
     /// Store the analysis of a finished job (replacing an earlier attempt's).

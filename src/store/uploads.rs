@@ -1,15 +1,22 @@
-//! Experiment uploads: one transaction per file stores its points (with their raw channels),
-//! the file itself with its provenance, the job's progress and the re-analysed summary — a
-//! rejected or failed upload leaves no trace.
+//! Experiment uploads: each file stores its points in compact blocks ([`super::blocks`]),
+//! the file itself with its provenance, the job's progress and the re-analysed summary, all
+//! or nothing — a rejected or failed upload leaves no trace.
+//!
+//! The work is done before the write transaction and only the writes inside it, so the
+//! database's write lock is held for the time the rows take to write, not for the parse or
+//! the analysis: read what is stored ([`Prior`]), number and encode the new points
+//! ([`Staged`]), analyse every angle, then write, checking in the transaction that nothing
+//! changed meanwhile (else everything is done again).
 
 use serde::Serialize;
 use sqlx::Row;
 use sqlx::sqlite::SqliteRow;
 use utoipa::ToSchema;
 
+use super::blocks::{self, BLOCK_POINTS, RawColumns};
 use super::jobs::JobRecord;
-use super::points::{COLUMNS, bind_point, point};
-use super::{Result, Store, StoreError, now_ms};
+use super::points::{COLUMNS, point};
+use super::{QuotaExceeded, Result, SeriesFilter, Store, StoreError, now_ms};
 use crate::series::Point;
 
 /// One angle of a new upload.
@@ -17,8 +24,8 @@ use crate::series::Point;
 pub struct UploadAngle {
     pub theta_deg: f64,
     pub points: Vec<Point>,
-    /// Raw channels of each point (JSON text).
-    pub raw: Vec<String>,
+    /// Raw channels of each point (its line, the file's values).
+    pub raw: RawColumns,
 }
 
 /// A file to store.
@@ -36,6 +43,9 @@ pub struct NewUpload<'a> {
     /// cannot overshoot it.
     pub token_id: Option<String>,
     pub daily_bytes: Option<i64>,
+    /// The lab's quota of stored upload bytes (`max_upload_bytes`), checked in the storing
+    /// transaction (none: not checked).
+    pub lab_max_upload_bytes: Option<i64>,
 }
 
 /// An upload as stored (without its bytes).
@@ -105,8 +115,47 @@ fn upload(row: &SqliteRow) -> Result<UploadRecord> {
 const UPLOAD_COLUMNS: &str =
     "id, job_id, created_at, file_name, sha256, bytes, thetas, seq_first, seq_last, provenance";
 
-/// Rows per INSERT of points with raw channels (20 parameters each).
-const ROWS_PER_INSERT: usize = 48;
+/// What is stored of a job before an upload: the metadata of its angles with data, their
+/// points, the next sequence number and how many uploads it has (the last two tell the
+/// writing transaction whether another upload came in between).
+struct Prior {
+    metas: Vec<serde_json::Value>,
+    points: Vec<Point>,
+    next_seq: i64,
+    uploads: i64,
+}
+
+/// One block row, ready to insert.
+struct BlockRow {
+    seq_first: i64,
+    seq_last: i64,
+    theta_deg: f64,
+    strain_min: f64,
+    strain_max: f64,
+    n: i64,
+    data: Vec<u8>,
+}
+
+/// A new upload's points numbered from the job's next sequence number, and encoded.
+struct Staged {
+    angles: Vec<(f64, Vec<Point>)>,
+    blocks: Vec<BlockRow>,
+    points: i64,
+}
+
+/// The summary, progress and status of the job after the upload.
+struct After {
+    analysis: Analysis,
+    angles_with_data: usize,
+    /// Uploads of the job when [`Prior`] was read.
+    prior_uploads: i64,
+}
+
+/// Why the writing transaction gave up.
+enum Stale {
+    /// Another upload of the job was stored since [`Prior`] was read: start again.
+    Again,
+}
 
 impl Store {
     /// Store an upload of an experiment awaiting data, all or nothing. `total_angles`: the
@@ -116,21 +165,115 @@ impl Store {
         &self,
         job_id: &str,
         total_angles: usize,
-        new: NewUpload<'_>,
+        mut new: NewUpload<'_>,
         analyse: Analyse<'_>,
     ) -> Result<(UploadRecord, JobRecord, Vec<Point>)> {
+        let mut angles = std::mem::take(&mut new.angles);
+        // Another upload of the same job racing this one: a few rounds, then give up.
+        for _ in 0..5 {
+            let prior = self.prior(job_id).await?;
+            refuse_repeated_angles(&prior.metas, &angles)?;
+            let staged = stage(prior.next_seq, std::mem::take(&mut angles))?;
+            let (after, staged) = analyse_all(prior, staged, &new.provenance, analyse);
+            let written = super::retry_busy(|| self.write_upload(job_id, total_angles, &new, &staged, &after))
+                .await?;
+            match written {
+                Ok(id) => {
+                    let record = self.upload(job_id, &id).await?;
+                    let job = self.job(job_id).await?;
+                    let points = staged.angles.into_iter().flat_map(|(_, p)| p).collect();
+                    return Ok((record, job, points));
+                }
+                Err(Stale::Again) => {
+                    // Back to the points as converted (their numbers are given again).
+                    angles = unstage(staged);
+                }
+            }
+        }
+        Err(StoreError::Conflict(
+            "other uploads to this job kept arriving while this one was stored: send it again"
+                .into(),
+        ))
+    }
+
+    /// The job's stored angles and points; refuses a job that takes no data.
+    async fn prior(&self, job_id: &str) -> Result<Prior> {
+        let row = sqlx::query("SELECT kind, status FROM jobs WHERE id = ?")
+            .bind(job_id)
+            .fetch_optional(&self.pool)
+            .await?
+            .ok_or(StoreError::NotFound)?;
+        takes_data(&row.try_get::<String, _>("kind")?, &row.try_get::<String, _>("status")?)?;
+        let rows =
+            sqlx::query("SELECT provenance FROM uploads WHERE job_id = ? ORDER BY seq_first")
+                .bind(job_id)
+                .fetch_all(&self.pool)
+                .await?;
+        let mut metas: Vec<serde_json::Value> = Vec::new();
+        for r in &rows {
+            let text: String = r.try_get("provenance")?;
+            let p: serde_json::Value = serde_json::from_str(&text)
+                .map_err(|e| StoreError::Corrupt(format!("uploads.provenance: {e}")))?;
+            if let Some(list) = p["angles"].as_array() {
+                metas.extend(list.iter().cloned());
+            }
+        }
+        let next_seq = Self::next_seq(&self.pool, job_id).await?;
+        let mut points = Vec::new();
+        let mut after = -1;
+        loop {
+            let page = self
+                .points_page(job_id, after, &SeriesFilter::default(), 100_000)
+                .await?;
+            let Some(last) = page.last() else { break };
+            after = last.seq as i64;
+            points.extend(page);
+        }
+        Ok(Prior {
+            metas,
+            points,
+            next_seq,
+            uploads: rows.len() as i64,
+        })
+    }
+
+    /// The writing transaction: checks (the job, nothing stored meanwhile, the token's
+    /// allowance, the lab's quota), then the rows. Returns the new upload's id.
+    async fn write_upload(
+        &self,
+        job_id: &str,
+        total_angles: usize,
+        new: &NewUpload<'_>,
+        staged: &Staged,
+        after: &After,
+    ) -> Result<std::result::Result<String, Stale>> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let row = sqlx::query(
+            "SELECT kind, status, lab, (SELECT COUNT(*) FROM uploads WHERE job_id = ?1) AS uploads \
+             FROM jobs WHERE id = ?1",
+        )
+        .bind(job_id)
+        .fetch_optional(&mut *tx)
+        .await?
+        .ok_or(StoreError::NotFound)?;
+        takes_data(&row.try_get::<String, _>("kind")?, &row.try_get::<String, _>("status")?)?;
+        let lab: String = row.try_get("lab")?;
+        let first = staged.blocks.first().map_or(0, |b| b.seq_first);
+        if row.try_get::<i64, _>("uploads")? != after.prior_uploads
+            || Self::next_seq(&mut *tx, job_id).await? != first
+        {
+            return Ok(Err(Stale::Again));
+        }
+        let size = new.content.len() as i64;
         if let (Some(token), Some(limit)) = (&new.token_id, new.daily_bytes) {
-            let since = now_ms() - 86_400_000;
-            let row = sqlx::query(
+            let used: i64 = sqlx::query(
                 "SELECT COALESCE(SUM(bytes), 0) AS used FROM upload_usage WHERE token_id = ? AND at > ?",
             )
             .bind(token)
-            .bind(since)
+            .bind(now_ms() - 86_400_000)
             .fetch_one(&mut *tx)
-            .await?;
-            let used: i64 = row.try_get("used")?;
-            let size = new.content.len() as i64;
+            .await?
+            .try_get("used")?;
             if used + size > limit {
                 return Err(StoreError::LimitReached(format!(
                     "this file ({size} bytes) would take the token over its {limit} bytes per 24 h ({used} used)"
@@ -143,87 +286,35 @@ impl Store {
                 .execute(&mut *tx)
                 .await?;
         }
-        let row = sqlx::query("SELECT kind, status FROM jobs WHERE id = ?")
-            .bind(job_id)
-            .fetch_optional(&mut *tx)
-            .await?
-            .ok_or(StoreError::NotFound)?;
-        let (kind, status): (String, String) = (row.try_get("kind")?, row.try_get("status")?);
-        if kind != "experiment" {
-            return Err(StoreError::Conflict(format!(
-                "the job is of kind {kind:?}: data are uploaded to experiments only"
-            )));
-        }
-        if status != "awaiting_data" {
-            return Err(StoreError::Conflict(format!(
-                "the job is {status}: it takes no more data"
-            )));
-        }
-        // Metadata of the angles already stored, from their uploads.
-        let mut metas: Vec<serde_json::Value> = Vec::new();
-        let rows =
-            sqlx::query("SELECT provenance FROM uploads WHERE job_id = ? ORDER BY seq_first")
-                .bind(job_id)
-                .fetch_all(&mut *tx)
-                .await?;
-        for r in rows {
-            let text: String = r.try_get("provenance")?;
-            let p: serde_json::Value = serde_json::from_str(&text)
-                .map_err(|e| StoreError::Corrupt(format!("uploads.provenance: {e}")))?;
-            if let Some(list) = p["angles"].as_array() {
-                metas.extend(list.iter().cloned());
-            }
-        }
-        for a in &new.angles {
-            if metas
-                .iter()
-                .any(|m| m["theta_deg"].as_f64() == Some(a.theta_deg))
-            {
-                return Err(StoreError::Conflict(format!(
-                    "theta_deg = {} already has data; delete the job to start over",
-                    a.theta_deg
-                )));
-            }
-        }
-        let next: i64 =
-            sqlx::query("SELECT COALESCE(MAX(seq) + 1, 0) AS n FROM points WHERE job_id = ?")
-                .bind(job_id)
+        if let Some(limit) = new.lab_max_upload_bytes {
+            let used: i64 = sqlx::query(LAB_UPLOAD_BYTES)
+                .bind(&lab)
                 .fetch_one(&mut *tx)
                 .await?
-                .try_get("n")?;
-        let mut seq = next;
-        let mut stored = Vec::new();
-        for a in &new.angles {
-            for mut p in a.points.iter().copied() {
-                p.seq = seq as u64;
-                seq += 1;
-                stored.push(p);
+                .try_get("used")?;
+            if used.saturating_add(size) > limit {
+                return Err(StoreError::QuotaReached(upload_quota(&lab, used, size, limit)));
             }
         }
-        let raws: Vec<&String> = new.angles.iter().flat_map(|a| a.raw.iter()).collect();
-        if raws.len() != stored.len() {
-            return Err(StoreError::Corrupt(
-                "raw channels and points differ in number".into(),
-            ));
-        }
-        for (chunk, raw) in stored
-            .chunks(ROWS_PER_INSERT)
-            .zip(raws.chunks(ROWS_PER_INSERT))
-        {
-            let row = format!("({})", vec!["?"; 20].join(", "));
-            let sql = format!(
-                "INSERT INTO points ({COLUMNS_INSERT}, raw) VALUES {}",
-                vec![row; chunk.len()].join(", ")
-            );
-            let mut q = sqlx::query(sqlx::AssertSqlSafe(sql));
-            for (p, r) in chunk.iter().zip(raw) {
-                q = bind_point(q, job_id, p).bind(r.as_str());
-            }
-            q.execute(&mut *tx).await?;
+        for b in &staged.blocks {
+            sqlx::query(
+                "INSERT INTO point_blocks (job_id, seq_first, seq_last, theta_deg, strain_min, \
+                 strain_max, n, data) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            )
+            .bind(job_id)
+            .bind(b.seq_first)
+            .bind(b.seq_last)
+            .bind(b.theta_deg)
+            .bind(b.strain_min)
+            .bind(b.strain_max)
+            .bind(b.n)
+            .bind(b.data.as_slice())
+            .execute(&mut *tx)
+            .await?;
         }
         let id = uuid::Uuid::new_v4().to_string();
         let now = now_ms();
-        let thetas: Vec<f64> = new.angles.iter().map(|a| a.theta_deg).collect();
+        let thetas: Vec<f64> = staged.angles.iter().map(|a| a.0).collect();
         sqlx::query(
             "INSERT INTO uploads (id, job_id, created_at, file_name, sha256, bytes, content, thetas, \
              seq_first, seq_last, provenance, token_id) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -233,50 +324,20 @@ impl Store {
         .bind(now)
         .bind(&new.file_name)
         .bind(&new.sha256)
-        .bind(new.content.len() as i64)
+        .bind(size)
         .bind(new.content)
-        .bind(serde_json::Value::from(thetas.clone()).to_string())
-        .bind(next)
-        .bind(seq - 1)
+        .bind(serde_json::Value::from(thetas).to_string())
+        .bind(first)
+        .bind(first + staged.points - 1)
         .bind(new.provenance.to_string())
         .bind(&new.token_id)
         .execute(&mut *tx)
         .await?;
-        if let Some(list) = new.provenance["angles"].as_array() {
-            metas.extend(list.iter().cloned());
-        }
-        // Re-analyse every angle with data.
-        let all = sqlx::query(sqlx::AssertSqlSafe(format!(
-            "SELECT {COLUMNS} FROM points WHERE job_id = ? ORDER BY seq"
-        )))
-        .bind(job_id)
-        .fetch_all(&mut *tx)
-        .await?;
-        let mut angles: Vec<StoredAngle> = metas
-            .iter()
-            .map(|m| StoredAngle {
-                theta_deg: m["theta_deg"].as_f64().unwrap_or(f64::NAN),
-                points: Vec::new(),
-                meta: m.clone(),
-            })
-            .collect();
-        for r in &all {
-            let p = point(r)?;
-            match angles.iter_mut().find(|a| a.theta_deg == p.theta_deg) {
-                Some(a) => a.points.push(p),
-                None => {
-                    return Err(StoreError::Corrupt(format!(
-                        "points at theta_deg = {} without an upload",
-                        p.theta_deg
-                    )));
-                }
-            }
-        }
         let Analysis {
             summary,
             accuracy,
             timing,
-        } = analyse(&angles);
+        } = &after.analysis;
         sqlx::query(
             "INSERT INTO summaries (job_id, summary, accuracy, timing) VALUES (?, ?, ?, ?) \
              ON CONFLICT (job_id) DO UPDATE SET summary = excluded.summary, \
@@ -288,24 +349,31 @@ impl Store {
         .bind(timing.to_string())
         .execute(&mut *tx)
         .await?;
-        let complete = angles.len() >= total_angles;
+        let complete = after.angles_with_data >= total_angles;
         sqlx::query(
             "UPDATE jobs SET points = points + ?1, progress = ?2, \
              status = CASE WHEN ?3 THEN 'succeeded' ELSE status END, \
              started_at = COALESCE(started_at, ?4), \
              finished_at = CASE WHEN ?3 THEN ?4 ELSE finished_at END WHERE id = ?5",
         )
-        .bind(stored.len() as i64)
-        .bind(angles.len() as f64 / total_angles.max(1) as f64)
+        .bind(staged.points)
+        .bind(after.angles_with_data as f64 / total_angles.max(1) as f64)
         .bind(complete)
         .bind(now)
         .bind(job_id)
         .execute(&mut *tx)
         .await?;
         tx.commit().await?;
-        let record = self.upload(job_id, &id).await?;
-        let job = self.job(job_id).await?;
-        Ok((record, job, stored))
+        Ok(Ok(id))
+    }
+
+    /// Bytes of upload files a lab stores.
+    pub async fn lab_upload_bytes(&self, lab: &str) -> Result<i64> {
+        Ok(sqlx::query(LAB_UPLOAD_BYTES)
+            .bind(lab)
+            .fetch_one(&self.pool)
+            .await?
+            .try_get("used")?)
     }
 
     /// A job's uploads, oldest first.
@@ -360,12 +428,225 @@ impl Store {
         .bind(limit)
         .fetch_all(&self.pool)
         .await?;
-        rows.iter()
+        let mut out = rows
+            .iter()
             .map(|r| Ok((point(r)?, r.try_get("raw")?)))
-            .collect()
+            .collect::<Result<Vec<(Point, Option<String>)>>>()?;
+        let mut from_blocks = Vec::new();
+        self.block_points(
+            job_id,
+            after,
+            last,
+            &SeriesFilter::default(),
+            limit,
+            &mut |p, (raw, i)| from_blocks.push((*p, Some(raw.json(i)))),
+        )
+        .await?;
+        if !from_blocks.is_empty() {
+            out.extend(from_blocks);
+            out.sort_by_key(|(p, _)| p.seq);
+            out.truncate(usize::try_from(limit).unwrap_or(usize::MAX));
+        }
+        Ok(out)
     }
 }
 
-/// Column list of an INSERT into points, in the order of `bind_point`.
-const COLUMNS_INSERT: &str = "job_id, seq, theta_deg, strain, eta12, eta32, eta12_h, eta12_c, \
-    eta32_h, eta32_c, xi, eta12_err, eta32_err, a11, a22, a33, a12, a13, a23";
+/// Bytes of upload files a lab stores.
+const LAB_UPLOAD_BYTES: &str = "SELECT COALESCE(SUM(u.bytes), 0) AS used FROM uploads u \
+    JOIN jobs j ON j.id = u.job_id WHERE j.lab = ?";
+
+/// The lab's upload-bytes quota, passed.
+pub fn upload_quota(lab: &str, used: i64, asked: i64, limit: i64) -> QuotaExceeded {
+    QuotaExceeded {
+        quota: "max_upload_bytes",
+        used,
+        asked,
+        limit,
+        message: format!(
+            "the lab {lab} stores {used} bytes of upload files; this file's {asked} bytes \
+             would pass its quota of {limit} (max_upload_bytes): delete experiments or ask \
+             for a larger quota"
+        ),
+    }
+}
+
+/// Only an experiment awaiting data takes a file.
+fn takes_data(kind: &str, status: &str) -> Result<()> {
+    if kind != "experiment" {
+        return Err(StoreError::Conflict(format!(
+            "the job is of kind {kind:?}: data are uploaded to experiments only"
+        )));
+    }
+    if status != "awaiting_data" {
+        return Err(StoreError::Conflict(format!(
+            "the job is {status}: it takes no more data"
+        )));
+    }
+    Ok(())
+}
+
+/// An angle is uploaded once.
+fn refuse_repeated_angles(metas: &[serde_json::Value], angles: &[UploadAngle]) -> Result<()> {
+    for a in angles {
+        if metas
+            .iter()
+            .any(|m| m["theta_deg"].as_f64() == Some(a.theta_deg))
+        {
+            return Err(StoreError::Conflict(format!(
+                "theta_deg = {} already has data; delete the job to start over",
+                a.theta_deg
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Number the points from `next_seq` and encode them in blocks of [`BLOCK_POINTS`].
+fn stage(next_seq: i64, angles: Vec<UploadAngle>) -> Result<Staged> {
+    let mut seq = next_seq;
+    let mut blocks = Vec::new();
+    let mut out = Vec::with_capacity(angles.len());
+    for mut a in angles {
+        blocks::check(&a.points, &a.raw).map_err(StoreError::Corrupt)?;
+        for p in &mut a.points {
+            p.seq = seq as u64;
+            seq += 1;
+        }
+        for (k, chunk) in a.points.chunks(BLOCK_POINTS).enumerate() {
+            let range = k * BLOCK_POINTS..k * BLOCK_POINTS + chunk.len();
+            let raw = RawColumns {
+                lines: a.raw.lines[range.clone()].to_vec(),
+                columns: a
+                    .raw
+                    .columns
+                    .iter()
+                    .map(|(n, v)| (n.clone(), v[range.clone()].to_vec()))
+                    .collect(),
+            };
+            let strains = chunk.iter().map(|p| p.strain);
+            blocks.push(BlockRow {
+                seq_first: chunk[0].seq as i64,
+                seq_last: chunk[chunk.len() - 1].seq as i64,
+                theta_deg: a.theta_deg,
+                strain_min: strains.clone().fold(f64::INFINITY, f64::min),
+                strain_max: strains.fold(f64::NEG_INFINITY, f64::max),
+                n: chunk.len() as i64,
+                data: blocks::encode(chunk, &raw),
+            });
+        }
+        // The raw channels are in the blocks now; the points stay for the analysis.
+        out.push((a.theta_deg, a.points));
+    }
+    Ok(Staged {
+        angles: out,
+        blocks,
+        points: seq - next_seq,
+    })
+}
+
+/// The points back as converted, for another round after a race (their raw channels come
+/// back from the blocks).
+fn unstage(staged: Staged) -> Vec<UploadAngle> {
+    let mut raws: Vec<RawColumns> = Vec::new();
+    for (theta, _) in &staged.angles {
+        let mut raw = RawColumns::default();
+        for b in staged.blocks.iter().filter(|b| b.theta_deg == *theta) {
+            if let Ok(block) = blocks::decode(&b.data, b.seq_first as u64) {
+                raw.lines.extend(block.raw.lines);
+                if raw.columns.is_empty() {
+                    raw.columns = block.raw.columns;
+                } else {
+                    for (to, (_, from)) in raw.columns.iter_mut().zip(block.raw.columns) {
+                        to.1.extend(from);
+                    }
+                }
+            }
+        }
+        raws.push(raw);
+    }
+    staged
+        .angles
+        .into_iter()
+        .zip(raws)
+        .map(|((theta_deg, points), raw)| UploadAngle {
+            theta_deg,
+            points,
+            raw,
+        })
+        .collect()
+}
+
+/// Analyse every angle with data, this upload's included; the new points come back out.
+fn analyse_all(
+    prior: Prior,
+    staged: Staged,
+    provenance: &serde_json::Value,
+    analyse: Analyse<'_>,
+) -> (After, Staged) {
+    let Prior {
+        mut metas,
+        points,
+        uploads,
+        ..
+    } = prior;
+    let new_count = staged.angles.len();
+    if let Some(list) = provenance["angles"].as_array() {
+        metas.extend(list.iter().cloned());
+    }
+    let mut angles: Vec<StoredAngle> = metas
+        .iter()
+        .map(|m| StoredAngle {
+            theta_deg: m["theta_deg"].as_f64().unwrap_or(f64::NAN),
+            points: Vec::new(),
+            meta: m.clone(),
+        })
+        .collect();
+    for p in points {
+        if let Some(a) = angles.iter_mut().find(|a| a.theta_deg == p.theta_deg) {
+            a.points.push(p);
+        }
+    }
+    let Staged {
+        angles: new_angles,
+        blocks,
+        points: count,
+    } = staged;
+    let mut order = Vec::with_capacity(new_count);
+    for (theta, pts) in new_angles {
+        if let Some(a) = angles.iter_mut().find(|a| a.theta_deg == theta) {
+            a.points = pts;
+        } else {
+            angles.push(StoredAngle {
+                theta_deg: theta,
+                points: pts,
+                meta: serde_json::Value::Null,
+            });
+        }
+        order.push(theta);
+    }
+    let analysis = analyse(&angles);
+    let angles_with_data = angles.len();
+    let back = order
+        .into_iter()
+        .map(|theta| {
+            let pts = angles
+                .iter_mut()
+                .find(|a| a.theta_deg == theta)
+                .map(|a| std::mem::take(&mut a.points))
+                .unwrap_or_default();
+            (theta, pts)
+        })
+        .collect();
+    (
+        After {
+            analysis,
+            angles_with_data,
+            prior_uploads: uploads,
+        },
+        Staged {
+            angles: back,
+            blocks,
+            points: count,
+        },
+    )
+}

@@ -1,0 +1,333 @@
+//! Compact point blocks (migration 0009): an upload's points stored per angle in blocks of
+//! consecutive sequence numbers, each block one BLOB of little-endian f64 columns, instead
+//! of one 20-column row (with a JSON text of raw channels) per point.
+//!
+//! A block holds measured points only (`only_totals`: η12, η32 and their errors; no parts,
+//! ξ or fabric) with their raw channels: the file's line of each point and the value of each
+//! of the file's other columns. Every value is stored as its f64 bits, so a point and its
+//! raw channels read back bit for bit as the conversion made them.
+//!
+//! Format, version 1 (all little-endian):
+//! ```text
+//! u8 version = 1 · u32 n · f64 theta_deg
+//! strain, eta12, eta32: a column each          column: u8 0 + f64 (all equal) | u8 1 + n f64
+//! eta12_err, eta32_err: an optional column     u8 2 (all absent) | a column
+//! lines:  u8 0 + u64 first (consecutive) | u8 1 + n u64
+//! u16 raw columns; each: u16 name length, the name (UTF-8), a column
+//! ```
+
+#[cfg(test)]
+use serde_json::{Value, json};
+
+use super::{Result, StoreError};
+pub use crate::experiment::convert::RawColumns;
+use crate::series::Point;
+
+/// Points per block: blocks of ~100 kB, few enough rows that an upload of 2e6 points is
+/// ~500 inserts, small enough that a page of a series decodes little it does not need.
+pub const BLOCK_POINTS: usize = 4096;
+
+const VERSION: u8 = 1;
+
+/// One decoded block.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Block {
+    pub points: Vec<Point>,
+    pub raw: RawColumns,
+}
+
+fn put_f64s(out: &mut Vec<u8>, values: impl ExactSizeIterator<Item = f64> + Clone) {
+    let mut it = values.clone();
+    let first = it.next();
+    if let Some(f) = first
+        && it.all(|v| v.to_bits() == f.to_bits())
+    {
+        out.push(0);
+        out.extend_from_slice(&f.to_le_bytes());
+        return;
+    }
+    out.push(1);
+    out.reserve(values.len() * 8);
+    for v in values {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+}
+
+/// Encode consecutive measured points of one angle (seq numbers consecutive) with their raw
+/// channels. The caller guarantees one angle, `only_totals`, and `raw` of the same length.
+pub fn encode(points: &[Point], raw: &RawColumns) -> Vec<u8> {
+    let n = points.len();
+    let mut out = Vec::with_capacity(16 + n * 8 * (3 + raw.columns.len()));
+    out.push(VERSION);
+    out.extend_from_slice(&(n as u32).to_le_bytes());
+    out.extend_from_slice(&points.first().map_or(0.0, |p| p.theta_deg).to_le_bytes());
+    put_f64s(&mut out, points.iter().map(|p| p.strain));
+    put_f64s(&mut out, points.iter().map(|p| p.eta12));
+    put_f64s(&mut out, points.iter().map(|p| p.eta32));
+    for err in [
+        points.iter().map(|p| p.eta12_err).collect::<Vec<_>>(),
+        points.iter().map(|p| p.eta32_err).collect::<Vec<_>>(),
+    ] {
+        if err.iter().all(Option::is_none) {
+            out.push(2);
+        } else {
+            // A mix of present and absent errors is not made by the conversion; absent
+            // ones would read back as NaN, so they are refused at `check`.
+            put_f64s(&mut out, err.iter().map(|e| e.unwrap_or(f64::NAN)));
+        }
+    }
+    let consecutive = raw
+        .lines
+        .windows(2)
+        .all(|w| w[1] == w[0].wrapping_add(1));
+    if consecutive {
+        out.push(0);
+        out.extend_from_slice(&raw.lines.first().copied().unwrap_or(0).to_le_bytes());
+    } else {
+        out.push(1);
+        for l in &raw.lines {
+            out.extend_from_slice(&l.to_le_bytes());
+        }
+    }
+    out.extend_from_slice(&(raw.columns.len() as u16).to_le_bytes());
+    for (name, values) in &raw.columns {
+        out.extend_from_slice(&(name.len() as u16).to_le_bytes());
+        out.extend_from_slice(name.as_bytes());
+        put_f64s(&mut out, values.iter().copied());
+    }
+    out
+}
+
+/// Whether points and raw channels fit a block: measured points of one angle, each error
+/// either present for all or for none, raw channels one per point, names short.
+pub fn check(points: &[Point], raw: &RawColumns) -> std::result::Result<(), String> {
+    if raw.len() != points.len() || raw.columns.iter().any(|(_, v)| v.len() != points.len()) {
+        return Err("raw channels and points differ in number".into());
+    }
+    if raw.columns.len() > u16::MAX as usize || raw.columns.iter().any(|(n, _)| n.len() > 4096)
+    {
+        return Err("too many raw columns, or a column name too long".into());
+    }
+    if let Some(p) = points.first() {
+        let theta = p.theta_deg.to_bits();
+        let some12 = p.eta12_err.is_some();
+        let some32 = p.eta32_err.is_some();
+        if points.iter().any(|q| {
+            !q.only_totals
+                || q.theta_deg.to_bits() != theta
+                || q.eta12_err.is_some() != some12
+                || q.eta32_err.is_some() != some32
+        }) {
+            return Err("a block holds measured points of one angle".into());
+        }
+    }
+    Ok(())
+}
+
+struct Reader<'a> {
+    data: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, k: usize) -> Result<&'a [u8]> {
+        let end = self.at.checked_add(k).filter(|&e| e <= self.data.len());
+        let end = end.ok_or_else(|| StoreError::Corrupt("point block: truncated".into()))?;
+        let s = &self.data[self.at..end];
+        self.at = end;
+        Ok(s)
+    }
+    fn u8(&mut self) -> Result<u8> {
+        Ok(self.take(1)?[0])
+    }
+    fn u16(&mut self) -> Result<u16> {
+        Ok(u16::from_le_bytes(self.take(2)?.try_into().unwrap_or([0; 2])))
+    }
+    fn u32(&mut self) -> Result<u32> {
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().unwrap_or([0; 4])))
+    }
+    fn u64(&mut self) -> Result<u64> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().unwrap_or([0; 8])))
+    }
+    fn f64(&mut self) -> Result<f64> {
+        Ok(f64::from_bits(self.u64()?))
+    }
+    fn column_tagged(&mut self, tag: u8, n: usize) -> Result<Vec<f64>> {
+        match tag {
+            0 => Ok(vec![self.f64()?; n]),
+            1 => {
+                let bytes = self.take(n * 8)?;
+                Ok(bytes
+                    .chunks_exact(8)
+                    .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
+                    .collect())
+            }
+            t => Err(StoreError::Corrupt(format!("point block: column tag {t}"))),
+        }
+    }
+    fn column(&mut self, n: usize) -> Result<Vec<f64>> {
+        let tag = self.u8()?;
+        self.column_tagged(tag, n)
+    }
+    fn optional(&mut self, n: usize) -> Result<Option<Vec<f64>>> {
+        match self.u8()? {
+            2 => Ok(None),
+            tag => self.column_tagged(tag, n).map(Some),
+        }
+    }
+}
+
+/// Decode a block whose first point has sequence number `seq_first`.
+pub fn decode(data: &[u8], seq_first: u64) -> Result<Block> {
+    let mut r = Reader { data, at: 0 };
+    let version = r.u8()?;
+    if version != VERSION {
+        return Err(StoreError::Corrupt(format!(
+            "point block: version {version}"
+        )));
+    }
+    let n = r.u32()? as usize;
+    // Every column is at least 8 bytes per point unless constant: a bound on n before
+    // anything is allocated, so a damaged length cannot ask for gigabytes.
+    if n > data.len() * 8 + BLOCK_POINTS {
+        return Err(StoreError::Corrupt(format!("point block: {n} points")));
+    }
+    let theta = r.f64()?;
+    let strain = r.column(n)?;
+    let eta12 = r.column(n)?;
+    let eta32 = r.column(n)?;
+    let err12 = r.optional(n)?;
+    let err32 = r.optional(n)?;
+    let lines = match r.u8()? {
+        0 => {
+            let first = r.u64()?;
+            (0..n as u64).map(|k| first + k).collect()
+        }
+        1 => (0..n).map(|_| r.u64()).collect::<Result<Vec<_>>>()?,
+        t => return Err(StoreError::Corrupt(format!("point block: lines tag {t}"))),
+    };
+    let k = r.u16()? as usize;
+    let mut columns = Vec::with_capacity(k);
+    for _ in 0..k {
+        let len = r.u16()? as usize;
+        let name = std::str::from_utf8(r.take(len)?)
+            .map_err(|_| StoreError::Corrupt("point block: column name".into()))?
+            .to_string();
+        columns.push((name, r.column(n)?));
+    }
+    let points = (0..n)
+        .map(|i| Point {
+            theta_deg: theta,
+            seq: seq_first + i as u64,
+            strain: strain[i],
+            eta12: eta12[i],
+            eta32: eta32[i],
+            eta12_h: f64::NAN,
+            eta12_c: f64::NAN,
+            eta32_h: f64::NAN,
+            eta32_c: f64::NAN,
+            xi: f64::NAN,
+            eta12_err: err12.as_ref().map(|e| e[i]),
+            eta32_err: err32.as_ref().map(|e| e[i]),
+            fabric: [f64::NAN; 6],
+            only_totals: true,
+        })
+        .collect();
+    Ok(Block {
+        points,
+        raw: RawColumns { lines, columns },
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn measured(theta: f64, strain: f64, eta12: f64) -> Point {
+        Point {
+            theta_deg: theta,
+            seq: 0,
+            strain,
+            eta12,
+            eta32: -eta12 / 3.0,
+            eta12_h: f64::NAN,
+            eta12_c: f64::NAN,
+            eta32_h: f64::NAN,
+            eta32_c: f64::NAN,
+            xi: f64::NAN,
+            eta12_err: Some(0.125),
+            eta32_err: None,
+            fabric: [f64::NAN; 6],
+            only_totals: true,
+        }
+    }
+
+    #[test]
+    fn a_block_reads_back_bit_for_bit() {
+        // Values whose bits matter: a subnormal, -0.0, the last digit of a parsed decimal.
+        let values = [0.1 + 0.2, -0.0, 5e-324, 1.0 / 3.0, 123.456e7];
+        let points: Vec<Point> = values
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| measured(45.0, i as f64 * 0.01, v))
+            .collect();
+        let raw = RawColumns {
+            lines: vec![7, 8, 10, 11, 12],
+            columns: vec![
+                ("t [s]".into(), values.to_vec()),
+                ("note".into(), vec![f64::NAN; 5]),
+            ],
+        };
+        check(&points, &raw).unwrap();
+        let data = encode(&points, &raw);
+        let back = decode(&data, 40).unwrap();
+        for (i, (a, b)) in points.iter().zip(&back.points).enumerate() {
+            assert_eq!(b.seq, 40 + i as u64);
+            assert_eq!(a.strain.to_bits(), b.strain.to_bits());
+            assert_eq!(a.eta12.to_bits(), b.eta12.to_bits());
+            assert_eq!(a.eta32.to_bits(), b.eta32.to_bits());
+            assert_eq!(a.eta12_err, b.eta12_err);
+            assert_eq!(b.eta32_err, None);
+            assert!(b.only_totals && b.xi.is_nan());
+        }
+        assert_eq!(back.raw.lines, raw.lines);
+        assert_eq!(back.raw.columns[0].1[3].to_bits(), (1.0f64 / 3.0).to_bits());
+        // The raw JSON: the line, then each column, NaN as null.
+        let json: Value = serde_json::from_str(&back.raw.json(1)).unwrap();
+        assert_eq!(json["line"], json!(8));
+        assert_eq!(json["note"], Value::Null);
+        assert_eq!(json["t [s]"].as_f64().map(f64::to_bits), Some((-0.0f64).to_bits()));
+    }
+
+    #[test]
+    fn a_damaged_block_is_an_error_not_a_panic() {
+        let points = vec![measured(0.0, 0.0, 1.0), measured(0.0, 0.1, 2.0)];
+        let raw = RawColumns {
+            lines: vec![1, 2],
+            columns: vec![],
+        };
+        let data = encode(&points, &raw);
+        for cut in 0..data.len() {
+            assert!(decode(&data[..cut], 0).is_err(), "cut at {cut}");
+        }
+        let mut bad = data.clone();
+        bad[0] = 9;
+        assert!(decode(&bad, 0).is_err());
+    }
+
+    #[test]
+    fn mixed_angles_or_lengths_do_not_fit_a_block() {
+        let points = vec![measured(0.0, 0.0, 1.0), measured(90.0, 0.1, 2.0)];
+        let raw = RawColumns {
+            lines: vec![1, 2],
+            columns: vec![],
+        };
+        assert!(check(&points, &raw).is_err());
+        let raw1 = RawColumns {
+            lines: vec![1],
+            columns: vec![],
+        };
+        assert!(check(&points[..1], &raw).is_err());
+        assert!(check(&points[..1], &raw1).is_ok());
+    }
+}
