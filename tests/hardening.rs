@@ -627,7 +627,7 @@ async fn a_labs_points_quota_refuses_a_job_with_507_naming_it() {
     assert_eq!(st, 507, "{p}");
     assert_eq!(p["errors"][0]["field"], "max_points");
     assert!(
-        p["detail"].as_str().unwrap().contains("stores 60 points"),
+        p["detail"].as_str().unwrap().contains("holds 60 points"),
         "{p}"
     );
     // The other lab has its own quota; a lab setting overrides the server's default.

@@ -225,6 +225,32 @@ enum State {
     Data,
 }
 
+/// Metadata lines (lines before a header: `key<TAB>value`, sections, step names, blank
+/// lines) a file may have in all. An instrument writes tens; the bound keeps a file of
+/// millions of such lines from costing gigabytes in memory and in every later read of its
+/// provenance.
+pub const MAX_META_LINES: usize = 10_000;
+
+/// Bytes of metadata (keys and values) a file may have in all.
+pub const MAX_META_BYTES: usize = 1 << 20;
+
+/// The error for metadata past [`MAX_META_LINES`] or [`MAX_META_BYTES`], at `line`.
+fn too_much_metadata(lines: usize, bytes: usize, line: Option<usize>) -> DataError {
+    let e = DataError::new(
+        DataErrorKind::TooLarge,
+        format!(
+            "the file's metadata (lines before a header, or the JSON export's other keys) \
+             passes its limit of {MAX_META_LINES} lines and {MAX_META_BYTES} bytes \
+             ({lines} lines, {bytes} bytes so far)"
+        ),
+    )
+    .field("metadata");
+    match line {
+        Some(l) => e.at(l, None),
+        None => e,
+    }
+}
+
 /// A data row kept as text until the decimal separator is known.
 struct Pending<'t> {
     line: usize,
@@ -242,6 +268,9 @@ struct Reader<'c, 't> {
     meta: Vec<(String, String)>,
     /// The line after a section line names its step.
     step_name_next: bool,
+    /// Metadata lines and bytes read so far (all blocks).
+    meta_lines: usize,
+    meta_bytes: usize,
     data: Vec<Pending<'t>>,
     problems: Problems,
 }
@@ -257,6 +286,8 @@ impl<'c, 't> Reader<'c, 't> {
             blocks: Vec::new(),
             meta: Vec::new(),
             step_name_next: false,
+            meta_lines: 0,
+            meta_bytes: 0,
             data: Vec::new(),
             problems: Problems::default(),
         }
@@ -268,6 +299,9 @@ impl<'c, 't> Reader<'c, 't> {
             let line = k + 1;
             let l = raw.strip_suffix('\r').unwrap_or(raw);
             state = self.line(state, line, l)?;
+            if self.meta_lines > MAX_META_LINES || self.meta_bytes > MAX_META_BYTES {
+                return Err(too_much_metadata(self.meta_lines, self.meta_bytes, Some(line)).into());
+            }
         }
         if let State::AfterHeader(h) = state {
             self.problems.push(
@@ -335,6 +369,19 @@ impl<'c, 't> Reader<'c, 't> {
     }
 
     fn seeking(&mut self, line: usize, l: &'t str) -> State {
+        let before = self.meta.len();
+        let state = self.seeking_line(line, l);
+        if self.meta.len() > before {
+            self.meta_lines += self.meta.len() - before;
+            self.meta_bytes += self.meta[before..]
+                .iter()
+                .map(|(k, v)| k.len() + v.len())
+                .sum::<usize>();
+        }
+        state
+    }
+
+    fn seeking_line(&mut self, line: usize, l: &'t str) -> State {
         if let Some(name) = section(l) {
             self.meta.push(("section".into(), name.trim().to_string()));
             self.step_name_next = true;
@@ -758,6 +805,10 @@ fn json(text: &str, max_rows: usize) -> Result<Table, Rejected> {
     }
     let cells = JsonCells::read(&doc.rows, columns.len(), &lines);
     let meta = json_meta(doc.meta);
+    let bytes: usize = meta.iter().map(|(k, v)| k.len() + v.len()).sum();
+    if meta.len() > MAX_META_LINES || bytes > MAX_META_BYTES {
+        return Err(too_much_metadata(meta.len(), bytes, None).into());
+    }
     cells.into_table(columns, meta)
 }
 

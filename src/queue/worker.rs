@@ -131,6 +131,9 @@ enum Ending {
     LeaseLost,
     /// Storing points failed.
     StoreFailed(String),
+    /// The store stayed busy (another connection held the write lock) through every retry:
+    /// nobody's fault, so the job goes back to the queue without counting the attempt.
+    StoreBusy(String),
 }
 
 async fn run(shared: &Shared, claim: crate::store::Claim) {
@@ -171,7 +174,7 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
         Ending::Finished => None,
         Ending::Released => Some(RunOutcome::Released),
         Ending::LeaseLost => Some(RunOutcome::LeaseLost),
-        Ending::StoreFailed(_) => Some(RunOutcome::StoreFailed),
+        Ending::StoreFailed(_) | Ending::StoreBusy(_) => Some(RunOutcome::StoreFailed),
     };
     settle(shared, &job, ending, result).await;
     close_run(shared, &job, early_outcome, timing).await;
@@ -284,6 +287,7 @@ impl<'a> Watch<'a> {
                 warn!("lease lost; stopping");
                 self.stop_with(Ending::LeaseLost);
             }
+            Err(e) if e.is_busy() => self.stop_with(Ending::StoreBusy(e.to_string())),
             Err(e) => self.stop_with(Ending::StoreFailed(e.to_string())),
         }
     }
@@ -351,6 +355,14 @@ async fn settle(
         Ending::Released => {
             info!("released to the queue at shutdown");
             release(shared, &job.id).await;
+        }
+        Ending::StoreBusy(message) => {
+            warn!(error = %message, "the store stayed busy; the job goes back to the queue, this attempt not counted");
+            if let Err(e) = shared.store.release_uncounted(&job.id, &shared.owner).await {
+                error!(error = %e, "releasing the job failed");
+            }
+            publish(shared, &job.id).await;
+            shared.wake.notify_waiters();
         }
         Ending::StoreFailed(message) if job.attempts < MAX_ATTEMPTS_AFTER_STORE_FAILURE => {
             // Transient (a long lock, a full disk freed later): run the job again; stored

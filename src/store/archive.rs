@@ -129,6 +129,29 @@ fn value(row: &SqliteRow, i: usize) -> Result<Value> {
     })
 }
 
+/// A measured point as a row of `points` (parts, ξ and fabric NULL).
+fn point_row(job_id: &str, p: &crate::series::Point, raw: String) -> BTreeMap<String, Value> {
+    let real = |v: f64| Value::Real(v);
+    let opt = |v: Option<f64>| v.map_or(Value::Null, Value::Real);
+    let mut m = BTreeMap::new();
+    m.insert("seq".into(), Value::Integer(p.seq as i64));
+    m.insert("theta_deg".into(), real(p.theta_deg));
+    m.insert("strain".into(), real(p.strain));
+    m.insert("eta12".into(), real(p.eta12));
+    m.insert("eta32".into(), real(p.eta32));
+    for c in [
+        "eta12_h", "eta12_c", "eta32_h", "eta32_c", "xi", "a11", "a22", "a33", "a12", "a13",
+        "a23",
+    ] {
+        m.insert(c.into(), Value::Null);
+    }
+    m.insert("eta12_err".into(), opt(p.eta12_err));
+    m.insert("eta32_err".into(), opt(p.eta32_err));
+    m.insert("raw".into(), Value::Text(raw));
+    m.insert("job_id".into(), Value::Text(job_id.to_string()));
+    m
+}
+
 fn to_map(row: &SqliteRow, columns: &[&str]) -> Result<BTreeMap<String, Value>> {
     columns
         .iter()
@@ -195,6 +218,29 @@ impl Store {
             for row in &rows {
                 into.push(to_map(row, columns)?);
             }
+        }
+        // Points in compact blocks leave as the rows the row layout would hold: the folder
+        // format is one, whichever layout stores a job.
+        let blocks = sqlx::query(
+            "SELECT seq_first, data FROM point_blocks WHERE job_id = ? ORDER BY seq_first",
+        )
+        .bind(id)
+        .fetch_all(&mut *tx)
+        .await?;
+        if !blocks.is_empty() {
+            for b in &blocks {
+                let first: i64 = b.try_get("seq_first")?;
+                let data: &[u8] = b.try_get("data")?;
+                let block = super::blocks::decode(data, first.max(0) as u64)?;
+                for (i, p) in block.points.iter().enumerate() {
+                    out.points.push(point_row(id, p, block.raw.json(i)));
+                }
+            }
+            let seq = |r: &BTreeMap<String, Value>| match r.get("seq") {
+                Some(Value::Integer(s)) => *s,
+                _ => i64::MIN,
+            };
+            out.points.sort_by_key(seq);
         }
         tx.commit().await?;
         Ok(out)

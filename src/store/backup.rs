@@ -56,7 +56,8 @@ impl Store {
             .await?
             .try_get(0)?;
         let counts = sqlx::query(
-            "SELECT (SELECT COUNT(*) FROM jobs) AS jobs, (SELECT COUNT(*) FROM points) AS points",
+            "SELECT (SELECT COUNT(*) FROM jobs) AS jobs, (SELECT COUNT(*) FROM points) + \
+             (SELECT COALESCE(SUM(n), 0) FROM point_blocks) AS points",
         )
         .fetch_one(&copy.pool)
         .await?;

@@ -603,8 +603,34 @@ impl Store {
         rows.iter().map(|r| Ok(r.try_get("id")?)).collect()
     }
 
+    /// [`Store::release`], and the attempt its claim counted is given back (the run was
+    /// stopped by store contention, not by anything of the job's).
+    pub async fn release_uncounted(&self, id: &str, owner: &str) -> Result<()> {
+        super::retry_busy(|| async {
+            let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+            sqlx::query(
+                "UPDATE jobs SET attempts = MAX(attempts - 1, 0) WHERE id = ? AND lease_owner = ?",
+            )
+            .bind(id)
+            .bind(owner)
+            .execute(&mut *tx)
+            .await?;
+            Self::release_in(&mut *tx, id, owner).await?;
+            tx.commit().await?;
+            Ok(())
+        })
+        .await
+    }
+
     /// Give a running job back to the queue (graceful shutdown); its stored points stay.
     pub async fn release(&self, id: &str, owner: &str) -> Result<()> {
+        super::retry_busy(|| Self::release_in(&self.pool, id, owner)).await
+    }
+
+    async fn release_in<'e, E>(executor: E, id: &str, owner: &str) -> Result<()>
+    where
+        E: sqlx::Executor<'e, Database = sqlx::Sqlite>,
+    {
         sqlx::query(
             "UPDATE jobs SET status = CASE status WHEN 'cancel_requested' THEN 'cancelled' ELSE 'queued' END, \
              finished_at = CASE status WHEN 'cancel_requested' THEN ?1 ELSE NULL END, \
@@ -613,13 +639,25 @@ impl Store {
         .bind(now_ms())
         .bind(id)
         .bind(owner)
-        .execute(&self.pool)
+        .execute(executor)
         .await?;
         Ok(())
     }
 
     /// Record the end of a job run by `owner`.
     pub async fn finish(
+        &self,
+        id: &str,
+        owner: &str,
+        status: JobStatus,
+        failure: Option<&Failure>,
+        jammed: &[serde_json::Value],
+        timing: Option<(f64, f64)>,
+    ) -> Result<bool> {
+        super::retry_busy(|| self.finish_once(id, owner, status, failure, jammed, timing)).await
+    }
+
+    async fn finish_once(
         &self,
         id: &str,
         owner: &str,
