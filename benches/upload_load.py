@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """A large experiment upload under load: its cost, and what it does to another lab.
 
-Usage: python3 benches/upload_load.py target/release/shearlab [--rows 2000000]
+Usage: python3 benches/upload_load.py target/release/shearlab [--rows 1999900]
 
 Starts `shearlab serve --auth token` on a fresh database with two labs, writes a rheometer
 CSV of --rows rows after the rotation (time in ms, forces in mN, as short as an instrument
@@ -66,7 +66,8 @@ def token(binary, db, lab):
 
 
 def csv(rows):
-    """Time in ms (0.01 ms apart over the protocol's duration), forces in mN, 3 digits."""
+    """Time in ms (0.01 ms apart over the protocol's 20 s), F_parallel in mN with 3 digits,
+    F_perp 0: about 16 bytes a row, so that 2e6 rows fit the 32 MiB upload limit."""
     f = lambda eta: eta * ETA0 * AREA * RATE * 1e3
     out = ["time,F_parallel,F_perp\nms,mN,mN\n"]
     for k in range(100):
@@ -76,7 +77,8 @@ def csv(rows):
         t = end_ms * k / rows
         g = RATE * t / 1e3
         e12 = 1.0 - 0.6 * pow(2.718281828, -g / 0.3) + 0.01 * ((k * 7919 % 101) / 101)
-        out.append(f"{t:.6g},{f(e12):.3g},{f(-0.2 * e12):.2g}\n")
+        # 0.01 ms apart: 7 digits tell 2e6 times apart; the normal force is not recorded.
+        out.append(f"{t:.2f}".rstrip("0").rstrip(".") + f",{f(e12):.3g},0\n")
     return "".join(out).encode()
 
 
@@ -95,14 +97,11 @@ def db_bytes(path):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("binary")
-    ap.add_argument("--rows", type=int, default=2_000_000)
+    ap.add_argument("--rows", type=int, default=1_999_900)  # + 100 preshear: 2e6, the limit
     a = ap.parse_args()
     tmp = tempfile.mkdtemp(prefix="upload-bench-")
     db = f"sqlite://{tmp}/db/s.db"
     os.makedirs(f"{tmp}/db")
-    subprocess.run([a.binary, "admin", "--db", db, "list-labs"], check=True,
-                   capture_output=True)
-    alpha, beta = token(a.binary, db, "alpha"), token(a.binary, db, "beta")
     body = csv(a.rows)
     server = subprocess.Popen(
         [a.binary, "serve", "--addr", "127.0.0.1:0", "--db", db, "--auth", "token",
@@ -111,6 +110,8 @@ def main():
         env=dict(os.environ, RUST_LOG="warn"))
     base = server.stdout.readline().strip().removeprefix("listening on ")
     try:
+        # The server made the database; the admin CLI works beside it.
+        alpha, beta = token(a.binary, db, "alpha"), token(a.binary, db, "beta")
         st, job = request(base, "/api/v1/jobs?dedup=false", alpha, EXPERIMENT)
         assert st == 201, job
         time.sleep(0.5)
