@@ -86,10 +86,7 @@ async fn upload(
     token: Option<&str>,
     body: Vec<u8>,
 ) -> (u16, Value) {
-    let mut r = http
-        .post(url)
-        .header("content-type", "text/csv")
-        .body(body);
+    let mut r = http.post(url).header("content-type", "text/csv").body(body);
     if let Some(t) = token {
         r = r.bearer_auth(t);
     }
@@ -166,9 +163,18 @@ async fn a_large_uploads_points_read_back_bit_for_bit_and_take_a_small_multiple_
         // Header, units row, 100 preshear rows, then the rows after the rotation.
         assert_eq!(v(line) as usize, 2 + 100 + k + 1, "row {k}");
         for (i, want) in [(rt, c[0]), (rf12, c[1]), (rf32, c[2])] {
-            assert_eq!(v(i).to_bits(), want.to_bits(), "row {k}, column {}", names[i]);
+            assert_eq!(
+                v(i).to_bits(),
+                want.to_bits(),
+                "row {k}, column {}",
+                names[i]
+            );
         }
-        assert_eq!(v(strain).to_bits(), (RATE * c[0]).to_bits(), "strain, row {k}");
+        assert_eq!(
+            v(strain).to_bits(),
+            (RATE * c[0]).to_bits(),
+            "strain, row {k}"
+        );
         assert_eq!(
             v(eta12).to_bits(),
             (c[1] * to_pa_s / ETA0).to_bits(),
@@ -189,13 +195,20 @@ async fn a_large_uploads_points_read_back_bit_for_bit_and_take_a_small_multiple_
     let data: Vec<&str> = body
         .iter()
         .skip(1)
-        .filter(|l| l.split(',').next().is_some_and(|c| c.parse::<f64>().is_ok()))
+        .filter(|l| {
+            l.split(',')
+                .next()
+                .is_some_and(|c| c.parse::<f64>().is_ok())
+        })
         .copied()
         .collect();
     assert_eq!(data.len(), n);
     for (k, (l, c)) in data.iter().zip(&cells).enumerate().step_by(997) {
         let f: Vec<&str> = l.split(',').collect();
-        assert_eq!(f[si].parse::<f64>().unwrap().to_bits(), (RATE * c[0]).to_bits());
+        assert_eq!(
+            f[si].parse::<f64>().unwrap().to_bits(),
+            (RATE * c[0]).to_bits()
+        );
         assert_eq!(
             f[ei].parse::<f64>().unwrap().to_bits(),
             (c[1] * to_pa_s / ETA0).to_bits(),
@@ -220,7 +233,8 @@ async fn another_labs_submission_during_a_large_upload_is_answered_not_failed() 
         s.url(&format!("/api/v1/jobs/{id}/data")),
         alpha.clone(),
     );
-    let big = tokio::spawn(async move { upload(&http, url, Some(&token), text.into_bytes()).await });
+    let big =
+        tokio::spawn(async move { upload(&http, url, Some(&token), text.into_bytes()).await });
     // Submit while the upload is in flight; every answer is a 201.
     let mut during = 0;
     while !big.is_finished() {
@@ -317,10 +331,7 @@ async fn queued_jobs_points_count_against_the_labs_quota() {
         }
     };
     let j = job(id.clone()).await;
-    assert!(
-        j["status"] == "queued" || j["status"] == "running",
-        "{j}"
-    );
+    assert!(j["status"] == "queued" || j["status"] == "running", "{j}");
     assert!(j["points"].as_i64().unwrap() < estimate, "{j}");
     // Room for one more such job but not two: the second queued job is the one refused.
     store

@@ -579,7 +579,9 @@ impl<'c, 't> Reader<'c, 't> {
                 (None, true)
             }
         };
-        let (rows, mut bad_cells, bad_counts) = numbers(&self.data, &self.columns, decimal, label);
+        // The text cells go as their numbers come: a large file holds one form at a time.
+        let data = std::mem::take(&mut self.data);
+        let (rows, mut bad_cells, bad_counts) = numbers(data, &self.columns, decimal, label);
         if undecided {
             // The separator is the problem: the cells it leaves unread are not more problems.
             bad_cells.clear();
@@ -615,7 +617,7 @@ type Numbers = (Vec<Row>, Vec<BadCell>, Vec<usize>);
 
 /// The data cells as numbers; the label column is skipped.
 fn numbers(
-    data: &[Pending<'_>],
+    data: Vec<Pending<'_>>,
     columns: &[Column],
     decimal: Option<Decimal>,
     label: bool,
@@ -623,7 +625,7 @@ fn numbers(
     let mut rows = Vec::with_capacity(data.len());
     let mut bad = Vec::new();
     let mut counts = vec![0; columns.len()];
-    for (k, p) in data.iter().enumerate() {
+    for (k, p) in data.into_iter().enumerate() {
         let mut values = Vec::with_capacity(p.cells.len());
         for (i, c) in p.cells.iter().enumerate() {
             if label && i == 0 {

@@ -140,8 +140,7 @@ fn point_row(job_id: &str, p: &crate::series::Point, raw: String) -> BTreeMap<St
     m.insert("eta12".into(), real(p.eta12));
     m.insert("eta32".into(), real(p.eta32));
     for c in [
-        "eta12_h", "eta12_c", "eta32_h", "eta32_c", "xi", "a11", "a22", "a33", "a12", "a13",
-        "a23",
+        "eta12_h", "eta12_c", "eta32_h", "eta32_c", "xi", "a11", "a22", "a33", "a12", "a13", "a23",
     ] {
         m.insert(c.into(), Value::Null);
     }

@@ -76,10 +76,7 @@ pub fn encode(points: &[Point], raw: &RawColumns) -> Vec<u8> {
             put_f64s(&mut out, err.iter().map(|e| e.unwrap_or(f64::NAN)));
         }
     }
-    let consecutive = raw
-        .lines
-        .windows(2)
-        .all(|w| w[1] == w[0].wrapping_add(1));
+    let consecutive = raw.lines.windows(2).all(|w| w[1] == w[0].wrapping_add(1));
     if consecutive {
         out.push(0);
         out.extend_from_slice(&raw.lines.first().copied().unwrap_or(0).to_le_bytes());
@@ -104,8 +101,7 @@ pub fn check(points: &[Point], raw: &RawColumns) -> std::result::Result<(), Stri
     if raw.len() != points.len() || raw.columns.iter().any(|(_, v)| v.len() != points.len()) {
         return Err("raw channels and points differ in number".into());
     }
-    if raw.columns.len() > u16::MAX as usize || raw.columns.iter().any(|(n, _)| n.len() > 4096)
-    {
+    if raw.columns.len() > u16::MAX as usize || raw.columns.iter().any(|(n, _)| n.len() > 4096) {
         return Err("too many raw columns, or a column name too long".into());
     }
     if let Some(p) = points.first() {
@@ -141,13 +137,19 @@ impl<'a> Reader<'a> {
         Ok(self.take(1)?[0])
     }
     fn u16(&mut self) -> Result<u16> {
-        Ok(u16::from_le_bytes(self.take(2)?.try_into().unwrap_or([0; 2])))
+        Ok(u16::from_le_bytes(
+            self.take(2)?.try_into().unwrap_or([0; 2]),
+        ))
     }
     fn u32(&mut self) -> Result<u32> {
-        Ok(u32::from_le_bytes(self.take(4)?.try_into().unwrap_or([0; 4])))
+        Ok(u32::from_le_bytes(
+            self.take(4)?.try_into().unwrap_or([0; 4]),
+        ))
     }
     fn u64(&mut self) -> Result<u64> {
-        Ok(u64::from_le_bytes(self.take(8)?.try_into().unwrap_or([0; 8])))
+        Ok(u64::from_le_bytes(
+            self.take(8)?.try_into().unwrap_or([0; 8]),
+        ))
     }
     fn f64(&mut self) -> Result<f64> {
         Ok(f64::from_bits(self.u64()?))
@@ -296,7 +298,10 @@ mod tests {
         let json: Value = serde_json::from_str(&back.raw.json(1)).unwrap();
         assert_eq!(json["line"], json!(8));
         assert_eq!(json["note"], Value::Null);
-        assert_eq!(json["t [s]"].as_f64().map(f64::to_bits), Some((-0.0f64).to_bits()));
+        assert_eq!(
+            json["t [s]"].as_f64().map(f64::to_bits),
+            Some((-0.0f64).to_bits())
+        );
     }
 
     #[test]

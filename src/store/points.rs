@@ -306,8 +306,10 @@ impl Store {
             }
             let (first, last): (i64, i64) = (b.try_get("seq_first")?, b.try_get("seq_last")?);
             let mut n = 0;
-            self.block_points(job_id, first - 1, last, filter, i64::MAX, &mut |_, _| n += 1)
-                .await?;
+            self.block_points(job_id, first - 1, last, filter, i64::MAX, &mut |_, _| {
+                n += 1
+            })
+            .await?;
             add(theta, n);
         }
         Ok(counts)

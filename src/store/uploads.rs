@@ -175,8 +175,10 @@ impl Store {
             refuse_repeated_angles(&prior.metas, &angles)?;
             let staged = stage(prior.next_seq, std::mem::take(&mut angles))?;
             let (after, staged) = analyse_all(prior, staged, &new.provenance, analyse);
-            let written = super::retry_busy(|| self.write_upload(job_id, total_angles, &new, &staged, &after))
-                .await?;
+            let written = super::retry_busy(|| {
+                self.write_upload(job_id, total_angles, &new, &staged, &after)
+            })
+            .await?;
             match written {
                 Ok(id) => {
                     let record = self.upload(job_id, &id).await?;
@@ -203,7 +205,10 @@ impl Store {
             .fetch_optional(&self.pool)
             .await?
             .ok_or(StoreError::NotFound)?;
-        takes_data(&row.try_get::<String, _>("kind")?, &row.try_get::<String, _>("status")?)?;
+        takes_data(
+            &row.try_get::<String, _>("kind")?,
+            &row.try_get::<String, _>("status")?,
+        )?;
         let rows =
             sqlx::query("SELECT provenance FROM uploads WHERE job_id = ? ORDER BY seq_first")
                 .bind(job_id)
@@ -256,7 +261,10 @@ impl Store {
         .fetch_optional(&mut *tx)
         .await?
         .ok_or(StoreError::NotFound)?;
-        takes_data(&row.try_get::<String, _>("kind")?, &row.try_get::<String, _>("status")?)?;
+        takes_data(
+            &row.try_get::<String, _>("kind")?,
+            &row.try_get::<String, _>("status")?,
+        )?;
         let lab: String = row.try_get("lab")?;
         let first = staged.blocks.first().map_or(0, |b| b.seq_first);
         if row.try_get::<i64, _>("uploads")? != after.prior_uploads
@@ -293,7 +301,9 @@ impl Store {
                 .await?
                 .try_get("used")?;
             if used.saturating_add(size) > limit {
-                return Err(StoreError::QuotaReached(upload_quota(&lab, used, size, limit)));
+                return Err(StoreError::QuotaReached(upload_quota(
+                    &lab, used, size, limit,
+                )));
             }
         }
         for b in &staged.blocks {
