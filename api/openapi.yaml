@@ -2777,6 +2777,13 @@ components:
           type: array
           items:
             $ref: '#/components/schemas/ProblemField'
+        quota:
+          oneOf:
+          - $ref: '#/components/schemas/QuotaFigures'
+            description: |-
+              A storage quota's figures (507): which quota, what the lab holds, what the request
+              asked for, the limit.
+          - type: 'null'
         status:
           type: integer
           format: int32
@@ -2923,6 +2930,31 @@ components:
       enum:
       - eta12
       - eta32
+    QuotaFigures:
+      type: object
+      description: The figures of a storage quota a request would pass.
+      required:
+      - quota
+      - used
+      - asked
+      - limit
+      properties:
+        asked:
+          type: integer
+          format: int64
+          description: What the request adds.
+        limit:
+          type: integer
+          format: int64
+        quota:
+          type: string
+          description: '`max_points` or `max_upload_bytes`.'
+        used:
+          type: integer
+          format: int64
+          description: |-
+            What the lab holds (points: stored, and still to come from its queued and running
+            jobs; upload bytes: stored files).
     RunRecord:
       type: object
       description: One attempt at a job.
