@@ -43,9 +43,11 @@ async fn main() {
             lease: Duration::from_secs(15),
             grace: Duration::from_secs(5),
             executor: Default::default(),
+            ..Default::default()
         },
         limits: Limits::default(),
         auth: shearlab::api::auth::AuthMode::None,
+        store: Default::default(),
     };
     let server = tokio::spawn(server::run(
         config,

@@ -9,7 +9,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::analysis::{self, Summary};
-use crate::dem::job::DemError;
+use crate::dem::job::{DemError, ViscosityParts};
 use crate::job::{Job, Kind, Plan};
 use crate::model::{self, Jam, ModelError};
 use crate::series::Point;
@@ -98,7 +98,7 @@ pub struct Report {
     pub spec_hash: String,
     pub eta12_ss: Option<f64>,
     /// Hydrodynamic and contact parts of η12_SS, where the source splits it (DEM).
-    pub eta12_ss_parts: Option<(f64, f64)>,
+    pub eta12_ss_parts: Option<ViscosityParts>,
     pub angles: Vec<AngleSeries>,
     pub summary: Summary,
     pub accuracy: Accuracy,
@@ -199,7 +199,7 @@ pub fn run_resuming(
 struct Ran {
     angles: Vec<AngleSeries>,
     eta12_ss: Option<f64>,
-    eta12_ss_parts: Option<(f64, f64)>,
+    eta12_ss_parts: Option<ViscosityParts>,
     accuracy: Accuracy,
     /// Stopped early, by the engine or by the sink.
     stopped: bool,

@@ -161,13 +161,6 @@ struct JsonAngle<'a> {
     columns: Columns<'a>,
 }
 
-/// The hydrodynamic/contact split of a steady value.
-#[derive(Serialize)]
-struct Parts {
-    hydrodynamic: f64,
-    contact: f64,
-}
-
 #[derive(Serialize)]
 struct JsonReport<'a> {
     shearlab_version: &'static str,
@@ -175,7 +168,7 @@ struct JsonReport<'a> {
     spec_hash: &'a str,
     eta12_ss: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
-    eta12_ss_parts: Option<Parts>,
+    eta12_ss_parts: Option<crate::dem::job::ViscosityParts>,
     columns: Vec<ColumnInfo>,
     series: Vec<JsonAngle<'a>>,
     summary: &'a crate::analysis::Summary,
@@ -190,10 +183,7 @@ pub fn write_json(spec: &JobSpec, report: &Report, w: &mut dyn Write) -> io::Res
         spec,
         spec_hash: &report.spec_hash,
         eta12_ss: report.eta12_ss,
-        eta12_ss_parts: report.eta12_ss_parts.map(|(hydrodynamic, contact)| Parts {
-            hydrodynamic,
-            contact,
-        }),
+        eta12_ss_parts: report.eta12_ss_parts,
         columns: csv_columns()
             .map(|name| ColumnInfo {
                 name,

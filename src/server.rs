@@ -10,7 +10,7 @@ use tracing::info;
 use crate::api::auth::AuthMode;
 use crate::api::{self, AppState, Limits, Metrics};
 use crate::queue::{Hub, Queue, QueueConfig};
-use crate::store::{Store, StoreError};
+use crate::store::{Store, StoreError, StoreOptions};
 
 /// Everything `serve` can be told (CLI flags or `SHEARLAB_*` environment variables).
 #[derive(Debug, Clone)]
@@ -22,6 +22,8 @@ pub struct ServerConfig {
     pub limits: Limits,
     /// Tokens, or the single-user mode (loopback only).
     pub auth: AuthMode,
+    /// How the store is opened (`--max-db-pages`).
+    pub store: StoreOptions,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -50,7 +52,16 @@ pub async fn run(
     if config.auth == AuthMode::None && !config.addr.ip().is_loopback() {
         return Err(ServerError::OpenOnNetwork(config.addr));
     }
-    let store = Store::open(&config.db).await?;
+    // One server per database (store::serving): refused before anything is opened.
+    let serving = crate::store::serving::claim(&config.db, &config.addr.to_string())?.map(Arc::new);
+    let announced = serving.clone();
+    let ready = move |addr: SocketAddr| {
+        if let Some(lock) = &announced {
+            lock.announce(&addr.to_string());
+        }
+        ready(addr);
+    };
+    let store = Store::open_with(&config.db, config.store).await?;
     let hub = Arc::new(Hub::default());
     let queue = Queue::start(store.clone(), hub.clone(), config.queue.clone());
     let (close_streams, closing) = tokio::sync::watch::channel(false);
@@ -75,6 +86,7 @@ pub async fn run(
     let served = api::serve(state, config.addr, ready, shutdown, close_streams).await;
     info!("stopping: finishing or releasing running jobs");
     queue.shutdown().await;
+    drop(serving);
     served.map_err(|source| ServerError::Bind {
         addr: config.addr,
         source,

@@ -198,7 +198,9 @@ pub async fn create_job(
         .map_err(|e| ApiError::Malformed(format!("the body is not UTF-8: {e}")))?;
     // A fit's target is read from the store and written into its spec first.
     let resolved = super::fit::resolve(&state, &caller, text).await?;
-    let spec = job::parse(resolved.as_deref().unwrap_or(text))?;
+    let mut spec = job::parse(resolved.as_deref().unwrap_or(text))?;
+    crate::dem::initial::confine(&mut spec, &state.limits.initial_states)
+        .map_err(initial_refused)?;
     let cost = job::cost::estimate(spec.plan(), None);
     check_cost(&state.limits, &cost)?;
     check_points_quota(&state, &caller.lab, cost.points).await?;
@@ -272,6 +274,14 @@ pub async fn create_job(
     state.queue.notify();
     let body = stored.unwrap_or_else(|| render(&job));
     Ok(created_response(&job.id, body))
+}
+
+/// A `dem.initial` this server does not read, as the field's 422.
+fn initial_refused(e: crate::dem::initial::InitialError) -> ApiError {
+    ApiError::InvalidJob(job::JobError::Invalid(vec![job::FieldError {
+        path: "dem.initial".into(),
+        message: e.to_string(),
+    }]))
 }
 
 /// A simulation above the server's work or memory limit is refused at submission, with

@@ -61,6 +61,8 @@ pub struct Limits {
     pub lab_max_points: i64,
     /// Bytes of upload files a lab may store (its `max_upload_bytes` setting overrides it).
     pub lab_max_upload_bytes: i64,
+    /// Which `dem.initial` files a submitted job may name (`--initial-states-dir`).
+    pub initial_states: crate::dem::initial::InitialStates,
 }
 
 impl Default for Limits {
@@ -76,6 +78,7 @@ impl Default for Limits {
             max_job_memory_bytes: 4.0 * (1u64 << 30) as f64,
             lab_max_points: 50_000_000,
             lab_max_upload_bytes: 10 << 30,
+            initial_states: Default::default(),
         }
     }
 }

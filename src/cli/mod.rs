@@ -101,6 +101,8 @@ enum Command {
         limits: ServeLimits,
         #[command(flatten)]
         cluster: ClusterArgs,
+        #[command(flatten)]
+        files: ServeFiles,
     },
     /// Run one track of a simulation job from its folder in the Slurm executor's shared
     /// directory (what each Slurm array task runs; docs/slurm.md).
@@ -455,8 +457,22 @@ pub fn main() -> ExitCode {
             auth,
             limits,
             cluster,
+            files,
         } => {
             let mut queue = queue_config(workers, lease_secs, grace_secs);
+            let initial_states = match shearlab::dem::initial::InitialStates::confined(
+                files.initial_states_dir.as_deref(),
+                files.max_initial_state_bytes,
+            ) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("error: --initial-states-dir: {e}");
+                    return ExitCode::from(EXIT_INVALID);
+                }
+            };
+            queue.initial_states = initial_states.clone();
+            let mut limits = limits.into_limits();
+            limits.initial_states = initial_states;
             queue.executor = match cluster.executor() {
                 Ok(e) => e,
                 Err(e) => {
@@ -468,8 +484,11 @@ pub fn main() -> ExitCode {
                 addr,
                 db,
                 queue,
-                limits: limits.into_limits(),
+                limits,
                 auth,
+                store: shearlab::store::StoreOptions {
+                    max_pages: files.max_db_pages,
+                },
             })
         }
         Command::Track {
@@ -583,6 +602,22 @@ struct ServeLimits {
     /// Bytes of upload files a lab may store, unless its own setting says otherwise.
     #[arg(long, env = "SHEARLAB_LAB_MAX_UPLOAD_BYTES", default_value_t = Limits::default().lab_max_upload_bytes)]
     lab_max_upload_bytes: i64,
+}
+
+/// The files `serve` reads and writes beyond its requests.
+#[derive(clap::Args)]
+struct ServeFiles {
+    /// Directory of initial states a job's `dem.initial` may name (relative to it; no way
+    /// out through `..` or symlinks). Without it, jobs from the API cannot read files.
+    #[arg(long, env = "SHEARLAB_INITIAL_STATES_DIR")]
+    initial_states_dir: Option<PathBuf>,
+    /// Largest `dem.initial` file read, bytes (at most 1 GiB).
+    #[arg(long, env = "SHEARLAB_MAX_INITIAL_STATE_BYTES", default_value_t = shearlab::dem::initial::DEFAULT_MAX_BYTES)]
+    max_initial_state_bytes: u64,
+    /// Cap on the database file, in pages of 4096 bytes (SQLite's `max_page_count`): a
+    /// disk quota for the store; writes past it fail as on a full disk (docs/operations.md).
+    #[arg(long, env = "SHEARLAB_MAX_DB_PAGES")]
+    max_db_pages: Option<u64>,
 }
 
 impl ServeLimits {

@@ -3,6 +3,7 @@
 //!
 //! ```text
 //! DIR/jobs/<job id>/spec.json                      the canonical spec (written once, before any task)
+//! DIR/jobs/<job id>/initial.state                  a copy of the checked `dem.initial` file, if any
 //! DIR/jobs/<job id>/slurm/<submission>.sh          the batch script of each submission
 //! DIR/jobs/<job id>/logs/<submission>_<array id>_<task>.out   the tasks' stdout and stderr
 //! DIR/jobs/<job id>/tracks/replica<r>/<track>/samples.f64   the samples, 13 little-endian f64 per output
@@ -28,6 +29,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::dem::job::Sample;
 use crate::job::plan::Track;
+
+/// The copy of a job's `dem.initial` file in its folder.
+pub const INITIAL_STATE: &str = "initial.state";
 
 /// Bytes of one sample record (13 f64).
 pub const RECORD: usize = 13 * 8;

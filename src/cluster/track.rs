@@ -69,8 +69,13 @@ pub fn run(job_dir: &Path, track: Track) -> Result<TrackDone, TrackError> {
     let cpu = cpu_time::ProcessTime::try_now().ok();
     let spec_path = job_dir.join("spec.json");
     let text = std::fs::read_to_string(&spec_path).map_err(|e| io_err("reading", &spec_path, e))?;
-    let job = crate::job::parse(&text)
+    let mut job = crate::job::parse(&text)
         .map_err(|e| TrackError::Invalid(format!("{}: {e}", spec_path.display())))?;
+    // The server copied the checked state file next to the spec.
+    let initial = job_dir.join(crate::cluster::layout::INITIAL_STATE);
+    if initial.is_file() {
+        job.locate_initial(initial.to_string_lossy().into_owned());
+    }
     let plan = job
         .plan()
         .dem()

@@ -82,7 +82,20 @@ pub fn parse(text: &str) -> Result<Configuration, ParseError> {
         return Err(fail(n2, "box lengths must be positive"));
     }
     let cell = LeesEdwardsBox::new(Vector3::new(lx, lz, ly));
-    let expected = (np1 + np2) as usize;
+    // The header's count is checked against the file before anything is sized by it: a
+    // particle line is at least 4 numbers and 4 separators ("0 0 0 1\n").
+    let expected = np1 + np2;
+    let room = (text.len() / 8 + 1) as f64;
+    if expected > room {
+        return Err(fail(
+            n2,
+            format!(
+                "np1 + np2 = {expected} particles, more than the {} bytes of the file can hold",
+                text.len()
+            ),
+        ));
+    }
+    let expected = expected as usize;
     let mut radii = Vec::with_capacity(expected);
     let mut positions = Vec::with_capacity(expected);
     for (n, line) in lines {
@@ -425,5 +438,34 @@ impl BinaryState {
             },
             contacts,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_header_count_beyond_the_file_is_refused_before_anything_is_allocated() {
+        // 10^15 particles announced in a 60-byte file: sizing vectors by it would abort.
+        let text =
+            "# np1 np2 vf lx ly lz vf1 vf2 disp\n# 1000000000000000 0 0.5 10 10 10\n1 1 1 1\n";
+        let e = parse(text).unwrap_err().to_string();
+        assert!(e.contains("1000000000000000 particles"), "{e}");
+        assert!(e.contains("line 2"), "{e}");
+        // The same header with the count the file has is read.
+        let ok = "# np1 np2 vf lx ly lz vf1 vf2 disp\n# 1 0 0.5 10 10 10\n1 1 1 1\n";
+        assert_eq!(parse(ok).unwrap().radii, vec![1.0]);
+    }
+
+    #[test]
+    fn a_binary_count_beyond_the_file_is_refused() {
+        // Format 2, np = i32::MAX, then nothing.
+        let mut bytes = Vec::new();
+        for v in [-1i32, 2, i32::MAX] {
+            bytes.extend_from_slice(&v.to_le_bytes());
+        }
+        let e = parse_binary(&bytes).unwrap_err().to_string();
+        assert!(e.contains(&format!("{} particles need", i32::MAX)), "{e}");
     }
 }

@@ -11,7 +11,8 @@
 //! block-Jacobi preconditioned conjugate gradient on an operator, the compact row
 //! product, deterministic parallel loops); [`cholesky`], the sparse Cholesky alternative
 //! (faer); [`solver`], the choice between them per step; [`contact`], springs
-//! with Coulomb friction; [`stress`], lubrication stresslets; [`lfdem`], the reference code's
+//! with Coulomb friction; [`stress`], lubrication stresslets; [`initial`], which state files a
+//! runner may read and the bounded read; [`lfdem`], the reference code's
 //! configuration files and binary restart states; [`simulation`], predictor–corrector time
 //! stepping with lubrication, drag, contact springs, Coulomb friction and dashpots, and shear
 //! rotation; [`stiffness`], the `"auto"` stiffness tuning; [`job`], a `"kind": "dem"` job:
@@ -23,6 +24,7 @@
 pub mod cells;
 pub mod cholesky;
 pub mod contact;
+pub mod initial;
 pub mod job;
 pub mod lees_edwards;
 pub mod lfdem;

@@ -163,6 +163,13 @@ pub enum SimulationError {
     Solve { strain: f64, source: SolveError },
 }
 
+/// The contact springs' stiffness at some moment of a run (normal and tangential).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stiffness {
+    pub kn: f64,
+    pub kt: f64,
+}
+
 /// Output of one stress evaluation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Observation {
@@ -465,9 +472,12 @@ impl Simulation {
         self.tuning = (kn || kt).then(|| StiffnessTuning::new(kn, kt));
     }
 
-    /// Current (kn, kt).
-    pub fn stiffness(&self) -> (f64, f64) {
-        (self.contact_law.kn, self.contact_law.kt)
+    /// The contact springs' current stiffness (tuned or fixed).
+    pub fn stiffness(&self) -> Stiffness {
+        Stiffness {
+            kn: self.contact_law.kn,
+            kt: self.contact_law.kt,
+        }
     }
 
     /// The state to checkpoint.

@@ -78,6 +78,18 @@ impl Job {
     pub fn into_plan(self) -> Plan {
         self.plan
     }
+
+    /// Point a simulation's state file at `path` (a server's resolved, checked file for the
+    /// spec's `dem.initial`, see `dem::initial`); the spec and hash keep the name given.
+    pub fn locate_initial(&mut self, path: String) {
+        if let Plan::Dem(DemPlan {
+            packing: Packing::File(file),
+            ..
+        }) = &mut self.plan
+        {
+            *file = path;
+        }
+    }
 }
 
 impl Deref for Job {

@@ -39,6 +39,8 @@ pub struct QueueConfig {
     pub grace: Duration,
     /// Where simulations run (this pool, or a Slurm cluster).
     pub executor: executor::Executor,
+    /// Which `dem.initial` files a job may read (checked again when it runs).
+    pub initial_states: crate::dem::initial::InitialStates,
 }
 
 impl Default for QueueConfig {
@@ -48,6 +50,7 @@ impl Default for QueueConfig {
             lease: Duration::from_secs(15),
             grace: Duration::from_secs(10),
             executor: executor::Executor::Local,
+            initial_states: Default::default(),
         }
     }
 }

@@ -136,15 +136,18 @@ enum Ending {
 async fn run(shared: &Shared, claim: crate::store::Claim) {
     let job = claim.job;
     open_run(shared, &job).await;
-    let planned = match job::parse(&claim.spec) {
+    let planned = job::parse(&claim.spec)
+        .map_err(|e| e.to_string())
+        .and_then(|mut j| {
+            // Checked at submission; again now (the directory or the file may have changed).
+            crate::dem::initial::confine(&mut j, &shared.config.initial_states)
+                .map(|()| j)
+                .map_err(|e| format!("dem.initial: {e}"))
+        });
+    let planned = match planned {
         Ok(planned) => planned,
         Err(e) => {
-            fail(
-                shared,
-                &job.id,
-                Failure::new(FailureReason::Invalid, e.to_string()),
-            )
-            .await;
+            fail(shared, &job.id, Failure::new(FailureReason::Invalid, e)).await;
             return;
         }
     };
@@ -421,10 +424,10 @@ pub(crate) async fn record_report(shared: &Shared, id: &str, report: &Report) {
         .collect();
     let to_json = |v: serde_json::Result<serde_json::Value>| v.unwrap_or(serde_json::Value::Null);
     let mut summary = to_json(serde_json::to_value(&report.summary));
-    if let (Some((h, c)), Some(map)) = (report.eta12_ss_parts, summary.as_object_mut()) {
+    if let (Some(parts), Some(map)) = (report.eta12_ss_parts, summary.as_object_mut()) {
         map.insert(
             "eta12_ss_parts".into(),
-            serde_json::json!({"hydrodynamic": h, "contact": c}),
+            to_json(serde_json::to_value(parts)),
         );
     }
     let saved = shared

@@ -9,10 +9,12 @@
 pub mod archive;
 mod backup;
 mod checkpoints;
+mod health;
 mod jobs;
 mod labs;
 mod points;
 mod runs;
+pub mod serving;
 mod slurm;
 mod uploads;
 
@@ -24,6 +26,7 @@ use sqlx::SqlitePool;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 
 pub use backup::BackupReport;
+pub use health::{WriteFailure, utc};
 pub use jobs::{
     ActiveBudget, Claim, Failure, FailureReason, JobFilter, JobRecord, JobStatus, NewJob,
     RenderResponse,
@@ -60,6 +63,9 @@ pub enum StoreError {
     LimitReached(String),
     #[error("stored data is corrupt: {0}")]
     Corrupt(String),
+    /// Another server serves this database, or its serving lock cannot be taken.
+    #[error("{0}")]
+    Serving(String),
 }
 
 pub type Result<T> = std::result::Result<T, StoreError>;
@@ -68,6 +74,17 @@ pub type Result<T> = std::result::Result<T, StoreError>;
 #[derive(Clone, Debug)]
 pub struct Store {
     pool: SqlitePool,
+    /// The last failed write, until one succeeds again (`/healthz`).
+    health: std::sync::Arc<health::Health>,
+}
+
+/// How a store is opened beyond its URL (operator settings of `serve`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct StoreOptions {
+    /// SQLite's `max_page_count`: the database file never grows past this many pages
+    /// (4096 bytes each), a quota on the store's disk use. A write that would pass it fails
+    /// as a full disk does ("database or disk is full"). `None`: SQLite's default (no cap).
+    pub max_pages: Option<u64>,
 }
 
 /// Milliseconds since the Unix epoch.
@@ -81,21 +98,30 @@ impl Store {
     /// Open (creating file and folder if needed) and migrate the database at `url`
     /// (`sqlite://path/to/file.db`, or `sqlite::memory:`).
     pub async fn open(url: &str) -> Result<Store> {
-        Self::connect(url, true).await
+        Self::connect(url, true, StoreOptions::default()).await
+    }
+
+    /// [`open`](Self::open) with operator settings.
+    pub async fn open_with(url: &str, options: StoreOptions) -> Result<Store> {
+        Self::connect(url, true, options).await
     }
 
     /// Open a database that must exist already (backups, checks), migrating it if needed.
     pub async fn open_existing(url: &str) -> Result<Store> {
-        Self::connect(url, false).await
+        Self::connect(url, false, StoreOptions::default()).await
     }
 
-    async fn connect(url: &str, create: bool) -> Result<Store> {
-        let options = SqliteConnectOptions::from_str(url)?
+    async fn connect(url: &str, create: bool, settings: StoreOptions) -> Result<Store> {
+        let mut options = SqliteConnectOptions::from_str(url)?
             .create_if_missing(create)
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Full)
             .busy_timeout(Duration::from_secs(10))
             .foreign_keys(true);
+        if let Some(pages) = settings.max_pages {
+            // Per connection, so every connection of the pool gets it.
+            options = options.pragma("max_page_count", pages.to_string());
+        }
         let file = options.get_filename();
         if let Some(dir) = Path::new(file).parent()
             && !dir.as_os_str().is_empty()
@@ -113,7 +139,10 @@ impl Store {
             .connect_with(options)
             .await?;
         sqlx::migrate!("./migrations").run(&pool).await?;
-        Ok(Store { pool })
+        Ok(Store {
+            pool,
+            health: Default::default(),
+        })
     }
 
     pub fn pool(&self) -> &SqlitePool {

@@ -57,9 +57,11 @@ impl Server {
                 lease: Duration::from_secs(3),
                 grace: Duration::from_secs(5),
                 executor: Default::default(),
+                ..Default::default()
             },
             limits,
             auth,
+            store: Default::default(),
         };
         let task = tokio::spawn(async move {
             server::run(

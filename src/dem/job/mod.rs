@@ -83,7 +83,7 @@ pub struct DemAccuracy {
 pub struct DemOutcome {
     pub eta12_ss: Option<f64>,
     /// Hydrodynamic and contact parts of η12_SS.
-    pub eta12_ss_parts: Option<(f64, f64)>,
+    pub eta12_ss_parts: Option<ViscosityParts>,
     pub accuracy: DemAccuracy,
     pub stopped: bool,
     /// Every replica's own trajectories, for the features' errors (empty without a
@@ -312,10 +312,7 @@ fn outcome(context: &TrackContext, ensemble: &Ensemble, replicas: u32) -> DemOut
     let (kn, kt) = (plan.contact.kn, plan.contact.kt);
     DemOutcome {
         eta12_ss: presheared.then_some(eta12_ss),
-        eta12_ss_parts: presheared.then(|| {
-            let p = ensemble.steady_parts(replicas as usize);
-            (p.hydrodynamic, p.contact)
-        }),
+        eta12_ss_parts: presheared.then(|| ensemble.steady_parts(replicas as usize)),
         accuracy: DemAccuracy {
             method: "dem",
             particles: context.particles(),
@@ -516,9 +513,9 @@ fn collect(
                     ensemble.preshear_states[replica as usize] = Some(Box::new(end.state));
                 }
                 Track::Branch { .. } => {
-                    let (kn, kt) = end.state.stiffness();
-                    ensemble.kn_final = ensemble.kn_final.max(kn);
-                    ensemble.kt_final = ensemble.kt_final.max(kt);
+                    let k = end.state.stiffness();
+                    ensemble.kn_final = ensemble.kn_final.max(k.kn);
+                    ensemble.kt_final = ensemble.kt_final.max(k.kt);
                 }
             }
         }

@@ -91,8 +91,11 @@ struct Initial {
 /// an LF_DEM binary restart state (positions, box, Lees–Edwards offset, contact springs;
 /// docs/dem-lfdem.md).
 fn read_initial(path: &str) -> Result<Initial, DemError> {
-    let bytes = std::fs::read(path)
-        .map_err(|e| DemError::Initial(format!("dem.initial: cannot read {path}: {e}")))?;
+    // A server has checked the file against its initial-states directory and pointed the
+    // plan at it; either way the read is bounded and of a regular file only.
+    let bytes = crate::dem::initial::InitialStates::working_directory()
+        .read(path)
+        .map_err(|e| DemError::Initial(format!("dem.initial: {e}")))?;
     let failed = |e: &dyn std::fmt::Display| DemError::Initial(format!("dem.initial: {path}: {e}"));
     if bytes.first() == Some(&b'#') {
         let text = std::str::from_utf8(&bytes).map_err(|e| failed(&e))?;

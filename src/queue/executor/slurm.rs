@@ -39,7 +39,7 @@ use tracing::{Instrument, error, info, info_span, warn};
 use super::super::worker::{close_run, fail, finish, open_run, publish, record_report, release};
 use super::super::{LiveBatch, Shared, raised};
 use super::{PRIORITY_CLUSTER, SlurmConfig};
-use crate::cluster::layout::{TrackFiles, job_dir, write_atomic};
+use crate::cluster::layout::{INITIAL_STATE, TrackFiles, job_dir, write_atomic};
 use crate::dem::job::{Sample, ensemble_point};
 use crate::engine::{self, Accuracy, Sink};
 use crate::job::plan::{DemPlan, Track};
@@ -102,10 +102,17 @@ enum Ending {
 async fn drive(shared: &Shared, config: &SlurmConfig, claim: Claim) {
     let job = claim.job;
     open_run(shared, &job).await;
-    let parsed = match job::parse(&claim.spec) {
+    let parsed = job::parse(&claim.spec)
+        .map_err(|e| e.to_string())
+        .and_then(|mut j| {
+            crate::dem::initial::confine(&mut j, &shared.config.initial_states)
+                .map(|()| j)
+                .map_err(|e| format!("dem.initial: {e}"))
+        });
+    let parsed = match parsed {
         Ok(j) => j,
         Err(e) => {
-            let failure = Failure::new(FailureReason::Invalid, e.to_string());
+            let failure = Failure::new(FailureReason::Invalid, e);
             fail(shared, &job.id, failure).await;
             close_run(shared, &job, None, None).await;
             return;
@@ -281,6 +288,16 @@ impl Drive<'_> {
         if !spec.exists() {
             write_atomic(&spec, spec_text.as_bytes())
                 .map_err(|e| internal(format!("cannot write {}: {e}", spec.display())))?;
+        }
+        // The tasks read the checked state file from the job's folder, never a path of
+        // their own working directory.
+        if let crate::job::plan::Packing::File(file) = &self.plan.packing {
+            let copy = self.dir.join(INITIAL_STATE);
+            let bytes = crate::dem::initial::InitialStates::working_directory()
+                .read(file)
+                .map_err(|e| internal(format!("dem.initial: {e}")))?;
+            write_atomic(&copy, &bytes)
+                .map_err(|e| internal(format!("cannot write {}: {e}", copy.display())))?;
         }
         for kind in self.script_kinds() {
             let path = self.script(&kind);
