@@ -1724,13 +1724,13 @@ paths:
     get:
       tags:
       - service
-      summary: Liveness and database reachability.
+      summary: Liveness, database reachability, and whether the store takes writes.
       operationId: healthz
       responses:
         '200':
           description: ok
         '503':
-          description: database unreachable
+          description: 'The database is unreachable, or its last write failed (a full disk) and a probe write still fails: `{"store": "write failed at <UTC>, <what>: <error>"}`'
   /metrics:
     get:
       tags:
@@ -2002,6 +2002,7 @@ components:
       - jammed
       - engine_error
       - internal
+      - store_error
     FitAngle:
       type: object
       description: 'One angle of the target: its points in strain order, each column a list.'

@@ -263,7 +263,7 @@ fn a_job_from_the_lf_dem_file_in_compat_mode_reproduces_the_reference() {
     let spec = job::from_value(bad.clone()).unwrap();
     let e = engine::run(&spec, &mut NullSink).unwrap_err().to_string();
     assert!(
-        e.contains("dem.initial: cannot read no/such/file.dat"),
+        e.contains("dem.initial: cannot read no/such/file.dat: no such file"),
         "{e}"
     );
     bad["dem"]["initial"] = json!("../outside/file.dat");

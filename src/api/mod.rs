@@ -157,13 +157,21 @@ async fn not_found(req: Request) -> Response {
     )
 }
 
-/// Liveness and database reachability.
+/// Liveness, database reachability, and whether the store takes writes.
 #[utoipa::path(get, path = "/healthz", tag = "service",
-    responses((status = 200, description = "ok"), (status = 503, description = "database unreachable")))]
+    responses((status = 200, description = "ok"), (status = 503, description = "The database is unreachable, or its last write failed (a full disk) and a probe write still fails: `{\"store\": \"write failed at <UTC>, <what>: <error>\"}`")))]
 pub async fn healthz(State(state): State<AppState>) -> Response {
-    match sqlx::query("SELECT 1").execute(state.store.pool()).await {
-        Ok(_) => (StatusCode::OK, "ok\n").into_response(),
-        Err(e) => (StatusCode::SERVICE_UNAVAILABLE, format!("database: {e}\n")).into_response(),
+    if let Err(e) = sqlx::query("SELECT 1").execute(state.store.pool()).await {
+        return (StatusCode::SERVICE_UNAVAILABLE, format!("database: {e}\n")).into_response();
+    }
+    // A failed write stands until a write (a job's points, or the probe) succeeds again.
+    match state.store.check_writes().await {
+        None => (StatusCode::OK, "ok\n").into_response(),
+        Some(failure) => (
+            StatusCode::SERVICE_UNAVAILABLE,
+            axum::Json(serde_json::json!({ "store": failure.to_string() })),
+        )
+            .into_response(),
     }
 }
 

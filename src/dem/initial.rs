@@ -54,15 +54,15 @@ pub enum InitialError {
          --initial-states-dir DIR; files are then named relative to DIR)"
     )]
     Refused,
-    #[error("{path:?}: no such file in the initial-states directory")]
-    NotFound { path: String },
+    #[error("cannot read {path}: no such file{place}")]
+    NotFound { path: String, place: &'static str },
     #[error("{path:?} leads out of the initial-states directory (through `..` or a symlink)")]
     Escapes { path: String },
     #[error("{path:?} is not a regular file")]
     NotRegular { path: String },
     #[error("{path:?} is larger than the limit of {max} bytes (--max-initial-state-bytes)")]
     TooLarge { path: String, max: u64 },
-    #[error("cannot read {path:?}: {source}")]
+    #[error("cannot read {path}: {source}")]
     Io {
         path: String,
         source: std::io::Error,
@@ -105,13 +105,20 @@ impl InitialStates {
     /// The file `path` names under this policy, checked: inside the directory once every
     /// symlink is resolved, a regular file, within the size limit.
     pub fn resolve(&self, path: &str) -> Result<PathBuf, InitialError> {
+        let missing = || InitialError::NotFound {
+            path: path.into(),
+            place: match self.source {
+                Source::Directory(_) => " in the initial-states directory",
+                _ => "",
+            },
+        };
         let file = match &self.source {
             Source::Refused => return Err(InitialError::Refused),
             Source::WorkingDirectory => PathBuf::from(path),
             Source::Directory(dir) => {
                 let joined = dir.join(path);
                 let canonical = joined.canonicalize().map_err(|e| match e.kind() {
-                    std::io::ErrorKind::NotFound => InitialError::NotFound { path: path.into() },
+                    std::io::ErrorKind::NotFound => missing(),
                     _ => InitialError::Io {
                         path: path.into(),
                         source: e,
@@ -124,7 +131,7 @@ impl InitialStates {
             }
         };
         let meta = std::fs::metadata(&file).map_err(|e| match e.kind() {
-            std::io::ErrorKind::NotFound => InitialError::NotFound { path: path.into() },
+            std::io::ErrorKind::NotFound => missing(),
             _ => InitialError::Io {
                 path: path.into(),
                 source: e,

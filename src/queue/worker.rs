@@ -16,8 +16,19 @@ use crate::job;
 use crate::series::Point;
 use crate::store::{Failure, FailureReason, JobRecord, JobStatus, RunOutcome};
 
-/// A job whose points could not be stored is re-queued up to this many attempts, then fails.
-const MAX_ATTEMPTS_AFTER_STORE_FAILURE: i64 = 3;
+/// Pauses between the tries of a batch of points the store refused (a full disk): about
+/// 15 s in all, with the lease renewed between tries; then the job fails (`store_error`).
+/// Contention (another writer holds the lock) is waited out without a limit.
+const STORE_RETRIES: [Duration; 5] = [
+    Duration::from_millis(250),
+    Duration::from_millis(750),
+    Duration::from_secs(2),
+    Duration::from_secs(4),
+    Duration::from_secs(8),
+];
+
+/// Longest pause between tries of recording a job's end while the store refuses writes.
+const FINISH_RETRY_MAX: Duration = Duration::from_secs(5);
 
 /// How often an idle worker looks for work even without a wake-up.
 const POLL: Duration = Duration::from_millis(500);
@@ -129,7 +140,7 @@ enum Ending {
     Released,
     /// The lease was lost (another server re-queued the job): touch nothing.
     LeaseLost,
-    /// Storing points failed.
+    /// Storing points failed, after retries.
     StoreFailed(String),
 }
 
@@ -276,18 +287,51 @@ impl<'a> Watch<'a> {
             return;
         }
         let (shared, id) = (self.shared, &self.job.id);
-        match shared.store.insert_points(id, &shared.owner, &batch).await {
-            Ok(new) => {
-                self.stored += new as i64;
-                shared
-                    .hub
-                    .publish_points(id, Arc::new(super::LiveBatch::new(batch)));
+        let mut pauses = STORE_RETRIES.iter();
+        let mut tries = 0;
+        loop {
+            tries += 1;
+            match shared.store.insert_points(id, &shared.owner, &batch).await {
+                Ok(new) => {
+                    shared.store.note_write_succeeded();
+                    self.stored += new as i64;
+                    shared
+                        .hub
+                        .publish_points(id, Arc::new(super::LiveBatch::new(batch)));
+                    return;
+                }
+                Err(crate::store::StoreError::Conflict(_)) => {
+                    warn!("lease lost; stopping");
+                    self.stop_with(Ending::LeaseLost);
+                    return;
+                }
+                Err(e) => {
+                    shared
+                        .store
+                        .note_write_failed(&format!("storing points of job {id}"), &e);
+                    let pause = if e.is_contention() {
+                        Some(&STORE_RETRIES[0])
+                    } else {
+                        pauses.next()
+                    };
+                    let Some(pause) = pause else {
+                        let first = batch.first().map_or(0, |p| p.seq);
+                        self.stop_with(Ending::StoreFailed(format!(
+                            "storing points from seq {first} failed {tries} times over {:.0} s:                              {e}; the {} points before them are stored",
+                            STORE_RETRIES.iter().map(Duration::as_secs_f64).sum::<f64>(),
+                            self.stored
+                        )));
+                        return;
+                    };
+                    warn!(error = %e, tries, "storing points failed; trying again");
+                    tokio::time::sleep(*pause).await;
+                    // Keep the lease (and see a cancel) while waiting for the store.
+                    self.beat().await;
+                    if !self.storing() {
+                        return;
+                    }
+                }
             }
-            Err(crate::store::StoreError::Conflict(_)) => {
-                warn!("lease lost; stopping");
-                self.stop_with(Ending::LeaseLost);
-            }
-            Err(e) => self.stop_with(Ending::StoreFailed(e.to_string())),
         }
     }
 
@@ -355,19 +399,14 @@ async fn settle(
             info!("released to the queue at shutdown");
             release(shared, &job.id).await;
         }
-        Ending::StoreFailed(message) if job.attempts < MAX_ATTEMPTS_AFTER_STORE_FAILURE => {
-            // Transient (a long lock, a full disk freed later): run the job again; stored
-            // points are keyed by sequence number, so the re-run fills the series exactly.
-            warn!(error = %message, "storing points failed; the job goes back to the queue");
-            release(shared, &job.id).await;
-            shared.wake.notify_waiters();
-        }
         Ending::StoreFailed(message) => {
-            let message = format!("storing points failed: {message}");
+            // The store refused the points through every retry: the job fails (recorded
+            // once the store takes writes again, see `finish`), never left running.
+            error!(error = %message, "storing points failed; the job fails");
             fail(
                 shared,
                 &job.id,
-                Failure::new(FailureReason::Internal, message),
+                Failure::new(FailureReason::StoreError, message),
             )
             .await;
         }
@@ -440,8 +479,11 @@ pub(crate) async fn record_report(shared: &Shared, id: &str, report: &Report) {
         )
         .await;
     if let Err(e) = saved {
+        shared
+            .store
+            .note_write_failed(&format!("storing the summary of job {id}"), &e);
         let failure = Failure::new(
-            FailureReason::Internal,
+            FailureReason::StoreError,
             format!("storing the summary failed: {e}"),
         );
         finish(
@@ -510,14 +552,38 @@ pub(crate) async fn finish(
     jammed: &[serde_json::Value],
     timing: Option<(f64, f64)>,
 ) {
-    match shared
-        .store
-        .finish(id, &shared.owner, status, failure, jammed, timing)
-        .await
-    {
-        Ok(true) => info!(status = status.as_str(), "job finished"),
-        Ok(false) => warn!("job finished after its lease was lost; result not recorded"),
-        Err(e) => error!(error = %e, "recording the job's end failed"),
+    // A job's end is retried until the store takes it (a full disk freed, the cap raised):
+    // a job is never left `running` by a failed write. The lease is renewed meanwhile.
+    let mut pause = Duration::from_millis(250);
+    loop {
+        match shared
+            .store
+            .finish(id, &shared.owner, status, failure, jammed, timing)
+            .await
+        {
+            Ok(true) => info!(status = status.as_str(), "job finished"),
+            Ok(false) => warn!("job finished after its lease was lost; result not recorded"),
+            Err(e) => {
+                shared
+                    .store
+                    .note_write_failed(&format!("recording the end of job {id}"), &e);
+                if *shared.stopping.borrow() {
+                    // Shutting down: the lease expires and a later server runs it again.
+                    error!(error = %e, "recording the job's end failed at shutdown");
+                } else {
+                    error!(error = %e, "recording the job's end failed; trying again");
+                    tokio::time::sleep(pause).await;
+                    pause = (pause * 2).min(FINISH_RETRY_MAX);
+                    let lease_ms = shared.config.lease.as_millis() as i64;
+                    let _ = shared
+                        .store
+                        .heartbeat(id, &shared.owner, lease_ms, 0.0)
+                        .await;
+                    continue;
+                }
+            }
+        }
+        break;
     }
     publish(shared, id).await;
 }

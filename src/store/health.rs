@@ -1,6 +1,7 @@
 //! Whether the store accepts writes: the last failed write (a full disk, a file-size cap,
 //! an I/O error) stands until a write succeeds again, and `/healthz` reports it. A probe
-//! writes and deletes a row that needs fresh pages, so a store that is full still fails
+//! writes and deletes a row that needs fresh pages (256 KiB, more than a batch of points),
+//! so a store that is full still fails
 //! it even if small in-place updates (a heartbeat) go through.
 
 use std::sync::Mutex;
@@ -8,8 +9,9 @@ use std::time::{Duration, Instant};
 
 use super::{Result, Store, StoreError, now_ms};
 
-/// Bytes the probe writes: several fresh pages (the page size is 4096).
-const PROBE_BYTES: i64 = 16 * 1024;
+/// Bytes the probe writes: more than a batch of points needs (512 points), so a store
+/// with a little room left but not enough for the writes that failed still fails it.
+const PROBE_BYTES: i64 = 256 * 1024;
 
 /// Probes are at most this frequent (`/healthz` is public; a probe is a write).
 const PROBE_EVERY: Duration = Duration::from_secs(1);
@@ -39,6 +41,19 @@ impl std::fmt::Display for WriteFailure {
 pub(super) struct Health {
     failed: Mutex<Option<WriteFailure>>,
     last_probe: Mutex<Option<(Instant, bool)>>,
+}
+
+impl StoreError {
+    /// Another connection holds the write lock (SQLITE_BUSY, SQLITE_LOCKED): waiting helps.
+    pub fn is_contention(&self) -> bool {
+        match self {
+            StoreError::Database(sqlx::Error::Database(e)) => e
+                .code()
+                .and_then(|c| c.parse::<i64>().ok())
+                .is_some_and(|c| matches!(c & 0xff, 5 | 6)),
+            _ => false,
+        }
+    }
 }
 
 impl Store {

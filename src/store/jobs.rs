@@ -93,8 +93,11 @@ pub enum FailureReason {
     Jammed,
     /// The engine stopped with an error (a singular state, an unreadable initial file).
     EngineError,
-    /// The service failed around the computation (storage, a crashed task).
+    /// The service failed around the computation (a crashed task).
     Internal,
+    /// The store refused the job's writes (a full disk, the `--max-db-pages` cap, an I/O
+    /// error) after retries; the message says what and where. Points stored before stay.
+    StoreError,
 }
 
 impl FailureReason {
@@ -104,6 +107,7 @@ impl FailureReason {
             FailureReason::Jammed => "jammed",
             FailureReason::EngineError => "engine_error",
             FailureReason::Internal => "internal",
+            FailureReason::StoreError => "store_error",
         }
     }
 }
@@ -117,6 +121,7 @@ impl std::str::FromStr for FailureReason {
             "jammed" => FailureReason::Jammed,
             "engine_error" => FailureReason::EngineError,
             "internal" => FailureReason::Internal,
+            "store_error" => FailureReason::StoreError,
             _ => return Err(StoreError::Corrupt(format!("unknown failure reason {s:?}"))),
         })
     }

@@ -1,0 +1,313 @@
+//! Operations hardening through real server processes: a full store (the `--max-db-pages`
+//! cap) fails the job and shows in /healthz until writes work again; one server per
+//! database; `dem.initial` confined to the operator's directory of initial states.
+
+mod common;
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use serde_json::{Value, json};
+
+use common::{ServeProcess, get_json, spawn_serve_env, sweep, wait_for};
+
+/// `/healthz`: its status and body.
+async fn health(http: &reqwest::Client, base: &str) -> (u16, String) {
+    let r = http.get(format!("{base}/healthz")).send().await.unwrap();
+    let status = r.status().as_u16();
+    (status, r.text().await.unwrap())
+}
+
+fn kill(mut server: ServeProcess) {
+    server.child.kill().unwrap();
+    server.child.wait().unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_full_store_fails_the_job_shows_in_healthz_and_recovers_when_space_is_freed() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = format!("sqlite://{}/lab.db", dir.path().display());
+    let http = reqwest::Client::new();
+    // 200 pages of 4 KiB: the schema takes about 45; a 120 000-point sweep needs far more.
+    let server = spawn_serve_env(&db, 3, &[("SHEARLAB_MAX_DB_PAGES", "200")]);
+    let base = server.base.clone();
+    assert_eq!(health(&http, &base).await, (200, "ok\n".to_string()));
+    let big = sweep(60, 2000);
+    let id = common::submit_to(&http, &base, &big).await;
+    let job = wait_for(&http, &base, &id).await;
+    // Not left running: failed, with the reason and what happened.
+    assert_eq!(job["status"], "failed", "{job}");
+    assert_eq!(job["error"]["reason"], "store_error", "{job}");
+    let message = job["error"]["message"].as_str().unwrap();
+    assert!(
+        message.contains("storing points from seq") && message.contains("full"),
+        "{message}"
+    );
+    let stored = job["points"].as_i64().unwrap();
+    assert!(
+        stored < 60 * 2001,
+        "{stored} points: the store was not full"
+    );
+    // The points stored before the failure are whole and readable.
+    let csv = common::text(&http, format!("{base}/api/v1/jobs/{id}/series")).await;
+    assert_eq!(csv.lines().count() as i64 - 1, stored);
+    // /healthz says the store refuses writes, with when and why.
+    let (status, body) = health(&http, &base).await;
+    assert_eq!(status, 503, "{body}");
+    let v: Value = serde_json::from_str(&body).unwrap();
+    let store = v["store"].as_str().unwrap();
+    assert!(
+        store.starts_with("write failed at 20") && store.contains("full"),
+        "{store}"
+    );
+    // Still refused a second later (the probe needs fresh pages too).
+    tokio::time::sleep(Duration::from_millis(1100)).await;
+    assert_eq!(health(&http, &base).await.0, 503);
+    // The failed job can be deleted; that frees its pages and the store recovers.
+    let r = http
+        .delete(format!("{base}/api/v1/jobs/{id}"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 204);
+    let mut recovered = false;
+    for _ in 0..40 {
+        if health(&http, &base).await == (200, "ok\n".to_string()) {
+            recovered = true;
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(250)).await;
+    }
+    assert!(recovered, "/healthz stayed 503 after space was freed");
+    // And writes work: a small job runs to the end.
+    let small = common::submit_to(&http, &base, &sweep(2, 50)).await;
+    assert_eq!(wait_for(&http, &base, &small).await["status"], "succeeded");
+    kill(server);
+}
+
+/// `serve` on `db` that is expected to refuse to start: its exit code and stderr.
+fn serve_refused(db: &str) -> (Option<i32>, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_shearlab"))
+        .args([
+            "serve",
+            "--addr",
+            "127.0.0.1:0",
+            "--db",
+            db,
+            "--workers",
+            "1",
+        ])
+        .env("RUST_LOG", "warn")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(
+        !String::from_utf8_lossy(&out.stdout).contains("listening on"),
+        "a second server started"
+    );
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_second_server_on_one_database_is_refused_naming_the_first_and_a_killed_one_frees_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = format!("sqlite://{}/lab.db", dir.path().display());
+    let http = reqwest::Client::new();
+    let first = spawn_serve_env(&db, 3, &[]);
+    let pid = first.child.id();
+    let (code, stderr) = serve_refused(&db);
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(
+        stderr.contains("already served by another server"),
+        "{stderr}"
+    );
+    assert!(stderr.contains(&format!("pid {pid}")), "{stderr}");
+    let addr = first.base.strip_prefix("http://").unwrap();
+    assert!(
+        stderr.contains(addr),
+        "names the first one's address: {stderr}"
+    );
+    assert!(
+        stderr.contains(&format!("{}/lab.db", dir.path().display())),
+        "{stderr}"
+    );
+    // The first one serves on, undisturbed.
+    let id = common::submit_to(&http, &first.base, &sweep(2, 20)).await;
+    assert_eq!(
+        wait_for(&http, &first.base, &id).await["status"],
+        "succeeded"
+    );
+    // Killed without a chance to clean up: the next server starts at once (the lock is
+    // the kernel's), and sees the job.
+    kill(first);
+    let second = spawn_serve_env(&db, 3, &[]);
+    let job = get_json(&http, format!("{}/api/v1/jobs/{id}", second.base)).await;
+    assert_eq!(job["status"], "succeeded");
+    kill(second);
+}
+
+/// A server whose initial-states directory is `states` (and `max` bytes per file).
+fn serve_with_states(db: &str, states: &std::path::Path, max: &str) -> ServeProcess {
+    spawn_serve_env(
+        db,
+        3,
+        &[
+            ("SHEARLAB_INITIAL_STATES_DIR", states.to_str().unwrap()),
+            ("SHEARLAB_MAX_INITIAL_STATE_BYTES", max),
+        ],
+    )
+}
+
+fn initial_job(path: &str) -> Value {
+    // dem-method.md §6: LF_DEM's N = 200 configuration at φ = 0.45.
+    json!({"kind": "dem", "phi": 0.45,
+        "protocol": {"preshear": {"strain": 0.02}, "theta_deg": [0], "strain": 0.01},
+        "dem": {"initial": path, "compat": "lfdem"}})
+}
+
+/// Submit `spec`; the 422's message for `dem.initial`.
+async fn refused(http: &reqwest::Client, base: &str, spec: &Value) -> String {
+    let r = http
+        .post(format!("{base}/api/v1/jobs"))
+        .json(spec)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 422, "{spec}");
+    let v: Value = r.json().await.unwrap();
+    let e = v["errors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["field"] == "dem.initial")
+        .unwrap_or_else(|| panic!("no dem.initial error in {v}"));
+    e["message"].as_str().unwrap().to_string()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn dem_initial_reads_only_regular_files_inside_the_initial_states_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let http = reqwest::Client::new();
+    let reference = std::fs::read("tests/data/lfdem/D3N200VF0.45Bidi1.4_0.5Cubic_1.dat").unwrap();
+    // Without a directory the API reads no files at all, even one the server's working
+    // directory has.
+    let plain = spawn_serve_env(&format!("sqlite://{}/a.db", dir.path().display()), 3, &[]);
+    let m = refused(
+        &http,
+        &plain.base,
+        &initial_job("tests/data/lfdem/D3N200VF0.45Bidi1.4_0.5Cubic_1.dat"),
+    )
+    .await;
+    assert!(m.contains("--initial-states-dir"), "{m}");
+    kill(plain);
+
+    let states = dir.path().join("states");
+    let outside = dir.path().join("outside");
+    std::fs::create_dir_all(states.join("sub")).unwrap();
+    std::fs::create_dir_all(&outside).unwrap();
+    std::fs::write(states.join("n200.dat"), &reference).unwrap();
+    std::fs::write(states.join("sub/n200.dat"), &reference).unwrap();
+    std::fs::write(outside.join("n200.dat"), &reference).unwrap();
+    std::fs::write(states.join("big.dat"), vec![b'#'; reference.len() + 1]).unwrap();
+    std::os::unix::fs::symlink(outside.join("n200.dat"), states.join("out.dat")).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", states.join("zero")).unwrap();
+    std::os::unix::fs::symlink(states.join("n200.dat"), states.join("same.dat")).unwrap();
+    let fifo = states.join("fifo");
+    assert!(
+        Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let server = serve_with_states(
+        &format!("sqlite://{}/b.db", dir.path().display()),
+        &states,
+        &reference.len().to_string(),
+    );
+    let base = server.base.clone();
+    for (path, why) in [
+        ("out.dat", "leads out of the initial-states directory"),
+        ("zero", "leads out of the initial-states directory"),
+        ("sub/../../outside/n200.dat", "relative path without `..`"),
+        ("fifo", "is not a regular file"),
+        ("sub", "is not a regular file"),
+        (
+            "big.dat",
+            &format!("larger than the limit of {} bytes", reference.len()),
+        ),
+        (
+            "missing.dat",
+            "no such file in the initial-states directory",
+        ),
+    ] {
+        let m = refused(&http, &base, &initial_job(path)).await;
+        assert!(m.contains(why), "{path}: {m}");
+    }
+    // Files inside it (and links that stay inside) run, whatever the server's working
+    // directory: the reference value of dem-method.md §6.
+    for path in ["n200.dat", "sub/n200.dat", "same.dat"] {
+        let id = common::submit_to(&http, &base, &initial_job(path)).await;
+        let job = wait_for(&http, &base, &id).await;
+        assert_eq!(job["status"], "succeeded", "{path}: {job}");
+        let summary = get_json(&http, format!("{base}/api/v1/jobs/{id}/summary")).await;
+        let ss = summary["summary"]["eta12_ss"].as_f64().unwrap();
+        assert!((ss - 5.22886).abs() < 5e-6, "{path}: {summary}");
+    }
+    // A file replaced after the submission by a link out is refused when the job runs.
+    let id = {
+        // Keep the worker busy so the next job waits in the queue.
+        let slow = common::submit_to(&http, &base, &sweep(200, 5000)).await;
+        std::fs::copy(states.join("n200.dat"), states.join("later.dat")).unwrap();
+        let id = common::submit_to(&http, &base, &initial_job("later.dat")).await;
+        std::fs::remove_file(states.join("later.dat")).unwrap();
+        std::os::unix::fs::symlink(outside.join("n200.dat"), states.join("later.dat")).unwrap();
+        let _ = wait_for(&http, &base, &slow).await;
+        id
+    };
+    let job = wait_for(&http, &base, &id).await;
+    assert_eq!(job["status"], "failed", "{job}");
+    assert_eq!(job["error"]["reason"], "invalid", "{job}");
+    let m = job["error"]["message"].as_str().unwrap();
+    assert!(m.contains("dem.initial") && m.contains("leads out"), "{m}");
+    kill(server);
+}
+
+#[test]
+fn the_cli_keeps_reading_the_paths_it_is_given_but_never_a_device() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::copy(
+        "tests/data/lfdem/D3N200VF0.45Bidi1.4_0.5Cubic_1.dat",
+        dir.path().join("n200.dat"),
+    )
+    .unwrap();
+    std::os::unix::fs::symlink("/dev/zero", dir.path().join("zero")).unwrap();
+    // `shearlab run` reads paths relative to its working directory, as before.
+    let run = |path: &str| {
+        let job = dir.path().join("job.json");
+        std::fs::write(&job, initial_job(path).to_string()).unwrap();
+        Command::new(env!("CARGO_BIN_EXE_shearlab"))
+            .arg("run")
+            .arg(&job)
+            .current_dir(dir.path())
+            .output()
+            .unwrap()
+    };
+    let ok = run("n200.dat");
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    // A link to /dev/zero: refused at once, not read until memory runs out.
+    let out = run("zero");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("dem.initial") && stderr.contains("not a regular file"),
+        "{stderr}"
+    );
+}
