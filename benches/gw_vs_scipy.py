@@ -1,9 +1,12 @@
 #!/usr/bin/env python3
-"""Whole processes side by side: `shearlab run JOB` against `gw_scipy.py JOB` (scipy RK45 at
-the job's tolerance), each run --repeat times with its CSV written to a file, as a user would.
-Prints the best wall and CPU (user + sys) time of each, the CPU ratio, the output size and the
-largest relative difference between the two series (max |a - b| / max(1, |a|) over every value),
-so the speed is shown with the accuracy it was bought at.
+"""Whole processes side by side: `shearlab run JOB` against two scipy RK45 scripts at the job's
+tolerance, each run --repeat times with its CSV written to a file, as a user would:
+`gw_scipy_plain.py` (a loop over angles, the fabric equation on plain Python lists: the script
+most people would write) and `gw_scipy.py` (the same with numpy tensors). Prints the best wall
+and CPU (user + sys) time of each, shearlab's CPU and wall ratio against each, the output size
+and the largest relative difference between shearlab's series and each script's
+(max |a - b| / max(1, |a|) over every value), so the speed is shown with the accuracy it was
+bought at.
 
 Usage: gw_vs_scipy.py SHEARLAB_BIN PYTHON_WITH_SCIPY JOB.json [--repeat N]
 (`make bench-scipy` runs it on benches/gw-sweep-37x1000.json with a venv under target/.)
@@ -63,24 +66,29 @@ def main():
         ours, theirs = os.path.join(tmp, "shearlab.csv"), os.path.join(tmp, "scipy.csv")
         runs = {
             "shearlab run": [args.shearlab, "run", args.job],
-            "scipy RK45": [args.python, os.path.join(HERE, "gw_scipy.py"), args.job],
+            "scipy plain": [args.python, os.path.join(HERE, "gw_scipy_plain.py"), args.job],
+            "scipy numpy": [args.python, os.path.join(HERE, "gw_scipy.py"), args.job],
         }
-        best = {}
+        best, worst = {}, {}
         for name, cmd in runs.items():
-            out = ours if name == "shearlab run" else theirs
+            out = os.path.join(tmp, name.replace(" ", "_") + ".csv")
             repeat = args.repeat if name == "shearlab run" else max(1, args.repeat // 5)
             times = [timed(cmd, out) for _ in range(repeat)]
             best[name] = (min(t[0] for t in times), min(t[1] for t in times), repeat)
-        worst, where, rows = largest_difference(ours, theirs)
-        size = os.path.getsize(ours)
+            if name == "shearlab run":
+                ours, size = out, os.path.getsize(out)
+            else:
+                worst[name] = largest_difference(ours, out)
+    rows = next(iter(worst.values()))[2]
     print(f"job {os.path.basename(args.job)}: {rows} rows, {size / 1e6:.1f} MB of CSV")
     print(f"{'process':<14} {'runs':>4} {'wall s (best)':>14} {'cpu s (best)':>13}")
     for name, (wall, cpu, repeat) in best.items():
         print(f"{name:<14} {repeat:>4} {wall:>14.4f} {cpu:>13.4f}")
-    ratio_cpu = best["scipy RK45"][1] / best["shearlab run"][1]
-    ratio_wall = best["scipy RK45"][0] / best["shearlab run"][0]
-    print(f"shearlab is {ratio_cpu:.0f}x faster in CPU, {ratio_wall:.0f}x in wall time")
-    print(f"largest relative difference of the two series: {worst:.2e} (theta, strain, column = {where})")
+    for name, (diff, where, _) in worst.items():
+        ratio_cpu = best[name][1] / best["shearlab run"][1]
+        ratio_wall = best[name][0] / best["shearlab run"][0]
+        print(f"against {name}: shearlab is {ratio_cpu:.0f}x faster in CPU, {ratio_wall:.0f}x in wall time; "
+              f"largest relative difference {diff:.2e} (theta, strain, column = {where})")
 
 
 if __name__ == "__main__":
