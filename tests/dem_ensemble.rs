@@ -60,7 +60,8 @@ fn replicas_are_seeds_and_points_their_mean_with_its_standard_error() {
     }
     let ss = pair.eta12_ss.unwrap();
     // The steady split: hydrodynamic + contact = total.
-    let (h, c) = pair.eta12_ss_parts.unwrap();
+    let parts = pair.eta12_ss_parts.unwrap();
+    let (h, c) = (parts.hydrodynamic, parts.contact);
     assert!(
         (h + c - ss).abs() < 1e-9 * ss && h > 1.0,
         "{h} + {c} vs {ss}"

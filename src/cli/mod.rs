@@ -102,7 +102,7 @@ enum Command {
         #[command(flatten)]
         cluster: ClusterArgs,
         #[command(flatten)]
-        files: ServeFiles,
+        files: Box<ServeFiles>,
     },
     /// Run one track of a simulation job from its folder in the Slurm executor's shared
     /// directory (what each Slurm array task runs; docs/slurm.md).
