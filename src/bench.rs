@@ -154,6 +154,20 @@ pub struct DemBench {
     pub solvers: Vec<crate::dem::resistance::LinearSolver>,
     pub threads: Vec<usize>,
     pub seed: u64,
+    /// A directory where the prepared sheared states are kept (JSON, one per N, φ, seed and
+    /// preshear) and read back by later runs, so that the untimed preparation (minutes at
+    /// N ≥ 2000) is done once; `None`: prepare every time.
+    pub state_cache: Option<std::path::PathBuf>,
+}
+
+/// A prepared sheared state as the cache keeps it.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct CachedState {
+    eta12: f64,
+    contacts: usize,
+    pairs: usize,
+    prepare_s: f64,
+    state: crate::dem::simulation::SimulationState,
 }
 
 /// Milliseconds per step in each phase of [`crate::dem::simulation::StepTimings`].
@@ -196,6 +210,9 @@ pub struct DemRow {
     /// are bitwise independent of the thread count, so one reference serves all).
     pub eta12_deviation: Option<f64>,
     pub load: String,
+    /// Peak resident memory of the process over this row's runs (the prepared state, its
+    /// copy being run and the solver's work space), if the system tells.
+    pub peak_rss: Option<u64>,
 }
 
 /// The prepared sheared state of one N.
@@ -207,6 +224,21 @@ pub struct ShearedState {
     pub eta12: f64,
     pub contacts: usize,
     pub pairs: usize,
+}
+
+/// Reset the process's peak resident set size (Linux: `/proc/self/clear_refs`, value 5), so
+/// that [`peak_rss_bytes`] measures from here; false where that is not possible (the peak is
+/// then the process's since its start).
+pub fn reset_peak_rss() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+}
+
+/// The process's peak resident set size in bytes (Linux `VmHWM`), if known.
+pub fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }
 
 /// The 1-, 5- and 15-minute load averages of the machine (Linux), for the record.
@@ -222,6 +254,12 @@ pub fn sheared_state(b: &DemBench, n: usize) -> Result<ShearedState, String> {
     use crate::dem::resistance::{Hydrodynamics, LinearSolver};
     use crate::dem::simulation::{Numerics, PAPER_CONTACTS, Simulation};
     let t = Instant::now();
+    let cache_file = b.state_cache.as_ref().map(|dir| {
+        dir.join(format!(
+            "dem-bench-n{n}-phi{}-seed{}-preshear{}-disp{:e}.json",
+            b.phi, b.seed, b.preshear, b.preshear_disp_max
+        ))
+    });
     let p = generate(n, 1.4, b.phi, b.seed).map_err(|e| e.to_string())?;
     let mut sim = Simulation::new(
         p.radii,
@@ -231,20 +269,47 @@ pub fn sheared_state(b: &DemBench, n: usize) -> Result<ShearedState, String> {
         PAPER_CONTACTS,
         Numerics {
             disp_max: b.preshear_disp_max,
-            solver: LinearSolver::Pcg { rel_tol: None },
+            solver: LinearSolver::PCG,
             ..Numerics::default()
         },
     )
     .map_err(|e| e.to_string())?;
+    if let Some(file) = cache_file.as_ref().filter(|f| f.exists()) {
+        let text = std::fs::read_to_string(file).map_err(|e| format!("{}: {e}", file.display()))?;
+        let cached: CachedState =
+            serde_json::from_str(&text).map_err(|e| format!("{}: {e}", file.display()))?;
+        sim.restore(&cached.state)
+            .map_err(|e| format!("{}: {e}", file.display()))?;
+        return Ok(ShearedState {
+            n,
+            pairs: cached.pairs,
+            sim,
+            prepare_s: cached.prepare_s,
+            eta12: cached.eta12,
+            contacts: cached.contacts,
+        });
+    }
     let o = sim.advance_to(b.preshear).map_err(|e| e.to_string())?;
-    Ok(ShearedState {
+    let state = ShearedState {
         n,
         pairs: o.lubricated_pairs + o.contacts,
         sim,
         prepare_s: t.elapsed().as_secs_f64(),
         eta12: o.eta12,
         contacts: o.contacts,
-    })
+    };
+    if let Some(file) = &cache_file {
+        let cached = CachedState {
+            eta12: state.eta12,
+            contacts: state.contacts,
+            pairs: state.pairs,
+            prepare_s: state.prepare_s,
+            state: state.sim.state(),
+        };
+        let text = serde_json::to_string(&cached).map_err(|e| e.to_string())?;
+        std::fs::write(file, text).map_err(|e| format!("{}: {e}", file.display()))?;
+    }
+    Ok(state)
 }
 
 /// Time every solver × thread count on one sheared state, `repeat` times each from the
@@ -269,6 +334,7 @@ pub fn dem_rows(
                 .build()
                 .map_err(|e| e.to_string())?;
             let mut runs = Vec::new();
+            let peak_reset = reset_peak_rss();
             for _ in 0..b.repeat.max(1) {
                 let mut sim = state.sim.clone();
                 sim.set_numerics(Numerics {
@@ -329,6 +395,7 @@ pub fn dem_rows(
                 contacts: o.contacts,
                 eta12_deviation: reference.map(|e| (o.eta12 - e).abs() / e.abs()),
                 load: load_average(),
+                peak_rss: peak_rss_bytes().filter(|_| peak_reset),
             });
             on_row(rows.last().expect("pushed above"));
         }
@@ -346,6 +413,7 @@ fn eta12_at_step(b: &DemBench, state: &ShearedState, disp_max: f64) -> Result<f6
         disp_max,
         solver: LinearSolver::Pcg {
             rel_tol: Some(1e-10),
+            preconditioner: Default::default(),
         },
         ..sim.numerics()
     });
@@ -363,10 +431,19 @@ pub fn time_step_error(b: &DemBench, state: &ShearedState) -> Result<f64, String
 }
 
 fn solver_name(s: &crate::dem::resistance::LinearSolver) -> String {
+    use crate::dem::resistance::{LinearSolver, Preconditioner};
     match s {
-        crate::dem::resistance::LinearSolver::Cholesky => "Cholesky".into(),
-        crate::dem::resistance::LinearSolver::Pcg { rel_tol: Some(t) } => format!("PCG {t:.0e}"),
-        crate::dem::resistance::LinearSolver::Pcg { rel_tol: None } => "PCG (step rule)".into(),
+        LinearSolver::Cholesky => "Cholesky".into(),
+        LinearSolver::Pcg {
+            rel_tol,
+            preconditioner,
+        } => {
+            let tol = rel_tol.map_or("(step rule)".to_string(), |t| format!("{t:.0e}"));
+            match preconditioner {
+                Preconditioner::BlockJacobi => format!("PCG {tol}"),
+                Preconditioner::Ssor { omega } => format!("SSOR({omega}) PCG {tol}"),
+            }
+        }
     }
 }
 
@@ -387,8 +464,8 @@ pub fn format_state(s: &ShearedState) -> String {
 
 /// Header of the DEM table.
 pub fn dem_table_header() -> String {
-    "| N | solver | threads | steps/strain | wall ms/step median (min–max) | CPU ms/step | wall s per strain | CPU s per strain | neighbours | assembly | factorisation | solve | contacts | stress | other | iter./solve | analyses/reuses | factor nnz | η12 end | Δη12 vs Cholesky | load |\n\
-     |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+    "| N | solver | threads | steps/strain | wall ms/step median (min–max) | CPU ms/step | wall s per strain | CPU s per strain | neighbours | assembly | factorisation | solve | contacts | stress | other | iter./solve | analyses/reuses | factor nnz | η12 end | Δη12 vs Cholesky | peak RSS MB | load |\n\
+     |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
         .to_string()
 }
 
@@ -396,7 +473,7 @@ pub fn dem_table_header() -> String {
 pub fn format_dem_row(r: &DemRow) -> String {
     let p = &r.phases;
     format!(
-        "| {} | {} | {} | {:.0} | {:.1} ({:.1}–{:.1}) | {:.1} | {:.0} | {:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.3} | {} | {} |\n",
+        "| {} | {} | {} | {:.0} | {:.1} ({:.1}–{:.1}) | {:.1} | {:.0} | {:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.3} | {} | {} | {} |\n",
         r.n,
         solver_name(&r.solver),
         r.threads,
@@ -436,6 +513,8 @@ pub fn format_dem_row(r: &DemRow) -> String {
             // No Cholesky row in this run (`--solvers` without it): nothing to compare.
             (None, _) => "—".into(),
         },
+        r.peak_rss
+            .map_or("?".to_string(), |b| format!("{:.1}", b as f64 / 1e6)),
         r.load,
     )
 }
@@ -444,7 +523,7 @@ pub fn format_dem_row(r: &DemRow) -> String {
 /// thread count.
 pub fn format_exponents(rows: &[DemRow]) -> String {
     let mut s = String::from(
-        "| solver | threads | cost exponent, wall (fit over N) | cost exponent, CPU |\n|---|---|---|---|\n",
+        "| solver | threads | N fitted | cost exponent, wall (fit over N) | cost exponent, CPU | memory exponent (peak RSS) |\n|---|---|---|---|---|---|\n",
     );
     let mut keys: Vec<(String, usize)> = Vec::new();
     for r in rows {
@@ -473,8 +552,15 @@ pub fn format_exponents(rows: &[DemRow]) -> String {
             let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
             sxy / sxx
         };
+        let memory = if selected.iter().all(|r| r.peak_rss.is_some()) {
+            format!("{:.2}", fit(&|r| r.peak_rss.unwrap_or(1) as f64))
+        } else {
+            "?".into()
+        };
+        let ns: Vec<String> = selected.iter().map(|r| r.n.to_string()).collect();
         s.push_str(&format!(
-            "| {name} | {threads} | {:.2} | {:.2} |\n",
+            "| {name} | {threads} | {} | {:.2} | {:.2} | {memory} |\n",
+            ns.join(", "),
             fit(&|r| r.ms_per_step),
             fit(&|r| r.cpu_ms_per_step)
         ));

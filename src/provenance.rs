@@ -42,7 +42,7 @@ pub fn engine_parameters(job: &Job) -> Value {
             "jam_strain_rtol": crate::model::exact::JAM_STRAIN_RTOL,
         }),
         Plan::Dem(p) => {
-            use crate::dem::resistance::{ContactDamping, LinearSolver, step_tolerance};
+            use crate::dem::resistance::{ContactDamping, LinearSolver, Preconditioner, step_tolerance};
             use crate::dem::simulation::{CrossingVelocity, DashpotRhs, PairList};
             use crate::dem::stress::RotationalStresslet;
             let (hydro, numerics) = (&p.hydrodynamics, &p.numerics);
@@ -51,12 +51,14 @@ pub fn engine_parameters(job: &Job) -> Value {
                 "lubrication_regularisation": hydro.regularisation,
                 "lubrication_max_gap": hydro.max_gap,
                 "solver": match numerics.solver {
-                    LinearSolver::Pcg { .. } =>
-                        "block-Jacobi preconditioned conjugate gradient, warm-started",
-                    LinearSolver::Cholesky => "sparse Cholesky (faer, AMD ordering)",
+                    LinearSolver::Pcg { preconditioner: Preconditioner::BlockJacobi, .. } =>
+                        "block-Jacobi preconditioned conjugate gradient, warm-started".to_string(),
+                    LinearSolver::Pcg { preconditioner: Preconditioner::Ssor { omega }, .. } =>
+                        format!("block SSOR (omega {omega}) preconditioned conjugate gradient, warm-started"),
+                    LinearSolver::Cholesky => "sparse Cholesky (faer, AMD ordering)".to_string(),
                 },
                 "solver_rtol": match numerics.solver {
-                    LinearSolver::Pcg { rel_tol } =>
+                    LinearSolver::Pcg { rel_tol, .. } =>
                         Some(rel_tol.unwrap_or(step_tolerance(numerics.disp_max))),
                     LinearSolver::Cholesky => None,
                 },

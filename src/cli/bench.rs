@@ -4,7 +4,7 @@ use std::io::{self, Write};
 use std::process::ExitCode;
 
 use shearlab::bench;
-use shearlab::dem::resistance::LinearSolver;
+use shearlab::dem::resistance::{LinearSolver, Preconditioner};
 
 use super::EXIT_FAILURE;
 
@@ -18,12 +18,31 @@ pub fn parse_dem_bench(
         .map(|s| match s.split_once(':') {
             None if s == "cholesky" => Ok(LinearSolver::Cholesky),
             Some(("pcg", tol)) => match tol.parse::<f64>() {
-                Ok(t) if t > 0.0 && t < 1.0 => Ok(LinearSolver::Pcg { rel_tol: Some(t) }),
+                Ok(t) if t > 0.0 && t < 1.0 => Ok(LinearSolver::Pcg {
+                    rel_tol: Some(t),
+                    preconditioner: Preconditioner::BlockJacobi,
+                }),
                 _ => Err(format!(
                     "--solvers: {s}: the tolerance must be a number in (0, 1)"
                 )),
             },
-            _ => Err(format!("--solvers: {s}: expected cholesky or pcg:RTOL")),
+            Some(("ssor", rest)) => {
+                let (tol, omega) = rest.split_once(':').unwrap_or((rest, "1"));
+                match (tol.parse::<f64>(), omega.parse::<f64>()) {
+                    (Ok(t), Ok(w)) if t > 0.0 && t < 1.0 && w > 0.0 && w < 2.0 => {
+                        Ok(LinearSolver::Pcg {
+                            rel_tol: Some(t),
+                            preconditioner: Preconditioner::Ssor { omega: w },
+                        })
+                    }
+                    _ => Err(format!(
+                        "--solvers: {s}: expected ssor:RTOL or ssor:RTOL:OMEGA, RTOL in (0, 1), OMEGA in (0, 2)"
+                    )),
+                }
+            }
+            _ => Err(format!(
+                "--solvers: {s}: expected cholesky, pcg:RTOL or ssor:RTOL[:OMEGA]"
+            )),
         })
         .collect::<Result<Vec<_>, _>>()?;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());

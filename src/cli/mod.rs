@@ -394,7 +394,8 @@ enum BenchTarget {
         /// Repetitions of each measurement from the same state (median reported).
         #[arg(long, default_value_t = 3)]
         repeat: usize,
-        /// Solvers: `cholesky`, `pcg:RTOL`, comma separated.
+        /// Solvers: `cholesky`, `pcg:RTOL` (block-Jacobi), `ssor:RTOL[:OMEGA]` (block SSOR,
+        /// ω = 1 by default), comma separated.
         #[arg(
             long,
             value_delimiter = ',',
@@ -406,6 +407,10 @@ enum BenchTarget {
         threads: Vec<String>,
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Keep the prepared sheared states in this directory and reuse them (the
+        /// preparation is untimed but takes minutes at N >= 2000).
+        #[arg(long)]
+        state_cache: Option<std::path::PathBuf>,
     },
 }
 
@@ -532,6 +537,7 @@ fn bench(what: BenchTarget) -> ExitCode {
             solvers,
             threads,
             seed,
+            state_cache,
         } => {
             let config = bench::parse_dem_bench(&solvers, &threads).map(|(solvers, threads)| {
                 shearlab::bench::DemBench {
@@ -545,6 +551,7 @@ fn bench(what: BenchTarget) -> ExitCode {
                     solvers,
                     threads,
                     seed,
+                    state_cache,
                 }
             });
             match config.and_then(|c| bench::bench_dem(&c)) {

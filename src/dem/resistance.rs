@@ -99,12 +99,34 @@ impl Hydrodynamics {
 /// How the resistance system R 𝒰 = F is solved (see docs/dem-engine.md, "Linear solver").
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum LinearSolver {
-    /// Block-Jacobi preconditioned conjugate gradient to ‖F − R𝒰‖ ≤ rel_tol ‖F‖,
-    /// warm-started from the previous solution. `None`: the tolerance follows the time
-    /// step, [`step_tolerance`].
-    Pcg { rel_tol: Option<f64> },
+    /// Preconditioned conjugate gradient to ‖F − R𝒰‖ ≤ rel_tol ‖F‖, warm-started from the
+    /// previous solution. `None`: the tolerance follows the time step, [`step_tolerance`].
+    Pcg {
+        rel_tol: Option<f64>,
+        preconditioner: Preconditioner,
+    },
     /// Sparse Cholesky (faer), symbolic analysis reused while the pair pattern holds.
     Cholesky,
+}
+
+/// The conjugate gradient's preconditioner (docs/dem-engine.md, "Linear solver", for what
+/// each costs and gains).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Preconditioner {
+    /// The inverses of the 6×6 diagonal blocks.
+    #[default]
+    BlockJacobi,
+    /// Block SSOR(ω) in particle order (ω = 1: symmetric Gauss–Seidel), applied with
+    /// Eisenstat's trick ([`crate::dem::linalg::ssor`]).
+    Ssor { omega: f64 },
+}
+
+impl LinearSolver {
+    /// The default conjugate gradient: the step's tolerance and the default preconditioner.
+    pub const PCG: LinearSolver = LinearSolver::Pcg {
+        rel_tol: None,
+        preconditioner: Preconditioner::BlockJacobi,
+    };
 }
 
 /// The conjugate gradient's relative residual tied to the accuracy of the time step:
@@ -331,6 +353,11 @@ impl ResistanceMatrix {
 
     pub fn is_empty(&self) -> bool {
         self.diagonal.is_empty()
+    }
+
+    /// The off-diagonal blocks as the product reads them (row by row).
+    pub fn block_rows(&self) -> &BlockRows {
+        &self.rows
     }
 
     /// y = R x, each row gathered from its blocks in pair order.

@@ -96,7 +96,7 @@ impl Default for Numerics {
     fn default() -> Self {
         Numerics {
             disp_max: 1e-3,
-            solver: LinearSolver::Pcg { rel_tol: None },
+            solver: LinearSolver::PCG,
             stresslet: RotationalStresslet::JeffreyOnishi,
             dashpot_rhs: DashpotRhs::BlockProduct,
             crossing: CrossingVelocity::Consistent,
@@ -1409,6 +1409,7 @@ mod covariance {
             Numerics {
                 solver: LinearSolver::Pcg {
                     rel_tol: Some(1e-13),
+                    preconditioner: Default::default(),
                 },
                 ..Numerics::default()
             },
@@ -1477,6 +1478,7 @@ mod covariance {
                 Numerics {
                     solver: LinearSolver::Pcg {
                         rel_tol: Some(1e-13),
+                        preconditioner: Default::default(),
                     },
                     crossing,
                     ..Numerics::default()
@@ -1687,7 +1689,7 @@ mod threads {
         // Tasks of one chunk (64 particles or pairs): several tasks per loop, so two threads
         // do split the work; the results must not depend on it (checkpoint/resume relies on
         // runs being reproducible to the bit).
-        for solver in [LinearSolver::Pcg { rel_tol: None }, LinearSolver::Cholesky] {
+        for solver in [LinearSolver::PCG, LinearSolver::Cholesky] {
             let one = run_bits(1, solver);
             let two = run_bits(2, solver);
             assert_eq!(one.len(), two.len());

@@ -5,8 +5,8 @@
 use nalgebra::{Matrix6, Vector6};
 
 use super::cholesky::SparseCholesky;
-use super::linalg::{self, CgWorkspace, SolveError, TaskSizes};
-use super::resistance::{LinearSolver, ResistanceMatrix, step_tolerance};
+use super::linalg::{self, CgWorkspace, SolveError, SsorWorkspace, TaskSizes, TriangularSplit};
+use super::resistance::{LinearSolver, Preconditioner, ResistanceMatrix, step_tolerance};
 
 /// Iteration cap of the conjugate gradient (far above what a converging solve needs: a few
 /// hundred iterations at N = 2000 in a dense sheared state).
@@ -27,7 +27,10 @@ pub struct Solver {
     pub kind: LinearSolver,
     cholesky: SparseCholesky,
     preconditioner: Vec<Matrix6<f64>>,
+    /// SSOR: the off-diagonal blocks split at the diagonal.
+    split: TriangularSplit,
     work: CgWorkspace,
+    ssor_work: SsorWorkspace,
     pub counters: SolverCounters,
 }
 
@@ -35,8 +38,12 @@ impl Solver {
     /// The solver for steps of `disp_max` (which sets the default PCG tolerance).
     pub fn new(kind: LinearSolver, disp_max: f64) -> Solver {
         let kind = match kind {
-            LinearSolver::Pcg { rel_tol: None } => LinearSolver::Pcg {
+            LinearSolver::Pcg {
+                rel_tol: None,
+                preconditioner,
+            } => LinearSolver::Pcg {
                 rel_tol: Some(step_tolerance(disp_max)),
+                preconditioner,
             },
             other => other,
         };
@@ -44,7 +51,9 @@ impl Solver {
             kind,
             cholesky: SparseCholesky::default(),
             preconditioner: Vec::new(),
+            split: TriangularSplit::default(),
             work: CgWorkspace::default(),
+            ssor_work: SsorWorkspace::default(),
             counters: SolverCounters::default(),
         }
     }
@@ -64,12 +73,15 @@ impl Solver {
                 self.counters.analyses += self.cholesky.analysed - a;
                 self.counters.reuses += self.cholesky.reused - r;
             }
-            LinearSolver::Pcg { .. } => {
+            LinearSolver::Pcg { preconditioner, .. } => {
                 linalg::block_jacobi_into(
                     &m.diagonal,
                     &mut self.preconditioner,
                     self.work.tasks.rows,
                 )?;
+                if let Preconditioner::Ssor { .. } = preconditioner {
+                    self.split.split_from(m.block_rows());
+                }
             }
         }
         Ok(())
@@ -86,17 +98,34 @@ impl Solver {
         self.counters.solves += 1;
         match self.kind {
             LinearSolver::Cholesky => self.cholesky.solve(f, u),
-            LinearSolver::Pcg { rel_tol } => {
+            LinearSolver::Pcg {
+                rel_tol,
+                preconditioner,
+            } => {
                 let rel_tol = rel_tol.expect("resolved in Solver::new");
-                let it = linalg::pcg(
-                    m,
-                    &self.preconditioner,
-                    f,
-                    u,
-                    rel_tol,
-                    MAX_ITERATIONS,
-                    &mut self.work,
-                )?;
+                let it = match preconditioner {
+                    Preconditioner::BlockJacobi => linalg::pcg(
+                        m,
+                        &self.preconditioner,
+                        f,
+                        u,
+                        rel_tol,
+                        MAX_ITERATIONS,
+                        &mut self.work,
+                    )?,
+                    Preconditioner::Ssor { omega } => linalg::pcg_ssor(
+                        m,
+                        &m.diagonal,
+                        &self.preconditioner,
+                        &self.split,
+                        omega,
+                        f,
+                        u,
+                        rel_tol,
+                        MAX_ITERATIONS,
+                        &mut self.ssor_work,
+                    )?,
+                };
                 self.counters.iterations += it as u64;
                 Ok(())
             }

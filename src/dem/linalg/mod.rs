@@ -4,18 +4,20 @@
 //! The interface is [`Operator`]: anything that can give a range of rows of A x (the
 //! resistance matrix does, from its dense diagonal and compact [`BlockRows`]). On it,
 //! [`cg::pcg`] is the block-Jacobi preconditioned conjugate gradient, with the
-//! preconditioner from [`block_jacobi`]. Every loop is deterministic whatever the thread
+//! preconditioner from [`block_jacobi`], and [`ssor::pcg_ssor`] the block-SSOR one. Every loop is deterministic whatever the thread
 //! pool ([`parallel`]): the solver gives the same bits on one thread or many.
 //!
 //! # Layout
 //! [`parallel`]: fixed chunks, per-thread ranges, the dot product; [`block_rows`]: the
 //! compact off-diagonal rows and their product (AVX2 where the CPU has it);
-//! [`block_jacobi`]: the preconditioner (6×6 SPD inverses); [`cg`]: the conjugate gradient.
+//! [`block_jacobi`]: the preconditioner (6×6 SPD inverses); [`cg`]: the conjugate gradient;
+//! [`ssor`]: the block SSOR preconditioned conjugate gradient (Eisenstat's trick).
 
 pub mod block_jacobi;
 pub mod block_rows;
 pub mod cg;
 pub mod parallel;
+pub mod ssor;
 
 use nalgebra::Vector6;
 
@@ -23,6 +25,7 @@ pub use block_jacobi::{block_jacobi, block_jacobi_into, spd_inverse};
 pub use block_rows::{BlockRows, RowBlock};
 pub use cg::{CgWorkspace, apply, apply_dot, pcg};
 pub use parallel::{CHUNK, TaskSizes, dot, map_chunks};
+pub use ssor::{SsorWorkspace, TriangularSplit, pcg_ssor};
 
 /// Generalised vectors: one 6-vector (force, torque) or (velocity, angular velocity) per
 /// particle.
