@@ -217,6 +217,94 @@ impl Search<'_> {
     }
 }
 
+/// A Verlet list: the pairs closer than `range + skin` found by a cell search, kept from
+/// search to search while no other pair can have come closer than `range`. Since the list
+/// was built, a pair's separation has changed by at most twice the largest displacement of
+/// a particle plus the change of the Lees–Edwards shift (for pairs across the gradient
+/// boundary); while that stays below the skin the list holds every pair within `range`.
+/// The displacements are measured at each search from the positions of the build (not
+/// accumulated from the steps), so positions changed by any means are covered.
+///
+/// [`Self::within`] returns exactly the pairs that [`neighbours`] with `range` returns, in
+/// the order of the list (the cell search's order at the build).
+#[derive(Debug, Clone, Default)]
+pub struct VerletList {
+    pairs: Vec<(usize, usize)>,
+    reference: Vec<Vector3<f64>>,
+    shift: Vector3<f64>,
+    lengths: Vector3<f64>,
+    range: f64,
+    skin: f64,
+    /// Cell searches done (for reports).
+    pub builds: u64,
+}
+
+impl VerletList {
+    /// The pairs closer than `range`, from the list (rebuilt first if it may miss one).
+    pub fn within(
+        &mut self,
+        b: &LeesEdwardsBox,
+        positions: &[Vector3<f64>],
+        range: f64,
+        skin: f64,
+    ) -> Vec<Neighbour> {
+        if !self.holds(b, positions, range, skin) {
+            self.pairs.clear();
+            self.pairs.extend(
+                neighbours(b, positions, range + skin)
+                    .into_iter()
+                    .map(|nb| (nb.i, nb.j)),
+            );
+            self.reference.clear();
+            self.reference.extend_from_slice(positions);
+            self.shift = b.shift;
+            self.lengths = b.lengths;
+            self.range = range;
+            self.skin = skin;
+            self.builds += 1;
+        }
+        let mut out = Vec::new();
+        for &(i, j) in &self.pairs {
+            let (r, k) = b.minimum_image(&(positions[j] - positions[i]));
+            if r.norm() < range {
+                out.push(Neighbour {
+                    i,
+                    j,
+                    separation: r,
+                    image: k,
+                });
+            }
+        }
+        out
+    }
+
+    /// Whether the list still holds every pair within `range`.
+    fn holds(&self, b: &LeesEdwardsBox, positions: &[Vector3<f64>], range: f64, skin: f64) -> bool {
+        if self.builds == 0
+            || positions.len() != self.reference.len()
+            || b.lengths != self.lengths
+            || range != self.range
+            || skin != self.skin
+        {
+            return false;
+        }
+        let l = &b.lengths;
+        let mut ds = b.shift - self.shift;
+        ds.x -= l.x * (ds.x / l.x).round();
+        ds.z -= l.z * (ds.z / l.z).round();
+        let mut largest: f64 = 0.0;
+        for (x, x0) in positions.iter().zip(&self.reference) {
+            let (d, _) = b.minimum_image(&(x - x0));
+            largest = largest.max(d.norm());
+            if 2.0 * largest + ds.norm() >= skin {
+                return false;
+            }
+        }
+        // A displacement beyond half the box would not be seen by the minimum image.
+        2.0 * largest + ds.norm() < skin && skin < 0.25 * l.min()
+    }
+}
+
 /// Every pair, for small boxes and as the reference in tests.
 pub fn brute_force(b: &LeesEdwardsBox, positions: &[Vector3<f64>], range: f64) -> Vec<Neighbour> {
     let mut out = Vec::new();
@@ -244,6 +332,48 @@ mod tests {
     fn sorted(mut v: Vec<Neighbour>) -> Vec<(usize, usize, i32)> {
         v.sort_by_key(|n| (n.i, n.j));
         v.into_iter().map(|n| (n.i, n.j, n.image)).collect()
+    }
+
+    #[test]
+    fn the_verlet_list_finds_the_cell_search_pairs_as_particles_move_and_the_box_shears() {
+        // Random walks of every particle and a growing shift: at every search the list
+        // gives exactly the brute-force pairs, rebuilding only now and then.
+        let mut rng = Rng::new(11);
+        let mut b = LeesEdwardsBox::new(Vector3::new(21.0, 17.5, 24.5));
+        let mut positions: Vec<Vector3<f64>> = (0..700)
+            .map(|_| {
+                Vector3::new(
+                    rng.uniform() * b.lengths.x,
+                    rng.uniform() * b.lengths.y,
+                    rng.uniform() * b.lengths.z,
+                )
+            })
+            .collect();
+        let flow = Vector3::new(0.8f64.cos(), 0.0, 0.8f64.sin());
+        let mut list = VerletList::default();
+        let searches = 200;
+        for step in 0..searches {
+            let fast = sorted(list.within(&b, &positions, 3.5, 0.4));
+            let slow = sorted(brute_force(&b, &positions, 3.5));
+            assert_eq!(fast, slow, "search {step}");
+            b.advance(&flow, 1.0, 2e-4);
+            for x in positions.iter_mut() {
+                let step = Vector3::new(rng.uniform(), rng.uniform(), rng.uniform()) * 2e-3
+                    + flow * x.y * 2e-4;
+                let (wrapped, _) = b.wrap_position(&(*x + step));
+                *x = wrapped;
+            }
+        }
+        assert!(list.builds > 1 && list.builds < searches / 5, "{} builds", list.builds);
+        // Positions moved far by other means: the list notices and rebuilds.
+        let builds = list.builds;
+        positions.iter_mut().for_each(|x| {
+            let (w, _) = b.wrap_position(&(*x + Vector3::new(0.3, 0.1, -0.2)));
+            *x = w;
+        });
+        let fast = sorted(list.within(&b, &positions, 3.5, 0.4));
+        assert_eq!(fast, sorted(brute_force(&b, &positions, 3.5)));
+        assert_eq!(list.builds, builds + 1);
     }
 
     #[test]

@@ -111,21 +111,33 @@ pub enum LinearSolver {
 
 /// The conjugate gradient's preconditioner (docs/dem-engine.md, "Linear solver", for what
 /// each costs and gains).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Preconditioner {
-    /// The inverses of the 6×6 diagonal blocks.
-    #[default]
+    /// The inverses of the 6×6 diagonal blocks (the loops split across threads beyond
+    /// ≈ 4000 particles).
     BlockJacobi,
     /// Block SSOR(ω) in particle order (ω = 1: symmetric Gauss–Seidel), applied with
-    /// Eisenstat's trick ([`crate::dem::linalg::ssor`]).
+    /// Eisenstat's trick ([`crate::dem::linalg::ssor`]); sequential. The default: half the
+    /// iterations of block-Jacobi at ≈ 1.3× the cost of one (ω = 1 measured best).
     Ssor { omega: f64 },
+}
+
+impl Preconditioner {
+    /// The default, [`Preconditioner::Ssor`] with ω = 1 (symmetric Gauss–Seidel).
+    pub const DEFAULT: Preconditioner = Preconditioner::Ssor { omega: 1.0 };
+}
+
+impl Default for Preconditioner {
+    fn default() -> Self {
+        Preconditioner::DEFAULT
+    }
 }
 
 impl LinearSolver {
     /// The default conjugate gradient: the step's tolerance and the default preconditioner.
     pub const PCG: LinearSolver = LinearSolver::Pcg {
         rel_tol: None,
-        preconditioner: Preconditioner::BlockJacobi,
+        preconditioner: Preconditioner::DEFAULT,
     };
 }
 

@@ -13,7 +13,7 @@ use nalgebra::{Matrix3, Vector3, Vector6};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::cells::neighbours;
+use super::cells::VerletList;
 use super::contact::{ContactForce, ContactLaw, ContactState, StretchIncrement};
 use super::lees_edwards::LeesEdwardsBox;
 use super::lfdem::RestartContact;
@@ -131,6 +131,12 @@ pub const PAPER_CONTACTS: ContactLaw = ContactLaw {
     mu: 0.5,
 };
 
+/// Skin of the neighbour search's Verlet list, in units of the small radius: the list
+/// holds pairs up to the search range plus this, and is rebuilt once particles (and the
+/// Lees–Edwards shift) have moved enough that it could miss a pair. Measured at N = 2000
+/// (docs/dem-engine.md, "Neighbour search"): with 0.4 a cell search every ≈ 50 steps.
+pub const VERLET_SKIN: f64 = 0.4;
+
 /// Reduced gap below which an overlap is unphysical and the run stops (§8.1).
 pub const MIN_REDUCED_GAP: f64 = -1.0;
 
@@ -246,6 +252,9 @@ pub struct Simulation {
     /// The matrix of the last solve, reassembled in place by the next one (its memory is
     /// reused; its content is not state).
     spare_matrix: ResistanceMatrix,
+    /// The candidate pairs of the neighbour search (a cache: rebuilt whenever it could miss
+    /// a pair, so its content is not state).
+    verlet: VerletList,
     /// The last corrector velocities, the conjugate gradient's initial guess for the next
     /// predictor solve (part of the state: a resumed run needs it to repeat the same bits).
     warm: Option<Velocities>,
@@ -335,6 +344,7 @@ impl Simulation {
             tasks: TaskSizes::PRODUCTION,
             coefficients,
             spare_matrix: ResistanceMatrix::default(),
+            verlet: VerletList::default(),
             warm: None,
             timings: StepTimings::default(),
         };
@@ -616,7 +626,10 @@ impl Simulation {
             fill[lo] += 1;
         }
         let known_before = self.pairs.len();
-        for nb in neighbours(&self.cell, &self.positions, range) {
+        let mut verlet = std::mem::take(&mut self.verlet);
+        let found = verlet.within(&self.cell, &self.positions, range, VERLET_SKIN);
+        self.verlet = verlet;
+        for nb in found {
             if nb.separation.norm() >= self.cutoff(nb.i, nb.j) {
                 continue;
             }
@@ -636,14 +649,14 @@ impl Simulation {
                 });
             }
         }
-        if self.numerics.pair_list == PairList::LfDem {
-            // LF_DEM appends new pairs as (i, j), i < j, in increasing order.
-            let new = &mut self.pairs[known_before..];
-            for p in new.iter_mut() {
-                (p.i, p.j) = (p.i.min(p.j), p.i.max(p.j));
-            }
-            new.sort_unstable_by_key(|p| (p.i, p.j));
+        // New pairs are appended as (i, j), i < j, in increasing order (LF_DEM's order, and
+        // one that does not depend on when the Verlet list was built: a resumed run appends
+        // them as the uninterrupted one does).
+        let new = &mut self.pairs[known_before..];
+        for p in new.iter_mut() {
+            (p.i, p.j) = (p.i.min(p.j), p.i.max(p.j));
         }
+        new.sort_unstable_by_key(|p| (p.i, p.j));
     }
 
     fn geometry_of(&self, positions: &[Vector3<f64>], i: usize, j: usize) -> Geometry {
@@ -1689,7 +1702,11 @@ mod threads {
         // Tasks of one chunk (64 particles or pairs): several tasks per loop, so two threads
         // do split the work; the results must not depend on it (checkpoint/resume relies on
         // runs being reproducible to the bit).
-        for solver in [LinearSolver::PCG, LinearSolver::Cholesky] {
+        let jacobi = LinearSolver::Pcg {
+            rel_tol: None,
+            preconditioner: crate::dem::resistance::Preconditioner::BlockJacobi,
+        };
+        for solver in [LinearSolver::PCG, jacobi, LinearSolver::Cholesky] {
             let one = run_bits(1, solver);
             let two = run_bits(2, solver);
             assert_eq!(one.len(), two.len());
