@@ -42,7 +42,9 @@ pub fn engine_parameters(job: &Job) -> Value {
             "jam_strain_rtol": crate::model::exact::JAM_STRAIN_RTOL,
         }),
         Plan::Dem(p) => {
-            use crate::dem::resistance::{ContactDamping, LinearSolver, Preconditioner, step_tolerance};
+            use crate::dem::resistance::{
+                ContactDamping, LinearSolver, Preconditioner, step_tolerance,
+            };
             use crate::dem::simulation::{CrossingVelocity, DashpotRhs, PairList};
             use crate::dem::stress::RotationalStresslet;
             let (hydro, numerics) = (&p.hydrodynamics, &p.numerics);

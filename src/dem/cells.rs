@@ -364,7 +364,11 @@ mod tests {
                 *x = wrapped;
             }
         }
-        assert!(list.builds > 1 && list.builds < searches / 5, "{} builds", list.builds);
+        assert!(
+            list.builds > 1 && list.builds < searches / 5,
+            "{} builds",
+            list.builds
+        );
         // Positions moved far by other means: the list notices and rebuilds.
         let builds = list.builds;
         positions.iter_mut().for_each(|x| {

@@ -379,7 +379,11 @@ mod tests {
         for k in 0..n {
             for &(i, j, normal, block) in &list {
                 if i == k {
-                    rows.entries.push(RowBlock { col: j, normal, block });
+                    rows.entries.push(RowBlock {
+                        col: j,
+                        normal,
+                        block,
+                    });
                 } else if j == k {
                     rows.entries.push(RowBlock {
                         col: i,
@@ -403,7 +407,10 @@ mod tests {
 
     #[test]
     fn the_ssor_solve_is_the_dense_cholesky_solve() {
-        for (seed, (n, pairs)) in [(3usize, 4usize), (40, 90), (200, 600)].into_iter().enumerate() {
+        for (seed, (n, pairs)) in [(3usize, 4usize), (40, 90), (200, 600)]
+            .into_iter()
+            .enumerate()
+        {
             let s = system(n, pairs, seed as u64 + 5);
             // The test matrix is symmetric positive definite (the dense Cholesky exists).
             assert!((&s.dense - s.dense.transpose()).amax() < 1e-12);
@@ -418,7 +425,15 @@ mod tests {
                 let mut u = vec![Vector6::zeros(); n];
                 let mut work = SsorWorkspace::default();
                 let it = pcg_ssor(
-                    &s, &s.diagonal, &inverse, &split, omega, &f, &mut u, 1e-10, 10_000,
+                    &s,
+                    &s.diagonal,
+                    &inverse,
+                    &split,
+                    omega,
+                    &f,
+                    &mut u,
+                    1e-10,
+                    10_000,
                     &mut work,
                 )
                 .expect("converges");
@@ -433,7 +448,15 @@ mod tests {
                 // A warm start at the answer needs no iteration.
                 let mut again = u.clone();
                 let it = pcg_ssor(
-                    &s, &s.diagonal, &inverse, &split, omega, &f, &mut again, 1e-10, 10_000,
+                    &s,
+                    &s.diagonal,
+                    &inverse,
+                    &split,
+                    omega,
+                    &f,
+                    &mut again,
+                    1e-10,
+                    10_000,
                     &mut work,
                 )
                 .unwrap();
