@@ -271,10 +271,10 @@ pub fn pcg_ssor(
         if estimate <= target {
             // The true residual (D̃ + L) r̂ = z + L r̂.
             let mut rr = 0.0;
-            for k in 0..n {
+            for (k, zk) in z.iter().enumerate() {
                 let lower =
                     &split.lower.entries[split.lower.row_ptr[k]..split.lower.row_ptr[k + 1]];
-                let res = z[k] + Vector6::from(row_sum(lower, r));
+                let res = zk + Vector6::from(row_sum(lower, r));
                 rr += res.dot(&res);
             }
             let true_norm = rr.sqrt();
