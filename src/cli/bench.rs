@@ -84,8 +84,15 @@ pub fn bench_dem(c: &bench::DemBench) -> Result<(), String> {
             bench::time_step_error(c, &state)?
         );
         all.extend(rows);
+        // The fit so far after every N (the largest N take longest: a run stopped early
+        // still leaves the exponents over the N it finished).
+        if c.ns.len() > 1 && all.iter().any(|r| r.n != all[0].n) {
+            println!(
+                "\ngrowth with N so far (ms per step ~ N^b, peak RSS ~ N^b):\n{}",
+                bench::format_exponents(&all)
+            );
+        }
     }
-    print!("\n{}", bench::format_exponents(&all));
     Ok(())
 }
 
