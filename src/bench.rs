@@ -224,6 +224,9 @@ pub struct ShearedState {
     pub eta12: f64,
     pub contacts: usize,
     pub pairs: usize,
+    /// Read from [`DemBench::state_cache`] (then `prepare_s` is the time of the run that
+    /// prepared it).
+    pub cached: bool,
 }
 
 /// Reset the process's peak resident set size (Linux: `/proc/self/clear_refs`, value 5), so
@@ -287,6 +290,7 @@ pub fn sheared_state(b: &DemBench, n: usize) -> Result<ShearedState, String> {
             prepare_s: cached.prepare_s,
             eta12: cached.eta12,
             contacts: cached.contacts,
+            cached: true,
         });
     }
     let o = sim.advance_to(b.preshear).map_err(|e| e.to_string())?;
@@ -297,6 +301,7 @@ pub fn sheared_state(b: &DemBench, n: usize) -> Result<ShearedState, String> {
         prepare_s: t.elapsed().as_secs_f64(),
         eta12: o.eta12,
         contacts: o.contacts,
+        cached: false,
     };
     if let Some(file) = &cache_file {
         let cached = CachedState {
@@ -450,10 +455,15 @@ fn solver_name(s: &crate::dem::resistance::LinearSolver) -> String {
 /// The state line printed before each N's rows.
 pub fn format_state(s: &ShearedState) -> String {
     format!(
-        "N = {}: sheared state at strain {:.3} prepared in {:.1} s: eta12 = {:.2}, {} pairs, {} contacts ({:.2} per particle); load {}\n",
+        "N = {}: sheared state at strain {:.3} prepared in {:.1} s{}: eta12 = {:.2}, {} pairs, {} contacts ({:.2} per particle); load {}\n",
         s.n,
         s.sim.strain,
         s.prepare_s,
+        if s.cached {
+            " (read from the state cache)"
+        } else {
+            ""
+        },
         s.eta12,
         s.pairs,
         s.contacts,
