@@ -158,6 +158,12 @@ pub struct DemBench {
     /// preshear) and read back by later runs, so that the untimed preparation (minutes at
     /// N ≥ 2000) is done once; `None`: prepare every time.
     pub state_cache: Option<std::path::PathBuf>,
+    /// Build the states of larger N by repeating the sheared state of this N 2 × 2 × 2 times
+    /// (as often as needed: N must be this times a power of 8), instead of shearing a new
+    /// packing: the same contact network per particle at a fraction of the preparation.
+    pub tile_from: Option<usize>,
+    /// Measure the time-step error after each N's rows (three more windows at PCG 1e-10).
+    pub step_error: bool,
 }
 
 /// A prepared sheared state as the cache keeps it.
@@ -227,6 +233,98 @@ pub struct ShearedState {
     /// Read from [`DemBench::state_cache`] (then `prepare_s` is the time of the run that
     /// prepared it).
     pub cached: bool,
+    /// Repeated 2 × 2 × 2 from the state of this N ([`tiled`]).
+    pub tiled_from: Option<usize>,
+}
+
+/// The sheared state `s` repeated 2 × 2 × 2 times: a Lees–Edwards box of twice each side
+/// whose shift is twice the original (the original's image above is displaced by its shift,
+/// so the copy above is too), each pair repeated between the copies of its particles that
+/// are its minimum image in the large box, contacts with their stretch, the warm start
+/// repeated. The large box is a sheared state with the same structure per particle (and
+/// the same stress, up to rounding); its cost per step is that of a sheared state of 8 N.
+pub fn tiled(s: &ShearedState) -> Result<ShearedState, String> {
+    use crate::dem::lees_edwards::LeesEdwardsBox;
+    use crate::dem::resistance::Hydrodynamics;
+    use crate::dem::simulation::{PAPER_CONTACTS, PairState, Simulation, SimulationState};
+    use nalgebra::Vector3;
+    let small = &s.sim;
+    let n = small.radii.len();
+    let (l, shift) = (small.cell.lengths, small.cell.shift);
+    let mut big = LeesEdwardsBox::new(l * 2.0);
+    big.shift = shift * 2.0;
+    let offsets: Vec<Vector3<f64>> = (0..8usize)
+        .map(|c| {
+            let (a, b, d) = ((c & 1) as f64, ((c >> 1) & 1) as f64, ((c >> 2) & 1) as f64);
+            Vector3::new(a * l.x, b * l.y, d * l.z) + shift * b
+        })
+        .collect();
+    let mut positions = Vec::with_capacity(8 * n);
+    let mut radii = Vec::with_capacity(8 * n);
+    for off in &offsets {
+        for (x, a) in small.positions.iter().zip(&small.radii) {
+            positions.push(big.wrap_position(&(x + off)).0);
+            radii.push(*a);
+        }
+    }
+    let state = small.state();
+    let mut pairs: Vec<PairState> = Vec::with_capacity(8 * state.pairs.len());
+    for c in 0..8 {
+        for p in &state.pairs {
+            let xi = positions[c * n + p.i];
+            let (r, _) = small
+                .cell
+                .minimum_image(&(small.positions[p.j] - small.positions[p.i]));
+            let miss =
+                |copy: usize| (big.minimum_image(&(positions[copy * n + p.j] - xi)).0 - r).norm();
+            let best = (0..8)
+                .min_by(|&a, &b| miss(a).total_cmp(&miss(b)))
+                .expect("eight copies");
+            if miss(best) > 1e-9 * l.norm() {
+                return Err(format!(
+                    "tiling: pair ({}, {}) has no partner copy at its separation",
+                    p.i, p.j
+                ));
+            }
+            pairs.push(PairState {
+                i: c * n + p.i,
+                j: best * n + p.j,
+                ..*p
+            });
+        }
+    }
+    let warm = state
+        .warm
+        .as_ref()
+        .map(|w| (0..8).flat_map(|_| w.iter().copied()).collect());
+    let tiled_state = SimulationState {
+        particles: 8 * n,
+        positions: positions.iter().map(|x| [x.x, x.y, x.z]).collect(),
+        shift: [big.shift.x, big.shift.y, big.shift.z],
+        pairs,
+        warm,
+        ..state
+    };
+    let mut sim = Simulation::new(
+        radii,
+        positions,
+        big,
+        Hydrodynamics::default(),
+        PAPER_CONTACTS,
+        small.numerics(),
+    )
+    .map_err(|e| e.to_string())?;
+    sim.restore(&tiled_state)?;
+    Ok(ShearedState {
+        n: 8 * n,
+        sim,
+        prepare_s: s.prepare_s,
+        eta12: s.eta12,
+        contacts: 8 * s.contacts,
+        pairs: 8 * s.pairs,
+        cached: s.cached,
+        tiled_from: Some(s.tiled_from.unwrap_or(n)),
+    })
 }
 
 /// Reset the process's peak resident set size (Linux: `/proc/self/clear_refs`, value 5), so
@@ -291,6 +389,7 @@ pub fn sheared_state(b: &DemBench, n: usize) -> Result<ShearedState, String> {
             eta12: cached.eta12,
             contacts: cached.contacts,
             cached: true,
+            tiled_from: None,
         });
     }
     let o = sim.advance_to(b.preshear).map_err(|e| e.to_string())?;
@@ -302,6 +401,7 @@ pub fn sheared_state(b: &DemBench, n: usize) -> Result<ShearedState, String> {
         eta12: o.eta12,
         contacts: o.contacts,
         cached: false,
+        tiled_from: None,
     };
     if let Some(file) = &cache_file {
         let cached = CachedState {
@@ -455,9 +555,12 @@ fn solver_name(s: &crate::dem::resistance::LinearSolver) -> String {
 /// The state line printed before each N's rows.
 pub fn format_state(s: &ShearedState) -> String {
     format!(
-        "N = {}: sheared state at strain {:.3} prepared in {:.1} s{}: eta12 = {:.2}, {} pairs, {} contacts ({:.2} per particle); load {}\n",
+        "N = {}: sheared state at strain {:.3}{} prepared in {:.1} s{}: eta12 = {:.2}, {} pairs, {} contacts ({:.2} per particle); load {}\n",
         s.n,
         s.sim.strain,
+        s.tiled_from.map_or(String::new(), |n0| format!(
+            ", the N = {n0} state repeated 2 x 2 x 2 per factor 8 (eta12 and counts of that state x 8),"
+        )),
         s.prepare_s,
         if s.cached {
             " (read from the state cache)"

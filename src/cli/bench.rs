@@ -69,7 +69,25 @@ pub fn bench_dem(c: &bench::DemBench) -> Result<(), String> {
     );
     let mut all = Vec::new();
     for &n in &c.ns {
-        let state = bench::sheared_state(c, n)?;
+        let state = match c.tile_from {
+            Some(n0) if n > n0 => {
+                let mut size = n0;
+                while size < n {
+                    size *= 8;
+                }
+                if size != n {
+                    return Err(format!(
+                        "--tile-from {n0}: N = {n} is not {n0} times a power of 8"
+                    ));
+                }
+                let mut state = bench::sheared_state(c, n0)?;
+                while state.n < n {
+                    state = bench::tiled(&state)?;
+                }
+                state
+            }
+            _ => bench::sheared_state(c, n)?,
+        };
         print!(
             "\n{}\n{}",
             bench::format_state(&state),
@@ -79,10 +97,12 @@ pub fn bench_dem(c: &bench::DemBench) -> Result<(), String> {
             print!("{}", bench::format_dem_row(r));
             io::stdout().flush().ok();
         })?;
-        println!(
-            "time-step error over the window (|eta12(max_displacement 5e-4) - eta12(1e-3)| / eta12, PCG 1e-10, 1 thread): {:.1e}",
-            bench::time_step_error(c, &state)?
-        );
+        if c.step_error {
+            println!(
+                "time-step error over the window (|eta12(max_displacement 5e-4) - eta12(1e-3)| / eta12, PCG 1e-10, 1 thread): {:.1e}",
+                bench::time_step_error(c, &state)?
+            );
+        }
         all.extend(rows);
         // The fit so far after every N (the largest N take longest: a run stopped early
         // still leaves the exponents over the N it finished).

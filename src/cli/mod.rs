@@ -411,6 +411,13 @@ enum BenchTarget {
         /// preparation is untimed but takes minutes at N >= 2000).
         #[arg(long)]
         state_cache: Option<std::path::PathBuf>,
+        /// Build each N larger than this by repeating this N's sheared state 2 x 2 x 2
+        /// (N must be it times a power of 8).
+        #[arg(long)]
+        tile_from: Option<usize>,
+        /// Skip the time-step error (three more windows per N).
+        #[arg(long)]
+        no_step_error: bool,
     },
 }
 
@@ -538,6 +545,8 @@ fn bench(what: BenchTarget) -> ExitCode {
             threads,
             seed,
             state_cache,
+            tile_from,
+            no_step_error,
         } => {
             let config = bench::parse_dem_bench(&solvers, &threads).map(|(solvers, threads)| {
                 shearlab::bench::DemBench {
@@ -552,6 +561,8 @@ fn bench(what: BenchTarget) -> ExitCode {
                     threads,
                     seed,
                     state_cache,
+                    tile_from,
+                    step_error: !no_step_error,
                 }
             });
             match config.and_then(|c| bench::bench_dem(&c)) {
