@@ -793,3 +793,55 @@ pub fn format_fit_table(rows: &[FitRow]) -> String {
     }
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::resistance::LinearSolver;
+    use crate::dem::simulation::Numerics;
+
+    #[test]
+    fn a_tiled_sheared_state_has_the_stress_and_structure_of_the_original() {
+        // A periodic repeat of a periodic state is the same suspension: the solve of the
+        // large box is the repeated solve of the small one, so the stress (per volume) is the
+        // same and every pair and contact is there eight times.
+        let b = DemBench {
+            ns: vec![],
+            phi: 0.5,
+            preshear: 0.05,
+            preshear_disp_max: 5e-3,
+            settle: 0.0,
+            window: 0.0,
+            repeat: 1,
+            solvers: vec![],
+            threads: vec![],
+            seed: 3,
+            state_cache: None,
+            tile_from: None,
+            step_error: false,
+        };
+        let small = sheared_state(&b, 120).unwrap();
+        let big = tiled(&small).unwrap();
+        assert_eq!(big.sim.radii.len(), 960);
+        let strain = small.sim.strain;
+        let observe = |s: &ShearedState| {
+            let mut sim = s.sim.clone();
+            sim.set_numerics(Numerics {
+                solver: LinearSolver::Cholesky,
+                ..sim.numerics()
+            });
+            sim.advance_to(strain).unwrap()
+        };
+        let (o1, o8) = (observe(&small), observe(&big));
+        assert!(o1.contacts > 0);
+        assert_eq!(o8.contacts, 8 * o1.contacts);
+        assert_eq!(o8.lubricated_pairs, 8 * o1.lubricated_pairs);
+        for (a, b) in [
+            (o1.eta12, o8.eta12),
+            (o1.eta12_c, o8.eta12_c),
+            (o1.eta32, o8.eta32),
+        ] {
+            assert!((a - b).abs() <= 1e-8 * o1.eta12.abs(), "{a} vs {b}");
+        }
+    }
+}
