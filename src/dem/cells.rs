@@ -1,7 +1,8 @@
 //! Neighbour search with a cell list in the Lees–Edwards box (dem-method.md §5): bulk cells
 //! see their 27 neighbours; cells of the top layer see, across the gradient boundary, a 4 × 4
 //! patch of bottom-layer cells centred on the position shifted by the current (two-component)
-//! shift. Rebuilt each call: O(N).
+//! shift. Rebuilt each call: O(N). [`VerletList`] keeps the pairs of a search with a skin
+//! and repeats the cell search only when particles have moved enough to need it.
 
 use nalgebra::Vector3;
 

@@ -5,10 +5,11 @@
 //! Modules: [`lubrication`], the pair resistance coefficients and the
 //! 12×12 pair blocks of the resistance matrix (dense, and in the compact form the solver
 //! uses); [`lees_edwards`], the periodic box with a
-//! two-component shift; [`cells`], neighbour search; [`rng`], the seeded generator;
+//! two-component shift; [`cells`], neighbour search (cell list, and the Verlet list kept
+//! between searches); [`rng`], the seeded generator;
 //! [`packing`], seeded bidisperse packings with overlap removal; [`resistance`], the
 //! resistance matrix and strain forces; [`linalg`], the block linear algebra (the
-//! block-Jacobi preconditioned conjugate gradient on an operator, the compact row
+//! block-SSOR and block-Jacobi preconditioned conjugate gradients on an operator, the compact row
 //! product, deterministic parallel loops); [`cholesky`], the sparse Cholesky alternative
 //! (faer); [`solver`], the choice between them per step; [`contact`], springs
 //! with Coulomb friction; [`stress`], lubrication stresslets; [`lfdem`], the reference code's
