@@ -559,7 +559,7 @@ pub fn format_state(s: &ShearedState) -> String {
         s.n,
         s.sim.strain,
         s.tiled_from.map_or(String::new(), |n0| format!(
-            ", the N = {n0} state repeated 2 x 2 x 2 per factor 8 (eta12 and counts of that state x 8),"
+            ", the N = {n0} state repeated 2 x 2 x 2 per factor 8 (its eta12, its counts x 8),"
         )),
         s.prepare_s,
         if s.cached {
