@@ -154,6 +154,26 @@ pub struct DemBench {
     pub solvers: Vec<crate::dem::resistance::LinearSolver>,
     pub threads: Vec<usize>,
     pub seed: u64,
+    /// A directory where the prepared sheared states are kept (JSON, one per N, φ, seed and
+    /// preshear) and read back by later runs, so that the untimed preparation (minutes at
+    /// N ≥ 2000) is done once; `None`: prepare every time.
+    pub state_cache: Option<std::path::PathBuf>,
+    /// Build the states of larger N by repeating the sheared state of this N 2 × 2 × 2 times
+    /// (as often as needed: N must be this times a power of 8), instead of shearing a new
+    /// packing: the same contact network per particle at a fraction of the preparation.
+    pub tile_from: Option<usize>,
+    /// Measure the time-step error after each N's rows (three more windows at PCG 1e-10).
+    pub step_error: bool,
+}
+
+/// A prepared sheared state as the cache keeps it.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct CachedState {
+    eta12: f64,
+    contacts: usize,
+    pairs: usize,
+    prepare_s: f64,
+    state: crate::dem::simulation::SimulationState,
 }
 
 /// Milliseconds per step in each phase of [`crate::dem::simulation::StepTimings`].
@@ -196,6 +216,9 @@ pub struct DemRow {
     /// are bitwise independent of the thread count, so one reference serves all).
     pub eta12_deviation: Option<f64>,
     pub load: String,
+    /// Peak resident memory of the process over this row's runs (the prepared state, its
+    /// copy being run and the solver's work space), if the system tells.
+    pub peak_rss: Option<u64>,
 }
 
 /// The prepared sheared state of one N.
@@ -207,6 +230,116 @@ pub struct ShearedState {
     pub eta12: f64,
     pub contacts: usize,
     pub pairs: usize,
+    /// Read from [`DemBench::state_cache`] (then `prepare_s` is the time of the run that
+    /// prepared it).
+    pub cached: bool,
+    /// Repeated 2 × 2 × 2 from the state of this N ([`tiled`]).
+    pub tiled_from: Option<usize>,
+}
+
+/// The sheared state `s` repeated 2 × 2 × 2 times: a Lees–Edwards box of twice each side
+/// whose shift is twice the original (the original's image above is displaced by its shift,
+/// so the copy above is too), each pair repeated between the copies of its particles that
+/// are its minimum image in the large box, contacts with their stretch, the warm start
+/// repeated. The large box is a sheared state with the same structure per particle (and
+/// the same stress, up to rounding); its cost per step is that of a sheared state of 8 N.
+pub fn tiled(s: &ShearedState) -> Result<ShearedState, String> {
+    use crate::dem::lees_edwards::LeesEdwardsBox;
+    use crate::dem::resistance::Hydrodynamics;
+    use crate::dem::simulation::{PAPER_CONTACTS, PairState, Simulation, SimulationState};
+    use nalgebra::Vector3;
+    let small = &s.sim;
+    let n = small.radii.len();
+    let (l, shift) = (small.cell.lengths, small.cell.shift);
+    let mut big = LeesEdwardsBox::new(l * 2.0);
+    big.shift = shift * 2.0;
+    let offsets: Vec<Vector3<f64>> = (0..8usize)
+        .map(|c| {
+            let (a, b, d) = ((c & 1) as f64, ((c >> 1) & 1) as f64, ((c >> 2) & 1) as f64);
+            Vector3::new(a * l.x, b * l.y, d * l.z) + shift * b
+        })
+        .collect();
+    let mut positions = Vec::with_capacity(8 * n);
+    let mut radii = Vec::with_capacity(8 * n);
+    for off in &offsets {
+        for (x, a) in small.positions.iter().zip(&small.radii) {
+            positions.push(big.wrap_position(&(x + off)).0);
+            radii.push(*a);
+        }
+    }
+    let state = small.state();
+    let mut pairs: Vec<PairState> = Vec::with_capacity(8 * state.pairs.len());
+    for c in 0..8 {
+        for p in &state.pairs {
+            let xi = positions[c * n + p.i];
+            let (r, _) = small
+                .cell
+                .minimum_image(&(small.positions[p.j] - small.positions[p.i]));
+            let miss =
+                |copy: usize| (big.minimum_image(&(positions[copy * n + p.j] - xi)).0 - r).norm();
+            let best = (0..8)
+                .min_by(|&a, &b| miss(a).total_cmp(&miss(b)))
+                .expect("eight copies");
+            if miss(best) > 1e-9 * l.norm() {
+                return Err(format!(
+                    "tiling: pair ({}, {}) has no partner copy at its separation",
+                    p.i, p.j
+                ));
+            }
+            pairs.push(PairState {
+                i: c * n + p.i,
+                j: best * n + p.j,
+                ..*p
+            });
+        }
+    }
+    let warm = state
+        .warm
+        .as_ref()
+        .map(|w| (0..8).flat_map(|_| w.iter().copied()).collect());
+    let tiled_state = SimulationState {
+        particles: 8 * n,
+        positions: positions.iter().map(|x| [x.x, x.y, x.z]).collect(),
+        shift: [big.shift.x, big.shift.y, big.shift.z],
+        pairs,
+        warm,
+        ..state
+    };
+    let mut sim = Simulation::new(
+        radii,
+        positions,
+        big,
+        Hydrodynamics::default(),
+        PAPER_CONTACTS,
+        small.numerics(),
+    )
+    .map_err(|e| e.to_string())?;
+    sim.restore(&tiled_state)?;
+    Ok(ShearedState {
+        n: 8 * n,
+        sim,
+        prepare_s: s.prepare_s,
+        eta12: s.eta12,
+        contacts: 8 * s.contacts,
+        pairs: 8 * s.pairs,
+        cached: s.cached,
+        tiled_from: Some(s.tiled_from.unwrap_or(n)),
+    })
+}
+
+/// Reset the process's peak resident set size (Linux: `/proc/self/clear_refs`, value 5), so
+/// that [`peak_rss_bytes`] measures from here; false where that is not possible (the peak is
+/// then the process's since its start).
+pub fn reset_peak_rss() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+}
+
+/// The process's peak resident set size in bytes (Linux `VmHWM`), if known.
+pub fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }
 
 /// The 1-, 5- and 15-minute load averages of the machine (Linux), for the record.
@@ -222,6 +355,12 @@ pub fn sheared_state(b: &DemBench, n: usize) -> Result<ShearedState, String> {
     use crate::dem::resistance::{Hydrodynamics, LinearSolver};
     use crate::dem::simulation::{Numerics, PAPER_CONTACTS, Simulation};
     let t = Instant::now();
+    let cache_file = b.state_cache.as_ref().map(|dir| {
+        dir.join(format!(
+            "dem-bench-n{n}-phi{}-seed{}-preshear{}-disp{:e}.json",
+            b.phi, b.seed, b.preshear, b.preshear_disp_max
+        ))
+    });
     let p = generate(n, 1.4, b.phi, b.seed).map_err(|e| e.to_string())?;
     let mut sim = Simulation::new(
         p.radii,
@@ -231,20 +370,51 @@ pub fn sheared_state(b: &DemBench, n: usize) -> Result<ShearedState, String> {
         PAPER_CONTACTS,
         Numerics {
             disp_max: b.preshear_disp_max,
-            solver: LinearSolver::Pcg { rel_tol: None },
+            solver: LinearSolver::PCG,
             ..Numerics::default()
         },
     )
     .map_err(|e| e.to_string())?;
+    if let Some(file) = cache_file.as_ref().filter(|f| f.exists()) {
+        let text = std::fs::read_to_string(file).map_err(|e| format!("{}: {e}", file.display()))?;
+        let cached: CachedState =
+            serde_json::from_str(&text).map_err(|e| format!("{}: {e}", file.display()))?;
+        sim.restore(&cached.state)
+            .map_err(|e| format!("{}: {e}", file.display()))?;
+        return Ok(ShearedState {
+            n,
+            pairs: cached.pairs,
+            sim,
+            prepare_s: cached.prepare_s,
+            eta12: cached.eta12,
+            contacts: cached.contacts,
+            cached: true,
+            tiled_from: None,
+        });
+    }
     let o = sim.advance_to(b.preshear).map_err(|e| e.to_string())?;
-    Ok(ShearedState {
+    let state = ShearedState {
         n,
         pairs: o.lubricated_pairs + o.contacts,
         sim,
         prepare_s: t.elapsed().as_secs_f64(),
         eta12: o.eta12,
         contacts: o.contacts,
-    })
+        cached: false,
+        tiled_from: None,
+    };
+    if let Some(file) = &cache_file {
+        let cached = CachedState {
+            eta12: state.eta12,
+            contacts: state.contacts,
+            pairs: state.pairs,
+            prepare_s: state.prepare_s,
+            state: state.sim.state(),
+        };
+        let text = serde_json::to_string(&cached).map_err(|e| e.to_string())?;
+        std::fs::write(file, text).map_err(|e| format!("{}: {e}", file.display()))?;
+    }
+    Ok(state)
 }
 
 /// Time every solver × thread count on one sheared state, `repeat` times each from the
@@ -269,6 +439,7 @@ pub fn dem_rows(
                 .build()
                 .map_err(|e| e.to_string())?;
             let mut runs = Vec::new();
+            let peak_reset = reset_peak_rss();
             for _ in 0..b.repeat.max(1) {
                 let mut sim = state.sim.clone();
                 sim.set_numerics(Numerics {
@@ -329,6 +500,7 @@ pub fn dem_rows(
                 contacts: o.contacts,
                 eta12_deviation: reference.map(|e| (o.eta12 - e).abs() / e.abs()),
                 load: load_average(),
+                peak_rss: peak_rss_bytes().filter(|_| peak_reset),
             });
             on_row(rows.last().expect("pushed above"));
         }
@@ -346,6 +518,7 @@ fn eta12_at_step(b: &DemBench, state: &ShearedState, disp_max: f64) -> Result<f6
         disp_max,
         solver: LinearSolver::Pcg {
             rel_tol: Some(1e-10),
+            preconditioner: Default::default(),
         },
         ..sim.numerics()
     });
@@ -363,20 +536,37 @@ pub fn time_step_error(b: &DemBench, state: &ShearedState) -> Result<f64, String
 }
 
 fn solver_name(s: &crate::dem::resistance::LinearSolver) -> String {
+    use crate::dem::resistance::{LinearSolver, Preconditioner};
     match s {
-        crate::dem::resistance::LinearSolver::Cholesky => "Cholesky".into(),
-        crate::dem::resistance::LinearSolver::Pcg { rel_tol: Some(t) } => format!("PCG {t:.0e}"),
-        crate::dem::resistance::LinearSolver::Pcg { rel_tol: None } => "PCG (step rule)".into(),
+        LinearSolver::Cholesky => "Cholesky".into(),
+        LinearSolver::Pcg {
+            rel_tol,
+            preconditioner,
+        } => {
+            let tol = rel_tol.map_or("(step rule)".to_string(), |t| format!("{t:.0e}"));
+            match preconditioner {
+                Preconditioner::BlockJacobi => format!("PCG {tol}"),
+                Preconditioner::Ssor { omega } => format!("SSOR({omega}) PCG {tol}"),
+            }
+        }
     }
 }
 
 /// The state line printed before each N's rows.
 pub fn format_state(s: &ShearedState) -> String {
     format!(
-        "N = {}: sheared state at strain {:.3} prepared in {:.1} s: eta12 = {:.2}, {} pairs, {} contacts ({:.2} per particle); load {}\n",
+        "N = {}: sheared state at strain {:.3}{} prepared in {:.1} s{}: eta12 = {:.2}, {} pairs, {} contacts ({:.2} per particle); load {}\n",
         s.n,
         s.sim.strain,
+        s.tiled_from.map_or(String::new(), |n0| format!(
+            ", the N = {n0} state repeated 2 x 2 x 2 per factor 8 (its eta12, its counts x 8),"
+        )),
         s.prepare_s,
+        if s.cached {
+            " (read from the state cache)"
+        } else {
+            ""
+        },
         s.eta12,
         s.pairs,
         s.contacts,
@@ -387,8 +577,8 @@ pub fn format_state(s: &ShearedState) -> String {
 
 /// Header of the DEM table.
 pub fn dem_table_header() -> String {
-    "| N | solver | threads | steps/strain | wall ms/step median (min–max) | CPU ms/step | wall s per strain | CPU s per strain | neighbours | assembly | factorisation | solve | contacts | stress | other | iter./solve | analyses/reuses | factor nnz | η12 end | Δη12 vs Cholesky | load |\n\
-     |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+    "| N | solver | threads | steps/strain | wall ms/step median (min–max) | CPU ms/step | wall s per strain | CPU s per strain | neighbours | assembly | factorisation | solve | contacts | stress | other | iter./solve | analyses/reuses | factor nnz | η12 end | Δη12 vs Cholesky | peak RSS MB | load |\n\
+     |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
         .to_string()
 }
 
@@ -396,7 +586,7 @@ pub fn dem_table_header() -> String {
 pub fn format_dem_row(r: &DemRow) -> String {
     let p = &r.phases;
     format!(
-        "| {} | {} | {} | {:.0} | {:.1} ({:.1}–{:.1}) | {:.1} | {:.0} | {:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.3} | {} | {} |\n",
+        "| {} | {} | {} | {:.0} | {:.1} ({:.1}–{:.1}) | {:.1} | {:.0} | {:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.3} | {} | {} | {} |\n",
         r.n,
         solver_name(&r.solver),
         r.threads,
@@ -436,6 +626,8 @@ pub fn format_dem_row(r: &DemRow) -> String {
             // No Cholesky row in this run (`--solvers` without it): nothing to compare.
             (None, _) => "—".into(),
         },
+        r.peak_rss
+            .map_or("?".to_string(), |b| format!("{:.1}", b as f64 / 1e6)),
         r.load,
     )
 }
@@ -444,7 +636,7 @@ pub fn format_dem_row(r: &DemRow) -> String {
 /// thread count.
 pub fn format_exponents(rows: &[DemRow]) -> String {
     let mut s = String::from(
-        "| solver | threads | cost exponent, wall (fit over N) | cost exponent, CPU |\n|---|---|---|---|\n",
+        "| solver | threads | N fitted | cost exponent, wall (fit over N) | cost exponent, CPU | memory exponent (peak RSS) |\n|---|---|---|---|---|---|\n",
     );
     let mut keys: Vec<(String, usize)> = Vec::new();
     for r in rows {
@@ -473,8 +665,15 @@ pub fn format_exponents(rows: &[DemRow]) -> String {
             let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
             sxy / sxx
         };
+        let memory = if selected.iter().all(|r| r.peak_rss.is_some()) {
+            format!("{:.2}", fit(&|r| r.peak_rss.unwrap_or(1) as f64))
+        } else {
+            "?".into()
+        };
+        let ns: Vec<String> = selected.iter().map(|r| r.n.to_string()).collect();
         s.push_str(&format!(
-            "| {name} | {threads} | {:.2} | {:.2} |\n",
+            "| {name} | {threads} | {} | {:.2} | {:.2} | {memory} |\n",
+            ns.join(", "),
             fit(&|r| r.ms_per_step),
             fit(&|r| r.cpu_ms_per_step)
         ));
@@ -593,4 +792,56 @@ pub fn format_fit_table(rows: &[FitRow]) -> String {
         ));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::resistance::LinearSolver;
+    use crate::dem::simulation::Numerics;
+
+    #[test]
+    fn a_tiled_sheared_state_has_the_stress_and_structure_of_the_original() {
+        // A periodic repeat of a periodic state is the same suspension: the solve of the
+        // large box is the repeated solve of the small one, so the stress (per volume) is the
+        // same and every pair and contact is there eight times.
+        let b = DemBench {
+            ns: vec![],
+            phi: 0.5,
+            preshear: 0.05,
+            preshear_disp_max: 5e-3,
+            settle: 0.0,
+            window: 0.0,
+            repeat: 1,
+            solvers: vec![],
+            threads: vec![],
+            seed: 3,
+            state_cache: None,
+            tile_from: None,
+            step_error: false,
+        };
+        let small = sheared_state(&b, 120).unwrap();
+        let big = tiled(&small).unwrap();
+        assert_eq!(big.sim.radii.len(), 960);
+        let strain = small.sim.strain;
+        let observe = |s: &ShearedState| {
+            let mut sim = s.sim.clone();
+            sim.set_numerics(Numerics {
+                solver: LinearSolver::Cholesky,
+                ..sim.numerics()
+            });
+            sim.advance_to(strain).unwrap()
+        };
+        let (o1, o8) = (observe(&small), observe(&big));
+        assert!(o1.contacts > 0);
+        assert_eq!(o8.contacts, 8 * o1.contacts);
+        assert_eq!(o8.lubricated_pairs, 8 * o1.lubricated_pairs);
+        for (a, b) in [
+            (o1.eta12, o8.eta12),
+            (o1.eta12_c, o8.eta12_c),
+            (o1.eta32, o8.eta32),
+        ] {
+            assert!((a - b).abs() <= 1e-8 * o1.eta12.abs(), "{a} vs {b}");
+        }
+    }
 }

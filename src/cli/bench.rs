@@ -4,7 +4,7 @@ use std::io::{self, Write};
 use std::process::ExitCode;
 
 use shearlab::bench;
-use shearlab::dem::resistance::LinearSolver;
+use shearlab::dem::resistance::{LinearSolver, Preconditioner};
 
 use super::EXIT_FAILURE;
 
@@ -18,12 +18,31 @@ pub fn parse_dem_bench(
         .map(|s| match s.split_once(':') {
             None if s == "cholesky" => Ok(LinearSolver::Cholesky),
             Some(("pcg", tol)) => match tol.parse::<f64>() {
-                Ok(t) if t > 0.0 && t < 1.0 => Ok(LinearSolver::Pcg { rel_tol: Some(t) }),
+                Ok(t) if t > 0.0 && t < 1.0 => Ok(LinearSolver::Pcg {
+                    rel_tol: Some(t),
+                    preconditioner: Preconditioner::BlockJacobi,
+                }),
                 _ => Err(format!(
                     "--solvers: {s}: the tolerance must be a number in (0, 1)"
                 )),
             },
-            _ => Err(format!("--solvers: {s}: expected cholesky or pcg:RTOL")),
+            Some(("ssor", rest)) => {
+                let (tol, omega) = rest.split_once(':').unwrap_or((rest, "1"));
+                match (tol.parse::<f64>(), omega.parse::<f64>()) {
+                    (Ok(t), Ok(w)) if t > 0.0 && t < 1.0 && w > 0.0 && w < 2.0 => {
+                        Ok(LinearSolver::Pcg {
+                            rel_tol: Some(t),
+                            preconditioner: Preconditioner::Ssor { omega: w },
+                        })
+                    }
+                    _ => Err(format!(
+                        "--solvers: {s}: expected ssor:RTOL or ssor:RTOL:OMEGA, RTOL in (0, 1), OMEGA in (0, 2)"
+                    )),
+                }
+            }
+            _ => Err(format!(
+                "--solvers: {s}: expected cholesky, pcg:RTOL or ssor:RTOL[:OMEGA]"
+            )),
         })
         .collect::<Result<Vec<_>, _>>()?;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -50,7 +69,25 @@ pub fn bench_dem(c: &bench::DemBench) -> Result<(), String> {
     );
     let mut all = Vec::new();
     for &n in &c.ns {
-        let state = bench::sheared_state(c, n)?;
+        let state = match c.tile_from {
+            Some(n0) if n > n0 => {
+                let mut size = n0;
+                while size < n {
+                    size *= 8;
+                }
+                if size != n {
+                    return Err(format!(
+                        "--tile-from {n0}: N = {n} is not {n0} times a power of 8"
+                    ));
+                }
+                let mut state = bench::sheared_state(c, n0)?;
+                while state.n < n {
+                    state = bench::tiled(&state)?;
+                }
+                state
+            }
+            _ => bench::sheared_state(c, n)?,
+        };
         print!(
             "\n{}\n{}",
             bench::format_state(&state),
@@ -60,13 +97,22 @@ pub fn bench_dem(c: &bench::DemBench) -> Result<(), String> {
             print!("{}", bench::format_dem_row(r));
             io::stdout().flush().ok();
         })?;
-        println!(
-            "time-step error over the window (|eta12(max_displacement 5e-4) - eta12(1e-3)| / eta12, PCG 1e-10, 1 thread): {:.1e}",
-            bench::time_step_error(c, &state)?
-        );
+        if c.step_error {
+            println!(
+                "time-step error over the window (|eta12(max_displacement 5e-4) - eta12(1e-3)| / eta12, PCG 1e-10, 1 thread): {:.1e}",
+                bench::time_step_error(c, &state)?
+            );
+        }
         all.extend(rows);
+        // The fit so far after every N (the largest N take longest: a run stopped early
+        // still leaves the exponents over the N it finished).
+        if c.ns.len() > 1 && all.iter().any(|r| r.n != all[0].n) {
+            println!(
+                "\ngrowth with N so far (ms per step ~ N^b, peak RSS ~ N^b):\n{}",
+                bench::format_exponents(&all)
+            );
+        }
     }
-    print!("\n{}", bench::format_exponents(&all));
     Ok(())
 }
 

@@ -396,7 +396,8 @@ enum BenchTarget {
         /// Repetitions of each measurement from the same state (median reported).
         #[arg(long, default_value_t = 3)]
         repeat: usize,
-        /// Solvers: `cholesky`, `pcg:RTOL`, comma separated.
+        /// Solvers: `cholesky`, `pcg:RTOL` (block-Jacobi), `ssor:RTOL[:OMEGA]` (block SSOR,
+        /// ω = 1 by default), comma separated.
         #[arg(
             long,
             value_delimiter = ',',
@@ -408,6 +409,17 @@ enum BenchTarget {
         threads: Vec<String>,
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Keep the prepared sheared states in this directory and reuse them (the
+        /// preparation is untimed but takes minutes at N >= 2000).
+        #[arg(long)]
+        state_cache: Option<std::path::PathBuf>,
+        /// Build each N larger than this by repeating this N's sheared state 2 x 2 x 2
+        /// (N must be it times a power of 8).
+        #[arg(long)]
+        tile_from: Option<usize>,
+        /// Skip the time-step error (three more windows per N).
+        #[arg(long)]
+        no_step_error: bool,
     },
 }
 
@@ -551,6 +563,9 @@ fn bench(what: BenchTarget) -> ExitCode {
             solvers,
             threads,
             seed,
+            state_cache,
+            tile_from,
+            no_step_error,
         } => {
             let config = bench::parse_dem_bench(&solvers, &threads).map(|(solvers, threads)| {
                 shearlab::bench::DemBench {
@@ -564,6 +579,9 @@ fn bench(what: BenchTarget) -> ExitCode {
                     solvers,
                     threads,
                     seed,
+                    state_cache,
+                    tile_from,
+                    step_error: !no_step_error,
                 }
             });
             match config.and_then(|c| bench::bench_dem(&c)) {
