@@ -23,6 +23,7 @@ async fn job(store: &Store) -> String {
         priority: 1,
         status: JobStatus::Queued,
         lab: "local".into(),
+        estimate: None,
         token: None,
     };
     store.insert_job(&new, None).await.unwrap().0.id

@@ -32,6 +32,14 @@ pub struct Problem {
     pub detail: String,
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub errors: Vec<ProblemField>,
+    /// A job refused for its cost: the estimate (`job::cost::Estimate`, as in the 201
+    /// response) and the limit it passed (`{name, value, estimated, unit}`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Object>)]
+    pub estimate: Option<serde_json::Value>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Object>)]
+    pub limit: Option<serde_json::Value>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -69,6 +77,14 @@ pub enum ApiError {
     /// `max_upload_bytes`).
     #[error("{message}")]
     InsufficientStorage { quota: String, message: String },
+    /// A job whose estimated cost passes a limit (422, the estimate and the limit inside).
+    #[error("{message}")]
+    CostLimit {
+        field: String,
+        message: String,
+        estimate: Box<serde_json::Value>,
+        limit: Box<serde_json::Value>,
+    },
 }
 
 impl ApiError {
@@ -122,6 +138,14 @@ impl IntoResponse for ApiError {
             status: status.as_u16(),
             detail: self.to_string(),
             errors: self.fields(),
+            estimate: match &self {
+                ApiError::CostLimit { estimate, .. } => Some((**estimate).clone()),
+                _ => None,
+            },
+            limit: match &self {
+                ApiError::CostLimit { limit, .. } => Some((**limit).clone()),
+                _ => None,
+            },
         };
         let body = serde_json::to_vec(&problem).unwrap_or_default();
         let mut response = (status, body).into_response();
@@ -148,7 +172,9 @@ impl ApiError {
     fn status(&self) -> StatusCode {
         match self {
             ApiError::Malformed(_) | ApiError::InvalidParameter { .. } => StatusCode::BAD_REQUEST,
-            ApiError::InvalidJob(_) => StatusCode::UNPROCESSABLE_ENTITY,
+            ApiError::InvalidJob(_) | ApiError::CostLimit { .. } => {
+                StatusCode::UNPROCESSABLE_ENTITY
+            }
             ApiError::NotFound | ApiError::NothingFound(_) => StatusCode::NOT_FOUND,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::Unauthorized(_) => StatusCode::UNAUTHORIZED,
@@ -168,7 +194,7 @@ impl ApiError {
     fn problem_type(&self) -> (&'static str, &'static str) {
         match self {
             ApiError::Malformed(_) => ("malformed-json", "Malformed JSON"),
-            ApiError::InvalidJob(_) => ("invalid-job", "Invalid job"),
+            ApiError::InvalidJob(_) | ApiError::CostLimit { .. } => ("invalid-job", "Invalid job"),
             ApiError::InvalidParameter { .. } => ("invalid-parameter", "Invalid parameter"),
             ApiError::NotFound | ApiError::NothingFound(_) => ("not-found", "Not found"),
             ApiError::Conflict(_) => ("conflict", "Conflict"),
@@ -199,6 +225,7 @@ impl ApiError {
                 quota: field,
                 message,
             }
+            | ApiError::CostLimit { field, message, .. }
             | ApiError::InvalidParameter { field, message } => vec![ProblemField {
                 field: field.clone(),
                 message: message.clone(),
@@ -250,6 +277,8 @@ pub fn rejection(status: StatusCode, field: &str, message: String) -> Response {
             line: None,
             column: None,
         }],
+        estimate: None,
+        limit: None,
     };
     let mut response = (status, serde_json::to_vec(&problem).unwrap_or_default()).into_response();
     response.headers_mut().insert(

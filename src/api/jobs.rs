@@ -41,20 +41,38 @@ pub struct Links {
 pub struct JobView {
     #[serde(flatten)]
     pub job: JobRecord,
-    /// Estimated seconds to completion, from progress so far (running jobs).
+    /// Estimated seconds to completion: for a running job that has progressed, from its
+    /// own measured rate (elapsed × (1 − progress) / progress); before that, from the
+    /// estimate made at submission (`estimate.expected.wall_s`).
     pub eta_s: Option<f64>,
+    /// Where `eta_s` comes from: `"measured rate"` or `"estimate"`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub eta_from: Option<&'static str>,
     pub links: Links,
 }
 
 impl JobView {
     pub fn new(job: JobRecord) -> JobView {
         let base = format!("/api/v1/jobs/{}", job.id);
-        let eta_s = match (job.status, job.started_at) {
+        let estimated = job
+            .estimate
+            .as_ref()
+            .and_then(|e| e.pointer("/expected/wall_s"))
+            .and_then(serde_json::Value::as_f64)
+            .filter(|w| *w > 0.0);
+        let (eta_s, eta_from) = match (job.status, job.started_at) {
             (JobStatus::Running, Some(started)) if job.progress > 0.0 && job.progress < 1.0 => {
                 let elapsed = (now_ms() - started).max(0) as f64 / 1e3;
-                Some(elapsed * (1.0 - job.progress) / job.progress)
+                (
+                    Some(elapsed * (1.0 - job.progress) / job.progress),
+                    Some("measured rate"),
+                )
             }
-            _ => None,
+            (JobStatus::Queued | JobStatus::Running, _) if estimated.is_some() => (
+                estimated.map(|w| w * (1.0 - job.progress.clamp(0.0, 1.0))),
+                Some("estimate"),
+            ),
+            _ => (None, None),
         };
         JobView {
             links: Links {
@@ -65,6 +83,7 @@ impl JobView {
                 this: base,
             },
             eta_s,
+            eta_from,
             job,
         }
     }
@@ -199,9 +218,9 @@ pub async fn create_job(
     // A fit's target is read from the store and written into its spec first.
     let resolved = super::fit::resolve(&state, &caller, text).await?;
     let spec = job::parse(resolved.as_deref().unwrap_or(text))?;
-    let cost = job::cost::estimate(spec.plan(), None);
-    check_cost(&state.limits, &cost)?;
-    check_points_quota(&state, &caller.lab, cost.points).await?;
+    let estimate = super::estimate::of(&state, &spec);
+    super::estimate::check(&state.limits, &estimate)?;
+    check_points_quota(&state, &caller.lab, estimate.points).await?;
     // Deduplication is on by default for computations; an experiment is a measurement, and a
     // second one with the same protocol is new data.
     let dedup = q.dedup.is_none_or(|Flag(d)| d) && spec.kind != Kind::Experiment;
@@ -255,6 +274,7 @@ pub async fn create_job(
             root_id: t.root_id.clone(),
             root_max_active: t.root_limits.max_active_jobs,
         }),
+        estimate: serde_json::to_value(&estimate).ok(),
     };
     let render =
         |job: &JobRecord| serde_json::to_string(&JobView::new(job.clone())).unwrap_or_default();
@@ -272,38 +292,6 @@ pub async fn create_job(
     state.queue.notify();
     let body = stored.unwrap_or_else(|| render(&job));
     Ok(created_response(&job.id, body))
-}
-
-/// A simulation above the server's work or memory limit is refused at submission, with
-/// the estimate (`job::cost`): it would hold a worker (and memory) for longer than anyone
-/// meant.
-fn check_cost(limits: &super::Limits, cost: &job::cost::Cost) -> Result<(), ApiError> {
-    let refuse = |message: String| {
-        ApiError::InvalidJob(job::JobError::Invalid(vec![job::FieldError {
-            path: "dem".into(),
-            message,
-        }]))
-    };
-    if cost.particle_strain > limits.max_job_particle_strain {
-        return Err(refuse(format!(
-            "the simulation is estimated at {:.3e} particle·strain (particles × replicas × \
-             total strain over the preshear and every angle), above this server's limit of \
-             {:.3e} (serve --max-job-particle-strain): fewer particles, replicas, angles or \
-             strain",
-            cost.particle_strain, limits.max_job_particle_strain
-        )));
-    }
-    if cost.memory_bytes > limits.max_job_memory_bytes {
-        return Err(refuse(format!(
-            "the simulation is estimated to need {:.2} GiB of memory ({:.0} bytes per \
-             particle and replica), above this server's limit of {:.2} GiB \
-             (serve --max-job-memory-bytes): fewer particles or replicas",
-            cost.memory_bytes / (1u64 << 30) as f64,
-            job::cost::BYTES_PER_PARTICLE,
-            limits.max_job_memory_bytes / (1u64 << 30) as f64
-        )));
-    }
-    Ok(())
 }
 
 /// A job whose points would take the lab past its storage quota is refused (507).

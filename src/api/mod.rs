@@ -5,6 +5,7 @@
 pub mod auth;
 pub mod compare;
 pub mod error;
+pub mod estimate;
 pub mod experiments;
 pub mod figures;
 pub mod fit;

@@ -9,7 +9,9 @@ use utoipa::openapi::path::{HttpMethod, Operation};
 use utoipa::openapi::{RefOr, Schema};
 
 use super::{__path_healthz, AppState, healthz};
-use super::{compare, experiments, figures, jobs, metrics, openapi, provenance, stream, tokens};
+use super::{
+    compare, estimate, experiments, figures, jobs, metrics, openapi, provenance, stream, tokens,
+};
 
 /// How a route is served.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -65,6 +67,7 @@ macro_rules! route {
 pub fn all() -> Vec<Route> {
     vec![
         route!(Caller, jobs::create_job),
+        route!(Caller, estimate::estimate_job),
         route!(Caller, jobs::list_jobs),
         route!(Caller, jobs::get_job),
         route!(Caller, jobs::cancel_job),

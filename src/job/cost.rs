@@ -1,71 +1,373 @@
-//! What a job will cost, estimated from its plan alone (no I/O): the work of a simulation in
-//! particle·strain units (particles × replicas × total strain sheared, summed over the
-//! preshear and every angle's branch), its peak memory, and the points it will store. The
+//! What a job will cost, estimated from its plan before anything runs (no I/O): for a
+//! simulation the time steps and particle-steps of every track, CPU hours, peak memory and
+//! wall time on this server (and on the Slurm cluster when that is the executor); for the
+//! GW model and fits their (small) CPU time; for every kind the points it will store. The
 //! service refuses a job above its configured limits at submission (422 stating the
-//! estimate); a cost preview can reuse the same function.
+//! estimate and the limit), shows the estimate in the 201 response and the job record, and
+//! answers `POST /api/v1/estimate` with it while a form is being filled in.
+//!
+//! # The model
+//!
+//! A track (one replica's preshear, or one angle's branch) of strain γ at `max_displacement`
+//! δ takes `γ · S(δ)` steps, `S(δ) = S₀ · 10⁻³/δ` (a step moves the fastest particle by at
+//! most δ radii; the fastest move ≈ 10 radii per strain unit in these dense states), and a
+//! step of N particles costs `c · (N/1000)^b` CPU milliseconds. S₀, c and b are
+//! [`CALIBRATION`], the figures `shearlab bench dem` printed (docs/benchmarks.md, "DEM step
+//! cost"): they are a constant table in the code, not a file the server reads, so that an
+//! estimate is reproducible from the binary alone (its date and the bench's output are beside
+//! it in the docs; re-running the bench and editing the table is a reviewed change).
+//! `shearlab bench dem --estimate` runs the bench's small jobs whole and prints estimate
+//! against measurement (the check: within a factor 2).
+//!
+//! Wall time on this server: the engine runs a job's tracks in parallel on every core
+//! (preshears first, then all branches), so a round of R replicas and A angles takes
+//! `⌈R/C⌉·t_preshear + ⌈A·R/C⌉·t_branch` on C cores, the job alone; with every worker busy
+//! a job has about C/W cores (`wall_s_busy`). On the cluster every track is an array task
+//! (no array throttle in `serve --executor slurm`: all of a wave run at once unless
+//! [`Cluster::array_parallelism`] says otherwise), plus the measured ≈ 2 s of overhead per
+//! task; the solver runs serially below ≈ 4000 particles, so `--slurm-cpus-per-task` does not
+//! shorten a track, it only multiplies the core-hours billed.
+//!
+//! Worst case and expectation: a `tolerance` may add replicas up to `dem.max_replicas`, and
+//! `dem.n: "auto"` may grow N up to `dem.max_n`; [`Estimate::expected`] counts what runs
+//! first (the pilot, the first two sizes), [`Estimate::bound`] the most the job can take,
+//! which is what the server's limits are checked against.
 //!
 //! The memory figure is a deliberately rough upper bound: per particle and replica,
 //! positions and velocities, ≈ 10 lubrication neighbours with their 12×12 blocks of f64
-//! (1.2 KB each) and the factorisation's fill-in (× 1.3): 16 KiB.
+//! (1.2 KB each) and the factorisation's fill-in (× 1.3): 16 KiB; every replica's preshear
+//! state is held while the branches run.
 
-use super::plan::{Packing, Plan};
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use super::plan::{DemPlan, Packing, Plan};
+use crate::dem::resistance::LinearSolver;
 
 /// Bytes per particle of one resident replica (see the module documentation).
 pub const BYTES_PER_PARTICLE: f64 = 16.0 * 1024.0;
 
-/// The estimate of one job.
+/// The cost of a DEM step, as `shearlab bench dem` measured it.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Cost {
-    /// Particles × replicas × strain (preshear plus every branch); 0 for non-simulations.
-    pub particle_strain: f64,
-    /// Peak memory of the replicas held at once, bytes (0 for non-simulations).
-    pub memory_bytes: f64,
-    /// Points the job stores (every angle's outputs, the preshear's for a simulation).
-    pub points: f64,
+pub struct Calibration {
+    /// When and with what it was measured.
+    pub measured: &'static str,
+    /// Steps per strain unit at `max_displacement` 1e-3.
+    pub steps_per_strain: f64,
+    /// CPU ms per step at N = 1000 and the exponent b of `c · (N/1000)^b`: the default
+    /// conjugate gradient, and the sparse Cholesky factorisation.
+    pub pcg_ms_at_1000: f64,
+    pub pcg_exponent: f64,
+    pub cholesky_ms_at_1000: f64,
+    pub cholesky_exponent: f64,
+    /// Slurm's overhead per task (sbatch to start, dependency release, poll), seconds.
+    pub slurm_task_overhead_s: f64,
+    /// CPU seconds of the GW model per stored point (exact method), and of a fit per value
+    /// and evaluation, with the evaluations a fit takes per freed parameter.
+    pub gw_s_per_point: f64,
+    pub fit_s_per_value_evaluation: f64,
+    pub fit_evaluations_per_parameter: f64,
 }
 
-/// Estimate a plan's cost. `file_particles` is the particle count of a `dem.initial` file
-/// (unknown to the plan), if the caller read it; 0 is assumed otherwise.
-pub fn estimate(plan: &Plan, file_particles: Option<usize>) -> Cost {
+/// The table (docs/benchmarks.md, "DEM step cost" and "Cost estimate"): PCG ε = 1e-6 and
+/// Cholesky, one thread, CPU ms per step of N = 500, 1000, 2000 at φ = 0.55 in sheared
+/// states (4.3, 10.4, 22.2 and 35.1, 151.3, 781.7; exponents fitted over N, 1.18 and 2.24),
+/// steps per strain 9,300–10,600 at δ = 1e-3; GW 3.38 ms for 37,037 points; fits ≈ 1.7 ms
+/// per evaluation of 2000 values, 15/35/51 evaluations for 1/2/3 parameters; Slurm ≈ 1.5–2.5 s
+/// per task.
+pub const CALIBRATION: Calibration = Calibration {
+    measured: "shearlab bench dem and bench gw, 2026-12-16, 2-core x86-64 VM (docs/benchmarks.md)",
+    steps_per_strain: 10_100.0,
+    pcg_ms_at_1000: 10.4,
+    pcg_exponent: 1.18,
+    cholesky_ms_at_1000: 151.3,
+    cholesky_exponent: 2.24,
+    slurm_task_overhead_s: 2.0,
+    gw_s_per_point: 9.1e-8,
+    fit_s_per_value_evaluation: 8.5e-7,
+    fit_evaluations_per_parameter: 17.0,
+};
+
+/// Where the job would run: this server's cores and workers, and the cluster if the
+/// executor is Slurm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Machine {
+    pub cores: usize,
+    pub workers: usize,
+    pub cluster: Option<Cluster>,
+}
+
+impl Machine {
+    /// This process's cores, one worker per core, no cluster (the CLI's view).
+    pub fn here() -> Machine {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        Machine {
+            cores,
+            workers: cores,
+            cluster: None,
+        }
+    }
+}
+
+/// The Slurm executor's settings that change the estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cluster {
+    pub cpus_per_task: u32,
+    /// Tasks of one array that run at once (`None`: all of them).
+    pub array_parallelism: Option<u32>,
+}
+
+/// What a job does not compute because it is derived or stored (issue 19's mirror rule
+/// and preshear cache): the estimate leaves those tracks out. Default: nothing reused.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Reuse {
+    /// Angles derived from another angle's run (−θ from θ), per replica.
+    pub derived_angles: usize,
+    /// Replicas whose preshear state is taken from the store.
+    pub stored_preshears: u32,
+}
+
+/// The work of one scenario (expected or worst case).
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct Work {
+    /// Particle counts run, in order (one unless `dem.n` is `"auto"`; empty for models).
+    pub particles: Vec<usize>,
+    /// Replicas per size.
+    pub replicas: u32,
+    /// Tracks simulated (preshears and branches, over every size).
+    pub tracks: usize,
+    /// Time steps over every track.
+    pub steps: f64,
+    /// Σ particles × steps.
+    pub particle_steps: f64,
+    /// Σ particles × strain (the unit of `serve --max-job-particle-strain`).
+    pub particle_strain: f64,
+    /// CPU time over every core, hours.
+    pub cpu_hours: f64,
+    /// Peak memory of the replicas held at once, bytes.
+    pub memory_bytes: f64,
+    /// On this server, the job alone on every core, seconds.
+    pub wall_s: f64,
+    /// On this server with every worker busy (about cores/workers cores for this job).
+    pub wall_s_busy: f64,
+    /// On the Slurm cluster (executor slurm only), seconds, and the core-hours billed
+    /// (cpus-per-task × the tasks' time).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cluster_wall_s: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cluster_core_hours: Option<f64>,
+}
+
+/// The estimate of one job.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct Estimate {
+    /// Points the job stores (every angle's outputs, the preshear's for a simulation).
+    pub points: f64,
+    /// What runs first: the replicas asked (or a tolerance's pilot), the first two sizes of
+    /// `dem.n: "auto"`.
+    pub expected: Work,
+    /// The most the job can take (a tolerance's `max_replicas`, `"auto"`'s `max_n`): the
+    /// server's limits are checked against it.
+    pub bound: Work,
+    /// Tracks left out because they are derived or reused (`accuracy.reused` says which).
+    pub reused_tracks: usize,
+    /// The calibration the figures come from.
+    pub calibration: String,
+}
+
+impl Estimate {
+    /// The figures the limits are checked against.
+    pub fn particle_strain(&self) -> f64 {
+        self.bound.particle_strain
+    }
+
+    pub fn memory_bytes(&self) -> f64 {
+        self.bound.memory_bytes
+    }
+}
+
+/// Estimate a plan's cost on `machine`. `file_particles` is the particle count of a
+/// `dem.initial` file (unknown to the plan), if the caller read it; 0 is assumed otherwise.
+pub fn estimate(
+    plan: &Plan,
+    file_particles: Option<usize>,
+    machine: &Machine,
+    reuse: &Reuse,
+) -> Estimate {
+    let cal = &CALIBRATION;
+    let calibration = cal.measured.to_string();
+    let model = |cpu_s: f64| Work {
+        particles: Vec::new(),
+        replicas: 0,
+        tracks: 0,
+        steps: 0.0,
+        particle_steps: 0.0,
+        particle_strain: 0.0,
+        cpu_hours: cpu_s / 3600.0,
+        memory_bytes: 0.0,
+        wall_s: cpu_s,
+        wall_s_busy: cpu_s,
+        cluster_wall_s: None,
+        cluster_core_hours: None,
+    };
     match plan {
-        Plan::Gw(g) => Cost {
-            particle_strain: 0.0,
-            memory_bytes: 0.0,
-            points: (g.theta_deg.len() * g.output_strains.len()) as f64,
-        },
+        Plan::Gw(g) => {
+            let points = (g.theta_deg.len() * g.output_strains.len()) as f64;
+            let w = model(points * cal.gw_s_per_point);
+            Estimate {
+                points,
+                expected: w.clone(),
+                bound: w,
+                reused_tracks: 0,
+                calibration,
+            }
+        }
         Plan::Dem(d) => {
             let n = match d.packing {
                 Packing::Generated { n, .. } => n,
                 Packing::File(_) => file_particles.unwrap_or(0),
-            } as f64;
-            // A tolerance may add replicas up to its maximum: count the maximum.
-            let replicas = f64::from(d.replicas.asked.max(d.replicas.pilot()).max(
-                if d.replicas.tolerance.is_some() {
-                    d.replicas.max
-                } else {
-                    0
-                },
-            ));
-            let angles = d.theta_deg.len() as f64;
-            let strain = d.preshear_strain + angles * d.strain;
-            Cost {
-                particle_strain: n * replicas * strain,
-                memory_bytes: n * replicas * BYTES_PER_PARTICLE,
-                points: d.preshear_outputs.len() as f64 + angles * d.branch_outputs.len() as f64,
+            };
+            let sizes = d.auto_size.map_or(vec![n], |a| a.sizes());
+            let pilot = d.replicas.pilot();
+            let most = if d.replicas.tolerance.is_some() {
+                d.replicas.max.max(pilot)
+            } else {
+                pilot
+            };
+            let expected_sizes = &sizes[..sizes.len().min(2)];
+            let expected = simulation(d, expected_sizes, &[pilot], machine, reuse);
+            // The worst case: the pilot, then the rest up to the cap, at every size.
+            let rounds: Vec<u32> = if most > pilot {
+                vec![pilot, most]
+            } else {
+                vec![pilot]
+            };
+            let bound = simulation(d, &sizes, &rounds, machine, reuse);
+            let angles = d.theta_deg.len();
+            let derived = reuse.derived_angles.min(angles);
+            Estimate {
+                points: d.preshear_outputs.len() as f64
+                    + angles as f64 * d.branch_outputs.len() as f64,
+                reused_tracks: derived * most as usize
+                    + reuse.stored_preshears.min(most) as usize,
+                expected,
+                bound,
+                calibration,
             }
         }
-        // A fit stores its fitted series on the target's own strains and angles.
-        Plan::Fit(f) => Cost {
-            particle_strain: 0.0,
-            memory_bytes: 0.0,
-            points: f.data.angles.iter().map(|a| a.strain.len()).sum::<usize>() as f64,
-        },
-        Plan::Experiment(_) => Cost {
-            particle_strain: 0.0,
-            memory_bytes: 0.0,
+        // A fit stores its fitted series on the target's own strains and angles; each of
+        // its evaluations solves the model on every value.
+        Plan::Fit(f) => {
+            let values: usize = f.data.angles.iter().map(|a| a.strain.len()).sum();
+            let freed = f.freed.len().max(1) as f64;
+            let quantities = f.quantities.len().max(1) as f64;
+            let per_evaluation = values as f64 * quantities * cal.fit_s_per_value_evaluation;
+            let expected = model(cal.fit_evaluations_per_parameter * freed * per_evaluation);
+            // At most every iteration's Jacobian (freed + 1 evaluations) up to the cap.
+            let bound = model(f64::from(f.max_iterations) * (freed + 1.0) * per_evaluation);
+            Estimate {
+                points: values as f64,
+                expected,
+                bound,
+                reused_tracks: 0,
+                calibration,
+            }
+        }
+        // An experiment's cost is its upload's conversion, not a computation.
+        Plan::Experiment(_) => Estimate {
             points: 0.0,
+            expected: model(0.0),
+            bound: model(0.0),
+            reused_tracks: 0,
+            calibration,
         },
     }
+}
+
+/// CPU seconds of one step of `n` particles with the plan's linear solver.
+pub fn cpu_s_per_step(plan: &DemPlan, n: usize) -> f64 {
+    let cal = &CALIBRATION;
+    let (c, b) = match plan.numerics.solver {
+        LinearSolver::Cholesky => (cal.cholesky_ms_at_1000, cal.cholesky_exponent),
+        LinearSolver::Pcg { .. } => (cal.pcg_ms_at_1000, cal.pcg_exponent),
+    };
+    c * (n as f64 / 1000.0).powf(b) / 1e3
+}
+
+/// Steps per strain unit at the plan's `max_displacement`.
+pub fn steps_per_strain(plan: &DemPlan) -> f64 {
+    CALIBRATION.steps_per_strain * 1e-3 / plan.numerics.disp_max.max(1e-12)
+}
+
+/// The work of running `sizes` one after the other, each in rounds of replicas
+/// (`rounds[k]` is the replica count after round k: the pilot, then the total).
+fn simulation(
+    plan: &DemPlan,
+    sizes: &[usize],
+    rounds: &[u32],
+    machine: &Machine,
+    reuse: &Reuse,
+) -> Work {
+    let cores = machine.cores.max(1) as f64;
+    let angles = plan.theta_deg.len().saturating_sub(reuse.derived_angles);
+    let per_strain = steps_per_strain(plan);
+    let replicas = rounds.last().copied().unwrap_or(0);
+    let mut w = Work {
+        particles: sizes.to_vec(),
+        replicas,
+        tracks: 0,
+        steps: 0.0,
+        particle_steps: 0.0,
+        particle_strain: 0.0,
+        cpu_hours: 0.0,
+        memory_bytes: 0.0,
+        wall_s: 0.0,
+        wall_s_busy: 0.0,
+        cluster_wall_s: machine.cluster.map(|_| 0.0),
+        cluster_core_hours: machine.cluster.map(|_| 0.0),
+    };
+    let mut cpu_s = 0.0;
+    for &n in sizes {
+        let step = cpu_s_per_step(plan, n);
+        let t_pre = plan.preshear_strain * per_strain * step;
+        let t_branch = plan.strain * per_strain * step;
+        let mut before = 0u32;
+        for &total in rounds {
+            let r = total.saturating_sub(before);
+            // Replicas 0..stored_preshears branch from a stored state.
+            let stored = total.min(reuse.stored_preshears) - before.min(reuse.stored_preshears);
+            before = total;
+            let (pre, branches) = ((r - stored) as usize, angles * r as usize);
+            w.tracks += pre + branches;
+            let strain = pre as f64 * plan.preshear_strain + branches as f64 * plan.strain;
+            w.steps += strain * per_strain;
+            w.particle_steps += n as f64 * strain * per_strain;
+            w.particle_strain += n as f64 * strain;
+            cpu_s += pre as f64 * t_pre + branches as f64 * t_branch;
+            let waves = |tracks: usize, width: f64| (tracks as f64 / width).ceil();
+            w.wall_s += waves(pre, cores) * t_pre + waves(branches, cores) * t_branch;
+            if let (Some(c), Some(wall), Some(core_h)) = (
+                machine.cluster,
+                w.cluster_wall_s.as_mut(),
+                w.cluster_core_hours.as_mut(),
+            ) {
+                let width = f64::from(c.array_parallelism.unwrap_or(u32::MAX).max(1));
+                let overhead = CALIBRATION.slurm_task_overhead_s;
+                *wall += waves(pre, width) * (t_pre + overhead)
+                    + waves(branches, width) * (t_branch + overhead);
+                *core_h += f64::from(c.cpus_per_task)
+                    * (pre as f64 * (t_pre + overhead) + branches as f64 * (t_branch + overhead))
+                    / 3600.0;
+            }
+        }
+        w.memory_bytes = w
+            .memory_bytes
+            .max(n as f64 * f64::from(replicas) * BYTES_PER_PARTICLE);
+    }
+    w.cpu_hours = cpu_s / 3600.0;
+    let share = (cores / machine.workers.max(1) as f64).clamp(1.0, cores);
+    w.wall_s_busy = w.wall_s.max(cpu_s / share);
+    w
 }
 
 #[cfg(test)]
@@ -76,39 +378,149 @@ mod tests {
         crate::job::from_value(json).unwrap().into_plan()
     }
 
+    fn dem(n: usize, replicas: u32, angles: usize, strain: f64) -> Plan {
+        let thetas: Vec<f64> = (0..angles).map(|k| 30.0 * k as f64).collect();
+        plan(serde_json::json!({"kind": "dem", "phi": 0.4,
+            "protocol": {"preshear": {"strain": 2.0 * strain}, "theta_deg": thetas, "strain": strain},
+            "dem": {"n": n, "replicas": replicas}}))
+    }
+
+    fn one_core() -> Machine {
+        Machine {
+            cores: 1,
+            workers: 1,
+            cluster: None,
+        }
+    }
+
+    fn cost(p: &Plan) -> Estimate {
+        estimate(p, None, &one_core(), &Reuse::default())
+    }
+
     #[test]
     fn simulation_work_is_particles_times_replicas_times_strain() {
-        let c = estimate(
-            &plan(serde_json::json!({"kind": "dem", "phi": 0.4,
-                "protocol": {"preshear": {"strain": 2.0}, "theta_deg": [0, 90, 180], "strain": 1.0},
-                "dem": {"n": 100, "replicas": 4}})),
-            None,
-        );
+        let c = cost(&dem(100, 4, 3, 1.0));
         // 100 particles × 4 replicas × (2 + 3 × 1) strain.
-        assert_eq!(c.particle_strain, 2000.0);
-        assert_eq!(c.memory_bytes, 400.0 * BYTES_PER_PARTICLE);
-        // Doubling the particles doubles work and memory, not the points.
-        let d = estimate(
-            &plan(serde_json::json!({"kind": "dem", "phi": 0.4,
-                "protocol": {"preshear": {"strain": 2.0}, "theta_deg": [0, 90, 180], "strain": 1.0},
-                "dem": {"n": 200, "replicas": 4}})),
-            None,
-        );
-        assert_eq!(d.particle_strain, 2.0 * c.particle_strain);
-        assert_eq!(d.memory_bytes, 2.0 * c.memory_bytes);
+        assert_eq!(c.bound.particle_strain, 2000.0);
+        assert_eq!(c.bound.memory_bytes, 400.0 * BYTES_PER_PARTICLE);
+        assert_eq!(c.bound.tracks, 4 + 12);
+        // Steps: strain × steps per strain; particle-steps: × N.
+        let per = CALIBRATION.steps_per_strain;
+        assert!((c.bound.steps - 4.0 * 5.0 * per).abs() < 1e-6);
+        assert!((c.bound.particle_steps - 100.0 * c.bound.steps).abs() < 1e-3);
+        // Doubling the particles doubles strain-work and memory, not the points.
+        let d = cost(&dem(200, 4, 3, 1.0));
+        assert_eq!(d.bound.particle_strain, 2.0 * c.bound.particle_strain);
+        assert_eq!(d.bound.memory_bytes, 2.0 * c.bound.memory_bytes);
         assert_eq!(d.points, c.points);
+        // CPU grows like N^b per step, so N^(1+b)... per particle-step like N^b.
+        let ratio = d.bound.cpu_hours / c.bound.cpu_hours;
+        assert!((ratio - 2f64.powf(CALIBRATION.pcg_exponent)).abs() < 1e-9, "{ratio}");
+    }
+
+    #[test]
+    fn cost_is_linear_in_replicas_and_strain() {
+        let base = cost(&dem(300, 2, 2, 1.0)).bound;
+        let replicas = cost(&dem(300, 6, 2, 1.0)).bound;
+        let strain = cost(&dem(300, 2, 2, 3.0)).bound;
+        for (w, k) in [(&replicas, 3.0), (&strain, 3.0)] {
+            for (a, b) in [
+                (w.steps, base.steps),
+                (w.particle_steps, base.particle_steps),
+                (w.cpu_hours, base.cpu_hours),
+                // One core: every track runs after the other.
+                (w.wall_s, base.wall_s),
+            ] {
+                assert!((a / b - k).abs() < 1e-12, "{a} / {b} ≠ {k}");
+            }
+        }
+        // Memory is per replica held, not per strain.
+        assert_eq!(strain.memory_bytes, base.memory_bytes);
+        assert_eq!(replicas.memory_bytes, 3.0 * base.memory_bytes);
+    }
+
+    #[test]
+    fn cores_shorten_the_wall_time_not_the_cpu() {
+        let p = dem(300, 2, 3, 1.0);
+        let one = cost(&p).bound;
+        let two = estimate(
+            &p,
+            None,
+            &Machine {
+                cores: 2,
+                workers: 2,
+                cluster: None,
+            },
+            &Reuse::default(),
+        )
+        .bound;
+        assert_eq!(one.cpu_hours, two.cpu_hours);
+        // 2 preshears and 6 branches on two cores: half the waves.
+        assert!((two.wall_s - one.wall_s / 2.0).abs() < 1e-9);
+        // Every worker busy: one core each, as slow as the one-core server.
+        assert!((two.wall_s_busy - one.wall_s).abs() < 1e-9);
+        // A cluster with no throttle runs each wave at once: one preshear then one branch.
+        let c = estimate(
+            &p,
+            None,
+            &Machine {
+                cores: 2,
+                workers: 2,
+                cluster: Some(Cluster {
+                    cpus_per_task: 4,
+                    array_parallelism: None,
+                }),
+            },
+            &Reuse::default(),
+        )
+        .bound;
+        let step = cpu_s_per_step(p.dem().unwrap(), 300) * steps_per_strain(p.dem().unwrap());
+        let overhead = CALIBRATION.slurm_task_overhead_s;
+        let wall = c.cluster_wall_s.unwrap();
+        assert!((wall - (2.0 * step + overhead + step + overhead)).abs() < 1e-9);
+        let core_h = c.cluster_core_hours.unwrap();
+        assert!((core_h - 4.0 * (one.cpu_hours + 8.0 * overhead / 3600.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_tolerance_bounds_at_its_max_replicas() {
+        let p = plan(serde_json::json!({"kind": "dem", "phi": 0.4, "tolerance": 0.01,
+            "protocol": {"preshear": {"strain": 1.0}, "theta_deg": [90], "strain": 1.0},
+            "dem": {"n": 100, "replicas": 1, "max_replicas": 8}}));
+        let c = cost(&p);
+        assert_eq!(c.expected.replicas, 2);
+        assert_eq!(c.bound.replicas, 8);
+        assert!((c.bound.particle_strain / c.expected.particle_strain - 4.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn reused_tracks_are_not_counted() {
+        let p = dem(300, 2, 4, 1.0);
+        let full = cost(&p);
+        let r = estimate(
+            &p,
+            None,
+            &one_core(),
+            &Reuse {
+                derived_angles: 2,
+                stored_preshears: 2,
+            },
+        );
+        // 2 replicas × 2 angles left, no preshear.
+        assert_eq!(r.bound.tracks, 4);
+        assert_eq!(r.reused_tracks, 2 * 2 + 2);
+        assert!((r.bound.particle_strain - 300.0 * 4.0).abs() < 1e-9);
+        assert!(r.bound.cpu_hours < full.bound.cpu_hours);
     }
 
     #[test]
     fn a_model_costs_its_points() {
-        let c = estimate(
-            &plan(serde_json::json!({"kind": "gw", "phi": 0.5,
+        let c = cost(&plan(serde_json::json!({"kind": "gw", "phi": 0.5,
                 "protocol": {"theta_deg": [0, 45, 90, 135], "strain": 5.0},
-                "output": {"points": 99}})),
-            None,
-        );
+                "output": {"points": 99}})));
         // 0⁺ and 99 strains per angle.
         assert_eq!(c.points, 400.0);
-        assert_eq!(c.particle_strain, 0.0);
+        assert_eq!(c.bound.particle_strain, 0.0);
+        assert!(c.bound.cpu_hours > 0.0 && c.bound.wall_s < 1.0);
     }
 }

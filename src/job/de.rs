@@ -7,7 +7,7 @@ use serde::de::{self, MapAccess, SeqAccess, Visitor};
 use serde::ser::SerializeMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-use super::{Preshear, Stiffness, ThetaList};
+use super::{ParticleCount, Preshear, Stiffness, ThetaList};
 
 impl Serialize for Preshear {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
@@ -202,3 +202,69 @@ impl utoipa::PartialSchema for Stiffness {
 }
 
 impl utoipa::ToSchema for Stiffness {}
+
+impl Serialize for ParticleCount {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            ParticleCount::Fixed(n) => s.serialize_u64(*n as u64),
+            ParticleCount::Auto => s.serialize_str("auto"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for ParticleCount {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct CountVisitor;
+        impl<'de> Visitor<'de> for CountVisitor {
+            type Value = ParticleCount;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str(r#"a number of particles (whole number) or "auto""#)
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<ParticleCount, E> {
+                usize::try_from(v)
+                    .map(ParticleCount::Fixed)
+                    .map_err(|_| E::invalid_value(de::Unexpected::Unsigned(v), &self))
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<ParticleCount, E> {
+                u64::try_from(v)
+                    .map_err(|_| E::invalid_value(de::Unexpected::Signed(v), &self))
+                    .and_then(|v| self.visit_u64(v))
+            }
+            fn visit_f64<E: de::Error>(self, v: f64) -> Result<ParticleCount, E> {
+                Err(E::invalid_value(de::Unexpected::Float(v), &self))
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<ParticleCount, E> {
+                if v == "auto" {
+                    Ok(ParticleCount::Auto)
+                } else {
+                    Err(E::invalid_value(de::Unexpected::Str(v), &self))
+                }
+            }
+        }
+        d.deserialize_any(CountVisitor)
+    }
+}
+
+impl utoipa::PartialSchema for ParticleCount {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{ObjectBuilder, OneOfBuilder, SchemaType, Type};
+        OneOfBuilder::new()
+            .item(
+                ObjectBuilder::new()
+                    .schema_type(SchemaType::Type(Type::Integer))
+                    .minimum(Some(1.0))
+                    .description(Some("number of particles")),
+            )
+            .item(
+                ObjectBuilder::new()
+                    .schema_type(SchemaType::Type(Type::String))
+                    .enum_values(Some(["auto"]))
+                    .description(Some(
+                        "with a tolerance: n_start, then doubled while the finite-size shift exceeds it, up to max_n",
+                    )),
+            )
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for ParticleCount {}

@@ -25,7 +25,7 @@ use utoipa::ToSchema;
 pub use experiment::{Instrument, Sample};
 pub use fit::{FitData, FitSpec};
 pub use hash::content_hash;
-pub use plan::{DemPlan, ExperimentPlan, FitPlan, GwPlan, Job, Plan, Track};
+pub use plan::{AutoSize, DemPlan, ExperimentPlan, FitPlan, GwPlan, Job, Plan, Track};
 pub use validate::{FieldError, JobError};
 
 /// Which physics answers the job.
@@ -198,9 +198,17 @@ impl Default for GwParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DemParams {
-    /// Number of particles.
+    /// Number of particles, or `"auto"` with a `tolerance`: run `n_start`, then twice as
+    /// many, and grow only while the finite-size shift between two sizes exceeds the
+    /// tolerance, up to `max_n` (docs/job-schema.md, "The size a tolerance needs").
     #[serde(default = "DemParams::default_n")]
-    pub n: usize,
+    pub n: ParticleCount,
+    /// `n: "auto"`: the first size (default 250).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub n_start: Option<usize>,
+    /// `n: "auto"`: the largest size it may grow to (default 2000).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_n: Option<usize>,
     /// Radius ratio of the two species (equal volume fractions).
     #[serde(default = "DemParams::default_size_ratio")]
     pub size_ratio: f64,
@@ -252,6 +260,28 @@ pub struct DemParams {
     pub compat: Option<Compat>,
 }
 
+/// A particle count: a number, or `"auto"` (grown until the finite-size shift meets the
+/// tolerance).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ParticleCount {
+    Fixed(usize),
+    Auto,
+}
+
+/// `dem.n: "auto"`'s first size and cap when the spec does not give them.
+pub const DEFAULT_N_START: usize = 250;
+pub const DEFAULT_MAX_N: usize = 2000;
+
+impl ParticleCount {
+    /// The count, or the first size of `"auto"`.
+    pub fn first(self, d: &DemParams) -> usize {
+        match self {
+            ParticleCount::Fixed(n) => n,
+            ParticleCount::Auto => d.n_start.unwrap_or(DEFAULT_N_START),
+        }
+    }
+}
+
 /// A contact stiffness: a number (units F0/a) or `"auto"` (tuned during the run).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Stiffness {
@@ -277,8 +307,8 @@ pub enum Compat {
 }
 
 impl DemParams {
-    fn default_n() -> usize {
-        2000
+    fn default_n() -> ParticleCount {
+        ParticleCount::Fixed(2000)
     }
     fn default_size_ratio() -> f64 {
         1.4
@@ -316,6 +346,8 @@ impl Default for DemParams {
     fn default() -> Self {
         DemParams {
             n: Self::default_n(),
+            n_start: None,
+            max_n: None,
             size_ratio: Self::default_size_ratio(),
             mu: Self::default_mu(),
             seed: Self::default_seed(),
@@ -492,8 +524,11 @@ impl JobSpec {
                 self.tolerance.get_or_insert(DEFAULT_TOLERANCE);
             }
             Kind::Dem => {
-                if self.dem.is_none() {
-                    self.dem = Some(DemParams::default());
+                let d = self.dem.get_or_insert_with(DemParams::default);
+                // "auto" states its sizes in the canonical spec (and hash).
+                if d.n == ParticleCount::Auto {
+                    d.n_start.get_or_insert(DEFAULT_N_START);
+                    d.max_n.get_or_insert(DEFAULT_MAX_N);
                 }
                 // DEM outputs every dem.output_every_strain; validation rejects an output block.
                 return;

@@ -30,7 +30,8 @@ use std::str::FromStr;
 
 use super::experiment::{Instrument, Sample};
 use super::{
-    Compat, ContactDampingSpec, GwParams, JobSpec, Kind, LubricationSpec, Preshear, Stiffness,
+    Compat, ContactDampingSpec, GwParams, JobSpec, Kind, LubricationSpec, ParticleCount, Preshear,
+    Stiffness,
 };
 use crate::dem::contact::ContactLaw;
 use crate::dem::lubrication::LubricationModel;
@@ -315,6 +316,29 @@ pub struct DemPlan {
     pub replicas: Replicas,
     /// `compat: "lfdem"`: the reference code's numerical choices.
     pub lfdem: bool,
+    /// `dem.n: "auto"`: the sizes the job may run (the packing's `n` is the first).
+    pub auto_size: Option<AutoSize>,
+}
+
+/// `dem.n: "auto"`: sizes `start`, 2 × `start`, 4 × `start`, … up to `max`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AutoSize {
+    pub start: usize,
+    pub max: usize,
+}
+
+impl AutoSize {
+    /// Every size the job may run, in order (at least two: validation asks max ≥ 2 start).
+    pub fn sizes(self) -> Vec<usize> {
+        let mut sizes = vec![self.start.max(1)];
+        while let Some(&last) = sizes.last() {
+            if 2 * last > self.max {
+                break;
+            }
+            sizes.push(2 * last);
+        }
+        sizes
+    }
 }
 
 impl DemPlan {
@@ -384,7 +408,7 @@ impl DemPlan {
             packing: match &d.initial {
                 Some(path) => Packing::File(path.clone()),
                 None => Packing::Generated {
-                    n: d.n,
+                    n: d.n.first(d),
                     size_ratio: d.size_ratio,
                     seed: d.seed,
                 },
@@ -409,6 +433,10 @@ impl DemPlan {
                 tolerance: spec.tolerance,
             },
             lfdem,
+            auto_size: (d.n == ParticleCount::Auto).then(|| AutoSize {
+                start: d.n.first(d),
+                max: d.max_n.unwrap_or(super::DEFAULT_MAX_N),
+            }),
         })
     }
 

@@ -2,7 +2,7 @@
 
 use std::fmt;
 
-use super::{DemParams, JobSpec, Kind, Preshear, Spacing, Stiffness};
+use super::{DemParams, JobSpec, Kind, ParticleCount, Preshear, Spacing, Stiffness};
 
 /// Largest strain a job may ask for (before or after the rotation).
 pub const MAX_STRAIN: f64 = 1e6;
@@ -261,14 +261,52 @@ fn validate_dem(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
 
 /// The packing: number of particles, volume fraction, size ratio, friction.
 fn dem_packing(spec: &JobSpec, d: &DemParams, phi_ok: bool, r: &mut Rules) {
-    if !(MIN_DEM_PARTICLES..=MAX_DEM_PARTICLES).contains(&d.n) {
-        r.fail(
-            "dem.n",
-            format!(
-                "{} is outside [{MIN_DEM_PARTICLES}, {MAX_DEM_PARTICLES}]",
-                d.n
-            ),
-        );
+    let count = |r: &mut Rules, path: &str, n: usize| {
+        if !(MIN_DEM_PARTICLES..=MAX_DEM_PARTICLES).contains(&n) {
+            r.fail(
+                path,
+                format!("{n} is outside [{MIN_DEM_PARTICLES}, {MAX_DEM_PARTICLES}]"),
+            );
+        }
+    };
+    match d.n {
+        ParticleCount::Fixed(n) => {
+            count(r, "dem.n", n);
+            for (path, v) in [("dem.n_start", d.n_start), ("dem.max_n", d.max_n)] {
+                if v.is_some() {
+                    r.fail(path, "only with dem.n: \"auto\" (a fixed dem.n is the size)");
+                }
+            }
+        }
+        ParticleCount::Auto => {
+            if spec.tolerance.is_none() {
+                r.fail(
+                    "dem.n",
+                    "\"auto\" needs a tolerance: the size grows until the finite-size shift \
+                     of η12_SS and of η12/η12_SS between two sizes is below it (give \
+                     \"tolerance\", or a number of particles)",
+                );
+            }
+            if d.initial.is_some() {
+                r.fail(
+                    "dem.n",
+                    "\"auto\" needs generated packings; dem.initial fixes the particles",
+                );
+            }
+            let start = d.n_start.unwrap_or(super::DEFAULT_N_START);
+            let max = d.max_n.unwrap_or(super::DEFAULT_MAX_N);
+            count(r, "dem.n_start", start);
+            count(r, "dem.max_n", max);
+            if max < 2 * start {
+                r.fail(
+                    "dem.max_n",
+                    format!(
+                        "{max} is below twice dem.n_start ({start}): \"auto\" compares at \
+                         least two sizes, n_start and 2 × n_start"
+                    ),
+                );
+            }
+        }
     }
     if phi_ok && spec.phi > 0.64 {
         r.fail(

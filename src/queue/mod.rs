@@ -134,6 +134,24 @@ impl QueueHandle {
         self.shared.config.workers + 1
     }
 
+    /// Where a job would run, for its cost estimate (`job::cost`): this host's cores, the
+    /// general workers, and the cluster's task shape if the executor is Slurm.
+    pub fn machine(&self) -> crate::job::cost::Machine {
+        crate::job::cost::Machine {
+            cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            workers: self.shared.config.workers.max(1),
+            cluster: self
+                .shared
+                .config
+                .executor
+                .slurm()
+                .map(|c| crate::job::cost::Cluster {
+                    cpus_per_task: c.cpus_per_task,
+                    array_parallelism: None,
+                }),
+        }
+    }
+
     /// Stop claiming new jobs (the start of a shutdown; running jobs go on).
     pub fn stop_claiming(&self) {
         let _ = self.shared.stop.send(true);

@@ -172,6 +172,10 @@ pub struct JobRecord {
     pub lab: String,
     /// Id of the token that submitted it (none: submitted without authentication).
     pub submitted_by: Option<String>,
+    /// The cost estimated at submission (`job::cost::Estimate`; none for jobs stored
+    /// before estimates existed).
+    #[schema(value_type = Option<Object>)]
+    pub estimate: Option<serde_json::Value>,
 }
 
 /// What is needed to create a job.
@@ -193,6 +197,8 @@ pub struct NewJob {
     /// its jobs may be queued or running at once: checked in the inserting transaction, so
     /// that concurrent submissions cannot overshoot.
     pub token: Option<ActiveBudget>,
+    /// The cost estimated at submission (JSON of `job::cost::Estimate`).
+    pub estimate: Option<serde_json::Value>,
 }
 
 /// The active-job limits a submission is checked against: its token's own, and its token
@@ -266,6 +272,13 @@ fn record(row: &SqliteRow) -> Result<(i64, JobRecord)> {
             jammed,
             lab: row.try_get("lab")?,
             submitted_by: row.try_get("token_id")?,
+            estimate: match row.try_get::<Option<String>, _>("estimate")? {
+                Some(text) => Some(
+                    serde_json::from_str(&text)
+                        .map_err(|e| StoreError::Corrupt(format!("estimate: {e}")))?,
+                ),
+                None => None,
+            },
         },
     ))
 }
@@ -340,8 +353,8 @@ impl Store {
         }
         let inserted = sqlx::query(
             "INSERT INTO jobs (id, kind, spec, spec_canonical, spec_hash, phi, label, tags, priority, \
-             status, created_at, idempotency_key, lab, token_id) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+             status, created_at, idempotency_key, lab, token_id, estimate) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&id)
         .bind(&job.kind)
@@ -357,6 +370,7 @@ impl Store {
         .bind(idempotency.map(|(k, _)| lab_key(&job.lab, k)))
         .bind(&job.lab)
         .bind(job.token.as_ref().map(|b| &b.token_id))
+        .bind(job.estimate.as_ref().map(|e| e.to_string()))
         .execute(&mut *tx)
         .await;
         match inserted {
@@ -687,7 +701,8 @@ macro_rules! select {
         concat!(
             "SELECT num, id, kind, status, progress, phi, label, tags, spec_canonical, spec_hash, ",
             "priority, attempts, created_at, started_at, finished_at, wall_s, cpu_s, points, ",
-            "error_reason, error_message, jammed, idempotency_response, lab, token_id FROM jobs ",
+            "error_reason, error_message, jammed, idempotency_response, lab, token_id, estimate ",
+            "FROM jobs ",
             $tail
         )
     };
@@ -717,5 +732,5 @@ const CLAIM: &str = concat!(
     "q.num LIMIT 1) AND status = 'queued' ",
     "RETURNING num, id, kind, status, progress, phi, label, tags, spec_canonical, spec_hash, ",
     "priority, attempts, created_at, started_at, finished_at, wall_s, cpu_s, points, ",
-    "error_reason, error_message, jammed, lab, token_id"
+    "error_reason, error_message, jammed, lab, token_id, estimate"
 );
