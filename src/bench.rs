@@ -594,3 +594,116 @@ pub fn format_fit_table(rows: &[FitRow]) -> String {
     }
     s
 }
+
+/// What `shearlab bench cost` runs: whole DEM jobs, estimated then measured
+/// (docs/benchmarks.md, "Cost estimate").
+#[derive(Debug, Clone)]
+pub struct CostBench {
+    pub ns: Vec<usize>,
+    pub phi: f64,
+    pub preshear: f64,
+    pub theta_deg: Vec<f64>,
+    pub strain: f64,
+    pub replicas: u32,
+    pub seed: u64,
+}
+
+impl CostBench {
+    /// The job of one N.
+    pub fn spec(&self, n: usize) -> Result<Job, String> {
+        job::from_value(serde_json::json!({"kind": "dem", "phi": self.phi,
+            "label": format!("bench cost N = {n}"),
+            "protocol": {"preshear": {"strain": self.preshear}, "theta_deg": self.theta_deg,
+                         "strain": self.strain},
+            "dem": {"n": n, "seed": self.seed, "replicas": self.replicas}}))
+        .map_err(|e| e.to_string())
+    }
+}
+
+/// One job of `shearlab bench cost`: the estimate made before it ran, and what it took.
+#[derive(Debug, Clone)]
+pub struct CostRow {
+    pub n: usize,
+    pub tracks: usize,
+    pub estimated_steps: f64,
+    pub steps: u64,
+    pub estimated_cpu_s: f64,
+    pub cpu_s: f64,
+    pub estimated_wall_s: f64,
+    pub wall_s: f64,
+    pub cores: usize,
+    pub load: String,
+}
+
+impl CostRow {
+    /// Estimated over measured CPU time: the figure the factor-2 check is on.
+    pub fn cpu_ratio(&self) -> f64 {
+        self.estimated_cpu_s / self.cpu_s
+    }
+
+    pub fn steps_ratio(&self) -> f64 {
+        self.estimated_steps / self.steps.max(1) as f64
+    }
+
+    pub fn wall_ratio(&self) -> f64 {
+        self.estimated_wall_s / self.wall_s
+    }
+}
+
+/// Run each N's job once (no warm-up: a job runs once in service too), after estimating it
+/// with this machine's cores.
+pub fn cost_rows(b: &CostBench, on_row: &mut dyn FnMut(&CostRow)) -> Result<Vec<CostRow>, String> {
+    use crate::job::cost;
+    let machine = cost::Machine::here();
+    let mut rows = Vec::new();
+    for &n in &b.ns {
+        let spec = b.spec(n)?;
+        let e = cost::estimate(spec.plan(), None, &machine, &cost::Reuse::default());
+        let report = engine::run(&spec, &mut NullSink).map_err(|e| e.to_string())?;
+        let steps = match &report.accuracy {
+            engine::Accuracy::Dem(a) => a.steps,
+            _ => 0,
+        };
+        rows.push(CostRow {
+            n,
+            tracks: e.expected.tracks,
+            estimated_steps: e.expected.steps,
+            steps,
+            estimated_cpu_s: e.expected.cpu_hours * 3600.0,
+            cpu_s: report.timing.cpu_s,
+            estimated_wall_s: e.expected.wall_s,
+            wall_s: report.timing.wall_s,
+            cores: machine.cores,
+            load: load_average(),
+        });
+        on_row(rows.last().expect("pushed above"));
+    }
+    Ok(rows)
+}
+
+/// Header of the cost table.
+pub fn cost_table_header() -> String {
+    "| N | tracks | steps est. | steps | ratio | CPU s est. | CPU s | ratio | wall s est. | wall s | ratio | cores | load |\n\
+     |---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        .to_string()
+}
+
+/// One row of the cost table.
+pub fn format_cost_row(r: &CostRow) -> String {
+    format!(
+        "| {} | {} | {:.0} | {} | {:.2} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {:.2} | {} | {} |\n",
+        r.n,
+        r.tracks,
+        r.estimated_steps,
+        r.steps,
+        r.steps_ratio(),
+        r.estimated_cpu_s,
+        r.cpu_s,
+        r.cpu_ratio(),
+        r.estimated_wall_s,
+        r.wall_s,
+        r.wall_ratio(),
+        r.cores,
+        r.load
+    )
+}

@@ -99,3 +99,40 @@ pub fn bench_gw(repeat: usize) -> ExitCode {
         }
     }
 }
+
+/// `shearlab bench cost`: estimate against measurement, exit 1 outside a factor 2 in CPU.
+pub fn bench_cost(c: &bench::CostBench) -> ExitCode {
+    println!(
+        "Cost estimate against whole DEM jobs: phi = {}, preshear {} from a seeded packing (seed {}), theta = {:?}, strain {} each, {} replica(s); each job estimated (job::cost, {}) then run once; CPU is process time",
+        c.phi,
+        c.preshear,
+        c.seed,
+        c.theta_deg,
+        c.strain,
+        c.replicas,
+        shearlab::job::cost::CALIBRATION.measured
+    );
+    print!("\n{}", bench::cost_table_header());
+    io::stdout().flush().ok();
+    let rows = match bench::cost_rows(c, &mut |r| {
+        print!("{}", bench::format_cost_row(r));
+        io::stdout().flush().ok();
+    }) {
+        Ok(rows) => rows,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let worst = rows
+        .iter()
+        .map(|r| r.cpu_ratio().ln().abs())
+        .fold(0.0, f64::max)
+        .exp();
+    let ok = worst <= 2.0;
+    println!(
+        "\nworst CPU ratio (estimate / measured, or its inverse): {worst:.2}: {}",
+        if ok { "within a factor 2" } else { "OUTSIDE a factor 2" }
+    );
+    if ok { ExitCode::SUCCESS } else { ExitCode::FAILURE }
+}

@@ -407,6 +407,30 @@ enum BenchTarget {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// The cost estimate (`job::cost`) against whole DEM jobs: each N's job is estimated,
+    /// run once, and the estimated steps, CPU and wall time printed beside the measured
+    /// ones with their ratios; fails (exit 1) if a CPU ratio is outside [1/2, 2]
+    /// (docs/benchmarks.md, "Cost estimate").
+    Cost {
+        /// Particle numbers, comma separated.
+        #[arg(long, value_delimiter = ',', default_value = "100,200,400")]
+        n: Vec<usize>,
+        #[arg(long, default_value_t = 0.55)]
+        phi: f64,
+        /// Preshear strain from the packing.
+        #[arg(long, default_value_t = 1.0)]
+        preshear: f64,
+        /// Angles, comma separated.
+        #[arg(long, value_delimiter = ',', default_value = "0,90")]
+        theta_deg: Vec<f64>,
+        /// Strain after the rotation.
+        #[arg(long, default_value_t = 0.25)]
+        strain: f64,
+        #[arg(long, default_value_t = 1)]
+        replicas: u32,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -521,6 +545,23 @@ pub fn main() -> ExitCode {
 fn bench(what: BenchTarget) -> ExitCode {
     match what {
         BenchTarget::Gw { repeat } => bench::bench_gw(repeat),
+        BenchTarget::Cost {
+            n,
+            phi,
+            preshear,
+            theta_deg,
+            strain,
+            replicas,
+            seed,
+        } => bench::bench_cost(&shearlab::bench::CostBench {
+            ns: n,
+            phi,
+            preshear,
+            theta_deg,
+            strain,
+            replicas,
+            seed,
+        }),
         BenchTarget::Dem {
             n,
             phi,

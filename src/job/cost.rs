@@ -9,11 +9,16 @@
 //! # The model
 //!
 //! A track (one replica's preshear, or one angle's branch) of strain γ at `max_displacement`
-//! δ takes `γ · S(δ)` steps, `S(δ) = S₀ · 10⁻³/δ` (a step moves the fastest particle by at
-//! most δ radii; the fastest move ≈ 10 radii per strain unit in these dense states), and a
-//! step of N particles costs `c · (N/1000)^b` CPU milliseconds. S₀, c and b are
-//! [`CALIBRATION`], the figures `shearlab bench dem` printed (docs/benchmarks.md, "DEM step
-//! cost"): they are a constant table in the code, not a file the server reads, so that an
+//! δ takes `γ · S` steps, with
+//!
+//! `S = S₀ · (10⁻³/δ) · ((φ_J − 0.55) / (φ_J − φ))^p · (min(N, 500)/500)^q`
+//!
+//! (a step moves the fastest particle by at most δ radii; how fast the fastest moves per
+//! unit strain grows towards jamming and, by extreme-value statistics, with N up to a few
+//! hundred particles), and a step of N particles costs `c · (N/1000)^b` CPU milliseconds.
+//! S₀, φ_J, p, q, c and b are [`CALIBRATION`], fitted to what `shearlab bench dem` and
+//! fresh packings sheared with `shearlab run` printed (docs/benchmarks.md, "DEM step cost"
+//! and "Cost estimate"): they are a constant table in the code, not a file the server reads, so that an
 //! estimate is reproducible from the binary alone (its date and the bench's output are beside
 //! it in the docs; re-running the bench and editing the table is a reviewed change).
 //! `shearlab bench dem --estimate` runs the bench's small jobs whole and prints estimate
@@ -52,8 +57,15 @@ pub const BYTES_PER_PARTICLE: f64 = 16.0 * 1024.0;
 pub struct Calibration {
     /// When and with what it was measured.
     pub measured: &'static str,
-    /// Steps per strain unit at `max_displacement` 1e-3.
+    /// Steps per strain unit at `max_displacement` 1e-3, φ = 0.55, N ≥ 500.
     pub steps_per_strain: f64,
+    /// Its growth towards jamming, ((φ_J − 0.55)/(φ_J − φ))^p (φ taken at most
+    /// `phi_cap`), and below `n_full` particles, (N/n_full)^q.
+    pub phi_j: f64,
+    pub phi_exponent: f64,
+    pub phi_cap: f64,
+    pub n_full: f64,
+    pub n_exponent: f64,
     /// CPU ms per step at N = 1000 and the exponent b of `c · (N/1000)^b`: the default
     /// conjugate gradient, and the sparse Cholesky factorisation.
     pub pcg_ms_at_1000: f64,
@@ -72,12 +84,19 @@ pub struct Calibration {
 /// The table (docs/benchmarks.md, "DEM step cost" and "Cost estimate"): PCG ε = 1e-6 and
 /// Cholesky, one thread, CPU ms per step of N = 500, 1000, 2000 at φ = 0.55 in sheared
 /// states (4.3, 10.4, 22.2 and 35.1, 151.3, 781.7; exponents fitted over N, 1.18 and 2.24),
-/// steps per strain 9,300–10,600 at δ = 1e-3; GW 3.38 ms for 37,037 points; fits ≈ 1.7 ms
+/// steps per strain 9,300–10,600 at δ = 1e-3 there; at N = 100 from fresh packings, strain
+/// 0.5–1: 2,180 (φ = 0.3), 3,020 (0.45), 4,780 (0.5), 7,180 (0.55), fitted by φ_J = 0.6,
+/// p = 0.6 (within 10 %) and q = 0.26 (6,700 at N = 100 against 10,100 at N ≥ 500); GW 3.38 ms for 37,037 points; fits ≈ 1.7 ms
 /// per evaluation of 2000 values, 15/35/51 evaluations for 1/2/3 parameters; Slurm ≈ 1.5–2.5 s
 /// per task.
 pub const CALIBRATION: Calibration = Calibration {
     measured: "shearlab bench dem and bench gw, 2026-12-16, 2-core x86-64 VM (docs/benchmarks.md)",
     steps_per_strain: 10_100.0,
+    phi_j: 0.6,
+    phi_exponent: 0.6,
+    phi_cap: 0.58,
+    n_full: 500.0,
+    n_exponent: 0.26,
     pcg_ms_at_1000: 10.4,
     pcg_exponent: 1.18,
     cholesky_ms_at_1000: 151.3,
@@ -294,9 +313,13 @@ pub fn cpu_s_per_step(plan: &DemPlan, n: usize) -> f64 {
     c * (n as f64 / 1000.0).powf(b) / 1e3
 }
 
-/// Steps per strain unit at the plan's `max_displacement`.
-pub fn steps_per_strain(plan: &DemPlan) -> f64 {
-    CALIBRATION.steps_per_strain * 1e-3 / plan.numerics.disp_max.max(1e-12)
+/// Steps per strain unit of `n` particles at the plan's φ and `max_displacement`.
+pub fn steps_per_strain(plan: &DemPlan, n: usize) -> f64 {
+    let cal = &CALIBRATION;
+    let phi = plan.phi.min(cal.phi_cap);
+    let jamming = ((cal.phi_j - 0.55) / (cal.phi_j - phi)).powf(cal.phi_exponent);
+    let size = (n as f64 / cal.n_full).min(1.0).powf(cal.n_exponent);
+    cal.steps_per_strain * 1e-3 / plan.numerics.disp_max.max(1e-12) * jamming * size
 }
 
 /// The work of running `sizes` one after the other, each in rounds of replicas
@@ -310,7 +333,6 @@ fn simulation(
 ) -> Work {
     let cores = machine.cores.max(1) as f64;
     let angles = plan.theta_deg.len().saturating_sub(reuse.derived_angles);
-    let per_strain = steps_per_strain(plan);
     let replicas = rounds.last().copied().unwrap_or(0);
     let mut w = Work {
         particles: sizes.to_vec(),
@@ -328,6 +350,7 @@ fn simulation(
     };
     let mut cpu_s = 0.0;
     for &n in sizes {
+        let per_strain = steps_per_strain(plan, n);
         let step = cpu_s_per_step(plan, n);
         let t_pre = plan.preshear_strain * per_strain * step;
         let t_branch = plan.strain * per_strain * step;
@@ -380,7 +403,7 @@ mod tests {
 
     fn dem(n: usize, replicas: u32, angles: usize, strain: f64) -> Plan {
         let thetas: Vec<f64> = (0..angles).map(|k| 30.0 * k as f64).collect();
-        plan(serde_json::json!({"kind": "dem", "phi": 0.4,
+        plan(serde_json::json!({"kind": "dem", "phi": 0.55,
             "protocol": {"preshear": {"strain": 2.0 * strain}, "theta_deg": thetas, "strain": strain},
             "dem": {"n": n, "replicas": replicas}}))
     }
@@ -399,17 +422,18 @@ mod tests {
 
     #[test]
     fn simulation_work_is_particles_times_replicas_times_strain() {
-        let c = cost(&dem(100, 4, 3, 1.0));
-        // 100 particles × 4 replicas × (2 + 3 × 1) strain.
-        assert_eq!(c.bound.particle_strain, 2000.0);
-        assert_eq!(c.bound.memory_bytes, 400.0 * BYTES_PER_PARTICLE);
+        let c = cost(&dem(500, 4, 3, 1.0));
+        // 500 particles × 4 replicas × (2 + 3 × 1) strain.
+        assert_eq!(c.bound.particle_strain, 10_000.0);
+        assert_eq!(c.bound.memory_bytes, 2000.0 * BYTES_PER_PARTICLE);
         assert_eq!(c.bound.tracks, 4 + 12);
-        // Steps: strain × steps per strain; particle-steps: × N.
+        // Steps: strain × steps per strain (the calibration's own at φ = 0.55, N ≥ 500);
+        // particle-steps: × N.
         let per = CALIBRATION.steps_per_strain;
         assert!((c.bound.steps - 4.0 * 5.0 * per).abs() < 1e-6);
-        assert!((c.bound.particle_steps - 100.0 * c.bound.steps).abs() < 1e-3);
+        assert!((c.bound.particle_steps - 500.0 * c.bound.steps).abs() < 1e-3);
         // Doubling the particles doubles strain-work and memory, not the points.
-        let d = cost(&dem(200, 4, 3, 1.0));
+        let d = cost(&dem(1000, 4, 3, 1.0));
         assert_eq!(d.bound.particle_strain, 2.0 * c.bound.particle_strain);
         assert_eq!(d.bound.memory_bytes, 2.0 * c.bound.memory_bytes);
         assert_eq!(d.points, c.points);
@@ -423,6 +447,10 @@ mod tests {
         let base = cost(&dem(300, 2, 2, 1.0)).bound;
         let replicas = cost(&dem(300, 6, 2, 1.0)).bound;
         let strain = cost(&dem(300, 2, 2, 3.0)).bound;
+        // Memory and strain-work are linear in N at any size.
+        let twice = cost(&dem(600, 2, 2, 1.0)).bound;
+        assert_eq!(twice.memory_bytes, 2.0 * base.memory_bytes);
+        assert_eq!(twice.particle_strain, 2.0 * base.particle_strain);
         for (w, k) in [(&replicas, 3.0), (&strain, 3.0)] {
             for (a, b) in [
                 (w.steps, base.steps),
@@ -474,7 +502,7 @@ mod tests {
             &Reuse::default(),
         )
         .bound;
-        let step = cpu_s_per_step(p.dem().unwrap(), 300) * steps_per_strain(p.dem().unwrap());
+        let step = cpu_s_per_step(p.dem().unwrap(), 300) * steps_per_strain(p.dem().unwrap(), 300);
         let overhead = CALIBRATION.slurm_task_overhead_s;
         let wall = c.cluster_wall_s.unwrap();
         assert!((wall - (2.0 * step + overhead + step + overhead)).abs() < 1e-9);
@@ -484,7 +512,7 @@ mod tests {
 
     #[test]
     fn a_tolerance_bounds_at_its_max_replicas() {
-        let p = plan(serde_json::json!({"kind": "dem", "phi": 0.4, "tolerance": 0.01,
+        let p = plan(serde_json::json!({"kind": "dem", "phi": 0.55, "tolerance": 0.01,
             "protocol": {"preshear": {"strain": 1.0}, "theta_deg": [90], "strain": 1.0},
             "dem": {"n": 100, "replicas": 1, "max_replicas": 8}}));
         let c = cost(&p);
@@ -511,6 +539,25 @@ mod tests {
         assert_eq!(r.reused_tracks, 2 * 2 + 2);
         assert!((r.bound.particle_strain - 300.0 * 4.0).abs() < 1e-9);
         assert!(r.bound.cpu_hours < full.bound.cpu_hours);
+    }
+
+    #[test]
+    fn steps_grow_towards_jamming_and_with_small_n_then_stay() {
+        let at = |phi: f64, n: usize, dm: f64| {
+            let p = plan(serde_json::json!({"kind": "dem", "phi": phi,
+                "protocol": {"preshear": {"strain": 1.0}, "theta_deg": [0], "strain": 1.0},
+                "dem": {"n": n, "max_displacement": dm}}));
+            steps_per_strain(p.dem().unwrap(), n)
+        };
+        assert!(at(0.3, 500, 1e-3) < at(0.45, 500, 1e-3));
+        assert!(at(0.45, 500, 1e-3) < at(0.55, 500, 1e-3));
+        assert_eq!(at(0.55, 500, 1e-3), CALIBRATION.steps_per_strain);
+        assert_eq!(at(0.55, 2000, 1e-3), at(0.55, 500, 1e-3));
+        assert!(at(0.55, 100, 1e-3) < at(0.55, 500, 1e-3));
+        // Halving the step size doubles the steps.
+        assert!((at(0.45, 200, 5e-4) / at(0.45, 200, 1e-3) - 2.0).abs() < 1e-12);
+        // Near and above the cap it stays finite.
+        assert!(at(0.63, 500, 1e-3).is_finite());
     }
 
     #[test]

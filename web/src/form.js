@@ -4,7 +4,10 @@
 // details are shown next to the field they name (`protocol.theta_deg[3]` → the θ field). For
 // an experiment the stroke check (the top plate's path must fit each stage) is shown as the
 // fields change, before submitting. A JSON editor submits any spec as typed, so that the
-// server's syntax errors point at the line and column the user wrote.
+// server's syntax errors point at the line and column the user wrote. While the fields
+// change, the job's cost is asked of the server (`POST /api/v1/estimate`, debounced) and
+// shown under the form: particle-steps, CPU hours, memory and wall time here (and on the
+// cluster), or why it cannot be estimated yet, or the limit it would pass.
 import { postJSON, request, el, Problem } from './api.js';
 
 // [path, label, unit, default (text), kinds, input type, options]
@@ -41,12 +44,15 @@ const FIELDS = [
   ['output.spacing', 'Spacing', '', 'linear', ['gw'], 'select', { options: ['', 'linear', 'log'] }],
   ['output.first_strain', 'First strain of a log grid', '1', '0.001', ['gw'], 'number'],
   ['output.strains', 'Or exactly these strains (list)', '1', 'none', ['gw'], 'list-number'],
-  ['tolerance', 'Tolerance (relative, adaptive method)', '1', '1e-9', ['gw'], 'number'],
-  ['dem.n', 'Particles N', 'count', '2000', ['dem'], 'integer'],
+  ['tolerance', 'Tolerance (GW: the adaptive method\'s; DEM: standard error of η12/η12_SS)', '1', 'GW 1e-9, DEM none', ['gw', 'dem'], 'number'],
+  ['dem.n', 'Particles N (or auto, with a tolerance)', 'count', '2000', ['dem'], 'integer-or-auto'],
   ['dem.size_ratio', 'Radius ratio', '1', '1.4', ['dem'], 'number'],
   ['dem.mu', 'Friction μ', '1', '0.5', ['dem'], 'number'],
   ['dem.seed', 'Seed', '', '1', ['dem'], 'integer'],
   ['dem.replicas', 'Replicas', 'count', '1', ['dem'], 'integer'],
+  ['dem.max_replicas', 'Most replicas a tolerance may add', 'count', '16', ['dem'], 'integer'],
+  ['dem.n_start', 'First size of N = auto', 'count', '250', ['dem'], 'integer'],
+  ['dem.max_n', 'Largest size of N = auto', 'count', '2000', ['dem'], 'integer'],
   ['dem.lubrication', 'Lubrication', '', 'full', ['dem'], 'select', { options: ['', 'full', 'normal'] }],
   ['dem.kn', 'Normal stiffness kn', 'F0/a', '1e4', ['dem'], 'number'],
   ['dem.kt', 'Tangential stiffness kt', 'F0/a', '5e3', ['dem'], 'number'],
@@ -127,6 +133,46 @@ export function strokeCheck(spec) {
   return ['x', 'z'].map((name, axis) => ({ axis: name, ...worst[axis], stroke, fits: worst[axis].span <= stroke * (1 + 1e-12) }));
 }
 
+const fmt = (x, digits = 3) => Number(x).toPrecision(digits).replace(/\.?0+e/, 'e').replace(/e\+?/, '×10^');
+
+/// Seconds as the rheologist reads them: s, min, h, days.
+export function duration(s) {
+  if (!(s >= 0)) return '—';
+  if (s < 1) return `${(s * 1e3).toFixed(0)} ms`;
+  if (s < 120) return `${s.toFixed(1)} s`;
+  if (s < 7200) return `${(s / 60).toFixed(1)} min`;
+  if (s < 172800) return `${(s / 3600).toFixed(1)} h`;
+  return `${(s / 86400).toFixed(1)} days`;
+}
+
+function bytes(b) {
+  if (b < 1 << 20) return `${(b / 1024).toFixed(0)} KiB`;
+  if (b < 1 << 30) return `${(b / (1 << 20)).toFixed(1)} MiB`;
+  return `${(b / (1 << 30)).toFixed(2)} GiB`;
+}
+
+/// The lines of an estimate (`POST /api/v1/estimate`'s answer).
+function describeEstimate(r) {
+  const { expected: x, bound: b } = r.estimate;
+  const lines = [];
+  if (x.particles.length) {
+    lines.push(el('span', { id: 'cost-particle-steps', 'data-value': String(x.particle_steps) },
+      `${fmt(x.particle_steps)} particle-steps (N = ${x.particles.join(' then ')}, ${x.replicas} replica${x.replicas === 1 ? '' : 's'}, ${x.tracks} tracks, ${fmt(x.steps)} steps)`));
+  }
+  lines.push(el('span', { id: 'cost-cpu' }, `${x.cpu_hours < 0.01 ? `${(x.cpu_hours * 3600).toPrecision(2)} CPU s` : `${x.cpu_hours.toPrecision(3)} CPU h`}`));
+  if (x.memory_bytes > 0) lines.push(el('span', {}, `memory ≈ ${bytes(x.memory_bytes)}`));
+  lines.push(el('span', { id: 'cost-wall' }, `wall time here ≈ ${duration(x.wall_s)} alone, ${duration(x.wall_s_busy)} with every worker busy`));
+  if (x.cluster_wall_s != null) lines.push(el('span', {}, `on the cluster ≈ ${duration(x.cluster_wall_s)} (${x.cluster_core_hours.toPrecision(3)} core-h billed)`));
+  if (b.particle_steps > x.particle_steps * (1 + 1e-9) || b.cpu_hours > x.cpu_hours * (1 + 1e-9)) {
+    lines.push(el('span', { id: 'cost-bound' }, `at most ${fmt(b.particle_steps)} particle-steps, ${b.cpu_hours.toPrecision(3)} CPU h, ${duration(b.wall_s)} (${b.replicas} replicas${b.particles.length > 1 ? `, N up to ${b.particles.at(-1)}` : ''})`));
+  }
+  const out = [el('ul', {}, ...lines.map((l) => el('li', {}, l)))];
+  if (r.refused.length) {
+    out.push(el('p', { class: 'field-error', id: 'cost-refused' }, `This server would refuse it: ${r.refused.map((x) => x.message).join('; ')}`));
+  }
+  return out;
+}
+
 function setPath(obj, path, value) {
   const keys = path.split('.');
   let o = obj;
@@ -156,7 +202,7 @@ export function newJobView(root) {
       const titles = { job: 'Job', protocol: 'Protocol', gw: 'GW model parameters', output: 'Output strains', dem: 'Particle simulation', instrument: 'Instrument (cross rheometer)', instrument_profile: 'Instrument exports', sample: 'Sample', operator: 'Run' };
       if (titles[block] && !(block === 'job' && path !== 'label')) form.append(el('h2', { 'data-kinds': kinds.join(' ') }, titles[block]));
     }
-    if (path === 'tolerance') form.append(el('h2', { 'data-kinds': 'gw' }, 'Accuracy'));
+    if (path === 'tolerance') form.append(el('h2', { 'data-kinds': 'gw dem' }, 'Accuracy'));
     const id = idOf(path);
     const err = el('p', { class: 'field-error', id: `${id}-error`, role: 'alert' });
     errors.set(path, err);
@@ -206,6 +252,8 @@ export function newJobView(root) {
   }
   const stroke = el('div', { id: 'stroke-check', class: 'card', 'data-kinds': 'experiment', 'aria-live': 'polite' });
   form.append(stroke);
+  const cost = el('div', { id: 'cost-estimate', class: 'card', 'data-kinds': 'gw dem', 'aria-live': 'polite' });
+  form.append(cost);
   const submitButton = el('button', { type: 'submit', id: 'submit-job' }, 'Submit job');
   form.append(general, el('div', { class: 'row' }, submitButton,
     el('button', { type: 'button', class: 'secondary', onclick: () => { json.value = JSON.stringify(collect().spec, null, 2); jsonBox.open = true; } }, 'Show as JSON')));
@@ -261,7 +309,43 @@ export function newJobView(root) {
   }
   form.addEventListener('input', updateStroke);
   form.addEventListener('change', updateStroke);
+
+  // The cost estimate, asked 400 ms after the last keystroke; an answer to an older spec
+  // than the latest asked is dropped.
+  let costTimer = null;
+  let costAsked = 0;
+  function scheduleEstimate() {
+    clearTimeout(costTimer);
+    costTimer = setTimeout(updateEstimate, 400);
+  }
+  async function updateEstimate() {
+    if (kind === 'experiment') return;
+    const { spec, local } = collect();
+    const asked = ++costAsked;
+    const title = el('strong', {}, 'Estimated cost: ');
+    if (local.length) {
+      cost.dataset.state = 'waiting';
+      cost.replaceChildren(title, `waiting for readable values (${local.map((l) => l.field).join(', ')})`);
+      return;
+    }
+    try {
+      const r = await postJSON('/api/v1/estimate', spec);
+      if (asked !== costAsked) return;
+      cost.dataset.state = r.refused.length ? 'refused' : 'ok';
+      cost.replaceChildren(title, ...describeEstimate(r));
+    } catch (err) {
+      if (asked !== costAsked) return;
+      cost.dataset.state = 'invalid';
+      const list = err instanceof Problem ? err.errors : [];
+      cost.replaceChildren(title, list.length ? 'not until the job is valid:' : err.message,
+        el('ul', {}, ...list.map((x) => el('li', { class: 'field-error' }, `${x.field}: ${x.message}`))));
+    }
+  }
+  form.addEventListener('input', scheduleEstimate);
+  form.addEventListener('change', scheduleEstimate);
+  kindSel.addEventListener('change', scheduleEstimate);
   showKind();
+  scheduleEstimate();
   // Kinds this server knows beyond the form's (e.g. experiments once they land), from its
   // OpenAPI document.
   fetch('/api/v1/openapi.json').then((r) => r.json()).then((doc) => {
@@ -280,7 +364,8 @@ export function newJobView(root) {
       else {
         const text = control.value;
         if (text.trim() === '') continue;
-        if (type === 'number' || type === 'integer') r = parseNumber(text, type === 'integer');
+        if (type === 'integer-or-auto' && text.trim() === 'auto') r = { value: 'auto' };
+        else if (type === 'number' || type === 'integer' || type === 'integer-or-auto') r = parseNumber(text, type !== 'number');
         else if (type === 'angles') r = parseAngles(text);
         else if (type === 'list-number') r = parseList(text, false);
         else if (type === 'list-text') r = { value: text.split(',').map((s) => s.trim()).filter(Boolean) };

@@ -92,7 +92,8 @@ test('an invalid value is shown next to its field, from the form and from the se
   await page.goto(`${server.base}/#/new`);
   await page.fill('#field-gw-beta', 'abc');
   let posted = false;
-  const onRequest = (r) => { if (r.method() === 'POST') posted = true; };
+  // (The form's cost estimate posts to /api/v1/estimate as it is typed: not a submission.)
+  const onRequest = (r) => { if (r.method() === 'POST' && r.url().endsWith('/api/v1/jobs')) posted = true; };
   page.on('request', onRequest);
   await page.click('#submit-job');
   await page.waitForSelector('#field-gw-beta-error:not(:empty)');

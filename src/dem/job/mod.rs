@@ -22,6 +22,7 @@
 //! module: the rounds of replicas, the thread pool that runs their tracks, and the outcome.
 
 mod ensemble;
+mod size;
 mod track;
 
 use std::collections::HashMap;
@@ -38,13 +39,14 @@ use crate::job::plan::{DemPlan, Track};
 use crate::series::Point;
 use ensemble::{Ensemble, SteadyState};
 pub use ensemble::{ViscosityParts, ensemble_point};
+pub use size::{SizeComparison, SizeRun, SizeStudy};
 pub use track::{Sample, Start, TrackContext, TrackEnd, TrackSink, run_track};
 
 /// Pairs closer than this reduced gap enter the fabric (the paper's ε_c = 0.05).
 pub const FABRIC_GAP: f64 = 0.05;
 
 /// How the simulation was done and how far to trust it.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DemAccuracy {
     pub method: &'static str,
     pub particles: usize,
@@ -77,6 +79,10 @@ pub struct DemAccuracy {
     pub eta12_ss_err_replicas: Option<f64>,
     /// Tracks (preshears, branches) restored from a checkpoint rather than recomputed.
     pub resumed_tracks: usize,
+    /// `dem.n: "auto"`: the sizes run, their comparisons, and which of statistical error
+    /// and finite size limited the result ([`size`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub size: Option<Box<SizeStudy>>,
 }
 
 #[derive(Debug, Clone)]
@@ -225,6 +231,20 @@ pub fn solve(
     observer: &mut dyn Observer,
     resume: &HashMap<String, Vec<u8>>,
 ) -> Result<DemOutcome, DemError> {
+    match plan.auto_size {
+        // `dem.n: "auto"`: size after size, each one a whole run ([`size`]).
+        Some(auto) => size::solve_sized(plan, auto, spec_hash, observer, resume),
+        None => solve_fixed(plan, spec_hash, observer, resume),
+    }
+}
+
+/// [`solve`] at the plan's one size.
+fn solve_fixed(
+    plan: &DemPlan,
+    spec_hash: &str,
+    observer: &mut dyn Observer,
+    resume: &HashMap<String, Vec<u8>>,
+) -> Result<DemOutcome, DemError> {
     let tracks = Tracks {
         context: TrackContext::new(plan, spec_hash)?,
         resume,
@@ -345,6 +365,7 @@ fn outcome(context: &TrackContext, ensemble: &Ensemble, replicas: u32) -> DemOut
             eta12_ss_err_blocks: combined_block_error(&steady),
             eta12_ss_err_replicas: err_replicas,
             resumed_tracks: ensemble.resumed_tracks,
+            size: None,
         },
         stopped,
         ensemble: if presheared {
