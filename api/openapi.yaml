@@ -103,6 +103,72 @@ paths:
       security:
       - bearer: []
       - cookie: []
+  /api/v1/estimate:
+    post:
+      tags:
+      - jobs
+      summary: Estimate a job's cost without creating it.
+      operationId: estimate_job
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/JobSpec'
+        required: true
+      responses:
+        '200':
+          description: 'The estimate (`refused` lists the limits it passes: submitting it would answer 422)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/EstimateView'
+        '400':
+          description: Malformed JSON
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: Body too large
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: The job breaks a rule; `errors` names the fields
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
   /api/v1/events:
     get:
       tags:
@@ -1866,6 +1932,21 @@ components:
       description: |-
         How contacting pairs are damped: `"frozen_lubrication"` (Mari et al. 2014, default) or
         `{"relaxation_time": τ_n}` (LF_DEM's dashpot, c_n = 4 kn τ_n).
+    CostLimits:
+      type: object
+      description: |-
+        The cost limits of this server (`serve --max-job-particle-strain`,
+        `--max-job-memory-bytes`).
+      required:
+      - max_job_particle_strain
+      - max_job_memory_bytes
+      properties:
+        max_job_memory_bytes:
+          type: number
+          format: double
+        max_job_particle_strain:
+          type: number
+          format: double
     CreatedToken:
       allOf:
       - $ref: '#/components/schemas/TokenRecord'
@@ -1928,6 +2009,12 @@ components:
           type: number
           format: double
           description: Largest displacement per time step, units of the small radius.
+        max_n:
+          type:
+          - integer
+          - 'null'
+          description: '`n: "auto"`: the largest size it may grow to (default 2000).'
+          minimum: 0
         max_replicas:
           type: integer
           format: int32
@@ -1938,8 +2025,16 @@ components:
           format: double
           description: Friction coefficient μ.
         n:
-          type: integer
-          description: Number of particles.
+          $ref: '#/components/schemas/ParticleCount'
+          description: |-
+            Number of particles, or `"auto"` with a `tolerance`: run `n_start`, then twice as
+            many, and grow only while the finite-size shift between two sizes exceeds the
+            tolerance, up to `max_n` (docs/job-schema.md, "The size a tolerance needs").
+        n_start:
+          type:
+          - integer
+          - 'null'
+          description: '`n: "auto"`: the first size (default 250).'
           minimum: 0
         output_every_strain:
           type: number
@@ -1983,6 +2078,57 @@ components:
       - utf8-bom
       - utf16-le
       - utf16-be
+    Estimate:
+      type: object
+      description: The estimate of one job.
+      required:
+      - points
+      - expected
+      - bound
+      - reused_tracks
+      - calibration
+      properties:
+        bound:
+          $ref: '#/components/schemas/Work'
+          description: |-
+            The most the job can take (a tolerance's `max_replicas`, `"auto"`'s `max_n`): the
+            server's limits are checked against it.
+        calibration:
+          type: string
+          description: The calibration the figures come from.
+        expected:
+          $ref: '#/components/schemas/Work'
+          description: |-
+            What runs first: the replicas asked (or a tolerance's pilot), the first two sizes of
+            `dem.n: "auto"`.
+        points:
+          type: number
+          format: double
+          description: Points the job stores (every angle's outputs, the preshear's for a simulation).
+        reused_tracks:
+          type: integer
+          description: Tracks left out because they are derived or reused (`accuracy.reused` says which).
+          minimum: 0
+    EstimateView:
+      type: object
+      description: A spec's estimate and whether this server would take it.
+      required:
+      - estimate
+      - refused
+      - limits
+      properties:
+        estimate:
+          $ref: '#/components/schemas/Estimate'
+        limits:
+          $ref: '#/components/schemas/CostLimits'
+          description: This server's limits the estimate is checked against.
+        refused:
+          type: array
+          items:
+            $ref: '#/components/schemas/LimitBreach'
+          description: |-
+            The limits the job passes, if any: submitting it would be refused (422) with the
+            same message. Empty: within every limit.
     Failure:
       type: object
       description: Why a job failed, machine readable (`reason`) and for people (`message`).
@@ -2323,6 +2469,13 @@ components:
           oneOf:
           - $ref: '#/components/schemas/Failure'
           - type: 'null'
+        estimate:
+          type:
+          - object
+          - 'null'
+          description: |-
+            The cost estimated at submission (`job::cost::Estimate`; none for jobs stored
+            before estimates existed).
         finished_at:
           type:
           - integer
@@ -2495,12 +2648,20 @@ components:
         required:
         - links
         properties:
+          eta_from:
+            type:
+            - string
+            - 'null'
+            description: 'Where `eta_s` comes from: `"measured rate"` or `"estimate"`.'
           eta_s:
             type:
             - number
             - 'null'
             format: double
-            description: Estimated seconds to completion, from progress so far (running jobs).
+            description: |-
+              Estimated seconds to completion: for a running job that has progressed, from its
+              own measured rate (elapsed × (1 − progress) / progress); before that, from the
+              estimate made at submission (`estimate.expected.wall_s`).
           links:
             $ref: '#/components/schemas/Links'
       description: A job as the API shows it.
@@ -2512,6 +2673,30 @@ components:
       - dem
       - experiment
       - fit
+    LimitBreach:
+      type: object
+      description: One limit an estimate passes.
+      required:
+      - name
+      - value
+      - estimated
+      - unit
+      - message
+      properties:
+        estimated:
+          type: number
+          format: double
+          description: The estimate's figure (its worst case, `estimate.bound`).
+        message:
+          type: string
+        name:
+          type: string
+          description: The limit's name (the `serve` option without `--`, with `_`).
+        unit:
+          type: string
+        value:
+          type: number
+          format: double
     Links:
       type: object
       description: Links of a job's resources.
@@ -2568,6 +2753,15 @@ components:
             type: number
             format: double
       additionalProperties: false
+    ParticleCount:
+      oneOf:
+      - type: integer
+        description: number of particles
+        minimum: 1
+      - type: string
+        description: 'with a tolerance: n_start, then doubled while the finite-size shift exceeds it, up to max_n'
+        enum:
+        - auto
     PolarGrid:
       type: object
       description: A whole map.
@@ -2777,6 +2971,17 @@ components:
           type: array
           items:
             $ref: '#/components/schemas/ProblemField'
+        estimate:
+          type:
+          - object
+          - 'null'
+          description: |-
+            A job refused for its cost: the estimate (`job::cost::Estimate`, as in the 201
+            response) and the limit it passed (`{name, value, estimated, unit}`).
+        limit:
+          type:
+          - object
+          - 'null'
         status:
           type: integer
           format: int32
@@ -3390,6 +3595,77 @@ components:
           - $ref: '#/components/schemas/TokenRecord'
             description: The token used (none in the single-user mode).
           - type: 'null'
+    Work:
+      type: object
+      description: The work of one scenario (expected or worst case).
+      required:
+      - particles
+      - replicas
+      - tracks
+      - steps
+      - particle_steps
+      - particle_strain
+      - cpu_hours
+      - memory_bytes
+      - wall_s
+      - wall_s_busy
+      properties:
+        cluster_core_hours:
+          type:
+          - number
+          - 'null'
+          format: double
+        cluster_wall_s:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: |-
+            On the Slurm cluster (executor slurm only), seconds, and the core-hours billed
+            (cpus-per-task × the tasks' time).
+        cpu_hours:
+          type: number
+          format: double
+          description: CPU time over every core, hours.
+        memory_bytes:
+          type: number
+          format: double
+          description: Peak memory of the replicas held at once, bytes.
+        particle_steps:
+          type: number
+          format: double
+          description: Σ particles × steps.
+        particle_strain:
+          type: number
+          format: double
+          description: Σ particles × strain (the unit of `serve --max-job-particle-strain`).
+        particles:
+          type: array
+          items:
+            type: integer
+            minimum: 0
+          description: Particle counts run, in order (one unless `dem.n` is `"auto"`; empty for models).
+        replicas:
+          type: integer
+          format: int32
+          description: Replicas per size.
+          minimum: 0
+        steps:
+          type: number
+          format: double
+          description: Time steps over every track.
+        tracks:
+          type: integer
+          description: Tracks simulated (preshears and branches, over every size).
+          minimum: 0
+        wall_s:
+          type: number
+          format: double
+          description: On this server, the job alone on every core, seconds.
+        wall_s_busy:
+          type: number
+          format: double
+          description: On this server with every worker busy (about cores/workers cores for this job).
   securitySchemes:
     bearer:
       type: http
