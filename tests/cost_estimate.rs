@@ -71,9 +71,17 @@ async fn the_estimate_is_in_the_201_the_record_and_the_estimate_endpoint() {
     let (st, small) = est(spec.clone()).await;
     assert_eq!(st, 200, "{small}");
     let (_, large) = est(dem(240, 2)).await;
-    let ps = |v: &Value| v["estimate"]["expected"]["particle_strain"].as_f64().unwrap();
+    let ps = |v: &Value| {
+        v["estimate"]["expected"]["particle_strain"]
+            .as_f64()
+            .unwrap()
+    };
     assert!((ps(&large) / ps(&small) - 4.0).abs() < 1e-9);
-    let steps = |v: &Value| v["estimate"]["expected"]["particle_steps"].as_f64().unwrap();
+    let steps = |v: &Value| {
+        v["estimate"]["expected"]["particle_steps"]
+            .as_f64()
+            .unwrap()
+    };
     assert!(steps(&large) > 4.0 * steps(&small));
     assert!(small["refused"].as_array().unwrap().is_empty());
     assert!(small["estimate"]["expected"]["cpu_hours"].as_f64().unwrap() > 0.0);
@@ -121,7 +129,10 @@ async fn a_job_above_a_limit_is_refused_naming_the_estimate_and_the_limit() {
     assert_eq!(p["limit"]["value"], 1e4);
     let estimated = p["limit"]["estimated"].as_f64().unwrap();
     assert!((estimated - 1e5).abs() < 1e-6, "{estimated}");
-    assert_eq!(p["estimate"]["bound"]["particle_strain"], p["limit"]["estimated"]);
+    assert_eq!(
+        p["estimate"]["bound"]["particle_strain"],
+        p["limit"]["estimated"]
+    );
     assert_eq!(p["estimate"]["bound"]["particles"], json!([100_000]));
     // The estimate endpoint says the same without refusing to answer.
     let r = s
@@ -148,12 +159,18 @@ fn auto_size_without_a_tolerance_is_refused_naming_the_field() {
     let mut fixed = dem(60, 1);
     fixed["dem"]["max_n"] = json!(500);
     let err = job::from_value(fixed).unwrap_err().to_string();
-    assert!(err.contains("dem.max_n: only with dem.n: \"auto\""), "{err}");
+    assert!(
+        err.contains("dem.max_n: only with dem.n: \"auto\""),
+        "{err}"
+    );
     spec["tolerance"] = json!(0.05);
     spec["dem"]["n_start"] = json!(100);
     spec["dem"]["max_n"] = json!(150);
     let err = job::from_value(spec).unwrap_err().to_string();
-    assert!(err.contains("dem.max_n: 150 is below twice dem.n_start (100)"), "{err}");
+    assert!(
+        err.contains("dem.max_n: 150 is below twice dem.n_start (100)"),
+        "{err}"
+    );
     // Not a number, not "auto": a type error at the field.
     let mut word = dem(60, 1);
     word["dem"]["n"] = json!("many");
@@ -189,7 +206,10 @@ fn auto_size_reports_its_sizes_and_decides_by_the_rule_it_states() {
         assert_eq!(c["from_n"], from["n"]);
         assert_eq!(c["to_n"], to["n"]);
         // The η12_SS shift from the reported values and errors.
-        let (ea, eb) = (from["eta12_ss"].as_f64().unwrap(), to["eta12_ss"].as_f64().unwrap());
+        let (ea, eb) = (
+            from["eta12_ss"].as_f64().unwrap(),
+            to["eta12_ss"].as_f64().unwrap(),
+        );
         let (sa, sb) = (
             from["eta12_ss_err"].as_f64().unwrap(),
             to["eta12_ss_err"].as_f64().unwrap(),
@@ -197,10 +217,19 @@ fn auto_size_reports_its_sizes_and_decides_by_the_rule_it_states() {
         let diff = (eb - ea).abs() / eb;
         let err = (sa * sa + sb * sb).sqrt() / eb;
         let close = |x: f64, y: f64| (x - y).abs() <= 1e-12 * y.abs().max(1e-12);
-        assert!(close(c["eta12_ss_difference"].as_f64().unwrap(), diff), "{c}");
-        assert!(close(c["eta12_ss_difference_err"].as_f64().unwrap(), err), "{c}");
+        assert!(
+            close(c["eta12_ss_difference"].as_f64().unwrap(), diff),
+            "{c}"
+        );
+        assert!(
+            close(c["eta12_ss_difference_err"].as_f64().unwrap(), err),
+            "{c}"
+        );
         let ss_shift = (diff - err).max(0.0);
-        assert!(close(c["eta12_ss_shift"].as_f64().unwrap(), ss_shift), "{c}");
+        assert!(
+            close(c["eta12_ss_shift"].as_f64().unwrap(), ss_shift),
+            "{c}"
+        );
         let shift = ss_shift.max(c["points_shift"].as_f64().unwrap());
         assert!(close(c["shift"].as_f64().unwrap(), shift), "{c}");
         // The rule: grow iff the shift exceeds the tolerance and a larger size is allowed.
@@ -219,14 +248,19 @@ fn auto_size_reports_its_sizes_and_decides_by_the_rule_it_states() {
     );
     // Which of the two limited: the larger of the last shift and the statistical error.
     let last_shift = comparisons.last().unwrap()["shift"].as_f64().unwrap();
-    let statistical = sizes.last().unwrap()["max_relative_error"].as_f64().unwrap();
+    let statistical = sizes.last().unwrap()["max_relative_error"]
+        .as_f64()
+        .unwrap();
     let expected = if last_shift >= statistical {
         "finite size"
     } else {
         "statistical error"
     };
     assert_eq!(size["limited_by"], expected);
-    assert_eq!(size["finite_size_met"].as_bool().unwrap(), last_shift <= tol);
+    assert_eq!(
+        size["finite_size_met"].as_bool().unwrap(),
+        last_shift <= tol
+    );
     // Steps are over every size.
     let steps: u64 = sizes.iter().map(|s| s["steps"].as_u64().unwrap()).sum();
     assert_eq!(a["steps"].as_u64().unwrap(), steps);

@@ -49,12 +49,7 @@ pub struct LimitBreach {
 
 /// The estimate of a validated job on this server.
 pub(super) fn of(state: &AppState, spec: &Job) -> Estimate {
-    cost::estimate(
-        spec.plan(),
-        None,
-        &state.queue.machine(),
-        &Reuse::default(),
-    )
+    cost::estimate(spec.plan(), None, &state.queue.machine(), &Reuse::default())
 }
 
 /// The limits `estimate` passes.

@@ -132,7 +132,15 @@ pub fn bench_cost(c: &bench::CostBench) -> ExitCode {
     let ok = worst <= 2.0;
     println!(
         "\nworst CPU ratio (estimate / measured, or its inverse): {worst:.2}: {}",
-        if ok { "within a factor 2" } else { "OUTSIDE a factor 2" }
+        if ok {
+            "within a factor 2"
+        } else {
+            "OUTSIDE a factor 2"
+        }
     );
-    if ok { ExitCode::SUCCESS } else { ExitCode::FAILURE }
+    if ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    }
 }

@@ -267,8 +267,7 @@ pub fn estimate(
             Estimate {
                 points: d.preshear_outputs.len() as f64
                     + angles as f64 * d.branch_outputs.len() as f64,
-                reused_tracks: derived * most as usize
-                    + reuse.stored_preshears.min(most) as usize,
+                reused_tracks: derived * most as usize + reuse.stored_preshears.min(most) as usize,
                 expected,
                 bound,
                 calibration,
@@ -439,7 +438,10 @@ mod tests {
         assert_eq!(d.points, c.points);
         // CPU grows like N^b per step, so N^(1+b)... per particle-step like N^b.
         let ratio = d.bound.cpu_hours / c.bound.cpu_hours;
-        assert!((ratio - 2f64.powf(CALIBRATION.pcg_exponent)).abs() < 1e-9, "{ratio}");
+        assert!(
+            (ratio - 2f64.powf(CALIBRATION.pcg_exponent)).abs() < 1e-9,
+            "{ratio}"
+        );
     }
 
     #[test]
@@ -512,9 +514,11 @@ mod tests {
 
     #[test]
     fn a_tolerance_bounds_at_its_max_replicas() {
-        let p = plan(serde_json::json!({"kind": "dem", "phi": 0.55, "tolerance": 0.01,
+        let p = plan(
+            serde_json::json!({"kind": "dem", "phi": 0.55, "tolerance": 0.01,
             "protocol": {"preshear": {"strain": 1.0}, "theta_deg": [90], "strain": 1.0},
-            "dem": {"n": 100, "replicas": 1, "max_replicas": 8}}));
+            "dem": {"n": 100, "replicas": 1, "max_replicas": 8}}),
+        );
         let c = cost(&p);
         assert_eq!(c.expected.replicas, 2);
         assert_eq!(c.bound.replicas, 8);

@@ -274,7 +274,10 @@ fn dem_packing(spec: &JobSpec, d: &DemParams, phi_ok: bool, r: &mut Rules) {
             count(r, "dem.n", n);
             for (path, v) in [("dem.n_start", d.n_start), ("dem.max_n", d.max_n)] {
                 if v.is_some() {
-                    r.fail(path, "only with dem.n: \"auto\" (a fixed dem.n is the size)");
+                    r.fail(
+                        path,
+                        "only with dem.n: \"auto\" (a fixed dem.n is the size)",
+                    );
                 }
             }
         }

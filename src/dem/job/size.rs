@@ -132,7 +132,10 @@ fn compare(
     a: (&DemOutcome, &[Vec<Point>], usize),
     b: (&DemOutcome, &[Vec<Point>], usize),
 ) -> SizeComparison {
-    let (ea, eb) = (a.0.eta12_ss.unwrap_or(f64::NAN), b.0.eta12_ss.unwrap_or(f64::NAN));
+    let (ea, eb) = (
+        a.0.eta12_ss.unwrap_or(f64::NAN),
+        b.0.eta12_ss.unwrap_or(f64::NAN),
+    );
     let (sa, sb) = (ss_err(a.0).unwrap_or(0.0), ss_err(b.0).unwrap_or(0.0));
     let difference = (eb - ea).abs() / eb.abs();
     let difference_err = sa.hypot(sb) / eb.abs();
