@@ -135,7 +135,9 @@ pub async fn estimate_job(
         .map_err(|e| ApiError::Malformed(format!("the body is not UTF-8: {e}")))?;
     // A fit's target is read from the store, as at submission.
     let resolved = super::fit::resolve(&state, &caller, text).await?;
-    let spec = job::parse(resolved.as_deref().unwrap_or(text))?;
+    let mut spec = job::parse(resolved.as_deref().unwrap_or(text))?;
+    crate::dem::initial::confine(&mut spec, &state.limits.initial_states)
+        .map_err(super::jobs::initial_refused)?;
     let estimate = of(&state, &spec);
     let refused = breaches(&state.limits, &estimate);
     Ok((
