@@ -23,6 +23,7 @@ async fn job(store: &Store) -> String {
         priority: 1,
         status: JobStatus::Queued,
         lab: "local".into(),
+        estimate: None,
         token: None,
         estimated_points: 0,
         max_points: None,

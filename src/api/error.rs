@@ -36,6 +36,14 @@ pub struct Problem {
     /// asked for, the limit.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub quota: Option<QuotaFigures>,
+    /// A job refused for its cost: the estimate (`job::cost::Estimate`, as in the 201
+    /// response) and the limit it passed (`{name, value, estimated, unit}`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Object>)]
+    pub estimate: Option<serde_json::Value>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Object>)]
+    pub limit: Option<serde_json::Value>,
 }
 
 /// The figures of a storage quota a request would pass.
@@ -91,6 +99,14 @@ pub enum ApiError {
         used: i64,
         asked: i64,
         limit: i64,
+    },
+    /// A job whose estimated cost passes a limit (422, the estimate and the limit inside).
+    #[error("{message}")]
+    CostLimit {
+        field: String,
+        message: String,
+        estimate: Box<serde_json::Value>,
+        limit: Box<serde_json::Value>,
     },
 }
 
@@ -167,6 +183,14 @@ impl IntoResponse for ApiError {
                 }),
                 _ => None,
             },
+            estimate: match &self {
+                ApiError::CostLimit { estimate, .. } => Some((**estimate).clone()),
+                _ => None,
+            },
+            limit: match &self {
+                ApiError::CostLimit { limit, .. } => Some((**limit).clone()),
+                _ => None,
+            },
         };
         let body = serde_json::to_vec(&problem).unwrap_or_default();
         let mut response = (status, body).into_response();
@@ -193,7 +217,9 @@ impl ApiError {
     fn status(&self) -> StatusCode {
         match self {
             ApiError::Malformed(_) | ApiError::InvalidParameter { .. } => StatusCode::BAD_REQUEST,
-            ApiError::InvalidJob(_) => StatusCode::UNPROCESSABLE_ENTITY,
+            ApiError::InvalidJob(_) | ApiError::CostLimit { .. } => {
+                StatusCode::UNPROCESSABLE_ENTITY
+            }
             ApiError::NotFound | ApiError::NothingFound(_) => StatusCode::NOT_FOUND,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::Unauthorized(_) => StatusCode::UNAUTHORIZED,
@@ -213,7 +239,7 @@ impl ApiError {
     fn problem_type(&self) -> (&'static str, &'static str) {
         match self {
             ApiError::Malformed(_) => ("malformed-json", "Malformed JSON"),
-            ApiError::InvalidJob(_) => ("invalid-job", "Invalid job"),
+            ApiError::InvalidJob(_) | ApiError::CostLimit { .. } => ("invalid-job", "Invalid job"),
             ApiError::InvalidParameter { .. } => ("invalid-parameter", "Invalid parameter"),
             ApiError::NotFound | ApiError::NothingFound(_) => ("not-found", "Not found"),
             ApiError::Conflict(_) => ("conflict", "Conflict"),
@@ -245,6 +271,7 @@ impl ApiError {
                 message,
                 ..
             }
+            | ApiError::CostLimit { field, message, .. }
             | ApiError::InvalidParameter { field, message } => vec![ProblemField {
                 field: field.clone(),
                 message: message.clone(),
@@ -297,6 +324,8 @@ pub fn rejection(status: StatusCode, field: &str, message: String) -> Response {
             column: None,
         }],
         quota: None,
+        estimate: None,
+        limit: None,
     };
     let mut response = (status, serde_json::to_vec(&problem).unwrap_or_default()).into_response();
     response.headers_mut().insert(

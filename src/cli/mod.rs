@@ -101,6 +101,8 @@ enum Command {
         limits: ServeLimits,
         #[command(flatten)]
         cluster: ClusterArgs,
+        #[command(flatten)]
+        files: Box<ServeFiles>,
     },
     /// Run one track of a simulation job from its folder in the Slurm executor's shared
     /// directory (what each Slurm array task runs; docs/slurm.md).
@@ -394,7 +396,8 @@ enum BenchTarget {
         /// Repetitions of each measurement from the same state (median reported).
         #[arg(long, default_value_t = 3)]
         repeat: usize,
-        /// Solvers: `cholesky`, `pcg:RTOL`, comma separated.
+        /// Solvers: `cholesky`, `pcg:RTOL` (block-Jacobi), `ssor:RTOL[:OMEGA]` (block SSOR,
+        /// ω = 1 by default), comma separated.
         #[arg(
             long,
             value_delimiter = ',',
@@ -404,6 +407,41 @@ enum BenchTarget {
         /// Thread counts; `all` is every core.
         #[arg(long, value_delimiter = ',', default_value = "1,all")]
         threads: Vec<String>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Keep the prepared sheared states in this directory and reuse them (the
+        /// preparation is untimed but takes minutes at N >= 2000).
+        #[arg(long)]
+        state_cache: Option<std::path::PathBuf>,
+        /// Build each N larger than this by repeating this N's sheared state 2 x 2 x 2
+        /// (N must be it times a power of 8).
+        #[arg(long)]
+        tile_from: Option<usize>,
+        /// Skip the time-step error (three more windows per N).
+        #[arg(long)]
+        no_step_error: bool,
+    },
+    /// The cost estimate (`job::cost`) against whole DEM jobs: each N's job is estimated,
+    /// run once, and the estimated steps, CPU and wall time printed beside the measured
+    /// ones with their ratios; fails (exit 1) if a CPU ratio is outside [1/2, 2]
+    /// (docs/benchmarks.md, "Cost estimate").
+    Cost {
+        /// Particle numbers, comma separated.
+        #[arg(long, value_delimiter = ',', default_value = "100,200,400")]
+        n: Vec<usize>,
+        #[arg(long, default_value_t = 0.55)]
+        phi: f64,
+        /// Preshear strain from the packing.
+        #[arg(long, default_value_t = 1.0)]
+        preshear: f64,
+        /// Angles, comma separated.
+        #[arg(long, value_delimiter = ',', default_value = "0,90")]
+        theta_deg: Vec<f64>,
+        /// Strain after the rotation.
+        #[arg(long, default_value_t = 0.25)]
+        strain: f64,
+        #[arg(long, default_value_t = 1)]
+        replicas: u32,
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
@@ -455,8 +493,22 @@ pub fn main() -> ExitCode {
             auth,
             limits,
             cluster,
+            files,
         } => {
             let mut queue = queue_config(workers, lease_secs, grace_secs);
+            let initial_states = match shearlab::dem::initial::InitialStates::confined(
+                files.initial_states_dir.as_deref(),
+                files.max_initial_state_bytes,
+            ) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("error: --initial-states-dir: {e}");
+                    return ExitCode::from(EXIT_INVALID);
+                }
+            };
+            queue.initial_states = initial_states.clone();
+            let mut limits = limits.into_limits();
+            limits.initial_states = initial_states;
             queue.executor = match cluster.executor() {
                 Ok(e) => e,
                 Err(e) => {
@@ -468,8 +520,11 @@ pub fn main() -> ExitCode {
                 addr,
                 db,
                 queue,
-                limits: limits.into_limits(),
+                limits,
                 auth,
+                store: shearlab::store::StoreOptions {
+                    max_pages: files.max_db_pages,
+                },
             })
         }
         Command::Track {
@@ -521,6 +576,23 @@ pub fn main() -> ExitCode {
 fn bench(what: BenchTarget) -> ExitCode {
     match what {
         BenchTarget::Gw { repeat } => bench::bench_gw(repeat),
+        BenchTarget::Cost {
+            n,
+            phi,
+            preshear,
+            theta_deg,
+            strain,
+            replicas,
+            seed,
+        } => bench::bench_cost(&shearlab::bench::CostBench {
+            ns: n,
+            phi,
+            preshear,
+            theta_deg,
+            strain,
+            replicas,
+            seed,
+        }),
         BenchTarget::Dem {
             n,
             phi,
@@ -532,6 +604,9 @@ fn bench(what: BenchTarget) -> ExitCode {
             solvers,
             threads,
             seed,
+            state_cache,
+            tile_from,
+            no_step_error,
         } => {
             let config = bench::parse_dem_bench(&solvers, &threads).map(|(solvers, threads)| {
                 shearlab::bench::DemBench {
@@ -545,6 +620,9 @@ fn bench(what: BenchTarget) -> ExitCode {
                     solvers,
                     threads,
                     seed,
+                    state_cache,
+                    tile_from,
+                    step_error: !no_step_error,
                 }
             });
             match config.and_then(|c| bench::bench_dem(&c)) {
@@ -583,6 +661,22 @@ struct ServeLimits {
     /// Bytes of upload files a lab may store, unless its own setting says otherwise.
     #[arg(long, env = "SHEARLAB_LAB_MAX_UPLOAD_BYTES", default_value_t = Limits::default().lab_max_upload_bytes)]
     lab_max_upload_bytes: i64,
+}
+
+/// The files `serve` reads and writes beyond its requests.
+#[derive(clap::Args)]
+struct ServeFiles {
+    /// Directory of initial states a job's `dem.initial` may name (relative to it; no way
+    /// out through `..` or symlinks). Without it, jobs from the API cannot read files.
+    #[arg(long, env = "SHEARLAB_INITIAL_STATES_DIR")]
+    initial_states_dir: Option<PathBuf>,
+    /// Largest `dem.initial` file read, bytes (at most 1 GiB).
+    #[arg(long, env = "SHEARLAB_MAX_INITIAL_STATE_BYTES", default_value_t = shearlab::dem::initial::DEFAULT_MAX_BYTES)]
+    max_initial_state_bytes: u64,
+    /// Cap on the database file, in pages of 4096 bytes (SQLite's `max_page_count`): a
+    /// disk quota for the store; writes past it fail as on a full disk (docs/operations.md).
+    #[arg(long, env = "SHEARLAB_MAX_DB_PAGES")]
+    max_db_pages: Option<u64>,
 }
 
 impl ServeLimits {

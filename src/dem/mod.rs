@@ -5,13 +5,15 @@
 //! Modules: [`lubrication`], the pair resistance coefficients and the
 //! 12×12 pair blocks of the resistance matrix (dense, and in the compact form the solver
 //! uses); [`lees_edwards`], the periodic box with a
-//! two-component shift; [`cells`], neighbour search; [`rng`], the seeded generator;
+//! two-component shift; [`cells`], neighbour search (cell list, and the Verlet list kept
+//! between searches); [`rng`], the seeded generator;
 //! [`packing`], seeded bidisperse packings with overlap removal; [`resistance`], the
 //! resistance matrix and strain forces; [`linalg`], the block linear algebra (the
-//! block-Jacobi preconditioned conjugate gradient on an operator, the compact row
+//! block-SSOR and block-Jacobi preconditioned conjugate gradients on an operator, the compact row
 //! product, deterministic parallel loops); [`cholesky`], the sparse Cholesky alternative
 //! (faer); [`solver`], the choice between them per step; [`contact`], springs
-//! with Coulomb friction; [`stress`], lubrication stresslets; [`lfdem`], the reference code's
+//! with Coulomb friction; [`stress`], lubrication stresslets; [`initial`], which state files a
+//! runner may read and the bounded read; [`lfdem`], the reference code's
 //! configuration files and binary restart states; [`simulation`], predictor–corrector time
 //! stepping with lubrication, drag, contact springs, Coulomb friction and dashpots, and shear
 //! rotation; [`stiffness`], the `"auto"` stiffness tuning; [`job`], a `"kind": "dem"` job:
@@ -23,6 +25,7 @@
 pub mod cells;
 pub mod cholesky;
 pub mod contact;
+pub mod initial;
 pub mod job;
 pub mod lees_edwards;
 pub mod lfdem;

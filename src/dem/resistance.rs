@@ -99,12 +99,46 @@ impl Hydrodynamics {
 /// How the resistance system R 𝒰 = F is solved (see docs/dem-engine.md, "Linear solver").
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum LinearSolver {
-    /// Block-Jacobi preconditioned conjugate gradient to ‖F − R𝒰‖ ≤ rel_tol ‖F‖,
-    /// warm-started from the previous solution. `None`: the tolerance follows the time
-    /// step, [`step_tolerance`].
-    Pcg { rel_tol: Option<f64> },
+    /// Preconditioned conjugate gradient to ‖F − R𝒰‖ ≤ rel_tol ‖F‖, warm-started from the
+    /// previous solution. `None`: the tolerance follows the time step, [`step_tolerance`].
+    Pcg {
+        rel_tol: Option<f64>,
+        preconditioner: Preconditioner,
+    },
     /// Sparse Cholesky (faer), symbolic analysis reused while the pair pattern holds.
     Cholesky,
+}
+
+/// The conjugate gradient's preconditioner (docs/dem-engine.md, "Linear solver", for what
+/// each costs and gains).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Preconditioner {
+    /// The inverses of the 6×6 diagonal blocks (the loops split across threads beyond
+    /// ≈ 4000 particles).
+    BlockJacobi,
+    /// Block SSOR(ω) in particle order (ω = 1: symmetric Gauss–Seidel), applied with
+    /// Eisenstat's trick ([`crate::dem::linalg::ssor`]); sequential. The default: half the
+    /// iterations of block-Jacobi at ≈ 1.3× the cost of one (ω = 1 measured best).
+    Ssor { omega: f64 },
+}
+
+impl Preconditioner {
+    /// The default, [`Preconditioner::Ssor`] with ω = 1 (symmetric Gauss–Seidel).
+    pub const DEFAULT: Preconditioner = Preconditioner::Ssor { omega: 1.0 };
+}
+
+impl Default for Preconditioner {
+    fn default() -> Self {
+        Preconditioner::DEFAULT
+    }
+}
+
+impl LinearSolver {
+    /// The default conjugate gradient: the step's tolerance and the default preconditioner.
+    pub const PCG: LinearSolver = LinearSolver::Pcg {
+        rel_tol: None,
+        preconditioner: Preconditioner::DEFAULT,
+    };
 }
 
 /// The conjugate gradient's relative residual tied to the accuracy of the time step:
@@ -331,6 +365,11 @@ impl ResistanceMatrix {
 
     pub fn is_empty(&self) -> bool {
         self.diagonal.is_empty()
+    }
+
+    /// The off-diagonal blocks as the product reads them (row by row).
+    pub fn block_rows(&self) -> &BlockRows {
+        &self.rows
     }
 
     /// y = R x, each row gathered from its blocks in pair order.

@@ -39,6 +39,8 @@ pub struct QueueConfig {
     pub grace: Duration,
     /// Where simulations run (this pool, or a Slurm cluster).
     pub executor: executor::Executor,
+    /// Which `dem.initial` files a job may read (checked again when it runs).
+    pub initial_states: crate::dem::initial::InitialStates,
 }
 
 impl Default for QueueConfig {
@@ -48,6 +50,7 @@ impl Default for QueueConfig {
             lease: Duration::from_secs(15),
             grace: Duration::from_secs(10),
             executor: executor::Executor::Local,
+            initial_states: Default::default(),
         }
     }
 }
@@ -132,6 +135,24 @@ impl QueueHandle {
 
     pub fn workers(&self) -> usize {
         self.shared.config.workers + 1
+    }
+
+    /// Where a job would run, for its cost estimate (`job::cost`): this host's cores, the
+    /// general workers, and the cluster's task shape if the executor is Slurm.
+    pub fn machine(&self) -> crate::job::cost::Machine {
+        crate::job::cost::Machine {
+            cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            workers: self.shared.config.workers.max(1),
+            cluster: self
+                .shared
+                .config
+                .executor
+                .slurm()
+                .map(|c| crate::job::cost::Cluster {
+                    cpus_per_task: c.cpus_per_task,
+                    array_parallelism: None,
+                }),
+        }
     }
 
     /// Stop claiming new jobs (the start of a shutdown; running jobs go on).

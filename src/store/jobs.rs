@@ -93,8 +93,11 @@ pub enum FailureReason {
     Jammed,
     /// The engine stopped with an error (a singular state, an unreadable initial file).
     EngineError,
-    /// The service failed around the computation (storage, a crashed task).
+    /// The service failed around the computation (a crashed task).
     Internal,
+    /// The store refused the job's writes (a full disk, the `--max-db-pages` cap, an I/O
+    /// error) after retries; the message says what and where. Points stored before stay.
+    StoreError,
 }
 
 impl FailureReason {
@@ -104,6 +107,7 @@ impl FailureReason {
             FailureReason::Jammed => "jammed",
             FailureReason::EngineError => "engine_error",
             FailureReason::Internal => "internal",
+            FailureReason::StoreError => "store_error",
         }
     }
 }
@@ -117,6 +121,7 @@ impl std::str::FromStr for FailureReason {
             "jammed" => FailureReason::Jammed,
             "engine_error" => FailureReason::EngineError,
             "internal" => FailureReason::Internal,
+            "store_error" => FailureReason::StoreError,
             _ => return Err(StoreError::Corrupt(format!("unknown failure reason {s:?}"))),
         })
     }
@@ -172,6 +177,10 @@ pub struct JobRecord {
     pub lab: String,
     /// Id of the token that submitted it (none: submitted without authentication).
     pub submitted_by: Option<String>,
+    /// The cost estimated at submission (`job::cost::Estimate`; none for jobs stored
+    /// before estimates existed).
+    #[schema(value_type = Option<Object>)]
+    pub estimate: Option<serde_json::Value>,
 }
 
 /// What is needed to create a job.
@@ -199,6 +208,8 @@ pub struct NewJob {
     /// The lab's `max_points` quota to check in the inserting transaction (none: not
     /// checked), so that concurrent submissions cannot overshoot it.
     pub max_points: Option<i64>,
+    /// The cost estimated at submission (JSON of `job::cost::Estimate`).
+    pub estimate: Option<serde_json::Value>,
 }
 
 /// The active-job limits a submission is checked against: its token's own, and its token
@@ -272,6 +283,13 @@ fn record(row: &SqliteRow) -> Result<(i64, JobRecord)> {
             jammed,
             lab: row.try_get("lab")?,
             submitted_by: row.try_get("token_id")?,
+            estimate: match row.try_get::<Option<String>, _>("estimate")? {
+                Some(text) => Some(
+                    serde_json::from_str(&text)
+                        .map_err(|e| StoreError::Corrupt(format!("estimate: {e}")))?,
+                ),
+                None => None,
+            },
         },
     ))
 }
@@ -387,8 +405,8 @@ impl Store {
         }
         let inserted = sqlx::query(
             "INSERT INTO jobs (id, kind, spec, spec_canonical, spec_hash, phi, label, tags, priority, \
-             status, created_at, idempotency_key, lab, token_id, estimated_points) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+             status, created_at, idempotency_key, lab, token_id, estimated_points, estimate) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&id)
         .bind(&job.kind)
@@ -405,6 +423,7 @@ impl Store {
         .bind(&job.lab)
         .bind(job.token.as_ref().map(|b| &b.token_id))
         .bind(job.estimated_points)
+        .bind(job.estimate.as_ref().map(|e| e.to_string()))
         .execute(&mut *tx)
         .await;
         match inserted {
@@ -779,7 +798,8 @@ macro_rules! select {
         concat!(
             "SELECT num, id, kind, status, progress, phi, label, tags, spec_canonical, spec_hash, ",
             "priority, attempts, created_at, started_at, finished_at, wall_s, cpu_s, points, ",
-            "error_reason, error_message, jammed, idempotency_response, lab, token_id FROM jobs ",
+            "error_reason, error_message, jammed, idempotency_response, lab, token_id, estimate ",
+            "FROM jobs ",
             $tail
         )
     };
@@ -809,5 +829,5 @@ const CLAIM: &str = concat!(
     "q.num LIMIT 1) AND status = 'queued' ",
     "RETURNING num, id, kind, status, progress, phi, label, tags, spec_canonical, spec_hash, ",
     "priority, attempts, created_at, started_at, finished_at, wall_s, cpu_s, points, ",
-    "error_reason, error_message, jammed, lab, token_id"
+    "error_reason, error_message, jammed, lab, token_id, estimate"
 );
