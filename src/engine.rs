@@ -4,6 +4,7 @@
 
 use std::collections::HashMap;
 use std::ops::ControlFlow;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use serde::Serialize;
@@ -177,13 +178,28 @@ pub fn run_resuming(
     sink: &mut dyn Sink,
     resume: &HashMap<String, Vec<u8>>,
 ) -> Result<Report, EngineError> {
+    run_until(job, sink, resume, &AtomicBool::new(false))
+}
+
+/// [`run_resuming`] until `stop` is raised (a cancel, a shutdown; from any thread): the
+/// engines look at it inside their long phases — a simulation before every packing
+/// relaxation step and every time step of every track, a model between angles, a fit
+/// between iterations — so the run ends within about one step, whatever the size of the
+/// system, and reports itself [`Report::stopped`] with what it had produced (a
+/// [`Sink::points`] or [`Sink::progress`] `Break` still stops it too).
+pub fn run_until(
+    job: &Job,
+    sink: &mut dyn Sink,
+    resume: &HashMap<String, Vec<u8>>,
+    stop: &AtomicBool,
+) -> Result<Report, EngineError> {
     let wall = Instant::now();
     let cpu = cpu_time::ProcessTime::try_now().ok();
     let ran = match job.plan() {
-        Plan::Gw(plan) => run_model(plan, job.protocol.theta_deg.0.len().max(1), sink)?,
+        Plan::Gw(plan) => run_model(plan, job.protocol.theta_deg.0.len().max(1), sink, stop)?,
         Plan::Experiment(_) => return Err(EngineError::NoEngine),
-        Plan::Dem(plan) => run_simulation(plan, job.hash(), sink, resume)?,
-        Plan::Fit(plan) => run_fit(plan, sink)?,
+        Plan::Dem(plan) => run_simulation(plan, job.hash(), sink, resume, stop)?,
+        Plan::Fit(plan) => run_fit(plan, sink, stop)?,
     };
     let timing = Timing {
         wall_s: wall.elapsed().as_secs_f64(),
@@ -212,6 +228,7 @@ fn run_model(
     plan: &crate::job::GwPlan,
     total_angles: usize,
     sink: &mut dyn Sink,
+    stop: &AtomicBool,
 ) -> Result<Ran, EngineError> {
     let mut angles: Vec<AngleSeries> = Vec::with_capacity(total_angles);
     let mut seq = 0u64;
@@ -237,6 +254,9 @@ fn run_model(
         {
             sink_stopped = true;
         }
+        if stop.load(Ordering::Relaxed) {
+            sink_stopped = true;
+        }
         if sink_stopped {
             ControlFlow::Break(())
         } else {
@@ -260,6 +280,7 @@ fn run_simulation(
     hash: &str,
     sink: &mut dyn Sink,
     resume: &HashMap<String, Vec<u8>>,
+    stop: &AtomicBool,
 ) -> Result<Ran, EngineError> {
     let mut angles: Vec<AngleSeries> = plan
         .theta_deg
@@ -278,7 +299,7 @@ fn run_simulation(
         seq: &mut seq,
         stopped: &mut sink_stopped,
     };
-    let outcome = crate::dem::job::solve(plan, hash, &mut observer, resume)?;
+    let outcome = crate::dem::job::solve(plan, hash, &mut observer, resume, stop)?;
     Ok(Ran {
         angles,
         eta12_ss: outcome.eta12_ss,
@@ -291,11 +312,18 @@ fn run_simulation(
 
 /// A fit: progress per iteration, then the model at the best parameters handed over as a GW
 /// job's series would be.
-fn run_fit(plan: &crate::job::FitPlan, sink: &mut dyn Sink) -> Result<Ran, EngineError> {
+fn run_fit(
+    plan: &crate::job::FitPlan,
+    sink: &mut dyn Sink,
+    stop: &AtomicBool,
+) -> Result<Ran, EngineError> {
     let mut sink_stopped = false;
     let outcome = crate::fit::fit(plan, &mut |p| {
         // The fraction of the iteration cap: an upper bound on what is left.
-        let flow = sink.progress((p.iteration as f64 / p.max_iterations as f64).min(0.99));
+        let mut flow = sink.progress((p.iteration as f64 / p.max_iterations as f64).min(0.99));
+        if stop.load(Ordering::Relaxed) {
+            flow = ControlFlow::Break(());
+        }
         if flow.is_break() {
             sink_stopped = true;
         }

@@ -69,6 +69,10 @@ pub enum ApiError {
     /// `max_upload_bytes`).
     #[error("{message}")]
     InsufficientStorage { quota: String, message: String },
+    /// The response would do more work than one response may (`api::budget`): `field`
+    /// names the parameter that sets its size.
+    #[error("{message}")]
+    OverBudget { field: String, message: String },
 }
 
 impl ApiError {
@@ -148,7 +152,9 @@ impl ApiError {
     fn status(&self) -> StatusCode {
         match self {
             ApiError::Malformed(_) | ApiError::InvalidParameter { .. } => StatusCode::BAD_REQUEST,
-            ApiError::InvalidJob(_) => StatusCode::UNPROCESSABLE_ENTITY,
+            ApiError::InvalidJob(_) | ApiError::OverBudget { .. } => {
+                StatusCode::UNPROCESSABLE_ENTITY
+            }
             ApiError::NotFound | ApiError::NothingFound(_) => StatusCode::NOT_FOUND,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::Unauthorized(_) => StatusCode::UNAUTHORIZED,
@@ -179,6 +185,7 @@ impl ApiError {
             ApiError::Data(r) => (data_slug(r.kind()), "Rejected file"),
             ApiError::Internal(_) => ("internal", "Internal error"),
             ApiError::InsufficientStorage { .. } => ("storage-quota", "Storage quota reached"),
+            ApiError::OverBudget { .. } => ("response-budget", "Response over budget"),
         }
     }
 
@@ -199,6 +206,7 @@ impl ApiError {
                 quota: field,
                 message,
             }
+            | ApiError::OverBudget { field, message }
             | ApiError::InvalidParameter { field, message } => vec![ProblemField {
                 field: field.clone(),
                 message: message.clone(),

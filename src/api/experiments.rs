@@ -677,6 +677,16 @@ pub async fn get_upload_series(
 
 /// CSV with a header row and a units row; a missing value is an empty field.
 pub fn csv_response(columns: &[(String, String)], rows: &[Vec<Option<f64>>]) -> Response {
+    let mut out = csv_head(columns);
+    let mut buf = crate::output::ShortestF64::new();
+    for row in rows {
+        csv_row(&mut out, &mut buf, row);
+    }
+    ([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], out).into_response()
+}
+
+/// The header row and the units row of [`csv_response`].
+pub fn csv_head(columns: &[(String, String)]) -> String {
     let mut out = String::new();
     let names: Vec<&str> = columns.iter().map(|c| c.0.as_str()).collect();
     let units: Vec<&str> = columns.iter().map(|c| c.1.as_str()).collect();
@@ -684,24 +694,25 @@ pub fn csv_response(columns: &[(String, String)], rows: &[Vec<Option<f64>>]) -> 
     out.push('\n');
     out.push_str(&units.join(","));
     out.push('\n');
-    let mut buf = crate::output::ShortestF64::new();
-    for row in rows {
-        for (i, v) in row.iter().enumerate() {
-            if i > 0 {
-                out.push(',');
-            }
-            match v {
-                // Whole numbers (line numbers, angles) without a trailing ".0".
-                Some(v) if v.fract() == 0.0 && v.abs() < 1e15 => {
-                    out.push_str(&format!("{}", *v as i64));
-                }
-                Some(v) => out.push_str(fmt_f64(&mut buf, *v)),
-                None => {}
-            }
+    out
+}
+
+/// One row of [`csv_response`], appended to `out`.
+pub fn csv_row(out: &mut String, buf: &mut crate::output::ShortestF64, row: &[Option<f64>]) {
+    for (i, v) in row.iter().enumerate() {
+        if i > 0 {
+            out.push(',');
         }
-        out.push('\n');
+        match v {
+            // Whole numbers (line numbers, angles) without a trailing ".0".
+            Some(v) if v.fract() == 0.0 && v.abs() < 1e15 => {
+                out.push_str(&format!("{}", *v as i64));
+            }
+            Some(v) => out.push_str(fmt_f64(buf, *v)),
+            None => {}
+        }
     }
-    ([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], out).into_response()
+    out.push('\n');
 }
 
 /// The stage programme of every angle of an experiment (or the one asked).
@@ -723,12 +734,13 @@ pub struct TrajectoryView {
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/trajectory", tag = "experiments",
     params(("id" = String, Path),
         ("theta_deg" = Option<f64>, Query, description = "One angle of the protocol (default: all)"),
-        ("dt_s" = Option<f64>, Query, description = "Sampling interval, s (default: 0.01 strain)"),
+        ("dt_s" = Option<f64>, Query, description = "Sampling interval, s (default: 0.01 strain); the samples of every angle answered count against the response budget"),
         ("format" = Option<String>, Query, description = "json (default) or csv")),
     responses(
         (status = 200, body = TrajectoryView),
         (status = 400, body = Problem, content_type = "application/problem+json"),
         (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "More samples (angles × samples per angle) than one response may hold (--max-response-points); `errors[0].field` is dt_s", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "Not an experiment", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn get_trajectory(
@@ -759,10 +771,10 @@ pub async fn get_trajectory(
     let (instrument, rate) = (plan.instrument, plan.rate_per_s);
     let end_s = plan.duration_s();
     let dt = number(&q, "dt_s")?.unwrap_or(0.01 / rate);
-    if !(dt > 0.0 && end_s / dt <= 1e6) {
+    if !(dt > 0.0 && (end_s / dt).is_finite()) {
         return Err(ApiError::parameter(
             "dt_s",
-            format!("{dt} must be > 0 and give at most 1e6 samples over {end_s} s"),
+            format!("{dt} must be > 0 and give a finite number of samples over {end_s} s"),
         ));
     }
     let thetas: Vec<f64> = match number(&q, "theta_deg")? {
@@ -775,20 +787,24 @@ pub async fn get_trajectory(
             ));
         }
     };
-    let angles: Vec<trajectory::AnglePath> = thetas
-        .iter()
-        .map(|&t| {
-            trajectory::path(
-                instrument.gap_m,
-                instrument.stroke_m,
-                rate,
-                plan.preshear_strain,
-                plan.strain,
-                t,
-                dt,
-            )
-        })
-        .collect();
+    // The budget is over every angle the answer holds: every dt_s over the run, plus the
+    // rotation and the end (saturating: a tiny dt_s is a huge count, not an overflow).
+    let per_angle = ((end_s / dt).floor() as u64).saturating_add(3);
+    let asked = per_angle.saturating_mul(thetas.len() as u64);
+    super::budget::check(
+        "dt_s",
+        asked,
+        state.limits.max_response_points,
+        &format!(
+            "{} angle(s) × {per_angle} samples of dt_s = {dt} s over {end_s} s; \
+             a larger dt_s or one theta_deg asks for less",
+            thetas.len()
+        ),
+    )?;
+    // Each angle's path is made and written in turn, off the runtime, and streamed.
+    let (gap, stroke) = (instrument.gap_m, instrument.stroke_m);
+    let (preshear, strain) = (plan.preshear_strain, plan.strain);
+    let path_of = move |t: f64| trajectory::path(gap, stroke, rate, preshear, strain, t, dt);
     if csv {
         let columns: Vec<(String, String)> = [
             ("theta_deg", "deg"),
@@ -799,28 +815,49 @@ pub async fn get_trajectory(
         .iter()
         .map(|(n, u)| (n.to_string(), u.to_string()))
         .collect();
-        let rows: Vec<Vec<Option<f64>>> = angles
-            .iter()
-            .flat_map(|a| {
-                (0..a.t_s.len()).map(move |k| {
-                    vec![
+        let body = super::budget::blocking_body(move |out| {
+            out.write_all(csv_head(&columns).as_bytes())?;
+            let mut buf = crate::output::ShortestF64::new();
+            let mut text = String::new();
+            for &t in &thetas {
+                let a = path_of(t);
+                for k in 0..a.t_s.len() {
+                    let row = [
                         Some(a.theta_deg),
                         Some(a.t_s[k]),
                         Some(a.x_m[k]),
                         Some(a.z_m[k]),
-                    ]
-                })
-            })
-            .collect();
-        return Ok(csv_response(&columns, &rows));
+                    ];
+                    csv_row(&mut text, &mut buf, &row);
+                    if text.len() >= 1 << 16 {
+                        out.write_all(text.as_bytes())?;
+                        text.clear();
+                    }
+                }
+            }
+            out.write_all(text.as_bytes())
+        });
+        return Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], body).into_response());
     }
-    Ok(Json(TrajectoryView {
-        job_id: id,
-        gap_m: instrument.gap_m,
-        stroke_m: instrument.stroke_m,
-        rate_per_s: rate,
-        units: serde_json::json!({"t_s": "s", "x_m": "m", "z_m": "m", "velocity": "m/s"}),
-        angles,
-    })
-    .into_response())
+    // The JSON of a TrajectoryView, written one angle at a time.
+    let head = serde_json::json!({
+        "job_id": id,
+        "gap_m": gap,
+        "stroke_m": stroke,
+        "rate_per_s": rate,
+        "units": {"t_s": "s", "x_m": "m", "z_m": "m", "velocity": "m/s"},
+    });
+    let body = super::budget::blocking_body(move |out| {
+        let head = serde_json::to_string(&head)?;
+        out.write_all(head.strip_suffix('}').unwrap_or(&head).as_bytes())?;
+        out.write_all(b",\"angles\":[")?;
+        for (k, &t) in thetas.iter().enumerate() {
+            if k > 0 {
+                out.write_all(b",")?;
+            }
+            serde_json::to_writer(&mut *out, &path_of(t))?;
+        }
+        out.write_all(b"]}")
+    });
+    Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
 }

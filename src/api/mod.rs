@@ -3,6 +3,7 @@
 //! query strings are read by [`query::Query`]; errors map to problem+json in [`error`].
 
 pub mod auth;
+pub mod budget;
 pub mod compare;
 pub mod error;
 pub mod experiments;
@@ -61,6 +62,10 @@ pub struct Limits {
     pub lab_max_points: i64,
     /// Bytes of upload files a lab may store (its `max_upload_bytes` setting overrides it).
     pub lab_max_upload_bytes: i64,
+    /// The work one response may do, in points (samples, rows, points read to draw or
+    /// compare), summed over everything the response holds (all angles, all sources): a
+    /// request asking more is refused with a 422 naming the parameter ([`budget`]).
+    pub max_response_points: u64,
 }
 
 impl Default for Limits {
@@ -76,6 +81,7 @@ impl Default for Limits {
             max_job_memory_bytes: 4.0 * (1u64 << 30) as f64,
             lab_max_points: 50_000_000,
             lab_max_upload_bytes: 10 << 30,
+            max_response_points: budget::DEFAULT_POINTS,
         }
     }
 }

@@ -583,6 +583,10 @@ struct ServeLimits {
     /// Bytes of upload files a lab may store, unless its own setting says otherwise.
     #[arg(long, env = "SHEARLAB_LAB_MAX_UPLOAD_BYTES", default_value_t = Limits::default().lab_max_upload_bytes)]
     lab_max_upload_bytes: i64,
+    /// The work one response may do, in points (samples, rows, points read), summed over
+    /// the whole response; more is refused with 422 naming the parameter.
+    #[arg(long, env = "SHEARLAB_MAX_RESPONSE_POINTS", default_value_t = Limits::default().max_response_points)]
+    max_response_points: u64,
 }
 
 impl ServeLimits {
@@ -595,6 +599,7 @@ impl ServeLimits {
             max_job_memory_bytes: self.max_job_memory_bytes,
             lab_max_points: self.lab_max_points,
             lab_max_upload_bytes: self.lab_max_upload_bytes,
+            max_response_points: self.max_response_points.max(1),
             ..Limits::default()
         }
     }

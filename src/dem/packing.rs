@@ -4,6 +4,8 @@
 //! Euler steps moving no particle more than 5e-3) until at most 0.05 contacts per particle
 //! remain or the smallest reduced gap is above −0.01; then the true radii are restored.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use nalgebra::Vector3;
 
 use super::cells::neighbours;
@@ -36,6 +38,9 @@ pub enum PackingError {
         min_gap: f64,
         contacts_per_particle: f64,
     },
+    /// The stop flag was raised (a cancel, a shutdown) after `steps` relaxation steps.
+    #[error("stopped after {steps} relaxation steps")]
+    Stopped { steps: usize },
 }
 
 /// Numbers of small and large particles: N_small = round(N λ³ / (1 + λ³)) (equal volumes).
@@ -59,6 +64,18 @@ const MAX_STEPS: usize = 200_000;
 
 /// Generate a packing. Small particles come first in the arrays.
 pub fn generate(n: usize, size_ratio: f64, phi: f64, seed: u64) -> Result<Packing, PackingError> {
+    generate_until(n, size_ratio, phi, seed, &AtomicBool::new(false))
+}
+
+/// [`generate`], looking at `stop` before every relaxation step (a large packing relaxes
+/// for minutes): once it is raised, [`PackingError::Stopped`].
+pub fn generate_until(
+    n: usize,
+    size_ratio: f64,
+    phi: f64,
+    seed: u64,
+    stop: &AtomicBool,
+) -> Result<Packing, PackingError> {
     if !(2..=1_000_000).contains(&n) {
         return Err(PackingError::Parameter {
             field: "n",
@@ -100,6 +117,9 @@ pub fn generate(n: usize, size_ratio: f64, phi: f64, seed: u64) -> Result<Packin
     let range = 2.0 * size_ratio * INFLATION;
     let mut forces = vec![Vector3::zeros(); n];
     for step in 0..MAX_STEPS {
+        if stop.load(Ordering::Relaxed) {
+            return Err(PackingError::Stopped { steps: step });
+        }
         let pairs = neighbours(&cell, &positions, range);
         forces.iter_mut().for_each(|f| *f = Vector3::zeros());
         let (mut contacts, mut min_gap) = (0usize, f64::INFINITY);
@@ -192,6 +212,20 @@ mod tests {
         let p = generate(2000, 1.4, 0.57, 3).unwrap();
         assert_eq!(p.radii.iter().filter(|a| **a == 1.0).count(), 1466);
         assert!(p.relaxation_steps > 0);
+    }
+
+    #[test]
+    fn a_raised_stop_flag_stops_the_packing_before_its_first_step() {
+        // 100 000 particles would relax for minutes; the flag is seen before any step.
+        let stop = AtomicBool::new(true);
+        let e = generate_until(100_000, 1.4, 0.55, 1, &stop).unwrap_err();
+        assert_eq!(e, PackingError::Stopped { steps: 0 });
+        // Unraised, the same call is the plain generation.
+        let go = AtomicBool::new(false);
+        assert_eq!(
+            generate_until(200, 1.4, 0.45, 11, &go).unwrap(),
+            generate(200, 1.4, 0.45, 11).unwrap()
+        );
     }
 
     #[test]

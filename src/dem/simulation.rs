@@ -161,6 +161,9 @@ pub enum SimulationError {
     },
     #[error("the linear solve failed at strain {strain}: {source}")]
     Solve { strain: f64, source: SolveError },
+    /// The stop flag was raised (a cancel, a shutdown) at strain `strain`, after `steps`.
+    #[error("stopped at strain {strain} after {steps} steps")]
+    Stopped { strain: f64, steps: u64 },
 }
 
 /// Output of one stress evaluation.
@@ -1171,8 +1174,29 @@ impl Simulation {
 
     /// Run to `strain_out` (LF_DEM's output rule) and return the stress there.
     pub fn advance_to(&mut self, strain_out: f64) -> Result<Observation, SimulationError> {
+        self.advance_until(strain_out, &std::sync::atomic::AtomicBool::new(false))
+    }
+
+    /// [`Self::advance_to`], looking at `stop` before every step (an output interval of a
+    /// large system takes minutes): once it is raised, [`SimulationError::Stopped`] with
+    /// the state left at the last whole step.
+    pub fn advance_until(
+        &mut self,
+        strain_out: f64,
+        stop: &std::sync::atomic::AtomicBool,
+    ) -> Result<Observation, SimulationError> {
+        let stopped = |sim: &Simulation| SimulationError::Stopped {
+            strain: sim.strain,
+            steps: sim.steps,
+        };
         while self.strain <= strain_out - 1e-8 {
+            if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                return Err(stopped(self));
+            }
             self.step(strain_out - self.strain, false)?;
+        }
+        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            return Err(stopped(self));
         }
         // The zero-length step: its predictor solve gives the output stress.
         let (_, observation) = self.step(strain_out - self.strain, true)?;
@@ -1569,6 +1593,30 @@ mod contacts {
             },
         )
         .unwrap()
+    }
+
+    #[test]
+    fn a_raised_stop_flag_stops_the_preshear_before_its_first_step() {
+        let mut sim = exact_dense(200, 0.45);
+        let before = sim.positions.clone();
+        let stop = std::sync::atomic::AtomicBool::new(true);
+        let e = sim.advance_until(0.5, &stop).unwrap_err();
+        assert_eq!(
+            e,
+            SimulationError::Stopped {
+                strain: 0.0,
+                steps: 0
+            }
+        );
+        assert_eq!((sim.steps, sim.strain), (0, 0.0));
+        assert_eq!(sim.positions, before, "no step was taken");
+        // The same simulation then runs on as if nothing had happened.
+        let go = std::sync::atomic::AtomicBool::new(false);
+        let mut fresh = exact_dense(200, 0.45);
+        assert_eq!(
+            sim.advance_until(0.01, &go).unwrap(),
+            fresh.advance_to(0.01).unwrap()
+        );
     }
 
     #[test]

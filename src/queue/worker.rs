@@ -154,11 +154,14 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
     let (tx, rx) = mpsc::channel::<Message>(16);
     let sink_stop = stop.clone();
     let engine = tokio::task::spawn_blocking(move || {
+        let halt = sink_stop.clone();
         let mut sink = ChannelSink {
             tx,
             stop: sink_stop,
         };
-        engine::run_resuming(&planned, &mut sink, &resume)
+        // The engine looks at the flag inside its long phases too (a large packing, the
+        // steps between two outputs): a cancel or a shutdown acts within about a step.
+        engine::run_until(&planned, &mut sink, &resume, &halt)
     });
     let ending = Watch::new(shared, &job, &stop).follow(rx).await;
     let result = engine.await;

@@ -43,6 +43,9 @@ pub use track::{Sample, Start, TrackContext, TrackEnd, TrackSink, run_track};
 /// Pairs closer than this reduced gap enter the fabric (the paper's ε_c = 0.05).
 pub const FABRIC_GAP: f64 = 0.05;
 
+/// How often the collecting thread looks at the caller's stop flag when no track speaks.
+const HALT_POLL: std::time::Duration = std::time::Duration::from_millis(50);
+
 /// How the simulation was done and how far to trust it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct DemAccuracy {
@@ -125,10 +128,12 @@ pub trait Observer {
     fn checkpoint(&mut self, _track: &str, _strain: f64, _data: Vec<u8>) {}
 }
 
-/// A whole job's tracks: their shared set-up and the checkpoints to resume them from.
+/// A whole job's tracks: their shared set-up, the checkpoints to resume them from, and the
+/// caller's stop flag (a cancel, a shutdown).
 struct Tracks<'a> {
     context: TrackContext<'a>,
     resume: &'a HashMap<String, Vec<u8>>,
+    halt: &'a AtomicBool,
 }
 
 impl Tracks<'_> {
@@ -218,16 +223,19 @@ impl Progress {
 
 /// Run a DEM plan, restoring tracks from `resume` (track → checkpoint bytes, as given to
 /// [`Observer::checkpoint`] by an earlier run of the same job, whose content hash is
-/// `spec_hash`).
+/// `spec_hash`), until `halt` is raised: then the run ends within one time step (or one
+/// packing relaxation step) of every running track, as stopped.
 pub fn solve(
     plan: &DemPlan,
     spec_hash: &str,
     observer: &mut dyn Observer,
     resume: &HashMap<String, Vec<u8>>,
+    halt: &AtomicBool,
 ) -> Result<DemOutcome, DemError> {
     let tracks = Tracks {
         context: TrackContext::new(plan, spec_hash)?,
         resume,
+        halt,
     };
     let mut ensemble = Ensemble::new(plan.theta_deg.len());
     let replicas = run_replicas(&tracks, &mut ensemble, observer)?;
@@ -456,9 +464,20 @@ fn run_parallel(
             });
         }
         drop(tx);
-        for msg in rx {
-            collect(tracks, msg, ensemble, progress, observer);
-            if !ensemble.stopped && observer.progress(progress.fraction()).is_break() {
+        loop {
+            // Tracks send nothing while a packing relaxes or between outputs: the caller's
+            // flag is looked at every HALT_POLL too.
+            match rx.recv_timeout(HALT_POLL) {
+                Ok(msg) => {
+                    collect(tracks, msg, ensemble, progress, observer);
+                    if !ensemble.stopped && observer.progress(progress.fraction()).is_break() {
+                        ensemble.stopped = true;
+                    }
+                }
+                Err(mpsc::RecvTimeoutError::Timeout) => {}
+                Err(mpsc::RecvTimeoutError::Disconnected) => break,
+            }
+            if tracks.halt.load(Ordering::Relaxed) {
                 ensemble.stopped = true;
             }
             if ensemble.stopped || ensemble.failure.is_some() {

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use super::{DemError, FABRIC_GAP};
 use crate::dem::lees_edwards::LeesEdwardsBox;
 use crate::dem::lfdem::RestartContact;
-use crate::dem::packing::generate;
+use crate::dem::packing::{PackingError, generate_until};
 use crate::dem::simulation::{
     Observation, RestartError, Simulation, SimulationError, SimulationState,
 };
@@ -182,7 +182,7 @@ impl<'a> TrackContext<'a> {
 
     /// A replica's starting state: its packing (generated from seed + replica, or the
     /// initial file), stiffness tuning switched on as the plan says.
-    fn packing(&self, replica: u32) -> Result<Simulation, DemError> {
+    fn packing(&self, replica: u32, stop: &AtomicBool) -> Result<Simulation, DemError> {
         let plan = self.plan;
         let simulation_failed = |source| DemError::Simulation { replica, source };
         let mut sim = match &self.initial {
@@ -210,11 +210,12 @@ impl<'a> TrackContext<'a> {
                         return Err(DemError::Initial(format!("dem.initial: {path} not loaded")));
                     }
                 };
-                let p = generate(
+                let p = generate_until(
                     n,
                     size_ratio,
                     plan.phi,
                     seed.wrapping_add(u64::from(replica)),
+                    stop,
                 )?;
                 Simulation::new(
                     p.radii,
@@ -246,7 +247,7 @@ impl<'a> TrackContext<'a> {
                 self.outputs(track)
             )));
         }
-        let mut sim = self.packing(replica)?;
+        let mut sim = self.packing(replica, &AtomicBool::new(false))?;
         sim.restore(&c.state).map_err(refused)?;
         Ok(sim)
     }
@@ -317,7 +318,9 @@ pub struct TrackEnd {
 }
 
 /// Run one track to its end, or until `stop` is set (then `Ok(None)`; its checkpoints so
-/// far have gone to the sink). `checkpoint` is the track's own latest one, if any: it is
+/// far have gone to the sink). The flag is looked at inside the long phases too (every
+/// relaxation step of the packing, every time step), so a stop acts within one step
+/// whatever the size of the system. `checkpoint` is the track's own latest one, if any: it is
 /// used when it belongs to this job and track and restores onto the start state, and
 /// ignored otherwise (the track then runs from its start).
 pub fn run_track(
@@ -329,7 +332,10 @@ pub fn run_track(
     stop: &AtomicBool,
 ) -> Result<Option<TrackEnd>, DemError> {
     let replica = track.replica();
-    let (mut sim, theta_deg, origin) = start_state(context, track, start)?;
+    let (mut sim, theta_deg, origin) = match start_state(context, track, start, stop) {
+        Err(e) if e.is_stop() => return Ok(None),
+        started => started?,
+    };
     let mut samples: Vec<Sample> = Vec::new();
     let mut max_overlap: f64 = 0.0;
     let mut resumed = false;
@@ -353,13 +359,16 @@ pub fn run_track(
             return Ok(None);
         }
         let target = origin + context.output_strain(track, index);
-        let (o, sample) = if probe_only {
+        let advanced = if probe_only {
             let mut probe = sim.clone();
-            let o = advance(&mut probe, target, replica)?;
-            (o, Sample::of(&probe, &o, theta_deg))
+            advance(&mut probe, target, replica, stop)
+                .map(|o| (o, Sample::of(&probe, &o, theta_deg)))
         } else {
-            let o = advance(&mut sim, target, replica)?;
-            (o, Sample::of(&sim, &o, theta_deg))
+            advance(&mut sim, target, replica, stop).map(|o| (o, Sample::of(&sim, &o, theta_deg)))
+        };
+        let (o, sample) = match advanced {
+            Err(e) if e.is_stop() => return Ok(None),
+            advanced => advanced?,
         };
         max_overlap = max_overlap.max(-o.min_gap);
         samples.push(sample);
@@ -384,9 +393,12 @@ fn start_state(
     context: &TrackContext,
     track: Track,
     start: Start,
+    stop: &AtomicBool,
 ) -> Result<(Simulation, f64, f64), DemError> {
     match (track, start) {
-        (Track::Preshear { replica }, Start::Packing) => Ok((context.packing(replica)?, 0.0, 0.0)),
+        (Track::Preshear { replica }, Start::Packing) => {
+            Ok((context.packing(replica, stop)?, 0.0, 0.0))
+        }
         (Track::Branch { angle, .. }, Start::Presheared(pre)) => {
             let theta_deg = *context
                 .plan
@@ -413,7 +425,26 @@ fn start_state(
     }
 }
 
-fn advance(sim: &mut Simulation, strain: f64, replica: u32) -> Result<Observation, DemError> {
-    sim.advance_to(strain)
+fn advance(
+    sim: &mut Simulation,
+    strain: f64,
+    replica: u32,
+    stop: &AtomicBool,
+) -> Result<Observation, DemError> {
+    sim.advance_until(strain, stop)
         .map_err(|source: SimulationError| DemError::Simulation { replica, source })
+}
+
+impl DemError {
+    /// The run was stopped (a raised stop flag), not failed.
+    pub fn is_stop(&self) -> bool {
+        matches!(
+            self,
+            DemError::Packing(PackingError::Stopped { .. })
+                | DemError::Simulation {
+                    source: SimulationError::Stopped { .. },
+                    ..
+                }
+        )
+    }
 }
