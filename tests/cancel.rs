@@ -157,7 +157,10 @@ async fn sigterm_with_a_huge_simulation_running_exits_within_the_grace_period() 
         std::thread::sleep(Duration::from_millis(50));
     };
     assert!(status.success(), "graceful exit: {status}");
-    eprintln!("exited {:?} after SIGTERM (grace {grace} s)", sent.elapsed());
+    eprintln!(
+        "exited {:?} after SIGTERM (grace {grace} s)",
+        sent.elapsed()
+    );
     // The job went back to the queue (the shutdown semantics: released, to run again).
     let store = shearlab::store::Store::open(&db).await.unwrap();
     let job = store.job(&id).await.unwrap();

@@ -74,9 +74,6 @@ struct Found {
     uncertainty: serde_json::Value,
 }
 
-/// Most points read per source.
-const MAX_SOURCE_POINTS: i64 = 1_000_000;
-
 /// One source of a comparison.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct CompareSource {
@@ -191,9 +188,6 @@ async fn points_at(state: &AppState, id: &str, theta: f64) -> Result<Vec<Point>,
         let Some(last) = page.last() else { break };
         after = last.seq as i64;
         out.extend(page);
-        if out.len() as i64 >= MAX_SOURCE_POINTS {
-            break;
-        }
     }
     // Models and experiments store an angle in strain order already; make sure.
     out.sort_by(|a, b| a.strain.total_cmp(&b.strain));
@@ -215,6 +209,7 @@ async fn points_at(state: &AppState, id: &str, theta: f64) -> Result<Vec<Point>,
         (status = 200, body = CompareView),
         (status = 400, body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No source at this phi and theta", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "The sources together have more points at theta_deg than one response may read (--max-response-points); `errors[0].field` names the source with the most (experiment, dem or gw)", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn compare(
     State(state): State<AppState>,
@@ -222,11 +217,16 @@ pub async fn compare(
     Query(q): Query<CompareParams>,
 ) -> Result<Response, ApiError> {
     let (Finite(phi), Finite(theta)) = (q.phi, q.theta_deg);
-    let mut found = Vec::new();
+    let mut jobs = Vec::new();
     for kind in KINDS {
-        if let Some(job) = find(&state, &caller.lab, kind, q.named(kind), phi, theta).await?
-            && let Some(source) = source_at(&state, job, theta).await?
-        {
+        if let Some(job) = find(&state, &caller.lab, kind, q.named(kind), phi, theta).await? {
+            jobs.push((kind, job));
+        }
+    }
+    within_budget(&state, &jobs, theta).await?;
+    let mut found = Vec::new();
+    for (_, job) in jobs {
+        if let Some(source) = source_at(&state, job, theta).await? {
             found.push(source);
         }
     }
@@ -235,19 +235,68 @@ pub async fn compare(
             "no experiment, DEM or GW job with data at phi = {phi}, theta_deg = {theta}"
         )));
     }
-    let sources: Vec<Source<'_>> = found
-        .iter()
-        .map(|f| Source {
-            name: f.job.kind.as_str(),
-            eta12_ss: f.eta12_ss,
-            points: &f.points,
-        })
-        .collect();
-    let table = compare::compare(&sources, q.max_points.map(Int::count));
-    if q.format == Some(OneOf(Table::Csv)) {
-        return Ok(csv_response(&table.columns, &table.rows));
+    // Interpolating up to the budget's points is CPU work: off the async runtime.
+    let max_points = q.max_points.map(Int::count);
+    let csv = q.format == Some(OneOf(Table::Csv));
+    let response = tokio::task::spawn_blocking(move || {
+        let sources: Vec<Source<'_>> = found
+            .iter()
+            .map(|f| Source {
+                name: f.job.kind.as_str(),
+                eta12_ss: f.eta12_ss,
+                points: &f.points,
+            })
+            .collect();
+        let table = compare::compare(&sources, max_points);
+        drop(sources);
+        if csv {
+            return csv_response(&table.columns, &table.rows);
+        }
+        Json(view_of(phi, theta, table, found)).into_response()
+    })
+    .await
+    .map_err(|e| ApiError::Internal(format!("the comparison failed: {e}")))?;
+    Ok(response)
+}
+
+/// Refuse a comparison that would read more points than one response may: the sources'
+/// points at θ count together (the 422 names the source with the most).
+async fn within_budget(
+    state: &AppState,
+    jobs: &[(&str, JobRecord)],
+    theta: f64,
+) -> Result<(), ApiError> {
+    let at = SeriesFilter {
+        theta_deg: Some(theta),
+        ..SeriesFilter::default()
+    };
+    let mut counts = Vec::with_capacity(jobs.len());
+    for (kind, job) in jobs {
+        let n: i64 = state
+            .store
+            .count_points(&job.id, &at)
+            .await?
+            .iter()
+            .map(|(_, n)| n)
+            .sum();
+        counts.push((*kind, u64::try_from(n).unwrap_or(0)));
     }
-    Ok(Json(view_of(phi, theta, table, found)).into_response())
+    let total = counts.iter().map(|(_, n)| n).sum();
+    let largest = counts
+        .iter()
+        .max_by_key(|(_, n)| *n)
+        .map_or("theta_deg", |(k, _)| k);
+    let parts: Vec<String> = counts.iter().map(|(k, n)| format!("{k} {n}")).collect();
+    super::budget::check(
+        largest,
+        total,
+        state.limits.max_response_points,
+        &format!(
+            "the points at theta_deg = {theta} of every source are read: {}; \
+             name a smaller job with {largest}=",
+            parts.join(" + ")
+        ),
+    )
 }
 
 /// A job as a source at θ: its summary's features there and its η12_SS (none without them).

@@ -15,6 +15,7 @@ use axum::body::Bytes;
 use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use futures_util::StreamExt;
 use serde::Serialize;
 use sha2::{Digest, Sha256};
 use utoipa::ToSchema;
@@ -633,20 +634,97 @@ pub async fn get_upload_series(
             .iter()
             .map(|(n, u)| (format!("raw:{n}"), u.clone())),
     );
-    let mut rows: Vec<Vec<Option<f64>>> = Vec::new();
-    let mut after = record.seq_first - 1;
-    loop {
-        let page = state
+    // Streamed page by page (an upload may hold millions of rows): memory stays at a page.
+    let head = if json {
+        let cols: Vec<serde_json::Value> = columns
+            .iter()
+            .map(|(n, u)| serde_json::json!({"name": n, "unit": u}))
+            .collect();
+        format!(
+            "{{\"job_id\":{},\"upload_id\":{},\"columns\":{},\"rows\":[",
+            serde_json::Value::String(id.clone()),
+            serde_json::Value::String(upload_id.clone()),
+            serde_json::Value::from(cols)
+        )
+    } else {
+        csv_head(&columns)
+    };
+    let rows = UploadRows {
+        state: state.clone(),
+        id,
+        after: record.seq_first - 1,
+        last: record.seq_last,
+        eta0,
+        raw_columns,
+        json,
+        first: true,
+        done: false,
+    };
+    let pages = futures_util::stream::unfold(rows, |mut rows| async move {
+        rows.next_page().await.map(|chunk| (chunk, rows))
+    });
+    let tail = if json { "]}\n" } else { "" };
+    let mut closing = state.closing.clone();
+    let body = axum::body::Body::from_stream(
+        futures_util::stream::iter([Ok::<_, std::io::Error>(Bytes::from(head))])
+            .chain(pages)
+            .chain(futures_util::stream::iter([Ok(Bytes::from_static(
+                tail.as_bytes(),
+            ))]))
+            .take_until(async move { crate::queue::raised(&mut closing).await }),
+    );
+    let content_type = if json {
+        "application/json"
+    } else {
+        "text/csv; charset=utf-8"
+    };
+    Ok(([(header::CONTENT_TYPE, content_type)], body).into_response())
+}
+
+/// The rows of an upload's series, read a page at a time.
+struct UploadRows {
+    state: AppState,
+    id: String,
+    after: i64,
+    last: i64,
+    eta0: f64,
+    raw_columns: Vec<(String, String)>,
+    json: bool,
+    first: bool,
+    done: bool,
+}
+
+impl UploadRows {
+    /// The next page as text, `None` after the last.
+    async fn next_page(&mut self) -> Option<Result<Bytes, std::io::Error>> {
+        if self.done {
+            return None;
+        }
+        let page = match self
+            .state
             .store
-            .points_with_raw(&id, after, record.seq_last, PAGE)
-            .await?;
-        let Some(last) = page.last() else { break };
-        after = last.0.seq as i64;
+            .points_with_raw(&self.id, self.after, self.last, PAGE)
+            .await
+        {
+            Ok(page) => page,
+            Err(e) => {
+                self.done = true;
+                return Some(Err(std::io::Error::other(e.to_string())));
+            }
+        };
+        let Some(last) = page.last() else {
+            self.done = true;
+            return None;
+        };
+        self.after = last.0.seq as i64;
+        let mut out = String::new();
+        let mut buf = crate::output::ShortestF64::new();
         for (p, raw) in &page {
             let raw: serde_json::Value = raw
                 .as_deref()
                 .and_then(|r| serde_json::from_str(r).ok())
                 .unwrap_or_default();
+            let eta0 = self.eta0;
             let mut row = vec![
                 raw["line"].as_f64(),
                 Some(p.theta_deg),
@@ -658,21 +736,19 @@ pub async fn get_upload_series(
                 p.eta12_err,
                 p.eta32_err,
             ];
-            row.extend(raw_columns.iter().map(|(n, _)| raw[n].as_f64()));
-            rows.push(row);
+            row.extend(self.raw_columns.iter().map(|(n, _)| raw[n].as_f64()));
+            if self.json {
+                if !self.first {
+                    out.push(',');
+                }
+                out.push_str(&serde_json::to_string(&row).unwrap_or_default());
+            } else {
+                csv_row(&mut out, &mut buf, &row);
+            }
+            self.first = false;
         }
+        Some(Ok(Bytes::from(out)))
     }
-    if json {
-        let cols: Vec<serde_json::Value> = columns
-            .iter()
-            .map(|(n, u)| serde_json::json!({"name": n, "unit": u}))
-            .collect();
-        return Ok(Json(serde_json::json!({
-            "job_id": id, "upload_id": upload_id, "columns": cols, "rows": rows,
-        }))
-        .into_response());
-    }
-    Ok(csv_response(&columns, &rows))
 }
 
 /// CSV with a header row and a units row; a missing value is an empty field.

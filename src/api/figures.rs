@@ -36,8 +36,24 @@ pub const FIGURES: [&str; 7] = [
     "harmonics",
 ];
 
-/// A job's series as one curve per angle (in the order the angles first appear).
+/// A job's series as one curve per angle (in the order the angles first appear), once the
+/// response budget allows reading them: a figure reads every stored point of the job.
 async fn curves(state: &AppState, id: &str) -> Result<Vec<Curve>, ApiError> {
+    let counts = state
+        .store
+        .count_points(id, &SeriesFilter::default())
+        .await?;
+    let stored: i64 = counts.iter().map(|(_, n)| n).sum();
+    super::budget::check(
+        "id",
+        u64::try_from(stored).unwrap_or(0),
+        state.limits.max_response_points,
+        &format!(
+            "every stored point of job {id}, over {} angle(s), is read to draw it; \
+             its series can be downloaded in full (streamed) from /series",
+            counts.len()
+        ),
+    )?;
     let mut out: Vec<Curve> = Vec::new();
     let mut index: HashMap<u64, usize> = HashMap::new();
     let mut after = -1;
@@ -136,6 +152,7 @@ pub struct FigureParams {
         (status = 400, body = super::error::Problem, content_type = "application/problem+json"),
         (status = 404, body = super::error::Problem, content_type = "application/problem+json"),
         (status = 409, description = "No summary (η12_SS) yet", body = super::error::Problem, content_type = "application/problem+json"),
+        (status = 422, description = "The job has more stored points than one response may read (--max-response-points); `errors[0].field` is id", body = super::error::Problem, content_type = "application/problem+json"),
     ))]
 pub async fn get_polar(
     State(state): State<AppState>,
@@ -148,7 +165,18 @@ pub async fn get_polar(
     state.store.job(&id).await?;
     let ss = eta12_ss(&features_of(&state, &id).await?)?;
     let curves = curves(&state, &id).await?;
-    Ok(Json(polar_grid(&curves, quantity, half, ss, rings, limit)))
+    // Binning up to the budget's points is CPU work: off the async runtime.
+    let grid = off_runtime(move || polar_grid(&curves, quantity, half, ss, rings, limit)).await?;
+    Ok(Json(grid))
+}
+
+/// Run `work` on the blocking pool (drawing and binning many points is CPU work).
+async fn off_runtime<T: Send + 'static>(
+    work: impl FnOnce() -> T + Send + 'static,
+) -> Result<T, ApiError> {
+    tokio::task::spawn_blocking(work)
+        .await
+        .map_err(|e| ApiError::Internal(format!("drawing failed: {e}")))
 }
 
 /// A figure as SVG: `polar-eta12`, `polar-eta32` (sector maps, `rings`, out to `strain_max`,
@@ -168,6 +196,7 @@ pub async fn get_polar(
         (status = 400, body = super::error::Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such job or figure", body = super::error::Problem, content_type = "application/problem+json"),
         (status = 409, description = "The figure needs the summary, which the job has not got yet", body = super::error::Problem, content_type = "application/problem+json"),
+        (status = 422, description = "The job has more stored points than one response may read to draw (--max-response-points); `errors[0].field` is id", body = super::error::Problem, content_type = "application/problem+json"),
     ))]
 pub async fn get_figure(
     State(state): State<AppState>,
@@ -206,18 +235,22 @@ pub async fn get_figure(
                 Quantity::Eta32
             };
             let mut all = curves(&state, &id).await?;
-            if let Some(limit) = strain_max {
-                for c in &mut all {
-                    *c = c.until(limit);
-                }
-            }
-            let shown = figures::downsample(&all, max_points);
             let what = if figure == "eta12" {
                 "η12 against strain"
             } else {
                 "η32 against strain"
             };
-            svg::eta_vs_strain(&shown, q, &title(what))
+            let title = title(what);
+            off_runtime(move || {
+                if let Some(limit) = strain_max {
+                    for c in &mut all {
+                        *c = c.until(limit);
+                    }
+                }
+                let shown = figures::downsample(&all, max_points);
+                svg::eta_vs_strain(&shown, q, &title)
+            })
+            .await?
         }
         "polar-eta12" | "polar-eta32" => {
             let q = if figure == "polar-eta12" {
@@ -227,20 +260,18 @@ pub async fn get_figure(
             };
             let ss = eta12_ss(&features_of(&state, &id).await?)?;
             let limit = strain_max.unwrap_or(TRANSIENT_STRAIN);
-            let grid = polar_grid(
-                &curves(&state, &id).await?,
-                q,
-                Half::Full,
-                ss,
-                rings,
-                Some(limit),
-            );
+            let curves = curves(&state, &id).await?;
             let what = if figure == "polar-eta12" {
                 "η12(γ, θ) / η12_SS"
             } else {
                 "η32(γ, θ) / η12_SS"
             };
-            svg::polar(&grid, &title(what))
+            let title = title(what);
+            off_runtime(move || {
+                let grid = polar_grid(&curves, q, Half::Full, ss, rings, Some(limit));
+                svg::polar(&grid, &title)
+            })
+            .await?
         }
         "polar-residual" => {
             let (curves, what, upper) = super::fit::residual_curves(&state, &id).await?;
