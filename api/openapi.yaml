@@ -89,6 +89,12 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '422':
+          description: The sources together have more points at theta_deg than one response may read (--max-response-points); `errors[0].field` names the source with the most (experiment, dem or gw)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '429':
           description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
@@ -1070,6 +1076,12 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '422':
+          description: The job has more stored points than one response may read to draw (--max-response-points); `errors[0].field` is id
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '429':
           description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
@@ -1158,6 +1170,12 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '409':
           description: No summary (η12_SS) yet
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: The job has more stored points than one response may read (--max-response-points); `errors[0].field` is id
           content:
             application/problem+json:
               schema:
@@ -1457,7 +1475,7 @@ paths:
           format: double
       - name: dt_s
         in: query
-        description: 'Sampling interval, s (default: 0.01 strain)'
+        description: 'Sampling interval, s (default: 0.01 strain); the samples of every angle answered count against the response budget'
         required: false
         schema:
           type: number
@@ -1502,6 +1520,12 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '409':
           description: Not an experiment
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: More samples (angles × samples per angle) than one response may hold (--max-response-points); `errors[0].field` is dt_s
           content:
             application/problem+json:
               schema:
