@@ -108,6 +108,10 @@ pub enum ApiError {
         estimate: Box<serde_json::Value>,
         limit: Box<serde_json::Value>,
     },
+    /// The response would do more work than one response may (`api::budget`): `field`
+    /// names the parameter that sets its size.
+    #[error("{message}")]
+    OverBudget { field: String, message: String },
 }
 
 impl ApiError {
@@ -217,7 +221,7 @@ impl ApiError {
     fn status(&self) -> StatusCode {
         match self {
             ApiError::Malformed(_) | ApiError::InvalidParameter { .. } => StatusCode::BAD_REQUEST,
-            ApiError::InvalidJob(_) | ApiError::CostLimit { .. } => {
+            ApiError::InvalidJob(_) | ApiError::CostLimit { .. } | ApiError::OverBudget { .. } => {
                 StatusCode::UNPROCESSABLE_ENTITY
             }
             ApiError::NotFound | ApiError::NothingFound(_) => StatusCode::NOT_FOUND,
@@ -250,6 +254,7 @@ impl ApiError {
             ApiError::Data(r) => (data_slug(r.kind()), "Rejected file"),
             ApiError::Internal(_) => ("internal", "Internal error"),
             ApiError::InsufficientStorage { .. } => ("storage-quota", "Storage quota reached"),
+            ApiError::OverBudget { .. } => ("response-budget", "Response over budget"),
         }
     }
 
@@ -272,6 +277,7 @@ impl ApiError {
                 ..
             }
             | ApiError::CostLimit { field, message, .. }
+            | ApiError::OverBudget { field, message }
             | ApiError::InvalidParameter { field, message } => vec![ProblemField {
                 field: field.clone(),
                 message: message.clone(),
