@@ -32,6 +32,12 @@ pub trait Sink {
     /// The latest checkpoint of one track of a long run (replaces that track's previous
     /// one); keep it to resume after a crash with [`run_resuming`].
     fn checkpoint(&mut self, _track: &str, _strain: f64, _data: Vec<u8>) {}
+    /// A simulation replica's finished preshear state (checkpoint format), under the content
+    /// hash of what determines it, with its time steps: keep it for later jobs with the
+    /// same preshear, which start from it when it is given back in `resume` under the
+    /// track `replica{r}/preshear` ([`crate::job::reuse`]).
+    fn preshear_state(&mut self, _replica: u32, _state_hash: &str, _steps: u64, _data: Vec<u8>) {
+    }
 }
 
 /// Numbers a simulation's points and hands them to the sink as they come.
@@ -61,6 +67,10 @@ impl crate::dem::job::Observer for DemObserver<'_> {
 
     fn checkpoint(&mut self, track: &str, strain: f64, data: Vec<u8>) {
         self.sink.checkpoint(track, strain, data);
+    }
+
+    fn preshear_state(&mut self, replica: u32, state_hash: &str, steps: u64, data: Vec<u8>) {
+        self.sink.preshear_state(replica, state_hash, steps, data);
     }
 }
 
@@ -208,46 +218,81 @@ struct Ran {
 }
 
 /// The GW model, angle by angle, each angle's points numbered and handed over as it ends.
+/// Angles derived by the mirror rule are not solved: each is its source angle's series
+/// mirrored ([`crate::job::reuse::mirror_point`]), handed over in the job's angle order.
 fn run_model(
     plan: &crate::job::GwPlan,
     total_angles: usize,
     sink: &mut dyn Sink,
 ) -> Result<Ran, EngineError> {
+    let computed: Vec<usize> = (0..plan.theta_deg.len())
+        .filter(|&i| plan.mirror_of[i].is_none())
+        .collect();
+    let solved = crate::job::GwPlan {
+        theta_deg: computed.iter().map(|&i| plan.theta_deg[i]).collect(),
+        mirror_of: vec![None; computed.len()],
+        ..plan.clone()
+    };
+    let mut ready: Vec<Option<model::solve::AngleRun>> = vec![None; plan.theta_deg.len()];
+    let mut delivered = 0usize;
+    let mut solved_count = 0usize;
     let mut angles: Vec<AngleSeries> = Vec::with_capacity(total_angles);
     let mut seq = 0u64;
     let mut sink_stopped = false;
-    let outcome = model::solve(plan, &mut |mut run| {
-        for p in &mut run.points {
-            p.seq = seq;
-            seq += 1;
-        }
-        for batch in run.points.chunks(BATCH) {
-            if sink.points(batch).is_break() {
-                sink_stopped = true;
+    let outcome = model::solve(&solved, &mut |run| {
+        let index = computed[solved_count];
+        solved_count += 1;
+        for (i, source) in plan.mirror_of.iter().enumerate() {
+            if *source == Some(index) {
+                ready[i] = Some(model::solve::AngleRun {
+                    theta_deg: plan.theta_deg[i],
+                    points: run.points.iter().map(crate::job::reuse::mirror_point).collect(),
+                    jam: run.jam,
+                });
             }
         }
-        angles.push(AngleSeries {
-            theta_deg: run.theta_deg,
-            jam: run.jam,
-            points: run.points,
-        });
-        if sink
-            .progress(angles.len() as f64 / total_angles as f64)
-            .is_break()
-        {
-            sink_stopped = true;
+        ready[index] = Some(run);
+        // Hand over every angle that is ready, in the job's order.
+        while let Some(mut run) = ready.get_mut(delivered).and_then(Option::take) {
+            delivered += 1;
+            for p in &mut run.points {
+                p.seq = seq;
+                seq += 1;
+            }
+            for batch in run.points.chunks(BATCH) {
+                if sink.points(batch).is_break() {
+                    sink_stopped = true;
+                }
+            }
+            angles.push(AngleSeries {
+                theta_deg: run.theta_deg,
+                jam: run.jam,
+                points: run.points,
+            });
+            if sink
+                .progress(angles.len() as f64 / total_angles as f64)
+                .is_break()
+            {
+                sink_stopped = true;
+            }
+            if sink_stopped {
+                return ControlFlow::Break(());
+            }
         }
-        if sink_stopped {
-            ControlFlow::Break(())
-        } else {
-            ControlFlow::Continue(())
-        }
+        ControlFlow::Continue(())
     })?;
+    let mut accuracy = outcome.accuracy;
+    accuracy.reused = Some(crate::job::reuse::Reused::of_mirror(
+        &plan.theta_deg,
+        &plan.mirror_of,
+        plan.mirror,
+        1,
+    ));
     Ok(Ran {
         angles,
         eta12_ss: outcome.eta12_ss,
         eta12_ss_parts: None,
-        accuracy: Accuracy::Gw(outcome.accuracy),
+        accuracy: Accuracy::Gw(accuracy),
         stopped: outcome.stopped || sink_stopped,
         replicas: None,
     })

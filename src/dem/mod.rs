@@ -20,6 +20,12 @@
 //! output through contacts (N = 500, 0.2 strain) and a θ = 90° rotation restarted from its
 //! binary state.
 
+/// Version of the simulation's physics and numerics. A stored preshear state made by another
+/// version is never used (it is part of the state's key, `job::reuse`): bump it whenever a
+/// change makes a trajectory differ by a single bit (the dem-speed work included, if its
+/// sums run in another order).
+pub const ENGINE_VERSION: u32 = 1;
+
 pub mod cells;
 pub mod cholesky;
 pub mod contact;

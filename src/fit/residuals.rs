@@ -264,6 +264,9 @@ fn evaluate(plan: &FitPlan, params: &GwParams, y: &[f64], sigma: &[f64]) -> Eval
             theta_deg: vec![a.theta_deg],
             strain: a.strain.last().copied().unwrap_or(0.0),
             output_strains: a.strain.clone(),
+            // One angle: nothing to mirror.
+            mirror: false,
+            mirror_of: vec![None],
         };
         let mut run = None;
         let solved = model::solve(&gw, &mut |angle| {

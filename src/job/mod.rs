@@ -17,6 +17,7 @@ mod experiment;
 pub mod fit;
 mod hash;
 pub mod plan;
+pub mod reuse;
 mod validate;
 
 use serde::{Deserialize, Serialize};
@@ -125,6 +126,10 @@ pub struct Protocol {
     /// Shear rate in 1/s; models are rate independent, experiments need it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rate: Option<f64>,
+    /// Derive −θ from θ by the mirror symmetry where a job asks for both (GW and DEM; on
+    /// unless `false`, [`reuse`]). Stored only as `false`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mirror: Option<bool>,
 }
 
 /// Where the rotation starts from.
@@ -478,6 +483,10 @@ impl JobSpec {
     }
 
     fn fill_defaults(&mut self) {
+        // The mirror rule is the default: `true` is stored (and hashed) as absent.
+        if self.protocol.mirror == Some(true) {
+            self.protocol.mirror = None;
+        }
         // -0 and 0 are the same angle; keep the canonical form (and hash) unique.
         for t in &mut self.protocol.theta_deg.0 {
             if *t == 0.0 {

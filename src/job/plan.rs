@@ -159,6 +159,10 @@ pub struct GwPlan {
     pub strain: f64,
     /// Output strains after the rotation, increasing (a grid starts with 0 = γ 0⁺).
     pub output_strains: Vec<f64>,
+    /// `protocol.mirror`, and per angle the angle it is derived from by the mirror rule
+    /// (`None`: computed; [`super::reuse::mirror_sources`]).
+    pub mirror: bool,
+    pub mirror_of: Vec<Option<usize>>,
 }
 
 impl GwPlan {
@@ -171,6 +175,11 @@ impl GwPlan {
             theta_deg: spec.protocol.theta_deg.0.clone(),
             strain: spec.protocol.strain,
             output_strains: spec.output.strains(spec.protocol.strain),
+            mirror: spec.protocol.mirror != Some(false),
+            mirror_of: super::reuse::mirror_sources(
+                &spec.protocol.theta_deg.0,
+                spec.protocol.mirror != Some(false),
+            ),
         })
     }
 }
@@ -315,6 +324,13 @@ pub struct DemPlan {
     pub replicas: Replicas,
     /// `compat: "lfdem"`: the reference code's numerical choices.
     pub lfdem: bool,
+    /// `protocol.mirror`, and per angle the angle whose branches it is derived from by the
+    /// mirror rule (`None`: simulated; [`super::reuse::mirror_sources`]).
+    pub mirror: bool,
+    pub mirror_of: Vec<Option<usize>>,
+    /// What determines a replica's preshear state, without the seed
+    /// ([`super::reuse::preshear_key_base`]); `None`: its states are not kept.
+    pub preshear_key: Option<String>,
 }
 
 impl DemPlan {
@@ -409,16 +425,38 @@ impl DemPlan {
                 tolerance: spec.tolerance,
             },
             lfdem,
+            mirror: spec.protocol.mirror != Some(false),
+            mirror_of: super::reuse::mirror_sources(
+                &spec.protocol.theta_deg.0,
+                spec.protocol.mirror != Some(false),
+            ),
+            preshear_key: super::reuse::preshear_key_base(spec),
         })
     }
 
-    /// Every track of replicas `0..replicas`: the preshears, then the branches angle-major.
+    /// Every track of replicas `0..replicas` that is simulated: the preshears, then the
+    /// branches of the simulated angles angle-major (a mirrored angle has no track of its
+    /// own: its series is derived from its source angle's).
     pub fn tracks(&self, replicas: u32) -> impl Iterator<Item = Track> + '_ {
         let preshears = (0..replicas).map(|replica| Track::Preshear { replica });
-        let branches = (0..self.theta_deg.len()).flat_map(move |angle| {
+        let branches = self.simulated_angles().flat_map(move |angle| {
             (0..replicas).map(move |replica| Track::Branch { replica, angle })
         });
         preshears.chain(branches)
+    }
+
+    /// Indices of the angles whose branches are simulated.
+    pub fn simulated_angles(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.theta_deg.len()).filter(|&a| self.mirror_of[a].is_none())
+    }
+
+    /// The content hash of replica `replica`'s preshear state, if its states are kept.
+    pub fn preshear_state_hash(&self, replica: u32) -> Option<String> {
+        let Packing::Generated { seed, .. } = self.packing else {
+            return None;
+        };
+        let base = self.preshear_key.as_deref()?;
+        Some(super::reuse::preshear_state_hash(base, seed, replica))
     }
 }
 

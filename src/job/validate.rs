@@ -419,6 +419,15 @@ fn validate_protocol(spec: &JobSpec, r: &mut Rules) {
             (MAX_STRAIN, CLOSED),
         );
     }
+    if p.mirror.is_some() && !matches!(spec.kind, Kind::Gw | Kind::Dem) {
+        r.fail(
+            "protocol.mirror",
+            format!(
+                "applies to gw and dem jobs only (a {} job computes nothing to mirror)",
+                spec.kind.as_str()
+            ),
+        );
+    }
     let thetas = &p.theta_deg.0;
     if thetas.is_empty() {
         r.fail("protocol.theta_deg", "needs at least one angle");

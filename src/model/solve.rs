@@ -40,7 +40,7 @@ pub struct AngleRun {
 }
 
 /// How accurate a GW result is.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Accuracy {
     pub method: GwMethod,
     /// The tolerance asked for (used by the adaptive method).
@@ -54,6 +54,9 @@ pub struct Accuracy {
     pub adaptive_steps: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub adaptive_rejected: Option<u64>,
+    /// What the job did not compute (the mirror rule), filled in by the engine.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reused: Option<crate::job::reuse::Reused>,
 }
 
 /// Everything but the series.
@@ -87,7 +90,20 @@ pub fn solve(
         .viscosities(&preshear_fabric, &shear)
         .ok_or_else(|| ModelError::Inadmissible("the preshear state is jammed".into()))?
         .eta12;
-    let starts = rotated_starts(&plan.theta_deg, &preshear_fabric);
+    let rotated = rotated_starts(&plan.theta_deg, &preshear_fabric);
+    // Each start is solved in its canonical mirror image (see `canonical`): the mirror
+    // symmetry then holds bit for bit, η32(−θ) = −η32(θ), whichever angles a job lists.
+    let (starts, flipped): (Vec<Vector6<f64>>, Vec<bool>) =
+        rotated.iter().map(canonical).unzip();
+    let mut on_angle = |mut run: AngleRun| {
+        if flipped[plan.theta_deg.iter().position(|&t| t == run.theta_deg).unwrap_or(0)] {
+            for p in &mut run.points {
+                *p = unmirror(p);
+            }
+        }
+        on_angle(run)
+    };
+    let on_angle: &mut dyn FnMut(AngleRun) -> ControlFlow<()> = &mut on_angle;
     let mut accuracy = Accuracy {
         method: plan.params.method,
         tolerance: plan.tolerance,
@@ -95,6 +111,7 @@ pub fn solve(
         jam_strain_rtol: JAM_STRAIN_RTOL,
         adaptive_steps: None,
         adaptive_rejected: None,
+        reused: None,
     };
     let stopped = match plan.params.method {
         GwMethod::Exact => {
@@ -155,6 +172,32 @@ fn preshear_fabric(
             }
         }
     })
+}
+
+/// A start state and whether it was replaced by its mirror image (a13, a23 → −a13, −a23):
+/// the one of the two whose first non-zero odd component is positive. In the frame of the
+/// current shear the fabric operator commutes with the mirror, so both give the same
+/// physics; solving only the canonical one makes the computed series of a start and of its
+/// mirror exact mirrors of each other (the modal evaluation alone mixes the even and odd
+/// components at rounding level, differently for the two).
+fn canonical(a: &Vector6<f64>) -> (Vector6<f64>, bool) {
+    let lead = if a[4] != 0.0 { a[4] } else { a[5] };
+    if lead < 0.0 {
+        let mut m = *a;
+        m[4] = crate::job::reuse::flip(a[4]);
+        m[5] = crate::job::reuse::flip(a[5]);
+        (m, true)
+    } else {
+        (*a, false)
+    }
+}
+
+/// A point of the mirror-image run, seen from the run actually asked for: η32, its parts
+/// and the fabric's odd components change sign (θ is the asked angle's already).
+fn unmirror(p: &Point) -> Point {
+    let mut m = crate::job::reuse::mirror_point(p);
+    m.theta_deg = p.theta_deg;
+    m
 }
 
 /// The preshear fabric seen from the frame of each rotated shear: the start of each angle.
@@ -355,6 +398,7 @@ fn jammed_in_preshear(
             jam_strain_rtol: JAM_STRAIN_RTOL,
             adaptive_steps: None,
             adaptive_rejected: None,
+            reused: None,
         },
         stopped,
     }

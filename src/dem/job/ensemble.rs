@@ -46,6 +46,12 @@ pub(super) struct Ensemble {
     pub kn_final: f64,
     pub kt_final: f64,
     pub resumed_tracks: usize,
+    /// Per replica: its preshear was restored at its end (not computed here), with the
+    /// state's time steps.
+    pub preshear_restored: Vec<Option<u64>>,
+    /// Time steps of the branches a mirrored angle's series was derived from (once per
+    /// derived angle): what the mirror rule did not compute.
+    pub derived_steps: u64,
     pub max_relative_error: Option<f64>,
     pub stopped: bool,
     pub failure: Option<DemError>,
@@ -70,6 +76,8 @@ impl Ensemble {
             kn_final: 0.0,
             kt_final: 0.0,
             resumed_tracks: 0,
+            preshear_restored: Vec::new(),
+            derived_steps: 0,
             max_relative_error: None,
             stopped: false,
             failure: None,

@@ -44,7 +44,7 @@ pub use track::{Sample, Start, TrackContext, TrackEnd, TrackSink, run_track};
 pub const FABRIC_GAP: f64 = 0.05;
 
 /// How the simulation was done and how far to trust it.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DemAccuracy {
     pub method: &'static str,
     pub particles: usize,
@@ -77,6 +77,20 @@ pub struct DemAccuracy {
     pub eta12_ss_err_replicas: Option<f64>,
     /// Tracks (preshears, branches) restored from a checkpoint rather than recomputed.
     pub resumed_tracks: usize,
+    /// What was not computed: angles derived by the mirror rule, preshears whose finished
+    /// state was restored (the service says which came from another job).
+    pub reused: crate::job::reuse::Reused,
+}
+
+impl DemAccuracy {
+    /// Name the jobs that made the preshear states the service gave from its store
+    /// (`made_by(replica)`); the others were the job's own checkpoints, counted in
+    /// `resumed_tracks` only ([`crate::job::reuse::Reused::name_preshear_makers`]).
+    pub fn name_preshear_makers(&mut self, made_by: impl Fn(u32) -> Option<String>) {
+        self.reused.name_preshear_makers(made_by);
+        let reused = self.reused.preshear.as_ref().map_or(0, |p| p.replicas_reused);
+        self.resumed_tracks = self.resumed_tracks.saturating_sub(reused);
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -123,6 +137,10 @@ pub trait Observer {
     fn progress(&mut self, fraction: f64) -> ControlFlow<()>;
     /// A track's latest checkpoint (replaces its previous one).
     fn checkpoint(&mut self, _track: &str, _strain: f64, _data: Vec<u8>) {}
+    /// A replica's preshear finished here (not restored): its end state, in the checkpoint
+    /// format, under the content hash of what determines it; later jobs with the same
+    /// preshear may start from it (`job::reuse`). Only for states that are kept.
+    fn preshear_state(&mut self, _replica: u32, _state_hash: &str, _steps: u64, _data: Vec<u8>) {}
 }
 
 /// A whole job's tracks: their shared set-up and the checkpoints to resume them from.
@@ -225,18 +243,25 @@ pub fn solve(
     observer: &mut dyn Observer,
     resume: &HashMap<String, Vec<u8>>,
 ) -> Result<DemOutcome, DemError> {
-    let tracks = Tracks {
-        context: TrackContext::new(plan, spec_hash)?,
-        resume,
-    };
+    solve_in(TrackContext::new(plan, spec_hash)?, observer, resume)
+}
+
+/// [`solve`] with its tracks' set-up made.
+fn solve_in(
+    context: TrackContext,
+    observer: &mut dyn Observer,
+    resume: &HashMap<String, Vec<u8>>,
+) -> Result<DemOutcome, DemError> {
+    let plan = context.plan();
+    let tracks = Tracks { context, resume };
     let mut ensemble = Ensemble::new(plan.theta_deg.len());
     let replicas = run_replicas(&tracks, &mut ensemble, observer)?;
     Ok(outcome(&tracks.context, &ensemble, replicas))
 }
 
-/// Strain one replica goes through: its preshear and every branch.
+/// Strain one replica goes through: its preshear and every simulated branch.
 fn strain_per_replica(plan: &DemPlan) -> f64 {
-    plan.preshear_strain + plan.strain * plan.theta_deg.len() as f64
+    plan.preshear_strain + plan.strain * plan.simulated_angles().count() as f64
 }
 
 /// Run the replicas the plan needs: the asked ones, or with a tolerance a silent pilot,
@@ -345,6 +370,7 @@ fn outcome(context: &TrackContext, ensemble: &Ensemble, replicas: u32) -> DemOut
             eta12_ss_err_blocks: combined_block_error(&steady),
             eta12_ss_err_replicas: err_replicas,
             resumed_tracks: ensemble.resumed_tracks,
+            reused: reused(context, ensemble, replicas),
         },
         stopped,
         ensemble: if presheared {
@@ -353,6 +379,51 @@ fn outcome(context: &TrackContext, ensemble: &Ensemble, replicas: u32) -> DemOut
             crate::analysis::simulated::Ensemble::default()
         },
     }
+}
+
+/// What the run did not compute: the mirror rule's angles, the preshears restored at their
+/// end (from the job's own checkpoints or from a stored state: the service, which gave them,
+/// tells which), and the particle·steps that saved.
+fn reused(
+    context: &TrackContext,
+    ensemble: &Ensemble,
+    replicas: u32,
+) -> crate::job::reuse::Reused {
+    use crate::job::reuse::{PreshearReuse, PreshearsReused, Reused};
+    let plan = context.plan();
+    let mut r = Reused::of_mirror(
+        &plan.theta_deg,
+        &plan.mirror_of,
+        plan.mirror,
+        replicas as usize,
+    );
+    let particles = context.particles() as u64;
+    let states: Vec<PreshearReuse> = (0..replicas)
+        .map(|replica| {
+            let restored = ensemble.preshear_restored.get(replica as usize).copied();
+            let steps = restored.flatten().unwrap_or(0);
+            PreshearReuse {
+                replica,
+                state_hash: plan.preshear_state_hash(replica),
+                reused: restored.flatten().is_some(),
+                made_by_job: None,
+                particle_steps: particles * steps,
+            }
+        })
+        .collect();
+    let replicas_reused = states.iter().filter(|s| s.reused).count();
+    r.preshear = Some(PreshearsReused {
+        reused: !states.is_empty() && replicas_reused == states.len(),
+        replicas_reused,
+        states,
+    });
+    r.particle_steps_saved_by_mirror = particles * ensemble.derived_steps;
+    r.particle_steps_saved_by_preshear = r
+        .preshear
+        .as_ref()
+        .map_or(0, |p| p.states.iter().map(|s| s.particle_steps).sum());
+    r.particle_steps_saved = r.particle_steps_saved_by_mirror + r.particle_steps_saved_by_preshear;
+    r
 }
 
 /// Standard error of the mean η12_SS from the replicas' block errors.
@@ -396,8 +467,11 @@ fn round(
     if ensemble.stopped {
         return Ok(());
     }
-    // Branches, angle-major so that the first angles complete first.
-    let branches: Vec<Track> = (0..ensemble.branches.len())
+    // Branches of the simulated angles (a mirrored angle's samples are its source's,
+    // mirrored, as they come), angle-major so that the first angles complete first.
+    let branches: Vec<Track> = tracks
+        .plan()
+        .simulated_angles()
         .flat_map(|angle| {
             range
                 .clone()
@@ -497,6 +571,11 @@ fn collect(
             sample,
         } => {
             ensemble.branches[angle][replica as usize].push(sample);
+            for (derived, source) in plan.mirror_of.iter().enumerate() {
+                if *source == Some(angle) {
+                    ensemble.branches[derived][replica as usize].push(sample.mirrored());
+                }
+            }
             progress
                 .branch
                 .insert((angle, replica), plan.branch_outputs[index]);
@@ -513,9 +592,21 @@ fn collect(
             ensemble.resumed_tracks += usize::from(end.resumed);
             match track {
                 Track::Preshear { replica } => {
-                    ensemble.preshear_states[replica as usize] = Some(Box::new(end.state));
+                    let r = replica as usize;
+                    if ensemble.preshear_restored.len() <= r {
+                        ensemble.preshear_restored.resize(r + 1, None);
+                    }
+                    ensemble.preshear_restored[r] = end.restored_at_end.then_some(end.state.steps);
+                    if let (Some(data), Some(hash)) =
+                        (end.checkpoint, plan.preshear_state_hash(replica))
+                    {
+                        observer.preshear_state(replica, &hash, end.state.steps, data);
+                    }
+                    ensemble.preshear_states[r] = Some(Box::new(end.state));
                 }
-                Track::Branch { .. } => {
+                Track::Branch { angle, .. } => {
+                    let mirrors = plan.mirror_of.iter().filter(|s| **s == Some(angle)).count();
+                    ensemble.derived_steps += end.state.steps * mirrors as u64;
                     let (kn, kt) = end.state.stiffness();
                     ensemble.kn_final = ensemble.kn_final.max(kn);
                     ensemble.kt_final = ensemble.kt_final.max(kt);
@@ -531,5 +622,85 @@ fn collect(
         Msg::Failed(e) => {
             ensemble.failure.get_or_insert(e);
         }
+    }
+}
+
+#[cfg(test)]
+mod mirror {
+    //! The mirror rule on a simulation: a derived −θ is the mirrored packing's −θ run.
+    use super::*;
+
+    /// Keeps every point, by angle.
+    struct Keep(Vec<Vec<Point>>);
+
+    impl Observer for Keep {
+        fn point(&mut self, angle: usize, p: Point) -> ControlFlow<()> {
+            self.0[angle].push(p);
+            ControlFlow::Continue(())
+        }
+        fn progress(&mut self, _fraction: f64) -> ControlFlow<()> {
+            ControlFlow::Continue(())
+        }
+    }
+
+    fn plan(theta: &[f64], mirror: bool) -> DemPlan {
+        let spec = serde_json::json!({"kind": "dem", "phi": 0.4,
+            "protocol": {"preshear": {"strain": 0.03}, "theta_deg": theta, "strain": 0.03,
+                         "mirror": mirror},
+            "dem": {"n": 80, "seed": 3, "replicas": 2}});
+        crate::job::from_value(spec)
+            .unwrap()
+            .plan()
+            .dem()
+            .unwrap()
+            .clone()
+    }
+
+    fn run(plan: &DemPlan, mirrored_packing: bool) -> (Vec<Vec<Point>>, DemOutcome) {
+        let mut context = TrackContext::new(plan, "test").unwrap();
+        context.mirrored_packing = mirrored_packing;
+        let mut keep = Keep(vec![Vec::new(); plan.theta_deg.len()]);
+        let outcome = solve_in(context, &mut keep, &HashMap::new()).unwrap();
+        (keep.0, outcome)
+    }
+
+    #[test]
+    fn a_derived_minus_90_is_the_mirrored_replicas_run() {
+        // ±90 with the mirror rule: one branch per replica simulated, −90 derived.
+        let (derived, outcome) = run(&plan(&[90.0, -90.0], true), false);
+        let reused = &outcome.accuracy.reused;
+        assert_eq!((reused.tracks_simulated, reused.tracks_derived), (2, 2));
+        assert!(reused.particle_steps_saved_by_mirror > 0);
+        // The same job without the rule: +90 is the same simulation bit for bit.
+        let (full, _) = run(&plan(&[90.0, -90.0], false), false);
+        assert_eq!(derived[0], full[0]);
+        // The mirrored packings run at −90 (a full computation of the derived sample): its
+        // series is the derived one. The engine's mirror symmetry holds to rounding only
+        // (cell lists and sums visit pairs in another order; 3e-15 here), so compare to 1e-12 of the
+        // scale; η32 is large after a 90° turn, so its sign flip is tested too.
+        let (mirrored, _) = run(&plan(&[-90.0], false), true);
+        assert_eq!(derived[1].len(), mirrored[0].len());
+        let scale = derived[1].iter().map(|p| p.eta12.abs()).fold(0.0, f64::max);
+        for (d, m) in derived[1].iter().zip(&mirrored[0]) {
+            assert_eq!((d.theta_deg, d.strain, d.seq), (m.theta_deg, m.strain, m.seq));
+            let pairs = [
+                (d.eta12, m.eta12),
+                (d.eta32, m.eta32),
+                (d.eta12_h, m.eta12_h),
+                (d.eta32_c, m.eta32_c),
+                (d.eta12_err.unwrap(), m.eta12_err.unwrap()),
+                (d.eta32_err.unwrap(), m.eta32_err.unwrap()),
+            ];
+            for (a, b) in pairs {
+                assert!((a - b).abs() <= 1e-12 * scale, "{a} vs {b} at {}", d.strain);
+            }
+            for c in 0..6 {
+                assert!((d.fabric[c] - m.fabric[c]).abs() <= 1e-12, "a[{c}] at {}", d.strain);
+            }
+        }
+        let p = derived[1].last().unwrap();
+        assert!(p.eta32.abs() > 1e-3 * scale, "a 90° turn makes an orthogonal stress");
+        // And it is another sample than the original packings' own −90 run.
+        assert_ne!(derived[1], full[1]);
     }
 }

@@ -47,6 +47,20 @@ pub struct Sample {
 }
 
 impl Sample {
+    /// The sample of the mirrored packing's run at −θ at the same output, from this one of
+    /// the run at θ (`job::reuse`): η32 and its parts and the fabric's 13 and 23 components
+    /// change sign.
+    pub fn mirrored(&self) -> Sample {
+        use crate::job::reuse::flip;
+        let mut m = *self;
+        m.eta32 = flip(self.eta32);
+        m.eta32_h = flip(self.eta32_h);
+        m.eta32_c = flip(self.eta32_c);
+        m.fabric[4] = flip(self.fabric[4]);
+        m.fabric[5] = flip(self.fabric[5]);
+        m
+    }
+
     fn of(sim: &Simulation, o: &Observation, theta_deg: f64) -> Sample {
         let (fabric, _) = sim.fabric(FABRIC_GAP);
         let q = shear_frame_deg(theta_deg);
@@ -124,6 +138,9 @@ pub struct TrackContext<'a> {
     plan: &'a DemPlan,
     spec_hash: &'a str,
     initial: Option<Initial>,
+    /// Generate every replica's packing mirrored through the flow–gradient plane (z → −z):
+    /// the sample the mirror rule's derived angles belong to (tests compare against it).
+    pub(super) mirrored_packing: bool,
 }
 
 impl<'a> TrackContext<'a> {
@@ -146,6 +163,7 @@ impl<'a> TrackContext<'a> {
             plan,
             spec_hash,
             initial,
+            mirrored_packing: false,
         })
     }
 
@@ -210,12 +228,21 @@ impl<'a> TrackContext<'a> {
                         return Err(DemError::Initial(format!("dem.initial: {path} not loaded")));
                     }
                 };
-                let p = generate(
+                let mut p = generate(
                     n,
                     size_ratio,
                     plan.phi,
                     seed.wrapping_add(u64::from(replica)),
                 )?;
+                if self.mirrored_packing {
+                    let side = p.cell.lengths.z;
+                    for x in &mut p.positions {
+                        *x = p
+                            .cell
+                            .wrap_position(&nalgebra::Vector3::new(x.x, x.y, side - x.z))
+                            .0;
+                    }
+                }
                 Simulation::new(
                     p.radii,
                     p.positions,
@@ -251,10 +278,33 @@ impl<'a> TrackContext<'a> {
         Ok(sim)
     }
 
-    /// The checkpoint `bytes` of `track`, if it decodes and belongs to this job and track.
+    /// What a checkpoint of `track` is keyed by: a preshear's by the content hash of what
+    /// determines its state (so that a later job with the same preshear may start from it,
+    /// `job::reuse`), a branch's (and a preshear's whose state is not kept) by the job's.
+    fn key(&self, track: Track) -> String {
+        let key = match track {
+            Track::Preshear { replica } => self
+                .plan
+                .preshear_state_hash(replica)
+                .unwrap_or_else(|| self.spec_hash.to_string()),
+            Track::Branch { .. } => self.spec_hash.to_string(),
+        };
+        if self.mirrored_packing {
+            format!("{key}/mirrored")
+        } else {
+            key
+        }
+    }
+
+    /// The checkpoint `bytes` of `track`, if it decodes and belongs to this job and track
+    /// (a preshear's: to this preshear, whichever job and replica index made it).
     fn restored(&self, track: Track, bytes: &[u8]) -> Option<TrackCheckpoint> {
         let c: TrackCheckpoint = postcard::from_bytes(bytes).ok()?;
-        (c.format == CHECKPOINT_FORMAT && c.spec_hash == self.spec_hash && c.track == track.name())
+        let same_track = match track {
+            Track::Preshear { .. } => c.track.ends_with("/preshear"),
+            Track::Branch { .. } => c.track == track.name(),
+        };
+        (c.format == CHECKPOINT_FORMAT && c.spec_hash == self.key(track) && same_track)
             .then_some(c)
     }
 
@@ -267,7 +317,7 @@ impl<'a> TrackContext<'a> {
     ) -> Option<Vec<u8>> {
         let c = TrackCheckpoint {
             format: CHECKPOINT_FORMAT,
-            spec_hash: self.spec_hash.to_string(),
+            spec_hash: self.key(track),
             track: track.name(),
             samples: samples.to_vec(),
             max_overlap,
@@ -312,6 +362,10 @@ pub struct TrackEnd {
     pub state: Simulation,
     /// The track went on from its checkpoint rather than from its start.
     pub resumed: bool,
+    /// Its checkpoint was already at its end: no step of it was computed here.
+    pub restored_at_end: bool,
+    /// A preshear's last checkpoint (its end state), when it was computed here.
+    pub checkpoint: Option<Vec<u8>>,
     /// Largest overlap over the track's outputs.
     pub max_overlap: f64,
 }
@@ -348,6 +402,8 @@ pub fn run_track(
     // on a copy, so that every branch starts from the state as given.
     let probe_only = matches!(track, Track::Preshear { .. }) && context.plan.preshear_strain == 0.0;
     let outputs = context.outputs(track);
+    let restored_at_end = resumed && samples.len() == outputs;
+    let mut last_checkpoint = None;
     for index in samples.len()..outputs {
         if stop.load(Ordering::Relaxed) {
             return Ok(None);
@@ -368,12 +424,18 @@ pub fn run_track(
         if context.checkpoint_due(index + 1, index + 1 == outputs)
             && let Some(data) = context.encode(track, &samples, max_overlap, &sim)
         {
+            // A preshear's end state is what later jobs may start from (job::reuse).
+            if index + 1 == outputs && matches!(track, Track::Preshear { .. }) {
+                last_checkpoint = Some(data.clone());
+            }
             sink.checkpoint(sim.strain, data);
         }
     }
     Ok(Some(TrackEnd {
         state: sim,
         resumed,
+        restored_at_end,
+        checkpoint: last_checkpoint,
         max_overlap,
     }))
 }

@@ -295,7 +295,7 @@ impl Drive<'_> {
 
     fn script_kinds(&self) -> Vec<String> {
         let mut kinds = vec!["preshear".to_string()];
-        kinds.extend((0..self.plan.theta_deg.len()).map(|a| format!("angle{a}")));
+        kinds.extend(self.plan.simulated_angles().map(|a| format!("angle{a}")));
         kinds
     }
 
@@ -325,13 +325,15 @@ impl Drive<'_> {
         s
     }
 
-    /// The first submission: the preshear array, then one branch array per angle.
+    /// The first submission: the preshear array, then one branch array per simulated angle
+    /// (an angle derived by the mirror rule has none: its points are its source's, mirrored).
     async fn submit_all(&mut self) -> Result<(), Failure> {
         let replicas: Vec<u32> = (0..self.replicas()).collect();
         let pre = self
             .submit("1-preshear", "preshear", &replicas, None)
             .await?;
-        for a in 0..self.plan.theta_deg.len() {
+        let simulated: Vec<usize> = self.plan.simulated_angles().collect();
+        for a in simulated {
             let key = format!("{}-angle{a}", a + 2);
             self.submit(
                 &key,
@@ -735,17 +737,24 @@ impl Drive<'_> {
         while self.cursor < self.total_points() {
             let angle = (self.cursor / outputs) as usize;
             let k = (self.cursor % outputs) as usize;
+            // A mirrored angle's samples are its source angle's, mirrored (job::reuse).
+            let source = self.plan.mirror_of[angle];
+            let track_angle = source.unwrap_or(angle);
             let mut at_k = Vec::with_capacity(self.replicas() as usize);
             for r in 0..self.replicas() {
-                let cached = self.samples.entry((angle, r)).or_default();
+                let cached = self.samples.entry((track_angle, r)).or_default();
                 if cached.len() <= k {
-                    let files = TrackFiles::new(&self.dir, Track::Branch { replica: r, angle });
-                    match files.read_samples(cached.len()) {
+                    let track = Track::Branch {
+                        replica: r,
+                        angle: track_angle,
+                    };
+                    match TrackFiles::new(&self.dir, track).read_samples(cached.len()) {
                         Ok(more) => cached.extend(more),
                         Err(e) => warn!(error = %e, "reading samples failed; next poll"),
                     }
                 }
                 match cached.get(k) {
+                    Some(s) if source.is_some() => at_k.push(s.mirrored()),
                     Some(s) => at_k.push(*s),
                     None => break,
                 }
@@ -791,7 +800,8 @@ impl Drive<'_> {
             };
         }
         let total = f64::from(self.replicas())
-            * (self.plan.preshear_strain + self.plan.strain * self.plan.theta_deg.len() as f64);
+            * (self.plan.preshear_strain
+                + self.plan.strain * self.plan.simulated_angles().count() as f64);
         if total > 0.0 {
             (done / total).clamp(0.0, 1.0)
         } else {
@@ -915,6 +925,10 @@ impl Drive<'_> {
         report.timing.cpu_s = cpu;
         self.timing = Some((report.timing.wall_s, report.timing.cpu_s));
         if let Accuracy::Dem(a) = &mut report.accuracy {
+            // Every track was restored at its end to assemble the report: none of its
+            // preshears came from another job (the cluster path neither uses nor feeds the
+            // lab's stored preshear states).
+            a.name_preshear_makers(|_| None);
             a.resumed_tracks = resumed;
         }
         record_report(self.shared, &self.job.id, &report).await;
