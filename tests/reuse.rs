@@ -89,3 +89,127 @@ fn the_mirror_rule_is_in_the_schema() {
         "{e}"
     );
 }
+
+/// Keeps the finished preshear states a run hands over, by replica.
+#[derive(Default)]
+struct KeepStates(std::collections::BTreeMap<u32, (String, u64, Vec<u8>)>);
+
+impl engine::Sink for KeepStates {
+    fn points(&mut self, _batch: &[shearlab::series::Point]) -> std::ops::ControlFlow<()> {
+        std::ops::ControlFlow::Continue(())
+    }
+    fn preshear_state(&mut self, replica: u32, state_hash: &str, steps: u64, data: Vec<u8>) {
+        self.0.insert(replica, (state_hash.to_string(), steps, data));
+    }
+}
+
+fn dem(theta: Value, mu: f64) -> job::Job {
+    job::from_value(json!({"kind": "dem", "phi": 0.4,
+        "protocol": {"preshear": {"strain": 0.05}, "theta_deg": theta, "strain": 0.03},
+        "dem": {"n": 60, "seed": 7, "replicas": 2, "mu": mu}}))
+    .unwrap()
+}
+
+#[test]
+fn a_later_job_with_the_same_preshear_starts_from_its_state_bit_for_bit() {
+    // Today θ = 90; tomorrow θ = 45, 135 with the same preshear.
+    let mut first = KeepStates::default();
+    engine::run(&dem(json!([90]), 0.5), &mut first).unwrap();
+    assert_eq!(first.0.len(), 2, "one finished preshear per replica");
+    let later = dem(json!([45, 135]), 0.5);
+    let fresh = engine::run(&later, &mut NullSink).unwrap();
+    let resume: std::collections::HashMap<String, Vec<u8>> = first
+        .0
+        .iter()
+        .map(|(r, (_, _, data))| (format!("replica{r}/preshear"), data.clone()))
+        .collect();
+    let mut second = KeepStates::default();
+    let reusing = engine::run_resuming(&later, &mut second, &resume).unwrap();
+    for (a, b) in reusing.angles.iter().zip(&fresh.angles) {
+        assert_eq!(a.points, b.points, "θ = {}", a.theta_deg);
+    }
+    assert_eq!(reusing.eta12_ss, fresh.eta12_ss);
+    assert!(second.0.is_empty(), "a reused preshear is not kept again");
+    let r = reused(&reusing);
+    assert_eq!(r["preshear"]["reused"], true);
+    assert_eq!(r["preshear"]["replicas_reused"], 2);
+    assert_eq!(r["preshear"]["states"][0]["state_hash"], json!(first.0[&0].0));
+    // What the preshears saved: particles × their time steps.
+    let steps: u64 = first.0.values().map(|(_, s, _)| s).sum();
+    assert_eq!(r["particle_steps_saved_by_preshear"], json!(60 * steps));
+    assert_eq!(reused(&fresh)["preshear"]["reused"], false);
+
+    // A state of another preshear (another μ) under the same track name is never used:
+    // the job computes its own, as a fresh run does.
+    let other = dem(json!([45, 135]), 1.0);
+    let own = engine::run(&other, &mut NullSink).unwrap();
+    let refused = engine::run_resuming(&other, &mut NullSink, &resume).unwrap();
+    assert_eq!(refused.angles[0].points, own.angles[0].points);
+    assert_eq!(reused(&refused)["preshear"]["replicas_reused"], 0);
+}
+
+async fn store() -> (tempfile::TempDir, shearlab::store::Store, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let url = format!("sqlite://{}/s.db", dir.path().display());
+    let store = shearlab::store::Store::open(&url).await.unwrap();
+    (dir, store, url)
+}
+
+fn state<'a>(lab: &'a str, hash: &'a str, data: &'a [u8]) -> shearlab::store::NewPreshearState<'a> {
+    shearlab::store::NewPreshearState {
+        lab,
+        state_hash: hash,
+        made_by_job: "job-a",
+        replica: 0,
+        steps: 10,
+        particles: 60,
+        data,
+    }
+}
+
+#[tokio::test]
+async fn stored_preshear_states_stay_in_their_lab_within_its_limits_across_restarts() {
+    use shearlab::store::PreshearLimits;
+    let (_dir, store, url) = store().await;
+    store.create_lab("other").await.unwrap();
+    store.put_preshear_state(&state("local", "h1", &[1; 100])).await.unwrap();
+    // Another lab never sees it.
+    assert!(store.take_preshear_state("other", "h1").await.unwrap().is_none());
+    let (data, maker) = store.take_preshear_state("local", "h1").await.unwrap().unwrap();
+    assert_eq!((data.len(), maker.as_str()), (100, "job-a"));
+    // A limit of 250 bytes keeps the two most recently used of three 100-byte states.
+    store
+        .set_preshear_limits("local", PreshearLimits { max_bytes: Some(250), max_age_s: None })
+        .await
+        .unwrap();
+    store.put_preshear_state(&state("local", "h2", &[2; 100])).await.unwrap();
+    tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+    store.take_preshear_state("local", "h1").await.unwrap().unwrap();
+    tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+    store.put_preshear_state(&state("local", "h3", &[3; 100])).await.unwrap();
+    let kept: Vec<String> = store
+        .preshear_states("local")
+        .await
+        .unwrap()
+        .into_iter()
+        .map(|s| s.state_hash)
+        .collect();
+    assert_eq!(kept, ["h3", "h1"], "h2 was the least recently used");
+    let total: i64 = store.preshear_states("local").await.unwrap().iter().map(|s| s.bytes).sum();
+    assert!(total <= 250);
+    // A state larger than the limit is not kept at all.
+    store.put_preshear_state(&state("local", "big", &[4; 300])).await.unwrap();
+    assert!(store.take_preshear_state("local", "big").await.unwrap().is_none());
+    // The states survive a restart of the server (a reopened store).
+    drop(store);
+    let store = shearlab::store::Store::open(&url).await.unwrap();
+    assert!(store.take_preshear_state("local", "h3").await.unwrap().is_some());
+    // Age limit 0: every state is older than that and goes.
+    store
+        .set_preshear_limits("local", PreshearLimits { max_bytes: None, max_age_s: Some(0) })
+        .await
+        .unwrap();
+    tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+    assert!(store.take_preshear_state("local", "h3").await.unwrap().is_none());
+    assert!(store.preshear_states("local").await.unwrap().is_empty());
+}

@@ -30,6 +30,13 @@ enum Message {
         strain: f64,
         data: Vec<u8>,
     },
+    /// A finished preshear state to keep for the lab's later jobs.
+    PreshearState {
+        replica: u32,
+        state_hash: String,
+        steps: u64,
+        data: Vec<u8>,
+    },
 }
 
 /// The engine's sink inside the blocking task: forwards batches over a bounded channel (so
@@ -63,6 +70,15 @@ impl Sink for ChannelSink {
         let _ = self.tx.blocking_send(Message::Checkpoint {
             track: track.to_string(),
             strain,
+            data,
+        });
+    }
+
+    fn preshear_state(&mut self, replica: u32, state_hash: &str, steps: u64, data: Vec<u8>) {
+        let _ = self.tx.blocking_send(Message::PreshearState {
+            replica,
+            state_hash: state_hash.to_string(),
+            steps,
             data,
         });
     }
@@ -148,9 +164,14 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
             return;
         }
     };
-    let resume = checkpoints_to_resume(shared, &job.id).await;
+    let mut resume = checkpoints_to_resume(shared, &job.id).await;
+    let made_by = stored_preshears(shared, &job, &planned, &mut resume).await;
     let stop = Arc::new(AtomicBool::new(false));
     shared.running_insert(&job.id, stop.clone());
+    let planned_particles = planned.plan().dem().and_then(|d| match d.packing {
+        job::plan::Packing::Generated { n, .. } => Some(n),
+        job::plan::Packing::File(_) => None,
+    });
     let (tx, rx) = mpsc::channel::<Message>(16);
     let sink_stop = stop.clone();
     let engine = tokio::task::spawn_blocking(move || {
@@ -160,8 +181,17 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
         };
         engine::run_resuming(&planned, &mut sink, &resume)
     });
-    let ending = Watch::new(shared, &job, &stop).follow(rx).await;
-    let result = engine.await;
+    let particles = match planned_particles {
+        Some(n) => n,
+        None => 0,
+    };
+    let ending = Watch::new(shared, &job, &stop, particles).follow(rx).await;
+    let mut result = engine.await;
+    if let Ok(Ok(report)) = &mut result
+        && let engine::Accuracy::Dem(a) = &mut report.accuracy
+    {
+        a.name_preshear_makers(|replica| made_by.get(&replica).cloned());
+    }
     shared.running_remove(&job.id, &stop);
     let timing = match &result {
         Ok(Ok(report)) => Some((report.timing.wall_s, report.timing.cpu_s)),
@@ -205,6 +235,48 @@ async fn checkpoints_to_resume(shared: &Shared, id: &str) -> HashMap<String, Vec
     resume
 }
 
+/// The lab's stored preshear states this simulation can start from, added to `resume`
+/// under their replicas' preshear tracks where the job has no checkpoint of its own; returns
+/// which job made each (replica → job id), for `accuracy.reused`.
+async fn stored_preshears(
+    shared: &Shared,
+    job: &JobRecord,
+    planned: &job::Job,
+    resume: &mut HashMap<String, Vec<u8>>,
+) -> HashMap<u32, String> {
+    let mut made_by = HashMap::new();
+    let Some(plan) = planned.plan().dem() else {
+        return made_by;
+    };
+    // A tolerance may run up to its maximum of replicas.
+    let replicas = if plan.replicas.tolerance.is_some() {
+        plan.replicas.max.max(plan.replicas.pilot())
+    } else {
+        plan.replicas.asked
+    };
+    for replica in 0..replicas {
+        let track = job::Track::Preshear { replica }.name();
+        let Some(hash) = plan.preshear_state_hash(replica) else {
+            return made_by;
+        };
+        if resume.contains_key(&track) {
+            continue;
+        }
+        match shared.store.take_preshear_state(&job.lab, &hash).await {
+            Ok(Some((data, maker))) => {
+                resume.insert(track, data);
+                made_by.insert(replica, maker);
+            }
+            Ok(None) => {}
+            Err(e) => warn!(error = %e, "reading stored preshear states failed; computing"),
+        }
+    }
+    if !made_by.is_empty() {
+        info!(replicas = made_by.len(), "starting from stored preshear states");
+    }
+    made_by
+}
+
 /// A running job seen from the runtime: stores what the engine sends, keeps the lease,
 /// and decides how the run ends.
 struct Watch<'a> {
@@ -217,11 +289,19 @@ struct Watch<'a> {
     /// Points stored so far.
     stored: i64,
     ending: Ending,
+    /// Particles per replica (recorded with a kept preshear state).
+    particles: usize,
 }
 
 impl<'a> Watch<'a> {
-    fn new(shared: &'a Shared, job: &'a JobRecord, stop: &'a AtomicBool) -> Self {
+    fn new(
+        shared: &'a Shared,
+        job: &'a JobRecord,
+        stop: &'a AtomicBool,
+        particles: usize,
+    ) -> Self {
         Watch {
+            particles,
             shared,
             job,
             stop,
@@ -243,6 +323,9 @@ impl<'a> Watch<'a> {
                     Some(Message::Progress(p)) => self.progress = p,
                     Some(Message::Checkpoint { track, strain, data }) => {
                         self.save_checkpoint(&track, strain, &data).await
+                    }
+                    Some(Message::PreshearState { replica, state_hash, steps, data }) => {
+                        self.keep_preshear(replica, &state_hash, steps, &data).await
                     }
                     None => break,
                 },
@@ -285,6 +368,23 @@ impl<'a> Watch<'a> {
                 self.stop_with(Ending::LeaseLost);
             }
             Err(e) => self.stop_with(Ending::StoreFailed(e.to_string())),
+        }
+    }
+
+    /// Keep a finished preshear state for the lab's later jobs (losing one costs only a
+    /// recomputation later).
+    async fn keep_preshear(&self, replica: u32, state_hash: &str, steps: u64, data: &[u8]) {
+        let state = crate::store::NewPreshearState {
+            lab: &self.job.lab,
+            state_hash,
+            made_by_job: &self.job.id,
+            replica,
+            steps,
+            particles: self.particles,
+            data,
+        };
+        if let Err(e) = self.shared.store.put_preshear_state(&state).await {
+            warn!(error = %e, replica, "keeping the preshear state failed");
         }
     }
 

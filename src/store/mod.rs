@@ -12,6 +12,7 @@ mod checkpoints;
 mod jobs;
 mod labs;
 mod points;
+mod preshears;
 mod runs;
 mod slurm;
 mod uploads;
@@ -30,6 +31,10 @@ pub use jobs::{
 };
 pub use labs::{LabQuota, LabRecord, NewToken, Rejected, TokenRecord};
 pub use points::SeriesFilter;
+pub use preshears::{
+    DEFAULT_PRESHEAR_MAX_AGE_S, DEFAULT_PRESHEAR_MAX_BYTES, NewPreshearState, PreshearLimits,
+    PreshearState,
+};
 pub use runs::{RunOutcome, RunRecord};
 pub use slurm::SlurmTask;
 pub use uploads::{Analyse, Analysis, NewUpload, StoredAngle, UploadAngle, UploadRecord};
