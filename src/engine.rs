@@ -36,8 +36,7 @@ pub trait Sink {
     /// hash of what determines it, with its time steps: keep it for later jobs with the
     /// same preshear, which start from it when it is given back in `resume` under the
     /// track `replica{r}/preshear` ([`crate::job::reuse`]).
-    fn preshear_state(&mut self, _replica: u32, _state_hash: &str, _steps: u64, _data: Vec<u8>) {
-    }
+    fn preshear_state(&mut self, _replica: u32, _state_hash: &str, _steps: u64, _data: Vec<u8>) {}
 }
 
 /// Numbers a simulation's points and hands them to the sink as they come.
@@ -246,7 +245,11 @@ fn run_model(
             if *source == Some(index) {
                 ready[i] = Some(model::solve::AngleRun {
                     theta_deg: plan.theta_deg[i],
-                    points: run.points.iter().map(crate::job::reuse::mirror_point).collect(),
+                    points: run
+                        .points
+                        .iter()
+                        .map(crate::job::reuse::mirror_point)
+                        .collect(),
                     jam: run.jam,
                 });
             }

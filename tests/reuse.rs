@@ -46,18 +46,29 @@ fn a_gw_job_with_mirrored_angles_is_the_full_computation_bit_for_bit() {
         // Half the angles computed, and the report says which were derived from which.
         let r = reused(&derived);
         assert_eq!(r["mirror"], true);
-        assert_eq!((&r["tracks_simulated"], &r["tracks_derived"]), (&json!(2), &json!(2)));
+        assert_eq!(
+            (&r["tracks_simulated"], &r["tracks_derived"]),
+            (&json!(2), &json!(2))
+        );
         assert_eq!(
             r["mirrored_angles"],
             json!([{"theta_deg": -30.0, "from_theta_deg": 30.0},
                    {"theta_deg": -90.0, "from_theta_deg": 90.0}])
         );
         let r = reused(&full);
-        assert_eq!((&r["tracks_simulated"], &r["tracks_derived"]), (&json!(4), &json!(0)));
+        assert_eq!(
+            (&r["tracks_simulated"], &r["tracks_derived"]),
+            (&json!(4), &json!(0))
+        );
         if method == "adaptive" {
             // The adaptive integrator took steps for half the angles only.
             let steps = |r: &Report| r.accuracy.gw().unwrap().adaptive_steps.unwrap();
-            assert!(steps(&derived) * 2 <= steps(&full) + 2, "{} vs {}", steps(&derived), steps(&full));
+            assert!(
+                steps(&derived) * 2 <= steps(&full) + 2,
+                "{} vs {}",
+                steps(&derived),
+                steps(&full)
+            );
         }
     }
 }
@@ -99,7 +110,8 @@ impl engine::Sink for KeepStates {
         std::ops::ControlFlow::Continue(())
     }
     fn preshear_state(&mut self, replica: u32, state_hash: &str, steps: u64, data: Vec<u8>) {
-        self.0.insert(replica, (state_hash.to_string(), steps, data));
+        self.0
+            .insert(replica, (state_hash.to_string(), steps, data));
     }
 }
 
@@ -133,7 +145,10 @@ fn a_later_job_with_the_same_preshear_starts_from_its_state_bit_for_bit() {
     let r = reused(&reusing);
     assert_eq!(r["preshear"]["reused"], true);
     assert_eq!(r["preshear"]["replicas_reused"], 2);
-    assert_eq!(r["preshear"]["states"][0]["state_hash"], json!(first.0[&0].0));
+    assert_eq!(
+        r["preshear"]["states"][0]["state_hash"],
+        json!(first.0[&0].0)
+    );
     // What the preshears saved: particles × their time steps.
     let steps: u64 = first.0.values().map(|(_, s, _)| s).sum();
     assert_eq!(r["particle_steps_saved_by_preshear"], json!(60 * steps));
@@ -172,21 +187,50 @@ async fn stored_preshear_states_stay_in_their_lab_within_its_limits_across_resta
     use shearlab::store::PreshearLimits;
     let (_dir, store, url) = store().await;
     store.create_lab("other").await.unwrap();
-    store.put_preshear_state(&state("local", "h1", &[1; 100])).await.unwrap();
+    store
+        .put_preshear_state(&state("local", "h1", &[1; 100]))
+        .await
+        .unwrap();
     // Another lab never sees it.
-    assert!(store.take_preshear_state("other", "h1").await.unwrap().is_none());
-    let (data, maker) = store.take_preshear_state("local", "h1").await.unwrap().unwrap();
+    assert!(
+        store
+            .take_preshear_state("other", "h1")
+            .await
+            .unwrap()
+            .is_none()
+    );
+    let (data, maker) = store
+        .take_preshear_state("local", "h1")
+        .await
+        .unwrap()
+        .unwrap();
     assert_eq!((data.len(), maker.as_str()), (100, "job-a"));
     // A limit of 250 bytes keeps the two most recently used of three 100-byte states.
     store
-        .set_preshear_limits("local", PreshearLimits { max_bytes: Some(250), max_age_s: None })
+        .set_preshear_limits(
+            "local",
+            PreshearLimits {
+                max_bytes: Some(250),
+                max_age_s: None,
+            },
+        )
         .await
         .unwrap();
-    store.put_preshear_state(&state("local", "h2", &[2; 100])).await.unwrap();
+    store
+        .put_preshear_state(&state("local", "h2", &[2; 100]))
+        .await
+        .unwrap();
     tokio::time::sleep(std::time::Duration::from_millis(5)).await;
-    store.take_preshear_state("local", "h1").await.unwrap().unwrap();
+    store
+        .take_preshear_state("local", "h1")
+        .await
+        .unwrap()
+        .unwrap();
     tokio::time::sleep(std::time::Duration::from_millis(5)).await;
-    store.put_preshear_state(&state("local", "h3", &[3; 100])).await.unwrap();
+    store
+        .put_preshear_state(&state("local", "h3", &[3; 100]))
+        .await
+        .unwrap();
     let kept: Vec<String> = store
         .preshear_states("local")
         .await
@@ -195,21 +239,54 @@ async fn stored_preshear_states_stay_in_their_lab_within_its_limits_across_resta
         .map(|s| s.state_hash)
         .collect();
     assert_eq!(kept, ["h3", "h1"], "h2 was the least recently used");
-    let total: i64 = store.preshear_states("local").await.unwrap().iter().map(|s| s.bytes).sum();
+    let total: i64 = store
+        .preshear_states("local")
+        .await
+        .unwrap()
+        .iter()
+        .map(|s| s.bytes)
+        .sum();
     assert!(total <= 250);
     // A state larger than the limit is not kept at all.
-    store.put_preshear_state(&state("local", "big", &[4; 300])).await.unwrap();
-    assert!(store.take_preshear_state("local", "big").await.unwrap().is_none());
+    store
+        .put_preshear_state(&state("local", "big", &[4; 300]))
+        .await
+        .unwrap();
+    assert!(
+        store
+            .take_preshear_state("local", "big")
+            .await
+            .unwrap()
+            .is_none()
+    );
     // The states survive a restart of the server (a reopened store).
     drop(store);
     let store = shearlab::store::Store::open(&url).await.unwrap();
-    assert!(store.take_preshear_state("local", "h3").await.unwrap().is_some());
+    assert!(
+        store
+            .take_preshear_state("local", "h3")
+            .await
+            .unwrap()
+            .is_some()
+    );
     // Age limit 0: every state is older than that and goes.
     store
-        .set_preshear_limits("local", PreshearLimits { max_bytes: None, max_age_s: Some(0) })
+        .set_preshear_limits(
+            "local",
+            PreshearLimits {
+                max_bytes: None,
+                max_age_s: Some(0),
+            },
+        )
         .await
         .unwrap();
     tokio::time::sleep(std::time::Duration::from_millis(5)).await;
-    assert!(store.take_preshear_state("local", "h3").await.unwrap().is_none());
+    assert!(
+        store
+            .take_preshear_state("local", "h3")
+            .await
+            .unwrap()
+            .is_none()
+    );
     assert!(store.preshear_states("local").await.unwrap().is_empty());
 }

@@ -181,7 +181,12 @@ pub fn preshear_key_base(spec: &JobSpec) -> Option<String> {
     let mut dem = serde_json::to_value(d).ok()?;
     let map = dem.as_object_mut()?;
     // Branches, the ensemble and bookkeeping: none changes a replica's preshear.
-    for key in ["replicas", "max_replicas", "checkpoint_every_strain", "seed"] {
+    for key in [
+        "replicas",
+        "max_replicas",
+        "checkpoint_every_strain",
+        "seed",
+    ] {
         map.remove(key);
     }
     let base = serde_json::json!({
@@ -210,16 +215,7 @@ mod tests {
         let t = [-90.0, 0.0, 30.0, 90.0, -30.0, 180.0, -180.0, -45.0];
         assert_eq!(
             mirror_sources(&t, true),
-            vec![
-                Some(3),
-                None,
-                None,
-                None,
-                Some(2),
-                None,
-                None,
-                None
-            ]
+            vec![Some(3), None, None, None, Some(2), None, None, None]
         );
         assert_eq!(mirror_sources(&t, false), vec![None; t.len()]);
     }
@@ -243,7 +239,10 @@ mod tests {
             only_totals: false,
         };
         let m = mirror_point(&p);
-        assert_eq!((m.theta_deg, m.eta12, m.eta32, m.xi), (-30.0, 3.0, 0.25, 0.1));
+        assert_eq!(
+            (m.theta_deg, m.eta12, m.eta32, m.xi),
+            (-30.0, 3.0, 0.25, 0.1)
+        );
         assert_eq!(m.fabric, [0.1, 0.2, 0.3, -0.05, -0.04, 0.03]);
         assert_eq!(mirror_point(&m), p);
     }

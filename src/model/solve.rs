@@ -93,10 +93,14 @@ pub fn solve(
     let rotated = rotated_starts(&plan.theta_deg, &preshear_fabric);
     // Each start is solved in its canonical mirror image (see `canonical`): the mirror
     // symmetry then holds bit for bit, η32(−θ) = −η32(θ), whichever angles a job lists.
-    let (starts, flipped): (Vec<Vector6<f64>>, Vec<bool>) =
-        rotated.iter().map(canonical).unzip();
+    let (starts, flipped): (Vec<Vector6<f64>>, Vec<bool>) = rotated.iter().map(canonical).unzip();
     let mut on_angle = |mut run: AngleRun| {
-        if flipped[plan.theta_deg.iter().position(|&t| t == run.theta_deg).unwrap_or(0)] {
+        if flipped[plan
+            .theta_deg
+            .iter()
+            .position(|&t| t == run.theta_deg)
+            .unwrap_or(0)]
+        {
             for p in &mut run.points {
                 *p = unmirror(p);
             }

@@ -272,7 +272,10 @@ async fn stored_preshears(
         }
     }
     if !made_by.is_empty() {
-        info!(replicas = made_by.len(), "starting from stored preshear states");
+        info!(
+            replicas = made_by.len(),
+            "starting from stored preshear states"
+        );
     }
     made_by
 }
@@ -294,12 +297,7 @@ struct Watch<'a> {
 }
 
 impl<'a> Watch<'a> {
-    fn new(
-        shared: &'a Shared,
-        job: &'a JobRecord,
-        stop: &'a AtomicBool,
-        particles: usize,
-    ) -> Self {
+    fn new(shared: &'a Shared, job: &'a JobRecord, stop: &'a AtomicBool, particles: usize) -> Self {
         Watch {
             particles,
             shared,

@@ -88,7 +88,11 @@ impl DemAccuracy {
     /// `resumed_tracks` only ([`crate::job::reuse::Reused::name_preshear_makers`]).
     pub fn name_preshear_makers(&mut self, made_by: impl Fn(u32) -> Option<String>) {
         self.reused.name_preshear_makers(made_by);
-        let reused = self.reused.preshear.as_ref().map_or(0, |p| p.replicas_reused);
+        let reused = self
+            .reused
+            .preshear
+            .as_ref()
+            .map_or(0, |p| p.replicas_reused);
         self.resumed_tracks = self.resumed_tracks.saturating_sub(reused);
     }
 }
@@ -384,11 +388,7 @@ fn outcome(context: &TrackContext, ensemble: &Ensemble, replicas: u32) -> DemOut
 /// What the run did not compute: the mirror rule's angles, the preshears restored at their
 /// end (from the job's own checkpoints or from a stored state: the service, which gave them,
 /// tells which), and the particle·steps that saved.
-fn reused(
-    context: &TrackContext,
-    ensemble: &Ensemble,
-    replicas: u32,
-) -> crate::job::reuse::Reused {
+fn reused(context: &TrackContext, ensemble: &Ensemble, replicas: u32) -> crate::job::reuse::Reused {
     use crate::job::reuse::{PreshearReuse, PreshearsReused, Reused};
     let plan = context.plan();
     let mut r = Reused::of_mirror(
@@ -682,7 +682,10 @@ mod mirror {
         assert_eq!(derived[1].len(), mirrored[0].len());
         let scale = derived[1].iter().map(|p| p.eta12.abs()).fold(0.0, f64::max);
         for (d, m) in derived[1].iter().zip(&mirrored[0]) {
-            assert_eq!((d.theta_deg, d.strain, d.seq), (m.theta_deg, m.strain, m.seq));
+            assert_eq!(
+                (d.theta_deg, d.strain, d.seq),
+                (m.theta_deg, m.strain, m.seq)
+            );
             let pairs = [
                 (d.eta12, m.eta12),
                 (d.eta32, m.eta32),
@@ -695,11 +698,18 @@ mod mirror {
                 assert!((a - b).abs() <= 1e-12 * scale, "{a} vs {b} at {}", d.strain);
             }
             for c in 0..6 {
-                assert!((d.fabric[c] - m.fabric[c]).abs() <= 1e-12, "a[{c}] at {}", d.strain);
+                assert!(
+                    (d.fabric[c] - m.fabric[c]).abs() <= 1e-12,
+                    "a[{c}] at {}",
+                    d.strain
+                );
             }
         }
         let p = derived[1].last().unwrap();
-        assert!(p.eta32.abs() > 1e-3 * scale, "a 90° turn makes an orthogonal stress");
+        assert!(
+            p.eta32.abs() > 1e-3 * scale,
+            "a 90° turn makes an orthogonal stress"
+        );
         // And it is another sample than the original packings' own −90 run.
         assert_ne!(derived[1], full[1]);
     }

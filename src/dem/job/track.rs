@@ -304,8 +304,7 @@ impl<'a> TrackContext<'a> {
             Track::Preshear { .. } => c.track.ends_with("/preshear"),
             Track::Branch { .. } => c.track == track.name(),
         };
-        (c.format == CHECKPOINT_FORMAT && c.spec_hash == self.key(track) && same_track)
-            .then_some(c)
+        (c.format == CHECKPOINT_FORMAT && c.spec_hash == self.key(track) && same_track).then_some(c)
     }
 
     fn encode(
