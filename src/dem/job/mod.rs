@@ -101,7 +101,7 @@ impl DemAccuracy {
 pub struct DemOutcome {
     pub eta12_ss: Option<f64>,
     /// Hydrodynamic and contact parts of η12_SS.
-    pub eta12_ss_parts: Option<(f64, f64)>,
+    pub eta12_ss_parts: Option<ViscosityParts>,
     pub accuracy: DemAccuracy,
     pub stopped: bool,
     /// Every replica's own trajectories, for the features' errors (empty without a
@@ -341,10 +341,7 @@ fn outcome(context: &TrackContext, ensemble: &Ensemble, replicas: u32) -> DemOut
     let (kn, kt) = (plan.contact.kn, plan.contact.kt);
     DemOutcome {
         eta12_ss: presheared.then_some(eta12_ss),
-        eta12_ss_parts: presheared.then(|| {
-            let p = ensemble.steady_parts(replicas as usize);
-            (p.hydrodynamic, p.contact)
-        }),
+        eta12_ss_parts: presheared.then(|| ensemble.steady_parts(replicas as usize)),
         accuracy: DemAccuracy {
             method: "dem",
             particles: context.particles(),
@@ -607,9 +604,9 @@ fn collect(
                 Track::Branch { angle, .. } => {
                     let mirrors = plan.mirror_of.iter().filter(|s| **s == Some(angle)).count();
                     ensemble.derived_steps += end.state.steps * mirrors as u64;
-                    let (kn, kt) = end.state.stiffness();
-                    ensemble.kn_final = ensemble.kn_final.max(kn);
-                    ensemble.kt_final = ensemble.kt_final.max(kt);
+                    let k = end.state.stiffness();
+                    ensemble.kn_final = ensemble.kn_final.max(k.kn);
+                    ensemble.kt_final = ensemble.kt_final.max(k.kt);
                 }
             }
         }
