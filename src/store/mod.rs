@@ -14,6 +14,7 @@ mod health;
 mod jobs;
 mod labs;
 mod points;
+mod preshears;
 mod runs;
 pub mod serving;
 mod slurm;
@@ -34,6 +35,10 @@ pub use jobs::{
 };
 pub use labs::{LabQuota, LabRecord, NewToken, Rejected, TokenRecord};
 pub use points::SeriesFilter;
+pub use preshears::{
+    DEFAULT_PRESHEAR_MAX_AGE_S, DEFAULT_PRESHEAR_MAX_BYTES, NewPreshearState, PreshearLimits,
+    PreshearState,
+};
 pub use runs::{RunOutcome, RunRecord};
 pub use slurm::SlurmTask;
 pub use uploads::{

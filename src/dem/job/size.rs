@@ -21,6 +21,7 @@
 
 use std::collections::HashMap;
 use std::ops::ControlFlow;
+use std::sync::atomic::AtomicBool;
 
 use serde::Serialize;
 
@@ -168,6 +169,7 @@ pub(super) fn solve_sized(
     spec_hash: &str,
     observer: &mut dyn Observer,
     resume: &HashMap<String, Vec<u8>>,
+    halt: &AtomicBool,
 ) -> Result<DemOutcome, DemError> {
     let tolerance = plan.replicas.tolerance.unwrap_or(0.0);
     let sizes = auto.sizes();
@@ -193,7 +195,7 @@ pub(super) fn solve_sized(
             before: done / total,
             share: weight(n) / total,
         };
-        let outcome = super::solve_fixed(&sized, spec_hash, &mut buffer, &own)?;
+        let outcome = super::solve_fixed(&sized, spec_hash, &mut buffer, &own, halt)?;
         let points = buffer.points;
         done += weight(n);
         if outcome.stopped {
