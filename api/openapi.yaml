@@ -3007,6 +3007,13 @@ components:
           type:
           - object
           - 'null'
+        quota:
+          oneOf:
+          - $ref: '#/components/schemas/QuotaFigures'
+            description: |-
+              A storage quota's figures (507): which quota, what the lab holds, what the request
+              asked for, the limit.
+          - type: 'null'
         status:
           type: integer
           format: int32
@@ -3047,6 +3054,13 @@ components:
       - theta_deg
       - strain
       properties:
+        mirror:
+          type:
+          - boolean
+          - 'null'
+          description: |-
+            Derive −θ from θ by the mirror symmetry where a job asks for both (GW and DEM; on
+            unless `false`, [`reuse`]). Stored only as `false`.
         preshear:
           $ref: '#/components/schemas/Preshear'
         rate:
@@ -3153,6 +3167,31 @@ components:
       enum:
       - eta12
       - eta32
+    QuotaFigures:
+      type: object
+      description: The figures of a storage quota a request would pass.
+      required:
+      - quota
+      - used
+      - asked
+      - limit
+      properties:
+        asked:
+          type: integer
+          format: int64
+          description: What the request adds.
+        limit:
+          type: integer
+          format: int64
+        quota:
+          type: string
+          description: '`max_points` or `max_upload_bytes`.'
+        used:
+          type: integer
+          format: int64
+          description: |-
+            What the lab holds (points: stored, and still to come from its queued and running
+            jobs; upload bytes: stored files).
     RunRecord:
       type: object
       description: One attempt at a job.

@@ -702,7 +702,8 @@ mod mirror {
         let mut context = TrackContext::new(plan, "test").unwrap();
         context.mirrored_packing = mirrored_packing;
         let mut keep = Keep(vec![Vec::new(); plan.theta_deg.len()]);
-        let outcome = solve_in(context, &mut keep, &HashMap::new(), &AtomicBool::new(false)).unwrap();
+        let outcome =
+            solve_in(context, &mut keep, &HashMap::new(), &AtomicBool::new(false)).unwrap();
         (keep.0, outcome)
     }
 
