@@ -31,7 +31,7 @@ pub fn mirror_sources(theta_deg: &[f64], enabled: bool) -> Vec<Option<usize>> {
     theta_deg
         .iter()
         .map(|&t| {
-            if !enabled || !(t < 0.0 && t > -180.0) {
+            if !(enabled && t < 0.0 && t > -180.0) {
                 return None;
             }
             theta_deg.iter().position(|&u| u == -t)

@@ -198,10 +198,7 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
         // steps between two outputs): a cancel or a shutdown acts within about a step.
         engine::run_until(&planned, &mut sink, &resume, &halt)
     });
-    let particles = match planned_particles {
-        Some(n) => n,
-        None => 0,
-    };
+    let particles: usize = planned_particles.unwrap_or_default();
     let ending = Watch::new(shared, &job, &stop, particles).follow(rx).await;
     let mut result = engine.await;
     if let Ok(Ok(report)) = &mut result
