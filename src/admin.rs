@@ -116,3 +116,48 @@ pub async fn set_quota(
         show(quota.max_upload_bytes)
     ))
 }
+
+/// A lab's stored preshear states and their limits, after setting the limits when asked
+/// (`set`: the new limits, `None` fields meaning the defaults).
+pub async fn preshear_states(
+    db: &str,
+    lab: &str,
+    set: Option<crate::store::PreshearLimits>,
+) -> Result<String, StoreError> {
+    let store = Store::open_existing(db).await?;
+    if !store.lab_exists(lab).await? {
+        return Err(StoreError::Missing(format!("no lab named {lab:?}")));
+    }
+    if let Some(limits) = set {
+        store.set_preshear_limits(lab, limits).await?;
+    }
+    let limits = store.preshear_limits(lab).await?;
+    let states = store.preshear_states(lab).await?;
+    let used: i64 = states.iter().map(|s| s.bytes).sum();
+    let origin = |v: Option<i64>| if v.is_some() { "lab" } else { "default" };
+    let mut out = format!(
+        "lab {lab}: {} preshear states, {used} bytes; max_bytes {} ({}), max_age_s {} ({})\n",
+        states.len(),
+        limits.bytes(),
+        origin(limits.max_bytes),
+        limits.age_s(),
+        origin(limits.max_age_s)
+    );
+    out.push_str(
+        "state_hash\tengine_version\treplica\tparticles\tbytes\tuses\tmade_by_job\tlast_used_at\n",
+    );
+    for s in &states {
+        out.push_str(&format!(
+            "{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\n",
+            s.state_hash,
+            s.engine_version,
+            s.replica,
+            s.particles,
+            s.bytes,
+            s.uses,
+            s.made_by_job,
+            crate::store::utc(s.last_used_at)
+        ));
+    }
+    Ok(out)
+}

@@ -857,7 +857,12 @@ pub fn cost_rows(b: &CostBench, on_row: &mut dyn FnMut(&CostRow)) -> Result<Vec<
     let mut rows = Vec::new();
     for &n in &b.ns {
         let spec = b.spec(n)?;
-        let e = cost::estimate(spec.plan(), None, &machine, &cost::Reuse::default());
+        let e = cost::estimate(
+            spec.plan(),
+            None,
+            &machine,
+            &cost::Reuse::of_plan(spec.plan()),
+        );
         let report = engine::run(&spec, &mut NullSink).map_err(|e| e.to_string())?;
         let steps = match &report.accuracy {
             engine::Accuracy::Dem(a) => a.steps,

@@ -290,3 +290,62 @@ async fn stored_preshear_states_stay_in_their_lab_within_its_limits_across_resta
     );
     assert!(store.preshear_states("local").await.unwrap().is_empty());
 }
+
+/// `shearlab admin preshear-states`: what a lab keeps, and its limits, shown and set.
+#[tokio::test]
+async fn the_admin_cli_shows_a_labs_preshear_states_and_sets_their_limits() {
+    let (_dir, store, url) = store().await;
+    store
+        .put_preshear_state(&state("local", "h1", &[1; 100]))
+        .await
+        .unwrap();
+    let admin = |args: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_shearlab"))
+            .args(["admin", "--db", &url, "preshear-states"])
+            .args(args)
+            .output()
+            .unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stdout).to_string(),
+            String::from_utf8_lossy(&out.stderr).to_string(),
+        )
+    };
+    let (code, shown, _) = admin(&["local"]);
+    assert_eq!(code, Some(0));
+    let default_bytes = shearlab::store::DEFAULT_PRESHEAR_MAX_BYTES;
+    let bytes = store.preshear_states("local").await.unwrap()[0].bytes;
+    assert!(
+        shown.contains(&format!("1 preshear states, {bytes} bytes"))
+            && shown.contains(&format!("max_bytes {default_bytes} (default)")),
+        "{shown}"
+    );
+    let row = shown.lines().find(|l| l.starts_with("h1\t")).expect(&shown);
+    assert!(row.contains("\tjob-a\t"), "{row}");
+    // Limits set per lab; a byte limit below what is kept evicts it at once.
+    let (code, shown, _) = admin(&["local", "--max-bytes", "0", "--max-age-days", "2"]);
+    assert_eq!(code, Some(0));
+    assert!(
+        shown.contains("0 preshear states, 0 bytes; max_bytes 0 (lab), max_age_s 172800 (lab)"),
+        "{shown}"
+    );
+    assert!(store.preshear_states("local").await.unwrap().is_empty());
+    let (_, shown, _) = admin(&["local", "--defaults"]);
+    assert!(
+        shown.contains(&format!("max_bytes {default_bytes} (default)")),
+        "{shown}"
+    );
+    // Bad input is named.
+    let (code, _, err) = admin(&["nolab"]);
+    assert_eq!(code, Some(1));
+    assert!(err.contains("no lab named \"nolab\""), "{err}");
+    let (code, _, err) = admin(&["local", "--max-age-days", "-1"]);
+    assert_ne!(code, Some(0));
+    assert!(
+        err.contains("--max-age-days") && err.contains("\"-1\""),
+        "{err}"
+    );
+    let (code, _, err) = admin(&["local", "--max-bytes", "-5"]);
+    assert_eq!(code, Some(1));
+    assert!(err.contains("max_bytes must be at least 0"), "{err}");
+}

@@ -49,7 +49,14 @@ pub struct LimitBreach {
 
 /// The estimate of a validated job on this server.
 pub(super) fn of(state: &AppState, spec: &Job) -> Estimate {
-    cost::estimate(spec.plan(), None, &state.queue.machine(), &Reuse::default())
+    // The mirror rule is known from the plan; a stored preshear only once the job runs
+    // (the job's `accuracy.reused` reports it).
+    cost::estimate(
+        spec.plan(),
+        None,
+        &state.queue.machine(),
+        &Reuse::of_plan(spec.plan()),
+    )
 }
 
 /// The limits `estimate` passes.

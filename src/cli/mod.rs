@@ -363,6 +363,29 @@ enum AdminCommand {
         #[arg(long)]
         max_upload_bytes: Option<i64>,
     },
+    /// Show a lab's stored preshear states (reused by later jobs with the same preshear)
+    /// and their limits; with a flag, set the limits first (evicting what they exclude).
+    PreshearStates {
+        lab: String,
+        /// Bytes of states the lab keeps (0: keep none).
+        #[arg(long, allow_negative_numbers = true)]
+        max_bytes: Option<i64>,
+        /// Days since a state's last use before it is dropped.
+        #[arg(long, value_parser = days, allow_negative_numbers = true)]
+        max_age_days: Option<f64>,
+        /// Set both limits back to the defaults (1 GiB, 30 days); a flag left out of a
+        /// setting also goes back to its default.
+        #[arg(long, conflicts_with_all = ["max_bytes", "max_age_days"])]
+        defaults: bool,
+    },
+}
+
+/// A number of days: finite and at least 0, at most 10^6 (so its seconds fit any store).
+fn days(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(d) if d.is_finite() && (0.0..=1e6).contains(&d) => Ok(d),
+        _ => Err(format!("{s:?} is not a number of days from 0 to 1000000")),
+    }
 }
 
 #[derive(Subcommand)]

@@ -47,6 +47,21 @@ pub fn admin(db: &str, what: AdminCommand) -> ExitCode {
                 max_upload_bytes,
             },
         )),
+        AdminCommand::PreshearStates {
+            lab,
+            max_bytes,
+            max_age_days,
+            defaults,
+        } => {
+            // Like set-quota: a limit left out goes back to its default.
+            let set = (defaults || max_bytes.is_some() || max_age_days.is_some()).then(|| {
+                shearlab::store::PreshearLimits {
+                    max_bytes,
+                    max_age_s: max_age_days.map(|d| (d * 86_400.0).round() as i64),
+                }
+            });
+            in_runtime(admin::preshear_states(db, &lab, set))
+        }
     }
 }
 

@@ -146,6 +146,20 @@ pub struct Reuse {
     pub stored_preshears: u32,
 }
 
+impl Reuse {
+    /// What the plan itself says is not computed: a simulation's angles derived by the
+    /// mirror rule (`protocol.mirror`, [`super::reuse::mirror_sources`]). Stored preshear
+    /// states are a fact of the store, not of the plan: none here.
+    pub fn of_plan(plan: &Plan) -> Reuse {
+        Reuse {
+            derived_angles: plan
+                .dem()
+                .map_or(0, |d| d.mirror_of.iter().filter(|m| m.is_some()).count()),
+            stored_preshears: 0,
+        }
+    }
+}
+
 /// The work of one scenario (expected or worst case).
 #[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 pub struct Work {
@@ -523,6 +537,30 @@ mod tests {
         assert_eq!(c.expected.replicas, 2);
         assert_eq!(c.bound.replicas, 8);
         assert!((c.bound.particle_strain / c.expected.particle_strain - 4.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn mirrored_angles_cost_what_their_sources_cost_alone() {
+        // ±θ with the mirror rule simulates the +θ branches only: the same work as a job
+        // asking for the +θ angles alone.
+        let job = |theta: serde_json::Value, mirror: bool| {
+            plan(serde_json::json!({"kind": "dem", "phi": 0.5,
+                "protocol": {"preshear": {"strain": 1.0}, "theta_deg": theta, "strain": 1.0,
+                             "mirror": mirror},
+                "dem": {"n": 300, "replicas": 2}}))
+        };
+        let est = |p: &Plan| estimate(p, None, &one_core(), &Reuse::of_plan(p));
+        let paired = est(&job(serde_json::json!([90, -90, 30, -30]), true));
+        let alone = est(&job(serde_json::json!([90, 30]), true));
+        let full = est(&job(serde_json::json!([90, -90, 30, -30]), false));
+        assert_eq!(paired.expected.tracks, alone.expected.tracks);
+        assert_eq!(
+            paired.expected.particle_strain,
+            alone.expected.particle_strain
+        );
+        assert_eq!(paired.reused_tracks, 2 * 2);
+        assert_eq!(full.reused_tracks, 0);
+        assert_eq!(full.expected.tracks, paired.expected.tracks + 2 * 2);
     }
 
     #[test]
