@@ -257,18 +257,35 @@ async fn dem_initial_reads_only_regular_files_inside_the_initial_states_director
         let ss = summary["summary"]["eta12_ss"].as_f64().unwrap();
         assert!((ss - 5.22886).abs() < 5e-6, "{path}: {summary}");
     }
-    // A file replaced after the submission by a link out is refused when the job runs.
-    let id = {
+    // A file replaced after the submission by a link out is refused when the job runs. A
+    // small simulation may be claimed at once (the fast lane), before the swap: such a try
+    // proves nothing and is made again; a job claimed after the swap must fail.
+    let now_ms = || {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_millis() as i64
+    };
+    let mut conclusive = None;
+    for attempt in 0..20u64 {
         // Keep the worker busy so the next job waits in the queue.
-        let slow = common::submit_to(&http, &base, &sweep(200, 5000)).await;
+        let slow = common::submit_to(&http, &base, &sweep(200, 5000 + attempt)).await;
+        let _ = std::fs::remove_file(states.join("later.dat"));
         std::fs::copy(states.join("n200.dat"), states.join("later.dat")).unwrap();
-        let id = common::submit_to(&http, &base, &initial_job("later.dat")).await;
+        let mut spec = initial_job("later.dat");
+        spec["dem"]["seed"] = serde_json::json!(100 + attempt);
+        let id = common::submit_to(&http, &base, &spec).await;
         std::fs::remove_file(states.join("later.dat")).unwrap();
         std::os::unix::fs::symlink(outside.join("n200.dat"), states.join("later.dat")).unwrap();
+        let swapped_at = now_ms();
         let _ = wait_for(&http, &base, &slow).await;
-        id
-    };
-    let job = wait_for(&http, &base, &id).await;
+        let job = wait_for(&http, &base, &id).await;
+        if job["started_at"].as_i64().unwrap_or(0) > swapped_at {
+            conclusive = Some(job);
+            break;
+        }
+    }
+    let job = conclusive.expect("every try's job was claimed before the file was swapped");
     assert_eq!(job["status"], "failed", "{job}");
     assert_eq!(job["error"]["reason"], "invalid", "{job}");
     let m = job["error"]["message"].as_str().unwrap();
