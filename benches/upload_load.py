@@ -90,6 +90,13 @@ def vm(pid, key):
     return 0
 
 
+def cpu_s(pid):
+    """User + system CPU time of a process, seconds."""
+    with open(f"/proc/{pid}/stat") as s:
+        fields = s.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def db_bytes(path):
     return sum(os.path.getsize(os.path.join(path, f)) for f in os.listdir(path))
 
@@ -98,16 +105,20 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("binary")
     ap.add_argument("--rows", type=int, default=1_999_900)  # + 100 preshear: 2e6, the limit
+    ap.add_argument("--phases", action="store_true",
+                    help="print the server's peak memory after each phase of the upload")
     a = ap.parse_args()
     tmp = tempfile.mkdtemp(prefix="upload-bench-")
     db = f"sqlite://{tmp}/db/s.db"
     os.makedirs(f"{tmp}/db")
     body = csv(a.rows)
+    log = open(f"{tmp}/server.log", "w+")
     server = subprocess.Popen(
         [a.binary, "serve", "--addr", "127.0.0.1:0", "--db", db, "--auth", "token",
          "--workers", "1"],
-        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-        env=dict(os.environ, RUST_LOG="warn"))
+        stdout=subprocess.PIPE, stderr=log if a.phases else subprocess.DEVNULL, text=True,
+        env=dict(os.environ, RUST_LOG="warn,shearlab::upload_memory=debug" if a.phases
+                 else "warn"))
     base = server.stdout.readline().strip().removeprefix("listening on ")
     try:
         # The server made the database; the admin CLI works beside it.
@@ -128,9 +139,12 @@ def main():
 
         th = threading.Thread(target=other_lab)
         th.start()
+        cpu0 = cpu_s(server.pid)
         t0 = time.monotonic()
         st, up = request(base, f"/api/v1/jobs/{job['id']}/data", alpha, body, "text/csv")
         wall = time.monotonic() - t0
+        cpu1 = cpu_s(server.pid)
+        load = os.getloadavg()
         done.set()
         th.join()
         rss1 = vm(server.pid, "VmHWM")
@@ -142,7 +156,15 @@ def main():
           f"({len(body) / (a.rows + 100):.1f} bytes a row)")
     print(f"upload: status {st}, {wall:.2f} s, points {up.get('job', {}).get('points')}"
           if st == 201 else f"upload: status {st}: {up}")
+    print(f"server CPU during the upload: {cpu1 - cpu0:.2f} s (the other lab's requests "
+          f"included); load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     print(f"server peak RSS: {rss0 / 2**20:.0f} MiB before, {rss1 / 2**20:.0f} MiB after the upload")
+    if a.phases:
+        log.seek(0)
+        for line in log:
+            m = re.search(r'phase="?([^"]*?)"? vm_hwm_mib=Some\((\d+)\)', line)
+            if m:
+                print(f"  after {m.group(1)}: VmHWM {m.group(2)} MiB")
     print(f"database grew by {grown} bytes ({grown / len(body):.2f}x the file; "
           "files on disk, write-ahead log included)")
     statuses = sorted({s for s, _ in answers})

@@ -6,6 +6,7 @@
 
 mod common;
 
+use futures_util::StreamExt;
 use serde_json::{Value, json};
 
 use common::Server;
@@ -430,5 +431,225 @@ async fn a_labs_upload_bytes_quota_refuses_a_file_with_507_saying_used_asked_and
         .unwrap();
     let (st, p) = upload(&s.http, url(90), Some(&a), file).await;
     assert_eq!(st, 201, "{p}");
+    s.stop().await;
+}
+
+/// A CSV as short as an instrument writes it (time in ms, forces in mN with 4 digits; about
+/// 18 bytes a row): 100 preshear rows, then `n` rows after the rotation over the protocol's
+/// 5 strain units.
+fn compact_csv(n: usize) -> Vec<u8> {
+    let f = |eta: f64| eta * ETA0 * AREA * RATE * 1e3;
+    let mut out = String::from("time,F_parallel,F_perp\nms,mN,mN\n");
+    for k in 0..100 {
+        out.push_str(&format!("{},{:.4},0\n", -2000 + 20 * k, f(1.0)));
+    }
+    let end_ms = 5.0 / RATE * 1e3;
+    for k in 0..n {
+        let t = end_ms * k as f64 / n as f64;
+        let e12 = 1.0 - 0.6 * (-RATE * t / 1e3 / 0.3).exp() + 0.01 * ((k * 7919 % 101) as f64 / 101.0);
+        out.push_str(&format!("{t:.3},{:.4},0\n", f(e12)));
+    }
+    out.into_bytes()
+}
+
+/// The peak resident memory (VmHWM) of a process, bytes.
+fn vm_hwm(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let line = status.lines().find(|l| l.starts_with("VmHWM:")).unwrap();
+    let kb: u64 = line.split_whitespace().nth(1).unwrap().parse().unwrap();
+    kb * 1024
+}
+
+#[tokio::test]
+async fn a_large_uploads_server_memory_grows_by_a_small_multiple_of_the_file_not_of_its_rows() {
+    // The real binary, so that its peak memory is the server's alone.
+    let dir = tempfile::tempdir().unwrap();
+    let db = format!("sqlite://{}/shearlab.db", dir.path().display());
+    let mut server = common::spawn_serve(&db, 15);
+    let http = reqwest::Client::new();
+    let pid = server.child.id();
+    let new_job = |http: reqwest::Client, base: String| async move {
+        let r = http
+            .post(format!("{base}/api/v1/jobs?dedup=false"))
+            .json(&experiment(&[0.0]))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 201);
+        r.json::<Value>().await.unwrap()["id"]
+            .as_str()
+            .unwrap()
+            .to_string()
+    };
+    // A small file first: the server's own working set (runtime, pool, caches) is then there.
+    let small = compact_csv(100_000);
+    let id = new_job(http.clone(), server.base.clone()).await;
+    let url = |id: &str| format!("{}/api/v1/jobs/{id}/data", server.base);
+    let (st, up) = upload(&http, url(&id), None, small.clone()).await;
+    assert_eq!(st, 201, "{up}");
+    let after_small = vm_hwm(pid);
+    // A file 16 times larger (1.6e6 rows, ≈ 29 MB: within the 32 MiB limit).
+    let large = compact_csv(1_600_000);
+    assert!(large.len() > 15 * small.len() && large.len() < 32 << 20);
+    let id = new_job(http.clone(), server.base.clone()).await;
+    let (st, up) = upload(&http, url(&id), None, large.clone()).await;
+    assert_eq!(st, 201, "{up}");
+    assert_eq!(up["job"]["points"], 1_600_000);
+    let after_large = vm_hwm(pid);
+    let growth = after_large.saturating_sub(after_small);
+    // The rows as numbers (8 bytes a value), the points as columns and their encoded
+    // blocks: about 6 bytes of memory per byte of this file. Reading the whole body, its
+    // text and a 176-byte struct per point took 37 per byte (999 MiB for 27 MB).
+    println!(
+        "file {} bytes; VmHWM {} MiB after the small file, {} MiB after the large one: \
+         +{:.1} bytes per byte of file",
+        large.len(),
+        after_small >> 20,
+        after_large >> 20,
+        growth as f64 / large.len() as f64
+    );
+    assert!(
+        growth < 10 * large.len() as u64,
+        "peak memory grew by {growth} bytes for a file of {} bytes",
+        large.len()
+    );
+    server.child.kill().unwrap();
+    server.child.wait().unwrap();
+}
+
+#[tokio::test]
+async fn a_body_over_the_limit_is_refused_while_it_streams_and_leaves_nothing() {
+    let limits = shearlab::api::Limits {
+        upload_bytes: 1 << 20,
+        ..Server::limits()
+    };
+    let s = Server::start_limited(1, AuthMode::None, limits).await;
+    let (st, job) = submit(&s, None, &experiment(&[0.0])).await;
+    assert_eq!(st, 201, "{job}");
+    let id = job["id"].as_str().unwrap().to_string();
+    // A body that never ends: only a server that refuses at the chunk passing the limit
+    // (instead of reading the body first) answers at all.
+    let head = compact_csv(10);
+    let chunks = futures_util::stream::iter(std::iter::once(head).chain(std::iter::repeat_with(
+        || b"1,2,0\n".repeat(10_000),
+    )))
+    .map(Ok::<_, std::io::Error>);
+    let r = tokio::time::timeout(
+        std::time::Duration::from_secs(60),
+        s.http
+            .post(s.url(&format!("/api/v1/jobs/{id}/data")))
+            .header("content-type", "text/csv")
+            .body(reqwest::Body::wrap_stream(chunks))
+            .send(),
+    )
+    .await
+    .expect("the server answers before the body ends");
+    let r = r.unwrap();
+    assert_eq!(r.status(), 413);
+    let p: Value = r.json().await.unwrap();
+    assert!(
+        p["detail"].as_str().unwrap_or_default().contains(&(1 << 20).to_string()),
+        "the limit is named: {p}"
+    );
+    // No trace: no points, no upload, still awaiting data.
+    let job = s.job(&id).await;
+    assert_eq!(
+        (job["points"].as_i64(), job["status"].as_str()),
+        (Some(0), Some("awaiting_data"))
+    );
+    let list: Value = s
+        .get(&format!("/api/v1/jobs/{id}/data"))
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(list["uploads"], json!([]));
+    // The same by multipart.
+    let form = reqwest::multipart::Form::new().part(
+        "file",
+        reqwest::multipart::Part::stream(vec![b'1'; (1 << 20) + 1]).file_name("big.csv"),
+    );
+    let r = s
+        .http
+        .post(s.url(&format!("/api/v1/jobs/{id}/data")))
+        .multipart(form)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 413);
+    assert_eq!(s.job(&id).await["points"], 0);
+    s.stop().await;
+}
+
+#[tokio::test]
+async fn export_then_import_keeps_an_uploads_points_bit_for_bit_and_in_blocks() {
+    let s = Server::start(1).await;
+    let (st, job) = submit(&s, None, &experiment(&[0.0])).await;
+    assert_eq!(st, 201, "{job}");
+    let id = job["id"].as_str().unwrap().to_string();
+    let n = 10_000;
+    let (text, _) = big_csv(n);
+    let (st, up) = upload(
+        &s.http,
+        s.url(&format!("/api/v1/jobs/{id}/data")),
+        None,
+        text.into_bytes(),
+    )
+    .await;
+    assert_eq!(st, 201, "{up}");
+    let tmp = tempfile::tempdir().unwrap();
+    let folder = tmp.path().join("export");
+    let db2 = format!("sqlite://{}/other.db", tmp.path().display());
+    let cli = |args: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_shearlab"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    let folder_s = folder.to_str().unwrap();
+    cli(&["export", "--db", &s.db(), "--lab", "local", "--to", folder_s]);
+    cli(&["import", "--db", &db2, folder_s]);
+    let one = Store::open_existing(&s.db()).await.unwrap();
+    let two = Store::open_existing(&db2).await.unwrap();
+    // The same rows (the points as the row layout would hold them), bit for bit.
+    let (x, y) = (one.job_rows(&id).await.unwrap(), two.job_rows(&id).await.unwrap());
+    assert_eq!(x.points.len(), n);
+    let bits = |rows: &shearlab::store::archive::JobRows| -> Vec<Vec<(String, u64)>> {
+        rows.points
+            .iter()
+            .map(|r| {
+                r.iter()
+                    .filter_map(|(k, v)| match v {
+                        shearlab::store::archive::Value::Real(f) => Some((k.clone(), f.to_bits())),
+                        _ => None,
+                    })
+                    .collect()
+            })
+            .collect()
+    };
+    assert_eq!(bits(&x), bits(&y));
+    assert_eq!(x, y);
+    // And in the compact layout: blocks of 4096, no row per point.
+    let count = |q: &'static str| {
+        let (store, id) = (&two, id.clone());
+        async move {
+            let r: (i64,) = sqlx::query_as(q).bind(id).fetch_one(store.pool()).await.unwrap();
+            r.0
+        }
+    };
+    assert_eq!(count("SELECT COUNT(*) FROM points WHERE job_id = ?").await, 0);
+    assert_eq!(
+        count("SELECT COUNT(*) FROM point_blocks WHERE job_id = ?").await,
+        n.div_ceil(4096) as i64
+    );
+    assert_eq!(
+        count("SELECT COALESCE(SUM(n), 0) FROM point_blocks WHERE job_id = ?").await,
+        n as i64
+    );
     s.stop().await;
 }

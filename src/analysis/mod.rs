@@ -205,9 +205,18 @@ pub fn minimum(strains: &[f64], values: &[f64]) -> Option<(f64, f64, bool)> {
 /// thousandth of the median sampling step, because sampled strains carry rounding (the sample
 /// meant at 0.01 may be 0.00999…) and an exact comparison would skip it.
 pub fn usable_threshold(points: &[Point], first_usable: f64) -> f64 {
-    let mut steps: Vec<f64> = points
-        .windows(2)
-        .map(|w| w[1].strain - w[0].strain)
+    usable_threshold_of_strains(points.iter().map(|p| p.strain), first_usable)
+}
+
+/// [`usable_threshold`] of strains in order.
+pub fn usable_threshold_of_strains(
+    strains: impl Iterator<Item = f64> + Clone,
+    first_usable: f64,
+) -> f64 {
+    let mut steps: Vec<f64> = strains
+        .clone()
+        .zip(strains.skip(1))
+        .map(|(a, b)| b - a)
         .filter(|d| *d > 0.0)
         .collect();
     if steps.is_empty() {
@@ -295,25 +304,50 @@ fn fit_sines(rows: &[(f64, f64, f64)]) -> Option<(f64, f64, f64)> {
 /// Harmonics at every strain shared by the angles (strains equal to 1e-12 relative). Each
 /// angle's points are in increasing strain, so the angles are merged with one cursor each.
 pub fn harmonics(series: &[(f64, &[Point])], eta12_ss: Option<f64>) -> Vec<Harmonics> {
-    let sines: Vec<(f64, f64)> = series.iter().map(|(theta, _)| sines(*theta)).collect();
-    let mut cursor = vec![0usize; series.len()];
+    let thetas: Vec<f64> = series.iter().map(|(t, _)| *t).collect();
+    harmonics_by(&thetas, eta12_ss, |k, c| {
+        series[k].1.get(c).map(|p| (p.strain, p.eta32))
+    })
+}
+
+/// [`harmonics`] of series given as columns: (θ, strains, η32).
+pub fn harmonics_of_columns(
+    series: &[(f64, &[f64], &[f64])],
+    eta12_ss: Option<f64>,
+) -> Vec<Harmonics> {
+    let thetas: Vec<f64> = series.iter().map(|(t, _, _)| *t).collect();
+    harmonics_by(&thetas, eta12_ss, |k, c| {
+        let (_, s, e) = series[k];
+        s.get(c).zip(e.get(c)).map(|(s, e)| (*s, *e))
+    })
+}
+
+/// The harmonics of series `k` = 0.. (angle `thetas[k]`) whose point `c` is `at(k, c)`
+/// (strain, η32), `None` past its end.
+fn harmonics_by(
+    thetas: &[f64],
+    eta12_ss: Option<f64>,
+    at: impl Fn(usize, usize) -> Option<(f64, f64)>,
+) -> Vec<Harmonics> {
+    let sines: Vec<(f64, f64)> = thetas.iter().map(|theta| sines(*theta)).collect();
+    let mut cursor = vec![0usize; thetas.len()];
     let mut out = Vec::new();
-    let mut rows: Vec<(f64, f64, f64)> = Vec::with_capacity(series.len());
+    let mut rows: Vec<(f64, f64, f64)> = Vec::with_capacity(thetas.len());
     let ss = eta12_ss.filter(|v| *v != 0.0);
     loop {
-        let next = series
+        let next = cursor
             .iter()
-            .zip(&cursor)
-            .filter_map(|((_, points), &c)| points.get(c).map(|p| p.strain))
+            .enumerate()
+            .filter_map(|(k, &c)| at(k, c).map(|p| p.0))
             .min_by(f64::total_cmp);
         let Some(strain) = next else { break };
         let same = |s: f64| (s - strain).abs() <= 1e-12 * strain.abs();
         rows.clear();
-        for (k, (_, points)) in series.iter().enumerate() {
-            if let Some(p) = points.get(cursor[k])
-                && same(p.strain)
+        for k in 0..thetas.len() {
+            if let Some((s, eta32)) = at(k, cursor[k])
+                && same(s)
             {
-                rows.push((sines[k].0, sines[k].1, p.eta32));
+                rows.push((sines[k].0, sines[k].1, eta32));
                 cursor[k] += 1;
             }
         }

@@ -24,13 +24,14 @@ use super::AppState;
 use super::error::{ApiError, Problem};
 use super::jobs::{JobView, Params};
 use crate::experiment::columns::{ColumnMap, ForceAxes, InstrumentProfile};
-use crate::experiment::convert::{AngleMeta, Converted, Options, Setup};
+use crate::experiment::convert::{AngleMeta, Converted, Measured, Options, Setup};
 use crate::experiment::ingest::{self, Preview};
 use crate::experiment::table::Decimal;
 use crate::experiment::{summary, trajectory};
 use crate::job::{self, ExperimentPlan, Plan};
 use crate::output::fmt_f64;
 use crate::queue::LiveBatch;
+use crate::store::uploads::memory_phase;
 use crate::store::{Analysis, JobRecord, NewUpload, StoredAngle, UploadAngle, UploadRecord};
 
 /// The upload parameters (query string or multipart text fields).
@@ -158,9 +159,91 @@ async fn experiment_setup(state: &AppState, id: &str) -> Result<Experiment, ApiE
 
 /// A file and its parameters, as the request gave them.
 struct UploadRequest {
-    bytes: Bytes,
+    file: Spool,
     file_name: Option<String>,
     opts: Options,
+}
+
+/// A file as it arrived: written chunk by chunk into an anonymous temporary file (deleted
+/// when dropped), hashed on the way, its size checked at every chunk — a file over the limit
+/// is refused (413) at the chunk that passes it, never held in memory. The parse then reads
+/// the spool once, line by line; the store takes its bytes from it.
+struct Spool {
+    file: tokio::fs::File,
+    size: usize,
+    sha256: String,
+}
+
+impl Spool {
+    /// Take `chunks` (the raw body, or a multipart field) up to `limit` bytes.
+    async fn take<E: std::fmt::Display>(
+        mut chunks: impl futures_util::Stream<Item = Result<Bytes, E>> + Unpin,
+        limit: usize,
+        too_large: impl Fn(&E) -> bool,
+        field: &str,
+    ) -> Result<Spool, ApiError> {
+        use tokio::io::AsyncWriteExt;
+        let spool = tokio::task::spawn_blocking(tempfile::tempfile)
+            .await
+            .map_err(|e| ApiError::Internal(format!("spool task: {e}")))?
+            .map_err(|e| ApiError::Internal(format!("a temporary file for the upload: {e}")))?;
+        let mut file = tokio::fs::File::from_std(spool);
+        let mut hash = Sha256::new();
+        let mut size = 0usize;
+        while let Some(chunk) = chunks.next().await {
+            let chunk = chunk.map_err(|e| {
+                if too_large(&e) {
+                    ApiError::TooLarge(limit)
+                } else {
+                    ApiError::parameter(field, e.to_string())
+                }
+            })?;
+            size += chunk.len();
+            if size > limit {
+                return Err(ApiError::TooLarge(limit));
+            }
+            hash.update(&chunk);
+            file.write_all(&chunk)
+                .await
+                .map_err(|e| ApiError::Internal(format!("spooling the upload: {e}")))?;
+        }
+        file.flush()
+            .await
+            .map_err(|e| ApiError::Internal(format!("spooling the upload: {e}")))?;
+        Ok(Spool {
+            file,
+            size,
+            sha256: hex::encode(hash.finalize()),
+        })
+    }
+
+    /// A reader from the start, for the blocking parse (the spool stays open).
+    async fn reader(&self) -> Result<std::io::BufReader<std::fs::File>, ApiError> {
+        use std::io::Seek;
+        let io = |e: std::io::Error| ApiError::Internal(format!("reading the spooled upload: {e}"));
+        let mut f = self.file.try_clone().await.map_err(io)?.into_std().await;
+        tokio::task::spawn_blocking(move || {
+            f.rewind()?;
+            Ok(std::io::BufReader::with_capacity(1 << 16, f))
+        })
+        .await
+        .map_err(|e| ApiError::Internal(format!("spool task: {e}")))?
+        .map_err(io)
+    }
+
+    /// The bytes, for the store (the file is kept as received).
+    async fn bytes(&self) -> Result<Vec<u8>, ApiError> {
+        use std::io::Read;
+        let mut r = self.reader().await?;
+        let size = self.size;
+        tokio::task::spawn_blocking(move || {
+            let mut out = Vec::with_capacity(size);
+            r.read_to_end(&mut out).map(|_| out)
+        })
+        .await
+        .map_err(|e| ApiError::Internal(format!("spool task: {e}")))?
+        .map_err(|e| ApiError::Internal(format!("reading the spooled upload: {e}")))
+    }
 }
 
 fn too_large(status: StatusCode) -> bool {
@@ -172,12 +255,12 @@ async fn multipart_fields(
     state: &AppState,
     request: Request,
     params: &mut HashMap<String, String>,
-) -> Result<(Bytes, Option<String>), ApiError> {
+) -> Result<(Spool, Option<String>), ApiError> {
     let limit = state.limits.upload_bytes;
     let mut form = Multipart::from_request(request, state)
         .await
         .map_err(|e| ApiError::parameter("Content-Type", e.body_text()))?;
-    let mut file: Option<(Bytes, Option<String>)> = None;
+    let mut file: Option<(Spool, Option<String>)> = None;
     loop {
         let field = form.next_field().await.map_err(|e| {
             if too_large(e.status()) {
@@ -189,13 +272,6 @@ async fn multipart_fields(
         let Some(field) = field else { break };
         let name = field.name().unwrap_or_default().to_string();
         let fname = field.file_name().map(str::to_string);
-        let data = field.bytes().await.map_err(|e| {
-            if too_large(e.status()) {
-                ApiError::TooLarge(limit)
-            } else {
-                ApiError::parameter(&name, e.body_text())
-            }
-        })?;
         if name == "file" {
             if file.is_some() {
                 return Err(ApiError::parameter(
@@ -203,8 +279,31 @@ async fn multipart_fields(
                     "one file per upload: several `file` fields",
                 ));
             }
-            file = Some((data, fname));
-        } else if UPLOAD_PARAMS.contains(&name.as_str()) {
+            let chunks = futures_util::stream::unfold(field, |mut f| async move {
+                match f.chunk().await {
+                    Ok(Some(c)) => Some((Ok(c), f)),
+                    Ok(None) => None,
+                    Err(e) => Some((Err(e), f)),
+                }
+            });
+            let spool = Spool::take(
+                Box::pin(chunks),
+                limit,
+                |e: &axum::extract::multipart::MultipartError| too_large(e.status()),
+                "file",
+            )
+            .await?;
+            file = Some((spool, fname));
+            continue;
+        }
+        let data = field.bytes().await.map_err(|e| {
+            if too_large(e.status()) {
+                ApiError::TooLarge(limit)
+            } else {
+                ApiError::parameter(&name, e.body_text())
+            }
+        })?;
+        if UPLOAD_PARAMS.contains(&name.as_str()) {
             if params.contains_key(&name) {
                 return Err(ApiError::parameter(
                     &name,
@@ -307,24 +406,25 @@ async fn upload_request(
         .and_then(|v| v.to_str().ok())
         .is_some_and(|v| v.starts_with("multipart/form-data"));
     let mut params = q;
-    let (bytes, mut file_name) = if is_multipart {
+    let (file, mut file_name) = if is_multipart {
         multipart_fields(state, request, &mut params).await?
     } else {
-        let body = Bytes::from_request(request, state).await.map_err(|e| {
-            if too_large(e.status()) {
-                ApiError::TooLarge(state.limits.upload_bytes)
-            } else {
-                ApiError::parameter("body", e.body_text())
-            }
-        })?;
-        (body, None)
+        // Streamed: the body's chunks go to the spool as they come.
+        let body = request.into_body().into_data_stream();
+        let spool = Spool::take(
+            body,
+            state.limits.upload_bytes,
+            |_: &axum::Error| false,
+            "body",
+        ).await?;
+        (spool, None)
     };
     if let Some(n) = params.get("file_name") {
         file_name = Some(n.clone());
     }
     check_file_name(file_name.as_deref())?;
     Ok(UploadRequest {
-        bytes,
+        file,
         file_name,
         opts: options(&params)?,
     })
@@ -361,10 +461,13 @@ pub async fn upload_data(
     request: Request,
 ) -> Result<Response, ApiError> {
     let req = upload_request(&state, q, request).await?;
+    memory_phase(&id, "body spooled");
     let exp = experiment_setup(&state, &id).await?;
-    let lab_quota = upload_quotas(&state, &caller, req.bytes.len() as i64).await?;
+    let lab_quota = upload_quotas(&state, &caller, req.file.size as i64).await?;
     let converted = convert(&exp, &req).await?;
-    let new = new_upload(&caller, &req, converted, lab_quota);
+    memory_phase(&id, "converted");
+    let content = req.file.bytes().await?;
+    let new = new_upload(&caller, &req, &content, converted, lab_quota);
     let (eta0, first_usable) = (exp.eta0_pa_s, exp.first_usable_strain);
     let analyse = move |angles: &[StoredAngle]| analyse(angles, eta0, first_usable);
     let (upload, job, points) = state
@@ -404,15 +507,18 @@ async fn upload_quotas(
     Ok(limit)
 }
 
-/// Decode, read and convert the file, off the async runtime (CPU work).
+/// Decode, read and convert the file as it is read from its spool, off the async runtime
+/// (CPU work).
 async fn convert(exp: &Experiment, req: &UploadRequest) -> Result<Converted, ApiError> {
-    let (body, setup, profile, opts) = (
-        req.bytes.clone(),
+    let (input, setup, profile, opts) = (
+        req.file.reader().await?,
         exp.setup.clone(),
         exp.profile.clone(),
         req.opts.clone(),
     );
-    tokio::task::spawn_blocking(move || ingest::ingest(&setup, profile.as_ref(), &body, &opts))
+    tokio::task::spawn_blocking(move || {
+        ingest::ingest_from(&setup, profile.as_ref(), input, &opts)
+    })
         .await
         .map_err(|e| ApiError::Internal(format!("conversion task: {e}")))?
         .map_err(ApiError::Data)
@@ -422,15 +528,16 @@ async fn convert(exp: &Experiment, req: &UploadRequest) -> Result<Converted, Api
 /// name, hash, size and the server's version; the caller's allowance and quota.
 fn new_upload<'a>(
     caller: &super::auth::Caller,
-    req: &'a UploadRequest,
+    req: &UploadRequest,
+    content: &'a [u8],
     converted: Converted,
     lab_max_upload_bytes: i64,
 ) -> NewUpload<'a> {
-    let sha256 = hex::encode(Sha256::digest(&req.bytes));
+    let sha256 = req.file.sha256.clone();
     let mut provenance = converted.provenance;
     provenance["file_name"] = serde_json::json!(req.file_name);
     provenance["sha256"] = serde_json::json!(sha256);
-    provenance["bytes"] = serde_json::json!(req.bytes.len());
+    provenance["bytes"] = serde_json::json!(req.file.size);
     provenance["shearlab_version"] = serde_json::json!(env!("CARGO_PKG_VERSION"));
     NewUpload {
         token_id: caller.token_id().map(str::to_string),
@@ -438,7 +545,7 @@ fn new_upload<'a>(
         lab_max_upload_bytes: Some(lab_max_upload_bytes),
         file_name: req.file_name.clone(),
         sha256,
-        content: &req.bytes,
+        content,
         provenance,
         angles: converted
             .angles
@@ -454,12 +561,18 @@ fn new_upload<'a>(
 
 /// The new points to the job's live listeners (if any: a copy for nobody is not made),
 /// then its new status.
-fn publish(state: &AppState, id: &str, points: Vec<crate::series::Point>, job: &JobRecord) {
+fn publish(state: &AppState, id: &str, points: Vec<(u64, Measured)>, job: &JobRecord) {
     if state.hub.watching(id) {
-        for batch in points.chunks(crate::engine::BATCH) {
-            state
-                .hub
-                .publish_points(id, Arc::new(LiveBatch::new(batch.to_vec())));
+        for (seq_first, m) in &points {
+            for start in (0..m.len()).step_by(crate::engine::BATCH) {
+                let end = (start + crate::engine::BATCH).min(m.len());
+                let batch = (start..end)
+                    .map(|i| m.point(i, seq_first + i as u64))
+                    .collect();
+                state
+                    .hub
+                    .publish_points(id, Arc::new(LiveBatch::new(batch)));
+            }
         }
     }
     drop(points);
@@ -498,8 +611,9 @@ pub async fn preview_data(
 ) -> Result<Json<Preview>, ApiError> {
     let req = upload_request(&state, q, request).await?;
     let exp = experiment_setup(&state, &id).await?;
+    let input = req.file.reader().await?;
     let preview = tokio::task::spawn_blocking(move || {
-        ingest::preview(&exp.setup, exp.profile.as_ref(), &req.bytes, &req.opts)
+        ingest::preview_from(&exp.setup, exp.profile.as_ref(), input, &req.opts)
     })
     .await
     .map_err(|e| ApiError::Internal(format!("preview task: {e}")))?;
@@ -514,10 +628,10 @@ fn analyse(angles: &[StoredAngle], eta0: f64, first_usable: f64) -> Analysis {
         .iter()
         .map(|a| serde_json::from_value(a.meta.clone()).ok())
         .collect();
-    let inputs: Vec<(&[crate::series::Point], &AngleMeta)> = angles
+    let inputs: Vec<(&Measured, &AngleMeta)> = angles
         .iter()
         .zip(&metas)
-        .filter_map(|(a, m)| m.as_ref().map(|m| (a.points.as_slice(), m)))
+        .filter_map(|(a, m)| m.as_ref().map(|m| (&a.points, m)))
         .collect();
     let (summary, accuracy) = summary::summarize(&inputs, eta0, first_usable);
     let points: usize = angles.iter().map(|a| a.points.len()).sum();

@@ -64,21 +64,23 @@ pub fn convert(
                 return ExitCode::from(EXIT_INVALID);
             }
         };
+    let angles = converted.angles;
     let mut seq = 0;
-    let mut angles = converted.angles;
-    for a in &mut angles {
-        for p in &mut a.points {
-            p.seq = seq;
-            seq += 1;
-        }
-    }
+    let numbered: Vec<Vec<shearlab::series::Point>> = angles
+        .iter()
+        .map(|a| {
+            let p = a.points.to_points(seq);
+            seq += p.len() as u64;
+            p
+        })
+        .collect();
     let out = io::stdout();
     let mut w = BufWriter::new(out.lock());
     let result = match format {
         Format::Csv => (|| {
             writeln!(w, "{}", output::csv_header())?;
             let mut line = String::new();
-            for p in angles.iter().flat_map(|a| &a.points) {
+            for p in numbered.iter().flatten() {
                 line.clear();
                 output::csv_row(p, &mut line);
                 writeln!(w, "{line}")?;
@@ -88,7 +90,7 @@ pub fn convert(
         Format::Json => {
             let inputs: Vec<_> = angles
                 .iter()
-                .map(|a| (a.points.as_slice(), &a.meta))
+                .map(|a| (&a.points, &a.meta))
                 .collect();
             let (summary, accuracy) = summary::summarize(
                 &inputs,
@@ -96,7 +98,7 @@ pub fn convert(
                 plan.instrument.first_usable_strain,
             );
             let mut rows = Vec::new();
-            for p in angles.iter().flat_map(|a| &a.points) {
+            for p in numbered.iter().flatten() {
                 let mut row = String::new();
                 output::json_row(p, &mut row);
                 rows.push(serde_json::from_str::<serde_json::Value>(&row).unwrap_or_default());

@@ -194,7 +194,7 @@ fn from_upload(exp_text: &[u8], exp: &Path, bytes: &[u8], theta_deg: &[f64]) -> 
     let angles = converted
         .angles
         .into_iter()
-        .map(|a| (a.theta_deg, Some(a.meta.eta12_ss), a.points))
+        .map(|a| (a.theta_deg, Some(a.meta.eta12_ss), a.points.to_points(0)))
         .collect();
     Ok((
         plan.phi,

@@ -29,7 +29,7 @@ use serde_json::json;
 
 use super::columns::{Channel, ChannelSource, ColumnMap, ForceAxes, Mapping};
 use super::decode::Encoding;
-use super::table::{Decimal, Row, Table, UnitSource};
+use super::table::{Decimal, Row, RowSlice, Table, UnitSource};
 use super::{DataError, DataErrorKind, Problems, Rejected};
 use crate::angle::sin_cos_deg;
 use crate::series::Point;
@@ -69,7 +69,7 @@ pub const MAX_ROWS: usize = 2_000_000;
 pub struct AngleData {
     pub theta_deg: f64,
     /// Points (seq not yet assigned), only totals, in η0.
-    pub points: Vec<Point>,
+    pub points: Measured,
     /// Raw channels of each point: the file's values in the file's units, and its line.
     pub raw: RawColumns,
     pub meta: AngleMeta,
@@ -127,11 +127,84 @@ impl RawColumns {
     }
 
     /// Append a row's cells.
-    fn push(&mut self, table: &Table, r: &Row) {
+    fn push(&mut self, table: &Table, r: &Row<'_>) {
         self.lines.push(r.line as u64);
         let skip = usize::from(table.label_column);
         for ((_, values), v) in self.columns.iter_mut().zip(r.values.iter().skip(skip)) {
             values.push(*v);
+        }
+    }
+}
+
+/// Measured points of one angle as columns, in strain order: 24 bytes a point instead of a
+/// [`Point`] each (176 bytes, most of them NaN for a measurement). Only totals; one noise
+/// level per angle is each point's error.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Measured {
+    pub theta_deg: f64,
+    pub strain: Vec<f64>,
+    pub eta12: Vec<f64>,
+    pub eta32: Vec<f64>,
+    pub eta12_err: Option<f64>,
+    pub eta32_err: Option<f64>,
+}
+
+impl Measured {
+    pub fn with_capacity(theta_deg: f64, n: usize) -> Measured {
+        Measured {
+            theta_deg,
+            strain: Vec::with_capacity(n),
+            eta12: Vec::with_capacity(n),
+            eta32: Vec::with_capacity(n),
+            eta12_err: None,
+            eta32_err: None,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.strain.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.strain.is_empty()
+    }
+
+    /// Point `i`, numbered `seq`.
+    pub fn point(&self, i: usize, seq: u64) -> Point {
+        Point {
+            theta_deg: self.theta_deg,
+            seq,
+            strain: self.strain[i],
+            eta12: self.eta12[i],
+            eta32: self.eta32[i],
+            eta12_h: f64::NAN,
+            eta12_c: f64::NAN,
+            eta32_h: f64::NAN,
+            eta32_c: f64::NAN,
+            xi: f64::NAN,
+            eta12_err: self.eta12_err,
+            eta32_err: self.eta32_err,
+            fabric: [f64::NAN; 6],
+            only_totals: true,
+        }
+    }
+
+    /// The points numbered from `seq_first`.
+    pub fn to_points(&self, seq_first: u64) -> Vec<Point> {
+        (0..self.len())
+            .map(|i| self.point(i, seq_first + i as u64))
+            .collect()
+    }
+
+    /// Stored points of one angle as columns (the errors of the first point).
+    pub fn from_points(theta_deg: f64, points: &[Point]) -> Measured {
+        Measured {
+            theta_deg,
+            strain: points.iter().map(|p| p.strain).collect(),
+            eta12: points.iter().map(|p| p.eta12).collect(),
+            eta32: points.iter().map(|p| p.eta32).collect(),
+            eta12_err: points.first().and_then(|p| p.eta12_err),
+            eta32_err: points.first().and_then(|p| p.eta32_err),
         }
     }
 }
@@ -202,7 +275,7 @@ impl Channels {
     }
 
     /// (F∥, F⊥) in N of a row, in the flow frame of angle `theta` (0 for the preshear).
-    fn forces(&self, r: &Row, theta: f64) -> (f64, f64) {
+    fn forces(&self, r: &Row<'_>, theta: f64) -> (f64, f64) {
         let v = |a: Assigned| r.values[a.column] * a.factor;
         match (self.get(Channel::FParallel), self.get(Channel::FPerp)) {
             (Some(p), Some(q)) => (v(p), v(q)),
@@ -223,7 +296,7 @@ impl Channels {
         }
     }
 
-    fn time(&self, r: &Row) -> f64 {
+    fn time(&self, r: &Row<'_>) -> f64 {
         self.get(Channel::Time)
             .map_or(f64::NAN, |a| r.values[a.column] * a.factor)
     }
@@ -481,7 +554,7 @@ fn bad_cells(table: &Table, ch: &Channels, problems: &mut Problems) {
         {
             problems.push(
                 DataError::new(DataErrorKind::Value, b.message.clone())
-                    .at(table.rows[b.row].line, Some(table.columns[b.column].field))
+                    .at(table.rows.get(b.row).line, Some(table.columns[b.column].field))
                     .field(a.channel.label()),
             );
         }
@@ -598,7 +671,7 @@ pub fn row_angles(
     let snap = |t: f64| setup.thetas.iter().copied().find(|u| (u - t).abs() <= 1e-6);
     let mut out = Vec::with_capacity(table.rows.len());
     let mut reported = Vec::new();
-    for row in &table.rows {
+    for row in table.rows.iter() {
         let (t, col) = if let Some(a) = theta_col {
             (
                 row.values[a.column] * a.factor,
@@ -646,8 +719,8 @@ fn unreachable() -> Rejected {
 #[derive(Debug)]
 pub struct Segment<'a> {
     pub theta: f64,
-    pub pre: &'a [Row],
-    pub post: &'a [Row],
+    pub pre: RowSlice<'a>,
+    pub post: RowSlice<'a>,
     pub t_rot: f64,
     /// Blocks (1-based).
     pub blocks: Vec<usize>,
@@ -656,17 +729,16 @@ pub struct Segment<'a> {
 }
 
 /// Median time step of rows (for comparisons to a fraction of the sampling step).
-fn median_step(ch: &Channels, rows: &[Row]) -> f64 {
-    let mut d: Vec<f64> = rows
-        .windows(2)
-        .map(|w| ch.time(&w[1]) - ch.time(&w[0]))
+fn median_step(ch: &Channels, rows: RowSlice<'_>) -> f64 {
+    let mut d: Vec<f64> = (1..rows.len())
+        .map(|i| ch.time(&rows.get(i)) - ch.time(&rows.get(i - 1)))
         .filter(|d| *d > 0.0)
         .collect();
     if d.is_empty() {
         return 0.0;
     }
-    d.sort_by(f64::total_cmp);
-    d[d.len() / 2]
+    let mid = d.len() / 2;
+    *d.select_nth_unstable_by(mid, f64::total_cmp).1
 }
 
 /// Step 3: group the rows by angle (each angle's rows contiguous), check that time increases
@@ -681,7 +753,8 @@ pub fn segments<'a>(
     let mut problems = Problems::default();
     let time_field = ch.get(Channel::Time).map(|a| table.columns[a.column].field);
     // Time increases within each block.
-    for w in table.rows.windows(2) {
+    for i in 1..table.rows.len() {
+        let w = [table.rows.get(i - 1), table.rows.get(i)];
         let increases = ch.time(&w[1]) > ch.time(&w[0]);
         if w[0].block == w[1].block && !increases {
             problems.push(
@@ -711,7 +784,7 @@ pub fn segments<'a>(
                             format!("theta_deg = {t} appears again after other angles"),
                         )
                         .at(
-                            table.rows[k].line,
+                            table.rows.get(k).line,
                             ch.get(Channel::Theta)
                                 .map(|a| table.columns[a.column].field),
                         )
@@ -727,14 +800,14 @@ pub fn segments<'a>(
     }
     let mut out = Vec::new();
     for &(theta, a, b) in &groups {
-        let rows = &table.rows[a..b];
+        let rows = table.rows.slice(a..b);
         let mut blocks: Vec<usize> = rows.iter().map(|r| r.block).collect();
         blocks.dedup();
         match blocks[..] {
             [_] => {
                 let t_rot = opts.rotation_at_s.unwrap_or(0.0);
                 let tol = 1e-3 * median_step(ch, rows);
-                let split = rows.partition_point(|r| ch.time(r) < t_rot - tol);
+                let split = rows.partition_point(|r| ch.time(&r) < t_rot - tol);
                 if opts.rotation_at_s.is_none() && split > 0 {
                     choices.push(format!(
                         "theta_deg = {theta}: rotation at t = 0 s (rotation_at_s not given): \
@@ -744,8 +817,8 @@ pub fn segments<'a>(
                 let pre_end = t_rot;
                 out.push(Segment {
                     theta,
-                    pre: &rows[..split],
-                    post: &rows[split..],
+                    pre: rows.sub(0..split),
+                    post: rows.sub(split..rows.len()),
                     t_rot,
                     blocks: vec![blocks[0] + 1],
                     pre_end,
@@ -754,8 +827,9 @@ pub fn segments<'a>(
             [p, q] => {
                 let split = rows.partition_point(|r| r.block == p);
                 let (pre, post) = rows.split_at(split);
-                let (pre_last, post_first) = (ch.time(&pre[pre.len() - 1]), ch.time(&post[0]));
-                let lines = |r: &[Row]| format!("lines {}–{}", r[0].line, r[r.len() - 1].line);
+                let (pre_last, post_first) = (ch.time(&pre.get(pre.len() - 1)), ch.time(&post.get(0)));
+                let lines =
+                    |r: RowSlice<'_>| format!("lines {}–{}", r.get(0).line, r.get(r.len() - 1).line);
                 choices.push(format!(
                     "theta_deg = {theta}: block {} ({}) is the preshear and block {} ({}) the \
                      rotation: the first and second of this angle's two blocks",
@@ -826,8 +900,8 @@ pub fn segments<'a>(
                          preshear, then the rotation); give each block its angle (a theta_deg \
                          line in its metadata, or theta_deg=a,b,... one per block)",
                         blocks.len(),
-                        rows[0].line,
-                        rows[rows.len() - 1].line
+                        rows.get(0).line,
+                        rows.get(rows.len() - 1).line
                     ),
                 )
                 .at(table.blocks[blocks[0]].line, None)
@@ -881,12 +955,12 @@ fn steady_state(
         )
         .field("eta12_ss_pa_s"));
     }
-    let t0 = ch.time(&pre[0]);
+    let t0 = ch.time(&pre.get(0));
     let from = t0 + 0.75 * (seg.pre_end - t0);
     let tail: Vec<f64> = pre
         .iter()
         .filter(|r| ch.time(r) >= from)
-        .map(|r| ch.forces(r, 0.0).0 * to_pa_s)
+        .map(|r| ch.forces(&r, 0.0).0 * to_pa_s)
         .collect();
     if tail.len() < 3 {
         return Err(DataError::new(
@@ -897,7 +971,7 @@ fn steady_state(
                 tail.len()
             ),
         )
-        .at(pre[pre.len() - 1].line, time_field)
+        .at(pre.get(pre.len() - 1).line, time_field)
         .field("time"));
     }
     let n = tail.len() as f64;
@@ -918,20 +992,20 @@ fn points(
     ch: &Channels,
     setup: &Setup,
     to_pa_s: f64,
-) -> Result<(Vec<Point>, RawColumns), DataError> {
+) -> Result<(Measured, RawColumns), DataError> {
     let theta = seg.theta;
     let (post, t_rot) = (seg.post, seg.t_rot);
     let time_field = ch.get(Channel::Time).map(|a| table.columns[a.column].field);
     let disp = ch.get(Channel::X).zip(ch.get(Channel::Z));
     let (s, c) = sin_cos_deg(theta);
-    let first = &post[0];
-    let g0 = setup.rate * (ch.time(first) - t_rot);
-    let mut points = Vec::with_capacity(post.len());
+    let first = post.get(0);
+    let g0 = setup.rate * (ch.time(&first) - t_rot);
+    let mut points = Measured::with_capacity(theta, post.len());
     let mut raw = RawColumns::for_table(table, post.len());
     let mut last_strain = f64::NEG_INFINITY;
-    for r in post {
+    for r in post.iter() {
         let strain = match disp {
-            None => setup.rate * (ch.time(r) - t_rot),
+            None => setup.rate * (ch.time(&r) - t_rot),
             Some((x, z)) => {
                 let dx = (r.values[x.column] - first.values[x.column]) * x.factor;
                 let dz = (r.values[z.column] - first.values[z.column]) * z.factor;
@@ -963,24 +1037,11 @@ fn points(
             .at(r.line, time_field)
             .field("rotation_at_s"));
         }
-        let (f12, f32) = ch.forces(r, theta);
-        points.push(Point {
-            theta_deg: theta,
-            seq: 0,
-            strain,
-            eta12: f12 * to_pa_s / setup.eta0_pa_s,
-            eta32: f32 * to_pa_s / setup.eta0_pa_s,
-            eta12_h: f64::NAN,
-            eta12_c: f64::NAN,
-            eta32_h: f64::NAN,
-            eta32_c: f64::NAN,
-            xi: f64::NAN,
-            eta12_err: None,
-            eta32_err: None,
-            fabric: [f64::NAN; 6],
-            only_totals: true,
-        });
-        raw.push(table, r);
+        let (f12, f32) = ch.forces(&r, theta);
+        points.strain.push(strain);
+        points.eta12.push(f12 * to_pa_s / setup.eta0_pa_s);
+        points.eta32.push(f32 * to_pa_s / setup.eta0_pa_s);
+        raw.push(table, &r);
     }
     Ok((points, raw))
 }
@@ -1035,14 +1096,10 @@ fn angle(
         (Ok(a), Ok(b)) => (a, b),
         (a, b) => return Err(a.err().into_iter().chain(b.err()).collect()),
     };
-    let e12: Vec<f64> = points.iter().map(|p| p.eta12).collect();
-    let e32: Vec<f64> = points.iter().map(|p| p.eta32).collect();
-    let (n12, n32) = (noise(&e12), noise(&e32));
-    for p in &mut points {
-        p.eta12_err = n12;
-        p.eta32_err = n32;
-    }
-    let first_row = seg.pre.first().unwrap_or(&seg.post[0]);
+    let (n12, n32) = (noise(&points.eta12), noise(&points.eta32));
+    points.eta12_err = n12;
+    points.eta32_err = n32;
+    let first_row = seg.pre.first().unwrap_or(seg.post.get(0));
     let meta = AngleMeta {
         theta_deg: theta,
         eta12_ss_pa_s: ss_pa_s,
@@ -1053,13 +1110,13 @@ fn angle(
         preshear_strain: seg
             .pre
             .first()
-            .map(|r| setup.rate * (seg.pre_end - ch.time(r))),
+            .map(|r| setup.rate * (seg.pre_end - ch.time(&r))),
         eta12_ss_window_s: window,
         rows: all,
-        lines: [first_row.line, seg.post[seg.post.len() - 1].line],
+        lines: [first_row.line, seg.post.get(seg.post.len() - 1).line],
         strain_range: [
-            points.first().map_or(0.0, |p| p.strain),
-            points.last().map_or(0.0, |p| p.strain),
+            points.strain.first().copied().unwrap_or(0.0),
+            points.strain.last().copied().unwrap_or(0.0),
         ],
         noise_eta12: n12,
         noise_eta32: n32,
@@ -1256,7 +1313,7 @@ mod tests {
         let a = &c.angles[0];
         assert_eq!(a.meta.eta12_ss_source, "preshear");
         assert!((a.meta.eta12_ss - 1.0).abs() < 1e-12);
-        let p = &a.points;
+        let p = a.points.to_points(0);
         assert_eq!(p.len(), 3);
         assert!((p[1].strain - 0.2).abs() < 1e-15 && (p[2].eta12 - 0.5).abs() < 1e-12);
         assert!((p[0].eta32 - 0.5).abs() < 1e-12);
@@ -1273,7 +1330,7 @@ mod tests {
             ..Options::default()
         };
         let c = convert(csv.as_bytes(), &setup(), &opts).unwrap();
-        let strains: Vec<f64> = c.angles[0].points.iter().map(|p| p.strain).collect();
+        let strains: Vec<f64> = c.angles[0].points.strain.clone();
         // The first row: 0.1 s after the rotation at the nominal rate.
         let want = [0.04, 0.04 + 0.21, 0.04 + 0.4];
         for (g, w) in strains.iter().zip(want) {

@@ -4,13 +4,15 @@
 //! format, separators, blocks, columns and what each was taken for, its first rows) and what
 //! the conversion makes of it, problems included.
 
+use std::io::BufRead;
+
 use serde::Serialize;
 use utoipa::ToSchema;
 
 use super::columns::{InstrumentProfile, Mapping};
 use super::convert::{self, AngleMeta, Converted, Options, Setup};
-use super::decode::{self, Encoding};
-use super::table::{self, Block, Decimal, Format, Table};
+use super::decode::{DecodedLines, Encoding};
+use super::table::{self, Block, Decimal, Format, Lines, Table};
 use super::{DataError, DataErrorKind, Problems, Rejected};
 
 /// The mapping of an upload: the job's profile under the upload's own.
@@ -29,15 +31,28 @@ pub fn ingest(
     bytes: &[u8],
     opts: &Options,
 ) -> Result<Converted, Rejected> {
+    ingest_from(setup, profile, bytes, opts)
+}
+
+/// Decode, read and convert a file as it is read from `input`: line by line, each data row
+/// into the table of numbers as it comes (the text is never held whole).
+pub fn ingest_from(
+    setup: &Setup,
+    profile: Option<&InstrumentProfile>,
+    input: impl BufRead,
+    opts: &Options,
+) -> Result<Converted, Rejected> {
     let mapping = mapping(profile, opts)?;
-    let (text, encoding) = decode::decode(bytes)?;
-    let table = read(&text, &mapping, opts)?;
+    let mut lines = DecodedLines::new(input)?;
+    let table = read(&mut lines, &mapping, opts)?;
+    let encoding = lines.encoding();
+    drop(lines);
     convert::convert_table(&table, encoding, setup, &mapping, opts)
 }
 
-fn read(text: &str, mapping: &Mapping, opts: &Options) -> Result<Table, Rejected> {
+fn read(lines: &mut dyn Lines, mapping: &Mapping, opts: &Options) -> Result<Table, Rejected> {
     let channel_of = |c: &str| mapping.channel_of(c);
-    table::parse(text, opts.decimal, &channel_of, convert::MAX_ROWS)
+    table::read(lines, opts.decimal, &channel_of, convert::MAX_ROWS)
 }
 
 /// One problem as the preview shows it.
@@ -111,36 +126,40 @@ fn problems_of(r: &Rejected) -> (Vec<PreviewProblem>, usize) {
 }
 
 /// First rows of each block: the fields as written and the numbers read.
-fn first_rows(text: &str, table: &Table) -> Vec<PreviewRow> {
-    let lines: Vec<&str> = text.split('\n').collect();
+fn first_rows(table: &Table) -> Vec<PreviewRow> {
     let mut out = Vec::new();
-    for (b, block) in table.blocks.iter().enumerate() {
-        for r in table.rows[block.first_row..block.first_row + block.rows]
-            .iter()
-            .take(5)
-        {
-            if out.len() >= 20 {
-                return out;
+    if table.first_cells.is_empty() {
+        // The JSON form: the numbers are what is written.
+        for (b, block) in table.blocks.iter().enumerate() {
+            for i in (block.first_row..block.first_row + block.rows).take(5) {
+                if out.len() >= 20 {
+                    return out;
+                }
+                let r = table.rows.get(i);
+                out.push(PreviewRow {
+                    line: r.line,
+                    block: b + 1,
+                    cells: r.values.iter().map(|v| format!("{v}")).collect(),
+                    values: values(r.values),
+                });
             }
-            let raw = lines.get(r.line - 1).copied().unwrap_or_default();
-            let raw = raw.strip_suffix('\r').unwrap_or(raw);
-            let cells = match table.delimiter {
-                Some(d) => raw.split(d).map(|c| c.trim().to_string()).collect(),
-                None => r.values.iter().map(|v| format!("{v}")).collect(),
-            };
-            out.push(PreviewRow {
-                line: r.line,
-                block: b + 1,
-                cells,
-                values: r
-                    .values
-                    .iter()
-                    .map(|v| v.is_finite().then_some(*v))
-                    .collect(),
-            });
         }
+        return out;
+    }
+    for (i, cells) in &table.first_cells {
+        let r = table.rows.get(*i);
+        out.push(PreviewRow {
+            line: r.line,
+            block: r.block + 1,
+            cells: cells.clone(),
+            values: values(r.values),
+        });
     }
     out
+}
+
+fn values(v: &[f64]) -> Vec<Option<f64>> {
+    v.iter().map(|v| v.is_finite().then_some(*v)).collect()
 }
 
 /// Read and convert a file without storing anything, and say how it went.
@@ -148,6 +167,16 @@ pub fn preview(
     setup: &Setup,
     profile: Option<&InstrumentProfile>,
     bytes: &[u8],
+    opts: &Options,
+) -> Preview {
+    preview_from(setup, profile, bytes, opts)
+}
+
+/// [`preview`] of a file read from `input`, line by line.
+pub fn preview_from(
+    setup: &Setup,
+    profile: Option<&InstrumentProfile>,
+    input: impl BufRead,
     opts: &Options,
 ) -> Preview {
     let mut out = Preview {
@@ -174,15 +203,23 @@ pub fn preview(
         Ok(m) => m,
         Err(r) => return fail(out, r),
     };
-    let (text, encoding) = match decode::decode(bytes) {
-        Ok(t) => t,
+    let mut lines = match DecodedLines::new(input) {
+        Ok(l) => l,
         Err(e) => return fail(out, e.into()),
     };
+    let encoding = lines.encoding();
     out.encoding = Some(encoding);
-    let table = match read(&text, &mapping, opts) {
+    let table = match read(&mut lines, &mapping, opts) {
         Ok(t) => t,
-        Err(r) => return fail(out, r),
+        Err(r) => {
+            if r.kind() == DataErrorKind::Encoding {
+                // Not this encoding after all: the bytes are refused as it.
+                out.encoding = None;
+            }
+            return fail(out, r);
+        }
     };
+    drop(lines);
     out.format = Some(table.format);
     out.delimiter = table.delimiter.map(String::from);
     out.decimal = table.decimal;
@@ -192,7 +229,7 @@ pub fn preview(
     out.columns = convert::describe_columns(&table, &ch);
     out.blocks = table.blocks.clone();
     out.rows = table.rows.len();
-    out.first_rows = first_rows(&text, &table);
+    out.first_rows = first_rows(&table);
     match convert::convert_table(&table, encoding, setup, &mapping, opts) {
         Ok(c) => {
             out.accepted = true;

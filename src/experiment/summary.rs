@@ -5,9 +5,8 @@
 
 use serde::Serialize;
 
-use super::convert::AngleMeta;
+use super::convert::{AngleMeta, Measured};
 use crate::analysis::{self, AngleFeatures, Summary, noisy};
-use crate::series::Point;
 
 /// Standard errors of one angle's features, and what they were computed from.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -43,26 +42,44 @@ fn ratio(v: f64, v_err: f64, ss: f64, ss_err: f64) -> (f64, f64) {
 /// Features of every angle with data; `angles`: (points in strain order, meta). η0 converts
 /// the preshear's error from Pa·s.
 pub fn summarize(
-    angles: &[(&[Point], &AngleMeta)],
+    angles: &[(&Measured, &AngleMeta)],
     eta0_pa_s: f64,
     first_usable_strain: f64,
 ) -> (Summary, ExperimentAccuracy) {
     let mut features = Vec::new();
     let mut uncertainties = Vec::new();
     for (points, meta) in angles {
-        let from = analysis::usable_threshold(points, first_usable_strain);
-        let usable: Vec<&Point> = points.iter().filter(|p| p.strain >= from).collect();
-        let xs: Vec<f64> = usable.iter().map(|p| p.strain).collect();
-        let y12: Vec<f64> = usable.iter().map(|p| p.eta12).collect();
-        let y32: Vec<f64> = usable.iter().map(|p| p.eta32).collect();
+        let from =
+            analysis::usable_threshold_of_strains(points.strain.iter().copied(), first_usable_strain);
+        // The strains increase (the conversion refuses them otherwise): the usable points
+        // are a suffix, taken without a copy; else they are picked out.
+        let k = points.strain.partition_point(|s| *s < from);
+        let picked: Vec<Vec<f64>>;
+        let (xs, y12, y32) = if points.strain[k..].iter().all(|s| *s >= from) {
+            (
+                &points.strain[k..],
+                &points.eta12[k..],
+                &points.eta32[k..],
+            )
+        } else {
+            let keep = |v: &[f64]| -> Vec<f64> {
+                v.iter()
+                    .zip(&points.strain)
+                    .filter(|(_, s)| **s >= from)
+                    .map(|(v, _)| *v)
+                    .collect()
+            };
+            picked = vec![keep(&points.strain), keep(&points.eta12), keep(&points.eta32)];
+            (&picked[0][..], &picked[1][..], &picked[2][..])
+        };
         let ss = meta.eta12_ss;
         let ss_err = meta.eta12_ss_err_pa_s.map_or(0.0, |e| e / eta0_pa_s);
         let s12 = meta.noise_eta12.unwrap_or(0.0);
         let s32 = meta.noise_eta32.unwrap_or(0.0);
-        let min = noisy::minimum(&xs, &y12, s12);
+        let min = noisy::minimum(xs, y12, s12);
         let first = xs.first().copied();
-        let at0_12 = first.and_then(|x0| noisy::value_at(&xs, &y12, s12, x0));
-        let at0_32 = first.and_then(|x0| noisy::value_at(&xs, &y32, s32, x0));
+        let at0_12 = first.and_then(|x0| noisy::value_at(xs, y12, s12, x0));
+        let at0_32 = first.and_then(|x0| noisy::value_at(xs, y32, s32, x0));
         let min_r = min.map(|f| ratio(f.value, f.value_err, ss, ss_err));
         let r12 = at0_12.map(|f| ratio(f.value, f.value_err, ss, ss_err));
         let r32 = at0_32.map(|f| ratio(f.value, f.value_err, ss, ss_err));
@@ -100,11 +117,14 @@ pub fn summarize(
     // The sweep's harmonics need one η12_SS: the mean of the angles' own.
     let mean_ss =
         analysis::steady_value(&angles.iter().map(|(_, m)| m.eta12_ss).collect::<Vec<_>>());
-    let series: Vec<(f64, &[Point])> = angles.iter().map(|(p, m)| (m.theta_deg, *p)).collect();
+    let series: Vec<(f64, &[f64], &[f64])> = angles
+        .iter()
+        .map(|(p, m)| (m.theta_deg, p.strain.as_slice(), p.eta32.as_slice()))
+        .collect();
     let summary = Summary {
         eta12_ss: mean_ss,
         angles: features,
-        harmonics: analysis::harmonics(&series, mean_ss),
+        harmonics: analysis::harmonics_of_columns(&series, mean_ss),
         feature_errors: None,
     };
     (
@@ -120,6 +140,7 @@ pub fn summarize(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::series::Point;
 
     fn point(strain: f64) -> Point {
         Point {
@@ -146,6 +167,7 @@ mod tests {
         let strains: Vec<f64> = (0..40).map(|k| 0.01 * f64::from(k + 2) - 0.02).collect();
         assert!(strains[1] < 0.01, "{}", strains[1]);
         let points: Vec<Point> = strains.iter().map(|&g| point(g)).collect();
+        let points = Measured::from_points(90.0, &points);
         let meta = AngleMeta {
             theta_deg: 90.0,
             eta12_ss_pa_s: 1.0,

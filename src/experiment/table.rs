@@ -84,13 +84,138 @@ pub struct Block {
     pub rows: usize,
 }
 
-#[derive(Debug, Clone, PartialEq)]
-pub struct Row {
+/// The data rows of a table, compact: one flat array of values (row after row, one per
+/// column), the line and the block of each row. 8 bytes a value and 12 a row, instead of a
+/// heap vector per row: a 2e6-row file of three columns takes 72 MB.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Rows {
+    width: usize,
+    values: Vec<f64>,
+    lines: Vec<u64>,
+    blocks: Vec<u32>,
+}
+
+/// One row: its line, its block (0-based) and its values (one per column; NaN where the
+/// cell is not a number, see [`Table::bad_cells`], and in the label column).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Row<'a> {
     pub line: usize,
     pub block: usize,
-    /// One per column; NaN where the cell is not a number (see [`Table::bad_cells`]) and in
-    /// the label column.
-    pub values: Vec<f64>,
+    pub values: &'a [f64],
+}
+
+impl Rows {
+    pub fn new(width: usize) -> Rows {
+        Rows {
+            width,
+            ..Rows::default()
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.lines.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.lines.is_empty()
+    }
+
+    /// Append a row of `width` values.
+    pub fn push(&mut self, line: usize, block: usize, values: &[f64]) {
+        debug_assert_eq!(values.len(), self.width);
+        self.values.extend_from_slice(values);
+        self.lines.push(line as u64);
+        self.blocks.push(block as u32);
+    }
+
+    pub fn get(&self, i: usize) -> Row<'_> {
+        Row {
+            line: self.lines[i] as usize,
+            block: self.blocks[i] as usize,
+            values: &self.values[i * self.width..(i + 1) * self.width],
+        }
+    }
+
+    /// Rows `range` as a slice.
+    pub fn slice(&self, range: std::ops::Range<usize>) -> RowSlice<'_> {
+        RowSlice {
+            rows: self,
+            start: range.start,
+            end: range.end,
+        }
+    }
+
+    pub fn all(&self) -> RowSlice<'_> {
+        self.slice(0..self.len())
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = Row<'_>> + '_ {
+        (0..self.len()).map(|i| self.get(i))
+    }
+}
+
+/// Consecutive rows of a [`Rows`].
+#[derive(Debug, Clone, Copy)]
+pub struct RowSlice<'a> {
+    rows: &'a Rows,
+    start: usize,
+    end: usize,
+}
+
+impl<'a> RowSlice<'a> {
+    pub fn len(&self) -> usize {
+        self.end - self.start
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.end == self.start
+    }
+
+    /// Row `i` of the slice.
+    pub fn get(&self, i: usize) -> Row<'a> {
+        self.rows.get(self.start + i)
+    }
+
+    pub fn first(&self) -> Option<Row<'a>> {
+        (!self.is_empty()).then(|| self.get(0))
+    }
+
+    pub fn last(&self) -> Option<Row<'a>> {
+        (!self.is_empty()).then(|| self.get(self.len() - 1))
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = Row<'a>> + 'a {
+        let rows = self.rows;
+        (self.start..self.end).map(move |i| rows.get(i))
+    }
+
+    /// Rows `range` of this slice.
+    pub fn sub(&self, range: std::ops::Range<usize>) -> RowSlice<'a> {
+        RowSlice {
+            rows: self.rows,
+            start: self.start + range.start,
+            end: self.start + range.end,
+        }
+    }
+
+    pub fn split_at(&self, k: usize) -> (RowSlice<'a>, RowSlice<'a>) {
+        (self.sub(0..k), self.sub(k..self.len()))
+    }
+
+    /// The first row (index in the slice) for which `pred` is false; `pred` must be true
+    /// on a prefix and false after, as for slices.
+    pub fn partition_point(&self, pred: impl Fn(Row<'a>) -> bool) -> usize {
+        let (mut lo, mut hi) = (0, self.len());
+        while lo < hi {
+            let mid = lo + (hi - lo) / 2;
+            if pred(self.get(mid)) {
+                lo = mid + 1;
+            } else {
+                hi = mid;
+            }
+        }
+        lo
+    }
 }
 
 /// A cell that is not a finite number.
@@ -115,7 +240,10 @@ pub struct Table {
     /// The first field is a label column (its header cell is `columns[0].name`).
     pub label_column: bool,
     pub blocks: Vec<Block>,
-    pub rows: Vec<Row>,
+    pub rows: Rows,
+    /// The first data rows of each block (at most 5 each, 20 in all) as written: (row, the
+    /// fields trimmed), for the preview.
+    pub first_cells: Vec<(usize, Vec<String>)>,
     /// Cells that are not numbers, at most [`BAD_CELLS_PER_COLUMN`] per column.
     pub bad_cells: Vec<BadCell>,
     /// Bad cells per column, all of them.
@@ -146,6 +274,44 @@ impl Table {
 /// and keeps channel columns out of the label column).
 pub type ChannelOf<'a> = &'a dyn Fn(&str) -> Option<Channel>;
 
+/// A source of lines as `str::split('\n')` gives them (without the `\n`; after a last `\n`,
+/// one more, empty line), decoded as they are read ([`super::decode::DecodedLines`]).
+pub trait Lines {
+    /// The next line into `buf` (cleared first); `Ok(false)` at the end of the file.
+    fn next_line(&mut self, buf: &mut String) -> Result<bool, DataError>;
+}
+
+/// The lines of a text in memory.
+pub struct TextLines<'a> {
+    rest: Option<&'a str>,
+}
+
+impl<'a> TextLines<'a> {
+    pub fn new(text: &'a str) -> TextLines<'a> {
+        TextLines { rest: Some(text) }
+    }
+}
+
+impl Lines for TextLines<'_> {
+    fn next_line(&mut self, buf: &mut String) -> Result<bool, DataError> {
+        buf.clear();
+        let Some(rest) = self.rest else {
+            return Ok(false);
+        };
+        match rest.split_once('\n') {
+            Some((l, r)) => {
+                buf.push_str(l);
+                self.rest = Some(r);
+            }
+            None => {
+                buf.push_str(rest);
+                self.rest = None;
+            }
+        }
+        Ok(true)
+    }
+}
+
 /// Read `text` (already decoded). `decimal`: the caller's word, `None` to detect.
 pub fn parse(
     text: &str,
@@ -153,13 +319,63 @@ pub fn parse(
     channel_of: ChannelOf<'_>,
     max_rows: usize,
 ) -> Result<Table, Rejected> {
-    if text.trim().is_empty() {
-        return Err(DataError::new(DataErrorKind::Empty, "the file is empty").into());
+    read(&mut TextLines::new(text), decimal, channel_of, max_rows)
+}
+
+/// Read a file line by line: each line is looked at once and dropped, each data row goes
+/// into the table as numbers as it comes (the decimal separator is decided at the end from
+/// what every cell showed, see [`DecimalScan`]), so memory is the table of numbers, not the
+/// text. The JSON export form is the exception: it is one document, read whole (the file's
+/// size limit bounds it).
+pub fn read(
+    lines: &mut dyn Lines,
+    decimal: Option<Decimal>,
+    channel_of: ChannelOf<'_>,
+    max_rows: usize,
+) -> Result<Table, Rejected> {
+    let mut buf = String::new();
+    let mut line = 0;
+    loop {
+        if !lines.next_line(&mut buf)? {
+            return Err(DataError::new(DataErrorKind::Empty, "the file is empty").into());
+        }
+        line += 1;
+        if !buf.trim().is_empty() {
+            break;
+        }
     }
-    if text.trim_start().starts_with('{') {
-        return json(text, max_rows);
+    if buf.trim_start().starts_with('{') {
+        // Blank lines before it keep the document's line numbers.
+        let mut text = "\n".repeat(line - 1);
+        text.push_str(&buf);
+        while lines.next_line(&mut buf)? {
+            text.push('\n');
+            text.push_str(&buf);
+        }
+        return json(&text, max_rows);
     }
-    Reader::new(channel_of, max_rows).read(text, decimal)
+    let mut reader = Reader::new(channel_of, max_rows);
+    let mut state = State::Seeking;
+    loop {
+        let l = buf.strip_suffix('\r').unwrap_or(&buf);
+        state = reader.line(state, line, l)?;
+        if reader.meta_lines > MAX_META_LINES || reader.meta_bytes > MAX_META_BYTES {
+            return Err(
+                too_much_metadata(reader.meta_lines, reader.meta_bytes, Some(line)).into(),
+            );
+        }
+        if !lines.next_line(&mut buf)? {
+            break;
+        }
+        line += 1;
+    }
+    if let State::AfterHeader(h) = state {
+        reader.problems.push(
+            DataError::new(DataErrorKind::Empty, "a header row with no rows after it")
+                .at(h.line, None),
+        );
+    }
+    reader.finish(decimal)
 }
 
 fn strip_cell(s: &str) -> &str {
@@ -251,14 +467,46 @@ fn too_much_metadata(lines: usize, bytes: usize, line: Option<usize>) -> DataErr
     }
 }
 
-/// A data row kept as text until the decimal separator is known.
-struct Pending<'t> {
-    line: usize,
-    block: usize,
-    cells: Vec<&'t str>,
+/// What the data cells showed of the decimal separator, gathered row by row (the first
+/// comma, the first point, whether a comma is not `1,234`-like, the first cell with both),
+/// decided at the end. A cell is read as a number with either separator (`,` taken for `.`):
+/// whenever the decision is not `comma`, a cell with a comma that reads as a number makes
+/// the decision itself a problem, so no value is ever kept under the wrong separator.
+#[derive(Debug, Default)]
+struct DecimalScan {
+    comma: Option<(usize, usize)>,
+    point: Option<(usize, usize)>,
+    comma_clear: bool,
+    /// A digits-only cell with both `,` and `.`: (line, field, the cell).
+    both: Option<(usize, usize, String)>,
 }
 
-struct Reader<'c, 't> {
+impl DecimalScan {
+    fn cell(&mut self, c: &str, line: usize, field: usize) {
+        let (has_c, has_p) = (c.contains(','), c.contains('.'));
+        if !(has_c || has_p) {
+            return;
+        }
+        let digits_only = c
+            .bytes()
+            .all(|b| b.is_ascii_digit() || b"+-.,eE".contains(&b));
+        if has_c && has_p && digits_only && self.both.is_none() {
+            self.both = Some((line, field, c.to_string()));
+        }
+        if !number_shaped(c) {
+            return;
+        }
+        if has_c {
+            self.comma.get_or_insert((line, field));
+            self.comma_clear |= !thousands_like(c);
+        }
+        if has_p {
+            self.point.get_or_insert((line, field));
+        }
+    }
+}
+
+struct Reader<'c> {
     channel_of: ChannelOf<'c>,
     max_rows: usize,
     delimiter: Option<char>,
@@ -271,11 +519,17 @@ struct Reader<'c, 't> {
     /// Metadata lines and bytes read so far (all blocks).
     meta_lines: usize,
     meta_bytes: usize,
-    data: Vec<Pending<'t>>,
+    rows: Rows,
+    /// One row's values, reused.
+    scratch: Vec<f64>,
+    first_cells: Vec<(usize, Vec<String>)>,
+    bad_cells: Vec<BadCell>,
+    bad_counts: Vec<usize>,
+    scan: DecimalScan,
     problems: Problems,
 }
 
-impl<'c, 't> Reader<'c, 't> {
+impl<'c> Reader<'c> {
     fn new(channel_of: ChannelOf<'c>, max_rows: usize) -> Self {
         Reader {
             channel_of,
@@ -288,31 +542,17 @@ impl<'c, 't> Reader<'c, 't> {
             step_name_next: false,
             meta_lines: 0,
             meta_bytes: 0,
-            data: Vec::new(),
+            rows: Rows::default(),
+            scratch: Vec::new(),
+            first_cells: Vec::new(),
+            bad_cells: Vec::new(),
+            bad_counts: Vec::new(),
+            scan: DecimalScan::default(),
             problems: Problems::default(),
         }
     }
 
-    fn read(mut self, text: &'t str, decimal: Option<Decimal>) -> Result<Table, Rejected> {
-        let mut state = State::Seeking;
-        for (k, raw) in text.split('\n').enumerate() {
-            let line = k + 1;
-            let l = raw.strip_suffix('\r').unwrap_or(raw);
-            state = self.line(state, line, l)?;
-            if self.meta_lines > MAX_META_LINES || self.meta_bytes > MAX_META_BYTES {
-                return Err(too_much_metadata(self.meta_lines, self.meta_bytes, Some(line)).into());
-            }
-        }
-        if let State::AfterHeader(h) = state {
-            self.problems.push(
-                DataError::new(DataErrorKind::Empty, "a header row with no rows after it")
-                    .at(h.line, None),
-            );
-        }
-        self.finish(decimal)
-    }
-
-    fn split(&self, l: &'t str) -> Vec<&'t str> {
+    fn split<'l>(&self, l: &'l str) -> Vec<&'l str> {
         l.split(self.delimiter.unwrap_or(',')).collect()
     }
 
@@ -323,15 +563,22 @@ impl<'c, 't> Reader<'c, 't> {
             None => &['\t', ';', ','][..],
         };
         candidates.iter().find_map(|&d| {
-            let cells: Vec<String> = l.split(d).map(|c| strip_cell(c).to_string()).collect();
-            let named_time = cells
-                .iter()
-                .any(|c| (self.channel_of)(split_unit(c).0) == Some(Channel::Time));
-            (cells.len() > 1 && named_time).then_some((d, cells))
+            // Looked at for every data row: numbers are no channel names, and the cells are
+            // only copied for a header.
+            let (mut n, mut named_time) = (0, false);
+            for c in l.split(d) {
+                n += 1;
+                let c = strip_cell(c);
+                named_time = named_time
+                    || (!number_shaped(c)
+                        && (self.channel_of)(split_unit(c).0) == Some(Channel::Time));
+            }
+            (n > 1 && named_time)
+                .then(|| (d, l.split(d).map(|c| strip_cell(c).to_string()).collect()))
         })
     }
 
-    fn line(&mut self, state: State, line: usize, l: &'t str) -> Result<State, Rejected> {
+    fn line(&mut self, state: State, line: usize, l: &str) -> Result<State, Rejected> {
         if l.trim().is_empty() {
             if let State::AfterHeader(h) = state {
                 self.problems.push(
@@ -368,7 +615,7 @@ impl<'c, 't> Reader<'c, 't> {
         }
     }
 
-    fn seeking(&mut self, line: usize, l: &'t str) -> State {
+    fn seeking(&mut self, line: usize, l: &str) -> State {
         let before = self.meta.len();
         let state = self.seeking_line(line, l);
         if self.meta.len() > before {
@@ -381,7 +628,7 @@ impl<'c, 't> Reader<'c, 't> {
         state
     }
 
-    fn seeking_line(&mut self, line: usize, l: &'t str) -> State {
+    fn seeking_line(&mut self, line: usize, l: &str) -> State {
         if let Some(name) = section(l) {
             self.meta.push(("section".into(), name.trim().to_string()));
             self.step_name_next = true;
@@ -434,7 +681,7 @@ impl<'c, 't> Reader<'c, 't> {
     }
 
     /// The line after a header: its units row, or (units in the header cells) a data row.
-    fn after_header(&mut self, h: Header, line: usize, l: &'t str) -> Result<State, Rejected> {
+    fn after_header(&mut self, h: Header, line: usize, l: &str) -> Result<State, Rejected> {
         let cells = self.split(l);
         let lead_label = h
             .cells
@@ -498,7 +745,7 @@ impl<'c, 't> Reader<'c, 't> {
         self.blocks.push(Block {
             line: h.line,
             meta: std::mem::take(&mut self.meta),
-            first_row: self.data.len(),
+            first_row: self.rows.len(),
             rows: 0,
         });
         if is_units_row {
@@ -511,7 +758,7 @@ impl<'c, 't> Reader<'c, 't> {
         }
     }
 
-    fn data_row(&mut self, line: usize, cells: Vec<&'t str>) -> Result<(), Rejected> {
+    fn data_row(&mut self, line: usize, cells: Vec<&str>) -> Result<(), Rejected> {
         if self.label_column.is_none() {
             // Decided on the first data row: a first field that is no channel, whose header
             // cell is a label (empty or `...:`) or whose data are empty.
@@ -536,7 +783,7 @@ impl<'c, 't> Reader<'c, 't> {
             );
             return Ok(());
         }
-        if self.data.len() >= self.max_rows {
+        if self.rows.len() >= self.max_rows {
             return Err(DataError::new(
                 DataErrorKind::TooLarge,
                 format!("more than {} data rows", self.max_rows),
@@ -545,8 +792,41 @@ impl<'c, 't> Reader<'c, 't> {
             .into());
         }
         let block = self.blocks.len() - 1;
+        let row = self.rows.len();
+        if self.blocks[block].rows < 5 && self.first_cells.len() < 20 {
+            self.first_cells
+                .push((row, cells.iter().map(|c| c.trim().to_string()).collect()));
+        }
         self.blocks[block].rows += 1;
-        self.data.push(Pending { line, block, cells });
+        if self.rows.is_empty() {
+            self.rows = Rows::new(self.columns.len());
+            self.bad_counts = vec![0; self.columns.len()];
+        }
+        let label = self.label_column == Some(true);
+        self.scratch.clear();
+        for (i, raw) in cells.iter().enumerate() {
+            if label && i == 0 {
+                self.scratch.push(f64::NAN);
+                continue;
+            }
+            let c = strip_cell(raw);
+            self.scan.cell(c, line, i + 1);
+            match number(c) {
+                Ok(v) => self.scratch.push(v),
+                Err(message) => {
+                    self.scratch.push(f64::NAN);
+                    self.bad_counts[i] += 1;
+                    if self.bad_counts[i] <= BAD_CELLS_PER_COLUMN {
+                        self.bad_cells.push(BadCell {
+                            row,
+                            column: i,
+                            message,
+                        });
+                    }
+                }
+            }
+        }
+        self.rows.push(line, block, &self.scratch);
         Ok(())
     }
 
@@ -562,7 +842,7 @@ impl<'c, 't> Reader<'c, 't> {
             );
             return Err(self.problems.rejected().unwrap_or_else(unreachable_empty));
         }
-        if self.data.is_empty() && self.problems.is_empty() {
+        if self.rows.is_empty() && self.problems.is_empty() {
             let b = &self.blocks[0];
             return Err(
                 DataError::new(DataErrorKind::Empty, "no data rows after the header")
@@ -572,24 +852,24 @@ impl<'c, 't> Reader<'c, 't> {
         }
         let label = self.label_column.unwrap_or(false);
         let delimiter = self.delimiter.unwrap_or(',');
-        let (decimal, undecided) = match detect_decimal(&self.data, decimal, usize::from(label)) {
+        let (decimal, undecided) = match decide_decimal(&self.scan, decimal) {
             Ok(d) => (d, false),
             Err(e) => {
                 self.problems.push(e);
                 (None, true)
             }
         };
-        // The text cells go as their numbers come: a large file holds one form at a time.
-        let data = std::mem::take(&mut self.data);
-        let (rows, mut bad_cells, bad_counts) = numbers(data, &self.columns, decimal, label);
+        let mut bad_cells = self.bad_cells;
         if undecided {
             // The separator is the problem: the cells it leaves unread are not more problems.
             bad_cells.clear();
         }
-        if self.problems.full() || rows.is_empty() {
+        if self.problems.full() || self.rows.is_empty() {
             return Err(self.problems.rejected().unwrap_or_else(unreachable_empty));
         }
         let problems = self.problems.rejected().map_or(Vec::new(), |r| r.errors);
+        let mut bad_counts = self.bad_counts;
+        bad_counts.resize(self.columns.len(), 0);
         Ok(Table {
             format: if delimiter == '\t' {
                 Format::InstrumentText
@@ -601,7 +881,8 @@ impl<'c, 't> Reader<'c, 't> {
             columns: self.columns,
             label_column: label,
             blocks: self.blocks,
-            rows,
+            rows: self.rows,
+            first_cells: self.first_cells,
             bad_cells,
             bad_counts,
             problems,
@@ -611,49 +892,6 @@ impl<'c, 't> Reader<'c, 't> {
 
 fn unreachable_empty() -> Rejected {
     DataError::new(DataErrorKind::Empty, "no data rows").into()
-}
-
-type Numbers = (Vec<Row>, Vec<BadCell>, Vec<usize>);
-
-/// The data cells as numbers; the label column is skipped.
-fn numbers(
-    data: Vec<Pending<'_>>,
-    columns: &[Column],
-    decimal: Option<Decimal>,
-    label: bool,
-) -> Numbers {
-    let mut rows = Vec::with_capacity(data.len());
-    let mut bad = Vec::new();
-    let mut counts = vec![0; columns.len()];
-    for (k, p) in data.into_iter().enumerate() {
-        let mut values = Vec::with_capacity(p.cells.len());
-        for (i, c) in p.cells.iter().enumerate() {
-            if label && i == 0 {
-                values.push(f64::NAN);
-                continue;
-            }
-            match number(c, decimal) {
-                Ok(v) => values.push(v),
-                Err(message) => {
-                    values.push(f64::NAN);
-                    counts[i] += 1;
-                    if counts[i] <= BAD_CELLS_PER_COLUMN {
-                        bad.push(BadCell {
-                            row: k,
-                            column: i,
-                            message,
-                        });
-                    }
-                }
-            }
-        }
-        rows.push(Row {
-            line: p.line,
-            block: p.block,
-            values,
-        });
-    }
-    (rows, bad, counts)
 }
 
 fn describe(cols: &[Column]) -> String {
@@ -679,41 +917,16 @@ fn thousands_like(s: &str) -> bool {
 
 /// The decimal separator of the number-shaped data cells: the caller's if given (and then
 /// every cell must agree), else the one the cells show; both, or only thousands-like commas,
-/// is ambiguous. `skip`: leading fields not looked at (the label column).
-fn detect_decimal(
-    data: &[Pending<'_>],
-    asked: Option<Decimal>,
-    skip: usize,
-) -> Result<Option<Decimal>, DataError> {
+/// is ambiguous.
+fn decide_decimal(scan: &DecimalScan, asked: Option<Decimal>) -> Result<Option<Decimal>, DataError> {
     let ambiguous = |m: String| DataError::new(DataErrorKind::Ambiguous, m);
-    let mut comma: Option<(usize, usize)> = None;
-    let mut point: Option<(usize, usize)> = None;
-    let mut comma_clear = false;
-    for p in data {
-        for (i, raw) in p.cells.iter().enumerate().skip(skip) {
-            let c = strip_cell(raw);
-            let (has_c, has_p) = (c.contains(','), c.contains('.'));
-            let digits_only = c
-                .bytes()
-                .all(|b| b.is_ascii_digit() || b"+-.,eE".contains(&b));
-            if has_c && has_p && digits_only {
-                return Err(ambiguous(format!(
-                    "{c:?} has both ',' and '.': thousands separators are not accepted"
-                ))
-                .at(p.line, Some(i + 1)));
-            }
-            if !number_shaped(c) {
-                continue;
-            }
-            if has_c {
-                comma.get_or_insert((p.line, i + 1));
-                comma_clear |= !thousands_like(c);
-            }
-            if has_p {
-                point.get_or_insert((p.line, i + 1));
-            }
-        }
+    if let Some((l, f, c)) = &scan.both {
+        return Err(ambiguous(format!(
+            "{c:?} has both ',' and '.': thousands separators are not accepted"
+        ))
+        .at(*l, Some(*f)));
     }
+    let (comma, point, comma_clear) = (scan.comma, scan.point, scan.comma_clear);
     match asked {
         Some(Decimal::Point) => {
             if let Some((l, c)) = comma {
@@ -753,13 +966,13 @@ fn detect_decimal(
     }
 }
 
-/// One number; NaN, infinities and empty cells are refused.
-fn number(raw: &str, decimal: Option<Decimal>) -> Result<f64, String> {
-    let s = strip_cell(raw);
+/// One number, a `,` read as the decimal point (see [`DecimalScan`]); NaN, infinities and
+/// empty cells are refused. `s` is stripped.
+fn number(s: &str) -> Result<f64, String> {
     if s.is_empty() {
         return Err("empty value".into());
     }
-    let parsed = if decimal == Some(Decimal::Comma) {
+    let parsed = if s.contains(',') {
         s.replace(',', ".").parse::<f64>()
     } else {
         s.parse::<f64>()
@@ -860,7 +1073,7 @@ fn json_meta(meta: serde_json::Map<String, serde_json::Value>) -> Vec<(String, S
 /// cells that are not finite numbers are bad cells (NaN in their place).
 struct JsonCells {
     problems: Problems,
-    rows: Vec<Row>,
+    rows: Rows,
     bad_cells: Vec<BadCell>,
     bad_counts: Vec<usize>,
 }
@@ -870,7 +1083,7 @@ impl JsonCells {
     fn read(rows: &[Vec<serde_json::Value>], width: usize, lines: &[usize]) -> JsonCells {
         let mut cells = JsonCells {
             problems: Problems::default(),
-            rows: Vec::with_capacity(rows.len()),
+            rows: Rows::new(width),
             bad_cells: Vec::new(),
             bad_counts: vec![0; width],
         };
@@ -916,11 +1129,7 @@ impl JsonCells {
                 }
             }
         }
-        self.rows.push(Row {
-            line,
-            block: 0,
-            values,
-        });
+        self.rows.push(line, 0, &values);
     }
 
     /// The table of one block, or the problems if there are too many or no row is left.
@@ -952,6 +1161,7 @@ impl JsonCells {
                 rows: rows.len(),
             }],
             rows,
+            first_cells: Vec::new(),
             bad_cells,
             bad_counts,
             problems,
@@ -1035,14 +1245,14 @@ mod tests {
     fn decimal_commas_are_detected_and_ambiguity_refused() {
         let t = read("time;F\ns;N\n0,5;1,25\n1,0;2\n", None).unwrap();
         assert_eq!(t.decimal, Some(Decimal::Comma));
-        assert_eq!(t.rows[0].values, vec![0.5, 1.25]);
+        assert_eq!(t.rows.get(0).values, [0.5, 1.25]);
         let e = first(read("time;F\ns;N\n1,250;1,500\n", None));
         assert_eq!(
             (e.kind, e.line, e.column),
             (DataErrorKind::Ambiguous, Some(3), Some(1))
         );
         let t = read("time;F\ns;N\n1,250;1,500\n", Some(Decimal::Comma)).unwrap();
-        assert_eq!(t.rows[0].values, vec![1.25, 1.5]);
+        assert_eq!(t.rows.get(0).values, [1.25, 1.5]);
         let e = first(read("time;F\ns;N\n0,5;1.5\n", None));
         assert_eq!(
             (e.kind, e.line, e.column),
@@ -1054,7 +1264,7 @@ mod tests {
     fn json_rows_know_their_lines() {
         let text = "{\"columns\": [{\"name\": \"time\", \"unit\": \"s\"}],\n \"rows\": [\n [0.0],\n [null]\n]}";
         let t = read(text, None).unwrap();
-        assert_eq!(t.rows[1].line, 4);
+        assert_eq!(t.rows.get(1).line, 4);
         assert_eq!(t.bad_cells.len(), 1);
         assert_eq!((t.bad_cells[0].row, t.bad_cells[0].column), (1, 0));
     }
@@ -1082,8 +1292,8 @@ mod tests {
             vec![("Interval and data points".into(), "2 2".into())]
         );
         assert_eq!(t.columns[2].unit, "s");
-        assert_eq!(t.rows[3].values[1..4], [2.0, 0.5, 1.25]);
-        assert_eq!(t.rows[3].line, 11);
+        assert_eq!(t.rows.get(3).values[1..4], [2.0, 0.5, 1.25]);
+        assert_eq!(t.rows.get(3).line, 11);
         // The text column has bad cells, left for the conversion to judge (it is unused).
         assert_eq!(t.bad_counts[4], 4);
     }

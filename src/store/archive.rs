@@ -284,8 +284,27 @@ impl Store {
                 .execute(&mut *tx)
                 .await?;
             insert(&mut tx, "jobs", &JOB_COLUMNS, &j.job).await?;
+            // Measured points (an upload's) go back into compact blocks, the rest as rows.
+            let (blocks, points) = measured_blocks(&j.points)?;
+            let job_id = j.job.get("id").and_then(text).unwrap_or_default();
+            for b in &blocks {
+                sqlx::query(
+                    "INSERT INTO point_blocks (job_id, seq_first, seq_last, theta_deg, \
+                     strain_min, strain_max, n, data) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                )
+                .bind(&job_id)
+                .bind(b.seq_first)
+                .bind(b.seq_last)
+                .bind(b.theta_deg)
+                .bind(b.strain_min)
+                .bind(b.strain_max)
+                .bind(b.n)
+                .bind(b.data.as_slice())
+                .execute(&mut *tx)
+                .await?;
+            }
             for (table, columns, rows) in [
-                ("points", &POINT_COLUMNS[..], &j.points),
+                ("points", &POINT_COLUMNS[..], &points),
                 ("summaries", &SUMMARY_COLUMNS[..], &j.summaries),
                 ("runs", &RUN_COLUMNS[..], &j.runs),
                 ("uploads", &UPLOAD_COLUMNS[..], &j.uploads),
@@ -298,6 +317,149 @@ impl Store {
         tx.commit().await?;
         Ok((jobs.len() - skipped.len(), skipped.len()))
     }
+}
+
+fn text(v: &Value) -> Option<String> {
+    match v {
+        Value::Text(t) => Some(t.clone()),
+        _ => None,
+    }
+}
+
+/// A block of measured points, encoded, ready to insert.
+struct BlockRow {
+    seq_first: i64,
+    seq_last: i64,
+    theta_deg: f64,
+    strain_min: f64,
+    strain_max: f64,
+    n: i64,
+    data: Vec<u8>,
+}
+
+/// A measured point of a row of `points` (raw channels as a JSON text, no parts, ξ or
+/// fabric), with its raw channels: (point, line, [(name, value)]).
+type MeasuredRow = (crate::series::Point, u64, Vec<(String, f64)>);
+
+fn measured_row(row: &BTreeMap<String, Value>) -> Option<MeasuredRow> {
+    let real = |c: &str| match row.get(c) {
+        Some(Value::Real(x)) => Some(*x),
+        _ => None,
+    };
+    let opt = |c: &str| match row.get(c) {
+        Some(Value::Real(x)) => Some(Some(*x)),
+        None | Some(Value::Null) => Some(None),
+        _ => None,
+    };
+    let none = [
+        "eta12_h", "eta12_c", "eta32_h", "eta32_c", "xi", "a11", "a22", "a33", "a12", "a13",
+        "a23",
+    ];
+    if none
+        .iter()
+        .any(|c| !matches!(row.get(*c), None | Some(Value::Null)))
+    {
+        return None;
+    }
+    let Some(Value::Integer(seq)) = row.get("seq") else {
+        return None;
+    };
+    let Some(Value::Text(raw)) = row.get("raw") else {
+        return None;
+    };
+    let serde_json::Value::Object(map) = serde_json::from_str(raw).ok()? else {
+        return None;
+    };
+    let mut line = None;
+    let mut columns = Vec::with_capacity(map.len());
+    for (k, v) in map {
+        if k == "line" {
+            line = Some(v.as_u64()?);
+            continue;
+        }
+        match v {
+            serde_json::Value::Null => columns.push((k, f64::NAN)),
+            serde_json::Value::Number(n) => columns.push((k, n.as_f64()?)),
+            _ => return None,
+        }
+    }
+    let point = crate::series::Point {
+        theta_deg: real("theta_deg")?,
+        seq: u64::try_from(*seq).ok()?,
+        strain: real("strain")?,
+        eta12: real("eta12")?,
+        eta32: real("eta32")?,
+        eta12_h: f64::NAN,
+        eta12_c: f64::NAN,
+        eta32_h: f64::NAN,
+        eta32_c: f64::NAN,
+        xi: f64::NAN,
+        eta12_err: opt("eta12_err")?,
+        eta32_err: opt("eta32_err")?,
+        fabric: [f64::NAN; 6],
+        only_totals: true,
+    };
+    Some((point, line?, columns))
+}
+
+/// The measured points among `rows` (sorted by seq) in blocks of consecutive sequence
+/// numbers of one angle with the same raw channels, as an upload stores them (bit for bit:
+/// the folder's numbers are the shortest round-trip texts); the other rows as they are.
+fn measured_blocks(rows: &Rows) -> Result<(Vec<BlockRow>, Rows)> {
+    use super::blocks::{self, BLOCK_POINTS, RawColumns};
+    let mut out = Vec::new();
+    let mut rest = Vec::new();
+    let mut run: Vec<MeasuredRow> = Vec::new();
+    let flush = |run: &mut Vec<MeasuredRow>, out: &mut Vec<BlockRow>| -> Result<()> {
+        if run.is_empty() {
+            return Ok(());
+        }
+        let points: Vec<crate::series::Point> = run.iter().map(|r| r.0).collect();
+        let raw = RawColumns {
+            lines: run.iter().map(|r| r.1).collect(),
+            columns: run[0]
+                .2
+                .iter()
+                .enumerate()
+                .map(|(k, (name, _))| (name.clone(), run.iter().map(|r| r.2[k].1).collect()))
+                .collect(),
+        };
+        blocks::check(&points, &raw).map_err(StoreError::Invalid)?;
+        let strains = points.iter().map(|p| p.strain);
+        out.push(BlockRow {
+            seq_first: points[0].seq as i64,
+            seq_last: points[points.len() - 1].seq as i64,
+            theta_deg: points[0].theta_deg,
+            strain_min: strains.clone().fold(f64::INFINITY, f64::min),
+            strain_max: strains.fold(f64::NEG_INFINITY, f64::max),
+            n: points.len() as i64,
+            data: blocks::encode(&points, &raw),
+        });
+        run.clear();
+        Ok(())
+    };
+    for row in rows {
+        let Some(m) = measured_row(row) else {
+            flush(&mut run, &mut out)?;
+            rest.push(row.clone());
+            continue;
+        };
+        let fits = run.last().is_some_and(|last| {
+            let (p, q) = (&last.0, &m.0);
+            run.len() < BLOCK_POINTS
+                && q.seq == p.seq + 1
+                && q.theta_deg.to_bits() == p.theta_deg.to_bits()
+                && q.eta12_err.is_some() == p.eta12_err.is_some()
+                && q.eta32_err.is_some() == p.eta32_err.is_some()
+                && last.2.iter().map(|c| &c.0).eq(m.2.iter().map(|c| &c.0))
+        });
+        if !fits {
+            flush(&mut run, &mut out)?;
+        }
+        run.push(m);
+    }
+    flush(&mut run, &mut out)?;
+    Ok((out, rest))
 }
 
 /// Insert one row; its column names must be among `allowed` (they come from files).

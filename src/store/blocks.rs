@@ -21,6 +21,7 @@ use serde_json::{Value, json};
 
 use super::{Result, StoreError};
 pub use crate::experiment::convert::RawColumns;
+use crate::experiment::convert::Measured;
 use crate::series::Point;
 
 /// Points per block: blocks of ~100 kB, few enough rows that an upload of 2e6 points is
@@ -93,6 +94,59 @@ pub fn encode(points: &[Point], raw: &RawColumns) -> Vec<u8> {
         put_f64s(&mut out, values.iter().copied());
     }
     out
+}
+
+/// Encode points `range` of one angle's measured columns with their raw channels (the same
+/// bytes as [`encode`] of those points: an error given for the angle is a constant column).
+pub fn encode_measured(m: &Measured, range: std::ops::Range<usize>, raw: &RawColumns) -> Vec<u8> {
+    let n = range.len();
+    let mut out = Vec::with_capacity(16 + n * 8 * (3 + raw.columns.len()));
+    out.push(VERSION);
+    out.extend_from_slice(&(n as u32).to_le_bytes());
+    out.extend_from_slice(&m.theta_deg.to_le_bytes());
+    for col in [&m.strain, &m.eta12, &m.eta32] {
+        put_f64s(&mut out, col[range.clone()].iter().copied());
+    }
+    for err in [m.eta12_err, m.eta32_err] {
+        match err {
+            None => out.push(2),
+            Some(e) => put_f64s(&mut out, std::iter::repeat_n(e, n)),
+        }
+    }
+    let lines = &raw.lines[range.clone()];
+    if lines.windows(2).all(|w| w[1] == w[0].wrapping_add(1)) {
+        out.push(0);
+        out.extend_from_slice(&lines.first().copied().unwrap_or(0).to_le_bytes());
+    } else {
+        out.push(1);
+        for l in lines {
+            out.extend_from_slice(&l.to_le_bytes());
+        }
+    }
+    out.extend_from_slice(&(raw.columns.len() as u16).to_le_bytes());
+    for (name, values) in &raw.columns {
+        out.extend_from_slice(&(name.len() as u16).to_le_bytes());
+        out.extend_from_slice(name.as_bytes());
+        put_f64s(&mut out, values[range.clone()].iter().copied());
+    }
+    out
+}
+
+/// Whether measured columns and raw channels fit blocks: one raw value per point, names
+/// short.
+pub fn check_measured(m: &Measured, raw: &RawColumns) -> std::result::Result<(), String> {
+    let n = m.len();
+    if m.eta12.len() != n
+        || m.eta32.len() != n
+        || raw.len() != n
+        || raw.columns.iter().any(|(_, v)| v.len() != n)
+    {
+        return Err("raw channels and points differ in number".into());
+    }
+    if raw.columns.len() > u16::MAX as usize || raw.columns.iter().any(|(n, _)| n.len() > 4096) {
+        return Err("too many raw columns, or a column name too long".into());
+    }
+    Ok(())
 }
 
 /// Whether points and raw channels fit a block: measured points of one angle, each error
@@ -302,6 +356,24 @@ mod tests {
             json["t [s]"].as_f64().map(f64::to_bits),
             Some((-0.0f64).to_bits())
         );
+    }
+
+    #[test]
+    fn measured_columns_encode_as_their_points_do() {
+        let points: Vec<Point> = (0..9)
+            .map(|i| measured(30.0, 0.1 * i as f64, 1.0 / (1.0 + i as f64)))
+            .collect();
+        let m = Measured::from_points(30.0, &points);
+        let raw = RawColumns {
+            lines: (5..14).collect(),
+            columns: vec![("F".into(), (0..9).map(|i| i as f64 * 0.3).collect())],
+        };
+        check_measured(&m, &raw).unwrap();
+        let part = |r: std::ops::Range<usize>| RawColumns {
+            lines: raw.lines[r.clone()].to_vec(),
+            columns: vec![("F".into(), raw.columns[0].1[r].to_vec())],
+        };
+        assert_eq!(encode_measured(&m, 2..7, &raw), encode(&points[2..7], &part(2..7)));
     }
 
     #[test]

@@ -18,7 +18,7 @@ mod preshears;
 mod runs;
 pub mod serving;
 mod slurm;
-mod uploads;
+pub mod uploads;
 
 use std::path::Path;
 use std::str::FromStr;

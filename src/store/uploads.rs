@@ -14,6 +14,7 @@ use sqlx::sqlite::SqliteRow;
 use utoipa::ToSchema;
 
 use super::blocks::{self, BLOCK_POINTS, RawColumns};
+use crate::experiment::convert::Measured;
 use super::jobs::JobRecord;
 use super::points::{COLUMNS, point};
 use super::{QuotaExceeded, Result, SeriesFilter, Store, StoreError, now_ms};
@@ -23,7 +24,7 @@ use crate::series::Point;
 #[derive(Debug, Clone)]
 pub struct UploadAngle {
     pub theta_deg: f64,
-    pub points: Vec<Point>,
+    pub points: Measured,
     /// Raw channels of each point (its line, the file's values).
     pub raw: RawColumns,
 }
@@ -33,6 +34,7 @@ pub struct UploadAngle {
 pub struct NewUpload<'a> {
     pub file_name: Option<String>,
     pub sha256: String,
+    /// The file as received (read back from its spool, see the API's upload).
     pub content: &'a [u8],
     /// Must hold `angles`: the per-angle metadata the analysis needs, in the order of
     /// [`UploadAngle`]s.
@@ -73,7 +75,7 @@ pub struct UploadRecord {
 #[derive(Debug, Clone)]
 pub struct StoredAngle {
     pub theta_deg: f64,
-    pub points: Vec<Point>,
+    pub points: Measured,
     pub meta: serde_json::Value,
 }
 
@@ -120,7 +122,8 @@ const UPLOAD_COLUMNS: &str =
 /// writing transaction whether another upload came in between).
 struct Prior {
     metas: Vec<serde_json::Value>,
-    points: Vec<Point>,
+    /// The stored points of each angle, as columns.
+    angles: Vec<Measured>,
     next_seq: i64,
     uploads: i64,
 }
@@ -138,7 +141,7 @@ struct BlockRow {
 
 /// A new upload's points numbered from the job's next sequence number, and encoded.
 struct Staged {
-    angles: Vec<(f64, Vec<Point>)>,
+    angles: Vec<Measured>,
     blocks: Vec<BlockRow>,
     points: i64,
 }
@@ -167,23 +170,36 @@ impl Store {
         total_angles: usize,
         mut new: NewUpload<'_>,
         analyse: Analyse<'_>,
-    ) -> Result<(UploadRecord, JobRecord, Vec<Point>)> {
+    ) -> Result<(UploadRecord, JobRecord, Vec<(u64, Measured)>)> {
         let mut angles = std::mem::take(&mut new.angles);
         // Another upload of the same job racing this one: a few rounds, then give up.
         for _ in 0..5 {
             let prior = self.prior(job_id).await?;
             refuse_repeated_angles(&prior.metas, &angles)?;
+            memory_phase(job_id, "prior read");
             let staged = stage(prior.next_seq, std::mem::take(&mut angles))?;
+            memory_phase(job_id, "blocks encoded");
             let (after, staged) = analyse_all(prior, staged, &new.provenance, analyse);
+            memory_phase(job_id, "analysed");
             let written = super::retry_busy(|| {
                 self.write_upload(job_id, total_angles, &new, &staged, &after)
             })
             .await?;
+            memory_phase(job_id, "written");
             match written {
                 Ok(id) => {
                     let record = self.upload(job_id, &id).await?;
                     let job = self.job(job_id).await?;
-                    let points = staged.angles.into_iter().flat_map(|(_, p)| p).collect();
+                    let mut seq = record.seq_first as u64;
+                    let points = staged
+                        .angles
+                        .into_iter()
+                        .map(|m| {
+                            let first = seq;
+                            seq += m.len() as u64;
+                            (first, m)
+                        })
+                        .collect();
                     return Ok((record, job, points));
                 }
                 Err(Stale::Again) => {
@@ -224,7 +240,8 @@ impl Store {
             }
         }
         let next_seq = Self::next_seq(&self.pool, job_id).await?;
-        let mut points = Vec::new();
+        // Page by page into columns: 24 bytes a stored point, not a Point each.
+        let mut angles: Vec<Measured> = Vec::new();
         let mut after = -1;
         loop {
             let page = self
@@ -232,11 +249,25 @@ impl Store {
                 .await?;
             let Some(last) = page.last() else { break };
             after = last.seq as i64;
-            points.extend(page);
+            for p in &page {
+                let k = match angles.iter().position(|m| m.theta_deg == p.theta_deg) {
+                    Some(k) => k,
+                    None => {
+                        let mut m = Measured::with_capacity(p.theta_deg, 0);
+                        (m.eta12_err, m.eta32_err) = (p.eta12_err, p.eta32_err);
+                        angles.push(m);
+                        angles.len() - 1
+                    }
+                };
+                let m = &mut angles[k];
+                m.strain.push(p.strain);
+                m.eta12.push(p.eta12);
+                m.eta32.push(p.eta32);
+            }
         }
         Ok(Prior {
             metas,
-            points,
+            angles,
             next_seq,
             uploads: rows.len() as i64,
         })
@@ -324,7 +355,7 @@ impl Store {
         }
         let id = uuid::Uuid::new_v4().to_string();
         let now = now_ms();
-        let thetas: Vec<f64> = staged.angles.iter().map(|a| a.0).collect();
+        let thetas: Vec<f64> = staged.angles.iter().map(|a| a.theta_deg).collect();
         sqlx::query(
             "INSERT INTO uploads (id, job_id, created_at, file_name, sha256, bytes, content, thetas, \
              seq_first, seq_last, provenance, token_id) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -461,6 +492,20 @@ impl Store {
     }
 }
 
+/// The process's peak resident memory so far (VmHWM), MiB, where Linux tells it.
+pub fn peak_rss_mib() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb >> 10)
+}
+
+/// A debug line with the peak memory after a phase of an upload
+/// (`RUST_LOG=shearlab::upload_memory=debug`; `benches/upload_load.py --phases`).
+pub fn memory_phase(job_id: &str, phase: &str) {
+    tracing::debug!(target: "shearlab::upload_memory", job_id, phase, vm_hwm_mib = ?peak_rss_mib());
+}
+
 /// Bytes of upload files a lab stores.
 const LAB_UPLOAD_BYTES: &str = "SELECT COALESCE(SUM(u.bytes), 0) AS used FROM uploads u \
     JOIN jobs j ON j.id = u.job_id WHERE j.lab = ?";
@@ -511,41 +556,31 @@ fn refuse_repeated_angles(metas: &[serde_json::Value], angles: &[UploadAngle]) -
     Ok(())
 }
 
-/// Number the points from `next_seq` and encode them in blocks of [`BLOCK_POINTS`].
+/// Number the points from `next_seq` and encode them in blocks of [`BLOCK_POINTS`]; the
+/// raw channels go into the blocks (and are dropped), the columns stay for the analysis.
 fn stage(next_seq: i64, angles: Vec<UploadAngle>) -> Result<Staged> {
     let mut seq = next_seq;
     let mut blocks = Vec::new();
     let mut out = Vec::with_capacity(angles.len());
-    for mut a in angles {
-        blocks::check(&a.points, &a.raw).map_err(StoreError::Corrupt)?;
-        for p in &mut a.points {
-            p.seq = seq as u64;
-            seq += 1;
-        }
-        for (k, chunk) in a.points.chunks(BLOCK_POINTS).enumerate() {
-            let range = k * BLOCK_POINTS..k * BLOCK_POINTS + chunk.len();
-            let raw = RawColumns {
-                lines: a.raw.lines[range.clone()].to_vec(),
-                columns: a
-                    .raw
-                    .columns
-                    .iter()
-                    .map(|(n, v)| (n.clone(), v[range.clone()].to_vec()))
-                    .collect(),
-            };
-            let strains = chunk.iter().map(|p| p.strain);
+    for a in angles {
+        let m = a.points;
+        blocks::check_measured(&m, &a.raw).map_err(StoreError::Corrupt)?;
+        let n = m.len();
+        for start in (0..n).step_by(BLOCK_POINTS) {
+            let range = start..(start + BLOCK_POINTS).min(n);
+            let strains = &m.strain[range.clone()];
             blocks.push(BlockRow {
-                seq_first: chunk[0].seq as i64,
-                seq_last: chunk[chunk.len() - 1].seq as i64,
+                seq_first: seq + start as i64,
+                seq_last: seq + range.end as i64 - 1,
                 theta_deg: a.theta_deg,
-                strain_min: strains.clone().fold(f64::INFINITY, f64::min),
-                strain_max: strains.fold(f64::NEG_INFINITY, f64::max),
-                n: chunk.len() as i64,
-                data: blocks::encode(chunk, &raw),
+                strain_min: strains.iter().copied().fold(f64::INFINITY, f64::min),
+                strain_max: strains.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                n: range.len() as i64,
+                data: blocks::encode_measured(&m, range, &a.raw),
             });
         }
-        // The raw channels are in the blocks now; the points stay for the analysis.
-        out.push((a.theta_deg, a.points));
+        seq += n as i64;
+        out.push(m);
     }
     Ok(Staged {
         angles: out,
@@ -558,9 +593,9 @@ fn stage(next_seq: i64, angles: Vec<UploadAngle>) -> Result<Staged> {
 /// back from the blocks).
 fn unstage(staged: Staged) -> Vec<UploadAngle> {
     let mut raws: Vec<RawColumns> = Vec::new();
-    for (theta, _) in &staged.angles {
+    for m in &staged.angles {
         let mut raw = RawColumns::default();
-        for b in staged.blocks.iter().filter(|b| b.theta_deg == *theta) {
+        for b in staged.blocks.iter().filter(|b| b.theta_deg == m.theta_deg) {
             if let Ok(block) = blocks::decode(&b.data, b.seq_first as u64) {
                 raw.lines.extend(block.raw.lines);
                 if raw.columns.is_empty() {
@@ -578,8 +613,8 @@ fn unstage(staged: Staged) -> Vec<UploadAngle> {
         .angles
         .into_iter()
         .zip(raws)
-        .map(|((theta_deg, points), raw)| UploadAngle {
-            theta_deg,
+        .map(|(points, raw)| UploadAngle {
+            theta_deg: points.theta_deg,
             points,
             raw,
         })
@@ -595,7 +630,7 @@ fn analyse_all(
 ) -> (After, Staged) {
     let Prior {
         mut metas,
-        points,
+        angles: stored,
         uploads,
         ..
     } = prior;
@@ -605,15 +640,18 @@ fn analyse_all(
     }
     let mut angles: Vec<StoredAngle> = metas
         .iter()
-        .map(|m| StoredAngle {
-            theta_deg: m["theta_deg"].as_f64().unwrap_or(f64::NAN),
-            points: Vec::new(),
-            meta: m.clone(),
+        .map(|m| {
+            let theta_deg = m["theta_deg"].as_f64().unwrap_or(f64::NAN);
+            StoredAngle {
+                theta_deg,
+                points: Measured::with_capacity(theta_deg, 0),
+                meta: m.clone(),
+            }
         })
         .collect();
-    for p in points {
-        if let Some(a) = angles.iter_mut().find(|a| a.theta_deg == p.theta_deg) {
-            a.points.push(p);
+    for m in stored {
+        if let Some(a) = angles.iter_mut().find(|a| a.theta_deg == m.theta_deg) {
+            a.points = m;
         }
     }
     let Staged {
@@ -622,7 +660,8 @@ fn analyse_all(
         points: count,
     } = staged;
     let mut order = Vec::with_capacity(new_count);
-    for (theta, pts) in new_angles {
+    for pts in new_angles {
+        let theta = pts.theta_deg;
         if let Some(a) = angles.iter_mut().find(|a| a.theta_deg == theta) {
             a.points = pts;
         } else {
@@ -639,12 +678,11 @@ fn analyse_all(
     let back = order
         .into_iter()
         .map(|theta| {
-            let pts = angles
+            angles
                 .iter_mut()
                 .find(|a| a.theta_deg == theta)
                 .map(|a| std::mem::take(&mut a.points))
-                .unwrap_or_default();
-            (theta, pts)
+                .unwrap_or_else(|| Measured::with_capacity(theta, 0))
         })
         .collect();
     (
