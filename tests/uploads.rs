@@ -488,7 +488,7 @@ async fn a_large_uploads_server_memory_grows_by_a_small_multiple_of_the_file_not
     let (st, up) = upload(&http, url(&id), None, small.clone()).await;
     assert_eq!(st, 201, "{up}");
     let after_small = vm_hwm(pid);
-    // A file 16 times larger (1.6e6 rows, ≈ 29 MB: within the 32 MiB limit).
+    // A file 16 times larger (1.6e6 rows, ≈ 30.5 MB: within the 32 MiB limit).
     let large = compact_csv(1_600_000);
     assert!(large.len() > 15 * small.len() && large.len() < 32 << 20);
     let id = new_job(http.clone(), server.base.clone()).await;
@@ -497,9 +497,11 @@ async fn a_large_uploads_server_memory_grows_by_a_small_multiple_of_the_file_not
     assert_eq!(up["job"]["points"], 1_600_000);
     let after_large = vm_hwm(pid);
     let growth = after_large.saturating_sub(after_small);
-    // The rows as numbers (8 bytes a value), the points as columns and their encoded
-    // blocks: about 6 bytes of memory per byte of this file. Reading the whole body, its
-    // text and a 176-byte struct per point took 37 per byte (999 MiB for 27 MB).
+    // The rows as numbers (8 bytes a value, 36 bytes a row), the raw channels and the
+    // points as columns, then the encoded blocks and the file's bytes for the write: about
+    // 9 bytes of memory per byte of this file (19 bytes a row) when measured. Reading the
+    // whole body, its text and a 176-byte struct per point took 33 per byte (999 MiB for
+    // the 30.6 MB of benches/upload_load.py); the bound is 12.
     println!(
         "file {} bytes; VmHWM {} MiB after the small file, {} MiB after the large one: \
          +{:.1} bytes per byte of file",
@@ -509,7 +511,7 @@ async fn a_large_uploads_server_memory_grows_by_a_small_multiple_of_the_file_not
         growth as f64 / large.len() as f64
     );
     assert!(
-        growth < 10 * large.len() as u64,
+        growth < 12 * large.len() as u64,
         "peak memory grew by {growth} bytes for a file of {} bytes",
         large.len()
     );
