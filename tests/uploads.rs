@@ -446,7 +446,8 @@ fn compact_csv(n: usize) -> Vec<u8> {
     let end_ms = 5.0 / RATE * 1e3;
     for k in 0..n {
         let t = end_ms * k as f64 / n as f64;
-        let e12 = 1.0 - 0.6 * (-RATE * t / 1e3 / 0.3).exp() + 0.01 * ((k * 7919 % 101) as f64 / 101.0);
+        let e12 =
+            1.0 - 0.6 * (-RATE * t / 1e3 / 0.3).exp() + 0.01 * ((k * 7919 % 101) as f64 / 101.0);
         out.push_str(&format!("{t:.3},{:.4},0\n", f(e12)));
     }
     out.into_bytes()
@@ -532,9 +533,9 @@ async fn a_body_over_the_limit_is_refused_while_it_streams_and_leaves_nothing() 
     // A body that never ends: only a server that refuses at the chunk passing the limit
     // (instead of reading the body first) answers at all.
     let head = compact_csv(10);
-    let chunks = futures_util::stream::iter(std::iter::once(head).chain(std::iter::repeat_with(
-        || b"1,2,0\n".repeat(10_000),
-    )))
+    let chunks = futures_util::stream::iter(
+        std::iter::once(head).chain(std::iter::repeat_with(|| b"1,2,0\n".repeat(10_000))),
+    )
     .map(Ok::<_, std::io::Error>);
     let r = tokio::time::timeout(
         std::time::Duration::from_secs(60),
@@ -550,7 +551,10 @@ async fn a_body_over_the_limit_is_refused_while_it_streams_and_leaves_nothing() 
     assert_eq!(r.status(), 413);
     let p: Value = r.json().await.unwrap();
     assert!(
-        p["detail"].as_str().unwrap_or_default().contains(&(1 << 20).to_string()),
+        p["detail"]
+            .as_str()
+            .unwrap_or_default()
+            .contains(&(1 << 20).to_string()),
         "the limit is named: {p}"
     );
     // No trace: no points, no upload, still awaiting data.
@@ -614,12 +618,23 @@ async fn export_then_import_keeps_an_uploads_points_bit_for_bit_and_in_blocks() 
         );
     };
     let folder_s = folder.to_str().unwrap();
-    cli(&["export", "--db", &s.db(), "--lab", "local", "--to", folder_s]);
+    cli(&[
+        "export",
+        "--db",
+        &s.db(),
+        "--lab",
+        "local",
+        "--to",
+        folder_s,
+    ]);
     cli(&["import", "--db", &db2, folder_s]);
     let one = Store::open_existing(&s.db()).await.unwrap();
     let two = Store::open_existing(&db2).await.unwrap();
     // The same rows (the points as the row layout would hold them), bit for bit.
-    let (x, y) = (one.job_rows(&id).await.unwrap(), two.job_rows(&id).await.unwrap());
+    let (x, y) = (
+        one.job_rows(&id).await.unwrap(),
+        two.job_rows(&id).await.unwrap(),
+    );
     assert_eq!(x.points.len(), n);
     let bits = |rows: &shearlab::store::archive::JobRows| -> Vec<Vec<(String, u64)>> {
         rows.points
@@ -640,11 +655,18 @@ async fn export_then_import_keeps_an_uploads_points_bit_for_bit_and_in_blocks() 
     let count = |q: &'static str| {
         let (store, id) = (&two, id.clone());
         async move {
-            let r: (i64,) = sqlx::query_as(q).bind(id).fetch_one(store.pool()).await.unwrap();
+            let r: (i64,) = sqlx::query_as(q)
+                .bind(id)
+                .fetch_one(store.pool())
+                .await
+                .unwrap();
             r.0
         }
     };
-    assert_eq!(count("SELECT COUNT(*) FROM points WHERE job_id = ?").await, 0);
+    assert_eq!(
+        count("SELECT COUNT(*) FROM points WHERE job_id = ?").await,
+        0
+    );
     assert_eq!(
         count("SELECT COUNT(*) FROM point_blocks WHERE job_id = ?").await,
         n.div_ceil(4096) as i64

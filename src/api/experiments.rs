@@ -416,7 +416,8 @@ async fn upload_request(
             state.limits.upload_bytes,
             |_: &axum::Error| false,
             "body",
-        ).await?;
+        )
+        .await?;
         (spool, None)
     };
     if let Some(n) = params.get("file_name") {
@@ -516,9 +517,7 @@ async fn convert(exp: &Experiment, req: &UploadRequest) -> Result<Converted, Api
         exp.profile.clone(),
         req.opts.clone(),
     );
-    tokio::task::spawn_blocking(move || {
-        ingest::ingest_from(&setup, profile.as_ref(), input, &opts)
-    })
+    tokio::task::spawn_blocking(move || ingest::ingest_from(&setup, profile.as_ref(), input, &opts))
         .await
         .map_err(|e| ApiError::Internal(format!("conversion task: {e}")))?
         .map_err(ApiError::Data)

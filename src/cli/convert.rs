@@ -88,10 +88,7 @@ pub fn convert(
             w.flush()
         })(),
         Format::Json => {
-            let inputs: Vec<_> = angles
-                .iter()
-                .map(|a| (&a.points, &a.meta))
-                .collect();
+            let inputs: Vec<_> = angles.iter().map(|a| (&a.points, &a.meta)).collect();
             let (summary, accuracy) = summary::summarize(
                 &inputs,
                 plan.eta0_pa_s(),

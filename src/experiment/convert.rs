@@ -554,7 +554,10 @@ fn bad_cells(table: &Table, ch: &Channels, problems: &mut Problems) {
         {
             problems.push(
                 DataError::new(DataErrorKind::Value, b.message.clone())
-                    .at(table.rows.get(b.row).line, Some(table.columns[b.column].field))
+                    .at(
+                        table.rows.get(b.row).line,
+                        Some(table.columns[b.column].field),
+                    )
                     .field(a.channel.label()),
             );
         }
@@ -827,9 +830,11 @@ pub fn segments<'a>(
             [p, q] => {
                 let split = rows.partition_point(|r| r.block == p);
                 let (pre, post) = rows.split_at(split);
-                let (pre_last, post_first) = (ch.time(&pre.get(pre.len() - 1)), ch.time(&post.get(0)));
-                let lines =
-                    |r: RowSlice<'_>| format!("lines {}–{}", r.get(0).line, r.get(r.len() - 1).line);
+                let (pre_last, post_first) =
+                    (ch.time(&pre.get(pre.len() - 1)), ch.time(&post.get(0)));
+                let lines = |r: RowSlice<'_>| {
+                    format!("lines {}–{}", r.get(0).line, r.get(r.len() - 1).line)
+                };
                 choices.push(format!(
                     "theta_deg = {theta}: block {} ({}) is the preshear and block {} ({}) the \
                      rotation: the first and second of this angle's two blocks",

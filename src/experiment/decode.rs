@@ -152,7 +152,10 @@ impl<R: std::io::BufRead> DecodedLines<R> {
     fn utf8_line(&mut self) -> Result<bool, DataError> {
         use std::io::BufRead;
         self.raw.clear();
-        let n = self.input.read_until(b'\n', &mut self.raw).map_err(io_error)?;
+        let n = self
+            .input
+            .read_until(b'\n', &mut self.raw)
+            .map_err(io_error)?;
         self.read += n as u64;
         if self.raw.last() == Some(&b'\n') {
             self.raw.pop();
@@ -211,7 +214,8 @@ impl<R: std::io::BufRead> super::table::Lines for DecodedLines<R> {
         }
         self.line += 1;
         let line = self.line;
-        let err = |m: String, col: usize| DataError::new(DataErrorKind::Encoding, m).at(line, Some(col));
+        let err =
+            |m: String, col: usize| DataError::new(DataErrorKind::Encoding, m).at(line, Some(col));
         let more = match self.encoding {
             Encoding::Utf16Le | Encoding::Utf16Be => {
                 let more = self.utf16_line()?;
@@ -246,7 +250,8 @@ impl<R: std::io::BufRead> super::table::Lines for DecodedLines<R> {
                 match std::str::from_utf8(bytes) {
                     Ok(t) => buf.push_str(t),
                     Err(e) => {
-                        let good = std::str::from_utf8(&bytes[..e.valid_up_to()]).unwrap_or_default();
+                        let good =
+                            std::str::from_utf8(&bytes[..e.valid_up_to()]).unwrap_or_default();
                         return Err(err(
                             format!(
                                 "not UTF-8 (byte 0x{:02X}; Latin-1 or another 8-bit encoding?): \
@@ -309,7 +314,15 @@ mod tests {
         }
         let mut bom = vec![0xEF, 0xBB, 0xBF];
         bom.extend(text.as_bytes());
-        for bytes in [text.as_bytes(), &bom[..], &le[..], &be[..], &b""[..], &b"a"[..], &b"\n"[..]] {
+        for bytes in [
+            text.as_bytes(),
+            &bom[..],
+            &le[..],
+            &be[..],
+            &b""[..],
+            &b"a"[..],
+            &b"\n"[..],
+        ] {
             assert_eq!(lines(bytes).unwrap(), decode(bytes).unwrap(), "{bytes:?}");
         }
         // The same errors, at the same places.
@@ -320,7 +333,11 @@ mod tests {
             &b"a\nb\0c"[..],
         ] {
             let (a, b) = (lines(bad).unwrap_err(), decode(bad).unwrap_err());
-            assert_eq!((a.kind, a.line, a.column), (b.kind, b.line, b.column), "{a} / {b}");
+            assert_eq!(
+                (a.kind, a.line, a.column),
+                (b.kind, b.line, b.column),
+                "{a} / {b}"
+            );
             assert_eq!(a.message, b.message);
         }
     }

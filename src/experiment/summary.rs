@@ -49,18 +49,16 @@ pub fn summarize(
     let mut features = Vec::new();
     let mut uncertainties = Vec::new();
     for (points, meta) in angles {
-        let from =
-            analysis::usable_threshold_of_strains(points.strain.iter().copied(), first_usable_strain);
+        let from = analysis::usable_threshold_of_strains(
+            points.strain.iter().copied(),
+            first_usable_strain,
+        );
         // The strains increase (the conversion refuses them otherwise): the usable points
         // are a suffix, taken without a copy; else they are picked out.
         let k = points.strain.partition_point(|s| *s < from);
         let picked: Vec<Vec<f64>>;
         let (xs, y12, y32) = if points.strain[k..].iter().all(|s| *s >= from) {
-            (
-                &points.strain[k..],
-                &points.eta12[k..],
-                &points.eta32[k..],
-            )
+            (&points.strain[k..], &points.eta12[k..], &points.eta32[k..])
         } else {
             let keep = |v: &[f64]| -> Vec<f64> {
                 v.iter()
@@ -69,7 +67,11 @@ pub fn summarize(
                     .map(|(v, _)| *v)
                     .collect()
             };
-            picked = vec![keep(&points.strain), keep(&points.eta12), keep(&points.eta32)];
+            picked = vec![
+                keep(&points.strain),
+                keep(&points.eta12),
+                keep(&points.eta32),
+            ];
             (&picked[0][..], &picked[1][..], &picked[2][..])
         };
         let ss = meta.eta12_ss;

@@ -360,9 +360,7 @@ pub fn read(
         let l = buf.strip_suffix('\r').unwrap_or(&buf);
         state = reader.line(state, line, l)?;
         if reader.meta_lines > MAX_META_LINES || reader.meta_bytes > MAX_META_BYTES {
-            return Err(
-                too_much_metadata(reader.meta_lines, reader.meta_bytes, Some(line)).into(),
-            );
+            return Err(too_much_metadata(reader.meta_lines, reader.meta_bytes, Some(line)).into());
         }
         if !lines.next_line(&mut buf)? {
             break;
@@ -918,7 +916,10 @@ fn thousands_like(s: &str) -> bool {
 /// The decimal separator of the number-shaped data cells: the caller's if given (and then
 /// every cell must agree), else the one the cells show; both, or only thousands-like commas,
 /// is ambiguous.
-fn decide_decimal(scan: &DecimalScan, asked: Option<Decimal>) -> Result<Option<Decimal>, DataError> {
+fn decide_decimal(
+    scan: &DecimalScan,
+    asked: Option<Decimal>,
+) -> Result<Option<Decimal>, DataError> {
     let ambiguous = |m: String| DataError::new(DataErrorKind::Ambiguous, m);
     if let Some((l, f, c)) = &scan.both {
         return Err(ambiguous(format!(

@@ -352,8 +352,7 @@ fn measured_row(row: &BTreeMap<String, Value>) -> Option<MeasuredRow> {
         _ => None,
     };
     let none = [
-        "eta12_h", "eta12_c", "eta32_h", "eta32_c", "xi", "a11", "a22", "a33", "a12", "a13",
-        "a23",
+        "eta12_h", "eta12_c", "eta32_h", "eta32_c", "xi", "a11", "a22", "a33", "a12", "a13", "a23",
     ];
     if none
         .iter()

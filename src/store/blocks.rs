@@ -20,8 +20,8 @@
 use serde_json::{Value, json};
 
 use super::{Result, StoreError};
-pub use crate::experiment::convert::RawColumns;
 use crate::experiment::convert::Measured;
+pub use crate::experiment::convert::RawColumns;
 use crate::series::Point;
 
 /// Points per block: blocks of ~100 kB, few enough rows that an upload of 2e6 points is
@@ -373,7 +373,10 @@ mod tests {
             lines: raw.lines[r.clone()].to_vec(),
             columns: vec![("F".into(), raw.columns[0].1[r].to_vec())],
         };
-        assert_eq!(encode_measured(&m, 2..7, &raw), encode(&points[2..7], &part(2..7)));
+        assert_eq!(
+            encode_measured(&m, 2..7, &raw),
+            encode(&points[2..7], &part(2..7))
+        );
     }
 
     #[test]

@@ -14,10 +14,10 @@ use sqlx::sqlite::SqliteRow;
 use utoipa::ToSchema;
 
 use super::blocks::{self, BLOCK_POINTS, RawColumns};
-use crate::experiment::convert::Measured;
 use super::jobs::JobRecord;
 use super::points::{COLUMNS, point};
 use super::{QuotaExceeded, Result, SeriesFilter, Store, StoreError, now_ms};
+use crate::experiment::convert::Measured;
 use crate::series::Point;
 
 /// One angle of a new upload.
