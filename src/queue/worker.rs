@@ -182,10 +182,7 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
     let made_by = stored_preshears(shared, &job, &planned, &mut resume).await;
     let stop = Arc::new(AtomicBool::new(false));
     shared.running_insert(&job.id, stop.clone());
-    let planned_particles = planned.plan().dem().and_then(|d| match d.packing {
-        job::plan::Packing::Generated { n, .. } => Some(n),
-        job::plan::Packing::File(_) => None,
-    });
+    let dem_plan = planned.plan().dem().cloned();
     let (tx, rx) = mpsc::channel::<Message>(16);
     let sink_stop = stop.clone();
     let engine = tokio::task::spawn_blocking(move || {
@@ -198,8 +195,9 @@ async fn run(shared: &Shared, claim: crate::store::Claim) {
         // steps between two outputs): a cancel or a shutdown acts within about a step.
         engine::run_until(&planned, &mut sink, &resume, &halt)
     });
-    let particles: usize = planned_particles.unwrap_or_default();
-    let ending = Watch::new(shared, &job, &stop, particles).follow(rx).await;
+    let ending = Watch::new(shared, &job, &stop, dem_plan.as_ref())
+        .follow(rx)
+        .await;
     let mut result = engine.await;
     if let Ok(Ok(report)) = &mut result
         && let engine::Accuracy::Dem(a) = &mut report.accuracy
@@ -294,6 +292,39 @@ async fn stored_preshears(
     made_by
 }
 
+/// Keep replica `replica`'s finished preshear state (its last checkpoint, `data`) in the
+/// job's lab for later jobs with the same preshear, within the lab's limits; the local
+/// workers and the Slurm executor both keep theirs here. Losing one costs only a
+/// recomputation later: a failure is logged, not raised.
+pub(crate) async fn keep_preshear_state(
+    shared: &Shared,
+    job: &JobRecord,
+    plan: &job::plan::DemPlan,
+    replica: u32,
+    state_hash: &str,
+    steps: u64,
+    data: &[u8],
+) {
+    let state = crate::store::NewPreshearState {
+        lab: &job.lab,
+        state_hash,
+        made_by_job: &job.id,
+        phi: plan.phi,
+        preshear_strain: plan.preshear_strain,
+        seed: match plan.packing {
+            job::plan::Packing::Generated { seed, .. } => Some(seed),
+            job::plan::Packing::File(_) => None,
+        },
+        replica,
+        steps,
+        particles: crate::dem::job::checkpoint_particles(data).unwrap_or(0),
+        data,
+    };
+    if let Err(e) = shared.store.put_preshear_state(&state).await {
+        warn!(error = %e, replica, "keeping the preshear state failed");
+    }
+}
+
 /// A running job seen from the runtime: stores what the engine sends, keeps the lease,
 /// and decides how the run ends.
 struct Watch<'a> {
@@ -306,14 +337,19 @@ struct Watch<'a> {
     /// Points stored so far.
     stored: i64,
     ending: Ending,
-    /// Particles per replica (recorded with a kept preshear state).
-    particles: usize,
+    /// A simulation's plan (what a kept preshear state is recorded with).
+    plan: Option<&'a job::plan::DemPlan>,
 }
 
 impl<'a> Watch<'a> {
-    fn new(shared: &'a Shared, job: &'a JobRecord, stop: &'a AtomicBool, particles: usize) -> Self {
+    fn new(
+        shared: &'a Shared,
+        job: &'a JobRecord,
+        stop: &'a AtomicBool,
+        plan: Option<&'a job::plan::DemPlan>,
+    ) -> Self {
         Watch {
-            particles,
+            plan,
             shared,
             job,
             stop,
@@ -419,17 +455,9 @@ impl<'a> Watch<'a> {
     /// Keep a finished preshear state for the lab's later jobs (losing one costs only a
     /// recomputation later).
     async fn keep_preshear(&self, replica: u32, state_hash: &str, steps: u64, data: &[u8]) {
-        let state = crate::store::NewPreshearState {
-            lab: &self.job.lab,
-            state_hash,
-            made_by_job: &self.job.id,
-            replica,
-            steps,
-            particles: self.particles,
-            data,
-        };
-        if let Err(e) = self.shared.store.put_preshear_state(&state).await {
-            warn!(error = %e, replica, "keeping the preshear state failed");
+        if let Some(plan) = self.plan {
+            keep_preshear_state(self.shared, self.job, plan, replica, state_hash, steps, data)
+                .await;
         }
     }
 

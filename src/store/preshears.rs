@@ -35,11 +35,20 @@ impl PreshearLimits {
 /// A stored state, as listed (without its data).
 #[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 pub struct PreshearState {
+    /// Its key: the content hash of what determines it (`job::reuse`).
     pub state_hash: String,
     pub engine_version: i64,
     pub made_by_job: String,
+    /// φ, the preshear strain and the making job's `dem.seed` (the packing's seed is seed +
+    /// replica; none for a `dem.initial` file). None for states kept before they were
+    /// recorded (migration 0013).
+    pub phi: Option<f64>,
+    pub preshear_strain: Option<f64>,
+    pub seed: Option<i64>,
+    /// The replica index in the making job.
     pub replica: i64,
     pub steps: i64,
+    /// N, particles per replica.
     pub particles: i64,
     pub bytes: i64,
     /// Unix milliseconds.
@@ -54,6 +63,10 @@ pub struct NewPreshearState<'a> {
     pub lab: &'a str,
     pub state_hash: &'a str,
     pub made_by_job: &'a str,
+    pub phi: f64,
+    pub preshear_strain: f64,
+    /// The making job's `dem.seed` (none: a `dem.initial` file).
+    pub seed: Option<u64>,
     pub replica: u32,
     pub steps: u64,
     pub particles: usize,
@@ -111,8 +124,8 @@ impl Store {
         let now = now_ms();
         sqlx::query(
             "INSERT INTO preshear_states (lab, state_hash, engine_version, made_by_job, replica, \
-             steps, particles, data, bytes, created_at, last_used_at) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) \
+             steps, particles, data, bytes, created_at, last_used_at, phi, preshear_strain, \
+             seed) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) \
              ON CONFLICT (lab, state_hash) DO UPDATE SET data = excluded.data, \
              bytes = excluded.bytes, last_used_at = excluded.last_used_at",
         )
@@ -127,6 +140,9 @@ impl Store {
         .bind(s.data.len() as i64)
         .bind(now)
         .bind(now)
+        .bind(s.phi)
+        .bind(s.preshear_strain)
+        .bind(s.seed.map(|v| v as i64))
         .execute(&self.pool)
         .await?;
         self.evict_preshear_states(s.lab, limits).await
@@ -162,7 +178,8 @@ impl Store {
     pub async fn preshear_states(&self, lab: &str) -> Result<Vec<PreshearState>> {
         let rows = sqlx::query(
             "SELECT state_hash, engine_version, made_by_job, replica, steps, particles, bytes, \
-             created_at, last_used_at, uses FROM preshear_states WHERE lab = ? \
+             created_at, last_used_at, uses, phi, preshear_strain, seed FROM preshear_states \
+             WHERE lab = ? \
              ORDER BY last_used_at DESC, state_hash",
         )
         .bind(lab)
@@ -174,6 +191,9 @@ impl Store {
                     state_hash: r.try_get("state_hash")?,
                     engine_version: r.try_get("engine_version")?,
                     made_by_job: r.try_get("made_by_job")?,
+                    phi: r.try_get("phi")?,
+                    preshear_strain: r.try_get("preshear_strain")?,
+                    seed: r.try_get("seed")?,
                     replica: r.try_get("replica")?,
                     steps: r.try_get("steps")?,
                     particles: r.try_get("particles")?,
@@ -184,6 +204,17 @@ impl Store {
                 })
             })
             .collect()
+    }
+
+    /// Delete one of a lab's stored states; whether it was there (a state of another lab
+    /// is not).
+    pub async fn delete_preshear_state(&self, lab: &str, state_hash: &str) -> Result<bool> {
+        let done = sqlx::query("DELETE FROM preshear_states WHERE lab = ? AND state_hash = ?")
+            .bind(lab)
+            .bind(state_hash)
+            .execute(&self.pool)
+            .await?;
+        Ok(done.rows_affected() > 0)
     }
 
     /// Drop a lab's states of other engine versions and those unused for longer than the age

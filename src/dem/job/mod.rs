@@ -40,7 +40,10 @@ use crate::series::Point;
 use ensemble::{Ensemble, SteadyState};
 pub use ensemble::{ViscosityParts, ensemble_point};
 pub use size::{SizeComparison, SizeRun, SizeStudy};
-pub use track::{Sample, Start, TrackContext, TrackEnd, TrackSink, run_track};
+pub use track::{
+    Sample, Start, TrackContext, TrackEnd, TrackSink, checkpoint_particles, initial_summary,
+    run_track,
+};
 
 /// Pairs closer than this reduced gap enter the fabric (the paper's ε_c = 0.05).
 pub const FABRIC_GAP: f64 = 0.05;

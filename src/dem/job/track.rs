@@ -104,15 +104,37 @@ struct Initial {
 /// Read `dem.initial`: an LF_DEM configuration (text, its first line starts with `#`) or
 /// an LF_DEM binary restart state (positions, box, Lees–Edwards offset, contact springs;
 /// docs/dem-lfdem.md).
-fn read_initial(path: &str) -> Result<Initial, DemError> {
+/// With `sha256`, the contents must have that SHA-256 (`dem.initial_sha256`, pinned at
+/// submission): a file changed since is refused, never simulated under the job's hash.
+fn read_initial(path: &str, sha256: Option<&str>) -> Result<Initial, DemError> {
     // A server has checked the file against its initial-states directory and pointed the
     // plan at it; either way the read is bounded and of a regular file only.
     let bytes = crate::dem::initial::InitialStates::working_directory()
         .read(path)
         .map_err(|e| DemError::Initial(format!("dem.initial: {e}")))?;
+    if let Some(expected) = sha256 {
+        let found = crate::dem::initial::sha256(&bytes);
+        if found != expected {
+            return Err(DemError::Initial(format!(
+                "dem.initial: {path} changed since the job was submitted: its contents have \
+                 sha-256 {found}, the job's dem.initial_sha256 is {expected}"
+            )));
+        }
+    }
+    parse_initial(path, &bytes)
+}
+
+/// The particle count and volume fraction of a `dem.initial` file's contents (what a
+/// server checks and estimates at submission).
+pub fn initial_summary(path: &str, bytes: &[u8]) -> Result<(usize, f64), DemError> {
+    let c = parse_initial(path, bytes)?;
+    Ok((c.radii.len(), c.phi))
+}
+
+fn parse_initial(path: &str, bytes: &[u8]) -> Result<Initial, DemError> {
     let failed = |e: &dyn std::fmt::Display| DemError::Initial(format!("dem.initial: {path}: {e}"));
     if bytes.first() == Some(&b'#') {
-        let text = std::str::from_utf8(&bytes).map_err(|e| failed(&e))?;
+        let text = std::str::from_utf8(bytes).map_err(|e| failed(&e))?;
         let c = crate::dem::lfdem::parse(text).map_err(|e| failed(&e))?;
         Ok(Initial {
             radii: c.radii,
@@ -122,7 +144,7 @@ fn read_initial(path: &str) -> Result<Initial, DemError> {
             phi: c.phi,
         })
     } else {
-        let state = crate::dem::lfdem::parse_binary(&bytes).map_err(|e| failed(&e))?;
+        let state = crate::dem::lfdem::parse_binary(bytes).map_err(|e| failed(&e))?;
         let r = state.restart();
         let c = r.configuration;
         Ok(Initial {
@@ -151,7 +173,7 @@ impl<'a> TrackContext<'a> {
     pub fn new(plan: &'a DemPlan, spec_hash: &'a str) -> Result<TrackContext<'a>, DemError> {
         let initial = match &plan.packing {
             Packing::File(path) => {
-                let initial = read_initial(path)?;
+                let initial = read_initial(path, plan.initial_sha256.as_deref())?;
                 if (initial.phi - plan.phi).abs() > 1e-3 {
                     return Err(DemError::Initial(format!(
                         "phi: {} differs from the volume fraction {} of dem.initial {path}",
@@ -282,6 +304,15 @@ impl<'a> TrackContext<'a> {
         Ok(sim)
     }
 
+    /// A finished preshear's checkpoint (a stored state, `job::reuse`) read without running
+    /// anything: its samples and time steps, if it is the end of replica `replica`'s
+    /// preshear of this job (same key, every output there); `None` otherwise.
+    pub fn finished_preshear(&self, replica: u32, checkpoint: &[u8]) -> Option<(Vec<Sample>, u64)> {
+        let track = Track::Preshear { replica };
+        let c = self.restored(track, checkpoint)?;
+        (c.samples.len() == self.outputs(track)).then_some((c.samples, c.state.steps))
+    }
+
     /// What a checkpoint of `track` is keyed by: a preshear's by the content hash of what
     /// determines its state (so that a later job with the same preshear may start from it,
     /// `job::reuse`), a branch's (and a preshear's whose state is not kept) by the job's.
@@ -334,6 +365,12 @@ impl<'a> TrackContext<'a> {
     fn checkpoint_due(&self, outputs_done: usize, last: bool) -> bool {
         last || outputs_done.is_multiple_of(self.plan.checkpoint_outputs)
     }
+}
+
+/// Particles per replica of a track checkpoint's state, if `bytes` is one.
+pub fn checkpoint_particles(bytes: &[u8]) -> Option<usize> {
+    let c: TrackCheckpoint = postcard::from_bytes(bytes).ok()?;
+    (c.format == CHECKPOINT_FORMAT).then_some(c.state.particles)
 }
 
 /// Where a track starts (before its own checkpoint, if it has one, is restored).
