@@ -495,3 +495,95 @@ async fn a_killed_preshear_task_is_resubmitted_and_its_waiting_branches_follow_i
     server.child.kill().unwrap();
     let _ = server.child.wait();
 }
+
+/// Same preshear, the angles of the day (n = 60, seed 5, `replicas` replicas).
+fn cached(theta: Value, replicas: u32) -> Value {
+    json!({"kind": "dem", "phi": 0.4, "label": "slurm cache",
+        "protocol": {"preshear": {"strain": 0.3}, "theta_deg": theta, "strain": 0.1},
+        "dem": {"n": 60, "seed": 5, "replicas": replicas, "output_every_strain": 0.02}})
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_second_slurm_job_with_the_same_preshear_submits_no_preshear_task() {
+    if !slurm_up() {
+        return;
+    }
+    let _serial = SERIAL.lock().await;
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("shared");
+    let db = format!("sqlite://{}/lab/s.db", tmp.path().display());
+    let mut server = serve(&db, &dir, 3);
+    let http = reqwest::Client::new();
+    let base = server.base.clone();
+    let preshears = |tasks: &[Value]| -> Vec<String> {
+        tasks
+            .iter()
+            .filter(|t| t["track"].as_str().unwrap().ends_with("/preshear"))
+            .map(|t| t["track"].as_str().unwrap().to_string())
+            .collect()
+    };
+    // Today θ = 90: its preshear tasks' states are kept in the lab's store.
+    let first = submit_to(&http, &base, &cached(json!([90]), 2)).await;
+    let done = wait_for(&http, &base, &first).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let tasks = provenance_tasks(&http, &base, &first).await;
+    assert_eq!(preshears(&tasks).len(), 2, "{tasks:?}");
+    let kept = get_json(&http, format!("{base}/api/v1/preshear-states")).await;
+    let kept = kept["states"].as_array().unwrap().clone();
+    assert_eq!(kept.len(), 2, "{kept:?}");
+    assert!(kept.iter().all(|s| s["made_by_job"] == first.as_str() && s["particles"] == 60));
+
+    // Tomorrow θ = 45, 135: no preshear task, the branches start from the stored states,
+    // and the series is byte for byte that of the same spec run locally.
+    let spec = cached(json!([45, 135]), 2);
+    let second = submit_to(&http, &base, &spec).await;
+    let done = wait_for(&http, &base, &second).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let tasks = provenance_tasks(&http, &base, &second).await;
+    assert!(preshears(&tasks).is_empty(), "{tasks:?}");
+    assert_eq!(tasks.len(), 4, "two angles × two replicas: {tasks:?}");
+    assert!(
+        tasks
+            .iter()
+            .all(|t| t["state"] == "completed" && t["array_job_id"].as_str().is_some())
+    );
+    assert_eq!(series_csv(&http, &base, &second).await, cli_csv(&spec));
+    let summary = get_json(&http, format!("{base}/api/v1/jobs/{second}/summary")).await;
+    let r = &summary["accuracy"]["reused"]["preshear"];
+    assert_eq!((&r["reused"], &r["replicas_reused"]), (&json!(true), &json!(2)), "{summary}");
+    for st in r["states"].as_array().unwrap() {
+        assert_eq!(st["made_by_job"], first.as_str(), "{st}");
+        let made = kept.iter().find(|k| k["state_hash"] == st["state_hash"]).unwrap();
+        assert_eq!(st["particle_steps"], json!(60 * made["steps"].as_i64().unwrap()));
+    }
+    // The folder says where each preshear came from.
+    let done_file: Value = serde_json::from_slice(
+        &std::fs::read(
+            dir.join("jobs")
+                .join(&second)
+                .join("tracks/replica1/preshear/done.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(done_file["made_by_job"], first.as_str());
+
+    // Three replicas: two stored, the third's preshear is a task of its own, and its
+    // branches wait on it while the others' do not.
+    let spec = cached(json!([45]), 3);
+    let third = submit_to(&http, &base, &spec).await;
+    let done = wait_for(&http, &base, &third).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let tasks = provenance_tasks(&http, &base, &third).await;
+    assert_eq!(preshears(&tasks), ["replica2/preshear"], "{tasks:?}");
+    assert_eq!(series_csv(&http, &base, &third).await, cli_csv(&spec));
+    let summary = get_json(&http, format!("{base}/api/v1/jobs/{third}/summary")).await;
+    assert_eq!(summary["accuracy"]["reused"]["preshear"]["replicas_reused"], 2, "{summary}");
+    // …and its preshear state is kept in turn.
+    let kept = get_json(&http, format!("{base}/api/v1/preshear-states")).await;
+    let kept = kept["states"].as_array().unwrap();
+    assert_eq!(kept.len(), 3, "{kept:?}");
+    assert!(kept.iter().any(|s| s["made_by_job"] == third.as_str() && s["replica"] == 2));
+    server.child.kill().unwrap();
+    let _ = server.child.wait();
+}

@@ -9,7 +9,8 @@
 //! DIR/jobs/<job id>/tracks/replica<r>/<track>/samples.f64   the samples, 13 little-endian f64 per output
 //! DIR/jobs/<job id>/tracks/replica<r>/<track>/committed     how many samples are complete (decimal)
 //! DIR/jobs/<job id>/tracks/replica<r>/<track>/checkpoint.bin the latest checkpoint
-//! DIR/jobs/<job id>/tracks/replica<r>/<track>/done.json     the track ended (steps, times, host)
+//! DIR/jobs/<job id>/tracks/replica<r>/<track>/done.json     the track ended (steps, times, host;
+//!                                                  `made_by_job` for a stored preshear state)
 //! DIR/jobs/<job id>/tracks/replica<r>/<track>/error.json    the track stopped on a simulation error
 //! ```
 //!
@@ -164,6 +165,10 @@ pub struct TrackDone {
     pub slurm_array_job_id: Option<String>,
     pub slurm_array_task_id: Option<String>,
     pub slurm_job_id: Option<String>,
+    /// A preshear not run at all: the server wrote the lab's stored state of this
+    /// preshear (`job::reuse`) as its end, made by this job.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub made_by_job: Option<String>,
 }
 
 /// Written by a task whose simulation stopped on an error (deterministic: not retried).

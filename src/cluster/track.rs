@@ -183,6 +183,7 @@ pub fn run(job_dir: &Path, track: Track) -> Result<TrackDone, TrackError> {
         slurm_array_job_id: env("SLURM_ARRAY_JOB_ID"),
         slurm_array_task_id: env("SLURM_ARRAY_TASK_ID"),
         slurm_job_id: env("SLURM_JOB_ID"),
+        made_by_job: None,
     };
     let bytes = serde_json::to_vec_pretty(&done).unwrap_or_default();
     write_atomic(&files.done(), &bytes).map_err(|e| io_err("writing", &files.done(), e))?;

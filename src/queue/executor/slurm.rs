@@ -21,6 +21,11 @@
 //!   [`ensemble_point`], in the engine's sequence order (angle-major, a point once every
 //!   replica reached it), stored in batches keyed by sequence number (exactly once: the
 //!   stored count is the cursor, also after a restart) and published on the hub.
+//! - **Stored preshear states** (`job::reuse`, the lab's store). At the first submission a
+//!   replica whose preshear state the lab keeps gets no preshear task: the state is written
+//!   into the folder as that preshear's finished track (samples, checkpoint, `done.json`
+//!   naming the job that made it) and its branches are submitted without a dependency. A
+//!   preshear task that finishes has its state kept in the lab's store, as a local worker's.
 //! - **End.** The summary, accuracy and η12_SS come from the engine itself run over the
 //!   tracks' final checkpoints (nothing is recomputed: every track is restored at its end);
 //!   its points are checked against those ingested, bit for bit.
@@ -36,11 +41,15 @@ use std::time::Duration;
 use tokio::process::Command;
 use tracing::{Instrument, error, info, info_span, warn};
 
-use super::super::worker::{close_run, fail, finish, open_run, publish, record_report, release};
+use super::super::worker::{
+    close_run, fail, finish, keep_preshear_state, open_run, publish, record_report, release,
+};
 use super::super::{LiveBatch, Shared, raised};
 use super::{PRIORITY_CLUSTER, SlurmConfig};
-use crate::cluster::layout::{INITIAL_STATE, TrackFiles, job_dir, write_atomic};
-use crate::dem::job::{Sample, ensemble_point};
+use crate::cluster::layout::{
+    INITIAL_STATE, SampleWriter, TrackDone, TrackFiles, job_dir, write_atomic,
+};
+use crate::dem::job::{Sample, TrackContext, ensemble_point};
 use crate::engine::{self, Accuracy, Sink};
 use crate::job::plan::{DemPlan, Track};
 use crate::job::{self, Job};
@@ -132,6 +141,7 @@ async fn drive(shared: &Shared, config: &SlurmConfig, claim: Claim) {
         spec: parsed,
         plan,
         tasks: Vec::new(),
+        stored: HashMap::new(),
         samples: HashMap::new(),
         cursor: job.points.max(0) as u64,
         progress: 0.0,
@@ -163,6 +173,9 @@ struct Drive<'a> {
     plan: DemPlan,
     /// Every task row of the job (this process's view of `slurm_tasks`).
     tasks: Vec<SlurmTask>,
+    /// Replicas whose preshear is a stored state of the lab (no task): replica → the job
+    /// that made it. Read back from their `done.json` after a restart.
+    stored: HashMap<u32, String>,
     /// Samples read so far per branch track (angle, replica).
     samples: HashMap<(usize, u32), Vec<Sample>>,
     /// Next sequence number to ingest (= points stored).
@@ -216,6 +229,7 @@ impl Drive<'_> {
 
     async fn run(&mut self, spec_text: &str) -> Result<Ending, Failure> {
         self.prepare(spec_text)?;
+        self.stored = self.stored_in_folder();
         self.tasks = self
             .shared
             .store
@@ -344,24 +358,133 @@ impl Drive<'_> {
 
     /// The first submission: the preshear array, then one branch array per simulated angle
     /// (an angle derived by the mirror rule has none: its points are its source's, mirrored).
+    /// A replica whose preshear the lab has stored gets no preshear task: the state is
+    /// written into the folder as that preshear's end, and its branches are an array of
+    /// their own without a dependency.
     async fn submit_all(&mut self) -> Result<(), Failure> {
-        let replicas: Vec<u32> = (0..self.replicas()).collect();
-        let pre = self
-            .submit("1-preshear", "preshear", &replicas, None)
-            .await?;
+        self.use_stored_preshears().await;
+        let (stored, computed): (Vec<u32>, Vec<u32>) =
+            (0..self.replicas()).partition(|r| self.stored.contains_key(r));
+        let pre = if computed.is_empty() {
+            None
+        } else {
+            Some(
+                self.submit("1-preshear", "preshear", &computed, None)
+                    .await?,
+            )
+        };
         let simulated: Vec<usize> = self.plan.simulated_angles().collect();
         for a in simulated {
-            let key = format!("{}-angle{a}", a + 2);
-            self.submit(
-                &key,
-                &format!("angle{a}"),
-                &replicas,
-                Some(format!("aftercorr:{pre}")),
-            )
-            .await?;
+            let kind = format!("angle{a}");
+            if let Some(pre) = &pre {
+                let key = format!("{}-angle{a}", a + 2);
+                self.submit(&key, &kind, &computed, Some(format!("aftercorr:{pre}")))
+                    .await?;
+            }
+            if !stored.is_empty() {
+                let key = format!("{}-angle{a}-stored", a + 2);
+                self.submit(&key, &kind, &stored, None).await?;
+            }
         }
-        info!(array = %pre, angles = self.plan.theta_deg.len(), "submitted to Slurm");
+        info!(
+            preshear = pre.as_deref().unwrap_or("none"),
+            stored = stored.len(),
+            angles = self.plan.theta_deg.len(),
+            "submitted to Slurm"
+        );
         Ok(())
+    }
+
+    /// Replicas whose preshear in the folder is a stored state (their `done.json` names the
+    /// job that made it).
+    fn stored_in_folder(&self) -> HashMap<u32, String> {
+        (0..self.replicas())
+            .filter_map(|replica| {
+                let files = TrackFiles::new(&self.dir, Track::Preshear { replica });
+                let maker = files.read_done().ok().flatten()?.made_by_job?;
+                Some((replica, maker))
+            })
+            .collect()
+    }
+
+    /// Take the lab's stored preshear states for this job's replicas (as the local workers
+    /// do) and write each into the folder as its preshear's finished track: samples,
+    /// checkpoint (the state) and `done.json` naming the job that made it. A state that is
+    /// not this preshear's end, or a folder that cannot be written, leaves the replica to
+    /// its own preshear task.
+    async fn use_stored_preshears(&mut self) {
+        let mut taken = Vec::new();
+        for replica in 0..self.replicas() {
+            if self.stored.contains_key(&replica) {
+                continue;
+            }
+            let Some(hash) = self.plan.preshear_state_hash(replica) else {
+                return;
+            };
+            match self
+                .shared
+                .store
+                .take_preshear_state(&self.job.lab, &hash)
+                .await
+            {
+                Ok(Some((data, maker))) => taken.push((replica, data, maker)),
+                Ok(None) => {}
+                Err(e) => warn!(error = %e, "reading stored preshear states failed; computing"),
+            }
+        }
+        if taken.is_empty() {
+            return;
+        }
+        let context = match TrackContext::new(&self.plan, self.spec.hash()) {
+            Ok(c) => c,
+            Err(e) => {
+                warn!(error = %e, "cannot use stored preshear states; computing");
+                return;
+            }
+        };
+        let host = crate::provenance::host();
+        for (replica, data, maker) in taken {
+            let track = Track::Preshear { replica };
+            let Some((samples, steps)) = context.finished_preshear(replica, &data) else {
+                warn!(replica, "a stored preshear state is not this preshear's end; computing");
+                continue;
+            };
+            let files = TrackFiles::new(&self.dir, track);
+            let done = TrackDone {
+                track: track.name(),
+                samples: samples.len(),
+                steps,
+                resumed: false,
+                wall_s: 0.0,
+                cpu_s: 0.0,
+                host: host.clone(),
+                slurm_array_job_id: None,
+                slurm_array_task_id: None,
+                slurm_job_id: None,
+                made_by_job: Some(maker.clone()),
+            };
+            let written = (|| -> std::io::Result<()> {
+                let mut writer = SampleWriter::open(files.clone())?;
+                for (k, sample) in samples.iter().enumerate() {
+                    writer.write(k, sample)?;
+                }
+                write_atomic(&files.checkpoint(), &data)?;
+                let json = serde_json::to_vec_pretty(&done).map_err(std::io::Error::other)?;
+                write_atomic(&files.done(), &json)
+            })();
+            match written {
+                Ok(()) => {
+                    self.stored.insert(replica, maker);
+                }
+                Err(e) => warn!(error = %e, replica, "writing a stored preshear state failed; computing"),
+            }
+        }
+        if !self.stored.is_empty() {
+            info!(
+                replicas = self.stored.len(),
+                "starting from stored preshear states"
+            );
+        }
     }
 
     fn track_of(kind: &str, replica: u32) -> Track {
@@ -567,6 +690,7 @@ impl Drive<'_> {
         let mut changed: Vec<SlurmTask> = Vec::new();
         let mut lost: Vec<Track> = Vec::new();
         let mut stuck: Vec<Track> = Vec::new();
+        let mut finished_preshears: Vec<u32> = Vec::new();
         let now = now_ms();
         let latest: HashSet<(String, i64)> = self
             .tracks()
@@ -608,6 +732,9 @@ impl Drive<'_> {
                         t.state = "completed".into();
                         t.node = Some(done.host);
                         t.reason = None;
+                        if let Track::Preshear { replica } = track {
+                            finished_preshears.push(replica);
+                        }
                     } else if let Ok(Some(failure)) = files.read_error() {
                         t.state = "failed".into();
                         t.node = Some(failure.host.clone());
@@ -642,6 +769,9 @@ impl Drive<'_> {
                 warn!(track = %t.track, attempt = t.attempt, "a Slurm task was lost");
             }
         }
+        for replica in finished_preshears {
+            self.keep_preshear(replica).await;
+        }
         for track in stuck {
             self.supersede(track).await?;
         }
@@ -649,6 +779,29 @@ impl Drive<'_> {
             self.resubmit(track).await?;
         }
         Ok(())
+    }
+
+    /// Keep a finished preshear task's state in the lab's store, as a local worker keeps
+    /// its own (same key, same limits): its last checkpoint is the state.
+    async fn keep_preshear(&self, replica: u32) {
+        let Some(hash) = self.plan.preshear_state_hash(replica) else {
+            return;
+        };
+        let files = TrackFiles::new(&self.dir, Track::Preshear { replica });
+        let (Ok(Some(done)), Ok(Some(data))) = (files.read_done(), files.read_checkpoint()) else {
+            warn!(replica, "a finished preshear has no readable state; not kept");
+            return;
+        };
+        keep_preshear_state(
+            self.shared,
+            self.job,
+            &self.plan,
+            replica,
+            &hash,
+            done.steps,
+            &data,
+        )
+        .await;
     }
 
     /// A branch whose dependency can never be satisfied: cancel it, submit it again.
@@ -742,8 +895,11 @@ impl Drive<'_> {
 
     fn all_completed(&self) -> bool {
         self.tracks().iter().all(|t| {
-            self.latest(&t.name())
-                .is_some_and(|l| l.state == "completed")
+            let stored = matches!(t, Track::Preshear { replica } if self.stored.contains_key(replica));
+            stored
+                || self
+                    .latest(&t.name())
+                    .is_some_and(|l| l.state == "completed")
         })
     }
 
@@ -942,10 +1098,9 @@ impl Drive<'_> {
         report.timing.cpu_s = cpu;
         self.timing = Some((report.timing.wall_s, report.timing.cpu_s));
         if let Accuracy::Dem(a) = &mut report.accuracy {
-            // Every track was restored at its end to assemble the report: none of its
-            // preshears came from another job (the cluster path neither uses nor feeds the
-            // lab's stored preshear states).
-            a.name_preshear_makers(|_| None);
+            // Every track was restored at its end to assemble the report: the preshears
+            // that came from another job are those written from the lab's stored states.
+            a.name_preshear_makers(|replica| self.stored.get(&replica).cloned());
             a.resumed_tracks = resumed;
         }
         record_report(self.shared, &self.job.id, &report).await;
