@@ -1621,6 +1621,101 @@ paths:
           description: OpenAPI 3.1 document
           content:
             application/json: {}
+  /api/v1/preshear-states:
+    get:
+      tags:
+      - jobs
+      summary: The caller's lab's stored preshear states and their limits.
+      operationId: list_preshear_states
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/PreshearStateList'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
+  /api/v1/preshear-states/{state_hash}:
+    delete:
+      tags:
+      - jobs
+      summary: |-
+        Delete one of the lab's stored preshear states (`write` scope): a later job with that
+        preshear computes it again (and keeps it again). The jobs that used it are unchanged.
+      operationId: delete_preshear_state
+      parameters:
+      - name: state_hash
+        in: path
+        description: The state's key (`state_hash` of the list)
+        required: true
+        schema:
+          type: string
+      responses:
+        '204':
+          description: Deleted
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: No such state in the caller's lab
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
   /api/v1/tokens:
     get:
       tags:
@@ -2020,6 +2115,15 @@ components:
             springs, docs/dem-lfdem.md); `n` and `size_ratio` are then taken from the file. With
             `protocol.preshear: {"strain": 0}` the state is taken as steady: no preshear of our
             own, η12_SS is its stress along e1, and every angle rotates from it.
+        initial_sha256:
+          type:
+          - string
+          - 'null'
+          description: |-
+            SHA-256 (hex) of the `dem.initial` file's contents. A server fills it in at
+            submission from the file it read (and `shearlab run` from its own read), so that the
+            content hash and the preshear key name the contents, not just the file's name; given,
+            it must match the file. A run whose file no longer has it fails.
         kn:
           $ref: '#/components/schemas/Stiffness'
           description: |-
@@ -2722,6 +2826,12 @@ components:
         value:
           type: number
           format: double
+    LimitOrigin:
+      type: string
+      description: Where a limit comes from.
+      enum:
+      - lab
+      - default
     Links:
       type: object
       description: Links of a job's resources.
@@ -2849,6 +2959,118 @@ components:
             type: number
             minimum: 0
         additionalProperties: false
+    PreshearLimit:
+      type: object
+      description: One limit of the lab's stored preshear states.
+      required:
+      - value
+      - origin
+      properties:
+        origin:
+          $ref: '#/components/schemas/LimitOrigin'
+        value:
+          type: integer
+          format: int64
+    PreshearLimitsView:
+      type: object
+      description: |-
+        The lab's limits: states beyond `max_bytes` (least recently used first) or unused for
+        longer than `max_age_s` are evicted.
+      required:
+      - max_bytes
+      - max_age_s
+      properties:
+        max_age_s:
+          $ref: '#/components/schemas/PreshearLimit'
+        max_bytes:
+          $ref: '#/components/schemas/PreshearLimit'
+    PreshearState:
+      type: object
+      description: A stored state, as listed (without its data).
+      required:
+      - state_hash
+      - engine_version
+      - made_by_job
+      - replica
+      - steps
+      - particles
+      - bytes
+      - created_at
+      - last_used_at
+      - uses
+      properties:
+        bytes:
+          type: integer
+          format: int64
+        created_at:
+          type: integer
+          format: int64
+          description: Unix milliseconds.
+        engine_version:
+          type: integer
+          format: int64
+        last_used_at:
+          type: integer
+          format: int64
+        made_by_job:
+          type: string
+        particles:
+          type: integer
+          format: int64
+          description: N, particles per replica.
+        phi:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: |-
+            φ, the preshear strain and the making job's `dem.seed` (the packing's seed is seed +
+            replica; none for a `dem.initial` file). None for states kept before they were
+            recorded (migration 0013).
+        preshear_strain:
+          type:
+          - number
+          - 'null'
+          format: double
+        replica:
+          type: integer
+          format: int64
+          description: The replica index in the making job.
+        seed:
+          type:
+          - integer
+          - 'null'
+          format: int64
+        state_hash:
+          type: string
+          description: 'Its key: the content hash of what determines it (`job::reuse`).'
+        steps:
+          type: integer
+          format: int64
+        uses:
+          type: integer
+          format: int64
+    PreshearStateList:
+      type: object
+      description: A lab's stored preshear states, most recently used first.
+      required:
+      - lab
+      - limits
+      - bytes
+      - states
+      properties:
+        bytes:
+          type: integer
+          format: int64
+          description: Bytes the states take.
+        lab:
+          type: string
+        limits:
+          $ref: '#/components/schemas/PreshearLimitsView'
+        states:
+          type: array
+          items:
+            $ref: '#/components/schemas/PreshearState'
     Preview:
       type: object
       description: How a file was read, and what the conversion makes of it.

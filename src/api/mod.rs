@@ -13,6 +13,7 @@ pub mod fit;
 pub mod jobs;
 mod metrics;
 pub mod openapi;
+mod preshears;
 mod provenance;
 pub mod query;
 pub mod routes;

@@ -10,7 +10,8 @@ use utoipa::openapi::{RefOr, Schema};
 
 use super::{__path_healthz, AppState, healthz};
 use super::{
-    compare, estimate, experiments, figures, jobs, metrics, openapi, provenance, stream, tokens,
+    compare, estimate, experiments, figures, jobs, metrics, openapi, preshears, provenance, stream,
+    tokens,
 };
 
 /// How a route is served.
@@ -75,6 +76,8 @@ pub fn all() -> Vec<Route> {
         route!(Caller, jobs::get_summary),
         route!(Caller, jobs::get_series),
         route!(Caller, provenance::get_provenance),
+        route!(Caller, preshears::list_preshear_states),
+        route!(Caller, preshears::delete_preshear_state),
         route!(Upload, experiments::upload_data),
         route!(Upload, experiments::preview_data),
         route!(Caller, experiments::list_data),
