@@ -47,13 +47,14 @@ pub struct LimitBreach {
     pub message: String,
 }
 
-/// The estimate of a validated job on this server.
-pub(super) fn of(state: &AppState, spec: &Job) -> Estimate {
+/// The estimate of a validated job on this server (`file_particles`: the particle count of
+/// its `dem.initial` file, read by [`crate::dem::initial::pin`]).
+pub(super) fn of(state: &AppState, spec: &Job, file_particles: Option<usize>) -> Estimate {
     // The mirror rule is known from the plan; a stored preshear only once the job runs
     // (the job's `accuracy.reused` reports it).
     cost::estimate(
         spec.plan(),
-        None,
+        file_particles,
         &state.queue.machine(),
         &Reuse::of_plan(spec.plan()),
     )
@@ -142,10 +143,9 @@ pub async fn estimate_job(
         .map_err(|e| ApiError::Malformed(format!("the body is not UTF-8: {e}")))?;
     // A fit's target is read from the store, as at submission.
     let resolved = super::fit::resolve(&state, &caller, text).await?;
-    let mut spec = job::parse(resolved.as_deref().unwrap_or(text))?;
-    crate::dem::initial::confine(&mut spec, &state.limits.initial_states)
-        .map_err(super::jobs::initial_refused)?;
-    let estimate = of(&state, &spec);
+    let spec = job::parse(resolved.as_deref().unwrap_or(text))?;
+    let (spec, file_particles) = crate::dem::initial::pin(spec, &state.limits.initial_states)?;
+    let estimate = of(&state, &spec, file_particles);
     let refused = breaches(&state.limits, &estimate);
     Ok((
         StatusCode::OK,

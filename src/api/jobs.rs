@@ -217,10 +217,11 @@ pub async fn create_job(
         .map_err(|e| ApiError::Malformed(format!("the body is not UTF-8: {e}")))?;
     // A fit's target is read from the store and written into its spec first.
     let resolved = super::fit::resolve(&state, &caller, text).await?;
-    let mut spec = job::parse(resolved.as_deref().unwrap_or(text))?;
-    crate::dem::initial::confine(&mut spec, &state.limits.initial_states)
-        .map_err(initial_refused)?;
-    let estimate = super::estimate::of(&state, &spec);
+    let spec = job::parse(resolved.as_deref().unwrap_or(text))?;
+    // A state file is read now: its contents are pinned into the spec (and its hash), and
+    // its particles counted for the estimate.
+    let (spec, file_particles) = crate::dem::initial::pin(spec, &state.limits.initial_states)?;
+    let estimate = super::estimate::of(&state, &spec, file_particles);
     super::estimate::check(&state.limits, &estimate)?;
     let max_points = check_points_quota(&state, &caller.lab, estimate.points).await?;
     // Deduplication is on by default for computations; an experiment is a measurement, and a
@@ -297,14 +298,6 @@ pub async fn create_job(
     state.queue.notify();
     let body = stored.unwrap_or_else(|| render(&job));
     Ok(created_response(&job.id, body))
-}
-
-/// A `dem.initial` this server does not read, as the field's 422.
-pub(super) fn initial_refused(e: crate::dem::initial::InitialError) -> ApiError {
-    ApiError::InvalidJob(job::JobError::Invalid(vec![job::FieldError {
-        path: "dem.initial".into(),
-        message: e.to_string(),
-    }]))
 }
 
 /// A job whose points would take the lab past its storage quota is refused (507): the

@@ -33,7 +33,15 @@ pub fn run(
             return ExitCode::from(EXIT_FAILURE);
         }
     };
-    let spec = match job::parse(&text) {
+    // A state file is read and its contents pinned (`dem.initial_sha256`), as a server does.
+    let parsed = job::parse(&text).and_then(|spec| {
+        shearlab::dem::initial::pin(
+            spec,
+            &shearlab::dem::initial::InitialStates::working_directory(),
+        )
+        .map(|(spec, _)| spec)
+    });
+    let spec = match parsed {
         Ok(spec) => spec,
         Err(err) => {
             eprintln!("invalid job {}:", path.display());

@@ -189,6 +189,73 @@ pub fn confine(job: &mut crate::job::Job, states: &InitialStates) -> Result<(), 
     Ok(())
 }
 
+/// SHA-256 (hex) of a state file's contents (`dem.initial_sha256`).
+pub fn sha256(bytes: &[u8]) -> String {
+    use sha2::{Digest, Sha256};
+    hex::encode(Sha256::digest(bytes))
+}
+
+/// Check a job's `dem.initial` against `states`, read it, and pin its contents: the job
+/// comes back with `dem.initial_sha256` set to the SHA-256 of the bytes read (so its content
+/// hash and its preshear key name the contents; a run whose file changed since fails) and
+/// its plan pointed at the checked file, with the file's particle count. A job without a
+/// file passes unchanged (`None`). Refused, naming the field: a file `states` does not
+/// allow, one that is not an LF_DEM configuration or restart state, a volume fraction other
+/// than `phi`, and contents other than a given `dem.initial_sha256`.
+pub fn pin(
+    job: crate::job::Job,
+    states: &InitialStates,
+) -> Result<(crate::job::Job, Option<usize>), crate::job::JobError> {
+    use crate::job::{FieldError, JobError};
+    let Some(d) = job.spec().dem.as_ref() else {
+        return Ok((job, None));
+    };
+    let Some(path) = d.initial.clone() else {
+        return Ok((job, None));
+    };
+    let refuse = |field: &str, message: String| {
+        JobError::Invalid(vec![FieldError {
+            path: field.into(),
+            message,
+        }])
+    };
+    let bytes = states
+        .read(&path)
+        .map_err(|e| refuse("dem.initial", e.to_string()))?;
+    let sha = sha256(&bytes);
+    if let Some(given) = &d.initial_sha256
+        && *given != sha
+    {
+        return Err(refuse(
+            "dem.initial_sha256",
+            format!("{path:?} has sha-256 {sha}, not {given}: the file is not the one meant"),
+        ));
+    }
+    let (particles, phi) = crate::dem::job::initial_summary(&path, &bytes).map_err(|e| {
+        let m = e.to_string();
+        refuse(
+            "dem.initial",
+            m.strip_prefix("dem.initial: ").unwrap_or(&m).to_string(),
+        )
+    })?;
+    if (phi - job.phi).abs() > 1e-3 {
+        return Err(refuse(
+            "phi",
+            format!(
+                "{} differs from the volume fraction {phi} of dem.initial {path}",
+                job.phi
+            ),
+        ));
+    }
+    let mut spec = job.into_spec();
+    if let Some(d) = spec.dem.as_mut() {
+        d.initial_sha256 = Some(sha);
+    }
+    let mut job = spec.into_valid()?;
+    confine(&mut job, states).map_err(|e| refuse("dem.initial", e.to_string()))?;
+    Ok((job, Some(particles)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -259,6 +259,12 @@ pub struct DemParams {
     /// own, η12_SS is its stress along e1, and every angle rotates from it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial: Option<String>,
+    /// SHA-256 (hex) of the `dem.initial` file's contents. A server fills it in at
+    /// submission from the file it read (and `shearlab run` from its own read), so that the
+    /// content hash and the preshear key name the contents, not just the file's name; given,
+    /// it must match the file. A run whose file no longer has it fails.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_sha256: Option<String>,
     /// `"lfdem"`: the reference code's numerical choices (Y^M in the rotational stresslet,
     /// contact relaxation time 1e-3 unless `contact_damping` says otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -366,6 +372,7 @@ impl Default for DemParams {
             contact_damping: ContactDampingSpec::default(),
             checkpoint_every_strain: Self::default_checkpoint_every_strain(),
             initial: None,
+            initial_sha256: None,
             compat: None,
         }
     }

@@ -317,6 +317,8 @@ pub const LFDEM_CONTACT_RELAXATION_TIME: f64 = 1e-3;
 pub struct DemPlan {
     pub phi: f64,
     pub packing: Packing,
+    /// The SHA-256 the `dem.initial` file's contents must have (`dem.initial_sha256`).
+    pub initial_sha256: Option<String>,
     pub preshear_strain: f64,
     pub theta_deg: Vec<f64>,
     /// Strain after the rotation.
@@ -441,6 +443,7 @@ impl DemPlan {
                     seed: d.seed,
                 },
             },
+            initial_sha256: d.initial_sha256.clone(),
             preshear_strain: preshear,
             theta_deg: spec.protocol.theta_deg.0.clone(),
             strain,
@@ -497,8 +500,10 @@ impl DemPlan {
 
     /// The content hash of replica `replica`'s preshear state, if its states are kept.
     pub fn preshear_state_hash(&self, replica: u32) -> Option<String> {
-        let Packing::Generated { seed, .. } = self.packing else {
-            return None;
+        // A file's contents are in the key (`dem.initial_sha256`); it has one replica.
+        let seed = match self.packing {
+            Packing::Generated { seed, .. } => seed,
+            Packing::File(_) => 0,
         };
         let base = self.preshear_key.as_deref()?;
         Some(super::reuse::preshear_state_hash(base, seed, replica))

@@ -169,10 +169,12 @@ impl Reused {
 
 /// The parts of a simulation spec that determine its preshear states, as canonical JSON
 /// with the seed left out (see the module documentation); `None` when its states are not
-/// kept: a `dem.initial` file (its content is not in the spec) or no simulation.
+/// kept: no simulation, or a `dem.initial` file whose contents are not pinned by
+/// `dem.initial_sha256` (a name says nothing of what the file holds). With the hash, the
+/// contents are the key and the file's name is left out.
 pub fn preshear_key_base(spec: &JobSpec) -> Option<String> {
     let d = spec.dem.as_ref()?;
-    if spec.kind != Kind::Dem || d.initial.is_some() {
+    if spec.kind != Kind::Dem || (d.initial.is_some() && d.initial_sha256.is_none()) {
         return None;
     }
     let Preshear::Strain(strain) = spec.protocol.preshear else {
@@ -186,6 +188,7 @@ pub fn preshear_key_base(spec: &JobSpec) -> Option<String> {
         "max_replicas",
         "checkpoint_every_strain",
         "seed",
+        "initial",
     ] {
         map.remove(key);
     }

@@ -398,6 +398,16 @@ fn dem_contacts_and_steps(d: &DemParams, r: &mut Rules) {
             );
         }
     }
+    if let Some(sha) = &d.initial_sha256 {
+        if d.initial.is_none() {
+            r.fail("dem.initial_sha256", "names the contents of dem.initial, which is absent");
+        } else if sha.len() != 64 || !sha.bytes().all(|b| matches!(b, b'0'..=b'9' | b'a'..=b'f')) {
+            r.fail(
+                "dem.initial_sha256",
+                format!("{sha:?} is not a SHA-256 (64 lowercase hexadecimal digits)"),
+            );
+        }
+    }
     if let crate::job::ContactDampingSpec::RelaxationTime(tau) = d.contact_damping {
         r.range(
             "dem.contact_damping.relaxation_time",
