@@ -432,7 +432,11 @@ fn served_dem(theta: Value) -> Value {
         "dem": {"n": 60, "seed": 7, "replicas": 2, "output_every_strain": 0.01}})
 }
 
-async fn lab_token(store: &shearlab::store::Store, lab: &str, scope: shearlab::auth::Scope) -> String {
+async fn lab_token(
+    store: &shearlab::store::Store,
+    lab: &str,
+    scope: shearlab::auth::Scope,
+) -> String {
     store
         .create_token(&shearlab::store::NewToken {
             lab: lab.into(),
@@ -467,14 +471,22 @@ async fn a_served_job_branches_from_the_state_another_job_of_its_lab_left_and_on
     for st in &states {
         assert_eq!(st["made_by_job"], a_id);
         assert_eq!(
-            (&st["phi"], &st["particles"], &st["preshear_strain"], &st["seed"]),
+            (
+                &st["phi"],
+                &st["particles"],
+                &st["preshear_strain"],
+                &st["seed"]
+            ),
             (&json!(0.4), &json!(60), &json!(0.2), &json!(7))
         );
         assert_eq!(st["engine_version"], shearlab::dem::ENGINE_VERSION);
         assert!(st["bytes"].as_i64().unwrap() > 60 * 8 * 6, "{st}");
         assert!(st["created_at"].as_i64().unwrap() <= st["last_used_at"].as_i64().unwrap());
     }
-    let mut replicas: Vec<i64> = states.iter().map(|s| s["replica"].as_i64().unwrap()).collect();
+    let mut replicas: Vec<i64> = states
+        .iter()
+        .map(|s| s["replica"].as_i64().unwrap())
+        .collect();
     replicas.sort();
     assert_eq!(replicas, [0, 1]);
     let default_bytes = shearlab::store::DEFAULT_PRESHEAR_MAX_BYTES;
@@ -489,52 +501,8 @@ async fn a_served_job_branches_from_the_state_another_job_of_its_lab_left_and_on
     let beta_list = http.get("/api/v1/preshear-states", &beta).await;
     assert_eq!(beta_list["states"], json!([]), "{beta_list}");
 
-    // Tomorrow θ = 45°, 135° with the same preshear, in alpha and in beta.
-    let later = served_dem(json!([45, 135]));
-    let b = http.run(&later, &alpha).await;
-    let b_id = b["id"].as_str().unwrap();
-    let fresh = http.run(&later, &beta).await;
-    let fresh_id = fresh["id"].as_str().unwrap();
-    let summary = |id: String, token: String| {
-        let http = &http;
-        async move { http.get(&format!("/api/v1/jobs/{id}/summary"), &token).await }
-    };
-    let sb = summary(b_id.into(), alpha.clone()).await;
-    let sf = summary(fresh_id.into(), beta.clone()).await;
-    let rb = &sb["accuracy"]["reused"]["preshear"];
-    assert_eq!((&rb["reused"], &rb["replicas_reused"]), (&json!(true), &json!(2)), "{sb}");
-    for st in rb["states"].as_array().unwrap() {
-        assert_eq!(st["made_by_job"], a_id, "{st}");
-        let kept = states
-            .iter()
-            .find(|k| k["state_hash"] == st["state_hash"])
-            .expect("the state reused is one the list showed");
-        assert_eq!(st["particle_steps"], json!(60 * kept["steps"].as_i64().unwrap()));
-    }
-    // Beta recomputes: no state of alpha's is ever used.
-    let rf = &sf["accuracy"]["reused"]["preshear"];
-    assert_eq!((&rf["reused"], &rf["replicas_reused"]), (&json!(false), &json!(0)), "{sf}");
-    // Bit for bit the fresh computation, in the other lab and through `shearlab run`.
-    let csv_b = http.csv(b_id, &alpha).await;
-    assert_eq!(csv_b, http.csv(fresh_id, &beta).await);
-    assert_eq!(csv_b, common::cli_csv(&later));
-    assert!(csv_b.lines().count() > 2 * 3, "{csv_b}");
-    // It did no preshear: 0.2 strain per replica against 2 × 0.02 of branches, so its CPU
-    // time is far below the fresh run's (which computed 10 times the strain).
-    let cpu = |s: &Value| s["timing"]["cpu_s"].as_f64().unwrap();
-    assert!(cpu(&sb) < 0.5 * cpu(&sf), "{} vs {}", cpu(&sb), cpu(&sf));
-    // The states were used once, and beta now keeps its own.
-    let list = http.get("/api/v1/preshear-states", &alpha).await;
-    assert!(
-        list["states"].as_array().unwrap().iter().all(|s| s["uses"] == 1),
-        "{list}"
-    );
-    let beta_list = http.get("/api/v1/preshear-states", &beta).await;
-    let beta_states = beta_list["states"].as_array().unwrap();
-    assert_eq!(beta_states.len(), 2);
-    assert!(beta_states.iter().all(|s| s["made_by_job"] == fresh_id));
-
-    // DELETE: another lab's state is a 404 like one that does not exist; `read` may not.
+    // DELETE: another lab's state is a 404 like one that does not exist (beta keeps no
+    // state yet), and a `read` token may list but not delete.
     let hash = states[0]["state_hash"].as_str().unwrap();
     let path = format!("/api/v1/preshear-states/{hash}");
     let foreign = http.send(reqwest::Method::DELETE, &path, &beta, None).await;
@@ -548,15 +516,99 @@ async fn a_served_job_branches_from_the_state_another_job_of_its_lab_left_and_on
         .await;
     assert_eq!(foreign.0, 404, "{}", foreign.1);
     assert_eq!(foreign.1.replace(hash, "H"), absent.1.replace("0000", "H"));
-    let read_only = http.send(reqwest::Method::DELETE, &path, &alpha_read, None).await;
+    let read_only = http
+        .send(reqwest::Method::DELETE, &path, &alpha_read, None)
+        .await;
     assert_eq!(read_only.0, 403, "{}", read_only.1);
-    let gone = http.send(reqwest::Method::DELETE, &path, &alpha, None).await;
+    assert_eq!(
+        http.get("/api/v1/preshear-states", &alpha).await["states"]
+            .as_array()
+            .unwrap()
+            .len(),
+        2
+    );
+
+    // Tomorrow θ = 45°, 135° with the same preshear, in alpha and in beta.
+    let later = served_dem(json!([45, 135]));
+    let b = http.run(&later, &alpha).await;
+    let b_id = b["id"].as_str().unwrap();
+    let fresh = http.run(&later, &beta).await;
+    let fresh_id = fresh["id"].as_str().unwrap();
+    let summary = |id: String, token: String| {
+        let http = &http;
+        async move {
+            http.get(&format!("/api/v1/jobs/{id}/summary"), &token)
+                .await
+        }
+    };
+    let sb = summary(b_id.into(), alpha.clone()).await;
+    let sf = summary(fresh_id.into(), beta.clone()).await;
+    let rb = &sb["accuracy"]["reused"]["preshear"];
+    assert_eq!(
+        (&rb["reused"], &rb["replicas_reused"]),
+        (&json!(true), &json!(2)),
+        "{sb}"
+    );
+    for st in rb["states"].as_array().unwrap() {
+        assert_eq!(st["made_by_job"], a_id, "{st}");
+        let kept = states
+            .iter()
+            .find(|k| k["state_hash"] == st["state_hash"])
+            .expect("the state reused is one the list showed");
+        assert_eq!(
+            st["particle_steps"],
+            json!(60 * kept["steps"].as_i64().unwrap())
+        );
+    }
+    // Beta recomputes: no state of alpha's is ever used.
+    let rf = &sf["accuracy"]["reused"]["preshear"];
+    assert_eq!(
+        (&rf["reused"], &rf["replicas_reused"]),
+        (&json!(false), &json!(0)),
+        "{sf}"
+    );
+    // Bit for bit the fresh computation, in the other lab and through `shearlab run`.
+    let csv_b = http.csv(b_id, &alpha).await;
+    assert_eq!(csv_b, http.csv(fresh_id, &beta).await);
+    assert_eq!(csv_b, common::cli_csv(&later));
+    assert!(csv_b.lines().count() > 2 * 3, "{csv_b}");
+    // It did no preshear: 0.2 strain per replica against 2 × 0.02 of branches, so its CPU
+    // time is far below the fresh run's (which computed 10 times the strain).
+    let cpu = |s: &Value| s["timing"]["cpu_s"].as_f64().unwrap();
+    assert!(cpu(&sb) < 0.5 * cpu(&sf), "{} vs {}", cpu(&sb), cpu(&sf));
+    // The states were used once, and beta now keeps its own.
+    let list = http.get("/api/v1/preshear-states", &alpha).await;
+    assert!(
+        list["states"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|s| s["uses"] == 1),
+        "{list}"
+    );
+    let beta_list = http.get("/api/v1/preshear-states", &beta).await;
+    let beta_states = beta_list["states"].as_array().unwrap();
+    assert_eq!(beta_states.len(), 2);
+    assert!(beta_states.iter().all(|s| s["made_by_job"] == fresh_id));
+
+    // Alpha deletes one of its states (beta's state of the same key stays).
+    let gone = http
+        .send(reqwest::Method::DELETE, &path, &alpha, None)
+        .await;
     assert_eq!(gone.0, 204, "{}", gone.1);
-    let again = http.send(reqwest::Method::DELETE, &path, &alpha, None).await;
+    let again = http
+        .send(reqwest::Method::DELETE, &path, &alpha, None)
+        .await;
     assert_eq!(again.0, 404);
     let list = http.get("/api/v1/preshear-states", &alpha).await;
     assert_eq!(list["states"].as_array().unwrap().len(), 1, "{list}");
-    assert_eq!(http.get("/api/v1/preshear-states", &beta).await["states"].as_array().unwrap().len(), 2);
+    assert_eq!(
+        http.get("/api/v1/preshear-states", &beta).await["states"]
+            .as_array()
+            .unwrap()
+            .len(),
+        2
+    );
     // A lab's own limit is shown as such.
     store
         .set_preshear_limits(
@@ -617,11 +669,17 @@ fn a_run_whose_state_file_changed_since_submission_fails_naming_it() {
     // Not a SHA-256, or without a file: refused by name.
     spec["dem"]["initial_sha256"] = json!("ABC");
     let e = job::from_value(spec.clone()).unwrap_err();
-    assert!(e.errors().iter().any(|f| f.path == "dem.initial_sha256"), "{e}");
+    assert!(
+        e.errors().iter().any(|f| f.path == "dem.initial_sha256"),
+        "{e}"
+    );
     let mut no_file = served_dem(json!([90]));
     no_file["dem"]["initial_sha256"] = json!(own);
     let e = job::from_value(no_file).unwrap_err();
-    assert!(e.errors().iter().any(|f| f.path == "dem.initial_sha256"), "{e}");
+    assert!(
+        e.errors().iter().any(|f| f.path == "dem.initial_sha256"),
+        "{e}"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -665,7 +723,10 @@ async fn a_state_file_changed_under_the_same_name_is_a_new_job_and_never_reused(
     // `# np1 np2 …` says 147 + 53.
     let (status, first) = submit("").await;
     assert_eq!(status, 201, "{first}");
-    assert_eq!(first["spec"]["dem"]["initial_sha256"], sha256_hex(&configuration));
+    assert_eq!(
+        first["spec"]["dem"]["initial_sha256"],
+        sha256_hex(&configuration)
+    );
     let header: Vec<usize> = String::from_utf8_lossy(&configuration)
         .lines()
         .nth(1)
@@ -676,10 +737,22 @@ async fn a_state_file_changed_under_the_same_name_is_a_new_job_and_never_reused(
         .map(|v| v.parse().unwrap())
         .collect();
     assert_eq!(header.iter().sum::<usize>(), 200);
-    assert_eq!(first["estimate"]["expected"]["particles"], json!([200]), "{first}");
-    assert!(first["estimate"]["expected"]["particle_steps"].as_f64().unwrap() > 0.0);
+    assert_eq!(
+        first["estimate"]["expected"]["particles"],
+        json!([200]),
+        "{first}"
+    );
+    assert!(
+        first["estimate"]["expected"]["particle_steps"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
     let first_id = first["id"].as_str().unwrap().to_string();
-    assert_eq!(common::wait_for(&http, &base, &first_id).await["status"], "succeeded");
+    assert_eq!(
+        common::wait_for(&http, &base, &first_id).await["status"],
+        "succeeded"
+    );
     let kept = common::get_json(&http, format!("{base}/api/v1/preshear-states")).await;
     let kept = kept["states"].as_array().unwrap().clone();
     assert_eq!(kept.len(), 1, "{kept:?}");
@@ -687,21 +760,42 @@ async fn a_state_file_changed_under_the_same_name_is_a_new_job_and_never_reused(
         (&kept[0]["particles"], &kept[0]["seed"], &kept[0]["phi"]),
         (&json!(200), &Value::Null, &json!(0.45))
     );
-    let csv_first = common::text(&http, format!("{base}/api/v1/jobs/{first_id}/series?format=csv")).await;
+    let csv_first = common::text(
+        &http,
+        format!("{base}/api/v1/jobs/{first_id}/series?format=csv"),
+    )
+    .await;
     assert_eq!(csv_first, common::cli_csv(&initial_spec(CONFIGURATION)));
 
     // Other contents under the same name: another job (no deduplication to the first), which
     // computes its own preshear and gives the series of that file.
     std::fs::write(states.join("a.dat"), &restart).unwrap();
     let (status, second) = submit("").await;
-    assert_eq!(status, 201, "deduplicated to the job of the old contents: {second}");
+    assert_eq!(
+        status, 201,
+        "deduplicated to the job of the old contents: {second}"
+    );
     assert_ne!(second["spec_hash"], first["spec_hash"]);
-    assert_eq!(second["spec"]["dem"]["initial_sha256"], sha256_hex(&restart));
+    assert_eq!(
+        second["spec"]["dem"]["initial_sha256"],
+        sha256_hex(&restart)
+    );
     let second_id = second["id"].as_str().unwrap().to_string();
-    assert_eq!(common::wait_for(&http, &base, &second_id).await["status"], "succeeded");
+    assert_eq!(
+        common::wait_for(&http, &base, &second_id).await["status"],
+        "succeeded"
+    );
     let r = reused_of(second_id.clone()).await;
-    assert_eq!((&r["reused"], &r["replicas_reused"]), (&json!(false), &json!(0)), "{r}");
-    let csv_second = common::text(&http, format!("{base}/api/v1/jobs/{second_id}/series?format=csv")).await;
+    assert_eq!(
+        (&r["reused"], &r["replicas_reused"]),
+        (&json!(false), &json!(0)),
+        "{r}"
+    );
+    let csv_second = common::text(
+        &http,
+        format!("{base}/api/v1/jobs/{second_id}/series?format=csv"),
+    )
+    .await;
     assert_eq!(csv_second, common::cli_csv(&initial_spec(RESTART)));
     assert_ne!(csv_second, csv_first);
 
@@ -711,11 +805,18 @@ async fn a_state_file_changed_under_the_same_name_is_a_new_job_and_never_reused(
     assert_eq!(status, 201);
     assert_eq!(third["spec_hash"], first["spec_hash"]);
     let third_id = third["id"].as_str().unwrap().to_string();
-    assert_eq!(common::wait_for(&http, &base, &third_id).await["status"], "succeeded");
+    assert_eq!(
+        common::wait_for(&http, &base, &third_id).await["status"],
+        "succeeded"
+    );
     let r = reused_of(third_id.clone()).await;
     assert_eq!(r["reused"], true, "{r}");
     assert_eq!(r["states"][0]["made_by_job"], json!(first_id));
-    let csv_third = common::text(&http, format!("{base}/api/v1/jobs/{third_id}/series?format=csv")).await;
+    let csv_third = common::text(
+        &http,
+        format!("{base}/api/v1/jobs/{third_id}/series?format=csv"),
+    )
+    .await;
     assert_eq!(csv_third, csv_first);
 
     // A pin that is not the file's is refused at submission, by name.
@@ -730,7 +831,11 @@ async fn a_state_file_changed_under_the_same_name_is_a_new_job_and_never_reused(
     assert_eq!(r.status(), 422);
     let v: Value = r.json().await.unwrap();
     assert!(
-        v["errors"].as_array().unwrap().iter().any(|e| e["field"] == "dem.initial_sha256"),
+        v["errors"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|e| e["field"] == "dem.initial_sha256"),
         "{v}"
     );
     server.child.kill().unwrap();

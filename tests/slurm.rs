@@ -531,7 +531,10 @@ async fn a_second_slurm_job_with_the_same_preshear_submits_no_preshear_task() {
     let kept = get_json(&http, format!("{base}/api/v1/preshear-states")).await;
     let kept = kept["states"].as_array().unwrap().clone();
     assert_eq!(kept.len(), 2, "{kept:?}");
-    assert!(kept.iter().all(|s| s["made_by_job"] == first.as_str() && s["particles"] == 60));
+    assert!(
+        kept.iter()
+            .all(|s| s["made_by_job"] == first.as_str() && s["particles"] == 60)
+    );
 
     // Tomorrow θ = 45, 135: no preshear task, the branches start from the stored states,
     // and the series is byte for byte that of the same spec run locally.
@@ -550,11 +553,21 @@ async fn a_second_slurm_job_with_the_same_preshear_submits_no_preshear_task() {
     assert_eq!(series_csv(&http, &base, &second).await, cli_csv(&spec));
     let summary = get_json(&http, format!("{base}/api/v1/jobs/{second}/summary")).await;
     let r = &summary["accuracy"]["reused"]["preshear"];
-    assert_eq!((&r["reused"], &r["replicas_reused"]), (&json!(true), &json!(2)), "{summary}");
+    assert_eq!(
+        (&r["reused"], &r["replicas_reused"]),
+        (&json!(true), &json!(2)),
+        "{summary}"
+    );
     for st in r["states"].as_array().unwrap() {
         assert_eq!(st["made_by_job"], first.as_str(), "{st}");
-        let made = kept.iter().find(|k| k["state_hash"] == st["state_hash"]).unwrap();
-        assert_eq!(st["particle_steps"], json!(60 * made["steps"].as_i64().unwrap()));
+        let made = kept
+            .iter()
+            .find(|k| k["state_hash"] == st["state_hash"])
+            .unwrap();
+        assert_eq!(
+            st["particle_steps"],
+            json!(60 * made["steps"].as_i64().unwrap())
+        );
     }
     // The folder says where each preshear came from.
     let done_file: Value = serde_json::from_slice(
@@ -578,12 +591,18 @@ async fn a_second_slurm_job_with_the_same_preshear_submits_no_preshear_task() {
     assert_eq!(preshears(&tasks), ["replica2/preshear"], "{tasks:?}");
     assert_eq!(series_csv(&http, &base, &third).await, cli_csv(&spec));
     let summary = get_json(&http, format!("{base}/api/v1/jobs/{third}/summary")).await;
-    assert_eq!(summary["accuracy"]["reused"]["preshear"]["replicas_reused"], 2, "{summary}");
+    assert_eq!(
+        summary["accuracy"]["reused"]["preshear"]["replicas_reused"], 2,
+        "{summary}"
+    );
     // …and its preshear state is kept in turn.
     let kept = get_json(&http, format!("{base}/api/v1/preshear-states")).await;
     let kept = kept["states"].as_array().unwrap();
     assert_eq!(kept.len(), 3, "{kept:?}");
-    assert!(kept.iter().any(|s| s["made_by_job"] == third.as_str() && s["replica"] == 2));
+    assert!(
+        kept.iter()
+            .any(|s| s["made_by_job"] == third.as_str() && s["replica"] == 2)
+    );
     server.child.kill().unwrap();
     let _ = server.child.wait();
 }

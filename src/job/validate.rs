@@ -400,7 +400,10 @@ fn dem_contacts_and_steps(d: &DemParams, r: &mut Rules) {
     }
     if let Some(sha) = &d.initial_sha256 {
         if d.initial.is_none() {
-            r.fail("dem.initial_sha256", "names the contents of dem.initial, which is absent");
+            r.fail(
+                "dem.initial_sha256",
+                "names the contents of dem.initial, which is absent",
+            );
         } else if sha.len() != 64 || !sha.bytes().all(|b| matches!(b, b'0'..=b'9' | b'a'..=b'f')) {
             r.fail(
                 "dem.initial_sha256",

@@ -456,8 +456,16 @@ impl<'a> Watch<'a> {
     /// recomputation later).
     async fn keep_preshear(&self, replica: u32, state_hash: &str, steps: u64, data: &[u8]) {
         if let Some(plan) = self.plan {
-            keep_preshear_state(self.shared, self.job, plan, replica, state_hash, steps, data)
-                .await;
+            keep_preshear_state(
+                self.shared,
+                self.job,
+                plan,
+                replica,
+                state_hash,
+                steps,
+                data,
+            )
+            .await;
         }
     }
 

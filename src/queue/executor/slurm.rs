@@ -446,7 +446,10 @@ impl Drive<'_> {
         for (replica, data, maker) in taken {
             let track = Track::Preshear { replica };
             let Some((samples, steps)) = context.finished_preshear(replica, &data) else {
-                warn!(replica, "a stored preshear state is not this preshear's end; computing");
+                warn!(
+                    replica,
+                    "a stored preshear state is not this preshear's end; computing"
+                );
                 continue;
             };
             let files = TrackFiles::new(&self.dir, track);
@@ -476,7 +479,9 @@ impl Drive<'_> {
                 Ok(()) => {
                     self.stored.insert(replica, maker);
                 }
-                Err(e) => warn!(error = %e, replica, "writing a stored preshear state failed; computing"),
+                Err(e) => {
+                    warn!(error = %e, replica, "writing a stored preshear state failed; computing")
+                }
             }
         }
         if !self.stored.is_empty() {
@@ -789,7 +794,10 @@ impl Drive<'_> {
         };
         let files = TrackFiles::new(&self.dir, Track::Preshear { replica });
         let (Ok(Some(done)), Ok(Some(data))) = (files.read_done(), files.read_checkpoint()) else {
-            warn!(replica, "a finished preshear has no readable state; not kept");
+            warn!(
+                replica,
+                "a finished preshear has no readable state; not kept"
+            );
             return;
         };
         keep_preshear_state(
@@ -895,7 +903,8 @@ impl Drive<'_> {
 
     fn all_completed(&self) -> bool {
         self.tracks().iter().all(|t| {
-            let stored = matches!(t, Track::Preshear { replica } if self.stored.contains_key(replica));
+            let stored =
+                matches!(t, Track::Preshear { replica } if self.stored.contains_key(replica));
             stored
                 || self
                     .latest(&t.name())
