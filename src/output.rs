@@ -1,5 +1,34 @@
 //! Writing a job's results: CSV (one row per point, the core columns first) and JSON (the
 //! same series as columns per angle, plus the spec, summary, accuracy and timing).
+//!
+//! # The CSV writer
+//!
+//! Writing numbers is most of a model job's run time (issue 15 item 7: 37 037 rows of
+//! 15 numbers, 10 MB, for 3 ms of solving), so [`CsvRows`] is built for it; the decisions,
+//! each measured with callgrind and as whole processes against scipy (docs/benchmarks.md):
+//!
+//! - **Digits.** Every number is spelled by one function, `spell`: Żmij's shortest
+//!   round-trip digits (with Ryū's `1e20` rather than `1e+20`), except that an exact
+//!   multiple of 1/1000 below 10¹² in size (output strains such as `4.63`, zeros, whole
+//!   numbers) is written from its integer numerator directly. That is the same text: such a
+//!   value is the double nearest to `n/1000`, its spacing is far below 1/1000, so the
+//!   shortest decimal that reads back to it is `n/1000` with its trailing zeros dropped
+//!   (tests compare both ways on millions of values).
+//! - **Repeats.** Each column remembers the bits and text of its last value; the same bits
+//!   again (θ on every row of an angle, a steady series) are copied, not re-spelled. Only
+//!   identical bits are copied, so the text is the same by construction.
+//! - **No per-field work.** A row is written into one reused byte buffer ([`CsvBlock`])
+//!   with fixed-width copies (no `String` pushes, no allocation, no `io::Write` call per
+//!   field); a block of rows goes to the writer in one `write_all`, and the buffers are
+//!   reused so that a 10 MB series never holds more than a few hundred kB of text (fresh
+//!   pages cost the kernel more than the copies).
+//! - **Two threads, not a pool.** With more than one core and more than two blocks,
+//!   [`write_csv`] formats every other block on one helper thread (plain `std::thread`
+//!   and two channels: no thread pool to start, nothing spinning) and writes the blocks in
+//!   order. That shortens the wall time by up to half and costs no CPU time worth
+//!   measuring; the output is the sequential writer's, byte for byte (tested).
+//!
+//! The API's CSV download writes its pages with the same [`CsvRows`].
 
 use std::io::{self, Write};
 
@@ -10,17 +39,130 @@ use crate::engine::Report;
 use crate::job::JobSpec;
 use crate::series::{Point, unit};
 
+/// Room for one number's text: the longest is 24 bytes (`-2.2250738585072014e-308`); the
+/// rest lets every copy be a fixed-width one.
+const TEXT: usize = 32;
+
+/// Shortest representation of `x` that reads back to the same f64 ("3.54211", "1e-20",
+/// "1e20"), `nan` for a non-finite value, written at the start of `into`; returns its
+/// length. The one spelling of numbers in shearlab's outputs (see the module's comment).
+#[inline(always)]
+fn spell(x: f64, digits: &mut zmij::Buffer, into: &mut [u8; TEXT]) -> usize {
+    if !x.is_finite() {
+        into[..3].copy_from_slice(b"nan");
+        return 3;
+    }
+    if let Some(len) = spell_thousandths(x, into) {
+        return len;
+    }
+    let s = digits.format_finite(x).as_bytes();
+    let mut len = s.len();
+    copy_short(s, into);
+    // Żmij spells positive exponents `1e+20` where Ryū, and so every file shearlab has
+    // written, says `1e20`. Below 1e16 the form is positional or has a negative exponent.
+    if x.abs() >= 1e16
+        && let Some(plus) = into[..len].iter().position(|&b| b == b'+')
+    {
+        into.copy_within(plus + 1..len, plus);
+        len -= 1;
+    }
+    len
+}
+
+/// `s` (at most [`TEXT`] bytes) at the start of `into`, by at most two fixed-width copies.
+#[inline(always)]
+fn copy_short(s: &[u8], into: &mut [u8; TEXT]) {
+    let n = s.len();
+    if n >= 16 {
+        into[..16].copy_from_slice(&s[..16]);
+        into[n - 16..n].copy_from_slice(&s[n - 16..]);
+    } else if n >= 8 {
+        into[..8].copy_from_slice(&s[..8]);
+        into[n - 8..n].copy_from_slice(&s[n - 8..]);
+    } else {
+        into[..n].copy_from_slice(s);
+    }
+}
+
+/// Largest magnitude [`spell_thousandths`] takes: the spacing of doubles there (2⁻¹³) is
+/// far below 1/1000, and the positional form (Ryū's, below 1e16) applies.
+const THOUSANDTHS_BELOW: f64 = 1e12;
+
+/// The shortest form of `x` when `x` is the double nearest to `n/1000` for an integer `n`
+/// (a strain `0.01·k`, a whole number, a zero): `n/1000` in positional form with its
+/// trailing zeros dropped (`4.63`, `10.0`, `0.005`, `-0.0`), which is what Ryū and Żmij
+/// find. `None` for any other value.
+#[inline(always)]
+fn spell_thousandths(x: f64, into: &mut [u8; TEXT]) -> Option<usize> {
+    let a = x.abs();
+    if !(a < THOUSANDTHS_BELOW) {
+        return None;
+    }
+    // The nearest integer to a·1000 by the 1.5·2⁵² trick (exact below 2⁵¹; `f64::round`
+    // is a library call on baseline x86-64), then a screen before the exact test: for the
+    // double nearest to n/1000, |a·1000 − n| ≤ a·1000·2⁻⁵², which a 17-digit value almost
+    // never is. The screen only saves the division; the division decides.
+    const ROUND: f64 = 6_755_399_441_055_744.0;
+    let m = a * 1000.0;
+    let n = (m + ROUND) - ROUND;
+    if (m - n).abs() > m * 1e-15 || n / 1000.0 != a {
+        return None;
+    }
+    let n = n as u64;
+    let (whole, mut frac) = (n / 1000, (n % 1000) as u32);
+    let mut len = 0;
+    if x.is_sign_negative() {
+        into[0] = b'-';
+        len = 1;
+    }
+    // The whole part, at most 12 digits, written backwards into a scratch and copied.
+    let mut scratch = [0u8; 16];
+    let mut at = scratch.len();
+    let mut w = whole;
+    loop {
+        at -= 1;
+        scratch[at] = b'0' + (w % 10) as u8;
+        w /= 10;
+        if w == 0 {
+            break;
+        }
+    }
+    let digits = &scratch[at..];
+    into[len..len + digits.len()].copy_from_slice(digits);
+    len += digits.len();
+    into[len] = b'.';
+    len += 1;
+    if frac == 0 {
+        into[len] = b'0';
+        return Some(len + 1);
+    }
+    let mut places = 3;
+    while frac % 10 == 0 {
+        frac /= 10;
+        places -= 1;
+    }
+    for i in (0..places).rev() {
+        into[len + i] = b'0' + (frac % 10) as u8;
+        frac /= 10;
+    }
+    Some(len + places)
+}
+
 /// Shortest representation that reads back to the same f64 ("3.54211", "1e-20", "1e20"), with
-/// `nan` for a non-finite value. One buffer serves every number a writer prints.
-///
-/// Żmij (the `zmij` crate, in the tree through serde_json) finds the same shortest digits as
-/// Ryū at a fraction of the cost, which is most of a model job's run time; it spells positive
-/// exponents `1e+20` where Ryū, and so every file shearlab has written, says `1e20`, so the
-/// sign is dropped (a test checks both agree on every class of value).
-#[derive(Default)]
+/// `nan` for a non-finite value. One buffer serves every number a writer prints (the CSV
+/// writer uses [`CsvRows`], which spells numbers the same way without the `&str`).
 pub struct ShortestF64 {
     digits: zmij::Buffer,
-    respelled: String,
+    text: [u8; TEXT],
+}
+
+impl Default for ShortestF64 {
+    fn default() -> Self {
+        Self {
+            digits: zmij::Buffer::new(),
+            text: [0; TEXT],
+        }
+    }
 }
 
 impl ShortestF64 {
@@ -30,25 +172,9 @@ impl ShortestF64 {
 
     /// `x` in shortest round-trip form.
     pub fn format(&mut self, x: f64) -> &str {
-        if !x.is_finite() {
-            return "nan";
-        }
-        let Self { digits, respelled } = self;
-        let s = digits.format_finite(x);
-        // Below 1e16 the form is positional or has a negative exponent: no sign to drop.
-        if x.abs() < 1e16 {
-            return s;
-        }
-        match s.split_once("e+") {
-            None => s,
-            Some((mantissa, exponent)) => {
-                respelled.clear();
-                respelled.push_str(mantissa);
-                respelled.push('e');
-                respelled.push_str(exponent);
-                respelled
-            }
-        }
+        let len = spell(x, &mut self.digits, &mut self.text);
+        // ASCII by construction (digits, '.', '-', 'e', "nan").
+        std::str::from_utf8(&self.text[..len]).unwrap_or("nan")
     }
 }
 
@@ -67,21 +193,226 @@ pub fn csv_header() -> String {
     csv_columns().collect::<Vec<_>>().join(",")
 }
 
-/// One CSV row (no newline); a value the source does not have is an empty field.
-pub fn csv_row(p: &Point, out: &mut String) {
-    csv_row_with(&mut ShortestF64::new(), p, out)
+/// Number of CSV columns.
+const COLUMNS: usize = 17;
+
+/// Bytes a row may need, with the slack of the last fixed-width copy: 17 fields of at most
+/// 24 bytes, their commas, the newline.
+const ROW_ROOM: usize = COLUMNS * 25 + TEXT;
+
+/// Text of CSV rows in one buffer that is reused from block to block. The bytes past the
+/// text are scratch room, so that every field is one fixed-width copy.
+#[derive(Default)]
+pub struct CsvBlock {
+    bytes: Vec<u8>,
+    len: usize,
 }
 
-/// [`csv_row`] with the caller's number buffer (for writers of many rows).
-pub fn csv_row_with(numbers: &mut ShortestF64, p: &Point, out: &mut String) {
-    for (i, v) in p.values().into_iter().enumerate() {
-        if i > 0 {
-            out.push(',');
-        }
-        if let Some(v) = v {
-            out.push_str(numbers.format(v));
+impl CsvBlock {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// A buffer with room for about `rows` rows without growing.
+    pub fn with_rows(rows: usize) -> Self {
+        Self {
+            bytes: vec![0; rows * 300 + ROW_ROOM],
+            len: 0,
         }
     }
+
+    pub fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The text so far.
+    pub fn as_bytes(&self) -> &[u8] {
+        &self.bytes[..self.len]
+    }
+
+    /// The text so far, as an owned buffer (for a response body).
+    pub fn into_vec(mut self) -> Vec<u8> {
+        self.bytes.truncate(self.len);
+        self.bytes
+    }
+
+    /// At least [`ROW_ROOM`] writable bytes after the text.
+    fn room(&mut self) -> &mut [u8] {
+        if self.bytes.len() < self.len + ROW_ROOM {
+            let grown = (self.len + ROW_ROOM).max(2 * self.bytes.len());
+            self.bytes.resize(grown, 0);
+        }
+        &mut self.bytes[self.len..]
+    }
+}
+
+/// A column's last value: its bits and its text.
+#[derive(Clone, Copy)]
+struct LastValue {
+    bits: u64,
+    len: usize,
+    text: [u8; TEXT],
+}
+
+/// Writes points as CSV rows (the columns of [`csv_columns`], a value the source does not
+/// have an empty field, a newline after each row) into a [`CsvBlock`]. Keeps the last value
+/// of each column, so a writer of many rows should keep one.
+pub struct CsvRows {
+    digits: zmij::Buffer,
+    last: [LastValue; COLUMNS],
+}
+
+impl Default for CsvRows {
+    fn default() -> Self {
+        // 0.0 spelled "0.0": a true pair, so the first value needs no special case.
+        let mut zero = LastValue {
+            bits: 0.0f64.to_bits(),
+            len: 3,
+            text: [0; TEXT],
+        };
+        zero.text[..3].copy_from_slice(b"0.0");
+        Self {
+            digits: zmij::Buffer::new(),
+            last: [zero; COLUMNS],
+        }
+    }
+}
+
+impl CsvRows {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// One row of `p`, with its newline, appended to `out`.
+    pub fn push(&mut self, p: &Point, out: &mut CsvBlock) {
+        let values = p.values();
+        let room = out.room();
+        let mut at = 0;
+        for (column, value) in values.into_iter().enumerate() {
+            if column > 0 {
+                room[at] = b',';
+                at += 1;
+            }
+            if let Some(x) = value {
+                let last = &mut self.last[column];
+                if x.to_bits() != last.bits {
+                    last.bits = x.to_bits();
+                    last.len = spell(x, &mut self.digits, &mut last.text);
+                }
+                room[at..at + TEXT].copy_from_slice(&last.text);
+                at += last.len;
+            }
+        }
+        room[at] = b'\n';
+        out.len += at + 1;
+    }
+
+    /// Every point of `rows`, in order.
+    pub fn push_all<'a>(&mut self, rows: impl IntoIterator<Item = &'a Point>, out: &mut CsvBlock) {
+        for p in rows {
+            self.push(p, out);
+        }
+    }
+}
+
+/// One CSV row (no newline); a value the source does not have is an empty field.
+pub fn csv_row(p: &Point, out: &mut String) {
+    let mut block = CsvBlock::new();
+    CsvRows::new().push(p, &mut block);
+    let text = block.as_bytes();
+    // ASCII by construction.
+    out.push_str(std::str::from_utf8(&text[..text.len() - 1]).unwrap_or_default());
+}
+
+/// Rows per block of [`write_csv`]: about 300 kB of text, so that the buffers stay in the
+/// cache's reach and the helper thread gets a few dozen blocks of a large series.
+const ROWS_PER_BLOCK: usize = 1024;
+
+/// The whole series as CSV: header, then every angle's points in order (see the module's
+/// comment for how).
+pub fn write_csv(report: &Report, w: &mut dyn Write) -> io::Result<()> {
+    w.write_all(format!("{}\n", csv_header()).as_bytes())?;
+    let points: Vec<&Point> = report.angles.iter().flat_map(|a| &a.points).collect();
+    let parallel = points.len() > 2 * ROWS_PER_BLOCK
+        && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1);
+    if parallel {
+        write_rows_two_threads(&points, ROWS_PER_BLOCK, w)
+    } else {
+        write_rows(&points, ROWS_PER_BLOCK, w)
+    }
+}
+
+/// `points` as CSV rows, block by block, on this thread.
+pub fn write_rows(points: &[&Point], rows_per_block: usize, w: &mut dyn Write) -> io::Result<()> {
+    let mut rows = CsvRows::new();
+    let mut block = CsvBlock::with_rows(rows_per_block);
+    for chunk in points.chunks(rows_per_block.max(1)) {
+        block.clear();
+        rows.push_all(chunk.iter().copied(), &mut block);
+        w.write_all(block.as_bytes())?;
+    }
+    Ok(())
+}
+
+/// [`write_rows`] with every other block formatted on a helper thread, the blocks written in
+/// order; the same bytes.
+pub fn write_rows_two_threads(
+    points: &[&Point],
+    rows_per_block: usize,
+    w: &mut dyn Write,
+) -> io::Result<()> {
+    use std::sync::mpsc;
+    let blocks: Vec<&[&Point]> = points.chunks(rows_per_block.max(1)).collect();
+    // The helper takes the odd blocks; two of its buffers are in flight at a time, so it
+    // formats the next one while this thread writes.
+    let (work, work_in) = mpsc::sync_channel::<(usize, CsvBlock)>(2);
+    let (done_out, done) = mpsc::sync_channel::<CsvBlock>(2);
+    std::thread::scope(|scope| {
+        let blocks = &blocks;
+        scope.spawn(move || {
+            let mut rows = CsvRows::new();
+            for (i, mut block) in work_in {
+                block.clear();
+                rows.push_all(blocks[i].iter().copied(), &mut block);
+                if done_out.send(block).is_err() {
+                    return;
+                }
+            }
+        });
+        let mut write_in_order = || -> io::Result<()> {
+            let mut rows = CsvRows::new();
+            let mut own = CsvBlock::with_rows(rows_per_block);
+            for i in [1, 3] {
+                if i < blocks.len() {
+                    // The helper only stops once `work` is dropped: this send cannot fail.
+                    let _ = work.send((i, CsvBlock::with_rows(rows_per_block)));
+                }
+            }
+            for i in (0..blocks.len()).step_by(2) {
+                own.clear();
+                rows.push_all(blocks[i].iter().copied(), &mut own);
+                w.write_all(own.as_bytes())?;
+                if i + 1 < blocks.len() {
+                    let theirs = done
+                        .recv()
+                        .map_err(|_| io::Error::other("the CSV helper thread stopped"))?;
+                    w.write_all(theirs.as_bytes())?;
+                    if i + 5 < blocks.len() {
+                        let _ = work.send((i + 5, theirs));
+                    }
+                }
+            }
+            Ok(())
+        };
+        let result = write_in_order();
+        // Ends the helper's loop, also after a failed write, before the scope joins it.
+        drop(work);
+        result
+    })
 }
 
 /// One row as a JSON array; a missing value is `null`.
@@ -102,35 +433,6 @@ pub fn json_row_with(numbers: &mut ShortestF64, p: &Point, out: &mut String) {
         }
     }
     out.push(']');
-}
-
-/// The whole series as CSV: header, then every angle's points in order. Blocks of rows are
-/// formatted in parallel (numbers are most of a model job's run time) and written in order.
-pub fn write_csv(report: &Report, w: &mut dyn Write) -> io::Result<()> {
-    use rayon::prelude::*;
-    const ROWS_PER_BLOCK: usize = 2048;
-    // Bounds the text held at once to about 16 blocks (≈ 9 MB), whatever the series' length.
-    const BLOCKS_AT_ONCE: usize = 16;
-    w.write_all(format!("{}\n", csv_header()).as_bytes())?;
-    let points: Vec<&Point> = report.angles.iter().flat_map(|a| &a.points).collect();
-    for window in points.chunks(ROWS_PER_BLOCK * BLOCKS_AT_ONCE) {
-        let blocks: Vec<String> = window
-            .par_chunks(ROWS_PER_BLOCK)
-            .map(|rows| {
-                let mut numbers = ShortestF64::new();
-                let mut block = String::with_capacity(rows.len() * 280);
-                for p in rows {
-                    csv_row_with(&mut numbers, p, &mut block);
-                    block.push('\n');
-                }
-                block
-            })
-            .collect();
-        for block in &blocks {
-            w.write_all(block.as_bytes())?;
-        }
-    }
-    Ok(())
 }
 
 /// The points of one angle as named columns (strain, eta12, ...), in CSV order.
@@ -210,7 +512,7 @@ pub fn write_json(spec: &JobSpec, report: &Report, w: &mut dyn Write) -> io::Res
 
 #[cfg(test)]
 mod tests {
-    use super::ShortestF64;
+    use super::*;
 
     /// Ryū is the second method: every file shearlab wrote before used it, byte for byte.
     fn same_as_ryu(x: f64) {
@@ -283,5 +585,209 @@ mod tests {
         assert_eq!(big, "2.5e30");
         assert_eq!(numbers.format(0.25), "0.25");
         assert_eq!(numbers.format(-7e100), "-7e100");
+    }
+
+    /// The second method for one number: Żmij without any fast path (the plain library call,
+    /// then Ryū's exponent spelling), checked against Ryū as well.
+    fn plain(x: f64) -> String {
+        if !x.is_finite() {
+            return "nan".into();
+        }
+        let zmij = zmij::Buffer::new().format_finite(x).replace("e+", "e");
+        assert_eq!(
+            zmij,
+            ryu::Buffer::new().format_finite(x),
+            "bits {:#018x}",
+            x.to_bits()
+        );
+        zmij
+    }
+
+    fn spelled(x: f64) -> String {
+        let mut text = [0; TEXT];
+        let len = spell(x, &mut zmij::Buffer::new(), &mut text);
+        String::from_utf8(text[..len].to_vec()).unwrap()
+    }
+
+    /// xorshift64, a fixed seed: the same "random" values on every run.
+    struct Xorshift(u64);
+
+    impl Xorshift {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            self.0
+        }
+
+        /// Uniform in [0, 1).
+        fn unit(&mut self) -> f64 {
+            (self.next() >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    #[test]
+    fn the_fast_path_spells_every_value_as_plain_zmij_does() {
+        let mut values = Vec::new();
+        // Every thousandth up to 1000, as a division and as a product, and their neighbours
+        // (which must not take the fast path), both signs.
+        for n in 0..1_000_000u64 {
+            let q = n as f64 / 1000.0;
+            values.extend([q, n as f64 * 0.001, q.next_up(), q.next_down()]);
+        }
+        // Output strain grids as an engine makes them: strain·k/points and k·(strain/points).
+        for (strain, points) in [(10.0, 1000), (3.0, 500), (1.0, 3), (25.0, 7), (0.7, 1000)] {
+            for k in 0..=points {
+                values.push(strain * k as f64 / points as f64);
+                values.push(k as f64 * (strain / points as f64));
+            }
+        }
+        // Whole numbers, large thousandths and the edge of the fast path.
+        for k in 0..100_000u64 {
+            values.push(k as f64);
+            values.push((k * 7_919_993) as f64 / 1000.0);
+        }
+        let mut edge = THOUSANDTHS_BELOW;
+        for _ in 0..50 {
+            values.extend([edge, edge - 0.5, edge - 0.001, edge / 1000.0]);
+            edge = edge.next_down();
+        }
+        for e in -8..=16 {
+            values.push(10f64.powi(e));
+            values.push(2.5 * 10f64.powi(e));
+        }
+        // Random: uniform in [0, 100) (17 digits), random thousandths and random bit patterns.
+        let mut random = Xorshift(0x2545_f491_4f6c_dd1d);
+        for _ in 0..1_000_000 {
+            values.push(100.0 * random.unit());
+            values.push((random.next() % 1_000_000_000_000) as f64 / 1000.0);
+            values.push(f64::from_bits(random.next()));
+        }
+        let (mut fast, mut total) = (0usize, 0usize);
+        for x in values.iter().flat_map(|&x| [x, -x]) {
+            let mut text = [0; TEXT];
+            fast += usize::from(spell_thousandths(x, &mut text).is_some());
+            total += 1;
+            assert_eq!(spelled(x), plain(x), "bits {:#018x}", x.to_bits());
+        }
+        // The set did exercise the fast path, and not only it.
+        assert!(
+            fast > 2_000_000 && total - fast > 2_000_000,
+            "{fast} of {total}"
+        );
+    }
+
+    /// A point whose every value is drawn from `pool`, so that values repeat often.
+    fn point_from(pool: &[f64], random: &mut Xorshift) -> Point {
+        let flags = random.next();
+        let mut pick = || pool[(random.next() % pool.len() as u64) as usize];
+        Point {
+            theta_deg: pick(),
+            seq: 0,
+            strain: pick(),
+            eta12: pick(),
+            eta32: pick(),
+            eta12_h: pick(),
+            eta12_c: pick(),
+            eta32_h: pick(),
+            eta32_c: pick(),
+            xi: pick(),
+            eta12_err: Some(pick()).filter(|_| flags % 3 == 0),
+            eta32_err: Some(pick()).filter(|_| flags % 7 < 3),
+            fabric: [pick(), pick(), pick(), pick(), pick(), pick()],
+            only_totals: flags % 5 == 0,
+        }
+    }
+
+    /// The second method for one row: every value spelled by Ryū on its own, joined.
+    fn plain_row(p: &Point) -> String {
+        let fields: Vec<String> = p
+            .values()
+            .iter()
+            .map(|v| v.map(plain).unwrap_or_default())
+            .collect();
+        fields.join(",") + "\n"
+    }
+
+    fn points(count: usize, seed: u64) -> Vec<Point> {
+        let mut random = Xorshift(seed);
+        // Few distinct values (repeats in every column), both zeros, a NaN, thousandths,
+        // 17-digit values, huge and tiny ones.
+        let mut pool = vec![0.0, -0.0, f64::NAN, 0.01, 4.63, 10.0, 1e22, 2.5e-300, -3.0];
+        pool.extend((0..8).map(|_| 10.0 * random.unit() - 5.0));
+        (0..count).map(|_| point_from(&pool, &mut random)).collect()
+    }
+
+    #[test]
+    fn rows_with_repeated_values_are_the_rows_spelled_one_by_one() {
+        let series = points(20_000, 0x9e37_79b9_7f4a_7c15);
+        let mut rows = CsvRows::new();
+        let mut block = CsvBlock::new();
+        rows.push_all(&series, &mut block);
+        let expected: String = series.iter().map(plain_row).collect();
+        assert_eq!(std::str::from_utf8(block.as_bytes()).unwrap(), expected);
+        // csv_row (one row, no newline) is the same row.
+        let mut one = String::new();
+        csv_row(&series[7], &mut one);
+        assert_eq!(one + "\n", plain_row(&series[7]));
+    }
+
+    #[test]
+    fn the_two_thread_writer_writes_the_sequential_bytes() {
+        for (count, per_block) in [
+            (0, 4),
+            (1, 4),
+            (3, 4),
+            (4, 4),
+            (9, 4),
+            (31, 3),
+            (1000, 7),
+            (40_000, 1024),
+        ] {
+            let series = points(count, 0x1234_5678 + count as u64);
+            let refs: Vec<&Point> = series.iter().collect();
+            let mut one = Vec::new();
+            write_rows(&refs, per_block, &mut one).unwrap();
+            let mut two = Vec::new();
+            write_rows_two_threads(&refs, per_block, &mut two).unwrap();
+            assert!(one == two, "{count} rows, {per_block} per block");
+            let expected: String = series.iter().map(plain_row).collect();
+            assert!(
+                one == expected.as_bytes(),
+                "{count} rows, {per_block} per block"
+            );
+        }
+    }
+
+    /// A writer that fails once it has taken `limit` bytes.
+    struct FailsAfter {
+        limit: usize,
+        taken: usize,
+    }
+
+    impl Write for FailsAfter {
+        fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+            if self.taken + buf.len() > self.limit {
+                return Err(io::Error::other("disk full"));
+            }
+            self.taken += buf.len();
+            Ok(buf.len())
+        }
+
+        fn flush(&mut self) -> io::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_failed_write_stops_the_two_thread_writer_with_its_error() {
+        let series = points(5000, 42);
+        let refs: Vec<&Point> = series.iter().collect();
+        for limit in [0, 100, 50_000, 400_000] {
+            let mut w = FailsAfter { limit, taken: 0 };
+            let err = write_rows_two_threads(&refs, 64, &mut w).unwrap_err();
+            assert_eq!(err.to_string(), "disk full");
+            assert!(w.taken <= limit);
+        }
     }
 }

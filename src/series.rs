@@ -91,7 +91,10 @@ impl Point {
     /// Name of the first non-finite value, if any.
     pub fn non_finite_field(&self) -> Option<&'static str> {
         let values = self.values();
-        if values.iter().all(|v| v.is_none_or(f64::is_finite)) {
+        // x − x is 0 for a finite x and NaN otherwise: one sum rather than a branch a value
+        // (this runs for every point a model makes).
+        let probe: f64 = values.iter().map(|v| v.map_or(0.0, |x| x - x)).sum();
+        if probe == 0.0 {
             return None;
         }
         columns()

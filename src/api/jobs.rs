@@ -19,7 +19,7 @@ use super::auth::Caller;
 use super::error::{ApiError, Problem};
 use super::query::{self, Choice, Finite, Flag, Int, OneOf};
 use crate::job::{self, Kind};
-use crate::output::{ShortestF64, csv_columns, csv_header, csv_row_with, json_row_with};
+use crate::output::{CsvBlock, CsvRows, ShortestF64, csv_columns, csv_header, json_row_with};
 use crate::series::{Point, unit};
 use crate::store::{
     ActiveBudget, JobFilter, JobRecord, JobStatus, NewJob, RenderResponse, SeriesFilter, now_ms,
@@ -562,27 +562,28 @@ impl SeriesStream {
                     return Some(Ok(Bytes::new()));
                 }
                 self.after = page.last().map_or(self.after, |p| p.seq as i64);
-                let mut out = String::with_capacity(page.len() * 200);
-                let mut numbers = ShortestF64::new();
-                for p in &page {
-                    if !self.keep(p) {
-                        continue;
+                let kept: Vec<&Point> = page.iter().filter(|p| self.keep(p)).collect();
+                let body = match self.format {
+                    // The writer of `shearlab run`'s CSV, row for row.
+                    Format::Csv => {
+                        let mut block = CsvBlock::with_rows(page.len());
+                        CsvRows::new().push_all(kept.iter().copied(), &mut block);
+                        block.into_vec()
                     }
-                    match self.format {
-                        Format::Csv => {
-                            csv_row_with(&mut numbers, p, &mut out);
-                            out.push('\n');
-                        }
-                        Format::Json => {
+                    Format::Json => {
+                        let mut out = String::with_capacity(page.len() * 200);
+                        let mut numbers = ShortestF64::new();
+                        for p in kept {
                             if !self.first_row {
                                 out.push(',');
                             }
                             json_row_with(&mut numbers, p, &mut out);
+                            self.first_row = false;
                         }
+                        out.into_bytes()
                     }
-                    self.first_row = false;
-                }
-                Some(Ok(Bytes::from(out)))
+                };
+                Some(Ok(Bytes::from(body)))
             }
             2 => {
                 self.stage = 3;
