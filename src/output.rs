@@ -99,7 +99,7 @@ const THOUSANDTHS_BELOW: f64 = 1e12;
 #[inline(always)]
 fn spell_thousandths(x: f64, into: &mut [u8; TEXT]) -> Option<usize> {
     let a = x.abs();
-    if !(a < THOUSANDTHS_BELOW) {
+    if a.is_nan() || a >= THOUSANDTHS_BELOW {
         return None;
     }
     // The nearest integer to a·1000 by the 1.5·2⁵² trick (exact below 2⁵¹; `f64::round`
@@ -141,7 +141,7 @@ fn spell_thousandths(x: f64, into: &mut [u8; TEXT]) -> Option<usize> {
         return Some(len + 1);
     }
     let mut places = 3;
-    while frac % 10 == 0 {
+    while frac.is_multiple_of(10) {
         frac /= 10;
         places -= 1;
     }
@@ -696,10 +696,10 @@ mod tests {
             eta32_h: pick(),
             eta32_c: pick(),
             xi: pick(),
-            eta12_err: Some(pick()).filter(|_| flags % 3 == 0),
+            eta12_err: Some(pick()).filter(|_| flags.is_multiple_of(3)),
             eta32_err: Some(pick()).filter(|_| flags % 7 < 3),
             fabric: [pick(), pick(), pick(), pick(), pick(), pick()],
-            only_totals: flags % 5 == 0,
+            only_totals: flags.is_multiple_of(5),
         }
     }
 

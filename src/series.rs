@@ -93,6 +93,7 @@ impl Point {
         let values = self.values();
         // x − x is 0 for a finite x and NaN otherwise: one sum rather than a branch a value
         // (this runs for every point a model makes).
+        #[allow(clippy::eq_op)]
         let probe: f64 = values.iter().map(|v| v.map_or(0.0, |x| x - x)).sum();
         if probe == 0.0 {
             return None;
