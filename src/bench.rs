@@ -207,6 +207,8 @@ pub struct DemRow {
     /// CPU milliseconds per step in each phase (median run).
     pub phases: Phases,
     pub iterations_per_solve: f64,
+    /// Iterations per predictor and per corrector solve.
+    pub iterations_split: (f64, f64),
     pub analyses: u64,
     pub reuses: u64,
     pub factor_nonzeros: usize,
@@ -297,12 +299,17 @@ pub fn tiled(s: &ShearedState) -> Result<ShearedState, String> {
         .warm
         .as_ref()
         .map(|w| (0..8).flat_map(|_| w.iter().copied()).collect());
+    let warm_change = state
+        .warm_change
+        .as_ref()
+        .map(|(dt, w)| (*dt, (0..8).flat_map(|_| w.iter().copied()).collect()));
     let tiled_state = SimulationState {
         particles: 8 * n,
         positions: positions.iter().map(|x| [x.x, x.y, x.z]).collect(),
         shift: [big.shift.x, big.shift.y, big.shift.z],
         pairs,
         warm,
+        warm_change,
         ..state
     };
     let mut sim = Simulation::new(
@@ -493,6 +500,10 @@ pub fn dem_rows(
                 cpu_ms_per_step: per_step(*cpu, steps),
                 phases,
                 iterations_per_solve: tm.solver.iterations as f64 / tm.solver.solves.max(1) as f64,
+                iterations_split: (
+                    tm.solver.predictor.1 as f64 / tm.solver.predictor.0.max(1) as f64,
+                    tm.solver.corrector.1 as f64 / tm.solver.corrector.0.max(1) as f64,
+                ),
                 analyses: tm.solver.analyses,
                 reuses: tm.solver.reuses,
                 factor_nonzeros: *nnz,
@@ -543,7 +554,14 @@ fn solver_name(s: &crate::dem::resistance::LinearSolver) -> String {
             rel_tol,
             preconditioner,
         } => {
-            let tol = rel_tol.map_or("(step rule)".to_string(), |t| format!("{t:.0e}"));
+            // The bench's rows run at max_displacement 1e-3.
+            let tol = rel_tol.map_or(
+                format!(
+                    "{:.0e} (step rule)",
+                    crate::dem::resistance::step_tolerance(1e-3)
+                ),
+                |t| format!("{t:.0e}"),
+            );
             match preconditioner {
                 Preconditioner::BlockJacobi => format!("PCG {tol}"),
                 Preconditioner::Ssor { omega } => format!("SSOR({omega}) PCG {tol}"),
@@ -577,7 +595,7 @@ pub fn format_state(s: &ShearedState) -> String {
 
 /// Header of the DEM table.
 pub fn dem_table_header() -> String {
-    "| N | solver | threads | steps/strain | wall ms/step median (min–max) | CPU ms/step | wall s per strain | CPU s per strain | neighbours | assembly | factorisation | solve | contacts | stress | other | iter./solve | analyses/reuses | factor nnz | η12 end | Δη12 vs Cholesky | peak RSS MB | load |\n\
+    "| N | solver | threads | steps/strain | wall ms/step median (min–max) | CPU ms/step | wall s per strain | CPU s per strain | neighbours | assembly | factorisation | solve | contacts | stress | other | iter./solve (predictor/corrector) | analyses/reuses | factor nnz | η12 end | Δη12 vs Cholesky | peak RSS MB | load |\n\
      |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
         .to_string()
 }
@@ -605,7 +623,10 @@ pub fn format_dem_row(r: &DemRow) -> String {
         p.stress,
         p.other,
         if r.iterations_per_solve > 0.0 {
-            format!("{:.1}", r.iterations_per_solve)
+            format!(
+                "{:.1} ({:.1}/{:.1})",
+                r.iterations_per_solve, r.iterations_split.0, r.iterations_split.1
+            )
         } else {
             "—".into()
         },

@@ -17,6 +17,7 @@ pub fn parse_dem_bench(
         .iter()
         .map(|s| match s.split_once(':') {
             None if s == "cholesky" => Ok(LinearSolver::Cholesky),
+            None if s == "default" => Ok(LinearSolver::PCG),
             Some(("pcg", tol)) => match tol.parse::<f64>() {
                 Ok(t) if t > 0.0 && t < 1.0 => Ok(LinearSolver::Pcg {
                     rel_tol: Some(t),
@@ -41,7 +42,7 @@ pub fn parse_dem_bench(
                 }
             }
             _ => Err(format!(
-                "--solvers: {s}: expected cholesky, pcg:RTOL or ssor:RTOL[:OMEGA]"
+                "--solvers: {s}: expected cholesky, default, pcg:RTOL or ssor:RTOL[:OMEGA]"
             )),
         })
         .collect::<Result<Vec<_>, _>>()?;

@@ -419,8 +419,9 @@ enum BenchTarget {
         /// Repetitions of each measurement from the same state (median reported).
         #[arg(long, default_value_t = 3)]
         repeat: usize,
-        /// Solvers: `cholesky`, `pcg:RTOL` (block-Jacobi), `ssor:RTOL[:OMEGA]` (block SSOR,
-        /// ω = 1 by default), comma separated.
+        /// Solvers: `cholesky`, `default` (the default solver and its step rule),
+        /// `pcg:RTOL` (block-Jacobi), `ssor:RTOL[:OMEGA]` (block SSOR, ω = 1 by default),
+        /// comma separated.
         #[arg(
             long,
             value_delimiter = ',',

@@ -142,12 +142,22 @@ impl LinearSolver {
 }
 
 /// The conjugate gradient's relative residual tied to the accuracy of the time step:
-/// (disp_max)², clamped to [1e-12, 1e-4]. The predictor–corrector's error is second order
-/// in the step (∝ disp_max²), while a relative residual ε changes the velocities by a few ε
-/// (measured against Cholesky: 2–5 ε) and the trajectory by O(ε): with ε = disp_max² the
-/// solver's error stays a fixed small fraction of the step error as disp_max is refined.
-/// At the default disp_max = 1e-3 this is 1e-6 (docs/dem-engine.md, "Linear solver", for the figures).
+/// 10 (disp_max)², clamped to [1e-12, 1e-4]. The predictor–corrector's error is second
+/// order in the step (∝ disp_max²), while a relative residual ε moves η12 by ≈ 0.07 ε
+/// (measured against Cholesky at N = 2000 over 0.01 strain: 4.1e-8, 6.6e-7, 7.2e-6 at
+/// ε = 1e-6, 1e-5, 1e-4, against a time-step error of 5.3e-6): with ε ∝ disp_max² the
+/// solver's error stays a fixed fraction (≈ 1/8) of the step error as disp_max is refined.
+/// At the default disp_max = 1e-3 this is 1e-5 (docs/dem-engine.md, "Linear solver", for
+/// the figures; it was disp_max², 1e-6, until issue 14 part 4).
 pub fn step_tolerance(disp_max: f64) -> f64 {
+    (10.0 * disp_max * disp_max).clamp(1e-12, 1e-4)
+}
+
+/// The tolerance of `compat: "lfdem"`: disp_max², clamped to [1e-12, 1e-4] (1e-6 at the
+/// default step), the rule before issue 14 part 4. Compatibility mode is for following
+/// LF_DEM (a direct solver) to its printed digits, parts of η to 1e-6 of η; it keeps the
+/// tighter residual rather than spend that margin.
+pub fn compat_tolerance(disp_max: f64) -> f64 {
     (disp_max * disp_max).clamp(1e-12, 1e-4)
 }
 

@@ -22,7 +22,7 @@ use super::lubrication::{CoefficientTable, CompactPair, GapFactors, compact_pair
 use super::resistance::{
     ContactDamping, Hydrodynamics, LinearSolver, PairGeometry, ResistanceMatrix, strain_forces,
 };
-use super::solver::{Solver, SolverCounters};
+use super::solver::{Role, Solver, SolverCounters};
 use super::stiffness::StiffnessTuning;
 use super::stress::{RotationalStresslet, lubrication_stresslets, solvent};
 
@@ -76,6 +76,10 @@ impl Numerics {
             dashpot_rhs: DashpotRhs::LfDem,
             crossing: CrossingVelocity::LfDem,
             pair_list: PairList::LfDem,
+            solver: LinearSolver::Pcg {
+                rel_tol: Some(super::resistance::compat_tolerance(disp_max)),
+                preconditioner: super::resistance::Preconditioner::DEFAULT,
+            },
             ..Numerics::default()
         }
     }
@@ -268,6 +272,9 @@ pub struct Simulation {
     /// The last corrector velocities, the conjugate gradient's initial guess for the next
     /// predictor solve (part of the state: a resumed run needs it to repeat the same bits).
     warm: Option<Velocities>,
+    /// The last step's dt and corrector-minus-predictor velocities u⁺ − u⁻, from which the
+    /// next corrector's initial guess is extrapolated ([`corrector_guess`]; state, like `warm`).
+    warm_change: Option<(f64, Velocities)>,
     pub timings: StepTimings,
 }
 
@@ -311,6 +318,9 @@ pub struct SimulationState {
     pub last_output: f64,
     /// The conjugate gradient's warm start (last corrector velocities, 6 per particle).
     pub warm: Option<Vec<[f64; 6]>>,
+    /// The last step's dt and u⁺ − u⁻ (the corrector's extrapolated initial guess).
+    #[serde(default)]
+    pub warm_change: Option<(f64, Vec<[f64; 6]>)>,
 }
 
 /// Non-affine (u, ω) per particle.
@@ -356,6 +366,7 @@ impl Simulation {
             spare_matrix: ResistanceMatrix::default(),
             verlet: VerletList::default(),
             warm: None,
+            warm_change: None,
             timings: StepTimings::default(),
         };
         // The first pair update, with dt = 0: creates contacts without stretching them.
@@ -433,6 +444,7 @@ impl Simulation {
         self.solver = Solver::new(numerics.solver, numerics.disp_max);
         self.solver.set_task_sizes(self.tasks);
         self.warm = None;
+        self.warm_change = None;
     }
 
     /// Split the parallel loops of the steps to come (assembly, pair loops, solver) into
@@ -459,6 +471,7 @@ impl Simulation {
 
     pub fn set_warm_start(&mut self, warm: Option<Vec<Vector6<f64>>>) {
         self.warm = warm;
+        self.warm_change = None;
     }
 
     /// Start the timings (and solver counters) of [`StepTimings`] afresh.
@@ -528,6 +541,14 @@ impl Simulation {
                     .map(|v| [v[0], v[1], v[2], v[3], v[4], v[5]])
                     .collect()
             }),
+            warm_change: self.warm_change.as_ref().map(|(dt, w)| {
+                (
+                    *dt,
+                    w.iter()
+                        .map(|v| [v[0], v[1], v[2], v[3], v[4], v[5]])
+                        .collect(),
+                )
+            }),
         }
     }
 
@@ -542,6 +563,12 @@ impl Simulation {
         }
         if let Some(w) = state.warm.as_ref().filter(|w| w.len() != n) {
             return Err(format!("checkpoint warm start of {} particles", w.len()));
+        }
+        if let Some((_, w)) = state.warm_change.as_ref().filter(|(_, w)| w.len() != n) {
+            return Err(format!(
+                "checkpoint corrector change of {} particles",
+                w.len()
+            ));
         }
         if let Some(p) = state.pairs.iter().find(|p| p.i >= n || p.j >= n) {
             return Err(format!("checkpoint pair ({}, {}) out of range", p.i, p.j));
@@ -577,6 +604,12 @@ impl Simulation {
             .warm
             .as_ref()
             .map(|w| w.iter().map(|v| Vector6::from_column_slice(v)).collect());
+        self.warm_change = state.warm_change.as_ref().map(|(dt, w)| {
+            (
+                *dt,
+                w.iter().map(|v| Vector6::from_column_slice(v)).collect(),
+            )
+        });
         Ok(())
     }
 
@@ -859,6 +892,7 @@ impl Simulation {
         &mut self,
         geometry: &[Geometry],
         warm: Option<&Velocities>,
+        role: Role,
     ) -> Result<(Velocities, Vec<PairGeometry>, ResistanceMatrix), SimulationError> {
         let t = cpu_time::ProcessTime::now();
         let pair_geometry = self.pair_geometry(geometry);
@@ -876,7 +910,7 @@ impl Simulation {
         let failed = |source| SimulationError::Solve { strain, source };
         self.solver.prepare(&m).map_err(failed)?;
         let t = self.lap(t, |s| &mut s.factorisation);
-        self.solver.solve(&m, &f, &mut u).map_err(failed)?;
+        self.solver.solve(&m, &f, &mut u, role).map_err(failed)?;
         self.lap(t, |s| &mut s.solve);
         Ok((u, pair_geometry, m))
     }
@@ -967,7 +1001,7 @@ impl Simulation {
     ) -> Result<Velocities, SimulationError> {
         let mut u = vec![Vector6::zeros(); f.len()];
         self.solver
-            .solve(m, f, &mut u)
+            .solve(m, f, &mut u, Role::Group)
             .map_err(|source| SimulationError::Solve {
                 strain: self.strain,
                 source,
@@ -1081,11 +1115,11 @@ impl Simulation {
         let start = self.positions.clone();
         let geometry = self.geometries(&start);
         self.lap(t_step, |s| &mut s.neighbours);
-        let warm = match self.numerics.solver {
-            LinearSolver::Pcg { .. } => self.warm.take(),
-            LinearSolver::Cholesky => None,
+        let (warm, change) = match self.numerics.solver {
+            LinearSolver::Pcg { .. } => (self.warm.take(), self.warm_change.take()),
+            LinearSolver::Cholesky => (None, None),
         };
-        let (u_minus, pair_geometry, m) = self.solve(&geometry, warm.as_ref())?;
+        let (u_minus, pair_geometry, m) = self.solve(&geometry, warm.as_ref(), Role::Predictor)?;
         let observation = if observe {
             let t = cpu_time::ProcessTime::now();
             let o = self.observe(&start, &geometry, &pair_geometry, &m, &u_minus)?;
@@ -1146,7 +1180,8 @@ impl Simulation {
         let t = self.lap(t, |s| &mut s.contacts);
         let predicted_geometry = self.geometries(&predicted);
         self.lap(t, |s| &mut s.neighbours);
-        let (u_plus, _, m) = self.solve(&predicted_geometry, Some(&u_minus))?;
+        let guess = corrector_guess(&u_minus, dt, change.as_ref());
+        let (u_plus, _, m) = self.solve(&predicted_geometry, Some(&guess), Role::Corrector)?;
         self.spare_matrix = m;
         let velocity: Vec<Vector3<f64>> = (0..start.len())
             .map(|k| 0.5 * (velocity_minus[k] + part(&u_plus[k], 0) + self.affine(&raw[k])))
@@ -1188,6 +1223,10 @@ impl Simulation {
         self.steps += 1;
         self.search_pairs();
         self.lap(t, |s| &mut s.neighbours);
+        if let LinearSolver::Pcg { .. } = self.numerics.solver {
+            let change = u_plus.iter().zip(&u_minus).map(|(p, m)| p - m).collect();
+            self.warm_change = Some((dt, change));
+        }
         self.warm = Some(u_plus);
         self.timings.steps += 1;
         self.timings.total += t_step.elapsed();
@@ -1258,6 +1297,26 @@ impl Simulation {
                     <= self.contact_law.mu * load * (1.0 + 1e-9) + 1e-12
             }
         })
+    }
+}
+
+/// The corrector's initial guess: the predictor's solution u⁻ plus the last step's
+/// corrector-minus-predictor change scaled to this step, u⁻ + (u⁺ − u⁻)_last · dt/dt_last
+/// (the change is O(dt) and varies smoothly from step to step); u⁻ alone when there is no
+/// last change (the first step, after a solver change) or when dt grew by more than half
+/// (the step after an output's short step). Measured: 22.9 → 19.0 iterations per solve at
+/// N = 2000, rtol 1e-6 (docs/dem-engine.md, "Linear solver").
+fn corrector_guess(
+    u_minus: &Velocities,
+    dt: f64,
+    change: Option<&(f64, Velocities)>,
+) -> Velocities {
+    match change {
+        Some((dt_last, c)) if *dt_last > 0.0 && dt <= 1.5 * dt_last && c.len() == u_minus.len() => {
+            let rho = dt / dt_last;
+            u_minus.iter().zip(c).map(|(u, c)| u + c * rho).collect()
+        }
+        _ => u_minus.clone(),
     }
 }
 
@@ -1715,6 +1774,83 @@ mod threads {
     use crate::dem::packing::generate;
 
     /// Positions, stress and velocities-derived outputs of a short dense run, as bits.
+    /// A φ = 0.55 packing of `n` sheared `strain` with the default numerics.
+    fn sheared_default(n: usize, strain: f64) -> Simulation {
+        let p = generate(n, 1.4, 0.55, 3).unwrap();
+        let mut sim = Simulation::new(
+            p.radii,
+            p.positions,
+            p.cell,
+            Hydrodynamics::default(),
+            PAPER_CONTACTS,
+            Numerics::default(),
+        )
+        .unwrap();
+        sim.advance_to(strain).unwrap();
+        sim
+    }
+
+    fn position_bits(sim: &Simulation) -> Vec<u64> {
+        sim.positions
+            .iter()
+            .flat_map(|x| x.iter().map(|c| c.to_bits()))
+            .collect()
+    }
+
+    #[test]
+    fn a_restored_state_goes_on_bit_for_bit_with_the_correctors_extrapolation() {
+        // The corrector's initial guess is extrapolated from the last step's u⁺ − u⁻: that
+        // is state. A simulation restored from `state()` repeats the uninterrupted steps to
+        // the bit; one that lost the extrapolation (only the warm start kept) does not, so
+        // the checkpoint must carry it (and this test would see it missing).
+        let mut sim = sheared_default(150, 0.03);
+        let state = sim.state();
+        assert!(state.warm_change.is_some(), "a PCG run keeps the change");
+        let mut restored = sim.clone();
+        restored.restore(&state).unwrap();
+        let mut without = sim.clone();
+        let mut lost = state.clone();
+        lost.warm_change = None;
+        without.restore(&lost).unwrap();
+        for s in [&mut sim, &mut restored, &mut without] {
+            s.advance_to(0.035).unwrap();
+        }
+        assert_eq!(position_bits(&sim), position_bits(&restored));
+        assert_ne!(position_bits(&sim), position_bits(&without));
+        // Within the solver's tolerance all the same.
+        for (a, b) in sim.positions.iter().zip(&without.positions) {
+            assert!((a - b).norm() < 1e-6, "{a} against {b}");
+        }
+    }
+
+    #[test]
+    fn the_extrapolated_guess_saves_corrector_iterations() {
+        // Measured at N = 2000 (docs/dem-engine.md): 28.9 → 21.0 corrector iterations per
+        // solve at rtol 1e-6. Here: the same steps with the extrapolation dropped before
+        // every step need more corrector iterations.
+        let mut with = sheared_default(150, 0.03);
+        let mut without = with.clone();
+        with.reset_timings();
+        without.reset_timings();
+        while with.strain < 0.04 - 1e-8 {
+            with.step(0.04 - with.strain, false).unwrap();
+        }
+        while without.strain < 0.04 - 1e-8 {
+            without.warm_change = None;
+            without.step(0.04 - without.strain, false).unwrap();
+        }
+        let per_solve = |s: &Simulation| {
+            let (solves, iterations) = s.timings.solver.corrector;
+            iterations as f64 / solves as f64
+        };
+        assert!(
+            per_solve(&with) < 0.9 * per_solve(&without),
+            "corrector iterations per solve {} with, {} without the extrapolation",
+            per_solve(&with),
+            per_solve(&without)
+        );
+    }
+
     fn run_bits(threads: usize, solver: LinearSolver) -> Vec<u64> {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)

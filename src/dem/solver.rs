@@ -12,11 +12,24 @@ use super::resistance::{LinearSolver, Preconditioner, ResistanceMatrix, step_tol
 /// hundred iterations at N = 2000 in a dense sheared state).
 pub const MAX_ITERATIONS: usize = 100_000;
 
+/// Which solve of a step a right-hand side is: the predictor's (warm-started from the last
+/// step), the corrector's (warm-started from the predictor's solution) or a force group of
+/// the stress (from zero).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    Predictor,
+    Corrector,
+    Group,
+}
+
 /// Counters of the solver, for reports.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SolverCounters {
     pub solves: u64,
     pub iterations: u64,
+    /// Predictor and corrector solves and their iterations.
+    pub predictor: (u64, u64),
+    pub corrector: (u64, u64),
     /// Cholesky: symbolic analyses done, and factorisations that reused one.
     pub analyses: u64,
     pub reuses: u64,
@@ -94,6 +107,7 @@ impl Solver {
         m: &ResistanceMatrix,
         f: &[Vector6<f64>],
         u: &mut [Vector6<f64>],
+        role: Role,
     ) -> Result<(), SolveError> {
         self.counters.solves += 1;
         match self.kind {
@@ -127,6 +141,17 @@ impl Solver {
                     )?,
                 };
                 self.counters.iterations += it as u64;
+                match role {
+                    Role::Predictor => {
+                        self.counters.predictor.0 += 1;
+                        self.counters.predictor.1 += it as u64;
+                    }
+                    Role::Corrector => {
+                        self.counters.corrector.0 += 1;
+                        self.counters.corrector.1 += it as u64;
+                    }
+                    Role::Group => {}
+                }
                 Ok(())
             }
         }

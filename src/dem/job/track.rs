@@ -26,7 +26,8 @@ use crate::job::plan::{DemPlan, Packing, Track};
 use crate::model::tensor::{shear_frame_deg, sym_to_vec6};
 
 /// Version of the checkpoint encoding; a checkpoint of another version is not used.
-const CHECKPOINT_FORMAT: u32 = 2;
+/// 3: the simulation state holds the corrector's extrapolation (`warm_change`).
+const CHECKPOINT_FORMAT: u32 = 3;
 
 /// What one replica gives at one output: the viscosities, their hydrodynamic and contact
 /// parts, ξ and the fabric, in the shear frame of the track's flow.
