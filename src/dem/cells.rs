@@ -249,6 +249,21 @@ impl VerletList {
         range: f64,
         skin: f64,
     ) -> Vec<Neighbour> {
+        let mut out = Vec::new();
+        self.for_each_within(b, positions, range, skin, |nb| out.push(nb));
+        out
+    }
+
+    /// [`Self::within`] without collecting: `found` is called with each pair closer than
+    /// `range`, in the order of the list.
+    pub fn for_each_within(
+        &mut self,
+        b: &LeesEdwardsBox,
+        positions: &[Vector3<f64>],
+        range: f64,
+        skin: f64,
+        mut found: impl FnMut(Neighbour),
+    ) {
         if !self.holds(b, positions, range, skin) {
             self.pairs.clear();
             self.pairs.extend(
@@ -264,11 +279,10 @@ impl VerletList {
             self.skin = skin;
             self.builds += 1;
         }
-        let mut out = Vec::new();
         for &(i, j) in &self.pairs {
             let (r, k) = b.minimum_image(&(positions[j] - positions[i]));
             if r.norm() < range {
-                out.push(Neighbour {
+                found(Neighbour {
                     i,
                     j,
                     separation: r,
@@ -276,7 +290,6 @@ impl VerletList {
                 });
             }
         }
-        out
     }
 
     /// Whether the list still holds every pair within `range`.

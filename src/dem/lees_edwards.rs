@@ -16,7 +16,12 @@ pub struct LeesEdwardsBox {
 }
 
 /// Wrap a coordinate into [0, l); `rem_euclid` can return l itself for tiny negatives.
+/// A coordinate already inside is returned as it is (what `rem_euclid` gives for it, exact,
+/// without its libm `fmod`: most coordinates of a step are inside).
 fn wrap(x: f64, l: f64) -> f64 {
+    if (0.0..l).contains(&x) {
+        return x;
+    }
     let w = x.rem_euclid(l);
     if w >= l { 0.0 } else { w }
 }

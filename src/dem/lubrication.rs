@@ -229,7 +229,7 @@ impl BlockCoefficients {
 
     /// Add the block to the dense 6×6 block `m` (the diagonal blocks of R are sums of the
     /// pairs' ii and jj blocks with different normals, stored dense).
-    #[inline]
+    #[inline(always)]
     pub fn add_to(&self, n: &[f64; 3], m: &mut Matrix6<f64>) {
         let (a_b, b, c, d, e) = (
             self.squeeze - self.shear,
@@ -372,6 +372,24 @@ impl CoefficientTable {
             classes: distinct.len(),
             class,
             table,
+        }
+    }
+
+    /// `f` of the coefficients of particles i and j (ordered i → j) of `radii`, the radii
+    /// the table was built from: [`Self::get`] without copying the table's entry.
+    #[inline]
+    pub fn with<R>(
+        &self,
+        radii: &[f64],
+        i: usize,
+        j: usize,
+        f: impl FnOnce(&PairCoefficients) -> R,
+    ) -> R {
+        let (ci, cj) = (self.class[i], self.class[j]);
+        if ci == u8::MAX || cj == u8::MAX {
+            f(&PairCoefficients::new(radii[i], radii[j]))
+        } else {
+            f(&self.table[ci as usize * self.classes + cj as usize])
         }
     }
 

@@ -29,7 +29,7 @@ use super::linalg::SolveError;
 use super::linalg::{self, BlockRows, CgWorkspace, Operator, RowBlock, TaskSizes};
 use super::lubrication::{
     BlockCoefficients, CoefficientTable, CompactPair, GapFactors, II, IJ, JI, JJ, LubricationModel,
-    compact_pair_resistance,
+    PairCoefficients, compact_pair_resistance,
 };
 
 /// How a pair in contact resists relative motion (§3, dashpots).
@@ -248,8 +248,38 @@ impl ResistanceMatrix {
         h: &Hydrodynamics,
         tasks: TaskSizes,
     ) {
-        let n = radii.len();
         let table = CoefficientTable::new(radii);
+        self.assemble_pass(radii, pairs, h, &table, tasks, None, |_, _| {});
+    }
+
+    /// The whole assembly of a time step (the time step's path): one pass over the pairs
+    /// in pair order computes each in-range pair's compact blocks, sums the strain forces
+    /// R_FE:E∞ ([`strain_forces`]) into `out` when `strain = Some((E∞, out))` (`out` resized
+    /// to the particles), and calls `visit(k, blocks)` for every pair k with its blocks
+    /// (`None` out of range), so that the right-hand side's dashpots use the blocks the
+    /// matrix has; then one pass over the rows gathers each diagonal block (the drag plus
+    /// its pairs' ii or jj blocks, in pair order) and each row's entries, in the order the
+    /// product reads them. `table` must be the table of `radii`.
+    ///
+    /// Every sum runs in pair order, as the separate passes did: the same bits. Gathering by
+    /// rows (rather than scattering each pair into the diagonal blocks and rows of its two
+    /// particles) was measured faster: the scatter's read–modify–write of 288-byte
+    /// diagonal blocks in pair order missed the cache. With more pairs than one task of
+    /// `tasks.pairs` and more than one thread the pairs' blocks are computed in parallel
+    /// first, and the row passes split by rows: the same bits on any number of threads.
+    /// Nothing is allocated once the matrix has held a system of this size.
+    #[allow(clippy::too_many_arguments)]
+    pub fn assemble_pass(
+        &mut self,
+        radii: &[f64],
+        pairs: &[PairGeometry],
+        h: &Hydrodynamics,
+        table: &CoefficientTable,
+        tasks: TaskSizes,
+        strain: Option<(&Matrix3<f64>, &mut Vec<Vector6<f64>>)>,
+        mut visit: impl FnMut(usize, Option<&CompactPair>),
+    ) {
+        let n = radii.len();
         let ResistanceMatrix {
             diagonal,
             pairs: blocks,
@@ -265,18 +295,63 @@ impl ResistanceMatrix {
             source,
             fill,
         } = scratch;
+        // The dashpots' factors do not depend on the overlap.
+        let contact_factors = h.factors(0.0).expect("contacts are in range");
+        let factors = |gap: f64| {
+            if gap <= 0.0 {
+                contact_factors
+            } else {
+                GapFactors::new(gap, h.regularisation)
+            }
+        };
         kept.clear();
         kept.extend((0..pairs.len()).filter(|&k| h.in_range(pairs[k].reduced_gap)));
-        // The pair blocks in parallel (order kept).
-        kept.par_iter()
-            .with_min_len(tasks.pairs)
-            .map(|&k| {
-                let p = &pairs[k];
-                let gap = h.factors(p.reduced_gap).expect("in range");
-                let c = table.get(radii, p.i, p.j);
-                compact_pair_resistance(&c, &p.normal, gap, h.model)
-            })
-            .collect_into_vec(compact);
+        let parallel = kept.len() > tasks.pairs && rayon::current_num_threads() > 1;
+        if parallel {
+            kept.par_iter()
+                .with_min_len(tasks.pairs)
+                .map(|&k| {
+                    let p = &pairs[k];
+                    table.with(radii, p.i, p.j, |c| {
+                        compact_pair_resistance(c, &p.normal, factors(p.reduced_gap), h.model)
+                    })
+                })
+                .collect_into_vec(compact);
+        } else {
+            compact.clear();
+        }
+        let (e_inf, mut strain_out) = match strain {
+            Some((e, out)) => {
+                out.clear();
+                out.resize(n, Vector6::zeros());
+                (Some(e), Some(out))
+            }
+            None => (None, None),
+        };
+        let mut next = 0usize;
+        for (k, p) in pairs.iter().enumerate() {
+            if !h.in_range(p.reduced_gap) {
+                visit(k, None);
+                continue;
+            }
+            let gap = factors(p.reduced_gap);
+            let pair_strain = table.with(radii, p.i, p.j, |c| {
+                if !parallel {
+                    compact.push(compact_pair_resistance(c, &p.normal, gap, h.model));
+                }
+                // Only lubricated pairs carry strain terms; contacts use dashpots (§2.1).
+                match e_inf {
+                    Some(e) if p.reduced_gap > 0.0 => Some(strain_terms(c, &p.normal, gap, h, e)),
+                    _ => None,
+                }
+            });
+            if let (Some([ti, tj]), Some(out)) = (pair_strain, strain_out.as_deref_mut()) {
+                out[p.i] += ti;
+                out[p.j] += tj;
+            }
+            visit(k, Some(&compact[next]));
+            next += 1;
+        }
         blocks.clear();
         blocks.extend(kept.iter().zip(compact.iter()).map(|(&k, c)| PairBlock {
             i: pairs[k].i,
@@ -287,19 +362,25 @@ impl ResistanceMatrix {
         row_structure(n, blocks, row_ptr, source, fill);
         // Each diagonal block: the drag plus the pairs' ii (or jj) blocks, in pair order.
         let (row_ptr, source, compact) = (&*row_ptr, &*source, &*compact);
-        (0..n)
-            .into_par_iter()
-            .with_min_len(tasks.rows)
-            .map(|k| {
-                let mut d = drag(radii[k]);
-                for &s in &source[row_ptr[k]..row_ptr[k + 1]] {
-                    let c = &compact[s as usize / 2];
-                    let b = if s % 2 == 0 { &c.ii } else { &c.jj };
-                    b.add_to(&c.normal, &mut d);
-                }
-                d
-            })
-            .collect_into_vec(diagonal);
+        let diagonal_block = |k: usize| {
+            let mut d = drag(radii[k]);
+            for &s in &source[row_ptr[k]..row_ptr[k + 1]] {
+                let c = &compact[s as usize / 2];
+                let b = if s % 2 == 0 { &c.ii } else { &c.jj };
+                b.add_to(&c.normal, &mut d);
+            }
+            d
+        };
+        if parallel || n > tasks.rows {
+            (0..n)
+                .into_par_iter()
+                .with_min_len(tasks.rows)
+                .map(diagonal_block)
+                .collect_into_vec(diagonal);
+        } else {
+            diagonal.clear();
+            diagonal.extend((0..n).map(diagonal_block));
+        }
         fill_rows(blocks, source, rows, tasks.light);
     }
 
@@ -405,8 +486,41 @@ impl Operator for ResistanceMatrix {
     }
 }
 
+/// A lubricated pair's strain forces and torques R_FE:E∞ on i and on j (§2.4).
+#[inline]
+fn strain_terms(
+    c: &PairCoefficients,
+    n: &Vector3<f64>,
+    gap: GapFactors,
+    h: &Hydrodynamics,
+    e_inf: &Matrix3<f64>,
+) -> [Vector6<f64>; 2] {
+    let en = e_inf * n;
+    let e = n.dot(&en);
+    let (kappa, ell) = (gap.squeeze, gap.shear);
+    let squeeze_i = (c.xg[II] + c.xg[JI]) * kappa * e;
+    let squeeze_j = (c.xg[IJ] + c.xg[JJ]) * kappa * e;
+    let mut fi = n * squeeze_i;
+    let mut fj = n * squeeze_j;
+    let mut ti = Vector3::zeros();
+    let mut tj = Vector3::zeros();
+    if h.model == LubricationModel::Full {
+        let tangential = en - n * e;
+        fi += tangential * (2.0 * (c.yg[II] + c.yg[JI]) * ell);
+        fj += tangential * (2.0 * (c.yg[IJ] + c.yg[JJ]) * ell);
+        let twist = n.cross(&en);
+        ti = twist * (2.0 * (c.yh[II] + c.yh[JI]) * ell);
+        tj = twist * (2.0 * (c.yh[IJ] + c.yh[JJ]) * ell);
+    }
+    [
+        Vector6::new(fi.x, fi.y, fi.z, ti.x, ti.y, ti.z),
+        Vector6::new(fj.x, fj.y, fj.z, tj.x, tj.y, tj.z),
+    ]
+}
+
 /// Lubrication forces and torques due to the imposed strain rate E∞ (§2.4), R_FE:E∞.
-/// The pairs' terms are computed in parallel and summed in pair order.
+/// The pairs' terms are computed in parallel and summed in pair order (the time step sums
+/// them in its assembly pass, [`ResistanceMatrix::assemble_pass`], with the same bits).
 pub fn strain_forces(
     radii: &[f64],
     pairs: &[PairGeometry],
@@ -424,29 +538,9 @@ pub fn strain_forces(
                 return None;
             }
             let gap = h.factors(p.reduced_gap)?;
-            let c = table.get(radii, p.i, p.j);
-            let n = p.normal;
-            let en = e_inf * n;
-            let e = n.dot(&en);
-            let (kappa, ell) = (gap.squeeze, gap.shear);
-            let squeeze_i = (c.xg[II] + c.xg[JI]) * kappa * e;
-            let squeeze_j = (c.xg[IJ] + c.xg[JJ]) * kappa * e;
-            let mut fi = n * squeeze_i;
-            let mut fj = n * squeeze_j;
-            let mut ti = Vector3::zeros();
-            let mut tj = Vector3::zeros();
-            if h.model == LubricationModel::Full {
-                let tangential = en - n * e;
-                fi += tangential * (2.0 * (c.yg[II] + c.yg[JI]) * ell);
-                fj += tangential * (2.0 * (c.yg[IJ] + c.yg[JJ]) * ell);
-                let twist = n.cross(&en);
-                ti = twist * (2.0 * (c.yh[II] + c.yh[JI]) * ell);
-                tj = twist * (2.0 * (c.yh[IJ] + c.yh[JJ]) * ell);
-            }
-            Some([
-                Vector6::new(fi.x, fi.y, fi.z, ti.x, ti.y, ti.z),
-                Vector6::new(fj.x, fj.y, fj.z, tj.x, tj.y, tj.z),
-            ])
+            Some(table.with(radii, p.i, p.j, |c| {
+                strain_terms(c, &p.normal, gap, h, e_inf)
+            }))
         })
         .collect();
     let mut out = vec![Vector6::zeros(); radii.len()];
@@ -543,6 +637,157 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Pairs of a dense packing, squeezed so that some overlap (contacts) and some lie
+    /// beyond the lubrication range, in a scrambled order with some pairs as (j, i).
+    fn mixed_pairs(n: usize, seed: u64) -> (Vec<f64>, Vec<PairGeometry>) {
+        let p = generate(n, 1.4, 0.5, seed).unwrap();
+        let mut pairs: Vec<PairGeometry> = neighbours(&p.cell, &p.positions, 3.5)
+            .into_iter()
+            .enumerate()
+            .map(|(k, nb)| {
+                let mean = 0.5 * (p.radii[nb.i] + p.radii[nb.j]);
+                let r = nb.separation.norm();
+                let (i, j, normal) = if k % 3 == 0 {
+                    (nb.j, nb.i, -nb.separation / r)
+                } else {
+                    (nb.i, nb.j, nb.separation / r)
+                };
+                PairGeometry {
+                    i,
+                    j,
+                    normal,
+                    reduced_gap: r / mean - 2.0 - 0.02,
+                }
+            })
+            .collect();
+        let len = pairs.len();
+        for k in 0..len {
+            pairs.swap(k, (k * 7919 + 13) % len);
+        }
+        (p.radii, pairs)
+    }
+
+    #[test]
+    fn the_one_pass_assembly_is_the_sum_of_the_dense_pair_resistances() {
+        // A second method: every in-range pair's dense 12 × 12 resistance
+        // (`pair_resistance`, or the dashpot's for contacts) and the drag summed into a dense
+        // 6N matrix; the strain forces against `strain_forces` (bit for bit: the same terms
+        // in the same order); `visit` sees every pair once, in order, with its blocks.
+        use crate::dem::lubrication::pair_resistance;
+        let (radii, pairs) = mixed_pairs(150, 9);
+        let h = Hydrodynamics::default();
+        assert!(pairs.iter().any(|p| p.reduced_gap <= 0.0), "contacts");
+        assert!(
+            pairs.iter().any(|p| !h.in_range(p.reduced_gap)),
+            "out of range"
+        );
+        let mut e_inf = Matrix3::zeros();
+        e_inf[(0, 1)] = 0.5;
+        e_inf[(1, 0)] = 0.5;
+        e_inf[(2, 1)] = 0.2;
+        e_inf[(1, 2)] = 0.2;
+        let table = CoefficientTable::new(&radii);
+        let n = radii.len();
+        let mut want = nalgebra::DMatrix::<f64>::zeros(6 * n, 6 * n);
+        for (k, a) in radii.iter().enumerate() {
+            want.view_mut((6 * k, 6 * k), (6, 6)).copy_from(&drag(*a));
+        }
+        for p in &pairs {
+            let Some(gap) = h.factors(p.reduced_gap) else {
+                continue;
+            };
+            let r = pair_resistance(&table.get(&radii, p.i, p.j), &p.normal, gap, h.model);
+            for (a, x) in [(0, p.i), (1, p.j)] {
+                for (b, y) in [(0, p.i), (1, p.j)] {
+                    let mut v = want.view_mut((6 * x, 6 * y), (6, 6));
+                    v += r.fixed_view::<6, 6>(6 * a, 6 * b);
+                }
+            }
+        }
+        let scale = want.amax();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let mut results = Vec::new();
+        for tasks in [TaskSizes::PRODUCTION, TaskSizes::ONE_CHUNK] {
+            let mut m = ResistanceMatrix::default();
+            // Twice into the same matrix: the second assembly reuses the first's memory.
+            let (mut forces, mut seen) = (Vec::new(), Vec::new());
+            for _ in 0..2 {
+                seen.clear();
+                pool.install(|| {
+                    m.assemble_pass(
+                        &radii,
+                        &pairs,
+                        &h,
+                        &table,
+                        tasks,
+                        Some((&e_inf, &mut forces)),
+                        |k, block| seen.push((k, block.copied())),
+                    )
+                });
+            }
+            assert_eq!(seen.len(), pairs.len());
+            for (k, (index, block)) in seen.iter().enumerate() {
+                assert_eq!(*index, k);
+                let p = &pairs[k];
+                assert_eq!(block.is_some(), h.in_range(p.reduced_gap), "pair {k}");
+                if let Some(b) = block {
+                    let gap = h.factors(p.reduced_gap).unwrap();
+                    let c = table.get(&radii, p.i, p.j);
+                    assert_eq!(*b, compact_pair_resistance(&c, &p.normal, gap, h.model));
+                }
+            }
+            let mut dense = nalgebra::DMatrix::<f64>::zeros(6 * n, 6 * n);
+            for k in 0..n {
+                dense
+                    .view_mut((6 * k, 6 * k), (6, 6))
+                    .copy_from(&m.diagonal[k]);
+                let rows = m.block_rows();
+                for b in &rows.entries[rows.row_ptr[k]..rows.row_ptr[k + 1]] {
+                    let mut v = dense.view_mut((6 * k, 6 * b.col), (6, 6));
+                    v += b.block.matrix(&Vector3::from(b.normal));
+                }
+            }
+            assert!((&dense - &want).amax() <= 1e-12 * scale);
+            let reference = strain_forces(&radii, &pairs, &h, &e_inf, TaskSizes::PRODUCTION);
+            let bits = |v: &[Vector6<f64>]| -> Vec<u64> {
+                v.iter()
+                    .flat_map(|x| x.iter().map(|c| c.to_bits()))
+                    .collect()
+            };
+            assert_eq!(bits(&forces), bits(&reference));
+            let diagonal_bits: Vec<u64> = m
+                .diagonal
+                .iter()
+                .flat_map(|d| d.iter().map(|c| c.to_bits()).collect::<Vec<_>>())
+                .collect();
+            let rows = m.block_rows();
+            let row_bits: Vec<(usize, [u64; 8])> = rows
+                .entries
+                .iter()
+                .map(|b| {
+                    let c = &b.block;
+                    let v = [
+                        b.normal[0],
+                        b.normal[1],
+                        b.normal[2],
+                        c.squeeze,
+                        c.shear,
+                        c.force_spin,
+                        c.torque_velocity,
+                        c.spin,
+                    ];
+                    (b.col, v.map(f64::to_bits))
+                })
+                .collect();
+            results.push((diagonal_bits, bits(&forces), rows.row_ptr.clone(), row_bits));
+        }
+        // The parallel blocks (ONE_CHUNK on two threads) give the serial pass's bits.
+        assert_eq!(results[0], results[1]);
     }
 
     #[test]

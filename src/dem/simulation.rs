@@ -20,11 +20,11 @@ use super::lfdem::RestartContact;
 use super::linalg::{SolveError, TaskSizes};
 use super::lubrication::{CoefficientTable, CompactPair, GapFactors, compact_pair_resistance};
 use super::resistance::{
-    ContactDamping, Hydrodynamics, LinearSolver, PairGeometry, ResistanceMatrix, strain_forces,
+    ContactDamping, Hydrodynamics, LinearSolver, PairGeometry, ResistanceMatrix,
 };
 use super::solver::{Solver, SolverCounters};
 use super::stiffness::StiffnessTuning;
-use super::stress::{RotationalStresslet, lubrication_stresslets, solvent};
+use super::stress::{RotationalStresslet, lubrication_stresslets_with, solvent};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Numerics {
@@ -262,6 +262,16 @@ pub struct Simulation {
     /// The matrix of the last solve, reassembled in place by the next one (its memory is
     /// reused; its content is not state).
     spare_matrix: ResistanceMatrix,
+    /// The right-hand side's force groups of the last solve (memory reused; read by the
+    /// stress evaluation that follows a predictor solve; not state).
+    groups: ForceGroups,
+    /// The pairs' geometry at the end of the last step, for the next step's start (a
+    /// cache: used only while positions and box are those it was computed at).
+    end_geometry: Option<GeometryCache>,
+    /// Memory of the predicted geometry and of the matrix's pair geometry, reused by
+    /// every step (not state).
+    spare_geometry: Vec<Geometry>,
+    spare_pair_geometry: Vec<PairGeometry>,
     /// The candidate pairs of the neighbour search (a cache: rebuilt whenever it could miss
     /// a pair, so its content is not state).
     verlet: VerletList,
@@ -269,6 +279,43 @@ pub struct Simulation {
     /// predictor solve (part of the state: a resumed run needs it to repeat the same bits).
     warm: Option<Velocities>,
     pub timings: StepTimings,
+}
+
+/// The three force groups of a right-hand side (§6), per particle.
+#[derive(Debug, Clone, Default)]
+struct ForceGroups {
+    /// Strain forces R_FE:E∞.
+    hydro: Velocities,
+    /// Contact springs F_C.
+    springs: Velocities,
+    /// The dashpots' affine part −R_dash·𝒰∞.
+    dashpots: Velocities,
+}
+
+/// The geometry of the first `geometry.len()` pairs at `positions` in the box `cell`.
+#[derive(Debug, Clone)]
+struct GeometryCache {
+    positions: Vec<Vector3<f64>>,
+    cell: LeesEdwardsBox,
+    geometry: Vec<Geometry>,
+}
+
+impl GeometryCache {
+    /// Whether positions and box are bit for bit those of the cache.
+    fn holds(&self, positions: &[Vector3<f64>], cell: &LeesEdwardsBox) -> bool {
+        let same = |a: &Vector3<f64>, b: &Vector3<f64>| {
+            a.iter()
+                .zip(b.iter())
+                .all(|(x, y)| x.to_bits() == y.to_bits())
+        };
+        positions.len() == self.positions.len()
+            && same(&cell.lengths, &self.cell.lengths)
+            && same(&cell.shift, &self.cell.shift)
+            && positions
+                .iter()
+                .zip(&self.positions)
+                .all(|(a, b)| same(a, b))
+    }
 }
 
 /// A pair in a checkpoint.
@@ -354,6 +401,10 @@ impl Simulation {
             tasks: TaskSizes::PRODUCTION,
             coefficients,
             spare_matrix: ResistanceMatrix::default(),
+            groups: ForceGroups::default(),
+            end_geometry: None,
+            spare_geometry: Vec::new(),
+            spare_pair_geometry: Vec::new(),
             verlet: VerletList::default(),
             warm: None,
             timings: StepTimings::default(),
@@ -567,6 +618,7 @@ impl Simulation {
                 unloaded: p.unloaded,
             })
             .collect();
+        self.end_geometry = None;
         self.max_sliding = state.max_sliding;
         self.contact_law.kn = state.kn;
         self.contact_law.kt = state.kt;
@@ -640,19 +692,18 @@ impl Simulation {
         }
         let known_before = self.pairs.len();
         let mut verlet = std::mem::take(&mut self.verlet);
-        let found = verlet.within(&self.cell, &self.positions, range, VERLET_SKIN);
-        self.verlet = verlet;
-        for nb in found {
+        let mut pairs = std::mem::take(&mut self.pairs);
+        verlet.for_each_within(&self.cell, &self.positions, range, VERLET_SKIN, |nb| {
             if nb.separation.norm() >= self.cutoff(nb.i, nb.j) {
-                continue;
+                return;
             }
             let (lo, hi) = (nb.i.min(nb.j), nb.i.max(nb.j));
             let known = partners[start[lo]..start[lo + 1]].contains(&hi)
-                || self.pairs[known_before..]
+                || pairs[known_before..]
                     .iter()
                     .any(|p| (p.i, p.j) == (nb.i, nb.j));
             if !known {
-                self.pairs.push(Pair {
+                pairs.push(Pair {
                     i: nb.i,
                     j: nb.j,
                     contact: None,
@@ -661,7 +712,9 @@ impl Simulation {
                     unloaded: false,
                 });
             }
-        }
+        });
+        self.verlet = verlet;
+        self.pairs = pairs;
         // New pairs are appended as (i, j), i < j, in increasing order (LF_DEM's order, and
         // one that does not depend on when the Verlet list was built: a resumed run appends
         // them as the uninterrupted one does).
@@ -715,60 +768,87 @@ impl Simulation {
     /// Pair update at `positions`: advance each contact's stretch from its saved value with
     /// `motion` (total velocities and spins, and the geometry they act with) over `dt`, then
     /// take the new geometry: drop pairs beyond their cutoff, create and destroy contacts,
-    /// project stretches and apply Coulomb.
+    /// project stretches and apply Coulomb. Returns the geometry of the pairs kept, at
+    /// `positions`, in their new order.
     fn update_pairs(
         &mut self,
         positions: &[Vector3<f64>],
         motion: Option<Motion<'_>>,
         dt: f64,
+    ) -> Result<Vec<Geometry>, SimulationError> {
+        let mut geometry = Vec::new();
+        self.update_pairs_into(positions, motion, dt, &mut geometry)?;
+        Ok(geometry)
+    }
+
+    /// [`Self::update_pairs`] with the geometry written into `geometry` (its memory reused).
+    fn update_pairs_into(
+        &mut self,
+        positions: &[Vector3<f64>],
+        motion: Option<Motion<'_>>,
+        dt: f64,
+        geometry: &mut Vec<Geometry>,
     ) -> Result<(), SimulationError> {
         let mut max_sliding: f64 = 0.0;
         let mut list = std::mem::take(&mut self.pairs);
+        geometry.clear();
+        geometry.reserve(list.len());
         if self.numerics.pair_list == PairList::LfDem {
             // LF_DEM's list: a deleted pair's slot takes the last pair, re-initialised at
             // these positions and skipped for the rest of the update.
             let mut k = 0;
             while k < list.len() {
                 let m = motion.map(|(v, w, g)| (v, w, &g[k]));
-                if let Some(p) = self.update_pair(list[k], positions, m, dt, &mut max_sliding)? {
+                if let Some((p, g)) =
+                    self.update_pair(list[k], positions, m, dt, &mut max_sliding)?
+                {
                     list[k] = p;
+                    geometry.push(g);
                 } else {
                     let last = list.pop().expect("slot k is in the list");
                     if k == list.len() {
                         break;
                     }
-                    list[k] = self.reinitialised(last, positions);
+                    let (p, g) = self.reinitialised(last, positions);
+                    list[k] = p;
+                    geometry.push(g);
                 }
                 k += 1;
             }
-            self.pairs = list;
         } else {
-            let mut kept = Vec::with_capacity(list.len());
-            for (k, p) in list.into_iter().enumerate() {
+            // Kept pairs move down in place (the list's memory is reused).
+            let mut kept = 0;
+            for k in 0..list.len() {
                 let m = motion.map(|(v, w, g)| (v, w, &g[k]));
-                if let Some(p) = self.update_pair(p, positions, m, dt, &mut max_sliding)? {
-                    kept.push(p);
+                if let Some((p, g)) =
+                    self.update_pair(list[k], positions, m, dt, &mut max_sliding)?
+                {
+                    list[kept] = p;
+                    geometry.push(g);
+                    kept += 1;
                 }
             }
-            self.pairs = kept;
+            list.truncate(kept);
         }
+        self.pairs = list;
         self.max_sliding = max_sliding;
         Ok(())
     }
 
     /// LF_DEM's re-initialisation of a pair moved in its list: a touching pair becomes a
     /// new contact (zero stretch) whose spring carries no force until its next update, and
-    /// the stored sliding speed is lost.
-    fn reinitialised(&self, mut p: Pair, positions: &[Vector3<f64>]) -> Pair {
+    /// the stored sliding speed is lost. Also returns its geometry at `positions`.
+    fn reinitialised(&self, mut p: Pair, positions: &[Vector3<f64>]) -> (Pair, Geometry) {
         let g = self.geometry_of(positions, p.i, p.j);
         p.contact = (g.gap <= 0.0).then(ContactState::default);
         p.saved = None;
         p.sliding_speed = 0.0;
         p.unloaded = p.contact.is_some();
-        p
+        (p, g)
     }
 
-    /// One pair of [`Self::update_pairs`]; `None` when it left its interaction range.
+    /// One pair of [`Self::update_pairs`] and its geometry at `positions`; `None` when it
+    /// left its interaction range.
     fn update_pair(
         &self,
         mut p: Pair,
@@ -776,7 +856,7 @@ impl Simulation {
         motion: Option<PairMotion<'_>>,
         dt: f64,
         max_sliding: &mut f64,
-    ) -> Result<Option<Pair>, SimulationError> {
+    ) -> Result<Option<(Pair, Geometry)>, SimulationError> {
         let new = self.geometry_of(positions, p.i, p.j);
         if new.gap >= self.hydro.max_gap {
             return Ok(None);
@@ -828,7 +908,7 @@ impl Simulation {
             self.contact_law.update(&mut state, &step, mean, load);
             p.contact = Some(state);
         }
-        Ok(Some(p))
+        Ok(Some((p, new)))
     }
 
     fn geometries(&self, positions: &[Vector3<f64>]) -> Vec<Geometry> {
@@ -839,22 +919,47 @@ impl Simulation {
             .collect()
     }
 
-    fn pair_geometry(&self, geometry: &[Geometry]) -> Vec<PairGeometry> {
-        self.pairs
-            .iter()
-            .zip(geometry)
-            .map(|(p, g)| PairGeometry {
-                i: p.i,
-                j: p.j,
-                normal: g.normal,
-                reduced_gap: g.gap,
-            })
-            .collect()
+    /// The pairs' geometry at the start of a step: the last step's end geometry while the
+    /// positions and the box are still those it was computed at (the pairs found since are
+    /// appended to the list and computed here), else computed afresh. The same bits either
+    /// way: a geometry is a function of the two positions and the box.
+    fn start_geometry(&mut self, positions: &[Vector3<f64>]) -> Vec<Geometry> {
+        match self.end_geometry.take() {
+            Some(cache)
+                if cache.geometry.len() <= self.pairs.len()
+                    && cache.holds(positions, &self.cell) =>
+            {
+                let mut geometry = cache.geometry;
+                let known = geometry.len();
+                geometry.extend(
+                    self.pairs[known..]
+                        .iter()
+                        .map(|p| self.geometry_of(positions, p.i, p.j)),
+                );
+                geometry
+            }
+            _ => self.geometries(positions),
+        }
+    }
+
+    /// The pairs' geometry as the matrix sees it, in the memory of the last one.
+    fn pair_geometry(&mut self, geometry: &[Geometry]) -> Vec<PairGeometry> {
+        let mut out = std::mem::take(&mut self.spare_pair_geometry);
+        out.clear();
+        out.extend(self.pairs.iter().zip(geometry).map(|(p, g)| PairGeometry {
+            i: p.i,
+            j: p.j,
+            normal: g.normal,
+            reduced_gap: g.gap,
+        }));
+        out
     }
 
     /// Solve for the non-affine velocities at `positions` (with their pair geometry), from
     /// the warm start `warm`; also returns the matrix, prepared in the solver for more
-    /// right-hand sides.
+    /// right-hand sides. The matrix and the three force groups of the right-hand side
+    /// (kept in `self.groups` for [`Self::observe`]) are assembled in one pass over the
+    /// pairs ([`ResistanceMatrix::assemble_pass`]).
     fn solve(
         &mut self,
         geometry: &[Geometry],
@@ -863,11 +968,12 @@ impl Simulation {
         let t = cpu_time::ProcessTime::now();
         let pair_geometry = self.pair_geometry(geometry);
         let mut m = std::mem::take(&mut self.spare_matrix);
-        m.assemble_into(&self.radii, &pair_geometry, &self.hydro, self.tasks);
-        let (hydro, springs, dashpots) = self.right_hand_sides(geometry, &pair_geometry);
+        let mut groups = std::mem::take(&mut self.groups);
+        self.assemble(&mut m, &mut groups, geometry, &pair_geometry);
         let f: Velocities = (0..self.radii.len())
-            .map(|k| hydro[k] + springs[k] + dashpots[k])
+            .map(|k| groups.hydro[k] + groups.springs[k] + groups.dashpots[k])
             .collect();
+        self.groups = groups;
         let mut u = warm
             .cloned()
             .unwrap_or_else(|| vec![Vector6::zeros(); self.radii.len()]);
@@ -881,6 +987,77 @@ impl Simulation {
         Ok((u, pair_geometry, m))
     }
 
+    /// The matrix and the three force groups of the right-hand side (§6) at this geometry,
+    /// in one pass over the pairs: strain forces R_FE:E∞, contact springs F_C, and the
+    /// dashpots' affine part −R_dash·𝒰∞ (from the contact's block in the matrix). Each
+    /// group is summed in pair order, as the separate passes did.
+    fn assemble(
+        &self,
+        m: &mut ResistanceMatrix,
+        groups: &mut ForceGroups,
+        geometry: &[Geometry],
+        pair_geometry: &[PairGeometry],
+    ) {
+        let n = self.radii.len();
+        let ForceGroups {
+            hydro,
+            springs,
+            dashpots,
+        } = groups;
+        springs.clear();
+        springs.resize(n, Vector6::zeros());
+        dashpots.clear();
+        dashpots.resize(n, Vector6::zeros());
+        let omega = self.fluid_rotation();
+        let e_inf = self.strain_rate();
+        m.assemble_pass(
+            &self.radii,
+            pair_geometry,
+            &self.hydro,
+            &self.coefficients,
+            self.tasks,
+            Some((&e_inf, hydro)),
+            |k, block| {
+                let p = &self.pairs[k];
+                let Some(state) = &p.contact else { return };
+                let g = &geometry[k];
+                let (ai, aj) = (self.radii[p.i], self.radii[p.j]);
+                let spring = self.spring(p, state, g);
+                let (f, ti, tj) = (spring.force, spring.torque_i, spring.torque_j);
+                springs[p.i] += Vector6::new(f.x, f.y, f.z, ti.x, ti.y, ti.z);
+                springs[p.j] += Vector6::new(-f.x, -f.y, -f.z, tj.x, tj.y, tj.z);
+                // The dashpot acts on the total relative motion: its affine part goes to
+                // the right-hand side (translations are in the block's null space, so i's
+                // affine velocity can be taken as zero). A contact out of lubrication
+                // range (a restored one) has a zero block.
+                let affine_j = self.flow * g.separation.y;
+                let block = match block {
+                    Some(b) => *b,
+                    None => self.dashpot_block(&pair_geometry[k]),
+                };
+                let (yi, yj) = block.apply(
+                    &[0.0, 0.0, 0.0, omega.x, omega.y, omega.z],
+                    &[
+                        affine_j.x, affine_j.y, affine_j.z, omega.x, omega.y, omega.z,
+                    ],
+                );
+                let (rhs_i, rhs_j) = (-Vector6::from(yi), -Vector6::from(yj));
+                match self.numerics.dashpot_rhs {
+                    DashpotRhs::BlockProduct => {
+                        dashpots[p.i] += rhs_i;
+                        dashpots[p.j] += rhs_j;
+                    }
+                    DashpotRhs::LfDem => {
+                        let f: Vector3<f64> = rhs_i.fixed_rows::<3>(0).into_owned();
+                        let (ti, tj) = (g.normal.cross(&f) * ai, g.normal.cross(&f) * aj);
+                        dashpots[p.i] += Vector6::new(f.x, f.y, f.z, ti.x, ti.y, ti.z);
+                        dashpots[p.j] += Vector6::new(-f.x, -f.y, -f.z, tj.x, tj.y, tj.z);
+                    }
+                }
+            },
+        );
+    }
+
     /// Add the time since `t` to one phase of [`StepTimings`]; returns now.
     fn lap(
         &mut self,
@@ -890,58 +1067,6 @@ impl Simulation {
         let now = cpu_time::ProcessTime::now();
         *phase(&mut self.timings) += now.duration_since(t);
         now
-    }
-
-    /// The three force groups of the right-hand side (§6): strain forces R_FE:E∞, contact
-    /// springs F_C, and the dashpots' affine part −R_dash·𝒰∞.
-    fn right_hand_sides(
-        &self,
-        geometry: &[Geometry],
-        pair_geometry: &[PairGeometry],
-    ) -> (Velocities, Velocities, Velocities) {
-        let n = self.radii.len();
-        let hydro = strain_forces(
-            &self.radii,
-            pair_geometry,
-            &self.hydro,
-            &self.strain_rate(),
-            self.tasks,
-        );
-        let mut springs = vec![Vector6::zeros(); n];
-        let mut dashpots = vec![Vector6::zeros(); n];
-        let omega = self.fluid_rotation();
-        for ((p, g), pg) in self.pairs.iter().zip(geometry).zip(pair_geometry) {
-            let Some(state) = &p.contact else { continue };
-            let (ai, aj) = (self.radii[p.i], self.radii[p.j]);
-            let spring = self.spring(p, state, g);
-            let (f, ti, tj) = (spring.force, spring.torque_i, spring.torque_j);
-            springs[p.i] += Vector6::new(f.x, f.y, f.z, ti.x, ti.y, ti.z);
-            springs[p.j] += Vector6::new(-f.x, -f.y, -f.z, tj.x, tj.y, tj.z);
-            // The dashpot acts on the total relative motion: its affine part goes to the
-            // right-hand side (translations are in the block's null space, so i's affine
-            // velocity can be taken as zero).
-            let affine_j = self.flow * g.separation.y;
-            let (yi, yj) = self.dashpot_block(pg).apply(
-                &[0.0, 0.0, 0.0, omega.x, omega.y, omega.z],
-                &[
-                    affine_j.x, affine_j.y, affine_j.z, omega.x, omega.y, omega.z,
-                ],
-            );
-            let (rhs_i, rhs_j) = (-Vector6::from(yi), -Vector6::from(yj));
-            match self.numerics.dashpot_rhs {
-                DashpotRhs::BlockProduct => {
-                    dashpots[p.i] += rhs_i;
-                    dashpots[p.j] += rhs_j;
-                }
-                DashpotRhs::LfDem => {
-                    let f: Vector3<f64> = rhs_i.fixed_rows::<3>(0).into_owned();
-                    let (ti, tj) = (g.normal.cross(&f) * ai, g.normal.cross(&f) * aj);
-                    dashpots[p.i] += Vector6::new(f.x, f.y, f.z, ti.x, ti.y, ti.z);
-                    dashpots[p.j] += Vector6::new(-f.x, -f.y, -f.z, tj.x, tj.y, tj.z);
-                }
-            }
-        }
-        (hydro, springs, dashpots)
     }
 
     /// The spring force and torques of a contact (none for an unloaded one).
@@ -999,7 +1124,12 @@ impl Simulation {
         let e = self.strain_rate();
         let l = &self.cell.lengths;
         let volume = l.x * l.y * l.z;
-        let (f_hydro, f_springs, f_dashpots) = self.right_hand_sides(geometry, pair_geometry);
+        // The force groups of the solve just done at this geometry.
+        let ForceGroups {
+            hydro: f_hydro,
+            springs: f_springs,
+            dashpots: f_dashpots,
+        } = std::mem::take(&mut self.groups);
         let u_hydro = self.solve_group(m, &f_hydro)?;
         let u_contact: Velocities = {
             let f: Velocities = f_springs
@@ -1010,8 +1140,14 @@ impl Simulation {
             self.solve_group(m, &f)?
         };
         let u_dashpot = self.solve_group(m, &f_dashpots)?;
+        self.groups = ForceGroups {
+            hydro: f_hydro,
+            springs: f_springs,
+            dashpots: f_dashpots,
+        };
         let stresslets = |v: &Velocities, e: &Matrix3<f64>| {
-            lubrication_stresslets(
+            lubrication_stresslets_with(
+                &self.coefficients,
                 &self.radii,
                 pair_geometry,
                 &self.hydro,
@@ -1079,7 +1215,7 @@ impl Simulation {
     ) -> Result<(f64, Option<Observation>), SimulationError> {
         let t_step = cpu_time::ProcessTime::now();
         let start = self.positions.clone();
-        let geometry = self.geometries(&start);
+        let geometry = self.start_geometry(&start);
         self.lap(t_step, |s| &mut s.neighbours);
         let warm = match self.numerics.solver {
             LinearSolver::Pcg { .. } => self.warm.take(),
@@ -1095,6 +1231,7 @@ impl Simulation {
             None
         };
         self.spare_matrix = m;
+        self.spare_pair_geometry = pair_geometry;
         let v_na = u_minus
             .iter()
             .map(|v| part(v, 0).norm())
@@ -1136,18 +1273,20 @@ impl Simulation {
             velocity_minus.clone()
         };
         let t = cpu_time::ProcessTime::now();
-        self.update_pairs(
+        // Corrector at the predicted configuration (the update gives its pair geometry);
+        // the affine part is evaluated at the unwrapped predicted position, continuous
+        // across the gradient boundary.
+        let mut predicted_geometry = std::mem::take(&mut self.spare_geometry);
+        self.update_pairs_into(
             &predicted,
             Some((&predictor_velocity, &spin_minus, &geometry)),
             dt,
+            &mut predicted_geometry,
         )?;
-        // Corrector at the predicted configuration; the affine part is evaluated at the
-        // unwrapped predicted position, continuous across the gradient boundary.
-        let t = self.lap(t, |s| &mut s.contacts);
-        let predicted_geometry = self.geometries(&predicted);
-        self.lap(t, |s| &mut s.neighbours);
-        let (u_plus, _, m) = self.solve(&predicted_geometry, Some(&u_minus))?;
+        self.lap(t, |s| &mut s.contacts);
+        let (u_plus, pair_geometry, m) = self.solve(&predicted_geometry, Some(&u_minus))?;
         self.spare_matrix = m;
+        self.spare_pair_geometry = pair_geometry;
         let velocity: Vec<Vector3<f64>> = (0..start.len())
             .map(|k| 0.5 * (velocity_minus[k] + part(&u_plus[k], 0) + self.affine(&raw[k])))
             .collect();
@@ -1174,15 +1313,24 @@ impl Simulation {
             }
         }
         let t = cpu_time::ProcessTime::now();
-        self.update_pairs(
+        // The end geometry goes into the memory of the start's.
+        let mut end_geometry = geometry;
+        self.update_pairs_into(
             &next,
             Some((&corrector_velocity, &spin, &predicted_geometry)),
             dt,
+            &mut end_geometry,
         )?;
+        self.spare_geometry = predicted_geometry;
         for p in &mut self.pairs {
             p.saved = None;
         }
         let t = self.lap(t, |s| &mut s.contacts);
+        self.end_geometry = Some(GeometryCache {
+            positions: next.clone(),
+            cell: self.cell.clone(),
+            geometry: end_geometry,
+        });
         self.positions = next;
         self.strain += dt;
         self.steps += 1;

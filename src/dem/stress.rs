@@ -4,7 +4,7 @@
 
 use nalgebra::{Matrix3, Vector3, Vector6};
 
-use super::lubrication::{LubricationModel, PairCoefficients};
+use super::lubrication::{CoefficientTable, GapFactors, LubricationModel, PairCoefficients};
 use super::resistance::{Hydrodynamics, PairGeometry};
 
 /// Which coefficients the rotational term of S^GU uses.
@@ -32,6 +32,21 @@ pub fn lubrication_stresslets(
     e_inf: &Matrix3<f64>,
     rotational: RotationalStresslet,
 ) -> Matrix3<f64> {
+    let table = CoefficientTable::new(radii);
+    lubrication_stresslets_with(&table, radii, pairs, h, velocities, e_inf, rotational)
+}
+
+/// [`lubrication_stresslets`] with the coefficient table of `radii` (the simulation's,
+/// built once; the same numbers as computing them per pair).
+pub fn lubrication_stresslets_with(
+    table: &CoefficientTable,
+    radii: &[f64],
+    pairs: &[PairGeometry],
+    h: &Hydrodynamics,
+    velocities: &[Vector6<f64>],
+    e_inf: &Matrix3<f64>,
+    rotational: RotationalStresslet,
+) -> Matrix3<f64> {
     let mut total = Matrix3::zeros();
     for p in pairs {
         if p.reduced_gap <= 0.0 {
@@ -40,7 +55,26 @@ pub fn lubrication_stresslets(
         let Some(gap) = h.factors(p.reduced_gap) else {
             continue;
         };
-        let c = PairCoefficients::new(radii[p.i], radii[p.j]);
+        table.with(radii, p.i, p.j, |c| {
+            add_pair_stresslet(c, p, gap, h, velocities, e_inf, rotational, &mut total)
+        });
+    }
+    total
+}
+
+/// Add S^GU + S^ME of one lubricated pair to `total`, particle i's then j's.
+#[allow(clippy::too_many_arguments)]
+fn add_pair_stresslet(
+    c: &PairCoefficients,
+    p: &PairGeometry,
+    gap: GapFactors,
+    h: &Hydrodynamics,
+    velocities: &[Vector6<f64>],
+    e_inf: &Matrix3<f64>,
+    rotational: RotationalStresslet,
+    total: &mut Matrix3<f64>,
+) {
+    {
         let n = p.normal;
         let proj = n * n.transpose();
         let (kappa, ell) = (gap.squeeze, gap.shear);
@@ -69,10 +103,9 @@ pub fn lubrication_stresslets(
                 }
                 s += (sym(&n, &en) - proj * e) * (2.0 * (c.ym[ai] + c.ym[aj]) * ell);
             }
-            total += s;
+            *total += s;
         }
     }
-    total
 }
 
 /// The solvent's stress 2E∞/(6π).
