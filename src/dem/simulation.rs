@@ -1434,7 +1434,7 @@ mod tests {
                     dashpot_rhs: form,
                     ..Numerics::default()
                 };
-                let sim = Simulation::new(
+                let mut sim = Simulation::new(
                     radii.clone(),
                     positions.clone(),
                     cell.clone(),
@@ -1447,7 +1447,9 @@ mod tests {
                 assert!(sim.pairs[0].contact.is_some());
                 let g = sim.geometries(&sim.positions);
                 let pg = sim.pair_geometry(&g);
-                sim.right_hand_sides(&g, &pg).2
+                let (mut m, mut groups) = (ResistanceMatrix::default(), ForceGroups::default());
+                sim.assemble(&mut m, &mut groups, &g, &pg);
+                groups.dashpots
             };
             let (exact, lfdem) = (rhs(DashpotRhs::BlockProduct), rhs(DashpotRhs::LfDem));
             for f in [&exact, &lfdem] {
