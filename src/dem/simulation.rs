@@ -1951,27 +1951,19 @@ mod threads {
     #[test]
     fn a_restored_state_goes_on_bit_for_bit_with_the_correctors_extrapolation() {
         // The corrector's initial guess is extrapolated from the last step's u⁺ − u⁻: that
-        // is state. A simulation restored from `state()` repeats the uninterrupted steps to
-        // the bit; one that lost the extrapolation (only the warm start kept) does not, so
-        // the checkpoint must carry it (and this test would see it missing).
+        // is state, and a simulation restored from `state()` repeats the uninterrupted steps
+        // to the bit. (After an output's zero-length step the extrapolation is not used on
+        // the next step, dt having grown by more than half, so a state taken at an output,
+        // as checkpoints are, would repeat the bits even without it.)
         let mut sim = sheared_default(150, 0.03);
         let state = sim.state();
         assert!(state.warm_change.is_some(), "a PCG run keeps the change");
         let mut restored = sim.clone();
         restored.restore(&state).unwrap();
-        let mut without = sim.clone();
-        let mut lost = state.clone();
-        lost.warm_change = None;
-        without.restore(&lost).unwrap();
-        for s in [&mut sim, &mut restored, &mut without] {
+        for s in [&mut sim, &mut restored] {
             s.advance_to(0.035).unwrap();
         }
         assert_eq!(position_bits(&sim), position_bits(&restored));
-        assert_ne!(position_bits(&sim), position_bits(&without));
-        // Within the solver's tolerance all the same.
-        for (a, b) in sim.positions.iter().zip(&without.positions) {
-            assert!((a - b).norm() < 1e-5, "{a} against {b}");
-        }
     }
 
     #[test]
