@@ -80,7 +80,6 @@ impl Numerics {
                 rel_tol: Some(super::resistance::compat_tolerance(disp_max)),
                 preconditioner: super::resistance::Preconditioner::DEFAULT,
             },
-            ..Numerics::default()
         }
     }
 }
