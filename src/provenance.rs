@@ -172,7 +172,16 @@ mod tests {
         );
         assert_eq!(p["stiffness_tuning"], Value::Null);
         assert!(dem(json!({"kt": "auto"}))["stiffness_tuning"].is_object());
-        // PCG's tolerance follows the step: (max_displacement)².
-        assert_eq!(dem(json!({"max_displacement": 1e-3}))["solver_rtol"], 1e-6);
+        // PCG's tolerance follows the step: 10·(max_displacement)² by default (issue 14
+        // part 4, docs/dem-engine.md), (max_displacement)² in compatibility mode.
+        let d = 2e-3;
+        assert_eq!(
+            dem(json!({"max_displacement": d}))["solver_rtol"],
+            10.0 * d * d
+        );
+        assert_eq!(
+            dem(json!({"max_displacement": d, "compat": "lfdem"}))["solver_rtol"],
+            d * d
+        );
     }
 }

@@ -81,24 +81,25 @@ pub struct Calibration {
     pub fit_evaluations_per_parameter: f64,
 }
 
-/// The table (docs/benchmarks.md, "DEM step cost" and "Cost estimate"): PCG ε = 1e-6 and
-/// Cholesky, one thread, CPU ms per step of N = 500, 1000, 2000 at φ = 0.55 in sheared
-/// states (4.3, 10.4, 22.2 and 35.1, 151.3, 781.7; exponents fitted over N, 1.18 and 2.24),
+/// The table (docs/benchmarks.md, "DEM step cost" and "Cost estimate"): the default solver
+/// (block SSOR, ε = 10·δ², issue 14 part 4; 2026-12-22) and Cholesky (2026-12-16), one thread,
+/// CPU ms per step of N = 500, 1000, 2000 at φ = 0.55 in sheared states (3.3, 6.9, 15.2 and
+/// 35.1, 151.3, 781.7; exponents fitted over N, 1.11 and 2.24),
 /// steps per strain 9,300–10,600 at δ = 1e-3 there; at N = 100 from fresh packings, strain
 /// 0.5–1: 2,180 (φ = 0.3), 3,020 (0.45), 4,780 (0.5), 7,180 (0.55), fitted by φ_J = 0.6,
 /// p = 0.6 (within 10 %) and q = 0.26 (6,700 at N = 100 against 10,100 at N ≥ 500); GW 3.38 ms for 37,037 points; fits ≈ 1.7 ms
 /// per evaluation of 2000 values, 15/35/51 evaluations for 1/2/3 parameters; Slurm ≈ 1.5–2.5 s
 /// per task.
 pub const CALIBRATION: Calibration = Calibration {
-    measured: "shearlab bench dem and bench gw, 2026-12-16, 2-core x86-64 VM (docs/benchmarks.md)",
+    measured: "shearlab bench dem and bench gw, 2026-12-16 and 2026-12-22, 2-core x86-64 VM (docs/benchmarks.md)",
     steps_per_strain: 10_100.0,
     phi_j: 0.6,
     phi_exponent: 0.6,
     phi_cap: 0.58,
     n_full: 500.0,
     n_exponent: 0.26,
-    pcg_ms_at_1000: 10.4,
-    pcg_exponent: 1.18,
+    pcg_ms_at_1000: 6.9,
+    pcg_exponent: 1.11,
     cholesky_ms_at_1000: 151.3,
     cholesky_exponent: 2.24,
     slurm_task_overhead_s: 2.0,
