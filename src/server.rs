@@ -62,6 +62,11 @@ pub async fn run(
         ready(addr);
     };
     let store = Store::open_with(&config.db, config.store).await?;
+    // Uploads a crash interrupted while they were staged leave nothing behind.
+    let removed = store.remove_staged_uploads().await?;
+    if removed > 0 {
+        info!(removed, "removed the staged rows of uploads interrupted by a stop");
+    }
     let hub = Arc::new(Hub::default());
     let queue = Queue::start(store.clone(), hub.clone(), config.queue.clone());
     let (close_streams, closing) = tokio::sync::watch::channel(false);

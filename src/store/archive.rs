@@ -221,7 +221,9 @@ impl Store {
         // Points in compact blocks leave as the rows the row layout would hold: the folder
         // format is one, whichever layout stores a job.
         let blocks = sqlx::query(
-            "SELECT seq_first, data FROM point_blocks WHERE job_id = ? ORDER BY seq_first",
+            "SELECT seq_first, data FROM point_blocks WHERE job_id = ?1 \
+             AND NOT EXISTS (SELECT 1 FROM upload_staging s WHERE s.job_id = ?1 \
+             AND point_blocks.seq_first BETWEEN s.seq_first AND s.seq_last) ORDER BY seq_first",
         )
         .bind(id)
         .fetch_all(&mut *tx)
@@ -240,6 +242,16 @@ impl Store {
                 _ => i64::MIN,
             };
             out.points.sort_by_key(seq);
+        }
+        // A file stored in parts (a staged upload, `upload_parts`) leaves whole.
+        for u in &mut out.uploads {
+            let empty = matches!(u.get("content"), Some(Value::Blob(b)) if b.is_empty());
+            if let (true, Some(Value::Text(uid))) = (empty, u.get("id").cloned()) {
+                let bytes = self.upload_parts(&mut *tx, &uid).await?;
+                if !bytes.is_empty() {
+                    u.insert("content".into(), Value::Blob(bytes));
+                }
+            }
         }
         tx.commit().await?;
         Ok(out)

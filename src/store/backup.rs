@@ -57,7 +57,9 @@ impl Store {
             .try_get(0)?;
         let counts = sqlx::query(
             "SELECT (SELECT COUNT(*) FROM jobs) AS jobs, (SELECT COUNT(*) FROM points) + \
-             (SELECT COALESCE(SUM(n), 0) FROM point_blocks) AS points",
+             (SELECT COALESCE(SUM(n), 0) FROM point_blocks b WHERE NOT EXISTS (SELECT 1 FROM \
+             upload_staging s WHERE s.job_id = b.job_id \
+             AND b.seq_first BETWEEN s.seq_first AND s.seq_last)) AS points",
         )
         .fetch_one(&copy.pool)
         .await?;

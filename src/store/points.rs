@@ -202,6 +202,8 @@ impl Store {
                 "SELECT seq_first, data FROM point_blocks WHERE job_id = ?1 AND seq_last > ?2 \
                  AND seq_first <= ?3 AND seq_first > ?4 AND (?5 IS NULL OR theta_deg = ?5) \
                  AND (?6 IS NULL OR strain_max >= ?6) AND (?7 IS NULL OR strain_min <= ?7) \
+                 AND NOT EXISTS (SELECT 1 FROM upload_staging s WHERE s.job_id = ?1 \
+                 AND point_blocks.seq_first BETWEEN s.seq_first AND s.seq_last) \
                  ORDER BY seq_first LIMIT ?8",
             )
             .bind(job_id)
@@ -284,7 +286,9 @@ impl Store {
         let blocks = sqlx::query(
             "SELECT theta_deg, seq_first, seq_last, strain_min, strain_max, n FROM point_blocks \
              WHERE job_id = ?1 AND (?2 IS NULL OR theta_deg = ?2) \
-             AND (?3 IS NULL OR strain_max >= ?3) AND (?4 IS NULL OR strain_min <= ?4)",
+             AND (?3 IS NULL OR strain_max >= ?3) AND (?4 IS NULL OR strain_min <= ?4) \
+             AND NOT EXISTS (SELECT 1 FROM upload_staging s WHERE s.job_id = ?1 \
+             AND point_blocks.seq_first BETWEEN s.seq_first AND s.seq_last)",
         )
         .bind(job_id)
         .bind(filter.theta_deg)

@@ -154,16 +154,52 @@ struct After {
     prior_uploads: i64,
 }
 
-/// Why the writing transaction gave up.
+/// Why a writing transaction gave up.
 enum Stale {
     /// Another upload of the job was stored since [`Prior`] was read: start again.
     Again,
+    /// Another upload of the job is being staged: wait for it, then start again.
+    Staging,
+}
+
+/// Bytes written per transaction of a staged upload (the file's bytes in parts of this
+/// size, point blocks in batches of about this size): each holds the write lock for a few
+/// tens of ms, so other writers interleave with a 30 MB upload.
+pub const STAGE_TX_BYTES: usize = 4 << 20;
+
+/// Removes a staged upload's rows if the upload ends without its final transaction (the
+/// request's future dropped half way): `id` is taken out once the upload is settled.
+struct StagingGuard {
+    store: Store,
+    id: Option<String>,
+}
+
+impl Drop for StagingGuard {
+    fn drop(&mut self) {
+        if let (Some(id), Ok(rt)) = (self.id.take(), tokio::runtime::Handle::try_current()) {
+            let store = self.store.clone();
+            rt.spawn(async move {
+                if let Err(e) = super::retry_busy(|| store.discard_staging(&id)).await {
+                    tracing::warn!(upload = %id, error = %e,
+                        "a dropped upload's staged rows stay until the next start");
+                }
+            });
+        }
+    }
 }
 
 impl Store {
     /// Store an upload of an experiment awaiting data, all or nothing. `total_angles`: the
     /// protocol's; once each has data the job succeeds. Returns the upload, the job after it
     /// and the stored points (with their sequence numbers) for the live feed.
+    ///
+    /// The rows are written in short transactions (see [`STAGE_TX_BYTES`]) so that other
+    /// writers interleave: a small one reserves the upload's sequence numbers
+    /// (`upload_staging`), several write the file's bytes and the point blocks, invisible
+    /// while the reservation stands, and a small final one checks the allowance and quota and
+    /// makes the upload visible. Whatever fails after the reservation removes what was
+    /// staged at once; what a crash leaves is removed when `serve` starts
+    /// ([`Store::remove_staged_uploads`]).
     pub async fn insert_upload(
         &self,
         job_id: &str,
@@ -173,7 +209,10 @@ impl Store {
     ) -> Result<(UploadRecord, JobRecord, Vec<(u64, Measured)>)> {
         let mut angles = std::mem::take(&mut new.angles);
         // Another upload of the same job racing this one: a few rounds, then give up.
-        for _ in 0..5 {
+        let mut rounds = 0;
+        while rounds < 5 {
+            // One upload of a job is staged at a time: wait for another one's end.
+            self.wait_for_staging(job_id).await?;
             let prior = self.prior(job_id).await?;
             refuse_repeated_angles(&prior.metas, &angles)?;
             memory_phase(job_id, "prior read");
@@ -181,13 +220,31 @@ impl Store {
             memory_phase(job_id, "blocks encoded");
             let (after, staged) = analyse_all(prior, staged, &new.provenance, analyse);
             memory_phase(job_id, "analysed");
-            let written = super::retry_busy(|| {
-                self.write_upload(job_id, total_angles, &new, &staged, &after)
-            })
-            .await?;
+            let reserved =
+                super::retry_busy(|| self.reserve_upload(job_id, &staged, &after)).await?;
+            let id = match reserved {
+                Ok(id) => id,
+                Err(stale) => {
+                    if matches!(stale, Stale::Again) {
+                        rounds += 1;
+                    }
+                    angles = unstage(staged);
+                    continue;
+                }
+            };
+            // From here on, what is staged goes if this future ends without the final
+            // transaction (an error, or the request dropped).
+            let mut guard = StagingGuard {
+                store: self.clone(),
+                id: Some(id.clone()),
+            };
+            let written = self
+                .write_staged(job_id, &id, total_angles, &new, &staged, &after)
+                .await;
             memory_phase(job_id, "written");
             match written {
-                Ok(id) => {
+                Ok(Ok(())) => {
+                    guard.id = None;
                     let record = self.upload(job_id, &id).await?;
                     let job = self.job(job_id).await?;
                     let mut seq = record.seq_first as u64;
@@ -202,9 +259,20 @@ impl Store {
                         .collect();
                     return Ok((record, job, points));
                 }
-                Err(Stale::Again) => {
+                Ok(Err(_)) => {
+                    guard.id = None;
+                    super::retry_busy(|| self.discard_staging(&id)).await?;
+                    rounds += 1;
                     // Back to the points as converted (their numbers are given again).
                     angles = unstage(staged);
+                }
+                Err(e) => {
+                    guard.id = None;
+                    if let Err(d) = super::retry_busy(|| self.discard_staging(&id)).await {
+                        tracing::warn!(upload = %id, error = %d,
+                            "a failed upload's staged rows stay until the next start");
+                    }
+                    return Err(e);
                 }
             }
         }
@@ -212,6 +280,204 @@ impl Store {
             "other uploads to this job kept arriving while this one was stored: send it again"
                 .into(),
         ))
+    }
+
+    /// Wait (up to [`super::BUSY_RETRY_FOR`]) while another upload of the job is staged.
+    async fn wait_for_staging(&self, job_id: &str) -> Result<()> {
+        let start = std::time::Instant::now();
+        loop {
+            let n: i64 = sqlx::query("SELECT COUNT(*) AS n FROM upload_staging WHERE job_id = ?")
+                .bind(job_id)
+                .fetch_one(&self.pool)
+                .await?
+                .try_get("n")?;
+            if n == 0 {
+                return Ok(());
+            }
+            if start.elapsed() > super::BUSY_RETRY_FOR {
+                return Err(StoreError::Conflict(
+                    "another upload to this job is still being stored: send this one again later"
+                        .into(),
+                ));
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+        }
+    }
+
+    /// The first, small transaction: checks that nothing changed since [`Prior`] was read
+    /// and no other upload of the job is staged, then reserves the upload's sequence numbers.
+    /// Returns the upload's id.
+    async fn reserve_upload(
+        &self,
+        job_id: &str,
+        staged: &Staged,
+        after: &After,
+    ) -> Result<std::result::Result<String, Stale>> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let row = sqlx::query(
+            "SELECT kind, status, (SELECT COUNT(*) FROM uploads WHERE job_id = ?1) AS uploads, \
+             (SELECT COUNT(*) FROM upload_staging WHERE job_id = ?1) AS staging \
+             FROM jobs WHERE id = ?1",
+        )
+        .bind(job_id)
+        .fetch_optional(&mut *tx)
+        .await?
+        .ok_or(StoreError::NotFound)?;
+        takes_data(
+            &row.try_get::<String, _>("kind")?,
+            &row.try_get::<String, _>("status")?,
+        )?;
+        if row.try_get::<i64, _>("staging")? > 0 {
+            return Ok(Err(Stale::Staging));
+        }
+        let first = staged.blocks.first().map_or(0, |b| b.seq_first);
+        if row.try_get::<i64, _>("uploads")? != after.prior_uploads
+            || Self::next_seq(&mut *tx, job_id).await? != first
+        {
+            return Ok(Err(Stale::Again));
+        }
+        let id = uuid::Uuid::new_v4().to_string();
+        sqlx::query(
+            "INSERT INTO upload_staging (id, job_id, seq_first, seq_last, created_at) \
+             VALUES (?, ?, ?, ?, ?)",
+        )
+        .bind(&id)
+        .bind(job_id)
+        .bind(first)
+        .bind(first + staged.points - 1)
+        .bind(now_ms())
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(Ok(id))
+    }
+
+    /// The staged writes (the file's bytes, the point blocks; a transaction each
+    /// [`STAGE_TX_BYTES`]), then the final transaction.
+    async fn write_staged(
+        &self,
+        job_id: &str,
+        id: &str,
+        total_angles: usize,
+        new: &NewUpload<'_>,
+        staged: &Staged,
+        after: &After,
+    ) -> Result<std::result::Result<(), Stale>> {
+        for (part, bytes) in new.content.chunks(STAGE_TX_BYTES).enumerate() {
+            super::retry_busy(|| async {
+                sqlx::query(
+                    "INSERT INTO upload_parts (upload_id, job_id, part, data) VALUES (?, ?, ?, ?)",
+                )
+                .bind(id)
+                .bind(job_id)
+                .bind(part as i64)
+                .bind(bytes)
+                .execute(&self.pool)
+                .await?;
+                Ok(())
+            })
+            .await?;
+        }
+        memory_phase(job_id, "file staged");
+        let mut rest = &staged.blocks[..];
+        while !rest.is_empty() {
+            let mut k = 0;
+            let mut bytes = 0;
+            while k < rest.len() && (k == 0 || bytes + rest[k].data.len() <= STAGE_TX_BYTES) {
+                bytes += rest[k].data.len();
+                k += 1;
+            }
+            let (batch, more) = rest.split_at(k);
+            super::retry_busy(|| self.write_blocks(job_id, batch)).await?;
+            rest = more;
+        }
+        memory_phase(job_id, "blocks staged");
+        super::retry_busy(|| self.finish_upload(job_id, id, total_angles, new, staged, after))
+            .await
+    }
+
+    /// One transaction of staged point blocks.
+    async fn write_blocks(&self, job_id: &str, batch: &[BlockRow]) -> Result<()> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        for b in batch {
+            sqlx::query(
+                "INSERT INTO point_blocks (job_id, seq_first, seq_last, theta_deg, strain_min, \
+                 strain_max, n, data) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            )
+            .bind(job_id)
+            .bind(b.seq_first)
+            .bind(b.seq_last)
+            .bind(b.theta_deg)
+            .bind(b.strain_min)
+            .bind(b.strain_max)
+            .bind(b.n)
+            .bind(b.data.as_slice())
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await?;
+        Ok(())
+    }
+
+    /// Remove a staged upload: its reservation, its point blocks and its file's parts (one
+    /// transaction; freeing pages writes little). Nothing staged under `id`: nothing done.
+    pub(super) async fn discard_staging(&self, id: &str) -> Result<()> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let row = sqlx::query("SELECT job_id, seq_first, seq_last FROM upload_staging WHERE id = ?")
+            .bind(id)
+            .fetch_optional(&mut *tx)
+            .await?;
+        if let Some(row) = row {
+            sqlx::query(
+                "DELETE FROM point_blocks WHERE job_id = ? AND seq_first BETWEEN ? AND ?",
+            )
+            .bind(row.try_get::<String, _>("job_id")?)
+            .bind(row.try_get::<i64, _>("seq_first")?)
+            .bind(row.try_get::<i64, _>("seq_last")?)
+            .execute(&mut *tx)
+            .await?;
+            sqlx::query("DELETE FROM upload_staging WHERE id = ?")
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
+        }
+        sqlx::query(
+            "DELETE FROM upload_parts WHERE upload_id = ? \
+             AND upload_id NOT IN (SELECT id FROM uploads)",
+        )
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(())
+    }
+
+    /// Remove what uploads interrupted by a crash staged (their reservations, point blocks
+    /// and file parts): run by `serve` at start, once it holds the database, before it takes
+    /// requests (an upload of another process would otherwise lose its staged rows).
+    /// Returns how many uploads were removed.
+    pub async fn remove_staged_uploads(&self) -> Result<usize> {
+        let ids: Vec<String> = sqlx::query("SELECT id FROM upload_staging")
+            .fetch_all(&self.pool)
+            .await?
+            .iter()
+            .map(|r| r.try_get("id"))
+            .collect::<std::result::Result<_, _>>()?;
+        for id in &ids {
+            super::retry_busy(|| self.discard_staging(id)).await?;
+        }
+        // Parts without an upload or a reservation (none are made so; kept for safety).
+        super::retry_busy(|| async {
+            sqlx::query(
+                "DELETE FROM upload_parts WHERE upload_id NOT IN (SELECT id FROM uploads) \
+                 AND upload_id NOT IN (SELECT id FROM upload_staging)",
+            )
+            .execute(&self.pool)
+            .await?;
+            Ok(())
+        })
+        .await?;
+        Ok(ids.len())
     }
 
     /// The job's stored angles and points; refuses a job that takes no data.
@@ -273,22 +539,26 @@ impl Store {
         })
     }
 
-    /// The writing transaction: checks (the job, nothing stored meanwhile, the token's
-    /// allowance, the lab's quota), then the rows. Returns the new upload's id.
-    async fn write_upload(
+    /// The final, small transaction: checks (the job, the reservation, nothing stored
+    /// meanwhile, the token's allowance, the lab's quota), then the upload's row, the
+    /// summary and the job; deleting the reservation makes the staged blocks visible.
+    async fn finish_upload(
         &self,
         job_id: &str,
+        id: &str,
         total_angles: usize,
         new: &NewUpload<'_>,
         staged: &Staged,
         after: &After,
-    ) -> Result<std::result::Result<String, Stale>> {
+    ) -> Result<std::result::Result<(), Stale>> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let row = sqlx::query(
-            "SELECT kind, status, lab, (SELECT COUNT(*) FROM uploads WHERE job_id = ?1) AS uploads \
+            "SELECT kind, status, lab, (SELECT COUNT(*) FROM uploads WHERE job_id = ?1) AS uploads, \
+             (SELECT COUNT(*) FROM upload_staging WHERE id = ?2) AS reserved \
              FROM jobs WHERE id = ?1",
         )
         .bind(job_id)
+        .bind(id)
         .fetch_optional(&mut *tx)
         .await?
         .ok_or(StoreError::NotFound)?;
@@ -298,9 +568,12 @@ impl Store {
         )?;
         let lab: String = row.try_get("lab")?;
         let first = staged.blocks.first().map_or(0, |b| b.seq_first);
-        if row.try_get::<i64, _>("uploads")? != after.prior_uploads
-            || Self::next_seq(&mut *tx, job_id).await? != first
-        {
+        if row.try_get::<i64, _>("reserved")? != 1 {
+            return Err(StoreError::Conflict(
+                "the upload's staged rows were removed while it was stored: send it again".into(),
+            ));
+        }
+        if row.try_get::<i64, _>("uploads")? != after.prior_uploads {
             return Ok(Err(Stale::Again));
         }
         let size = new.content.len() as i64;
@@ -337,36 +610,20 @@ impl Store {
                 )));
             }
         }
-        for b in &staged.blocks {
-            sqlx::query(
-                "INSERT INTO point_blocks (job_id, seq_first, seq_last, theta_deg, strain_min, \
-                 strain_max, n, data) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-            )
-            .bind(job_id)
-            .bind(b.seq_first)
-            .bind(b.seq_last)
-            .bind(b.theta_deg)
-            .bind(b.strain_min)
-            .bind(b.strain_max)
-            .bind(b.n)
-            .bind(b.data.as_slice())
-            .execute(&mut *tx)
-            .await?;
-        }
-        let id = uuid::Uuid::new_v4().to_string();
         let now = now_ms();
         let thetas: Vec<f64> = staged.angles.iter().map(|a| a.theta_deg).collect();
         sqlx::query(
             "INSERT INTO uploads (id, job_id, created_at, file_name, sha256, bytes, content, thetas, \
              seq_first, seq_last, provenance, token_id) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
-        .bind(&id)
+        .bind(id)
         .bind(job_id)
         .bind(now)
         .bind(&new.file_name)
         .bind(&new.sha256)
         .bind(size)
-        .bind(new.content)
+        // The bytes are in `upload_parts`.
+        .bind(&[][..] as &[u8])
         .bind(serde_json::Value::from(thetas).to_string())
         .bind(first)
         .bind(first + staged.points - 1)
@@ -404,8 +661,12 @@ impl Store {
         .bind(job_id)
         .execute(&mut *tx)
         .await?;
+        sqlx::query("DELETE FROM upload_staging WHERE id = ?")
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
         tx.commit().await?;
-        Ok(Ok(id))
+        Ok(Ok(()))
     }
 
     /// Bytes of upload files a lab stores.
@@ -448,7 +709,27 @@ impl Store {
             .fetch_optional(&self.pool)
             .await?
             .ok_or(StoreError::NotFound)?;
-        Ok(row.try_get("content")?)
+        let content: Vec<u8> = row.try_get("content")?;
+        if !content.is_empty() {
+            return Ok(content);
+        }
+        self.upload_parts(&self.pool, id).await
+    }
+
+    /// The bytes of an upload stored in parts (empty if it has none).
+    pub(super) async fn upload_parts<'e, E>(&self, executor: E, id: &str) -> Result<Vec<u8>>
+    where
+        E: sqlx::Executor<'e, Database = sqlx::Sqlite>,
+    {
+        let rows = sqlx::query("SELECT data FROM upload_parts WHERE upload_id = ? ORDER BY part")
+            .bind(id)
+            .fetch_all(executor)
+            .await?;
+        let mut out = Vec::new();
+        for r in &rows {
+            out.extend_from_slice(r.try_get::<&[u8], _>("data")?);
+        }
+        Ok(out)
     }
 
     /// Points of seq in (after, last] with their raw channels, at most `limit`.
