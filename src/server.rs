@@ -65,7 +65,10 @@ pub async fn run(
     // Uploads a crash interrupted while they were staged leave nothing behind.
     let removed = store.remove_staged_uploads().await?;
     if removed > 0 {
-        info!(removed, "removed the staged rows of uploads interrupted by a stop");
+        info!(
+            removed,
+            "removed the staged rows of uploads interrupted by a stop"
+        );
     }
     let hub = Arc::new(Hub::default());
     let queue = Queue::start(store.clone(), hub.clone(), config.queue.clone());

@@ -677,3 +677,139 @@ async fn export_then_import_keeps_an_uploads_points_bit_for_bit_and_in_blocks() 
     );
     s.stop().await;
 }
+
+/// Rows of the staging tables and of the uploads and blocks, in this order.
+async fn staged_and_stored(store: &Store) -> [i64; 4] {
+    let mut out = [0; 4];
+    for (k, table) in ["upload_staging", "upload_parts", "uploads", "point_blocks"]
+        .iter()
+        .enumerate()
+    {
+        let row: (i64,) =
+            sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT COUNT(*) FROM {table}")))
+                .fetch_one(store.pool())
+                .await
+                .unwrap();
+        out[k] = row.0;
+    }
+    out
+}
+
+#[tokio::test]
+async fn a_server_killed_while_an_upload_is_staged_shows_nothing_of_it_after_restart_and_a_retry_succeeds()
+ {
+    let dir = tempfile::tempdir().unwrap();
+    let db = format!("sqlite://{}/shearlab.db", dir.path().display());
+    let mut server = common::spawn_serve(&db, 15);
+    let http = reqwest::Client::new();
+    let r = http
+        .post(format!("{}/api/v1/jobs?dedup=false", server.base))
+        .json(&experiment(&[0.0]))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    // 30 MB: its bytes and blocks take several staged transactions.
+    let file = compact_csv(1_600_000);
+    let url = format!("{}/api/v1/jobs/{id}/data", server.base);
+    let sending = tokio::spawn({
+        let (http, url, file) = (http.clone(), url.clone(), file.clone());
+        async move {
+            let r = http
+                .post(url)
+                .header("content-type", "text/csv")
+                .body(file)
+                .send()
+                .await;
+            r.map(|r| r.status().as_u16())
+        }
+    });
+    // Kill the server (SIGKILL) once the upload is reserved and part of it written.
+    let store = Store::open_existing(&db).await.unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    let seen = loop {
+        let [staging, parts, uploads, _] = staged_and_stored(&store).await;
+        assert_eq!(
+            uploads, 0,
+            "the upload finished before the kill: premise failed"
+        );
+        if staging == 1 && parts > 0 {
+            break parts;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the upload never staged"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(2)).await;
+    };
+    server.child.kill().unwrap();
+    server.child.wait().unwrap();
+    let answered = sending.await.unwrap();
+    assert!(
+        !matches!(answered, Ok(201)),
+        "the upload was answered 201 although killed"
+    );
+    // Half written, invisible: the reservation and some parts are on disk.
+    let [staging, parts, uploads, _] = staged_and_stored(&store).await;
+    assert_eq!((staging, uploads), (1, 0));
+    assert!(parts >= seen);
+    // The restart removes it all; the job has no upload and no point.
+    let mut server = common::spawn_serve(&db, 15);
+    assert_eq!(staged_and_stored(&store).await, [0, 0, 0, 0]);
+    let list: Value = http
+        .get(format!("{}/api/v1/jobs/{id}/data", server.base))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(list["uploads"], json!([]), "{list}");
+    let job: Value = http
+        .get(format!("{}/api/v1/jobs/{id}", server.base))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(
+        (job["status"].as_str(), job["points"].as_i64()),
+        (Some("awaiting_data"), Some(0))
+    );
+    // The same file again: stored whole, and its bytes read back as sent.
+    let url = format!("{}/api/v1/jobs/{id}/data", server.base);
+    let (st, up) = upload(&http, url, None, file.clone()).await;
+    assert_eq!(st, 201, "{up}");
+    assert_eq!(up["job"]["points"], 1_600_000);
+    let uid = up["upload"]["id"].as_str().unwrap();
+    let back = http
+        .get(format!("{}/api/v1/jobs/{id}/data/{uid}/file", server.base))
+        .send()
+        .await
+        .unwrap()
+        .bytes()
+        .await
+        .unwrap();
+    assert!(
+        back[..] == file[..],
+        "the file read back differs from the one sent"
+    );
+    let [staging, parts, uploads, blocks] = staged_and_stored(&store).await;
+    assert_eq!((staging, uploads), (0, 1));
+    assert_eq!(
+        parts as usize,
+        file.len()
+            .div_ceil(shearlab::store::uploads::STAGE_TX_BYTES)
+    );
+    assert_eq!(
+        blocks as usize,
+        1_600_000usize.div_ceil(shearlab::store::blocks::BLOCK_POINTS)
+    );
+    server.child.kill().unwrap();
+    server.child.wait().unwrap();
+}

@@ -272,6 +272,10 @@ impl Store {
                         tracing::warn!(upload = %id, error = %d,
                             "a failed upload's staged rows stay until the next start");
                     }
+                    // The job deleted while its upload was staged: its rows went with it.
+                    if matches!(self.job(job_id).await, Err(StoreError::NotFound)) {
+                        return Err(StoreError::NotFound);
+                    }
                     return Err(e);
                 }
             }
@@ -392,8 +396,7 @@ impl Store {
             rest = more;
         }
         memory_phase(job_id, "blocks staged");
-        super::retry_busy(|| self.finish_upload(job_id, id, total_angles, new, staged, after))
-            .await
+        super::retry_busy(|| self.finish_upload(job_id, id, total_angles, new, staged, after)).await
     }
 
     /// One transaction of staged point blocks.
@@ -423,19 +426,18 @@ impl Store {
     /// transaction; freeing pages writes little). Nothing staged under `id`: nothing done.
     pub(super) async fn discard_staging(&self, id: &str) -> Result<()> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let row = sqlx::query("SELECT job_id, seq_first, seq_last FROM upload_staging WHERE id = ?")
-            .bind(id)
-            .fetch_optional(&mut *tx)
-            .await?;
+        let row =
+            sqlx::query("SELECT job_id, seq_first, seq_last FROM upload_staging WHERE id = ?")
+                .bind(id)
+                .fetch_optional(&mut *tx)
+                .await?;
         if let Some(row) = row {
-            sqlx::query(
-                "DELETE FROM point_blocks WHERE job_id = ? AND seq_first BETWEEN ? AND ?",
-            )
-            .bind(row.try_get::<String, _>("job_id")?)
-            .bind(row.try_get::<i64, _>("seq_first")?)
-            .bind(row.try_get::<i64, _>("seq_last")?)
-            .execute(&mut *tx)
-            .await?;
+            sqlx::query("DELETE FROM point_blocks WHERE job_id = ? AND seq_first BETWEEN ? AND ?")
+                .bind(row.try_get::<String, _>("job_id")?)
+                .bind(row.try_get::<i64, _>("seq_first")?)
+                .bind(row.try_get::<i64, _>("seq_last")?)
+                .execute(&mut *tx)
+                .await?;
             sqlx::query("DELETE FROM upload_staging WHERE id = ?")
                 .bind(id)
                 .execute(&mut *tx)
