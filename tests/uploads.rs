@@ -813,3 +813,59 @@ async fn a_server_killed_while_an_upload_is_staged_shows_nothing_of_it_after_res
     server.child.kill().unwrap();
     server.child.wait().unwrap();
 }
+
+#[tokio::test]
+async fn an_upload_whose_client_leaves_while_it_is_staged_leaves_no_staged_rows_and_no_upload() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = format!("sqlite://{}/shearlab.db", dir.path().display());
+    let mut server = common::spawn_serve(&db, 15);
+    let http = reqwest::Client::new();
+    let r = http
+        .post(format!("{}/api/v1/jobs?dedup=false", server.base))
+        .json(&experiment(&[0.0]))
+        .send()
+        .await
+        .unwrap();
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let url = format!("{}/api/v1/jobs/{id}/data", server.base);
+    let client = http.clone();
+    let sending =
+        tokio::spawn(async move { upload(&client, url, None, compact_csv(1_600_000)).await });
+    let store = Store::open_existing(&db).await.unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    loop {
+        let [staging, parts, uploads, _] = staged_and_stored(&store).await;
+        assert_eq!(
+            uploads, 0,
+            "the upload finished before the client left: premise failed"
+        );
+        if staging == 1 && parts > 0 {
+            break;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the upload never staged"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(2)).await;
+    }
+    // The client closes the connection half way through the staged writes.
+    sending.abort();
+    let _ = sending.await;
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    loop {
+        let now = staged_and_stored(&store).await;
+        if now == [0, 0, 0, 0] {
+            break;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "staged or stored rows remain after the client left: {now:?}"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    server.child.kill().unwrap();
+    server.child.wait().unwrap();
+}
