@@ -13,24 +13,25 @@
 //!   numbers) is written from its integer numerator directly. That is the same text: such a
 //!   value is the double nearest to `n/1000`, its spacing is far below 1/1000, so the
 //!   shortest decimal that reads back to it is `n/1000` with its trailing zeros dropped
-//!   (tests compare both ways on millions of values).
-//! - **Repeats.** Each column remembers the bits and text of its last value; the same bits
-//!   again (θ on every row of an angle, a steady series) are copied, not re-spelled. Only
-//!   identical bits are copied, so the text is the same by construction.
-//! - **No per-field work.** A row is written into one reused byte buffer ([`CsvBlock`])
-//!   with fixed-width copies (no `String` pushes, no allocation, no `io::Write` call per
-//!   field); a block of rows goes to the writer in one `write_all`, and the buffers are
-//!   reused so that a 10 MB series never holds more than about 1 MB of text (fresh pages
-//!   cost the kernel more than the copies: the page faults of a run halved).
-//! - **Two threads, not a pool.** With more than one core and more than two blocks,
-//!   [`write_csv`] formats every other block on one helper thread (plain `std::thread`
-//!   and two channels: no thread pool to start, nothing spinning) and writes the blocks in
-//!   order. That shortens the wall time by up to half when a core is free, for the CPU
-//!   time of one thread start and two channel hand-offs per pair of blocks; the output is
-//!   the sequential writer's, byte for byte (tested). On one core it is not used.
+//!   (tests compare both ways on millions of values). The CSV rows look for thousandths
+//!   only in θ and the strain; the other columns are 17-digit values as a rule, and testing
+//!   each of them first cost more than it saved.
+//! - **Field by field.** A row is written from the point's fields in column order straight
+//!   into one reused byte buffer ([`CsvBlock`]) with fixed-width copies: no array of
+//!   options, no `String` pushes, no allocation, no `io::Write` call per field. Only θ
+//!   (the same on every row of an angle) keeps its last text to copy. A block of rows goes
+//!   to the writer in one `write_all`, and the buffers are reused so that a 10 MB series
+//!   never holds more than about 1 MB of text (fresh pages cost the kernel more than the
+//!   copies).
+//! - **Helpers format, this thread writes.** With more than one core and more than two
+//!   blocks, [`write_csv`] formats the blocks on one plain `std::thread` per core (at most
+//!   [`MAX_FORMATTERS`]; no thread pool to start, nothing spinning), each taking the next
+//!   block when it is free, and writes them in order from the calling thread, which is
+//!   mostly in `write`. The output is the sequential writer's, byte for byte (tested). On
+//!   one core it is not used.
 //!
 //! What is left is Żmij itself: about 170 instructions for each of the 470 k values with
-//! 16–17 significant digits in the benchmark sweep, nearly half of the whole process.
+//! 16–17 significant digits in the benchmark sweep, over half of the whole process.
 //!
 //! The API's CSV download writes its pages with the same [`CsvRows`].
 
@@ -59,6 +60,13 @@ fn spell(x: f64, digits: &mut zmij::Buffer, into: &mut [u8; TEXT]) -> usize {
     if let Some(len) = spell_thousandths(x, into) {
         return len;
     }
+    spell_digits(x, digits, into)
+}
+
+/// [`spell`] without the thousandths' path, for a finite `x` (the same text: the fast path
+/// only saves time, and only in columns that hold such values: θ, the strain).
+#[inline(always)]
+fn spell_digits(x: f64, digits: &mut zmij::Buffer, into: &mut [u8; TEXT]) -> usize {
     let s = digits.format_finite(x).as_bytes();
     let mut len = s.len();
     copy_short(s, into);
@@ -254,7 +262,7 @@ impl CsvBlock {
     }
 }
 
-/// A column's last value: its bits and its text.
+/// θ's last value: its bits and its text.
 #[derive(Clone, Copy)]
 struct LastValue {
     bits: u64,
@@ -263,11 +271,16 @@ struct LastValue {
 }
 
 /// Writes points as CSV rows (the columns of [`csv_columns`], a value the source does not
-/// have an empty field, a newline after each row) into a [`CsvBlock`]. Keeps the last value
-/// of each column, so a writer of many rows should keep one.
+/// have an empty field, a newline after each row) into a [`CsvBlock`]. Keeps the last θ
+/// (the same on every row of an angle), so a writer of many rows should keep one.
+///
+/// The row is written field by field from the point's own fields, in the order of
+/// [`Point::values`] (a test holds the two to the same text): no array of options, each
+/// number spelled straight into the block. Only θ is remembered: the other columns repeat
+/// their last bits in a few per cent of rows, too rarely to pay for keeping their text.
 pub struct CsvRows {
     digits: zmij::Buffer,
-    last: [LastValue; COLUMNS],
+    theta: LastValue,
 }
 
 impl Default for CsvRows {
@@ -281,8 +294,61 @@ impl Default for CsvRows {
         zero.text[..3].copy_from_slice(b"0.0");
         Self {
             digits: zmij::Buffer::new(),
-            last: [zero; COLUMNS],
+            theta: zero,
         }
+    }
+}
+
+/// The write position in a row's room (at least [`ROW_ROOM`] bytes, so every field is
+/// one fixed-width write).
+struct RowCursor<'a> {
+    room: &'a mut [u8],
+    at: usize,
+}
+
+impl RowCursor<'_> {
+    /// `,x` for a column of thousandths (the strain).
+    #[inline(always)]
+    fn strain(&mut self, x: f64, digits: &mut zmij::Buffer) {
+        let field = self.comma_and_field();
+        self.at += 1 + spell(x, digits, field);
+    }
+
+    /// `,x`: a viscosity, ξ, a fabric component, an error (17 digits as a rule, so Żmij
+    /// straight away).
+    #[inline(always)]
+    fn number(&mut self, x: f64, digits: &mut zmij::Buffer) {
+        let field = self.comma_and_field();
+        let len = if x.is_finite() {
+            spell_digits(x, digits, field)
+        } else {
+            spell(x, digits, field)
+        };
+        self.at += 1 + len;
+    }
+
+    /// A comma, and the room after it.
+    #[inline(always)]
+    fn comma_and_field(&mut self) -> &mut [u8; TEXT] {
+        let (comma, field) = self.room[self.at..self.at + 1 + TEXT].split_at_mut(1);
+        comma[0] = b',';
+        field.try_into().expect("TEXT bytes")
+    }
+
+    /// `,x` or `,` for a value the source does not have.
+    #[inline(always)]
+    fn optional(&mut self, x: Option<f64>, digits: &mut zmij::Buffer) {
+        match x {
+            Some(x) => self.number(x, digits),
+            None => self.empty(1),
+        }
+    }
+
+    /// `count` empty fields.
+    #[inline(always)]
+    fn empty(&mut self, count: usize) {
+        self.room[self.at..self.at + count].fill(b',');
+        self.at += count;
     }
 }
 
@@ -293,25 +359,40 @@ impl CsvRows {
 
     /// One row of `p`, with its newline, appended to `out`.
     pub fn push(&mut self, p: &Point, out: &mut CsvBlock) {
-        let values = p.values();
+        let theta = &mut self.theta;
+        if p.theta_deg.to_bits() != theta.bits {
+            theta.bits = p.theta_deg.to_bits();
+            theta.len = spell(p.theta_deg, &mut self.digits, &mut theta.text);
+        }
         let room = out.room();
-        let mut at = 0;
-        for (column, value) in values.into_iter().enumerate() {
-            if column > 0 {
-                room[at] = b',';
-                at += 1;
-            }
-            if let Some(x) = value {
-                let last = &mut self.last[column];
-                if x.to_bits() != last.bits {
-                    last.bits = x.to_bits();
-                    last.len = spell(x, &mut self.digits, &mut last.text);
-                }
-                room[at..at + TEXT].copy_from_slice(&last.text);
-                at += last.len;
+        room[..TEXT].copy_from_slice(&theta.text);
+        let mut row = RowCursor {
+            room,
+            at: theta.len,
+        };
+        let digits = &mut self.digits;
+        row.strain(p.strain, digits);
+        row.number(p.eta12, digits);
+        row.number(p.eta32, digits);
+        // A rheometer has only the totals: the parts, ξ and the fabric are empty fields.
+        if p.only_totals {
+            row.empty(5);
+        } else {
+            for x in [p.eta12_h, p.eta12_c, p.eta32_h, p.eta32_c, p.xi] {
+                row.number(x, digits);
             }
         }
-        room[at] = b'\n';
+        row.optional(p.eta12_err, digits);
+        row.optional(p.eta32_err, digits);
+        if p.only_totals {
+            row.empty(6);
+        } else {
+            for x in p.fabric {
+                row.number(x, digits);
+            }
+        }
+        let at = row.at;
+        row.room[at] = b'\n';
         out.len += at + 1;
     }
 
@@ -341,14 +422,16 @@ const ROWS_PER_BLOCK: usize = 1024;
 pub fn write_csv(report: &Report, w: &mut dyn Write) -> io::Result<()> {
     w.write_all(format!("{}\n", csv_header()).as_bytes())?;
     let points: Vec<&Point> = report.angles.iter().flat_map(|a| &a.points).collect();
-    let parallel = points.len() > 2 * ROWS_PER_BLOCK
-        && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1);
-    if parallel {
-        write_rows_two_threads(&points, ROWS_PER_BLOCK, w)
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if points.len() > 2 * ROWS_PER_BLOCK && cores > 1 {
+        write_rows_parallel(&points, ROWS_PER_BLOCK, cores.min(MAX_FORMATTERS), w)
     } else {
         write_rows(&points, ROWS_PER_BLOCK, w)
     }
 }
+
+/// Most threads [`write_csv`] formats on: beyond a few, the writes to the file are the limit.
+const MAX_FORMATTERS: usize = 4;
 
 /// `points` as CSV rows, block by block, on this thread.
 pub fn write_rows(points: &[&Point], rows_per_block: usize, w: &mut dyn Write) -> io::Result<()> {
@@ -362,59 +445,76 @@ pub fn write_rows(points: &[&Point], rows_per_block: usize, w: &mut dyn Write) -
     Ok(())
 }
 
-/// [`write_rows`] with every other block formatted on a helper thread, the blocks written in
-/// order; the same bytes.
-pub fn write_rows_two_threads(
+/// [`write_rows`] with the blocks formatted on `formatters` helper threads and written by this
+/// thread in order; the same bytes.
+///
+/// Each helper owns two buffers. It takes a free one, then claims the next block (one
+/// counter for all), formats it and hands it over; this thread writes the blocks in order
+/// and gives each buffer back to its helper. Whoever is free takes the next block, so the
+/// cores stay busy while this thread is in `write`. A block is claimed only with a buffer in
+/// hand, so the block this thread waits for is always being formatted (no deadlock), and at
+/// most two blocks per helper are held at once. A failed write drops the buffers' way back:
+/// the helpers stop at their next block.
+pub fn write_rows_parallel(
     points: &[&Point],
     rows_per_block: usize,
+    formatters: usize,
     w: &mut dyn Write,
 ) -> io::Result<()> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
     use std::sync::mpsc;
     let blocks: Vec<&[&Point]> = points.chunks(rows_per_block.max(1)).collect();
-    // The helper takes the odd blocks; two of its buffers are in flight at a time, so it
-    // formats the next one while this thread writes.
-    let (work, work_in) = mpsc::sync_channel::<(usize, CsvBlock)>(2);
-    let (done_out, done) = mpsc::sync_channel::<CsvBlock>(2);
+    let next = AtomicUsize::new(0);
+    let (done_out, done) = mpsc::channel::<(usize, usize, CsvBlock)>();
     std::thread::scope(|scope| {
-        let blocks = &blocks;
-        scope.spawn(move || {
-            let mut rows = CsvRows::new();
-            for (i, mut block) in work_in {
-                block.clear();
-                rows.push_all(blocks[i].iter().copied(), &mut block);
-                if done_out.send(block).is_err() {
-                    return;
-                }
+        let mut free_out = Vec::with_capacity(formatters);
+        for helper in 0..formatters.max(1) {
+            let (free, free_in) = mpsc::channel::<CsvBlock>();
+            for _ in 0..2 {
+                // The receiver is alive until the helper's loop ends below.
+                let _ = free.send(CsvBlock::with_rows(rows_per_block));
             }
-        });
-        let mut write_in_order = || -> io::Result<()> {
-            let mut rows = CsvRows::new();
-            let mut own = CsvBlock::with_rows(rows_per_block);
-            for i in [1, 3] {
-                if i < blocks.len() {
-                    // The helper only stops once `work` is dropped: this send cannot fail.
-                    let _ = work.send((i, CsvBlock::with_rows(rows_per_block)));
-                }
-            }
-            for i in (0..blocks.len()).step_by(2) {
-                own.clear();
-                rows.push_all(blocks[i].iter().copied(), &mut own);
-                w.write_all(own.as_bytes())?;
-                if i + 1 < blocks.len() {
-                    let theirs = done
-                        .recv()
-                        .map_err(|_| io::Error::other("the CSV helper thread stopped"))?;
-                    w.write_all(theirs.as_bytes())?;
-                    if i + 5 < blocks.len() {
-                        let _ = work.send((i + 5, theirs));
+            free_out.push(free);
+            let (blocks, next, done_out) = (&blocks, &next, done_out.clone());
+            scope.spawn(move || {
+                let mut rows = CsvRows::new();
+                // Only θ is carried from row to row: a block's text does not depend on
+                // which helper wrote the one before it (θ's cache holds bits and their text).
+                for mut block in free_in {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= blocks.len() {
+                        return;
                     }
+                    block.clear();
+                    rows.push_all(blocks[i].iter().copied(), &mut block);
+                    if done_out.send((i, helper, block)).is_err() {
+                        return;
+                    }
+                }
+            });
+        }
+        drop(done_out);
+        let mut write_in_order = || -> io::Result<()> {
+            let mut waiting: Vec<Option<(usize, CsvBlock)>> = Vec::new();
+            waiting.resize_with(blocks.len(), || None);
+            for want in 0..blocks.len() {
+                while waiting[want].is_none() {
+                    let (i, helper, block) = done
+                        .recv()
+                        .map_err(|_| io::Error::other("a CSV formatting thread stopped"))?;
+                    waiting[i] = Some((helper, block));
+                }
+                if let Some((helper, block)) = waiting[want].take() {
+                    w.write_all(block.as_bytes())?;
+                    // A helper that has stopped no longer needs its buffer.
+                    let _ = free_out[helper].send(block);
                 }
             }
             Ok(())
         };
         let result = write_in_order();
-        // Ends the helper's loop, also after a failed write, before the scope joins it.
-        drop(work);
+        // Ends every helper's loop (also after a failed write) before the scope joins them.
+        drop(free_out);
         result
     })
 }
@@ -737,7 +837,7 @@ mod tests {
     }
 
     #[test]
-    fn the_two_thread_writer_writes_the_sequential_bytes() {
+    fn the_parallel_writer_writes_the_sequential_bytes() {
         for (count, per_block) in [
             (0, 4),
             (1, 4),
@@ -752,9 +852,14 @@ mod tests {
             let refs: Vec<&Point> = series.iter().collect();
             let mut one = Vec::new();
             write_rows(&refs, per_block, &mut one).unwrap();
-            let mut two = Vec::new();
-            write_rows_two_threads(&refs, per_block, &mut two).unwrap();
-            assert!(one == two, "{count} rows, {per_block} per block");
+            for formatters in [1, 2, 3] {
+                let mut many = Vec::new();
+                write_rows_parallel(&refs, per_block, formatters, &mut many).unwrap();
+                assert!(
+                    one == many,
+                    "{count} rows, {per_block} per block, {formatters} threads"
+                );
+            }
             let expected: String = series.iter().map(plain_row).collect();
             assert!(
                 one == expected.as_bytes(),
@@ -784,14 +889,16 @@ mod tests {
     }
 
     #[test]
-    fn a_failed_write_stops_the_two_thread_writer_with_its_error() {
+    fn a_failed_write_stops_the_parallel_writer_with_its_error() {
         let series = points(5000, 42);
         let refs: Vec<&Point> = series.iter().collect();
         for limit in [0, 100, 50_000, 400_000] {
-            let mut w = FailsAfter { limit, taken: 0 };
-            let err = write_rows_two_threads(&refs, 64, &mut w).unwrap_err();
-            assert_eq!(err.to_string(), "disk full");
-            assert!(w.taken <= limit);
+            for formatters in [1, 2] {
+                let mut w = FailsAfter { limit, taken: 0 };
+                let err = write_rows_parallel(&refs, 64, formatters, &mut w).unwrap_err();
+                assert_eq!(err.to_string(), "disk full");
+                assert!(w.taken <= limit);
+            }
         }
     }
 }

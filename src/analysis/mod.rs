@@ -372,13 +372,24 @@ pub fn summarize(
     eta12_ss: Option<f64>,
     first_usable_strain: f64,
 ) -> Summary {
+    use rayon::prelude::*;
+    // Each angle's features and the harmonics over the angles are independent: computed side
+    // by side (the same operations on any thread, so the same bits).
+    let (angles, harmonics) = rayon::join(
+        || {
+            series
+                .par_iter()
+                .map(|(theta, points)| {
+                    angle_features(*theta, points, eta12_ss, first_usable_strain)
+                })
+                .collect()
+        },
+        || harmonics(series, eta12_ss),
+    );
     Summary {
         eta12_ss,
-        angles: series
-            .iter()
-            .map(|(theta, points)| angle_features(*theta, points, eta12_ss, first_usable_strain))
-            .collect(),
-        harmonics: harmonics(series, eta12_ss),
+        angles,
+        harmonics,
         feature_errors: None,
     }
 }

@@ -8,7 +8,7 @@ use nalgebra::{Matrix3, Vector6};
 
 use super::ModelError;
 use super::adaptive::{self, ConstantFlow, Stats};
-use super::exact::{JAM_STRAIN_RTOL, Prepared, Propagator};
+use super::exact::{JAM_STRAIN_RTOL, Propagator, StrainFactor};
 use super::gw::GwModel;
 use super::tensor::{StrainRate, shear_frame_deg, sym_to_vec6, vec6_to_sym};
 use crate::job::{GwMethod, GwPlan, Preshear};
@@ -303,8 +303,11 @@ fn push_point(
     Ok(true)
 }
 
-/// All angles with the exact propagator: one matrix exponential per output strain, applied to
-/// every angle not yet jammed there.
+/// All angles with the exact propagator: one strain factor per output strain (computed once,
+/// shared by every angle), then each angle's series on its own, the angles in parallel
+/// (rayon): an angle's points are the same operations whatever the thread, so the bits do not
+/// depend on the pool. A non-finite value is reported as the serial strain-by-strain sweep
+/// met it first: at the smallest strain, then the first angle.
 fn exact_series(
     model: &GwModel,
     shear: &StrainRate,
@@ -313,11 +316,11 @@ fn exact_series(
     starts: &[Vector6<f64>],
     outputs: &[f64],
 ) -> Result<Vec<AngleRun>, ModelError> {
+    use rayon::prelude::*;
     let end = outputs.last().copied().unwrap_or(0.0);
-    let mut runs: Vec<AngleRun> = thetas
-        .iter()
-        .zip(starts)
-        .map(|(&theta_deg, a0)| AngleRun {
+    let factors: Vec<StrainFactor> = outputs.iter().map(|&s| propagator.factor(s)).collect();
+    let angle = |(&theta_deg, a0): (&f64, &Vector6<f64>)| -> Result<AngleRun, (usize, ModelError)> {
+        let mut run = AngleRun {
             theta_deg,
             points: Vec::with_capacity(outputs.len()),
             jam: propagator
@@ -326,25 +329,43 @@ fn exact_series(
                     strain,
                     phase: JamPhase::Rotation,
                 }),
-        })
-        .collect();
-    let prepared: Vec<Prepared> = starts.iter().map(|a0| propagator.prepare(a0)).collect();
-    let mut open: Vec<bool> = vec![true; runs.len()];
-    for &strain in outputs {
-        let factor = propagator.factor(strain);
-        for ((run, start), open) in runs.iter_mut().zip(&prepared).zip(open.iter_mut()) {
-            if !*open {
-                continue;
-            }
+        };
+        let start = propagator.prepare(a0);
+        for (k, (&strain, factor)) in outputs.iter().zip(&factors).enumerate() {
             if run.jam.is_some_and(|jam| strain >= jam.strain) {
-                *open = false;
-                continue;
+                break;
             }
-            let a = vec6_to_sym(&propagator.evaluate(&factor, start));
-            *open = push_point(model, shear, run, strain, &a)?;
+            let a = vec6_to_sym(&propagator.evaluate(factor, &start));
+            match push_point(model, shear, &mut run, strain, &a) {
+                Ok(true) => {}
+                Ok(false) => break,
+                Err(e) => return Err((k, e)),
+            }
+        }
+        Ok(run)
+    };
+    let results: Vec<Result<AngleRun, (usize, ModelError)>> = thetas
+        .par_iter()
+        .zip(starts)
+        .with_max_len(1)
+        .map(angle)
+        .collect();
+    let mut runs = Vec::with_capacity(results.len());
+    let mut first_error: Option<(usize, ModelError)> = None;
+    for result in results {
+        match result {
+            Ok(run) => runs.push(run),
+            Err((k, e)) => {
+                if first_error.as_ref().is_none_or(|(first, _)| k < *first) {
+                    first_error = Some((k, e));
+                }
+            }
         }
     }
-    Ok(runs)
+    match first_error {
+        Some((_, e)) => Err(e),
+        None => Ok(runs),
+    }
 }
 
 /// Rounding consistency of the evaluation over the job, worst angle, relative to φ, at the
