@@ -572,10 +572,25 @@ async fn a_served_job_branches_from_the_state_another_job_of_its_lab_left_and_on
     assert_eq!(csv_b, http.csv(fresh_id, &beta).await);
     assert_eq!(csv_b, common::cli_csv(&later));
     assert!(csv_b.lines().count() > 2 * 3, "{csv_b}");
-    // It did no preshear: 0.2 strain per replica against 2 × 0.02 of branches, so its CPU
-    // time is far below the fresh run's (which computed 10 times the strain).
-    let cpu = |s: &Value| s["timing"]["cpu_s"].as_f64().unwrap();
-    assert!(cpu(&sb) < 0.5 * cpu(&sf), "{} vs {}", cpu(&sb), cpu(&sf));
+    // It did no preshear: 0.2 strain per replica against 2 × 0.02 of branches, so it took
+    // far fewer time steps than the fresh run (which computed 10 times the strain). Counted
+    // in steps, not CPU seconds: the server's process time also holds whatever else it ran.
+    // (`accuracy.steps` counts the job's whole history, the reused preshear's steps
+    // included, so the steps computed are those less the ones the reuse saved.)
+    let computed = |s: &Value| {
+        let a = &s["accuracy"];
+        let saved = a["reused"]["particle_steps_saved_by_preshear"]
+            .as_u64()
+            .unwrap();
+        a["steps"].as_u64().unwrap() - saved / a["particles"].as_u64().unwrap()
+    };
+    assert_eq!(computed(&sf), sf["accuracy"]["steps"].as_u64().unwrap());
+    assert!(
+        computed(&sb) < computed(&sf) / 2,
+        "{} vs {}",
+        computed(&sb),
+        computed(&sf)
+    );
     // The states were used once, and beta now keeps its own.
     let list = http.get("/api/v1/preshear-states", &alpha).await;
     assert!(
