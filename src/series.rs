@@ -90,16 +90,39 @@ impl Point {
 
     /// Name of the first non-finite value, if any.
     pub fn non_finite_field(&self) -> Option<&'static str> {
-        let values = self.values();
-        // x − x is 0 for a finite x and NaN otherwise: one sum rather than a branch a value
-        // (this runs for every point a model makes).
+        // x − x is 0 for a finite x and NaN otherwise: one sum over the fields rather than a
+        // branch a value (this runs for every point a model makes). The parts, ξ and the
+        // fabric count only where the source has them (they are NaN for a rheometer).
         #[allow(clippy::eq_op)]
-        let probe: f64 = values.iter().map(|v| v.map_or(0.0, |x| x - x)).sum();
+        let probe = {
+            let zero = |x: f64| x - x;
+            let f = &self.fabric;
+            let mut sum = zero(self.theta_deg)
+                + zero(self.strain)
+                + zero(self.eta12)
+                + zero(self.eta32)
+                + zero(self.eta12_err.unwrap_or(0.0))
+                + zero(self.eta32_err.unwrap_or(0.0));
+            if !self.only_totals {
+                sum += zero(self.eta12_h)
+                    + zero(self.eta12_c)
+                    + zero(self.eta32_h)
+                    + zero(self.eta32_c)
+                    + zero(self.xi)
+                    + zero(f[0])
+                    + zero(f[1])
+                    + zero(f[2])
+                    + zero(f[3])
+                    + zero(f[4])
+                    + zero(f[5]);
+            }
+            sum
+        };
         if probe == 0.0 {
             return None;
         }
         columns()
-            .zip(values)
+            .zip(self.values())
             .find(|(_, v)| v.is_some_and(|v| !v.is_finite()))
             .map(|(name, _)| name)
     }
@@ -112,4 +135,71 @@ pub fn columns() -> impl Iterator<Item = &'static str> {
         .chain(ERROR_COLUMNS.iter())
         .chain(FABRIC_COLUMNS.iter())
         .copied()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn finite_point(only_totals: bool) -> Point {
+        let nan_if = |x: f64| if only_totals { f64::NAN } else { x };
+        Point {
+            theta_deg: 45.0,
+            seq: 3,
+            strain: 0.5,
+            eta12: 3.5,
+            eta32: -0.2,
+            eta12_h: nan_if(2.0),
+            eta12_c: nan_if(1.5),
+            eta32_h: nan_if(-0.1),
+            eta32_c: nan_if(-0.1),
+            xi: nan_if(0.26),
+            eta12_err: Some(0.01),
+            eta32_err: None,
+            fabric: [0.17, 0.25, 0.22, -0.06, 0.0, 0.0].map(nan_if),
+            only_totals,
+        }
+    }
+
+    /// The field `k` of `values()` order set to `x`.
+    fn with_value(mut p: Point, k: usize, x: f64) -> Point {
+        match k {
+            0 => p.theta_deg = x,
+            1 => p.strain = x,
+            2 => p.eta12 = x,
+            3 => p.eta32 = x,
+            4 => p.eta12_h = x,
+            5 => p.eta12_c = x,
+            6 => p.eta32_h = x,
+            7 => p.eta32_c = x,
+            8 => p.xi = x,
+            9 => p.eta12_err = Some(x),
+            10 => p.eta32_err = Some(x),
+            k => p.fabric[k - 11] = x,
+        }
+        p
+    }
+
+    #[test]
+    fn every_non_finite_field_is_named_and_a_rheometers_missing_parts_are_not() {
+        let names: Vec<&str> = columns().collect();
+        assert_eq!(finite_point(false).non_finite_field(), None);
+        // A rheometer's point holds NaN where it has no value: not an error.
+        assert_eq!(finite_point(true).non_finite_field(), None);
+        for (k, name) in names.iter().enumerate() {
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                let p = with_value(finite_point(false), k, bad);
+                assert_eq!(p.non_finite_field(), Some(*name), "{name} = {bad}");
+                // The same value where a rheometer has none is not looked at.
+                let q = with_value(finite_point(true), k, bad);
+                let measured_by_rheometer = k < 4 || k == 9 || k == 10;
+                let expected = measured_by_rheometer.then_some(*name);
+                assert_eq!(
+                    q.non_finite_field(),
+                    expected,
+                    "{name} = {bad}, totals only"
+                );
+            }
+        }
+    }
 }
