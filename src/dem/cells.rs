@@ -236,6 +236,9 @@ pub struct VerletList {
     lengths: Vector3<f64>,
     range: f64,
     skin: f64,
+    /// Built by [`Self::for_each_candidate`] (only pairs within their own range plus the
+    /// skin) rather than [`Self::for_each_within`] (all pairs within `range` plus the skin).
+    own_ranges: bool,
     /// Cell searches done (for reports).
     pub builds: u64,
 }
@@ -264,20 +267,8 @@ impl VerletList {
         skin: f64,
         mut found: impl FnMut(Neighbour),
     ) {
-        if !self.holds(b, positions, range, skin) {
-            self.pairs.clear();
-            self.pairs.extend(
-                neighbours(b, positions, range + skin)
-                    .into_iter()
-                    .map(|nb| (nb.i, nb.j)),
-            );
-            self.reference.clear();
-            self.reference.extend_from_slice(positions);
-            self.shift = b.shift;
-            self.lengths = b.lengths;
-            self.range = range;
-            self.skin = skin;
-            self.builds += 1;
+        if self.own_ranges || !self.holds(b, positions, range, skin) {
+            self.build(b, positions, range, skin, None::<fn(usize, usize) -> f64>);
         }
         for &(i, j) in &self.pairs {
             let (r, k) = b.minimum_image(&(positions[j] - positions[i]));
@@ -290,6 +281,67 @@ impl VerletList {
                 });
             }
         }
+    }
+
+    /// The pairs (i < j) of the list that may be closer than their own range
+    /// `cutoff(i, j)` (at most `range`; the same function at every call), rebuilt first if
+    /// it may miss one; `found(i, j)` decides. The list keeps only the pairs within their
+    /// own range plus the skin (a pair now within `cutoff(i, j)` was within
+    /// `cutoff(i, j) + skin` at the build, by the argument of the list), so a bidisperse
+    /// packing's small pairs (range 2.5 against the large pairs' 3.5) are mostly left out,
+    /// and `found` computes the separation only of the pairs it needs.
+    pub fn for_each_candidate(
+        &mut self,
+        b: &LeesEdwardsBox,
+        positions: &[Vector3<f64>],
+        range: f64,
+        skin: f64,
+        cutoff: impl Fn(usize, usize) -> f64,
+        mut found: impl FnMut(usize, usize),
+    ) {
+        if !self.own_ranges || !self.holds(b, positions, range, skin) {
+            self.build(b, positions, range, skin, Some(cutoff));
+        }
+        for &(i, j) in &self.pairs {
+            found(i, j);
+        }
+    }
+
+    /// A cell search with `range + skin` (of the pairs within `cutoff + skin` if given).
+    fn build(
+        &mut self,
+        b: &LeesEdwardsBox,
+        positions: &[Vector3<f64>],
+        range: f64,
+        skin: f64,
+        cutoff: Option<impl Fn(usize, usize) -> f64>,
+    ) {
+        self.pairs.clear();
+        let all = neighbours(b, positions, range + skin).into_iter();
+        match &cutoff {
+            Some(c) => self.pairs.extend(
+                all.filter(|nb| nb.separation.norm() < c(nb.i, nb.j) + skin)
+                    .map(|nb| (nb.i, nb.j)),
+            ),
+            None => self.pairs.extend(all.map(|nb| (nb.i, nb.j))),
+        }
+        self.own_ranges = cutoff.is_some();
+        self.reference.clear();
+        self.reference.extend_from_slice(positions);
+        self.shift = b.shift;
+        self.lengths = b.lengths;
+        self.range = range;
+        self.skin = skin;
+        self.builds += 1;
+    }
+
+    /// The pairs in the list (for reports).
+    pub fn len(&self) -> usize {
+        self.pairs.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.pairs.is_empty()
     }
 
     /// Whether the list still holds every pair within `range`.
@@ -392,6 +444,65 @@ mod tests {
         let fast = sorted(list.within(&b, &positions, 3.5, 0.4));
         assert_eq!(fast, sorted(brute_force(&b, &positions, 3.5)));
         assert_eq!(list.builds, builds + 1);
+    }
+
+    #[test]
+    fn the_candidates_hold_every_pair_within_its_own_range() {
+        // Bidisperse radii, ranges 2.5 ā: as particles move and the box shears, the pairs
+        // within their own range among the candidates are exactly the brute-force ones,
+        // and the list is smaller than the uniform one.
+        let mut rng = Rng::new(5);
+        let mut b = LeesEdwardsBox::new(Vector3::new(21.0, 17.5, 24.5));
+        let n = 700;
+        let radii: Vec<f64> = (0..n).map(|k| if k % 2 == 0 { 1.0 } else { 1.4 }).collect();
+        let cutoff = |i: usize, j: usize| 2.5 * 0.5 * (radii[i] + radii[j]);
+        let mut positions: Vec<Vector3<f64>> = (0..n)
+            .map(|_| {
+                Vector3::new(
+                    rng.uniform() * b.lengths.x,
+                    rng.uniform() * b.lengths.y,
+                    rng.uniform() * b.lengths.z,
+                )
+            })
+            .collect();
+        let flow = Vector3::new(0.8f64.cos(), 0.0, 0.8f64.sin());
+        let (mut list, mut uniform) = (VerletList::default(), VerletList::default());
+        for step in 0..150 {
+            let mut fast = Vec::new();
+            list.for_each_candidate(&b, &positions, 3.5, 0.4, cutoff, |i, j| {
+                let (r, k) = b.minimum_image(&(positions[j] - positions[i]));
+                if r.norm() < cutoff(i, j) {
+                    fast.push((i, j, k));
+                }
+            });
+            fast.sort();
+            let slow: Vec<(usize, usize, i32)> = brute_force(&b, &positions, 3.5)
+                .into_iter()
+                .filter(|nb| nb.separation.norm() < cutoff(nb.i, nb.j))
+                .map(|nb| (nb.i, nb.j, nb.image))
+                .collect();
+            assert!(!slow.is_empty());
+            assert_eq!(fast, sorted_triples(slow), "search {step}");
+            uniform.within(&b, &positions, 3.5, 0.4);
+            assert!(list.len() < uniform.len());
+            b.advance(&flow, 1.0, 2e-4);
+            for x in positions.iter_mut() {
+                let step = Vector3::new(rng.uniform(), rng.uniform(), rng.uniform()) * 2e-3
+                    + flow * x.y * 2e-4;
+                let (wrapped, _) = b.wrap_position(&(*x + step));
+                *x = wrapped;
+            }
+        }
+        assert!(
+            list.builds > 1 && list.builds < 30,
+            "{} builds",
+            list.builds
+        );
+    }
+
+    fn sorted_triples(mut v: Vec<(usize, usize, i32)>) -> Vec<(usize, usize, i32)> {
+        v.sort();
+        v
     }
 
     #[test]

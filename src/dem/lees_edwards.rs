@@ -77,9 +77,24 @@ impl LeesEdwardsBox {
             r += Vector3::new(0.0, l.y, 0.0) + self.shift;
             k = 1;
         }
-        r.x -= l.x * (r.x / l.x).round();
-        r.z -= l.z * (r.z / l.z).round();
+        r.x = wrap_in_plane(r.x, l.x);
+        r.z = wrap_in_plane(r.z, l.z);
         (r, k)
+    }
+}
+
+/// `c − l·round(c/l)` (the in-plane minimum image of one component), bit for bit, without
+/// the division and libm's `round` (not inlined on baseline x86-64) for a component
+/// already within 0.499 l: there c/l rounds to a value below ½ in magnitude, so
+/// round(c/l) = ±0 and the formula gives c − (±0), which is c + 0.0 (+0.0 for c = −0.0,
+/// as the formula gives). Most pairs of a step take this path (the callgrind counts in
+/// docs/benchmarks.md, "Issue 14 part 4: session 8, the step's bookkeeping").
+#[inline(always)]
+fn wrap_in_plane(c: f64, l: f64) -> f64 {
+    if c.abs() < 0.499 * l {
+        c + 0.0
+    } else {
+        c - l * (c / l).round()
     }
 }
 
@@ -139,6 +154,40 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn the_in_plane_wrap_is_the_rounding_formula_bit_for_bit() {
+        // The fast path against c − l·round(c/l) itself, around every threshold: ±0, the
+        // 0.499 l switch, ±l/2 (where round changes), ±l, ±3l/2 and far out.
+        let l = 13.96;
+        let mut values = vec![0.0, -0.0, 1e-300, -1e-300, f64::INFINITY, f64::NAN];
+        for centre in [0.0, 0.499, 0.5, 1.0, 1.5, 2.0, 7.3] {
+            for sign in [1.0, -1.0] {
+                let c: f64 = sign * centre * l;
+                let mut x = c;
+                for _ in 0..40 {
+                    x = x.next_up();
+                    values.push(x);
+                }
+                let mut x = c;
+                for _ in 0..40 {
+                    x = x.next_down();
+                    values.push(x);
+                }
+                for k in 0..200 {
+                    values.push(c + (k as f64 - 100.0) * 1e-3 * l);
+                }
+            }
+        }
+        for c in values {
+            let want = c - l * (c / l).round();
+            let got = wrap_in_plane(c, l);
+            assert!(
+                got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                "{c:e}: {got:e} vs {want:e}"
+            );
         }
     }
 

@@ -184,7 +184,9 @@ impl PairBlock {
 #[derive(Debug, Clone, Default)]
 pub struct ResistanceMatrix {
     pub diagonal: Vec<Matrix6<f64>>,
-    pairs: Vec<PairBlock>,
+    /// The per-pair block list, built on first use from the compact pairs (only the
+    /// Cholesky factorisation and tests read it; the conjugate gradient reads the rows).
+    pairs: std::sync::OnceLock<Vec<PairBlock>>,
     /// The off-diagonal blocks in the order the product reads them: per row, in pair order.
     rows: BlockRows,
     scratch: Scratch,
@@ -193,15 +195,114 @@ pub struct ResistanceMatrix {
 /// Working memory of the assembly, kept between assemblies.
 #[derive(Debug, Clone, Default)]
 struct Scratch {
-    /// Indices of the pairs in lubrication range, and their compact resistances.
+    /// Indices of the pairs in lubrication range, their particles (i, j) and their
+    /// compact resistances.
     kept: Vec<usize>,
+    ends: Vec<[usize; 2]>,
     compact: Vec<CompactPair>,
     /// Per row entry, its source: 2 × pair index, + 1 in the row of j.
     source: Vec<u32>,
     fill: Vec<usize>,
 }
 
-/// One-body Stokes drag: a for translation, (4/3) a³ for rotation (units 6πη0).
+/// A diagonal block accumulated from the drag and the ii (or jj) blocks of its pairs,
+/// holding only the 18 numbers that differ, with exactly the additions that
+/// [`BlockCoefficients::add_to`] makes on a dense 6×6 block: the same bits (tested), at
+/// two thirds of the additions and without the 288-byte read–modify–write per pair. In
+/// a block a P + b Q, c [n]×, d [n]×, e Q the translation and rotation parts are
+/// symmetric (n_r n_k = n_k n_r), and the two cross parts antisymmetric with a zero
+/// diagonal: entry (k, r) of one gets −(c v) where (r, k) gets c v, so its sum is the
+/// other's negated, which is `0.0 − sum` (also for a sum that cancels to +0, as the
+/// dense sum gives; the sums start from +0 and never reach −0).
+#[derive(Debug, Clone, Copy)]
+struct CompactDiagonal {
+    /// Translation (0,0), (1,1), (2,2), (0,1), (0,2), (1,2).
+    t: [f64; 6],
+    /// Rotation, the same entries of the lower right 3×3.
+    r: [f64; 6],
+    /// Upper right (force from spin): entries (1,0), (0,2), (2,1) of its 3×3.
+    c: [f64; 3],
+    /// Lower left (torque from velocity): the same entries.
+    d: [f64; 3],
+}
+
+impl CompactDiagonal {
+    /// The drag of a particle of radius a, as [`drag`].
+    #[inline(always)]
+    fn drag(a: f64) -> CompactDiagonal {
+        let spin = 4.0 / 3.0 * a * a * a;
+        CompactDiagonal {
+            t: [a, a, a, 0.0, 0.0, 0.0],
+            r: [spin, spin, spin, 0.0, 0.0, 0.0],
+            c: [0.0; 3],
+            d: [0.0; 3],
+        }
+    }
+
+    /// [`BlockCoefficients::add_to`] of `b` with normal `n`.
+    #[inline(always)]
+    fn add(&mut self, b: &BlockCoefficients, n: &[f64; 3]) {
+        let (a_b, shear, c, d, e) = (
+            b.squeeze - b.shear,
+            b.shear,
+            b.force_spin,
+            b.torque_velocity,
+            b.spin,
+        );
+        let nn = [
+            n[0] * n[0],
+            n[1] * n[1],
+            n[2] * n[2],
+            n[0] * n[1],
+            n[0] * n[2],
+            n[1] * n[2],
+        ];
+        for k in 0..3 {
+            self.t[k] += shear + a_b * nn[k];
+            self.r[k] += e * (1.0 - nn[k]);
+        }
+        for k in 3..6 {
+            self.t[k] += a_b * nn[k];
+            self.r[k] -= e * nn[k];
+        }
+        // (1,0) gets n_z, (0,2) n_y, (2,1) n_x (their transposes the negatives).
+        let v = [n[2], n[1], n[0]];
+        for k in 0..3 {
+            self.c[k] += c * v[k];
+            self.d[k] += d * v[k];
+        }
+    }
+
+    /// The dense block.
+    #[inline(always)]
+    fn matrix(&self) -> Matrix6<f64> {
+        let mut m = Matrix6::zeros();
+        let off = [(0, 1, 3), (0, 2, 4), (1, 2, 5)];
+        for k in 0..3 {
+            m[(k, k)] = self.t[k];
+            m[(k + 3, k + 3)] = self.r[k];
+        }
+        for (r, k, x) in off {
+            m[(r, k)] = self.t[x];
+            m[(k, r)] = self.t[x];
+            m[(r + 3, k + 3)] = self.r[x];
+            m[(k + 3, r + 3)] = self.r[x];
+        }
+        // Positions (row, column) of the three accumulated entries of a cross part and
+        // of their negated transposes.
+        for (k, (r, col)) in [(1, 0), (0, 2), (2, 1)].into_iter().enumerate() {
+            m[(r, col + 3)] = self.c[k];
+            m[(col, r + 3)] = 0.0 - self.c[k];
+            m[(r + 3, col)] = self.d[k];
+            m[(col + 3, r)] = 0.0 - self.d[k];
+        }
+        m
+    }
+}
+
+/// One-body Stokes drag: a for translation, (4/3) a³ for rotation (units 6πη0); the
+/// assembly uses [`CompactDiagonal::drag`], the same numbers.
+#[cfg(test)]
 fn drag(a: f64) -> Matrix6<f64> {
     let mut d = Matrix6::zeros();
     for k in 0..3 {
@@ -222,16 +323,16 @@ pub fn assemble(radii: &[f64], pairs: &[PairGeometry], h: &Hydrodynamics) -> Res
 /// Row pointers of the pairs' blocks and the source of each row entry (see [`Scratch`]).
 fn row_structure(
     n: usize,
-    pairs: &[PairBlock],
+    ends: &[[usize; 2]],
     row_ptr: &mut Vec<usize>,
     source: &mut Vec<u32>,
     fill: &mut Vec<usize>,
 ) {
     row_ptr.clear();
     row_ptr.resize(n + 1, 0);
-    for p in pairs {
-        row_ptr[p.i + 1] += 1;
-        row_ptr[p.j + 1] += 1;
+    for &[i, j] in ends {
+        row_ptr[i + 1] += 1;
+        row_ptr[j + 1] += 1;
     }
     for k in 0..n {
         row_ptr[k + 1] += row_ptr[k];
@@ -240,11 +341,11 @@ fn row_structure(
     fill.extend_from_slice(row_ptr);
     source.clear();
     source.resize(row_ptr[n], 0);
-    for (k, p) in pairs.iter().enumerate() {
-        source[fill[p.i]] = 2 * k as u32;
-        fill[p.i] += 1;
-        source[fill[p.j]] = 2 * k as u32 + 1;
-        fill[p.j] += 1;
+    for (k, &[i, j]) in ends.iter().enumerate() {
+        source[fill[i]] = 2 * k as u32;
+        fill[i] += 1;
+        source[fill[j]] = 2 * k as u32 + 1;
+        fill[j] += 1;
     }
 }
 
@@ -301,10 +402,13 @@ impl ResistanceMatrix {
         } = self;
         let Scratch {
             kept,
+            ends,
             compact,
             source,
             fill,
         } = scratch;
+        // The block list of the last assembly is stale (rebuilt if asked for).
+        blocks.take();
         // The dashpots' factors do not depend on the overlap.
         let contact_factors = h.factors(0.0).expect("contacts are in range");
         let factors = |gap: f64| {
@@ -339,11 +443,13 @@ impl ResistanceMatrix {
             None => (None, None),
         };
         let mut next = 0usize;
+        ends.clear();
         for (k, p) in pairs.iter().enumerate() {
             if !h.in_range(p.reduced_gap) {
                 visit(k, None);
                 continue;
             }
+            ends.push([p.i, p.j]);
             let gap = factors(p.reduced_gap);
             let pair_strain = table.with(radii, p.i, p.j, |c| {
                 if !parallel {
@@ -362,24 +468,18 @@ impl ResistanceMatrix {
             visit(k, Some(&compact[next]));
             next += 1;
         }
-        blocks.clear();
-        blocks.extend(kept.iter().zip(compact.iter()).map(|(&k, c)| PairBlock {
-            i: pairs[k].i,
-            j: pairs[k].j,
-            normal: c.normal,
-            block: c.ij,
-        }));
-        row_structure(n, blocks, row_ptr, source, fill);
-        // Each diagonal block: the drag plus the pairs' ii (or jj) blocks, in pair order.
+        row_structure(n, ends, row_ptr, source, fill);
+        // Each diagonal block: the drag plus the pairs' ii (or jj) blocks, in pair order,
+        // accumulated compactly (the bits of the dense sum).
         let (row_ptr, source, compact) = (&*row_ptr, &*source, &*compact);
         let diagonal_block = |k: usize| {
-            let mut d = drag(radii[k]);
+            let mut d = CompactDiagonal::drag(radii[k]);
             for &s in &source[row_ptr[k]..row_ptr[k + 1]] {
                 let c = &compact[s as usize / 2];
                 let b = if s % 2 == 0 { &c.ii } else { &c.jj };
-                b.add_to(&c.normal, &mut d);
+                d.add(b, &c.normal);
             }
-            d
+            d.matrix()
         };
         if parallel || n > tasks.rows {
             (0..n)
@@ -391,58 +491,82 @@ impl ResistanceMatrix {
             diagonal.clear();
             diagonal.extend((0..n).map(diagonal_block));
         }
-        fill_rows(blocks, source, rows, tasks.light);
+        fill_rows(
+            |k| (ends[k], compact[k].normal, compact[k].ij),
+            source,
+            rows,
+            tasks.light,
+        );
     }
 
     /// The matrix of these blocks (each off-diagonal block R_ij also stands for R_ji).
     pub fn from_blocks(diagonal: Vec<Matrix6<f64>>, pairs: Vec<PairBlock>) -> ResistanceMatrix {
         let mut m = ResistanceMatrix {
             diagonal,
-            pairs,
             ..ResistanceMatrix::default()
         };
         let s = &mut m.scratch;
+        s.ends.extend(pairs.iter().map(|p| [p.i, p.j]));
         row_structure(
             m.diagonal.len(),
-            &m.pairs,
+            &s.ends,
             &mut m.rows.row_ptr,
             &mut s.source,
             &mut s.fill,
         );
         fill_rows(
-            &m.pairs,
+            |k| ([pairs[k].i, pairs[k].j], pairs[k].normal, pairs[k].block),
             &s.source,
             &mut m.rows.entries,
             TaskSizes::PRODUCTION.light,
         );
+        m.pairs = std::sync::OnceLock::from(pairs);
         m
     }
 
-    /// The off-diagonal blocks, one per pair (i, j) with R_ij, in pair order.
+    /// The off-diagonal blocks, one per pair (i, j) with R_ij, in pair order (built from
+    /// the assembly's compact pairs on the first call after an assembly).
     pub fn pairs(&self) -> &[PairBlock] {
-        &self.pairs
+        self.pairs.get_or_init(|| {
+            let s = &self.scratch;
+            s.ends
+                .iter()
+                .zip(&s.compact)
+                .map(|(&[i, j], c)| PairBlock {
+                    i,
+                    j,
+                    normal: c.normal,
+                    block: c.ij,
+                })
+                .collect()
+        })
     }
 }
 
 /// The rows' entries from their sources (R_ij in the row of i, R_ijᵀ in the row of j), in
-/// tasks of at least `min_entries`.
-fn fill_rows(pairs: &[PairBlock], source: &[u32], rows: &mut Vec<RowBlock>, min_entries: usize) {
+/// tasks of at least `min_entries`; `pair(k)` gives pair k's particles, normal and R_ij.
+fn fill_rows(
+    pair: impl Fn(usize) -> ([usize; 2], [f64; 3], BlockCoefficients) + Sync,
+    source: &[u32],
+    rows: &mut Vec<RowBlock>,
+    min_entries: usize,
+) {
     source
         .par_iter()
         .with_min_len(min_entries)
         .map(|&s| {
-            let p = &pairs[s as usize / 2];
+            let ([i, j], normal, block) = pair(s as usize / 2);
             if s % 2 == 0 {
                 RowBlock {
-                    col: p.j,
-                    normal: p.normal,
-                    block: p.block,
+                    col: j,
+                    normal,
+                    block,
                 }
             } else {
                 RowBlock {
-                    col: p.i,
-                    normal: p.normal,
-                    block: p.block.transposed(),
+                    col: i,
+                    normal,
+                    block: block.transposed(),
                 }
             }
         })
@@ -798,6 +922,68 @@ mod tests {
         }
         // The parallel blocks (ONE_CHUNK on two threads) give the serial pass's bits.
         assert_eq!(results[0], results[1]);
+    }
+
+    #[test]
+    fn the_compact_diagonal_accumulation_has_the_bits_of_the_dense_sum() {
+        // A second method: `add_to` on a dense 6×6 block from the dense drag, against the
+        // 18-number accumulation, bit for bit, for sums of 1 to 40 blocks with arbitrary
+        // coefficients (signs mixed, c and d unrelated, a few exact zeros and blocks that
+        // cancel) and normals (some along an axis, with zero components).
+        let mut rng = crate::dem::rng::Rng::new(3);
+        let mut uniform = move || 2.0 * rng.uniform() - 1.0;
+        for case in 0..300 {
+            let a = 1.0 + 0.4 * (case % 2) as f64;
+            let mut dense = drag(a);
+            let mut compact = CompactDiagonal::drag(a);
+            assert_eq!(compact.matrix(), dense);
+            let mut last: Option<(BlockCoefficients, [f64; 3])> = None;
+            for k in 0..1 + case % 40 {
+                // The previous block negated: its entries cancel (for the second block,
+                // to exact zeros in the entries the drag leaves at zero).
+                let negate = k == 1 || k % 7 == 3;
+                let (b, n) = match (negate, k % 7, last) {
+                    (true, _, Some((b, n))) => (
+                        BlockCoefficients {
+                            squeeze: -b.squeeze,
+                            shear: -b.shear,
+                            force_spin: -b.force_spin,
+                            torque_velocity: -b.torque_velocity,
+                            spin: -b.spin,
+                        },
+                        n,
+                    ),
+                    (_, 5, _) => (
+                        BlockCoefficients {
+                            squeeze: uniform(),
+                            shear: 0.0,
+                            force_spin: uniform(),
+                            torque_velocity: 0.0,
+                            spin: uniform(),
+                        },
+                        [0.0, 1.0, 0.0],
+                    ),
+                    _ => {
+                        let n = Vector3::new(uniform(), uniform(), uniform()).normalize();
+                        (
+                            BlockCoefficients {
+                                squeeze: 100.0 * uniform(),
+                                shear: uniform(),
+                                force_spin: uniform(),
+                                torque_velocity: uniform(),
+                                spin: uniform(),
+                            },
+                            [n.x, n.y, n.z],
+                        )
+                    }
+                };
+                b.add_to(&n, &mut dense);
+                compact.add(&b, &n);
+                last = Some((b, n));
+            }
+            let bits = |m: &Matrix6<f64>| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&compact.matrix()), bits(&dense), "case {case}");
+        }
     }
 
     #[test]

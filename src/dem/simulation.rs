@@ -278,6 +278,8 @@ pub struct Simulation {
     /// The candidate pairs of the neighbour search (a cache: rebuilt whenever it could miss
     /// a pair, so its content is not state).
     verlet: VerletList,
+    /// The search's index of the known pairs (memory reused; not state).
+    partner_index: PartnerIndex,
     /// The last corrector velocities, the conjugate gradient's initial guess for the next
     /// predictor solve (part of the state: a resumed run needs it to repeat the same bits).
     warm: Option<Velocities>,
@@ -285,6 +287,15 @@ pub struct Simulation {
     /// next corrector's initial guess is extrapolated ([`corrector_guess`]; state, like `warm`).
     warm_change: Option<(f64, Velocities)>,
     pub timings: StepTimings,
+}
+
+/// The known partners j > i of each particle i, `partners[start[i]..start[i + 1]]` (a
+/// handful each: a linear scan beats hashing), and the counting sort's cursor.
+#[derive(Debug, Clone, Default)]
+struct PartnerIndex {
+    start: Vec<usize>,
+    fill: Vec<usize>,
+    partners: Vec<usize>,
 }
 
 /// The three force groups of a right-hand side (§6), per particle.
@@ -415,6 +426,7 @@ impl Simulation {
             spare_geometry: Vec::new(),
             spare_pair_geometry: Vec::new(),
             verlet: VerletList::default(),
+            partner_index: PartnerIndex::default(),
             warm: None,
             warm_change: None,
             timings: StepTimings::default(),
@@ -698,25 +710,29 @@ impl Simulation {
         0.5 * (self.radii[i] + self.radii[j])
     }
 
-    fn cutoff(&self, i: usize, j: usize) -> f64 {
-        (2.0 + self.hydro.max_gap) * self.mean_radius(i, j)
-    }
-
     /// Add the pairs that came within their cutoff (after the corrector, and at start).
     fn search_pairs(&mut self) {
         let a_max = self.radii.iter().copied().fold(0.0, f64::max);
         let range = (2.0 + self.hydro.max_gap) * a_max;
         // The known partners j > i of each i (a handful each: a linear scan beats hashing).
         let n = self.radii.len();
-        let mut start = vec![0usize; n + 1];
+        let PartnerIndex {
+            start,
+            fill,
+            partners,
+        } = &mut self.partner_index;
+        start.clear();
+        start.resize(n + 1, 0);
         for p in &self.pairs {
             start[p.i.min(p.j) + 1] += 1;
         }
         for k in 0..n {
             start[k + 1] += start[k];
         }
-        let mut fill = start.clone();
-        let mut partners = vec![0usize; self.pairs.len()];
+        fill.clear();
+        fill.extend_from_slice(start);
+        partners.clear();
+        partners.resize(self.pairs.len(), 0);
         for p in &self.pairs {
             let lo = p.i.min(p.j);
             partners[fill[lo]] = p.i.max(p.j);
@@ -725,25 +741,33 @@ impl Simulation {
         let known_before = self.pairs.len();
         let mut verlet = std::mem::take(&mut self.verlet);
         let mut pairs = std::mem::take(&mut self.pairs);
-        verlet.for_each_within(&self.cell, &self.positions, range, VERLET_SKIN, |nb| {
-            if nb.separation.norm() >= self.cutoff(nb.i, nb.j) {
+        let (start, partners) = (&*start, &*partners);
+        let (max_gap, radii) = (self.hydro.max_gap, &self.radii);
+        // A pair's cutoff: (2 + ξ_max) ā.
+        let cutoff = |i: usize, j: usize| (2.0 + max_gap) * (0.5 * (radii[i] + radii[j]));
+        // Known pairs are skipped before their separation is computed (a pair is added
+        // when it is closer than its cutoff and not known: the order of the two tests does
+        // not change which, and the new pairs are sorted below).
+        let (cell, positions) = (&self.cell, &self.positions);
+        verlet.for_each_candidate(cell, positions, range, VERLET_SKIN, cutoff, |i, j| {
+            let (lo, hi) = (i.min(j), i.max(j));
+            let known = partners[start[lo]..start[lo + 1]].contains(&hi)
+                || pairs[known_before..].iter().any(|p| (p.i, p.j) == (i, j));
+            if known {
                 return;
             }
-            let (lo, hi) = (nb.i.min(nb.j), nb.i.max(nb.j));
-            let known = partners[start[lo]..start[lo + 1]].contains(&hi)
-                || pairs[known_before..]
-                    .iter()
-                    .any(|p| (p.i, p.j) == (nb.i, nb.j));
-            if !known {
-                pairs.push(Pair {
-                    i: nb.i,
-                    j: nb.j,
-                    contact: None,
-                    saved: None,
-                    sliding_speed: 0.0,
-                    unloaded: false,
-                });
+            let (r, _) = cell.minimum_image(&(positions[j] - positions[i]));
+            if r.norm() >= cutoff(i, j) {
+                return;
             }
+            pairs.push(Pair {
+                i,
+                j,
+                contact: None,
+                saved: None,
+                sliding_speed: 0.0,
+                unloaded: false,
+            });
         });
         self.verlet = verlet;
         self.pairs = pairs;
