@@ -299,6 +299,62 @@ impl CompactPair {
     }
 }
 
+impl CompactPair {
+    /// [`Self::apply`] to (0, ω) on i and (u_j, ω) on j, the dashpot's affine velocities
+    /// (the time step's right-hand side), with the work the two share done once: n·ω and
+    /// n × ω for all four blocks, n·u_j and n × u_j for the two on j, and no terms of the
+    /// zero velocity. The same operations on every nonzero term, hence the same bits as
+    /// `apply` wherever its result is nonzero (tested); an entry that is zero may differ
+    /// in the sign of its zero, which no sum into the right-hand side can see.
+    #[inline]
+    pub fn apply_affine(&self, uj: &[f64; 3], w: &[f64; 3]) -> ([f64; 6], [f64; 6]) {
+        let n = &self.normal;
+        let cross = |v: &[f64; 3]| {
+            [
+                n[1] * v[2] - n[2] * v[1],
+                n[2] * v[0] - n[0] * v[2],
+                n[0] * v[1] - n[1] * v[0],
+            ]
+        };
+        let nw = n[0] * w[0] + n[1] * w[1] + n[2] * w[2];
+        let nxw = cross(w);
+        let nu = n[0] * uj[0] + n[1] * uj[1] + n[2] * uj[2];
+        let nxu = cross(uj);
+        // A block on (0, ω): its force-from-spin c and spin e parts only.
+        let on_i = |c: f64, e: f64| -> [f64; 6] {
+            let es = e * nw;
+            [
+                c * nxw[0],
+                c * nxw[1],
+                c * nxw[2],
+                e * w[0] - es * n[0],
+                e * w[1] - es * n[1],
+                e * w[2] - es * n[2],
+            ]
+        };
+        // A block on (u_j, ω), as [`BlockCoefficients::apply`].
+        let on_j = |b: &BlockCoefficients| -> [f64; 6] {
+            let s = (b.squeeze - b.shear) * nu;
+            let (sh, c, d, e) = (b.shear, b.force_spin, b.torque_velocity, b.spin);
+            let es = e * nw;
+            [
+                sh * uj[0] + s * n[0] + c * nxw[0],
+                sh * uj[1] + s * n[1] + c * nxw[1],
+                sh * uj[2] + s * n[2] + c * nxw[2],
+                d * nxu[0] + e * w[0] - es * n[0],
+                d * nxu[1] + e * w[1] - es * n[1],
+                d * nxu[2] + e * w[2] - es * n[2],
+            ]
+        };
+        let add = |a: [f64; 6], b: [f64; 6]| std::array::from_fn(|k| a[k] + b[k]);
+        // ijᵀ has force-from-spin −d_ij (and the spin e_ij).
+        (
+            add(on_i(self.ii.force_spin, self.ii.spin), on_j(&self.ij)),
+            add(on_i(-self.ij.torque_velocity, self.ij.spin), on_j(&self.jj)),
+        )
+    }
+}
+
 /// [`pair_resistance`] in compact form: block (α, β) has a = X^A_αβ κ, b = Y^A_αβ ℓ,
 /// c = Y^B_βα ℓ, d = −Y^B_αβ ℓ, e = Y^C_αβ ℓ (only a with the normal model).
 pub fn compact_pair_resistance(
@@ -665,6 +721,55 @@ mod tests {
                 for k in 0..6 {
                     assert!((yi[k] - product[k]).abs() < 1e-13 * scale);
                     assert!((yj[k] - product[k + 6]).abs() < 1e-13 * scale);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_affine_dashpot_product_has_the_bits_of_the_block_product() {
+        // `apply_affine(u_j, ω)` against `apply((0, ω), (u_j, ω))` on contact and
+        // lubrication blocks of both models, every pairing, random normals and velocities
+        // (and velocities with zero components): equal bits wherever the entry is nonzero,
+        // zeros where it is zero.
+        let mut rng = crate::dem::rng::Rng::new(17);
+        let mut uniform = move || 2.0 * rng.uniform() - 1.0;
+        for case in 0..2000 {
+            let model = if case % 5 == 0 {
+                LubricationModel::Normal
+            } else {
+                LubricationModel::Full
+            };
+            let (ai, aj) = [(1.0, 1.0), (1.0, 1.4), (1.4, 1.0), (1.4, 1.4)][case % 4];
+            let c = PairCoefficients::new(ai, aj);
+            let gap = if case % 3 == 0 {
+                GapFactors {
+                    squeeze: 1e3,
+                    shear: 1e3f64.ln(),
+                }
+            } else {
+                GapFactors::new(0.4 * uniform().abs(), DEFAULT_REGULARISATION)
+            };
+            let n = Vector3::new(uniform(), uniform(), uniform()).normalize();
+            let mut uj = [uniform(), uniform(), uniform()];
+            let mut w = [uniform(), uniform(), uniform()];
+            if case % 7 == 0 {
+                uj[1] = 0.0;
+                w = [0.0, 0.0, -0.5];
+            }
+            let pair = compact_pair_resistance(&c, &n, gap, model);
+            let (yi, yj) = pair.apply(
+                &[0.0, 0.0, 0.0, w[0], w[1], w[2]],
+                &[uj[0], uj[1], uj[2], w[0], w[1], w[2]],
+            );
+            let (fi, fj) = pair.apply_affine(&uj, &w);
+            for k in 0..6 {
+                for (want, got) in [(yi[k], fi[k]), (yj[k], fj[k])] {
+                    if want == 0.0 {
+                        assert_eq!(got, 0.0, "case {case} entry {k}");
+                    } else {
+                        assert_eq!(got.to_bits(), want.to_bits(), "case {case} entry {k}");
+                    }
                 }
             }
         }

@@ -481,22 +481,30 @@ impl ResistanceMatrix {
             }
             d.matrix()
         };
+        let pair = |k: usize| (ends[k], compact[k].normal, compact[k].ij);
         if parallel || n > tasks.rows {
             (0..n)
                 .into_par_iter()
                 .with_min_len(tasks.rows)
                 .map(diagonal_block)
                 .collect_into_vec(diagonal);
+            fill_rows(pair, source, rows, tasks.light);
         } else {
+            // On one task, one pass per row does both (each pair's blocks read once per
+            // row): the same blocks and entries as the two passes above.
             diagonal.clear();
-            diagonal.extend((0..n).map(diagonal_block));
+            rows.clear();
+            for k in 0..n {
+                let mut d = CompactDiagonal::drag(radii[k]);
+                for &s in &source[row_ptr[k]..row_ptr[k + 1]] {
+                    let c = &compact[s as usize / 2];
+                    let b = if s % 2 == 0 { &c.ii } else { &c.jj };
+                    d.add(b, &c.normal);
+                    rows.push(row_entry(pair(s as usize / 2), s));
+                }
+                diagonal.push(d.matrix());
+            }
         }
-        fill_rows(
-            |k| (ends[k], compact[k].normal, compact[k].ij),
-            source,
-            rows,
-            tasks.light,
-        );
     }
 
     /// The matrix of these blocks (each off-diagonal block R_ij also stands for R_ji).
@@ -554,23 +562,29 @@ fn fill_rows(
     source
         .par_iter()
         .with_min_len(min_entries)
-        .map(|&s| {
-            let ([i, j], normal, block) = pair(s as usize / 2);
-            if s % 2 == 0 {
-                RowBlock {
-                    col: j,
-                    normal,
-                    block,
-                }
-            } else {
-                RowBlock {
-                    col: i,
-                    normal,
-                    block: block.transposed(),
-                }
-            }
-        })
+        .map(|&s| row_entry(pair(s as usize / 2), s))
         .collect_into_vec(rows);
+}
+
+/// The row entry of source `s` (see [`Scratch`]) of a pair's particles, normal and R_ij.
+#[inline(always)]
+fn row_entry(
+    ([i, j], normal, block): ([usize; 2], [f64; 3], BlockCoefficients),
+    s: u32,
+) -> RowBlock {
+    if s % 2 == 0 {
+        RowBlock {
+            col: j,
+            normal,
+            block,
+        }
+    } else {
+        RowBlock {
+            col: i,
+            normal,
+            block: block.transposed(),
+        }
+    }
 }
 
 impl ResistanceMatrix {

@@ -855,10 +855,9 @@ impl Simulation {
             let mut k = 0;
             while k < list.len() {
                 let m = motion.map(|(v, w, g)| (v, w, &g[k]));
-                if let Some((p, g)) =
-                    self.update_pair(list[k], positions, m, dt, &mut max_sliding)?
+                if let Some(g) =
+                    self.update_pair(&mut list[k], positions, m, dt, &mut max_sliding)?
                 {
-                    list[k] = p;
                     geometry.push(g);
                 } else {
                     let last = list.pop().expect("slot k is in the list");
@@ -876,10 +875,10 @@ impl Simulation {
             let mut kept = 0;
             for k in 0..list.len() {
                 let m = motion.map(|(v, w, g)| (v, w, &g[k]));
-                if let Some((p, g)) =
-                    self.update_pair(list[k], positions, m, dt, &mut max_sliding)?
+                if let Some(g) =
+                    self.update_pair(&mut list[k], positions, m, dt, &mut max_sliding)?
                 {
-                    list[kept] = p;
+                    list[kept] = list[k];
                     geometry.push(g);
                     kept += 1;
                 }
@@ -903,16 +902,17 @@ impl Simulation {
         (p, g)
     }
 
-    /// One pair of [`Self::update_pairs`] and its geometry at `positions`; `None` when it
-    /// left its interaction range.
+    /// One pair of [`Self::update_pairs`], updated in place (passing the pair in and out by
+    /// value cost a `memcpy` per pair), and its geometry at `positions`; `None`, with the
+    /// pair untouched, when it left its interaction range.
     fn update_pair(
         &self,
-        mut p: Pair,
+        p: &mut Pair,
         positions: &[Vector3<f64>],
         motion: Option<PairMotion<'_>>,
         dt: f64,
         max_sliding: &mut f64,
-    ) -> Result<Option<(Pair, Geometry)>, SimulationError> {
+    ) -> Result<Option<Geometry>, SimulationError> {
         let new = self.geometry_of(positions, p.i, p.j);
         if new.gap >= self.hydro.max_gap {
             return Ok(None);
@@ -929,7 +929,7 @@ impl Simulation {
         let touching = p.contact.is_some();
         let (relative, old_normal) = match motion {
             Some((velocity, spin, old)) if touching || new.gap <= 0.0 => {
-                (self.relative_velocity(&p, old, velocity, spin), old.normal)
+                (self.relative_velocity(p, old, velocity, spin), old.normal)
             }
             _ => (Vector3::zeros(), new.normal),
         };
@@ -964,7 +964,7 @@ impl Simulation {
             self.contact_law.update(&mut state, &step, mean, load);
             p.contact = Some(state);
         }
-        Ok(Some((p, new)))
+        Ok(Some(new))
     }
 
     fn geometries(&self, positions: &[Vector3<f64>]) -> Vec<Geometry> {
@@ -1088,15 +1088,18 @@ impl Simulation {
                 // affine velocity can be taken as zero). A contact out of lubrication
                 // range (a restored one) has a zero block.
                 let affine_j = self.flow * g.separation.y;
+                let own;
                 let block = match block {
-                    Some(b) => *b,
-                    None => self.dashpot_block(&pair_geometry[k]),
+                    Some(b) => b,
+                    None => {
+                        own = self.dashpot_block(&pair_geometry[k]);
+                        &own
+                    }
                 };
-                let (yi, yj) = block.apply(
-                    &[0.0, 0.0, 0.0, omega.x, omega.y, omega.z],
-                    &[
-                        affine_j.x, affine_j.y, affine_j.z, omega.x, omega.y, omega.z,
-                    ],
+                // The block product with (0, ω) and (U∞_j, ω), its shared parts once.
+                let (yi, yj) = block.apply_affine(
+                    &[affine_j.x, affine_j.y, affine_j.z],
+                    &[omega.x, omega.y, omega.z],
                 );
                 let (rhs_i, rhs_j) = (-Vector6::from(yi), -Vector6::from(yj));
                 match self.numerics.dashpot_rhs {
