@@ -495,12 +495,15 @@ impl ResistanceMatrix {
             diagonal.clear();
             rows.clear();
             for k in 0..n {
+                let row = &source[row_ptr[k]..row_ptr[k + 1]];
+                rows.extend(row.iter().map(|&s| row_entry(pair(s as usize / 2), s)));
+                // The accumulation on its own (no call in the loop: the 18 sums can stay
+                // in registers), on the row's pairs just read.
                 let mut d = CompactDiagonal::drag(radii[k]);
-                for &s in &source[row_ptr[k]..row_ptr[k + 1]] {
+                for &s in row {
                     let c = &compact[s as usize / 2];
                     let b = if s % 2 == 0 { &c.ii } else { &c.jj };
                     d.add(b, &c.normal);
-                    rows.push(row_entry(pair(s as usize / 2), s));
                 }
                 diagonal.push(d.matrix());
             }
