@@ -87,8 +87,8 @@ impl LeesEdwardsBox {
 /// the division and libm's `round` (not inlined on baseline x86-64) for a component
 /// already within 0.499 l: there c/l rounds to a value below ½ in magnitude, so
 /// round(c/l) = ±0 and the formula gives c − (±0), which is c + 0.0 (+0.0 for c = −0.0,
-/// as the formula gives). Most pairs of a step take this path (the callgrind counts in
-/// docs/benchmarks.md, "Issue 14 part 4: session 8, the step's bookkeeping").
+/// as the formula gives). The components of pairs that do not straddle a periodic side,
+/// most of a step's, take this path (docs/dem-engine.md, "The step's bookkeeping, session 8").
 #[inline(always)]
 fn wrap_in_plane(c: f64, l: f64) -> f64 {
     if c.abs() < 0.499 * l {

@@ -637,6 +637,15 @@ impl Operator for ResistanceMatrix {
     }
 }
 
+/// E∞ n with the operations of nalgebra's `e_inf * n` (row r: (E_r0 n_0 + E_r1 n_1) +
+/// E_r2 n_2; the same bits, tested) without its generic matrix product, which cost ≈ 110
+/// instructions per pair in the assembly (callgrind, docs/benchmarks.md).
+#[inline(always)]
+fn strain_times(e_inf: &Matrix3<f64>, n: &Vector3<f64>) -> Vector3<f64> {
+    let row = |r: usize| e_inf[(r, 0)] * n.x + e_inf[(r, 1)] * n.y + e_inf[(r, 2)] * n.z;
+    Vector3::new(row(0), row(1), row(2))
+}
+
 /// A lubricated pair's strain forces and torques R_FE:E∞ on i and on j (§2.4).
 #[inline]
 fn strain_terms(
@@ -646,7 +655,7 @@ fn strain_terms(
     h: &Hydrodynamics,
     e_inf: &Matrix3<f64>,
 ) -> [Vector6<f64>; 2] {
-    let en = e_inf * n;
+    let en = strain_times(e_inf, n);
     let e = n.dot(&en);
     let (kappa, ell) = (gap.squeeze, gap.shear);
     let squeeze_i = (c.xg[II] + c.xg[JI]) * kappa * e;
@@ -1000,6 +1009,26 @@ mod tests {
             }
             let bits = |m: &Matrix6<f64>| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&compact.matrix()), bits(&dense), "case {case}");
+        }
+    }
+
+    #[test]
+    fn the_strain_rate_product_has_the_bits_of_nalgebras() {
+        let mut rng = crate::dem::rng::Rng::new(23);
+        let mut uniform = move || 2.0 * rng.uniform() - 1.0;
+        for case in 0..5000 {
+            let mut e = Matrix3::from_fn(|_, _| uniform());
+            if case % 3 == 0 {
+                // Simple shear along an oblique flow direction, with its zeros.
+                let f = Vector3::new(uniform(), 0.0, uniform()).normalize();
+                let g = Vector3::new(0.0, 1.0, 0.0);
+                e = (f * g.transpose() + g * f.transpose()) * 0.5;
+            }
+            let n = Vector3::new(uniform(), uniform(), uniform()).normalize();
+            let (want, got) = (e * n, strain_times(&e, &n));
+            for k in 0..3 {
+                assert_eq!(got[k].to_bits(), want[k].to_bits(), "case {case}");
+            }
         }
     }
 
