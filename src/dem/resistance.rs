@@ -257,19 +257,21 @@ impl CompactDiagonal {
             n[0] * n[2],
             n[1] * n[2],
         ];
-        for k in 0..3 {
-            self.t[k] += shear + a_b * nn[k];
-            self.r[k] += e * (1.0 - nn[k]);
+        let (diagonal, off) = nn.split_at(3);
+        let (t_diagonal, t_off) = self.t.split_at_mut(3);
+        let (r_diagonal, r_off) = self.r.split_at_mut(3);
+        for ((t, r), nn) in t_diagonal.iter_mut().zip(r_diagonal).zip(diagonal) {
+            *t += shear + a_b * nn;
+            *r += e * (1.0 - nn);
         }
-        for k in 3..6 {
-            self.t[k] += a_b * nn[k];
-            self.r[k] -= e * nn[k];
+        for ((t, r), nn) in t_off.iter_mut().zip(r_off).zip(off) {
+            *t += a_b * nn;
+            *r -= e * nn;
         }
         // (1,0) gets n_z, (0,2) n_y, (2,1) n_x (their transposes the negatives).
-        let v = [n[2], n[1], n[0]];
-        for k in 0..3 {
-            self.c[k] += c * v[k];
-            self.d[k] += d * v[k];
+        for ((sc, sd), v) in self.c.iter_mut().zip(&mut self.d).zip([n[2], n[1], n[0]]) {
+            *sc += c * v;
+            *sd += d * v;
         }
     }
 
@@ -575,7 +577,7 @@ fn row_entry(
     ([i, j], normal, block): ([usize; 2], [f64; 3], BlockCoefficients),
     s: u32,
 ) -> RowBlock {
-    if s % 2 == 0 {
+    if s.is_multiple_of(2) {
         RowBlock {
             col: j,
             normal,
