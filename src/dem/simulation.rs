@@ -278,6 +278,8 @@ pub struct Simulation {
     /// The candidate pairs of the neighbour search (a cache: rebuilt whenever it could miss
     /// a pair, so its content is not state).
     verlet: VerletList,
+    /// The search's index of the known pairs (memory reused; not state).
+    partner_index: PartnerIndex,
     /// The last corrector velocities, the conjugate gradient's initial guess for the next
     /// predictor solve (part of the state: a resumed run needs it to repeat the same bits).
     warm: Option<Velocities>,
@@ -285,6 +287,15 @@ pub struct Simulation {
     /// next corrector's initial guess is extrapolated ([`corrector_guess`]; state, like `warm`).
     warm_change: Option<(f64, Velocities)>,
     pub timings: StepTimings,
+}
+
+/// The known partners j > i of each particle i, `partners[start[i]..start[i + 1]]` (a
+/// handful each: a linear scan beats hashing), and the counting sort's cursor.
+#[derive(Debug, Clone, Default)]
+struct PartnerIndex {
+    start: Vec<usize>,
+    fill: Vec<usize>,
+    partners: Vec<usize>,
 }
 
 /// The three force groups of a right-hand side (§6), per particle.
@@ -415,6 +426,7 @@ impl Simulation {
             spare_geometry: Vec::new(),
             spare_pair_geometry: Vec::new(),
             verlet: VerletList::default(),
+            partner_index: PartnerIndex::default(),
             warm: None,
             warm_change: None,
             timings: StepTimings::default(),
@@ -698,25 +710,29 @@ impl Simulation {
         0.5 * (self.radii[i] + self.radii[j])
     }
 
-    fn cutoff(&self, i: usize, j: usize) -> f64 {
-        (2.0 + self.hydro.max_gap) * self.mean_radius(i, j)
-    }
-
     /// Add the pairs that came within their cutoff (after the corrector, and at start).
     fn search_pairs(&mut self) {
         let a_max = self.radii.iter().copied().fold(0.0, f64::max);
         let range = (2.0 + self.hydro.max_gap) * a_max;
         // The known partners j > i of each i (a handful each: a linear scan beats hashing).
         let n = self.radii.len();
-        let mut start = vec![0usize; n + 1];
+        let PartnerIndex {
+            start,
+            fill,
+            partners,
+        } = &mut self.partner_index;
+        start.clear();
+        start.resize(n + 1, 0);
         for p in &self.pairs {
             start[p.i.min(p.j) + 1] += 1;
         }
         for k in 0..n {
             start[k + 1] += start[k];
         }
-        let mut fill = start.clone();
-        let mut partners = vec![0usize; self.pairs.len()];
+        fill.clear();
+        fill.extend_from_slice(start);
+        partners.clear();
+        partners.resize(self.pairs.len(), 0);
         for p in &self.pairs {
             let lo = p.i.min(p.j);
             partners[fill[lo]] = p.i.max(p.j);
@@ -725,25 +741,33 @@ impl Simulation {
         let known_before = self.pairs.len();
         let mut verlet = std::mem::take(&mut self.verlet);
         let mut pairs = std::mem::take(&mut self.pairs);
-        verlet.for_each_within(&self.cell, &self.positions, range, VERLET_SKIN, |nb| {
-            if nb.separation.norm() >= self.cutoff(nb.i, nb.j) {
+        let (start, partners) = (&*start, &*partners);
+        let (max_gap, radii) = (self.hydro.max_gap, &self.radii);
+        // A pair's cutoff: (2 + ξ_max) ā.
+        let cutoff = |i: usize, j: usize| (2.0 + max_gap) * (0.5 * (radii[i] + radii[j]));
+        // Known pairs are skipped before their separation is computed (a pair is added
+        // when it is closer than its cutoff and not known: the order of the two tests does
+        // not change which, and the new pairs are sorted below).
+        let (cell, positions) = (&self.cell, &self.positions);
+        verlet.for_each_candidate(cell, positions, range, VERLET_SKIN, cutoff, |i, j| {
+            let (lo, hi) = (i.min(j), i.max(j));
+            let known = partners[start[lo]..start[lo + 1]].contains(&hi)
+                || pairs[known_before..].iter().any(|p| (p.i, p.j) == (i, j));
+            if known {
                 return;
             }
-            let (lo, hi) = (nb.i.min(nb.j), nb.i.max(nb.j));
-            let known = partners[start[lo]..start[lo + 1]].contains(&hi)
-                || pairs[known_before..]
-                    .iter()
-                    .any(|p| (p.i, p.j) == (nb.i, nb.j));
-            if !known {
-                pairs.push(Pair {
-                    i: nb.i,
-                    j: nb.j,
-                    contact: None,
-                    saved: None,
-                    sliding_speed: 0.0,
-                    unloaded: false,
-                });
+            let (r, _) = cell.minimum_image(&(positions[j] - positions[i]));
+            if r.norm() >= cutoff(i, j) {
+                return;
             }
+            pairs.push(Pair {
+                i,
+                j,
+                contact: None,
+                saved: None,
+                sliding_speed: 0.0,
+                unloaded: false,
+            });
         });
         self.verlet = verlet;
         self.pairs = pairs;
@@ -831,10 +855,9 @@ impl Simulation {
             let mut k = 0;
             while k < list.len() {
                 let m = motion.map(|(v, w, g)| (v, w, &g[k]));
-                if let Some((p, g)) =
-                    self.update_pair(list[k], positions, m, dt, &mut max_sliding)?
+                if let Some(g) =
+                    self.update_pair(&mut list[k], positions, m, dt, &mut max_sliding)?
                 {
-                    list[k] = p;
                     geometry.push(g);
                 } else {
                     let last = list.pop().expect("slot k is in the list");
@@ -852,10 +875,10 @@ impl Simulation {
             let mut kept = 0;
             for k in 0..list.len() {
                 let m = motion.map(|(v, w, g)| (v, w, &g[k]));
-                if let Some((p, g)) =
-                    self.update_pair(list[k], positions, m, dt, &mut max_sliding)?
+                if let Some(g) =
+                    self.update_pair(&mut list[k], positions, m, dt, &mut max_sliding)?
                 {
-                    list[kept] = p;
+                    list[kept] = list[k];
                     geometry.push(g);
                     kept += 1;
                 }
@@ -879,16 +902,17 @@ impl Simulation {
         (p, g)
     }
 
-    /// One pair of [`Self::update_pairs`] and its geometry at `positions`; `None` when it
-    /// left its interaction range.
+    /// One pair of [`Self::update_pairs`], updated in place (passing the pair in and out by
+    /// value cost a `memcpy` per pair), and its geometry at `positions`; `None`, with the
+    /// pair untouched, when it left its interaction range.
     fn update_pair(
         &self,
-        mut p: Pair,
+        p: &mut Pair,
         positions: &[Vector3<f64>],
         motion: Option<PairMotion<'_>>,
         dt: f64,
         max_sliding: &mut f64,
-    ) -> Result<Option<(Pair, Geometry)>, SimulationError> {
+    ) -> Result<Option<Geometry>, SimulationError> {
         let new = self.geometry_of(positions, p.i, p.j);
         if new.gap >= self.hydro.max_gap {
             return Ok(None);
@@ -905,7 +929,7 @@ impl Simulation {
         let touching = p.contact.is_some();
         let (relative, old_normal) = match motion {
             Some((velocity, spin, old)) if touching || new.gap <= 0.0 => {
-                (self.relative_velocity(&p, old, velocity, spin), old.normal)
+                (self.relative_velocity(p, old, velocity, spin), old.normal)
             }
             _ => (Vector3::zeros(), new.normal),
         };
@@ -940,7 +964,7 @@ impl Simulation {
             self.contact_law.update(&mut state, &step, mean, load);
             p.contact = Some(state);
         }
-        Ok(Some((p, new)))
+        Ok(Some(new))
     }
 
     fn geometries(&self, positions: &[Vector3<f64>]) -> Vec<Geometry> {
@@ -1064,15 +1088,18 @@ impl Simulation {
                 // affine velocity can be taken as zero). A contact out of lubrication
                 // range (a restored one) has a zero block.
                 let affine_j = self.flow * g.separation.y;
+                let own;
                 let block = match block {
-                    Some(b) => *b,
-                    None => self.dashpot_block(&pair_geometry[k]),
+                    Some(b) => b,
+                    None => {
+                        own = self.dashpot_block(&pair_geometry[k]);
+                        &own
+                    }
                 };
-                let (yi, yj) = block.apply(
-                    &[0.0, 0.0, 0.0, omega.x, omega.y, omega.z],
-                    &[
-                        affine_j.x, affine_j.y, affine_j.z, omega.x, omega.y, omega.z,
-                    ],
+                // The block product with (0, ω) and (U∞_j, ω), its shared parts once.
+                let (yi, yj) = block.apply_affine(
+                    &[affine_j.x, affine_j.y, affine_j.z],
+                    &[omega.x, omega.y, omega.z],
                 );
                 let (rhs_i, rhs_j) = (-Vector6::from(yi), -Vector6::from(yj));
                 match self.numerics.dashpot_rhs {
