@@ -185,7 +185,8 @@ impl PairBlock {
 pub struct ResistanceMatrix {
     pub diagonal: Vec<Matrix6<f64>>,
     pairs: Vec<PairBlock>,
-    /// The off-diagonal blocks in the order the product reads them: per row, in pair order.
+    /// The off-diagonal blocks in the order the product reads them: per row, the blocks
+    /// below the diagonal then those above, each part in pair order ([`row_structure`]).
     rows: BlockRows,
     scratch: Scratch,
 }
@@ -219,32 +220,44 @@ pub fn assemble(radii: &[f64], pairs: &[PairGeometry], h: &Hydrodynamics) -> Res
     m
 }
 
-/// Row pointers of the pairs' blocks and the source of each row entry (see [`Scratch`]).
+/// Row pointers of the pairs' blocks and the source of each row entry (see [`Scratch`]):
+/// in each row first the blocks below the diagonal (the pairs whose other particle has a
+/// smaller index), then those above, each part in pair order, with `lower_end` the end of
+/// the first part ([`BlockRows`]: the SSOR sweeps read the parts in place).
 fn row_structure(
     n: usize,
     pairs: &[PairBlock],
     row_ptr: &mut Vec<usize>,
+    lower_end: &mut Vec<usize>,
     source: &mut Vec<u32>,
     fill: &mut Vec<usize>,
 ) {
     row_ptr.clear();
     row_ptr.resize(n + 1, 0);
+    lower_end.clear();
+    lower_end.resize(n, 0);
     for p in pairs {
         row_ptr[p.i + 1] += 1;
         row_ptr[p.j + 1] += 1;
+        lower_end[p.i.max(p.j)] += 1;
     }
     for k in 0..n {
         row_ptr[k + 1] += row_ptr[k];
+        lower_end[k] += row_ptr[k];
     }
+    // fill[k]: the next lower slot of row k; fill[n + k]: its next upper slot.
     fill.clear();
-    fill.extend_from_slice(row_ptr);
+    fill.extend_from_slice(&row_ptr[..n]);
+    fill.extend_from_slice(lower_end);
     source.clear();
     source.resize(row_ptr[n], 0);
     for (k, p) in pairs.iter().enumerate() {
-        source[fill[p.i]] = 2 * k as u32;
-        fill[p.i] += 1;
-        source[fill[p.j]] = 2 * k as u32 + 1;
-        fill[p.j] += 1;
+        let slot = |row: usize, col: usize| if col < row { row } else { n + row };
+        let (si, sj) = (slot(p.i, p.j), slot(p.j, p.i));
+        source[fill[si]] = 2 * k as u32;
+        fill[si] += 1;
+        source[fill[sj]] = 2 * k as u32 + 1;
+        fill[sj] += 1;
     }
 }
 
@@ -268,10 +281,11 @@ impl ResistanceMatrix {
     /// to the particles), and calls `visit(k, blocks)` for every pair k with its blocks
     /// (`None` out of range), so that the right-hand side's dashpots use the blocks the
     /// matrix has; then one pass over the rows gathers each diagonal block (the drag plus
-    /// its pairs' ii or jj blocks, in pair order) and each row's entries, in the order the
+    /// its pairs' ii or jj blocks, in row order) and each row's entries, in the order the
     /// product reads them. `table` must be the table of `radii`.
     ///
-    /// Every sum runs in pair order, as the separate passes did: the same bits. Gathering by
+    /// Every sum runs in a fixed order (pair order; a row's, lower part then upper, for the
+    /// diagonal blocks and rows since session 8): the same bits on any pool. Gathering by
     /// rows (rather than scattering each pair into the diagonal blocks and rows of its two
     /// particles) was measured faster: the scatter's read–modify–write of 288-byte
     /// diagonal blocks in pair order missed the cache. With more pairs than one task of
@@ -293,10 +307,12 @@ impl ResistanceMatrix {
         let ResistanceMatrix {
             diagonal,
             pairs: blocks,
-            rows: BlockRows {
-                row_ptr,
-                entries: rows,
-            },
+            rows:
+                BlockRows {
+                    row_ptr,
+                    lower_end,
+                    entries: rows,
+                },
             scratch,
         } = self;
         let Scratch {
@@ -369,8 +385,8 @@ impl ResistanceMatrix {
             normal: c.normal,
             block: c.ij,
         }));
-        row_structure(n, blocks, row_ptr, source, fill);
-        // Each diagonal block: the drag plus the pairs' ii (or jj) blocks, in pair order.
+        row_structure(n, blocks, row_ptr, lower_end, source, fill);
+        // Each diagonal block: the drag plus the pairs' ii (or jj) blocks, in row order.
         let (row_ptr, source, compact) = (&*row_ptr, &*source, &*compact);
         let diagonal_block = |k: usize| {
             let mut d = drag(radii[k]);
@@ -406,6 +422,7 @@ impl ResistanceMatrix {
             m.diagonal.len(),
             &m.pairs,
             &mut m.rows.row_ptr,
+            &mut m.rows.lower_end,
             &mut s.source,
             &mut s.fill,
         );
@@ -463,7 +480,7 @@ impl ResistanceMatrix {
         &self.rows
     }
 
-    /// y = R x, each row gathered from its blocks in pair order.
+    /// y = R x, each row gathered from its blocks in row order.
     pub fn apply(&self, x: &[Vector6<f64>], y: &mut [Vector6<f64>]) {
         linalg::apply(self, x, y);
     }

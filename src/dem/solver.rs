@@ -5,7 +5,7 @@
 use nalgebra::{Matrix6, Vector6};
 
 use super::cholesky::SparseCholesky;
-use super::linalg::{self, CgWorkspace, SolveError, SsorWorkspace, TaskSizes, TriangularSplit};
+use super::linalg::{self, CgWorkspace, SolveError, SsorWorkspace, TaskSizes};
 use super::resistance::{LinearSolver, Preconditioner, ResistanceMatrix, step_tolerance};
 
 /// Iteration cap of the conjugate gradient (far above what a converging solve needs: a few
@@ -40,8 +40,6 @@ pub struct Solver {
     pub kind: LinearSolver,
     cholesky: SparseCholesky,
     preconditioner: Vec<Matrix6<f64>>,
-    /// SSOR: the off-diagonal blocks split at the diagonal.
-    split: TriangularSplit,
     work: CgWorkspace,
     ssor_work: SsorWorkspace,
     pub counters: SolverCounters,
@@ -64,7 +62,6 @@ impl Solver {
             kind,
             cholesky: SparseCholesky::default(),
             preconditioner: Vec::new(),
-            split: TriangularSplit::default(),
             work: CgWorkspace::default(),
             ssor_work: SsorWorkspace::default(),
             counters: SolverCounters::default(),
@@ -86,15 +83,14 @@ impl Solver {
                 self.counters.analyses += self.cholesky.analysed - a;
                 self.counters.reuses += self.cholesky.reused - r;
             }
-            LinearSolver::Pcg { preconditioner, .. } => {
+            LinearSolver::Pcg { .. } => {
+                // SSOR reads the matrix's rows in place (lower part first in each row): its
+                // preparation is only the block inverses, as block-Jacobi's.
                 linalg::block_jacobi_into(
                     &m.diagonal,
                     &mut self.preconditioner,
                     self.work.tasks.rows,
                 )?;
-                if let Preconditioner::Ssor { .. } = preconditioner {
-                    self.split.split_from(m.block_rows());
-                }
             }
         }
         Ok(())
@@ -128,10 +124,9 @@ impl Solver {
                         &mut self.work,
                     )?,
                     Preconditioner::Ssor { omega } => linalg::pcg_ssor(
-                        m,
                         &m.diagonal,
                         &self.preconditioner,
-                        &self.split,
+                        m.block_rows(),
                         omega,
                         f,
                         u,

@@ -36,35 +36,38 @@ pub fn block_jacobi_into(
 /// The inverse of a symmetric positive definite 6×6 matrix (its lower triangle is read)
 /// from its Cholesky factor L: A⁻¹ = L⁻ᵀ L⁻¹; `None` if A is not positive definite.
 /// Unrolled on arrays: nalgebra's generic factor-and-solve took 3× longer, a tenth of a
-/// step's time.
+/// step's time. Six divisions in all (the reciprocals of L's diagonal, multiplied by
+/// everywhere else): with one division per entry of L and of L⁻¹ (36) the divider's
+/// throughput was most of the cost (issue 14 part 4, session 8).
 pub fn spd_inverse(a: &Matrix6<f64>) -> Option<Matrix6<f64>> {
     let mut l = [[0.0f64; 6]; 6];
+    let mut reciprocal = [0.0f64; 6];
     for j in 0..6 {
         let d = l[j][..j].iter().fold(a[(j, j)], |d, x| d - x * x);
         // Not positive (or NaN): not positive definite.
         if d.is_nan() || d <= 0.0 {
             return None;
         }
-        let ljj = d.sqrt();
-        l[j][j] = ljj;
+        let r = 1.0 / d.sqrt();
+        reciprocal[j] = r;
         for i in j + 1..6 {
             let s = l[i][..j]
                 .iter()
                 .zip(&l[j][..j])
                 .fold(a[(i, j)], |s, (x, y)| s - x * y);
-            l[i][j] = s / ljj;
+            l[i][j] = s * r;
         }
     }
     // W = L⁻¹, lower triangular.
     let mut w = [[0.0f64; 6]; 6];
     for j in 0..6 {
-        w[j][j] = 1.0 / l[j][j];
+        w[j][j] = reciprocal[j];
         for i in j + 1..6 {
             let mut s = 0.0;
             for k in j..i {
                 s -= l[i][k] * w[k][j];
             }
-            w[i][j] = s / l[i][i];
+            w[i][j] = s * reciprocal[i];
         }
     }
     // A⁻¹ = Wᵀ W: entry (i, j) = Σ_{k ≥ max(i, j)} w_ki w_kj.

@@ -1,7 +1,8 @@
 //! The off-diagonal part of a symmetric block-sparse matrix as its product reads it: per
 //! row, its 6×6 blocks in compact form ([`BlockCoefficients`] and a normal), stored
-//! contiguously row after row; and the product of a range of rows, on AVX2 where the CPU
-//! has it (the same operations in the same order: the same bits).
+//! contiguously row after row, each row's blocks below the diagonal first; and the product
+//! of a range of rows, on AVX2 where the CPU has it (the same operations in the same order:
+//! the same bits).
 
 use nalgebra::{Matrix6, Vector6};
 
@@ -16,14 +17,56 @@ pub struct RowBlock {
     pub block: BlockCoefficients,
 }
 
-/// The off-diagonal blocks of row k are `entries[row_ptr[k]..row_ptr[k + 1]]`.
+/// The off-diagonal blocks of row k are `entries[row_ptr[k]..row_ptr[k + 1]]`: first those
+/// below the diagonal (column < k), up to `lower_end[k]`, then those above it, each part in
+/// the order it was built (pair order for the resistance matrix). The SSOR sweeps
+/// ([`super::ssor`]) read the two parts in place: keeping them apart here is what lets the
+/// preconditioner's preparation skip copying the rows into a split (issue 14 part 4,
+/// session 8: that copy was ≈ 40 % of the preparation).
 #[derive(Debug, Clone, Default)]
 pub struct BlockRows {
     pub row_ptr: Vec<usize>,
+    pub lower_end: Vec<usize>,
     pub entries: Vec<RowBlock>,
 }
 
 impl BlockRows {
+    /// The number of rows.
+    pub fn rows(&self) -> usize {
+        self.row_ptr.len().saturating_sub(1)
+    }
+
+    /// Row k's blocks below the diagonal (columns < k).
+    #[inline(always)]
+    pub fn lower(&self, k: usize) -> &[RowBlock] {
+        &self.entries[self.row_ptr[k]..self.lower_end[k]]
+    }
+
+    /// Row k's blocks above the diagonal (columns > k).
+    #[inline(always)]
+    pub fn upper(&self, k: usize) -> &[RowBlock] {
+        &self.entries[self.lower_end[k]..self.row_ptr[k + 1]]
+    }
+
+    /// Rows from `row_ptr` and `entries` in any order within each row: reorders each row
+    /// stably into its lower part then its upper part and sets `lower_end` (for matrices
+    /// built outside the assembly, e.g. in tests).
+    pub fn from_unordered(row_ptr: Vec<usize>, entries: Vec<RowBlock>) -> BlockRows {
+        let mut ordered = Vec::with_capacity(entries.len());
+        let mut lower_end = Vec::with_capacity(row_ptr.len().saturating_sub(1));
+        for k in 0..row_ptr.len().saturating_sub(1) {
+            let row = &entries[row_ptr[k]..row_ptr[k + 1]];
+            ordered.extend(row.iter().filter(|b| b.col < k));
+            lower_end.push(ordered.len());
+            ordered.extend(row.iter().filter(|b| b.col >= k));
+        }
+        BlockRows {
+            row_ptr,
+            lower_end,
+            entries: ordered,
+        }
+    }
+
     /// Rows `first..first + ys.len()` of A x into `ys`, A having the dense diagonal blocks
     /// `diagonal` and these off-diagonal rows: each row the diagonal block and then the
     /// off-diagonal blocks in row order. Returns Σ x_k·y_k over these rows.
@@ -124,6 +167,7 @@ mod tests {
             }
             rows.row_ptr.push(rows.entries.len());
         }
+        let rows = BlockRows::from_unordered(rows.row_ptr, rows.entries);
         let x = (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
         (diagonal, rows, x)
     }

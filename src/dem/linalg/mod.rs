@@ -25,7 +25,7 @@ pub use block_jacobi::{block_jacobi, block_jacobi_into, spd_inverse};
 pub use block_rows::{BlockRows, RowBlock};
 pub use cg::{CgWorkspace, apply, apply_dot, pcg};
 pub use parallel::{CHUNK, TaskSizes, dot, map_chunks};
-pub use ssor::{SsorWorkspace, TriangularSplit, pcg_ssor};
+pub use ssor::{SsorWorkspace, pcg_ssor};
 
 /// Generalised vectors: one 6-vector (force, torque) or (velocity, angular velocity) per
 /// particle.

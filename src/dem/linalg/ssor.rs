@@ -14,48 +14,19 @@
 //! checked before stopping: the stopping rule is the block-Jacobi solver's,
 //! ‖f − A u‖ ≤ rtol ‖f‖.
 //!
-//! The sweeps are sequential in particle order (no parallel split: results are the same on
-//! any pool because nothing here runs on it, except the fixed-chunk dot products).
+//! The sweeps read the matrix's rows in place ([`BlockRows`] keeps each row's blocks below
+//! the diagonal before those above): nothing is copied to prepare the preconditioner but
+//! the diagonal blocks' inverses. The sweeps are sequential in particle order (no parallel
+//! split: results are the same on any pool because nothing here runs on it, except the
+//! fixed-chunk dot products).
 
 use nalgebra::{Matrix6, Vector6};
 
 use super::block_rows::{BlockRows, RowBlock};
-use super::cg::apply_dot;
-use super::parallel::dot;
-use super::{Generalised, Operator, SolveError};
+use super::{Generalised, SolveError};
 
-/// The off-diagonal rows of A split into the blocks below (column < row) and above the
-/// diagonal, each row's blocks in their original order; rebuilt at every prepare.
-#[derive(Debug, Clone, Default)]
-pub struct TriangularSplit {
-    pub lower: BlockRows,
-    pub upper: BlockRows,
-}
-
-impl TriangularSplit {
-    /// Split `rows` into `self`, reusing its memory.
-    pub fn split_from(&mut self, rows: &BlockRows) {
-        let n = rows.row_ptr.len().saturating_sub(1);
-        for part in [&mut self.lower, &mut self.upper] {
-            part.row_ptr.clear();
-            part.row_ptr.push(0);
-            part.entries.clear();
-        }
-        for k in 0..n {
-            for b in &rows.entries[rows.row_ptr[k]..rows.row_ptr[k + 1]] {
-                if b.col < k {
-                    self.lower.entries.push(*b);
-                } else {
-                    self.upper.entries.push(*b);
-                }
-            }
-            self.lower.row_ptr.push(self.lower.entries.len());
-            self.upper.row_ptr.push(self.upper.entries.len());
-        }
-    }
-}
-
-/// The vectors of the SSOR conjugate gradient, kept from solve to solve.
+/// The vectors of the SSOR conjugate gradient, kept from solve to solve. `dq` holds D̃ q for
+/// the last q = B p (the sweeps give it without a product with D, see [`sweeps`]).
 #[derive(Debug, Clone, Default)]
 pub struct SsorWorkspace {
     r: Generalised,
@@ -63,13 +34,12 @@ pub struct SsorWorkspace {
     p: Generalised,
     s: Generalised,
     t: Generalised,
-    w: Generalised,
+    dq: Generalised,
 }
 
-/// Σ over a row's blocks of R_kj x_j (the blocks as they act in row k).
+/// Σ over a row's blocks of R_kj x_j (the blocks as they act in row k), added to `sum`.
 #[inline(always)]
-fn row_sum(entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
-    let mut sum = [0.0; 6];
+fn add_row(mut sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
     for b in entries {
         let v = b.block.apply(&b.normal, &x[b.col].into());
         for (s, v) in sum.iter_mut().zip(v) {
@@ -79,30 +49,51 @@ fn row_sum(entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
     sum
 }
 
+/// Σ over a row's blocks of R_kj x_j and of R_kj y_j, added to `sx` and `sy` (one pass over
+/// the blocks for two vectors).
+#[inline(always)]
+fn add_row2(
+    mut sx: [f64; 6],
+    mut sy: [f64; 6],
+    entries: &[RowBlock],
+    x: &[Vector6<f64>],
+    y: &[Vector6<f64>],
+) -> ([f64; 6], [f64; 6]) {
+    for b in entries {
+        let vx = b.block.apply(&b.normal, &x[b.col].into());
+        let vy = b.block.apply(&b.normal, &y[b.col].into());
+        for c in 0..6 {
+            sx[c] += vx[c];
+            sy[c] += vy[c];
+        }
+    }
+    (sx, sy)
+}
+
 /// Solve (D̃ + L) s = w (forward, rows in increasing order); `inverse` holds D⁻¹.
 pub fn forward_sweep(
-    lower: &BlockRows,
+    rows: &BlockRows,
     inverse: &[Matrix6<f64>],
     omega: f64,
     w: &[Vector6<f64>],
     s: &mut [Vector6<f64>],
 ) {
     for k in 0..w.len() {
-        let sum = row_sum(&lower.entries[lower.row_ptr[k]..lower.row_ptr[k + 1]], s);
+        let sum = add_row([0.0; 6], rows.lower(k), s);
         s[k] = inverse[k] * (w[k] - Vector6::from(sum)) * omega;
     }
 }
 
 /// Solve (D̃ + Lᵀ) t = v (backward, rows in decreasing order); `inverse` holds D⁻¹.
 pub fn backward_sweep(
-    upper: &BlockRows,
+    rows: &BlockRows,
     inverse: &[Matrix6<f64>],
     omega: f64,
     v: &[Vector6<f64>],
     t: &mut [Vector6<f64>],
 ) {
     for k in (0..v.len()).rev() {
-        let sum = row_sum(&upper.entries[upper.row_ptr[k]..upper.row_ptr[k + 1]], t);
+        let sum = add_row([0.0; 6], rows.upper(k), t);
         t[k] = inverse[k] * (v[k] - Vector6::from(sum)) * omega;
     }
 }
@@ -113,33 +104,42 @@ struct Iterate<'a> {
     z: &'a [Vector6<f64>],
     t: &'a mut [Vector6<f64>],
     s: &'a mut [Vector6<f64>],
+    dq: &'a mut [Vector6<f64>],
 }
 
 /// One product q = B p, fused with the new direction p = z + β p (β = 0: p = z), in two
 /// sweeps: backward t = (D̃ + Lᵀ)⁻¹ p; forward s = (D̃ + L)⁻¹ (p + (1 − 2/ω) D t), which
 /// row by row is s_k = ω D_k⁻¹ (p_k − Σ_{j<k} A_kj s_j) + (ω − 2) t_k, so that D t is never
-/// formed. B p = t + s. Returns p·Bp (summed in chunks of [`super::CHUNK`], in order).
+/// formed. B p = t + s. The vectors the sweeps multiply by ω D_k⁻¹ are D̃ t_k and
+/// D̃ s_k − (ω − 2) D̃ t_k, so D̃ q = D̃ (s + t) comes free into `dq` (the preconditioned
+/// residual z = D̃ r̂ is then updated as z −= α D̃ q, without the dense product D̃ r̂ per
+/// row that an iteration cost before session 8). Returns p·Bp (summed in chunks of
+/// [`super::CHUNK`], in order).
 #[inline(always)]
 fn sweeps(
-    split: &TriangularSplit,
+    rows: &BlockRows,
     inverse: &[Matrix6<f64>],
     omega: f64,
     beta: f64,
     v: Iterate<'_>,
 ) -> f64 {
-    let Iterate { p, z, t, s } = v;
-    let (lower, upper) = (&split.lower, &split.upper);
+    let Iterate { p, z, t, s, dq } = v;
     let n = p.len();
     for k in (0..n).rev() {
         p[k] = z[k] + p[k] * beta;
-        let sum = row_sum(&upper.entries[upper.row_ptr[k]..upper.row_ptr[k + 1]], t);
-        t[k] = inverse[k] * (p[k] - Vector6::from(sum)) * omega;
+        let sum = add_row([0.0; 6], rows.upper(k), t);
+        let d_t = p[k] - Vector6::from(sum);
+        t[k] = inverse[k] * d_t * omega;
+        dq[k] = d_t;
     }
     let mut pq = 0.0;
     let mut chunk = 0.0;
     for k in 0..n {
-        let sum = row_sum(&lower.entries[lower.row_ptr[k]..lower.row_ptr[k + 1]], s);
-        s[k] = inverse[k] * (p[k] - Vector6::from(sum)) * omega + t[k] * (omega - 2.0);
+        let sum = add_row([0.0; 6], rows.lower(k), s);
+        let d_s = p[k] - Vector6::from(sum);
+        s[k] = inverse[k] * d_s * omega + t[k] * (omega - 2.0);
+        // D̃ q = D̃ s + D̃ t = d_s + (ω − 2) D̃ t + D̃ t.
+        dq[k] = d_s + dq[k] * (omega - 1.0);
         chunk += p[k].dot(&(s[k] + t[k]));
         if (k + 1) % super::CHUNK == 0 {
             pq += chunk;
@@ -149,45 +149,162 @@ fn sweeps(
     pq + chunk
 }
 
-/// [`sweeps`] compiled for AVX2 (no FMA: the same operations in the same order, the same
-/// bits as the generic build, as for the product in [`super::block_rows`]).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn sweeps_avx2(
-    split: &TriangularSplit,
-    inverse: &[Matrix6<f64>],
-    omega: f64,
-    beta: f64,
-    v: Iterate<'_>,
-) -> f64 {
-    sweeps(split, inverse, omega, beta, v)
-}
-
-fn product(
-    split: &TriangularSplit,
-    inverse: &[Matrix6<f64>],
-    omega: f64,
-    beta: f64,
-    v: Iterate<'_>,
-) -> f64 {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, checked just above.
-        return unsafe { sweeps_avx2(split, inverse, omega, beta, v) };
-    }
-    sweeps(split, inverse, omega, beta, v)
-}
-
-/// Solve A u = f, A = `a` with diagonal blocks `diagonal` (their inverses `inverse`, from
-/// [`super::block_jacobi`]) and off-diagonal blocks `split`, by SSOR(ω)-preconditioned
-/// conjugate gradients from the initial guess `u`, to ‖f − A u‖ ≤ rtol ‖f‖. Returns the
-/// iterations used (each one B product: two sweeps), or why it failed.
-#[allow(clippy::too_many_arguments)]
-pub fn pcg_ssor(
-    a: &impl Operator,
+/// The start of a solve in one forward pass: row k of the residual w = f − A u of the
+/// initial guess (the diagonal block, then the row's blocks in storage order, as
+/// [`BlockRows::product`] sums them), and at once row k of r̂ = (D̃ + L)⁻¹ w and of
+/// z = D̃ r̂ (the vector the forward step multiplies by ω D_k⁻¹), reading each row's blocks
+/// once for both. Returns ‖w‖² (in chunks of [`super::CHUNK`], in order). Before session 8
+/// this was a product with A into a vector, a second pass for w and a forward sweep.
+#[inline(always)]
+fn start(
+    rows: &BlockRows,
     diagonal: &[Matrix6<f64>],
     inverse: &[Matrix6<f64>],
-    split: &TriangularSplit,
+    omega: f64,
+    f: &[Vector6<f64>],
+    u: &[Vector6<f64>],
+    r: &mut [Vector6<f64>],
+    z: &mut [Vector6<f64>],
+) -> f64 {
+    let mut ww = 0.0;
+    let mut chunk = 0.0;
+    for k in 0..f.len() {
+        let (au, ar) = add_row2((diagonal[k] * u[k]).into(), [0.0; 6], rows.lower(k), u, r);
+        let au = add_row(au, rows.upper(k), u);
+        let w = f[k] - Vector6::from(au);
+        let d_r = w - Vector6::from(ar);
+        r[k] = inverse[k] * d_r * omega;
+        z[k] = d_r;
+        chunk += w.dot(&w);
+        if (k + 1) % super::CHUNK == 0 {
+            ww += chunk;
+            chunk = 0.0;
+        }
+    }
+    ww + chunk
+}
+
+/// The vector updates of an iteration: u += α t, r̂ −= α q (q = s + t), z −= α D̃ q; returns
+/// r̂·z (in chunks of [`super::CHUNK`], in order).
+#[inline(always)]
+fn update(alpha: f64, w: &mut SsorWorkspace, u: &mut [Vector6<f64>]) -> f64 {
+    let SsorWorkspace { r, z, s, t, dq, .. } = w;
+    let n = u.len();
+    let mut rz = 0.0;
+    for first in (0..n).step_by(super::CHUNK) {
+        let mut partial = 0.0;
+        for k in first..(first + super::CHUNK).min(n) {
+            u[k] += t[k] * alpha;
+            r[k] -= (s[k] + t[k]) * alpha;
+            z[k] -= dq[k] * alpha;
+            partial += r[k].dot(&z[k]);
+        }
+        rz += partial;
+    }
+    rz
+}
+
+/// ‖(D̃ + L) r̂‖² = ‖z + L r̂‖², the original residual f − A u of the current iterate.
+#[inline(always)]
+fn residual_norm2(rows: &BlockRows, r: &[Vector6<f64>], z: &[Vector6<f64>]) -> f64 {
+    let mut rr = 0.0;
+    for (k, zk) in z.iter().enumerate() {
+        let res = Vector6::from(add_row((*zk).into(), rows.lower(k), r));
+        rr += res.dot(&res);
+    }
+    rr
+}
+
+/// The kernels compiled for AVX2 (more registers, three-operand instructions). No FMA: the
+/// same operations in the same order, the same bits as the generic build, as for the
+/// product in [`super::block_rows`] (tested: `the_avx2_kernels_give_the_generic_bits`).
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::*;
+
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn sweeps(
+        rows: &BlockRows,
+        inverse: &[Matrix6<f64>],
+        omega: f64,
+        beta: f64,
+        v: Iterate<'_>,
+    ) -> f64 {
+        super::sweeps(rows, inverse, omega, beta, v)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn start(
+        rows: &BlockRows,
+        diagonal: &[Matrix6<f64>],
+        inverse: &[Matrix6<f64>],
+        omega: f64,
+        f: &[Vector6<f64>],
+        u: &[Vector6<f64>],
+        r: &mut [Vector6<f64>],
+        z: &mut [Vector6<f64>],
+    ) -> f64 {
+        super::start(rows, diagonal, inverse, omega, f, u, r, z)
+    }
+
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn update(alpha: f64, w: &mut SsorWorkspace, u: &mut [Vector6<f64>]) -> f64 {
+        super::update(alpha, w, u)
+    }
+
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn residual_norm2(
+        rows: &BlockRows,
+        r: &[Vector6<f64>],
+        z: &[Vector6<f64>],
+    ) -> f64 {
+        super::residual_norm2(rows, r, z)
+    }
+}
+
+/// Whether the AVX2 kernels run (checked once per solve).
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Dispatch to the AVX2 or the generic kernel.
+macro_rules! kernel {
+    ($fast:expr, $name:ident($($arg:expr),* $(,)?)) => {{
+        #[cfg(target_arch = "x86_64")]
+        {
+            if $fast {
+                // SAFETY: `$fast` is `has_avx2()`: the CPU has AVX2.
+                unsafe { avx2::$name($($arg),*) }
+            } else {
+                $name($($arg),*)
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = $fast;
+            $name($($arg),*)
+        }
+    }};
+}
+
+/// Solve A u = f, A with diagonal blocks `diagonal` (their inverses `inverse`, from
+/// [`super::block_jacobi`]) and off-diagonal rows `rows` (lower part first in each row,
+/// [`BlockRows`]), by SSOR(ω)-preconditioned conjugate gradients from the initial guess
+/// `u`, to ‖f − A u‖ ≤ rtol ‖f‖. Returns the iterations used (each one B product: two
+/// sweeps), or why it failed.
+#[allow(clippy::too_many_arguments)]
+pub fn pcg_ssor(
+    diagonal: &[Matrix6<f64>],
+    inverse: &[Matrix6<f64>],
+    rows: &BlockRows,
     omega: f64,
     f: &[Vector6<f64>],
     u: &mut [Vector6<f64>],
@@ -195,55 +312,65 @@ pub fn pcg_ssor(
     max_iterations: usize,
     work: &mut SsorWorkspace,
 ) -> Result<usize, SolveError> {
-    let n = a.rows();
+    let n = diagonal.len();
+    let fast = has_avx2();
     let light = super::TaskSizes::PRODUCTION.light;
-    let norm_f = dot(f, f, light).sqrt();
+    let norm_f = super::parallel::dot(f, f, light).sqrt();
     if norm_f == 0.0 {
         u.iter_mut().for_each(|x| *x = Vector6::zeros());
         return Ok(0);
     }
     let target = rtol * norm_f;
-    let SsorWorkspace { r, z, p, s, t, w } = work;
-    for v in [&mut *r, &mut *z, &mut *p, &mut *s, &mut *t, &mut *w] {
+    for v in [
+        &mut work.r,
+        &mut work.z,
+        &mut work.p,
+        &mut work.s,
+        &mut work.t,
+        &mut work.dq,
+    ] {
         v.clear();
         v.resize(n, Vector6::zeros());
     }
-    // The true residual of the initial guess; done if it is already small enough.
-    apply_dot(a, u, s, usize::MAX);
-    for k in 0..n {
-        w[k] = f[k] - s[k];
-    }
-    let norm_r0 = dot(w, w, light).sqrt();
+    // The true residual of the initial guess, and with it r̂ = (D̃ + L)⁻¹ r, z = D̃ r̂.
+    let ww = kernel!(
+        fast,
+        start(
+            rows,
+            diagonal,
+            inverse,
+            omega,
+            f,
+            u,
+            &mut work.r,
+            &mut work.z
+        )
+    );
+    let norm_r0 = ww.sqrt();
     if !norm_r0.is_finite() {
         return Err(SolveError::NonFinite);
     }
     if norm_r0 <= target {
         return Ok(0);
     }
-    // r̂ = (D̃ + L)⁻¹ r, z = D̃ r̂.
-    forward_sweep(&split.lower, inverse, omega, w, r);
-    for k in 0..n {
-        z[k] = diagonal[k] * r[k] / omega;
-    }
-    let mut rz = dot(r, z, light);
+    let mut rz = super::parallel::dot(&work.r, &work.z, light);
     let rz0 = rz;
     // ‖f − A u‖ is estimated from the D̃-norm of r̂ and calibrated at every true check.
     let mut calibration = 1.0;
     let mut beta = 0.0;
     for iteration in 1..=max_iterations {
-        // p = z + β p, t = (D̃ + Lᵀ)⁻¹ p, s: B p = t + s.
-        let pq = product(
-            split,
-            inverse,
-            omega,
-            beta,
-            Iterate {
+        // p = z + β p, t = (D̃ + Lᵀ)⁻¹ p, s: B p = t + s, and D̃ (s + t).
+        let pq = {
+            let SsorWorkspace { z, p, s, t, dq, .. } = &mut *work;
+            let v = Iterate {
                 p: &mut p[..],
                 z: &z[..],
                 t: &mut t[..],
                 s: &mut s[..],
-            },
-        );
+                dq: &mut dq[..],
+            };
+            kernel!(fast, sweeps(rows, inverse, omega, beta, v))
+        };
         if pq.is_nan() {
             return Err(SolveError::NonFinite);
         }
@@ -253,31 +380,14 @@ pub fn pcg_ssor(
             });
         }
         let alpha = rz / pq;
-        let mut rz_new = 0.0;
-        for first in (0..n).step_by(super::CHUNK) {
-            let mut partial = 0.0;
-            for k in first..(first + super::CHUNK).min(n) {
-                u[k] += t[k] * alpha;
-                r[k] -= (s[k] + t[k]) * alpha;
-                z[k] = diagonal[k] * r[k] / omega;
-                partial += r[k].dot(&z[k]);
-            }
-            rz_new += partial;
-        }
+        let rz_new = kernel!(fast, update(alpha, &mut *work, &mut *u));
         if !rz_new.is_finite() {
             return Err(SolveError::NonFinite);
         }
         let estimate = norm_r0 * (rz_new.max(0.0) / rz0).sqrt() * calibration;
         if estimate <= target {
             // The true residual (D̃ + L) r̂ = z + L r̂.
-            let mut rr = 0.0;
-            for (k, zk) in z.iter().enumerate() {
-                let lower =
-                    &split.lower.entries[split.lower.row_ptr[k]..split.lower.row_ptr[k + 1]];
-                let res = zk + Vector6::from(row_sum(lower, r));
-                rr += res.dot(&res);
-            }
-            let true_norm = rr.sqrt();
+            let true_norm = kernel!(fast, residual_norm2(rows, &work.r, &work.z)).sqrt();
             if true_norm <= target {
                 return Ok(iteration);
             }
@@ -318,15 +428,6 @@ mod tests {
         diagonal: Vec<Matrix6<f64>>,
         rows: BlockRows,
         dense: DMatrix<f64>,
-    }
-
-    impl Operator for System {
-        fn rows(&self) -> usize {
-            self.diagonal.len()
-        }
-        fn rows_product(&self, first: usize, x: &[Vector6<f64>], ys: &mut [Vector6<f64>]) -> f64 {
-            self.rows.product(&self.diagonal, first, x, ys)
-        }
     }
 
     fn system(n: usize, pairs: usize, seed: u64) -> System {
@@ -394,6 +495,7 @@ mod tests {
             }
             rows.row_ptr.push(rows.entries.len());
         }
+        let rows = BlockRows::from_unordered(rows.row_ptr, rows.entries);
         System {
             diagonal,
             rows,
@@ -419,16 +521,13 @@ mod tests {
             let f: Vec<Vector6<f64>> = (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
             let exact = chol.solve(&flat(&f));
             let inverse = super::super::block_jacobi(&s.diagonal).expect("SPD blocks");
-            let mut split = TriangularSplit::default();
-            split.split_from(&s.rows);
             for omega in [1.0, 1.4] {
                 let mut u = vec![Vector6::zeros(); n];
                 let mut work = SsorWorkspace::default();
                 let it = pcg_ssor(
-                    &s,
                     &s.diagonal,
                     &inverse,
-                    &split,
+                    &s.rows,
                     omega,
                     &f,
                     &mut u,
@@ -448,10 +547,9 @@ mod tests {
                 // A warm start at the answer needs no iteration.
                 let mut again = u.clone();
                 let it = pcg_ssor(
-                    &s,
                     &s.diagonal,
                     &inverse,
-                    &split,
+                    &s.rows,
                     omega,
                     &f,
                     &mut again,
@@ -472,8 +570,6 @@ mod tests {
         let (n, omega) = (30, 1.3);
         let s = system(n, 70, 17);
         let inverse = super::super::block_jacobi(&s.diagonal).unwrap();
-        let mut split = TriangularSplit::default();
-        split.split_from(&s.rows);
         let mut lower = s.dense.clone();
         for r in 0..6 * n {
             for c in 0..6 * n {
@@ -488,9 +584,9 @@ mod tests {
         let mut g = Numbers(3);
         let w: Vec<Vector6<f64>> = (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
         let mut x = vec![Vector6::zeros(); n];
-        forward_sweep(&split.lower, &inverse, omega, &w, &mut x);
+        forward_sweep(&s.rows, &inverse, omega, &w, &mut x);
         assert!((&lower * flat(&x) - flat(&w)).amax() < 1e-10);
-        backward_sweep(&split.upper, &inverse, omega, &w, &mut x);
+        backward_sweep(&s.rows, &inverse, omega, &w, &mut x);
         assert!((&upper * flat(&x) - flat(&w)).amax() < 1e-10);
     }
 
@@ -503,15 +599,12 @@ mod tests {
             b.block.squeeze *= -3.0;
         }
         let inverse = super::super::block_jacobi(&s.diagonal).unwrap();
-        let mut split = TriangularSplit::default();
-        split.split_from(&s.rows);
         let f: Vec<Vector6<f64>> = (0..20).map(|k| Vector6::repeat(k as f64 - 9.5)).collect();
         let mut u = vec![Vector6::zeros(); 20];
         let got = pcg_ssor(
-            &s,
             &s.diagonal,
             &inverse,
-            &split,
+            &s.rows,
             1.0,
             &f,
             &mut u,
@@ -526,5 +619,290 @@ mod tests {
             ),
             "{got:?}"
         );
+    }
+
+    /// Textbook preconditioned CG on the dense matrix with the SSOR preconditioner
+    /// M = (D̃ + L) D̃⁻¹ (D̃ + Lᵀ) formed densely and applied by a dense LU solve, for exactly
+    /// `iterations` iterations from `u0`: the independent reference of Eisenstat's form.
+    fn reference_pcg(
+        s: &System,
+        omega: f64,
+        f: &nalgebra::DVector<f64>,
+        u0: &nalgebra::DVector<f64>,
+        iterations: usize,
+    ) -> nalgebra::DVector<f64> {
+        let m = s.dense.nrows();
+        let mut lower = s.dense.clone();
+        let mut dt = DMatrix::<f64>::zeros(m, m);
+        for r in 0..m {
+            for c in 0..m {
+                if c / 6 > r / 6 {
+                    lower[(r, c)] = 0.0;
+                } else if c / 6 == r / 6 {
+                    lower[(r, c)] /= omega;
+                    dt[(r, c)] = lower[(r, c)];
+                }
+            }
+        }
+        let precond = &lower * dt.clone().try_inverse().unwrap() * lower.transpose();
+        let lu = precond.lu();
+        let mut u = u0.clone();
+        let mut r = f - &s.dense * &u;
+        let mut z = lu.solve(&r).unwrap();
+        let mut p = z.clone();
+        let mut rz = r.dot(&z);
+        for _ in 0..iterations {
+            let q = &s.dense * &p;
+            let alpha = rz / p.dot(&q);
+            u += &p * alpha;
+            r -= &q * alpha;
+            z = lu.solve(&r).unwrap();
+            let rz_new = r.dot(&z);
+            p = &z + &p * (rz_new / rz);
+            rz = rz_new;
+        }
+        u
+    }
+
+    #[test]
+    fn the_iterates_are_textbook_ssor_pcg() {
+        // Eisenstat's form (fused start, D̃ q from the sweeps, the solution in the original
+        // variables) is the same Krylov method as textbook SSOR-PCG: after the same number
+        // of iterations from the same guess, the same iterate to rounding.
+        for (seed, (n, pairs)) in [(5usize, 8usize), (40, 90), (120, 300)]
+            .into_iter()
+            .enumerate()
+        {
+            let s = system(n, pairs, seed as u64 + 41);
+            let mut g = Numbers(7 + seed as u64);
+            let f: Vec<Vector6<f64>> = (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
+            let u0: Vec<Vector6<f64>> = (0..n)
+                .map(|_| Vector6::from_fn(|_, _| 0.1 * g.next()))
+                .collect();
+            let inverse = super::super::block_jacobi(&s.diagonal).unwrap();
+            for omega in [1.0, 1.3] {
+                for rtol in [1e-2, 1e-4, 1e-7] {
+                    let mut u = u0.clone();
+                    let it = pcg_ssor(
+                        &s.diagonal,
+                        &inverse,
+                        &s.rows,
+                        omega,
+                        &f,
+                        &mut u,
+                        rtol,
+                        10_000,
+                        &mut SsorWorkspace::default(),
+                    )
+                    .unwrap();
+                    let want = reference_pcg(&s, omega, &flat(&f), &flat(&u0), it);
+                    // Rounding differs between the two forms and CG amplifies it over
+                    // the iterations (up to ≈ 80 here, κ ≈ 1e3): 1e-7 is far below any
+                    // tolerance asked of the solve, and far above rounding.
+                    let err = (flat(&u) - &want).norm() / want.norm();
+                    assert!(
+                        err < 1e-7,
+                        "n = {n}, ω = {omega}, rtol {rtol:e}, {it} iterations: {err:e}"
+                    );
+                    // The stopping rule holds on the true residual.
+                    let res = (flat(&f) - &s.dense * flat(&u)).norm() / flat(&f).norm();
+                    assert!(res <= rtol * (1.0 + 1e-8), "residual {res:e} > {rtol:e}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_start_pass_is_the_residual_and_its_forward_sweep() {
+        // The fused start against its definition: w = f − A u (dense), r̂ = (D̃ + L)⁻¹ w by
+        // the separate forward sweep, z = D̃ r̂.
+        let (n, omega) = (60, 1.2);
+        let s = system(n, 150, 23);
+        let inverse = super::super::block_jacobi(&s.diagonal).unwrap();
+        let mut g = Numbers(5);
+        let f: Vec<Vector6<f64>> = (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
+        let u: Vec<Vector6<f64>> = (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
+        let (mut r, mut z) = (vec![Vector6::zeros(); n], vec![Vector6::zeros(); n]);
+        let ww = start(
+            &s.rows,
+            &s.diagonal,
+            &inverse,
+            omega,
+            &f,
+            &u,
+            &mut r,
+            &mut z,
+        );
+        let w = flat(&f) - &s.dense * flat(&u);
+        assert!((ww.sqrt() - w.norm()).abs() < 1e-12 * w.norm());
+        let w6: Vec<Vector6<f64>> = (0..n)
+            .map(|k| Vector6::from_fn(|i, _| w[6 * k + i]))
+            .collect();
+        let mut want = vec![Vector6::zeros(); n];
+        forward_sweep(&s.rows, &inverse, omega, &w6, &mut want);
+        assert!((flat(&r) - flat(&want)).amax() < 1e-10 * flat(&want).amax());
+        for k in 0..n {
+            let dz = s.diagonal[k] * r[k] / omega;
+            assert!((z[k] - dz).amax() < 1e-10 * (1.0 + dz.amax()), "row {k}");
+        }
+    }
+
+    #[test]
+    fn the_avx2_kernels_give_the_generic_bits() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if !std::arch::is_x86_feature_detected!("avx2") {
+                eprintln!("skipped: this CPU has no AVX2, only the generic kernels run here");
+                return;
+            }
+            let bits = |v: &[Vector6<f64>]| -> Vec<u64> {
+                v.iter()
+                    .flat_map(|y| y.iter().map(|c| c.to_bits()))
+                    .collect()
+            };
+            for (seed, n) in [1usize, 7, 64, 65, 200].into_iter().enumerate() {
+                let s = system(n, 3 * n, seed as u64 + 61);
+                let inverse = super::super::block_jacobi(&s.diagonal).unwrap();
+                let mut g = Numbers(seed as u64);
+                let mut vec6 = || -> Vec<Vector6<f64>> {
+                    (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect()
+                };
+                let (f, u, p0, z) = (vec6(), vec6(), vec6(), vec6());
+                let omega = 1.1;
+                // The start pass.
+                let (mut r1, mut z1) = (vec![Vector6::zeros(); n], vec![Vector6::zeros(); n]);
+                let (mut r2, mut z2) = (r1.clone(), z1.clone());
+                let a = start(
+                    &s.rows,
+                    &s.diagonal,
+                    &inverse,
+                    omega,
+                    &f,
+                    &u,
+                    &mut r1,
+                    &mut z1,
+                );
+                // SAFETY: the CPU has AVX2, checked above.
+                let b = unsafe {
+                    avx2::start(
+                        &s.rows,
+                        &s.diagonal,
+                        &inverse,
+                        omega,
+                        &f,
+                        &u,
+                        &mut r2,
+                        &mut z2,
+                    )
+                };
+                assert_eq!(a.to_bits(), b.to_bits());
+                assert_eq!((bits(&r1), bits(&z1)), (bits(&r2), bits(&z2)));
+                // The sweeps.
+                let mut one = (
+                    p0.clone(),
+                    vec![Vector6::zeros(); n],
+                    vec![Vector6::zeros(); n],
+                );
+                let mut two = one.clone();
+                let (mut dq1, mut dq2) = (vec![Vector6::zeros(); n], vec![Vector6::zeros(); n]);
+                let a = sweeps(
+                    &s.rows,
+                    &inverse,
+                    omega,
+                    0.7,
+                    Iterate {
+                        p: &mut one.0,
+                        z: &z,
+                        t: &mut one.1,
+                        s: &mut one.2,
+                        dq: &mut dq1,
+                    },
+                );
+                // SAFETY: the CPU has AVX2, checked above.
+                let b = unsafe {
+                    avx2::sweeps(
+                        &s.rows,
+                        &inverse,
+                        omega,
+                        0.7,
+                        Iterate {
+                            p: &mut two.0,
+                            z: &z,
+                            t: &mut two.1,
+                            s: &mut two.2,
+                            dq: &mut dq2,
+                        },
+                    )
+                };
+                assert_eq!(a.to_bits(), b.to_bits(), "n = {n}");
+                assert_eq!(bits(&one.0), bits(&two.0));
+                assert_eq!(bits(&one.1), bits(&two.1));
+                assert_eq!(bits(&one.2), bits(&two.2));
+                assert_eq!(bits(&dq1), bits(&dq2));
+                // The residual norm.
+                let a = residual_norm2(&s.rows, &r1, &z1);
+                // SAFETY: the CPU has AVX2, checked above.
+                let b = unsafe { avx2::residual_norm2(&s.rows, &r1, &z1) };
+                assert_eq!(a.to_bits(), b.to_bits());
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        eprintln!("skipped: not x86_64, there are no AVX2 kernels");
+    }
+
+    #[test]
+    fn the_sweeps_give_b_p_and_its_scaled_form() {
+        // One fused product against its definition: q = s + t = B p with
+        // B = (D̃ + L)⁻¹ A (D̃ + Lᵀ)⁻¹ (dense), p = z + β p, and dq = D̃ q.
+        let (n, omega, beta) = (50, 1.25, 0.4);
+        let s = system(n, 120, 31);
+        let inverse = super::super::block_jacobi(&s.diagonal).unwrap();
+        let mut g = Numbers(13);
+        let p0: Vec<Vector6<f64>> = (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
+        let z: Vec<Vector6<f64>> = (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
+        let (mut p, mut t, mut sv, mut dq) = (
+            p0.clone(),
+            vec![Vector6::zeros(); n],
+            vec![Vector6::zeros(); n],
+            vec![Vector6::zeros(); n],
+        );
+        let pq = sweeps(
+            &s.rows,
+            &inverse,
+            omega,
+            beta,
+            Iterate {
+                p: &mut p,
+                z: &z,
+                t: &mut t,
+                s: &mut sv,
+                dq: &mut dq,
+            },
+        );
+        let m = 6 * n;
+        let mut lower = s.dense.clone();
+        let mut dt = DMatrix::<f64>::zeros(m, m);
+        for r in 0..m {
+            for c in 0..m {
+                if c / 6 > r / 6 {
+                    lower[(r, c)] = 0.0;
+                } else if c / 6 == r / 6 {
+                    lower[(r, c)] /= omega;
+                    dt[(r, c)] = lower[(r, c)];
+                }
+            }
+        }
+        let pv = flat(&z) + flat(&p0) * beta;
+        assert!((flat(&p) - &pv).amax() < 1e-15);
+        let li = lower.clone().try_inverse().unwrap();
+        let b = &li * &s.dense * li.transpose();
+        let q = &b * &pv;
+        let got = flat(&sv) + flat(&t);
+        assert!((&got - &q).amax() < 1e-9 * q.amax(), "B p");
+        assert!(
+            (flat(&dq) - &dt * &q).amax() < 1e-9 * (&dt * &q).amax(),
+            "D̃ q"
+        );
+        assert!((pq - pv.dot(&q)).abs() < 1e-9 * pv.dot(&q).abs());
     }
 }
