@@ -37,16 +37,82 @@ pub struct SsorWorkspace {
     dq: Generalised,
 }
 
-/// Σ over a row's blocks of R_kj x_j (the blocks as they act in row k), added to `sum`.
+/// Σ over a row's blocks of R_kj x_j (the blocks as they act in row k), added to `sum` in
+/// the blocks' order. Two blocks at a time ([`apply_two`]); the sums are added one block
+/// after the other, so the bits are those of applying the blocks one by one.
 #[inline(always)]
 fn add_row(mut sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
-    for b in entries {
+    let mut two = entries.chunks_exact(2);
+    for bs in &mut two {
+        let (v0, v1) = apply_two(&bs[0], &bs[1], x);
+        for (s, v) in sum.iter_mut().zip(v0) {
+            *s += v;
+        }
+        for (s, v) in sum.iter_mut().zip(v1) {
+            *s += v;
+        }
+    }
+    for b in two.remainder() {
         let v = b.block.apply(&b.normal, &x[b.col].into());
         for (s, v) in sum.iter_mut().zip(v) {
             *s += v;
         }
     }
     sum
+}
+
+/// [`BlockCoefficients::apply`](crate::dem::lubrication::BlockCoefficients::apply) for two
+/// blocks at once, lane l of every quantity belonging to block l: the same operations in
+/// the same order per lane (hence the same bits as two single applications), written so
+/// that the compiler keeps the two blocks in the two halves of a vector register (the
+/// single block's cross products cost more shuffles than arithmetic).
+#[inline(always)]
+fn apply_two(b0: &RowBlock, b1: &RowBlock, x: &[Vector6<f64>]) -> ([f64; 6], [f64; 6]) {
+    type L = [f64; 2];
+    #[inline(always)]
+    fn mul(a: L, b: L) -> L {
+        [a[0] * b[0], a[1] * b[1]]
+    }
+    #[inline(always)]
+    fn add(a: L, b: L) -> L {
+        [a[0] + b[0], a[1] + b[1]]
+    }
+    #[inline(always)]
+    fn sub(a: L, b: L) -> L {
+        [a[0] - b[0], a[1] - b[1]]
+    }
+    let (x0, x1) = (&x[b0.col], &x[b1.col]);
+    let lane = |i: usize| -> L { [x0[i], x1[i]] };
+    let (u, w) = ([lane(0), lane(1), lane(2)], [lane(3), lane(4), lane(5)]);
+    let n: [L; 3] = [
+        [b0.normal[0], b1.normal[0]],
+        [b0.normal[1], b1.normal[1]],
+        [b0.normal[2], b1.normal[2]],
+    ];
+    let (c0, c1) = (&b0.block, &b1.block);
+    let a: L = [c0.squeeze, c1.squeeze];
+    let b: L = [c0.shear, c1.shear];
+    let c: L = [c0.force_spin, c1.force_spin];
+    let d: L = [c0.torque_velocity, c1.torque_velocity];
+    let e: L = [c0.spin, c1.spin];
+    let nu = add(add(mul(n[0], u[0]), mul(n[1], u[1])), mul(n[2], u[2]));
+    let nw = add(add(mul(n[0], w[0]), mul(n[1], w[1])), mul(n[2], w[2]));
+    let cross = |v: [L; 3]| -> [L; 3] {
+        [
+            sub(mul(n[1], v[2]), mul(n[2], v[1])),
+            sub(mul(n[2], v[0]), mul(n[0], v[2])),
+            sub(mul(n[0], v[1]), mul(n[1], v[0])),
+        ]
+    };
+    let (nxu, nxw) = (cross(u), cross(w));
+    let s = mul(sub(a, b), nu);
+    let es = mul(e, nw);
+    let mut out = [[0.0; 2]; 6];
+    for i in 0..3 {
+        out[i] = add(add(mul(b, u[i]), mul(s, n[i])), mul(c, nxw[i]));
+        out[i + 3] = sub(add(mul(d, nxu[i]), mul(e, w[i])), mul(es, n[i]));
+    }
+    (out.map(|v| v[0]), out.map(|v| v[1]))
 }
 
 /// Σ over a row's blocks of R_kj x_j and of R_kj y_j, added to `sx` and `sy` (one pass over
@@ -904,5 +970,36 @@ mod tests {
             "D̃ q"
         );
         assert!((pq - pv.dot(&q)).abs() < 1e-9 * pv.dot(&q).abs());
+    }
+
+    #[test]
+    fn the_two_block_row_sum_gives_the_one_by_one_bits() {
+        // Rows of 0 to 9 blocks (odd and even counts): apply_two's lanes are the single
+        // application's operations, and the sum adds the blocks in order.
+        let s = system(40, 200, 77);
+        let mut g = Numbers(21);
+        let x: Vec<Vector6<f64>> = (0..40).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
+        let mut lengths = std::collections::BTreeSet::new();
+        for k in 0..40 {
+            let entries = &s.rows.entries[s.rows.row_ptr[k]..s.rows.row_ptr[k + 1]];
+            for len in 0..=entries.len() {
+                lengths.insert(len);
+                let start = [0.5, -1.0, 2.0, 0.0, 1e-3, -7.0];
+                let got = add_row(start, &entries[..len], &x);
+                let mut want = start;
+                for b in &entries[..len] {
+                    let v = b.block.apply(&b.normal, &x[b.col].into());
+                    for (w, v) in want.iter_mut().zip(v) {
+                        *w += v;
+                    }
+                }
+                assert_eq!(
+                    got.map(f64::to_bits),
+                    want.map(f64::to_bits),
+                    "row {k}, {len}"
+                );
+            }
+        }
+        assert!(lengths.len() >= 6, "{lengths:?}");
     }
 }
