@@ -36,53 +36,95 @@ pub fn block_jacobi_into(
 /// The inverse of a symmetric positive definite 6×6 matrix (its lower triangle is read)
 /// from its Cholesky factor L: A⁻¹ = L⁻ᵀ L⁻¹; `None` if A is not positive definite.
 /// Unrolled on arrays: nalgebra's generic factor-and-solve took 3× longer, a tenth of a
-/// step's time. Six divisions in all (the reciprocals of L's diagonal, multiplied by
-/// everywhere else): with one division per entry of L and of L⁻¹ (36) the divider's
-/// throughput was most of the cost (issue 14 part 4, session 8).
+/// step's time. Issue 14 part 4, session 8: six divisions in all (the reciprocals of L's
+/// diagonal, multiplied by everywhere else; one division per entry of L and of L⁻¹, 36, kept
+/// the divider busy), and every loop unrolled by a const column or row index (the loops
+/// with bounds that depend on the outer index were not: ≈ 1,800 instructions per inverse
+/// in callgrind).
 pub fn spd_inverse(a: &Matrix6<f64>) -> Option<Matrix6<f64>> {
     let mut l = [[0.0f64; 6]; 6];
     let mut reciprocal = [0.0f64; 6];
-    for j in 0..6 {
-        let d = l[j][..j].iter().fold(a[(j, j)], |d, x| d - x * x);
-        // Not positive (or NaN): not positive definite.
-        if d.is_nan() || d <= 0.0 {
-            return None;
-        }
-        let r = 1.0 / d.sqrt();
-        reciprocal[j] = r;
-        for i in j + 1..6 {
-            let s = l[i][..j]
-                .iter()
-                .zip(&l[j][..j])
-                .fold(a[(i, j)], |s, (x, y)| s - x * y);
-            l[i][j] = s * r;
-        }
+    let ok = factor_column::<0>(a, &mut l, &mut reciprocal)
+        && factor_column::<1>(a, &mut l, &mut reciprocal)
+        && factor_column::<2>(a, &mut l, &mut reciprocal)
+        && factor_column::<3>(a, &mut l, &mut reciprocal)
+        && factor_column::<4>(a, &mut l, &mut reciprocal)
+        && factor_column::<5>(a, &mut l, &mut reciprocal);
+    if !ok {
+        return None;
     }
     // W = L⁻¹, lower triangular.
     let mut w = [[0.0f64; 6]; 6];
-    for j in 0..6 {
-        w[j][j] = reciprocal[j];
-        for i in j + 1..6 {
-            let mut s = 0.0;
-            for k in j..i {
-                s -= l[i][k] * w[k][j];
-            }
-            w[i][j] = s * reciprocal[i];
-        }
-    }
+    inverse_column::<0>(&l, &reciprocal, &mut w);
+    inverse_column::<1>(&l, &reciprocal, &mut w);
+    inverse_column::<2>(&l, &reciprocal, &mut w);
+    inverse_column::<3>(&l, &reciprocal, &mut w);
+    inverse_column::<4>(&l, &reciprocal, &mut w);
+    inverse_column::<5>(&l, &reciprocal, &mut w);
     // A⁻¹ = Wᵀ W: entry (i, j) = Σ_{k ≥ max(i, j)} w_ki w_kj.
     let mut inv = Matrix6::zeros();
-    for i in 0..6 {
-        for j in 0..=i {
-            let mut s = 0.0;
-            for row in w.iter().skip(i) {
-                s += row[i] * row[j];
-            }
-            inv[(i, j)] = s;
-            inv[(j, i)] = s;
-        }
-    }
+    product_row::<0>(&w, &mut inv);
+    product_row::<1>(&w, &mut inv);
+    product_row::<2>(&w, &mut inv);
+    product_row::<3>(&w, &mut inv);
+    product_row::<4>(&w, &mut inv);
+    product_row::<5>(&w, &mut inv);
     Some(inv)
+}
+
+/// Column J of the Cholesky factor L (rows J..6) and 1/L_JJ; false if the pivot is not
+/// positive (or NaN): A is not positive definite.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // indices: the unrolled form of the factor's sums
+fn factor_column<const J: usize>(
+    a: &Matrix6<f64>,
+    l: &mut [[f64; 6]; 6],
+    reciprocal: &mut [f64; 6],
+) -> bool {
+    let mut d = a[(J, J)];
+    for k in 0..J {
+        d -= l[J][k] * l[J][k];
+    }
+    if d.is_nan() || d <= 0.0 {
+        return false;
+    }
+    let r = 1.0 / d.sqrt();
+    reciprocal[J] = r;
+    for i in J + 1..6 {
+        let mut s = a[(i, J)];
+        for k in 0..J {
+            s -= l[i][k] * l[J][k];
+        }
+        l[i][J] = s * r;
+    }
+    true
+}
+
+/// Column J of W = L⁻¹ (forward substitution on the unit vector e_J).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // indices: the unrolled form of the substitution
+fn inverse_column<const J: usize>(l: &[[f64; 6]; 6], reciprocal: &[f64; 6], w: &mut [[f64; 6]; 6]) {
+    w[J][J] = reciprocal[J];
+    for i in J + 1..6 {
+        let mut s = 0.0;
+        for k in J..i {
+            s -= l[i][k] * w[k][J];
+        }
+        w[i][J] = s * reciprocal[i];
+    }
+}
+
+/// Row I of Wᵀ W up to the diagonal, mirrored into column I.
+#[inline(always)]
+fn product_row<const I: usize>(w: &[[f64; 6]; 6], inv: &mut Matrix6<f64>) {
+    for j in 0..=I {
+        let mut s = 0.0;
+        for row in &w[I..] {
+            s += row[I] * row[j];
+        }
+        inv[(I, j)] = s;
+        inv[(j, I)] = s;
+    }
 }
 
 #[cfg(test)]
