@@ -222,6 +222,7 @@ fn sweeps(
 /// once for both. Returns ‖w‖² (in chunks of [`super::CHUNK`], in order). Before session 8
 /// this was a product with A into a vector, a second pass for w and a forward sweep.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn start(
     rows: &BlockRows,
     diagonal: &[Matrix6<f64>],
