@@ -187,7 +187,8 @@ pub struct ResistanceMatrix {
     /// The per-pair block list, built on first use from the compact pairs (only the
     /// Cholesky factorisation and tests read it; the conjugate gradient reads the rows).
     pairs: std::sync::OnceLock<Vec<PairBlock>>,
-    /// The off-diagonal blocks in the order the product reads them: per row, in pair order.
+    /// The off-diagonal blocks in the order the product reads them: per row, the blocks
+    /// below the diagonal then those above, each part in pair order ([`row_structure`]).
     rows: BlockRows,
     scratch: Scratch,
 }
@@ -322,32 +323,44 @@ pub fn assemble(radii: &[f64], pairs: &[PairGeometry], h: &Hydrodynamics) -> Res
     m
 }
 
-/// Row pointers of the pairs' blocks and the source of each row entry (see [`Scratch`]).
+/// Row pointers of the pairs' blocks and the source of each row entry (see [`Scratch`]):
+/// in each row first the blocks below the diagonal (the pairs whose other particle has a
+/// smaller index), then those above, each part in pair order, with `lower_end` the end of
+/// the first part ([`BlockRows`]: the SSOR sweeps read the parts in place).
 fn row_structure(
     n: usize,
     ends: &[[usize; 2]],
     row_ptr: &mut Vec<usize>,
+    lower_end: &mut Vec<usize>,
     source: &mut Vec<u32>,
     fill: &mut Vec<usize>,
 ) {
     row_ptr.clear();
     row_ptr.resize(n + 1, 0);
+    lower_end.clear();
+    lower_end.resize(n, 0);
     for &[i, j] in ends {
         row_ptr[i + 1] += 1;
         row_ptr[j + 1] += 1;
+        lower_end[i.max(j)] += 1;
     }
     for k in 0..n {
         row_ptr[k + 1] += row_ptr[k];
+        lower_end[k] += row_ptr[k];
     }
+    // fill[k]: the next lower slot of row k; fill[n + k]: its next upper slot.
     fill.clear();
-    fill.extend_from_slice(row_ptr);
+    fill.extend_from_slice(&row_ptr[..n]);
+    fill.extend_from_slice(lower_end);
     source.clear();
     source.resize(row_ptr[n], 0);
     for (k, &[i, j]) in ends.iter().enumerate() {
-        source[fill[i]] = 2 * k as u32;
-        fill[i] += 1;
-        source[fill[j]] = 2 * k as u32 + 1;
-        fill[j] += 1;
+        let slot = |row: usize, col: usize| if col < row { row } else { n + row };
+        let (si, sj) = (slot(i, j), slot(j, i));
+        source[fill[si]] = 2 * k as u32;
+        fill[si] += 1;
+        source[fill[sj]] = 2 * k as u32 + 1;
+        fill[sj] += 1;
     }
 }
 
@@ -371,10 +384,11 @@ impl ResistanceMatrix {
     /// to the particles), and calls `visit(k, blocks)` for every pair k with its blocks
     /// (`None` out of range), so that the right-hand side's dashpots use the blocks the
     /// matrix has; then one pass over the rows gathers each diagonal block (the drag plus
-    /// its pairs' ii or jj blocks, in pair order) and each row's entries, in the order the
+    /// its pairs' ii or jj blocks, in row order) and each row's entries, in the order the
     /// product reads them. `table` must be the table of `radii`.
     ///
-    /// Every sum runs in pair order, as the separate passes did: the same bits. Gathering by
+    /// Every sum runs in a fixed order (pair order; a row's, lower part then upper, for the
+    /// diagonal blocks and rows since session 8): the same bits on any pool. Gathering by
     /// rows (rather than scattering each pair into the diagonal blocks and rows of its two
     /// particles) was measured faster: the scatter's read–modify–write of 288-byte
     /// diagonal blocks in pair order missed the cache. With more pairs than one task of
@@ -396,10 +410,12 @@ impl ResistanceMatrix {
         let ResistanceMatrix {
             diagonal,
             pairs: blocks,
-            rows: BlockRows {
-                row_ptr,
-                entries: rows,
-            },
+            rows:
+                BlockRows {
+                    row_ptr,
+                    lower_end,
+                    entries: rows,
+                },
             scratch,
         } = self;
         let Scratch {
@@ -470,9 +486,9 @@ impl ResistanceMatrix {
             visit(k, Some(&compact[next]));
             next += 1;
         }
-        row_structure(n, ends, row_ptr, source, fill);
-        // Each diagonal block: the drag plus the pairs' ii (or jj) blocks, in pair order,
-        // accumulated compactly (the bits of the dense sum).
+        row_structure(n, ends, row_ptr, lower_end, source, fill);
+        // Each diagonal block: the drag plus the pairs' ii (or jj) blocks, in row order
+        // (lower part, then upper), accumulated compactly (the bits of the dense sum).
         let (row_ptr, source, compact) = (&*row_ptr, &*source, &*compact);
         let diagonal_block = |k: usize| {
             let mut d = CompactDiagonal::drag(radii[k]);
@@ -524,6 +540,7 @@ impl ResistanceMatrix {
             m.diagonal.len(),
             &s.ends,
             &mut m.rows.row_ptr,
+            &mut m.rows.lower_end,
             &mut s.source,
             &mut s.fill,
         );
@@ -606,7 +623,7 @@ impl ResistanceMatrix {
         &self.rows
     }
 
-    /// y = R x, each row gathered from its blocks in pair order.
+    /// y = R x, each row gathered from its blocks in row order.
     pub fn apply(&self, x: &[Vector6<f64>], y: &mut [Vector6<f64>]) {
         linalg::apply(self, x, y);
     }
