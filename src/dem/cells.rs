@@ -406,15 +406,7 @@ mod tests {
         // gives exactly the brute-force pairs, rebuilding only now and then.
         let mut rng = Rng::new(11);
         let mut b = LeesEdwardsBox::new(Vector3::new(21.0, 17.5, 24.5));
-        let mut positions: Vec<Vector3<f64>> = (0..700)
-            .map(|_| {
-                Vector3::new(
-                    rng.uniform() * b.lengths.x,
-                    rng.uniform() * b.lengths.y,
-                    rng.uniform() * b.lengths.z,
-                )
-            })
-            .collect();
+        let mut positions = uniform_positions(&mut rng, &b, 700);
         let flow = Vector3::new(0.8f64.cos(), 0.0, 0.8f64.sin());
         let mut list = VerletList::default();
         let searches = 200;
@@ -446,6 +438,19 @@ mod tests {
         assert_eq!(list.builds, builds + 1);
     }
 
+    /// `n` positions uniform in the box.
+    fn uniform_positions(rng: &mut Rng, b: &LeesEdwardsBox, n: usize) -> Vec<Vector3<f64>> {
+        (0..n)
+            .map(|_| {
+                Vector3::new(
+                    rng.uniform() * b.lengths.x,
+                    rng.uniform() * b.lengths.y,
+                    rng.uniform() * b.lengths.z,
+                )
+            })
+            .collect()
+    }
+
     #[test]
     fn the_candidates_hold_every_pair_within_its_own_range() {
         // Bidisperse radii, ranges 2.5 ā: as particles move and the box shears, the pairs
@@ -456,15 +461,7 @@ mod tests {
         let n = 700;
         let radii: Vec<f64> = (0..n).map(|k| if k % 2 == 0 { 1.0 } else { 1.4 }).collect();
         let cutoff = |i: usize, j: usize| 2.5 * 0.5 * (radii[i] + radii[j]);
-        let mut positions: Vec<Vector3<f64>> = (0..n)
-            .map(|_| {
-                Vector3::new(
-                    rng.uniform() * b.lengths.x,
-                    rng.uniform() * b.lengths.y,
-                    rng.uniform() * b.lengths.z,
-                )
-            })
-            .collect();
+        let mut positions = uniform_positions(&mut rng, &b, n);
         let flow = Vector3::new(0.8f64.cos(), 0.0, 0.8f64.sin());
         let (mut list, mut uniform) = (VerletList::default(), VerletList::default());
         for step in 0..150 {

@@ -486,6 +486,13 @@ mod tests {
             z ^= z >> 31;
             (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
         }
+
+        /// `n` generalised vectors of such numbers.
+        fn vectors(&mut self, n: usize) -> Vec<Vector6<f64>> {
+            (0..n)
+                .map(|_| Vector6::from_fn(|_, _| self.next()))
+                .collect()
+        }
     }
 
     /// A symmetric positive definite block system like a lubricated suspension's: pairs of
@@ -585,7 +592,7 @@ mod tests {
             assert!((&s.dense - s.dense.transpose()).amax() < 1e-12);
             let chol = s.dense.clone().cholesky().expect("SPD");
             let mut g = Numbers(99 + seed as u64);
-            let f: Vec<Vector6<f64>> = (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
+            let f: Vec<Vector6<f64>> = g.vectors(n);
             let exact = chol.solve(&flat(&f));
             let inverse = super::super::block_jacobi(&s.diagonal).expect("SPD blocks");
             for omega in [1.0, 1.4] {
@@ -649,7 +656,7 @@ mod tests {
         }
         let upper = lower.transpose();
         let mut g = Numbers(3);
-        let w: Vec<Vector6<f64>> = (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
+        let w: Vec<Vector6<f64>> = g.vectors(n);
         let mut x = vec![Vector6::zeros(); n];
         forward_sweep(&s.rows, &inverse, omega, &w, &mut x);
         assert!((&lower * flat(&x) - flat(&w)).amax() < 1e-10);
@@ -742,7 +749,7 @@ mod tests {
         {
             let s = system(n, pairs, seed as u64 + 41);
             let mut g = Numbers(7 + seed as u64);
-            let f: Vec<Vector6<f64>> = (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
+            let f: Vec<Vector6<f64>> = g.vectors(n);
             let u0: Vec<Vector6<f64>> = (0..n)
                 .map(|_| Vector6::from_fn(|_, _| 0.1 * g.next()))
                 .collect();
@@ -787,8 +794,8 @@ mod tests {
         let s = system(n, 150, 23);
         let inverse = super::super::block_jacobi(&s.diagonal).unwrap();
         let mut g = Numbers(5);
-        let f: Vec<Vector6<f64>> = (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
-        let u: Vec<Vector6<f64>> = (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
+        let f: Vec<Vector6<f64>> = g.vectors(n);
+        let u: Vec<Vector6<f64>> = g.vectors(n);
         let (mut r, mut z) = (vec![Vector6::zeros(); n], vec![Vector6::zeros(); n]);
         let ww = start(
             &s.rows,
@@ -831,9 +838,7 @@ mod tests {
                 let s = system(n, 3 * n, seed as u64 + 61);
                 let inverse = super::super::block_jacobi(&s.diagonal).unwrap();
                 let mut g = Numbers(seed as u64);
-                let mut vec6 = || -> Vec<Vector6<f64>> {
-                    (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect()
-                };
+                let mut vec6 = || -> Vec<Vector6<f64>> { g.vectors(n) };
                 let (f, u, p0, z) = (vec6(), vec6(), vec6(), vec6());
                 let omega = 1.1;
                 // The start pass.
@@ -925,8 +930,8 @@ mod tests {
         let s = system(n, 120, 31);
         let inverse = super::super::block_jacobi(&s.diagonal).unwrap();
         let mut g = Numbers(13);
-        let p0: Vec<Vector6<f64>> = (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
-        let z: Vec<Vector6<f64>> = (0..n).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
+        let p0: Vec<Vector6<f64>> = g.vectors(n);
+        let z: Vec<Vector6<f64>> = g.vectors(n);
         let (mut p, mut t, mut sv, mut dq) = (
             p0.clone(),
             vec![Vector6::zeros(); n],
@@ -979,7 +984,7 @@ mod tests {
         // application's operations, and the sum adds the blocks in order.
         let s = system(40, 200, 77);
         let mut g = Numbers(21);
-        let x: Vec<Vector6<f64>> = (0..40).map(|_| Vector6::from_fn(|_, _| g.next())).collect();
+        let x: Vec<Vector6<f64>> = g.vectors(40);
         let mut lengths = std::collections::BTreeSet::new();
         for k in 0..40 {
             let entries = &s.rows.entries[s.rows.row_ptr[k]..s.rows.row_ptr[k + 1]];
