@@ -110,7 +110,9 @@ pub struct Report {
     /// Hydrodynamic and contact parts of η12_SS, where the source splits it (DEM).
     pub eta12_ss_parts: Option<ViscosityParts>,
     pub angles: Vec<AngleSeries>,
-    pub summary: Summary,
+    /// The series' features; `None` when the caller said it would not read them
+    /// ([`Needs::summary`], e.g. `shearlab run` writing CSV).
+    pub summary: Option<Summary>,
     pub accuracy: Accuracy,
     pub timing: Timing,
     /// The sink stopped the job before every angle was done.
@@ -179,6 +181,23 @@ pub fn run(job: &Job, sink: &mut dyn Sink) -> Result<Report, EngineError> {
     run_resuming(job, sink, &HashMap::new())
 }
 
+/// What the caller will read of a [`Report`] beyond its series, so that a run computes only
+/// that. The series, the accuracy and the timing are always there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Needs {
+    /// The features and harmonics ([`Report::summary`]). A CSV of the series does not show
+    /// them; skipping them saves ≈ 7 % of a 37-angle model sweep's instructions (issue 15
+    /// item 7, docs/benchmarks.md).
+    pub summary: bool,
+}
+
+impl Needs {
+    /// Everything a report can hold (the service, JSON output, fits).
+    pub const EVERYTHING: Needs = Needs { summary: true };
+    /// The series only (a CSV).
+    pub const SERIES: Needs = Needs { summary: false };
+}
+
 /// [`run`], restoring a simulation's tracks from the checkpoints `resume` (track → bytes,
 /// as an earlier run of the same spec gave them to [`Sink::checkpoint`]). The points are
 /// the same as those of an uninterrupted run, sequence numbers included.
@@ -202,6 +221,17 @@ pub fn run_until(
     resume: &HashMap<String, Vec<u8>>,
     stop: &AtomicBool,
 ) -> Result<Report, EngineError> {
+    run_needing(job, sink, resume, stop, Needs::EVERYTHING)
+}
+
+/// [`run_until`], computing of the report only what `needs` asks beyond the series.
+pub fn run_needing(
+    job: &Job,
+    sink: &mut dyn Sink,
+    resume: &HashMap<String, Vec<u8>>,
+    stop: &AtomicBool,
+    needs: Needs,
+) -> Result<Report, EngineError> {
     let wall = Instant::now();
     let cpu = cpu_time::ProcessTime::try_now().ok();
     let ran = match job.plan() {
@@ -217,7 +247,7 @@ pub fn run_until(
             .map_or(0.0, |d| d.as_secs_f64()),
         points: ran.angles.iter().map(|a| a.points.len()).sum(),
     };
-    Ok(report_of(job, ran, timing))
+    Ok(report_of(job, ran, timing, needs))
 }
 
 /// What an engine produced: the series of each angle and the run's own results.
@@ -410,7 +440,7 @@ fn run_fit(
 }
 
 /// The report of a run: its series, their analysis, accuracy and timing.
-fn report_of(job: &Job, ran: Ran, timing: Timing) -> Report {
+fn report_of(job: &Job, ran: Ran, timing: Timing, needs: Needs) -> Report {
     let series: Vec<(f64, &[Point])> = ran
         .angles
         .iter()
@@ -425,12 +455,12 @@ fn report_of(job: &Job, ran: Ran, timing: Timing) -> Report {
     };
     // A simulation's features are those of noisy data, with errors from its replicas or
     // from block averaging of its one trajectory (analysis::simulated).
-    let summary = match &ran.replicas {
+    let summary = needs.summary.then(|| match &ran.replicas {
         Some(replicas) => {
             analysis::simulated::summarize(&series, ran.eta12_ss, first_usable, replicas)
         }
         None => analysis::summarize(&series, ran.eta12_ss, first_usable),
-    };
+    });
     Report {
         kind: job.kind,
         spec_hash: job.hash().to_string(),

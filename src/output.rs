@@ -577,7 +577,8 @@ struct JsonReport<'a> {
     eta12_ss_parts: Option<crate::dem::job::ViscosityParts>,
     columns: Vec<ColumnInfo>,
     series: Vec<JsonAngle<'a>>,
-    summary: &'a crate::analysis::Summary,
+    /// `null` when the run was asked for the series only ([`crate::engine::Needs`]).
+    summary: Option<&'a crate::analysis::Summary>,
     accuracy: &'a crate::engine::Accuracy,
     timing: &'a crate::engine::Timing,
 }
@@ -606,7 +607,7 @@ pub fn write_json(spec: &JobSpec, report: &Report, w: &mut dyn Write) -> io::Res
                 columns: Columns(&a.points),
             })
             .collect(),
-        summary: &report.summary,
+        summary: report.summary.as_ref(),
         accuracy: &report.accuracy,
         timing: &report.timing,
     };

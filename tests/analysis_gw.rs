@@ -18,7 +18,14 @@ fn a_coarse_minimum_refined_by_a_parabola_matches_a_fine_series() {
     };
     let coarse = run(spec(40));
     let fine = run(spec(20000));
-    for (c, f) in coarse.summary.angles.iter().zip(&fine.summary.angles) {
+    for (c, f) in coarse
+        .summary
+        .as_ref()
+        .unwrap()
+        .angles
+        .iter()
+        .zip(&fine.summary.as_ref().unwrap().angles)
+    {
         assert!(!c.min_at_boundary);
         let (gc, gf) = (c.gamma_min.unwrap(), f.gamma_min.unwrap());
         assert!(
@@ -30,7 +37,7 @@ fn a_coarse_minimum_refined_by_a_parabola_matches_a_fine_series() {
         assert!((mc - mf).abs() < 1e-5);
     }
     // Reversal lowers η12 more, and later, than a quarter turn.
-    let a = &fine.summary.angles;
+    let a = &fine.summary.as_ref().unwrap().angles;
     assert!(a[1].eta12_min_ratio.unwrap() < a[0].eta12_min_ratio.unwrap());
     assert!(a[1].gamma_min.unwrap() > a[0].gamma_min.unwrap());
 }
@@ -54,5 +61,32 @@ fn harmonics_at_zero_plus_follow_the_closed_form_theta_dependence() {
         .points[0]
         .eta32_h;
     assert!((a2 * (80.0f64).to_radians().sin() - at40).abs() < 1e-13);
-    assert_eq!(r.summary.harmonics.len(), 2);
+    assert_eq!(r.summary.as_ref().unwrap().harmonics.len(), 2);
+}
+
+#[test]
+fn a_run_asked_for_its_series_only_has_the_same_series_and_no_summary() {
+    let job = job::from_value(json!({"kind": "gw", "phi": 0.5,
+        "protocol": {"theta_deg": [0, 45, 90, 180], "strain": 2.0}, "output": {"points": 200}}))
+    .unwrap();
+    let never = std::sync::atomic::AtomicBool::new(false);
+    let resume = std::collections::HashMap::new();
+    let all = engine::run_needing(
+        &job,
+        &mut NullSink,
+        &resume,
+        &never,
+        engine::Needs::EVERYTHING,
+    )
+    .unwrap();
+    let series =
+        engine::run_needing(&job, &mut NullSink, &resume, &never, engine::Needs::SERIES).unwrap();
+    assert!(all.summary.is_some());
+    assert!(series.summary.is_none());
+    assert_eq!(all.angles.len(), series.angles.len());
+    for (a, b) in all.angles.iter().zip(&series.angles) {
+        assert_eq!(a.theta_deg, b.theta_deg);
+        assert_eq!(a.points, b.points, "theta {}", a.theta_deg);
+    }
+    assert_eq!(all.eta12_ss, series.eta12_ss);
 }

@@ -29,6 +29,8 @@ fn run(spec: serde_json::Value) -> Report {
 
 fn angle(r: &Report, theta: f64) -> &AngleFeatures {
     r.summary
+        .as_ref()
+        .unwrap()
         .angles
         .iter()
         .find(|a| a.theta_deg == theta)
@@ -55,7 +57,7 @@ fn theta_zero_gives_no_minimum_and_no_eta32_within_the_errors() {
         let r = run(json!({"kind": "dem", "phi": 0.45,
             "protocol": {"preshear": {"strain": 1.0}, "theta_deg": [0], "strain": 0.3},
             "dem": {"n": 60, "seed": seed, "replicas": REPLICAS}}));
-        let errors = r.summary.feature_errors.as_ref().unwrap();
+        let errors = r.summary.as_ref().unwrap().feature_errors.as_ref().unwrap();
         assert_eq!((errors.method, errors.replicas), ("replicas", REPLICAS));
         let zero = angle(&r, 0.0);
         let read = REPLICAS - REPLICAS.div_ceil(3);
@@ -171,7 +173,7 @@ fn reported_errors_agree_with_the_spread_over_independent_replicas() {
     let real = run(json!({"kind": "dem", "phi": 0.45,
         "protocol": {"preshear": {"strain": 0.3}, "theta_deg": [90], "strain": 0.08},
         "dem": {"n": 60, "seed": 1000, "replicas": 2}}));
-    let (f, g) = (&real.summary.angles[0], &jobs[0]);
+    let (f, g) = (&real.summary.as_ref().unwrap().angles[0], &jobs[0]);
     for (x, y) in [
         (f.eta32_0_ratio, g.eta32_0_ratio),
         (f.eta32_0_ratio_err, g.eta32_0_ratio_err),

@@ -161,7 +161,7 @@ fn angles_branch_from_one_preshear_and_theta_zero_continues_it() {
     assert!(acc["steps"].as_u64().unwrap() > 0);
     assert!(ra.eta12_ss.unwrap() > 1.0);
     // Features start after the contact relaxation (γ = 0.02), not at 0⁺.
-    let f = &ra.summary.angles[1];
+    let f = &ra.summary.as_ref().unwrap().angles[1];
     assert_eq!(f.first_strain, Some(0.02));
     let p = ra.angles[1].points.last().unwrap();
     assert_eq!(f.eta12_0_ratio, Some(p.eta12 / ra.eta12_ss.unwrap()));

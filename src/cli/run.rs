@@ -71,7 +71,13 @@ pub fn run(
         None => Default::default(),
     };
     let mut progress = ProgressBar::new(style, checkpoint_dir);
-    let result = engine::run_resuming(&spec, &mut progress, &resume);
+    // A CSV shows the series only: its features are not computed (engine::Needs).
+    let needs = match format {
+        Format::Csv => engine::Needs::SERIES,
+        Format::Json => engine::Needs::EVERYTHING,
+    };
+    let never = std::sync::atomic::AtomicBool::new(false);
+    let result = engine::run_needing(&spec, &mut progress, &resume, &never, needs);
     progress.finish();
     let report = match result {
         Ok(report) => report,
