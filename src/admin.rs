@@ -144,13 +144,19 @@ pub async fn preshear_states(
         origin(limits.max_age_s)
     );
     out.push_str(
-        "state_hash\tengine_version\treplica\tparticles\tbytes\tuses\tmade_by_job\tlast_used_at\n",
+        "state_hash\tengine_version\tphi\tpreshear_strain\tseed\treplica\tparticles\tbytes\tuses\tmade_by_job\tlast_used_at\n",
     );
+    // φ, the strain and the seed are what a lab's scientist looks a state up by; "-" for a
+    // state kept before they were recorded, or (seed) one made from a `dem.initial` file.
+    let or_dash = |v: Option<String>| v.unwrap_or_else(|| "-".into());
     for s in &states {
         out.push_str(&format!(
-            "{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\n",
+            "{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\n",
             s.state_hash,
             s.engine_version,
+            or_dash(s.phi.map(|v| v.to_string())),
+            or_dash(s.preshear_strain.map(|v| v.to_string())),
+            or_dash(s.seed.map(|v| v.to_string())),
             s.replica,
             s.particles,
             s.bytes,

@@ -325,6 +325,20 @@ async fn the_admin_cli_shows_a_labs_preshear_states_and_sets_their_limits() {
     );
     let row = shown.lines().find(|l| l.starts_with("h1\t")).expect(&shown);
     assert!(row.contains("\tjob-a\t"), "{row}");
+    // The state's φ, preshear strain and seed, in the header's columns.
+    let header: Vec<&str> = shown
+        .lines()
+        .find(|l| l.starts_with("state_hash\t"))
+        .expect(&shown)
+        .split('\t')
+        .collect();
+    let fields: Vec<&str> = row.split('\t').collect();
+    assert_eq!(header.len(), fields.len(), "{shown}");
+    let column = |name: &str| fields[header.iter().position(|h| *h == name).expect(name)];
+    assert_eq!(
+        (column("phi"), column("preshear_strain"), column("seed")),
+        ("0.4", "0.05", "1")
+    );
     // Limits set per lab; a byte limit below what is kept evicts it at once.
     let (code, shown, _) = admin(&["local", "--max-bytes", "0", "--max-age-days", "2"]);
     assert_eq!(code, Some(0));
