@@ -38,66 +38,73 @@ pub struct SsorWorkspace {
 }
 
 /// Σ over a row's blocks of R_kj x_j (the blocks as they act in row k), added to `sum` in
-/// the blocks' order. Two blocks at a time ([`apply_two`]); the sums are added one block
-/// after the other, so the bits are those of applying the blocks one by one.
+/// the blocks' order. Four blocks at a time ([`apply_lanes`]), then two, then one; the sums
+/// are added one block after the other, so the bits are those of applying the blocks one by
+/// one (tested).
 #[inline(always)]
 fn add_row(mut sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
-    let mut two = entries.chunks_exact(2);
-    for bs in &mut two {
-        let (v0, v1) = apply_two(&bs[0], &bs[1], x);
-        for (s, v) in sum.iter_mut().zip(v0) {
-            *s += v;
+    let mut four = entries.chunks_exact(4);
+    for bs in &mut four {
+        let vs = apply_lanes::<4>([&bs[0], &bs[1], &bs[2], &bs[3]], [x, x, x, x]);
+        for v in vs {
+            add_to(&mut sum, v);
         }
-        for (s, v) in sum.iter_mut().zip(v1) {
-            *s += v;
+    }
+    let rest = four.remainder();
+    let mut two = rest.chunks_exact(2);
+    for bs in &mut two {
+        let vs = apply_lanes::<2>([&bs[0], &bs[1]], [x, x]);
+        for v in vs {
+            add_to(&mut sum, v);
         }
     }
     for b in two.remainder() {
-        let v = b.block.apply(&b.normal, &x[b.col].into());
-        for (s, v) in sum.iter_mut().zip(v) {
-            *s += v;
-        }
+        add_to(&mut sum, b.block.apply(&b.normal, &x[b.col].into()));
     }
     sum
 }
 
-/// [`BlockCoefficients::apply`](crate::dem::lubrication::BlockCoefficients::apply) for two
-/// blocks at once, lane l of every quantity belonging to block l: the same operations in
-/// the same order per lane (hence the same bits as two single applications), written so
-/// that the compiler keeps the two blocks in the two halves of a vector register (the
-/// single block's cross products cost more shuffles than arithmetic).
+/// `sum += v`, component by component.
 #[inline(always)]
-fn apply_two(b0: &RowBlock, b1: &RowBlock, x: &[Vector6<f64>]) -> ([f64; 6], [f64; 6]) {
-    type L = [f64; 2];
+fn add_to(sum: &mut [f64; 6], v: [f64; 6]) {
+    for (s, v) in sum.iter_mut().zip(v) {
+        *s += v;
+    }
+}
+
+/// [`BlockCoefficients::apply`](crate::dem::lubrication::BlockCoefficients::apply) for `W`
+/// blocks at once (block l applied to `xs[l][block.col]`), lane l of every quantity
+/// belonging to block l: the same operations in the same order per lane (hence the same
+/// bits as W single applications), written so that the compiler keeps the blocks in the
+/// lanes of a vector register (the single block's cross products cost more shuffles than
+/// arithmetic). W = 4 fills an AVX2 register; session 8 had W = 2.
+#[inline(always)]
+fn apply_lanes<const W: usize>(bs: [&RowBlock; W], xs: [&[Vector6<f64>]; W]) -> [[f64; 6]; W] {
+    type L<const W: usize> = [f64; W];
     #[inline(always)]
-    fn mul(a: L, b: L) -> L {
-        [a[0] * b[0], a[1] * b[1]]
+    fn mul<const W: usize>(a: L<W>, b: L<W>) -> L<W> {
+        std::array::from_fn(|l| a[l] * b[l])
     }
     #[inline(always)]
-    fn add(a: L, b: L) -> L {
-        [a[0] + b[0], a[1] + b[1]]
+    fn add<const W: usize>(a: L<W>, b: L<W>) -> L<W> {
+        std::array::from_fn(|l| a[l] + b[l])
     }
     #[inline(always)]
-    fn sub(a: L, b: L) -> L {
-        [a[0] - b[0], a[1] - b[1]]
+    fn sub<const W: usize>(a: L<W>, b: L<W>) -> L<W> {
+        std::array::from_fn(|l| a[l] - b[l])
     }
-    let (x0, x1) = (&x[b0.col], &x[b1.col]);
-    let lane = |i: usize| -> L { [x0[i], x1[i]] };
+    let xl: [&Vector6<f64>; W] = std::array::from_fn(|l| &xs[l][bs[l].col]);
+    let lane = |i: usize| -> L<W> { std::array::from_fn(|l| xl[l][i]) };
     let (u, w) = ([lane(0), lane(1), lane(2)], [lane(3), lane(4), lane(5)]);
-    let n: [L; 3] = [
-        [b0.normal[0], b1.normal[0]],
-        [b0.normal[1], b1.normal[1]],
-        [b0.normal[2], b1.normal[2]],
-    ];
-    let (c0, c1) = (&b0.block, &b1.block);
-    let a: L = [c0.squeeze, c1.squeeze];
-    let b: L = [c0.shear, c1.shear];
-    let c: L = [c0.force_spin, c1.force_spin];
-    let d: L = [c0.torque_velocity, c1.torque_velocity];
-    let e: L = [c0.spin, c1.spin];
+    let n: [L<W>; 3] = std::array::from_fn(|i| std::array::from_fn(|l| bs[l].normal[i]));
+    let a: L<W> = std::array::from_fn(|l| bs[l].block.squeeze);
+    let b: L<W> = std::array::from_fn(|l| bs[l].block.shear);
+    let c: L<W> = std::array::from_fn(|l| bs[l].block.force_spin);
+    let d: L<W> = std::array::from_fn(|l| bs[l].block.torque_velocity);
+    let e: L<W> = std::array::from_fn(|l| bs[l].block.spin);
     let nu = add(add(mul(n[0], u[0]), mul(n[1], u[1])), mul(n[2], u[2]));
     let nw = add(add(mul(n[0], w[0]), mul(n[1], w[1])), mul(n[2], w[2]));
-    let cross = |v: [L; 3]| -> [L; 3] {
+    let cross = |v: [L<W>; 3]| -> [L<W>; 3] {
         [
             sub(mul(n[1], v[2]), mul(n[2], v[1])),
             sub(mul(n[2], v[0]), mul(n[0], v[2])),
@@ -107,16 +114,18 @@ fn apply_two(b0: &RowBlock, b1: &RowBlock, x: &[Vector6<f64>]) -> ([f64; 6], [f6
     let (nxu, nxw) = (cross(u), cross(w));
     let s = mul(sub(a, b), nu);
     let es = mul(e, nw);
-    let mut out = [[0.0; 2]; 6];
+    let mut out = [[0.0; W]; 6];
     for i in 0..3 {
         out[i] = add(add(mul(b, u[i]), mul(s, n[i])), mul(c, nxw[i]));
         out[i + 3] = sub(add(mul(d, nxu[i]), mul(e, w[i])), mul(es, n[i]));
     }
-    (out.map(|v| v[0]), out.map(|v| v[1]))
+    std::array::from_fn(|l| out.map(|v| v[l]))
 }
 
 /// Σ over a row's blocks of R_kj x_j and of R_kj y_j, added to `sx` and `sy` (one pass over
-/// the blocks for two vectors).
+/// the blocks for two vectors): each block's two products side by side in two lanes
+/// ([`apply_lanes`]), and two blocks at a time in four, each sum in block order (the bits
+/// of one-by-one applications, tested).
 #[inline(always)]
 fn add_row2(
     mut sx: [f64; 6],
@@ -125,13 +134,18 @@ fn add_row2(
     x: &[Vector6<f64>],
     y: &[Vector6<f64>],
 ) -> ([f64; 6], [f64; 6]) {
-    for b in entries {
-        let vx = b.block.apply(&b.normal, &x[b.col].into());
-        let vy = b.block.apply(&b.normal, &y[b.col].into());
-        for c in 0..6 {
-            sx[c] += vx[c];
-            sy[c] += vy[c];
-        }
+    let mut two = entries.chunks_exact(2);
+    for bs in &mut two {
+        let [vx0, vy0, vx1, vy1] = apply_lanes::<4>([&bs[0], &bs[0], &bs[1], &bs[1]], [x, y, x, y]);
+        add_to(&mut sx, vx0);
+        add_to(&mut sy, vy0);
+        add_to(&mut sx, vx1);
+        add_to(&mut sy, vy1);
+    }
+    for b in two.remainder() {
+        let [vx, vy] = apply_lanes::<2>([b, b], [x, y]);
+        add_to(&mut sx, vx);
+        add_to(&mut sy, vy);
     }
     (sx, sy)
 }
@@ -979,33 +993,43 @@ mod tests {
     }
 
     #[test]
-    fn the_two_block_row_sum_gives_the_one_by_one_bits() {
-        // Rows of 0 to 9 blocks (odd and even counts): apply_two's lanes are the single
-        // application's operations, and the sum adds the blocks in order.
+    fn the_lane_row_sums_give_the_one_by_one_bits() {
+        // Rows of 0 to 9 blocks (every remainder of four and of two): apply_lanes's lanes
+        // are the single application's operations, and the sums add the blocks in order;
+        // the same for the two-vector sum of the start pass.
         let s = system(40, 200, 77);
         let mut g = Numbers(21);
         let x: Vec<Vector6<f64>> = g.vectors(40);
+        let y: Vec<Vector6<f64>> = g.vectors(40);
         let mut lengths = std::collections::BTreeSet::new();
+        let one_by_one = |start: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]| {
+            let mut want = start;
+            for b in entries {
+                let v = b.block.apply(&b.normal, &x[b.col].into());
+                for (w, v) in want.iter_mut().zip(v) {
+                    *w += v;
+                }
+            }
+            want.map(f64::to_bits)
+        };
         for k in 0..40 {
             let entries = &s.rows.entries[s.rows.row_ptr[k]..s.rows.row_ptr[k + 1]];
             for len in 0..=entries.len() {
                 lengths.insert(len);
                 let start = [0.5, -1.0, 2.0, 0.0, 1e-3, -7.0];
-                let got = add_row(start, &entries[..len], &x);
-                let mut want = start;
-                for b in &entries[..len] {
-                    let v = b.block.apply(&b.normal, &x[b.col].into());
-                    for (w, v) in want.iter_mut().zip(v) {
-                        *w += v;
-                    }
-                }
+                let start_y = [3.0, 0.25, -2.0, 1e3, 0.0, 1.5];
+                let part = &entries[..len];
+                let got = add_row(start, part, &x);
                 assert_eq!(
                     got.map(f64::to_bits),
-                    want.map(f64::to_bits),
+                    one_by_one(start, part, &x),
                     "row {k}, {len}"
                 );
+                let (gx, gy) = add_row2(start, start_y, part, &x, &y);
+                assert_eq!(gx.map(f64::to_bits), one_by_one(start, part, &x));
+                assert_eq!(gy.map(f64::to_bits), one_by_one(start_y, part, &y));
             }
         }
-        assert!(lengths.len() >= 6, "{lengths:?}");
+        assert!(lengths.len() >= 8, "{lengths:?}");
     }
 }
