@@ -38,20 +38,13 @@ pub struct SsorWorkspace {
 }
 
 /// Σ over a row's blocks of R_kj x_j (the blocks as they act in row k), added to `sum` in
-/// the blocks' order. Four blocks at a time ([`apply_lanes`]), then two, then one; the sums
-/// are added one block after the other, so the bits are those of applying the blocks one by
-/// one (tested).
+/// the blocks' order. Two blocks at a time ([`apply_lanes`]); the sums are added one block
+/// after the other, so the bits are those of applying the blocks one by one (tested). (Four
+/// at a time in this portable form compiled to more instructions with AVX2, 1.93e9 against
+/// 1.68e9 in the sweeps of the callgrind run: the AVX2 kernels use [`lanes`] instead.)
 #[inline(always)]
 fn add_row(mut sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
-    let mut four = entries.chunks_exact(4);
-    for bs in &mut four {
-        let vs = apply_lanes::<4>([&bs[0], &bs[1], &bs[2], &bs[3]], [x, x, x, x]);
-        for v in vs {
-            add_to(&mut sum, v);
-        }
-    }
-    let rest = four.remainder();
-    let mut two = rest.chunks_exact(2);
+    let mut two = entries.chunks_exact(2);
     for bs in &mut two {
         let vs = apply_lanes::<2>([&bs[0], &bs[1]], [x, x]);
         for v in vs {
@@ -150,6 +143,270 @@ fn add_row2(
     (sx, sy)
 }
 
+/// The row sums the kernels use: [`Scalar`] (portable, the reference bits) or, on x86_64
+/// CPUs with AVX2, `Avx2` (the same operations per block in the four lanes of a register).
+trait RowSums {
+    /// `sum` + Σ over `entries` of R_kj x_j, the blocks added in order ([`add_row`]).
+    fn add_row(sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6];
+    /// The same for two vectors at once ([`add_row2`]).
+    fn add_row2(
+        sx: [f64; 6],
+        sy: [f64; 6],
+        entries: &[RowBlock],
+        x: &[Vector6<f64>],
+        y: &[Vector6<f64>],
+    ) -> ([f64; 6], [f64; 6]);
+}
+
+/// The portable row sums, [`add_row`] and [`add_row2`].
+struct Scalar;
+
+impl RowSums for Scalar {
+    #[inline(always)]
+    fn add_row(sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
+        add_row(sum, entries, x)
+    }
+    #[inline(always)]
+    fn add_row2(
+        sx: [f64; 6],
+        sy: [f64; 6],
+        entries: &[RowBlock],
+        x: &[Vector6<f64>],
+        y: &[Vector6<f64>],
+    ) -> ([f64; 6], [f64; 6]) {
+        add_row2(sx, sy, entries, x, y)
+    }
+}
+
+/// The row sums in AVX2 registers (used only from the `avx2` kernels, which the CPU check
+/// guards).
+#[cfg(target_arch = "x86_64")]
+struct Avx2;
+
+#[cfg(target_arch = "x86_64")]
+impl RowSums for Avx2 {
+    #[inline(always)]
+    fn add_row(sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
+        // SAFETY: only the `avx2` kernels use `Avx2`, and they run on CPUs with AVX2.
+        unsafe { lanes::add_row(sum, entries, x) }
+    }
+    #[inline(always)]
+    fn add_row2(
+        sx: [f64; 6],
+        sy: [f64; 6],
+        entries: &[RowBlock],
+        x: &[Vector6<f64>],
+        y: &[Vector6<f64>],
+    ) -> ([f64; 6], [f64; 6]) {
+        // SAFETY: as in `add_row`.
+        unsafe { lanes::add_row2(sx, sy, entries, x, y) }
+    }
+}
+
+/// The block application in AVX2 registers, four blocks per register, written with the
+/// intrinsics: the compiler did not vectorise [`apply_lanes`]`::<4>` to 256-bit registers
+/// (it split it into 128-bit halves and spilled). Each lane does
+/// [`BlockCoefficients::apply`](crate::dem::lubrication::BlockCoefficients::apply)'s
+/// multiplications, additions and subtractions in its order (no FMA), and the row sums add
+/// the blocks one after the other: the bits of the scalar code (tested).
+#[cfg(target_arch = "x86_64")]
+mod lanes {
+    use super::{RowBlock, Vector6};
+    use std::arch::x86_64::*;
+
+    // Every function here is `unsafe` and `#[inline(always)]` without a target feature of
+    // its own: the caller must run on a CPU with AVX2, and once inlined into the `avx2`
+    // kernels (compiled with AVX2) the intrinsics inline too.
+
+    /// A block row sum in registers: components 0–3 and 4–5.
+    #[derive(Clone, Copy)]
+    struct Sum(__m256d, __m128d);
+
+    #[inline(always)]
+    unsafe fn load(v: &[f64; 6]) -> Sum {
+        // SAFETY: `v` has six elements, 0..4 and 4..6 are in bounds; AVX: the caller's.
+        unsafe { Sum(_mm256_loadu_pd(v.as_ptr()), _mm_loadu_pd(v.as_ptr().add(4))) }
+    }
+
+    #[inline(always)]
+    unsafe fn store(s: Sum) -> [f64; 6] {
+        let mut out = [0.0; 6];
+        // SAFETY: `out` has six elements, 0..4 and 4..6 are in bounds; AVX: the caller's.
+        unsafe {
+            _mm256_storeu_pd(out.as_mut_ptr(), s.0);
+            _mm_storeu_pd(out.as_mut_ptr().add(4), s.1);
+        }
+        out
+    }
+
+    #[inline(always)]
+    unsafe fn add(s: Sum, v: Sum) -> Sum {
+        // SAFETY: AVX, the caller's.
+        unsafe { Sum(_mm256_add_pd(s.0, v.0), _mm_add_pd(s.1, v.1)) }
+    }
+
+    /// Blocks `b[l]` applied to the 6-vectors `x[l]`, one per lane; returns the four
+    /// products, block by block.
+    #[inline(always)]
+    unsafe fn apply4(b: [&RowBlock; 4], x: [&Vector6<f64>; 4]) -> [Sum; 4] {
+        // SAFETY: AVX, the caller's; the loads read whole 6-vectors.
+        unsafe {
+            macro_rules! gather {
+                ($($f:tt)+) => {
+                    _mm256_set_pd(b[3].$($f)+, b[2].$($f)+, b[1].$($f)+, b[0].$($f)+)
+                };
+            }
+            let n = [gather!(normal[0]), gather!(normal[1]), gather!(normal[2])];
+            let a = gather!(block.squeeze);
+            let bb = gather!(block.shear);
+            let c = gather!(block.force_spin);
+            let d = gather!(block.torque_velocity);
+            let e = gather!(block.spin);
+            // The vectors' components into lanes: a 4 × 4 transpose of components 0–3
+            // and an interleave of components 4–5.
+            let xs = [
+                load(&(*x[0]).into()),
+                load(&(*x[1]).into()),
+                load(&(*x[2]).into()),
+                load(&(*x[3]).into()),
+            ];
+            let t0 = _mm256_unpacklo_pd(xs[0].0, xs[1].0);
+            let t1 = _mm256_unpackhi_pd(xs[0].0, xs[1].0);
+            let t2 = _mm256_unpacklo_pd(xs[2].0, xs[3].0);
+            let t3 = _mm256_unpackhi_pd(xs[2].0, xs[3].0);
+            let u = [
+                _mm256_permute2f128_pd::<0x20>(t0, t2),
+                _mm256_permute2f128_pd::<0x20>(t1, t3),
+                _mm256_permute2f128_pd::<0x31>(t0, t2),
+            ];
+            let h02 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xs[0].1), xs[2].1);
+            let h13 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xs[1].1), xs[3].1);
+            let w = [
+                _mm256_permute2f128_pd::<0x31>(t1, t3),
+                _mm256_unpacklo_pd(h02, h13),
+                _mm256_unpackhi_pd(h02, h13),
+            ];
+            let (mul, plus, minus) = (_mm256_mul_pd, _mm256_add_pd, _mm256_sub_pd);
+            let nu = plus(plus(mul(n[0], u[0]), mul(n[1], u[1])), mul(n[2], u[2]));
+            let nw = plus(plus(mul(n[0], w[0]), mul(n[1], w[1])), mul(n[2], w[2]));
+            let nxu = [
+                minus(mul(n[1], u[2]), mul(n[2], u[1])),
+                minus(mul(n[2], u[0]), mul(n[0], u[2])),
+                minus(mul(n[0], u[1]), mul(n[1], u[0])),
+            ];
+            let nxw = [
+                minus(mul(n[1], w[2]), mul(n[2], w[1])),
+                minus(mul(n[2], w[0]), mul(n[0], w[2])),
+                minus(mul(n[0], w[1]), mul(n[1], w[0])),
+            ];
+            let s = mul(minus(a, bb), nu);
+            let es = mul(e, nw);
+            let f = |i: usize| plus(plus(mul(bb, u[i]), mul(s, n[i])), mul(c, nxw[i]));
+            let t = |i: usize| minus(plus(mul(d, nxu[i]), mul(e, w[i])), mul(es, n[i]));
+            let o = [f(0), f(1), f(2), t(0), t(1), t(2)];
+            // Back to one 6-vector per block.
+            let t0 = _mm256_unpacklo_pd(o[0], o[1]);
+            let t1 = _mm256_unpackhi_pd(o[0], o[1]);
+            let t2 = _mm256_unpacklo_pd(o[2], o[3]);
+            let t3 = _mm256_unpackhi_pd(o[2], o[3]);
+            let h0 = _mm256_unpacklo_pd(o[4], o[5]);
+            let h1 = _mm256_unpackhi_pd(o[4], o[5]);
+            [
+                Sum(
+                    _mm256_permute2f128_pd::<0x20>(t0, t2),
+                    _mm256_castpd256_pd128(h0),
+                ),
+                Sum(
+                    _mm256_permute2f128_pd::<0x20>(t1, t3),
+                    _mm256_castpd256_pd128(h1),
+                ),
+                Sum(
+                    _mm256_permute2f128_pd::<0x31>(t0, t2),
+                    _mm256_extractf128_pd::<1>(h0),
+                ),
+                Sum(
+                    _mm256_permute2f128_pd::<0x31>(t1, t3),
+                    _mm256_extractf128_pd::<1>(h1),
+                ),
+            ]
+        }
+    }
+
+    /// [`super::add_row`] in AVX2 registers: four blocks per application, the last group
+    /// padded by repeating its first block (the padding's products are not added).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[inline(always)]
+    pub(super) unsafe fn add_row(
+        sum: [f64; 6],
+        entries: &[RowBlock],
+        x: &[Vector6<f64>],
+    ) -> [f64; 6] {
+        // SAFETY: AVX2, the caller's.
+        unsafe {
+            let mut acc = load(&sum);
+            let mut four = entries.chunks_exact(4);
+            for bs in &mut four {
+                let v = apply4(
+                    [&bs[0], &bs[1], &bs[2], &bs[3]],
+                    [&x[bs[0].col], &x[bs[1].col], &x[bs[2].col], &x[bs[3].col]],
+                );
+                for v in v {
+                    acc = add(acc, v);
+                }
+            }
+            let rest = four.remainder();
+            if let Some(first) = rest.first() {
+                let pick = |l: usize| rest.get(l).unwrap_or(first);
+                let bs = [pick(0), pick(1), pick(2), pick(3)];
+                let v = apply4(bs, bs.map(|b| &x[b.col]));
+                for v in &v[..rest.len()] {
+                    acc = add(acc, *v);
+                }
+            }
+            store(acc)
+        }
+    }
+
+    /// [`super::add_row2`] in AVX2 registers: two blocks per application, each on x and y.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[inline(always)]
+    pub(super) unsafe fn add_row2(
+        sx: [f64; 6],
+        sy: [f64; 6],
+        entries: &[RowBlock],
+        x: &[Vector6<f64>],
+        y: &[Vector6<f64>],
+    ) -> ([f64; 6], [f64; 6]) {
+        // SAFETY: AVX2, the caller's.
+        unsafe {
+            let (mut ax, mut ay) = (load(&sx), load(&sy));
+            let mut two = entries.chunks_exact(2);
+            for bs in &mut two {
+                let (b0, b1) = (&bs[0], &bs[1]);
+                let [vx0, vy0, vx1, vy1] = apply4(
+                    [b0, b0, b1, b1],
+                    [&x[b0.col], &y[b0.col], &x[b1.col], &y[b1.col]],
+                );
+                ax = add(ax, vx0);
+                ay = add(ay, vy0);
+                ax = add(ax, vx1);
+                ay = add(ay, vy1);
+            }
+            if let Some(b) = two.remainder().first() {
+                let [vx, vy, _, _] =
+                    apply4([b, b, b, b], [&x[b.col], &y[b.col], &x[b.col], &y[b.col]]);
+                ax = add(ax, vx);
+                ay = add(ay, vy);
+            }
+            (store(ax), store(ay))
+        }
+    }
+}
+
 /// Solve (D̃ + L) s = w (forward, rows in increasing order); `inverse` holds D⁻¹.
 pub fn forward_sweep(
     rows: &BlockRows,
@@ -203,11 +460,23 @@ fn sweeps(
     beta: f64,
     v: Iterate<'_>,
 ) -> f64 {
+    sweeps_with::<Scalar>(rows, inverse, omega, beta, v)
+}
+
+/// [`sweeps`] with the row sums of `K`.
+#[inline(always)]
+fn sweeps_with<K: RowSums>(
+    rows: &BlockRows,
+    inverse: &[Matrix6<f64>],
+    omega: f64,
+    beta: f64,
+    v: Iterate<'_>,
+) -> f64 {
     let Iterate { p, z, t, s, dq } = v;
     let n = p.len();
     for k in (0..n).rev() {
         p[k] = z[k] + p[k] * beta;
-        let sum = add_row([0.0; 6], rows.upper(k), t);
+        let sum = K::add_row([0.0; 6], rows.upper(k), t);
         let d_t = p[k] - Vector6::from(sum);
         t[k] = inverse[k] * d_t * omega;
         dq[k] = d_t;
@@ -215,7 +484,7 @@ fn sweeps(
     let mut pq = 0.0;
     let mut chunk = 0.0;
     for k in 0..n {
-        let sum = add_row([0.0; 6], rows.lower(k), s);
+        let sum = K::add_row([0.0; 6], rows.lower(k), s);
         let d_s = p[k] - Vector6::from(sum);
         s[k] = inverse[k] * d_s * omega + t[k] * (omega - 2.0);
         // D̃ q = D̃ s + D̃ t = d_s + (ω − 2) D̃ t + D̃ t.
@@ -247,11 +516,27 @@ fn start(
     r: &mut [Vector6<f64>],
     z: &mut [Vector6<f64>],
 ) -> f64 {
+    start_with::<Scalar>(rows, diagonal, inverse, omega, f, u, r, z)
+}
+
+/// [`start`] with the row sums of `K`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn start_with<K: RowSums>(
+    rows: &BlockRows,
+    diagonal: &[Matrix6<f64>],
+    inverse: &[Matrix6<f64>],
+    omega: f64,
+    f: &[Vector6<f64>],
+    u: &[Vector6<f64>],
+    r: &mut [Vector6<f64>],
+    z: &mut [Vector6<f64>],
+) -> f64 {
     let mut ww = 0.0;
     let mut chunk = 0.0;
     for k in 0..f.len() {
-        let (au, ar) = add_row2((diagonal[k] * u[k]).into(), [0.0; 6], rows.lower(k), u, r);
-        let au = add_row(au, rows.upper(k), u);
+        let (au, ar) = K::add_row2((diagonal[k] * u[k]).into(), [0.0; 6], rows.lower(k), u, r);
+        let au = K::add_row(au, rows.upper(k), u);
         let w = f[k] - Vector6::from(au);
         let d_r = w - Vector6::from(ar);
         r[k] = inverse[k] * d_r * omega;
@@ -288,9 +573,19 @@ fn update(alpha: f64, w: &mut SsorWorkspace, u: &mut [Vector6<f64>]) -> f64 {
 /// ‖(D̃ + L) r̂‖² = ‖z + L r̂‖², the original residual f − A u of the current iterate.
 #[inline(always)]
 fn residual_norm2(rows: &BlockRows, r: &[Vector6<f64>], z: &[Vector6<f64>]) -> f64 {
+    residual_norm2_with::<Scalar>(rows, r, z)
+}
+
+/// [`residual_norm2`] with the row sums of `K`.
+#[inline(always)]
+fn residual_norm2_with<K: RowSums>(
+    rows: &BlockRows,
+    r: &[Vector6<f64>],
+    z: &[Vector6<f64>],
+) -> f64 {
     let mut rr = 0.0;
     for (k, zk) in z.iter().enumerate() {
-        let res = Vector6::from(add_row((*zk).into(), rows.lower(k), r));
+        let res = Vector6::from(K::add_row((*zk).into(), rows.lower(k), r));
         rr += res.dot(&res);
     }
     rr
@@ -311,7 +606,7 @@ mod avx2 {
         beta: f64,
         v: Iterate<'_>,
     ) -> f64 {
-        super::sweeps(rows, inverse, omega, beta, v)
+        super::sweeps_with::<Avx2>(rows, inverse, omega, beta, v)
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -326,7 +621,7 @@ mod avx2 {
         r: &mut [Vector6<f64>],
         z: &mut [Vector6<f64>],
     ) -> f64 {
-        super::start(rows, diagonal, inverse, omega, f, u, r, z)
+        super::start_with::<Avx2>(rows, diagonal, inverse, omega, f, u, r, z)
     }
 
     #[target_feature(enable = "avx2")]
@@ -340,7 +635,7 @@ mod avx2 {
         r: &[Vector6<f64>],
         z: &[Vector6<f64>],
     ) -> f64 {
-        super::residual_norm2(rows, r, z)
+        super::residual_norm2_with::<Avx2>(rows, r, z)
     }
 }
 
@@ -1028,6 +1323,21 @@ mod tests {
                 let (gx, gy) = add_row2(start, start_y, part, &x, &y);
                 assert_eq!(gx.map(f64::to_bits), one_by_one(start, part, &x));
                 assert_eq!(gy.map(f64::to_bits), one_by_one(start_y, part, &y));
+                // The AVX2 register kernels (four lanes, padded last group).
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU has AVX2, checked just above.
+                    let got = unsafe { lanes::add_row(start, part, &x) };
+                    assert_eq!(
+                        got.map(f64::to_bits),
+                        one_by_one(start, part, &x),
+                        "AVX2 row {k}, {len}"
+                    );
+                    // SAFETY: as above.
+                    let (gx, gy) = unsafe { lanes::add_row2(start, start_y, part, &x, &y) };
+                    assert_eq!(gx.map(f64::to_bits), one_by_one(start, part, &x));
+                    assert_eq!(gy.map(f64::to_bits), one_by_one(start_y, part, &y));
+                }
             }
         }
         assert!(lengths.len() >= 8, "{lengths:?}");
