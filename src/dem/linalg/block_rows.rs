@@ -10,7 +10,10 @@ use crate::dem::lubrication::BlockCoefficients;
 
 /// One off-diagonal block of a row: the column particle and the block as it acts on that
 /// particle's velocities (R_ij in the row of i, R_ijᵀ in the row of j).
+/// `repr(C)`: the AVX2 row sums load a block's normal and coefficients as two 4-lane words
+/// (`ssor::lanes`).
 #[derive(Debug, Clone, Copy)]
+#[repr(C)]
 pub struct RowBlock {
     pub col: usize,
     pub normal: [f64; 3],

@@ -245,23 +245,54 @@ mod lanes {
         unsafe { Sum(_mm256_add_pd(s.0, v.0), _mm_add_pd(s.1, v.1)) }
     }
 
+    /// The 4 × 4 transpose: lane l of output i is lane i of input l.
+    #[inline(always)]
+    unsafe fn transpose(r: [__m256d; 4]) -> [__m256d; 4] {
+        // SAFETY: AVX, the caller's.
+        unsafe {
+            let t0 = _mm256_unpacklo_pd(r[0], r[1]);
+            let t1 = _mm256_unpackhi_pd(r[0], r[1]);
+            let t2 = _mm256_unpacklo_pd(r[2], r[3]);
+            let t3 = _mm256_unpackhi_pd(r[2], r[3]);
+            [
+                _mm256_permute2f128_pd::<0x20>(t0, t2),
+                _mm256_permute2f128_pd::<0x20>(t1, t3),
+                _mm256_permute2f128_pd::<0x31>(t0, t2),
+                _mm256_permute2f128_pd::<0x31>(t1, t3),
+            ]
+        }
+    }
+
+    // A block's eight numbers lie contiguous after its column, in this order: normal,
+    // squeeze; shear, force_spin, torque_velocity, spin (`RowBlock` is `repr(C)`; the
+    // coefficients' order is checked here, at compile time).
+    const NORMAL: usize = std::mem::offset_of!(RowBlock, normal);
+    const COEFFICIENTS: usize = std::mem::offset_of!(RowBlock, block);
+    const _: () = {
+        use crate::dem::lubrication::BlockCoefficients as C;
+        use std::mem::offset_of;
+        assert!(COEFFICIENTS == NORMAL + 24);
+        assert!(offset_of!(C, squeeze) == 0);
+        assert!(offset_of!(C, shear) == 8);
+        assert!(offset_of!(C, force_spin) == 16);
+        assert!(offset_of!(C, torque_velocity) == 24);
+        assert!(offset_of!(C, spin) == 32);
+        assert!(std::mem::size_of::<C>() == 40);
+    };
+
     /// Blocks `b[l]` applied to the 6-vectors `x[l]`, one per lane; returns the four
     /// products, block by block.
     #[inline(always)]
     unsafe fn apply4(b: [&RowBlock; 4], x: [&Vector6<f64>; 4]) -> [Sum; 4] {
-        // SAFETY: AVX, the caller's; the loads read whole 6-vectors.
+        // SAFETY: AVX, the caller's; the loads read whole 6-vectors, and from each block
+        // the eight numbers at NORMAL..NORMAL + 64, inside the block (checked above).
         unsafe {
-            macro_rules! gather {
-                ($($f:tt)+) => {
-                    _mm256_set_pd(b[3].$($f)+, b[2].$($f)+, b[1].$($f)+, b[0].$($f)+)
-                };
-            }
-            let n = [gather!(normal[0]), gather!(normal[1]), gather!(normal[2])];
-            let a = gather!(block.squeeze);
-            let bb = gather!(block.shear);
-            let c = gather!(block.force_spin);
-            let d = gather!(block.torque_velocity);
-            let e = gather!(block.spin);
+            let words = |r: &RowBlock, at: usize| {
+                _mm256_loadu_pd(std::ptr::from_ref(r).cast::<u8>().add(at).cast::<f64>())
+            };
+            let [n0, n1, n2, a] = transpose(b.map(|r| words(r, NORMAL)));
+            let [bb, c, d, e] = transpose(b.map(|r| words(r, NORMAL + 32)));
+            let n = [n0, n1, n2];
             // The vectors' components into lanes: a 4 × 4 transpose of components 0–3
             // and an interleave of components 4–5.
             let xs = [
@@ -270,19 +301,12 @@ mod lanes {
                 load(&(*x[2]).into()),
                 load(&(*x[3]).into()),
             ];
-            let t0 = _mm256_unpacklo_pd(xs[0].0, xs[1].0);
-            let t1 = _mm256_unpackhi_pd(xs[0].0, xs[1].0);
-            let t2 = _mm256_unpacklo_pd(xs[2].0, xs[3].0);
-            let t3 = _mm256_unpackhi_pd(xs[2].0, xs[3].0);
-            let u = [
-                _mm256_permute2f128_pd::<0x20>(t0, t2),
-                _mm256_permute2f128_pd::<0x20>(t1, t3),
-                _mm256_permute2f128_pd::<0x31>(t0, t2),
-            ];
+            let [u0, u1, u2, w0] = transpose([xs[0].0, xs[1].0, xs[2].0, xs[3].0]);
+            let u = [u0, u1, u2];
             let h02 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xs[0].1), xs[2].1);
             let h13 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xs[1].1), xs[3].1);
             let w = [
-                _mm256_permute2f128_pd::<0x31>(t1, t3),
+                w0,
                 _mm256_unpacklo_pd(h02, h13),
                 _mm256_unpackhi_pd(h02, h13),
             ];
@@ -305,35 +329,21 @@ mod lanes {
             let t = |i: usize| minus(plus(mul(d, nxu[i]), mul(e, w[i])), mul(es, n[i]));
             let o = [f(0), f(1), f(2), t(0), t(1), t(2)];
             // Back to one 6-vector per block.
-            let t0 = _mm256_unpacklo_pd(o[0], o[1]);
-            let t1 = _mm256_unpackhi_pd(o[0], o[1]);
-            let t2 = _mm256_unpacklo_pd(o[2], o[3]);
-            let t3 = _mm256_unpackhi_pd(o[2], o[3]);
+            let lo = transpose([o[0], o[1], o[2], o[3]]);
             let h0 = _mm256_unpacklo_pd(o[4], o[5]);
             let h1 = _mm256_unpackhi_pd(o[4], o[5]);
             [
-                Sum(
-                    _mm256_permute2f128_pd::<0x20>(t0, t2),
-                    _mm256_castpd256_pd128(h0),
-                ),
-                Sum(
-                    _mm256_permute2f128_pd::<0x20>(t1, t3),
-                    _mm256_castpd256_pd128(h1),
-                ),
-                Sum(
-                    _mm256_permute2f128_pd::<0x31>(t0, t2),
-                    _mm256_extractf128_pd::<1>(h0),
-                ),
-                Sum(
-                    _mm256_permute2f128_pd::<0x31>(t1, t3),
-                    _mm256_extractf128_pd::<1>(h1),
-                ),
+                Sum(lo[0], _mm256_castpd256_pd128(h0)),
+                Sum(lo[1], _mm256_castpd256_pd128(h1)),
+                Sum(lo[2], _mm256_extractf128_pd::<1>(h0)),
+                Sum(lo[3], _mm256_extractf128_pd::<1>(h1)),
             ]
         }
     }
 
     /// [`super::add_row`] in AVX2 registers: four blocks per application, the last group
-    /// padded by repeating its first block (the padding's products are not added).
+    /// of two or three padded by repeating its first block (the padding's products are not
+    /// added), a last single block in the scalar form.
     ///
     /// # Safety
     /// The CPU must have AVX2.
@@ -357,7 +367,11 @@ mod lanes {
                 }
             }
             let rest = four.remainder();
-            if let Some(first) = rest.first() {
+            if let [b] = rest {
+                // One block: the scalar form costs less than four padded lanes.
+                let v = b.block.apply(&b.normal, &x[b.col].into());
+                acc = add(acc, load(&v));
+            } else if let Some(first) = rest.first() {
                 let pick = |l: usize| rest.get(l).unwrap_or(first);
                 let bs = [pick(0), pick(1), pick(2), pick(3)];
                 let v = apply4(bs, bs.map(|b| &x[b.col]));
