@@ -22,11 +22,17 @@ pub fn block_jacobi_into(
     out: &mut Vec<Matrix6<f64>>,
     min_rows: usize,
 ) -> Result<(), SolveError> {
-    diagonal
-        .par_iter()
+    // Each inverse is written in place (no Option of a 288-byte block to copy and collect:
+    // the collecting form's instruction count moved by ≈ 15 % with unrelated code changes).
+    out.resize(diagonal.len(), Matrix6::zeros());
+    out.par_iter_mut()
+        .zip(diagonal.par_iter())
         .with_min_len(min_rows)
-        .map(|d| spd_inverse(d).unwrap_or(Matrix6::from_element(f64::NAN)))
-        .collect_into_vec(out);
+        .for_each(|(inv, d)| {
+            if !spd_inverse_into(d, inv) {
+                *inv = Matrix6::from_element(f64::NAN);
+            }
+        });
     match out.iter().position(|b| b[(0, 0)].is_nan()) {
         Some(particle) => Err(SolveError::NotPositiveDefinite { particle }),
         None => Ok(()),
@@ -42,6 +48,13 @@ pub fn block_jacobi_into(
 /// with bounds that depend on the outer index were not: ≈ 1,800 instructions per inverse
 /// in callgrind).
 pub fn spd_inverse(a: &Matrix6<f64>) -> Option<Matrix6<f64>> {
+    let mut inv = Matrix6::zeros();
+    spd_inverse_into(a, &mut inv).then_some(inv)
+}
+
+/// [`spd_inverse`] into `inv`; false (and `inv` unspecified) if A is not positive definite.
+#[inline]
+pub fn spd_inverse_into(a: &Matrix6<f64>, inv: &mut Matrix6<f64>) -> bool {
     let mut l = [[0.0f64; 6]; 6];
     let mut reciprocal = [0.0f64; 6];
     let ok = factor_column::<0>(a, &mut l, &mut reciprocal)
@@ -51,7 +64,7 @@ pub fn spd_inverse(a: &Matrix6<f64>) -> Option<Matrix6<f64>> {
         && factor_column::<4>(a, &mut l, &mut reciprocal)
         && factor_column::<5>(a, &mut l, &mut reciprocal);
     if !ok {
-        return None;
+        return false;
     }
     // W = L⁻¹, lower triangular.
     let mut w = [[0.0f64; 6]; 6];
@@ -61,15 +74,14 @@ pub fn spd_inverse(a: &Matrix6<f64>) -> Option<Matrix6<f64>> {
     inverse_column::<3>(&l, &reciprocal, &mut w);
     inverse_column::<4>(&l, &reciprocal, &mut w);
     inverse_column::<5>(&l, &reciprocal, &mut w);
-    // A⁻¹ = Wᵀ W: entry (i, j) = Σ_{k ≥ max(i, j)} w_ki w_kj.
-    let mut inv = Matrix6::zeros();
-    product_row::<0>(&w, &mut inv);
-    product_row::<1>(&w, &mut inv);
-    product_row::<2>(&w, &mut inv);
-    product_row::<3>(&w, &mut inv);
-    product_row::<4>(&w, &mut inv);
-    product_row::<5>(&w, &mut inv);
-    Some(inv)
+    // A⁻¹ = Wᵀ W: entry (i, j) = Σ_{k ≥ max(i, j)} w_ki w_kj (every entry written).
+    product_row::<0>(&w, inv);
+    product_row::<1>(&w, inv);
+    product_row::<2>(&w, inv);
+    product_row::<3>(&w, inv);
+    product_row::<4>(&w, inv);
+    product_row::<5>(&w, inv);
+    true
 }
 
 /// Column J of the Cholesky factor L (rows J..6) and 1/L_JJ; false if the pivot is not
@@ -155,5 +167,32 @@ mod tests {
         singular[(2, 2)] = 0.0;
         assert_eq!(spd_inverse(&singular), None);
         assert_eq!(spd_inverse(&(Matrix6::identity() * f64::NAN)), None);
+    }
+
+    #[test]
+    fn the_preconditioner_is_the_blocks_inverses_whatever_its_previous_memory() {
+        // Written in place into a reused vector (longer, then shorter than needed): each
+        // block is spd_inverse's, bit for bit, on any task size; a block that is not
+        // positive definite is reported by its particle.
+        let blocks: Vec<Matrix6<f64>> = (0..37u32)
+            .map(|s| {
+                let b = Matrix6::from_fn(|i, j| ((s * 36 + (6 * i + j) as u32) as f64).cos());
+                b * b.transpose() + Matrix6::identity()
+            })
+            .collect();
+        let mut out = vec![Matrix6::from_element(7.0); 50];
+        for (len, min_rows) in [(37, 1), (20, 4), (37, 64)] {
+            block_jacobi_into(&blocks[..len], &mut out, min_rows).unwrap();
+            assert_eq!(out.len(), len);
+            for (d, inv) in blocks.iter().zip(&out) {
+                assert_eq!(Some(*inv), spd_inverse(d));
+            }
+        }
+        let mut bad = blocks.clone();
+        bad[11][(3, 3)] = -1.0;
+        assert_eq!(
+            block_jacobi_into(&bad, &mut out, 1),
+            Err(SolveError::NotPositiveDefinite { particle: 11 })
+        );
     }
 }
