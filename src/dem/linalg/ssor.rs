@@ -70,7 +70,8 @@ fn add_to(sum: &mut [f64; 6], v: [f64; 6]) {
 /// belonging to block l: the same operations in the same order per lane (hence the same
 /// bits as W single applications), written so that the compiler keeps the blocks in the
 /// lanes of a vector register (the single block's cross products cost more shuffles than
-/// arithmetic). W = 4 fills an AVX2 register; session 8 had W = 2.
+/// arithmetic). The portable kernels use W = 2 (row sums) and W = 4 (the start pass's two
+/// blocks on two vectors); the AVX2 kernels use [`lanes`] (session 8 had W = 2 only).
 #[inline(always)]
 fn apply_lanes<const W: usize>(bs: [&RowBlock; W], xs: [&[Vector6<f64>]; W]) -> [[f64; 6]; W] {
     type L<const W: usize> = [f64; W];
