@@ -38,66 +38,67 @@ pub struct SsorWorkspace {
 }
 
 /// Σ over a row's blocks of R_kj x_j (the blocks as they act in row k), added to `sum` in
-/// the blocks' order. Two blocks at a time ([`apply_two`]); the sums are added one block
-/// after the other, so the bits are those of applying the blocks one by one.
+/// the blocks' order. Two blocks at a time ([`apply_lanes`]); the sums are added one block
+/// after the other, so the bits are those of applying the blocks one by one (tested). (Four
+/// at a time in this portable form compiled to more instructions with AVX2, 1.93e9 against
+/// 1.68e9 in the sweeps of the callgrind run: the AVX2 kernels use [`lanes`] instead.)
 #[inline(always)]
 fn add_row(mut sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
     let mut two = entries.chunks_exact(2);
     for bs in &mut two {
-        let (v0, v1) = apply_two(&bs[0], &bs[1], x);
-        for (s, v) in sum.iter_mut().zip(v0) {
-            *s += v;
-        }
-        for (s, v) in sum.iter_mut().zip(v1) {
-            *s += v;
+        let vs = apply_lanes::<2>([&bs[0], &bs[1]], [x, x]);
+        for v in vs {
+            add_to(&mut sum, v);
         }
     }
     for b in two.remainder() {
-        let v = b.block.apply(&b.normal, &x[b.col].into());
-        for (s, v) in sum.iter_mut().zip(v) {
-            *s += v;
-        }
+        add_to(&mut sum, b.block.apply(&b.normal, &x[b.col].into()));
     }
     sum
 }
 
-/// [`BlockCoefficients::apply`](crate::dem::lubrication::BlockCoefficients::apply) for two
-/// blocks at once, lane l of every quantity belonging to block l: the same operations in
-/// the same order per lane (hence the same bits as two single applications), written so
-/// that the compiler keeps the two blocks in the two halves of a vector register (the
-/// single block's cross products cost more shuffles than arithmetic).
+/// `sum += v`, component by component.
 #[inline(always)]
-fn apply_two(b0: &RowBlock, b1: &RowBlock, x: &[Vector6<f64>]) -> ([f64; 6], [f64; 6]) {
-    type L = [f64; 2];
+fn add_to(sum: &mut [f64; 6], v: [f64; 6]) {
+    for (s, v) in sum.iter_mut().zip(v) {
+        *s += v;
+    }
+}
+
+/// [`BlockCoefficients::apply`](crate::dem::lubrication::BlockCoefficients::apply) for `W`
+/// blocks at once (block l applied to `xs[l][block.col]`), lane l of every quantity
+/// belonging to block l: the same operations in the same order per lane (hence the same
+/// bits as W single applications), written so that the compiler keeps the blocks in the
+/// lanes of a vector register (the single block's cross products cost more shuffles than
+/// arithmetic). The portable kernels use W = 2 (row sums) and W = 4 (the start pass's two
+/// blocks on two vectors); the AVX2 kernels use [`lanes`] (session 8 had W = 2 only).
+#[inline(always)]
+fn apply_lanes<const W: usize>(bs: [&RowBlock; W], xs: [&[Vector6<f64>]; W]) -> [[f64; 6]; W] {
+    type L<const W: usize> = [f64; W];
     #[inline(always)]
-    fn mul(a: L, b: L) -> L {
-        [a[0] * b[0], a[1] * b[1]]
+    fn mul<const W: usize>(a: L<W>, b: L<W>) -> L<W> {
+        std::array::from_fn(|l| a[l] * b[l])
     }
     #[inline(always)]
-    fn add(a: L, b: L) -> L {
-        [a[0] + b[0], a[1] + b[1]]
+    fn add<const W: usize>(a: L<W>, b: L<W>) -> L<W> {
+        std::array::from_fn(|l| a[l] + b[l])
     }
     #[inline(always)]
-    fn sub(a: L, b: L) -> L {
-        [a[0] - b[0], a[1] - b[1]]
+    fn sub<const W: usize>(a: L<W>, b: L<W>) -> L<W> {
+        std::array::from_fn(|l| a[l] - b[l])
     }
-    let (x0, x1) = (&x[b0.col], &x[b1.col]);
-    let lane = |i: usize| -> L { [x0[i], x1[i]] };
+    let xl: [&Vector6<f64>; W] = std::array::from_fn(|l| &xs[l][bs[l].col]);
+    let lane = |i: usize| -> L<W> { std::array::from_fn(|l| xl[l][i]) };
     let (u, w) = ([lane(0), lane(1), lane(2)], [lane(3), lane(4), lane(5)]);
-    let n: [L; 3] = [
-        [b0.normal[0], b1.normal[0]],
-        [b0.normal[1], b1.normal[1]],
-        [b0.normal[2], b1.normal[2]],
-    ];
-    let (c0, c1) = (&b0.block, &b1.block);
-    let a: L = [c0.squeeze, c1.squeeze];
-    let b: L = [c0.shear, c1.shear];
-    let c: L = [c0.force_spin, c1.force_spin];
-    let d: L = [c0.torque_velocity, c1.torque_velocity];
-    let e: L = [c0.spin, c1.spin];
+    let n: [L<W>; 3] = std::array::from_fn(|i| std::array::from_fn(|l| bs[l].normal[i]));
+    let a: L<W> = std::array::from_fn(|l| bs[l].block.squeeze);
+    let b: L<W> = std::array::from_fn(|l| bs[l].block.shear);
+    let c: L<W> = std::array::from_fn(|l| bs[l].block.force_spin);
+    let d: L<W> = std::array::from_fn(|l| bs[l].block.torque_velocity);
+    let e: L<W> = std::array::from_fn(|l| bs[l].block.spin);
     let nu = add(add(mul(n[0], u[0]), mul(n[1], u[1])), mul(n[2], u[2]));
     let nw = add(add(mul(n[0], w[0]), mul(n[1], w[1])), mul(n[2], w[2]));
-    let cross = |v: [L; 3]| -> [L; 3] {
+    let cross = |v: [L<W>; 3]| -> [L<W>; 3] {
         [
             sub(mul(n[1], v[2]), mul(n[2], v[1])),
             sub(mul(n[2], v[0]), mul(n[0], v[2])),
@@ -107,16 +108,18 @@ fn apply_two(b0: &RowBlock, b1: &RowBlock, x: &[Vector6<f64>]) -> ([f64; 6], [f6
     let (nxu, nxw) = (cross(u), cross(w));
     let s = mul(sub(a, b), nu);
     let es = mul(e, nw);
-    let mut out = [[0.0; 2]; 6];
+    let mut out = [[0.0; W]; 6];
     for i in 0..3 {
         out[i] = add(add(mul(b, u[i]), mul(s, n[i])), mul(c, nxw[i]));
         out[i + 3] = sub(add(mul(d, nxu[i]), mul(e, w[i])), mul(es, n[i]));
     }
-    (out.map(|v| v[0]), out.map(|v| v[1]))
+    std::array::from_fn(|l| out.map(|v| v[l]))
 }
 
 /// Σ over a row's blocks of R_kj x_j and of R_kj y_j, added to `sx` and `sy` (one pass over
-/// the blocks for two vectors).
+/// the blocks for two vectors): each block's two products side by side in two lanes
+/// ([`apply_lanes`]), and two blocks at a time in four, each sum in block order (the bits
+/// of one-by-one applications, tested).
 #[inline(always)]
 fn add_row2(
     mut sx: [f64; 6],
@@ -125,15 +128,298 @@ fn add_row2(
     x: &[Vector6<f64>],
     y: &[Vector6<f64>],
 ) -> ([f64; 6], [f64; 6]) {
-    for b in entries {
-        let vx = b.block.apply(&b.normal, &x[b.col].into());
-        let vy = b.block.apply(&b.normal, &y[b.col].into());
-        for c in 0..6 {
-            sx[c] += vx[c];
-            sy[c] += vy[c];
-        }
+    let mut two = entries.chunks_exact(2);
+    for bs in &mut two {
+        let [vx0, vy0, vx1, vy1] = apply_lanes::<4>([&bs[0], &bs[0], &bs[1], &bs[1]], [x, y, x, y]);
+        add_to(&mut sx, vx0);
+        add_to(&mut sy, vy0);
+        add_to(&mut sx, vx1);
+        add_to(&mut sy, vy1);
+    }
+    for b in two.remainder() {
+        let [vx, vy] = apply_lanes::<2>([b, b], [x, y]);
+        add_to(&mut sx, vx);
+        add_to(&mut sy, vy);
     }
     (sx, sy)
+}
+
+/// The row sums the kernels use: [`Scalar`] (portable, the reference bits) or, on x86_64
+/// CPUs with AVX2, `Avx2` (the same operations per block in the four lanes of a register).
+trait RowSums {
+    /// `sum` + Σ over `entries` of R_kj x_j, the blocks added in order ([`add_row`]).
+    fn add_row(sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6];
+    /// The same for two vectors at once ([`add_row2`]).
+    fn add_row2(
+        sx: [f64; 6],
+        sy: [f64; 6],
+        entries: &[RowBlock],
+        x: &[Vector6<f64>],
+        y: &[Vector6<f64>],
+    ) -> ([f64; 6], [f64; 6]);
+}
+
+/// The portable row sums, [`add_row`] and [`add_row2`].
+struct Scalar;
+
+impl RowSums for Scalar {
+    #[inline(always)]
+    fn add_row(sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
+        add_row(sum, entries, x)
+    }
+    #[inline(always)]
+    fn add_row2(
+        sx: [f64; 6],
+        sy: [f64; 6],
+        entries: &[RowBlock],
+        x: &[Vector6<f64>],
+        y: &[Vector6<f64>],
+    ) -> ([f64; 6], [f64; 6]) {
+        add_row2(sx, sy, entries, x, y)
+    }
+}
+
+/// The row sums in AVX2 registers (used only from the `avx2` kernels, which the CPU check
+/// guards).
+#[cfg(target_arch = "x86_64")]
+struct Avx2;
+
+#[cfg(target_arch = "x86_64")]
+impl RowSums for Avx2 {
+    #[inline(always)]
+    fn add_row(sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
+        // SAFETY: only the `avx2` kernels use `Avx2`, and they run on CPUs with AVX2.
+        unsafe { lanes::add_row(sum, entries, x) }
+    }
+    #[inline(always)]
+    fn add_row2(
+        sx: [f64; 6],
+        sy: [f64; 6],
+        entries: &[RowBlock],
+        x: &[Vector6<f64>],
+        y: &[Vector6<f64>],
+    ) -> ([f64; 6], [f64; 6]) {
+        // SAFETY: as in `add_row`.
+        unsafe { lanes::add_row2(sx, sy, entries, x, y) }
+    }
+}
+
+/// The block application in AVX2 registers, four blocks per register, written with the
+/// intrinsics: the compiler did not vectorise [`apply_lanes`]`::<4>` to 256-bit registers
+/// (it split it into 128-bit halves and spilled). Each lane does
+/// [`BlockCoefficients::apply`](crate::dem::lubrication::BlockCoefficients::apply)'s
+/// multiplications, additions and subtractions in its order (no FMA), and the row sums add
+/// the blocks one after the other: the bits of the scalar code (tested).
+#[cfg(target_arch = "x86_64")]
+mod lanes {
+    use super::{RowBlock, Vector6};
+    use std::arch::x86_64::*;
+
+    // Every function here is `unsafe` and `#[inline(always)]` without a target feature of
+    // its own: the caller must run on a CPU with AVX2, and once inlined into the `avx2`
+    // kernels (compiled with AVX2) the intrinsics inline too.
+
+    /// A block row sum in registers: components 0–3 and 4–5.
+    #[derive(Clone, Copy)]
+    struct Sum(__m256d, __m128d);
+
+    #[inline(always)]
+    unsafe fn load(v: &[f64; 6]) -> Sum {
+        // SAFETY: `v` has six elements, 0..4 and 4..6 are in bounds; AVX: the caller's.
+        unsafe { Sum(_mm256_loadu_pd(v.as_ptr()), _mm_loadu_pd(v.as_ptr().add(4))) }
+    }
+
+    #[inline(always)]
+    unsafe fn store(s: Sum) -> [f64; 6] {
+        let mut out = [0.0; 6];
+        // SAFETY: `out` has six elements, 0..4 and 4..6 are in bounds; AVX: the caller's.
+        unsafe {
+            _mm256_storeu_pd(out.as_mut_ptr(), s.0);
+            _mm_storeu_pd(out.as_mut_ptr().add(4), s.1);
+        }
+        out
+    }
+
+    #[inline(always)]
+    unsafe fn add(s: Sum, v: Sum) -> Sum {
+        // SAFETY: AVX, the caller's.
+        unsafe { Sum(_mm256_add_pd(s.0, v.0), _mm_add_pd(s.1, v.1)) }
+    }
+
+    /// The 4 × 4 transpose: lane l of output i is lane i of input l.
+    #[inline(always)]
+    unsafe fn transpose(r: [__m256d; 4]) -> [__m256d; 4] {
+        // SAFETY: AVX, the caller's.
+        unsafe {
+            let t0 = _mm256_unpacklo_pd(r[0], r[1]);
+            let t1 = _mm256_unpackhi_pd(r[0], r[1]);
+            let t2 = _mm256_unpacklo_pd(r[2], r[3]);
+            let t3 = _mm256_unpackhi_pd(r[2], r[3]);
+            [
+                _mm256_permute2f128_pd::<0x20>(t0, t2),
+                _mm256_permute2f128_pd::<0x20>(t1, t3),
+                _mm256_permute2f128_pd::<0x31>(t0, t2),
+                _mm256_permute2f128_pd::<0x31>(t1, t3),
+            ]
+        }
+    }
+
+    // A block's eight numbers lie contiguous after its column, in this order: normal,
+    // squeeze; shear, force_spin, torque_velocity, spin (`RowBlock` is `repr(C)`; the
+    // coefficients' order is checked here, at compile time).
+    const NORMAL: usize = std::mem::offset_of!(RowBlock, normal);
+    const COEFFICIENTS: usize = std::mem::offset_of!(RowBlock, block);
+    const _: () = {
+        use crate::dem::lubrication::BlockCoefficients as C;
+        use std::mem::offset_of;
+        assert!(COEFFICIENTS == NORMAL + 24);
+        assert!(offset_of!(C, squeeze) == 0);
+        assert!(offset_of!(C, shear) == 8);
+        assert!(offset_of!(C, force_spin) == 16);
+        assert!(offset_of!(C, torque_velocity) == 24);
+        assert!(offset_of!(C, spin) == 32);
+        assert!(std::mem::size_of::<C>() == 40);
+    };
+
+    /// Blocks `b[l]` applied to the 6-vectors `x[l]`, one per lane; returns the four
+    /// products, block by block.
+    #[inline(always)]
+    unsafe fn apply4(b: [&RowBlock; 4], x: [&Vector6<f64>; 4]) -> [Sum; 4] {
+        // SAFETY: AVX, the caller's; the loads read whole 6-vectors, and from each block
+        // the eight numbers at NORMAL..NORMAL + 64, inside the block (checked above).
+        unsafe {
+            let words = |r: &RowBlock, at: usize| {
+                _mm256_loadu_pd(std::ptr::from_ref(r).cast::<u8>().add(at).cast::<f64>())
+            };
+            let [n0, n1, n2, a] = transpose(b.map(|r| words(r, NORMAL)));
+            let [bb, c, d, e] = transpose(b.map(|r| words(r, NORMAL + 32)));
+            let n = [n0, n1, n2];
+            // The vectors' components into lanes: a 4 × 4 transpose of components 0–3
+            // and an interleave of components 4–5.
+            let xs = [
+                load(&(*x[0]).into()),
+                load(&(*x[1]).into()),
+                load(&(*x[2]).into()),
+                load(&(*x[3]).into()),
+            ];
+            let [u0, u1, u2, w0] = transpose([xs[0].0, xs[1].0, xs[2].0, xs[3].0]);
+            let u = [u0, u1, u2];
+            let h02 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xs[0].1), xs[2].1);
+            let h13 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xs[1].1), xs[3].1);
+            let w = [
+                w0,
+                _mm256_unpacklo_pd(h02, h13),
+                _mm256_unpackhi_pd(h02, h13),
+            ];
+            let (mul, plus, minus) = (_mm256_mul_pd, _mm256_add_pd, _mm256_sub_pd);
+            let nu = plus(plus(mul(n[0], u[0]), mul(n[1], u[1])), mul(n[2], u[2]));
+            let nw = plus(plus(mul(n[0], w[0]), mul(n[1], w[1])), mul(n[2], w[2]));
+            let nxu = [
+                minus(mul(n[1], u[2]), mul(n[2], u[1])),
+                minus(mul(n[2], u[0]), mul(n[0], u[2])),
+                minus(mul(n[0], u[1]), mul(n[1], u[0])),
+            ];
+            let nxw = [
+                minus(mul(n[1], w[2]), mul(n[2], w[1])),
+                minus(mul(n[2], w[0]), mul(n[0], w[2])),
+                minus(mul(n[0], w[1]), mul(n[1], w[0])),
+            ];
+            let s = mul(minus(a, bb), nu);
+            let es = mul(e, nw);
+            let f = |i: usize| plus(plus(mul(bb, u[i]), mul(s, n[i])), mul(c, nxw[i]));
+            let t = |i: usize| minus(plus(mul(d, nxu[i]), mul(e, w[i])), mul(es, n[i]));
+            let o = [f(0), f(1), f(2), t(0), t(1), t(2)];
+            // Back to one 6-vector per block.
+            let lo = transpose([o[0], o[1], o[2], o[3]]);
+            let h0 = _mm256_unpacklo_pd(o[4], o[5]);
+            let h1 = _mm256_unpackhi_pd(o[4], o[5]);
+            [
+                Sum(lo[0], _mm256_castpd256_pd128(h0)),
+                Sum(lo[1], _mm256_castpd256_pd128(h1)),
+                Sum(lo[2], _mm256_extractf128_pd::<1>(h0)),
+                Sum(lo[3], _mm256_extractf128_pd::<1>(h1)),
+            ]
+        }
+    }
+
+    /// [`super::add_row`] in AVX2 registers: four blocks per application, the last group
+    /// of two or three padded by repeating its first block (the padding's products are not
+    /// added), a last single block in the scalar form.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[inline(always)]
+    pub(super) unsafe fn add_row(
+        sum: [f64; 6],
+        entries: &[RowBlock],
+        x: &[Vector6<f64>],
+    ) -> [f64; 6] {
+        // SAFETY: AVX2, the caller's.
+        unsafe {
+            let mut acc = load(&sum);
+            let mut four = entries.chunks_exact(4);
+            for bs in &mut four {
+                let v = apply4(
+                    [&bs[0], &bs[1], &bs[2], &bs[3]],
+                    [&x[bs[0].col], &x[bs[1].col], &x[bs[2].col], &x[bs[3].col]],
+                );
+                for v in v {
+                    acc = add(acc, v);
+                }
+            }
+            let rest = four.remainder();
+            if let [b] = rest {
+                // One block: the scalar form costs less than four padded lanes.
+                let v = b.block.apply(&b.normal, &x[b.col].into());
+                acc = add(acc, load(&v));
+            } else if let Some(first) = rest.first() {
+                let pick = |l: usize| rest.get(l).unwrap_or(first);
+                let bs = [pick(0), pick(1), pick(2), pick(3)];
+                let v = apply4(bs, bs.map(|b| &x[b.col]));
+                for v in &v[..rest.len()] {
+                    acc = add(acc, *v);
+                }
+            }
+            store(acc)
+        }
+    }
+
+    /// [`super::add_row2`] in AVX2 registers: two blocks per application, each on x and y.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[inline(always)]
+    pub(super) unsafe fn add_row2(
+        sx: [f64; 6],
+        sy: [f64; 6],
+        entries: &[RowBlock],
+        x: &[Vector6<f64>],
+        y: &[Vector6<f64>],
+    ) -> ([f64; 6], [f64; 6]) {
+        // SAFETY: AVX2, the caller's.
+        unsafe {
+            let (mut ax, mut ay) = (load(&sx), load(&sy));
+            let mut two = entries.chunks_exact(2);
+            for bs in &mut two {
+                let (b0, b1) = (&bs[0], &bs[1]);
+                let [vx0, vy0, vx1, vy1] = apply4(
+                    [b0, b0, b1, b1],
+                    [&x[b0.col], &y[b0.col], &x[b1.col], &y[b1.col]],
+                );
+                ax = add(ax, vx0);
+                ay = add(ay, vy0);
+                ax = add(ax, vx1);
+                ay = add(ay, vy1);
+            }
+            if let Some(b) = two.remainder().first() {
+                let [vx, vy, _, _] =
+                    apply4([b, b, b, b], [&x[b.col], &y[b.col], &x[b.col], &y[b.col]]);
+                ax = add(ax, vx);
+                ay = add(ay, vy);
+            }
+            (store(ax), store(ay))
+        }
+    }
 }
 
 /// Solve (D̃ + L) s = w (forward, rows in increasing order); `inverse` holds D⁻¹.
@@ -189,11 +475,23 @@ fn sweeps(
     beta: f64,
     v: Iterate<'_>,
 ) -> f64 {
+    sweeps_with::<Scalar>(rows, inverse, omega, beta, v)
+}
+
+/// [`sweeps`] with the row sums of `K`.
+#[inline(always)]
+fn sweeps_with<K: RowSums>(
+    rows: &BlockRows,
+    inverse: &[Matrix6<f64>],
+    omega: f64,
+    beta: f64,
+    v: Iterate<'_>,
+) -> f64 {
     let Iterate { p, z, t, s, dq } = v;
     let n = p.len();
     for k in (0..n).rev() {
         p[k] = z[k] + p[k] * beta;
-        let sum = add_row([0.0; 6], rows.upper(k), t);
+        let sum = K::add_row([0.0; 6], rows.upper(k), t);
         let d_t = p[k] - Vector6::from(sum);
         t[k] = inverse[k] * d_t * omega;
         dq[k] = d_t;
@@ -201,7 +499,7 @@ fn sweeps(
     let mut pq = 0.0;
     let mut chunk = 0.0;
     for k in 0..n {
-        let sum = add_row([0.0; 6], rows.lower(k), s);
+        let sum = K::add_row([0.0; 6], rows.lower(k), s);
         let d_s = p[k] - Vector6::from(sum);
         s[k] = inverse[k] * d_s * omega + t[k] * (omega - 2.0);
         // D̃ q = D̃ s + D̃ t = d_s + (ω − 2) D̃ t + D̃ t.
@@ -233,11 +531,27 @@ fn start(
     r: &mut [Vector6<f64>],
     z: &mut [Vector6<f64>],
 ) -> f64 {
+    start_with::<Scalar>(rows, diagonal, inverse, omega, f, u, r, z)
+}
+
+/// [`start`] with the row sums of `K`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn start_with<K: RowSums>(
+    rows: &BlockRows,
+    diagonal: &[Matrix6<f64>],
+    inverse: &[Matrix6<f64>],
+    omega: f64,
+    f: &[Vector6<f64>],
+    u: &[Vector6<f64>],
+    r: &mut [Vector6<f64>],
+    z: &mut [Vector6<f64>],
+) -> f64 {
     let mut ww = 0.0;
     let mut chunk = 0.0;
     for k in 0..f.len() {
-        let (au, ar) = add_row2((diagonal[k] * u[k]).into(), [0.0; 6], rows.lower(k), u, r);
-        let au = add_row(au, rows.upper(k), u);
+        let (au, ar) = K::add_row2((diagonal[k] * u[k]).into(), [0.0; 6], rows.lower(k), u, r);
+        let au = K::add_row(au, rows.upper(k), u);
         let w = f[k] - Vector6::from(au);
         let d_r = w - Vector6::from(ar);
         r[k] = inverse[k] * d_r * omega;
@@ -274,9 +588,19 @@ fn update(alpha: f64, w: &mut SsorWorkspace, u: &mut [Vector6<f64>]) -> f64 {
 /// ‖(D̃ + L) r̂‖² = ‖z + L r̂‖², the original residual f − A u of the current iterate.
 #[inline(always)]
 fn residual_norm2(rows: &BlockRows, r: &[Vector6<f64>], z: &[Vector6<f64>]) -> f64 {
+    residual_norm2_with::<Scalar>(rows, r, z)
+}
+
+/// [`residual_norm2`] with the row sums of `K`.
+#[inline(always)]
+fn residual_norm2_with<K: RowSums>(
+    rows: &BlockRows,
+    r: &[Vector6<f64>],
+    z: &[Vector6<f64>],
+) -> f64 {
     let mut rr = 0.0;
     for (k, zk) in z.iter().enumerate() {
-        let res = Vector6::from(add_row((*zk).into(), rows.lower(k), r));
+        let res = Vector6::from(K::add_row((*zk).into(), rows.lower(k), r));
         rr += res.dot(&res);
     }
     rr
@@ -297,7 +621,7 @@ mod avx2 {
         beta: f64,
         v: Iterate<'_>,
     ) -> f64 {
-        super::sweeps(rows, inverse, omega, beta, v)
+        super::sweeps_with::<Avx2>(rows, inverse, omega, beta, v)
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -312,7 +636,7 @@ mod avx2 {
         r: &mut [Vector6<f64>],
         z: &mut [Vector6<f64>],
     ) -> f64 {
-        super::start(rows, diagonal, inverse, omega, f, u, r, z)
+        super::start_with::<Avx2>(rows, diagonal, inverse, omega, f, u, r, z)
     }
 
     #[target_feature(enable = "avx2")]
@@ -326,7 +650,7 @@ mod avx2 {
         r: &[Vector6<f64>],
         z: &[Vector6<f64>],
     ) -> f64 {
-        super::residual_norm2(rows, r, z)
+        super::residual_norm2_with::<Avx2>(rows, r, z)
     }
 }
 
@@ -979,33 +1303,58 @@ mod tests {
     }
 
     #[test]
-    fn the_two_block_row_sum_gives_the_one_by_one_bits() {
-        // Rows of 0 to 9 blocks (odd and even counts): apply_two's lanes are the single
-        // application's operations, and the sum adds the blocks in order.
+    fn the_lane_row_sums_give_the_one_by_one_bits() {
+        // Rows of 0 to 9 blocks (every remainder of four and of two): apply_lanes's lanes
+        // are the single application's operations, and the sums add the blocks in order;
+        // the same for the two-vector sum of the start pass.
         let s = system(40, 200, 77);
         let mut g = Numbers(21);
         let x: Vec<Vector6<f64>> = g.vectors(40);
+        let y: Vec<Vector6<f64>> = g.vectors(40);
         let mut lengths = std::collections::BTreeSet::new();
+        let one_by_one = |start: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]| {
+            let mut want = start;
+            for b in entries {
+                let v = b.block.apply(&b.normal, &x[b.col].into());
+                for (w, v) in want.iter_mut().zip(v) {
+                    *w += v;
+                }
+            }
+            want.map(f64::to_bits)
+        };
         for k in 0..40 {
             let entries = &s.rows.entries[s.rows.row_ptr[k]..s.rows.row_ptr[k + 1]];
             for len in 0..=entries.len() {
                 lengths.insert(len);
                 let start = [0.5, -1.0, 2.0, 0.0, 1e-3, -7.0];
-                let got = add_row(start, &entries[..len], &x);
-                let mut want = start;
-                for b in &entries[..len] {
-                    let v = b.block.apply(&b.normal, &x[b.col].into());
-                    for (w, v) in want.iter_mut().zip(v) {
-                        *w += v;
-                    }
-                }
+                let start_y = [3.0, 0.25, -2.0, 1e3, 0.0, 1.5];
+                let part = &entries[..len];
+                let got = add_row(start, part, &x);
                 assert_eq!(
                     got.map(f64::to_bits),
-                    want.map(f64::to_bits),
+                    one_by_one(start, part, &x),
                     "row {k}, {len}"
                 );
+                let (gx, gy) = add_row2(start, start_y, part, &x, &y);
+                assert_eq!(gx.map(f64::to_bits), one_by_one(start, part, &x));
+                assert_eq!(gy.map(f64::to_bits), one_by_one(start_y, part, &y));
+                // The AVX2 register kernels (four lanes, padded last group).
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU has AVX2, checked just above.
+                    let got = unsafe { lanes::add_row(start, part, &x) };
+                    assert_eq!(
+                        got.map(f64::to_bits),
+                        one_by_one(start, part, &x),
+                        "AVX2 row {k}, {len}"
+                    );
+                    // SAFETY: as above.
+                    let (gx, gy) = unsafe { lanes::add_row2(start, start_y, part, &x, &y) };
+                    assert_eq!(gx.map(f64::to_bits), one_by_one(start, part, &x));
+                    assert_eq!(gy.map(f64::to_bits), one_by_one(start_y, part, &y));
+                }
             }
         }
-        assert!(lengths.len() >= 6, "{lengths:?}");
+        assert!(lengths.len() >= 8, "{lengths:?}");
     }
 }
