@@ -204,6 +204,10 @@ struct Scratch {
     /// Per row entry, its source: 2 × pair index, + 1 in the row of j.
     source: Vec<u32>,
     fill: Vec<usize>,
+    /// The `ends` the row structure (row pointers, lower ends, sources) was last built
+    /// from: while they are the same (the corrector's pairs are mostly the predictor's, and
+    /// the next predictor's mostly the corrector's), so is the structure, and it is kept.
+    structure_of: Vec<[usize; 2]>,
 }
 
 /// A diagonal block accumulated from the drag and the ii (or jj) blocks of its pairs,
@@ -424,6 +428,7 @@ impl ResistanceMatrix {
             compact,
             source,
             fill,
+            structure_of,
         } = scratch;
         // The block list of the last assembly is stale (rebuilt if asked for).
         blocks.take();
@@ -436,9 +441,13 @@ impl ResistanceMatrix {
                 GapFactors::new(gap, h.regularisation)
             }
         };
+        // The in-range pairs are listed only where they may be split across threads (more
+        // than `tasks.pairs` of them, more than one thread).
         kept.clear();
-        kept.extend((0..pairs.len()).filter(|&k| h.in_range(pairs[k].reduced_gap)));
-        let parallel = kept.len() > tasks.pairs && rayon::current_num_threads() > 1;
+        let parallel = pairs.len() > tasks.pairs && rayon::current_num_threads() > 1 && {
+            kept.extend((0..pairs.len()).filter(|&k| h.in_range(pairs[k].reduced_gap)));
+            kept.len() > tasks.pairs
+        };
         if parallel {
             kept.par_iter()
                 .with_min_len(tasks.pairs)
@@ -486,7 +495,12 @@ impl ResistanceMatrix {
             visit(k, Some(&compact[next]));
             next += 1;
         }
-        row_structure(n, ends, row_ptr, lower_end, source, fill);
+        // The structure is a function of n and `ends` only.
+        if row_ptr.len() != n + 1 || structure_of != ends {
+            row_structure(n, ends, row_ptr, lower_end, source, fill);
+            structure_of.clear();
+            structure_of.extend_from_slice(ends);
+        }
         // Each diagonal block: the drag plus the pairs' ii (or jj) blocks, in row order
         // (lower part, then upper), accumulated compactly (the bits of the dense sum).
         let (row_ptr, source, compact) = (&*row_ptr, &*source, &*compact);
@@ -544,6 +558,7 @@ impl ResistanceMatrix {
             &mut s.source,
             &mut s.fill,
         );
+        s.structure_of.clone_from(&s.ends);
         fill_rows(
             |k| ([pairs[k].i, pairs[k].j], pairs[k].normal, pairs[k].block),
             &s.source,
@@ -967,6 +982,113 @@ mod tests {
         }
         // The parallel blocks (ONE_CHUNK on two threads) give the serial pass's bits.
         assert_eq!(results[0], results[1]);
+    }
+
+    /// Every part of an assembled matrix as bits: diagonal blocks, row pointers, lower
+    /// ends and row entries.
+    fn matrix_bits(
+        m: &ResistanceMatrix,
+    ) -> (Vec<u64>, Vec<usize>, Vec<usize>, Vec<(usize, [u64; 8])>) {
+        let rows = m.block_rows();
+        let entries = rows
+            .entries
+            .iter()
+            .map(|b| {
+                let c = &b.block;
+                let v = [
+                    b.normal[0],
+                    b.normal[1],
+                    b.normal[2],
+                    c.squeeze,
+                    c.shear,
+                    c.force_spin,
+                    c.torque_velocity,
+                    c.spin,
+                ];
+                (b.col, v.map(f64::to_bits))
+            })
+            .collect();
+        let diagonal = m
+            .diagonal
+            .iter()
+            .flat_map(|d| d.iter().map(|c| c.to_bits()).collect::<Vec<_>>())
+            .collect();
+        (
+            diagonal,
+            rows.row_ptr.clone(),
+            rows.lower_end.clone(),
+            entries,
+        )
+    }
+
+    #[test]
+    fn a_kept_row_structure_gives_the_bits_of_a_fresh_assembly() {
+        // The row structure is kept while the pairs' ends are unchanged: reassembling into
+        // a used matrix must give, bit for bit, what a fresh matrix gets, whether the ends
+        // are the same (new geometry), fewer (a pair dropped), reordered, or come after a
+        // matrix built by `from_blocks` (whose structure is that of its own blocks).
+        let (radii, pairs) = mixed_pairs(120, 4);
+        let h = Hydrodynamics::default();
+        let table = CoefficientTable::new(&radii);
+        let fresh = |pairs: &[PairGeometry]| {
+            let mut m = ResistanceMatrix::default();
+            m.assemble_pass(
+                &radii,
+                pairs,
+                &h,
+                &table,
+                TaskSizes::PRODUCTION,
+                None,
+                |_, _| {},
+            );
+            matrix_bits(&m)
+        };
+        // The same ends with moved normals and gaps.
+        let moved: Vec<PairGeometry> = pairs
+            .iter()
+            .enumerate()
+            .map(|(k, p)| {
+                let t = 1e-3 * (k % 5) as f64;
+                PairGeometry {
+                    normal: (p.normal + Vector3::new(t, -t, 0.5 * t)).normalize(),
+                    reduced_gap: p.reduced_gap + 0.3 * t,
+                    ..*p
+                }
+            })
+            .collect();
+        let mut dropped = moved.clone();
+        dropped.remove(dropped.len() / 3);
+        let mut swapped = dropped.clone();
+        let last = swapped.len() - 1;
+        swapped.swap(1, last);
+        let mut m = ResistanceMatrix::default();
+        for case in [&pairs, &moved, &moved, &dropped, &swapped, &pairs] {
+            m.assemble_pass(
+                &radii,
+                case,
+                &h,
+                &table,
+                TaskSizes::PRODUCTION,
+                None,
+                |_, _| {},
+            );
+            assert_eq!(matrix_bits(&m), fresh(case));
+        }
+        // From blocks, then an assembly of no pairs and one of the pairs.
+        let blocks = m.pairs().to_vec();
+        let mut b = ResistanceMatrix::from_blocks(m.diagonal.clone(), blocks);
+        for case in [&Vec::new(), &pairs] {
+            b.assemble_pass(
+                &radii,
+                case,
+                &h,
+                &table,
+                TaskSizes::PRODUCTION,
+                None,
+                |_, _| {},
+            );
+            assert_eq!(matrix_bits(&b), fresh(case));
+        }
     }
 
     #[test]

@@ -389,6 +389,20 @@ type Motion<'a> = (&'a [Vector3<f64>], &'a [Vector3<f64>], &'a [Geometry]);
 /// One pair's share of a [`Motion`]: the velocities and spins, and that pair's geometry.
 type PairMotion<'a> = (&'a [Vector3<f64>], &'a [Vector3<f64>], &'a Geometry);
 
+/// What a pair update does with the stretch a contact saved at the start of the step (both
+/// sub-steps increment from it). Done in the update's own pass over the pairs: three more
+/// passes over the pair list per step cost ≈ 0.1 ms at N = 2000 (docs/benchmarks.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Saved {
+    /// Leave it as the caller set it (set-up and restarts).
+    Keep,
+    /// The predictor: save the stretch before the update; after it, a contact that formed
+    /// saves zero (the corrector increments it from zero).
+    Predictor,
+    /// The corrector: forget it after the update.
+    Corrector,
+}
+
 fn part(v: &Vector6<f64>, k: usize) -> Vector3<f64> {
     v.fixed_rows::<3>(k).into_owned()
 }
@@ -833,7 +847,7 @@ impl Simulation {
         dt: f64,
     ) -> Result<Vec<Geometry>, SimulationError> {
         let mut geometry = Vec::new();
-        self.update_pairs_into(positions, motion, dt, &mut geometry)?;
+        self.update_pairs_into(positions, motion, dt, Saved::Keep, &mut geometry)?;
         Ok(geometry)
     }
 
@@ -843,6 +857,7 @@ impl Simulation {
         positions: &[Vector3<f64>],
         motion: Option<Motion<'_>>,
         dt: f64,
+        saved: Saved,
         geometry: &mut Vec<Geometry>,
     ) -> Result<(), SimulationError> {
         let mut max_sliding: f64 = 0.0;
@@ -856,7 +871,7 @@ impl Simulation {
             while k < list.len() {
                 let m = motion.map(|(v, w, g)| (v, w, &g[k]));
                 if let Some(g) =
-                    self.update_pair(&mut list[k], positions, m, dt, &mut max_sliding)?
+                    self.update_pair(&mut list[k], positions, m, dt, saved, &mut max_sliding)?
                 {
                     geometry.push(g);
                 } else {
@@ -864,21 +879,24 @@ impl Simulation {
                     if k == list.len() {
                         break;
                     }
-                    let (p, g) = self.reinitialised(last, positions);
+                    let (p, g) = self.reinitialised(last, positions, saved);
                     list[k] = p;
                     geometry.push(g);
                 }
                 k += 1;
             }
         } else {
-            // Kept pairs move down in place (the list's memory is reused).
+            // Kept pairs move down in place (the list's memory is reused; no copy until
+            // the first pair is dropped).
             let mut kept = 0;
             for k in 0..list.len() {
                 let m = motion.map(|(v, w, g)| (v, w, &g[k]));
                 if let Some(g) =
-                    self.update_pair(&mut list[k], positions, m, dt, &mut max_sliding)?
+                    self.update_pair(&mut list[k], positions, m, dt, saved, &mut max_sliding)?
                 {
-                    list[kept] = list[k];
+                    if kept != k {
+                        list[kept] = list[k];
+                    }
                     geometry.push(g);
                     kept += 1;
                 }
@@ -893,26 +911,39 @@ impl Simulation {
     /// LF_DEM's re-initialisation of a pair moved in its list: a touching pair becomes a
     /// new contact (zero stretch) whose spring carries no force until its next update, and
     /// the stored sliding speed is lost. Also returns its geometry at `positions`.
-    fn reinitialised(&self, mut p: Pair, positions: &[Vector3<f64>]) -> (Pair, Geometry) {
+    fn reinitialised(
+        &self,
+        mut p: Pair,
+        positions: &[Vector3<f64>],
+        saved: Saved,
+    ) -> (Pair, Geometry) {
         let g = self.geometry_of(positions, p.i, p.j);
         p.contact = (g.gap <= 0.0).then(ContactState::default);
         p.saved = None;
         p.sliding_speed = 0.0;
         p.unloaded = p.contact.is_some();
+        saved_after_update(&mut p, saved);
         (p, g)
     }
 
     /// One pair of [`Self::update_pairs`], updated in place (passing the pair in and out by
     /// value cost a `memcpy` per pair), and its geometry at `positions`; `None`, with the
-    /// pair untouched, when it left its interaction range.
+    /// pair untouched, when it left its interaction range (but for its saved stretch, see
+    /// [`Saved`]: a dropped pair's is never read). Inlined into the update's loop: returned
+    /// through memory, the geometry cost a store-forwarding stall per pair.
+    #[inline(always)]
     fn update_pair(
         &self,
         p: &mut Pair,
         positions: &[Vector3<f64>],
         motion: Option<PairMotion<'_>>,
         dt: f64,
+        saved: Saved,
         max_sliding: &mut f64,
     ) -> Result<Option<Geometry>, SimulationError> {
+        if saved == Saved::Predictor {
+            p.saved = p.contact.map(|c| c.stretch);
+        }
         let new = self.geometry_of(positions, p.i, p.j);
         if new.gap >= self.hydro.max_gap {
             return Ok(None);
@@ -964,6 +995,7 @@ impl Simulation {
             self.contact_law.update(&mut state, &step, mean, load);
             p.contact = Some(state);
         }
+        saved_after_update(p, saved);
         Ok(Some(new))
     }
 
@@ -1019,7 +1051,7 @@ impl Simulation {
     fn solve(
         &mut self,
         geometry: &[Geometry],
-        warm: Option<&Velocities>,
+        warm: Option<Velocities>,
         role: Role,
     ) -> Result<(Velocities, Vec<PairGeometry>, ResistanceMatrix), SimulationError> {
         let t = cpu_time::ProcessTime::now();
@@ -1031,9 +1063,8 @@ impl Simulation {
             .map(|k| groups.hydro[k] + groups.springs[k] + groups.dashpots[k])
             .collect();
         self.groups = groups;
-        let mut u = warm
-            .cloned()
-            .unwrap_or_else(|| vec![Vector6::zeros(); self.radii.len()]);
+        // The warm start is moved in (its copy cost a vector per solve).
+        let mut u = warm.unwrap_or_else(|| vec![Vector6::zeros(); self.radii.len()]);
         let t = self.lap(t, |s| &mut s.assembly);
         let strain = self.strain;
         let failed = |source| SimulationError::Solve { strain, source };
@@ -1129,7 +1160,9 @@ impl Simulation {
         now
     }
 
-    /// The spring force and torques of a contact (none for an unloaded one).
+    /// The spring force and torques of a contact (none for an unloaded one). Inlined: its
+    /// result went through memory in the assembly's contact callback.
+    #[inline(always)]
     fn spring(&self, p: &Pair, state: &ContactState, g: &Geometry) -> ContactForce {
         if p.unloaded {
             let z = Vector3::zeros();
@@ -1281,7 +1314,7 @@ impl Simulation {
             LinearSolver::Pcg { .. } => (self.warm.take(), self.warm_change.take()),
             LinearSolver::Cholesky => (None, None),
         };
-        let (u_minus, pair_geometry, m) = self.solve(&geometry, warm.as_ref(), Role::Predictor)?;
+        let (u_minus, pair_geometry, m) = self.solve(&geometry, warm, Role::Predictor)?;
         let observation = if observe {
             let t = cpu_time::ProcessTime::now();
             let o = self.observe(&start, &geometry, &pair_geometry, &m, &u_minus)?;
@@ -1305,9 +1338,6 @@ impl Simulation {
             .map(|(x, u)| part(u, 0) + self.affine(x))
             .collect();
         let spin_minus: Vec<Vector3<f64>> = u_minus.iter().map(|u| part(u, 3) + omega).collect();
-        for p in &mut self.pairs {
-            p.saved = p.contact.map(|c| c.stretch);
-        }
         // Predictor: shift first (only here), then move with the total velocities.
         self.cell.advance(&self.flow, 1.0, dt);
         let raw: Vec<Vector3<f64>> = start
@@ -1341,12 +1371,13 @@ impl Simulation {
             &predicted,
             Some((&predictor_velocity, &spin_minus, &geometry)),
             dt,
+            Saved::Predictor,
             &mut predicted_geometry,
         )?;
         self.lap(t, |s| &mut s.contacts);
         let guess = corrector_guess(&u_minus, dt, change.as_ref());
         let (u_plus, pair_geometry, m) =
-            self.solve(&predicted_geometry, Some(&guess), Role::Corrector)?;
+            self.solve(&predicted_geometry, Some(guess), Role::Corrector)?;
         self.spare_matrix = m;
         self.spare_pair_geometry = pair_geometry;
         let velocity: Vec<Vector3<f64>> = (0..start.len())
@@ -1368,12 +1399,8 @@ impl Simulation {
         } else {
             in_frame(&velocity, &predicted_crossing)
         };
-        // Contacts that formed in the predictor start from a saved stretch of zero.
-        for p in &mut self.pairs {
-            if p.saved.is_none() && p.contact.is_some() {
-                p.saved = Some(Vector3::zeros());
-            }
-        }
+        // Contacts that formed in the predictor start from a saved stretch of zero (set by
+        // the predictor's update, `Saved::Predictor`).
         let t = cpu_time::ProcessTime::now();
         // The end geometry goes into the memory of the start's.
         let mut end_geometry = geometry;
@@ -1381,12 +1408,10 @@ impl Simulation {
             &next,
             Some((&corrector_velocity, &spin, &predicted_geometry)),
             dt,
+            Saved::Corrector,
             &mut end_geometry,
         )?;
         self.spare_geometry = predicted_geometry;
-        for p in &mut self.pairs {
-            p.saved = None;
-        }
         let t = self.lap(t, |s| &mut s.contacts);
         self.end_geometry = Some(GeometryCache {
             positions: next.clone(),
@@ -1472,6 +1497,20 @@ impl Simulation {
                     <= self.contact_law.mu * load * (1.0 + 1e-9) + 1e-12
             }
         })
+    }
+}
+
+/// The saved stretch of a pair kept by an update, after it ([`Saved`]).
+#[inline(always)]
+fn saved_after_update(p: &mut Pair, saved: Saved) {
+    match saved {
+        Saved::Keep => {}
+        Saved::Predictor => {
+            if p.saved.is_none() && p.contact.is_some() {
+                p.saved = Some(Vector3::zeros());
+            }
+        }
+        Saved::Corrector => p.saved = None,
     }
 }
 
