@@ -680,8 +680,10 @@ fn strain_times(e_inf: &Matrix3<f64>, n: &Vector3<f64>) -> Vector3<f64> {
     Vector3::new(row(0), row(1), row(2))
 }
 
-/// A lubricated pair's strain forces and torques R_FE:E∞ on i and on j (§2.4).
-#[inline]
+/// A lubricated pair's strain forces and torques R_FE:E∞ on i and on j (§2.4). Inlined
+/// into the assembly's pair loop: returned through memory, its two vectors cost a
+/// store-forwarding stall per pair.
+#[inline(always)]
 fn strain_terms(
     c: &PairCoefficients,
     n: &Vector3<f64>,

@@ -795,6 +795,9 @@ impl Simulation {
         new.sort_unstable_by_key(|p| (p.i, p.j));
     }
 
+    /// Inlined: returned through memory, the geometry cost a store-forwarding stall in the
+    /// pair updates.
+    #[inline(always)]
     fn geometry_of(&self, positions: &[Vector3<f64>], i: usize, j: usize) -> Geometry {
         let (r, k) = self.cell.minimum_image(&(positions[j] - positions[i]));
         let d = r.norm();
@@ -822,6 +825,7 @@ impl Simulation {
     }
 
     /// Velocity of the contact point of j relative to i, from total velocities (§3).
+    #[inline(always)]
     fn relative_velocity(
         &self,
         p: &Pair,
