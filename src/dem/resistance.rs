@@ -986,11 +986,12 @@ mod tests {
         assert_eq!(results[0], results[1]);
     }
 
+    /// Diagonal blocks, row pointers, lower ends and row entries, as bits.
+    type MatrixBits = (Vec<u64>, Vec<usize>, Vec<usize>, Vec<(usize, [u64; 8])>);
+
     /// Every part of an assembled matrix as bits: diagonal blocks, row pointers, lower
     /// ends and row entries.
-    fn matrix_bits(
-        m: &ResistanceMatrix,
-    ) -> (Vec<u64>, Vec<usize>, Vec<usize>, Vec<(usize, [u64; 8])>) {
+    fn matrix_bits(m: &ResistanceMatrix) -> MatrixBits {
         let rows = m.block_rows();
         let entries = rows
             .entries
