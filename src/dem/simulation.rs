@@ -2122,3 +2122,145 @@ mod threads {
         }
     }
 }
+
+#[cfg(test)]
+mod saved_stretch {
+    use super::*;
+    use crate::dem::packing::generate;
+
+    /// The step before session 9 saved stretches in passes of their own over the pair
+    /// list: before the predictor's update, every contact's stretch; after it, zero for
+    /// the contacts it formed; after the corrector's, none. The updates now do it pair by
+    /// pair ([`Saved`]); this is the old sequence, with `Saved::Keep` updates.
+    fn old_update(
+        sim: &mut Simulation,
+        positions: &[Vector3<f64>],
+        motion: Motion<'_>,
+        dt: f64,
+        phase: Saved,
+    ) -> Vec<Geometry> {
+        if phase == Saved::Predictor {
+            for p in &mut sim.pairs {
+                p.saved = p.contact.map(|c| c.stretch);
+            }
+        }
+        let mut geometry = Vec::new();
+        sim.update_pairs_into(positions, Some(motion), dt, Saved::Keep, &mut geometry)
+            .unwrap();
+        for p in &mut sim.pairs {
+            match phase {
+                Saved::Predictor if p.saved.is_none() && p.contact.is_some() => {
+                    p.saved = Some(Vector3::zeros());
+                }
+                Saved::Corrector => p.saved = None,
+                _ => {}
+            }
+        }
+        geometry
+    }
+
+    #[test]
+    fn the_updates_save_stretches_as_the_separate_passes_did() {
+        // A sheared dense box, then a predictor and a corrector update with random
+        // velocities large enough that pairs leave, contacts form and contacts break, in
+        // both pair-list modes: pairs, geometry and the largest sliding speed bit for bit
+        // (`{:?}` prints every f64 exactly) against the old sequence.
+        for list in [PairList::Stable, PairList::LfDem] {
+            let p = generate(200, 1.4, 0.55, 3).unwrap();
+            let numerics = Numerics {
+                pair_list: list,
+                ..Numerics::default()
+            };
+            let mut sim = Simulation::new(
+                p.radii,
+                p.positions,
+                p.cell,
+                Hydrodynamics::default(),
+                PAPER_CONTACTS,
+                numerics,
+            )
+            .unwrap();
+            sim.advance_to(0.2).unwrap();
+            let n = sim.radii.len();
+            let mut rng = crate::dem::rng::Rng::new(11);
+            let mut random = |scale: f64| -> Vec<Vector3<f64>> {
+                (0..n)
+                    .map(|_| {
+                        Vector3::new(rng.uniform(), rng.uniform(), rng.uniform())
+                            .map(|c| scale * (2.0 * c - 1.0))
+                    })
+                    .collect()
+            };
+            let (velocity, spin) = (random(3.0), random(3.0));
+            let dt = 0.01;
+            let start = sim.positions.clone();
+            let moved: Vec<Vector3<f64>> = start
+                .iter()
+                .zip(&velocity)
+                .map(|(x, v)| sim.cell.wrap_position(&(x + v * dt)).0)
+                .collect();
+            let geometry = sim.geometries(&start);
+            let contacts_before = sim.pairs.iter().filter(|p| p.contact.is_some()).count();
+            let (mut old, mut new) = (sim.clone(), sim);
+            let g_old = old_update(
+                &mut old,
+                &moved,
+                (&velocity, &spin, &geometry),
+                dt,
+                Saved::Predictor,
+            );
+            let mut g_new = Vec::new();
+            new.update_pairs_into(
+                &moved,
+                Some((&velocity, &spin, &geometry)),
+                dt,
+                Saved::Predictor,
+                &mut g_new,
+            )
+            .unwrap();
+            let same = |a: &Simulation, b: &Simulation, ga: &[Geometry], gb: &[Geometry]| {
+                assert_eq!(
+                    format!("{:?}", a.pairs),
+                    format!("{:?}", b.pairs),
+                    "{list:?}"
+                );
+                assert_eq!(format!("{ga:?}"), format!("{gb:?}"), "{list:?}");
+                assert_eq!(a.max_sliding.to_bits(), b.max_sliding.to_bits());
+            };
+            same(&old, &new, &g_old, &g_new);
+            // The update did what the test needs: pairs left, contacts formed.
+            assert!(new.pairs.len() < geometry.len(), "{list:?}: no pair left");
+            assert!(
+                new.pairs
+                    .iter()
+                    .any(|p| p.contact.is_some() && p.saved == Some(Vector3::zeros())),
+                "{list:?}: no contact formed"
+            );
+            assert!(contacts_before > 0, "{list:?}: no contact to save");
+            // The corrector, back from the moved positions with the predicted geometry.
+            let back: Vec<Vector3<f64>> = moved
+                .iter()
+                .zip(&spin)
+                .map(|(x, v)| new.cell.wrap_position(&(x + v * dt)).0)
+                .collect();
+            let g_old = old_update(
+                &mut old,
+                &back,
+                (&spin, &velocity, &g_old),
+                dt,
+                Saved::Corrector,
+            );
+            let predicted = g_new.clone();
+            new.update_pairs_into(
+                &back,
+                Some((&spin, &velocity, &predicted)),
+                dt,
+                Saved::Corrector,
+                &mut g_new,
+            )
+            .unwrap();
+            same(&old, &new, &g_old, &g_new);
+            assert!(new.pairs.iter().all(|p| p.saved.is_none()));
+        }
+    }
+}
