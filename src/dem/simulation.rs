@@ -759,19 +759,22 @@ impl Simulation {
         let (max_gap, radii) = (self.hydro.max_gap, &self.radii);
         // A pair's cutoff: (2 + ξ_max) ā.
         let cutoff = |i: usize, j: usize| (2.0 + max_gap) * (0.5 * (radii[i] + radii[j]));
-        // Known pairs are skipped before their separation is computed (a pair is added
-        // when it is closer than its cutoff and not known: the order of the two tests does
-        // not change which, and the new pairs are sorted below).
+        // Pairs known before the search are skipped before their separation is computed,
+        // and the pairs added by this search are looked through only for a candidate within
+        // its cutoff (a pair is added when it is closer than its cutoff and not known: the
+        // order of the tests does not change which, and the new pairs are sorted below;
+        // callgrind: 3 % of the search's instructions).
         let (cell, positions) = (&self.cell, &self.positions);
         verlet.for_each_candidate(cell, positions, range, VERLET_SKIN, cutoff, |i, j| {
             let (lo, hi) = (i.min(j), i.max(j));
-            let known = partners[start[lo]..start[lo + 1]].contains(&hi)
-                || pairs[known_before..].iter().any(|p| (p.i, p.j) == (i, j));
-            if known {
+            if partners[start[lo]..start[lo + 1]].contains(&hi) {
                 return;
             }
             let (r, _) = cell.minimum_image(&(positions[j] - positions[i]));
             if r.norm() >= cutoff(i, j) {
+                return;
+            }
+            if pairs[known_before..].iter().any(|p| (p.i, p.j) == (i, j)) {
                 return;
             }
             pairs.push(Pair {
