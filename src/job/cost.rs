@@ -81,24 +81,28 @@ pub struct Calibration {
     pub fit_evaluations_per_parameter: f64,
 }
 
-/// The table (docs/benchmarks.md, "DEM step cost" and "Cost estimate"): the default solver
-/// (block SSOR, ε = 10·δ², issue 14 part 4; 2026-12-22) and Cholesky (2026-12-16), one thread,
-/// CPU ms per step of N = 500, 1000, 2000 at φ = 0.55 in sheared states (3.3, 6.9, 15.2 and
-/// 35.1, 151.3, 781.7; exponents fitted over N, 1.11 and 2.24),
-/// steps per strain 9,300–10,600 at δ = 1e-3 there; at N = 100 from fresh packings, strain
+/// The table (docs/benchmarks.md, "DEM step cost" and "Cost estimate"). The default solver
+/// (block SSOR, ε = 10·δ², issue 14 part 4), re-measured with session 9's build on a quiet
+/// machine (2026-12-22): one thread, CPU ms per step 1.4, 3.2, 7.6 at N = 500, 1000, 2000
+/// in sheared states (`shearlab bench dem`), and 0.27, 0.55, 1.21 at N = 100, 200, 400 as
+/// whole jobs' CPU per step (`shearlab bench cost`), fitted together by 3.3 · (N/1000)^1.11
+/// (every point within 10 %; the bench's sheared states alone would give N^1.22, which
+/// under-estimates the small jobs, whose fixed costs per step the power law must carry).
+/// Cholesky (2026-12-16): 35.1, 151.3, 781.7 ms at N = 500, 1000, 2000, exponent 2.24.
+/// Steps per strain 9,300–10,600 at δ = 1e-3 in those sheared states; at N = 100 from fresh packings, strain
 /// 0.5–1: 2,180 (φ = 0.3), 3,020 (0.45), 4,780 (0.5), 7,180 (0.55), fitted by φ_J = 0.6,
 /// p = 0.6 (within 10 %) and q = 0.26 (6,700 at N = 100 against 10,100 at N ≥ 500); GW 3.38 ms for 37,037 points; fits ≈ 1.7 ms
 /// per evaluation of 2000 values, 15/35/51 evaluations for 1/2/3 parameters; Slurm ≈ 1.5–2.5 s
 /// per task.
 pub const CALIBRATION: Calibration = Calibration {
-    measured: "shearlab bench dem and bench gw, 2026-12-16 and 2026-12-22, 2-core x86-64 VM (docs/benchmarks.md)",
+    measured: "shearlab bench dem, bench cost and bench gw, 2026-12-16 and 2026-12-22 (DEM step: session 9), 2-core x86-64 VM (docs/benchmarks.md)",
     steps_per_strain: 10_100.0,
     phi_j: 0.6,
     phi_exponent: 0.6,
     phi_cap: 0.58,
     n_full: 500.0,
     n_exponent: 0.26,
-    pcg_ms_at_1000: 6.9,
+    pcg_ms_at_1000: 3.3,
     pcg_exponent: 1.11,
     cholesky_ms_at_1000: 151.3,
     cholesky_exponent: 2.24,
