@@ -439,7 +439,7 @@ fn run_fit(
     })
 }
 
-/// The report of a run: its series, their analysis, accuracy and timing.
+/// The report of a run: its series, their analysis (if `needs.summary`), accuracy and timing.
 fn report_of(job: &Job, ran: Ran, timing: Timing, needs: Needs) -> Report {
     let series: Vec<(f64, &[Point])> = ran
         .angles

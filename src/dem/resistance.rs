@@ -196,8 +196,8 @@ pub struct ResistanceMatrix {
 /// Working memory of the assembly, kept between assemblies.
 #[derive(Debug, Clone, Default)]
 struct Scratch {
-    /// Indices of the pairs in lubrication range, their particles (i, j) and their
-    /// compact resistances.
+    /// Indices of the pairs in lubrication range (listed only for the parallel pair pass,
+    /// empty otherwise), their particles (i, j) and their compact resistances.
     kept: Vec<usize>,
     ends: Vec<[usize; 2]>,
     compact: Vec<CompactPair>,
@@ -956,31 +956,7 @@ mod tests {
                     .collect()
             };
             assert_eq!(bits(&forces), bits(&reference));
-            let diagonal_bits: Vec<u64> = m
-                .diagonal
-                .iter()
-                .flat_map(|d| d.iter().map(|c| c.to_bits()).collect::<Vec<_>>())
-                .collect();
-            let rows = m.block_rows();
-            let row_bits: Vec<(usize, [u64; 8])> = rows
-                .entries
-                .iter()
-                .map(|b| {
-                    let c = &b.block;
-                    let v = [
-                        b.normal[0],
-                        b.normal[1],
-                        b.normal[2],
-                        c.squeeze,
-                        c.shear,
-                        c.force_spin,
-                        c.torque_velocity,
-                        c.spin,
-                    ];
-                    (b.col, v.map(f64::to_bits))
-                })
-                .collect();
-            results.push((diagonal_bits, bits(&forces), rows.row_ptr.clone(), row_bits));
+            results.push((matrix_bits(&m), bits(&forces)));
         }
         // The parallel blocks (ONE_CHUNK on two threads) give the serial pass's bits.
         assert_eq!(results[0], results[1]);

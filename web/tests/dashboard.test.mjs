@@ -44,8 +44,9 @@ const RINGS = 40;
 const DEM_SPEC = {
   kind: 'dem', label: 'browser test DEM', phi: 0.45,
   // Long enough to be still running after a reload and a drop with the faster DEM
-  // engine (compact pair blocks: 0.6 strain finished before the drop).
-  protocol: { preshear: { strain: 0.05 }, theta_deg: [0, 90, 180], strain: 2 },
+  // engine (compact pair blocks: 0.6 strain finished before the drop; session 9's faster
+  // step: 2 strain did too).
+  protocol: { preshear: { strain: 0.05 }, theta_deg: [0, 90, 180], strain: 4 },
   dem: { n: 100, seed: 3, output_every_strain: 0.01 },
 };
 

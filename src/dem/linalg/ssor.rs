@@ -146,11 +146,17 @@ fn add_row2(
 
 /// The row sums the kernels use: [`Scalar`] (portable, the reference bits) or, on x86_64
 /// CPUs with AVX2, `Avx2` (the same operations per block in the four lanes of a register).
+///
+/// # Safety
+///
+/// Calling a method requires the CPU features the implementation uses: none for `Scalar`,
+/// AVX2 for `Avx2` (so the generic kernels below are `unsafe fn` too, and only the `avx2`
+/// kernels, reached after the CPU check, instantiate them with `Avx2`).
 trait RowSums {
     /// `sum` + Σ over `entries` of R_kj x_j, the blocks added in order ([`add_row`]).
-    fn add_row(sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6];
+    unsafe fn add_row(sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6];
     /// The same for two vectors at once ([`add_row2`]).
-    fn add_row2(
+    unsafe fn add_row2(
         sx: [f64; 6],
         sy: [f64; 6],
         entries: &[RowBlock],
@@ -164,11 +170,11 @@ struct Scalar;
 
 impl RowSums for Scalar {
     #[inline(always)]
-    fn add_row(sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
+    unsafe fn add_row(sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
         add_row(sum, entries, x)
     }
     #[inline(always)]
-    fn add_row2(
+    unsafe fn add_row2(
         sx: [f64; 6],
         sy: [f64; 6],
         entries: &[RowBlock],
@@ -187,12 +193,12 @@ struct Avx2;
 #[cfg(target_arch = "x86_64")]
 impl RowSums for Avx2 {
     #[inline(always)]
-    fn add_row(sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
-        // SAFETY: only the `avx2` kernels use `Avx2`, and they run on CPUs with AVX2.
+    unsafe fn add_row(sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
+        // SAFETY: the trait's contract: the caller runs on a CPU with AVX2.
         unsafe { lanes::add_row(sum, entries, x) }
     }
     #[inline(always)]
-    fn add_row2(
+    unsafe fn add_row2(
         sx: [f64; 6],
         sy: [f64; 6],
         entries: &[RowBlock],
@@ -475,12 +481,17 @@ fn sweeps(
     beta: f64,
     v: Iterate<'_>,
 ) -> f64 {
-    sweeps_with::<Scalar>(rows, inverse, omega, beta, v)
+    // SAFETY: the portable row sums need no CPU feature.
+    unsafe { sweeps_with::<Scalar>(rows, inverse, omega, beta, v) }
 }
 
 /// [`sweeps`] with the row sums of `K`.
+///
+/// # Safety
+///
+/// The CPU has the features `K` needs ([`RowSums`]).
 #[inline(always)]
-fn sweeps_with<K: RowSums>(
+unsafe fn sweeps_with<K: RowSums>(
     rows: &BlockRows,
     inverse: &[Matrix6<f64>],
     omega: f64,
@@ -491,7 +502,8 @@ fn sweeps_with<K: RowSums>(
     let n = p.len();
     for k in (0..n).rev() {
         p[k] = z[k] + p[k] * beta;
-        let sum = K::add_row([0.0; 6], rows.upper(k), t);
+        // SAFETY: this function's caller guarantees K's CPU features.
+        let sum = unsafe { K::add_row([0.0; 6], rows.upper(k), t) };
         let d_t = p[k] - Vector6::from(sum);
         t[k] = inverse[k] * d_t * omega;
         dq[k] = d_t;
@@ -499,7 +511,8 @@ fn sweeps_with<K: RowSums>(
     let mut pq = 0.0;
     let mut chunk = 0.0;
     for k in 0..n {
-        let sum = K::add_row([0.0; 6], rows.lower(k), s);
+        // SAFETY: as above.
+        let sum = unsafe { K::add_row([0.0; 6], rows.lower(k), s) };
         let d_s = p[k] - Vector6::from(sum);
         s[k] = inverse[k] * d_s * omega + t[k] * (omega - 2.0);
         // D̃ q = D̃ s + D̃ t = d_s + (ω − 2) D̃ t + D̃ t.
@@ -531,13 +544,18 @@ fn start(
     r: &mut [Vector6<f64>],
     z: &mut [Vector6<f64>],
 ) -> f64 {
-    start_with::<Scalar>(rows, diagonal, inverse, omega, f, u, r, z)
+    // SAFETY: the portable row sums need no CPU feature.
+    unsafe { start_with::<Scalar>(rows, diagonal, inverse, omega, f, u, r, z) }
 }
 
 /// [`start`] with the row sums of `K`.
+///
+/// # Safety
+///
+/// The CPU has the features `K` needs ([`RowSums`]).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn start_with<K: RowSums>(
+unsafe fn start_with<K: RowSums>(
     rows: &BlockRows,
     diagonal: &[Matrix6<f64>],
     inverse: &[Matrix6<f64>],
@@ -550,8 +568,11 @@ fn start_with<K: RowSums>(
     let mut ww = 0.0;
     let mut chunk = 0.0;
     for k in 0..f.len() {
-        let (au, ar) = K::add_row2((diagonal[k] * u[k]).into(), [0.0; 6], rows.lower(k), u, r);
-        let au = K::add_row(au, rows.upper(k), u);
+        // SAFETY: this function's caller guarantees K's CPU features.
+        let (au, ar) =
+            unsafe { K::add_row2((diagonal[k] * u[k]).into(), [0.0; 6], rows.lower(k), u, r) };
+        // SAFETY: as above.
+        let au = unsafe { K::add_row(au, rows.upper(k), u) };
         let w = f[k] - Vector6::from(au);
         let d_r = w - Vector6::from(ar);
         r[k] = inverse[k] * d_r * omega;
@@ -588,19 +609,25 @@ fn update(alpha: f64, w: &mut SsorWorkspace, u: &mut [Vector6<f64>]) -> f64 {
 /// ‖(D̃ + L) r̂‖² = ‖z + L r̂‖², the original residual f − A u of the current iterate.
 #[inline(always)]
 fn residual_norm2(rows: &BlockRows, r: &[Vector6<f64>], z: &[Vector6<f64>]) -> f64 {
-    residual_norm2_with::<Scalar>(rows, r, z)
+    // SAFETY: the portable row sums need no CPU feature.
+    unsafe { residual_norm2_with::<Scalar>(rows, r, z) }
 }
 
 /// [`residual_norm2`] with the row sums of `K`.
+///
+/// # Safety
+///
+/// The CPU has the features `K` needs ([`RowSums`]).
 #[inline(always)]
-fn residual_norm2_with<K: RowSums>(
+unsafe fn residual_norm2_with<K: RowSums>(
     rows: &BlockRows,
     r: &[Vector6<f64>],
     z: &[Vector6<f64>],
 ) -> f64 {
     let mut rr = 0.0;
     for (k, zk) in z.iter().enumerate() {
-        let res = Vector6::from(K::add_row((*zk).into(), rows.lower(k), r));
+        // SAFETY: this function's caller guarantees K's CPU features.
+        let res = Vector6::from(unsafe { K::add_row((*zk).into(), rows.lower(k), r) });
         rr += res.dot(&res);
     }
     rr
@@ -621,7 +648,8 @@ mod avx2 {
         beta: f64,
         v: Iterate<'_>,
     ) -> f64 {
-        super::sweeps_with::<Avx2>(rows, inverse, omega, beta, v)
+        // SAFETY: this kernel runs only on CPUs with AVX2 (its caller checked).
+        unsafe { super::sweeps_with::<Avx2>(rows, inverse, omega, beta, v) }
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -636,7 +664,8 @@ mod avx2 {
         r: &mut [Vector6<f64>],
         z: &mut [Vector6<f64>],
     ) -> f64 {
-        super::start_with::<Avx2>(rows, diagonal, inverse, omega, f, u, r, z)
+        // SAFETY: this kernel runs only on CPUs with AVX2 (its caller checked).
+        unsafe { super::start_with::<Avx2>(rows, diagonal, inverse, omega, f, u, r, z) }
     }
 
     #[target_feature(enable = "avx2")]
@@ -650,7 +679,8 @@ mod avx2 {
         r: &[Vector6<f64>],
         z: &[Vector6<f64>],
     ) -> f64 {
-        super::residual_norm2_with::<Avx2>(rows, r, z)
+        // SAFETY: this kernel runs only on CPUs with AVX2 (its caller checked).
+        unsafe { super::residual_norm2_with::<Avx2>(rows, r, z) }
     }
 }
 
