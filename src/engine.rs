@@ -250,6 +250,125 @@ pub fn run_needing(
     Ok(report_of(job, ran, timing, needs))
 }
 
+/// A model job for a consumer that needs each angle once, in the job's order, in its own
+/// form (`shearlab run` writing CSV), with the memory of a few angles whatever the job's
+/// size: `finish` turns each angle's series into a `T` on the thread that solved it (its
+/// points are not numbered: `seq` is 0, a stream has no store to order), and
+/// `take` gets the `T`s on this thread in the order of the job's angles, each as soon as it
+/// and those before it are done ([`model::solve_streaming`]). An angle derived by the mirror
+/// rule is finished from its source's points, on the source's thread.
+///
+/// The series are those of [`run`] bit for bit, but not kept: the report holds every
+/// angle's θ and jam with no points, and no summary. A failure comes after the angles before
+/// the failing one were taken. `None` for any other kind than a model job (run those with
+/// [`run_needing`]).
+pub fn stream_model<T: Send>(
+    job: &Job,
+    finish: &(dyn Fn(&AngleSeries) -> T + Sync),
+    take: &mut dyn FnMut(T) -> ControlFlow<()>,
+) -> Option<Result<Report, EngineError>> {
+    let Plan::Gw(plan) = job.plan() else {
+        return None;
+    };
+    let wall = Instant::now();
+    let cpu = cpu_time::ProcessTime::try_now().ok();
+    let computed: Vec<usize> = (0..plan.theta_deg.len())
+        .filter(|&i| plan.mirror_of[i].is_none())
+        .collect();
+    let solved = crate::job::GwPlan {
+        theta_deg: computed.iter().map(|&i| plan.theta_deg[i]).collect(),
+        mirror_of: vec![None; computed.len()],
+        ..plan.clone()
+    };
+    // On the solving thread: the angle, then every angle derived from it, each finished
+    // and labelled with its index in the job, its jam and its number of points (the points
+    // themselves are dropped there, so their memory is reused by that thread's next angle).
+    let finish_solved = |k: usize, run: model::AngleRun| -> Vec<(usize, Option<Jam>, usize, T)> {
+        let index = computed[k];
+        let mut finished = Vec::with_capacity(1);
+        let mut own = AngleSeries {
+            theta_deg: run.theta_deg,
+            jam: run.jam,
+            points: run.points,
+        };
+        for (i, source) in plan.mirror_of.iter().enumerate() {
+            if *source == Some(index) {
+                let mirrored = AngleSeries {
+                    theta_deg: plan.theta_deg[i],
+                    jam: own.jam,
+                    points: own
+                        .points
+                        .iter()
+                        .map(crate::job::reuse::mirror_point)
+                        .collect(),
+                };
+                finished.push((i, mirrored.jam, mirrored.points.len(), finish(&mirrored)));
+            }
+        }
+        let t = finish(&own);
+        finished.push((index, own.jam, own.points.len(), t));
+        own.points = Vec::new();
+        finished
+    };
+    // On this thread: each angle's `T` waits for its turn in the job's order (a derived
+    // angle may come before its source in the list).
+    let mut waiting: Vec<Option<T>> = (0..plan.theta_deg.len()).map(|_| None).collect();
+    let mut angles: Vec<AngleSeries> = plan
+        .theta_deg
+        .iter()
+        .map(|&theta_deg| AngleSeries {
+            theta_deg,
+            jam: None,
+            points: Vec::new(),
+        })
+        .collect();
+    let mut taken = 0usize;
+    let mut points = 0usize;
+    let mut take_stopped = false;
+    let outcome = model::solve_streaming(&solved, &finish_solved, &mut |finished| {
+        for (i, jam, count, t) in finished {
+            angles[i].jam = jam;
+            points += count;
+            waiting[i] = Some(t);
+        }
+        while let Some(t) = waiting.get_mut(taken).and_then(Option::take) {
+            taken += 1;
+            if take(t).is_break() {
+                take_stopped = true;
+                return ControlFlow::Break(());
+            }
+        }
+        ControlFlow::Continue(())
+    });
+    let outcome = match outcome {
+        Ok(outcome) => outcome,
+        Err(e) => return Some(Err(e.into())),
+    };
+    let mut accuracy = outcome.accuracy;
+    accuracy.reused = Some(crate::job::reuse::Reused::of_mirror(
+        &plan.theta_deg,
+        &plan.mirror_of,
+        plan.mirror,
+        1,
+    ));
+    let timing = Timing {
+        wall_s: wall.elapsed().as_secs_f64(),
+        cpu_s: cpu
+            .and_then(|c| c.try_elapsed().ok())
+            .map_or(0.0, |d| d.as_secs_f64()),
+        points,
+    };
+    let ran = Ran {
+        angles,
+        eta12_ss: outcome.eta12_ss,
+        eta12_ss_parts: None,
+        accuracy: Accuracy::Gw(accuracy),
+        stopped: outcome.stopped || take_stopped,
+        replicas: None,
+    };
+    Some(Ok(report_of(job, ran, timing, Needs::SERIES)))
+}
+
 /// What an engine produced: the series of each angle and the run's own results.
 struct Ran {
     angles: Vec<AngleSeries>,

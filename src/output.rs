@@ -430,6 +430,56 @@ pub fn write_csv(report: &Report, w: &mut dyn Write) -> io::Result<()> {
     }
 }
 
+/// What can end a streamed CSV ([`stream_csv`]): the engine's failure or the writer's.
+#[derive(Debug, thiserror::Error)]
+pub enum StreamError {
+    #[error(transparent)]
+    Engine(#[from] crate::engine::EngineError),
+    #[error("cannot write output: {0}")]
+    Write(#[from] io::Error),
+}
+
+/// A model job's CSV written while it runs ([`crate::engine::stream_model`]): header, then
+/// each angle's rows, formatted on the thread that solved the angle into a buffer from a
+/// shared pool and written by this thread in the job's order, the buffer then given back.
+/// So the job holds the text and series of a few angles, not the whole 10 MB, and its pages
+/// are reused from angle to angle. The bytes are [`write_csv`]'s of the same job's report
+/// (tested). `None` (nothing written) for a job that is not a model job.
+///
+/// On a failure the rows of the angles before the failing one have been written; a caller
+/// writing to a file writes beside it and renames only a complete CSV (`shearlab run -o`).
+pub fn stream_csv(job: &crate::job::Job, w: &mut dyn Write) -> Option<Result<Report, StreamError>> {
+    if job.kind != crate::job::Kind::Gw {
+        return None;
+    }
+    let pool: std::sync::Mutex<Vec<CsvBlock>> = std::sync::Mutex::new(Vec::new());
+    let reuse = || pool.lock().ok().and_then(|mut free| free.pop());
+    let finish = |angle: &crate::engine::AngleSeries| {
+        let mut block = reuse().unwrap_or_else(|| CsvBlock::with_rows(angle.points.len()));
+        block.clear();
+        CsvRows::new().push_all(&angle.points, &mut block);
+        block
+    };
+    if let Err(e) = w.write_all(format!("{}\n", csv_header()).as_bytes()) {
+        return Some(Err(e.into()));
+    }
+    let mut failed = None;
+    let report = crate::engine::stream_model(job, &finish, &mut |block: CsvBlock| {
+        if let Err(e) = w.write_all(block.as_bytes()) {
+            failed = Some(e);
+            return std::ops::ControlFlow::Break(());
+        }
+        if let Ok(mut free) = pool.lock() {
+            free.push(block);
+        }
+        std::ops::ControlFlow::Continue(())
+    })?;
+    Some(match (failed, report) {
+        (Some(e), _) => Err(e.into()),
+        (None, report) => report.map_err(Into::into),
+    })
+}
+
 /// Most threads [`write_csv`] formats on: beyond a few, the writes to the file are the limit.
 const MAX_FORMATTERS: usize = 4;
 

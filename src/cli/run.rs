@@ -70,6 +70,10 @@ pub fn run(
         },
         None => Default::default(),
     };
+    // A model job's CSV is written while its angles are solved (output::stream_csv).
+    if matches!(format, Format::Csv) && spec.kind == shearlab::job::Kind::Gw {
+        return run_streamed(&spec, out);
+    }
     let mut progress = ProgressBar::new(style, checkpoint_dir);
     // A CSV shows the series only: its features are not computed (engine::Needs).
     let needs = match format {
@@ -92,6 +96,54 @@ pub fn run(
         eprintln!("error: cannot write output: {e}");
         return ExitCode::from(EXIT_FAILURE);
     }
+    exit_status(&report)
+}
+
+/// A model job's CSV streamed to `out` (or stdout) as its angles are solved: into a file
+/// beside the target, renamed only when complete.
+fn run_streamed(spec: &shearlab::job::Job, out: Option<&Path>) -> ExitCode {
+    let stream = |w: &mut dyn Write| {
+        output::stream_csv(spec, w)
+            .unwrap_or_else(|| Err(io::Error::other("only a model job's CSV is streamed").into()))
+    };
+    let result = match out {
+        None => {
+            let stdout = io::stdout();
+            let mut w = BufWriter::new(stdout.lock());
+            stream(&mut w).and_then(|report| {
+                w.flush()?;
+                Ok(report)
+            })
+        }
+        Some(path) => {
+            let tmp = path.with_extension("partial");
+            let result = (|| {
+                let mut w = BufWriter::new(fs::File::create(&tmp)?);
+                let report = stream(&mut w)?;
+                w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+                fs::rename(&tmp, path)?;
+                Ok(report)
+            })();
+            if result.is_err() {
+                let _ = fs::remove_file(&tmp);
+            }
+            result
+        }
+    };
+    match result {
+        Ok(report) => exit_status(&report),
+        Err(output::StreamError::Write(e)) if e.kind() == io::ErrorKind::BrokenPipe => {
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILURE)
+        }
+    }
+}
+
+/// The jams on stderr, and the exit status they give.
+fn exit_status(report: &Report) -> ExitCode {
     let mut jammed = false;
     for (theta, jam) in report.jammed() {
         jammed = true;

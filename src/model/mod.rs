@@ -2,17 +2,19 @@
 //!
 //! Pure and synchronous: [`gw`] holds the equations, [`exact`] their exact solution for a
 //! constant velocity gradient, [`adaptive`] a general explicit integrator, and [`solve`]
-//! runs a shear-rotation job with either.
+//! runs a shear-rotation job with either ([`pipeline`]: its angles solved in parallel and
+//! handed over in order, for a job streamed to a writer).
 
 pub mod adaptive;
 pub mod exact;
 pub mod gw;
+pub mod pipeline;
 pub mod solve;
 pub mod spectral;
 pub mod tensor;
 
 pub use gw::{GwModel, Viscosities};
-pub use solve::{AngleRun, GwOutcome, Jam, JamPhase, solve};
+pub use solve::{AngleRun, GwOutcome, Jam, JamPhase, solve, solve_streaming};
 
 /// What can go wrong inside the model.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

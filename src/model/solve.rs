@@ -78,69 +78,197 @@ pub fn solve(
     plan: &GwPlan,
     on_angle: &mut dyn FnMut(AngleRun) -> ControlFlow<()>,
 ) -> Result<GwOutcome, ModelError> {
-    let model = GwModel::new(plan.phi, plan.params)?;
-    let shear = StrainRate::simple_shear();
-    let propagator = Propagator::new(&model, &shear)?;
-    let preshear = match preshear_fabric(plan, &model, &shear, &propagator)? {
-        Ok(a) => a,
-        Err(at) => return Ok(jammed_in_preshear(plan, &model, at, on_angle)),
+    let job = match Prepared::of(plan)? {
+        Ok(job) => job,
+        Err(jammed) => return Ok(jammed.hand_over(plan, &mut |run| on_angle(run))),
     };
-    let preshear_fabric = vec6_to_sym(&preshear);
-    let eta12_ss = model
-        .viscosities(&preshear_fabric, &shear)
-        .ok_or_else(|| ModelError::Inadmissible("the preshear state is jammed".into()))?
-        .eta12;
-    let rotated = rotated_starts(&plan.theta_deg, &preshear_fabric);
-    // Each start is solved in its canonical mirror image (see `canonical`): the mirror
-    // symmetry then holds bit for bit, η32(−θ) = −η32(θ), whichever angles a job lists.
-    let (starts, flipped): (Vec<Vector6<f64>>, Vec<bool>) = rotated.iter().map(canonical).unzip();
-    let mut on_angle = |mut run: AngleRun| {
-        if flipped[plan
+    let mut accuracy = job.accuracy();
+    let mut on_angle = |run: AngleRun| on_angle(job.unflipped(run));
+    let stopped = match plan.params.method {
+        GwMethod::Exact => {
+            let outputs = plan.output_strains.as_slice();
+            accuracy.error_estimate = job.exact_error_estimate(outputs);
+            let runs = exact_series(&job, outputs)?;
+            runs.into_iter().any(|run| on_angle(run).is_break())
+        }
+        GwMethod::Adaptive => adaptive_angles(plan, &job, &mut accuracy, &mut on_angle)?,
+    };
+    Ok(job.outcome(accuracy, stopped))
+}
+
+/// Angles held at once per thread by [`solve_streaming`] beyond the one being handed over.
+const STREAM_AHEAD_PER_THREAD: usize = 2;
+
+/// [`solve`] for a consumer that needs each angle once, in order, and in its own form (a
+/// writer's text): `finish` turns each angle's series (with its index in `plan.theta_deg`)
+/// into a `T` on the thread that solved it, and `on_angle` takes the `T`s on this thread in the order of `plan.theta_deg`, each
+/// as soon as it and every angle before it are done. With the exact method the angles are
+/// solved on the rayon pool and this thread ([`super::pipeline`]), at most
+/// [`STREAM_AHEAD_PER_THREAD`] per thread ahead of the hand-over, so a job of any size holds
+/// the series of a few angles, not all of them; the adaptive method solves them here, one by
+/// one.
+///
+/// The series are [`solve`]'s bit for bit. A failure differs: the first angle in order with
+/// a non-finite value ends the run with its error, after the angles before it were handed
+/// over ([`solve`] solves every angle first and reports the smallest strain's).
+pub fn solve_streaming<T: Send>(
+    plan: &GwPlan,
+    finish: &(dyn Fn(usize, AngleRun) -> T + Sync),
+    on_angle: &mut dyn FnMut(T) -> ControlFlow<()>,
+) -> Result<GwOutcome, ModelError> {
+    // The angles come in order in the serial paths: their index is a count.
+    let mut index = 0;
+    let mut finish_next = |run: AngleRun| {
+        index += 1;
+        finish(index - 1, run)
+    };
+    let job = match Prepared::of(plan)? {
+        Ok(job) => job,
+        Err(jammed) => {
+            return Ok(jammed.hand_over(plan, &mut |run| on_angle(finish_next(run))));
+        }
+    };
+    let mut accuracy = job.accuracy();
+    let stopped = match plan.params.method {
+        GwMethod::Exact => {
+            let outputs = plan.output_strains.as_slice();
+            accuracy.error_estimate = job.exact_error_estimate(outputs);
+            let factors = job.factors(outputs);
+            let work = |i: usize| -> Result<T, ModelError> {
+                let run = exact_angle(&job, &factors, outputs, i).map_err(|(_, e)| e)?;
+                Ok(finish(i, job.unflipped(run)))
+            };
+            let ahead = STREAM_AHEAD_PER_THREAD * rayon::current_num_threads();
+            let mut failed = None;
+            let stopped =
+                super::pipeline::in_order(plan.theta_deg.len(), ahead, &work, &mut |_, result| {
+                    match result {
+                        Ok(t) => on_angle(t),
+                        Err(e) => {
+                            failed = Some(e);
+                            ControlFlow::Break(())
+                        }
+                    }
+                });
+            if let Some(e) = failed {
+                return Err(e);
+            }
+            stopped
+        }
+        GwMethod::Adaptive => adaptive_angles(plan, &job, &mut accuracy, &mut |run: AngleRun| {
+            on_angle(finish_next(job.unflipped(run)))
+        })?,
+    };
+    Ok(job.outcome(accuracy, stopped))
+}
+
+/// What every angle of a job shares once the preshear is known: the model, the flow, the
+/// propagator, each angle's start in its canonical mirror image and whether it was flipped.
+struct Prepared {
+    model: GwModel,
+    shear: StrainRate,
+    propagator: Propagator,
+    plan_method: GwMethod,
+    tolerance: f64,
+    theta_deg: Vec<f64>,
+    preshear_fabric: Matrix3<f64>,
+    eta12_ss: f64,
+    starts: Vec<Vector6<f64>>,
+    flipped: Vec<bool>,
+}
+
+/// The preshear jammed at `strain`: every angle is empty.
+struct JammedPreshear {
+    model: GwModel,
+    strain: f64,
+}
+
+impl JammedPreshear {
+    fn hand_over(
+        self,
+        plan: &GwPlan,
+        on_angle: &mut dyn FnMut(AngleRun) -> ControlFlow<()>,
+    ) -> GwOutcome {
+        jammed_in_preshear(plan, &self.model, self.strain, on_angle)
+    }
+}
+
+impl Prepared {
+    fn of(plan: &GwPlan) -> Result<Result<Prepared, JammedPreshear>, ModelError> {
+        let model = GwModel::new(plan.phi, plan.params)?;
+        let shear = StrainRate::simple_shear();
+        let propagator = Propagator::new(&model, &shear)?;
+        let preshear = match preshear_fabric(plan, &model, &shear, &propagator)? {
+            Ok(a) => a,
+            Err(strain) => return Ok(Err(JammedPreshear { model, strain })),
+        };
+        let preshear_fabric = vec6_to_sym(&preshear);
+        let eta12_ss = model
+            .viscosities(&preshear_fabric, &shear)
+            .ok_or_else(|| ModelError::Inadmissible("the preshear state is jammed".into()))?
+            .eta12;
+        let rotated = rotated_starts(&plan.theta_deg, &preshear_fabric);
+        // Each start is solved in its canonical mirror image (see `canonical`): the mirror
+        // symmetry then holds bit for bit, η32(−θ) = −η32(θ), whichever angles a job lists.
+        let (starts, flipped) = rotated.iter().map(canonical).unzip();
+        Ok(Ok(Prepared {
+            model,
+            shear,
+            propagator,
+            plan_method: plan.params.method,
+            tolerance: plan.tolerance,
+            theta_deg: plan.theta_deg.clone(),
+            preshear_fabric,
+            eta12_ss,
+            starts,
+            flipped,
+        }))
+    }
+
+    /// The run as asked: a start solved in its mirror image is mirrored back.
+    fn unflipped(&self, mut run: AngleRun) -> AngleRun {
+        let index = self
             .theta_deg
             .iter()
             .position(|&t| t == run.theta_deg)
-            .unwrap_or(0)]
-        {
+            .unwrap_or(0);
+        if self.flipped[index] {
             for p in &mut run.points {
                 *p = unmirror(p);
             }
         }
-        on_angle(run)
-    };
-    let on_angle: &mut dyn FnMut(AngleRun) -> ControlFlow<()> = &mut on_angle;
-    let mut accuracy = Accuracy {
-        method: plan.params.method,
-        tolerance: plan.tolerance,
-        error_estimate: 0.0,
-        jam_strain_rtol: JAM_STRAIN_RTOL,
-        adaptive_steps: None,
-        adaptive_rejected: None,
-        reused: None,
-    };
-    let stopped = match plan.params.method {
-        GwMethod::Exact => {
-            let outputs = plan.output_strains.as_slice();
-            accuracy.error_estimate = exact_error_estimate(&propagator, &starts, outputs, &model);
-            let runs = exact_series(
-                &model,
-                &shear,
-                &propagator,
-                &plan.theta_deg,
-                &starts,
-                outputs,
-            )?;
-            runs.into_iter().any(|run| on_angle(run).is_break())
+        run
+    }
+
+    fn accuracy(&self) -> Accuracy {
+        Accuracy {
+            method: self.plan_method,
+            tolerance: self.tolerance,
+            error_estimate: 0.0,
+            jam_strain_rtol: JAM_STRAIN_RTOL,
+            adaptive_steps: None,
+            adaptive_rejected: None,
+            reused: None,
         }
-        GwMethod::Adaptive => {
-            adaptive_angles(plan, &model, &shear, &starts, &mut accuracy, on_angle)?
+    }
+
+    /// One strain factor per output strain, shared by every angle.
+    fn factors(&self, outputs: &[f64]) -> Vec<StrainFactor> {
+        outputs.iter().map(|&s| self.propagator.factor(s)).collect()
+    }
+
+    fn exact_error_estimate(&self, outputs: &[f64]) -> f64 {
+        exact_error_estimate(&self.propagator, &self.starts, outputs, &self.model)
+    }
+
+    fn outcome(&self, accuracy: Accuracy, stopped: bool) -> GwOutcome {
+        GwOutcome {
+            eta12_ss: Some(self.eta12_ss),
+            preshear_fabric: self.preshear_fabric,
+            accuracy,
+            stopped,
         }
-    };
-    Ok(GwOutcome {
-        eta12_ss: Some(eta12_ss),
-        preshear_fabric,
-        accuracy,
-        stopped,
-    })
+    }
 }
 
 /// The fabric after the preshear from rest along e1 (the steady state for a steady
@@ -219,12 +347,11 @@ fn rotated_starts(thetas: &[f64], preshear_fabric: &Matrix3<f64>) -> Vec<Vector6
 /// into `accuracy`. True if `on_angle` asked to stop.
 fn adaptive_angles(
     plan: &GwPlan,
-    model: &GwModel,
-    shear: &StrainRate,
-    starts: &[Vector6<f64>],
+    job: &Prepared,
     accuracy: &mut Accuracy,
     on_angle: &mut dyn FnMut(AngleRun) -> ControlFlow<()>,
 ) -> Result<bool, ModelError> {
+    let (model, shear, starts) = (&job.model, &job.shear, job.starts.as_slice());
     let outputs = plan.output_strains.as_slice();
     let flow = ConstantFlow(shear.clone());
     let mut totals = Stats::default();
@@ -308,47 +435,13 @@ fn push_point(
 /// (rayon): an angle's points are the same operations whatever the thread, so the bits do not
 /// depend on the pool. A non-finite value is reported as the serial strain-by-strain sweep
 /// met it first: at the smallest strain, then the first angle.
-fn exact_series(
-    model: &GwModel,
-    shear: &StrainRate,
-    propagator: &Propagator,
-    thetas: &[f64],
-    starts: &[Vector6<f64>],
-    outputs: &[f64],
-) -> Result<Vec<AngleRun>, ModelError> {
+fn exact_series(job: &Prepared, outputs: &[f64]) -> Result<Vec<AngleRun>, ModelError> {
     use rayon::prelude::*;
-    let end = outputs.last().copied().unwrap_or(0.0);
-    let factors: Vec<StrainFactor> = outputs.iter().map(|&s| propagator.factor(s)).collect();
-    let angle = |(&theta_deg, a0): (&f64, &Vector6<f64>)| -> Result<AngleRun, (usize, ModelError)> {
-        let mut run = AngleRun {
-            theta_deg,
-            points: Vec::with_capacity(outputs.len()),
-            jam: propagator
-                .first_jam(a0, end, model.xi_jam)
-                .map(|strain| Jam {
-                    strain,
-                    phase: JamPhase::Rotation,
-                }),
-        };
-        let start = propagator.prepare(a0);
-        for (k, (&strain, factor)) in outputs.iter().zip(&factors).enumerate() {
-            if run.jam.is_some_and(|jam| strain >= jam.strain) {
-                break;
-            }
-            let a = vec6_to_sym(&propagator.evaluate(factor, &start));
-            match push_point(model, shear, &mut run, strain, &a) {
-                Ok(true) => {}
-                Ok(false) => break,
-                Err(e) => return Err((k, e)),
-            }
-        }
-        Ok(run)
-    };
-    let results: Vec<Result<AngleRun, (usize, ModelError)>> = thetas
-        .par_iter()
-        .zip(starts)
+    let factors = job.factors(outputs);
+    let results: Vec<Result<AngleRun, (usize, ModelError)>> = (0..job.theta_deg.len())
+        .into_par_iter()
         .with_max_len(1)
-        .map(angle)
+        .map(|i| exact_angle(job, &factors, outputs, i))
         .collect();
     let mut runs = Vec::with_capacity(results.len());
     let mut first_error: Option<(usize, ModelError)> = None;
@@ -366,6 +459,41 @@ fn exact_series(
         Some((_, e)) => Err(e),
         None => Ok(runs),
     }
+}
+
+/// The series of angle `i` with the exact propagator (in its canonical image), up to its
+/// jam if it has one; a non-finite value is the error with the index of its output strain.
+fn exact_angle(
+    job: &Prepared,
+    factors: &[StrainFactor],
+    outputs: &[f64],
+    i: usize,
+) -> Result<AngleRun, (usize, ModelError)> {
+    let (model, propagator, a0) = (&job.model, &job.propagator, &job.starts[i]);
+    let end = outputs.last().copied().unwrap_or(0.0);
+    let mut run = AngleRun {
+        theta_deg: job.theta_deg[i],
+        points: Vec::with_capacity(outputs.len()),
+        jam: propagator
+            .first_jam(a0, end, model.xi_jam)
+            .map(|strain| Jam {
+                strain,
+                phase: JamPhase::Rotation,
+            }),
+    };
+    let start = propagator.prepare(a0);
+    for (k, (&strain, factor)) in outputs.iter().zip(factors).enumerate() {
+        if run.jam.is_some_and(|jam| strain >= jam.strain) {
+            break;
+        }
+        let a = vec6_to_sym(&propagator.evaluate(factor, &start));
+        match push_point(model, &job.shear, &mut run, strain, &a) {
+            Ok(true) => {}
+            Ok(false) => break,
+            Err(e) => return Err((k, e)),
+        }
+    }
+    Ok(run)
 }
 
 /// Rounding consistency of the evaluation over the job, worst angle, relative to φ, at the
