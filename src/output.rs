@@ -67,7 +67,13 @@ fn spell(x: f64, digits: &mut zmij::Buffer, into: &mut [u8; TEXT]) -> usize {
 /// only saves time, and only in columns that hold such values: θ, the strain).
 #[inline(always)]
 fn spell_digits(x: f64, digits: &mut zmij::Buffer, into: &mut [u8; TEXT]) -> usize {
-    let s = digits.format_finite(x).as_bytes();
+    place_digits(digits.format_finite(x), x, into)
+}
+
+/// Żmij's text `s` of the finite `x` at the start of `into`, in Ryū's spelling; its length.
+#[inline(always)]
+fn place_digits(s: &str, x: f64, into: &mut [u8; TEXT]) -> usize {
+    let s = s.as_bytes();
     let mut len = s.len();
     copy_short(s, into);
     // Żmij spells positive exponents `1e+20` where Ryū, and so every file shearlab has
@@ -280,8 +286,15 @@ struct LastValue {
 /// their last bits in a few per cent of rows, too rarely to pay for keeping their text.
 pub struct CsvRows {
     digits: zmij::Buffer,
+    /// One buffer per number of [`ROW_NUMBERS`], so that a row's numbers are all spelled
+    /// before the first is copied (see [`CsvRows::push`]).
+    row_digits: [zmij::Buffer; ROW_NUMBERS],
     theta: LastValue,
 }
+
+/// The numbers every row of a model or a simulation has: η12, η32, their four parts, ξ and
+/// the six fabric components.
+const ROW_NUMBERS: usize = 13;
 
 impl Default for CsvRows {
     fn default() -> Self {
@@ -294,6 +307,7 @@ impl Default for CsvRows {
         zero.text[..3].copy_from_slice(b"0.0");
         Self {
             digits: zmij::Buffer::new(),
+            row_digits: std::array::from_fn(|_| zmij::Buffer::new()),
             theta: zero,
         }
     }
@@ -335,6 +349,19 @@ impl RowCursor<'_> {
         field.try_into().expect("TEXT bytes")
     }
 
+    /// `,` and the text `s` of `x` (Żmij's, or `nan`).
+    #[inline(always)]
+    fn spelled(&mut self, s: &str, x: f64) {
+        let field = self.comma_and_field();
+        let len = if x.is_finite() {
+            place_digits(s, x, field)
+        } else {
+            field[..3].copy_from_slice(b"nan");
+            3
+        };
+        self.at += 1 + len;
+    }
+
     /// `,x` or `,` for a value the source does not have.
     #[inline(always)]
     fn optional(&mut self, x: Option<f64>, digits: &mut zmij::Buffer) {
@@ -372,23 +399,38 @@ impl CsvRows {
         };
         let digits = &mut self.digits;
         row.strain(p.strain, digits);
-        row.number(p.eta12, digits);
-        row.number(p.eta32, digits);
-        // A rheometer has only the totals: the parts, ξ and the fabric are empty fields.
         if p.only_totals {
+            // A rheometer has only the totals: the parts, ξ and the fabric are empty fields.
+            row.number(p.eta12, digits);
+            row.number(p.eta32, digits);
             row.empty(5);
-        } else {
-            for x in [p.eta12_h, p.eta12_c, p.eta32_h, p.eta32_c, p.xi] {
-                row.number(x, digits);
-            }
-        }
-        row.optional(p.eta12_err, digits);
-        row.optional(p.eta32_err, digits);
-        if p.only_totals {
+            row.optional(p.eta12_err, digits);
+            row.optional(p.eta32_err, digits);
             row.empty(6);
         } else {
-            for x in p.fabric {
-                row.number(x, digits);
+            // Every number is spelled into its own buffer before any is copied into the
+            // row: a text read right after Żmij wrote it waits for Żmij's stores to reach
+            // the cache (the copy's wide loads span several narrower stores, which the CPU
+            // cannot forward), and twelve numbers later they are there. Measured: the rows'
+            // own time halves (docs/benchmarks.md).
+            let f = &p.fabric;
+            let values: [f64; ROW_NUMBERS] = [
+                p.eta12, p.eta32, p.eta12_h, p.eta12_c, p.eta32_h, p.eta32_c, p.xi, f[0], f[1],
+                f[2], f[3], f[4], f[5],
+            ];
+            let mut texts: [&str; ROW_NUMBERS] = [""; ROW_NUMBERS];
+            for ((text, buffer), &x) in texts.iter_mut().zip(&mut self.row_digits).zip(&values) {
+                if x.is_finite() {
+                    *text = buffer.format_finite(x);
+                }
+            }
+            for k in 0..7 {
+                row.spelled(texts[k], values[k]);
+            }
+            row.optional(p.eta12_err, digits);
+            row.optional(p.eta32_err, digits);
+            for k in 7..ROW_NUMBERS {
+                row.spelled(texts[k], values[k]);
             }
         }
         let at = row.at;
