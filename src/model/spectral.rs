@@ -20,7 +20,10 @@ const MAX_CONDITION: f64 = 1e3;
 #[derive(Debug, Clone)]
 pub struct Spectral {
     values: CVector6,
-    vectors: CMatrix6,
+    /// The real and imaginary parts of V, column k at `[k]`: contiguous rows for
+    /// [`Spectral::evaluate`], which the compiler then does two rows at a time.
+    vectors_re: [[f64; 6]; 6],
+    vectors_im: [[f64; 6]; 6],
     inverse: CMatrix6,
     /// ‖V‖·‖V⁻¹‖: rounding errors of an evaluation are this many ulps of the state.
     pub condition: f64,
@@ -69,9 +72,13 @@ impl Spectral {
         if residual > 1e-12 * scale * condition {
             return None;
         }
+        let part = |f: fn(&C) -> f64| -> [[f64; 6]; 6] {
+            std::array::from_fn(|k| std::array::from_fn(|i| f(&vectors[(i, k)])))
+        };
         Some(Spectral {
             values,
-            vectors,
+            vectors_re: part(|z| z.re),
+            vectors_im: part(|z| z.im),
             inverse,
             condition,
         })
@@ -90,14 +97,14 @@ impl Spectral {
     /// exp(Mγ) d = Re V (e^{Λγ} ⊙ V⁻¹ d), from the coefficients and exponentials above.
     /// Written out: this is the inner loop of every exact series.
     pub fn evaluate(&self, coefficients: &CVector6, exponentials: &CVector6) -> Vector6<f64> {
-        let mut out = Vector6::zeros();
+        let mut out = [0.0; 6];
         for k in 0..6 {
             let w = coefficients[k] * exponentials[k];
+            let (re, im) = (&self.vectors_re[k], &self.vectors_im[k]);
             for i in 0..6 {
-                let v = self.vectors[(i, k)];
-                out[i] += v.re * w.re - v.im * w.im;
+                out[i] += re[i] * w.re - im[i] * w.im;
             }
         }
-        out
+        Vector6::from(out)
     }
 }
