@@ -1,6 +1,8 @@
 //! Runs a validated job with the physics its kind selects, numbers its points, hands them to a
 //! [`Sink`] in batches as they are produced, and reports the analysis, timing and accuracy.
-//! The service and the CLI both call [`run`]; the engines never know who listens.
+//! The service and the CLI both call [`run`]; the engines never know who listens. A model
+//! job whose consumer needs each angle once, in order (the CLI's CSV), can instead be
+//! streamed with [`stream_model`], which keeps no series.
 
 use std::collections::HashMap;
 use std::ops::ControlFlow;

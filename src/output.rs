@@ -19,19 +19,27 @@
 //! - **Field by field.** A row is written from the point's fields in column order straight
 //!   into one reused byte buffer ([`CsvBlock`]) with fixed-width copies: no array of
 //!   options, no `String` pushes, no allocation, no `io::Write` call per field. Only θ
-//!   (the same on every row of an angle) keeps its last text to copy. A block of rows goes
-//!   to the writer in one `write_all`, and the buffers are reused so that a 10 MB series
-//!   never holds more than about 1 MB of text (fresh pages cost the kernel more than the
+//!   (the same on every row of an angle) keeps its last text to copy. A row's 13 numbers
+//!   are spelled into 13 Żmij buffers before the first is copied, so that no copy waits on
+//!   the stores Żmij has just issued. A block of rows goes to the writer in one
+//!   `write_all`, and the buffers are reused (fresh pages cost the kernel more than the
 //!   copies).
-//! - **Helpers format, this thread writes.** With more than one core and more than two
-//!   blocks, [`write_csv`] formats the blocks on one plain `std::thread` per core (at most
-//!   [`MAX_FORMATTERS`]; no thread pool to start, nothing spinning), each taking the next
-//!   block when it is free, and writes them in order from the calling thread, which is
-//!   mostly in `write`. The output is the sequential writer's, byte for byte (tested). On
-//!   one core it is not used.
+//! - **A model job streams** ([`stream_csv`], what `shearlab run` writes): its angles are
+//!   solved on the rayon pool and the calling thread, each formatted into a pooled block on
+//!   the thread that solved it, and the blocks written in the job's order by the calling
+//!   thread as they are ready ([`crate::engine::stream_model`],
+//!   [`crate::model::pipeline`]). The job never holds its series, only a few angles' points
+//!   and text: for the benchmark sweep 760 page faults instead of 2,350, and no serial gap
+//!   between solving and writing.
+//! - **A report's CSV** ([`write_csv`]: simulations, fits) formats blocks
+//!   of the report's rows on one plain `std::thread` per core (at most
+//!   [`MAX_FORMATTERS`]), written in order from the calling thread. The output is the
+//!   sequential writer's, byte for byte (tested), and a streamed model job's is
+//!   [`write_csv`]'s of its report (tested).
 //!
-//! What is left is Żmij itself: about 170 instructions for each of the 470 k values with
-//! 16–17 significant digits in the benchmark sweep, over half of the whole process.
+//! What is left is Żmij itself: about 180 instructions (its own `memmove`/`memset` calls
+//! included) for each of the 470 k values with 16–17 significant digits in the benchmark
+//! sweep, over half of the whole process.
 //!
 //! The API's CSV download writes its pages with the same [`CsvRows`].
 
