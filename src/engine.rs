@@ -253,21 +253,22 @@ pub fn run_needing(
 }
 
 /// A model job for a consumer that needs each angle once, in the job's order, in its own
-/// form (`shearlab run` writing CSV), with the memory of a few angles whatever the job's
-/// size: `finish` turns each angle's series into a `T` on the thread that solved it (its
-/// points are not numbered: `seq` is 0, a stream has no store to order), and
-/// `take` gets the `T`s on this thread in the order of the job's angles, each as soon as it
-/// and those before it are done ([`model::solve_streaming`]). An angle derived by the mirror
-/// rule is finished from its source's points, on the source's thread.
+/// form (`shearlab run` writing CSV), with the memory of a few angles' output whatever the
+/// job's size and no series at all: `consumer` takes each angle's points on the thread that
+/// solves it, as they are computed, and `take` gets what it made of each angle on this
+/// thread in the order of the job's angles, each as soon as it and those before it are done
+/// ([`model::solve_streaming`]). An angle derived by the mirror rule is taken in point by
+/// point beside its source, on the source's thread. `index` in
+/// [`model::AngleConsumer::open`] is the angle's index in the job.
 ///
-/// The series are those of [`run`] bit for bit, but not kept: the report holds every
-/// angle's θ and jam with no points, and no summary. A failure comes after the angles before
-/// the failing one were taken. `None` for any other kind than a model job (run those with
-/// [`run_needing`]).
-pub fn stream_model<T: Send>(
+/// The points are those of [`run`] bit for bit (not numbered: `seq` is 0). The report holds
+/// every angle's θ and jam with no points, and no summary. A failure comes after the angles
+/// before the failing one were taken. `None` for any other kind than a model job (run those
+/// with [`run_needing`]).
+pub fn stream_model<C: model::AngleConsumer>(
     job: &Job,
-    finish: &(dyn Fn(&AngleSeries) -> T + Sync),
-    take: &mut dyn FnMut(T) -> ControlFlow<()>,
+    consumer: &C,
+    take: &mut dyn FnMut(C::Done) -> ControlFlow<()>,
 ) -> Option<Result<Report, EngineError>> {
     let Plan::Gw(plan) = job.plan() else {
         return None;
@@ -282,39 +283,22 @@ pub fn stream_model<T: Send>(
         mirror_of: vec![None; computed.len()],
         ..plan.clone()
     };
-    // On the solving thread: the angle, then every angle derived from it, each finished
-    // and labelled with its index in the job, its jam and its number of points (the points
-    // themselves are dropped there, so their memory is reused by that thread's next angle).
-    let finish_solved = |k: usize, run: model::AngleRun| -> Vec<(usize, Option<Jam>, usize, T)> {
-        let index = computed[k];
-        let mut finished = Vec::with_capacity(1);
-        let mut own = AngleSeries {
-            theta_deg: run.theta_deg,
-            jam: run.jam,
-            points: run.points,
-        };
-        for (i, source) in plan.mirror_of.iter().enumerate() {
-            if *source == Some(index) {
-                let mirrored = AngleSeries {
-                    theta_deg: plan.theta_deg[i],
-                    jam: own.jam,
-                    points: own
-                        .points
-                        .iter()
-                        .map(crate::job::reuse::mirror_point)
-                        .collect(),
-                };
-                finished.push((i, mirrored.jam, mirrored.points.len(), finish(&mirrored)));
-            }
-        }
-        let t = finish(&own);
-        finished.push((index, own.jam, own.points.len(), t));
-        own.points = Vec::new();
-        finished
+    let with_mirrors = WithMirrors {
+        inner: consumer,
+        theta_deg: &plan.theta_deg,
+        computed: &computed,
+        derived: computed
+            .iter()
+            .map(|&source| {
+                (0..plan.theta_deg.len())
+                    .filter(|&i| plan.mirror_of[i] == Some(source))
+                    .collect()
+            })
+            .collect(),
     };
-    // On this thread: each angle's `T` waits for its turn in the job's order (a derived
-    // angle may come before its source in the list).
-    let mut waiting: Vec<Option<T>> = (0..plan.theta_deg.len()).map(|_| None).collect();
+    // Each angle's output waits for its turn in the job's order (a derived angle may come
+    // before its source in the list).
+    let mut waiting: Vec<Option<C::Done>> = (0..plan.theta_deg.len()).map(|_| None).collect();
     let mut angles: Vec<AngleSeries> = plan
         .theta_deg
         .iter()
@@ -327,15 +311,15 @@ pub fn stream_model<T: Send>(
     let mut taken = 0usize;
     let mut points = 0usize;
     let mut take_stopped = false;
-    let outcome = model::solve_streaming(&solved, &finish_solved, &mut |finished| {
-        for (i, jam, count, t) in finished {
+    let outcome = model::solve_streaming(&solved, &with_mirrors, &mut |finished| {
+        for (i, jam, count, done) in finished {
             angles[i].jam = jam;
             points += count;
-            waiting[i] = Some(t);
+            waiting[i] = Some(done);
         }
-        while let Some(t) = waiting.get_mut(taken).and_then(Option::take) {
+        while let Some(done) = waiting.get_mut(taken).and_then(Option::take) {
             taken += 1;
-            if take(t).is_break() {
+            if take(done).is_break() {
                 take_stopped = true;
                 return ControlFlow::Break(());
             }
@@ -369,6 +353,67 @@ pub fn stream_model<T: Send>(
         replicas: None,
     };
     Some(Ok(report_of(job, ran, timing, Needs::SERIES)))
+}
+
+/// A consumer of the solved angles that also feeds, point by point, every angle derived
+/// from each by the mirror rule ([`crate::job::reuse::mirror_point`]), each labelled with
+/// its index in the job, its jam and its number of points.
+struct WithMirrors<'a, C> {
+    inner: &'a C,
+    theta_deg: &'a [f64],
+    /// The job's index of each solved angle.
+    computed: &'a [usize],
+    /// The job's indices of the angles derived from each solved angle.
+    derived: Vec<Vec<usize>>,
+}
+
+/// One angle being taken in: its index in the job, whether it is a mirror, its points so far.
+struct OpenAngle<O> {
+    index: usize,
+    mirrored: bool,
+    points: usize,
+    open: O,
+}
+
+impl<C: model::AngleConsumer> model::AngleConsumer for WithMirrors<'_, C> {
+    type Open = Vec<OpenAngle<C::Open>>;
+    type Done = Vec<(usize, Option<Jam>, usize, C::Done)>;
+
+    fn open(&self, solved: usize, theta_deg: f64, capacity: usize) -> Self::Open {
+        let index = self.computed[solved];
+        let own = OpenAngle {
+            index,
+            mirrored: false,
+            points: 0,
+            open: self.inner.open(index, theta_deg, capacity),
+        };
+        std::iter::once(own)
+            .chain(self.derived[solved].iter().map(|&i| OpenAngle {
+                index: i,
+                mirrored: true,
+                points: 0,
+                open: self.inner.open(i, self.theta_deg[i], capacity),
+            }))
+            .collect()
+    }
+
+    fn point(&self, open: &mut Self::Open, point: &Point) {
+        for angle in open {
+            angle.points += 1;
+            if angle.mirrored {
+                self.inner
+                    .point(&mut angle.open, &crate::job::reuse::mirror_point(point));
+            } else {
+                self.inner.point(&mut angle.open, point);
+            }
+        }
+    }
+
+    fn close(&self, open: Self::Open, jam: Option<Jam>) -> Self::Done {
+        open.into_iter()
+            .map(|a| (a.index, jam, a.points, self.inner.close(a.open, jam)))
+            .collect()
+    }
 }
 
 /// What an engine produced: the series of each angle and the run's own results.

@@ -490,10 +490,10 @@ pub enum StreamError {
 }
 
 /// A model job's CSV written while it runs ([`crate::engine::stream_model`]): header, then
-/// each angle's rows, formatted on the thread that solved the angle into a buffer from a
-/// shared pool and written by this thread in the job's order, the buffer then given back.
-/// So the job holds the text and series of a few angles, not the whole 10 MB, and its pages
-/// are reused from angle to angle. The bytes are [`write_csv`]'s of the same job's report
+/// each angle's rows, formatted point by point on the thread that solves the angle into a
+/// buffer from a shared pool and written by this thread in the job's order, the buffer then
+/// given back. So the job holds the text of a few angles and no series, not the whole
+/// 10 MB, and its pages are reused from angle to angle. The bytes are [`write_csv`]'s of the same job's report
 /// (tested). `None` (nothing written) for a job that is not a model job.
 ///
 /// On a failure the rows of the angles before the failing one have been written; a caller
@@ -502,24 +502,19 @@ pub fn stream_csv(job: &crate::job::Job, w: &mut dyn Write) -> Option<Result<Rep
     if job.kind != crate::job::Kind::Gw {
         return None;
     }
-    let pool: std::sync::Mutex<Vec<CsvBlock>> = std::sync::Mutex::new(Vec::new());
-    let reuse = || pool.lock().ok().and_then(|mut free| free.pop());
-    let finish = |angle: &crate::engine::AngleSeries| {
-        let mut block = reuse().unwrap_or_else(|| CsvBlock::with_rows(angle.points.len()));
-        block.clear();
-        CsvRows::new().push_all(&angle.points, &mut block);
-        block
+    let angles = CsvAngles {
+        pool: std::sync::Mutex::new(Vec::new()),
     };
     if let Err(e) = w.write_all(format!("{}\n", csv_header()).as_bytes()) {
         return Some(Err(e.into()));
     }
     let mut failed = None;
-    let report = crate::engine::stream_model(job, &finish, &mut |block: CsvBlock| {
+    let report = crate::engine::stream_model(job, &angles, &mut |block: CsvBlock| {
         if let Err(e) = w.write_all(block.as_bytes()) {
             failed = Some(e);
             return std::ops::ControlFlow::Break(());
         }
-        if let Ok(mut free) = pool.lock() {
+        if let Ok(mut free) = angles.pool.lock() {
             free.push(block);
         }
         std::ops::ControlFlow::Continue(())
@@ -528,6 +523,32 @@ pub fn stream_csv(job: &crate::job::Job, w: &mut dyn Write) -> Option<Result<Rep
         (Some(e), _) => Err(e.into()),
         (None, report) => report.map_err(Into::into),
     })
+}
+
+/// [`stream_csv`]'s consumer: each angle's rows formatted as its points come, into a block
+/// from the pool (given back once written).
+struct CsvAngles {
+    pool: std::sync::Mutex<Vec<CsvBlock>>,
+}
+
+impl crate::model::AngleConsumer for CsvAngles {
+    type Open = (CsvRows, CsvBlock);
+    type Done = CsvBlock;
+
+    fn open(&self, _index: usize, _theta_deg: f64, capacity: usize) -> Self::Open {
+        let reused = self.pool.lock().ok().and_then(|mut free| free.pop());
+        let mut block = reused.unwrap_or_else(|| CsvBlock::with_rows(capacity));
+        block.clear();
+        (CsvRows::new(), block)
+    }
+
+    fn point(&self, (rows, block): &mut Self::Open, point: &Point) {
+        rows.push(point, block);
+    }
+
+    fn close(&self, (_, block): Self::Open, _jam: Option<crate::model::Jam>) -> CsvBlock {
+        block
+    }
 }
 
 /// Most threads [`write_csv`] formats on: beyond a few, the writes to the file are the limit.

@@ -14,7 +14,7 @@ pub mod spectral;
 pub mod tensor;
 
 pub use gw::{GwModel, Viscosities};
-pub use solve::{AngleRun, GwOutcome, Jam, JamPhase, solve, solve_streaming};
+pub use solve::{AngleConsumer, AngleRun, GwOutcome, Jam, JamPhase, solve, solve_streaming};
 
 /// What can go wrong inside the model.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -99,33 +99,54 @@ pub fn solve(
 /// Angles held at once per thread by [`solve_streaming`] beyond the one being handed over.
 const STREAM_AHEAD_PER_THREAD: usize = 2;
 
+/// What a streamed job does with each angle, on the thread that solves it
+/// ([`solve_streaming`]): opens it, takes its points one by one as they are computed, and
+/// closes it into what is handed over. No series is held, not even one angle's.
+pub trait AngleConsumer: Sync {
+    /// An angle being taken in (a writer's buffer).
+    type Open;
+    /// What an angle becomes, handed over in the job's order.
+    type Done: Send;
+    /// Angle `index` of the plan, at `theta_deg`, with at most `capacity` points to come.
+    fn open(&self, index: usize, theta_deg: f64, capacity: usize) -> Self::Open;
+    /// The angle's next point (not numbered: `seq` is 0).
+    fn point(&self, open: &mut Self::Open, point: &Point);
+    /// The angle's end, with its jam if it has one.
+    fn close(&self, open: Self::Open, jam: Option<Jam>) -> Self::Done;
+}
+
 /// [`solve`] for a consumer that needs each angle once, in order, and in its own form (a
-/// writer's text): `finish` turns each angle's series (with its index in `plan.theta_deg`)
-/// into a `T` on the thread that solved it, and `on_angle` takes the `T`s on this thread in the order of `plan.theta_deg`, each
-/// as soon as it and every angle before it are done. With the exact method the angles are
-/// solved on the rayon pool and this thread ([`super::pipeline`]), at most
-/// [`STREAM_AHEAD_PER_THREAD`] per thread ahead of the hand-over, so a job of any size holds
-/// the series of a few angles, not all of them; the adaptive method solves them here, one by
-/// one.
+/// writer's text): `consumer` takes each angle's points on the thread that solves it, as
+/// they are computed, and `on_angle` takes what it made of each angle on this thread, in the
+/// order of `plan.theta_deg`, as soon as that angle and every angle before it are done. With
+/// the exact method the angles are solved on the rayon pool and this thread
+/// ([`super::pipeline`]), at most [`STREAM_AHEAD_PER_THREAD`] per thread ahead of the
+/// hand-over, so a job of any size holds a few angles' worth of the consumer's output and no
+/// series; the adaptive method solves the angles here, one by one.
 ///
-/// The series are [`solve`]'s bit for bit. A failure differs: the first angle in order with
+/// The points are [`solve`]'s bit for bit. A failure differs: the first angle in order with
 /// a non-finite value ends the run with its error, after the angles before it were handed
 /// over ([`solve`] solves every angle first and reports the smallest strain's).
-pub fn solve_streaming<T: Send>(
+pub fn solve_streaming<C: AngleConsumer>(
     plan: &GwPlan,
-    finish: &(dyn Fn(usize, AngleRun) -> T + Sync),
-    on_angle: &mut dyn FnMut(T) -> ControlFlow<()>,
+    consumer: &C,
+    on_angle: &mut dyn FnMut(C::Done) -> ControlFlow<()>,
 ) -> Result<GwOutcome, ModelError> {
-    // The angles come in order in the serial paths: their index is a count.
+    // A whole run (the serial paths) taken in; the angles come in order, so their index is
+    // a count.
     let mut index = 0;
-    let mut finish_next = |run: AngleRun| {
+    let mut take_run = |run: AngleRun| {
+        let mut open = consumer.open(index, run.theta_deg, run.points.len());
         index += 1;
-        finish(index - 1, run)
+        for p in &run.points {
+            consumer.point(&mut open, p);
+        }
+        consumer.close(open, run.jam)
     };
     let job = match Prepared::of(plan)? {
         Ok(job) => job,
         Err(jammed) => {
-            return Ok(jammed.hand_over(plan, &mut |run| on_angle(finish_next(run))));
+            return Ok(jammed.hand_over(plan, &mut |run| on_angle(take_run(run))));
         }
     };
     let mut accuracy = job.accuracy();
@@ -134,16 +155,26 @@ pub fn solve_streaming<T: Send>(
             let outputs = plan.output_strains.as_slice();
             accuracy.error_estimate = job.exact_error_estimate(outputs);
             let factors = job.factors(outputs);
-            let work = |i: usize| -> Result<T, ModelError> {
-                let run = exact_angle(&job, &factors, outputs, i).map_err(|(_, e)| e)?;
-                Ok(finish(i, job.unflipped(run)))
+            let work = |i: usize| -> Result<C::Done, ModelError> {
+                let mut open = consumer.open(i, job.theta_deg[i], outputs.len());
+                let jam = if job.flipped[i] {
+                    exact_angle_each(&job, &factors, outputs, i, &mut |p| {
+                        consumer.point(&mut open, &unmirror(p))
+                    })
+                } else {
+                    exact_angle_each(&job, &factors, outputs, i, &mut |p| {
+                        consumer.point(&mut open, p)
+                    })
+                }
+                .map_err(|(_, e)| e)?;
+                Ok(consumer.close(open, jam))
             };
             let ahead = STREAM_AHEAD_PER_THREAD * rayon::current_num_threads();
             let mut failed = None;
             let stopped =
                 super::pipeline::in_order(plan.theta_deg.len(), ahead, &work, &mut |_, result| {
                     match result {
-                        Ok(t) => on_angle(t),
+                        Ok(done) => on_angle(done),
                         Err(e) => {
                             failed = Some(e);
                             ControlFlow::Break(())
@@ -156,7 +187,7 @@ pub fn solve_streaming<T: Send>(
             stopped
         }
         GwMethod::Adaptive => adaptive_angles(plan, &job, &mut accuracy, &mut |run: AngleRun| {
-            on_angle(finish_next(job.unflipped(run)))
+            on_angle(take_run(job.unflipped(run)))
         })?,
     };
     Ok(job.outcome(accuracy, stopped))
@@ -397,15 +428,35 @@ fn push_point(
     strain: f64,
     a: &Matrix3<f64>,
 ) -> Result<bool, ModelError> {
+    match point_at(model, shear, angle.theta_deg, strain, a)? {
+        Some(point) => {
+            angle.points.push(point);
+            Ok(true)
+        }
+        None => {
+            angle.jam = Some(Jam {
+                strain,
+                phase: JamPhase::Rotation,
+            });
+            Ok(false)
+        }
+    }
+}
+
+/// The point of fabric `a` at `strain`, or `None` if the fabric is jammed there.
+#[inline(always)]
+fn point_at(
+    model: &GwModel,
+    shear: &StrainRate,
+    theta_deg: f64,
+    strain: f64,
+    a: &Matrix3<f64>,
+) -> Result<Option<Point>, ModelError> {
     let Some(v) = model.viscosities(a, shear) else {
-        angle.jam = Some(Jam {
-            strain,
-            phase: JamPhase::Rotation,
-        });
-        return Ok(false);
+        return Ok(None);
     };
     let point = Point {
-        theta_deg: angle.theta_deg,
+        theta_deg,
         seq: 0,
         strain,
         eta12: v.eta12,
@@ -422,12 +473,11 @@ fn push_point(
     };
     if let Some(field) = point.non_finite_field() {
         return Err(ModelError::NonFinite {
-            what: format!("{field} at theta_deg {}", angle.theta_deg),
+            what: format!("{field} at theta_deg {theta_deg}"),
             strain,
         });
     }
-    angle.points.push(point);
-    Ok(true)
+    Ok(Some(point))
 }
 
 /// All angles with the exact propagator: one strain factor per output strain (computed once,
@@ -469,31 +519,53 @@ fn exact_angle(
     outputs: &[f64],
     i: usize,
 ) -> Result<AngleRun, (usize, ModelError)> {
-    let (model, propagator, a0) = (&job.model, &job.propagator, &job.starts[i]);
-    let end = outputs.last().copied().unwrap_or(0.0);
-    let mut run = AngleRun {
+    let mut points = Vec::with_capacity(outputs.len());
+    let jam = exact_angle_each(job, factors, outputs, i, &mut |p| points.push(*p))?;
+    Ok(AngleRun {
         theta_deg: job.theta_deg[i],
-        points: Vec::with_capacity(outputs.len()),
-        jam: propagator
-            .first_jam(a0, end, model.xi_jam)
-            .map(|strain| Jam {
-                strain,
-                phase: JamPhase::Rotation,
-            }),
-    };
+        points,
+        jam,
+    })
+}
+
+/// [`exact_angle`]'s points handed to `each` one by one as they are computed (none kept);
+/// returns the jam.
+#[inline(always)]
+fn exact_angle_each(
+    job: &Prepared,
+    factors: &[StrainFactor],
+    outputs: &[f64],
+    i: usize,
+    each: &mut dyn FnMut(&Point),
+) -> Result<Option<Jam>, (usize, ModelError)> {
+    let (model, propagator, a0) = (&job.model, &job.propagator, &job.starts[i]);
+    let theta_deg = job.theta_deg[i];
+    let end = outputs.last().copied().unwrap_or(0.0);
+    let mut jam = propagator
+        .first_jam(a0, end, model.xi_jam)
+        .map(|strain| Jam {
+            strain,
+            phase: JamPhase::Rotation,
+        });
     let start = propagator.prepare(a0);
     for (k, (&strain, factor)) in outputs.iter().zip(factors).enumerate() {
-        if run.jam.is_some_and(|jam| strain >= jam.strain) {
+        if jam.is_some_and(|jam| strain >= jam.strain) {
             break;
         }
         let a = vec6_to_sym(&propagator.evaluate(factor, &start));
-        match push_point(model, &job.shear, &mut run, strain, &a) {
-            Ok(true) => {}
-            Ok(false) => break,
+        match point_at(model, &job.shear, theta_deg, strain, &a) {
+            Ok(Some(p)) => each(&p),
+            Ok(None) => {
+                jam = Some(Jam {
+                    strain,
+                    phase: JamPhase::Rotation,
+                });
+                break;
+            }
             Err(e) => return Err((k, e)),
         }
     }
-    Ok(run)
+    Ok(jam)
 }
 
 /// Rounding consistency of the evaluation over the job, worst angle, relative to φ, at the
