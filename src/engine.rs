@@ -275,14 +275,7 @@ pub fn stream_model<C: model::AngleConsumer>(
     };
     let wall = Instant::now();
     let cpu = cpu_time::ProcessTime::try_now().ok();
-    let computed: Vec<usize> = (0..plan.theta_deg.len())
-        .filter(|&i| plan.mirror_of[i].is_none())
-        .collect();
-    let solved = crate::job::GwPlan {
-        theta_deg: computed.iter().map(|&i| plan.theta_deg[i]).collect(),
-        mirror_of: vec![None; computed.len()],
-        ..plan.clone()
-    };
+    let (computed, solved) = solved_angles(plan);
     let with_mirrors = WithMirrors {
         inner: consumer,
         theta_deg: &plan.theta_deg,
@@ -299,15 +292,7 @@ pub fn stream_model<C: model::AngleConsumer>(
     // Each angle's output waits for its turn in the job's order (a derived angle may come
     // before its source in the list).
     let mut waiting: Vec<Option<C::Done>> = (0..plan.theta_deg.len()).map(|_| None).collect();
-    let mut angles: Vec<AngleSeries> = plan
-        .theta_deg
-        .iter()
-        .map(|&theta_deg| AngleSeries {
-            theta_deg,
-            jam: None,
-            points: Vec::new(),
-        })
-        .collect();
+    let mut angles = empty_angles(&plan.theta_deg);
     let mut taken = 0usize;
     let mut points = 0usize;
     let mut take_stopped = false;
@@ -416,6 +401,32 @@ impl<C: model::AngleConsumer> model::AngleConsumer for WithMirrors<'_, C> {
     }
 }
 
+/// The job's angles not derived by the mirror rule (their indices in the job), and the plan
+/// that solves only those.
+fn solved_angles(plan: &crate::job::GwPlan) -> (Vec<usize>, crate::job::GwPlan) {
+    let computed: Vec<usize> = (0..plan.theta_deg.len())
+        .filter(|&i| plan.mirror_of[i].is_none())
+        .collect();
+    let solved = crate::job::GwPlan {
+        theta_deg: computed.iter().map(|&i| plan.theta_deg[i]).collect(),
+        mirror_of: vec![None; computed.len()],
+        ..plan.clone()
+    };
+    (computed, solved)
+}
+
+/// One series per angle, with no points yet.
+fn empty_angles(theta_deg: &[f64]) -> Vec<AngleSeries> {
+    theta_deg
+        .iter()
+        .map(|&theta_deg| AngleSeries {
+            theta_deg,
+            jam: None,
+            points: Vec::new(),
+        })
+        .collect()
+}
+
 /// What an engine produced: the series of each angle and the run's own results.
 struct Ran {
     angles: Vec<AngleSeries>,
@@ -437,14 +448,7 @@ fn run_model(
     sink: &mut dyn Sink,
     stop: &AtomicBool,
 ) -> Result<Ran, EngineError> {
-    let computed: Vec<usize> = (0..plan.theta_deg.len())
-        .filter(|&i| plan.mirror_of[i].is_none())
-        .collect();
-    let solved = crate::job::GwPlan {
-        theta_deg: computed.iter().map(|&i| plan.theta_deg[i]).collect(),
-        mirror_of: vec![None; computed.len()],
-        ..plan.clone()
-    };
+    let (computed, solved) = solved_angles(plan);
     let mut ready: Vec<Option<model::solve::AngleRun>> = vec![None; plan.theta_deg.len()];
     let mut delivered = 0usize;
     let mut solved_count = 0usize;
@@ -526,15 +530,7 @@ fn run_simulation(
     resume: &HashMap<String, Vec<u8>>,
     stop: &AtomicBool,
 ) -> Result<Ran, EngineError> {
-    let mut angles: Vec<AngleSeries> = plan
-        .theta_deg
-        .iter()
-        .map(|&theta_deg| AngleSeries {
-            theta_deg,
-            jam: None,
-            points: Vec::new(),
-        })
-        .collect();
+    let mut angles = empty_angles(&plan.theta_deg);
     let mut seq = 0u64;
     let mut sink_stopped = false;
     let mut observer = DemObserver {
