@@ -257,9 +257,14 @@ pub fn run_needing(
 /// job's size and no series at all: `consumer` takes each angle's points on the thread that
 /// solves it, as they are computed, and `take` gets what it made of each angle on this
 /// thread in the order of the job's angles, each as soon as it and those before it are done
-/// ([`model::solve_streaming`]). An angle derived by the mirror rule is taken in point by
-/// point beside its source, on the source's thread. `index` in
-/// [`model::AngleConsumer::open`] is the angle's index in the job.
+/// ([`model::solve_streaming`]; `index` in [`model::AngleConsumer::open`] is the angle's
+/// index in the job).
+///
+/// An angle the mirror rule derives is its source solved again and mirrored point by point
+/// ([`crate::job::reuse::mirror_point`]) in its own turn: holding the source's output until
+/// then would hold half of an ascending symmetric sweep (−90 … 90), and the model is a small
+/// part of a streamed angle's time. So a stream computes every angle, and its report's
+/// `accuracy.reused` lists no mirrored angle.
 ///
 /// The points are those of [`run`] bit for bit (not numbered: `seq` is 0). The report holds
 /// every angle's θ and jam with no points, and no summary. A failure comes after the angles
@@ -275,41 +280,30 @@ pub fn stream_model<C: model::AngleConsumer>(
     };
     let wall = Instant::now();
     let cpu = cpu_time::ProcessTime::try_now().ok();
-    let (computed, solved) = solved_angles(plan);
-    let with_mirrors = WithMirrors {
+    // Every angle of the job, in its order, a derived one at its source's θ.
+    let solved = crate::job::GwPlan {
+        theta_deg: (0..plan.theta_deg.len())
+            .map(|i| plan.theta_deg[plan.mirror_of[i].unwrap_or(i)])
+            .collect(),
+        mirror_of: vec![None; plan.theta_deg.len()],
+        ..plan.clone()
+    };
+    let mirrored = Mirrored {
         inner: consumer,
         theta_deg: &plan.theta_deg,
-        computed: &computed,
-        derived: computed
-            .iter()
-            .map(|&source| {
-                (0..plan.theta_deg.len())
-                    .filter(|&i| plan.mirror_of[i] == Some(source))
-                    .collect()
-            })
-            .collect(),
+        derived: &plan.mirror_of,
     };
-    // Each angle's output waits for its turn in the job's order (a derived angle may come
-    // before its source in the list).
-    let mut waiting: Vec<Option<C::Done>> = (0..plan.theta_deg.len()).map(|_| None).collect();
     let mut angles = empty_angles(&plan.theta_deg);
     let mut taken = 0usize;
     let mut points = 0usize;
     let mut take_stopped = false;
-    let outcome = model::solve_streaming(&solved, &with_mirrors, &mut |finished| {
-        for (i, jam, count, done) in finished {
-            angles[i].jam = jam;
-            points += count;
-            waiting[i] = Some(done);
-        }
-        while let Some(done) = waiting.get_mut(taken).and_then(Option::take) {
-            taken += 1;
-            if take(done).is_break() {
-                take_stopped = true;
-                return ControlFlow::Break(());
-            }
-        }
-        ControlFlow::Continue(())
+    let outcome = model::solve_streaming(&solved, &mirrored, &mut |(jam, count, done)| {
+        angles[taken].jam = jam;
+        points += count;
+        taken += 1;
+        let flow = take(done);
+        take_stopped = flow.is_break();
+        flow
     });
     let outcome = match outcome {
         Ok(outcome) => outcome,
@@ -318,7 +312,7 @@ pub fn stream_model<C: model::AngleConsumer>(
     let mut accuracy = outcome.accuracy;
     accuracy.reused = Some(crate::job::reuse::Reused::of_mirror(
         &plan.theta_deg,
-        &plan.mirror_of,
+        &solved.mirror_of,
         plan.mirror,
         1,
     ));
@@ -340,64 +334,39 @@ pub fn stream_model<C: model::AngleConsumer>(
     Some(Ok(report_of(job, ran, timing, Needs::SERIES)))
 }
 
-/// A consumer of the solved angles that also feeds, point by point, every angle derived
-/// from each by the mirror rule ([`crate::job::reuse::mirror_point`]), each labelled with
-/// its index in the job, its jam and its number of points.
-struct WithMirrors<'a, C> {
+/// A consumer of a stream's angles that mirrors the points of every angle the job derives by
+/// the mirror rule (solved at its source's θ) and counts each angle's points.
+struct Mirrored<'a, C> {
     inner: &'a C,
+    /// The job's angles.
     theta_deg: &'a [f64],
-    /// The job's index of each solved angle.
-    computed: &'a [usize],
-    /// The job's indices of the angles derived from each solved angle.
-    derived: Vec<Vec<usize>>,
+    /// The job's mirror rule: the source of each derived angle.
+    derived: &'a [Option<usize>],
 }
 
-/// One angle being taken in: its index in the job, whether it is a mirror, its points so far.
-struct OpenAngle<O> {
-    index: usize,
-    mirrored: bool,
-    points: usize,
-    open: O,
-}
+impl<C: model::AngleConsumer> model::AngleConsumer for Mirrored<'_, C> {
+    /// The inner consumer's angle, whether it is mirrored, its points so far.
+    type Open = (C::Open, bool, usize);
+    type Done = (Option<Jam>, usize, C::Done);
 
-impl<C: model::AngleConsumer> model::AngleConsumer for WithMirrors<'_, C> {
-    type Open = Vec<OpenAngle<C::Open>>;
-    type Done = Vec<(usize, Option<Jam>, usize, C::Done)>;
-
-    fn open(&self, solved: usize, theta_deg: f64, capacity: usize) -> Self::Open {
-        let index = self.computed[solved];
-        let own = OpenAngle {
-            index,
-            mirrored: false,
-            points: 0,
-            open: self.inner.open(index, theta_deg, capacity),
-        };
-        std::iter::once(own)
-            .chain(self.derived[solved].iter().map(|&i| OpenAngle {
-                index: i,
-                mirrored: true,
-                points: 0,
-                open: self.inner.open(i, self.theta_deg[i], capacity),
-            }))
-            .collect()
+    fn open(&self, index: usize, _solved_at: f64, capacity: usize) -> Self::Open {
+        let open = self.inner.open(index, self.theta_deg[index], capacity);
+        (open, self.derived[index].is_some(), 0)
     }
 
-    fn point(&self, open: &mut Self::Open, point: &Point) {
-        for angle in open {
-            angle.points += 1;
-            if angle.mirrored {
-                self.inner
-                    .point(&mut angle.open, &crate::job::reuse::mirror_point(point));
-            } else {
-                self.inner.point(&mut angle.open, point);
-            }
+    fn point(&self, (open, mirrored, count): &mut Self::Open, point: &Point) {
+        *count += 1;
+        if *mirrored {
+            // At −θ of the source: the derived angle's own θ.
+            self.inner
+                .point(open, &crate::job::reuse::mirror_point(point));
+        } else {
+            self.inner.point(open, point);
         }
     }
 
-    fn close(&self, open: Self::Open, jam: Option<Jam>) -> Self::Done {
-        open.into_iter()
-            .map(|a| (a.index, jam, a.points, self.inner.close(a.open, jam)))
-            .collect()
+    fn close(&self, (open, _, count): Self::Open, jam: Option<Jam>) -> Self::Done {
+        (jam, count, self.inner.close(open, jam))
     }
 }
 

@@ -480,33 +480,55 @@ pub fn write_csv(report: &Report, w: &mut dyn Write) -> io::Result<()> {
     }
 }
 
-/// What can end a streamed CSV ([`stream_csv`]): the engine's failure or the writer's.
+/// What can end a streamed CSV ([`stream_csv`]): the engine's failure, the writer's, or a
+/// job that does not stream.
 #[derive(Debug, thiserror::Error)]
 pub enum StreamError {
     #[error(transparent)]
     Engine(#[from] crate::engine::EngineError),
-    #[error("cannot write output: {0}")]
-    Write(#[from] io::Error),
+    /// The writer failed; the run stopped there. `report` holds what the run had done (its
+    /// angles' jams), when the writer failed after the header.
+    #[error("cannot write output: {error}")]
+    Write {
+        error: io::Error,
+        report: Option<Box<Report>>,
+    },
+    #[error("only a model job's CSV is streamed (this is a {} job)", .0.as_str())]
+    NotAModelJob(crate::job::Kind),
+}
+
+impl From<io::Error> for StreamError {
+    /// A failure of the output itself (creating, flushing, renaming the file).
+    fn from(error: io::Error) -> Self {
+        StreamError::Write {
+            error,
+            report: None,
+        }
+    }
 }
 
 /// A model job's CSV written while it runs ([`crate::engine::stream_model`]): header, then
 /// each angle's rows, formatted point by point on the thread that solves the angle into a
 /// buffer from a shared pool and written by this thread in the job's order, the buffer then
 /// given back. So the job holds the text of a few angles and no series, not the whole
-/// 10 MB, and its pages are reused from angle to angle. The bytes are [`write_csv`]'s of the same job's report
-/// (tested). `None` (nothing written) for a job that is not a model job.
+/// 10 MB, and its pages are reused from angle to angle. The bytes are [`write_csv`]'s of
+/// the same job's report (tested). Any other kind of job is refused before anything is
+/// written ([`StreamError::NotAModelJob`]).
 ///
 /// On a failure the rows of the angles before the failing one have been written; a caller
 /// writing to a file writes beside it and renames only a complete CSV (`shearlab run -o`).
-pub fn stream_csv(job: &crate::job::Job, w: &mut dyn Write) -> Option<Result<Report, StreamError>> {
+pub fn stream_csv(job: &crate::job::Job, w: &mut dyn Write) -> Result<Report, StreamError> {
     if job.kind != crate::job::Kind::Gw {
-        return None;
+        return Err(StreamError::NotAModelJob(job.kind));
     }
     let angles = CsvAngles {
         pool: std::sync::Mutex::new(Vec::new()),
     };
-    if let Err(e) = w.write_all(format!("{}\n", csv_header()).as_bytes()) {
-        return Some(Err(e.into()));
+    if let Err(error) = w.write_all(format!("{}\n", csv_header()).as_bytes()) {
+        return Err(StreamError::Write {
+            error,
+            report: None,
+        });
     }
     let mut failed = None;
     let report = crate::engine::stream_model(job, &angles, &mut |block: CsvBlock| {
@@ -518,11 +540,15 @@ pub fn stream_csv(job: &crate::job::Job, w: &mut dyn Write) -> Option<Result<Rep
             free.push(block);
         }
         std::ops::ControlFlow::Continue(())
-    })?;
-    Some(match (failed, report) {
-        (Some(e), _) => Err(e.into()),
-        (None, report) => report.map_err(Into::into),
     })
+    .ok_or(StreamError::NotAModelJob(job.kind))??;
+    match failed {
+        Some(error) => Err(StreamError::Write {
+            error,
+            report: Some(Box::new(report)),
+        }),
+        None => Ok(report),
+    }
 }
 
 /// [`stream_csv`]'s consumer: each angle's rows formatted as its points come, into a block

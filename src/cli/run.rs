@@ -102,38 +102,14 @@ pub fn run(
 /// A model job's CSV streamed to `out` (or stdout) as its angles are solved: into a file
 /// beside the target, renamed only when complete.
 fn run_streamed(spec: &shearlab::job::Job, out: Option<&Path>) -> ExitCode {
-    let stream = |w: &mut dyn Write| {
-        output::stream_csv(spec, w)
-            .unwrap_or_else(|| Err(io::Error::other("only a model job's CSV is streamed").into()))
-    };
-    let result = match out {
-        None => {
-            let stdout = io::stdout();
-            let mut w = BufWriter::new(stdout.lock());
-            stream(&mut w).and_then(|report| {
-                w.flush()?;
-                Ok(report)
-            })
-        }
-        Some(path) => {
-            let tmp = path.with_extension("partial");
-            let result = (|| {
-                let mut w = BufWriter::new(fs::File::create(&tmp)?);
-                let report = stream(&mut w)?;
-                w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
-                fs::rename(&tmp, path)?;
-                Ok(report)
-            })();
-            if result.is_err() {
-                let _ = fs::remove_file(&tmp);
-            }
-            result
-        }
-    };
-    match result {
+    match write_to(out, |w| output::stream_csv(spec, w)) {
         Ok(report) => exit_status(&report),
-        Err(output::StreamError::Write(e)) if e.kind() == io::ErrorKind::BrokenPipe => {
-            ExitCode::SUCCESS
+        // The reader has gone (`| head`): the run stopped there; the jams of the angles it
+        // had done are still reported.
+        Err(output::StreamError::Write { error, report })
+            if error.kind() == io::ErrorKind::BrokenPipe =>
+        {
+            report.map_or(ExitCode::SUCCESS, |report| exit_status(&report))
         }
         Err(e) => {
             eprintln!("error: {e}");
@@ -259,25 +235,34 @@ fn write_report(
     format: Format,
     out: Option<&Path>,
 ) -> io::Result<()> {
-    let write = |w: &mut dyn Write| match format {
+    write_to(out, |w| match format {
         Format::Csv => output::write_csv(report, w),
         Format::Json => output::write_json(spec, report, w),
-    };
+    })
+}
+
+/// `write` to stdout, or to `out` atomically: beside the target and renamed once complete,
+/// so that a failed run never leaves a partial file.
+fn write_to<R, E: From<io::Error>>(
+    out: Option<&Path>,
+    write: impl FnOnce(&mut dyn Write) -> Result<R, E>,
+) -> Result<R, E> {
     match out {
         None => {
             let stdout = io::stdout();
             let mut w = BufWriter::new(stdout.lock());
-            write(&mut w)?;
-            w.flush()
+            let written = write(&mut w)?;
+            w.flush()?;
+            Ok(written)
         }
         Some(path) => {
-            // Write beside the target and rename: a failed run never leaves a partial file.
             let tmp = path.with_extension("partial");
             let result = (|| {
                 let mut w = BufWriter::new(fs::File::create(&tmp)?);
-                write(&mut w)?;
+                let written = write(&mut w)?;
                 w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
-                fs::rename(&tmp, path)
+                fs::rename(&tmp, path)?;
+                Ok(written)
             })();
             if result.is_err() {
                 let _ = fs::remove_file(&tmp);

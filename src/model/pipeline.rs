@@ -4,8 +4,11 @@
 //!
 //! The calling thread takes part: it hands over the next item when that one is done and
 //! otherwise works on the next unclaimed one, so the pipeline cannot deadlock whatever the
-//! pool (a pool of one thread, a call from inside the pool), and `take` (not `Send`: a
-//! writer, a sink) always runs on the calling thread. Helpers are rayon jobs, one fewer than
+//! pool (a pool of one thread, a call from inside the pool), as long as `work` does not
+//! itself wait on the pool (a `rayon::join` inside it could pick up a queued helper, which
+//! would then block under it); `take` (not `Send`: a writer, a sink) always runs on the
+//! calling thread. A panic in `work` or `take` on any thread ends the pipeline and goes on
+//! from the calling thread. Helpers are rayon jobs, one fewer than
 //! the pool has threads, so the work uses as many threads as the pool is sized for.
 
 use std::ops::ControlFlow;
@@ -92,6 +95,13 @@ pub fn in_order<R: Send>(
                 }
             });
         }
+        // However this thread leaves the hand-over (its end, a stop, a panic in `work` or
+        // `take`), the helpers blocked in `claim` must see it, or the scope waits for them
+        // forever.
+        let _release = StopOnDrop {
+            shared: &shared,
+            changed: &changed,
+        };
         let mut handed = 0;
         while handed < items {
             let ready = {
@@ -119,21 +129,35 @@ pub fn in_order<R: Send>(
                         while s.done[handed].is_none() && s.panic.is_none() {
                             s = changed.wait(s).unwrap_or_else(|p| p.into_inner());
                         }
-                        if let Some(panic) = s.panic.take() {
-                            drop(s);
-                            std::panic::resume_unwind(panic);
+                        if s.panic.is_some() {
+                            break;
                         }
                     }
                 },
             }
         }
-        // Helpers blocked in `claim` see the end (or the stop) and return.
-        let mut s = lock();
+    });
+    // A helper's panic goes on from here, also when `take` had stopped the hand-over first.
+    let panic = lock().panic.take();
+    if let Some(panic) = panic {
+        std::panic::resume_unwind(panic);
+    }
+    stopped
+}
+
+/// Marks the pipeline stopped and wakes every waiting helper when dropped.
+struct StopOnDrop<'a, R> {
+    shared: &'a Mutex<Shared<R>>,
+    changed: &'a Condvar,
+}
+
+impl<R> Drop for StopOnDrop<'_, R> {
+    fn drop(&mut self) {
+        let mut s = self.shared.lock().unwrap_or_else(|p| p.into_inner());
         s.stopped = true;
         drop(s);
-        changed.notify_all();
-    });
-    stopped
+        self.changed.notify_all();
+    }
 }
 
 #[cfg(test)]
@@ -182,6 +206,52 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    /// A panic in `work` (on whichever thread runs the item) or in `take` ends the pipeline
+    /// and reaches the caller, on pools of every size and from outside the pool: nothing
+    /// is left waiting.
+    #[test]
+    fn a_panic_in_work_or_take_ends_the_pipeline_and_reaches_the_caller() {
+        use std::panic::{AssertUnwindSafe, catch_unwind};
+        let in_pool = |threads: usize, run: &(dyn Fn() + Sync)| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            catch_unwind(AssertUnwindSafe(|| pool.install(run))).is_err()
+        };
+        for at in [0, 3, 9] {
+            let work_panics = || {
+                in_order(
+                    20,
+                    2,
+                    &|i| {
+                        assert!(i != at, "work fails at {i}");
+                        i
+                    },
+                    &mut |_, _| ControlFlow::Continue(()),
+                );
+            };
+            let take_panics = || {
+                in_order(20, 2, &|i| i, &mut |i, _| {
+                    assert!(i != at, "take fails at {i}");
+                    ControlFlow::Continue(())
+                });
+            };
+            for threads in [1, 2, 4] {
+                assert!(
+                    in_pool(threads, &work_panics),
+                    "work at {at}, {threads} threads"
+                );
+                assert!(
+                    in_pool(threads, &take_panics),
+                    "take at {at}, {threads} threads"
+                );
+            }
+            assert!(catch_unwind(AssertUnwindSafe(work_panics)).is_err());
+            assert!(catch_unwind(AssertUnwindSafe(take_panics)).is_err());
         }
     }
 

@@ -96,7 +96,8 @@ pub fn solve(
     Ok(job.outcome(accuracy, stopped))
 }
 
-/// Angles held at once per thread by [`solve_streaming`] beyond the one being handed over.
+/// Angles [`solve_streaming`] claims per thread ahead of the hand-over, the one being waited
+/// for included: the bound on the consumer's output held at once.
 const STREAM_AHEAD_PER_THREAD: usize = 2;
 
 /// What a streamed job does with each angle, on the thread that solves it
