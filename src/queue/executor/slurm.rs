@@ -777,11 +777,14 @@ impl Drive<'_> {
         for replica in finished_preshears {
             self.keep_preshear(replica).await;
         }
-        for track in stuck {
-            self.supersede(track).await?;
-        }
+        // The lost first: a branch superseded in the same poll as its preshear's loss must
+        // wait on the preshear's new attempt, not on the lost one (it would be stuck again,
+        // and superseded twice).
         for track in lost {
             self.resubmit(track).await?;
+        }
+        for track in stuck {
+            self.supersede(track).await?;
         }
         Ok(())
     }
