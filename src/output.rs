@@ -29,7 +29,7 @@
 //!   the thread that solved it, and the blocks written in the job's order by the calling
 //!   thread as they are ready ([`crate::engine::stream_model`],
 //!   [`crate::model::pipeline`]). The job never holds its series, only a few angles' points
-//!   and text: for the benchmark sweep 760 page faults instead of 2,350, and no serial gap
+//!   and text: for the benchmark sweep ≈ 680 page faults instead of 2,360, and no serial gap
 //!   between solving and writing.
 //! - **A report's CSV** ([`write_csv`]: simulations, fits) formats blocks
 //!   of the report's rows on one plain `std::thread` per core (at most
