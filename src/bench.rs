@@ -244,6 +244,9 @@ pub struct DemBench {
     pub tile_from: Option<usize>,
     /// Measure the time-step error after each N's rows (three more windows at PCG 1e-10).
     pub step_error: bool,
+    /// Time every row under force control too (a `force` segment: the traction held along
+    /// 90° at the state's own traction size), beside the same row under rate control.
+    pub force_control: bool,
 }
 
 /// A prepared sheared state as the cache keeps it.
@@ -275,6 +278,8 @@ pub struct DemRow {
     pub n: usize,
     pub solver: crate::dem::resistance::LinearSolver,
     pub threads: usize,
+    /// Timed under force control ([`DemBench::force_control`]) rather than rate control.
+    pub force_control: bool,
     /// Steps in the timed window (the output step included).
     pub steps: u64,
     pub steps_per_strain: f64,
@@ -514,8 +519,17 @@ pub fn dem_rows(
     use crate::dem::resistance::LinearSolver;
     use crate::dem::simulation::Numerics;
     let mut rows: Vec<DemRow> = Vec::new();
+    let controls: &[bool] = if b.force_control {
+        &[false, true]
+    } else {
+        &[false]
+    };
     for &solver in &b.solvers {
-        for &threads in &b.threads {
+        for (&threads, &force_control) in b
+            .threads
+            .iter()
+            .flat_map(|t| controls.iter().map(move |c| (t, c)))
+        {
             // faer's factorisation runs sequentially (deterministic): more threads would
             // only share the assembly, so Cholesky is timed on one thread.
             if solver == LinearSolver::Cholesky && threads > 1 {
@@ -535,6 +549,14 @@ pub fn dem_rows(
                     ..sim.numerics()
                 });
                 let start = sim.strain;
+                if force_control {
+                    let o = sim.clone().advance_to(start).map_err(|e| e.to_string())?;
+                    let size = (o.stress[(0, 1)].powi(2) + o.stress[(2, 1)].powi(2)).sqrt();
+                    sim.set_control(crate::dem::simulation::FlowControl::Force {
+                        direction_deg: 90.0,
+                        magnitude: size,
+                    });
+                }
                 let run = pool.install(|| -> Result<_, String> {
                     sim.advance_to(start + b.settle)
                         .map_err(|e| e.to_string())?;
@@ -566,12 +588,13 @@ pub fn dem_rows(
             };
             let reference = rows
                 .iter()
-                .find(|r| r.solver == LinearSolver::Cholesky)
+                .find(|r| r.solver == LinearSolver::Cholesky && r.force_control == force_control)
                 .map(|r| r.eta12);
             rows.push(DemRow {
                 n: state.n,
                 solver,
                 threads,
+                force_control,
                 steps,
                 steps_per_strain: steps as f64 / b.window,
                 ms_per_step: per_step(*wall, steps),
@@ -650,6 +673,15 @@ fn solver_name(s: &crate::dem::resistance::LinearSolver) -> String {
     }
 }
 
+/// A row's solver column: the solver, and the control when it is force control.
+fn row_solver(r: &DemRow) -> String {
+    if r.force_control {
+        format!("{}, force control", solver_name(&r.solver))
+    } else {
+        solver_name(&r.solver)
+    }
+}
+
 /// The state line printed before each N's rows.
 pub fn format_state(s: &ShearedState) -> String {
     format!(
@@ -686,7 +718,7 @@ pub fn format_dem_row(r: &DemRow) -> String {
     format!(
         "| {} | {} | {} | {:.0} | {:.1} ({:.1}–{:.1}) | {:.1} | {:.0} | {:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.3} | {} | {} | {} |\n",
         r.n,
-        solver_name(&r.solver),
+        row_solver(r),
         r.threads,
         r.steps_per_strain,
         r.ms_per_step,
@@ -741,7 +773,7 @@ pub fn format_exponents(rows: &[DemRow]) -> String {
     );
     let mut keys: Vec<(String, usize)> = Vec::new();
     for r in rows {
-        let k = (solver_name(&r.solver), r.threads);
+        let k = (row_solver(r), r.threads);
         if !keys.contains(&k) {
             keys.push(k);
         }
@@ -749,7 +781,7 @@ pub fn format_exponents(rows: &[DemRow]) -> String {
     for (name, threads) in keys {
         let selected: Vec<&DemRow> = rows
             .iter()
-            .filter(|r| solver_name(&r.solver) == name && r.threads == threads)
+            .filter(|r| row_solver(r) == name && r.threads == threads)
             .collect();
         if selected.len() < 2 {
             continue;
@@ -1071,6 +1103,7 @@ mod tests {
             state_cache: None,
             tile_from: None,
             step_error: false,
+            force_control: false,
         };
         let small = sheared_state(&b, 120).unwrap();
         let big = tiled(&small).unwrap();

@@ -642,9 +642,24 @@ fn run_simulation(
         stopped: &mut sink_stopped,
     };
     let outcome = crate::dem::job::solve(plan, hash, &mut observer, resume, stop)?;
+    // A program job's branches are its programs.
+    let programs = match &plan.programs {
+        Some(ps) => std::mem::take(&mut angles)
+            .into_iter()
+            .zip(ps)
+            .enumerate()
+            .map(|(program, (a, p))| ProgramSeries {
+                program,
+                label: p.program.label.clone(),
+                jam: None,
+                points: a.points,
+            })
+            .collect(),
+        None => Vec::new(),
+    };
     Ok(Ran {
         angles,
-        programs: Vec::new(),
+        programs,
         eta12_ss: outcome.eta12_ss,
         eta12_ss_parts: outcome.eta12_ss_parts,
         accuracy: Accuracy::Dem(outcome.accuracy),
@@ -726,14 +741,30 @@ fn report_of(job: &Job, ran: Ran, timing: Timing, needs: Needs) -> Report {
         None => analysis::summarize(&series, ran.eta12_ss, first_usable),
     });
     let program_summary = (needs.summary && !ran.programs.is_empty()).then(|| {
-        let plans = job
-            .plan()
-            .gw()
-            .map(|g| g.programs.as_slice())
-            .unwrap_or(&[]);
+        let plans: Vec<crate::job::program::ProgramPlan> = match job.plan() {
+            Plan::Gw(g) => g.programs.clone(),
+            Plan::Dem(d) => d
+                .programs
+                .iter()
+                .flatten()
+                .map(|p| crate::job::program::ProgramPlan {
+                    label: p.program.label.clone(),
+                    segments: p
+                        .program
+                        .segments
+                        .iter()
+                        .map(|s| crate::job::program::SegmentPlan {
+                            segment: s.clone(),
+                            outputs: Vec::new(),
+                        })
+                        .collect(),
+                })
+                .collect(),
+            _ => Vec::new(),
+        };
         ran.programs
             .iter()
-            .zip(plans)
+            .zip(&plans)
             .map(|(run, plan)| analysis::program::features(plan, &run.points, ran.eta12_ss))
             .collect()
     });

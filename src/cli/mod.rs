@@ -452,6 +452,9 @@ enum BenchTarget {
         /// Skip the time-step error (three more windows per N).
         #[arg(long)]
         no_step_error: bool,
+        /// Time every row under force control too (a flow program's `force` segment).
+        #[arg(long)]
+        force_control: bool,
     },
     /// The cost estimate (`job::cost`) against whole DEM jobs: each N's job is estimated,
     /// run once, and the estimated steps, CPU and wall time printed beside the measured
@@ -645,6 +648,7 @@ fn bench(what: BenchTarget) -> ExitCode {
             state_cache,
             tile_from,
             no_step_error,
+            force_control,
         } => {
             let config = bench::parse_dem_bench(&solvers, &threads).map(|(solvers, threads)| {
                 shearlab::bench::DemBench {
@@ -661,6 +665,7 @@ fn bench(what: BenchTarget) -> ExitCode {
                     state_cache,
                     tile_from,
                     step_error: !no_step_error,
+                    force_control,
                 }
             });
             match config.and_then(|c| bench::bench_dem(&c)) {

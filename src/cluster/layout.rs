@@ -6,7 +6,7 @@
 //! DIR/jobs/<job id>/initial.state                  a copy of the checked `dem.initial` file, if any
 //! DIR/jobs/<job id>/slurm/<submission>.sh          the batch script of each submission
 //! DIR/jobs/<job id>/logs/<submission>_<array id>_<task>.out   the tasks' stdout and stderr
-//! DIR/jobs/<job id>/tracks/replica<r>/<track>/samples.f64   the samples, 13 little-endian f64 per output
+//! DIR/jobs/<job id>/tracks/replica<r>/<track>/samples.f64   the samples, 14 little-endian f64 per output
 //! DIR/jobs/<job id>/tracks/replica<r>/<track>/committed     how many samples are complete (decimal)
 //! DIR/jobs/<job id>/tracks/replica<r>/<track>/checkpoint.bin the latest checkpoint
 //! DIR/jobs/<job id>/tracks/replica<r>/<track>/done.json     the track ended (steps, times, host;
@@ -16,7 +16,7 @@
 //!
 //! `<track>` is `preshear` or `angle<a>` ([`Track::name`]). Every file but `samples.f64` is
 //! written under a temporary name and renamed, so a reader sees the old or the new file,
-//! never a part. `samples.f64` is append-only (record k at byte 104·k, rewritten with the
+//! never a part. `samples.f64` is append-only (record k at byte 112·k, rewritten with the
 //! same bytes by a resumed task: the simulation is deterministic), and `committed` is
 //! replaced after the records it counts are written and flushed: a reader reads `committed`
 //! first and then only that many records. On NFS this relies on close-to-open consistency
@@ -34,21 +34,36 @@ use crate::job::plan::Track;
 /// The copy of a job's `dem.initial` file in its folder.
 pub const INITIAL_STATE: &str = "initial.state";
 
-/// Bytes of one sample record (13 f64).
-pub const RECORD: usize = 13 * 8;
+/// Numbers in one sample record.
+pub const RECORD_VALUES: usize = 14;
 
-/// A sample's 13 numbers in record order: η12, η32, η12_h, η12_c, η32_h, η32_c, ξ, the
-/// fabric (11, 22, 33, 12, 13, 23).
-pub fn sample_values(s: &Sample) -> [f64; 13] {
+/// Bytes of one sample record (14 f64).
+pub const RECORD: usize = RECORD_VALUES * 8;
+
+/// A sample's 14 numbers in record order: η12, η32, η12_h, η12_c, η32_h, η32_c, ξ, the
+/// fabric (11, 22, 33, 12, 13, 23), the flow's direction.
+pub fn sample_values(s: &Sample) -> [f64; RECORD_VALUES] {
     let f = s.fabric;
     [
-        s.eta12, s.eta32, s.eta12_h, s.eta12_c, s.eta32_h, s.eta32_c, s.xi, f[0], f[1], f[2], f[3],
-        f[4], f[5],
+        s.eta12,
+        s.eta32,
+        s.eta12_h,
+        s.eta12_c,
+        s.eta32_h,
+        s.eta32_c,
+        s.xi,
+        f[0],
+        f[1],
+        f[2],
+        f[3],
+        f[4],
+        f[5],
+        s.direction_deg,
     ]
 }
 
-/// The sample of a record's 13 numbers ([`sample_values`] read back).
-pub fn sample_of(v: &[f64; 13]) -> Sample {
+/// The sample of a record's numbers ([`sample_values`] read back).
+pub fn sample_of(v: &[f64; RECORD_VALUES]) -> Sample {
     Sample {
         eta12: v[0],
         eta32: v[1],
@@ -58,6 +73,7 @@ pub fn sample_of(v: &[f64; 13]) -> Sample {
         eta32_c: v[5],
         xi: v[6],
         fabric: [v[7], v[8], v[9], v[10], v[11], v[12]],
+        direction_deg: v[13],
     }
 }
 
@@ -122,7 +138,7 @@ impl TrackFiles {
         Ok(bytes
             .chunks_exact(RECORD)
             .map(|r| {
-                let mut s = [0.0; 13];
+                let mut s = [0.0; RECORD_VALUES];
                 for (c, v) in s.iter_mut().enumerate() {
                     let mut b = [0u8; 8];
                     b.copy_from_slice(&r[c * 8..c * 8 + 8]);
@@ -265,8 +281,8 @@ mod tests {
         assert_eq!(files.committed_count().unwrap(), 0);
         assert!(files.read_samples(0).unwrap().is_empty());
         let mut w = SampleWriter::open(files.clone()).unwrap();
-        let a: [f64; 13] = std::array::from_fn(|i| (i as f64 + 0.1).sqrt() * -1e-300);
-        let b: [f64; 13] =
+        let a: [f64; RECORD_VALUES] = std::array::from_fn(|i| (i as f64 + 0.1).sqrt() * -1e-300);
+        let b: [f64; RECORD_VALUES] =
             std::array::from_fn(|i| f64::from_bits(0x3ff0_0000_0000_0001 + i as u64));
         w.write(0, &sample_of(&a)).unwrap();
         w.write(1, &sample_of(&b)).unwrap();

@@ -173,6 +173,10 @@ pub enum SimulationError {
     /// The stop flag was raised (a cancel, a shutdown) at strain `strain`, after `steps`.
     #[error("stopped at strain {strain} after {steps} steps")]
     Stopped { strain: f64, steps: u64 },
+    /// Force control found no finite rate that puts the traction where it is held
+    /// ([`FlowControl::Force`]): the suspension's response there is singular.
+    #[error("force control failed at strain {strain}: {reason}")]
+    ForceControl { strain: f64, reason: String },
 }
 
 /// The contact springs' stiffness at some moment of a run (normal and tangential).
@@ -235,7 +239,9 @@ struct Geometry {
     gap: f64,
 }
 
-/// A running simulation (rate γ̇ = 1: time = strain).
+/// A running simulation. Time is in units of 1/γ̇0, forces of 6πη0a²γ̇0: under rate
+/// control the rate is γ̇0 and time = strain; under force control ([`FlowControl::Force`])
+/// the rate is what the held traction drives, and strain advances by rate × dt.
 #[derive(Debug, Clone)]
 pub struct Simulation {
     pub radii: Vec<f64>,
@@ -244,6 +250,13 @@ pub struct Simulation {
     pub cell: LeesEdwardsBox,
     /// Current flow direction f (unit, in the x–z plane); the gradient is ŷ.
     pub flow: Vector3<f64>,
+    /// Current shear rate over γ̇0 (1 unless force control sets it).
+    rate: f64,
+    /// The direction of `flow` in degrees, as the program counts it (continuous through a
+    /// turn: 360 is not 0).
+    direction_deg: f64,
+    /// How the flow is driven from step to step.
+    control: FlowControl,
     pub strain: f64,
     pub steps: u64,
     pairs: Vec<Pair>,
@@ -403,6 +416,9 @@ enum Saved {
     Corrector,
 }
 
+mod control;
+pub use control::{FlowControl, Turning};
+
 fn part(v: &Vector6<f64>, k: usize) -> Vector3<f64> {
     v.fixed_rows::<3>(k).into_owned()
 }
@@ -422,6 +438,9 @@ impl Simulation {
             positions,
             cell,
             flow: Vector3::new(1.0, 0.0, 0.0),
+            rate: 1.0,
+            direction_deg: 0.0,
+            control: FlowControl::Rate,
             strain: 0.0,
             steps: 0,
             pairs: Vec::new(),
@@ -565,8 +584,40 @@ impl Simulation {
     /// direction x̂). Positions, contacts, stretches and the accumulated shift are kept; from
     /// now on the shift, the imposed flow and the image velocity follow the new direction.
     pub fn set_flow_angle(&mut self, theta_deg: f64) {
-        let (s, c) = crate::angle::sin_cos_deg(theta_deg);
+        self.set_control(FlowControl::Rate);
+        self.point_flow(theta_deg);
+    }
+
+    /// Point the flow along `direction_deg` (the rate unchanged).
+    fn point_flow(&mut self, direction_deg: f64) {
+        let (s, c) = crate::angle::sin_cos_deg(direction_deg);
         self.flow = Vector3::new(c, 0.0, -s);
+        self.direction_deg = direction_deg;
+    }
+
+    /// Drive the flow as `control` says from the next step on (a program's segment). Rate
+    /// control and turning run at rate 1; a turn points the flow along its start now; force
+    /// control solves the rate vector at every step (and at the next observation).
+    pub fn set_control(&mut self, control: FlowControl) {
+        match control {
+            FlowControl::Rate => self.rate = 1.0,
+            FlowControl::Turning(turn) => {
+                self.rate = 1.0;
+                self.point_flow(turn.direction_at(self.strain));
+            }
+            FlowControl::Force { .. } => {}
+        }
+        self.control = control;
+    }
+
+    /// The current shear rate over γ̇0.
+    pub fn rate(&self) -> f64 {
+        self.rate
+    }
+
+    /// The direction ψ of the current flow, degrees (u = cos ψ e1 − sin ψ e3).
+    pub fn direction_deg(&self) -> f64 {
+        self.direction_deg
     }
 
     /// Tune kn and/or kt at every output from now on (`"auto"`, see [`StiffnessTuning`]).
@@ -653,6 +704,9 @@ impl Simulation {
         self.positions = state.positions.iter().map(v).collect();
         self.cell.shift = v(&state.shift);
         self.flow = v(&state.flow);
+        // Whoever restores a state mid-program sets its control again (the track does).
+        self.rate = 1.0;
+        self.direction_deg = (-self.flow.z).atan2(self.flow.x).to_degrees();
         self.strain = state.strain;
         self.steps = state.steps;
         self.pairs = state
@@ -815,16 +869,16 @@ impl Simulation {
     /// The velocity gradient's symmetric part and the fluid's rotation rate Ω∞ = −(γ̇/2) w.
     fn strain_rate(&self) -> Matrix3<f64> {
         let g = Vector3::new(0.0, 1.0, 0.0);
-        (self.flow * g.transpose() + g * self.flow.transpose()) * 0.5
+        (self.flow * g.transpose() + g * self.flow.transpose()) * (0.5 * self.rate)
     }
 
     fn fluid_rotation(&self) -> Vector3<f64> {
-        -self.flow.cross(&Vector3::new(0.0, 1.0, 0.0)) * 0.5
+        -self.flow.cross(&Vector3::new(0.0, 1.0, 0.0)) * (0.5 * self.rate)
     }
 
     /// Affine velocity U∞(x) = γ̇ (g·x) f, origin on the bottom plane.
     fn affine(&self, x: &Vector3<f64>) -> Vector3<f64> {
-        self.flow * x.y
+        self.flow * (self.rate * x.y)
     }
 
     /// Velocity of the contact point of j relative to i, from total velocities (§3).
@@ -836,7 +890,7 @@ impl Simulation {
         velocity: &[Vector3<f64>],
         spin: &[Vector3<f64>],
     ) -> Vector3<f64> {
-        let jump = self.cell.velocity_jump(&self.flow, 1.0) * g.image as f64;
+        let jump = self.cell.velocity_jump(&self.flow, self.rate) * g.image as f64;
         velocity[p.j] + jump
             - velocity[p.i]
             - (spin[p.i] * self.radii[p.i] + spin[p.j] * self.radii[p.j]).cross(&g.normal)
@@ -1125,7 +1179,7 @@ impl Simulation {
                 // the right-hand side (translations are in the block's null space, so i's
                 // affine velocity can be taken as zero). A contact out of lubrication
                 // range (a restored one) has a zero block.
-                let affine_j = self.flow * g.separation.y;
+                let affine_j = self.flow * (self.rate * g.separation.y);
                 let own;
                 let block = match block {
                     Some(b) => b,
@@ -1259,7 +1313,49 @@ impl Simulation {
         let hydro_stress = solvent(&e) * volume + stresslets(&u_hydro, &e);
         let dashpot_stress = stresslets(&u_dashpot, &Matrix3::zeros());
         let mut pair_stress = stresslets(&u_contact, &Matrix3::zeros());
-        // Contacts: sym(r ⊗ F_c,i), spring plus dashpot with total velocities.
+        let contacts =
+            self.add_contact_stress(positions, geometry, pair_geometry, u, &mut pair_stress);
+        let to_units = 6.0 * std::f64::consts::PI / volume;
+        let sigma_h = hydro_stress * to_units;
+        let sigma_c = pair_stress * to_units;
+        let sigma = sigma_h + sigma_c;
+        let g = Vector3::new(0.0, 1.0, 0.0);
+        let w = self.flow.cross(&g);
+        // Viscosities are stress over the current rate (exact division at rate 1).
+        let rate = self.rate;
+        Ok(Observation {
+            strain: self.strain,
+            stress: sigma,
+            eta12: self.flow.dot(&(sigma * g)) / rate,
+            eta32: w.dot(&(sigma * g)) / rate,
+            eta12_h: self.flow.dot(&(sigma_h * g)) / rate,
+            eta12_c: self.flow.dot(&(sigma_c * g)) / rate,
+            eta32_h: w.dot(&(sigma_h * g)) / rate,
+            eta32_c: w.dot(&(sigma_c * g)) / rate,
+            eta12_dashpot: self.flow.dot(&(dashpot_stress * g)) * to_units / rate,
+            lubricated_pairs: pair_geometry.iter().filter(|p| p.reduced_gap > 0.0).count(),
+            contacts,
+            max_speed: u.iter().map(|v| part(v, 0).norm()).fold(0.0, f64::max),
+            max_spin: u.iter().map(|v| part(v, 3).norm()).fold(0.0, f64::max),
+            min_gap: geometry.iter().map(|g| g.gap).fold(f64::INFINITY, f64::min),
+            drag_momentum: u
+                .iter()
+                .zip(&self.radii)
+                .map(|(v, a)| part(v, 0) * *a)
+                .sum(),
+        })
+    }
+
+    /// Add the contacts' stress Σ sym(r ⊗ F_c,i) to `stress` (spring plus dashpot with the
+    /// total velocities, `u` the non-affine ones), in pair order; returns the contacts.
+    fn add_contact_stress(
+        &self,
+        positions: &[Vector3<f64>],
+        geometry: &[Geometry],
+        pair_geometry: &[PairGeometry],
+        u: &Velocities,
+        stress: &mut Matrix3<f64>,
+    ) -> usize {
         let omega = self.fluid_rotation();
         let mut contacts = 0;
         for ((p, g), pg) in self.pairs.iter().zip(geometry).zip(pair_geometry) {
@@ -1275,52 +1371,41 @@ impl Simulation {
             );
             let force = spring.force - Vector3::new(yi[0], yi[1], yi[2]);
             let r = g.separation;
-            pair_stress += (r * force.transpose() + force * r.transpose()) * 0.5;
+            *stress += (r * force.transpose() + force * r.transpose()) * 0.5;
         }
-        let to_units = 6.0 * std::f64::consts::PI / volume;
-        let sigma_h = hydro_stress * to_units;
-        let sigma_c = pair_stress * to_units;
-        let sigma = sigma_h + sigma_c;
-        let g = Vector3::new(0.0, 1.0, 0.0);
-        let w = self.flow.cross(&g);
-        Ok(Observation {
-            strain: self.strain,
-            stress: sigma,
-            eta12: self.flow.dot(&(sigma * g)),
-            eta32: w.dot(&(sigma * g)),
-            eta12_h: self.flow.dot(&(sigma_h * g)),
-            eta12_c: self.flow.dot(&(sigma_c * g)),
-            eta32_h: w.dot(&(sigma_h * g)),
-            eta32_c: w.dot(&(sigma_c * g)),
-            eta12_dashpot: self.flow.dot(&(dashpot_stress * g)) * to_units,
-            lubricated_pairs: pair_geometry.iter().filter(|p| p.reduced_gap > 0.0).count(),
-            contacts,
-            max_speed: u.iter().map(|v| part(v, 0).norm()).fold(0.0, f64::max),
-            max_spin: u.iter().map(|v| part(v, 3).norm()).fold(0.0, f64::max),
-            min_gap: geometry.iter().map(|g| g.gap).fold(f64::INFINITY, f64::min),
-            drag_momentum: u
-                .iter()
-                .zip(&self.radii)
-                .map(|(v, a)| part(v, 0) * *a)
-                .sum(),
-        })
+        contacts
     }
 
     /// One predictor–corrector step of at most `dt_cap`; returns the dt taken and, if
     /// asked, the observation at the configuration at the step's start.
     fn step(
         &mut self,
-        dt_cap: f64,
+        strain_cap: f64,
         observe: bool,
     ) -> Result<(f64, Option<Observation>), SimulationError> {
         let t_step = cpu_time::ProcessTime::now();
         let start = self.positions.clone();
         let geometry = self.start_geometry(&start);
         self.lap(t_step, |s| &mut s.neighbours);
+        // The flow of this step: a turn's direction at the step's start (it lags the exact
+        // path by ω dt / 2, ~10⁻⁴ rad at the usual dt); force control's solved rate vector,
+        // whose solution is the predictor's initial guess.
+        let force_guess = match self.control {
+            FlowControl::Rate => None,
+            FlowControl::Turning(turn) => {
+                self.point_flow(turn.direction_at(self.strain));
+                None
+            }
+            FlowControl::Force {
+                direction_deg,
+                magnitude,
+            } => Some(self.impose_force(&start, &geometry, direction_deg, magnitude)?),
+        };
         let (warm, change) = match self.numerics.solver {
             LinearSolver::Pcg { .. } => (self.warm.take(), self.warm_change.take()),
             LinearSolver::Cholesky => (None, None),
         };
+        let warm = force_guess.or(warm);
         let (u_minus, pair_geometry, m) = self.solve(&geometry, warm, Role::Predictor)?;
         let observation = if observe {
             let t = cpu_time::ProcessTime::now();
@@ -1336,8 +1421,10 @@ impl Simulation {
             .iter()
             .map(|v| part(v, 0).norm())
             .fold(0.0, f64::max);
-        let speed = v_na.max(self.max_sliding).max(1.0);
-        let dt = (self.numerics.disp_max / speed).min(dt_cap.max(0.0));
+        // The affine motion's own scale is the rate (1 under rate control, where this is
+        // LF_DEM's rule); time is strain over the rate.
+        let speed = v_na.max(self.max_sliding).max(self.rate.max(1.0));
+        let dt = (self.numerics.disp_max / speed).min(strain_cap.max(0.0) / self.rate);
         let omega = self.fluid_rotation();
         let velocity_minus: Vec<Vector3<f64>> = start
             .iter()
@@ -1346,7 +1433,7 @@ impl Simulation {
             .collect();
         let spin_minus: Vec<Vector3<f64>> = u_minus.iter().map(|u| part(u, 3) + omega).collect();
         // Predictor: shift first (only here), then move with the total velocities.
-        self.cell.advance(&self.flow, 1.0, dt);
+        self.cell.advance(&self.flow, self.rate, dt);
         let raw: Vec<Vector3<f64>> = start
             .iter()
             .zip(&velocity_minus)
@@ -1354,7 +1441,7 @@ impl Simulation {
             .collect();
         let (predicted, predicted_crossing): (Vec<Vector3<f64>>, Vec<i32>) =
             raw.iter().map(|x| self.cell.wrap_position(x)).unzip();
-        let jump = self.cell.velocity_jump(&self.flow, 1.0);
+        let jump = self.cell.velocity_jump(&self.flow, self.rate);
         // The velocity of a particle in the frame of its wrapped position (it loses Δu when
         // it leaves through the top), the frame of the image indices at that position.
         let in_frame = |v: &[Vector3<f64>], crossing: &[i32]| -> Vec<Vector3<f64>> {
@@ -1426,7 +1513,7 @@ impl Simulation {
             geometry: end_geometry,
         });
         self.positions = next;
-        self.strain += dt;
+        self.strain += self.rate * dt;
         self.steps += 1;
         self.search_pairs();
         self.lap(t, |s| &mut s.neighbours);

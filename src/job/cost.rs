@@ -289,7 +289,7 @@ pub fn estimate(
             let derived = reuse.derived_angles.min(angles);
             Estimate {
                 points: d.preshear_outputs.len() as f64
-                    + angles as f64 * d.branch_outputs.len() as f64,
+                    + (0..angles).map(|a| d.outputs_of(a).len() as f64).sum::<f64>(),
                 reused_tracks: derived * most as usize + reuse.stored_preshears.min(most) as usize,
                 expected,
                 bound,
@@ -380,7 +380,9 @@ fn simulation(
         let per_strain = steps_per_strain(plan, n);
         let step = cpu_s_per_step(plan, n);
         let t_pre = plan.preshear_strain * per_strain * step;
-        let t_branch = plan.strain * per_strain * step;
+        // A branch's strain, with a force-controlled segment's steps weighed by their cost.
+        let branch_strain = plan.mean_branch_work_strain();
+        let t_branch = branch_strain * per_strain * step;
         let mut before = 0u32;
         for &total in rounds {
             let r = total.saturating_sub(before);
@@ -389,7 +391,7 @@ fn simulation(
             before = total;
             let (pre, branches) = ((r - stored) as usize, angles * r as usize);
             w.tracks += pre + branches;
-            let strain = pre as f64 * plan.preshear_strain + branches as f64 * plan.strain;
+            let strain = pre as f64 * plan.preshear_strain + branches as f64 * branch_strain;
             w.steps += strain * per_strain;
             w.particle_steps += n as f64 * strain * per_strain;
             w.particle_strain += n as f64 * strain;

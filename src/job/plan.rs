@@ -384,15 +384,19 @@ pub struct DemPlan {
     /// The SHA-256 the `dem.initial` file's contents must have (`dem.initial_sha256`).
     pub initial_sha256: Option<String>,
     pub preshear_strain: f64,
+    /// One entry per branch: the angles of a θ job; for a program job each program's
+    /// first direction (0 where it starts with force control), shown as the branch's angle.
     pub theta_deg: Vec<f64>,
-    /// Strain after the rotation.
+    /// Strain after the rotation (a θ job; the longest program's for a program job).
     pub strain: f64,
     /// Strain between outputs (before and after the rotation).
     pub output_every_strain: f64,
     /// Output strains of the preshear (outputs 1..=len; the last is `preshear_strain`).
     pub preshear_outputs: Vec<f64>,
-    /// Output strains of a branch after the rotation (0⁺ first; the last is `strain`).
+    /// Output strains of a θ branch after the rotation (0⁺ first; the last is `strain`).
     pub branch_outputs: Vec<f64>,
+    /// `protocol.programs`: each branch is a program (its outputs its own; docs/programs.md).
+    pub programs: Option<Vec<DemProgram>>,
     /// Outputs between two checkpoints of a track.
     pub checkpoint_outputs: usize,
     pub hydrodynamics: Hydrodynamics,
@@ -412,6 +416,50 @@ pub struct DemPlan {
     /// What determines a replica's preshear state, without the seed
     /// ([`super::reuse::preshear_key_base`]); `None`: its states are not kept.
     pub preshear_key: Option<String>,
+}
+
+/// CPU time of a force-controlled DEM step over a rate-controlled one: the rate vector's
+/// two extra assemblies and three extra solves (`shearlab bench dem --force-control`,
+/// docs/benchmarks.md).
+pub const FORCE_CONTROL_STEP_COST: f64 = 2.5;
+
+/// A program run as a DEM branch: its outputs every `output_every_strain` of each
+/// segment's own strain (0⁺ first, the segment's end last), as program strain and as
+/// (segment, segment strain).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemProgram {
+    pub program: super::program::Program,
+    /// Output strains since the program's start, in order.
+    pub strains: Vec<f64>,
+    /// Per output: its segment and strain since the segment's start.
+    pub at: Vec<(usize, f64)>,
+}
+
+impl DemProgram {
+    fn resolve(program: &super::program::Program, every: f64) -> DemProgram {
+        let (mut strains, mut at) = (Vec::new(), Vec::new());
+        let mut origin = 0.0;
+        for (j, segment) in program.segments.iter().enumerate() {
+            let strain = segment.strain();
+            let outputs = (strain / every).round().max(1.0) as usize;
+            for k in 0..=outputs {
+                // The last output lands exactly on the segment's end.
+                let s = if k == outputs {
+                    strain
+                } else {
+                    every * k as f64
+                };
+                strains.push(origin + s);
+                at.push((j, s));
+            }
+            origin += strain;
+        }
+        DemProgram {
+            program: program.clone(),
+            strains,
+            at,
+        }
+    }
 }
 
 /// `dem.n: "auto"`: sizes `start`, 2 × `start`, 4 × `start`, … up to `max`.
@@ -475,7 +523,15 @@ impl DemPlan {
             }
         };
         let every = d.output_every_strain;
-        let strain = spec.protocol.theta_strain();
+        let programs: Option<Vec<DemProgram>> = spec
+            .protocol
+            .programs
+            .as_ref()
+            .map(|ps| ps.iter().map(|p| DemProgram::resolve(p, every)).collect());
+        let strain = match &programs {
+            Some(ps) => ps.iter().map(|p| p.program.strain()).fold(0.0, f64::max),
+            None => spec.protocol.theta_strain(),
+        };
         let intervals = (preshear / every).round().max(1.0) as usize;
         let outputs = (strain / every).round().max(1.0) as usize;
         // The last output lands exactly on the end strain.
@@ -509,7 +565,19 @@ impl DemPlan {
             },
             initial_sha256: d.initial_sha256.clone(),
             preshear_strain: preshear,
-            theta_deg: spec.protocol.theta_deg.0.clone(),
+            theta_deg: match &programs {
+                Some(ps) => ps
+                    .iter()
+                    .map(|p| {
+                        p.program
+                            .segments
+                            .first()
+                            .and_then(|s| s.start_direction_deg())
+                            .unwrap_or(0.0)
+                    })
+                    .collect(),
+                None => spec.protocol.theta_deg.0.clone(),
+            },
             strain,
             output_every_strain: every,
             preshear_outputs,
@@ -533,10 +601,16 @@ impl DemPlan {
                 max: d.max_n.unwrap_or(super::DEFAULT_MAX_N),
             }),
             mirror: spec.protocol.mirror != Some(false),
-            mirror_of: super::reuse::mirror_sources(
-                &spec.protocol.theta_deg.0,
-                spec.protocol.mirror != Some(false),
-            ),
+            mirror_of: match &spec.protocol.programs {
+                Some(ps) => {
+                    super::reuse::program_mirror_sources(ps, spec.protocol.mirror != Some(false))
+                }
+                None => super::reuse::mirror_sources(
+                    &spec.protocol.theta_deg.0,
+                    spec.protocol.mirror != Some(false),
+                ),
+            },
+            programs,
             // A size study runs other sizes than the spec's: its states are not kept.
             preshear_key: if d.n == ParticleCount::Auto {
                 None
@@ -555,6 +629,50 @@ impl DemPlan {
             (0..replicas).map(move |replica| Track::Branch { replica, angle })
         });
         preshears.chain(branches)
+    }
+
+    /// Output strains of branch `angle` (since the rotation, or the program's start).
+    pub fn outputs_of(&self, angle: usize) -> &[f64] {
+        match &self.programs {
+            Some(ps) => &ps[angle].strains,
+            None => &self.branch_outputs,
+        }
+    }
+
+    /// Strain of branch `angle` after the rotation (a program's whole strain).
+    pub fn branch_strain(&self, angle: usize) -> f64 {
+        match &self.programs {
+            Some(ps) => ps[angle].program.strain(),
+            None => self.strain,
+        }
+    }
+
+    /// The mean over simulated branches of their strain in rate-controlled equivalents: a
+    /// force-controlled segment's step costs [`FORCE_CONTROL_STEP_COST`] of a rate-controlled
+    /// one (the cost estimate's unit).
+    pub fn mean_branch_work_strain(&self) -> f64 {
+        let angles: Vec<usize> = self.simulated_angles().collect();
+        if angles.is_empty() {
+            return 0.0;
+        }
+        let work = |a: usize| match &self.programs {
+            Some(ps) => ps[a]
+                .program
+                .segments
+                .iter()
+                .map(|s| match s {
+                    super::program::Segment::Force(_) => FORCE_CONTROL_STEP_COST * s.strain(),
+                    _ => s.strain(),
+                })
+                .sum(),
+            None => self.strain,
+        };
+        angles.iter().map(|&a| work(a)).sum::<f64>() / angles.len() as f64
+    }
+
+    /// Strain of every simulated branch of one replica.
+    pub fn simulated_branch_strain(&self) -> f64 {
+        self.simulated_angles().map(|a| self.branch_strain(a)).sum()
     }
 
     /// Indices of the angles whose branches are simulated.

@@ -188,7 +188,7 @@ impl Ensemble {
         let ss = self.eta12_ss(replicas).abs();
         let mut worst: Option<f64> = None;
         for angle in 0..self.branches.len() {
-            for k in 0..plan.branch_outputs.len() {
+            for k in 0..plan.outputs_of(angle).len() {
                 let p = self.point(plan, angle, k, replicas).ok()?;
                 let e = p.eta12_err? / ss;
                 worst = Some(worst.map_or(e, |w: f64| w.max(e)));
@@ -224,7 +224,7 @@ impl Ensemble {
             if observer.point(angle, p).is_break() {
                 self.stopped = true;
             }
-            self.cursor = if k + 1 == plan.branch_outputs.len() {
+            self.cursor = if k + 1 == plan.outputs_of(angle).len() {
                 Cursor {
                     angle: angle + 1,
                     output: 0,
@@ -256,11 +256,25 @@ pub fn ensemble_point(
     };
     let (eta12, eta12_err) = over_replicas(&|s| s.eta12);
     let (eta32, eta32_err) = over_replicas(&|s| s.eta32);
-    let theta_deg = plan.theta_deg[angle];
+    // A program's point: its place in the program, and the direction ψ over replicas (the
+    // same for all but under force control); its θ column is ψ, as the model's.
+    let program = plan.programs.as_ref().map(|ps| {
+        let (segment, segment_strain) = ps[angle].at[k];
+        crate::series::ProgramAt {
+            program: angle as u32,
+            segment: segment as u32,
+            segment_strain,
+            direction_deg: Some(over_replicas(&|s| s.direction_deg).0),
+            stress: None,
+        }
+    });
+    let theta_deg = program
+        .and_then(|p| p.direction_deg)
+        .unwrap_or(plan.theta_deg[angle]);
     let p = Point {
         theta_deg,
         seq: 0,
-        strain: plan.branch_outputs[k],
+        strain: plan.outputs_of(angle)[k],
         eta12,
         eta32,
         eta12_h: over_replicas(&|s| s.eta12_h).0,
@@ -272,7 +286,7 @@ pub fn ensemble_point(
         eta32_err,
         fabric: std::array::from_fn(|c| over_replicas(&|s| s.fabric[c]).0),
         only_totals: false,
-        program: None,
+        program,
     };
     match p.non_finite_field() {
         Some(what) => Err(DemError::NonFinite {

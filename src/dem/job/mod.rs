@@ -301,7 +301,7 @@ fn solve_in(
 
 /// Strain one replica goes through: its preshear and every simulated branch.
 fn strain_per_replica(plan: &DemPlan) -> f64 {
-    plan.preshear_strain + plan.strain * plan.simulated_angles().count() as f64
+    plan.preshear_strain + plan.simulated_branch_strain()
 }
 
 /// Run the replicas the plan needs: the asked ones, or with a tolerance a silent pilot,
@@ -431,6 +431,21 @@ fn reused(context: &TrackContext, ensemble: &Ensemble, replicas: u32) -> crate::
         plan.mirror,
         replicas as usize,
     );
+    // A program job's branches are programs: its derived ones are named as programs.
+    if plan.programs.is_some() {
+        r.mirrored_angles.clear();
+        r.mirrored_programs = plan
+            .mirror_of
+            .iter()
+            .enumerate()
+            .filter_map(|(program, s)| {
+                s.map(|from_program| crate::job::reuse::MirroredProgram {
+                    program,
+                    from_program,
+                })
+            })
+            .collect();
+    }
     let particles = context.particles() as u64;
     let states: Vec<PreshearReuse> = (0..replicas)
         .map(|replica| {
@@ -623,7 +638,7 @@ fn collect(
             }
             progress
                 .branch
-                .insert((angle, replica), plan.branch_outputs[index]);
+                .insert((angle, replica), plan.outputs_of(angle)[index]);
             let replicas = ensemble.preshear_samples.len();
             if ensemble.live
                 && ensemble.failure.is_none()
@@ -758,5 +773,48 @@ mod mirror {
         );
         // And it is another sample than the original packings' own −90 run.
         assert_ne!(derived[1], full[1]);
+    }
+
+    fn program_plan(programs: serde_json::Value) -> DemPlan {
+        let spec = serde_json::json!({"kind": "dem", "phi": 0.4,
+            "protocol": {"preshear": {"strain": 0.03}, "programs": programs},
+            "dem": {"n": 80, "seed": 3, "replicas": 2}});
+        crate::job::from_value(spec)
+            .unwrap()
+            .plan()
+            .dem()
+            .unwrap()
+            .clone()
+    }
+
+    #[test]
+    fn a_derived_mirrored_program_is_the_mirrored_replicas_run_under_force_control() {
+        // A turn, then force control: the mirror image negates every direction, the solved
+        // ψ included. The derived program is what the mirrored packings give when they run
+        // the mirrored program (force control's three solves and its 2 × 2 solve included).
+        let program = |s: f64| {
+            serde_json::json!({"segments": [
+                {"turn": {"from_deg": s * 20.0, "to_deg": s * 80.0, "strain": 0.02}},
+                {"force": {"direction_deg": s * 140.0, "strain": 0.02}}]})
+        };
+        let (derived, outcome) =
+            run(&program_plan(serde_json::json!([program(1.0), program(-1.0)])), false);
+        assert_eq!(outcome.accuracy.reused.mirrored_programs.len(), 1);
+        let (mirrored, _) = run(&program_plan(serde_json::json!([program(-1.0)])), true);
+        assert_eq!(derived[1].len(), mirrored[0].len());
+        let scale = derived[1].iter().map(|p| p.eta12.abs()).fold(0.0, f64::max);
+        for (d, m) in derived[1].iter().zip(&mirrored[0]) {
+            let (da, ma) = (d.program.unwrap(), m.program.unwrap());
+            assert_eq!((da.segment, da.segment_strain), (ma.segment, ma.segment_strain));
+            let (dpsi, mpsi) = (da.direction_deg.unwrap(), ma.direction_deg.unwrap());
+            assert!((dpsi - mpsi).abs() < 1e-9, "ψ {dpsi} vs {mpsi} at {}", d.strain);
+            for (a, b) in [(d.eta12, m.eta12), (d.eta32, m.eta32), (d.eta12_c, m.eta12_c)] {
+                assert!((a - b).abs() <= 1e-9 * scale, "{a} vs {b} at {}", d.strain);
+            }
+        }
+        // Under force control along 140° after a turn to 80°, the plate does not move
+        // along the force: ψ ≠ d.
+        let last = derived[0].last().unwrap().program.unwrap();
+        assert!((last.direction_deg.unwrap() - 140.0).abs() > 1e-6);
     }
 }

@@ -20,19 +20,22 @@ use crate::dem::lees_edwards::LeesEdwardsBox;
 use crate::dem::lfdem::RestartContact;
 use crate::dem::packing::{PackingError, generate_until};
 use crate::dem::simulation::{
-    Observation, RestartError, Simulation, SimulationError, SimulationState,
+    FlowControl, Observation, RestartError, Simulation, SimulationError, SimulationState, Turning,
 };
-use crate::job::plan::{DemPlan, Packing, Track};
+use crate::job::plan::{DemPlan, DemProgram, Packing, Track};
+use crate::job::program::Segment;
 use crate::model::tensor::{shear_frame_deg, sym_to_vec6};
 
-/// Version of the checkpoint encoding; a checkpoint of another version is not used.
+/// Version of the checkpoint encoding; a checkpoint of another version is not used, except
+/// a preshear's of version 3 (a stored preshear state: [`TrackCheckpointV3`]).
 /// 3: the simulation state holds the corrector's extrapolation (`warm_change`).
-const CHECKPOINT_FORMAT: u32 = 3;
+/// 4: every sample holds the flow's direction (flow programs, force control).
+const CHECKPOINT_FORMAT: u32 = 4;
 
 /// What one replica gives at one output: the viscosities, their hydrodynamic and contact
 /// parts, ξ and the fabric, in the shear frame of the track's flow.
 ///
-/// The field order is the checkpoint encoding's (13 f64 in a row); do not reorder.
+/// The field order is the checkpoint encoding's (14 f64 in a row); do not reorder.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Sample {
     pub eta12: f64,
@@ -45,6 +48,22 @@ pub struct Sample {
     pub xi: f64,
     /// Fabric components (11, 22, 33, 12, 13, 23).
     pub fabric: [f64; 6],
+    /// The direction ψ of the flow, degrees: the angle of a θ branch (0 in a preshear), the
+    /// program's direction in a program, the solved one under force control.
+    pub direction_deg: f64,
+}
+
+/// A sample of a version-3 checkpoint (no direction).
+#[derive(Debug, Clone, Copy, Deserialize)]
+struct SampleV3 {
+    eta12: f64,
+    eta32: f64,
+    eta12_h: f64,
+    eta12_c: f64,
+    eta32_h: f64,
+    eta32_c: f64,
+    xi: f64,
+    fabric: [f64; 6],
 }
 
 impl Sample {
@@ -59,6 +78,7 @@ impl Sample {
         m.eta32_c = flip(self.eta32_c);
         m.fabric[4] = flip(self.fabric[4]);
         m.fabric[5] = flip(self.fabric[5]);
+        m.direction_deg = flip(self.direction_deg);
         m
     }
 
@@ -77,6 +97,7 @@ impl Sample {
             eta32_c: o.eta32_c,
             xi,
             fabric: [f[0], f[1], f[2], f[3], f[4], f[5]],
+            direction_deg: theta_deg,
         }
     }
 }
@@ -90,6 +111,52 @@ struct TrackCheckpoint {
     samples: Vec<Sample>,
     max_overlap: f64,
     state: SimulationState,
+}
+
+/// A version-3 checkpoint: what the preshear states stored before version 4 are. Its
+/// samples are a preshear's, along 0°.
+#[derive(Debug, Clone, Deserialize)]
+struct TrackCheckpointV3 {
+    format: u32,
+    spec_hash: String,
+    track: String,
+    samples: Vec<SampleV3>,
+    max_overlap: f64,
+    state: SimulationState,
+}
+
+impl TrackCheckpoint {
+    /// Decode a checkpoint of the current format, or a version-3 preshear's.
+    fn decode(bytes: &[u8]) -> Option<TrackCheckpoint> {
+        if let Ok(c) = postcard::from_bytes::<TrackCheckpoint>(bytes)
+            && c.format == CHECKPOINT_FORMAT
+        {
+            return Some(c);
+        }
+        let c: TrackCheckpointV3 = postcard::from_bytes(bytes).ok()?;
+        (c.format == 3 && c.track.ends_with("/preshear")).then(|| TrackCheckpoint {
+            format: CHECKPOINT_FORMAT,
+            spec_hash: c.spec_hash,
+            track: c.track,
+            samples: c
+                .samples
+                .iter()
+                .map(|s| Sample {
+                    eta12: s.eta12,
+                    eta32: s.eta32,
+                    eta12_h: s.eta12_h,
+                    eta12_c: s.eta12_c,
+                    eta32_h: s.eta32_h,
+                    eta32_c: s.eta32_c,
+                    xi: s.xi,
+                    fabric: s.fabric,
+                    direction_deg: 0.0,
+                })
+                .collect(),
+            max_overlap: c.max_overlap,
+            state: c.state,
+        })
+    }
 }
 
 /// A state to start from (`dem.initial`).
@@ -211,7 +278,7 @@ impl<'a> TrackContext<'a> {
     pub fn outputs(&self, track: Track) -> usize {
         match track {
             Track::Preshear { .. } => self.plan.preshear_outputs.len(),
-            Track::Branch { .. } => self.plan.branch_outputs.len(),
+            Track::Branch { angle, .. } => self.plan.outputs_of(angle).len(),
         }
     }
 
@@ -220,7 +287,7 @@ impl<'a> TrackContext<'a> {
     pub fn output_strain(&self, track: Track, index: usize) -> f64 {
         match track {
             Track::Preshear { .. } => self.plan.preshear_outputs[index],
-            Track::Branch { .. } => self.plan.branch_outputs[index],
+            Track::Branch { angle, .. } => self.plan.outputs_of(angle)[index],
         }
     }
 
@@ -335,12 +402,12 @@ impl<'a> TrackContext<'a> {
     /// The checkpoint `bytes` of `track`, if it decodes and belongs to this job and track
     /// (a preshear's: to this preshear, whichever job and replica index made it).
     fn restored(&self, track: Track, bytes: &[u8]) -> Option<TrackCheckpoint> {
-        let c: TrackCheckpoint = postcard::from_bytes(bytes).ok()?;
+        let c = TrackCheckpoint::decode(bytes)?;
         let same_track = match track {
             Track::Preshear { .. } => c.track.ends_with("/preshear"),
             Track::Branch { .. } => c.track == track.name(),
         };
-        (c.format == CHECKPOINT_FORMAT && c.spec_hash == self.key(track) && same_track).then_some(c)
+        (c.spec_hash == self.key(track) && same_track).then_some(c)
     }
 
     fn encode(
@@ -370,8 +437,7 @@ impl<'a> TrackContext<'a> {
 
 /// Particles per replica of a track checkpoint's state, if `bytes` is one.
 pub fn checkpoint_particles(bytes: &[u8]) -> Option<usize> {
-    let c: TrackCheckpoint = postcard::from_bytes(bytes).ok()?;
-    (c.format == CHECKPOINT_FORMAT).then_some(c.state.particles)
+    TrackCheckpoint::decode(bytes).map(|c| c.state.particles)
 }
 
 /// Where a track starts (before its own checkpoint, if it has one, is restored).
@@ -430,6 +496,17 @@ pub fn run_track(
         Err(e) if e.is_stop() => return Ok(None),
         started => started?,
     };
+    // A program's branch: its segments' controls, set as its outputs enter each segment.
+    let mut program = match track {
+        Track::Branch { angle, .. } => context
+            .plan
+            .programs
+            .as_ref()
+            .map(|ps| ProgramDriver::new(&ps[angle], &sim, origin))
+            .transpose()
+            .map_err(|source| DemError::Simulation { replica, source })?,
+        Track::Preshear { .. } => None,
+    };
     let mut samples: Vec<Sample> = Vec::new();
     let mut max_overlap: f64 = 0.0;
     let mut resumed = false;
@@ -455,10 +532,18 @@ pub fn run_track(
             return Ok(None);
         }
         let target = origin + context.output_strain(track, index);
+        if let Some(p) = &mut program {
+            p.enter(index, &mut sim)
+                .map_err(|reason| DemError::Track { track, reason })?;
+        }
         let advanced = if probe_only {
             let mut probe = sim.clone();
             advance(&mut probe, target, replica, stop)
                 .map(|o| (o, Sample::of(&probe, &o, theta_deg)))
+        } else if program.is_some() {
+            // Force control solves ψ at the output itself: the frame is the one it found.
+            advance(&mut sim, target, replica, stop)
+                .map(|o| (o, Sample::of(&sim, &o, sim.direction_deg())))
         } else {
             advance(&mut sim, target, replica, stop).map(|o| (o, Sample::of(&sim, &o, theta_deg)))
         };
@@ -524,6 +609,81 @@ fn start_state(
             track,
             reason: "a branch starts from its replica's presheared state".into(),
         }),
+    }
+}
+
+/// A program branch's segments as simulation controls ([`FlowControl`]): each set when the
+/// branch's outputs enter its segment (or, for a track restored from a checkpoint, the
+/// segment its next output lies in: the control of a segment is a function of the segment
+/// and the program's origin only, so a restored track goes on with the same bits).
+struct ProgramDriver<'p> {
+    program: &'p DemProgram,
+    /// Simulation strain where the program starts.
+    origin: f64,
+    /// The traction a force segment holds: its size is the presheared state's (the plate is
+    /// pushed as hard as the preshear needed).
+    force_magnitude: f64,
+    /// The segment whose control is set (`None` before the first output).
+    segment: Option<usize>,
+}
+
+impl<'p> ProgramDriver<'p> {
+    fn new(
+        program: &'p DemProgram,
+        presheared: &Simulation,
+        origin: f64,
+    ) -> Result<ProgramDriver<'p>, SimulationError> {
+        let forced = program
+            .program
+            .segments
+            .iter()
+            .any(|s| matches!(s, Segment::Force(_)));
+        // One observation of the presheared state, on a copy (the branch starts from the
+        // state as it is), when a segment needs the traction's size.
+        let force_magnitude = if forced {
+            let mut probe = presheared.clone();
+            probe.set_flow_angle(0.0);
+            let o = probe.advance_to(probe.strain)?;
+            (o.stress[(0, 1)].powi(2) + o.stress[(2, 1)].powi(2)).sqrt()
+        } else {
+            0.0
+        };
+        Ok(ProgramDriver {
+            program,
+            origin,
+            force_magnitude,
+            segment: None,
+        })
+    }
+
+    /// Set the control of the segment output `index` lies in, if it is not set yet.
+    fn enter(&mut self, index: usize, sim: &mut Simulation) -> Result<(), String> {
+        let (segment, segment_strain) = self.program.at[index];
+        if self.segment == Some(segment) {
+            return Ok(());
+        }
+        self.segment = Some(segment);
+        let start = self.origin + self.program.strains[index] - segment_strain;
+        match self.program.program.segments[segment] {
+            Segment::Shear(d) => sim.set_flow_angle(d.direction_deg),
+            Segment::Turn(t) => sim.set_control(FlowControl::Turning(Turning {
+                start_strain: start,
+                from_deg: t.from_deg,
+                deg_per_strain: (t.to_deg - t.from_deg) / t.strain,
+            })),
+            Segment::Force(d) => sim.set_control(FlowControl::Force {
+                direction_deg: d.direction_deg,
+                magnitude: self.force_magnitude,
+            }),
+            // Refused at validation: a sheared gap cannot impose a general gradient.
+            Segment::Flow(_) => {
+                return Err(format!(
+                    "segment {segment} is a general flow, which a simulated sheared gap cannot \
+                     impose"
+                ));
+            }
+        }
+        Ok(())
     }
 }
 

@@ -203,12 +203,26 @@ impl Drive<'_> {
         self.plan.replicas.asked
     }
 
-    fn outputs(&self) -> u64 {
-        self.plan.branch_outputs.len() as u64
+    /// Outputs of branch `angle` (a program's are its own).
+    fn outputs(&self, angle: usize) -> u64 {
+        self.plan.outputs_of(angle).len() as u64
+    }
+
+    /// The (branch, output) of the point at sequence number `cursor` (branch-major).
+    fn locate(&self, cursor: u64) -> (usize, usize) {
+        let mut rest = cursor;
+        for angle in 0..self.plan.theta_deg.len() {
+            let n = self.outputs(angle);
+            if rest < n {
+                return (angle, rest as usize);
+            }
+            rest -= n;
+        }
+        (self.plan.theta_deg.len(), 0)
     }
 
     fn total_points(&self) -> u64 {
-        self.outputs() * self.plan.theta_deg.len() as u64
+        (0..self.plan.theta_deg.len()).map(|a| self.outputs(a)).sum()
     }
 
     fn slurm_name(&self) -> String {
@@ -917,11 +931,9 @@ impl Drive<'_> {
 
     /// Store and publish every point all replicas have reached, in sequence order.
     async fn ingest(&mut self) -> Result<(), Failure> {
-        let outputs = self.outputs();
         let mut batch: Vec<Point> = Vec::new();
         while self.cursor < self.total_points() {
-            let angle = (self.cursor / outputs) as usize;
-            let k = (self.cursor % outputs) as usize;
+            let (angle, k) = self.locate(self.cursor);
             // A mirrored angle's samples are its source angle's, mirrored (job::reuse).
             let source = self.plan.mirror_of[angle];
             let track_angle = source.unwrap_or(angle);
@@ -981,12 +993,13 @@ impl Drive<'_> {
             let n = TrackFiles::new(&self.dir, t).committed_count().unwrap_or(0) as f64;
             done += match t {
                 Track::Preshear { .. } => self.plan.preshear_strain * (n / pre_n).min(1.0),
-                Track::Branch { .. } => self.plan.strain * (n / self.outputs() as f64).min(1.0),
+                Track::Branch { angle, .. } => {
+                    self.plan.branch_strain(angle) * (n / self.outputs(angle) as f64).min(1.0)
+                }
             };
         }
         let total = f64::from(self.replicas())
-            * (self.plan.preshear_strain
-                + self.plan.strain * self.plan.simulated_angles().count() as f64);
+            * (self.plan.preshear_strain + self.plan.simulated_branch_strain());
         if total > 0.0 {
             (done / total).clamp(0.0, 1.0)
         } else {
