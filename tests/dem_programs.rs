@@ -222,3 +222,112 @@ fn dem_programs_are_refused_where_the_dem_cannot_run_them() {
     with_theta["protocol"]["theta_deg"] = json!([0]);
     assert!(job::from_value(with_theta).is_err());
 }
+
+/// Every sample and checkpoint of one track.
+#[derive(Default)]
+struct Kept {
+    samples: Vec<shearlab::dem::job::Sample>,
+    checkpoints: Vec<Vec<u8>>,
+}
+
+impl shearlab::dem::job::TrackSink for Kept {
+    fn sample(&mut self, _index: usize, sample: shearlab::dem::job::Sample) {
+        self.samples.push(sample);
+    }
+    fn overlap(&mut self, _overlap: f64) {}
+    fn checkpoint(&mut self, _strain: f64, data: Vec<u8>) {
+        self.checkpoints.push(data);
+    }
+}
+
+#[test]
+fn a_program_branch_restored_inside_a_segment_goes_on_with_the_same_bits() {
+    use shearlab::dem::job::{Start, TrackContext, run_track};
+    use shearlab::job::plan::{Plan, Track};
+    use std::sync::atomic::AtomicBool;
+
+    // A checkpoint at every output: restore inside the turn and inside force control.
+    let job = job::from_value(dem(
+        json!([{"segments": [
+            {"turn": {"from_deg": 10, "to_deg": 70, "strain": 0.03}},
+            {"force": {"direction_deg": 160, "strain": 0.03}}]}]),
+        json!({"dem": {"checkpoint_every_strain": 0.01}}),
+    ))
+    .unwrap();
+    let Plan::Dem(plan) = job.plan() else {
+        panic!("a DEM plan")
+    };
+    let context = TrackContext::new(plan, job.hash()).unwrap();
+    let go = AtomicBool::new(false);
+    let mut pre = Kept::default();
+    let end = run_track(
+        &context,
+        Track::Preshear { replica: 0 },
+        Start::Packing,
+        None,
+        &mut pre,
+        &go,
+    )
+    .unwrap()
+    .unwrap();
+    let branch = Track::Branch {
+        replica: 0,
+        angle: 0,
+    };
+    let mut whole = Kept::default();
+    run_track(&context, branch, Start::Presheared(&end.state), None, &mut whole, &go)
+        .unwrap()
+        .unwrap();
+    assert_eq!(whole.samples.len(), 8);
+    // Checkpoint k is taken after output k: 1 and 2 are inside the turn, 5 and 6 inside
+    // force control (4 is its 0⁺).
+    for k in [1, 2, 5, 6] {
+        let mut resumed = Kept::default();
+        let end = run_track(
+            &context,
+            branch,
+            Start::Presheared(&end.state),
+            Some(&whole.checkpoints[k]),
+            &mut resumed,
+            &go,
+        )
+        .unwrap()
+        .unwrap();
+        assert!(end.resumed);
+        let bits = |s: &[shearlab::dem::job::Sample]| -> Vec<Vec<u64>> {
+            s.iter()
+                .map(|x| {
+                    [x.eta12, x.eta32, x.eta12_c, x.xi, x.direction_deg]
+                        .iter()
+                        .chain(&x.fabric)
+                        .map(|v| v.to_bits())
+                        .collect()
+                })
+                .collect()
+        };
+        assert_eq!(bits(&resumed.samples), bits(&whole.samples), "from checkpoint {k}");
+    }
+}
+
+#[test]
+fn pushed_sideways_after_a_dense_preshear_the_plate_turns_to_larger_angles() {
+    // φ = 0.56 (the paper's 0.55–0.57): after the steady preshear along 0, the force is
+    // turned to 90°. The contacts still carry the preshear's stress along the old direction;
+    // to hold the traction along the force the plate must move against it, so its velocity
+    // turns beyond the force: ψ − d > 0 at 0⁺, in every replica, as the paper reports for
+    // these φ. Its mirror image (d = −90°) turns the other way.
+    let r = run(json!({"kind": "dem", "phi": 0.56,
+        "protocol": {"preshear": {"strain": 0.5}, "mirror": false, "programs": [
+            {"segments": [{"force": {"direction_deg": 90, "strain": 0.02}}]},
+            {"segments": [{"force": {"direction_deg": -90, "strain": 0.02}}]}]},
+        "dem": {"n": 100, "seed": 7, "replicas": 2, "output_every_strain": 0.01}}));
+    let summary = serde_json::to_value(r.program_summary.as_ref().unwrap()).unwrap();
+    let deviation = |k: usize| summary[k]["segments"][0]["force"]["deviation_0_deg"].as_f64();
+    let (up, down) = (deviation(0).unwrap(), deviation(1).unwrap());
+    assert!(up > 1.0, "ψ − d at 0⁺ = {up}° for d = 90°");
+    assert!(down < -1.0, "ψ − d at 0⁺ = {down}° for d = −90°");
+    for p in &r.programs[0].points {
+        let psi = p.program.unwrap().direction_deg.unwrap();
+        assert!(psi > 90.0, "ψ = {psi} at {}", p.strain);
+    }
+}

@@ -433,13 +433,16 @@ pub struct DemProgram {
     pub strains: Vec<f64>,
     /// Per output: its segment and strain since the segment's start.
     pub at: Vec<(usize, f64)>,
+    /// Per segment: the program strain where it starts (the sum of those before it).
+    pub segment_starts: Vec<f64>,
 }
 
 impl DemProgram {
     fn resolve(program: &super::program::Program, every: f64) -> DemProgram {
-        let (mut strains, mut at) = (Vec::new(), Vec::new());
+        let (mut strains, mut at, mut segment_starts) = (Vec::new(), Vec::new(), Vec::new());
         let mut origin = 0.0;
         for (j, segment) in program.segments.iter().enumerate() {
+            segment_starts.push(origin);
             let strain = segment.strain();
             let outputs = (strain / every).round().max(1.0) as usize;
             for k in 0..=outputs {
@@ -458,6 +461,7 @@ impl DemProgram {
             program: program.clone(),
             strains,
             at,
+            segment_starts,
         }
     }
 }

@@ -658,12 +658,14 @@ impl<'p> ProgramDriver<'p> {
 
     /// Set the control of the segment output `index` lies in, if it is not set yet.
     fn enter(&mut self, index: usize, sim: &mut Simulation) -> Result<(), String> {
-        let (segment, segment_strain) = self.program.at[index];
+        let (segment, _) = self.program.at[index];
         if self.segment == Some(segment) {
             return Ok(());
         }
         self.segment = Some(segment);
-        let start = self.origin + self.program.strains[index] - segment_strain;
+        // From the segment alone (not from the output entered at), so that a track restored
+        // inside the segment turns with the same bits.
+        let start = self.origin + self.program.segment_starts[segment];
         match self.program.program.segments[segment] {
             Segment::Shear(d) => sim.set_flow_angle(d.direction_deg),
             Segment::Turn(t) => sim.set_control(FlowControl::Turning(Turning {
