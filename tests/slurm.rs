@@ -271,6 +271,48 @@ async fn a_sweep_through_slurm_is_byte_for_byte_the_cli_run_streamed_once_in_ord
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_program_job_through_slurm_runs_a_branch_per_program_and_is_the_cli_run() {
+    if !slurm_up() {
+        return;
+    }
+    let _serial = SERIAL.lock().await;
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("shared");
+    let db = format!("sqlite://{}/lab/s.db", tmp.path().display());
+    let mut server = serve(&db, &dir, 3);
+    let http = reqwest::Client::new();
+    // Two programs of different lengths (their outputs differ), force control in one.
+    let spec = json!({"kind": "dem", "phi": 0.4, "label": "slurm programs",
+        "protocol": {"preshear": {"strain": 0.1}, "programs": [
+            {"segments": [{"shear": {"direction_deg": 45, "strain": 0.03}},
+                          {"force": {"direction_deg": 135, "strain": 0.02}}]},
+            {"segments": [{"turn": {"from_deg": 0, "to_deg": 90, "strain": 0.04}}]}]},
+        "dem": {"n": 60, "replicas": 2, "output_every_strain": 0.01,
+                "checkpoint_every_strain": 0.02}});
+    let id = submit_to(&http, &server.base, &spec).await;
+    let done = wait_for(&http, &server.base, &id).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    // Outputs every 0.01 of each segment with its 0⁺: (4 + 3) + 5, means over the replicas.
+    assert_eq!(done["points"], 12);
+    let csv = series_csv(&http, &server.base, &id).await;
+    assert!(csv.starts_with("program,segment,strain,segment_strain,direction_deg,"), "{csv}");
+    assert_eq!(csv, cli_csv(&spec));
+    // One array task per (program, replica), the preshears' apart.
+    let tasks = provenance_tasks(&http, &server.base, &id).await;
+    assert_eq!(tasks.len(), 6, "{tasks:?}");
+    let array = |track: &str| {
+        tasks.iter().find(|t| t["track"] == track).unwrap()["array_job_id"]
+            .as_str()
+            .unwrap()
+            .to_string()
+    };
+    assert_eq!(array("replica0/angle1"), array("replica1/angle1"));
+    assert_ne!(array("replica0/angle0"), array("replica0/angle1"));
+    server.child.kill().unwrap();
+    let _ = server.child.wait();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_killed_branch_task_is_resubmitted_and_resumes_to_the_same_bytes() {
     if !slurm_up() {
         return;
