@@ -36,10 +36,7 @@ fn values(p: &Point) -> (u64, u64, Vec<u64>) {
     (
         p.strain.to_bits(),
         p.theta_deg.to_bits(),
-        v.iter()
-            .chain(&p.fabric)
-            .map(|x| x.to_bits())
-            .collect(),
+        v.iter().chain(&p.fabric).map(|x| x.to_bits()).collect(),
     )
 }
 
@@ -97,7 +94,10 @@ fn a_turn_whose_ends_are_equal_is_a_shear_and_segments_chain() {
     let (end, next) = (&shear[2], &shear[3]);
     assert_eq!(end.strain, next.strain);
     let at = next.program.unwrap();
-    assert_eq!((at.segment, at.segment_strain, at.direction_deg), (1, 0.0, Some(120.0)));
+    assert_eq!(
+        (at.segment, at.segment_strain, at.direction_deg),
+        (1, 0.0, Some(120.0))
+    );
     // a22 is the gradient component: frame independent.
     assert!((end.fabric[1] - next.fabric[1]).abs() < 1e-12);
     // Trace of the fabric, frame independent.
@@ -210,9 +210,10 @@ fn dem_programs_are_refused_where_the_dem_cannot_run_them() {
     ))
     .expect_err("refused");
     assert!(
-        err.errors().iter().any(|e| e.path
-            == "protocol.programs[0].segments[0].flow"
-            && e.message.contains("boundary conditions")),
+        err.errors()
+            .iter()
+            .any(|e| e.path == "protocol.programs[0].segments[0].flow"
+                && e.message.contains("boundary conditions")),
         "{err}"
     );
     let mut with_theta = dem(
@@ -275,9 +276,16 @@ fn a_program_branch_restored_inside_a_segment_goes_on_with_the_same_bits() {
         angle: 0,
     };
     let mut whole = Kept::default();
-    run_track(&context, branch, Start::Presheared(&end.state), None, &mut whole, &go)
-        .unwrap()
-        .unwrap();
+    run_track(
+        &context,
+        branch,
+        Start::Presheared(&end.state),
+        None,
+        &mut whole,
+        &go,
+    )
+    .unwrap()
+    .unwrap();
     assert_eq!(whole.samples.len(), 8);
     // Checkpoint k is taken after output k: 1 and 2 are inside the turn, 5 and 6 inside
     // force control (4 is its 0⁺).
@@ -305,7 +313,11 @@ fn a_program_branch_restored_inside_a_segment_goes_on_with_the_same_bits() {
                 })
                 .collect()
         };
-        assert_eq!(bits(&resumed.samples), bits(&whole.samples), "from checkpoint {k}");
+        assert_eq!(
+            bits(&resumed.samples),
+            bits(&whole.samples),
+            "from checkpoint {k}"
+        );
     }
 }
 

@@ -561,7 +561,7 @@ fn bad_programs_are_refused_with_their_field_paths() {
     );
     assert!(e[3].1.contains("trace"), "{}", e[3].1);
     assert!(e[4].1.contains("rotation"), "{}", e[4].1);
-    // θ and programs together, a strain beside programs, and programs on a simulation.
+    // θ and programs together, a strain beside programs, and a general flow on a simulation.
     let e = errors(
         json!({"kind": "gw", "phi": 0.5, "protocol": {"theta_deg": [90],
         "strain": 2, "programs": [{"segments": [{"shear": {"direction_deg": 9, "strain": 1}}]}]}}),
@@ -573,7 +573,7 @@ fn bad_programs_are_refused_with_their_field_paths() {
         "programs": [{"segments": [{"flow": {"velocity_gradient":
             [[1, 0, 0], [0, -1, 0], [0, 0, 0]], "strain": 1}}]}]}}),
     );
-    assert!(e.iter().any(|(p, _)| p == "protocol.programs"), "{e:?}");
+    assert_eq!(e.len(), 1, "{e:?}");
     assert!(
         e.iter()
             .any(|(p, m)| p == "protocol.programs[0].segments[0].flow"

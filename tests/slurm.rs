@@ -295,7 +295,10 @@ async fn a_program_job_through_slurm_runs_a_branch_per_program_and_is_the_cli_ru
     // Outputs every 0.01 of each segment with its 0⁺: (4 + 3) + 5, means over the replicas.
     assert_eq!(done["points"], 12);
     let csv = series_csv(&http, &server.base, &id).await;
-    assert!(csv.starts_with("program,segment,strain,segment_strain,direction_deg,"), "{csv}");
+    assert!(
+        csv.starts_with("program,segment,strain,segment_strain,direction_deg,"),
+        "{csv}"
+    );
     assert_eq!(csv, cli_csv(&spec));
     // One array task per (program, replica), the preshears' apart.
     let tasks = provenance_tasks(&http, &server.base, &id).await;

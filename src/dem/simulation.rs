@@ -257,6 +257,11 @@ pub struct Simulation {
     direction_deg: f64,
     /// How the flow is driven from step to step.
     control: FlowControl,
+    /// Force control's three solutions of the last step (unit rate along x̂, along −ẑ, the
+    /// springs alone): the next step's initial guesses. Dynamic state a resumed run needs
+    /// for the same bits; not in [`SimulationState`] (the track checkpoint carries it,
+    /// [`Self::force_warm_start`]).
+    force_warm: Option<Box<[Velocities; 3]>>,
     pub strain: f64,
     pub steps: u64,
     pairs: Vec<Pair>,
@@ -441,6 +446,7 @@ impl Simulation {
             rate: 1.0,
             direction_deg: 0.0,
             control: FlowControl::Rate,
+            force_warm: None,
             strain: 0.0,
             steps: 0,
             pairs: Vec::new(),
@@ -599,6 +605,9 @@ impl Simulation {
     /// control and turning run at rate 1; a turn points the flow along its start now; force
     /// control solves the rate vector at every step (and at the next observation).
     pub fn set_control(&mut self, control: FlowControl) {
+        // A new segment's force control starts its solves afresh (as a restored one does
+        // unless its checkpoint gives them).
+        self.force_warm = None;
         match control {
             FlowControl::Rate => self.rate = 1.0,
             FlowControl::Turning(turn) => {
@@ -741,6 +750,7 @@ impl Simulation {
                 w.iter().map(|v| Vector6::from_column_slice(v)).collect(),
             )
         });
+        self.force_warm = None;
         Ok(())
     }
 
@@ -1244,7 +1254,17 @@ impl Simulation {
         m: &ResistanceMatrix,
         f: &[Vector6<f64>],
     ) -> Result<Velocities, SimulationError> {
-        let mut u = vec![Vector6::zeros(); f.len()];
+        self.solve_group_from(m, f, None)
+    }
+
+    /// [`Self::solve_group`] from the initial guess `guess` (zero without one).
+    fn solve_group_from(
+        &mut self,
+        m: &ResistanceMatrix,
+        f: &[Vector6<f64>],
+        guess: Option<Velocities>,
+    ) -> Result<Velocities, SimulationError> {
+        let mut u = guess.unwrap_or_else(|| vec![Vector6::zeros(); f.len()]);
         self.solver
             .solve(m, f, &mut u, Role::Group)
             .map_err(|source| SimulationError::Solve {

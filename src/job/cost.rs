@@ -289,7 +289,9 @@ pub fn estimate(
             let derived = reuse.derived_angles.min(angles);
             Estimate {
                 points: d.preshear_outputs.len() as f64
-                    + (0..angles).map(|a| d.outputs_of(a).len() as f64).sum::<f64>(),
+                    + (0..angles)
+                        .map(|a| d.outputs_of(a).len() as f64)
+                        .sum::<f64>(),
                 reused_tracks: derived * most as usize + reuse.stored_preshears.min(most) as usize,
                 expected,
                 bound,

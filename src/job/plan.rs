@@ -418,10 +418,11 @@ pub struct DemPlan {
     pub preshear_key: Option<String>,
 }
 
-/// CPU time of a force-controlled DEM step over a rate-controlled one: the rate vector's
-/// two extra assemblies and three extra solves (`shearlab bench dem --force-control`,
+/// CPU time per unit strain of a force-controlled DEM segment over a rate-controlled one:
+/// the rate vector's extra assemblies, solves and tractions per step, at the steps per strain
+/// of the rate it drives (2.5 measured at N = 500 by `shearlab bench dem --force-control`,
 /// docs/benchmarks.md).
-pub const FORCE_CONTROL_STEP_COST: f64 = 2.5;
+pub const FORCE_CONTROL_STRAIN_COST: f64 = 2.5;
 
 /// A program run as a DEM branch: its outputs every `output_every_strain` of each
 /// segment's own strain (0⁺ first, the segment's end last), as program strain and as
@@ -652,8 +653,8 @@ impl DemPlan {
     }
 
     /// The mean over simulated branches of their strain in rate-controlled equivalents: a
-    /// force-controlled segment's step costs [`FORCE_CONTROL_STEP_COST`] of a rate-controlled
-    /// one (the cost estimate's unit).
+    /// force-controlled segment's strain costs [`FORCE_CONTROL_STRAIN_COST`] of a
+    /// rate-controlled one (the cost estimate's unit).
     pub fn mean_branch_work_strain(&self) -> f64 {
         let angles: Vec<usize> = self.simulated_angles().collect();
         if angles.is_empty() {
@@ -665,7 +666,7 @@ impl DemPlan {
                 .segments
                 .iter()
                 .map(|s| match s {
-                    super::program::Segment::Force(_) => FORCE_CONTROL_STEP_COST * s.strain(),
+                    super::program::Segment::Force(_) => FORCE_CONTROL_STRAIN_COST * s.strain(),
                     _ => s.strain(),
                 })
                 .sum(),

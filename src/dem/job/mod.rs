@@ -797,18 +797,31 @@ mod mirror {
                 {"turn": {"from_deg": s * 20.0, "to_deg": s * 80.0, "strain": 0.02}},
                 {"force": {"direction_deg": s * 140.0, "strain": 0.02}}]})
         };
-        let (derived, outcome) =
-            run(&program_plan(serde_json::json!([program(1.0), program(-1.0)])), false);
+        let (derived, outcome) = run(
+            &program_plan(serde_json::json!([program(1.0), program(-1.0)])),
+            false,
+        );
         assert_eq!(outcome.accuracy.reused.mirrored_programs.len(), 1);
         let (mirrored, _) = run(&program_plan(serde_json::json!([program(-1.0)])), true);
         assert_eq!(derived[1].len(), mirrored[0].len());
         let scale = derived[1].iter().map(|p| p.eta12.abs()).fold(0.0, f64::max);
         for (d, m) in derived[1].iter().zip(&mirrored[0]) {
             let (da, ma) = (d.program.unwrap(), m.program.unwrap());
-            assert_eq!((da.segment, da.segment_strain), (ma.segment, ma.segment_strain));
+            assert_eq!(
+                (da.segment, da.segment_strain),
+                (ma.segment, ma.segment_strain)
+            );
             let (dpsi, mpsi) = (da.direction_deg.unwrap(), ma.direction_deg.unwrap());
-            assert!((dpsi - mpsi).abs() < 1e-9, "ψ {dpsi} vs {mpsi} at {}", d.strain);
-            for (a, b) in [(d.eta12, m.eta12), (d.eta32, m.eta32), (d.eta12_c, m.eta12_c)] {
+            assert!(
+                (dpsi - mpsi).abs() < 1e-9,
+                "ψ {dpsi} vs {mpsi} at {}",
+                d.strain
+            );
+            for (a, b) in [
+                (d.eta12, m.eta12),
+                (d.eta32, m.eta32),
+                (d.eta12_c, m.eta12_c),
+            ] {
                 assert!((a - b).abs() <= 1e-9 * scale, "{a} vs {b} at {}", d.strain);
             }
         }

@@ -111,6 +111,8 @@ struct TrackCheckpoint {
     samples: Vec<Sample>,
     max_overlap: f64,
     state: SimulationState,
+    /// Force control's last solutions ([`Simulation::force_warm_start`]).
+    force_warm: Option<Vec<Vec<[f64; 6]>>>,
 }
 
 /// A version-3 checkpoint: what the preshear states stored before version 4 are. Its
@@ -155,6 +157,7 @@ impl TrackCheckpoint {
                 .collect(),
             max_overlap: c.max_overlap,
             state: c.state,
+            force_warm: None,
         })
     }
 }
@@ -424,6 +427,7 @@ impl<'a> TrackContext<'a> {
             samples: samples.to_vec(),
             max_overlap,
             state: sim.state(),
+            force_warm: sim.force_warm_start(),
         };
         // A state that cannot be encoded is simply not checkpointed (the run goes on).
         postcard::to_allocvec(&c).ok()
@@ -510,9 +514,13 @@ pub fn run_track(
     let mut samples: Vec<Sample> = Vec::new();
     let mut max_overlap: f64 = 0.0;
     let mut resumed = false;
+    // Force control's solutions at the checkpoint, given back once its segment's control is
+    // set again (only inside the segment they belong to).
+    let mut force_warm = None;
     if let Some(c) = checkpoint.and_then(|bytes| context.restored(track, bytes))
         && sim.restore(&c.state).is_ok()
     {
+        force_warm = c.force_warm;
         samples = c.samples;
         max_overlap = c.max_overlap;
         resumed = true;
@@ -535,6 +543,12 @@ pub fn run_track(
         if let Some(p) = &mut program {
             p.enter(index, &mut sim)
                 .map_err(|reason| DemError::Track { track, reason })?;
+            if let Some(w) = force_warm.take()
+                && index > 0
+                && p.program.at[index - 1].0 == p.program.at[index].0
+            {
+                sim.set_force_warm_start(Some(&w));
+            }
         }
         let advanced = if probe_only {
             let mut probe = sim.clone();

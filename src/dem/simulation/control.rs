@@ -133,13 +133,26 @@ impl Simulation {
         let basis = [Vector3::new(1.0, 0.0, 0.0), Vector3::new(0.0, 0.0, -1.0)];
         let mut responses = Vec::with_capacity(2);
         let mut springs = None;
-        for flow in basis {
+        // The last step's solutions are close to this one's: its guesses.
+        let [mut guess_x, mut guess_z, mut guess_s] = match self.force_warm.take() {
+            Some(w) => {
+                let [a, b, c] = *w;
+                [Some(a), Some(b), Some(c)]
+            }
+            None => [None, None, None],
+        };
+        for (k, flow) in basis.into_iter().enumerate() {
             self.flow = flow;
             self.rate = 1.0;
-            let (u, pair_geometry, m) = self.solve(geometry, None, Role::Group)?;
+            let guess = if k == 0 {
+                guess_x.take()
+            } else {
+                guess_z.take()
+            };
+            let (u, pair_geometry, m) = self.solve(geometry, guess, Role::Group)?;
             if springs.is_none() {
                 let f = self.groups.springs.clone();
-                let u_s = self.solve_group(&m, &f)?;
+                let u_s = self.solve_group_from(&m, &f, guess_s.take())?;
                 // The springs' traction, with no imposed flow.
                 self.rate = 0.0;
                 let t_s = self.plate_traction(positions, geometry, &pair_geometry, &u_s);
@@ -154,16 +167,11 @@ impl Simulation {
         let (u_s, t_s) = springs.expect("the first basis flow solved the springs");
         let (s, c) = crate::angle::sin_cos_deg(direction_deg);
         let target = Vector2::new(c, -s) * magnitude;
-        let v = rate_for_traction(
-            t_s,
-            responses[0].1 - t_s,
-            responses[1].1 - t_s,
-            target,
-        )
-        .map_err(|reason| SimulationError::ForceControl {
-            strain: self.strain,
-            reason,
-        })?;
+        let v = rate_for_traction(t_s, responses[0].1 - t_s, responses[1].1 - t_s, target)
+            .map_err(|reason| SimulationError::ForceControl {
+                strain: self.strain,
+                reason,
+            })?;
         let rate = v.norm();
         let psi = v.y.atan2(v.x).to_degrees();
         // ψ counted near d, as the program counts directions.
@@ -172,9 +180,45 @@ impl Simulation {
         self.rate = rate;
         self.direction_deg = psi;
         let (u_x, u_z) = (&responses[0].0, &responses[1].0);
-        Ok((0..u_s.len())
+        let guess = (0..u_s.len())
             .map(|k| u_s[k] + (u_x[k] - u_s[k]) * v.x + (u_z[k] - u_s[k]) * v.y)
-            .collect())
+            .collect();
+        let mut responses = responses.into_iter().map(|(u, _)| u);
+        let (u_x, u_z) = (responses.next(), responses.next());
+        if let (Some(u_x), Some(u_z)) = (u_x, u_z) {
+            self.force_warm = Some(Box::new([u_x, u_z, u_s]));
+        }
+        Ok(guess)
+    }
+
+    /// Force control's last solutions, as a track checkpoint keeps them (6 numbers per
+    /// particle, x̂, −ẑ, springs).
+    pub fn force_warm_start(&self) -> Option<Vec<Vec<[f64; 6]>>> {
+        self.force_warm.as_ref().map(|w| {
+            w.iter()
+                .map(|u| {
+                    u.iter()
+                        .map(|v| [v[0], v[1], v[2], v[3], v[4], v[5]])
+                        .collect()
+                })
+                .collect()
+        })
+    }
+
+    /// Give back [`Self::force_warm_start`] after a restore (ignored unless it has three
+    /// solutions of this many particles).
+    pub fn set_force_warm_start(&mut self, warm: Option<&[Vec<[f64; 6]>]>) {
+        let n = self.radii.len();
+        self.force_warm = warm
+            .filter(|w| w.len() == 3 && w.iter().all(|u| u.len() == n))
+            .map(|w| {
+                let u = |k: usize| -> Velocities {
+                    w[k].iter()
+                        .map(|v| nalgebra::Vector6::from_column_slice(v))
+                        .collect()
+                };
+                Box::new([u(0), u(1), u(2)])
+            });
     }
 }
 
@@ -204,7 +248,10 @@ mod tests {
         )
         .unwrap();
         sim.advance_to(0.3).unwrap();
-        assert!(sim.pairs.iter().any(|p| p.contact.is_some()), "no contact network");
+        assert!(
+            sim.pairs.iter().any(|p| p.contact.is_some()),
+            "no contact network"
+        );
         sim
     }
 
@@ -228,7 +275,11 @@ mod tests {
             let o = sim.advance_to(strain).unwrap();
             let (s, c) = crate::angle::sin_cos_deg(d);
             let held = Vector2::new(c, -s) * magnitude;
-            assert!((traction(&o) - held).norm() < 1e-9 * magnitude, "{d}: {}", traction(&o));
+            assert!(
+                (traction(&o) - held).norm() < 1e-9 * magnitude,
+                "{d}: {}",
+                traction(&o)
+            );
             let mut rate_controlled = sim.clone();
             rate_controlled.control = FlowControl::Rate;
             let o2 = rate_controlled.advance_to(strain).unwrap();
@@ -259,7 +310,11 @@ mod tests {
         });
         let o = sim.advance_to(start + 0.05).unwrap();
         assert!((sim.strain - (start + 0.05)).abs() < 1e-8);
-        assert!(sim.rate() > 1.0, "a harder push shears faster: {}", sim.rate());
+        assert!(
+            sim.rate() > 1.0,
+            "a harder push shears faster: {}",
+            sim.rate()
+        );
         assert!((traction(&o).norm() - magnitude).abs() < 1e-9 * magnitude);
         assert!(o.eta12 > 0.0);
     }

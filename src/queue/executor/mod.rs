@@ -90,7 +90,10 @@ pub fn particle_steps(plan: &DemPlan) -> f64 {
         // A file's size is known only once read; such jobs stay local anyway.
         Packing::File(_) => 0.0,
     };
-    let strain = plan.preshear_strain + (0..plan.theta_deg.len()).map(|a| plan.branch_strain(a)).sum::<f64>();
+    let strain = plan.preshear_strain
+        + (0..plan.theta_deg.len())
+            .map(|a| plan.branch_strain(a))
+            .sum::<f64>();
     n * f64::from(plan.replicas.asked) * strain / plan.numerics.disp_max.max(1e-12)
 }
 

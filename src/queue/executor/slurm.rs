@@ -222,7 +222,9 @@ impl Drive<'_> {
     }
 
     fn total_points(&self) -> u64 {
-        (0..self.plan.theta_deg.len()).map(|a| self.outputs(a)).sum()
+        (0..self.plan.theta_deg.len())
+            .map(|a| self.outputs(a))
+            .sum()
     }
 
     fn slurm_name(&self) -> String {
