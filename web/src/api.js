@@ -107,6 +107,8 @@ export function fmt(v, digits = 4) {
 }
 
 export function thetaText(spec) {
+  const programs = spec?.protocol?.programs;
+  if (Array.isArray(programs)) return `${programs.length} flow program${programs.length === 1 ? '' : 's'}`;
   const t = spec?.protocol?.theta_deg;
   if (!Array.isArray(t)) return t === undefined ? '—' : `${t}°`;
   if (t.length === 1) return `${t[0]}°`;

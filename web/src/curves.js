@@ -147,7 +147,8 @@ export class CurveChart {
   }
 
   /// series: [{label, x, y, err?, colour, dash?, points?, errStyle?: 'band'|'bars',
-  /// jamStrain?}]; opts: {logX, fullRange, yLabel, xMax (the last strain shown)}.
+  /// jamStrain?}]; opts: {logX, fullRange, yLabel, xMax (the last strain shown), marks
+  /// ([{x, colour, label}]: vertical dotted lines, e.g. a program's segment boundaries)}.
   set(series, opts = {}) {
     this.series = series;
     Object.assign(this.opts, opts);
@@ -229,6 +230,18 @@ export class CurveChart {
     ctx.rect(left, top, width, height);
     ctx.clip();
     const xs = u.data[0];
+    for (const m of this.opts.marks || []) {
+      const x = u.valToPos(m.x, 'x', true);
+      if (!Number.isFinite(x) || x < left || x > left + width) continue;
+      ctx.strokeStyle = m.colour || '#666';
+      ctx.lineWidth = 1.2 * devicePixelRatio;
+      ctx.setLineDash([2 * devicePixelRatio, 3 * devicePixelRatio]);
+      ctx.beginPath();
+      ctx.moveTo(x, top);
+      ctx.lineTo(x, top + height);
+      ctx.stroke();
+      ctx.setLineDash([]);
+    }
     this.series.forEach((s, k) => {
       const ys = u.data[k + 1];
       const es = this.errs?.[k];
@@ -328,6 +341,7 @@ export class CurveChart {
       yRange: this.range && [this.range.lo, this.range.hi],
       series: this.drawn(),
       notes: this.opts.notes || [],
+      marks: this.opts.marks || [],
     }, thetaColour);
   }
 
@@ -348,6 +362,7 @@ export class CurveChart {
       keys: this.series.map(seriesKey),
       dashes: this.series.map((s) => (s.dash ? s.dash.join(',') : '')),
       legend: this.manyAngles(this.series) ? 'colour-bar' : 'rows',
+      marks: (this.opts.marks || []).map((m) => ({ x: m.x, label: m.label })),
     };
   }
 

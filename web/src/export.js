@@ -105,10 +105,11 @@ function legend(series, thetaColour) {
 
 /// An SVG figure of curves against strain: {title, xLabel, yLabel, logX, yRange: [lo, hi]
 /// (the chart's, so a clipped jam stays clipped), series: [{label, x, y, err, colour, dash,
-/// width, points, hollow, errStyle: 'band'|'bars', theta, group}], notes: [text]}, with
+/// width, points, hollow, errStyle: 'band'|'bars', theta, group}], notes: [text], marks:
+/// [{x, colour, label}] (vertical dotted lines: segment boundaries)}, with
 /// `thetaColour` for the colour bar. The plot group carries its scales (data-x-domain,
 /// data-y-domain, data-box) so that what is drawn can be read back.
-export function figureSvg({ title, xLabel, yLabel, logX, yRange, series, notes = [] }, thetaColour) {
+export function figureSvg({ title, xLabel, yLabel, logX, yRange, series, notes = [], marks = [] }, thetaColour) {
   const xs = series.flatMap((s) => s.x.filter((x) => num(x) && (!logX || x > 0)));
   let x0 = xs.length ? Math.min(...xs) : logX ? 1e-3 : 0;
   let x1 = xs.length ? Math.max(...xs) : 1;
@@ -139,6 +140,10 @@ export function figureSvg({ title, xLabel, yLabel, logX, yRange, series, notes =
     `<text transform="translate(20 ${BOX.top + BOX.height / 2}) rotate(-90)" font-size="14" text-anchor="middle">${esc(yLabel)}</text>`, '</g>');
   out.push(...axis);
   out.push(`<g class="plot" clip-path="url(#plot-area)" data-x-scale="${logX ? 'log' : 'linear'}" data-x-domain="${x0} ${x1}" data-y-domain="${y0} ${y1}" data-box="${BOX.left} ${BOX.top} ${BOX.width} ${BOX.height}">`);
+  for (const m of marks) {
+    if (!num(m.x) || m.x < x0 || m.x > x1 || (logX && !(m.x > 0))) continue;
+    out.push(`<path class="mark" data-x="${m.x}" d="M${px(m.x)} ${BOX.top}V${BOX.top + BOX.height}" stroke="${m.colour || '#666'}" stroke-width="1" stroke-dasharray="2 3"><title>${esc(m.label || '')}</title></path>`);
+  }
   for (const s of series) {
     const pts = s.x.map((x, k) => [x, s.y[k], s.err?.[k]]).filter(([x, y]) => num(x) && num(y) && (!logX || x > 0));
     const g = [`<g class="series" data-key="${esc(seriesKey(s))}" data-label="${esc(s.label)}"${num(s.theta) ? ` data-theta="${s.theta}"` : ''} data-points="${pts.length}">`];

@@ -7,8 +7,11 @@
 // server's syntax errors point at the line and column the user wrote. While the fields
 // change, the job's cost is asked of the server (`POST /api/v1/estimate`, debounced) and
 // shown under the form: particle-steps, CPU hours, memory and wall time here (and on the
-// cluster), or why it cannot be estimated yet, or the limit it would pass.
+// cluster), or why it cannot be estimated yet, or the limit it would pass. The protocol is
+// either θ (one turn by each angle) or flow programs (program-editor.js).
 import { postJSON, request, el, Problem } from './api.js';
+import { programEditor } from './program-editor.js';
+import { GAP_MM, STROKE_MM } from './plate.js';
 
 // [path, label, unit, default (text), kinds, input type, options]
 const ALL = ['gw', 'dem', 'experiment'];
@@ -62,6 +65,13 @@ const FIELDS = [
   ['dem.initial', 'Start from LF_DEM file (relative path)', '', 'generated packing', ['dem'], 'text'],
   ['dem.compat', 'Compatibility', '', 'none', ['dem'], 'select', { options: ['', 'lfdem'] }],
 ];
+
+/// Kinds offered flow programs (the server says why when a kind cannot run them yet), and the
+/// kinds that can run a `flow` segment (a sheared gap cannot impose a general gradient).
+const PROGRAM_KINDS = ALL;
+const FLOW_KINDS = ['gw'];
+/// The fields a program replaces.
+const THETA_FIELDS = ['protocol.theta_deg', 'protocol.strain'];
 
 const idOf = (path) => `field-${path.replace(/\./g, '-')}`;
 
@@ -194,8 +204,39 @@ export function newJobView(root) {
     el('label', { for: 'field-kind' }, 'Kind'), kindSel,
     el('small', { class: 'hint' }, 'required; an experiment awaits its data files (Upload data) once created')));
 
+  let ready = false;
+  const modeSel = el('select', { id: 'field-protocol-mode', 'aria-describedby': 'field-protocol-mode-hint' },
+    el('option', { value: 'theta' }, 'θ: one sudden turn by each angle'),
+    el('option', { value: 'programs' }, 'flow programs: segments of shear, turns, force control'));
+  const numberOf = (path) => {
+    const c = document.getElementById(idOf(path));
+    const v = Number(c?.value);
+    return c && c.value.trim() && Number.isFinite(v) && v > 0 ? v : null;
+  };
+  const editor = programEditor({
+    kinds: FLOW_KINDS.includes(kind) ? undefined : ['shear', 'turn', 'force'],
+    onChange: () => { if (ready) scheduleEstimate(); },
+    // The instrument's gap and stroke where the job has them (experiments), else the cross
+    // rheometer's (docs/cross-rheometer.md).
+    gap: () => (kind === 'experiment' && numberOf('instrument.gap_m') ? numberOf('instrument.gap_m') * 1e3 : GAP_MM),
+    stroke: () => (kind === 'experiment' && numberOf('instrument.stroke_m') ? numberOf('instrument.stroke_m') * 1e3 : STROKE_MM),
+    preshearStrain: () => {
+      const mode = document.getElementById('field-protocol-preshear');
+      const v = Number(document.getElementById('field-protocol-preshear-strain')?.value);
+      return mode?.value === 'strain' && Number.isFinite(v) && v > 0 ? v : 0;
+    },
+  });
+  const programsBlock = el('div', { class: 'field wide', id: 'programs-block', 'data-kinds': PROGRAM_KINDS.join(' '), 'data-mode': 'programs' },
+    el('label', {}, 'Flow programs'), editor.root);
+
   let group = null;
   for (const [path, label, unit, def, kinds, type, opts = {}] of FIELDS) {
+    if (path === 'protocol.theta_deg') {
+      form.append(el('div', { class: 'field', 'data-kinds': PROGRAM_KINDS.join(' ') },
+        el('label', { for: 'field-protocol-mode' }, 'What the plate does after the preshear'), modeSel,
+        el('small', { class: 'hint', id: 'field-protocol-mode-hint' }, 'θ jobs: theta_deg and strain; flow programs: protocol.programs (docs/programs.md)')),
+      programsBlock);
+    }
     const block = path.includes('.') ? path.split('.')[0] : (path === 'operator' ? 'operator' : ['date', 'notes'].includes(path) ? group : 'job');
     if (block !== group) {
       group = block;
@@ -244,7 +285,7 @@ export function newJobView(root) {
       });
     }
     inputs.set(path, { control, type, kinds });
-    form.append(el('div', { class: 'field', 'data-kinds': kinds.join(' '), 'data-path': path },
+    form.append(el('div', { class: 'field', 'data-kinds': kinds.join(' '), 'data-path': path, 'data-mode': THETA_FIELDS.includes(path) ? 'theta' : null },
       el('label', { for: id }, label, unit ? el('span', { class: 'unit' }, ` [${unit}]`) : null),
       control,
       el('small', { class: 'hint', id: `${id}-hint` }, def === '(required)' ? 'required' : def ? `default: ${def}` : 'optional'),
@@ -270,6 +311,8 @@ export function newJobView(root) {
   function showKind() {
     for (const n of form.querySelectorAll('[data-kinds]')) n.hidden = !n.dataset.kinds.split(' ').includes(kind);
     kindSel.closest('.field').hidden = false;
+    editor.setKinds(FLOW_KINDS.includes(kind) ? ['shear', 'turn', 'force', 'flow'] : ['shear', 'turn', 'force']);
+    applyMode();
     if (kind === 'experiment') {
       // An experiment shears a finite preshear on the stages (the paper's 10 strain units).
       const pre = document.getElementById('field-protocol-preshear');
@@ -292,8 +335,20 @@ export function newJobView(root) {
     updateStroke();
   }
 
-  function updateStroke() {
-    if (kind !== 'experiment') return;
+  /// θ fields or the program editor, as the mode says (for the kinds offered programs).
+  function applyMode() {
+    const programs = modeSel.value === 'programs' && PROGRAM_KINDS.includes(kind);
+    for (const n of form.querySelectorAll('[data-mode]')) {
+      if (n.dataset.kinds.split(' ').includes(kind)) n.hidden = (n.dataset.mode === 'programs') !== programs;
+    }
+    stroke.hidden = kind !== 'experiment' || programs;
+  }
+  const programMode = () => modeSel.value === 'programs' && PROGRAM_KINDS.includes(kind);
+  modeSel.addEventListener('change', () => { applyMode(); editor.redraw(); });
+
+  function updateStroke(e) {
+    if (e && !editor.root.contains(e.target)) editor.redraw();
+    if (kind !== 'experiment' || programMode()) return;
     const { spec } = collect();
     const check = strokeCheck(spec);
     if (!check) {
@@ -345,6 +400,7 @@ export function newJobView(root) {
   form.addEventListener('change', scheduleEstimate);
   kindSel.addEventListener('change', scheduleEstimate);
   showKind();
+  ready = true;
   scheduleEstimate();
   // Kinds this server knows beyond the form's (e.g. experiments once they land), from its
   // OpenAPI document.
@@ -359,6 +415,7 @@ export function newJobView(root) {
     const local = [];
     for (const [path, { control, type, kinds }] of inputs) {
       if (!kinds.includes(kind)) continue;
+      if (programMode() && THETA_FIELDS.includes(path)) continue;
       let r;
       if (control.read) r = control.read();
       else {
@@ -375,11 +432,17 @@ export function newJobView(root) {
       if (r.error) local.push({ field: path, message: r.error });
       else if (r.value !== undefined && r.value !== '') setPath(spec, path, r.value);
     }
+    if (programMode()) {
+      const p = editor.read();
+      local.push(...p.local);
+      setPath(spec, 'protocol.programs', p.value);
+    }
     return { spec, local };
   }
 
   function clearErrors() {
     for (const e of errors.values()) e.textContent = '';
+    editor.clearErrors();
     for (const { control } of inputs.values()) (control.querySelector?.('select,input') || control).removeAttribute('aria-invalid');
     general.hidden = true;
     general.replaceChildren();
@@ -389,6 +452,11 @@ export function newJobView(root) {
     const unplaced = [];
     let first = null;
     for (const { field, message } of list) {
+      const inEditor = programMode() ? editor.showError(field, message) : null;
+      if (inEditor) {
+        first ??= inEditor;
+        continue;
+      }
       const path = String(field).replace(/\[\d+\]/g, '');
       let key = path;
       while (key && !errors.has(key)) key = key.includes('.') ? key.slice(0, key.lastIndexOf('.')) : '';

@@ -9,6 +9,9 @@
 // A job still queued or running, or a finished one of at most LIVE_MAX points, is drawn from
 // the WebSocket (replay, then live). A larger finished job is drawn from the series endpoint
 // downsampled to DISPLAY_POINTS (the downloads are always full resolution).
+//
+// A flow-program job (protocol.programs) gets the program view instead of the θ curves,
+// features, harmonics and polar maps (programs.js).
 import { getJSON, request, el, fmt, jobPath, TERMINAL, thetaText, duration, jobName, onJobEvent, preshearText, statusOf } from './api.js';
 import { LiveSeries, forgetCache } from './live.js';
 import { polarMap, linePlot, featurePlot, thetaColour } from './charts.js';
@@ -18,6 +21,7 @@ import { fitAction, renderFitResults } from './fit.js';
 import { csvText, save, fileName, readFigure } from './export.js';
 import { anglePicker, curveKey, keyText, keysOf } from './angles.js';
 import { experimentCard } from './experiment.js';
+import { ProgramView, isProgramJob } from './programs.js';
 
 const DISPLAY_POINTS = 8000;
 const LIVE_MAX = 200000;
@@ -55,10 +59,12 @@ export function curvesOf(points) {
   return list;
 }
 
-/// A series JSON body (`/series?format=json`) as points [seq, θ, strain, η12, η32, e12, e32].
+/// A series JSON body (`/series?format=json`) as points [seq, θ, strain, η12, η32, e12, e32,
+/// program, segment, segment_strain, ψ] (a program job's θ is its ψ, as on the WebSocket).
 export function pointsOfSeries(body) {
   const cols = body.columns.map((c) => c.name);
-  const at = ['theta_deg', 'strain', 'eta12', 'eta32', 'eta12_err', 'eta32_err'].map((n) => cols.indexOf(n));
+  const theta = cols.includes('theta_deg') ? 'theta_deg' : 'direction_deg';
+  const at = [theta, 'strain', 'eta12', 'eta32', 'eta12_err', 'eta32_err', 'program', 'segment', 'segment_strain', 'direction_deg'].map((n) => cols.indexOf(n));
   return body.rows.map((r, k) => [k, ...at.map((i) => (i < 0 ? null : r[i]))]);
 }
 
@@ -148,8 +154,16 @@ export function jobView(root, id) {
   const summaryTools = el('div', { class: 'row', id: 'summary-tools' });
   const experimentHost = el('div', { id: 'experiment-host' });
 
+  let programView = null;
   function layout() {
     loading.remove();
+    if (isProgramJob(job)) {
+      programView = new ProgramView(job, fileBase);
+      root.append(el('section', { class: 'card' }, title, statusLine, bar, phase, actions, fitHost, meta),
+        ...programView.sections(), streamInfo,
+        el('section', { class: 'card' }, el('h2', {}, 'Downloads (full resolution)'), downloads));
+      return;
+    }
     root.append(
       el('section', { class: 'card' }, title, statusLine, bar, phase, actions, fitHost, meta),
       job.kind === 'fit' ? fitSection : '',
@@ -236,6 +250,11 @@ export function jobView(root, id) {
   function draw() {
     redraw = null;
     if (!job) return;
+    if (programView) {
+      programView.set(points, summaryBody);
+      renderDownloads();
+      return showStream();
+    }
     renderPickers();
     const ssKnown = !!normaliser(summaryBody);
     const useSS = norm.value === 'ss' && ssKnown;
@@ -257,6 +276,10 @@ export function jobView(root, id) {
       job.kind === 'experiment' ? 'Bands: ± the noise level of each angle.' : '',
       logX.checked ? 'Log γ axis: the point at γ = 0 is left out.' : '',
     ].filter(Boolean).join(' ');
+    showStream();
+  }
+
+  function showStream() {
     c12.dataset.points = String(points.length);
     if (live) {
       Object.assign(c12.dataset, {
@@ -290,8 +313,9 @@ export function jobView(root, id) {
     phase.textContent = phaseText(job);
     const jammed = (job.jammed || []).map((j) => `θ = ${j.theta_deg}° at γ = ${fmt(j.strain)} (${j.phase === 'preshear' ? 'in the preshear' : 'after the rotation'})`).join('; ');
     const rows = [
-      ['id', job.id], ['kind', job.kind], ['φ', fmt(job.phi)], ['θ', thetaText(job.spec)],
-      ['strain after the rotation', fmt(job.spec?.protocol?.strain)],
+      ['id', job.id], ['kind', job.kind], ['φ', fmt(job.phi)],
+      ...(isProgramJob(job) ? [['programs', job.spec.protocol.programs.map((p, k) => `P${k + 1}: ${p.label || `program ${k + 1}`} (${p.segments.map((s) => Object.keys(s)[0]).join(', ')})`).join('; ')]]
+        : [['θ', thetaText(job.spec)], ['strain after the rotation', fmt(job.spec?.protocol?.strain)]]),
       ['preshear', preshearText(job.spec?.protocol?.preshear)],
       ['points stored', job.points], ['attempts', job.attempts],
       ['created', new Date(job.created_at).toLocaleString()],
@@ -361,10 +385,14 @@ export function jobView(root, id) {
     // Redrawn only when the charts' options change (draw runs as points stream in).
     if (line === downloadsFor) return;
     downloadsFor = line;
-    downloads.replaceChildren(
+    const data = [
       link(`${base}/series`, 'Series, CSV', `${id}.csv`),
       link(`${base}/series?format=json`, 'Series, JSON (columns with units)', `${id}.json`),
-      link(`${base}/summary`, 'Summary, JSON', `${id}-summary.json`),
+      link(`${base}/summary`, 'Summary, JSON', `${id}-summary.json`)];
+    // The server's figures are of θ jobs; a program job's charts export from their buttons.
+    if (programView) return downloads.replaceChildren(...data);
+    downloads.replaceChildren(
+      ...data,
       ...['eta12', 'eta32'].map((f) => el('li', {}, el('a', { href: `${base}/figures/${f}.svg${line ? `?${line}` : ''}`, download: `${id}-${f}.svg`, id: `download-${f}` },
         `Figure ${f}.svg`), el('span', { class: 'muted' }, ' (as the chart shows it)'))),
       ...['polar-eta12', 'polar-eta32', 'features', 'harmonics'].map((f) =>
@@ -436,6 +464,7 @@ export function jobView(root, id) {
     if (closed) return;
     summaryBody = s;
     draw();
+    if (programView) return programView.renderSummary(s);
     if (job.kind === 'fit' && job.status === 'succeeded' && !fitCleanup) {
       fitCleanup = () => {};
       renderFitResults(fitSection, job).then((c) => { fitCleanup = c; if (closed) c(); })
@@ -576,6 +605,8 @@ export function jobView(root, id) {
       job: id, live: null, points: () => points,
       axes: () => [chart12, chart32].map((c) => c.plot?.axes.map((a) => a.label)),
       charts: () => [chart12.info(), chart32.info()],
+      programs: () => programView?.info(),
+      programSvgs: () => programView?.charts.map((c) => c.svg()),
       readFigure,
     };
     if (TERMINAL.has(job.status) && job.points > LIVE_MAX) {
@@ -615,6 +646,7 @@ export function jobView(root, id) {
     clearTimeout(redraw);
     chart12.destroy();
     chart32.destroy();
+    programView?.destroy();
     fitCleanup?.();
   };
 }

@@ -8,13 +8,15 @@
 // - a point whose seq is not the next one is counted (duplicates are dropped, a gap forces a
 //   reconnect from the last contiguous seq), and the counts are shown, so a broken stream is
 //   visible rather than silently drawn.
-// Points are kept compactly: per point [seq, θ, strain, η12, η32, η12_err, η32_err] (the errors
-// null where the source has none; cached as NaN, records of WIDTH numbers per point).
+// Points are kept compactly: per point [seq, θ, strain, η12, η32, η12_err, η32_err, program,
+// segment, segment_strain, direction_deg] (the errors null where the source has none, the
+// program's place null for a θ job's point; cached as NaN, records of WIDTH numbers per point).
 
 const DB = 'shearlab-live';
 const STORE = 'chunks';
-/// Numbers per cached point (records written before the errors were kept have 5 and no `width`).
-const WIDTH = 7;
+/// Numbers per cached point (records written before the errors were kept have 5 and no
+/// `width`, before the program's place 7).
+const WIDTH = 11;
 const orNull = (v) => (v === undefined || v === null || Number.isNaN(v) ? null : v);
 
 function openDb() {
@@ -72,7 +74,9 @@ export class LiveSeries {
       const d = c.data;
       const w = c.width || 5;
       for (let k = 0; k < d.length; k += w) {
-        this.points.push([d[k], d[k + 1], d[k + 2], d[k + 3], d[k + 4], w > 5 ? orNull(d[k + 5]) : null, w > 6 ? orNull(d[k + 6]) : null]);
+        const p = [d[k], d[k + 1], d[k + 2], d[k + 3], d[k + 4]];
+        for (let i = 5; i < WIDTH; i++) p.push(i < w ? orNull(d[k + i]) : null);
+        this.points.push(p);
       }
       this.last = c.last;
     }
@@ -133,7 +137,9 @@ export class LiveSeries {
         break;
       }
       this.last = p.seq;
-      fresh.push([p.seq, p.theta_deg, p.strain, p.eta12, p.eta32, orNull(p.eta12_err), orNull(p.eta32_err)]);
+      const at = p.program;
+      fresh.push([p.seq, p.theta_deg, p.strain, p.eta12, p.eta32, orNull(p.eta12_err), orNull(p.eta32_err),
+        orNull(at?.program), orNull(at?.segment), orNull(at?.segment_strain), orNull(at?.direction_deg)]);
     }
     if (!fresh.length) return;
     for (const p of fresh) this.points.push(p);
