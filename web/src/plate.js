@@ -82,9 +82,17 @@ export function extent(points) {
 
 const r4 = (v) => Math.round(v * 1e4) / 1e4;
 
+/// A round length of about a quarter of `span` (1, 2 or 5 × 10^k).
+function roundLength(span) {
+  const t = span / 4;
+  const p = 10 ** Math.floor(Math.log10(t));
+  return [1, 2, 5, 10].map((m) => m * p).reduce((a, b) => (Math.abs(b - t) < Math.abs(a - t) ? b : a));
+}
+
 /// SVG of paths [{label, colour, points, dashed?, thin?}] with the stroke box centred on their
-/// extent. Each path element carries its points (`data-points`, mm) and end (`data-end`).
-export function pathSvg(paths, { stroke = STROKE_MM, title = 'plate path' } = {}) {
+/// extent (`box: false`: a close-up of the paths with a scale bar). Each path element carries
+/// its points (`data-points`, mm) and end (`data-end`).
+export function pathSvg(paths, { stroke = STROKE_MM, title = 'plate path', box: withBox = true } = {}) {
   const all = paths.flatMap((p) => p.points);
   const ns = 'http://www.w3.org/2000/svg';
   const make = (tag, attrs) => {
@@ -96,17 +104,31 @@ export function pathSvg(paths, { stroke = STROKE_MM, title = 'plate path' } = {}
   const cx = (e.x[0] + e.x[1]) / 2;
   const cz = (e.z[0] + e.z[1]) / 2;
   const box = [cx - stroke / 2, cz - stroke / 2, stroke, stroke];
-  const lo = [Math.min(box[0], e.x[0]), Math.min(box[1], e.z[0])];
-  const hi = [Math.max(box[0] + stroke, e.x[1]), Math.max(box[1] + stroke, e.z[1])];
+  let lo = [Math.min(box[0], e.x[0]), Math.min(box[1], e.z[0])];
+  let hi = [Math.max(box[0] + stroke, e.x[1]), Math.max(box[1] + stroke, e.z[1])];
+  if (!withBox) {
+    // A square around the paths.
+    const half = Math.max(e.x[1] - e.x[0], e.z[1] - e.z[0], 1e-6) / 2;
+    lo = [cx - half, cz - half];
+    hi = [cx + half, cz + half];
+  }
   const pad = 0.08 * Math.max(hi[0] - lo[0], hi[1] - lo[1]);
   const W = hi[0] - lo[0] + 2 * pad;
   const H = hi[1] - lo[1] + 2 * pad;
   // z up: the SVG's y is −z.
   const svg = make('svg', { viewBox: `${lo[0] - pad} ${-(hi[1] + pad)} ${W} ${H}`, class: 'plate-path', role: 'img', 'aria-label': title, preserveAspectRatio: 'xMidYMid meet' });
   const unit = W / 300;
-  svg.append(make('rect', { x: box[0], y: -(box[1] + stroke), width: stroke, height: stroke, fill: 'none', stroke: '#888', 'stroke-width': unit, 'stroke-dasharray': `${4 * unit} ${3 * unit}`, class: 'stroke-box', 'data-box': [box[0], box[1], stroke, stroke].map(r4).join(',') }));
-  svg.append(make('line', { x1: box[0], x2: box[0] + stroke, y1: 0, y2: 0, stroke: '#ddd', 'stroke-width': unit / 2 }));
-  svg.append(make('line', { y1: -box[1], y2: -(box[1] + stroke), x1: 0, x2: 0, stroke: '#ddd', 'stroke-width': unit / 2 }));
+  if (withBox) svg.append(make('rect', { x: box[0], y: -(box[1] + stroke), width: stroke, height: stroke, fill: 'none', stroke: '#888', 'stroke-width': unit, 'stroke-dasharray': `${4 * unit} ${3 * unit}`, class: 'stroke-box', 'data-box': [box[0], box[1], stroke, stroke].map(r4).join(',') }));
+  svg.append(make('line', { x1: lo[0] - pad, x2: hi[0] + pad, y1: 0, y2: 0, stroke: '#ddd', 'stroke-width': unit / 2 }));
+  svg.append(make('line', { y1: -(lo[1] - pad), y2: -(hi[1] + pad), x1: 0, x2: 0, stroke: '#ddd', 'stroke-width': unit / 2 }));
+  if (!withBox) {
+    const len = roundLength(hi[0] - lo[0]);
+    const y = -(lo[1] - pad / 2);
+    svg.append(make('line', { x1: lo[0], x2: lo[0] + len, y1: y, y2: y, stroke: '#333', 'stroke-width': 1.5 * unit, class: 'scale-bar', 'data-mm': len }));
+    const t = make('text', { x: lo[0] + len + 4 * unit, y: y + 4 * unit, 'font-size': 12 * unit, fill: '#333' });
+    t.textContent = `${len} mm`;
+    svg.append(t);
+  }
   for (const p of paths) {
     if (!p.points.length) continue;
     const d = p.points.map((q, k) => `${k ? 'L' : 'M'}${q[0]} ${-q[1]}`).join(' ');
@@ -142,8 +164,9 @@ export function strokeLines(paths, stroke = STROKE_MM) {
 /// A figure: the SVG, a key in words and the stroke lines.
 export function pathFigure(paths, { stroke = STROKE_MM, gap = GAP_MM, title, note = '' } = {}) {
   const lines = strokeLines(paths.filter((p) => !p.thin), stroke);
-  return el('figure', { class: 'plate-figure' }, pathSvg(paths, { stroke, title }),
+  return el('figure', { class: 'plate-figure' },
+    el('div', { class: 'program-paths' }, pathSvg(paths, { stroke, title: `${title}, on the stages` }), pathSvg(paths, { stroke, title: `${title}, close-up`, box: false })),
     el('figcaption', { class: 'muted' },
-      `${title}: x along the preshear (stage x, e1) to the right, z (stage z, e3) up, in mm at a gap of ${gap} mm (strain 1 = ${gap} mm of travel); ● where the program starts; dashed box: one stage's ${stroke} mm stroke, centred on the paths. ${note}`,
+      `${title} (left: on the stages; right: close-up with a scale bar): x along the preshear (stage x, e1) to the right, z (stage z, e3) up, in mm at a gap of ${gap} mm (strain 1 = ${gap} mm of travel); ● where the program starts; dashed box: one stage's ${stroke} mm stroke, centred on the paths. ${note}`,
       el('ul', { class: 'stroke-lines' }, ...lines.map((l) => el('li', { class: l.fits ? 'ok' : 'field-error' }, l.text)))));
 }

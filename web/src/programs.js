@@ -73,7 +73,7 @@ export class ProgramView {
       new CurveChart(this.cpsi, { title: 'ψ', yLabel: 'ψ (deg)', xLabel, quantity: 'direction_deg', fileBase: fileBase('program-psi') }),
     ];
     this.note = el('p', { class: 'muted', id: 'prog-note' });
-    this.paths = el('div', { class: 'program-paths', id: 'program-taken-path' });
+    this.paths = el('div', { id: 'program-taken-path' });
     this.table = el('div', { id: 'program-summary' }, el('p', { class: 'muted' }, 'The features per segment appear when the job has finished.'));
     for (const c of [this.norm, this.fullY]) c.addEventListener('change', () => this.draw());
     this.points = [];
