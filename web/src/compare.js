@@ -5,6 +5,8 @@
 //    the residuals on the reference's strains) and each source's own points (`/series`, with
 //    their errors); the residuals against the reference below; CSV of what is drawn and the
 //    API's comparison table;
+// 1b. like Fig. 2(a), several θ at once: the sources chosen above at each checked angle,
+//    colour by θ (the one θ scale), line style by source;
 // 2. like Fig. 2(d–g), source A in the upper half of a polar map (θ ∈ [0°, 180°]) against
 //    source B in the lower half, on one strain radius and one colour scale; angles without
 //    data are hatched;
@@ -12,11 +14,12 @@
 //    colour per job, the θ axis over the measured angles.
 // `#/compare?job=ID` (the job page's Compare button) preselects that job, its φ and an angle.
 import { getJSON, el, fmt, jobPath, jobName } from './api.js';
-import { polarMap, featurePlot } from './charts.js';
+import { polarMap, featurePlot, thetaColour } from './charts.js';
 import { CurveChart } from './curves.js';
-import { shortLabel } from './export.js';
+import { shortLabel, readFigure } from './export.js';
 import { featureRows, shown } from './features.js';
-import { pointsOfSeries, curvesOf, TRANSIENT_STRAIN } from './job.js';
+import { pointsOfSeries, curvesOf, normaliser, TRANSIENT_STRAIN } from './job.js';
+import { isProgramJob } from './programs.js';
 
 const MAX_JOBS = 60;
 const KINDS = ['experiment', 'dem', 'gw'];
@@ -39,6 +42,26 @@ const anglesOf = (job, summary) => {
 };
 /// A fit job is a GW source: the model at its fitted parameters.
 const sourceKind = (job) => (job.kind === 'fit' ? 'gw' : job.kind);
+/// Most angles the several-θ panel checks by default (the paper's Fig. 2(a) has three).
+const PANEL_DEFAULT = 3;
+/// How each source is told apart in the panel, where colour is θ's.
+const PANEL_STYLE = {
+  experiment: { errStyle: 'band', width: 2.6, name: 'experiment' },
+  dem: { points: true, errStyle: 'bars', name: 'DEM' },
+  gw: { width: 1.4, name: 'GW' },
+  fit: { width: 1.4, dash: [8, 3, 2, 3], name: 'GW fit' },
+};
+
+/// The angles the panel checks first: those at least two of the chosen sources share (all of
+/// a single source's), spread over at most PANEL_DEFAULT (first, middle, last).
+export function panelDefault(anglesBySource) {
+  const count = new Map();
+  for (const list of anglesBySource) for (const t of new Set(list)) count.set(t, (count.get(t) || 0) + 1);
+  const need = anglesBySource.length > 1 ? 2 : 1;
+  const shared = [...count].filter(([, n]) => n >= need).map(([t]) => t).sort((a, b) => a - b);
+  if (shared.length <= PANEL_DEFAULT) return shared;
+  return [...new Set(Array.from({ length: PANEL_DEFAULT }, (_, k) => shared[Math.round((k * (shared.length - 1)) / (PANEL_DEFAULT - 1))]))];
+}
 
 export function compareView(root, params = new URLSearchParams()) {
   let closed = false;
@@ -67,6 +90,12 @@ export function compareView(root, params = new URLSearchParams()) {
   const f12 = el('div', { id: 'features-min', class: 'wide-chart' });
   const f32 = el('div', { id: 'features-eta32', class: 'wide-chart' });
   const info = el('p', { class: 'muted', role: 'status', id: 'cmp-info' }, 'Loading finished jobs…');
+  const panelAngles = el('fieldset', { class: 'angle-boxes', id: 'cmp-panel-angles' }, el('legend', {}, 'Angles θ'));
+  const panelInfo = el('p', { class: 'muted', id: 'cmp-panel-info', 'aria-live': 'polite' });
+  const panel = {
+    eta12: new CurveChart(el('div', { class: 'chart', id: 'cmp-panel-eta12', role: 'img', 'aria-label': 'η12 / η12_SS against strain at several θ, one line style per source' }), { title: 'η12, several θ', yLabel: 'η12 / η12_SS (1)', quantity: 'eta12', fileBase: () => `compare-angles-eta12-phi${phiSel.value}` }),
+    eta32: new CurveChart(el('div', { class: 'chart', id: 'cmp-panel-eta32', role: 'img', 'aria-label': 'η32 / η12_SS against strain at several θ, one line style per source' }), { title: 'η32, several θ', yLabel: 'η32 / η12_SS (1)', quantity: 'eta32', fileBase: () => `compare-angles-eta32-phi${phiSel.value}` }),
+  };
 
   root.append(
     el('section', { class: 'card' }, el('h1', {}, 'Compare sources'), info,
@@ -81,6 +110,10 @@ export function compareView(root, params = new URLSearchParams()) {
       el('div', { class: 'grid2' }, charts.eta12.target, charts.eta32.target),
       el('div', { class: 'grid2' }, charts.res12.target, charts.res32.target),
       csvLinks),
+    el('section', { class: 'card', id: 'cmp-panel' }, el('h2', {}, 'Several θ at once (as the paper’s Fig. 2(a))'),
+      el('p', { class: 'muted' }, 'The sources chosen above, at every angle checked that each has: colour by θ (the one θ scale), line style by source — experiment: thick line with its noise band; DEM: points with error bars; GW: thin line; a GW fit: dash-dot. Each source and angle divided by its own η12_SS, on the reference’s strain range.'),
+      panelAngles, panelInfo,
+      el('div', { class: 'grid2' }, panel.eta12.target, panel.eta32.target)),
     el('section', { class: 'card' }, el('h2', {}, 'Polar map: one source per half'),
       el('div', { class: 'filters' },
         el('label', {}, 'Upper half (A) ', aSel),
@@ -126,7 +159,8 @@ export function compareView(root, params = new URLSearchParams()) {
   }
 
   function fillMapSources() {
-    const same = atPhi();
+    // Polar maps are of θ sweeps.
+    const same = atPhi().filter((j) => !isProgramJob(j));
     const opt = (j) => el('option', { value: j.id }, `${j.kind}: ${jobName(j)}`);
     const prevA = aSel.value;
     const prevB = bSel.value;
@@ -166,6 +200,83 @@ export function compareView(root, params = new URLSearchParams()) {
     }
     if (closed) return;
     drawSources(view, sources, theta, q);
+    await drawPanel(view.sources.map((s) => s.job_id), sources[0]);
+  }
+
+  /// Every angle's curves of a job, divided by each angle's η12_SS (read once per job).
+  const seriesCache = new Map();
+  function allAngles(id) {
+    if (!seriesCache.has(id)) {
+      seriesCache.set(id, getJSON(`${jobPath(id)}/series?format=json&max_points=20000`).then((body) => {
+        const by = normaliser(summaries.get(id));
+        return curvesOf(pointsOfSeries(body)).map((c) => {
+          const ss = by ? by(c.theta) : NaN;
+          const n = (v) => (v === null || v === undefined ? null : v / ss);
+          return { ...c, ss, eta12: c.eta12.map(n), eta32: c.eta32.map(n), err12: c.err12.map(n), err32: c.err32.map(n) };
+        });
+      }).catch((e) => { seriesCache.delete(id); throw e; }));
+    }
+    return seriesCache.get(id);
+  }
+
+  let panelFor = '';
+  let panelChecked = null;
+  /// Fig. 2(a): the chosen sources at several θ.
+  async function drawPanel(ids, ref) {
+    const chosen = ids.map((id) => jobs.find((j) => j.id === id)).filter(Boolean);
+    const anglesBy = chosen.map((j) => anglesOf(j, summaries.get(j.id)));
+    const all = [...new Set(anglesBy.flat())].sort((a, b) => a - b);
+    const sig = JSON.stringify([phiSel.value, ids]);
+    if (sig !== panelFor) {
+      panelFor = sig;
+      panelChecked = new Set(panelDefault(anglesBy));
+      panelAngles.replaceChildren(el('legend', {}, 'Angles θ'), ...all.map((t) => {
+        const box = el('input', { type: 'checkbox', value: String(t), id: `cmp-panel-theta-${String(t).replace(/[^\d]/g, '_')}`, checked: panelChecked.has(t) });
+        box.addEventListener('change', () => {
+          if (box.checked) panelChecked.add(t);
+          else panelChecked.delete(t);
+          drawPanel(ids, ref);
+        });
+        return el('label', {}, box, ` ${t}°`);
+      }));
+    }
+    let curves;
+    try {
+      curves = await Promise.all(chosen.map((j) => allAngles(j.id)));
+    } catch (e) {
+      panelInfo.textContent = `Cannot read the sources' series: ${e.message}`;
+      return;
+    }
+    if (closed) return;
+    const thetas = [...panelChecked].sort((a, b) => a - b);
+    const series = { eta12: [], eta32: [] };
+    const missing = [];
+    const ranges = [];
+    chosen.forEach((j, k) => {
+      const style = PANEL_STYLE[j.kind] || PANEL_STYLE.gw;
+      const have = new Map(curves[k].map((c) => [c.theta, c]));
+      const lacks = thetas.filter((t) => !have.has(t));
+      if (lacks.length) missing.push(`${style.name} “${jobName(j)}” has no ${lacks.map((t) => `${t}°`).join(', ')}`);
+      for (const t of thetas) {
+        const c = have.get(t);
+        if (!c || !Number.isFinite(c.ss)) continue;
+        if (c.strain.length) ranges.push(`${style.name} θ = ${t}°: γ = ${fmt(c.strain[0], 3)} … ${fmt(c.strain.at(-1), 3)} (η12_SS = ${fmt(c.ss)} η0)`);
+        for (const q of ['eta12', 'eta32']) {
+          series[q].push({
+            label: `${style.name} θ = ${t}°`, x: c.strain, y: c[q], err: q === 'eta12' ? c.err12 : c.err32,
+            colour: thetaColour(t), theta: t, group: j.id, ss: c.ss, hollow: t < 0,
+            points: style.points, errStyle: style.errStyle, width: style.width, dash: style.dash,
+          });
+        }
+      }
+    });
+    const opts = { logX: logX.checked, fullRange: fullY.checked, xMax: ref?.strain.length ? ref.strain.at(-1) : undefined };
+    panel.eta12.set(series.eta12, { ...opts, figureTitle: `η12 / η12_SS at several θ, φ = ${phiSel.value}` });
+    panel.eta32.set(series.eta32, { ...opts, figureTitle: `η32 / η12_SS at several θ, φ = ${phiSel.value}` });
+    panelInfo.textContent = `${thetas.length ? `θ = ${thetas.map((t) => `${t}°`).join(', ')}` : 'No angle checked'}; sources: ${chosen.map((j) => `${(PANEL_STYLE[j.kind] || PANEL_STYLE.gw).name} “${jobName(j)}”`).join(', ')}.`
+      + `${missing.length ? ` ${missing.join('; ')}.` : ''}${ranges.length ? ` Strain ranges: ${ranges.join('; ')}.` : ''}`
+      + `${Number.isFinite(opts.xMax) ? ` Drawn to γ = ${fmt(opts.xMax, 3)}, the reference’s last strain.` : ''}`;
+    panelInfo.dataset.series = String(series.eta12.length);
   }
 
   /// Each source's own points at θ, divided by its own η12_SS.
@@ -337,6 +448,10 @@ export function compareView(root, params = new URLSearchParams()) {
       return;
     }
     if (closed) return;
+    window.shearlabView = {
+      panel: () => ({ eta12: panel.eta12.info(), eta32: panel.eta32.info(), svg: [panel.eta12.svg(), panel.eta32.svg()] }),
+      readFigure,
+    };
     const phis = [...new Set(jobs.map((j) => j.phi))].sort((a, b) => a - b);
     info.textContent = jobs.length ? `${jobs.length} finished jobs at ${phis.length} volume fraction${phis.length === 1 ? '' : 's'}.` : 'No finished jobs yet: run or upload one, then compare.';
     phiSel.replaceChildren(...phis.map((p) => el('option', { value: String(p) }, String(p))));
@@ -353,6 +468,6 @@ export function compareView(root, params = new URLSearchParams()) {
 
   return () => {
     closed = true;
-    for (const c of Object.values(charts)) c.destroy();
+    for (const c of [...Object.values(charts), ...Object.values(panel)]) c.destroy();
   };
 }

@@ -164,6 +164,42 @@ test('compare draws the experiment, DEM and GW curves of one θ with error bands
   await shot('compare-curves');
 });
 
+test('compare draws several θ at once (Fig. 2(a)): each source at each checked angle it has, over its own η12_SS', async () => {
+  const [gw, dem, exp] = [await gwSweep(), await demReplicas(), await experiment()];
+  await page.goto(`${server.base}/#/compare?job=${exp}`);
+  await page.waitForSelector('#cmp-info[data-ready]', { timeout: 60000 });
+  await waitFor(async () => Number(await page.getAttribute('#cmp-panel-info', 'data-series')) > 0, { what: 'the panel' });
+  // Checked first: the angles two of the three sources share (DEM and GW: 0, 90, 180).
+  const checked = await page.$$eval('#cmp-panel-angles input:checked', (b) => b.map((x) => Number(x.value)));
+  assert.deepEqual(checked, [0, 90, 180]);
+  let p = await page.evaluate(() => window.shearlabView.panel());
+  assert.deepEqual(p.eta12.series, ['experiment θ = 90°', 'DEM θ = 0°', 'DEM θ = 90°', 'DEM θ = 180°', 'GW θ = 0°', 'GW θ = 90°', 'GW θ = 180°']);
+  assert.match(await page.textContent('#cmp-panel-info'), /experiment “cross rheometer, 90°” has no 0°, 180°/);
+  // 60°: only the GW sweep has it.
+  await page.check('#cmp-panel-theta-60');
+  await waitFor(async () => Number(await page.getAttribute('#cmp-panel-info', 'data-series')) === 8, { what: 'θ = 60°' });
+  p = await page.evaluate(() => window.shearlabView.panel());
+  assert.ok(p.eta12.series.includes('GW θ = 60°') && !p.eta12.series.includes('DEM θ = 60°'));
+  // What is drawn (the figure read back) is each source's series at that θ over that angle's
+  // η12_SS (the experiment's own, the models' summary value), up to the reference's strain.
+  const figs = await page.evaluate(() => window.shearlabView.panel().svg.map((t) => window.shearlabView.readFigure(t)));
+  const expEnd = (await api(server.base, `/api/v1/jobs/${exp}`)).body.spec.protocol.strain;
+  for (const [id, kind] of [[exp, 'experiment'], [dem, 'dem'], [gw, 'gw']]) {
+    const sum = (await api(server.base, `/api/v1/jobs/${id}/summary`)).body;
+    for (const theta of kind === 'experiment' ? [90] : kind === 'dem' ? [0, 90, 180] : [0, 60, 90, 180]) {
+      const own = (sum.accuracy?.angles || []).find((a) => a.theta_deg === theta)?.eta12_ss;
+      const ss = Number.isFinite(own) ? own : sum.summary.eta12_ss;
+      const rows = parseCsv((await api(server.base, `/api/v1/jobs/${id}/series?theta_deg=${theta}`)).text).filter((r) => r.strain <= expEnd);
+      const drawn = figs[0][`${id}|${theta}`];
+      assert.ok(drawn, `${kind} θ = ${theta} drawn`);
+      assert.equal(drawn.length, rows.length, `${kind} θ = ${theta}: every point up to γ = ${expEnd}`);
+      const [lo, hi] = p.eta12.yRange;
+      rows.forEach((r, k) => assert.ok(Math.abs(drawn[k][1] - r.eta12 / ss) <= 2e-3 * (hi - lo), `${kind} θ = ${theta} at γ = ${r.strain}: ${drawn[k][1]} vs ${r.eta12 / ss}`));
+    }
+  }
+  await shot('compare-angles');
+});
+
 test('a polar map of a one-angle experiment leaves the other sectors empty, and says so', async () => {
   const exp = await experiment();
   await page.goto(`${server.base}/#/jobs/${exp}`);
