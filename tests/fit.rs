@@ -533,6 +533,26 @@ async fn the_parameter_rules_name_each_field() {
         e[0].starts_with("gw.phi_j: 0.48 (held fixed) is not above the target's phi"),
         "{e:?}"
     );
+    // A strain window that is not a number, or the wrong way round, names its edge (the
+    // target's points are read before the schema's rules run).
+    let window = |to: Value| {
+        let spec = json!({"kind": "fit", "fit": {"target": target, "parameters": {"beta": {}}, "fit_to": to}});
+        let req = s.http.post(s.url("/api/v1/jobs")).json(&spec);
+        async move {
+            let r = req.send().await.unwrap();
+            assert_eq!(r.status(), 422);
+            let p: Value = r.json().await.unwrap();
+            p["errors"][0]["field"].as_str().unwrap().to_string()
+        }
+    };
+    assert_eq!(
+        window(json!({"strain_min": "small"})).await,
+        "fit.fit_to.strain_min"
+    );
+    assert_eq!(
+        window(json!({"strain_min": 1.5, "strain_max": 0.05})).await,
+        "fit.fit_to.strain_max"
+    );
     // Several at once, each named.
     let e = refused(
         json!({"beta": {"start": 30, "min": 1, "max": 20}, "x": {}, "chi0": {"min": -1}}),

@@ -60,6 +60,21 @@ pub fn complete(value: &mut Value, target: &Target) -> Result<(), Vec<FieldError
         Value::Null => f64::INFINITY,
         v => number(v).unwrap_or(f64::NAN),
     };
+    // A window that is no window names its own field (not "no points to fit" on the target).
+    for (field, v) in [("strain_min", strain_min), ("strain_max", strain_max)] {
+        if v.is_nan() {
+            errors.push(err(
+                &format!("fit.fit_to.{field}"),
+                format!("{} is not a number", to[field]),
+            ));
+        }
+    }
+    if strain_min >= strain_max {
+        errors.push(err(
+            "fit.fit_to.strain_max",
+            format!("{strain_max} is not above strain_min = {strain_min}"),
+        ));
+    }
     let angles_there: Vec<f64> = target.angles.iter().map(|a| a.theta_deg).collect();
     let list = |v: &[f64]| {
         v.iter()

@@ -1,8 +1,10 @@
 // Fitting the GW model from the dashboard (docs/fit.md): the "Fit GW" form on an experiment's
 // or a DEM job's page (which parameters to free, their start and bounds, prefilled with the
-// model's defaults and bounds), and a fit job's results: the fitted curves over the target's
-// data, the parameters with ± their standard errors, χ²/dof, the identifiability flags in
-// words, and the polar map of the residuals.
+// model's defaults and bounds; what to fit to — quantities, normalised or η/η0, the strain
+// window, the angles; the model's preshear; the search and its limits), and a fit job's
+// results: the fitted curves over the target's data with the fitted window marked, the
+// parameters with ± their standard errors, χ²/dof, the quality checks' warnings, the search,
+// the identifiability flags in words, and the polar map of the residuals.
 import { getJSON, postJSON, el, fmt, jobPath, jobName, thetaText } from './api.js';
 import { CurveChart } from './curves.js';
 import { thetaColour } from './charts.js';
@@ -15,8 +17,15 @@ const PARAMETERS = [
   { name: 'alpha0', label: 'α0', start: 2.4, min: 0, max: 100 },
   { name: 'chi0', label: 'χ0', start: 2.3, min: 0, max: 100 },
   { name: 'phi_j', label: 'φ_J', start: 0.58, min: null, max: 0.7 },
+  { name: 'phi_rcp', label: 'φ_rcp', start: 0.65, min: null, max: 0.75 },
 ];
-const LABELS = Object.fromEntries([...PARAMETERS.map((p) => [p.name, p.label]), ['phi_rcp', 'φ_rcp']]);
+const LABELS = Object.fromEntries(PARAMETERS.map((p) => [p.name, p.label]));
+
+/// The angles of a job's protocol.
+const anglesOf = (job) => {
+  const t = job.spec?.protocol?.theta_deg;
+  return Array.isArray(t) ? t : Number.isFinite(t) ? [t] : [];
+};
 
 /// The "Fit GW" button and its form, for an experiment or a DEM job with data. `host` is
 /// where the form opens.
@@ -47,6 +56,17 @@ function correlationTable(f) {
         ...names.map((_, j) => el('td', { class: 'num' }, Number.isFinite(c[i]?.[j]) ? c[i][j].toFixed(2) : '—')))))));
 }
 
+/// The quality checks that warn, each with its reason (docs/fit.md#quality).
+function qualityList(f) {
+  const checks = f.quality?.checks || [];
+  const warn = checks.filter((c) => c.status === 'warning');
+  if (!checks.length) return '';
+  return el('div', { id: 'fit-quality', class: warn.length ? 'warning' : 'ok', 'data-status': f.quality.status || '' },
+    warn.length ? el('strong', {}, `Quality: ${warn.length} warning${warn.length === 1 ? '' : 's'}`) : el('strong', {}, 'Quality: every check passed'),
+    warn.length ? el('ul', {}, ...warn.map((c) => el('li', { 'data-check': c.name }, `${c.name}: ${c.reason}`))) : '',
+    checks.some((c) => c.status === 'skipped') ? el('p', { class: 'muted' }, `Not judged: ${checks.filter((c) => c.status === 'skipped').map((c) => `${c.name} (${c.reason})`).join('; ')}`) : '');
+}
+
 export function fitAction(job, host) {
   return el('button', { type: 'button', class: 'secondary', id: 'fit-gw', onclick: () => openForm(job, host) }, 'Fit GW');
 }
@@ -64,18 +84,55 @@ function openForm(job, host) {
       start: num('start', p.start), min: num('min', min), max: num('max', p.max),
     };
   });
+  // What to fit to, the model's preshear and the search (docs/fit.md); an empty box keeps the
+  // default the hint names.
+  const text = (id, field, hint) => el('input', { type: 'text', inputmode: 'decimal', size: 7, id, 'data-field': field, placeholder: hint, 'aria-label': `${field} (${hint})` });
+  const box = (id, field, checked, label) => el('label', {}, el('input', { type: 'checkbox', id, 'data-field': field, checked }), ` ${label}`);
+  const opts = {
+    eta12: box('fit-q-eta12', 'fit.fit_to.quantities', true, 'η12'),
+    eta32: box('fit-q-eta32', 'fit.fit_to.quantities', true, 'η32'),
+    normalised: box('fit-normalised', 'fit.fit_to.normalised', true, 'normalised (each angle over its own η12_SS; off: η/η0)'),
+    strainMin: text('fit-strain-min', 'fit.fit_to.strain_min', job.kind === 'experiment' ? 'first usable strain' : '0.02'),
+    strainMax: text('fit-strain-max', 'fit.fit_to.strain_max', 'end of the data'),
+    preshear: el('select', { id: 'fit-preshear', 'data-field': 'protocol.preshear', 'aria-label': 'the model’s preshear' },
+      el('option', { value: 'steady' }, 'steady state (default)'), el('option', { value: 'strain' }, 'strain from rest γp')),
+    preshearStrain: text('fit-preshear-strain', 'protocol.preshear.strain', 'γp'),
+    search: el('select', { id: 'fit-search', 'data-field': 'fit.search', 'aria-label': 'search' },
+      el('option', { value: 'global' }, 'global: several starts (default)'), el('option', { value: 'local' }, 'local: from the start values')),
+    starts: text('fit-starts', 'fit.starts', '8 · 2^k'),
+    seed: text('fit-seed', 'fit.seed', '1'),
+    maxEvaluations: text('fit-max-evaluations', 'fit.max_evaluations', 'starts × (iterations + 1) × (k + 2)'),
+    maxIterations: text('fit-max-iterations', 'fit.max_iterations', 'default'),
+  };
+  const targetPre = job.spec?.protocol?.preshear?.strain;
+  if (Number.isFinite(targetPre)) opts.preshearStrain.value = String(targetPre);
+  opts.preshearStrain.disabled = true;
+  opts.preshear.addEventListener('change', () => { opts.preshearStrain.disabled = opts.preshear.value !== 'strain'; });
+  opts.search.addEventListener('change', () => {
+    for (const b of [opts.starts, opts.seed]) b.disabled = opts.search.value === 'local';
+  });
+  const angles = anglesOf(job);
+  const angleBoxes = angles.map((t) => el('label', {}, el('input', { type: 'checkbox', id: `fit-theta-${String(t).replace(/[^\d]/g, '_')}`, value: String(t), 'data-field': 'fit.fit_to.theta_deg', checked: true }), ` ${t}°`));
+  const row = (label, ...c) => el('div', { class: 'row' }, el('span', { class: 'fit-option' }, label), ...c);
+  const options = el('fieldset', { class: 'fit-options', id: 'fit-options' }, el('legend', {}, 'What to fit, and how'),
+    row('Quantities', opts.eta12, opts.eta32), row('Units', opts.normalised),
+    row('Strain window γ', opts.strainMin, ' … ', opts.strainMax),
+    angles.length > 1 ? row('Angles θ', el('span', { class: 'angle-boxes' }, ...angleBoxes)) : '',
+    row('The model’s preshear', opts.preshear, opts.preshearStrain),
+    row('Search', opts.search, el('label', {}, 'starts ', opts.starts), el('label', {}, 'seed ', opts.seed)),
+    row('Limits', el('label', {}, 'evaluations ', opts.maxEvaluations), el('label', {}, 'iterations per start ', opts.maxIterations)));
   const submit = el('button', { type: 'submit', id: 'fit-submit' }, 'Start the fit');
   const cancel = el('button', { type: 'button', class: 'secondary', onclick: () => form.remove() }, 'Close');
   const form = el('form', { id: 'fit-form', class: 'card fit-form', onsubmit: (e) => { e.preventDefault(); send(); } },
     el('h2', {}, 'Fit the GW model to this job'),
-    el('p', { class: 'muted' }, 'Free the parameters to fit; the others keep the model’s defaults. Normalised fit of η12 and η32 at all of the job’s angles, from its first usable strain (docs/fit.md).'),
+    el('p', { class: 'muted' }, 'Free the parameters to fit; the others keep the model’s defaults. By default a normalised fit of η12 and η32 at all of the job’s angles, from its first usable strain, by a global search (docs/fit.md); an empty box keeps the default it shows.'),
     el('div', { class: 'table-wrap', tabindex: '0', role: 'region', 'aria-label': 'fit parameters' },
       el('table', { id: 'fit-parameters' },
         el('thead', {}, el('tr', {}, ...['free', 'parameter', 'start', 'min', 'max'].map((h) => el('th', { scope: 'col' }, h)))),
         el('tbody', {}, ...rows.map((r) => el('tr', { 'data-parameter': r.p.name },
           el('td', {}, r.free), el('td', {}, el('label', { for: `fit-free-${r.p.name}` }, r.p.label)),
           el('td', {}, r.start), el('td', {}, r.min), el('td', {}, r.max)))))),
-    error, el('div', { class: 'row' }, submit, cancel));
+    options, error, el('div', { class: 'row' }, submit, cancel));
   host.append(form);
 
   async function send() {
@@ -92,11 +149,32 @@ function openForm(job, host) {
       }
       parameters[r.p.name] = v;
     }
+    // A number where one was typed; the text as typed otherwise, so the API names it.
+    const value = (input) => {
+      const t = input.value.trim();
+      if (t === '' || input.disabled) return undefined;
+      const n = Number(t);
+      return Number.isFinite(n) ? n : t;
+    };
+    const fitTo = {};
+    const quantities = ['eta12', 'eta32'].filter((q) => opts[q].querySelector('input').checked);
+    if (quantities.length !== 2) fitTo.quantities = quantities;
+    if (!opts.normalised.querySelector('input').checked) fitTo.normalised = false;
+    if (value(opts.strainMin) !== undefined) fitTo.strain_min = value(opts.strainMin);
+    if (value(opts.strainMax) !== undefined) fitTo.strain_max = value(opts.strainMax);
+    const chosen = angleBoxes.map((b) => b.querySelector('input')).filter((b) => b.checked).map((b) => Number(b.value));
+    if (angles.length > 1 && chosen.length !== angles.length) fitTo.theta_deg = chosen;
+    const fit = { target: job.id, model: 'gw', parameters };
+    if (Object.keys(fitTo).length) fit.fit_to = fitTo;
+    if (opts.search.value === 'local') fit.search = 'local';
+    for (const [key, input] of [['starts', opts.starts], ['seed', opts.seed], ['max_evaluations', opts.maxEvaluations], ['max_iterations', opts.maxIterations]]) {
+      if (value(input) !== undefined) fit[key] = value(input);
+    }
+    const spec = { kind: 'fit', label: `GW fit of ${jobName(job)}`, fit };
+    if (opts.preshear.value === 'strain') spec.protocol = { preshear: { strain: value(opts.preshearStrain) ?? opts.preshearStrain.value } };
     submit.disabled = true;
     try {
-      const created = await postJSON('/api/v1/jobs', {
-        kind: 'fit', label: `GW fit of ${jobName(job)}`, fit: { target: job.id, model: 'gw', parameters },
-      });
+      const created = await postJSON('/api/v1/jobs', spec);
       location.hash = `#/jobs/${encodeURIComponent(created.id)}`;
     } catch (e) {
       const errs = e.errors?.length ? e.errors : [{ field: e.body?.field, message: e.message }];
@@ -106,6 +184,16 @@ function openForm(job, host) {
       for (const x of errs) {
         const m = /^fit\.parameters\.([a-z0-9_]+)\.(start|min|max)$/.exec(x.field || '');
         if (m) form.querySelector(`#fit-${m[1]}-${m[2]}`)?.setAttribute('aria-invalid', 'true');
+        // The other options by the field they carry (an angle's index dropped, then parents).
+        let f = String(x.field || '').replace(/\[\d+\]$/, '');
+        while (f && !m) {
+          const hit = [...form.querySelectorAll('[data-field]')].filter((i) => i.dataset.field === f);
+          if (hit.length) {
+            for (const i of hit) i.setAttribute('aria-invalid', 'true');
+            break;
+          }
+          f = f.includes('.') ? f.slice(0, f.lastIndexOf('.')) : '';
+        }
       }
     } finally {
       submit.disabled = false;
@@ -147,6 +235,8 @@ export async function renderFitResults(section, job) {
         el('tbody', {}, ...paramRows))),
     el('p', {}, 'χ²/dof = ', el('strong', { id: 'fit-chi2-dof' }, fmt(f.chi2_dof)),
       ` (χ² = ${fmt(f.chi2)}, ${f.dof ?? '—'} degrees of freedom, ${f.values ?? '—'} values fitted)`),
+    qualityList(f),
+    f.search?.summary ? el('p', { class: 'muted', id: 'fit-search-summary' }, `Search: ${f.search.summary}`) : '',
     f.weighting ? el('p', { class: 'muted', id: 'fit-weighting' }, `Weighting: ${f.weighting.detail || f.weighting.kind || f.weighting}`) : '',
     fixed ? el('p', { class: 'muted' }, `Fixed: ${fixed}.`) : '',
     correlationTable(f),
@@ -170,9 +260,18 @@ export async function renderFitResults(section, job) {
   const normalised = job.spec?.fit?.fit_to?.normalised !== false && dataSS && modelSS;
   const unit = normalised ? 'η12_SS' : 'η0';
   const win = job.spec?.fit?.fit_to || {};
-  const window = Number.isFinite(win.strain_min) || Number.isFinite(win.strain_max)
-    ? ` Fitted strain window: γ = ${Number.isFinite(win.strain_min) ? fmt(win.strain_min) : 'the first usable strain'} … ${Number.isFinite(win.strain_max) ? fmt(win.strain_max) : 'the end of the data'}.`
-    : ' Fitted strain window: from the target’s first usable strain to the end of its data.';
+  // The window as fitted: the strains of the points the service wrote into the spec.
+  const fitted = job.spec?.fit?.data?.angles || [];
+  const lo = Math.min(...fitted.map((a) => a.strain?.[0]).filter(Number.isFinite));
+  const hi = Math.max(...fitted.map((a) => a.strain?.at(-1)).filter(Number.isFinite));
+  const from = Number.isFinite(win.strain_min) ? win.strain_min : lo;
+  const to = Number.isFinite(win.strain_max) ? win.strain_max : hi;
+  const marks = [from, to].filter(Number.isFinite).map((x, k) => ({ x, colour: '#555', label: k ? 'end of the fitted window' : 'start of the fitted window' }));
+  const said = Number.isFinite(win.strain_min) || Number.isFinite(win.strain_max)
+    ? `γ = ${Number.isFinite(win.strain_min) ? fmt(win.strain_min) : 'the first usable strain'} … ${Number.isFinite(win.strain_max) ? fmt(win.strain_max) : 'the end of the data'}`
+    : 'from the target’s first usable strain to the end of its data';
+  const window = ` Fitted strain window: ${said}${Number.isFinite(lo) ? ` (points fitted from γ = ${fmt(lo, 4)} to ${fmt(hi, 4)}; dotted lines)` : ''}.`
+    + `${win.quantities ? ` Fitted: ${win.quantities.join(' and ')} only.` : ''}${Array.isArray(win.theta_deg) ? ` Angles fitted: ${win.theta_deg.map((t) => `${t}°`).join(', ')}.` : ''}`;
   section.querySelector('#fit-curve-note').textContent = `Points: the target’s data; lines: the GW model at the fitted parameters; both in η/${unit}${normalised ? ' (the data of each angle over its own η12_SS, the model over its own, as fitted)' : ''}.${window}`;
   const scale = (c, by) => {
     if (!normalised) return c;
@@ -190,9 +289,11 @@ export async function renderFitResults(section, job) {
     c.set([
       ...dataN.map((d) => ({ label: `data θ = ${d.theta}°`, x: d.strain, y: d[q], err: d[err], colour: thetaColour(d.theta), points: true, errStyle: 'bars', theta: d.theta, group: 'data', ss: normalised ? dataSS(d.theta) : null })),
       ...modelN.map((m) => ({ label: `fit θ = ${m.theta}°`, x: m.strain, y: m[q], err: m[err], colour: thetaColour(m.theta), theta: m.theta, group: 'fit', ss: normalised ? modelSS(m.theta) : null })),
-    ], { yLabel: `${q === 'eta12' ? 'η12' : 'η32'} / ${unit}` });
+    ], { yLabel: `${q === 'eta12' ? 'η12' : 'η32'} / ${unit}`, marks, notes: ['Dotted lines: the fitted strain window.'] });
     charts.push(c);
   }
   section.dataset.ready = 'true';
+  // For tests and the curious: what the fit's charts draw.
+  window.shearlabFit = { charts: () => charts.map((c) => c.info()) };
   return () => charts.forEach((c) => c.destroy());
 }

@@ -24,7 +24,9 @@ after(async () => {
 
 /// A cross-rheometer experiment at θ = 90° (as in paper.test.mjs): preshear rows before t = 0,
 /// then a relaxation with a little deterministic noise, so that the server finds a noise level.
-async function experiment() {
+let made = null;
+const experiment = () => (made ??= makeExperiment());
+async function makeExperiment() {
   const created = await api(server.base, '/api/v1/jobs', {
     method: 'POST', headers: { 'content-type': 'application/json' },
     body: JSON.stringify({
@@ -128,4 +130,47 @@ test('Fit GW from an experiment: β ± its error, χ²/dof and the residual map,
   } finally {
     await page.setViewportSize({ width: 1280, height: 800 });
   }
+});
+
+test('the fit form offers what the job schema has: quantities, window, search and limits; the fitted window is drawn', async () => {
+  const exp = await experiment();
+  await page.goto(`${server.base}/#/jobs/${exp}`);
+  await page.click('#fit-gw');
+  await page.waitForSelector('#fit-options');
+  // A window edge that is not a number is refused by the API and the box it names is marked.
+  await page.fill('#fit-strain-min', 'small');
+  await page.click('#fit-submit');
+  await page.waitForSelector('#fit-error:not([hidden])');
+  const said = await page.textContent('#fit-error');
+  const field = /fit\.fit_to\.strain_(min|max)/.exec(said);
+  assert.ok(field, said);
+  assert.equal(await page.getAttribute(`#fit-strain-${field[1]}`, 'aria-invalid'), 'true');
+  await page.fill('#fit-strain-min', '0.05');
+  await page.fill('#fit-strain-max', '1.5');
+  await page.uncheck('#fit-q-eta32');
+  await page.selectOption('#fit-search', 'local');
+  assert.ok(await page.isDisabled('#fit-starts'), 'starts belong to a global search');
+  await page.fill('#fit-max-iterations', '40');
+  await page.click('#fit-submit');
+  await page.waitForFunction((e) => /^#\/jobs\//.test(location.hash) && !location.hash.includes(e), exp);
+  const fit = decodeURIComponent(await page.evaluate(() => location.hash.split('/')[2]));
+  const job = (await api(server.base, `/api/v1/jobs/${fit}`)).body;
+  assert.deepEqual(job.spec.fit.fit_to.quantities, ['eta12']);
+  assert.equal(job.spec.fit.fit_to.strain_min, 0.05);
+  assert.equal(job.spec.fit.fit_to.strain_max, 1.5);
+  assert.equal(job.spec.fit.search, 'local');
+  assert.equal(job.spec.fit.max_iterations, 40);
+  // The service fitted the points of that window only.
+  const strains = job.spec.fit.data.angles.flatMap((a) => a.strain);
+  assert.ok(strains.length > 10 && strains.every((g) => g >= 0.05 && g <= 1.5), `${Math.min(...strains)} … ${Math.max(...strains)}`);
+  await waitFor(async () => (await api(server.base, `/api/v1/jobs/${fit}`)).body.status === 'succeeded', { timeout: 180000, what: 'the local fit' });
+  await page.waitForSelector('#fit-results[data-ready="true"]', { timeout: 60000 });
+  const charts = await page.evaluate(() => window.shearlabFit.charts());
+  for (const c of charts) assert.deepEqual(c.marks.map((m) => m.x), [0.05, 1.5]);
+  assert.match(await page.textContent('#fit-curve-note'), /Fitted: eta12 only/);
+  // The quality checks, in words (a warning lists its reason).
+  const q = (await api(server.base, `/api/v1/jobs/${fit}/summary`)).body.accuracy.fit.quality;
+  assert.equal(await page.getAttribute('#fit-quality', 'data-status'), q.status);
+  const warnings = await page.$$eval('#fit-quality li[data-check]', (l) => l.map((x) => x.dataset.check));
+  assert.deepEqual(warnings, q.checks.filter((c) => c.status === 'warning').map((c) => c.name));
 });
