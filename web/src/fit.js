@@ -270,9 +270,9 @@ export async function renderFitResults(section, job) {
   const said = Number.isFinite(win.strain_min) || Number.isFinite(win.strain_max)
     ? `γ = ${Number.isFinite(win.strain_min) ? fmt(win.strain_min) : 'the first usable strain'} … ${Number.isFinite(win.strain_max) ? fmt(win.strain_max) : 'the end of the data'}`
     : 'from the target’s first usable strain to the end of its data';
-  const window = ` Fitted strain window: ${said}${Number.isFinite(lo) ? ` (points fitted from γ = ${fmt(lo, 4)} to ${fmt(hi, 4)}; dotted lines)` : ''}.`
+  const windowText = ` Fitted strain window: ${said}${Number.isFinite(lo) ? ` (points fitted from γ = ${fmt(lo, 4)} to ${fmt(hi, 4)}; dotted lines)` : ''}.`
     + `${win.quantities ? ` Fitted: ${win.quantities.join(' and ')} only.` : ''}${Array.isArray(win.theta_deg) ? ` Angles fitted: ${win.theta_deg.map((t) => `${t}°`).join(', ')}.` : ''}`;
-  section.querySelector('#fit-curve-note').textContent = `Points: the target’s data; lines: the GW model at the fitted parameters; both in η/${unit}${normalised ? ' (the data of each angle over its own η12_SS, the model over its own, as fitted)' : ''}.${window}`;
+  section.querySelector('#fit-curve-note').textContent = `Points: the target’s data; lines: the GW model at the fitted parameters; both in η/${unit}${normalised ? ' (the data of each angle over its own η12_SS, the model over its own, as fitted)' : ''}.${windowText}`;
   const scale = (c, by) => {
     if (!normalised) return c;
     const ss = by(c.theta);
