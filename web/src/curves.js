@@ -12,12 +12,15 @@ import { thetaColour } from './charts.js';
 
 /// Share of the strain to a jam whose points do not set the y range.
 const JAM_MARGIN = 0.2;
+/// Most error bars drawn per series: denser outputs get a bar on every k-th point.
+const MAX_BARS = 120;
 
 const num = (v) => v !== null && v !== undefined && Number.isFinite(v);
 
 /// The y range of `series` (values and their error extents), leaving out what precedes a jam
 /// by less than JAM_MARGIN of its strain. {lo, hi, clipped: [labels of series beyond hi or lo]}.
-export function yRange(series, { full = false, logX = false } = {}) {
+/// `zeroApart`: the point at γ = 0 (the stress at the instant of the turn) sets no range.
+export function yRange(series, { full = false, logX = false, zeroApart = false } = {}) {
   let lo = Infinity;
   let hi = -Infinity;
   let allLo = Infinity;
@@ -26,6 +29,7 @@ export function yRange(series, { full = false, logX = false } = {}) {
     const cut = !full && num(s.jamStrain) ? s.jamStrain * (1 - JAM_MARGIN) : Infinity;
     s.x.forEach((x, k) => {
       if (logX && !(x > 0)) return;
+      if (zeroApart && x === 0) return;
       const y = s.y[k];
       if (!num(y)) return;
       const e = num(s.err?.[k]) ? Math.abs(s.err[k]) : 0;
@@ -45,7 +49,7 @@ export function yRange(series, { full = false, logX = false } = {}) {
   const range = { lo: lo - pad, hi: hi + pad, clipped: [] };
   if (allHi > range.hi || allLo < range.lo) {
     for (const s of series) {
-      if (s.y.some((y, k) => num(y) && (!logX || s.x[k] > 0) && (y > range.hi || y < range.lo))) range.clipped.push(s.label);
+      if (s.y.some((y, k) => num(y) && (!logX || s.x[k] > 0) && !(zeroApart && s.x[k] === 0) && (y > range.hi || y < range.lo))) range.clipped.push(s.label);
     }
   }
   return range;
@@ -148,7 +152,8 @@ export class CurveChart {
 
   /// series: [{label, x, y, err?, colour, dash?, points?, errStyle?: 'band'|'bars',
   /// jamStrain?}]; opts: {logX, fullRange, yLabel, xMax (the last strain shown), marks
-  /// ([{x, colour, label}]: vertical dotted lines, e.g. a program's segment boundaries)}.
+  /// ([{x, colour, label}]: vertical dotted lines, e.g. a program's segment boundaries),
+  /// zeroApart (the γ = 0 point ringed and left out of the y range)}.
   set(series, opts = {}) {
     this.series = series;
     Object.assign(this.opts, opts);
@@ -164,7 +169,7 @@ export class CurveChart {
     }
     const { xs, ys, errs } = align(series, logX);
     this.errs = errs;
-    this.range = yRange(series, { full: fullRange, logX });
+    this.range = yRange(series, { full: fullRange, logX, zeroApart: this.opts.zeroApart });
     const clipped = this.range?.clipped || [];
     this.note.textContent = clipped.length
       ? `y axis clipped (▲ where a curve leaves it): ${clipped.join(', ')} rise${clipped.length === 1 ? 's' : ''} towards a jam beyond ${this.range.hi.toPrecision(3)}. Choose “full y range” to see all.`
@@ -184,6 +189,14 @@ export class CurveChart {
     this.target.dataset.legend = many ? 'colour-bar' : 'rows';
     this.target.dataset.xDistr = logX ? 'log' : 'linear';
     this.target.dataset.errorBars = String(errs.reduce((n, e) => n + e.filter(num).length, 0));
+    const thinned = series.some((s, k) => s.errStyle !== 'band' && this.barStep(errs[k]) > 1);
+    const apart = this.opts.zeroApart && !logX && xs[0] === 0;
+    this.target.dataset.barsThinned = String(thinned);
+    if (thinned || apart) {
+      this.note.textContent = [this.note.textContent,
+        thinned ? `Dense outputs: error bars thinned to one every ${Math.max(...errs.map((e, k) => (series[k].errStyle === 'band' ? 1 : this.barStep(e))))} points (every point keeps its error in the CSV).` : '',
+        apart ? '○ at γ = 0: the stress at the instant of the turn, left out of the y range.' : ''].filter(Boolean).join(' ');
+    }
   }
 
   options(series) {
@@ -275,8 +288,11 @@ export class CurveChart {
         } else {
           ctx.lineWidth = 1.2 * devicePixelRatio;
           const cap = 3 * devicePixelRatio;
+          const every = this.barStep(es);
+          let n = 0;
           for (let i = 0; i < xs.length; i++) {
             if (!num(ys[i]) || !num(es[i])) continue;
+            if (n++ % every) continue;
             const x = X(i);
             const a = Y(ys[i] + es[i]);
             const b = Y(ys[i] - es[i]);
@@ -290,6 +306,14 @@ export class CurveChart {
             ctx.stroke();
           }
         }
+      }
+      if (this.opts.zeroApart && !this.opts.logX && xs[0] === 0 && num(ys[0])) {
+        // The instant of the turn, ringed.
+        ctx.strokeStyle = s.colour;
+        ctx.lineWidth = 1.5 * devicePixelRatio;
+        ctx.beginPath();
+        ctx.arc(u.valToPos(0, 'x', true), u.valToPos(ys[0], 'y', true), 6 * devicePixelRatio, 0, 2 * Math.PI);
+        ctx.stroke();
       }
       if (this.range?.clipped.includes(s.label)) {
         // The first point of the curve above the frame.
@@ -308,6 +332,11 @@ export class CurveChart {
       }
     });
     ctx.restore();
+  }
+
+  /// Every how many points an error bar is drawn (1 until a series has MAX_BARS).
+  barStep(es) {
+    return Math.max(1, Math.ceil(es.filter(num).length / MAX_BARS));
   }
 
   /// More series than legend rows, all of them angles: a colour bar says which is which.
@@ -363,6 +392,7 @@ export class CurveChart {
       dashes: this.series.map((s) => (s.dash ? s.dash.join(',') : '')),
       legend: this.manyAngles(this.series) ? 'colour-bar' : 'rows',
       marks: (this.opts.marks || []).map((m) => ({ x: m.x, label: m.label })),
+      zeroApart: !!this.opts.zeroApart,
     };
   }
 

@@ -32,6 +32,10 @@ export const TRANSIENT_STRAIN = 2;
 /// Line styles of overlaid jobs (this job is solid, its θ < 0 dashed as NEGATIVE_DASH).
 const DASHES = [[2, 3], [10, 3, 2, 3], [14, 4]];
 const DASH_NAMES = ['dotted', 'dash-dot', 'long-dashed'];
+/// The first usable strain after the turn (docs/conventions.md#strain): a simulation's
+/// contacts relax over γ ≈ 0.02; an experiment's instrument default (`first_usable_strain`).
+const DEM_FIRST_USABLE = 0.02;
+const EXPERIMENT_FIRST_USABLE = 0.01;
 /// θ < 0 in this job; in an overlay, θ < 0 keeps the overlay's pattern with a thinner line.
 const NEGATIVE_DASH = [6, 4];
 
@@ -265,7 +269,13 @@ export function jobView(root, id) {
       job.kind === 'dem' ? 'Error bars: ± one standard error over the replicas.' : '',
       picked ? `Angles shown: ${[...picked].map(keyText).join(', ') || 'none'}.` : '',
     ].filter(Boolean);
-    const opts = { logX: logX.checked, fullRange: fullY.checked, notes };
+    // The first strain the data can be trusted from (docs/conventions.md#strain): marked on
+    // DEM and experiment charts; a DEM's γ = 0 point (the instant of the turn) is ringed and
+    // sets no range.
+    const usable = job.kind === 'dem' ? DEM_FIRST_USABLE : job.kind === 'experiment' ? (job.spec?.instrument?.first_usable_strain ?? EXPERIMENT_FIRST_USABLE) : null;
+    const marks = Number.isFinite(usable) ? [{ x: usable, colour: '#777', label: `first usable strain γ = ${usable}` }] : [];
+    if (marks.length) notes.push(`Dotted line: the first usable strain, γ = ${usable}.`);
+    const opts = { logX: logX.checked, fullRange: fullY.checked, notes, marks, zeroApart: job.kind === 'dem' };
     chart12.set(seriesFor('eta12', useSS), { ...opts, yLabel: `η12 / ${unit}`, figureTitle: `η12 against strain — ${jobName(job)}, φ = ${job.phi}` });
     chart32.set(seriesFor('eta32', useSS), { ...opts, yLabel: `η32 / ${unit}`, figureTitle: `η32 against strain — ${jobName(job)}, φ = ${job.phi}` });
     renderDownloads(useSS);

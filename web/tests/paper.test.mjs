@@ -264,6 +264,22 @@ test('a DEM job with replicas shows error bars on its curves and ± in its summa
   assert.ok(first && Math.abs(shown - expected) <= 0.05 * expected, `${shown} vs ${expected}`);
   // The DEM points are drawn as points (no line), errors as bars.
   assert.match(await page.textContent('#curve-note'), /error bars/);
+  // The first usable strain is marked, and the γ = 0 points (the instant of the turn) set no
+  // y range: the range is that of every other point ± its error over η12_SS, padded by 6 %.
+  const drawn = await info();
+  const head = csv[0].split(',');
+  const all = (await api(server.base, `/api/v1/jobs/${dem}/series`)).text.trim().split('\n').slice(1).map((l) => l.split(','));
+  for (const [k, q] of [[0, 'eta12'], [1, 'eta32']]) {
+    assert.deepEqual(drawn[k].marks.map((m) => m.x), [0.02]);
+    assert.ok(drawn[k].zeroApart);
+    const [iq, ie, is] = [q, `${q}_err`, 'strain'].map((n) => head.indexOf(n));
+    const ss = body.summary.eta12_ss;
+    const lo = Math.min(...all.filter((r) => Number(r[is]) > 0).map((r) => (Number(r[iq]) - Math.abs(Number(r[ie]) || 0)) / ss));
+    const hi = Math.max(...all.filter((r) => Number(r[is]) > 0).map((r) => (Number(r[iq]) + Math.abs(Number(r[ie]) || 0)) / ss));
+    const pad = 0.06 * (hi - lo);
+    assert.ok(Math.abs(drawn[k].yRange[0] - (lo - pad)) < 1e-9 && Math.abs(drawn[k].yRange[1] - (hi + pad)) < 1e-9, `${q}: ${drawn[k].yRange} vs ${[lo - pad, hi + pad]}`);
+  }
+  assert.match(await page.textContent('#chart-eta12 .chart-note'), /○ at γ = 0: the stress at the instant of the turn/);
   await page.waitForSelector('#job-features-eta32 .mark-symbol path');
   await shot('job-view-dem');
 });
