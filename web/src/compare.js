@@ -105,7 +105,7 @@ export function compareView(root, params = new URLSearchParams()) {
         ...KINDS.map((k) => el('label', {}, `${k === 'dem' ? 'DEM' : k === 'gw' ? 'GW' : 'Experiment'} `, srcSel[k])),
         el('label', {}, logX, ' log γ axis'),
         el('label', {}, fullY, ' full y range')),
-      el('p', { class: 'muted' }, 'Each source divided by its own η12_SS. Experiment: line with ± its noise level (band); DEM: points with ± one standard error (bars); GW model: line. Residuals: each source minus the reference (the experiment when there is one), on the reference’s strains.'),
+      el('p', { class: 'muted' }, 'Each source divided by its own η12_SS. Experiment: line with ± its noise level (band); DEM: points with ± one standard error (bars); GW model: line. Residuals: each source minus the reference (the experiment when there is one), on the reference’s strains; the band around zero is ± the reference’s own error.'),
       curveInfo,
       el('div', { class: 'grid2' }, charts.eta12.target, charts.eta32.target),
       el('div', { class: 'grid2' }, charts.res12.target, charts.res32.target),
@@ -322,9 +322,20 @@ export function compareView(root, params = new URLSearchParams()) {
         const kind = name.split('_minus_')[0];
         return { label: `${kind} − ${view.reference}`, x: strain, y: view.rows.map((r) => r[i]), colour: KIND_COLOUR[kind] || '#666' };
       });
-    const zero = { label: `${view.reference} (reference)`, x: strain.length ? [strain[0], strain.at(-1)] : [], y: strain.length ? [0, 0] : [], colour: KIND_COLOUR[view.reference] || '#666' };
-    charts.res12.set([zero, ...residual('_eta12')], opts);
-    charts.res32.set([zero, ...residual('_eta32')], opts);
+    // The reference's zero line carries its own uncertainty as a band (an experiment's noise
+    // level, a simulation's standard error): a residual inside it is within the reference's
+    // errors.
+    const zero = (err) => {
+      const has = ref && ref[err].some((e) => Number.isFinite(e));
+      return {
+        label: `${view.reference} (reference)`, colour: KIND_COLOUR[view.reference] || '#666', errStyle: 'band',
+        ...(has ? { x: ref.strain, y: ref.strain.map(() => 0), err: ref[err] }
+          : { x: strain.length ? [strain[0], strain.at(-1)] : [], y: strain.length ? [0, 0] : [] }),
+      };
+    };
+    const bandNote = ref && ref.err12.some((e) => Number.isFinite(e)) ? [`Band: ± the reference's own error (${view.reference}), in its η12_SS.`] : [];
+    charts.res12.set([zero('err12'), ...residual('_eta12')], { ...opts, notes: bandNote });
+    charts.res32.set([zero('err32'), ...residual('_eta32')], { ...opts, notes: bandNote });
     const rms = (view.rms_residuals || []).map((r) => `${r.column.replace('_minus_', ' − ').replace(/_eta(12|32)$/, ' η$1')}: ${fmt(r.rms, 3)}`).join('; ');
     // Each source's strain range, and which end before the others (their curves stop there).
     const ends = sources.map((s) => (s.strain.length ? s.strain.at(-1) : NaN));

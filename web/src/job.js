@@ -72,6 +72,21 @@ export function pointsOfSeries(body) {
   return body.rows.map((r, k) => [k, ...at.map((i) => (i < 0 ? null : r[i]))]);
 }
 
+/// Centred moving average over `n` points (fewer at the ends, always symmetric about the
+/// point): a display-only smoothing of noisy data; null values are kept null and skipped.
+export function smooth(y, n) {
+  if (!(n > 1)) return y;
+  const h = Math.floor(n / 2);
+  return y.map((v, k) => {
+    if (v === null) return null;
+    const w = Math.min(h, k, y.length - 1 - k);
+    let sum = 0;
+    let m = 0;
+    for (let i = k - w; i <= k + w; i++) if (y[i] !== null) { sum += y[i]; m += 1; }
+    return sum / m;
+  });
+}
+
 /// The η12_SS of each angle: an experiment's angles have their own preshear.
 export function normaliser(body) {
   const ss = body?.summary?.eta12_ss;
@@ -129,6 +144,9 @@ export function jobView(root, id) {
     el('option', { value: 'ss', selected: true }, 'η / η12_SS'), el('option', { value: 'eta0' }, 'η / η0'));
   const logX = el('input', { type: 'checkbox', id: 'curve-logx' });
   const fullY = el('input', { type: 'checkbox', id: 'curve-fully' });
+  // Display-only smoothing of noisy data (experiments, DEM): stated on the chart, never stored.
+  const smoothSel = el('select', { id: 'curve-smooth', 'aria-label': 'smoothing for display' },
+    ...[[1, 'no smoothing'], [5, 'smooth: 5-point moving average'], [11, 'smooth: 11 points'], [21, 'smooth: 21 points']].map(([v, t]) => el('option', { value: String(v) }, t)));
   const overlaySel = el('select', { id: 'overlay-job', 'aria-label': 'overlay another job' }, el('option', { value: '' }, 'overlay another job…'));
   const overlayList = el('ul', { class: 'overlays', id: 'overlay-list' });
   const curveNote = el('p', { class: 'muted', id: 'curve-note' });
@@ -176,6 +194,7 @@ export function jobView(root, id) {
           el('label', {}, 'y ', norm),
           el('label', {}, logX, ' log γ axis'),
           el('label', {}, fullY, ' full y range'),
+          job.kind === 'experiment' || job.kind === 'dem' ? smoothSel : '',
           overlaySel),
         pickerHost, overlayList, curveNote, streamInfo,
         el('div', { class: 'grid2' }, c12, c32)),
@@ -212,7 +231,7 @@ export function jobView(root, id) {
         out.push({
           label: `${prefix}θ = ${c.theta}°${Number.isFinite(j) ? ` (jammed at γ = ${fmt(j, 3)})` : ''}`,
           x: c.strain,
-          y: y.map((v) => (v === null ? null : v / ss)),
+          y: smooth(y.map((v) => (v === null ? null : v / ss)), prefix ? 1 : Number(smoothSel.value)),
           err: e.map((v) => (v === null || v === undefined ? null : v / Math.abs(ss))),
           colour: thetaColour(c.theta),
           dash: dash || (negative ? NEGATIVE_DASH : undefined),
@@ -268,6 +287,7 @@ export function jobView(root, id) {
       job.kind === 'experiment' ? 'Bands: ± the noise level of each angle.' : '',
       job.kind === 'dem' ? 'Error bars: ± one standard error over the replicas.' : '',
       picked ? `Angles shown: ${[...picked].map(keyText).join(', ') || 'none'}.` : '',
+      Number(smoothSel.value) > 1 ? `Smoothed for display: centred ${smoothSel.value}-point moving average (errors as measured; the stored data and downloads are raw).` : '',
     ].filter(Boolean);
     // The first strain the data can be trusted from (docs/conventions.md#strain): marked on
     // DEM and experiment charts; a DEM's γ = 0 point (the instant of the turn) is ringed and
@@ -284,6 +304,7 @@ export function jobView(root, id) {
       job.kind === 'experiment' && useSS ? 'Each angle is divided by its own η12_SS (each angle has its own preshear).' : '',
       job.kind === 'dem' ? 'DEM: points with error bars of ± one standard error over the replicas (where there are several).' : '',
       job.kind === 'experiment' ? 'Bands: ± the noise level of each angle.' : '',
+      Number(smoothSel.value) > 1 ? `Smoothed for display only: a centred ${smoothSel.value}-point moving average of this job's curves (bands and bars: the errors as measured; the stored data and the downloads are raw).` : '',
       logX.checked ? 'Log γ axis: the point at γ = 0 is left out.' : '',
     ].filter(Boolean).join(' ');
     showStream();
@@ -577,7 +598,7 @@ export function jobView(root, id) {
     if (summaryBody) renderFeatures(featureRows(job.kind, summaryBody, new Map(curvesOf(points).map((c) => [c.theta, c])), job.jammed || []));
   }
 
-  for (const c of [norm, logX, fullY]) c.addEventListener('change', draw);
+  for (const c of [norm, logX, fullY, smoothSel]) c.addEventListener('change', draw);
   overlaySel.addEventListener('change', () => addOverlay(overlaySel.value));
 
   // Progress and ETA while running (the events stream carries status changes).
@@ -615,6 +636,7 @@ export function jobView(root, id) {
       job: id, live: null, points: () => points,
       axes: () => [chart12, chart32].map((c) => c.plot?.axes.map((a) => a.label)),
       charts: () => [chart12.info(), chart32.info()],
+      svgs: () => [chart12.svg(), chart32.svg()],
       programs: () => programView?.info(),
       programSvgs: () => programView?.charts.map((c) => c.svg()),
       readFigure,

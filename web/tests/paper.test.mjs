@@ -133,6 +133,8 @@ test('compare draws the experiment, DEM and GW curves of one θ with error bands
   for (const id of ['#cmp-res12', '#cmp-res32']) {
     const labels = await legend(id);
     assert.deepEqual(labels.slice(1), ['experiment (reference)', 'dem − experiment', 'gw − experiment']);
+    // The zero line carries the experiment's noise band: one error per experiment point.
+    assert.equal(Number(await page.getAttribute(id, 'data-error-bars')), (await api(server.base, `/api/v1/jobs/${exp}/series?theta_deg=90`)).text.trim().split('\n').length - 1);
   }
   // The drawn curves' CSV: each source's own points divided by its own η12_SS (checked
   // against the series and the comparison's η12_SS), with the DEM's errors; then the residuals
@@ -198,6 +200,38 @@ test('compare draws several θ at once (Fig. 2(a)): each source at each checked 
     }
   }
   await shot('compare-angles');
+});
+
+test('an experiment can be smoothed for display only: a centred moving average, said on the chart, the data raw', async () => {
+  const exp = await experiment();
+  await page.goto(`${server.base}/#/jobs/${exp}`);
+  await page.waitForSelector('#summary-table', { timeout: 60000 });
+  const raw = parseCsv((await api(server.base, `/api/v1/jobs/${exp}/series?theta_deg=90`)).text);
+  const ss = (await api(server.base, `/api/v1/jobs/${exp}/summary`)).body.accuracy.angles.find((a) => a.theta_deg === 90).eta12_ss;
+  const drawnAt = async () => (await page.evaluate(() => window.shearlabView.svgs().map((t) => window.shearlabView.readFigure(t))))[0]['|90'];
+  const tol = async () => { const [lo, hi] = (await info())[0].yRange; return 2e-3 * (hi - lo); };
+  // Unsmoothed: the points as stored.
+  let drawn = await drawnAt();
+  let t = await tol();
+  raw.forEach((r, k) => assert.ok(Math.abs(drawn[k][1] - r.eta12 / ss) < t, `raw at ${k}`));
+  await page.selectOption('#curve-smooth', '5');
+  await waitFor(async () => /Smoothed for display only: a centred 5-point moving average/.test(await page.textContent('#curve-note')), { what: 'the smoothing note' });
+  drawn = await drawnAt();
+  t = await tol();
+  // Each point the mean of the five around it (fewer, symmetric, at the ends).
+  raw.forEach((r, k) => {
+    const w = Math.min(2, k, raw.length - 1 - k);
+    const mean = raw.slice(k - w, k + w + 1).reduce((a, p) => a + p.eta12, 0) / (2 * w + 1) / ss;
+    assert.ok(Math.abs(drawn[k][1] - mean) < t, `smoothed at ${k}: ${drawn[k][1]} vs ${mean}`);
+  });
+  // It smooths: the point-to-point scatter drops.
+  const rough = (ys) => ys.slice(1).reduce((a, y, k) => a + (y - ys[k]) ** 2, 0);
+  assert.ok(rough(drawn.map((p) => p[1])) < 0.5 * rough(raw.map((r) => r.eta12 / ss)));
+  // The figure says so; the stored series is unchanged.
+  const svg = await page.evaluate(() => window.shearlabView.svgs()[0]);
+  assert.match(svg, /Smoothed for display/);
+  assert.deepEqual(parseCsv((await api(server.base, `/api/v1/jobs/${exp}/series?theta_deg=90`)).text), raw);
+  await page.selectOption('#curve-smooth', '1');
 });
 
 test('a polar map of a one-angle experiment leaves the other sectors empty, and says so', async () => {
