@@ -2,7 +2,7 @@
 // database and a free port, and Debian's Chromium driven by playwright-core with a fresh
 // profile and no background networking (the test machine has no internet).
 import { spawn, execFileSync } from 'node:child_process';
-import { mkdtempSync, mkdirSync, rmSync, existsSync, readFileSync } from 'node:fs';
+import { mkdtempSync, mkdirSync, rmSync, existsSync, readFileSync, copyFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
@@ -124,4 +124,15 @@ export function parseCsv(text) {
     const v = r.split(',').map(Number);
     return { theta_deg: v[t], strain: v[s], eta12: v[a], eta32: v[b] };
   });
+}
+
+/// A full-page screenshot into target/screenshots/ (SHEARLAB_DOC_SCREENSHOTS=1: docs/ too).
+export async function screenshot(page, name) {
+  const file = path.join(artifacts, `${name}.png`);
+  await page.screenshot({ path: file, fullPage: true });
+  if (process.env.SHEARLAB_DOC_SCREENSHOTS) {
+    const docs = path.join(repo, 'docs', 'screenshots');
+    mkdirSync(docs, { recursive: true });
+    copyFileSync(file, path.join(docs, `${name}.png`));
+  }
 }

@@ -6,23 +6,14 @@
 // a 390 px phone. Screenshots: target/screenshots/ (SHEARLAB_DOC_SCREENSHOTS=1: docs/ too).
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { copyFileSync, mkdirSync, readFileSync } from 'node:fs';
-import path from 'node:path';
-import { startServer, startBrowser, api, waitFor, parseCsv, artifacts, repo } from './harness.mjs';
+import { readFileSync } from 'node:fs';
+import { startServer, startBrowser, api, waitFor, parseCsv, screenshot } from './harness.mjs';
 
 let server;
 let browser;
 let page;
 
-async function shot(name, on = page) {
-  const file = path.join(artifacts, `${name}.png`);
-  await on.screenshot({ path: file, fullPage: true });
-  if (process.env.SHEARLAB_DOC_SCREENSHOTS) {
-    const docs = path.join(repo, 'docs', 'screenshots');
-    mkdirSync(docs, { recursive: true });
-    copyFileSync(file, path.join(docs, `${name}.png`));
-  }
-}
+const shot = (name, on = page) => screenshot(on, name);
 
 before(async () => {
   server = await startServer();

@@ -7,8 +7,7 @@
 // the server's own sideways drift of the force segment.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import path from 'node:path';
-import { startServer, startBrowser, api, waitFor, artifacts } from './harness.mjs';
+import { startServer, startBrowser, api, waitFor, screenshot } from './harness.mjs';
 
 let server;
 let browser;
@@ -95,7 +94,7 @@ test('the program editor: a two-program GW job with its path as typed, its error
   await page.waitForFunction(() => document.querySelector('#prog-1-seg-0-direction_deg-error')?.textContent);
   assert.match(await page.textContent('#prog-1-seg-0-direction_deg-error'), /"thirty" is not a number/);
   await page.fill('#prog-1-seg-0-direction_deg', '30');
-  await page.screenshot({ path: path.join(artifacts, 'program-editor.png'), fullPage: true });
+  await screenshot(page, 'program-editor');
 
   // The spec the editor writes.
   await page.click('text=Show as JSON');
@@ -189,7 +188,7 @@ test('the program editor: a two-program GW job with its path as typed, its error
   // The planned force path (along d) and the taken one differ by that drift.
   const plannedForce = (await page.getAttribute('#program-taken-path path.planned[data-label="P2: force at 30°, as planned"]', 'data-end')).split(',').map(Number);
   near(plannedForce, [2 * Math.cos(d), -2 * Math.sin(d)], 1e-4, 'force planned along d');
-  await page.screenshot({ path: path.join(artifacts, 'program-job.png'), fullPage: true });
+  await screenshot(page, 'program-job');
 
   // At 390 px nothing is wider than the window.
   await page.setViewportSize({ width: 390, height: 844 });
@@ -203,7 +202,7 @@ test('the program editor: a two-program GW job with its path as typed, its error
       const w = await page.evaluate(() => ({ scroll: document.documentElement.scrollWidth, client: document.documentElement.clientWidth }));
       assert.ok(w.scroll <= w.client, `${hash}: ${w.scroll} px wide in ${w.client}`);
     }
-    await page.screenshot({ path: path.join(artifacts, 'program-job-narrow.png'), fullPage: true });
+    await screenshot(page, 'program-job-narrow');
   } finally {
     await page.setViewportSize({ width: 1280, height: 800 });
   }
