@@ -6,9 +6,8 @@
 // layout are in paper.test.mjs. Screenshots: target/screenshots/.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { copyFileSync, mkdirSync, readFileSync } from 'node:fs';
-import path from 'node:path';
-import { startServer, startBrowser, api, waitFor, parseCsv, artifacts, repo } from './harness.mjs';
+import { readFileSync } from 'node:fs';
+import { startServer, startBrowser, api, waitFor, parseCsv, screenshot } from './harness.mjs';
 
 let server;
 let browser;
@@ -19,15 +18,7 @@ let demJob;
 // error): the last test asserts there was none.
 const cspViolations = [];
 
-async function shot(name, on = page) {
-  const file = path.join(artifacts, `${name}.png`);
-  await on.screenshot({ path: file, fullPage: true });
-  if (process.env.SHEARLAB_DOC_SCREENSHOTS) {
-    const docs = path.join(repo, 'docs', 'screenshots');
-    mkdirSync(docs, { recursive: true });
-    copyFileSync(file, path.join(docs, `${name}.png`));
-  }
-}
+const shot = (name, on = page) => screenshot(on, name);
 
 before(async () => {
   server = await startServer();

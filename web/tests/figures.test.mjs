@@ -9,9 +9,9 @@ import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { readFileSync } from 'node:fs';
 import { createHash } from 'node:crypto';
-import { copyFileSync, mkdirSync, writeFileSync } from 'node:fs';
+import { copyFileSync, writeFileSync } from 'node:fs';
 import path from 'node:path';
-import { startServer, startBrowser, api, waitFor, artifacts, repo } from './harness.mjs';
+import { startServer, startBrowser, api, waitFor, artifacts, repo, screenshot } from './harness.mjs';
 
 let server;
 let browser;
@@ -24,15 +24,7 @@ function keep(name, bytes) {
   if (process.env.SHEARLAB_DOC_SCREENSHOTS) copyFileSync(file, path.join(repo, 'docs', 'screenshots', name));
 }
 
-async function shot(name) {
-  const file = path.join(artifacts, `${name}.png`);
-  await page.screenshot({ path: file, fullPage: true });
-  if (process.env.SHEARLAB_DOC_SCREENSHOTS) {
-    const docs = path.join(repo, 'docs', 'screenshots');
-    mkdirSync(docs, { recursive: true });
-    copyFileSync(file, path.join(docs, `${name}.png`));
-  }
-}
+const shot = (name) => screenshot(page, name);
 
 before(async () => {
   server = await startServer();
