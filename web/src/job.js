@@ -360,8 +360,9 @@ export function jobView(root, id) {
       actions.replaceChildren(...[
         !TERMINAL.has(job.status) && job.status !== 'cancel_requested' ? el('button', { type: 'button', class: 'secondary', id: 'cancel-job', onclick: askCancel }, 'Cancel job') : null,
         job.kind === 'experiment' && wantsData() ? el('a', { class: 'button secondary', id: 'upload-data', href: `#/upload?job=${job.id}` }, 'Upload data') : null,
-        (job.kind === 'experiment' || job.kind === 'dem') && job.status === 'succeeded' ? fitAction(job, fitHost) : null,
-        el('a', { class: 'button secondary', id: 'compare-job', href: `#/compare?job=${encodeURIComponent(job.id)}` }, 'Compare')].filter(Boolean));
+        // Fits and Compare are of θ jobs (docs/programs.md: fits of programs are not built).
+        (job.kind === 'experiment' || job.kind === 'dem') && job.status === 'succeeded' && !isProgramJob(job) ? fitAction(job, fitHost) : null,
+        isProgramJob(job) ? null : el('a', { class: 'button secondary', id: 'compare-job', href: `#/compare?job=${encodeURIComponent(job.id)}` }, 'Compare')].filter(Boolean));
     }
   }
 
@@ -554,7 +555,8 @@ export function jobView(root, id) {
   async function fillOverlayChoices() {
     try {
       const page = await getJSON('/api/v1/jobs?status=succeeded&limit=100');
-      const others = page.jobs.filter((j) => j.id !== id);
+      // Overlays are curves per θ: program jobs are left out.
+      const others = page.jobs.filter((j) => j.id !== id && !isProgramJob(j));
       overlaySel.replaceChildren(el('option', { value: '' }, others.length ? 'overlay another job…' : 'no other finished job to overlay'),
         ...others.map((j) => el('option', { value: j.id }, `${j.kind} φ = ${j.phi}: ${jobName(j)}`)));
     } catch {

@@ -111,6 +111,7 @@ test('the program editor: a two-program GW job with its path as typed, its error
   await page.waitForSelector('#program-summary-table', { timeout: 60000 });
   await page.waitForFunction(() => window.shearlabView?.programs()?.paths?.length === 2);
   assert.equal(await page.$('#polar-eta12'), null, 'no polar map for a program job');
+  assert.equal(await page.$('#compare-job'), null, 'Compare is of θ jobs');
 
   // The API's series (program columns) and summary: the independent side.
   const csv = (await api(server.base, `/api/v1/jobs/${id}/series`)).text.trim().split('\n');
