@@ -100,8 +100,14 @@ export function uploadView(root, preselect) {
   }
   jobSel.addEventListener('change', () => { if (jobSel.value) { jobId.value = jobSel.value; loadJob().then(runPreview); } });
   jobId.addEventListener('change', () => loadJob().then(runPreview));
-  getJSON('/api/v1/jobs?kind=experiment&limit=100').then((page) => {
+  getJSON('/api/v1/jobs?kind=experiment&limit=100').then(async (page) => {
     for (const j of page.jobs) jobSel.append(el('option', { value: j.id }, `${jobName(j)} (φ = ${j.phi}, ${j.status})`));
+    // Opened from a job: the menu shows it (read on its own when it is not in the first page).
+    if (preselect && !page.jobs.some((j) => j.id === preselect)) {
+      const j = await getJSON(jobPath(preselect)).catch(() => null);
+      if (j?.kind === 'experiment') jobSel.append(el('option', { value: j.id }, `${jobName(j)} (φ = ${j.phi}, ${j.status})`));
+    }
+    if (preselect && [...jobSel.options].some((o) => o.value === preselect)) jobSel.value = preselect;
   }).catch(() => {});
   if (preselect) loadJob();
   files.addEventListener('change', () => runPreview());

@@ -369,6 +369,8 @@ test('upload page: a rejected file shows its line and column, a good one is stor
   bad[1] = 's,N,furlongs';
   bad[5] = '-1.97,abc,0';
   await page.goto(`${server.base}/#/upload?job=${id}`);
+  // Opened from the job: its menu shows that job.
+  await page.waitForFunction((j) => document.querySelector('#upload-job')?.value === j, id);
   await page.setInputFiles('#upload-files', { name: 'bad.csv', mimeType: 'text/csv', buffer: Buffer.from(bad.join('\n') + '\n') });
   await page.waitForSelector('#preview-problems');
   const problem = await page.textContent('#preview-problems');
