@@ -96,6 +96,22 @@ test('the program editor: a two-program GW job with its path as typed, its error
   await page.fill('#prog-1-seg-0-direction_deg', '30');
   await screenshot(page, 'program-editor');
 
+  // A flow segment (GW only): a velocity gradient typed as three rows; it has no plate, so the
+  // path of its program stays at the start. A gradient of the wrong size is named locally.
+  await page.click('#prog-add');
+  await page.selectOption('#prog-2-seg-0-kind', 'flow');
+  await page.fill('#prog-2-seg-0-velocity_gradient', '0 1; 0 0');
+  await page.click('#submit-job');
+  await page.waitForFunction(() => document.querySelector('#prog-2-seg-0-velocity_gradient-error')?.textContent);
+  assert.match(await page.textContent('#prog-2-seg-0-velocity_gradient-error'), /three rows of three numbers/);
+  await page.fill('#prog-2-seg-0-velocity_gradient', '0 1 0; 0 0 0; 0 0 0');
+  near(await endOf('program 3'), [0, 0], 1e-12, 'a flow segment moves no plate');
+  await page.click('text=Show as JSON');
+  assert.deepEqual(JSON.parse(await page.inputValue('#json-spec')).protocol.programs[2],
+    { segments: [{ flow: { velocity_gradient: [[0, 1, 0], [0, 0, 0], [0, 0, 0]], strain: 5 } }] });
+  await page.click('#prog-2-remove');
+  assert.equal(await page.$('#prog-2-label'), null);
+
   // The spec the editor writes.
   await page.click('text=Show as JSON');
   const spec = JSON.parse(await page.inputValue('#json-spec'));
