@@ -159,8 +159,10 @@ export function preshearText(p) {
 export function statusOf(job) {
   const jammed = (job.jammed || []).length;
   const t = job.spec?.protocol?.theta_deg;
-  const n = Array.isArray(t) ? t.length : 1;
-  if (job.status === 'succeeded' && jammed) return { text: `succeeded, ${jammed} of ${n} angle${n === 1 ? '' : 's'} jammed`, cls: 's-partial' };
+  const programs = job.spec?.protocol?.programs;
+  const n = Array.isArray(programs) ? programs.length : Array.isArray(t) ? t.length : 1;
+  const what = Array.isArray(programs) ? 'program' : 'angle';
+  if (job.status === 'succeeded' && jammed) return { text: `succeeded, ${jammed} of ${n} ${what}${n === 1 ? '' : 's'} jammed`, cls: 's-partial' };
   const words = { cancel_requested: 'cancelling', awaiting_data: 'awaiting data' };
   return { text: words[job.status] || job.status, cls: `s-${job.status}` };
 }

@@ -274,6 +274,7 @@ export function jobView(root, id) {
     redraw = null;
     if (!job) return;
     if (programView) {
+      programView.job = job;
       programView.set(points, summaryBody);
       renderDownloads();
       return showStream();
@@ -342,7 +343,9 @@ export function jobView(root, id) {
       job.error ? ` — ${job.error.reason}: ${job.error.message}` : '');
     statusLine.dataset.status = job.status;
     phase.textContent = phaseText(job);
-    const jammed = (job.jammed || []).map((j) => `θ = ${j.theta_deg}° at γ = ${fmt(j.strain)} (${j.phase === 'preshear' ? 'in the preshear' : 'after the rotation'})`).join('; ');
+    const jammed = (job.jammed || []).map((j) => (Number.isInteger(j.program)
+      ? `P${j.program + 1} ${j.phase === 'preshear' ? 'in the preshear' : `in segment ${j.segment + 1} at γ = ${fmt(j.strain)} (${fmt(j.segment_strain)} into the segment)`}`
+      : `θ = ${j.theta_deg}° at γ = ${fmt(j.strain)} (${j.phase === 'preshear' ? 'in the preshear' : 'after the rotation'})`)).join('; ');
     const rows = [
       ['id', job.id], ['kind', job.kind], ['φ', fmt(job.phi)],
       ...(isProgramJob(job) ? [['programs', job.spec.protocol.programs.map((p, k) => `P${k + 1}: ${p.label || `program ${k + 1}`} (${p.segments.map((s) => Object.keys(s)[0]).join(', ')})`).join('; ')]]

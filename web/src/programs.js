@@ -118,12 +118,16 @@ export class ProgramView {
     const unit = ss ? 'η12_SS (1)' : 'η0';
     const colour = (k) => OKABE_ITO[k % OKABE_ITO.length];
     const marks = this.programs.flatMap((p, k) => boundaries(p).map((x, j) => ({ x, colour: colour(k), label: `${this.label(k)}: segment ${j + 1} → ${j + 2}` })));
+    // Where a program jammed (job.jammed names the program): its label says so, and its
+    // last stretch before the jam sets no y range (as for a θ job's jam).
+    const jams = new Map((this.job.jammed || []).filter((j) => Number.isInteger(j.program)).map((j) => [j.program, j]));
     const series = (q) => curves.map((c) => {
       const y = c[q];
       const scale = q === 'psi' || !ss ? 1 : ss;
       const err = q === 'eta12' ? c.err12 : q === 'eta32' ? c.err32 : [];
       return {
-        label: shortLabel(this.label(c.program)), x: drawnStrains(c), y: y.map((v) => (v === null ? null : v / scale)),
+        label: `${shortLabel(this.label(c.program))}${jams.has(c.program) ? ` (jammed at γ = ${fmt(jams.get(c.program).strain, 3)})` : ''}`,
+        jamStrain: jams.get(c.program)?.strain, x: drawnStrains(c), y: y.map((v) => (v === null ? null : v / scale)),
         err: err.map((v) => (v === null || v === undefined ? null : v / Math.abs(scale))), colour: colour(c.program),
         group: `program-${c.program}`, ss, points: this.job.kind === 'dem', errStyle: this.job.kind === 'experiment' ? 'band' : 'bars',
       };

@@ -225,3 +225,32 @@ test('the program editor: a two-program GW job with its path as typed, its error
   }
   assert.deepEqual(problems, []);
 });
+
+test('a program that jams is said so: in the status, the job card and its trace', async () => {
+  const created = await api(server.base, '/api/v1/jobs', {
+    method: 'POST', headers: { 'content-type': 'application/json' },
+    body: JSON.stringify({
+      kind: 'gw', label: 'close to jamming', phi: 0.5795, output: { points: 100 },
+      protocol: { programs: [
+        { label: 'turn then on', segments: [{ shear: { direction_deg: 90, strain: 0.5 } }, { shear: { direction_deg: 20, strain: 5 } }] },
+        { label: 'short quarter turn', segments: [{ shear: { direction_deg: 90, strain: 1 } }] }] },
+    }),
+  });
+  assert.equal(created.status, 201, created.text);
+  const id = created.body.id;
+  const job = await waitFor(async () => {
+    const j = (await api(server.base, `/api/v1/jobs/${id}`)).body;
+    return ['succeeded', 'failed'].includes(j.status) && j;
+  }, { what: 'the jamming program job' });
+  assert.equal(job.status, 'succeeded', JSON.stringify(job.error));
+  assert.equal(job.jammed.length, 1);
+  const jam = job.jammed[0];
+  assert.equal(jam.program, 0);
+  await page.goto(`${server.base}/#/jobs/${id}`);
+  await page.waitForSelector('#program-summary-table', { timeout: 60000 });
+  assert.match(await page.textContent('#job-status'), /succeeded, 1 of 2 programs jammed/);
+  assert.match(await page.textContent('.meta'), new RegExp(`P1 in segment ${jam.segment + 1} at γ = `));
+  const series = await page.evaluate(() => window.shearlabView.programs().charts[0].series);
+  assert.match(series[0], /^P1: turn then on \(jammed at γ = \d/);
+  assert.equal(series[1], 'P2: short quarter turn');
+});
