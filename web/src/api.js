@@ -117,6 +117,24 @@ export function thetaText(spec) {
   return `sweep ${lo}…${hi}° (${t.length})`;
 }
 
+/// What tells runs apart in a list, in a few words: the strain after the rotation, the
+/// preshear, and for a simulation N, μ and the replicas; for a fit what it frees.
+export function setupText(spec) {
+  const p = spec?.protocol || {};
+  const parts = [];
+  const dem = spec?.dem;
+  if (dem) {
+    if (dem.n !== undefined) parts.push(`N = ${dem.n}`);
+    if (Number.isFinite(dem.mu)) parts.push(`μ = ${dem.mu}`);
+    if (dem.replicas > 1) parts.push(`${dem.replicas} replicas`);
+  }
+  if (spec?.fit) parts.push(`frees ${Object.keys(spec.fit.parameters || {}).join(', ') || '—'}`);
+  if (Number.isFinite(p.preshear?.strain)) parts.push(`γp = ${p.preshear.strain}`);
+  else if (p.preshear === 'steady' || p.preshear === undefined) parts.push('steady preshear');
+  if (Number.isFinite(p.strain)) parts.push(`γ = ${p.strain}`);
+  return parts.join(', ');
+}
+
 export function duration(s) {
   if (s === null || s === undefined || !Number.isFinite(s)) return '—';
   if (s < 1) return '<1 s';

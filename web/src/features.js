@@ -99,7 +99,10 @@ export function featureRows(kind, body, curves = new Map(), jammed = []) {
       if (!unresolved && noisy && num(value) && num(err) && f.symmetric !== undefined && Math.abs(value - f.symmetric) <= err) {
         unresolved = `within its error of ${f.symmetric}, the value without any effect`;
       }
-      cells[f.key] = { value, err, errFrom, unresolved };
+      // The model's η32 after a turn by 0° or 180° is zero by the mirror symmetry e3 → −e3;
+      // what is left (4e-47) is rounding, printed as the 0 it is.
+      const bySymmetry = kind === 'gw' && f.key === 'eta32_0_ratio' && Math.abs(a.theta_deg) % 180 === 0 && num(value) && Math.abs(value) < 1e-12;
+      cells[f.key] = { value: bySymmetry ? 0 : value, err, errFrom, unresolved, bySymmetry };
     }
     const jam = jammed.find((j) => j.theta_deg === a.theta_deg) || null;
     return { theta: a.theta_deg, points: a.points, jam, cells };
@@ -125,6 +128,7 @@ export function summaryRows(rows) {
 export function cellText(cell, kind) {
   if (cell?.unresolved === NO_MINIMUM) return 'no minimum (monotone)';
   if (!cell || cell.value === null) return cell?.unresolved ? `not resolved — ${cell.unresolved}` : '—';
+  if (cell.bySymmetry) return '0 (by symmetry)';
   const v = fmt(cell.value);
   const pm = num(cell.err) ? `${v} ± ${fmt(cell.err, 2)}` : v;
   if (cell.unresolved) return `not resolved (${pm}): ${cell.unresolved}`;

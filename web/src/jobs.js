@@ -1,12 +1,14 @@
 // Jobs list: newest first from GET /api/v1/jobs (cursor pages), kept live by the events
 // stream (status, progress, points; unseen jobs are fetched and added). Filter by kind,
-// status and text (label, tags, id); sort by any column.
-import { getJSON, onJobEvent, el, fmt, thetaText, duration, jobPath, TERMINAL, jobName, statusOf } from './api.js';
+// status and text (label, tags, id); sort by any column. The set-up column says what tells
+// runs apart (strain, preshear; N, μ, replicas; what a fit frees).
+import { getJSON, onJobEvent, el, fmt, thetaText, setupText, duration, jobPath, TERMINAL, jobName, statusOf } from './api.js';
 
 const COLUMNS = [
   ['kind', 'Kind', (j) => j.kind],
   ['phi', 'φ', (j) => j.phi],
   ['theta', 'θ', (j) => (j.spec?.protocol?.theta_deg || []).length],
+  ['setup', 'Set-up', (j) => setupText(j.spec)],
   ['status', 'Status', (j) => j.status],
   ['progress', 'Progress', (j) => j.progress],
   ['points', 'Points', (j) => j.points],
@@ -65,9 +67,10 @@ export function jobsView(root) {
       el('td', {}, el('a', { href: `#/jobs/${job.id}` }, job.kind)),
       el('td', { class: 'num' }, fmt(job.phi)),
       el('td', {}, thetaText(job.spec)),
+      el('td', { 'data-col': 'setup' }, setupText(job.spec)),
       el('td', {}, (({ text, cls }) => el('span', { class: `status ${cls}` }, text))(statusOf(job))),
       el('td', {}, el('progress', { max: 100, value: pct, 'aria-label': `progress ${pct}%` }), ` ${pct}%`),
-      el('td', { class: 'num' }, job.points ?? 0),
+      el('td', { class: 'num', 'data-col': 'points' }, job.points ?? 0),
       el('td', {}, new Date(job.created_at).toLocaleString()),
       el('td', {}, el('a', { href: `#/jobs/${job.id}` }, jobName(job)), ' ', tags),
       el('td', {}, e === null ? '—' : duration(e)));

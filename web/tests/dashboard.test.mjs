@@ -245,7 +245,7 @@ test('a reload while a simulation runs resumes the curves without gaps or duplic
   await list.goto(`${server.base}/#/`);
   await list.waitForSelector(`tr[data-job="${demJob}"][data-status="running"]`);
   // Its points count moves while it runs.
-  const cell = `tr[data-job="${demJob}"] td:nth-child(6)`;
+  const cell = `tr[data-job="${demJob}"] td[data-col="points"]`;
   const first = Number(await list.textContent(cell));
   await list.waitForFunction(([sel, n]) => Number(document.querySelector(sel)?.textContent) > n, [cell, first], { timeout: 20000 });
   await shot('jobs-list', list);

@@ -287,6 +287,13 @@ test('a DEM job with replicas shows error bars on its curves and ± in its summa
   const own = body.summary.angles[1].eta32_0_ratio_err;
   const expected = Number.isFinite(own) ? own : err / body.summary.eta12_ss;
   assert.ok(first && Math.abs(shown - expected) <= 0.05 * expected, `${shown} vs ${expected}`);
+  // The jobs list says what tells this run apart: N, μ, replicas, γp and the strain, as its spec.
+  const spec = (await api(server.base, `/api/v1/jobs/${dem}`)).body.spec;
+  await page.goto(`${server.base}/#/`);
+  const setup = await page.textContent(`#jobs-table tr[data-job="${dem}"] td[data-col="setup"]`, { timeout: 30000 });
+  assert.equal(setup, `N = 100, μ = ${spec.dem.mu}, 2 replicas, γp = 0.05, γ = 0.3`);
+  await page.goto(`${server.base}/#/jobs/${dem}`);
+  await page.waitForSelector('#summary-table', { timeout: 60000 });
   // The DEM points are drawn as points (no line), errors as bars.
   assert.match(await page.textContent('#curve-note'), /error bars/);
   // The first usable strain is marked, and the γ = 0 points (the instant of the turn) set no
@@ -307,6 +314,21 @@ test('a DEM job with replicas shows error bars on its curves and ± in its summa
   assert.match(await page.textContent('#chart-eta12 .chart-note'), /○ at γ = 0: the stress at the instant of the turn/);
   await page.waitForSelector('#job-features-eta32 .mark-symbol path');
   await shot('job-view-dem');
+});
+
+test('a GW value zero by symmetry is printed as 0, not as its rounding', async () => {
+  const gw = await gwSweep();
+  await page.goto(`${server.base}/#/jobs/${gw}`);
+  await page.waitForSelector('#summary-table', { timeout: 60000 });
+  const angles = (await api(server.base, `/api/v1/jobs/${gw}/summary`)).body.summary.angles;
+  for (const theta of [0, 180]) {
+    const v = angles.find((a) => a.theta_deg === theta).eta32_0_ratio;
+    assert.ok(Math.abs(v) < 1e-12, `η32(0⁺) at ${theta}°: ${v}`);
+    assert.equal(await page.textContent(`#summary-table tr[data-theta="${theta}"] td[data-feature="eta32_0_ratio"]`), '0 (by symmetry)');
+  }
+  // Elsewhere the value as computed.
+  const at90 = angles.find((a) => a.theta_deg === 90).eta32_0_ratio;
+  assert.ok(Math.abs(Number(await page.textContent('#summary-table tr[data-theta="90"] td[data-feature="eta32_0_ratio"]')) - at90) < 1e-3 * at90);
 });
 
 test('a jammed GW angle is shown as jammed, its spike clipped, and the harmonics warn', async () => {
