@@ -107,12 +107,32 @@ export function fmt(v, digits = 4) {
 }
 
 export function thetaText(spec) {
+  const programs = spec?.protocol?.programs;
+  if (Array.isArray(programs)) return `${programs.length} flow program${programs.length === 1 ? '' : 's'}`;
   const t = spec?.protocol?.theta_deg;
   if (!Array.isArray(t)) return t === undefined ? '—' : `${t}°`;
   if (t.length === 1) return `${t[0]}°`;
   const lo = Math.min(...t);
   const hi = Math.max(...t);
   return `sweep ${lo}…${hi}° (${t.length})`;
+}
+
+/// What tells runs apart in a list, in a few words: the strain after the rotation, the
+/// preshear, and for a simulation N, μ and the replicas; for a fit what it frees.
+export function setupText(spec) {
+  const p = spec?.protocol || {};
+  const parts = [];
+  const dem = spec?.dem;
+  if (dem) {
+    if (dem.n !== undefined) parts.push(`N = ${dem.n}`);
+    if (Number.isFinite(dem.mu)) parts.push(`μ = ${dem.mu}`);
+    if (dem.replicas > 1) parts.push(`${dem.replicas} replicas`);
+  }
+  if (spec?.fit) parts.push(`frees ${Object.keys(spec.fit.parameters || {}).join(', ') || '—'}`);
+  if (Number.isFinite(p.preshear?.strain)) parts.push(`γp = ${p.preshear.strain}`);
+  else if (p.preshear === 'steady' || p.preshear === undefined) parts.push('steady preshear');
+  if (Number.isFinite(p.strain)) parts.push(`γ = ${p.strain}`);
+  return parts.join(', ');
 }
 
 export function duration(s) {
@@ -157,8 +177,10 @@ export function preshearText(p) {
 export function statusOf(job) {
   const jammed = (job.jammed || []).length;
   const t = job.spec?.protocol?.theta_deg;
-  const n = Array.isArray(t) ? t.length : 1;
-  if (job.status === 'succeeded' && jammed) return { text: `succeeded, ${jammed} of ${n} angle${n === 1 ? '' : 's'} jammed`, cls: 's-partial' };
+  const programs = job.spec?.protocol?.programs;
+  const n = Array.isArray(programs) ? programs.length : Array.isArray(t) ? t.length : 1;
+  const what = Array.isArray(programs) ? 'program' : 'angle';
+  if (job.status === 'succeeded' && jammed) return { text: `succeeded, ${jammed} of ${n} ${what}${n === 1 ? '' : 's'} jammed`, cls: 's-partial' };
   const words = { cancel_requested: 'cancelling', awaiting_data: 'awaiting data' };
   return { text: words[job.status] || job.status, cls: `s-${job.status}` };
 }

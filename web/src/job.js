@@ -9,6 +9,9 @@
 // A job still queued or running, or a finished one of at most LIVE_MAX points, is drawn from
 // the WebSocket (replay, then live). A larger finished job is drawn from the series endpoint
 // downsampled to DISPLAY_POINTS (the downloads are always full resolution).
+//
+// A flow-program job (protocol.programs) gets the program view instead of the θ curves,
+// features, harmonics and polar maps (programs.js).
 import { getJSON, request, el, fmt, jobPath, TERMINAL, thetaText, duration, jobName, onJobEvent, preshearText, statusOf } from './api.js';
 import { LiveSeries, forgetCache } from './live.js';
 import { polarMap, linePlot, featurePlot, thetaColour } from './charts.js';
@@ -18,6 +21,7 @@ import { fitAction, renderFitResults } from './fit.js';
 import { csvText, save, fileName, readFigure } from './export.js';
 import { anglePicker, curveKey, keyText, keysOf } from './angles.js';
 import { experimentCard } from './experiment.js';
+import { ProgramView, isProgramJob } from './programs.js';
 
 const DISPLAY_POINTS = 8000;
 const LIVE_MAX = 200000;
@@ -28,6 +32,10 @@ export const TRANSIENT_STRAIN = 2;
 /// Line styles of overlaid jobs (this job is solid, its θ < 0 dashed as NEGATIVE_DASH).
 const DASHES = [[2, 3], [10, 3, 2, 3], [14, 4]];
 const DASH_NAMES = ['dotted', 'dash-dot', 'long-dashed'];
+/// The first usable strain after the turn (docs/conventions.md#strain): a simulation's
+/// contacts relax over γ ≈ 0.02; an experiment's instrument default (`first_usable_strain`).
+const DEM_FIRST_USABLE = 0.02;
+const EXPERIMENT_FIRST_USABLE = 0.01;
 /// θ < 0 in this job; in an overlay, θ < 0 keeps the overlay's pattern with a thinner line.
 const NEGATIVE_DASH = [6, 4];
 
@@ -55,11 +63,28 @@ export function curvesOf(points) {
   return list;
 }
 
-/// A series JSON body (`/series?format=json`) as points [seq, θ, strain, η12, η32, e12, e32].
+/// A series JSON body (`/series?format=json`) as points [seq, θ, strain, η12, η32, e12, e32,
+/// program, segment, segment_strain, ψ] (a program job's θ is its ψ, as on the WebSocket).
 export function pointsOfSeries(body) {
   const cols = body.columns.map((c) => c.name);
-  const at = ['theta_deg', 'strain', 'eta12', 'eta32', 'eta12_err', 'eta32_err'].map((n) => cols.indexOf(n));
+  const theta = cols.includes('theta_deg') ? 'theta_deg' : 'direction_deg';
+  const at = [theta, 'strain', 'eta12', 'eta32', 'eta12_err', 'eta32_err', 'program', 'segment', 'segment_strain', 'direction_deg'].map((n) => cols.indexOf(n));
   return body.rows.map((r, k) => [k, ...at.map((i) => (i < 0 ? null : r[i]))]);
+}
+
+/// Centred moving average over `n` points (fewer at the ends, always symmetric about the
+/// point): a display-only smoothing of noisy data; null values are kept null and skipped.
+export function smooth(y, n) {
+  if (!(n > 1)) return y;
+  const h = Math.floor(n / 2);
+  return y.map((v, k) => {
+    if (v === null) return null;
+    const w = Math.min(h, k, y.length - 1 - k);
+    let sum = 0;
+    let m = 0;
+    for (let i = k - w; i <= k + w; i++) if (y[i] !== null) { sum += y[i]; m += 1; }
+    return sum / m;
+  });
 }
 
 /// The η12_SS of each angle: an experiment's angles have their own preshear.
@@ -119,6 +144,9 @@ export function jobView(root, id) {
     el('option', { value: 'ss', selected: true }, 'η / η12_SS'), el('option', { value: 'eta0' }, 'η / η0'));
   const logX = el('input', { type: 'checkbox', id: 'curve-logx' });
   const fullY = el('input', { type: 'checkbox', id: 'curve-fully' });
+  // Display-only smoothing of noisy data (experiments, DEM): stated on the chart, never stored.
+  const smoothSel = el('select', { id: 'curve-smooth', 'aria-label': 'smoothing for display' },
+    ...[[1, 'no smoothing'], [5, 'smooth: 5-point moving average'], [11, 'smooth: 11 points'], [21, 'smooth: 21 points']].map(([v, t]) => el('option', { value: String(v) }, t)));
   const overlaySel = el('select', { id: 'overlay-job', 'aria-label': 'overlay another job' }, el('option', { value: '' }, 'overlay another job…'));
   const overlayList = el('ul', { class: 'overlays', id: 'overlay-list' });
   const curveNote = el('p', { class: 'muted', id: 'curve-note' });
@@ -148,8 +176,16 @@ export function jobView(root, id) {
   const summaryTools = el('div', { class: 'row', id: 'summary-tools' });
   const experimentHost = el('div', { id: 'experiment-host' });
 
+  let programView = null;
   function layout() {
     loading.remove();
+    if (isProgramJob(job)) {
+      programView = new ProgramView(job, fileBase);
+      root.append(el('section', { class: 'card' }, title, statusLine, bar, phase, actions, fitHost, meta),
+        ...programView.sections(), streamInfo,
+        el('section', { class: 'card' }, el('h2', {}, 'Downloads (full resolution)'), downloads));
+      return;
+    }
     root.append(
       el('section', { class: 'card' }, title, statusLine, bar, phase, actions, fitHost, meta),
       job.kind === 'fit' ? fitSection : '',
@@ -158,6 +194,7 @@ export function jobView(root, id) {
           el('label', {}, 'y ', norm),
           el('label', {}, logX, ' log γ axis'),
           el('label', {}, fullY, ' full y range'),
+          job.kind === 'experiment' || job.kind === 'dem' ? smoothSel : '',
           overlaySel),
         pickerHost, overlayList, curveNote, streamInfo,
         el('div', { class: 'grid2' }, c12, c32)),
@@ -194,7 +231,7 @@ export function jobView(root, id) {
         out.push({
           label: `${prefix}θ = ${c.theta}°${Number.isFinite(j) ? ` (jammed at γ = ${fmt(j, 3)})` : ''}`,
           x: c.strain,
-          y: y.map((v) => (v === null ? null : v / ss)),
+          y: smooth(y.map((v) => (v === null ? null : v / ss)), prefix ? 1 : Number(smoothSel.value)),
           err: e.map((v) => (v === null || v === undefined ? null : v / Math.abs(ss))),
           colour: thetaColour(c.theta),
           dash: dash || (negative ? NEGATIVE_DASH : undefined),
@@ -236,6 +273,12 @@ export function jobView(root, id) {
   function draw() {
     redraw = null;
     if (!job) return;
+    if (programView) {
+      programView.job = job;
+      programView.set(points, summaryBody);
+      renderDownloads();
+      return showStream();
+    }
     renderPickers();
     const ssKnown = !!normaliser(summaryBody);
     const useSS = norm.value === 'ss' && ssKnown;
@@ -245,8 +288,15 @@ export function jobView(root, id) {
       job.kind === 'experiment' ? 'Bands: ± the noise level of each angle.' : '',
       job.kind === 'dem' ? 'Error bars: ± one standard error over the replicas.' : '',
       picked ? `Angles shown: ${[...picked].map(keyText).join(', ') || 'none'}.` : '',
+      Number(smoothSel.value) > 1 ? `Smoothed for display: centred ${smoothSel.value}-point moving average (errors as measured; the stored data and downloads are raw).` : '',
     ].filter(Boolean);
-    const opts = { logX: logX.checked, fullRange: fullY.checked, notes };
+    // The first strain the data can be trusted from (docs/conventions.md#strain): marked on
+    // DEM and experiment charts; a DEM's γ = 0 point (the instant of the turn) is ringed and
+    // sets no range.
+    const usable = job.kind === 'dem' ? DEM_FIRST_USABLE : job.kind === 'experiment' ? (job.spec?.instrument?.first_usable_strain ?? EXPERIMENT_FIRST_USABLE) : null;
+    const marks = Number.isFinite(usable) ? [{ x: usable, colour: '#777', label: `first usable strain γ = ${usable}` }] : [];
+    if (marks.length) notes.push(`Dotted line: the first usable strain, γ = ${usable}.`);
+    const opts = { logX: logX.checked, fullRange: fullY.checked, notes, marks, zeroApart: job.kind === 'dem' };
     chart12.set(seriesFor('eta12', useSS), { ...opts, yLabel: `η12 / ${unit}`, figureTitle: `η12 against strain — ${jobName(job)}, φ = ${job.phi}` });
     chart32.set(seriesFor('eta32', useSS), { ...opts, yLabel: `η32 / ${unit}`, figureTitle: `η32 against strain — ${jobName(job)}, φ = ${job.phi}` });
     renderDownloads(useSS);
@@ -255,8 +305,13 @@ export function jobView(root, id) {
       job.kind === 'experiment' && useSS ? 'Each angle is divided by its own η12_SS (each angle has its own preshear).' : '',
       job.kind === 'dem' ? 'DEM: points with error bars of ± one standard error over the replicas (where there are several).' : '',
       job.kind === 'experiment' ? 'Bands: ± the noise level of each angle.' : '',
+      Number(smoothSel.value) > 1 ? `Smoothed for display only: a centred ${smoothSel.value}-point moving average of this job's curves (bands and bars: the errors as measured; the stored data and the downloads are raw).` : '',
       logX.checked ? 'Log γ axis: the point at γ = 0 is left out.' : '',
     ].filter(Boolean).join(' ');
+    showStream();
+  }
+
+  function showStream() {
     c12.dataset.points = String(points.length);
     if (live) {
       Object.assign(c12.dataset, {
@@ -288,10 +343,13 @@ export function jobView(root, id) {
       job.error ? ` — ${job.error.reason}: ${job.error.message}` : '');
     statusLine.dataset.status = job.status;
     phase.textContent = phaseText(job);
-    const jammed = (job.jammed || []).map((j) => `θ = ${j.theta_deg}° at γ = ${fmt(j.strain)} (${j.phase === 'preshear' ? 'in the preshear' : 'after the rotation'})`).join('; ');
+    const jammed = (job.jammed || []).map((j) => (Number.isInteger(j.program)
+      ? `P${j.program + 1} ${j.phase === 'preshear' ? 'in the preshear' : `in segment ${j.segment + 1} at γ = ${fmt(j.strain)} (${fmt(j.segment_strain)} into the segment)`}`
+      : `θ = ${j.theta_deg}° at γ = ${fmt(j.strain)} (${j.phase === 'preshear' ? 'in the preshear' : 'after the rotation'})`)).join('; ');
     const rows = [
-      ['id', job.id], ['kind', job.kind], ['φ', fmt(job.phi)], ['θ', thetaText(job.spec)],
-      ['strain after the rotation', fmt(job.spec?.protocol?.strain)],
+      ['id', job.id], ['kind', job.kind], ['φ', fmt(job.phi)],
+      ...(isProgramJob(job) ? [['programs', job.spec.protocol.programs.map((p, k) => `P${k + 1}: ${p.label || `program ${k + 1}`} (${p.segments.map((s) => Object.keys(s)[0]).join(', ')})`).join('; ')]]
+        : [['θ', thetaText(job.spec)], ['strain after the rotation', fmt(job.spec?.protocol?.strain)]]),
       ['preshear', preshearText(job.spec?.protocol?.preshear)],
       ['points stored', job.points], ['attempts', job.attempts],
       ['created', new Date(job.created_at).toLocaleString()],
@@ -305,8 +363,9 @@ export function jobView(root, id) {
       actions.replaceChildren(...[
         !TERMINAL.has(job.status) && job.status !== 'cancel_requested' ? el('button', { type: 'button', class: 'secondary', id: 'cancel-job', onclick: askCancel }, 'Cancel job') : null,
         job.kind === 'experiment' && wantsData() ? el('a', { class: 'button secondary', id: 'upload-data', href: `#/upload?job=${job.id}` }, 'Upload data') : null,
-        (job.kind === 'experiment' || job.kind === 'dem') && job.status === 'succeeded' ? fitAction(job, fitHost) : null,
-        el('a', { class: 'button secondary', id: 'compare-job', href: `#/compare?job=${encodeURIComponent(job.id)}` }, 'Compare')].filter(Boolean));
+        // Fits and Compare are of θ jobs (docs/programs.md: fits of programs are not built).
+        (job.kind === 'experiment' || job.kind === 'dem') && job.status === 'succeeded' && !isProgramJob(job) ? fitAction(job, fitHost) : null,
+        isProgramJob(job) ? null : el('a', { class: 'button secondary', id: 'compare-job', href: `#/compare?job=${encodeURIComponent(job.id)}` }, 'Compare')].filter(Boolean));
     }
   }
 
@@ -361,10 +420,14 @@ export function jobView(root, id) {
     // Redrawn only when the charts' options change (draw runs as points stream in).
     if (line === downloadsFor) return;
     downloadsFor = line;
-    downloads.replaceChildren(
+    const data = [
       link(`${base}/series`, 'Series, CSV', `${id}.csv`),
       link(`${base}/series?format=json`, 'Series, JSON (columns with units)', `${id}.json`),
-      link(`${base}/summary`, 'Summary, JSON', `${id}-summary.json`),
+      link(`${base}/summary`, 'Summary, JSON', `${id}-summary.json`)];
+    // The server's figures are of θ jobs; a program job's charts export from their buttons.
+    if (programView) return downloads.replaceChildren(...data);
+    downloads.replaceChildren(
+      ...data,
       ...['eta12', 'eta32'].map((f) => el('li', {}, el('a', { href: `${base}/figures/${f}.svg${line ? `?${line}` : ''}`, download: `${id}-${f}.svg`, id: `download-${f}` },
         `Figure ${f}.svg`), el('span', { class: 'muted' }, ' (as the chart shows it)'))),
       ...['polar-eta12', 'polar-eta32', 'features', 'harmonics'].map((f) =>
@@ -436,6 +499,7 @@ export function jobView(root, id) {
     if (closed) return;
     summaryBody = s;
     draw();
+    if (programView) return programView.renderSummary(s);
     if (job.kind === 'fit' && job.status === 'succeeded' && !fitCleanup) {
       fitCleanup = () => {};
       renderFitResults(fitSection, job).then((c) => { fitCleanup = c; if (closed) c(); })
@@ -494,7 +558,8 @@ export function jobView(root, id) {
   async function fillOverlayChoices() {
     try {
       const page = await getJSON('/api/v1/jobs?status=succeeded&limit=100');
-      const others = page.jobs.filter((j) => j.id !== id);
+      // Overlays are curves per θ: program jobs are left out.
+      const others = page.jobs.filter((j) => j.id !== id && !isProgramJob(j));
       overlaySel.replaceChildren(el('option', { value: '' }, others.length ? 'overlay another job…' : 'no other finished job to overlay'),
         ...others.map((j) => el('option', { value: j.id }, `${j.kind} φ = ${j.phi}: ${jobName(j)}`)));
     } catch {
@@ -538,7 +603,7 @@ export function jobView(root, id) {
     if (summaryBody) renderFeatures(featureRows(job.kind, summaryBody, new Map(curvesOf(points).map((c) => [c.theta, c])), job.jammed || []));
   }
 
-  for (const c of [norm, logX, fullY]) c.addEventListener('change', draw);
+  for (const c of [norm, logX, fullY, smoothSel]) c.addEventListener('change', draw);
   overlaySel.addEventListener('change', () => addOverlay(overlaySel.value));
 
   // Progress and ETA while running (the events stream carries status changes).
@@ -576,6 +641,9 @@ export function jobView(root, id) {
       job: id, live: null, points: () => points,
       axes: () => [chart12, chart32].map((c) => c.plot?.axes.map((a) => a.label)),
       charts: () => [chart12.info(), chart32.info()],
+      svgs: () => [chart12.svg(), chart32.svg()],
+      programs: () => programView?.info(),
+      programSvgs: () => programView?.charts.map((c) => c.svg()),
       readFigure,
     };
     if (TERMINAL.has(job.status) && job.points > LIVE_MAX) {
@@ -615,6 +683,7 @@ export function jobView(root, id) {
     clearTimeout(redraw);
     chart12.destroy();
     chart32.destroy();
+    programView?.destroy();
     fitCleanup?.();
   };
 }

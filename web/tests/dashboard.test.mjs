@@ -6,9 +6,8 @@
 // layout are in paper.test.mjs. Screenshots: target/screenshots/.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { copyFileSync, mkdirSync, readFileSync } from 'node:fs';
-import path from 'node:path';
-import { startServer, startBrowser, api, waitFor, parseCsv, artifacts, repo } from './harness.mjs';
+import { readFileSync } from 'node:fs';
+import { startServer, startBrowser, api, waitFor, parseCsv, screenshot } from './harness.mjs';
 
 let server;
 let browser;
@@ -19,15 +18,7 @@ let demJob;
 // error): the last test asserts there was none.
 const cspViolations = [];
 
-async function shot(name, on = page) {
-  const file = path.join(artifacts, `${name}.png`);
-  await on.screenshot({ path: file, fullPage: true });
-  if (process.env.SHEARLAB_DOC_SCREENSHOTS) {
-    const docs = path.join(repo, 'docs', 'screenshots');
-    mkdirSync(docs, { recursive: true });
-    copyFileSync(file, path.join(docs, `${name}.png`));
-  }
-}
+const shot = (name, on = page) => screenshot(on, name);
 
 before(async () => {
   server = await startServer();
@@ -254,7 +245,7 @@ test('a reload while a simulation runs resumes the curves without gaps or duplic
   await list.goto(`${server.base}/#/`);
   await list.waitForSelector(`tr[data-job="${demJob}"][data-status="running"]`);
   // Its points count moves while it runs.
-  const cell = `tr[data-job="${demJob}"] td:nth-child(6)`;
+  const cell = `tr[data-job="${demJob}"] td[data-col="points"]`;
   const first = Number(await list.textContent(cell));
   await list.waitForFunction(([sel, n]) => Number(document.querySelector(sel)?.textContent) > n, [cell, first], { timeout: 20000 });
   await shot('jobs-list', list);
@@ -378,6 +369,8 @@ test('upload page: a rejected file shows its line and column, a good one is stor
   bad[1] = 's,N,furlongs';
   bad[5] = '-1.97,abc,0';
   await page.goto(`${server.base}/#/upload?job=${id}`);
+  // Opened from the job: its menu shows that job.
+  await page.waitForFunction((j) => document.querySelector('#upload-job')?.value === j, id);
   await page.setInputFiles('#upload-files', { name: 'bad.csv', mimeType: 'text/csv', buffer: Buffer.from(bad.join('\n') + '\n') });
   await page.waitForSelector('#preview-problems');
   const problem = await page.textContent('#preview-problems');

@@ -6,23 +6,14 @@
 // a 390 px phone. Screenshots: target/screenshots/ (SHEARLAB_DOC_SCREENSHOTS=1: docs/ too).
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { copyFileSync, mkdirSync, readFileSync } from 'node:fs';
-import path from 'node:path';
-import { startServer, startBrowser, api, waitFor, parseCsv, artifacts, repo } from './harness.mjs';
+import { readFileSync } from 'node:fs';
+import { startServer, startBrowser, api, waitFor, parseCsv, screenshot } from './harness.mjs';
 
 let server;
 let browser;
 let page;
 
-async function shot(name, on = page) {
-  const file = path.join(artifacts, `${name}.png`);
-  await on.screenshot({ path: file, fullPage: true });
-  if (process.env.SHEARLAB_DOC_SCREENSHOTS) {
-    const docs = path.join(repo, 'docs', 'screenshots');
-    mkdirSync(docs, { recursive: true });
-    copyFileSync(file, path.join(docs, `${name}.png`));
-  }
-}
+const shot = (name, on = page) => screenshot(on, name);
 
 before(async () => {
   server = await startServer();
@@ -133,6 +124,8 @@ test('compare draws the experiment, DEM and GW curves of one θ with error bands
   for (const id of ['#cmp-res12', '#cmp-res32']) {
     const labels = await legend(id);
     assert.deepEqual(labels.slice(1), ['experiment (reference)', 'dem − experiment', 'gw − experiment']);
+    // The zero line carries the experiment's noise band: one error per experiment point.
+    assert.equal(Number(await page.getAttribute(id, 'data-error-bars')), (await api(server.base, `/api/v1/jobs/${exp}/series?theta_deg=90`)).text.trim().split('\n').length - 1);
   }
   // The drawn curves' CSV: each source's own points divided by its own η12_SS (checked
   // against the series and the comparison's η12_SS), with the DEM's errors; then the residuals
@@ -162,6 +155,74 @@ test('compare draws the experiment, DEM and GW curves of one θ with error bands
   await page.uncheck('#cmp-logx');
   await page.waitForSelector('#compare-map[data-sectors]');
   await shot('compare-curves');
+});
+
+test('compare draws several θ at once (Fig. 2(a)): each source at each checked angle it has, over its own η12_SS', async () => {
+  const [gw, dem, exp] = [await gwSweep(), await demReplicas(), await experiment()];
+  await page.goto(`${server.base}/#/compare?job=${exp}`);
+  await page.waitForSelector('#cmp-info[data-ready]', { timeout: 60000 });
+  await waitFor(async () => Number(await page.getAttribute('#cmp-panel-info', 'data-series')) > 0, { what: 'the panel' });
+  // Checked first: the angles two of the three sources share (DEM and GW: 0, 90, 180).
+  const checked = await page.$$eval('#cmp-panel-angles input:checked', (b) => b.map((x) => Number(x.value)));
+  assert.deepEqual(checked, [0, 90, 180]);
+  let p = await page.evaluate(() => window.shearlabView.panel());
+  assert.deepEqual(p.eta12.series, ['experiment θ = 90°', 'DEM θ = 0°', 'DEM θ = 90°', 'DEM θ = 180°', 'GW θ = 0°', 'GW θ = 90°', 'GW θ = 180°']);
+  assert.match(await page.textContent('#cmp-panel-info'), /experiment “cross rheometer, 90°” has no 0°, 180°/);
+  // 60°: only the GW sweep has it.
+  await page.check('#cmp-panel-theta-60');
+  await waitFor(async () => Number(await page.getAttribute('#cmp-panel-info', 'data-series')) === 8, { what: 'θ = 60°' });
+  p = await page.evaluate(() => window.shearlabView.panel());
+  assert.ok(p.eta12.series.includes('GW θ = 60°') && !p.eta12.series.includes('DEM θ = 60°'));
+  // What is drawn (the figure read back) is each source's series at that θ over that angle's
+  // η12_SS (the experiment's own, the models' summary value), up to the reference's strain.
+  const figs = await page.evaluate(() => window.shearlabView.panel().svg.map((t) => window.shearlabView.readFigure(t)));
+  const expEnd = (await api(server.base, `/api/v1/jobs/${exp}`)).body.spec.protocol.strain;
+  for (const [id, kind] of [[exp, 'experiment'], [dem, 'dem'], [gw, 'gw']]) {
+    const sum = (await api(server.base, `/api/v1/jobs/${id}/summary`)).body;
+    for (const theta of kind === 'experiment' ? [90] : kind === 'dem' ? [0, 90, 180] : [0, 60, 90, 180]) {
+      const own = (sum.accuracy?.angles || []).find((a) => a.theta_deg === theta)?.eta12_ss;
+      const ss = Number.isFinite(own) ? own : sum.summary.eta12_ss;
+      const rows = parseCsv((await api(server.base, `/api/v1/jobs/${id}/series?theta_deg=${theta}`)).text).filter((r) => r.strain <= expEnd);
+      const drawn = figs[0][`${id}|${theta}`];
+      assert.ok(drawn, `${kind} θ = ${theta} drawn`);
+      assert.equal(drawn.length, rows.length, `${kind} θ = ${theta}: every point up to γ = ${expEnd}`);
+      const [lo, hi] = p.eta12.yRange;
+      rows.forEach((r, k) => assert.ok(Math.abs(drawn[k][1] - r.eta12 / ss) <= 2e-3 * (hi - lo), `${kind} θ = ${theta} at γ = ${r.strain}: ${drawn[k][1]} vs ${r.eta12 / ss}`));
+    }
+  }
+  await shot('compare-angles');
+});
+
+test('an experiment can be smoothed for display only: a centred moving average, said on the chart, the data raw', async () => {
+  const exp = await experiment();
+  await page.goto(`${server.base}/#/jobs/${exp}`);
+  await page.waitForSelector('#summary-table', { timeout: 60000 });
+  const raw = parseCsv((await api(server.base, `/api/v1/jobs/${exp}/series?theta_deg=90`)).text);
+  const ss = (await api(server.base, `/api/v1/jobs/${exp}/summary`)).body.accuracy.angles.find((a) => a.theta_deg === 90).eta12_ss;
+  const drawnAt = async () => (await page.evaluate(() => window.shearlabView.svgs().map((t) => window.shearlabView.readFigure(t))))[0]['|90'];
+  const tol = async () => { const [lo, hi] = (await info())[0].yRange; return 2e-3 * (hi - lo); };
+  // Unsmoothed: the points as stored.
+  let drawn = await drawnAt();
+  let t = await tol();
+  raw.forEach((r, k) => assert.ok(Math.abs(drawn[k][1] - r.eta12 / ss) < t, `raw at ${k}`));
+  await page.selectOption('#curve-smooth', '5');
+  await waitFor(async () => /Smoothed for display only: a centred 5-point moving average/.test(await page.textContent('#curve-note')), { what: 'the smoothing note' });
+  drawn = await drawnAt();
+  t = await tol();
+  // Each point the mean of the five around it (fewer, symmetric, at the ends).
+  raw.forEach((r, k) => {
+    const w = Math.min(2, k, raw.length - 1 - k);
+    const mean = raw.slice(k - w, k + w + 1).reduce((a, p) => a + p.eta12, 0) / (2 * w + 1) / ss;
+    assert.ok(Math.abs(drawn[k][1] - mean) < t, `smoothed at ${k}: ${drawn[k][1]} vs ${mean}`);
+  });
+  // It smooths: the point-to-point scatter drops.
+  const rough = (ys) => ys.slice(1).reduce((a, y, k) => a + (y - ys[k]) ** 2, 0);
+  assert.ok(rough(drawn.map((p) => p[1])) < 0.5 * rough(raw.map((r) => r.eta12 / ss)));
+  // The figure says so; the stored series is unchanged.
+  const svg = await page.evaluate(() => window.shearlabView.svgs()[0]);
+  assert.match(svg, /Smoothed for display/);
+  assert.deepEqual(parseCsv((await api(server.base, `/api/v1/jobs/${exp}/series?theta_deg=90`)).text), raw);
+  await page.selectOption('#curve-smooth', '1');
 });
 
 test('a polar map of a one-angle experiment leaves the other sectors empty, and says so', async () => {
@@ -226,10 +287,48 @@ test('a DEM job with replicas shows error bars on its curves and ± in its summa
   const own = body.summary.angles[1].eta32_0_ratio_err;
   const expected = Number.isFinite(own) ? own : err / body.summary.eta12_ss;
   assert.ok(first && Math.abs(shown - expected) <= 0.05 * expected, `${shown} vs ${expected}`);
+  // The jobs list says what tells this run apart: N, μ, replicas, γp and the strain, as its spec.
+  const spec = (await api(server.base, `/api/v1/jobs/${dem}`)).body.spec;
+  await page.goto(`${server.base}/#/`);
+  const setup = await page.textContent(`#jobs-table tr[data-job="${dem}"] td[data-col="setup"]`, { timeout: 30000 });
+  assert.equal(setup, `N = 100, μ = ${spec.dem.mu}, 2 replicas, γp = 0.05, γ = 0.3`);
+  await page.goto(`${server.base}/#/jobs/${dem}`);
+  await page.waitForSelector('#summary-table', { timeout: 60000 });
   // The DEM points are drawn as points (no line), errors as bars.
   assert.match(await page.textContent('#curve-note'), /error bars/);
+  // The first usable strain is marked, and the γ = 0 points (the instant of the turn) set no
+  // y range: the range is that of every other point ± its error over η12_SS, padded by 6 %.
+  const drawn = await info();
+  const head = csv[0].split(',');
+  const all = (await api(server.base, `/api/v1/jobs/${dem}/series`)).text.trim().split('\n').slice(1).map((l) => l.split(','));
+  for (const [k, q] of [[0, 'eta12'], [1, 'eta32']]) {
+    assert.deepEqual(drawn[k].marks.map((m) => m.x), [0.02]);
+    assert.ok(drawn[k].zeroApart);
+    const [iq, ie, is] = [q, `${q}_err`, 'strain'].map((n) => head.indexOf(n));
+    const ss = body.summary.eta12_ss;
+    const lo = Math.min(...all.filter((r) => Number(r[is]) > 0).map((r) => (Number(r[iq]) - Math.abs(Number(r[ie]) || 0)) / ss));
+    const hi = Math.max(...all.filter((r) => Number(r[is]) > 0).map((r) => (Number(r[iq]) + Math.abs(Number(r[ie]) || 0)) / ss));
+    const pad = 0.06 * (hi - lo);
+    assert.ok(Math.abs(drawn[k].yRange[0] - (lo - pad)) < 1e-9 && Math.abs(drawn[k].yRange[1] - (hi + pad)) < 1e-9, `${q}: ${drawn[k].yRange} vs ${[lo - pad, hi + pad]}`);
+  }
+  assert.match(await page.textContent('#chart-eta12 .chart-note'), /○ at γ = 0: the stress at the instant of the turn/);
   await page.waitForSelector('#job-features-eta32 .mark-symbol path');
   await shot('job-view-dem');
+});
+
+test('a GW value zero by symmetry is printed as 0, not as its rounding', async () => {
+  const gw = await gwSweep();
+  await page.goto(`${server.base}/#/jobs/${gw}`);
+  await page.waitForSelector('#summary-table', { timeout: 60000 });
+  const angles = (await api(server.base, `/api/v1/jobs/${gw}/summary`)).body.summary.angles;
+  for (const theta of [0, 180]) {
+    const v = angles.find((a) => a.theta_deg === theta).eta32_0_ratio;
+    assert.ok(Math.abs(v) < 1e-12, `η32(0⁺) at ${theta}°: ${v}`);
+    assert.equal(await page.textContent(`#summary-table tr[data-theta="${theta}"] td[data-feature="eta32_0_ratio"]`), '0 (by symmetry)');
+  }
+  // Elsewhere the value as computed.
+  const at90 = angles.find((a) => a.theta_deg === 90).eta32_0_ratio;
+  assert.ok(Math.abs(Number(await page.textContent('#summary-table tr[data-theta="90"] td[data-feature="eta32_0_ratio"]')) - at90) < 1e-3 * at90);
 });
 
 test('a jammed GW angle is shown as jammed, its spike clipped, and the harmonics warn', async () => {
