@@ -20,6 +20,7 @@ fn setup() -> Setup {
         eta0_pa_s: ETA0,
         thetas: vec![90.0],
         strain: 5.0,
+        programs: Vec::new(),
     }
 }
 

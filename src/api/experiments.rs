@@ -36,8 +36,9 @@ use crate::store::uploads::memory_phase;
 use crate::store::{Analysis, JobRecord, NewUpload, StoredAngle, UploadAngle, UploadRecord};
 
 /// The upload parameters (query string or multipart text fields).
-const UPLOAD_PARAMS: [&str; 8] = [
+const UPLOAD_PARAMS: [&str; 9] = [
     "theta_deg",
+    "program",
     "rotation_at_s",
     "eta12_ss_pa_s",
     "decimal",
@@ -128,6 +129,8 @@ struct Experiment {
     eta0_pa_s: f64,
     first_usable_strain: f64,
     angles: usize,
+    /// A program job's programs (θ job: empty).
+    programs: Vec<crate::job::program::Program>,
 }
 
 /// The plan of an experiment job.
@@ -160,7 +163,8 @@ async fn experiment_setup(state: &AppState, id: &str) -> Result<Experiment, ApiE
         profile,
         eta0_pa_s: plan.eta0_pa_s(),
         first_usable_strain: plan.instrument.first_usable_strain,
-        angles: plan.theta_deg.len(),
+        angles: plan.parts(),
+        programs: plan.programs.clone(),
     })
 }
 
@@ -407,6 +411,15 @@ fn options(params: &HashMap<String, String>) -> Result<Options, ApiError> {
         decimal,
         columns,
         force_axes,
+        program: match params.get("program") {
+            None => None,
+            Some(v) => Some(v.trim().parse::<usize>().map_err(|_| {
+                ApiError::parameter(
+                    "program",
+                    format!("{v:?} is not a program's index (0, 1, ...)"),
+                )
+            })?),
+        },
     })
 }
 
@@ -456,6 +469,7 @@ async fn upload_request(
     params(
         ("id" = String, Path),
         ("theta_deg" = Option<String>, Query, description = "Angle of the file, or one per block (`90,180`); else a theta_deg column, block metadata, or the job's only angle"),
+        ("program" = Option<usize>, Query, description = "A program job's file: the index of its program in protocol.programs (from 0; default the job's only program)"),
         ("rotation_at_s" = Option<f64>, Query, description = "Time of the rotation on the file's clock, s (default 0; with a preshear block and a rotation block, on the rotation block's clock); earlier rows are the preshear"),
         ("eta12_ss_pa_s" = Option<f64>, Query, description = "Steady preshear viscosity, Pa·s, when the file has no preshear rows"),
         ("decimal" = Option<String>, Query, description = "auto (default: detected, ambiguity is an error), point or comma"),
@@ -489,7 +503,14 @@ pub async fn upload_data(
     let content = req.file.bytes().await?;
     let new = new_upload(&caller, &req, &content, converted, lab_quota);
     let (eta0, first_usable) = (exp.eta0_pa_s, exp.first_usable_strain);
-    let analyse = move |angles: &[StoredAngle]| analyse(angles, eta0, first_usable);
+    let programs = exp.programs.clone();
+    let analyse = move |angles: &[StoredAngle]| {
+        if programs.is_empty() {
+            analyse(angles, eta0, first_usable)
+        } else {
+            analyse_programs(angles, &programs, eta0, first_usable)
+        }
+    };
     let (upload, job, points) = state
         .store
         .insert_upload(&id, exp.angles, new, &analyse)
@@ -606,6 +627,7 @@ fn publish(state: &AppState, id: &str, points: Vec<(u64, Measured)>, job: &JobRe
     params(
         ("id" = String, Path),
         ("theta_deg" = Option<String>, Query, description = "As for the upload"),
+        ("program" = Option<usize>, Query, description = "As for the upload"),
         ("rotation_at_s" = Option<f64>, Query, description = "As for the upload"),
         ("eta12_ss_pa_s" = Option<f64>, Query, description = "As for the upload"),
         ("decimal" = Option<String>, Query, description = "As for the upload"),
@@ -659,6 +681,55 @@ fn analyse(angles: &[StoredAngle], eta0: f64, first_usable: f64) -> Analysis {
         summary: to(serde_json::to_value(&summary)),
         accuracy: to(serde_json::to_value(&accuracy)),
         timing: serde_json::json!({"wall_s": start.elapsed().as_secs_f64(), "cpu_s": null, "points": points}),
+    }
+}
+
+/// A program experiment's analysis: per program with data, the features of its segments
+/// with their standard errors (`summary.programs`, the shape of a GW program job's, errors
+/// added).
+fn analyse_programs(
+    angles: &[StoredAngle],
+    programs: &[crate::job::program::Program],
+    eta0: f64,
+    first_usable: f64,
+) -> Analysis {
+    use crate::analysis::program::{Noise, measured_features};
+    use crate::job::program::ProgramPlan;
+    let start = std::time::Instant::now();
+    let mut features = Vec::new();
+    let mut points_count = 0;
+    for a in angles {
+        let Ok(meta) = serde_json::from_value::<AngleMeta>(a.meta.clone()) else {
+            continue;
+        };
+        let Some(program) = meta.program.as_ref().and_then(|m| programs.get(m.program)) else {
+            continue;
+        };
+        let plan = ProgramPlan::resolve(program, &crate::job::OutputSpec::default());
+        let points = a.points.to_points(0);
+        points_count += points.len();
+        let noise = Noise {
+            eta12: meta.noise_eta12.unwrap_or(0.0),
+            eta32: meta.noise_eta32.unwrap_or(0.0),
+            eta12_ss_err: meta.eta12_ss_err_pa_s.map_or(0.0, |e| e / eta0),
+            first_usable_strain: first_usable,
+        };
+        features.push(measured_features(
+            &plan,
+            &points,
+            Some(meta.eta12_ss),
+            &noise,
+        ));
+    }
+    features.sort_by_key(|f| f.program);
+    let to = |v: serde_json::Result<serde_json::Value>| v.unwrap_or(serde_json::Value::Null);
+    Analysis {
+        summary: serde_json::json!({ "programs": to(serde_json::to_value(&features)) }),
+        accuracy: serde_json::json!({
+            "errors": "standard errors of one sample's noise (second differences within each \
+                       segment) through local parabolas, with η12_SS's"
+        }),
+        timing: serde_json::json!({"wall_s": start.elapsed().as_secs_f64(), "cpu_s": null, "points": points_count}),
     }
 }
 

@@ -795,6 +795,7 @@ fn conversion_options(
         encoding: encoding
             .as_deref()
             .and_then(shearlab::experiment::decode::Encoding::parse),
+        program: None,
     })
 }
 

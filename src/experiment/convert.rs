@@ -46,6 +46,9 @@ pub struct Setup {
     /// The protocol's strain after the rotation: data reaching far beyond it mean the
     /// rotation time is wrong (a file that starts with the preshear at t = 0).
     pub strain: f64,
+    /// The job's flow programs (`protocol.programs`); empty for a θ job. A program job's
+    /// files are read by [`super::program`].
+    pub programs: Vec<crate::job::program::Program>,
 }
 
 /// What the uploader says about the file.
@@ -61,6 +64,9 @@ pub struct Options {
     pub force_axes: Option<ForceAxes>,
     /// The file's encoding, when the upload gives it (else told by its bytes).
     pub encoding: Option<Encoding>,
+    /// A program job's file: the index of its program in `protocol.programs` (else the
+    /// job's only program).
+    pub program: Option<usize>,
 }
 
 /// Largest number of data rows in one file.
@@ -109,7 +115,7 @@ impl RawColumns {
 
     /// Empty columns named as `table`'s raw channels (the label column left out), room for
     /// `n` points.
-    fn for_table(table: &Table, n: usize) -> RawColumns {
+    pub(super) fn for_table(table: &Table, n: usize) -> RawColumns {
         let skip = usize::from(table.label_column);
         let mut names: Vec<String> = Vec::new();
         for col in table.columns.iter().skip(skip) {
@@ -129,7 +135,7 @@ impl RawColumns {
     }
 
     /// Append a row's cells.
-    fn push(&mut self, table: &Table, r: &Row<'_>) {
+    pub(super) fn push(&mut self, table: &Table, r: &Row<'_>) {
         self.lines.push(r.line as u64);
         let skip = usize::from(table.label_column);
         for ((_, values), v) in self.columns.iter_mut().zip(r.values.iter().skip(skip)) {
@@ -149,6 +155,21 @@ pub struct Measured {
     pub eta32: Vec<f64>,
     pub eta12_err: Option<f64>,
     pub eta32_err: Option<f64>,
+    /// A program job's points: their place in the program. `theta_deg` is then the
+    /// program's index (the key an upload's points are grouped by), and each point's θ is
+    /// its velocity direction ψ, as for the GW model's program points.
+    pub program: Option<ProgramColumns>,
+}
+
+/// The place of a program's measured points in their program, as columns.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ProgramColumns {
+    /// Index of the program in `protocol.programs`.
+    pub program: u32,
+    pub segment: Vec<u32>,
+    pub segment_strain: Vec<f64>,
+    /// ψ, the direction of the plate's velocity at the sample, degrees.
+    pub direction_deg: Vec<f64>,
 }
 
 impl Measured {
@@ -160,6 +181,28 @@ impl Measured {
             eta32: Vec::with_capacity(n),
             eta12_err: None,
             eta32_err: None,
+            program: None,
+        }
+    }
+
+    /// The key of a stored point's group: its angle, or its program's index.
+    pub fn key_of(p: &Point) -> f64 {
+        p.program.map_or(p.theta_deg, |a| f64::from(a.program))
+    }
+
+    /// Append a stored point (of this group).
+    pub fn push_point(&mut self, p: &Point) {
+        self.strain.push(p.strain);
+        self.eta12.push(p.eta12);
+        self.eta32.push(p.eta32);
+        if let Some(at) = p.program {
+            let cols = self.program.get_or_insert_with(|| ProgramColumns {
+                program: at.program,
+                ..ProgramColumns::default()
+            });
+            cols.segment.push(at.segment);
+            cols.segment_strain.push(at.segment_strain);
+            cols.direction_deg.push(at.direction_deg.unwrap_or(f64::NAN));
         }
     }
 
@@ -173,8 +216,17 @@ impl Measured {
 
     /// Point `i`, numbered `seq`.
     pub fn point(&self, i: usize, seq: u64) -> Point {
+        let program = self.program.as_ref().map(|c| crate::series::ProgramAt {
+            program: c.program,
+            segment: c.segment[i],
+            segment_strain: c.segment_strain[i],
+            direction_deg: Some(c.direction_deg[i]),
+            stress: None,
+        });
         Point {
-            theta_deg: self.theta_deg,
+            theta_deg: program
+                .and_then(|a| a.direction_deg)
+                .unwrap_or(self.theta_deg),
             seq,
             strain: self.strain[i],
             eta12: self.eta12[i],
@@ -188,7 +240,7 @@ impl Measured {
             eta32_err: self.eta32_err,
             fabric: [f64::NAN; 6],
             only_totals: true,
-            program: None,
+            program,
         }
     }
 
@@ -201,14 +253,14 @@ impl Measured {
 
     /// Stored points of one angle as columns (the errors of the first point).
     pub fn from_points(theta_deg: f64, points: &[Point]) -> Measured {
-        Measured {
-            theta_deg,
-            strain: points.iter().map(|p| p.strain).collect(),
-            eta12: points.iter().map(|p| p.eta12).collect(),
-            eta32: points.iter().map(|p| p.eta32).collect(),
-            eta12_err: points.first().and_then(|p| p.eta12_err),
-            eta32_err: points.first().and_then(|p| p.eta32_err),
+        let mut m = Measured::with_capacity(theta_deg, points.len());
+        (m.eta12_err, m.eta32_err) = points
+            .first()
+            .map_or((None, None), |p| (p.eta12_err, p.eta32_err));
+        for p in points {
+            m.push_point(p);
         }
+        m
     }
 }
 
@@ -240,6 +292,10 @@ pub struct AngleMeta {
     /// The file's blocks (1-based) this angle's rows come from.
     #[serde(default)]
     pub blocks: Vec<usize>,
+    /// A program job's file: the index of its program (`theta_deg` then holds the same
+    /// index, the key of the upload's points), and how its velocity directions were found.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub program: Option<super::program::ProgramMeta>,
 }
 
 /// A converted upload.
@@ -278,7 +334,7 @@ impl Channels {
     }
 
     /// (F∥, F⊥) in N of a row, in the flow frame of angle `theta` (0 for the preshear).
-    fn forces(&self, r: &Row<'_>, theta: f64) -> (f64, f64) {
+    pub(super) fn forces(&self, r: &Row<'_>, theta: f64) -> (f64, f64) {
         let v = |a: Assigned| r.values[a.column] * a.factor;
         match (self.get(Channel::FParallel), self.get(Channel::FPerp)) {
             (Some(p), Some(q)) => (v(p), v(q)),
@@ -299,7 +355,7 @@ impl Channels {
         }
     }
 
-    fn time(&self, r: &Row<'_>) -> f64 {
+    pub(super) fn time(&self, r: &Row<'_>) -> f64 {
         self.get(Channel::Time)
             .map_or(f64::NAN, |a| r.values[a.column] * a.factor)
     }
@@ -725,6 +781,8 @@ fn unreachable() -> Rejected {
 #[derive(Debug)]
 pub struct Segment<'a> {
     pub theta: f64,
+    /// How messages name it: `theta_deg = 90`, or `program 1` (a program job's file).
+    pub name: String,
     pub pre: RowSlice<'a>,
     pub post: RowSlice<'a>,
     pub t_rot: f64,
@@ -735,7 +793,7 @@ pub struct Segment<'a> {
 }
 
 /// Median time step of rows (for comparisons to a fraction of the sampling step).
-fn median_step(ch: &Channels, rows: RowSlice<'_>) -> f64 {
+pub(super) fn median_step(ch: &Channels, rows: RowSlice<'_>) -> f64 {
     let mut d: Vec<f64> = (1..rows.len())
         .map(|i| ch.time(&rows.get(i)) - ch.time(&rows.get(i - 1)))
         .filter(|d| *d > 0.0)
@@ -754,6 +812,7 @@ pub fn segments<'a>(
     ch: &Channels,
     thetas: &[f64],
     opts: &Options,
+    name_of: &dyn Fn(f64) -> String,
     choices: &mut Vec<String>,
 ) -> Result<Vec<Segment<'a>>, Rejected> {
     let mut problems = Problems::default();
@@ -806,6 +865,7 @@ pub fn segments<'a>(
     }
     let mut out = Vec::new();
     for &(theta, a, b) in &groups {
+        let name = name_of(theta);
         let rows = table.rows.slice(a..b);
         let mut blocks: Vec<usize> = rows.iter().map(|r| r.block).collect();
         blocks.dedup();
@@ -816,13 +876,14 @@ pub fn segments<'a>(
                 let split = rows.partition_point(|r| ch.time(&r) < t_rot - tol);
                 if opts.rotation_at_s.is_none() && split > 0 {
                     choices.push(format!(
-                        "theta_deg = {theta}: rotation at t = 0 s (rotation_at_s not given): \
+                        "{name}: rotation at t = 0 s (rotation_at_s not given): \
                          the {split} rows before it are the preshear"
                     ));
                 }
                 let pre_end = t_rot;
                 out.push(Segment {
                     theta,
+                    name,
                     pre: rows.sub(0..split),
                     post: rows.sub(split..rows.len()),
                     t_rot,
@@ -839,7 +900,7 @@ pub fn segments<'a>(
                     format!("lines {}–{}", r.get(0).line, r.get(r.len() - 1).line)
                 };
                 choices.push(format!(
-                    "theta_deg = {theta}: block {} ({}) is the preshear and block {} ({}) the \
+                    "{name}: block {} ({}) is the preshear and block {} ({}) the \
                      rotation: the first and second of this angle's two blocks",
                     table.blocks[p].number,
                     lines(pre),
@@ -849,7 +910,7 @@ pub fn segments<'a>(
                 let t_rot = match opts.rotation_at_s {
                     Some(t) => {
                         choices.push(format!(
-                            "theta_deg = {theta}: rotation at t = {t} s on block {}'s clock \
+                            "{name}: rotation at t = {t} s on block {}'s clock \
                              (rotation_at_s)",
                             table.blocks[q].number
                         ));
@@ -857,7 +918,7 @@ pub fn segments<'a>(
                     }
                     None if post_first <= pre_last => {
                         choices.push(format!(
-                            "theta_deg = {theta}: rotation at t = 0 s on block {}'s clock (it \
+                            "{name}: rotation at t = 0 s on block {}'s clock (it \
                              restarts: its first time {} is not after the preshear's last {})",
                             table.blocks[q].number,
                             fmt_num(post_first),
@@ -867,7 +928,7 @@ pub fn segments<'a>(
                     }
                     None => {
                         choices.push(format!(
-                            "theta_deg = {theta}: rotation at t = {} s, the preshear's last \
+                            "{name}: rotation at t = {} s, the preshear's last \
                              time (the clock runs on from block {} into block {})",
                             fmt_num(pre_last),
                             table.blocks[p].number,
@@ -882,7 +943,7 @@ pub fn segments<'a>(
                         DataError::new(
                             DataErrorKind::Protocol,
                             format!(
-                                "theta_deg = {theta}: a row of the rotation block before the \
+                                "{name}: a row of the rotation block before the \
                                  rotation at t = {t_rot} s"
                             ),
                         )
@@ -893,6 +954,7 @@ pub fn segments<'a>(
                 }
                 out.push(Segment {
                     theta,
+                    name,
                     pre,
                     post,
                     t_rot,
@@ -904,7 +966,7 @@ pub fn segments<'a>(
                 DataError::new(
                     DataErrorKind::Protocol,
                     format!(
-                        "theta_deg = {theta} has {} blocks (lines {}–{}): at most two (the \
+                        "{name} has {} blocks (lines {}–{}): at most two (the \
                          preshear, then the rotation); give each block its angle (a theta_deg \
                          line in its metadata, or theta_deg=a,b,... one per block)",
                         blocks.len(),
@@ -935,7 +997,7 @@ fn steady_state(
     opts: &Options,
     to_pa_s: f64,
 ) -> Result<Steady, DataError> {
-    let theta = seg.theta;
+    let name = &seg.name;
     let (pre, t_rot) = (seg.pre, seg.t_rot);
     let time_field = ch.get(Channel::Time).map(|a| a.column + 1);
     if pre.is_empty() {
@@ -944,7 +1006,7 @@ fn steady_state(
             None => Err(DataError::new(
                 DataErrorKind::Protocol,
                 format!(
-                    "theta_deg = {theta}: the file has no preshear rows (time before \
+                    "{name}: the file has no preshear rows (time before \
                      rotation_at_s = {t_rot} s), so η12_SS must be given: pass eta12_ss_pa_s, \
                      or rotation_at_s if the file starts with the preshear"
                 ),
@@ -956,7 +1018,7 @@ fn steady_state(
         return Err(DataError::new(
             DataErrorKind::Ambiguous,
             format!(
-                "theta_deg = {theta}: the file has {} preshear rows, whose end gives η12_SS; \
+                "{name}: the file has {} preshear rows, whose end gives η12_SS; \
                  leave eta12_ss_pa_s out",
                 pre.len()
             ),
@@ -974,7 +1036,7 @@ fn steady_state(
         return Err(DataError::new(
             DataErrorKind::Protocol,
             format!(
-                "theta_deg = {theta}: only {} preshear rows in its last quarter; at least 3 are \
+                "{name}: only {} preshear rows in its last quarter; at least 3 are \
                  needed for η12_SS",
                 tail.len()
             ),
@@ -1001,7 +1063,7 @@ fn points(
     setup: &Setup,
     to_pa_s: f64,
 ) -> Result<(Measured, RawColumns), DataError> {
-    let theta = seg.theta;
+    let (theta, name) = (seg.theta, &seg.name);
     let (post, t_rot) = (seg.post, seg.t_rot);
     let time_field = ch.get(Channel::Time).map(|a| table.columns[a.column].field);
     let disp = ch.get(Channel::X).zip(ch.get(Channel::Z));
@@ -1036,7 +1098,7 @@ fn points(
             return Err(DataError::new(
                 DataErrorKind::Protocol,
                 format!(
-                    "theta_deg = {theta}: strain {strain} after the rotation at t = {t_rot} s, \
+                    "{name}: strain {strain} after the rotation at t = {t_rot} s, \
                      beyond the protocol's {}: does the file start with the preshear? Pass \
                      rotation_at_s",
                     setup.strain
@@ -1061,8 +1123,9 @@ fn angle(
     ch: &Channels,
     setup: &Setup,
     opts: &Options,
+    program: Option<usize>,
 ) -> Result<AngleData, Vec<DataError>> {
-    let theta = seg.theta;
+    let (theta, name) = (seg.theta, &seg.name);
     let to_pa_s = 1.0 / (setup.plate_area_m2 * setup.rate);
     let time_field = ch.get(Channel::Time).map(|a| table.columns[a.column].field);
     let all = seg.pre.len() + seg.post.len();
@@ -1072,7 +1135,7 @@ fn angle(
             DataError::new(
                 DataErrorKind::Protocol,
                 format!(
-                    "theta_deg = {theta}: {} rows at or after the rotation (t = {} s); at least \
+                    "{name}: {} rows at or after the rotation (t = {} s); at least \
                      3 are needed",
                     seg.post.len(),
                     seg.t_rot
@@ -1091,7 +1154,7 @@ fn angle(
             Err(DataError::new(
                 DataErrorKind::Value,
                 format!(
-                    "theta_deg = {theta}: η12_SS = {} Pa·s is not positive: check the sign \
+                    "{name}: η12_SS = {} Pa·s is not positive: check the sign \
                      convention of F_parallel (the force the suspension exerts along the flow)",
                     ss.0
                 ),
@@ -1099,12 +1162,24 @@ fn angle(
             .field("F_parallel"))
         }
     });
-    let series = points(table, seg, ch, setup, to_pa_s);
-    let ((ss_pa_s, source, ss_err, window), (mut points, raw)) = match (steady, series) {
-        (Ok(a), Ok(b)) => (a, b),
-        (a, b) => return Err(a.err().into_iter().chain(b.err()).collect()),
+    let series = match program {
+        None => points(table, seg, ch, setup, to_pa_s).map(|(m, r)| (m, r, None)),
+        Some(k) => super::program::points(table, seg, ch, setup, to_pa_s, k)
+            .map(|(m, r, meta)| (m, r, Some(meta))),
     };
-    let (n12, n32) = (noise(&points.eta12), noise(&points.eta32));
+    let ((ss_pa_s, source, ss_err, window), (mut points, raw, program_meta)) =
+        match (steady, series) {
+            (Ok(a), Ok(b)) => (a, b),
+            (a, b) => return Err(a.err().into_iter().chain(b.err()).collect()),
+        };
+    let (n12, n32) = match &points.program {
+        None => (noise(&points.eta12), noise(&points.eta32)),
+        // Pooled within segments: η jumps where the direction does.
+        Some(c) => (
+            super::program::pooled_noise(&points.eta12, &c.segment),
+            super::program::pooled_noise(&points.eta32, &c.segment),
+        ),
+    };
     points.eta12_err = n12;
     points.eta32_err = n32;
     let first_row = seg.pre.first().unwrap_or(seg.post.get(0));
@@ -1130,6 +1205,7 @@ fn angle(
         noise_eta32: n32,
         rotation_at_s: seg.t_rot,
         blocks: seg.blocks.clone(),
+        program: program_meta,
     };
     Ok(AngleData {
         theta_deg: theta,
@@ -1265,12 +1341,23 @@ pub fn convert_table(
         })
         .collect();
     choices.extend(judged.into_iter().filter(|j| !j.used).map(|j| j.words));
-    let thetas = row_angles(table, &ch, setup, opts, &mut choices)?;
-    let segs = segments(table, &ch, &thetas, opts, &mut choices)?;
+    // A program job's file is one program's run: its rows keyed by the program's index.
+    let program = match setup.programs.is_empty() {
+        true => None,
+        false => Some(super::program::which(table, &ch, setup, opts, &mut choices)?),
+    };
+    let (thetas, name_of): (Vec<f64>, &dyn Fn(f64) -> String) = match program {
+        None => (
+            row_angles(table, &ch, setup, opts, &mut choices)?,
+            &|t| format!("theta_deg = {t}"),
+        ),
+        Some(k) => (vec![k as f64; table.rows.len()], &|t| format!("program {t}")),
+    };
+    let segs = segments(table, &ch, &thetas, opts, name_of, &mut choices)?;
     let mut problems = Problems::default();
     let mut angles = Vec::with_capacity(segs.len());
     for seg in &segs {
-        match angle(table, seg, &ch, setup, opts) {
+        match angle(table, seg, &ch, setup, opts, program) {
             Ok(a) => angles.push(a),
             Err(list) => list.into_iter().for_each(|e| problems.push(e)),
         }
@@ -1312,6 +1399,7 @@ mod tests {
             eta0_pa_s: 2.0,
             thetas: vec![0.0, 90.0],
             strain: 5.0,
+            programs: Vec::new(),
         }
     }
 

@@ -13,6 +13,8 @@
 //! - [`columns`]: which column is which channel (explicit mapping, instrument profile,
 //!   aliases), and the units each channel takes;
 //! - [`convert`]: θ, intervals, strain, forces to viscosities, η12_SS, noise;
+//! - [`program`]: a flow program's run (forces on the stage axes, optional positions) to
+//!   points in the frame of the velocity at each sample;
 //! - [`summary`]: the features of the uploaded angles, with standard errors;
 //! - [`trajectory`]: the stage displacements that realise a protocol, and the stroke check.
 //!
@@ -26,6 +28,7 @@ pub mod convert;
 pub mod decode;
 pub mod ingest;
 mod layout;
+pub mod program;
 pub mod summary;
 pub mod table;
 pub mod trajectory;

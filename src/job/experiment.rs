@@ -161,6 +161,13 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
             {
                 stroke(spec, i, pre, &mut e);
             }
+            if gap_ok
+                && stroke_ok
+                && let Some(pre) = preshear.filter(|s| s.is_finite() && *s >= 0.0)
+                && let Some(programs) = &spec.protocol.programs
+            {
+                program_stroke(programs, i, pre, &mut e);
+            }
         }
     }
     match &spec.sample {
@@ -195,6 +202,69 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
     text(&mut e, "date", spec.date.as_deref(), 64);
     text(&mut e, "notes", spec.notes.as_deref(), MAX_NOTES_CHARS);
     e
+}
+
+/// The stroke check of a program job: along each program's whole path (the preshear along
+/// x, then its segments: straight legs, arcs, the half-disc of a force segment), both
+/// stages' excursions must fit the stroke. The first segment where an axis's excursion
+/// passes it is named, with the excursion and the stroke.
+fn program_stroke(
+    programs: &[super::program::Program],
+    i: &Instrument,
+    preshear: f64,
+    e: &mut Vec<FieldError>,
+) {
+    let limit = i.stroke_m * (1.0 + 1e-12);
+    let pre_mm = preshear * i.gap_m * 1e3;
+    if preshear * i.gap_m > limit {
+        fail(
+            e,
+            "protocol.preshear.strain",
+            format!(
+                "the preshear alone moves the top plate {pre_mm:.3} mm along stage x, beyond \
+                 instrument.stroke_m = {} m",
+                i.stroke_m
+            ),
+        );
+        return;
+    }
+    let usable = |p: &super::program::Program| {
+        p.segments
+            .iter()
+            .all(|s| s.strain().is_finite() && s.strain() > 0.0)
+    };
+    for (k, program) in programs.iter().enumerate().filter(|(_, p)| usable(p)) {
+        let spans = trajectory::program_spans(i.gap_m, preshear, program);
+        for (axis, name) in ["x", "z"].iter().enumerate() {
+            let Some(j) = spans.iter().skip(1).position(|s| s[axis] > limit) else {
+                continue;
+            };
+            let span = spans[j + 1][axis];
+            let segment = &program.segments[j];
+            let bound = if program.segments[..=j]
+                .iter()
+                .any(|s| matches!(s, super::program::Segment::Force(_)))
+            {
+                " (a force segment's direction is an output: its reach is the half-disc its \
+                 velocity stays in, within 90° of the force)"
+            } else {
+                ""
+            };
+            fail(
+                e,
+                &format!("protocol.programs[{k}].segments[{j}].{}", segment.name()),
+                format!(
+                    "program {k}, segment {j} ({}): the top plate's excursion along stage \
+                     {name} reaches {:.3} mm (preshear {pre_mm:.3} mm along x, then the \
+                     program's path){bound}, {:.3} mm beyond instrument.stroke_m = {} m",
+                    segment.name(),
+                    span * 1e3,
+                    (span - i.stroke_m) * 1e3,
+                    i.stroke_m
+                ),
+            );
+        }
+    }
 }
 
 /// The stroke check: per stage axis, the span of the top plate's path (preshear along e1,

@@ -641,6 +641,9 @@ pub struct ExperimentPlan {
     pub theta_deg: Vec<f64>,
     /// Strain after the rotation.
     pub strain: f64,
+    /// The flow programs of a program job (`protocol.programs`; θ job: empty): one file
+    /// per program.
+    pub programs: Vec<super::program::Program>,
     pub instrument: Instrument,
     pub sample: Sample,
 }
@@ -656,6 +659,7 @@ impl ExperimentPlan {
             preshear_strain: preshear,
             theta_deg: spec.protocol.theta_deg.0.clone(),
             strain: spec.protocol.theta_strain(),
+            programs: spec.protocol.programs.clone().unwrap_or_default(),
             instrument: spec.instrument?,
             sample: spec.sample.clone()?,
         })
@@ -675,12 +679,27 @@ impl ExperimentPlan {
             eta0_pa_s: self.sample.eta0_pa_s,
             thetas: self.theta_deg.clone(),
             strain: self.strain,
+            programs: self.programs.clone(),
         }
     }
 
-    /// Duration of the protocol (preshear and rotation), s.
+    /// What the job takes a file for: its angles, or its programs.
+    pub fn parts(&self) -> usize {
+        if self.programs.is_empty() {
+            self.theta_deg.len()
+        } else {
+            self.programs.len()
+        }
+    }
+
+    /// Duration of the protocol (preshear and rotation, or the longest program), s.
     pub fn duration_s(&self) -> f64 {
-        (self.preshear_strain + self.strain) / self.rate_per_s
+        let program = self
+            .programs
+            .iter()
+            .map(super::program::Program::strain)
+            .fold(0.0, f64::max);
+        (self.preshear_strain + self.strain.max(program)) / self.rate_per_s
     }
 }
 

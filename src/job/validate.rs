@@ -549,12 +549,12 @@ fn free_text(path: &str, text: &str, r: &mut Rules) {
 /// The rules of `protocol.programs` (docs/programs.md), every error with its segment's path.
 fn validate_programs(kind: Kind, programs: &[super::program::Program], r: &mut Rules) {
     use super::program::{MAX_DIRECTION_DEG, MAX_PROGRAMS, MAX_SEGMENTS, MAX_TURN_DEG, Segment};
-    if kind != Kind::Gw {
+    if !matches!(kind, Kind::Gw | Kind::Experiment) {
         r.fail(
             "protocol.programs",
             format!(
-                "flow programs run on the GW model only in this version: a {} job takes \
-                 protocol.theta_deg and protocol.strain",
+                "flow programs run on the GW model and experiments only in this version: a {} \
+                 job takes protocol.theta_deg and protocol.strain",
                 kind.as_str()
             ),
         );

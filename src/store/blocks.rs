@@ -15,6 +15,14 @@
 //! lines:  u8 0 + u64 first (consecutive) | u8 1 + n u64
 //! u16 raw columns; each: u16 name length, the name (UTF-8), a column
 //! ```
+//!
+//! Version 2 holds a flow program's measured points (`protocol.programs`): version 1's
+//! layout, its `theta_deg` the program's index, then
+//! ```text
+//! u32 program · segment, segment_strain, direction_deg: a column each
+//! ```
+//! (the segment index as an f64 column); each point's θ is its direction ψ, as for the GW
+//! model's program points.
 
 #[cfg(test)]
 use serde_json::{Value, json};
@@ -30,6 +38,8 @@ use crate::series::Point;
 pub const BLOCK_POINTS: usize = 4096;
 
 const VERSION: u8 = 1;
+/// A program's points ([`crate::experiment::convert::ProgramColumns`]).
+const VERSION_PROGRAM: u8 = 2;
 
 /// One decoded block.
 #[derive(Debug, Clone, PartialEq)]
@@ -102,7 +112,11 @@ pub fn encode(points: &[Point], raw: &RawColumns) -> Vec<u8> {
 pub fn encode_measured(m: &Measured, range: std::ops::Range<usize>, raw: &RawColumns) -> Vec<u8> {
     let n = range.len();
     let mut out = Vec::with_capacity(16 + n * 8 * (3 + raw.columns.len()));
-    out.push(VERSION);
+    out.push(if m.program.is_some() {
+        VERSION_PROGRAM
+    } else {
+        VERSION
+    });
     out.extend_from_slice(&(n as u32).to_le_bytes());
     out.extend_from_slice(&m.theta_deg.to_le_bytes());
     for col in [&m.strain, &m.eta12, &m.eta32] {
@@ -130,6 +144,15 @@ pub fn encode_measured(m: &Measured, range: std::ops::Range<usize>, raw: &RawCol
         out.extend_from_slice(name.as_bytes());
         put_f64s(&mut out, values[range.clone()].iter().copied());
     }
+    if let Some(c) = &m.program {
+        out.extend_from_slice(&c.program.to_le_bytes());
+        put_f64s(
+            &mut out,
+            c.segment[range.clone()].iter().map(|&j| f64::from(j)),
+        );
+        put_f64s(&mut out, c.segment_strain[range.clone()].iter().copied());
+        put_f64s(&mut out, c.direction_deg[range].iter().copied());
+    }
     out
 }
 
@@ -137,8 +160,12 @@ pub fn encode_measured(m: &Measured, range: std::ops::Range<usize>, raw: &RawCol
 /// short.
 pub fn check_measured(m: &Measured, raw: &RawColumns) -> std::result::Result<(), String> {
     let n = m.len();
+    let program_ok = m.program.as_ref().is_none_or(|c| {
+        c.segment.len() == n && c.segment_strain.len() == n && c.direction_deg.len() == n
+    });
     if m.eta12.len() != n
         || m.eta32.len() != n
+        || !program_ok
         || raw.len() != n
         || raw.columns.iter().any(|(_, v)| v.len() != n)
     {
@@ -248,7 +275,7 @@ impl<'a> Reader<'a> {
 pub fn decode(data: &[u8], seq_first: u64) -> Result<Block> {
     let mut r = Reader { data, at: 0 };
     let version = r.u8()?;
-    if version != VERSION {
+    if version != VERSION && version != VERSION_PROGRAM {
         return Err(StoreError::Corrupt(format!(
             "point block: version {version}"
         )));
@@ -282,9 +309,36 @@ pub fn decode(data: &[u8], seq_first: u64) -> Result<Block> {
             .to_string();
         columns.push((name, r.column(n)?));
     }
+    let program = match version {
+        VERSION_PROGRAM => {
+            let index = r.u32()?;
+            let segment = r.column(n)?;
+            let segment_strain = r.column(n)?;
+            let direction = r.column(n)?;
+            let mut at = Vec::with_capacity(n);
+            for i in 0..n {
+                let j = segment[i];
+                if !(j >= 0.0 && j <= f64::from(u32::MAX) && j.fract() == 0.0) {
+                    return Err(StoreError::Corrupt(format!("point block: segment {j}")));
+                }
+                at.push(crate::series::ProgramAt {
+                    program: index,
+                    segment: j as u32,
+                    segment_strain: segment_strain[i],
+                    direction_deg: Some(direction[i]),
+                    stress: None,
+                });
+            }
+            Some(at)
+        }
+        _ => None,
+    };
     let points = (0..n)
         .map(|i| Point {
-            theta_deg: theta,
+            theta_deg: program
+                .as_ref()
+                .and_then(|p| p[i].direction_deg)
+                .unwrap_or(theta),
             seq: seq_first + i as u64,
             strain: strain[i],
             eta12: eta12[i],
@@ -298,7 +352,7 @@ pub fn decode(data: &[u8], seq_first: u64) -> Result<Block> {
             eta32_err: err32.as_ref().map(|e| e[i]),
             fabric: [f64::NAN; 6],
             only_totals: true,
-            program: None,
+            program: program.as_ref().map(|p| p[i]),
         })
         .collect();
     Ok(Block {
@@ -390,6 +444,47 @@ mod tests {
             encode_measured(&m, 2..7, &raw),
             encode(&points[2..7], &part(2..7))
         );
+    }
+
+    #[test]
+    fn a_programs_block_reads_back_its_places_bit_for_bit() {
+        let mut m = Measured::with_capacity(3.0, 0);
+        m.program = Some(crate::experiment::convert::ProgramColumns {
+            program: 3,
+            ..Default::default()
+        });
+        for i in 0..6 {
+            let at = crate::series::ProgramAt {
+                program: 3,
+                segment: (i / 3) as u32,
+                segment_strain: 0.1 * (i % 3) as f64,
+                direction_deg: Some(90.0 * (i / 3) as f64 + 1.0 / 3.0),
+                stress: None,
+            };
+            let mut p = measured(at.direction_deg.unwrap(), 0.1 * i as f64, 1.0 + i as f64);
+            p.program = Some(at);
+            m.push_point(&p);
+        }
+        m.eta12_err = Some(0.125);
+        let raw = RawColumns {
+            lines: (1..7).collect(),
+            columns: vec![],
+        };
+        check_measured(&m, &raw).unwrap();
+        let data = encode_measured(&m, 1..6, &raw);
+        let back = decode(&data, 10).unwrap();
+        assert_eq!(back.points.len(), 5);
+        for (k, p) in back.points.iter().enumerate() {
+            let i = k + 1;
+            let at = p.program.unwrap();
+            assert_eq!((at.program, at.segment), (3, (i / 3) as u32));
+            assert_eq!(at.segment_strain.to_bits(), (0.1 * (i % 3) as f64).to_bits());
+            assert_eq!(p.theta_deg.to_bits(), at.direction_deg.unwrap().to_bits());
+            assert_eq!(p.eta12.to_bits(), m.eta12[i].to_bits());
+        }
+        for cut in 0..data.len() {
+            assert!(decode(&data[..cut], 0).is_err(), "cut at {cut}");
+        }
     }
 
     #[test]

@@ -518,19 +518,18 @@ impl Store {
             let Some(last) = page.last() else { break };
             after = last.seq as i64;
             for p in &page {
-                let k = match angles.iter().position(|m| m.theta_deg == p.theta_deg) {
+                // An angle's points, or a program's (keyed by its index).
+                let key = Measured::key_of(p);
+                let k = match angles.iter().position(|m| m.theta_deg == key) {
                     Some(k) => k,
                     None => {
-                        let mut m = Measured::with_capacity(p.theta_deg, 0);
+                        let mut m = Measured::with_capacity(key, 0);
                         (m.eta12_err, m.eta32_err) = (p.eta12_err, p.eta32_err);
                         angles.push(m);
                         angles.len() - 1
                     }
                 };
-                let m = &mut angles[k];
-                m.strain.push(p.strain);
-                m.eta12.push(p.eta12);
-                m.eta32.push(p.eta32);
+                angles[k].push_point(p);
             }
         }
         Ok(Prior {
@@ -830,9 +829,13 @@ fn refuse_repeated_angles(metas: &[serde_json::Value], angles: &[UploadAngle]) -
             .iter()
             .any(|m| m["theta_deg"].as_f64() == Some(a.theta_deg))
         {
+            // A program's points are keyed by its index.
+            let what = match a.points.program {
+                Some(_) => format!("program {}", a.theta_deg),
+                None => format!("theta_deg = {}", a.theta_deg),
+            };
             return Err(StoreError::Conflict(format!(
-                "theta_deg = {} already has data; delete the job to start over",
-                a.theta_deg
+                "{what} already has data; delete the job to start over"
             )));
         }
     }

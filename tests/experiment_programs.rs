@@ -1,0 +1,460 @@
+//! Experiments along flow programs (`protocol.programs`) against independent truth: files
+//! synthesised here from the GW model's program output — the forces η12, η32 of each point
+//! in its velocity frame, rotated onto the stage axes, with seeded noise of known size, and
+//! the stage positions integrated along the path — must give back the GW points within the
+//! noise, through the conversion and through the server (store, series, summary). And the
+//! checks that refuse what does not fit: positions that disagree with the program, a path
+//! beyond the stroke, a `flow` segment, a θ-style file, a force segment without positions.
+
+mod common;
+
+use serde_json::{Value, json};
+
+use common::Server;
+use shearlab::engine::{self, NullSink, Report};
+use shearlab::experiment::convert::Options;
+use shearlab::experiment::ingest;
+use shearlab::series::Point;
+
+const ETA0: f64 = 38.4;
+const AREA: f64 = 1.2e-3;
+const RATE: f64 = 0.4;
+const GAP: f64 = 1e-3;
+const PRESHEAR: f64 = 5.0;
+/// Points per segment of the GW output: a sample every 0.005 strain units.
+const PER_UNIT: usize = 200;
+
+/// shear 0° then 90°, then a quarter turn on to 180°; force control along 30°.
+fn programs() -> Value {
+    json!([
+        {"label": "a right angle, then a quarter turn", "segments": [
+            {"shear": {"direction_deg": 0, "strain": 0.5}},
+            {"shear": {"direction_deg": 90, "strain": 1.0}},
+            {"turn": {"from_deg": 90, "to_deg": 180, "strain": 1.0}}]},
+        {"label": "force at 30°", "segments": [
+            {"force": {"direction_deg": 30, "strain": 1.0}}]}
+    ])
+}
+
+fn experiment(programs: Value) -> Value {
+    json!({"kind": "experiment", "phi": 0.45,
+        "protocol": {"preshear": {"strain": PRESHEAR}, "programs": programs, "rate": RATE},
+        "instrument": {"plate_area_m2": AREA, "gap_m": GAP},
+        "sample": {"eta0_pa_s": ETA0}})
+}
+
+/// The GW truth: each program's points on a grid of 0.005 in every segment.
+fn gw_truth() -> Report {
+    // Every segment here is 0.5 or 1.0 long: 0.5 strain units of the grid each.
+    let spec = json!({"kind": "gw", "phi": 0.45,
+        "protocol": {"preshear": "steady", "programs": programs()},
+        "output": {"strains": (0..=PER_UNIT).map(|k| k as f64 / PER_UNIT as f64).collect::<Vec<_>>()}});
+    let job = shearlab::job::from_value(spec).unwrap();
+    engine::run(&job, &mut NullSink).unwrap()
+}
+
+/// A seeded normal generator (xorshift64* and Box–Muller), written here.
+struct Noise(u64);
+
+impl Noise {
+    fn uniform(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        let x = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D);
+        ((x >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+    fn normal(&mut self) -> f64 {
+        let (u, v) = (self.uniform(), self.uniform());
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    }
+}
+
+/// Newtons of a viscosity in units of η0.
+fn force(eta: f64) -> f64 {
+    eta * ETA0 * AREA * RATE
+}
+
+/// The samples of a file: one per program strain, a segment's end being the next one's 0⁺
+/// (the GW output gives both: the earlier one is dropped).
+fn samples(points: &[Point]) -> Vec<Point> {
+    let mut out: Vec<Point> = Vec::new();
+    for p in points {
+        if let Some(last) = out.last()
+            && (last.strain - p.strain).abs() < 1e-12
+        {
+            out.pop();
+        }
+        out.push(*p);
+    }
+    out
+}
+
+/// A CSV file of a program's run: 100 preshear rows over the last 2.5 strain units of the
+/// preshear (F along x at η12_SS), then the samples, forces on the stage axes (mN) with
+/// noise `sigma_n` (N) on each, and the stage positions (mm) integrated along ψ.
+/// `tilt_deg` turns the positions of segment `tilt_segment` away from the program.
+fn program_file(
+    points: &[Point],
+    eta12_ss: f64,
+    sigma_n: f64,
+    positions: bool,
+    tilt: Option<(u32, f64)>,
+    seed: u64,
+) -> String {
+    let mut noise = Noise(seed);
+    let mut out = String::from(if positions {
+        "time,Fx,Fz,x,z\ns,mN,mN,mm,mm\n"
+    } else {
+        "time,Fx,Fz\ns,mN,mN\n"
+    });
+    let pre_s = 2.5 / RATE;
+    for k in 0..100 {
+        let t = -pre_s + pre_s * k as f64 / 100.0;
+        let fx = force(eta12_ss) + sigma_n * noise.normal();
+        let fz = sigma_n * noise.normal();
+        let x = GAP * (PRESHEAR + RATE * t);
+        out.push_str(&format!("{t},{},{}", fx * 1e3, fz * 1e3));
+        if positions {
+            out.push_str(&format!(",{},0", x * 1e3));
+        }
+        out.push('\n');
+    }
+    let (mut x, mut z) = (GAP * PRESHEAR, 0.0);
+    let mut prev: Option<&Point> = None;
+    for p in points {
+        let at = p.program.unwrap();
+        let psi = at.direction_deg.unwrap();
+        // Trapezoids of u(ψ) = (cos ψ, −sin ψ) between samples (exact for the shear legs,
+        // to O(h³) on the turn and under force control).
+        if let Some(q) = prev {
+            let qpsi = q.program.unwrap().direction_deg.unwrap();
+            let mut dir = |a: f64| {
+                let a = a + tilt.filter(|t| t.0 == at.segment).map_or(0.0, |t| t.1);
+                let (s, c) = a.to_radians().sin_cos();
+                (c, -s)
+            };
+            let (u0, u1) = if q.program.unwrap().segment == at.segment {
+                (dir(qpsi), dir(psi))
+            } else {
+                // Across a corner the plate moved along the new direction.
+                (dir(psi), dir(psi))
+            };
+            let dl = GAP * (p.strain - q.strain);
+            x += 0.5 * dl * (u0.0 + u1.0);
+            z += 0.5 * dl * (u0.1 + u1.1);
+        }
+        prev = Some(p);
+        let (s, c) = psi.to_radians().sin_cos();
+        let (f12, f32) = (force(p.eta12), force(p.eta32));
+        // F∥ = Fx cos ψ − Fz sin ψ, F⊥ = Fx sin ψ + Fz cos ψ, inverted.
+        let fx = c * f12 + s * f32 + sigma_n * noise.normal();
+        let fz = -s * f12 + c * f32 + sigma_n * noise.normal();
+        let t = p.strain / RATE;
+        out.push_str(&format!("{t},{},{}", fx * 1e3, fz * 1e3));
+        if positions {
+            out.push_str(&format!(",{},{}", x * 1e3, z * 1e3));
+        }
+        out.push('\n');
+    }
+    out
+}
+
+fn convert(
+    spec: &Value,
+    file: &str,
+    opts: &Options,
+) -> Result<shearlab::experiment::convert::Converted, shearlab::experiment::Rejected> {
+    let job = shearlab::job::from_value(spec.clone()).expect("valid experiment");
+    let plan = job.plan().experiment().unwrap().clone();
+    ingest::ingest(&plan.conversion(), None, file.as_bytes(), opts)
+}
+
+fn stage_axes(program: usize) -> Options {
+    Options {
+        force_axes: Some(shearlab::experiment::columns::ForceAxes::Stage),
+        program: Some(program),
+        ..Options::default()
+    }
+}
+
+/// The measured points of a converted single-program file.
+fn measured(c: &shearlab::experiment::convert::Converted) -> Vec<Point> {
+    assert_eq!(c.angles.len(), 1);
+    c.angles[0].points.to_points(0)
+}
+
+/// Each measured point against the GW point at its (segment, segment strain): ψ within
+/// `psi_tol` degrees, η12 and η32 within 5 σ, and their RMS within 25 % of σ.
+fn assert_recovers(measured: &[Point], truth: &[Point], sigma: f64, psi_tol: f64) {
+    assert_eq!(measured.len(), truth.len());
+    let (mut ss12, mut ss32) = (0.0, 0.0);
+    for (m, t) in measured.iter().zip(truth) {
+        let (a, b) = (m.program.unwrap(), t.program.unwrap());
+        assert_eq!((a.program, a.segment), (b.program, b.segment), "{m:?}");
+        assert!((a.segment_strain - b.segment_strain).abs() < 1e-9, "{a:?} {b:?}");
+        let dpsi = a.direction_deg.unwrap() - b.direction_deg.unwrap();
+        assert!(dpsi.abs() < psi_tol, "ψ off by {dpsi}° at {a:?}");
+        assert_eq!(m.theta_deg, a.direction_deg.unwrap());
+        let (d12, d32) = (m.eta12 - t.eta12, m.eta32 - t.eta32);
+        assert!(d12.abs() < 5.0 * sigma && d32.abs() < 5.0 * sigma, "{m:?} vs {t:?}");
+        ss12 += d12 * d12;
+        ss32 += d32 * d32;
+    }
+    let n = measured.len() as f64;
+    for rms in [(ss12 / n).sqrt(), (ss32 / n).sqrt()] {
+        assert!((rms / sigma - 1.0).abs() < 0.25, "rms {rms} vs σ {sigma}");
+    }
+}
+
+#[test]
+fn a_program_upload_recovers_the_gw_truth_it_was_made_from_with_and_without_positions() {
+    let gw = gw_truth();
+    let spec = experiment(programs());
+    let ss = gw.eta12_ss;
+    // 0.3 % of η12_SS on each force component.
+    let sigma_n = 3e-3 * force(ss);
+    let sigma = sigma_n / force(1.0);
+    let path = samples(&gw.programs[0].points);
+    for positions in [false, true] {
+        let file = program_file(&path, ss, sigma_n, positions, None, 7);
+        let c = convert(&spec, &file, &stage_axes(0)).unwrap();
+        let m = measured(&c);
+        // The shear and turn directions are the program's, exactly.
+        assert_recovers(&m, &path, sigma, 1e-9);
+        let meta = &c.angles[0].meta;
+        assert!((meta.eta12_ss / ss - 1.0).abs() < 1e-3, "{meta:?}");
+        // The per-sample noise estimate is the injected one.
+        let err = m[0].eta12_err.unwrap();
+        assert!((err / sigma - 1.0).abs() < 0.15, "{err} vs {sigma}");
+        let program = meta.program.as_ref().unwrap();
+        assert_eq!(program.max_direction_difference_deg.is_some(), positions);
+        if positions {
+            // Chords of exact straight legs and trapezoid arcs: far within the tolerance.
+            assert!(program.max_direction_difference_deg.unwrap() < 0.01, "{program:?}");
+        }
+    }
+    // Force control: ψ comes from the positions, within the chord's error on the GW ψ.
+    let forced = samples(&gw.programs[1].points);
+    let file = program_file(&forced, ss, sigma_n, true, None, 11);
+    let m = measured(&convert(&spec, &file, &stage_axes(1)).unwrap());
+    assert_recovers(&m, &forced, sigma, 1e-3);
+    // Without positions a force segment cannot be read.
+    let file = program_file(&forced, ss, sigma_n, false, None, 11);
+    let e = convert(&spec, &file, &stage_axes(1)).unwrap_err();
+    let first = &e.errors[0];
+    assert_eq!(first.field.as_deref(), Some("x"));
+    assert!(
+        first.message.contains("force control") && first.message.contains("x and z"),
+        "{first}"
+    );
+}
+
+#[test]
+fn positions_that_disagree_with_the_program_name_the_sample_and_the_angle() {
+    let gw = gw_truth();
+    let spec = experiment(programs());
+    let path = samples(&gw.programs[0].points);
+    // The second segment's motion 8° off the program's 90°.
+    let file = program_file(&path, gw.eta12_ss, 0.0, true, Some((1, 8.0)), 3);
+    let e = convert(&spec, &file, &stage_axes(0)).unwrap_err();
+    let first = &e.errors[0];
+    let msg = first.to_string();
+    assert!(first.line.is_some(), "{msg}");
+    assert!(
+        msg.contains("program 0, segment 1 (shear)") && msg.contains("8.000° apart"),
+        "{msg}"
+    );
+    // 4° is within the tolerance (5°).
+    let file = program_file(&path, gw.eta12_ss, 0.0, true, Some((1, 4.0)), 3);
+    let c = convert(&spec, &file, &stage_axes(0)).unwrap();
+    let worst = c.angles[0].meta.program.as_ref().unwrap();
+    assert!((worst.max_direction_difference_deg.unwrap() - 4.0).abs() < 1e-6);
+}
+
+#[test]
+fn a_theta_style_file_for_a_program_job_is_refused_with_the_reason() {
+    let spec = experiment(programs());
+    let mut file = String::from("time,F_parallel,F_perp\ns,mN,mN\n");
+    for k in 0..20 {
+        file.push_str(&format!("{},1,0\n", k as f64 * 0.1 - 1.0));
+    }
+    let opts = Options {
+        theta_deg: vec![90.0],
+        program: Some(0),
+        ..Options::default()
+    };
+    let e = convert(&spec, &file, &opts).unwrap_err();
+    let fields: Vec<_> = e.errors.iter().map(|e| e.field.clone().unwrap()).collect();
+    assert!(fields.contains(&"theta_deg".to_string()), "{fields:?}");
+    assert!(fields.contains(&"F_parallel".to_string()), "{fields:?}");
+    assert!(e.errors[0].message.contains("θ-style"), "{}", e.errors[0]);
+    // Which program, for a job of two, must be said.
+    let e = convert(&spec, &file.replace("F_parallel,F_perp", "Fx,Fz"), &{
+        let mut o = stage_axes(0);
+        o.program = None;
+        o
+    })
+    .unwrap_err();
+    assert_eq!(e.errors[0].field.as_deref(), Some("program"));
+}
+
+/// The job's validation errors as (path, message).
+fn invalid(spec: Value) -> Vec<(String, String)> {
+    match shearlab::job::from_value(spec) {
+        Ok(_) => Vec::new(),
+        Err(shearlab::job::JobError::Invalid(list)) => {
+            list.into_iter().map(|e| (e.path, e.message)).collect()
+        }
+        Err(e) => panic!("{e}"),
+    }
+}
+
+#[test]
+fn the_stroke_check_follows_the_path_and_flow_segments_are_refused() {
+    assert!(invalid(experiment(programs())).is_empty());
+    // 5 mm of preshear along x, then 21 along 90° (z) fits 25 mm; 26 does not, and the
+    // error names the segment and the excursion against the stroke.
+    let long = |s: f64| {
+        json!([{"segments": [{"shear": {"direction_deg": 0, "strain": 1}},
+                             {"shear": {"direction_deg": 90, "strain": s}}]}])
+    };
+    assert!(invalid(experiment(long(24.0))).is_empty());
+    let e = invalid(experiment(long(26.0)));
+    assert_eq!(e.len(), 1, "{e:?}");
+    assert_eq!(e[0].0, "protocol.programs[0].segments[1].shear");
+    assert!(
+        e[0].1.contains("stage z reaches 26.000 mm") && e[0].1.contains("1.000 mm beyond"),
+        "{e:?}"
+    );
+    // Reversal: 10 forward and 10 back stays within 15 mm of travel along x.
+    let back = json!([{"segments": [{"shear": {"direction_deg": 0, "strain": 10}},
+                                    {"shear": {"direction_deg": 180, "strain": 10}}]}]);
+    assert!(invalid(experiment(back)).is_empty());
+    // A force segment's reach is the half-disc ahead of its force: 13 along 0° may drift
+    // 13 mm to each side on z (26 > 25).
+    let f = json!([{"segments": [{"force": {"direction_deg": 0, "strain": 13}}]}]);
+    let e = invalid(experiment(f));
+    assert!(
+        e.iter()
+            .any(|(p, m)| p == "protocol.programs[0].segments[0].force" && m.contains("half-disc")),
+        "{e:?}"
+    );
+    // A flow segment needs other boundary conditions.
+    let flow = json!([{"segments": [{"flow": {"velocity_gradient":
+        [[1, 0, 0], [0, -1, 0], [0, 0, 0]], "strain": 1}}]}]);
+    let e = invalid(experiment(flow));
+    assert!(
+        e.iter().any(|(p, m)| p == "protocol.programs[0].segments[0].flow"
+            && m.contains("boundary conditions")),
+        "{e:?}"
+    );
+}
+
+async fn upload(s: &Server, id: &str, query: &str, body: String) -> (u16, Value) {
+    let r = s
+        .http
+        .post(s.url(&format!("/api/v1/jobs/{id}/data{query}")))
+        .header("content-type", "text/plain")
+        .body(body)
+        .send()
+        .await
+        .unwrap();
+    let status = r.status().as_u16();
+    (status, r.json().await.unwrap_or(Value::Null))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_program_experiment_stores_serves_and_analyses_its_points() {
+    let gw = gw_truth();
+    let s = Server::start(1).await;
+    let job = s.submit(&experiment(programs())).await;
+    assert_eq!(job["status"], "awaiting_data", "{job}");
+    let id = job["id"].as_str().unwrap().to_string();
+    let ss = gw.eta12_ss;
+    let sigma_n = 3e-3 * force(ss);
+    let sigma = sigma_n / force(1.0);
+    let path = samples(&gw.programs[0].points);
+    let forced = samples(&gw.programs[1].points);
+    let (st, up) = upload(
+        &s,
+        &id,
+        "?program=0&force_axes=stage",
+        program_file(&path, ss, sigma_n, false, None, 5),
+    )
+    .await;
+    assert_eq!(st, 201, "{up}");
+    assert_eq!(up["job"]["status"], "awaiting_data");
+    // The same program again: refused, naming it.
+    let (st, again) = upload(
+        &s,
+        &id,
+        "?program=0&force_axes=stage",
+        program_file(&path, ss, sigma_n, false, None, 5),
+    )
+    .await;
+    assert_eq!(st, 409, "{again}");
+    assert!(again.to_string().contains("program 0 already has data"), "{again}");
+    let (st, up) = upload(
+        &s,
+        &id,
+        "?program=1&force_axes=stage",
+        program_file(&forced, ss, sigma_n, true, None, 6),
+    )
+    .await;
+    assert_eq!(st, 201, "{up}");
+    assert_eq!(up["job"]["status"], "succeeded", "{up}");
+    // The series: the program columns, every point at its place, the GW truth within noise.
+    let series: Value = s
+        .http
+        .get(s.url(&format!("/api/v1/jobs/{id}/series?format=json")))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let names: Vec<&str> = series["columns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    let col = |n: &str| names.iter().position(|c| *c == n).unwrap();
+    let rows = series["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), path.len() + forced.len());
+    let (mut worst, mut n) = (0.0f64, 0);
+    for row in rows {
+        let v = |n: &str| row[col(n)].as_f64().unwrap();
+        let truth = if v("program") == 0.0 { &path } else { &forced };
+        let t = truth
+            .iter()
+            .find(|t| {
+                let a = t.program.unwrap();
+                f64::from(a.segment) == v("segment")
+                    && (a.segment_strain - v("segment_strain")).abs() < 1e-9
+            })
+            .expect("a GW point at the measured point's place");
+        worst = worst.max((v("eta12") - t.eta12).abs() / sigma);
+        assert!((v("direction_deg") - t.program.unwrap().direction_deg.unwrap()).abs() < 1e-3);
+        n += 1;
+    }
+    assert_eq!(n, rows.len());
+    assert!(worst < 5.0, "{worst} σ");
+    // The summary: each program's segments with errors, the direction change's dip at 90°.
+    let job: Value = s
+        .http
+        .get(s.url(&format!("/api/v1/jobs/{id}/summary")))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let summary = &job["summary"]["programs"];
+    assert_eq!(summary.as_array().map(Vec::len), Some(2), "{job}");
+    let right_angle = &summary[0]["segments"][1];
+    assert!(right_angle["errors"]["eta12_0_ratio"].as_f64().unwrap() > 0.0, "{right_angle}");
+    let force = &summary[1]["segments"][0]["force"];
+    assert!(force["sideways_drift_err"].as_f64().is_some(), "{force}");
+}
