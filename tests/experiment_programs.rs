@@ -129,7 +129,7 @@ fn program_file(
         // to O(h³) on the turn and under force control).
         if let Some(q) = prev {
             let qpsi = q.program.unwrap().direction_deg.unwrap();
-            let mut dir = |a: f64| {
+            let dir = |a: f64| {
                 let a = a + tilt.filter(|t| t.0 == at.segment).map_or(0.0, |t| t.1);
                 let (s, c) = a.to_radians().sin_cos();
                 (c, -s)
@@ -158,6 +158,19 @@ fn program_file(
         out.push('\n');
     }
     out
+}
+
+/// How far a chord's direction may be from ψ: the largest change of ψ between neighbouring
+/// samples (a chord lies between the directions of the steps it spans).
+fn chord_bound(points: &[Point]) -> f64 {
+    let psi: Vec<f64> = points
+        .iter()
+        .map(|p| p.program.unwrap().direction_deg.unwrap())
+        .collect();
+    psi.windows(2)
+        .map(|w| (w[1] - w[0]).abs())
+        .fold(0.0, f64::max)
+        + 1e-9
 }
 
 fn convert(
@@ -211,7 +224,7 @@ fn assert_recovers(measured: &[Point], truth: &[Point], sigma: f64, psi_tol: f64
 fn a_program_upload_recovers_the_gw_truth_it_was_made_from_with_and_without_positions() {
     let gw = gw_truth();
     let spec = experiment(programs());
-    let ss = gw.eta12_ss;
+    let ss = gw.eta12_ss.unwrap();
     // 0.3 % of η12_SS on each force component.
     let sigma_n = 3e-3 * force(ss);
     let sigma = sigma_n / force(1.0);
@@ -230,15 +243,19 @@ fn a_program_upload_recovers_the_gw_truth_it_was_made_from_with_and_without_posi
         let program = meta.program.as_ref().unwrap();
         assert_eq!(program.max_direction_difference_deg.is_some(), positions);
         if positions {
-            // Chords of exact straight legs and trapezoid arcs: far within the tolerance.
-            assert!(program.max_direction_difference_deg.unwrap() < 0.01, "{program:?}");
+            // Central chords of the straight legs and of the trapezoid arcs are along ψ; a
+            // segment's first sample has only the forward chord, half a step's turning
+            // (0.45° per 0.005 on the quarter turn) away.
+            let worst = program.max_direction_difference_deg.unwrap();
+            assert!(worst < 0.5 * 0.45 + 1e-6, "{program:?}");
+            assert!(worst > 0.2, "the first sample of the turn: {program:?}");
         }
     }
     // Force control: ψ comes from the positions, within the chord's error on the GW ψ.
     let forced = samples(&gw.programs[1].points);
     let file = program_file(&forced, ss, sigma_n, true, None, 11);
     let m = measured(&convert(&spec, &file, &stage_axes(1)).unwrap());
-    assert_recovers(&m, &forced, sigma, 1e-3);
+    assert_recovers(&m, &forced, sigma, chord_bound(&forced));
     // Without positions a force segment cannot be read.
     let file = program_file(&forced, ss, sigma_n, false, None, 11);
     let e = convert(&spec, &file, &stage_axes(1)).unwrap_err();
@@ -256,7 +273,7 @@ fn positions_that_disagree_with_the_program_name_the_sample_and_the_angle() {
     let spec = experiment(programs());
     let path = samples(&gw.programs[0].points);
     // The second segment's motion 8° off the program's 90°.
-    let file = program_file(&path, gw.eta12_ss, 0.0, true, Some((1, 8.0)), 3);
+    let file = program_file(&path, gw.eta12_ss.unwrap(), 0.0, true, Some((1, 8.0)), 3);
     let e = convert(&spec, &file, &stage_axes(0)).unwrap_err();
     let first = &e.errors[0];
     let msg = first.to_string();
@@ -266,7 +283,7 @@ fn positions_that_disagree_with_the_program_name_the_sample_and_the_angle() {
         "{msg}"
     );
     // 4° is within the tolerance (5°).
-    let file = program_file(&path, gw.eta12_ss, 0.0, true, Some((1, 4.0)), 3);
+    let file = program_file(&path, gw.eta12_ss.unwrap(), 0.0, true, Some((1, 4.0)), 3);
     let c = convert(&spec, &file, &stage_axes(0)).unwrap();
     let worst = c.angles[0].meta.program.as_ref().unwrap();
     assert!((worst.max_direction_difference_deg.unwrap() - 4.0).abs() < 1e-6);
@@ -371,7 +388,7 @@ async fn a_program_experiment_stores_serves_and_analyses_its_points() {
     let job = s.submit(&experiment(programs())).await;
     assert_eq!(job["status"], "awaiting_data", "{job}");
     let id = job["id"].as_str().unwrap().to_string();
-    let ss = gw.eta12_ss;
+    let ss = gw.eta12_ss.unwrap();
     let sigma_n = 3e-3 * force(ss);
     let sigma = sigma_n / force(1.0);
     let path = samples(&gw.programs[0].points);
@@ -436,7 +453,9 @@ async fn a_program_experiment_stores_serves_and_analyses_its_points() {
             })
             .expect("a GW point at the measured point's place");
         worst = worst.max((v("eta12") - t.eta12).abs() / sigma);
-        assert!((v("direction_deg") - t.program.unwrap().direction_deg.unwrap()).abs() < 1e-3);
+        let bound = if v("program") == 0.0 { 1e-9 } else { chord_bound(&forced) };
+        let dpsi = v("direction_deg") - t.program.unwrap().direction_deg.unwrap();
+        assert!(dpsi.abs() < bound, "ψ off by {dpsi}°");
         n += 1;
     }
     assert_eq!(n, rows.len());
@@ -457,4 +476,77 @@ async fn a_program_experiment_stores_serves_and_analyses_its_points() {
     assert!(right_angle["errors"]["eta12_0_ratio"].as_f64().unwrap() > 0.0, "{right_angle}");
     let force = &summary[1]["segments"][0]["force"];
     assert!(force["sideways_drift_err"].as_f64().is_some(), "{force}");
+}
+
+#[test]
+fn a_measured_programs_features_recover_the_gw_ones_within_their_errors() {
+    use shearlab::analysis::program::{Noise, features, measured_features};
+    use shearlab::job::OutputSpec;
+    use shearlab::job::program::{Program, ProgramPlan};
+    let gw = gw_truth();
+    let ss = gw.eta12_ss.unwrap();
+    let sigma_n = 3e-3 * force(ss);
+    let spec = experiment(programs());
+    let list: Vec<Program> = serde_json::from_value(programs()).unwrap();
+    let first_usable = 0.01;
+    for (k, positions) in [(0usize, false), (1, true)] {
+        let truth = samples(&gw.programs[k].points);
+        let file = program_file(&truth, ss, sigma_n, positions, None, 21 + k as u64);
+        let c = convert(&spec, &file, &stage_axes(k)).unwrap();
+        let meta = &c.angles[0].meta;
+        let plan = ProgramPlan::resolve(&list[k], &OutputSpec::default());
+        let noise = Noise {
+            eta12: meta.noise_eta12.unwrap(),
+            eta32: meta.noise_eta32.unwrap(),
+            eta12_ss_err: meta.eta12_ss_err_pa_s.unwrap() / ETA0,
+            first_usable_strain: first_usable,
+        };
+        let got = measured_features(&plan, &measured(&c), Some(meta.eta12_ss), &noise);
+        // The truth: the GW series' own features (every 0.005), η at 0⁺ read where the
+        // measurement reads it (the first usable strain), before the segment its last point.
+        let want = features(&plan, &gw.programs[k].points, Some(ss));
+        let within = |what: &str, g: Option<f64>, w: f64, e: Option<f64>| {
+            let (g, e) = (g.unwrap(), e.unwrap());
+            assert!(e > 0.0 && (g - w).abs() < 4.0 * e, "{what}: {g} ± {e} vs {w}");
+        };
+        for (j, (g, w)) in got.segments.iter().zip(&want.segments).enumerate() {
+            let e = g.errors.unwrap();
+            let before = w.eta12_before.unwrap();
+            let at = |s: f64| {
+                gw.programs[k]
+                    .points
+                    .iter()
+                    .find(|p| {
+                        let a = p.program.unwrap();
+                        a.segment as usize == j && (a.segment_strain - s).abs() < 1e-9
+                    })
+                    .copied()
+                    .unwrap()
+            };
+            let p0 = at(first_usable);
+            within("eta12_0", g.eta12_0_ratio, p0.eta12 / before, e.eta12_0_ratio);
+            within("eta32_0", g.eta32_0_ratio, p0.eta32 / before, e.eta32_0_ratio);
+            within("before", g.eta12_before, before, e.eta12_before);
+            if k == 0 && j == 1 {
+                // The right angle's dip: an interior minimum, its depth and strain.
+                assert_eq!(e.min_at_boundary, Some(false), "{g:?}");
+                within("min", g.eta12_min_ratio, w.eta12_min_ratio.unwrap(), e.eta12_min_ratio);
+                within("gamma_min", g.gamma_min, w.gamma_min.unwrap(), e.gamma_min);
+            }
+            if let (Some(gf), Some(wf)) = (g.force, w.force) {
+                within(
+                    "deviation_0",
+                    Some(gf.deviation_0_deg),
+                    wf.deviation_0_deg,
+                    gf.deviation_0_deg_err.map(|x| x.max(chord_bound(&truth))),
+                );
+                within(
+                    "drift",
+                    Some(gf.sideways_drift),
+                    wf.sideways_drift,
+                    gf.sideways_drift_err.map(|x| x.max(1e-6)),
+                );
+            }
+        }
+    }
 }
