@@ -550,3 +550,30 @@ fn a_measured_programs_features_recover_the_gw_ones_within_their_errors() {
         }
     }
 }
+
+#[test]
+fn a_fit_to_a_program_experiment_is_refused_with_the_reason() {
+    use shearlab::fit::target::{Target, TargetAngle, complete};
+    let gw = gw_truth();
+    let ss = gw.eta12_ss.unwrap();
+    let spec = experiment(programs());
+    let path = samples(&gw.programs[0].points);
+    let file = program_file(&path, ss, 1e-6, false, None, 1);
+    let points = measured(&convert(&spec, &file, &stage_axes(0)).unwrap());
+    let target = Target {
+        source: "experiment",
+        name: "job p".into(),
+        phi: 0.45,
+        angles: vec![TargetAngle {
+            theta_deg: 0.0,
+            eta12_ss: Some(ss),
+            points: &points,
+        }],
+        first_usable_strain: 0.01,
+    };
+    let mut value = json!({"kind": "fit", "fit": {"target": "p"}});
+    let e = complete(&mut value, &target).unwrap_err();
+    assert_eq!(e[0].path, "fit.target");
+    assert!(e[0].message.contains("flow programs"), "{}", e[0].message);
+    assert!(value["fit"]["data"].is_null(), "nothing written: {value}");
+}

@@ -44,6 +44,23 @@ fn number(v: &Value) -> Option<f64> {
 /// `protocol` and `fit.fit_to.strain_min`. Every problem names its field.
 pub fn complete(value: &mut Value, target: &Target) -> Result<(), Vec<FieldError>> {
     let mut errors = Vec::new();
+    if target
+        .angles
+        .iter()
+        .any(|a| a.points.iter().any(|p| p.program.is_some()))
+    {
+        // Its points are keyed by (program, segment), not by θ: fitting them needs the
+        // model run along the same programs (docs/programs.md, "Not built yet").
+        return Err(vec![err(
+            "fit.target",
+            format!(
+                "{} ran flow programs (protocol.programs): a fit to a program experiment, \
+                 the GW model run along the same programs, is not built in this version; \
+                 fit a θ experiment or DEM job",
+                target.name
+            ),
+        )]);
+    }
     let fit = &value["fit"];
     if !fit["data"].is_null() {
         errors.push(err(
