@@ -205,12 +205,18 @@ fn assert_recovers(measured: &[Point], truth: &[Point], sigma: f64, psi_tol: f64
     for (m, t) in measured.iter().zip(truth) {
         let (a, b) = (m.program.unwrap(), t.program.unwrap());
         assert_eq!((a.program, a.segment), (b.program, b.segment), "{m:?}");
-        assert!((a.segment_strain - b.segment_strain).abs() < 1e-9, "{a:?} {b:?}");
+        assert!(
+            (a.segment_strain - b.segment_strain).abs() < 1e-9,
+            "{a:?} {b:?}"
+        );
         let dpsi = a.direction_deg.unwrap() - b.direction_deg.unwrap();
         assert!(dpsi.abs() < psi_tol, "ψ off by {dpsi}° at {a:?}");
         assert_eq!(m.theta_deg, a.direction_deg.unwrap());
         let (d12, d32) = (m.eta12 - t.eta12, m.eta32 - t.eta32);
-        assert!(d12.abs() < 5.0 * sigma && d32.abs() < 5.0 * sigma, "{m:?} vs {t:?}");
+        assert!(
+            d12.abs() < 5.0 * sigma && d32.abs() < 5.0 * sigma,
+            "{m:?} vs {t:?}"
+        );
         ss12 += d12 * d12;
         ss32 += d32 * d32;
     }
@@ -362,8 +368,9 @@ fn the_stroke_check_follows_the_path_and_flow_segments_are_refused() {
         [[1, 0, 0], [0, -1, 0], [0, 0, 0]], "strain": 1}}]}]);
     let e = invalid(experiment(flow));
     assert!(
-        e.iter().any(|(p, m)| p == "protocol.programs[0].segments[0].flow"
-            && m.contains("boundary conditions")),
+        e.iter()
+            .any(|(p, m)| p == "protocol.programs[0].segments[0].flow"
+                && m.contains("boundary conditions")),
         "{e:?}"
     );
 }
@@ -411,7 +418,10 @@ async fn a_program_experiment_stores_serves_and_analyses_its_points() {
     )
     .await;
     assert_eq!(st, 409, "{again}");
-    assert!(again.to_string().contains("program 0 already has data"), "{again}");
+    assert!(
+        again.to_string().contains("program 0 already has data"),
+        "{again}"
+    );
     let (st, up) = upload(
         &s,
         &id,
@@ -453,7 +463,11 @@ async fn a_program_experiment_stores_serves_and_analyses_its_points() {
             })
             .expect("a GW point at the measured point's place");
         worst = worst.max((v("eta12") - t.eta12).abs() / sigma);
-        let bound = if v("program") == 0.0 { 1e-9 } else { chord_bound(&forced) };
+        let bound = if v("program") == 0.0 {
+            1e-9
+        } else {
+            chord_bound(&forced)
+        };
         let dpsi = v("direction_deg") - t.program.unwrap().direction_deg.unwrap();
         assert!(dpsi.abs() < bound, "ψ off by {dpsi}°");
         n += 1;
@@ -473,9 +487,57 @@ async fn a_program_experiment_stores_serves_and_analyses_its_points() {
     let summary = &job["summary"]["programs"];
     assert_eq!(summary.as_array().map(Vec::len), Some(2), "{job}");
     let right_angle = &summary[0]["segments"][1];
-    assert!(right_angle["errors"]["eta12_0_ratio"].as_f64().unwrap() > 0.0, "{right_angle}");
+    assert!(
+        right_angle["errors"]["eta12_0_ratio"].as_f64().unwrap() > 0.0,
+        "{right_angle}"
+    );
     let force = &summary[1]["segments"][0]["force"];
     assert!(force["sideways_drift_err"].as_f64().is_some(), "{force}");
+    // Export and import keep every point's place in its program.
+    let tmp = tempfile::tempdir().unwrap();
+    let folder = tmp.path().join("export");
+    let db2 = format!("sqlite://{}/other.db", tmp.path().display());
+    let folder_s = folder.to_str().unwrap();
+    for args in [
+        vec![
+            "export",
+            "--db",
+            &s.db(),
+            "--lab",
+            "local",
+            "--to",
+            folder_s,
+        ],
+        vec!["import", "--db", &db2, folder_s],
+    ] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_shearlab"))
+            .args(&args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let one = shearlab::store::Store::open_existing(&s.db())
+        .await
+        .unwrap();
+    let two = shearlab::store::Store::open_existing(&db2).await.unwrap();
+    let (x, y) = (
+        one.job_rows(&id).await.unwrap(),
+        two.job_rows(&id).await.unwrap(),
+    );
+    assert_eq!(x.points.len(), rows.len());
+    assert!(
+        x.points.iter().all(|r| !matches!(
+            r.get("segment_strain"),
+            None | Some(shearlab::store::archive::Value::Null)
+        )),
+        "exported rows carry their places"
+    );
+    assert_eq!(x, y);
+    s.stop().await;
 }
 
 #[test]
@@ -507,7 +569,10 @@ fn a_measured_programs_features_recover_the_gw_ones_within_their_errors() {
         let want = features(&plan, &gw.programs[k].points, Some(ss));
         let within = |what: &str, g: Option<f64>, w: f64, e: Option<f64>| {
             let (g, e) = (g.unwrap(), e.unwrap());
-            assert!(e > 0.0 && (g - w).abs() < 4.0 * e, "{what}: {g} ± {e} vs {w}");
+            assert!(
+                e > 0.0 && (g - w).abs() < 4.0 * e,
+                "{what}: {g} ± {e} vs {w}"
+            );
         };
         for (j, (g, w)) in got.segments.iter().zip(&want.segments).enumerate() {
             let e = g.errors.unwrap();
@@ -524,13 +589,28 @@ fn a_measured_programs_features_recover_the_gw_ones_within_their_errors() {
                     .unwrap()
             };
             let p0 = at(first_usable);
-            within("eta12_0", g.eta12_0_ratio, p0.eta12 / before, e.eta12_0_ratio);
-            within("eta32_0", g.eta32_0_ratio, p0.eta32 / before, e.eta32_0_ratio);
+            within(
+                "eta12_0",
+                g.eta12_0_ratio,
+                p0.eta12 / before,
+                e.eta12_0_ratio,
+            );
+            within(
+                "eta32_0",
+                g.eta32_0_ratio,
+                p0.eta32 / before,
+                e.eta32_0_ratio,
+            );
             within("before", g.eta12_before, before, e.eta12_before);
             if k == 0 && j == 1 {
                 // The right angle's dip: an interior minimum, its depth and strain.
                 assert_eq!(e.min_at_boundary, Some(false), "{g:?}");
-                within("min", g.eta12_min_ratio, w.eta12_min_ratio.unwrap(), e.eta12_min_ratio);
+                within(
+                    "min",
+                    g.eta12_min_ratio,
+                    w.eta12_min_ratio.unwrap(),
+                    e.eta12_min_ratio,
+                );
                 within("gamma_min", g.gamma_min, w.gamma_min.unwrap(), e.gamma_min);
             }
             if let (Some(gf), Some(wf)) = (g.force, w.force) {

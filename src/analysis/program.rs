@@ -253,7 +253,11 @@ fn force_errors(force: &mut ForceFeatures, direction_deg: f64, points: &[&Point]
     let n = dev.len();
     let weights = (0..n).map(|i| {
         let left = if i > 0 { dev[i].0 - dev[i - 1].0 } else { 0.0 };
-        let right = if i + 1 < n { dev[i + 1].0 - dev[i].0 } else { 0.0 };
+        let right = if i + 1 < n {
+            dev[i + 1].0 - dev[i].0
+        } else {
+            0.0
+        };
         0.5 * (left + right)
     });
     let w2: f64 = weights.map(|w| w * w).sum();

@@ -693,8 +693,6 @@ fn analyse_programs(
     eta0: f64,
     first_usable: f64,
 ) -> Analysis {
-    use crate::analysis::program::{Noise, measured_features};
-    use crate::job::program::ProgramPlan;
     let start = std::time::Instant::now();
     let mut features = Vec::new();
     let mut points_count = 0;
@@ -705,20 +703,14 @@ fn analyse_programs(
         let Some(program) = meta.program.as_ref().and_then(|m| programs.get(m.program)) else {
             continue;
         };
-        let plan = ProgramPlan::resolve(program, &crate::job::OutputSpec::default());
         let points = a.points.to_points(0);
         points_count += points.len();
-        let noise = Noise {
-            eta12: meta.noise_eta12.unwrap_or(0.0),
-            eta32: meta.noise_eta32.unwrap_or(0.0),
-            eta12_ss_err: meta.eta12_ss_err_pa_s.map_or(0.0, |e| e / eta0),
-            first_usable_strain: first_usable,
-        };
-        features.push(measured_features(
-            &plan,
+        features.push(crate::experiment::program::features(
+            program,
             &points,
-            Some(meta.eta12_ss),
-            &noise,
+            &meta,
+            eta0,
+            first_usable,
         ));
     }
     features.sort_by_key(|f| f.program);
@@ -1067,7 +1059,7 @@ pub struct TrajectoryView {
         (status = 400, body = Problem, content_type = "application/problem+json"),
         (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "More samples (angles × samples per angle) than one response may hold (--max-response-points); `errors[0].field` is dt_s", body = Problem, content_type = "application/problem+json"),
-        (status = 409, description = "Not an experiment", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Not an experiment, or an experiment of flow programs (not built)", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn get_trajectory(
     State(state): State<AppState>,
@@ -1094,6 +1086,14 @@ pub async fn get_trajectory(
         }
     };
     let plan = experiment(&state, &id).await?;
+    if !plan.programs.is_empty() {
+        // Said, not an empty list: the stage programme of a path is not built yet.
+        return Err(ApiError::Conflict(
+            "the job runs flow programs: the stage programme is served for θ experiments \
+             only in this version (docs/programs.md, \"Not built yet\")"
+                .into(),
+        ));
+    }
     let (instrument, rate) = (plan.instrument, plan.rate_per_s);
     let end_s = plan.duration_s();
     let dt = number(&q, "dt_s")?.unwrap_or(0.01 / rate);

@@ -84,6 +84,28 @@ pub fn preview(
 }
 
 /// `shearlab convert`: exit 0 done, 1 I/O error, 2 invalid job or rejected file.
+/// The features of a program file's points (one program), with their errors.
+fn program_summary(
+    plan: &shearlab::job::ExperimentPlan,
+    angles: &[shearlab::experiment::convert::AngleData],
+    numbered: &[Vec<shearlab::series::Point>],
+) -> Vec<shearlab::analysis::program::ProgramFeatures> {
+    angles
+        .iter()
+        .zip(numbered)
+        .filter_map(|(a, points)| {
+            let program = plan.programs.get(a.meta.program.as_ref()?.program)?;
+            Some(shearlab::experiment::program::features(
+                program,
+                points,
+                &a.meta,
+                plan.eta0_pa_s(),
+                plan.instrument.first_usable_strain,
+            ))
+        })
+        .collect()
+}
+
 pub fn convert(
     file: &Path,
     job_path: &Path,
@@ -131,6 +153,17 @@ pub fn convert(
     let out = io::stdout();
     let mut w = BufWriter::new(out.lock());
     let result = match format {
+        // A program job's file: the program columns, as the series route writes them.
+        Format::Csv if !plan.programs.is_empty() => (|| {
+            writeln!(w, "{}", output::program_csv_header())?;
+            let (mut line, mut numbers) = (String::new(), output::ShortestF64::new());
+            for p in numbered.iter().flatten() {
+                line.clear();
+                output::program_csv_row(&mut numbers, p, &mut line);
+                writeln!(w, "{line}")?;
+            }
+            w.flush()
+        })(),
         Format::Csv => (|| {
             writeln!(w, "{}", output::csv_header())?;
             let mut line = String::new();
@@ -141,6 +174,15 @@ pub fn convert(
             }
             w.flush()
         })(),
+        Format::Json if !plan.programs.is_empty() => {
+            let summary = program_summary(&plan, &angles, &numbered);
+            let doc = serde_json::json!({"provenance": converted.provenance,
+                "summary": {"programs": summary}});
+            serde_json::to_writer_pretty(&mut w, &doc)
+                .map_err(io::Error::other)
+                .and_then(|()| writeln!(w))
+                .and_then(|()| w.flush())
+        }
         Format::Json => {
             let inputs: Vec<_> = angles.iter().map(|a| (&a.points, &a.meta)).collect();
             let (summary, accuracy) = summary::summarize(

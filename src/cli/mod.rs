@@ -182,6 +182,10 @@ enum Command {
         /// Axes of Fx/Fz columns: flow or stage.
         #[arg(long, value_parser = ["flow", "stage"])]
         force_axes: Option<String>,
+        /// A program job's file: the index of its program in protocol.programs (default:
+        /// the job's only program).
+        #[arg(long)]
+        program: Option<usize>,
         /// The file's encoding, when its bytes do not tell (else UTF-8 or UTF-16 by their
         /// byte-order mark, Windows-1252 for 8-bit text).
         #[arg(long, value_parser = ["utf-8", "utf-16le", "utf-16be", "windows-1252", "latin-1"])]
@@ -583,11 +587,12 @@ pub fn main() -> ExitCode {
             decimal,
             columns,
             force_axes,
+            program,
             encoding,
             preview,
             format,
         } => {
-            let opts = match conversion_options(
+            let mut opts = match conversion_options(
                 theta_deg,
                 rotation_at_s,
                 eta12_ss_pa_s,
@@ -602,6 +607,7 @@ pub fn main() -> ExitCode {
                     return ExitCode::from(EXIT_INVALID);
                 }
             };
+            opts.program = program;
             if preview {
                 return convert::preview(&file, &job, &opts);
             }

@@ -202,7 +202,8 @@ impl Measured {
             });
             cols.segment.push(at.segment);
             cols.segment_strain.push(at.segment_strain);
-            cols.direction_deg.push(at.direction_deg.unwrap_or(f64::NAN));
+            cols.direction_deg
+                .push(at.direction_deg.unwrap_or(f64::NAN));
         }
     }
 
@@ -1344,14 +1345,21 @@ pub fn convert_table(
     // A program job's file is one program's run: its rows keyed by the program's index.
     let program = match setup.programs.is_empty() {
         true => None,
-        false => Some(super::program::which(table, &ch, setup, opts, &mut choices)?),
+        false => Some(super::program::which(
+            table,
+            &ch,
+            setup,
+            opts,
+            &mut choices,
+        )?),
     };
     let (thetas, name_of): (Vec<f64>, &dyn Fn(f64) -> String) = match program {
-        None => (
-            row_angles(table, &ch, setup, opts, &mut choices)?,
-            &|t| format!("theta_deg = {t}"),
-        ),
-        Some(k) => (vec![k as f64; table.rows.len()], &|t| format!("program {t}")),
+        None => (row_angles(table, &ch, setup, opts, &mut choices)?, &|t| {
+            format!("theta_deg = {t}")
+        }),
+        Some(k) => (vec![k as f64; table.rows.len()], &|t| {
+            format!("program {t}")
+        }),
     };
     let segs = segments(table, &ch, &thetas, opts, name_of, &mut choices)?;
     let mut problems = Problems::default();

@@ -79,10 +79,11 @@ pub fn which(
     let mut problems = Problems::default();
     let hl = table.header_line();
     let field_of = |c: Channel| ch.get(c).map(|a| table.columns[a.column].field);
-    let theta_meta = table
-        .blocks
-        .iter()
-        .find(|b| b.meta.iter().any(|(k, _)| Channel::of(k) == Some(Channel::Theta)));
+    let theta_meta = table.blocks.iter().find(|b| {
+        b.meta
+            .iter()
+            .any(|(k, _)| Channel::of(k) == Some(Channel::Theta))
+    });
     if ch.get(Channel::Theta).is_some() || !opts.theta_deg.is_empty() || theta_meta.is_some() {
         let line = theta_meta.map_or(hl, |b| b.line);
         problems.push(
@@ -104,7 +105,10 @@ pub fn which(
                  direction changes along the run: give the sensor's Fx and Fz with \
                  force_axes=stage (x along the preshear direction, z along its vorticity)",
             )
-            .at(hl, field_of(Channel::FParallel).or(field_of(Channel::FPerp)))
+            .at(
+                hl,
+                field_of(Channel::FParallel).or(field_of(Channel::FPerp)),
+            )
             .field("F_parallel"),
         );
     } else if ch.force_axes == Some(ForceAxes::Flow) {
@@ -202,18 +206,25 @@ pub fn points(
         place.push(locate(&starts, g, tol));
     }
     // Stage positions, m, when the file has them.
-    let positions: Option<Vec<(f64, f64)>> = ch.get(Channel::X).zip(ch.get(Channel::Z)).map(
-        |(x, z)| {
+    let positions: Option<Vec<(f64, f64)>> =
+        ch.get(Channel::X).zip(ch.get(Channel::Z)).map(|(x, z)| {
             post.iter()
                 .map(|r| (r.values[x.column] * x.factor, r.values[z.column] * z.factor))
                 .collect()
-        },
-    );
+        });
     let x_field = ch.get(Channel::X).map(|a| table.columns[a.column].field);
     // The direction of the chord between sample i's neighbours in its segment.
     let chord = |pos: &[(f64, f64)], i: usize| -> Option<f64> {
-        let lo = if i > 0 && place[i - 1].0 == place[i].0 { i - 1 } else { i };
-        let hi = if i + 1 < n && place[i + 1].0 == place[i].0 { i + 1 } else { i };
+        let lo = if i > 0 && place[i - 1].0 == place[i].0 {
+            i - 1
+        } else {
+            i
+        };
+        let hi = if i + 1 < n && place[i + 1].0 == place[i].0 {
+            i + 1
+        } else {
+            i
+        };
         let (dx, dz) = (pos[hi].0 - pos[lo].0, pos[hi].1 - pos[lo].1);
         // u(ψ) = (cos ψ, −sin ψ) on (x, z).
         (dx != 0.0 || dz != 0.0).then(|| (-dz).atan2(dx).to_degrees())
@@ -316,6 +327,28 @@ pub fn points(
         max_direction_difference_deg: worst,
     };
     Ok((m, raw, meta))
+}
+
+/// The features of a converted program's points, with their errors: the noise of one
+/// sample and η12_SS's error from the conversion's `meta` (`eta0_pa_s` turns the latter into
+/// η0 units), η at 0⁺ read at `first_usable_strain`.
+pub fn features(
+    program: &Program,
+    points: &[crate::series::Point],
+    meta: &super::convert::AngleMeta,
+    eta0_pa_s: f64,
+    first_usable_strain: f64,
+) -> crate::analysis::program::ProgramFeatures {
+    use crate::analysis::program::{Noise, measured_features};
+    let noise = Noise {
+        eta12: meta.noise_eta12.unwrap_or(0.0),
+        eta32: meta.noise_eta32.unwrap_or(0.0),
+        eta12_ss_err: meta.eta12_ss_err_pa_s.map_or(0.0, |e| e / eta0_pa_s),
+        first_usable_strain,
+    };
+    let plan =
+        crate::job::program::ProgramPlan::resolve(program, &crate::job::OutputSpec::default());
+    measured_features(&plan, points, Some(meta.eta12_ss), &noise)
 }
 
 /// The noise of one sample from second differences within each segment (η jumps where the

@@ -176,7 +176,10 @@ fn segment_reach(gap_m: f64, segment: &Segment) -> ([Range; 2], [Range; 2]) {
                 r = [r[0].with(p[0]), r[1].with(p[1])];
             }
             let e = pos(t.to_deg);
-            (r, [Range { lo: e[0], hi: e[0] }, Range { lo: e[1], hi: e[1] }])
+            (
+                r,
+                [Range { lo: e[0], hi: e[0] }, Range { lo: e[1], hi: e[1] }],
+            )
         }
         Segment::Force(f) => {
             // The velocity stays within 90° of the force (docs/programs.md): every point
@@ -254,7 +257,10 @@ mod tests {
             })],
         };
         let s = program_spans(1e-3, 0.0, &c);
-        assert!((s[1][0] - 2e-3).abs() < 1e-15 && (s[1][1] - 2e-3).abs() < 1e-15, "{s:?}");
+        assert!(
+            (s[1][0] - 2e-3).abs() < 1e-15 && (s[1][1] - 2e-3).abs() < 1e-15,
+            "{s:?}"
+        );
         // Force along 0 for 1: anywhere within the half-disc ahead, x ∈ [0, 1], z ∈ [−1, 1].
         let f = Program {
             label: None,

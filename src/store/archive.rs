@@ -163,9 +163,16 @@ fn point_row(job_id: &str, p: &crate::series::Point, raw: String) -> BTreeMap<St
     m.insert("eta32_err".into(), opt(p.eta32_err));
     m.insert("raw".into(), Value::Text(raw));
     m.insert("job_id".into(), Value::Text(job_id.to_string()));
-    // A measured point has no place in a program (the columns of migration 0015).
+    // A θ upload's point has no place in a program (the columns of migration 0015); a
+    // program upload's has its program, segment, segment strain and ψ (no stress).
     for c in &POINT_COLUMNS[PROGRAM_POINT_COLUMNS_FROM..] {
         m.insert((*c).into(), Value::Null);
+    }
+    if let Some(at) = p.program {
+        m.insert("program".into(), Value::Integer(i64::from(at.program)));
+        m.insert("segment".into(), Value::Integer(i64::from(at.segment)));
+        m.insert("segment_strain".into(), real(at.segment_strain));
+        m.insert("direction_deg".into(), opt(at.direction_deg));
     }
     m
 }
@@ -382,8 +389,11 @@ fn measured_row(row: &BTreeMap<String, Value>) -> Option<MeasuredRow> {
         None | Some(Value::Null) => Some(None),
         _ => None,
     };
+    // A program's measured point (its place in the `program` columns) stays a row: the
+    // blocks rebuilt here are version 1, keyed by θ.
     let none = [
         "eta12_h", "eta12_c", "eta32_h", "eta32_c", "xi", "a11", "a22", "a33", "a12", "a13", "a23",
+        "program",
     ];
     if none
         .iter()

@@ -478,7 +478,10 @@ mod tests {
             let i = k + 1;
             let at = p.program.unwrap();
             assert_eq!((at.program, at.segment), (3, (i / 3) as u32));
-            assert_eq!(at.segment_strain.to_bits(), (0.1 * (i % 3) as f64).to_bits());
+            assert_eq!(
+                at.segment_strain.to_bits(),
+                (0.1 * (i % 3) as f64).to_bits()
+            );
             assert_eq!(p.theta_deg.to_bits(), at.direction_deg.unwrap().to_bits());
             assert_eq!(p.eta12.to_bits(), m.eta12[i].to_bits());
         }
