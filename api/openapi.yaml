@@ -644,6 +644,13 @@ paths:
         required: false
         schema:
           type: string
+      - name: program
+        in: query
+        description: 'A program job''s file: the index of its program in protocol.programs (from 0; default the job''s only program)'
+        required: false
+        schema:
+          type: integer
+          minimum: 0
       - name: rotation_at_s
         in: query
         description: Time of the rotation on the file's clock, s (default 0; with a preshear block and a rotation block, on the rotation block's clock); earlier rows are the preshear
@@ -783,6 +790,13 @@ paths:
         required: false
         schema:
           type: string
+      - name: program
+        in: query
+        description: As for the upload
+        required: false
+        schema:
+          type: integer
+          minimum: 0
       - name: rotation_at_s
         in: query
         description: As for the upload
@@ -1629,7 +1643,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '409':
-          description: Not an experiment
+          description: Not an experiment, or an experiment of flow programs (not built)
           content:
             application/problem+json:
               schema:

@@ -187,6 +187,7 @@ mod tests {
             noise_eta32: None,
             rotation_at_s: 0.0,
             blocks: vec![1],
+            program: None,
         };
         let (summary, _) = summarize(&[(&points, &meta)], 1.0, 0.01);
         assert_eq!(summary.angles[0].first_strain, Some(strains[1]));
