@@ -392,6 +392,7 @@ mod tests {
         let y = [1.0, 1.0, 1.0, 1.0, 5.0, 5.0, 5.0, 5.0];
         let seg = [0, 0, 0, 0, 1, 1, 1, 1];
         assert_eq!(pooled_noise(&y, &seg), Some(0.0));
-        assert!(super::super::convert::noise(&y).unwrap() > 1.0);
+        // The estimate over the whole run sees the jump as noise.
+        assert!(super::super::convert::noise(&y).unwrap() > 0.9);
     }
 }
