@@ -7,6 +7,7 @@ use serde_json::{Value, json};
 use shearlab::experiment::convert::{Options, Setup};
 use shearlab::experiment::decode::Encoding;
 use shearlab::experiment::ingest;
+use shearlab::experiment::rotational::Rheometer;
 
 const AREA: f64 = 1e-3;
 const RATE: f64 = 0.5;
@@ -20,6 +21,7 @@ fn setup() -> Setup {
         eta0_pa_s: ETA0,
         thetas: vec![90.0],
         strain: 5.0,
+        rheometer: Rheometer::Cross,
     }
 }
 

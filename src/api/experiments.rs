@@ -36,8 +36,10 @@ use crate::store::uploads::memory_phase;
 use crate::store::{Analysis, JobRecord, NewUpload, StoredAngle, UploadAngle, UploadRecord};
 
 /// The upload parameters (query string or multipart text fields).
-const UPLOAD_PARAMS: [&str; 8] = [
+const UPLOAD_PARAMS: [&str; 10] = [
     "theta_deg",
+    "preshear_block",
+    "rotation_block",
     "rotation_at_s",
     "eta12_ss_pa_s",
     "decimal",
@@ -72,6 +74,28 @@ fn number(params: &HashMap<String, String>, name: &str) -> Result<Option<f64>, A
                     ApiError::parameter(
                         name,
                         format!("{} is not a finite number", crate::text::quote(v)),
+                    )
+                })
+        })
+        .transpose()
+}
+
+/// A block number parameter (1-based).
+fn block_number(params: &HashMap<String, String>, name: &str) -> Result<Option<usize>, ApiError> {
+    params
+        .get(name)
+        .map(|v| {
+            v.trim()
+                .parse::<usize>()
+                .ok()
+                .filter(|n| *n >= 1)
+                .ok_or_else(|| {
+                    ApiError::parameter(
+                        name,
+                        format!(
+                            "{} is not a block number (1, 2, ... as the preview numbers them)",
+                            crate::text::quote(v)
+                        ),
                     )
                 })
         })
@@ -407,6 +431,8 @@ fn options(params: &HashMap<String, String>) -> Result<Options, ApiError> {
         decimal,
         columns,
         force_axes,
+        preshear_block: block_number(params, "preshear_block")?,
+        rotation_block: block_number(params, "rotation_block")?,
     })
 }
 
@@ -457,6 +483,8 @@ async fn upload_request(
         ("id" = String, Path),
         ("theta_deg" = Option<String>, Query, description = "Angle of the file, or one per block (`90,180`); else a theta_deg column, block metadata, or the job's only angle"),
         ("rotation_at_s" = Option<f64>, Query, description = "Time of the rotation on the file's clock, s (default 0; with a preshear block and a rotation block, on the rotation block's clock); earlier rows are the preshear"),
+        ("preshear_block" = Option<usize>, Query, description = "A rotational rheometer's file: the block (1-based, as the preview numbers them) that is the preshear; default: the constant-rate block before the first one that reverses (θ = 180) or continues (θ = 0) its rate"),
+        ("rotation_block" = Option<usize>, Query, description = "A rotational rheometer's file: the block that is the rotation (default: the block after the preshear block)"),
         ("eta12_ss_pa_s" = Option<f64>, Query, description = "Steady preshear viscosity, Pa·s, when the file has no preshear rows"),
         ("decimal" = Option<String>, Query, description = "auto (default: detected, ambiguity is an error), point or comma"),
         ("columns" = Option<String>, Query, description = "Explicit mapping, wins over the job's instrument_profile and the aliases: `F_parallel:Force parallel,F_perp:Kraft 2 [mN]` (channels time, F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; an optional [unit] for files without one)"),
@@ -607,6 +635,8 @@ fn publish(state: &AppState, id: &str, points: Vec<(u64, Measured)>, job: &JobRe
         ("id" = String, Path),
         ("theta_deg" = Option<String>, Query, description = "As for the upload"),
         ("rotation_at_s" = Option<f64>, Query, description = "As for the upload"),
+        ("preshear_block" = Option<usize>, Query, description = "As for the upload"),
+        ("rotation_block" = Option<usize>, Query, description = "As for the upload"),
         ("eta12_ss_pa_s" = Option<f64>, Query, description = "As for the upload"),
         ("decimal" = Option<String>, Query, description = "As for the upload"),
         ("columns" = Option<String>, Query, description = "As for the upload"),

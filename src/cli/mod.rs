@@ -173,6 +173,13 @@ enum Command {
         /// Steady preshear viscosity, Pa·s, when the file has no preshear rows.
         #[arg(long)]
         eta12_ss_pa_s: Option<f64>,
+        /// A rotational rheometer's file: the preshear block (1-based, as the preview
+        /// numbers them).
+        #[arg(long)]
+        preshear_block: Option<usize>,
+        /// A rotational rheometer's file: the rotation block.
+        #[arg(long)]
+        rotation_block: Option<usize>,
         /// Decimal separator: detected unless given.
         #[arg(long, value_parser = ["point", "comma"])]
         decimal: Option<String>,
@@ -580,6 +587,8 @@ pub fn main() -> ExitCode {
             theta_deg,
             rotation_at_s,
             eta12_ss_pa_s,
+            preshear_block,
+            rotation_block,
             decimal,
             columns,
             force_axes,
@@ -596,7 +605,11 @@ pub fn main() -> ExitCode {
                 force_axes,
                 encoding,
             ) {
-                Ok(opts) => opts,
+                Ok(opts) => shearlab::experiment::convert::Options {
+                    preshear_block,
+                    rotation_block,
+                    ..opts
+                },
                 Err(e) => {
                     eprintln!("error: --columns: {e}");
                     return ExitCode::from(EXIT_INVALID);
@@ -795,6 +808,8 @@ fn conversion_options(
         encoding: encoding
             .as_deref()
             .and_then(shearlab::experiment::decode::Encoding::parse),
+        preshear_block: None,
+        rotation_block: None,
     })
 }
 

@@ -56,7 +56,7 @@ fn quantity(name: &str) -> Option<Quantity> {
 }
 
 /// A number for a message: four significant digits, no trailing zeros.
-fn short(v: f64) -> String {
+pub(super) fn short(v: f64) -> String {
     if v == 0.0 || (1e-3..1e5).contains(&v.abs()) {
         let s = format!(
             "{:.*}",
@@ -112,7 +112,7 @@ pub fn judge(table: &Table, mapping: &Mapping) -> Vec<BlockUse> {
 }
 
 /// Why a block without the cross rheometer's channels is what it is.
-fn what_it_is(table: &Table, b: usize, fields: &[usize]) -> String {
+pub(super) fn what_it_is(table: &Table, b: usize, fields: &[usize]) -> String {
     let block = &table.blocks[b];
     let rows = table
         .rows
@@ -140,15 +140,7 @@ fn what_it_is(table: &Table, b: usize, fields: &[usize]) -> String {
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
                 (lo.min(*v), hi.max(*v))
             });
-        // Constant: most rows within 10 % of the median (a start-up's first rows ramp).
-        let mut sorted = rates.clone();
-        sorted.sort_by(f64::total_cmp);
-        let median = sorted[sorted.len() / 2];
-        let near = rates
-            .iter()
-            .filter(|v| (*v - median).abs() <= 0.1 * median.abs())
-            .count();
-        if median != 0.0 && near * 5 >= rates.len() * 4 {
+        if let Some(median) = constant_rate(&rates) {
             return format!(
                 "a constant shear rate of {} {unit} over {} rows: a rotational rheometer's \
                  step, without the cross rheometer's two forces",
@@ -173,6 +165,22 @@ fn what_it_is(table: &Table, b: usize, fields: &[usize]) -> String {
         return "torque without a shear rate (stress relaxation or raw signals)".into();
     }
     "no time and force columns (F_parallel/F_perp or Fx/Fz)".into()
+}
+
+/// The rate of a constant-rate step: the median, when most rows (four in five) are within
+/// 10 % of it (a start-up's first rows ramp); none for an empty or zero-rate block.
+pub(super) fn constant_rate(rates: &[f64]) -> Option<f64> {
+    if rates.is_empty() {
+        return None;
+    }
+    let mut sorted = rates.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    let near = rates
+        .iter()
+        .filter(|v| (*v - median).abs() <= 0.1 * median.abs())
+        .count();
+    (median != 0.0 && near * 5 >= rates.len() * 4).then_some(median)
 }
 
 /// The blocks a conversion reads: those judged used, or all when none is (its errors then

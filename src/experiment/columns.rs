@@ -40,6 +40,17 @@ pub enum Channel {
     Theta,
     /// A point number: recognised so that it is not mistaken for data, never converted.
     Index,
+    /// A rotational rheometer's channels (`docs/experiments-files.md`, "Conventional
+    /// rotational rheometers"): shear stress, Pa.
+    ShearStress,
+    /// Shear rate, 1/s (signed: a reversal is a block of the opposite sign).
+    ShearRate,
+    /// Shear viscosity, Pa·s.
+    Viscosity,
+    /// Shear strain (a fraction).
+    Strain,
+    /// Torque, N·m (to a stress through the geometry).
+    Torque,
 }
 
 /// How the sensor's Fx/Fz axes sit.
@@ -63,7 +74,7 @@ impl ForceAxes {
 }
 
 /// Every channel, in the order of the provenance.
-pub const CHANNELS: [Channel; 9] = [
+pub const CHANNELS: [Channel; 14] = [
     Channel::Time,
     Channel::FParallel,
     Channel::FPerp,
@@ -73,6 +84,11 @@ pub const CHANNELS: [Channel; 9] = [
     Channel::Z,
     Channel::Theta,
     Channel::Index,
+    Channel::ShearStress,
+    Channel::ShearRate,
+    Channel::Viscosity,
+    Channel::Strain,
+    Channel::Torque,
 ];
 
 /// A name reduced for comparison: lower case, without `_`, `-`, `.` and spaces.
@@ -87,7 +103,8 @@ impl Channel {
     /// The built-in aliases.
     pub fn of(name: &str) -> Option<Channel> {
         Some(match key(name).as_str() {
-            "time" | "t" | "zeit" | "temps" => Channel::Time,
+            // rSpace's `Time (sequence)` runs on over the actions (`Time (action)` restarts).
+            "time" | "t" | "zeit" | "temps" | "time(sequence)" => Channel::Time,
             "fparallel" | "fpar" | "f∥" | "forceparallel" | "parallelforce" | "fpara" => {
                 Channel::FParallel
             }
@@ -99,6 +116,20 @@ impl Channel {
             "z" | "stagez" | "zstage" | "positionz" | "displacementz" => Channel::Z,
             "thetadeg" | "theta" | "θ" | "angle" | "rotationangle" => Channel::Theta,
             "pointno" | "point" | "pointnumber" | "nr" | "index" | "#" => Channel::Index,
+            // Vendor names in English, French and German (RheoCompass, TRIOS, rSpace,
+            // RheoWin).
+            "shearstress" | "stress" | "τ" | "contraintedecisaillement" | "contrainte"
+            | "schubspannung" => Channel::ShearStress,
+            "shearrate" | "rate" | "γ̇" | "gradientdecisaillement" | "vitessedecisaillement"
+            | "scherrate" | "schergeschwindigkeit" => Channel::ShearRate,
+            "viscosity" | "shearviscosity" | "η" | "viscosité" | "viskosität" | "viskositat" => {
+                Channel::Viscosity
+            }
+            "strain" | "shearstrain" | "γ" | "déformationdecisaillement" | "déformation"
+            | "deformation" | "scherdeformation" | "deformationdecisaillement" => {
+                Channel::Strain
+            }
+            "torque" | "couple" | "drehmoment" => Channel::Torque,
             _ => return None,
         })
     }
@@ -122,7 +153,24 @@ impl Channel {
             Channel::Z => "z",
             Channel::Theta => "theta_deg",
             Channel::Index => "index",
+            Channel::ShearStress => "shear_stress",
+            Channel::ShearRate => "shear_rate",
+            Channel::Viscosity => "viscosity",
+            Channel::Strain => "strain",
+            Channel::Torque => "torque",
         }
+    }
+
+    /// A rotational rheometer's channel (not the cross rheometer's).
+    pub fn is_rotational(self) -> bool {
+        matches!(
+            self,
+            Channel::ShearStress
+                | Channel::ShearRate
+                | Channel::Viscosity
+                | Channel::Strain
+                | Channel::Torque
+        )
     }
 
     /// Factor to SI (s, N, m, degrees) of a unit, if it is one of this channel's.
@@ -164,6 +212,43 @@ impl Channel {
                 _ => None,
             },
             Channel::Index => Some(1.0),
+            Channel::ShearStress => match u {
+                "Pa" => Some(1.0),
+                "mPa" => Some(1e-3),
+                "hPa" => Some(1e2),
+                "kPa" => Some(1e3),
+                "MPa" => Some(1e6),
+                _ => None,
+            },
+            Channel::ShearRate => match u.replace(' ', "").as_str() {
+                "1/s" | "s-¹" | "s⁻¹" | "s-1" | "s^-1" | "1/sec" | "/s" => Some(1.0),
+                "1/min" => Some(1.0 / 60.0),
+                _ => None,
+            },
+            // `Pa·s`, `Pa.s`, `Pas`, `Pa s` are one unit: the separators go.
+            Channel::Viscosity => match compact(u).as_str() {
+                "Pas" => Some(1.0),
+                "mPas" | "cP" => Some(1e-3),
+                "kPas" => Some(1e3),
+                "P" => Some(0.1),
+                _ => None,
+            },
+            // A strain without a unit is a fraction.
+            Channel::Strain => match u {
+                "%" => Some(1e-2),
+                "1" | "-" | "" => Some(1.0),
+                _ => None,
+            },
+            Channel::Torque => match compact(u).as_str() {
+                "Nm" => Some(1.0),
+                "mNm" => Some(1e-3),
+                "µNm" | "μNm" | "uNm" => Some(1e-6),
+                "nNm" => Some(1e-9),
+                // ARES writes g·cm: gram-force centimetres.
+                "gcm" | "gfcm" => Some(STANDARD_GRAVITY * 1e-5),
+                "dyncm" => Some(1e-7),
+                _ => None,
+            },
         }
     }
 
@@ -176,8 +261,20 @@ impl Channel {
             Channel::X | Channel::Z => "m, mm, µm",
             Channel::Theta => "deg, rad",
             Channel::Index => "any",
+            Channel::ShearStress => "Pa, mPa, kPa, MPa",
+            Channel::ShearRate => "1/s, s-¹, 1/min",
+            Channel::Viscosity => "Pa·s, Pa.s, mPa·s, cP, P",
+            Channel::Strain => "%, 1 (a fraction), none (a fraction)",
+            Channel::Torque => "N·m, mN·m, µN·m, g·cm, dyn·cm",
         }
     }
+}
+
+/// A unit without its separators (`mPa·s` → `mPas`, `µN.m` → `µNm`, `g.cm` → `gcm`).
+fn compact(u: &str) -> String {
+    u.chars()
+        .filter(|c| !matches!(c, '·' | '.' | ' ' | '*' | '\u{a0}' | '⋅'))
+        .collect()
 }
 
 /// One entry of a mapping: the file's column name, and optionally its unit (for files that

@@ -29,6 +29,7 @@ use serde_json::json;
 
 use super::columns::{Channel, ChannelSource, ColumnMap, ForceAxes, Mapping};
 use super::decode::Encoding;
+use super::rotational::{self, Rheometer};
 use super::table::{Decimal, Row, RowSlice, Table, UnitSource};
 use super::{DataError, DataErrorKind, Problems, Rejected};
 use crate::angle::sin_cos_deg;
@@ -46,6 +47,9 @@ pub struct Setup {
     /// The protocol's strain after the rotation: data reaching far beyond it mean the
     /// rotation time is wrong (a file that starts with the preshear at t = 0).
     pub strain: f64,
+    /// The cross rheometer (forces) or a rotational rheometer (stress, rate, viscosity,
+    /// torque; `plate_area_m2` unused).
+    pub rheometer: Rheometer,
 }
 
 /// What the uploader says about the file.
@@ -61,6 +65,10 @@ pub struct Options {
     pub force_axes: Option<ForceAxes>,
     /// The file's encoding, when the upload gives it (else told by its bytes).
     pub encoding: Option<Encoding>,
+    /// A rotational rheometer's preshear and rotation blocks (the file's numbers, 1-based),
+    /// when the upload names them.
+    pub preshear_block: Option<usize>,
+    pub rotation_block: Option<usize>,
 }
 
 /// Largest number of data rows in one file.
@@ -266,6 +274,7 @@ pub struct Assigned {
 pub struct Channels {
     pub list: Vec<Assigned>,
     pub force_axes: Option<ForceAxes>,
+    pub rheometer: Rheometer,
 }
 
 impl Channels {
@@ -299,6 +308,59 @@ impl Channels {
         }
     }
 
+    /// A channel's value in SI, if the file has it.
+    fn value(&self, r: &Row<'_>, ch: Channel) -> Option<f64> {
+        self.get(ch).map(|a| r.values[a.column] * a.factor)
+    }
+
+    /// (η12, η32) of a row in Pa·s, in the flow frame of angle `theta`: the forces over
+    /// S · rate (cross rheometer); the viscosity, or stress / rate with the stress from the
+    /// torque through the geometry, and no η32 (NaN), for a rotational rheometer.
+    fn eta_pa_s(&self, r: &Row<'_>, theta: f64, setup: &Setup) -> (f64, f64) {
+        match self.rheometer {
+            Rheometer::Cross => {
+                let k = 1.0 / (setup.plate_area_m2 * setup.rate);
+                let (a, b) = self.forces(r, theta);
+                (a * k, b * k)
+            }
+            Rheometer::Rotational { .. } => (self.rotational_eta(r), f64::NAN),
+        }
+    }
+
+    /// The stress of a rotational row, Pa: its stress column, else its torque.
+    fn stress(&self, r: &Row<'_>) -> Option<f64> {
+        let Rheometer::Rotational { geometry } = self.rheometer else {
+            return None;
+        };
+        self.value(r, Channel::ShearStress).or_else(|| {
+            self.value(r, Channel::Torque)
+                .zip(geometry)
+                .map(|(m, g)| m * g.stress_per_torque())
+        })
+    }
+
+    fn rotational_eta(&self, r: &Row<'_>) -> f64 {
+        if let Some(eta) = self.value(r, Channel::Viscosity) {
+            return eta;
+        }
+        match (self.stress(r), self.value(r, Channel::ShearRate)) {
+            (Some(s), Some(g)) => s / g,
+            _ => f64::NAN,
+        }
+    }
+
+    /// The channel η12 is read from (for messages).
+    fn eta_field(&self) -> &'static str {
+        match self.rheometer {
+            Rheometer::Cross => "F_parallel",
+            Rheometer::Rotational { .. } => [Channel::Viscosity, Channel::ShearStress]
+                .into_iter()
+                .find(|c| self.get(*c).is_some())
+                .unwrap_or(Channel::Torque)
+                .label(),
+        }
+    }
+
     fn time(&self, r: &Row<'_>) -> f64 {
         self.get(Channel::Time)
             .map_or(f64::NAN, |a| r.values[a.column] * a.factor)
@@ -311,7 +373,12 @@ fn column_error(m: String) -> DataError {
 
 /// Step 1: the channel of every column and its unit's factor. Every problem is pushed; the
 /// assignment is returned even when incomplete (the preview shows it).
-pub fn assign_channels(table: &Table, mapping: &Mapping, problems: &mut Problems) -> Channels {
+pub fn assign_channels(
+    table: &Table,
+    mapping: &Mapping,
+    rheometer: Rheometer,
+    problems: &mut Problems,
+) -> Channels {
     let hl = table.header_line();
     let skip = usize::from(table.label_column);
     let mut list: Vec<Assigned> = Vec::new();
@@ -352,7 +419,7 @@ pub fn assign_channels(table: &Table, mapping: &Mapping, problems: &mut Problems
         if list.iter().any(|a| a.column == i) {
             continue;
         }
-        let Some(ch) = Channel::of(&col.name) else {
+        let Some(ch) = Channel::of(&col.name).filter(|c| rheometer.reads(*c)) else {
             continue;
         };
         if mapping.columns.0.contains_key(&ch) {
@@ -409,7 +476,7 @@ pub fn assign_channels(table: &Table, mapping: &Mapping, problems: &mut Problems
             }
             _ => col.unit.clone(),
         };
-        if unit.is_empty() && a.channel != Channel::Index {
+        if unit.is_empty() && !matches!(a.channel, Channel::Index | Channel::Strain) {
             problems.push(
                 DataError::new(
                     DataErrorKind::Unit,
@@ -457,8 +524,14 @@ pub fn assign_channels(table: &Table, mapping: &Mapping, problems: &mut Problems
     let channels = Channels {
         list,
         force_axes: mapping.force_axes,
+        rheometer,
     };
-    required_channels(table, &channels, problems);
+    match rheometer {
+        Rheometer::Cross => required_channels(table, &channels, problems),
+        Rheometer::Rotational { geometry } => {
+            rotational_channels(table, &channels, geometry.is_some(), problems)
+        }
+    }
     channels
 }
 
@@ -470,6 +543,45 @@ fn names(table: &Table) -> String {
         .map(|c| format!("{:?}", c.name))
         .collect::<Vec<_>>()
         .join(", ")
+}
+
+/// A rotational rheometer's channels: time, the shear rate, and the viscosity, the stress
+/// or the torque (with a geometry).
+fn rotational_channels(table: &Table, ch: &Channels, geometry: bool, problems: &mut Problems) {
+    let hl = table.header_line();
+    let has = |c: Channel| ch.get(c).is_some();
+    let mut missing = Vec::new();
+    for c in [Channel::Time, Channel::ShearRate] {
+        if !has(c) {
+            missing.push(c.label());
+        }
+    }
+    if !has(Channel::Viscosity) && !has(Channel::ShearStress) {
+        if has(Channel::Torque) && !geometry {
+            problems.push(
+                column_error(
+                    "a torque without a stress or viscosity column: give instrument.geometry                      (parallel_plate: radius_m, gap_m; cone_plate: radius_m, angle_deg) to                      convert it"
+                        .into(),
+                )
+                .at(hl, Some(table.columns[ch.get(Channel::Torque).map_or(0, |a| a.column)].field))
+                .field("instrument.geometry"),
+            );
+        } else if !has(Channel::Torque) {
+            missing.push("shear_stress (or viscosity, or torque)");
+        }
+    }
+    if !missing.is_empty() {
+        problems.push(
+            column_error(format!(
+                "missing column(s) {}; the header has {}: map them (columns={}:NAME,...)",
+                missing.join(", "),
+                names(table),
+                missing[0].split(' ').next().unwrap_or("time")
+            ))
+            .at(hl, None)
+            .field(missing[0].split(' ').next().unwrap_or("time")),
+        );
+    }
 }
 
 /// The channels that must be there, and those that go in pairs.
@@ -933,7 +1045,7 @@ fn steady_state(
     seg: &Segment<'_>,
     ch: &Channels,
     opts: &Options,
-    to_pa_s: f64,
+    setup: &Setup,
 ) -> Result<Steady, DataError> {
     let theta = seg.theta;
     let (pre, t_rot) = (seg.pre, seg.t_rot);
@@ -965,11 +1077,22 @@ fn steady_state(
     }
     let t0 = ch.time(&pre.get(0));
     let from = t0 + 0.75 * (seg.pre_end - t0);
-    let tail: Vec<f64> = pre
-        .iter()
-        .filter(|r| ch.time(r) >= from)
-        .map(|r| ch.forces(&r, 0.0).0 * to_pa_s)
-        .collect();
+    let mut tail: Vec<f64> = Vec::new();
+    for r in pre.iter().filter(|r| ch.time(r) >= from) {
+        let eta = ch.eta_pa_s(&r, 0.0, setup).0;
+        if !eta.is_finite() {
+            return Err(DataError::new(
+                DataErrorKind::Value,
+                format!(
+                    "theta_deg = {theta}: a preshear row without η12 (its {} is empty or not                      a number)",
+                    ch.eta_field()
+                ),
+            )
+            .at(r.line, None)
+            .field(ch.eta_field()));
+        }
+        tail.push(eta);
+    }
     if tail.len() < 3 {
         return Err(DataError::new(
             DataErrorKind::Protocol,
@@ -999,7 +1122,6 @@ fn points(
     seg: &Segment<'_>,
     ch: &Channels,
     setup: &Setup,
-    to_pa_s: f64,
 ) -> Result<(Measured, RawColumns), DataError> {
     let theta = seg.theta;
     let (post, t_rot) = (seg.post, seg.t_rot);
@@ -1008,19 +1130,35 @@ fn points(
     let (s, c) = sin_cos_deg(theta);
     let first = post.get(0);
     let g0 = setup.rate * (ch.time(&first) - t_rot);
+    // A rotational rheometer's strain column, reset here at the rotation block's start.
+    let strain_col = ch
+        .get(Channel::Strain)
+        .filter(|_| ch.rheometer.is_rotational());
     let mut points = Measured::with_capacity(theta, post.len());
     let mut raw = RawColumns::for_table(table, post.len());
     let mut last_strain = f64::NEG_INFINITY;
     for r in post.iter() {
-        let strain = match disp {
-            None => setup.rate * (ch.time(&r) - t_rot),
-            Some((x, z)) => {
+        let strain = match (disp, strain_col) {
+            (_, Some(g)) => g0 + ((r.values[g.column] - first.values[g.column]) * g.factor).abs(),
+            (None, None) => setup.rate * (ch.time(&r) - t_rot),
+            (Some((x, z)), None) => {
                 let dx = (r.values[x.column] - first.values[x.column]) * x.factor;
                 let dz = (r.values[z.column] - first.values[z.column]) * z.factor;
                 g0 + (dx * c - dz * s) / setup.gap_m
             }
         };
-        if strain < last_strain {
+        if !(strain >= last_strain) {
+            if let Some(g) = strain_col {
+                return Err(DataError::new(
+                    DataErrorKind::Order,
+                    format!(
+                        "the strain since the rotation goes back or is not a number ({strain} \
+                         after {last_strain})"
+                    ),
+                )
+                .at(r.line, Some(table.columns[g.column].field))
+                .field("strain"));
+            }
             return Err(DataError::new(
                 DataErrorKind::Order,
                 format!(
@@ -1045,13 +1183,49 @@ fn points(
             .at(r.line, time_field)
             .field("rotation_at_s"));
         }
-        let (f12, f32) = ch.forces(&r, theta);
+        let (e12, e32) = ch.eta_pa_s(&r, theta, setup);
+        if ch.rheometer.is_rotational() {
+            rotational_row(table, ch, &r, e12)?;
+        }
         points.strain.push(strain);
-        points.eta12.push(f12 * to_pa_s / setup.eta0_pa_s);
-        points.eta32.push(f32 * to_pa_s / setup.eta0_pa_s);
+        points.eta12.push(e12 / setup.eta0_pa_s);
+        points.eta32.push(e32 / setup.eta0_pa_s);
         raw.push(table, &r);
     }
     Ok((points, raw))
+}
+
+/// A rotational row's η12 is a number, and its viscosity agrees with its stress / rate
+/// (to 2 %) where the file gives both.
+fn rotational_row(table: &Table, ch: &Channels, r: &Row<'_>, eta: f64) -> Result<(), DataError> {
+    let field = |c: Channel| ch.get(c).map(|a| table.columns[a.column].field);
+    if !eta.is_finite() {
+        return Err(DataError::new(
+            DataErrorKind::Value,
+            format!(
+                "no η12 in this row: its {} is empty or not a number",
+                ch.eta_field()
+            ),
+        )
+        .at(r.line, field(Channel::Viscosity).or(field(Channel::ShearStress)))
+        .field(ch.eta_field()));
+    }
+    if ch.get(Channel::Viscosity).is_some()
+        && let (Some(s), Some(g)) = (ch.stress(r), ch.value(r, Channel::ShearRate))
+        && (s / g - eta).abs() > 0.02 * eta.abs() + 1e-12
+    {
+        return Err(DataError::new(
+            DataErrorKind::Value,
+            format!(
+                "the viscosity {eta} Pa·s differs from stress / rate = {} Pa·s by more than 2 %: \
+                 are the columns the same measurement? Map the ones to use",
+                s / g
+            ),
+        )
+        .at(r.line, field(Channel::Viscosity))
+        .field("viscosity"));
+    }
+    Ok(())
 }
 
 /// One angle, converted.
@@ -1063,7 +1237,6 @@ fn angle(
     opts: &Options,
 ) -> Result<AngleData, Vec<DataError>> {
     let theta = seg.theta;
-    let to_pa_s = 1.0 / (setup.plate_area_m2 * setup.rate);
     let time_field = ch.get(Channel::Time).map(|a| table.columns[a.column].field);
     let all = seg.pre.len() + seg.post.len();
     if seg.post.len() < 3 {
@@ -1084,27 +1257,34 @@ fn angle(
     }
     // Both checks run, so that a file starting with its preshear hears of both
     // symptoms at once (no preshear rows, strain beyond the protocol).
-    let steady = steady_state(seg, ch, opts, to_pa_s).and_then(|ss| {
+    let steady = steady_state(seg, ch, opts, setup).and_then(|ss| {
         if ss.0.is_finite() && ss.0 > 0.0 {
             Ok(ss)
         } else {
             Err(DataError::new(
                 DataErrorKind::Value,
                 format!(
-                    "theta_deg = {theta}: η12_SS = {} Pa·s is not positive: check the sign \
-                     convention of F_parallel (the force the suspension exerts along the flow)",
-                    ss.0
+                    "theta_deg = {theta}: η12_SS = {} Pa·s is not positive: {}",
+                    ss.0,
+                    if ch.rheometer.is_rotational() {
+                        "check the signs of the stress and rate columns"
+                    } else {
+                        "check the sign convention of F_parallel (the force the suspension \
+                         exerts along the flow)"
+                    }
                 ),
             )
-            .field("F_parallel"))
+            .field(ch.eta_field()))
         }
     });
-    let series = points(table, seg, ch, setup, to_pa_s);
+    let series = points(table, seg, ch, setup);
     let ((ss_pa_s, source, ss_err, window), (mut points, raw)) = match (steady, series) {
         (Ok(a), Ok(b)) => (a, b),
         (a, b) => return Err(a.err().into_iter().chain(b.err()).collect()),
     };
-    let (n12, n32) = (noise(&points.eta12), noise(&points.eta32));
+    // A rotational rheometer does not measure η32: no noise level for it.
+    let n12 = noise(&points.eta12);
+    let n32 = noise(&points.eta32).filter(|v| v.is_finite());
     points.eta12_err = n12;
     points.eta32_err = n32;
     let first_row = seg.pre.first().unwrap_or(seg.post.get(0));
@@ -1174,6 +1354,55 @@ fn provenance(
 ) -> serde_json::Value {
     let disp = ch.get(Channel::X).is_some();
     let to_pa_s = 1.0 / (setup.plate_area_m2 * setup.rate);
+    let constants = match setup.rheometer {
+        Rheometer::Cross => json!({
+            "rate_per_s": setup.rate,
+            "plate_area_m2": setup.plate_area_m2,
+            "gap_m": setup.gap_m,
+            "eta0_pa_s": setup.eta0_pa_s,
+            "rotation_at_s": opts.rotation_at_s.unwrap_or(0.0),
+            "eta12_ss_pa_s_given": opts.eta12_ss_pa_s,
+            "eta_pa_s_per_newton": to_pa_s,
+            "eta12_formula": "F_parallel / (plate_area_m2 * rate_per_s)",
+            "eta32_formula": "F_perp / (plate_area_m2 * rate_per_s)",
+            "force_formula": match (ch.get(Channel::Fx).is_some(), ch.force_axes) {
+                (true, Some(ForceAxes::Stage)) => "F_parallel = Fx cos θ - Fz sin θ, F_perp = Fx sin θ + Fz cos θ (preshear: θ = 0)",
+                (true, _) => "F_parallel = Fx, F_perp = Fz (sensor turns with the flow)",
+                (false, _) => "as recorded",
+            },
+            "strain_formula": if disp {
+                "rate_per_s * (t_first - rotation_at_s) + ((x - x_first) cos θ - (z - z_first) sin θ) / gap_m"
+            } else {
+                "rate_per_s * (t - rotation_at_s)"
+            },
+        }),
+        Rheometer::Rotational { geometry } => {
+            let has = |c: Channel| ch.get(c).is_some();
+            json!({
+                "instrument": "rotational",
+                "rate_per_s": setup.rate,
+                "eta0_pa_s": setup.eta0_pa_s,
+                "geometry": geometry,
+                "rotation_at_s": opts.rotation_at_s.unwrap_or(0.0),
+                "eta12_ss_pa_s_given": opts.eta12_ss_pa_s,
+                "eta12_formula": if has(Channel::Viscosity) {
+                    "viscosity (checked against shear_stress / shear_rate to 2 % where both are given)"
+                } else if has(Channel::ShearStress) {
+                    "shear_stress / shear_rate"
+                } else {
+                    "shear_stress(torque) / shear_rate"
+                },
+                "stress_formula": (!has(Channel::ShearStress) && !has(Channel::Viscosity))
+                    .then(|| geometry.map(|g| g.formula())).flatten(),
+                "eta32_formula": "not measured by a rotational rheometer (η32 points are null)",
+                "strain_formula": if has(Channel::Strain) {
+                    "rate_per_s * (t_first - rotation_at_s) + |strain - strain_first| (the strain column reset at the rotation block's start)"
+                } else {
+                    "rate_per_s * (t - rotation_at_s)"
+                },
+            })
+        }
+    };
     let mapped: serde_json::Map<String, serde_json::Value> = mapping
         .columns
         .0
@@ -1194,27 +1423,7 @@ fn provenance(
         "rows": table.rows.len(),
         "strain_from": if disp { "displacement" } else { "time" },
         "choices": choices,
-        "constants": {
-            "rate_per_s": setup.rate,
-            "plate_area_m2": setup.plate_area_m2,
-            "gap_m": setup.gap_m,
-            "eta0_pa_s": setup.eta0_pa_s,
-            "rotation_at_s": opts.rotation_at_s.unwrap_or(0.0),
-            "eta12_ss_pa_s_given": opts.eta12_ss_pa_s,
-            "eta_pa_s_per_newton": to_pa_s,
-            "eta12_formula": "F_parallel / (plate_area_m2 * rate_per_s)",
-            "eta32_formula": "F_perp / (plate_area_m2 * rate_per_s)",
-            "force_formula": match (ch.get(Channel::Fx).is_some(), ch.force_axes) {
-                (true, Some(ForceAxes::Stage)) => "F_parallel = Fx cos θ - Fz sin θ, F_perp = Fx sin θ + Fz cos θ (preshear: θ = 0)",
-                (true, _) => "F_parallel = Fx, F_perp = Fz (sensor turns with the flow)",
-                (false, _) => "as recorded",
-            },
-            "strain_formula": if disp {
-                "rate_per_s * (t_first - rotation_at_s) + ((x - x_first) cos θ - (z - z_first) sin θ) / gap_m"
-            } else {
-                "rate_per_s * (t - rotation_at_s)"
-            },
-        },
+        "constants": constants,
         "angles": angles.iter().map(|a| &a.meta).collect::<Vec<_>>(),
     })
 }
@@ -1227,20 +1436,40 @@ pub fn convert_table(
     mapping: &Mapping,
     opts: &Options,
 ) -> Result<Converted, Rejected> {
-    let judged = super::blocks::judge(table, mapping);
     let kept;
-    let table = match super::blocks::used(&judged) {
-        Some(keep) => {
+    let mut words: Vec<String> = Vec::new();
+    let mut picked_thetas: Option<Vec<f64>> = None;
+    let table = match setup.rheometer {
+        Rheometer::Cross => {
+            let judged = super::blocks::judge(table, mapping);
+            words.extend(judged.iter().filter(|j| !j.used).map(|j| j.words.clone()));
+            match super::blocks::used(&judged) {
+                Some(keep) => {
+                    kept = table.subset(&keep);
+                    &kept
+                }
+                None => table,
+            }
+        }
+        Rheometer::Rotational { .. } => {
+            let picks = rotational::pick(table, mapping, setup, opts, &mut words)?;
+            let judged = rotational::judge(table, mapping, &picks);
+            words.extend(judged.into_iter().filter(|j| !j.used).map(|j| j.words));
+            let keep: Vec<usize> = picks.iter().flat_map(|p| [p.preshear, p.rotation]).collect();
             kept = table.subset(&keep);
+            let mut thetas = Vec::with_capacity(kept.rows.len());
+            for (k, b) in kept.blocks.iter().enumerate() {
+                thetas.extend(std::iter::repeat_n(picks[k / 2].theta, b.rows));
+            }
+            picked_thetas = Some(thetas);
             &kept
         }
-        None => table,
     };
     let mut problems = Problems::default();
     for e in &table.problems {
         problems.push(e.clone());
     }
-    let ch = assign_channels(table, mapping, &mut problems);
+    let ch = assign_channels(table, mapping, setup.rheometer, &mut problems);
     bad_cells(table, &ch, &mut problems);
     if let Some(r) = problems.rejected() {
         return Err(r);
@@ -1264,8 +1493,11 @@ pub fn convert_table(
             )
         })
         .collect();
-    choices.extend(judged.into_iter().filter(|j| !j.used).map(|j| j.words));
-    let thetas = row_angles(table, &ch, setup, opts, &mut choices)?;
+    choices.extend(words);
+    let thetas = match picked_thetas {
+        Some(t) => t,
+        None => row_angles(table, &ch, setup, opts, &mut choices)?,
+    };
     let segs = segments(table, &ch, &thetas, opts, &mut choices)?;
     let mut problems = Problems::default();
     let mut angles = Vec::with_capacity(segs.len());
@@ -1312,6 +1544,7 @@ mod tests {
             eta0_pa_s: 2.0,
             thetas: vec![0.0, 90.0],
             strain: 5.0,
+            rheometer: Rheometer::Cross,
         }
     }
 

@@ -12,6 +12,7 @@ use utoipa::ToSchema;
 use super::columns::{InstrumentProfile, Mapping};
 use super::convert::{self, AngleMeta, Converted, Options, Setup};
 use super::decode::{DecodedLines, Encoding};
+use super::rotational::{self, Rheometer};
 use super::table::{self, Decimal, Format, Lines, Table};
 use super::{DataError, DataErrorKind, Problems, Rejected};
 
@@ -252,8 +253,16 @@ fn block_rows(table: &Table, b: usize) -> Vec<PreviewBlockRow> {
 }
 
 /// Every block as the preview shows it, judged for the conversion.
-fn blocks(table: &Table, mapping: &Mapping) -> Vec<PreviewBlock> {
-    let judged = super::blocks::judge(table, mapping);
+fn blocks(table: &Table, mapping: &Mapping, setup: &Setup, opts: &Options) -> Vec<PreviewBlock> {
+    let judged = match setup.rheometer {
+        Rheometer::Cross => super::blocks::judge(table, mapping),
+        Rheometer::Rotational { .. } => {
+            // The blocks a conversion would pick (none when it cannot: its problems say why).
+            let picks = rotational::pick(table, mapping, setup, opts, &mut Vec::new())
+                .unwrap_or_default();
+            rotational::judge(table, mapping, &picks)
+        }
+    };
     table
         .blocks
         .iter()
@@ -276,6 +285,9 @@ fn blocks(table: &Table, mapping: &Mapping) -> Vec<PreviewBlock> {
                     let channel = (!label)
                         .then(|| mapping.channel_of(&col.name))
                         .flatten()
+                        .filter(|ch| {
+                            setup.rheometer.reads(*ch) || mapping.columns.0.contains_key(ch)
+                        })
                         .map(|ch| ch.label());
                     PreviewColumn {
                         name: col.name.clone(),
@@ -365,9 +377,9 @@ pub fn preview_from(
     out.decimal = table.decimal;
     out.label_column = table.label_column.then(|| table.columns[0].name.clone());
     let mut ignored = Problems::default();
-    let ch = convert::assign_channels(&table, &mapping, &mut ignored);
+    let ch = convert::assign_channels(&table, &mapping, setup.rheometer, &mut ignored);
     out.columns = convert::describe_columns(&table, &ch);
-    out.blocks = blocks(&table, &mapping);
+    out.blocks = blocks(&table, &mapping, setup, opts);
     out.rows = table.rows.len();
     out.first_rows = first_rows(&table);
     match convert::convert_table(&table, encoding, setup, &mapping, opts) {

@@ -13,6 +13,9 @@
 //! - [`columns`]: which column is which channel (explicit mapping, instrument profile,
 //!   aliases), and the units each channel takes;
 //! - [`convert`]: θ, intervals, strain, forces to viscosities, η12_SS, noise;
+//! - [`rotational`]: a conventional rotational rheometer's reversal (θ = 180) or continued
+//!   shear (θ = 0): the geometry, each block's shear, which blocks are the preshear and the
+//!   rotation;
 //! - [`summary`]: the features of the uploaded angles, with standard errors;
 //! - [`trajectory`]: the stage displacements that realise a protocol, and the stroke check.
 //!
@@ -26,6 +29,7 @@ pub mod convert;
 pub mod decode;
 pub mod ingest;
 mod layout;
+pub mod rotational;
 pub mod summary;
 pub mod table;
 pub mod trajectory;

@@ -8,6 +8,9 @@ use serde::Serialize;
 use super::convert::{AngleMeta, Measured};
 use crate::analysis::{self, AngleFeatures, Summary, noisy};
 
+/// Why a rotational rheometer's η32 features are unresolved.
+pub const NOT_MEASURED_32: &str = "not measured by a rotational rheometer";
+
 /// Standard errors of one angle's features, and what they were computed from.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AngleUncertainty {
@@ -81,7 +84,11 @@ pub fn summarize(
         let min = noisy::minimum(xs, y12, s12);
         let first = xs.first().copied();
         let at0_12 = first.and_then(|x0| noisy::value_at(xs, y12, s12, x0));
-        let at0_32 = first.and_then(|x0| noisy::value_at(xs, y32, s32, x0));
+        // A rotational rheometer does not measure η32 (its points are NaN).
+        let measured32 = y32.iter().any(|v| !v.is_nan());
+        let at0_32 = first
+            .filter(|_| measured32)
+            .and_then(|x0| noisy::value_at(xs, y32, s32, x0));
         let min_r = min.map(|f| ratio(f.value, f.value_err, ss, ss_err));
         let r12 = at0_12.map(|f| ratio(f.value, f.value_err, ss, ss_err));
         let r32 = at0_32.map(|f| ratio(f.value, f.value_err, ss, ss_err));
@@ -102,6 +109,12 @@ pub fn summarize(
         });
         if let Some(f) = features.last_mut() {
             analysis::flag_unresolved(f, analysis::simulated::RESOLUTION);
+            if !measured32 {
+                f.unresolved.insert(
+                    "eta32_0_ratio",
+                    NOT_MEASURED_32.into(),
+                );
+            }
         }
         uncertainties.push(AngleUncertainty {
             theta_deg: meta.theta_deg,
@@ -121,6 +134,7 @@ pub fn summarize(
         analysis::steady_value(&angles.iter().map(|(_, m)| m.eta12_ss).collect::<Vec<_>>());
     let series: Vec<(f64, &[f64], &[f64])> = angles
         .iter()
+        .filter(|(p, _)| p.eta32.iter().any(|v| !v.is_nan()))
         .map(|(p, m)| (m.theta_deg, p.strain.as_slice(), p.eta32.as_slice()))
         .collect();
     let summary = Summary {

@@ -9,15 +9,33 @@ use utoipa::ToSchema;
 
 use super::validate::FieldError;
 use super::{JobSpec, Kind, Preshear};
+use crate::experiment::rotational::{Geometry, Rheometer};
 use crate::experiment::trajectory;
 
-/// The cross rheometer: two plates on perpendicular linear stages (x along the preshear
-/// direction e1, z along its vorticity e3), a biaxial force sensor under the lower plate.
+/// The instrument. `type` `"cross"` (the default): the cross rheometer, two plates on
+/// perpendicular linear stages (x along the preshear direction e1, z along its vorticity
+/// e3), a biaxial force sensor under the lower plate. `"rotational"`: a conventional
+/// rotational rheometer (reversals θ = 180 and continued shear θ = 0 only; η32 is not
+/// measured), whose files give stress, rate, viscosity or torque.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Instrument {
-    /// Area S of the upper plate, m².
-    pub plate_area_m2: f64,
+    /// `cross` (default) or `rotational`.
+    #[serde(
+        rename = "type",
+        default,
+        skip_serializing_if = "InstrumentType::is_cross"
+    )]
+    pub kind: InstrumentType,
+    /// Area S of the upper plate, m² (the cross rheometer's; a rotational rheometer needs
+    /// none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plate_area_m2: Option<f64>,
+    /// A rotational rheometer's geometry, to convert a torque to a stress:
+    /// `{"kind": "parallel_plate", "radius_m", "gap_m"}` or `{"kind": "cone_plate",
+    /// "radius_m", "angle_deg"}`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub geometry: Option<Geometry>,
     /// Gap between the plates, m.
     #[serde(default = "Instrument::default_gap_m")]
     pub gap_m: f64,
@@ -30,7 +48,32 @@ pub struct Instrument {
     pub first_usable_strain: f64,
 }
 
+/// Which instrument measured an experiment.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum InstrumentType {
+    #[default]
+    Cross,
+    Rotational,
+}
+
+impl InstrumentType {
+    fn is_cross(&self) -> bool {
+        *self == InstrumentType::Cross
+    }
+}
+
 impl Instrument {
+    /// The conversion's view of it.
+    pub fn rheometer(&self) -> Rheometer {
+        match self.kind {
+            InstrumentType::Cross => Rheometer::Cross,
+            InstrumentType::Rotational => Rheometer::Rotational {
+                geometry: self.geometry,
+            },
+        }
+    }
+
     fn default_gap_m() -> f64 {
         1e-3
     }
@@ -143,8 +186,53 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
             "instrument",
             "required for kind \"experiment\" (plate_area_m2 at least)".into(),
         ),
+        Some(i) if i.kind == InstrumentType::Rotational => {
+            if let Some(a) = i.plate_area_m2 {
+                positive(&mut e, "instrument.plate_area_m2", a, 1.0);
+            }
+            if let Some(g) = &i.geometry {
+                for (path, message) in g.problems("instrument.geometry") {
+                    fail(&mut e, &path, message);
+                }
+            }
+            positive(
+                &mut e,
+                "instrument.first_usable_strain",
+                i.first_usable_strain,
+                1.0,
+            );
+            for t in &spec.protocol.theta_deg.0 {
+                if *t != 180.0 && *t != 0.0 {
+                    fail(
+                        &mut e,
+                        "protocol.theta_deg",
+                        format!(
+                            "{t}: a rotational rheometer reverses its rate (180) or continues it \
+                             (0), no other angle"
+                        ),
+                    );
+                }
+            }
+        }
         Some(i) => {
-            positive(&mut e, "instrument.plate_area_m2", i.plate_area_m2, 1.0);
+            match i.plate_area_m2 {
+                Some(a) => {
+                    positive(&mut e, "instrument.plate_area_m2", a, 1.0);
+                }
+                None => fail(
+                    &mut e,
+                    "instrument.plate_area_m2",
+                    "required for the cross rheometer (instrument.type \"cross\", the default)"
+                        .into(),
+                ),
+            }
+            if i.geometry.is_some() {
+                fail(
+                    &mut e,
+                    "instrument.geometry",
+                    "only for instrument.type \"rotational\"".into(),
+                );
+            }
             let gap_ok = positive(&mut e, "instrument.gap_m", i.gap_m, 0.1);
             let stroke_ok = positive(&mut e, "instrument.stroke_m", i.stroke_m, 10.0);
             positive(

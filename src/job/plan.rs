@@ -670,11 +670,13 @@ impl ExperimentPlan {
     pub fn conversion(&self) -> crate::experiment::convert::Setup {
         crate::experiment::convert::Setup {
             rate: self.rate_per_s,
-            plate_area_m2: self.instrument.plate_area_m2,
+            // Required for the cross rheometer (validated); a rotational one reads none.
+            plate_area_m2: self.instrument.plate_area_m2.unwrap_or(0.0),
             gap_m: self.instrument.gap_m,
             eta0_pa_s: self.sample.eta0_pa_s,
             thetas: self.theta_deg.clone(),
             strain: self.strain,
+            rheometer: self.instrument.rheometer(),
         }
     }
 
