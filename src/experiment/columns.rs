@@ -270,6 +270,16 @@ impl Channel {
     }
 }
 
+/// A step's own clock, restarting at each step or interval (TRIOS `Step time`,
+/// RheoCompass `Interval Time` / `Intervalle Temps` / `Intervallzeit`, rSpace `Time
+/// (action)`).
+pub fn is_step_clock(name: &str) -> bool {
+    matches!(
+        key(name).as_str(),
+        "steptime" | "intervaltime" | "intervalletemps" | "intervallzeit" | "time(action)"
+    )
+}
+
 /// A unit without its separators (`mPa·s` → `mPas`, `µN.m` → `µNm`, `g.cm` → `gcm`).
 fn compact(u: &str) -> String {
     u.chars()

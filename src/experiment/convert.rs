@@ -414,6 +414,30 @@ pub fn assign_channels(
             ),
         }
     }
+    // A rotational rheometer's step clock (`Step time`, `Intervalle Temps`, `Time
+    // (action)`) is its time: it starts at each step, and the total time is often written
+    // to fewer digits than its steps resolve (TRIOS's 1286.07 on rows 2 ms apart).
+    let step_clock = (rheometer.is_rotational() && !mapping.columns.0.contains_key(&Channel::Time))
+        .then(|| {
+            table
+                .columns
+                .iter()
+                .enumerate()
+                .skip(skip)
+                .find(|(i, c)| {
+                    super::columns::is_step_clock(&c.name) && !list.iter().any(|a| a.column == *i)
+                })
+                .map(|(i, _)| i)
+        })
+        .flatten();
+    if let Some(i) = step_clock {
+        list.push(Assigned {
+            channel: Channel::Time,
+            column: i,
+            factor: 1.0,
+            source: ChannelSource::Alias,
+        });
+    }
     // Then the aliases of the other columns.
     for (i, col) in table.columns.iter().enumerate().skip(skip) {
         if list.iter().any(|a| a.column == i) {
@@ -422,8 +446,10 @@ pub fn assign_channels(
         let Some(ch) = Channel::of(&col.name).filter(|c| rheometer.reads(*c)) else {
             continue;
         };
-        if mapping.columns.0.contains_key(&ch) {
-            continue; // The mapping takes this channel from another column.
+        if mapping.columns.0.contains_key(&ch) || (ch == Channel::Time && step_clock.is_some()) {
+            // The mapping takes this channel from another column (or the step clock is
+            // the time).
+            continue;
         }
         if let Some(other) = list.iter().find(|a| a.channel == ch) {
             problems.push(
