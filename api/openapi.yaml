@@ -651,6 +651,20 @@ paths:
         schema:
           type: number
           format: double
+      - name: preshear_block
+        in: query
+        description: 'A rotational rheometer''s file: the block (1-based, as the preview numbers them) that is the preshear; default: the constant-rate block before the first one that reverses (θ = 180) or continues (θ = 0) its rate'
+        required: false
+        schema:
+          type: integer
+          minimum: 0
+      - name: rotation_block
+        in: query
+        description: 'A rotational rheometer''s file: the block that is the rotation (default: the block after the preshear block)'
+        required: false
+        schema:
+          type: integer
+          minimum: 0
       - name: eta12_ss_pa_s
         in: query
         description: Steady preshear viscosity, Pa·s, when the file has no preshear rows
@@ -790,6 +804,20 @@ paths:
         schema:
           type: number
           format: double
+      - name: preshear_block
+        in: query
+        description: As for the upload
+        required: false
+        schema:
+          type: integer
+          minimum: 0
+      - name: rotation_block
+        in: query
+        description: As for the upload
+        required: false
+        schema:
+          type: integer
+          minimum: 0
       - name: eta12_ss_pa_s
         in: query
         description: As for the upload
@@ -2551,6 +2579,47 @@ components:
               format: double
           description: 'Rows of L: `velocity_gradient[a][b] = ∂u_a/∂x_b`.'
       additionalProperties: false
+    Geometry:
+      oneOf:
+      - type: object
+        description: 'Parallel plates: the stress at the rim, τ_R = 2M / (π R³) (Newtonian).'
+        required:
+        - radius_m
+        - gap_m
+        - kind
+        properties:
+          gap_m:
+            type: number
+            format: double
+            description: Gap h, m.
+          kind:
+            type: string
+            enum:
+            - parallel_plate
+          radius_m:
+            type: number
+            format: double
+            description: Plate radius R, m.
+      - type: object
+        description: 'Cone and plate: a uniform stress, τ = 3M / (2π R³).'
+        required:
+        - radius_m
+        - angle_deg
+        - kind
+        properties:
+          angle_deg:
+            type: number
+            format: double
+            description: Cone angle α, degrees.
+          kind:
+            type: string
+            enum:
+            - cone_plate
+          radius_m:
+            type: number
+            format: double
+            description: Cone radius R, m.
+      description: 'The measuring geometry of a rotational rheometer: how a torque becomes a stress.'
     GwMethod:
       type: string
       description: Solution method of the GW fabric equation.
@@ -2592,10 +2661,11 @@ components:
     Instrument:
       type: object
       description: |-
-        The cross rheometer: two plates on perpendicular linear stages (x along the preshear
-        direction e1, z along its vorticity e3), a biaxial force sensor under the lower plate.
-      required:
-      - plate_area_m2
+        The instrument. `type` `"cross"` (the default): the cross rheometer, two plates on
+        perpendicular linear stages (x along the preshear direction e1, z along its vorticity
+        e3), a biaxial force sensor under the lower plate. `"rotational"`: a conventional
+        rotational rheometer (reversals θ = 180 and continued shear θ = 0 only; η32 is not
+        measured), whose files give stress, rate, viscosity or torque.
       properties:
         first_usable_strain:
           type: number
@@ -2607,14 +2677,29 @@ components:
           type: number
           format: double
           description: Gap between the plates, m.
+        geometry:
+          oneOf:
+          - $ref: '#/components/schemas/Geometry'
+            description: |-
+              A rotational rheometer's geometry, to convert a torque to a stress:
+              `{"kind": "parallel_plate", "radius_m", "gap_m"}` or `{"kind": "cone_plate",
+              "radius_m", "angle_deg"}`.
+          - type: 'null'
         plate_area_m2:
-          type: number
+          type:
+          - number
+          - 'null'
           format: double
-          description: Area S of the upper plate, m².
+          description: |-
+            Area S of the upper plate, m² (the cross rheometer's; a rotational rheometer needs
+            none).
         stroke_m:
           type: number
           format: double
           description: Travel of each stage, m.
+        type:
+          $ref: '#/components/schemas/InstrumentType'
+          description: '`cross` (default) or `rotational`.'
       additionalProperties: false
     InstrumentProfile:
       type: object
@@ -2641,6 +2726,12 @@ components:
           - 'null'
           description: Instrument and software, for the record (e.g. "cross rheometer, RheoCompass 1.30").
       additionalProperties: false
+    InstrumentType:
+      type: string
+      description: Which instrument measured an experiment.
+      enum:
+      - cross
+      - rotational
     JobEvent:
       type: object
       description: A status change, as sent on `GET /api/v1/events`.

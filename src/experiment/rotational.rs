@@ -505,10 +505,7 @@ mod tests {
         };
         assert!((plate.stress_per_torque() - 40_743.665_431).abs() < 1e-3);
         assert!((cone.stress_per_torque() / plate.stress_per_torque() - 0.75).abs() < 1e-15);
-        assert_eq!(
-            cone.problems("instrument.geometry")[..],
-            [][..] as &[(String, String)]
-        );
+        assert!(cone.problems("instrument.geometry").is_empty());
         let bad = Geometry::ConePlate {
             radius_m: 0.0,
             angle_deg: 1.0,
