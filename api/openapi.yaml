@@ -680,7 +680,7 @@ paths:
           type: string
       - name: columns
         in: query
-        description: 'Explicit mapping, wins over the job''s instrument_profile and the aliases: `F_parallel:Force parallel,F_perp:Kraft 2 [mN]` (channels time, F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; an optional [unit] for files without one)'
+        description: 'Explicit mapping, wins over the job''s instrument_profile and the aliases: `F_parallel:Force parallel,F_perp:Kraft 2 [mN]` (channels time, F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; for a rotational rheometer shear_stress, shear_rate, viscosity, strain, torque; an optional [unit] for files without one)'
         required: false
         schema:
           type: string
@@ -2710,7 +2710,8 @@ components:
           description: |-
             Channel → the column's name in this instrument's exports, optionally with its unit:
             `{"F_parallel": "Force parallel", "F_perp": "Kraft 2 [mN]"}`. Channels: time,
-            F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index.
+            F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; a rotational rheometer's
+            shear_stress, shear_rate, viscosity, strain, torque.
           additionalProperties:
             type: string
           propertyNames:

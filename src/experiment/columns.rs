@@ -521,7 +521,8 @@ pub struct InstrumentProfile {
     pub name: Option<String>,
     /// Channel → the column's name in this instrument's exports, optionally with its unit:
     /// `{"F_parallel": "Force parallel", "F_perp": "Kraft 2 [mN]"}`. Channels: time,
-    /// F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index.
+    /// F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; a rotational rheometer's
+    /// shear_stress, shear_rate, viscosity, strain, torque.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub columns: BTreeMap<String, String>,
     /// The sensor's axes, needed for Fx/Fz columns.
