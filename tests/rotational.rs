@@ -111,7 +111,9 @@ fn utf16le(text: &str) -> Vec<u8> {
 /// with the names, meaning and bracketed units rows, the empty first column; viscosity in
 /// mPa·s, torque in µN·m, a status column.
 fn rheocompass(pre: &[Sample], rev: &[Sample]) -> Vec<u8> {
-    let mut t = String::from("Project:\tReversal | LAB-PC, 1/12/2026 | 1\r\n\r\nTest:\tReversal 25C\r\n\r\nResult:\tReversal 1\r\n\r\n");
+    let mut t = String::from(
+        "Project:\tReversal | LAB-PC, 1/12/2026 | 1\r\n\r\nTest:\tReversal 25C\r\n\r\nResult:\tReversal 1\r\n\r\n",
+    );
     let mut total = 0.0;
     for (k, rows) in [pre, rev].iter().enumerate() {
         t.push_str(&format!(
@@ -145,7 +147,9 @@ fn rheocompass(pre: &[Sample], rev: &[Sample]) -> Vec<u8> {
 /// RheoCompass, German UI, torque only (`Drehmoment [mN·m]`), `Zeit` and `Scherrate`: the
 /// stress comes from the cone's geometry.
 fn rheocompass_de_torque(pre: &[Sample], rev: &[Sample]) -> Vec<u8> {
-    let mut t = String::from("Projekt:\tUmkehr\r\n\r\nTest:\tUmkehr 25C\r\n\r\nErgebnis:\tUmkehr 1\r\n\r\n");
+    let mut t = String::from(
+        "Projekt:\tUmkehr\r\n\r\nTest:\tUmkehr 25C\r\n\r\nErgebnis:\tUmkehr 1\r\n\r\n",
+    );
     for (k, rows) in [pre, rev].iter().enumerate() {
         t.push_str(&format!(
             "Intervall und Messpunkte:\t{}\t{}\r\n\
@@ -256,7 +260,9 @@ fn setup(geometry: Option<Geometry>) -> Setup {
 /// The model's features on the files' samples, from the first usable strain on.
 fn model(points: &[Point], ss: f64) -> AngleFeatures {
     let series = [(180.0, points)];
-    analysis::summarize(&series, Some(ss), 0.01).angles.remove(0)
+    analysis::summarize(&series, Some(ss), 0.01)
+        .angles
+        .remove(0)
 }
 
 #[test]
@@ -268,7 +274,11 @@ fn a_reversal_in_each_vendor_layout_gives_back_the_gw_features() {
     let sigma = 0.003 * ss;
     let files: [(&str, fn(&[Sample], &[Sample]) -> Vec<u8>, Option<Geometry>); 5] = [
         ("RheoCompass", rheocompass, None),
-        ("RheoCompass (German, torque)", rheocompass_de_torque, Some(CONE)),
+        (
+            "RheoCompass (German, torque)",
+            rheocompass_de_torque,
+            Some(CONE),
+        ),
         ("TRIOS text", |p, r| trios(p, r, "\t"), None),
         ("TRIOS CSV", |p, r| trios(p, r, ","), None),
         ("rSpace", rspace, None),
@@ -283,13 +293,20 @@ fn a_reversal_in_each_vendor_layout_gives_back_the_gw_features() {
         assert_eq!(a.theta_deg, 180.0);
         assert_eq!(a.points.len(), points.len(), "{vendor}");
         assert_eq!(a.meta.preshear_rows, pre.len(), "{vendor}");
-        assert_eq!(a.meta.rotation_at_s, 0.0, "{vendor}: the step clock restarts");
+        assert_eq!(
+            a.meta.rotation_at_s, 0.0,
+            "{vendor}: the step clock restarts"
+        );
         // η32 is not measured: NaN points (null in the API), no noise level.
         assert!(a.points.eta32.iter().all(|v| v.is_nan()), "{vendor}");
         assert_eq!(a.meta.noise_eta32, None);
         // The strain since the rotation: the GW grid (the strain column reset, or rate × t).
         for (got, p) in a.points.strain.iter().zip(&points) {
-            assert!((got - p.strain).abs() < 1e-7, "{vendor}: {got} vs {}", p.strain);
+            assert!(
+                (got - p.strain).abs() < 1e-7,
+                "{vendor}: {got} vs {}",
+                p.strain
+            );
         }
         let choices = c.provenance["choices"].to_string();
         assert!(
@@ -300,7 +317,10 @@ fn a_reversal_in_each_vendor_layout_gives_back_the_gw_features() {
         let (g, e) = (&summary.angles[0], &accuracy.angles[0]);
         // The noise estimate is the injected noise (800 samples: ±3.5 % at 1σ).
         let noise = e.noise_eta12.unwrap();
-        assert!((noise / sigma - 1.0).abs() < 0.15, "{vendor}: noise {noise} vs {sigma}");
+        assert!(
+            (noise / sigma - 1.0).abs() < 0.15,
+            "{vendor}: noise {noise} vs {sigma}"
+        );
         // η12_SS from the preshear's last quarter (500 samples).
         assert!(
             (e.eta12_ss - ss).abs() < 4.0 * sigma / 500f64.sqrt(),
@@ -336,7 +356,13 @@ fn refused(
     bytes: &[u8],
     setup: &Setup,
     opts: &Options,
-) -> (DataErrorKind, Option<usize>, Option<usize>, Option<String>, String) {
+) -> (
+    DataErrorKind,
+    Option<usize>,
+    Option<usize>,
+    Option<String>,
+    String,
+) {
     let r = ingest::ingest(setup, None, bytes, opts).expect_err("refused");
     let e = &r.errors[0];
     (e.kind, e.line, e.column, e.field.clone(), e.to_string())
@@ -369,14 +395,26 @@ fn small(steps: &[&[(&str, &str, &str, &str)]]) -> Vec<u8> {
 #[test]
 fn bad_rotational_files_are_refused_with_their_place() {
     let pre: Vec<Cells> = (1..=40)
-        .map(|k| (format!("{}", 0.5 * k as f64), "1".into(), "0.5".into(), "2".into()))
+        .map(|k| {
+            (
+                format!("{}", 0.5 * k as f64),
+                "1".into(),
+                "0.5".into(),
+                "2".into(),
+            )
+        })
         .collect();
     let rev = |stress: &str, visc: &str| -> Vec<Cells> {
         (0..8)
             .map(|k| {
                 let s = if k == 3 { stress } else { "-1" };
                 let v = if k == 3 { visc } else { "2" };
-                (format!("{}", 0.5 * k as f64), s.into(), "-0.5".into(), v.into())
+                (
+                    format!("{}", 0.5 * k as f64),
+                    s.into(),
+                    "-0.5".into(),
+                    v.into(),
+                )
             })
             .collect()
     };
@@ -391,7 +429,13 @@ fn bad_rotational_files_are_refused_with_their_place() {
     let good = small(&[&as_ref(&pre), &as_ref(&rev("-1", "2"))]);
     let c = ingest::ingest(&job, None, &good, &opts).unwrap();
     assert!((c.angles[0].meta.eta12_ss_pa_s - 2.0).abs() < 1e-12);
-    assert!(c.angles[0].points.eta12.iter().all(|v| (v - 2.0).abs() < 1e-12));
+    assert!(
+        c.angles[0]
+            .points
+            .eta12
+            .iter()
+            .all(|v| (v - 2.0).abs() < 1e-12)
+    );
     // Header lines: step 1 at 1–4, rows 5–44, blank 45; step 2 at 46–49, rows 50–57.
     // The viscosity disagrees with stress / rate on the reversal's fourth row (line 53).
     let bad = small(&[&as_ref(&pre), &as_ref(&rev("-1", "2.5"))]);
@@ -414,7 +458,12 @@ fn bad_rotational_files_are_refused_with_their_place() {
     assert_eq!(
         places,
         [
-            (DataErrorKind::Value, Some(53), Some(2), Some("shear_stress")),
+            (
+                DataErrorKind::Value,
+                Some(53),
+                Some(2),
+                Some("shear_stress")
+            ),
             (DataErrorKind::Value, Some(53), Some(4), Some("viscosity"))
         ]
     );
@@ -424,7 +473,10 @@ fn bad_rotational_files_are_refused_with_their_place() {
         .map(|(t, _, _, v)| (t, "1".into(), "0.5".into(), v))
         .collect();
     let e = refused(&small(&[&as_ref(&pre), &as_ref(&same)]), &job, &opts);
-    assert_eq!((e.0, e.3.as_deref()), (DataErrorKind::Protocol, Some("rotation_block")));
+    assert_eq!(
+        (e.0, e.3.as_deref()),
+        (DataErrorKind::Protocol, Some("rotation_block"))
+    );
     assert!(
         e.4.contains("block 2 'Peak hold - 2': a constant shear rate of 0.5 1/s"),
         "{}",
@@ -442,12 +494,21 @@ fn bad_rotational_files_are_refused_with_their_place() {
     assert_eq!(e.3.as_deref(), Some("preshear_block"), "{}", e.4);
     assert!(e.4.contains("blocks 1 to 2"), "{}", e.4);
     // The job's rate is not the file's.
-    let e = refused(&good, &Setup { rate: 5.0, ..job.clone() }, &opts);
-    assert_eq!((e.0, e.1, e.3.as_deref()), (DataErrorKind::Protocol, Some(3), Some("shear_rate")));
-    // A torque without a geometry.
-    let mut torque = String::from(
-        "[step]\nPeak hold - 1\nStep time\tTorque\tShear rate\ns\tmN.m\t1/s\n",
+    let e = refused(
+        &good,
+        &Setup {
+            rate: 5.0,
+            ..job.clone()
+        },
+        &opts,
     );
+    assert_eq!(
+        (e.0, e.1, e.3.as_deref()),
+        (DataErrorKind::Protocol, Some(3), Some("shear_rate"))
+    );
+    // A torque without a geometry.
+    let mut torque =
+        String::from("[step]\nPeak hold - 1\nStep time\tTorque\tShear rate\ns\tmN.m\t1/s\n");
     (1..=12).for_each(|k| torque.push_str(&format!("{k}\t1\t0.5\n")));
     torque.push_str("\n[step]\nPeak hold - 2\nStep time\tTorque\tShear rate\ns\tmN.m\t1/s\n");
     (0..4).for_each(|k| torque.push_str(&format!("{k}\t-1\t-0.5\n")));
@@ -561,7 +622,11 @@ async fn a_trios_reversal_uploads_to_the_issues_job_with_no_parameters() {
         .unwrap();
     let rows = series["rows"].as_array().unwrap();
     assert_eq!(rows.len(), points.len());
-    assert!(rows.iter().all(|r| r[3].is_null() && r[2].is_number()), "{}", rows[0]);
+    assert!(
+        rows.iter().all(|r| r[3].is_null() && r[2].is_number()),
+        "{}",
+        rows[0]
+    );
     // A refused file leaves nothing: a rate the job does not state.
     let r = s
         .http

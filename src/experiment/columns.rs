@@ -118,17 +118,30 @@ impl Channel {
             "pointno" | "point" | "pointnumber" | "nr" | "index" | "#" => Channel::Index,
             // Vendor names in English, French and German (RheoCompass, TRIOS, rSpace,
             // RheoWin).
-            "shearstress" | "stress" | "τ" | "contraintedecisaillement" | "contrainte"
+            "shearstress"
+            | "stress"
+            | "τ"
+            | "contraintedecisaillement"
+            | "contrainte"
             | "schubspannung" => Channel::ShearStress,
-            "shearrate" | "rate" | "γ̇" | "gradientdecisaillement" | "vitessedecisaillement"
-            | "scherrate" | "schergeschwindigkeit" => Channel::ShearRate,
+            "shearrate"
+            | "rate"
+            | "γ̇"
+            | "gradientdecisaillement"
+            | "vitessedecisaillement"
+            | "scherrate"
+            | "schergeschwindigkeit" => Channel::ShearRate,
             "viscosity" | "shearviscosity" | "η" | "viscosité" | "viskosität" | "viskositat" => {
                 Channel::Viscosity
             }
-            "strain" | "shearstrain" | "γ" | "déformationdecisaillement" | "déformation"
-            | "deformation" | "scherdeformation" | "deformationdecisaillement" => {
-                Channel::Strain
-            }
+            "strain"
+            | "shearstrain"
+            | "γ"
+            | "déformationdecisaillement"
+            | "déformation"
+            | "deformation"
+            | "scherdeformation"
+            | "deformationdecisaillement" => Channel::Strain,
             "torque" | "couple" | "drehmoment" => Channel::Torque,
             _ => return None,
         })

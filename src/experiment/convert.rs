@@ -1233,7 +1233,10 @@ fn rotational_row(table: &Table, ch: &Channels, r: &Row<'_>, eta: f64) -> Result
                 ch.eta_field()
             ),
         )
-        .at(r.line, field(Channel::Viscosity).or(field(Channel::ShearStress)))
+        .at(
+            r.line,
+            field(Channel::Viscosity).or(field(Channel::ShearStress)),
+        )
         .field(ch.eta_field()));
     }
     if ch.get(Channel::Viscosity).is_some()
@@ -1481,7 +1484,10 @@ pub fn convert_table(
             let picks = rotational::pick(table, mapping, setup, opts, &mut words)?;
             let judged = rotational::judge(table, mapping, &picks);
             words.extend(judged.into_iter().filter(|j| !j.used).map(|j| j.words));
-            let keep: Vec<usize> = picks.iter().flat_map(|p| [p.preshear, p.rotation]).collect();
+            let keep: Vec<usize> = picks
+                .iter()
+                .flat_map(|p| [p.preshear, p.rotation])
+                .collect();
             kept = table.subset(&keep);
             let mut thetas = Vec::with_capacity(kept.rows.len());
             for (k, b) in kept.blocks.iter().enumerate() {

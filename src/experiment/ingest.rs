@@ -258,8 +258,8 @@ fn blocks(table: &Table, mapping: &Mapping, setup: &Setup, opts: &Options) -> Ve
         Rheometer::Cross => super::blocks::judge(table, mapping),
         Rheometer::Rotational { .. } => {
             // The blocks a conversion would pick (none when it cannot: its problems say why).
-            let picks = rotational::pick(table, mapping, setup, opts, &mut Vec::new())
-                .unwrap_or_default();
+            let picks =
+                rotational::pick(table, mapping, setup, opts, &mut Vec::new()).unwrap_or_default();
             rotational::judge(table, mapping, &picks)
         }
     };

@@ -62,7 +62,10 @@ impl Geometry {
         let mut out = Vec::new();
         let mut check = |field: &str, v: f64, hi: f64| {
             if !(v.is_finite() && v > 0.0 && v <= hi) {
-                out.push((format!("{path}.{field}"), format!("{v} is outside (0, {hi}]")));
+                out.push((
+                    format!("{path}.{field}"),
+                    format!("{v} is outside (0, {hi}]"),
+                ));
             }
         };
         match *self {
@@ -246,13 +249,15 @@ pub fn pick(
             (Some(p), None) => {
                 let p = block_param(table, p, "preshear_block");
                 let r = p.clone().and_then(|p| {
-                    (p + 1 < table.blocks.len()).then_some(p + 1).ok_or_else(|| {
-                        DataError::new(
-                            DataErrorKind::Protocol,
-                            "the preshear block is the file's last: give rotation_block",
-                        )
-                        .field("rotation_block")
-                    })
+                    (p + 1 < table.blocks.len())
+                        .then_some(p + 1)
+                        .ok_or_else(|| {
+                            DataError::new(
+                                DataErrorKind::Protocol,
+                                "the preshear block is the file's last: give rotation_block",
+                            )
+                            .field("rotation_block")
+                        })
                 });
                 (p, r)
             }
@@ -274,7 +279,10 @@ pub fn pick(
         let (pre, rot) = match (pre, rot) {
             (Ok(p), Ok(r)) => (p, r),
             (p, r) => {
-                p.err().into_iter().chain(r.err()).for_each(|e| problems.push(e));
+                p.err()
+                    .into_iter()
+                    .chain(r.err())
+                    .for_each(|e| problems.push(e));
                 return Err(problems.rejected().unwrap_or_else(none_recorded));
             }
         };
@@ -326,8 +334,7 @@ pub fn pick(
                             rr,
                             match t {
                                 Some(t) => format!("θ = {t}"),
-                                None => "neither a reversal nor a continuation of one rate"
-                                    .into(),
+                                None => "neither a reversal nor a continuation of one rate".into(),
                             },
                             wanted
                         ),

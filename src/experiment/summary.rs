@@ -110,10 +110,7 @@ pub fn summarize(
         if let Some(f) = features.last_mut() {
             analysis::flag_unresolved(f, analysis::simulated::RESOLUTION);
             if !measured32 {
-                f.unresolved.insert(
-                    "eta32_0_ratio",
-                    NOT_MEASURED_32.into(),
-                );
+                f.unresolved.insert("eta32_0_ratio", NOT_MEASURED_32.into());
             }
         }
         uncertainties.push(AngleUncertainty {

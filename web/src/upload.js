@@ -4,11 +4,13 @@
 // column with its unit and the channel it was taken for, the first rows as written and as
 // numbers, every choice made and every problem with its line, column and field. The user
 // fixes what is wrong on the page — a column's channel (which becomes the `columns` mapping),
-// θ, the rotation time, η12_SS, the decimal separator, the force axes — and the preview
-// follows. 2. Store: the same file and parameters to POST /api/v1/jobs/{id}/data.
+// θ, the rotation time, η12_SS, the decimal separator, the force axes, a rotational
+// rheometer's preshear and rotation blocks — and the preview follows. Every block is shown
+// with its name, columns and rows, marked used or not and why (`blocks[].conversion`). 2. Store: the same file and parameters to POST /api/v1/jobs/{id}/data.
 import { getJSON, el, jobName, jobPath, authHeaders } from './api.js';
 
-const CHANNELS = ['', 'time', 'F_parallel', 'F_perp', 'Fx', 'Fz', 'x', 'z', 'theta_deg', 'index'];
+const CHANNELS = ['', 'time', 'F_parallel', 'F_perp', 'Fx', 'Fz', 'x', 'z', 'theta_deg', 'index',
+  'shear_stress', 'shear_rate', 'viscosity', 'strain', 'torque'];
 
 function send(url, file, params, onProgress) {
   return new Promise((resolve) => {
@@ -63,6 +65,9 @@ export function uploadView(root, preselect) {
   const decimal = el('select', { id: 'upload-decimal' }, ...['auto', 'point', 'comma'].map((d) => el('option', { value: d }, d)));
   const columns = el('input', { id: 'upload-columns', type: 'text', autocomplete: 'off', placeholder: 'e.g. F_parallel:Force parallel,F_perp:Kraft 2' });
   const axes = el('select', { id: 'upload-force-axes' }, el('option', { value: '' }, '— (F_parallel/F_perp columns)'), el('option', { value: 'flow' }, 'flow: Fx = F∥, Fz = F⊥'), el('option', { value: 'stage' }, 'stage: x along e1, z along e3'));
+  const blockMenu = (id) => el('select', { id }, el('option', { value: '' }, 'as the rates say'));
+  const preshearBlock = blockMenu('upload-preshear-block');
+  const rotationBlock = blockMenu('upload-rotation-block');
   const preview = el('div', { id: 'upload-preview', 'aria-live': 'polite' });
   const results = el('div', { id: 'upload-results', 'aria-live': 'polite' });
   const previewButton = el('button', { type: 'button', id: 'upload-preview-button', class: 'secondary', onclick: () => { shown = ''; runPreview(); } }, 'Preview');
@@ -78,6 +83,8 @@ export function uploadView(root, preselect) {
     field('upload-decimal', 'Decimal separator', decimal),
     field('upload-columns', 'Column mapping (channel:column, …; wins over the names)', columns, 'set it here or with the channel menus of the columns below'),
     field('upload-force-axes', 'Axes of Fx/Fz columns', axes),
+    field('upload-preshear-block', 'Preshear block (rotational rheometer)', preshearBlock, 'default: the constant-rate block before the first that reverses its rate'),
+    field('upload-rotation-block', 'Rotation block (rotational rheometer)', rotationBlock, 'default: the block after the preshear'),
     el('div', { class: 'row' }, previewButton, button));
 
   root.append(el('section', { class: 'card' }, el('h1', {}, 'Upload experiment data'),
@@ -106,12 +113,23 @@ export function uploadView(root, preselect) {
   if (preselect) loadJob();
   files.addEventListener('change', () => runPreview());
   for (const c of [theta, rotation, eta12ss, columns]) c.addEventListener('change', () => runPreview());
-  for (const c of [decimal, axes]) c.addEventListener('change', () => runPreview());
+  for (const c of [decimal, axes, preshearBlock, rotationBlock]) c.addEventListener('change', () => runPreview());
+
+  // The block menus list the blocks of the last preview, keeping what is chosen.
+  function fillBlockMenus(blocks) {
+    for (const menu of [preshearBlock, rotationBlock]) {
+      const keep = menu.value;
+      menu.replaceChildren(el('option', { value: '' }, 'as the rates say'),
+        ...blocks.map((b) => el('option', { value: String(b.number), selected: String(b.number) === keep }, `${b.number}: ${b.name ?? `line ${b.line}`}`)));
+      menu.value = blocks.some((b) => String(b.number) === keep) ? keep : '';
+    }
+  }
 
   function params() {
     return {
       theta_deg: theta.value.trim(), rotation_at_s: rotation.value.trim(), eta12_ss_pa_s: eta12ss.value.trim(),
       decimal: decimal.value === 'auto' ? '' : decimal.value, columns: columns.value.trim(), force_axes: axes.value,
+      preshear_block: preshearBlock.value, rotation_block: rotationBlock.value,
     };
   }
 
@@ -149,6 +167,7 @@ export function uploadView(root, preselect) {
       return;
     }
     button.disabled = !body.accepted;
+    fillBlockMenus(body.blocks || []);
     preview.replaceChildren(previewView(file, body));
   }
 
@@ -156,7 +175,7 @@ export function uploadView(root, preselect) {
     const read = [
       ['encoding', v.encoding], ['format', v.format], ['delimiter', v.delimiter === '\t' ? 'tab' : v.delimiter],
       ['decimal separator', v.decimal || 'none needed'], ['label column', v.label_column ?? 'none'],
-      ['blocks', v.blocks.map((b, k) => `${k + 1}: line ${b.line}, ${b.rows} rows${b.meta.length ? ` (${b.meta.map(([a, b2]) => (b2 ? `${a}: ${b2}` : a)).join('; ')})` : ''}`).join(' · ') || '—'],
+      ['blocks', `${v.blocks.length} (${v.blocks.filter((b) => b.used).length} used)`],
       ['data rows', String(v.rows)],
     ];
     const cols = v.columns.map((c) => {
@@ -171,6 +190,7 @@ export function uploadView(root, preselect) {
     return el('section', { class: 'card', 'data-accepted': String(v.accepted) },
       el('h2', {}, `Preview of ${file.name}: `, v.accepted ? el('span', { class: 'ok' }, 'it reads; nothing stored yet') : el('span', { class: 'field-error' }, `${v.problems.length + v.more_problems} problem(s)`)),
       el('dl', { id: 'preview-reading', class: 'reading' }, ...read.flatMap(([k, x]) => [el('dt', {}, k), el('dd', {}, x ?? '—')])),
+      el('h3', {}, 'Blocks'), blockTable(v),
       el('h3', {}, 'Columns'), table('preview-columns', ['field', 'name', 'unit', 'unit from', 'channel', 'channel from', 'not numbers'], cols),
       el('h3', {}, 'First rows (as written → as read)'), table('preview-rows', ['line', 'block', ...Array.from({ length: width }, (_, i) => String(i + 1))], first),
       v.problems.length ? el('div', { class: 'problem', role: 'alert', id: 'preview-problems' }, el('strong', {}, 'Problems'),
@@ -179,6 +199,24 @@ export function uploadView(root, preselect) {
       v.choices.length ? el('div', { id: 'preview-choices' }, el('h3', {}, 'Choices made'), el('ul', {}, ...v.choices.map((c) => el('li', {}, c)))) : null,
       v.angles.length ? el('div', { id: 'preview-angles' }, el('h3', {}, 'Per angle'),
         table('preview-angle-table', ['θ [deg]', 'rows', 'preshear rows', 'η12_SS [Pa·s]', 'from', 'strain range'], v.angles.map((a) => [String(a.theta_deg), String(a.rows), String(a.preshear_rows), a.eta12_ss_pa_s.toPrecision(6), a.eta12_ss_source, `${a.strain_range[0].toPrecision(3)} … ${a.strain_range[1].toPrecision(3)}`]))) : null);
+  }
+
+  // Every block: its name, first line, rows, columns (name [unit] → channel), whether the
+  // conversion uses it and why, its metadata; a click on a row's button picks it as the
+  // preshear or the rotation.
+  function blockTable(v) {
+    const pick = (menu, b, what) => el('button', { type: 'button', class: 'secondary small', 'data-pick': what, 'aria-label': `block ${b.number} is the ${what}`,
+      onclick: () => { menu.value = String(b.number); runPreview(); } }, what);
+    const rows = v.blocks.map((b) => el('tr', { 'data-block': String(b.number), 'data-used': String(b.used), class: b.used ? 'used' : 'unused' },
+      el('td', {}, String(b.number)), el('td', {}, b.name ?? '—'), el('td', {}, String(b.line)), el('td', {}, String(b.rows)),
+      el('td', {}, b.columns.filter((c) => c.role !== 'label').map((c) => `${c.name}${c.unit ? ` [${c.unit}]` : ''}${c.channel ? ` → ${c.channel}` : ''}`).join(', ')),
+      el('td', {}, b.used ? 'used' : 'not used'),
+      el('td', { class: 'block-conversion' }, b.conversion),
+      el('td', {}, b.meta.map(([a, b2]) => (b2 ? `${a}: ${b2}` : a)).join('; ') || '—'),
+      el('td', {}, pick(preshearBlock, b, 'preshear'), ' ', pick(rotationBlock, b, 'rotation'))));
+    return el('div', { class: 'table-wrap' }, el('table', { id: 'preview-blocks' },
+      el('thead', {}, el('tr', {}, ...['block', 'name', 'line', 'rows', 'columns [unit] → channel', 'used', 'what the conversion makes of it', 'metadata', 'pick'].map((h) => el('th', { scope: 'col' }, h)))),
+      el('tbody', {}, ...rows)));
   }
 
   async function submit(e) {

@@ -399,6 +399,49 @@ test('upload page: a rejected file shows its line and column, a good one is stor
   assert.equal(job.points, 201);
 });
 
+test('upload page: the block table of a rotational rheometer\'s file; the preshear and rotation picked on the page', async () => {
+  const spec = {
+    kind: 'experiment', label: 'a reversal on a rotational rheometer', phi: 0.45,
+    protocol: { preshear: { strain: 10 }, theta_deg: [180], strain: 2, rate: 0.5 },
+    instrument: { type: 'rotational' }, sample: { eta0_pa_s: 1 },
+  };
+  const created = await api(server.base, '/api/v1/jobs', { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(spec) });
+  assert.equal(created.status, 201, JSON.stringify(created.body));
+  const id = created.body.id;
+  // TRIOS text: a peak hold at +0.5/s, a flow sweep between, the peak hold reversed.
+  const step = (name, rows) => ['[step]', name, 'Step time\tStress\tShear rate\tViscosity', 's\tPa\t1/s\tPa.s', ...rows, ''];
+  const hold = (rate, n, dt) => Array.from({ length: n }, (_, k) => `${(k * dt).toFixed(3)}\t${(2 * rate).toFixed(4)}\t${rate}\t2`);
+  const sweep = [0.01, 0.1, 1, 10, 100].map((r, k) => `${k + 1}\t${(2 * r).toFixed(4)}\t${r}\t2`);
+  const text = [...step('Peak hold - 1', hold(0.5, 40, 0.5)), ...step('Flow sweep - 2', sweep), ...step('Peak hold - 3', hold(-0.5, 40, 0.1))].join('\n');
+  await page.goto(`${server.base}/#/upload?job=${id}`);
+  await page.setInputFiles('#upload-files', { name: 'reversal.txt', mimeType: 'text/plain', buffer: Buffer.from(text) });
+  await page.waitForSelector('#preview-blocks');
+  // No reversal pair one after the other: refused, each block said in words.
+  const blocks = async () => page.$$eval('#preview-blocks tbody tr', (r) => r.map((x) => [x.dataset.block, x.cells[1].textContent, x.dataset.used, x.querySelector('.block-conversion').textContent]));
+  let got = await blocks();
+  assert.deepEqual(got.map((b) => b.slice(0, 3)), [['1', 'Peak hold - 1', 'false'], ['2', 'Flow sweep - 2', 'false'], ['3', 'Peak hold - 3', 'false']]);
+  assert.match(got[0][3], /a constant shear rate of 0.5 1\/s over 40 rows: not used/);
+  assert.match(got[1][3], /a flow curve, not a transient: not used/);
+  assert.match(await page.textContent('#preview-problems'), /preshear_block/);
+  assert.equal(await page.isDisabled('#upload-submit'), true);
+  // The columns of each block with their channels.
+  assert.match(await page.textContent('#preview-blocks tbody tr[data-block="1"]'), /Stress \[Pa\] → shear_stress, Shear rate \[1\/s\] → shear_rate/);
+  // Pick block 1 as the preshear and block 3 as the rotation on the page.
+  await page.click('#preview-blocks tr[data-block="1"] [data-pick="preshear"]');
+  await waitFor(async () => (await page.inputValue('#upload-preshear-block')) === '1' && (await page.$('#preview-blocks')), { what: 'the preshear pick' });
+  await page.click('#preview-blocks tr[data-block="3"] [data-pick="rotation"]');
+  await page.waitForSelector('#upload-preview [data-accepted="true"]');
+  assert.equal(await page.inputValue('#upload-rotation-block'), '3');
+  got = await blocks();
+  assert.deepEqual(got.map((b) => b[2]), ['true', 'false', 'true']);
+  assert.match(got[0][3], /the preshear of θ = 180: converted/);
+  assert.match(got[2][3], /the rotation to θ = 180: converted/);
+  assert.match(await page.textContent('#preview-choices'), /block 1 'Peak hold - 1' is the preshear and block 3 'Peak hold - 3' the rotation \(preshear_block, rotation_block\)/);
+  await page.click('#upload-submit');
+  await page.waitForSelector('#upload-results .ok');
+  assert.match(await page.textContent('#upload-results .ok'), /Stored \(201\): θ = 180°/);
+});
+
 test('an experiment made with the form; a file needing a mapping and a rotation time fixed on the upload page; its curves', async () => {
   await page.goto(`${server.base}/#/new`);
   await page.selectOption('#field-kind', 'experiment');
