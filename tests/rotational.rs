@@ -245,6 +245,9 @@ fn rspace(pre: &[Sample], rev: &[Sample]) -> Vec<u8> {
     t.into_bytes()
 }
 
+/// A vendor's layout: the preshear and reversal rows to the file's bytes.
+type Writer = fn(&[Sample], &[Sample]) -> Vec<u8>;
+
 fn setup(geometry: Option<Geometry>) -> Setup {
     Setup {
         rate: RATE,
@@ -272,7 +275,7 @@ fn a_reversal_in_each_vendor_layout_gives_back_the_gw_features() {
     // The reversal's dip is deep: well resolved by 0.3 % noise.
     assert!(m.eta12_min_ratio.unwrap() < 0.9, "{m:?}");
     let sigma = 0.003 * ss;
-    let files: [(&str, fn(&[Sample], &[Sample]) -> Vec<u8>, Option<Geometry>); 5] = [
+    let files: [(&str, Writer, Option<Geometry>); 5] = [
         ("RheoCompass", rheocompass, None),
         (
             "RheoCompass (German, torque)",

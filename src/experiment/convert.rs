@@ -1173,7 +1173,7 @@ fn points(
                 g0 + (dx * c - dz * s) / setup.gap_m
             }
         };
-        if !(strain >= last_strain) {
+        if strain < last_strain || strain.is_nan() {
             if let Some(g) = strain_col {
                 return Err(DataError::new(
                     DataErrorKind::Order,

@@ -427,7 +427,8 @@ pub fn pick(
     for p in &picks {
         for b in [p.preshear, p.rotation] {
             let r = rate_of(b).unwrap_or(f64::NAN);
-            if !((r.abs() / setup.rate - 1.0).abs() <= 0.1) {
+            let off = (r.abs() / setup.rate - 1.0).abs();
+            if off.is_nan() || off > 0.1 {
                 problems.push(
                     DataError::new(
                         DataErrorKind::Protocol,
