@@ -205,6 +205,11 @@ fn rheocompass_in_french_with_decimal_commas_and_laos_waveform_rows() {
     );
     assert_eq!(v["blocks"][1]["rows"], 2);
     assert_eq!(
+        v["blocks"][1]["conversion"],
+        "block 2 'Carbopol / LAOS 1, interval 2': no measured values: every one of its 2 rows \
+         is empty or text (points the instrument marked invalid): not used"
+    );
+    assert_eq!(
         v["blocks"][1]["first_rows"][1]["fields"][1],
         "2  (invalide)"
     );

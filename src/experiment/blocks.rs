@@ -117,6 +117,18 @@ pub(super) fn what_it_is(table: &Table, b: usize, fields: &[usize]) -> String {
     let rows = table
         .rows
         .slice(block.first_row..block.first_row + block.rows);
+    // RheoCompass keeps the points it could not measure, marked `1  (invalide)`, with
+    // every cell empty: such a block has columns but no values.
+    if rows
+        .iter()
+        .all(|r| fields.iter().all(|&c| !r.values[c].is_finite()))
+    {
+        return format!(
+            "no measured values: every one of its {} rows is empty or text (points the \
+             instrument marked invalid)",
+            rows.len()
+        );
+    }
     // A column counts if the block has numbers in it (rSpace writes every column on
     // every action's rows, empty where the action does not measure it).
     let find = |q: Quantity| {
