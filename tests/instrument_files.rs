@@ -7,6 +7,7 @@ use serde_json::{Value, json};
 use shearlab::experiment::convert::{Options, Setup};
 use shearlab::experiment::decode::Encoding;
 use shearlab::experiment::ingest;
+use shearlab::experiment::rotational::Rheometer;
 
 const AREA: f64 = 1e-3;
 const RATE: f64 = 0.5;
@@ -21,6 +22,7 @@ fn setup() -> Setup {
         thetas: vec![90.0],
         strain: 5.0,
         programs: Vec::new(),
+        rheometer: Rheometer::Cross,
     }
 }
 
@@ -203,6 +205,11 @@ fn rheocompass_in_french_with_decimal_commas_and_laos_waveform_rows() {
         ]
     );
     assert_eq!(v["blocks"][1]["rows"], 2);
+    assert_eq!(
+        v["blocks"][1]["conversion"],
+        "block 2 'Carbopol / LAOS 1, interval 2': no measured values: every one of its 2 rows \
+         is empty or text (points the instrument marked invalid): not used"
+    );
     assert_eq!(
         v["blocks"][1]["first_rows"][1]["fields"][1],
         "2  (invalide)"

@@ -36,9 +36,11 @@ use crate::store::uploads::memory_phase;
 use crate::store::{Analysis, JobRecord, NewUpload, StoredAngle, UploadAngle, UploadRecord};
 
 /// The upload parameters (query string or multipart text fields).
-const UPLOAD_PARAMS: [&str; 9] = [
+const UPLOAD_PARAMS: [&str; 11] = [
     "theta_deg",
     "program",
+    "preshear_block",
+    "rotation_block",
     "rotation_at_s",
     "eta12_ss_pa_s",
     "decimal",
@@ -73,6 +75,28 @@ fn number(params: &HashMap<String, String>, name: &str) -> Result<Option<f64>, A
                     ApiError::parameter(
                         name,
                         format!("{} is not a finite number", crate::text::quote(v)),
+                    )
+                })
+        })
+        .transpose()
+}
+
+/// A block number parameter (1-based).
+fn block_number(params: &HashMap<String, String>, name: &str) -> Result<Option<usize>, ApiError> {
+    params
+        .get(name)
+        .map(|v| {
+            v.trim()
+                .parse::<usize>()
+                .ok()
+                .filter(|n| *n >= 1)
+                .ok_or_else(|| {
+                    ApiError::parameter(
+                        name,
+                        format!(
+                            "{} is not a block number (1, 2, ... as the preview numbers them)",
+                            crate::text::quote(v)
+                        ),
                     )
                 })
         })
@@ -420,6 +444,8 @@ fn options(params: &HashMap<String, String>) -> Result<Options, ApiError> {
                 )
             })?),
         },
+        preshear_block: block_number(params, "preshear_block")?,
+        rotation_block: block_number(params, "rotation_block")?,
     })
 }
 
@@ -471,9 +497,11 @@ async fn upload_request(
         ("theta_deg" = Option<String>, Query, description = "Angle of the file, or one per block (`90,180`); else a theta_deg column, block metadata, or the job's only angle"),
         ("program" = Option<usize>, Query, description = "A program job's file: the index of its program in protocol.programs (from 0; default the job's only program)"),
         ("rotation_at_s" = Option<f64>, Query, description = "Time of the rotation on the file's clock, s (default 0; with a preshear block and a rotation block, on the rotation block's clock); earlier rows are the preshear"),
+        ("preshear_block" = Option<usize>, Query, description = "A rotational rheometer's file: the block (1-based, as the preview numbers them) that is the preshear; default: the constant-rate block before the first one that reverses (θ = 180) or continues (θ = 0) its rate"),
+        ("rotation_block" = Option<usize>, Query, description = "A rotational rheometer's file: the block that is the rotation (default: the block after the preshear block)"),
         ("eta12_ss_pa_s" = Option<f64>, Query, description = "Steady preshear viscosity, Pa·s, when the file has no preshear rows"),
         ("decimal" = Option<String>, Query, description = "auto (default: detected, ambiguity is an error), point or comma"),
-        ("columns" = Option<String>, Query, description = "Explicit mapping, wins over the job's instrument_profile and the aliases: `F_parallel:Force parallel,F_perp:Kraft 2 [mN]` (channels time, F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; an optional [unit] for files without one)"),
+        ("columns" = Option<String>, Query, description = "Explicit mapping, wins over the job's instrument_profile and the aliases: `F_parallel:Force parallel,F_perp:Kraft 2 [mN]` (channels time, F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; for a rotational rheometer shear_stress, shear_rate, viscosity, strain, torque; an optional [unit] for files without one)"),
         ("force_axes" = Option<String>, Query, description = "For Fx/Fz columns: flow (the sensor turns with the flow) or stage (x along the preshear direction, z along its vorticity)"),
         ("encoding" = Option<String>, Query, description = "The file's encoding when its bytes do not tell: utf-8, utf-16le, utf-16be, windows-1252, latin-1 (default: a byte-order mark, else UTF-8, else Windows-1252 for 8-bit text)"),
         ("file_name" = Option<String>, Query, description = "Name recorded for a raw-body upload"),
@@ -629,6 +657,8 @@ fn publish(state: &AppState, id: &str, points: Vec<(u64, Measured)>, job: &JobRe
         ("theta_deg" = Option<String>, Query, description = "As for the upload"),
         ("program" = Option<usize>, Query, description = "As for the upload"),
         ("rotation_at_s" = Option<f64>, Query, description = "As for the upload"),
+        ("preshear_block" = Option<usize>, Query, description = "As for the upload"),
+        ("rotation_block" = Option<usize>, Query, description = "As for the upload"),
         ("eta12_ss_pa_s" = Option<f64>, Query, description = "As for the upload"),
         ("decimal" = Option<String>, Query, description = "As for the upload"),
         ("columns" = Option<String>, Query, description = "As for the upload"),

@@ -173,6 +173,13 @@ enum Command {
         /// Steady preshear viscosity, Pa·s, when the file has no preshear rows.
         #[arg(long)]
         eta12_ss_pa_s: Option<f64>,
+        /// A rotational rheometer's file: the preshear block (1-based, as the preview
+        /// numbers them).
+        #[arg(long)]
+        preshear_block: Option<usize>,
+        /// A rotational rheometer's file: the rotation block.
+        #[arg(long)]
+        rotation_block: Option<usize>,
         /// Decimal separator: detected unless given.
         #[arg(long, value_parser = ["point", "comma"])]
         decimal: Option<String>,
@@ -587,6 +594,8 @@ pub fn main() -> ExitCode {
             theta_deg,
             rotation_at_s,
             eta12_ss_pa_s,
+            preshear_block,
+            rotation_block,
             decimal,
             columns,
             force_axes,
@@ -604,7 +613,11 @@ pub fn main() -> ExitCode {
                 force_axes,
                 encoding,
             ) {
-                Ok(opts) => opts,
+                Ok(opts) => shearlab::experiment::convert::Options {
+                    preshear_block,
+                    rotation_block,
+                    ..opts
+                },
                 Err(e) => {
                     eprintln!("error: --columns: {e}");
                     return ExitCode::from(EXIT_INVALID);
@@ -807,6 +820,8 @@ fn conversion_options(
             .as_deref()
             .and_then(shearlab::experiment::decode::Encoding::parse),
         program: None,
+        preshear_block: None,
+        rotation_block: None,
     })
 }
 

@@ -15,6 +15,9 @@
 //! - [`convert`]: θ, intervals, strain, forces to viscosities, η12_SS, noise;
 //! - [`program`]: a flow program's run (forces on the stage axes, optional positions) to
 //!   points in the frame of the velocity at each sample;
+//! - [`rotational`]: a conventional rotational rheometer's reversal (θ = 180) or continued
+//!   shear (θ = 0): the geometry, each block's shear, which blocks are the preshear and the
+//!   rotation;
 //! - [`summary`]: the features of the uploaded angles, with standard errors;
 //! - [`trajectory`]: the stage displacements that realise a protocol, and the stroke check.
 //!
@@ -29,6 +32,7 @@ pub mod decode;
 pub mod ingest;
 mod layout;
 pub mod program;
+pub mod rotational;
 pub mod summary;
 pub mod table;
 pub mod trajectory;
