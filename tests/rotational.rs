@@ -257,6 +257,7 @@ fn setup(geometry: Option<Geometry>) -> Setup {
         thetas: vec![180.0],
         strain: STRAIN,
         rheometer: Rheometer::Rotational { geometry },
+        programs: Vec::new(),
     }
 }
 
