@@ -231,9 +231,12 @@ pub async fn compare(
         }
     }
     if found.is_empty() {
-        return Err(ApiError::NothingFound(format!(
-            "no experiment, DEM or GW job with data at phi = {phi}, theta_deg = {theta}"
-        )));
+        return Err(ApiError::NothingFound {
+            field: "phi".into(),
+            message: format!(
+                "no experiment, DEM or GW job with data at phi = {phi}, theta_deg = {theta}"
+            ),
+        });
     }
     // Interpolating up to the budget's points is CPU work: off the async runtime.
     let max_points = q.max_points.map(Int::count);

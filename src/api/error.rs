@@ -70,9 +70,10 @@ pub enum ApiError {
     InvalidParameter { field: String, message: String },
     #[error("no such job")]
     NotFound,
-    /// Nothing matches a query (e.g. no source to compare).
-    #[error("{0}")]
-    NothingFound(String),
+    /// Nothing matches a query or a name (no source to compare, no such preshear state):
+    /// `field` names the parameter.
+    #[error("{message}")]
+    NothingFound { field: String, message: String },
     #[error("{0}")]
     Conflict(String),
     #[error("the request body is larger than {0} bytes")]
@@ -133,7 +134,10 @@ impl From<StoreError> for ApiError {
         match e {
             StoreError::NotFound => ApiError::NotFound,
             StoreError::Conflict(m) => ApiError::Conflict(m),
-            StoreError::Missing(m) => ApiError::NothingFound(m),
+            StoreError::Missing(message) => ApiError::NothingFound {
+                field: "lab".into(),
+                message,
+            },
             StoreError::Invalid(m) => ApiError::InvalidParameter {
                 field: "body".into(),
                 message: m,
@@ -252,7 +256,7 @@ impl ApiError {
             ApiError::InvalidJob(_) | ApiError::CostLimit { .. } | ApiError::OverBudget { .. } => {
                 StatusCode::UNPROCESSABLE_ENTITY
             }
-            ApiError::NotFound | ApiError::NothingFound(_) => StatusCode::NOT_FOUND,
+            ApiError::NotFound | ApiError::NothingFound { .. } => StatusCode::NOT_FOUND,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::Unauthorized(_) => StatusCode::UNAUTHORIZED,
             ApiError::Forbidden(_) => StatusCode::FORBIDDEN,
@@ -274,7 +278,7 @@ impl ApiError {
             ApiError::Malformed(_) => ("malformed-json", "Malformed JSON"),
             ApiError::InvalidJob(_) | ApiError::CostLimit { .. } => ("invalid-job", "Invalid job"),
             ApiError::InvalidParameter { .. } => ("invalid-parameter", "Invalid parameter"),
-            ApiError::NotFound | ApiError::NothingFound(_) => ("not-found", "Not found"),
+            ApiError::NotFound | ApiError::NothingFound { .. } => ("not-found", "Not found"),
             ApiError::Conflict(_) => ("conflict", "Conflict"),
             ApiError::Unauthorized(_) => ("unauthorized", "Authentication required"),
             ApiError::Forbidden(_) => ("forbidden", "Forbidden"),
@@ -310,6 +314,7 @@ impl ApiError {
             }
             | ApiError::CostLimit { field, message, .. }
             | ApiError::OverBudget { field, message }
+            | ApiError::NothingFound { field, message }
             | ApiError::InvalidParameter { field, message } => vec![ProblemField {
                 field: field.clone(),
                 message: message.clone(),
@@ -332,7 +337,25 @@ impl ApiError {
                     column: e.column,
                 })
                 .collect(),
-            _ => vec![],
+            // Every problem names what was wrong (docs/api.md): the body, the resource the
+            // path names, the token.
+            ApiError::Malformed(_) | ApiError::TooLarge(_) => vec![Self::whole("body", self)],
+            ApiError::NotFound | ApiError::Conflict(_) => vec![Self::whole("path", self)],
+            ApiError::Unauthorized(_) | ApiError::Forbidden(_) => {
+                vec![Self::whole("authorization", self)]
+            }
+            ApiError::TooManyRequests { .. } => vec![Self::whole("token", self)],
+            ApiError::Internal(_) => vec![Self::whole("server", self)],
+        }
+    }
+
+    /// The one field of a problem that is about a whole part of the request.
+    fn whole(field: &str, error: &ApiError) -> ProblemField {
+        ProblemField {
+            field: field.into(),
+            message: error.to_string(),
+            line: None,
+            column: None,
         }
     }
 }
@@ -356,9 +379,110 @@ fn data_slug(kind: DataErrorKind) -> &'static str {
 /// Problem responses for rejections axum produces itself (bad query strings, bad paths,
 /// unknown routes), so that every error has the same shape.
 pub fn rejection(status: StatusCode, field: &str, message: String) -> Response {
+    problem(
+        status,
+        ("invalid-parameter", "Invalid request"),
+        field,
+        message,
+    )
+}
+
+/// A response sent as its handler wrote it even when it is an error (the health probe's
+/// 503, which monitors read as text): [`every_error_a_problem`] leaves it alone.
+#[derive(Debug, Clone, Copy)]
+pub struct Verbatim;
+
+/// The longest request target (path and query) answered; a longer one is a 414 problem.
+/// Far above any real query (the longest, an upload's `columns`, is a few hundred
+/// characters), far below the HTTP layer's own head limit, whose 414 has no body.
+pub const MAX_URI_BYTES: usize = 16 << 10;
+
+/// The one mapping of the errors that are not an [`ApiError`] (axum's 405 and path
+/// rejections, the timeout's 408, a body limit's 413, a too long URI's 414) to problem+json
+/// with `errors: [{field, message}]`, as every other error: the original text, if any,
+/// becomes the message; headers such as `Allow` are kept. `timeout` is the request
+/// timeout the 408 states.
+pub async fn every_error_a_problem(
+    axum::extract::State(timeout): axum::extract::State<std::time::Duration>,
+    request: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
+    let target = request.uri().to_string().len();
+    if target > MAX_URI_BYTES {
+        return problem(
+            StatusCode::URI_TOO_LONG,
+            ("uri-too-long", "URI too long"),
+            "path",
+            format!("the request target is {target} bytes; at most {MAX_URI_BYTES} are read"),
+        );
+    }
+    let response = next.run(request).await;
+    let status = response.status();
+    let is_problem = response
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .is_some_and(|t| t.as_bytes().starts_with(b"application/problem+json"));
+    if !(status.is_client_error() || status.is_server_error())
+        || is_problem
+        || response.extensions().get::<Verbatim>().is_some()
+    {
+        return response;
+    }
+    let (mut parts, body) = response.into_parts();
+    let text = axum::body::to_bytes(body, 64 << 10)
+        .await
+        .ok()
+        .and_then(|b| String::from_utf8(b.to_vec()).ok())
+        .map(|t| t.trim().to_string())
+        .filter(|t| !t.is_empty());
+    let (kind, field, fallback) = match status {
+        StatusCode::METHOD_NOT_ALLOWED => (
+            ("method-not-allowed", "Method not allowed"),
+            "method",
+            "this path is not served with this method; `Allow` lists the methods it is".into(),
+        ),
+        StatusCode::REQUEST_TIMEOUT => (
+            ("timeout", "Request timeout"),
+            "request",
+            format!(
+                "no answer within the server's request timeout of {} s; ask for less \
+                 (fewer angles, points or rings) or try again",
+                timeout.as_secs_f64()
+            ),
+        ),
+        StatusCode::PAYLOAD_TOO_LARGE => (
+            ("too-large", "Request body too large"),
+            "body",
+            "the request body is larger than the server accepts".into(),
+        ),
+        StatusCode::UNSUPPORTED_MEDIA_TYPE => (
+            ("unsupported-media-type", "Unsupported media type"),
+            "content-type",
+            "the body's Content-Type is not one this route reads".into(),
+        ),
+        _ => (
+            ("invalid-request", "Invalid request"),
+            "request",
+            "the request was refused".into(),
+        ),
+    };
+    let mut answer = problem(status, kind, field, text.unwrap_or(fallback));
+    parts.headers.remove(header::CONTENT_TYPE);
+    parts.headers.remove(header::CONTENT_LENGTH);
+    answer.headers_mut().extend(parts.headers);
+    answer
+}
+
+/// A problem+json response with one offending field.
+fn problem(
+    status: StatusCode,
+    (slug, title): (&str, &str),
+    field: &str,
+    message: String,
+) -> Response {
     let problem = Problem {
-        kind: "/problems/invalid-parameter".into(),
-        title: "Invalid request".into(),
+        kind: format!("/problems/{slug}"),
+        title: title.into(),
         status: status.as_u16(),
         detail: bounded(message.clone()),
         errors: vec![ProblemField {

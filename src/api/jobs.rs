@@ -117,10 +117,7 @@ pub type Params = Query<HashMap<String, String>>;
 /// Unknown parameters of an untyped query are errors naming them (`api/experiments.rs`).
 pub(super) fn only(q: &HashMap<String, String>, allowed: &[&str]) -> Result<(), ApiError> {
     match q.keys().find(|k| !allowed.contains(&k.as_str())) {
-        Some(k) => Err(ApiError::parameter(
-            k,
-            format!("unknown parameter; expected one of {}", allowed.join(", ")),
-        )),
+        Some(k) => Err(ApiError::parameter(k, query::unknown(allowed))),
         None => Ok(()),
     }
 }

@@ -27,7 +27,7 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 
-use axum::Router;
+use axum::{Extension, Router};
 use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::http::StatusCode;
 use axum::middleware;
@@ -120,7 +120,19 @@ pub fn router(state: AppState) -> Router {
     let (mut timed, mut streams, mut public) = (Router::new(), Router::new(), Router::new());
     for route in routes::all() {
         let path = (route.path)();
-        let served = (route.handler)(routes::filter(&(route.methods)()));
+        // Unknown query parameters are refused on every route, from its documented ones.
+        let known: Arc<[String]> = query::documented(&(route.operation)()).into();
+        let served = (route.handler)(routes::filter(&(route.methods)())).layer(
+            middleware::from_fn(move |request: Request, next: middleware::Next| {
+                let known = known.clone();
+                async move {
+                    match query::only_documented(request.uri().query().unwrap_or(""), &known) {
+                        Ok(()) => next.run(request).await,
+                        Err(e) => e.into_response(),
+                    }
+                }
+            }),
+        );
         match route.scope {
             routes::Scope::Caller => timed = timed.route(&path, served),
             // Experiment uploads have their own size limit.
@@ -145,6 +157,10 @@ pub fn router(state: AppState) -> Router {
         .route_layer(middleware::from_fn_with_state(state.clone(), auth::access))
         .merge(public)
         .fallback(not_found)
+        .layer(middleware::from_fn_with_state(
+            state.limits.timeout,
+            error::every_error_a_problem,
+        ))
         .layer(DefaultBodyLimit::max(state.limits.body_bytes))
         .layer(middleware::from_fn_with_state(
             state.clone(),
@@ -175,13 +191,19 @@ async fn not_found(req: Request) -> Response {
     responses((status = 200, description = "ok"), (status = 503, description = "The database is unreachable, or its last write failed (a full disk) and a probe write still fails: `{\"store\": \"write failed at <UTC>, <what>: <error>\"}`")))]
 pub async fn healthz(State(state): State<AppState>) -> Response {
     if let Err(e) = sqlx::query("SELECT 1").execute(state.store.pool()).await {
-        return (StatusCode::SERVICE_UNAVAILABLE, format!("database: {e}\n")).into_response();
+        return (
+            StatusCode::SERVICE_UNAVAILABLE,
+            Extension(error::Verbatim),
+            format!("database: {e}\n"),
+        )
+            .into_response();
     }
     // A failed write stands until a write (a job's points, or the probe) succeeds again.
     match state.store.check_writes().await {
         None => (StatusCode::OK, "ok\n").into_response(),
         Some(failure) => (
             StatusCode::SERVICE_UNAVAILABLE,
+            Extension(error::Verbatim),
             axum::Json(serde_json::json!({ "store": failure.to_string() })),
         )
             .into_response(),

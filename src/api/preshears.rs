@@ -100,8 +100,9 @@ pub async fn delete_preshear_state(
     {
         Ok(StatusCode::NO_CONTENT)
     } else {
-        Err(ApiError::NothingFound(format!(
-            "no preshear state {state_hash:?} in this lab"
-        )))
+        Err(ApiError::NothingFound {
+            field: "state_hash".into(),
+            message: format!("no preshear state {state_hash:?} in this lab"),
+        })
     }
 }

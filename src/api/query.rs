@@ -29,13 +29,7 @@ impl<T: DeserializeOwned, S: Send + Sync> FromRequestParts<S> for Query<T> {
 
 /// Read a raw query string (without `?`) into `T`.
 pub fn parse<T: DeserializeOwned>(raw: &str) -> Result<T, ApiError> {
-    let all = axum::extract::Query::<Vec<(String, String)>>::try_from_uri(
-        &format!("/?{raw}")
-            .parse()
-            .map_err(|e| ApiError::parameter("query", format!("malformed query: {e}")))?,
-    )
-    .map_err(|e| ApiError::parameter("query", e.body_text()))?
-    .0;
+    let all = pairs_of(raw)?;
     let mut pairs: Vec<(String, String)> = Vec::with_capacity(all.len());
     for (k, v) in all {
         match pairs.iter_mut().find(|(seen, _)| *seen == k) {
@@ -49,6 +43,59 @@ pub fn parse<T: DeserializeOwned>(raw: &str) -> Result<T, ApiError> {
         value: None,
     })
     .map_err(|e| ApiError::parameter(e.field.as_deref().unwrap_or("query"), e.message))
+}
+
+/// A raw query string's `(name, value)` pairs, in order.
+fn pairs_of(raw: &str) -> Result<Vec<(String, String)>, ApiError> {
+    Ok(axum::extract::Query::<Vec<(String, String)>>::try_from_uri(
+        &format!("/?{raw}")
+            .parse()
+            .map_err(|e| ApiError::parameter("query", format!("malformed query: {e}")))?,
+    )
+    .map_err(|e| ApiError::parameter("query", e.body_text()))?
+    .0)
+}
+
+/// The query parameters an operation documents (`in: query`): the only ones it is served
+/// with ([`only_documented`]), so the document and the server cannot disagree about them.
+pub fn documented(operation: &utoipa::openapi::path::Operation) -> Vec<String> {
+    operation
+        .parameters
+        .iter()
+        .flatten()
+        .filter_map(|p| match p {
+            utoipa::openapi::RefOr::T(p)
+                if p.parameter_in == utoipa::openapi::path::ParameterIn::Query =>
+            {
+                Some(p.name.clone())
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+/// Refuse the first parameter of `raw` that is not in `known`, naming it (400): every route
+/// is served behind this check (`api::router`), whatever its handler reads.
+pub fn only_documented(raw: &str, known: &[String]) -> Result<(), ApiError> {
+    match pairs_of(raw)?
+        .into_iter()
+        .find(|(name, _)| !known.iter().any(|k| k == name))
+    {
+        Some((name, _)) => Err(ApiError::parameter(
+            &name,
+            unknown(&known.iter().map(String::as_str).collect::<Vec<_>>()),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// The message of an unknown parameter, listing those the route takes.
+pub fn unknown(expected: &[&str]) -> String {
+    if expected.is_empty() {
+        "unknown parameter; this route takes no query parameters".to_string()
+    } else {
+        format!("unknown parameter; expected one of {}", expected.join(", "))
+    }
 }
 
 /// The query of a route that takes no parameters: any parameter is refused, naming it.
@@ -82,11 +129,7 @@ impl de::Error for ParamError {
     fn unknown_field(field: &str, expected: &'static [&'static str]) -> Self {
         ParamError {
             field: Some(field.to_string()),
-            message: if expected.is_empty() {
-                "unknown parameter; this route takes no query parameters".to_string()
-            } else {
-                format!("unknown parameter; expected one of {}", expected.join(", "))
-            },
+            message: unknown(expected),
         }
     }
 

@@ -137,6 +137,11 @@ pub async fn create_token(
     };
     let defaults = parent.map_or(TokenLimits::default(), |p| p.limits);
     let limit = |field: &str, asked: Option<i64>, cap: i64| match asked {
+        // Named here, where the field is known (the store's own check says only `body`).
+        Some(v) if v < 1 => Err(ApiError::parameter(
+            field,
+            format!("{field} must be at least 1, not {v}"),
+        )),
         Some(v) if v > cap => Err(ApiError::parameter(
             field,
             format!("{v} is above the creating token's own limit of {cap}"),
