@@ -6,7 +6,8 @@
 # any 5xx and on any response that does not conform to the spec (status code, content type,
 # headers, body schema), and when invalid data is accepted.
 # FUZZ_REPORT_DIR=dir keeps a HAR file of every request and response.
-# Needs the release binary (make build) and schemathesis (pip, pinned in .ci/requirements.txt).
+# Needs the release binary (make build), schemathesis and openapi-spec-validator (pip, pinned in
+# .ci/requirements.txt).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -32,6 +33,11 @@ for _ in $(seq 100); do
 done
 base=$(sed -n 's/^listening on //p' "$tmp/out")
 [ -n "$base" ] || { echo "the server did not start"; cat "$tmp/err"; exit 1; }
+
+# The document must be valid OpenAPI 3.1 (openapi-spec-validator, pinned in
+# .ci/requirements.txt), as served and as committed: an invalid one fails the run.
+curl -sf "$base/api/v1/openapi.json" >"$tmp/openapi.json"
+openapi-spec-validator "$tmp/openapi.json" api/openapi.yaml
 
 # /api/v1/events is left out: it is an endless server-sent event stream, so each generated
 # request waits for the client's timeout (it took 95 % of the run); tests/service_streams.rs

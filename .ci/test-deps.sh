@@ -4,8 +4,8 @@
 #   - Node.js and npm (the dashboard build and its browser tests);
 #   - Debian's Chromium (/usr/bin/chromium, driven by playwright-core in web/tests/);
 #   - a running single-node Slurm (munge, slurm-wlm; .ci/slurm-up.sh) for tests/slurm.rs;
-#   - schemathesis (PyPI, pinned in .ci/requirements.txt) in a virtual environment under
-#     target/ci-venv, for the API fuzzing (.ci/fuzz-api.sh).
+#   - schemathesis and openapi-spec-validator (PyPI, pinned in .ci/requirements.txt) in a
+#     virtual environment under target/ci-venv, for the API fuzzing (.ci/fuzz-api.sh).
 # Debian packages are installed with apt-get when this runs as root or with password-less sudo;
 # otherwise it stops at once and prints the one command to run. SHEARLAB_INSTALL=never turns
 # installing off (it then only checks). Nothing is installed that is already there, so on a
@@ -58,7 +58,7 @@ fi
 
 # schemathesis for the API fuzzing, pinned, in the project's own virtual environment.
 venv=target/ci-venv
-if ! "$venv/bin/python" -c 'import schemathesis' >/dev/null 2>&1 \
+if ! "$venv/bin/python" -c 'import schemathesis, openapi_spec_validator' >/dev/null 2>&1 \
     || ! cmp -s .ci/requirements.txt "$venv/requirements.txt"; then
     say "installing schemathesis into $venv"
     mkdir -p target

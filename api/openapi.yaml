@@ -58,11 +58,16 @@ paths:
           type: string
       responses:
         '200':
+          description: 'The sources on one strain axis (`format=csv`: the same rows as CSV with header and units rows)'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/CompareView'
+            text/csv:
+              schema:
+                type: string
         '400':
+          description: A missing or bad parameter (phi, theta_deg, format, …)
           content:
             application/problem+json:
               schema:
@@ -85,6 +90,24 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '404':
           description: No source at this phi and theta
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -150,8 +173,26 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '413':
           description: Body too large
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -210,6 +251,18 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '429':
           description: Too many streams open for the token or the lab
           content:
@@ -263,11 +316,13 @@ paths:
           type: string
       responses:
         '200':
+          description: OK
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/JobList'
         '400':
+          description: Bad Request
           content:
             application/problem+json:
               schema:
@@ -284,6 +339,24 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '403':
           description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -363,6 +436,18 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '409':
           description: Idempotency key reused for another job
           content:
@@ -371,6 +456,12 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '413':
           description: Body too large
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -414,10 +505,17 @@ paths:
           type: string
       responses:
         '200':
+          description: OK
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/JobView'
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '401':
           description: No token, or an unknown, expired or revoked one
           headers:
@@ -435,6 +533,25 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -467,6 +584,12 @@ paths:
       responses:
         '204':
           description: Deleted
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '401':
           description: No token, or an unknown, expired or revoked one
           headers:
@@ -484,12 +607,31 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
         '409':
           description: Not finished
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -521,10 +663,17 @@ paths:
           type: string
       responses:
         '202':
+          description: Accepted
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/JobView'
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '401':
           description: No token, or an unknown, expired or revoked one
           headers:
@@ -542,12 +691,31 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
         '409':
           description: Already finished
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -579,10 +747,17 @@ paths:
           type: string
       responses:
         '200':
+          description: OK
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/UploadList'
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '401':
           description: No token, or an unknown, expired or revoked one
           headers:
@@ -600,12 +775,31 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
         '409':
           description: Not an experiment
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -725,6 +919,19 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
           content:
             application/problem+json:
               schema:
@@ -737,6 +944,12 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '413':
           description: File over the size or row limit
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -864,6 +1077,19 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
           content:
             application/problem+json:
               schema:
@@ -880,6 +1106,12 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '429':
           description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
@@ -887,6 +1119,12 @@ paths:
               schema:
                 type: integer
               description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '507':
+          description: The lab's upload quota (`quota` says which), or the store, is full
           content:
             application/problem+json:
               schema:
@@ -912,10 +1150,17 @@ paths:
           type: string
       responses:
         '200':
+          description: OK
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/UploadRecord'
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '401':
           description: No token, or an unknown, expired or revoked one
           headers:
@@ -933,6 +1178,25 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -973,6 +1237,12 @@ paths:
           description: The bytes
           content:
             application/octet-stream: {}
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '401':
           description: No token, or an unknown, expired or revoked one
           headers:
@@ -990,6 +1260,25 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -1035,9 +1324,14 @@ paths:
           type: string
       responses:
         '200':
-          description: The series
+          description: 'The series: CSV with a units row (default), or with `format=json` `{job_id, upload_id, columns: [{name, unit}], rows}` (each row the columns'' values, `null` where a channel has none)'
           content:
-            text/csv: {}
+            text/csv:
+              schema:
+                type: string
+            application/json:
+              schema:
+                $ref: '#/components/schemas/UploadSeriesJson'
         '400':
           description: Bad parameter
           content:
@@ -1061,6 +1355,25 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -1154,6 +1467,7 @@ paths:
           content:
             image/svg+xml: {}
         '400':
+          description: Bad Request
           content:
             application/problem+json:
               schema:
@@ -1180,8 +1494,26 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '409':
           description: The figure needs the summary, which the job has not got yet
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -1248,11 +1580,13 @@ paths:
           format: double
       responses:
         '200':
+          description: OK
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/PolarGrid'
         '400':
+          description: Bad Request
           content:
             application/problem+json:
               schema:
@@ -1274,12 +1608,31 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
         '409':
           description: No summary (η12_SS) yet
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -1317,10 +1670,17 @@ paths:
           type: string
       responses:
         '200':
+          description: OK
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ProvenanceView'
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '401':
           description: No token, or an unknown, expired or revoked one
           headers:
@@ -1338,6 +1698,25 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -1407,6 +1786,7 @@ paths:
           content:
             text/csv: {}
         '400':
+          description: Bad Request
           content:
             application/problem+json:
               schema:
@@ -1428,6 +1808,25 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -1469,6 +1868,7 @@ paths:
         '101':
           description: 'WebSocket: points, lagged and status messages'
         '400':
+          description: Bad Request
           content:
             application/problem+json:
               schema:
@@ -1490,6 +1890,19 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -1517,10 +1930,17 @@ paths:
           type: string
       responses:
         '200':
+          description: OK
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/SummaryView'
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '401':
           description: No token, or an unknown, expired or revoked one
           headers:
@@ -1538,12 +1958,31 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
         '409':
           description: No summary yet
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -1598,11 +2037,13 @@ paths:
           type: string
       responses:
         '200':
+          description: OK
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/TrajectoryView'
         '400':
+          description: Bad Request
           content:
             application/problem+json:
               schema:
@@ -1624,12 +2065,31 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
         '409':
           description: Not an experiment
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -1665,6 +2125,24 @@ paths:
           description: OpenAPI 3.1 document
           content:
             application/json: {}
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
   /api/v1/preshear-states:
     get:
       tags:
@@ -1673,10 +2151,17 @@ paths:
       operationId: list_preshear_states
       responses:
         '200':
+          description: OK
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/PreshearStateList'
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '401':
           description: No token, or an unknown, expired or revoked one
           headers:
@@ -1689,6 +2174,24 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '403':
           description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -1725,6 +2228,12 @@ paths:
       responses:
         '204':
           description: Deleted
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '401':
           description: No token, or an unknown, expired or revoked one
           headers:
@@ -1743,6 +2252,24 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '404':
           description: No such state in the caller's lab
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -1768,10 +2295,17 @@ paths:
       operationId: list_tokens
       responses:
         '200':
+          description: OK
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/TokenList'
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '401':
           description: No token, or an unknown, expired or revoked one
           headers:
@@ -1784,6 +2318,24 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '403':
           description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -1815,11 +2367,13 @@ paths:
         required: true
       responses:
         '201':
+          description: Created
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/CreatedToken'
         '400':
+          description: Bad Request
           content:
             application/problem+json:
               schema:
@@ -1836,6 +2390,30 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '403':
           description: A scope above the caller's
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: The body is larger than the server accepts (`errors[0].field` is body)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -1871,10 +2449,17 @@ paths:
           type: string
       responses:
         '200':
+          description: OK
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/TokenRecord'
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '401':
           description: No token, or an unknown, expired or revoked one
           headers:
@@ -1892,6 +2477,25 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -1917,10 +2521,17 @@ paths:
       operationId: whoami
       responses:
         '200':
+          description: OK
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/WhoAmI'
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '401':
           description: No token, or an unknown, expired or revoked one
           headers:
@@ -1933,6 +2544,24 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '403':
           description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -1960,6 +2589,24 @@ paths:
       responses:
         '200':
           description: ok
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '503':
           description: 'The database is unreachable, or its last write failed (a full disk) and a probe write still fails: `{"store": "write failed at <UTC>, <what>: <error>"}`'
   /metrics:
@@ -1973,6 +2620,12 @@ paths:
           description: Prometheus text format
           content:
             text/plain: {}
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '401':
           description: No token, or an unknown, expired or revoked one
           headers:
@@ -1985,6 +2638,24 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '403':
           description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
           content:
             application/problem+json:
               schema:
@@ -2014,7 +2685,6 @@ components:
       - eta12_ss
       - points
       - features
-      - uncertainty
       properties:
         eta12_ss:
           type: number
@@ -2035,7 +2705,10 @@ components:
           type: integer
           minimum: 0
         uncertainty:
-          type: object
+          type:
+          - object
+          - 'null'
+          description: The features' errors (an experiment's); `null` for a model.
     CompareView:
       type: object
       required:
@@ -3838,6 +4511,17 @@ components:
               GW only: any traceless velocity gradient `L_ab = ∂u_a/∂x_b` (lab frame), its strain
               measured with the rate √(2 E:E).
       description: One stretch of a program.
+    SeriesColumn:
+      type: object
+      description: A column of [`UploadSeriesJson`].
+      required:
+      - name
+      - unit
+      properties:
+        name:
+          type: string
+        unit:
+          type: string
     SlurmTask:
       type: object
       description: One array task of a cluster job (one attempt at one track).
@@ -4174,6 +4858,36 @@ components:
           items:
             type: number
             format: double
+    UploadSeriesJson:
+      type: object
+      description: |-
+        The JSON form of an upload's series (`format=json`), as [`get_upload_series`] streams
+        it: the document's schema of it.
+      required:
+      - job_id
+      - upload_id
+      - columns
+      - rows
+      properties:
+        columns:
+          type: array
+          items:
+            $ref: '#/components/schemas/SeriesColumn'
+          description: Each column's name and unit (`raw:<name>` for a raw channel, in its file's unit).
+        job_id:
+          type: string
+        rows:
+          type: array
+          items:
+            type: array
+            items:
+              type:
+              - number
+              - 'null'
+              format: double
+          description: One row per point, the columns' values in order (`null` where a channel has none).
+        upload_id:
+          type: string
     UploadView:
       type: object
       description: An accepted upload.

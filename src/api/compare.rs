@@ -86,7 +86,8 @@ pub struct CompareSource {
     /// Its features at this angle (analysis summary), and for an experiment their errors.
     #[schema(value_type = Object)]
     pub features: serde_json::Value,
-    #[schema(value_type = Object)]
+    /// The features' errors (an experiment's); `null` for a model.
+    #[schema(value_type = Option<Object>)]
     pub uncertainty: serde_json::Value,
 }
 
@@ -206,8 +207,10 @@ async fn points_at(state: &AppState, id: &str, theta: f64) -> Result<Vec<Point>,
         ("format" = Option<String>, Query, description = "json (default) or csv (header and units rows)"),
     ),
     responses(
-        (status = 200, body = CompareView),
-        (status = 400, body = Problem, content_type = "application/problem+json"),
+        (status = 200, description = "The sources on one strain axis (`format=csv`: the same rows as CSV with header and units rows)", content(
+            (CompareView = "application/json"),
+            (String = "text/csv"))),
+        (status = 400, description = "A missing or bad parameter (phi, theta_deg, format, …)", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No source at this phi and theta", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "The sources together have more points at theta_deg than one response may read (--max-response-points); `errors[0].field` names the source with the most (experiment, dem or gw)", body = Problem, content_type = "application/problem+json"),
     ))]

@@ -749,13 +749,34 @@ pub fn content_disposition(name: &str) -> String {
 /// Points per page when reading an upload's series.
 const PAGE: i64 = 5000;
 
+/// The JSON form of an upload's series (`format=json`), as [`get_upload_series`] streams
+/// it: the document's schema of it.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct UploadSeriesJson {
+    pub job_id: String,
+    pub upload_id: String,
+    /// Each column's name and unit (`raw:<name>` for a raw channel, in its file's unit).
+    pub columns: Vec<SeriesColumn>,
+    /// One row per point, the columns' values in order (`null` where a channel has none).
+    pub rows: Vec<Vec<Option<f64>>>,
+}
+
+/// A column of [`UploadSeriesJson`].
+#[derive(Debug, Serialize, ToSchema)]
+pub struct SeriesColumn {
+    pub name: String,
+    pub unit: String,
+}
+
 /// One upload's derived series in Pa·s and in η0, beside its raw channels (file units), as
 /// CSV with a units row, or JSON `{columns: [{name, unit}], rows}`.
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/data/{upload_id}/series", tag = "experiments",
     params(("id" = String, Path), ("upload_id" = String, Path),
         ("format" = Option<String>, Query, description = "csv (default) or json")),
     responses(
-        (status = 200, description = "The series", content_type = "text/csv"),
+        (status = 200, description = "The series: CSV with a units row (default), or with `format=json` `{job_id, upload_id, columns: [{name, unit}], rows}` (each row the columns' values, `null` where a channel has none)", content(
+            (String = "text/csv"),
+            (UploadSeriesJson = "application/json"))),
         (status = 400, description = "Bad parameter", body = Problem, content_type = "application/problem+json"),
         (status = 404, body = Problem, content_type = "application/problem+json"),
     ))]

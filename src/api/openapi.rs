@@ -6,7 +6,7 @@ use axum::Json;
 use utoipa::openapi::security::{
     ApiKey, ApiKeyValue, Http, HttpAuthScheme, SecurityRequirement, SecurityScheme,
 };
-use utoipa::openapi::{ContentBuilder, HeaderBuilder, Ref, ResponseBuilder, Type};
+use utoipa::openapi::{ContentBuilder, HeaderBuilder, Ref, RefOr, Response, ResponseBuilder, Type};
 use utoipa::{Modify, OpenApi};
 
 #[derive(OpenApi)]
@@ -43,7 +43,111 @@ pub fn document() -> utoipa::openapi::OpenApi {
         .schemas
         .extend(schemas);
     Access.modify(&mut doc);
+    Errors.modify(&mut doc);
     doc
+}
+
+/// The problems every operation can answer besides its own (`api::error`'s one mapping):
+/// a bad or unknown query parameter (400, all routes), 405 and 414 (all), a timeout (408,
+/// the routes answered within `--timeout`), a body too large (413, those with a body), an
+/// unknown id (404, those with a path parameter), a full store or quota (507, uploads);
+/// and a description on every response (the status's reason when its handler gives none).
+struct Errors;
+
+impl Modify for Errors {
+    fn modify(&self, doc: &mut utoipa::openapi::OpenApi) {
+        let scopes: std::collections::HashMap<String, super::routes::Scope> =
+            super::routes::all()
+                .iter()
+                .map(|r| ((r.path)(), r.scope))
+                .collect();
+        let answer = |description: &str| -> RefOr<Response> {
+            ResponseBuilder::new()
+                .description(description)
+                .content(
+                    "application/problem+json",
+                    ContentBuilder::new()
+                        .schema(Some(Ref::from_schema_name("Problem")))
+                        .build(),
+                )
+                .build()
+                .into()
+        };
+        for (path, item) in doc.paths.paths.iter_mut() {
+            let scope = scopes.get(path).copied();
+            for op in [
+                item.get.as_mut(),
+                item.post.as_mut(),
+                item.put.as_mut(),
+                item.delete.as_mut(),
+                item.patch.as_mut(),
+            ]
+            .into_iter()
+            .flatten()
+            {
+                let has_body = op.request_body.is_some();
+                let responses = &mut op.responses.responses;
+                let mut add = |status: &str, description: &str| {
+                    responses
+                        .entry(status.into())
+                        .or_insert_with(|| answer(description));
+                };
+                add(
+                    "400",
+                    "A bad or unknown query parameter (or body): `errors[0].field` names it",
+                );
+                add(
+                    "405",
+                    "The path is not served with this method; `Allow` lists those it is",
+                );
+                add(
+                    "414",
+                    "The request target is longer than the server reads (16 KiB); a target \
+                     past the HTTP layer's head limit is refused there, with an empty body",
+                );
+                if matches!(
+                    scope,
+                    Some(super::routes::Scope::Caller | super::routes::Scope::Upload)
+                ) {
+                    add(
+                        "408",
+                        "No answer within the server's request timeout (`--timeout`)",
+                    );
+                }
+                if has_body {
+                    add(
+                        "413",
+                        "The body is larger than the server accepts (`errors[0].field` is body)",
+                    );
+                }
+                if path.contains('{') {
+                    add(
+                        "404",
+                        "Nothing at this path in the caller's lab (`errors[0].field` names it)",
+                    );
+                }
+                if scope == Some(super::routes::Scope::Upload) {
+                    add(
+                        "507",
+                        "The lab's upload quota (`quota` says which), or the store, is full",
+                    );
+                }
+                for (status, response) in responses.iter_mut() {
+                    if let RefOr::T(response) = response
+                        && response.description.is_empty()
+                    {
+                        response.description = status
+                            .parse::<u16>()
+                            .ok()
+                            .and_then(|s| axum::http::StatusCode::from_u16(s).ok())
+                            .and_then(|s| s.canonical_reason())
+                            .unwrap_or("Response")
+                            .to_string();
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// The access rules of `api::auth`, in the document: the bearer scheme (and the dashboard's
