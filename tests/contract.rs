@@ -20,7 +20,10 @@ async fn problem(r: reqwest::RequestBuilder) -> (u16, String, String, Value) {
         .map(|v| v.to_str().unwrap().to_string())
         .unwrap_or_default();
     let body: Value = r.json().await.unwrap_or(Value::Null);
-    let field = body["errors"][0]["field"].as_str().unwrap_or("").to_string();
+    let field = body["errors"][0]["field"]
+        .as_str()
+        .unwrap_or("")
+        .to_string();
     (status, kind, field, body)
 }
 
@@ -151,10 +154,10 @@ async fn an_unknown_query_parameter_is_refused_on_every_route() {
                 HttpMethod::Delete => reqwest::Method::DELETE,
                 _ => panic!("{path}: a method the list does not use"),
             };
-            let (status, kind, field, body) = problem(
-                s.http
-                    .request(method.clone(), s.url(&format!("{path}?no_such_parameter=1"))),
-            )
+            let (status, kind, field, body) = problem(s.http.request(
+                method.clone(),
+                s.url(&format!("{path}?no_such_parameter=1")),
+            ))
             .await;
             assert_eq!(status, 400, "{method} {path}: {body}");
             assert_eq!(kind, "application/problem+json", "{method} {path}");

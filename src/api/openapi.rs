@@ -56,11 +56,10 @@ struct Errors;
 
 impl Modify for Errors {
     fn modify(&self, doc: &mut utoipa::openapi::OpenApi) {
-        let scopes: std::collections::HashMap<String, super::routes::Scope> =
-            super::routes::all()
-                .iter()
-                .map(|r| ((r.path)(), r.scope))
-                .collect();
+        let scopes: std::collections::HashMap<String, super::routes::Scope> = super::routes::all()
+            .iter()
+            .map(|r| ((r.path)(), r.scope))
+            .collect();
         let answer = |description: &str| -> RefOr<Response> {
             ResponseBuilder::new()
                 .description(description)
