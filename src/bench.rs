@@ -247,6 +247,17 @@ pub struct DemBench {
     /// Time every row under force control too (a `force` segment: the traction held along
     /// 90° at the state's own traction size), beside the same row under rate control.
     pub force_control: bool,
+    /// The particles' order in memory while timed (`Given`: the prepared state is put back
+    /// in the packing's order and never sorted, the layout before particle sorting).
+    pub particle_order: crate::dem::simulation::ParticleOrder,
+}
+
+/// Put a prepared state's particles in the bench's order: for `Given`, back in the
+/// packing's order (before tiling, so that the copies are in it too).
+pub fn apply_particle_order(b: &DemBench, state: &mut ShearedState) {
+    if b.particle_order == crate::dem::simulation::ParticleOrder::Given {
+        state.sim.unsort_particles();
+    }
 }
 
 /// A prepared sheared state as the cache keeps it.
@@ -395,6 +406,8 @@ pub fn tiled(s: &ShearedState) -> Result<ShearedState, String> {
         pairs,
         warm,
         warm_change,
+        // The large box's particles are in the small one's slot order, copy after copy.
+        order: Vec::new(),
         ..state
     };
     let mut sim = Simulation::new(
@@ -546,6 +559,7 @@ pub fn dem_rows(
                 sim.set_numerics(Numerics {
                     disp_max: 1e-3,
                     solver,
+                    particle_order: b.particle_order,
                     ..sim.numerics()
                 });
                 let start = sim.strain;
@@ -1104,6 +1118,7 @@ mod tests {
             tile_from: None,
             step_error: false,
             force_control: false,
+            particle_order: crate::dem::simulation::ParticleOrder::DEFAULT,
         };
         let small = sheared_state(&b, 120).unwrap();
         let big = tiled(&small).unwrap();

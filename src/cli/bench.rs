@@ -65,8 +65,20 @@ pub fn parse_dem_bench(
 
 pub fn bench_dem(c: &bench::DemBench) -> Result<(), String> {
     println!(
-        "DEM step cost: phi = {}, mu = 0.5, kn = 1e4, kt = 5e3, max_displacement = 1e-3, seed {}; each N sheared {} strain at max_displacement {:e} first (untimed), then per solver and thread count: {} strain settled, {} strain timed (its steps plus the output step at its end), median of {} from the same state (Cholesky on 1 thread only: its factorisation is sequential); wall and process CPU time, phases in CPU ms per step",
-        c.phi, c.seed, c.preshear, c.preshear_disp_max, c.settle, c.window, c.repeat
+        "DEM step cost: phi = {}, mu = 0.5, kn = 1e4, kt = 5e3, max_displacement = 1e-3, seed {}; each N sheared {} strain at max_displacement {:e} first (untimed), then per solver and thread count: {} strain settled, {} strain timed (its steps plus the output step at its end), median of {} from the same state (Cholesky on 1 thread only: its factorisation is sequential); particles {}; wall and process CPU time, phases in CPU ms per step",
+        c.phi,
+        c.seed,
+        c.preshear,
+        c.preshear_disp_max,
+        c.settle,
+        c.window,
+        c.repeat,
+        match c.particle_order {
+            shearlab::dem::simulation::ParticleOrder::Given =>
+                "in the packing's order, never sorted",
+            shearlab::dem::simulation::ParticleOrder::SpaceFilling { .. } =>
+                "in Morton order, sorted every 0.25 strain",
+        }
     );
     let mut all = Vec::new();
     for &n in &c.ns {
@@ -82,12 +94,17 @@ pub fn bench_dem(c: &bench::DemBench) -> Result<(), String> {
                     ));
                 }
                 let mut state = bench::sheared_state(c, n0)?;
+                bench::apply_particle_order(c, &mut state);
                 while state.n < n {
                     state = bench::tiled(&state)?;
                 }
                 state
             }
-            _ => bench::sheared_state(c, n)?,
+            _ => {
+                let mut state = bench::sheared_state(c, n)?;
+                bench::apply_particle_order(c, &mut state);
+                state
+            }
         };
         print!(
             "\n{}\n{}",

@@ -466,6 +466,10 @@ enum BenchTarget {
         /// Time every row under force control too (a flow program's `force` segment).
         #[arg(long)]
         force_control: bool,
+        /// The particles' order in memory while timed: `sorted` (Morton order, the
+        /// default) or `given` (the packing's random order, never sorted).
+        #[arg(long, default_value = "sorted", value_parser = ["sorted", "given"])]
+        particle_order: String,
     },
     /// The cost estimate (`job::cost`) against whole DEM jobs: each N's job is estimated,
     /// run once, and the estimated steps, CPU and wall time printed beside the measured
@@ -668,6 +672,7 @@ fn bench(what: BenchTarget) -> ExitCode {
             tile_from,
             no_step_error,
             force_control,
+            particle_order,
         } => {
             let config = bench::parse_dem_bench(&solvers, &threads).map(|(solvers, threads)| {
                 shearlab::bench::DemBench {
@@ -685,6 +690,11 @@ fn bench(what: BenchTarget) -> ExitCode {
                     tile_from,
                     step_error: !no_step_error,
                     force_control,
+                    particle_order: if particle_order == "given" {
+                        shearlab::dem::simulation::ParticleOrder::Given
+                    } else {
+                        shearlab::dem::simulation::ParticleOrder::DEFAULT
+                    },
                 }
             });
             match config.and_then(|c| bench::bench_dem(&c)) {

@@ -244,6 +244,12 @@ pub struct VerletList {
 }
 
 impl VerletList {
+    /// Forget the list (the particles were renumbered or the configuration replaced): the
+    /// next search rebuilds it.
+    pub fn invalidate(&mut self) {
+        self.reference.clear();
+    }
+
     /// The pairs closer than `range`, from the list (rebuilt first if it may miss one).
     pub fn within(
         &mut self,

@@ -36,6 +36,8 @@ pub struct Numerics {
     pub dashpot_rhs: DashpotRhs,
     pub crossing: CrossingVelocity,
     pub pair_list: PairList,
+    /// The particles' order in memory (sorted along a space-filling curve by default).
+    pub particle_order: ParticleOrder,
 }
 
 /// How pairs leave the pair list (dem-method.md §5).
@@ -76,6 +78,7 @@ impl Numerics {
             dashpot_rhs: DashpotRhs::LfDem,
             crossing: CrossingVelocity::LfDem,
             pair_list: PairList::LfDem,
+            particle_order: ParticleOrder::Given,
             solver: LinearSolver::Pcg {
                 rel_tol: Some(super::resistance::compat_tolerance(disp_max)),
                 preconditioner: super::resistance::Preconditioner::DEFAULT,
@@ -104,6 +107,7 @@ impl Default for Numerics {
             dashpot_rhs: DashpotRhs::BlockProduct,
             crossing: CrossingVelocity::Consistent,
             pair_list: PairList::Stable,
+            particle_order: ParticleOrder::DEFAULT,
         }
     }
 }
@@ -304,6 +308,9 @@ pub struct Simulation {
     /// The last step's dt and corrector-minus-predictor velocities u⁺ − u⁻, from which the
     /// next corrector's initial guess is extrapolated ([`corrector_guess`]; state, like `warm`).
     warm_change: Option<(f64, Velocities)>,
+    /// The original index of the particle in each slot (empty: the given order; see
+    /// [`ParticleOrder`]). State: a checkpoint lists particles in this order.
+    order: Vec<u32>,
     pub timings: StepTimings,
 }
 
@@ -396,6 +403,54 @@ pub struct SimulationState {
     /// The last step's dt and u⁺ − u⁻ (the corrector's extrapolated initial guess).
     #[serde(default)]
     pub warm_change: Option<(f64, Vec<[f64; 6]>)>,
+    /// The original index of the particle in each slot (empty: the given order), in which
+    /// `positions`, `pairs` and the warm starts are listed ([`ParticleOrder`]).
+    #[serde(default)]
+    pub order: Vec<u32>,
+}
+
+/// A [`SimulationState`] as checkpoints of format 4 and before hold it: without the
+/// particle order (the given one).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SimulationStateV4 {
+    pub particles: usize,
+    pub positions: Vec<[f64; 3]>,
+    pub shift: [f64; 3],
+    pub flow: [f64; 3],
+    pub strain: f64,
+    pub steps: u64,
+    pub pairs: Vec<PairState>,
+    pub max_sliding: f64,
+    pub kn: f64,
+    pub kt: f64,
+    pub damping: ContactDamping,
+    pub tuning: Option<StiffnessTuning>,
+    pub last_output: f64,
+    pub warm: Option<Vec<[f64; 6]>>,
+    pub warm_change: Option<(f64, Vec<[f64; 6]>)>,
+}
+
+impl From<SimulationStateV4> for SimulationState {
+    fn from(s: SimulationStateV4) -> SimulationState {
+        SimulationState {
+            particles: s.particles,
+            positions: s.positions,
+            shift: s.shift,
+            flow: s.flow,
+            strain: s.strain,
+            steps: s.steps,
+            pairs: s.pairs,
+            max_sliding: s.max_sliding,
+            kn: s.kn,
+            kt: s.kt,
+            damping: s.damping,
+            tuning: s.tuning,
+            last_output: s.last_output,
+            warm: s.warm,
+            warm_change: s.warm_change,
+            order: Vec::new(),
+        }
+    }
 }
 
 /// Non-affine (u, ω) per particle.
@@ -422,7 +477,9 @@ enum Saved {
 }
 
 mod control;
+mod order;
 pub use control::{FlowControl, Turning};
+pub use order::{ParticleOrder, index_spread, morton_order};
 
 fn part(v: &Vector6<f64>, k: usize) -> Vector3<f64> {
     v.fixed_rows::<3>(k).into_owned()
@@ -468,12 +525,17 @@ impl Simulation {
             partner_index: PartnerIndex::default(),
             warm: None,
             warm_change: None,
+            order: Vec::new(),
             timings: StepTimings::default(),
         };
         // The first pair update, with dt = 0: creates contacts without stretching them.
         sim.search_pairs();
         let positions = sim.positions.clone();
         sim.update_pairs(&positions, None, 0.0)?;
+        // A packing comes in random order: sorted from the first step on.
+        if sim.numerics.particle_order != ParticleOrder::Given {
+            sim.sort_particles();
+        }
         Ok(sim)
     }
 
@@ -497,6 +559,8 @@ impl Simulation {
             return Ok(sim);
         }
         let n = sim.radii.len();
+        // The file numbers particles in the given order; `new` may have sorted them.
+        let slot = sim.slots();
         let mut index = std::collections::HashMap::with_capacity(sim.pairs.len());
         for (k, p) in sim.pairs.iter().enumerate() {
             index.insert((p.i.min(p.j), p.i.max(p.j)), k);
@@ -510,7 +574,8 @@ impl Simulation {
                     message: format!("not two of the {n} particles"),
                 });
             }
-            let Some(&k) = index.get(&(r.i.min(r.j), r.i.max(r.j))) else {
+            let (i, j) = (slot[r.i], slot[r.j]);
+            let Some(&k) = index.get(&(i.min(j), i.max(j))) else {
                 return Err(RestartError::Contact {
                     index: c,
                     i: r.i,
@@ -521,7 +586,7 @@ impl Simulation {
             let p = &mut sim.pairs[k];
             if p.contact.is_some() {
                 // The stretch is j's displacement relative to i: our pair may be the other way.
-                let d = if (p.i, p.j) == (r.i, r.j) {
+                let d = if (p.i, p.j) == (i, j) {
                     r.stretch
                 } else {
                     -r.stretch
@@ -685,6 +750,7 @@ impl Simulation {
                         .collect(),
                 )
             }),
+            order: self.order.clone(),
         }
     }
 
@@ -709,6 +775,9 @@ impl Simulation {
         if let Some(p) = state.pairs.iter().find(|p| p.i >= n || p.j >= n) {
             return Err(format!("checkpoint pair ({}, {}) out of range", p.i, p.j));
         }
+        self.adopt_order(&state.order)?;
+        // The candidate list was built on another configuration (and maybe numbering).
+        self.verlet.invalidate();
         let v = |x: &[f64; 3]| Vector3::new(x[0], x[1], x[2]);
         self.positions = state.positions.iter().map(v).collect();
         self.cell.shift = v(&state.shift);
@@ -1533,8 +1602,16 @@ impl Simulation {
             geometry: end_geometry,
         });
         self.positions = next;
+        let strain_before = self.strain;
         self.strain += self.rate * dt;
         self.steps += 1;
+        if self
+            .numerics
+            .particle_order
+            .sorts_between(strain_before, self.strain)
+        {
+            self.sort_particles();
+        }
         self.search_pairs();
         self.lap(t, |s| &mut s.neighbours);
         if let LinearSolver::Pcg { .. } = self.numerics.solver {
@@ -2143,6 +2220,111 @@ mod threads {
             s.advance_to(0.035).unwrap();
         }
         assert_eq!(position_bits(&sim), position_bits(&restored));
+    }
+
+    /// A sheared N = 150 run whose particles are sorted every `every` strain (or never).
+    fn ordered_run(order: ParticleOrder, strain: f64) -> Simulation {
+        let p = generate(150, 1.4, 0.55, 3).unwrap();
+        let mut sim = Simulation::new(
+            p.radii,
+            p.positions,
+            p.cell,
+            Hydrodynamics::default(),
+            PAPER_CONTACTS,
+            Numerics {
+                particle_order: order,
+                solver: LinearSolver::Pcg {
+                    rel_tol: Some(1e-12),
+                    preconditioner: Default::default(),
+                },
+                ..Numerics::default()
+            },
+        )
+        .unwrap();
+        sim.advance_to(strain).unwrap();
+        sim
+    }
+
+    #[test]
+    fn sorting_the_particles_changes_rounding_not_physics() {
+        // The same run with its particles sorted four times on the way and never: the same
+        // particles (by original index) at the same places and the same stress, to the
+        // solver's tolerance; and the sorted run's pairs read nearby slots.
+        let sorted = ordered_run(
+            ParticleOrder::SpaceFilling {
+                every_strain: 0.005,
+            },
+            0.02,
+        );
+        let given = ordered_run(ParticleOrder::Given, 0.02);
+        let order = sorted.particle_order();
+        assert_eq!(order.len(), 150);
+        assert!(given.particle_order().is_empty());
+        let mut worst: f64 = 0.0;
+        for (slot, &k) in order.iter().enumerate() {
+            assert_eq!(sorted.radii[slot], given.radii[k as usize]);
+            let (d, _) = given
+                .cell
+                .minimum_image(&(sorted.positions[slot] - given.positions[k as usize]));
+            worst = worst.max(d.norm());
+        }
+        assert!(worst < 1e-7, "positions differ by {worst}");
+        // Unsorting puts every particle back in its original slot.
+        let mut back = sorted.clone();
+        back.unsort_particles();
+        assert!(back.particle_order().is_empty());
+        assert_eq!(back.radii, given.radii);
+        for (slot, &k) in order.iter().enumerate() {
+            assert_eq!(back.positions[k as usize], sorted.positions[slot]);
+        }
+        let (a, b) = (
+            sorted.clone().advance_to(0.02).unwrap(),
+            given.clone().advance_to(0.02).unwrap(),
+        );
+        assert!(
+            (a.eta12 - b.eta12).abs() < 1e-6 * b.eta12.abs(),
+            "{} vs {}",
+            a.eta12,
+            b.eta12
+        );
+        assert!((a.eta32 - b.eta32).abs() < 1e-6 * b.eta12.abs());
+        assert_eq!(a.contacts, b.contacts);
+        assert!(
+            sorted.pair_index_spread() < given.pair_index_spread() / 2.0,
+            "{} vs {}",
+            sorted.pair_index_spread(),
+            given.pair_index_spread()
+        );
+    }
+
+    #[test]
+    fn a_state_taken_after_a_sort_goes_on_bit_for_bit_in_a_fresh_simulation() {
+        // The checkpoint carries the order; a simulation built afresh from the packing (its
+        // particles in the given order) takes it on, and both sort again at 0.03.
+        let every = ParticleOrder::SpaceFilling {
+            every_strain: 0.015,
+        };
+        let mut sim = ordered_run(every, 0.02);
+        let state = sim.state();
+        assert!(!state.order.is_empty());
+        let mut fresh = ordered_run(every, 0.0);
+        fresh.restore(&state).unwrap();
+        assert_eq!(fresh.radii, sim.radii);
+        for s in [&mut sim, &mut fresh] {
+            s.advance_to(0.035).unwrap();
+        }
+        assert_eq!(sim.particle_order(), fresh.particle_order());
+        assert_eq!(position_bits(&sim), position_bits(&fresh));
+        // A given-order state restored into a sorted simulation puts the radii back.
+        let given = ordered_run(ParticleOrder::Given, 0.0);
+        let mut back = sim.clone();
+        back.restore(&given.state()).unwrap();
+        assert_eq!(back.radii, given.radii);
+        assert!(back.particle_order().is_empty());
+        // A state whose order is not a permutation is refused.
+        let mut bad = sim.state();
+        bad.order[1] = bad.order[0];
+        assert!(fresh.restore(&bad).unwrap_err().contains("order"));
     }
 
     #[test]

@@ -708,12 +708,17 @@ mod mirror {
             "protocol": {"preshear": {"strain": 0.03}, "theta_deg": theta, "strain": 0.03,
                          "mirror": mirror},
             "dem": {"n": 80, "seed": 3, "replicas": 2}});
-        crate::job::from_value(spec)
+        let mut plan = crate::job::from_value(spec)
             .unwrap()
             .plan()
             .dem()
             .unwrap()
-            .clone()
+            .clone();
+        // The particles in their given order: a mirrored packing sorts into another order,
+        // and the two runs would then agree to the solver's tolerance (6e-8 here) rather
+        // than to rounding, which is what these tests check the rule against.
+        plan.numerics.particle_order = crate::dem::simulation::ParticleOrder::Given;
+        plan
     }
 
     fn run(plan: &DemPlan, mirrored_packing: bool) -> (Vec<Vec<Point>>, DemOutcome) {
@@ -779,12 +784,15 @@ mod mirror {
         let spec = serde_json::json!({"kind": "dem", "phi": 0.4,
             "protocol": {"preshear": {"strain": 0.03}, "programs": programs},
             "dem": {"n": 80, "seed": 3, "replicas": 2}});
-        crate::job::from_value(spec)
+        let mut plan = crate::job::from_value(spec)
             .unwrap()
             .plan()
             .dem()
             .unwrap()
-            .clone()
+            .clone();
+        // As in `plan`: the given particle order, for a comparison to rounding.
+        plan.numerics.particle_order = crate::dem::simulation::ParticleOrder::Given;
+        plan
     }
 
     #[test]

@@ -20,17 +20,20 @@ use crate::dem::lees_edwards::LeesEdwardsBox;
 use crate::dem::lfdem::RestartContact;
 use crate::dem::packing::{PackingError, generate_until};
 use crate::dem::simulation::{
-    FlowControl, Observation, RestartError, Simulation, SimulationError, SimulationState, Turning,
+    FlowControl, Observation, RestartError, Simulation, SimulationError, SimulationState,
+    SimulationStateV4, Turning,
 };
 use crate::job::plan::{DemPlan, DemProgram, Packing, Track};
 use crate::job::program::Segment;
 use crate::model::tensor::{shear_frame_deg, sym_to_vec6};
 
 /// Version of the checkpoint encoding; a checkpoint of another version is not used, except
-/// a preshear's of version 3 (a stored preshear state: [`TrackCheckpointV3`]).
+/// one of version 4 ([`TrackCheckpointV4`]) and a preshear's of version 3 (a stored
+/// preshear state: [`TrackCheckpointV3`]).
 /// 3: the simulation state holds the corrector's extrapolation (`warm_change`).
 /// 4: every sample holds the flow's direction (flow programs, force control).
-const CHECKPOINT_FORMAT: u32 = 4;
+/// 5: the simulation state holds the particles' order in memory (`order`).
+const CHECKPOINT_FORMAT: u32 = 5;
 
 /// What one replica gives at one output: the viscosities, their hydrodynamic and contact
 /// parts, ξ and the fabric, in the shear frame of the track's flow.
@@ -115,6 +118,18 @@ struct TrackCheckpoint {
     force_warm: Option<Vec<Vec<[f64; 6]>>>,
 }
 
+/// A version-4 checkpoint: its state lists the particles in their given order.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct TrackCheckpointV4 {
+    format: u32,
+    spec_hash: String,
+    track: String,
+    samples: Vec<Sample>,
+    max_overlap: f64,
+    state: SimulationStateV4,
+    force_warm: Option<Vec<Vec<[f64; 6]>>>,
+}
+
 /// A version-3 checkpoint: what the preshear states stored before version 4 are. Its
 /// samples are a preshear's, along 0°.
 #[derive(Debug, Clone, Deserialize)]
@@ -124,16 +139,29 @@ struct TrackCheckpointV3 {
     track: String,
     samples: Vec<SampleV3>,
     max_overlap: f64,
-    state: SimulationState,
+    state: SimulationStateV4,
 }
 
 impl TrackCheckpoint {
-    /// Decode a checkpoint of the current format, or a version-3 preshear's.
+    /// Decode a checkpoint of the current format, of version 4, or a version-3 preshear's.
     fn decode(bytes: &[u8]) -> Option<TrackCheckpoint> {
         if let Ok(c) = postcard::from_bytes::<TrackCheckpoint>(bytes)
             && c.format == CHECKPOINT_FORMAT
         {
             return Some(c);
+        }
+        if let Ok(c) = postcard::from_bytes::<TrackCheckpointV4>(bytes)
+            && c.format == 4
+        {
+            return Some(TrackCheckpoint {
+                format: CHECKPOINT_FORMAT,
+                spec_hash: c.spec_hash,
+                track: c.track,
+                samples: c.samples,
+                max_overlap: c.max_overlap,
+                state: c.state.into(),
+                force_warm: c.force_warm,
+            });
         }
         let c: TrackCheckpointV3 = postcard::from_bytes(bytes).ok()?;
         (c.format == 3 && c.track.ends_with("/preshear")).then(|| TrackCheckpoint {
@@ -156,7 +184,7 @@ impl TrackCheckpoint {
                 })
                 .collect(),
             max_overlap: c.max_overlap,
-            state: c.state,
+            state: c.state.into(),
             force_warm: None,
         })
     }
@@ -724,5 +752,90 @@ impl DemError {
                     ..
                 }
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sheared() -> Simulation {
+        let p = crate::dem::packing::generate(60, 1.4, 0.45, 3).unwrap();
+        let mut sim = Simulation::new(
+            p.radii,
+            p.positions,
+            p.cell,
+            crate::dem::resistance::Hydrodynamics::default(),
+            crate::dem::simulation::PAPER_CONTACTS,
+            crate::dem::simulation::Numerics {
+                particle_order: crate::dem::simulation::ParticleOrder::SpaceFilling {
+                    every_strain: 0.01,
+                },
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        sim.advance_to(0.02).unwrap();
+        sim
+    }
+
+    fn checkpoint(state: SimulationState) -> TrackCheckpoint {
+        TrackCheckpoint {
+            format: CHECKPOINT_FORMAT,
+            spec_hash: "h".into(),
+            track: "r0/theta90".into(),
+            samples: Vec::new(),
+            max_overlap: 0.01,
+            state,
+            force_warm: None,
+        }
+    }
+
+    #[test]
+    fn a_checkpoint_keeps_the_particle_order_and_one_of_version_4_reads_as_given_order() {
+        let sim = sheared();
+        let state = sim.state();
+        assert_eq!(state.order.len(), 60, "the run sorted its particles");
+        let c = checkpoint(state.clone());
+        let back = TrackCheckpoint::decode(&postcard::to_allocvec(&c).unwrap()).unwrap();
+        assert_eq!(back.state, state);
+        // Version 4: the same fields without the order.
+        let v4 = TrackCheckpointV4 {
+            format: 4,
+            spec_hash: c.spec_hash.clone(),
+            track: c.track.clone(),
+            samples: Vec::new(),
+            max_overlap: c.max_overlap,
+            state: SimulationStateV4 {
+                particles: state.particles,
+                positions: state.positions.clone(),
+                shift: state.shift,
+                flow: state.flow,
+                strain: state.strain,
+                steps: state.steps,
+                pairs: state.pairs.clone(),
+                max_sliding: state.max_sliding,
+                kn: state.kn,
+                kt: state.kt,
+                damping: state.damping,
+                tuning: state.tuning,
+                last_output: state.last_output,
+                warm: state.warm.clone(),
+                warm_change: state.warm_change.clone(),
+            },
+            force_warm: None,
+        };
+        let old = TrackCheckpoint::decode(&postcard::to_allocvec(&v4).unwrap()).unwrap();
+        assert_eq!(
+            old.state,
+            SimulationState {
+                order: Vec::new(),
+                ..state
+            }
+        );
+        // Another version is refused.
+        let mut other = v4;
+        other.format = 2;
+        assert!(TrackCheckpoint::decode(&postcard::to_allocvec(&other).unwrap()).is_none());
     }
 }
