@@ -1118,7 +1118,7 @@ mod tests {
             tile_from: None,
             step_error: false,
             force_control: false,
-            particle_order: crate::dem::simulation::ParticleOrder::DEFAULT,
+            particle_order: crate::dem::simulation::ParticleOrder::Given,
         };
         let small = sheared_state(&b, 120).unwrap();
         let big = tiled(&small).unwrap();

@@ -466,9 +466,9 @@ enum BenchTarget {
         /// Time every row under force control too (a flow program's `force` segment).
         #[arg(long)]
         force_control: bool,
-        /// The particles' order in memory while timed: `sorted` (Morton order, the
-        /// default) or `given` (the packing's random order, never sorted).
-        #[arg(long, default_value = "sorted", value_parser = ["sorted", "given"])]
+        /// The particles' order in memory while timed: `given` (the packing's random
+        /// order, never sorted: the default, as in jobs) or `sorted` (Morton order).
+        #[arg(long, default_value = "given", value_parser = ["sorted", "given"])]
         particle_order: String,
     },
     /// The cost estimate (`job::cost`) against whole DEM jobs: each N's job is estimated,
@@ -693,7 +693,7 @@ fn bench(what: BenchTarget) -> ExitCode {
                     particle_order: if particle_order == "given" {
                         shearlab::dem::simulation::ParticleOrder::Given
                     } else {
-                        shearlab::dem::simulation::ParticleOrder::DEFAULT
+                        shearlab::dem::simulation::ParticleOrder::MORTON
                     },
                 }
             });

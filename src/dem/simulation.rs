@@ -36,7 +36,8 @@ pub struct Numerics {
     pub dashpot_rhs: DashpotRhs,
     pub crossing: CrossingVelocity,
     pub pair_list: PairList,
-    /// The particles' order in memory (sorted along a space-filling curve by default).
+    /// The particles' order in memory (as given by default; [`ParticleOrder::MORTON`]
+    /// sorts them along a space-filling curve).
     pub particle_order: ParticleOrder,
 }
 
@@ -107,7 +108,8 @@ impl Default for Numerics {
             dashpot_rhs: DashpotRhs::BlockProduct,
             crossing: CrossingVelocity::Consistent,
             pair_list: PairList::Stable,
-            particle_order: ParticleOrder::DEFAULT,
+            // Measured no faster (docs/benchmarks.md, "Particle order"): kept as given.
+            particle_order: ParticleOrder::Given,
         }
     }
 }

@@ -4,8 +4,12 @@
 //! read nearly in order (docs/dem-engine.md, "Particle order").
 //!
 //! A packing comes in random order: without sorting, every pair reads two particles far
-//! apart in memory, and once the per-particle vectors outgrow the core's cache (N ≳ 2000)
-//! the cost per pair grows with N. Shear mixes the order again (neighbours at Δy ≈ 2a drift
+//! apart in memory. Measured, this does not cost what was expected (docs/benchmarks.md,
+//! "Particle order": sorted runs are 10–20 % slower at N = 2000, likely because the
+//! Gauss–Seidel sweeps and the diagonal accumulation then depend on the row just done,
+//! and 5–15 % faster in assembly at N = 16000), so jobs keep the given order; the sort is
+//! here for the bench and for a domain split of the sweeps over cores, whose subdomains
+//! are contiguous ranges of this order. Shear mixes the order again (neighbours at Δy ≈ 2a drift
 //! apart by 2aγ), so the particles are sorted again whenever the strain crosses a multiple
 //! of [`ParticleOrder::SpaceFilling::every_strain`]: a rule that depends on the state only,
 //! so a restored run sorts where the uninterrupted one does. Sorting changes the order of
@@ -30,9 +34,10 @@ pub enum ParticleOrder {
 }
 
 impl ParticleOrder {
-    /// The default: sorted every quarter strain unit (a sort costs about one step; neighbours
-    /// have drifted half a radius apart by then).
-    pub const DEFAULT: ParticleOrder = ParticleOrder::SpaceFilling { every_strain: 0.25 };
+    /// Sorted every quarter strain unit (a sort costs about one step; neighbours have
+    /// drifted half a radius apart by then). Not the default: measured no faster at
+    /// N = 2000–16000 on one core (docs/benchmarks.md, "Particle order").
+    pub const MORTON: ParticleOrder = ParticleOrder::SpaceFilling { every_strain: 0.25 };
 
     /// Whether a step from strain `before` to `after` crosses a sorting strain.
     pub fn sorts_between(self, before: f64, after: f64) -> bool {
