@@ -1503,6 +1503,12 @@ paths:
         required: false
         schema:
           type: boolean
+      - name: quantity
+        in: query
+        description: 'polar-residual: the residuals of eta12 or eta32 (default eta12 when the fit fitted it)'
+        required: false
+        schema:
+          type: string
       responses:
         '200':
           description: The figure
@@ -1620,6 +1626,12 @@ paths:
         schema:
           type: number
           format: double
+      - name: residuals
+        in: query
+        description: 'A fit job: the map of its residuals (data − model)/σ at the fitted points (`residual` true, the radius the fitted window''s end, θ ≥ 0 only when every fitted angle is) instead of its model''s η/η12_SS; default false'
+        required: false
+        schema:
+          type: boolean
       responses:
         '200':
           description: OK
@@ -3807,6 +3819,8 @@ components:
       - value_max
       - sectors
       - empty
+      - residual
+      - ring_labels
       properties:
         empty:
           type: array
@@ -3823,6 +3837,19 @@ components:
           $ref: '#/components/schemas/Half'
         quantity:
           $ref: '#/components/schemas/Quantity'
+        residual:
+          type: boolean
+          description: |-
+            The values are a fit's residuals (data − model)/σ, not η/η12_SS: drawn on a diverging
+            scale centred on 0.
+        ring_labels:
+          type: array
+          items:
+            type: number
+            format: double
+          description: |-
+            The strains of the labelled rings: round numbers (1, 2 or 5 × 10ᵏ apart) up to
+            `strain_max`, so that a radius of 1.437 is read off rings at 0.5, 1 and 1.5.
         rings:
           type: integer
           minimum: 0

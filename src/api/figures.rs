@@ -128,6 +128,8 @@ pub struct PolarParams {
     rings: Option<Rings>,
     /// Outer radius in strain.
     strain_max: Option<Positive>,
+    /// A fit job: the map of its residuals (data − model)/σ instead of its model's values.
+    residuals: Option<Flag>,
 }
 
 /// The query of `GET /api/v1/jobs/{id}/figures/{name}`.
@@ -146,6 +148,8 @@ pub struct FigureParams {
     theta_deg: Option<Angles>,
     /// Line figures: the points' standard errors drawn (default true).
     errors: Option<Flag>,
+    /// polar-residual: the residuals of η12 or η32 (default η12 when it was fitted).
+    quantity: Option<OneOf<Quantity>>,
 }
 
 /// A comma-separated list of angles in degrees (`0,90,-90`).
@@ -260,6 +264,7 @@ fn line_curves(
         ("half" = Option<String>, Query, description = "full (default), upper (θ in [0, 180]) or lower (θ in [-180, 0])"),
         ("rings" = Option<i64>, Query, description = "Equal strain rings, 1..=400, default 40"),
         ("strain_max" = Option<f64>, Query, description = "Outer radius in strain (at most the data's; to put two sources on one strain axis)"),
+        ("residuals" = Option<bool>, Query, description = "A fit job: the map of its residuals (data − model)/σ at the fitted points (`residual` true, the radius the fitted window's end, θ ≥ 0 only when every fitted angle is) instead of its model's η/η12_SS; default false"),
     ),
     responses(
         (status = 200, body = PolarGrid),
@@ -277,6 +282,14 @@ pub async fn get_polar(
     let half = q.half.map_or(Half::Full, |OneOf(v)| v);
     let (rings, limit) = (rings(q.rings), q.strain_max.map(|Positive(x)| x));
     state.store.job(&id).await?;
+    if q.residuals.is_some_and(|Flag(b)| b) {
+        let (curves, quantity, upper) =
+            super::fit::residual_curves(&state, &id, q.quantity.map(|OneOf(v)| v)).await?;
+        let half = if upper { Half::Upper } else { half };
+        let grid =
+            off_runtime(move || polar_grid(&curves, quantity, half, 1.0, rings, limit)).await?;
+        return Ok(Json(grid.of_residuals()));
+    }
     let ss = eta12_ss(&features_of(&state, &id).await?)?;
     let curves = curves(&state, &id).await?;
     // Binning up to the budget's points is CPU work: off the async runtime.
@@ -310,6 +323,7 @@ async fn off_runtime<T: Send + 'static>(
         ("log_strain" = Option<bool>, Query, description = "Line figures: a logarithmic strain axis (the point at γ = 0 left out; default false)"),
         ("theta_deg" = Option<String>, Query, description = "Line figures: only these angles, comma-separated degrees (0,90,-90); each must have data. Default every angle"),
         ("errors" = Option<bool>, Query, description = "Line figures: the points' standard errors drawn, as bars (simulations) or a band (an experiment's noise level); default true"),
+        ("quantity" = Option<String>, Query, description = "polar-residual: the residuals of eta12 or eta32 (default eta12 when the fit fitted it)"),
     ),
     responses(
         (status = 200, description = "The figure", content_type = "image/svg+xml"),
@@ -410,10 +424,20 @@ pub async fn get_figure(
             .await?
         }
         "polar-residual" => {
-            let (curves, what, upper) = super::fit::residual_curves(&state, &id).await?;
+            let (curves, quantity, upper) =
+                super::fit::residual_curves(&state, &id, q.quantity.map(|OneOf(v)| v)).await?;
             let half = if upper { Half::Upper } else { Half::Full };
-            let grid = polar_grid(&curves, Quantity::Eta12, half, 1.0, rings, strain_max);
-            svg::polar(&grid, &title(&what))
+            let grid = polar_grid(&curves, quantity, half, 1.0, rings, strain_max).of_residuals();
+            // A title that fits the 760 px figure: the job's name cut to 32 characters.
+            let name: String = if name_of.chars().count() > 32 {
+                format!("{}…", name_of.chars().take(31).collect::<String>())
+            } else {
+                name_of.clone()
+            };
+            svg::polar(
+                &grid,
+                &format!("{} residuals (data − model)/σ — {name}", quantity.symbol()),
+            )
         }
         "features" => svg::features(
             &features_of(&state, &id).await?,

@@ -11,6 +11,7 @@ use super::AppState;
 use super::auth::Caller;
 use super::error::ApiError;
 use crate::engine::DEM_FIRST_USABLE_STRAIN;
+use crate::figures::Quantity;
 use crate::fit::target::{Target, TargetAngle, complete, target_of};
 use crate::job::{FieldError, JobError};
 use crate::series::Point;
@@ -144,17 +145,19 @@ async fn all_points(state: &AppState, id: &str) -> Result<Vec<Point>, ApiError> 
     Ok(out)
 }
 
-/// The residuals of a finished fit as curves for a polar map: (data − model)/σ of η12 in
-/// the η12 slot when η12 was fitted, else of η32; with the words for the title and whether
-/// every angle is ≥ 0 (the map's upper half then).
+/// The residuals of a finished fit as curves for a polar map: (data − model)/σ of `quantity`
+/// (by default η12 when η12 was fitted, else η32) in that quantity's slot, with the quantity
+/// and whether every angle is ≥ 0 (the map's upper half then). A quantity the fit did not fit
+/// is a 400 naming `quantity`.
 pub async fn residual_curves(
     state: &AppState,
     id: &str,
-) -> Result<(Vec<crate::figures::Curve>, String, bool), ApiError> {
+    quantity: Option<Quantity>,
+) -> Result<(Vec<crate::figures::Curve>, Quantity, bool), ApiError> {
     let job = state.store.job(id).await?;
     let not_fit = || {
         ApiError::Conflict(format!(
-            "polar-residual.svg is the residual map of a fit; job {id} is a {} job",
+            "the residual map is of a fit; job {id} is a {} job",
             job.kind
         ))
     };
@@ -170,25 +173,43 @@ pub async fn residual_curves(
     let residuals = accuracy["fit"]["residuals"]
         .as_array()
         .ok_or_else(not_fit)?;
-    let quantity = if residuals.iter().any(|a| a["eta12"].is_array()) {
-        "eta12"
-    } else {
-        "eta32"
+    let fitted = |q: Quantity| residuals.iter().any(|a| a[q.as_str()].is_array());
+    let quantity = match quantity {
+        Some(q) if fitted(q) => q,
+        Some(q) => {
+            let other = [Quantity::Eta12, Quantity::Eta32]
+                .into_iter()
+                .filter(|o| fitted(*o))
+                .map(Quantity::as_str)
+                .collect::<Vec<_>>();
+            return Err(ApiError::parameter(
+                "quantity",
+                format!(
+                    "this fit did not fit {}; it fitted {}",
+                    q.as_str(),
+                    other.join(" and ")
+                ),
+            ));
+        }
+        None if fitted(Quantity::Eta12) => Quantity::Eta12,
+        None => Quantity::Eta32,
     };
     let mut curves = Vec::new();
     for a in residuals {
         let theta = a["theta_deg"].as_f64().unwrap_or(f64::NAN);
         let mut c = crate::figures::Curve::new(theta);
         let strain = a["strain"].as_array().cloned().unwrap_or_default();
-        let r = a[quantity].as_array().cloned().unwrap_or_default();
+        let r = a[quantity.as_str()].as_array().cloned().unwrap_or_default();
         for (s, r) in strain.iter().zip(&r) {
             if let (Some(s), Some(r)) = (s.as_f64(), r.as_f64()) {
-                c.push(s, r, 0.0);
+                match quantity {
+                    Quantity::Eta12 => c.push(s, r, 0.0),
+                    Quantity::Eta32 => c.push(s, 0.0, r),
+                }
             }
         }
         curves.push(c);
     }
     let upper = curves.iter().all(|c| c.theta_deg >= 0.0);
-    let what = format!("fit residual ({quantity}: data − model) / σ over (γ, θ)");
-    Ok((curves, what, upper))
+    Ok((curves, quantity, upper))
 }

@@ -153,6 +153,49 @@ pub struct PolarGrid {
     /// The angular ranges without data (neither computed nor following by symmetry), over the
     /// whole radius. Radially, rings past an angle's last point (a jam) have no sector either.
     pub empty: Vec<EmptySector>,
+    /// The values are a fit's residuals (data − model)/σ, not η/η12_SS: drawn on a diverging
+    /// scale centred on 0.
+    pub residual: bool,
+    /// The strains of the labelled rings: round numbers (1, 2 or 5 × 10ᵏ apart) up to
+    /// `strain_max`, so that a radius of 1.437 is read off rings at 0.5, 1 and 1.5.
+    pub ring_labels: Vec<f64>,
+}
+
+impl PolarGrid {
+    /// The same grid, its values said to be a fit's residuals.
+    pub fn of_residuals(self) -> PolarGrid {
+        PolarGrid {
+            residual: true,
+            ..self
+        }
+    }
+}
+
+/// Round strains for the labelled rings of a map of radius `strain_max`: the smallest step of
+/// 1, 2 or 5 × 10ᵏ that gives at most four rings, and its multiples up to the radius.
+pub fn ring_labels(strain_max: f64) -> Vec<f64> {
+    if !(strain_max.is_finite() && strain_max > 0.0) {
+        return Vec::new();
+    }
+    let power = (strain_max / 4.0).log10().floor() as i32;
+    let decade = 10f64.powi(power);
+    let multiple = [1.0, 2.0, 5.0, 10.0]
+        .into_iter()
+        .find(|m| strain_max / (m * decade) <= 4.0 + 1e-9)
+        .unwrap_or(10.0);
+    // k·m / 10^−power for a step below 1: an integer over an integer, the decimal as printed
+    // (3 × 0.1 would be 0.30000000000000004).
+    let at = |k: f64| {
+        if power < 0 {
+            k * multiple / 10f64.powi(-power)
+        } else {
+            k * multiple * decade
+        }
+    };
+    (1..)
+        .map(|k: i32| at(f64::from(k)))
+        .take_while(|v| *v <= strain_max * (1.0 + 1e-9))
+        .collect()
 }
 
 /// θ = −180° and 180° are the same rotation: keep 180 (or −180 in the lower half).
@@ -214,6 +257,8 @@ pub fn polar_grid(
         value_max: if sectors.is_empty() { 0.0 } else { value_max },
         sectors,
         empty,
+        residual: false,
+        ring_labels: ring_labels(strain_max),
     }
 }
 
@@ -611,5 +656,25 @@ mod tests {
             None,
         );
         assert!(g.sectors.is_empty());
+    }
+
+    #[test]
+    fn ring_labels_are_round_strains_up_to_the_radius() {
+        assert_eq!(ring_labels(2.0), vec![0.5, 1.0, 1.5, 2.0]);
+        assert_eq!(ring_labels(1.437), vec![0.5, 1.0]);
+        assert_eq!(ring_labels(0.3), vec![0.1, 0.2, 0.3]);
+        assert_eq!(ring_labels(0.7), vec![0.2, 0.4, 0.6]);
+        assert_eq!(ring_labels(40.0), vec![10.0, 20.0, 30.0, 40.0]);
+        assert!(ring_labels(0.0).is_empty() && ring_labels(f64::NAN).is_empty());
+        // Never more than four rings, never fewer than one, each printed as a short decimal.
+        for k in 1..2000 {
+            let r = f64::from(k) * 0.0137;
+            let l = ring_labels(r);
+            assert!(!l.is_empty() && l.len() <= 4, "{r}: {l:?}");
+            assert!(*l.last().unwrap() <= r * (1.0 + 1e-9), "{r}: {l:?}");
+            for v in &l {
+                assert!(format!("{v}").len() <= 6, "{r}: {l:?}");
+            }
+        }
     }
 }

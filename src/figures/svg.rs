@@ -41,6 +41,16 @@ pub const PUOR: [(u8, u8, u8); 5] = [
     (0x7f, 0x3b, 0x08),
 ];
 
+/// ColorBrewer RdBu from −1 (blue: the data below the model) through white to +1 (red: above),
+/// for residuals (data − model)/σ.
+pub const RDBU: [(u8, u8, u8); 5] = [
+    (0x21, 0x66, 0xac),
+    (0x92, 0xc5, 0xde),
+    (0xf7, 0xf7, 0xf7),
+    (0xf4, 0xa5, 0x82),
+    (0xb2, 0x18, 0x2b),
+];
+
 /// Okabe–Ito qualitative palette (black left out: it is the axes' colour).
 pub const OKABE_ITO: [(u8, u8, u8); 7] = [
     (0xe6, 0x9f, 0x00),
@@ -421,6 +431,10 @@ fn polar_xy(centre: (f64, f64), theta_deg: f64, r: f64) -> (i32, i32) {
 
 /// Colour of a map value: viridis over [min, max] (η12), PuOr symmetric about 0 (η32).
 pub fn map_colour(grid: &PolarGrid, v: f64) -> RGBColor {
+    if grid.residual {
+        let m = grid.value_max.abs().max(grid.value_min.abs());
+        return ramp(&RDBU, if m > 0.0 { 0.5 + 0.5 * v / m } else { 0.5 });
+    }
     match grid.quantity {
         Quantity::Eta12 => {
             let w = grid.value_max - grid.value_min;
@@ -584,7 +598,12 @@ fn draw_map_legend(root: &Area<'_>, grid: &PolarGrid) -> Result<(), FigureError>
         HATCH.stroke_width(1),
     ))
     .map_err(err)?;
-    root.draw(&Text::new("hatched: not measured", (x + 22, y), font(12)))
+    let hatched = if grid.residual {
+        "hatched: not fitted (outside the fitted window or angles)"
+    } else {
+        "hatched: not measured"
+    };
+    root.draw(&Text::new(hatched, (x + 22, y), font(12)))
         .map_err(err)?;
     if grid.sectors.iter().any(|s| s.mirrored) {
         let rule = match grid.quantity {
@@ -614,8 +633,16 @@ fn draw_disc_axes(root: &Area<'_>, grid: &PolarGrid, disc: Disc) -> Result<(), F
         ))
         .map_err(err)?;
     }
-    for k in 1..=4 {
-        let r = radius * k as f64 / 4.0;
+    // Rings at round strains, and the outer edge (the radius) where it is not one of them.
+    let mut rings: Vec<f64> = grid.ring_labels.clone();
+    if rings
+        .last()
+        .is_none_or(|l| *l < grid.strain_max * (1.0 - 1e-9))
+    {
+        rings.push(grid.strain_max);
+    }
+    for g in rings.into_iter().filter(|g| *g > 0.0) {
+        let r = radius * g / grid.strain_max;
         root.draw(&Circle::new(
             (centre.0 as i32, centre.1 as i32),
             r.round() as i32,
@@ -624,7 +651,7 @@ fn draw_disc_axes(root: &Area<'_>, grid: &PolarGrid, disc: Disc) -> Result<(), F
         .map_err(err)?;
         let (x, y) = polar_xy(centre, -90.0, r);
         root.draw(&Text::new(
-            short(grid.strain_max * k as f64 / 4.0),
+            format!("γ {}", short(g)),
             (x + 4, y - 8),
             font(11),
         ))
@@ -644,8 +671,8 @@ fn draw_colour_bar(root: &Area<'_>, grid: &PolarGrid) -> Result<(), FigureError>
     let (bx, by, bh) = (640, 110, 400);
     let bars = 100;
     let (lo, hi) = match grid.quantity {
-        Quantity::Eta12 => (grid.value_min, grid.value_max),
-        Quantity::Eta32 => {
+        Quantity::Eta12 if !grid.residual => (grid.value_min, grid.value_max),
+        _ => {
             let m = grid.value_max.abs().max(grid.value_min.abs());
             (-m, m)
         }
@@ -670,9 +697,11 @@ fn draw_colour_bar(root: &Area<'_>, grid: &PolarGrid) -> Result<(), FigureError>
         ))
         .map_err(err)?;
     }
-    let what = match grid.quantity {
-        Quantity::Eta12 => "η12 / η12_SS",
-        Quantity::Eta32 => "η32 / η12_SS",
+    let what = match (grid.residual, grid.quantity) {
+        (true, Quantity::Eta12) => "η12: (data − model)/σ",
+        (true, Quantity::Eta32) => "η32: (data − model)/σ",
+        (false, Quantity::Eta12) => "η12 / η12_SS",
+        (false, Quantity::Eta32) => "η32 / η12_SS",
     };
     root.draw(&Text::new(what, (bx + 11, by - 22), centred(14)))
         .map_err(err)?;
@@ -766,4 +795,48 @@ pub fn harmonics(f: &Features, title: &str) -> Result<String, FigureError> {
         root.present().map_err(err)?;
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::figures::{Curve, Half, polar_grid};
+
+    /// A residual map: RdBu centred on 0 whatever the range, its colour bar named
+    /// (data − model)/σ, rings at round strains short of the radius, the hatching "not fitted".
+    #[test]
+    fn a_residual_map_is_diverging_about_zero_and_says_what_it_shows() {
+        let mut c = Curve::new(90.0);
+        for k in 0..=100 {
+            let g = 0.05 + 1.387 * f64::from(k) / 100.0;
+            // Skewed residuals: −1 … 3, so a scale over the values would not be centred.
+            c.push(g, 0.0, -1.0 + 4.0 * f64::from(k) / 100.0);
+        }
+        let grid = polar_grid(&[c], Quantity::Eta32, Half::Upper, 1.0, 20, None).of_residuals();
+        assert!(grid.residual);
+        assert!((grid.strain_max - 1.437).abs() < 1e-12);
+        assert_eq!(grid.ring_labels, vec![0.5, 1.0]);
+        let m = grid.value_max.abs().max(grid.value_min.abs());
+        assert_eq!(map_colour(&grid, 0.0), RGBColor(0xf7, 0xf7, 0xf7));
+        assert_eq!(map_colour(&grid, m), RGBColor(0xb2, 0x18, 0x2b));
+        assert_eq!(map_colour(&grid, -m), RGBColor(0x21, 0x66, 0xac));
+        let svg = polar(&grid, "η32 residuals").unwrap();
+        assert!(svg.contains("η32: (data − model)/σ"));
+        assert!(svg.contains("hatched: not fitted"));
+        for ring in ["γ 0.5", "γ 1", "γ 1.437"] {
+            assert!(svg.contains(ring), "{ring}");
+        }
+        assert!(!svg.contains("γ 0.3592"));
+        // The same values as η/η12_SS keep PuOr and their own words.
+        let plain = polar_grid(&grid_curve(), Quantity::Eta32, Half::Upper, 1.0, 20, None);
+        assert!(!plain.residual);
+        assert!(polar(&plain, "η32").unwrap().contains("η32 / η12_SS"));
+    }
+
+    fn grid_curve() -> Vec<Curve> {
+        let mut c = Curve::new(90.0);
+        c.push(0.0, 1.0, 0.1);
+        c.push(1.0, 1.0, -0.1);
+        vec![c]
+    }
 }

@@ -14,6 +14,8 @@ const EMBED = { renderer: 'svg', ast: true, actions: { export: true, source: fal
 export const OKABE_ITO = ['#e69f00', '#56b4e9', '#009e73', '#d55e00', '#0072b2', '#cc79a7', '#f0e442'];
 export const VIRIDIS = ['#440154', '#3b528b', '#21918c', '#5ec962', '#fde725'];
 export const PUOR = ['#2d004b', '#8073ac', '#f7f7f7', '#e08214', '#7f3b08'];
+/// Residuals (data − model)/σ: ColorBrewer RdBu, blue below the model, red above (svg.rs RDBU).
+export const RDBU = ['#2166ac', '#92c5de', '#f7f7f7', '#f4a582', '#b2182b'];
 
 function hex(c) {
   return [1, 3, 5].map((k) => parseInt(c.slice(k, k + 2), 16));
@@ -66,8 +68,13 @@ async function embedChart(target, spec) {
   return result;
 }
 
-/// Colour scale of a map: viridis over the values (η12), PuOr symmetric about 0 (η32).
-export function mapScale(quantity, lo, hi) {
+/// Colour scale of a map: viridis over the values (η12), PuOr symmetric about 0 (η32), RdBu
+/// symmetric about 0 for a fit's residuals (either quantity).
+export function mapScale(quantity, lo, hi, residual = false) {
+  if (residual) {
+    const m = Math.max(Math.abs(lo), Math.abs(hi)) || 1;
+    return { domain: [-m, -m / 2, 0, m / 2, m], range: RDBU };
+  }
   if (quantity === 'eta32') {
     const m = Math.max(Math.abs(lo), Math.abs(hi)) || 1;
     return { domain: [-m, -m / 2, 0, m / 2, m], range: PUOR };
@@ -82,8 +89,11 @@ export function mapScale(quantity, lo, hi) {
 /// scale and one colour scale. Under the sectors the whole disc is hatched, so whatever has no
 /// data (angles not measured, rings past a jam) shows as hatched; angles filled by the
 /// symmetry η12(−θ) = η12(θ), η32(−θ) = −η32(θ) are outlined in white. The size follows the
-/// container (a phone gets a smaller disc with the colour bar below it).
-export async function polarMap(target, { quantity, layers, size = 380, title }) {
+/// container (a phone gets a smaller disc with the colour bar below it). A residual grid
+/// (`residual`, a fit's (data − model)/σ) is drawn on RdBu centred on 0, says so on its colour
+/// bar, and `window` [γ_from, γ_to] rings the fitted strain window (its end is the radius).
+/// Rings are labelled at the grid's round `ring_labels`.
+export async function polarMap(target, { quantity, layers, size = 380, title, window: fitted }) {
   ensureHatch();
   const room = target.clientWidth || size + 120;
   const narrow = room < size + 130;
@@ -122,11 +132,20 @@ export async function polarMap(target, { quantity, layers, size = 380, title }) 
   const labels = [0, 45, 90, 135, 180, -135, -90, -45].map((t) => ({
     a: rad(90 - t), r: R + 16, text: t === 180 ? '±180°' : `${t}°`,
   }));
-  const rings = [1, 2, 3, 4].map((k) => ({ a: Math.PI, r: (R * k) / 4, text: `γ ${Number((strainMax * k / 4).toPrecision(3))}` }));
-  const what = quantity === 'eta32' ? 'η32 / η12_SS (1)' : 'η12 / η12_SS (1)';
+  const residual = layers.some((l) => l.residual);
+  // Round strains (the server's ring_labels), else quarters of the radius.
+  const round = layers.find((l) => Array.isArray(l.ring_labels) && l.ring_labels.length && l.strain_max === strainMax)?.ring_labels
+    ?? [1, 2, 3, 4].map((k) => Number((strainMax * k / 4).toPrecision(2)));
+  const ringStrains = round.filter((g) => g > 0 && g <= strainMax * (1 + 1e-9));
+  const rings = ringStrains.map((g) => ({ a: Math.PI, r: g * scale, g, text: `γ ${g}` }));
+  const windowRings = (fitted || []).filter((g) => Number.isFinite(g) && g > 0 && g <= strainMax * (1 + 1e-9))
+    .map((g) => ({ a0: 0, a1: 2 * Math.PI, r0: g * scale, r1: g * scale, g }));
+  const q = quantity === 'eta32' ? 'η32' : 'η12';
+  const what = residual ? `${q}: (data − model)/σ` : `${q} / η12_SS (1)`;
   const rule = quantity === 'eta32' ? 'η32(−θ) = −η32(θ)' : 'η12(−θ) = η12(θ)';
   const key = [
-    { k: 0, text: 'hatched: not measured', fill: 'url(#shearlab-hatch)', stroke: '#969696' },
+    { k: 0, text: residual ? 'hatched: not fitted (outside the fitted window or angles)' : 'hatched: not measured', fill: 'url(#shearlab-hatch)', stroke: '#969696' },
+    ...(windowRings.length ? [{ k: 2, text: `dashed rings: the fitted window γ = ${windowRings.map((w) => Number(w.g.toPrecision(4))).join(' … ')}`, fill: '#ffffff', stroke: '#222222' }] : []),
     ...(outlines.length ? [{ k: 1, text: `white outline: by symmetry ${rule}`, fill: '#8c8c8c', stroke: '#ffffff' }] : []),
   ];
   const arc = (name, data, mark, extra = {}) => ({
@@ -143,7 +162,8 @@ export async function polarMap(target, { quantity, layers, size = 380, title }) 
   });
   const spec = {
     $schema: 'https://vega.github.io/schema/vega-lite/v6.json',
-    title: title ? { text: title, fontSize: 13 } : undefined,
+    // The title is cut to the disc's width (the full title is the chart's accessible name).
+    title: title ? { text: title, fontSize: 13, limit: size + (narrow ? 0 : 90) } : undefined,
     width: size,
     height: size,
     layer: [
@@ -152,7 +172,7 @@ export async function polarMap(target, { quantity, layers, size = 380, title }) 
       arc('sectors', values, { stroke: null }, {
         color: {
           field: 'value', type: 'quantitative', title: what,
-          scale: mapScale(quantity, lo, hi),
+          scale: mapScale(quantity, lo, hi, residual),
           legend: narrow
             ? { orient: 'bottom', direction: 'horizontal', gradientLength: size * 0.7, format: '.3~f', titleLimit: size }
             : { orient: 'right', gradientLength: size * 0.6, format: '.3~f' },
@@ -167,6 +187,9 @@ export async function polarMap(target, { quantity, layers, size = 380, title }) 
         ],
       }),
       arc('mirrored', outlines, { fill: null, stroke: '#ffffff', strokeWidth: 1.5, strokeDash: [4, 2], tooltip: null }),
+      // Thin grey rings at the labelled strains, the fitted window's edges dashed in black.
+      arc('rings', rings.map((x) => ({ a0: 0, a1: 2 * Math.PI, r0: x.r, r1: x.r })), { fill: null, stroke: '#787878', strokeWidth: 0.6, tooltip: null }),
+      ...(windowRings.length ? [arc('window', windowRings, { fill: null, stroke: '#222222', strokeWidth: 1.2, strokeDash: [5, 3], tooltip: null })] : []),
       {
         data: { values: labels },
         mark: { type: 'text', fontSize: 11, color: '#222' },
@@ -191,11 +214,15 @@ export async function polarMap(target, { quantity, layers, size = 380, title }) 
   const result = await embedChart(target, spec);
   // The key of hatching and outlines, as HTML under the map (Vega's legends are for scales).
   target.append(el('ul', { class: 'map-key' }, ...key.map((x) => el('li', {},
-    el('span', { class: 'swatch', style: `background: ${x.k === 0 ? 'repeating-linear-gradient(45deg,#eee 0 3px,#969696 3px 4.5px)' : '#8c8c8c'}; outline: 1.5px dashed ${x.stroke}; outline-offset: -3px` }),
+    el('span', { class: 'swatch', style: `background: ${x.k === 0 ? 'repeating-linear-gradient(45deg,#eee 0 3px,#969696 3px 4.5px)' : x.fill}; outline: 1.5px dashed ${x.stroke}; outline-offset: -3px` }),
     ' ', x.text))));
   target.dataset.sectors = String(values.length);
   target.dataset.empty = JSON.stringify(empty);
   target.dataset.mirrored = String(outlines.length);
+  target.dataset.rings = JSON.stringify(ringStrains);
+  target.dataset.colourDomain = JSON.stringify(mapScale(quantity, lo, hi, residual).domain);
+  target.dataset.colourTitle = what;
+  target.dataset.values = JSON.stringify(values.map((v) => [v.theta, v.strain_from, v.strain_to, v.value]));
   return result;
 }
 

@@ -7,7 +7,7 @@
 // the identifiability flags in words, and the polar map of the residuals.
 import { getJSON, postJSON, el, fmt, jobPath, jobName, thetaText } from './api.js';
 import { CurveChart } from './curves.js';
-import { thetaColour } from './charts.js';
+import { thetaColour, polarMap } from './charts.js';
 import { curvesOf, pointsOfSeries, normaliser } from './job.js';
 
 /// The GW parameters the form offers, with the model's defaults (docs/gw-model.md) and the
@@ -224,7 +224,9 @@ export async function renderFitResults(section, job) {
   const flags = ident.flags || [];
   const chart12 = el('div', { class: 'chart', id: 'fit-chart-eta12', role: 'img', 'aria-label': 'η12 data and fit against strain' });
   const chart32 = el('div', { class: 'chart', id: 'fit-chart-eta32', role: 'img', 'aria-label': 'η32 data and fit against strain' });
-  const img = el('img', { id: 'fit-residual-map', src: `${base}/figures/polar-residual.svg`, alt: 'polar map of the residuals (data − model)/σ over strain and θ', class: 'fit-residual' });
+  // The residual maps, η12 beside η32, drawn from the server's grids once the window is known.
+  const residualMaps = ['eta12', 'eta32'].map((q) => el('div', { class: 'polar', id: `fit-residual-${q}`, role: 'img', 'aria-label': `${q === 'eta12' ? 'η12' : 'η32'} residuals (data − model)/σ over strain and θ` }));
+  const residualNote = el('p', { class: 'muted', id: 'fit-residual-note' });
   section.replaceChildren(
     el('h2', {}, 'GW fit'),
     el('p', {}, 'Target: ', target ? el('a', { href: `#/jobs/${encodeURIComponent(target)}`, id: 'fit-target' }, target) : '—',
@@ -249,7 +251,8 @@ export async function renderFitResults(section, job) {
     el('p', { class: 'muted', id: 'fit-curve-note' }),
     el('div', { class: 'grid2' }, chart12, chart32),
     el('h3', {}, 'Residuals (data − model)/σ over (γ, θ)'),
-    img);
+    residualNote,
+    el('div', { class: 'grid2' }, ...residualMaps));
 
   const data = targetSeries ? curvesOf(pointsOfSeries(targetSeries)) : [];
   const model = curvesOf(pointsOfSeries(fitSeries));
@@ -292,8 +295,30 @@ export async function renderFitResults(section, job) {
     ], { yLabel: `${q === 'eta12' ? 'η12' : 'η32'} / ${unit}`, marks, notes: ['Dotted lines: the fitted strain window.'] });
     charts.push(c);
   }
+  await drawResiduals(base, residualMaps, residualNote, [from, to]);
   section.dataset.ready = 'true';
   // For tests and the curious: what the fit's charts draw.
   window.shearlabFit = { charts: () => charts.map((c) => c.info()) };
   return () => charts.forEach((c) => c.destroy());
 }
+
+/// The polar maps of a fit's residuals (data − model)/σ, η12 and η32, out to the fitted
+/// window's end with its edges ringed; a quantity not fitted says so instead. Each map's SVG
+/// figure (the server's, for scripts) is linked under it.
+async function drawResiduals(base, maps, note, window) {
+  const said = [];
+  for (const target of maps) {
+    const q = target.id.replace('fit-residual-', '');
+    const name = q === 'eta12' ? 'η12' : 'η32';
+    try {
+      const grid = await getJSON(`${base}/polar?residuals=true&quantity=${q}`);
+      await polarMap(target, { quantity: q, layers: [{ ...grid, source: 'fit' }], title: `${name} residuals (data − model)/σ`, window });
+      target.append(el('p', {}, el('a', { href: `${base}/figures/polar-residual.svg?quantity=${q}`, download: '' }, `${name} residual map (SVG)`)));
+      said.push(`${name}: from ${fmt(grid.value_min, 3)} to ${fmt(grid.value_max, 3)}`);
+    } catch (e) {
+      target.replaceChildren(el('p', { class: 'muted' }, `${name}: ${e.status === 400 ? 'not fitted' : `no map (${e.message})`}.`));
+    }
+  }
+  note.textContent = `Each cell is the residual (data − model)/σ of the fitted points at that strain and angle: 0 (white) is the model through the data, ±1 a typical noise, blue the data below the model and red above; the radius is the fitted strain window's end${said.length ? `. Residuals ${said.join('; ')}` : ''}.`;
+}
+

@@ -3,8 +3,7 @@
 // shows β ± its standard error, χ²/dof, the residual map, and fits a 390 px phone.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import path from 'node:path';
-import { startServer, startBrowser, api, waitFor, artifacts } from './harness.mjs';
+import { startServer, startBrowser, api, waitFor, screenshot } from './harness.mjs';
 
 let server;
 let browser;
@@ -53,6 +52,63 @@ async function makeExperiment() {
   return id;
 }
 
+/// The residual maps drawn on the fit's page against the summary's residuals: each drawn cell
+/// is the residual linearly interpolated at its ring's middle strain (computed here from
+/// accuracy.fit.residuals), the colour scale is centred on 0 and says (data − model)/σ, the
+/// rings sit at round strains, the radius is the fitted window's end, which is ringed, and the
+/// title ends inside the map's box.
+async function checkResidualMaps(fit, f) {
+  for (const q of ['eta12', 'eta32']) {
+    const m = await page.evaluate((id) => {
+      const t = document.getElementById(id);
+      const box = t.getBoundingClientRect();
+      const title = t.querySelector('.role-title-text, .role-title text');
+      const tb = title?.getBoundingClientRect();
+      return {
+        values: JSON.parse(t.dataset.values), domain: JSON.parse(t.dataset.colourDomain), colourTitle: t.dataset.colourTitle,
+        rings: JSON.parse(t.dataset.rings), key: t.querySelector('.map-key').textContent,
+        title: title?.textContent, titleBox: tb ? [tb.left, tb.right] : null, box: [box.left, box.right],
+      };
+    }, `fit-residual-${q}`);
+    const residuals = f.residuals.filter((a) => Array.isArray(a[q]));
+    assert.ok(residuals.length, `${q} was fitted`);
+    assert.ok(m.values.length >= 10, `${q}: ${m.values.length} cells`);
+    for (const [theta, g0, g1, v] of m.values) {
+      const a = residuals.find((x) => x.theta_deg === theta);
+      assert.ok(a, `θ = ${theta}° is a fitted angle`);
+      const g = (g0 + g1) / 2;
+      const k = a.strain.findIndex((s) => s >= g);
+      assert.ok(k >= 0, `${q} θ ${theta}: γ ${g} inside the fitted points`);
+      const want = k === 0 || a.strain[k] === g ? a[q][k]
+        : a[q][k - 1] + ((g - a.strain[k - 1]) / (a.strain[k] - a.strain[k - 1])) * (a[q][k] - a[q][k - 1]);
+      assert.ok(Math.abs(v - want) <= 1e-9 * (1 + Math.abs(want)), `${q} θ ${theta} γ ${g}: ${v} vs ${want}`);
+    }
+    // The radius is the last fitted strain; nothing is drawn inside the window's start.
+    const last = Math.max(...residuals.map((a) => a.strain.at(-1)));
+    const first = Math.min(...residuals.map((a) => a.strain[0]));
+    assert.ok(Math.abs(Math.max(...m.values.map((x) => x[2])) - last) <= 1e-9 * last, `${q}: radius ${last}`);
+    assert.ok(m.values.every((x) => (x[1] + x[2]) / 2 >= first), `${q}: a cell before the window's start ${first}`);
+    assert.match(m.key, /dashed rings: the fitted window/);
+    assert.match(m.key, /hatched: not fitted/);
+    // A diverging scale centred on 0, symmetric, covering every drawn value.
+    const top = Math.max(...m.values.map((x) => Math.abs(x[3])));
+    assert.equal(m.domain[2], 0);
+    assert.equal(m.domain[0], -m.domain[4]);
+    assert.ok(Math.abs(m.domain[4] - top) <= 1e-12 * top, `${m.domain} vs ${top}`);
+    assert.match(m.colourTitle, /\(data − model\)\/σ/);
+    // Round ring labels: 1, 2 or 5 × 10^k apart, each a short decimal, inside the radius.
+    assert.ok(m.rings.length >= 1 && m.rings.length <= 4, m.rings.join());
+    const step = m.rings[0];
+    const mant = step / 10 ** Math.floor(Math.log10(step) + 1e-9);
+    assert.ok([1, 2, 5].some((x) => Math.abs(mant - x) < 1e-9), `ring step ${step}`);
+    m.rings.forEach((r, k) => assert.ok(Math.abs(r - (k + 1) * step) < 1e-9 && String(r).length <= 6, m.rings.join()));
+    assert.ok(m.rings.at(-1) <= last * (1 + 1e-9));
+    // The title is said and fits its box.
+    assert.match(m.title || '', /residuals/);
+    assert.ok(m.titleBox[0] >= m.box[0] - 1 && m.titleBox[1] <= m.box[1] + 1, `${q} title ${m.titleBox} in ${m.box}`);
+  }
+}
+
 test('Fit GW from an experiment: β ± its error, χ²/dof and the residual map, at 390 px too', async () => {
   const exp = await experiment();
   await page.goto(`${server.base}/#/jobs/${exp}`);
@@ -88,8 +144,12 @@ test('Fit GW from an experiment: β ± its error, χ²/dof and the residual map,
   assert.match(await page.textContent('#fit-curve-note'), /Fitted strain window: /);
   const chi = Number(await page.textContent('#fit-chi2-dof'));
   assert.ok(Number.isFinite(chi) && chi >= 0, `χ²/dof ${chi}`);
-  await page.waitForFunction(() => document.querySelector('#fit-residual-map')?.complete && document.querySelector('#fit-residual-map').naturalWidth > 0, null, { timeout: 30000 });
-  await page.screenshot({ path: path.join(artifacts, 'fit-job.png'), fullPage: true });
+  await page.waitForSelector('#fit-residual-eta32[data-sectors]', { timeout: 30000 });
+  await checkResidualMaps(fit, f);
+  await page.setViewportSize({ width: 1440, height: 900 });
+  await page.waitForTimeout(300);
+  await screenshot(page, 'fit-residual-maps', page.locator('#fit-results .grid2').last());
+  await page.setViewportSize({ width: 1280, height: 800 });
 
   // Compare offers the fit as the model source: the experiment against the fitted GW, with
   // the residuals of the fit against the data.
@@ -119,14 +179,17 @@ test('Fit GW from an experiment: β ± its error, χ²/dof and the residual map,
         const d = document.documentElement;
         const inner = [...document.querySelectorAll('.polar, .chart, .wide-chart, .card')]
           .filter((e) => e.scrollWidth > e.clientWidth + 1).map((e) => `${e.id || e.className}: ${e.scrollWidth} > ${e.clientWidth}`);
-        const img = document.querySelector('#fit-residual-map');
-        return { scroll: d.scrollWidth, client: d.clientWidth, inner, img: img ? img.getBoundingClientRect().right : 0 };
+        const maps = [...document.querySelectorAll('[id^="fit-residual-eta"] svg')];
+        return { scroll: d.scrollWidth, client: d.clientWidth, inner, img: Math.max(0, ...maps.map((m) => m.getBoundingClientRect().right)) };
       });
       assert.ok(w.scroll <= w.client, `${hash}: the page is ${w.scroll} px wide in a ${w.client} px window`);
       assert.deepEqual(w.inner, [], `${hash}: boxes wider than their content area`);
       assert.ok(w.img <= w.client, `${hash}: the residual map ends at ${w.img} px`);
     }
-    await page.screenshot({ path: path.join(artifacts, 'fit-form-narrow.png'), fullPage: true });
+    await page.goto(`${server.base}/#/jobs/${fit}`);
+    await page.waitForSelector('#fit-residual-eta32[data-sectors]', { timeout: 60000 });
+    await checkResidualMaps(fit, f);
+    await screenshot(page, 'fit-residual-maps-narrow', page.locator('#fit-results .grid2').last());
   } finally {
     await page.setViewportSize({ width: 1280, height: 800 });
   }

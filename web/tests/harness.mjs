@@ -127,9 +127,11 @@ export function parseCsv(text) {
 }
 
 /// A full-page screenshot into target/screenshots/ (SHEARLAB_DOC_SCREENSHOTS=1: docs/ too).
-export async function screenshot(page, name) {
+/// `what`: a locator to shoot that element alone (a section of a long page).
+export async function screenshot(page, name, what = null) {
   const file = path.join(artifacts, `${name}.png`);
-  await page.screenshot({ path: file, fullPage: true });
+  if (what) await what.screenshot({ path: file });
+  else await page.screenshot({ path: file, fullPage: true });
   if (process.env.SHEARLAB_DOC_SCREENSHOTS) {
     const docs = path.join(repo, 'docs', 'screenshots');
     mkdirSync(docs, { recursive: true });
