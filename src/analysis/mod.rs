@@ -146,6 +146,17 @@ pub struct Harmonics {
     pub angles: usize,
     /// RMS of the residual, units of η0.
     pub rms_residual: f64,
+    /// Standard errors of the amplitudes from the scatter about the fit (s² = RSS/(n − 2),
+    /// times the diagonal of (AᵀA)⁻¹), units of η0 and of η12_SS; absent with no angle beyond
+    /// the two amplitudes (an exact fit has no scatter to judge by).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sin1_err: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sin2_err: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sin1_ratio_err: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sin2_ratio_err: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -270,7 +281,7 @@ pub fn sine_harmonics(thetas_deg: &[f64], eta32: &[f64]) -> Option<(f64, f64, f6
             (s1, s2, y)
         })
         .collect();
-    fit_sines(&rows)
+    fit_sines(&rows).map(|f| (f.a1, f.a2, f.rms))
 }
 
 /// (sin θ, sin 2θ) for θ in degrees.
@@ -279,8 +290,18 @@ fn sines(theta_deg: f64) -> (f64, f64) {
     (s, 2.0 * s * c)
 }
 
+/// A least-squares fit of y on (sin θ, sin 2θ).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SineFit {
+    a1: f64,
+    a2: f64,
+    rms: f64,
+    /// Standard errors of a1 and a2 (more rows than amplitudes only).
+    err: Option<(f64, f64)>,
+}
+
 /// Least squares of y on (sin θ, sin 2θ) rows.
-fn fit_sines(rows: &[(f64, f64, f64)]) -> Option<(f64, f64, f64)> {
+fn fit_sines(rows: &[(f64, f64, f64)]) -> Option<SineFit> {
     let (mut s11, mut s12, mut s22, mut r1, mut r2) = (0.0, 0.0, 0.0, 0.0, 0.0);
     for &(u, v, y) in rows {
         s11 += u * u;
@@ -299,7 +320,17 @@ fn fit_sines(rows: &[(f64, f64, f64)]) -> Option<(f64, f64, f64)> {
         .iter()
         .map(|&(u, v, y)| (y - a1 * u - a2 * v).powi(2))
         .sum();
-    Some((a1, a2, (ss / rows.len() as f64).sqrt()))
+    // (AᵀA)⁻¹ = [s22, −s12; −s12, s11] / det, scaled by the residual variance.
+    let err = (rows.len() > 2).then(|| {
+        let var = ss / (rows.len() - 2) as f64;
+        ((var * s22 / det).sqrt(), (var * s11 / det).sqrt())
+    });
+    Some(SineFit {
+        a1,
+        a2,
+        rms: (ss / rows.len() as f64).sqrt(),
+        err,
+    })
 }
 
 /// Harmonics at every strain shared by the angles (strains equal to 1e-12 relative). Each
@@ -352,15 +383,20 @@ fn harmonics_by(
                 cursor[k] += 1;
             }
         }
-        if let Some((a1, a2, rms)) = fit_sines(&rows) {
+        if let Some(f) = fit_sines(&rows) {
+            let (e1, e2) = (f.err.map(|e| e.0), f.err.map(|e| e.1));
             out.push(Harmonics {
                 strain,
-                sin1: a1,
-                sin2: a2,
-                sin1_ratio: ss.map(|ss| a1 / ss),
-                sin2_ratio: ss.map(|ss| a2 / ss),
+                sin1: f.a1,
+                sin2: f.a2,
+                sin1_ratio: ss.map(|ss| f.a1 / ss),
+                sin2_ratio: ss.map(|ss| f.a2 / ss),
                 angles: rows.len(),
-                rms_residual: rms,
+                rms_residual: f.rms,
+                sin1_err: e1,
+                sin2_err: e2,
+                sin1_ratio_err: ss.zip(e1).map(|(ss, e)| e / ss.abs()),
+                sin2_ratio_err: ss.zip(e2).map(|(ss, e)| e / ss.abs()),
             });
         }
     }
@@ -456,6 +492,54 @@ mod tests {
             sine_harmonics(&[30.0, -30.0, 0.0, 180.0], &[1.0, -1.0, 0.0, 0.0]),
             None
         );
+    }
+
+    /// The amplitudes' standard errors match their scatter over many noisy sweeps (a second
+    /// method: Monte Carlo), and an exact fit (two angles) has none.
+    #[test]
+    fn sine_harmonic_errors_match_the_scatter_of_noisy_sweeps() {
+        let thetas = [-150.0, -90.0, -30.0, 30.0, 60.0, 90.0, 120.0, 150.0];
+        let sigma = 0.05;
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut gauss = || {
+            // xorshift64* then Box–Muller: deterministic normal deviates.
+            let mut uniform = || {
+                state ^= state >> 12;
+                state ^= state << 25;
+                state ^= state >> 27;
+                ((state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+            };
+            let (u, v) = (uniform(), uniform());
+            (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+        };
+        let trials = 4000;
+        let (mut a1s, mut a2s, mut e1s, mut e2s) = (Vec::new(), Vec::new(), 0.0, 0.0);
+        for _ in 0..trials {
+            let rows: Vec<(f64, f64, f64)> = thetas
+                .iter()
+                .map(|&t| {
+                    let (u, v) = sines(t);
+                    (u, v, 0.7 * u - 0.2 * v + sigma * gauss())
+                })
+                .collect();
+            let f = fit_sines(&rows).unwrap();
+            let (e1, e2) = f.err.unwrap();
+            a1s.push(f.a1);
+            a2s.push(f.a2);
+            e1s += e1 * e1 / trials as f64;
+            e2s += e2 * e2 / trials as f64;
+        }
+        let sd = |x: &[f64]| {
+            let m = x.iter().sum::<f64>() / x.len() as f64;
+            (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (x.len() - 1) as f64).sqrt()
+        };
+        // The RMS of the reported errors and the observed spread agree within 5 % (4000
+        // trials: the spread's own sampling error is about 1 %).
+        for (spread, said) in [(sd(&a1s), e1s.sqrt()), (sd(&a2s), e2s.sqrt())] {
+            assert!((said / spread - 1.0).abs() < 0.05, "{said} vs {spread}");
+        }
+        let exact = fit_sines(&[(sines(30.0).0, sines(30.0).1, 1.0), (sines(60.0).0, sines(60.0).1, 0.5)]).unwrap();
+        assert_eq!(exact.err, None);
     }
 
     #[test]

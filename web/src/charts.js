@@ -280,21 +280,36 @@ export async function featurePlot(target, rows, field, yTitle) {
   return embedChart(target, spec);
 }
 
-/// Lines against strain from rows [{strain, value, series}] (harmonics).
+/// Lines against strain from rows [{strain, value, series, lo?, hi?}] (harmonics): where a
+/// row has lo and hi, its series gets a band between them (± its error), under the line.
 export async function linePlot(target, rows, yTitle) {
+  const colour = { field: 'series', type: 'nominal', title: '', scale: { range: [OKABE_ITO[4], OKABE_ITO[3]] } };
+  const x = { field: 'strain', type: 'quantitative', title: 'strain γ since the rotation (1)' };
+  const band = rows.filter((r) => Number.isFinite(r.lo) && Number.isFinite(r.hi));
   const spec = {
     $schema: 'https://vega.github.io/schema/vega-lite/v6.json',
     width: 'container',
     height: 240,
-    data: { values: rows },
-    mark: { type: 'line' },
-    encoding: {
-      x: { field: 'strain', type: 'quantitative', title: 'strain γ since the rotation (1)' },
-      y: { field: 'value', type: 'quantitative', title: yTitle },
-      color: { field: 'series', type: 'nominal', title: '', scale: { range: [OKABE_ITO[4], OKABE_ITO[3]] } },
-      tooltip: [{ field: 'series' }, { field: 'strain', format: '.4~g' }, { field: 'value', format: '.5~f' }],
-    },
+    layer: [
+      ...(band.length ? [{
+        data: { values: band },
+        mark: { type: 'area', opacity: 0.22 },
+        encoding: { x, y: { field: 'lo', type: 'quantitative', title: yTitle }, y2: { field: 'hi' }, color: { ...colour, legend: null } },
+      }] : []),
+      {
+        data: { values: rows },
+        mark: { type: 'line' },
+        encoding: {
+          x,
+          y: { field: 'value', type: 'quantitative', title: yTitle },
+          color: colour,
+          tooltip: [{ field: 'series' }, { field: 'strain', format: '.4~g' }, { field: 'value', format: '.5~f' }, { field: 'err', title: '± (1 s.e.)', format: '.2g' }],
+        },
+      },
+    ],
     config: { font: 'system-ui, sans-serif' },
   };
+  target.dataset.bands = String(band.length);
+  target.dataset.band = JSON.stringify(band.map((r) => [r.series, r.strain, r.lo, r.hi]));
   return embedChart(target, spec);
 }

@@ -320,7 +320,12 @@ export function compareView(root, params = new URLSearchParams()) {
     const residual = (suffix) => cols.map((name, i) => [name, i]).filter(([name]) => name.includes('_minus_') && name.endsWith(suffix))
       .map(([name, i]) => {
         const kind = name.split('_minus_')[0];
-        return { label: `${kind} − ${view.reference}`, x: strain, y: view.rows.map((r) => r[i]), colour: KIND_COLOUR[kind] || '#666' };
+        // The residual's own band: ± its source's error (a simulation's standard error, an
+        // experiment's noise), interpolated onto the reference's strains like the residual.
+        const src = sources.find((x) => x.kind === kind);
+        const err = src ? errorAt(src.strain, src[suffix === '_eta12' ? 'err12' : 'err32'], strain) : [];
+        const banded = err.some((e) => Number.isFinite(e));
+        return { label: `${kind} − ${view.reference}`, x: strain, y: view.rows.map((r) => r[i]), colour: KIND_COLOUR[kind] || '#666', ...(banded ? { err, errStyle: 'band' } : {}) };
       });
     // The reference's zero line carries its own uncertainty as a band (an experiment's noise
     // level, a simulation's standard error): a residual inside it is within the reference's
@@ -333,7 +338,10 @@ export function compareView(root, params = new URLSearchParams()) {
           : { x: strain.length ? [strain[0], strain.at(-1)] : [], y: strain.length ? [0, 0] : [] }),
       };
     };
-    const bandNote = ref && ref.err12.some((e) => Number.isFinite(e)) ? [`Band: ± the reference's own error (${view.reference}), in its η12_SS.`] : [];
+    const bandNote = [
+      ref && ref.err12.some((e) => Number.isFinite(e)) ? `Band on the zero line: ± the reference's own error (${view.reference}), in its η12_SS.` : '',
+      sources.slice(1).some((x) => x.err12.some((e) => Number.isFinite(e))) ? 'Band on a residual: ± the error of its source at the reference’s strains; a residual whose band meets the zero line’s is within the errors.' : '',
+    ].filter(Boolean);
     charts.res12.set([zero('err12'), ...residual('_eta12')], { ...opts, notes: bandNote });
     charts.res32.set([zero('err32'), ...residual('_eta32')], { ...opts, notes: bandNote });
     const rms = (view.rms_residuals || []).map((r) => `${r.column.replace('_minus_', ' − ').replace(/_eta(12|32)$/, ' η$1')}: ${fmt(r.rms, 3)}`).join('; ');
@@ -343,7 +351,7 @@ export function compareView(root, params = new URLSearchParams()) {
     const range = (s, k) => (s.strain.length ? `, γ = ${fmt(s.strain[0], 3)} … ${fmt(ends[k], 3)}` : '');
     const short = sources.filter((s, k) => ends[k] < last * (1 - 1e-6)).map((s) => `${s.kind} “${s.name}” ends at γ = ${fmt(s.strain.at(-1), 3)}`);
     curveInfo.textContent = `φ = ${view.phi}, θ = ${view.theta_deg}°: ${sources.map((s, k) => `${s.kind} “${s.name}” (η12_SS = ${fmt(s.eta12_ss)} η0, ${s.points} points${range(s, k)})`).join(', ')}.`
-      + `${short.length ? ` ${short.join('; ')}, before the others.` : ''}${rms ? ` RMS residuals (in η12_SS): ${rms}.` : ''}`;
+      + `${short.length ? ` ${short.join('; ')}, before the others.` : ''}${rms ? ` RMS residuals (in η12_SS): ${rms}.` : ''}${bandNote.length ? ` ${bandNote.join(' ')}` : ''}`;
     curveInfo.dataset.sources = sources.map((s) => s.kind).join(',');
     drawn = { view, sources, theta };
     const api = `/api/v1/compare?${q}&format=csv`;
@@ -461,6 +469,8 @@ export function compareView(root, params = new URLSearchParams()) {
     if (closed) return;
     window.shearlabView = {
       panel: () => ({ eta12: panel.eta12.info(), eta32: panel.eta32.info(), svg: [panel.eta12.svg(), panel.eta32.svg()] }),
+      // The residual charts' drawn series with their bands (label, strains, values, errors).
+      residuals: () => Object.fromEntries(['res12', 'res32'].map((k) => [k, charts[k].drawn().map((x) => ({ label: x.label, x: x.x, y: x.y, err: x.err || null }))])),
       readFigure,
     };
     const phis = [...new Set(jobs.map((j) => j.phi))].sort((a, b) => a - b);
@@ -481,4 +491,17 @@ export function compareView(root, params = new URLSearchParams()) {
     closed = true;
     for (const c of [...Object.values(charts), ...Object.values(panel)]) c.destroy();
   };
+}
+
+/// A source's point errors at other strains `at`, linearly interpolated between its own
+/// strains (null outside them or where it has none).
+export function errorAt(strain, err, at) {
+  return at.map((g) => {
+    if (!strain.length || !(g >= strain[0] && g <= strain.at(-1))) return null;
+    const k = strain.findIndex((x) => x >= g);
+    if (strain[k] === g || k === 0) return Number.isFinite(err[k]) ? err[k] : null;
+    const [e0, e1] = [err[k - 1], err[k]];
+    if (!Number.isFinite(e0) || !Number.isFinite(e1)) return null;
+    return e0 + ((g - strain[k - 1]) / (strain[k] - strain[k - 1])) * (e1 - e0);
+  });
 }

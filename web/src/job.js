@@ -517,11 +517,17 @@ export function jobView(root, id) {
       harmonicsNote.textContent = warn
         ? `Warning: fitted from ${inner} angle${inner === 1 ? '' : 's'} strictly between 0° and 180° in |θ| — as many as the two amplitudes, so the fit is exact and cannot show whether η32(θ) has the form a1 sin θ + a2 sin 2θ. Measure at least three such angles.`
         : `Least-squares fit of a1 sin θ + a2 sin 2θ at each strain, from ${inner} angles strictly between 0° and 180° in |θ| (and 0°, 180°, where both vanish).`;
-      const rowsH = h.flatMap((x) => [
-        { strain: x.strain, value: x.sin1_ratio ?? x.sin1, series: 'a1 (sin θ)' },
-        { strain: x.strain, value: x.sin2_ratio ?? x.sin2, series: 'a2 (sin 2θ)' },
-      ]);
-      await linePlot(harmonics, rowsH, 'amplitude / η12_SS (1)');
+      // Each amplitude with ± its standard error as a band (the summary's, from the scatter
+      // of the angles about the fit; none for an exact fit).
+      const ratio = h.some((x) => Number.isFinite(x.sin1_ratio));
+      const rowsH = h.flatMap((x) => [1, 2].map((n) => {
+        const value = ratio ? x[`sin${n}_ratio`] : x[`sin${n}`];
+        const err = ratio ? x[`sin${n}_ratio_err`] : x[`sin${n}_err`];
+        return { strain: x.strain, value, series: n === 1 ? 'a1 (sin θ)' : 'a2 (sin 2θ)', ...(Number.isFinite(err) ? { lo: value - err, hi: value + err, err } : {}) };
+      }));
+      const banded = rowsH.some((r) => Number.isFinite(r.err));
+      if (banded) harmonicsNote.textContent += ' Bands: ± one standard error of each amplitude, from the scatter of the angles about the fit.';
+      await linePlot(harmonics, rowsH, `amplitude / ${ratio ? 'η12_SS (1)' : 'η0'}`);
     } else {
       harmonicsNote.className = 'muted';
       harmonics.replaceChildren(el('p', { class: 'muted' }, 'Not fitted: the sine harmonics need at least two angles strictly between 0° and 180° (in |θ|), and three to test the form.'));

@@ -203,6 +203,32 @@ test('a GW sweep submitted through the form streams into the charts; maps and su
   const row90 = rows.find((r) => r[0] === '90');
   assert.ok(Math.abs(Number(row90[1]) - at90.eta12_min_ratio) < 1e-3 * at90.eta12_min_ratio);
   await page.waitForSelector('#harmonics .mark-line');
+  // The harmonics carry bands of ± their standard errors: the drawn band is the summary's
+  // amplitude ± error, and the error at one strain is recomputed here from the series by the
+  // normal equations of η32(θ) = a1 sin θ + a2 sin 2θ (s² = RSS/(n − 2)).
+  await page.waitForSelector('#harmonics .mark-area');
+  const band = JSON.parse(await page.getAttribute('#harmonics', 'data-band'));
+  const harm = summary.harmonics;
+  assert.equal(band.length, 2 * harm.filter((h) => Number.isFinite(h.sin1_ratio_err)).length);
+  for (const [series, strain, lo, hi] of band) {
+    const h = harm.find((x) => x.strain === strain);
+    const n = series.startsWith('a1') ? 1 : 2;
+    const [v, e] = [h[`sin${n}_ratio`], h[`sin${n}_ratio_err`]];
+    assert.ok(Math.abs(lo - (v - e)) < 1e-12 && Math.abs(hi - (v + e)) < 1e-12, `${series} γ ${strain}`);
+  }
+  const csvAll = parseCsv((await api(server.base, `/api/v1/jobs/${gwJob}/series`)).text);
+  const mid = harm[Math.floor(harm.length / 2)];
+  const at = csvAll.filter((p) => Math.abs(p.strain - mid.strain) <= 1e-12 * mid.strain);
+  assert.equal(at.length, ANGLES.length);
+  let [s11, s12, s22, r1, r2] = [0, 0, 0, 0, 0];
+  const rowsLs = at.map((p) => { const t = (p.theta_deg * Math.PI) / 180; return [Math.sin(t), Math.sin(2 * t), p.eta32]; });
+  for (const [u, w, y] of rowsLs) { s11 += u * u; s12 += u * w; s22 += w * w; r1 += u * y; r2 += w * y; }
+  const det = s11 * s22 - s12 * s12;
+  const [a1, a2] = [(r1 * s22 - r2 * s12) / det, (s11 * r2 - s12 * r1) / det];
+  const rss = rowsLs.reduce((acc, [u, w, y]) => acc + (y - a1 * u - a2 * w) ** 2, 0);
+  const e1 = Math.sqrt((rss / (rowsLs.length - 2)) * s22 / det) / Math.abs(summary.eta12_ss);
+  assert.ok(Math.abs(mid.sin1_ratio_err - e1) <= 1e-6 * e1 + 1e-14, `${mid.sin1_ratio_err} vs ${e1}`);
+  assert.match(await page.textContent('#harmonics-note'), /Bands: ± one standard error/);
   await shot('job-view');
 });
 

@@ -124,9 +124,33 @@ test('compare draws the experiment, DEM and GW curves of one θ with error bands
   for (const id of ['#cmp-res12', '#cmp-res32']) {
     const labels = await legend(id);
     assert.deepEqual(labels.slice(1), ['experiment (reference)', 'dem − experiment', 'gw − experiment']);
-    // The zero line carries the experiment's noise band: one error per experiment point.
-    assert.equal(Number(await page.getAttribute(id, 'data-error-bars')), (await api(server.base, `/api/v1/jobs/${exp}/series?theta_deg=90`)).text.trim().split('\n').length - 1);
   }
+  // The zero line carries the experiment's noise band, one error per experiment point; each
+  // residual carries its own source's error at the reference's strains: the DEM's standard
+  // error (its series' eta12_err over its η12_SS) interpolated here from the API's series.
+  const expPoints = (await api(server.base, `/api/v1/jobs/${exp}/series?theta_deg=90`)).text.trim().split('\n').length - 1;
+  const cmp = (await api(server.base, `/api/v1/compare?phi=0.45&theta_deg=90&experiment=${exp}&dem=${dem}&gw=${gw}&max_points=2000`)).body;
+  const demSs = cmp.sources.find((x) => x.kind === 'dem').eta12_ss;
+  const demSeries = (await api(server.base, `/api/v1/jobs/${dem}/series?theta_deg=90&format=json`)).body;
+  const col = (n) => demSeries.columns.findIndex((c) => c.name === n);
+  const drawnRes = await page.evaluate(() => window.shearlabView.residuals());
+  for (const [key, q] of [['res12', 'eta12'], ['res32', 'eta32']]) {
+    const [zero, demRes, gwRes] = drawnRes[key];
+    assert.equal(zero.err.filter(Number.isFinite).length, expPoints, `${key}: the experiment's band`);
+    assert.equal(gwRes.err, null, `${key}: the model has no error band`);
+    const xs = demSeries.rows.map((r) => r[col('strain')]);
+    const es = demSeries.rows.map((r) => r[col(`${q}_err`)] / Math.abs(demSs));
+    let banded = 0;
+    demRes.x.forEach((g, k) => {
+      const j = xs.findIndex((x) => x >= g);
+      if (!(g >= xs[0] && g <= xs.at(-1))) return assert.equal(demRes.err[k], null, `${key} γ ${g} outside the DEM`);
+      const want = xs[j] === g || j === 0 ? es[j] : es[j - 1] + ((g - xs[j - 1]) / (xs[j] - xs[j - 1])) * (es[j] - es[j - 1]);
+      assert.ok(Math.abs(demRes.err[k] - want) <= 1e-9 * want + 1e-15, `${key} γ ${g}: ${demRes.err[k]} vs ${want}`);
+      banded += 1;
+    });
+    assert.ok(banded > 10, `${key}: ${banded} banded residual points`);
+  }
+  assert.match(await page.textContent('#cmp-curve-info'), /Band on a residual: ± the error of its source/);
   // The drawn curves' CSV: each source's own points divided by its own η12_SS (checked
   // against the series and the comparison's η12_SS), with the DEM's errors; then the residuals
   // exactly as the API's comparison table has them.
