@@ -721,3 +721,51 @@ fn utf16_without_a_mark_reads_with_the_uploads_encoding() {
             .contains("the upload's encoding parameter")
     );
 }
+
+/// The preview carries the file's channels against time for a plot before storing: in SI
+/// (mN read as N), every row of a short file, a long file thinned evenly to at most
+/// `PREVIEW_SERIES_ROWS` rows with its last row kept, each value the file's own.
+#[test]
+fn the_preview_carries_the_channels_against_time_in_si_units() {
+    let row = |k: i64| {
+        let t = k as f64 / 100.0;
+        (t, 1000.0 + (k % 7) as f64, if t < 0.0 { 0.0 } else { 50.0 })
+    };
+    let file = |n: i64| {
+        let mut text = String::from("time,F_parallel,F_perp\ns,mN,mN\n");
+        for k in -n..=n {
+            let (t, a, b) = row(k);
+            text.push_str(&format!("{t:.2},{a},{b}\n"));
+        }
+        text
+    };
+    let v = preview(file(200).as_bytes());
+    let s = &v["series"];
+    assert_eq!(s["rows"], 401, "{s}");
+    assert_eq!(s["every"], 1);
+    let chans: Vec<&str> = s["channels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["channel"].as_str().unwrap())
+        .collect();
+    assert_eq!(chans, ["F_parallel", "F_perp"]);
+    assert_eq!(s["channels"][0]["unit"], "N");
+    for (k, t) in s["time_s"].as_array().unwrap().iter().enumerate() {
+        let (tt, a, b) = row(k as i64 - 200);
+        assert!((t.as_f64().unwrap() - tt).abs() < 1e-12);
+        assert!((s["channels"][0]["values"][k].as_f64().unwrap() - a / 1000.0).abs() < 1e-12);
+        assert!((s["channels"][1]["values"][k].as_f64().unwrap() - b / 1000.0).abs() < 1e-12);
+    }
+    // 5001 rows: every third, the last one kept.
+    let v = preview(file(2500).as_bytes());
+    let s = &v["series"];
+    assert_eq!((s["rows"].as_u64(), s["every"].as_u64()), (Some(5001), Some(3)));
+    let time = s["time_s"].as_array().unwrap();
+    assert!(time.len() <= ingest::PREVIEW_SERIES_ROWS, "{}", time.len());
+    assert_eq!(time[1].as_f64(), Some(-24.97));
+    assert_eq!(time.last().unwrap().as_f64(), Some(25.0));
+    // No time channel: no series, and no error for it.
+    let v = preview(b"F_parallel,F_perp\nN,N\n1,0\n1,0\n");
+    assert!(v["series"].is_null(), "{}", v["series"]);
+}

@@ -161,6 +161,102 @@ pub struct Preview {
     pub problems: Vec<PreviewProblem>,
     /// Problems beyond those listed.
     pub more_problems: usize,
+    /// The file's force (or stress, rate, viscosity, torque) channels against its time, for a
+    /// plot before storing; null when the file has no time channel or none of those.
+    pub series: Option<PreviewSeries>,
+}
+
+/// Most rows of a preview's channel series (a longer file is thinned to every k-th row).
+pub const PREVIEW_SERIES_ROWS: usize = 2000;
+
+/// A file's channels against time as read, in SI units, evenly thinned to at most
+/// [`PREVIEW_SERIES_ROWS`] rows (the last row always kept).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct PreviewSeries {
+    /// Rows of the file with a time.
+    pub rows: usize,
+    /// Every `every`-th of them is here.
+    pub every: usize,
+    /// Time, s, on the file's clock (a step clock restarts at each block).
+    pub time_s: Vec<f64>,
+    /// The block (1-based, as in `blocks`) of each row.
+    pub block: Vec<usize>,
+    pub channels: Vec<PreviewChannelSeries>,
+}
+
+/// One channel of [`PreviewSeries`].
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct PreviewChannelSeries {
+    /// `F_parallel`, `F_perp`, `Fx`, `Fz`, `shear_stress`, `shear_rate`, `viscosity`, `torque`.
+    pub channel: &'static str,
+    /// The column's name as written.
+    pub column: String,
+    /// SI unit of the values: `N`, `Pa`, `1/s`, `Pa·s`, `N·m`.
+    pub unit: &'static str,
+    /// Null: the cell is empty or not a number.
+    pub values: Vec<Option<f64>>,
+}
+
+/// The channels a preview plots, with their SI units.
+fn plotted_unit(ch: convert::Assigned) -> Option<&'static str> {
+    use super::columns::Channel as C;
+    Some(match ch.channel {
+        C::FParallel | C::FPerp | C::Fx | C::Fz => "N",
+        C::ShearStress => "Pa",
+        C::ShearRate => "1/s",
+        C::Viscosity => "Pa·s",
+        C::Torque => "N·m",
+        _ => return None,
+    })
+}
+
+/// The channels of `table` against its time channel (see [`PreviewSeries`]).
+fn preview_series(table: &Table, ch: &convert::Channels) -> Option<PreviewSeries> {
+    use super::columns::Channel as C;
+    let time = ch.get(C::Time)?;
+    let plotted: Vec<(convert::Assigned, &'static str)> = ch
+        .list
+        .iter()
+        .filter_map(|a| plotted_unit(*a).map(|u| (*a, u)))
+        .collect();
+    if plotted.is_empty() {
+        return None;
+    }
+    let timed: Vec<usize> = (0..table.rows.len())
+        .filter(|&i| table.rows.get(i).values[time.column].is_finite())
+        .collect();
+    let every = timed.len().div_ceil(PREVIEW_SERIES_ROWS).max(1);
+    let kept: Vec<usize> = timed
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| k % every == 0 || k + 1 == timed.len())
+        .map(|(_, i)| *i)
+        .collect();
+    let number = |b: usize| table.blocks.get(b).map_or(b + 1, |x| x.number);
+    Some(PreviewSeries {
+        rows: timed.len(),
+        every,
+        time_s: kept
+            .iter()
+            .map(|&i| table.rows.get(i).values[time.column] * time.factor)
+            .collect(),
+        block: kept.iter().map(|&i| number(table.rows.get(i).block)).collect(),
+        channels: plotted
+            .into_iter()
+            .map(|(a, unit)| PreviewChannelSeries {
+                channel: a.channel.label(),
+                column: table.columns[a.column].name.clone(),
+                unit,
+                values: kept
+                    .iter()
+                    .map(|&i| {
+                        let v = table.rows.get(i).values[a.column] * a.factor;
+                        v.is_finite().then_some(v)
+                    })
+                    .collect(),
+            })
+            .collect(),
+    })
 }
 
 fn problems_of(r: &Rejected) -> (Vec<PreviewProblem>, usize) {
@@ -344,6 +440,7 @@ pub fn preview_from(
         choices: Vec::new(),
         problems: Vec::new(),
         more_problems: 0,
+        series: None,
     };
     let fail = |mut out: Preview, r: Rejected| {
         (out.problems, out.more_problems) = problems_of(&r);
@@ -379,6 +476,7 @@ pub fn preview_from(
     let mut ignored = Problems::default();
     let ch = convert::assign_channels(&table, &mapping, setup.rheometer, &mut ignored);
     out.columns = convert::describe_columns(&table, &ch);
+    out.series = preview_series(&table, &ch);
     out.blocks = blocks(&table, &mapping, setup, opts);
     out.rows = table.rows.len();
     out.first_rows = first_rows(&table);

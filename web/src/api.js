@@ -51,6 +51,11 @@ export function authHeaders(headers = {}) {
 }
 
 export async function request(path, options = {}) {
+  return (await answer(path, options)).body;
+}
+
+/// A request's body with its status (201 created, 200 an identical job already there).
+export async function answer(path, options = {}) {
   const res = await fetch(path, { ...options, headers: authHeaders(options.headers || {}) });
   const body = await decode(res).catch(() => null);
   if (!res.ok) {
@@ -58,7 +63,31 @@ export async function request(path, options = {}) {
     if (res.status === 401) window.dispatchEvent(new CustomEvent('shearlab:unauthorized', { detail: problem }));
     throw problem;
   }
-  return body;
+  return { status: res.status, body };
+}
+
+/// Labels a user gave to a resubmission that opened an existing identical job, kept in this
+/// browser as notes of that job (the server keeps the job as first submitted).
+const NOTES_KEY = 'shearlab.resubmitted-labels';
+export function resubmittedLabels(id) {
+  try {
+    return JSON.parse(localStorage.getItem(NOTES_KEY) || '{}')[id] || [];
+  } catch {
+    return [];
+  }
+}
+export function noteResubmission(id, label) {
+  let all = {};
+  try {
+    all = JSON.parse(localStorage.getItem(NOTES_KEY) || '{}');
+  } catch {
+    /* a broken store starts again */
+  }
+  const list = all[id] || [];
+  if (label && !list.includes(label)) list.push(label);
+  all[id] = list;
+  localStorage.setItem(NOTES_KEY, JSON.stringify(all));
+  sessionStorage.setItem('shearlab.opened-existing', JSON.stringify({ id, label: label || '' }));
 }
 
 export const getJSON = (path) => request(path);

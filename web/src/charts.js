@@ -235,18 +235,23 @@ function el(tag, attrs, ...children) {
 
 /// Features against θ: one colour per job (distinct), marker by source kind, error bars where
 /// the feature has one, the θ axis over the measured angles only. Rows:
-/// [{job, source, kind, phi, theta, [field]: value, [field + '_err']: error}].
+/// [{job, source, kind, phi, theta, [field]: value, [field + '_err']: error}]. An angle whose
+/// feature is not a plain number (not resolved, or no minimum: monotone) carries its raw value
+/// in `[field + '_open']` and the reason in `[field + '_why']`: it is drawn as an open marker
+/// at that value, off the line, so that no measured angle is dropped from the plot.
 export async function featurePlot(target, rows, field, yTitle) {
   const data = rows.filter((r) => Number.isFinite(r[field]));
-  if (!data.length) {
-    target.replaceChildren(el('p', { class: 'muted' }, `${yTitle}: no resolved value at any angle (see the summary table).`));
+  const open = rows.filter((r) => !Number.isFinite(r[field]) && Number.isFinite(r[`${field}_open`]))
+    .map((r) => ({ ...r, value: r[`${field}_open`], why: r[`${field}_why`] || 'not resolved' }));
+  if (!data.length && !open.length) {
+    target.replaceChildren(el('p', { class: 'muted' }, `${yTitle}: no value at any angle (see the summary table).`));
     return null;
   }
-  const thetas = data.map((r) => r.theta);
+  const thetas = [...data, ...open].map((r) => r.theta);
   const t0 = Math.min(...thetas);
   const t1 = Math.max(...thetas);
   const pad = Math.max(5, (t1 - t0) * 0.04);
-  const jobs = [...new Set(data.map((r) => r.source))];
+  const jobs = [...new Set([...data, ...open].map((r) => r.source))];
   const colour = { field: 'source', type: 'nominal', title: 'job', scale: { domain: jobs, range: jobs.map((_, k) => seriesColour(k, jobs.length)) }, legend: { orient: 'bottom', columns: 1, labelLimit: Math.max(120, Math.min(320, (target.clientWidth || 400) - 70)) } };
   const bars = data.filter((r) => Number.isFinite(r[`${field}_err`])).map((r) => ({ ...r, lo: r[field] - r[`${field}_err`], hi: r[field] + r[`${field}_err`] }));
   const x = { field: 'theta', type: 'quantitative', title: 'rotation angle θ (deg)', scale: { domain: [t0 - pad, t1 + pad], nice: false } };
@@ -255,7 +260,7 @@ export async function featurePlot(target, rows, field, yTitle) {
     width: 'container',
     height: 240,
     layer: [
-      {
+      ...(data.length ? [{
         data: { values: data },
         mark: { type: 'line', point: true },
         encoding: {
@@ -266,18 +271,34 @@ export async function featurePlot(target, rows, field, yTitle) {
           detail: { field: 'job', type: 'nominal' },
           tooltip: [{ field: 'source', title: 'job' }, { field: 'phi', title: 'φ' }, { field: 'theta', title: 'θ (deg)' }, { field, title: yTitle, format: '.4f' }, { field: `${field}_err`, title: '± (1 s.e.)', format: '.2g' }],
         },
-      },
+      }] : []),
       ...(bars.length ? [{
         data: { values: bars },
         mark: { type: 'rule', strokeWidth: 1.5 },
         encoding: { x, y: { field: 'lo', type: 'quantitative' }, y2: { field: 'hi' }, color: { ...colour, legend: null } },
+      }] : []),
+      ...(open.length ? [{
+        name: 'open',
+        data: { values: open },
+        mark: { type: 'point', filled: false, size: 70, strokeWidth: 1.8 },
+        encoding: {
+          x,
+          y: { field: 'value', type: 'quantitative', title: yTitle, scale: { zero: false } },
+          color: { ...colour, legend: data.length ? null : colour.legend },
+          tooltip: [{ field: 'source', title: 'job' }, { field: 'theta', title: 'θ (deg)' }, { field: 'value', title: yTitle, format: '.4f' }, { field: 'why', title: 'open marker' }],
+        },
       }] : []),
     ],
     config: { font: 'system-ui, sans-serif' },
   };
   target.dataset.errorBars = String(bars.length);
   target.dataset.thetaDomain = JSON.stringify([t0 - pad, t1 + pad]);
-  return embedChart(target, spec);
+  target.dataset.open = JSON.stringify(open.map((r) => [r.theta, r.value, r.why]));
+  const result = await embedChart(target, spec);
+  if (open.length) {
+    target.append(el('p', { class: 'muted feature-open-note' }, `Open markers: ${open.map((r) => `θ = ${r.theta}° (${r.why})`).join('; ')} — the raw value, not a resolved feature.`));
+  }
+  return result;
 }
 
 /// Lines against strain from rows [{strain, value, series, lo?, hi?}] (harmonics): where a

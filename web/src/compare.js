@@ -17,7 +17,7 @@ import { getJSON, el, fmt, jobPath, jobName } from './api.js';
 import { polarMap, featurePlot, thetaColour } from './charts.js';
 import { CurveChart } from './curves.js';
 import { shortLabel, readFigure } from './export.js';
-import { featureRows, shown } from './features.js';
+import { featureRows, shown, openOf } from './features.js';
 import { pointsOfSeries, curvesOf, normaliser, TRANSIENT_STRAIN } from './job.js';
 import { isProgramJob } from './programs.js';
 
@@ -65,7 +65,10 @@ export function panelDefault(anglesBySource) {
 
 export function compareView(root, params = new URLSearchParams()) {
   let closed = false;
-  const wanted = params.get('job');
+  // One job (a job page's Compare button) or several (`job=A&job=B`, the jobs list's selection):
+  // each preselected in its source's menu; the first sets φ and θ.
+  const wantedAll = params.getAll('job');
+  const wanted = wantedAll[0] ?? null;
   const phiSel = el('select', { id: 'cmp-phi' });
   const thetaSel = el('select', { id: 'cmp-theta' });
   const srcSel = Object.fromEntries(KINDS.map((k) => [k, el('select', { id: `cmp-${k}` })]));
@@ -152,7 +155,7 @@ export function compareView(root, params = new URLSearchParams()) {
       const prev = srcSel[k].value;
       const name = (j) => (j.kind === 'fit' ? `fit: ${jobName(j)}` : jobName(j));
       srcSel[k].replaceChildren(...(list.length ? list.map((j) => el('option', { value: j.id }, name(j))) : [el('option', { value: '' }, 'none at this φ and θ')]));
-      const pick = list.find((j) => j.id === wanted) || list.find((j) => j.id === prev) || list[0];
+      const pick = list.find((j) => j.id === prev && wantedAll.includes(j.id)) || list.find((j) => wantedAll.includes(j.id)) || list.find((j) => j.id === prev) || list[0];
       if (pick) srcSel[k].value = pick.id;
       srcSel[k].disabled = !list.length;
     }
@@ -425,6 +428,7 @@ export function compareView(root, params = new URLSearchParams()) {
           job: j.id, source: `${jobName(j)} (φ = ${j.phi})`, kind: j.kind, phi: j.phi, theta: r.theta,
           min: shown(r.cells.eta12_min_ratio), min_err: r.cells.eta12_min_ratio.err,
           eta32: shown(r.cells.eta32_0_ratio), eta32_err: r.cells.eta32_0_ratio.err,
+          ...openOf('min', r.cells.eta12_min_ratio), ...openOf('eta32', r.cells.eta32_0_ratio),
         });
       }
     }
@@ -448,9 +452,9 @@ export function compareView(root, params = new URLSearchParams()) {
     try {
       const page = await getJSON(`/api/v1/jobs?status=succeeded&limit=${MAX_JOBS}`);
       jobs = page.jobs;
-      if (wanted && !jobs.some((j) => j.id === wanted)) {
+      for (const w of wantedAll.filter((x) => !jobs.some((j) => j.id === x)).reverse()) {
         try {
-          jobs.unshift(await getJSON(jobPath(wanted)));
+          jobs.unshift(await getJSON(jobPath(w)));
         } catch {
           /* an unknown job preselects nothing */
         }

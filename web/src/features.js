@@ -139,3 +139,10 @@ export function cellText(cell, kind) {
 /// The value to plot: none for a feature that is not resolved or has no minimum (said in
 /// words in the table, not drawn as a number).
 export const shown = (cell) => (cell && !cell.unresolved ? cell.value : null);
+
+/// A feature that is not a plain number (not resolved, no minimum) as an open marker: its
+/// raw value and why (featurePlot).
+export function openOf(field, cell) {
+  if (!cell?.unresolved || !Number.isFinite(cell.value)) return {};
+  return { [`${field}_open`]: cell.value, [`${field}_why`]: cell.unresolved === NO_MINIMUM ? 'no minimum (monotone)' : `not resolved: ${cell.unresolved}` };
+}

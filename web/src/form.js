@@ -9,7 +9,7 @@
 // shown under the form: particle-steps, CPU hours, memory and wall time here (and on the
 // cluster), or why it cannot be estimated yet, or the limit it would pass. The protocol is
 // either θ (one turn by each angle) or flow programs (program-editor.js).
-import { postJSON, request, el, Problem } from './api.js';
+import { postJSON, answer, el, Problem, noteResubmission } from './api.js';
 import { programEditor } from './program-editor.js';
 import { GAP_MM, STROKE_MM } from './plate.js';
 
@@ -44,7 +44,9 @@ const FIELDS = [
   ['gw.phi_j', 'φ_J', '1', '0.58', ['gw'], 'number'],
   ['gw.method', 'Method', '', 'exact', ['gw'], 'select', { options: ['', 'exact', 'adaptive'] }],
   ['output.points', 'Output points per angle', 'count', '200', ['gw'], 'integer'],
-  ['output.spacing', 'Spacing', '', 'linear', ['gw'], 'select', { options: ['', 'linear', 'log'] }],
+  // Log by default here (the server's default stays linear for scripts): 200 linear points to
+  // γ = 5 leave six before the η12 minimum, a log grid puts half of them in the transient.
+  ['output.spacing', 'Spacing (log here by default: the transient after the turn gets the points)', '', 'linear', ['gw'], 'select', { options: ['', 'linear', 'log'], initial: 'log' }],
   ['output.first_strain', 'First strain of a log grid', '1', '0.001', ['gw'], 'number'],
   ['output.strains', 'Or exactly these strains (list)', '1', 'none', ['gw'], 'list-number'],
   ['tolerance', 'Tolerance (GW: the adaptive method\'s; DEM: standard error of η12/η12_SS)', '1', 'GW 1e-9, DEM none', ['gw', 'dem'], 'number'],
@@ -249,7 +251,7 @@ export function newJobView(root) {
     errors.set(path, err);
     let control;
     if (type === 'select') {
-      control = el('select', { id, name: path }, ...opts.options.map((o) => el('option', { value: o }, o || `default (${def})`)));
+      control = el('select', { id, name: path }, ...opts.options.map((o) => el('option', { value: o, selected: o === (opts.initial ?? '') }, o || `default (${def})`)));
     } else if (type === 'preshear') {
       const mode = el('select', { id, name: path, 'aria-describedby': `${id}-hint` },
         el('option', { value: 'steady' }, 'steady state'), el('option', { value: 'strain' }, 'strain from rest'));
@@ -496,9 +498,18 @@ export function newJobView(root) {
   async function send(spec, onProblem) {
     submitButton.disabled = true;
     try {
-      const job = typeof spec === 'string'
-        ? await request('/api/v1/jobs', { method: 'POST', headers: { 'content-type': 'application/json' }, body: spec })
-        : await postJSON('/api/v1/jobs', spec);
+      const { status, body: job } = await answer('/api/v1/jobs', { method: 'POST', headers: { 'content-type': 'application/json' }, body: typeof spec === 'string' ? spec : JSON.stringify(spec) });
+      // 200: an identical job of the lab already exists (dedup); the job page says so, and
+      // the label typed now is kept as a note of it.
+      if (status === 200) {
+        let label = '';
+        try {
+          label = (typeof spec === 'string' ? JSON.parse(spec) : spec).label || '';
+        } catch {
+          /* the server read it; no label to keep */
+        }
+        noteResubmission(job.id, label);
+      }
       location.hash = `#/jobs/${job.id}`;
     } catch (err) {
       if (err instanceof Problem) onProblem(err);

@@ -12,11 +12,11 @@
 //
 // A flow-program job (protocol.programs) gets the program view instead of the θ curves,
 // features, harmonics and polar maps (programs.js).
-import { getJSON, request, el, fmt, jobPath, TERMINAL, thetaText, duration, jobName, onJobEvent, preshearText, statusOf } from './api.js';
+import { getJSON, request, el, fmt, jobPath, TERMINAL, thetaText, duration, jobName, onJobEvent, preshearText, statusOf, resubmittedLabels } from './api.js';
 import { LiveSeries, forgetCache } from './live.js';
 import { polarMap, linePlot, featurePlot, thetaColour } from './charts.js';
 import { CurveChart } from './curves.js';
-import { FEATURES, featureRows, cellText, shown, summaryRows } from './features.js';
+import { FEATURES, featureRows, cellText, shown, summaryRows, openOf } from './features.js';
 import { fitAction, renderFitResults } from './fit.js';
 import { csvText, save, fileName, readFigure } from './export.js';
 import { anglePicker, curveKey, keyText, keysOf } from './angles.js';
@@ -134,6 +134,18 @@ export function jobView(root, id) {
   const statusLine = el('p', { role: 'status', id: 'job-status' });
   const phase = el('p', { class: 'muted', id: 'job-phase', 'aria-live': 'polite' });
   const actions = el('div', { class: 'row', id: 'job-actions' });
+  // Opened by a resubmission of an identical job (the form got 200, not 201): said once.
+  const existing = (() => {
+    try {
+      const o = JSON.parse(sessionStorage.getItem('shearlab.opened-existing') || 'null');
+      if (o?.id !== id) return null;
+      sessionStorage.removeItem('shearlab.opened-existing');
+      return o;
+    } catch {
+      return null;
+    }
+  })();
+  const existingNote = el('p', { id: 'job-existing', class: 'notice', role: 'status', hidden: !existing });
   const fitHost = el('div', { id: 'fit-host' });
   const fitSection = el('section', { class: 'card', id: 'fit-results' }, el('h2', {}, 'GW fit'), el('p', { class: 'muted' }, 'The fit’s results appear when it has finished.'));
   let fitCleanup = null;
@@ -181,13 +193,13 @@ export function jobView(root, id) {
     loading.remove();
     if (isProgramJob(job)) {
       programView = new ProgramView(job, fileBase);
-      root.append(el('section', { class: 'card' }, title, statusLine, bar, phase, actions, fitHost, meta),
+      root.append(el('section', { class: 'card' }, title, existingNote, statusLine, bar, phase, actions, fitHost, meta),
         ...programView.sections(), streamInfo,
         el('section', { class: 'card' }, el('h2', {}, 'Downloads (full resolution)'), downloads));
       return;
     }
     root.append(
-      el('section', { class: 'card' }, title, statusLine, bar, phase, actions, fitHost, meta),
+      el('section', { class: 'card' }, title, existingNote, statusLine, bar, phase, actions, fitHost, meta),
       job.kind === 'fit' ? fitSection : '',
       el('section', { class: 'card' }, el('h2', {}, 'η12 and η32 against strain'),
         el('div', { class: 'filters' },
@@ -357,6 +369,11 @@ export function jobView(root, id) {
       ['tags', (job.tags || []).join(', ') || '—'],
     ];
     if (job.spec?.dem?.replicas > 1) rows.push(['replicas', job.spec.dem.replicas]);
+    const notes = resubmittedLabels(job.id);
+    if (notes.length) rows.push(['also submitted as (notes in this browser)', notes.map((n) => `“${n}”`).join(', ')]);
+    if (existing) {
+      existingNote.textContent = `An identical job already existed (created ${new Date(job.created_at).toLocaleString()}): this is it, opened instead of running the same again.${existing.label && existing.label !== job.label ? ` The label you gave, “${existing.label}”, is kept as a note of it in this browser.` : ''}`;
+    }
     if (jammed) rows.push(['jammed', jammed]);
     meta.replaceChildren(...rows.flatMap(([k, v]) => [el('dt', {}, k), el('dd', {}, String(v))]));
     if (!actions.querySelector('.confirm')) {
@@ -475,6 +492,7 @@ export function jobView(root, id) {
           job: name, source: name, kind, phi: job.phi, theta: r.theta,
           min: shown(r.cells.eta12_min_ratio), min_err: r.cells.eta12_min_ratio.err,
           eta32: shown(r.cells.eta32_0_ratio), eta32_err: r.cells.eta32_0_ratio.err,
+          ...openOf('min', r.cells.eta12_min_ratio), ...openOf('eta32', r.cells.eta32_0_ratio),
         });
       }
     };

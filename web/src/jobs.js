@@ -2,7 +2,7 @@
 // stream (status, progress, points; unseen jobs are fetched and added). Filter by kind,
 // status and text (label, tags, id); sort by any column. The set-up column says what tells
 // runs apart (strain, preshear; N, μ, replicas; what a fit frees).
-import { getJSON, onJobEvent, el, fmt, thetaText, setupText, duration, jobPath, TERMINAL, jobName, statusOf } from './api.js';
+import { getJSON, request, onJobEvent, el, fmt, thetaText, setupText, duration, jobPath, TERMINAL, jobName, statusOf } from './api.js';
 
 const COLUMNS = [
   ['kind', 'Kind', (j) => j.kind],
@@ -39,6 +39,44 @@ export function jobsView(root) {
   const head = el('tr');
   const more = el('button', { type: 'button', class: 'secondary', onclick: () => load(cursor) }, 'Load older jobs');
   const count = el('p', { class: 'muted', role: 'status' });
+  // Selection: a box per row; the selected jobs are compared (each in its source's menu) or
+  // deleted (after a confirmation naming them).
+  const selected = new Set();
+  const selInfo = el('span', { id: 'jobs-selection', class: 'muted', 'aria-live': 'polite' });
+  const compareSel = el('button', { type: 'button', class: 'secondary', id: 'jobs-compare', disabled: true, onclick: () => {
+    location.hash = `#/compare?${[...selected].map((id) => `job=${encodeURIComponent(id)}`).join('&')}`;
+  } }, 'Compare selected');
+  const deleteSel = el('button', { type: 'button', class: 'secondary', id: 'jobs-delete', disabled: true, onclick: askDelete }, 'Delete selected');
+  const selTools = el('div', { class: 'row', id: 'jobs-selection-tools' }, compareSel, deleteSel, selInfo);
+  function selectionChanged() {
+    for (const id of [...selected]) if (!jobs.has(id)) selected.delete(id);
+    compareSel.disabled = selected.size === 0;
+    deleteSel.disabled = selected.size === 0;
+    selInfo.textContent = selected.size ? `${selected.size} selected` : 'Select jobs with their boxes to compare or delete them.';
+  }
+  function askDelete() {
+    const names = [...selected].map((id) => jobName(jobs.get(id)));
+    const yes = el('button', { type: 'button', id: 'jobs-delete-confirm', onclick: () => removeSelected() }, `Yes, delete ${selected.size}`);
+    const no = el('button', { type: 'button', class: 'secondary', id: 'jobs-delete-keep', onclick: () => { selTools.replaceChildren(compareSel, deleteSel, selInfo); deleteSel.focus(); } }, 'Keep them');
+    selTools.replaceChildren(el('div', { class: 'confirm row', role: 'alertdialog', 'aria-label': 'confirm delete' },
+      el('span', {}, `Delete ${names.length === 1 ? `“${names[0]}”` : `${names.length} jobs (${names.map((n) => `“${n}”`).join(', ')})`} with their points and files? This cannot be undone.`), yes, no));
+    yes.focus();
+  }
+  async function removeSelected() {
+    const failed = [];
+    for (const id of [...selected]) {
+      try {
+        await request(jobPath(id), { method: 'DELETE' });
+        jobs.delete(id);
+        selected.delete(id);
+      } catch (e) {
+        failed.push(`${jobName(jobs.get(id))}: ${e.message}`);
+      }
+    }
+    selTools.replaceChildren(compareSel, deleteSel, selInfo);
+    render();
+    if (failed.length) selInfo.textContent = `Not deleted: ${failed.join('; ')}`;
+  }
 
   root.append(
     el('section', { class: 'card' },
@@ -47,11 +85,12 @@ export function jobsView(root) {
         el('a', { class: 'button', href: '#/new' }, 'New job')),
       el('div', { class: 'filters' },
         el('label', {}, 'Kind ', kindSel), el('label', {}, 'Status ', statusSel), el('label', {}, 'Search ', text)),
+      selTools,
       el('div', { class: 'table-wrap' }, el('table', { class: 'jobs', id: 'jobs-table' }, el('thead', {}, head), tbody)),
       count, more));
 
   function header() {
-    head.replaceChildren(...COLUMNS.map(([key, title]) => {
+    head.replaceChildren(el('th', { scope: 'col' }, el('span', { class: 'visually-hidden' }, 'select')), ...COLUMNS.map(([key, title]) => {
       const active = sort.key === key;
       return el('th', { scope: 'col', 'aria-sort': active ? (sort.dir > 0 ? 'ascending' : 'descending') : 'none' },
         el('button', { type: 'button', class: 'sort', 'data-key': key, onclick: () => { sort = { key, dir: active ? -sort.dir : 1 }; render(); } },
@@ -63,7 +102,10 @@ export function jobsView(root) {
     const pct = Math.round((job.progress || 0) * 100);
     const e = job.status === 'running' ? (job.eta_s ?? eta(job)) : null;
     const tags = (job.tags || []).map((t) => el('span', { class: 'tag' }, t));
+    const box = el('input', { type: 'checkbox', class: 'select-job', 'data-job': job.id, 'aria-label': `select ${jobName(job)}`, checked: selected.has(job.id) });
+    box.addEventListener('change', () => { if (box.checked) selected.add(job.id); else selected.delete(job.id); selectionChanged(); });
     return el('tr', { 'data-job': job.id, 'data-status': job.status },
+      el('td', {}, box),
       el('td', {}, el('a', { href: `#/jobs/${job.id}` }, job.kind)),
       el('td', { class: 'num' }, fmt(job.phi)),
       el('td', {}, thetaText(job.spec)),
@@ -80,7 +122,7 @@ export function jobsView(root) {
     // Re-rendering replaces rows and headers: keep the keyboard focus where it was.
     const active = document.activeElement;
     const focusRow = active?.closest?.('tr[data-job]')?.dataset.job;
-    const focusLink = active?.closest?.('td') ? [...active.closest('tr').querySelectorAll('a')].indexOf(active) : -1;
+    const focusLink = active?.closest?.('td') ? [...active.closest('tr').querySelectorAll('a, input')].indexOf(active) : -1;
     const focusSort = active?.dataset?.key;
     header();
     const col = COLUMNS.find((c) => c[0] === sort.key);
@@ -96,7 +138,8 @@ export function jobsView(root) {
     tbody.replaceChildren(...list.map(row));
     count.textContent = `${list.length} of ${jobs.size} loaded jobs shown`;
     if (focusSort) head.querySelector(`[data-key="${focusSort}"]`)?.focus();
-    else if (focusRow && focusLink >= 0) tbody.querySelector(`tr[data-job="${focusRow}"]`)?.querySelectorAll('a')[focusLink]?.focus();
+    else if (focusRow && focusLink >= 0) tbody.querySelector(`tr[data-job="${focusRow}"]`)?.querySelectorAll('a, input')[focusLink]?.focus();
+    selectionChanged();
     more.hidden = !cursor;
   }
 

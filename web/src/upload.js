@@ -196,6 +196,7 @@ export function uploadView(root, preselect) {
     return el('section', { class: 'card', 'data-accepted': String(v.accepted) },
       el('h2', {}, `Preview of ${file.name}: `, v.accepted ? el('span', { class: 'ok' }, 'it reads; nothing stored yet') : el('span', { class: 'field-error' }, `${v.problems.length + v.more_problems} problem(s)`)),
       el('dl', { id: 'preview-reading', class: 'reading' }, ...read.flatMap(([k, x]) => [el('dt', {}, k), el('dd', {}, x ?? '—')])),
+      v.series ? el('div', { id: 'preview-channels' }, el('h3', {}, 'The file’s channels against time'), channelPlots(v.series, v.angles || [])) : null,
       el('h3', {}, 'Blocks'), blockTable(v),
       el('h3', {}, 'Columns'), table('preview-columns', ['field', 'name', 'unit', 'unit from', 'channel', 'channel from', 'not numbers'], cols),
       el('h3', {}, 'First rows (as written → as read)'), table('preview-rows', ['line', 'block', ...Array.from({ length: width }, (_, i) => String(i + 1))], first),
@@ -247,4 +248,73 @@ export function uploadView(root, preselect) {
   }
 
   return () => {};
+}
+
+const SVG_NS = 'http://www.w3.org/2000/svg';
+function svgEl(tag, attrs, ...children) {
+  const e = document.createElementNS(SVG_NS, tag);
+  for (const [k, v] of Object.entries(attrs || {})) e.setAttribute(k, String(v));
+  e.append(...children);
+  return e;
+}
+
+/// A short tick label.
+const tick = (v) => (v === 0 ? '0' : Math.abs(v) >= 1e4 || Math.abs(v) < 1e-3 ? v.toExponential(1) : String(Number(v.toPrecision(3))));
+
+/// The preview's channels against the file's time, before anything is stored: one panel per
+/// channel (forces in N; a rotational file's stress, rate, viscosity or torque in their own
+/// units), each block its own line (a step clock restarts), with each angle's rotation instant
+/// (a solid line) and the window its η12_SS was averaged over (shaded) on the file's clock.
+/// Each panel's plot group carries its scales (data-x-domain, data-y-domain, data-box) so the
+/// drawn lines can be read back.
+export function channelPlots(series, angles) {
+  const W = 640;
+  const H = 150;
+  const box = { left: 70, right: W - 12, top: 10, bottom: H - 30 };
+  const t = series.time_s;
+  const x0 = Math.min(...t);
+  const x1 = Math.max(...t);
+  const sx = (x) => box.left + ((x - x0) / (x1 - x0 || 1)) * (box.right - box.left);
+  const marks = angles.map((a) => ({ theta: a.theta_deg, at: a.rotation_at_s, win: a.eta12_ss_window_s }));
+  const panels = series.channels.map((c) => {
+    const ys = c.values.filter(Number.isFinite);
+    let y0 = Math.min(...ys);
+    let y1 = Math.max(...ys);
+    if (!(y1 > y0)) { y0 -= Math.abs(y0) * 0.05 + 1e-12; y1 += Math.abs(y1) * 0.05 + 1e-12; }
+    const pad = (y1 - y0) * 0.05;
+    [y0, y1] = [y0 - pad, y1 + pad];
+    const sy = (y) => box.bottom - ((y - y0) / (y1 - y0)) * (box.bottom - box.top);
+    // One path per block, broken at empty cells.
+    let d = '';
+    let pen = false;
+    c.values.forEach((v, k) => {
+      if (k > 0 && series.block[k] !== series.block[k - 1]) pen = false;
+      if (!Number.isFinite(v)) { pen = false; return; }
+      d += `${pen ? 'L' : 'M'}${sx(t[k]).toFixed(2)},${sy(v).toFixed(2)}`;
+      pen = true;
+    });
+    const inRange = (x) => Number.isFinite(x) && x >= x0 && x <= x1;
+    const overlay = marks.flatMap((m) => [
+      ...(Array.isArray(m.win) && inRange(m.win[0]) && inRange(m.win[1]) ? [svgEl('rect', { class: 'ss-window', 'data-from': m.win[0], 'data-to': m.win[1], x: sx(m.win[0]), y: box.top, width: Math.max(1, sx(m.win[1]) - sx(m.win[0])), height: box.bottom - box.top, fill: '#009e73', 'fill-opacity': 0.15 },
+        svgEl('title', {}, `η12_SS window of θ = ${m.theta}°: t = ${m.win[0]} … ${m.win[1]} s`))] : []),
+      ...(inRange(m.at) ? [svgEl('line', { class: 'rotation', 'data-at': m.at, x1: sx(m.at), x2: sx(m.at), y1: box.top, y2: box.bottom, stroke: '#d55e00', 'stroke-width': 1.5 },
+        svgEl('title', {}, `rotation of θ = ${m.theta}° at t = ${m.at} s`))] : []),
+    ]);
+    const yt = [y0 + pad, (y0 + y1) / 2, y1 - pad];
+    const xt = [x0, (x0 + x1) / 2, x1];
+    return svgEl('svg', { viewBox: `0 0 ${W} ${H}`, width: '100%', role: 'img', class: 'channel-plot', 'data-channel': c.channel, 'aria-label': `${c.channel} (${c.unit}) against time` },
+      svgEl('g', { class: 'plot', 'data-x-domain': JSON.stringify([x0, x1]), 'data-y-domain': JSON.stringify([y0, y1]), 'data-box': JSON.stringify([box.left, box.top, box.right, box.bottom]) },
+        svgEl('rect', { x: box.left, y: box.top, width: box.right - box.left, height: box.bottom - box.top, fill: 'none', stroke: '#999' }),
+        ...overlay,
+        svgEl('path', { class: 'channel', d, fill: 'none', stroke: '#0072b2', 'stroke-width': 1.2 })),
+      ...yt.map((v) => svgEl('text', { x: box.left - 4, y: sy(v) + 4, 'text-anchor': 'end', 'font-size': 11 }, tick(v))),
+      ...xt.map((v) => svgEl('text', { x: sx(v), y: box.bottom + 14, 'text-anchor': 'middle', 'font-size': 11 }, tick(v))),
+      svgEl('text', { x: (box.left + box.right) / 2, y: H - 2, 'text-anchor': 'middle', 'font-size': 11 }, 'time t (s), the file’s clock'),
+      svgEl('text', { x: 12, y: (box.top + box.bottom) / 2, transform: `rotate(-90 12 ${(box.top + box.bottom) / 2})`, 'text-anchor': 'middle', 'font-size': 11 }, `${c.channel} (${c.unit})`));
+  });
+  const said = marks.filter((m) => Number.isFinite(m.at)).map((m) => `θ = ${m.theta}°: rotation at t = ${m.at} s${Array.isArray(m.win) ? `, η12_SS from t = ${m.win[0]} … ${m.win[1]} s` : ''}`);
+  return el('div', { class: 'channel-plots' },
+    el('p', { class: 'muted', id: 'preview-channels-note' },
+      `Every ${series.every === 1 ? '' : `${series.every}th of the `}${series.rows} timed rows as read, in SI units; solid orange line: the rotation; shaded green: the window averaged for η12_SS.${said.length ? ` ${said.join('; ')}.` : ' (Neither is known until the file reads.)'}`),
+    ...panels);
 }

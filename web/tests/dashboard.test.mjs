@@ -125,7 +125,8 @@ test('a GW sweep submitted through the form streams into the charts; maps and su
   await page.fill('#field-protocol-theta_deg', '0:180:30');
   await page.fill('#field-protocol-strain', '5');
   await page.fill('#field-output-points', String(POINTS));
-  await page.selectOption('#field-output-spacing', 'log');
+  // Log strain spacing is the form's default for GW.
+  assert.equal(await page.inputValue('#field-output-spacing'), 'log');
   const frames = [];
   page.on('websocket', (ws) => ws.on('framereceived', (f) => frames.push(JSON.parse(f.payload))));
   const created = page.waitForResponse((r) => r.url().endsWith('/api/v1/jobs') && r.request().method() === 'POST');
@@ -140,6 +141,11 @@ test('a GW sweep submitted through the form streams into the charts; maps and su
   const job = (await api(server.base, `/api/v1/jobs/${gwJob}`)).body;
   assert.equal(job.status, 'succeeded');
   assert.equal(job.points, expected);
+  assert.equal(job.spec.output.spacing, 'log');
+  // A log grid: the strains after the first grow by one ratio (not one step).
+  const strains90 = parseCsv((await api(server.base, `/api/v1/jobs/${gwJob}/series?theta_deg=90`)).text).map((p) => p.strain).filter((g) => g > 0);
+  const ratios = strains90.slice(1).map((g, k) => g / strains90[k]);
+  assert.ok(ratios.every((r) => Math.abs(r / ratios[0] - 1) < 1e-6), `ratios ${ratios[0]} … ${ratios.at(-1)}`);
   // Every point came over the WebSocket once, in sequence order, then the final status.
   const seqs = frames.filter((f) => f.type === 'points').flatMap((f) => f.points.map((p) => p.seq));
   assert.deepEqual(seqs, [...Array(expected).keys()]);
@@ -408,6 +414,44 @@ test('upload page: a rejected file shows its line and column, a good one is stor
   assert.equal((await api(server.base, `/api/v1/jobs/${id}`)).body.points, 0);
   await page.setInputFiles('#upload-files', { name: 'theta-90.csv', mimeType: 'text/csv', buffer: Buffer.from(rows.join('\n') + '\n') });
   await page.waitForSelector('#upload-preview [data-accepted="true"]');
+  // Before storing, the file's channels against time: each drawn line read back through its
+  // panel's scales is the file's own column, the rotation is marked at t = 0 (where this file
+  // turns), and the η12_SS window lies in the preshear (t < 0).
+  await page.waitForSelector('#preview-channels svg[data-channel="F_parallel"]');
+  const plots = await page.$$eval('#preview-channels svg.channel-plot', (svgs) => svgs.map((s) => {
+    const g = s.querySelector('g.plot');
+    return {
+      channel: s.dataset.channel, x: JSON.parse(g.dataset.xDomain), y: JSON.parse(g.dataset.yDomain), box: JSON.parse(g.dataset.box),
+      d: s.querySelector('path.channel').getAttribute('d'),
+      rotation: [...s.querySelectorAll('line.rotation')].map((l) => Number(l.dataset.at)),
+      win: [...s.querySelectorAll('rect.ss-window')].map((r) => [Number(r.dataset.from), Number(r.dataset.to)]),
+    };
+  }));
+  assert.deepEqual(plots.map((p) => p.channel), ['F_parallel', 'F_perp']);
+  const fileRows = rows.slice(2).map((r) => r.split(',').map(Number));
+  for (const [c, p] of plots.entries()) {
+    const pts = p.d.match(/[ML][^ML]+/g).map((m) => m.slice(1).split(',').map(Number));
+    assert.equal(pts.length, fileRows.length, p.channel);
+    const [l, t, r, b] = p.box;
+    pts.forEach(([px, py], k) => {
+      const time = p.x[0] + ((px - l) / (r - l)) * (p.x[1] - p.x[0]);
+      const value = p.y[0] + ((b - py) / (b - t)) * (p.y[1] - p.y[0]);
+      // Two decimals of a pixel: the drawing's resolution.
+      assert.ok(Math.abs(time - fileRows[k][0]) <= 0.006 * (p.x[1] - p.x[0]) / (r - l), `${p.channel} t ${time} vs ${fileRows[k][0]}`);
+      assert.ok(Math.abs(value - fileRows[k][c + 1]) <= 0.006 * (p.y[1] - p.y[0]) / (b - t), `${p.channel} row ${k}: ${value} vs ${fileRows[k][c + 1]}`);
+    });
+    assert.deepEqual(p.rotation, [0], `${p.channel}: the rotation at t = 0`);
+    assert.equal(p.win.length, 1);
+    assert.ok(p.win[0][0] >= -2 && p.win[0][1] <= 0 && p.win[0][1] > p.win[0][0], `η12_SS window ${p.win[0]}`);
+  }
+  for (const [w, name] of [[1440, 'upload-channels'], [390, 'upload-channels-narrow']]) {
+    await page.setViewportSize({ width: w, height: 900 });
+    await page.waitForTimeout(200);
+    const over = await page.evaluate(() => document.documentElement.scrollWidth - document.documentElement.clientWidth);
+    assert.ok(over <= 0, `${w} px: the page scrolls sideways by ${over} px`);
+    await screenshot(page, name, page.locator('#preview-channels'));
+  }
+  await page.setViewportSize({ width: 1280, height: 800 });
   await page.click('#upload-submit');
   await page.waitForSelector('#upload-results .ok');
   assert.match(await page.textContent('#upload-results .ok'), /Stored \(201\)/);
@@ -528,6 +572,74 @@ test('an experiment made with the form; a file needing a mapping and a rotation 
   assert.equal(series.length, 101);
   for (const p of series) assert.ok(Math.abs(p.eta12 - 10 * (1 - 0.3 * Math.exp(-p.strain / 0.2))) < 1e-4, JSON.stringify(p));
   await shot('experiment-view');
+});
+
+test('resubmitting an identical job opens the existing one and keeps the new label; the jobs list selects jobs to compare and delete', async () => {
+  await theGwSweep();
+  const submit = async (label) => {
+    await page.goto(`${server.base}/#/new`);
+    await page.fill('#field-label', label);
+    await page.fill('#field-phi', '0.45');
+    await page.fill('#field-protocol-theta_deg', '90');
+    await page.fill('#field-protocol-strain', '1');
+    await page.fill('#field-output-points', '20');
+    const answered = page.waitForResponse((r) => r.url().endsWith('/api/v1/jobs') && r.request().method() === 'POST');
+    await page.click('#submit-job');
+    const res = await answered;
+    await page.waitForURL(/#\/jobs\//);
+    return { status: res.status(), id: (await res.json()).id };
+  };
+  const first = await submit('dedup: first');
+  assert.equal(first.status, 201);
+  assert.ok(await page.isHidden('#job-existing'));
+  await waitFor(async () => (await api(server.base, `/api/v1/jobs/${first.id}`)).body.status === 'succeeded', { what: 'the first job' });
+  const again = await submit('dedup: the same, named again');
+  assert.equal(again.status, 200, 'the server answers an identical job with the existing one');
+  assert.equal(again.id, first.id);
+  await page.waitForSelector('#job-existing:not([hidden])');
+  const said = await page.textContent('#job-existing');
+  assert.match(said, /An identical job already existed/);
+  assert.match(said, /“dedup: the same, named again”, is kept as a note/);
+  assert.match(await page.textContent('.meta'), /also submitted as[^“]*“dedup: the same, named again”/);
+  // The server's job is as first submitted.
+  assert.equal((await api(server.base, `/api/v1/jobs/${first.id}`)).body.label, 'dedup: first');
+
+  // The jobs list: select the experiment stored through the upload page and the GW sweep, and
+  // compare them: each is preselected in its source's menu.
+  const list = (await api(server.base, '/api/v1/jobs?limit=100')).body.jobs;
+  const exp = list.find((j) => j.label === 'upload through the page' && j.status === 'succeeded');
+  assert.ok(exp, 'the experiment stored through the upload page');
+  await page.goto(`${server.base}/#/`);
+  await page.waitForSelector(`#jobs-table tr[data-job="${gwJob}"]`);
+  assert.ok(await page.isDisabled('#jobs-compare'));
+  await page.check(`#jobs-table input.select-job[data-job="${exp.id}"]`);
+  await page.check(`#jobs-table input.select-job[data-job="${gwJob}"]`);
+  assert.equal(await page.textContent('#jobs-selection'), '2 selected');
+  assert.match(await page.getAttribute(`#jobs-table input.select-job[data-job="${gwJob}"]`, 'aria-label'), /^select /);
+  await page.click('#jobs-compare');
+  await page.waitForURL(/#\/compare\?job=/);
+  await page.waitForSelector('#cmp-info[data-ready="true"]', { timeout: 60000 });
+  assert.equal(await page.inputValue('#cmp-experiment'), exp.id);
+  assert.equal(await page.inputValue('#cmp-gw'), gwJob);
+  // Delete asks first, names the job, and removes it from the list and the server.
+  await page.goto(`${server.base}/#/`);
+  await page.waitForSelector(`#jobs-table tr[data-job="${first.id}"]`);
+  await page.check(`#jobs-table input.select-job[data-job="${first.id}"]`);
+  await page.click('#jobs-delete');
+  assert.match(await page.textContent('#jobs-selection-tools'), /Delete “dedup: first” with its points and files\?/);
+  await page.click('#jobs-delete-keep');
+  assert.equal((await api(server.base, `/api/v1/jobs/${first.id}`)).status, 200, 'kept');
+  await page.click('#jobs-delete');
+  await page.click('#jobs-delete-confirm');
+  await page.waitForSelector(`#jobs-table tr[data-job="${first.id}"]`, { state: 'detached' });
+  assert.equal((await api(server.base, `/api/v1/jobs/${first.id}`)).status, 404);
+  for (const [w, name] of [[1440, 'jobs-list-selection'], [390, 'jobs-list-selection-narrow']]) {
+    await page.setViewportSize({ width: w, height: 900 });
+    await page.check(`#jobs-table input.select-job[data-job="${gwJob}"]`);
+    await screenshot(page, name);
+    await page.uncheck(`#jobs-table input.select-job[data-job="${gwJob}"]`);
+  }
+  await page.setViewportSize({ width: 1280, height: 800 });
 });
 
 test('the dashboard carries a Content-Security-Policy that forbids framing, and no page broke it', async () => {

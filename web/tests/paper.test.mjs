@@ -353,6 +353,28 @@ test('a GW value zero by symmetry is printed as 0, not as its rounding', async (
   // Elsewhere the value as computed.
   const at90 = angles.find((a) => a.theta_deg === 90).eta32_0_ratio;
   assert.ok(Math.abs(Number(await page.textContent('#summary-table tr[data-theta="90"] td[data-feature="eta32_0_ratio"]')) - at90) < 1e-3 * at90);
+  // Features against θ keep every angle: the ones the table calls "no minimum" or "not
+  // resolved" are open markers at the summary's raw value, and the θ axis spans all angles.
+  await page.waitForSelector('#job-features-min[data-open]', { timeout: 60000 });
+  const open = JSON.parse(await page.getAttribute('#job-features-min', 'data-open'));
+  const cells = await page.$$eval('#summary-table tbody tr', (r) => r.map((x) => [Number(x.dataset.theta), x.querySelector('td[data-feature="eta12_min_ratio"]').textContent]));
+  const notNumbers = cells.filter(([t, text]) => /^no minimum|^not resolved/.test(text) && Number.isFinite(angles.find((a) => a.theta_deg === t).eta12_min_ratio)).map(([t]) => t);
+  assert.ok(notNumbers.length >= 1, `the 0°/180° turns have no η12 minimum: ${cells.map((c) => c.join(' ')).join(' | ')}`);
+  assert.deepEqual(open.map((o) => o[0]), notNumbers);
+  for (const [theta, value, why] of open) {
+    const a = angles.find((x) => x.theta_deg === theta);
+    assert.ok(Math.abs(value - a.eta12_min_ratio) <= 1e-12 * Math.abs(a.eta12_min_ratio), `θ ${theta}: ${value} vs ${a.eta12_min_ratio}`);
+    assert.match(why, /no minimum|not resolved/);
+  }
+  assert.equal(await page.$$eval('#job-features-min .open_marks path', (p) => p.length), open.length);
+  const domain = JSON.parse(await page.getAttribute('#job-features-min', 'data-theta-domain'));
+  assert.ok(domain[0] <= 0 && domain[1] >= 180, `θ axis ${domain}`);
+  await page.setViewportSize({ width: 1440, height: 900 });
+  await screenshot(page, 'features-open-markers', page.locator('#job-features-min'));
+  await page.setViewportSize({ width: 390, height: 844 });
+  await page.waitForTimeout(300);
+  await screenshot(page, 'features-open-markers-narrow', page.locator('#job-features-min'));
+  await page.setViewportSize({ width: 1280, height: 800 });
 });
 
 test('a jammed GW angle is shown as jammed, its spike clipped, and the harmonics warn', async () => {
