@@ -59,7 +59,7 @@ export function jobsView(root) {
     const yes = el('button', { type: 'button', id: 'jobs-delete-confirm', onclick: () => removeSelected() }, `Yes, delete ${selected.size}`);
     const no = el('button', { type: 'button', class: 'secondary', id: 'jobs-delete-keep', onclick: () => { selTools.replaceChildren(compareSel, deleteSel, selInfo); deleteSel.focus(); } }, 'Keep them');
     selTools.replaceChildren(el('div', { class: 'confirm row', role: 'alertdialog', 'aria-label': 'confirm delete' },
-      el('span', {}, `Delete ${names.length === 1 ? `“${names[0]}”` : `${names.length} jobs (${names.map((n) => `“${n}”`).join(', ')})`} with their points and files? This cannot be undone.`), yes, no));
+      el('span', {}, `Delete ${names.length === 1 ? `“${names[0]}”` : `${names.length} jobs (${names.map((n) => `“${n}”`).join(', ')})`} with ${names.length === 1 ? 'its' : 'their'} points and files? This cannot be undone.`), yes, no));
     yes.focus();
   }
   async function removeSelected() {

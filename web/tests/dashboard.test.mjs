@@ -342,10 +342,11 @@ test('compare view: one source per half of the map, features against θ', async 
   const text = await page.textContent('#features-min');
   assert.ok(text.includes('rotation angle θ (deg)') && text.includes('η12_min / η12_SS (1)'));
   // The θ axis spans the measured angles (all in 0…180° here), not −180…180. (On the η12_min
-  // plot θ = 0 has no minimum, so that axis starts at 30°.)
+  // plot θ = 0 has no minimum: it is an open marker, so that axis starts at 0° too.)
   const [t0, t1] = JSON.parse(await page.getAttribute('#features-eta32', 'data-theta-domain'));
   const [m0] = JSON.parse(await page.getAttribute('#features-min', 'data-theta-domain'));
-  assert.ok(m0 > 20 && m0 < 30, `η12_min from ${m0}`);
+  assert.ok(m0 < 0 && m0 > -10, `η12_min from ${m0}`);
+  assert.ok(JSON.parse(await page.getAttribute('#features-min', 'data-open')).some((o) => o[0] === 0 && /no minimum/.test(o[2])), 'θ = 0 as an open marker');
   assert.ok(t0 >= -10 && t0 < 0 && t1 > 180 && t1 <= 190, `${t0}…${t1}`);
   // One colour per job: every job's line has its own stroke.
   const strokes = await page.$$eval('#features-min .mark-line path', (p) => p.map((x) => x.getAttribute('stroke')));
