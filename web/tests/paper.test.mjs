@@ -132,14 +132,14 @@ test('compare draws the experiment, DEM and GW curves of one θ with error bands
   const cmp = (await api(server.base, `/api/v1/compare?phi=0.45&theta_deg=90&experiment=${exp}&dem=${dem}&gw=${gw}&max_points=2000`)).body;
   const demSs = cmp.sources.find((x) => x.kind === 'dem').eta12_ss;
   const demSeries = (await api(server.base, `/api/v1/jobs/${dem}/series?theta_deg=90&format=json`)).body;
-  const col = (n) => demSeries.columns.findIndex((c) => c.name === n);
+  const colOf = (n) => demSeries.columns.findIndex((c) => c.name === n);
   const drawnRes = await page.evaluate(() => window.shearlabView.residuals());
   for (const [key, q] of [['res12', 'eta12'], ['res32', 'eta32']]) {
     const [zero, demRes, gwRes] = drawnRes[key];
     assert.equal(zero.err.filter(Number.isFinite).length, expPoints, `${key}: the experiment's band`);
     assert.equal(gwRes.err, null, `${key}: the model has no error band`);
-    const xs = demSeries.rows.map((r) => r[col('strain')]);
-    const es = demSeries.rows.map((r) => r[col(`${q}_err`)] / Math.abs(demSs));
+    const xs = demSeries.rows.map((r) => r[colOf("strain")]);
+    const es = demSeries.rows.map((r) => r[colOf(`${q}_err`)] / Math.abs(demSs));
     let banded = 0;
     demRes.x.forEach((g, k) => {
       const j = xs.findIndex((x) => x >= g);

@@ -81,6 +81,8 @@ test('the program editor: a two-program GW job with its path as typed, its error
   await page.fill('#prog-1-seg-0-to_deg', '1e6');
   await page.fill('#prog-1-seg-0-strain', '2');
   await page.fill('#field-output-points', '60');
+  // A linear grid (the form's default is log): the trapezoids below are checked to 1e-4.
+  await page.selectOption('#field-output-spacing', 'linear');
   await page.click('#submit-job');
   await page.waitForFunction(() => document.querySelector('#prog-1-seg-0-to_deg-error')?.textContent);
   assert.match(await page.textContent('#prog-1-seg-0-to_deg-error'), /protocol\.programs\[1\]\.segments\[0\]\.turn\.to_deg/);
