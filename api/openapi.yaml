@@ -4075,6 +4075,13 @@ components:
         rows:
           type: integer
           minimum: 0
+        series:
+          oneOf:
+          - $ref: '#/components/schemas/PreviewSeries'
+            description: |-
+              The file's force (or stress, rate, viscosity, torque) channels against its time, for a
+              plot before storing; null when the file has no time channel or none of those.
+          - type: 'null'
     PreviewBlock:
       type: object
       description: 'A block (step, test, interval, action) of the file: its own table.'
@@ -4155,6 +4162,32 @@ components:
             - number
             - 'null'
             format: double
+    PreviewChannelSeries:
+      type: object
+      description: One channel of [`PreviewSeries`].
+      required:
+      - channel
+      - column
+      - unit
+      - values
+      properties:
+        channel:
+          type: string
+          description: '`F_parallel`, `F_perp`, `Fx`, `Fz`, `shear_stress`, `shear_rate`, `viscosity`, `torque`.'
+        column:
+          type: string
+          description: The column's name as written.
+        unit:
+          type: string
+          description: 'SI unit of the values: `N`, `Pa`, `1/s`, `Pa·s`, `N·m`.'
+        values:
+          type: array
+          items:
+            type:
+            - number
+            - 'null'
+            format: double
+          description: 'Null: the cell is empty or not a number.'
     PreviewColumn:
       type: object
       description: A column of a block as the file has it and as it was taken.
@@ -4242,6 +4275,42 @@ components:
             - 'null'
             format: double
           description: 'The numbers read from them (null: not a number, or the label column).'
+    PreviewSeries:
+      type: object
+      description: |-
+        A file's channels against time as read, in SI units, evenly thinned to at most
+        [`PREVIEW_SERIES_ROWS`] rows (the last row always kept).
+      required:
+      - rows
+      - every
+      - time_s
+      - block
+      - channels
+      properties:
+        block:
+          type: array
+          items:
+            type: integer
+            minimum: 0
+          description: The block (1-based, as in `blocks`) of each row.
+        channels:
+          type: array
+          items:
+            $ref: '#/components/schemas/PreviewChannelSeries'
+        every:
+          type: integer
+          description: Every `every`-th of them is here.
+          minimum: 0
+        rows:
+          type: integer
+          description: Rows of the file with a time.
+          minimum: 0
+        time_s:
+          type: array
+          items:
+            type: number
+            format: double
+          description: Time, s, on the file's clock (a step clock restarts at each block).
     Problem:
       type: object
       description: Problem details.
