@@ -315,6 +315,6 @@ export function channelPlots(series, angles) {
   const said = marks.filter((m) => Number.isFinite(m.at)).map((m) => `θ = ${m.theta}°: rotation at t = ${m.at} s${Array.isArray(m.win) ? `, η12_SS from t = ${m.win[0]} … ${m.win[1]} s` : ''}`);
   return el('div', { class: 'channel-plots' },
     el('p', { class: 'muted', id: 'preview-channels-note' },
-      `Every ${series.every === 1 ? '' : `${series.every}th of the `}${series.rows} timed rows as read, in SI units; solid orange line: the rotation; shaded green: the window averaged for η12_SS.${said.length ? ` ${said.join('; ')}.` : ' (Neither is known until the file reads.)'}`),
+      `${series.every === 1 ? `All ${series.rows}` : `Every ${series.every}th of the ${series.rows}`} timed rows as read, in SI units; solid orange line: the rotation; shaded green: the window averaged for η12_SS.${said.length ? ` ${said.join('; ')}.` : ' (Neither is known until the file reads.)'}`),
     ...panels);
 }
