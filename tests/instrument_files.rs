@@ -760,7 +760,10 @@ fn the_preview_carries_the_channels_against_time_in_si_units() {
     // 5001 rows: every third, the last one kept.
     let v = preview(file(2500).as_bytes());
     let s = &v["series"];
-    assert_eq!((s["rows"].as_u64(), s["every"].as_u64()), (Some(5001), Some(3)));
+    assert_eq!(
+        (s["rows"].as_u64(), s["every"].as_u64()),
+        (Some(5001), Some(3))
+    );
     let time = s["time_s"].as_array().unwrap();
     assert!(time.len() <= ingest::PREVIEW_SERIES_ROWS, "{}", time.len());
     assert_eq!(time[1].as_f64(), Some(-24.97));

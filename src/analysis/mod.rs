@@ -507,7 +507,8 @@ mod tests {
                 state ^= state >> 12;
                 state ^= state << 25;
                 state ^= state >> 27;
-                ((state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+                ((state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 + 0.5)
+                    / (1u64 << 53) as f64
             };
             let (u, v) = (uniform(), uniform());
             (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
@@ -538,7 +539,11 @@ mod tests {
         for (spread, said) in [(sd(&a1s), e1s.sqrt()), (sd(&a2s), e2s.sqrt())] {
             assert!((said / spread - 1.0).abs() < 0.05, "{said} vs {spread}");
         }
-        let exact = fit_sines(&[(sines(30.0).0, sines(30.0).1, 1.0), (sines(60.0).0, sines(60.0).1, 0.5)]).unwrap();
+        let exact = fit_sines(&[
+            (sines(30.0).0, sines(30.0).1, 1.0),
+            (sines(60.0).0, sines(60.0).1, 0.5),
+        ])
+        .unwrap();
         assert_eq!(exact.err, None);
     }
 

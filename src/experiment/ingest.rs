@@ -240,7 +240,10 @@ fn preview_series(table: &Table, ch: &convert::Channels) -> Option<PreviewSeries
             .iter()
             .map(|&i| table.rows.get(i).values[time.column] * time.factor)
             .collect(),
-        block: kept.iter().map(|&i| number(table.rows.get(i).block)).collect(),
+        block: kept
+            .iter()
+            .map(|&i| number(table.rows.get(i).block))
+            .collect(),
         channels: plotted
             .into_iter()
             .map(|(a, unit)| PreviewChannelSeries {
