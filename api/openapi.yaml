@@ -1503,6 +1503,12 @@ paths:
         required: false
         schema:
           type: boolean
+      - name: quantity
+        in: query
+        description: 'polar-residual: the residuals of eta12 or eta32 (default eta12 when the fit fitted it)'
+        required: false
+        schema:
+          type: string
       responses:
         '200':
           description: The figure
@@ -1620,6 +1626,12 @@ paths:
         schema:
           type: number
           format: double
+      - name: residuals
+        in: query
+        description: 'A fit job: the map of its residuals (data − model)/σ at the fitted points (`residual` true, the radius the fitted window''s end, θ ≥ 0 only when every fitted angle is) instead of its model''s η/η12_SS; default false'
+        required: false
+        schema:
+          type: boolean
       responses:
         '200':
           description: OK
@@ -3807,6 +3819,8 @@ components:
       - value_max
       - sectors
       - empty
+      - residual
+      - ring_labels
       properties:
         empty:
           type: array
@@ -3823,6 +3837,19 @@ components:
           $ref: '#/components/schemas/Half'
         quantity:
           $ref: '#/components/schemas/Quantity'
+        residual:
+          type: boolean
+          description: |-
+            The values are a fit's residuals (data − model)/σ, not η/η12_SS: drawn on a diverging
+            scale centred on 0.
+        ring_labels:
+          type: array
+          items:
+            type: number
+            format: double
+          description: |-
+            The strains of the labelled rings: round numbers (1, 2 or 5 × 10ᵏ apart) up to
+            `strain_max`, so that a radius of 1.437 is read off rings at 0.5, 1 and 1.5.
         rings:
           type: integer
           minimum: 0
@@ -4048,6 +4075,13 @@ components:
         rows:
           type: integer
           minimum: 0
+        series:
+          oneOf:
+          - $ref: '#/components/schemas/PreviewSeries'
+            description: |-
+              The file's force (or stress, rate, viscosity, torque) channels against its time, for a
+              plot before storing; null when the file has no time channel or none of those.
+          - type: 'null'
     PreviewBlock:
       type: object
       description: 'A block (step, test, interval, action) of the file: its own table.'
@@ -4128,6 +4162,32 @@ components:
             - number
             - 'null'
             format: double
+    PreviewChannelSeries:
+      type: object
+      description: One channel of [`PreviewSeries`].
+      required:
+      - channel
+      - column
+      - unit
+      - values
+      properties:
+        channel:
+          type: string
+          description: '`F_parallel`, `F_perp`, `Fx`, `Fz`, `shear_stress`, `shear_rate`, `viscosity`, `torque`.'
+        column:
+          type: string
+          description: The column's name as written.
+        unit:
+          type: string
+          description: 'SI unit of the values: `N`, `Pa`, `1/s`, `Pa·s`, `N·m`.'
+        values:
+          type: array
+          items:
+            type:
+            - number
+            - 'null'
+            format: double
+          description: 'Null: the cell is empty or not a number.'
     PreviewColumn:
       type: object
       description: A column of a block as the file has it and as it was taken.
@@ -4215,6 +4275,42 @@ components:
             - 'null'
             format: double
           description: 'The numbers read from them (null: not a number, or the label column).'
+    PreviewSeries:
+      type: object
+      description: |-
+        A file's channels against time as read, in SI units, evenly thinned to at most
+        [`PREVIEW_SERIES_ROWS`] rows (the last row always kept).
+      required:
+      - rows
+      - every
+      - time_s
+      - block
+      - channels
+      properties:
+        block:
+          type: array
+          items:
+            type: integer
+            minimum: 0
+          description: The block (1-based, as in `blocks`) of each row.
+        channels:
+          type: array
+          items:
+            $ref: '#/components/schemas/PreviewChannelSeries'
+        every:
+          type: integer
+          description: Every `every`-th of them is here.
+          minimum: 0
+        rows:
+          type: integer
+          description: Rows of the file with a time.
+          minimum: 0
+        time_s:
+          type: array
+          items:
+            type: number
+            format: double
+          description: Time, s, on the file's clock (a step clock restarts at each block).
     Problem:
       type: object
       description: Problem details.
