@@ -188,10 +188,11 @@ async fn the_service_runs_and_streams_a_dem_job() {
     let s = common::Server::start(1).await;
     let job = s.submit(&small(json!({}))).await;
     let id = job["id"].as_str().unwrap();
-    assert_eq!(
-        job["priority"], 1,
-        "simulations are expensive: not in the fast lane"
-    );
+    // The lane follows the estimate, not the kind: a simulation this small (a fraction of a
+    // second) takes the fast lane like a model.
+    let expected = job["estimate"]["expected"]["wall_s"].as_f64().unwrap();
+    assert!(expected < 2.0, "{job}");
+    assert_eq!(job["priority"], 0, "a short simulation takes the fast lane");
     let done = s.wait(id).await;
     assert_eq!(done["status"], "succeeded", "{done}");
     assert_eq!(done["points"], 2 * 3);

@@ -79,6 +79,18 @@ pub struct Calibration {
     pub gw_s_per_point: f64,
     pub fit_s_per_value_evaluation: f64,
     pub fit_evaluations_per_parameter: f64,
+    /// The GW model's adaptive integrator (Dormand–Prince 5(4)): CPU seconds of one
+    /// accepted step (its share of rejected ones included), and its steps over a track of
+    /// strain γ: `a · γ` once the fabric is steady (the explicit method's stability bound,
+    /// whatever the tolerance) plus the transient's `T · min(1, γ/γ_T)` with
+    /// `T = k · rtol^(−1/5)` (the error control's step for a fifth-order method).
+    pub gw_adaptive_s_per_step: f64,
+    pub gw_adaptive_steps_per_strain: f64,
+    pub gw_adaptive_transient_k: f64,
+    pub gw_adaptive_transient_strain: f64,
+    /// Wall seconds the worker spends storing one point (a row of `points` and its share
+    /// of the batch's transaction and fsync): what a long model run mostly does.
+    pub store_s_per_point: f64,
 }
 
 /// The table (docs/benchmarks.md, "DEM step cost" and "Cost estimate"). The default solver
@@ -110,7 +122,16 @@ pub const CALIBRATION: Calibration = Calibration {
     gw_s_per_point: 9.1e-8,
     fit_s_per_value_evaluation: 8.5e-7,
     fit_evaluations_per_parameter: 17.0,
+    gw_adaptive_s_per_step: 1.5e-5,
+    gw_adaptive_steps_per_strain: 0.52,
+    gw_adaptive_transient_k: 1.41,
+    gw_adaptive_transient_strain: 4.0,
+    store_s_per_point: 1.5e-5,
 };
+
+/// Wall seconds above which a job leaves the fast lane (its expected `wall_s`): the fast
+/// lane is for jobs that cannot hold it long, whatever their kind.
+pub const FAST_LANE_MAX_S: f64 = 2.0;
 
 /// Where the job would run: this server's cores and workers, and the cluster if the
 /// executor is Slurm.
@@ -255,7 +276,7 @@ pub fn estimate(
             let points = (g.theta_deg.len() * g.output_strains.len()
                 + g.programs.iter().map(|p| p.points()).sum::<usize>())
                 as f64;
-            let w = model(points * cal.gw_s_per_point);
+            let w = stored(model(gw_cpu_s(g, points)), points);
             Estimate {
                 points,
                 expected: w.clone(),
@@ -277,21 +298,24 @@ pub fn estimate(
                 pilot
             };
             let expected_sizes = &sizes[..sizes.len().min(2)];
-            let expected = simulation(d, expected_sizes, &[pilot], machine, reuse);
+            let points = d.preshear_outputs.len() as f64
+                + (0..d.theta_deg.len())
+                    .map(|a| d.outputs_of(a).len() as f64)
+                    .sum::<f64>();
+            let expected = stored(
+                simulation(d, expected_sizes, &[pilot], machine, reuse),
+                points,
+            );
             // The worst case: the pilot, then the rest up to the cap, at every size.
             let rounds: Vec<u32> = if most > pilot {
                 vec![pilot, most]
             } else {
                 vec![pilot]
             };
-            let bound = simulation(d, &sizes, &rounds, machine, reuse);
-            let angles = d.theta_deg.len();
-            let derived = reuse.derived_angles.min(angles);
+            let bound = stored(simulation(d, &sizes, &rounds, machine, reuse), points);
+            let derived = reuse.derived_angles.min(d.theta_deg.len());
             Estimate {
-                points: d.preshear_outputs.len() as f64
-                    + (0..angles)
-                        .map(|a| d.outputs_of(a).len() as f64)
-                        .sum::<f64>(),
+                points,
                 reused_tracks: derived * most as usize + reuse.stored_preshears.min(most) as usize,
                 expected,
                 bound,
@@ -307,12 +331,16 @@ pub fn estimate(
             let quantities = f.quantities.len().max(1) as f64;
             let per_evaluation = values as f64 * quantities * cal.fit_s_per_value_evaluation;
             let starts = f64::from(f.search.starts.max(1));
-            let expected =
-                model(starts * cal.fit_evaluations_per_parameter * freed * per_evaluation);
+            let expected = stored(
+                model(starts * cal.fit_evaluations_per_parameter * freed * per_evaluation),
+                values as f64,
+            );
             // At most the search's budget, plus one iteration (a Jacobian) of each start
             // past it.
-            let bound =
-                model((f.search.max_evaluations as f64 + starts * (freed + 2.0)) * per_evaluation);
+            let bound = stored(
+                model((f.search.max_evaluations as f64 + starts * (freed + 2.0)) * per_evaluation),
+                values as f64,
+            );
             Estimate {
                 points: values as f64,
                 expected,
@@ -330,6 +358,65 @@ pub fn estimate(
             calibration,
         },
     }
+}
+
+/// `w` with the time to store `points` added to its wall times: the worker stores every
+/// point (one row, its share of a batch's transaction and fsync), and for a model with a
+/// long series that is most of the run.
+fn stored(mut w: Work, points: f64) -> Work {
+    let s = points * CALIBRATION.store_s_per_point;
+    w.wall_s += s;
+    w.wall_s_busy += s;
+    w
+}
+
+/// CPU seconds of a GW job: the exact propagator costs its outputs; the adaptive
+/// integrator its steps over every strain it integrates (the preshear's and each computed
+/// program's), more of them the tighter the tolerance.
+pub fn gw_cpu_s(g: &super::plan::GwPlan, points: f64) -> f64 {
+    let cal = &CALIBRATION;
+    let outputs = points * cal.gw_s_per_point;
+    match g.params.method {
+        crate::job::GwMethod::Exact => outputs,
+        crate::job::GwMethod::Adaptive => {
+            let preshear = match g.preshear {
+                crate::job::Preshear::Steady => 0.0,
+                crate::job::Preshear::Strain(s) => s,
+            };
+            // Angles (programs) derived by the mirror rule are not integrated.
+            let derived = if g.programs.is_empty() {
+                &g.mirror_of
+            } else {
+                &g.program_mirror_of
+            };
+            let tracks = g
+                .spelled_programs()
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| derived.get(*k).is_none_or(|m| m.is_none()))
+                .map(|(_, p)| {
+                    gw_adaptive_steps(
+                        p.segments.iter().map(|s| s.segment.strain()).sum(),
+                        g.tolerance,
+                    )
+                })
+                .sum::<f64>();
+            outputs
+                + (gw_adaptive_steps(preshear, g.tolerance) + tracks) * cal.gw_adaptive_s_per_step
+        }
+    }
+}
+
+/// Accepted steps of the adaptive integrator over a track of `strain` from a fresh start at
+/// relative tolerance `rtol` (the model of [`Calibration::gw_adaptive_s_per_step`]).
+pub fn gw_adaptive_steps(strain: f64, rtol: f64) -> f64 {
+    let cal = &CALIBRATION;
+    if strain <= 0.0 {
+        return 0.0;
+    }
+    let transient = cal.gw_adaptive_transient_k * rtol.max(1e-300).powf(-0.2);
+    cal.gw_adaptive_steps_per_strain * strain
+        + transient * (strain / cal.gw_adaptive_transient_strain).min(1.0)
 }
 
 /// CPU seconds of one step of `n` particles with the plan's linear solver.
@@ -629,5 +716,81 @@ mod tests {
         assert_eq!(c.points, 400.0);
         assert_eq!(c.bound.particle_strain, 0.0);
         assert!(c.bound.cpu_hours > 0.0 && c.bound.wall_s < 1.0);
+    }
+
+    fn gw_adaptive(preshear: serde_json::Value, strain: f64, tolerance: f64) -> Plan {
+        plan(
+            serde_json::json!({"kind": "gw", "phi": 0.5, "tolerance": tolerance,
+            "gw": {"method": "adaptive"},
+            "protocol": {"preshear": preshear, "theta_deg": [90], "strain": strain},
+            "output": {"points": 10}}),
+        )
+    }
+
+    #[test]
+    fn the_adaptive_models_steps_are_the_integrators_own_count() {
+        // The second method: the integrator's own count of accepted steps (a steady
+        // preshear is not integrated, so the one angle's track is all of it), against the
+        // estimate's model, over six decades of strain and eight of tolerance.
+        for tolerance in [1e-6, 1e-10, 1e-14] {
+            for strain in [1.0, 100.0, 10_000.0] {
+                let Plan::Gw(g) = gw_adaptive(serde_json::json!("steady"), strain, tolerance)
+                else {
+                    unreachable!()
+                };
+                let run =
+                    crate::model::solve::solve(&g, &mut |_| std::ops::ControlFlow::Continue(()))
+                        .unwrap();
+                let steps = run.accuracy.adaptive_steps.unwrap() as f64;
+                let model = gw_adaptive_steps(strain, tolerance);
+                assert!(
+                    model / steps < 2.0 && steps / model < 2.0,
+                    "strain {strain} at {tolerance}: {steps} steps, estimated {model}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_long_preshear_and_a_tight_tolerance_make_a_model_long() {
+        // Issue 32 §5: a preshear of 1e6 strain at 1e-14 was estimated at 2.7e-7 s and took
+        // 11 s; a 2e6-point job at 0.18 s took 31 s, 99 % of it storing.
+        let long = cost(&gw_adaptive(serde_json::json!({"strain": 1e6}), 1.0, 1e-14));
+        let wall = long.expected.wall_s;
+        assert!(wall > 11.0 / 2.0 && wall < 11.0 * 2.0, "{wall}");
+        assert!(wall > FAST_LANE_MAX_S);
+        let thetas: Vec<f64> = (0..10).map(|k| -180.0 + 36.0 * f64::from(k)).collect();
+        let many = cost(&plan(serde_json::json!({"kind": "gw", "phi": 0.5,
+            "protocol": {"theta_deg": thetas, "strain": 5.0},
+            "output": {"points": 199_999}})));
+        assert_eq!(many.points, 2e6);
+        let wall = many.expected.wall_s;
+        assert!(wall > 31.0 / 2.0 && wall < 31.0 * 2.0, "{wall}");
+        // The same points once: a quarter as long, as storing is most of it.
+        let quarter = cost(&plan(serde_json::json!({"kind": "gw", "phi": 0.5,
+            "protocol": {"theta_deg": [0, 90], "strain": 5.0},
+            "output": {"points": 249_999}})));
+        assert!((quarter.expected.wall_s * 4.0 - wall).abs() < 1e-9 * wall);
+        // The tolerance counts only where the method uses it.
+        let exact = |tolerance: f64| {
+            cost(&plan(
+                serde_json::json!({"kind": "gw", "phi": 0.5, "tolerance": tolerance,
+                "protocol": {"preshear": {"strain": 1e6}, "theta_deg": [90], "strain": 1.0},
+                "output": {"points": 10}}),
+            ))
+            .expected
+            .wall_s
+        };
+        assert_eq!(exact(1e-14), exact(1e-6));
+        let adaptive = |tolerance: f64| {
+            cost(&gw_adaptive(
+                serde_json::json!({"strain": 10.0}),
+                1.0,
+                tolerance,
+            ))
+            .expected
+            .wall_s
+        };
+        assert!(adaptive(1e-14) > 5.0 * adaptive(1e-6));
     }
 }

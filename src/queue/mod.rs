@@ -4,8 +4,10 @@
 //! jobs whose lease expired (their server died), at start and periodically, and the attempt
 //! is counted. The engine runs on tokio's blocking pool, never on the async runtime; its
 //! points reach the store (one transaction per batch) and the live hub through a bounded
-//! channel. Cheap jobs (GW) have a worker of their own, the fast lane, so they never wait
-//! behind long ones; general workers take any job, cheapest first. With the Slurm executor
+//! channel. Cheap jobs (an expected wall time of at most `job::cost::FAST_LANE_MAX_S`,
+//! whatever their kind) have a worker of their own, the fast lane, so they never wait
+//! behind long ones; general workers take any job, by lab in turn and, within a lab,
+//! cheapest estimate first (`Store::claim`). With the Slurm executor
 //! ([`executor`]) simulations large enough go to a lane of their own, driven by
 //! `executor::slurm`, which holds their lease the same way while Slurm runs them.
 
@@ -24,9 +26,9 @@ use tokio::task::JoinSet;
 use crate::store::Store;
 pub use hub::{Hub, JobEvent, LiveBatch, LiveEvent, points_message};
 
-/// Priority of cheap jobs (GW): the fast lane takes only these.
+/// Priority of cheap jobs (short estimates): the fast lane takes only these.
 pub const PRIORITY_CHEAP: i64 = 0;
-/// Priority of expensive jobs (DEM).
+/// Priority of the other local jobs.
 pub const PRIORITY_EXPENSIVE: i64 = 1;
 
 #[derive(Debug, Clone)]
@@ -114,9 +116,13 @@ impl QueueHandle {
         }
     }
 
-    /// The lane (priority) a new job is stored with: which executor will take it.
-    pub fn priority(&self, job: &crate::job::Job) -> i64 {
-        self.shared.config.executor.priority(job)
+    /// The lane (priority) a new job is stored with: which executor will take it, from its
+    /// expected wall time where the kind does not decide ([`executor::Executor::priority`]).
+    pub fn priority(&self, job: &crate::job::Job, estimate: &crate::job::cost::Estimate) -> i64 {
+        self.shared
+            .config
+            .executor
+            .priority(job, estimate.expected.wall_s)
     }
 
     /// A deleted job's files outside the store (its folder in the Slurm executor's `DIR`).
@@ -248,11 +254,11 @@ async fn reroute(shared: Arc<Shared>) {
         }
     };
     let mut moved = 0;
-    for (id, spec, priority) in queued {
+    for (id, spec, priority, expected_wall_s) in queued {
         let Ok(job) = crate::job::parse(&spec) else {
             continue;
         };
-        let lane = shared.config.executor.priority(&job);
+        let lane = shared.config.executor.priority(&job, expected_wall_s);
         if lane == priority {
             continue;
         }

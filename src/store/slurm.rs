@@ -133,20 +133,20 @@ impl Store {
             .collect()
     }
 
-    /// Queued jobs of a kind with their canonical spec and priority (routing at start).
-    pub async fn queued_specs(&self, kind: &str) -> Result<Vec<(String, String, i64)>> {
-        let rows = sqlx::query(
-            "SELECT id, spec_canonical, priority FROM jobs WHERE status = 'queued' AND kind = ?",
-        )
-        .bind(kind)
-        .fetch_all(&self.pool)
-        .await?;
+    /// Queued jobs of a kind with their canonical spec, priority and expected wall time
+    /// (routing at start).
+    pub async fn queued_specs(&self, kind: &str) -> Result<Vec<(String, String, i64, f64)>> {
+        let rows = sqlx::query(QUEUED_SPECS)
+            .bind(kind)
+            .fetch_all(&self.pool)
+            .await?;
         rows.iter()
             .map(|r| {
                 Ok((
                     r.try_get("id")?,
                     r.try_get("spec_canonical")?,
                     r.try_get("priority")?,
+                    r.try_get("expected_wall_s")?,
                 ))
             })
             .collect()
@@ -162,3 +162,9 @@ impl Store {
         Ok(())
     }
 }
+
+/// Queued jobs of a kind, with the expected wall time of their estimate (a job stored
+/// before estimates counts as long: it stays out of the fast lane).
+const QUEUED_SPECS: &str = "SELECT id, spec_canonical, priority, \
+    CAST(COALESCE(json_extract(estimate, '$.expected.wall_s'), 1e30) AS REAL) AS expected_wall_s \
+    FROM jobs WHERE status = 'queued' AND kind = ?";

@@ -3,7 +3,7 @@
 //! and ingests their points from a shared folder into the same store and streams.
 //!
 //! Which jobs go where is a policy, not a per-job flag ([`Executor::priority`]): models and
-//! experiments always stay local; with the Slurm executor a simulation goes to the cluster
+//! experiments always stay local, in the fast lane when their estimate is short; with the Slurm executor a simulation goes to the cluster
 //! unless it is small — fewer estimated particle-steps ([`particle_steps`]) than
 //! `local_below` — or needs what a task cannot do alone (a `tolerance`, whose replica count
 //! is decided mid-run, or a `dem.initial` file, whose path is the server's). The lane is the
@@ -98,22 +98,27 @@ pub fn particle_steps(plan: &DemPlan) -> f64 {
 }
 
 impl Executor {
-    /// The lane of a job: [`super::PRIORITY_CHEAP`] for models, [`PRIORITY_CLUSTER`] for a
-    /// simulation this executor sends to the cluster, [`super::PRIORITY_EXPENSIVE`] else.
-    pub fn priority(&self, job: &Job) -> i64 {
-        match job.plan() {
-            Plan::Gw(_) | Plan::Fit(_) => super::PRIORITY_CHEAP,
-            Plan::Experiment(_) => super::PRIORITY_EXPENSIVE,
-            Plan::Dem(plan) => match self {
-                Executor::Slurm(c) if Self::cluster_can_run(plan) => {
-                    if particle_steps(plan) >= c.local_below {
-                        PRIORITY_CLUSTER
-                    } else {
-                        super::PRIORITY_EXPENSIVE
-                    }
-                }
-                _ => super::PRIORITY_EXPENSIVE,
-            },
+    /// The lane of a job, from its kind only where the kind decides where it runs (a
+    /// simulation this executor sends to the cluster: [`PRIORITY_CLUSTER`]) and otherwise
+    /// from its cost: [`super::PRIORITY_CHEAP`] (the fast lane, any worker) when its
+    /// expected wall time `expected_wall_s` is at most [`crate::job::cost::FAST_LANE_MAX_S`],
+    /// [`super::PRIORITY_EXPENSIVE`] (the general workers) else. A long model run is not
+    /// cheap because it is a model, nor a tiny simulation expensive because it is one.
+    pub fn priority(&self, job: &Job, expected_wall_s: f64) -> i64 {
+        if let (Plan::Dem(plan), Executor::Slurm(c)) = (job.plan(), self)
+            && Self::cluster_can_run(plan)
+            && particle_steps(plan) >= c.local_below
+        {
+            return PRIORITY_CLUSTER;
+        }
+        if matches!(job.plan(), Plan::Experiment(_)) {
+            // Never claimed: it waits for its data.
+            return super::PRIORITY_EXPENSIVE;
+        }
+        if expected_wall_s <= crate::job::cost::FAST_LANE_MAX_S {
+            super::PRIORITY_CHEAP
+        } else {
+            super::PRIORITY_EXPENSIVE
         }
     }
 
@@ -145,6 +150,9 @@ mod tests {
         crate::job::from_value(s).unwrap()
     }
 
+    /// An expected wall time well past the fast lane's.
+    const LONG: f64 = 10.0 * crate::job::cost::FAST_LANE_MAX_S;
+
     #[test]
     fn simulations_go_to_the_cluster_above_the_threshold_only() {
         let j = job(serde_json::json!({}));
@@ -152,15 +160,18 @@ mod tests {
         let steps = particle_steps(j.plan().dem().unwrap());
         assert!((steps - 100.0 * 2.0 * 2.0 / 1e-3).abs() < 1e-6, "{steps}");
         assert_eq!(
-            Executor::Local.priority(&j),
+            Executor::Local.priority(&j, LONG),
             super::super::PRIORITY_EXPENSIVE
         );
         let mut c = SlurmConfig::new("/tmp".into());
         c.local_below = steps;
-        assert_eq!(Executor::Slurm(c.clone()).priority(&j), PRIORITY_CLUSTER);
+        assert_eq!(
+            Executor::Slurm(c.clone()).priority(&j, LONG),
+            PRIORITY_CLUSTER
+        );
         c.local_below = steps * 1.01;
         assert_eq!(
-            Executor::Slurm(c.clone()).priority(&j),
+            Executor::Slurm(c.clone()).priority(&j, LONG),
             super::super::PRIORITY_EXPENSIVE
         );
         // A tolerance decides its replicas mid-run: local.
@@ -169,7 +180,7 @@ mod tests {
         s["tolerance"] = serde_json::json!(0.05);
         let t = crate::job::from_value(s).unwrap();
         assert_eq!(
-            Executor::Slurm(c.clone()).priority(&t),
+            Executor::Slurm(c.clone()).priority(&t, LONG),
             super::super::PRIORITY_EXPENSIVE
         );
         // Models never leave the server.
@@ -177,8 +188,27 @@ mod tests {
             "protocol": {"theta_deg": [90], "strain": 1}}))
         .unwrap();
         assert_eq!(
-            Executor::Slurm(c).priority(&gw),
+            Executor::Slurm(c).priority(&gw, 0.01),
             super::super::PRIORITY_CHEAP
         );
+    }
+
+    #[test]
+    fn the_fast_lane_is_chosen_by_the_estimate_not_the_kind() {
+        let fast = crate::job::cost::FAST_LANE_MAX_S;
+        let gw = crate::job::from_value(serde_json::json!({"kind": "gw", "phi": 0.5,
+            "protocol": {"theta_deg": [90], "strain": 1}}))
+        .unwrap();
+        let dem = job(serde_json::json!({}));
+        for j in [&gw, &dem] {
+            assert_eq!(
+                Executor::Local.priority(j, fast),
+                super::super::PRIORITY_CHEAP
+            );
+            assert_eq!(
+                Executor::Local.priority(j, fast * 1.01),
+                super::super::PRIORITY_EXPENSIVE
+            );
+        }
     }
 }
