@@ -669,58 +669,125 @@ async fn a_labs_points_quota_refuses_a_job_with_507_naming_it() {
     s.stop().await;
 }
 
+/// A model whose cost is its adaptive preshear: `preshear` strain at tolerance 1e-12
+/// (about `preshear` × 8e-6 s of estimate, issue 32 §5's slow GW job).
+fn slow_model(preshear: f64, label: &str) -> Value {
+    json!({"kind": "gw", "phi": 0.5, "tolerance": 1e-12, "label": label,
+        "gw": {"method": "adaptive"},
+        "protocol": {"preshear": {"strain": preshear}, "theta_deg": [90], "strain": 1.0},
+        "output": {"points": 10}})
+}
+
+/// The job `id` once its status is none of `waiting` (polled every 25 ms, at most 60 s).
+async fn until_not(s: &Server, token: &str, id: &str, waiting: &[&str]) -> Value {
+    for _ in 0..2400 {
+        let (_, j) = call(
+            s,
+            reqwest::Method::GET,
+            &format!("/api/v1/jobs/{id}"),
+            token,
+            None,
+        )
+        .await;
+        if !waiting.iter().any(|w| j["status"] == *w) {
+            return j;
+        }
+        tokio::time::sleep(Duration::from_millis(25)).await;
+    }
+    panic!("job {id} stayed {waiting:?}");
+}
+
 #[tokio::test]
-async fn the_queue_takes_labs_in_turn_not_first_come_first_served() {
+async fn the_queue_takes_labs_in_turn_and_a_labs_cheapest_job_first_whatever_the_kind() {
+    // Issue 32 §5: alpha's slow models queued before beta's simulation made beta wait for
+    // all of them, as models went first whatever their cost and every model was "cheap".
     let s = Server::start_with(1, AuthMode::Token).await;
     let store = Store::open(&s.db()).await.unwrap();
     store.create_lab("alpha").await.unwrap();
     store.create_lab("beta").await.unwrap();
     let a = root_token(&store, "alpha", Scope::Write, TokenLimits::default()).await;
     let b = root_token(&store, "beta", Scope::Write, TokenLimits::default()).await;
-    // One general worker; simulations never take the fast lane. Alpha queues three, then
-    // beta one: beta's runs second, not fourth.
-    let sim = json!({"kind": "dem", "phi": 0.4,
-        "protocol": {"preshear": {"strain": 0.1}, "theta_deg": [0, 90], "strain": 0.05},
-        "dem": {"n": 60, "seed": 5}});
-    let mut ids = Vec::new();
-    for (token, k) in [(&a, 1), (&a, 2), (&a, 3), (&b, 4)] {
-        let mut spec = sim.clone();
-        spec["dem"]["seed"] = json!(k);
-        let (st, job) = call(
-            &s,
-            reqwest::Method::POST,
-            "/api/v1/jobs",
-            token,
-            Some(&spec),
-        )
-        .await;
-        assert_eq!(st, 201, "{job}");
-        ids.push((token.clone(), job["id"].as_str().unwrap().to_string()));
-    }
-    let mut started = Vec::new();
-    for (token, id) in &ids {
-        let mut done = None;
-        for _ in 0..1200 {
-            let (_, j) = call(
-                &s,
-                reqwest::Method::GET,
-                &format!("/api/v1/jobs/{id}"),
-                token,
-                None,
+    let submit = |token: String, spec: Value| {
+        let s = &s;
+        async move {
+            let (st, job) = call(
+                s,
+                reqwest::Method::POST,
+                "/api/v1/jobs?dedup=false",
+                &token,
+                Some(&spec),
             )
             .await;
-            if j["status"] == "succeeded" {
-                done = Some(j);
-                break;
-            }
-            tokio::time::sleep(Duration::from_millis(50)).await;
+            assert_eq!(st, 201, "{job}");
+            job
         }
-        let j = done.expect("job finishes");
-        started.push(j["started_at"].as_i64().unwrap());
+    };
+    // Alpha: a slow model (it starts at once), a slower one, then a less slow one.
+    let a1 = submit(a.clone(), slow_model(4e5, "a1")).await;
+    until_not(&s, &a, a1["id"].as_str().unwrap(), &["queued"]).await;
+    let a2 = submit(a.clone(), slow_model(8e5, "a2")).await;
+    let a3 = submit(a.clone(), slow_model(4e5, "a3")).await;
+    // Beta: a simulation of a few seconds.
+    let b1 = submit(
+        b.clone(),
+        json!({"kind": "dem", "phi": 0.4,
+        "protocol": {"preshear": {"strain": 6.0}, "theta_deg": [0, 90], "strain": 2.0},
+        "dem": {"n": 60, "seed": 5}}),
+    )
+    .await;
+    // Every one is estimated past the fast lane: the one general worker takes them in turn.
+    for j in [&a1, &a2, &a3, &b1] {
+        let wall = j["estimate"]["expected"]["wall_s"].as_f64().unwrap();
+        assert!(wall > 2.0, "{j}");
+        assert_eq!(j["priority"], 1, "{j}");
     }
-    // Alpha's first had started before beta's arrived; beta's went before alpha's second.
-    assert!(started[3] < started[1], "started at {started:?}");
-    assert!(started[1] < started[2], "started at {started:?}");
+    let id = |j: &Value| j["id"].as_str().unwrap().to_string();
+    let (a1, a2, a3, b1) = (id(&a1), id(&a2), id(&a3), id(&b1));
+    // Beta's job is claimed next after alpha's first: no other alpha job starts before it.
+    let beta = until_not(&s, &b, &b1, &["queued"]).await;
+    let beta_started = beta["started_at"].as_i64().unwrap();
+    let started = |j: &Value| j["started_at"].as_i64();
+    for (k, other) in [(2, &a2), (3, &a3)] {
+        let (_, j) = call(
+            &s,
+            reqwest::Method::GET,
+            &format!("/api/v1/jobs/{other}"),
+            &a,
+            None,
+        )
+        .await;
+        assert!(
+            started(&j).is_none_or(|t| t > beta_started),
+            "alpha's job {k} started before beta's: {j} / {beta}"
+        );
+    }
+    let first = until_not(&s, &a, &a1, &["queued", "running"]).await;
+    assert_eq!(first["status"], "succeeded", "{first}");
+    assert!(started(&first).unwrap() <= beta_started);
+    // Then alpha's cheaper queued job before its dearer one, though submitted after it.
+    let third = until_not(&s, &a, &a3, &["queued"]).await;
+    let (_, second) = call(
+        &s,
+        reqwest::Method::GET,
+        &format!("/api/v1/jobs/{a2}"),
+        &a,
+        None,
+    )
+    .await;
+    assert!(
+        started(&second).is_none_or(|t| t > started(&third).unwrap()),
+        "alpha's dearer job went first: {second} / {third}"
+    );
+    for (token, job) in [(&a, &a2), (&a, &a3), (&b, &b1)] {
+        call(
+            &s,
+            reqwest::Method::POST,
+            &format!("/api/v1/jobs/{job}/cancel"),
+            token,
+            None,
+        )
+        .await;
+    }
     s.stop().await;
 }
 
@@ -1547,4 +1614,15 @@ async fn a_jobs_end_is_recorded_on_a_full_store_in_the_space_kept_for_it() {
         .unwrap_err();
     assert!(e.is_full(), "{e}");
     assert_eq!(store.job(&b).await.unwrap().status, JobStatus::Running);
+    // That job is stuck (its worker retries its end until the store takes it): it is
+    // cancelled, and deleted on the full store once its cancel was asked.
+    let cancelling = store.request_cancel(&b).await.unwrap();
+    assert_eq!(cancelling.status, JobStatus::CancelRequested);
+    store.delete_job(&b).await.unwrap();
+    assert!(store.job(&b).await.is_err(), "the job is gone");
+    // Its worker's next try finds no job to record, and stops trying.
+    let again = store
+        .finish(&b, "w", JobStatus::Failed, Some(&failure), &[], None)
+        .await;
+    assert!(matches!(again, Ok(false)), "{again:?}");
 }

@@ -373,3 +373,97 @@ async fn a_full_store_is_a_507_naming_the_store_and_a_restart_on_it_is_unhealthy
     assert!(body.contains("the probe write at start"), "{body}");
     kill(again);
 }
+
+/// A tmpfs of `bytes` mounted on a fresh folder for one test (root, or a user namespace
+/// that allows it), unmounted when dropped; `None` where mounting is not allowed.
+struct SmallDisk {
+    dir: tempfile::TempDir,
+}
+
+impl SmallDisk {
+    fn mount(bytes: u64) -> Option<SmallDisk> {
+        let dir = tempfile::tempdir().ok()?;
+        let ok = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={bytes}"), "tmpfs"])
+            .arg(dir.path())
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        ok.then_some(SmallDisk { dir })
+    }
+
+    /// Fill what is left of the disk with a file of zeros.
+    fn fill(&self) -> std::path::PathBuf {
+        use std::io::Write;
+        let path = self.dir.path().join("ballast");
+        let mut f = std::fs::File::create(&path).unwrap();
+        let block = vec![0u8; 4096];
+        while f.write_all(&block).is_ok() {}
+        let _ = f.sync_all();
+        path
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = Command::new("umount")
+            .arg("-l")
+            .arg(self.dir.path())
+            .status();
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_failed_job_is_deleted_on_a_full_disk() {
+    // Issue 32 §3: on a full filesystem a delete needed write-ahead log space the disk did
+    // not have. On a 6 MiB tmpfs where this test may mount one (else the --max-db-pages
+    // cap, which has room for the log), a sweep fills the disk, then a file fills what is
+    // left: the failed job is still deleted, in bounded batches.
+    let http = reqwest::Client::new();
+    let disk = SmallDisk::mount(6 << 20);
+    let fallback = tempfile::tempdir().unwrap();
+    let folder = disk.as_ref().map_or(fallback.path(), |d| d.dir.path());
+    let db = format!("sqlite://{}/lab.db", folder.display());
+    let cap: &[(&str, &str)] = if disk.is_some() {
+        &[]
+    } else {
+        &[("SHEARLAB_MAX_DB_PAGES", "400")]
+    };
+    let server = spawn_serve_env(&db, 3, cap);
+    let base = server.base.clone();
+    let id = common::submit_to(&http, &base, &sweep(60, 4000)).await;
+    let job = wait_for(&http, &base, &id).await;
+    assert_eq!(job["status"], "failed", "{job}");
+    assert_eq!(job["error"]["reason"], "store_error", "{job}");
+    let ballast = disk.as_ref().map(SmallDisk::fill);
+    let r = http
+        .delete(format!("{base}/api/v1/jobs/{id}"))
+        .send()
+        .await
+        .unwrap();
+    let status = r.status().as_u16();
+    assert_eq!(status, 204, "{}", r.text().await.unwrap());
+    let r = http
+        .get(format!("{base}/api/v1/jobs/{id}"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 404);
+    // Its pages are free for the next writes: with the file gone too, the store takes
+    // writes again and a small job runs to the end.
+    if let Some(path) = ballast {
+        std::fs::remove_file(path).unwrap();
+    }
+    let mut recovered = false;
+    for _ in 0..40 {
+        if health(&http, &base).await == (200, "ok\n".to_string()) {
+            recovered = true;
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(250)).await;
+    }
+    assert!(recovered, "/healthz stayed 503 after the deletion");
+    let small = common::submit_to(&http, &base, &sweep(2, 50)).await;
+    assert_eq!(wait_for(&http, &base, &small).await["status"], "succeeded");
+    kill(server);
+}

@@ -260,8 +260,9 @@ pub async fn create_job(
         phi: spec.phi,
         label: spec.label.clone(),
         tags: spec.tags.clone(),
-        // The executor's policy: models in the fast lane, simulations local or on the cluster.
-        priority: state.queue.priority(&spec),
+        // The executor's policy: short estimates in the fast lane, long simulations local or
+        // on the cluster.
+        priority: state.queue.priority(&spec, &estimate),
         // An experiment waits for its data; no worker ever claims it.
         status: match spec.kind {
             Kind::Experiment => JobStatus::AwaitingData,
@@ -443,19 +444,22 @@ pub async fn cancel_job(
     Ok((StatusCode::ACCEPTED, Json(JobView::new(job))))
 }
 
-/// Delete a finished job and its series.
+/// Delete a finished job (or one whose cancel was asked: a job stuck on a full store) and
+/// its series.
 #[utoipa::path(delete, path = "/api/v1/jobs/{id}", tag = "jobs",
     params(("id" = String, Path)),
     responses(
         (status = 204, description = "Deleted"),
         (status = 404, body = Problem, content_type = "application/problem+json"),
-        (status = 409, description = "Not finished", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Queued or running and not cancelled", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn delete_job(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<StatusCode, ApiError> {
     state.store.delete_job(&id).await?;
+    // A job deleted while its cancel was pending: its worker here stops at once.
+    state.queue.cancel_local(&id);
     state.queue.remove_files(&id);
     Ok(StatusCode::NO_CONTENT)
 }

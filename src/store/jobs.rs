@@ -539,8 +539,9 @@ impl Store {
     }
 
     /// Claim a queued job of priority ≤ `max_priority` for `owner`, with a lease of
-    /// `lease_ms`: cheapest first; among those round-robin by lab (the lab with the fewest
-    /// jobs running, then the one whose last job started longest ago), then the oldest.
+    /// `lease_ms`: round-robin by lab (the lab with the fewest jobs running, then the one
+    /// whose last job started longest ago), within the lab the cheapest estimate, then the
+    /// oldest.
     pub async fn claim(
         &self,
         owner: &str,
@@ -761,21 +762,69 @@ impl Store {
         Ok(job)
     }
 
-    /// Delete a finished job (or an experiment awaiting data: no worker touches it) with its
-    /// series, summary and uploads.
+    /// Delete a finished job (or an experiment awaiting data: no worker touches it, or a job
+    /// whose cancel was asked: one stuck on a full store whose end cannot be recorded) with
+    /// its series, summary and uploads. The large tables go first in bounded transactions
+    /// from the end of the series ([`DELETE_BATCHES`]), so the write-ahead log a deletion
+    /// needs stays a few MB whatever the job's size; on a full disk the log is
+    /// checkpointed and truncated (which gives its space back) before a batch is tried
+    /// again. An interrupted deletion (a crash) leaves the job with the points before the
+    /// deleted ones, counted in its record: deleting it again finishes it.
     pub async fn delete_job(&self, id: &str) -> Result<()> {
         let job = self.job(id).await?;
-        if !job.status.is_terminal() && job.status != JobStatus::AwaitingData {
+        if !job.status.is_terminal()
+            && !matches!(
+                job.status,
+                JobStatus::AwaitingData | JobStatus::CancelRequested
+            )
+        {
             return Err(StoreError::Conflict(format!(
                 "the job is {}; cancel it first",
                 job.status.as_str()
             )));
         }
-        sqlx::query("DELETE FROM jobs WHERE id = ?")
-            .bind(id)
-            .execute(&self.pool)
+        for batch in DELETE_BATCHES {
+            while self.delete_batch(id, batch).await? > 0 {}
+        }
+        self.delete_batch(id, "DELETE FROM jobs WHERE id = ?1 RETURNING 0")
             .await?;
         Ok(())
+    }
+
+    /// One deletion transaction: `sql` deletes some of the job's rows, returning for each
+    /// the points it held, which the job's count loses. Returns the rows deleted.
+    async fn delete_batch(&self, id: &str, sql: &'static str) -> Result<usize> {
+        let once = || {
+            super::retry_busy(|| async {
+                let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+                let rows = sqlx::query(sql).bind(id).fetch_all(&mut *tx).await?;
+                let mut points = 0i64;
+                for row in &rows {
+                    points += row.try_get::<i64, _>(0)?;
+                }
+                if points > 0 {
+                    sqlx::query("UPDATE jobs SET points = MAX(points - ?, 0) WHERE id = ?")
+                        .bind(points)
+                        .bind(id)
+                        .execute(&mut *tx)
+                        .await?;
+                }
+                tx.commit().await?;
+                Ok(rows.len())
+            })
+        };
+        match once().await {
+            Err(e) if e.is_full() => {
+                // A full disk: the log cannot grow. Copied into the database and truncated,
+                // it gives its space back to the next transaction.
+                tracing::warn!(error = %e, job = id, "deleting on a full store: checkpointing the log");
+                let _ = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+                    .execute(&self.pool)
+                    .await;
+                once().await
+            }
+            other => other,
+        }
     }
 
     /// Jobs per status (of one lab, or of all), for metrics.
@@ -808,6 +857,18 @@ impl Store {
     }
 }
 
+/// A deleted job's large rows, a bounded batch a transaction, last first: 4096 point rows
+/// (≈ 0.5 MB), 8 point blocks or upload parts (≤ 4 MiB each). Each statement returns, per
+/// row, the points it held.
+const DELETE_BATCHES: [&str; 3] = [
+    "DELETE FROM points WHERE job_id = ?1 AND seq IN \
+     (SELECT seq FROM points WHERE job_id = ?1 ORDER BY seq DESC LIMIT 4096) RETURNING 1",
+    "DELETE FROM point_blocks WHERE rowid IN \
+     (SELECT rowid FROM point_blocks WHERE job_id = ?1 ORDER BY seq_first DESC LIMIT 8) RETURNING n",
+    "DELETE FROM upload_parts WHERE rowid IN \
+     (SELECT rowid FROM upload_parts WHERE job_id = ?1 ORDER BY rowid DESC LIMIT 8) RETURNING 0",
+];
+
 /// Points a lab holds: every job's stored points, plus what its queued and running jobs
 /// are estimated to store still.
 const LAB_POINTS_COMMITTED: &str = "SELECT COALESCE(SUM(points), 0) + COALESCE(SUM(CASE WHEN \
@@ -839,14 +900,17 @@ const SELECT_LIST: &str = select!(
 const CLAIM: &str = concat!(
     "UPDATE jobs SET status = 'running', lease_owner = ?1, lease_expires_at = ?2, ",
     "attempts = attempts + 1, started_at = COALESCE(started_at, ?3) ",
-    // Cheapest first, then round-robin between labs: the lab with the fewest jobs running
-    // now, then the lab whose last job started longest ago (never: first), then the oldest
-    // job — so one lab's long queue cannot hold back another lab's job.
+    // Labs in turn among the claimable jobs, whatever their kind: the lab with the fewest
+    // jobs running now, then the lab whose last job started longest ago (never: first);
+    // within the lab its cheapest job by the estimate's expected wall time (a job stored
+    // before estimates last), then its oldest — so one lab's long queue, cheap or not,
+    // cannot hold back another lab's job, and a lab's short jobs pass its long ones.
     "WHERE id = (SELECT q.id FROM jobs q WHERE q.status = 'queued' AND q.priority <= ?4 ",
     "AND q.priority >= ?5 ",
-    "ORDER BY q.priority, (SELECT COUNT(*) FROM jobs r WHERE r.lab = q.lab ",
+    "ORDER BY (SELECT COUNT(*) FROM jobs r WHERE r.lab = q.lab ",
     "AND r.status IN ('running', 'cancel_requested')), ",
     "(SELECT COALESCE(MAX(r.started_at), 0) FROM jobs r WHERE r.lab = q.lab), ",
+    "COALESCE(json_extract(q.estimate, '$.expected.wall_s'), 1e30), ",
     "q.num LIMIT 1) AND status = 'queued' ",
     "RETURNING num, id, kind, status, progress, phi, label, tags, spec_canonical, spec_hash, ",
     "priority, attempts, created_at, started_at, finished_at, wall_s, cpu_s, points, ",
