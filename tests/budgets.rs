@@ -130,7 +130,12 @@ async fn figures_and_comparisons_count_every_point_they_read() {
         .to_string();
     assert_eq!(s.wait(&small).await["status"], "succeeded");
     assert_eq!(s.wait(&large).await["status"], "succeeded");
-    for path in ["figures/eta12.svg", "figures/polar-eta12.svg", "polar"] {
+    // (Four rings: 2 angles × 4 sectors weigh 160 points; the default 40 would pass 1000.)
+    for path in [
+        "figures/eta12.svg",
+        "figures/polar-eta12.svg?rings=4",
+        "polar?rings=4",
+    ] {
         let r = s.get(&format!("/api/v1/jobs/{small}/{path}")).await;
         assert_eq!(r.status(), 200, "{path}");
         let (status, p) = get(&s, &format!("/api/v1/jobs/{large}/{path}")).await;
@@ -153,6 +158,39 @@ async fn figures_and_comparisons_count_every_point_they_read() {
     .await;
     assert_eq!(status, 200, "{c}");
     assert_eq!(c["sources"][0]["points"], 401, "every point, none cut off");
+    s.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_polar_map_counts_the_sectors_it_answers() {
+    // Issue 32 §4: /polar?rings=400 answered 231 MB, as the budget counted the points read
+    // and not the grid answered.
+    let s = Server::start_limited(1, AuthMode::None, budget(100_000)).await;
+    let id = s.submit(&common::sweep(20, 50)).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert_eq!(s.wait(&id).await["status"], "succeeded");
+    // 40 rings: the answer, and how many angles it places.
+    let (status, grid) = get(&s, &format!("/api/v1/jobs/{id}/polar?rings=40")).await;
+    assert_eq!(status, 200, "{grid}");
+    let sectors = grid["sectors"].as_array().unwrap().len();
+    assert_eq!(sectors % 40, 0, "no angle jams: whole rings");
+    let angles = sectors / 40;
+    assert!(angles >= 20, "{angles}");
+    // 400 rings: ten times the sectors, each weighing 20 points, past the budget.
+    for path in ["polar?rings=400", "figures/polar-eta12.svg?rings=400"] {
+        let (status, p) = get(&s, &format!("/api/v1/jobs/{id}/{path}")).await;
+        assert_eq!(status, 422, "{path}: {p}");
+        assert_eq!(p["errors"][0]["field"], "rings", "{p}");
+        let detail = p["detail"].as_str().unwrap();
+        let asked = 20 * 51 + 20 * angles * 400;
+        assert!(detail.contains(&format!("{asked} points")), "{detail}");
+        assert!(
+            detail.contains(&format!("{} sectors answered", angles * 400)),
+            "{detail}"
+        );
+    }
     s.stop().await;
 }
 

@@ -19,6 +19,10 @@ use crate::store::SeriesFilter;
 
 /// Points read per database page.
 const PAGE: i64 = 5000;
+/// Points of the response budget one sector of a polar grid weighs: its JSON is ≈ 170
+/// bytes, twenty times the 8 bytes of a point's value read for it.
+const SECTOR_POINTS: u64 = 20;
+
 /// Default and largest number of rings of a polar map.
 const RINGS: usize = 40;
 const MAX_RINGS: usize = 400;
@@ -266,7 +270,7 @@ fn line_curves(
         (status = 400, body = super::error::Problem, content_type = "application/problem+json"),
         (status = 404, body = super::error::Problem, content_type = "application/problem+json"),
         (status = 409, description = "No summary (η12_SS) yet", body = super::error::Problem, content_type = "application/problem+json"),
-        (status = 422, description = "The job has more stored points than one response may read (--max-response-points); `errors[0].field` is id", body = super::error::Problem, content_type = "application/problem+json"),
+        (status = 422, description = "The job has more stored points than one response may read, or the grid asked (angles × rings, a sector weighing 20 points) more than one response may hold (--max-response-points); `errors[0].field` is id or rings", body = super::error::Problem, content_type = "application/problem+json"),
     ))]
 pub async fn get_polar(
     State(state): State<AppState>,
@@ -279,9 +283,33 @@ pub async fn get_polar(
     state.store.job(&id).await?;
     let ss = eta12_ss(&features_of(&state, &id).await?)?;
     let curves = curves(&state, &id).await?;
+    check_grid(&state, &curves, half, rings)?;
     // Binning up to the budget's points is CPU work: off the async runtime.
     let grid = off_runtime(move || polar_grid(&curves, quantity, half, ss, rings, limit)).await?;
     Ok(Json(grid))
+}
+
+/// A polar map's answer counts in the response budget as well as the points it reads:
+/// each sector is about 170 bytes of JSON (more as SVG) and its binning a pass over its
+/// points, so it weighs [`SECTOR_POINTS`] points; past the budget the 422 names `rings`.
+fn check_grid(
+    state: &AppState,
+    curves: &[Curve],
+    half: Half,
+    rings: usize,
+) -> Result<(), ApiError> {
+    let read: usize = curves.iter().map(|c| c.strain.len()).sum();
+    let sectors = figures::polar::sector_count(curves, half, rings);
+    super::budget::check(
+        "rings",
+        (read as u64).saturating_add((sectors as u64).saturating_mul(SECTOR_POINTS)),
+        state.limits.max_response_points,
+        &format!(
+            "{read} stored points read and {sectors} sectors answered ({} angles × {rings} \
+             rings), a sector counting as {SECTOR_POINTS} points",
+            sectors / rings.max(1)
+        ),
+    )
 }
 
 /// Run `work` on the blocking pool (drawing and binning many points is CPU work).
@@ -397,6 +425,7 @@ pub async fn get_figure(
             let ss = eta12_ss(&features_of(&state, &id).await?)?;
             let limit = strain_max.unwrap_or(TRANSIENT_STRAIN);
             let curves = curves(&state, &id).await?;
+            check_grid(&state, &curves, Half::Full, rings)?;
             let what = if figure == "polar-eta12" {
                 "η12(γ, θ) / η12_SS"
             } else {

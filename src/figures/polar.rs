@@ -217,6 +217,15 @@ pub fn polar_grid(
     }
 }
 
+/// Sectors [`polar_grid`] answers for `curves` at `rings`: every placed angle (computed, or
+/// filled by symmetry) times the rings, at most (an angle that jams early has fewer). The
+/// size of the answer, known before any binning.
+pub fn sector_count(curves: &[Curve], half: Half, rings: usize) -> usize {
+    place_angles(curves, half)
+        .len()
+        .saturating_mul(rings.max(1))
+}
+
 /// An angle of the map and the curve that fills it.
 #[derive(Debug, Clone, Copy)]
 struct Placed {
