@@ -573,7 +573,9 @@ paths:
     delete:
       tags:
       - jobs
-      summary: Delete a finished job and its series.
+      summary: |-
+        Delete a finished job (or one whose cancel was asked: a job stuck on a full store) and
+        its series.
       operationId: delete_job
       parameters:
       - name: id
@@ -625,7 +627,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '409':
-          description: Not finished
+          description: Queued or running and not cancelled
           content:
             application/problem+json:
               schema:
@@ -1680,7 +1682,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '422':
-          description: The job has more stored points than one response may read (--max-response-points); `errors[0].field` is id
+          description: The job has more stored points than one response may read, or the grid asked (angles × rings, a sector weighing 20 points) more than one response may hold (--max-response-points); `errors[0].field` is id or rings
           content:
             application/problem+json:
               schema:

@@ -563,11 +563,19 @@ mod tests {
         );
     }
 
+    /// The wall time of a bound less the time to store the points: the computation's.
+    fn computing(e: &Estimate) -> Work {
+        let mut w = e.bound.clone();
+        w.wall_s -= e.points * CALIBRATION.store_s_per_point;
+        w.wall_s_busy -= e.points * CALIBRATION.store_s_per_point;
+        w
+    }
+
     #[test]
     fn cost_is_linear_in_replicas_and_strain() {
-        let base = cost(&dem(300, 2, 2, 1.0)).bound;
-        let replicas = cost(&dem(300, 6, 2, 1.0)).bound;
-        let strain = cost(&dem(300, 2, 2, 3.0)).bound;
+        let base = computing(&cost(&dem(300, 2, 2, 1.0)));
+        let replicas = computing(&cost(&dem(300, 6, 2, 1.0)));
+        let strain = computing(&cost(&dem(300, 2, 2, 3.0)));
         // Memory and strain-work are linear in N at any size.
         let twice = cost(&dem(600, 2, 2, 1.0)).bound;
         assert_eq!(twice.memory_bytes, 2.0 * base.memory_bytes);
@@ -591,8 +599,8 @@ mod tests {
     #[test]
     fn cores_shorten_the_wall_time_not_the_cpu() {
         let p = dem(300, 2, 3, 1.0);
-        let one = cost(&p).bound;
-        let two = estimate(
+        let one = computing(&cost(&p));
+        let two = computing(&estimate(
             &p,
             None,
             &Machine {
@@ -601,8 +609,7 @@ mod tests {
                 cluster: None,
             },
             &Reuse::default(),
-        )
-        .bound;
+        ));
         assert_eq!(one.cpu_hours, two.cpu_hours);
         // 2 preshears and 6 branches on two cores: half the waves.
         assert!((two.wall_s - one.wall_s / 2.0).abs() < 1e-9);
