@@ -684,9 +684,28 @@ impl Store {
             // reserve row deleted in the same transaction (store::health).
             Err(e) if e.is_full() => {
                 tracing::warn!(error = %e, "recording the job's end in the store's reserve");
-                end(true).await
+                match end(true).await {
+                    // A full filesystem: the reserve's pages are free but the log cannot
+                    // grow to write them. Checkpointed and truncated, it gives its space back.
+                    Err(e) if e.is_full() => {
+                        self.truncate_log().await;
+                        end(true).await
+                    }
+                    other => other,
+                }
             }
             other => other,
+        }
+    }
+
+    /// Copy the write-ahead log into the database and truncate it, giving its space back to
+    /// the filesystem (what a write on a full disk needs: the log cannot grow).
+    async fn truncate_log(&self) {
+        if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+            .execute(&self.pool)
+            .await
+        {
+            tracing::warn!(error = %e, "checkpointing the store's log failed");
         }
     }
 
@@ -818,9 +837,7 @@ impl Store {
                 // A full disk: the log cannot grow. Copied into the database and truncated,
                 // it gives its space back to the next transaction.
                 tracing::warn!(error = %e, job = id, "deleting on a full store: checkpointing the log");
-                let _ = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
-                    .execute(&self.pool)
-                    .await;
+                self.truncate_log().await;
                 once().await
             }
             other => other,
