@@ -654,3 +654,291 @@ fn small_file_at_rate(rate: f64) -> Vec<u8> {
     (0..5).for_each(|k| t.push_str(&row(k as f64 * 0.1, -rate)));
     t.into_bytes()
 }
+
+/// One row of a step file: the file's total time (s), the signed rate (1/s), η (Pa·s, NaN
+/// for a rest's empty viscosity cell), the deflection angle (rad).
+#[derive(Clone, Copy)]
+struct Row {
+    t: f64,
+    rate: f64,
+    eta: f64,
+    phi: f64,
+}
+
+/// TRIOS "Export to text" of steps (name, rows): `Time` on the file's clock, and with
+/// `step_clock` a `Step time` restarting at each step (from the previous step's last time).
+fn trios_steps(steps: &[(&str, Vec<Row>)], step_clock: bool) -> Vec<u8> {
+    let mut t = String::from("Filename\tsteps.tri\nProcedure name\tsteps\n\n");
+    let mut last = 0.0;
+    for (name, rows) in steps {
+        let clock = if step_clock { "\tStep time" } else { "" };
+        let unit = if step_clock { "\ts" } else { "" };
+        t.push_str(&format!(
+            "[step]\n{name}\nTime{clock}\tStress\tShear rate\tViscosity\ns{unit}\tPa\t1/s\tPa.s\n"
+        ));
+        let start = last;
+        for r in rows {
+            let step = if step_clock {
+                format!("\t{}", num(r.t - start))
+            } else {
+                String::new()
+            };
+            let visc = if r.eta.is_nan() {
+                String::new()
+            } else {
+                num(r.eta)
+            };
+            let stress = if r.eta.is_nan() { 0.0 } else { r.eta * r.rate };
+            t.push_str(&format!(
+                "{}{step}\t{}\t{}\t{visc}\n",
+                num(r.t),
+                num(stress),
+                num(r.rate)
+            ));
+            last = r.t;
+        }
+        t.push('\n');
+    }
+    t.into_bytes()
+}
+
+/// The preshear's rows at +RATE to t = PRESHEAR / RATE, a rest of `rest_s` (rate 0, no
+/// viscosity), then the reversal at −RATE sampled at the GW points after 0 (the first one
+/// a sampling step after the rotation), on one running clock.
+fn with_rest(pre: &[Sample], rev: &[Sample], rest_s: f64) -> (Vec<Row>, Vec<Row>, Vec<Row>) {
+    let row = |t, s: &Sample| Row {
+        t,
+        rate: s.rate,
+        eta: s.eta,
+        phi: 0.0,
+    };
+    let pre: Vec<Row> = pre.iter().map(|s| row(s.t, s)).collect();
+    let end = pre.last().unwrap().t;
+    let rest: Vec<Row> = (1..=(rest_s / DT).round() as usize)
+        .map(|k| Row {
+            t: end + DT * k as f64,
+            // An instrument at rest reads noise, not zero.
+            rate: if k % 2 == 0 { 1e-5 } else { -1e-5 },
+            eta: f64::NAN,
+            phi: 0.0,
+        })
+        .collect();
+    let end = rest.last().map_or(end, |r| r.t);
+    let rev = rev[1..].iter().map(|s| row(end + s.t, s)).collect();
+    (pre, rest, rev)
+}
+
+/// A converted reversal against the GW truth: the strain grid, η12_min/η12_SS and γ_min
+/// within their errors.
+fn assert_gw_features(
+    what: &str,
+    c: &shearlab::experiment::convert::Converted,
+    want: &[Point],
+    m: &AngleFeatures,
+) {
+    assert_eq!(c.angles.len(), 1, "{what}");
+    let a = &c.angles[0];
+    assert_eq!(a.points.len(), want.len(), "{what}");
+    for (got, p) in a.points.strain.iter().zip(want) {
+        assert!(
+            (got - p.strain).abs() < 1e-7,
+            "{what}: strain {got} vs {}",
+            p.strain
+        );
+    }
+    let (summary, _) = summary::summarize(&[(&a.points, &a.meta)], ETA0, 0.01);
+    let g = &summary.angles[0];
+    let (r, r_err) = (g.eta12_min_ratio.unwrap(), g.eta12_min_ratio_err.unwrap());
+    assert!(
+        (r - m.eta12_min_ratio.unwrap()).abs() <= 4.0 * r_err,
+        "{what}: η12_min/η12_SS {r} ± {r_err}, model {:?}",
+        m.eta12_min_ratio
+    );
+    let (gm, gm_err) = (g.gamma_min.unwrap(), g.gamma_min_err.unwrap());
+    assert!(
+        (gm - m.gamma_min.unwrap()).abs() <= 4.0 * gm_err,
+        "{what}: γ_min {gm} ± {gm_err}, model {:?}",
+        m.gamma_min
+    );
+}
+
+#[test]
+fn a_reversal_inside_one_block_and_a_rest_before_it_give_back_the_gw_features() {
+    let (points, ss) = truth();
+    let m = model(&points[1..], ss);
+    let sigma = 0.003 * ss;
+    let (pre, rev) = run(&points, ss, sigma, 0x5eed_1234);
+    let choices = |c: &shearlab::experiment::convert::Converted| c.provenance["choices"].to_string();
+    // 1. One step whose rate turns from +0.5 to −0.5: the rotation is where its sign changes.
+    let (p, _, r) = with_rest(&pre, &rev, 0.0);
+    let one = trios_steps(&[("Peak hold - 1", [p.clone(), r.clone()].concat())], false);
+    let c = ingest::ingest(&setup(None), None, &one, &Options::default())
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    assert_gw_features("one block", &c, &points[1..], &m);
+    let a = &c.angles[0];
+    assert_eq!(a.meta.preshear_rows, pre.len());
+    assert!((a.meta.rotation_at_s - p.last().unwrap().t).abs() < 1e-12);
+    assert!(
+        choices(&c).contains("its shear rate changes within the block: read as 2 steps"),
+        "{}",
+        choices(&c)
+    );
+    // The preview shows the file's one block, used, with both of its steps in words.
+    let v = ingest::preview(&setup(None), None, &one, &Options::default());
+    assert!(v.accepted, "{:?}", v.problems);
+    assert_eq!(v.blocks.len(), 1);
+    assert!(v.blocks[0].used);
+    assert!(
+        v.blocks[0].conversion.contains("the preshear of θ = 180")
+            && v.blocks[0].conversion.contains("the rotation to θ = 180"),
+        "{}",
+        v.blocks[0].conversion
+    );
+    // Named by the file's number: the preshear is its first step, the rotation its last.
+    let named = Options {
+        preshear_block: Some(1),
+        rotation_block: Some(1),
+        ..Options::default()
+    };
+    let c = ingest::ingest(&setup(None), None, &one, &named).unwrap();
+    assert_gw_features("one block, named", &c, &points[1..], &m);
+
+    // 2. A rest of 5 s between the preshear and the reversal, on a running clock: in its own
+    // step, or inside the one step; the strain after the rotation does not count the rest.
+    let (p, rest, r) = with_rest(&pre, &rev, 5.0);
+    let rest_end = rest.last().unwrap().t;
+    let three = trios_steps(
+        &[
+            ("Peak hold - 1", p.clone()),
+            ("Peak hold - 2", rest.clone()),
+            ("Peak hold - 3", r.clone()),
+        ],
+        false,
+    );
+    let inside = trios_steps(&[("Peak hold - 1", [p, rest, r].concat())], false);
+    for (what, bytes) in [("a rest step", &three), ("a rest inside the block", &inside)] {
+        let c = ingest::ingest(&setup(None), None, bytes, &Options::default())
+            .unwrap_or_else(|e| panic!("{what}: {e:?}"));
+        assert_gw_features(what, &c, &points[1..], &m);
+        assert!(
+            (c.angles[0].meta.rotation_at_s - rest_end).abs() < 1e-12,
+            "{what}: {}",
+            c.angles[0].meta.rotation_at_s
+        );
+        assert_eq!(c.angles[0].meta.preshear_rows, pre.len(), "{what}");
+        let words = choices(&c);
+        assert!(
+            words.contains("a rest between the preshear and the rotation, 500 rows")
+                && words.contains("the rest's last time"),
+            "{what}: {words}"
+        );
+    }
+    let v = ingest::preview(&setup(None), None, &three, &Options::default());
+    assert!(
+        v.blocks[1]
+            .conversion
+            .contains("at rest over 500 rows: the rest between the preshear and the rotation"),
+        "{}",
+        v.blocks[1].conversion
+    );
+    assert!(!v.blocks[1].used && v.blocks[0].used && v.blocks[2].used);
+    // With a step clock the rotation is at 0 on the rotation step's clock.
+    let (p, rest, r) = with_rest(&pre, &rev, 5.0);
+    let clocked = trios_steps(
+        &[
+            ("Peak hold - 1", p),
+            ("Peak hold - 2", rest),
+            ("Peak hold - 3", r),
+        ],
+        true,
+    );
+    let c = ingest::ingest(&setup(None), None, &clocked, &Options::default()).unwrap();
+    assert_gw_features("a rest step, step clock", &c, &points[1..], &m);
+    assert_eq!(c.angles[0].meta.rotation_at_s, 0.0);
+}
+
+/// RheoCompass with a deflection angle and no strain column, its rate `rate_file` (the
+/// instrument's, a little off the job's), each reversal row's angle from the GW strain.
+fn rheocompass_deflection(pre: &[Sample], rev: &[Sample], rate_file: f64, rad_per_strain: f64) -> Vec<u8> {
+    let mut t = String::from("Project:\tDeflection\r\n\r\nTest:\tReversal\r\n\r\nResult:\tReversal 1\r\n\r\n");
+    for (k, rows) in [pre, rev].iter().enumerate() {
+        t.push_str(&format!(
+            "Interval and data points:\t{}\t{}\r\n\
+             Interval data:\tPoint No.\tInterval Time\tShear Rate\tShear Stress\tDeflection Angle\r\n\
+             \t\t\t\t\t\r\n\
+             \t\t[s]\t[1/s]\t[Pa]\t[mrad]\r\n",
+            k + 1,
+            rows.len()
+        ));
+        let sign = if k == 0 { 1.0 } else { -1.0 };
+        for (i, s) in rows.iter().enumerate() {
+            // The strain since the step's start, as the motor moved: |γ| = rate_file · t.
+            let gamma = if k == 0 { RATE * s.t } else { -s.strain };
+            let row = Row {
+                t: gamma.abs() / rate_file,
+                rate: sign * rate_file,
+                eta: s.eta,
+                phi: gamma * rad_per_strain,
+            };
+            t.push_str(&format!(
+                "\t{}\t{}\t{}\t{}\t{}\r\n",
+                i + 1,
+                num(row.t),
+                num(row.rate),
+                num(row.eta * row.rate),
+                num(row.phi * 1e3)
+            ));
+        }
+        t.push_str("\r\n");
+    }
+    utf16le(&t)
+}
+
+#[test]
+fn the_strain_from_the_deflection_angle_through_the_geometry() {
+    let (points, ss) = truth();
+    let m = model(&points, ss);
+    let (pre, rev) = run(&points, ss, 0.003 * ss, 0x5eed_4321);
+    // The motor runs at 0.49/s, the job says 0.5: rate × time would be 2 % off the strain the
+    // deflection angle gives (0.08 at γ = 4).
+    let plate = Geometry::ParallelPlate {
+        radius_m: 0.02,
+        gap_m: 1e-3,
+    };
+    for (what, g, rad_per_strain) in [
+        ("cone 1°", CONE, 1f64.to_radians()),
+        ("plates R = 20 mm, h = 1 mm", plate, 1e-3 / 0.02),
+    ] {
+        let bytes = rheocompass_deflection(&pre, &rev, 0.49, rad_per_strain);
+        let c = ingest::ingest(&setup(Some(g)), None, &bytes, &Options::default())
+            .unwrap_or_else(|e| panic!("{what}: {e:?}"));
+        assert_gw_features(what, &c, &points, &m);
+        let f = c.provenance["constants"]["strain_formula"].as_str().unwrap();
+        assert!(f.contains("deflection_angle"), "{what}: {f}");
+        // Without a geometry the angle is no strain: rate × time, and the choices say so.
+        let c = ingest::ingest(&setup(None), None, &bytes, &Options::default()).unwrap();
+        let last = *c.angles[0].points.strain.last().unwrap();
+        assert!((last - 0.5 / 0.49 * STRAIN).abs() < 1e-6, "{what}: {last}");
+        assert!(
+            c.provenance["choices"]
+                .to_string()
+                .contains("without instrument.geometry it is no strain"),
+            "{what}"
+        );
+    }
+    // A deflection angle in an unknown unit is refused at its cell.
+    let bytes = rheocompass_deflection(&pre[..40], &rev[..40], 0.5, 1f64.to_radians());
+    let text = String::from_utf16(
+        &bytes[2..]
+            .chunks(2)
+            .map(|c| u16::from_le_bytes([c[0], c[1]]))
+            .collect::<Vec<_>>(),
+    )
+    .unwrap()
+    .replace("[mrad]", "[grad]");
+    let (kind, line, column, field, msg) =
+        refused(&utf16le(&text), &setup(Some(CONE)), &Options::default());
+    assert_eq!(kind, DataErrorKind::Unit, "{msg}");
+    assert_eq!((line, column), (Some(10), Some(6)), "{msg}");
+    assert_eq!(field.as_deref(), Some("deflection_angle"), "{msg}");
+}

@@ -501,7 +501,7 @@ async fn upload_request(
         ("rotation_block" = Option<usize>, Query, description = "A rotational rheometer's file: the block that is the rotation (default: the block after the preshear block)"),
         ("eta12_ss_pa_s" = Option<f64>, Query, description = "Steady preshear viscosity, Pa·s, when the file has no preshear rows"),
         ("decimal" = Option<String>, Query, description = "auto (default: detected, ambiguity is an error), point or comma"),
-        ("columns" = Option<String>, Query, description = "Explicit mapping, wins over the job's instrument_profile and the aliases: `F_parallel:Force parallel,F_perp:Kraft 2 [mN]` (channels time, F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; for a rotational rheometer shear_stress, shear_rate, viscosity, strain, torque; an optional [unit] for files without one)"),
+        ("columns" = Option<String>, Query, description = "Explicit mapping, wins over the job's instrument_profile and the aliases: `F_parallel:Force parallel,F_perp:Kraft 2 [mN]` (channels time, F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; for a rotational rheometer shear_stress, shear_rate, viscosity, strain, torque, deflection_angle; an optional [unit] for files without one)"),
         ("force_axes" = Option<String>, Query, description = "For Fx/Fz columns: flow (the sensor turns with the flow) or stage (x along the preshear direction, z along its vorticity)"),
         ("encoding" = Option<String>, Query, description = "The file's encoding when its bytes do not tell: utf-8, utf-16le, utf-16be, windows-1252, latin-1 (default: a byte-order mark, else UTF-8, else Windows-1252 for 8-bit text)"),
         ("file_name" = Option<String>, Query, description = "Name recorded for a raw-body upload"),

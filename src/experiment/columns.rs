@@ -51,6 +51,9 @@ pub enum Channel {
     Strain,
     /// Torque, N·m (to a stress through the geometry).
     Torque,
+    /// The measuring system's angular displacement (deflection angle), rad: a strain
+    /// through the geometry (φR/h, φ/α) when the file has no strain column.
+    Deflection,
 }
 
 /// How the sensor's Fx/Fz axes sit.
@@ -74,7 +77,7 @@ impl ForceAxes {
 }
 
 /// Every channel, in the order of the provenance.
-pub const CHANNELS: [Channel; 14] = [
+pub const CHANNELS: [Channel; 15] = [
     Channel::Time,
     Channel::FParallel,
     Channel::FPerp,
@@ -89,6 +92,7 @@ pub const CHANNELS: [Channel; 14] = [
     Channel::Viscosity,
     Channel::Strain,
     Channel::Torque,
+    Channel::Deflection,
 ];
 
 /// A name reduced for comparison: lower case, without `_`, `-`, `.` and spaces.
@@ -143,6 +147,16 @@ impl Channel {
             | "scherdeformation"
             | "deformationdecisaillement" => Channel::Strain,
             "torque" | "couple" | "drehmoment" => Channel::Torque,
+            "deflectionangle"
+            | "deflection"
+            | "angulardisplacement"
+            | "displacement"
+            | "angledeflexion"
+            | "angledéflexion"
+            | "anglededéviation"
+            | "anglededeviation"
+            | "auslenkwinkel"
+            | "auslenkung" => Channel::Deflection,
             _ => return None,
         })
     }
@@ -171,6 +185,7 @@ impl Channel {
             Channel::Viscosity => "viscosity",
             Channel::Strain => "strain",
             Channel::Torque => "torque",
+            Channel::Deflection => "deflection_angle",
         }
     }
 
@@ -183,10 +198,12 @@ impl Channel {
                 | Channel::Viscosity
                 | Channel::Strain
                 | Channel::Torque
+                | Channel::Deflection
         )
     }
 
-    /// Factor to SI (s, N, m, degrees) of a unit, if it is one of this channel's.
+    /// Factor to SI (s, N, m, degrees; radians for a deflection angle) of a unit, if it is
+    /// one of this channel's.
     pub fn factor(self, unit: &str) -> Option<f64> {
         let u = unit.trim();
         let micro = |rest: &str| {
@@ -262,6 +279,13 @@ impl Channel {
                 "dyncm" => Some(1e-7),
                 _ => None,
             },
+            Channel::Deflection => match u {
+                "rad" => Some(1.0),
+                "mrad" => Some(1e-3),
+                "deg" | "°" => Some(std::f64::consts::PI / 180.0),
+                _ if micro("rad") => Some(1e-6),
+                _ => None,
+            },
         }
     }
 
@@ -279,6 +303,7 @@ impl Channel {
             Channel::Viscosity => "Pa·s, Pa.s, mPa·s, cP, P",
             Channel::Strain => "%, 1 (a fraction), none (a fraction)",
             Channel::Torque => "N·m, mN·m, µN·m, g·cm, dyn·cm",
+            Channel::Deflection => "rad, mrad, µrad, deg",
         }
     }
 }
@@ -535,7 +560,7 @@ pub struct InstrumentProfile {
     /// Channel → the column's name in this instrument's exports, optionally with its unit:
     /// `{"F_parallel": "Force parallel", "F_perp": "Kraft 2 [mN]"}`. Channels: time,
     /// F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; a rotational rheometer's
-    /// shear_stress, shear_rate, viscosity, strain, torque.
+    /// shear_stress, shear_rate, viscosity, strain, torque, deflection_angle.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub columns: BTreeMap<String, String>,
     /// The sensor's axes, needed for Fx/Fz columns.

@@ -29,7 +29,7 @@ use serde_json::json;
 
 use super::columns::{Channel, ChannelSource, ColumnMap, ForceAxes, Mapping};
 use super::decode::Encoding;
-use super::rotational::{self, Rheometer};
+use super::rotational::{self, Geometry, Rheometer};
 use super::table::{Decimal, Row, RowSlice, Table, UnitSource};
 use super::{DataError, DataErrorKind, Problems, Rejected};
 use crate::angle::sin_cos_deg;
@@ -471,10 +471,10 @@ pub fn assign_channels(
             ),
         }
     }
-    // A rotational rheometer's step clock (`Step time`, `Intervalle Temps`, `Time
-    // (action)`) is its time: it starts at each step, and the total time is often written
-    // to fewer digits than its steps resolve (TRIOS's 1286.07 on rows 2 ms apart).
-    let step_clock = (rheometer.is_rotational() && !mapping.columns.0.contains_key(&Channel::Time))
+    // A step clock (`Step time`, `Intervalle Temps`, `Time (action)`) is the time, for
+    // either instrument: it starts at each step, and the total time is often written to
+    // fewer digits than the steps resolve (TRIOS's 1286.07 on rows 2 ms apart).
+    let step_clock = (!mapping.columns.0.contains_key(&Channel::Time))
         .then(|| {
             table
                 .columns
@@ -951,6 +951,7 @@ pub fn segments<'a>(
     ch: &Channels,
     thetas: &[f64],
     opts: &Options,
+    rests: &[(usize, f64, String)],
     name_of: &dyn Fn(f64) -> String,
     choices: &mut Vec<String>,
 ) -> Result<Vec<Segment<'a>>, Rejected> {
@@ -1046,6 +1047,16 @@ pub fn segments<'a>(
                     table.blocks[q].number,
                     lines(post)
                 ));
+                // A rest between the preshear and the rotation: its end is the rotation's
+                // time when the clock runs on through it.
+                let rest = rests.iter().find(|r| r.0 == q);
+                if let Some((_, _, words)) = rest {
+                    choices.push(format!(
+                        "{name}: a rest between the preshear and the rotation, {words}: \
+                         η12_SS from the end of the preshear, the strain after the rotation \
+                         from the rotation block's start"
+                    ));
+                }
                 let t_rot = match opts.rotation_at_s {
                     Some(t) => {
                         choices.push(format!(
@@ -1055,13 +1066,24 @@ pub fn segments<'a>(
                         ));
                         t
                     }
-                    None if post_first <= pre_last => {
+                    None if rest.is_some_and(|r| post_first > r.1) => {
+                        let end = rest.map_or(pre_last, |r| r.1);
+                        choices.push(format!(
+                            "{name}: rotation at t = {} s, the rest's last time (the clock \
+                             runs on through the rest into block {})",
+                            fmt_num(end),
+                            table.blocks[q].number
+                        ));
+                        end
+                    }
+                    None if post_first <= pre_last || rest.is_some() => {
                         choices.push(format!(
                             "{name}: rotation at t = 0 s on block {}'s clock (it \
-                             restarts: its first time {} is not after the preshear's last {})",
+                             restarts: its first time {} is not after the {}'s last {})",
                             table.blocks[q].number,
                             fmt_num(post_first),
-                            fmt_num(pre_last)
+                            if rest.is_some() { "rest" } else { "preshear" },
+                            fmt_num(rest.map_or(pre_last, |r| r.1))
                         ));
                         0.0
                     }
@@ -1219,16 +1241,15 @@ fn points(
     let (s, c) = sin_cos_deg(theta);
     let first = post.get(0);
     let g0 = setup.rate * (ch.time(&first) - t_rot);
-    // A rotational rheometer's strain column, reset here at the rotation block's start.
-    let strain_col = ch
-        .get(Channel::Strain)
-        .filter(|_| ch.rheometer.is_rotational());
+    // A rotational rheometer's strain column, or its deflection angle through the
+    // geometry, reset here at the rotation block's start: (column, factor to strain).
+    let strain_col = strain_source(ch).map(|(a, f, _)| (a, f));
     let mut points = Measured::with_capacity(theta, post.len());
     let mut raw = RawColumns::for_table(table, post.len());
     let mut last_strain = f64::NEG_INFINITY;
     for r in post.iter() {
         let strain = match (disp, strain_col) {
-            (_, Some(g)) => g0 + ((r.values[g.column] - first.values[g.column]) * g.factor).abs(),
+            (_, Some((g, f))) => g0 + ((r.values[g.column] - first.values[g.column]) * f).abs(),
             (None, None) => setup.rate * (ch.time(&r) - t_rot),
             (Some((x, z)), None) => {
                 let dx = (r.values[x.column] - first.values[x.column]) * x.factor;
@@ -1237,7 +1258,7 @@ fn points(
             }
         };
         if strain < last_strain || strain.is_nan() {
-            if let Some(g) = strain_col {
+            if let Some((g, _)) = strain_col {
                 return Err(DataError::new(
                     DataErrorKind::Order,
                     format!(
@@ -1246,7 +1267,7 @@ fn points(
                     ),
                 )
                 .at(r.line, Some(table.columns[g.column].field))
-                .field("strain"));
+                .field(g.channel.label()));
             }
             return Err(DataError::new(
                 DataErrorKind::Order,
@@ -1282,6 +1303,38 @@ fn points(
         raw.push(table, &r);
     }
     Ok((points, raw))
+}
+
+/// Where a rotational rheometer's strain comes from: its strain column, else its deflection
+/// angle through the geometry; (column, factor to a strain, formula). None: rate × time.
+fn strain_source(ch: &Channels) -> Option<(Assigned, f64, &'static str)> {
+    let Rheometer::Rotational { geometry } = ch.rheometer else {
+        return None;
+    };
+    if let Some(g) = ch.get(Channel::Strain) {
+        return Some((
+            g,
+            g.factor,
+            "rate_per_s * (t_first - rotation_at_s) + |strain - strain_first| (the strain \
+             column reset at the rotation block's start)",
+        ));
+    }
+    let (d, g) = ch.get(Channel::Deflection).zip(geometry)?;
+    Some((
+        d,
+        d.factor * g.strain_per_radian(),
+        match g {
+            Geometry::ParallelPlate { .. } => {
+                "rate_per_s * (t_first - rotation_at_s) + |deflection_angle - \
+                 deflection_angle_first| radius_m / gap_m (the rim's strain, reset at the \
+                 rotation block's start)"
+            }
+            Geometry::ConePlate { .. } => {
+                "rate_per_s * (t_first - rotation_at_s) + |deflection_angle - \
+                 deflection_angle_first| / angle_rad (reset at the rotation block's start)"
+            }
+        },
+    ))
 }
 
 /// A rotational row's η12 is a number, and its viscosity agrees with its stress / rate
@@ -1504,11 +1557,7 @@ fn provenance(
                 "stress_formula": (!has(Channel::ShearStress) && !has(Channel::Viscosity))
                     .then(|| geometry.map(|g| g.formula())).flatten(),
                 "eta32_formula": "not measured by a rotational rheometer (η32 points are null)",
-                "strain_formula": if has(Channel::Strain) {
-                    "rate_per_s * (t_first - rotation_at_s) + |strain - strain_first| (the strain column reset at the rotation block's start)"
-                } else {
-                    "rate_per_s * (t - rotation_at_s)"
-                },
+                "strain_formula": strain_source(ch).map_or("rate_per_s * (t - rotation_at_s)", |s| s.2),
             })
         }
     };
@@ -1545,9 +1594,12 @@ pub fn convert_table(
     mapping: &Mapping,
     opts: &Options,
 ) -> Result<Converted, Rejected> {
-    let kept;
+    let (kept, split);
     let mut words: Vec<String> = Vec::new();
     let mut picked_thetas: Option<Vec<f64>> = None;
+    // Of a rotation block after a rest (its index in the table read): the end of the rest on
+    // the file's clock, and the rest in words.
+    let mut rests: Vec<(usize, f64, String)> = Vec::new();
     let table = match setup.rheometer {
         Rheometer::Cross => {
             let judged = super::blocks::judge(table, mapping);
@@ -1561,13 +1613,43 @@ pub fn convert_table(
             }
         }
         Rheometer::Rotational { .. } => {
+            let said;
+            (split, said) = rotational::split_steps(table, mapping, setup.rate);
+            let table = split.as_ref().unwrap_or(table);
+            words.extend(said);
             let picks = rotational::pick(table, mapping, setup, opts, &mut words)?;
-            let judged = rotational::judge(table, mapping, &picks);
+            let judged = rotational::judge(table, mapping, &picks, setup.rate);
             words.extend(judged.into_iter().filter(|j| !j.used).map(|j| j.words));
             let keep: Vec<usize> = picks
                 .iter()
                 .flat_map(|p| [p.preshear, p.rotation])
                 .collect();
+            // The clock of the blocks between a preshear and its rotation (a rest).
+            let clock = assign_channels(table, mapping, setup.rheometer, &mut Problems::default());
+            for (k, p) in picks.iter().enumerate() {
+                if p.rotation > p.preshear + 1 {
+                    let (first, last) = (
+                        table.blocks[p.preshear + 1].first_row,
+                        table.blocks[p.rotation - 1].first_row + table.blocks[p.rotation - 1].rows,
+                    );
+                    let (t0, t1) = (
+                        clock.time(&table.rows.get(first)),
+                        clock.time(&table.rows.get(last - 1)),
+                    );
+                    rests.push((
+                        2 * k + 1,
+                        t1,
+                        format!(
+                            "{} rows from line {} to {} (t = {} to {} s)",
+                            last - first,
+                            table.rows.get(first).line,
+                            table.rows.get(last - 1).line,
+                            fmt_num(t0),
+                            fmt_num(t1)
+                        ),
+                    ));
+                }
+            }
             kept = table.subset(&keep);
             let mut thetas = Vec::with_capacity(kept.rows.len());
             for (k, b) in kept.blocks.iter().enumerate() {
@@ -1605,6 +1687,28 @@ pub fn convert_table(
             )
         })
         .collect();
+    if let Rheometer::Rotational { geometry } = setup.rheometer
+        && let Some(d) = ch.get(Channel::Deflection)
+    {
+        let c = &table.columns[d.column];
+        choices.push(match (ch.get(Channel::Strain), geometry) {
+            (Some(_), _) => format!(
+                "deflection_angle (column {} {:?}) not used: the strain column gives the strain",
+                c.field, c.name
+            ),
+            (None, Some(g)) => format!(
+                "the strain is the deflection angle (column {} {:?}) through the geometry: {}",
+                c.field,
+                c.name,
+                g.strain_formula()
+            ),
+            (None, None) => format!(
+                "deflection_angle (column {} {:?}) not converted: without instrument.geometry \
+                 it is no strain; the strain is rate × time",
+                c.field, c.name
+            ),
+        });
+    }
     choices.extend(words);
     // A program job's file is one program's run: its rows keyed by the program's index.
     let program = match setup.programs.is_empty() {
@@ -1629,7 +1733,7 @@ pub fn convert_table(
             format!("program {t}")
         }),
     };
-    let segs = segments(table, &ch, &thetas, opts, name_of, &mut choices)?;
+    let segs = segments(table, &ch, &thetas, opts, &rests, name_of, &mut choices)?;
     let mut problems = Problems::default();
     let mut angles = Vec::with_capacity(segs.len());
     for seg in &segs {

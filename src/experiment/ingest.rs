@@ -256,12 +256,7 @@ fn block_rows(table: &Table, b: usize) -> Vec<PreviewBlockRow> {
 fn blocks(table: &Table, mapping: &Mapping, setup: &Setup, opts: &Options) -> Vec<PreviewBlock> {
     let judged = match setup.rheometer {
         Rheometer::Cross => super::blocks::judge(table, mapping),
-        Rheometer::Rotational { .. } => {
-            // The blocks a conversion would pick (none when it cannot: its problems say why).
-            let picks =
-                rotational::pick(table, mapping, setup, opts, &mut Vec::new()).unwrap_or_default();
-            rotational::judge(table, mapping, &picks)
-        }
+        Rheometer::Rotational { .. } => rotational::judge_file(table, mapping, setup, opts),
     };
     table
         .blocks

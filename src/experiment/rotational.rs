@@ -17,7 +17,7 @@ use utoipa::ToSchema;
 use super::blocks::{self, BlockUse};
 use super::columns::{Channel, Mapping};
 use super::convert::{Options, Setup};
-use super::table::Table;
+use super::table::{Block, Table};
 use super::{DataError, DataErrorKind, Problems, Rejected};
 
 /// The measuring geometry of a rotational rheometer: how a torque becomes a stress.
@@ -47,6 +47,24 @@ impl Geometry {
         match *self {
             Geometry::ParallelPlate { radius_m, .. } => 2.0 / (PI * radius_m.powi(3)),
             Geometry::ConePlate { radius_m, .. } => 3.0 / (2.0 * PI * radius_m.powi(3)),
+        }
+    }
+
+    /// Strain per radian of the measuring system's deflection: R/h at the rim of parallel
+    /// plates (where the stress is taken), 1/α for a cone (a uniform strain).
+    pub fn strain_per_radian(&self) -> f64 {
+        match *self {
+            Geometry::ParallelPlate { radius_m, gap_m } => radius_m / gap_m,
+            Geometry::ConePlate { angle_deg, .. } => 1.0 / angle_deg.to_radians(),
+        }
+    }
+
+    /// The strain formula of [`strain_per_radian`](Self::strain_per_radian), for the
+    /// provenance.
+    pub fn strain_formula(&self) -> &'static str {
+        match self {
+            Geometry::ParallelPlate { .. } => "strain = deflection_angle radius_m / gap_m",
+            Geometry::ConePlate { .. } => "strain = deflection_angle / angle_rad",
         }
     }
 
@@ -110,12 +128,23 @@ impl Rheometer {
     }
 }
 
-/// A block's shear: a constant rate (1/s, signed), or why not (in words).
+/// A block's shear: a constant rate (1/s, signed), a rest, or why neither (in words).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Shear {
     Constant { rate: f64, rows: usize },
+    /// At rest: four rows in five at most [`REST_FRACTION`] of the job's rate.
+    Rest { rows: usize },
     Not(String),
 }
+
+/// Rows whose |rate| is at most this fraction of the job's `protocol.rate` are at rest (an
+/// instrument at rest reads a rate of noise, not zero).
+pub const REST_FRACTION: f64 = 0.01;
+
+/// Fewer rows than this in one sign of the rate, between two steps of a block, are the
+/// passage from one rate to the next (the motor's deceleration): they go with the step
+/// that follows, whose start-up they are.
+pub const PASSAGE_ROWS: usize = 3;
 
 /// The rate column of block `b` (a column of the table) and its unit's factor.
 fn rate_column(table: &Table, b: usize, mapping: &Mapping) -> Option<(usize, f64)> {
@@ -132,28 +161,163 @@ fn rate_column(table: &Table, b: usize, mapping: &Mapping) -> Option<(usize, f64
         })
 }
 
-/// The shear of block `b`.
-pub fn shear(table: &Table, b: usize, mapping: &Mapping) -> Shear {
-    let block = &table.blocks[b];
-    let fields = &block.columns[usize::from(block.label)..];
-    let Some((c, f)) = rate_column(table, b, mapping) else {
-        return Shear::Not(blocks::what_it_is(table, b, fields));
-    };
-    let rows = table
+/// The rates of rows `range` of the table (1/s), the empty cells left out.
+fn rates(table: &Table, range: std::ops::Range<usize>, (c, f): (usize, f64)) -> Vec<f64> {
+    table
         .rows
-        .slice(block.first_row..block.first_row + block.rows);
-    let rates: Vec<f64> = rows
+        .slice(range)
         .iter()
         .map(|r| r.values[c] * f)
         .filter(|v| v.is_finite())
-        .collect();
-    match blocks::constant_rate(&rates) {
-        Some(rate) => Shear::Constant {
-            rate,
-            rows: rates.len(),
-        },
-        None => Shear::Not(blocks::what_it_is(table, b, fields)),
+        .collect()
+}
+
+/// The shear of rates: a rest, a constant rate, or neither.
+fn shear_of(rates: &[f64], job_rate: f64) -> Option<Shear> {
+    let still = rates
+        .iter()
+        .filter(|v| v.abs() <= REST_FRACTION * job_rate)
+        .count();
+    if !rates.is_empty() && still * 5 >= rates.len() * 4 {
+        return Some(Shear::Rest { rows: rates.len() });
     }
+    blocks::constant_rate(rates).map(|rate| Shear::Constant {
+        rate,
+        rows: rates.len(),
+    })
+}
+
+/// The shear of block `b`, a rest judged against the job's rate.
+pub fn shear(table: &Table, b: usize, mapping: &Mapping, job_rate: f64) -> Shear {
+    let block = &table.blocks[b];
+    let fields = &block.columns[usize::from(block.label)..];
+    let Some(col) = rate_column(table, b, mapping) else {
+        return Shear::Not(blocks::what_it_is(table, b, fields));
+    };
+    let rates = rates(table, block.first_row..block.first_row + block.rows, col);
+    shear_of(&rates, job_rate).unwrap_or_else(|| Shear::Not(blocks::what_it_is(table, b, fields)))
+}
+
+/// Steps inside one block: a block whose rate changes sign (a reversal inside one step) or
+/// stops (a rest), in runs each of which is a constant rate or a rest, is read as one block
+/// per run, named by its lines, so that the preshear, a rest and the rotation are picked
+/// from them as from separate steps. A block of any other shear (a flow curve, an
+/// oscillation) stays whole. The table of the split blocks (none when no block splits) and
+/// the choices in words.
+pub fn split_steps(table: &Table, mapping: &Mapping, job_rate: f64) -> (Option<Table>, Vec<String>) {
+    let mut out: Vec<Block> = Vec::with_capacity(table.blocks.len());
+    let mut words = Vec::new();
+    for (b, block) in table.blocks.iter().enumerate() {
+        let parts = rate_column(table, b, mapping)
+            .map(|col| steps_of(table, block, col, job_rate))
+            .unwrap_or_default();
+        if parts.len() < 2 {
+            out.push(block.clone());
+            continue;
+        }
+        let base = block.name.clone();
+        let mut said = Vec::new();
+        for (k, (range, shear)) in parts.iter().enumerate() {
+            let rows = table.rows.slice(range.clone());
+            let (a, z) = (rows.get(0).line, rows.get(rows.len() - 1).line);
+            let lines = format!("lines {a}–{z}");
+            said.push(format!(
+                "{lines} ({})",
+                match shear {
+                    Shear::Constant { rate, .. } =>
+                        format!("a constant shear rate of {} 1/s", blocks::short(*rate)),
+                    Shear::Rest { .. } => "at rest".into(),
+                    Shear::Not(w) => w.clone(),
+                }
+            ));
+            out.push(Block {
+                name: Some(match &base {
+                    Some(n) => format!("{n} ({lines})"),
+                    None => lines,
+                }),
+                line: if k == 0 { block.line } else { a },
+                first_row: range.start,
+                rows: range.len(),
+                ..block.clone()
+            });
+        }
+        words.push(format!(
+            "{}: its shear rate changes within the block: read as {} steps, {}",
+            title(table, b),
+            parts.len(),
+            said.join(", ")
+        ));
+    }
+    // The blocks must hold every row, in order, for their rows to be regrouped.
+    let whole = table
+        .blocks
+        .iter()
+        .try_fold(0, |at, b| (b.first_row == at).then_some(at + b.rows))
+        == Some(table.rows.len());
+    if words.is_empty() || !whole {
+        return (None, Vec::new());
+    }
+    (Some(table.regrouped(out)), words)
+}
+
+/// The runs of one sign of the rate (+, −, at rest) of a block's rows, as row ranges of the
+/// table, when every run is a constant rate or a rest; else none.
+fn steps_of(
+    table: &Table,
+    block: &Block,
+    col: (usize, f64),
+    job_rate: f64,
+) -> Vec<(std::ops::Range<usize>, Shear)> {
+    let (c, f) = col;
+    let sign = |i: usize| {
+        let v = table.rows.get(i).values[c] * f;
+        if !v.is_finite() {
+            None
+        } else if v.abs() <= REST_FRACTION * job_rate {
+            Some(0)
+        } else {
+            Some(if v > 0.0 { 1 } else { -1 })
+        }
+    };
+    let end = block.first_row + block.rows;
+    // (sign, first row, end row); an empty cell goes with the run it is in.
+    let mut runs: Vec<(i8, usize, usize)> = Vec::new();
+    for i in block.first_row..end {
+        // 2: no rate yet (empty cells at the block's start).
+        match (sign(i), runs.last_mut()) {
+            (Some(s), Some(run)) if run.0 == s || run.0 == 2 => {
+                run.0 = s;
+                run.2 = i + 1;
+            }
+            (None, Some(run)) => run.2 = i + 1,
+            (s, _) => runs.push((s.unwrap_or(2), i, i + 1)),
+        }
+    }
+    // A short run is the passage into the next (or, last, the end of the one before).
+    let mut merged: Vec<(i8, usize, usize)> = Vec::new();
+    let mut carry: Option<usize> = None;
+    for (k, &(s, a, z)) in runs.iter().enumerate() {
+        let start = carry.take().unwrap_or(a);
+        if z - a < PASSAGE_ROWS && k + 1 < runs.len() {
+            carry = Some(start);
+            continue;
+        }
+        match merged.last_mut() {
+            Some(last) if last.0 == s || z - a < PASSAGE_ROWS => last.2 = z,
+            _ => merged.push((s, start, z)),
+        }
+    }
+    if merged.len() < 2 {
+        return Vec::new();
+    }
+    let mut out = Vec::with_capacity(merged.len());
+    for (_, a, z) in merged {
+        match shear_of(&rates(table, a..z, col), job_rate) {
+            Some(sh) => out.push((a..z, sh)),
+            None => return Vec::new(),
+        }
+    }
+    out
 }
 
 /// The preshear and rotation blocks of one angle (indices into the table's blocks).
@@ -183,22 +347,24 @@ fn angle_of(pre: f64, rot: f64) -> Option<f64> {
     }
 }
 
-/// A block number of a parameter (the file's, 1-based) as an index.
+/// A block number of a parameter (the file's, 1-based) as an index: of a block read as
+/// several steps ([`split_steps`]), its first step for the preshear, its last for the
+/// rotation.
 fn block_param(table: &Table, n: usize, field: &'static str) -> Result<usize, DataError> {
-    table
-        .blocks
-        .iter()
-        .position(|b| b.number == n)
-        .ok_or_else(|| {
+    let is = |b: &Block| b.number == n;
+    let found = if field == "rotation_block" {
+        table.blocks.iter().rposition(is)
+    } else {
+        table.blocks.iter().position(is)
+    };
+    let last = table.blocks.last().map_or(0, |b| b.number);
+    found.ok_or_else(|| {
             DataError::new(
                 DataErrorKind::Protocol,
-                format!(
-                    "{field}={n}: the file has blocks 1 to {}",
-                    table.blocks.len()
-                ),
+                format!("{field}={n}: the file has blocks 1 to {last}"),
             )
             .field(field)
-        })
+    })
 }
 
 /// Which blocks are each angle's preshear and rotation; every choice in words.
@@ -211,12 +377,13 @@ pub fn pick(
 ) -> Result<Vec<Pick>, Rejected> {
     let mut problems = Problems::default();
     let shears: Vec<Shear> = (0..table.blocks.len())
-        .map(|b| shear(table, b, mapping))
+        .map(|b| shear(table, b, mapping, setup.rate))
         .collect();
     let rate_of = |b: usize| match shears[b] {
         Shear::Constant { rate, .. } => Some(rate),
-        Shear::Not(_) => None,
+        Shear::Rest { .. } | Shear::Not(_) => None,
     };
+    let resting = |b: usize| matches!(shears[b], Shear::Rest { .. });
     let wanted: Vec<f64> = if opts.theta_deg.is_empty() {
         setup.thetas.clone()
     } else {
@@ -300,7 +467,12 @@ pub fn pick(
             );
         }
         for (b, field) in [(pre, "preshear_block"), (rot, "rotation_block")] {
-            if let Shear::Not(why) = &shears[b] {
+            let why = match &shears[b] {
+                Shear::Not(why) => Some(why.clone()),
+                Shear::Rest { .. } => Some("at rest".to_string()),
+                Shear::Constant { .. } => None,
+            };
+            if let Some(why) = why {
                 problems.push(
                     DataError::new(
                         DataErrorKind::Protocol,
@@ -358,32 +530,41 @@ pub fn pick(
         });
     } else {
         for &theta in &wanted {
+            // The preshear is the block before the rotation, or the one before a rest.
+            let before = |k: usize| if k >= 2 && resting(k - 1) { k - 2 } else { k - 1 };
             let found = (1..table.blocks.len()).find(|&k| {
-                let taken = picks
-                    .iter()
-                    .any(|p| [p.preshear, p.rotation].contains(&k) || p.rotation == k - 1);
+                let pre = before(k);
+                let taken = picks.iter().any(|p| {
+                    [p.preshear, p.rotation].contains(&k) || [p.preshear, p.rotation].contains(&pre)
+                });
                 !taken
-                    && rate_of(k - 1)
+                    && rate_of(pre)
                         .zip(rate_of(k))
                         .and_then(|(a, b)| angle_of(a, b))
                         == Some(theta)
             });
             match found {
                 Some(k) => {
+                    let pre = before(k);
                     choices.push(format!(
                         "theta_deg = {theta}: {} is the preshear and {} the rotation: the first \
-                         constant-rate block {} the rate of the block before it",
-                        title(table, k - 1),
+                         constant-rate block {} the rate of the block before it{}",
+                        title(table, pre),
                         title(table, k),
                         if theta == 180.0 {
                             "that reverses"
                         } else {
                             "that continues"
+                        },
+                        if pre + 1 < k {
+                            format!(" ({} between them is at rest)", title(table, pre + 1))
+                        } else {
+                            String::new()
                         }
                     ));
                     picks.push(Pick {
                         theta,
-                        preshear: k - 1,
+                        preshear: pre,
                         rotation: k,
                     });
                 }
@@ -393,6 +574,9 @@ pub fn pick(
                 None => {
                     let words: Vec<String> = (0..table.blocks.len())
                         .map(|b| match &shears[b] {
+                            Shear::Rest { rows } => {
+                                format!("{}: at rest over {rows} rows", title(table, b))
+                            }
                             Shear::Constant { rate, rows } => format!(
                                 "{}: a constant shear rate of {} 1/s over {rows} rows",
                                 title(table, b),
@@ -462,10 +646,11 @@ fn none_recorded() -> Rejected {
 }
 
 /// Every block in words, for a rotational conversion: the picked blocks used, the others
-/// with what they are.
-pub fn judge(table: &Table, mapping: &Mapping, picks: &[Pick]) -> Vec<BlockUse> {
+/// with what they are (a rest between a preshear and its rotation said so).
+pub fn judge(table: &Table, mapping: &Mapping, picks: &[Pick], job_rate: f64) -> Vec<BlockUse> {
     (0..table.blocks.len())
         .map(|b| {
+            let shear = shear(table, b, mapping, job_rate);
             let role = picks.iter().find_map(|p| {
                 if p.preshear == b {
                     Some(format!("the preshear of θ = {}", p.theta))
@@ -475,13 +660,30 @@ pub fn judge(table: &Table, mapping: &Mapping, picks: &[Pick]) -> Vec<BlockUse> 
                     None
                 }
             });
-            let what = match shear(table, b, mapping) {
+            let rest = picks
+                .iter()
+                .find(|p| p.preshear < b && b < p.rotation)
+                .filter(|_| matches!(shear, Shear::Rest { .. }));
+            let what = match shear {
                 Shear::Constant { rate, rows } => format!(
                     "a constant shear rate of {} 1/s over {rows} rows",
                     blocks::short(rate)
                 ),
+                Shear::Rest { rows } => format!("at rest over {rows} rows"),
                 Shear::Not(why) => why,
             };
+            if let Some(p) = rest {
+                return BlockUse {
+                    used: false,
+                    words: format!(
+                        "{}: {what}: the rest between the preshear and the rotation to θ = {}: \
+                         not converted (the strain after the rotation counts from the rotation \
+                         block)",
+                        title(table, b),
+                        p.theta
+                    ),
+                };
+            }
             match role {
                 Some(r) => BlockUse {
                     used: true,
@@ -491,6 +693,43 @@ pub fn judge(table: &Table, mapping: &Mapping, picks: &[Pick]) -> Vec<BlockUse> 
                     used: false,
                     words: format!("{}: {what}: not used", title(table, b)),
                 },
+            }
+        })
+        .collect()
+}
+
+/// The file's blocks judged for the preview: its steps read as a conversion reads them
+/// ([`split_steps`], [`pick`], [`judge`]), the words of a block read as several steps
+/// joined.
+pub fn judge_file(
+    table: &Table,
+    mapping: &Mapping,
+    setup: &Setup,
+    opts: &Options,
+) -> Vec<BlockUse> {
+    let (split, _) = split_steps(table, mapping, setup.rate);
+    let steps = split.as_ref().unwrap_or(table);
+    // The blocks a conversion would pick (none when it cannot: its problems say why).
+    let picks = pick(steps, mapping, setup, opts, &mut Vec::new()).unwrap_or_default();
+    let judged = judge(steps, mapping, &picks, setup.rate);
+    table
+        .blocks
+        .iter()
+        .map(|block| {
+            let parts: Vec<&BlockUse> = steps
+                .blocks
+                .iter()
+                .zip(&judged)
+                .filter(|(s, _)| s.number == block.number)
+                .map(|(_, j)| j)
+                .collect();
+            BlockUse {
+                used: parts.iter().any(|j| j.used),
+                words: parts
+                    .iter()
+                    .map(|j| j.words.as_str())
+                    .collect::<Vec<_>>()
+                    .join("; "),
             }
         })
         .collect()

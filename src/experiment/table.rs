@@ -316,6 +316,31 @@ impl Table {
         }
     }
 
+    /// The same rows in other blocks, which partition the rows in order (a block read as
+    /// several steps, [`super::rotational::split_steps`]).
+    pub fn regrouped(&self, blocks: Vec<Block>) -> Table {
+        let mut rows = Rows::new(self.rows.width());
+        for (k, b) in blocks.iter().enumerate() {
+            for i in b.first_row..b.first_row + b.rows {
+                let r = self.rows.get(i);
+                rows.push(r.line, k, r.values);
+            }
+        }
+        Table {
+            format: self.format,
+            delimiter: self.delimiter,
+            decimal: self.decimal,
+            columns: self.columns.clone(),
+            label_column: self.label_column,
+            blocks,
+            rows,
+            first_cells: self.first_cells.clone(),
+            bad_cells: self.bad_cells.clone(),
+            bad_counts: self.bad_counts.clone(),
+            problems: self.problems.clone(),
+        }
+    }
+
     /// The table of some of its blocks only (indices, in order), with their columns alone:
     /// what a conversion reads when the other blocks are not of its kind.
     pub fn subset(&self, keep: &[usize]) -> Table {
