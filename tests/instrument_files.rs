@@ -721,3 +721,189 @@ fn utf16_without_a_mark_reads_with_the_uploads_encoding() {
             .contains("the upload's encoding parameter")
     );
 }
+
+#[test]
+fn a_cross_rheometer_file_in_trios_layout_reads_the_step_clock_not_the_coarse_total_time() {
+    // TRIOS writes its total time to 0.1 s on rows 10 ms apart: as the time it would not
+    // increase. The step clock restarts at each step and resolves them.
+    let mut t = String::from("Filename\tcross.tri\n\n");
+    let mut total = 100.0;
+    for (k, (rows, fpar, fperp)) in [(40, 1e-3, 0.0), (20, 0.8e-3, 0.1e-3)].iter().enumerate() {
+        t.push_str(&format!(
+            "[step]\nPeak hold - {}\nTime\tStep time\tF_parallel\tF_perp\ns\ts\tN\tN\n",
+            k + 1
+        ));
+        for i in 0..*rows {
+            let step = 0.01 * i as f64;
+            total += 0.01;
+            t.push_str(&format!("{total:.1}\t{step:.2}\t{fpar}\t{fperp}\n"));
+        }
+        t.push('\n');
+    }
+    let c = ingest::ingest(&setup(), None, t.as_bytes(), &Options::default())
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    let a = &c.angles[0];
+    assert_eq!(a.meta.rotation_at_s, 0.0, "the step clock restarts");
+    assert_eq!(a.meta.preshear_rows, 40);
+    // η12_SS = F / (S · rate) = 1e-3 / (1e-3 · 0.5) = 2 Pa·s; strain = rate · step time.
+    assert!((a.meta.eta12_ss_pa_s - 2.0).abs() < 1e-12);
+    for (i, s) in a.points.strain.iter().enumerate() {
+        assert!((s - RATE * 0.01 * i as f64).abs() < 1e-12, "{i}: {s}");
+    }
+    let choices = c.provenance["choices"].to_string();
+    assert!(choices.contains(r#"time is column 2 \"Step time\""#), "{choices}");
+}
+
+/// The inverse of a matrix by Gauss–Jordan elimination with partial pivoting (the test's
+/// own: the reader only multiplies by the calibration).
+fn inverse(m: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let n = m.len();
+    let mut a: Vec<Vec<f64>> = m
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let mut row = r.clone();
+            row.extend((0..n).map(|j| f64::from(u8::from(i == j))));
+            row
+        })
+        .collect();
+    for c in 0..n {
+        let p = (c..n)
+            .max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))
+            .unwrap();
+        a.swap(c, p);
+        let d = a[c][c];
+        a[c].iter_mut().for_each(|x| *x /= d);
+        for i in 0..n {
+            if i != c {
+                let f = a[i][c];
+                let pivot = a[c].clone();
+                a[i].iter_mut().zip(&pivot).for_each(|(x, y)| *x -= f * y);
+            }
+        }
+    }
+    a.into_iter().map(|r| r[n..].to_vec()).collect()
+}
+
+/// A six-axis sensor's calibration: N/V and N·m/V with cross-talk, as such sensors ship.
+fn calibration() -> Vec<Vec<f64>> {
+    (0..6)
+        .map(|i| {
+            (0..6)
+                .map(|j| {
+                    let base = if i < 3 { 20.0 } else { 0.5 };
+                    if i == j {
+                        base
+                    } else {
+                        base * 0.02 * (i as f64 - j as f64 + 0.5)
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// An MCC DAQami-style export: a preamble, then sample number, time and CH0…CH5, the
+/// voltages made from `loads` (Fx, Fy, Fz in N, Tx, Ty, Tz in N·m per row) through the
+/// inverse calibration, the amplifier's gain and the offsets.
+fn daq_file(loads: &[(f64, [f64; 6])], gain: f64, offsets: [f64; 6]) -> String {
+    let inv = inverse(&calibration());
+    let mut t = String::from(
+        "DAQami export\nDevice: USB-1608G (01A2B3C4)\nStart time: 12/25/2026 8:00:00 AM\n\
+         Sample rate: 100 Hz\n\nSample,Time (s),CH0,CH1,CH2,CH3,CH4,CH5\n",
+    );
+    for (n, (time, f)) in loads.iter().enumerate() {
+        let v: Vec<String> = (0..6)
+            .map(|i| {
+                let x = gain * (0..6).map(|j| inv[i][j] * f[j]).sum::<f64>() + offsets[i];
+                format!("{x:.12e}")
+            })
+            .collect();
+        t.push_str(&format!("{n},{time:.2},{}\n", v.join(",")));
+    }
+    t
+}
+
+#[test]
+fn raw_voltages_of_a_six_axis_sensor_become_the_forces_that_made_them() {
+    use shearlab::experiment::columns::InstrumentProfile;
+    use shearlab::experiment::daq::{Sensor, Zero};
+    // The stage x axis is the sensor's +Fy, the stage z its −Fx; a normal force and torques
+    // load the other axes, which the calibration's cross-talk couples in.
+    let offsets = [0.012, -0.034, 0.05, 0.001, -0.002, 0.0007];
+    let (fpar_pre, fpar, fperp) = (1e-3, 0.8e-3, 0.2e-3);
+    let mut loads = Vec::new();
+    for k in 0..100 {
+        loads.push((0.01 * k as f64, [0.0; 6]));
+    }
+    for k in 0..2000 {
+        // The preshear along e1 = stage x, to t = 21 s.
+        loads.push((1.0 + 0.01 * k as f64, [0.0, fpar_pre, 0.5, 0.01, -0.02, 0.001]));
+    }
+    for k in 0..200 {
+        // θ = 90: e1' = −z, e3' = x; stage (x, z) = (F⊥, −F∥), sensor Fy = x, Fx = −z.
+        loads.push((21.0 + 0.01 * k as f64, [fpar, fperp, 0.5, 0.01, -0.02, 0.001]));
+    }
+    let gain = 100.0;
+    let text = daq_file(&loads, gain, offsets);
+    let mut setup = setup();
+    setup.strain = 2.0;
+    let sensor = |zero: Zero| InstrumentProfile {
+        name: Some("cross rheometer, six-axis sensor on a USB-1608G".into()),
+        columns: Default::default(),
+        force_axes: None,
+        sensor: Some(Sensor {
+            voltage_columns: (0..6).map(|k| format!("CH{k}")).collect(),
+            calibration: calibration(),
+            amplifier_gain: gain,
+            zero,
+            stage_x: "Fy".into(),
+            stage_z: "-Fx".into(),
+        }),
+    };
+    let opts = Options {
+        rotation_at_s: Some(21.0),
+        ..Options::default()
+    };
+    let to_eta = 1.0 / (AREA * RATE * ETA0);
+    for (what, zero) in [
+        ("zero from the rows before 1 s", Zero::BeforeS(1.0)),
+        ("zero given in volts", Zero::Volts(offsets.to_vec())),
+    ] {
+        let profile = sensor(zero);
+        assert!(profile.problems().is_empty(), "{:?}", profile.problems());
+        let c = ingest::ingest(&setup, Some(&profile), text.as_bytes(), &opts)
+            .unwrap_or_else(|e| panic!("{what}: {e:?}"));
+        let a = &c.angles[0];
+        let zero_rows = if what.contains("before") { 0 } else { 100 };
+        assert_eq!(a.meta.preshear_rows, 2000 + zero_rows, "{what}");
+        if zero_rows == 0 {
+            assert!((a.meta.eta12_ss_pa_s - fpar_pre / (AREA * RATE)).abs() < 1e-9, "{what}");
+        }
+        assert_eq!(a.points.len(), 200);
+        for (e12, e32) in a.points.eta12.iter().zip(&a.points.eta32) {
+            assert!((e12 - fpar * to_eta).abs() < 1e-9 * to_eta, "{what}: {e12}");
+            assert!((e32 - fperp * to_eta).abs() < 1e-9 * to_eta, "{what}: {e32}");
+        }
+        let choices = c.provenance["choices"].to_string();
+        assert!(
+            choices.contains("forces from the voltages of a six-axis sensor"),
+            "{choices}"
+        );
+    }
+    // Bad input: a voltage that is not a number, a voltage column the file lacks.
+    let profile = sensor(Zero::BeforeS(1.0));
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let mut cells: Vec<String> = lines[150].split(',').map(String::from).collect();
+    cells[4] = "overrange".into();
+    lines[150] = cells.join(",");
+    let bad = lines.join("\n");
+    let r = ingest::ingest(&setup, Some(&profile), bad.as_bytes(), &opts).expect_err("refused");
+    let e = &r.errors[0];
+    assert_eq!((e.line, e.column), (Some(151), Some(5)), "{e}");
+    assert_eq!(e.field.as_deref(), Some("CH2"), "{e}");
+    let short = text.replace(",CH5\n", ",CH6\n");
+    let r = ingest::ingest(&setup, Some(&profile), short.as_bytes(), &opts).expect_err("refused");
+    assert_eq!(r.errors[0].field.as_deref(), Some("CH5"), "{}", r.errors[0]);
+    assert!(r.errors[0].to_string().contains("voltage_columns[5]"));
+}

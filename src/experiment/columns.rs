@@ -507,7 +507,12 @@ impl Mapping {
             Some(p) => p.mapping()?,
             None => ColumnMap::default(),
         };
-        let (force_axes, force_axes_from) = match (force_axes, profile.and_then(|p| p.force_axes)) {
+        // A profile's sensor gives forces on the stage axes.
+        let profile_axes = profile.and_then(|p| {
+            p.force_axes
+                .or(p.sensor.as_ref().map(|_| ForceAxes::Stage))
+        });
+        let (force_axes, force_axes_from) = match (force_axes, profile_axes) {
             (Some(a), _) => (Some(a), Some(ChannelSource::Upload)),
             (None, Some(a)) => (Some(a), Some(ChannelSource::Profile)),
             (None, None) => (None, None),
@@ -566,6 +571,10 @@ pub struct InstrumentProfile {
     /// The sensor's axes, needed for Fx/Fz columns.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub force_axes: Option<ForceAxes>,
+    /// A six-axis sensor recorded as raw voltages: its calibration, zero and stage axes
+    /// (the forces are then on the stage axes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor: Option<super::daq::Sensor>,
 }
 
 impl InstrumentProfile {
@@ -580,6 +589,16 @@ impl InstrumentProfile {
         for (ch, col) in &self.columns {
             if let Err(m) = ColumnMap::entry(ch, col) {
                 out.push((format!("instrument_profile.columns.{ch}"), m));
+            }
+        }
+        if let Some(sensor) = &self.sensor {
+            out.extend(sensor.problems("instrument_profile.sensor"));
+            if self.force_axes == Some(ForceAxes::Flow) {
+                out.push((
+                    "instrument_profile.force_axes".into(),
+                    "a sensor's forces are on the stage axes: force_axes is stage (or left out)"
+                        .into(),
+                ));
             }
         }
         if let Some(n) = &self.name

@@ -48,11 +48,26 @@ pub fn ingest_from(
     let table = read(&mut lines, &mapping, opts)?;
     let (encoding, choice) = (lines.encoding(), lines.choice());
     drop(lines);
+    let mut said: Vec<String> = choice.into_iter().map(String::from).collect();
+    let table = sensor_forces(table, profile, &mapping, &mut said)?;
     let mut c = convert::convert_table(&table, encoding, setup, &mapping, opts)?;
-    if let (Some(choice), Some(list)) = (choice, c.provenance["choices"].as_array_mut()) {
-        list.insert(0, choice.into());
+    if let Some(list) = c.provenance["choices"].as_array_mut() {
+        list.splice(0..0, said.into_iter().map(serde_json::Value::from));
     }
     Ok(c)
+}
+
+/// A profile's six-axis sensor: the file's voltages to forces ([`super::daq`]).
+fn sensor_forces(
+    table: Table,
+    profile: Option<&InstrumentProfile>,
+    mapping: &Mapping,
+    choices: &mut Vec<String>,
+) -> Result<Table, Rejected> {
+    match profile.and_then(|p| p.sensor.as_ref()) {
+        Some(sensor) => super::daq::forces(&table, sensor, mapping, choices),
+        None => Ok(table),
+    }
 }
 
 fn read(lines: &mut dyn Lines, mapping: &Mapping, opts: &Options) -> Result<Table, Rejected> {
@@ -366,6 +381,10 @@ pub fn preview_from(
             }
             return fail(out, r);
         }
+    };
+    let table = match sensor_forces(table, profile, &mapping, &mut out.choices) {
+        Ok(t) => t,
+        Err(r) => return fail(out, r),
     };
     out.format = Some(table.format);
     out.delimiter = table.delimiter.map(String::from);

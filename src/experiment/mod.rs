@@ -12,6 +12,8 @@
 //!   refused;
 //! - [`columns`]: which column is which channel (explicit mapping, instrument profile,
 //!   aliases), and the units each channel takes;
+//! - [`daq`]: a six-axis sensor's raw voltages (a DAQ export) to the forces on the stage
+//!   axes, through the profile's calibration;
 //! - [`convert`]: θ, intervals, strain, forces to viscosities, η12_SS, noise;
 //! - [`program`]: a flow program's run (forces on the stage axes, optional positions) to
 //!   points in the frame of the velocity at each sample;
@@ -28,6 +30,7 @@
 pub mod blocks;
 pub mod columns;
 pub mod convert;
+pub mod daq;
 pub mod decode;
 pub mod ingest;
 mod layout;
