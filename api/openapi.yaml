@@ -881,7 +881,7 @@ paths:
           type: string
       - name: columns
         in: query
-        description: 'Explicit mapping, wins over the job''s instrument_profile and the aliases: `F_parallel:Force parallel,F_perp:Kraft 2 [mN]` (channels time, F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; for a rotational rheometer shear_stress, shear_rate, viscosity, strain, torque; an optional [unit] for files without one)'
+        description: 'Explicit mapping, wins over the job''s instrument_profile and the aliases: `F_parallel:Force parallel,F_perp:Kraft 2 [mN]` (channels time, F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; for a rotational rheometer shear_stress, shear_rate, viscosity, strain, torque, deflection_angle; an optional [unit] for files without one)'
         required: false
         schema:
           type: string
@@ -3398,7 +3398,7 @@ components:
             Channel → the column's name in this instrument's exports, optionally with its unit:
             `{"F_parallel": "Force parallel", "F_perp": "Kraft 2 [mN]"}`. Channels: time,
             F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; a rotational rheometer's
-            shear_stress, shear_rate, viscosity, strain, torque.
+            shear_stress, shear_rate, viscosity, strain, torque, deflection_angle.
           additionalProperties:
             type: string
           propertyNames:
@@ -3413,6 +3413,13 @@ components:
           - string
           - 'null'
           description: Instrument and software, for the record (e.g. "cross rheometer, RheoCompass 1.30").
+        sensor:
+          oneOf:
+          - $ref: '#/components/schemas/Sensor'
+            description: |-
+              A six-axis sensor recorded as raw voltages: its calibration, zero and stage axes
+              (the forces are then on the stage axes).
+          - type: 'null'
       additionalProperties: false
     InstrumentType:
       type: string
@@ -4617,6 +4624,46 @@ components:
               GW only: any traceless velocity gradient `L_ab = ∂u_a/∂x_b` (lab frame), its strain
               measured with the rate √(2 E:E).
       description: One stretch of a program.
+    Sensor:
+      type: object
+      description: A six-axis force/torque sensor's calibration, for files of its raw voltages.
+      required:
+      - calibration
+      - zero
+      - stage_x
+      - stage_z
+      properties:
+        amplifier_gain:
+          type: number
+          format: double
+          description: 'The amplifier''s gain between the sensor and the recorder (1: none).'
+        calibration:
+          type: array
+          items:
+            type: array
+            items:
+              type: number
+              format: double
+          description: |-
+            The calibration matrix C, 6 rows of 6: (Fx, Fy, Fz in N; Tx, Ty, Tz in N·m) per volt
+            at the sensor's output.
+        stage_x:
+          type: string
+          description: |-
+            The sensor's force axis along the stage x axis (the preshear direction e1), with its
+            sign: `Fx`, `-Fy`, ...
+        stage_z:
+          type: string
+          description: The sensor's force axis along the stage z axis (the preshear's vorticity e3).
+        voltage_columns:
+          type: array
+          items:
+            type: string
+          description: The file's six voltage columns, in the order of the matrix's columns.
+        zero:
+          $ref: '#/components/schemas/Zero'
+          description: The voltages of the unloaded sensor.
+      additionalProperties: false
     SeriesColumn:
       type: object
       description: A column of [`UploadSeriesJson`].
@@ -5097,6 +5144,33 @@ components:
           type: number
           format: double
           description: On this server with every worker busy (about cores/workers cores for this job).
+    Zero:
+      oneOf:
+      - type: object
+        description: The six offsets, in volts as recorded.
+        required:
+        - volts
+        properties:
+          volts:
+            type: array
+            items:
+              type: number
+              format: double
+            description: The six offsets, in volts as recorded.
+      - type: object
+        description: |-
+          The mean of the rows recorded before this time (s, on the file's clock), the sensor
+          unloaded; those rows are the zero, not data.
+        required:
+        - before_s
+        properties:
+          before_s:
+            type: number
+            format: double
+            description: |-
+              The mean of the rows recorded before this time (s, on the file's clock), the sensor
+              unloaded; those rows are the zero, not data.
+      description: The zero of the voltages.
   securitySchemes:
     bearer:
       type: http

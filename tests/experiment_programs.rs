@@ -200,13 +200,40 @@ fn measured(c: &shearlab::experiment::convert::Converted) -> Vec<Point> {
 /// Each measured point against the GW point at its (segment, segment strain): ψ within
 /// `psi_tol` degrees, η12 and η32 within 5 σ, and their RMS within 25 % of σ.
 fn assert_recovers(measured: &[Point], truth: &[Point], sigma: f64, psi_tol: f64) {
+    assert_recovers_along(measured, truth, sigma, psi_tol, 1e-9);
+}
+
+/// How much shorter than the strain the trapezoid chords of [`program_file`]'s positions
+/// are: a step dl between directions ψ₀ and ψ₁ moves dl cos((ψ₁ − ψ₀)/2). The strain read
+/// from the path may fall short of the truth by this much.
+fn chord_deficit(points: &[Point]) -> f64 {
+    points
+        .windows(2)
+        .filter(|w| w[0].program.unwrap().segment == w[1].program.unwrap().segment)
+        .map(|w| {
+            let d = w[1].program.unwrap().direction_deg.unwrap()
+                - w[0].program.unwrap().direction_deg.unwrap();
+            (w[1].strain - w[0].strain) * (1.0 - (0.5 * d).to_radians().cos())
+        })
+        .sum::<f64>()
+        + 1e-9
+}
+
+/// [`assert_recovers`] with the segment strains within `strain_tol`.
+fn assert_recovers_along(
+    measured: &[Point],
+    truth: &[Point],
+    sigma: f64,
+    psi_tol: f64,
+    strain_tol: f64,
+) {
     assert_eq!(measured.len(), truth.len());
     let (mut ss12, mut ss32) = (0.0, 0.0);
     for (m, t) in measured.iter().zip(truth) {
         let (a, b) = (m.program.unwrap(), t.program.unwrap());
         assert_eq!((a.program, a.segment), (b.program, b.segment), "{m:?}");
         assert!(
-            (a.segment_strain - b.segment_strain).abs() < 1e-9,
+            (a.segment_strain - b.segment_strain).abs() < strain_tol,
             "{a:?} {b:?}"
         );
         let dpsi = a.direction_deg.unwrap() - b.direction_deg.unwrap();
@@ -239,8 +266,14 @@ fn a_program_upload_recovers_the_gw_truth_it_was_made_from_with_and_without_posi
         let file = program_file(&path, ss, sigma_n, positions, None, 7);
         let c = convert(&spec, &file, &stage_axes(0)).unwrap();
         let m = measured(&c);
-        // The shear and turn directions are the program's, exactly.
-        assert_recovers(&m, &path, sigma, 1e-9);
+        // The shear and turn directions are the program's, exactly; with positions the
+        // strain is the path's, short of the truth by the file's chords on the turn.
+        let strain_tol = if positions {
+            chord_deficit(&path)
+        } else {
+            1e-9
+        };
+        assert_recovers_along(&m, &path, sigma, 1e-9, strain_tol);
         let meta = &c.angles[0].meta;
         assert!((meta.eta12_ss / ss - 1.0).abs() < 1e-3, "{meta:?}");
         // The per-sample noise estimate is the injected one.
@@ -261,7 +294,13 @@ fn a_program_upload_recovers_the_gw_truth_it_was_made_from_with_and_without_posi
     let forced = samples(&gw.programs[1].points);
     let file = program_file(&forced, ss, sigma_n, true, None, 11);
     let m = measured(&convert(&spec, &file, &stage_axes(1)).unwrap());
-    assert_recovers(&m, &forced, sigma, chord_bound(&forced));
+    assert_recovers_along(
+        &m,
+        &forced,
+        sigma,
+        chord_bound(&forced),
+        chord_deficit(&forced),
+    );
     // Without positions a force segment cannot be read.
     let file = program_file(&forced, ss, sigma_n, false, None, 11);
     let e = convert(&spec, &file, &stage_axes(1)).unwrap_err();
@@ -271,6 +310,43 @@ fn a_program_upload_recovers_the_gw_truth_it_was_made_from_with_and_without_posi
         first.message.contains("force control") && first.message.contains("x and z"),
         "{first}"
     );
+}
+
+#[test]
+fn with_stage_positions_the_strain_is_the_path_the_plate_took() {
+    let gw = gw_truth();
+    let spec = experiment(programs());
+    let ss = gw.eta12_ss.unwrap();
+    let sigma_n = 3e-3 * force(ss);
+    let path = samples(&gw.programs[0].points);
+    // The stages ran 2 % slow: every sample after the start came 2 % later than rate × t
+    // says. The positions are where the plate was; rate × time would be 2 % long.
+    let slow = |file: String| -> String {
+        file.lines()
+            .enumerate()
+            .map(|(i, l)| {
+                let (t, rest) = l.split_once(',').unwrap();
+                match t.parse::<f64>() {
+                    Ok(t) if i >= 102 => format!("{},{rest}\n", t * 1.02),
+                    _ => format!("{l}\n"),
+                }
+            })
+            .collect()
+    };
+    let file = slow(program_file(&path, ss, sigma_n, true, None, 7));
+    let c = convert(&spec, &file, &stage_axes(0)).unwrap();
+    let sigma = sigma_n / force(1.0);
+    assert_recovers_along(&measured(&c), &path, sigma, 1e-9, chord_deficit(&path));
+    let f = c.provenance["constants"]["strain_formula"]
+        .as_str()
+        .unwrap();
+    assert!(f.contains("path along the stage positions"), "{f}");
+    // Without positions the strain is rate × time: 2 % long at the end.
+    let file = slow(program_file(&path, ss, sigma_n, false, None, 7));
+    let c = convert(&spec, &file, &stage_axes(0)).unwrap();
+    let last = *c.angles[0].points.strain.last().unwrap();
+    let want = 1.02 * path.last().unwrap().strain;
+    assert!((last - want).abs() < 1e-9, "{last} vs {want}");
 }
 
 #[test]

@@ -751,7 +751,10 @@ fn a_cross_rheometer_file_in_trios_layout_reads_the_step_clock_not_the_coarse_to
         assert!((s - RATE * 0.01 * i as f64).abs() < 1e-12, "{i}: {s}");
     }
     let choices = c.provenance["choices"].to_string();
-    assert!(choices.contains(r#"time is column 2 \"Step time\""#), "{choices}");
+    assert!(
+        choices.contains(r#"time is column 2 \"Step time\""#),
+        "{choices}"
+    );
 }
 
 /// The inverse of a matrix by Gauss–Jordan elimination with partial pivoting (the test's
@@ -838,11 +841,17 @@ fn raw_voltages_of_a_six_axis_sensor_become_the_forces_that_made_them() {
     }
     for k in 0..2000 {
         // The preshear along e1 = stage x, to t = 21 s.
-        loads.push((1.0 + 0.01 * k as f64, [0.0, fpar_pre, 0.5, 0.01, -0.02, 0.001]));
+        loads.push((
+            1.0 + 0.01 * k as f64,
+            [0.0, fpar_pre, 0.5, 0.01, -0.02, 0.001],
+        ));
     }
     for k in 0..200 {
         // θ = 90: e1' = −z, e3' = x; stage (x, z) = (F⊥, −F∥), sensor Fy = x, Fx = −z.
-        loads.push((21.0 + 0.01 * k as f64, [fpar, fperp, 0.5, 0.01, -0.02, 0.001]));
+        loads.push((
+            21.0 + 0.01 * k as f64,
+            [fpar, fperp, 0.5, 0.01, -0.02, 0.001],
+        ));
     }
     let gain = 100.0;
     let text = daq_file(&loads, gain, offsets);
@@ -878,12 +887,18 @@ fn raw_voltages_of_a_six_axis_sensor_become_the_forces_that_made_them() {
         let zero_rows = if what.contains("before") { 0 } else { 100 };
         assert_eq!(a.meta.preshear_rows, 2000 + zero_rows, "{what}");
         if zero_rows == 0 {
-            assert!((a.meta.eta12_ss_pa_s - fpar_pre / (AREA * RATE)).abs() < 1e-9, "{what}");
+            assert!(
+                (a.meta.eta12_ss_pa_s - fpar_pre / (AREA * RATE)).abs() < 1e-9,
+                "{what}"
+            );
         }
         assert_eq!(a.points.len(), 200);
         for (e12, e32) in a.points.eta12.iter().zip(&a.points.eta32) {
             assert!((e12 - fpar * to_eta).abs() < 1e-9 * to_eta, "{what}: {e12}");
-            assert!((e32 - fperp * to_eta).abs() < 1e-9 * to_eta, "{what}: {e32}");
+            assert!(
+                (e32 - fperp * to_eta).abs() < 1e-9 * to_eta,
+                "{what}: {e32}"
+            );
         }
         let choices = c.provenance["choices"].to_string();
         assert!(

@@ -768,7 +768,8 @@ fn a_reversal_inside_one_block_and_a_rest_before_it_give_back_the_gw_features() 
     let m = model(&points[1..], ss);
     let sigma = 0.003 * ss;
     let (pre, rev) = run(&points, ss, sigma, 0x5eed_1234);
-    let choices = |c: &shearlab::experiment::convert::Converted| c.provenance["choices"].to_string();
+    let choices =
+        |c: &shearlab::experiment::convert::Converted| c.provenance["choices"].to_string();
     // 1. One step whose rate turns from +0.5 to −0.5: the rotation is where its sign changes.
     let (p, _, r) = with_rest(&pre, &rev, 0.0);
     let one = trios_steps(&[("Peak hold - 1", [p.clone(), r.clone()].concat())], false);
@@ -816,7 +817,10 @@ fn a_reversal_inside_one_block_and_a_rest_before_it_give_back_the_gw_features() 
         false,
     );
     let inside = trios_steps(&[("Peak hold - 1", [p, rest, r].concat())], false);
-    for (what, bytes) in [("a rest step", &three), ("a rest inside the block", &inside)] {
+    for (what, bytes) in [
+        ("a rest step", &three),
+        ("a rest inside the block", &inside),
+    ] {
         let c = ingest::ingest(&setup(None), None, bytes, &Options::default())
             .unwrap_or_else(|e| panic!("{what}: {e:?}"));
         assert_gw_features(what, &c, &points[1..], &m);
@@ -859,8 +863,15 @@ fn a_reversal_inside_one_block_and_a_rest_before_it_give_back_the_gw_features() 
 
 /// RheoCompass with a deflection angle and no strain column, its rate `rate_file` (the
 /// instrument's, a little off the job's), each reversal row's angle from the GW strain.
-fn rheocompass_deflection(pre: &[Sample], rev: &[Sample], rate_file: f64, rad_per_strain: f64) -> Vec<u8> {
-    let mut t = String::from("Project:\tDeflection\r\n\r\nTest:\tReversal\r\n\r\nResult:\tReversal 1\r\n\r\n");
+fn rheocompass_deflection(
+    pre: &[Sample],
+    rev: &[Sample],
+    rate_file: f64,
+    rad_per_strain: f64,
+) -> Vec<u8> {
+    let mut t = String::from(
+        "Project:\tDeflection\r\n\r\nTest:\tReversal\r\n\r\nResult:\tReversal 1\r\n\r\n",
+    );
     for (k, rows) in [pre, rev].iter().enumerate() {
         t.push_str(&format!(
             "Interval and data points:\t{}\t{}\r\n\
@@ -913,7 +924,9 @@ fn the_strain_from_the_deflection_angle_through_the_geometry() {
         let c = ingest::ingest(&setup(Some(g)), None, &bytes, &Options::default())
             .unwrap_or_else(|e| panic!("{what}: {e:?}"));
         assert_gw_features(what, &c, &points, &m);
-        let f = c.provenance["constants"]["strain_formula"].as_str().unwrap();
+        let f = c.provenance["constants"]["strain_formula"]
+            .as_str()
+            .unwrap();
         assert!(f.contains("deflection_angle"), "{what}: {f}");
         // Without a geometry the angle is no strain: rate × time, and the choices say so.
         let c = ingest::ingest(&setup(None), None, &bytes, &Options::default()).unwrap();

@@ -508,10 +508,8 @@ impl Mapping {
             None => ColumnMap::default(),
         };
         // A profile's sensor gives forces on the stage axes.
-        let profile_axes = profile.and_then(|p| {
-            p.force_axes
-                .or(p.sensor.as_ref().map(|_| ForceAxes::Stage))
-        });
+        let profile_axes =
+            profile.and_then(|p| p.force_axes.or(p.sensor.as_ref().map(|_| ForceAxes::Stage)));
         let (force_axes, force_axes_from) = match (force_axes, profile_axes) {
             (Some(a), _) => (Some(a), Some(ChannelSource::Upload)),
             (None, Some(a)) => (Some(a), Some(ChannelSource::Profile)),

@@ -1532,7 +1532,9 @@ fn provenance(
                 (true, _) => "F_parallel = Fx, F_perp = Fz (sensor turns with the flow)",
                 (false, _) => "as recorded",
             },
-            "strain_formula": if disp {
+            "strain_formula": if disp && !setup.programs.is_empty() {
+                "rate_per_s * (t_first - rotation_at_s) + sum |(x, z) - (x, z)_previous| / gap_m (the path along the stage positions)"
+            } else if disp {
                 "rate_per_s * (t_first - rotation_at_s) + ((x - x_first) cos θ - (z - z_first) sin θ) / gap_m"
             } else {
                 "rate_per_s * (t - rotation_at_s)"

@@ -71,7 +71,9 @@ fn axis(s: &str) -> Option<(usize, f64)> {
         Some(n) => (-1.0, n),
         None => (1.0, t.strip_prefix('+').unwrap_or(t)),
     };
-    let k = ["Fx", "Fy", "Fz"].iter().position(|a| a.eq_ignore_ascii_case(name))?;
+    let k = ["Fx", "Fy", "Fz"]
+        .iter()
+        .position(|a| a.eq_ignore_ascii_case(name))?;
     Some((k, sign))
 }
 
@@ -88,9 +90,15 @@ impl Sensor {
         }
         for (k, c) in self.voltage_columns.iter().enumerate() {
             if c.trim().is_empty() || c.chars().count() > 200 {
-                say(&format!("voltage_columns[{k}]"), "empty or longer than 200 characters".into());
+                say(
+                    &format!("voltage_columns[{k}]"),
+                    "empty or longer than 200 characters".into(),
+                );
             } else if self.voltage_columns[..k].iter().any(|o| key(o) == key(c)) {
-                say(&format!("voltage_columns[{k}]"), format!("{c:?} is named twice"));
+                say(
+                    &format!("voltage_columns[{k}]"),
+                    format!("{c:?} is named twice"),
+                );
             }
         }
         if self.calibration.len() != 6 || self.calibration.iter().any(|r| r.len() != 6) {
@@ -103,15 +111,22 @@ impl Sensor {
             .map(|n| (n / 6, n % 6))
             .find(|&(i, j)| !self.calibration[i][j].is_finite())
         {
-            say(&format!("calibration[{i}][{j}]"), "not a finite number".into());
+            say(
+                &format!("calibration[{i}][{j}]"),
+                "not a finite number".into(),
+            );
         }
         if !(self.amplifier_gain.is_finite() && self.amplifier_gain > 0.0) {
-            say("amplifier_gain", format!("{} is not a positive number", self.amplifier_gain));
+            say(
+                "amplifier_gain",
+                format!("{} is not a positive number", self.amplifier_gain),
+            );
         }
         match &self.zero {
-            Zero::Volts(v) if v.len() != 6 || v.iter().any(|x| !x.is_finite()) => {
-                say("zero.volts", "six finite offsets in volts are needed".into())
-            }
+            Zero::Volts(v) if v.len() != 6 || v.iter().any(|x| !x.is_finite()) => say(
+                "zero.volts",
+                "six finite offsets in volts are needed".into(),
+            ),
             Zero::BeforeS(t) if !t.is_finite() => {
                 say("zero.before_s", format!("{t} is not a finite time"))
             }
@@ -120,7 +135,12 @@ impl Sensor {
         let (x, z) = (axis(&self.stage_x), axis(&self.stage_z));
         for (field, v, a) in [("stage_x", &self.stage_x, x), ("stage_z", &self.stage_z, z)] {
             if a.is_none() {
-                say(field, format!("{v:?} is not a force axis of the sensor (Fx, Fy, Fz, with an optional sign)"));
+                say(
+                    field,
+                    format!(
+                        "{v:?} is not a force axis of the sensor (Fx, Fy, Fz, with an optional sign)"
+                    ),
+                );
             }
         }
         if let (Some(x), Some(z)) = (x, z)
@@ -207,7 +227,10 @@ pub fn forces(
     // The file's own forces would be a second source of them.
     for c in table.columns.iter().skip(skip) {
         if let Some(ch) = mapping.channel_of(&c.name).filter(|ch| {
-            matches!(ch, Channel::Fx | Channel::Fz | Channel::FParallel | Channel::FPerp)
+            matches!(
+                ch,
+                Channel::Fx | Channel::Fz | Channel::FParallel | Channel::FPerp
+            )
         }) {
             problems.push(
                 DataError::new(
@@ -242,7 +265,10 @@ pub fn forces(
                 problems.push(
                     DataError::new(
                         DataErrorKind::Value,
-                        format!("the voltage {:?} is empty or not a number", sensor.voltage_columns[k]),
+                        format!(
+                            "the voltage {:?} is empty or not a number",
+                            sensor.voltage_columns[k]
+                        ),
                     )
                     .at(row.line, Some(table.columns[c].field))
                     .field(sensor.voltage_columns[k].clone()),
@@ -261,18 +287,19 @@ pub fn forces(
             .map(|r| time.is_some_and(|(c, f)| r.values[c] * f < until))
             .collect()
     };
-    let (v0, dropped) = match &sensor.zero {
-        Zero::Volts(o) => {
-            let mut v0 = [0.0; 6];
-            v0.copy_from_slice(&o[..6]);
-            choices.push(format!(
-                "the zero of the voltages: the profile's offsets {o:?} V"
-            ));
-            (v0, vec![false; table.rows.len()])
-        }
-        Zero::BeforeS(until) => {
-            if time.is_none() {
-                return Err(DataError::new(
+    let (v0, dropped) =
+        match &sensor.zero {
+            Zero::Volts(o) => {
+                let mut v0 = [0.0; 6];
+                v0.copy_from_slice(&o[..6]);
+                choices.push(format!(
+                    "the zero of the voltages: the profile's offsets {o:?} V"
+                ));
+                (v0, vec![false; table.rows.len()])
+            }
+            Zero::BeforeS(until) => {
+                if time.is_none() {
+                    return Err(DataError::new(
                     DataErrorKind::Column,
                     "the sensor's zero is the rows before zero.before_s, but the file has no time \
                      column: map it (columns=time:NAME)",
@@ -280,11 +307,11 @@ pub fn forces(
                 .at(hl, None)
                 .field("time")
                 .into());
-            }
-            let zero = zero_rows(*until);
-            let n = zero.iter().filter(|z| **z).count();
-            if n == 0 {
-                return Err(DataError::new(
+                }
+                let zero = zero_rows(*until);
+                let n = zero.iter().filter(|z| **z).count();
+                if n == 0 {
+                    return Err(DataError::new(
                     DataErrorKind::Protocol,
                     format!(
                         "no row before t = {until} s (instrument_profile.sensor.zero.before_s) to \
@@ -294,36 +321,40 @@ pub fn forces(
                 .at(table.rows.get(0).line, time.map(|(c, _)| table.columns[c].field))
                 .field("instrument_profile.sensor.zero.before_s")
                 .into());
-            }
-            let mut v0 = [0.0; 6];
-            for (k, x) in v0.iter_mut().enumerate() {
-                *x = (0..v.len()).filter(|&i| zero[i]).map(|i| v[i][k]).sum::<f64>() / n as f64;
-            }
-            let lines: Vec<usize> = (0..v.len())
-                .filter(|&i| zero[i])
-                .map(|i| table.rows.get(i).line)
-                .collect();
-            choices.push(format!(
+                }
+                let mut v0 = [0.0; 6];
+                for (k, x) in v0.iter_mut().enumerate() {
+                    *x = (0..v.len())
+                        .filter(|&i| zero[i])
+                        .map(|i| v[i][k])
+                        .sum::<f64>()
+                        / n as f64;
+                }
+                let lines: Vec<usize> = (0..v.len())
+                    .filter(|&i| zero[i])
+                    .map(|i| table.rows.get(i).line)
+                    .collect();
+                choices.push(format!(
                 "the zero of the voltages: the mean of the {n} rows before t = {until} s (lines \
                  {}–{}, the sensor unloaded: not data), {:?} V",
                 lines[0],
                 lines[lines.len() - 1],
                 v0
             ));
-            (v0, zero)
-        }
-    };
-    choices.push(format!("forces from the voltages of a six-axis sensor: {}", sensor.formula()));
+                (v0, zero)
+            }
+        };
+    choices.push(format!(
+        "forces from the voltages of a six-axis sensor: {}",
+        sensor.formula()
+    ));
     let (ax, az) = (
         axis(&sensor.stage_x).unwrap_or((0, 1.0)),
         axis(&sensor.stage_z).unwrap_or((2, 1.0)),
     );
     let c = &sensor.calibration;
     let force = |v: &[f64; 6], (k, sign): (usize, f64)| {
-        sign * (0..6)
-            .map(|j| c[k][j] * (v[j] - v0[j]))
-            .sum::<f64>()
-            / sensor.amplifier_gain
+        sign * (0..6).map(|j| c[k][j] * (v[j] - v0[j])).sum::<f64>() / sensor.amplifier_gain
     };
     // The new table: the rows kept, two more columns.
     let width = table.columns.len();

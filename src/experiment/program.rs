@@ -8,8 +8,9 @@
 //!   the job's only one. A θ-style file (an angle given, or forces already in one angle's
 //!   flow frame) is refused: a program's direction changes along the run.
 //! - Strain since the program's start is rate · (t − t_rot) (the stages hold the speed,
-//!   force control included: only the direction is free); a sample at a segment's end is
-//!   the next segment's 0⁺.
+//!   force control included: only the direction is free); with stage positions, the path
+//!   the plate took: the first sample's rate · (t − t_rot), then Σ |Δr| / gap between
+//!   samples. A sample at a segment's end is the next segment's 0⁺.
 //! - The velocity direction ψ of a sample is the program's (`shear`: d, `turn`: from + (to −
 //!   from) · s / strain). With stage positions, the direction of the plate's motion between
 //!   its neighbouring samples in the same segment (a chord, which for the arcs of a turn at a
@@ -186,10 +187,48 @@ pub fn points(
     }
     let tol = 1e-3 * setup.rate * super::convert::median_step(ch, post);
     let n = post.len();
+    // Stage positions, m, when the file has them.
+    let positions: Option<Vec<(f64, f64)>> =
+        ch.get(Channel::X).zip(ch.get(Channel::Z)).map(|(x, z)| {
+            post.iter()
+                .map(|r| (r.values[x.column] * x.factor, r.values[z.column] * z.factor))
+                .collect()
+        });
+    let x_field = ch.get(Channel::X).map(|a| table.columns[a.column].field);
+    // With positions, the strain is the path the plate took: the first sample's nominal
+    // strain, then ∫ |dr| / gap along the stages' positions (the motion made, not the one
+    // asked for: a stage that runs slow gives less strain than rate × time).
+    let path: Option<Vec<f64>> = match &positions {
+        None => None,
+        Some(pos) => {
+            let mut out = Vec::with_capacity(n);
+            let mut g = setup.rate * (ch.time(&post.get(0)) - t_rot);
+            for i in 0..n {
+                if i > 0 {
+                    let (dx, dz) = (pos[i].0 - pos[i - 1].0, pos[i].1 - pos[i - 1].1);
+                    g += dx.hypot(dz) / setup.gap_m;
+                }
+                if !g.is_finite() {
+                    return Err(DataError::new(
+                        DataErrorKind::Value,
+                        "a stage position is empty or not a number: the strain along the path \
+                         cannot be read",
+                    )
+                    .at(post.get(i).line, x_field)
+                    .field("x"));
+                }
+                out.push(g);
+            }
+            Some(out)
+        }
+    };
     let mut strain = Vec::with_capacity(n);
     let mut place = Vec::with_capacity(n);
-    for r in post.iter() {
-        let g = setup.rate * (ch.time(&r) - t_rot);
+    for (i, r) in post.iter().enumerate() {
+        let g = match &path {
+            Some(p) => p[i],
+            None => setup.rate * (ch.time(&r) - t_rot),
+        };
         if g > 1.05 * total + 0.01 {
             return Err(DataError::new(
                 DataErrorKind::Protocol,
@@ -205,14 +244,6 @@ pub fn points(
         strain.push(g);
         place.push(locate(&starts, g, tol));
     }
-    // Stage positions, m, when the file has them.
-    let positions: Option<Vec<(f64, f64)>> =
-        ch.get(Channel::X).zip(ch.get(Channel::Z)).map(|(x, z)| {
-            post.iter()
-                .map(|r| (r.values[x.column] * x.factor, r.values[z.column] * z.factor))
-                .collect()
-        });
-    let x_field = ch.get(Channel::X).map(|a| table.columns[a.column].field);
     // The direction of the chord between sample i's neighbours in its segment.
     let chord = |pos: &[(f64, f64)], i: usize| -> Option<f64> {
         let lo = if i > 0 && place[i - 1].0 == place[i].0 {

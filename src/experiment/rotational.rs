@@ -131,9 +131,14 @@ impl Rheometer {
 /// A block's shear: a constant rate (1/s, signed), a rest, or why neither (in words).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Shear {
-    Constant { rate: f64, rows: usize },
+    Constant {
+        rate: f64,
+        rows: usize,
+    },
     /// At rest: four rows in five at most [`REST_FRACTION`] of the job's rate.
-    Rest { rows: usize },
+    Rest {
+        rows: usize,
+    },
     Not(String),
 }
 
@@ -204,7 +209,11 @@ pub fn shear(table: &Table, b: usize, mapping: &Mapping, job_rate: f64) -> Shear
 /// from them as from separate steps. A block of any other shear (a flow curve, an
 /// oscillation) stays whole. The table of the split blocks (none when no block splits) and
 /// the choices in words.
-pub fn split_steps(table: &Table, mapping: &Mapping, job_rate: f64) -> (Option<Table>, Vec<String>) {
+pub fn split_steps(
+    table: &Table,
+    mapping: &Mapping,
+    job_rate: f64,
+) -> (Option<Table>, Vec<String>) {
     let mut out: Vec<Block> = Vec::with_capacity(table.blocks.len());
     let mut words = Vec::new();
     for (b, block) in table.blocks.iter().enumerate() {
@@ -359,11 +368,11 @@ fn block_param(table: &Table, n: usize, field: &'static str) -> Result<usize, Da
     };
     let last = table.blocks.last().map_or(0, |b| b.number);
     found.ok_or_else(|| {
-            DataError::new(
-                DataErrorKind::Protocol,
-                format!("{field}={n}: the file has blocks 1 to {last}"),
-            )
-            .field(field)
+        DataError::new(
+            DataErrorKind::Protocol,
+            format!("{field}={n}: the file has blocks 1 to {last}"),
+        )
+        .field(field)
     })
 }
 
@@ -531,7 +540,13 @@ pub fn pick(
     } else {
         for &theta in &wanted {
             // The preshear is the block before the rotation, or the one before a rest.
-            let before = |k: usize| if k >= 2 && resting(k - 1) { k - 2 } else { k - 1 };
+            let before = |k: usize| {
+                if k >= 2 && resting(k - 1) {
+                    k - 2
+                } else {
+                    k - 1
+                }
+            };
             let found = (1..table.blocks.len()).find(|&k| {
                 let pre = before(k);
                 let taken = picks.iter().any(|p| {
