@@ -197,12 +197,6 @@ fn measured(c: &shearlab::experiment::convert::Converted) -> Vec<Point> {
     c.angles[0].points.to_points(0)
 }
 
-/// Each measured point against the GW point at its (segment, segment strain): ψ within
-/// `psi_tol` degrees, η12 and η32 within 5 σ, and their RMS within 25 % of σ.
-fn assert_recovers(measured: &[Point], truth: &[Point], sigma: f64, psi_tol: f64) {
-    assert_recovers_along(measured, truth, sigma, psi_tol, 1e-9);
-}
-
 /// How much shorter than the strain the trapezoid chords of [`program_file`]'s positions
 /// are: a step dl between directions ψ₀ and ψ₁ moves dl cos((ψ₁ − ψ₀)/2). The strain read
 /// from the path may fall short of the truth by this much.
@@ -219,7 +213,9 @@ fn chord_deficit(points: &[Point]) -> f64 {
         + 1e-9
 }
 
-/// [`assert_recovers`] with the segment strains within `strain_tol`.
+/// Each measured point against the GW point at its (segment, segment strain): ψ within
+/// `psi_tol` degrees, the segment strain within `strain_tol`, η12 and η32 within 5 σ, and
+/// their RMS within 25 % of σ.
 fn assert_recovers_along(
     measured: &[Point],
     truth: &[Point],
@@ -266,14 +262,15 @@ fn a_program_upload_recovers_the_gw_truth_it_was_made_from_with_and_without_posi
         let file = program_file(&path, ss, sigma_n, positions, None, 7);
         let c = convert(&spec, &file, &stage_axes(0)).unwrap();
         let m = measured(&c);
-        // The shear and turn directions are the program's, exactly; with positions the
-        // strain is the path's, short of the truth by the file's chords on the turn.
+        // The shear and turn directions are the program's; with positions the strain is
+        // the path's, short of the truth by the file's chords on the turn.
         let strain_tol = if positions {
             chord_deficit(&path)
         } else {
             1e-9
         };
-        assert_recovers_along(&m, &path, sigma, 1e-9, strain_tol);
+        // ψ of the turn (90° over a strain of 1) follows the strain: off by as much.
+        assert_recovers_along(&m, &path, sigma, 1e-9 + 90.0 * strain_tol, strain_tol);
         let meta = &c.angles[0].meta;
         assert!((meta.eta12_ss / ss - 1.0).abs() < 1e-3, "{meta:?}");
         // The per-sample noise estimate is the injected one.
@@ -336,7 +333,8 @@ fn with_stage_positions_the_strain_is_the_path_the_plate_took() {
     let file = slow(program_file(&path, ss, sigma_n, true, None, 7));
     let c = convert(&spec, &file, &stage_axes(0)).unwrap();
     let sigma = sigma_n / force(1.0);
-    assert_recovers_along(&measured(&c), &path, sigma, 1e-9, chord_deficit(&path));
+    let deficit = chord_deficit(&path);
+    assert_recovers_along(&measured(&c), &path, sigma, 1e-9 + 90.0 * deficit, deficit);
     let f = c.provenance["constants"]["strain_formula"]
         .as_str()
         .unwrap();
@@ -530,12 +528,19 @@ async fn a_program_experiment_stores_serves_and_analyses_its_points() {
     for row in rows {
         let v = |n: &str| row[col(n)].as_f64().unwrap();
         let truth = if v("program") == 0.0 { &path } else { &forced };
+        // Program 1 was uploaded with positions: its strain is the path's, short of the
+        // truth by the file's chords.
+        let tol = if v("program") == 0.0 {
+            1e-9
+        } else {
+            chord_deficit(&forced)
+        };
         let t = truth
             .iter()
             .find(|t| {
                 let a = t.program.unwrap();
                 f64::from(a.segment) == v("segment")
-                    && (a.segment_strain - v("segment_strain")).abs() < 1e-9
+                    && (a.segment_strain - v("segment_strain")).abs() < tol
             })
             .expect("a GW point at the measured point's place");
         worst = worst.max((v("eta12") - t.eta12).abs() / sigma);

@@ -48,7 +48,7 @@ pub fn ingest_from(
     let table = read(&mut lines, &mapping, opts)?;
     let (encoding, choice) = (lines.encoding(), lines.choice());
     drop(lines);
-    let mut said: Vec<String> = choice.into_iter().map(String::from).collect();
+    let mut said: Vec<String> = choice.into_iter().collect();
     let table = sensor_forces(table, profile, &mapping, &mut said)?;
     let mut c = convert::convert_table(&table, encoding, setup, &mapping, opts)?;
     if let Some(list) = c.provenance["choices"].as_array_mut() {
