@@ -51,6 +51,9 @@ pub enum Channel {
     Strain,
     /// Torque, N·m (to a stress through the geometry).
     Torque,
+    /// The measuring system's angular displacement (deflection angle), rad: a strain
+    /// through the geometry (φR/h, φ/α) when the file has no strain column.
+    Deflection,
 }
 
 /// How the sensor's Fx/Fz axes sit.
@@ -74,7 +77,7 @@ impl ForceAxes {
 }
 
 /// Every channel, in the order of the provenance.
-pub const CHANNELS: [Channel; 14] = [
+pub const CHANNELS: [Channel; 15] = [
     Channel::Time,
     Channel::FParallel,
     Channel::FPerp,
@@ -89,6 +92,7 @@ pub const CHANNELS: [Channel; 14] = [
     Channel::Viscosity,
     Channel::Strain,
     Channel::Torque,
+    Channel::Deflection,
 ];
 
 /// A name reduced for comparison: lower case, without `_`, `-`, `.` and spaces.
@@ -143,6 +147,16 @@ impl Channel {
             | "scherdeformation"
             | "deformationdecisaillement" => Channel::Strain,
             "torque" | "couple" | "drehmoment" => Channel::Torque,
+            "deflectionangle"
+            | "deflection"
+            | "angulardisplacement"
+            | "displacement"
+            | "angledeflexion"
+            | "angledéflexion"
+            | "anglededéviation"
+            | "anglededeviation"
+            | "auslenkwinkel"
+            | "auslenkung" => Channel::Deflection,
             _ => return None,
         })
     }
@@ -171,6 +185,7 @@ impl Channel {
             Channel::Viscosity => "viscosity",
             Channel::Strain => "strain",
             Channel::Torque => "torque",
+            Channel::Deflection => "deflection_angle",
         }
     }
 
@@ -183,10 +198,12 @@ impl Channel {
                 | Channel::Viscosity
                 | Channel::Strain
                 | Channel::Torque
+                | Channel::Deflection
         )
     }
 
-    /// Factor to SI (s, N, m, degrees) of a unit, if it is one of this channel's.
+    /// Factor to SI (s, N, m, degrees; radians for a deflection angle) of a unit, if it is
+    /// one of this channel's.
     pub fn factor(self, unit: &str) -> Option<f64> {
         let u = unit.trim();
         let micro = |rest: &str| {
@@ -262,6 +279,13 @@ impl Channel {
                 "dyncm" => Some(1e-7),
                 _ => None,
             },
+            Channel::Deflection => match u {
+                "rad" => Some(1.0),
+                "mrad" => Some(1e-3),
+                "deg" | "°" => Some(std::f64::consts::PI / 180.0),
+                _ if micro("rad") => Some(1e-6),
+                _ => None,
+            },
         }
     }
 
@@ -279,6 +303,7 @@ impl Channel {
             Channel::Viscosity => "Pa·s, Pa.s, mPa·s, cP, P",
             Channel::Strain => "%, 1 (a fraction), none (a fraction)",
             Channel::Torque => "N·m, mN·m, µN·m, g·cm, dyn·cm",
+            Channel::Deflection => "rad, mrad, µrad, deg",
         }
     }
 }
@@ -482,7 +507,10 @@ impl Mapping {
             Some(p) => p.mapping()?,
             None => ColumnMap::default(),
         };
-        let (force_axes, force_axes_from) = match (force_axes, profile.and_then(|p| p.force_axes)) {
+        // A profile's sensor gives forces on the stage axes.
+        let profile_axes =
+            profile.and_then(|p| p.force_axes.or(p.sensor.as_ref().map(|_| ForceAxes::Stage)));
+        let (force_axes, force_axes_from) = match (force_axes, profile_axes) {
             (Some(a), _) => (Some(a), Some(ChannelSource::Upload)),
             (None, Some(a)) => (Some(a), Some(ChannelSource::Profile)),
             (None, None) => (None, None),
@@ -535,12 +563,16 @@ pub struct InstrumentProfile {
     /// Channel → the column's name in this instrument's exports, optionally with its unit:
     /// `{"F_parallel": "Force parallel", "F_perp": "Kraft 2 [mN]"}`. Channels: time,
     /// F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; a rotational rheometer's
-    /// shear_stress, shear_rate, viscosity, strain, torque.
+    /// shear_stress, shear_rate, viscosity, strain, torque, deflection_angle.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub columns: BTreeMap<String, String>,
     /// The sensor's axes, needed for Fx/Fz columns.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub force_axes: Option<ForceAxes>,
+    /// A six-axis sensor recorded as raw voltages: its calibration, zero and stage axes
+    /// (the forces are then on the stage axes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor: Option<super::daq::Sensor>,
 }
 
 impl InstrumentProfile {
@@ -555,6 +587,16 @@ impl InstrumentProfile {
         for (ch, col) in &self.columns {
             if let Err(m) = ColumnMap::entry(ch, col) {
                 out.push((format!("instrument_profile.columns.{ch}"), m));
+            }
+        }
+        if let Some(sensor) = &self.sensor {
+            out.extend(sensor.problems("instrument_profile.sensor"));
+            if self.force_axes == Some(ForceAxes::Flow) {
+                out.push((
+                    "instrument_profile.force_axes".into(),
+                    "a sensor's forces are on the stage axes: force_axes is stage (or left out)"
+                        .into(),
+                ));
             }
         }
         if let Some(n) = &self.name
