@@ -686,8 +686,9 @@ fn run_fit(
         flow
     })?;
     let mut angles = Vec::with_capacity(outcome.series.len());
+    let mut programs = Vec::new();
     let mut seq = 0u64;
-    for mut run in outcome.series {
+    for (i, mut run) in outcome.series.into_iter().enumerate() {
         for p in &mut run.points {
             p.seq = seq;
             seq += 1;
@@ -699,6 +700,33 @@ fn run_fit(
                 }
             }
         }
+        // Along a program the fitted model is a program's series, as a GW program job's.
+        if let Some(program) = plan.programs.get(i) {
+            programs.push(ProgramSeries {
+                program: plan.data.angles[i].program.unwrap_or(0) as usize,
+                label: program.label.clone(),
+                // (A fit whose best parameters jam fails: this is for completeness.)
+                jam: run.jam.map(|j| {
+                    let mut offset = 0.0;
+                    let mut segment = 0;
+                    for (k, s) in program.segments.iter().enumerate() {
+                        segment = k;
+                        if j.strain < offset + s.segment.strain() {
+                            break;
+                        }
+                        offset += s.segment.strain();
+                    }
+                    model::program::ProgramJam {
+                        phase: j.phase,
+                        segment,
+                        segment_strain: j.strain - offset,
+                        strain: j.strain,
+                    }
+                }),
+                points: run.points,
+            });
+            continue;
+        }
         angles.push(AngleSeries {
             theta_deg: run.theta_deg,
             jam: run.jam,
@@ -707,7 +735,7 @@ fn run_fit(
     }
     Ok(Ran {
         angles,
-        programs: Vec::new(),
+        programs,
         eta12_ss: outcome.eta12_ss,
         eta12_ss_parts: None,
         accuracy: Accuracy::Fit {
@@ -760,6 +788,7 @@ fn report_of(job: &Job, ran: Ran, timing: Timing, needs: Needs) -> Report {
                         .collect(),
                 })
                 .collect(),
+            Plan::Fit(f) => f.programs.clone(),
             _ => Vec::new(),
         };
         ran.programs

@@ -632,28 +632,93 @@ fn a_measured_programs_features_recover_the_gw_ones_within_their_errors() {
 }
 
 #[test]
-fn a_fit_to_a_program_experiment_is_refused_with_the_reason() {
+fn a_fit_to_a_program_experiment_recovers_the_gw_truth_it_was_made_from() {
+    // Both programs uploaded (the path without positions, force control with them), noise
+    // 0.3 % of η12_SS; the fit frees β from a wrong start and runs the model along the
+    // target's programs at the measured places.
     use shearlab::fit::target::{Target, TargetAngle, complete};
     let gw = gw_truth();
     let ss = gw.eta12_ss.unwrap();
     let spec = experiment(programs());
+    let sigma_n = 3e-3 * force(ss);
     let path = samples(&gw.programs[0].points);
-    let file = program_file(&path, ss, 1e-6, false, None, 1);
-    let points = measured(&convert(&spec, &file, &stage_axes(0)).unwrap());
-    let target = Target {
+    let forced = samples(&gw.programs[1].points);
+    let measured_path = measured(
+        &convert(
+            &spec,
+            &program_file(&path, ss, sigma_n, false, None, 11),
+            &stage_axes(0),
+        )
+        .unwrap(),
+    );
+    let measured_force = measured(
+        &convert(
+            &spec,
+            &program_file(&forced, ss, sigma_n, true, None, 12),
+            &stage_axes(1),
+        )
+        .unwrap(),
+    );
+    let programs: Vec<shearlab::job::program::Program> =
+        serde_json::from_value(programs()).unwrap();
+    let target = |points: [&[Point]; 2]| Target {
         source: "experiment",
         name: "job p".into(),
         phi: 0.45,
-        angles: vec![TargetAngle {
-            theta_deg: 0.0,
-            eta12_ss: Some(ss),
-            points: &points,
-        }],
+        angles: points
+            .iter()
+            .enumerate()
+            .map(|(k, pts)| TargetAngle {
+                theta_deg: k as f64,
+                eta12_ss: Some(ss),
+                points: pts,
+            })
+            .collect(),
         first_usable_strain: 0.01,
+        programs: programs.clone(),
     };
-    let mut value = json!({"kind": "fit", "fit": {"target": "p"}});
-    let e = complete(&mut value, &target).unwrap_err();
+    let both = target([&measured_path, &measured_force]);
+    let mut value = json!({"kind": "fit", "fit": {"target": "p",
+        "parameters": {"beta": {"start": 15.0, "min": 0.5, "max": 50}}}});
+    complete(&mut value, &both).unwrap();
+    assert_eq!(value["protocol"]["programs"], programs());
+    let data = &value["fit"]["data"]["angles"];
+    assert_eq!(data[1]["program"], 1);
+    // Every segment's first 0.01 is left out by default (the instrument settles after each
+    // change of direction).
+    let within = data[0]["segment_strain"].as_array().unwrap();
+    assert!(within.iter().all(|g| g.as_f64().unwrap() >= 0.01));
+    let segments: Vec<u64> = data[0]["segment"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| j.as_u64().unwrap())
+        .collect();
+    assert!(segments.windows(2).all(|w| w[0] <= w[1]) && segments.contains(&2));
+    let job = shearlab::job::from_value(value.clone()).unwrap();
+    let report = engine::run(&job, &mut NullSink).unwrap();
+    let fit = report.accuracy.fit().unwrap();
+    let beta = &fit.parameters[0];
+    let e = beta.stderr.unwrap();
+    // The truth: the GW defaults' β = 7.
+    assert!((beta.value - 7.0).abs() < 3.0 * e, "β = {} ± {e}", beta.value);
+    assert!((fit.chi2_dof - 1.0).abs() < 0.3, "{}", fit.chi2_dof);
+    // The fitted model is stored as program series, one per program, with features.
+    assert_eq!(report.programs.len(), 2);
+    assert_eq!(report.program_summary.as_ref().map(Vec::len), Some(2));
+    // A θ list beside a program target names its own field.
+    let mut chosen = json!({"kind": "fit", "fit": {"target": "p",
+        "parameters": {"beta": {}}, "fit_to": {"theta_deg": [90]}}});
+    let e = complete(&mut chosen, &both).unwrap_err();
+    assert_eq!(e[0].path, "fit.fit_to.theta_deg", "{e:?}");
+    // Programs not known (a series file): refused with the reason, nothing written.
+    let mut blind = json!({"kind": "fit", "fit": {"target": "p"}});
+    let unknown = Target {
+        programs: Vec::new(),
+        ..target([&measured_path, &measured_force])
+    };
+    let e = complete(&mut blind, &unknown).unwrap_err();
     assert_eq!(e[0].path, "fit.target");
     assert!(e[0].message.contains("flow programs"), "{}", e[0].message);
-    assert!(value["fit"]["data"].is_null(), "nothing written: {value}");
+    assert!(blind["fit"]["data"].is_null(), "nothing written: {blind}");
 }

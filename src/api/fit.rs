@@ -92,11 +92,16 @@ pub async fn resolve(
         }
     }
     let common = summary["eta12_ss"].as_f64();
+    // A program job's points are grouped by program (their θ is the plate's direction ψ,
+    // which changes along a program), its series' η12_SS keyed by the program's index.
+    let programs: Vec<crate::job::program::Program> =
+        serde_json::from_value(job.spec["protocol"]["programs"].clone()).unwrap_or_default();
     let mut angles: Vec<(f64, Vec<Point>)> = Vec::new();
     for p in points {
-        match angles.iter_mut().find(|(t, _)| *t == p.theta_deg) {
+        let key = p.program.map_or(p.theta_deg, |at| f64::from(at.program));
+        match angles.iter_mut().find(|(t, _)| *t == key) {
             Some((_, list)) => list.push(p),
-            None => angles.push((p.theta_deg, vec![p])),
+            None => angles.push((key, vec![p])),
         }
     }
     for (_, list) in &mut angles {
@@ -121,6 +126,7 @@ pub async fn resolve(
                 points: pts,
             })
             .collect(),
+        programs,
     };
     complete(&mut value, &target)
         .map_err(|errors| ApiError::InvalidJob(JobError::Invalid(errors)))?;

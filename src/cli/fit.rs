@@ -114,6 +114,8 @@ pub fn fit(args: FitArgs) -> ExitCode {
                 points: pts,
             })
             .collect(),
+        // A program target is fitted through the service (its programs are in its spec).
+        programs: Vec::new(),
     };
     if source == "file" {
         // φ is read from FIT.json for a series file: it is the target's.

@@ -459,6 +459,9 @@ mod tests {
                 .iter()
                 .map(|a| FitAngle {
                     theta_deg: a.theta_deg,
+                    program: None,
+                    segment: None,
+                    segment_strain: None,
                     eta12_ss: ss,
                     strain: a.points.iter().map(|p| p.strain).collect(),
                     eta12: a
@@ -629,6 +632,110 @@ mod tests {
     }
 
     const THETAS: [f64; 5] = [60.0, 90.0, 120.0, 150.0, 180.0];
+
+    /// Two programs (a right angle then a quarter turn; force control along 30°) run by the
+    /// GW model at `gw`, every segment reported every 0.02, with noise σ = `rel` η12_SS, as a
+    /// fit's data, with the programs' JSON.
+    fn program_target(gw: serde_json::Value, rel: f64, seed: u64) -> (FitData, serde_json::Value) {
+        let programs = json!([
+            {"segments": [
+                {"shear": {"direction_deg": 0, "strain": 0.6}},
+                {"shear": {"direction_deg": 90, "strain": 1.0}},
+                {"turn": {"from_deg": 90, "to_deg": 180, "strain": 1.0}}]},
+            {"segments": [{"force": {"direction_deg": 30, "strain": 1.0}}]}]);
+        let strains: Vec<f64> = (1..=50).map(|k| 0.02 * k as f64).collect();
+        let spec = json!({"kind": "gw", "phi": 0.45, "gw": gw,
+            "protocol": {"programs": programs}, "output": {"strains": strains}});
+        let job = crate::job::from_value(spec).unwrap();
+        let report = crate::engine::run(&job, &mut crate::engine::NullSink).unwrap();
+        let ss = report.eta12_ss.unwrap();
+        let sigma = rel * ss;
+        let mut rng = Noise(seed);
+        let angles = report
+            .programs
+            .iter()
+            .map(|p| {
+                // A segment's end is the next one's 0⁺ in a file: keep the later, and leave
+                // out each segment's 0⁺ (the instrument's settling).
+                let pts: Vec<&crate::series::Point> = p
+                    .points
+                    .iter()
+                    .filter(|q| q.program.unwrap().segment_strain > 0.0)
+                    .collect();
+                let at = |f: fn(&crate::series::ProgramAt) -> f64| -> Vec<f64> {
+                    pts.iter().map(|q| f(&q.program.unwrap())).collect()
+                };
+                FitAngle {
+                    theta_deg: p.program as f64,
+                    program: Some(p.program as u32),
+                    segment: Some(at(|a| f64::from(a.segment)).iter().map(|&x| x as u32).collect()),
+                    segment_strain: Some(at(|a| a.segment_strain)),
+                    eta12_ss: ss,
+                    strain: pts.iter().map(|q| q.strain).collect(),
+                    eta12: pts.iter().map(|q| q.eta12 + sigma * rng.normal()).collect(),
+                    eta32: pts.iter().map(|q| q.eta32 + sigma * rng.normal()).collect(),
+                    eta12_err: Some(vec![sigma; pts.len()]),
+                    eta32_err: Some(vec![sigma; pts.len()]),
+                }
+            })
+            .collect();
+        (
+            FitData {
+                source: "experiment".into(),
+                angles,
+            },
+            programs,
+        )
+    }
+
+    #[test]
+    fn a_fit_along_flow_programs_recovers_the_program_runs_truth() {
+        // The truth β = 5, χ0 = 3 (not the defaults), started at β = 12, χ0 = 1: the model
+        // run along the same programs (shear, shear, turn; force control) at the data's own
+        // segment strains.
+        let (data, programs) = program_target(json!({"beta": 5.0, "chi0": 3.0}), 0.003, 29);
+        let spec = json!({"kind": "fit", "phi": 0.45,
+            "protocol": {"programs": programs},
+            "fit": {"target": "test", "data": data,
+                    "parameters": {"beta": {"start": 12.0, "min": 0.5, "max": 50},
+                                   "chi0": {"start": 1.0, "min": 0.1, "max": 20}}}});
+        let job = crate::job::from_value(spec).unwrap();
+        let plan = job.plan().fit().unwrap().clone();
+        assert_eq!(plan.programs.len(), 2);
+        let outcome = fit(&plan, &AtomicBool::new(false), &mut |_| {
+            ControlFlow::Continue(())
+        })
+        .unwrap();
+        let r = outcome.result;
+        for (name, truth) in [("beta", 5.0), ("chi0", 3.0)] {
+            let q = r.parameters.iter().find(|q| q.name == name).unwrap();
+            let e = q.stderr.unwrap();
+            assert!(
+                (q.value - truth).abs() < 3.0 * e,
+                "{name} {} ± {e}",
+                q.value
+            );
+            assert!(e < 0.05 * truth, "{name} error {e}");
+        }
+        // 2 × (125 + 50) values: χ²/dof is 1 ± 0.076 at 1σ.
+        assert!((r.chi2_dof - 1.0).abs() < 0.25, "{}", r.chi2_dof);
+        assert_eq!(r.quality.status, "ok", "{:?}", r.quality);
+        // The residuals are per program; the fitted series are program series whose
+        // points sit at the data's places (ψ of force control the model's own).
+        assert_eq!(r.residuals.len(), 2);
+        assert_eq!(r.residuals[1].program, Some(1));
+        for (a, run) in plan.data.angles.iter().zip(&outcome.series) {
+            assert_eq!(run.points.len(), a.strain.len());
+            for (k, p) in run.points.iter().enumerate() {
+                let at = p.program.unwrap();
+                assert_eq!(at.program, a.program.unwrap());
+                assert_eq!(at.segment, a.segment.as_ref().unwrap()[k]);
+                assert!((p.strain - a.strain[k]).abs() < 1e-12);
+            }
+        }
+        let psi = outcome.series[1].points[10].program.unwrap().direction_deg.unwrap();
+        assert!(psi != 30.0 && (psi - 30.0).abs() < 90.0, "{psi}");
+    }
 
     #[test]
     fn recovers_known_parameters_within_three_errors_with_chi2_near_one() {

@@ -278,11 +278,14 @@ fn residuals_check(residuals: &[AngleResiduals]) -> Check {
                 } else {
                     "every residual of one sign".to_string()
                 };
+                let name = match a.program {
+                    Some(k) => format!("program {k}"),
+                    None => format!("θ = {}°", a.theta_deg),
+                };
                 structured.push((
-                    format!("θ = {}° {q}", a.theta_deg),
+                    format!("{name} {q}"),
                     format!(
-                        "θ = {}° {q}: {runs_words}, lag-1 autocorrelation {:.2}",
-                        a.theta_deg,
+                        "{name} {q}: {runs_words}, lag-1 autocorrelation {:.2}",
                         lag1(r)
                     ),
                 ));

@@ -80,7 +80,12 @@ pub struct Identifiability {
 /// The residuals of one angle, (data − model)/σ, at the target's strains.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AngleResiduals {
+    /// The angle; for a program, its index (as `program`).
     pub theta_deg: f64,
+    /// The program's index in `protocol.programs` for a fit along flow programs; `strain`
+    /// is then since the program's start.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub program: Option<u32>,
     /// Σ r² of this angle (both quantities).
     pub chi2: f64,
     pub strain: Vec<f64>,
@@ -483,6 +488,7 @@ fn residuals(plan: &FitPlan, at_best: &Evaluation) -> Vec<AngleResiduals> {
         let n = a.strain.len();
         let mut res = AngleResiduals {
             theta_deg: a.theta_deg,
+            program: a.program,
             chi2: 0.0,
             strain: a.strain.clone(),
             eta12: None,

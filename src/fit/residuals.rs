@@ -21,7 +21,7 @@ use super::bounds::Transform;
 use super::lm::Problem;
 use crate::job::fit::{FitQuantity, set};
 use crate::job::{FitPlan, GwParams, GwPlan, Preshear};
-use crate::model::{self, AngleRun, JamPhase};
+use crate::model::{self, AngleRun, Jam, JamPhase};
 
 /// Residual of a data point the model cannot reach because it jammed first (units of σ).
 pub const JAM_PENALTY: f64 = 1e3;
@@ -63,10 +63,16 @@ impl Evaluation {
                     "the preshear from rest jams at strain {:.4} (every angle)",
                     j.strain
                 ),
-                JamPhase::Rotation => format!(
-                    "θ = {}° jams at strain {:.4} after the rotation",
-                    run.theta_deg, j.strain
-                ),
+                JamPhase::Rotation => match run.points.first().and_then(|p| p.program) {
+                    Some(at) => format!(
+                        "program {} jams at strain {:.4} from its start",
+                        at.program, j.strain
+                    ),
+                    None => format!(
+                        "θ = {}° jams at strain {:.4} after the rotation",
+                        run.theta_deg, j.strain
+                    ),
+                },
             })
         })
     }
@@ -248,6 +254,69 @@ fn round6(x: f64) -> f64 {
     (x * f).round() / f
 }
 
+/// The model along series `i` of the data: its angle's shear (one θ job of one angle), or its
+/// program run at the series' own segment strains (program points, `strain` since the
+/// program's start, a jam at its program strain).
+fn solve_series(
+    plan: &FitPlan,
+    params: &GwParams,
+    i: usize,
+) -> (
+    Option<AngleRun>,
+    Result<crate::model::GwOutcome, crate::model::ModelError>,
+) {
+    let a = &plan.data.angles[i];
+    let mut gw = GwPlan {
+        phi: plan.phi,
+        params: *params,
+        tolerance: crate::job::DEFAULT_TOLERANCE,
+        preshear: plan.preshear,
+        theta_deg: vec![a.theta_deg],
+        strain: a.strain.last().copied().unwrap_or(0.0),
+        output_strains: a.strain.clone(),
+        // One angle: nothing to mirror.
+        mirror: false,
+        mirror_of: vec![None],
+        programs: Vec::new(),
+        program_mirror_of: Vec::new(),
+    };
+    let mut run = None;
+    let Some(program) = plan.programs.get(i) else {
+        let solved = model::solve(&gw, &mut |angle| {
+            run = Some(angle);
+            ControlFlow::Continue(())
+        });
+        return (run, solved);
+    };
+    gw.theta_deg.clear();
+    gw.output_strains.clear();
+    gw.mirror_of.clear();
+    gw.programs = vec![program.clone()];
+    gw.program_mirror_of = vec![None];
+    let index = a.program.unwrap_or(0);
+    let solved = model::program::solve_programs(&gw, &mut |_, p| {
+        run = Some(AngleRun {
+            theta_deg: a.theta_deg,
+            points: p
+                .points
+                .into_iter()
+                .map(|mut q| {
+                    if let Some(at) = &mut q.program {
+                        at.program = index;
+                    }
+                    q
+                })
+                .collect(),
+            jam: p.jam.map(|j| Jam {
+                strain: j.strain,
+                phase: j.phase,
+            }),
+        });
+        ControlFlow::Continue(())
+    });
+    (run, solved)
+}
+
 /// The residual vector of `params` (see the module doc).
 fn evaluate(plan: &FitPlan, params: &GwParams, y: &[f64], sigma: &[f64]) -> Evaluation {
     let mut r = Vec::with_capacity(y.len());
@@ -255,26 +324,8 @@ fn evaluate(plan: &FitPlan, params: &GwParams, y: &[f64], sigma: &[f64]) -> Eval
     let mut eta12_ss = None;
     let mut model_error = None;
     let mut jammed_points = 0;
-    for a in &plan.data.angles {
-        let gw = GwPlan {
-            phi: plan.phi,
-            params: *params,
-            tolerance: crate::job::DEFAULT_TOLERANCE,
-            preshear: plan.preshear,
-            theta_deg: vec![a.theta_deg],
-            strain: a.strain.last().copied().unwrap_or(0.0),
-            output_strains: a.strain.clone(),
-            // One angle: nothing to mirror.
-            mirror: false,
-            mirror_of: vec![None],
-            programs: Vec::new(),
-            program_mirror_of: Vec::new(),
-        };
-        let mut run = None;
-        let solved = model::solve(&gw, &mut |angle| {
-            run = Some(angle);
-            ControlFlow::Continue(())
-        });
+    for (i, a) in plan.data.angles.iter().enumerate() {
+        let (run, solved) = solve_series(plan, params, i);
         let (run, ss) = match (solved, run) {
             (Ok(outcome), Some(run)) => (run, outcome.eta12_ss),
             (Ok(outcome), None) => (

@@ -7,10 +7,13 @@ use serde_json::{Value, json};
 
 use crate::job::FieldError;
 use crate::job::fit::{FitAngle, FitData};
+use crate::job::program::Program;
 use crate::series::Point;
 
-/// One angle of a target as read: its η12_SS and points in strain order.
+/// One angle of a target as read (or one program: its points carry their places): its
+/// η12_SS and points in strain order.
 pub struct TargetAngle<'a> {
+    /// The angle; for a program, the program's index.
     pub theta_deg: f64,
     pub eta12_ss: Option<f64>,
     pub points: &'a [Point],
@@ -27,6 +30,9 @@ pub struct Target<'a> {
     /// Strain after the rotation before which the target's data are not used by default
     /// (an experiment's instrument, a simulation's contact memory).
     pub first_usable_strain: f64,
+    /// The target's `protocol.programs` when it ran flow programs (its angles are then its
+    /// programs, `theta_deg` the program's index); empty for a θ target.
+    pub programs: Vec<Program>,
 }
 
 fn err(path: &str, message: impl Into<String>) -> FieldError {
@@ -44,19 +50,18 @@ fn number(v: &Value) -> Option<f64> {
 /// `protocol` and `fit.fit_to.strain_min`. Every problem names its field.
 pub fn complete(value: &mut Value, target: &Target) -> Result<(), Vec<FieldError>> {
     let mut errors = Vec::new();
-    if target
+    let along_programs = target
         .angles
         .iter()
-        .any(|a| a.points.iter().any(|p| p.program.is_some()))
-    {
-        // Its points are keyed by (program, segment), not by θ: fitting them needs the
-        // model run along the same programs (docs/programs.md, "Not built yet").
+        .any(|a| a.points.iter().any(|p| p.program.is_some()));
+    if along_programs && target.programs.is_empty() {
+        // Its points are keyed by (program, segment): the model must run along the same
+        // programs, which only the target's spec gives.
         return Err(vec![err(
             "fit.target",
             format!(
-                "{} ran flow programs (protocol.programs): a fit to a program experiment, \
-                 the GW model run along the same programs, is not built in this version; \
-                 fit a θ experiment or DEM job",
+                "{} ran flow programs but its protocol.programs are not known here: fit it \
+                 through the service, or give the experiment's spec",
                 target.name
             ),
         )]);
@@ -92,6 +97,23 @@ pub fn complete(value: &mut Value, target: &Target) -> Result<(), Vec<FieldError
             format!("{strain_max} is not above strain_min = {strain_min}"),
         ));
     }
+    if along_programs && !to["theta_deg"].is_null() {
+        errors.push(err(
+            "fit.fit_to.theta_deg",
+            format!(
+                "{} ran flow programs: every program is fitted (theta_deg chooses the angles \
+                 of a θ target)",
+                target.name
+            ),
+        ));
+    }
+    // After every change of direction the instrument settles again: by default each
+    // segment's first `first_usable_strain` is left out, as the first one's is.
+    let settle = if to["strain_min"].is_null() {
+        target.first_usable_strain
+    } else {
+        0.0
+    };
     let angles_there: Vec<f64> = target.angles.iter().map(|a| a.theta_deg).collect();
     let list = |v: &[f64]| {
         v.iter()
@@ -151,11 +173,20 @@ pub fn complete(value: &mut Value, target: &Target) -> Result<(), Vec<FieldError
         .iter()
         .filter(|a| chosen.contains(&a.theta_deg))
     {
-        let used: Vec<&Point> = a
+        let mut used: Vec<&Point> = a
             .points
             .iter()
             .filter(|p| p.strain >= strain_min && p.strain <= strain_max)
+            .filter(|p| p.program.is_none_or(|at| at.segment_strain >= settle))
             .collect();
+        // A program's points in the order of their places (a segment's end and the next
+        // one's 0⁺ share a program strain).
+        used.sort_by(|x, y| match (x.program, y.program) {
+            (Some(u), Some(v)) => (u.segment, u.segment_strain)
+                .partial_cmp(&(v.segment, v.segment_strain))
+                .unwrap_or(std::cmp::Ordering::Equal),
+            _ => x.strain.total_cmp(&y.strain),
+        });
         if used.is_empty() {
             continue;
         }
@@ -175,8 +206,29 @@ pub fn complete(value: &mut Value, target: &Target) -> Result<(), Vec<FieldError
                 .map(|p| f(p).filter(|e| e.is_finite() && *e > 0.0))
                 .collect()
         };
+        let program = along_programs.then_some(a.theta_deg as u32);
+        if let Some(k) = program
+            && (a.theta_deg.fract() != 0.0 || k as usize >= target.programs.len())
+        {
+            errors.push(err(
+                "fit.target",
+                format!("{}: its points name program {}, which it does not have", target.name, a.theta_deg),
+            ));
+            continue;
+        }
+        let places = |f: fn(&crate::series::ProgramAt) -> f64| -> Option<Vec<f64>> {
+            program.map(|_| {
+                used.iter()
+                    .map(|p| p.program.map_or(f64::NAN, |at| f(&at)))
+                    .collect()
+            })
+        };
         angles.push(FitAngle {
             theta_deg: a.theta_deg,
+            program,
+            segment: places(|at| f64::from(at.segment))
+                .map(|v| v.into_iter().map(|x| x as u32).collect()),
+            segment_strain: places(|at| at.segment_strain),
             eta12_ss: ss,
             strain: col(|p| p.strain),
             eta12: col(|p| p.eta12),
@@ -211,12 +263,17 @@ pub fn complete(value: &mut Value, target: &Target) -> Result<(), Vec<FieldError
         angles,
     };
     value["phi"] = json!(target.phi);
-    value["protocol"] = json!({
-        "preshear": preshear,
-        "theta_deg": data.angles.iter().map(|a| a.theta_deg).collect::<Vec<_>>(),
-        // Strain 0 (only the 0⁺ point fitted) is no protocol: a GW job needs a strain.
-        "strain": if strain > 0.0 { strain } else { 1e-9 },
-    });
+    value["protocol"] = if along_programs {
+        // The model runs along the target's programs, each from the same preshear.
+        json!({"preshear": preshear, "programs": target.programs})
+    } else {
+        json!({
+            "preshear": preshear,
+            "theta_deg": data.angles.iter().map(|a| a.theta_deg).collect::<Vec<_>>(),
+            // Strain 0 (only the 0⁺ point fitted) is no protocol: a GW job needs a strain.
+            "strain": if strain > 0.0 { strain } else { 1e-9 },
+        })
+    };
     let fit = &mut value["fit"];
     if fit["fit_to"].is_null() {
         fit["fit_to"] = json!({});

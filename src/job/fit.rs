@@ -188,11 +188,22 @@ pub struct FitData {
     pub angles: Vec<FitAngle>,
 }
 
-/// One angle of the target: its points in strain order, each column a list.
+/// One angle of the target (or one of its flow programs): its points in strain order, each
+/// column a list.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FitAngle {
+    /// The angle; for a program, the program's index (the key its points are grouped by).
     pub theta_deg: f64,
+    /// The program's index in `protocol.programs` when the target ran flow programs; the
+    /// points then carry their `segment` and `segment_strain`, and `strain` counts from the
+    /// program's start.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub program: Option<u32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub segment: Option<Vec<u32>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub segment_strain: Option<Vec<f64>>,
     /// η12 of this angle's preshear state (an experiment's angles each have their own).
     pub eta12_ss: f64,
     pub strain: Vec<f64>,
@@ -548,6 +559,110 @@ fn validate_fit_to(fit: &FitSpec, e: &mut Vec<FieldError>) {
     }
 }
 
+/// The program of a program series (`program`, `segment`, `segment_strain`), checked
+/// against `protocol.programs`: every place inside its program, in order. `None` for a θ
+/// series (which must carry none of them).
+fn validate_place<'s>(
+    spec: &'s JobSpec,
+    a: &FitAngle,
+    path: &str,
+    e: &mut Vec<FieldError>,
+) -> Option<&'s super::program::Program> {
+    let programs = spec.protocol.programs.as_deref().unwrap_or(&[]);
+    let Some(k) = a.program else {
+        for (field, given) in [
+            ("segment", a.segment.is_some()),
+            ("segment_strain", a.segment_strain.is_some()),
+        ] {
+            if given {
+                fail(e, format!("{path}.{field}"), "only for a program (give program)");
+            }
+        }
+        if spec.protocol.has_programs() {
+            fail(
+                e,
+                format!("{path}.program"),
+                "missing: protocol.programs is given, so every series is a program's",
+            );
+        }
+        return None;
+    };
+    let Some(program) = programs.get(k as usize) else {
+        fail(
+            e,
+            format!("{path}.program"),
+            format!("{k} is not an index of protocol.programs ({} programs)", programs.len()),
+        );
+        return None;
+    };
+    let n = a.strain.len();
+    let (Some(segment), Some(within)) = (&a.segment, &a.segment_strain) else {
+        fail(
+            e,
+            format!("{path}.segment"),
+            "a program's series needs segment and segment_strain for every point",
+        );
+        return Some(program);
+    };
+    for (field, len) in [("segment", segment.len()), ("segment_strain", within.len())] {
+        if len != n {
+            fail(
+                e,
+                format!("{path}.{field}"),
+                format!("{len} values for {n} strains"),
+            );
+            return Some(program);
+        }
+    }
+    let mut prev = (0u32, f64::NEG_INFINITY);
+    let mut offset = 0.0;
+    let mut at_segment = 0u32;
+    for (i, (&j, &g)) in segment.iter().zip(within).enumerate() {
+        let Some(seg) = program.segments.get(j as usize) else {
+            fail(
+                e,
+                format!("{path}.segment[{i}]"),
+                format!("{j} is not a segment of program {k} ({} segments)", program.segments.len()),
+            );
+            return Some(program);
+        };
+        if !(g.is_finite() && (0.0..=seg.strain() * (1.0 + 1e-12)).contains(&g)) {
+            fail(
+                e,
+                format!("{path}.segment_strain[{i}]"),
+                format!("{g} is outside [0, the segment's strain = {}]", seg.strain()),
+            );
+            return Some(program);
+        }
+        if (j, g) <= prev {
+            fail(
+                e,
+                format!("{path}.segment_strain[{i}]"),
+                format!("segment {j} at {g} does not come after segment {} at {}", prev.0, prev.1),
+            );
+            return Some(program);
+        }
+        while at_segment < j {
+            offset += program.segments[at_segment as usize].strain();
+            at_segment += 1;
+        }
+        if (offset + g - a.strain[i]).abs() > 1e-9 * (1.0 + a.strain[i].abs()) {
+            fail(
+                e,
+                format!("{path}.strain[{i}]"),
+                format!(
+                    "{} is not the program's strain at segment {j}, segment strain {g} ({})",
+                    a.strain[i],
+                    offset + g
+                ),
+            );
+            return Some(program);
+        }
+        prev = (j, g);
+    }
+    Some(program)
+}
+
 fn validate_data(spec: &JobSpec, fit: &FitSpec, data: &FitData, e: &mut Vec<FieldError>) {
     if data.angles.is_empty() {
         fail(e, "fit.data.angles", "the target has no data to fit");
@@ -559,7 +674,8 @@ fn validate_data(spec: &JobSpec, fit: &FitSpec, data: &FitData, e: &mut Vec<Fiel
         let path = format!("fit.data.angles[{i}]");
         let n = a.strain.len();
         total += n;
-        if !spec.protocol.theta_deg.0.contains(&a.theta_deg) {
+        let program = validate_place(spec, a, &path, e);
+        if program.is_none() && !spec.protocol.theta_deg.0.contains(&a.theta_deg) {
             fail(
                 e,
                 format!("{path}.theta_deg"),
@@ -599,20 +715,23 @@ fn validate_data(spec: &JobSpec, fit: &FitSpec, data: &FitData, e: &mut Vec<Fiel
                 );
             }
         }
+        // A program's end of one segment and 0⁺ of the next share a strain: there the
+        // order is the places' (validate_place).
+        let (end, what, strictly) = match program {
+            Some(p) => (p.strain(), "the program's strain", false),
+            None => (spec.protocol.theta_strain(), "protocol.strain", true),
+        };
         let mut prev = f64::NEG_INFINITY;
         for (k, &s) in a.strain.iter().enumerate() {
-            if !(s.is_finite() && (0.0..=spec.protocol.theta_strain()).contains(&s)) {
+            if !(s.is_finite() && (0.0..=end * (1.0 + 1e-12)).contains(&s)) {
                 fail(
                     e,
                     format!("{path}.strain[{k}]"),
-                    format!(
-                        "{s} is outside [0, protocol.strain = {}]",
-                        spec.protocol.theta_strain()
-                    ),
+                    format!("{s} is outside [0, {what} = {end}]"),
                 );
                 break;
             }
-            if s <= prev {
+            if s < prev || (strictly && s == prev) {
                 fail(
                     e,
                     format!("{path}.strain[{k}]"),

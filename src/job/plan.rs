@@ -270,6 +270,10 @@ pub struct FitPlan {
     pub target: String,
     /// How the minimum is searched for.
     pub search: SearchPlan,
+    /// For a target that ran flow programs, per series of `data.angles` its program with
+    /// the series' own segment strains as outputs (the model is run along it); empty for a
+    /// θ target.
+    pub programs: Vec<super::program::ProgramPlan>,
 }
 
 /// A fit's search: from the start alone (`starts` = 1, no seed) or from a seeded design.
@@ -300,6 +304,15 @@ impl FitPlan {
         }
         let mut quantities = fit.fit_to.quantities.clone();
         quantities.sort_by_key(|q| *q as u8);
+        let data = fit.data.clone()?;
+        let programs = match &spec.protocol.programs {
+            None => Vec::new(),
+            Some(list) => data
+                .angles
+                .iter()
+                .map(|a| fitted_program(list.get(a.program? as usize)?, a))
+                .collect::<Option<Vec<_>>>()?,
+        };
         Some(FitPlan {
             phi: spec.phi,
             params,
@@ -307,7 +320,8 @@ impl FitPlan {
             preshear: spec.protocol.preshear,
             quantities,
             normalised: fit.fit_to.normalised,
-            data: fit.data.clone()?,
+            data,
+            programs,
             max_iterations: fit.max_iterations?,
             target: fit.target.clone(),
             search: {
@@ -321,6 +335,30 @@ impl FitPlan {
             },
         })
     }
+}
+
+/// `program` reporting at the segment strains of a fitted series (every segment, those
+/// with no data point too, is run: it carries the state on).
+fn fitted_program(
+    program: &super::program::Program,
+    a: &super::fit::FitAngle,
+) -> Option<super::program::ProgramPlan> {
+    let (segment, within) = (a.segment.as_ref()?, a.segment_strain.as_ref()?);
+    let mut segments: Vec<super::program::SegmentPlan> = program
+        .segments
+        .iter()
+        .map(|s| super::program::SegmentPlan {
+            segment: s.clone(),
+            outputs: Vec::new(),
+        })
+        .collect();
+    for (&j, &g) in segment.iter().zip(within) {
+        segments.get_mut(j as usize)?.outputs.push(g);
+    }
+    Some(super::program::ProgramPlan {
+        label: program.label.clone(),
+        segments,
+    })
 }
 
 /// Where a simulation's particles come from.

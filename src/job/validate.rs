@@ -549,16 +549,8 @@ fn free_text(path: &str, text: &str, r: &mut Rules) {
 /// The rules of `protocol.programs` (docs/programs.md), every error with its segment's path.
 fn validate_programs(kind: Kind, programs: &[super::program::Program], r: &mut Rules) {
     use super::program::{MAX_DIRECTION_DEG, MAX_PROGRAMS, MAX_SEGMENTS, MAX_TURN_DEG, Segment};
-    if !matches!(kind, Kind::Gw | Kind::Dem | Kind::Experiment) {
-        r.fail(
-            "protocol.programs",
-            format!(
-                "flow programs run on the GW model, the DEM and experiments: a {} job takes \
-                 protocol.theta_deg and protocol.strain",
-                kind.as_str()
-            ),
-        );
-    }
+    // Every kind takes programs: the GW model, the DEM and experiments run along them, a
+    // fit's are its target's (written in by the service) and the GW model runs along them.
     if programs.is_empty() {
         r.fail("protocol.programs", "needs at least one program");
     } else if programs.len() > MAX_PROGRAMS {
