@@ -493,6 +493,51 @@ async fn a_program_experiment_stores_serves_and_analyses_its_points() {
     );
     let force = &summary[1]["segments"][0]["force"];
     assert!(force["sideways_drift_err"].as_f64().is_some(), "{force}");
+    // The stage programme along each program: program 0 ends where its legs and the
+    // quarter turn (radius 2 gap/π) put it; under force control the path is not
+    // prescribed (null positions, the force's direction given).
+    let t: Value = s
+        .http
+        .get(s.url(&format!("/api/v1/jobs/{id}/trajectory?dt_s=0.05")))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let programs = t["programs"].as_array().unwrap();
+    assert_eq!(programs.len(), 2, "{t}");
+    let last = |p: &Value, c: &str| p[c].as_array().unwrap().last().unwrap().as_f64();
+    let r = 2.0 * GAP / std::f64::consts::PI;
+    let (x, z) = ((PRESHEAR + 0.5) * GAP - r, -GAP - r);
+    assert!((last(&programs[0], "x_m").unwrap() - x).abs() < 1e-12, "{}", programs[0]);
+    assert!((last(&programs[0], "z_m").unwrap() - z).abs() < 1e-12);
+    assert_eq!(programs[0]["end_s"].as_f64(), Some((PRESHEAR + 2.5) / RATE));
+    assert_eq!(programs[1]["segments"][0]["control"], "force");
+    assert!(last(&programs[1], "x_m").is_none());
+    assert_eq!(last(&programs[1], "force_direction_deg"), Some(30.0));
+    // One program, as CSV, and the θ parameter refused with the reason.
+    let csv = s
+        .http
+        .get(s.url(&format!(
+            "/api/v1/jobs/{id}/trajectory?program=1&format=csv&dt_s=0.5"
+        )))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(csv.starts_with("program,segment,t_s,strain,direction_deg,force_direction_deg,x_m,z_m"), "{csv}");
+    let r = s
+        .http
+        .get(s.url(&format!("/api/v1/jobs/{id}/trajectory?theta_deg=90")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 400);
+    let p: Value = r.json().await.unwrap();
+    assert!(p.to_string().contains("theta_deg"), "{p}");
     // Export and import keep every point's place in its program.
     let tmp = tempfile::tempdir().unwrap();
     let folder = tmp.path().join("export");
@@ -659,7 +704,7 @@ fn a_fit_to_a_program_experiment_recovers_the_gw_truth_it_was_made_from() {
         )
         .unwrap(),
     );
-    let programs: Vec<shearlab::job::program::Program> =
+    let known: Vec<shearlab::job::program::Program> =
         serde_json::from_value(programs()).unwrap();
     let target = |points: [&[Point]; 2]| Target {
         source: "experiment",
@@ -675,7 +720,7 @@ fn a_fit_to_a_program_experiment_recovers_the_gw_truth_it_was_made_from() {
             })
             .collect(),
         first_usable_strain: 0.01,
-        programs: programs.clone(),
+        programs: known.clone(),
     };
     let both = target([&measured_path, &measured_force]);
     let mut value = json!({"kind": "fit", "fit": {"target": "p",

@@ -553,6 +553,20 @@ async fn the_parameter_rules_name_each_field() {
         window(json!({"strain_min": 1.5, "strain_max": 0.05})).await,
         "fit.fit_to.strain_max"
     );
+    // A window in order that misses the data (beyond its end, before its start) names the
+    // edge that put it there, not the target.
+    assert_eq!(
+        window(json!({"strain_min": 50.0})).await,
+        "fit.fit_to.strain_min"
+    );
+    assert_eq!(
+        window(json!({"strain_min": 1e-7, "strain_max": 1e-6})).await,
+        "fit.fit_to.strain_max"
+    );
+    assert_eq!(
+        window(json!({"strain_min": 40.0, "strain_max": 50.0})).await,
+        "fit.fit_to.strain_min"
+    );
     // Several at once, each named.
     let e = refused(
         json!({"beta": {"start": 30, "min": 1, "max": 20}, "x": {}, "chi0": {"min": -1}}),

@@ -1094,15 +1094,142 @@ pub struct TrajectoryView {
     /// Units of the sampled columns.
     #[schema(value_type = Object)]
     pub units: serde_json::Value,
+    /// A θ experiment's angles (empty for a program experiment).
     #[schema(value_type = Vec<Object>)]
     pub angles: Vec<trajectory::AnglePath>,
+    /// A program experiment's programs (absent for a θ experiment): each one's samples with
+    /// its segment, ψ, the force's direction under force control and the positions, `null`
+    /// where the force, not the path, is held (docs/programs.md).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Vec<Object>>)]
+    pub programs: Option<Vec<trajectory::ProgramPath>>,
+}
+
+/// The stage programme of a program experiment: per program its samples
+/// ([`trajectory::program_path`]), as JSON or CSV.
+fn program_trajectory(
+    state: &AppState,
+    id: String,
+    q: &HashMap<String, String>,
+    plan: &crate::job::ExperimentPlan,
+    dt: f64,
+    csv: bool,
+) -> Result<Response, ApiError> {
+    if q.contains_key("theta_deg") {
+        return Err(ApiError::parameter(
+            "theta_deg",
+            "the job runs flow programs: choose one with program (its index)",
+        ));
+    }
+    let n = plan.programs.len();
+    let chosen: Vec<usize> = match q.get("program") {
+        None => (0..n).collect(),
+        Some(v) => match v.parse::<usize>() {
+            Ok(k) if k < n => vec![k],
+            _ => {
+                return Err(ApiError::parameter(
+                    "program",
+                    format!("{v:?} is not the index of a program of the protocol (0 to {})", n - 1),
+                ));
+            }
+        },
+    };
+    let rate = plan.rate_per_s;
+    let per_program = |k: usize| {
+        let end = (plan.preshear_strain + plan.programs[k].strain()) / rate;
+        ((end / dt).floor() as u64).saturating_add(2 + plan.programs[k].segments.len() as u64)
+    };
+    let asked = chosen
+        .iter()
+        .map(|&k| per_program(k))
+        .fold(0u64, u64::saturating_add);
+    super::budget::check(
+        "dt_s",
+        asked,
+        state.limits.max_response_points,
+        &format!(
+            "{} program(s), {asked} samples of dt_s = {dt} s; a larger dt_s or one program \
+             asks for less",
+            chosen.len()
+        ),
+    )?;
+    let (gap, stroke) = (plan.instrument.gap_m, plan.instrument.stroke_m);
+    let preshear = plan.preshear_strain;
+    let programs = plan.programs.clone();
+    let path_of = move |k: usize| {
+        trajectory::program_path(gap, stroke, rate, preshear, k, &programs[k], dt)
+    };
+    if csv {
+        let columns: Vec<(String, String)> = [
+            ("program", ""),
+            ("segment", ""),
+            ("t_s", "s"),
+            ("strain", ""),
+            ("direction_deg", "deg"),
+            ("force_direction_deg", "deg"),
+            ("x_m", "m"),
+            ("z_m", "m"),
+        ]
+        .iter()
+        .map(|(n, u)| (n.to_string(), u.to_string()))
+        .collect();
+        let body = super::budget::blocking_body(move |out| {
+            out.write_all(csv_head(&columns).as_bytes())?;
+            let mut buf = crate::output::ShortestF64::new();
+            let mut text = String::new();
+            for &k in &chosen {
+                let p = path_of(k);
+                for i in 0..p.t_s.len() {
+                    let row = [
+                        Some(k as f64),
+                        p.segment[i].map(f64::from),
+                        Some(p.t_s[i]),
+                        Some(p.strain[i]),
+                        p.direction_deg[i],
+                        p.force_direction_deg[i],
+                        p.x_m[i],
+                        p.z_m[i],
+                    ];
+                    csv_row(&mut text, &mut buf, &row);
+                    if text.len() >= 1 << 16 {
+                        out.write_all(text.as_bytes())?;
+                        text.clear();
+                    }
+                }
+            }
+            out.write_all(text.as_bytes())
+        });
+        return Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], body).into_response());
+    }
+    let head = serde_json::json!({
+        "job_id": id,
+        "gap_m": gap,
+        "stroke_m": stroke,
+        "rate_per_s": rate,
+        "units": {"t_s": "s", "x_m": "m", "z_m": "m", "direction_deg": "deg"},
+        "angles": [],
+    });
+    let body = super::budget::blocking_body(move |out| {
+        let head = serde_json::to_string(&head)?;
+        out.write_all(head.strip_suffix('}').unwrap_or(&head).as_bytes())?;
+        out.write_all(b",\"programs\":[")?;
+        for (i, &k) in chosen.iter().enumerate() {
+            if i > 0 {
+                out.write_all(b",")?;
+            }
+            serde_json::to_writer(&mut *out, &path_of(k))?;
+        }
+        out.write_all(b"]}")
+    });
+    Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
 }
 
 /// Stage displacements (x along the preshear direction e1, z along e3) versus time that
 /// realise the protocol, with start positions that centre each path in the stroke.
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/trajectory", tag = "experiments",
     params(("id" = String, Path),
-        ("theta_deg" = Option<f64>, Query, description = "One angle of the protocol (default: all)"),
+        ("theta_deg" = Option<f64>, Query, description = "One angle of the protocol (default: all); θ experiments only"),
+        ("program" = Option<u32>, Query, description = "One program of the protocol, by index (default: all); program experiments only"),
         ("dt_s" = Option<f64>, Query, description = "Sampling interval, s (default: 0.01 strain); the samples of every angle answered count against the response budget"),
         ("format" = Option<String>, Query, description = "json (default) or csv")),
     responses(
@@ -1110,7 +1237,7 @@ pub struct TrajectoryView {
         (status = 400, body = Problem, content_type = "application/problem+json"),
         (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "More samples (angles × samples per angle) than one response may hold (--max-response-points); `errors[0].field` is dt_s", body = Problem, content_type = "application/problem+json"),
-        (status = 409, description = "Not an experiment, or an experiment of flow programs (not built)", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Not an experiment", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn get_trajectory(
     State(state): State<AppState>,
@@ -1119,11 +1246,11 @@ pub async fn get_trajectory(
 ) -> Result<Response, ApiError> {
     if let Some(k) = q
         .keys()
-        .find(|k| !["theta_deg", "dt_s", "format"].contains(&k.as_str()))
+        .find(|k| !["theta_deg", "program", "dt_s", "format"].contains(&k.as_str()))
     {
         return Err(ApiError::parameter(
             k,
-            "unknown parameter; expected theta_deg, dt_s, format",
+            "unknown parameter; expected theta_deg, program, dt_s, format",
         ));
     }
     let csv = match q.get("format").map(String::as_str) {
@@ -1137,14 +1264,6 @@ pub async fn get_trajectory(
         }
     };
     let plan = experiment(&state, &id).await?;
-    if !plan.programs.is_empty() {
-        // Said, not an empty list: the stage programme of a path is not built yet.
-        return Err(ApiError::Conflict(
-            "the job runs flow programs: the stage programme is served for θ experiments \
-             only in this version (docs/programs.md, \"Not built yet\")"
-                .into(),
-        ));
-    }
     let (instrument, rate) = (plan.instrument, plan.rate_per_s);
     let end_s = plan.duration_s();
     let dt = number(&q, "dt_s")?.unwrap_or(0.01 / rate);
@@ -1152,6 +1271,15 @@ pub async fn get_trajectory(
         return Err(ApiError::parameter(
             "dt_s",
             format!("{dt} must be > 0 and give a finite number of samples over {end_s} s"),
+        ));
+    }
+    if !plan.programs.is_empty() {
+        return program_trajectory(&state, id, &q, &plan, dt, csv);
+    }
+    if q.contains_key("program") {
+        return Err(ApiError::parameter(
+            "program",
+            "the job is a θ experiment: choose an angle with theta_deg",
         ));
     }
     let thetas: Vec<f64> = match number(&q, "theta_deg")? {

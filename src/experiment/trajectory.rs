@@ -203,6 +203,15 @@ fn segment_reach(gap_m: f64, segment: &Segment) -> ([Range; 2], [Range; 2]) {
 /// half-disc its velocity stays in, and the segments after it start anywhere in it: the
 /// spans are an upper bound there, exact for shear and turn segments.
 pub fn program_spans(gap_m: f64, preshear: f64, program: &Program) -> Vec<[f64; 2]> {
+    program_extents(gap_m, preshear, program)
+        .iter()
+        .map(|e| [e[0].hi - e[0].lo, e[1].hi - e[1].lo])
+        .collect()
+}
+
+/// The extent (x, z ranges from the start, m) of a program's path after the preshear and
+/// after each segment ([`program_spans`]'s, before taking their widths).
+fn program_extents(gap_m: f64, preshear: f64, program: &Program) -> Vec<[Range; 2]> {
     let start = [
         Range {
             lo: preshear * gap_m,
@@ -212,22 +221,274 @@ pub fn program_spans(gap_m: f64, preshear: f64, program: &Program) -> Vec<[f64; 
     ];
     let mut extent = [Range::POINT.with(preshear * gap_m), Range::POINT];
     let mut at = start;
-    let mut out = vec![[extent[0].hi - extent[0].lo, extent[1].hi - extent[1].lo]];
+    let mut out = vec![extent];
     for segment in &program.segments {
         let (reach, end) = segment_reach(gap_m, segment);
         for axis in 0..2 {
             extent[axis] = extent[axis].cover(at[axis].plus(reach[axis]));
             at[axis] = at[axis].plus(end[axis]);
         }
-        out.push([extent[0].hi - extent[0].lo, extent[1].hi - extent[1].lo]);
+        out.push(extent);
     }
     out
+}
+
+/// One program's stage programme: the preshear along x, then each segment's path, sampled
+/// every `dt_s` and at every segment boundary.
+///
+/// Under force control the instrument holds the force, not the path: the plate's direction
+/// is an output, so from a `force` segment's start on the positions (and in it the
+/// velocity's direction) are not prescribed and are `null`; `force_direction_deg` gives the
+/// force's direction there. The start positions centre the path's extent in the stroke,
+/// the force segments' reach bounded as the stroke check bounds it ([`program_spans`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ProgramPath {
+    /// Its index in `protocol.programs`.
+    pub program: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub label: Option<String>,
+    pub start_x_m: f64,
+    pub start_z_m: f64,
+    /// Time of the program's start (the end of the preshear) and of its end, s.
+    pub program_at_s: f64,
+    pub end_s: f64,
+    /// Each segment's start and end, s from the start of the preshear.
+    pub segments: Vec<SegmentSpan>,
+    /// Samples: time, strain since the program's start (negative in the preshear), the
+    /// segment (`null` in the preshear), the velocity's direction ψ, the force's direction
+    /// under force control, and the top plate's displacement from the start.
+    pub t_s: Vec<f64>,
+    pub strain: Vec<f64>,
+    pub segment: Vec<Option<u32>>,
+    pub direction_deg: Vec<Option<f64>>,
+    pub force_direction_deg: Vec<Option<f64>>,
+    pub x_m: Vec<Option<f64>>,
+    pub z_m: Vec<Option<f64>>,
+}
+
+/// A segment's place in time and how it is driven.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SegmentSpan {
+    /// `shear`, `turn` or `force`.
+    pub kind: &'static str,
+    pub start_s: f64,
+    pub end_s: f64,
+    /// `position` (the stages follow the path) or `force` (the force is held).
+    pub control: &'static str,
+}
+
+/// The stage programme of `program` (index `index`), sampled every `dt_s`.
+pub fn program_path(
+    gap_m: f64,
+    stroke_m: f64,
+    rate: f64,
+    preshear: f64,
+    index: usize,
+    program: &Program,
+    dt_s: f64,
+) -> ProgramPath {
+    let t0 = preshear / rate;
+    let mut bounds = vec![0.0];
+    for s in &program.segments {
+        bounds.push(bounds.last().copied().unwrap_or(0.0) + s.strain());
+    }
+    let total = bounds.last().copied().unwrap_or(0.0);
+    let t_end = t0 + total / rate;
+    let extent = program_extents(gap_m, preshear, program)
+        .pop()
+        .unwrap_or([Range::POINT; 2]);
+    let centre = |r: Range| (stroke_m - (r.hi - r.lo)) / 2.0 - r.lo;
+    let mut times: Vec<f64> = (0..=(t_end / dt_s).floor() as usize)
+        .map(|i| i as f64 * dt_s)
+        .collect();
+    times.extend(bounds.iter().map(|b| t0 + b / rate));
+    times.sort_by(f64::total_cmp);
+    times.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * t_end.max(1.0));
+    // Each segment's start position, as long as no force segment came before.
+    let mut starts: Vec<Option<(f64, f64)>> = Vec::with_capacity(program.segments.len());
+    let mut at = Some((preshear * gap_m, 0.0));
+    for s in &program.segments {
+        starts.push(at);
+        at = match (at, s) {
+            (Some(p), Segment::Shear(_) | Segment::Turn(_)) => {
+                let (_, e) = place(gap_m, s, s.strain());
+                Some((p.0 + e.0, p.1 + e.1))
+            }
+            _ => None,
+        };
+    }
+    let mut path = ProgramPath {
+        program: index,
+        label: program.label.clone(),
+        start_x_m: centre(extent[0]),
+        start_z_m: centre(extent[1]),
+        program_at_s: t0,
+        end_s: t_end,
+        segments: program
+            .segments
+            .iter()
+            .enumerate()
+            .map(|(j, s)| SegmentSpan {
+                kind: s.name(),
+                start_s: t0 + bounds[j] / rate,
+                end_s: t0 + bounds[j + 1] / rate,
+                control: if matches!(s, Segment::Force(_)) {
+                    "force"
+                } else {
+                    "position"
+                },
+            })
+            .collect(),
+        t_s: Vec::with_capacity(times.len()),
+        strain: Vec::with_capacity(times.len()),
+        segment: Vec::with_capacity(times.len()),
+        direction_deg: Vec::with_capacity(times.len()),
+        force_direction_deg: Vec::with_capacity(times.len()),
+        x_m: Vec::with_capacity(times.len()),
+        z_m: Vec::with_capacity(times.len()),
+    };
+    for t in times {
+        let strain = (t - t0) * rate;
+        let (segment, direction, force, xz) = if strain < 0.0 || program.segments.is_empty() {
+            (None, Some(0.0), None, Some((rate * gap_m * t, 0.0)))
+        } else {
+            // The segment this strain is in; a boundary belongs to the segment it starts.
+            let j = (0..program.segments.len())
+                .rfind(|&j| bounds[j] <= strain * (1.0 + 1e-12))
+                .unwrap_or(0);
+            let s = &program.segments[j];
+            let within = (strain - bounds[j]).clamp(0.0, s.strain());
+            let (psi, d) = place(gap_m, s, within);
+            let force = match s {
+                Segment::Force(f) => Some(f.direction_deg),
+                _ => None,
+            };
+            let xz = starts[j].filter(|_| force.is_none()).map(|p| (p.0 + d.0, p.1 + d.1));
+            (Some(j as u32), psi.filter(|_| force.is_none()), force, xz)
+        };
+        path.t_s.push(t);
+        path.strain.push(strain);
+        path.segment.push(segment);
+        path.direction_deg.push(direction);
+        path.force_direction_deg.push(force);
+        path.x_m.push(xz.map(|p| p.0));
+        path.z_m.push(xz.map(|p| p.1));
+    }
+    path
+}
+
+/// Where a `shear` or `turn` segment has taken the plate after `within` of its strain: the
+/// velocity's direction there and the displacement (x, z, m) from the segment's start.
+fn place(gap_m: f64, segment: &Segment, within: f64) -> (Option<f64>, (f64, f64)) {
+    let l = within * gap_m;
+    match segment {
+        Segment::Shear(d) => {
+            let (s, c) = sin_cos_deg(d.direction_deg);
+            (Some(d.direction_deg), (l * c, -l * s))
+        }
+        Segment::Turn(t) => {
+            let psi = t.from_deg + (t.to_deg - t.from_deg) * within / t.strain;
+            let omega = (t.to_deg - t.from_deg).to_radians() / (t.strain * gap_m);
+            // Equal ends: a straight leg (as the stroke check has it).
+            if (t.to_deg - t.from_deg).abs() < 1e-9 {
+                let (s, c) = sin_cos_deg(t.from_deg);
+                return (Some(psi), (l * c, -l * s));
+            }
+            let (s, c) = sin_cos_deg(psi);
+            let (s0, c0) = sin_cos_deg(t.from_deg);
+            (Some(psi), ((s - s0) / omega, (c - c0) / omega))
+        }
+        Segment::Force(_) | Segment::Flow(_) => (None, (0.0, 0.0)),
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::job::program::{Directed, Turn};
+
+    #[test]
+    fn a_program_path_is_the_theta_path_it_spells_a_circle_closes_and_force_is_not_prescribed() {
+        let (gap, stroke, rate, pre) = (1e-3, 0.05, 0.4, 5.0);
+        // A one-segment shear along 120° is the θ = 120° programme, sample by sample.
+        let one = &crate::job::program::theta_programs(&[120.0], 3.0)[0];
+        let p = program_path(gap, stroke, rate, pre, 0, one, 0.5);
+        let a = path(gap, stroke, rate, pre, 3.0, 120.0, 0.5);
+        assert_eq!(p.t_s, a.t_s);
+        assert!((p.start_x_m - a.start_x_m).abs() < 1e-15);
+        assert!((p.start_z_m - a.start_z_m).abs() < 1e-15);
+        assert!((p.end_s - a.end_s).abs() < 1e-12);
+        for k in 0..a.t_s.len() {
+            assert!((p.x_m[k].unwrap() - a.x_m[k]).abs() < 1e-15, "{k}");
+            assert!((p.z_m[k].unwrap() - a.z_m[k]).abs() < 1e-15, "{k}");
+        }
+        // Shear along 90° for 1, then a full circle of strain 2π: radius = gap, every
+        // sample of the circle at that distance from its centre, and back at its start.
+        let circle = Program {
+            label: None,
+            segments: vec![
+                Segment::Shear(Directed {
+                    direction_deg: 90.0,
+                    strain: 1.0,
+                }),
+                Segment::Turn(Turn {
+                    from_deg: 90.0,
+                    to_deg: 450.0,
+                    strain: std::f64::consts::TAU,
+                }),
+            ],
+        };
+        let c = program_path(gap, stroke, rate, pre, 1, &circle, 0.05);
+        let start = (pre * gap, -gap);
+        let on: Vec<(f64, f64)> = (0..c.t_s.len())
+            .filter(|&k| c.segment[k] == Some(1))
+            .map(|k| (c.x_m[k].unwrap(), c.z_m[k].unwrap()))
+            .collect();
+        assert!((on[0].0 - start.0).abs() < 1e-15 && (on[0].1 - start.1).abs() < 1e-15);
+        let last = on.last().unwrap();
+        assert!((last.0 - start.0).hypot(last.1 - start.1) < 1e-12, "{last:?}");
+        // The centre from the extremes (sampled every 0.02 rad: within 5e-5 of the radius).
+        let mid = |f: fn(&(f64, f64)) -> f64| {
+            let (lo, hi) = on.iter().map(f).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            });
+            (lo + hi) / 2.0
+        };
+        let (centre_x, centre_z) = (mid(|p| p.0), mid(|p| p.1));
+        let (lo, hi) = on[..on.len() - 1]
+            .iter()
+            .map(|p| (p.0 - centre_x).hypot(p.1 - centre_z))
+            .fold((f64::INFINITY, 0.0f64), |(lo, hi), r| (lo.min(r), hi.max(r)));
+        assert!(hi - lo < 1e-3 * gap && (hi / gap - 1.0).abs() < 1e-2, "{lo} {hi}");
+        // Placed at its start positions, the whole path stays within both strokes.
+        for k in 0..c.t_s.len() {
+            let x = c.start_x_m + c.x_m[k].unwrap();
+            let z = c.start_z_m + c.z_m[k].unwrap();
+            assert!((-1e-15..=stroke + 1e-15).contains(&x) && (-1e-15..=stroke).contains(&z));
+        }
+        // Force control after a shear: positions and ψ not prescribed from the force's start.
+        let forced = Program {
+            label: Some("f".into()),
+            segments: vec![
+                Segment::Shear(Directed {
+                    direction_deg: 0.0,
+                    strain: 1.0,
+                }),
+                Segment::Force(Directed {
+                    direction_deg: 30.0,
+                    strain: 1.0,
+                }),
+            ],
+        };
+        let f = program_path(gap, stroke, rate, pre, 2, &forced, 0.5);
+        assert_eq!(f.segments[1].control, "force");
+        for k in 0..f.t_s.len() {
+            let in_force = f.segment[k] == Some(1);
+            assert_eq!(f.x_m[k].is_none(), in_force, "{k}");
+            assert_eq!(f.force_direction_deg[k], in_force.then_some(30.0));
+            assert_eq!(f.direction_deg[k].is_none(), in_force);
+        }
+    }
 
     #[test]
     fn a_programs_spans_follow_its_path() {

@@ -11,6 +11,7 @@
 //!   its machinery (parallel local minimisations under one budget, distinct minima,
 //!   ambiguity);
 //! - [`report`]: standard errors, correlations, χ²/dof and the identifiability words;
+//! - [`profile`]: each parameter's profile likelihood interval beside its covariance error;
 //! - [`quality`] (with [`chi2`], the χ² distribution): the checks that say whether to
 //!   believe the result.
 
@@ -18,6 +19,7 @@ pub mod bounds;
 pub mod chi2;
 pub mod design;
 pub mod lm;
+pub mod profile;
 pub mod quality;
 pub mod report;
 pub mod residuals;
@@ -343,8 +345,15 @@ pub fn fit(
         delta_chi2_limit: limit,
         summary,
     };
-    let evaluations = runs.iter().map(|r| r.evaluations).sum::<u64>() + eval.evaluations;
-    let solves = runs.iter().map(|r| r.solves).sum::<u64>() + eval.solves;
+    let (profiles, profile_evaluations, profile_solves) = if stopped {
+        (Vec::new(), 0, 0)
+    } else {
+        profiles(plan, &best, best_run.chi2, s2, &errors.stderr, stop)
+    };
+    let evaluations = runs.iter().map(|r| r.evaluations).sum::<u64>()
+        + eval.evaluations
+        + profile_evaluations;
+    let solves = runs.iter().map(|r| r.solves).sum::<u64>() + eval.solves + profile_solves;
     let result = report::build(
         plan,
         eval.weighting.clone(),
@@ -357,6 +366,7 @@ pub fn fit(
             search,
             evaluations,
             solves,
+            profiles,
         },
     );
     Ok(FitOutcome {
@@ -365,6 +375,74 @@ pub fn fit(
         series: final_eval.runs,
         stopped,
     })
+}
+
+/// Every freed parameter's profile ([`profile`]), the parameters in parallel: each
+/// profile point a local Levenberg–Marquardt of the others (warm-started from its
+/// neighbour) with the parameter held, or the χ² itself for a one-parameter fit. Returns the
+/// profiles and the evaluations and solves they took.
+fn profiles(
+    plan: &FitPlan,
+    best: &[f64],
+    chi2: f64,
+    s2: f64,
+    stderr: &[Option<f64>],
+    stop: &AtomicBool,
+) -> (Vec<profile::Profile>, u64, u64) {
+    use rayon::prelude::*;
+    let k = plan.freed.len();
+    let cap = u64::from(plan.max_iterations + 1) * (k as u64 + 1);
+    let out: Vec<(profile::Profile, u64, u64)> = (0..k)
+        .into_par_iter()
+        .map(|i| {
+            let mut held = plan.clone();
+            let f = held.freed.remove(i);
+            let (mut evaluations, mut solves) = (0, 0);
+            let start = profile::Start {
+                k: i,
+                best,
+                chi2,
+                s2,
+                stderr: stderr[i],
+                min: f.min,
+                max: f.max,
+            };
+            let p = profile::profile(&start, &mut |i, v, warm| {
+                if stop.load(Ordering::Relaxed) {
+                    return None;
+                }
+                crate::job::fit::set(&mut held.params, f.name, v);
+                let others: Vec<f64> = (0..warm.len())
+                    .filter(|&j| j != i)
+                    .map(|j| warm[j])
+                    .collect();
+                let (chi2, at, failed) = if others.is_empty() {
+                    let mut eval = Evaluator::new(&held);
+                    let e = eval.evaluate(&[]);
+                    evaluations += eval.evaluations;
+                    solves += eval.solves;
+                    (e.r.norm_squared(), Vec::new(), e.model_error.is_some())
+                } else {
+                    let run = run_one(&held, 0, &others, cap, stop, &mut |_| {
+                        ControlFlow::Continue(())
+                    });
+                    evaluations += run.evaluations;
+                    solves += run.solves;
+                    (run.chi2, run.p, run.model_error.is_some())
+                };
+                if failed {
+                    return None;
+                }
+                let mut full = at;
+                full.insert(i, v);
+                Some((chi2, full))
+            });
+            (p, evaluations, solves)
+        })
+        .collect();
+    let evaluations = out.iter().map(|o| o.1).sum();
+    let solves = out.iter().map(|o| o.2).sum();
+    (out.into_iter().map(|o| o.0).collect(), evaluations, solves)
 }
 
 struct SummaryFacts {
@@ -757,7 +835,15 @@ mod tests {
                 q.value
             );
             assert!(e < 0.1 * truth, "{name} error {e}");
+            // 1000 values and errors of a few per cent: the model is nearly linear over
+            // the interval, so the profile's sides are the covariance error's.
+            let profile = q.profile.as_ref().unwrap();
+            for r in [profile.lower_ratio, profile.upper_ratio] {
+                assert!((r.unwrap() - 1.0).abs() < 0.2, "{name} {profile:?}");
+            }
+            assert!(profile.covariance_trusted);
         }
+        assert_eq!(check(&r, "profile").status, "ok", "{:?}", r.quality);
         // 1000 values: χ²/dof is 1 ± 0.045 at 1σ.
         assert!((r.chi2_dof - 1.0).abs() < 0.15, "{}", r.chi2_dof);
         assert_eq!(r.weighting.kind, "errors");

@@ -69,6 +69,69 @@ fn check(name: &'static str, warn: bool, reason: String, concerns: Vec<String>) 
     }
 }
 
+/// The profile likelihood against the covariance errors: a warning naming every parameter
+/// whose profile interval is open or whose sides differ from its standard error by more
+/// than [`super::profile::TRUST_FACTOR`].
+fn profile_check(parameters: &[ParameterResult]) -> Check {
+    let profiled: Vec<(&ParameterResult, &super::profile::Profile)> = parameters
+        .iter()
+        .filter_map(|q| q.profile.as_ref().map(|p| (q, p)))
+        .collect();
+    if profiled.is_empty() {
+        return Check {
+            name: "profile",
+            status: "skipped",
+            reason: "no profile was computed (the fit was stopped)".into(),
+            concerns: Vec::new(),
+        };
+    }
+    let end = |v: Option<f64>, r: Option<f64>, sign: char| match (v, r) {
+        (Some(v), Some(r)) => format!("{} ({sign}{r:.2} σ)", num(v)),
+        (Some(v), None) => num(v),
+        (None, _) => "open (the bound)".to_string(),
+    };
+    let bad: Vec<(String, String)> = profiled
+        .iter()
+        .filter(|(_, p)| !p.covariance_trusted)
+        .map(|(q, p)| {
+            let e = q.stderr.map_or("none".to_string(), num);
+            (
+                q.name.clone(),
+                format!(
+                    "{}: the profile interval is [{}, {}] where the covariance error is ± {e}",
+                    q.name,
+                    end(p.lower, p.lower_ratio, '−'),
+                    end(p.upper, p.upper_ratio, '+')
+                ),
+            )
+        })
+        .collect();
+    if bad.is_empty() {
+        return check(
+            "profile",
+            false,
+            format!(
+                "the profile likelihood's Δχ² = s² intervals agree with the covariance errors \
+                 within a factor of {} for every parameter",
+                super::profile::TRUST_FACTOR
+            ),
+            Vec::new(),
+        );
+    }
+    let (names, words): (Vec<String>, Vec<String>) = bad.into_iter().unzip();
+    check(
+        "profile",
+        true,
+        format!(
+            "the covariance error is not to be trusted (it differs from the profile likelihood \
+             by more than a factor of {}): {}",
+            super::profile::TRUST_FACTOR,
+            words.join("; ")
+        ),
+        names,
+    )
+}
+
 /// χ²/dof to three significant figures in words.
 fn num(x: f64) -> String {
     if x.abs() >= 100.0 {
@@ -86,6 +149,7 @@ pub fn assess(i: &Inputs) -> Quality {
         bounds_check(i.parameters),
         information_check(i.identifiability),
         residuals_check(i.residuals),
+        profile_check(i.parameters),
     ];
     // Warnings first, then the others in their documented order (a stable sort).
     checks.sort_by_key(|c| c.status != "warning");

@@ -53,6 +53,10 @@ pub struct ParameterResult {
     pub max: f64,
     /// On a bound: the error is that of a constrained optimum.
     pub at_bound: bool,
+    /// The profile likelihood's Δχ² = s² interval beside the covariance error
+    /// ([`super::profile`]); absent when the fit was stopped before it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub profile: Option<super::profile::Profile>,
 }
 
 /// A problem of identifiability.
@@ -259,6 +263,8 @@ pub struct Answer<'a> {
     /// Evaluations and solves of the whole search.
     pub evaluations: u64,
     pub solves: u64,
+    /// Per freed parameter, its profile (empty: not computed).
+    pub profiles: Vec<super::profile::Profile>,
 }
 
 pub fn build(plan: &FitPlan, weighting: Weighting, a: Answer) -> FitResult {
@@ -290,6 +296,7 @@ pub fn build(plan: &FitPlan, weighting: Weighting, a: Answer) -> FitResult {
             min: f.min,
             max: f.max,
             at_bound: transform.at_bound(k, v),
+            profile: a.profiles.get(k).cloned(),
         })
         .collect();
     let identifiability = identifiability(&parameters, &correlation, &sv, &v_t, &unseen);

@@ -238,11 +238,37 @@ pub fn complete(value: &mut Value, target: &Target) -> Result<(), Vec<FieldError
         });
     }
     if angles.is_empty() && errors.is_empty() {
+        // A window that misses the data names the edge that put it there; only a target
+        // without points at the angles chosen is the target's fault.
+        let (lo, hi) = target
+            .angles
+            .iter()
+            .filter(|a| chosen.contains(&a.theta_deg))
+            .flat_map(|a| a.points.iter().map(|p| p.strain))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| {
+                (lo.min(s), hi.max(s))
+            });
+        let field = if lo > hi {
+            "fit.target"
+        } else if strain_min > hi && !to["strain_min"].is_null() {
+            "fit.fit_to.strain_min"
+        } else if strain_max < lo || !to["strain_max"].is_null() {
+            "fit.fit_to.strain_max"
+        } else if !to["strain_min"].is_null() {
+            "fit.fit_to.strain_min"
+        } else {
+            "fit.target"
+        };
+        let range = if lo > hi {
+            "no data".to_string()
+        } else {
+            format!("data from strain {lo} to {hi}")
+        };
         errors.push(err(
-            "fit.target",
+            field,
             format!(
                 "{} has no points to fit with strain in [{strain_min}, {strain_max}] at the \
-                 angles chosen",
+                 angles chosen ({range})",
                 target.name
             ),
         ));
