@@ -510,7 +510,11 @@ async fn a_program_experiment_stores_serves_and_analyses_its_points() {
     let last = |p: &Value, c: &str| p[c].as_array().unwrap().last().unwrap().as_f64();
     let r = 2.0 * GAP / std::f64::consts::PI;
     let (x, z) = ((PRESHEAR + 0.5) * GAP - r, -GAP - r);
-    assert!((last(&programs[0], "x_m").unwrap() - x).abs() < 1e-12, "{}", programs[0]);
+    assert!(
+        (last(&programs[0], "x_m").unwrap() - x).abs() < 1e-12,
+        "{}",
+        programs[0]
+    );
     assert!((last(&programs[0], "z_m").unwrap() - z).abs() < 1e-12);
     assert_eq!(programs[0]["end_s"].as_f64(), Some((PRESHEAR + 2.5) / RATE));
     assert_eq!(programs[1]["segments"][0]["control"], "force");
@@ -528,7 +532,10 @@ async fn a_program_experiment_stores_serves_and_analyses_its_points() {
         .text()
         .await
         .unwrap();
-    assert!(csv.starts_with("program,segment,t_s,strain,direction_deg,force_direction_deg,x_m,z_m"), "{csv}");
+    assert!(
+        csv.starts_with("program,segment,t_s,strain,direction_deg,force_direction_deg,x_m,z_m"),
+        "{csv}"
+    );
     let r = s
         .http
         .get(s.url(&format!("/api/v1/jobs/{id}/trajectory?theta_deg=90")))
@@ -704,25 +711,30 @@ fn a_fit_to_a_program_experiment_recovers_the_gw_truth_it_was_made_from() {
         )
         .unwrap(),
     );
-    let known: Vec<shearlab::job::program::Program> =
-        serde_json::from_value(programs()).unwrap();
-    let target = |points: [&[Point]; 2]| Target {
-        source: "experiment",
-        name: "job p".into(),
-        phi: 0.45,
-        angles: points
-            .iter()
-            .enumerate()
-            .map(|(k, pts)| TargetAngle {
-                theta_deg: k as f64,
-                eta12_ss: Some(ss),
-                points: pts,
-            })
-            .collect(),
-        first_usable_strain: 0.01,
-        programs: known.clone(),
-    };
-    let both = target([&measured_path, &measured_force]);
+    let known: Vec<shearlab::job::program::Program> = serde_json::from_value(programs()).unwrap();
+    fn target<'a>(
+        points: [&'a [Point]; 2],
+        ss: f64,
+        programs: &[shearlab::job::program::Program],
+    ) -> Target<'a> {
+        Target {
+            source: "experiment",
+            name: "job p".into(),
+            phi: 0.45,
+            angles: points
+                .iter()
+                .enumerate()
+                .map(|(k, pts)| TargetAngle {
+                    theta_deg: k as f64,
+                    eta12_ss: Some(ss),
+                    points: pts,
+                })
+                .collect(),
+            first_usable_strain: 0.01,
+            programs: programs.to_vec(),
+        }
+    }
+    let both = target([&measured_path, &measured_force], ss, &known);
     let mut value = json!({"kind": "fit", "fit": {"target": "p",
         "parameters": {"beta": {"start": 15.0, "min": 0.5, "max": 50}}}});
     complete(&mut value, &both).unwrap();
@@ -746,7 +758,11 @@ fn a_fit_to_a_program_experiment_recovers_the_gw_truth_it_was_made_from() {
     let beta = &fit.parameters[0];
     let e = beta.stderr.unwrap();
     // The truth: the GW defaults' β = 7.
-    assert!((beta.value - 7.0).abs() < 3.0 * e, "β = {} ± {e}", beta.value);
+    assert!(
+        (beta.value - 7.0).abs() < 3.0 * e,
+        "β = {} ± {e}",
+        beta.value
+    );
     assert!((fit.chi2_dof - 1.0).abs() < 0.3, "{}", fit.chi2_dof);
     // The fitted model is stored as program series, one per program, with features.
     assert_eq!(report.programs.len(), 2);
@@ -760,7 +776,7 @@ fn a_fit_to_a_program_experiment_recovers_the_gw_truth_it_was_made_from() {
     let mut blind = json!({"kind": "fit", "fit": {"target": "p"}});
     let unknown = Target {
         programs: Vec::new(),
-        ..target([&measured_path, &measured_force])
+        ..target([&measured_path, &measured_force], ss, &known)
     };
     let e = complete(&mut blind, &unknown).unwrap_err();
     assert_eq!(e[0].path, "fit.target");

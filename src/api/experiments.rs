@@ -1129,7 +1129,10 @@ fn program_trajectory(
             _ => {
                 return Err(ApiError::parameter(
                     "program",
-                    format!("{v:?} is not the index of a program of the protocol (0 to {})", n - 1),
+                    format!(
+                        "{v:?} is not the index of a program of the protocol (0 to {})",
+                        n - 1
+                    ),
                 ));
             }
         },
@@ -1156,9 +1159,8 @@ fn program_trajectory(
     let (gap, stroke) = (plan.instrument.gap_m, plan.instrument.stroke_m);
     let preshear = plan.preshear_strain;
     let programs = plan.programs.clone();
-    let path_of = move |k: usize| {
-        trajectory::program_path(gap, stroke, rate, preshear, k, &programs[k], dt)
-    };
+    let path_of =
+        move |k: usize| trajectory::program_path(gap, stroke, rate, preshear, k, &programs[k], dt);
     if csv {
         let columns: Vec<(String, String)> = [
             ("program", ""),

@@ -363,7 +363,9 @@ pub fn program_path(
                 Segment::Force(f) => Some(f.direction_deg),
                 _ => None,
             };
-            let xz = starts[j].filter(|_| force.is_none()).map(|p| (p.0 + d.0, p.1 + d.1));
+            let xz = starts[j]
+                .filter(|_| force.is_none())
+                .map(|p| (p.0 + d.0, p.1 + d.1));
             (Some(j as u32), psi.filter(|_| force.is_none()), force, xz)
         };
         path.t_s.push(t);
@@ -446,20 +448,31 @@ mod tests {
             .collect();
         assert!((on[0].0 - start.0).abs() < 1e-15 && (on[0].1 - start.1).abs() < 1e-15);
         let last = on.last().unwrap();
-        assert!((last.0 - start.0).hypot(last.1 - start.1) < 1e-12, "{last:?}");
+        assert!(
+            (last.0 - start.0).hypot(last.1 - start.1) < 1e-12,
+            "{last:?}"
+        );
         // The centre from the extremes (sampled every 0.02 rad: within 5e-5 of the radius).
         let mid = |f: fn(&(f64, f64)) -> f64| {
-            let (lo, hi) = on.iter().map(f).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-                (lo.min(v), hi.max(v))
-            });
+            let (lo, hi) = on
+                .iter()
+                .map(f)
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                    (lo.min(v), hi.max(v))
+                });
             (lo + hi) / 2.0
         };
         let (centre_x, centre_z) = (mid(|p| p.0), mid(|p| p.1));
         let (lo, hi) = on[..on.len() - 1]
             .iter()
             .map(|p| (p.0 - centre_x).hypot(p.1 - centre_z))
-            .fold((f64::INFINITY, 0.0f64), |(lo, hi), r| (lo.min(r), hi.max(r)));
-        assert!(hi - lo < 1e-3 * gap && (hi / gap - 1.0).abs() < 1e-2, "{lo} {hi}");
+            .fold((f64::INFINITY, 0.0f64), |(lo, hi), r| {
+                (lo.min(r), hi.max(r))
+            });
+        assert!(
+            hi - lo < 1e-3 * gap && (hi / gap - 1.0).abs() < 1e-2,
+            "{lo} {hi}"
+        );
         // Placed at its start positions, the whole path stays within both strokes.
         for k in 0..c.t_s.len() {
             let x = c.start_x_m + c.x_m[k].unwrap();

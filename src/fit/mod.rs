@@ -350,9 +350,8 @@ pub fn fit(
     } else {
         profiles(plan, &best, best_run.chi2, s2, &errors.stderr, stop)
     };
-    let evaluations = runs.iter().map(|r| r.evaluations).sum::<u64>()
-        + eval.evaluations
-        + profile_evaluations;
+    let evaluations =
+        runs.iter().map(|r| r.evaluations).sum::<u64>() + eval.evaluations + profile_evaluations;
     let solves = runs.iter().map(|r| r.solves).sum::<u64>() + eval.solves + profile_solves;
     let result = report::build(
         plan,
@@ -407,7 +406,7 @@ fn profiles(
                 min: f.min,
                 max: f.max,
             };
-            let p = profile::profile(&start, &mut |i, v, warm| {
+            let mut p = profile::profile(&start, &mut |i, v, warm| {
                 if stop.load(Ordering::Relaxed) {
                     return None;
                 }
@@ -437,6 +436,7 @@ fn profiles(
                 full.insert(i, v);
                 Some((chi2, full))
             });
+            p.evaluations = evaluations;
             (p, evaluations, solves)
         })
         .collect();
@@ -675,7 +675,16 @@ mod tests {
         // The best minimum was reached from most starts.
         assert!(global.search.minima[0].starts * 2 > global.search.starts as usize);
         // Same seed, same answer; the evaluations counted cover every start.
-        assert!(global.evaluations > 20 * local.evaluations / 2);
+        // (Less the profiles' evaluations, which the local fit on a bound spends freely.)
+        let search = |r: &FitResult| {
+            r.evaluations
+                - r.parameters
+                    .iter()
+                    .filter_map(|q| q.profile.as_ref())
+                    .map(|p| p.evaluations)
+                    .sum::<u64>()
+        };
+        assert!(search(&global) > 20 * search(&local) / 2);
         assert!(global.criteria.aic < local.criteria.aic);
     }
 
@@ -746,7 +755,12 @@ mod tests {
                 FitAngle {
                     theta_deg: p.program as f64,
                     program: Some(p.program as u32),
-                    segment: Some(at(|a| f64::from(a.segment)).iter().map(|&x| x as u32).collect()),
+                    segment: Some(
+                        at(|a| f64::from(a.segment))
+                            .iter()
+                            .map(|&x| x as u32)
+                            .collect(),
+                    ),
                     segment_strain: Some(at(|a| a.segment_strain)),
                     eta12_ss: ss,
                     strain: pts.iter().map(|q| q.strain).collect(),
@@ -811,7 +825,11 @@ mod tests {
                 assert!((p.strain - a.strain[k]).abs() < 1e-12);
             }
         }
-        let psi = outcome.series[1].points[10].program.unwrap().direction_deg.unwrap();
+        let psi = outcome.series[1].points[10]
+            .program
+            .unwrap()
+            .direction_deg
+            .unwrap();
         assert!(psi != 30.0 && (psi - 30.0).abs() < 90.0, "{psi}");
     }
 

@@ -42,8 +42,10 @@ pub struct Profile {
     pub covariance_trusted: bool,
     /// The points computed: (value, Δχ²/s²), in increasing value.
     pub points: Vec<[f64; 2]>,
-    /// Profile minimisations run (each a local fit of the other parameters).
+    /// Profile minimisations run (each a local fit of the other parameters), and the model
+    /// evaluations they took (counted by the caller, who evaluates).
     pub minimisations: usize,
+    pub evaluations: u64,
 }
 
 /// The facts the profile of parameter `k` starts from.
@@ -111,7 +113,8 @@ pub fn profile(
         end.map(|x| (x - p0).abs() / e)
     };
     let (lower_ratio, upper_ratio) = (ratio(ends[0]), ratio(ends[1]));
-    let within = |r: Option<f64>| r.is_some_and(|r| (1.0 / TRUST_FACTOR..=TRUST_FACTOR).contains(&r));
+    let within =
+        |r: Option<f64>| r.is_some_and(|r| (1.0 / TRUST_FACTOR..=TRUST_FACTOR).contains(&r));
     Profile {
         lower: ends[0],
         upper: ends[1],
@@ -120,6 +123,7 @@ pub fn profile(
         covariance_trusted: within(lower_ratio) && within(upper_ratio),
         points,
         minimisations,
+        evaluations: 0,
     }
 }
 
@@ -296,12 +300,9 @@ mod tests {
                     if u.is_empty() {
                         return Some((held.chi2(&[v]), vec![v]));
                     }
-                    let o = lm::minimize(
-                        &mut held,
-                        DVector::from_vec(u),
-                        settings,
-                        &mut |_| std::ops::ControlFlow::Continue(()),
-                    );
+                    let o = lm::minimize(&mut held, DVector::from_vec(u), settings, &mut |_| {
+                        std::ops::ControlFlow::Continue(())
+                    });
                     let p = held.full(o.u.as_slice());
                     Some((held.chi2(&p), p))
                 })
@@ -336,7 +337,10 @@ mod tests {
                 best[k],
                 stderr[k]
             );
-            assert!((hi - best[k] - stderr[k]).abs() < 1e-5 * stderr[k], "{k}: {hi}");
+            assert!(
+                (hi - best[k] - stderr[k]).abs() < 1e-5 * stderr[k],
+                "{k}: {hi}"
+            );
             assert!(p.covariance_trusted);
             assert!((p.lower_ratio.unwrap() - 1.0).abs() < 1e-5);
         }
@@ -360,18 +364,35 @@ mod tests {
         let exp: fn(f64, &[f64]) -> f64 = |_, p| p[0].exp();
         let (best, stderr, _, profiles) =
             fit_and_profile(&x, &y, 1.0, exp, &[0.0], &[(-20.0, 5.0)]);
-        assert!((best[0] - ybar.ln()).abs() < 1e-7, "{} vs {}", best[0], ybar.ln());
+        assert!(
+            (best[0] - ybar.ln()).abs() < 1e-7,
+            "{} vs {}",
+            best[0],
+            ybar.ln()
+        );
         assert!((stderr[0] - 0.9).abs() < 1e-5, "{}", stderr[0]);
         let p = &profiles[0];
         let (lo, hi) = (p.lower.unwrap(), p.upper.unwrap());
-        assert!((lo - (ybar - delta).ln()).abs() < 1e-5, "{lo} vs {}", (ybar - delta).ln());
-        assert!((hi - (ybar + delta).ln()).abs() < 1e-5, "{hi} vs {}", (ybar + delta).ln());
+        assert!(
+            (lo - (ybar - delta).ln()).abs() < 1e-5,
+            "{lo} vs {}",
+            (ybar - delta).ln()
+        );
+        assert!(
+            (hi - (ybar + delta).ln()).abs() < 1e-5,
+            "{hi} vs {}",
+            (ybar + delta).ln()
+        );
         assert!((p.lower_ratio.unwrap() - 10f64.ln() / 0.9).abs() < 1e-4);
         assert!(!p.covariance_trusted);
         // With δ ≥ ȳ no lower end exists: e^p > 0 never reaches ȳ − δ; open at the bound.
         let y2: Vec<f64> = noise.iter().map(|e| 0.8 * delta + e - mean_noise).collect();
         let (_, _, _, open) = fit_and_profile(&x, &y2, 1.0, exp, &[0.0], &[(-20.0, 5.0)]);
-        assert!(open[0].lower.is_none() && open[0].upper.is_some(), "{:?}", open[0]);
+        assert!(
+            open[0].lower.is_none() && open[0].upper.is_some(),
+            "{:?}",
+            open[0]
+        );
         assert!(!open[0].covariance_trusted);
     }
 }

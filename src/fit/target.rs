@@ -212,7 +212,10 @@ pub fn complete(value: &mut Value, target: &Target) -> Result<(), Vec<FieldError
         {
             errors.push(err(
                 "fit.target",
-                format!("{}: its points name program {}, which it does not have", target.name, a.theta_deg),
+                format!(
+                    "{}: its points name program {}, which it does not have",
+                    target.name, a.theta_deg
+                ),
             ));
             continue;
         }

@@ -575,7 +575,11 @@ fn validate_place<'s>(
             ("segment_strain", a.segment_strain.is_some()),
         ] {
             if given {
-                fail(e, format!("{path}.{field}"), "only for a program (give program)");
+                fail(
+                    e,
+                    format!("{path}.{field}"),
+                    "only for a program (give program)",
+                );
             }
         }
         if spec.protocol.has_programs() {
@@ -591,7 +595,10 @@ fn validate_place<'s>(
         fail(
             e,
             format!("{path}.program"),
-            format!("{k} is not an index of protocol.programs ({} programs)", programs.len()),
+            format!(
+                "{k} is not an index of protocol.programs ({} programs)",
+                programs.len()
+            ),
         );
         return None;
     };
@@ -622,7 +629,10 @@ fn validate_place<'s>(
             fail(
                 e,
                 format!("{path}.segment[{i}]"),
-                format!("{j} is not a segment of program {k} ({} segments)", program.segments.len()),
+                format!(
+                    "{j} is not a segment of program {k} ({} segments)",
+                    program.segments.len()
+                ),
             );
             return Some(program);
         };
@@ -630,7 +640,10 @@ fn validate_place<'s>(
             fail(
                 e,
                 format!("{path}.segment_strain[{i}]"),
-                format!("{g} is outside [0, the segment's strain = {}]", seg.strain()),
+                format!(
+                    "{g} is outside [0, the segment's strain = {}]",
+                    seg.strain()
+                ),
             );
             return Some(program);
         }
@@ -638,7 +651,10 @@ fn validate_place<'s>(
             fail(
                 e,
                 format!("{path}.segment_strain[{i}]"),
-                format!("segment {j} at {g} does not come after segment {} at {}", prev.0, prev.1),
+                format!(
+                    "segment {j} at {g} does not come after segment {} at {}",
+                    prev.0, prev.1
+                ),
             );
             return Some(program);
         }
