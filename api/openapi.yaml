@@ -2059,11 +2059,19 @@ paths:
           type: string
       - name: theta_deg
         in: query
-        description: 'One angle of the protocol (default: all)'
+        description: 'One angle of the protocol (default: all); θ experiments only'
         required: false
         schema:
           type: number
           format: double
+      - name: program
+        in: query
+        description: 'One program of the protocol, by index (default: all); program experiments only'
+        required: false
+        schema:
+          type: integer
+          format: int32
+          minimum: 0
       - name: dt_s
         in: query
         description: 'Sampling interval, s (default: 0.01 strain); the samples of every angle answered count against the response budget'
@@ -2125,7 +2133,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '409':
-          description: Not an experiment, or an experiment of flow programs (not built)
+          description: Not an experiment
           content:
             application/problem+json:
               schema:
@@ -3056,7 +3064,9 @@ components:
       - store_error
     FitAngle:
       type: object
-      description: 'One angle of the target: its points in strain order, each column a list.'
+      description: |-
+        One angle of the target (or one of its flow programs): its points in strain order, each
+        column a list.
       required:
       - theta_deg
       - eta12_ss
@@ -3093,6 +3103,31 @@ components:
           items:
             type: number
             format: double
+        program:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          description: |-
+            The program's index in `protocol.programs` when the target ran flow programs; the
+            points then carry their `segment` and `segment_strain`, and `strain` counts from the
+            program's start.
+          minimum: 0
+        segment:
+          type:
+          - array
+          - 'null'
+          items:
+            type: integer
+            format: int32
+            minimum: 0
+        segment_strain:
+          type:
+          - array
+          - 'null'
+          items:
+            type: number
+            format: double
         strain:
           type: array
           items:
@@ -3101,6 +3136,7 @@ components:
         theta_deg:
           type: number
           format: double
+          description: The angle; for a program, the program's index (the key its points are grouped by).
       additionalProperties: false
     FitData:
       type: object
@@ -4874,11 +4910,22 @@ components:
           type: array
           items:
             type: object
+          description: A θ experiment's angles (empty for a program experiment).
         gap_m:
           type: number
           format: double
         job_id:
           type: string
+        programs:
+          type:
+          - array
+          - 'null'
+          items:
+            type: object
+          description: |-
+            A program experiment's programs (absent for a θ experiment): each one's samples with
+            its segment, ψ, the force's direction under force control and the positions, `null`
+            where the force, not the path, is held (docs/programs.md).
         rate_per_s:
           type: number
           format: double

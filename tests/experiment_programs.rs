@@ -738,7 +738,9 @@ fn a_fit_to_a_program_experiment_recovers_the_gw_truth_it_was_made_from() {
     let mut value = json!({"kind": "fit", "fit": {"target": "p",
         "parameters": {"beta": {"start": 15.0, "min": 0.5, "max": 50}}}});
     complete(&mut value, &both).unwrap();
-    assert_eq!(value["protocol"]["programs"], programs());
+    let written: Vec<shearlab::job::program::Program> =
+        serde_json::from_value(value["protocol"]["programs"].clone()).unwrap();
+    assert_eq!(written, known);
     let data = &value["fit"]["data"]["angles"];
     assert_eq!(data[1]["program"], 1);
     // Every segment's first 0.01 is left out by default (the instrument settles after each
