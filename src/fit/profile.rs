@@ -28,6 +28,10 @@ const STEPS: [f64; 10] = [0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0];
 const MAX_SECANT: usize = 12;
 const CROSSING_TOL: f64 = 1e-6;
 
+/// χ² minimised over the other parameters with parameter k held at a value, started from
+/// a full parameter vector: `(k, value, warm) → (χ², minimiser)`, `None` to stop.
+pub type Minimise<'m> = dyn FnMut(usize, f64, &[f64]) -> Option<(f64, Vec<f64>)> + 'm;
+
 /// One parameter's profile.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Profile {
@@ -64,10 +68,7 @@ pub struct Start<'a> {
 /// the other parameters with parameter k at `value`, started from `warm` (the full
 /// parameter vector), and the minimiser (full vector); `None` stops the profile (stopped,
 /// or the model failed there: the side is then open).
-pub fn profile(
-    s: &Start,
-    minimise: &mut dyn FnMut(usize, f64, &[f64]) -> Option<(f64, Vec<f64>)>,
-) -> Profile {
+pub fn profile(s: &Start, minimise: &mut Minimise<'_>) -> Profile {
     let p0 = s.best[s.k];
     let h = s
         .stderr
@@ -133,7 +134,7 @@ fn crossing(
     s: &Start,
     a: (f64, f64, &[f64]),
     b: (f64, f64, &[f64]),
-    minimise: &mut dyn FnMut(usize, f64, &[f64]) -> Option<(f64, Vec<f64>)>,
+    minimise: &mut Minimise<'_>,
 ) -> (Option<f64>, usize) {
     let scale = s.s2.max(f64::MIN_POSITIVE);
     let g = |d: f64| d.sqrt() - 1.0;
