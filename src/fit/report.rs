@@ -53,6 +53,10 @@ pub struct ParameterResult {
     pub max: f64,
     /// On a bound: the error is that of a constrained optimum.
     pub at_bound: bool,
+    /// The profile likelihood's Δχ² = s² interval beside the covariance error
+    /// ([`super::profile`]); absent when the fit was stopped before it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub profile: Option<super::profile::Profile>,
 }
 
 /// A problem of identifiability.
@@ -80,7 +84,12 @@ pub struct Identifiability {
 /// The residuals of one angle, (data − model)/σ, at the target's strains.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AngleResiduals {
+    /// The angle; for a program, its index (as `program`).
     pub theta_deg: f64,
+    /// The program's index in `protocol.programs` for a fit along flow programs; `strain`
+    /// is then since the program's start.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub program: Option<u32>,
     /// Σ r² of this angle (both quantities).
     pub chi2: f64,
     pub strain: Vec<f64>,
@@ -254,6 +263,8 @@ pub struct Answer<'a> {
     /// Evaluations and solves of the whole search.
     pub evaluations: u64,
     pub solves: u64,
+    /// Per freed parameter, its profile (empty: not computed).
+    pub profiles: Vec<super::profile::Profile>,
 }
 
 pub fn build(plan: &FitPlan, weighting: Weighting, a: Answer) -> FitResult {
@@ -285,6 +296,7 @@ pub fn build(plan: &FitPlan, weighting: Weighting, a: Answer) -> FitResult {
             min: f.min,
             max: f.max,
             at_bound: transform.at_bound(k, v),
+            profile: a.profiles.get(k).cloned(),
         })
         .collect();
     let identifiability = identifiability(&parameters, &correlation, &sv, &v_t, &unseen);
@@ -483,6 +495,7 @@ fn residuals(plan: &FitPlan, at_best: &Evaluation) -> Vec<AngleResiduals> {
         let n = a.strain.len();
         let mut res = AngleResiduals {
             theta_deg: a.theta_deg,
+            program: a.program,
             chi2: 0.0,
             strain: a.strain.clone(),
             eta12: None,
