@@ -274,6 +274,9 @@ async fn dem_initial_reads_only_regular_files_inside_the_initial_states_director
         std::fs::copy(states.join("n200.dat"), states.join("later.dat")).unwrap();
         let mut spec = initial_job("later.dat");
         spec["dem"]["seed"] = serde_json::json!(100 + attempt);
+        // Estimated beyond the fast lane (which takes jobs by their cost estimate): it
+        // waits behind the slow job, and fails at its start whatever its size.
+        spec["protocol"]["strain"] = serde_json::json!(50.0);
         let id = common::submit_to(&http, &base, &spec).await;
         std::fs::remove_file(states.join("later.dat")).unwrap();
         std::os::unix::fs::symlink(outside.join("n200.dat"), states.join("later.dat")).unwrap();

@@ -321,10 +321,10 @@ async fn svg_polar_maps_stop_at_the_transient_unless_strain_max_says_otherwise()
     assert_eq!(one.matches("<polygon").count(), at_1);
     let all = svg(&s, &format!("{base}&strain_max=5")).await;
     assert_eq!(all.matches("<polygon").count(), whole);
-    // Ring labels: quarters of the outer radius.
+    // Ring labels: round strains (1, 2 or 5 × 10ᵏ apart, at most four) and the radius.
     let has = |svg: &str, label: &str| texts(svg).iter().any(|t| t == label);
-    assert!(has(&default, "1.5") && has(&default, "2") && !has(&default, "3.75"));
-    assert!(has(&all, "3.75") && has(&all, "5"));
+    assert!(has(&default, "γ 1.5") && has(&default, "γ 2") && !has(&default, "γ 3"));
+    assert!(has(&all, "γ 2") && has(&all, "γ 4") && has(&all, "γ 5") && !has(&all, "γ 3.75"));
     // Line figures stop at strain_max: every curve's points have strain ≤ 1, so the 0° curve
     // (200 outputs over 5 strain units) keeps 41 points.
     let lines = svg(
