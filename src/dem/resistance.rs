@@ -441,12 +441,14 @@ impl ResistanceMatrix {
                 GapFactors::new(gap, h.regularisation)
             }
         };
-        // The in-range pairs are listed only where they may be split across threads (more
-        // than `tasks.pairs` of them, more than one thread).
+        // The in-range pairs are listed only where they split into at least two tasks of
+        // `tasks.pairs` (more than one thread): with one task, the parallel path's separate
+        // passes only add work (measured: twice the assembly at N = 2000 on two threads,
+        // docs/benchmarks.md, "Two threads against one").
         kept.clear();
-        let parallel = pairs.len() > tasks.pairs && rayon::current_num_threads() > 1 && {
+        let parallel = pairs.len() >= 2 * tasks.pairs && rayon::current_num_threads() > 1 && {
             kept.extend((0..pairs.len()).filter(|&k| h.in_range(pairs[k].reduced_gap)));
-            kept.len() > tasks.pairs
+            kept.len() >= 2 * tasks.pairs
         };
         if parallel {
             kept.par_iter()
