@@ -177,7 +177,9 @@ export function compareView(root, params = new URLSearchParams()) {
     if (b) bSel.value = b.id;
   }
 
+  let curvesGeneration = 0;
   async function drawCurves() {
+    const generation = ++curvesGeneration;
     const phi = Number(phiSel.value);
     const theta = Number(thetaSel.value);
     if (!Number.isFinite(theta)) {
@@ -190,6 +192,7 @@ export function compareView(root, params = new URLSearchParams()) {
     try {
       view = await getJSON(`/api/v1/compare?${q}&max_points=2000`);
     } catch (e) {
+      if (generation !== curvesGeneration) return;
       curveInfo.textContent = `Nothing to compare: ${e.message}`;
       for (const c of Object.values(charts)) c.set([], {});
       return;
@@ -201,7 +204,8 @@ export function compareView(root, params = new URLSearchParams()) {
       curveInfo.textContent = `Cannot read the sources' series: ${e.message}`;
       return;
     }
-    if (closed) return;
+    // A newer choice of φ, θ or source has been made meanwhile: its own call draws.
+    if (closed || generation !== curvesGeneration) return;
     drawSources(view, sources, theta, q);
     await drawPanel(view.sources.map((s) => s.job_id), sources[0]);
   }
@@ -389,7 +393,11 @@ export function compareView(root, params = new URLSearchParams()) {
     setTimeout(() => URL.revokeObjectURL(a.href), 1000);
   }
 
+  // Only the latest map request draws: a slower, older answer (the pair before a change of A,
+  // B or φ) must not overwrite the newer one.
+  let mapGeneration = 0;
   async function drawMap() {
+    const generation = ++mapGeneration;
     const a = jobs.find((j) => j.id === aSel.value);
     const b = jobs.find((j) => j.id === bSel.value);
     if (!a || !b) {
@@ -405,7 +413,7 @@ export function compareView(root, params = new URLSearchParams()) {
         getJSON(`${jobPath(a.id)}/polar?quantity=${q}&half=upper${limit}`),
         getJSON(`${jobPath(b.id)}/polar?quantity=${q}&half=lower${limit}`),
       ]);
-      if (closed) return;
+      if (closed || generation !== mapGeneration) return;
       mapNote.textContent = `Upper half: ${a.kind} “${jobName(a)}” (η12_SS = ${fmt(ga.eta12_ss)} η0). Lower half: ${b.kind} “${jobName(b)}” (η12_SS = ${fmt(gb.eta12_ss)} η0). φ = ${a.phi}. Radius: strain γ since the rotation; angle θ. Only measured angles and those following by symmetry (outlined) are coloured; hatched: not measured.`;
       await polarMap(map, {
         quantity: q,
@@ -413,7 +421,9 @@ export function compareView(root, params = new URLSearchParams()) {
         title: `${q === 'eta12' ? 'η12' : 'η32'}(γ, θ) / η12_SS — A above, B below`,
         layers: [{ ...ga, source: `A: ${jobName(a)}` }, { ...gb, source: `B: ${jobName(b)}` }],
       });
+      if (generation === mapGeneration) map.dataset.pair = JSON.stringify([a.id, b.id, q]);
     } catch (e) {
+      if (generation !== mapGeneration) return;
       map.replaceChildren(el('p', { class: 'muted' }, `Cannot draw: ${e.message}`));
     }
   }

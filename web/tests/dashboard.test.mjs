@@ -332,7 +332,9 @@ test('compare view: one source per half of the map, features against θ', async 
   await page.selectOption('#cmp-b', demJob);
   // Upper half of one source and lower half of the other, both at φ = 0.45: GW has 7 angles
   // in [0, 180] and (mirrored) in [−180, 0]; DEM has 0, 90, 180 and 0, −90, −180.
-  await waitFor(async () => (await page.getAttribute('#compare-map', 'data-sectors')) === String((7 + 3) * RINGS), { what: 'the GW/DEM map' });
+  // The map drawn is of this pair (an older request's answer must not overwrite it).
+  await waitFor(async () => (await page.getAttribute('#compare-map', 'data-pair')) === JSON.stringify([gwJob, demJob, 'eta12']), { what: 'the GW/DEM map' });
+  assert.equal(await page.getAttribute('#compare-map', 'data-sectors'), String((7 + 3) * RINGS));
   // The DEM half has its gaps (0, −90, −180 own ±15° each): 180° − 3 × 30°... in pieces.
   const empty = JSON.parse(await page.getAttribute('#compare-map', 'data-empty'));
   const width = empty.reduce((w, e) => w + e.to - e.from, 0);
