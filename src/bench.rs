@@ -682,6 +682,9 @@ fn solver_name(s: &crate::dem::resistance::LinearSolver) -> String {
             match preconditioner {
                 Preconditioner::BlockJacobi => format!("PCG {tol}"),
                 Preconditioner::Ssor { omega } => format!("SSOR({omega}) PCG {tol}"),
+                Preconditioner::DomainSsor { omega, domains } => {
+                    format!("SSOR({omega}) in {domains} domains PCG {tol}")
+                }
             }
         }
     }

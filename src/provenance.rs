@@ -57,6 +57,8 @@ pub fn engine_parameters(job: &Job) -> Value {
                         "block-Jacobi preconditioned conjugate gradient, warm-started".to_string(),
                     LinearSolver::Pcg { preconditioner: Preconditioner::Ssor { omega }, .. } =>
                         format!("block SSOR (omega {omega}) preconditioned conjugate gradient, warm-started"),
+                    LinearSolver::Pcg { preconditioner: Preconditioner::DomainSsor { omega, domains }, .. } =>
+                        format!("block SSOR (omega {omega}) within {domains} domains of particles, block-Jacobi between them, preconditioned conjugate gradient, warm-started"),
                     LinearSolver::Cholesky => "sparse Cholesky (faer, AMD ordering)".to_string(),
                 },
                 "solver_rtol": match numerics.solver {

@@ -41,8 +41,20 @@ pub fn parse_dem_bench(
                     )),
                 }
             }
+            Some(("domains", k)) => match k.parse::<usize>() {
+                Ok(k) if (2..=64).contains(&k) => Ok(LinearSolver::Pcg {
+                    rel_tol: None,
+                    preconditioner: Preconditioner::DomainSsor {
+                        omega: 1.0,
+                        domains: k,
+                    },
+                }),
+                _ => Err(format!(
+                    "--solvers: {s}: expected domains:K, K the number of domains, 2 to 64"
+                )),
+            },
             _ => Err(format!(
-                "--solvers: {s}: expected cholesky, default, pcg:RTOL or ssor:RTOL[:OMEGA]"
+                "--solvers: {s}: expected cholesky, default, pcg:RTOL, ssor:RTOL[:OMEGA] or domains:K"
             )),
         })
         .collect::<Result<Vec<_>, _>>()?;

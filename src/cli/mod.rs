@@ -440,7 +440,8 @@ enum BenchTarget {
         repeat: usize,
         /// Solvers: `cholesky`, `default` (the default solver and its step rule),
         /// `pcg:RTOL` (block-Jacobi), `ssor:RTOL[:OMEGA]` (block SSOR, ω = 1 by default),
-        /// comma separated.
+        /// `domains:K` (block SSOR within K domains of particles, one thread each, at the
+        /// step rule's tolerance; with `--particle-order sorted`), comma separated.
         #[arg(
             long,
             value_delimiter = ',',

@@ -120,6 +120,12 @@ pub enum Preconditioner {
     /// Eisenstat's trick ([`crate::dem::linalg::ssor`]); sequential. The default: half the
     /// iterations of block-Jacobi at ≈ 1.3× the cost of one (ω = 1 measured best).
     Ssor { omega: f64 },
+    /// Block SSOR(ω) within each of `domains` contiguous ranges of particles and
+    /// block-Jacobi between them ([`crate::dem::linalg::domain_ssor`]): each domain's
+    /// sweeps on a thread of their own. The results depend on `domains`, never on the
+    /// threads. Meant for particles in a space-filling order (`ParticleOrder::MORTON`),
+    /// where a range of particles is a compact region and few pairs cross domains.
+    DomainSsor { omega: f64, domains: usize },
 }
 
 impl Preconditioner {
@@ -134,6 +140,18 @@ impl Default for Preconditioner {
 }
 
 impl LinearSolver {
+    /// The domains the resistance matrix's rows are cut into for this solver (1 but for
+    /// [`Preconditioner::DomainSsor`]).
+    pub fn domains(&self) -> usize {
+        match self {
+            LinearSolver::Pcg {
+                preconditioner: Preconditioner::DomainSsor { domains, .. },
+                ..
+            } => (*domains).max(1),
+            _ => 1,
+        }
+    }
+
     /// The default conjugate gradient: the step's tolerance and the default preconditioner.
     pub const PCG: LinearSolver = LinearSolver::Pcg {
         rel_tol: None,
@@ -190,6 +208,8 @@ pub struct ResistanceMatrix {
     /// The off-diagonal blocks in the order the product reads them: per row, the blocks
     /// below the diagonal then those above, each part in pair order ([`row_structure`]).
     rows: BlockRows,
+    /// The domains the rows are cut into for the domain-split SSOR (0 or 1: one).
+    domains: usize,
     scratch: Scratch,
 }
 
@@ -327,39 +347,75 @@ pub fn assemble(radii: &[f64], pairs: &[PairGeometry], h: &Hydrodynamics) -> Res
     m
 }
 
+/// The first row of each of `domains` contiguous ranges of `n` rows as equal as can be,
+/// and `n`; empty for one domain.
+pub fn domain_bounds(n: usize, domains: usize) -> Vec<usize> {
+    if domains <= 1 {
+        return Vec::new();
+    }
+    (0..=domains).map(|d| d * n / domains).collect()
+}
+
 /// Row pointers of the pairs' blocks and the source of each row entry (see [`Scratch`]):
 /// in each row first the blocks below the diagonal (the pairs whose other particle has a
 /// smaller index), then those above, each part in pair order, with `lower_end` the end of
-/// the first part ([`BlockRows`]: the SSOR sweeps read the parts in place).
+/// the first part ([`BlockRows`]: the SSOR sweeps read the parts in place). With domains
+/// (`bounds`, [`domain_bounds`]), the blocks whose other particle is in another domain come
+/// between the two parts, in pair order, from `lower_end` to `upper_start`.
+#[allow(clippy::too_many_arguments)]
 fn row_structure(
     n: usize,
     ends: &[[usize; 2]],
+    bounds: &[usize],
     row_ptr: &mut Vec<usize>,
     lower_end: &mut Vec<usize>,
+    upper_start: &mut Vec<usize>,
     source: &mut Vec<u32>,
     fill: &mut Vec<usize>,
 ) {
+    let domain = |k: usize| bounds.partition_point(|&b| b <= k);
+    // The part of row `row` a block of column `col` goes to: 0 lower, 1 cross, 2 upper.
+    let part = |row: usize, col: usize| {
+        if bounds.len() > 2 && domain(row) != domain(col) {
+            1
+        } else if col < row {
+            0
+        } else {
+            2
+        }
+    };
     row_ptr.clear();
     row_ptr.resize(n + 1, 0);
     lower_end.clear();
     lower_end.resize(n, 0);
+    upper_start.clear();
+    upper_start.resize(n, 0);
     for &[i, j] in ends {
         row_ptr[i + 1] += 1;
         row_ptr[j + 1] += 1;
-        lower_end[i.max(j)] += 1;
+        for (row, col) in [(i, j), (j, i)] {
+            match part(row, col) {
+                0 => lower_end[row] += 1,
+                1 => upper_start[row] += 1,
+                _ => {}
+            }
+        }
     }
     for k in 0..n {
         row_ptr[k + 1] += row_ptr[k];
         lower_end[k] += row_ptr[k];
+        upper_start[k] += lower_end[k];
     }
-    // fill[k]: the next lower slot of row k; fill[n + k]: its next upper slot.
+    // fill[k]: the next lower slot of row k; fill[n + k]: its next cross slot; fill[2n + k]:
+    // its next upper slot.
     fill.clear();
     fill.extend_from_slice(&row_ptr[..n]);
     fill.extend_from_slice(lower_end);
+    fill.extend_from_slice(upper_start);
     source.clear();
     source.resize(row_ptr[n], 0);
     for (k, &[i, j]) in ends.iter().enumerate() {
-        let slot = |row: usize, col: usize| if col < row { row } else { n + row };
+        let slot = |row: usize, col: usize| part(row, col) * n + row;
         let (si, sj) = (slot(i, j), slot(j, i));
         source[fill[si]] = 2 * k as u32;
         fill[si] += 1;
@@ -418,8 +474,11 @@ impl ResistanceMatrix {
                 BlockRows {
                     row_ptr,
                     lower_end,
+                    upper_start,
+                    domain_bounds: bounds_now,
                     entries: rows,
                 },
+            domains,
             scratch,
         } = self;
         let Scratch {
@@ -497,9 +556,20 @@ impl ResistanceMatrix {
             visit(k, Some(&compact[next]));
             next += 1;
         }
-        // The structure is a function of n and `ends` only.
-        if row_ptr.len() != n + 1 || structure_of != ends {
-            row_structure(n, ends, row_ptr, lower_end, source, fill);
+        // The structure is a function of n, the domains and `ends` only.
+        let bounds = domain_bounds(n, *domains);
+        if row_ptr.len() != n + 1 || structure_of != ends || *bounds_now != bounds {
+            *bounds_now = bounds;
+            row_structure(
+                n,
+                ends,
+                bounds_now,
+                row_ptr,
+                lower_end,
+                upper_start,
+                source,
+                fill,
+            );
             structure_of.clear();
             structure_of.extend_from_slice(ends);
         }
@@ -546,8 +616,22 @@ impl ResistanceMatrix {
 
     /// The matrix of these blocks (each off-diagonal block R_ij also stands for R_ji).
     pub fn from_blocks(diagonal: Vec<Matrix6<f64>>, pairs: Vec<PairBlock>) -> ResistanceMatrix {
+        ResistanceMatrix::from_blocks_in_domains(diagonal, pairs, 1)
+    }
+
+    /// [`Self::from_blocks`] with the rows cut into `domains` ([`Self::set_domains`]).
+    pub fn from_blocks_in_domains(
+        diagonal: Vec<Matrix6<f64>>,
+        pairs: Vec<PairBlock>,
+        domains: usize,
+    ) -> ResistanceMatrix {
         let mut m = ResistanceMatrix {
+            rows: BlockRows {
+                domain_bounds: domain_bounds(diagonal.len(), domains),
+                ..BlockRows::default()
+            },
             diagonal,
+            domains,
             ..ResistanceMatrix::default()
         };
         let s = &mut m.scratch;
@@ -555,8 +639,10 @@ impl ResistanceMatrix {
         row_structure(
             m.diagonal.len(),
             &s.ends,
+            &m.rows.domain_bounds,
             &mut m.rows.row_ptr,
             &mut m.rows.lower_end,
+            &mut m.rows.upper_start,
             &mut s.source,
             &mut s.fill,
         );
@@ -638,6 +724,12 @@ impl ResistanceMatrix {
     /// The off-diagonal blocks as the product reads them (row by row).
     pub fn block_rows(&self) -> &BlockRows {
         &self.rows
+    }
+
+    /// Cut the rows into `domains` contiguous ranges from the next assembly on (the
+    /// domain-split SSOR's; 1: one domain, the matrix of the sequential SSOR).
+    pub fn set_domains(&mut self, domains: usize) {
+        self.domains = domains;
     }
 
     /// y = R x, each row gathered from its blocks in row order.

@@ -1240,6 +1240,7 @@ impl Simulation {
         dashpots.resize(n, Vector6::zeros());
         let omega = self.fluid_rotation();
         let e_inf = self.strain_rate();
+        m.set_domains(self.numerics.solver.domains());
         m.assemble_pass(
             &self.radii,
             pair_geometry,
@@ -2226,6 +2227,15 @@ mod threads {
 
     /// A sheared N = 150 run whose particles are sorted every `every` strain (or never).
     fn ordered_run(order: ParticleOrder, strain: f64) -> Simulation {
+        ordered_run_with(order, Default::default(), strain)
+    }
+
+    /// [`ordered_run`] with this preconditioner (at the tolerance 1e-12).
+    fn ordered_run_with(
+        order: ParticleOrder,
+        preconditioner: crate::dem::resistance::Preconditioner,
+        strain: f64,
+    ) -> Simulation {
         let p = generate(150, 1.4, 0.55, 3).unwrap();
         let mut sim = Simulation::new(
             p.radii,
@@ -2237,7 +2247,7 @@ mod threads {
                 particle_order: order,
                 solver: LinearSolver::Pcg {
                     rel_tol: Some(1e-12),
-                    preconditioner: Default::default(),
+                    preconditioner,
                 },
                 ..Numerics::default()
             },
@@ -2245,6 +2255,45 @@ mod threads {
         .unwrap();
         sim.advance_to(strain).unwrap();
         sim
+    }
+
+    #[test]
+    fn ssor_in_domains_changes_rounding_not_physics() {
+        // SSOR within three domains of the sorted particles against the sequential SSOR on
+        // the same sorted run: another preconditioner, the same solution to the solver's
+        // tolerance, hence the same particles' paths and stress.
+        let every = ParticleOrder::SpaceFilling {
+            every_strain: 0.005,
+        };
+        let domains = crate::dem::resistance::Preconditioner::DomainSsor {
+            omega: 1.0,
+            domains: 3,
+        };
+        let mut split = ordered_run_with(every, domains, 0.02);
+        let mut whole = ordered_run(every, 0.02);
+        assert_eq!(split.particle_order(), whole.particle_order());
+        let worst = split
+            .positions
+            .iter()
+            .zip(&whole.positions)
+            .map(|(a, b)| whole.cell.minimum_image(&(a - b)).0.norm())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-7, "positions differ by {worst}");
+        let (a, b) = (
+            split.advance_to(0.025).unwrap(),
+            whole.advance_to(0.025).unwrap(),
+        );
+        assert!(
+            (a.eta12 - b.eta12).abs() < 1e-6 * b.eta12.abs(),
+            "{} vs {}",
+            a.eta12,
+            b.eta12
+        );
+        assert!((a.eta32 - b.eta32).abs() < 1e-6 * b.eta12.abs());
+        assert_eq!(a.contacts, b.contacts);
+        // The matrix was cut: three domains, and blocks between them.
+        let m = &split.spare_matrix;
+        assert_eq!(m.block_rows().domains(), 3);
     }
 
     #[test]
@@ -2406,7 +2455,14 @@ mod threads {
             rel_tol: None,
             preconditioner: crate::dem::resistance::Preconditioner::BlockJacobi,
         };
-        for solver in [LinearSolver::PCG, jacobi, LinearSolver::Cholesky] {
+        let domains = LinearSolver::Pcg {
+            rel_tol: None,
+            preconditioner: crate::dem::resistance::Preconditioner::DomainSsor {
+                omega: 1.0,
+                domains: 3,
+            },
+        };
+        for solver in [LinearSolver::PCG, jacobi, LinearSolver::Cholesky, domains] {
             let one = run_bits(1, solver);
             let two = run_bits(2, solver);
             assert_eq!(one.len(), two.len());

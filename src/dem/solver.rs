@@ -123,17 +123,20 @@ impl Solver {
                         MAX_ITERATIONS,
                         &mut self.work,
                     )?,
-                    Preconditioner::Ssor { omega } => linalg::pcg_ssor(
-                        &m.diagonal,
-                        &self.preconditioner,
-                        m.block_rows(),
-                        omega,
-                        f,
-                        u,
-                        rel_tol,
-                        MAX_ITERATIONS,
-                        &mut self.ssor_work,
-                    )?,
+                    // The domains are in the matrix's rows (cut by the assembly).
+                    Preconditioner::Ssor { omega } | Preconditioner::DomainSsor { omega, .. } => {
+                        linalg::pcg_ssor(
+                            &m.diagonal,
+                            &self.preconditioner,
+                            m.block_rows(),
+                            omega,
+                            f,
+                            u,
+                            rel_tol,
+                            MAX_ITERATIONS,
+                            &mut self.ssor_work,
+                        )?
+                    }
                 };
                 self.counters.iterations += it as u64;
                 match role {

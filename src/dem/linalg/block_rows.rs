@@ -22,7 +22,10 @@ pub struct RowBlock {
 
 /// The off-diagonal blocks of row k are `entries[row_ptr[k]..row_ptr[k + 1]]`: first those
 /// below the diagonal (column < k), up to `lower_end[k]`, then those above it, each part in
-/// the order it was built (pair order for the resistance matrix). The SSOR sweeps
+/// the order it was built (pair order for the resistance matrix). With the rows cut into
+/// domains (contiguous ranges of rows, `domain_bounds`, for the domain-split SSOR of
+/// [`super::domain_ssor`]) the blocks whose column is in another domain come between the two
+/// parts, in `lower_end[k]..upper_start[k]`; with one domain that range is empty. The SSOR sweeps
 /// ([`super::ssor`]) read the two parts in place: keeping them apart here is what lets the
 /// preconditioner's preparation skip copying the rows into a split (issue 14 part 4,
 /// session 8: that copy was ≈ 40 % of the preparation).
@@ -30,6 +33,9 @@ pub struct RowBlock {
 pub struct BlockRows {
     pub row_ptr: Vec<usize>,
     pub lower_end: Vec<usize>,
+    pub upper_start: Vec<usize>,
+    /// The first row of each domain, and the number of rows (empty: one domain).
+    pub domain_bounds: Vec<usize>,
     pub entries: Vec<RowBlock>,
 }
 
@@ -39,16 +45,28 @@ impl BlockRows {
         self.row_ptr.len().saturating_sub(1)
     }
 
-    /// Row k's blocks below the diagonal (columns < k).
+    /// Row k's blocks below the diagonal (columns < k) in k's domain.
     #[inline(always)]
     pub fn lower(&self, k: usize) -> &[RowBlock] {
         &self.entries[self.row_ptr[k]..self.lower_end[k]]
     }
 
-    /// Row k's blocks above the diagonal (columns > k).
+    /// Row k's blocks whose column is in another domain (none with one domain).
+    #[inline(always)]
+    pub fn cross(&self, k: usize) -> &[RowBlock] {
+        &self.entries[self.lower_end[k]..self.upper_start[k]]
+    }
+
+    /// Row k's blocks above the diagonal (columns > k) in k's domain.
     #[inline(always)]
     pub fn upper(&self, k: usize) -> &[RowBlock] {
-        &self.entries[self.lower_end[k]..self.row_ptr[k + 1]]
+        &self.entries[self.upper_start[k]..self.row_ptr[k + 1]]
+    }
+
+    /// The number of domains the rows are cut into (1 unless [`Self::domain_bounds`] says
+    /// more).
+    pub fn domains(&self) -> usize {
+        self.domain_bounds.len().saturating_sub(1).max(1)
     }
 
     /// Rows from `row_ptr` and `entries` in any order within each row: reorders each row
@@ -65,7 +83,9 @@ impl BlockRows {
         }
         BlockRows {
             row_ptr,
+            upper_start: lower_end.clone(),
             lower_end,
+            domain_bounds: Vec::new(),
             entries: ordered,
         }
     }

@@ -11,11 +11,13 @@
 //! [`parallel`]: fixed chunks, per-thread ranges, the dot product; [`block_rows`]: the
 //! compact off-diagonal rows and their product (AVX2 where the CPU has it);
 //! [`block_jacobi`]: the preconditioner (6×6 SPD inverses); [`cg`]: the conjugate gradient;
-//! [`ssor`]: the block SSOR preconditioned conjugate gradient (Eisenstat's trick).
+//! [`ssor`]: the block SSOR preconditioned conjugate gradient (Eisenstat's trick);
+//! [`domain_ssor`]: the same with SSOR within domains of rows, each domain on a thread.
 
 pub mod block_jacobi;
 pub mod block_rows;
 pub mod cg;
+pub mod domain_ssor;
 pub mod parallel;
 pub mod ssor;
 

@@ -29,12 +29,12 @@ use super::{Generalised, SolveError};
 /// the last q = B p (the sweeps give it without a product with D, see [`sweeps`]).
 #[derive(Debug, Clone, Default)]
 pub struct SsorWorkspace {
-    r: Generalised,
-    z: Generalised,
-    p: Generalised,
-    s: Generalised,
-    t: Generalised,
-    dq: Generalised,
+    pub(super) r: Generalised,
+    pub(super) z: Generalised,
+    pub(super) p: Generalised,
+    pub(super) s: Generalised,
+    pub(super) t: Generalised,
+    pub(super) dq: Generalised,
 }
 
 /// Σ over a row's blocks of R_kj x_j (the blocks as they act in row k), added to `sum` in
@@ -43,16 +43,16 @@ pub struct SsorWorkspace {
 /// at a time in this portable form compiled to more instructions with AVX2, 1.93e9 against
 /// 1.68e9 in the sweeps of the callgrind run: the AVX2 kernels use [`lanes`] instead.)
 #[inline(always)]
-fn add_row(mut sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
+fn add_row(mut sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>], base: usize) -> [f64; 6] {
     let mut two = entries.chunks_exact(2);
     for bs in &mut two {
-        let vs = apply_lanes::<2>([&bs[0], &bs[1]], [x, x]);
+        let vs = apply_lanes::<2>([&bs[0], &bs[1]], [x, x], base);
         for v in vs {
             add_to(&mut sum, v);
         }
     }
     for b in two.remainder() {
-        add_to(&mut sum, b.block.apply(&b.normal, &x[b.col].into()));
+        add_to(&mut sum, b.block.apply(&b.normal, &x[b.col - base].into()));
     }
     sum
 }
@@ -73,7 +73,11 @@ fn add_to(sum: &mut [f64; 6], v: [f64; 6]) {
 /// arithmetic). The portable kernels use W = 2 (row sums) and W = 4 (the start pass's two
 /// blocks on two vectors); the AVX2 kernels use [`lanes`] (session 8 had W = 2 only).
 #[inline(always)]
-fn apply_lanes<const W: usize>(bs: [&RowBlock; W], xs: [&[Vector6<f64>]; W]) -> [[f64; 6]; W] {
+fn apply_lanes<const W: usize>(
+    bs: [&RowBlock; W],
+    xs: [&[Vector6<f64>]; W],
+    base: usize,
+) -> [[f64; 6]; W] {
     type L<const W: usize> = [f64; W];
     #[inline(always)]
     fn mul<const W: usize>(a: L<W>, b: L<W>) -> L<W> {
@@ -87,7 +91,7 @@ fn apply_lanes<const W: usize>(bs: [&RowBlock; W], xs: [&[Vector6<f64>]; W]) -> 
     fn sub<const W: usize>(a: L<W>, b: L<W>) -> L<W> {
         std::array::from_fn(|l| a[l] - b[l])
     }
-    let xl: [&Vector6<f64>; W] = std::array::from_fn(|l| &xs[l][bs[l].col]);
+    let xl: [&Vector6<f64>; W] = std::array::from_fn(|l| &xs[l][bs[l].col - base]);
     let lane = |i: usize| -> L<W> { std::array::from_fn(|l| xl[l][i]) };
     let (u, w) = ([lane(0), lane(1), lane(2)], [lane(3), lane(4), lane(5)]);
     let n: [L<W>; 3] = std::array::from_fn(|i| std::array::from_fn(|l| bs[l].normal[i]));
@@ -127,17 +131,19 @@ fn add_row2(
     entries: &[RowBlock],
     x: &[Vector6<f64>],
     y: &[Vector6<f64>],
+    base: usize,
 ) -> ([f64; 6], [f64; 6]) {
     let mut two = entries.chunks_exact(2);
     for bs in &mut two {
-        let [vx0, vy0, vx1, vy1] = apply_lanes::<4>([&bs[0], &bs[0], &bs[1], &bs[1]], [x, y, x, y]);
+        let [vx0, vy0, vx1, vy1] =
+            apply_lanes::<4>([&bs[0], &bs[0], &bs[1], &bs[1]], [x, y, x, y], base);
         add_to(&mut sx, vx0);
         add_to(&mut sy, vy0);
         add_to(&mut sx, vx1);
         add_to(&mut sy, vy1);
     }
     for b in two.remainder() {
-        let [vx, vy] = apply_lanes::<2>([b, b], [x, y]);
+        let [vx, vy] = apply_lanes::<2>([b, b], [x, y], base);
         add_to(&mut sx, vx);
         add_to(&mut sy, vy);
     }
@@ -152,9 +158,16 @@ fn add_row2(
 /// Calling a method requires the CPU features the implementation uses: none for `Scalar`,
 /// AVX2 for `Avx2` (so the generic kernels below are `unsafe fn` too, and only the `avx2`
 /// kernels, reached after the CPU check, instantiate them with `Avx2`).
-trait RowSums {
-    /// `sum` + Σ over `entries` of R_kj x_j, the blocks added in order ([`add_row`]).
-    unsafe fn add_row(sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6];
+pub(super) trait RowSums {
+    /// `sum` + Σ over `entries` of R_kj x_j, the blocks added in order ([`add_row`]);
+    /// `x` starts at row `base` (x_j is `x[j - base]`: a domain's own rows, see
+    /// [`super::domain_ssor`]).
+    unsafe fn add_row(
+        sum: [f64; 6],
+        entries: &[RowBlock],
+        x: &[Vector6<f64>],
+        base: usize,
+    ) -> [f64; 6];
     /// The same for two vectors at once ([`add_row2`]).
     unsafe fn add_row2(
         sx: [f64; 6],
@@ -162,16 +175,22 @@ trait RowSums {
         entries: &[RowBlock],
         x: &[Vector6<f64>],
         y: &[Vector6<f64>],
+        base: usize,
     ) -> ([f64; 6], [f64; 6]);
 }
 
 /// The portable row sums, [`add_row`] and [`add_row2`].
-struct Scalar;
+pub(super) struct Scalar;
 
 impl RowSums for Scalar {
     #[inline(always)]
-    unsafe fn add_row(sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
-        add_row(sum, entries, x)
+    unsafe fn add_row(
+        sum: [f64; 6],
+        entries: &[RowBlock],
+        x: &[Vector6<f64>],
+        base: usize,
+    ) -> [f64; 6] {
+        add_row(sum, entries, x, base)
     }
     #[inline(always)]
     unsafe fn add_row2(
@@ -180,22 +199,28 @@ impl RowSums for Scalar {
         entries: &[RowBlock],
         x: &[Vector6<f64>],
         y: &[Vector6<f64>],
+        base: usize,
     ) -> ([f64; 6], [f64; 6]) {
-        add_row2(sx, sy, entries, x, y)
+        add_row2(sx, sy, entries, x, y, base)
     }
 }
 
 /// The row sums in AVX2 registers (used only from the `avx2` kernels, which the CPU check
 /// guards).
 #[cfg(target_arch = "x86_64")]
-struct Avx2;
+pub(super) struct Avx2;
 
 #[cfg(target_arch = "x86_64")]
 impl RowSums for Avx2 {
     #[inline(always)]
-    unsafe fn add_row(sum: [f64; 6], entries: &[RowBlock], x: &[Vector6<f64>]) -> [f64; 6] {
+    unsafe fn add_row(
+        sum: [f64; 6],
+        entries: &[RowBlock],
+        x: &[Vector6<f64>],
+        base: usize,
+    ) -> [f64; 6] {
         // SAFETY: the trait's contract: the caller runs on a CPU with AVX2.
-        unsafe { lanes::add_row(sum, entries, x) }
+        unsafe { lanes::add_row(sum, entries, x, base) }
     }
     #[inline(always)]
     unsafe fn add_row2(
@@ -204,9 +229,10 @@ impl RowSums for Avx2 {
         entries: &[RowBlock],
         x: &[Vector6<f64>],
         y: &[Vector6<f64>],
+        base: usize,
     ) -> ([f64; 6], [f64; 6]) {
         // SAFETY: as in `add_row`.
-        unsafe { lanes::add_row2(sx, sy, entries, x, y) }
+        unsafe { lanes::add_row2(sx, sy, entries, x, y, base) }
     }
 }
 
@@ -359,6 +385,7 @@ mod lanes {
         sum: [f64; 6],
         entries: &[RowBlock],
         x: &[Vector6<f64>],
+        base: usize,
     ) -> [f64; 6] {
         // SAFETY: AVX2, the caller's.
         unsafe {
@@ -367,7 +394,12 @@ mod lanes {
             for bs in &mut four {
                 let v = apply4(
                     [&bs[0], &bs[1], &bs[2], &bs[3]],
-                    [&x[bs[0].col], &x[bs[1].col], &x[bs[2].col], &x[bs[3].col]],
+                    [
+                        &x[bs[0].col - base],
+                        &x[bs[1].col - base],
+                        &x[bs[2].col - base],
+                        &x[bs[3].col - base],
+                    ],
                 );
                 for v in v {
                     acc = add(acc, v);
@@ -376,12 +408,12 @@ mod lanes {
             let rest = four.remainder();
             if let [b] = rest {
                 // One block: the scalar form costs less than four padded lanes.
-                let v = b.block.apply(&b.normal, &x[b.col].into());
+                let v = b.block.apply(&b.normal, &x[b.col - base].into());
                 acc = add(acc, load(&v));
             } else if let Some(first) = rest.first() {
                 let pick = |l: usize| rest.get(l).unwrap_or(first);
                 let bs = [pick(0), pick(1), pick(2), pick(3)];
-                let v = apply4(bs, bs.map(|b| &x[b.col]));
+                let v = apply4(bs, bs.map(|b| &x[b.col - base]));
                 for v in &v[..rest.len()] {
                     acc = add(acc, *v);
                 }
@@ -401,6 +433,7 @@ mod lanes {
         entries: &[RowBlock],
         x: &[Vector6<f64>],
         y: &[Vector6<f64>],
+        base: usize,
     ) -> ([f64; 6], [f64; 6]) {
         // SAFETY: AVX2, the caller's.
         unsafe {
@@ -410,7 +443,12 @@ mod lanes {
                 let (b0, b1) = (&bs[0], &bs[1]);
                 let [vx0, vy0, vx1, vy1] = apply4(
                     [b0, b0, b1, b1],
-                    [&x[b0.col], &y[b0.col], &x[b1.col], &y[b1.col]],
+                    [
+                        &x[b0.col - base],
+                        &y[b0.col - base],
+                        &x[b1.col - base],
+                        &y[b1.col - base],
+                    ],
                 );
                 ax = add(ax, vx0);
                 ay = add(ay, vy0);
@@ -418,8 +456,15 @@ mod lanes {
                 ay = add(ay, vy1);
             }
             if let Some(b) = two.remainder().first() {
-                let [vx, vy, _, _] =
-                    apply4([b, b, b, b], [&x[b.col], &y[b.col], &x[b.col], &y[b.col]]);
+                let [vx, vy, _, _] = apply4(
+                    [b, b, b, b],
+                    [
+                        &x[b.col - base],
+                        &y[b.col - base],
+                        &x[b.col - base],
+                        &y[b.col - base],
+                    ],
+                );
                 ax = add(ax, vx);
                 ay = add(ay, vy);
             }
@@ -437,7 +482,7 @@ pub fn forward_sweep(
     s: &mut [Vector6<f64>],
 ) {
     for k in 0..w.len() {
-        let sum = add_row([0.0; 6], rows.lower(k), s);
+        let sum = add_row([0.0; 6], rows.lower(k), s, 0);
         s[k] = inverse[k] * (w[k] - Vector6::from(sum)) * omega;
     }
 }
@@ -451,7 +496,7 @@ pub fn backward_sweep(
     t: &mut [Vector6<f64>],
 ) {
     for k in (0..v.len()).rev() {
-        let sum = add_row([0.0; 6], rows.upper(k), t);
+        let sum = add_row([0.0; 6], rows.upper(k), t, 0);
         t[k] = inverse[k] * (v[k] - Vector6::from(sum)) * omega;
     }
 }
@@ -503,7 +548,7 @@ unsafe fn sweeps_with<K: RowSums>(
     for k in (0..n).rev() {
         p[k] = z[k] + p[k] * beta;
         // SAFETY: this function's caller guarantees K's CPU features.
-        let sum = unsafe { K::add_row([0.0; 6], rows.upper(k), t) };
+        let sum = unsafe { K::add_row([0.0; 6], rows.upper(k), t, 0) };
         let d_t = p[k] - Vector6::from(sum);
         t[k] = inverse[k] * d_t * omega;
         dq[k] = d_t;
@@ -512,7 +557,7 @@ unsafe fn sweeps_with<K: RowSums>(
     let mut chunk = 0.0;
     for k in 0..n {
         // SAFETY: as above.
-        let sum = unsafe { K::add_row([0.0; 6], rows.lower(k), s) };
+        let sum = unsafe { K::add_row([0.0; 6], rows.lower(k), s, 0) };
         let d_s = p[k] - Vector6::from(sum);
         s[k] = inverse[k] * d_s * omega + t[k] * (omega - 2.0);
         // D̃ q = D̃ s + D̃ t = d_s + (ω − 2) D̃ t + D̃ t.
@@ -569,10 +614,18 @@ unsafe fn start_with<K: RowSums>(
     let mut chunk = 0.0;
     for k in 0..f.len() {
         // SAFETY: this function's caller guarantees K's CPU features.
-        let (au, ar) =
-            unsafe { K::add_row2((diagonal[k] * u[k]).into(), [0.0; 6], rows.lower(k), u, r) };
+        let (au, ar) = unsafe {
+            K::add_row2(
+                (diagonal[k] * u[k]).into(),
+                [0.0; 6],
+                rows.lower(k),
+                u,
+                r,
+                0,
+            )
+        };
         // SAFETY: as above.
-        let au = unsafe { K::add_row(au, rows.upper(k), u) };
+        let au = unsafe { K::add_row(au, rows.upper(k), u, 0) };
         let w = f[k] - Vector6::from(au);
         let d_r = w - Vector6::from(ar);
         r[k] = inverse[k] * d_r * omega;
@@ -627,7 +680,7 @@ unsafe fn residual_norm2_with<K: RowSums>(
     let mut rr = 0.0;
     for (k, zk) in z.iter().enumerate() {
         // SAFETY: this function's caller guarantees K's CPU features.
-        let res = Vector6::from(unsafe { K::add_row((*zk).into(), rows.lower(k), r) });
+        let res = Vector6::from(unsafe { K::add_row((*zk).into(), rows.lower(k), r, 0) });
         rr += res.dot(&res);
     }
     rr
@@ -685,7 +738,7 @@ mod avx2 {
 }
 
 /// Whether the AVX2 kernels run (checked once per solve).
-fn has_avx2() -> bool {
+pub(super) fn has_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         std::arch::is_x86_feature_detected!("avx2")
@@ -719,7 +772,8 @@ macro_rules! kernel {
 /// Solve A u = f, A with diagonal blocks `diagonal` (their inverses `inverse`, from
 /// [`super::block_jacobi`]) and off-diagonal rows `rows` (lower part first in each row,
 /// [`BlockRows`]), by SSOR(ω)-preconditioned conjugate gradients from the initial guess
-/// `u`, to ‖f − A u‖ ≤ rtol ‖f‖. Returns the iterations used (each one B product: two
+/// `u`, to ‖f − A u‖ ≤ rtol ‖f‖; rows cut into domains are solved by
+/// [`super::domain_ssor`], SSOR within each domain. Returns the iterations used (each one B product: two
 /// sweeps), or why it failed.
 #[allow(clippy::too_many_arguments)]
 pub fn pcg_ssor(
@@ -733,6 +787,19 @@ pub fn pcg_ssor(
     max_iterations: usize,
     work: &mut SsorWorkspace,
 ) -> Result<usize, SolveError> {
+    if rows.domains() > 1 {
+        return super::domain_ssor::pcg_domain_ssor(
+            diagonal,
+            inverse,
+            rows,
+            omega,
+            f,
+            u,
+            rtol,
+            max_iterations,
+            work,
+        );
+    }
     let n = diagonal.len();
     let fast = has_avx2();
     let light = super::TaskSizes::PRODUCTION.light;
@@ -1359,27 +1426,27 @@ mod tests {
                 let start = [0.5, -1.0, 2.0, 0.0, 1e-3, -7.0];
                 let start_y = [3.0, 0.25, -2.0, 1e3, 0.0, 1.5];
                 let part = &entries[..len];
-                let got = add_row(start, part, &x);
+                let got = add_row(start, part, &x, 0);
                 assert_eq!(
                     got.map(f64::to_bits),
                     one_by_one(start, part, &x),
                     "row {k}, {len}"
                 );
-                let (gx, gy) = add_row2(start, start_y, part, &x, &y);
+                let (gx, gy) = add_row2(start, start_y, part, &x, &y, 0);
                 assert_eq!(gx.map(f64::to_bits), one_by_one(start, part, &x));
                 assert_eq!(gy.map(f64::to_bits), one_by_one(start_y, part, &y));
                 // The AVX2 register kernels (four lanes, padded last group).
                 #[cfg(target_arch = "x86_64")]
                 if std::arch::is_x86_feature_detected!("avx2") {
                     // SAFETY: the CPU has AVX2, checked just above.
-                    let got = unsafe { lanes::add_row(start, part, &x) };
+                    let got = unsafe { lanes::add_row(start, part, &x, 0) };
                     assert_eq!(
                         got.map(f64::to_bits),
                         one_by_one(start, part, &x),
                         "AVX2 row {k}, {len}"
                     );
                     // SAFETY: as above.
-                    let (gx, gy) = unsafe { lanes::add_row2(start, start_y, part, &x, &y) };
+                    let (gx, gy) = unsafe { lanes::add_row2(start, start_y, part, &x, &y, 0) };
                     assert_eq!(gx.map(f64::to_bits), one_by_one(start, part, &x));
                     assert_eq!(gy.map(f64::to_bits), one_by_one(start_y, part, &y));
                 }
