@@ -216,11 +216,20 @@ unsafe fn residual_with<K: RowSums>(
     r: &[Vector6<f64>],
     z: &[Vector6<f64>],
 ) -> f64 {
-    chunked(r.len(), |i| {
+    // A loop, not [`chunked`]'s closure: a closure does not inherit the AVX2 kernel's target
+    // feature, and the intrinsics in it were called out of line (measured: 5 % of a step).
+    let mut rr = 0.0;
+    let mut chunk = 0.0;
+    for (i, zi) in z.iter().enumerate() {
         // SAFETY: this function's caller guarantees K's CPU features.
-        let res = Vector6::from(unsafe { K::add_row(z[i].into(), rows.lower(a + i), r, a) });
-        res.dot(&res)
-    })
+        let res = Vector6::from(unsafe { K::add_row((*zi).into(), rows.lower(a + i), r, a) });
+        chunk += res.dot(&res);
+        if (i + 1) % CHUNK == 0 {
+            rr += chunk;
+            chunk = 0.0;
+        }
+    }
+    rr + chunk
 }
 
 /// The kernels compiled for AVX2 (as [`super::ssor`]'s: no FMA, the generic bits).
