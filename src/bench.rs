@@ -859,13 +859,10 @@ fn normals(seed: u64) -> impl FnMut() -> f64 {
     }
 }
 
-/// The benchmark fits: a synthetic target (φ = 0.5, paper parameters, θ = 60°…180° by 30°,
-/// 200 strains to 2 each, noise 0.3 % of η12_SS, seed 1), fitted from β = 4, χ0 = 4,
-/// α0 = 3 with 1, 2 and 3 parameters freed by a local search, and a global search of two
-/// (β, α0) on θ = 90° and 180° only (2 × 200 points, the issue-31 case's shape).
-pub fn fits(repeats: usize) -> Result<Vec<FitRow>, EngineError> {
-    let strains: Vec<f64> = (1..=200).map(|k| 0.01 * k as f64).collect();
-    let thetas = [60.0, 90.0, 120.0, 150.0, 180.0];
+/// A synthetic fit target's `fit.data.angles`: the GW model at φ = 0.5 with the paper's
+/// parameters at `thetas`, `points` strains evenly to 2 each, noise 0.3 % of η12_SS (seed 1).
+fn synthetic_angles(points: usize, thetas: &[f64]) -> Result<Vec<serde_json::Value>, EngineError> {
+    let strains: Vec<f64> = (1..=points).map(|k| 2.0 * k as f64 / points as f64).collect();
     let spec = serde_json::json!({"kind": "gw", "phi": 0.5,
         "protocol": {"theta_deg": thetas, "strain": 2.0}, "output": {"strains": strains}});
     let truth = engine::run(
@@ -875,7 +872,7 @@ pub fn fits(repeats: usize) -> Result<Vec<FitRow>, EngineError> {
     let ss = truth.eta12_ss.unwrap_or(1.0);
     let sigma = 0.003 * ss;
     let mut noise = normals(1);
-    let angles: Vec<serde_json::Value> = truth
+    Ok(truth
         .angles
         .iter()
         .map(|a| {
@@ -886,7 +883,114 @@ pub fn fits(repeats: usize) -> Result<Vec<FitRow>, EngineError> {
                 "eta32": a.points.iter().map(|p| p.eta32 + sigma * noise()).collect::<Vec<_>>(),
                 "eta12_err": vec![sigma; n], "eta32_err": vec![sigma; n]})
         })
-        .collect();
+        .collect())
+}
+
+/// One row of `shearlab bench fit`: a global fit on a thread count.
+#[derive(Debug, Clone)]
+pub struct SearchRow {
+    pub freed: String,
+    pub starts: u32,
+    pub threads: usize,
+    pub values: usize,
+    /// Median wall and CPU (the process's) seconds of one whole fit (search, errors,
+    /// profiles, series).
+    pub wall_s: f64,
+    pub cpu_s: f64,
+    pub evaluations: u64,
+    pub chi2_dof: f64,
+}
+
+/// `shearlab bench fit`: global fits (the default design of starts, or `starts`) of two
+/// (β, α0) and four (β, α0, χ0, φ_J) parameters to θ = 90° and 180° × `points` strains of
+/// the synthetic target, from the issue-31 start, on one thread and on `threads`.
+pub fn fit_search(
+    points: usize,
+    repeats: usize,
+    starts: Option<u32>,
+    threads: &[usize],
+) -> Result<Vec<SearchRow>, EngineError> {
+    let angles = synthetic_angles(points, &[90.0, 180.0])?;
+    let sets = [
+        serde_json::json!({"beta": {"start": 3, "min": 0.5, "max": 50},
+                           "alpha0": {"start": 2, "min": 0.5, "max": 20}}),
+        serde_json::json!({"beta": {"start": 3, "min": 0.5, "max": 50},
+                           "alpha0": {"start": 2, "min": 0.5, "max": 20},
+                           "chi0": {"start": 4, "min": 0.1, "max": 20},
+                           "phi_j": {"start": 0.6, "min": 0.56, "max": 0.7}}),
+    ];
+    let mut rows = Vec::new();
+    for parameters in sets {
+        let freed = parameters
+            .as_object()
+            .map(|m| m.keys().cloned().collect::<Vec<_>>().join(", "))
+            .unwrap_or_default();
+        let mut fit = serde_json::json!({"target": "benchmark", "parameters": parameters,
+            "data": {"source": "experiment", "angles": angles}});
+        if let Some(n) = starts {
+            fit["starts"] = serde_json::json!(n);
+        }
+        let spec = serde_json::json!({"kind": "fit", "phi": 0.5,
+            "protocol": {"theta_deg": [90.0, 180.0], "strain": 2.0}, "fit": fit});
+        let job = job::from_value(spec).expect("the benchmark fit is valid");
+        for &t in threads {
+            let Ok(pool) = rayon::ThreadPoolBuilder::new().num_threads(t).build() else {
+                continue;
+            };
+            let mut times = Vec::new();
+            let mut last = None;
+            pool.install(|| -> Result<(), EngineError> {
+                for _ in 0..repeats.max(1) {
+                    let report = engine::run(&job, &mut NullSink)?;
+                    times.push((report.timing.wall_s, report.timing.cpu_s));
+                    last = Some(report);
+                }
+                Ok(())
+            })?;
+            let Some(fit) = last.as_ref().and_then(|r| r.accuracy.fit()) else {
+                continue;
+            };
+            let median = |k: usize| {
+                let mut v: Vec<f64> = times.iter().map(|x| if k == 0 { x.0 } else { x.1 }).collect();
+                v.sort_by(f64::total_cmp);
+                v[v.len() / 2]
+            };
+            rows.push(SearchRow {
+                freed: freed.clone(),
+                starts: fit.search.starts,
+                threads: t,
+                values: fit.values,
+                wall_s: median(0),
+                cpu_s: median(1),
+                evaluations: fit.evaluations,
+                chi2_dof: fit.chi2_dof,
+            });
+        }
+    }
+    Ok(rows)
+}
+
+/// The `bench fit` table as Markdown.
+pub fn format_search_table(rows: &[SearchRow]) -> String {
+    let mut s = String::from(
+        "| parameters freed | starts | threads | values fitted | wall per fit (median) | CPU per fit | evaluations | χ²/dof |\n\
+         |---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {:.3} s | {:.3} s | {} | {:.3} |\n",
+            r.freed, r.starts, r.threads, r.values, r.wall_s, r.cpu_s, r.evaluations, r.chi2_dof
+        ));
+    }
+    s
+}
+
+/// The benchmark fits: a synthetic target (φ = 0.5, paper parameters, θ = 60°…180° by 30°,
+/// 200 strains to 2 each, noise 0.3 % of η12_SS, seed 1), fitted from β = 4, χ0 = 4,
+/// α0 = 3 with 1, 2 and 3 parameters freed by a local search, and a global search of two
+/// (β, α0) on θ = 90° and 180° only (2 × 200 points, the issue-31 case's shape).
+pub fn fits(repeats: usize) -> Result<Vec<FitRow>, EngineError> {
+    let angles = synthetic_angles(200, &[60.0, 90.0, 120.0, 150.0, 180.0])?;
     let two: Vec<serde_json::Value> = angles
         .iter()
         .filter(|a| a["theta_deg"] == 90.0 || a["theta_deg"] == 180.0)

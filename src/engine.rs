@@ -32,6 +32,11 @@ pub trait Sink {
     fn progress(&mut self, _fraction: f64) -> ControlFlow<()> {
         ControlFlow::Continue(())
     }
+    /// Progress with what the job says beside the fraction (a fit's starts done and best
+    /// χ²/dof, as JSON); by default the fraction alone.
+    fn progress_detail(&mut self, fraction: f64, _detail: serde_json::Value) -> ControlFlow<()> {
+        self.progress(fraction)
+    }
     /// The latest checkpoint of one track of a long run (replaces that track's previous
     /// one); keep it to resume after a crash with [`run_resuming`].
     fn checkpoint(&mut self, _track: &str, _strain: f64, _data: Vec<u8>) {}
@@ -679,7 +684,13 @@ fn run_fit(
     let outcome = crate::fit::fit(plan, stop, &mut |p| {
         // Local: the fraction of the iteration cap (an upper bound on what is left);
         // global: of the starts.
-        let flow = sink.progress(p.fraction.min(0.99));
+        let detail = serde_json::json!({"fit": {
+            "search": if plan.search.global { "global" } else { "local" },
+            "starts_done": p.starts_done,
+            "starts": p.starts,
+            "best_chi2_dof": p.best_chi2_dof.is_finite().then_some(p.best_chi2_dof),
+        }});
+        let flow = sink.progress_detail(p.fraction.min(0.99), detail);
         if flow.is_break() {
             sink_stopped = true;
         }

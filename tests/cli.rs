@@ -183,3 +183,37 @@ fn out_writes_the_file_and_leaves_no_partial_file_on_failure() {
     assert_eq!(out.status.code(), Some(1));
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
 }
+
+#[test]
+fn bench_fit_runs_a_tiny_case_and_refuses_bad_arguments() {
+    // A tiny case (not a measurement): 2 angles × 12 strains, 2 starts, one and two threads,
+    // one repetition. Its rows: both parameter sets on both thread counts, the χ²/dof of a
+    // fit to data with known noise near 1 (24 or 48 values: within a wide band).
+    let out = shearlab(&[
+        "bench", "fit", "--points", "12", "--repeat", "1", "--starts", "2", "--threads", "1,2",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .filter(|l| l.starts_with("| alpha0") || l.starts_with("| beta"))
+        .map(|l| l.split('|').map(str::trim).collect())
+        .collect();
+    assert_eq!(rows.len(), 4, "{text}");
+    let threads: Vec<&str> = rows.iter().map(|r| r[3]).collect();
+    assert_eq!(threads, ["1", "2", "1", "2"], "{text}");
+    for r in &rows {
+        assert_eq!(r[2], "2", "{text}");
+        assert_eq!(r[4], "48", "{text}");
+        let wall: f64 = r[5].trim_end_matches(" s").parse().unwrap();
+        let cpu: f64 = r[6].trim_end_matches(" s").parse().unwrap();
+        assert!(wall >= 0.0 && cpu >= 0.0, "{text}");
+    }
+    let out = shearlab(&["bench", "fit", "--points", "1"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--points"));
+}

@@ -760,3 +760,86 @@ async fn a_global_fit_finds_the_minimum_a_local_one_misses_and_says_so() {
     assert!(body.to_string().contains("fit.starts"), "{body}");
     s.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_series_fit_shares_its_parameters_and_streams_its_progress() {
+    // Three experiments at φ = 0.40, 0.45, 0.50 made at β = 5, χ0 = 3, fitted at once.
+    let s = Server::start(1).await;
+    let truth = json!({"beta": 5.0, "chi0": 3.0});
+    let mut ids = Vec::new();
+    for (k, phi) in [0.40, 0.45, 0.50].into_iter().enumerate() {
+        ids.push(synthetic(&s, phi, truth.clone(), &[90.0, 180.0], 0.003, 50 + k as u64).await);
+    }
+    let mut fit = free_beta_chi0();
+    fit["target"] = json!(ids);
+    fit["starts"] = json!(8);
+    fit["fit_to"] = json!({"strain_max": 1.2});
+    let job = s.submit(&json!({"kind": "fit", "fit": fit})).await;
+    let id = job["id"].as_str().unwrap().to_string();
+    let job = s.wait(&id).await;
+    assert_eq!(job["status"], "succeeded", "{job}");
+    // The spec holds every target's φ; its phi is the largest.
+    assert_eq!(job["spec"]["phi"], 0.5);
+    let members = job["spec"]["fit"]["data"]["targets"].as_array().unwrap();
+    let phis: Vec<f64> = members.iter().map(|m| m["phi"].as_f64().unwrap()).collect();
+    assert_eq!(phis, [0.40, 0.45, 0.50]);
+    let r = result(&s, &id).await;
+    for (name, value) in [("beta", 5.0), ("chi0", 3.0)] {
+        let p = param(&r, name);
+        let (v, e) = (p["value"].as_f64().unwrap(), p["stderr"].as_f64().unwrap());
+        assert!((v - value).abs() < 3.0 * e, "{name}: {v} ± {e}");
+    }
+    let targets = r["targets"].as_array().unwrap();
+    assert_eq!(targets.len(), 3);
+    for (t, want) in targets.iter().zip(&ids) {
+        assert_eq!(t["target"], json!(want));
+        let c = t["chi2_dof"].as_f64().unwrap();
+        assert!((c - 1.0).abs() < 0.3, "{t}");
+    }
+    let checks = r["quality"]["checks"].as_array().unwrap();
+    let check = checks.iter().find(|c| c["name"] == "targets").unwrap();
+    assert_eq!(check["status"], "ok", "{check}");
+    // The progress detail: every start done, and the best χ²/dof so far no worse than the
+    // answer's (the best of all runs).
+    let view: Value = s
+        .get(&format!("/api/v1/jobs/{id}"))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let detail = &view["progress_detail"]["fit"];
+    assert_eq!(detail["search"], "global", "{view}");
+    assert_eq!(detail["starts"], 8, "{view}");
+    assert_eq!(detail["starts_done"], 8, "{view}");
+    let best = detail["best_chi2_dof"].as_f64().unwrap();
+    assert!(best <= r["chi2_dof"].as_f64().unwrap() * (1.0 + 1e-9), "{best} {r}");
+    assert!(best > 0.5, "{best}");
+
+    // A list naming a job that is not there names its place; per_target needs a list.
+    let mut bad = free_beta_chi0();
+    bad["target"] = json!([ids[0], "no-such-job"]);
+    let r = s
+        .http
+        .post(s.url("/api/v1/jobs"))
+        .json(&json!({"kind": "fit", "fit": bad}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 422);
+    let body: Value = r.json().await.unwrap();
+    assert!(body.to_string().contains("fit.target[1]"), "{body}");
+    let mut bad = free_beta_chi0();
+    bad["target"] = json!(ids[0]);
+    bad["per_target"] = json!(["beta"]);
+    let r = s
+        .http
+        .post(s.url("/api/v1/jobs"))
+        .json(&json!({"kind": "fit", "fit": bad}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 422);
+    let body: Value = r.json().await.unwrap();
+    assert!(body.to_string().contains("fit.per_target"), "{body}");
+    s.stop().await;
+}

@@ -12,7 +12,7 @@ use super::auth::Caller;
 use super::error::ApiError;
 use crate::engine::DEM_FIRST_USABLE_STRAIN;
 use crate::figures::Quantity;
-use crate::fit::target::{Target, TargetAngle, complete, target_of};
+use crate::fit::target::{Target, TargetAngle, complete, complete_series, targets_of};
 use crate::job::{FieldError, JobError};
 use crate::series::Point;
 use crate::store::{JobStatus, SeriesFilter, StoreError};
@@ -27,8 +27,8 @@ fn invalid(path: &str, message: String) -> ApiError {
     }]))
 }
 
-/// The submitted text with the target written in, when it is a fit; `None` for other kinds
-/// (and for text that is not JSON: parsing reports that).
+/// The submitted text with the target (or a series' targets) written in, when it is a fit;
+/// `None` for other kinds (and for text that is not JSON: parsing reports that).
 pub async fn resolve(
     state: &AppState,
     caller: &Caller,
@@ -37,15 +37,80 @@ pub async fn resolve(
     let Ok(mut value) = serde_json::from_str::<Value>(text) else {
         return Ok(None);
     };
-    let Some(id) = target_of(&value).map(str::to_string) else {
+    let Some((ids, series)) = targets_of(&value) else {
         return Ok(None);
     };
+    if ids.is_empty() {
+        // The rules name the empty list.
+        return Ok(None);
+    }
+    let mut loaded = Vec::with_capacity(ids.len());
+    for (i, id) in ids.iter().enumerate() {
+        let field = if series {
+            format!("fit.target[{i}]")
+        } else {
+            "fit.target".to_string()
+        };
+        loaded.push(load(state, caller, id, &field).await?);
+    }
+    let targets: Vec<Target> = loaded.iter().map(Loaded::target).collect();
+    let completed = if series {
+        complete_series(&mut value, &ids, &targets)
+    } else {
+        complete(&mut value, &targets[0])
+    };
+    completed.map_err(|errors| ApiError::InvalidJob(JobError::Invalid(errors)))?;
+    serde_json::to_string(&value)
+        .map(Some)
+        .map_err(|e| ApiError::Internal(e.to_string()))
+}
+
+/// A target read from the store, owning its points.
+struct Loaded {
+    source: &'static str,
+    name: String,
+    phi: f64,
+    first_usable_strain: f64,
+    /// Per angle (or program): its key, η12_SS and points in strain order.
+    angles: Vec<(f64, Option<f64>, Vec<Point>)>,
+    programs: Vec<crate::job::program::Program>,
+}
+
+impl Loaded {
+    fn target(&self) -> Target<'_> {
+        Target {
+            source: self.source,
+            name: self.name.clone(),
+            phi: self.phi,
+            first_usable_strain: self.first_usable_strain,
+            angles: self
+                .angles
+                .iter()
+                .map(|(t, ss, pts)| TargetAngle {
+                    theta_deg: *t,
+                    eta12_ss: *ss,
+                    points: pts,
+                })
+                .collect(),
+            programs: self.programs.clone(),
+        }
+    }
+}
+
+/// Job `id` as a fit's target, its problems on `field`: it exists in the caller's lab, is
+/// an experiment or a DEM job, and has data.
+async fn load(
+    state: &AppState,
+    caller: &Caller,
+    id: &str,
+    field: &str,
+) -> Result<Loaded, ApiError> {
     // Another lab's job is "not found", exactly like one that does not exist.
-    let job = match state.store.job(&id).await {
+    let job = match state.store.job(id).await {
         Ok(job) if job.lab == caller.lab => job,
         Ok(_) | Err(StoreError::NotFound) => {
             return Err(invalid(
-                "fit.target",
+                field,
                 format!("no job {id:?} in lab {:?}", caller.lab),
             ));
         }
@@ -57,19 +122,19 @@ pub async fn resolve(
         "dem" => Some(DEM_FIRST_USABLE_STRAIN),
         kind => {
             return Err(invalid(
-                "fit.target",
+                field,
                 format!("{name} is a {kind} job: a fit's target is an experiment or a DEM job"),
             ));
         }
     };
-    let summary = state.store.summary(&id).await?;
+    let summary = state.store.summary(id).await?;
     let usable = match job.kind.as_str() {
         "dem" => job.status == JobStatus::Succeeded,
         _ => job.points > 0,
     };
     let Some((summary, accuracy, _)) = summary.filter(|_| usable) else {
         return Err(invalid(
-            "fit.target",
+            field,
             format!(
                 "{name} has no data to fit yet (status {}, {} points): {}",
                 job.status.as_str(),
@@ -82,7 +147,7 @@ pub async fn resolve(
             ),
         ));
     };
-    let points = all_points(state, &id).await?;
+    let points = all_points(state, id).await?;
     // η12_SS: each angle's own for an experiment, the preshear's for a simulation.
     let mut per_angle: HashMap<u64, f64> = HashMap::new();
     if let Some(list) = accuracy["angles"].as_array() {
@@ -97,18 +162,22 @@ pub async fn resolve(
     // which changes along a program), its series' η12_SS keyed by the program's index.
     let programs: Vec<crate::job::program::Program> =
         serde_json::from_value(job.spec["protocol"]["programs"].clone()).unwrap_or_default();
-    let mut angles: Vec<(f64, Vec<Point>)> = Vec::new();
+    let mut angles: Vec<(f64, Option<f64>, Vec<Point>)> = Vec::new();
     for p in points {
         let key = p.program.map_or(p.theta_deg, |at| f64::from(at.program));
-        match angles.iter_mut().find(|(t, _)| *t == key) {
-            Some((_, list)) => list.push(p),
-            None => angles.push((key, vec![p])),
+        match angles.iter_mut().find(|(t, _, _)| *t == key) {
+            Some((_, _, list)) => list.push(p),
+            None => angles.push((
+                key,
+                per_angle.get(&key.to_bits()).copied().or(common),
+                vec![p],
+            )),
         }
     }
-    for (_, list) in &mut angles {
+    for (_, _, list) in &mut angles {
         list.sort_by(|a, b| a.strain.total_cmp(&b.strain));
     }
-    let target = Target {
+    Ok(Loaded {
         source: if job.kind == "dem" {
             "dem"
         } else {
@@ -119,21 +188,9 @@ pub async fn resolve(
         first_usable_strain: first_usable
             .or_else(|| accuracy["first_usable_strain"].as_f64())
             .unwrap_or(0.0),
-        angles: angles
-            .iter()
-            .map(|(t, pts)| TargetAngle {
-                theta_deg: *t,
-                eta12_ss: per_angle.get(&t.to_bits()).copied().or(common),
-                points: pts,
-            })
-            .collect(),
+        angles,
         programs,
-    };
-    complete(&mut value, &target)
-        .map_err(|errors| ApiError::InvalidJob(JobError::Invalid(errors)))?;
-    serde_json::to_string(&value)
-        .map(Some)
-        .map_err(|e| ApiError::Internal(e.to_string()))
+    })
 }
 
 async fn all_points(state: &AppState, id: &str) -> Result<Vec<Point>, ApiError> {

@@ -134,6 +134,39 @@ pub fn bench_dem(c: &bench::DemBench) -> Result<(), String> {
     Ok(())
 }
 
+/// `shearlab bench fit`.
+pub fn bench_fit(points: usize, repeat: usize, starts: Option<u32>, threads: &[usize]) -> ExitCode {
+    if !(3..=100_000).contains(&points) || threads.iter().any(|&t| !(1..=256).contains(&t)) {
+        eprintln!(
+            "error: --points must be in [3, 100000] and every --threads in [1, 256] \
+             (got {points}, {threads:?})"
+        );
+        return ExitCode::from(EXIT_FAILURE);
+    }
+    if let Some(n) = starts
+        && !(1..=shearlab::job::fit::MAX_STARTS).contains(&n)
+    {
+        eprintln!(
+            "error: --starts {n} is outside [1, {}]",
+            shearlab::job::fit::MAX_STARTS
+        );
+        return ExitCode::from(EXIT_FAILURE);
+    }
+    match bench::fit_search(points, repeat, starts, threads) {
+        Ok(rows) => {
+            println!(
+                "GW global fits: synthetic target at phi = 0.5, 2 angles (90, 180) x {points} strains (to 2), noise 0.3 % of eta12_SS, from beta = 3, alpha0 = 2"
+            );
+            print!("{}", bench::format_search_table(&rows));
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILURE)
+        }
+    }
+}
+
 pub fn bench_gw(repeat: usize) -> ExitCode {
     let tolerances = [1e-4, 1e-6, 1e-8, 1e-10, 1e-12];
     match bench::gw(repeat, &tolerances) {

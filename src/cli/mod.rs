@@ -409,6 +409,23 @@ fn days(s: &str) -> Result<f64, String> {
 
 #[derive(Subcommand)]
 enum BenchTarget {
+    /// Global fits of two (β, α0) and four (β, α0, χ0, φ_J) parameters to θ = 90°, 180° ×
+    /// `points` strains, CPU and wall time per fit on each thread count (docs/benchmarks.md,
+    /// "Fits").
+    Fit {
+        /// Strains per angle.
+        #[arg(long, default_value_t = 200)]
+        points: usize,
+        /// Repetitions per row (the median is reported).
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+        /// Starts of each global search (default: the fit's own default, 8 · 2^k).
+        #[arg(long)]
+        starts: Option<u32>,
+        /// Thread counts, comma separated.
+        #[arg(long, value_delimiter = ',', default_value = "1,2")]
+        threads: Vec<usize>,
+    },
     /// GW model: exact propagator vs adaptive integrator on a 37-angle × 1000-strain sweep.
     Gw {
         /// Repetitions per row (the median is reported).
@@ -640,6 +657,12 @@ pub fn main() -> ExitCode {
 fn bench(what: BenchTarget) -> ExitCode {
     match what {
         BenchTarget::Gw { repeat } => bench::bench_gw(repeat),
+        BenchTarget::Fit {
+            points,
+            repeat,
+            starts,
+            threads,
+        } => bench::bench_fit(points, repeat, starts, &threads),
         BenchTarget::Cost {
             n,
             phi,

@@ -70,6 +70,7 @@ mod tests {
             start: 7.0,
             min: 0.1,
             max: 50.0,
+            target: None,
         }])
     }
 

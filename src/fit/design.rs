@@ -89,12 +89,14 @@ mod tests {
                 start: 3.0,
                 min: 0.1,
                 max: 100.0,
+                target: None,
             },
             Freed {
                 name: "alpha0",
                 start: 2.0,
                 min: 0.0,
                 max: 10.0,
+                target: None,
             },
         ]
     }

@@ -12,9 +12,11 @@
 //!   ambiguity);
 //! - [`report`]: standard errors, correlations, χ²/dof and the identifiability words;
 //! - [`profile`]: each parameter's profile likelihood interval beside its covariance error;
+//! - [`bootstrap`]: refits to resampled points, percentile intervals and spread;
 //! - [`quality`] (with [`chi2`], the χ² distribution): the checks that say whether to
 //!   believe the result.
 
+pub mod bootstrap;
 pub mod bounds;
 pub mod chi2;
 pub mod design;
@@ -103,7 +105,21 @@ fn run_one(
     stop: &AtomicBool,
     hook: &mut dyn FnMut(&IterationLog) -> ControlFlow<()>,
 ) -> StartRun {
+    run_weighted(plan, index, p0, cap, None, stop, hook)
+}
+
+/// [`run_one`] on a resample (`weights`: √ multiplicity of every residual).
+fn run_weighted(
+    plan: &FitPlan,
+    index: usize,
+    p0: &[f64],
+    cap: u64,
+    weights: Option<Vec<f64>>,
+    stop: &AtomicBool,
+    hook: &mut dyn FnMut(&IterationLog) -> ControlFlow<()>,
+) -> StartRun {
     let mut eval = Evaluator::new(plan);
+    eval.weights = weights;
     let transform = bounds::Transform::new(&plan.freed);
     let settings = lm::Settings {
         max_iterations: plan.max_iterations,
@@ -151,7 +167,7 @@ fn names(plan: &FitPlan, p: &[f64]) -> BTreeMap<String, f64> {
     plan.freed
         .iter()
         .zip(p)
-        .map(|(f, v)| (f.name.to_string(), *v))
+        .map(|(f, v)| (f.label(), *v))
         .collect()
 }
 
@@ -293,7 +309,7 @@ pub fn fit(
                     .freed
                     .iter()
                     .zip(&c.stderr)
-                    .map(|(f, e)| (f.name.to_string(), *e))
+                    .map(|(f, e)| (f.label(), *e))
                     .collect(),
                 chi2: run.chi2,
                 chi2_dof: run.chi2 / dof,
@@ -350,10 +366,20 @@ pub fn fit(
     } else {
         profiles(plan, &best, best_run.chi2, s2, &errors.stderr, stop)
     };
-    let evaluations =
-        runs.iter().map(|r| r.evaluations).sum::<u64>() + eval.evaluations + profile_evaluations;
-    let solves = runs.iter().map(|r| r.solves).sum::<u64>() + eval.solves + profile_solves;
-    let result = report::build(
+    let (boot, boot_evaluations, boot_solves) = match plan.bootstrap {
+        Some((samples, seed)) if !stopped => {
+            let (b, e, s) = resample(plan, &best, samples, seed, stop);
+            (Some(b), e, s)
+        }
+        _ => (None, 0, 0),
+    };
+    let evaluations = runs.iter().map(|r| r.evaluations).sum::<u64>()
+        + eval.evaluations
+        + profile_evaluations
+        + boot_evaluations;
+    let solves =
+        runs.iter().map(|r| r.solves).sum::<u64>() + eval.solves + profile_solves + boot_solves;
+    let mut result = report::build(
         plan,
         eval.weighting.clone(),
         report::Answer {
@@ -368,6 +394,7 @@ pub fn fit(
             profiles,
         },
     );
+    result.bootstrap = boot;
     Ok(FitOutcome {
         result,
         eta12_ss: final_eval.eta12_ss,
@@ -410,7 +437,7 @@ fn profiles(
                 if stop.load(Ordering::Relaxed) {
                     return None;
                 }
-                crate::job::fit::set(&mut held.params, f.name, v);
+                held.hold(&f, v);
                 let others: Vec<f64> = (0..warm.len())
                     .filter(|&j| j != i)
                     .map(|j| warm[j])
@@ -443,6 +470,54 @@ fn profiles(
     let evaluations = out.iter().map(|o| o.1).sum();
     let solves = out.iter().map(|o| o.2).sum();
     (out.into_iter().map(|o| o.0).collect(), evaluations, solves)
+}
+
+/// The bootstrap ([`bootstrap`]): `samples` refits to resampled points from `best`, in
+/// parallel. Returns its report and the evaluations and solves it took.
+fn resample(
+    plan: &FitPlan,
+    best: &[f64],
+    samples: u32,
+    seed: u64,
+    stop: &AtomicBool,
+) -> (bootstrap::Bootstrap, u64, u64) {
+    use rayon::prelude::*;
+    let series: Vec<usize> = plan.data.angles.iter().map(|a| a.strain.len()).collect();
+    let q = plan.quantities.len();
+    let cap = u64::from(plan.max_iterations + 1) * (best.len() as u64 + 2);
+    let runs: Vec<StartRun> = (0..samples)
+        .into_par_iter()
+        .map(|i| {
+            let w = bootstrap::weights(&series, q, &mut bootstrap::rng(seed, i));
+            run_weighted(plan, i as usize, best, cap, Some(w), stop, &mut |_| {
+                ControlFlow::Continue(())
+            })
+        })
+        .collect();
+    let draws: Vec<Vec<f64>> = runs
+        .iter()
+        .filter(|r| r.termination.converged() && !r.jammed && r.model_error.is_none())
+        .map(|r| r.p.clone())
+        .collect();
+    let names: Vec<String> = plan.freed.iter().map(|f| f.label()).collect();
+    let report = bootstrap::Bootstrap {
+        samples,
+        seed,
+        resampled: "points",
+        converged: draws.len(),
+        failed: runs.len() - draws.len(),
+        level: bootstrap::LEVEL,
+        parameters: if draws.len() >= 2 {
+            bootstrap::summarise(&names, &draws)
+        } else {
+            Vec::new()
+        },
+    };
+    (
+        report,
+        runs.iter().map(|r| r.evaluations).sum(),
+        runs.iter().map(|r| r.solves).sum(),
+    )
 }
 
 struct SummaryFacts {
@@ -537,6 +612,7 @@ mod tests {
                 .iter()
                 .map(|a| FitAngle {
                     theta_deg: a.theta_deg,
+                    target: None,
                     program: None,
                     segment: None,
                     segment_strain: None,
@@ -556,6 +632,7 @@ mod tests {
                     eta32_err: Some(vec![sigma; a.points.len()]),
                 })
                 .collect(),
+            targets: None,
         }
     }
 
@@ -754,6 +831,7 @@ mod tests {
                 };
                 FitAngle {
                     theta_deg: p.program as f64,
+                    target: None,
                     program: Some(p.program as u32),
                     segment: Some(
                         at(|a| f64::from(a.segment))
@@ -775,6 +853,7 @@ mod tests {
             FitData {
                 source: "experiment".into(),
                 angles,
+                targets: None,
             },
             programs,
         )
@@ -831,6 +910,201 @@ mod tests {
             .direction_deg
             .unwrap();
         assert!(psi != 30.0 && (psi - 30.0).abs() < 90.0, "{psi}");
+    }
+
+    /// A series fit's plan: targets `a`, `b`, … with their φ and data, `more` fields of
+    /// the fit block.
+    fn series_plan(
+        targets: Vec<(f64, FitData)>,
+        parameters: serde_json::Value,
+        more: serde_json::Value,
+    ) -> FitPlan {
+        let ids: Vec<String> = (0..targets.len())
+            .map(|k| ((b'a' + k as u8) as char).to_string())
+            .collect();
+        let phi = targets.iter().map(|t| t.0).fold(0.0f64, f64::max);
+        let mut thetas: Vec<f64> = Vec::new();
+        let mut angles = Vec::new();
+        let mut members = Vec::new();
+        for (k, (phi_k, data)) in targets.into_iter().enumerate() {
+            for mut a in data.angles {
+                if !thetas.contains(&a.theta_deg) {
+                    thetas.push(a.theta_deg);
+                }
+                a.target = Some(k as u32);
+                angles.push(a);
+            }
+            members.push(crate::job::fit::FitMember {
+                target: ids[k].clone(),
+                phi: phi_k,
+                source: "experiment".into(),
+            });
+        }
+        let data = FitData {
+            source: "experiment".into(),
+            angles,
+            targets: Some(members),
+        };
+        let mut fit = json!({"target": ids, "parameters": parameters, "data": data});
+        for (k, v) in more.as_object().unwrap() {
+            fit[k] = v.clone();
+        }
+        let spec = json!({"kind": "fit", "phi": phi,
+            "protocol": {"theta_deg": thetas, "strain": 2.0}, "fit": fit});
+        let job = crate::job::from_value(spec).unwrap();
+        job.plan().fit().unwrap().clone()
+    }
+
+    #[test]
+    fn a_phi_series_recovers_the_shared_parameters_and_names_a_target_made_otherwise() {
+        // Three experiments at φ = 0.40, 0.45, 0.50 made by the GW model at β = 5, χ0 = 3
+        // (each φ enters through α(φ), φ_J, φ_rcp), noise 0.3 % of each one's η12_SS.
+        let truth = json!({"beta": 5.0, "chi0": 3.0});
+        let phis = [0.40, 0.45, 0.50];
+        let series = |gw: &[serde_json::Value]| -> Vec<(f64, FitData)> {
+            phis.iter()
+                .zip(gw)
+                .enumerate()
+                .map(|(k, (&phi, gw))| {
+                    (phi, target(phi, gw.clone(), &[90.0, 180.0], 0.003, 40 + k as u64))
+                })
+                .collect()
+        };
+        let parameters = json!({"beta": {"start": 12.0, "min": 0.5, "max": 50},
+                                "chi0": {"start": 1.0, "min": 0.1, "max": 20}});
+        let plan = series_plan(
+            series(&[truth.clone(), truth.clone(), truth.clone()]),
+            parameters.clone(),
+            json!({"starts": 8}),
+        );
+        assert_eq!(plan.members.len(), 3);
+        assert_eq!(plan.freed.len(), 2);
+        let r = run(&plan);
+        for (name, value) in [("beta", 5.0), ("chi0", 3.0)] {
+            let q = r.parameters.iter().find(|q| q.name == name).unwrap();
+            let e = q.stderr.unwrap();
+            assert!((q.value - value).abs() < 3.0 * e, "{name} {} ± {e}", q.value);
+        }
+        // 3 × 400 values: χ²/dof is 1 ± 0.04 at 1σ; each target's 400 values ± 0.07.
+        assert!((r.chi2_dof - 1.0).abs() < 0.15, "{}", r.chi2_dof);
+        let targets = r.targets.as_ref().unwrap();
+        assert_eq!(targets.len(), 3);
+        for t in targets {
+            assert_eq!(t.values, 400);
+            assert!((t.chi2_dof - 1.0).abs() < 0.25, "{t:?}");
+        }
+        // The targets' χ² and dof add up to the fit's.
+        let sum: f64 = targets.iter().map(|t| t.chi2).sum();
+        assert!((sum / r.chi2 - 1.0).abs() < 1e-12);
+        let dof: f64 = targets.iter().map(|t| t.dof).sum();
+        assert!((dof - r.dof as f64).abs() < 1e-9, "{dof} {}", r.dof);
+        assert_eq!(check(&r, "targets").status, "ok", "{:?}", r.quality);
+        assert_eq!(r.quality.status, "ok", "{:?}", r.quality);
+        // Residuals per angle name their target; six series.
+        assert_eq!(r.residuals.len(), 6);
+        assert_eq!(r.residuals[5].target, Some(2));
+
+        // The third made with another β: 25 of its own standard errors (from a fit of it
+        // alone) above the others', which have a third of its noise (so that they, not it,
+        // hold the shared β: it pulls the shared β by about 1/19 of the difference).
+        // The shared fit misses it by Δχ² ≳ 25², and its own χ² says so.
+        let alone = run(&plan_with(
+            0.5,
+            target(0.5, truth.clone(), &[90.0, 180.0], 0.003, 42),
+            parameters.clone(),
+            json!({"search": "local"}),
+        ));
+        let beta_alone = alone.parameters.iter().find(|q| q.name == "beta").unwrap();
+        let odd_beta = 5.0 + 25.0 * beta_alone.stderr.unwrap();
+        let data = vec![
+            (0.40, target(0.40, truth.clone(), &[90.0, 180.0], 0.001, 40)),
+            (0.45, target(0.45, truth.clone(), &[90.0, 180.0], 0.001, 41)),
+            (
+                0.50,
+                target(0.50, json!({"beta": odd_beta, "chi0": 3.0}), &[90.0, 180.0], 0.003, 42),
+            ),
+        ];
+        let r = run(&series_plan(data.clone(), parameters.clone(), json!({"starts": 8})));
+        let c = check(&r, "targets");
+        assert_eq!(c.status, "warning", "{:?}", r.quality);
+        assert_eq!(c.concerns, vec!["c".to_string()], "{}", c.reason);
+        assert!(
+            c.reason.contains("this target within its errors: c (φ = 0.5): χ²/dof = "),
+            "{}",
+            c.reason
+        );
+        let targets = r.targets.as_ref().unwrap();
+        assert!(targets[2].chi2_dof > 1.5, "{targets:?}");
+        // β per target: each target its own β, χ0 shared; the odd one's β is found.
+        let r = run(&series_plan(
+            data,
+            parameters,
+            json!({"starts": 16, "per_target": ["beta"]}),
+        ));
+        let names: Vec<&str> = r.parameters.iter().map(|q| q.name.as_str()).collect();
+        assert_eq!(names, ["chi0", "beta[0]", "beta[1]", "beta[2]"]);
+        assert_eq!(r.parameters[3].target.as_deref(), Some("c"));
+        for (k, value) in [(0, 5.0), (1, 5.0), (2, odd_beta)] {
+            let q = &r.parameters[1 + k];
+            let e = q.stderr.unwrap();
+            assert!((q.value - value).abs() < 3.0 * e, "{} {} ± {e}", q.name, q.value);
+        }
+        assert_eq!(check(&r, "targets").status, "ok", "{:?}", r.quality);
+    }
+
+    #[test]
+    fn the_bootstrap_spread_is_the_covariance_error_for_known_noise() {
+        // β and χ0 from 2 angles × 100 points with σ = 0.3 % of η12_SS: near linear over
+        // its errors, so the spread of refits to resampled points is the covariance
+        // error. 120 resamples: a standard deviation's sampling error is 1/√(2 · 119) =
+        // 6.5 %; allowed 3 of them plus 5 % for the nonlinearity.
+        let data = target(0.45, json!({"beta": 5.0, "chi0": 3.0}), &[90.0, 180.0], 0.003, 17);
+        let p = plan_with(
+            0.45,
+            data,
+            json!({"beta": {"start": 5.0, "min": 0.5, "max": 50},
+                   "chi0": {"start": 3.0, "min": 0.1, "max": 20}}),
+            json!({"search": "local", "bootstrap": {"samples": 120}}),
+        );
+        // The seed is recorded (a local search's default, 1).
+        assert_eq!(p.bootstrap, Some((120, 1)));
+        let r = run(&p);
+        let b = r.bootstrap.as_ref().unwrap();
+        assert_eq!(b.samples, 120);
+        assert!(b.converged >= 110, "{b:?}");
+        for (q, bp) in r.parameters.iter().zip(&b.parameters) {
+            assert_eq!(q.name, bp.name);
+            let e = q.stderr.unwrap();
+            assert!((bp.std / e - 1.0).abs() < 0.25, "{}: {} vs {e}", q.name, bp.std);
+            // The refits centre on the fit, and its 95 % interval holds it.
+            assert!((bp.mean - q.value).abs() < 0.3 * e, "{bp:?} {}", q.value);
+            assert!(bp.lower < q.value && q.value < bp.upper, "{bp:?}");
+            let width = (bp.upper - bp.lower) / (2.0 * 1.96 * e);
+            assert!((width - 1.0).abs() < 0.35, "{bp:?} {e}");
+        }
+    }
+
+    #[test]
+    fn one_target_reports_no_series_fields() {
+        // A single target's result carries none of a series' fields: its JSON is today's.
+        let data = target(0.45, json!({}), &[90.0], 0.003, 8);
+        let p = plan_with(
+            0.45,
+            data,
+            json!({"beta": {"start": 5.0, "min": 0.5, "max": 50}}),
+            json!({"search": "local"}),
+        );
+        assert!(p.members.is_empty());
+        let v = serde_json::to_value(run(&p)).unwrap();
+        assert_eq!(v["target"], json!("test"));
+        assert!(v.get("targets").is_none());
+        assert!(v["parameters"][0].get("target").is_none());
+        assert!(v["residuals"][0].get("target").is_none());
+        assert!(v["quality"]["checks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|c| c["name"] != "targets"));
     }
 
     #[test]

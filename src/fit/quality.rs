@@ -13,11 +13,14 @@
 //!   Wald–Wolfowitz runs test of their signs, warning when there are fewer runs than chance
 //!   allows at z < −[`RUNS_Z`] (one-sided p ≈ 5e-4), reported with the lag-1
 //!   autocorrelation. Series of fewer than [`MIN_RUN_POINTS`] points are not tested.
+//! - `targets` (a series fit only): each target's own χ² against χ²(its dof), as `chi2`
+//!   judges the whole: a target above the [`CHI2_LEVEL`] quantile is one the shared
+//!   parameters do not describe, named with its χ²/dof. Skipped for an unweighted fit.
 
 use serde::Serialize;
 
 use super::chi2;
-use super::report::{AngleResiduals, Identifiability, ParameterResult};
+use super::report::{AngleResiduals, Identifiability, ParameterResult, TargetFit};
 
 /// χ² above this quantile of χ²(dof) is a miss (and below 1 − it, errors too large).
 pub const CHI2_LEVEL: f64 = 0.999;
@@ -58,6 +61,8 @@ pub struct Inputs<'a> {
     pub parameters: &'a [ParameterResult],
     pub identifiability: &'a Identifiability,
     pub residuals: &'a [AngleResiduals],
+    /// A series fit's targets (none for one target: no `targets` check).
+    pub targets: Option<&'a [TargetFit]>,
 }
 
 fn check(name: &'static str, warn: bool, reason: String, concerns: Vec<String>) -> Check {
@@ -151,6 +156,9 @@ pub fn assess(i: &Inputs) -> Quality {
         residuals_check(i.residuals),
         profile_check(i.parameters),
     ];
+    if let Some(targets) = i.targets {
+        checks.push(targets_check(i.weighted, targets));
+    }
     // Warnings first, then the others in their documented order (a stable sort).
     checks.sort_by_key(|c| c.status != "warning");
     let warn = checks.iter().any(|c| c.status == "warning");
@@ -214,6 +222,68 @@ fn chi2_check(i: &Inputs) -> Check {
         )
     };
     check("chi2", warn, reason, Vec::new())
+}
+
+/// Each target of a series against its own χ² distribution (see the module doc).
+fn targets_check(weighted: bool, targets: &[TargetFit]) -> Check {
+    if !weighted {
+        return Check {
+            name: "targets",
+            status: "skipped",
+            reason: "unweighted fit: the targets have no errors to judge their χ² by".into(),
+            concerns: Vec::new(),
+        };
+    }
+    let missed: Vec<&TargetFit> = targets
+        .iter()
+        .filter(|t| t.chi2 > chi2::quantile(CHI2_LEVEL, t.dof))
+        .collect();
+    if missed.is_empty() {
+        let list: Vec<String> = targets
+            .iter()
+            .map(|t| format!("{} {}", t.target, num(t.chi2_dof)))
+            .collect();
+        return check(
+            "targets",
+            false,
+            format!(
+                "every target is described within its errors (χ²/dof: {})",
+                list.join(", ")
+            ),
+            Vec::new(),
+        );
+    }
+    let words: Vec<String> = missed
+        .iter()
+        .map(|t| {
+            format!(
+                "{} (φ = {}): χ²/dof = {} for {:.0} dof (the {CHI2_LEVEL} quantile is {})",
+                t.target,
+                t.phi,
+                num(t.chi2_dof),
+                t.dof,
+                num(chi2::quantile(CHI2_LEVEL, t.dof) / t.dof)
+            )
+        })
+        .collect();
+    let one = missed.len() == 1;
+    check(
+        "targets",
+        true,
+        format!(
+            "the shared parameters do not describe {}: {}; fit {} or free {} parameters per \
+             target (fit.per_target)",
+            if one {
+                "this target within its errors"
+            } else {
+                "these targets within their errors"
+            },
+            words.join("; "),
+            if one { "it alone" } else { "them alone" },
+            if one { "its" } else { "their" },
+        ),
+        missed.iter().map(|t| t.target.clone()).collect(),
+    )
 }
 
 fn bounds_check(parameters: &[ParameterResult]) -> Check {
@@ -342,10 +412,13 @@ fn residuals_check(residuals: &[AngleResiduals]) -> Check {
                 } else {
                     "every residual of one sign".to_string()
                 };
-                let name = match a.program {
+                let mut name = match a.program {
                     Some(k) => format!("program {k}"),
                     None => format!("θ = {}°", a.theta_deg),
                 };
+                if let Some(t) = a.target {
+                    name = format!("target {t} {name}");
+                }
                 structured.push((
                     format!("{name} {q}"),
                     format!(

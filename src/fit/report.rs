@@ -44,7 +44,12 @@ pub struct IterationLog {
 /// One fitted parameter.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ParameterResult {
+    /// The parameter (`beta`), or in a series a per-target one with its target's index
+    /// in `fit.target` (`beta[1]`).
     pub name: String,
+    /// A per-target parameter's target id.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target: Option<String>,
     pub value: f64,
     /// None: the data do not see this parameter (a singular direction).
     pub stderr: Option<f64>,
@@ -90,6 +95,9 @@ pub struct AngleResiduals {
     /// is then since the program's start.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub program: Option<u32>,
+    /// A series fit: the index in `fit.target` of this angle's target.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target: Option<u32>,
     /// Σ r² of this angle (both quantities).
     pub chi2: f64,
     pub strain: Vec<f64>,
@@ -146,6 +154,23 @@ pub struct SearchReport {
     pub summary: String,
 }
 
+/// One target of a series fit: its own share of the fit.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TargetFit {
+    pub target: String,
+    pub phi: f64,
+    /// Its data values fitted.
+    pub values: usize,
+    /// Σ r² over its values.
+    pub chi2: f64,
+    /// Its values less its own parameters and its share of the shared ones
+    /// (shared × values / all values): the targets' dof add up to the fit's.
+    pub dof: f64,
+    pub chi2_dof: f64,
+    /// P(χ²_dof > χ²) of its own χ² (weighted fits; null unweighted).
+    pub p_value: Option<f64>,
+}
+
 /// Minima listed in a report.
 pub const MAX_MINIMA: usize = 10;
 
@@ -167,7 +192,7 @@ pub struct FitResult {
     /// Whether to believe it: the checks (see [`super::quality`]).
     pub quality: Quality,
     pub termination: Termination,
-    pub target: String,
+    pub target: crate::job::fit::FitTarget,
     pub parameters: Vec<ParameterResult>,
     /// The parameters held fixed, at their values.
     pub fixed: BTreeMap<String, f64>,
@@ -189,8 +214,14 @@ pub struct FitResult {
     pub iterations: Vec<IterationLog>,
     pub identifiability: Identifiability,
     pub residuals: Vec<AngleResiduals>,
+    /// A series fit: each target's χ² and dof (absent for one target).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub targets: Option<Vec<TargetFit>>,
     pub criteria: Criteria,
     pub search: SearchReport,
+    /// Refits to resampled data, when `fit.bootstrap` asked for them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bootstrap: Option<super::bootstrap::Bootstrap>,
 }
 
 fn status(t: Termination) -> &'static str {
@@ -289,7 +320,8 @@ pub fn build(plan: &FitPlan, weighting: Weighting, a: Answer) -> FitResult {
         .zip(best)
         .enumerate()
         .map(|(k, (f, &v))| ParameterResult {
-            name: f.name.to_string(),
+            name: f.label(),
+            target: f.target.map(|k| plan.members[k].target.clone()),
             value: v,
             stderr: stderr[k],
             start: f.start,
@@ -307,6 +339,7 @@ pub fn build(plan: &FitPlan, weighting: Weighting, a: Answer) -> FitResult {
         .collect();
     let residuals = residuals(plan, a.at_best);
     let weighted = weighting.kind == "errors";
+    let targets = (!plan.members.is_empty()).then(|| per_target(plan, &residuals, weighted));
     let quality = quality::assess(&quality::Inputs {
         weighted,
         chi2,
@@ -314,6 +347,7 @@ pub fn build(plan: &FitPlan, weighting: Weighting, a: Answer) -> FitResult {
         parameters: &parameters,
         identifiability: &identifiability,
         residuals: &residuals,
+        targets: targets.as_deref(),
     });
     let (k, nf) = (n as f64, m as f64);
     let fit_term = if weighted {
@@ -341,11 +375,13 @@ pub fn build(plan: &FitPlan, weighting: Weighting, a: Answer) -> FitResult {
         iterations: a.iterations,
         identifiability,
         residuals,
+        targets,
         criteria: Criteria {
             aic: fit_term + 2.0 * k,
             bic: fit_term + k * nf.ln(),
         },
         search: a.search,
+        bootstrap: None,
     }
 }
 
@@ -496,6 +532,7 @@ fn residuals(plan: &FitPlan, at_best: &Evaluation) -> Vec<AngleResiduals> {
         let mut res = AngleResiduals {
             theta_deg: a.theta_deg,
             program: a.program,
+            target: a.target,
             chi2: 0.0,
             strain: a.strain.clone(),
             eta12: None,
@@ -517,4 +554,32 @@ fn residuals(plan: &FitPlan, at_best: &Evaluation) -> Vec<AngleResiduals> {
         out.push(res);
     }
     out
+}
+
+/// Each target's χ², values and dof from the residuals ([`TargetFit`]).
+fn per_target(plan: &FitPlan, residuals: &[AngleResiduals], weighted: bool) -> Vec<TargetFit> {
+    let q = plan.quantities.len();
+    let all: usize = residuals.iter().map(|a| a.strain.len() * q).sum();
+    let shared = plan.freed.iter().filter(|f| f.target.is_none()).count() as f64;
+    plan.members
+        .iter()
+        .enumerate()
+        .map(|(k, m)| {
+            let mine = residuals
+                .iter()
+                .filter(|a| a.target.map_or(0, |t| t as usize) == k);
+            let (values, chi2) = mine.fold((0, 0.0), |(n, c), a| (n + a.strain.len() * q, c + a.chi2));
+            let own = plan.freed.iter().filter(|f| f.target == Some(k)).count() as f64;
+            let dof = (values as f64 - own - shared * values as f64 / all.max(1) as f64).max(1.0);
+            TargetFit {
+                target: m.target.clone(),
+                phi: m.phi,
+                values,
+                chi2,
+                dof,
+                chi2_dof: chi2 / dof,
+                p_value: weighted.then(|| super::chi2::sf(chi2, dof)),
+            }
+        })
+        .collect()
 }

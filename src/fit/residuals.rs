@@ -19,7 +19,7 @@ use rayon::prelude::*;
 
 use super::bounds::Transform;
 use super::lm::Problem;
-use crate::job::fit::{FitQuantity, set};
+use crate::job::fit::FitQuantity;
 use crate::job::{FitPlan, GwParams, GwPlan, Preshear};
 use crate::model::{self, AngleRun, Jam, JamPhase};
 
@@ -90,6 +90,8 @@ pub struct Evaluator<'a> {
     pub solves: u64,
     /// Parameter sets evaluated so far.
     pub evaluations: u64,
+    /// A bootstrap resample: √(multiplicity) of every residual (none: every point once).
+    pub weights: Option<Vec<f64>>,
 }
 
 impl<'a> Evaluator<'a> {
@@ -127,6 +129,8 @@ impl<'a> Evaluator<'a> {
                     match plan.data.source.as_str() {
                         "experiment" => "noise of one sample, from second differences",
                         "dem" => "standard error over replicas",
+                        "series" => "an experiment's noise of one sample, a simulation's \
+                                     standard error over replicas",
                         _ => "eta12_err / eta32_err of the file",
                     }
                 ),
@@ -148,6 +152,7 @@ impl<'a> Evaluator<'a> {
             weighting,
             solves: 0,
             evaluations: 0,
+            weights: None,
         }
     }
 
@@ -164,22 +169,13 @@ impl<'a> Evaluator<'a> {
         &self.sigma
     }
 
-    /// The GW parameters at freed values `p`.
-    pub fn params(&self, p: &[f64]) -> GwParams {
-        let mut params = self.plan.params;
-        for (f, v) in self.plan.freed.iter().zip(p) {
-            set(&mut params, f.name, *v);
-        }
-        params
-    }
-
     /// `beta = 7.1, chi0 = 2.2`.
     pub fn describe(&self, p: &[f64]) -> String {
         self.plan
             .freed
             .iter()
             .zip(p)
-            .map(|(f, v)| format!("{} = {}", f.name, round6(*v)))
+            .map(|(f, v)| format!("{} = {}", f.label(), round6(*v)))
             .collect::<Vec<_>>()
             .join(", ")
     }
@@ -188,19 +184,28 @@ impl<'a> Evaluator<'a> {
     pub fn evaluate(&mut self, p: &[f64]) -> Evaluation {
         self.evaluations += 1;
         self.solves += self.plan.data.angles.len() as u64;
-        evaluate(self.plan, &self.params(p), &self.y, &self.sigma)
+        let mut e = evaluate(self.plan, p, &self.y, &self.sigma);
+        self.reweigh(&mut e);
+        e
+    }
+
+    /// A resample's multiplicities applied to an evaluation's residuals.
+    fn reweigh(&self, e: &mut Evaluation) {
+        if let Some(w) = &self.weights {
+            e.r.component_mul_assign(&DVector::from_column_slice(w));
+        }
     }
 
     /// Residuals at several parameter sets at once (the columns of a Jacobian), in parallel.
     pub fn evaluate_many(&mut self, ps: &[Vec<f64>]) -> Vec<Evaluation> {
         self.evaluations += ps.len() as u64;
         self.solves += (ps.len() * self.plan.data.angles.len()) as u64;
-        let params: Vec<GwParams> = ps.iter().map(|p| self.params(p)).collect();
         let (plan, y, sigma) = (self.plan, &self.y, &self.sigma);
-        params
-            .par_iter()
-            .map(|params| evaluate(plan, params, y, sigma))
-            .collect()
+        let mut out: Vec<Evaluation> = ps.par_iter().map(|p| evaluate(plan, p, y, sigma)).collect();
+        for e in &mut out {
+            self.reweigh(e);
+        }
+        out
     }
 
     /// ∂r/∂p by forward differences (backward where the forward step would leave the bounds
@@ -267,7 +272,7 @@ fn solve_series(
 ) {
     let a = &plan.data.angles[i];
     let mut gw = GwPlan {
-        phi: plan.phi,
+        phi: plan.phi_of(i),
         params: *params,
         tolerance: crate::job::DEFAULT_TOLERANCE,
         preshear: plan.preshear,
@@ -317,15 +322,19 @@ fn solve_series(
     (run, solved)
 }
 
-/// The residual vector of `params` (see the module doc).
-fn evaluate(plan: &FitPlan, params: &GwParams, y: &[f64], sigma: &[f64]) -> Evaluation {
+/// The residual vector at freed values `p` (see the module doc); each series solved with
+/// its target's parameters.
+fn evaluate(plan: &FitPlan, p: &[f64], y: &[f64], sigma: &[f64]) -> Evaluation {
+    let per_member: Vec<GwParams> = (0..plan.members.len().max(1))
+        .map(|k| plan.params_for(k, p))
+        .collect();
     let mut r = Vec::with_capacity(y.len());
     let mut runs = Vec::with_capacity(plan.data.angles.len());
     let mut eta12_ss = None;
     let mut model_error = None;
     let mut jammed_points = 0;
     for (i, a) in plan.data.angles.iter().enumerate() {
-        let (run, solved) = solve_series(plan, params, i);
+        let (run, solved) = solve_series(plan, &per_member[plan.member_of(i)], i);
         let (run, ss) = match (solved, run) {
             (Ok(outcome), Some(run)) => (run, outcome.eta12_ss),
             (Ok(outcome), None) => (

@@ -103,6 +103,7 @@ fn the_global_search_reaches_the_certified_values_from_start_1() {
                 start: *s,
                 min: b[0],
                 max: b[1],
+                target: None,
             })
             .collect();
         let transform = Transform::new(&freed);

@@ -6,7 +6,7 @@
 use serde_json::{Value, json};
 
 use crate::job::FieldError;
-use crate::job::fit::{FitAngle, FitData};
+use crate::job::fit::{FitAngle, FitData, FitMember};
 use crate::job::program::Program;
 use crate::series::Point;
 
@@ -228,6 +228,7 @@ pub fn complete(value: &mut Value, target: &Target) -> Result<(), Vec<FieldError
         };
         angles.push(FitAngle {
             theta_deg: a.theta_deg,
+            target: None,
             program,
             segment: places(|at| f64::from(at.segment))
                 .map(|v| v.into_iter().map(|x| x as u32).collect()),
@@ -290,6 +291,7 @@ pub fn complete(value: &mut Value, target: &Target) -> Result<(), Vec<FieldError
     let data = FitData {
         source: target.source.to_string(),
         angles,
+        targets: None,
     };
     value["phi"] = json!(target.phi);
     value["protocol"] = if along_programs {
@@ -314,10 +316,122 @@ pub fn complete(value: &mut Value, target: &Target) -> Result<(), Vec<FieldError
     Ok(())
 }
 
-/// The id a submitted fit names as its target, if the JSON is a fit.
-pub fn target_of(value: &Value) -> Option<&str> {
+/// Write a series of targets (`ids[i]` read as `targets[i]`) into a submitted fit spec:
+/// each completed as if alone ([`complete`], its problems on `fit.target[i]`), their
+/// series merged into one `fit.data` whose angles name their target, `fit.data.targets`
+/// with each one's φ, `phi` the largest (the bounds' rules hold for every target) and a
+/// protocol of every angle to the largest strain fitted.
+pub fn complete_series(
+    value: &mut Value,
+    ids: &[String],
+    targets: &[Target],
+) -> Result<(), Vec<FieldError>> {
+    let mut errors = Vec::new();
+    if !value["phi"].is_null() {
+        errors.push(err(
+            "phi",
+            "a series fit takes each target's φ from the target (omit it)",
+        ));
+    }
+    let mut angles = Vec::new();
+    let mut members = Vec::new();
+    let mut strain_min = f64::INFINITY;
+    let mut protocol = json!({});
+    for (i, (id, t)) in ids.iter().zip(targets).enumerate() {
+        let field = format!("fit.target[{i}]");
+        if !t.programs.is_empty() {
+            errors.push(err(
+                &field,
+                format!(
+                    "{} ran flow programs: a series fit is of θ targets (fit it alone)",
+                    t.name
+                ),
+            ));
+            continue;
+        }
+        let mut one = value.clone();
+        one["phi"] = Value::Null;
+        if let Err(list) = complete(&mut one, t) {
+            for mut e in list {
+                if e.path == "fit.target" {
+                    e.path.clone_from(&field);
+                }
+                if !errors.contains(&e) {
+                    errors.push(e);
+                }
+            }
+            continue;
+        }
+        let data: FitData = match serde_json::from_value(one["fit"]["data"].take()) {
+            Ok(d) => d,
+            Err(e) => {
+                errors.push(err(&field, e.to_string()));
+                continue;
+            }
+        };
+        strain_min = strain_min.min(one["fit"]["fit_to"]["strain_min"].as_f64().unwrap_or(0.0));
+        protocol = one["protocol"].take();
+        angles.extend(data.angles.into_iter().map(|mut a| {
+            a.target = Some(i as u32);
+            a
+        }));
+        members.push(FitMember {
+            target: id.clone(),
+            phi: t.phi,
+            source: t.source.to_string(),
+        });
+    }
+    if !errors.is_empty() {
+        return Err(errors);
+    }
+    let mut thetas: Vec<f64> = angles.iter().map(|a| a.theta_deg).collect();
+    thetas.sort_by(f64::total_cmp);
+    thetas.dedup();
+    let strain = angles
+        .iter()
+        .filter_map(|a| a.strain.last().copied())
+        .fold(0.0f64, f64::max);
+    let phi = members.iter().map(|m| m.phi).fold(0.0f64, f64::max);
+    let source = match members.first() {
+        Some(m) if members.iter().all(|n| n.source == m.source) => m.source.clone(),
+        _ => "series".to_string(),
+    };
+    let data = FitData {
+        source,
+        angles,
+        targets: Some(members),
+    };
+    value["phi"] = json!(phi);
+    value["protocol"] = json!({
+        "preshear": protocol["preshear"].clone(),
+        "theta_deg": thetas,
+        "strain": if strain > 0.0 { strain } else { 1e-9 },
+    });
+    let fit = &mut value["fit"];
+    if fit["fit_to"].is_null() {
+        fit["fit_to"] = json!({});
+    }
+    if fit["fit_to"].is_object() {
+        fit["fit_to"]["strain_min"] = json!(strain_min);
+    }
+    fit["data"] = serde_json::to_value(&data).unwrap_or(Value::Null);
+    Ok(())
+}
+
+/// The ids a submitted fit names as its targets (one, or a series' list), if the JSON is a
+/// fit; `None` for other kinds and for a target that is neither a string nor a list of
+/// strings (parsing then names it).
+pub fn targets_of(value: &Value) -> Option<(Vec<String>, bool)> {
     if value["kind"].as_str() != Some("fit") {
         return None;
     }
-    value["fit"]["target"].as_str()
+    match &value["fit"]["target"] {
+        Value::String(id) => Some((vec![id.clone()], false)),
+        Value::Array(list) => list
+            .iter()
+            .map(|v| v.as_str().map(str::to_string))
+            .collect::<Option<Vec<_>>>()
+            .map(|ids| (ids, true)),
+        _ => None,
+    }
 }

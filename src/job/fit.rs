@@ -53,8 +53,8 @@ pub fn default_evaluations(starts: u32, iterations: u32, k: usize) -> u64 {
 #[serde(deny_unknown_fields)]
 pub struct FitSpec {
     /// Id of the job fitted to: an experiment with data or a finished DEM job (the CLI: the
-    /// file's name).
-    pub target: String,
+    /// file's name); or a list of them, a series fitted with one parameter set.
+    pub target: FitTarget,
     /// The model fitted; only `"gw"`.
     #[serde(default)]
     pub model: FitModel,
@@ -64,6 +64,10 @@ pub struct FitSpec {
     pub parameters: BTreeMap<String, FreeParameter>,
     #[serde(default)]
     pub fit_to: FitTo,
+    /// A series only: the freed parameters fitted per target (each target its own value,
+    /// with the start and bounds of `parameters`); the others are shared by every target.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub per_target: Option<Vec<String>>,
     /// Most Levenberg–Marquardt iterations (each one Jacobian and at least one trial step)
     /// of each start.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -82,9 +86,55 @@ pub struct FitSpec {
     /// Most model evaluations of the whole search (default: every start's iteration cap).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_evaluations: Option<u64>,
+    /// Refits to resampled data (`{"samples": N}`): percentile intervals and the
+    /// parameters' spread. Its seed defaults to the search's (or 1) and is recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bootstrap: Option<BootstrapSpec>,
     /// The target's data, written by the service from `target` (never sent by a client).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub data: Option<FitData>,
+}
+
+/// What a fit is fitted to: one job, or a series of jobs fitted at once.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(untagged)]
+pub enum FitTarget {
+    One(String),
+    Series(Vec<String>),
+}
+
+impl FitTarget {
+    /// The ids, in order.
+    pub fn ids(&self) -> Vec<&str> {
+        match self {
+            FitTarget::One(id) => vec![id.as_str()],
+            FitTarget::Series(ids) => ids.iter().map(String::as_str).collect(),
+        }
+    }
+
+    pub fn is_series(&self) -> bool {
+        matches!(self, FitTarget::Series(_))
+    }
+}
+
+impl From<&str> for FitTarget {
+    fn from(id: &str) -> FitTarget {
+        FitTarget::One(id.to_string())
+    }
+}
+
+/// Most targets of a series fit.
+pub const MAX_TARGETS: usize = 32;
+
+/// `fit.bootstrap`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct BootstrapSpec {
+    /// Resamples, in [10, 10 000].
+    pub samples: u32,
+    /// Seed of the resampling (default: `fit.seed`, or 1 for a local search).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
 }
 
 /// How a fit searches for its minimum.
@@ -183,9 +233,25 @@ impl FitQuantity {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FitData {
-    /// `"experiment"`, `"dem"` or `"file"`.
+    /// `"experiment"`, `"dem"` or `"file"` (a series of several kinds: `"series"`).
     pub source: String,
     pub angles: Vec<FitAngle>,
+    /// A series fit: its targets in the order of `fit.target`, each with its own φ (the
+    /// angles say whose they are by `target`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub targets: Option<Vec<FitMember>>,
+}
+
+/// One target of a series fit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FitMember {
+    /// Its id.
+    pub target: String,
+    /// Its volume fraction (each target is solved at its own).
+    pub phi: f64,
+    /// `"experiment"` or `"dem"`.
+    pub source: String,
 }
 
 /// One angle of the target (or one of its flow programs): its points in strain order, each
@@ -195,6 +261,9 @@ pub struct FitData {
 pub struct FitAngle {
     /// The angle; for a program, the program's index (the key its points are grouped by).
     pub theta_deg: f64,
+    /// A series fit: the index in `fit.target` of the target this angle is of.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<u32>,
     /// The program's index in `protocol.programs` when the target ran flow programs; the
     /// points then carry their `segment` and `segment_strain`, and `strain` counts from the
     /// program's start.
@@ -249,6 +318,17 @@ pub fn set(params: &mut GwParams, name: &str, value: f64) {
     }
 }
 
+/// Parameters the minimiser sees: the shared ones once, the per-target ones once per target.
+pub fn freed_count(fit: &FitSpec) -> usize {
+    let per = fit.per_target.as_ref().map_or(0, |names| {
+        names
+            .iter()
+            .filter(|n| fit.parameters.contains_key(*n))
+            .count()
+    });
+    fit.parameters.len() + per * (fit.target.ids().len().saturating_sub(1))
+}
+
 /// Fill in starts and bounds (after the gw block's defaults).
 pub(super) fn fill_defaults(spec: &mut JobSpec) {
     let gw = *spec.gw.get_or_insert_with(GwParams::default);
@@ -264,7 +344,7 @@ pub(super) fn fill_defaults(spec: &mut JobSpec) {
         p.start.get_or_insert(get(&gw, name));
     }
     let iterations = *fit.max_iterations.get_or_insert(DEFAULT_ITERATIONS);
-    let k = fit.parameters.len();
+    let k = freed_count(fit);
     let starts = match *fit.search.get_or_insert(FitSearch::Global) {
         FitSearch::Global => {
             fit.seed.get_or_insert(DEFAULT_SEED);
@@ -274,6 +354,10 @@ pub(super) fn fill_defaults(spec: &mut JobSpec) {
     };
     fit.max_evaluations
         .get_or_insert(default_evaluations(starts, iterations, k));
+    let seed = fit.seed.unwrap_or(DEFAULT_SEED);
+    if let Some(b) = fit.bootstrap.as_mut() {
+        b.seed.get_or_insert(seed);
+    }
 }
 
 fn fail(errors: &mut Vec<FieldError>, path: impl Into<String>, message: impl Into<String>) {
@@ -353,13 +437,7 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
             "not used by kind \"fit\": every evaluation is the exact GW solution",
         );
     }
-    if fit.target.trim().is_empty() {
-        fail(
-            &mut e,
-            "fit.target",
-            "is empty: give the id of the job fitted to",
-        );
-    }
+    validate_targets(spec, fit, &mut e);
     let gw = spec.gw.unwrap_or_default();
     if gw.method != super::GwMethod::Exact {
         fail(
@@ -392,6 +470,127 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
     e
 }
 
+/// `fit.target` (one id or a list), `fit.per_target` and a series' members.
+fn validate_targets(spec: &JobSpec, fit: &FitSpec, e: &mut Vec<FieldError>) {
+    let ids = fit.target.ids();
+    match &fit.target {
+        FitTarget::One(id) if id.trim().is_empty() => fail(
+            e,
+            "fit.target",
+            "is empty: give the id of the job fitted to",
+        ),
+        FitTarget::Series(list) if list.is_empty() => fail(
+            e,
+            "fit.target",
+            "is an empty list: give the ids of the jobs fitted to",
+        ),
+        FitTarget::Series(list) if list.len() > MAX_TARGETS => fail(
+            e,
+            "fit.target",
+            format!("{} targets is more than {MAX_TARGETS}", list.len()),
+        ),
+        FitTarget::Series(list) => {
+            for (i, id) in list.iter().enumerate() {
+                if id.trim().is_empty() {
+                    fail(e, format!("fit.target[{i}]"), "is empty: give a job id");
+                } else if list[..i].contains(id) {
+                    fail(
+                        e,
+                        format!("fit.target[{i}]"),
+                        format!("{id:?} repeats: each target once"),
+                    );
+                }
+            }
+        }
+        FitTarget::One(_) => {}
+    }
+    if let Some(names) = &fit.per_target {
+        if !fit.target.is_series() {
+            fail(
+                e,
+                "fit.per_target",
+                "only for a series (fit.target a list of jobs): one target has one value of \
+                 every parameter",
+            );
+        }
+        for (i, name) in names.iter().enumerate() {
+            if !fit.parameters.contains_key(name) {
+                fail(
+                    e,
+                    format!("fit.per_target[{i}]"),
+                    format!("{name:?} is not a freed parameter (fit.parameters)"),
+                );
+            } else if names[..i].contains(name) {
+                fail(e, format!("fit.per_target[{i}]"), format!("{name} repeats"));
+            }
+        }
+    }
+    let Some(data) = &fit.data else { return };
+    match (&data.targets, fit.target.is_series()) {
+        (None, false) => {
+            if let Some(i) = data.angles.iter().position(|a| a.target.is_some()) {
+                fail(
+                    e,
+                    format!("fit.data.angles[{i}].target"),
+                    "only for a series fit",
+                );
+            }
+        }
+        (Some(_), false) => fail(e, "fit.data.targets", "only for a series fit"),
+        (None, true) => fail(
+            e,
+            "fit.data.targets",
+            "missing: a series fit's data name their targets",
+        ),
+        (Some(members), true) => {
+            if members.len() != ids.len()
+                || members.iter().zip(&ids).any(|(m, id)| m.target != *id)
+            {
+                fail(
+                    e,
+                    "fit.data.targets",
+                    "are not the targets of fit.target, in its order",
+                );
+            }
+            for (i, m) in members.iter().enumerate() {
+                if !(m.phi.is_finite() && m.phi > 0.0 && m.phi <= spec.phi) {
+                    fail(
+                        e,
+                        format!("fit.data.targets[{i}].phi"),
+                        format!(
+                            "{} is not in (0, phi = {}] (phi is the series' largest)",
+                            m.phi, spec.phi
+                        ),
+                    );
+                }
+                if !data.angles.iter().any(|a| a.target == Some(i as u32)) {
+                    fail(
+                        e,
+                        format!("fit.data.targets[{i}]"),
+                        format!("{} has no series in fit.data.angles", m.target),
+                    );
+                }
+            }
+            for (i, a) in data.angles.iter().enumerate() {
+                if a.target.is_none_or(|k| k as usize >= members.len()) {
+                    fail(
+                        e,
+                        format!("fit.data.angles[{i}].target"),
+                        format!("missing or not an index of fit.target ({})", members.len()),
+                    );
+                }
+            }
+            if spec.protocol.has_programs() {
+                fail(
+                    e,
+                    "protocol.programs",
+                    "a series fit is of θ targets only (fit a program target alone)",
+                );
+            }
+        }
+    }
+}
+
 fn validate_search(fit: &FitSpec, e: &mut Vec<FieldError>) {
     if fit.search == Some(FitSearch::Local) {
         for (field, given) in [
@@ -420,6 +619,25 @@ fn validate_search(fit: &FitSpec, e: &mut Vec<FieldError>) {
             "fit.seed",
             format!("{s} is above 2^53 − 1 (JSON readers would round it)"),
         );
+    }
+    if let Some(b) = &fit.bootstrap {
+        use crate::fit::bootstrap::{MAX_SAMPLES, MIN_SAMPLES};
+        if !(MIN_SAMPLES..=MAX_SAMPLES).contains(&b.samples) {
+            fail(
+                e,
+                "fit.bootstrap.samples",
+                format!("{} is outside [{MIN_SAMPLES}, {MAX_SAMPLES}]", b.samples),
+            );
+        }
+        if let Some(s) = b.seed
+            && s > MAX_SEED
+        {
+            fail(
+                e,
+                "fit.bootstrap.seed",
+                format!("{s} is above 2^53 − 1 (JSON readers would round it)"),
+            );
+        }
     }
     if let Some(n) = fit.max_evaluations
         && !(1..=MAX_EVALUATIONS).contains(&n)
@@ -757,7 +975,7 @@ fn validate_data(spec: &JobSpec, fit: &FitSpec, data: &FitData, e: &mut Vec<Fiel
             }
             prev = s;
         }
-        params = fit.parameters.len();
+        params = freed_count(fit);
     }
     if total > MAX_FIT_POINTS {
         fail(

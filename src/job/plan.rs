@@ -249,6 +249,27 @@ pub struct Freed {
     pub start: f64,
     pub min: f64,
     pub max: f64,
+    /// A series fit's per-target parameter: the index of its target (`None`: shared).
+    pub target: Option<usize>,
+}
+
+impl Freed {
+    /// Its name in results: `beta`, or `beta[1]` for target 1's own β.
+    pub fn label(&self) -> String {
+        match self.target {
+            None => self.name.to_string(),
+            Some(k) => format!("{}[{k}]", self.name),
+        }
+    }
+}
+
+/// One target of a series fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Member {
+    pub target: String,
+    pub phi: f64,
+    /// Per-target parameters held at a value (a profile of one of them).
+    pub held: Vec<(&'static str, f64)>,
 }
 
 /// A fit of the GW model to a target's data.
@@ -257,8 +278,12 @@ pub struct FitPlan {
     pub phi: f64,
     /// The GW parameters: the fixed ones at their values, the freed ones at their start.
     pub params: GwParams,
-    /// The freed parameters in the order of [`super::fit::PARAMETERS`].
+    /// The freed parameters in the order of [`super::fit::PARAMETERS`], the shared ones
+    /// first, then each per-target one for every target in turn.
     pub freed: Vec<Freed>,
+    /// A series fit's targets (empty for one target): every angle is solved at its
+    /// target's φ with its target's parameters.
+    pub members: Vec<Member>,
     pub preshear: Preshear,
     /// η12 and/or η32, in that order.
     pub quantities: Vec<super::fit::FitQuantity>,
@@ -266,10 +291,12 @@ pub struct FitPlan {
     /// The data fitted (only the selected angles and strains).
     pub data: super::fit::FitData,
     pub max_iterations: u32,
-    /// The target's id (or file).
-    pub target: String,
+    /// The target's id (or file), or a series' ids.
+    pub target: super::fit::FitTarget,
     /// How the minimum is searched for.
     pub search: SearchPlan,
+    /// The bootstrap's (samples, seed), if asked for.
+    pub bootstrap: Option<(u32, u64)>,
     /// For a target that ran flow programs, per series of `data.angles` its program with
     /// the series' own segment strains as outputs (the model is run along it); empty for a
     /// θ target.
@@ -286,22 +313,90 @@ pub struct SearchPlan {
 }
 
 impl FitPlan {
+    /// The target (index into `members`) of data series `i`: 0 for one target.
+    pub fn member_of(&self, i: usize) -> usize {
+        self.data.angles[i].target.map_or(0, |k| k as usize)
+    }
+
+    /// φ at which data series `i` is solved.
+    pub fn phi_of(&self, i: usize) -> f64 {
+        self.members
+            .get(self.member_of(i))
+            .map_or(self.phi, |m| m.phi)
+    }
+
+    /// The GW parameters of target `k` at freed values `p`: the fixed ones, the shared
+    /// freed ones and its own.
+    pub fn params_for(&self, k: usize, p: &[f64]) -> GwParams {
+        let mut params = self.params;
+        if let Some(m) = self.members.get(k) {
+            for (name, v) in &m.held {
+                super::fit::set(&mut params, name, *v);
+            }
+        }
+        for (f, v) in self.freed.iter().zip(p) {
+            if f.target.is_none_or(|t| t == k) {
+                super::fit::set(&mut params, f.name, *v);
+            }
+        }
+        params
+    }
+
+    /// Hold freed parameter `f` at `v` (a profile point): its target's alone when it is
+    /// per target.
+    pub fn hold(&mut self, f: &Freed, v: f64) {
+        match f.target.and_then(|k| self.members.get_mut(k)) {
+            Some(m) => {
+                m.held.retain(|(n, _)| *n != f.name);
+                m.held.push((f.name, v));
+            }
+            None => super::fit::set(&mut self.params, f.name, v),
+        }
+    }
+
     fn resolve(spec: &JobSpec) -> Option<FitPlan> {
         let fit = spec.fit.as_ref()?;
         let mut params = spec.gw?;
         let mut freed = Vec::new();
+        let per_target = |name: &str| {
+            fit.per_target
+                .as_ref()
+                .is_some_and(|list| list.iter().any(|n| n == name))
+        };
+        let members: Vec<Member> = fit
+            .data
+            .as_ref()?
+            .targets
+            .iter()
+            .flatten()
+            .map(|m| Member {
+                target: m.target.clone(),
+                phi: m.phi,
+                held: Vec::new(),
+            })
+            .collect();
         for name in super::fit::PARAMETERS {
             if let Some(p) = fit.parameters.get(name) {
                 let start = p.start?;
                 super::fit::set(&mut params, name, start);
-                freed.push(Freed {
-                    name,
-                    start,
-                    min: p.min?,
-                    max: p.max?,
-                });
+                let targets: Vec<Option<usize>> = if per_target(name) && !members.is_empty() {
+                    (0..members.len()).map(Some).collect()
+                } else {
+                    vec![None]
+                };
+                for target in targets {
+                    freed.push(Freed {
+                        name,
+                        start,
+                        min: p.min?,
+                        max: p.max?,
+                        target,
+                    });
+                }
             }
         }
+        // The shared parameters first (a stable sort keeps PARAMETERS' order).
+        freed.sort_by_key(|f| f.target.is_some());
         let mut quantities = fit.fit_to.quantities.clone();
         quantities.sort_by_key(|q| *q as u8);
         let data = fit.data.clone()?;
@@ -317,6 +412,7 @@ impl FitPlan {
             phi: spec.phi,
             params,
             freed,
+            members,
             preshear: spec.protocol.preshear,
             quantities,
             normalised: fit.fit_to.normalised,
@@ -324,6 +420,10 @@ impl FitPlan {
             programs,
             max_iterations: fit.max_iterations?,
             target: fit.target.clone(),
+            bootstrap: match fit.bootstrap {
+                Some(b) => Some((b.samples, b.seed?)),
+                None => None,
+            },
             search: {
                 let global = fit.search? == super::fit::FitSearch::Global;
                 SearchPlan {

@@ -65,6 +65,9 @@ pub struct JobEvent {
     pub progress: f64,
     pub points: i64,
     pub phi: f64,
+    /// What the job reports beside its fraction (a fit's starts and best χ²/dof).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub progress_detail: Option<serde_json::Value>,
     /// The owning lab: events go to that lab's listeners only.
     #[serde(skip)]
     pub lab: String,
@@ -79,6 +82,7 @@ impl From<&JobRecord> for JobEvent {
             progress: j.progress,
             points: j.points,
             phi: j.phi,
+            progress_detail: j.progress_detail.clone(),
             lab: j.lab.clone(),
         }
     }

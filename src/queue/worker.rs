@@ -36,6 +36,8 @@ const POLL: Duration = Duration::from_millis(500);
 enum Message {
     Points(Vec<Point>),
     Progress(f64),
+    /// Progress with its detail (JSON text).
+    Detail(f64, String),
     Checkpoint {
         track: String,
         strain: f64,
@@ -73,6 +75,16 @@ impl Sink for ChannelSink {
             return ControlFlow::Break(());
         }
         let _ = self.tx.try_send(Message::Progress(fraction));
+        ControlFlow::Continue(())
+    }
+
+    fn progress_detail(&mut self, fraction: f64, detail: serde_json::Value) -> ControlFlow<()> {
+        if self.stop.load(Ordering::Relaxed) {
+            return ControlFlow::Break(());
+        }
+        let _ = self
+            .tx
+            .try_send(Message::Detail(fraction, detail.to_string()));
         ControlFlow::Continue(())
     }
 
@@ -334,6 +346,8 @@ struct Watch<'a> {
     progress: f64,
     /// The progress last announced on the events stream.
     announced: f64,
+    /// The latest detail beside the fraction (JSON), and whether it is stored yet.
+    detail: Option<(String, bool)>,
     /// Points stored so far.
     stored: i64,
     ending: Ending,
@@ -355,6 +369,7 @@ impl<'a> Watch<'a> {
             stop,
             progress: 0.0,
             announced: -1.0,
+            detail: None,
             stored: job.points,
             ending: Ending::Finished,
         }
@@ -369,6 +384,10 @@ impl<'a> Watch<'a> {
                 msg = rx.recv() => match msg {
                     Some(Message::Points(batch)) => self.store_points(batch).await,
                     Some(Message::Progress(p)) => self.progress = p,
+                    Some(Message::Detail(p, detail)) => {
+                        self.progress = p;
+                        self.detail = Some((detail, false));
+                    }
                     Some(Message::Checkpoint { track, strain, data }) => {
                         self.save_checkpoint(&track, strain, &data).await
                     }
@@ -382,6 +401,16 @@ impl<'a> Watch<'a> {
                     self.stop_with(Ending::Released);
                 }
             }
+        }
+        // The last detail is kept even when the run ended between two heartbeats.
+        if let Some((text, false)) = &self.detail
+            && let Err(e) = self
+                .shared
+                .store
+                .set_progress_detail(&self.job.id, &self.shared.owner, text)
+                .await
+        {
+            warn!(error = %e, "recording the progress detail failed");
         }
         self.ending
     }
@@ -500,6 +529,27 @@ impl<'a> Watch<'a> {
             .await
         {
             Ok(Some(JobStatus::CancelRequested)) => self.stop.store(true, Ordering::Relaxed),
+            Ok(Some(status)) if self.detail.as_ref().is_some_and(|d| !d.1) => {
+                // A new detail: stored once per heartbeat, and announced with it.
+                let Some((text, stored)) = &mut self.detail else {
+                    return;
+                };
+                if let Err(e) = shared
+                    .store
+                    .set_progress_detail(&job.id, &shared.owner, text)
+                    .await
+                {
+                    warn!(error = %e, "recording the progress detail failed");
+                }
+                *stored = true;
+                self.announced = self.announced.max(self.progress);
+                let mut event = super::JobEvent::from(job);
+                event.status = status;
+                event.progress = self.progress;
+                event.points = self.stored;
+                event.progress_detail = serde_json::from_str(text).ok();
+                shared.hub.publish_progress(event);
+            }
             // Listeners of the events stream (the dashboard's jobs list) see progress
             // move, once per heartbeat, when it moved.
             Ok(Some(status)) if self.progress > self.announced => {

@@ -181,6 +181,12 @@ pub struct JobRecord {
     /// before estimates existed).
     #[schema(value_type = Option<Object>)]
     pub estimate: Option<serde_json::Value>,
+    /// What the job reports beside its fraction done, as of its last heartbeat: a fit's
+    /// `{"fit": {"starts_done", "starts", "best_chi2_dof", …}}` (docs/fit.md); absent for
+    /// jobs that report a fraction only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Object>)]
+    pub progress_detail: Option<serde_json::Value>,
 }
 
 /// What is needed to create a job.
@@ -290,6 +296,12 @@ fn record(row: &SqliteRow) -> Result<(i64, JobRecord)> {
                 ),
                 None => None,
             },
+            // (Queries that do not select it read none.)
+            progress_detail: row
+                .try_get::<Option<String>, _>("progress_detail")
+                .ok()
+                .flatten()
+                .and_then(|text| serde_json::from_str(&text).ok()),
         },
     ))
 }
@@ -608,6 +620,21 @@ impl Store {
         .transpose()
     }
 
+    /// Record what a running job reports beside its fraction (JSON), while `owner` holds
+    /// its lease.
+    pub async fn set_progress_detail(&self, id: &str, owner: &str, detail: &str) -> Result<()> {
+        sqlx::query(
+            "UPDATE jobs SET progress_detail = ? WHERE id = ? AND lease_owner = ? \
+             AND status IN ('running', 'cancel_requested')",
+        )
+        .bind(detail)
+        .bind(id)
+        .bind(owner)
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+
     /// Re-queue running jobs whose lease expired (their worker died); a job whose cancel
     /// was pending is cancelled instead. Returns the ids changed.
     pub async fn requeue_expired(&self) -> Result<Vec<String>> {
@@ -897,7 +924,8 @@ macro_rules! select {
         concat!(
             "SELECT num, id, kind, status, progress, phi, label, tags, spec_canonical, spec_hash, ",
             "priority, attempts, created_at, started_at, finished_at, wall_s, cpu_s, points, ",
-            "error_reason, error_message, jammed, idempotency_response, lab, token_id, estimate ",
+            "error_reason, error_message, jammed, idempotency_response, lab, token_id, estimate, ",
+            "progress_detail ",
             "FROM jobs ",
             $tail
         )
@@ -931,5 +959,5 @@ const CLAIM: &str = concat!(
     "q.num LIMIT 1) AND status = 'queued' ",
     "RETURNING num, id, kind, status, progress, phi, label, tags, spec_canonical, spec_hash, ",
     "priority, attempts, created_at, started_at, finished_at, wall_s, cpu_s, points, ",
-    "error_reason, error_message, jammed, lab, token_id, estimate"
+    "error_reason, error_message, jammed, lab, token_id, estimate, progress_detail"
 );

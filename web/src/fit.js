@@ -56,15 +56,53 @@ function correlationTable(f) {
         ...names.map((_, j) => el('td', { class: 'num' }, Number.isFinite(c[i]?.[j]) ? c[i][j].toFixed(2) : '—')))))));
 }
 
-/// The quality checks that warn, each with its reason (docs/fit.md#quality).
+/// Every quality check beside the numbers, the warnings first (the server's order), each
+/// with its status and reason (docs/fit.md#quality).
+const CHECK_WORDS = { warning: 'warning', ok: 'ok', skipped: 'not judged' };
 function qualityList(f) {
   const checks = f.quality?.checks || [];
   const warn = checks.filter((c) => c.status === 'warning');
   if (!checks.length) return '';
+  const ordered = [...warn, ...checks.filter((c) => c.status !== 'warning')];
   return el('div', { id: 'fit-quality', class: warn.length ? 'warning' : 'ok', 'data-status': f.quality.status || '' },
     warn.length ? el('strong', {}, `Quality: ${warn.length} warning${warn.length === 1 ? '' : 's'}`) : el('strong', {}, 'Quality: every check passed'),
-    warn.length ? el('ul', {}, ...warn.map((c) => el('li', { 'data-check': c.name }, `${c.name}: ${c.reason}`))) : '',
-    checks.some((c) => c.status === 'skipped') ? el('p', { class: 'muted' }, `Not judged: ${checks.filter((c) => c.status === 'skipped').map((c) => `${c.name} (${c.reason})`).join('; ')}`) : '');
+    el('ul', {}, ...ordered.map((c) => el('li', { 'data-check': c.name, 'data-status': c.status, class: c.status === 'warning' ? 'warning' : 'muted' },
+      el('strong', {}, `${c.name} — ${CHECK_WORDS[c.status] || c.status}: `), c.reason))));
+}
+
+/// The profile likelihood interval of a parameter in words, beside its covariance error.
+function profileText(p) {
+  const pr = p.profile;
+  if (!pr) return '—';
+  const end = (v) => (Number.isFinite(v) ? fmt(v) : 'open');
+  const words = `[${end(pr.lower)}, ${end(pr.upper)}]`;
+  return pr.covariance_trusted === false ? `${words} (covariance error not to be trusted)` : words;
+}
+
+/// The bootstrap's 95 % interval and spread of a parameter, when there is one.
+function bootstrapText(f, p) {
+  const b = (f.bootstrap?.parameters || []).find((x) => x.name === p.name);
+  return b ? `[${fmt(b.lower)}, ${fmt(b.upper)}], spread ${fmt(b.std, 2)}` : '—';
+}
+
+/// A series fit's table: each target's φ, values and own χ²/dof, flagged by the `targets`
+/// check when the shared parameters miss it (docs/fit.md#one-parameter-set-for-a-series).
+function targetsTable(f) {
+  const targets = f.targets || [];
+  if (!targets.length) return '';
+  const missed = new Set((f.quality?.checks || []).find((c) => c.name === 'targets')?.concerns || []);
+  return el('div', { class: 'table-wrap', tabindex: '0', role: 'region', 'aria-label': 'targets of the series' },
+    el('table', { id: 'fit-targets' },
+      el('caption', {}, 'Each target of the series: its own χ² with the shared parameters'),
+      el('thead', {}, el('tr', {}, ...['target', 'φ', 'values', 'χ²/dof', 'dof', 'p', 'verdict'].map((h) => el('th', { scope: 'col' }, h)))),
+      el('tbody', {}, ...targets.map((t, k) => el('tr', { 'data-target': t.target, class: missed.has(t.target) ? 'warning' : '' },
+        el('th', { scope: 'row' }, el('a', { href: `#/jobs/${encodeURIComponent(t.target)}` }, `${k}: ${t.target.slice(0, 8)}`)),
+        el('td', { class: 'num' }, fmt(t.phi)),
+        el('td', { class: 'num' }, String(t.values)),
+        el('td', { class: 'num', 'data-cell': 'chi2_dof' }, fmt(t.chi2_dof)),
+        el('td', { class: 'num' }, fmt(t.dof)),
+        el('td', { class: 'num' }, Number.isFinite(t.p_value) ? t.p_value.toExponential(1) : '—'),
+        el('td', { 'data-cell': 'verdict' }, missed.has(t.target) ? 'not described by the shared parameters' : 'described within its errors'))))));
 }
 
 export function fitAction(job, host) {
@@ -204,7 +242,9 @@ function openForm(job, host) {
 /// A fit job's results, drawn into `section` once the job has succeeded.
 export async function renderFitResults(section, job) {
   const base = jobPath(job.id);
-  const target = job.spec?.fit?.target;
+  // A series fit's curves are drawn for its first target (its table lists them all).
+  const targets = [job.spec?.fit?.target].flat().filter(Boolean);
+  const target = targets[0];
   const [sum, fitSeries, targetSeries, targetSum] = await Promise.all([
     getJSON(`${base}/summary`),
     getJSON(`${base}/series?format=json&max_points=4000`),
@@ -217,6 +257,8 @@ export async function renderFitResults(section, job) {
   const paramRows = (f.parameters || []).map((p) => el('tr', { 'data-parameter': p.name },
     el('th', { scope: 'row' }, LABELS[p.name] || p.name),
     el('td', { class: 'num', 'data-cell': 'value' }, pm(p.value, p.stderr)),
+    el('td', { class: 'num', 'data-cell': 'profile' }, profileText(p)),
+    ...(f.bootstrap ? [el('td', { class: 'num', 'data-cell': 'bootstrap' }, bootstrapText(f, p))] : []),
     el('td', { class: 'num' }, fmt(p.start)),
     el('td', { class: 'num' }, `${fmt(p.min)} … ${fmt(p.max)}`),
     el('td', {}, p.at_bound ? 'at a bound' : '—')));
@@ -229,15 +271,17 @@ export async function renderFitResults(section, job) {
   const residualNote = el('p', { class: 'muted', id: 'fit-residual-note' });
   section.replaceChildren(
     el('h2', {}, 'GW fit'),
-    el('p', {}, 'Target: ', target ? el('a', { href: `#/jobs/${encodeURIComponent(target)}`, id: 'fit-target' }, target) : '—',
+    el('p', {}, targets.length > 1 ? `Targets (${targets.length}, curves of the first): ` : 'Target: ',
+      target ? el('a', { href: `#/jobs/${encodeURIComponent(target)}`, id: 'fit-target' }, target) : '—',
       ` — θ ${thetaText(job.spec)}; `, el('strong', { id: 'fit-status' }, statusWords(f))),
+    qualityList(f),
     el('div', { class: 'table-wrap', tabindex: '0', role: 'region', 'aria-label': 'fitted parameters' },
       el('table', { id: 'fit-result-table' },
-        el('thead', {}, el('tr', {}, ...['parameter', 'value ± standard error', 'start', 'range', 'bound'].map((h) => el('th', { scope: 'col' }, h)))),
+        el('thead', {}, el('tr', {}, ...['parameter', 'value ± standard error', 'profile interval (Δχ² = s²)', ...(f.bootstrap ? ['bootstrap 95 %'] : []), 'start', 'range', 'bound'].map((h) => el('th', { scope: 'col' }, h)))),
         el('tbody', {}, ...paramRows))),
+    targetsTable(f),
     el('p', {}, 'χ²/dof = ', el('strong', { id: 'fit-chi2-dof' }, fmt(f.chi2_dof)),
       ` (χ² = ${fmt(f.chi2)}, ${f.dof ?? '—'} degrees of freedom, ${f.values ?? '—'} values fitted)`),
-    qualityList(f),
     f.search?.summary ? el('p', { class: 'muted', id: 'fit-search-summary' }, `Search: ${f.search.summary}`) : '',
     f.weighting ? el('p', { class: 'muted', id: 'fit-weighting' }, `Weighting: ${f.weighting.detail || f.weighting.kind || f.weighting}`) : '',
     fixed ? el('p', { class: 'muted' }, `Fixed: ${fixed}.`) : '',

@@ -25,11 +25,11 @@ after(async () => {
 /// then a relaxation with a little deterministic noise, so that the server finds a noise level.
 let made = null;
 const experiment = () => (made ??= makeExperiment());
-async function makeExperiment() {
+async function makeExperiment(phi = 0.45) {
   const created = await api(server.base, '/api/v1/jobs', {
     method: 'POST', headers: { 'content-type': 'application/json' },
     body: JSON.stringify({
-      kind: 'experiment', label: 'cross rheometer, 90°', phi: 0.45,
+      kind: 'experiment', label: 'cross rheometer, 90°', phi,
       protocol: { preshear: { strain: 2 }, theta_deg: [90], strain: 2, rate: 1 },
       instrument: { plate_area_m2: 1e-3 }, sample: { eta0_pa_s: 1 },
     }),
@@ -234,6 +234,44 @@ test('the fit form offers what the job schema has: quantities, window, search an
   // The quality checks, in words (a warning lists its reason).
   const q = (await api(server.base, `/api/v1/jobs/${fit}/summary`)).body.accuracy.fit.quality;
   assert.equal(await page.getAttribute('#fit-quality', 'data-status'), q.status);
-  const warnings = await page.$$eval('#fit-quality li[data-check]', (l) => l.map((x) => x.dataset.check));
+  const warnings = await page.$$eval('#fit-quality li[data-check][data-status="warning"]', (l) => l.map((x) => x.dataset.check));
   assert.deepEqual(warnings, q.checks.filter((c) => c.status === 'warning').map((c) => c.name));
+  // Every check is listed, the warnings first, each with its reason; the list stands before
+  // the parameters' table.
+  const listed = await page.$$eval('#fit-quality li[data-check]', (l) => l.map((x) => [x.dataset.check, x.dataset.status, x.textContent]));
+  assert.deepEqual(listed.map((x) => x[0]), [...q.checks.filter((c) => c.status === 'warning'), ...q.checks.filter((c) => c.status !== 'warning')].map((c) => c.name));
+  for (const [name, status, text] of listed) {
+    const c = q.checks.find((x) => x.name === name);
+    assert.equal(status, c.status);
+    assert.ok(text.includes(c.reason), `${name}: ${text}`);
+  }
+  assert.ok(await page.evaluate(() => !!(document.querySelector('#fit-quality').compareDocumentPosition(document.querySelector('#fit-result-table')) & Node.DOCUMENT_POSITION_FOLLOWING)));
+  // The profile interval beside each covariance error.
+  const f = (await api(server.base, `/api/v1/jobs/${fit}/summary`)).body.accuracy.fit;
+  for (const p of f.parameters) {
+    const cell = await page.textContent(`#fit-result-table tr[data-parameter="${p.name}"] [data-cell="profile"]`);
+    const say = (v) => (Number.isFinite(v) ? (Math.abs(v) >= 1e4 || Math.abs(v) < 1e-3 ? v.toExponential(2) : Number(v.toPrecision(4)).toString()) : 'open');
+    if (p.profile) assert.ok(cell.startsWith(`[${say(p.profile.lower)}, ${say(p.profile.upper)}]`), `${p.name}: ${cell}`);
+  }
+});
+
+test('a series fit shows each target\'s own χ²/dof in its table', async () => {
+  const a = await experiment();
+  const b = await makeExperiment(0.5);
+  const created = await api(server.base, '/api/v1/jobs', {
+    method: 'POST', headers: { 'content-type': 'application/json' },
+    body: JSON.stringify({ kind: 'fit', fit: { target: [a, b], parameters: { beta: { start: 7, min: 0.5, max: 50 } }, per_target: ['beta'], search: 'local' } }),
+  });
+  assert.equal(created.status, 201, created.text);
+  const fit = created.body.id;
+  await waitFor(async () => (await api(server.base, `/api/v1/jobs/${fit}`)).body.status === 'succeeded', { timeout: 180000, what: 'the series fit' });
+  await page.goto(`${server.base}/#/jobs/${fit}`);
+  await page.waitForSelector('#fit-results[data-ready="true"]', { timeout: 60000 });
+  const f = (await api(server.base, `/api/v1/jobs/${fit}/summary`)).body.accuracy.fit;
+  assert.equal(f.targets.length, 2);
+  const rows = await page.$$eval('#fit-targets tbody tr', (l) => l.map((r) => [r.dataset.target, r.querySelector('[data-cell="chi2_dof"]').textContent]));
+  assert.deepEqual(rows.map((r) => r[0]), [a, b]);
+  rows.forEach(([, text], k) => assert.ok(Math.abs(Number(text) - f.targets[k].chi2_dof) <= 0.01 * f.targets[k].chi2_dof, `${text} vs ${f.targets[k].chi2_dof}`));
+  // Each target's own β is a row of the parameters' table.
+  for (const p of f.parameters) assert.ok(await page.$(`#fit-result-table tr[data-parameter="${p.name}"]`), p.name);
 });
