@@ -2740,6 +2740,25 @@ paths:
       - cookie: []
 components:
   schemas:
+    BootstrapSpec:
+      type: object
+      description: '`fit.bootstrap`.'
+      required:
+      - samples
+      properties:
+        samples:
+          type: integer
+          format: int32
+          description: Resamples, in [10, 10 000].
+          minimum: 0
+        seed:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          description: 'Seed of the resampling (default: `fit.seed`, or 1 for a local search).'
+          minimum: 0
+      additionalProperties: false
     CompareSource:
       type: object
       description: One source of a comparison.
@@ -3147,6 +3166,13 @@ components:
           items:
             type: number
             format: double
+        target:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          description: 'A series fit: the index in `fit.target` of the target this angle is of.'
+          minimum: 0
         theta_deg:
           type: number
           format: double
@@ -3165,7 +3191,35 @@ components:
             $ref: '#/components/schemas/FitAngle'
         source:
           type: string
-          description: '`"experiment"`, `"dem"` or `"file"`.'
+          description: '`"experiment"`, `"dem"` or `"file"` (a series of several kinds: `"series"`).'
+        targets:
+          type:
+          - array
+          - 'null'
+          items:
+            $ref: '#/components/schemas/FitMember'
+          description: |-
+            A series fit: its targets in the order of `fit.target`, each with its own φ (the
+            angles say whose they are by `target`).
+      additionalProperties: false
+    FitMember:
+      type: object
+      description: One target of a series fit.
+      required:
+      - target
+      - phi
+      - source
+      properties:
+        phi:
+          type: number
+          format: double
+          description: Its volume fraction (each target is solved at its own).
+        source:
+          type: string
+          description: '`"experiment"` or `"dem"`.'
+        target:
+          type: string
+          description: Its id.
       additionalProperties: false
     FitModel:
       type: string
@@ -3189,6 +3243,13 @@ components:
       - target
       - parameters
       properties:
+        bootstrap:
+          oneOf:
+          - $ref: '#/components/schemas/BootstrapSpec'
+            description: |-
+              Refits to resampled data (`{"samples": N}`): percentile intervals and the
+              parameters' spread. Its seed defaults to the search's (or 1) and is recorded.
+          - type: 'null'
         data:
           oneOf:
           - $ref: '#/components/schemas/FitData'
@@ -3220,6 +3281,15 @@ components:
           description: |-
             The parameters freed, by name (`alpha0`, `chi0`, `beta`, `phi_j`, `phi_rcp`); the others
             keep the values of the `gw` block (or its defaults).
+        per_target:
+          type:
+          - array
+          - 'null'
+          items:
+            type: string
+          description: |-
+            A series only: the freed parameters fitted per target (each target its own value,
+            with the start and bounds of `parameters`); the others are shared by every target.
         search:
           oneOf:
           - $ref: '#/components/schemas/FitSearch'
@@ -3243,11 +3313,18 @@ components:
           description: Starts of a global search (default 8 · 2^k for k freed parameters, at most 256).
           minimum: 0
         target:
-          type: string
+          $ref: '#/components/schemas/FitTarget'
           description: |-
             Id of the job fitted to: an experiment with data or a finished DEM job (the CLI: the
-            file's name).
+            file's name); or a list of them, a series fitted with one parameter set.
       additionalProperties: false
+    FitTarget:
+      oneOf:
+      - type: string
+      - type: array
+        items:
+          type: string
+      description: 'What a fit is fitted to: one job, or a series of jobs fitted at once.'
     FitTo:
       type: object
       description: Which data are fitted.
@@ -3501,6 +3578,8 @@ components:
         progress:
           type: number
           format: double
+        progress_detail:
+          description: What the job reports beside its fraction (a fit's starts and best χ²/dof).
         status:
           $ref: '#/components/schemas/JobStatus'
     JobList:
@@ -3594,6 +3673,14 @@ components:
           type: number
           format: double
           description: Fraction done, 0..1.
+        progress_detail:
+          type:
+          - object
+          - 'null'
+          description: |-
+            What the job reports beside its fraction done, as of its last heartbeat: a fit's
+            `{"fit": {"starts_done", "starts", "best_chi2_dof", …}}` (docs/fit.md); absent for
+            jobs that report a fraction only.
         spec:
           type: object
           description: The validated spec with every default filled in.
