@@ -862,7 +862,9 @@ fn normals(seed: u64) -> impl FnMut() -> f64 {
 /// A synthetic fit target's `fit.data.angles`: the GW model at φ = 0.5 with the paper's
 /// parameters at `thetas`, `points` strains evenly to 2 each, noise 0.3 % of η12_SS (seed 1).
 fn synthetic_angles(points: usize, thetas: &[f64]) -> Result<Vec<serde_json::Value>, EngineError> {
-    let strains: Vec<f64> = (1..=points).map(|k| 2.0 * k as f64 / points as f64).collect();
+    let strains: Vec<f64> = (1..=points)
+        .map(|k| 2.0 * k as f64 / points as f64)
+        .collect();
     let spec = serde_json::json!({"kind": "gw", "phi": 0.5,
         "protocol": {"theta_deg": thetas, "strain": 2.0}, "output": {"strains": strains}});
     let truth = engine::run(
@@ -951,7 +953,10 @@ pub fn fit_search(
                 continue;
             };
             let median = |k: usize| {
-                let mut v: Vec<f64> = times.iter().map(|x| if k == 0 { x.0 } else { x.1 }).collect();
+                let mut v: Vec<f64> = times
+                    .iter()
+                    .map(|x| if k == 0 { x.0 } else { x.1 })
+                    .collect();
                 v.sort_by(f64::total_cmp);
                 v[v.len() / 2]
             };

@@ -190,7 +190,16 @@ fn bench_fit_runs_a_tiny_case_and_refuses_bad_arguments() {
     // one repetition. Its rows: both parameter sets on both thread counts, the χ²/dof of a
     // fit to data with known noise near 1 (24 or 48 values: within a wide band).
     let out = shearlab(&[
-        "bench", "fit", "--points", "12", "--repeat", "1", "--starts", "2", "--threads", "1,2",
+        "bench",
+        "fit",
+        "--points",
+        "12",
+        "--repeat",
+        "1",
+        "--starts",
+        "2",
+        "--threads",
+        "1,2",
     ]);
     assert!(
         out.status.success(),

@@ -784,10 +784,18 @@ async fn a_series_fit_shares_its_parameters_and_streams_its_progress() {
     let phis: Vec<f64> = members.iter().map(|m| m["phi"].as_f64().unwrap()).collect();
     assert_eq!(phis, [0.40, 0.45, 0.50]);
     let r = result(&s, &id).await;
+    // Within 3 errors, and the normalisation's: each angle's η12_SS is the mean of 400
+    // preshear rows with 0.3 % noise (1.5e-4 relative), an error the standard errors do not
+    // carry (docs/fit.md, "Weights") and which at 6 angles × 300 points (errors of ~1.5e-4
+    // relative) is as large; the unit test fits the same series without it, within 3 errors.
     for (name, value) in [("beta", 5.0), ("chi0", 3.0)] {
         let p = param(&r, name);
         let (v, e) = (p["value"].as_f64().unwrap(), p["stderr"].as_f64().unwrap());
-        assert!((v - value).abs() < 3.0 * e, "{name}: {v} ± {e}");
+        assert!(
+            (v - value).abs() < 3.0 * e + 1e-3 * value,
+            "{name}: {v} ± {e}"
+        );
+        assert!(e < 1e-3 * value, "{name}: {v} ± {e}");
     }
     let targets = r["targets"].as_array().unwrap();
     assert_eq!(targets.len(), 3);
@@ -812,7 +820,10 @@ async fn a_series_fit_shares_its_parameters_and_streams_its_progress() {
     assert_eq!(detail["starts"], 8, "{view}");
     assert_eq!(detail["starts_done"], 8, "{view}");
     let best = detail["best_chi2_dof"].as_f64().unwrap();
-    assert!(best <= r["chi2_dof"].as_f64().unwrap() * (1.0 + 1e-9), "{best} {r}");
+    assert!(
+        best <= r["chi2_dof"].as_f64().unwrap() * (1.0 + 1e-9),
+        "{best} {r}"
+    );
     assert!(best > 0.5, "{best}");
 
     // A list naming a job that is not there names its place; per_target needs a list.

@@ -966,7 +966,10 @@ mod tests {
                 .zip(gw)
                 .enumerate()
                 .map(|(k, (&phi, gw))| {
-                    (phi, target(phi, gw.clone(), &[90.0, 180.0], 0.003, 40 + k as u64))
+                    (
+                        phi,
+                        target(phi, gw.clone(), &[90.0, 180.0], 0.003, 40 + k as u64),
+                    )
                 })
                 .collect()
         };
@@ -983,7 +986,11 @@ mod tests {
         for (name, value) in [("beta", 5.0), ("chi0", 3.0)] {
             let q = r.parameters.iter().find(|q| q.name == name).unwrap();
             let e = q.stderr.unwrap();
-            assert!((q.value - value).abs() < 3.0 * e, "{name} {} ± {e}", q.value);
+            assert!(
+                (q.value - value).abs() < 3.0 * e,
+                "{name} {} ± {e}",
+                q.value
+            );
         }
         // 3 × 400 values: χ²/dof is 1 ± 0.04 at 1σ; each target's 400 values ± 0.07.
         assert!((r.chi2_dof - 1.0).abs() < 0.15, "{}", r.chi2_dof);
@@ -1021,15 +1028,26 @@ mod tests {
             (0.45, target(0.45, truth.clone(), &[90.0, 180.0], 0.001, 41)),
             (
                 0.50,
-                target(0.50, json!({"beta": odd_beta, "chi0": 3.0}), &[90.0, 180.0], 0.003, 42),
+                target(
+                    0.50,
+                    json!({"beta": odd_beta, "chi0": 3.0}),
+                    &[90.0, 180.0],
+                    0.003,
+                    42,
+                ),
             ),
         ];
-        let r = run(&series_plan(data.clone(), parameters.clone(), json!({"starts": 8})));
+        let r = run(&series_plan(
+            data.clone(),
+            parameters.clone(),
+            json!({"starts": 8}),
+        ));
         let c = check(&r, "targets");
         assert_eq!(c.status, "warning", "{:?}", r.quality);
         assert_eq!(c.concerns, vec!["c".to_string()], "{}", c.reason);
         assert!(
-            c.reason.contains("this target within its errors: c (φ = 0.5): χ²/dof = "),
+            c.reason
+                .contains("this target within its errors: c (φ = 0.5): χ²/dof = "),
             "{}",
             c.reason
         );
@@ -1047,7 +1065,12 @@ mod tests {
         for (k, value) in [(0, 5.0), (1, 5.0), (2, odd_beta)] {
             let q = &r.parameters[1 + k];
             let e = q.stderr.unwrap();
-            assert!((q.value - value).abs() < 3.0 * e, "{} {} ± {e}", q.name, q.value);
+            assert!(
+                (q.value - value).abs() < 3.0 * e,
+                "{} {} ± {e}",
+                q.name,
+                q.value
+            );
         }
         assert_eq!(check(&r, "targets").status, "ok", "{:?}", r.quality);
     }
@@ -1058,7 +1081,13 @@ mod tests {
         // its errors, so the spread of refits to resampled points is the covariance
         // error. 120 resamples: a standard deviation's sampling error is 1/√(2 · 119) =
         // 6.5 %; allowed 3 of them plus 5 % for the nonlinearity.
-        let data = target(0.45, json!({"beta": 5.0, "chi0": 3.0}), &[90.0, 180.0], 0.003, 17);
+        let data = target(
+            0.45,
+            json!({"beta": 5.0, "chi0": 3.0}),
+            &[90.0, 180.0],
+            0.003,
+            17,
+        );
         let p = plan_with(
             0.45,
             data,
@@ -1075,7 +1104,12 @@ mod tests {
         for (q, bp) in r.parameters.iter().zip(&b.parameters) {
             assert_eq!(q.name, bp.name);
             let e = q.stderr.unwrap();
-            assert!((bp.std / e - 1.0).abs() < 0.25, "{}: {} vs {e}", q.name, bp.std);
+            assert!(
+                (bp.std / e - 1.0).abs() < 0.25,
+                "{}: {} vs {e}",
+                q.name,
+                bp.std
+            );
             // The refits centre on the fit, and its 95 % interval holds it.
             assert!((bp.mean - q.value).abs() < 0.3 * e, "{bp:?} {}", q.value);
             assert!(bp.lower < q.value && q.value < bp.upper, "{bp:?}");
@@ -1100,11 +1134,13 @@ mod tests {
         assert!(v.get("targets").is_none());
         assert!(v["parameters"][0].get("target").is_none());
         assert!(v["residuals"][0].get("target").is_none());
-        assert!(v["quality"]["checks"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .all(|c| c["name"] != "targets"));
+        assert!(
+            v["quality"]["checks"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .all(|c| c["name"] != "targets")
+        );
     }
 
     #[test]

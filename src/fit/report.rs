@@ -568,7 +568,8 @@ fn per_target(plan: &FitPlan, residuals: &[AngleResiduals], weighted: bool) -> V
             let mine = residuals
                 .iter()
                 .filter(|a| a.target.map_or(0, |t| t as usize) == k);
-            let (values, chi2) = mine.fold((0, 0.0), |(n, c), a| (n + a.strain.len() * q, c + a.chi2));
+            let (values, chi2) =
+                mine.fold((0, 0.0), |(n, c), a| (n + a.strain.len() * q, c + a.chi2));
             let own = plan.freed.iter().filter(|f| f.target == Some(k)).count() as f64;
             let dof = (values as f64 - own - shared * values as f64 / all.max(1) as f64).max(1.0);
             TargetFit {

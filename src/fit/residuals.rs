@@ -129,7 +129,8 @@ impl<'a> Evaluator<'a> {
                     match plan.data.source.as_str() {
                         "experiment" => "noise of one sample, from second differences",
                         "dem" => "standard error over replicas",
-                        "series" => "an experiment's noise of one sample, a simulation's \
+                        "series" =>
+                            "an experiment's noise of one sample, a simulation's \
                                      standard error over replicas",
                         _ => "eta12_err / eta32_err of the file",
                     }

@@ -543,8 +543,7 @@ fn validate_targets(spec: &JobSpec, fit: &FitSpec, e: &mut Vec<FieldError>) {
             "missing: a series fit's data name their targets",
         ),
         (Some(members), true) => {
-            if members.len() != ids.len()
-                || members.iter().zip(&ids).any(|(m, id)| m.target != *id)
+            if members.len() != ids.len() || members.iter().zip(&ids).any(|(m, id)| m.target != *id)
             {
                 fail(
                     e,
