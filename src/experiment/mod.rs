@@ -37,6 +37,7 @@ mod layout;
 pub mod program;
 pub mod rotational;
 pub mod summary;
+mod json_form;
 pub mod table;
 pub mod trajectory;
 

@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use super::columns::Channel;
 use super::layout::{Reader, State};
-use super::{DataError, DataErrorKind, Problems, Rejected, line_col};
+use super::{DataError, DataErrorKind, Rejected};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "kebab-case")]
@@ -481,8 +481,8 @@ pub fn parse(
 /// Read a file line by line: each line is looked at once and dropped, each data row goes
 /// into the table as numbers as it comes (the decimal separator is decided at the end from
 /// what every cell showed, see [`DecimalScan`]), so memory is the table of numbers, not the
-/// text. The JSON export form is the exception: it is one document, read whole (the file's
-/// size limit bounds it).
+/// text. The JSON export form is read as a stream of rows too, by `json_form`, from the
+/// file's text.
 pub fn read(
     lines: &mut dyn Lines,
     decimal: Option<Decimal>,
@@ -508,7 +508,7 @@ pub fn read(
             text.push('\n');
             text.push_str(&buf);
         }
-        return json(&text, max_rows);
+        return super::json_form::read(&text, max_rows);
     }
     if buf.trim_start().starts_with('<') {
         return Err(markup(&buf, line, lines).into());
@@ -719,7 +719,7 @@ pub const MAX_META_LINES: usize = 10_000;
 pub const MAX_META_BYTES: usize = 1 << 20;
 
 /// The error for metadata past [`MAX_META_LINES`] or [`MAX_META_BYTES`], at `line`.
-fn too_much_metadata(lines: usize, bytes: usize, line: Option<usize>) -> DataError {
+pub(super) fn too_much_metadata(lines: usize, bytes: usize, line: Option<usize>) -> DataError {
     let e = DataError::new(
         DataErrorKind::TooLarge,
         format!(
@@ -862,250 +862,6 @@ pub(super) fn number(s: &str) -> Result<f64, String> {
         Ok(_) => Err(format!("{s:?} is not a finite number")),
         Err(_) => Err(format!("{s:?} is not a number")),
     }
-}
-
-#[derive(Deserialize)]
-struct JsonColumn {
-    name: String,
-    unit: String,
-}
-
-#[derive(Deserialize)]
-struct JsonDoc {
-    columns: Vec<JsonColumn>,
-    rows: Vec<Vec<serde_json::Value>>,
-    #[serde(flatten)]
-    meta: serde_json::Map<String, serde_json::Value>,
-}
-
-/// The JSON export form (`{"columns": [{name, unit}], "rows": [[...]], ...meta}`): the
-/// document parsed, its size checked, its rows read into numbers, its other keys kept as
-/// the block's metadata.
-fn json(text: &str, max_rows: usize) -> Result<Table, Rejected> {
-    let doc = parse_json_doc(text)?;
-    if doc.rows.len() > max_rows {
-        return Err(DataError::new(
-            DataErrorKind::TooLarge,
-            format!("{} rows is more than {max_rows}", doc.rows.len()),
-        )
-        .into());
-    }
-    let lines = row_lines(text);
-    let columns = json_columns(doc.columns);
-    if doc.rows.is_empty() {
-        let (l, _) = line_col(text, text.find("\"rows\"").unwrap_or(0));
-        return Err(DataError::new(DataErrorKind::Empty, "no rows")
-            .at(l, None)
-            .into());
-    }
-    let cells = JsonCells::read(&doc.rows, columns.len(), &lines);
-    let meta = json_meta(doc.meta);
-    let bytes: usize = meta.iter().map(|(k, v)| k.len() + v.len()).sum();
-    if meta.len() > MAX_META_LINES || bytes > MAX_META_BYTES {
-        return Err(too_much_metadata(meta.len(), bytes, None).into());
-    }
-    cells.into_table(columns, meta)
-}
-
-/// The document, or where (JSON path, line and column) it does not have the export's form.
-fn parse_json_doc(text: &str) -> Result<JsonDoc, Rejected> {
-    let de = &mut serde_json::Deserializer::from_str(text);
-    serde_path_to_error::deserialize(de).map_err(|e| {
-        let path = e.path().to_string();
-        let inner = e.into_inner();
-        DataError::new(
-            DataErrorKind::Syntax,
-            format!("JSON export form: {path}: {inner}"),
-        )
-        .at(inner.line().max(1), Some(inner.column().max(1)))
-        .into()
-    })
-}
-
-/// The columns in their order (fields counted from 1), units as the export states them.
-fn json_columns(columns: Vec<JsonColumn>) -> Vec<Column> {
-    columns
-        .into_iter()
-        .enumerate()
-        .map(|(i, c)| Column {
-            name: c.name,
-            unit: c.unit,
-            field: i + 1,
-            unit_from: UnitSource::Json,
-            meaning: None,
-        })
-        .collect()
-}
-
-/// The other top-level keys, as text (strings without their quotes).
-fn json_meta(meta: serde_json::Map<String, serde_json::Value>) -> Vec<(String, String)> {
-    meta.into_iter()
-        .map(|(k, v)| {
-            let v = match v {
-                serde_json::Value::String(s) => s,
-                other => other.to_string(),
-            };
-            (k, v)
-        })
-        .collect()
-}
-
-/// The rows of a JSON export read into numbers: rows of the wrong length are problems,
-/// cells that are not finite numbers are bad cells (NaN in their place).
-struct JsonCells {
-    problems: Problems,
-    rows: Rows,
-    bad_cells: Vec<BadCell>,
-    bad_counts: Vec<usize>,
-}
-
-impl JsonCells {
-    /// `rows` of `width` columns; `lines` gives the line each row starts on.
-    fn read(rows: &[Vec<serde_json::Value>], width: usize, lines: &[usize]) -> JsonCells {
-        let mut cells = JsonCells {
-            problems: Problems::default(),
-            rows: Rows::new(width),
-            bad_cells: Vec::new(),
-            bad_counts: vec![0; width],
-        };
-        for (k, row) in rows.iter().enumerate() {
-            let line = lines.get(k).copied().unwrap_or(1);
-            if row.len() != width {
-                cells.problems.push(
-                    DataError::new(
-                        DataErrorKind::Syntax,
-                        format!("rows[{k}] has {} values for {width} columns", row.len()),
-                    )
-                    .at(line, Some(row.len().min(width) + 1)),
-                );
-                continue;
-            }
-            cells.row(k, line, row);
-        }
-        cells
-    }
-
-    /// Row `k` of the document (of the right length), on `line`.
-    fn row(&mut self, k: usize, line: usize, row: &[serde_json::Value]) {
-        let mut values = Vec::with_capacity(row.len());
-        for (i, v) in row.iter().enumerate() {
-            let x = match v {
-                serde_json::Value::Number(n) => n.as_f64().filter(|x| x.is_finite()),
-                _ => None,
-            };
-            values.push(x.unwrap_or(f64::NAN));
-            if x.is_none() {
-                let what = if v.is_null() {
-                    "null (missing value)".to_string()
-                } else {
-                    format!("{v} is not a number")
-                };
-                self.bad_counts[i] += 1;
-                if self.bad_counts[i] <= BAD_CELLS_PER_COLUMN {
-                    self.bad_cells.push(BadCell {
-                        row: self.rows.len(),
-                        column: i,
-                        message: format!("rows[{k}][{i}]: {what}"),
-                    });
-                }
-            }
-        }
-        self.rows.push(line, 0, &values);
-    }
-
-    /// The table of one block, or the problems if there are too many or no row is left.
-    fn into_table(
-        self,
-        columns: Vec<Column>,
-        meta: Vec<(String, String)>,
-    ) -> Result<Table, Rejected> {
-        let JsonCells {
-            mut problems,
-            rows,
-            bad_cells,
-            bad_counts,
-        } = self;
-        if problems.full() || rows.is_empty() {
-            return Err(problems.rejected().unwrap_or_else(unreachable_empty));
-        }
-        let problems = problems.rejected().map_or(Vec::new(), |r| r.errors);
-        let width = columns.len();
-        Ok(Table {
-            format: Format::Json,
-            delimiter: None,
-            decimal: None,
-            columns,
-            label_column: false,
-            blocks: vec![Block {
-                number: 1,
-                name: None,
-                line: 1,
-                units_line: None,
-                meta,
-                columns: (0..width).collect(),
-                label: false,
-                first_row: 0,
-                rows: rows.len(),
-            }],
-            rows,
-            first_cells: Vec::new(),
-            bad_cells,
-            bad_counts,
-            problems,
-        })
-    }
-}
-
-/// Line on which each element of the top-level `"rows"` array starts (a light scan: JSON
-/// values carry no positions once parsed).
-fn row_lines(text: &str) -> Vec<usize> {
-    let mut lines = Vec::new();
-    let (mut depth, mut line) = (0usize, 1usize);
-    let (mut in_str, mut esc) = (false, false);
-    let mut str_start = 0;
-    let mut last_key = "";
-    let mut in_rows = false;
-    for (i, c) in text.char_indices() {
-        if c == '\n' {
-            line += 1;
-        }
-        if in_str {
-            if esc {
-                esc = false;
-            } else if c == '\\' {
-                esc = true;
-            } else if c == '"' {
-                in_str = false;
-                if depth == 1 {
-                    last_key = &text[str_start..i];
-                }
-            }
-            continue;
-        }
-        match c {
-            '"' => {
-                in_str = true;
-                str_start = i + 1;
-            }
-            '{' | '[' => {
-                if in_rows && depth == 2 {
-                    lines.push(line);
-                }
-                if depth == 1 && c == '[' && last_key == "rows" {
-                    in_rows = true;
-                }
-                depth += 1;
-            }
-            '}' | ']' => {
-                depth = depth.saturating_sub(1);
-                if in_rows && depth == 1 {
-                    return lines;
-                }
-            }
-            _ => {}
-        }
-    }
-    lines
 }
 
 #[cfg(test)]
