@@ -489,6 +489,100 @@ async fn open_streams_are_capped_per_token_and_per_lab() {
     s.stop().await;
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn heavy_reads_are_capped_per_token_until_their_bodies_are_sent() {
+    // Issue 32 §4: three concurrent /polar?rings=400 saturated both cores for 30 s. A
+    // token has at most `heavy_reads_per_token` heavy reads answered at once; the slot is
+    // held until the body is sent, so a client that does not read keeps it.
+    let limits = shearlab::api::Limits {
+        heavy_reads_per_token: 2,
+        ..Server::limits()
+    };
+    let s = Server::start_limited(1, AuthMode::Token, limits).await;
+    let store = Store::open(&s.db()).await.unwrap();
+    store.create_lab("alpha").await.unwrap();
+    let d = TokenLimits::default();
+    let a1 = root_token(&store, "alpha", Scope::Write, d).await;
+    let a2 = root_token(&store, "alpha", Scope::Read, d).await;
+    // A series far larger than the socket's and the writer's buffers (tens of MB).
+    let (status, job) = call(
+        &s,
+        reqwest::Method::POST,
+        "/api/v1/jobs",
+        &a1,
+        Some(&common::sweep(10, 20_000)),
+    )
+    .await;
+    assert_eq!(status, 201, "{job}");
+    let id = job["id"].as_str().unwrap().to_string();
+    loop {
+        let (_, j) = call(&s, reqwest::Method::GET, &format!("/api/v1/jobs/{id}"), &a1, None).await;
+        if j["status"] == "succeeded" {
+            break;
+        }
+        assert!(!j["status"].as_str().unwrap().ends_with("ed"), "{j}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let series = s.url(&format!("/api/v1/jobs/{id}/series"));
+    let open = |token: &str| s.http.get(&series).bearer_auth(token).send();
+    // Two series being answered, their bodies not read.
+    let first = open(&a1).await.unwrap();
+    let second = open(&a1).await.unwrap();
+    assert_eq!((first.status().as_u16(), second.status().as_u16()), (200, 200));
+    // A third heavy read of the token (a polar grid this time) is refused, naming the cap.
+    let r = s
+        .http
+        .get(s.url(&format!("/api/v1/jobs/{id}/polar")))
+        .bearer_auth(&a1)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 429);
+    assert_eq!(r.headers()["retry-after"], "2");
+    assert_eq!(r.headers()["content-type"], "application/problem+json");
+    let p: Value = r.json().await.unwrap();
+    let detail = p["detail"].as_str().unwrap();
+    assert!(detail.contains("limit is 2") && detail.contains("--max-heavy-reads-per-token"), "{p}");
+    assert_eq!(p["errors"][0]["field"], "token", "{p}");
+    // Light requests of the token and heavy reads of another token are served.
+    let (status, _) = call(&s, reqwest::Method::GET, &format!("/api/v1/jobs/{id}"), &a1, None).await;
+    assert_eq!(status, 200);
+    let other = open(&a2).await.unwrap();
+    assert_eq!(other.status().as_u16(), 200);
+    drop(other);
+    // A body read to its end gives its slot back; so does a client that leaves.
+    let body = first.bytes().await.unwrap();
+    assert!(body.len() > 10 << 20, "{} bytes", body.len());
+    // (The slot comes back as the server drops the body, within moments of its end.)
+    let served_soon = || async {
+        for _ in 0..100 {
+            let r = open(&a1).await.unwrap();
+            if r.status().as_u16() == 200 {
+                return true;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        false
+    };
+    let mut third = None;
+    for _ in 0..100 {
+        let r = open(&a1).await.unwrap();
+        if r.status().as_u16() == 200 {
+            third = Some(r);
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert!(third.is_some(), "the slot of a body read to its end did not come back");
+    // Two held again (`second`, `third`): full.
+    assert_eq!(open(&a1).await.unwrap().status().as_u16(), 429);
+    drop(second);
+    let freed = served_soon().await;
+    drop(third);
+    assert!(freed, "the slot of a client that left did not come back");
+    s.stop().await;
+}
+
 #[tokio::test]
 async fn requests_with_bad_tokens_are_rate_limited_per_client() {
     let limits = shearlab::api::Limits {
@@ -1565,6 +1659,7 @@ async fn a_jobs_end_is_recorded_on_a_full_store_in_the_space_kept_for_it() {
         &url,
         StoreOptions {
             max_pages: Some(300),
+            ..StoreOptions::default()
         },
     )
     .await

@@ -417,28 +417,38 @@ impl Drop for SmallDisk {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "issue 32 §3, open: on a full tmpfs the filling job is left running (its end is not recorded), so the deletion is never reached"]
-async fn a_failed_job_is_deleted_on_a_full_disk() {
-    // Issue 32 §3: on a full filesystem a delete needed write-ahead log space the disk did
-    // not have. On a 6 MiB tmpfs where this test may mount one (else the --max-db-pages
-    // cap, which has room for the log), a sweep fills the disk, then a file fills what is
-    // left: the failed job is still deleted, in bounded batches.
+async fn a_job_that_fills_the_disk_fails_and_is_deleted_on_the_full_disk() {
+    // Issue 32 §3: on a full filesystem the write-ahead log cannot grow, so neither the
+    // filling job's end nor a deletion could be written (the job stayed `running`). On a
+    // 24 MiB tmpfs where this test may mount one (else the --max-db-pages cap, which has
+    // room for the log), a sweep fills the disk; its end is recorded in the room the disk
+    // reserve gives back (store::reserve); then a file fills what is left, and the failed
+    // job is still deleted.
     let http = reqwest::Client::new();
-    let disk = SmallDisk::mount(6 << 20);
+    let disk = SmallDisk::mount(24 << 20);
     let fallback = tempfile::tempdir().unwrap();
     let folder = disk.as_ref().map_or(fallback.path(), |d| d.dir.path());
     let db = format!("sqlite://{}/lab.db", folder.display());
     let cap: &[(&str, &str)] = if disk.is_some() {
         &[]
     } else {
+        eprintln!("no tmpfs could be mounted: the --max-db-pages cap stands in for the full disk");
         &[("SHEARLAB_MAX_DB_PAGES", "400")]
     };
     let server = spawn_serve_env(&db, 3, cap);
     let base = server.base.clone();
-    let id = common::submit_to(&http, &base, &sweep(60, 4000)).await;
+    if disk.is_some() {
+        // The reserve is there, whole, beside the database.
+        let reserve = std::fs::metadata(folder.join("lab.db-reserve")).unwrap();
+        assert_eq!(reserve.len(), 8 << 20);
+    }
+    let id = common::submit_to(&http, &base, &sweep(60, 8000)).await;
     let job = wait_for(&http, &base, &id).await;
     assert_eq!(job["status"], "failed", "{job}");
     assert_eq!(job["error"]["reason"], "store_error", "{job}");
+    let message = job["error"]["message"].as_str().unwrap();
+    assert!(message.contains("full"), "{message}");
+    assert!(job["points"].as_i64().unwrap() < 60 * 8001, "{job}");
     let ballast = disk.as_ref().map(SmallDisk::fill);
     let r = http
         .delete(format!("{base}/api/v1/jobs/{id}"))
@@ -454,7 +464,7 @@ async fn a_failed_job_is_deleted_on_a_full_disk() {
         .unwrap();
     assert_eq!(r.status(), 404);
     // Its pages are free for the next writes: with the file gone too, the store takes
-    // writes again and a small job runs to the end.
+    // writes again, the reserve is made again and a small job runs to the end.
     if let Some(path) = ballast {
         std::fs::remove_file(path).unwrap();
     }
@@ -467,6 +477,10 @@ async fn a_failed_job_is_deleted_on_a_full_disk() {
         tokio::time::sleep(Duration::from_millis(250)).await;
     }
     assert!(recovered, "/healthz stayed 503 after the deletion");
+    if disk.is_some() {
+        let reserve = std::fs::metadata(folder.join("lab.db-reserve")).unwrap();
+        assert_eq!(reserve.len(), 8 << 20, "the reserve was not made again");
+    }
     let small = common::submit_to(&http, &base, &sweep(2, 50)).await;
     assert_eq!(wait_for(&http, &base, &small).await["status"], "succeeded");
     kill(server);

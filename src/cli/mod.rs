@@ -574,6 +574,7 @@ pub fn main() -> ExitCode {
                 auth,
                 store: shearlab::store::StoreOptions {
                     max_pages: files.max_db_pages,
+                    disk_reserve_bytes: Some(files.disk_reserve_bytes),
                 },
             })
         }
@@ -718,6 +719,10 @@ struct ServeLimits {
     /// Streams the tokens of one lab may hold open at once.
     #[arg(long, env = "SHEARLAB_MAX_STREAMS_PER_LAB", default_value_t = Limits::default().streams_per_lab)]
     max_streams_per_lab: usize,
+    /// Heavy reads (series, polar, compare, trajectory, figures, exports) one token may have
+    /// answered at once (then 429).
+    #[arg(long, env = "SHEARLAB_MAX_HEAVY_READS_PER_TOKEN", default_value_t = Limits::default().heavy_reads_per_token)]
+    max_heavy_reads_per_token: usize,
     /// Requests without a valid token one client address may make per minute (then 429).
     #[arg(long, env = "SHEARLAB_BAD_TOKEN_RATE_PER_MINUTE", default_value_t = Limits::default().bad_token_rate_per_minute)]
     bad_token_rate_per_minute: i64,
@@ -767,6 +772,11 @@ struct ServeFiles {
     /// disk quota for the store; writes past it fail as on a full disk (docs/operations.md).
     #[arg(long, env = "SHEARLAB_MAX_DB_PAGES")]
     max_db_pages: Option<u64>,
+    /// Bytes of the disk reserve kept beside the database (`<db>-reserve`): room a full
+    /// filesystem gives back for a job's end record, a cancel and a deletion
+    /// (docs/operations.md). 0: none.
+    #[arg(long, env = "SHEARLAB_DISK_RESERVE_BYTES", default_value_t = shearlab::store::DEFAULT_DISK_RESERVE_BYTES)]
+    disk_reserve_bytes: u64,
 }
 
 impl ServeLimits {
@@ -774,6 +784,7 @@ impl ServeLimits {
         Limits {
             streams_per_token: self.max_streams_per_token.max(1),
             streams_per_lab: self.max_streams_per_lab.max(1),
+            heavy_reads_per_token: self.max_heavy_reads_per_token.max(1),
             bad_token_rate_per_minute: self.bad_token_rate_per_minute.max(1),
             max_job_particle_strain: self.max_job_particle_strain,
             max_job_memory_bytes: self.max_job_memory_bytes,

@@ -41,6 +41,8 @@ enum Message {
         strain: f64,
         data: Vec<u8>,
     },
+    /// The finished preshear as a series (η12 against strain, η12_SS and its window).
+    Preshear(Box<crate::dem::job::PreshearSeries>),
     /// A finished preshear state to keep for the lab's later jobs.
     PreshearState {
         replica: u32,
@@ -85,6 +87,12 @@ impl Sink for ChannelSink {
         });
     }
 
+    fn preshear(&mut self, series: &crate::dem::job::PreshearSeries) {
+        let _ = self
+            .tx
+            .blocking_send(Message::Preshear(Box::new(series.clone())));
+    }
+
     fn preshear_state(&mut self, replica: u32, state_hash: &str, steps: u64, data: Vec<u8>) {
         let _ = self.tx.blocking_send(Message::PreshearState {
             replica,
@@ -110,6 +118,8 @@ pub(super) async fn reap(shared: Arc<Shared>) {
             }
             Err(e) => error!(error = %e, "lease reaper failed"),
         }
+        // The disk reserve spent on a full disk is made again once the store has room.
+        shared.store.keep_disk_reserve().await;
         tokio::select! {
             _ = tokio::time::sleep(period) => {}
             _ = raised(&mut stopping) => return,
@@ -372,6 +382,7 @@ impl<'a> Watch<'a> {
                     Some(Message::Checkpoint { track, strain, data }) => {
                         self.save_checkpoint(&track, strain, &data).await
                     }
+                    Some(Message::Preshear(series)) => self.save_preshear(&series).await,
                     Some(Message::PreshearState { replica, state_hash, steps, data }) => {
                         self.keep_preshear(replica, &state_hash, steps, &data).await
                     }
@@ -466,6 +477,20 @@ impl<'a> Watch<'a> {
                 data,
             )
             .await;
+        }
+    }
+
+    /// Keep the finished preshear's series (served at `…/preshear`) and tell the job's
+    /// listeners, whose charts switch to η/η12_SS from here. Losing it loses a view, not
+    /// data: a failure is only logged.
+    async fn save_preshear(&mut self, series: &crate::dem::job::PreshearSeries) {
+        if !self.storing() {
+            return;
+        }
+        let (shared, id) = (self.shared, &self.job.id);
+        match shared.store.save_preshear_series(id, series).await {
+            Ok(()) => publish(shared, id).await,
+            Err(e) => warn!(error = %e, "storing the preshear series failed"),
         }
     }
 

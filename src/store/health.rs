@@ -122,6 +122,7 @@ impl Store {
         if ok {
             self.note_write_succeeded();
             self.keep_reserve().await;
+            self.keep_disk_reserve().await;
         }
         self.write_failure()
     }

@@ -686,26 +686,12 @@ impl Store {
                 tracing::warn!(error = %e, "recording the job's end in the store's reserve");
                 match end(true).await {
                     // A full filesystem: the reserve's pages are free but the log cannot
-                    // grow to write them. Checkpointed and truncated, it gives its space back.
-                    Err(e) if e.is_full() => {
-                        self.truncate_log().await;
-                        end(true).await
-                    }
+                    // grow to write them: the disk reserve makes room (store::reserve).
+                    Err(e) if e.is_full() => self.with_room(|| end(true)).await,
                     other => other,
                 }
             }
             other => other,
-        }
-    }
-
-    /// Copy the write-ahead log into the database and truncate it, giving its space back to
-    /// the filesystem (what a write on a full disk needs: the log cannot grow).
-    async fn truncate_log(&self) {
-        if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
-            .execute(&self.pool)
-            .await
-        {
-            tracing::warn!(error = %e, "checkpointing the store's log failed");
         }
     }
 
@@ -761,16 +747,22 @@ impl Store {
     /// request (its worker stops it). One statement, so a worker claiming the job at the same
     /// moment cannot lose the cancel.
     pub async fn request_cancel(&self, id: &str) -> Result<JobRecord> {
-        let changed = sqlx::query(
-            "UPDATE jobs SET status = CASE WHEN status IN ('queued', 'awaiting_data') THEN 'cancelled' \
-             ELSE 'cancel_requested' END, \
-             finished_at = CASE WHEN status IN ('queued', 'awaiting_data') THEN ?1 ELSE finished_at END \
-             WHERE id = ?2 AND status IN ('queued', 'running', 'cancel_requested', 'awaiting_data')",
-        )
-        .bind(now_ms())
-        .bind(id)
-        .execute(&self.pool)
-        .await?;
+        // On a full disk even an update in place needs the log to grow: the disk reserve
+        // makes room (store::reserve), so a job stuck on a full store can be cancelled.
+        let changed = self
+            .or_with_room(|| async {
+                Ok(sqlx::query(
+                    "UPDATE jobs SET status = CASE WHEN status IN ('queued', 'awaiting_data') THEN 'cancelled' \
+                     ELSE 'cancel_requested' END, \
+                     finished_at = CASE WHEN status IN ('queued', 'awaiting_data') THEN ?1 ELSE finished_at END \
+                     WHERE id = ?2 AND status IN ('queued', 'running', 'cancel_requested', 'awaiting_data')",
+                )
+                .bind(now_ms())
+                .bind(id)
+                .execute(&self.pool)
+                .await?)
+            })
+            .await?;
         let job = self.job(id).await?;
         if changed.rows_affected() == 0 {
             return Err(StoreError::Conflict(format!(
@@ -832,16 +824,8 @@ impl Store {
                 Ok(rows.len())
             })
         };
-        match once().await {
-            Err(e) if e.is_full() => {
-                // A full disk: the log cannot grow. Copied into the database and truncated,
-                // it gives its space back to the next transaction.
-                tracing::warn!(error = %e, job = id, "deleting on a full store: checkpointing the log");
-                self.truncate_log().await;
-                once().await
-            }
-            other => other,
-        }
+        // A full disk: the log cannot grow; the disk reserve makes room (store::reserve).
+        self.or_with_room(once).await
     }
 
     /// Jobs per status (of one lab, or of all), for metrics.

@@ -14,7 +14,9 @@ mod health;
 mod jobs;
 mod labs;
 mod points;
+mod preshear_series;
 mod preshears;
+mod reserve;
 mod runs;
 pub mod serving;
 mod slurm;
@@ -39,6 +41,7 @@ pub use preshears::{
     DEFAULT_PRESHEAR_MAX_AGE_S, DEFAULT_PRESHEAR_MAX_BYTES, NewPreshearState, PreshearLimits,
     PreshearState,
 };
+pub use reserve::DEFAULT_DISK_RESERVE_BYTES;
 pub use runs::{RunOutcome, RunRecord};
 pub use slurm::SlurmTask;
 pub use uploads::{
@@ -169,6 +172,9 @@ pub struct Store {
     pool: SqlitePool,
     /// The last failed write, until one succeeds again (`/healthz`).
     health: std::sync::Arc<health::Health>,
+    /// The file of zeros a full filesystem gives back for the writes it must still take
+    /// (`store::reserve`); none in memory or where not asked for.
+    disk_reserve: Option<std::sync::Arc<reserve::DiskReserve>>,
 }
 
 /// How a store is opened beyond its URL (operator settings of `serve`).
@@ -178,6 +184,9 @@ pub struct StoreOptions {
     /// (4096 bytes each), a quota on the store's disk use. A write that would pass it fails
     /// as a full disk does ("database or disk is full"). `None`: SQLite's default (no cap).
     pub max_pages: Option<u64>,
+    /// Bytes of the disk reserve kept beside the database file (`store::reserve`); `None`
+    /// or 0: no reserve (the CLI's short-lived commands, tests of the store).
+    pub disk_reserve_bytes: Option<u64>,
 }
 
 /// Milliseconds since the Unix epoch.
@@ -215,7 +224,8 @@ impl Store {
             // Per connection, so every connection of the pool gets it.
             options = options.pragma("max_page_count", pages.to_string());
         }
-        let file = options.get_filename();
+        let file = options.get_filename().to_path_buf();
+        let file = file.as_path();
         if let Some(dir) = Path::new(file).parent()
             && !dir.as_os_str().is_empty()
             && file != Path::new(":memory:")
@@ -232,9 +242,18 @@ impl Store {
             .connect_with(options)
             .await?;
         sqlx::migrate!("./migrations").run(&pool).await?;
+        let disk_reserve = match settings.disk_reserve_bytes {
+            Some(bytes) if bytes > 0 && !in_memory => {
+                let reserve = reserve::DiskReserve::new(file, bytes);
+                reserve.fill();
+                Some(std::sync::Arc::new(reserve))
+            }
+            _ => None,
+        };
         Ok(Store {
             pool,
             health: Default::default(),
+            disk_reserve,
         })
     }
 
