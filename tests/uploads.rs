@@ -520,6 +520,93 @@ async fn a_large_uploads_server_memory_grows_by_a_small_multiple_of_the_file_not
     server.child.wait().unwrap();
 }
 
+/// A JSON export form of `n` rows `[t, F_parallel, 0]`, compact: a time in ms that rises
+/// for small files, and cycles through one digit (8 bytes a row) for large ones, whose
+/// rows are never converted.
+fn compact_json(n: usize) -> Vec<u8> {
+    let mut out = String::from(
+        "{\"columns\": [{\"name\": \"time\", \"unit\": \"ms\"}, {\"name\": \"F_parallel\", \"unit\": \"mN\"}, {\"name\": \"F_perp\", \"unit\": \"mN\"}], \"rows\": [",
+    );
+    for k in 0..n {
+        out.push_str(if k == 0 { "[" } else { ",[" });
+        out.push_str(&(if n <= 1000 { k } else { k % 10 }).to_string());
+        out.push_str(",2,0]");
+    }
+    out.push_str("]}");
+    out.into_bytes()
+}
+
+#[tokio::test]
+async fn a_json_upload_past_the_row_limit_is_refused_while_read_without_building_it() {
+    // Issue 32 §4: the JSON export form was parsed into a whole document first: a 32 MiB
+    // body peaked at 1.6 GB (its preview at 2.1 GB). Read as a stream, the rows past the
+    // limit are never built: the real binary's peak memory, in /proc, stays a small
+    // multiple of the body.
+    let dir = tempfile::tempdir().unwrap();
+    let db = format!("sqlite://{}/shearlab.db", dir.path().display());
+    let mut server = common::spawn_serve(&db, 15);
+    let http = reqwest::Client::new();
+    let pid = server.child.id();
+    let r = http
+        .post(format!("{}/api/v1/jobs?dedup=false", server.base))
+        .json(&experiment(&[0.0]))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    // A small one first, within the limit: the server's own working set is then there.
+    let (st, p) = upload(
+        &http,
+        format!("{}/api/v1/jobs/{id}/data/preview", server.base),
+        None,
+        compact_json(1000),
+    )
+    .await;
+    assert_eq!(st, 200, "{p}");
+    let before = vm_hwm(pid);
+    // 3.5e6 rows, ≈ 31 MiB: within the size limit, past the 2e6 rows one.
+    let body = compact_json(3_500_000);
+    assert!(body.len() < 32 << 20, "{} bytes", body.len());
+    for path in ["data/preview", "data"] {
+        let (st, p) = upload(
+            &http,
+            format!("{}/api/v1/jobs/{id}/{path}", server.base),
+            None,
+            body.clone(),
+        )
+        .await;
+        assert_eq!(st, 413, "{path}: {p}");
+        assert_eq!(p["errors"][0]["field"], "rows", "{p}");
+        assert!(
+            p["errors"][0]["message"]
+                .as_str()
+                .unwrap()
+                .contains("more than 2000000 data rows"),
+            "{p}"
+        );
+    }
+    let growth = vm_hwm(pid).saturating_sub(before);
+    // The body, its text, and the 2e6 rows read as numbers (24 bytes each, plus their
+    // lengths): about 5 bytes per byte of body when measured; the whole document was 50.
+    println!(
+        "JSON body {} bytes: VmHWM +{} MiB ({:.1} bytes per byte)",
+        body.len(),
+        growth >> 20,
+        growth as f64 / body.len() as f64
+    );
+    assert!(
+        growth < 10 * body.len() as u64,
+        "peak memory grew by {growth} bytes for a JSON body of {} bytes",
+        body.len()
+    );
+    server.child.kill().unwrap();
+    server.child.wait().unwrap();
+}
+
 #[tokio::test]
 async fn a_body_over_the_limit_is_refused_while_it_streams_and_leaves_nothing() {
     let limits = shearlab::api::Limits {

@@ -491,6 +491,34 @@ pub async fn get_summary(
     }
 }
 
+/// A simulation's preshear: η12 against preshear strain (mean over replicas), with η12_SS
+/// and the window of strain it is the mean of, from the moment every replica's preshear is
+/// done (before the job ends: the branches are normalised by this η12_SS).
+#[utoipa::path(get, path = "/api/v1/jobs/{id}/preshear", tag = "jobs",
+    params(("id" = String, Path)),
+    responses(
+        (status = 200, body = crate::dem::job::PreshearSeries),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "No preshear series: not a simulation, or its preshear is not done yet", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn get_preshear(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<crate::dem::job::PreshearSeries>, ApiError> {
+    let job = state.store.job(&id).await?;
+    match state.store.preshear_series(&id).await? {
+        Some(series) => Ok(Json(series)),
+        None if job.kind != "dem" => Err(ApiError::Conflict(format!(
+            "only simulations keep a preshear series; this job is a {} job",
+            job.kind
+        ))),
+        None => Err(ApiError::Conflict(format!(
+            "the simulation's preshear is not done yet (status {})",
+            job.status.as_str()
+        ))),
+    }
+}
+
 /// Rows per database page while streaming a series.
 const PAGE: i64 = 2000;
 

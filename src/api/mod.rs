@@ -52,6 +52,9 @@ pub struct Limits {
     pub streams_per_token: usize,
     /// Streams the tokens of one lab may hold open at once.
     pub streams_per_lab: usize,
+    /// Heavy reads (series, polar, compare, trajectory, figures, exports) one token may
+    /// have answered at once ([`slots`]); one more is a 429 with `Retry-After`.
+    pub heavy_reads_per_token: usize,
     /// Requests with a bad token (unknown, revoked, expired) one client address may make per
     /// minute before it gets 429 instead of 401 (guessing tokens, a misconfigured script).
     pub bad_token_rate_per_minute: i64,
@@ -84,6 +87,7 @@ impl Default for Limits {
             timeout: Duration::from_secs(30),
             streams_per_token: 16,
             streams_per_lab: 64,
+            heavy_reads_per_token: 4,
             bad_token_rate_per_minute: 30,
             max_job_particle_strain: 5e7,
             max_job_memory_bytes: 4.0 * (1u64 << 30) as f64,
@@ -110,6 +114,8 @@ pub struct AppState {
     pub limiter: Arc<crate::auth::RateLimiter>,
     /// Open streams per token and per lab.
     pub streams: Arc<slots::StreamSlots>,
+    /// Heavy reads being answered, per token.
+    pub heavy_reads: Arc<slots::StreamSlots>,
     /// Raised when the server starts shutting down: long-lived streams end, so that the
     /// graceful shutdown does not wait for clients that never leave.
     pub closing: tokio::sync::watch::Receiver<bool>,
@@ -135,6 +141,12 @@ pub fn router(state: AppState) -> Router {
         );
         match route.scope {
             routes::Scope::Caller => timed = timed.route(&path, served),
+            routes::Scope::Heavy => {
+                timed = timed.route(
+                    &path,
+                    served.layer(middleware::from_fn_with_state(state.clone(), heavy_read)),
+                )
+            }
             // Experiment uploads have their own size limit.
             routes::Scope::Upload => {
                 timed = timed.route(
@@ -168,6 +180,29 @@ pub fn router(state: AppState) -> Router {
         ))
         .layer(TraceLayer::new_for_http())
         .with_state(state)
+}
+
+/// A heavy read, in a slot of its caller's token held until the body is sent (the
+/// single-user mode has no one to starve: no cap).
+async fn heavy_read(
+    State(state): State<AppState>,
+    request: Request,
+    next: middleware::Next,
+) -> Response {
+    let token = request
+        .extensions()
+        .get::<auth::Caller>()
+        .and_then(|c| Some((c.lab.clone(), c.token_id()?.to_string())));
+    let Some((lab, token)) = token else {
+        return next.run(request).await;
+    };
+    match state
+        .heavy_reads
+        .take(&lab, &token, state.limits.heavy_reads_per_token, usize::MAX)
+    {
+        Ok(slot) => slots::hold_until_sent(next.run(request).await, slot),
+        Err(e) => e.into_response(),
+    }
 }
 
 /// The dashboard's files for GETs outside the API, else a problem+json 404.

@@ -106,7 +106,11 @@ impl Modify for Errors {
                 );
                 if matches!(
                     scope,
-                    Some(super::routes::Scope::Caller | super::routes::Scope::Upload)
+                    Some(
+                        super::routes::Scope::Caller
+                            | super::routes::Scope::Heavy
+                            | super::routes::Scope::Upload
+                    )
                 ) {
                     add(
                         "408",
@@ -217,7 +221,7 @@ impl Modify for Access {
                 });
                 responses.entry("429".into()).or_insert_with(|| {
                     answer(
-                        "A limit of the token is reached (request rate, active jobs, upload bytes)",
+                        "A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)",
                     )
                     .header(
                         "Retry-After",

@@ -19,6 +19,9 @@ use super::{
 pub enum Scope {
     /// Needs a caller; answered within the request timeout.
     Caller,
+    /// Needs a caller; a heavy read (a series, a grid, a figure, an export): answered within
+    /// the timeout, and capped in number at once per token (`Limits::heavy_reads_per_token`).
+    Heavy,
     /// Needs a caller; may take a large body (`Limits::upload_bytes`), within the timeout.
     Upload,
     /// Needs a caller; long-lived (a WebSocket), no timeout.
@@ -74,7 +77,8 @@ pub fn all() -> Vec<Route> {
         route!(Caller, jobs::cancel_job),
         route!(Caller, jobs::delete_job),
         route!(Caller, jobs::get_summary),
-        route!(Caller, jobs::get_series),
+        route!(Caller, jobs::get_preshear),
+        route!(Heavy, jobs::get_series),
         route!(Caller, provenance::get_provenance),
         route!(Caller, preshears::list_preshear_states),
         route!(Caller, preshears::delete_preshear_state),
@@ -82,12 +86,12 @@ pub fn all() -> Vec<Route> {
         route!(Upload, experiments::preview_data),
         route!(Caller, experiments::list_data),
         route!(Caller, experiments::get_upload),
-        route!(Caller, experiments::get_upload_file),
-        route!(Caller, experiments::get_upload_series),
-        route!(Caller, experiments::get_trajectory),
-        route!(Caller, compare::compare),
-        route!(Caller, figures::get_polar),
-        route!(Caller, figures::get_figure),
+        route!(Heavy, experiments::get_upload_file),
+        route!(Heavy, experiments::get_upload_series),
+        route!(Heavy, experiments::get_trajectory),
+        route!(Heavy, compare::compare),
+        route!(Heavy, figures::get_polar),
+        route!(Heavy, figures::get_figure),
         route!(Stream, stream::stream_job),
         route!(Stream, stream::events),
         route!(Caller, tokens::whoami),
