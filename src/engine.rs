@@ -40,6 +40,9 @@ pub trait Sink {
     /// same preshear, which start from it when it is given back in `resume` under the
     /// track `replica{r}/preshear` ([`crate::job::reuse`]).
     fn preshear_state(&mut self, _replica: u32, _state_hash: &str, _steps: u64, _data: Vec<u8>) {}
+    /// A simulation's preshear finished on every replica: η12 against preshear strain, and
+    /// η12_SS with its window (the points that follow are normalised by it).
+    fn preshear(&mut self, _series: &crate::dem::job::PreshearSeries) {}
 }
 
 /// Numbers a simulation's points and hands them to the sink as they come.
@@ -73,6 +76,10 @@ impl crate::dem::job::Observer for DemObserver<'_> {
 
     fn preshear_state(&mut self, replica: u32, state_hash: &str, steps: u64, data: Vec<u8>) {
         self.sink.preshear_state(replica, state_hash, steps, data);
+    }
+
+    fn preshear(&mut self, series: &crate::dem::job::PreshearSeries) {
+        self.sink.preshear(series);
     }
 }
 

@@ -107,6 +107,7 @@ pub async fn run(
         auth: config.auth,
         limiter: Arc::new(crate::auth::RateLimiter::default()),
         streams: Arc::default(),
+        heavy_reads: Arc::new(crate::api::slots::StreamSlots::heavy_reads()),
     };
     let pool = state.store.pool().clone();
     info!(db = %config.db, workers = config.queue.workers, auth = ?config.auth, "starting");

@@ -179,9 +179,16 @@ export function jobView(root, id) {
     el('label', {}, 'Outer radius γ [1] ', outer),
     el('button', { type: 'submit', class: 'secondary' }, 'Redraw maps'));
 
+  // A simulation's preshear (η12 against preshear strain, the window of η12_SS), from the
+  // moment every replica's preshear is done: a user judges there whether it reached steady
+  // state, and the charts are in η/η12_SS from then on, not only once the job has ended.
+  let preshearBody = null;
+  const cPre = el('div', { class: 'chart', id: 'chart-preshear', role: 'img', 'aria-label': 'η12 against preshear strain, with the window η12_SS is the mean of' });
+  const preshearNote = el('p', { id: 'preshear-note' }, 'The preshear is drawn when every replica has finished it.');
   const fileBase = (q) => () => `${fileName(job ? jobName(job) : id)}-${q}`;
   const chart12 = new CurveChart(c12, { title: 'η12', yLabel: 'η12 / η0', quantity: 'eta12', fileBase: fileBase('eta12') });
   const chart32 = new CurveChart(c32, { title: 'η32', yLabel: 'η32 / η0', quantity: 'eta32', fileBase: fileBase('eta32') });
+  const chartPre = new CurveChart(cPre, { title: 'preshear η12', yLabel: 'η12 / η0', xLabel: 'preshear strain γp (1)', quantity: 'eta12', fileBase: fileBase('preshear') });
   /// The angles drawn of this job (null: all), by curveKey.
   let picked = null;
   const pickerHost = el('div', { id: 'angle-picker-host' });
@@ -211,6 +218,7 @@ export function jobView(root, id) {
         pickerHost, overlayList, curveNote, streamInfo,
         el('div', { class: 'grid2' }, c12, c32)),
       job.kind === 'experiment' ? experimentHost : '',
+      job.kind === 'dem' ? el('section', { class: 'card', id: 'preshear' }, el('h2', {}, 'Preshear: η12 against preshear strain'), preshearNote, cPre) : '',
       el('section', { class: 'card' }, el('h2', {}, 'Summary'), summary, summaryTools),
       el('section', { class: 'card' }, el('h2', {}, 'Features against θ'), featuresMin, features32),
       el('section', { class: 'card' }, el('h2', {}, 'Sine harmonics of η32(θ)'), harmonicsNote, harmonics),
@@ -258,10 +266,52 @@ export function jobView(root, id) {
         });
       }
     };
-    const ss = normaliser(summaryBody);
+    const ss = ownNormaliser();
     add(curvesOf(points), ss, { jam: jams, chosen: picked });
     overlays.forEach((o, k) => add(o.curves, o.ss, { prefix: `${o.name}: `, dash: DASHES[k % DASHES.length], jam: o.jams, chosen: o.picked, group: o.id }));
     return out;
+  }
+
+  /// This job's η12_SS: the summary's, else (a running simulation) its finished preshear's.
+  function ownNormaliser() {
+    const fromSummary = normaliser(summaryBody);
+    if (fromSummary) return fromSummary;
+    const ss = preshearBody?.eta12_ss;
+    return Number.isFinite(ss) && ss !== 0 ? () => ss : null;
+  }
+
+  /// The preshear series, asked for until the simulation's preshear is done (409 before).
+  async function loadPreshear() {
+    if (job?.kind !== 'dem' || preshearBody) return;
+    let body;
+    try {
+      body = await getJSON(`${base}/preshear`);
+    } catch (e) {
+      if (e.status !== 409) preshearNote.textContent = `No preshear series: ${e.message}`;
+      return;
+    }
+    if (closed) return;
+    preshearBody = body;
+    drawPreshear();
+    draw();
+  }
+
+  function drawPreshear() {
+    const p = preshearBody;
+    const [from, to] = p.window;
+    cPre.dataset.outputs = String(p.strain.length);
+    cPre.dataset.eta12Ss = String(p.eta12_ss);
+    cPre.dataset.window = `${from},${to}`;
+    const series = [
+      { label: p.replicas > 1 ? `η12 (mean of ${p.replicas} replicas)` : 'η12', x: p.strain, y: p.eta12, err: p.eta12_err, colour: '#0072b2', points: true, errStyle: 'bars' },
+      { label: `η12_SS = ${fmt(p.eta12_ss, 6)} (mean over the window)`, x: [from, to], y: [p.eta12_ss, p.eta12_ss], colour: '#d55e00', dash: '6,4' },
+    ];
+    const marks = [
+      { x: from, colour: '#d55e00', label: `window from γp = ${fmt(from)}` },
+      { x: to, colour: '#d55e00', label: `to γp = ${fmt(to)}` },
+    ];
+    chartPre.set(series, { notes: [`Dotted lines: the window γp = ${fmt(from)} … ${fmt(to)} (the last quarter of the outputs) whose mean is η12_SS.`], marks, yLabel: 'η12 / η0', figureTitle: `Preshear — ${jobName(job)}, φ = ${job.phi}` });
+    preshearNote.textContent = `η12_SS = ${fmt(p.eta12_ss, 6)} η0: the mean of η12 over γp = ${fmt(from)} … ${fmt(to)}, the last quarter of the ${p.strain.length} preshear outputs${p.replicas > 1 ? ` (each replica's, then over ${p.replicas} replicas)` : ''}. A curve still drifting in the window has not reached steady state: preshear longer.`;
   }
 
   let pickerSig = '';
@@ -292,7 +342,7 @@ export function jobView(root, id) {
       return showStream();
     }
     renderPickers();
-    const ssKnown = !!normaliser(summaryBody);
+    const ssKnown = !!ownNormaliser();
     const useSS = norm.value === 'ss' && ssKnown;
     const unit = useSS ? 'η12_SS (1)' : 'η0';
     const notes = [
@@ -313,7 +363,8 @@ export function jobView(root, id) {
     chart32.set(seriesFor('eta32', useSS), { ...opts, yLabel: `η32 / ${unit}`, figureTitle: `η32 against strain — ${jobName(job)}, φ = ${job.phi}` });
     renderDownloads(useSS);
     curveNote.textContent = [
-      norm.value === 'ss' && !ssKnown ? 'Shown in η/η0 until the job has its summary (η12_SS).' : '',
+      norm.value === 'ss' && !ssKnown ? (job.kind === 'dem' ? 'Shown in η/η0 until the preshear is done (η12_SS).' : 'Shown in η/η0 until the job has its summary (η12_SS).') : '',
+      norm.value === 'ss' && ssKnown && !normaliser(summaryBody) && preshearBody ? `Divided by the preshear's η12_SS = ${fmt(preshearBody.eta12_ss, 6)} η0 (known since the preshear ended).` : '',
       job.kind === 'experiment' && useSS ? 'Each angle is divided by its own η12_SS (each angle has its own preshear).' : '',
       job.kind === 'dem' ? 'DEM: points with error bars of ± one standard error over the replicas (where there are several).' : '',
       job.kind === 'experiment' ? 'Bands: ± the noise level of each angle.' : '',
@@ -636,6 +687,7 @@ export function jobView(root, id) {
     try {
       job = await getJSON(base);
       renderJob();
+      await loadPreshear();
       draw();
     } catch {
       /* the next tick tries again */
@@ -645,6 +697,7 @@ export function jobView(root, id) {
     if (ev.id !== id || !job) return;
     Object.assign(job, { status: ev.status, progress: ev.progress, points: ev.points });
     renderJob();
+    loadPreshear();
   });
 
   (async () => {
@@ -659,12 +712,14 @@ export function jobView(root, id) {
     renderJob();
     renderDownloads();
     if (job.kind === 'experiment') renderExperiment();
+    loadPreshear();
     fillOverlayChoices();
     // For tests and the curious: what the view holds.
     window.shearlabView = {
       job: id, live: null, points: () => points,
       axes: () => [chart12, chart32].map((c) => c.plot?.axes.map((a) => a.label)),
       charts: () => [chart12.info(), chart32.info()],
+      preshear: () => (preshearBody ? chartPre.info() : null),
       svgs: () => [chart12.svg(), chart32.svg()],
       programs: () => programView?.info(),
       programSvgs: () => programView?.charts.map((c) => c.svg()),
@@ -707,6 +762,7 @@ export function jobView(root, id) {
     clearTimeout(redraw);
     chart12.destroy();
     chart32.destroy();
+    chartPre.destroy();
     programView?.destroy();
     fitCleanup?.();
   };

@@ -322,6 +322,49 @@ test('a reload while a simulation runs resumes the curves without gaps or duplic
   assert.ok(resumed < job.points - 1, `the reload resumed mid-run (after_seq ${resumed} of ${job.points})`);
 });
 
+test('a simulation\'s preshear is drawn with the window of η12_SS, and the charts are in η/η12_SS as soon as it is done', async () => {
+  // Issue 33 item 7: 20 preshear outputs (γp = 0.01 … 0.2), then a long branch so the job
+  // still runs when its preshear is drawn.
+  const spec = { ...DEM_SPEC, label: 'browser test preshear', protocol: { ...DEM_SPEC.protocol, preshear: { strain: 0.2 } }, dem: { ...DEM_SPEC.dem, seed: 7 } };
+  const created = await api(server.base, '/api/v1/jobs?dedup=false', { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(spec) });
+  assert.equal(created.status, 201, created.text);
+  const id = created.body.id;
+  await page.goto(`${server.base}/#/jobs/${id}`);
+  await page.waitForSelector('#chart-preshear[data-outputs]', { timeout: 120000 });
+  // Drawn while the job runs: no summary yet, and the curves already divided by the
+  // preshear's η12_SS.
+  assert.equal(await page.$('#summary-table'), null, 'the preshear was drawn before the job ended');
+  const pre = (await api(server.base, `/api/v1/jobs/${id}/preshear`)).body;
+  assert.equal(pre.strain.length, 20);
+  assert.ok(Math.abs(pre.strain[19] - 0.2) < 1e-12);
+  // η12_SS is the mean of the last quarter (5 outputs) of the preshear, the window drawn.
+  assert.deepEqual(pre.window, [pre.strain[15], pre.strain[19]]);
+  const tail = pre.eta12.slice(15);
+  const mean = tail.reduce((a, b) => a + b, 0) / tail.length;
+  assert.ok(Math.abs(mean - pre.eta12_ss) <= 1e-12 * Math.abs(mean), `${mean} vs ${pre.eta12_ss}`);
+  assert.equal(await page.getAttribute('#chart-preshear', 'data-window'), `${pre.window[0]},${pre.window[1]}`);
+  assert.equal(Number(await page.getAttribute('#chart-preshear', 'data-eta12-ss')), pre.eta12_ss);
+  await waitFor(async () => (await page.evaluate(() => window.shearlabView.axes()))[0]?.some((l) => /η12_SS/.test(l || '')), { what: 'η12 in η12_SS units before the end' });
+  assert.equal(await page.getAttribute('#chart-eta12', 'data-complete'), null, 'still running when the charts switched');
+  assert.match(await page.textContent('#curve-note'), /preshear's η12_SS/);
+  // The chart's CSV export is the API's preshear series, and the η12_SS line spans the window.
+  const [dl] = await Promise.all([page.waitForEvent('download'), page.click('#chart-preshear-export-csv')]);
+  const rows = readFileSync(await dl.path()).toString().trim().split('\n').slice(2).map((l) => l.split(','));
+  const drawn = rows.filter((r) => r[0] === 'η12');
+  assert.equal(drawn.length, pre.strain.length);
+  drawn.forEach((r, k) => {
+    assert.equal(Number(r[3]), pre.strain[k]);
+    assert.equal(Number(r[4]), pre.eta12[k]);
+  });
+  const line = rows.filter((r) => r[0].startsWith('η12_SS'));
+  assert.deepEqual(line.map((r) => [Number(r[3]), Number(r[4])]), [[pre.window[0], pre.eta12_ss], [pre.window[1], pre.eta12_ss]]);
+  await shot('job-dem-preshear');
+  // The job's η12_SS, once it has ended, is the preshear's.
+  await page.waitForSelector('#summary-table', { timeout: 240000 });
+  const summary = (await api(server.base, `/api/v1/jobs/${id}/summary`)).body;
+  assert.ok(Math.abs(summary.summary.eta12_ss - pre.eta12_ss) <= 1e-12 * Math.abs(pre.eta12_ss));
+});
+
 test('compare view: one source per half of the map, features against θ', async () => {
   await theGwSweep();
   await theDemJob();

@@ -27,6 +27,25 @@ pub struct ViscosityParts {
     pub contact: f64,
 }
 
+/// The preshear as a series, for judging whether it reached steady state: η12 against the
+/// preshear strain (mean over replicas, with its standard error over them when there are
+/// several), η12_SS and the strain window it is the mean of (the last quarter).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct PreshearSeries {
+    /// Preshear strain of each output.
+    pub strain: Vec<f64>,
+    /// η12 at each output, mean over replicas.
+    pub eta12: Vec<f64>,
+    /// Standard error of that mean over replicas (none with one replica).
+    pub eta12_err: Vec<Option<f64>>,
+    /// η12_SS: the mean of `eta12` over `window` (of each replica, then over replicas).
+    pub eta12_ss: f64,
+    /// First and last preshear strain of the outputs η12_SS is the mean of.
+    pub window: [f64; 2],
+    /// Replicas the series is the mean of.
+    pub replicas: usize,
+}
+
 /// The next point to emit.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct Cursor {
@@ -57,6 +76,8 @@ pub(super) struct Ensemble {
     pub failure: Option<DemError>,
     /// Emit points as they complete (not in a tolerance's pilot).
     pub live: bool,
+    /// Replicas whose finished preshear was announced (`Observer::preshear`).
+    pub announced_preshear: usize,
 }
 
 /// The last quarter of a preshear's samples, from which η12_SS is taken.
@@ -82,6 +103,7 @@ impl Ensemble {
             stopped: false,
             failure: None,
             live: false,
+            announced_preshear: 0,
         }
     }
 
@@ -161,6 +183,33 @@ impl Ensemble {
             }
         }
         parts
+    }
+
+    /// The preshear of the first `replicas` replicas (all finished) as a series.
+    pub fn preshear_series(&self, plan: &DemPlan, replicas: usize) -> PreshearSeries {
+        let samples = &self.preshear_samples[..replicas];
+        let outputs = samples.iter().map(Vec::len).min().unwrap_or(0);
+        let (mut eta12, mut eta12_err) = (Vec::new(), Vec::new());
+        for k in 0..outputs {
+            let at: Vec<f64> = samples.iter().map(|s| s[k].eta12).collect();
+            let (mean, error) = mean_and_standard_error(&at);
+            eta12.push(mean);
+            eta12_err.push((replicas > 1).then_some(error));
+        }
+        let strain = plan.preshear_outputs[..outputs].to_vec();
+        let tail = outputs.div_ceil(4);
+        let window = match (strain.get(outputs - tail), strain.last()) {
+            (Some(&from), Some(&to)) if tail > 0 => [from, to],
+            _ => [0.0, 0.0],
+        };
+        PreshearSeries {
+            strain,
+            eta12,
+            eta12_err,
+            eta12_ss: self.eta12_ss(replicas),
+            window,
+            replicas,
+        }
     }
 
     fn eta12_ss(&self, replicas: usize) -> f64 {

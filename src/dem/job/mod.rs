@@ -38,7 +38,7 @@ use crate::analysis::statistics::mean_and_standard_error;
 use crate::job::plan::{DemPlan, Track};
 use crate::series::Point;
 use ensemble::{Ensemble, SteadyState};
-pub use ensemble::{ViscosityParts, ensemble_point};
+pub use ensemble::{PreshearSeries, ViscosityParts, ensemble_point};
 pub use size::{SizeComparison, SizeRun, SizeStudy};
 pub use track::{
     Sample, Start, TrackContext, TrackEnd, TrackSink, checkpoint_particles, initial_summary,
@@ -157,6 +157,9 @@ pub trait Observer {
     /// format, under the content hash of what determines it; later jobs with the same
     /// preshear may start from it (`job::reuse`). Only for states that are kept.
     fn preshear_state(&mut self, _replica: u32, _state_hash: &str, _steps: u64, _data: Vec<u8>) {}
+    /// Every replica's preshear finished (again when a tolerance adds replicas): the
+    /// preshear series and the η12_SS the points are normalised by.
+    fn preshear(&mut self, _series: &PreshearSeries) {}
 }
 
 /// A whole job's tracks: their shared set-up, the checkpoints to resume them from, and the
@@ -624,6 +627,12 @@ fn collect(
             let r = replica as usize;
             ensemble.preshear_samples[r].push(sample);
             progress.preshear[r] = plan.preshear_outputs[index];
+            // Every replica's preshear done: η12_SS is known from here on.
+            let replicas = ensemble.preshear_samples.len();
+            if ensemble.announced_preshear != replicas && ensemble.presheared(plan, replicas) {
+                ensemble.announced_preshear = replicas;
+                observer.preshear(&ensemble.preshear_series(plan, replicas));
+            }
         }
         Msg::Sample {
             track: Track::Branch { replica, angle },
