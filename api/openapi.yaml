@@ -119,7 +119,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -204,7 +204,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -362,7 +362,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -473,7 +473,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -557,7 +557,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -639,7 +639,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -723,7 +723,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -807,7 +807,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -984,7 +984,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -1157,7 +1157,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -1246,7 +1246,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -1328,7 +1328,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -1423,7 +1423,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -1575,7 +1575,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -1700,7 +1700,95 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
+  /api/v1/jobs/{id}/preshear:
+    get:
+      tags:
+      - jobs
+      summary: |-
+        A simulation's preshear: η12 against preshear strain (mean over replicas), with η12_SS
+        and the window of strain it is the mean of, from the moment every replica's preshear is
+        done (before the job ends: the branches are normalised by this η12_SS).
+      operationId: get_preshear
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+      responses:
+        '200':
+          description: OK
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/PreshearSeries'
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: 'No preshear series: not a simulation, or its preshear is not done yet'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -1778,7 +1866,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -1888,7 +1976,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2044,7 +2132,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2165,7 +2253,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2261,7 +2349,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2339,7 +2427,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2405,7 +2493,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2483,7 +2571,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2565,7 +2653,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2631,7 +2719,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2725,7 +2813,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -3953,6 +4041,54 @@ components:
           $ref: '#/components/schemas/PreshearLimit'
         max_bytes:
           $ref: '#/components/schemas/PreshearLimit'
+    PreshearSeries:
+      type: object
+      description: |-
+        The preshear as a series, for judging whether it reached steady state: η12 against the
+        preshear strain (mean over replicas, with its standard error over them when there are
+        several), η12_SS and the strain window it is the mean of (the last quarter).
+      required:
+      - strain
+      - eta12
+      - eta12_err
+      - eta12_ss
+      - window
+      - replicas
+      properties:
+        eta12:
+          type: array
+          items:
+            type: number
+            format: double
+          description: η12 at each output, mean over replicas.
+        eta12_err:
+          type: array
+          items:
+            type:
+            - number
+            - 'null'
+            format: double
+          description: Standard error of that mean over replicas (none with one replica).
+        eta12_ss:
+          type: number
+          format: double
+          description: 'η12_SS: the mean of `eta12` over `window` (of each replica, then over replicas).'
+        replicas:
+          type: integer
+          description: Replicas the series is the mean of.
+          minimum: 0
+        strain:
+          type: array
+          items:
+            type: number
+            format: double
+          description: Preshear strain of each output.
+        window:
+          type: array
+          items:
+            type: number
+            format: double
+          description: First and last preshear strain of the outputs η12_SS is the mean of.
     PreshearState:
       type: object
       description: A stored state, as listed (without its data).

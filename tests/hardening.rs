@@ -516,7 +516,14 @@ async fn heavy_reads_are_capped_per_token_until_their_bodies_are_sent() {
     assert_eq!(status, 201, "{job}");
     let id = job["id"].as_str().unwrap().to_string();
     loop {
-        let (_, j) = call(&s, reqwest::Method::GET, &format!("/api/v1/jobs/{id}"), &a1, None).await;
+        let (_, j) = call(
+            &s,
+            reqwest::Method::GET,
+            &format!("/api/v1/jobs/{id}"),
+            &a1,
+            None,
+        )
+        .await;
         if j["status"] == "succeeded" {
             break;
         }
@@ -528,7 +535,10 @@ async fn heavy_reads_are_capped_per_token_until_their_bodies_are_sent() {
     // Two series being answered, their bodies not read.
     let first = open(&a1).await.unwrap();
     let second = open(&a1).await.unwrap();
-    assert_eq!((first.status().as_u16(), second.status().as_u16()), (200, 200));
+    assert_eq!(
+        (first.status().as_u16(), second.status().as_u16()),
+        (200, 200)
+    );
     // A third heavy read of the token (a polar grid this time) is refused, naming the cap.
     let r = s
         .http
@@ -542,10 +552,20 @@ async fn heavy_reads_are_capped_per_token_until_their_bodies_are_sent() {
     assert_eq!(r.headers()["content-type"], "application/problem+json");
     let p: Value = r.json().await.unwrap();
     let detail = p["detail"].as_str().unwrap();
-    assert!(detail.contains("limit is 2") && detail.contains("--max-heavy-reads-per-token"), "{p}");
+    assert!(
+        detail.contains("limit is 2") && detail.contains("--max-heavy-reads-per-token"),
+        "{p}"
+    );
     assert_eq!(p["errors"][0]["field"], "token", "{p}");
     // Light requests of the token and heavy reads of another token are served.
-    let (status, _) = call(&s, reqwest::Method::GET, &format!("/api/v1/jobs/{id}"), &a1, None).await;
+    let (status, _) = call(
+        &s,
+        reqwest::Method::GET,
+        &format!("/api/v1/jobs/{id}"),
+        &a1,
+        None,
+    )
+    .await;
     assert_eq!(status, 200);
     let other = open(&a2).await.unwrap();
     assert_eq!(other.status().as_u16(), 200);
@@ -573,7 +593,10 @@ async fn heavy_reads_are_capped_per_token_until_their_bodies_are_sent() {
         }
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
-    assert!(third.is_some(), "the slot of a body read to its end did not come back");
+    assert!(
+        third.is_some(),
+        "the slot of a body read to its end did not come back"
+    );
     // Two held again (`second`, `third`): full.
     assert_eq!(open(&a1).await.unwrap().status().as_u16(), 429);
     drop(second);

@@ -449,6 +449,12 @@ async fn a_job_that_fills_the_disk_fails_and_is_deleted_on_the_full_disk() {
     let message = job["error"]["message"].as_str().unwrap();
     assert!(message.contains("full"), "{message}");
     assert!(job["points"].as_i64().unwrap() < 60 * 8001, "{job}");
+    let reserve_len = || std::fs::metadata(folder.join("lab.db-reserve")).map_or(0, |m| m.len());
+    // The end was written in room the reserve gave back (in steps of 1 MiB).
+    let spent = reserve_len();
+    if disk.is_some() {
+        assert!(spent < 8 << 20, "the reserve was not spent: {spent} bytes");
+    }
     let ballast = disk.as_ref().map(SmallDisk::fill);
     let r = http
         .delete(format!("{base}/api/v1/jobs/{id}"))
@@ -477,9 +483,15 @@ async fn a_job_that_fills_the_disk_fails_and_is_deleted_on_the_full_disk() {
         tokio::time::sleep(Duration::from_millis(250)).await;
     }
     assert!(recovered, "/healthz stayed 503 after the deletion");
+    // The reserve is made again once writes work, as much as half the free space allows
+    // (the database keeps its size: its freed pages are inside it).
     if disk.is_some() {
-        let reserve = std::fs::metadata(folder.join("lab.db-reserve")).unwrap();
-        assert_eq!(reserve.len(), 8 << 20, "the reserve was not made again");
+        let again = reserve_len();
+        println!("disk reserve: {spent} bytes after the fill, {again} after the recovery");
+        assert!(
+            again > spent,
+            "the reserve was not made again: {again} bytes"
+        );
     }
     let small = common::submit_to(&http, &base, &sweep(2, 50)).await;
     assert_eq!(wait_for(&http, &base, &small).await["status"], "succeeded");

@@ -571,7 +571,11 @@ async fn a_json_upload_past_the_row_limit_is_refused_while_read_without_building
     // 3.5e6 rows, ≈ 31 MiB: within the size limit, past the 2e6 rows one.
     let body = compact_json(3_500_000);
     assert!(body.len() < 32 << 20, "{} bytes", body.len());
-    for path in ["data/preview", "data"] {
+    // The preview says what it found (200, not accepted); the upload is a 413.
+    for (path, status, problem) in [
+        ("data/preview", 200, "/problems/0"),
+        ("data", 413, "/errors/0"),
+    ] {
         let (st, p) = upload(
             &http,
             format!("{}/api/v1/jobs/{id}/{path}", server.base),
@@ -579,15 +583,19 @@ async fn a_json_upload_past_the_row_limit_is_refused_while_read_without_building
             body.clone(),
         )
         .await;
-        assert_eq!(st, 413, "{path}: {p}");
-        assert_eq!(p["errors"][0]["field"], "rows", "{p}");
+        assert_eq!(st, status, "{path}: {p}");
+        let problem = &p.pointer(problem).unwrap_or(&Value::Null);
+        assert_eq!(problem["field"], "rows", "{path}: {p}");
         assert!(
-            p["errors"][0]["message"]
+            problem["message"]
                 .as_str()
-                .unwrap()
+                .unwrap_or_default()
                 .contains("more than 2000000 data rows"),
-            "{p}"
+            "{path}: {p}"
         );
+        if status == 200 {
+            assert_eq!(p["accepted"], false, "{p}");
+        }
     }
     let growth = vm_hwm(pid).saturating_sub(before);
     // The body, its text, and the 2e6 rows read as numbers (24 bytes each, plus their

@@ -104,7 +104,10 @@ impl StreamSlots {
 }
 
 /// `response` with `slot` held until its body has been sent (or the client has gone).
-pub fn hold_until_sent(response: axum::response::Response, slot: StreamSlot) -> axum::response::Response {
+pub fn hold_until_sent(
+    response: axum::response::Response,
+    slot: StreamSlot,
+) -> axum::response::Response {
     use futures_util::StreamExt;
     let (parts, body) = response.into_parts();
     let body = body.into_data_stream().map(move |chunk| {

@@ -52,7 +52,9 @@ pub(super) fn read(text: &str, max_rows: usize) -> Result<Table, Rejected> {
     let mut json = serde_json::Deserializer::from_str(text);
     let mut track = serde_path_to_error::Track::new();
     let parsed = Doc(&mut sink)
-        .deserialize(serde_path_to_error::Deserializer::new(&mut json, &mut track))
+        .deserialize(serde_path_to_error::Deserializer::new(
+            &mut json, &mut track,
+        ))
         .and_then(|()| json.end());
     if sink.over_rows {
         return Err(DataError::new(
@@ -74,7 +76,12 @@ pub(super) fn read(text: &str, max_rows: usize) -> Result<Table, Rejected> {
         .at(e.line().max(1), Some(e.column().max(1)))
         .into());
     }
-    let names: Vec<String> = sink.columns.iter().flatten().map(|c| c.name.clone()).collect();
+    let names: Vec<String> = sink
+        .columns
+        .iter()
+        .flatten()
+        .map(|c| c.name.clone())
+        .collect();
     let at = |key: &str| line_col(text, text.find(key).unwrap_or(0)).0;
     check_header(at("\"columns\""), &names)?;
     if sink.lengths.is_empty() {
@@ -561,7 +568,9 @@ mod tests {
     use super::*;
 
     fn doc(rows: usize, tail: &str) -> String {
-        let mut text = String::from("{\"columns\": [{\"name\": \"time\", \"unit\": \"s\"}, {\"name\": \"F\", \"unit\": \"N\"}], \"rows\": [");
+        let mut text = String::from(
+            "{\"columns\": [{\"name\": \"time\", \"unit\": \"s\"}, {\"name\": \"F\", \"unit\": \"N\"}], \"rows\": [",
+        );
         for k in 0..rows {
             text.push_str(&format!("{}[{k}, {}]", if k > 0 { "," } else { "" }, 2 * k));
         }
@@ -571,7 +580,14 @@ mod tests {
 
     #[test]
     fn a_document_within_the_limit_is_read_into_numbers() {
-        let t = read(&doc(3, "], \"instrument\": \"MCR\", \"theta_deg\": 45.0, \"gap\": [1, {\"a\": null}]}"), 3).unwrap();
+        let t = read(
+            &doc(
+                3,
+                "], \"instrument\": \"MCR\", \"theta_deg\": 45.0, \"gap\": [1, {\"a\": null}]}",
+            ),
+            3,
+        )
+        .unwrap();
         assert_eq!(t.rows.len(), 3);
         assert_eq!(t.rows.get(2).values, [2.0, 4.0]);
         assert_eq!(t.columns[1].name, "F");
@@ -619,7 +635,10 @@ mod tests {
         let long = "y".repeat(100_000);
         let t = read(&doc(1, &format!(",[1, \"{long}\"]]}}")), 10).unwrap();
         let message = &t.bad_cells[0].message;
-        assert!(message.len() < 600 && message.contains("more characters"), "{message}");
+        assert!(
+            message.len() < 600 && message.contains("more characters"),
+            "{message}"
+        );
         let big = "z".repeat(MAX_META_BYTES + 1);
         let e = read(&doc(1, &format!("], \"note\": [\"{big}\"], oops")), 10).unwrap_err();
         assert!(e.errors[0].message.contains("metadata"), "{:?}", e.errors);
@@ -628,14 +647,26 @@ mod tests {
     #[test]
     fn too_many_columns_or_a_too_long_name_is_refused_naming_the_column() {
         let long = "n".repeat(5000);
-        let text = format!("{{\"columns\": [{{\"name\": \"time\", \"unit\": \"s\"}}, {{\"name\": \"{long}\", \"unit\": \"N\"}}], \"rows\": [[0, 1]]}}");
+        let text = format!(
+            "{{\"columns\": [{{\"name\": \"time\", \"unit\": \"s\"}}, {{\"name\": \"{long}\", \"unit\": \"N\"}}], \"rows\": [[0, 1]]}}"
+        );
         let e = read(&text, 10).unwrap_err();
-        assert_eq!(e.errors[0].field.as_deref(), Some("column 2"), "{:?}", e.errors);
+        assert_eq!(
+            e.errors[0].field.as_deref(),
+            Some("column 2"),
+            "{:?}",
+            e.errors
+        );
         let many: Vec<String> = (0..=super::super::table::MAX_COLUMNS)
             .map(|k| format!("{{\"name\": \"c{k}\", \"unit\": \"\"}}"))
             .collect();
         let text = format!("{{\"columns\": [{}], \"rows\": [[0]]}}", many.join(","));
         let e = read(&text, 10).unwrap_err();
-        assert_eq!(e.errors[0].field.as_deref(), Some("columns"), "{:?}", e.errors);
+        assert_eq!(
+            e.errors[0].field.as_deref(),
+            Some("columns"),
+            "{:?}",
+            e.errors
+        );
     }
 }

@@ -33,11 +33,11 @@ pub mod convert;
 pub mod daq;
 pub mod decode;
 pub mod ingest;
+mod json_form;
 mod layout;
 pub mod program;
 pub mod rotational;
 pub mod summary;
-mod json_form;
 pub mod table;
 pub mod trajectory;
 

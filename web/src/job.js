@@ -302,9 +302,12 @@ export function jobView(root, id) {
     cPre.dataset.outputs = String(p.strain.length);
     cPre.dataset.eta12Ss = String(p.eta12_ss);
     cPre.dataset.window = `${from},${to}`;
+    const inWindow = p.strain.filter((x) => x >= from && x <= to);
     const series = [
       { label: p.replicas > 1 ? `η12 (mean of ${p.replicas} replicas)` : 'η12', x: p.strain, y: p.eta12, err: p.eta12_err, colour: '#0072b2', points: true, errStyle: 'bars' },
-      { label: `η12_SS = ${fmt(p.eta12_ss, 6)} (mean over the window)`, x: [from, to], y: [p.eta12_ss, p.eta12_ss], colour: '#d55e00', dash: '6,4' },
+      // At every output of the window (the curves share one strain axis: a line drawn
+      // through the window's outputs, not between its two ends only).
+      { label: `η12_SS = ${fmt(p.eta12_ss, 6)} (mean over the window)`, x: inWindow, y: inWindow.map(() => p.eta12_ss), colour: '#d55e00', dash: '6,4' },
     ];
     const marks = [
       { x: from, colour: '#d55e00', label: `window from γp = ${fmt(from)}` },

@@ -357,7 +357,7 @@ test('a simulation\'s preshear is drawn with the window of η12_SS, and the char
     assert.equal(Number(r[4]), pre.eta12[k]);
   });
   const line = rows.filter((r) => r[0].startsWith('η12_SS'));
-  assert.deepEqual(line.map((r) => [Number(r[3]), Number(r[4])]), [[pre.window[0], pre.eta12_ss], [pre.window[1], pre.eta12_ss]]);
+  assert.deepEqual(line.map((r) => [Number(r[3]), Number(r[4])]), pre.strain.slice(15).map((x) => [x, pre.eta12_ss]));
   await shot('job-dem-preshear');
   // The job's η12_SS, once it has ended, is the preshear's.
   await page.waitForSelector('#summary-table', { timeout: 240000 });

@@ -194,7 +194,7 @@ impl Ensemble {
             let at: Vec<f64> = samples.iter().map(|s| s[k].eta12).collect();
             let (mean, error) = mean_and_standard_error(&at);
             eta12.push(mean);
-            eta12_err.push((replicas > 1).then_some(error));
+            eta12_err.push(error.filter(|_| replicas > 1));
         }
         let strain = plan.preshear_outputs[..outputs].to_vec();
         let tail = outputs.div_ceil(4);
