@@ -39,6 +39,16 @@ async fn alpha_server(scope: Scope) -> (Server, Store, String) {
     (s, store, token)
 }
 
+/// A token server with `limits` and the labs `labs`: the server and its store.
+async fn token_server(limits: shearlab::api::Limits, labs: &[&str]) -> (Server, Store) {
+    let s = Server::start_limited(1, AuthMode::Token, limits).await;
+    let store = Store::open(&s.db()).await.unwrap();
+    for lab in labs {
+        store.create_lab(lab).await.unwrap();
+    }
+    (s, store)
+}
+
 /// A request with a bearer token: status and body.
 async fn call(
     s: &Server,
@@ -419,10 +429,7 @@ async fn open_streams_are_capped_per_token_and_per_lab() {
         streams_per_lab: 3,
         ..Server::limits()
     };
-    let s = Server::start_limited(1, AuthMode::Token, limits).await;
-    let store = Store::open(&s.db()).await.unwrap();
-    store.create_lab("alpha").await.unwrap();
-    store.create_lab("beta").await.unwrap();
+    let (s, store) = token_server(limits, &["alpha", "beta"]).await;
     let d = TokenLimits::default();
     let a1 = root_token(&store, "alpha", Scope::Write, d).await;
     let a2 = root_token(&store, "alpha", Scope::Read, d).await;
@@ -498,9 +505,7 @@ async fn heavy_reads_are_capped_per_token_until_their_bodies_are_sent() {
         heavy_reads_per_token: 2,
         ..Server::limits()
     };
-    let s = Server::start_limited(1, AuthMode::Token, limits).await;
-    let store = Store::open(&s.db()).await.unwrap();
-    store.create_lab("alpha").await.unwrap();
+    let (s, store) = token_server(limits, &["alpha"]).await;
     let d = TokenLimits::default();
     let a1 = root_token(&store, "alpha", Scope::Write, d).await;
     let a2 = root_token(&store, "alpha", Scope::Read, d).await;
@@ -578,21 +583,13 @@ async fn heavy_reads_are_capped_per_token_until_their_bodies_are_sent() {
         for _ in 0..100 {
             let r = open(&a1).await.unwrap();
             if r.status().as_u16() == 200 {
-                return true;
+                return Some(r);
             }
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
-        false
+        None
     };
-    let mut third = None;
-    for _ in 0..100 {
-        let r = open(&a1).await.unwrap();
-        if r.status().as_u16() == 200 {
-            third = Some(r);
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    let third = served_soon().await;
     assert!(
         third.is_some(),
         "the slot of a body read to its end did not come back"
@@ -600,7 +597,7 @@ async fn heavy_reads_are_capped_per_token_until_their_bodies_are_sent() {
     // Two held again (`second`, `third`): full.
     assert_eq!(open(&a1).await.unwrap().status().as_u16(), 429);
     drop(second);
-    let freed = served_soon().await;
+    let freed = served_soon().await.is_some();
     drop(third);
     assert!(freed, "the slot of a client that left did not come back");
     s.stop().await;
@@ -612,9 +609,7 @@ async fn requests_with_bad_tokens_are_rate_limited_per_client() {
         bad_token_rate_per_minute: 5,
         ..Server::limits()
     };
-    let s = Server::start_limited(1, AuthMode::Token, limits).await;
-    let store = Store::open(&s.db()).await.unwrap();
-    store.create_lab("alpha").await.unwrap();
+    let (s, store) = token_server(limits, &["alpha"]).await;
     let good = root_token(&store, "alpha", Scope::Read, TokenLimits::default()).await;
     let guess = format!("shl_{}_{}", "0".repeat(16), "1".repeat(64));
     let mut statuses = Vec::new();
@@ -708,10 +703,7 @@ async fn a_labs_points_quota_refuses_a_job_with_507_naming_it() {
         lab_max_points: 100,
         ..Server::limits()
     };
-    let s = Server::start_limited(1, AuthMode::Token, limits).await;
-    let store = Store::open(&s.db()).await.unwrap();
-    store.create_lab("alpha").await.unwrap();
-    store.create_lab("beta").await.unwrap();
+    let (s, store) = token_server(limits, &["alpha", "beta"]).await;
     let a = root_token(&store, "alpha", Scope::Write, TokenLimits::default()).await;
     let b = root_token(&store, "beta", Scope::Write, TokenLimits::default()).await;
     // 2 angles × (0⁺ + 29) = 60 points: fits; a second such job would make 120 > 100.

@@ -469,22 +469,9 @@ async fn a_large_uploads_server_memory_grows_by_a_small_multiple_of_the_file_not
     let mut server = common::spawn_serve(&db, 15);
     let http = reqwest::Client::new();
     let pid = server.child.id();
-    let new_job = |http: reqwest::Client, base: String| async move {
-        let r = http
-            .post(format!("{base}/api/v1/jobs?dedup=false"))
-            .json(&experiment(&[0.0]))
-            .send()
-            .await
-            .unwrap();
-        assert_eq!(r.status(), 201);
-        r.json::<Value>().await.unwrap()["id"]
-            .as_str()
-            .unwrap()
-            .to_string()
-    };
     // A small file first: the server's own working set (runtime, pool, caches) is then there.
     let small = compact_csv(100_000);
-    let id = new_job(http.clone(), server.base.clone()).await;
+    let id = common::submit_to(&http, &server.base, &experiment(&[0.0])).await;
     let url = |id: &str| format!("{}/api/v1/jobs/{id}/data", server.base);
     let (st, up) = upload(&http, url(&id), None, small.clone()).await;
     assert_eq!(st, 201, "{up}");
@@ -492,7 +479,7 @@ async fn a_large_uploads_server_memory_grows_by_a_small_multiple_of_the_file_not
     // A file 16 times larger (1.6e6 rows, ≈ 30.5 MB: within the 32 MiB limit).
     let large = compact_csv(1_600_000);
     assert!(large.len() > 15 * small.len() && large.len() < 32 << 20);
-    let id = new_job(http.clone(), server.base.clone()).await;
+    let id = common::submit_to(&http, &server.base, &experiment(&[0.0])).await;
     let (st, up) = upload(&http, url(&id), None, large.clone()).await;
     assert_eq!(st, 201, "{up}");
     assert_eq!(up["job"]["points"], 1_600_000);
@@ -547,17 +534,7 @@ async fn a_json_upload_past_the_row_limit_is_refused_while_read_without_building
     let mut server = common::spawn_serve(&db, 15);
     let http = reqwest::Client::new();
     let pid = server.child.id();
-    let r = http
-        .post(format!("{}/api/v1/jobs?dedup=false", server.base))
-        .json(&experiment(&[0.0]))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 201);
-    let id = r.json::<Value>().await.unwrap()["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = common::submit_to(&http, &server.base, &experiment(&[0.0])).await;
     // A small one first, within the limit: the server's own working set is then there.
     let (st, p) = upload(
         &http,
@@ -797,17 +774,7 @@ async fn a_server_killed_while_an_upload_is_staged_shows_nothing_of_it_after_res
     let db = format!("sqlite://{}/shearlab.db", dir.path().display());
     let mut server = common::spawn_serve(&db, 15);
     let http = reqwest::Client::new();
-    let r = http
-        .post(format!("{}/api/v1/jobs?dedup=false", server.base))
-        .json(&experiment(&[0.0]))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 201);
-    let id = r.json::<Value>().await.unwrap()["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = common::submit_to(&http, &server.base, &experiment(&[0.0])).await;
     // 30 MB: its bytes and blocks take several staged transactions.
     let file = compact_csv(1_600_000);
     let url = format!("{}/api/v1/jobs/{id}/data", server.base);
