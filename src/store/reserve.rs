@@ -133,7 +133,7 @@ fn free_bytes(path: &Path) -> u64 {
     if unsafe { libc::statvfs(c.as_ptr(), &mut stat) } != 0 {
         return 0;
     }
-    u64::from(stat.f_bavail).saturating_mul(u64::from(stat.f_frsize))
+    stat.f_bavail.saturating_mul(stat.f_frsize)
 }
 
 impl Store {
