@@ -307,7 +307,7 @@ export function jobView(root, id) {
       { label: p.replicas > 1 ? `η12 (mean of ${p.replicas} replicas)` : 'η12', x: p.strain, y: p.eta12, err: p.eta12_err, colour: '#0072b2', points: true, errStyle: 'bars' },
       // At every output of the window (the curves share one strain axis: a line drawn
       // through the window's outputs, not between its two ends only).
-      { label: `η12_SS = ${fmt(p.eta12_ss, 6)} (mean over the window)`, x: inWindow, y: inWindow.map(() => p.eta12_ss), colour: '#d55e00', dash: '6,4' },
+      { label: `η12_SS = ${fmt(p.eta12_ss, 6)} (mean over the window)`, x: inWindow, y: inWindow.map(() => p.eta12_ss), colour: '#d55e00', dash: [6, 4], width: 2 },
     ];
     const marks = [
       { x: from, colour: '#d55e00', label: `window from γp = ${fmt(from)}` },
