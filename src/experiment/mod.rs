@@ -33,6 +33,7 @@ pub mod convert;
 pub mod daq;
 pub mod decode;
 pub mod ingest;
+mod json_form;
 mod layout;
 pub mod program;
 pub mod rotational;
