@@ -9,7 +9,8 @@
 //! - [`table`]: the input layouts (CSV, instrument text exports with label columns, units in
 //!   a row or in the header cells, intervals and `[step]` sections, this service's JSON
 //!   export form) to one table of numbers, with the decimal separator detected and ambiguity
-//!   refused;
+//!   refused; TA TRIOS's JSON export ([`trios_json`]) and RheoML ([`rheoml`]) to the same
+//!   blocks ([`structured`]);
 //! - [`columns`]: which column is which channel (explicit mapping, instrument profile,
 //!   aliases), and the units each channel takes;
 //! - [`daq`]: a six-axis sensor's raw voltages (a DAQ export) to the forces on the stage
@@ -35,10 +36,13 @@ pub mod decode;
 pub mod ingest;
 mod layout;
 pub mod program;
+mod rheoml;
 pub mod rotational;
+mod structured;
 pub mod summary;
 pub mod table;
 pub mod trajectory;
+mod trios_json;
 
 use std::fmt;
 

@@ -25,6 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use super::columns::Channel;
 use super::layout::{Reader, State};
+use super::structured::element_lines;
 use super::{DataError, DataErrorKind, Problems, Rejected, line_col};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
@@ -33,6 +34,10 @@ pub enum Format {
     Csv,
     InstrumentText,
     Json,
+    /// TA TRIOS's JSON export ([`super::trios_json`]).
+    TriosJson,
+    /// RheoML, the XML exchange layout TRIOS writes ([`super::rheoml`]).
+    Rheoml,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
@@ -60,6 +65,8 @@ pub enum UnitSource {
     UnitsRow,
     HeaderCell,
     Json,
+    /// An XML attribute (RheoML's `unit`).
+    Attribute,
     /// Nowhere (a mapping may give it).
     None,
 }
@@ -500,18 +507,22 @@ pub fn read(
             break;
         }
     }
-    if buf.trim_start().starts_with('{') {
-        // Blank lines before it keep the document's line numbers.
+    let structured = buf.trim_start().starts_with('{') || buf.trim_start().starts_with('<');
+    if structured {
+        // One document, read whole; blank lines before it keep its line numbers.
         let mut text = "\n".repeat(line - 1);
         text.push_str(&buf);
         while lines.next_line(&mut buf)? {
             text.push('\n');
             text.push_str(&buf);
         }
-        return json(&text, max_rows);
-    }
-    if buf.trim_start().starts_with('<') {
-        return Err(markup(&buf, line, lines).into());
+        if text.trim_start().starts_with('{') {
+            return json(&text, max_rows);
+        }
+        if super::rheoml::is_rheoml(&text) {
+            return super::rheoml::read(&text, max_rows);
+        }
+        return Err(markup(&text, line).into());
     }
     let mut reader = Reader::new(channel_of, max_rows);
     let mut state = State::Seeking;
@@ -533,20 +544,15 @@ pub fn read(
     reader.finish(decimal)
 }
 
-/// An XML document (its first line opens with `<`): no table this reader knows. What it
-/// is, from its first 64 kB: a RheoCompass table-window layout holds no values.
-fn markup(first: &str, line: usize, lines: &mut dyn Lines) -> DataError {
-    let mut head = first.to_string();
-    let mut buf = String::new();
-    while head.len() < 1 << 16 {
-        match lines.next_line(&mut buf) {
-            Ok(true) => {
-                head.push('\n');
-                head.push_str(&buf);
-            }
-            _ => break,
-        }
+/// An XML document (its first line, `line`, opens with `<`) that is not RheoML: no table
+/// this reader knows. What it is, from its first 64 kB: a RheoCompass table-window layout
+/// holds no values.
+fn markup(text: &str, line: usize) -> DataError {
+    let mut end = text.len().min(1 << 16);
+    while !text.is_char_boundary(end) {
+        end -= 1;
     }
+    let head = &text[..end];
     let what = if head.contains("Rheo.Repository") && head.contains("TableWindow") {
         "an Anton Paar RheoCompass XML export of a table window's layout (its columns, \
          fonts and printer settings): it holds no measured values; export the data from \
@@ -555,8 +561,9 @@ fn markup(first: &str, line: usize, lines: &mut dyn Lines) -> DataError {
         "an Anton Paar RheoCompass XML export: it is read only as text exports \
          (tab-separated .csv or .txt)"
     } else {
-        "an XML document: its data are read only from a delimited text export (CSV, tab- or \
-         semicolon-separated) or the JSON export form"
+        "an XML document that is not RheoML (no RheoML_Dataset root): its data are read \
+         only from RheoML, a delimited text export (CSV, tab- or semicolon-separated) or a \
+         JSON export"
     };
     DataError::new(DataErrorKind::Syntax, format!("no table: {what}"))
         .at(line, Some(1))
@@ -882,6 +889,9 @@ struct JsonDoc {
 /// document parsed, its size checked, its rows read into numbers, its other keys kept as
 /// the block's metadata.
 fn json(text: &str, max_rows: usize) -> Result<Table, Rejected> {
+    if super::trios_json::is_trios(text) {
+        return super::trios_json::read(text, max_rows);
+    }
     let doc = parse_json_doc(text)?;
     if doc.rows.len() > max_rows {
         return Err(DataError::new(
@@ -890,7 +900,7 @@ fn json(text: &str, max_rows: usize) -> Result<Table, Rejected> {
         )
         .into());
     }
-    let lines = row_lines(text);
+    let lines = element_lines(text, &["rows"]);
     let columns = json_columns(doc.columns);
     if doc.rows.is_empty() {
         let (l, _) = line_col(text, text.find("\"rows\"").unwrap_or(0));
@@ -1054,58 +1064,6 @@ impl JsonCells {
             problems,
         })
     }
-}
-
-/// Line on which each element of the top-level `"rows"` array starts (a light scan: JSON
-/// values carry no positions once parsed).
-fn row_lines(text: &str) -> Vec<usize> {
-    let mut lines = Vec::new();
-    let (mut depth, mut line) = (0usize, 1usize);
-    let (mut in_str, mut esc) = (false, false);
-    let mut str_start = 0;
-    let mut last_key = "";
-    let mut in_rows = false;
-    for (i, c) in text.char_indices() {
-        if c == '\n' {
-            line += 1;
-        }
-        if in_str {
-            if esc {
-                esc = false;
-            } else if c == '\\' {
-                esc = true;
-            } else if c == '"' {
-                in_str = false;
-                if depth == 1 {
-                    last_key = &text[str_start..i];
-                }
-            }
-            continue;
-        }
-        match c {
-            '"' => {
-                in_str = true;
-                str_start = i + 1;
-            }
-            '{' | '[' => {
-                if in_rows && depth == 2 {
-                    lines.push(line);
-                }
-                if depth == 1 && c == '[' && last_key == "rows" {
-                    in_rows = true;
-                }
-                depth += 1;
-            }
-            '}' | ']' => {
-                depth = depth.saturating_sub(1);
-                if in_rows && depth == 1 {
-                    return lines;
-                }
-            }
-            _ => {}
-        }
-    }
-    lines
 }
 
 #[cfg(test)]
