@@ -415,6 +415,198 @@ fn trios_text_steps_are_blocks_with_their_own_columns() {
     }
 }
 
+/// TA TRIOS's JSON export of the same experiment as [`trios_text`]: `ResultsSteps`, the
+/// `ColumnHeaders` of all steps (display names, units, a `Tan(delta)` without one, a text
+/// `Status bits`), and `Rows` objects each naming its step by `Results Step Id`.
+fn trios_json() -> String {
+    let mut t = String::from(
+        "{\n \"Schema\": {\"Url\": \"https://example.org/TRIOSJSONExportSchema\"},\n \
+         \"Sample\": {\"Name\": \"Carbopol run\"},\n \"Procedure\": {\"Name\": \"Peak hold\"},\n \
+         \"Results\": {\"Processed\": {\n  \"ResultsSteps\": [\
+         {\"Id\": \"7f-1\", \"Name\": \"Peak hold - 1\"}, {\"Id\": \"7f-2\", \"Name\": \"Flow sweep - 2\"}],\n  \
+         \"ColumnHeaders\": {\n   \
+         \"Time_s\": {\"DisplayName\": \"Time\", \"ValueType\": \"Number\", \"Unit\": {\"Name\": \"s\"}},\n   \
+         \"Step time_s\": {\"DisplayName\": \"Step time\", \"ValueType\": \"Number\", \"Unit\": {\"Name\": \"s\"}},\n   \
+         \"Stress_Pa\": {\"DisplayName\": \"Stress\", \"ValueType\": \"Number\", \"Unit\": {\"Name\": \"Pa\"}},\n   \
+         \"Shear rate_1/s\": {\"DisplayName\": \"Shear rate\", \"ValueType\": \"Number\", \"Unit\": {\"Name\": \"1/s\"}},\n   \
+         \"Viscosity_Pa.s\": {\"DisplayName\": \"Viscosity\", \"ValueType\": \"Number\", \"Unit\": {\"Name\": \"Pa.s\"}},\n   \
+         \"Tan(delta)\": {\"DisplayName\": \"Tan(delta)\", \"ValueType\": \"Number\"},\n   \
+         \"Status bits\": {\"DisplayName\": \"Status bits\", \"ValueType\": \"Text\"},\n   \
+         \"Results Step Id\": {\"DisplayName\": \"Results Step Id\", \"ValueType\": \"Uuid\"}},\n  \
+         \"Rows\": [\n",
+    );
+    let mut rows = Vec::new();
+    for k in 1..=4 {
+        rows.push(format!(
+            "   {{\"Time_s\": {}, \"Step time_s\": {k}, \"Stress_Pa\": {}, \"Shear rate_1/s\": 0.5, \
+             \"Viscosity_Pa.s\": {}, \"Tan(delta)\": 0.1, \"Status bits\": \"0x100\", \
+             \"Results Step Id\": \"7f-1\"}}",
+            4.6 + k as f64,
+            2.0 + k as f64 * 0.01,
+            4.0 + k as f64 * 0.02
+        ));
+    }
+    for (k, rate) in [0.01, 1.0, 1000.0].iter().enumerate() {
+        rows.push(format!(
+            "   {{\"Stress_Pa\": {}, \"Shear rate_1/s\": {rate}, \"Viscosity_Pa.s\": 1.5, \
+             \"Step time_s\": {}, \"Time_s\": {}, \"Tan(delta)\": null, \"Results Step Id\": \"7f-2\"}}",
+            1.5 * rate,
+            5.44e-4 * (k + 1) as f64,
+            100 + k
+        ));
+    }
+    t.push_str(&rows.join(",\n"));
+    t.push_str("\n  ]}}\n}\n");
+    t
+}
+
+#[test]
+fn trios_json_steps_are_blocks_with_their_own_columns() {
+    let v = preview(trios_json().as_bytes());
+    assert_eq!(v["format"], "trios-json", "{v}");
+    assert_eq!(
+        names(&v),
+        [json!("Peak hold - 1"), json!("Flow sweep - 2")],
+        "{v}"
+    );
+    // The columns each step fills, in the headers' order; the step id is structure, not
+    // a column.
+    assert_eq!(
+        columns(&v, 0),
+        cols(&[
+            ("Time", Some("s")),
+            ("Step time", Some("s")),
+            ("Stress", Some("Pa")),
+            ("Shear rate", Some("1/s")),
+            ("Viscosity", Some("Pa.s")),
+            ("Tan(delta)", None),
+            ("Status bits", None),
+        ])
+    );
+    assert_eq!(
+        columns(&v, 1),
+        cols(&[
+            ("Time", Some("s")),
+            ("Step time", Some("s")),
+            ("Stress", Some("Pa")),
+            ("Shear rate", Some("1/s")),
+            ("Viscosity", Some("Pa.s")),
+        ])
+    );
+    let b = &v["blocks"];
+    assert_eq!((b[0]["rows"].clone(), b[1]["rows"].clone()), (json!(4), json!(3)));
+    // Each block's first line is its first row's (the rows start on line 17).
+    assert_eq!((b[0]["line"].clone(), b[1]["line"].clone()), (json!(17), json!(21)));
+    assert_eq!(b[1]["first_rows"][0]["line"], 21);
+    assert_eq!(
+        b[1]["first_rows"][0]["values"],
+        json!([100.0, 5.44e-4, 0.015, 0.01, 1.5])
+    );
+    // The status text is kept as written, and is no number.
+    assert_eq!(b[0]["first_rows"][0]["fields"][6], "0x100");
+    assert_eq!(b[0]["first_rows"][0]["values"][6], Value::Null);
+    assert_eq!(b[0]["first_rows"][1]["values"][2], json!(2.02));
+    let meta = b[0]["meta"].to_string();
+    assert!(
+        meta.contains("Carbopol run") && meta.contains("7f-1"),
+        "the sample and the step id are metadata: {meta}"
+    );
+    let w0 = b[0]["conversion"].as_str().unwrap();
+    let w1 = b[1]["conversion"].as_str().unwrap();
+    assert!(
+        w0.starts_with("block 1 'Peak hold - 1': a constant shear rate of 0.5 1/s over 4 rows"),
+        "{w0}"
+    );
+    assert!(
+        w1.starts_with(
+            "block 2 'Flow sweep - 2': the shear rate varies from 0.01 to 1000 1/s: a flow curve, not a transient"
+        ),
+        "{w1}"
+    );
+    // This service's own JSON form still reads as before.
+    let own = json!({"columns": [{"name": "time", "unit": "s"}, {"name": "F_parallel", "unit": "mN"},
+        {"name": "F_perp", "unit": "mN"}], "rows": [[0.0, 1.0, 0.0], [0.5, 1.0, 0.0]]});
+    let v = preview(own.to_string().as_bytes());
+    assert_eq!((v["format"].clone(), v["blocks"][0]["rows"].clone()), (json!("json"), json!(2)));
+}
+
+/// RheoML as TRIOS writes it: metadata elements, then one `ExperimentalData` per segment,
+/// each point an element of value elements with a `unit` attribute.
+fn rheoml_doc(segments: &[(&str, &str)]) -> String {
+    let mut t = String::from(
+        "\u{FEFF}<?xml version=\"1.0\" encoding=\"utf-8\"?>\n<RheoML_Dataset>\n  <Source>\n    \
+         <RawDataFile>C:\\TA\\Carbopol.tri</RawDataFile>\n    <Date>2026-12-01</Date>\n  </Source>\n",
+    );
+    for (k, (kind, points)) in segments.iter().enumerate() {
+        t.push_str(&format!(
+            "  <ExperimentalData DataType=\"{kind}\" SegmentNumber=\"{}\">\n{points}  </ExperimentalData>\n",
+            k + 1
+        ));
+    }
+    t.push_str("</RheoML_Dataset>\n");
+    t
+}
+
+#[test]
+fn rheoml_segments_are_blocks_with_their_fields_and_units() {
+    let flow: String = [0.5, 1.0, 1.5]
+        .iter()
+        .map(|t| {
+            format!(
+                "    <RVM><Time unit=\"s\">{t}</Time><ShearRate unit=\"1/s\">0.5</ShearRate>\
+                 <ShearStress unit=\"Pa\">{}</ShearStress><Viscosity unit=\"Pa.s\">2</Viscosity></RVM>\n",
+                1.0 + t
+            )
+        })
+        .collect();
+    let osc = "    <DMA><Frequency unit=\"Hz\">1</Frequency><StorageModulus unit=\"Pa\">89.2</StorageModulus>\
+               <LossModulus unit=\"Pa\">20.5</LossModulus></DMA>\n    \
+               <DMA><Frequency unit=\"Hz\">2</Frequency><StorageModulus unit=\"Pa\">91</StorageModulus></DMA>\n";
+    let v = preview(rheoml_doc(&[("RVM", &flow), ("DMA", osc)]).as_bytes());
+    assert_eq!((v["format"].clone(), v["encoding"].clone()), (json!("rheoml"), json!("utf8-bom")), "{v}");
+    assert_eq!(names(&v), [json!("RVM, segment 1"), json!("DMA, segment 2")]);
+    assert_eq!(
+        columns(&v, 0),
+        cols(&[
+            ("Time", Some("s")),
+            ("ShearRate", Some("1/s")),
+            ("ShearStress", Some("Pa")),
+            ("Viscosity", Some("Pa.s")),
+        ])
+    );
+    assert_eq!(
+        columns(&v, 1),
+        cols(&[
+            ("Frequency", Some("Hz")),
+            ("StorageModulus", Some("Pa")),
+            ("LossModulus", Some("Pa")),
+        ])
+    );
+    let b = &v["blocks"];
+    assert_eq!((b[0]["line"].clone(), b[0]["rows"].clone()), (json!(7), json!(3)));
+    assert_eq!(b[0]["first_rows"][2]["line"], 10);
+    assert_eq!(b[0]["first_rows"][2]["values"], json!([1.5, 0.5, 2.5, 2.0]));
+    // A point without a field: an empty cell.
+    assert_eq!(b[1]["first_rows"][1]["values"], json!([2.0, 91.0, null]));
+    let channels: Vec<Value> = b[0]["columns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["role"].clone())
+        .collect();
+    assert_eq!(channels.len(), 4);
+    assert!(
+        b[0]["meta"].to_string().contains("Source/RawDataFile"),
+        "{}",
+        b[0]["meta"]
+    );
+    let w0 = b[0]["conversion"].as_str().unwrap();
+    assert!(
+        w0.starts_with("block 1 'RVM, segment 1': a constant shear rate of 0.5 1/s over 3 rows"),
+        "{w0}"
+    );
+}
+
 #[test]
 fn trios_lims_steps_with_variables_units_and_data_point_rows() {
     let mut t = String::from(
@@ -686,6 +878,31 @@ fn files_with_no_data_say_what_they_are() {
         "{v}"
     );
     assert_eq!(v["problems"][0]["line"], 1);
+    // RheoML whose segment holds no point, and XML of another kind.
+    let v = preview(rheoml_doc(&[("RVM", "")]).as_bytes());
+    let p = &v["problems"][0];
+    assert_eq!((p["kind"].clone(), p["line"].clone()), (json!("empty"), json!(2)), "{v}");
+    assert!(
+        p["message"]
+            .as_str()
+            .unwrap()
+            .contains("a RheoML document with 1 ExperimentalData element(s) without a measured point"),
+        "{v}"
+    );
+    let v = preview(b"<?xml version=\"1.0\"?>\n<svg width=\"10\"></svg>\n");
+    assert!(
+        v["problems"][0]["message"]
+            .as_str()
+            .unwrap()
+            .contains("an XML document that is not RheoML"),
+        "{v}"
+    );
+    let v = preview(b"<RheoML_Dataset>\n<ExperimentalData>\n</RheoML_Dataset>\n");
+    assert_eq!(
+        (v["problems"][0]["kind"].clone(), v["problems"][0]["line"].clone()),
+        (json!("syntax"), json!(3)),
+        "{v}"
+    );
     let empty = "Project:\tP\r\n\r\nTest:\tT\r\n\r\nResult:\tR\r\n\r\n";
     let v = preview(&utf16be(empty));
     assert_eq!(v["encoding"], "utf16-be");
@@ -914,8 +1131,11 @@ fn raw_voltages_of_a_six_axis_sensor_become_the_forces_that_made_them() {
         force_axes: None,
         sensor: Some(Sensor {
             voltage_columns: (0..6).map(|k| format!("CH{k}")).collect(),
-            calibration: calibration(),
+            calibration: Some(calibration()),
+            channels: None,
             amplifier_gain: gain,
+            excitation_v: None,
+            sample_rate_hz: None,
             zero,
             stage_x: "Fy".into(),
             stage_z: "-Fx".into(),
@@ -972,4 +1192,124 @@ fn raw_voltages_of_a_six_axis_sensor_become_the_forces_that_made_them() {
     let r = ingest::ingest(&setup, Some(&profile), short.as_bytes(), &opts).expect_err("refused");
     assert_eq!(r.errors[0].field.as_deref(), Some("CH5"), "{}", r.errors[0]);
     assert!(r.errors[0].to_string().contains("voltage_columns[5]"));
+}
+
+/// A DAQ export without a time column (`Sample,CH0,…,CH5`) of a sensor calibrated channel
+/// by channel through a bridge: each voltage is (F_k − offset_k) / gain_k mV/V of the
+/// excitation, amplified, plus the bridge's own offset in volts.
+fn daq_bridge_file(
+    loads: &[[f64; 6]],
+    gains: &[(f64, f64); 6],
+    amp: f64,
+    excitation: f64,
+    bridge: [f64; 6],
+    preamble_rate: bool,
+) -> String {
+    let mut t = String::from("TracerDAQ export\nDevice: USB-2408\n");
+    if preamble_rate {
+        t.push_str("Sample rate: 100 Hz\n");
+    }
+    t.push_str("\nSample,CH0,CH1,CH2,CH3,CH4,CH5\n");
+    for (n, f) in loads.iter().enumerate() {
+        let v: Vec<String> = (0..6)
+            .map(|k| {
+                let mv_per_v = (f[k] - gains[k].1) / gains[k].0;
+                format!("{:.12e}", mv_per_v * amp * excitation / 1000.0 + bridge[k])
+            })
+            .collect();
+        t.push_str(&format!("{n},{}\n", v.join(",")));
+    }
+    t
+}
+
+#[test]
+fn a_gain_and_offset_per_channel_a_bridge_excitation_and_the_time_from_the_sample_rate() {
+    use shearlab::experiment::columns::InstrumentProfile;
+    use shearlab::experiment::daq::{ChannelGain, Sensor, Zero};
+    // N per mV/V and N (N·m for the torques) per channel, as load cells are calibrated.
+    let gains = [
+        (2.5, 0.01),
+        (2.0, -0.02),
+        (10.0, 0.5),
+        (0.1, 0.0),
+        (0.1, 0.001),
+        (0.05, 0.0),
+    ];
+    let bridge = [0.003, -0.001, 0.002, 0.0, 0.0005, -0.0002];
+    let (amp, excitation) = (200.0, 10.0);
+    let (fpar_pre, fpar, fperp) = (1e-3, 0.8e-3, 0.2e-3);
+    // 100 samples a second: sample n is at n / 100 s. The preshear to 21 s, then θ = 90.
+    let loads: Vec<[f64; 6]> = (0..2300)
+        .map(|n| {
+            if n < 2100 {
+                [0.0, fpar_pre, 0.5, 0.01, -0.02, 0.001]
+            } else {
+                [fpar, fperp, 0.5, 0.01, -0.02, 0.001]
+            }
+        })
+        .collect();
+    let profile = |rate: Option<f64>| InstrumentProfile {
+        name: Some("cross rheometer, load cells on a bridge amplifier".into()),
+        columns: Default::default(),
+        force_axes: None,
+        sensor: Some(Sensor {
+            voltage_columns: (0..6).map(|k| format!("CH{k}")).collect(),
+            calibration: None,
+            channels: Some(
+                gains
+                    .iter()
+                    .map(|&(gain, offset)| ChannelGain { gain, offset })
+                    .collect(),
+            ),
+            amplifier_gain: amp,
+            excitation_v: Some(excitation),
+            sample_rate_hz: rate,
+            zero: Zero::Volts(bridge.to_vec()),
+            stage_x: "Fy".into(),
+            stage_z: "-Fx".into(),
+        }),
+    };
+    let mut setup = setup();
+    setup.strain = 1.0;
+    let opts = Options {
+        rotation_at_s: Some(21.0),
+        ..Options::default()
+    };
+    let to_eta = 1.0 / (AREA * RATE * ETA0);
+    for (what, preamble, rate) in [
+        ("the preamble's rate", true, None),
+        ("the profile's rate", false, Some(100.0)),
+    ] {
+        let p = profile(rate);
+        assert!(p.problems().is_empty(), "{:?}", p.problems());
+        let text = daq_bridge_file(&loads, &gains, amp, excitation, bridge, preamble);
+        let c = ingest::ingest(&setup, Some(&p), text.as_bytes(), &opts)
+            .unwrap_or_else(|e| panic!("{what}: {e:?}"));
+        let a = &c.angles[0];
+        // Rows before t = 21 s, i.e. samples 0…2099, are the preshear: the clock is right.
+        assert_eq!(a.meta.preshear_rows, 2100, "{what}");
+        assert!(
+            (a.meta.eta12_ss_pa_s - fpar_pre / (AREA * RATE)).abs() < 1e-9,
+            "{what}: {}",
+            a.meta.eta12_ss_pa_s
+        );
+        assert_eq!(a.points.len(), 200, "{what}");
+        for (e12, e32) in a.points.eta12.iter().zip(&a.points.eta32) {
+            assert!((e12 - fpar * to_eta).abs() < 1e-9 * to_eta, "{what}: {e12}");
+            assert!((e32 - fperp * to_eta).abs() < 1e-9 * to_eta, "{what}: {e32}");
+        }
+        let choices = c.provenance["choices"].to_string();
+        assert!(
+            choices.contains("time from the sample number")
+                && choices.contains("the bridge's excitation 10 V")
+                && choices.contains("gains per channel"),
+            "{what}: {choices}"
+        );
+    }
+    // No rate anywhere: refused, naming what would give it.
+    let text = daq_bridge_file(&loads, &gains, amp, excitation, bridge, false);
+    let r = ingest::ingest(&setup, Some(&profile(None)), text.as_bytes(), &opts)
+        .expect_err("no sample rate");
+    assert_eq!(r.errors[0].field.as_deref(), Some("sample_rate_hz"), "{}", r.errors[0]);
+    assert_eq!(r.errors[0].line, Some(4));
 }

@@ -1,7 +1,7 @@
 //! Conventional rotational rheometers' reversals as experiments (issue 28 §2,
 //! docs/experiments-files.md "Conventional rotational rheometers"): a GW run at θ = 180 plus
 //! seeded noise, written in each vendor's layout (RheoCompass in English and German, TRIOS
-//! text and CSV, rSpace) as a constant-rate step and the same rate reversed, must give back
+//! text, CSV and JSON, RheoML, rSpace) as a constant-rate step and the same rate reversed, must give back
 //! the model's η12_min/η12_SS and γ_min within their errors, with η32 unresolved; bad input
 //! is refused naming its line, column and field; the job schema's rules; and the API case of
 //! the issue (the job with no plate area, a TRIOS file uploaded with no parameters).
@@ -245,6 +245,91 @@ fn rspace(pre: &[Sample], rev: &[Sample]) -> Vec<u8> {
     t.into_bytes()
 }
 
+/// TA TRIOS's JSON export: `Results.Processed` with its `ResultsSteps`, `ColumnHeaders`
+/// (keys `Name_unit`, display names, units) and `Rows` objects tied to their step by
+/// `Results Step Id`; a text column (`Status bits`); the step time restarts.
+fn trios_json(pre: &[Sample], rev: &[Sample]) -> Vec<u8> {
+    let header = |key: &str, name: &str, unit: Option<&str>, ty: &str| {
+        let unit = unit.map_or(String::new(), |u| format!(", \"Unit\": {{\"Name\": \"{u}\"}}"));
+        format!("\"{key}\": {{\"DisplayName\": \"{name}\", \"ValueType\": \"{ty}\"{unit}}}")
+    };
+    let headers = [
+        header("Time_s", "Time", Some("s"), "Number"),
+        header("Step time_s", "Step time", Some("s"), "Number"),
+        header("Stress_Pa", "Stress", Some("Pa"), "Number"),
+        header("Shear rate_1/s", "Shear rate", Some("1/s"), "Number"),
+        header("Strain_%", "Strain", Some("%"), "Number"),
+        header("Viscosity_Pa.s", "Viscosity", Some("Pa.s"), "Number"),
+        header("Status bits", "Status bits", None, "Text"),
+        header("Results Step Id", "Results Step Id", None, "Uuid"),
+    ];
+    let mut t = format!(
+        "{{\n \"Schema\": {{\"Url\": \"https://example.org/TRIOSJSONExportSchema\"}},\n \
+         \"Sample\": {{\"Name\": \"PS beads 45 %\"}},\n \"Procedure\": {{\"Name\": \"reversal\"}},\n \
+         \"Results\": {{\"Processed\": {{\n  \"ResultsSteps\": [\
+         {{\"Id\": \"s-1\", \"Name\": \"Peak hold - 1\"}}, {{\"Id\": \"s-2\", \"Name\": \"Peak hold - 2\"}}],\n  \
+         \"ColumnHeaders\": {{\n   {}}},\n  \"Rows\": [\n",
+        headers.join(",\n   ")
+    );
+    let mut total = 0.0;
+    let mut first = true;
+    for (k, rows) in [pre, rev].iter().enumerate() {
+        let start = total;
+        for s in rows.iter() {
+            total = start + s.t + 0.5;
+            if !first {
+                t.push_str(",\n");
+            }
+            first = false;
+            t.push_str(&format!(
+                "   {{\"Time_s\": {}, \"Step time_s\": {}, \"Stress_Pa\": {}, \"Shear rate_1/s\": {}, \
+                 \"Strain_%\": {}, \"Viscosity_Pa.s\": {}, \"Status bits\": \"0x120B6457\", \
+                 \"Results Step Id\": \"s-{}\"}}",
+                num(total),
+                num(s.t),
+                num(s.eta * s.rate),
+                num(s.rate),
+                num(100.0 * s.strain),
+                num(s.eta),
+                k + 1
+            ));
+        }
+    }
+    t.push_str("\n  ]}}\n}\n");
+    t.into_bytes()
+}
+
+/// RheoML, the XML exchange layout TRIOS writes: metadata elements, then one
+/// `ExperimentalData` per segment whose points hold one element per value with its unit.
+fn rheoml(pre: &[Sample], rev: &[Sample]) -> Vec<u8> {
+    let mut t = String::from(
+        "\u{FEFF}<?xml version=\"1.0\" encoding=\"utf-8\"?>\n<RheoML_Dataset>\n  <Source>\n    \
+         <RawDataFile>C:\\TA\\reversal.tri</RawDataFile>\n    <Date>2026-12-01</Date>\n  </Source>\n  \
+         <Sample><SampleName>PS beads 45 %</SampleName></Sample>\n",
+    );
+    for (k, rows) in [pre, rev].iter().enumerate() {
+        t.push_str(&format!(
+            "  <ExperimentalData DataType=\"RVM\" SegmentNumber=\"{}\">\n",
+            k + 1
+        ));
+        for s in rows.iter() {
+            t.push_str(&format!(
+                "    <RVM><StepTime unit=\"s\">{}</StepTime><ShearStress unit=\"Pa\">{}</ShearStress>\
+                 <ShearRate unit=\"1/s\">{}</ShearRate><Strain unit=\"%\">{}</Strain>\
+                 <Viscosity unit=\"Pa.s\">{}</Viscosity></RVM>\n",
+                num(s.t),
+                num(s.eta * s.rate),
+                num(s.rate),
+                num(100.0 * s.strain),
+                num(s.eta)
+            ));
+        }
+        t.push_str("  </ExperimentalData>\n");
+    }
+    t.push_str("</RheoML_Dataset>\n");
+    t.into_bytes()
+}
+
 /// A vendor's layout: the preshear and reversal rows to the file's bytes.
 type Writer = fn(&[Sample], &[Sample]) -> Vec<u8>;
 
@@ -276,7 +361,7 @@ fn a_reversal_in_each_vendor_layout_gives_back_the_gw_features() {
     // The reversal's dip is deep: well resolved by 0.3 % noise.
     assert!(m.eta12_min_ratio.unwrap() < 0.9, "{m:?}");
     let sigma = 0.003 * ss;
-    let files: [(&str, Writer, Option<Geometry>); 5] = [
+    let files: [(&str, Writer, Option<Geometry>); 7] = [
         ("RheoCompass", rheocompass, None),
         (
             "RheoCompass (German, torque)",
@@ -286,6 +371,8 @@ fn a_reversal_in_each_vendor_layout_gives_back_the_gw_features() {
         ("TRIOS text", |p, r| trios(p, r, "\t"), None),
         ("TRIOS CSV", |p, r| trios(p, r, ","), None),
         ("rSpace", rspace, None),
+        ("TRIOS JSON", trios_json, None),
+        ("RheoML", rheoml, None),
     ];
     for (k, (vendor, write, geometry)) in files.into_iter().enumerate() {
         let (pre, rev) = run(&points, ss, sigma, 0x5eed_0000 + k as u64);

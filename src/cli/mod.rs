@@ -159,7 +159,8 @@ enum Command {
     /// Convert a cross-rheometer file for an experiment job, as an upload would (no server):
     /// the series as CSV (the columns of `run`) or JSON with provenance and summary.
     Convert {
-        /// The data file (CSV, tab-separated instrument export, or JSON export form).
+        /// The data file (CSV, tab-separated instrument export, JSON export form, TA TRIOS
+        /// JSON export or RheoML).
         file: PathBuf,
         /// The experiment's job specification (JSON).
         #[arg(long)]
