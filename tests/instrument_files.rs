@@ -351,15 +351,39 @@ fn trios_text(sep: &str) -> String {
     t.replace('|', sep)
 }
 
+/// The two steps of [`trios_text`] and [`trios_json`], as the preview names, counts and
+/// words them: a constant-rate peak hold and a flow sweep.
+fn assert_peak_hold_and_flow_sweep(v: &Value, what: &str) {
+    assert_eq!(
+        names(v),
+        [json!("Peak hold - 1"), json!("Flow sweep - 2")],
+        "{what}: {v}"
+    );
+    let b = &v["blocks"];
+    assert_eq!(
+        (b[0]["rows"].clone(), b[1]["rows"].clone()),
+        (json!(4), json!(3)),
+        "{what}"
+    );
+    let w0 = b[0]["conversion"].as_str().unwrap();
+    let w1 = b[1]["conversion"].as_str().unwrap();
+    assert!(
+        w0.starts_with("block 1 'Peak hold - 1': a constant shear rate of 0.5 1/s over 4 rows"),
+        "{what}: {w0}"
+    );
+    assert!(
+        w1.starts_with(
+            "block 2 'Flow sweep - 2': the shear rate varies from 0.01 to 1000 1/s: a flow curve, not a transient"
+        ),
+        "{what}: {w1}"
+    );
+}
+
 #[test]
 fn trios_text_steps_are_blocks_with_their_own_columns() {
     for sep in ["\t", ","] {
         let v = preview(trios_text(sep).as_bytes());
-        assert_eq!(
-            names(&v),
-            [json!("Peak hold - 1"), json!("Flow sweep - 2")],
-            "{sep:?}: {v}"
-        );
+        assert_peak_hold_and_flow_sweep(&v, sep);
         assert_eq!(
             columns(&v, 0),
             cols(&[
@@ -385,13 +409,6 @@ fn trios_text_steps_are_blocks_with_their_own_columns() {
             "{sep:?}"
         );
         assert_eq!(
-            (
-                v["blocks"][0]["rows"].clone(),
-                v["blocks"][1]["rows"].clone()
-            ),
-            (json!(4), json!(3))
-        );
-        assert_eq!(
             v["blocks"][1]["first_rows"][0]["values"],
             json!([0.015, 0.01, 1.5, 5.44e-4, 100.0])
         );
@@ -399,18 +416,6 @@ fn trios_text_steps_are_blocks_with_their_own_columns() {
         assert!(
             meta.contains("Trios version") && meta.contains("27/07/2022"),
             "the header lines are metadata: {meta}"
-        );
-        let w0 = v["blocks"][0]["conversion"].as_str().unwrap();
-        let w1 = v["blocks"][1]["conversion"].as_str().unwrap();
-        assert!(
-            w0.starts_with("block 1 'Peak hold - 1': a constant shear rate of 0.5 1/s over 4 rows"),
-            "{w0}"
-        );
-        assert!(
-            w1.starts_with(
-                "block 2 'Flow sweep - 2': the shear rate varies from 0.01 to 1000 1/s: a flow curve, not a transient"
-            ),
-            "{w1}"
         );
     }
 }
@@ -464,11 +469,7 @@ fn trios_json() -> String {
 fn trios_json_steps_are_blocks_with_their_own_columns() {
     let v = preview(trios_json().as_bytes());
     assert_eq!(v["format"], "trios-json", "{v}");
-    assert_eq!(
-        names(&v),
-        [json!("Peak hold - 1"), json!("Flow sweep - 2")],
-        "{v}"
-    );
+    assert_peak_hold_and_flow_sweep(&v, "TRIOS JSON");
     // The columns each step fills, in the headers' order; the step id is structure, not
     // a column.
     assert_eq!(
@@ -494,9 +495,11 @@ fn trios_json_steps_are_blocks_with_their_own_columns() {
         ])
     );
     let b = &v["blocks"];
-    assert_eq!((b[0]["rows"].clone(), b[1]["rows"].clone()), (json!(4), json!(3)));
     // Each block's first line is its first row's (the rows start on line 17).
-    assert_eq!((b[0]["line"].clone(), b[1]["line"].clone()), (json!(17), json!(21)));
+    assert_eq!(
+        (b[0]["line"].clone(), b[1]["line"].clone()),
+        (json!(17), json!(21))
+    );
     assert_eq!(b[1]["first_rows"][0]["line"], 21);
     assert_eq!(
         b[1]["first_rows"][0]["values"],
@@ -511,23 +514,14 @@ fn trios_json_steps_are_blocks_with_their_own_columns() {
         meta.contains("Carbopol run") && meta.contains("7f-1"),
         "the sample and the step id are metadata: {meta}"
     );
-    let w0 = b[0]["conversion"].as_str().unwrap();
-    let w1 = b[1]["conversion"].as_str().unwrap();
-    assert!(
-        w0.starts_with("block 1 'Peak hold - 1': a constant shear rate of 0.5 1/s over 4 rows"),
-        "{w0}"
-    );
-    assert!(
-        w1.starts_with(
-            "block 2 'Flow sweep - 2': the shear rate varies from 0.01 to 1000 1/s: a flow curve, not a transient"
-        ),
-        "{w1}"
-    );
     // This service's own JSON form still reads as before.
     let own = json!({"columns": [{"name": "time", "unit": "s"}, {"name": "F_parallel", "unit": "mN"},
         {"name": "F_perp", "unit": "mN"}], "rows": [[0.0, 1.0, 0.0], [0.5, 1.0, 0.0]]});
     let v = preview(own.to_string().as_bytes());
-    assert_eq!((v["format"].clone(), v["blocks"][0]["rows"].clone()), (json!("json"), json!(2)));
+    assert_eq!(
+        (v["format"].clone(), v["blocks"][0]["rows"].clone()),
+        (json!("json"), json!(2))
+    );
 }
 
 /// RheoML as TRIOS writes it: metadata elements, then one `ExperimentalData` per segment,
@@ -563,8 +557,15 @@ fn rheoml_segments_are_blocks_with_their_fields_and_units() {
                <LossModulus unit=\"Pa\">20.5</LossModulus></DMA>\n    \
                <DMA><Frequency unit=\"Hz\">2</Frequency><StorageModulus unit=\"Pa\">91</StorageModulus></DMA>\n";
     let v = preview(rheoml_doc(&[("RVM", &flow), ("DMA", osc)]).as_bytes());
-    assert_eq!((v["format"].clone(), v["encoding"].clone()), (json!("rheoml"), json!("utf8-bom")), "{v}");
-    assert_eq!(names(&v), [json!("RVM, segment 1"), json!("DMA, segment 2")]);
+    assert_eq!(
+        (v["format"].clone(), v["encoding"].clone()),
+        (json!("rheoml"), json!("utf8-bom")),
+        "{v}"
+    );
+    assert_eq!(
+        names(&v),
+        [json!("RVM, segment 1"), json!("DMA, segment 2")]
+    );
     assert_eq!(
         columns(&v, 0),
         cols(&[
@@ -583,7 +584,10 @@ fn rheoml_segments_are_blocks_with_their_fields_and_units() {
         ])
     );
     let b = &v["blocks"];
-    assert_eq!((b[0]["line"].clone(), b[0]["rows"].clone()), (json!(7), json!(3)));
+    assert_eq!(
+        (b[0]["line"].clone(), b[0]["rows"].clone()),
+        (json!(7), json!(3))
+    );
     assert_eq!(b[0]["first_rows"][2]["line"], 10);
     assert_eq!(b[0]["first_rows"][2]["values"], json!([1.5, 0.5, 2.5, 2.0]));
     // A point without a field: an empty cell.
@@ -881,12 +885,15 @@ fn files_with_no_data_say_what_they_are() {
     // RheoML whose segment holds no point, and XML of another kind.
     let v = preview(rheoml_doc(&[("RVM", "")]).as_bytes());
     let p = &v["problems"][0];
-    assert_eq!((p["kind"].clone(), p["line"].clone()), (json!("empty"), json!(2)), "{v}");
+    assert_eq!(
+        (p["kind"].clone(), p["line"].clone()),
+        (json!("empty"), json!(2)),
+        "{v}"
+    );
     assert!(
-        p["message"]
-            .as_str()
-            .unwrap()
-            .contains("a RheoML document with 1 ExperimentalData element(s) without a measured point"),
+        p["message"].as_str().unwrap().contains(
+            "a RheoML document with 1 ExperimentalData element(s) without a measured point"
+        ),
         "{v}"
     );
     let v = preview(b"<?xml version=\"1.0\"?>\n<svg width=\"10\"></svg>\n");
@@ -899,7 +906,10 @@ fn files_with_no_data_say_what_they_are() {
     );
     let v = preview(b"<RheoML_Dataset>\n<ExperimentalData>\n</RheoML_Dataset>\n");
     assert_eq!(
-        (v["problems"][0]["kind"].clone(), v["problems"][0]["line"].clone()),
+        (
+            v["problems"][0]["kind"].clone(),
+            v["problems"][0]["line"].clone()
+        ),
         (json!("syntax"), json!(3)),
         "{v}"
     );
@@ -1296,7 +1306,10 @@ fn a_gain_and_offset_per_channel_a_bridge_excitation_and_the_time_from_the_sampl
         assert_eq!(a.points.len(), 200, "{what}");
         for (e12, e32) in a.points.eta12.iter().zip(&a.points.eta32) {
             assert!((e12 - fpar * to_eta).abs() < 1e-9 * to_eta, "{what}: {e12}");
-            assert!((e32 - fperp * to_eta).abs() < 1e-9 * to_eta, "{what}: {e32}");
+            assert!(
+                (e32 - fperp * to_eta).abs() < 1e-9 * to_eta,
+                "{what}: {e32}"
+            );
         }
         let choices = c.provenance["choices"].to_string();
         assert!(
@@ -1310,6 +1323,11 @@ fn a_gain_and_offset_per_channel_a_bridge_excitation_and_the_time_from_the_sampl
     let text = daq_bridge_file(&loads, &gains, amp, excitation, bridge, false);
     let r = ingest::ingest(&setup, Some(&profile(None)), text.as_bytes(), &opts)
         .expect_err("no sample rate");
-    assert_eq!(r.errors[0].field.as_deref(), Some("sample_rate_hz"), "{}", r.errors[0]);
+    assert_eq!(
+        r.errors[0].field.as_deref(),
+        Some("sample_rate_hz"),
+        "{}",
+        r.errors[0]
+    );
     assert_eq!(r.errors[0].line, Some(4));
 }

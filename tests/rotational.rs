@@ -250,7 +250,9 @@ fn rspace(pre: &[Sample], rev: &[Sample]) -> Vec<u8> {
 /// `Results Step Id`; a text column (`Status bits`); the step time restarts.
 fn trios_json(pre: &[Sample], rev: &[Sample]) -> Vec<u8> {
     let header = |key: &str, name: &str, unit: Option<&str>, ty: &str| {
-        let unit = unit.map_or(String::new(), |u| format!(", \"Unit\": {{\"Name\": \"{u}\"}}"));
+        let unit = unit.map_or(String::new(), |u| {
+            format!(", \"Unit\": {{\"Name\": \"{u}\"}}")
+        });
         format!("\"{key}\": {{\"DisplayName\": \"{name}\", \"ValueType\": \"{ty}\"{unit}}}")
     };
     let headers = [

@@ -623,11 +623,15 @@ fn sample_clock(
         .field("time")
         .into());
     };
-    let preamble = table.blocks.iter().flat_map(|b| &b.meta).find_map(|(k, v)| {
-        RATE_KEYS
-            .contains(&key(k).as_str())
-            .then(|| (k.clone(), v.clone(), rate_hz(v)))
-    });
+    let preamble = table
+        .blocks
+        .iter()
+        .flat_map(|b| &b.meta)
+        .find_map(|(k, v)| {
+            RATE_KEYS
+                .contains(&key(k).as_str())
+                .then(|| (k.clone(), v.clone(), rate_hz(v)))
+        });
     let (rate, source) = match (sensor.sample_rate_hz, &preamble) {
         (Some(r), _) => (r, "instrument_profile.sensor.sample_rate_hz".to_string()),
         (None, Some((k, v, Some(r)))) => (*r, format!("the preamble's `{k}: {v}`")),
@@ -716,7 +720,13 @@ mod tests {
         );
         let gains = Sensor {
             calibration: None,
-            channels: Some(vec![ChannelGain { gain: 0.0, offset: 0.0 }; 6]),
+            channels: Some(vec![
+                ChannelGain {
+                    gain: 0.0,
+                    offset: 0.0
+                };
+                6
+            ]),
             amplifier_gain: 1.0,
             excitation_v: None,
             stage_z: "Fz".into(),

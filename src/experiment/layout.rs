@@ -22,9 +22,9 @@ use std::collections::HashMap;
 
 use super::columns::{Channel, key, looks_like_unit, split_unit};
 use super::table::{
-    BAD_CELLS_PER_COLUMN, BadCell, Block, ChannelOf, Column, Decimal, DecimalScan, Format,
-    MAX_FIRST_CELLS, Rows, Table, UnitSource, decide_decimal, number, number_shaped, section,
-    split_fields, strip_cell, strip_unit, unreachable_empty,
+    BadCell, Block, ChannelOf, Column, Decimal, DecimalScan, Format, MAX_FIRST_CELLS, Rows, Table,
+    UnitSource, decide_decimal, number, number_shaped, push_bad, section, split_fields, strip_cell,
+    strip_unit, too_many_rows, unreachable_empty,
 };
 use super::{DataError, DataErrorKind, Problems, Rejected};
 
@@ -661,12 +661,7 @@ impl<'c> Reader<'c> {
             return Ok(());
         }
         if self.rows.len() >= self.max_rows {
-            return Err(DataError::new(
-                DataErrorKind::TooLarge,
-                format!("more than {} data rows", self.max_rows),
-            )
-            .at(line, None)
-            .into());
+            return Err(too_many_rows(self.max_rows, line));
         }
         if let Some(step) = cur.step {
             let (value, name) = match step {
@@ -711,16 +706,13 @@ impl<'c> Reader<'c> {
             self.scan.cell(c, line, i + 1);
             match number(c) {
                 Ok(v) => self.scratch[column] = v,
-                Err(message) => {
-                    self.bad_counts[column] += 1;
-                    if self.bad_counts[column] <= BAD_CELLS_PER_COLUMN {
-                        self.bad_cells.push(BadCell {
-                            row,
-                            column,
-                            message,
-                        });
-                    }
-                }
+                Err(message) => push_bad(
+                    &mut self.bad_counts,
+                    &mut self.bad_cells,
+                    row,
+                    column,
+                    message,
+                ),
             }
         }
         self.rows.push(line, block, &self.scratch);

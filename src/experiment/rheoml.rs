@@ -183,7 +183,11 @@ fn leaves(n: Node, path: String, out: &mut Vec<(String, String)>) {
 /// Point `k`'s value of field `tag` (`None`: the point lacks it).
 fn cell(k: usize, point: &str, tag: &str, field: Option<Node>) -> Cell {
     let place = format!("{point} {}, <{tag}>", k + 1);
-    let written = field.and_then(|f| f.text()).unwrap_or("").trim().to_string();
+    let written = field
+        .and_then(|f| f.text())
+        .unwrap_or("")
+        .trim()
+        .to_string();
     if written.is_empty() {
         return Cell::Bad {
             written,
@@ -231,31 +235,54 @@ mod tests {
         assert_eq!(t.blocks[0].name.as_deref(), Some("RVM, segment 1"));
         assert_eq!(t.blocks[1].name.as_deref(), Some("DMA, segment 2"));
         assert_eq!(t.blocks[0].line, 5);
-        assert_eq!((t.rows.get(1).line, t.rows.get(1).values[..2].to_vec()), (7, vec![1.0, 0.5]));
+        assert_eq!(
+            (t.rows.get(1).line, t.rows.get(1).values[..2].to_vec()),
+            (7, vec![1.0, 0.5])
+        );
         let c: Vec<(&str, &str)> = t
             .columns
             .iter()
             .map(|c| (c.name.as_str(), c.unit.as_str()))
             .collect();
-        assert_eq!(c, [("Time", "s"), ("ShearRate", "1/s"), ("Frequency", "Hz"), ("Status", "")]);
-        assert!(
-            t.blocks[0]
-                .meta
-                .contains(&("Source/RawDataFile".to_string(), "C:\\data\\run.tri".to_string()))
+        assert_eq!(
+            c,
+            [
+                ("Time", "s"),
+                ("ShearRate", "1/s"),
+                ("Frequency", "Hz"),
+                ("Status", "")
+            ]
         );
+        assert!(t.blocks[0].meta.contains(&(
+            "Source/RawDataFile".to_string(),
+            "C:\\data\\run.tri".to_string()
+        )));
         assert_eq!(t.bad_counts[3], 1);
     }
 
     #[test]
     fn a_broken_or_empty_document_is_refused_with_its_place() {
-        let e = read("<RheoML_Dataset>\n<ExperimentalData>\n</RheoML_Dataset>", 10).unwrap_err();
-        assert_eq!((e.errors[0].kind, e.errors[0].line), (DataErrorKind::Syntax, Some(3)));
-        let e = read("<RheoML_Dataset>\n<Source><Date>1</Date></Source>\n</RheoML_Dataset>", 10)
-            .unwrap_err();
+        let e = read(
+            "<RheoML_Dataset>\n<ExperimentalData>\n</RheoML_Dataset>",
+            10,
+        )
+        .unwrap_err();
+        assert_eq!(
+            (e.errors[0].kind, e.errors[0].line),
+            (DataErrorKind::Syntax, Some(3))
+        );
+        let e = read(
+            "<RheoML_Dataset>\n<Source><Date>1</Date></Source>\n</RheoML_Dataset>",
+            10,
+        )
+        .unwrap_err();
         assert_eq!(e.errors[0].kind, DataErrorKind::Empty);
         assert!(e.errors[0].message.contains("no ExperimentalData"), "{e:?}");
         let dtd = "<!DOCTYPE RheoML_Dataset [<!ENTITY a \"b\">]><RheoML_Dataset/>";
         assert!(is_rheoml(dtd));
-        assert_eq!(read(dtd, 10).unwrap_err().errors[0].kind, DataErrorKind::Syntax);
+        assert_eq!(
+            read(dtd, 10).unwrap_err().errors[0].kind,
+            DataErrorKind::Syntax
+        );
     }
 }

@@ -11,10 +11,10 @@
 use std::collections::HashMap;
 
 use super::table::{
-    BAD_CELLS_PER_COLUMN, BadCell, Block, Column, Format, MAX_FIRST_CELLS, Rows, Table,
-    UnitSource, unreachable_empty,
+    BadCell, Block, Column, Format, MAX_FIRST_CELLS, Rows, Table, UnitSource, push_bad,
+    too_many_rows, unreachable_empty,
 };
-use super::{DataError, DataErrorKind, Problems, Rejected};
+use super::{DataError, Problems, Rejected};
 
 /// One cell of a row as the export gives it.
 pub(super) enum Cell {
@@ -118,12 +118,7 @@ impl Builder {
             return Ok(());
         };
         if self.rows.len() >= self.max_rows {
-            return Err(DataError::new(
-                DataErrorKind::TooLarge,
-                format!("more than {} data rows", self.max_rows),
-            )
-            .at(line, None)
-            .into());
+            return Err(too_many_rows(self.max_rows, line));
         }
         debug_assert_eq!(cells.len(), self.blocks[b].columns.len());
         let row = self.rows.len();
@@ -139,14 +134,13 @@ impl Builder {
                     text
                 }
                 Cell::Bad { written, message } => {
-                    self.bad_counts[column] += 1;
-                    if self.bad_counts[column] <= BAD_CELLS_PER_COLUMN {
-                        self.bad_cells.push(BadCell {
-                            row,
-                            column,
-                            message,
-                        });
-                    }
+                    push_bad(
+                        &mut self.bad_counts,
+                        &mut self.bad_cells,
+                        row,
+                        column,
+                        message,
+                    );
                     written
                 }
             };
@@ -217,7 +211,10 @@ pub(super) fn element_lines(text: &str, path: &[&str]) -> Vec<usize> {
         stack
             .last()
             .is_some_and(|(c, k)| *c == '[' && k.is_some() && *k == path.last().copied())
-            && stack.iter().filter_map(|(_, k)| *k).eq(path.iter().copied())
+            && stack
+                .iter()
+                .filter_map(|(_, k)| *k)
+                .eq(path.iter().copied())
     };
     for (i, c) in text.char_indices() {
         if c == '\n' {
@@ -272,26 +269,47 @@ pub(super) fn element_lines(text: &str, path: &[&str]) -> Vec<usize> {
 
 #[cfg(test)]
 mod tests {
+    use super::super::DataErrorKind;
     use super::*;
 
     #[test]
     fn element_lines_follow_the_path_and_skip_strings() {
         let text = "{\"a\": {\"Rows\": [1]},\n \"Results\": {\"P\": {\"Rows\": [\n {\"x\": \"[{\"},\n [2],\n {}\n]}}}";
-        assert_eq!(element_lines(text, &["Results", "P", "Rows"]), vec![3, 4, 5]);
+        assert_eq!(
+            element_lines(text, &["Results", "P", "Rows"]),
+            vec![3, 4, 5]
+        );
         assert_eq!(element_lines(text, &["a", "Rows"]), Vec::<usize>::new());
-        assert_eq!(element_lines("{\"rows\": [\n[0],\n[1]]}", &["rows"]), vec![2, 3]);
+        assert_eq!(
+            element_lines("{\"rows\": [\n[0],\n[1]]}", &["rows"]),
+            vec![2, 3]
+        );
     }
 
     #[test]
     fn blocks_share_a_column_of_one_name_and_unit_and_widen_the_rows() {
         let mut b = Builder::new(Format::Json, 10);
         let cols = |c: &[(&str, &str)]| -> Vec<(String, String)> {
-            c.iter().map(|(n, u)| (n.to_string(), u.to_string())).collect()
+            c.iter()
+                .map(|(n, u)| (n.to_string(), u.to_string()))
+                .collect()
         };
         let n = |v: f64| Cell::Number(v, v.to_string());
-        b.block(None, 1, vec![], &cols(&[("t", "s"), ("F", "N")]), UnitSource::Json);
+        b.block(
+            None,
+            1,
+            vec![],
+            &cols(&[("t", "s"), ("F", "N")]),
+            UnitSource::Json,
+        );
         b.row(2, vec![n(0.0), n(1.0)]).unwrap();
-        b.block(Some("two".into()), 3, vec![], &cols(&[("t", "s"), ("G", "")]), UnitSource::Json);
+        b.block(
+            Some("two".into()),
+            3,
+            vec![],
+            &cols(&[("t", "s"), ("G", "")]),
+            UnitSource::Json,
+        );
         b.row(
             4,
             vec![
@@ -303,7 +321,9 @@ mod tests {
             ],
         )
         .unwrap();
-        let t = b.finish(|| DataError::new(DataErrorKind::Empty, "none")).unwrap();
+        let t = b
+            .finish(|| DataError::new(DataErrorKind::Empty, "none"))
+            .unwrap();
         assert_eq!(t.columns.len(), 3);
         assert_eq!(t.columns[2].unit_from, UnitSource::None);
         assert_eq!(t.blocks[1].columns, vec![0, 2]);

@@ -277,6 +277,25 @@ pub struct BadCell {
 /// Bad cells kept per column (the rest are counted).
 pub(super) const BAD_CELLS_PER_COLUMN: usize = super::MAX_PROBLEMS;
 
+/// Count a cell that is not a number in its column, keeping the first
+/// [`BAD_CELLS_PER_COLUMN`] of each column.
+pub(super) fn push_bad(
+    counts: &mut [usize],
+    cells: &mut Vec<BadCell>,
+    row: usize,
+    column: usize,
+    message: String,
+) {
+    counts[column] += 1;
+    if counts[column] <= BAD_CELLS_PER_COLUMN {
+        cells.push(BadCell {
+            row,
+            column,
+            message,
+        });
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Table {
     pub format: Format,
@@ -779,6 +798,16 @@ impl DecimalScan {
             self.point.get_or_insert((line, field));
         }
     }
+}
+
+/// The error for a row past the bound of `max` data rows, at `line`.
+pub(super) fn too_many_rows(max: usize, line: usize) -> Rejected {
+    DataError::new(
+        DataErrorKind::TooLarge,
+        format!("more than {max} data rows"),
+    )
+    .at(line, None)
+    .into()
 }
 
 pub(super) fn unreachable_empty() -> Rejected {

@@ -284,7 +284,10 @@ mod tests {
                 .collect()
         };
         let s = |a: &str, b: &str| (a.to_string(), b.to_string());
-        assert_eq!(cols(0), [s("Step time", "s"), s("Stress", "Pa"), s("Status bits", "")]);
+        assert_eq!(
+            cols(0),
+            [s("Step time", "s"), s("Stress", "Pa"), s("Status bits", "")]
+        );
         assert_eq!(cols(1), [s("Step time", "s"), s("Tan(delta)", "")]);
         assert_eq!((t.blocks[0].line, t.blocks[1].line), (12, 14));
         assert_eq!(t.rows.get(1).values[1], 1.5);
@@ -301,16 +304,25 @@ mod tests {
 
     #[test]
     fn a_broken_export_names_its_path_and_an_empty_one_says_what_it_is() {
-        let e = read(r#"{"Results": {"Processed": {"ColumnHeaders": {}, "Rows": 3}}}"#, 10)
-            .unwrap_err();
+        let e = read(
+            r#"{"Results": {"Processed": {"ColumnHeaders": {}, "Rows": 3}}}"#,
+            10,
+        )
+        .unwrap_err();
         assert_eq!(e.errors[0].kind, DataErrorKind::Syntax);
-        assert!(e.errors[0].message.contains("Results.Processed.Rows"), "{e:?}");
+        assert!(
+            e.errors[0].message.contains("Results.Processed.Rows"),
+            "{e:?}"
+        );
         let e = read(
             "{\"Results\": {\"Processed\": {\"ColumnHeaders\": {},\n \"Rows\": []}}}",
             10,
         )
         .unwrap_err();
-        assert_eq!((e.errors[0].kind, e.errors[0].line), (DataErrorKind::Empty, Some(2)));
+        assert_eq!(
+            (e.errors[0].kind, e.errors[0].line),
+            (DataErrorKind::Empty, Some(2))
+        );
         assert!(e.errors[0].message.contains("TRIOS JSON export"));
     }
 }
