@@ -2740,6 +2740,21 @@ paths:
       - cookie: []
 components:
   schemas:
+    ChannelGain:
+      type: object
+      description: |-
+        One channel's calibration: its gain (N or N·m per volt, or per mV/V with
+        `excitation_v`) and offset (N or N·m).
+      required:
+      - gain
+      properties:
+        gain:
+          type: number
+          format: double
+        offset:
+          type: number
+          format: double
+      additionalProperties: false
     CompareSource:
       type: object
       description: One source of a comparison.
@@ -3297,6 +3312,8 @@ components:
       - csv
       - instrument-text
       - json
+      - trios-json
+      - rheoml
     GeneralFlow:
       type: object
       description: A constant velocity gradient of any kind (extension, mixed flows).
@@ -4762,8 +4779,6 @@ components:
       type: object
       description: A six-axis force/torque sensor's calibration, for files of its raw voltages.
       required:
-      - calibration
-      - zero
       - stage_x
       - stage_z
       properties:
@@ -4772,7 +4787,9 @@ components:
           format: double
           description: 'The amplifier''s gain between the sensor and the recorder (1: none).'
         calibration:
-          type: array
+          type:
+          - array
+          - 'null'
           items:
             type: array
             items:
@@ -4780,7 +4797,35 @@ components:
               format: double
           description: |-
             The calibration matrix C, 6 rows of 6: (Fx, Fy, Fz in N; Tx, Ty, Tz in N·m) per volt
-            at the sensor's output.
+            at the sensor's output (per mV/V with `excitation_v`). Either this or `channels`.
+        channels:
+          type:
+          - array
+          - 'null'
+          items:
+            $ref: '#/components/schemas/ChannelGain'
+          description: |-
+            A gain and an offset per voltage column instead of a matrix (a sensor calibrated
+            axis by axis, no cross-talk): component k = gain_k · (V_k − V0_k) + offset_k, in the
+            order Fx, Fy, Fz, Tx, Ty, Tz.
+        excitation_v:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: |-
+            The bridge's excitation voltage, V: the calibration is then per mV/V of the bridge's
+            output ratio (N per mV/V, as strain-gauge load cells are calibrated), and a recorded
+            voltage V is 1000 · V / (amplifier_gain · excitation_v) mV/V.
+        sample_rate_hz:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: |-
+            Samples per second, for a file without a time column in seconds: the time is then
+            the sample number over the rate (the rate of the file's preamble, `Sample rate: 100
+            Hz`, when this is not given).
         stage_x:
           type: string
           description: |-
@@ -4796,7 +4841,7 @@ components:
           description: The file's six voltage columns, in the order of the matrix's columns.
         zero:
           $ref: '#/components/schemas/Zero'
-          description: The voltages of the unloaded sensor.
+          description: 'The voltages of the unloaded sensor (default: zero volts).'
       additionalProperties: false
     SeriesColumn:
       type: object
