@@ -119,7 +119,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -204,7 +204,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -362,7 +362,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -473,7 +473,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -557,7 +557,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -639,7 +639,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -723,7 +723,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -807,7 +807,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -984,7 +984,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -1157,7 +1157,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -1246,7 +1246,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -1328,7 +1328,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -1423,7 +1423,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -1575,7 +1575,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -1700,95 +1700,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
-          headers:
-            Retry-After:
-              schema:
-                type: integer
-              description: Seconds to wait
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-      security:
-      - bearer: []
-      - cookie: []
-  /api/v1/jobs/{id}/preshear:
-    get:
-      tags:
-      - jobs
-      summary: |-
-        A simulation's preshear: η12 against preshear strain (mean over replicas), with η12_SS
-        and the window of strain it is the mean of, from the moment every replica's preshear is
-        done (before the job ends: the branches are normalised by this η12_SS).
-      operationId: get_preshear
-      parameters:
-      - name: id
-        in: path
-        required: true
-        schema:
-          type: string
-      responses:
-        '200':
-          description: OK
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/PreshearSeries'
-        '400':
-          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '401':
-          description: No token, or an unknown, expired or revoked one
-          headers:
-            WWW-Authenticate:
-              schema:
-                type: string
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '403':
-          description: The token's scope does not allow this
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '404':
-          description: Not Found
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '405':
-          description: The path is not served with this method; `Allow` lists those it is
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '408':
-          description: No answer within the server's request timeout (`--timeout`)
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '409':
-          description: 'No preshear series: not a simulation, or its preshear is not done yet'
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '414':
-          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -1866,7 +1778,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -1976,7 +1888,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -2132,7 +2044,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -2253,7 +2165,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -2349,7 +2261,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -2427,7 +2339,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -2493,7 +2405,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -2571,7 +2483,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -2653,7 +2565,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -2719,7 +2631,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -2813,7 +2725,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes)
           headers:
             Retry-After:
               schema:
@@ -2828,24 +2740,20 @@ paths:
       - cookie: []
 components:
   schemas:
-    BootstrapSpec:
+    ChannelGain:
       type: object
-      description: '`fit.bootstrap`.'
+      description: |-
+        One channel's calibration: its gain (N or N·m per volt, or per mV/V with
+        `excitation_v`) and offset (N or N·m).
       required:
-      - samples
+      - gain
       properties:
-        samples:
-          type: integer
-          format: int32
-          description: Resamples, in [10, 10 000].
-          minimum: 0
-        seed:
-          type:
-          - integer
-          - 'null'
-          format: int64
-          description: 'Seed of the resampling (default: `fit.seed`, or 1 for a local search).'
-          minimum: 0
+        gain:
+          type: number
+          format: double
+        offset:
+          type: number
+          format: double
       additionalProperties: false
     CompareSource:
       type: object
@@ -3254,13 +3162,6 @@ components:
           items:
             type: number
             format: double
-        target:
-          type:
-          - integer
-          - 'null'
-          format: int32
-          description: 'A series fit: the index in `fit.target` of the target this angle is of.'
-          minimum: 0
         theta_deg:
           type: number
           format: double
@@ -3279,35 +3180,7 @@ components:
             $ref: '#/components/schemas/FitAngle'
         source:
           type: string
-          description: '`"experiment"`, `"dem"` or `"file"` (a series of several kinds: `"series"`).'
-        targets:
-          type:
-          - array
-          - 'null'
-          items:
-            $ref: '#/components/schemas/FitMember'
-          description: |-
-            A series fit: its targets in the order of `fit.target`, each with its own φ (the
-            angles say whose they are by `target`).
-      additionalProperties: false
-    FitMember:
-      type: object
-      description: One target of a series fit.
-      required:
-      - target
-      - phi
-      - source
-      properties:
-        phi:
-          type: number
-          format: double
-          description: Its volume fraction (each target is solved at its own).
-        source:
-          type: string
-          description: '`"experiment"` or `"dem"`.'
-        target:
-          type: string
-          description: Its id.
+          description: '`"experiment"`, `"dem"` or `"file"`.'
       additionalProperties: false
     FitModel:
       type: string
@@ -3331,13 +3204,6 @@ components:
       - target
       - parameters
       properties:
-        bootstrap:
-          oneOf:
-          - $ref: '#/components/schemas/BootstrapSpec'
-            description: |-
-              Refits to resampled data (`{"samples": N}`): percentile intervals and the
-              parameters' spread. Its seed defaults to the search's (or 1) and is recorded.
-          - type: 'null'
         data:
           oneOf:
           - $ref: '#/components/schemas/FitData'
@@ -3369,15 +3235,6 @@ components:
           description: |-
             The parameters freed, by name (`alpha0`, `chi0`, `beta`, `phi_j`, `phi_rcp`); the others
             keep the values of the `gw` block (or its defaults).
-        per_target:
-          type:
-          - array
-          - 'null'
-          items:
-            type: string
-          description: |-
-            A series only: the freed parameters fitted per target (each target its own value,
-            with the start and bounds of `parameters`); the others are shared by every target.
         search:
           oneOf:
           - $ref: '#/components/schemas/FitSearch'
@@ -3401,18 +3258,11 @@ components:
           description: Starts of a global search (default 8 · 2^k for k freed parameters, at most 256).
           minimum: 0
         target:
-          $ref: '#/components/schemas/FitTarget'
+          type: string
           description: |-
             Id of the job fitted to: an experiment with data or a finished DEM job (the CLI: the
-            file's name); or a list of them, a series fitted with one parameter set.
+            file's name).
       additionalProperties: false
-    FitTarget:
-      oneOf:
-      - type: string
-      - type: array
-        items:
-          type: string
-      description: 'What a fit is fitted to: one job, or a series of jobs fitted at once.'
     FitTo:
       type: object
       description: Which data are fitted.
@@ -3462,6 +3312,8 @@ components:
       - csv
       - instrument-text
       - json
+      - trios-json
+      - rheoml
     GeneralFlow:
       type: object
       description: A constant velocity gradient of any kind (extension, mixed flows).
@@ -3666,8 +3518,6 @@ components:
         progress:
           type: number
           format: double
-        progress_detail:
-          description: What the job reports beside its fraction (a fit's starts and best χ²/dof).
         status:
           $ref: '#/components/schemas/JobStatus'
     JobList:
@@ -3761,14 +3611,6 @@ components:
           type: number
           format: double
           description: Fraction done, 0..1.
-        progress_detail:
-          type:
-          - object
-          - 'null'
-          description: |-
-            What the job reports beside its fraction done, as of its last heartbeat: a fit's
-            `{"fit": {"starts_done", "starts", "best_chi2_dof", …}}` (docs/fit.md); absent for
-            jobs that report a fraction only.
         spec:
           type: object
           description: The validated spec with every default filled in.
@@ -4128,54 +3970,6 @@ components:
           $ref: '#/components/schemas/PreshearLimit'
         max_bytes:
           $ref: '#/components/schemas/PreshearLimit'
-    PreshearSeries:
-      type: object
-      description: |-
-        The preshear as a series, for judging whether it reached steady state: η12 against the
-        preshear strain (mean over replicas, with its standard error over them when there are
-        several), η12_SS and the strain window it is the mean of (the last quarter).
-      required:
-      - strain
-      - eta12
-      - eta12_err
-      - eta12_ss
-      - window
-      - replicas
-      properties:
-        eta12:
-          type: array
-          items:
-            type: number
-            format: double
-          description: η12 at each output, mean over replicas.
-        eta12_err:
-          type: array
-          items:
-            type:
-            - number
-            - 'null'
-            format: double
-          description: Standard error of that mean over replicas (none with one replica).
-        eta12_ss:
-          type: number
-          format: double
-          description: 'η12_SS: the mean of `eta12` over `window` (of each replica, then over replicas).'
-        replicas:
-          type: integer
-          description: Replicas the series is the mean of.
-          minimum: 0
-        strain:
-          type: array
-          items:
-            type: number
-            format: double
-          description: Preshear strain of each output.
-        window:
-          type: array
-          items:
-            type: number
-            format: double
-          description: First and last preshear strain of the outputs η12_SS is the mean of.
     PreshearState:
       type: object
       description: A stored state, as listed (without its data).
@@ -4985,8 +4779,6 @@ components:
       type: object
       description: A six-axis force/torque sensor's calibration, for files of its raw voltages.
       required:
-      - calibration
-      - zero
       - stage_x
       - stage_z
       properties:
@@ -4995,7 +4787,9 @@ components:
           format: double
           description: 'The amplifier''s gain between the sensor and the recorder (1: none).'
         calibration:
-          type: array
+          type:
+          - array
+          - 'null'
           items:
             type: array
             items:
@@ -5003,7 +4797,35 @@ components:
               format: double
           description: |-
             The calibration matrix C, 6 rows of 6: (Fx, Fy, Fz in N; Tx, Ty, Tz in N·m) per volt
-            at the sensor's output.
+            at the sensor's output (per mV/V with `excitation_v`). Either this or `channels`.
+        channels:
+          type:
+          - array
+          - 'null'
+          items:
+            $ref: '#/components/schemas/ChannelGain'
+          description: |-
+            A gain and an offset per voltage column instead of a matrix (a sensor calibrated
+            axis by axis, no cross-talk): component k = gain_k · (V_k − V0_k) + offset_k, in the
+            order Fx, Fy, Fz, Tx, Ty, Tz.
+        excitation_v:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: |-
+            The bridge's excitation voltage, V: the calibration is then per mV/V of the bridge's
+            output ratio (N per mV/V, as strain-gauge load cells are calibrated), and a recorded
+            voltage V is 1000 · V / (amplifier_gain · excitation_v) mV/V.
+        sample_rate_hz:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: |-
+            Samples per second, for a file without a time column in seconds: the time is then
+            the sample number over the rate (the rate of the file's preamble, `Sample rate: 100
+            Hz`, when this is not given).
         stage_x:
           type: string
           description: |-
@@ -5019,7 +4841,7 @@ components:
           description: The file's six voltage columns, in the order of the matrix's columns.
         zero:
           $ref: '#/components/schemas/Zero'
-          description: The voltages of the unloaded sensor.
+          description: 'The voltages of the unloaded sensor (default: zero volts).'
       additionalProperties: false
     SeriesColumn:
       type: object

@@ -33,6 +33,10 @@ pub enum Format {
     Csv,
     InstrumentText,
     Json,
+    /// TA TRIOS's JSON export ([`super::trios_json`]).
+    TriosJson,
+    /// RheoML, the XML exchange layout TRIOS writes ([`super::rheoml`]).
+    Rheoml,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
@@ -60,6 +64,8 @@ pub enum UnitSource {
     UnitsRow,
     HeaderCell,
     Json,
+    /// An XML attribute (RheoML's `unit`).
+    Attribute,
     /// Nowhere (a mapping may give it).
     None,
 }
@@ -269,6 +275,25 @@ pub struct BadCell {
 
 /// Bad cells kept per column (the rest are counted).
 pub(super) const BAD_CELLS_PER_COLUMN: usize = super::MAX_PROBLEMS;
+
+/// Count a cell that is not a number in its column, keeping the first
+/// [`BAD_CELLS_PER_COLUMN`] of each column.
+pub(super) fn push_bad(
+    counts: &mut [usize],
+    cells: &mut Vec<BadCell>,
+    row: usize,
+    column: usize,
+    message: String,
+) {
+    counts[column] += 1;
+    if counts[column] <= BAD_CELLS_PER_COLUMN {
+        cells.push(BadCell {
+            row,
+            column,
+            message,
+        });
+    }
+}
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Table {
@@ -500,18 +525,27 @@ pub fn read(
             break;
         }
     }
-    if buf.trim_start().starts_with('{') {
-        // Blank lines before it keep the document's line numbers.
+    let structured = buf.trim_start().starts_with('{') || buf.trim_start().starts_with('<');
+    if structured {
+        // One document, read whole; blank lines before it keep its line numbers.
         let mut text = "\n".repeat(line - 1);
         text.push_str(&buf);
         while lines.next_line(&mut buf)? {
             text.push('\n');
             text.push_str(&buf);
         }
-        return super::json_form::read(&text, max_rows);
-    }
-    if buf.trim_start().starts_with('<') {
-        return Err(markup(&buf, line, lines).into());
+        if text.trim_start().starts_with('{') {
+            // TRIOS's JSON export, read whole (its steps' tables are small); the service's
+            // own form as a stream of rows.
+            if super::trios_json::is_trios(&text) {
+                return super::trios_json::read(&text, max_rows);
+            }
+            return super::json_form::read(&text, max_rows);
+        }
+        if super::rheoml::is_rheoml(&text) {
+            return super::rheoml::read(&text, max_rows);
+        }
+        return Err(markup(&text, line).into());
     }
     let mut reader = Reader::new(channel_of, max_rows);
     let mut state = State::Seeking;
@@ -533,20 +567,15 @@ pub fn read(
     reader.finish(decimal)
 }
 
-/// An XML document (its first line opens with `<`): no table this reader knows. What it
-/// is, from its first 64 kB: a RheoCompass table-window layout holds no values.
-fn markup(first: &str, line: usize, lines: &mut dyn Lines) -> DataError {
-    let mut head = first.to_string();
-    let mut buf = String::new();
-    while head.len() < 1 << 16 {
-        match lines.next_line(&mut buf) {
-            Ok(true) => {
-                head.push('\n');
-                head.push_str(&buf);
-            }
-            _ => break,
-        }
+/// An XML document (its first line, `line`, opens with `<`) that is not RheoML: no table
+/// this reader knows. What it is, from its first 64 kB: a RheoCompass table-window layout
+/// holds no values.
+fn markup(text: &str, line: usize) -> DataError {
+    let mut end = text.len().min(1 << 16);
+    while !text.is_char_boundary(end) {
+        end -= 1;
     }
+    let head = &text[..end];
     let what = if head.contains("Rheo.Repository") && head.contains("TableWindow") {
         "an Anton Paar RheoCompass XML export of a table window's layout (its columns, \
          fonts and printer settings): it holds no measured values; export the data from \
@@ -555,8 +584,9 @@ fn markup(first: &str, line: usize, lines: &mut dyn Lines) -> DataError {
         "an Anton Paar RheoCompass XML export: it is read only as text exports \
          (tab-separated .csv or .txt)"
     } else {
-        "an XML document: its data are read only from a delimited text export (CSV, tab- or \
-         semicolon-separated) or the JSON export form"
+        "an XML document that is not RheoML (no RheoML_Dataset root): its data are read \
+         only from RheoML, a delimited text export (CSV, tab- or semicolon-separated) or a \
+         JSON export"
     };
     DataError::new(DataErrorKind::Syntax, format!("no table: {what}"))
         .at(line, Some(1))
@@ -772,6 +802,16 @@ impl DecimalScan {
             self.point.get_or_insert((line, field));
         }
     }
+}
+
+/// The error for a row past the bound of `max` data rows, at `line`.
+pub(super) fn too_many_rows(max: usize, line: usize) -> Rejected {
+    DataError::new(
+        DataErrorKind::TooLarge,
+        format!("more than {max} data rows"),
+    )
+    .at(line, None)
+    .into()
 }
 
 pub(super) fn unreachable_empty() -> Rejected {
