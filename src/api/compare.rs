@@ -20,18 +20,33 @@ use crate::analysis::compare::{self, Source};
 use crate::series::Point;
 use crate::store::{JobFilter, JobRecord, SeriesFilter};
 
+/// `Table` as a query parameter (an alias: the document derives from it).
+type TableWord = OneOf<Table>;
+
 const KINDS: [&str; 3] = ["experiment", "dem", "gw"];
 /// The query of `GET /api/v1/compare`.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
 pub struct CompareParams {
+    #[param(inline)]
     phi: Finite,
+    #[param(inline)]
     theta_deg: Finite,
-    /// The experiment, DEM and GW job to compare (default: the newest of each kind).
+    /// Experiment job id (default: the newest with data at phi, theta)
+    #[param(inline)]
     experiment: Option<String>,
+    /// DEM job id
+    #[param(inline)]
     dem: Option<String>,
+    /// GW job id (or a fit job's: the model at its fitted parameters)
+    #[param(inline)]
     gw: Option<String>,
-    format: Option<OneOf<Table>>,
+    /// json (default) or csv (header and units rows)
+    #[param(inline)]
+    format: Option<TableWord>,
+    /// At most this many rows (for display)
+    #[param(inline)]
     max_points: Option<Int<2, { i64::MAX }>>,
 }
 
@@ -197,14 +212,7 @@ async fn points_at(state: &AppState, id: &str, theta: f64) -> Result<Vec<Point>,
 
 /// Compare the sources of one protocol (φ, θ) on one strain axis.
 #[utoipa::path(get, path = "/api/v1/compare", tag = "experiments",
-    params(
-        ("phi" = f64, Query),
-        ("theta_deg" = f64, Query),
-        ("experiment" = Option<String>, Query, description = "Experiment job id (default: the newest with data at phi, theta)"),
-        ("dem" = Option<String>, Query, description = "DEM job id"),
-        ("gw" = Option<String>, Query, description = "GW job id (or a fit job's: the model at its fitted parameters)"),
-        ("max_points" = Option<i64>, Query, description = "At most this many rows (for display)"),
-        ("format" = Option<String>, Query, description = "json (default) or csv (header and units rows)"),
+    params(CompareParams, 
     ),
     responses(
         (status = 200, description = "The sources on one strain axis (`format=csv`: the same rows as CSV with header and units rows)", content(

@@ -492,19 +492,8 @@ async fn upload_request(
 /// metadata or a list of angles): multipart (`file` field, the parameters as text fields) or
 /// the raw file as the body. All or nothing: a rejected file leaves no trace.
 #[utoipa::path(post, path = "/api/v1/jobs/{id}/data", tag = "experiments",
-    params(
+    params(super::upload_params::UploadParams, 
         ("id" = String, Path),
-        ("theta_deg" = Option<String>, Query, description = "Angle of the file, or one per block (`90,180`); else a theta_deg column, block metadata, or the job's only angle"),
-        ("program" = Option<usize>, Query, description = "A program job's file: the index of its program in protocol.programs (from 0; default the job's only program)"),
-        ("rotation_at_s" = Option<f64>, Query, description = "Time of the rotation on the file's clock, s (default 0; with a preshear block and a rotation block, on the rotation block's clock); earlier rows are the preshear"),
-        ("preshear_block" = Option<usize>, Query, description = "A rotational rheometer's file: the block (1-based, as the preview numbers them) that is the preshear; default: the constant-rate block before the first one that reverses (θ = 180) or continues (θ = 0) its rate"),
-        ("rotation_block" = Option<usize>, Query, description = "A rotational rheometer's file: the block that is the rotation (default: the block after the preshear block)"),
-        ("eta12_ss_pa_s" = Option<f64>, Query, description = "Steady preshear viscosity, Pa·s, when the file has no preshear rows"),
-        ("decimal" = Option<String>, Query, description = "auto (default: detected, ambiguity is an error), point or comma"),
-        ("columns" = Option<String>, Query, description = "Explicit mapping, wins over the job's instrument_profile and the aliases: `F_parallel:Force parallel,F_perp:Kraft 2 [mN]` (channels time, F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; for a rotational rheometer shear_stress, shear_rate, viscosity, strain, torque, deflection_angle; an optional [unit] for files without one)"),
-        ("force_axes" = Option<String>, Query, description = "For Fx/Fz columns: flow (the sensor turns with the flow) or stage (x along the preshear direction, z along its vorticity)"),
-        ("encoding" = Option<String>, Query, description = "The file's encoding when its bytes do not tell: utf-8, utf-16le, utf-16be, windows-1252, latin-1 (default: a byte-order mark, else UTF-8, else Windows-1252 for 8-bit text)"),
-        ("file_name" = Option<String>, Query, description = "Name recorded for a raw-body upload"),
     ),
     request_body(content = String, description = "CSV with a units row or units in the header cells, a tab-separated instrument export (label column, intervals, `[step]` sections; UTF-8 or UTF-16 with BOM), or the JSON export form", content_type = "text/csv"),
     responses(
@@ -519,6 +508,8 @@ pub async fn upload_data(
     State(state): State<AppState>,
     caller: super::auth::Caller,
     Path(id): Path<String>,
+    // The documented parameters, checked as the document states them.
+    super::query::Query(_): super::query::Query<super::upload_params::UploadParams>,
     Query(q): Params,
     request: Request,
 ) -> Result<Response, ApiError> {
@@ -652,19 +643,8 @@ fn publish(state: &AppState, id: &str, points: Vec<(u64, Measured)>, job: &JobRe
 /// choice made, and every problem (the same the upload would answer with). The same body
 /// and parameters as the upload; 200 whether or not the file would be accepted.
 #[utoipa::path(post, path = "/api/v1/jobs/{id}/data/preview", tag = "experiments",
-    params(
+    params(super::upload_params::UploadParams, 
         ("id" = String, Path),
-        ("theta_deg" = Option<String>, Query, description = "As for the upload"),
-        ("program" = Option<usize>, Query, description = "As for the upload"),
-        ("rotation_at_s" = Option<f64>, Query, description = "As for the upload"),
-        ("preshear_block" = Option<usize>, Query, description = "As for the upload"),
-        ("rotation_block" = Option<usize>, Query, description = "As for the upload"),
-        ("eta12_ss_pa_s" = Option<f64>, Query, description = "As for the upload"),
-        ("decimal" = Option<String>, Query, description = "As for the upload"),
-        ("columns" = Option<String>, Query, description = "As for the upload"),
-        ("force_axes" = Option<String>, Query, description = "As for the upload"),
-        ("encoding" = Option<String>, Query, description = "As for the upload"),
-        ("file_name" = Option<String>, Query, description = "As for the upload"),
     ),
     request_body(content = String, description = "The file, as for the upload", content_type = "text/csv"),
     responses(
@@ -677,6 +657,8 @@ fn publish(state: &AppState, id: &str, points: Vec<(u64, Measured)>, job: &JobRe
 pub async fn preview_data(
     State(state): State<AppState>,
     Path(id): Path<String>,
+    // The documented parameters, checked as the document states them.
+    super::query::Query(_): super::query::Query<super::upload_params::UploadParams>,
     Query(q): Params,
     request: Request,
 ) -> Result<Json<Preview>, ApiError> {
@@ -864,8 +846,7 @@ pub struct SeriesColumn {
 /// One upload's derived series in Pa·s and in η0, beside its raw channels (file units), as
 /// CSV with a units row, or JSON `{columns: [{name, unit}], rows}`.
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/data/{upload_id}/series", tag = "experiments",
-    params(("id" = String, Path), ("upload_id" = String, Path),
-        ("format" = Option<String>, Query, description = "csv (default) or json")),
+    params(super::upload_params::UploadSeriesParams, ("id" = String, Path), ("upload_id" = String, Path)),
     responses(
         (status = 200, description = "The series: CSV with a units row (default), or with `format=json` `{job_id, upload_id, columns: [{name, unit}], rows}` (each row the columns' values, `null` where a channel has none)", content(
             (String = "text/csv"),
@@ -876,6 +857,8 @@ pub struct SeriesColumn {
 pub async fn get_upload_series(
     State(state): State<AppState>,
     Path((id, upload_id)): Path<(String, String)>,
+    // The documented parameters, checked as the document states them.
+    super::query::Query(_): super::query::Query<super::upload_params::UploadSeriesParams>,
     Query(q): Params,
 ) -> Result<Response, ApiError> {
     if let Some(k) = q.keys().find(|k| k.as_str() != "format") {
@@ -1229,11 +1212,7 @@ fn program_trajectory(
 /// Stage displacements (x along the preshear direction e1, z along e3) versus time that
 /// realise the protocol, with start positions that centre each path in the stroke.
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/trajectory", tag = "experiments",
-    params(("id" = String, Path),
-        ("theta_deg" = Option<f64>, Query, description = "One angle of the protocol (default: all); θ experiments only"),
-        ("program" = Option<u32>, Query, description = "One program of the protocol, by index (default: all); program experiments only"),
-        ("dt_s" = Option<f64>, Query, description = "Sampling interval, s (default: 0.01 strain); the samples of every angle answered count against the response budget"),
-        ("format" = Option<String>, Query, description = "json (default) or csv")),
+    params(super::upload_params::TrajectoryParams, ("id" = String, Path)),
     responses(
         (status = 200, body = TrajectoryView),
         (status = 400, body = Problem, content_type = "application/problem+json"),
@@ -1244,6 +1223,8 @@ fn program_trajectory(
 pub async fn get_trajectory(
     State(state): State<AppState>,
     Path(id): Path<String>,
+    // The documented parameters, checked as the document states them.
+    super::query::Query(_): super::query::Query<super::upload_params::TrajectoryParams>,
     Query(q): Params,
 ) -> Result<Response, ApiError> {
     if let Some(k) = q

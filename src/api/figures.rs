@@ -17,6 +17,11 @@ use crate::figures::svg::{ErrorStyle, LineFigure};
 use crate::figures::{self, Curve, Features, Half, PolarGrid, Quantity, polar_grid, svg};
 use crate::store::SeriesFilter;
 
+/// `Half` as a query parameter (an alias: the document derives from it).
+type HalfWord = OneOf<Half>;
+/// `Quantity` as a query parameter (an alias: the document derives from it).
+type QuantityWord = OneOf<Quantity>;
+
 /// Points read per database page.
 const PAGE: i64 = 5000;
 /// Points of the response budget one sector of a polar grid weighs: its JSON is ≈ 170
@@ -124,41 +129,75 @@ impl Choice for Half {
 }
 
 /// The query of `GET /api/v1/jobs/{id}/polar`.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
 pub struct PolarParams {
-    quantity: Option<OneOf<Quantity>>,
-    half: Option<OneOf<Half>>,
+    /// eta12 (default) or eta32
+    #[param(inline)]
+    quantity: Option<QuantityWord>,
+    /// full (default), upper (θ in [0, 180]) or lower (θ in [-180, 0])
+    #[param(inline)]
+    half: Option<HalfWord>,
+    /// Equal strain rings, 1..=400, default 40
+    #[param(inline)]
     rings: Option<Rings>,
-    /// Outer radius in strain.
+    /// Outer radius in strain (at most the data's; to put two sources on one strain axis)
+    #[param(inline)]
     strain_max: Option<Positive>,
-    /// A fit job: the map of its residuals (data − model)/σ instead of its model's values.
+    /// A fit job: the map of its residuals (data − model)/σ at the fitted points (`residual` true, the radius the fitted window's end, θ ≥ 0 only when every fitted angle is) instead of its model's η/η12_SS; default false
+    #[param(inline)]
     residuals: Option<Flag>,
 }
 
 /// The query of `GET /api/v1/jobs/{id}/figures/{name}`.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
 pub struct FigureParams {
+    /// Downsample line figures (each angle an equal share); omit for full resolution
+    #[param(inline)]
     max_points: Option<Int<2, { i64::MAX }>>,
+    /// Strain rings of polar maps, 1..=400, default 40
+    #[param(inline)]
     rings: Option<Rings>,
-    /// Outer radius of polar maps (default [`TRANSIENT_STRAIN`]), last strain of line figures.
+    /// Polar maps: outer radius in strain (default 2, where the transient is over; at most the data's). Line figures eta12, eta32: the last strain drawn (default all)
+    #[param(inline)]
     strain_max: Option<Positive>,
-    /// Line figures: each angle divided by its η12_SS (its own where it has one).
+    /// Line figures: each angle divided by its η12_SS (an experiment's angles each by their own; needs the summary), else η/η0 (default false)
+    #[param(inline)]
     normalised: Option<Flag>,
-    /// Line figures: a logarithmic strain axis.
+    /// Line figures: a logarithmic strain axis (the point at γ = 0 left out; default false)
+    #[param(inline)]
     log_strain: Option<Flag>,
-    /// Line figures: only these angles (comma-separated degrees).
+    /// Line figures: only these angles, comma-separated degrees (0,90,-90); each must have data. Default every angle
+    #[param(inline)]
     theta_deg: Option<Angles>,
-    /// Line figures: the points' standard errors drawn (default true).
+    /// Line figures: the points' standard errors drawn, as bars (simulations) or a band (an experiment's noise level); default true
+    #[param(inline)]
     errors: Option<Flag>,
-    /// polar-residual: the residuals of η12 or η32 (default η12 when it was fitted).
-    quantity: Option<OneOf<Quantity>>,
+    /// polar-residual: the residuals of eta12 or eta32 (default eta12 when the fit fitted it)
+    #[param(inline)]
+    quantity: Option<QuantityWord>,
 }
 
 /// A comma-separated list of angles in degrees (`0,90,-90`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Angles(pub Vec<f64>);
+
+impl utoipa::PartialSchema for Angles {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        utoipa::openapi::schema::ObjectBuilder::new()
+            .schema_type(utoipa::openapi::schema::Type::String)
+            .pattern(Some(ANGLES_PATTERN))
+            .into()
+    }
+}
+impl utoipa::ToSchema for Angles {}
+
+/// The text [`Angles`] reads: finite numbers separated by commas.
+const ANGLES_PATTERN: &str =
+    r"^\s*[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?\s*(,\s*[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?\s*)*$";
 
 impl<'de> Deserialize<'de> for Angles {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
@@ -262,13 +301,8 @@ fn line_curves(
 /// The polar sector grid of η12 or η32 over (γ, θ), normalised by η12_SS, with angles the
 /// job did not compute filled by the symmetries η12(−θ) = η12(θ), η32(−θ) = −η32(θ).
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/polar", tag = "figures",
-    params(
+    params(PolarParams, 
         ("id" = String, Path),
-        ("quantity" = Option<String>, Query, description = "eta12 (default) or eta32"),
-        ("half" = Option<String>, Query, description = "full (default), upper (θ in [0, 180]) or lower (θ in [-180, 0])"),
-        ("rings" = Option<i64>, Query, description = "Equal strain rings, 1..=400, default 40"),
-        ("strain_max" = Option<f64>, Query, description = "Outer radius in strain (at most the data's; to put two sources on one strain axis)"),
-        ("residuals" = Option<bool>, Query, description = "A fit job: the map of its residuals (data − model)/σ at the fitted points (`residual` true, the radius the fitted window's end, θ ≥ 0 only when every fitted angle is) instead of its model's η/η12_SS; default false"),
     ),
     responses(
         (status = 200, body = PolarGrid),
@@ -341,17 +375,9 @@ async fn off_runtime<T: Send + 'static>(
 /// options `normalised`, `log_strain`, `theta_deg`, `errors`), `features`
 /// (η12_min/η12_SS and η32(0⁺)/η12_SS against θ) and `harmonics` (of η32 against strain).
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/figures/{name}", tag = "figures",
-    params(
+    params(FigureParams, 
         ("id" = String, Path),
         ("name" = String, Path, description = "polar-eta12.svg, polar-eta32.svg, eta12.svg, eta32.svg, features.svg, harmonics.svg, or polar-residual.svg (a fit's residuals)"),
-        ("max_points" = Option<i64>, Query, description = "Downsample line figures (each angle an equal share); omit for full resolution"),
-        ("rings" = Option<i64>, Query, description = "Strain rings of polar maps, 1..=400, default 40"),
-        ("strain_max" = Option<f64>, Query, description = "Polar maps: outer radius in strain (default 2, where the transient is over; at most the data's). Line figures eta12, eta32: the last strain drawn (default all)"),
-        ("normalised" = Option<bool>, Query, description = "Line figures: each angle divided by its η12_SS (an experiment's angles each by their own; needs the summary), else η/η0 (default false)"),
-        ("log_strain" = Option<bool>, Query, description = "Line figures: a logarithmic strain axis (the point at γ = 0 left out; default false)"),
-        ("theta_deg" = Option<String>, Query, description = "Line figures: only these angles, comma-separated degrees (0,90,-90); each must have data. Default every angle"),
-        ("errors" = Option<bool>, Query, description = "Line figures: the points' standard errors drawn, as bars (simulations) or a band (an experiment's noise level); default true"),
-        ("quantity" = Option<String>, Query, description = "polar-residual: the residuals of eta12 or eta32 (default eta12 when the fit fitted it)"),
     ),
     responses(
         (status = 200, description = "The figure", content_type = "image/svg+xml"),

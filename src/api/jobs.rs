@@ -25,6 +25,13 @@ use crate::store::{
     ActiveBudget, JobFilter, JobRecord, JobStatus, NewJob, RenderResponse, SeriesFilter, now_ms,
 };
 
+/// `Format` as a query parameter (an alias: the document derives from it).
+type FormatWord = OneOf<Format>;
+/// `JobStatus` as a query parameter (an alias: the document derives from it).
+type JobStatusWord = OneOf<JobStatus>;
+/// `Kind` as a query parameter (an alias: the document derives from it).
+type KindWord = OneOf<Kind>;
+
 /// Links of a job's resources.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct Links {
@@ -125,22 +132,46 @@ pub(super) fn only(q: &HashMap<String, String>, allowed: &[&str]) -> Result<(), 
 /// The query of `POST /api/v1/jobs`.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[derive(utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct CreateParams {
-    /// Default true: return an identical job of the lab instead of running it again.
+    /// Default true: a model or simulation job identical to one of the lab's (same content hash, not failed or cancelled) is not run again, the existing job is returned (200). false: always create. Experiments are never deduplicated (a repeat is a new measurement).
+    #[param(inline)]
     dedup: Option<Flag>,
 }
 
 /// The query of `GET /api/v1/jobs`.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
 pub struct ListParams {
-    kind: Option<String>,
-    status: Option<OneOf<JobStatus>>,
+    /// Only jobs of this kind.
+    #[param(inline)]
+    kind: Option<KindWord>,
+    /// Only jobs in this status.
+    #[param(inline)]
+    status: Option<JobStatusWord>,
+    /// Only jobs at this volume fraction.
+    #[param(inline)]
     phi: Option<Finite>,
+    /// Only jobs with this tag.
+    #[param(inline)]
     tag: Option<String>,
+    /// Jobs per page (default 50).
+    #[param(inline)]
     limit: Option<Int<1, 500>>,
     /// `next_cursor` of the previous page (opaque: the last job of that page).
+    #[param(inline)]
     cursor: Option<String>,
+}
+
+impl Choice for Kind {
+    const NAMES: &'static [&'static str] = &["gw", "dem", "experiment", "fit"];
+    fn choose(word: &str) -> Option<Self> {
+        [Kind::Gw, Kind::Dem, Kind::Experiment, Kind::Fit]
+            .into_iter()
+            .find(|k| k.as_str() == word)
+    }
 }
 
 impl Choice for JobStatus {
@@ -159,15 +190,22 @@ impl Choice for JobStatus {
 }
 
 /// The query of `GET /api/v1/jobs/{id}/series`.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
 pub struct SeriesParams {
+    #[param(inline)]
     theta_deg: Option<Finite>,
+    #[param(inline)]
     from_strain: Option<Finite>,
+    #[param(inline)]
     to_strain: Option<Finite>,
-    /// Downsample for display.
+    /// Downsample for display: each angle gets an equal share (at least its first and last point); omit for full resolution
+    #[param(inline)]
     max_points: Option<Int<2, 10_000_000>>,
-    format: Option<OneOf<Format>>,
+    /// csv (default) or json
+    #[param(inline)]
+    format: Option<FormatWord>,
 }
 
 impl Choice for Format {
@@ -185,8 +223,7 @@ const MAX_IDEMPOTENCY_KEY: usize = 200;
 
 /// Submit a job.
 #[utoipa::path(post, path = "/api/v1/jobs", tag = "jobs",
-    params(
-        ("dedup" = Option<bool>, Query, description = "Default true: a model or simulation job identical to one of the lab's (same content hash, not failed or cancelled) is not run again, the existing job is returned (200). false: always create. Experiments are never deduplicated (a repeat is a new measurement)."),
+    params(CreateParams,
         ("Idempotency-Key" = Option<String>, Header, description = "A retry with the same key returns the first response and creates nothing"),
     ),
     request_body(content = crate::job::JobSpec, content_type = "application/json"),
@@ -367,14 +404,7 @@ fn created_response(id: &str, body: String) -> Response {
 
 /// List jobs, newest first, with cursor pagination.
 #[utoipa::path(get, path = "/api/v1/jobs", tag = "jobs",
-    params(
-        ("kind" = Option<String>, Query, description = "gw"),
-        ("status" = Option<JobStatus>, Query),
-        ("phi" = Option<f64>, Query),
-        ("tag" = Option<String>, Query),
-        ("limit" = Option<i64>, Query, description = "1..=500, default 50"),
-        ("cursor" = Option<String>, Query, description = "next_cursor of the previous page"),
-    ),
+    params(ListParams),
     responses(
         (status = 200, body = JobList),
         (status = 400, body = Problem, content_type = "application/problem+json"),
@@ -399,7 +429,7 @@ pub async fn list_jobs(
         ),
     };
     let filter = JobFilter {
-        kind: q.kind,
+        kind: q.kind.map(|OneOf(k)| k.as_str().to_string()),
         status: q.status.map(|OneOf(s)| s),
         phi: q.phi.map(|Finite(x)| x),
         tag: q.tag,
@@ -495,7 +525,7 @@ pub async fn get_summary(
 const PAGE: i64 = 2000;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Format {
+pub enum Format {
     Csv,
     Json,
 }
@@ -626,13 +656,8 @@ impl SeriesStream {
 /// A job's points, streamed row by row (never built whole in memory): CSV with the columns
 /// of `shearlab run`, or JSON `{job_id, columns: [{name, unit}], rows: [[...]]}`.
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/series", tag = "jobs",
-    params(
+    params(SeriesParams, 
         ("id" = String, Path),
-        ("theta_deg" = Option<f64>, Query),
-        ("from_strain" = Option<f64>, Query),
-        ("to_strain" = Option<f64>, Query),
-        ("max_points" = Option<i64>, Query, description = "Downsample for display: each angle gets an equal share (at least its first and last point); omit for full resolution"),
-        ("format" = Option<String>, Query, description = "csv (default) or json"),
     ),
     responses(
         (status = 200, description = "The series", content_type = "text/csv"),

@@ -44,7 +44,14 @@ pub fn document() -> utoipa::openapi::OpenApi {
         .extend(schemas);
     Access.modify(&mut doc);
     Errors.modify(&mut doc);
-    doc
+    // The job spec's limits are the validation's table, written in as JSON
+    // (`schema_limits`); the round trip through utoipa's types is lossless (tested).
+    let Ok(mut value) = serde_json::to_value(&doc) else {
+        return doc;
+    };
+    super::schema_limits::apply(&mut value);
+    super::examples::apply(&mut value);
+    serde_json::from_value(value).unwrap_or(doc)
 }
 
 /// The problems every operation can answer besides its own (`api::error`'s one mapping):

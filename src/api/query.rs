@@ -319,6 +319,68 @@ fn alternatives(names: &[&str]) -> String {
     }
 }
 
+// The schemas of the value types, from the same constants that check them: a route's
+// parameters are documented by deriving `utoipa::IntoParams` on its query struct (each field
+// `#[param(inline)]`), so the document states what [`parse`] accepts.
+
+fn scalar(t: utoipa::openapi::schema::Type) -> utoipa::openapi::schema::ObjectBuilder {
+    utoipa::openapi::schema::ObjectBuilder::new().schema_type(t)
+}
+
+impl utoipa::PartialSchema for Finite {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        scalar(utoipa::openapi::schema::Type::Number)
+            .format(Some(utoipa::openapi::SchemaFormat::KnownFormat(
+                utoipa::openapi::KnownFormat::Double,
+            )))
+            .into()
+    }
+}
+impl utoipa::ToSchema for Finite {}
+
+impl utoipa::PartialSchema for Positive {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        scalar(utoipa::openapi::schema::Type::Number)
+            .format(Some(utoipa::openapi::SchemaFormat::KnownFormat(
+                utoipa::openapi::KnownFormat::Double,
+            )))
+            .exclusive_minimum(Some(0.0))
+            .into()
+    }
+}
+impl utoipa::ToSchema for Positive {}
+
+impl<const LO: i64, const HI: i64> utoipa::PartialSchema for Int<LO, HI> {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        let mut s = scalar(utoipa::openapi::schema::Type::Integer)
+            .format(Some(utoipa::openapi::SchemaFormat::KnownFormat(
+                utoipa::openapi::KnownFormat::Int64,
+            )))
+            .minimum(Some(LO));
+        if HI != i64::MAX {
+            s = s.maximum(Some(HI));
+        }
+        s.into()
+    }
+}
+impl<const LO: i64, const HI: i64> utoipa::ToSchema for Int<LO, HI> {}
+
+impl utoipa::PartialSchema for Flag {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        scalar(utoipa::openapi::schema::Type::Boolean).into()
+    }
+}
+impl utoipa::ToSchema for Flag {}
+
+impl<T: Choice> utoipa::PartialSchema for OneOf<T> {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        scalar(utoipa::openapi::schema::Type::String)
+            .enum_values(Some(T::NAMES.iter().copied()))
+            .into()
+    }
+}
+impl<T: Choice> utoipa::ToSchema for OneOf<T> {}
+
 #[cfg(test)]
 mod tests {
     use super::*;

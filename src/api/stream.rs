@@ -41,16 +41,18 @@ use crate::store::SeriesFilter;
 const REPLAY_BATCH: i64 = 1000;
 
 /// The query of `GET /api/v1/jobs/{id}/stream`.
-#[derive(Debug, serde::Deserialize)]
+#[derive(Debug, serde::Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
 pub struct StreamParams {
     /// Replay stored points after this sequence number first (-1: all).
+    #[param(inline)]
     after_seq: Option<Int<-1, { i64::MAX }>>,
 }
 
 /// Stream a job's points over a WebSocket (message format in the module documentation).
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/stream", tag = "streams",
-    params(("id" = String, Path), ("after_seq" = Option<i64>, Query, description = "Replay stored points after this sequence number first")),
+    params(StreamParams, ("id" = String, Path)),
     responses(
         (status = 101, description = "WebSocket: points, lagged and status messages"),
         (status = 400, body = super::error::Problem, content_type = "application/problem+json"),

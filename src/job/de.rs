@@ -106,9 +106,7 @@ impl utoipa::PartialSchema for Preshear {
                 ObjectBuilder::new()
                     .property(
                         "strain",
-                        ObjectBuilder::new()
-                            .schema_type(SchemaType::Type(Type::Number))
-                            .minimum(Some(0.0)),
+                        ObjectBuilder::new().schema_type(SchemaType::Type(Type::Number)),
                     )
                     .required("strain")
                     .additional_properties(Some(
@@ -127,15 +125,11 @@ impl utoipa::PartialSchema for ThetaList {
         use utoipa::openapi::schema::{
             ArrayBuilder, ObjectBuilder, OneOfBuilder, SchemaType, Type,
         };
-        let angle = || {
-            ObjectBuilder::new()
-                .schema_type(SchemaType::Type(Type::Number))
-                .minimum(Some(-180.0))
-                .maximum(Some(180.0))
-        };
+        // The range and the count are the table's (`super::limits`), added with the others.
+        let angle = || ObjectBuilder::new().schema_type(SchemaType::Type(Type::Number));
         OneOfBuilder::new()
             .item(angle())
-            .item(ArrayBuilder::new().items(angle()).min_items(Some(1)))
+            .item(ArrayBuilder::new().items(angle()))
             .description(Some("rotation angle(s) in degrees"))
             .into()
     }
@@ -188,7 +182,6 @@ impl utoipa::PartialSchema for Stiffness {
             .item(
                 ObjectBuilder::new()
                     .schema_type(SchemaType::Type(Type::Number))
-                    .exclusive_minimum(Some(0.0))
                     .description(Some("fixed stiffness, units F0/a")),
             )
             .item(
@@ -252,7 +245,6 @@ impl utoipa::PartialSchema for ParticleCount {
             .item(
                 ObjectBuilder::new()
                     .schema_type(SchemaType::Type(Type::Integer))
-                    .minimum(Some(1.0))
                     .description(Some("number of particles")),
             )
             .item(

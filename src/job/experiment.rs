@@ -99,8 +99,8 @@ pub struct Sample {
     pub temperature_c: Option<f64>,
 }
 
-pub const MAX_TEXT_CHARS: usize = 500;
-pub const MAX_NOTES_CHARS: usize = 10_000;
+pub use super::limits::{MAX_NOTES_CHARS, MAX_TEXT_CHARS};
+use super::limits::{self as L, Range};
 
 /// Blocks of the experiment kind given to another kind.
 pub(super) fn foreign_blocks(spec: &JobSpec) -> Vec<FieldError> {
@@ -129,10 +129,16 @@ fn fail(errors: &mut Vec<FieldError>, path: &str, message: String) {
     });
 }
 
-/// `value` must be finite and in (lo, hi].
-fn positive(errors: &mut Vec<FieldError>, path: &str, value: f64, hi: f64) -> bool {
-    if !(value.is_finite() && value > 0.0 && value <= hi) {
-        fail(errors, path, format!("{value} is outside (0, {hi}]"));
+/// `value` must lie in `limit` (the table `super::limits`, which the OpenAPI document states).
+fn within(errors: &mut Vec<FieldError>, value: f64, limit: &Range) -> bool {
+    if !limit.contains(value) {
+        let l = if limit.min_open { "(" } else { "[" };
+        let h = if limit.max_open { ")" } else { "]" };
+        fail(
+            errors,
+            limit.field,
+            format!("{value} is outside {l}{}, {}{h}", limit.min, limit.max),
+        );
         return false;
     }
     true
@@ -188,19 +194,14 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
         ),
         Some(i) if i.kind == InstrumentType::Rotational => {
             if let Some(a) = i.plate_area_m2 {
-                positive(&mut e, "instrument.plate_area_m2", a, 1.0);
+                within(&mut e, a, &L::PLATE_AREA);
             }
             if let Some(g) = &i.geometry {
                 for (path, message) in g.problems("instrument.geometry") {
                     fail(&mut e, &path, message);
                 }
             }
-            positive(
-                &mut e,
-                "instrument.first_usable_strain",
-                i.first_usable_strain,
-                1.0,
-            );
+            within(&mut e, i.first_usable_strain, &L::FIRST_USABLE_STRAIN);
             for t in &spec.protocol.theta_deg.0 {
                 if *t != 180.0 && *t != 0.0 {
                     fail(
@@ -217,7 +218,7 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
         Some(i) => {
             match i.plate_area_m2 {
                 Some(a) => {
-                    positive(&mut e, "instrument.plate_area_m2", a, 1.0);
+                    within(&mut e, a, &L::PLATE_AREA);
                 }
                 None => fail(
                     &mut e,
@@ -233,14 +234,9 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
                     "only for instrument.type \"rotational\"".into(),
                 );
             }
-            let gap_ok = positive(&mut e, "instrument.gap_m", i.gap_m, 0.1);
-            let stroke_ok = positive(&mut e, "instrument.stroke_m", i.stroke_m, 10.0);
-            positive(
-                &mut e,
-                "instrument.first_usable_strain",
-                i.first_usable_strain,
-                1.0,
-            );
+            let gap_ok = within(&mut e, i.gap_m, &L::GAP);
+            let stroke_ok = within(&mut e, i.stroke_m, &L::STROKE);
+            within(&mut e, i.first_usable_strain, &L::FIRST_USABLE_STRAIN);
             if gap_ok
                 && stroke_ok
                 && let Some(pre) = preshear.filter(|s| s.is_finite() && *s >= 0.0)
@@ -265,18 +261,12 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
             "required for kind \"experiment\" (eta0_pa_s at least)".into(),
         ),
         Some(s) => {
-            positive(&mut e, "sample.eta0_pa_s", s.eta0_pa_s, 1e9);
+            within(&mut e, s.eta0_pa_s, &L::ETA0);
             if let Some(d) = s.particle_diameter_m {
-                positive(&mut e, "sample.particle_diameter_m", d, 0.1);
+                within(&mut e, d, &L::PARTICLE_DIAMETER);
             }
-            if let Some(t) = s.temperature_c
-                && !(t.is_finite() && (-273.15..=1000.0).contains(&t))
-            {
-                fail(
-                    &mut e,
-                    "sample.temperature_c",
-                    format!("{t} is outside [-273.15, 1000]"),
-                );
+            if let Some(t) = s.temperature_c {
+                within(&mut e, t, &L::TEMPERATURE);
             }
             text(&mut e, "sample.fluid", s.fluid.as_deref(), MAX_TEXT_CHARS);
         }
@@ -287,7 +277,7 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
         }
     }
     text(&mut e, "operator", spec.operator.as_deref(), MAX_TEXT_CHARS);
-    text(&mut e, "date", spec.date.as_deref(), 64);
+    text(&mut e, "date", spec.date.as_deref(), super::limits::MAX_DATE_CHARS);
     text(&mut e, "notes", spec.notes.as_deref(), MAX_NOTES_CHARS);
     e
 }

@@ -16,6 +16,7 @@ mod de;
 mod experiment;
 pub mod fit;
 mod hash;
+pub mod limits;
 pub mod plan;
 pub mod program;
 pub mod reuse;

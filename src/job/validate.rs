@@ -2,6 +2,7 @@
 
 use std::fmt;
 
+use super::limits as L;
 use super::{DemParams, JobSpec, Kind, ParticleCount, Preshear, Spacing, Stiffness};
 
 /// Largest strain a job may ask for (before or after the rotation).
@@ -12,8 +13,6 @@ pub const MAX_POINTS: u64 = 1_000_000;
 pub const MAX_ANGLES: usize = 3601;
 /// Largest number of points (angles × strains) in one job.
 pub const MAX_TOTAL_POINTS: u64 = 2_000_000;
-/// Tolerances accepted: tighter than 1e-14 is below what f64 can deliver.
-pub const TOLERANCE_RANGE: (f64, f64) = (1e-14, 0.1);
 pub const MAX_LABEL_CHARS: usize = 500;
 pub const MAX_TAGS: usize = 32;
 pub const MAX_TAG_CHARS: usize = 64;
@@ -132,15 +131,30 @@ impl Rules {
         }
         true
     }
+
+    /// `value` must lie in `limit` (one of the table `super::limits`, which the OpenAPI
+    /// document states); `path` is where it is in this spec.
+    fn limit(&mut self, path: &str, value: f64, limit: &super::limits::Range) -> bool {
+        self.range(
+            path,
+            value,
+            (limit.min, limit.min_open),
+            (limit.max, limit.max_open),
+        )
+    }
+
+    /// [`Rules::limit`] at the limit's own field.
+    fn field(&mut self, value: f64, limit: &super::limits::Range) -> bool {
+        self.limit(limit.field, value, limit)
+    }
 }
 
-const OPEN: bool = true;
 const CLOSED: bool = false;
 
 pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
     let mut r = Rules(Vec::new());
     validate_meta(spec, &mut r);
-    let phi_ok = r.range("phi", spec.phi, (0.0, OPEN), (1.0, OPEN));
+    let phi_ok = r.field(spec.phi, &L::PHI);
     if spec.kind != Kind::Experiment {
         r.0.extend(super::experiment::foreign_blocks(spec));
     }
@@ -175,12 +189,9 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
     }
     validate_protocol(spec, &mut r);
     if spec.kind == Kind::Gw {
-        let (lo, hi) = TOLERANCE_RANGE;
-        r.range(
-            "tolerance",
+        r.field(
             spec.tolerance.unwrap_or(super::DEFAULT_TOLERANCE),
-            (lo, CLOSED),
-            (hi, CLOSED),
+            &L::GW_TOLERANCE,
         );
     }
     r.0
@@ -211,12 +222,12 @@ fn validate_meta(spec: &JobSpec, r: &mut Rules) {
 /// `check_phi`: φ against the block's φ_J and φ_rcp (a fit checks them against its bounds).
 fn validate_gw(spec: &JobSpec, phi_ok: bool, check_phi: bool, r: &mut Rules) {
     let gw = spec.gw.unwrap_or_default();
-    r.range("gw.alpha0", gw.alpha0, (0.0, CLOSED), (1e6, CLOSED));
-    r.range("gw.chi0", gw.chi0, (0.0, CLOSED), (1e6, CLOSED));
+    r.field(gw.alpha0, &L::ALPHA0);
+    r.field(gw.chi0, &L::CHI0);
     // At β = 0 the trace of the fabric is conserved and its steady state is not unique.
-    r.range("gw.beta", gw.beta, (0.0, OPEN), (1e4, CLOSED));
-    let rcp_ok = r.range("gw.phi_rcp", gw.phi_rcp, (0.0, OPEN), (1.0, OPEN));
-    let j_ok = r.range("gw.phi_j", gw.phi_j, (0.0, OPEN), (1.0, OPEN));
+    r.field(gw.beta, &L::BETA);
+    let rcp_ok = r.field(gw.phi_rcp, &L::PHI_RCP);
+    let j_ok = r.field(gw.phi_j, &L::PHI_J);
     if !check_phi {
         return;
     }
@@ -242,8 +253,6 @@ fn validate_gw(spec: &JobSpec, phi_ok: bool, check_phi: bool, r: &mut Rules) {
 /// Most replicas of one DEM job (explicit or added for a tolerance).
 pub const MAX_REPLICAS: u32 = 64;
 
-/// A DEM tolerance is a standard error of η12/η12_SS: from 0.1 % to 100 %.
-pub const DEM_TOLERANCE_RANGE: (f64, f64) = (1e-3, 1.0);
 
 /// Smallest DEM system: the box must hold the Lees–Edwards minimum image of every pair.
 pub const MIN_DEM_PARTICLES: usize = 50;
@@ -261,7 +270,8 @@ fn validate_dem(spec: &JobSpec, phi_ok: bool, r: &mut Rules) {
 /// The packing: number of particles, volume fraction, size ratio, friction.
 fn dem_packing(spec: &JobSpec, d: &DemParams, phi_ok: bool, r: &mut Rules) {
     let count = |r: &mut Rules, path: &str, n: usize| {
-        if !(MIN_DEM_PARTICLES..=MAX_DEM_PARTICLES).contains(&n) {
+        // dem.n, dem.n_start and dem.max_n share one range.
+        if !L::DEM_N.contains(n as f64) {
             r.fail(
                 path,
                 format!("{n} is outside [{MIN_DEM_PARTICLES}, {MAX_DEM_PARTICLES}]"),
@@ -310,28 +320,29 @@ fn dem_packing(spec: &JobSpec, d: &DemParams, phi_ok: bool, r: &mut Rules) {
             }
         }
     }
-    if phi_ok && spec.phi > 0.64 {
+    if phi_ok && !L::DEM_PHI.contains(spec.phi) {
         r.fail(
             "phi",
             format!(
-                "{} is above 0.64: a random packing cannot be relaxed there",
-                spec.phi
+                "{} is above {}: a random packing cannot be relaxed there",
+                spec.phi,
+                L::DEM_PHI.max
             ),
         );
     }
-    r.range("dem.size_ratio", d.size_ratio, (1.0, CLOSED), (2.0, CLOSED));
-    r.range("dem.mu", d.mu, (0.0, CLOSED), (10.0, CLOSED));
+    r.field(d.size_ratio, &L::SIZE_RATIO);
+    r.field(d.mu, &L::MU);
 }
 
 /// Replicas and the tolerance they measure the error against.
 fn dem_replicas(spec: &JobSpec, d: &DemParams, r: &mut Rules) {
-    if !(1..=MAX_REPLICAS).contains(&d.replicas) {
+    if !L::REPLICAS.contains(d.replicas.into()) {
         r.fail(
             "dem.replicas",
             format!("{} is outside [1, {MAX_REPLICAS}]", d.replicas),
         );
     }
-    if !(1..=MAX_REPLICAS).contains(&d.max_replicas) {
+    if !L::MAX_REPLICAS_RANGE.contains(d.max_replicas.into()) {
         r.fail(
             "dem.max_replicas",
             format!("{} is outside [1, {MAX_REPLICAS}]", d.max_replicas),
@@ -344,8 +355,7 @@ fn dem_replicas(spec: &JobSpec, d: &DemParams, r: &mut Rules) {
         );
     }
     if let Some(tol) = spec.tolerance {
-        let (lo, hi) = DEM_TOLERANCE_RANGE;
-        r.range("tolerance", tol, (lo, CLOSED), (hi, CLOSED));
+        r.field(tol, &L::DEM_TOLERANCE);
         if d.max_replicas < 2 {
             r.fail(
                 "dem.max_replicas",
@@ -361,29 +371,14 @@ fn dem_replicas(spec: &JobSpec, d: &DemParams, r: &mut Rules) {
 /// The contact law (stiffnesses, damping), the numerics, the initial configuration.
 fn dem_contacts_and_steps(d: &DemParams, r: &mut Rules) {
     if let Stiffness::Value(kn) = d.kn {
-        r.range("dem.kn", kn, (0.0, OPEN), (1e8, CLOSED));
+        r.field(kn, &L::KN);
     }
     if let Stiffness::Value(kt) = d.kt {
-        r.range("dem.kt", kt, (0.0, CLOSED), (1e8, CLOSED));
+        r.field(kt, &L::KT);
     }
-    r.range(
-        "dem.checkpoint_every_strain",
-        d.checkpoint_every_strain,
-        (1e-2, CLOSED),
-        (1e3, CLOSED),
-    );
-    r.range(
-        "dem.max_displacement",
-        d.max_displacement,
-        (0.0, OPEN),
-        (0.1, CLOSED),
-    );
-    r.range(
-        "dem.output_every_strain",
-        d.output_every_strain,
-        (1e-4, CLOSED),
-        (1.0, CLOSED),
-    );
+    r.field(d.checkpoint_every_strain, &L::CHECKPOINT_EVERY);
+    r.field(d.max_displacement, &L::MAX_DISPLACEMENT);
+    r.field(d.output_every_strain, &L::OUTPUT_EVERY);
     if let Some(path) = &d.initial {
         let p = std::path::Path::new(path);
         if path.is_empty()
@@ -411,12 +406,7 @@ fn dem_contacts_and_steps(d: &DemParams, r: &mut Rules) {
         }
     }
     if let crate::job::ContactDampingSpec::RelaxationTime(tau) = d.contact_damping {
-        r.range(
-            "dem.contact_damping.relaxation_time",
-            tau,
-            (0.0, OPEN),
-            (1.0, CLOSED),
-        );
+        r.field(tau, &L::RELAXATION_TIME);
     }
 }
 
@@ -465,12 +455,7 @@ fn dem_protocol(spec: &JobSpec, d: &DemParams, r: &mut Rules) {
 fn validate_protocol(spec: &JobSpec, r: &mut Rules) {
     let p = &spec.protocol;
     if let Preshear::Strain(s) = p.preshear {
-        r.range(
-            "protocol.preshear.strain",
-            s,
-            (0.0, CLOSED),
-            (MAX_STRAIN, CLOSED),
-        );
+        r.field(s, &L::PRESHEAR_STRAIN);
     }
     if p.mirror.is_some() && !matches!(spec.kind, Kind::Gw | Kind::Dem) {
         r.fail(
@@ -501,7 +486,7 @@ fn validate_protocol(spec: &JobSpec, r: &mut Rules) {
         }
     }
     if let Some(rate) = p.rate {
-        r.range("protocol.rate", rate, (0.0, OPEN), (1e9, CLOSED));
+        r.field(rate, &L::RATE);
     }
 }
 
@@ -521,7 +506,7 @@ fn validate_thetas(p: &super::Protocol, r: &mut Rules) {
     }
     for (i, &t) in thetas.iter().enumerate().take(MAX_ANGLES) {
         let path = format!("protocol.theta_deg[{i}]");
-        if r.range(&path, t, (-180.0, CLOSED), (180.0, CLOSED))
+        if r.limit(&path, t, &L::THETA)
             && let Some(j) = thetas[..i].iter().position(|&u| u == t)
         {
             r.fail(&path, format!("{t} repeats protocol.theta_deg[{j}]"));
@@ -529,7 +514,7 @@ fn validate_thetas(p: &super::Protocol, r: &mut Rules) {
     }
     match p.strain {
         Some(strain) => {
-            r.range("protocol.strain", strain, (0.0, OPEN), (MAX_STRAIN, CLOSED));
+            r.field(strain, &L::STRAIN);
         }
         None => r.fail(
             "protocol.strain",
@@ -548,7 +533,7 @@ fn free_text(path: &str, text: &str, r: &mut Rules) {
 
 /// The rules of `protocol.programs` (docs/programs.md), every error with its segment's path.
 fn validate_programs(kind: Kind, programs: &[super::program::Program], r: &mut Rules) {
-    use super::program::{MAX_DIRECTION_DEG, MAX_PROGRAMS, MAX_SEGMENTS, MAX_TURN_DEG, Segment};
+    use super::program::{MAX_PROGRAMS, MAX_SEGMENTS, Segment};
     // Every kind takes programs: the GW model, the DEM and experiments run along them, a
     // fit's are its target's (written in by the service) and the GW model runs along them.
     if programs.is_empty() {
@@ -576,21 +561,17 @@ fn validate_programs(kind: Kind, programs: &[super::program::Program], r: &mut R
         let mut total = 0.0;
         for (j, segment) in segments.iter().enumerate().take(MAX_SEGMENTS) {
             let at = format!("{base}.segments[{j}].{}", segment.name());
-            let direction = |r: &mut Rules, field: &str, value: f64, limit: f64| {
-                r.range(
-                    &format!("{at}.{field}"),
-                    value,
-                    (-limit, CLOSED),
-                    (limit, CLOSED),
-                );
+            let direction = |r: &mut Rules, field: &str, value: f64, limit: &L::Range| {
+                r.limit(&format!("{at}.{field}"), value, limit);
             };
             match segment {
-                Segment::Shear(d) | Segment::Force(d) => {
-                    direction(r, "direction_deg", d.direction_deg, MAX_DIRECTION_DEG);
+                Segment::Shear(d) => direction(r, "direction_deg", d.direction_deg, &L::DIRECTION),
+                Segment::Force(d) => {
+                    direction(r, "direction_deg", d.direction_deg, &L::FORCE_DIRECTION);
                 }
                 Segment::Turn(t) => {
-                    direction(r, "from_deg", t.from_deg, MAX_TURN_DEG);
-                    direction(r, "to_deg", t.to_deg, MAX_TURN_DEG);
+                    direction(r, "from_deg", t.from_deg, &L::TURN_FROM);
+                    direction(r, "to_deg", t.to_deg, &L::TURN_TO);
                 }
                 Segment::Flow(f) => {
                     if kind != Kind::Gw {
@@ -603,12 +584,11 @@ fn validate_programs(kind: Kind, programs: &[super::program::Program], r: &mut R
                     flow_gradient(&at, &f.velocity_gradient, r);
                 }
             }
-            if r.range(
-                &format!("{at}.strain"),
-                segment.strain(),
-                (0.0, OPEN),
-                (MAX_STRAIN, CLOSED),
-            ) {
+            let strain_limit = L::SEGMENT_STRAINS
+                .iter()
+                .find(|l| l.field.ends_with(&format!(".{}.strain", segment.name())))
+                .unwrap_or(&L::SEGMENT_STRAINS[0]);
+            if r.limit(&format!("{at}.strain"), segment.strain(), strain_limit) {
                 total += segment.strain();
             }
         }
@@ -755,7 +735,7 @@ fn validate_output(spec: &JobSpec, r: &mut Rules) {
     }
     let points = out.points.unwrap_or(super::DEFAULT_OUTPUT_POINTS);
     let spacing = out.spacing.unwrap_or_default();
-    if points == 0 || points > MAX_POINTS {
+    if !L::OUTPUT_POINTS.contains(points as f64) {
         r.fail(
             "output.points",
             format!("{points} is outside [1, {}]", num(MAX_POINTS as f64)),
@@ -783,12 +763,7 @@ fn validate_output(spec: &JobSpec, r: &mut Rules) {
                 );
             }
             if let Some(first) = out.first_strain
-                && r.range(
-                    "output.first_strain",
-                    first,
-                    (0.0, OPEN),
-                    (MAX_STRAIN, CLOSED),
-                )
+                && r.field(first, &L::FIRST_STRAIN)
                 && shortest.0.is_finite()
                 && first >= shortest.0
             {
