@@ -3,8 +3,9 @@
 # loopback with a temporary database in token mode (a lab and an admin token made with the
 # admin CLI first; schemathesis sends it, and checks that requests without it are refused),
 # a bounded number of examples per operation. Fails on
-# any 5xx and on any response that does not conform to the spec (status code, content type,
-# headers, body schema), and when invalid data is accepted.
+# any 5xx, on any response that does not conform to the spec (a status the document does not
+# list for the operation, content type, headers, body schema), when invalid data is accepted,
+# and on any schemathesis warning (schema validation mismatch, missing test data, ...).
 # FUZZ_REPORT_DIR=dir keeps a HAR file of every request and response.
 # Needs the release binary (make build), schemathesis and openapi-spec-validator (pip, pinned in
 # .ci/requirements.txt).
@@ -48,14 +49,20 @@ openapi-spec-validator "$tmp/openapi.json" api/openapi.yaml
 job=$(curl -sf -X POST -H 'Content-Type: application/json' -H "Authorization: Bearer $token" \
     -d '{"kind": "gw", "phi": 0.45, "protocol": {"theta_deg": [0, 90, 180], "strain": 2}, "output": {"points": 20}}' \
     "$base/api/v1/jobs" | python3 -c 'import json, sys; print(json.load(sys.stdin)["id"])')
+# Strict: any schemathesis warning fails the run (a schema that lets the fuzzer send what
+# the server refuses, operations reached only through 404s, ...), as does any status the
+# document does not list for the operation (status_code_conformance) or any other check.
 cat >"$tmp/schemathesis.toml" <<TOML
+[warnings]
+fail-on = true
+
 [parameters]
 "path.id" = "$job"
 TOML
 
 schemathesis --config-file "$tmp/schemathesis.toml" run "$base/api/v1/openapi.json" \
     --header "Authorization: Bearer $token" \
-    --checks ignored_auth,not_a_server_error,status_code_conformance,content_type_conformance,response_headers_conformance,response_schema_conformance,negative_data_rejection,use_after_free,ensure_resource_availability \
+    --checks ignored_auth,not_a_server_error,unsupported_method,missing_required_header,status_code_conformance,content_type_conformance,response_headers_conformance,response_schema_conformance,negative_data_rejection,use_after_free,ensure_resource_availability \
     --phases examples,coverage,fuzzing,stateful \
     --max-examples "${FUZZ_EXAMPLES:-50}" \
     --workers 1 ${FUZZ_REPORT_DIR:+--report har --report-dir "$FUZZ_REPORT_DIR"} \

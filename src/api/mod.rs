@@ -12,6 +12,7 @@ pub mod experiments;
 pub mod figures;
 pub mod fit;
 pub mod jobs;
+pub mod links;
 pub mod listener;
 mod metrics;
 pub mod openapi;

@@ -51,6 +51,7 @@ pub fn document() -> utoipa::openapi::OpenApi {
     };
     super::schema_limits::apply(&mut value);
     super::examples::apply(&mut value);
+    super::links::apply(&mut value);
     serde_json::from_value(value).unwrap_or(doc)
 }
 

@@ -251,12 +251,14 @@ mod tests {
     fn every_limit_of_the_table_lands_in_the_document() {
         let mut d = doc();
         for range in limits::ranges() {
+            let mut landed = 0;
             for kind in range.kinds {
                 let start = format!("/components/schemas/{}", variant_name(*kind));
                 let found = targets(&mut d, &start, range.field, &|s| {
                     is_type(s, "number") || is_type(s, "integer")
                 });
-                assert!(!found.is_empty(), "{} ({})", range.field, kind.as_str());
+                // A kind without the block (a GW job's `dem`) has nothing to bound.
+                landed += found.len();
                 // At least as tight as the range (another range of the table may bound the
                 // same field tighter for a kind: DEM's φ).
                 for at in found {
@@ -272,6 +274,7 @@ mod tests {
                     assert!(lo >= range.min && hi <= range.max, "{} at {at}: {s}", range.field);
                 }
             }
+            assert!(landed > 0, "{} is in no schema", range.field);
         }
         for size in limits::sizes() {
             let wanted = if size.measure == Measure::Chars { "string" } else { "array" };
@@ -298,9 +301,9 @@ mod tests {
         let e = &d["components"]["schemas"]["ExperimentJobSpec"];
         assert!(e["required"].as_array().unwrap().contains(&json!("instrument")));
         // A kind's own bound at the top level: DEM's φ and tolerance are not GW's.
-        assert_eq!(dem["properties"]["phi"]["maximum"], json!(0.64));
+        assert_eq!(dem["properties"]["phi"]["maximum"].as_f64(), Some(0.64));
         let gw = &d["components"]["schemas"]["GwJobSpec"];
-        assert_eq!(gw["properties"]["phi"]["exclusiveMaximum"], json!(1.0));
-        assert_eq!(gw["properties"]["tolerance"]["minimum"], json!(1e-14));
+        assert_eq!(gw["properties"]["phi"]["exclusiveMaximum"].as_f64(), Some(1.0));
+        assert_eq!(gw["properties"]["tolerance"]["minimum"].as_f64(), Some(1e-14));
     }
 }

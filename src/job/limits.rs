@@ -315,13 +315,17 @@ mod tests {
         });
         let value = match name {
             "gw" | "dem" | "instrument_profile" => serde_json::json!({}),
-            "fit" => serde_json::json!({"target": "x", "free": ["alpha0"]}),
+            "fit" => serde_json::json!({"target": "x", "parameters": {"beta": {}}}),
             "output" => serde_json::json!({"points": 3}),
             "tolerance" => serde_json::json!(0.01),
             "instrument" => serde_json::json!({"plate_area_m2": 1e-4}),
             "sample" => serde_json::json!({"eta0_pa_s": 1}),
             _ => serde_json::json!("text"),
         };
+        // A fit without its block stops at "fit: required" before any other rule.
+        if kind == Kind::Fit {
+            spec["fit"] = serde_json::json!({"target": "x", "parameters": {"beta": {}}});
+        }
         spec[name] = value;
         spec
     }
