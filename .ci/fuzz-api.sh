@@ -44,11 +44,45 @@ openapi-spec-validator "$tmp/openapi.json" api/openapi.yaml
 # request waits for the client's timeout (it took 95 % of the run); tests/service_streams.rs
 # and tests/shared_lab.rs exercise it, and the WebSocket stream stays in (it answers 400 to
 # a plain HTTP client at once).
-# Give the {id} routes a real job (a small finished sweep) besides random ids, so that the
-# series, summary, stream and cancel handlers are reached, not only their 404s.
-job=$(curl -sf -X POST -H 'Content-Type: application/json' -H "Authorization: Bearer $token" \
-    -d '{"kind": "gw", "phi": 0.45, "protocol": {"theta_deg": [0, 90, 180], "strain": 2}, "output": {"points": 20}}' \
-    "$base/api/v1/jobs" | python3 -c 'import json, sys; print(json.load(sys.stdin)["id"])')
+# Seed the store so that every operation behind an id reaches its handler, not only its
+# 404 (schemathesis warns, and this run fails, on an operation answered only with 404s):
+# a finished sweep for the `{id}` routes, a finished one to delete, a long simulation to
+# cancel, a finished small simulation's preshear state to delete, an experiment with one
+# upload (the document's own examples). OpenAPI links lead the stateful phase further.
+post() { # path, JSON or CSV body, content type; prints the answer
+    curl -sf -X POST -H "Content-Type: ${3:-application/json}" -H "Authorization: Bearer $token" \
+        --data-binary "$2" "$base$1"
+}
+field() { python3 -c 'import json, sys; print(eval("json.load(sys.stdin)" + sys.argv[1]))' "$1"; }
+example() { python3 - "$tmp/openapi.json" "$1" "$2" <<'PY'
+import json, sys
+doc = json.load(open(sys.argv[1]))
+media = doc["paths"][sys.argv[2]]["post"]["requestBody"]["content"]
+print(next(m["examples"][sys.argv[3]]["value"] if isinstance(m["examples"][sys.argv[3]]["value"], str)
+           else json.dumps(m["examples"][sys.argv[3]]["value"]) for m in media.values() if "examples" in m))
+PY
+}
+finished() { # job id: wait (at most 120 s) until it has finished
+    for _ in $(seq 240); do
+        status=$(curl -sf -H "Authorization: Bearer $token" "$base/api/v1/jobs/$1" | field '["status"]')
+        case "$status" in succeeded|failed|cancelled) return 0 ;; esac
+        sleep 0.5
+    done
+    echo "job $1 did not finish: $status"; return 1
+}
+job=$(post /api/v1/jobs '{"kind": "gw", "phi": 0.45, "protocol": {"theta_deg": [0, 90, 180], "strain": 2}, "output": {"points": 20}}' | field '["id"]')
+finished "$job"
+doomed=$(post /api/v1/jobs '{"kind": "gw", "phi": 0.4, "protocol": {"theta_deg": 90, "strain": 1}, "output": {"points": 5}}' | field '["id"]')
+finished "$doomed"
+small=$(post /api/v1/jobs '{"kind": "dem", "phi": 0.4, "protocol": {"preshear": {"strain": 0.05}, "theta_deg": 180, "strain": 0.02}, "dem": {"n": 50}}' | field '["id"]')
+finished "$small"
+state=$(curl -sf -H "Authorization: Bearer $token" "$base/api/v1/preshear-states" | field '["states"][0]["state_hash"]')
+long=$(post /api/v1/jobs '{"kind": "dem", "phi": 0.5, "protocol": {"preshear": {"strain": 50}, "theta_deg": 180, "strain": 50}, "dem": {"n": 500}}' | field '["id"]')
+experiment=$(post /api/v1/jobs "$(example /api/v1/jobs experiment)" | field '["id"]')
+upload=$(post "/api/v1/jobs/$experiment/data" "$(example '/api/v1/jobs/{id}/data' cross)" text/csv | field '["upload"]["id"]')
+# One more, awaiting its file: the upload's own example is stored once (then 409).
+fresh=$(post /api/v1/jobs "$(example /api/v1/jobs experiment)" | field '["id"]')
+uploads='"get_upload", "get_upload_file", "get_upload_series", "list_data", "preview_data", "get_trajectory"'
 # Strict: any schemathesis warning fails the run (a schema that lets the fuzzer send what
 # the server refuses, operations reached only through 404s, ...), as does any status the
 # document does not list for the operation (status_code_conformance) or any other check.
@@ -58,6 +92,26 @@ fail-on = true
 
 [parameters]
 "path.id" = "$job"
+
+[[operations]]
+include-operation-id = "delete_job"
+parameters = { "path.id" = "$doomed" }
+
+[[operations]]
+include-operation-id = "cancel_job"
+parameters = { "path.id" = "$long" }
+
+[[operations]]
+include-operation-id = "delete_preshear_state"
+parameters = { "path.state_hash" = "$state" }
+
+[[operations]]
+include-operation-id = "upload_data"
+parameters = { "path.id" = "$fresh" }
+
+[[operations]]
+include-operation-id = [$uploads]
+parameters = { "path.id" = "$experiment", "path.upload_id" = "$upload" }
 TOML
 
 schemathesis --config-file "$tmp/schemathesis.toml" run "$base/api/v1/openapi.json" \

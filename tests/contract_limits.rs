@@ -145,6 +145,8 @@ struct Probe {
     field: String,
     past: bool,
     what: String,
+    /// What a refusal of the value for this bound says (the validation's words).
+    words: String,
 }
 
 /// Every leaf of `value` at `path` (checked against `ptr`), with its probes.
@@ -164,7 +166,7 @@ fn probes(
     schemas_for(doc, ptr, value, &mut schemas);
     for s in &schemas {
         let schema = doc.pointer(s).unwrap();
-        let mut with = |v: Value, past: bool, what: String| {
+        let mut with = |v: Value, past: bool, what: String, words: &str| {
             let mut body = base.clone();
             *at_mut(&mut body, path) = v;
             out.push(Probe {
@@ -172,6 +174,7 @@ fn probes(
                 field: field(path),
                 past,
                 what: format!("{} {what}", field(path)),
+                words: words.to_string(),
             });
         };
         if bounded(schema) {
@@ -181,48 +184,110 @@ fn probes(
         if value.is_number() {
             if let Some(lo) = schema["minimum"].as_f64() {
                 let below = if integer { lo - 1.0 } else { lo.next_down() };
-                with(num(lo, integer), false, format!("= minimum {lo}"));
-                with(num(below, integer), true, format!("below minimum {lo}"));
+                with(
+                    num(lo, integer),
+                    false,
+                    format!("= minimum {lo}"),
+                    "is outside",
+                );
+                with(num(below, integer), true, format!("below minimum {lo}"), "");
             }
             if let Some(hi) = schema["maximum"].as_f64() {
                 let above = if integer { hi + 1.0 } else { hi.next_up() };
-                with(num(hi, integer), false, format!("= maximum {hi}"));
-                with(num(above, integer), true, format!("above maximum {hi}"));
+                with(
+                    num(hi, integer),
+                    false,
+                    format!("= maximum {hi}"),
+                    "is outside",
+                );
+                with(num(above, integer), true, format!("above maximum {hi}"), "");
             }
             if let Some(lo) = schema["exclusiveMinimum"].as_f64() {
-                with(json!(lo.next_up()), false, format!("just above {lo}"));
-                with(json!(lo), true, format!("= exclusiveMinimum {lo}"));
+                with(
+                    json!(lo.next_up()),
+                    false,
+                    format!("just above {lo}"),
+                    "is outside",
+                );
+                with(json!(lo), true, format!("= exclusiveMinimum {lo}"), "");
             }
             if let Some(hi) = schema["exclusiveMaximum"].as_f64() {
-                with(json!(hi.next_down()), false, format!("just below {hi}"));
-                with(json!(hi), true, format!("= exclusiveMaximum {hi}"));
+                with(
+                    json!(hi.next_down()),
+                    false,
+                    format!("just below {hi}"),
+                    "is outside",
+                );
+                with(json!(hi), true, format!("= exclusiveMaximum {hi}"), "");
             }
         }
         if value.is_string() {
             if let Some(max) = schema["maxLength"].as_u64() {
                 let max = max as usize;
-                with(json!("a".repeat(max)), false, format!("{max} characters"));
-                with(json!("a".repeat(max + 1)), true, format!("{} characters", max + 1));
+                let words = format!("than {max} characters");
+                with(
+                    json!("a".repeat(max)),
+                    false,
+                    format!("{max} characters"),
+                    &words,
+                );
+                with(
+                    json!("a".repeat(max + 1)),
+                    true,
+                    format!("{} characters", max + 1),
+                    "",
+                );
             }
             if let Some(min) = schema["minLength"].as_u64().filter(|m| *m > 0) {
-                with(json!("a".repeat(min as usize)), false, format!("{min} characters"));
-                with(json!("a".repeat(min as usize - 1)), true, "too short".into());
+                with(
+                    json!("a".repeat(min as usize)),
+                    false,
+                    format!("{min} characters"),
+                    "is empty",
+                );
+                with(
+                    json!("a".repeat(min as usize - 1)),
+                    true,
+                    "too short".into(),
+                    "",
+                );
             }
             if schema.get("pattern").is_some() {
-                with(json!("a\u{7}b"), true, "a control character".into());
+                with(json!("a\u{7}b"), true, "a control character".into(), "");
             }
         }
         if let Some(list) = value.as_array() {
             if let Some(max) = schema["maxItems"].as_u64().map(|m| m as usize)
                 && max <= 5000
             {
-                with(json!(items(doc, s, list, max)), false, format!("{max} items"));
-                with(json!(items(doc, s, list, max + 1)), true, format!("{} items", max + 1));
+                let words = format!("more than {max}");
+                with(
+                    json!(items(doc, s, list, max)),
+                    false,
+                    format!("{max} items"),
+                    &words,
+                );
+                with(
+                    json!(items(doc, s, list, max + 1)),
+                    true,
+                    format!("{} items", max + 1),
+                    "",
+                );
             }
             if let Some(min) = schema["minItems"].as_u64().map(|m| m as usize) {
-                with(json!(items(doc, s, list, min)), false, format!("{min} items"));
+                with(
+                    json!(items(doc, s, list, min)),
+                    false,
+                    format!("{min} items"),
+                    "at least",
+                );
                 if min > 0 {
-                    with(json!(items(doc, s, list, min - 1)), true, format!("{} items", min - 1));
+                    with(
+                        json!(items(doc, s, list, min - 1)),
+                        true,
+                        format!("{} items", min - 1),
+                        "",
+                    );
                 }
             }
         }
@@ -269,8 +334,13 @@ fn items(doc: &Value, ptr: &str, list: &[Value], n: usize) -> Vec<Value> {
             Value::Number(_) => {
                 let lo = item["minimum"].as_f64().unwrap_or(0.0);
                 let hi = item["maximum"].as_f64().unwrap_or(lo + n as f64);
-                let x = if n > 1 { lo + (hi - lo) * i as f64 / (n - 1) as f64 } else { lo };
-                json!(x)
+                let x = if n > 1 {
+                    lo + (hi - lo) * i as f64 / (n - 1) as f64
+                } else {
+                    lo
+                };
+                // Four decimals keep a long list within the test server's body limit.
+                json!((x * 1e4).round() / 1e4)
             }
             Value::String(_) => json!(format!("t{i}")),
             other => other.clone(),
@@ -309,8 +379,19 @@ async fn every_bound_of_the_job_schema_is_the_servers() {
         let root = mapping[kind].as_str().unwrap().trim_start_matches('#');
         reachable(&doc, root, &mut BTreeSet::new(), &mut wanted);
         // The example itself is accepted.
-        let r = s.http.post(s.url("/api/v1/estimate")).json(body).send().await.unwrap();
-        assert_eq!(r.status(), 200, "example {name}: {}", r.text().await.unwrap());
+        let r = s
+            .http
+            .post(s.url("/api/v1/estimate"))
+            .json(body)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(
+            r.status(),
+            200,
+            "example {name}: {}",
+            r.text().await.unwrap()
+        );
         probes(&doc, body, root, &[], &mut covered, &mut all);
     }
     let mut accepted = 0;
@@ -351,14 +432,9 @@ async fn every_bound_of_the_job_schema_is_the_servers() {
         } else {
             // Not refused for its range (a rule between two fields may still refuse it:
             // φ at 1⁻ is not below gw.phi_j).
-            let by_range = errors.iter().any(|(f, m)| {
-                on_field(f)
-                    && (status == 400
-                        || m.contains("is outside")
-                        || m.contains("longer than")
-                        || m.contains("more than")
-                        || m.contains("at least"))
-            });
+            let by_range = errors
+                .iter()
+                .any(|(f, m)| on_field(f) && (status == 400 || m.contains(&probe.words)));
             assert!(
                 !by_range,
                 "{}: the schema allows it, the server answered {status} {answer}",
@@ -368,7 +444,10 @@ async fn every_bound_of_the_job_schema_is_the_servers() {
         }
     }
     let missed: Vec<&String> = wanted.difference(&covered).collect();
-    assert!(missed.is_empty(), "bounded schemas no example reaches: {missed:#?}");
+    assert!(
+        missed.is_empty(),
+        "bounded schemas no example reaches: {missed:#?}"
+    );
     assert!(all.len() > 100, "{} probes", all.len());
     eprintln!(
         "{} probes of {} bounded schemas; {accepted} at a bound accepted outright",

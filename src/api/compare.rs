@@ -212,7 +212,7 @@ async fn points_at(state: &AppState, id: &str, theta: f64) -> Result<Vec<Point>,
 
 /// Compare the sources of one protocol (φ, θ) on one strain axis.
 #[utoipa::path(get, path = "/api/v1/compare", tag = "experiments",
-    params(CompareParams, 
+    params(CompareParams,
     ),
     responses(
         (status = 200, description = "The sources on one strain axis (`format=csv`: the same rows as CSV with header and units rows)", content(

@@ -39,7 +39,7 @@ pub fn jobs() -> Vec<(&'static str, &'static str, Value)> {
         ),
         (
             "dem",
-            "Particle simulation: 50 particles, a reversal",
+            "Particle simulation: 50 particles, a reversal and a continued shear",
             json!({
                 "kind": "dem", "phi": 0.5,
                 "protocol": {"preshear": {"strain": 1}, "theta_deg": [0, 180], "strain": 0.5, "rate": 1},
@@ -47,8 +47,7 @@ pub fn jobs() -> Vec<(&'static str, &'static str, Value)> {
                         "max_replicas": 16, "lubrication": "full", "kn": 10000, "kt": 5000,
                         "max_displacement": 0.001, "output_every_strain": 0.01,
                         "contact_damping": {"relaxation_time": 0.001},
-                        "checkpoint_every_strain": 1},
-                "tolerance": 0.05
+                        "checkpoint_every_strain": 1}
             }),
         ),
         (
@@ -57,7 +56,8 @@ pub fn jobs() -> Vec<(&'static str, &'static str, Value)> {
             json!({
                 "kind": "dem", "phi": 0.5,
                 "protocol": {"preshear": {"strain": 1}, "theta_deg": 180, "strain": 0.5},
-                "dem": {"n": "auto", "n_start": 50, "max_n": 100, "kn": "auto", "kt": "auto"},
+                "dem": {"n": "auto", "n_start": 50, "max_n": 100, "kn": "auto", "kt": "auto",
+                        "max_replicas": 2},
                 "tolerance": 0.05
             }),
         ),
@@ -66,7 +66,7 @@ pub fn jobs() -> Vec<(&'static str, &'static str, Value)> {
             "A cross rheometer experiment awaiting its files",
             json!({
                 "kind": "experiment", "label": "cornstarch φ = 0.45", "phi": 0.45,
-                "protocol": {"preshear": {"strain": 5}, "theta_deg": [0, 90, 180], "strain": 5, "rate": 1},
+                "protocol": {"preshear": {"strain": 5}, "theta_deg": [90], "strain": 5, "rate": 1},
                 "instrument": {"plate_area_m2": 0.0004, "gap_m": 0.001, "stroke_m": 0.05,
                                "first_usable_strain": 0.05},
                 "sample": {"eta0_pa_s": 0.1, "particle_diameter_m": 1e-5, "fluid": "glycerol",
@@ -86,15 +86,17 @@ pub fn jobs() -> Vec<(&'static str, &'static str, Value)> {
     ]
 }
 
-/// A small cross rheometer file: the preshear, then 90° rotated, time in s and forces in N.
+/// A small cross rheometer file for the experiment example (one angle, 90°): the preshear
+/// before t = 0 (the default time of the rotation), then the rotated shear; time in s,
+/// forces in N.
 pub fn upload_csv() -> String {
     let mut csv = String::from("time,F_parallel,F_perp\ns,N,N\n");
-    for k in 0..=20 {
+    for k in -10..=10 {
         let t = f64::from(k) * 0.5;
-        let f = if t < 5.0 {
-            1e-3 * (1.0 - (-t).exp())
+        let f = if t < 0.0 {
+            1e-3 * (1.0 - (-(t + 5.0)).exp())
         } else {
-            1e-3 * (0.6 + 0.4 * (1.0 - (-(t - 5.0)).exp()))
+            1e-3 * (0.6 + 0.4 * (1.0 - (-t).exp()))
         };
         csv.push_str(&format!("{t},{f:.6},{:.6}\n", 0.1 * f));
     }
@@ -155,9 +157,16 @@ mod tests {
     #[test]
     fn the_examples_are_in_the_document() {
         let doc = serde_json::to_value(super::super::openapi::document()).unwrap();
-        let media = &doc["paths"]["/api/v1/jobs"]["post"]["requestBody"]["content"]["application/json"];
+        let media =
+            &doc["paths"]["/api/v1/jobs"]["post"]["requestBody"]["content"]["application/json"];
         assert_eq!(media["examples"].as_object().unwrap().len(), jobs().len());
-        let csv = &doc["paths"]["/api/v1/jobs/{id}/data"]["post"]["requestBody"]["content"]["text/csv"];
-        assert!(csv["examples"]["cross"]["value"].as_str().unwrap().starts_with("time,"));
+        let csv =
+            &doc["paths"]["/api/v1/jobs/{id}/data"]["post"]["requestBody"]["content"]["text/csv"];
+        assert!(
+            csv["examples"]["cross"]["value"]
+                .as_str()
+                .unwrap()
+                .starts_with("time,")
+        );
     }
 }

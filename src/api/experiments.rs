@@ -492,7 +492,7 @@ async fn upload_request(
 /// metadata or a list of angles): multipart (`file` field, the parameters as text fields) or
 /// the raw file as the body. All or nothing: a rejected file leaves no trace.
 #[utoipa::path(post, path = "/api/v1/jobs/{id}/data", tag = "experiments",
-    params(super::upload_params::UploadParams, 
+    params(super::upload_params::UploadParams,
         ("id" = String, Path),
     ),
     request_body(content = String, description = "CSV with a units row or units in the header cells, a tab-separated instrument export (label column, intervals, `[step]` sections; UTF-8 or UTF-16 with BOM), or the JSON export form", content_type = "text/csv"),
@@ -643,7 +643,7 @@ fn publish(state: &AppState, id: &str, points: Vec<(u64, Measured)>, job: &JobRe
 /// choice made, and every problem (the same the upload would answer with). The same body
 /// and parameters as the upload; 200 whether or not the file would be accepted.
 #[utoipa::path(post, path = "/api/v1/jobs/{id}/data/preview", tag = "experiments",
-    params(super::upload_params::UploadParams, 
+    params(super::upload_params::UploadParams,
         ("id" = String, Path),
     ),
     request_body(content = String, description = "The file, as for the upload", content_type = "text/csv"),

@@ -196,8 +196,7 @@ impl utoipa::PartialSchema for Angles {
 impl utoipa::ToSchema for Angles {}
 
 /// The text [`Angles`] reads: finite numbers separated by commas.
-const ANGLES_PATTERN: &str =
-    r"^\s*[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?\s*(,\s*[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?\s*)*$";
+const ANGLES_PATTERN: &str = r"^\s*[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?\s*(,\s*[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?\s*)*$";
 
 impl<'de> Deserialize<'de> for Angles {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
@@ -301,7 +300,7 @@ fn line_curves(
 /// The polar sector grid of η12 or η32 over (γ, θ), normalised by η12_SS, with angles the
 /// job did not compute filled by the symmetries η12(−θ) = η12(θ), η32(−θ) = −η32(θ).
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/polar", tag = "figures",
-    params(PolarParams, 
+    params(PolarParams,
         ("id" = String, Path),
     ),
     responses(
@@ -375,7 +374,7 @@ async fn off_runtime<T: Send + 'static>(
 /// options `normalised`, `log_strain`, `theta_deg`, `errors`), `features`
 /// (η12_min/η12_SS and η32(0⁺)/η12_SS against θ) and `harmonics` (of η32 against strain).
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/figures/{name}", tag = "figures",
-    params(FigureParams, 
+    params(FigureParams,
         ("id" = String, Path),
         ("name" = String, Path, description = "polar-eta12.svg, polar-eta32.svg, eta12.svg, eta32.svg, features.svg, harmonics.svg, or polar-residual.svg (a fit's residuals)"),
     ),

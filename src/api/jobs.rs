@@ -656,7 +656,7 @@ impl SeriesStream {
 /// A job's points, streamed row by row (never built whole in memory): CSV with the columns
 /// of `shearlab run`, or JSON `{job_id, columns: [{name, unit}], rows: [[...]]}`.
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/series", tag = "jobs",
-    params(SeriesParams, 
+    params(SeriesParams,
         ("id" = String, Path),
     ),
     responses(

@@ -83,7 +83,13 @@ pub fn apply(doc: &mut Value) {
                 "id": "$request.path.id", "upload_id": "$response.body#/upload/id"}}),
         );
     }
-    link(doc, "/api/v1/jobs/{id}/data", "post", "201", uploads.clone());
+    link(
+        doc,
+        "/api/v1/jobs/{id}/data",
+        "post",
+        "201",
+        uploads.clone(),
+    );
     let mut listed_uploads = Map::new();
     for (id, _) in operations(doc, |p| p.contains("{upload_id}")) {
         listed_uploads.insert(
@@ -126,8 +132,16 @@ mod tests {
         let mut targets = std::collections::BTreeSet::new();
         for item in doc["paths"].as_object().unwrap().values() {
             for op in item.as_object().unwrap().values() {
-                for response in op["responses"].as_object().into_iter().flat_map(|r| r.values()) {
-                    for l in response["links"].as_object().into_iter().flat_map(|l| l.values()) {
+                for response in op["responses"]
+                    .as_object()
+                    .into_iter()
+                    .flat_map(|r| r.values())
+                {
+                    for l in response["links"]
+                        .as_object()
+                        .into_iter()
+                        .flat_map(|l| l.values())
+                    {
                         let id = l["operationId"].as_str().unwrap();
                         let (_, path) = all.iter().find(|(o, _)| o == id).expect(id);
                         for p in l["parameters"].as_object().unwrap().keys() {

@@ -22,9 +22,9 @@ pub mod query;
 pub mod routes;
 pub mod schema_limits;
 pub mod slots;
-mod upload_params;
 pub mod stream;
 mod tokens;
+mod upload_params;
 mod web;
 
 use std::net::SocketAddr;

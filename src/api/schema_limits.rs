@@ -40,7 +40,9 @@ pub fn apply(doc: &mut Value) {
     for range in limits::ranges() {
         for kind in range.kinds {
             let start = format!("/components/schemas/{}", variant_name(*kind));
-            for at in targets(doc, &start, range.field, &|s| is_type(s, "number") || is_type(s, "integer")) {
+            for at in targets(doc, &start, range.field, &|s| {
+                is_type(s, "number") || is_type(s, "integer")
+            }) {
                 if let Some(schema) = doc.pointer_mut(&at) {
                     bound(schema, &range);
                 }
@@ -99,7 +101,12 @@ fn is_type(schema: &Value, name: &str) -> bool {
 /// `$ref` (a reference to a schema without properties of its own is copied in place first,
 /// so that `dem.kn` and `dem.kt` get their own bounds), `oneOf`/`anyOf`/`allOf`
 /// alternatives and array items; those `wanted` accepts.
-fn targets(doc: &mut Value, start: &str, field: &str, wanted: &dyn Fn(&Value) -> bool) -> Vec<String> {
+fn targets(
+    doc: &mut Value,
+    start: &str,
+    field: &str,
+    wanted: &dyn Fn(&Value) -> bool,
+) -> Vec<String> {
     let path: Vec<&str> = field.split('.').collect();
     let mut out = Vec::new();
     walk(doc, start.to_string(), &path, wanted, &mut out, 0);
@@ -171,7 +178,14 @@ fn walk(
                 walk(doc, format!("{at}/items"), path, wanted, out, depth + 1);
             }
             if node.pointer(&format!("/properties/{first}")).is_some() {
-                walk(doc, format!("{at}/properties/{first}"), rest, wanted, out, depth + 1);
+                walk(
+                    doc,
+                    format!("{at}/properties/{first}"),
+                    rest,
+                    wanted,
+                    out,
+                    depth + 1,
+                );
             }
         }
     }
@@ -271,13 +285,21 @@ mod tests {
                         .iter()
                         .filter_map(|k| s[*k].as_f64())
                         .fold(f64::INFINITY, f64::min);
-                    assert!(lo >= range.min && hi <= range.max, "{} at {at}: {s}", range.field);
+                    assert!(
+                        lo >= range.min && hi <= range.max,
+                        "{} at {at}: {s}",
+                        range.field
+                    );
                 }
             }
             assert!(landed > 0, "{} is in no schema", range.field);
         }
         for size in limits::sizes() {
-            let wanted = if size.measure == Measure::Chars { "string" } else { "array" };
+            let wanted = if size.measure == Measure::Chars {
+                "string"
+            } else {
+                "array"
+            };
             let start = format!("/components/schemas/{}", variant_name(Kind::Experiment));
             let start_gw = format!("/components/schemas/{}", variant_name(Kind::Gw));
             let found: Vec<String> = [start, start_gw]
@@ -299,11 +321,22 @@ mod tests {
         assert!(dem["properties"].get("gw").is_none());
         assert!(dem["properties"].get("dem").is_some());
         let e = &d["components"]["schemas"]["ExperimentJobSpec"];
-        assert!(e["required"].as_array().unwrap().contains(&json!("instrument")));
+        assert!(
+            e["required"]
+                .as_array()
+                .unwrap()
+                .contains(&json!("instrument"))
+        );
         // A kind's own bound at the top level: DEM's φ and tolerance are not GW's.
         assert_eq!(dem["properties"]["phi"]["maximum"].as_f64(), Some(0.64));
         let gw = &d["components"]["schemas"]["GwJobSpec"];
-        assert_eq!(gw["properties"]["phi"]["exclusiveMaximum"].as_f64(), Some(1.0));
-        assert_eq!(gw["properties"]["tolerance"]["minimum"].as_f64(), Some(1e-14));
+        assert_eq!(
+            gw["properties"]["phi"]["exclusiveMaximum"].as_f64(),
+            Some(1.0)
+        );
+        assert_eq!(
+            gw["properties"]["tolerance"]["minimum"].as_f64(),
+            Some(1e-14)
+        );
     }
 }

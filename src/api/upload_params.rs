@@ -144,9 +144,21 @@ mod tests {
     /// The words the document lists are the words the parsers take.
     #[test]
     fn every_listed_word_is_taken() {
-        assert!(DecimalChoice::NAMES.iter().all(|w| DecimalChoice::choose(w).is_some()));
-        assert!(ForceAxes::NAMES.iter().all(|w| ForceAxes::choose(w).is_some()));
-        assert!(Encoding::NAMES.iter().all(|w| Encoding::choose(w).is_some()));
+        assert!(
+            DecimalChoice::NAMES
+                .iter()
+                .all(|w| DecimalChoice::choose(w).is_some())
+        );
+        assert!(
+            ForceAxes::NAMES
+                .iter()
+                .all(|w| ForceAxes::choose(w).is_some())
+        );
+        assert!(
+            Encoding::NAMES
+                .iter()
+                .all(|w| Encoding::choose(w).is_some())
+        );
         assert!(Encoding::choose("utf-7").is_none());
     }
 }

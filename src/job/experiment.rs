@@ -99,8 +99,8 @@ pub struct Sample {
     pub temperature_c: Option<f64>,
 }
 
-pub use super::limits::{MAX_NOTES_CHARS, MAX_TEXT_CHARS};
 use super::limits::{self as L, Range};
+pub use super::limits::{MAX_NOTES_CHARS, MAX_TEXT_CHARS};
 
 /// Blocks of the experiment kind given to another kind.
 pub(super) fn foreign_blocks(spec: &JobSpec) -> Vec<FieldError> {
@@ -277,7 +277,12 @@ pub(super) fn validate(spec: &JobSpec) -> Vec<FieldError> {
         }
     }
     text(&mut e, "operator", spec.operator.as_deref(), MAX_TEXT_CHARS);
-    text(&mut e, "date", spec.date.as_deref(), super::limits::MAX_DATE_CHARS);
+    text(
+        &mut e,
+        "date",
+        spec.date.as_deref(),
+        super::limits::MAX_DATE_CHARS,
+    );
     text(&mut e, "notes", spec.notes.as_deref(), MAX_NOTES_CHARS);
     e
 }

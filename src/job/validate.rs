@@ -253,7 +253,6 @@ fn validate_gw(spec: &JobSpec, phi_ok: bool, check_phi: bool, r: &mut Rules) {
 /// Most replicas of one DEM job (explicit or added for a tolerance).
 pub const MAX_REPLICAS: u32 = 64;
 
-
 /// Smallest DEM system: the box must hold the Lees–Edwards minimum image of every pair.
 pub const MIN_DEM_PARTICLES: usize = 50;
 pub const MAX_DEM_PARTICLES: usize = 100_000;
