@@ -50,7 +50,7 @@ openapi-spec-validator "$tmp/openapi.json" api/openapi.yaml
 # cancel, a finished small simulation's preshear state to delete, an experiment with one
 # upload (the document's own examples). OpenAPI links lead the stateful phase further.
 post() { # path, JSON or CSV body, content type; prints the answer
-    curl -sf -X POST -H "Content-Type: ${3:-application/json}" -H "Authorization: Bearer $token" \
+    curl -s --fail-with-body -X POST -H "Content-Type: ${3:-application/json}" -H "Authorization: Bearer $token" \
         --data-binary "$2" "$base$1"
 }
 field() { python3 -c 'import json, sys; print(eval("json.load(sys.stdin)" + sys.argv[1]))' "$1"; }

@@ -43,6 +43,15 @@ paths:
         required: false
         schema:
           type: string
+      - name: format
+        in: query
+        description: json (default) or csv (header and units rows)
+        required: false
+        schema:
+          type: string
+          enum:
+          - json
+          - csv
       - name: max_points
         in: query
         description: At most this many rows (for display)
@@ -50,12 +59,7 @@ paths:
         schema:
           type: integer
           format: int64
-      - name: format
-        in: query
-        description: json (default) or csv (header and units rows)
-        required: false
-        schema:
-          type: string
+          minimum: 2
       responses:
         '200':
           description: 'The sources on one strain axis (`format=csv`: the same rows as CSV with header and units rows)'
@@ -143,6 +147,152 @@ paths:
           application/json:
             schema:
               $ref: '#/components/schemas/JobSpec'
+            examples:
+              dem:
+                summary: 'Particle simulation: 50 particles, a reversal and a continued shear'
+                value:
+                  dem:
+                    checkpoint_every_strain: 1
+                    contact_damping:
+                      relaxation_time: 0.001
+                    kn: 10000
+                    kt: 5000
+                    lubrication: full
+                    max_displacement: 0.001
+                    max_replicas: 16
+                    mu: 0.5
+                    n: 50
+                    output_every_strain: 0.01
+                    replicas: 1
+                    seed: 1
+                    size_ratio: 1.4
+                  kind: dem
+                  phi: 0.5
+                  protocol:
+                    preshear:
+                      strain: 1
+                    rate: 1
+                    strain: 0.5
+                    theta_deg:
+                    - 0
+                    - 180
+              dem_auto:
+                summary: Particle simulation grown from 50 particles until the finite-size shift meets the tolerance
+                value:
+                  dem:
+                    kn: auto
+                    kt: auto
+                    max_n: 100
+                    max_replicas: 2
+                    n: auto
+                    n_start: 50
+                  kind: dem
+                  phi: 0.5
+                  protocol:
+                    preshear:
+                      strain: 1
+                    strain: 0.5
+                    theta_deg: 180
+                  tolerance: 0.05
+              experiment:
+                summary: A cross rheometer experiment awaiting its files
+                value:
+                  date: 2026-12-24
+                  instrument:
+                    first_usable_strain: 0.05
+                    gap_m: 0.001
+                    plate_area_m2: 0.0004
+                    stroke_m: 0.05
+                  kind: experiment
+                  label: cornstarch φ = 0.45
+                  notes: example
+                  operator: A. Lab
+                  phi: 0.45
+                  protocol:
+                    preshear:
+                      strain: 5
+                    rate: 1
+                    strain: 5
+                    theta_deg:
+                    - 90
+                  sample:
+                    eta0_pa_s: 0.1
+                    fluid: glycerol
+                    particle_diameter_m: 0.00001
+                    temperature_c: 20
+              fit:
+                summary: 'GW parameters fitted to a job (the target: one of the lab''s experiments or DEM jobs)'
+                value:
+                  fit:
+                    parameters:
+                      beta:
+                        max: 50
+                        min: 0.5
+                        start: 7
+                    target: 00000000-0000-0000-0000-000000000000
+                  kind: fit
+              gw_program:
+                summary: 'GW model along a flow program: shear, a turn, force control, a general flow'
+                value:
+                  kind: gw
+                  output:
+                    points: 10
+                  phi: 0.45
+                  protocol:
+                    preshear: steady
+                    programs:
+                    - label: four segments
+                      segments:
+                      - shear:
+                          direction_deg: 0
+                          strain: 1
+                      - turn:
+                          from_deg: 0
+                          strain: 1
+                          to_deg: 90
+                      - force:
+                          direction_deg: 90
+                          strain: 1
+                      - flow:
+                          strain: 1
+                          velocity_gradient:
+                          - - 0
+                            - 1
+                            - 0
+                          - - 0
+                            - 0
+                            - 0
+                          - - 0
+                            - 0
+                            - 0
+              gw_sweep:
+                summary: 'GW model: three rotation angles after a finite preshear, a log grid'
+                value:
+                  gw:
+                    alpha0: 2.4
+                    beta: 7
+                    chi0: 2.3
+                    method: adaptive
+                    phi_j: 0.58
+                    phi_rcp: 0.65
+                  kind: gw
+                  label: sweep at φ = 0.45
+                  output:
+                    first_strain: 0.001
+                    points: 20
+                    spacing: log
+                  phi: 0.45
+                  protocol:
+                    preshear:
+                      strain: 5
+                    strain: 2
+                    theta_deg:
+                    - 0
+                    - 90
+                    - 180
+                  tags:
+                  - example
+                  tolerance: 1e-9
         required: true
       responses:
         '200':
@@ -281,36 +431,54 @@ paths:
       parameters:
       - name: kind
         in: query
-        description: gw
+        description: Only jobs of this kind.
         required: false
         schema:
           type: string
+          enum:
+          - gw
+          - dem
+          - experiment
+          - fit
       - name: status
         in: query
+        description: Only jobs in this status.
         required: false
         schema:
-          $ref: '#/components/schemas/JobStatus'
+          type: string
+          enum:
+          - queued
+          - running
+          - cancel_requested
+          - succeeded
+          - failed
+          - cancelled
+          - awaiting_data
       - name: phi
         in: query
+        description: Only jobs at this volume fraction.
         required: false
         schema:
           type: number
           format: double
       - name: tag
         in: query
+        description: Only jobs with this tag.
         required: false
         schema:
           type: string
       - name: limit
         in: query
-        description: 1..=500, default 50
+        description: Jobs per page (default 50).
         required: false
         schema:
           type: integer
           format: int64
+          maximum: 500
+          minimum: 1
       - name: cursor
         in: query
-        description: next_cursor of the previous page
+        description: '`next_cursor` of the previous page (opaque: the last job of that page).'
         required: false
         schema:
           type: string
@@ -321,6 +489,60 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/JobList'
+          links:
+            cancel_job:
+              operationId: cancel_job
+              parameters:
+                id: $response.body#/jobs/0/id
+            delete_job:
+              operationId: delete_job
+              parameters:
+                id: $response.body#/jobs/0/id
+            get_figure:
+              operationId: get_figure
+              parameters:
+                id: $response.body#/jobs/0/id
+                name: eta12.svg
+            get_job:
+              operationId: get_job
+              parameters:
+                id: $response.body#/jobs/0/id
+            get_polar:
+              operationId: get_polar
+              parameters:
+                id: $response.body#/jobs/0/id
+            get_provenance:
+              operationId: get_provenance
+              parameters:
+                id: $response.body#/jobs/0/id
+            get_series:
+              operationId: get_series
+              parameters:
+                id: $response.body#/jobs/0/id
+            get_summary:
+              operationId: get_summary
+              parameters:
+                id: $response.body#/jobs/0/id
+            get_trajectory:
+              operationId: get_trajectory
+              parameters:
+                id: $response.body#/jobs/0/id
+            list_data:
+              operationId: list_data
+              parameters:
+                id: $response.body#/jobs/0/id
+            preview_data:
+              operationId: preview_data
+              parameters:
+                id: $response.body#/jobs/0/id
+            stream_job:
+              operationId: stream_job
+              parameters:
+                id: $response.body#/jobs/0/id
+            upload_data:
+              operationId: upload_data
+              parameters:
+                id: $response.body#/jobs/0/id
         '400':
           description: Bad Request
           content:
@@ -400,6 +622,152 @@ paths:
           application/json:
             schema:
               $ref: '#/components/schemas/JobSpec'
+            examples:
+              dem:
+                summary: 'Particle simulation: 50 particles, a reversal and a continued shear'
+                value:
+                  dem:
+                    checkpoint_every_strain: 1
+                    contact_damping:
+                      relaxation_time: 0.001
+                    kn: 10000
+                    kt: 5000
+                    lubrication: full
+                    max_displacement: 0.001
+                    max_replicas: 16
+                    mu: 0.5
+                    n: 50
+                    output_every_strain: 0.01
+                    replicas: 1
+                    seed: 1
+                    size_ratio: 1.4
+                  kind: dem
+                  phi: 0.5
+                  protocol:
+                    preshear:
+                      strain: 1
+                    rate: 1
+                    strain: 0.5
+                    theta_deg:
+                    - 0
+                    - 180
+              dem_auto:
+                summary: Particle simulation grown from 50 particles until the finite-size shift meets the tolerance
+                value:
+                  dem:
+                    kn: auto
+                    kt: auto
+                    max_n: 100
+                    max_replicas: 2
+                    n: auto
+                    n_start: 50
+                  kind: dem
+                  phi: 0.5
+                  protocol:
+                    preshear:
+                      strain: 1
+                    strain: 0.5
+                    theta_deg: 180
+                  tolerance: 0.05
+              experiment:
+                summary: A cross rheometer experiment awaiting its files
+                value:
+                  date: 2026-12-24
+                  instrument:
+                    first_usable_strain: 0.05
+                    gap_m: 0.001
+                    plate_area_m2: 0.0004
+                    stroke_m: 0.05
+                  kind: experiment
+                  label: cornstarch φ = 0.45
+                  notes: example
+                  operator: A. Lab
+                  phi: 0.45
+                  protocol:
+                    preshear:
+                      strain: 5
+                    rate: 1
+                    strain: 5
+                    theta_deg:
+                    - 90
+                  sample:
+                    eta0_pa_s: 0.1
+                    fluid: glycerol
+                    particle_diameter_m: 0.00001
+                    temperature_c: 20
+              fit:
+                summary: 'GW parameters fitted to a job (the target: one of the lab''s experiments or DEM jobs)'
+                value:
+                  fit:
+                    parameters:
+                      beta:
+                        max: 50
+                        min: 0.5
+                        start: 7
+                    target: 00000000-0000-0000-0000-000000000000
+                  kind: fit
+              gw_program:
+                summary: 'GW model along a flow program: shear, a turn, force control, a general flow'
+                value:
+                  kind: gw
+                  output:
+                    points: 10
+                  phi: 0.45
+                  protocol:
+                    preshear: steady
+                    programs:
+                    - label: four segments
+                      segments:
+                      - shear:
+                          direction_deg: 0
+                          strain: 1
+                      - turn:
+                          from_deg: 0
+                          strain: 1
+                          to_deg: 90
+                      - force:
+                          direction_deg: 90
+                          strain: 1
+                      - flow:
+                          strain: 1
+                          velocity_gradient:
+                          - - 0
+                            - 1
+                            - 0
+                          - - 0
+                            - 0
+                            - 0
+                          - - 0
+                            - 0
+                            - 0
+              gw_sweep:
+                summary: 'GW model: three rotation angles after a finite preshear, a log grid'
+                value:
+                  gw:
+                    alpha0: 2.4
+                    beta: 7
+                    chi0: 2.3
+                    method: adaptive
+                    phi_j: 0.58
+                    phi_rcp: 0.65
+                  kind: gw
+                  label: sweep at φ = 0.45
+                  output:
+                    first_strain: 0.001
+                    points: 20
+                    spacing: log
+                  phi: 0.45
+                  protocol:
+                    preshear:
+                      strain: 5
+                    strain: 2
+                    theta_deg:
+                    - 0
+                    - 90
+                    - 180
+                  tags:
+                  - example
+                  tolerance: 1e-9
         required: true
       responses:
         '200':
@@ -408,12 +776,120 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/JobView'
+          links:
+            cancel_job:
+              operationId: cancel_job
+              parameters:
+                id: $response.body#/id
+            delete_job:
+              operationId: delete_job
+              parameters:
+                id: $response.body#/id
+            get_figure:
+              operationId: get_figure
+              parameters:
+                id: $response.body#/id
+                name: eta12.svg
+            get_job:
+              operationId: get_job
+              parameters:
+                id: $response.body#/id
+            get_polar:
+              operationId: get_polar
+              parameters:
+                id: $response.body#/id
+            get_provenance:
+              operationId: get_provenance
+              parameters:
+                id: $response.body#/id
+            get_series:
+              operationId: get_series
+              parameters:
+                id: $response.body#/id
+            get_summary:
+              operationId: get_summary
+              parameters:
+                id: $response.body#/id
+            get_trajectory:
+              operationId: get_trajectory
+              parameters:
+                id: $response.body#/id
+            list_data:
+              operationId: list_data
+              parameters:
+                id: $response.body#/id
+            preview_data:
+              operationId: preview_data
+              parameters:
+                id: $response.body#/id
+            stream_job:
+              operationId: stream_job
+              parameters:
+                id: $response.body#/id
+            upload_data:
+              operationId: upload_data
+              parameters:
+                id: $response.body#/id
         '201':
           description: Created (stored before this answer)
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/JobView'
+          links:
+            cancel_job:
+              operationId: cancel_job
+              parameters:
+                id: $response.body#/id
+            delete_job:
+              operationId: delete_job
+              parameters:
+                id: $response.body#/id
+            get_figure:
+              operationId: get_figure
+              parameters:
+                id: $response.body#/id
+                name: eta12.svg
+            get_job:
+              operationId: get_job
+              parameters:
+                id: $response.body#/id
+            get_polar:
+              operationId: get_polar
+              parameters:
+                id: $response.body#/id
+            get_provenance:
+              operationId: get_provenance
+              parameters:
+                id: $response.body#/id
+            get_series:
+              operationId: get_series
+              parameters:
+                id: $response.body#/id
+            get_summary:
+              operationId: get_summary
+              parameters:
+                id: $response.body#/id
+            get_trajectory:
+              operationId: get_trajectory
+              parameters:
+                id: $response.body#/id
+            list_data:
+              operationId: list_data
+              parameters:
+                id: $response.body#/id
+            preview_data:
+              operationId: preview_data
+              parameters:
+                id: $response.body#/id
+            stream_job:
+              operationId: stream_job
+              parameters:
+                id: $response.body#/id
+            upload_data:
+              operationId: upload_data
+              parameters:
+                id: $response.body#/id
         '400':
           description: Malformed JSON or parameter
           content:
@@ -754,6 +1230,22 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/UploadList'
+          links:
+            get_upload:
+              operationId: get_upload
+              parameters:
+                id: $request.path.id
+                upload_id: $response.body#/uploads/0/id
+            get_upload_file:
+              operationId: get_upload_file
+              parameters:
+                id: $request.path.id
+                upload_id: $response.body#/uploads/0/id
+            get_upload_series:
+              operationId: get_upload_series
+              parameters:
+                id: $request.path.id
+                upload_id: $response.body#/uploads/0/id
         '400':
           description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
           content:
@@ -829,23 +1321,20 @@ paths:
         the raw file as the body. All or nothing: a rejected file leaves no trace.
       operationId: upload_data
       parameters:
-      - name: id
-        in: path
-        required: true
-        schema:
-          type: string
       - name: theta_deg
         in: query
         description: Angle of the file, or one per block (`90,180`); else a theta_deg column, block metadata, or the job's only angle
         required: false
         schema:
           type: string
+          pattern: ^\s*[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?\s*(,\s*[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?\s*)*$
       - name: program
         in: query
         description: 'A program job''s file: the index of its program in protocol.programs (from 0; default the job''s only program)'
         required: false
         schema:
           type: integer
+          format: int64
           minimum: 0
       - name: rotation_at_s
         in: query
@@ -860,14 +1349,16 @@ paths:
         required: false
         schema:
           type: integer
-          minimum: 0
+          format: int64
+          minimum: 1
       - name: rotation_block
         in: query
         description: 'A rotational rheometer''s file: the block that is the rotation (default: the block after the preshear block)'
         required: false
         schema:
           type: integer
-          minimum: 0
+          format: int64
+          minimum: 1
       - name: eta12_ss_pa_s
         in: query
         description: Steady preshear viscosity, Pa·s, when the file has no preshear rows
@@ -881,6 +1372,10 @@ paths:
         required: false
         schema:
           type: string
+          enum:
+          - auto
+          - point
+          - comma
       - name: columns
         in: query
         description: 'Explicit mapping, wins over the job''s instrument_profile and the aliases: `F_parallel:Force parallel,F_perp:Kraft 2 [mN]` (channels time, F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; for a rotational rheometer shear_stress, shear_rate, viscosity, strain, torque, deflection_angle; an optional [unit] for files without one)'
@@ -893,16 +1388,39 @@ paths:
         required: false
         schema:
           type: string
+          enum:
+          - flow
+          - stage
       - name: encoding
         in: query
         description: 'The file''s encoding when its bytes do not tell: utf-8, utf-16le, utf-16be, windows-1252, latin-1 (default: a byte-order mark, else UTF-8, else Windows-1252 for 8-bit text)'
         required: false
         schema:
           type: string
+          enum:
+          - utf-8
+          - utf8
+          - utf-16le
+          - utf-16-le
+          - utf16le
+          - utf-16be
+          - utf-16-be
+          - utf16be
+          - windows-1252
+          - cp1252
+          - windows1252
+          - latin-1
+          - latin1
+          - iso-8859-1
       - name: file_name
         in: query
         description: Name recorded for a raw-body upload
         required: false
+        schema:
+          type: string
+      - name: id
+        in: path
+        required: true
         schema:
           type: string
       requestBody:
@@ -911,6 +1429,33 @@ paths:
           text/csv:
             schema:
               type: string
+            examples:
+              cross:
+                summary: 'a cross rheometer file: time and two forces'
+                value: |
+                  time,F_parallel,F_perp
+                  s,N,N
+                  -5,0.000000,0.000000
+                  -4.5,0.000393,0.000039
+                  -4,0.000632,0.000063
+                  -3.5,0.000777,0.000078
+                  -3,0.000865,0.000086
+                  -2.5,0.000918,0.000092
+                  -2,0.000950,0.000095
+                  -1.5,0.000970,0.000097
+                  -1,0.000982,0.000098
+                  -0.5,0.000989,0.000099
+                  0,0.000600,0.000060
+                  0.5,0.000757,0.000076
+                  1,0.000853,0.000085
+                  1.5,0.000911,0.000091
+                  2,0.000946,0.000095
+                  2.5,0.000967,0.000097
+                  3,0.000980,0.000098
+                  3.5,0.000988,0.000099
+                  4,0.000993,0.000099
+                  4.5,0.000996,0.000100
+                  5,0.000997,0.000100
         required: true
       responses:
         '201':
@@ -919,6 +1464,22 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/UploadView'
+          links:
+            get_upload:
+              operationId: get_upload
+              parameters:
+                id: $request.path.id
+                upload_id: $response.body#/upload/id
+            get_upload_file:
+              operationId: get_upload_file
+              parameters:
+                id: $request.path.id
+                upload_id: $response.body#/upload/id
+            get_upload_series:
+              operationId: get_upload_series
+              parameters:
+                id: $request.path.id
+                upload_id: $response.body#/upload/id
         '400':
           description: Bad parameter
           content:
@@ -1008,80 +1569,106 @@ paths:
         and parameters as the upload; 200 whether or not the file would be accepted.
       operationId: preview_data
       parameters:
-      - name: id
-        in: path
-        required: true
-        schema:
-          type: string
       - name: theta_deg
         in: query
-        description: As for the upload
+        description: Angle of the file, or one per block (`90,180`); else a theta_deg column, block metadata, or the job's only angle
         required: false
         schema:
           type: string
+          pattern: ^\s*[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?\s*(,\s*[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?\s*)*$
       - name: program
         in: query
-        description: As for the upload
+        description: 'A program job''s file: the index of its program in protocol.programs (from 0; default the job''s only program)'
         required: false
         schema:
           type: integer
+          format: int64
           minimum: 0
       - name: rotation_at_s
         in: query
-        description: As for the upload
+        description: Time of the rotation on the file's clock, s (default 0; with a preshear block and a rotation block, on the rotation block's clock); earlier rows are the preshear
         required: false
         schema:
           type: number
           format: double
       - name: preshear_block
         in: query
-        description: As for the upload
+        description: 'A rotational rheometer''s file: the block (1-based, as the preview numbers them) that is the preshear; default: the constant-rate block before the first one that reverses (θ = 180) or continues (θ = 0) its rate'
         required: false
         schema:
           type: integer
-          minimum: 0
+          format: int64
+          minimum: 1
       - name: rotation_block
         in: query
-        description: As for the upload
+        description: 'A rotational rheometer''s file: the block that is the rotation (default: the block after the preshear block)'
         required: false
         schema:
           type: integer
-          minimum: 0
+          format: int64
+          minimum: 1
       - name: eta12_ss_pa_s
         in: query
-        description: As for the upload
+        description: Steady preshear viscosity, Pa·s, when the file has no preshear rows
         required: false
         schema:
           type: number
           format: double
       - name: decimal
         in: query
-        description: As for the upload
+        description: 'auto (default: detected, ambiguity is an error), point or comma'
         required: false
         schema:
           type: string
+          enum:
+          - auto
+          - point
+          - comma
       - name: columns
         in: query
-        description: As for the upload
+        description: 'Explicit mapping, wins over the job''s instrument_profile and the aliases: `F_parallel:Force parallel,F_perp:Kraft 2 [mN]` (channels time, F_parallel, F_perp, Fx, Fz, x, z, theta_deg, index; for a rotational rheometer shear_stress, shear_rate, viscosity, strain, torque, deflection_angle; an optional [unit] for files without one)'
         required: false
         schema:
           type: string
       - name: force_axes
         in: query
-        description: As for the upload
+        description: 'For Fx/Fz columns: flow (the sensor turns with the flow) or stage (x along the preshear direction, z along its vorticity)'
         required: false
         schema:
           type: string
+          enum:
+          - flow
+          - stage
       - name: encoding
         in: query
-        description: As for the upload
+        description: 'The file''s encoding when its bytes do not tell: utf-8, utf-16le, utf-16be, windows-1252, latin-1 (default: a byte-order mark, else UTF-8, else Windows-1252 for 8-bit text)'
         required: false
         schema:
           type: string
+          enum:
+          - utf-8
+          - utf8
+          - utf-16le
+          - utf-16-le
+          - utf16le
+          - utf-16be
+          - utf-16-be
+          - utf16be
+          - windows-1252
+          - cp1252
+          - windows1252
+          - latin-1
+          - latin1
+          - iso-8859-1
       - name: file_name
         in: query
-        description: As for the upload
+        description: Name recorded for a raw-body upload
         required: false
+        schema:
+          type: string
+      - name: id
+        in: path
+        required: true
         schema:
           type: string
       requestBody:
@@ -1090,6 +1677,33 @@ paths:
           text/csv:
             schema:
               type: string
+            examples:
+              cross:
+                summary: 'a cross rheometer file: time and two forces'
+                value: |
+                  time,F_parallel,F_perp
+                  s,N,N
+                  -5,0.000000,0.000000
+                  -4.5,0.000393,0.000039
+                  -4,0.000632,0.000063
+                  -3.5,0.000777,0.000078
+                  -3,0.000865,0.000086
+                  -2.5,0.000918,0.000092
+                  -2,0.000950,0.000095
+                  -1.5,0.000970,0.000097
+                  -1,0.000982,0.000098
+                  -0.5,0.000989,0.000099
+                  0,0.000600,0.000060
+                  0.5,0.000757,0.000076
+                  1,0.000853,0.000085
+                  1.5,0.000911,0.000091
+                  2,0.000946,0.000095
+                  2.5,0.000967,0.000097
+                  3,0.000980,0.000098
+                  3.5,0.000988,0.000099
+                  4,0.000993,0.000099
+                  4.5,0.000996,0.000100
+                  5,0.000997,0.000100
         required: true
       responses:
         '200':
@@ -1350,6 +1964,15 @@ paths:
         CSV with a units row, or JSON `{columns: [{name, unit}], rows}`.
       operationId: get_upload_series
       parameters:
+      - name: format
+        in: query
+        description: csv (default) or json
+        required: false
+        schema:
+          type: string
+          enum:
+          - csv
+          - json
       - name: id
         in: path
         required: true
@@ -1360,22 +1983,16 @@ paths:
         required: true
         schema:
           type: string
-      - name: format
-        in: query
-        description: csv (default) or json
-        required: false
-        schema:
-          type: string
       responses:
         '200':
           description: 'The series: CSV with a units row (default), or with `format=json` `{job_id, upload_id, columns: [{name, unit}], rows}` (each row the columns'' values, `null` where a channel has none)'
           content:
-            text/csv:
-              schema:
-                type: string
             application/json:
               schema:
                 $ref: '#/components/schemas/UploadSeriesJson'
+            text/csv:
+              schema:
+                type: string
         '400':
           description: Bad parameter
           content:
@@ -1449,17 +2066,6 @@ paths:
         (η12_min/η12_SS and η32(0⁺)/η12_SS against θ) and `harmonics` (of η32 against strain).
       operationId: get_figure
       parameters:
-      - name: id
-        in: path
-        required: true
-        schema:
-          type: string
-      - name: name
-        in: path
-        description: polar-eta12.svg, polar-eta32.svg, eta12.svg, eta32.svg, features.svg, harmonics.svg, or polar-residual.svg (a fit's residuals)
-        required: true
-        schema:
-          type: string
       - name: max_points
         in: query
         description: Downsample line figures (each angle an equal share); omit for full resolution
@@ -1467,6 +2073,7 @@ paths:
         schema:
           type: integer
           format: int64
+          minimum: 2
       - name: rings
         in: query
         description: Strain rings of polar maps, 1..=400, default 40
@@ -1474,6 +2081,8 @@ paths:
         schema:
           type: integer
           format: int64
+          maximum: 400
+          minimum: 1
       - name: strain_max
         in: query
         description: 'Polar maps: outer radius in strain (default 2, where the transient is over; at most the data''s). Line figures eta12, eta32: the last strain drawn (default all)'
@@ -1481,6 +2090,7 @@ paths:
         schema:
           type: number
           format: double
+          exclusiveMinimum: 0
       - name: normalised
         in: query
         description: 'Line figures: each angle divided by its η12_SS (an experiment''s angles each by their own; needs the summary), else η/η0 (default false)'
@@ -1499,6 +2109,7 @@ paths:
         required: false
         schema:
           type: string
+          pattern: ^\s*[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?\s*(,\s*[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?\s*)*$
       - name: errors
         in: query
         description: 'Line figures: the points'' standard errors drawn, as bars (simulations) or a band (an experiment''s noise level); default true'
@@ -1509,6 +2120,20 @@ paths:
         in: query
         description: 'polar-residual: the residuals of eta12 or eta32 (default eta12 when the fit fitted it)'
         required: false
+        schema:
+          type: string
+          enum:
+          - eta12
+          - eta32
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+      - name: name
+        in: path
+        description: polar-eta12.svg, polar-eta32.svg, eta12.svg, eta32.svg, features.svg, harmonics.svg, or polar-residual.svg (a fit's residuals)
+        required: true
         schema:
           type: string
       responses:
@@ -1597,23 +2222,25 @@ paths:
         job did not compute filled by the symmetries η12(−θ) = η12(θ), η32(−θ) = −η32(θ).
       operationId: get_polar
       parameters:
-      - name: id
-        in: path
-        required: true
-        schema:
-          type: string
       - name: quantity
         in: query
         description: eta12 (default) or eta32
         required: false
         schema:
           type: string
+          enum:
+          - eta12
+          - eta32
       - name: half
         in: query
         description: full (default), upper (θ in [0, 180]) or lower (θ in [-180, 0])
         required: false
         schema:
           type: string
+          enum:
+          - full
+          - upper
+          - lower
       - name: rings
         in: query
         description: Equal strain rings, 1..=400, default 40
@@ -1621,6 +2248,8 @@ paths:
         schema:
           type: integer
           format: int64
+          maximum: 400
+          minimum: 1
       - name: strain_max
         in: query
         description: Outer radius in strain (at most the data's; to put two sources on one strain axis)
@@ -1628,12 +2257,18 @@ paths:
         schema:
           type: number
           format: double
+          exclusiveMinimum: 0
       - name: residuals
         in: query
         description: 'A fit job: the map of its residuals (data − model)/σ at the fitted points (`residual` true, the radius the fitted window''s end, θ ≥ 0 only when every fitted angle is) instead of its model''s η/η12_SS; default false'
         required: false
         schema:
           type: boolean
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
       responses:
         '200':
           description: OK
@@ -1800,11 +2435,6 @@ paths:
         of `shearlab run`, or JSON `{job_id, columns: [{name, unit}], rows: [[...]]}`.
       operationId: get_series
       parameters:
-      - name: id
-        in: path
-        required: true
-        schema:
-          type: string
       - name: theta_deg
         in: query
         required: false
@@ -1830,10 +2460,20 @@ paths:
         schema:
           type: integer
           format: int64
+          maximum: 10000000
+          minimum: 2
       - name: format
         in: query
         description: csv (default) or json
         required: false
+        schema:
+          type: string
+          enum:
+          - csv
+          - json
+      - name: id
+        in: path
+        required: true
         schema:
           type: string
       responses:
@@ -1908,18 +2548,19 @@ paths:
       summary: Stream a job's points over a WebSocket (message format in the module documentation).
       operationId: stream_job
       parameters:
+      - name: after_seq
+        in: query
+        description: 'Replay stored points after this sequence number first (-1: all).'
+        required: false
+        schema:
+          type: integer
+          format: int64
+          minimum: -1
       - name: id
         in: path
         required: true
         schema:
           type: string
-      - name: after_seq
-        in: query
-        description: Replay stored points after this sequence number first
-        required: false
-        schema:
-          type: integer
-          format: int64
       responses:
         '101':
           description: 'WebSocket: points, lagged and status messages'
@@ -2066,11 +2707,6 @@ paths:
         realise the protocol, with start positions that centre each path in the stroke.
       operationId: get_trajectory
       parameters:
-      - name: id
-        in: path
-        required: true
-        schema:
-          type: string
       - name: theta_deg
         in: query
         description: 'One angle of the protocol (default: all); θ experiments only'
@@ -2084,7 +2720,7 @@ paths:
         required: false
         schema:
           type: integer
-          format: int32
+          format: int64
           minimum: 0
       - name: dt_s
         in: query
@@ -2093,10 +2729,19 @@ paths:
         schema:
           type: number
           format: double
+          exclusiveMinimum: 0
       - name: format
         in: query
         description: json (default) or csv
         required: false
+        schema:
+          type: string
+          enum:
+          - csv
+          - json
+      - name: id
+        in: path
+        required: true
         schema:
           type: string
       responses:
@@ -2220,6 +2865,11 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/PreshearStateList'
+          links:
+            delete_preshear_state:
+              operationId: delete_preshear_state
+              parameters:
+                state_hash: $response.body#/states/0/state_hash
         '400':
           description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
           content:
@@ -2436,6 +3086,11 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/CreatedToken'
+          links:
+            revoke_token:
+              operationId: revoke_token
+              parameters:
+                token_id: $response.body#/id
         '400':
           description: Bad Request
           content:
@@ -2865,6 +3520,60 @@ components:
       enum:
       - point
       - comma
+    DemJobSpec:
+      type: object
+      title: A dem job
+      description: A job as submitted, and (after [`parse`]) with every default filled in.
+      required:
+      - kind
+      - phi
+      - protocol
+      properties:
+        dem:
+          oneOf:
+          - $ref: '#/components/schemas/DemParams'
+            description: Particle-simulation parameters; only for `kind = "dem"`.
+          - type: 'null'
+        kind:
+          type: string
+          enum:
+          - dem
+        label:
+          type:
+          - string
+          - 'null'
+          maxLength: 500
+          pattern: ^[^\u0000-\u001f\u007f-\u009f]*$
+        phi:
+          type: number
+          format: double
+          description: Solid volume fraction.
+          maximum: 0.64
+          exclusiveMinimum: 0
+        protocol:
+          $ref: '#/components/schemas/Protocol'
+        tags:
+          type: array
+          items:
+            type: string
+            maxLength: 64
+            minLength: 1
+            pattern: ^[^\u0000-\u001f\u007f-\u009f]*$
+          maxItems: 32
+        tolerance:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: |-
+            Accuracy asked for. GW: relative tolerance of the adaptive integrator (default 1e-9;
+            the exact method is accurate to rounding whatever this says). DEM: the standard error
+            of η12/η12_SS wanted at every output point; replicas are added (new seeds, same
+            protocol) until it is reached or `dem.max_replicas` is hit. Without it a DEM job runs
+            `dem.replicas` and reports the error achieved.
+          maximum: 1
+          minimum: 0.001
+      additionalProperties: false
     DemParams:
       type: object
       description: |-
@@ -2878,6 +3587,8 @@ components:
             Strain between checkpoints of each running branch (one is also taken at the end of
             the preshear); an interrupted job resumes from its last one. Does not change results,
             so it is not part of the content hash.
+          maximum: 1000
+          minimum: 0.01
         compat:
           oneOf:
           - $ref: '#/components/schemas/Compat'
@@ -2886,7 +3597,22 @@ components:
               contact relaxation time 1e-3 unless `contact_damping` says otherwise).
           - type: 'null'
         contact_damping:
-          $ref: '#/components/schemas/ContactDampingSpec'
+          oneOf:
+          - type: string
+            enum:
+            - frozen_lubrication
+          - type: object
+            required:
+            - relaxation_time
+            properties:
+              relaxation_time:
+                type: number
+                format: double
+                maximum: 1
+                exclusiveMinimum: 0
+          description: |-
+            How contacting pairs are damped: `"frozen_lubrication"` (Mari et al. 2014, default) or
+            `{"relaxation_time": τ_n}` (LF_DEM's dashpot, c_n = 4 kn τ_n).
         initial:
           type:
           - string
@@ -2908,35 +3634,65 @@ components:
             content hash and the preshear key name the contents, not just the file's name; given,
             it must match the file. A run whose file no longer has it fails.
         kn:
-          $ref: '#/components/schemas/Stiffness'
+          oneOf:
+          - type: number
+            description: fixed stiffness, units F0/a
+            maximum: 100000000
+            exclusiveMinimum: 0
+          - type: string
+            description: tuned during the run towards a 5 % overlap
+            enum:
+            - auto
           description: |-
             Normal and tangential contact stiffness, units F0/a, or `"auto"`: LF_DEM's tuning
             towards a 5 % overlap / tangential stretch (docs/dem-method.md §3), starting from 1e4 / 5e3.
         kt:
-          $ref: '#/components/schemas/Stiffness'
+          oneOf:
+          - type: number
+            description: fixed stiffness, units F0/a
+            maximum: 100000000
+            minimum: 0
+          - type: string
+            description: tuned during the run towards a 5 % overlap
+            enum:
+            - auto
         lubrication:
           $ref: '#/components/schemas/LubricationSpec'
         max_displacement:
           type: number
           format: double
           description: Largest displacement per time step, units of the small radius.
+          maximum: 0.1
+          exclusiveMinimum: 0
         max_n:
           type:
           - integer
           - 'null'
           description: '`n: "auto"`: the largest size it may grow to (default 2000).'
-          minimum: 0
+          maximum: 100000
+          minimum: 50
         max_replicas:
           type: integer
           format: int32
           description: Cap on the replicas a `tolerance` may add.
-          minimum: 0
+          maximum: 64
+          minimum: 1
         mu:
           type: number
           format: double
           description: Friction coefficient μ.
+          maximum: 10
+          minimum: 0
         n:
-          $ref: '#/components/schemas/ParticleCount'
+          oneOf:
+          - type: integer
+            description: number of particles
+            maximum: 100000
+            minimum: 50
+          - type: string
+            description: 'with a tolerance: n_start, then doubled while the finite-size shift exceeds it, up to max_n'
+            enum:
+            - auto
           description: |-
             Number of particles, or `"auto"` with a `tolerance`: run `n_start`, then twice as
             many, and grow only while the finite-size shift between two sizes exceeds the
@@ -2946,18 +3702,22 @@ components:
           - integer
           - 'null'
           description: '`n: "auto"`: the first size (default 250).'
-          minimum: 0
+          maximum: 100000
+          minimum: 50
         output_every_strain:
           type: number
           format: double
           description: Strain between output points (before and after the rotation).
+          maximum: 1
+          minimum: 0.0001
         replicas:
           type: integer
           format: int32
           description: |-
             Independent packings (seeds seed, seed+1, …), each with its own preshear; every
             output point is their mean, with the standard error over replicas.
-          minimum: 0
+          maximum: 64
+          minimum: 1
         seed:
           type: integer
           format: int64
@@ -2967,6 +3727,8 @@ components:
           type: number
           format: double
           description: Radius ratio of the two species (equal volume fractions).
+          maximum: 2
+          minimum: 1
       additionalProperties: false
     Directed:
       type: object
@@ -2978,9 +3740,13 @@ components:
         direction_deg:
           type: number
           format: double
+          maximum: 360
+          minimum: -360
         strain:
           type: number
           format: double
+          maximum: 1000000
+          exclusiveMinimum: 0
       additionalProperties: false
     EmptySector:
       type: object
@@ -3056,6 +3822,90 @@ components:
           description: |-
             The limits the job passes, if any: submitting it would be refused (422) with the
             same message. Empty: within every limit.
+    ExperimentJobSpec:
+      type: object
+      title: A experiment job
+      description: A job as submitted, and (after [`parse`]) with every default filled in.
+      required:
+      - kind
+      - phi
+      - protocol
+      - instrument
+      - sample
+      properties:
+        date:
+          type:
+          - string
+          - 'null'
+          description: When it was run (free form, e.g. ISO 8601).
+          maxLength: 64
+        instrument:
+          oneOf:
+          - $ref: '#/components/schemas/Instrument'
+            description: The cross rheometer; only for `kind = "experiment"` (required there).
+          - type: 'null'
+        instrument_profile:
+          oneOf:
+          - $ref: '#/components/schemas/InstrumentProfile'
+            description: |-
+              How the instrument's software writes its exports (column names, units, the force
+              sensor's axes): every upload of the job goes through it; an upload's own `columns`
+              win over it. Only for `kind = "experiment"`.
+          - type: 'null'
+        kind:
+          type: string
+          enum:
+          - experiment
+        label:
+          type:
+          - string
+          - 'null'
+          maxLength: 500
+          pattern: ^[^\u0000-\u001f\u007f-\u009f]*$
+        notes:
+          type:
+          - string
+          - 'null'
+          maxLength: 10000
+        operator:
+          type:
+          - string
+          - 'null'
+          description: Who ran the experiment.
+          maxLength: 500
+        phi:
+          type: number
+          format: double
+          description: Solid volume fraction.
+          exclusiveMaximum: 1
+          exclusiveMinimum: 0
+        protocol:
+          $ref: '#/components/schemas/Protocol'
+        sample:
+          oneOf:
+          - $ref: '#/components/schemas/Sample'
+            description: The suspension; only for `kind = "experiment"` (required there).
+          - type: 'null'
+        tags:
+          type: array
+          items:
+            type: string
+            maxLength: 64
+            minLength: 1
+            pattern: ^[^\u0000-\u001f\u007f-\u009f]*$
+          maxItems: 32
+        tolerance:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: |-
+            Accuracy asked for. GW: relative tolerance of the adaptive integrator (default 1e-9;
+            the exact method is accurate to rounding whatever this says). DEM: the standard error
+            of η12/η12_SS wanted at every output point; replicas are added (new seeds, same
+            protocol) until it is reached or `dem.max_replicas` is hit. Without it a DEM job runs
+            `dem.replicas` and reports the error achieved.
+      additionalProperties: false
     Failure:
       type: object
       description: Why a job failed, machine readable (`reason`) and for people (`message`).
@@ -3166,6 +4016,53 @@ components:
         source:
           type: string
           description: '`"experiment"`, `"dem"` or `"file"`.'
+      additionalProperties: false
+    FitJobSpec:
+      type: object
+      title: A fit job
+      description: A job as submitted, and (after [`parse`]) with every default filled in.
+      required:
+      - kind
+      - fit
+      properties:
+        fit:
+          oneOf:
+          - $ref: '#/components/schemas/FitSpec'
+            description: |-
+              What a fit frees, fits to, and the target's data; only for `kind = "fit"` (required
+              there). A fit's `gw` block holds the values of the parameters it keeps fixed.
+          - type: 'null'
+        gw:
+          oneOf:
+          - $ref: '#/components/schemas/GwParams'
+            description: GW model parameters; only for `kind = "gw"`. Missing fields take the paper's values.
+          - type: 'null'
+        kind:
+          type: string
+          enum:
+          - fit
+        label:
+          type:
+          - string
+          - 'null'
+          maxLength: 500
+          pattern: ^[^\u0000-\u001f\u007f-\u009f]*$
+        phi:
+          type: number
+          format: double
+          description: Solid volume fraction.
+          exclusiveMaximum: 1
+          exclusiveMinimum: 0
+        protocol:
+          $ref: '#/components/schemas/Protocol'
+        tags:
+          type: array
+          items:
+            type: string
+            maxLength: 64
+            minLength: 1
+            pattern: ^[^\u0000-\u001f\u007f-\u009f]*$
+          maxItems: 32
       additionalProperties: false
     FitModel:
       type: string
@@ -3307,6 +4204,8 @@ components:
         strain:
           type: number
           format: double
+          maximum: 1000000
+          exclusiveMinimum: 0
         velocity_gradient:
           type: array
           items:
@@ -3314,7 +4213,11 @@ components:
             items:
               type: number
               format: double
+            maxItems: 3
+            minItems: 3
           description: 'Rows of L: `velocity_gradient[a][b] = ∂u_a/∂x_b`.'
+          maxItems: 3
+          minItems: 3
       additionalProperties: false
     Geometry:
       oneOf:
@@ -3357,6 +4260,63 @@ components:
             format: double
             description: Cone radius R, m.
       description: 'The measuring geometry of a rotational rheometer: how a torque becomes a stress.'
+    GwJobSpec:
+      type: object
+      title: A gw job
+      description: A job as submitted, and (after [`parse`]) with every default filled in.
+      required:
+      - kind
+      - phi
+      - protocol
+      properties:
+        gw:
+          oneOf:
+          - $ref: '#/components/schemas/GwParams'
+            description: GW model parameters; only for `kind = "gw"`. Missing fields take the paper's values.
+          - type: 'null'
+        kind:
+          type: string
+          enum:
+          - gw
+        label:
+          type:
+          - string
+          - 'null'
+          maxLength: 500
+          pattern: ^[^\u0000-\u001f\u007f-\u009f]*$
+        output:
+          $ref: '#/components/schemas/OutputSpec'
+          description: Output strains (GW); a DEM job outputs every `dem.output_every_strain` instead.
+        phi:
+          type: number
+          format: double
+          description: Solid volume fraction.
+          exclusiveMaximum: 1
+          exclusiveMinimum: 0
+        protocol:
+          $ref: '#/components/schemas/Protocol'
+        tags:
+          type: array
+          items:
+            type: string
+            maxLength: 64
+            minLength: 1
+            pattern: ^[^\u0000-\u001f\u007f-\u009f]*$
+          maxItems: 32
+        tolerance:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: |-
+            Accuracy asked for. GW: relative tolerance of the adaptive integrator (default 1e-9;
+            the exact method is accurate to rounding whatever this says). DEM: the standard error
+            of η12/η12_SS wanted at every output point; replicas are added (new seeds, same
+            protocol) until it is reached or `dem.max_replicas` is hit. Without it a DEM job runs
+            `dem.replicas` and reports the error achieved.
+          maximum: 0.1
+          minimum: 1e-14
+      additionalProperties: false
     GwMethod:
       type: string
       description: Solution method of the GW fabric equation.
@@ -3372,21 +4332,31 @@ components:
         alpha0:
           type: number
           format: double
+          maximum: 1000000
+          minimum: 0
         beta:
           type: number
           format: double
+          maximum: 10000
+          exclusiveMinimum: 0
         chi0:
           type: number
           format: double
+          maximum: 1000000
+          minimum: 0
         method:
           $ref: '#/components/schemas/GwMethod'
           description: How the fabric ODE is solved.
         phi_j:
           type: number
           format: double
+          exclusiveMaximum: 1
+          exclusiveMinimum: 0
         phi_rcp:
           type: number
           format: double
+          exclusiveMaximum: 1
+          exclusiveMinimum: 0
       additionalProperties: false
     Half:
       type: string
@@ -3410,10 +4380,14 @@ components:
           description: |-
             Lowest usable strain after the rotation (below it the stages are still settling on
             the new direction): the strain where η at 0⁺ is read. The paper's ≈ 1e-2.
+          maximum: 1
+          exclusiveMinimum: 0
         gap_m:
           type: number
           format: double
           description: Gap between the plates, m.
+          maximum: 0.1
+          exclusiveMinimum: 0
         geometry:
           oneOf:
           - $ref: '#/components/schemas/Geometry'
@@ -3430,10 +4404,14 @@ components:
           description: |-
             Area S of the upper plate, m² (the cross rheometer's; a rotational rheometer needs
             none).
+          maximum: 1
+          exclusiveMinimum: 0
         stroke_m:
           type: number
           format: double
           description: Travel of each stage, m.
+          maximum: 10
+          exclusiveMinimum: 0
         type:
           $ref: '#/components/schemas/InstrumentType'
           description: '`cross` (default) or `rotational`.'
@@ -3622,93 +4600,19 @@ components:
           format: double
           description: Wall and CPU seconds of the computation (last attempt).
     JobSpec:
-      type: object
+      oneOf:
+      - $ref: '#/components/schemas/GwJobSpec'
+      - $ref: '#/components/schemas/DemJobSpec'
+      - $ref: '#/components/schemas/ExperimentJobSpec'
+      - $ref: '#/components/schemas/FitJobSpec'
       description: A job as submitted, and (after [`parse`]) with every default filled in.
-      required:
-      - kind
-      - phi
-      - protocol
-      properties:
-        date:
-          type:
-          - string
-          - 'null'
-          description: When it was run (free form, e.g. ISO 8601).
-        dem:
-          oneOf:
-          - $ref: '#/components/schemas/DemParams'
-            description: Particle-simulation parameters; only for `kind = "dem"`.
-          - type: 'null'
-        fit:
-          oneOf:
-          - $ref: '#/components/schemas/FitSpec'
-            description: |-
-              What a fit frees, fits to, and the target's data; only for `kind = "fit"` (required
-              there). A fit's `gw` block holds the values of the parameters it keeps fixed.
-          - type: 'null'
-        gw:
-          oneOf:
-          - $ref: '#/components/schemas/GwParams'
-            description: GW model parameters; only for `kind = "gw"`. Missing fields take the paper's values.
-          - type: 'null'
-        instrument:
-          oneOf:
-          - $ref: '#/components/schemas/Instrument'
-            description: The cross rheometer; only for `kind = "experiment"` (required there).
-          - type: 'null'
-        instrument_profile:
-          oneOf:
-          - $ref: '#/components/schemas/InstrumentProfile'
-            description: |-
-              How the instrument's software writes its exports (column names, units, the force
-              sensor's axes): every upload of the job goes through it; an upload's own `columns`
-              win over it. Only for `kind = "experiment"`.
-          - type: 'null'
-        kind:
-          $ref: '#/components/schemas/Kind'
-        label:
-          type:
-          - string
-          - 'null'
-        notes:
-          type:
-          - string
-          - 'null'
-        operator:
-          type:
-          - string
-          - 'null'
-          description: Who ran the experiment.
-        output:
-          $ref: '#/components/schemas/OutputSpec'
-          description: Output strains (GW); a DEM job outputs every `dem.output_every_strain` instead.
-        phi:
-          type: number
-          format: double
-          description: Solid volume fraction.
-        protocol:
-          $ref: '#/components/schemas/Protocol'
-        sample:
-          oneOf:
-          - $ref: '#/components/schemas/Sample'
-            description: The suspension; only for `kind = "experiment"` (required there).
-          - type: 'null'
-        tags:
-          type: array
-          items:
-            type: string
-        tolerance:
-          type:
-          - number
-          - 'null'
-          format: double
-          description: |-
-            Accuracy asked for. GW: relative tolerance of the adaptive integrator (default 1e-9;
-            the exact method is accurate to rounding whatever this says). DEM: the standard error
-            of η12/η12_SS wanted at every output point; replicas are added (new seeds, same
-            protocol) until it is reached or `dem.max_replicas` is hit. Without it a DEM job runs
-            `dem.replicas` and reports the error achieved.
-      additionalProperties: false
+      discriminator:
+        propertyName: kind
+        mapping:
+          dem: '#/components/schemas/DemJobSpec'
+          experiment: '#/components/schemas/ExperimentJobSpec'
+          fit: '#/components/schemas/FitJobSpec'
+          gw: '#/components/schemas/GwJobSpec'
     JobStatus:
       type: string
       description: |-
@@ -3824,12 +4728,15 @@ components:
           - 'null'
           format: double
           description: First strain of a log grid (default 1e-3, must be below `protocol.strain`).
+          maximum: 1000000
+          exclusiveMinimum: 0
         points:
           type:
           - integer
           - 'null'
           format: int64
-          minimum: 0
+          maximum: 1000000
+          minimum: 1
         spacing:
           oneOf:
           - $ref: '#/components/schemas/Spacing'
@@ -3841,12 +4748,13 @@ components:
           items:
             type: number
             format: double
+          maxItems: 1000000
+          minItems: 1
       additionalProperties: false
     ParticleCount:
       oneOf:
       - type: integer
         description: number of particles
-        minimum: 1
       - type: string
         description: 'with a tolerance: n_start, then doubled while the finite-size shift exceeds it, up to max_n'
         enum:
@@ -3926,7 +4834,6 @@ components:
         properties:
           strain:
             type: number
-            minimum: 0
         additionalProperties: false
     PreshearLimit:
       type: object
@@ -4431,11 +5338,60 @@ components:
           - string
           - 'null'
           description: Free text shown with the program's curves.
+          maxLength: 500
+          pattern: ^[^\u0000-\u001f\u007f-\u009f]*$
         segments:
           type: array
           items:
-            $ref: '#/components/schemas/Segment'
+            oneOf:
+            - type: object
+              description: The plate's velocity held along `direction_deg` for `strain`.
+              required:
+              - shear
+              properties:
+                shear:
+                  $ref: '#/components/schemas/Directed'
+                  description: The plate's velocity held along `direction_deg` for `strain`.
+            - type: object
+              description: |-
+                The velocity's direction turning linearly with strain from `from_deg` to `to_deg`
+                (arcs, circles, spirals of the plate) at a constant shear rate.
+              required:
+              - turn
+              properties:
+                turn:
+                  $ref: '#/components/schemas/Turn'
+                  description: |-
+                    The velocity's direction turning linearly with strain from `from_deg` to `to_deg`
+                    (arcs, circles, spirals of the plate) at a constant shear rate.
+            - type: object
+              description: |-
+                Force control: the traction on the plate held along `direction_deg`; the velocity's
+                direction ψ is whatever puts the traction there, and is an output.
+              required:
+              - force
+              properties:
+                force:
+                  $ref: '#/components/schemas/Directed'
+                  description: |-
+                    Force control: the traction on the plate held along `direction_deg`; the velocity's
+                    direction ψ is whatever puts the traction there, and is an output.
+            - type: object
+              description: |-
+                GW only: any traceless velocity gradient `L_ab = ∂u_a/∂x_b` (lab frame), its strain
+                measured with the rate √(2 E:E).
+              required:
+              - flow
+              properties:
+                flow:
+                  $ref: '#/components/schemas/GeneralFlow'
+                  description: |-
+                    GW only: any traceless velocity gradient `L_ab = ∂u_a/∂x_b` (lab frame), its strain
+                    measured with the rate √(2 E:E).
+            description: One stretch of a program.
           description: Run in this order; each starts from the state the one before left.
+          maxItems: 256
+          minItems: 1
       additionalProperties: false
     Protocol:
       type: object
@@ -4451,7 +5407,21 @@ components:
             Derive −θ from θ by the mirror symmetry where a job asks for both (GW and DEM; on
             unless `false`, [`reuse`]). Stored only as `false`.
         preshear:
-          $ref: '#/components/schemas/Preshear'
+          oneOf:
+          - type: string
+            description: the exact steady state of shear along e1
+            enum:
+            - steady
+          - type: object
+            description: shear this strain along e1 from rest
+            required:
+            - strain
+            properties:
+              strain:
+                type: number
+                maximum: 1000000
+                minimum: 0
+            additionalProperties: false
         programs:
           type:
           - array
@@ -4461,12 +5431,16 @@ components:
           description: |-
             Flow programs, each run from the same preshear state (instead of `theta_deg` and
             `strain`; [`program`], docs/programs.md).
+          maxItems: 64
+          minItems: 1
         rate:
           type:
           - number
           - 'null'
           format: double
           description: Shear rate in 1/s; models are rate independent, experiments need it.
+          maximum: 1000000000
+          exclusiveMinimum: 0
         strain:
           type:
           - number
@@ -4475,8 +5449,20 @@ components:
           description: |-
             Strain accumulated after the rotation (with `theta_deg`; a program's segments carry
             their own strains).
+          maximum: 1000000
+          exclusiveMinimum: 0
         theta_deg:
-          $ref: '#/components/schemas/ThetaList'
+          oneOf:
+          - type: number
+            maximum: 180
+            minimum: -180
+          - type: array
+            items:
+              type: number
+              maximum: 180
+              minimum: -180
+            maxItems: 3601
+            minItems: 1
           description: Rotation angles in degrees, each applied to the same preshear state; or `programs`.
       additionalProperties: false
     ProvenanceView:
@@ -4652,20 +5638,27 @@ components:
           type: number
           format: double
           description: 'Viscosity of the suspending fluid η0, Pa·s: viscosities are reported relative to it.'
+          maximum: 1000000000
+          exclusiveMinimum: 0
         fluid:
           type:
           - string
           - 'null'
+          maxLength: 500
         particle_diameter_m:
           type:
           - number
           - 'null'
           format: double
+          maximum: 0.1
+          exclusiveMinimum: 0
         temperature_c:
           type:
           - number
           - 'null'
           format: double
+          maximum: 1000
+          minimum: -273.15
       additionalProperties: false
     Scope:
       type: string
@@ -4888,7 +5881,6 @@ components:
       oneOf:
       - type: number
         description: fixed stiffness, units F0/a
-        exclusiveMinimum: 0
       - type: string
         description: tuned during the run towards a 5 % overlap
         enum:
@@ -4915,14 +5907,9 @@ components:
     ThetaList:
       oneOf:
       - type: number
-        maximum: 180
-        minimum: -180
       - type: array
         items:
           type: number
-          maximum: 180
-          minimum: -180
-        minItems: 1
       description: rotation angle(s) in degrees
     TokenLimits:
       type: object
@@ -5091,12 +6078,18 @@ components:
         from_deg:
           type: number
           format: double
+          maximum: 36000
+          minimum: -36000
         strain:
           type: number
           format: double
+          maximum: 1000000
+          exclusiveMinimum: 0
         to_deg:
           type: number
           format: double
+          maximum: 36000
+          minimum: -36000
       additionalProperties: false
     UploadList:
       type: object

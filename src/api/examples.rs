@@ -24,6 +24,15 @@ pub fn jobs() -> Vec<(&'static str, &'static str, Value)> {
             }),
         ),
         (
+            "gw_strains",
+            "GW model at listed strains after a reversal",
+            json!({
+                "kind": "gw", "phi": 0.45,
+                "protocol": {"theta_deg": 180, "strain": 2},
+                "output": {"strains": [0, 0.1, 0.5, 2]}
+            }),
+        ),
+        (
             "gw_program",
             "GW model along a flow program: shear, a turn, force control, a general flow",
             json!({
@@ -41,7 +50,7 @@ pub fn jobs() -> Vec<(&'static str, &'static str, Value)> {
             "dem",
             "Particle simulation: 50 particles, a reversal and a continued shear",
             json!({
-                "kind": "dem", "phi": 0.5,
+                "kind": "dem", "label": "small reversal", "tags": ["example"], "phi": 0.5,
                 "protocol": {"preshear": {"strain": 1}, "theta_deg": [0, 180], "strain": 0.5, "rate": 1},
                 "dem": {"n": 50, "size_ratio": 1.4, "mu": 0.5, "seed": 1, "replicas": 1,
                         "max_replicas": 16, "lubrication": "full", "kn": 10000, "kt": 5000,
@@ -65,7 +74,7 @@ pub fn jobs() -> Vec<(&'static str, &'static str, Value)> {
             "experiment",
             "A cross rheometer experiment awaiting its files",
             json!({
-                "kind": "experiment", "label": "cornstarch φ = 0.45", "phi": 0.45,
+                "kind": "experiment", "label": "cornstarch φ = 0.45", "tags": ["example"], "phi": 0.45,
                 "protocol": {"preshear": {"strain": 5}, "theta_deg": [90], "strain": 5, "rate": 1},
                 "instrument": {"plate_area_m2": 0.0004, "gap_m": 0.001, "stroke_m": 0.05,
                                "first_usable_strain": 0.05},
@@ -91,8 +100,8 @@ pub fn jobs() -> Vec<(&'static str, &'static str, Value)> {
 /// forces in N.
 pub fn upload_csv() -> String {
     let mut csv = String::from("time,F_parallel,F_perp\ns,N,N\n");
-    for k in -10..=10 {
-        let t = f64::from(k) * 0.5;
+    for k in -20..=20 {
+        let t = f64::from(k) * 0.25;
         let f = if t < 0.0 {
             1e-3 * (1.0 - (-(t + 5.0)).exp())
         } else {
