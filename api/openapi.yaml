@@ -167,6 +167,7 @@ paths:
                     seed: 1
                     size_ratio: 1.4
                   kind: dem
+                  label: small reversal
                   phi: 0.5
                   protocol:
                     preshear:
@@ -176,6 +177,8 @@ paths:
                     theta_deg:
                     - 0
                     - 180
+                  tags:
+                  - example
               dem_auto:
                 summary: Particle simulation grown from 50 particles until the finite-size shift meets the tolerance
                 value:
@@ -220,6 +223,8 @@ paths:
                     fluid: glycerol
                     particle_diameter_m: 0.00001
                     temperature_c: 20
+                  tags:
+                  - example
               fit:
                 summary: 'GW parameters fitted to a job (the target: one of the lab''s experiments or DEM jobs)'
                 value:
@@ -265,6 +270,20 @@ paths:
                           - - 0
                             - 0
                             - 0
+              gw_strains:
+                summary: GW model at listed strains after a reversal
+                value:
+                  kind: gw
+                  output:
+                    strains:
+                    - 0
+                    - 0.1
+                    - 0.5
+                    - 2
+                  phi: 0.45
+                  protocol:
+                    strain: 2
+                    theta_deg: 180
               gw_sweep:
                 summary: 'GW model: three rotation angles after a finite preshear, a log grid'
                 value:
@@ -642,6 +661,7 @@ paths:
                     seed: 1
                     size_ratio: 1.4
                   kind: dem
+                  label: small reversal
                   phi: 0.5
                   protocol:
                     preshear:
@@ -651,6 +671,8 @@ paths:
                     theta_deg:
                     - 0
                     - 180
+                  tags:
+                  - example
               dem_auto:
                 summary: Particle simulation grown from 50 particles until the finite-size shift meets the tolerance
                 value:
@@ -695,6 +717,8 @@ paths:
                     fluid: glycerol
                     particle_diameter_m: 0.00001
                     temperature_c: 20
+                  tags:
+                  - example
               fit:
                 summary: 'GW parameters fitted to a job (the target: one of the lab''s experiments or DEM jobs)'
                 value:
@@ -740,6 +764,20 @@ paths:
                           - - 0
                             - 0
                             - 0
+              gw_strains:
+                summary: GW model at listed strains after a reversal
+                value:
+                  kind: gw
+                  output:
+                    strains:
+                    - 0
+                    - 0.1
+                    - 0.5
+                    - 2
+                  phi: 0.45
+                  protocol:
+                    strain: 2
+                    theta_deg: 180
               gw_sweep:
                 summary: 'GW model: three rotation angles after a finite preshear, a log grid'
                 value:
@@ -1436,25 +1474,45 @@ paths:
                   time,F_parallel,F_perp
                   s,N,N
                   -5,0.000000,0.000000
+                  -4.75,0.000221,0.000022
                   -4.5,0.000393,0.000039
+                  -4.25,0.000528,0.000053
                   -4,0.000632,0.000063
+                  -3.75,0.000713,0.000071
                   -3.5,0.000777,0.000078
+                  -3.25,0.000826,0.000083
                   -3,0.000865,0.000086
+                  -2.75,0.000895,0.000089
                   -2.5,0.000918,0.000092
+                  -2.25,0.000936,0.000094
                   -2,0.000950,0.000095
+                  -1.75,0.000961,0.000096
                   -1.5,0.000970,0.000097
+                  -1.25,0.000976,0.000098
                   -1,0.000982,0.000098
+                  -0.75,0.000986,0.000099
                   -0.5,0.000989,0.000099
+                  -0.25,0.000991,0.000099
                   0,0.000600,0.000060
+                  0.25,0.000688,0.000069
                   0.5,0.000757,0.000076
+                  0.75,0.000811,0.000081
                   1,0.000853,0.000085
+                  1.25,0.000885,0.000089
                   1.5,0.000911,0.000091
+                  1.75,0.000930,0.000093
                   2,0.000946,0.000095
+                  2.25,0.000958,0.000096
                   2.5,0.000967,0.000097
+                  2.75,0.000974,0.000097
                   3,0.000980,0.000098
+                  3.25,0.000984,0.000098
                   3.5,0.000988,0.000099
+                  3.75,0.000991,0.000099
                   4,0.000993,0.000099
+                  4.25,0.000994,0.000099
                   4.5,0.000996,0.000100
+                  4.75,0.000997,0.000100
                   5,0.000997,0.000100
         required: true
       responses:
@@ -1684,25 +1742,45 @@ paths:
                   time,F_parallel,F_perp
                   s,N,N
                   -5,0.000000,0.000000
+                  -4.75,0.000221,0.000022
                   -4.5,0.000393,0.000039
+                  -4.25,0.000528,0.000053
                   -4,0.000632,0.000063
+                  -3.75,0.000713,0.000071
                   -3.5,0.000777,0.000078
+                  -3.25,0.000826,0.000083
                   -3,0.000865,0.000086
+                  -2.75,0.000895,0.000089
                   -2.5,0.000918,0.000092
+                  -2.25,0.000936,0.000094
                   -2,0.000950,0.000095
+                  -1.75,0.000961,0.000096
                   -1.5,0.000970,0.000097
+                  -1.25,0.000976,0.000098
                   -1,0.000982,0.000098
+                  -0.75,0.000986,0.000099
                   -0.5,0.000989,0.000099
+                  -0.25,0.000991,0.000099
                   0,0.000600,0.000060
+                  0.25,0.000688,0.000069
                   0.5,0.000757,0.000076
+                  0.75,0.000811,0.000081
                   1,0.000853,0.000085
+                  1.25,0.000885,0.000089
                   1.5,0.000911,0.000091
+                  1.75,0.000930,0.000093
                   2,0.000946,0.000095
+                  2.25,0.000958,0.000096
                   2.5,0.000967,0.000097
+                  2.75,0.000974,0.000097
                   3,0.000980,0.000098
+                  3.25,0.000984,0.000098
                   3.5,0.000988,0.000099
+                  3.75,0.000991,0.000099
                   4,0.000993,0.000099
+                  4.25,0.000994,0.000099
                   4.5,0.000996,0.000100
+                  4.75,0.000997,0.000100
                   5,0.000997,0.000100
         required: true
       responses:
