@@ -123,7 +123,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -373,7 +373,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -530,6 +530,10 @@ paths:
               operationId: get_polar
               parameters:
                 id: $response.body#/jobs/0/id
+            get_preshear:
+              operationId: get_preshear
+              parameters:
+                id: $response.body#/jobs/0/id
             get_provenance:
               operationId: get_provenance
               parameters:
@@ -603,7 +607,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -836,6 +840,10 @@ paths:
               operationId: get_polar
               parameters:
                 id: $response.body#/id
+            get_preshear:
+              operationId: get_preshear
+              parameters:
+                id: $response.body#/id
             get_provenance:
               operationId: get_provenance
               parameters:
@@ -894,6 +902,10 @@ paths:
                 id: $response.body#/id
             get_polar:
               operationId: get_polar
+              parameters:
+                id: $response.body#/id
+            get_preshear:
+              operationId: get_preshear
               parameters:
                 id: $response.body#/id
             get_provenance:
@@ -987,7 +999,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -1071,7 +1083,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -1153,7 +1165,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -1237,7 +1249,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -1337,7 +1349,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -1603,7 +1615,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -1734,7 +1746,9 @@ paths:
         content:
           text/csv:
             schema:
-              type: string
+              type:
+              - string
+              - 'null'
             examples:
               cross:
                 summary: 'a cross rheometer file: time and two forces'
@@ -1782,7 +1796,6 @@ paths:
                   4.5,0.000996,0.000100
                   4.75,0.000997,0.000100
                   5,0.000997,0.000100
-        required: true
       responses:
         '200':
           description: How the file reads, and its problems if any
@@ -1849,7 +1862,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -1938,7 +1951,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2020,7 +2033,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2118,7 +2131,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2278,7 +2291,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2413,7 +2426,95 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+              description: Seconds to wait
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - bearer: []
+      - cookie: []
+  /api/v1/jobs/{id}/preshear:
+    get:
+      tags:
+      - jobs
+      summary: |-
+        A simulation's preshear: η12 against preshear strain (mean over replicas), with η12_SS
+        and the window of strain it is the mean of, from the moment every replica's preshear is
+        done (before the job ends: the branches are normalised by this η12_SS).
+      operationId: get_preshear
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+      responses:
+        '200':
+          description: OK
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/PreshearSeries'
+        '400':
+          description: 'A bad or unknown query parameter (or body): `errors[0].field` names it'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '401':
+          description: No token, or an unknown, expired or revoked one
+          headers:
+            WWW-Authenticate:
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: The token's scope does not allow this
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '405':
+          description: The path is not served with this method; `Allow` lists those it is
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '408':
+          description: No answer within the server's request timeout (`--timeout`)
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: 'No preshear series: not a simulation, or its preshear is not done yet'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '414':
+          description: The request target is longer than the server reads (16 KiB); a target past the HTTP layer's head limit is refused there, with an empty body
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2491,7 +2592,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2556,8 +2657,9 @@ paths:
           type: string
       responses:
         '200':
-          description: The series
+          description: 'The series: CSV (`format=csv`, the default) or JSON (`format=json`)'
           content:
+            application/json: {}
             text/csv: {}
         '400':
           description: Bad Request
@@ -2606,7 +2708,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2763,7 +2865,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2824,11 +2926,12 @@ paths:
           type: string
       responses:
         '200':
-          description: OK
+          description: 'The stage paths: JSON (the default) or CSV (`format=csv`)'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/TrajectoryView'
+            text/csv: {}
         '400':
           description: Bad Request
           content:
@@ -2888,7 +2991,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -2989,7 +3092,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -3067,7 +3170,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -3133,7 +3236,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -3216,7 +3319,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -3298,7 +3401,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -3364,7 +3467,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -3458,7 +3561,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
         '429':
-          description: A limit of the token is reached (request rate, active jobs, upload bytes)
+          description: A limit of the token is reached (request rate, active jobs, upload bytes, heavy reads at once)
           headers:
             Retry-After:
               schema:
@@ -3473,6 +3576,25 @@ paths:
       - cookie: []
 components:
   schemas:
+    BootstrapSpec:
+      type: object
+      description: '`fit.bootstrap`.'
+      required:
+      - samples
+      properties:
+        samples:
+          type: integer
+          format: int32
+          description: Resamples, in [10, 10 000].
+          minimum: 0
+        seed:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          description: 'Seed of the resampling (default: `fit.seed`, or 1 for a local search).'
+          minimum: 0
+      additionalProperties: false
     ChannelGain:
       type: object
       description: |-
@@ -4090,6 +4212,13 @@ components:
           items:
             type: number
             format: double
+        target:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          description: 'A series fit: the index in `fit.target` of the target this angle is of.'
+          minimum: 0
         theta_deg:
           type: number
           format: double
@@ -4108,7 +4237,16 @@ components:
             $ref: '#/components/schemas/FitAngle'
         source:
           type: string
-          description: '`"experiment"`, `"dem"` or `"file"`.'
+          description: '`"experiment"`, `"dem"` or `"file"` (a series of several kinds: `"series"`).'
+        targets:
+          type:
+          - array
+          - 'null'
+          items:
+            $ref: '#/components/schemas/FitMember'
+          description: |-
+            A series fit: its targets in the order of `fit.target`, each with its own φ (the
+            angles say whose they are by `target`).
       additionalProperties: false
     FitJobSpec:
       type: object
@@ -4157,6 +4295,25 @@ components:
             pattern: ^[^\u0000-\u001f\u007f-\u009f]*$
           maxItems: 32
       additionalProperties: false
+    FitMember:
+      type: object
+      description: One target of a series fit.
+      required:
+      - target
+      - phi
+      - source
+      properties:
+        phi:
+          type: number
+          format: double
+          description: Its volume fraction (each target is solved at its own).
+        source:
+          type: string
+          description: '`"experiment"` or `"dem"`.'
+        target:
+          type: string
+          description: Its id.
+      additionalProperties: false
     FitModel:
       type: string
       enum:
@@ -4179,6 +4336,13 @@ components:
       - target
       - parameters
       properties:
+        bootstrap:
+          oneOf:
+          - $ref: '#/components/schemas/BootstrapSpec'
+            description: |-
+              Refits to resampled data (`{"samples": N}`): percentile intervals and the
+              parameters' spread. Its seed defaults to the search's (or 1) and is recorded.
+          - type: 'null'
         data:
           oneOf:
           - $ref: '#/components/schemas/FitData'
@@ -4210,6 +4374,15 @@ components:
           description: |-
             The parameters freed, by name (`alpha0`, `chi0`, `beta`, `phi_j`, `phi_rcp`); the others
             keep the values of the `gw` block (or its defaults).
+        per_target:
+          type:
+          - array
+          - 'null'
+          items:
+            type: string
+          description: |-
+            A series only: the freed parameters fitted per target (each target its own value,
+            with the start and bounds of `parameters`); the others are shared by every target.
         search:
           oneOf:
           - $ref: '#/components/schemas/FitSearch'
@@ -4233,11 +4406,18 @@ components:
           description: Starts of a global search (default 8 · 2^k for k freed parameters, at most 256).
           minimum: 0
         target:
-          type: string
+          $ref: '#/components/schemas/FitTarget'
           description: |-
             Id of the job fitted to: an experiment with data or a finished DEM job (the CLI: the
-            file's name).
+            file's name); or a list of them, a series fitted with one parameter set.
       additionalProperties: false
+    FitTarget:
+      oneOf:
+      - type: string
+      - type: array
+        items:
+          type: string
+      description: 'What a fit is fitted to: one job, or a series of jobs fitted at once.'
     FitTo:
       type: object
       description: Which data are fitted.
@@ -4574,6 +4754,11 @@ components:
         progress:
           type: number
           format: double
+        progress_detail:
+          type:
+          - object
+          - 'null'
+          description: What the job reports beside its fraction (a fit's starts and best χ²/dof).
         status:
           $ref: '#/components/schemas/JobStatus'
     JobList:
@@ -4667,6 +4852,14 @@ components:
           type: number
           format: double
           description: Fraction done, 0..1.
+        progress_detail:
+          type:
+          - object
+          - 'null'
+          description: |-
+            What the job reports beside its fraction done, as of its last heartbeat: a fit's
+            `{"fit": {"starts_done", "starts", "best_chi2_dof", …}}` (docs/fit.md); absent for
+            jobs that report a fraction only.
         spec:
           type: object
           description: The validated spec with every default filled in.
@@ -4955,6 +5148,54 @@ components:
           $ref: '#/components/schemas/PreshearLimit'
         max_bytes:
           $ref: '#/components/schemas/PreshearLimit'
+    PreshearSeries:
+      type: object
+      description: |-
+        The preshear as a series, for judging whether it reached steady state: η12 against the
+        preshear strain (mean over replicas, with its standard error over them when there are
+        several), η12_SS and the strain window it is the mean of (the last quarter).
+      required:
+      - strain
+      - eta12
+      - eta12_err
+      - eta12_ss
+      - window
+      - replicas
+      properties:
+        eta12:
+          type: array
+          items:
+            type: number
+            format: double
+          description: η12 at each output, mean over replicas.
+        eta12_err:
+          type: array
+          items:
+            type:
+            - number
+            - 'null'
+            format: double
+          description: Standard error of that mean over replicas (none with one replica).
+        eta12_ss:
+          type: number
+          format: double
+          description: 'η12_SS: the mean of `eta12` over `window` (of each replica, then over replicas).'
+        replicas:
+          type: integer
+          description: Replicas the series is the mean of.
+          minimum: 0
+        strain:
+          type: array
+          items:
+            type: number
+            format: double
+          description: Preshear strain of each output.
+        window:
+          type: array
+          items:
+            type: number
+            format: double
+          description: First and last preshear strain of the outputs η12_SS is the mean of.
     PreshearState:
       type: object
       description: A stored state, as listed (without its data).

@@ -646,7 +646,8 @@ fn publish(state: &AppState, id: &str, points: Vec<(u64, Measured)>, job: &JobRe
     params(super::upload_params::UploadParams,
         ("id" = String, Path),
     ),
-    request_body(content = String, description = "The file, as for the upload", content_type = "text/csv"),
+    // Not required: an empty body is previewed too (its problem is that it is empty).
+    request_body(content = Option<String>, description = "The file, as for the upload", content_type = "text/csv"),
     responses(
         (status = 200, description = "How the file reads, and its problems if any", body = Preview),
         (status = 400, description = "Bad parameter", body = Problem, content_type = "application/problem+json"),
@@ -1214,7 +1215,8 @@ fn program_trajectory(
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/trajectory", tag = "experiments",
     params(super::upload_params::TrajectoryParams, ("id" = String, Path)),
     responses(
-        (status = 200, body = TrajectoryView),
+        (status = 200, description = "The stage paths: JSON (the default) or CSV (`format=csv`)",
+            content((TrajectoryView = "application/json"), ("text/csv"))),
         (status = 400, body = Problem, content_type = "application/problem+json"),
         (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "More samples (angles × samples per angle) than one response may hold (--max-response-points); `errors[0].field` is dt_s", body = Problem, content_type = "application/problem+json"),

@@ -688,7 +688,8 @@ impl SeriesStream {
         ("id" = String, Path),
     ),
     responses(
-        (status = 200, description = "The series", content_type = "text/csv"),
+        (status = 200, description = "The series: CSV (`format=csv`, the default) or JSON (`format=json`)",
+            content(("text/csv"), ("application/json"))),
         (status = 400, body = Problem, content_type = "application/problem+json"),
         (status = 404, body = Problem, content_type = "application/problem+json"),
     ))]

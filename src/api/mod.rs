@@ -131,14 +131,21 @@ pub fn router(state: AppState) -> Router {
     for route in routes::all() {
         let path = (route.path)();
         // Unknown query parameters are refused on every route, from its documented ones.
+        // A method the route does not serve is answered 405 whatever its query (the check
+        // would otherwise run first and answer 400).
         let known: Arc<[String]> = query::documented(&(route.operation)()).into();
+        let methods: Arc<[String]> = (route.methods)()
+            .iter()
+            .map(|m| routes::method_name(m).to_string())
+            .collect();
         let served = (route.handler)(routes::filter(&(route.methods)())).layer(
             middleware::from_fn(move |request: Request, next: middleware::Next| {
-                let known = known.clone();
+                let (known, methods) = (known.clone(), methods.clone());
                 async move {
+                    let served = methods.iter().any(|m| m == request.method().as_str());
                     match query::only_documented(request.uri().query().unwrap_or(""), &known) {
-                        Ok(()) => next.run(request).await,
-                        Err(e) => e.into_response(),
+                        Err(e) if served => e.into_response(),
+                        _ => next.run(request).await,
                     }
                 }
             }),

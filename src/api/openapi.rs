@@ -52,7 +52,9 @@ pub fn document() -> utoipa::openapi::OpenApi {
     super::schema_limits::apply(&mut value);
     super::examples::apply(&mut value);
     super::links::apply(&mut value);
-    serde_json::from_value(value).unwrap_or(doc)
+    // Not a silent fallback: a schema utoipa cannot read back (e.g. a field typed
+    // `serde_json::Value` without a `value_type`) would drop every limit from the document.
+    serde_json::from_value(value).expect("the OpenAPI document reads back into utoipa's types")
 }
 
 /// The problems every operation can answer besides its own (`api::error`'s one mapping):

@@ -104,6 +104,20 @@ pub fn all() -> Vec<Route> {
     ]
 }
 
+/// The method's name as HTTP writes it.
+pub fn method_name(m: &HttpMethod) -> &'static str {
+    match m {
+        HttpMethod::Get => "GET",
+        HttpMethod::Post => "POST",
+        HttpMethod::Put => "PUT",
+        HttpMethod::Delete => "DELETE",
+        HttpMethod::Options => "OPTIONS",
+        HttpMethod::Head => "HEAD",
+        HttpMethod::Patch => "PATCH",
+        HttpMethod::Trace => "TRACE",
+    }
+}
+
 /// The methods of a route as axum's filter.
 pub fn filter(methods: &[HttpMethod]) -> MethodFilter {
     methods

@@ -67,6 +67,7 @@ pub struct JobEvent {
     pub phi: f64,
     /// What the job reports beside its fraction (a fit's starts and best χ²/dof).
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Object>)]
     pub progress_detail: Option<serde_json::Value>,
     /// The owning lab: events go to that lab's listeners only.
     #[serde(skip)]
