@@ -532,7 +532,11 @@ async fn heavy_reads_are_capped_per_token_until_their_bodies_are_sent() {
         if j["status"] == "succeeded" {
             break;
         }
-        assert!(!j["status"].as_str().unwrap().ends_with("ed"), "{j}");
+        // (Queued and running go on; a failed or cancelled job is the end of the test.)
+        assert!(
+            !matches!(j["status"].as_str(), Some("failed" | "cancelled")),
+            "{j}"
+        );
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
     let series = s.url(&format!("/api/v1/jobs/{id}/series"));
